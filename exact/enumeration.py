@@ -1,0 +1,207 @@
+"""Exact evaluation by enumerating the tree of observation-action sequences (the oracle engine).
+
+For horizon T and a controller with parameters theta, every sequence y of positive probability is visited once.
+Along a branch the engine carries the unnormalised forward vector
+
+    alpha_{t+1} = T^{a_t} diag(O^{a_t}_{o_t}) alpha_t * psi(a_t | x_t) = psi(a_t|x_t) A_{o_t|a_t} alpha_t   (Prop. 1)
+
+so that at a leaf ``sum(alpha) = P_theta(y) = P(o|a) * prod_t psi(a_t|x_t)`` (Prop. 2, *without* the paper's
+division by P(o_0|a_0), see docs/errata.md) and the normalised leaf vector is the posterior over v_T
+(Prop. 4). With z_y = P(Z_T = 1 | y) and w_y = P(W_T = 1 | y):
+
+    H(Z_T | Y) = sum_y P(y) H(Z_T | Y = y),   H(Z_T | Y = y) = -z_y log z_y - (1 - z_y) log(1 - z_y)
+    P(W_T = 1) = sum_y P(y) w_y
+    grad H     = sum_y P(y) H(Z_T|Y=y) sum_t grad log psi(a_t | x_t)      (Lemma 1 with Prop. 3)
+    grad P     = sum_y P(y) w_y        sum_t grad log psi(a_t | x_t)      (Prop. 5)
+
+The gradients are accumulated without storing one score vector per sequence: each decision edge (x_t, a_t) of the
+tree receives the sum of P(y) H(y) (resp. P(y) w_y) over the leaves below it, and the controller contracts the
+resulting (memory, action) weight table with grad log psi (``score_gradient``).
+
+The tree is expanded depth-first over batches of nodes (a whole layer at once while it fits in
+:data:`BATCH_FLOATS` floats), one vectorised operation per action and layer.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .errors import EnumerationTooLarge, InvalidModel
+from .policy import FiniteStateController
+from .product import ProductPOMDP
+from .result import Evaluation, TimeConvention
+
+#: Default budget on the number of sequences; :func:`evaluate` refuses larger enumerations up front.
+DEFAULT_MAX_SEQUENCES = 5_000_000
+#: Largest batch of forward vectors (in floats) expanded at once.
+BATCH_FLOATS = 1 << 22
+#: Layers are counted exactly by :func:`estimate_sequences` while they have at most this many nodes.
+_COUNT_LAYER_LIMIT = 2_000
+
+
+def binary_entropy_nats(positive: np.ndarray, negative: np.ndarray) -> np.ndarray:
+    """H = -z log z - (1-z) log(1-z) with z = positive / (positive + negative), 0 log 0 = 0, in nats."""
+    total = positive + negative
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z, nz = positive / total, negative / total
+        h = -np.where(z > 0, z * np.log(z), 0.0) - np.where(nz > 0, nz * np.log(nz), 0.0)
+    return h
+
+
+def controller_action_indices(product: ProductPOMDP, controller: FiniteStateController) -> np.ndarray:
+    """The product's index of each of the controller's actions; raises naming an action the product lacks."""
+    indices = []
+    for name in controller.actions:
+        if name not in product.actions:
+            raise InvalidModel(
+                f"the controller's action {name!r} is not an action of the product "
+                f"(product actions: {', '.join(product.actions)})"
+            )
+        indices.append(product.actions.index(name))
+    if controller.memory_update.shape[1] != product.n_observations:
+        raise InvalidModel(
+            f"the controller's memory update reads {controller.memory_update.shape[1]} observations; "
+            f"the product has {product.n_observations}"
+        )
+    return np.array(indices, dtype=np.intp)
+
+
+class _Tree:
+    """The shared set-up of one enumeration: operators, masks, action probabilities, accumulators."""
+
+    def __init__(self, product, controller, theta, horizon, convention):
+        self.convention = TimeConvention(convention)
+        if int(horizon) != horizon or horizon < (1 if self.convention is TimeConvention.TRANSITION_LAST else 0):
+            raise InvalidModel(f"horizon must be a whole number >= 1 (>= 0 for observe-last); got {horizon!r}")
+        self.decisions = self.convention.decisions(int(horizon))
+        self.act = controller_action_indices(product, controller)
+        self.pi = controller.action_probabilities(theta)
+        self.update = controller.memory_update
+        self.emission = product.emission  # (A, N, O)
+        self.emission_rows = np.ascontiguousarray(product.emission.transpose(0, 2, 1))  # (A, O, N)
+        self.transition = product.transition
+        self.secret = product.secret.astype(float)
+        self.other = 1.0 - self.secret
+        self.final = product.final.astype(float)
+        self.N = product.n_states
+        X, A = self.pi.shape
+        self.edge_entropy = np.zeros(X * A)
+        self.edge_success = np.zeros(X * A)
+        self.entropy = self.success = self.secret_mass = self.total = 0.0
+        self.sequences = 0
+
+    def children(self, alpha, memory, t):
+        """All positive-probability (action, observation) children of a batch of nodes at step t."""
+        probs = self.pi[memory]  # (n, A_pol)
+        masses = np.stack([(alpha @ self.emission[a]) * probs[:, [i]] for i, a in enumerate(self.act)], axis=1)
+        parent, action, obs = np.nonzero(masses > 0)
+        child = alpha[parent] * probs[parent, action][:, None] * self.emission_rows[self.act[action], obs]
+        moves = t < self.decisions - 1 or self.convention is TimeConvention.TRANSITION_LAST
+        if moves:
+            for i, a in enumerate(self.act):
+                rows = action == i
+                if rows.any():
+                    child[rows] = child[rows] @ self.transition[a]
+        return parent, action, obs, child
+
+    def expand(self, alpha, memory, t):
+        """Visit the subtrees of a batch of nodes at step t; return, per node, the sums over its leaves of
+        P(y) H(Z|y) and of P(y) P(W|y); accumulate the edge weights of every decision below."""
+        n = len(alpha)
+        limit = max(1, BATCH_FLOATS // (self.N * len(self.act) * self.emission.shape[2]))
+        if n > limit:
+            h, w = zip(*(self.expand(alpha[i:i + limit], memory[i:i + limit], t) for i in range(0, n, limit)))
+            return np.concatenate(h), np.concatenate(w)
+        parent, action, obs, child = self.children(alpha, memory, t)
+        if t == self.decisions - 1:
+            positive, negative = child @ self.secret, child @ self.other
+            mass = positive + negative
+            h = mass * binary_entropy_nats(positive, negative)
+            w = child @ self.final
+            self.entropy += h.sum()
+            self.success += w.sum()
+            self.secret_mass += positive.sum()
+            self.total += mass.sum()
+            self.sequences += len(mass)
+        else:
+            h, w = self.expand(child, self.update[memory[parent], obs], t + 1)
+        edge = memory[parent] * len(self.act) + action
+        size = len(self.edge_entropy)
+        self.edge_entropy += np.bincount(edge, weights=h, minlength=size)
+        self.edge_success += np.bincount(edge, weights=w, minlength=size)
+        return np.bincount(parent, weights=h, minlength=n), np.bincount(parent, weights=w, minlength=n)
+
+
+def estimate_sequences(
+    product: ProductPOMDP,
+    controller: FiniteStateController,
+    theta: np.ndarray,
+    horizon: int,
+    convention: TimeConvention | str = TimeConvention.OBSERVE_LAST,
+) -> tuple[float, bool]:
+    """Number of positive-probability sequences: ``(count, True)`` when every layer could be counted exactly,
+    else ``(estimate, False)``, extrapolating the growth of the last counted layer geometrically."""
+    tree = _Tree(product, controller, theta, horizon, convention)
+    alpha, memory = product.initial[None, :], np.array([controller.initial_memory])
+    sizes = [1]
+    for t in range(tree.decisions):
+        parent, action, obs, child = tree.children(alpha, memory, t)
+        sizes.append(len(child))
+        if len(child) > _COUNT_LAYER_LIMIT and t < tree.decisions - 1:
+            growth = sizes[-1] / max(sizes[-2], 1)
+            return sizes[-1] * growth ** (tree.decisions - 1 - t), False
+        alpha, memory = child, tree.update[memory[parent], obs]
+    return float(sizes[-1]), True
+
+
+def evaluate(
+    product: ProductPOMDP,
+    controller: FiniteStateController,
+    theta: np.ndarray,
+    horizon: int,
+    *,
+    convention: TimeConvention | str = TimeConvention.OBSERVE_LAST,
+    alpha: float = 1.0,
+    entropy_unit: str = "bits",
+    max_sequences: int | None = DEFAULT_MAX_SEQUENCES,
+) -> Evaluation:
+    """H(Z_T|Y), P(W_T=1), their gradients and the objective H - alpha P, exactly (see the module docstring).
+
+    ``max_sequences``: refuse up front (:class:`EnumerationTooLarge`, with the estimate) when the enumeration would
+    visit more sequences; ``None`` lifts the budget.
+    """
+    if entropy_unit not in ("bits", "nats"):
+        raise InvalidModel(f"entropy_unit must be 'bits' or 'nats'; got {entropy_unit!r}")
+    if not math.isfinite(alpha):
+        raise InvalidModel(f"alpha must be a finite number; got {alpha!r}")
+    theta = np.asarray(theta, dtype=float)
+    if max_sequences is not None:
+        estimate, exact = estimate_sequences(product, controller, theta, horizon, convention)
+        if estimate > max_sequences:
+            how = "exactly" if exact else "about"
+            raise EnumerationTooLarge(
+                f"exact enumeration at horizon {horizon} would visit {how} {estimate:.3g} sequences, over the budget "
+                f"of {max_sequences:,}; use a smaller horizon or memory, or raise the budget "
+                f"(max_sequences=..., --max-sequences N) if you can wait (roughly 1e6 sequences per second)",
+                estimate=estimate,
+                budget=max_sequences,
+            )
+    tree = _Tree(product, controller, theta, horizon, convention)
+    tree.expand(product.initial[None, :].copy(), np.array([controller.initial_memory]), 0)
+    shape = tree.pi.shape
+    return Evaluation(
+        entropy_nats=float(tree.entropy),
+        success_probability=float(tree.success),
+        secret_probability=float(tree.secret_mass),
+        entropy_gradient_nats=controller.score_gradient(theta, tree.edge_entropy.reshape(shape)),
+        success_gradient=controller.score_gradient(theta, tree.edge_success.reshape(shape)),
+        sequences=tree.sequences,
+        total_probability=float(tree.total),
+        horizon=int(horizon),
+        convention=tree.convention,
+        alpha=float(alpha),
+        entropy_unit=entropy_unit,
+        engine="tree",
+    )

@@ -1,0 +1,23 @@
+"""Built-in, named examples. Each returns a :class:`~exact.problem.Problem`.
+
+- ``uav-ground-robot``: the paper's experiment (Section V), :func:`uav_ground_robot`, with options
+  ``goals`` ('overlapping' | 'disjoint') and ``semantics`` ('paper' | 'authors-code').
+"""
+
+from __future__ import annotations
+
+from ..errors import InvalidModel
+from ..problem import Problem
+from .uav_ground_robot import uav_ground_robot
+
+EXAMPLES = {"uav-ground-robot": uav_ground_robot}
+
+
+def load_example(name: str, **options) -> Problem:
+    """The built-in example ``name`` with its options (see the module docstring)."""
+    if name not in EXAMPLES:
+        raise InvalidModel(f"unknown example {name!r} (known: {', '.join(EXAMPLES)})")
+    return EXAMPLES[name](**options)
+
+
+__all__ = ["EXAMPLES", "load_example", "uav_ground_robot"]

@@ -1,0 +1,226 @@
+"""The paper's UAV / ground-robot experiment (Section V; Figs. 1 and 2), as the authors' code defines it.
+
+See ``shared/notes/paper_example_spec.md`` for every place where paper and code disagree (DIFF n / AMBIG n).
+
+- Graph (Fig. 1, with DIFF 1 fixed): nodes 0..5, actions a, b, c (:data:`GRAPH`); the UAV and the robot move on it.
+- Robot: deterministic greedy policy of value iteration (reward 1 in the type's goal nodes, discount 0.9, ties
+  towards the earlier action); goal settings ``overlapping`` (nominal {3, 4}, adversary {4}) and ``disjoint``
+  (nominal {3}, adversary {4}). The robot starts at node 0 and is not controlled.
+- States (g, u, tau): robot node, UAV node, type (0 nominal, 1 adversary): 72 states, named ``"g0u5t1"``.
+  Initial: g = 0, u = 5, tau uniform.
+- Observations ``0..5`` and ``n``: when g == u, the robot's node with probability 0.9, else ``n``; the emission does
+  not depend on the action.
+- Propositions: ``tau`` (adversary), ``a`` (UAV at node 2), ``p`` (UAV and robot on the same node).
+- DFA (Fig. 2, completed with its omitted self-loops): F = {q3, q4}, F_sec = {q2, q4}.
+
+Two semantics:
+
+- ``paper``: :func:`exact.product.build_product` (the DFA reads L(s') and starts at delta(iota, L(s_0))); 360
+  reachable product states; time convention observe-last (T + 1 decisions, W and Z on v_T).
+- ``authors-code``: the product the authors' code builds, directly: the DFA reads the label of the *current* state,
+  (s, q) -> (s', delta(q, L(s))), and starts in q0 (DIFF 3); (s, q3) -> sink1 and (s, q4) -> sink3 under every
+  action; sinks are absorbing and emit ``n`` (DIFF 6); a dummy action ``e`` maps (s, q2) -> sink2 and every other
+  state to itself, emitting ``n``; F = {sink1, sink3}, F_sec = {sink2, sink3}; time convention transition-last
+  (T real steps; the dummy pair (e, n) is not drawn from the policy). The controller chooses among a, b, c only.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections import deque
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..automaton import DFA
+from ..errors import InvalidModel
+from ..model import LabeledPOMDP
+from ..problem import Problem
+from ..product import ProductPOMDP, build_product
+from ..result import TimeConvention
+
+NODES = 6
+ACTIONS = ("a", "b", "c")
+OBSERVATIONS = ("0", "1", "2", "3", "4", "5", "n")
+PROPOSITIONS = ("a", "p", "tau")
+#: Goal nodes of the (nominal, adversary) robot for each goal setting.
+GOALS = {"overlapping": ({3, 4}, {4}), "disjoint": ({3}, {4})}
+SEMANTICS = ("paper", "authors-code")
+
+#: GRAPH[action, node, next node] (Fig. 1 as the authors' code defines it; DIFF 1: 3->2 and 4->2 are action b).
+GRAPH = np.zeros((3, NODES, NODES))
+for _node, _rows in {
+    0: ({1: 0.5, 2: 0.5}, {1: 0.5, 2: 0.5}),
+    1: ({3: 0.5, 4: 0.5}, {3: 0.5, 4: 0.5}),
+    2: ({3: 0.5, 4: 0.5}, {3: 0.5, 4: 0.5}),
+    3: ({5: 1.0}, {1: 0.9, 2: 0.1}),
+    4: ({5: 1.0}, {1: 0.1, 2: 0.9}),
+    5: ({3: 0.9, 4: 0.1}, {3: 0.1, 4: 0.9}),
+}.items():
+    for _a, _row in enumerate(_rows):
+        for _nxt, _p in _row.items():
+            GRAPH[_a, _node, _nxt] = _p
+    GRAPH[2, _node, _node] = 1.0  # c always stays
+
+
+def robot_policy(goal_nodes: set[int], *, discount: float = 0.9) -> tuple[int, ...]:
+    """Greedy action (index into a, b, c) at each node after value iteration to convergence for the reward
+    1 in ``goal_nodes`` (any action), ties broken towards the earlier action."""
+    reward = np.array([1.0 if n in goal_nodes else 0.0 for n in range(NODES)])
+    value = np.zeros(NODES)
+    for _ in range(10_000):
+        new = reward + discount * np.max(GRAPH @ value, axis=0)
+        if np.max(np.abs(new - value)) < 1e-15:
+            break
+        value = new
+    q = np.round(reward[None, :] + discount * (GRAPH @ value), 12)  # (action, node); rounding makes near-ties ties
+    return tuple(int(np.argmax(q[:, n])) for n in range(NODES))
+
+
+def state_name(g: int, u: int, tau: int) -> str:
+    return f"g{g}u{u}t{tau}"
+
+
+def labeled_pomdp(goals: str = "overlapping") -> LabeledPOMDP:
+    """The 72-state labeled POMDP of the experiment (see the module docstring)."""
+    if goals not in GOALS:
+        raise InvalidModel(f"unknown goal setting {goals!r} (known: {', '.join(GOALS)})")
+    chains = [GRAPH[list(robot_policy(g)), np.arange(NODES), :] for g in GOALS[goals]]  # chain[tau][g, g']
+    states = list(itertools.product(range(NODES), range(NODES), (0, 1)))
+    index = {s: i for i, s in enumerate(states)}
+    S = len(states)
+    transition = np.zeros((3, S, S))
+    emission = np.zeros((3, S, len(OBSERVATIONS)))
+    labels = []
+    for (g, u, tau), i in index.items():
+        for a in range(3):
+            for g2, u2 in itertools.product(range(NODES), range(NODES)):
+                transition[a, i, index[(g2, u2, tau)]] = chains[tau][g, g2] * GRAPH[a, u, u2]
+            if g == u:
+                emission[a, i, g] = 0.9
+                emission[a, i, OBSERVATIONS.index("n")] = 0.1
+            else:
+                emission[a, i, OBSERVATIONS.index("n")] = 1.0
+        labels.append(({"tau"} if tau else set()) | ({"a"} if u == 2 else set()) | ({"p"} if g == u else set()))
+    initial = np.zeros(S)
+    initial[index[(0, 5, 0)]] = initial[index[(0, 5, 1)]] = 0.5
+    return LabeledPOMDP(
+        states=tuple(state_name(*s) for s in states),
+        actions=ACTIONS,
+        observations=OBSERVATIONS,
+        transition=transition,
+        emission=emission,
+        initial=initial,
+        propositions=PROPOSITIONS,
+        labels=tuple(labels),
+    )
+
+
+def task_dfa() -> DFA:
+    """The DFA of Fig. 2 with its omitted self-loops; F = {q3, q4}, F_sec = {q2, q4}."""
+    return DFA(
+        states=("q0", "q1", "q2", "q3", "q4"),
+        initial="q0",
+        transitions={
+            "q0": [("!a & !tau", "q1"), ("!p & tau", "q2"), ("a & !tau", "q3"), ("p & tau", "q4")],
+            "q1": [("a", "q3"), ("!a", "q1")],
+            "q2": [("p", "q4"), ("!p", "q2")],
+            "q3": [("true", "q3")],
+            "q4": [("true", "q4")],
+        },
+        final={"q3", "q4"},
+        secret={"q2", "q4"},
+        propositions=PROPOSITIONS,
+    )
+
+
+def authors_code_product(model: LabeledPOMDP, dfa: DFA) -> ProductPOMDP:
+    """The product POMDP the authors' code builds (module docstring, ``authors-code``), reachable part only.
+
+    Actions a, b, c and the dummy e; observations as the model's; states ``"s|q"`` and ``sink1..3``.
+    """
+    q3, q4, q2 = dfa.index("q3"), dfa.index("q4"), dfa.index("q2")
+    sinks = ("sink1", "sink2", "sink3")
+    index: dict = {}
+    order: list = []
+    queue: deque = deque()
+
+    def visit(key) -> int:
+        if key not in index:
+            index[key] = len(order)
+            order.append(key)
+            queue.append(key)
+        return index[key]
+
+    q0 = dfa.index(dfa.initial)
+    for s0 in np.flatnonzero(model.initial > 0):
+        visit((int(s0), q0))
+    entries = {a: [] for a in range(4)}  # action 3 is e
+    while queue:
+        key = queue.popleft()
+        v = index[key]
+        if key in sinks:
+            for a in range(4):
+                entries[a].append((v, v, 1.0))
+            continue
+        s, q = key
+        if q in (q3, q4):
+            sink = visit("sink1" if q == q3 else "sink3")
+            for a in range(3):
+                entries[a].append((v, sink, 1.0))
+        else:
+            q_next = dfa.step(q, model.labels[s])  # DIFF 3: the label of the current state
+            for a, mat in enumerate(model.transition):
+                start, end = mat.indptr[s], mat.indptr[s + 1]
+                for s2, p in zip(mat.indices[start:end], mat.data[start:end]):
+                    entries[a].append((v, visit((int(s2), q_next)), float(p)))
+        entries[3].append((v, visit("sink2") if q == q2 else v, 1.0))
+    N = len(order)
+    transition = []
+    for a in range(4):
+        r, c, p = zip(*entries[a])
+        transition.append(sp.csr_array((p, (r, c)), shape=(N, N)))
+    n_obs = model.observations.index("n")
+    emission = np.zeros((4, N, model.n_observations))
+    emission[3, :, n_obs] = 1.0
+    for v, key in enumerate(order):
+        if key in sinks:
+            emission[:3, v, n_obs] = 1.0
+        else:
+            emission[:3, v, :] = model.emission[:, key[0], :]
+    initial = np.zeros(N)
+    for s0 in np.flatnonzero(model.initial > 0):
+        initial[index[(int(s0), q0)]] = model.initial[s0]
+    names = tuple(k if k in sinks else f"{model.states[k[0]]}|{dfa.states[k[1]]}" for k in order)
+    return ProductPOMDP(
+        states=names,
+        actions=model.actions + ("e",),
+        observations=model.observations,
+        transition=tuple(transition),
+        emission=emission,
+        initial=initial,
+        final=np.array([k in ("sink1", "sink3") for k in order], dtype=bool),
+        secret=np.array([k in ("sink2", "sink3") for k in order], dtype=bool),
+        origin=tuple(None if k in sinks else k for k in order),
+    )
+
+
+def uav_ground_robot(goals: str = "overlapping", semantics: str = "paper") -> Problem:
+    """The paper's experiment as a :class:`~exact.problem.Problem` (defaults T = 5, K = 2, alpha = 1, step 0.5,
+    1000 iterations)."""
+    if semantics not in SEMANTICS:
+        raise InvalidModel(f"unknown semantics {semantics!r} (known: {', '.join(SEMANTICS)})")
+    model, dfa = labeled_pomdp(goals), task_dfa()
+    if semantics == "paper":
+        product, convention = build_product(model, dfa), TimeConvention.OBSERVE_LAST
+    else:
+        product, convention = authors_code_product(model, dfa), TimeConvention.TRANSITION_LAST
+    return Problem(
+        name=f"uav-ground-robot/{goals}/{semantics}",
+        product=product,
+        convention=convention,
+        controller_actions=ACTIONS,
+        model=model,
+        dfa=dfa,
+        description=f"UAV / ground robot (paper, Section V), {goals} goals, {semantics} semantics",
+    )

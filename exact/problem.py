@@ -1,0 +1,40 @@
+"""A problem: a product POMDP together with its time convention, controller actions and default settings.
+
+Built-in examples (:mod:`exact.examples`) and JSON model files (:mod:`exact.io`) both produce one; the CLI and the
+notebooks consume it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from .automaton import DFA
+from .model import LabeledPOMDP
+from .policy import SoftmaxController, last_observations_controller
+from .product import ProductPOMDP
+from .result import TimeConvention
+
+
+@dataclass(frozen=True, eq=False)
+class Problem:
+    """Everything needed to evaluate or optimise: ``product`` under ``convention``; the controller chooses among
+    ``controller_actions``; ``horizon``, ``memory`` (K), ``alpha``, ``step`` and ``iterations`` are the defaults."""
+
+    name: str
+    product: ProductPOMDP
+    convention: TimeConvention
+    controller_actions: tuple[str, ...]
+    horizon: int = 5
+    memory: int = 2
+    alpha: float = 1.0
+    step: float = 0.5
+    iterations: int = 1000
+    model: LabeledPOMDP | None = None
+    dfa: DFA | None = None
+    description: str = ""
+
+    def controller(self, memory: int | None = None) -> SoftmaxController:
+        """The paper's last-K-observations softmax controller over this problem's observations and actions."""
+        return last_observations_controller(
+            self.product.observations, self.controller_actions, self.memory if memory is None else memory
+        )

@@ -1,0 +1,151 @@
+"""Product POMDP (paper, Definition 3), the object every engine consumes.
+
+M = (V, O, A, Delta, E, mu_0, F, F_sec) with, in the paper's semantics,
+
+    Delta((s', q') | (s, q), a) = P(s' | s, a)  where  q' = delta(q, L(s')),
+    v_0 = (s_0, delta(iota, L(s_0))),  s_0 ~ mu_0,
+    E(o | (s, q), a) = E(o | s, a),   F = S x F_dfa,   F_sec = S x F_sec,dfa.
+
+Index order, as in :mod:`exact.model`: ``transition[a][v, v2] = Delta(v2 | v, a)`` (CSR), ``emission[a, v, o]``,
+``initial[v]``; ``final[v]`` and ``secret[v]`` are boolean masks. :func:`build_product` keeps only the part reachable
+from the initial states, and ``origin[v] = (s, q)`` maps each product state back to its model and DFA states
+(``None`` for states that have no such pair, e.g. the sinks of the authors-code example).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from .automaton import DFA
+from .errors import InvalidModel
+from .model import LabeledPOMDP, _names, as_transition_matrices, check_distribution
+
+
+@dataclass(frozen=True, eq=False)
+class ProductPOMDP:
+    """A POMDP with final and secret state sets: what the engines evaluate (see the module docstring)."""
+
+    states: tuple[str, ...]
+    actions: tuple[str, ...]
+    observations: tuple[str, ...]
+    transition: tuple
+    emission: np.ndarray
+    initial: np.ndarray
+    final: np.ndarray
+    secret: np.ndarray
+    origin: tuple = ()
+
+    def __post_init__(self) -> None:
+        states = _names("state", self.states)
+        actions = _names("action", self.actions)
+        observations = _names("observation", self.observations)
+        N, A, O = len(states), len(actions), len(observations)
+        transition = as_transition_matrices(self.transition, A, N, actions, states)
+        emission = np.asarray(self.emission, dtype=float)
+        if emission.shape != (A, N, O):
+            raise InvalidModel(f"emission has shape {emission.shape}; expected (actions, states, observations) = {(A, N, O)}")
+        for a in range(A):
+            for v in range(N):
+                check_distribution(emission[a, v], f"emission row E(.|v={states[v]!r}, a={actions[a]!r})", observations)
+        initial = np.asarray(self.initial, dtype=float)
+        if initial.shape != (N,):
+            raise InvalidModel(f"initial distribution has shape {initial.shape}; expected ({N},)")
+        check_distribution(initial, "initial distribution mu_0", states)
+        masks = {}
+        for name in ("final", "secret"):
+            mask = np.asarray(getattr(self, name))
+            if mask.shape != (N,) or mask.dtype != bool:
+                raise InvalidModel(f"{name} must be a boolean mask of shape ({N},); got {mask.dtype} {mask.shape}")
+            masks[name] = mask.copy()
+            masks[name].setflags(write=False)
+        origin = tuple(self.origin) if self.origin else (None,) * N
+        if len(origin) != N:
+            raise InvalidModel(f"origin has {len(origin)} entries; the product has {N} states")
+        emission.setflags(write=False)
+        initial.setflags(write=False)
+        for name, value in [
+            ("states", states), ("actions", actions), ("observations", observations), ("transition", transition),
+            ("emission", emission), ("initial", initial), ("final", masks["final"]), ("secret", masks["secret"]),
+            ("origin", origin),
+        ]:
+            object.__setattr__(self, name, value)
+
+    @property
+    def n_states(self) -> int:
+        return len(self.states)
+
+    @property
+    def n_actions(self) -> int:
+        return len(self.actions)
+
+    @property
+    def n_observations(self) -> int:
+        return len(self.observations)
+
+    def dense_transition(self) -> np.ndarray:
+        """The transition as one dense ``(A, N, N)`` array (for small models and tests)."""
+        return np.stack([m.toarray() for m in self.transition])
+
+
+def build_product(model: LabeledPOMDP, dfa: DFA) -> ProductPOMDP:
+    """The reachable part of the product of ``model`` and ``dfa`` (paper, Definition 3; see the module docstring).
+
+    States are numbered in breadth-first order from the initial states (taken in model-state order), successors in
+    (action, next-state) order; names are ``"s|q"``.
+    """
+    unknown = sorted(set(dfa.propositions) - set(model.propositions))
+    if unknown:
+        raise InvalidModel(
+            f"the DFA uses proposition {unknown[0]!r}, which the model does not declare "
+            f"(model propositions: {', '.join(model.propositions) or 'none'})"
+        )
+    iota = dfa.index(dfa.initial)
+    index: dict[tuple[int, int], int] = {}
+    pairs: list[tuple[int, int]] = []
+    queue: deque[tuple[int, int]] = deque()
+
+    def visit(pair: tuple[int, int]) -> int:
+        if pair not in index:
+            index[pair] = len(pairs)
+            pairs.append(pair)
+            queue.append(pair)
+        return index[pair]
+
+    for s0 in np.flatnonzero(model.initial > 0):
+        visit((int(s0), dfa.step(iota, model.labels[s0])))
+    rows: list[list[tuple[int, int, float]]] = [[] for _ in model.actions]
+    while queue:
+        s, q = queue.popleft()
+        v = index[(s, q)]
+        for a, mat in enumerate(model.transition):
+            start, end = mat.indptr[s], mat.indptr[s + 1]
+            for s2, p in zip(mat.indices[start:end], mat.data[start:end]):
+                v2 = visit((int(s2), dfa.step(q, model.labels[s2])))
+                rows[a].append((v, v2, float(p)))
+    N = len(pairs)
+    transition = []
+    for entries in rows:
+        r, c, p = zip(*entries)
+        transition.append(sp.csr_array((p, (r, c)), shape=(N, N)))
+    s_of = np.array([s for s, _ in pairs])
+    q_of = [q for _, q in pairs]
+    initial = np.zeros(N)
+    for s0 in np.flatnonzero(model.initial > 0):
+        initial[index[(int(s0), dfa.step(iota, model.labels[s0]))]] += model.initial[s0]
+    final_q = {dfa.index(q) for q in dfa.final}
+    secret_q = {dfa.index(q) for q in dfa.secret}
+    return ProductPOMDP(
+        states=tuple(f"{model.states[s]}|{dfa.states[q]}" for s, q in pairs),
+        actions=model.actions,
+        observations=model.observations,
+        transition=tuple(transition),
+        emission=model.emission[:, s_of, :],
+        initial=initial,
+        final=np.array([q in final_q for q in q_of], dtype=bool),
+        secret=np.array([q in secret_q for q in q_of], dtype=bool),
+        origin=tuple(pairs),
+    )

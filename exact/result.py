@@ -1,0 +1,108 @@
+"""What every engine shares: the time convention and the result type.
+
+Time conventions (the one definition all engines use; horizon T >= 1 for ``TRANSITION_LAST``, T >= 0 for
+``OBSERVE_LAST``). At every decision step t the controller draws a_t ~ psi(.|x_t) with the memory x_t of
+o_0..o_{t-1}, the current state v_t emits o_t ~ E(.|v_t, a_t), the memory is updated with o_t, and the state moves
+to v_{t+1} ~ Delta(.|v_t, a_t).
+
+- ``OBSERVE_LAST`` (``"observe-last"``, the paper, Problem 2 and Prop. 4): T + 1 decisions t = 0..T,
+  y = (o_{0:T}, a_{0:T}); the last step emits o_T from v_T but does not move; W_T and Z_T are read on v_T,
+  so P(Z_T = 1 | y) = sum_{v in F_sec} E(o_T|v,a_T) alpha_T(v) / sum_v E(o_T|v,a_T) alpha_T(v).
+- ``TRANSITION_LAST`` (``"transition-last"``, what the authors' code computes): T decisions t = 0..T-1,
+  y = (o_{0:T-1}, a_{0:T-1}); W_T and Z_T are read on the state v_T reached by the last transition, which emits
+  nothing: P(Z_T = 1 | y) = sum_{v in F_sec} alpha_T(v) / sum_v alpha_T(v). (Their trailing dummy pair
+  (a_T = e, o_T = n) is deterministic and carries no information, so it is left out of y.)
+
+Here alpha_t(v) = P(v_t = v, o_{0:t-1} | a_{0:t-1}) is the forward vector of Prop. 1.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import Enum
+
+import numpy as np
+
+LN2 = math.log(2.0)
+
+
+class TimeConvention(str, Enum):
+    OBSERVE_LAST = "observe-last"
+    TRANSITION_LAST = "transition-last"
+
+    def decisions(self, horizon: int) -> int:
+        """Number of decision steps (actions drawn from the controller) for horizon T."""
+        return horizon + 1 if self is TimeConvention.OBSERVE_LAST else horizon
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """Exact values and gradients for one (product, controller, theta, horizon, convention).
+
+    Fields: ``entropy_nats`` = H(Z_T | Y) in nats; ``success_probability`` = P(W_T = 1); ``secret_probability`` =
+    P(Z_T = 1); ``entropy_gradient_nats`` and ``success_gradient`` in the controller's parameter shape;
+    ``alpha`` and ``entropy_unit`` ('bits' or 'nats') define the objective H - alpha * P (eq. 4);
+    ``sequences`` = number of observation-action sequences of positive probability;
+    ``total_probability`` = sum_y P(y) (1 up to rounding); ``engine`` names the engine that ran.
+    """
+
+    entropy_nats: float
+    success_probability: float
+    secret_probability: float
+    entropy_gradient_nats: np.ndarray
+    success_gradient: np.ndarray
+    sequences: int
+    total_probability: float
+    horizon: int
+    convention: TimeConvention
+    alpha: float = 1.0
+    entropy_unit: str = "bits"
+    engine: str = "tree"
+
+    @property
+    def entropy_bits(self) -> float:
+        return self.entropy_nats / LN2
+
+    @property
+    def entropy_gradient_bits(self) -> np.ndarray:
+        return self.entropy_gradient_nats / LN2
+
+    @property
+    def entropy(self) -> float:
+        """H(Z_T | Y) in ``entropy_unit``."""
+        return self.entropy_bits if self.entropy_unit == "bits" else self.entropy_nats
+
+    @property
+    def entropy_gradient(self) -> np.ndarray:
+        return self.entropy_gradient_bits if self.entropy_unit == "bits" else self.entropy_gradient_nats
+
+    @property
+    def objective(self) -> float:
+        """H(Z_T | Y) - alpha * P(W_T = 1), H in ``entropy_unit`` (Problem 2)."""
+        return self.entropy - self.alpha * self.success_probability
+
+    @property
+    def objective_gradient(self) -> np.ndarray:
+        """grad H - alpha * grad P, the descent direction of eq. (4)."""
+        return self.entropy_gradient - self.alpha * self.success_gradient
+
+    def to_dict(self) -> dict:
+        """Plain JSON-ready dict (gradients as nested lists in the parameter array's shape)."""
+        return {
+            "entropy_bits": self.entropy_bits,
+            "entropy_nats": self.entropy_nats,
+            "success_probability": self.success_probability,
+            "secret_probability": self.secret_probability,
+            "objective": self.objective,
+            "alpha": self.alpha,
+            "entropy_unit": self.entropy_unit,
+            "sequences": self.sequences,
+            "total_probability": self.total_probability,
+            "horizon": self.horizon,
+            "convention": self.convention.value,
+            "engine": self.engine,
+            "entropy_gradient": self.entropy_gradient.tolist(),
+            "success_gradient": self.success_gradient.tolist(),
+            "objective_gradient": self.objective_gradient.tolist(),
+        }
