@@ -92,11 +92,15 @@ class _Tree:
         self.entropy = self.success = self.secret_mass = self.total = 0.0
         self.sequences = 0
 
+    def masses(self, alpha, memory):
+        """masses[n, i, o] = psi(a_i | x_n) * sum_v E(o | v, a_i) alpha_n(v): the probability of each child."""
+        probs = self.pi[memory]  # (n, A_pol)
+        return np.stack([(alpha @ self.emission[a]) * probs[:, [i]] for i, a in enumerate(self.act)], axis=1)
+
     def children(self, alpha, memory, t):
         """All positive-probability (action, observation) children of a batch of nodes at step t."""
         probs = self.pi[memory]  # (n, A_pol)
-        masses = np.stack([(alpha @ self.emission[a]) * probs[:, [i]] for i, a in enumerate(self.act)], axis=1)
-        parent, action, obs = np.nonzero(masses > 0)
+        parent, action, obs = np.nonzero(self.masses(alpha, memory) > 0)
         child = alpha[parent] * probs[parent, action][:, None] * self.emission_rows[self.act[action], obs]
         moves = t < self.decisions - 1 or self.convention is TimeConvention.TRANSITION_LAST
         if moves:
@@ -147,9 +151,11 @@ def estimate_sequences(
     alpha, memory = product.initial[None, :], np.array([controller.initial_memory])
     sizes = [1]
     for t in range(tree.decisions):
+        if t == tree.decisions - 1:  # the leaves: count them without building their vectors
+            return float(np.count_nonzero(tree.masses(alpha, memory))), True
         parent, action, obs, child = tree.children(alpha, memory, t)
         sizes.append(len(child))
-        if len(child) > _COUNT_LAYER_LIMIT and t < tree.decisions - 1:
+        if len(child) > _COUNT_LAYER_LIMIT:
             growth = sizes[-1] / max(sizes[-2], 1)
             return sizes[-1] * growth ** (tree.decisions - 1 - t), False
         alpha, memory = child, tree.update[memory[parent], obs]
