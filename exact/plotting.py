@@ -1,0 +1,38 @@
+"""Convergence plots, shared by the CLI and the notebooks (matplotlib, non-interactive backend)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Mapping, Sequence
+
+
+def plot_history(
+    history: Sequence[Mapping], path: str | Path, *, title: str = "", reference: Mapping[str, float] | None = None
+) -> Path:
+    """Write a PNG with H(Z_T|Y) (bits), P(W_T=1) and the objective against the iteration.
+
+    ``reference`` may give a value per key (``entropy_bits``, ``success_probability``, ``objective``) drawn as a
+    dashed line, e.g. the paper's reported figure.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    keys = [("entropy_bits", "H(Z_T | Y) [bits]"), ("success_probability", "P(W_T = 1)"), ("objective", "objective")]
+    it = [h["iteration"] for h in history]
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.4), constrained_layout=True)
+    for ax, (key, label) in zip(axes, keys):
+        ax.plot(it, [h[key] for h in history], lw=1.5)
+        if reference and key in reference:
+            ax.axhline(reference[key], ls="--", color="gray", lw=1, label="paper")
+            ax.legend(loc="best", fontsize=8)
+        ax.set_xlabel("iteration")
+        ax.set_title(label, fontsize=10)
+        ax.grid(alpha=0.3)
+    if title:
+        fig.suptitle(title, fontsize=11)
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
