@@ -38,7 +38,9 @@ DEFAULT_MAX_SEQUENCES = 5_000_000
 #: Largest batch of forward vectors (in floats) expanded at once.
 BATCH_FLOATS = 1 << 22
 #: Layers are counted exactly by :func:`estimate_sequences` while they have at most this many nodes.
-_COUNT_LAYER_LIMIT = 2_000
+_COUNT_LAYER_LIMIT = 500
+#: Products with at most this many states use dense transition matrices in the engine.
+DENSE_STATES = 1024
 
 
 def binary_entropy_nats(positive: np.ndarray, negative: np.ndarray) -> np.ndarray:
@@ -81,7 +83,11 @@ class _Tree:
         self.update = controller.memory_update
         self.emission = product.emission  # (A, N, O)
         self.emission_rows = np.ascontiguousarray(product.emission.transpose(0, 2, 1))  # (A, O, N)
-        self.transition = product.transition
+        # Dense operators are several times faster than CSR for small products; large ones stay sparse.
+        self.transition = [
+            m.toarray() if product.n_states <= DENSE_STATES else m.T.tocsr() for m in product.transition
+        ]
+        self.dense = product.n_states <= DENSE_STATES
         self.secret = product.secret.astype(float)
         self.other = 1.0 - self.secret
         self.final = product.final.astype(float)
@@ -93,21 +99,29 @@ class _Tree:
         self.sequences = 0
 
     def masses(self, alpha, memory):
-        """masses[n, i, o] = psi(a_i | x_n) * sum_v E(o | v, a_i) alpha_n(v): the probability of each child."""
+        """masses[i, n, o] = psi(a_i | x_n) * sum_v E(o | v, a_i) alpha_n(v): the probability of each child."""
         probs = self.pi[memory]  # (n, A_pol)
-        return np.stack([(alpha @ self.emission[a]) * probs[:, [i]] for i, a in enumerate(self.act)], axis=1)
+        return np.stack([(alpha @ self.emission[a]) * probs[:, [i]] for i, a in enumerate(self.act)])
 
     def children(self, alpha, memory, t):
-        """All positive-probability (action, observation) children of a batch of nodes at step t."""
+        """All positive-probability (action, observation) children of a batch of nodes at step t, grouped by
+        action: returns (parent, action, obs, child vectors)."""
         probs = self.pi[memory]  # (n, A_pol)
-        parent, action, obs = np.nonzero(self.masses(alpha, memory) > 0)
-        child = alpha[parent] * probs[parent, action][:, None] * self.emission_rows[self.act[action], obs]
+        action, parent, obs = np.nonzero(self.masses(alpha, memory) > 0)  # sorted by action
         moves = t < self.decisions - 1 or self.convention is TimeConvention.TRANSITION_LAST
-        if moves:
-            for i, a in enumerate(self.act):
-                rows = action == i
-                if rows.any():
-                    child[rows] = child[rows] @ self.transition[a]
+        bounds = np.searchsorted(action, np.arange(len(self.act) + 1))
+        blocks = []
+        for i, a in enumerate(self.act):
+            lo, hi = bounds[i], bounds[i + 1]
+            if lo == hi:
+                continue
+            p, o = parent[lo:hi], obs[lo:hi]
+            block = alpha[p] * (probs[p, i][:, None] * self.emission_rows[a, o])
+            if moves:
+                op = self.transition[a]
+                block = block @ op if self.dense else (op @ block.T).T
+            blocks.append(block)
+        child = np.concatenate(blocks) if blocks else np.zeros((0, self.N))
         return parent, action, obs, child
 
     def expand(self, alpha, memory, t):
