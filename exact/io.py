@@ -1,0 +1,708 @@
+"""JSON model files: a labeled POMDP and its DFA in one file, read into a :class:`~exact.problem.Problem` and written
+from a model.
+
+The format, ``"exact-perception/1"``, is documented field by field in ``docs/model-format.md``. In short: names of
+states, actions, observations and propositions; ``initial``, ``labels``; ``transitions[action][state][next]`` and
+``emissions[action][state][observation]`` (``"*"`` stands for every action without its own entry); the DFA under
+``automaton``; optionally ``convention``, ``controller_actions`` and ``defaults``. The product is
+:func:`exact.product.build_product` (the paper's Definition 3).
+
+Probabilities are JSON numbers or strings holding a fraction or decimal (``"1/3"``, ``"0.25"``). Each is parsed to a
+:class:`fractions.Fraction` (a JSON number by its shortest decimal form, so ``0.1`` is ``1/10``); the exact tables
+stay in :class:`ModelSpec`, while the model itself is built with floats.
+
+Every malformed file raises :class:`~exact.errors.InvalidModelFile`, whose message is ``"<source>: <JSON path>:
+<what is wrong>"``, e.g. ``model.json: transitions.b.s1: row sums to 0.9 (must be 1 within 1e-09)``.
+
+Public functions: :func:`load_problem`, :func:`problem_from_dict`, :func:`parse_model` (read), :func:`problem_to_dict`,
+:func:`dump_problem`, :func:`dumps` (write), :func:`write_examples` (regenerate the shipped example files).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import json
+import math
+import re
+from dataclasses import dataclass
+from fractions import Fraction
+from pathlib import Path
+from typing import Any, Callable, Iterable, Mapping, Sequence
+
+import numpy as np
+import scipy.sparse as sp
+
+from .automaton import DFA, parse_guard
+from .errors import ExactError, InvalidAutomaton, InvalidModel, InvalidModelFile
+from .model import LabeledPOMDP, check_distribution
+from .problem import Problem
+from .product import build_product
+from .result import TimeConvention
+
+#: The value of the ``format`` field this module reads and writes.
+FORMAT = "exact-perception/1"
+#: The key that stands for every action without its own entry in ``transitions`` and ``emissions``.
+WILDCARD = "*"
+
+_TOP_LEVEL = {
+    "format": True, "name": False, "description": False, "states": True, "actions": True, "observations": True,
+    "propositions": True, "initial": True, "labels": False, "transitions": True, "emissions": True,
+    "automaton": True, "convention": False, "controller_actions": False, "defaults": False,
+}  # key -> required
+_AUTOMATON = {"states": True, "initial": True, "final": True, "secret": True, "transitions": True}
+_EDGE = {"guard": False, "labels": False, "to": True}
+#: ``defaults`` keys, each with its Problem default and the check its value must pass.
+_DEFAULT_FIELDS = ("horizon", "memory", "alpha", "step", "iterations")
+_PROBLEM_DEFAULTS = {f.name: f.default for f in dataclasses.fields(Problem) if f.name in _DEFAULT_FIELDS}
+_PROPOSITION = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+_PLAIN_KEY = re.compile(r"[A-Za-z0-9_*\-]+")
+
+
+@dataclass(frozen=True)
+class AutomatonSpec:
+    """The ``automaton`` field as read: ``transitions[q]`` is a tuple of ``(guard, target)`` pairs, in file order."""
+
+    states: tuple[str, ...]
+    initial: str
+    final: tuple[str, ...]
+    secret: tuple[str, ...]
+    transitions: Mapping[str, tuple]
+
+
+@dataclass(frozen=True)
+class ModelSpec:
+    """A model file as read, before the product is built.
+
+    ``initial[s]``, ``transitions[a][s][s2]`` = P(s2|s,a) and ``emissions[a][s][o]`` = E(o|s,a) hold the exact
+    :class:`~fractions.Fraction` of every probability written in the file (entries not written are 0; ``"*"`` is
+    already expanded, so every action has its table). ``model`` and ``dfa`` are built from them with floats.
+    """
+
+    source: str
+    name: str
+    description: str
+    states: tuple[str, ...]
+    actions: tuple[str, ...]
+    observations: tuple[str, ...]
+    propositions: tuple[str, ...]
+    initial: Mapping[str, Fraction]
+    labels: Mapping[str, frozenset]
+    transitions: Mapping[str, Mapping[str, Mapping[str, Fraction]]]
+    emissions: Mapping[str, Mapping[str, Mapping[str, Fraction]]]
+    automaton: AutomatonSpec
+    convention: TimeConvention
+    controller_actions: tuple[str, ...]
+    defaults: Mapping[str, Any]
+    model: LabeledPOMDP
+    dfa: DFA
+
+    def problem(self) -> Problem:
+        """The :class:`~exact.problem.Problem`: the product of ``model`` and ``dfa`` (paper semantics) with this
+        file's convention, controller actions and defaults."""
+        try:
+            product = build_product(self.model, self.dfa)
+        except ExactError as err:
+            raise InvalidModelFile(f"{self.source}: {err}") from err
+        return Problem(
+            name=self.name,
+            product=product,
+            convention=self.convention,
+            controller_actions=self.controller_actions,
+            model=self.model,
+            dfa=self.dfa,
+            description=self.description,
+            **self.defaults,
+        )
+
+
+# ----------------------------------------------------------------------------------------------------- reading
+
+
+def load_problem(path: str | Path) -> Problem:
+    """Read the model file at ``path`` into a :class:`~exact.problem.Problem` (see the module docstring).
+
+    Raises :class:`InvalidModelFile` naming the file and the field at fault; invalid JSON syntax is reported with
+    its line and column.
+    """
+    return read_model(path).problem()
+
+
+def read_model(path: str | Path) -> ModelSpec:
+    """Read and validate the model file at ``path`` into a :class:`ModelSpec` (the exact tables and the model)."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as err:
+        raise InvalidModelFile(f"{path}: cannot read the model file ({err.strerror or err})") from err
+    except UnicodeDecodeError as err:
+        raise InvalidModelFile(f"{path}: the model file is not UTF-8 text ({err.reason} at byte {err.start})") from err
+    try:
+        data = json.loads(text, object_pairs_hook=_JSONObject.from_pairs, parse_constant=_reject_constant)
+    except json.JSONDecodeError as err:
+        raise InvalidModelFile(f"{path}:{err.lineno}:{err.colno}: invalid JSON: {err.msg}") from err
+    except _NonFiniteNumber as err:
+        raise InvalidModelFile(f"{path}: invalid JSON: {err} is not a JSON number") from err
+    return parse_model(data, source=str(path), default_name=path.stem)
+
+
+def problem_from_dict(data: Mapping, *, source: str = "<dict>") -> Problem:
+    """The :class:`~exact.problem.Problem` described by ``data``, the content of a model file as Python objects;
+    ``source`` names it in error messages."""
+    return parse_model(data, source=source).problem()
+
+
+def parse_model(data: Mapping, *, source: str = "<dict>", default_name: str = "model") -> ModelSpec:
+    """Validate ``data`` (a model file's content) and build its :class:`ModelSpec`; ``default_name`` is used when
+    the file has no ``name``. Raises :class:`InvalidModelFile` naming ``source`` and the JSON path at fault."""
+    return _Reader(source).model(data, default_name)
+
+
+class _NonFiniteNumber(ValueError):
+    pass
+
+
+def _reject_constant(name: str):
+    raise _NonFiniteNumber(name)
+
+
+class _JSONObject(dict):
+    """A JSON object that remembers the keys the file repeats (``json`` would silently keep the last value)."""
+
+    repeated: tuple[str, ...] = ()
+
+    @classmethod
+    def from_pairs(cls, pairs: list[tuple[str, Any]]) -> "_JSONObject":
+        obj = cls(pairs)
+        if len(obj) != len(pairs):
+            seen: set[str] = set()
+            repeated = []
+            for key, _ in pairs:
+                if key in seen:
+                    repeated.append(key)
+                seen.add(key)
+            obj.repeated = tuple(repeated)
+        return obj
+
+
+def _join(path: str, key: str | int) -> str:
+    """The JSON path of ``key`` (an object key or a list index) inside ``path``."""
+    if isinstance(key, int):
+        return f"{path}[{key}]"
+    part = key if _PLAIN_KEY.fullmatch(key) else None
+    if part is None:
+        return f"{path}[{json.dumps(key)}]"
+    return f"{path}.{part}" if path else part
+
+
+def _describe_names(names: Iterable[str], limit: int = 8) -> str:
+    names = list(names)
+    shown = ", ".join(names[:limit])
+    return shown + (f", ... ({len(names)} in all)" if len(names) > limit else "") if names else "none"
+
+
+class _Reader:
+    """Validation of one model file; every method takes the JSON path of the value it reads."""
+
+    def __init__(self, source: str):
+        self.source = source
+
+    def fail(self, path: str, message: str) -> InvalidModelFile:
+        return InvalidModelFile(f"{self.source}: {path or '(top level)'}: {message}")
+
+    # --- generic values
+
+    def obj(self, value: Any, path: str, fields: Mapping[str, bool] | None = None) -> Mapping:
+        """``value`` as a JSON object; with ``fields`` (key -> required), unknown and missing keys are errors."""
+        if not isinstance(value, Mapping):
+            raise self.fail(path, f"must be a JSON object, not {_json_type(value)}")
+        repeated = getattr(value, "repeated", ())
+        if repeated:
+            raise self.fail(_join(path, repeated[0]), "key appears twice in this object")
+        for key in value:
+            if not isinstance(key, str):
+                raise self.fail(path, f"key {key!r} is not a string")
+        if fields is not None:
+            for key in value:
+                if key not in fields:
+                    close = difflib.get_close_matches(key, list(fields), n=1)
+                    hint = f"did you mean {close[0]!r}? " if close else ""
+                    raise self.fail(_join(path, key), f"unknown key ({hint}allowed: {', '.join(fields)})")
+            for key, required in fields.items():
+                if required and key not in value:
+                    raise self.fail(_join(path, key), "required field is missing")
+        return value
+
+    def array(self, value: Any, path: str) -> list:
+        if not isinstance(value, list):
+            raise self.fail(path, f"must be a JSON array, not {_json_type(value)}")
+        return value
+
+    def string(self, value: Any, path: str) -> str:
+        if not isinstance(value, str):
+            raise self.fail(path, f"must be a string, not {_json_type(value)}")
+        return value
+
+    def names(self, value: Any, path: str, kind: str, *, allow_empty: bool = False) -> tuple[str, ...]:
+        """A list of distinct, non-empty names."""
+        items = self.array(value, path)
+        if not items and not allow_empty:
+            raise self.fail(path, f"the model needs at least one {kind}")
+        out: list[str] = []
+        for i, item in enumerate(items):
+            name = self.string(item, _join(path, i))
+            if not name:
+                raise self.fail(_join(path, i), f"{kind} name is empty")
+            if name in out:
+                raise self.fail(_join(path, i), f"{kind} {name!r} is declared twice")
+            out.append(name)
+        return tuple(out)
+
+    def ref(self, value: Any, path: str, known: Sequence[str], kind: str) -> str:
+        """A name that must be one of ``known``."""
+        name = self.string(value, path)
+        if name not in known:
+            raise self.fail(path, f"unknown {kind} {name!r} ({kind}s: {_describe_names(known)})")
+        return name
+
+    def keys(self, mapping: Mapping, path: str, known: Sequence[str], kind: str) -> None:
+        for key in mapping:
+            if key not in known:
+                raise self.fail(_join(path, key), f"unknown {kind} {key!r} ({kind}s: {_describe_names(known)})")
+
+    def probability(self, value: Any, path: str) -> Fraction:
+        """A JSON number, or a string holding a fraction or decimal, as an exact non-negative Fraction."""
+        if isinstance(value, bool) or not isinstance(value, (int, float, str)):
+            raise self.fail(path, f"a probability must be a number or a string such as \"1/3\", not {_json_type(value)}")
+        try:
+            if isinstance(value, float):
+                if not math.isfinite(value):
+                    raise ValueError
+                p = Fraction(repr(value))
+            else:
+                p = Fraction(value.strip() if isinstance(value, str) else value)
+        except (ValueError, ZeroDivisionError):
+            raise self.fail(path, f"{value!r} is not a probability (write a number, or a string such as \"1/3\" "
+                                  f"or \"0.25\")") from None
+        if p < 0:
+            raise self.fail(path, f"probability {value!r} is negative")
+        return p
+
+    def distribution(self, value: Any, path: str, domain: Sequence[str], kind: str) -> dict[str, Fraction]:
+        """``{name: probability}`` over ``domain`` (names not listed have probability 0), summing to 1."""
+        row = {key: self.probability(p, _join(path, key)) for key, p in self.obj(value, path).items()}
+        self.keys(row, path, domain, kind)
+        if not row:
+            raise self.fail(path, "row is empty (its probabilities must sum to 1)")
+        try:
+            check_distribution(np.array([float(p) for p in row.values()]), "row", list(row))
+        except InvalidModel as err:
+            raise self.fail(path, str(err)) from None
+        return row
+
+    # --- fields
+
+    def model(self, data: Any, default_name: str) -> ModelSpec:
+        if "format" not in self.obj(data, ""):  # checked first: a JSON file of another kind is told so
+            raise self.fail("format", f"required field is missing (a model file has \"format\": \"{FORMAT}\")")
+        fmt = self.string(data["format"], "format")
+        if fmt != FORMAT:
+            raise self.fail("format", f"unsupported format {fmt!r} (this version reads {FORMAT!r})")
+        data = self.obj(data, "", _TOP_LEVEL)
+        name = self.string(data.get("name", default_name), "name")
+        description = self.string(data.get("description", ""), "description")
+        states = self.names(data["states"], "states", "state")
+        actions = self.names(data["actions"], "actions", "action")
+        if WILDCARD in actions:
+            raise self.fail(_join("actions", actions.index(WILDCARD)), f"{WILDCARD!r} is reserved (it means "
+                                                                       "'every other action'); rename the action")
+        observations = self.names(data["observations"], "observations", "observation")
+        propositions = self.names(data["propositions"], "propositions", "proposition", allow_empty=True)
+        for i, p in enumerate(propositions):
+            if not _PROPOSITION.fullmatch(p) or p in ("true", "false"):
+                raise self.fail(_join("propositions", i), f"proposition {p!r} cannot be used in a guard (use letters, "
+                                                          "digits and '_', not starting with a digit; not true/false)")
+        initial = self.distribution(data["initial"], "initial", states, "state")
+        labels = self.labels(data.get("labels", {}), "labels", states, propositions)
+        transitions = self.table(data["transitions"], "transitions", actions, states, states, "state")
+        emissions = self.table(data["emissions"], "emissions", actions, states, observations, "observation")
+        automaton = self.automaton(data["automaton"], "automaton", propositions)
+        try:
+            convention = TimeConvention(self.string(data.get("convention", TimeConvention.OBSERVE_LAST.value),
+                                                    "convention"))
+        except ValueError:
+            raise self.fail("convention", f"unknown convention {data['convention']!r} (known: "
+                                          f"{', '.join(c.value for c in TimeConvention)})") from None
+        controller_actions = actions
+        if "controller_actions" in data:
+            controller_actions = self.names(data["controller_actions"], "controller_actions", "controller action")
+            for i, a in enumerate(controller_actions):
+                self.ref(a, _join("controller_actions", i), actions, "action")
+        defaults = self.defaults(data.get("defaults", {}), "defaults", convention)
+
+        model = self.build("(model)", lambda: _labeled_pomdp(states, actions, observations, propositions, initial,
+                                                              labels, transitions, emissions))
+        dfa = self.build("automaton", lambda: _dfa(automaton, propositions), automaton.states)
+        return ModelSpec(
+            source=self.source, name=name, description=description, states=states, actions=actions,
+            observations=observations, propositions=propositions, initial=initial, labels=labels,
+            transitions=transitions, emissions=emissions, automaton=automaton, convention=convention,
+            controller_actions=controller_actions, defaults=defaults, model=model, dfa=dfa,
+        )
+
+    def build(self, path: str, make: Callable, dfa_states: Sequence[str] = ()):
+        """Run a constructor, turning its InvalidModel / InvalidAutomaton into InvalidModelFile at ``path``.
+
+        For the DFA, the completeness and determinism errors name a DFA state; the path then points at that
+        state's transitions."""
+        try:
+            return make()
+        except (InvalidModel, InvalidAutomaton) as err:
+            message = str(err)
+            for q in dfa_states:
+                if f"DFA state {q!r} " in message:
+                    path = _join(_join(path, "transitions"), q)
+                    break
+            raise self.fail(path, message) from err
+
+    def labels(self, value: Any, path: str, states: Sequence[str], propositions: Sequence[str]) -> dict:
+        given = self.obj(value, path)
+        self.keys(given, path, states, "state")
+        out = {}
+        for s in states:
+            if s not in given:
+                out[s] = frozenset()
+                continue
+            where = _join(path, s)
+            items = self.array(given[s], where)
+            props = [self.ref(p, _join(where, i), propositions, "proposition") for i, p in enumerate(items)]
+            for i, p in enumerate(props):
+                if p in props[:i]:
+                    raise self.fail(_join(where, i), f"proposition {p!r} is listed twice")
+            out[s] = frozenset(props)
+        return out
+
+    def table(self, value: Any, path: str, actions: Sequence[str], states: Sequence[str], domain: Sequence[str],
+              kind: str) -> dict:
+        """``{action: {state: row}}`` with the ``"*"`` entry expanded; every state needs a row under every action."""
+        given = self.obj(value, path)
+        for key in given:
+            if key != WILDCARD:
+                self.ref(key, _join(path, key), actions, "action")
+        missing = [a for a in actions if a not in given]
+        if missing and WILDCARD not in given:
+            raise self.fail(path, f"no entry for action {missing[0]!r}, and no {WILDCARD!r} entry for the actions "
+                                  "not listed")
+        if WILDCARD in given and not missing:
+            raise self.fail(_join(path, WILDCARD), "every action has its own entry, so this entry is never used")
+        parsed = {}
+        for key, rows in given.items():
+            where = _join(path, key)
+            rows = self.obj(rows, where)
+            self.keys(rows, where, states, "state")
+            for s in states:
+                if s not in rows:
+                    needed = f" (it stands for action{'s' if len(missing) > 1 else ''} {', '.join(missing)})" \
+                        if key == WILDCARD else ""
+                    raise self.fail(where, f"no row for state {s!r}{needed}")
+            parsed[key] = {s: self.distribution(rows[s], _join(where, s), domain, kind) for s in states}
+        return {a: parsed[a if a in given else WILDCARD] for a in actions}
+
+    def automaton(self, value: Any, path: str, propositions: Sequence[str]) -> AutomatonSpec:
+        given = self.obj(value, path, _AUTOMATON)
+        states = self.names(given["states"], _join(path, "states"), "DFA state")
+        initial = self.ref(given["initial"], _join(path, "initial"), states, "DFA state")
+        sets = {}
+        for field in ("final", "secret"):
+            where = _join(path, field)
+            sets[field] = self.names(given[field], where, "DFA state", allow_empty=True)
+            for i, q in enumerate(sets[field]):
+                self.ref(q, _join(where, i), states, "DFA state")
+        where = _join(path, "transitions")
+        rows = self.obj(given["transitions"], where)
+        self.keys(rows, where, states, "DFA state")
+        transitions = {}
+        for q in states:
+            if q not in rows:
+                raise self.fail(where, f"no entry for DFA state {q!r} (every state needs its outgoing edges)")
+            edges = self.array(rows[q], _join(where, q))
+            if not edges:
+                raise self.fail(_join(where, q), "no outgoing edges (the DFA must be complete)")
+            transitions[q] = tuple(self.edge(e, _join(_join(where, q), i), states, propositions)
+                                   for i, e in enumerate(edges))
+        return AutomatonSpec(states=states, initial=initial, final=sets["final"], secret=sets["secret"],
+                             transitions=transitions)
+
+    def edge(self, value: Any, path: str, states: Sequence[str], propositions: Sequence[str]) -> tuple:
+        given = self.obj(value, path, _EDGE)
+        if ("guard" in given) == ("labels" in given):
+            raise self.fail(path, "an edge needs exactly one of 'guard' (a formula) and 'labels' (a list of labels)")
+        target = self.ref(given["to"], _join(path, "to"), states, "DFA state")
+        if "guard" in given:
+            where = _join(path, "guard")
+            guard = self.string(given["guard"], where)
+            try:
+                parse_guard(guard, propositions)
+            except InvalidAutomaton as err:
+                raise self.fail(where, str(err)) from None
+            return guard, target
+        where = _join(path, "labels")
+        labels = []
+        for i, label in enumerate(self.array(given["labels"], where)):
+            items = self.array(label, _join(where, i))
+            labels.append(frozenset(self.ref(p, _join(_join(where, i), j), propositions, "proposition")
+                                    for j, p in enumerate(items)))
+        if not labels:
+            raise self.fail(where, "an empty list of labels matches nothing (the empty label is [[]])")
+        return tuple(labels), target
+
+    def defaults(self, value: Any, path: str, convention: TimeConvention) -> dict:
+        given = self.obj(value, path, dict.fromkeys(_DEFAULT_FIELDS, False))
+        out = dict(_PROBLEM_DEFAULTS)
+        least_horizon = 1 if convention is TimeConvention.TRANSITION_LAST else 0
+        checks = {
+            "horizon": (True, least_horizon, f"a whole number >= {least_horizon} (for {convention.value})"),
+            "memory": (True, 0, "a whole number >= 0"),
+            "iterations": (True, 0, "a whole number >= 0"),
+            "alpha": (False, None, "a finite number"),
+            "step": (False, 0, "a finite number > 0"),
+        }
+        for key, v in given.items():
+            whole, least, rule = checks[key]
+            ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+            if ok and whole:
+                ok = isinstance(v, int) and v >= least
+            elif ok and least is not None:
+                ok = v > least
+            if not ok:
+                raise self.fail(_join(path, key), f"{v!r} is not valid: must be {rule}")
+            out[key] = int(v) if whole else float(v)
+        return out
+
+
+def _json_type(value: Any) -> str:
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return "a boolean"
+    if isinstance(value, (int, float)):
+        return f"the number {value!r}"
+    if isinstance(value, str):
+        return f"the string {value!r}"
+    if isinstance(value, list):
+        return "an array"
+    return "an object" if isinstance(value, Mapping) else type(value).__name__
+
+
+def _labeled_pomdp(states, actions, observations, propositions, initial, labels, transitions, emissions) -> LabeledPOMDP:
+    """The float model from the exact tables; transition matrices are built sparse, rows in state order."""
+    s_index = {s: i for i, s in enumerate(states)}
+    o_index = {o: i for i, o in enumerate(observations)}
+    S = len(states)
+    matrices = []
+    emission = np.zeros((len(actions), S, len(observations)))
+    for a_i, a in enumerate(actions):
+        r, c, p = [], [], []
+        for s in states:
+            for s2, prob in transitions[a][s].items():
+                r.append(s_index[s])
+                c.append(s_index[s2])
+                p.append(float(prob))
+            for o, prob in emissions[a][s].items():
+                emission[a_i, s_index[s], o_index[o]] = float(prob)
+        m = sp.csr_array((p, (r, c)), shape=(S, S))
+        m.sort_indices()
+        matrices.append(m)
+    mu0 = np.zeros(S)
+    for s, prob in initial.items():
+        mu0[s_index[s]] = float(prob)
+    return LabeledPOMDP(
+        states=states, actions=actions, observations=observations, transition=tuple(matrices), emission=emission,
+        initial=mu0, propositions=propositions, labels=tuple(labels[s] for s in states),
+    )
+
+
+def _dfa(automaton: AutomatonSpec, propositions: Sequence[str]) -> DFA:
+    return DFA(
+        states=automaton.states,
+        initial=automaton.initial,
+        transitions={q: list(edges) for q, edges in automaton.transitions.items()},
+        final=frozenset(automaton.final),
+        secret=frozenset(automaton.secret),
+        propositions=tuple(propositions),
+    )
+
+
+# ----------------------------------------------------------------------------------------------------- writing
+
+
+def problem_to_dict(
+    model: LabeledPOMDP,
+    dfa: DFA,
+    *,
+    name: str,
+    description: str = "",
+    convention: TimeConvention | str = TimeConvention.OBSERVE_LAST,
+    controller_actions: Sequence[str] | None = None,
+    defaults: Mapping[str, Any] | None = None,
+) -> dict:
+    """The model file (format :data:`FORMAT`) describing ``model`` and ``dfa``, as a JSON-ready dict.
+
+    Probabilities are written as JSON numbers that read back to the same floats; zero entries and empty labels
+    are left out; in ``transitions`` and ``emissions`` the largest group of (at least two) actions with identical
+    tables is written once under ``"*"``. ``controller_actions`` is written only when it differs from all actions.
+    Raises :class:`InvalidModel` when the DFA uses a proposition the model does not declare.
+    """
+    unknown = sorted(set(dfa.propositions) - set(model.propositions))
+    if unknown:
+        raise InvalidModel(f"the DFA uses proposition {unknown[0]!r}, which the model does not declare")
+    if defaults is not None:
+        extra = sorted(set(defaults) - set(_DEFAULT_FIELDS))
+        if extra:
+            raise InvalidModel(f"unknown default {extra[0]!r} (known: {', '.join(_DEFAULT_FIELDS)})")
+    dense = model.dense_transition()
+    data: dict[str, Any] = {"format": FORMAT, "name": name}
+    if description:
+        data["description"] = description
+    data.update(
+        states=list(model.states),
+        actions=list(model.actions),
+        observations=list(model.observations),
+        propositions=list(model.propositions),
+        initial=_sparse_row(model.initial, model.states),
+        labels={s: sorted(lab) for s, lab in zip(model.states, model.labels) if lab},
+        transitions=_action_tables(model.actions, [
+            {s: _sparse_row(dense[a, i], model.states) for i, s in enumerate(model.states)}
+            for a in range(model.n_actions)
+        ]),
+        emissions=_action_tables(model.actions, [
+            {s: _sparse_row(model.emission[a, i], model.observations) for i, s in enumerate(model.states)}
+            for a in range(model.n_actions)
+        ]),
+        automaton={
+            "states": list(dfa.states),
+            "initial": dfa.initial,
+            "final": [q for q in dfa.states if q in dfa.final],
+            "secret": [q for q in dfa.states if q in dfa.secret],
+            "transitions": {q: [_edge(g, t) for g, t in dfa.transitions[q]] for q in dfa.states},
+        },
+        convention=TimeConvention(convention).value,
+    )
+    if controller_actions is not None and tuple(controller_actions) != model.actions:
+        data["controller_actions"] = list(controller_actions)
+    if defaults:
+        data["defaults"] = {k: defaults[k] for k in _DEFAULT_FIELDS if k in defaults}
+    return data
+
+
+def dump_problem(path: str | Path, model: LabeledPOMDP, dfa: DFA, **options) -> Path:
+    """Write :func:`problem_to_dict` ``(model, dfa, **options)`` to ``path`` (formatted by :func:`dumps`);
+    returns the path."""
+    path = Path(path)
+    path.write_text(dumps(problem_to_dict(model, dfa, **options)), encoding="utf-8")
+    return path
+
+
+def dumps(data: Any, *, width: int = 110) -> str:
+    """JSON text with every array or object that fits in ``width`` columns on one line, and a final newline."""
+    return _format(data, 0, 0, width) + "\n"
+
+
+def _format(value: Any, indent: int, column: int, width: int) -> str:
+    flat = json.dumps(value, separators=(", ", ": "), ensure_ascii=False)
+    if column + len(flat) <= width or not isinstance(value, (dict, list)) or not value:
+        return flat
+    pad = " " * (indent + 2)
+    if isinstance(value, dict):
+        items = []
+        for k, v in value.items():
+            key = json.dumps(k, ensure_ascii=False) + ": "
+            items.append(pad + key + _format(v, indent + 2, indent + 2 + len(key), width))
+        return "{\n" + ",\n".join(items) + "\n" + " " * indent + "}"
+    if not any(isinstance(v, (dict, list)) for v in value):  # a long list of names: fill the lines
+        lines, line = [], pad
+        for v in value:
+            item = json.dumps(v, ensure_ascii=False) + ","
+            if line != pad and len(line) + 1 + len(item) > width:
+                lines.append(line)
+                line = pad
+            line += ("" if line == pad else " ") + item
+        return "[\n" + "\n".join(lines + [line])[:-1] + "\n" + " " * indent + "]"
+    items = [pad + _format(v, indent + 2, indent + 2, width) for v in value]
+    return "[\n" + ",\n".join(items) + "\n" + " " * indent + "]"
+
+
+def _number(p: float) -> int | float:
+    """A probability as a JSON number that reads back to the same float (whole numbers without '.0')."""
+    p = float(p)
+    return int(p) if p.is_integer() else p
+
+
+def _sparse_row(row: np.ndarray, names: Sequence[str]) -> dict[str, int | float]:
+    return {names[i]: _number(row[i]) for i in np.flatnonzero(row)}
+
+
+def _action_tables(actions: Sequence[str], tables: list[dict]) -> dict:
+    """``{action: table}``, with the largest group of >= 2 actions sharing one table written once under ``"*"``."""
+    groups: list[list[int]] = []
+    for a, table in enumerate(tables):
+        for group in groups:
+            if tables[group[0]] == table:
+                group.append(a)
+                break
+        else:
+            groups.append([a])
+    shared = max(groups, key=len)
+    if len(shared) < 2:
+        shared = []
+    out = {actions[a]: tables[a] for a in range(len(actions)) if a not in shared}
+    if shared:
+        out[WILDCARD] = tables[shared[0]]
+    return out
+
+
+def _edge(guard, target: str) -> dict:
+    if isinstance(guard, str):
+        return {"guard": guard, "to": str(target)}
+    return {"labels": [sorted(str(p) for p in label) for label in guard], "to": str(target)}
+
+
+# ----------------------------------------------------------------------------------------------------- examples
+
+#: The shipped example files, ``exact/examples/<name>.json``, and the goal setting each one holds.
+EXAMPLE_FILES = {"uav-ground-robot-overlapping": "overlapping", "uav-ground-robot-disjoint": "disjoint"}
+
+
+def example_dict(goals: str) -> dict:
+    """The model file of the paper's UAV / ground-robot example (paper semantics) for ``goals``
+    ('overlapping' | 'disjoint'), written from :mod:`exact.examples.uav_ground_robot`."""
+    from .examples.uav_ground_robot import uav_ground_robot
+
+    problem = uav_ground_robot(goals=goals, semantics="paper")
+    return problem_to_dict(
+        problem.model,
+        problem.dfa,
+        name=problem.name,
+        description=problem.description,
+        convention=problem.convention,
+        controller_actions=problem.controller_actions,
+        defaults={k: getattr(problem, k) for k in _DEFAULT_FIELDS},
+    )
+
+
+def write_examples(directory: str | Path | None = None) -> list[Path]:
+    """(Re)write the shipped example files into ``directory`` (default: the ``exact/examples`` package folder);
+    returns the paths written. Command: ``python -c "from exact.io import write_examples; write_examples()"``."""
+    folder = Path(directory) if directory is not None else Path(__file__).parent / "examples"
+    paths = []
+    for stem, goals in EXAMPLE_FILES.items():
+        path = folder / f"{stem}.json"
+        path.write_text(dumps(example_dict(goals)), encoding="utf-8")
+        paths.append(path)
+    return paths
+
+
+__all__ = [
+    "FORMAT", "WILDCARD", "EXAMPLE_FILES", "AutomatonSpec", "ModelSpec", "load_problem", "read_model",
+    "problem_from_dict", "parse_model", "problem_to_dict", "dump_problem", "dumps", "example_dict", "write_examples",
+]
