@@ -15,8 +15,8 @@ See ``shared/notes/paper_example_spec.md`` for every place where paper and code 
 
 Two semantics:
 
-- ``paper``: :func:`exact.product.build_product` (the DFA reads L(s') and starts at delta(iota, L(s_0))); 360
-  reachable product states; time convention observe-last (T + 1 decisions, W and Z on v_T).
+- ``paper``: :func:`exact.product.build_product` (the DFA reads L(s') and starts at delta(iota, L(s_0))); 59
+  (overlapping) / 68 (disjoint) reachable product states of the 72 x 5 = 360 pairs; time convention observe-last (T + 1 decisions, W and Z on v_T).
 - ``authors-code``: the product the authors' code builds, directly: the DFA reads the label of the *current* state,
   (s, q) -> (s', delta(q, L(s))), and starts in q0 (DIFF 3); (s, q3) -> sink1 and (s, q4) -> sink3 under every
   action; sinks are absorbing and emit ``n`` (DIFF 6); a dummy action ``e`` maps (s, q2) -> sink2 and every other
