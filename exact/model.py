@@ -7,16 +7,17 @@ M = <S, O, A, P, E, mu_0, AP, L>. Index order, stated once:
   the action ``a`` of the same step (this is the paper's ``A_{o|a} = T^a diag(O^a_o)``, where the emitting state is
   the column of ``T^a``);
 - ``initial[s] = mu_0(s)``;
-- ``labels[s]`` is the set L(s) of atomic propositions true in ``s``.
+- ``labels[s]`` is the set L(s) of atomic propositions true in ``s`` (a plain string is one proposition name).
 
 Every row of P and E and the initial distribution must be non-negative, finite and sum to 1 within
 :data:`ROW_SUM_TOLERANCE`; a violation raises :class:`~exact.errors.InvalidModel` naming the state, action and row.
+Rows are validated vectorised (sparse transitions through their CSR data), so large sparse models stay cheap.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Iterable, Sequence
 
 import numpy as np
 import scipy.sparse as sp
@@ -27,59 +28,162 @@ from .errors import InvalidModel
 ROW_SUM_TOLERANCE = 1e-9
 
 
-def _names(kind: str, names: Iterable[str]) -> tuple[str, ...]:
-    out = tuple(str(n) for n in names)
-    if not out:
-        raise InvalidModel(f"the model needs at least one {kind}")
+def _names(kind: str, names: Iterable[str], *, allow_empty: bool = False, error: type = InvalidModel) -> tuple[str, ...]:
+    """Names of one kind ('state', 'action', ...) as a tuple of strings, checked non-empty and unique; a violation
+    raises ``error`` (an :class:`~exact.errors.ExactError` subclass)."""
+    if isinstance(names, str):
+        raise error(f"{kind} names must be a sequence of names, not the single string {names!r}")
+    try:
+        out = tuple(str(n) for n in names)
+    except TypeError:
+        raise error(f"{kind} names must be a sequence of names; got {type(names).__name__}") from None
+    if not out and not allow_empty:
+        raise error(f"at least one {kind} is needed; none is declared")
     seen: set[str] = set()
     for n in out:
         if n in seen:
-            raise InvalidModel(f"{kind} name {n!r} is declared twice")
+            raise error(f"{kind} name {n!r} is declared twice")
         seen.add(n)
     return out
 
 
-def check_distribution(row: np.ndarray, what: str, names: Sequence[str]) -> None:
-    """Raise :class:`InvalidModel` unless ``row`` is a probability vector; ``what`` names the row in the message."""
-    bad = ~np.isfinite(row)
+def _float_array(value, what: str) -> np.ndarray:
+    """``np.asarray(value, dtype=float)``, with a clear error for ragged or non-numeric input."""
+    try:
+        return np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InvalidModel(f"{what} must be an array of numbers ({exc})") from None
+
+
+def _row_problem(values: np.ndarray, columns: np.ndarray, total: float, what: str, names: Sequence[str]) -> str | None:
+    """The message for the first defect of one probability row (stored ``values`` at ``columns``), or None."""
+    bad = ~np.isfinite(values)
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
-        raise InvalidModel(f"{what}: entry for {names[i]!r} is {row[i]} (must be a finite number)")
-    neg = row < 0
+        return f"{what}: entry for {names[columns[i]]!r} is {values[i]} (must be a finite number)"
+    neg = values < 0
     if neg.any():
         i = int(np.flatnonzero(neg)[0])
-        raise InvalidModel(f"{what}: entry for {names[i]!r} is {row[i]} (probabilities must be non-negative)")
-    total = float(row.sum())
-    if abs(total - 1.0) > ROW_SUM_TOLERANCE:
-        raise InvalidModel(f"{what} sums to {total!r} (must be 1 within {ROW_SUM_TOLERANCE})")
+        return f"{what}: entry for {names[columns[i]]!r} is {values[i]} (probabilities must be non-negative)"
+    if not abs(total - 1.0) <= ROW_SUM_TOLERANCE:
+        return f"{what} sums to {total:.12g} (must be 1 within {ROW_SUM_TOLERANCE})"
+    return None
 
 
-def as_transition_matrices(transition, n_actions: int, n_states: int, action_names, state_names) -> tuple:
+def check_distribution(row: np.ndarray, what: str, names: Sequence[str]) -> None:
+    """Raise :class:`InvalidModel` unless ``row`` is a probability vector; ``what`` names the row in the message."""
+    row = np.asarray(row, dtype=float)
+    problem = _row_problem(row, np.arange(row.size), float(row.sum()), what, names)
+    if problem:
+        raise InvalidModel(problem)
+
+
+def _check_dense_rows(rows: np.ndarray, describe: Callable[[int], str], names: Sequence[str]) -> None:
+    """Validate every row of a 2-D array at once; on failure name the first bad row (``describe(r)``)."""
+    sums = rows.sum(axis=1)
+    bad = (~np.isfinite(rows) | (rows < 0)).any(axis=1) | ~(np.abs(sums - 1.0) <= ROW_SUM_TOLERANCE)
+    if bad.any():
+        r = int(np.flatnonzero(bad)[0])
+        raise InvalidModel(_row_problem(rows[r], np.arange(rows.shape[1]), float(sums[r]), describe(r), names))
+
+
+def _check_sparse_rows(m: sp.csr_array, describe: Callable[[int], str], names: Sequence[str]) -> None:
+    """Validate every row of a CSR matrix from its data and row sums, without densifying it."""
+    n = m.shape[0]
+    data, indptr = m.data, m.indptr
+    sums = np.asarray(m.sum(axis=1), dtype=float).ravel()
+    bad = ~(np.abs(sums - 1.0) <= ROW_SUM_TOLERANCE)
+    bad_entry = ~np.isfinite(data) | (data < 0)
+    if bad_entry.any():
+        bad[np.repeat(np.arange(n), np.diff(indptr))[bad_entry]] = True
+    if bad.any():
+        r = int(np.flatnonzero(bad)[0])
+        lo, hi = indptr[r], indptr[r + 1]
+        raise InvalidModel(_row_problem(data[lo:hi], m.indices[lo:hi], float(sums[r]), describe(r), names))
+
+
+def _as_csr(mat, what: str) -> sp.csr_array:
+    if sp.issparse(mat):
+        if mat.ndim != 2:
+            raise InvalidModel(f"{what} must be 2-D; got a sparse array of shape {mat.shape}")
+        try:
+            return sp.csr_array(mat, dtype=float, copy=True)  # sum_duplicates/eliminate_zeros work in place
+        except (TypeError, ValueError) as exc:
+            raise InvalidModel(f"{what} must hold numbers ({exc})") from None
+    dense = _float_array(mat, what)
+    if dense.ndim != 2:
+        raise InvalidModel(f"{what} must be 2-D (states, states); got shape {dense.shape}")
+    return sp.csr_array(dense)
+
+
+def as_transition_matrices(
+    transition, n_actions: int, n_states: int, action_names, state_names, *, state_symbol: str = "s"
+) -> tuple:
     """Convert dense ``(A, S, S)`` input or a sequence of per-action (sparse or dense) matrices to CSR arrays,
-    validating shapes and rows."""
+    validating shapes and rows (vectorised over the CSR data: no matrix is densified)."""
+    if sp.issparse(transition):
+        raise InvalidModel(
+            f"transition is a single sparse matrix of shape {transition.shape}; give a sequence of one "
+            f"(states, states) matrix per action"
+        )
     if isinstance(transition, np.ndarray) or not hasattr(transition, "__len__"):
-        transition = np.asarray(transition, dtype=float)
+        transition = _float_array(transition, "transition")
         if transition.ndim != 3:
             raise InvalidModel(f"transition must have shape (actions, states, states); got shape {transition.shape}")
     if len(transition) != n_actions:
         raise InvalidModel(f"transition has {len(transition)} action matrices; the model declares {n_actions} actions")
     out = []
     for a, mat in enumerate(transition):
-        m = sp.csr_array(mat, dtype=float) if sp.issparse(mat) else sp.csr_array(np.asarray(mat, dtype=float))
+        what = f"transition matrix of action {action_names[a]!r}"
+        m = _as_csr(mat, what)
         if m.shape != (n_states, n_states):
-            raise InvalidModel(
-                f"transition matrix of action {action_names[a]!r} has shape {m.shape}; expected {(n_states, n_states)}"
-            )
+            raise InvalidModel(f"{what} has shape {m.shape}; expected {(n_states, n_states)}")
         m.sum_duplicates()
-        dense_rows = m.toarray() if n_states <= 2048 else None
-        for s in range(n_states):
-            row = dense_rows[s] if dense_rows is not None else m[[s], :].toarray()[0]
-            check_distribution(
-                row, f"transition row P(.|s={state_names[s]!r}, a={action_names[a]!r})", state_names
-            )
+        _check_sparse_rows(
+            m,
+            lambda s: f"transition row P(.|{state_symbol}={state_names[s]!r}, a={action_names[a]!r})",
+            state_names,
+        )
         m.eliminate_zeros()
         out.append(m)
     return tuple(out)
+
+
+def as_emission(emission, action_names, state_names, observation_names, *, state_symbol: str = "s") -> np.ndarray:
+    """The ``(A, S, O)`` emission array, read-only, every row E(.|s, a) checked to be a distribution."""
+    A, S, O = len(action_names), len(state_names), len(observation_names)
+    emission = _float_array(emission, "emission")
+    if emission.shape != (A, S, O):
+        raise InvalidModel(f"emission has shape {emission.shape}; expected (actions, states, observations) = {(A, S, O)}")
+    _check_dense_rows(
+        emission.reshape(A * S, O),
+        lambda r: f"emission row E(.|{state_symbol}={state_names[r % S]!r}, a={action_names[r // S]!r})",
+        observation_names,
+    )
+    emission = emission.copy()
+    emission.setflags(write=False)
+    return emission
+
+
+def as_initial(initial, state_names) -> np.ndarray:
+    """The ``(S,)`` initial distribution, read-only, checked to be a distribution."""
+    S = len(state_names)
+    initial = _float_array(initial, "initial distribution")
+    if initial.shape != (S,):
+        raise InvalidModel(f"initial distribution has shape {initial.shape}; expected ({S},)")
+    check_distribution(initial, "initial distribution mu_0", state_names)
+    initial = initial.copy()
+    initial.setflags(write=False)
+    return initial
+
+
+def _label(lab, state: str) -> frozenset:
+    if isinstance(lab, str):
+        return frozenset({lab})
+    try:
+        return frozenset(str(p) for p in lab)
+    except TypeError:
+        raise InvalidModel(f"label of state {state!r} must be a set of proposition names; got {lab!r}") from None
 
 
 @dataclass(frozen=True, eq=False)
@@ -92,7 +196,7 @@ class LabeledPOMDP:
     transition: ``(A, S, S)`` array, or a sequence of ``A`` (sparse or dense) ``(S, S)`` matrices, P(s'|s,a).
     emission: ``(A, S, O)`` array, E(o|s,a).
     initial: ``(S,)`` array, mu_0.
-    labels: one iterable of proposition names per state, L(s).
+    labels: one iterable of proposition names per state, L(s) (a plain string is a single proposition).
     """
 
     states: tuple[str, ...]
@@ -108,29 +212,20 @@ class LabeledPOMDP:
         states = _names("state", self.states)
         actions = _names("action", self.actions)
         observations = _names("observation", self.observations)
-        propositions = tuple(str(p) for p in self.propositions)
-        if len(set(propositions)) != len(propositions):
-            raise InvalidModel(f"propositions contain a duplicate: {propositions}")
-        S, A, O = len(states), len(actions), len(observations)
-        transition = as_transition_matrices(self.transition, A, S, actions, states)
+        propositions = _names("proposition", self.propositions, allow_empty=True)
+        S = len(states)
+        transition = as_transition_matrices(self.transition, len(actions), S, actions, states)
+        emission = as_emission(self.emission, actions, states, observations)
+        initial = as_initial(self.initial, states)
 
-        emission = np.asarray(self.emission, dtype=float)
-        if emission.shape != (A, S, O):
-            raise InvalidModel(f"emission has shape {emission.shape}; expected (actions, states, observations) = {(A, S, O)}")
-        for a in range(A):
-            for s in range(S):
-                check_distribution(
-                    emission[a, s], f"emission row E(.|s={states[s]!r}, a={actions[a]!r})", observations
-                )
-
-        initial = np.asarray(self.initial, dtype=float)
-        if initial.shape != (S,):
-            raise InvalidModel(f"initial distribution has shape {initial.shape}; expected ({S},)")
-        check_distribution(initial, "initial distribution mu_0", states)
-
-        labels = tuple(frozenset(str(p) for p in lab) for lab in self.labels)
-        if len(labels) != S:
-            raise InvalidModel(f"labels are given for {len(labels)} states; the model has {S}")
+        if isinstance(self.labels, (str, Mapping)) or not hasattr(self.labels, "__iter__"):
+            raise InvalidModel(
+                f"labels must be a sequence of one label per state, in state order; got {type(self.labels).__name__}"
+            )
+        raw_labels = tuple(self.labels)
+        if len(raw_labels) != S:
+            raise InvalidModel(f"labels are given for {len(raw_labels)} states; the model has {S}")
+        labels = tuple(_label(lab, states[s]) for s, lab in enumerate(raw_labels))
         declared = set(propositions)
         for s, lab in enumerate(labels):
             unknown = sorted(lab - declared)
@@ -139,8 +234,6 @@ class LabeledPOMDP:
                     f"label of state {states[s]!r} uses unknown proposition {unknown[0]!r} "
                     f"(declared: {', '.join(propositions) or 'none'})"
                 )
-        emission.setflags(write=False)
-        initial.setflags(write=False)
         for name, value in [
             ("states", states), ("actions", actions), ("observations", observations), ("transition", transition),
             ("emission", emission), ("initial", initial), ("propositions", propositions), ("labels", labels),
@@ -165,7 +258,10 @@ class LabeledPOMDP:
 
     def index(self, kind: str, name: str) -> int:
         """Index of a state, action or observation by name; ``kind`` is 'state', 'action' or 'observation'."""
-        names = {"state": self.states, "action": self.actions, "observation": self.observations}[kind]
+        kinds = {"state": self.states, "action": self.actions, "observation": self.observations}
+        if kind not in kinds:
+            raise InvalidModel(f"unknown kind {kind!r} (known: {', '.join(kinds)})")
+        names = kinds[kind]
         try:
             return names.index(name)
         except ValueError:

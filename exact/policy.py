@@ -16,12 +16,17 @@ The action at step t is drawn with the memory of o_0..o_{t-1}: x_t = T(...T(x_0,
 from __future__ import annotations
 
 import itertools
+import numbers
 from dataclasses import dataclass
 from typing import Protocol, Sequence
 
 import numpy as np
 
 from .errors import InvalidModel
+from .model import _float_array, _names
+
+#: Largest number of memory states :func:`last_observations_controller` builds (sum of O^k, k <= K).
+MAX_MEMORY_STATES = 1_000_000
 
 
 class FiniteStateController(Protocol):
@@ -51,22 +56,41 @@ class SoftmaxController:
     initial_memory: int = 0
 
     def __post_init__(self) -> None:
+        actions = _names("controller action", self.actions)
+        observations = _names("controller observation", self.observations)
+        names = tuple(self.memory_names)
+        if not names:
+            raise InvalidModel("a controller needs at least one memory state")
+        seen: set = set()
+        for name in names:
+            if name in seen:
+                raise InvalidModel(f"memory state {name!r} is declared twice")
+            seen.add(name)
+        X, O = len(names), len(observations)
         update = np.asarray(self.memory_update)
-        X, O = len(self.memory_names), len(self.observations)
-        if update.shape != (X, O) or not np.issubdtype(update.dtype, np.integer):
-            raise InvalidModel(f"memory_update must be an integer array of shape (memory, observations) = {(X, O)}")
-        if update.size and (update.min() < 0 or update.max() >= X):
-            raise InvalidModel(f"memory_update points outside the {X} memory states")
-        if not 0 <= self.initial_memory < X:
-            raise InvalidModel(f"initial_memory {self.initial_memory} is not one of the {X} memory states")
-        if not self.actions:
-            raise InvalidModel("a controller needs at least one action")
+        if update.shape != (X, O):
+            raise InvalidModel(
+                f"memory_update has shape {update.shape}; expected (memory states, observations) = {(X, O)}"
+            )
+        if not np.issubdtype(update.dtype, np.integer):
+            raise InvalidModel(f"memory_update must hold integer memory indices; got dtype {update.dtype}")
+        outside = (update < 0) | (update >= X)
+        if outside.any():
+            x, o = (int(i) for i in np.argwhere(outside)[0])
+            raise InvalidModel(
+                f"memory_update[{x}, {o}] (memory {names[x]!r}, observation {observations[o]!r}) is {update[x, o]}, "
+                f"not one of the {X} memory indices 0..{X - 1}"
+            )
+        initial = self.initial_memory
+        if isinstance(initial, bool) or not isinstance(initial, (int, np.integer)) or not 0 <= initial < X:
+            raise InvalidModel(f"initial_memory {initial!r} is not one of the {X} memory indices 0..{X - 1}")
         update = update.astype(np.intp)
         update.setflags(write=False)
         object.__setattr__(self, "memory_update", update)
-        object.__setattr__(self, "actions", tuple(self.actions))
-        object.__setattr__(self, "observations", tuple(self.observations))
-        object.__setattr__(self, "memory_names", tuple(self.memory_names))
+        object.__setattr__(self, "actions", actions)
+        object.__setattr__(self, "observations", observations)
+        object.__setattr__(self, "memory_names", names)
+        object.__setattr__(self, "initial_memory", int(initial))
 
     @property
     def n_memory(self) -> int:
@@ -81,16 +105,23 @@ class SoftmaxController:
         return np.zeros(self.parameter_shape)
 
     def check_parameters(self, theta) -> np.ndarray:
-        theta = np.asarray(theta, dtype=float)
-        if theta.shape != self.parameter_shape:
+        """theta as a float array, checked to have :attr:`parameter_shape` and finite entries."""
+        return self._check_table(theta, "theta")
+
+    def _check_table(self, table, what: str) -> np.ndarray:
+        table = _float_array(table, what)
+        if table.shape != self.parameter_shape:
             raise InvalidModel(
-                f"theta has shape {theta.shape}; this controller expects {self.parameter_shape} "
+                f"{what} has shape {table.shape}; this controller expects {self.parameter_shape} "
                 f"= (memory states, actions)"
             )
-        if not np.all(np.isfinite(theta)):
-            x, a = np.argwhere(~np.isfinite(theta))[0]
-            raise InvalidModel(f"theta[{x}, {a}] (memory {self.memory_names[x]!r}, action {self.actions[a]!r}) is not finite")
-        return theta
+        if not np.all(np.isfinite(table)):
+            x, a = np.argwhere(~np.isfinite(table))[0]
+            raise InvalidModel(
+                f"{what}[{x}, {a}] (memory {self.memory_names[x]!r}, action {self.actions[a]!r}) is "
+                f"{table[x, a]} (must be finite)"
+            )
+        return table
 
     def action_probabilities(self, theta: np.ndarray) -> np.ndarray:
         """psi_theta(a|x) for all (x, a), shape ``(n_memory, n_actions)`` (paper, Section V)."""
@@ -102,6 +133,7 @@ class SoftmaxController:
         """sum_{x,a} weights[x,a] grad_theta log psi(a|x); for the softmax,
         d log psi(a|x) / d theta[x, b] = 1[a = b] - psi(b|x), hence ``W[x,b] - psi(b|x) * sum_a W[x,a]``."""
         psi = self.action_probabilities(theta)
+        weights = self._check_table(weights, "weights")
         return weights - psi * weights.sum(axis=1, keepdims=True)
 
 
@@ -114,11 +146,22 @@ def last_observations_controller(
     order of ``observations`` (for 7 observations and K = 2: the empty string, 7 singles, 49 pairs = 57 states).
     Each memory name is a tuple of observation names. T(x, o) = suffix^{=K}(x . o).
     """
-    if int(memory) != memory or memory < 0:
+    if isinstance(memory, bool) or not isinstance(memory, numbers.Real) or not float(memory).is_integer() or memory < 0:
         raise InvalidModel(f"memory length K must be a whole number >= 0; got {memory!r}")
     K = int(memory)
-    observations = tuple(observations)
+    observations = _names("observation", observations)
     O = len(observations)
+    count, layer = 1, 1
+    for _ in range(K):
+        layer *= O
+        count += layer
+        if count > MAX_MEMORY_STATES:
+            break
+    if count > MAX_MEMORY_STATES:
+        raise InvalidModel(
+            f"memory length K = {K} over {O} observations gives more than {MAX_MEMORY_STATES} memory states; "
+            f"use a smaller K"
+        )
     words = [w for k in range(K + 1) for w in itertools.product(range(O), repeat=k)]
     index = {w: i for i, w in enumerate(words)}
     update = np.zeros((len(words), O), dtype=np.intp)

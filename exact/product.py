@@ -22,7 +22,7 @@ import scipy.sparse as sp
 
 from .automaton import DFA
 from .errors import InvalidModel
-from .model import LabeledPOMDP, _names, as_transition_matrices, check_distribution
+from .model import LabeledPOMDP, _names, as_emission, as_initial, as_transition_matrices
 
 
 @dataclass(frozen=True, eq=False)
@@ -43,18 +43,10 @@ class ProductPOMDP:
         states = _names("state", self.states)
         actions = _names("action", self.actions)
         observations = _names("observation", self.observations)
-        N, A, O = len(states), len(actions), len(observations)
-        transition = as_transition_matrices(self.transition, A, N, actions, states)
-        emission = np.asarray(self.emission, dtype=float)
-        if emission.shape != (A, N, O):
-            raise InvalidModel(f"emission has shape {emission.shape}; expected (actions, states, observations) = {(A, N, O)}")
-        for a in range(A):
-            for v in range(N):
-                check_distribution(emission[a, v], f"emission row E(.|v={states[v]!r}, a={actions[a]!r})", observations)
-        initial = np.asarray(self.initial, dtype=float)
-        if initial.shape != (N,):
-            raise InvalidModel(f"initial distribution has shape {initial.shape}; expected ({N},)")
-        check_distribution(initial, "initial distribution mu_0", states)
+        N = len(states)
+        transition = as_transition_matrices(self.transition, len(actions), N, actions, states, state_symbol="v")
+        emission = as_emission(self.emission, actions, states, observations, state_symbol="v")
+        initial = as_initial(self.initial, states)
         masks = {}
         for name in ("final", "secret"):
             mask = np.asarray(getattr(self, name))
@@ -62,11 +54,10 @@ class ProductPOMDP:
                 raise InvalidModel(f"{name} must be a boolean mask of shape ({N},); got {mask.dtype} {mask.shape}")
             masks[name] = mask.copy()
             masks[name].setflags(write=False)
-        origin = tuple(self.origin) if self.origin else (None,) * N
+        origin = tuple(self.origin) if self.origin is not None else ()
+        origin = origin or (None,) * N
         if len(origin) != N:
             raise InvalidModel(f"origin has {len(origin)} entries; the product has {N} states")
-        emission.setflags(write=False)
-        initial.setflags(write=False)
         for name, value in [
             ("states", states), ("actions", actions), ("observations", observations), ("transition", transition),
             ("emission", emission), ("initial", initial), ("final", masks["final"]), ("secret", masks["secret"]),
@@ -97,6 +88,10 @@ def build_product(model: LabeledPOMDP, dfa: DFA) -> ProductPOMDP:
     States are numbered in breadth-first order from the initial states (taken in model-state order), successors in
     (action, next-state) order; names are ``"s|q"``.
     """
+    if not isinstance(model, LabeledPOMDP):
+        raise InvalidModel(f"build_product needs a LabeledPOMDP as its model; got {type(model).__name__}")
+    if not isinstance(dfa, DFA):
+        raise InvalidModel(f"build_product needs a DFA as its automaton; got {type(dfa).__name__}")
     unknown = sorted(set(dfa.propositions) - set(model.propositions))
     if unknown:
         raise InvalidModel(
