@@ -1,0 +1,14 @@
+"""Testing helpers for users of the package and for its own test suite.
+
+- :mod:`exact.testing.strategies`: hypothesis strategies for random valid labeled POMDPs, DFAs, products,
+  controllers and parameters (small sizes, so the exact engines stay fast);
+- :mod:`exact.testing.gradients`: :func:`check_gradient`, central finite differences against a claimed gradient.
+
+The strategies need ``hypothesis`` (the ``test`` extra); :func:`check_gradient` needs only numpy.
+"""
+
+from __future__ import annotations
+
+from .gradients import check_gradient
+
+__all__ = ["check_gradient"]

@@ -1,0 +1,234 @@
+"""Hypothesis strategies for random, valid inputs of the exact engines.
+
+Every strategy is a :func:`hypothesis.strategies.composite` that draws its sizes first and its entries next, so a
+failing example shrinks towards few states, few actions, uniform rows and theta = 0. Sizes are small by
+default: the exact engines enumerate sequences, and horizons up to 3 stay fast.
+
+- :func:`stochastic_rows`: arrays whose last axis are probability vectors (with exact zeros sometimes);
+- :func:`pomdp_arrays`: names and rows shared by models and products;
+- :func:`labeled_pomdps`: :class:`~exact.model.LabeledPOMDP` with names ``s0..``, ``a0..``, ``o0..``, ``p0..``;
+- :func:`dfas`: complete, deterministic :class:`~exact.automaton.DFA` over given propositions, guards given as
+  explicit label sets that partition 2^AP in every state, random final and secret sets;
+- :func:`products`: :func:`~exact.product.build_product` of the two;
+- :func:`product_pomdps`: a product POMDP drawn directly (random rows and final / secret masks), no DFA;
+- :func:`controllers`: :func:`~exact.policy.last_observations_controller` for a product;
+- :func:`finite_state_controllers`: softmax controllers with a random memory update and initial memory;
+- :func:`parameters`: theta arrays for a controller, entries in ``[-bound, bound]``.
+
+Example::
+
+    @given(st.data())
+    def test_something(data):
+        product = data.draw(products())
+        controller = data.draw(controllers(product))
+        theta = data.draw(parameters(controller))
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from typing import Sequence
+
+import numpy as np
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
+
+from ..automaton import DFA
+from ..model import LabeledPOMDP
+from ..policy import FiniteStateController, SoftmaxController, last_observations_controller
+from ..product import ProductPOMDP, build_product
+
+#: Smallest positive weight drawn before normalisation; keeps positive probabilities well away from 0.
+MIN_WEIGHT = 0.05
+
+
+@st.composite
+def stochastic_rows(draw, shape: int | Sequence[int], *, sparse: bool = True) -> np.ndarray:
+    """An array of ``shape`` whose rows along the last axis are probability vectors.
+
+    Each entry is a weight in ``[MIN_WEIGHT, 1]`` or, when ``sparse``, an exact zero (about one entry in four); a row
+    of zeros gets one positive entry; rows are then normalised (they sum to 1 within a few ulps). A zero is drawn
+    on a value other than hypothesis's simplest one, which it draws often: the simplest row is uniform.
+    """
+    shape = (int(shape),) if np.ndim(shape) == 0 else tuple(int(n) for n in shape)
+    width = shape[-1]
+    if width < 1:
+        raise ValueError(f"a probability row needs at least one entry; shape {shape}")
+    rows = []
+    for _ in range(math.prod(shape[:-1])):
+        weights = [
+            0.0 if sparse and draw(st.integers(0, 3)) == 3 else draw(st.floats(MIN_WEIGHT, 1.0))
+            for _ in range(width)
+        ]
+        if not any(weights):
+            weights[draw(st.integers(0, width - 1))] = 1.0
+        row = np.array(weights)
+        rows.append(row / row.sum())
+    return np.array(rows).reshape(shape)
+
+
+@st.composite
+def pomdp_arrays(
+    draw,
+    *,
+    max_states: int = 4,
+    max_actions: int = 2,
+    max_observations: int = 3,
+    min_states: int = 1,
+    min_actions: int = 1,
+    min_observations: int = 1,
+    sparse: bool = True,
+    state_prefix: str = "s",
+) -> dict:
+    """The keyword arguments shared by :class:`~exact.model.LabeledPOMDP` and :class:`~exact.product.ProductPOMDP`:
+    names (``s0..`` or ``<state_prefix>0..``, ``a0..``, ``o0..``), transition, emission and initial rows (with exact
+    zeros when ``sparse``, see :func:`stochastic_rows`); sizes drawn in min..max first."""
+    n_states = draw(st.integers(min_states, max_states))
+    n_actions = draw(st.integers(min_actions, max_actions))
+    n_observations = draw(st.integers(min_observations, max_observations))
+    return dict(
+        states=tuple(f"{state_prefix}{i}" for i in range(n_states)),
+        actions=tuple(f"a{i}" for i in range(n_actions)),
+        observations=tuple(f"o{i}" for i in range(n_observations)),
+        transition=draw(stochastic_rows((n_actions, n_states, n_states), sparse=sparse)),
+        emission=draw(stochastic_rows((n_actions, n_states, n_observations), sparse=sparse)),
+        initial=draw(stochastic_rows(n_states, sparse=sparse)),
+    )
+
+
+@st.composite
+def labeled_pomdps(
+    draw,
+    *,
+    max_states: int = 4,
+    max_actions: int = 2,
+    max_observations: int = 3,
+    max_propositions: int = 2,
+    min_propositions: int = 0,
+    **bounds,
+) -> LabeledPOMDP:
+    """A random labeled POMDP: :func:`pomdp_arrays` (``bounds`` are its other keywords: ``min_states``,
+    ``min_actions``, ``min_observations``, ``sparse``), propositions ``p0..`` and random labels."""
+    arrays = draw(
+        pomdp_arrays(max_states=max_states, max_actions=max_actions, max_observations=max_observations, **bounds)
+    )
+    propositions = tuple(f"p{i}" for i in range(draw(st.integers(min_propositions, max_propositions))))
+    labels = []
+    for _ in arrays["states"]:
+        bits = draw(st.lists(st.booleans(), min_size=len(propositions), max_size=len(propositions)))
+        labels.append(frozenset(p for p, bit in zip(propositions, bits) if bit))
+    return LabeledPOMDP(propositions=propositions, labels=tuple(labels), **arrays)
+
+
+def all_labels(propositions: Sequence[str]) -> list[frozenset]:
+    """2^AP as a list of labels, by size, then in the order of ``propositions``."""
+    return [frozenset(c) for r in range(len(propositions) + 1) for c in itertools.combinations(propositions, r)]
+
+
+@st.composite
+def dfas(draw, propositions: Sequence[str], *, max_states: int = 3, min_states: int = 1) -> DFA:
+    """A complete, deterministic DFA over 2^``propositions`` with states ``q0..`` (initial ``q0``): in every state
+    each label gets a random target, and the labels with one target form that edge's guard (an explicit label set),
+    so the guards partition 2^AP. Final and secret sets are random subsets."""
+    propositions = tuple(propositions)
+    n_states = draw(st.integers(min_states, max_states))
+    names = tuple(f"q{i}" for i in range(n_states))
+    labels = all_labels(propositions)
+    transitions = {}
+    for q in names:
+        targets: dict[int, list[list[str]]] = {}
+        for label in labels:
+            targets.setdefault(draw(st.integers(0, n_states - 1)), []).append(sorted(label))
+        transitions[q] = [(guard, names[target]) for target, guard in sorted(targets.items())]
+    final = {q for q in names if draw(st.booleans())}
+    secret = {q for q in names if draw(st.booleans())}
+    return DFA(
+        states=names, initial=names[0], transitions=transitions, final=final, secret=secret, propositions=propositions
+    )
+
+
+@st.composite
+def products(
+    draw, *, max_states: int = 3, max_dfa_states: int = 2, min_dfa_states: int = 1, **bounds: int
+) -> ProductPOMDP:
+    """The (reachable) product of a :func:`labeled_pomdps` model and a :func:`dfas` automaton over its
+    propositions; at most ``max_states * max_dfa_states`` states. ``bounds``: the other ``min_*`` / ``max_*``
+    keywords of :func:`labeled_pomdps`."""
+    model = draw(labeled_pomdps(max_states=max_states, **bounds))
+    dfa = draw(dfas(model.propositions, max_states=max_dfa_states, min_states=min_dfa_states))
+    return build_product(model, dfa)
+
+
+@st.composite
+def product_pomdps(draw, **bounds) -> ProductPOMDP:
+    """A random :class:`~exact.product.ProductPOMDP` drawn directly, without a model or a DFA: :func:`pomdp_arrays`
+    (``bounds`` are its keywords) and random final and secret masks, each with a state in and a state out whenever
+    there are two states or more (so W and Z are never constant by construction)."""
+    arrays = draw(pomdp_arrays(state_prefix="v", **bounds))
+    n_states = len(arrays["states"])
+    masks = []
+    for _ in ("final", "secret"):
+        mask = np.array([draw(st.booleans()) for _ in range(n_states)])
+        if n_states > 1 and (mask.all() or not mask.any()):
+            mask[draw(st.integers(0, n_states - 1))] ^= True
+        masks.append(mask)
+    return ProductPOMDP(final=masks[0], secret=masks[1], **arrays)
+
+
+def _controller_actions(draw, product: ProductPOMDP, subset: bool) -> tuple[str, ...]:
+    """All the product's actions, or a non-empty subset of them in a random order."""
+    if not subset:
+        return product.actions
+    count = draw(st.integers(1, product.n_actions))
+    return tuple(draw(st.permutations(product.actions)))[:count]
+
+
+@st.composite
+def controllers(draw, product: ProductPOMDP, *, max_memory: int = 1, subset: bool = False) -> SoftmaxController:
+    """A last-K-observations softmax controller (K in 0..``max_memory``) over the product's observations. It chooses
+    among all the product's actions, in their order, or, when ``subset``, among a non-empty subset of them in a
+    random order (as in the authors-code example, whose dummy action is not the controller's)."""
+    memory = draw(st.integers(0, max_memory))
+    return last_observations_controller(product.observations, _controller_actions(draw, product, subset), memory)
+
+
+@st.composite
+def finite_state_controllers(
+    draw, product: ProductPOMDP, *, max_memory_states: int = 3, subset: bool = False
+) -> SoftmaxController:
+    """A softmax controller with an arbitrary deterministic memory: 1..``max_memory_states`` memory states
+    ``m0..``, a random update table T(x, o) and a random initial memory; actions as in :func:`controllers`."""
+    n_memory = draw(st.integers(1, max_memory_states))
+    update = np.array(
+        [[draw(st.integers(0, n_memory - 1)) for _ in product.observations] for _ in range(n_memory)], dtype=np.intp
+    )
+    return SoftmaxController(
+        memory_names=tuple(f"m{i}" for i in range(n_memory)),
+        actions=_controller_actions(draw, product, subset),
+        observations=product.observations,
+        memory_update=update,
+        initial_memory=draw(st.integers(0, n_memory - 1)),
+    )
+
+
+@st.composite
+def parameters(draw, controller: FiniteStateController, *, bound: float = 2.0) -> np.ndarray:
+    """A theta array of the controller's ``parameter_shape``, every entry a float in ``[-bound, bound]``."""
+    elements = st.floats(-bound, bound, allow_nan=False, allow_infinity=False, allow_subnormal=False)
+    return draw(hnp.arrays(np.float64, controller.parameter_shape, elements=elements))
+
+
+__all__ = [
+    "MIN_WEIGHT",
+    "all_labels",
+    "controllers",
+    "dfas",
+    "finite_state_controllers",
+    "labeled_pomdps",
+    "parameters",
+    "pomdp_arrays",
+    "product_pomdps",
+    "products",
+    "stochastic_rows",
+]
