@@ -1,1 +1,37 @@
-"""Exact verifier-optimizer for joint control and active perception in POMDPs with temporal-logic tasks."""
+"""Exact verifier-optimizer for joint control and active perception in POMDPs with temporal-logic tasks.
+
+Model and task
+    LabeledPOMDP            labeled POMDP (paper, Definition 1)                      exact.model
+    DFA, parse_guard        DFA over 2^AP with final and secret states (Def. 2)      exact.automaton
+    ProductPOMDP, build_product   product POMDP, reachable part (Def. 3)             exact.product
+Controllers
+    SoftmaxController, last_observations_controller, FiniteStateController          exact.policy
+Engines and results
+    evaluate, estimate_sequences   exact enumeration of observation-action sequences exact.enumeration
+    Evaluation, TimeConvention     result type and time conventions                  exact.result
+Optimisation
+    minimize_objective             fixed-step gradient descent (eq. 4)                exact.optimize
+Problems, examples, files
+    Problem, load_example, load_problem                                              exact.problem, exact.examples, exact.io
+Errors
+    ExactError, InvalidModel, InvalidAutomaton, InvalidModelFile, EnumerationTooLarge exact.errors
+"""
+
+from .automaton import DFA, parse_guard
+from .enumeration import estimate_sequences, evaluate
+from .errors import EnumerationTooLarge, ExactError, InvalidAutomaton, InvalidModel, InvalidModelFile
+from .examples import load_example
+from .io import load_problem
+from .model import LabeledPOMDP
+from .optimize import minimize_objective
+from .policy import FiniteStateController, SoftmaxController, last_observations_controller
+from .problem import Problem
+from .product import ProductPOMDP, build_product
+from .result import Evaluation, TimeConvention
+
+__all__ = [
+    "DFA", "EnumerationTooLarge", "Evaluation", "ExactError", "FiniteStateController", "InvalidAutomaton",
+    "InvalidModel", "InvalidModelFile", "LabeledPOMDP", "Problem", "ProductPOMDP", "SoftmaxController",
+    "TimeConvention", "build_product", "estimate_sequences", "evaluate", "last_observations_controller",
+    "load_example", "load_problem", "minimize_objective", "parse_guard",
+]
