@@ -186,8 +186,34 @@ def _label(lab, state: str) -> frozenset:
         raise InvalidModel(f"label of state {state!r} must be a set of proposition names; got {lab!r}") from None
 
 
+class TabularPOMDP:
+    """What labeled POMDPs and products share: sizes and a dense view of the transition (arrays as documented in
+    the module docstring)."""
+
+    states: tuple[str, ...]
+    actions: tuple[str, ...]
+    observations: tuple[str, ...]
+    transition: tuple
+
+    @property
+    def n_states(self) -> int:
+        return len(self.states)
+
+    @property
+    def n_actions(self) -> int:
+        return len(self.actions)
+
+    @property
+    def n_observations(self) -> int:
+        return len(self.observations)
+
+    def dense_transition(self) -> np.ndarray:
+        """The transition as one dense ``(A, S, S)`` array (for small models and tests)."""
+        return np.stack([m.toarray() for m in self.transition])
+
+
 @dataclass(frozen=True, eq=False)
-class LabeledPOMDP:
+class LabeledPOMDP(TabularPOMDP):
     """A labeled POMDP (paper, Definition 1); see the module docstring for the index order of every array.
 
     Parameters
@@ -240,21 +266,6 @@ class LabeledPOMDP:
         ]:
             object.__setattr__(self, name, value)
 
-    @property
-    def n_states(self) -> int:
-        return len(self.states)
-
-    @property
-    def n_actions(self) -> int:
-        return len(self.actions)
-
-    @property
-    def n_observations(self) -> int:
-        return len(self.observations)
-
-    def dense_transition(self) -> np.ndarray:
-        """The transition as one dense ``(A, S, S)`` array (for small models and tests)."""
-        return np.stack([m.toarray() for m in self.transition])
 
     def index(self, kind: str, name: str) -> int:
         """Index of a state, action or observation by name; ``kind`` is 'state', 'action' or 'observation'."""

@@ -22,11 +22,11 @@ import scipy.sparse as sp
 
 from .automaton import DFA
 from .errors import InvalidModel
-from .model import LabeledPOMDP, _names, as_emission, as_initial, as_transition_matrices
+from .model import LabeledPOMDP, TabularPOMDP, _names, as_emission, as_initial, as_transition_matrices
 
 
 @dataclass(frozen=True, eq=False)
-class ProductPOMDP:
+class ProductPOMDP(TabularPOMDP):
     """A POMDP with final and secret state sets: what the engines evaluate (see the module docstring)."""
 
     states: tuple[str, ...]
@@ -64,22 +64,6 @@ class ProductPOMDP:
             ("origin", origin),
         ]:
             object.__setattr__(self, name, value)
-
-    @property
-    def n_states(self) -> int:
-        return len(self.states)
-
-    @property
-    def n_actions(self) -> int:
-        return len(self.actions)
-
-    @property
-    def n_observations(self) -> int:
-        return len(self.observations)
-
-    def dense_transition(self) -> np.ndarray:
-        """The transition as one dense ``(A, N, N)`` array (for small models and tests)."""
-        return np.stack([m.toarray() for m in self.transition])
 
 
 def build_product(model: LabeledPOMDP, dfa: DFA) -> ProductPOMDP:
