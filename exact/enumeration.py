@@ -200,9 +200,9 @@ def evaluate(
     if max_sequences is not None:
         estimate, exact = estimate_sequences(product, controller, theta, horizon, convention)
         if estimate > max_sequences:
-            how = "exactly" if exact else "about"
+            size = f"exactly {int(estimate):,}" if exact else f"about {estimate:.3g}"
             raise EnumerationTooLarge(
-                f"exact enumeration at horizon {horizon} would visit {how} {estimate:.3g} sequences, over the budget "
+                f"exact enumeration at horizon {horizon} would visit {size} sequences, over the budget "
                 f"of {max_sequences:,}; use a smaller horizon or memory, or raise the budget "
                 f"(max_sequences=..., --max-sequences N) if you can wait (roughly 1e6 sequences per second)",
                 estimate=estimate,

@@ -473,7 +473,7 @@ def test_refuses_over_budget_before_running_with_the_exact_count(monkeypatch) ->
     with pytest.raises(EnumerationTooLarge) as refused:
         evaluate(problem.product, controller, theta, 4, convention=problem.convention, max_sequences=count - 1)
     assert refused.value.estimate == count and refused.value.budget == count - 1
-    assert f"exactly {count:.3g} sequences" in str(refused.value)
+    assert f"exactly {count:,} sequences" in str(refused.value)
     assert f"{count - 1:,}" in str(refused.value)
 
 
