@@ -19,7 +19,9 @@ tree receives the sum of P(y) H(y) (resp. P(y) w_y) over the leaves below it, an
 resulting (memory, action) weight table with grad log psi (``score_gradient``).
 
 The tree is expanded depth-first over batches of nodes (a whole layer at once while it fits in
-:data:`BATCH_FLOATS` floats), one vectorised operation per action and layer.
+:data:`BATCH_FLOATS` floats), one vectorised operation per action and layer. The leaves (about 4/5 of all nodes on
+the paper's example) are never materialised: their three sufficient numbers (mass in F_sec, outside it, in F) are one
+matrix product per action with precomputed read operators.
 """
 
 from __future__ import annotations
@@ -88,10 +90,14 @@ class _Tree:
             m.toarray() if product.n_states <= DENSE_STATES else m.T.tocsr() for m in product.transition
         ]
         self.dense = product.n_states <= DENSE_STATES
-        self.secret = product.secret.astype(float)
-        self.other = 1.0 - self.secret
-        self.final = product.final.astype(float)
         self.N = product.n_states
+        # Leaves need only three numbers each: the mass of v_T in F_sec, outside F_sec, and in F. With the read
+        # masks m (after the last move under transition-last, T^a m), leaf_ops[a][:, k*O + o] = E(o|v,a) m_k(v).
+        masks = np.stack([product.secret, ~product.secret, product.final]).astype(float)  # (3, N)
+        self.leaf_ops = {}
+        for a in self.act:
+            read = masks if self.convention is TimeConvention.OBSERVE_LAST else (product.transition[a] @ masks.T).T
+            self.leaf_ops[a] = np.concatenate([product.emission[a] * m[:, None] for m in read], axis=1)
         X, A = self.pi.shape
         self.edge_entropy = np.zeros(X * A)
         self.edge_success = np.zeros(X * A)
@@ -124,6 +130,30 @@ class _Tree:
         child = np.concatenate(blocks) if blocks else np.zeros((0, self.N))
         return parent, action, obs, child
 
+    def leaves(self, alpha, memory):
+        """The last decision: for every positive-probability leaf (parent, action, o_last), P(y) H(Z_T|Y=y) and
+        P(y) P(W_T=1|y), without building the leaves' forward vectors; also adds to the global sums."""
+        probs = self.pi[memory]
+        n, O = len(alpha), self.emission.shape[2]
+        parents, actions, hs, ws = [], [], [], []
+        for i, a in enumerate(self.act):
+            split = (alpha @ self.leaf_ops[a]).reshape(n, 3, O) * probs[:, i, None, None]
+            positive, negative, final = split[:, 0], split[:, 1], split[:, 2]
+            p, o = np.nonzero(positive + negative > 0)
+            positive, negative, final = positive[p, o], negative[p, o], final[p, o]
+            mass = positive + negative
+            h = mass * binary_entropy_nats(positive, negative)
+            self.entropy += h.sum()
+            self.success += final.sum()
+            self.secret_mass += positive.sum()
+            self.total += mass.sum()
+            self.sequences += len(mass)
+            parents.append(p)
+            actions.append(np.full(len(p), i))
+            hs.append(h)
+            ws.append(final)
+        return np.concatenate(parents), np.concatenate(actions), np.concatenate(hs), np.concatenate(ws)
+
     def expand(self, alpha, memory, t):
         """Visit the subtrees of a batch of nodes at step t; return, per node, the sums over its leaves of
         P(y) H(Z|y) and of P(y) P(W|y); accumulate the edge weights of every decision below."""
@@ -132,18 +162,10 @@ class _Tree:
         if n > limit:
             h, w = zip(*(self.expand(alpha[i:i + limit], memory[i:i + limit], t) for i in range(0, n, limit)))
             return np.concatenate(h), np.concatenate(w)
-        parent, action, obs, child = self.children(alpha, memory, t)
         if t == self.decisions - 1:
-            positive, negative = child @ self.secret, child @ self.other
-            mass = positive + negative
-            h = mass * binary_entropy_nats(positive, negative)
-            w = child @ self.final
-            self.entropy += h.sum()
-            self.success += w.sum()
-            self.secret_mass += positive.sum()
-            self.total += mass.sum()
-            self.sequences += len(mass)
+            parent, action, h, w = self.leaves(alpha, memory)
         else:
+            parent, action, obs, child = self.children(alpha, memory, t)
             h, w = self.expand(child, self.update[memory[parent], obs], t + 1)
         edge = memory[parent] * len(self.act) + action
         size = len(self.edge_entropy)
