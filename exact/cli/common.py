@@ -1,0 +1,119 @@
+"""Options and helpers shared by the subcommands: choosing the problem, reading theta, tables, files, progress."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from ..enumeration import DEFAULT_MAX_SEQUENCES
+from ..errors import ExactError
+from ..examples import EXAMPLES, load_example
+from ..examples.uav_ground_robot import GOALS, SEMANTICS
+from ..problem import Problem
+from ..result import Evaluation
+
+
+class UsageError(ExactError):
+    """A command-line argument is wrong."""
+
+
+def add_problem_options(p: argparse.ArgumentParser) -> None:
+    """--example/--goals/--semantics or --model, and the controller and objective settings."""
+    src = p.add_argument_group("problem (a built-in example, or a JSON model file)")
+    src.add_argument("--example", choices=sorted(EXAMPLES), help="built-in example (default: uav-ground-robot)")
+    src.add_argument("--goals", choices=sorted(GOALS), help="example goal setting (default: overlapping)")
+    src.add_argument("--semantics", choices=SEMANTICS, help="example semantics (default: paper)")
+    src.add_argument("--model", type=Path, help="JSON model file (docs/model-format.md)")
+    p.add_argument("--horizon", type=int, help="horizon T (default: the problem's, 5 for the example)")
+    p.add_argument("--memory", type=int, help="controller memory K (last K observations; default 2)")
+    p.add_argument("--alpha", type=float, help="weight of P(W_T=1) in the objective (default 1)")
+    p.add_argument("--entropy-unit", choices=("bits", "nats"), default="bits", help="unit of H in the objective")
+    p.add_argument("--theta", type=Path, help="parameter array (.npy or .json nested list); default 0 (uniform)")
+    p.add_argument("--max-sequences", type=int, default=DEFAULT_MAX_SEQUENCES,
+                   help=f"refuse enumerations larger than this (default {DEFAULT_MAX_SEQUENCES:,})")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+    p.add_argument("--out", type=Path, help="directory to write results into")
+
+
+def problem_from_args(args) -> Problem:
+    if args.model is not None:
+        if args.example or args.goals or args.semantics:
+            raise UsageError("--model cannot be combined with --example, --goals or --semantics")
+        from ..io import load_problem
+
+        return load_problem(args.model)
+    options = {"goals": args.goals or "overlapping", "semantics": args.semantics or "paper"}
+    return load_example(args.example or "uav-ground-robot", **options)
+
+
+class Settings:
+    """The problem and the settings resolved from the arguments and the problem's defaults."""
+
+    def __init__(self, args):
+        self.problem = problem_from_args(args)
+        pr = self.problem
+        self.horizon = pr.horizon if args.horizon is None else args.horizon
+        self.memory = pr.memory if args.memory is None else args.memory
+        self.alpha = pr.alpha if args.alpha is None else args.alpha
+        self.controller = pr.controller(self.memory)
+        self.theta = theta_from_args(args, self.controller.parameter_shape)
+        if args.out is not None:
+            args.out.mkdir(parents=True, exist_ok=True)
+
+    def describe(self) -> dict:
+        return {
+            "problem": self.problem.name,
+            "product_states": self.problem.product.n_states,
+            "convention": self.problem.convention.value,
+            "horizon": self.horizon,
+            "memory": self.memory,
+            "parameter_shape": list(self.controller.parameter_shape),
+        }
+
+
+def theta_from_args(args, shape) -> np.ndarray:
+    if args.theta is None:
+        return np.zeros(shape)
+    path = args.theta
+    if not path.exists():
+        raise UsageError(f"--theta: no such file {str(path)!r}")
+    try:
+        theta = np.load(path) if path.suffix == ".npy" else np.array(json.loads(path.read_text()), dtype=float)
+    except (ValueError, OSError) as err:
+        raise UsageError(f"--theta: cannot read {str(path)!r} as .npy or a JSON nested list ({err})") from None
+    if theta.shape != tuple(shape):
+        raise UsageError(f"--theta: {str(path)!r} has shape {theta.shape}; this controller needs {tuple(shape)}")
+    return theta
+
+
+def evaluation_table(info: dict, ev: Evaluation) -> str:
+    deficit = 1.0 - ev.total_probability
+    return "\n".join([
+        f"problem        {info['problem']} ({info['product_states']} product states, {info['convention']})",
+        f"settings       T = {info['horizon']}, K = {info['memory']}, theta shape {tuple(info['parameter_shape'])}, "
+        f"alpha = {ev.alpha:g}",
+        f"H(Z_T | Y)     {ev.entropy_bits:.12f} bits   ({ev.entropy_nats:.12f} nats)",
+        f"P(W_T = 1)     {ev.success_probability:.12f}",
+        f"P(Z_T = 1)     {ev.secret_probability:.12f}",
+        f"objective      {ev.objective:.12f}   (H in {ev.entropy_unit} - alpha * P)",
+        f"sequences      {ev.sequences}   (sum_y P(y) = 1 - {deficit:.1e})",
+        f"|grad H|_max   {np.max(np.abs(ev.entropy_gradient)):.6g} ({ev.entropy_unit})",
+        f"|grad P|_max   {np.max(np.abs(ev.success_gradient)):.6g}",
+    ])
+
+
+def write_json(path: Path, data) -> None:
+    path.write_text(json.dumps(data, indent=2) + "\n")
+
+
+def progress_bar(total: int, enabled: bool, desc: str = "descent"):
+    """A tqdm bar on stderr, or None when disabled or stderr is not a terminal."""
+    if not enabled or not sys.stderr.isatty():
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, unit="it", file=sys.stderr)
