@@ -103,6 +103,12 @@ class _Tree:
         self.edge_success = np.zeros(X * A)
         self.entropy = self.success = self.secret_mass = self.total = 0.0
         self.sequences = 0
+        self.final_memory_entropy = self.final_memory_success = None
+
+    def track_final_memory(self) -> None:
+        """Also accumulate, per memory x_T after the last observation, the leaf sums of P(y)H(y) and P(y)w_y."""
+        self.final_memory_entropy = np.zeros(self.pi.shape[0])
+        self.final_memory_success = np.zeros(self.pi.shape[0])
 
     def masses(self, alpha, memory):
         """masses[i, n, o] = psi(a_i | x_n) * sum_v E(o | v, a_i) alpha_n(v): the probability of each child."""
@@ -148,6 +154,11 @@ class _Tree:
             self.secret_mass += positive.sum()
             self.total += mass.sum()
             self.sequences += len(mass)
+            if self.final_memory_entropy is not None:  # the authors' spurious term needs x_T, see evaluate()
+                x_last = self.update[memory[p], o]
+                size = len(self.final_memory_entropy)
+                self.final_memory_entropy += np.bincount(x_last, weights=h, minlength=size)
+                self.final_memory_success += np.bincount(x_last, weights=final, minlength=size)
             parents.append(p)
             actions.append(np.full(len(p), i))
             hs.append(h)
@@ -208,12 +219,24 @@ def evaluate(
     alpha: float = 1.0,
     entropy_unit: str = "bits",
     max_sequences: int | None = DEFAULT_MAX_SEQUENCES,
+    gradient: str = "true",
 ) -> Evaluation:
     """H(Z_T|Y), P(W_T=1), their gradients and the objective H - alpha P, exactly (see the module docstring).
 
     ``max_sequences``: refuse up front (:class:`EnumerationTooLarge`, with the estimate) when the enumeration would
     visit more sequences; ``None`` lifts the budget.
+
+    ``gradient="biased"`` (transition-last only) returns, in place of the true gradients, the exact expectation of
+    the authors' sampled estimator (spec DIFF 8): their score for y adds to sum_t grad log psi(a_t|x_t) the score of
+    the dummy action e at the memory x_T reached after the last real observation, as if e had been drawn from the
+    policy: ``controller.outside_action_score`` (for the softmax, -psi(.|x_T) in row x_T). So
+    ``grad_biased H = grad H + sum_y P(y) H(y) s_e(x_T(y))`` and likewise for P with w_y. Values are unchanged.
     """
+    if gradient not in ("true", "biased"):
+        raise InvalidModel(f"gradient must be 'true' or 'biased'; got {gradient!r}")
+    if gradient == "biased" and TimeConvention(convention) is not TimeConvention.TRANSITION_LAST:
+        raise InvalidModel("gradient='biased' is the authors' estimator, defined for the transition-last convention "
+                           "(authors-code semantics) only")
     if entropy_unit not in ("bits", "nats"):
         raise InvalidModel(f"entropy_unit must be 'bits' or 'nats'; got {entropy_unit!r}")
     if not math.isfinite(alpha):
@@ -231,14 +254,22 @@ def evaluate(
                 budget=max_sequences,
             )
     tree = _Tree(product, controller, theta, horizon, convention)
+    if gradient == "biased":
+        tree.track_final_memory()
     tree.expand(product.initial[None, :].copy(), np.array([controller.initial_memory]), 0)
     shape = tree.pi.shape
+    entropy_gradient = controller.score_gradient(theta, tree.edge_entropy.reshape(shape))
+    success_gradient = controller.score_gradient(theta, tree.edge_success.reshape(shape))
+    if gradient == "biased":
+        entropy_gradient = entropy_gradient + controller.outside_action_score(theta, tree.final_memory_entropy)
+        success_gradient = success_gradient + controller.outside_action_score(theta, tree.final_memory_success)
     return Evaluation(
         entropy_nats=float(tree.entropy),
         success_probability=float(tree.success),
         secret_probability=float(tree.secret_mass),
-        entropy_gradient_nats=controller.score_gradient(theta, tree.edge_entropy.reshape(shape)),
-        success_gradient=controller.score_gradient(theta, tree.edge_success.reshape(shape)),
+        entropy_gradient_nats=entropy_gradient,
+        success_gradient=success_gradient,
+        gradient=gradient,
         sequences=tree.sequences,
         total_probability=float(tree.total),
         horizon=int(horizon),

@@ -58,9 +58,12 @@ def minimize_objective(
     method: str = "exact",
     callback: Callable[[OptimizeResult], None] | None = None,
     max_sequences: int | None = DEFAULT_MAX_SEQUENCES,
+    gradient: str = "true",
 ) -> OptimizeResult:
     """Fixed-step gradient descent of eq. (4) from ``theta0`` (default 0, the uniform policy).
 
+    ``gradient="biased"`` descends the exact expectation of the authors' biased estimator (transition-last only;
+    see :func:`exact.enumeration.evaluate`); the history still records the true values.
     ``callback(intermediate)`` is called after every evaluation with an OptimizeResult holding ``x``, ``fun``,
     ``nit`` and ``evaluation``; raising ``StopIteration`` in it ends the run with status 99.
     """
@@ -75,7 +78,7 @@ def minimize_objective(
     def run(th: np.ndarray, budget) -> Evaluation:
         return evaluate(
             product, controller, th, horizon, convention=convention, alpha=alpha,
-            entropy_unit=entropy_unit, max_sequences=budget,
+            entropy_unit=entropy_unit, max_sequences=budget, gradient=gradient,
         )
 
     ev = run(theta, max_sequences)  # refuses an enumeration too large before any descent
@@ -114,4 +117,5 @@ def minimize_objective(
         success_probability=ev.success_probability,
         evaluation=ev,
         method=method,
+        gradient=gradient,
     )

@@ -40,6 +40,8 @@ class FiniteStateController(Protocol):
 
     def score_gradient(self, theta: np.ndarray, weights: np.ndarray) -> np.ndarray: ...
 
+    # optional, for the authors' biased estimator only: outside_action_score(theta, weights_per_memory)
+
 
 @dataclass(frozen=True, eq=False)
 class SoftmaxController:
@@ -135,6 +137,16 @@ class SoftmaxController:
         psi = self.action_probabilities(theta)
         weights = self._check_table(weights, "weights")
         return weights - psi * weights.sum(axis=1, keepdims=True)
+
+    def outside_action_score(self, theta: np.ndarray, weights: np.ndarray) -> np.ndarray:
+        """sum_x weights[x] * "grad log psi(e|x)" for an action e outside the controller's actions, computed as the
+        authors' code does (the indicator 1[e = b] is 0 for every real action b): ``-psi(b|x) * weights[x]``.
+        This is their spurious term (spec DIFF 8); it is no gradient of anything."""
+        psi = self.action_probabilities(theta)
+        weights = np.asarray(weights, dtype=float)
+        if weights.shape != (self.n_memory,):
+            raise InvalidModel(f"weights has shape {weights.shape}; expected ({self.n_memory},) = (memory states,)")
+        return -psi * weights[:, None]
 
 
 def last_observations_controller(

@@ -44,7 +44,8 @@ class Evaluation:
     P(Z_T = 1); ``entropy_gradient_nats`` and ``success_gradient`` in the controller's parameter shape;
     ``alpha`` and ``entropy_unit`` ('bits' or 'nats') define the objective H - alpha * P (eq. 4);
     ``sequences`` = number of observation-action sequences of positive probability;
-    ``total_probability`` = sum_y P(y) (1 up to rounding); ``engine`` names the engine that ran.
+    ``total_probability`` = sum_y P(y) (1 up to rounding); ``engine`` names the engine that ran; ``gradient`` is
+    'true', or 'biased' for the exact expectation of the authors' estimator (spec DIFF 8).
     """
 
     entropy_nats: float
@@ -59,6 +60,7 @@ class Evaluation:
     alpha: float = 1.0
     entropy_unit: str = "bits"
     engine: str = "tree"
+    gradient: str = "true"
 
     @property
     def entropy_bits(self) -> float:
@@ -102,6 +104,7 @@ class Evaluation:
             "horizon": self.horizon,
             "convention": self.convention.value,
             "engine": self.engine,
+            "gradient": self.gradient,
             "entropy_gradient": self.entropy_gradient.tolist(),
             "success_gradient": self.success_gradient.tolist(),
             "objective_gradient": self.objective_gradient.tolist(),

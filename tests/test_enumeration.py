@@ -46,7 +46,8 @@ def plogp(p: float) -> float:
 
 
 def brute_force(
-    product: ProductPOMDP, controller: SoftmaxController, theta: np.ndarray, horizon: int, convention: TimeConvention
+    product: ProductPOMDP, controller: SoftmaxController, theta: np.ndarray, horizon: int, convention: TimeConvention,
+    *, biased: bool = False,
 ) -> Evaluation:
     """Enumerate every (v_0..v_T, a_0.., o_0..) of positive probability and sum over them (module docstring); the
     values in an :class:`Evaluation` (``engine="brute-force"``).
@@ -54,6 +55,8 @@ def brute_force(
     observe-last: T + 1 decisions; step t < T emits o_t from v_t under a_t and moves, the last step emits o_T from
     v_T and does not move. transition-last: T decisions, each emits and moves. W and Z are read on v_T. The action
     at step t is drawn with the memory x_t of o_0..o_{t-1}, starting from the controller's initial memory.
+    ``biased``: add to each sequence's score the authors' spurious term -psi(.|x_T) in the row of the memory after
+    the last observation (spec DIFF 8).
     """
     observe_last = TimeConvention(convention) is OBSERVE_LAST
     decisions = horizon + 1 if observe_last else horizon
@@ -103,6 +106,9 @@ def brute_force(
             x = memory(observations[:t])
             score[x] -= psi[x]
             score[x, i] += 1.0
+        if biased:
+            x = memory(observations)
+            score[x] -= psi[x]
         h_y = -plogp(p_z / p_y) - plogp(p_not_z / p_y)
         entropy += p_y * h_y
         success += p_w
@@ -224,6 +230,38 @@ def assert_matches_oracle(product, controller, theta, horizon, convention, alpha
 def test_engine_equals_brute_force_on_random_models() -> None:
     seen = run_on_random_cases(assert_matches_oracle, examples=400)
     assert min(seen[label] for label in ("entropy", "entropy gradient", "success gradient")) >= 0.4 * seen["cases"]
+
+
+def test_biased_gradient_equals_brute_force_with_the_spurious_term() -> None:
+    """gradient='biased' (transition-last) = the oracle's score-function sums with -psi(.|x_T) added per sequence;
+    the values are those of the true engine."""
+    seen: Counter = Counter()
+
+    def check(product, controller, theta, horizon, convention, alpha):
+        got = evaluate(product, controller, theta, horizon, convention=TRANSITION_LAST, gradient="biased")
+        want = brute_force(product, controller, theta, max(horizon, 1), TRANSITION_LAST, biased=True)
+        np.testing.assert_allclose(got.entropy_gradient_nats, want.entropy_gradient_nats, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(got.success_gradient, want.success_gradient, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(got.entropy_nats, want.entropy_nats, rtol=0, atol=1e-12)
+        seen["spurious"] += bool(np.abs(got.success_gradient - evaluate(
+            product, controller, theta, horizon, convention=TRANSITION_LAST).success_gradient).max() > 1e-9)
+        return got
+
+    @settings(max_examples=80, **SETTINGS)
+    @given(cases(budget=5_000))
+    def run(case) -> None:
+        product, controller, theta, horizon, convention, alpha = case
+        steer(check(product, controller, theta, max(horizon, 1), convention, alpha), seen)
+
+    run()
+    assert seen["spurious"] >= 0.3 * seen["cases"]
+
+
+def test_biased_gradient_is_refused_under_observe_last() -> None:
+    problem = load_example("uav-ground-robot", semantics="paper")
+    c = problem.controller(0)
+    with pytest.raises(ValueError, match="transition-last"):
+        evaluate(problem.product, c, c.zero_parameters(), 2, convention=OBSERVE_LAST, gradient="biased")
 
 
 def test_engine_in_one_node_batches_equals_brute_force(monkeypatch) -> None:
