@@ -8,12 +8,23 @@ and helpers live in :mod:`exact.cli.common`.
 from __future__ import annotations
 
 import argparse
+import importlib
+import importlib.util
 import sys
 
 from ..errors import ExactError
-from . import evaluate, optimize
 
-COMMANDS = [evaluate, optimize]
+#: Subcommand modules, in the order ``--help`` lists them. A module in this list whose file does not exist (yet) is
+#: skipped; one that exists but fails to import raises, as it should.
+COMMAND_MODULES = ("evaluate", "optimize", "reproduce", "export", "crosscheck", "dfa")
+
+
+def commands() -> list:
+    found = []
+    for name in COMMAND_MODULES:
+        if importlib.util.find_spec(f"{__name__}.{name}") is not None:
+            found.append(importlib.import_module(f"{__name__}.{name}"))
+    return found
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -22,7 +33,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Exact evaluation and optimisation of H(Z_T|Y) - alpha*P(W_T=1) for finite-state controllers.",
     )
     sub = parser.add_subparsers(dest="command", required=True)
-    for command in COMMANDS:
+    for command in commands():
         command.register(sub)
     return parser
 
