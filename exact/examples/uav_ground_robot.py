@@ -81,10 +81,13 @@ def state_name(g: int, u: int, tau: int) -> str:
     return f"g{g}u{u}t{tau}"
 
 
-def labeled_pomdp(goals: str = "overlapping") -> LabeledPOMDP:
-    """The 72-state labeled POMDP of the experiment (see the module docstring)."""
+def labeled_pomdp(goals: str = "overlapping", adversary_prior: float = 0.5) -> LabeledPOMDP:
+    """The 72-state labeled POMDP of the experiment (see the module docstring); ``adversary_prior`` is
+    P(tau = 1) in mu_0 (the paper's mu_0 is 1/2; its single-type priors mu_0^0 and mu_0^1 are 0 and 1)."""
     if goals not in GOALS:
         raise InvalidModel(f"unknown goal setting {goals!r} (known: {', '.join(GOALS)})")
+    if not 0.0 <= adversary_prior <= 1.0:
+        raise InvalidModel(f"adversary_prior must be a probability in [0, 1]; got {adversary_prior!r}")
     chains = [GRAPH[list(robot_policy(g)), np.arange(NODES), :] for g in GOALS[goals]]  # chain[tau][g, g']
     states = list(itertools.product(range(NODES), range(NODES), (0, 1)))
     index = {s: i for i, s in enumerate(states)}
@@ -103,7 +106,7 @@ def labeled_pomdp(goals: str = "overlapping") -> LabeledPOMDP:
                 emission[a, i, OBSERVATIONS.index("n")] = 1.0
         labels.append(({"tau"} if tau else set()) | ({"a"} if u == 2 else set()) | ({"p"} if g == u else set()))
     initial = np.zeros(S)
-    initial[index[(0, 5, 0)]] = initial[index[(0, 5, 1)]] = 0.5
+    initial[index[(0, 5, 0)]], initial[index[(0, 5, 1)]] = 1.0 - adversary_prior, adversary_prior
     return LabeledPOMDP(
         states=tuple(state_name(*s) for s in states),
         actions=ACTIONS,
@@ -205,12 +208,12 @@ def authors_code_product(model: LabeledPOMDP, dfa: DFA) -> ProductPOMDP:
     )
 
 
-def uav_ground_robot(goals: str = "overlapping", semantics: str = "paper") -> Problem:
+def uav_ground_robot(goals: str = "overlapping", semantics: str = "paper", adversary_prior: float = 0.5) -> Problem:
     """The paper's experiment as a :class:`~exact.problem.Problem` (defaults T = 5, K = 2, alpha = 1, step 0.5,
-    1000 iterations)."""
+    1000 iterations); ``adversary_prior`` = P(tau = 1) (1/2 in the paper)."""
     if semantics not in SEMANTICS:
         raise InvalidModel(f"unknown semantics {semantics!r} (known: {', '.join(SEMANTICS)})")
-    model, dfa = labeled_pomdp(goals), task_dfa()
+    model, dfa = labeled_pomdp(goals, adversary_prior), task_dfa()
     if semantics == "paper":
         product, convention = build_product(model, dfa), TimeConvention.OBSERVE_LAST
     else:
@@ -222,5 +225,6 @@ def uav_ground_robot(goals: str = "overlapping", semantics: str = "paper") -> Pr
         controller_actions=ACTIONS,
         model=model,
         dfa=dfa,
-        description=f"UAV / ground robot (paper, Section V), {goals} goals, {semantics} semantics",
+        description=f"UAV / ground robot (paper, Section V), {goals} goals, {semantics} semantics"
+        + ("" if adversary_prior == 0.5 else f", P(adversary) = {adversary_prior:g}"),
     )

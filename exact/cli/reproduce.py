@@ -1,0 +1,71 @@
+"""``exact-perception reproduce``: the paper's experiment re-run exactly (see :mod:`exact.reproduction`)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from ..reproduction import PAPER_FIGURES, linearity_gap, paper_single_prior_consistency, reproduce
+from .common import progress_bar, write_json
+from .optimize import write_history
+
+
+def register(sub) -> None:
+    p = sub.add_parser("reproduce", help="the paper's experiment (Section V), exactly, under both semantics")
+    p.add_argument("--iterations", type=int, default=1000, help="descent steps per run (default 1000, the paper's)")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of tables")
+    p.add_argument("--out", type=str, help="directory for each run's history.csv, theta.npy and plot")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(handler=run)
+
+
+def _fmt(x) -> str:
+    return "-" if x is None else f"{x:.4f}"
+
+
+def run(args) -> int:
+    from pathlib import Path
+
+    total = args.iterations * 6
+    bar = progress_bar(total, not (args.json or args.no_progress), desc="reproduce")
+    callback = (lambda r: bar.update(1) if r.nit > 0 else None) if bar is not None else None
+    try:
+        runs = reproduce(iterations=args.iterations, callback=callback)
+    finally:
+        if bar is not None:
+            bar.close()
+    consistency = paper_single_prior_consistency()
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        from ..plotting import plot_history
+
+        for r in runs:
+            stem = f"{r.setting}-{r.semantics}-{r.gradient}"
+            write_history(out / f"{stem}.csv", r.history)
+            np.save(out / f"{stem}.npy", r.theta)
+            plot_history(r.history, out / f"{stem}.png", reference=r.paper_figure(),
+                         title=f"{r.setting} goals, {r.semantics} semantics, {r.gradient} gradient")
+    if args.json:
+        print(json.dumps({"iterations": args.iterations, "runs": [r.to_dict() for r in runs],
+                          "paper_single_prior_consistency": consistency}))
+        return 0
+    print(f"exact final values after {args.iterations} iterations from theta = 0 (T = 5, K = 2, alpha = 1, step 0.5)")
+    print(f"{'setting':12} {'semantics':13} {'gradient':8} {'H bits':>7} {'paper':>6} {'P(W=1)':>7} {'paper':>6} "
+          f"{'objective':>9} {'P nominal':>9} {'P adv.':>7} {'lin. gap':>9}")
+    for r in runs:
+        f, paper, priors = r.final, PAPER_FIGURES[r.setting], r.final["priors"]
+        print(f"{r.setting:12} {r.semantics:13} {r.gradient:8} {_fmt(f['entropy_bits']):>7} "
+              f"{_fmt(paper['entropy_bits']):>6} {_fmt(f['success_probability']):>7} "
+              f"{_fmt(paper['success_probability']):>6} {f['objective']:9.4f} "
+              f"{_fmt(priors['nominal_only']['success_probability']):>9} "
+              f"{_fmt(priors['adversary_only']['success_probability']):>7} {linearity_gap(priors):9.1e}")
+    fig = PAPER_FIGURES["overlapping"]
+    print(f"\npaper's single-prior figures (overlapping): nominal-only {fig['nominal_only']}, adversary-only "
+          f"{fig['adversary_only']}; by linearity in the prior they imply P = "
+          f"{consistency['implied_success_probability']:.4f} under the 50/50 prior, but the paper reports "
+          f"{fig['success_probability']}: {'consistent' if consistency['consistent'] else 'NOT consistent'}.")
+    if args.out:
+        print(f"written: {args.out}/<setting>-<semantics>-<gradient>.csv|.npy|.png")
+    return 0
