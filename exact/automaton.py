@@ -17,10 +17,11 @@ from __future__ import annotations
 
 import re
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import sympy
+from sympy.logic import SOPform
 from sympy.logic.boolalg import BooleanTrue, BooleanFalse, And, Or, Not, Implies, Equivalent
 from sympy.logic.inference import satisfiable
 
@@ -350,3 +351,243 @@ class DFA:
                 )
             q = self.step(q, label)
         return q
+
+
+# ------------------------------------------------------------------------------------------ explicit tables
+# Minimisation, products of automata, language comparison and Graphviz output work on delta as an explicit table
+# over the letters of 2^P, for P the propositions the guards mention (the other propositions of AP change nothing).
+
+
+@dataclass(frozen=True)
+class TransitionTable:
+    """delta as a table: ``successors[q][k] = delta(q, letters[k])`` over the letters of 2^``propositions``, letter k
+    holding ``propositions[j]`` iff bit j of k is set; ``outputs[q] = (q in F, q in F_sec)``; ``initial`` = iota."""
+
+    propositions: tuple[str, ...]
+    successors: tuple[tuple[int, ...], ...]
+    outputs: tuple[tuple[bool, bool], ...]
+    initial: int
+
+    @property
+    def letters(self) -> tuple[frozenset, ...]:
+        return letters(self.propositions)
+
+
+def letters(propositions: Sequence[str]) -> tuple[frozenset, ...]:
+    """The 2^|P| letters over ``propositions``, letter k holding ``propositions[j]`` iff bit j of k is set."""
+    return tuple(frozenset(p for j, p in enumerate(propositions) if k >> j & 1) for k in range(2 ** len(propositions)))
+
+
+def guard_propositions(dfa: DFA) -> tuple[str, ...]:
+    """The propositions of AP that some guard of ``dfa`` mentions, in AP order."""
+    used = {str(sym) for row in dfa.guards for expr, _, _ in row for sym in expr.free_symbols}
+    return tuple(p for p in dfa.propositions if p in used)
+
+
+def transition_table(dfa: DFA, propositions: Sequence[str] | None = None) -> TransitionTable:
+    """delta of ``dfa`` as a :class:`TransitionTable` over ``propositions`` (default: :func:`guard_propositions`);
+    propositions outside the DFA's AP are read as absent from every guard."""
+    propositions = guard_propositions(dfa) if propositions is None else tuple(propositions)
+    alphabet = letters(propositions)
+    return TransitionTable(
+        propositions=propositions,
+        successors=tuple(tuple(dfa.step(q, label) for label in alphabet) for q in range(dfa.n_states)),
+        outputs=tuple((q in dfa.final, q in dfa.secret) for q in dfa.states),
+        initial=dfa.index(dfa.initial),
+    )
+
+
+def minimal_table(table: TransitionTable, *, ignore_empty_word: bool = False) -> TransitionTable:
+    """The minimal table with the same outputs on every word: the reachable part, states with equal outputs on
+    every continuation merged (Moore's partition refinement), numbered breadth-first from iota = 0.
+
+    With ``ignore_empty_word``, only non-empty words count: iota's own outputs are free (they are read on the empty
+    word alone once iota is split from the states reached back into it), and the choice giving the fewest states
+    wins, iota's given outputs on a tie. The product POMDP never reads them: it starts in delta(iota, L(s_0)).
+    """
+    if not ignore_empty_word:
+        return _refined(table)
+    n = len(table.successors)
+    fresh = TransitionTable(  # iota split off as state n, which nothing enters
+        propositions=table.propositions,
+        successors=table.successors + (table.successors[table.initial],),
+        outputs=table.outputs + (table.outputs[table.initial],),
+        initial=n,
+    )
+    best = _refined(fresh)
+    for choice in sorted(set(table.outputs) - {table.outputs[table.initial]}):
+        candidate = _refined(replace(fresh, outputs=table.outputs + (choice,)))
+        if len(candidate.successors) < len(best.successors):
+            best = candidate
+    return best
+
+
+def _refined(table: TransitionTable) -> TransitionTable:
+    """Reachable part, then the coarsest partition stable under every letter and finer than the outputs."""
+    order = [table.initial]
+    seen = {table.initial}
+    for q in order:
+        for r in table.successors[q]:
+            if r not in seen:
+                seen.add(r)
+                order.append(r)
+    block = {q: table.outputs[q] for q in order}
+    while True:
+        signature = {q: (block[q], tuple(block[r] for r in table.successors[q])) for q in order}
+        numbering: dict = {}
+        refined = {q: numbering.setdefault(signature[q], len(numbering)) for q in order}
+        if len(numbering) == len(set(block.values())):
+            break
+        block = refined
+    # renumber the blocks breadth-first from the initial block
+    new_index: dict[int, int] = {}
+    representatives: list[int] = []
+    for q in order:  # order is breadth-first, so first occurrences are too
+        if refined[q] not in new_index:
+            new_index[refined[q]] = len(representatives)
+            representatives.append(q)
+    return TransitionTable(
+        propositions=table.propositions,
+        successors=tuple(tuple(new_index[refined[r]] for r in table.successors[q]) for q in representatives),
+        outputs=tuple(table.outputs[q] for q in representatives),
+        initial=0,
+    )
+
+
+def guard_text(labels: Iterable[frozenset], propositions: Sequence[str]) -> str:
+    """A shortest sum-of-products guard over ``propositions`` true exactly on ``labels`` (Quine-McCluskey, sympy's
+    ``SOPform``), written in the guard syntax: ``"true"``, ``"a & !tau | p & tau"``, ..."""
+    symbols = [sympy.Symbol(p) for p in propositions]
+    minterms = [[int(p in lab) for p in propositions] for lab in labels]
+    if not minterms:
+        return "false"
+    expr = SOPform(symbols, minterms) if symbols else sympy.true
+    if expr is sympy.true:
+        return "true"
+    order = {p: j for j, p in enumerate(propositions)}
+
+    def literal(e) -> tuple[int, str]:
+        return (order[str(e.args[0])], f"!{e.args[0]}") if isinstance(e, Not) else (order[str(e)], str(e))
+
+    terms = expr.args if isinstance(expr, Or) else (expr,)
+    texts = [" & ".join(text for _, text in sorted(literal(x) for x in (t.args if isinstance(t, And) else (t,))))
+             for t in terms]
+    return " | ".join(sorted(texts, key=lambda t: (t.count("&"), t)))
+
+
+def dfa_from_table(table: TransitionTable, propositions: Sequence[str] | None = None) -> DFA:
+    """The DFA of a table: states ``q0, q1, ...`` in table order (iota renamed ``q<initial>``), one edge per
+    successor with the guard of :func:`guard_text`; AP = ``propositions`` (default: the table's), which must
+    contain the table's propositions."""
+    names = tuple(f"q{q}" for q in range(len(table.successors)))
+    alphabet = table.letters
+    transitions = {}
+    for q, row in enumerate(table.successors):
+        edges = []
+        for target in dict.fromkeys(row):
+            labels = [alphabet[k] for k, r in enumerate(row) if r == target]
+            edges.append((guard_text(labels, table.propositions), names[target]))
+        transitions[names[q]] = edges
+    return DFA(
+        states=names,
+        initial=names[table.initial],
+        transitions=transitions,
+        final=frozenset(names[q] for q, (f, _) in enumerate(table.outputs) if f),
+        secret=frozenset(names[q] for q, (_, s) in enumerate(table.outputs) if s),
+        propositions=table.propositions if propositions is None else tuple(propositions),
+    )
+
+
+def minimize(dfa: DFA, *, ignore_empty_word: bool = False) -> DFA:
+    """The minimal DFA with the same F and F_sec membership after every word (after every non-empty word with
+    ``ignore_empty_word``; see :func:`minimal_table`); states renamed ``q0`` (iota), ``q1``, ... breadth-first."""
+    return dfa_from_table(minimal_table(transition_table(dfa), ignore_empty_word=ignore_empty_word),
+                          dfa.propositions)
+
+
+def _union(*groups: Sequence[str]) -> tuple[str, ...]:
+    return tuple(dict.fromkeys(p for group in groups for p in group))
+
+
+def product_dfa(task: DFA, secret: DFA) -> DFA:
+    """One DFA carrying a task and a secret: the minimal DFA of the synchronous product of ``task`` and ``secret``,
+
+        delta((q, r), sigma) = (delta_task(q, sigma), delta_secret(r, sigma)),  iota = (iota_task, iota_secret),
+        F = {(q, r) : q in F_task},  F_sec = {(q, r) : r in F_secret}
+
+    (the *final* states of both; their own F_sec sets are not read), minimised with the outputs (F, F_sec) on
+    non-empty words (:func:`minimal_table` with ``ignore_empty_word``). AP is the union of both APs, task's first.
+    """
+    for name, dfa in (("task", task), ("secret", secret)):
+        if not isinstance(dfa, DFA):
+            raise InvalidAutomaton(f"product_dfa needs a DFA as its {name}; got {type(dfa).__name__}")
+    propositions = _union(guard_propositions(task), guard_propositions(secret))
+    left, right = transition_table(task, propositions), transition_table(secret, propositions)
+    pairs = [(left.initial, right.initial)]
+    index = {pairs[0]: 0}
+    successors = []
+    for q, r in pairs:  # breadth-first: pairs grows while it is read
+        row = []
+        for pair in zip(left.successors[q], right.successors[r]):
+            if pair not in index:
+                index[pair] = len(pairs)
+                pairs.append(pair)
+            row.append(index[pair])
+        successors.append(tuple(row))
+    table = TransitionTable(
+        propositions=propositions,
+        successors=tuple(successors),
+        outputs=tuple((left.outputs[q][0], right.outputs[r][0]) for q, r in pairs),
+        initial=0,
+    )
+    return dfa_from_table(minimal_table(table, ignore_empty_word=True),
+                          _union(task.propositions, secret.propositions))
+
+
+def shortest_difference(first: DFA, second: DFA, *, compare: Sequence[str] = ("final",),
+                        include_empty_word: bool = False) -> tuple[frozenset, ...] | None:
+    """A shortest word after which the two DFAs disagree on membership in ``compare`` (``"final"`` for F,
+    ``"secret"`` for F_sec), or None when they agree after every non-empty word (every word with
+    ``include_empty_word``): language equivalence, decided breadth-first on the product of the two tables."""
+    unknown = sorted(set(compare) - {"final", "secret"})
+    if unknown or not compare:
+        raise InvalidAutomaton(f"compare must name 'final' and/or 'secret'; got {list(compare)!r}")
+    picks = [("final", "secret").index(c) for c in compare]
+    propositions = _union(guard_propositions(first), guard_propositions(second))
+    left, right = transition_table(first, propositions), transition_table(second, propositions)
+    alphabet = left.letters
+    start = (left.initial, right.initial)
+    parent: dict[tuple[int, int], tuple] = {start: ()}
+    queue = [start]
+    for q, r in queue:
+        word = parent[(q, r)]
+        if (word or include_empty_word) and any(left.outputs[q][j] != right.outputs[r][j] for j in picks):
+            return word
+        for k, (q2, r2) in enumerate(zip(left.successors[q], right.successors[r])):
+            if (q2, r2) not in parent:
+                parent[(q2, r2)] = word + (alphabet[k],)
+                queue.append((q2, r2))
+    return None
+
+
+def to_dot(dfa: DFA, *, name: str = "DFA") -> str:
+    """Graphviz dot text of ``dfa``: final states (F) double circles, secret states (F_sec) filled, one edge per
+    (state, target) with the guard as its label, an arrow from nowhere into iota."""
+
+    def quote(text: str) -> str:
+        return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+    lines = [f"digraph {quote(name)} {{", "  rankdir=LR;", '  __start [shape=point, label=""];']
+    for q in dfa.states:
+        attributes = ["shape=doublecircle" if q in dfa.final else "shape=circle"]
+        if q in dfa.secret:
+            attributes.append('style=filled, fillcolor="#f4c7c3"')
+        lines.append(f"  {quote(q)} [{', '.join(attributes)}];")
+    lines.append(f"  __start -> {quote(dfa.initial)};")
+    for q, row in zip(dfa.states, dfa.guards):
+        for target in dict.fromkeys(t for _, t, _ in row):
+            texts = [text for _, t, text in row if t == target]
+            label = texts[0] if len(texts) == 1 else " | ".join(f"({text})" for text in texts)
+            lines.append(f"  {quote(q)} -> {quote(dfa.states[target])} [label={quote(label)}];")
+    lines.append("}")
+    return "\n".join(lines) + "\n"
