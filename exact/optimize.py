@@ -5,8 +5,9 @@
 with a fixed step eta. :func:`minimize_objective` returns a :class:`scipy.optimize.OptimizeResult`: ``x`` (final
 theta), ``fun`` (final objective), ``jac`` (its gradient), ``nit``, ``nfev``, ``status``, ``success``, ``message``
 (from :data:`STATUS_MESSAGES`), plus ``history`` (one entry per evaluated theta, the first at theta_0 and the last at
-the final theta), ``entropy``, ``success_probability`` and ``evaluation`` (the final :class:`~exact.result.Evaluation`).
-Deterministic: the same inputs give the same trajectory.
+the final theta), ``entropy``, ``success_probability``, ``evaluation`` (the final :class:`~exact.result.Evaluation`, or
+:class:`~exact.estimators.SampledEvaluation` for ``method="sampled"``), ``method`` and ``gradient``.
+Deterministic: the same inputs (with a seeded ``rng`` for ``method="sampled"``) give the same trajectory.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from scipy.optimize import OptimizeResult
 
 from .enumeration import DEFAULT_MAX_SEQUENCES, evaluate
 from .errors import InvalidModel
+from .estimators import SampledEvaluation, Sampler
 from .policy import FiniteStateController
 from .product import ProductPOMDP
 from .result import Evaluation, TimeConvention
@@ -29,18 +31,24 @@ STATUS_MESSAGES = {
     2: "the objective became non-finite; stopped",
     99: "stopped by the callback",
 }
-METHODS = ("exact",)
+METHODS = ("exact", "sampled")
+#: Samples per iteration of ``method="sampled"`` when not given (the paper's M).
+DEFAULT_SAMPLES = 1000
 
 
-def history_entry(iteration: int, ev: Evaluation) -> dict:
-    """One row of an optimisation history."""
-    return {
+def history_entry(iteration: int, ev: Evaluation | SampledEvaluation) -> dict:
+    """One row of an optimisation history; a sampled evaluation adds the standard errors of its estimates."""
+    entry = {
         "iteration": iteration,
         "entropy_bits": ev.entropy_bits,
         "entropy_nats": ev.entropy_nats,
         "success_probability": ev.success_probability,
         "objective": ev.objective,
     }
+    if isinstance(ev, SampledEvaluation):
+        entry.update(entropy_bits_se=ev.entropy_bits_se, success_probability_se=ev.success_probability_se,
+                     objective_se=ev.objective_se)
+    return entry
 
 
 def minimize_objective(
@@ -59,11 +67,22 @@ def minimize_objective(
     callback: Callable[[OptimizeResult], None] | None = None,
     max_sequences: int | None = DEFAULT_MAX_SEQUENCES,
     gradient: str = "true",
+    samples: int | None = None,
+    rng: np.random.Generator | int | None = None,
+    baseline: str | None = None,
+    success_estimator: str | None = None,
 ) -> OptimizeResult:
     """Fixed-step gradient descent of eq. (4) from ``theta0`` (default 0, the uniform policy).
 
-    ``gradient="biased"`` descends the exact expectation of the authors' biased estimator (transition-last only;
-    see :func:`exact.enumeration.evaluate`); the history still records the true values.
+    ``method="exact"`` descends the exact gradients of :func:`exact.enumeration.evaluate` (``max_sequences`` bounds
+    its enumeration). ``method="sampled"`` is the paper's algorithm: every iteration draws ``samples`` fresh sequences
+    (default :data:`DEFAULT_SAMPLES`) from ``rng`` (a Generator, a seed, or None for fresh entropy; seeded runs are
+    deterministic) and descends the estimates of :func:`exact.estimators.estimate` with ``baseline`` (default None,
+    the paper's) and ``success_estimator`` (default 'posterior'); its history records the estimates and their
+    standard errors, and ``evaluation`` is the last :class:`~exact.estimators.SampledEvaluation`.
+
+    ``gradient="biased"`` descends the authors' biased estimator (transition-last only): its exact expectation
+    (exact) or its samples (sampled); the history still records the values, which it does not change.
     ``callback(intermediate)`` is called after every evaluation with an OptimizeResult holding ``x``, ``fun``,
     ``nit`` and ``evaluation``; raising ``StopIteration`` in it ends the run with status 99.
     """
@@ -74,14 +93,61 @@ def minimize_objective(
     if not (math.isfinite(step) and step > 0):
         raise InvalidModel(f"step must be a finite number > 0; got {step!r}")
     theta = np.zeros(controller.parameter_shape) if theta0 is None else np.array(theta0, dtype=float)
+    loop = dict(theta=theta, step=step, iterations=int(iterations), gtol=gtol, callback=callback)
+    objective = dict(alpha=alpha, entropy_unit=entropy_unit, gradient=gradient)
+    if method == "exact":
+        sampling = {"samples": samples, "rng": rng, "baseline": baseline, "success_estimator": success_estimator}
+        given = [name for name, value in sampling.items() if value is not None]
+        if given:
+            raise InvalidModel(f"{', '.join(given)} apply to method='sampled' only; method is 'exact'")
+        result = _descend_exact(product, controller, horizon, convention, objective, loop, max_sequences)
+    else:
+        estimators = dict(baseline=baseline, success_estimator=success_estimator or "posterior")
+        result = _descend_sampled(product, controller, horizon, convention, objective, loop,
+                                  DEFAULT_SAMPLES if samples is None else samples, rng, estimators)
+    result.update(method=method, gradient=gradient)
+    return result
 
-    def run(th: np.ndarray, budget) -> Evaluation:
-        return evaluate(
-            product, controller, th, horizon, convention=convention, alpha=alpha,
-            entropy_unit=entropy_unit, max_sequences=budget, gradient=gradient,
-        )
 
-    ev = run(theta, max_sequences)  # refuses an enumeration too large before any descent
+def _descend_exact(product, controller, horizon, convention, objective: dict, loop: dict, max_sequences) -> OptimizeResult:
+    """The descent on :func:`~exact.enumeration.evaluate`; the first call refuses an enumeration too large before
+    any descent, the later ones run without the size estimate."""
+
+    def evaluate_at(theta: np.ndarray, first: bool) -> Evaluation:
+        return evaluate(product, controller, theta, horizon, convention=convention,
+                        max_sequences=max_sequences if first else None, **objective)
+
+    return _descend(evaluate_at, **loop)
+
+
+def _descend_sampled(
+    product, controller, horizon, convention, objective: dict, loop: dict, samples: int, rng, estimators: dict
+) -> OptimizeResult:
+    """The paper's algorithm: the descent on :meth:`~exact.estimators.Sampler.estimate`, ``samples`` fresh sequences
+    an iteration, all drawn from one generator."""
+    sampler = Sampler(product, controller, horizon, convention)
+    generator = np.random.default_rng(rng)
+
+    def estimate_at(theta: np.ndarray, first: bool) -> SampledEvaluation:
+        return sampler.estimate(theta, samples, generator, **objective, **estimators)
+
+    result = _descend(estimate_at, **loop)
+    result.update(samples=samples)
+    return result
+
+
+def _descend(
+    evaluate_at: Callable[[np.ndarray, bool], Evaluation | SampledEvaluation],
+    *,
+    theta: np.ndarray,
+    step: float,
+    iterations: int,
+    gtol: float | None,
+    callback: Callable[[OptimizeResult], None] | None,
+) -> OptimizeResult:
+    """The loop of eq. (4) shared by every method: theta <- theta - step * objective_gradient, with the stopping
+    rules of :data:`STATUS_MESSAGES`; ``evaluate_at(theta, first)`` gives the values and gradients at theta."""
+    ev = evaluate_at(theta, True)
     history = [history_entry(0, ev)]
     status, nit = 0, 0
     while True:
@@ -101,7 +167,7 @@ def minimize_objective(
             break
         theta = theta - step * ev.objective_gradient
         nit += 1
-        ev = run(theta, None)
+        ev = evaluate_at(theta, False)
         history.append(history_entry(nit, ev))
     return OptimizeResult(
         x=theta,
@@ -116,6 +182,4 @@ def minimize_objective(
         entropy=ev.entropy,
         success_probability=ev.success_probability,
         evaluation=ev,
-        method=method,
-        gradient=gradient,
     )
