@@ -26,11 +26,11 @@ matrix product per action with precomputed read operators.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
-from .errors import EnumerationTooLarge, InvalidModel
+from .errors import EnumerationTooLarge
+from .operators import StepOperators, check_engine_arguments
+from .operators import binary_entropy_nats, controller_action_indices  # noqa: F401  (re-exported)
 from .policy import FiniteStateController
 from .product import ProductPOMDP
 from .result import Evaluation, TimeConvention
@@ -41,63 +41,13 @@ DEFAULT_MAX_SEQUENCES = 5_000_000
 BATCH_FLOATS = 1 << 22
 #: Layers are counted exactly by :func:`estimate_sequences` while they have at most this many nodes.
 _COUNT_LAYER_LIMIT = 500
-#: Products with at most this many states use dense transition matrices in the engine.
-DENSE_STATES = 1024
 
 
-def binary_entropy_nats(positive: np.ndarray, negative: np.ndarray) -> np.ndarray:
-    """H = -z log z - (1-z) log(1-z) with z = positive / (positive + negative), 0 log 0 = 0, in nats."""
-    total = positive + negative
-    with np.errstate(divide="ignore", invalid="ignore"):
-        z, nz = positive / total, negative / total
-        h = -np.where(z > 0, z * np.log(z), 0.0) - np.where(nz > 0, nz * np.log(nz), 0.0)
-    return h
-
-
-def controller_action_indices(product: ProductPOMDP, controller: FiniteStateController) -> np.ndarray:
-    """The product's index of each of the controller's actions; raises naming an action the product lacks."""
-    indices = []
-    for name in controller.actions:
-        if name not in product.actions:
-            raise InvalidModel(
-                f"the controller's action {name!r} is not an action of the product "
-                f"(product actions: {', '.join(product.actions)})"
-            )
-        indices.append(product.actions.index(name))
-    if controller.memory_update.shape[1] != product.n_observations:
-        raise InvalidModel(
-            f"the controller's memory update reads {controller.memory_update.shape[1]} observations; "
-            f"the product has {product.n_observations}"
-        )
-    return np.array(indices, dtype=np.intp)
-
-
-class _Tree:
-    """The shared set-up of one enumeration: operators, masks, action probabilities, accumulators."""
+class _Tree(StepOperators):
+    """One enumeration: the shared operators plus the accumulators of the depth-first expansion."""
 
     def __init__(self, product, controller, theta, horizon, convention):
-        self.convention = TimeConvention(convention)
-        if int(horizon) != horizon or horizon < (1 if self.convention is TimeConvention.TRANSITION_LAST else 0):
-            raise InvalidModel(f"horizon must be a whole number >= 1 (>= 0 for observe-last); got {horizon!r}")
-        self.decisions = self.convention.decisions(int(horizon))
-        self.act = controller_action_indices(product, controller)
-        self.pi = controller.action_probabilities(theta)
-        self.update = controller.memory_update
-        self.emission = product.emission  # (A, N, O)
-        self.emission_rows = np.ascontiguousarray(product.emission.transpose(0, 2, 1))  # (A, O, N)
-        # Dense operators are several times faster than CSR for small products; large ones stay sparse.
-        self.transition = [
-            m.toarray() if product.n_states <= DENSE_STATES else m.T.tocsr() for m in product.transition
-        ]
-        self.dense = product.n_states <= DENSE_STATES
-        self.N = product.n_states
-        # Leaves need only three numbers each: the mass of v_T in F_sec, outside F_sec, and in F. With the read
-        # masks m (after the last move under transition-last, T^a m), leaf_ops[a][:, k*O + o] = E(o|v,a) m_k(v).
-        masks = np.stack([product.secret, ~product.secret, product.final]).astype(float)  # (3, N)
-        self.leaf_ops = {}
-        for a in self.act:
-            read = masks if self.convention is TimeConvention.OBSERVE_LAST else (product.transition[a] @ masks.T).T
-            self.leaf_ops[a] = np.concatenate([product.emission[a] * m[:, None] for m in read], axis=1)
+        super().__init__(product, controller, theta, horizon, convention)
         X, A = self.pi.shape
         self.edge_entropy = np.zeros(X * A)
         self.edge_success = np.zeros(X * A)
@@ -110,66 +60,27 @@ class _Tree:
         self.final_memory_entropy = np.zeros(self.pi.shape[0])
         self.final_memory_success = np.zeros(self.pi.shape[0])
 
-    def masses(self, alpha, memory):
-        """masses[i, n, o] = psi(a_i | x_n) * sum_v E(o | v, a_i) alpha_n(v): the probability of each child."""
-        probs = self.pi[memory]  # (n, A_pol)
-        return np.stack([(alpha @ self.emission[a]) * probs[:, [i]] for i, a in enumerate(self.act)])
-
-    def children(self, alpha, memory, t):
-        """All positive-probability (action, observation) children of a batch of nodes at step t, grouped by
-        action: returns (parent, action, obs, child vectors)."""
-        probs = self.pi[memory]  # (n, A_pol)
-        action, parent, obs = np.nonzero(self.masses(alpha, memory) > 0)  # sorted by action
-        moves = t < self.decisions - 1 or self.convention is TimeConvention.TRANSITION_LAST
-        bounds = np.searchsorted(action, np.arange(len(self.act) + 1))
-        blocks = []
-        for i, a in enumerate(self.act):
-            lo, hi = bounds[i], bounds[i + 1]
-            if lo == hi:
-                continue
-            p, o = parent[lo:hi], obs[lo:hi]
-            block = alpha[p] * (probs[p, i][:, None] * self.emission_rows[a, o])
-            if moves:
-                op = self.transition[a]
-                block = block @ op if self.dense else (op @ block.T).T
-            blocks.append(block)
-        child = np.concatenate(blocks) if blocks else np.zeros((0, self.N))
-        return parent, action, obs, child
-
     def leaves(self, alpha, memory):
-        """The last decision: for every positive-probability leaf (parent, action, o_last), P(y) H(Z_T|Y=y) and
-        P(y) P(W_T=1|y), without building the leaves' forward vectors; also adds to the global sums."""
-        probs = self.pi[memory]
-        n, O = len(alpha), self.emission.shape[2]
-        parents, actions, hs, ws = [], [], [], []
-        for i, a in enumerate(self.act):
-            split = (alpha @ self.leaf_ops[a]).reshape(n, 3, O) * probs[:, i, None, None]
-            positive, negative, final = split[:, 0], split[:, 1], split[:, 2]
-            p, o = np.nonzero(positive + negative > 0)
-            positive, negative, final = positive[p, o], negative[p, o], final[p, o]
-            mass = positive + negative
-            h = mass * binary_entropy_nats(positive, negative)
-            self.entropy += h.sum()
-            self.success += final.sum()
-            self.secret_mass += positive.sum()
-            self.total += mass.sum()
-            self.sequences += len(mass)
-            if self.final_memory_entropy is not None:  # the authors' spurious term needs x_T, see evaluate()
-                x_last = self.update[memory[p], o]
-                size = len(self.final_memory_entropy)
-                self.final_memory_entropy += np.bincount(x_last, weights=h, minlength=size)
-                self.final_memory_success += np.bincount(x_last, weights=final, minlength=size)
-            parents.append(p)
-            actions.append(np.full(len(p), i))
-            hs.append(h)
-            ws.append(final)
-        return np.concatenate(parents), np.concatenate(actions), np.concatenate(hs), np.concatenate(ws)
+        """The last decision: per leaf (parent, action), P(y) H(Z_T|Y=y) and P(y) P(W_T=1|y); adds to the sums."""
+        leaf = self.leaf_edges(alpha, memory)
+        h, w = leaf["entropy"], leaf["final"]
+        self.entropy += h.sum()
+        self.success += w.sum()
+        self.secret_mass += leaf["positive"].sum()
+        self.total += (leaf["positive"] + leaf["negative"]).sum()
+        self.sequences += len(h)
+        if self.final_memory_entropy is not None:  # the authors' spurious term needs x_T, see evaluate()
+            x_last = self.update[memory[leaf["parent"]], leaf["obs"]]
+            size = len(self.final_memory_entropy)
+            self.final_memory_entropy += np.bincount(x_last, weights=h, minlength=size)
+            self.final_memory_success += np.bincount(x_last, weights=w, minlength=size)
+        return leaf["parent"], leaf["action"], h, w
 
     def expand(self, alpha, memory, t):
         """Visit the subtrees of a batch of nodes at step t; return, per node, the sums over its leaves of
         P(y) H(Z|y) and of P(y) P(W|y); accumulate the edge weights of every decision below."""
         n = len(alpha)
-        limit = max(1, BATCH_FLOATS // (self.N * len(self.act) * self.emission.shape[2]))
+        limit = max(1, BATCH_FLOATS // (self.N * len(self.act) * self.O))
         if n > limit:
             h, w = zip(*(self.expand(alpha[i:i + limit], memory[i:i + limit], t) for i in range(0, n, limit)))
             return np.concatenate(h), np.concatenate(w)
@@ -194,7 +105,8 @@ def estimate_sequences(
 ) -> tuple[float, bool]:
     """Number of positive-probability sequences: ``(count, True)`` when every layer could be counted exactly,
     else ``(estimate, False)``, extrapolating the growth of the last counted layer geometrically."""
-    tree = _Tree(product, controller, theta, horizon, convention)
+    check_engine_arguments(convention, horizon, 1.0, "bits", "true")
+    tree = StepOperators(product, controller, theta, horizon, convention)
     alpha, memory = product.initial[None, :], np.array([controller.initial_memory])
     sizes = [1]
     for t in range(tree.decisions):
@@ -232,15 +144,7 @@ def evaluate(
     policy: ``controller.outside_action_score`` (for the softmax, -psi(.|x_T) in row x_T). So
     ``grad_biased H = grad H + sum_y P(y) H(y) s_e(x_T(y))`` and likewise for P with w_y. Values are unchanged.
     """
-    if gradient not in ("true", "biased"):
-        raise InvalidModel(f"gradient must be 'true' or 'biased'; got {gradient!r}")
-    if gradient == "biased" and TimeConvention(convention) is not TimeConvention.TRANSITION_LAST:
-        raise InvalidModel("gradient='biased' is the authors' estimator, defined for the transition-last convention "
-                           "(authors-code semantics) only")
-    if entropy_unit not in ("bits", "nats"):
-        raise InvalidModel(f"entropy_unit must be 'bits' or 'nats'; got {entropy_unit!r}")
-    if not math.isfinite(alpha):
-        raise InvalidModel(f"alpha must be a finite number; got {alpha!r}")
+    check_engine_arguments(convention, horizon, alpha, entropy_unit, gradient)
     theta = np.asarray(theta, dtype=float)
     if max_sequences is not None:
         estimate, exact = estimate_sequences(product, controller, theta, horizon, convention)

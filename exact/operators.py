@@ -1,0 +1,138 @@
+"""The observable operators of one evaluation, shared by the exact engines (tree and merged).
+
+For a batch of forward vectors alpha (one row per node, unnormalised or normalised) and their memories x, one
+decision step computes every positive-probability child (action a, observation o):
+
+    child = psi(a | x) * (alpha * E(o | ., a)) @ T^a        (= psi(a|x) A_{o|a} alpha, Prop. 1)
+
+except at the last decision under observe-last, where the state does not move. At the last decision only three
+numbers per child are needed (Prop. 4): its mass in F_sec, outside F_sec, and in F; they are one matrix product per
+action with precomputed read operators. The engines differ only in how they organise the nodes.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .errors import InvalidModel
+from .policy import FiniteStateController
+from .product import ProductPOMDP
+from .result import TimeConvention
+
+#: Products with at most this many states use dense transition matrices in the engines.
+DENSE_STATES = 1024
+
+
+def binary_entropy_nats(positive: np.ndarray, negative: np.ndarray) -> np.ndarray:
+    """H = -z log z - (1-z) log(1-z) with z = positive / (positive + negative), 0 log 0 = 0, in nats."""
+    total = positive + negative
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z, nz = positive / total, negative / total
+        h = -np.where(z > 0, z * np.log(z), 0.0) - np.where(nz > 0, nz * np.log(nz), 0.0)
+    return h
+
+
+def controller_action_indices(product: ProductPOMDP, controller: FiniteStateController) -> np.ndarray:
+    """The product's index of each of the controller's actions; raises naming an action the product lacks."""
+    indices = []
+    for name in controller.actions:
+        if name not in product.actions:
+            raise InvalidModel(
+                f"the controller's action {name!r} is not an action of the product "
+                f"(product actions: {', '.join(product.actions)})"
+            )
+        indices.append(product.actions.index(name))
+    if controller.memory_update.shape[1] != product.n_observations:
+        raise InvalidModel(
+            f"the controller's memory update reads {controller.memory_update.shape[1]} observations; "
+            f"the product has {product.n_observations}"
+        )
+    return np.array(indices, dtype=np.intp)
+
+
+def check_engine_arguments(convention, horizon, alpha: float, entropy_unit: str, gradient: str) -> TimeConvention:
+    """The argument checks every engine shares; returns the convention."""
+    convention = TimeConvention(convention)
+    if gradient not in ("true", "biased"):
+        raise InvalidModel(f"gradient must be 'true' or 'biased'; got {gradient!r}")
+    if gradient == "biased" and convention is not TimeConvention.TRANSITION_LAST:
+        raise InvalidModel("gradient='biased' is the authors' estimator, defined for the transition-last convention "
+                           "(authors-code semantics) only")
+    if entropy_unit not in ("bits", "nats"):
+        raise InvalidModel(f"entropy_unit must be 'bits' or 'nats'; got {entropy_unit!r}")
+    if not math.isfinite(alpha):
+        raise InvalidModel(f"alpha must be a finite number; got {alpha!r}")
+    if int(horizon) != horizon or horizon < (1 if convention is TimeConvention.TRANSITION_LAST else 0):
+        raise InvalidModel(f"horizon must be a whole number >= 1 (>= 0 for observe-last); got {horizon!r}")
+    return convention
+
+
+class StepOperators:
+    """Operators, masks and action probabilities of one (product, controller, theta, horizon, convention)."""
+
+    def __init__(self, product, controller, theta, horizon, convention):
+        self.convention = TimeConvention(convention)
+        self.decisions = self.convention.decisions(int(horizon))
+        self.act = controller_action_indices(product, controller)
+        self.pi = controller.action_probabilities(theta)
+        self.update = controller.memory_update
+        self.emission = product.emission  # (A, N, O)
+        self.emission_rows = np.ascontiguousarray(product.emission.transpose(0, 2, 1))  # (A, O, N)
+        # Dense operators are several times faster than CSR for small products; large ones stay sparse.
+        self.dense = product.n_states <= DENSE_STATES
+        self.transition = [m.toarray() if self.dense else m.T.tocsr() for m in product.transition]
+        self.N = product.n_states
+        self.O = product.n_observations
+        # With the read masks m (after the last move under transition-last: T^a m),
+        # leaf_ops[a][:, k*O + o] = E(o|v,a) m_k(v) for m_0 = F_sec, m_1 = not F_sec, m_2 = F.
+        masks = np.stack([product.secret, ~product.secret, product.final]).astype(float)  # (3, N)
+        self.leaf_ops = {}
+        for a in self.act:
+            read = masks if self.convention is TimeConvention.OBSERVE_LAST else (product.transition[a] @ masks.T).T
+            self.leaf_ops[a] = np.concatenate([product.emission[a] * m[:, None] for m in read], axis=1)
+
+    def masses(self, alpha, memory):
+        """masses[i, n, o] = psi(a_i | x_n) * sum_v E(o | v, a_i) alpha_n(v): the probability of each child."""
+        probs = self.pi[memory]  # (n, A_pol)
+        return np.stack([(alpha @ self.emission[a]) * probs[:, [i]] for i, a in enumerate(self.act)])
+
+    def children(self, alpha, memory, t):
+        """All positive-probability (action, observation) children of a batch of nodes at step t < last, grouped
+        by action: returns (parent, action, obs, child vectors)."""
+        probs = self.pi[memory]  # (n, A_pol)
+        action, parent, obs = np.nonzero(self.masses(alpha, memory) > 0)  # sorted by action
+        moves = t < self.decisions - 1 or self.convention is TimeConvention.TRANSITION_LAST
+        bounds = np.searchsorted(action, np.arange(len(self.act) + 1))
+        blocks = []
+        for i, a in enumerate(self.act):
+            lo, hi = bounds[i], bounds[i + 1]
+            if lo == hi:
+                continue
+            p, o = parent[lo:hi], obs[lo:hi]
+            block = alpha[p] * (probs[p, i][:, None] * self.emission_rows[a, o])
+            if moves:
+                op = self.transition[a]
+                block = block @ op if self.dense else (op @ block.T).T
+            blocks.append(block)
+        child = np.concatenate(blocks) if blocks else np.zeros((0, self.N))
+        return parent, action, obs, child
+
+    def leaf_edges(self, alpha, memory):
+        """The last decision, for every positive-probability leaf edge (parent, action i, o): its mass in F_sec
+        (``positive``), outside it (``negative``), in F (``final``), and ``entropy`` = (positive + negative) *
+        H(Z_T | leaf) in nats; masses include psi(a_i | x). Returns a dict of equal-length arrays."""
+        probs = self.pi[memory]
+        n = len(alpha)
+        parts: dict[str, list] = {k: [] for k in ("parent", "action", "obs", "positive", "negative", "final")}
+        for i, a in enumerate(self.act):
+            split = (alpha @ self.leaf_ops[a]).reshape(n, 3, self.O) * probs[:, i, None, None]
+            positive, negative, final = split[:, 0], split[:, 1], split[:, 2]
+            p, o = np.nonzero(positive + negative > 0)
+            for key, value in (("parent", p), ("action", np.full(len(p), i)), ("obs", o), ("positive", positive[p, o]),
+                               ("negative", negative[p, o]), ("final", final[p, o])):
+                parts[key].append(value)
+        out = {k: np.concatenate(v) for k, v in parts.items()}
+        out["entropy"] = (out["positive"] + out["negative"]) * binary_entropy_nats(out["positive"], out["negative"])
+        return out
