@@ -111,7 +111,9 @@ class StepOperators:
             if lo == hi:
                 continue
             p, o = parent[lo:hi], obs[lo:hi]
-            block = alpha[p] * (probs[p, i][:, None] * self.emission_rows[a, o])
+            block = alpha[p]  # a new array: scaled in place below
+            block *= self.emission_rows[a, o]
+            block *= probs[p, i][:, None]
             if moves:
                 op = self.transition[a]
                 block = block @ op if self.dense else (op @ block.T).T

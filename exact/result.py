@@ -45,7 +45,8 @@ class Evaluation:
     ``alpha`` and ``entropy_unit`` ('bits' or 'nats') define the objective H - alpha * P (eq. 4);
     ``sequences`` = number of observation-action sequences of positive probability;
     ``total_probability`` = sum_y P(y) (1 up to rounding); ``engine`` names the engine that ran; ``gradient`` is
-    'true', or 'biased' for the exact expectation of the authors' estimator (spec DIFF 8).
+    'true', or 'biased' for the exact expectation of the authors' estimator (spec DIFF 8); ``nodes`` is the number of
+    merged nodes the merged engine built (None for the tree engine, which visits ``sequences`` leaves).
     """
 
     entropy_nats: float
@@ -61,6 +62,7 @@ class Evaluation:
     entropy_unit: str = "bits"
     engine: str = "tree"
     gradient: str = "true"
+    nodes: int | None = None
 
     @property
     def entropy_bits(self) -> float:
@@ -105,6 +107,7 @@ class Evaluation:
             "convention": self.convention.value,
             "engine": self.engine,
             "gradient": self.gradient,
+            "nodes": self.nodes,
             "entropy_gradient": self.entropy_gradient.tolist(),
             "success_gradient": self.success_gradient.tolist(),
             "objective_gradient": self.objective_gradient.tolist(),
