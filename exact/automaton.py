@@ -16,7 +16,7 @@ decided with sympy's SAT solver, so they do not enumerate 2^AP.
 from __future__ import annotations
 
 import re
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Hashable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -454,6 +454,27 @@ def _refined(table: TransitionTable) -> TransitionTable:
     )
 
 
+def explored_table(start: Hashable, step: Callable[[Hashable, int], Hashable], propositions: Sequence[str],
+                   output: Callable[[Hashable], tuple[bool, bool]]) -> TransitionTable:
+    """The table of the deterministic system ``step(state, k)`` (k indexes the letters of 2^``propositions``),
+    explored breadth-first from ``start`` (state 0): states are numbered in order of discovery, successors in
+    letter order; ``output(state)`` gives (in F, in F_sec)."""
+    states = [start]
+    index = {start: 0}
+    successors = []
+    for state in states:  # breadth-first: states grows while it is read
+        row = []
+        for k in range(2 ** len(propositions)):
+            nxt = step(state, k)
+            if nxt not in index:
+                index[nxt] = len(states)
+                states.append(nxt)
+            row.append(index[nxt])
+        successors.append(tuple(row))
+    return TransitionTable(propositions=tuple(propositions), successors=tuple(successors),
+                           outputs=tuple(output(q) for q in states), initial=0)
+
+
 def guard_text(labels: Iterable[frozenset], propositions: Sequence[str]) -> str:
     """A shortest sum-of-products guard over ``propositions`` true exactly on ``labels`` (Quine-McCluskey, sympy's
     ``SOPform``), written in the guard syntax: ``"true"``, ``"a & !tau | p & tau"``, ..."""
@@ -523,50 +544,63 @@ def product_dfa(task: DFA, secret: DFA) -> DFA:
             raise InvalidAutomaton(f"product_dfa needs a DFA as its {name}; got {type(dfa).__name__}")
     propositions = _union(guard_propositions(task), guard_propositions(secret))
     left, right = transition_table(task, propositions), transition_table(secret, propositions)
-    pairs = [(left.initial, right.initial)]
-    index = {pairs[0]: 0}
-    successors = []
-    for q, r in pairs:  # breadth-first: pairs grows while it is read
-        row = []
-        for pair in zip(left.successors[q], right.successors[r]):
-            if pair not in index:
-                index[pair] = len(pairs)
-                pairs.append(pair)
-            row.append(index[pair])
-        successors.append(tuple(row))
-    table = TransitionTable(
-        propositions=propositions,
-        successors=tuple(successors),
-        outputs=tuple((left.outputs[q][0], right.outputs[r][0]) for q, r in pairs),
-        initial=0,
+    table = explored_table(
+        (left.initial, right.initial),
+        lambda pair, k: (left.successors[pair[0]][k], right.successors[pair[1]][k]),
+        propositions,
+        lambda pair: (left.outputs[pair[0]][0], right.outputs[pair[1]][0]),
     )
     return dfa_from_table(minimal_table(table, ignore_empty_word=True),
                           _union(task.propositions, secret.propositions))
 
 
-def shortest_difference(first: DFA, second: DFA, *, compare: Sequence[str] = ("final",),
+def _on(automaton: DFA | TransitionTable, propositions: tuple[str, ...]) -> TransitionTable:
+    """``automaton`` as a table over ``propositions``, which contain the propositions its guards (table) read."""
+    if isinstance(automaton, DFA):
+        return transition_table(automaton, propositions)
+    if not isinstance(automaton, TransitionTable):
+        raise InvalidAutomaton(f"expected a DFA or a TransitionTable; got {type(automaton).__name__}")
+    bits = [propositions.index(p) for p in automaton.propositions]
+    read = [sum(1 << j for j, b in enumerate(bits) if k >> b & 1) for k in range(2 ** len(propositions))]
+    return replace(automaton, propositions=propositions,
+                   successors=tuple(tuple(row[k] for k in read) for row in automaton.successors))
+
+
+def shortest_difference(first: DFA | TransitionTable, second: DFA | TransitionTable, *,
+                        compare: Sequence[str] = ("final",),
                         include_empty_word: bool = False) -> tuple[frozenset, ...] | None:
-    """A shortest word after which the two DFAs disagree on membership in ``compare`` (``"final"`` for F,
+    """A shortest word after which the two automata disagree on membership in ``compare`` (``"final"`` for F,
     ``"secret"`` for F_sec), or None when they agree after every non-empty word (every word with
     ``include_empty_word``): language equivalence, decided breadth-first on the product of the two tables."""
     unknown = sorted(set(compare) - {"final", "secret"})
     if unknown or not compare:
         raise InvalidAutomaton(f"compare must name 'final' and/or 'secret'; got {list(compare)!r}")
     picks = [("final", "secret").index(c) for c in compare]
-    propositions = _union(guard_propositions(first), guard_propositions(second))
-    left, right = transition_table(first, propositions), transition_table(second, propositions)
+    read = [guard_propositions(a) if isinstance(a, DFA) else getattr(a, "propositions", ()) for a in (first, second)]
+    propositions = _union(*read)
+    left, right = _on(first, propositions), _on(second, propositions)
     alphabet = left.letters
-    start = (left.initial, right.initial)
-    parent: dict[tuple[int, int], tuple] = {start: ()}
-    queue = [start]
-    for q, r in queue:
-        word = parent[(q, r)]
-        if (word or include_empty_word) and any(left.outputs[q][j] != right.outputs[r][j] for j in picks):
-            return word
-        for k, (q2, r2) in enumerate(zip(left.successors[q], right.successors[r])):
-            if (q2, r2) not in parent:
-                parent[(q2, r2)] = word + (alphabet[k],)
-                queue.append((q2, r2))
+
+    def differ(q: int, r: int) -> bool:
+        return any(left.outputs[q][j] != right.outputs[r][j] for j in picks)
+
+    q0, r0 = left.initial, right.initial
+    if include_empty_word and differ(q0, r0):
+        return ()
+    # breadth-first over the pairs reached by non-empty words (the initial pair counts only if it is re-entered)
+    word_to: dict[tuple[int, int], tuple] = {}
+    queue = []
+    for k, pair in enumerate(zip(left.successors[q0], right.successors[r0])):
+        if pair not in word_to:
+            word_to[pair] = (alphabet[k],)
+            queue.append(pair)
+    for q, r in queue:  # queue grows while it is read
+        if differ(q, r):
+            return word_to[(q, r)]
+        for k, pair in enumerate(zip(left.successors[q], right.successors[r])):
+            if pair not in word_to:
+                word_to[pair] = word_to[(q, r)] + (alphabet[k],)
+                queue.append(pair)
     return None
 
 

@@ -1,0 +1,216 @@
+"""LTLf formulas: the syntax tree, the parser and the printer.
+
+Grammar (paper, Section II, Definition of LTLf syntax, with the usual sugar), loosest binding first:
+
+    ==========  =====================================================  ==============
+    level       operators                                              associativity
+    ==========  =====================================================  ==============
+    1           ``<->`` (equivalence)                                  left
+    2           ``->`` (implication)                                   right
+    3           ``|``                                                  left
+    4           ``&``                                                  left
+    5           ``U`` (until), ``R`` (release)                         right
+    6           ``!`` or ``~``, ``X`` (strong next), ``WX`` (weak      prefix
+                next), ``F`` (eventually), ``G`` (globally)
+    ==========  =====================================================  ==============
+
+Atoms: ``true``, ``false``, proposition names (letters, digits, ``_``, not starting with a digit) and parentheses.
+So ``!tau -> F a & b U c`` reads ``(!tau) -> ((F a) & (b U c))``, and ``a U b U c`` reads ``a U (b U c)``. The
+Boolean levels are those of the DFA guards (:func:`exact.automaton.parse_guard`). The words ``true``, ``false``,
+``X``, ``WX``, ``U``, ``R``, ``F`` and ``G`` are reserved; a word is read whole, so ``Fa`` is the proposition ``Fa``,
+not ``F a``.
+
+Every syntax error raises :class:`InvalidFormula` with the position (0-based character offset), what was expected
+there and what was found, followed by the formula and a caret under the position.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from ..errors import InvalidAutomaton
+
+
+class InvalidFormula(InvalidAutomaton):
+    """An LTLf formula is malformed or uses a proposition outside the declared AP (a kind of bad automaton)."""
+
+
+#: Prefix operators (level 6) and binary temporal operators (level 5).
+UNARY = ("!", "X", "WX", "F", "G")
+TEMPORAL_BINARY = ("U", "R")
+#: Binary Boolean operators, loosest first (levels 1-4).
+BOOLEAN_BINARY = ("<->", "->", "|", "&")
+RESERVED = ("true", "false", "X", "WX", "U", "R", "F", "G")
+_LEVEL = {"<->": 1, "->": 2, "|": 3, "&": 4, "U": 5, "R": 5}
+_RIGHT_ASSOCIATIVE = {"->", "U", "R"}
+
+_TOKEN = re.compile(r"<->|->|[!~&|()]|[A-Za-z_][A-Za-z0-9_]*")
+_SPACE = re.compile(r"\s*")
+
+
+@dataclass(frozen=True)
+class Formula:
+    """An LTLf formula: ``op`` is ``"true"``, ``"false"``, ``"ap"`` (the proposition ``name``), a prefix operator
+    (:data:`UNARY`) with one argument, or a binary operator (:data:`BOOLEAN_BINARY`, :data:`TEMPORAL_BINARY`) with
+    two. ``str(formula)`` prints it in the grammar above with the fewest parentheses; it parses back to an equal
+    formula."""
+
+    op: str
+    args: tuple[Formula, ...] = ()
+    name: str = ""
+
+    @property
+    def propositions(self) -> frozenset[str]:
+        """The propositions the formula mentions."""
+        if self.op == "ap":
+            return frozenset({self.name})
+        return frozenset().union(*(a.propositions for a in self.args))
+
+    def __str__(self) -> str:
+        return _text(self, 0)
+
+
+TRUE = Formula("true")
+FALSE = Formula("false")
+
+
+def proposition(name: str) -> Formula:
+    """The atomic formula ``name``."""
+    return Formula("ap", (), name)
+
+
+def _text(f: Formula, context: int) -> str:
+    """``f`` printed inside an operand position of binding level ``context`` (0: top level)."""
+    if f.op in ("true", "false"):
+        return f.op
+    if f.op == "ap":
+        return f.name
+    if f.op in UNARY:
+        inner = _text(f.args[0], 6)
+        return f"!{inner}" if f.op == "!" else f"{f.op} {inner}"
+    level = _LEVEL[f.op]
+    right = f.op in _RIGHT_ASSOCIATIVE
+    # an operand at the same level needs parentheses on the side the operator does not associate to
+    left_text = _text(f.args[0], level + 1 if right else level)
+    right_text = _text(f.args[1], level if right else level + 1)
+    text = f"{left_text} {f.op} {right_text}"
+    return f"({text})" if level < context else text
+
+
+def _pointer(text: str, at: int) -> str:
+    return f"\n  {text}\n  {' ' * at}^"
+
+
+def parse_formula(text: str, propositions: Sequence[str] | None = None) -> Formula:
+    """Parse an LTLf formula (grammar in the module docstring).
+
+    With ``propositions`` (the model's AP), a proposition outside it is an error naming every such proposition.
+    Raises :class:`InvalidFormula` with the position of a syntax error and what was expected there.
+    """
+    if not isinstance(text, str):
+        raise InvalidFormula(f"an LTLf formula must be a string; got {type(text).__name__}")
+    tokens: list[tuple[str, int]] = []
+    pos = _SPACE.match(text, 0).end()
+    while pos < len(text):
+        m = _TOKEN.match(text, pos)
+        if not m:
+            raise InvalidFormula(f"formula {text!r}: unexpected character {text[pos]!r} at position {pos}"
+                                 + _pointer(text, pos))
+        tokens.append(("!" if m.group() == "~" else m.group(), pos))
+        pos = _SPACE.match(text, m.end()).end()
+    tokens.append(("<end>", len(text)))
+    i = 0
+
+    def peek() -> str:
+        return tokens[i][0]
+
+    def take() -> str:
+        nonlocal i
+        i += 1
+        return tokens[i - 1][0]
+
+    def fail(expected: str):
+        tok, at = tokens[i]
+        found = "the end of the formula" if tok == "<end>" else repr(tok)
+        raise InvalidFormula(f"formula {text!r}: expected {expected} at position {at}, found {found}"
+                             + _pointer(text, at))
+
+    def binary(level: int) -> Formula:
+        if level == 6:
+            return unary()
+        left = binary(level + 1)
+        while peek() in _LEVEL and _LEVEL[peek()] == level:
+            op = take()
+            if op in _RIGHT_ASSOCIATIVE:
+                return Formula(op, (left, binary(level)))
+            left = Formula(op, (left, binary(level + 1)))
+        return left
+
+    def unary() -> Formula:
+        if peek() in UNARY:
+            op = take()
+            return Formula(op, (unary(),))
+        return atom()
+
+    def atom() -> Formula:
+        tok = peek()
+        if tok == "(":
+            take()
+            inner = binary(1)
+            if peek() != ")":
+                fail("')' or a binary operator")
+            take()
+            return inner
+        if tok in ("true", "false"):
+            take()
+            return TRUE if tok == "true" else FALSE
+        if tok not in RESERVED and re.fullmatch(r"[A-Za-z_]\w*", tok):
+            take()
+            return proposition(tok)
+        fail("a proposition, 'true', 'false', a prefix operator (! X WX F G) or '('")
+
+    formula = binary(1)
+    if peek() != "<end>":
+        fail("a binary operator (<-> -> | & U R) or the end of the formula")
+    if propositions is not None:
+        _check_propositions(text, tokens, propositions)
+    return formula
+
+
+def _check_propositions(text: str, tokens: list[tuple[str, int]], propositions: Sequence[str]) -> None:
+    """Raise naming every proposition of the formula outside ``propositions`` (position of the first)."""
+    declared = set(propositions)
+    unknown = [(tok, at) for tok, at in tokens
+               if tok not in RESERVED and re.fullmatch(r"[A-Za-z_]\w*", tok) and tok not in declared]
+    if not unknown:
+        return
+    names = list(dict.fromkeys(tok for tok, _ in unknown))
+    hint = ""
+    for name in names:
+        for op in sorted(RESERVED[2:], key=len, reverse=True):
+            if name.startswith(op) and name[len(op):] in declared:
+                hint = f"; did you mean {op + ' ' + name[len(op):]!r}? (an operator needs a space before its operand)"
+                break
+        if hint:
+            break
+    plural = "s" if len(names) > 1 else ""
+    raise InvalidFormula(
+        f"formula {text!r}: unknown proposition{plural} {', '.join(map(repr, names))} at position {unknown[0][1]} "
+        f"(the propositions are: {', '.join(propositions) or 'none'}){hint}" + _pointer(text, unknown[0][1])
+    )
+
+
+def as_formula(formula: Formula | str, propositions: Sequence[str] | None = None) -> Formula:
+    """``formula`` parsed when it is a string (see :func:`parse_formula`), else checked against ``propositions``."""
+    if isinstance(formula, Formula):
+        if propositions is not None:
+            unknown = sorted(formula.propositions - set(propositions))
+            if unknown:
+                raise InvalidFormula(
+                    f"formula {str(formula)!r}: unknown proposition{'s' if len(unknown) > 1 else ''} "
+                    f"{', '.join(map(repr, unknown))} (the propositions are: {', '.join(propositions) or 'none'})"
+                )
+        return formula
+    return parse_formula(formula, propositions)

@@ -1,0 +1,181 @@
+"""LTLf to a complete, minimal DFA over 2^AP by formula progression, without any external tool.
+
+The formula is put in negation normal form (NNF; ``->``, ``<->`` expanded, ``!`` pushed to the propositions) and
+its states are *obligations on the rest of the trace*: positive Boolean combinations, kept as an irredundant DNF
+(a set of terms, none a subset of another: the canonical form of a monotone function), of atoms
+
+    S(f)  "a next position exists and satisfies f"      (strong)
+    W(f)  "no next position exists, or it satisfies f"   (weak)
+
+Progression of an NNF formula through the letter sigma read at the current position (De Giacomo and Vardi's
+semantics; see :mod:`exact.ltlf.semantics`):
+
+    prog(p) = [p in sigma],  prog(!p) = [p not in sigma],  prog(f & g) = prog(f) & prog(g),  likewise |
+    prog(X f) = S(f),  prog(WX f) = W(f)
+    prog(f U g) = prog(g) | prog(f) & S(f U g),   prog(f R g) = prog(g) & (prog(f) | W(f R g))
+    prog(F f) = prog(f) | S(F f),                 prog(G f) = prog(f) & W(G f)
+
+Reading sigma in a state replaces each atom S(f) or W(f) by prog(f, sigma) (a next position exists: it is this
+one). A state accepts (the trace may end here) iff a term has only W atoms. The initial state is S(phi): the trace
+is non-empty and satisfies phi, and the DFA reads L(s_0) first, as the product of :mod:`exact.product` does.
+
+The states reached breadth-first over the letters of 2^P (P = the formula's propositions) form a complete DFA;
+:func:`exact.automaton.minimal_table` then merges equivalent states. The empty word is not a trace, so the initial
+state's acceptance is chosen to give the fewest states (rejecting on a tie). Guards are shortest sums of products
+(:func:`exact.automaton.guard_text`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from ..automaton import DFA, TransitionTable, dfa_from_table, explored_table, letters, minimal_table, product_dfa
+from .syntax import Formula, InvalidFormula, as_formula
+
+#: The translation enumerates the 2^|P| letters over the formula's propositions P; more than this many is refused.
+MAX_PROPOSITIONS = 12
+
+_Term = frozenset  # of atoms: 2 * node + 1 for S(node), 2 * node for W(node)
+_Dnf = frozenset  # of terms; frozenset() is false, frozenset({frozenset()}) is true
+_TRUE: _Dnf = frozenset({frozenset()})
+_FALSE: _Dnf = frozenset()
+
+
+def _irredundant(terms) -> _Dnf:
+    """The DNF with terms that contain another term removed, and W(f) dropped from a term holding S(f)
+    (S(f) implies W(f))."""
+    cleaned = {frozenset(a for a in t if not (a % 2 == 0 and a + 1 in t)) for t in terms}
+    kept: list[frozenset] = []
+    for t in sorted(cleaned, key=len):
+        if not any(k <= t for k in kept):
+            kept.append(t)
+    return frozenset(kept)
+
+
+def _or(x: _Dnf, y: _Dnf) -> _Dnf:
+    return _irredundant(x | y)
+
+
+def _and(x: _Dnf, y: _Dnf) -> _Dnf:
+    return _irredundant(a | b for a in x for b in y)
+
+
+class _Progression:
+    """The NNF of one formula, hash-consed into numbered nodes ``(op, children, name)``, and its progression."""
+
+    def __init__(self, formula: Formula):
+        self.nodes: list[tuple[str, tuple[int, ...], str]] = []
+        self._ids: dict[tuple, int] = {}
+        self._memo: dict[tuple[int, frozenset], _Dnf] = {}
+        self.root = self._nnf(formula, False)
+
+    def _node(self, op: str, children: tuple[int, ...] = (), name: str = "") -> int:
+        key = (op, children, name)
+        if key not in self._ids:
+            self._ids[key] = len(self.nodes)
+            self.nodes.append(key)
+        return self._ids[key]
+
+    def _nnf(self, f: Formula, negated: bool) -> int:
+        """The node of f (of !f when ``negated``) in negation normal form."""
+        op, args = f.op, f.args
+        if op in ("true", "false"):
+            return self._node("true" if (op == "true") != negated else "false")
+        if op == "ap":
+            return self._node("!ap" if negated else "ap", (), f.name)
+        if op == "!":
+            return self._nnf(args[0], not negated)
+        if op == "->":  # f -> g = !f | g
+            return self._nnf(Formula("|", (Formula("!", (args[0],)), args[1])), negated)
+        if op == "<->":  # (f & g) | (!f & !g); its negation (f & !g) | (!f & g)
+            f1, g1 = args
+            nf, ng = Formula("!", (f1,)), Formula("!", (g1,))
+            pairs = ((f1, ng), (nf, g1)) if negated else ((f1, g1), (nf, ng))
+            return self._nnf(Formula("|", tuple(Formula("&", p) for p in pairs)), False)
+        dual = {"&": "|", "|": "&", "X": "WX", "WX": "X", "U": "R", "R": "U", "F": "G", "G": "F"}
+        if op not in dual:
+            raise InvalidFormula(f"unknown LTLf operator {op!r}")
+        return self._node(dual[op] if negated else op, tuple(self._nnf(a, negated) for a in args))
+
+    def prog(self, node: int, letter: frozenset) -> _Dnf:
+        """prog(node, letter) as an irredundant DNF of S/W atoms (module docstring)."""
+        key = (node, letter)
+        if key in self._memo:
+            return self._memo[key]
+        op, children, name = self.nodes[node]
+        if op == "true":
+            out = _TRUE
+        elif op == "false":
+            out = _FALSE
+        elif op in ("ap", "!ap"):
+            out = _TRUE if (name in letter) == (op == "ap") else _FALSE
+        elif op == "&":
+            out = _and(self.prog(children[0], letter), self.prog(children[1], letter))
+        elif op == "|":
+            out = _or(self.prog(children[0], letter), self.prog(children[1], letter))
+        elif op in ("X", "WX"):
+            out = frozenset({frozenset({2 * children[0] + (op == "X")})})
+        elif op in ("U", "F"):
+            now = self.prog(children[-1], letter)
+            keep = _TRUE if op == "F" else self.prog(children[0], letter)
+            out = _or(now, _and(keep, frozenset({frozenset({2 * node + 1})})))
+        else:  # R, G
+            now = self.prog(children[-1], letter)
+            keep = _FALSE if op == "G" else self.prog(children[0], letter)
+            out = _and(now, _or(keep, frozenset({frozenset({2 * node})})))
+        self._memo[key] = out
+        return out
+
+    def step(self, state: _Dnf, letter: frozenset) -> _Dnf:
+        """The state after reading ``letter``: every atom replaced by the progression of its formula."""
+        out = _FALSE
+        for term in state:
+            conjunction = _TRUE
+            for atom in term:
+                conjunction = _and(conjunction, self.prog(atom // 2, letter))
+                if not conjunction:
+                    break
+            out = _or(out, conjunction)
+        return out
+
+
+def _accepts(state: _Dnf) -> bool:
+    """The trace may end here: some term has only weak atoms."""
+    return any(all(a % 2 == 0 for a in term) for term in state)
+
+
+def ltlf_table(formula: Formula | str, propositions: Sequence[str] | None = None) -> TransitionTable:
+    """The minimal transition table of ``formula`` over the letters of its own propositions (sorted), with
+    ``outputs[q] = (accepting, False)`` (see the module docstring)."""
+    formula = as_formula(formula, propositions)
+    props = tuple(sorted(formula.propositions))
+    if len(props) > MAX_PROPOSITIONS:
+        raise InvalidFormula(
+            f"formula {str(formula)!r} uses {len(props)} propositions; the translation enumerates the 2^|P| "
+            f"letters and accepts at most {MAX_PROPOSITIONS}"
+        )
+    alphabet = letters(props)
+    progression = _Progression(formula)
+    initial: _Dnf = frozenset({frozenset({2 * progression.root + 1})})  # S(phi)
+    table = explored_table(initial, lambda state, k: progression.step(state, alphabet[k]), props,
+                           lambda state: (_accepts(state), False))
+    return minimal_table(table, ignore_empty_word=True)
+
+
+def ltlf_dfa(formula: Formula | str, propositions: Sequence[str] | None = None) -> DFA:
+    """The complete, minimal DFA over 2^AP of an LTLf formula: F = the states after a non-empty trace that
+    satisfies it; F_sec empty. AP = ``propositions`` (the model's; a formula proposition outside it is an error)
+    or, by default, the formula's propositions, sorted. States ``q0`` (iota), ``q1``, ... breadth-first."""
+    return dfa_from_table(ltlf_table(formula, propositions), propositions)
+
+
+def task_secret_dfa(task: Formula | str, secret: Formula | str | None = None,
+                    propositions: Sequence[str] | None = None) -> DFA:
+    """One minimal DFA for a task formula and a secret formula: F = states after the traces that satisfy the task,
+    F_sec = states after those that satisfy the secret (:func:`exact.automaton.product_dfa` of the two
+    :func:`ltlf_dfa`). Without a secret, F_sec is empty."""
+    task_dfa = ltlf_dfa(task, propositions)
+    if secret is None:
+        return task_dfa
+    secret_dfa = ltlf_dfa(secret, propositions)
+    return product_dfa(task_dfa, secret_dfa)
