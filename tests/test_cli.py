@@ -25,14 +25,19 @@ def run_json(capsys, *argv):
 
 @pytest.mark.parametrize("semantics", ["paper", "authors-code"])
 def test_evaluate_json_equals_the_library(capsys, semantics):
-    out = run_json(capsys, "evaluate", "--example", "uav-ground-robot", "--goals", "disjoint",
-                   "--semantics", semantics, "--horizon", "3", "--json")
-    assert KEYS <= set(out)
+    argv = ["evaluate", "--example", "uav-ground-robot", "--goals", "disjoint", "--semantics", semantics,
+            "--horizon", "3", "--json"]
     pr = load_example("uav-ground-robot", goals="disjoint", semantics=semantics)
     ev = evaluate(pr.product, pr.controller(), np.zeros((57, 3)), 3, convention=pr.convention)
-    assert out["entropy_bits"] == ev.entropy_bits and out["success_probability"] == ev.success_probability
-    assert np.array(out["success_gradient"]).shape == (57, 3)
-    np.testing.assert_array_equal(np.array(out["entropy_gradient"]), ev.entropy_gradient_bits)
+    tree = run_json(capsys, *argv, "--engine", "tree")  # the same engine as the library call: equal to the bit
+    assert KEYS <= set(tree) and tree["engine"] == "tree"
+    assert tree["entropy_bits"] == ev.entropy_bits and tree["success_probability"] == ev.success_probability
+    np.testing.assert_array_equal(np.array(tree["entropy_gradient"]), ev.entropy_gradient_bits)
+    merged = run_json(capsys, *argv)  # the default engine
+    assert merged["engine"] == "merged" and merged["nodes"] < merged["sequences"] == ev.sequences
+    assert merged["entropy_bits"] == pytest.approx(ev.entropy_bits, abs=1e-12)
+    assert np.array(merged["success_gradient"]).shape == (57, 3)
+    np.testing.assert_allclose(np.array(merged["success_gradient"]), ev.success_gradient, rtol=0, atol=1e-12)
 
 
 def test_theta_file_and_memory(capsys, tmp_path):
@@ -61,7 +66,8 @@ def test_optimize_writes_history_theta_and_plot(capsys, tmp_path):
 @pytest.mark.parametrize("argv, message", [
     (["evaluate", "--model", "x.json", "--goals", "disjoint"], "--model cannot be combined"),
     (["evaluate", "--theta", "missing.npy"], "no such file 'missing.npy'"),
-    (["evaluate", "--horizon", "12", "--max-sequences", "1000"], "would visit about"),
+    (["evaluate", "--horizon", "12", "--engine", "tree", "--max-sequences", "1000"], "would visit about"),
+    (["evaluate", "--horizon", "12", "--max-nodes", "1000"], "over the budget of 1,000"),
     (["evaluate", "--memory", "-1"], "memory length K"),
 ])
 def test_errors_are_one_clear_line(capsys, argv, message):

@@ -9,7 +9,9 @@ from pathlib import Path
 
 import numpy as np
 
+from ..engines import DEFAULT_ENGINE, ENGINES
 from ..enumeration import DEFAULT_MAX_SEQUENCES
+from ..merged import DEFAULT_MAX_NODES
 from ..errors import ExactError
 from ..examples import EXAMPLES, load_example
 from ..examples.uav_ground_robot import GOALS, SEMANTICS
@@ -33,8 +35,12 @@ def add_problem_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--alpha", type=float, help="weight of P(W_T=1) in the objective (default 1)")
     p.add_argument("--entropy-unit", choices=("bits", "nats"), default="bits", help="unit of H in the objective")
     p.add_argument("--theta", type=Path, help="parameter array (.npy or .json nested list); default 0 (uniform)")
+    p.add_argument("--engine", choices=ENGINES, default=DEFAULT_ENGINE,
+                   help="exact engine: merged prefixes (default, fast) or the tree of sequences (the oracle)")
     p.add_argument("--max-sequences", type=int, default=DEFAULT_MAX_SEQUENCES,
-                   help=f"refuse enumerations larger than this (default {DEFAULT_MAX_SEQUENCES:,})")
+                   help=f"tree engine: refuse enumerations larger than this (default {DEFAULT_MAX_SEQUENCES:,})")
+    p.add_argument("--max-nodes", type=int, default=DEFAULT_MAX_NODES,
+                   help=f"merged engine: refuse graphs larger than this (default {DEFAULT_MAX_NODES:,})")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p.add_argument("--out", type=Path, help="directory to write results into")
 
@@ -90,6 +96,11 @@ def theta_from_args(args, shape) -> np.ndarray:
     return theta
 
 
+def engine_options(args) -> dict:
+    """The engine and its budgets, as keyword arguments of :func:`exact.engines.evaluate`."""
+    return {"engine": args.engine, "max_sequences": args.max_sequences, "max_nodes": args.max_nodes}
+
+
 def evaluation_table(info: dict, ev: Evaluation) -> str:
     deficit = 1.0 - ev.total_probability
     return "\n".join([
@@ -100,7 +111,8 @@ def evaluation_table(info: dict, ev: Evaluation) -> str:
         f"P(W_T = 1)     {ev.success_probability:.12f}",
         f"P(Z_T = 1)     {ev.secret_probability:.12f}",
         f"objective      {ev.objective:.12f}   (H in {ev.entropy_unit} - alpha * P)",
-        f"sequences      {ev.sequences}   (sum_y P(y) = 1 - {deficit:.1e})",
+        f"sequences      {ev.sequences}   (sum_y P(y) = 1 - {deficit:.1e}; {ev.engine} engine"
+        + (f", {ev.nodes} nodes)" if ev.nodes is not None else ")"),
         f"|grad H|_max   {np.max(np.abs(ev.entropy_gradient)):.6g} ({ev.entropy_unit})",
         f"|grad P|_max   {np.max(np.abs(ev.success_gradient)):.6g}",
     ])

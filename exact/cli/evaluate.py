@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import json
 
-from ..enumeration import evaluate
-from .common import Settings, add_problem_options, evaluation_table, write_json
+from ..engines import evaluate
+from .common import Settings, add_problem_options, engine_options, evaluation_table, progress_bar, write_json
 
 
 def register(sub) -> None:
@@ -16,8 +16,15 @@ def register(sub) -> None:
 
 def run(args) -> int:
     s = Settings(args)
-    ev = evaluate(s.problem.product, s.controller, s.theta, s.horizon, convention=s.problem.convention,
-                  alpha=s.alpha, entropy_unit=args.entropy_unit, max_sequences=args.max_sequences)
+    layers = s.problem.convention.decisions(s.horizon) - 1
+    bar = progress_bar(layers, args.engine == "merged" and not args.json and s.horizon >= 9, desc="layers")
+    try:
+        ev = evaluate(s.problem.product, s.controller, s.theta, s.horizon, convention=s.problem.convention,
+                      alpha=s.alpha, entropy_unit=args.entropy_unit, **engine_options(args),
+                      progress=(lambda layer, nodes: bar.update(1)) if bar is not None else None)
+    finally:
+        if bar is not None:
+            bar.close()
     info = s.describe()
     payload = {**info, **ev.to_dict()}
     if args.out is not None:

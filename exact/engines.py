@@ -1,0 +1,54 @@
+"""One entry point for the exact engines: ``evaluate(..., engine="merged" | "tree")``.
+
+- ``merged`` (default): :func:`exact.merged.evaluate_merged`, layers of merged (memory, belief) nodes; fast.
+- ``tree``: :func:`exact.enumeration.evaluate`, one leaf per observation-action sequence; the simple oracle the
+  merged engine is tested against (``tests/test_merged.py``).
+
+Both return the same :class:`~exact.result.Evaluation` (``engine`` says which ran; ``nodes`` is set by the merged
+engine, ``sequences`` by both).
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+from .enumeration import DEFAULT_MAX_SEQUENCES
+from .enumeration import evaluate as evaluate_tree
+from .errors import InvalidModel
+from .merged import DEFAULT_MAX_NODES, evaluate_merged
+from .policy import FiniteStateController
+from .product import ProductPOMDP
+from .result import Evaluation, TimeConvention
+
+ENGINES = ("merged", "tree")
+DEFAULT_ENGINE = "merged"
+
+
+def evaluate(
+    product: ProductPOMDP,
+    controller: FiniteStateController,
+    theta: np.ndarray,
+    horizon: int,
+    *,
+    engine: str = DEFAULT_ENGINE,
+    convention: TimeConvention | str = TimeConvention.OBSERVE_LAST,
+    alpha: float = 1.0,
+    entropy_unit: str = "bits",
+    gradient: str = "true",
+    max_sequences: int | None = DEFAULT_MAX_SEQUENCES,
+    max_nodes: int | None = DEFAULT_MAX_NODES,
+    progress: Callable[[int, int], None] | None = None,
+) -> Evaluation:
+    """Exact H(Z_T|Y), P(W_T=1) and their gradients with the chosen engine (see the module docstring).
+
+    ``max_sequences`` bounds the tree engine, ``max_nodes`` the merged one (``None`` lifts a bound); ``progress``
+    (merged only) is called with (layer, nodes) after each layer.
+    """
+    common = dict(convention=convention, alpha=alpha, entropy_unit=entropy_unit, gradient=gradient)
+    if engine == "merged":
+        return evaluate_merged(product, controller, theta, horizon, max_nodes=max_nodes, progress=progress, **common)
+    if engine == "tree":
+        return evaluate_tree(product, controller, theta, horizon, max_sequences=max_sequences, **common)
+    raise InvalidModel(f"unknown engine {engine!r} (known: {', '.join(ENGINES)})")
