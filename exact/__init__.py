@@ -7,7 +7,9 @@ Model and task
 Controllers
     SoftmaxController, last_observations_controller, FiniteStateController          exact.policy
 Engines and results
-    evaluate, estimate_sequences   exact enumeration of observation-action sequences exact.enumeration
+    evaluate                       exact H, P and gradients; engine="merged" (default) or "tree"  exact.engines
+    evaluate_merged, evaluate_tree the two engines: merged prefixes; tree of sequences (the oracle) exact.merged, exact.enumeration
+    estimate_sequences             size of the tree enumeration, before running it                exact.enumeration
     Evaluation, TimeConvention     result type and time conventions                  exact.result
 Optimisation
     minimize_objective             fixed-step gradient descent (eq. 4)                exact.optimize
@@ -18,7 +20,10 @@ Errors
 """
 
 from .automaton import DFA, parse_guard
-from .enumeration import estimate_sequences, evaluate
+from .engines import evaluate
+from .enumeration import estimate_sequences
+from .enumeration import evaluate as evaluate_tree
+from .merged import evaluate_merged
 from .errors import EnumerationTooLarge, ExactError, InvalidAutomaton, InvalidModel, InvalidModelFile
 from .examples import load_example
 from .io import load_problem
@@ -32,6 +37,7 @@ from .result import Evaluation, TimeConvention
 __all__ = [
     "DFA", "EnumerationTooLarge", "Evaluation", "ExactError", "FiniteStateController", "InvalidAutomaton",
     "InvalidModel", "InvalidModelFile", "LabeledPOMDP", "Problem", "ProductPOMDP", "SoftmaxController",
-    "TimeConvention", "build_product", "estimate_sequences", "evaluate", "last_observations_controller",
+    "TimeConvention", "build_product", "estimate_sequences", "evaluate", "evaluate_merged", "evaluate_tree",
+    "last_observations_controller",
     "load_example", "load_problem", "minimize_objective", "parse_guard",
 ]
