@@ -19,7 +19,8 @@ Estimators, for y_1..y_M i.i.d. ~ P_theta and the score s_k = grad log P_theta(y
 
 and the baseline versions (1/M) sum_k (f_k - b_k) s_k with the leave-one-out mean b_k = sum_{j != k} f_j / (M - 1):
 b_k is independent of y_k and E[s_k] = sum_y grad P_theta(y) = grad 1 = 0, so E[b_k s_k] = E[b_k] E[s_k] = 0 and
-the estimator stays unbiased (docs/estimators.md). Every standard error is the sample standard deviation of the
+the estimator stays unbiased (docs/estimators.md); the authors' biased score below has a non-zero mean, so it takes
+no baseline. Every standard error is the sample standard deviation of the
 per-sample terms over sqrt(M).
 
 ``gradient="biased"`` (transition-last only) is the authors' estimator (spec DIFF 8): s_k gains
@@ -55,6 +56,16 @@ def _check_samples(samples) -> int:
     if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 2:
         raise InvalidModel(f"samples must be a whole number >= 2 (standard errors need two); got {samples!r}")
     return int(samples)
+
+
+def generator(rng: np.random.Generator | int | None) -> np.random.Generator:
+    """``numpy.random.default_rng(rng)`` for a Generator (used as is), a seed >= 0 or None (fresh entropy); anything
+    else raises :class:`~exact.errors.InvalidModel` naming it."""
+    if rng is None or isinstance(rng, np.random.Generator):
+        return np.random.default_rng(rng)
+    if isinstance(rng, bool) or not isinstance(rng, (int, np.integer)) or rng < 0:
+        raise InvalidModel(f"rng must be a numpy.random.Generator, a whole-number seed >= 0 or None; got {rng!r}")
+    return np.random.default_rng(int(rng))
 
 
 class _RowSampler:
@@ -154,7 +165,7 @@ class Sampler:
         """``samples`` sequences drawn from P_theta (see :class:`SampleBatch`), seeded by ``rng`` (a Generator, a
         seed, or None for fresh entropy)."""
         M = _check_samples(samples)
-        rng = np.random.default_rng(rng)
+        rng = generator(rng)
         psi = self.controller.action_probabilities(theta)
         policy = _RowSampler(psi)
         log_psi = np.log(psi)
@@ -230,6 +241,9 @@ class Sampler:
         _check_choice("baseline", baseline, BASELINES)
         _check_choice("success_estimator", success_estimator, SUCCESS_ESTIMATORS)
         _check_choice("entropy_unit", entropy_unit, ("bits", "nats"))
+        if baseline is not None and gradient == "biased":
+            raise InvalidModel("a baseline keeps the estimate's mean only for a score of mean 0; the authors' biased "
+                               "score (gradient='biased') has a non-zero mean, so it is used without a baseline")
         if not math.isfinite(alpha):
             raise InvalidModel(f"alpha must be a finite number; got {alpha!r}")
         theta = np.asarray(theta, dtype=float)

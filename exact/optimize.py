@@ -20,7 +20,7 @@ from scipy.optimize import OptimizeResult
 
 from .enumeration import DEFAULT_MAX_SEQUENCES, evaluate
 from .errors import InvalidModel
-from .estimators import SampledEvaluation, Sampler
+from .estimators import SampledEvaluation, Sampler, generator
 from .policy import FiniteStateController
 from .product import ProductPOMDP
 from .result import Evaluation, TimeConvention
@@ -126,10 +126,10 @@ def _descend_sampled(
     """The paper's algorithm: the descent on :meth:`~exact.estimators.Sampler.estimate`, ``samples`` fresh sequences
     an iteration, all drawn from one generator."""
     sampler = Sampler(product, controller, horizon, convention)
-    generator = np.random.default_rng(rng)
+    draws = generator(rng)
 
     def estimate_at(theta: np.ndarray, first: bool) -> SampledEvaluation:
-        return sampler.estimate(theta, samples, generator, **objective, **estimators)
+        return sampler.estimate(theta, samples, draws, **objective, **estimators)
 
     result = _descend(estimate_at, **loop)
     result.update(samples=samples)

@@ -13,7 +13,10 @@ default: the exact engines enumerate sequences, and horizons up to 3 stay fast.
 - :func:`product_pomdps`: a product POMDP drawn directly (random rows and final / secret masks), no DFA;
 - :func:`controllers`: :func:`~exact.policy.last_observations_controller` for a product;
 - :func:`finite_state_controllers`: softmax controllers with a random memory update and initial memory;
-- :func:`parameters`: theta arrays for a controller, entries in ``[-bound, bound]``.
+- :func:`parameters`: theta arrays for a controller, entries in ``[-bound, bound]``;
+- :func:`conventions`: the two time conventions;
+- :func:`evaluation_cases`: a whole :class:`EvaluationCase` (product, controller, theta, horizon, convention), the
+  horizon lowered until the exact engine visits at most ``max_sequences`` sequences.
 
 Example::
 
@@ -28,16 +31,18 @@ from __future__ import annotations
 
 import itertools
 import math
-from typing import Sequence
+from typing import NamedTuple, Sequence
 
 import numpy as np
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from ..automaton import DFA
+from ..enumeration import estimate_sequences
 from ..model import LabeledPOMDP
 from ..policy import FiniteStateController, SoftmaxController, last_observations_controller
 from ..product import ProductPOMDP, build_product
+from ..result import TimeConvention
 
 #: Smallest positive weight drawn before normalisation; keeps positive probabilities well away from 0.
 MIN_WEIGHT = 0.05
@@ -219,11 +224,66 @@ def parameters(draw, controller: FiniteStateController, *, bound: float = 2.0) -
     return draw(hnp.arrays(np.float64, controller.parameter_shape, elements=elements))
 
 
+def conventions() -> st.SearchStrategy[TimeConvention]:
+    """Either time convention (observe-last first, so it is what failures shrink to)."""
+    return st.sampled_from([TimeConvention.OBSERVE_LAST, TimeConvention.TRANSITION_LAST])
+
+
+class EvaluationCase(NamedTuple):
+    """Everything one call of an engine or estimator needs."""
+
+    product: ProductPOMDP
+    controller: SoftmaxController
+    theta: np.ndarray
+    horizon: int
+    convention: TimeConvention
+
+
+@st.composite
+def evaluation_cases(
+    draw,
+    *,
+    max_horizon: int = 3,
+    max_sequences: int = 2000,
+    max_states: int = 3,
+    min_states: int = 2,
+    min_actions: int = 2,
+    min_observations: int = 2,
+    bound: float = 2.0,
+) -> EvaluationCase:
+    """A random :class:`EvaluationCase`: a :func:`products` product (at least two DFA states and one proposition)
+    or a :func:`product_pomdps` one, sparse or dense rows; a :func:`controllers` or :func:`finite_state_controllers`
+    controller, choosing among a subset of the actions one time in four; :func:`parameters` in ``[-bound, bound]``;
+    a convention, and a horizon up to ``max_horizon``, lowered while
+    :func:`~exact.enumeration.estimate_sequences` exceeds ``max_sequences`` (so the exact engine stays fast)."""
+    sizes = dict(max_states=max_states, min_states=min_states, min_actions=min_actions,
+                 min_observations=min_observations, sparse=draw(st.booleans()))
+    if draw(st.booleans()):
+        product = draw(products(max_dfa_states=3, min_dfa_states=2, min_propositions=1, **sizes))
+    else:
+        product = draw(product_pomdps(**sizes))
+    subset = draw(st.integers(0, 3)) == 3  # not 0: hypothesis draws the simplest value often
+    if draw(st.booleans()):
+        controller = draw(controllers(product, max_memory=1, subset=subset))
+    else:
+        controller = draw(finite_state_controllers(product, max_memory_states=3, subset=subset))
+    theta = draw(parameters(controller, bound=bound))
+    convention = draw(conventions())
+    lowest = 0 if convention is TimeConvention.OBSERVE_LAST else 1
+    horizon = draw(st.integers(lowest, max(lowest, max_horizon)))
+    while horizon > lowest and estimate_sequences(product, controller, theta, horizon, convention)[0] > max_sequences:
+        horizon -= 1
+    return EvaluationCase(product, controller, theta, horizon, convention)
+
+
 __all__ = [
+    "EvaluationCase",
     "MIN_WEIGHT",
     "all_labels",
     "controllers",
+    "conventions",
     "dfas",
+    "evaluation_cases",
     "finite_state_controllers",
     "labeled_pomdps",
     "parameters",
