@@ -1,0 +1,195 @@
+"""The Markov chain induced by closing the loop of a product POMDP with a finite-state controller, unrolled in time.
+
+One DTMC step is one decision of :mod:`exact.result` (the paper's time convention): in state (v, x) at step t the
+controller draws a ~ psi(. | x), v emits o ~ E(. | v, a), the memory becomes x' = T(x, o), and the state moves to
+v' ~ Delta(. | v, a), except at the last decision of the observe-last convention, which emits o_T and updates the
+memory but does not move. So
+
+    P((v', x') | (v, x)) = sum_a psi(a | x) sum_{o : T(x, o) = x'} E(o | v, a) Delta(v' | v, a)    (moving step)
+    P((v,  x') | (v, x)) = sum_a psi(a | x) sum_{o : T(x, o) = x'} E(o | v, a)                     (observing step)
+
+The chain's states are ``(v, x, t)``, t = the number of decisions taken, 0..D with D = ``convention.decisions(T)``
+(T + 1 observe-last, T transition-last); the last layer t = D is absorbing. Step t moves when t < T. The state at
+t = 0 is one start state ``(None, x_0, 0)``: v_0 ~ mu_0 is drawn inside its step, so its row is the mu_0-mixture of
+the rows of (v_0, x_0) and the chain has one initial state. Only reachable states are kept, numbered layer by layer
+(start = 0), within a layer by (v, x); every transition goes from layer t to layer t + 1, so the numbering is a
+topological order. Labels: ``final`` (v in F), ``secret`` (v in F_sec), ``read`` (t = D).
+
+W_T and Z_T are read on v_T, which is the v of layer D under both conventions (observe-last does not move at its
+last step), hence
+
+    P(W_T = 1) = P=? [F<=D ("read" & "final")]    P(Z_T = 1) = P=? [F<=D ("read" & "secret")]
+
+(equal to the unbounded ``F``, as "read" holds exactly at step D). The classic ``P=? [F<=D "final"]`` is the
+probability of visiting F at some step, which equals P(W_T = 1) only when F is absorbing under the controller's
+actions (:func:`is_absorbing`); the paper's F = S x {q3, q4} and the authors' {sink1, sink3} are, a general F
+(and a general F_sec) is not.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from fractions import Fraction
+
+import numpy as np
+
+from exact.enumeration import controller_action_indices
+from exact.errors import InvalidModel
+from exact.policy import FiniteStateController
+from exact.product import ProductPOMDP
+from exact.result import TimeConvention
+
+from .errors import ExportError
+from .policies import ActionProbabilities
+from .tables import ProbabilityTables, float_tables, rational_tables
+
+#: The chain's labels, each a set of state ids.
+LABELS = ("final", "secret", "read")
+
+
+@dataclass(frozen=True, eq=False)
+class InducedDTMC:
+    """The time-unrolled closed loop (module docstring).
+
+    ``states[i] = (v, x, t)`` (``v`` None for the start state 0); ``rows[i] = ((j, p), ...)``, targets increasing,
+    p a float or (``exact``) a Fraction; ``labels[name]`` = frozenset of state ids for ``final``, ``secret``,
+    ``read``; ``decisions`` = D; ``state_names`` and ``memory_names`` name the v and x of ``states``.
+    """
+
+    states: tuple
+    rows: tuple
+    labels: dict
+    horizon: int
+    convention: TimeConvention
+    decisions: int
+    exact: bool
+    state_names: tuple
+    memory_names: tuple
+
+    @property
+    def n_states(self) -> int:
+        return len(self.states)
+
+    @property
+    def n_transitions(self) -> int:
+        return sum(len(row) for row in self.rows)
+
+    def formula(self, label: str) -> str:
+        """The PCTL formula of P(label holds at the read step), e.g. ``P=? [F<=6 ("read" & "final")]``."""
+        if label not in LABELS:
+            raise ExportError(f"unknown label {label!r} (labels: {', '.join(LABELS)})")
+        return f'P=? [F<={self.decisions} ("read" & "{label}")]'
+
+
+def check_horizon(horizon, convention: TimeConvention) -> int:
+    """T as an int: a whole number >= 1 (>= 0 for observe-last), as the engine requires."""
+    least = 1 if convention is TimeConvention.TRANSITION_LAST else 0
+    if isinstance(horizon, bool) or int(horizon) != horizon or horizon < least:
+        raise InvalidModel(f"horizon must be a whole number >= {least} under {convention.value}; got {horizon!r}")
+    return int(horizon)
+
+
+def tables_for(product: ProductPOMDP, exact: bool, tables: ProbabilityTables | None) -> ProbabilityTables:
+    """``tables`` checked to be in the requested arithmetic, or the product's own (floats, or decimals read exactly)."""
+    if tables is None:
+        return rational_tables(product) if exact else float_tables(product)
+    if tables.exact != exact:
+        raise ExportError(f"the probability tables are {'exact' if tables.exact else 'float'} but the policy is "
+                          f"{'exact' if exact else 'float'}; give both in the same arithmetic")
+    return tables
+
+
+def induced_dtmc(
+    product: ProductPOMDP,
+    controller: FiniteStateController,
+    policy: ActionProbabilities,
+    horizon: int,
+    *,
+    convention: TimeConvention | str = TimeConvention.OBSERVE_LAST,
+    tables: ProbabilityTables | None = None,
+) -> InducedDTMC:
+    """The chain of the module docstring for ``policy`` (from :func:`~model_export.policies.check_policy`); exact
+    when the policy is, with ``tables`` (default :func:`~model_export.tables.rational_tables` of the product for an
+    exact policy, :func:`~model_export.tables.float_tables` otherwise)."""
+    convention = TimeConvention(convention)
+    horizon = check_horizon(horizon, convention)
+    if not isinstance(policy, ActionProbabilities):
+        raise ExportError(f"policy must be ActionProbabilities (model_export.check_policy); got {type(policy).__name__}")
+    actions = controller_action_indices(product, controller)
+    if len(policy.rows) != controller.n_memory or any(len(row) != len(actions) for row in policy.rows):
+        raise ExportError("the policy table does not have the controller's shape (memory states, actions)")
+    tables = tables_for(product, policy.exact, tables)
+    one = Fraction(1) if policy.exact else 1.0
+    update = controller.memory_update
+    steps: dict = {}
+
+    def step(v: int, x: int, moves: bool) -> dict:
+        """{(v', x'): probability} of one decision from (v, x) (module docstring)."""
+        key = (v, x, moves)
+        if key not in steps:
+            out: dict = {}
+            for i, a in enumerate(actions):
+                psi = policy.rows[x][i]
+                if psi == 0:
+                    continue
+                for o, e in tables.emission[a][v]:
+                    x2 = int(update[x, o])
+                    for v2, d in (tables.transition[a][v] if moves else ((v, one),)):
+                        out[(v2, x2)] = out.get((v2, x2), 0) + psi * e * d
+            steps[key] = out
+        return steps[key]
+
+    decisions = convention.decisions(horizon)
+    start: dict = {}
+    for v0, mu in tables.initial:
+        for target, p in step(v0, controller.initial_memory, 0 < horizon).items():
+            start[target] = start.get(target, 0) + mu * p
+    states = [(None, controller.initial_memory, 0)]
+    successors = [start]
+    layer = sorted(start)
+    for t in range(1, decisions + 1):
+        first = len(states)
+        states.extend((v, x, t) for v, x in layer)
+        successors.extend(step(v, x, t < horizon) if t < decisions else None for v, x in layer)
+        layer = sorted({target for nxt in successors[first:] if nxt is not None for target in nxt})
+    index = {state: i for i, state in enumerate(states)}
+    rows = tuple(
+        ((i, one),) if nxt is None else tuple(sorted((index[(v2, x2, t + 1)], p) for (v2, x2), p in nxt.items()))
+        for i, ((_, _, t), nxt) in enumerate(zip(states, successors))
+    )
+    labels = {
+        "final": frozenset(i for i, (v, _, _) in enumerate(states) if v is not None and product.final[v]),
+        "secret": frozenset(i for i, (v, _, _) in enumerate(states) if v is not None and product.secret[v]),
+        "read": frozenset(i for i, (_, _, t) in enumerate(states) if t == decisions),
+    }
+    return InducedDTMC(
+        states=tuple(states), rows=rows, labels=labels, horizon=horizon, convention=convention, decisions=decisions,
+        exact=policy.exact, state_names=product.states, memory_names=tuple(getattr(
+            controller, "memory_names", range(controller.n_memory))),
+    )
+
+
+def forward_probabilities(dtmc: InducedDTMC) -> tuple:
+    """(P(W_T = 1), P(Z_T = 1)) by one forward pass over the chain in its own arithmetic: the mass of state j is
+    sum_i mass(i) P(i, j) over the layers in order (the numbering is topological), read on the ``read`` layer."""
+    mass = [0] * dtmc.n_states
+    mass[0] = Fraction(1) if dtmc.exact else 1.0
+    read = dtmc.labels["read"]
+    for i, row in enumerate(dtmc.rows):
+        if i not in read:
+            for j, p in row:
+                mass[j] += mass[i] * p
+    final, secret = (sum((mass[i] for i in read & dtmc.labels[name]), start=0 * mass[0]) for name in ("final", "secret"))
+    return final, secret
+
+
+def is_absorbing(product: ProductPOMDP, mask: np.ndarray, actions: tuple[str, ...] | None = None) -> bool:
+    """Whether no transition under ``actions`` (default: all) leaves the states of ``mask``: then "v_T in mask" and
+    "mask visited by step T" are the same event, and ``F<=k`` formulas without a time layer read W_T (or Z_T)."""
+    mask = np.asarray(mask, dtype=bool)
+    for name in product.actions if actions is None else actions:
+        if name not in product.actions:
+            raise InvalidModel(f"unknown action {name!r} (product actions: {', '.join(product.actions)})")
+        if product.transition[product.actions.index(name)][mask][:, ~mask].nnz:
+            return False
+    return True

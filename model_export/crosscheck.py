@@ -1,0 +1,200 @@
+"""Storm's verdict on our probabilities: P(W_T = 1) and P(Z_T = 1) of a controller, and bounds on P(W_T = 1).
+
+:func:`crosscheck` makes these comparisons (each a :class:`Comparison`; all must hold for ``CrossCheck.agrees``):
+
+1. float: the exact engine's P(W_T = 1) and P(Z_T = 1) (:func:`exact.enumeration.evaluate`) against Storm's
+   ``P=? [F<=D ("read" & "final")]`` and ``... "secret"`` on the float induced DTMC (:mod:`model_export.chain`),
+   within :data:`FLOAT_TOLERANCE`, for each export format; Storm's state count against the chain's;
+2. exact, when the policy and the model are rational (:mod:`model_export.tables`, :mod:`model_export.policies`):
+   the exact forward pass over the rational DTMC against Storm's rational value, equal to the last digit, for each
+   format; and the forward pass against the engine, within :data:`FLOAT_TOLERANCE`;
+3. when F (or F_sec) is absorbing under the controller's actions: the engine's value against Storm's classic
+   ``P=? [F<=D "final"]`` on the float chain (a general F is not absorbing, and then that formula is not
+   P(W_T = 1));
+4. bounds (:mod:`model_export.bounds`): P(W_T = 1) <= the observation-based optimum (belief unfolding, when it
+   completes) <= the fully observable MDP's optimum, within :data:`BOUND_TOLERANCE` for float bounds.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from fractions import Fraction
+
+import numpy as np
+
+from exact.enumeration import DEFAULT_MAX_SEQUENCES, evaluate
+from exact.errors import InvalidModel
+from exact.io import ModelSpec
+from exact.policy import SoftmaxController
+from exact.product import ProductPOMDP
+from exact.result import TimeConvention
+
+from .bounds import StormBounds, storm_bounds
+from .chain import forward_probabilities, induced_dtmc, is_absorbing
+from .drn import dtmc_drn
+from .errors import NotRational
+from .policies import softmax_policy
+from .prism import dtmc_prism
+from .storm import FORMATS, build_model
+from .tables import Number, rational_tables
+
+#: Largest difference accepted between two floating-point computations of one probability.
+FLOAT_TOLERANCE = 1e-12
+#: Slack on "P <= bound" for bounds computed in floating point (Storm's value iteration on the belief MDP).
+BOUND_TOLERANCE = 1e-9
+ARITHMETICS = ("auto", "exact", "float")
+_WRITERS = {"prism": dtmc_prism, "drn": dtmc_drn}
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """``ours`` (computed by ``source``) against ``judge`` (computed by ``judge_source``): ``relation`` '==' holds when
+    they differ by at most ``tolerance`` (0: identical Fractions), '<=' when ``ours <= judge + tolerance``."""
+
+    quantity: str
+    source: str
+    ours: Number
+    judge_source: str
+    judge: Number
+    relation: str = "=="
+    tolerance: float = FLOAT_TOLERANCE
+
+    @property
+    def difference(self) -> Number:
+        """judge - ours (exact when both are Fractions)."""
+        if isinstance(self.ours, Fraction) and isinstance(self.judge, Fraction):
+            return self.judge - self.ours
+        return float(self.judge) - float(self.ours)
+
+    @property
+    def agrees(self) -> bool:
+        if self.relation == "<=":
+            return self.difference >= -self.tolerance
+        return abs(self.difference) <= self.tolerance
+
+    def to_dict(self) -> dict:
+        out = {"quantity": self.quantity, "source": self.source, "ours": float(self.ours),
+               "judge_source": self.judge_source, "judge": float(self.judge), "relation": self.relation,
+               "difference": float(self.difference), "tolerance": self.tolerance, "agrees": self.agrees}
+        for key in ("ours", "judge", "difference"):
+            value = getattr(self, key)
+            if isinstance(value, Fraction):
+                out[f"{key}_exact"] = str(value)
+        return out
+
+
+@dataclass(frozen=True)
+class CrossCheck:
+    """The outcome of :func:`crosscheck`: the engine's ``success_probability`` = P(W_T = 1) and
+    ``secret_probability`` = P(Z_T = 1), the ``comparisons``, the induced chain's size ``dtmc_states``, ``exact``
+    (whether the exact comparisons ran; ``exact_skipped`` says why not) and the ``bounds`` (None when not asked)."""
+
+    horizon: int
+    convention: TimeConvention
+    success_probability: float
+    secret_probability: float
+    dtmc_states: int
+    comparisons: tuple
+    exact: bool
+    exact_skipped: str | None
+    bounds: StormBounds | None
+
+    @property
+    def agrees(self) -> bool:
+        return all(c.agrees for c in self.comparisons)
+
+    def to_dict(self) -> dict:
+        return {
+            "horizon": self.horizon, "convention": self.convention.value,
+            "success_probability": self.success_probability, "secret_probability": self.secret_probability,
+            "dtmc_states": self.dtmc_states, "exact": self.exact, "exact_skipped": self.exact_skipped,
+            "agrees": self.agrees, "comparisons": [c.to_dict() for c in self.comparisons],
+            "bounds": None if self.bounds is None else self.bounds.to_dict(),
+        }
+
+
+def _storm_comparisons(dtmc, checks: list, formats, tolerance: float) -> list[Comparison]:
+    """For each format, Storm's state count against the chain's, and for each ``(quantity, source, value, formula)``
+    of ``checks`` the value against Storm's value of the formula on that export of ``dtmc``."""
+    kind = "exact" if dtmc.exact else "float"
+    out = []
+    for model_format in formats:
+        model = build_model(_WRITERS[model_format](dtmc), model_format, exact=dtmc.exact)
+        judge = f"Storm {kind} {model_format.upper()}"
+        out.append(Comparison("states", "induced DTMC", dtmc.n_states, judge, model.n_states, tolerance=0))
+        out += [Comparison(quantity, source, value, f"{judge} {formula}", model.check(formula), tolerance=tolerance)
+                for quantity, source, value, formula in checks]
+    return out
+
+
+def crosscheck(
+    product: ProductPOMDP,
+    controller: SoftmaxController,
+    theta: np.ndarray | None,
+    horizon: int,
+    *,
+    convention: TimeConvention | str = TimeConvention.OBSERVE_LAST,
+    arithmetic: str = "auto",
+    spec: ModelSpec | None = None,
+    formats: tuple[str, ...] = FORMATS,
+    bounds: bool = True,
+    belief: bool = True,
+    max_sequences: int | None = DEFAULT_MAX_SEQUENCES,
+) -> CrossCheck:
+    """Run the comparisons of the module docstring for the softmax controller at ``theta`` (None = 0).
+
+    ``arithmetic``: 'auto' adds the exact comparisons when the policy (every row of theta constant) and the model
+    (``spec``'s fractions, or the product's floats read as decimals) are rational; 'exact' requires them (raises
+    :class:`NotRational` otherwise); 'float' skips them. ``bounds`` / ``belief``: compute the Storm bounds / the
+    belief unfolding among them. ``max_sequences`` is the engine's budget.
+    """
+    convention = TimeConvention(convention)
+    if arithmetic not in ARITHMETICS:
+        raise InvalidModel(f"unknown arithmetic {arithmetic!r} (known: {', '.join(ARITHMETICS)})")
+    theta = controller.zero_parameters() if theta is None else controller.check_parameters(theta)
+    ev = evaluate(product, controller, theta, horizon, convention=convention, max_sequences=max_sequences)
+    engine = {"final": ("P(W_T=1)", ev.success_probability), "secret": ("P(Z_T=1)", ev.secret_probability)}
+    dtmc = induced_dtmc(product, controller, softmax_policy(controller, theta), horizon, convention=convention)
+    checks = [(quantity, "exact engine", value, dtmc.formula(label)) for label, (quantity, value) in engine.items()]
+    checks += [(engine[label][0], "exact engine", engine[label][1], f'P=? [F<={dtmc.decisions} "{label}"]')
+               for label, mask in (("final", product.final), ("secret", product.secret))
+               if is_absorbing(product, mask, controller.actions)]
+    comparisons = _storm_comparisons(dtmc, checks, formats, FLOAT_TOLERANCE)
+
+    tables, skipped = None, None
+    if arithmetic == "float":
+        skipped = "float arithmetic was asked for"
+    else:
+        try:
+            policy = softmax_policy(controller, theta, exact=True)
+            tables = rational_tables(product, spec)
+        except NotRational as err:
+            if arithmetic == "exact":
+                raise
+            skipped = str(err)
+    if tables is not None:
+        exact_dtmc = induced_dtmc(product, controller, policy, horizon, convention=convention, tables=tables)
+        forward = dict(zip(("final", "secret"), forward_probabilities(exact_dtmc)))
+        for label, (quantity, value) in engine.items():
+            comparisons.append(Comparison(quantity, "exact forward pass", forward[label], "exact engine", value))
+        checks = [(engine[label][0], "exact forward pass", forward[label], exact_dtmc.formula(label)) for label in forward]
+        comparisons += _storm_comparisons(exact_dtmc, checks, formats, 0)
+
+    found = None
+    if bounds:
+        found = storm_bounds(product, controller.actions, horizon, tables=tables, belief=belief)
+        tolerance = 0 if found.exact else BOUND_TOLERANCE
+        comparisons.append(Comparison("P(W_T=1) bound", "exact engine", ev.success_probability,
+                                      "Storm fully observable MDP Pmax", found.fully_observable, "<=", tolerance))
+        if found.observation_based is not None:
+            comparisons.append(Comparison("P(W_T=1) bound", "exact engine", ev.success_probability,
+                                          "Storm belief unfolding Pmax", found.observation_based, "<=",
+                                          BOUND_TOLERANCE))
+            comparisons.append(Comparison("P(W_T=1) bound", "Storm belief unfolding Pmax", found.observation_based,
+                                          "Storm fully observable MDP Pmax", found.fully_observable, "<=",
+                                          BOUND_TOLERANCE))
+    return CrossCheck(
+        horizon=dtmc.horizon, convention=convention, success_probability=ev.success_probability,
+        secret_probability=ev.secret_probability, dtmc_states=dtmc.n_states, comparisons=tuple(comparisons),
+        exact=tables is not None, exact_skipped=skipped, bounds=found,
+    )

@@ -1,0 +1,133 @@
+"""PRISM programs of an induced DTMC (``dtmc``) and of a split product POMDP (``pomdp`` with ``observables``).
+
+Both programs are explicit: one command per state (per state and action for the POMDP), guarded by the full state
+valuation, so Storm builds exactly the states of the exported object (its reachable part, no more). Probabilities
+are written by :func:`~model_export.tables.probability_literal`: ``n/d`` for exact objects (Storm reads them as
+rationals in an exact build, and as the nearest double in a float build), a float's shortest repr otherwise.
+
+DTMC variables: ``v`` (product state, -1 in the start state before v_0 is drawn), ``x`` (memory state), ``t``
+(decisions taken, 0..D). POMDP variables: ``v`` (hidden), ``o`` (the last emitted observation, -1 at the start) and,
+when unrolled, ``t``; ``observables o[, t]``. Labels ``final``, ``secret``, ``read`` as in the exported object
+(:mod:`model_export.chain`, :mod:`model_export.pomdp`); Storm adds ``init`` itself. Header comments map every v, x
+and o value back to its name. Returns text; writing a file is the caller's business.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+
+from .chain import InducedDTMC
+from .errors import ExportError
+from .pomdp import SplitPOMDP
+from .tables import probability_literal
+
+#: Words PRISM reserves; an action name among them, or not an identifier, is written ``act<k>`` instead.
+RESERVED = frozenset(
+    "A C E F G I P Pmax Pmin R S U W X bool clock const ctmc ctmdp double dtmc endinit endinvariant endmodule "
+    "endobservables endplayer endrewards endsystem false filter formula func global init invariant label mdp max "
+    "min module nondeterministic observable observables of player pomdp popta prob probabilistic pta rate rewards "
+    "smg stochastic system true".split()
+)
+_IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+
+
+def action_identifiers(actions: tuple[str, ...]) -> tuple[str, ...]:
+    """The PRISM (and DRN) label of each action: its name if it is a PRISM identifier and not reserved, else
+    ``act<k>``; refuses names that would collide."""
+    out = tuple(a if _IDENTIFIER.fullmatch(a) and a not in RESERVED else f"act{k}" for k, a in enumerate(actions))
+    if len(set(out)) != len(out):
+        raise ExportError(f"the action names {', '.join(actions)} give colliding PRISM labels {', '.join(out)}")
+    return out
+
+
+def _comment_map(title: str, names) -> list[str]:
+    return [f"// {title}:"] + [f"//   {i} = {json.dumps(str(name))}" for i, name in enumerate(names)]
+
+
+def _label_line(name: str, states, valuation) -> str:
+    terms = sorted({valuation(i) for i in states})
+    return f'label "{name}" = {" | ".join(terms) if terms else "false"};'
+
+
+def _update(assignments: dict) -> str:
+    return "&".join(f"({var}'={value})" for var, value in assignments.items())
+
+
+def _distribution(row, assignments) -> str:
+    return " + ".join(f"{probability_literal(p)}:{_update(assignments(j))}" for j, p in row)
+
+
+def dtmc_prism(dtmc: InducedDTMC) -> str:
+    """The induced DTMC as a PRISM ``dtmc`` program (module docstring)."""
+
+    def values(i: int) -> dict:
+        v, x, t = dtmc.states[i]
+        return {"v": -1 if v is None else v, "x": x, "t": t}
+
+    def guard(i: int) -> str:
+        return " & ".join(f"{var}={value}" for var, value in values(i).items())
+
+    read = dtmc.labels["read"]
+    lines = [
+        f"// DTMC induced by a finite-state controller on a product POMDP: horizon T = {dtmc.horizon}, "
+        f"{dtmc.convention.value}, D = {dtmc.decisions} decisions, {dtmc.n_states} states",
+        f"// P(W_T=1) = {dtmc.formula('final')};  P(Z_T=1) = {dtmc.formula('secret')}",
+        "// state (v, x, t): product state v (-1: v_0 not yet drawn from mu_0), memory x, decisions taken t",
+        *_comment_map("product states v", dtmc.state_names),
+        *_comment_map("memory states x", dtmc.memory_names),
+        "dtmc",
+        "",
+        "module closed_loop",
+        f"  v : [-1..{len(dtmc.state_names) - 1}] init -1;",
+        f"  x : [0..{len(dtmc.memory_names) - 1}] init {dtmc.states[0][1]};",
+        f"  t : [0..{dtmc.decisions}] init 0;",
+    ]
+    lines += [f"  [] {guard(i)} -> {_distribution(row, values)};" for i, row in enumerate(dtmc.rows) if i not in read]
+    lines += [f"  [] t={dtmc.decisions} -> true;", "endmodule", ""]
+    lines += [_label_line(name, dtmc.labels[name], lambda i: f"v={dtmc.states[i][0]}") for name in ("final", "secret")]
+    lines.append(f'label "read" = t={dtmc.decisions};')
+    return "\n".join(lines) + "\n"
+
+
+def pomdp_prism(pomdp: SplitPOMDP) -> str:
+    """The split POMDP as a PRISM ``pomdp`` program with ``observables`` (module docstring)."""
+    timed = pomdp.horizon is not None
+
+    def values(i: int) -> dict:
+        v, o, t = pomdp.states[i]
+        out = {"v": -1 if v is None else v, "o": -1 if o is None else o}
+        return {**out, "t": t} if timed else out
+
+    def guard(i: int) -> str:
+        return " & ".join(f"{var}={value}" for var, value in values(i).items())
+
+    labels = action_identifiers(pomdp.actions)
+    read = pomdp.labels["read"]
+    header = "split product POMDP" + (f" unrolled to horizon {pomdp.horizon}" if timed else "")
+    lines = [
+        f"// {header}: {pomdp.n_states} states (v, o{', t' if timed else ''}); o = the observation emitted by the step "
+        f"that entered v (-1: none yet)",
+        *_comment_map("product states v", pomdp.state_names),
+        *_comment_map("observations o", pomdp.observation_symbols),
+        *_comment_map("actions", [f"{label} = {name}" for label, name in zip(labels, pomdp.actions)]),
+        "pomdp",
+        "",
+        f"observables o{', t' if timed else ''} endobservables",
+        "",
+        "module split",
+        f"  v : [-1..{len(pomdp.state_names) - 1}] init -1;",
+        f"  o : [-1..{len(pomdp.observation_symbols) - 1}] init -1;",
+    ]
+    if timed:
+        lines.append(f"  t : [0..{pomdp.horizon}] init 0;")
+    for i, choices in enumerate(pomdp.rows):
+        if i not in read:
+            lines += [f"  [{label}] {guard(i)} -> {_distribution(row, values)};" for label, row in zip(labels, choices)]
+    if timed:
+        lines += [f"  [{label}] t={pomdp.horizon} -> true;" for label in labels]
+    lines += ["endmodule", ""]
+    lines += [_label_line(name, pomdp.labels[name], lambda i: f"v={pomdp.states[i][0]}") for name in ("final", "secret")]
+    if timed:
+        lines.append(f'label "read" = t={pomdp.horizon};')
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,109 @@
+"""Storm (stormpy 2.0) as the independent judge: build exported text, check a PCTL formula at the initial state.
+
+Two steps, each testable alone: :func:`build_model` turns PRISM or DRN text into a :class:`StormModel` (float, or
+exact with ``stormpy.Rational``), :meth:`StormModel.check` returns the value at its single initial state (a float,
+or a :class:`fractions.Fraction` for exact models). PRISM must be parsed from a file, so the text goes through a
+temporary one. Exact PRISM builds run Storm's exploration checks (they refuse a row that does not sum to 1 or an
+update out of range; float builds with checks reject valid rows, see ``shared/notes/stormpy-2.0.md``). Storm's log
+goes to stdout and is silenced when this module is imported. Every Storm error is re-raised as
+:class:`~model_export.errors.StormFailure` with Storm's message.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from dataclasses import dataclass
+from fractions import Fraction
+
+import stormpy
+import stormpy.pomdp
+
+from .errors import ExportError, StormFailure
+from .tables import Number
+
+stormpy.developer.set_log_level(stormpy.developer.LogLevel.OFF)
+
+#: The formats :func:`build_model` reads.
+FORMATS = ("prism", "drn")
+_STORM_ERRORS = (RuntimeError, stormpy.exceptions.StormError)
+
+
+@dataclass(frozen=True, eq=False)
+class StormModel:
+    """A model built by Storm; ``program`` is the parsed PRISM program (None for DRN), needed to parse formulas."""
+
+    model: object
+    program: object
+    exact: bool
+
+    @property
+    def n_states(self) -> int:
+        return self.model.nr_states
+
+    def _property(self, formula: str):
+        if self.program is None:
+            return stormpy.parse_property(formula)
+        return stormpy.parse_properties(formula, self.program)[0]
+
+    def _value(self, value) -> Number:
+        return Fraction(str(value)) if self.exact else float(value)
+
+    def check(self, formula: str, *, force_fully_observable: bool = False) -> Number:
+        """The value of ``formula`` at the initial state; ``force_fully_observable`` checks a POMDP as its MDP."""
+        try:
+            result = stormpy.model_checking(self.model, self._property(formula), only_initial_states=True,
+                                            force_fully_observable=force_fully_observable)
+            return self._value(result.get_value(self._initial_state()))
+        except _STORM_ERRORS as err:
+            raise StormFailure(f"Storm could not check {formula}: {err}") from err
+
+    def belief_unfolding(self, formula: str, *, max_exploration_time: int | None = None) -> tuple[Number, bool, int]:
+        """Storm's belief unfolding of a POMDP for an unbounded ``Pmax`` formula: (value, whether the exploration
+        completed, number of belief MDP states). A completed unfolding is the optimum over observation-based policies;
+        an incomplete one only a lower bound of it."""
+        try:
+            result = stormpy.pomdp.verify_with_belief_unfolding(
+                self.model, self._property(formula), max_exploration_time=max_exploration_time
+            )
+        except _STORM_ERRORS as err:
+            raise StormFailure(f"Storm's belief unfolding failed on {formula}: {err}") from err
+        return self._value(result.value), bool(result.completed_exploration), int(result.statistics.belief_mdp_states)
+
+    def _initial_state(self) -> int:
+        initial = list(self.model.initial_states)
+        if len(initial) != 1:
+            raise StormFailure(f"the model has {len(initial)} initial states; the exports have exactly one")
+        return initial[0]
+
+
+def _temporary(text: str, suffix: str) -> str:
+    with tempfile.NamedTemporaryFile("w", suffix=suffix, delete=False, encoding="utf-8") as f:
+        f.write(text)
+    return f.name
+
+
+def build_model(text: str, model_format: str, *, exact: bool, pomdp: bool = False) -> StormModel:
+    """Parse and build exported ``text`` (``model_format`` 'prism' or 'drn'), all labels kept; exact builds use
+    rationals. ``pomdp`` keeps the choice labels Storm's POMDP analyses need."""
+    if model_format not in FORMATS:
+        raise ExportError(f"unknown model format {model_format!r} (known: {', '.join(FORMATS)})")
+    value_type = stormpy.Rational if exact else float
+    path = _temporary(text, f".{model_format}")
+    try:
+        if model_format == "drn":
+            options = stormpy.io.DirectEncodingParserOptions()
+            options.build_choice_labeling = pomdp
+            return StormModel(stormpy.build_model_from_drn[value_type](path, options=options), None, exact)
+        program = stormpy.parse_prism_program(path)
+        options = stormpy.BuilderOptions()
+        options.set_build_all_labels()
+        if pomdp:
+            options.set_build_choice_labels()
+        if exact:
+            options.set_exploration_checks(True)
+        return StormModel(stormpy.build_model[value_type](program, options=options), program, exact)
+    except _STORM_ERRORS as err:
+        raise StormFailure(f"Storm could not build the {model_format.upper()} model: {err}") from err
+    finally:
+        os.unlink(path)
