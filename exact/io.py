@@ -4,7 +4,8 @@ from a model.
 The format, ``"exact-perception/1"``, is documented field by field in ``docs/model-format.md``. In short: names of
 states, actions, observations and propositions; ``initial``, ``labels``; ``transitions[action][state][next]`` and
 ``emissions[action][state][observation]`` (``"*"`` stands for every action without its own entry); the DFA under
-``automaton``; optionally ``convention``, ``controller_actions`` and ``defaults``. The product is
+``automaton``, or an LTLf ``task`` formula and optionally a ``secret`` formula in its place (translated by
+:func:`exact.ltlf.task_secret_dfa`); optionally ``convention``, ``controller_actions`` and ``defaults``. The product is
 :func:`exact.product.build_product` (the paper's Definition 3).
 
 Probabilities are JSON numbers or strings holding a fraction or decimal (``"1/3"``, ``"0.25"``). Each is parsed to a
@@ -15,7 +16,7 @@ Every malformed file raises :class:`~exact.errors.InvalidModelFile`, whose messa
 <what is wrong>"``, e.g. ``model.json: transitions.b.s1: row sums to 0.9 (must be 1 within 1e-09)``.
 
 Public functions: :func:`load_problem`, :func:`problem_from_dict`, :func:`parse_model` (read), :func:`problem_to_dict`,
-:func:`dump_problem`, :func:`dumps` (write), :func:`write_examples` (regenerate the shipped example files).
+:func:`dump_problem`, :func:`dumps`, :func:`automaton_to_dict` (write), :func:`write_examples` (regenerate the shipped example files).
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ import scipy.sparse as sp
 
 from .automaton import DFA, parse_guard
 from .errors import ExactError, InvalidAutomaton, InvalidModel, InvalidModelFile
+from .ltlf import parse_formula, task_secret_dfa
 from .model import LabeledPOMDP, check_distribution
 from .problem import Problem
 from .product import build_product
@@ -48,8 +50,9 @@ WILDCARD = "*"
 _TOP_LEVEL = {
     "format": True, "name": False, "description": False, "states": True, "actions": True, "observations": True,
     "propositions": True, "initial": True, "labels": False, "transitions": True, "emissions": True,
-    "automaton": True, "convention": False, "controller_actions": False, "defaults": False,
-}  # key -> required
+    "automaton": False, "task": False, "secret": False, "convention": False, "controller_actions": False,
+    "defaults": False,
+}  # key -> required; "automaton", or "task" (with an optional "secret") in its place, is checked on its own
 _AUTOMATON = {"states": True, "initial": True, "final": True, "secret": True, "transitions": True}
 _EDGE = {"guard": False, "labels": False, "to": True}
 #: ``defaults`` keys, each with its Problem default and the check its value must pass.
@@ -76,7 +79,8 @@ class ModelSpec:
 
     ``initial[s]``, ``transitions[a][s][s2]`` = P(s2|s,a) and ``emissions[a][s][o]`` = E(o|s,a) hold the exact
     :class:`~fractions.Fraction` of every probability written in the file (entries not written are 0; ``"*"`` is
-    already expanded, so every action has its table). ``model`` and ``dfa`` are built from them with floats.
+    already expanded, so every action has its table). ``model`` and ``dfa`` are built from them with floats. When
+    the file gives LTLf formulas, ``task`` and ``secret`` hold them and ``automaton`` is their translation.
     """
 
     source: str
@@ -96,6 +100,8 @@ class ModelSpec:
     defaults: Mapping[str, Any]
     model: LabeledPOMDP
     dfa: DFA
+    task: str | None = None
+    secret: str | None = None
 
     def problem(self) -> Problem:
         """The :class:`~exact.problem.Problem`: the product of ``model`` and ``dfa`` (paper semantics) with this
@@ -326,7 +332,8 @@ class _Reader:
         labels = self.labels(data.get("labels", {}), "labels", states, propositions)
         transitions = self.table(data["transitions"], "transitions", actions, states, states, "state")
         emissions = self.table(data["emissions"], "emissions", actions, states, observations, "observation")
-        automaton = self.automaton(data["automaton"], "automaton", propositions)
+        formulas = self.formulas(data, propositions)
+        automaton = None if formulas else self.automaton(data["automaton"], "automaton", propositions)
         try:
             convention = TimeConvention(self.string(data.get("convention", TimeConvention.OBSERVE_LAST.value),
                                                     "convention"))
@@ -342,12 +349,17 @@ class _Reader:
 
         model = self.build("(model)", lambda: _labeled_pomdp(states, actions, observations, propositions, initial,
                                                               labels, transitions, emissions))
-        dfa = self.build("automaton", lambda: _dfa(automaton, propositions), automaton.states)
+        if formulas:
+            dfa = self.build("task", lambda: task_secret_dfa(formulas["task"], formulas.get("secret"), propositions))
+            automaton = _automaton_spec(dfa)
+        else:
+            dfa = self.build("automaton", lambda: _dfa(automaton, propositions), automaton.states)
         return ModelSpec(
             source=self.source, name=name, description=description, states=states, actions=actions,
             observations=observations, propositions=propositions, initial=initial, labels=labels,
             transitions=transitions, emissions=emissions, automaton=automaton, convention=convention,
             controller_actions=controller_actions, defaults=defaults, model=model, dfa=dfa,
+            task=formulas.get("task"), secret=formulas.get("secret"),
         )
 
     def build(self, path: str, make: Callable, dfa_states: Sequence[str] = ()):
@@ -364,6 +376,27 @@ class _Reader:
                     path = _join(_join(path, "transitions"), q)
                     break
             raise self.fail(path, message) from err
+
+    def formulas(self, data: Mapping, propositions: Sequence[str]) -> dict[str, str]:
+        """``{"task": ..., "secret": ...}`` when the file gives LTLf formulas in place of ``automaton``, each
+        parsed against ``propositions``; ``{}`` when it gives ``automaton``."""
+        given = [key for key in ("task", "secret") if key in data]
+        if "automaton" in data:
+            if given:
+                raise self.fail(given[0], "the DFA is given twice: use either 'automaton' or the LTLf formulas "
+                                          "'task' (and 'secret'), not both")
+            return {}
+        if "task" not in data:
+            raise self.fail("automaton", "required field is missing (or give the task as an LTLf formula in "
+                                         "'task', and the secret in 'secret')")
+        out = {}
+        for key in given:
+            out[key] = self.string(data[key], key)
+            try:
+                parse_formula(out[key], propositions)
+            except InvalidAutomaton as err:
+                raise self.fail(key, str(err)) from None
+        return out
 
     def labels(self, value: Any, path: str, states: Sequence[str], propositions: Sequence[str]) -> dict:
         given = self.obj(value, path)
@@ -522,6 +555,15 @@ def _labeled_pomdp(states, actions, observations, propositions, initial, labels,
     )
 
 
+def _automaton_spec(dfa: DFA) -> AutomatonSpec:
+    """The ``automaton`` field that describes ``dfa`` (built with formula-string guards, as the translator's)."""
+    return AutomatonSpec(
+        states=dfa.states, initial=dfa.initial,
+        final=tuple(q for q in dfa.states if q in dfa.final), secret=tuple(q for q in dfa.states if q in dfa.secret),
+        transitions={q: tuple(tuple(edge) for edge in dfa.transitions[q]) for q in dfa.states},
+    )
+
+
 def _dfa(automaton: AutomatonSpec, propositions: Sequence[str]) -> DFA:
     return DFA(
         states=automaton.states,
@@ -579,13 +621,7 @@ def problem_to_dict(
             {s: _sparse_row(model.emission[a, i], model.observations) for i, s in enumerate(model.states)}
             for a in range(model.n_actions)
         ]),
-        automaton={
-            "states": list(dfa.states),
-            "initial": dfa.initial,
-            "final": [q for q in dfa.states if q in dfa.final],
-            "secret": [q for q in dfa.states if q in dfa.secret],
-            "transitions": {q: [_edge(g, t) for g, t in dfa.transitions[q]] for q in dfa.states},
-        },
+        automaton=automaton_to_dict(dfa),
         convention=TimeConvention(convention).value,
     )
     if controller_actions is not None and tuple(controller_actions) != model.actions:
@@ -593,6 +629,17 @@ def problem_to_dict(
     if defaults:
         data["defaults"] = {k: defaults[k] for k in _DEFAULT_FIELDS if k in defaults}
     return data
+
+
+def automaton_to_dict(dfa: DFA) -> dict:
+    """The ``automaton`` object of a model file describing ``dfa``, as a JSON-ready dict."""
+    return {
+        "states": list(dfa.states),
+        "initial": dfa.initial,
+        "final": [q for q in dfa.states if q in dfa.final],
+        "secret": [q for q in dfa.states if q in dfa.secret],
+        "transitions": {q: [_edge(g, t) for g, t in dfa.transitions[q]] for q in dfa.states},
+    }
 
 
 def dump_problem(path: str | Path, model: LabeledPOMDP, dfa: DFA, **options) -> Path:

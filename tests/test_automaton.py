@@ -256,3 +256,140 @@ def test_step_rejects_a_non_collection_label():
     with pytest.raises(InvalidAutomaton, match=r"step: label must be a proposition name or a collection of proposition names; got 5"):
         task_dfa().step(0, 5)
     assert task_dfa().step(0, "a") == task_dfa().index("q3")  # a plain string is one proposition
+
+
+# ------------------------------------------------------------------------------------------ explicit tables
+# minimisation, products of DFAs, language comparison, guards and dot output (exact.automaton, issue 8); each is
+# checked against brute force over words (runs of the DFAs themselves) or a hand-written answer.
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+from exact.automaton import (  # noqa: E402
+    TransitionTable, dfa_from_table, guard_text, minimal_table, minimize, product_dfa, shortest_difference, to_dot,
+    transition_table,
+)
+from exact.testing.strategies import dfas  # noqa: E402
+
+AP2 = ("p", "q")
+
+
+def outputs_after(dfa, word):
+    q = dfa.states[dfa.run(word)]
+    return (q in dfa.final, q in dfa.secret)
+
+
+def words_up_to(n, propositions=AP2, *, min_length=0):
+    alphabet = all_labels(propositions)
+    for length in range(min_length, n + 1):
+        yield from itertools.product(alphabet, repeat=length)
+
+
+@settings(max_examples=60, deadline=None, derandomize=True)
+@given(dfas(AP2, max_states=5), st.booleans())
+def test_minimize_keeps_f_and_f_sec_after_every_word(dfa, ignore_empty_word):
+    small = minimize(dfa, ignore_empty_word=ignore_empty_word)
+    assert small.n_states <= dfa.n_states and small.propositions == dfa.propositions
+    for word in words_up_to(4, min_length=1 if ignore_empty_word else 0):  # 5 states: words up to 4 tell them apart
+        assert outputs_after(small, word) == outputs_after(dfa, word), word
+    assert minimize(small, ignore_empty_word=ignore_empty_word).n_states == small.n_states
+
+
+def test_minimize_by_hand():
+    """Two accepting sinks merge; a rejecting iota that nothing re-enters merges with the sink once the empty word
+    is free (the DFA of 'non-empty words' has 2 states, 1 when the empty word does not count)."""
+    dfa = DFA(states=("i", "s1", "s2"), initial="i", final={"s1", "s2"}, secret=(), propositions=("p",),
+              transitions={"i": [("p", "s1"), ("!p", "s2")], "s1": [("true", "s2")], "s2": [("true", "s1")]})
+    assert minimize(dfa).n_states == 2
+    assert minimize(dfa, ignore_empty_word=True).n_states == 1
+    re_entered = DFA(states=("i", "s"), initial="i", final={"s"}, secret=(), propositions=("p",),
+                     transitions={"i": [("p", "s"), ("!p", "i")], "s": [("true", "s")]})  # F p: iota is "waiting"
+    assert minimize(re_entered, ignore_empty_word=True).n_states == 2
+
+
+@settings(max_examples=60, deadline=None, derandomize=True)
+@given(dfas(AP2, max_states=3), dfas(("q", "r"), max_states=3))
+def test_product_dfa_reads_f_of_the_task_and_f_of_the_secret(task, secret):
+    joint = product_dfa(task, secret)
+    assert joint.propositions == ("p", "q", "r")
+    for word in words_up_to(3, ("p", "q", "r"), min_length=1):
+        task_word = [label - {"r"} for label in word]
+        secret_word = [label - {"p"} for label in word]
+        q, r = task.states[task.run(task_word)], secret.states[secret.run(secret_word)]
+        assert outputs_after(joint, word) == (q in task.final, r in secret.final), word
+
+
+@settings(max_examples=60, deadline=None, derandomize=True)
+@given(dfas(AP2, max_states=3), dfas(AP2, max_states=2), st.sampled_from([("final",), ("secret",), ("final", "secret")]))
+def test_shortest_difference_is_the_first_differing_word(first, second, compare):
+    """Against all words by length: a first difference lies within 6 letters (at most 3 x 2 pairs of states)."""
+    picks = [("final", "secret").index(c) for c in compare]
+
+    def seen(dfa, q):
+        return [(dfa.states[q] in dfa.final, dfa.states[q] in dfa.secret)[j] for j in picks]
+
+    level = [((), first.index(first.initial), second.index(second.initial))]
+    differing = []
+    for _ in range(6):
+        level = [(w + (lab,), first.step(q, lab), second.step(r, lab)) for w, q, r in level for lab in all_labels(AP2)]
+        differing += [w for w, q, r in level if seen(first, q) != seen(second, r)]
+    found = shortest_difference(first, second, compare=compare)
+    if found is None:
+        assert not differing
+    else:
+        assert found in differing and len(found) == len(differing[0])
+
+
+def test_shortest_difference_by_hand():
+    """F p and G p first differ on two letters: each one-letter word is in both ({p}) or in neither ({}); ({}, {p})
+    is in F p and not in G p, and comes first (letters in the order {}, {p})."""
+    f_p = DFA(states=("w", "d"), initial="w", final={"d"}, secret=(), propositions=("p",),
+              transitions={"w": [("p", "d"), ("!p", "w")], "d": [("true", "d")]})
+    g_p = DFA(states=("ok", "x"), initial="ok", final={"ok"}, secret=(), propositions=("p",),
+              transitions={"ok": [("p", "ok"), ("!p", "x")], "x": [("true", "x")]})
+    assert shortest_difference(f_p, g_p) == (frozenset(), frozenset({"p"}))
+    assert shortest_difference(f_p, g_p, include_empty_word=True) == ()  # iota: rejecting vs accepting
+    assert shortest_difference(f_p, f_p) is None
+    with pytest.raises(InvalidAutomaton, match="compare must name 'final' and/or 'secret'"):
+        shortest_difference(f_p, g_p, compare=("accepting",))
+
+
+@pytest.mark.parametrize("labels, text", [
+    ([{"p"}], "p & !q"),
+    ([{"p"}, {"p", "q"}], "p"),
+    ([set(), {"p"}, {"q"}, {"p", "q"}], "true"),
+    ([], "false"),
+    ([set(), {"p", "q"}], "!p & !q | p & q"),
+    ([set(), {"p"}, {"q"}], "!p | !q"),
+])
+def test_guard_text_by_hand(labels, text):
+    assert guard_text([frozenset(x) for x in labels], AP2) == text
+    if text != "false":
+        assert true_on(text, AP2) == {frozenset(x) for x in labels}
+
+
+@settings(max_examples=40, deadline=None, derandomize=True)
+@given(dfas(AP2, max_states=4))
+def test_dfa_from_table_round_trip(dfa):
+    table = transition_table(dfa, AP2)
+    again = transition_table(dfa_from_table(table), AP2)
+    assert again == TransitionTable(AP2, table.successors, table.outputs, table.initial)
+    assert minimal_table(table).outputs[0] == table.outputs[table.initial]
+
+
+def test_to_dot_by_hand():
+    dfa = DFA(states=("w", "d"), initial="w", final={"d"}, secret={"d"}, propositions=("p",),
+              transitions={"w": [("p", "d"), ("!p", "w")], "d": [("true", "d")]})
+    assert to_dot(dfa, name="F p") == "\n".join([
+        'digraph "F p" {',
+        "  rankdir=LR;",
+        '  __start [shape=point, label=""];',
+        '  "w" [shape=circle];',
+        '  "d" [shape=doublecircle, style=filled, fillcolor="#f4c7c3"];',
+        '  __start -> "w";',
+        '  "w" -> "d" [label="p"];',
+        '  "w" -> "w" [label="!p"];',
+        '  "d" -> "d" [label="true"];',
+        "}",
+        "",
+    ])

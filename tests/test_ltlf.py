@@ -479,3 +479,125 @@ def test_generated_formulas_match_mona(mona):
 
     check()
     assert len(seen) >= 500
+
+
+# --------------------------------------------------------------------------------------- model files and the CLI
+
+
+def worked_example() -> dict:
+    """The worked example of docs/model-format.md (its first ```json block), hand-built automaton included."""
+    import json
+
+    text = (ROOT / "docs" / "model-format.md").read_text(encoding="utf-8")
+    return json.loads(re.search(r"```json\n(.*?)\n```", text, re.S).group(1))
+
+
+def with_formulas(data: dict, **fields) -> dict:
+    data = {k: v for k, v in data.items() if k != "automaton"}
+    data.update(fields)
+    return data
+
+
+def test_model_file_with_formulas_gives_the_hand_built_automaton():
+    """The worked example's five-state DFA is 'X F g' (goal after the first position) x 'tau' (type at the first)."""
+    from exact import io
+
+    hand = io.problem_from_dict(worked_example())
+    spec = io.parse_model(with_formulas(worked_example(), task="X F g", secret="tau"))
+    assert (spec.task, spec.secret) == ("X F g", "tau") and spec.automaton.states == spec.dfa.states
+    assert spec.dfa.n_states == hand.dfa.n_states == 5
+    assert shortest_difference(spec.dfa, hand.dfa, compare=("final", "secret")) is None
+    problem = spec.problem()
+    controller = hand.controller()
+    ours, theirs = (evaluate(pr.product, controller, controller.zero_parameters(), hand.horizon,
+                             convention=hand.convention) for pr in (problem, hand))
+    assert (ours.entropy_bits, ours.success_probability) == (theirs.entropy_bits, theirs.success_probability)
+    # written back, the file holds the translated automaton, which reads back to the same DFA
+    again = io.problem_from_dict(io.problem_to_dict(problem.model, problem.dfa, name="again"))
+    assert shortest_difference(again.dfa, problem.dfa, compare=("final", "secret")) is None
+
+
+@pytest.mark.parametrize("fields, message", [
+    ({"automaton": {}, "task": "F g"}, "m.json: task: the DFA is given twice: use either 'automaton' or the LTLf "
+                                       "formulas 'task' (and 'secret'), not both"),
+    ({"secret": "tau"}, "m.json: automaton: required field is missing (or give the task as an LTLf formula in 'task'"),
+    ({"task": "F (g"}, "m.json: task: formula 'F (g': expected ')' or a binary operator at position 4, found the end"),
+    ({"task": "F g", "secret": "F x"}, "m.json: secret: formula 'F x': unknown proposition 'x' at position 2 (the "
+                                       "propositions are: tau, g)"),
+    ({"task": ["F g"]}, "m.json: task: must be a string, not an array"),
+])
+def test_model_file_formula_errors(fields, message):
+    from exact import io
+    from exact.errors import InvalidModelFile
+
+    data = with_formulas(worked_example(), **fields)
+    if "automaton" in fields:
+        data["automaton"] = worked_example()["automaton"]
+    with pytest.raises(InvalidModelFile) as info:
+        io.problem_from_dict(data, source="m.json")
+    assert str(info.value).startswith(message)
+
+
+def test_cli_dfa_prints_states_guards_and_sets(capsys):
+    from exact.cli import main
+
+    assert main(["dfa", PAPER_TASK, "--secret", PAPER_SECRET]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[:6] == [
+        f"task         {PAPER_TASK}",
+        "secret       tau",
+        "AP           a, p, tau",
+        "states       5: q0, q1, q2, q3, q4 (initial q0)",
+        "F            q2, q4   (the task holds)",
+        "F_sec        q3, q4   (the secret holds)",
+    ]
+    assert "  q0 -> q4  on  p & tau" in out and "  q2 -> q2  on  true" in out and len(out) == 7 + 10
+
+
+def test_cli_dfa_dot_and_json(capsys):
+    import json
+
+    from exact.cli import main
+
+    assert main(["dfa", PAPER_TASK, "--secret", PAPER_SECRET, "--dot"]) == 0
+    dot = capsys.readouterr().out
+    assert dot.startswith('digraph "DFA" {') and dot.rstrip().endswith("}")
+    assert '"q4" [shape=doublecircle, style=filled' in dot and '"q1" [shape=circle];' in dot
+    assert '"q0" -> "q1" [label="!a & !tau"];' in dot and '__start -> "q0";' in dot
+    assert main(["dfa", PAPER_TASK, "--secret", PAPER_SECRET, "--json"]) == 0
+    automaton = json.loads(capsys.readouterr().out)
+    dfa = DFA(states=automaton["states"], initial=automaton["initial"], final=automaton["final"],
+              secret=automaton["secret"], propositions=PROPOSITIONS,
+              transitions={q: [(e["guard"], e["to"]) for e in edges] for q, edges in automaton["transitions"].items()})
+    assert shortest_difference(dfa, task_dfa(), compare=("final", "secret")) is None
+
+
+def test_cli_evaluate_with_task_and_secret_equals_the_builtin_example(capsys):
+    import json
+
+    from exact.cli import main
+
+    assert main(["evaluate", "--task", PAPER_TASK, "--secret", PAPER_SECRET, "--horizon", "3", "--json"]) == 0
+    ours = json.loads(capsys.readouterr().out)
+    assert main(["evaluate", "--horizon", "3", "--json"]) == 0
+    builtin = json.loads(capsys.readouterr().out)
+    assert ours["product_states"] == builtin["product_states"] == 59
+    assert abs(ours["entropy_bits"] - builtin["entropy_bits"]) <= 1e-12
+    assert abs(ours["success_probability"] - builtin["success_probability"]) <= 1e-12
+    assert ours["problem"] == f"uav-ground-robot/overlapping/paper [task {PAPER_TASK}, secret tau]"
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["evaluate", "--semantics", "authors-code", "--task", "F a"], "--task needs --semantics paper"),
+    (["evaluate", "--secret", "tau"], "--secret needs --task"),
+    (["evaluate", "--task", "F q"], "formula 'F q': unknown proposition 'q' at position 2 (the propositions are: "
+                                    "a, p, tau)"),
+    (["dfa", "F (a"], "formula 'F (a': expected ')' or a binary operator at position 4"),
+    (["dfa", "F x", "--propositions", "a, b"], "unknown proposition 'x'"),
+])
+def test_cli_formula_errors(capsys, argv, message):
+    from exact.cli import main
+
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err

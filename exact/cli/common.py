@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +16,9 @@ from ..merged import DEFAULT_MAX_NODES
 from ..errors import ExactError
 from ..examples import EXAMPLES, load_example
 from ..examples.uav_ground_robot import GOALS, SEMANTICS
+from ..ltlf import task_secret_dfa
 from ..problem import Problem
+from ..product import build_product
 from ..result import Evaluation
 
 
@@ -24,12 +27,17 @@ class UsageError(ExactError):
 
 
 def add_problem_options(p: argparse.ArgumentParser) -> None:
-    """--example/--goals/--semantics or --model, and the controller and objective settings."""
+    """--example/--goals/--semantics or --model, optionally --task/--secret, and the controller and objective
+    settings."""
     src = p.add_argument_group("problem (a built-in example, or a JSON model file)")
     src.add_argument("--example", choices=sorted(EXAMPLES), help="built-in example (default: uav-ground-robot)")
     src.add_argument("--goals", choices=sorted(GOALS), help="example goal setting (default: overlapping)")
     src.add_argument("--semantics", choices=SEMANTICS, help="example semantics (default: paper)")
     src.add_argument("--model", type=Path, help="JSON model file (docs/model-format.md)")
+    src.add_argument("--task", metavar="FORMULA",
+                     help="LTLf task formula in place of the problem's DFA (docs/ltlf.md), e.g. '(!tau -> F a) & "
+                          "(tau -> F p)'; with the example, paper semantics only")
+    src.add_argument("--secret", metavar="FORMULA", help="LTLf secret formula (with --task), e.g. 'tau'")
     p.add_argument("--horizon", type=int, help="horizon T (default: the problem's, 5 for the example)")
     p.add_argument("--memory", type=int, help="controller memory K (last K observations; default 2)")
     p.add_argument("--alpha", type=float, help="weight of P(W_T=1) in the objective (default 1)")
@@ -51,9 +59,29 @@ def problem_from_args(args) -> Problem:
             raise UsageError("--model cannot be combined with --example, --goals or --semantics")
         from ..io import load_problem
 
-        return load_problem(args.model)
-    options = {"goals": args.goals or "overlapping", "semantics": args.semantics or "paper"}
-    return load_example(args.example or "uav-ground-robot", **options)
+        problem = load_problem(args.model)
+    else:
+        options = {"goals": args.goals or "overlapping", "semantics": args.semantics or "paper"}
+        problem = load_example(args.example or "uav-ground-robot", **options)
+    if args.task is None and args.secret is None:
+        return problem
+    if args.semantics == "authors-code":
+        raise UsageError("--task needs --semantics paper: the authors-code product is built for the states of the "
+                         "Fig. 2 DFA (docs/conventions.md)")
+    return with_formulas(problem, args.task, args.secret)
+
+
+def with_formulas(problem: Problem, task: str | None, secret: str | None) -> Problem:
+    """``problem`` with its DFA replaced by the minimal DFA of the LTLf ``task`` and ``secret``
+    (:func:`exact.ltlf.task_secret_dfa` over the model's AP), and the product rebuilt (paper, Definition 3)."""
+    if task is None:
+        raise UsageError("--secret needs --task (the task formula whose DFA it joins)")
+    if problem.model is None:
+        raise UsageError(f"--task needs the labeled POMDP of the problem; {problem.name} does not keep one")
+    dfa = task_secret_dfa(task, secret, problem.model.propositions)
+    described = f"task {task}" + (f", secret {secret}" if secret is not None else "")
+    return replace(problem, name=f"{problem.name} [{described}]", product=build_product(problem.model, dfa), dfa=dfa,
+                   description=f"{problem.description} ({described})".strip())
 
 
 class Settings:
