@@ -16,14 +16,16 @@ The action at step t is drawn with the memory of o_0..o_{t-1}: x_t = T(...T(x_0,
 from __future__ import annotations
 
 import itertools
+import math
 import numbers
 from dataclasses import dataclass
+from fractions import Fraction
 from typing import Protocol, Sequence
 
 import numpy as np
 
 from .errors import InvalidModel
-from .model import _float_array, _names
+from .model import ROW_SUM_TOLERANCE, _float_array, _names
 
 #: Largest number of memory states :func:`last_observations_controller` builds (sum of O^k, k <= K).
 MAX_MEMORY_STATES = 1_000_000
@@ -183,3 +185,121 @@ def last_observations_controller(
             update[i, o] = index[nxt]
     names = tuple(tuple(observations[o] for o in w) for w in words)
     return SoftmaxController(memory_names=names, actions=tuple(actions), observations=observations, memory_update=update)
+
+
+def _table_entry(p, what: str):
+    """One action probability as given: a rational (Fraction, int, sympy Rational) as an exact Fraction, anything
+    else as a float; negative or non-finite values raise :class:`InvalidModel` naming ``what``."""
+    if isinstance(p, numbers.Rational) and not isinstance(p, bool):
+        value = Fraction(p.numerator, p.denominator)
+    elif isinstance(p, numbers.Real) and not isinstance(p, bool):
+        value = float(p)
+    else:
+        raise InvalidModel(f"{what} is {p!r}; an action probability must be a number")
+    if not (math.isfinite(value) and value >= 0):
+        raise InvalidModel(f"{what} is {p!r} (must be a finite number >= 0)")
+    return value
+
+
+@dataclass(frozen=True, eq=False)
+class TabularController:
+    """Fixed action probabilities, psi(a_i | x) = ``probabilities[x][i]``, on the memory of ``memory`` (any
+    controller: its memory states, update T(x, o), initial memory x_0 and actions are reused as they are).
+
+    No parameters: ``parameter_shape`` is ``(0,)``, theta is the empty array (:meth:`zero_parameters`), and every
+    gradient is empty. Rational entries (``Fraction``, ``int``, sympy ``Rational``) are stored as exact Fractions
+    and a row of them must sum to exactly 1; a row holding a float must sum to 1 within ``ROW_SUM_TOLERANCE``. The
+    rational engine (:mod:`exact.rational`) reads the Fractions and refuses the floats.
+    """
+
+    memory: FiniteStateController
+    probabilities: tuple
+
+    def __post_init__(self) -> None:
+        names = self.memory_names
+        width = len(self.memory.actions)
+        try:
+            rows = [tuple(row) for row in self.probabilities]
+        except TypeError:
+            raise InvalidModel("probabilities must be a table of rows (memory states x actions); got "
+                               f"{type(self.probabilities).__name__}") from None
+        if len(rows) != self.memory.n_memory:
+            raise InvalidModel(f"probabilities have {len(rows)} rows; the memory has {self.memory.n_memory} states")
+        table = []
+        for x, row in enumerate(rows):
+            if len(row) != width:
+                raise InvalidModel(f"probabilities row of memory {names[x]!r} has {len(row)} entries; the controller "
+                                   f"has {width} actions")
+            row = tuple(_table_entry(p, f"psi({a!r} | memory {names[x]!r})") for p, a in zip(row, self.memory.actions))
+            exact = all(isinstance(p, Fraction) for p in row)
+            total = sum(row)
+            if (total != 1) if exact else not abs(total - 1.0) <= ROW_SUM_TOLERANCE:
+                rule = "exactly 1" if exact else f"1 within {ROW_SUM_TOLERANCE}"
+                raise InvalidModel(f"the action probabilities of memory {names[x]!r} sum to {total} (must be {rule})")
+            table.append(row)
+        object.__setattr__(self, "probabilities", tuple(table))
+
+    @classmethod
+    def uniform(cls, memory: FiniteStateController) -> "TabularController":
+        """psi(a | x) = 1/|A| exactly in every memory state: the softmax policy at theta = 0."""
+        share = Fraction(1, len(memory.actions))
+        return cls(memory, ((share,) * len(memory.actions),) * memory.n_memory)
+
+    @classmethod
+    def from_softmax(cls, controller: SoftmaxController, theta) -> "TabularController":
+        """The softmax policy at ``theta`` as exact fractions, which exist when every row of theta is constant
+        (psi(.|x) = 1/|A| there); another row raises :class:`InvalidModel` naming it."""
+        theta = controller.check_parameters(theta)
+        varying = np.flatnonzero(theta.max(axis=1) != theta.min(axis=1))
+        if varying.size:
+            x = int(varying[0])
+            raise InvalidModel(
+                f"theta row {x} (memory {controller.memory_names[x]!r}) is not constant, so its softmax probabilities "
+                f"exp(theta[x, a]) / sum_b exp(theta[x, b]) are not rational; exact arithmetic needs rational action "
+                f"probabilities (give a TabularController, or a theta whose rows are constant)"
+            )
+        return cls.uniform(controller)
+
+    @property
+    def actions(self) -> tuple[str, ...]:
+        return self.memory.actions
+
+    @property
+    def n_memory(self) -> int:
+        return self.memory.n_memory
+
+    @property
+    def initial_memory(self) -> int:
+        return self.memory.initial_memory
+
+    @property
+    def memory_update(self) -> np.ndarray:
+        return self.memory.memory_update
+
+    @property
+    def memory_names(self) -> tuple:
+        return getattr(self.memory, "memory_names", None) or tuple(range(self.memory.n_memory))
+
+    @property
+    def parameter_shape(self) -> tuple[int]:
+        return (0,)
+
+    def zero_parameters(self) -> np.ndarray:
+        """The empty parameter array (the table has no parameters)."""
+        return np.zeros(self.parameter_shape)
+
+    def _check_no_parameters(self, theta) -> None:
+        if np.size(theta) != 0:
+            raise InvalidModel(f"a TabularController has no parameters; theta must be empty (zero_parameters()), "
+                               f"got shape {np.shape(theta)}")
+
+    def action_probabilities(self, theta=None) -> np.ndarray:
+        """psi(a|x) as a float array of shape ``(n_memory, n_actions)``."""
+        if theta is not None:
+            self._check_no_parameters(theta)
+        return np.array([[float(p) for p in row] for row in self.probabilities])
+
+    def score_gradient(self, theta, weights) -> np.ndarray:
+        """The gradient with respect to no parameters: the empty array."""
+        self._check_no_parameters(theta)
+        return np.zeros(self.parameter_shape)

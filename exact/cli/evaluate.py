@@ -1,21 +1,40 @@
-"""``exact-perception evaluate``: exact H, P and their gradients at one theta."""
+"""``exact-perception evaluate``: exact H, P and their gradients at one theta; with ``--exact``, in exact rational
+arithmetic (P as a fraction, H to ``--digits`` digits; see :mod:`exact.rational`)."""
 
 from __future__ import annotations
 
 import json
+from fractions import Fraction
 
 from ..engines import evaluate
-from .common import Settings, add_problem_options, engine_options, evaluation_table, progress_bar, write_json
+from ..examples.uav_ground_robot import rational_model
+from ..policy import TabularController
+from ..rational import (
+    RationalEvaluation, RationalModel, RationalProduct, decimal_digits, evaluate_rational, rational_product,
+)
+from .common import (
+    Settings, UsageError, add_problem_options, engine_options, evaluation_table, progress_bar, write_json,
+)
+
+#: The exact tables of each built-in example, by name (for ``--exact``).
+EXAMPLE_RATIONAL_MODELS = {"uav-ground-robot": rational_model}
 
 
 def register(sub) -> None:
     p = sub.add_parser("evaluate", help="exact H, P and their gradients at one theta")
     add_problem_options(p)
+    p.add_argument("--exact", action="store_true",
+                   help="exact rational arithmetic: P as a fraction, H to --digits digits, no gradients (needs "
+                        "rational model data and a theta whose rows are constant, e.g. the default 0; --max-nodes "
+                        "bounds its merged pass)")
+    p.add_argument("--digits", type=int, default=30, help="with --exact: significant digits of H (default 30)")
     p.set_defaults(handler=run)
 
 
 def run(args) -> int:
     s = Settings(args)
+    if args.exact:
+        return run_exact(args, s)
     layers = s.problem.convention.decisions(s.horizon) - 1
     bar = progress_bar(layers, args.engine == "merged" and not args.json and s.horizon >= 9, desc="layers")
     try:
@@ -30,4 +49,61 @@ def run(args) -> int:
     if args.out is not None:
         write_json(args.out / "evaluation.json", payload)
     print(json.dumps(payload) if args.json else evaluation_table(info, ev))
+    return 0
+
+
+def exact_product(args, s: Settings) -> RationalProduct:
+    """The rational twin of the problem's product: from the model file's exact tables, or the example's."""
+    if args.model is not None:
+        from ..io import read_model
+
+        return rational_product(s.problem.product, RationalModel.from_spec(read_model(args.model)))
+    return rational_product(s.problem.product, EXAMPLE_RATIONAL_MODELS[args.example or "uav-ground-robot"](
+        args.goals or "overlapping"))
+
+
+def exact_payload(info: dict, ev: RationalEvaluation, alpha: Fraction, unit: str, digits: int) -> dict:
+    """The JSON object of ``evaluate --exact``: exact values as strings (``*_exact`` fractions, ``*_digits``
+    decimals), their floats under the float engine's keys."""
+    objective = ev.objective(alpha, digits, unit)
+    return {
+        **info, "engine": "rational", "digits": digits, "alpha": float(alpha), "entropy_unit": unit,
+        "success_probability_exact": str(ev.success_probability), "success_probability": float(ev.success_probability),
+        "secret_probability_exact": str(ev.secret_probability), "secret_probability": float(ev.secret_probability),
+        "total_probability_exact": str(ev.total_probability),
+        "entropy_bits_digits": ev.entropy_digits(digits, "bits"), "entropy_bits": ev.entropy_bits,
+        "entropy_nats_digits": ev.entropy_digits(digits, "nats"), "entropy_nats": ev.entropy_nats,
+        "entropy_nats_expression": str(ev.entropy_expression("nats")),
+        "objective_digits": decimal_digits(objective, digits), "objective": float(objective),
+        "sequences": ev.sequences, "posterior_values": len(ev.posterior_law), "nodes": ev.nodes,
+    }
+
+
+def run_exact(args, s: Settings) -> int:
+    if args.digits < 1:
+        raise UsageError(f"--digits must be >= 1; got {args.digits}")
+    controller = TabularController.from_softmax(s.controller, s.theta)
+    ev = evaluate_rational(exact_product(args, s), controller, s.horizon, convention=s.problem.convention,
+                           max_nodes=args.max_nodes)
+    info = s.describe()
+    # alpha as the decimal it was written in (the shortest repr of the float read from it)
+    payload = exact_payload(info, ev, Fraction(repr(s.alpha)), args.entropy_unit, args.digits)
+    if args.out is not None:
+        write_json(args.out / "evaluation.json", payload)
+    if args.json:
+        print(json.dumps(payload))
+        return 0
+    print("\n".join([
+        f"problem        {info['problem']} ({info['product_states']} product states, {info['convention']})",
+        f"settings       T = {info['horizon']}, K = {info['memory']}, uniform policy (theta rows constant), "
+        f"alpha = {payload['alpha']:g}, exact rational arithmetic",
+        f"P(W_T = 1)     {ev.success_probability}   (= {decimal_digits(ev.success_probability, args.digits)})",
+        f"P(Z_T = 1)     {ev.secret_probability}",
+        f"H(Z_T | Y)     {payload['entropy_bits_digits']} bits",
+        f"               {payload['entropy_nats_digits']} nats",
+        f"objective      {payload['objective_digits']}   (H in {args.entropy_unit} - alpha * P)",
+        f"sequences      {ev.sequences}   (sum_y P(y) = {ev.total_probability} exactly)",
+        f"closed form    H = sum_r c_r log r over {len(ev.log_coefficients())} rationals r "
+        f"({len(ev.posterior_law)} posterior values); --json prints it",
+    ]))
     return 0

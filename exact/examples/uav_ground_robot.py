@@ -27,7 +27,9 @@ Two semantics:
 from __future__ import annotations
 
 import itertools
+import numbers
 from collections import deque
+from fractions import Fraction
 
 import numpy as np
 import scipy.sparse as sp
@@ -37,6 +39,7 @@ from ..errors import InvalidModel
 from ..model import LabeledPOMDP
 from ..problem import Problem
 from ..product import ProductPOMDP, build_product
+from ..rational import RationalModel
 from ..result import TimeConvention
 
 NODES = 6
@@ -47,20 +50,29 @@ PROPOSITIONS = ("a", "p", "tau")
 GOALS = {"overlapping": ({3, 4}, {4}), "disjoint": ({3}, {4})}
 SEMANTICS = ("paper", "authors-code")
 
-#: GRAPH[action, node, next node] (Fig. 1 as the authors' code defines it; DIFF 1: 3->2 and 4->2 are action b).
+_HALF, _NINE_TENTHS, _TENTH = Fraction(1, 2), Fraction(9, 10), Fraction(1, 10)
+#: The exact source of the graph: GRAPH_FRACTIONS[action][node] = {next node: P(next | node, action)} (Fig. 1 as the
+#: authors' code defines it; DIFF 1: 3->2 and 4->2 are action b); c always stays.
+GRAPH_FRACTIONS: tuple = tuple(
+    tuple(rows[a] if a < 2 else {node: Fraction(1)} for node, rows in enumerate([
+        ({1: _HALF, 2: _HALF}, {1: _HALF, 2: _HALF}),
+        ({3: _HALF, 4: _HALF}, {3: _HALF, 4: _HALF}),
+        ({3: _HALF, 4: _HALF}, {3: _HALF, 4: _HALF}),
+        ({5: Fraction(1)}, {1: _NINE_TENTHS, 2: _TENTH}),
+        ({5: Fraction(1)}, {1: _TENTH, 2: _NINE_TENTHS}),
+        ({3: _NINE_TENTHS, 4: _TENTH}, {3: _TENTH, 4: _NINE_TENTHS}),
+    ]))
+    for a in range(3)
+)
+#: P(o = robot's node | co-located); n otherwise.
+SENSOR_ACCURACY = _NINE_TENTHS
+
+#: GRAPH[action, node, next node] = float(GRAPH_FRACTIONS[action][node][next node]) (each entry correctly rounded).
 GRAPH = np.zeros((3, NODES, NODES))
-for _node, _rows in {
-    0: ({1: 0.5, 2: 0.5}, {1: 0.5, 2: 0.5}),
-    1: ({3: 0.5, 4: 0.5}, {3: 0.5, 4: 0.5}),
-    2: ({3: 0.5, 4: 0.5}, {3: 0.5, 4: 0.5}),
-    3: ({5: 1.0}, {1: 0.9, 2: 0.1}),
-    4: ({5: 1.0}, {1: 0.1, 2: 0.9}),
-    5: ({3: 0.9, 4: 0.1}, {3: 0.1, 4: 0.9}),
-}.items():
-    for _a, _row in enumerate(_rows):
+for _a, _rows in enumerate(GRAPH_FRACTIONS):
+    for _node, _row in enumerate(_rows):
         for _nxt, _p in _row.items():
-            GRAPH[_a, _node, _nxt] = _p
-    GRAPH[2, _node, _node] = 1.0  # c always stays
+            GRAPH[_a, _node, _nxt] = float(_p)
 
 
 def robot_policy(goal_nodes: set[int], *, discount: float = 0.9) -> tuple[int, ...]:
@@ -100,8 +112,8 @@ def labeled_pomdp(goals: str = "overlapping", adversary_prior: float = 0.5) -> L
             for g2, u2 in itertools.product(range(NODES), range(NODES)):
                 transition[a, i, index[(g2, u2, tau)]] = chains[tau][g, g2] * GRAPH[a, u, u2]
             if g == u:
-                emission[a, i, g] = 0.9
-                emission[a, i, OBSERVATIONS.index("n")] = 0.1
+                emission[a, i, g] = float(SENSOR_ACCURACY)
+                emission[a, i, OBSERVATIONS.index("n")] = float(1 - SENSOR_ACCURACY)
             else:
                 emission[a, i, OBSERVATIONS.index("n")] = 1.0
         labels.append(({"tau"} if tau else set()) | ({"a"} if u == 2 else set()) | ({"p"} if g == u else set()))
@@ -116,6 +128,28 @@ def labeled_pomdp(goals: str = "overlapping", adversary_prior: float = 0.5) -> L
         initial=initial,
         propositions=PROPOSITIONS,
         labels=tuple(labels),
+    )
+
+
+def rational_model(goals: str = "overlapping", adversary_prior: Fraction = Fraction(1, 2)) -> RationalModel:
+    """The exact numbers of :func:`labeled_pomdp` (same states, actions and observations) as a
+    :class:`~exact.rational.RationalModel`: P(s2|s,a) = chain_tau(g -> g2) * graph(u -> u2 | a) and the sensor, from
+    :data:`GRAPH_FRACTIONS` and :data:`SENSOR_ACCURACY`; ``adversary_prior`` = P(tau = 1) must be rational."""
+    if goals not in GOALS:
+        raise InvalidModel(f"unknown goal setting {goals!r} (known: {', '.join(GOALS)})")
+    if not (isinstance(adversary_prior, numbers.Rational) and 0 <= adversary_prior <= 1):
+        raise InvalidModel(f"adversary_prior must be a rational probability in [0, 1]; got {adversary_prior!r}")
+    robot = [robot_policy(g) for g in GOALS[goals]]  # robot[tau][g] = the robot's action at node g
+    states = tuple(itertools.product(range(NODES), range(NODES), (0, 1)))
+    transition = [[{state_name(g2, u2, tau): pg * pu
+                    for g2, pg in GRAPH_FRACTIONS[robot[tau][g]][g].items() for u2, pu in GRAPH_FRACTIONS[a][u].items()}
+                   for g, u, tau in states] for a in range(len(ACTIONS))]
+    emission = [[{str(g): SENSOR_ACCURACY, "n": 1 - SENSOR_ACCURACY} if g == u else {"n": 1} for g, u, _ in states]
+                for _ in ACTIONS]
+    prior = Fraction(adversary_prior)
+    return RationalModel(
+        states=tuple(state_name(*s) for s in states), actions=ACTIONS, observations=OBSERVATIONS,
+        transition=transition, emission=emission, initial={state_name(0, 5, 0): 1 - prior, state_name(0, 5, 1): prior},
     )
 
 

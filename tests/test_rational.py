@@ -1,0 +1,475 @@
+"""Rational mode (:mod:`exact.rational`): exact P(W_T = 1), P(y), posteriors, and H(Z_T | Y) in closed form.
+
+Where each expected number comes from:
+
+- a hidden coin whose posteriors and closed form are derived by hand in the docstrings below;
+- an exact brute-force oracle written here (:func:`exact_brute_force`): every state path v_0..v_T multiplied out in
+  Fractions entry by entry, grouped by y, with no beliefs and no merging;
+- the float engine :func:`exact.enumeration.evaluate` (itself checked against a float brute force in
+  tests/test_enumeration.py), to 1e-12, on random rational models and on the paper's example;
+- the paper example's P(W_5 = 1) = 8/27 under authors-code, derived by hand in tests/test_examples.py, and
+  P(Z_T = 1) = 1/2 under paper semantics (the type prior, docs/conventions.md);
+- sympy's own evaluation of the closed form (``evalf``), against the mpmath digits.
+"""
+
+from __future__ import annotations
+
+import json
+from fractions import Fraction
+
+import mpmath
+import numpy as np
+import pytest
+import sympy
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from exact.cli import main
+from exact.enumeration import evaluate
+from exact.errors import EnumerationTooLarge, ExactError, InvalidModel
+from exact.examples import load_example
+from exact.examples.uav_ground_robot import rational_model
+from exact.io import read_model
+from exact.policy import SoftmaxController, TabularController, last_observations_controller
+from exact.rational import (
+    NotRational, RationalModel, RationalProduct, decimal_digits, evaluate_rational, exact_number, rational_product,
+    sequence_posteriors,
+)
+from exact.result import TimeConvention
+from exact.testing.strategies import controllers, finite_state_controllers
+
+OBSERVE_LAST, TRANSITION_LAST = TimeConvention.OBSERVE_LAST, TimeConvention.TRANSITION_LAST
+SETTINGS = dict(deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
+F = Fraction
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# Oracle and random rational models
+# ----------------------------------------------------------------------------------------------------------------
+
+
+def exact_brute_force(product: RationalProduct, controller: TabularController, horizon: int, convention) -> dict:
+    """{(observations, actions): [P(y), P(y, Z_T = 1), P(y, W_T = 1)]} by walking every state path with every action
+    and observation, multiplying mu_0, psi, E and Delta entry by entry in Fractions (observe-last: the last step
+    emits and does not move)."""
+    observe_last = TimeConvention(convention) is OBSERVE_LAST
+    decisions = horizon + 1 if observe_last else horizon
+    acts = [product.actions.index(a) for a in controller.actions]
+    joint: dict = {}
+
+    def memory(observations: tuple) -> int:
+        x = controller.initial_memory
+        for o in observations:
+            x = int(controller.memory_update[x, o])
+        return x
+
+    def walk(t: int, v: int, prob: Fraction, observations: tuple, actions: tuple) -> None:
+        if t == decisions:
+            entry = joint.setdefault((observations, actions), [F(0), F(0), F(0)])
+            entry[0] += prob
+            entry[1] += prob if product.secret[v] else 0
+            entry[2] += prob if product.final[v] else 0
+            return
+        x = memory(observations)
+        for i, a in enumerate(acts):
+            for o, e in product.emission[a][v]:
+                p = prob * controller.probabilities[x][i] * e
+                if p == 0:
+                    continue
+                if observe_last and t == decisions - 1:
+                    walk(t + 1, v, p, observations + (o,), actions + (i,))
+                    continue
+                for v2, d in product.transition[a][v]:
+                    walk(t + 1, v2, p * d, observations + (o,), actions + (i,))
+
+    for v0, p0 in product.initial:
+        walk(0, v0, p0, (), ())
+    return joint
+
+
+def _rational_rows(draw, count: int, width: int) -> list[list[Fraction]]:
+    """``count`` probability rows of ``width`` Fractions, integer weights 1..6 over their sum, a zero one time in
+    four (a row of zeros gets one positive entry)."""
+    rows = []
+    for _ in range(count):
+        weights = [0 if draw(st.integers(0, 3)) == 3 else draw(st.integers(1, 6)) for _ in range(width)]
+        if not any(weights):
+            weights[draw(st.integers(0, width - 1))] = 1
+        rows.append([F(w, sum(weights)) for w in weights])
+    return rows
+
+
+@st.composite
+def rational_products(draw, *, max_states: int = 3, max_actions: int = 2, max_observations: int = 3):
+    """A random RationalProduct (2..max states, actions, observations), masks with a state in and out."""
+    N = draw(st.integers(2, max_states))
+    A = draw(st.integers(1, max_actions))
+    O = draw(st.integers(2, max_observations))
+    masks = []
+    for _ in range(2):
+        mask = [draw(st.booleans()) for _ in range(N)]
+        if all(mask) or not any(mask):
+            mask[draw(st.integers(0, N - 1))] ^= True
+        masks.append(mask)
+    return RationalProduct(
+        states=tuple(f"v{i}" for i in range(N)), actions=tuple(f"a{i}" for i in range(A)),
+        observations=tuple(f"o{i}" for i in range(O)),
+        transition=[_rational_rows(draw, N, N) for _ in range(A)], emission=[_rational_rows(draw, N, O) for _ in range(A)],
+        initial=_rational_rows(draw, 1, N)[0], final=masks[0], secret=masks[1],
+    )
+
+
+@st.composite
+def rational_cases(draw, *, max_horizon: int = 3):
+    """(rational product, its float twin, a tabular controller with random rational rows on a last-K or random
+    memory, horizon, convention)."""
+    product = draw(rational_products())
+    twin = product.to_float()
+    subset = draw(st.integers(0, 3)) == 1
+    if draw(st.booleans()):
+        memory = draw(controllers(twin, max_memory=1, subset=subset))
+    else:
+        memory = draw(finite_state_controllers(twin, max_memory_states=3, subset=subset))
+    controller = TabularController(memory, _rational_rows(draw, memory.n_memory, len(memory.actions)))
+    convention = draw(st.sampled_from([OBSERVE_LAST, TRANSITION_LAST]))
+    horizon = draw(st.integers(0 if convention is OBSERVE_LAST else 1, max_horizon))
+    return product, twin, controller, horizon, convention
+
+
+def assert_rational_equals_float(product, twin, controller, horizon, convention):
+    """The rational engine's values equal the float engine's on the float twin to 1e-12; sum_y P(y) = 1 exactly.
+    Returns the rational result."""
+    got = evaluate_rational(product, controller, horizon, convention=convention)
+    want = evaluate(twin, controller, controller.zero_parameters(), horizon, convention=convention)
+    assert got.total_probability == 1
+    assert abs(float(got.success_probability) - want.success_probability) <= 1e-12
+    assert abs(float(got.secret_probability) - want.secret_probability) <= 1e-12
+    assert abs(got.entropy_nats - want.entropy_nats) <= 1e-12
+    assert abs(got.entropy_bits - want.entropy_bits) <= 1e-12
+    assert got.sequences == want.sequences
+    assert sum(got.posterior_law.values()) == 1
+    return got
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# Hand-derived: a hidden coin
+# ----------------------------------------------------------------------------------------------------------------
+
+
+def coin(prior_heads: Fraction = F(1, 3), accuracy: Fraction = F(3, 4)) -> RationalProduct:
+    """A coin that never changes, heads with probability ``prior_heads``; ``look`` reads it correctly with
+    probability ``accuracy`` (observations h, t). F = F_sec = {heads}."""
+    wrong = 1 - accuracy
+    return RationalProduct(
+        states=("heads", "tails"), actions=("look",), observations=("h", "t"),
+        transition=[[[1, 0], [0, 1]]], emission=[[[accuracy, wrong], [wrong, accuracy]]],
+        initial=[prior_heads, 1 - prior_heads], final=[True, False], secret=[True, False],
+    )
+
+
+def one_state_memory(actions=("look",), observations=("h", "t")) -> SoftmaxController:
+    return last_observations_controller(observations, actions, 0)
+
+
+@pytest.mark.parametrize("convention, horizon", [(OBSERVE_LAST, 0), (TRANSITION_LAST, 1)])
+def test_coin_closed_form_by_hand(convention, horizon) -> None:
+    """One look (observe-last T = 0, or transition-last T = 1: the move is the identity). By hand:
+    P(h) = 1/3 * 3/4 + 2/3 * 1/4 = 5/12, P(heads | h) = (1/4) / (5/12) = 3/5; P(t) = 7/12, P(heads | t) = 1/7.
+    H = 5/12 h(3/5) + 7/12 h(1/7), i.e. c_{3/5} = -5/12 * 3/5 = -1/4, c_{2/5} = -1/6, c_{1/7} = -1/12,
+    c_{6/7} = -1/2; P(W_T = 1) = P(Z_T = 1) = 1/3."""
+    ev = evaluate_rational(coin(), TabularController.uniform(one_state_memory()), horizon, convention=convention)
+    assert ev.success_probability == F(1, 3) and ev.secret_probability == F(1, 3) and ev.total_probability == 1
+    assert ev.posterior_law == {F(1, 7): F(7, 12), F(3, 5): F(5, 12)}
+    assert ev.log_coefficients() == {F(1, 7): F(-1, 12), F(2, 5): F(-1, 6), F(3, 5): F(-1, 4), F(6, 7): F(-1, 2)}
+    log, R = sympy.log, sympy.Rational
+    hand = -R(1, 4) * log(R(3, 5)) - R(1, 6) * log(R(2, 5)) - R(1, 12) * log(R(1, 7)) - R(1, 2) * log(R(6, 7))
+    assert sympy.expand(ev.entropy_expression("nats") - hand) == 0
+    assert sympy.expand(ev.entropy_expression("bits") - hand / log(2)) == 0
+    assert ev.sequences == 2
+
+
+def test_digits_equal_sympy_evaluation_of_the_closed_form() -> None:
+    """mpmath digits of H (bits and nats) = sympy's evalf of the closed form, at 30 and 60 digits."""
+    ev = evaluate_rational(coin(F(2, 7), F(5, 9)), TabularController.uniform(one_state_memory()), 0)
+    for unit in ("bits", "nats"):
+        for digits in (30, 60):
+            text = ev.entropy_digits(digits, unit)
+            assert len(text.replace("0.", "", 1).lstrip("0")) == digits
+            with mpmath.workdps(digits + 20):
+                reference = mpmath.mpf(str(sympy.N(ev.entropy_expression(unit), digits + 15)))
+                assert abs(mpmath.mpf(text) - reference) <= mpmath.mpf(10) ** (-digits) * reference
+    assert decimal_digits(F(8, 27), 12) == "0.296296296296"
+
+
+def test_objective_is_h_minus_alpha_p_exactly() -> None:
+    """H - alpha P with alpha = 1/2: the coin's H (bits, hand form above) minus 1/6, to 40 digits."""
+    ev = evaluate_rational(coin(), TabularController.uniform(one_state_memory()), 0)
+    expected = sympy.N(ev.entropy_expression("bits") - sympy.Rational(1, 6), 50)
+    with mpmath.workdps(50):
+        assert abs(ev.objective(F(1, 2), 40) - mpmath.mpf(str(expected))) <= mpmath.mpf(10) ** -40
+    with pytest.raises(NotRational, match="alpha is the float 0.5"):
+        ev.objective(0.5)
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# Random rational models: rational = float engine, per-sequence values = exact brute force
+# ----------------------------------------------------------------------------------------------------------------
+
+
+def test_rational_equals_float_engine_on_random_rational_models() -> None:
+    seen = {"entropy": 0, "cases": 0, "merged": 0}
+
+    @settings(max_examples=150, **SETTINGS)
+    @given(rational_cases())
+    def run(case) -> None:
+        got = assert_rational_equals_float(*case)
+        seen["entropy"] += got.entropy_nats > 1e-9
+        seen["merged"] += got.nodes < got.sequences
+        seen["cases"] += 1
+
+    run()
+    assert seen["entropy"] >= 0.5 * seen["cases"] and seen["merged"] >= 0.3 * seen["cases"]
+
+
+def test_every_sequence_equals_exact_brute_force_on_random_models() -> None:
+    """sequence_posteriors lists exactly the oracle's sequences, with P(y), P(Z_T=1|y), P(W_T=1|y) equal as
+    Fractions; the merged engine's posterior law is the per-sequence one grouped by z."""
+
+    @settings(max_examples=80, **SETTINGS)
+    @given(rational_cases(max_horizon=2))
+    def run(case) -> None:
+        product, _, controller, horizon, convention = case
+        oracle = exact_brute_force(product, controller, horizon, convention)
+        listed = sequence_posteriors(product, controller, horizon, convention=convention)
+        assert len(listed) == len(oracle)
+        law: dict = {}
+        for seq in listed:
+            p_y, p_z, p_w = oracle[(seq.observations, seq.actions)]
+            assert seq.probability == p_y and seq.secret_posterior == p_z / p_y and seq.success_posterior == p_w / p_y
+            assert seq.memories[0] == controller.initial_memory
+            law[seq.secret_posterior] = law.get(seq.secret_posterior, 0) + seq.probability
+        assert evaluate_rational(product, controller, horizon, convention=convention).posterior_law == law
+
+    run()
+
+
+def test_float_tabular_controller_in_the_float_engine() -> None:
+    """A TabularController holding floats runs in the float engine (empty gradients) and equals the rational engine
+    run with the same probabilities as Fractions."""
+    product = coin()
+    memory = last_observations_controller(("h", "t"), ("look",), 1)
+    twin = product.to_float()
+    exact = TabularController(memory, [[1], [1], [1]])
+    floats = TabularController(memory, [[1.0], [1.0], [1.0]])
+    got = evaluate(twin, floats, floats.zero_parameters(), 2)
+    want = evaluate_rational(product, exact, 2)
+    assert abs(got.entropy_nats - want.entropy_nats) <= 1e-14 and got.entropy_gradient_nats.shape == (0,)
+    with pytest.raises(NotRational, match=r"psi\('look' \| memory \(\)\) is the float 1.0"):
+        evaluate_rational(product, floats, 2)
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# The paper's example at theta = 0
+# ----------------------------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("goals", ["overlapping", "disjoint"])
+@pytest.mark.parametrize("semantics", ["paper", "authors-code"])
+def test_paper_example_at_theta_zero_equals_float_engine(semantics: str, goals: str) -> None:
+    """T = 5, K = 2, the uniform policy: rational = float to 1e-12; authors-code P(W_5 = 1) = 8/27 and (overlapping)
+    P(Z_5 = 1) = 11/54 by hand (tests/test_examples.py); paper P(Z_5 = 1) = 1/2 (the type prior)."""
+    problem = load_example("uav-ground-robot", goals=goals, semantics=semantics)
+    exact = rational_product(problem.product, rational_model(goals))
+    controller = TabularController.uniform(problem.controller())
+    got = assert_rational_equals_float(exact, problem.product, controller, 5, problem.convention)
+    softmax = problem.controller()
+    float_run = evaluate(problem.product, softmax, softmax.zero_parameters(), 5, convention=problem.convention)
+    assert abs(got.entropy_bits - float_run.entropy_bits) <= 1e-12
+    if semantics == "authors-code":
+        assert got.success_probability == F(8, 27)
+        if goals == "overlapping":
+            assert got.secret_probability == F(11, 54)
+    else:
+        assert got.secret_probability == F(1, 2)
+    assert got.nodes < got.sequences / 3  # merging pays off
+
+
+def test_lifted_example_equals_the_float_product_entry_by_entry() -> None:
+    """rational_product keeps the float product's states, masks and support, every entry within 1e-12 of it."""
+    problem = load_example("uav-ground-robot", goals="overlapping", semantics="authors-code")
+    exact = rational_product(problem.product, rational_model("overlapping"))
+    twin = exact.to_float()
+    assert exact.states == problem.product.states and exact.actions == problem.product.actions
+    np.testing.assert_allclose(exact.dense_transition().astype(float), problem.product.dense_transition(), rtol=0,
+                               atol=1e-15)
+    assert all(sum(row) == 1 for row in exact.dense_transition().reshape(-1, exact.n_states))
+    np.testing.assert_allclose(twin.emission, problem.product.emission, rtol=0, atol=1e-15)
+    assert (twin.final == problem.product.final).all() and (twin.secret == problem.product.secret).all()
+    assert exact.transition[0][0] == tuple(sorted(exact.transition[0][0]))
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# Model files with fractions
+# ----------------------------------------------------------------------------------------------------------------
+
+
+def coin_file(tmp_path, prior: str = "1/3", accuracy: str = "3/4", wrong: str = "1/4"):
+    """The coin above as a model file with probabilities written as fractions: the label c marks heads, and the
+    DFA (q_h, q_t) reads it, so F = F_sec = S x {q_h} is "heads"."""
+    data = {
+        "format": "exact-perception/1", "name": "coin", "states": ["heads", "tails"], "actions": ["look"],
+        "observations": ["h", "t"], "propositions": ["c"],
+        "initial": {"heads": prior, "tails": str(1 - Fraction(prior))}, "labels": {"heads": ["c"]},
+        "transitions": {"look": {"heads": {"heads": 1}, "tails": {"tails": 1}}},
+        "emissions": {"look": {"heads": {"h": accuracy, "t": wrong}, "tails": {"h": wrong, "t": accuracy}}},
+        "automaton": {"states": ["qh", "qt"], "initial": "qt", "final": ["qh"], "secret": ["qh"],
+                      "transitions": {"qh": [{"guard": "c", "to": "qh"}, {"guard": "!c", "to": "qt"}],
+                                      "qt": [{"guard": "c", "to": "qh"}, {"guard": "!c", "to": "qt"}]}},
+        "defaults": {"horizon": 0, "memory": 0},
+    }
+    path = tmp_path / "coin.json"
+    path.write_text(json.dumps(data))
+    return path
+
+
+def test_model_file_with_fraction_strings(tmp_path) -> None:
+    """The coin as a JSON file with "1/3", "3/4": the same exact values as the hand derivation."""
+    spec = read_model(coin_file(tmp_path))
+    problem = spec.problem()
+    exact = rational_product(problem.product, RationalModel.from_spec(spec))
+    ev = evaluate_rational(exact, TabularController.uniform(problem.controller()), 0)
+    assert ev.success_probability == F(1, 3) and ev.posterior_law == {F(1, 7): F(7, 12), F(3, 5): F(5, 12)}
+
+
+def test_shipped_example_files_are_refused_naming_the_rounded_row() -> None:
+    """The shipped example files hold float products such as 0.09000000000000001 (0.1 * 0.9 in floats): read
+    exactly, such a row does not sum to 1, and rational mode says which row."""
+    spec = read_model("exact/examples/uav-ground-robot-disjoint.json")
+    with pytest.raises(InvalidModel, match=r"transition row P\(\.\|s='g5u5t0', a='a'\) sums to "
+                                           r"500000000000000011/500000000000000000, not exactly 1"):
+        RationalModel.from_spec(spec)
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# Refusals
+# ----------------------------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("value, kind", [(0.5, "the float 0.5"), (np.float64(0.5), "the float 0.5"),
+                                         (sympy.Float(0.5), "the float 0.5"), ("1/2", "not a number: '1/2'")])
+def test_float_entries_are_refused_naming_the_row_and_entry(value, kind) -> None:
+    emission = [[[F(3, 4), F(1, 4)], [value, F(1, 2)]]]
+    with pytest.raises(NotRational, match=rf"emission row E\(\.\|v='tails', a='look'\): entry for 'h' is {kind}"):
+        RationalProduct(states=("heads", "tails"), actions=("look",), observations=("h", "t"),
+                        transition=[[[1, 0], [0, 1]]], emission=emission, initial=[F(1, 3), F(2, 3)],
+                        final=[True, False], secret=[True, False])
+
+
+def test_exact_numbers_accepted() -> None:
+    assert exact_number(sympy.Rational(2, 3), "x") == F(2, 3) and exact_number(np.int64(1), "x") == 1
+    assert isinstance(exact_number(3, "x"), Fraction)
+    with pytest.raises(NotRational, match="x is the float"):
+        exact_number(True * 1.0, "x")
+    with pytest.raises(NotRational):
+        exact_number(True, "x")
+
+
+def test_rows_must_sum_to_exactly_one() -> None:
+    with pytest.raises(InvalidModel, match=r"initial distribution mu_0 sums to 999/1000, not exactly 1"):
+        RationalModel(states=("s",), actions=("a",), observations=("o",), transition=[[[1]]], emission=[[[1]]],
+                      initial={"s": F(999, 1000)})
+    with pytest.raises(InvalidModel, match=r"transition row P\(\.\|s='s', a='a'\): unknown entry 'z'"):
+        RationalModel(states=("s",), actions=("a",), observations=("o",), transition=[[{"z": 1}]], emission=[[[1]]],
+                      initial=[1])
+    with pytest.raises(InvalidModel, match="transition has no entry for action .a."):
+        RationalModel(states=("s",), actions=("a",), observations=("o",), transition={"b": [[1]]}, emission=[[[1]]],
+                      initial=[1])
+
+
+def test_softmax_controller_and_varying_theta_are_refused() -> None:
+    memory = one_state_memory(("look", "skip"))
+    product = RationalProduct(states=("s",), actions=("look", "skip"), observations=("h", "t"),
+                              transition=[[[1]], [[1]]], emission=[[[1, 0]], [[0, 1]]], initial=[1], final=[True],
+                              secret=[False])
+    with pytest.raises(NotRational, match="a SoftmaxController has none in general"):
+        evaluate_rational(product, memory, 1)
+    with pytest.raises(InvalidModel, match=r"theta row 0 \(memory \(\)\) is not constant"):
+        TabularController.from_softmax(memory, [[0.0, 1.0]])
+    assert TabularController.from_softmax(memory, [[2.5, 2.5]]).probabilities == ((F(1, 2), F(1, 2)),)
+
+
+def test_tabular_controller_checks_its_table() -> None:
+    memory = one_state_memory(("look", "skip"))
+    with pytest.raises(InvalidModel, match=r"memory \(\) sum to 2/3 \(must be exactly 1\)"):
+        TabularController(memory, [[F(1, 3), F(1, 3)]])
+    with pytest.raises(InvalidModel, match=r"psi\('skip' \| memory \(\)\) is -1"):
+        TabularController(memory, [[2, -1]])
+    with pytest.raises(InvalidModel, match="1 entries; the controller has 2 actions"):
+        TabularController(memory, [[1]])
+    with pytest.raises(InvalidModel, match="theta must be empty"):
+        TabularController.uniform(memory).action_probabilities(np.zeros((1, 2)))
+    mixed = TabularController(memory, [[sympy.Rational(1, 3), 2 / 3]])
+    assert mixed.probabilities == ((F(1, 3), 2 / 3),)
+
+
+def test_lift_refuses_tables_of_another_model() -> None:
+    """The disjoint-goal tables do not describe the overlapping-goal product: at node 4 the nominal robot stays
+    (action c, goals {3, 4}) in one and moves to 5 (action a, goal {3}) in the other, so g4u5 -> g4u3 (UAV 5 -> 3
+    with 9/10 under a) has probability 0.9 in the product and 0 in the tables."""
+    problem = load_example("uav-ground-robot", goals="overlapping", semantics="paper")
+    with pytest.raises(InvalidModel, match=r"Delta\('g4u3t0\|q1' \| 'g4u5t0\|q1', 'a'\) is 0.9 in the product but 0 "
+                                           r"in the rational model: the tables do not describe this product"):
+        rational_product(problem.product, rational_model("disjoint"))
+
+
+def test_horizon_and_budget_are_checked() -> None:
+    controller = TabularController.uniform(one_state_memory())
+    with pytest.raises(InvalidModel, match="horizon must be a whole number >= 1 for transition-last"):
+        evaluate_rational(coin(), controller, 0, convention=TRANSITION_LAST)
+    with pytest.raises(EnumerationTooLarge, match="more than 3 \\(memory, belief\\) nodes") as refused:
+        evaluate_rational(coin(), controller, 5, max_nodes=3)
+    assert refused.value.budget == 3
+    with pytest.raises(InvalidModel, match="needs a RationalProduct"):
+        evaluate_rational(coin().to_float(), controller, 1)
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# Command line
+# ----------------------------------------------------------------------------------------------------------------
+
+
+def test_cli_exact_prints_the_fraction_and_30_digits(capsys) -> None:
+    """authors-code, T = 5, theta = 0: P = 8/27 (by hand), H to 30 digits as the library computes it."""
+    assert main(["evaluate", "--exact", "--semantics", "authors-code"]) == 0
+    out = capsys.readouterr().out
+    problem = load_example("uav-ground-robot", semantics="authors-code")
+    ev = evaluate_rational(rational_product(problem.product, rational_model("overlapping")),
+                           TabularController.uniform(problem.controller()), 5, convention=problem.convention)
+    assert "P(W_T = 1)     8/27   (= 0.296296296296296296296296296296)" in out
+    assert f"H(Z_T | Y)     {ev.entropy_digits(30)} bits" in out and len(ev.entropy_digits(30)) == 32
+
+
+def test_cli_exact_json_and_model_file(capsys, tmp_path) -> None:
+    assert main(["evaluate", "--exact", "--model", str(coin_file(tmp_path)), "--digits", "40", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["success_probability_exact"] == "1/3" and out["total_probability_exact"] == "1"
+    assert out["engine"] == "rational" and out["sequences"] == 2
+    hand = 5 / 12 * _h(3 / 5) + 7 / 12 * _h(1 / 7)
+    assert abs(out["entropy_nats"] - hand) <= 1e-15 and len(out["entropy_nats_digits"]) == 42
+    assert abs(float(out["objective_digits"]) - (hand / np.log(2) - 1 / 3)) <= 1e-15
+
+
+def _h(z: float) -> float:
+    return float(-z * np.log(z) - (1 - z) * np.log(1 - z))
+
+
+def test_cli_exact_refuses_a_varying_theta(capsys, tmp_path) -> None:
+    theta = np.zeros((57, 3))
+    theta[3, 1] = 0.5
+    np.save(tmp_path / "theta.npy", theta)
+    assert main(["evaluate", "--exact", "--theta", str(tmp_path / "theta.npy")]) == 2
+    assert "theta row 3 (memory ('2',)) is not constant" in capsys.readouterr().err
+
+
+def test_errors_are_exact_errors() -> None:
+    assert issubclass(NotRational, ExactError) and issubclass(NotRational, ValueError)
