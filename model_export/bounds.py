@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 from exact.product import ProductPOMDP
 
+from .chain import label_atom
 from .drn import pomdp_drn
 from .pomdp import split_pomdp
 from .storm import build_model
@@ -72,12 +73,13 @@ def storm_bounds(
     fix the arithmetic; ``belief=False`` skips the belief unfolding."""
     pomdp = split_pomdp(product, actions, horizon=horizon, tables=tables)
     model = build_model(pomdp_drn(pomdp), "drn", exact=pomdp.exact, pomdp=True)
-    fully_observable = model.check(f'Pmax=? [F<={horizon} ("read" & "final")]', force_fully_observable=True)
+    target = f'("read" & {label_atom("final", pomdp.labels["final"])})'
+    fully_observable = model.check(f"Pmax=? [F<={horizon} {target}]", force_fully_observable=True)
     observation_based, complete, beliefs = None, False, None
     if belief:
         if pomdp.exact:
             model = build_model(pomdp_drn(split_pomdp(product, actions, horizon=horizon)), "drn", exact=False, pomdp=True)
-        value, complete, beliefs = model.belief_unfolding('Pmax=? [F ("read" & "final")]',
+        value, complete, beliefs = model.belief_unfolding(f"Pmax=? [F {target}]",
                                                           max_exploration_time=max_exploration_time)
         observation_based = value if complete else None
     return StormBounds(

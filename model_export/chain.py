@@ -33,8 +33,8 @@ from fractions import Fraction
 
 import numpy as np
 
-from exact.enumeration import controller_action_indices
 from exact.errors import InvalidModel
+from exact.operators import check_engine_arguments, controller_action_indices
 from exact.policy import FiniteStateController
 from exact.product import ProductPOMDP
 from exact.result import TimeConvention
@@ -76,17 +76,24 @@ class InducedDTMC:
 
     def formula(self, label: str) -> str:
         """The PCTL formula of P(label holds at the read step), e.g. ``P=? [F<=6 ("read" & "final")]``."""
+        return f'P=? [F<={self.decisions} ("read" & {self.atom(label)})]'
+
+    def visit_formula(self, label: str) -> str:
+        """The PCTL formula of P(label holds at some step <= D), ``P=? [F<=D "final"]``: the probability of W_T = 1
+        only when the label's set is absorbing (module docstring)."""
+        return f"P=? [F<={self.decisions} {self.atom(label)}]"
+
+    def atom(self, label: str) -> str:
+        """``"label"``, or ``false`` when no state has the label (a DRN file declares only the labels it uses)."""
         if label not in LABELS:
             raise ExportError(f"unknown label {label!r} (labels: {', '.join(LABELS)})")
-        return f'P=? [F<={self.decisions} ("read" & "{label}")]'
+        return label_atom(label, self.labels[label])
 
 
-def check_horizon(horizon, convention: TimeConvention) -> int:
-    """T as an int: a whole number >= 1 (>= 0 for observe-last), as the engine requires."""
-    least = 1 if convention is TimeConvention.TRANSITION_LAST else 0
-    if isinstance(horizon, bool) or int(horizon) != horizon or horizon < least:
-        raise InvalidModel(f"horizon must be a whole number >= {least} under {convention.value}; got {horizon!r}")
-    return int(horizon)
+def label_atom(label: str, states) -> str:
+    """A PCTL atom for a label: ``"label"``, or ``false`` when ``states`` is empty, since Storm reads no label from a
+    DRN file that no state carries."""
+    return f'"{label}"' if states else "false"
 
 
 def tables_for(product: ProductPOMDP, exact: bool, tables: ProbabilityTables | None) -> ProbabilityTables:
@@ -111,8 +118,8 @@ def induced_dtmc(
     """The chain of the module docstring for ``policy`` (from :func:`~model_export.policies.check_policy`); exact
     when the policy is, with ``tables`` (default :func:`~model_export.tables.rational_tables` of the product for an
     exact policy, :func:`~model_export.tables.float_tables` otherwise)."""
-    convention = TimeConvention(convention)
-    horizon = check_horizon(horizon, convention)
+    convention = check_engine_arguments(convention, horizon, 1.0, "bits", "true")
+    horizon = int(horizon)
     if not isinstance(policy, ActionProbabilities):
         raise ExportError(f"policy must be ActionProbabilities (model_export.check_policy); got {type(policy).__name__}")
     actions = controller_action_indices(product, controller)

@@ -2,9 +2,10 @@
 
 :func:`crosscheck` makes these comparisons (each a :class:`Comparison`; all must hold for ``CrossCheck.agrees``):
 
-1. float: the exact engine's P(W_T = 1) and P(Z_T = 1) (:func:`exact.enumeration.evaluate`) against Storm's
-   ``P=? [F<=D ("read" & "final")]`` and ``... "secret"`` on the float induced DTMC (:mod:`model_export.chain`),
-   within :data:`FLOAT_TOLERANCE`, for each export format; Storm's state count against the chain's;
+1. float: the exact engine's P(W_T = 1) and P(Z_T = 1) (:func:`exact.engines.evaluate`, the tree engine by
+   default) against Storm's ``P=? [F<=D ("read" & "final")]`` and ``... "secret"`` on the float induced DTMC
+   (:mod:`model_export.chain`), within :data:`FLOAT_TOLERANCE`, for each export format; Storm's state count
+   against the chain's;
 2. exact, when the policy and the model are rational (:mod:`model_export.tables`, :mod:`model_export.policies`):
    the exact forward pass over the rational DTMC against Storm's rational value, equal to the last digit, for each
    format; and the forward pass against the engine, within :data:`FLOAT_TOLERANCE`;
@@ -22,7 +23,7 @@ from fractions import Fraction
 
 import numpy as np
 
-from exact.enumeration import DEFAULT_MAX_SEQUENCES, evaluate
+from exact.engines import evaluate
 from exact.errors import InvalidModel
 from exact.io import ModelSpec
 from exact.policy import SoftmaxController
@@ -127,6 +128,30 @@ def _storm_comparisons(dtmc, checks: list, formats, tolerance: float) -> list[Co
     return out
 
 
+def exact_inputs(
+    product: ProductPOMDP,
+    controller: SoftmaxController | None = None,
+    theta: np.ndarray | None = None,
+    *,
+    arithmetic: str = "auto",
+    spec: ModelSpec | None = None,
+) -> tuple:
+    """``(policy, tables, skipped)`` for exact arithmetic: the exact policy at ``theta`` (None without a controller)
+    and the rational tables of the product (from ``spec`` if given), or ``(None, None, reason)`` when ``arithmetic``
+    is 'float', or is 'auto' and an input is not rational; 'exact' raises :class:`NotRational` instead."""
+    if arithmetic not in ARITHMETICS:
+        raise InvalidModel(f"unknown arithmetic {arithmetic!r} (known: {', '.join(ARITHMETICS)})")
+    if arithmetic == "float":
+        return None, None, "float arithmetic was asked for"
+    try:
+        policy = None if controller is None else softmax_policy(controller, theta, exact=True)
+        return policy, rational_tables(product, spec), None
+    except NotRational as err:
+        if arithmetic == "exact":
+            raise
+        return None, None, str(err)
+
+
 def crosscheck(
     product: ProductPOMDP,
     controller: SoftmaxController,
@@ -139,55 +164,48 @@ def crosscheck(
     formats: tuple[str, ...] = FORMATS,
     bounds: bool = True,
     belief: bool = True,
-    max_sequences: int | None = DEFAULT_MAX_SEQUENCES,
+    **engine_options,
 ) -> CrossCheck:
     """Run the comparisons of the module docstring for the softmax controller at ``theta`` (None = 0).
 
     ``arithmetic``: 'auto' adds the exact comparisons when the policy (every row of theta constant) and the model
     (``spec``'s fractions, or the product's floats read as decimals) are rational; 'exact' requires them (raises
     :class:`NotRational` otherwise); 'float' skips them. ``bounds`` / ``belief``: compute the Storm bounds / the
-    belief unfolding among them. ``max_sequences`` is the engine's budget.
+    belief unfolding among them. ``engine_options`` choose the exact engine and its budgets
+    (:func:`exact.engines.evaluate`: ``engine``, default 'tree', the enumeration oracle; ``max_sequences``,
+    ``max_nodes``).
     """
     convention = TimeConvention(convention)
-    if arithmetic not in ARITHMETICS:
-        raise InvalidModel(f"unknown arithmetic {arithmetic!r} (known: {', '.join(ARITHMETICS)})")
     theta = controller.zero_parameters() if theta is None else controller.check_parameters(theta)
-    ev = evaluate(product, controller, theta, horizon, convention=convention, max_sequences=max_sequences)
+    policy, tables, skipped = exact_inputs(product, controller, theta, arithmetic=arithmetic, spec=spec)
+    engine_options.setdefault("engine", "tree")
+    ev = evaluate(product, controller, theta, horizon, convention=convention, **engine_options)
+    source = f"{engine_options['engine']} engine"
     engine = {"final": ("P(W_T=1)", ev.success_probability), "secret": ("P(Z_T=1)", ev.secret_probability)}
     dtmc = induced_dtmc(product, controller, softmax_policy(controller, theta), horizon, convention=convention)
-    checks = [(quantity, "exact engine", value, dtmc.formula(label)) for label, (quantity, value) in engine.items()]
-    checks += [(engine[label][0], "exact engine", engine[label][1], f'P=? [F<={dtmc.decisions} "{label}"]')
+    checks = [(quantity, source, value, dtmc.formula(label)) for label, (quantity, value) in engine.items()]
+    checks += [(engine[label][0], source, engine[label][1], dtmc.visit_formula(label))
                for label, mask in (("final", product.final), ("secret", product.secret))
                if is_absorbing(product, mask, controller.actions)]
     comparisons = _storm_comparisons(dtmc, checks, formats, FLOAT_TOLERANCE)
 
-    tables, skipped = None, None
-    if arithmetic == "float":
-        skipped = "float arithmetic was asked for"
-    else:
-        try:
-            policy = softmax_policy(controller, theta, exact=True)
-            tables = rational_tables(product, spec)
-        except NotRational as err:
-            if arithmetic == "exact":
-                raise
-            skipped = str(err)
     if tables is not None:
         exact_dtmc = induced_dtmc(product, controller, policy, horizon, convention=convention, tables=tables)
         forward = dict(zip(("final", "secret"), forward_probabilities(exact_dtmc)))
         for label, (quantity, value) in engine.items():
-            comparisons.append(Comparison(quantity, "exact forward pass", forward[label], "exact engine", value))
-        checks = [(engine[label][0], "exact forward pass", forward[label], exact_dtmc.formula(label)) for label in forward]
+            comparisons.append(Comparison(quantity, "exact forward pass", forward[label], source, value))
+        checks = [(engine[label][0], "exact forward pass", forward[label], exact_dtmc.formula(label))
+                  for label in forward]
         comparisons += _storm_comparisons(exact_dtmc, checks, formats, 0)
 
     found = None
     if bounds:
         found = storm_bounds(product, controller.actions, horizon, tables=tables, belief=belief)
         tolerance = 0 if found.exact else BOUND_TOLERANCE
-        comparisons.append(Comparison("P(W_T=1) bound", "exact engine", ev.success_probability,
+        comparisons.append(Comparison("P(W_T=1) bound", source, ev.success_probability,
                                       "Storm fully observable MDP Pmax", found.fully_observable, "<=", tolerance))
         if found.observation_based is not None:
-            comparisons.append(Comparison("P(W_T=1) bound", "exact engine", ev.success_probability,
+            comparisons.append(Comparison("P(W_T=1) bound", source, ev.success_probability,
                                           "Storm belief unfolding Pmax", found.observation_based, "<=",
                                           BOUND_TOLERANCE))
             comparisons.append(Comparison("P(W_T=1) bound", "Storm belief unfolding Pmax", found.observation_based,

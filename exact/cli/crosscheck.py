@@ -1,0 +1,65 @@
+"""``exact-perception crosscheck``: Storm's P(W_T=1) and P(Z_T=1) against ours, and Storm's bounds on P(W_T=1)
+(:func:`model_export.crosscheck`; docs/storm.md). Exit status 1 when a comparison fails."""
+
+from __future__ import annotations
+
+import json
+
+from model_export import crosscheck
+from model_export.storm import FORMATS
+
+from .common import Settings, add_problem_options, engine_options, write_json
+from .export import add_arithmetic_option
+
+
+def register(sub) -> None:
+    p = sub.add_parser("crosscheck", help="Storm's P(W_T=1) and P(Z_T=1) against ours, and Storm's bounds")
+    add_problem_options(p)
+    add_arithmetic_option(p)
+    p.add_argument("--format", choices=FORMATS + ("both",), default="both", help="exports Storm reads (default both)")
+    p.add_argument("--no-bounds", action="store_true", help="skip Storm's bounds on P(W_T=1)")
+    p.add_argument("--no-belief", action="store_true", help="bounds without Storm's belief unfolding")
+    p.set_defaults(handler=run)
+
+
+def table(info: dict, result) -> str:
+    lines = [
+        f"problem        {info['problem']} ({info['product_states']} product states, {info['convention']})",
+        f"settings       T = {info['horizon']}, K = {info['memory']}, theta shape {tuple(info['parameter_shape'])}; "
+        f"induced DTMC: {result.dtmc_states} states",
+        f"exact checks   {'yes' if result.exact else 'no: ' + result.exact_skipped}",
+    ]
+    for c in result.comparisons:
+        ok = "ok" if c.agrees else "DISAGREES"
+        lines.append(f"{c.quantity:<15}{float(c.ours):.17g} ({c.source})  {c.relation}  {float(c.judge):.17g} "
+                     f"({c.judge_source})   difference {float(c.difference):.3g}   {ok}")
+    if result.bounds is not None:
+        b = result.bounds
+        belief = ("belief unfolding incomplete" if b.observation_based is None
+                  else f"{float(b.observation_based):.12g} (best observation-based policy, {b.belief_states} beliefs)")
+        lines.append(f"bounds         P(W_T=1) = {result.success_probability:.12g} <= {belief} <= "
+                     f"{float(b.fully_observable):.12g} (fully observable MDP)")
+    failed = sum(not c.agrees for c in result.comparisons)
+    lines.append(f"verdict        {'all' if not failed else failed} of {len(result.comparisons)} comparisons "
+                 f"{'agree' if not failed else 'DISAGREE'}")
+    return "\n".join(lines)
+
+
+def run(args) -> int:
+    s = Settings(args)
+    pr = s.problem
+    spec = None
+    if args.model is not None:
+        from exact.io import read_model
+
+        spec = read_model(args.model)
+    formats = FORMATS if args.format == "both" else (args.format,)
+    result = crosscheck(pr.product, s.controller, s.theta, s.horizon, convention=pr.convention,
+                        arithmetic=args.arithmetic, spec=spec, formats=formats, bounds=not args.no_bounds,
+                        belief=not args.no_belief, **engine_options(args))
+    info = s.describe()
+    payload = {**info, **result.to_dict()}
+    if args.out is not None:
+        write_json(args.out / "crosscheck.json", payload)
+    print(json.dumps(payload) if args.json else table(info, result))
+    return 0 if result.agrees else 1

@@ -1,0 +1,65 @@
+"""``exact-perception export``: the product POMDP (observation-splitting encoding) or the DTMC a controller induces
+on it, as a PRISM program or a DRN file (:mod:`model_export`; docs/storm.md)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from model_export import dtmc_drn, dtmc_prism, induced_dtmc, pomdp_drn, pomdp_prism, softmax_policy, split_pomdp
+from model_export.crosscheck import ARITHMETICS, exact_inputs
+
+from .common import Settings, add_problem_options
+
+WRITERS = {("dtmc", "prism"): dtmc_prism, ("dtmc", "drn"): dtmc_drn,
+           ("pomdp", "prism"): pomdp_prism, ("pomdp", "drn"): pomdp_drn}
+
+
+def add_arithmetic_option(p) -> None:
+    p.add_argument("--arithmetic", choices=ARITHMETICS, default="auto",
+                   help="exact: rational probabilities (needs a rational model and, for a DTMC, a theta whose rows are "
+                        "constant, e.g. the default 0); float: shortest float reprs; auto (default): exact if possible")
+
+
+def register(sub) -> None:
+    p = sub.add_parser("export", conflict_handler="resolve",
+                       help="write the product POMDP or the induced DTMC as a PRISM program or a DRN file")
+    add_problem_options(p)
+    p.add_argument("--format", choices=("prism", "drn"), required=True, help="PRISM program or Storm's DRN")
+    p.add_argument("--what", choices=("pomdp", "dtmc"), required=True,
+                   help="pomdp: the product POMDP with observations split into the state; dtmc: the chain the "
+                        "controller at --theta induces over --horizon")
+    add_arithmetic_option(p)
+    p.add_argument("--unroll", action="store_true",
+                   help="pomdp: add the step counter t = 0..--horizon and the label 'read' at t = T")
+    p.add_argument("--out", dest="out_file", type=Path, required=True, help="the file to write")
+    p.set_defaults(handler=run, out=None)
+
+
+def run(args) -> int:
+    s = Settings(args)
+    pr = s.problem
+    spec = None
+    if args.model is not None:
+        from exact.io import read_model
+
+        spec = read_model(args.model)
+    if args.what == "dtmc":
+        policy, tables, skipped = exact_inputs(pr.product, s.controller, s.theta, arithmetic=args.arithmetic,
+                                               spec=spec)
+        policy = policy or softmax_policy(s.controller, s.theta)
+        exported = induced_dtmc(pr.product, s.controller, policy, s.horizon, convention=pr.convention, tables=tables)
+    else:
+        _, tables, skipped = exact_inputs(pr.product, arithmetic=args.arithmetic, spec=spec)
+        exported = split_pomdp(pr.product, pr.controller_actions, horizon=s.horizon if args.unroll else None,
+                               tables=tables)
+    args.out_file.parent.mkdir(parents=True, exist_ok=True)
+    args.out_file.write_text(WRITERS[(args.what, args.format)](exported))
+    payload = {**s.describe(), "what": args.what, "format": args.format, "file": str(args.out_file),
+               "states": exported.n_states, "exact": exported.exact, "exact_skipped": skipped}
+    if args.json:
+        print(json.dumps(payload))
+    else:
+        arithmetic = "exact rationals" if exported.exact else f"floats ({skipped})"
+        print(f"wrote {args.out_file}: {args.what} with {exported.n_states} states, {args.format}, {arithmetic}")
+    return 0
