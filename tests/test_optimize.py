@@ -70,3 +70,94 @@ def test_misuse_is_refused_before_any_work(example):
         minimize_objective(pr.product, c, 2, convention=pr.convention, step=-1.0)
     with pytest.raises(EnumerationTooLarge, match="horizon 9"):
         minimize_objective(pr.product, c, 9, convention=pr.convention, max_sequences=1000)
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# method="sampled": the paper's algorithm on the same loop
+# ----------------------------------------------------------------------------------------------------------------
+
+
+def test_sampled_steps_are_theta_minus_step_times_the_estimate(example):
+    # Rebuilt by hand from Sampler.estimate with one generator seeded alike: theta_{k+1} = theta_k - eta * estimate.
+    from exact.estimators import Sampler
+
+    pr, c = example
+    res = minimize_objective(pr.product, c, 3, convention=pr.convention, step=0.5, iterations=3, method="sampled",
+                             samples=200, rng=9, baseline="leave-one-out")
+    sampler, draws, theta = Sampler(pr.product, c, 3, pr.convention), np.random.default_rng(9), c.zero_parameters()
+    for k in range(4):
+        est = sampler.estimate(theta, 200, draws, baseline="leave-one-out")
+        assert res.history[k]["objective"] == est.objective and res.history[k]["objective_se"] == est.objective_se
+        if k < 3:
+            theta = theta - 0.5 * est.objective_gradient
+    np.testing.assert_array_equal(res.x, theta)
+    assert (res.nit, res.nfev, res.status, res.method, res.samples) == (3, 4, 0, "sampled", 200)
+    assert res.evaluation.baseline == "leave-one-out" and res.evaluation.samples == 200
+    again = minimize_objective(pr.product, c, 3, convention=pr.convention, step=0.5, iterations=3, method="sampled",
+                               samples=200, rng=9, baseline="leave-one-out")
+    np.testing.assert_array_equal(again.x, res.x)
+
+
+@pytest.mark.parametrize("semantics", ["paper", "authors-code"])
+def test_sampled_and_exact_descent_start_alike_and_end_within_a_band(semantics):
+    """T = 5 from theta = 0, 150 steps of 0.5, M = 1000 a step (the paper's setting, shorter). Start: the same theta_0,
+    the first estimates within 4 SE of the exact values, and the first step theta_1 within 4 step SE of the exact
+    one in every entry (false-alarm bound 516 x 6.3e-5 = 0.03). End: the exact objective at the sampled descent's
+    final theta is within 0.005 bits of the exact descent's final objective (measured over seeds 0..7: within
+    0.0015 under both semantics; at T = 4 the paper semantics spread to 0.03, not converged), and the exact descent
+    ends below the start by more than 30 times that band."""
+    pr = load_example("uav-ground-robot", semantics=semantics)
+    horizon = 5
+    c = pr.controller()
+    common = dict(convention=pr.convention, step=0.5, iterations=150)
+    exact = minimize_objective(pr.product, c, horizon, **common)
+    first_steps = []
+    sampled = minimize_objective(pr.product, c, horizon, method="sampled", samples=1000, rng=1,
+                                 callback=lambda r: first_steps.append(r) if r.nit <= 1 else None, **common)
+    start, estimate0 = exact.history[0], sampled.history[0]
+    for key in ("entropy_bits", "success_probability", "objective"):
+        assert abs(estimate0[key] - start[key]) <= 4 * estimate0[key + "_se"]
+    assert np.array_equal(first_steps[0].x, c.zero_parameters())
+    est0 = first_steps[0].evaluation
+    exact_step = 0.5 * evaluate(pr.product, c, c.zero_parameters(), horizon, convention=pr.convention).objective_gradient
+    # per-sample terms (H_bits - P) s_k have entries of size <= decisions: the unseen-outcome slack of test_estimators
+    unseen = pr.convention.decisions(horizon) / 1000
+    assert np.all(np.abs(first_steps[1].x + exact_step) <= 0.5 * (4 * est0.objective_gradient_se + unseen))
+    final = evaluate(pr.product, c, sampled.x, horizon, convention=pr.convention)
+    assert abs(final.objective - exact.fun) <= 0.005
+    assert start["objective"] - exact.fun > 30 * 0.005
+
+
+def test_sampling_options_need_the_sampled_method(example):
+    pr, c = example
+    with pytest.raises(InvalidModel, match="samples, rng apply to method='sampled' only"):
+        minimize_objective(pr.product, c, 2, convention=pr.convention, samples=10, rng=0)
+    with pytest.raises(InvalidModel, match="samples must be a whole number >= 2"):
+        minimize_objective(pr.product, c, 2, convention=pr.convention, method="sampled", samples=1)
+    with pytest.raises(InvalidModel, match="transition-last"):
+        minimize_objective(pr.product, c, 2, convention=pr.convention, method="sampled", gradient="biased")
+
+
+def test_cli_sampled_gradient_equals_the_library(capsys, tmp_path):
+    """--gradient sampled --samples M --seed S is minimize_objective(method='sampled', samples=M, rng=S); the history
+    (CSV too) carries the standard errors; the same seed gives the same numbers; --samples without it is refused."""
+    import csv
+    import json
+
+    from exact.cli import main
+
+    argv = ["optimize", "--semantics", "authors-code", "--horizon", "3", "--iterations", "4", "--gradient", "sampled",
+            "--samples", "300", "--seed", "5", "--json", "--out", str(tmp_path)]
+    assert main(argv) == 0
+    out = json.loads(capsys.readouterr().out)
+    pr = load_example("uav-ground-robot", semantics="authors-code")
+    res = minimize_objective(pr.product, pr.controller(), 3, convention=pr.convention, iterations=4,
+                             method="sampled", samples=300, rng=5)
+    assert out["objective"] == res.fun and out["samples"] == 300 and out["seed"] == 5
+    assert [h["objective_se"] for h in out["history"]] == [h["objective_se"] for h in res.history]
+    np.testing.assert_array_equal(np.load(tmp_path / "theta.npy"), res.x)
+    with open(tmp_path / "history.csv") as f:
+        assert float(list(csv.DictReader(f))[-1]["objective_se"]) == pytest.approx(res.history[-1]["objective_se"])
+    assert main(argv) == 0 and json.loads(capsys.readouterr().out)["objective"] == res.fun
+    assert main(["optimize", "--samples", "10", "--iterations", "1"]) == 2
+    assert "--samples and --seed need --gradient sampled" in capsys.readouterr().err
