@@ -154,6 +154,8 @@ def test_formula_errors_are_exact_errors():
         satisfies("a", [])
     with pytest.raises(InvalidFormula, match="must be a string"):
         parse_formula(3)
+    with pytest.raises(InvalidFormula, match="nests deeper than Python's recursion limit"):
+        parse_formula("(" * 5000 + "a" + ")" * 5000)
 
 
 # -------------------------------------------------------------------------------------------------- semantics
@@ -441,13 +443,21 @@ def test_paper_formula_matches_mona(mona):
 
 
 def doc_formulas() -> list[str]:
-    """Every formula of docs/ltlf.md: the first column of its tables, in backticks."""
-    text = (ROOT / "docs" / "ltlf.md").read_text(encoding="utf-8")
-    return re.findall(r"^\| `([^`]+)` \|", text, re.M)
+    """Every formula of docs/ltlf.md and docs/model-format.md: the first column of the tables of ltlf.md, the
+    formulas of its code examples (Python calls and command lines), and the "task" / "secret" fields shown."""
+    ltlf = (ROOT / "docs" / "ltlf.md").read_text(encoding="utf-8")
+    model_format = (ROOT / "docs" / "model-format.md").read_text(encoding="utf-8")
+    found = re.findall(r"^\| `([^`]+)` \|", ltlf, re.M)
+    found += re.findall(r'(?:ltlf_dfa|satisfies|task_secret_dfa)\("([^"]+)"', ltlf)
+    found += re.findall(r'(?:dfa|--task|--secret) "([^"]+)"', ltlf) + re.findall(r"--secret (\w+)", ltlf)
+    found += [f for f in re.findall(r'"(?:task|secret)": "([^"]+)"', model_format)]
+    return list(dict.fromkeys(found))
 
 
 def test_docs_list_formulas():
-    assert PAPER_TASK in doc_formulas() and len(doc_formulas()) >= 10
+    formulas_shown = doc_formulas()
+    assert PAPER_TASK in formulas_shown and "X F g" in formulas_shown and "F goal" in formulas_shown
+    assert len(formulas_shown) >= 20
 
 
 @pytest.mark.parametrize("formula", doc_formulas())
@@ -474,8 +484,10 @@ def test_generated_formulas_match_mona(mona):
         lambda props: st.tuples(st.just(props), formulas(props))))
     def check(case):
         propositions, formula = case
-        seen.add(f"{propositions} {formula}")
-        check_against_mona(mona, formula, propositions)
+        key = f"{propositions} {formula}"
+        if key not in seen:  # hypothesis draws some formulas more than once; each passing one is checked once
+            check_against_mona(mona, formula, propositions)
+            seen.add(key)
 
     check()
     assert len(seen) >= 500

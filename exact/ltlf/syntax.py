@@ -27,6 +27,7 @@ there and what was found, followed by the formula and a caret under the position
 from __future__ import annotations
 
 import re
+import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -42,7 +43,8 @@ UNARY = ("!", "X", "WX", "F", "G")
 TEMPORAL_BINARY = ("U", "R")
 #: Binary Boolean operators, loosest first (levels 1-4).
 BOOLEAN_BINARY = ("<->", "->", "|", "&")
-RESERVED = ("true", "false", "X", "WX", "U", "R", "F", "G")
+OPERATOR_WORDS = ("WX", "X", "U", "R", "F", "G")
+RESERVED = ("true", "false") + OPERATOR_WORDS
 _LEVEL = {"<->": 1, "->": 2, "|": 3, "&": 4, "U": 5, "R": 5}
 _RIGHT_ASSOCIATIVE = {"->", "U", "R"}
 
@@ -171,7 +173,11 @@ def parse_formula(text: str, propositions: Sequence[str] | None = None) -> Formu
             return proposition(tok)
         fail("a proposition, 'true', 'false', a prefix operator (! X WX F G) or '('")
 
-    formula = binary(1)
+    try:
+        formula = binary(1)
+    except RecursionError:
+        raise InvalidFormula(f"formula of {len(text)} characters nests deeper than Python's recursion limit "
+                             f"({sys.getrecursionlimit()}) allows") from None
     if peek() != "<end>":
         fail("a binary operator (<-> -> | & U R) or the end of the formula")
     if propositions is not None:
@@ -189,7 +195,7 @@ def _check_propositions(text: str, tokens: list[tuple[str, int]], propositions: 
     names = list(dict.fromkeys(tok for tok, _ in unknown))
     hint = ""
     for name in names:
-        for op in sorted(RESERVED[2:], key=len, reverse=True):
+        for op in OPERATOR_WORDS:  # WX before X
             if name.startswith(op) and name[len(op):] in declared:
                 hint = f"; did you mean {op + ' ' + name[len(op):]!r}? (an operator needs a space before its operand)"
                 break
