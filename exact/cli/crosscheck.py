@@ -9,7 +9,7 @@ from model_export import crosscheck
 from model_export.storm import FORMATS
 
 from .common import Settings, add_problem_options, engine_options, write_json
-from .export import add_arithmetic_option
+from .export import add_arithmetic_option, model_spec
 
 
 def register(sub) -> None:
@@ -48,11 +48,7 @@ def table(info: dict, result) -> str:
 def run(args) -> int:
     s = Settings(args)
     pr = s.problem
-    spec = None
-    if args.model is not None:
-        from exact.io import read_model
-
-        spec = read_model(args.model)
+    spec = model_spec(args)
     formats = FORMATS if args.format == "both" else (args.format,)
     result = crosscheck(pr.product, s.controller, s.theta, s.horizon, convention=pr.convention,
                         arithmetic=args.arithmetic, spec=spec, formats=formats, bounds=not args.no_bounds,

@@ -21,6 +21,15 @@ def add_arithmetic_option(p) -> None:
                         "constant, e.g. the default 0); float: shortest float reprs; auto (default): exact if possible")
 
 
+def model_spec(args):
+    """The exact tables of ``--model`` (:class:`exact.io.ModelSpec`), or None for a built-in example."""
+    if args.model is None:
+        return None
+    from exact.io import read_model
+
+    return read_model(args.model)
+
+
 def register(sub) -> None:
     p = sub.add_parser("export", conflict_handler="resolve",
                        help="write the product POMDP or the induced DTMC as a PRISM program or a DRN file")
@@ -39,11 +48,7 @@ def register(sub) -> None:
 def run(args) -> int:
     s = Settings(args)
     pr = s.problem
-    spec = None
-    if args.model is not None:
-        from exact.io import read_model
-
-        spec = read_model(args.model)
+    spec = model_spec(args)
     if args.what == "dtmc":
         policy, tables, skipped = exact_inputs(pr.product, s.controller, s.theta, arithmetic=args.arithmetic,
                                                spec=spec)

@@ -1,0 +1,338 @@
+"""Tests of model_export's tables, policies and induced DTMC (no Storm here; see test_storm_*.py).
+
+Where each expected number comes from:
+
+- the two-state "drift" model below, whose chains are derived by hand in the docstrings of its tests;
+- the exact engine (exact.enumeration.evaluate), a second algorithm, for the forward pass over the chain;
+- a reachability oracle written here (:func:`reachable_layer_sizes`: kernel supports as Kronecker products, layers
+  as vector-matrix products of supports), for the number of chain states of the paper's example;
+- the paper example's facts documented in docs/conventions.md and derived by hand in tests/test_examples.py:
+  P(Z_T = 1) = 1/2 under paper semantics for every theta, P(W_5 = 1) = 8/27 under authors-code at theta = 0.
+"""
+
+from __future__ import annotations
+
+from fractions import Fraction
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from exact.enumeration import evaluate
+from exact.errors import ExactError, InvalidModel
+from exact.examples import load_example
+from exact.io import parse_model
+from exact.policy import SoftmaxController, last_observations_controller
+from exact.product import ProductPOMDP
+from exact.result import TimeConvention
+from exact.testing.strategies import finite_state_controllers, parameters, product_pomdps
+from model_export import (
+    ExportError, InvalidPolicy, NotRational, check_policy, decimal_fraction, float_tables, forward_probabilities,
+    induced_dtmc, is_absorbing, rational_tables, softmax_policy, uniform_policy,
+)
+
+OBSERVE_LAST, TRANSITION_LAST = TimeConvention.OBSERVE_LAST, TimeConvention.TRANSITION_LAST
+SETTINGS = dict(deadline=None, derandomize=True)
+EXAMPLES = [(semantics, goals) for semantics in ("paper", "authors-code") for goals in ("overlapping", "disjoint")]
+
+
+def drift_product(initial=(1.0, 0.0)) -> ProductPOMDP:
+    """Two states A (secret) and B (final), actions ``stay`` (identity) and ``swap`` (to either state, 1/2 each),
+    observations x, y: under stay A shows x w.p. 3/4 and B shows y w.p. 3/4; under swap both show x or y, 1/2 each.
+    F = {B} is not absorbing (swap leaves it)."""
+    return ProductPOMDP(
+        states=("A", "B"), actions=("stay", "swap"), observations=("x", "y"),
+        transition=np.array([[[1.0, 0.0], [0.0, 1.0]], [[0.5, 0.5], [0.5, 0.5]]]),
+        emission=np.array([[[0.75, 0.25], [0.25, 0.75]], [[0.5, 0.5], [0.5, 0.5]]]),
+        initial=np.array(initial), final=np.array([False, True]), secret=np.array([True, False]),
+    )
+
+
+def drift_policy(controller: SoftmaxController):
+    """K = 1 memory (), (x,), (y,): psi(.|()) = (stay 1, swap 0), psi(.|x) = (1/3, 2/3), psi(.|y) = (1, 0)."""
+    rows = {(): (1, 0), ("x",): (Fraction(1, 3), Fraction(2, 3)), ("y",): (1, 0)}
+    return check_policy(controller, [rows[name] for name in controller.memory_names])
+
+
+# ------------------------------------------------------------------------------------------- the chain, by hand
+
+
+@pytest.mark.parametrize("convention, states", [(TRANSITION_LAST, 7), (OBSERVE_LAST, 11)])
+def test_drift_chain_by_hand(convention, states):
+    """Step 0 from A with memory (): stay surely, A shows x 3/4 / y 1/4 and stays: (A,x) 3/4, (A,y) 1/4.
+    Step 1: (A,x) swaps w.p. 2/3 (shows x or y, lands on A or B, each 1/2) and stays w.p. 1/3; (A,y) stays.
+    So P(v_2 = B) = 3/4 * 2/3 * 1/2 = 1/4 = P(W_2 = 1) and P(Z_2 = 1) = P(v_2 = A) = 3/4.
+    States: start, layer 1 {(A,x), (A,y)}, layer 2 all four (v, last obs): 7 under transition-last (D = 2);
+    observe-last adds layer 3, the observation of v_2 (v unchanged, memory = o_2): again four, 11 in all."""
+    product = drift_product()
+    controller = last_observations_controller(product.observations, product.actions, 1)
+    dtmc = induced_dtmc(product, controller, drift_policy(controller), 2, convention=convention)
+    assert dtmc.exact and dtmc.n_states == states and dtmc.decisions == convention.decisions(2)
+    x, y = controller.memory_names.index(("x",)), controller.memory_names.index(("y",))
+    start = {dtmc.states[j]: p for j, p in dtmc.rows[0]}
+    assert start == {(0, x, 1): Fraction(3, 4), (0, y, 1): Fraction(1, 4)}
+    assert forward_probabilities(dtmc) == (Fraction(1, 4), Fraction(3, 4))
+    assert {dtmc.states[i][2] for i in dtmc.labels["read"]} == {dtmc.decisions}
+    assert all(dtmc.rows[i] == ((i, 1),) for i in dtmc.labels["read"])  # the read layer is absorbing
+
+
+@pytest.mark.parametrize("horizon, expected", [(1, Fraction(1, 4)), (2, Fraction(3, 8)), (3, Fraction(7, 16))])
+def test_uniform_drift_is_a_two_state_chain(horizon, expected):
+    """Under the uniform policy v moves alone: P(A -> A) = 1/2 * 1 + 1/2 * 1/2 = 3/4, so from A
+    P(v_T = B) = (1 - (1/2)^T) / 2; every memory K gives the same."""
+    product = drift_product()
+    for memory in (0, 1, 2):
+        controller = last_observations_controller(product.observations, product.actions, memory)
+        for convention in (OBSERVE_LAST, TRANSITION_LAST):
+            dtmc = induced_dtmc(product, controller, uniform_policy(controller), horizon, convention=convention)
+            assert forward_probabilities(dtmc) == (expected, 1 - expected)
+
+
+def test_observe_last_horizon_zero_reads_the_initial_state():
+    """T = 0 under observe-last: one decision that only observes, W and Z read on v_0 ~ mu_0 = (1/4, 3/4)."""
+    product = drift_product(initial=(0.25, 0.75))
+    controller = last_observations_controller(product.observations, product.actions, 1)
+    dtmc = induced_dtmc(product, controller, uniform_policy(controller), 0, convention=OBSERVE_LAST)
+    assert dtmc.decisions == 1 and forward_probabilities(dtmc) == (Fraction(3, 4), Fraction(1, 4))
+    assert {v for v, _, t in dtmc.states if t == 1} == {0, 1}
+
+
+def test_absorbing_sets():
+    """F = {B} of the drift model is left by swap; the example's F and F_sec are absorbing under a, b, c (DFA states
+    q2..q4 and the sinks only lead to themselves or to each other within the set, docs/conventions.md)."""
+    product = drift_product()
+    assert not is_absorbing(product, product.final) and not is_absorbing(product, product.secret)
+    assert is_absorbing(product, product.final, ("stay",))
+    for semantics, goals in EXAMPLES:
+        problem = load_example("uav-ground-robot", semantics=semantics, goals=goals)
+        assert is_absorbing(problem.product, problem.product.final, problem.controller_actions)
+        assert is_absorbing(problem.product, problem.product.secret, problem.controller_actions)
+    with pytest.raises(InvalidModel, match="unknown action 'jump'"):
+        is_absorbing(product, product.final, ("jump",))
+
+
+# ------------------------------------------------------------------------------------ the chain, paper example
+
+
+def reachable_layer_sizes(product, controller, horizon, convention) -> list[int]:
+    """Oracle: the number of chain states per layer (start first), from the supports of one decision as Kronecker
+    products over (v, x) and vector-matrix products of supports, independent of model_export's search.
+    Every controller action has positive probability (softmax)."""
+    N, X, O = product.n_states, controller.n_memory, product.n_observations
+    move = look = sp.csr_array((N * X, N * X), dtype=float)
+    for name in controller.actions:
+        a = product.actions.index(name)
+        support = product.transition[a].toarray() > 0
+        for o in range(O):
+            emits = product.emission[a, :, o] > 0
+            update = sp.csr_array((np.ones(X), (np.arange(X), controller.memory_update[:, o])), shape=(X, X))
+            move = move + sp.kron(sp.csr_array((emits[:, None] & support).astype(float)), update)
+            look = look + sp.kron(sp.diags_array(emits.astype(float)), update)
+    layer = np.zeros(N * X)
+    layer[np.flatnonzero(product.initial > 0) * X + controller.initial_memory] = 1.0
+    sizes = [1]
+    for t in range(TimeConvention(convention).decisions(horizon)):
+        layer = ((move if t < horizon else look).T @ layer > 0).astype(float)
+        sizes.append(int(layer.sum()))
+    return sizes
+
+
+@pytest.mark.parametrize("semantics, goals", EXAMPLES)
+def test_example_chain_size_and_values_at_theta_zero(semantics, goals):
+    """At T = 5 and theta = 0 the exact pass equals the engine to 1e-12, P(Z_5 = 1) is exactly 1/2 under paper
+    semantics and P(W_5 = 1) is exactly 8/27 under authors-code with overlapping goals (module docstring); the
+    chain has as many states as the oracle's reachable (v, x, t)."""
+    problem = load_example("uav-ground-robot", semantics=semantics, goals=goals)
+    controller = problem.controller()
+    dtmc = induced_dtmc(problem.product, controller, uniform_policy(controller), 5, convention=problem.convention)
+    assert dtmc.n_states == sum(reachable_layer_sizes(problem.product, controller, 5, problem.convention))
+    success, secret = forward_probabilities(dtmc)
+    assert isinstance(success, Fraction) and isinstance(secret, Fraction)
+    ev = evaluate(problem.product, controller, controller.zero_parameters(), 5, convention=problem.convention)
+    assert float(success) == pytest.approx(ev.success_probability, abs=1e-12)
+    assert float(secret) == pytest.approx(ev.secret_probability, abs=1e-12)
+    if semantics == "paper":
+        assert secret == Fraction(1, 2)
+    elif goals == "overlapping":
+        assert success == Fraction(8, 27)
+
+
+@pytest.mark.parametrize("semantics", ["paper", "authors-code"])
+def test_example_float_chain_at_a_random_theta(semantics):
+    """A seeded random theta: float chain, same size as at theta = 0 (softmax keeps every action), engine's values."""
+    problem = load_example("uav-ground-robot", semantics=semantics)
+    controller = problem.controller()
+    theta = np.random.default_rng(4).normal(size=controller.parameter_shape)
+    dtmc = induced_dtmc(problem.product, controller, softmax_policy(controller, theta), 5, convention=problem.convention)
+    assert not dtmc.exact
+    assert dtmc.n_states == sum(reachable_layer_sizes(problem.product, controller, 5, problem.convention))
+    ev = evaluate(problem.product, controller, theta, 5, convention=problem.convention)
+    assert forward_probabilities(dtmc) == pytest.approx((ev.success_probability, ev.secret_probability), abs=1e-12)
+
+
+# ------------------------------------------------------------------------------------------ random models
+
+
+@st.composite
+def eighths_products(draw) -> ProductPOMDP:
+    """A product POMDP whose every probability is a multiple of 1/8 (an exact short decimal, e.g. 0.375)."""
+
+    def row(width):
+        cuts = sorted(draw(st.lists(st.integers(0, 8), min_size=width - 1, max_size=width - 1)))
+        return [(b - a) / 8 for a, b in zip([0] + cuts, cuts + [8])]
+
+    n, actions, observations = draw(st.integers(1, 3)), draw(st.integers(1, 2)), draw(st.integers(1, 3))
+    mask = lambda: np.array([draw(st.booleans()) for _ in range(n)])  # noqa: E731
+    return ProductPOMDP(
+        states=tuple(f"v{i}" for i in range(n)), actions=tuple(f"a{i}" for i in range(actions)),
+        observations=tuple(f"o{i}" for i in range(observations)),
+        transition=np.array([[row(n) for _ in range(n)] for _ in range(actions)]),
+        emission=np.array([[row(observations) for _ in range(n)] for _ in range(actions)]),
+        initial=np.array(row(n)), final=mask(), secret=mask(),
+    )
+
+
+@settings(max_examples=40, **SETTINGS)
+@given(st.data())
+def test_float_chain_equals_the_engine_on_random_models(data):
+    """The forward pass over the float chain of a random product and controller equals the engine (1e-12)."""
+    product = data.draw(product_pomdps(max_states=3, max_actions=2, max_observations=3))
+    controller = data.draw(finite_state_controllers(product, max_memory_states=3, subset=True))
+    theta = data.draw(parameters(controller))
+    convention = data.draw(st.sampled_from([OBSERVE_LAST, TRANSITION_LAST]))
+    horizon = data.draw(st.integers(0 if convention is OBSERVE_LAST else 1, 3))
+    dtmc = induced_dtmc(product, controller, softmax_policy(controller, theta), horizon, convention=convention)
+    ev = evaluate(product, controller, theta, horizon, convention=convention)
+    assert forward_probabilities(dtmc) == pytest.approx((ev.success_probability, ev.secret_probability), abs=1e-12)
+
+
+@settings(max_examples=40, **SETTINGS)
+@given(st.data())
+def test_exact_chain_equals_the_float_chain_and_the_engine_on_rational_models(data):
+    """A random model in eighths, uniform policy: the exact chain's values are Fractions equal (1e-12) to the float
+    chain's and to the engine's at theta = 0, and both chains have the same states."""
+    product = data.draw(eighths_products())
+    controller = data.draw(finite_state_controllers(product, max_memory_states=3))
+    convention = data.draw(st.sampled_from([OBSERVE_LAST, TRANSITION_LAST]))
+    horizon = data.draw(st.integers(1, 3))
+    exact = induced_dtmc(product, controller, uniform_policy(controller), horizon, convention=convention)
+    floats = induced_dtmc(product, controller, softmax_policy(controller, None), horizon, convention=convention)
+    assert exact.exact and not floats.exact and exact.states == floats.states
+    values = forward_probabilities(exact)
+    assert all(isinstance(v, Fraction) for v in values)
+    ev = evaluate(product, controller, controller.zero_parameters(), horizon, convention=convention)
+    assert [float(v) for v in values] == pytest.approx(list(forward_probabilities(floats)), abs=1e-12)
+    assert [float(v) for v in values] == pytest.approx([ev.success_probability, ev.secret_probability], abs=1e-12)
+
+
+# ---------------------------------------------------------------------------------- rational tables
+
+
+def test_floats_are_read_as_their_short_decimals():
+    """0.9 * 0.1 is 0.09000000000000001 in floats: read as 9/100 (its shortest repr would keep the error)."""
+    assert decimal_fraction(0.9 * 0.1) == Fraction(9, 100) != Fraction(repr(0.9 * 0.1))
+    assert decimal_fraction(0.1) == Fraction(1, 10) and decimal_fraction(1.0) == 1
+    assert decimal_fraction(0.375) == Fraction(3, 8)
+
+
+def test_example_tables_are_exact_decimals():
+    """The example's probabilities are products of 1/2, 9/10, 1/10 and 1: every one read exactly, rows sum to 1."""
+    problem = load_example("uav-ground-robot")
+    tables = rational_tables(problem.product)
+    values = {p for rows in tables.transition for row in rows for _, p in row}
+    assert values == {Fraction(k, 100) for k in (1, 5, 9, 45, 50, 81, 90, 100)} | {Fraction(1, 10)}
+
+
+def test_thirds_in_floats_are_refused_in_exact_arithmetic():
+    """A row 1/3, 1/3, 1/3 in floats reads as 3 x 0.333333333333333, which sums to 1 - 10^-15: refused, the row
+    named; float tables keep the floats."""
+    product = ProductPOMDP(
+        states=("v0", "v1", "v2"), actions=("a0",), observations=("o0",),
+        transition=np.full((1, 3, 3), 1 / 3), emission=np.ones((1, 3, 1)), initial=np.array([1.0, 0.0, 0.0]),
+        final=np.array([False, False, True]), secret=np.array([True, False, False]),
+    )
+    with pytest.raises(NotRational, match=r"transition row Delta\(\.\|v='v0', a='a0'\) read as decimals .* sums to "
+                                          r"999999999999999/1000000000000000 = 1 - 1/1000000000000000"):
+        rational_tables(product)
+    assert float_tables(product).transition[0][0] == ((0, 1 / 3), (1, 1 / 3), (2, 1 / 3))
+
+
+THIRDS_FILE = {
+    "format": "exact-perception/1", "states": ["s0", "s1", "s2"], "actions": ["go"], "observations": ["o"],
+    "propositions": ["g"], "initial": {"s0": 1}, "labels": {"s2": ["g"]},
+    "transitions": {"go": {"s0": {"s0": "1/3", "s1": "1/3", "s2": "1/3"}, "s1": {"s2": 1}, "s2": {"s2": 1}}},
+    "emissions": {"go": {"s0": {"o": 1}, "s1": {"o": 1}, "s2": {"o": 1}}},
+    "automaton": {"states": ["q0", "q1"], "initial": "q0", "final": ["q1"], "secret": ["q1"],
+                  "transitions": {"q0": [{"guard": "g", "to": "q1"}, {"guard": "!g", "to": "q0"}],
+                                  "q1": [{"guard": "true", "to": "q1"}]}},
+}
+
+
+def test_model_file_fractions_are_used_exactly():
+    """With the file's fractions: from s0, s2 (g, hence q1, final) is reached in one step w.p. 1/3 and via s1 in two,
+    so P(v_2 in F) = 1/3 + 1/3 + 1/3 * 1/3 = 7/9 (s0 -> s2; s0 -> s1 -> s2; s0 -> s0 -> s2)."""
+    spec = parse_model(THIRDS_FILE, source="thirds.json")
+    problem = spec.problem()
+    tables = rational_tables(problem.product, spec)
+    assert {p for _, p in tables.transition[0][0]} == {Fraction(1, 3)}
+    controller = problem.controller(0)
+    dtmc = induced_dtmc(problem.product, controller, uniform_policy(controller), 2, tables=tables)
+    assert forward_probabilities(dtmc)[0] == Fraction(7, 9)
+    with pytest.raises(NotRational, match="transition row"):
+        rational_tables(problem.product)  # the floats alone are not exact decimals
+
+
+def test_a_model_file_of_another_product_is_refused():
+    spec = parse_model(THIRDS_FILE, source="thirds.json")
+    with pytest.raises(ExportError, match="thirds.json does not describe this product"):
+        rational_tables(drift_product(), spec)
+
+
+# ------------------------------------------------------------------------------------------------ policies
+
+
+def test_policies_are_checked_before_export():
+    product = drift_product()
+    controller = last_observations_controller(product.observations, product.actions, 1)
+    with pytest.raises(InvalidPolicy, match="2 rows .* needs 3 rows"):
+        check_policy(controller, [[0.5, 0.5]] * 2)
+    with pytest.raises(InvalidPolicy, match=r"memory \('x',\) sum to 0.9 \(must be 1 within"):
+        check_policy(controller, [[0.5, 0.5], [0.5, 0.4], [1.0, 0.0]])
+    with pytest.raises(InvalidPolicy, match=r"psi\('stay' \| memory \(\)\) is -0.5"):
+        check_policy(controller, [[-0.5, 1.5], [0.5, 0.5], [1.0, 0.0]])
+    almost = Fraction(1, 2) - Fraction(1, 10**20)  # within any float tolerance, but not exactly 1
+    with pytest.raises(InvalidPolicy, match="must be exactly 1"):
+        check_policy(controller, [[almost, Fraction(1, 2)], [1, 0], [0, 1]])
+    mixed = check_policy(controller, [[Fraction(1, 2), 0.5], [1, 0], [0, 1]])
+    assert not mixed.exact and mixed.rows[0] == (0.5, 0.5)
+
+
+def test_softmax_policies():
+    """theta with constant rows is uniform, exactly; a varying row has no rational softmax in general."""
+    product = drift_product()
+    controller = last_observations_controller(product.observations, product.actions, 1)
+    theta = np.array([[2.0, 2.0], [0.0, 0.0], [-1.0, -1.0]])
+    assert softmax_policy(controller, theta, exact=True).rows == ((Fraction(1, 2),) * 2,) * 3
+    theta[1, 0] = 1.0
+    with pytest.raises(NotRational, match=r"theta row 1 \(memory \('x',\)\) is not constant"):
+        softmax_policy(controller, theta, exact=True)
+    rows = softmax_policy(controller, theta).rows
+    assert rows[1] == pytest.approx((np.e / (1 + np.e), 1 / (1 + np.e)), abs=1e-15)
+
+
+def test_bad_inputs_of_the_chain_are_refused():
+    product = drift_product()
+    controller = last_observations_controller(product.observations, product.actions, 1)
+    policy = uniform_policy(controller)
+    with pytest.raises(InvalidModel, match="horizon must be a whole number >= 1"):
+        induced_dtmc(product, controller, policy, 0, convention=TRANSITION_LAST)
+    with pytest.raises(ExportError, match="policy must be ActionProbabilities"):
+        induced_dtmc(product, controller, [[0.5, 0.5]] * 3, 2)
+    with pytest.raises(ExportError, match="tables are float but the policy is exact"):
+        induced_dtmc(product, controller, policy, 2, tables=float_tables(product))
+    other = last_observations_controller(product.observations, ("stay", "jump"), 1)
+    with pytest.raises(InvalidModel, match="'jump' is not an action of the product"):
+        induced_dtmc(product, other, uniform_policy(other), 2)
+    assert issubclass(InvalidPolicy, ExactError) and issubclass(NotRational, ExactError)
