@@ -11,6 +11,12 @@ At construction the DFA is checked to be *complete* (from every state, every lab
 *deterministic* (no label satisfies two guards of one state); each violation raises
 :class:`~exact.errors.InvalidAutomaton` naming the state, the guards involved and a witness label. The checks are
 decided with sympy's SAT solver, so they do not enumerate 2^AP.
+
+On explicit tables of delta (:class:`TransitionTable`, over the letters of the propositions the guards read):
+:func:`minimize` (Moore's partition refinement, optionally with the empty word's verdict free),
+:func:`product_dfa` (a task DFA and a secret DFA as one DFA with F and F_sec), :func:`shortest_difference`
+(language equivalence with a shortest counterexample), :func:`dfa_from_table` with the shortest guards of
+:func:`guard_text`, and :func:`to_dot` (Graphviz). LTLf formulas are translated to DFAs in :mod:`exact.ltlf`.
 """
 
 from __future__ import annotations
@@ -497,9 +503,9 @@ def guard_text(labels: Iterable[frozenset], propositions: Sequence[str]) -> str:
 
 
 def dfa_from_table(table: TransitionTable, propositions: Sequence[str] | None = None) -> DFA:
-    """The DFA of a table: states ``q0, q1, ...`` in table order (iota renamed ``q<initial>``), one edge per
-    successor with the guard of :func:`guard_text`; AP = ``propositions`` (default: the table's), which must
-    contain the table's propositions."""
+    """The DFA of a table: states ``q0, q1, ...`` in table order (iota is ``q<initial>``: ``q0`` for the tables of
+    :func:`minimal_table`), one edge per successor with the guard of :func:`guard_text`; AP = ``propositions``
+    (default: the table's), which must contain the table's propositions."""
     names = tuple(f"q{q}" for q in range(len(table.successors)))
     alphabet = table.letters
     transitions = {}
