@@ -9,7 +9,8 @@ Where each expected number comes from:
   tests/test_enumeration.py), to 1e-12, on random rational models and on the paper's example;
 - the paper example's P(W_5 = 1) = 8/27 under authors-code, derived by hand in tests/test_examples.py, and
   P(Z_T = 1) = 1/2 under paper semantics (the type prior, docs/conventions.md);
-- sympy's own evaluation of the closed form (``evalf``), against the mpmath digits.
+- sympy's own evaluation of the closed form (``evalf``), against the mpmath digits;
+- Storm's exact (rational) model checking of the induced DTMC (``model_export``), equal as Fractions.
 """
 
 from __future__ import annotations
@@ -37,6 +38,8 @@ from exact.rational import (
 )
 from exact.result import TimeConvention
 from exact.testing.strategies import controllers, finite_state_controllers
+from model_export import ProbabilityTables, build_model, check_policy, dtmc_drn, dtmc_prism, induced_dtmc
+from model_export import rational_tables as model_export_rational_tables
 
 OBSERVE_LAST, TRANSITION_LAST = TimeConvention.OBSERVE_LAST, TimeConvention.TRANSITION_LAST
 SETTINGS = dict(deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
@@ -306,6 +309,55 @@ def test_lifted_example_equals_the_float_product_entry_by_entry() -> None:
     np.testing.assert_allclose(twin.emission, problem.product.emission, rtol=0, atol=1e-15)
     assert (twin.final == problem.product.final).all() and (twin.secret == problem.product.secret).all()
     assert exact.transition[0][0] == tuple(sorted(exact.transition[0][0]))
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# Storm's exact model checking (model_export)
+# ----------------------------------------------------------------------------------------------------------------
+
+
+def storm_exact(float_product, tables: ProbabilityTables, controller: TabularController, horizon, convention,
+                model_format: str = "drn") -> tuple[Fraction, Fraction]:
+    """Storm's rational P(W_T = 1), P(Z_T = 1): model_export's induced DTMC of the closed loop over ``tables``,
+    exported (DRN or PRISM), built and checked by Storm in exact arithmetic."""
+    policy = check_policy(controller, controller.probabilities)
+    dtmc = induced_dtmc(float_product, controller, policy, horizon, convention=convention, tables=tables)
+    model = build_model((dtmc_drn if model_format == "drn" else dtmc_prism)(dtmc), model_format, exact=True)
+    assert model.n_states == dtmc.n_states
+    return model.check(dtmc.formula("final")), model.check(dtmc.formula("secret"))
+
+
+@pytest.mark.parametrize("goals", ["overlapping", "disjoint"])
+@pytest.mark.parametrize("semantics", ["paper", "authors-code"])
+def test_storm_exact_equals_rational_engine_on_paper_example(semantics: str, goals: str) -> None:
+    """T = 5, theta = 0. Storm's tables are model_export's own exact reading of the float product (each float as
+    the decimal of <= 15 digits it stands for), not the lifted twin, and they agree with it row by row; Storm's
+    P(W_T = 1) and P(Z_T = 1) equal the rational engine's as Fractions (DRN and PRISM)."""
+    problem = load_example("uav-ground-robot", goals=goals, semantics=semantics)
+    exact = rational_product(problem.product, rational_model(goals))
+    controller = TabularController.uniform(problem.controller())
+    ev = evaluate_rational(exact, controller, 5, convention=problem.convention)
+    tables = model_export_rational_tables(problem.product)
+    assert (tables.transition, tables.emission, tables.initial) == (exact.transition, exact.emission, exact.initial)
+    for model_format in ("drn", "prism"):
+        storm = storm_exact(problem.product, tables, controller, 5, problem.convention, model_format)
+        assert storm == (ev.success_probability, ev.secret_probability)
+
+
+def test_storm_exact_equals_rational_engine_on_random_rational_models() -> None:
+    """Random fractions such as 1/3 (not decimals), random rational policies: Storm's exact values = ours."""
+
+    @settings(max_examples=15, **SETTINGS)
+    @given(rational_cases(max_horizon=2))
+    def run(case) -> None:
+        product, twin, controller, horizon, convention = case
+        ev = evaluate_rational(product, controller, horizon, convention=convention)
+        tables = ProbabilityTables(transition=product.transition, emission=product.emission, initial=product.initial,
+                                   exact=True)
+        assert storm_exact(twin, tables, controller, horizon, convention) == (ev.success_probability,
+                                                                               ev.secret_probability)
+
+    run()
 
 
 # ----------------------------------------------------------------------------------------------------------------
