@@ -25,6 +25,7 @@ from collections import Counter
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings, target
+from hypothesis import strategies as st
 
 from exact.enumeration import evaluate
 from exact.errors import ExactError, InvalidModel
@@ -94,35 +95,39 @@ RANDOM_SAMPLES = 4000
 
 
 def test_every_estimator_is_unbiased_on_random_models() -> None:
-    """Every variant (plain / leave-one-out baseline, posterior / indicator P), and the authors' biased estimator
-    (without a baseline: its score's mean is not 0) against the engine's biased expectation under transition-last,
-    within 4 SE of the engine on random models."""
+    """Each variant (plain / leave-one-out baseline, posterior / indicator P; one drawn per model), and under
+    transition-last the authors' biased estimator (no baseline: its score's mean is not 0) against the engine's
+    biased expectation, within 4 SE of the engine on 60 random models. The union bound on false alarms is asserted
+    below (measured: 765 comparisons, 0.048)."""
     comparisons = Comparisons()
     cases = Counter()
 
-    @settings(max_examples=30, **SETTINGS)
-    @given(evaluation_cases(max_horizon=3, max_sequences=2000))
-    def run(case: EvaluationCase) -> None:
+    @settings(max_examples=60, **SETTINGS)
+    @given(evaluation_cases(max_horizon=3, max_sequences=2000), st.sampled_from(VARIANTS))
+    def run(case: EvaluationCase, variant: tuple) -> None:
         product, controller, theta, horizon, convention = case
+        baseline, success_estimator = variant
         sampler = Sampler(product, controller, horizon, convention)
         decisions = convention.decisions(horizon)
-        gradients = ["true", "biased"] if convention is TRANSITION_LAST else ["true"]
-        for gradient in gradients:
-            exact = evaluate(product, controller, theta, horizon, convention=convention, gradient=gradient)
-            for baseline, success_estimator in VARIANTS if gradient == "true" else VARIANTS[:2]:
-                sampled = sampler.estimate(theta, RANDOM_SAMPLES, 2024, gradient=gradient, baseline=baseline,
-                                           success_estimator=success_estimator)
-                check_against_engine(comparisons, sampled, exact, decisions)
+        exact = evaluate(product, controller, theta, horizon, convention=convention)
+        sampled = sampler.estimate(theta, RANDOM_SAMPLES, 2024, baseline=baseline,
+                                   success_estimator=success_estimator)
+        check_against_engine(comparisons, sampled, exact, decisions)
+        if convention is TRANSITION_LAST:
+            biased = evaluate(product, controller, theta, horizon, convention=convention, gradient="biased")
+            sampled = sampler.estimate(theta, RANDOM_SAMPLES, 2025, gradient="biased",
+                                       success_estimator=success_estimator)
+            check_against_engine(comparisons, sampled, biased, decisions)
+            cases["biased"] += 1
         target(float(np.abs(exact.success_gradient).sum() + np.abs(exact.entropy_gradient_nats).sum()))
-        cases["cases"] += 1
-        cases["biased"] += len(gradients) == 2
+        cases[variant] += 1
 
     run()
     counts = comparisons.count
-    assert cases["biased"] >= 5 and cases["cases"] - cases["biased"] >= 5
+    assert cases["biased"] >= 10 and all(cases[variant] >= 5 for variant in VARIANTS), cases
     assert min(counts["powerful grad H"], counts["powerful grad P"]) >= 50, counts
-    assert counts["powerful H"] >= 40 and counts["powerful P"] >= 40, counts
-    assert comparisons.false_alarm_bound <= 0.3, comparisons.count  # documented in docs/estimators.md
+    assert counts["powerful H"] >= 30 and counts["powerful P"] >= 30, counts
+    assert comparisons.false_alarm_bound <= 0.06, counts
 
 
 # ----------------------------------------------------------------------------------------------------------------
@@ -144,7 +149,7 @@ def with_masks(product: ProductPOMDP, *, final: bool, secret: bool) -> ProductPO
 def test_invariants_of_the_samples_on_random_models(case: EvaluationCase) -> None:
     """Bounds 0 <= h(z_k) <= log 2 and 0 <= w_k, z_k <= 1; the sampled paths are paths of the model and the memory
     follows T(x, o); the sampler's P_theta(y) sum to 1 over the support once every sequence of the engine has been
-    drawn, and the frequency of each sequence is within 4 SE + 1/M of its probability."""
+    drawn, and the frequency of each sequence is within 5 SE + 1/M of its probability."""
     product, controller, theta, horizon, convention = case
     M = 6000
     batch = sample_sequences(product, controller, theta, horizon, M, convention=convention, rng=7)
@@ -173,8 +178,8 @@ def test_invariants_of_the_samples_on_random_models(case: EvaluationCase) -> Non
     assert probability.sum() <= 1 + 1e-9
     if len(distinct) == exact.sequences:
         assert probability.sum() == pytest.approx(1.0, abs=1e-9)
-    frequency = counts / M
-    assert np.all(np.abs(frequency - probability) <= Z * np.sqrt(probability * (1 - probability) / M) + 1 / M)
+    frequency = counts / M  # 5 SE here: up to 300 sequences x 40 examples x 5.7e-7 = 0.007 false-alarm bound
+    assert np.all(np.abs(frequency - probability) <= 5 * np.sqrt(probability * (1 - probability) / M) + 1 / M)
 
 
 @settings(max_examples=30, **SETTINGS)

@@ -102,7 +102,7 @@ def test_sampled_steps_are_theta_minus_step_times_the_estimate(example):
 def test_sampled_and_exact_descent_start_alike_and_end_within_a_band(semantics):
     """T = 5 from theta = 0, 150 steps of 0.5, M = 1000 a step (the paper's setting, shorter). Start: the same theta_0,
     the first estimates within 4 SE of the exact values, and the first step theta_1 within 4 step SE of the exact
-    one in every entry (false-alarm bound 516 x 6.3e-5 = 0.03). End: the exact objective at the sampled descent's
+    one in every entry (false-alarm bound 174 x 6.3e-5 = 0.011). End: the exact objective at the sampled descent's
     final theta is within 0.005 bits of the exact descent's final objective (measured over seeds 0..7: within
     0.0015 under both semantics; at T = 4 the paper semantics spread to 0.03, not converged), and the exact descent
     ends below the start by more than 30 times that band."""
