@@ -1,0 +1,69 @@
+"""Benchmark of rational mode against the float engines on the paper's example (overlapping goals, K = 2, theta = 0).
+
+Run:  python benchmarks/rational.py [--max-horizon 5] [--repeats 5]
+
+For each semantics and T = 3..max-horizon: the rational engine (:func:`exact.rational.evaluate_rational`, the
+uniform policy as Fractions, P exact and the law of the posterior from which H is a closed form), its per-sequence
+variant (:func:`exact.rational.sequence_posteriors`, no merging), and, as the baseline in the same process, the float
+engines at theta = 0 (:func:`exact.enumeration.evaluate`, the tree; :func:`exact.merged.evaluate_merged`), each one
+value+gradient call. The rational time excludes the one-off lift of the product (reported once) and the digits of H
+(reported at T = 5). Best of ``repeats`` runs after a warm-up.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+from exact.enumeration import evaluate as evaluate_tree
+from exact.examples import load_example
+from exact.examples.uav_ground_robot import rational_model
+from exact.merged import evaluate_merged
+from exact.policy import TabularController
+from exact.rational import evaluate_rational, rational_product, sequence_posteriors
+
+
+def best_time(fn, repeats: int) -> float:
+    fn()  # warm-up
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--max-horizon", type=int, default=5)
+    parser.add_argument("--repeats", type=int, default=5)
+    args = parser.parse_args()
+    print("| semantics | T | sequences | rational nodes | float tree (ms) | float merged (ms) | rational (ms) | "
+          "rational per-sequence (ms) | rational / tree | rational / merged | P(W_T = 1) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for semantics in ("paper", "authors-code"):
+        problem = load_example("uav-ground-robot", goals="overlapping", semantics=semantics)
+        softmax = problem.controller()
+        theta = softmax.zero_parameters()
+        t0 = time.perf_counter()
+        exact = rational_product(problem.product, rational_model("overlapping"))
+        lift = time.perf_counter() - t0
+        uniform = TabularController.uniform(softmax)
+        for horizon in range(3, args.max_horizon + 1):
+            out = {}
+            kw = dict(convention=problem.convention)
+            tree = best_time(lambda: evaluate_tree(problem.product, softmax, theta, horizon, **kw), args.repeats)
+            merged = best_time(lambda: evaluate_merged(problem.product, softmax, theta, horizon, **kw), args.repeats)
+            rational = best_time(lambda: out.update(ev=evaluate_rational(exact, uniform, horizon, **kw)), args.repeats)
+            listed = best_time(lambda: sequence_posteriors(exact, uniform, horizon, **kw), args.repeats)
+            ev = out["ev"]
+            print(f"| {semantics} | {horizon} | {ev.sequences} | {ev.nodes} | {tree * 1e3:.2f} | {merged * 1e3:.2f} | "
+                  f"{rational * 1e3:.1f} | {listed * 1e3:.1f} | {rational / tree:.0f} | {rational / merged:.0f} | "
+                  f"{ev.success_probability} |")
+        digits = best_time(lambda: out["ev"].entropy_digits(30), args.repeats)
+        print(f"\n{semantics}: lift of the product to Fractions {lift * 1e3:.1f} ms (once); H to 30 digits at "
+              f"T = {args.max_horizon}: {digits * 1e3:.1f} ms ({len(out['ev'].log_coefficients())} terms c_r log r)\n")
+
+
+if __name__ == "__main__":
+    main()
