@@ -3,6 +3,7 @@
 Model and task
     LabeledPOMDP            labeled POMDP (paper, Definition 1)                      exact.model
     DFA, parse_guard        DFA over 2^AP with final and secret states (Def. 2)      exact.automaton
+    (LTLf formulas to minimal DFAs: exact.ltlf.ltlf_dfa, task_secret_dfa)            exact.ltlf
     ProductPOMDP, build_product   product POMDP, reachable part (Def. 3)             exact.product
 Controllers
     SoftmaxController, last_observations_controller, FiniteStateController          exact.policy
