@@ -15,14 +15,14 @@ Writers (text in, text out)
 Storm
     StormModel, build_model                                                 model_export.storm
     StormBounds, storm_bounds                                               model_export.bounds
-    Comparison, CrossCheck, crosscheck                                      model_export.crosscheck
+    Comparison, CrossCheck, crosscheck                                      model_export.checks
 Errors
     ExportError, InvalidPolicy, NotRational, StormFailure                   model_export.errors
 """
 
 from .bounds import StormBounds, storm_bounds
 from .chain import InducedDTMC, forward_probabilities, induced_dtmc, is_absorbing
-from .crosscheck import Comparison, CrossCheck, crosscheck
+from .checks import Comparison, CrossCheck, crosscheck
 from .drn import dtmc_drn, pomdp_drn
 from .errors import ExportError, InvalidPolicy, NotRational, StormFailure
 from .policies import ActionProbabilities, check_policy, softmax_policy, uniform_policy

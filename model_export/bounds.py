@@ -4,9 +4,9 @@ Both come from the split POMDP unrolled to T (:func:`model_export.pomdp.split_po
 ``read``, so that reaching ``"read" & "final"`` is the event v_T in F, i.e. W_T = 1 (both time conventions; the
 observe-last convention's last decision does not move):
 
-- ``fully_observable`` = ``Pmax=? [F<=T ("read" & "final")]`` on the fully observable MDP (Storm's
-  ``force_fully_observable``): the best over all policies that see the state, hence an upper bound for every
-  observation-based policy, every finite-state controller and every theta among them;
+- ``fully_observable`` = ``Pmax=? [F<=T+1 ("read" & "final")]`` (the draw step of v_0 ~ mu_0, then T moves) on
+  the fully observable MDP (Storm's ``force_fully_observable``): the best over all policies that see the state,
+  hence an upper bound for every observation-based policy, every finite-state controller and every theta among them;
 - ``observation_based`` = ``Pmax=? [F ("read" & "final")]`` by Storm's belief unfolding (it refuses step-bounded
   formulas; the step counter of the unrolled model makes the belief MDP finite): when the exploration completes,
   the best over all observation-based policies (with unbounded memory), a tighter upper bound for our controllers,
@@ -74,7 +74,7 @@ def storm_bounds(
     pomdp = split_pomdp(product, actions, horizon=horizon, tables=tables)
     model = build_model(pomdp_drn(pomdp), "drn", exact=pomdp.exact, pomdp=True)
     target = f'("read" & {label_atom("final", pomdp.labels["final"])})'
-    fully_observable = model.check(f"Pmax=? [F<={horizon} {target}]", force_fully_observable=True)
+    fully_observable = model.check(f"Pmax=? [F<={pomdp.steps} {target}]", force_fully_observable=True)
     observation_based, complete, beliefs = None, False, None
     if belief:
         if pomdp.exact:

@@ -6,8 +6,8 @@ are written by :func:`~model_export.tables.probability_literal`: ``n/d`` for exa
 rationals in an exact build, and as the nearest double in a float build), a float's shortest repr otherwise.
 
 DTMC variables: ``v`` (product state, -1 in the start state before v_0 is drawn), ``x`` (memory state), ``t``
-(decisions taken, 0..D). POMDP variables: ``v`` (hidden), ``o`` (the last emitted observation, -1 at the start) and,
-when unrolled, ``t``; ``observables o[, t]``. Labels ``final``, ``secret``, ``read`` as in the exported object
+(decisions taken, 0..D). POMDP variables: ``v`` (hidden; -1 in the draw state), ``o`` (the last emitted
+observation, -1 at time 0, -2 in the draw state) and, when unrolled, ``t``; ``observables o[, t]``. Labels ``final``, ``secret``, ``read`` as in the exported object
 (:mod:`model_export.chain`, :mod:`model_export.pomdp`); Storm adds ``init`` itself. Header comments map every v, x
 and o value back to its name. Returns text; writing a file is the caller's business.
 """
@@ -96,7 +96,7 @@ def pomdp_prism(pomdp: SplitPOMDP) -> str:
 
     def values(i: int) -> dict:
         v, o, t = pomdp.states[i]
-        out = {"v": -1 if v is None else v, "o": -1 if o is None else o}
+        out = {"v": -1 if v is None else v, "o": -2 if v is None else -1 if o is None else o}
         return {**out, "t": t} if timed else out
 
     def guard(i: int) -> str:
@@ -107,7 +107,7 @@ def pomdp_prism(pomdp: SplitPOMDP) -> str:
     header = "split product POMDP" + (f" unrolled to horizon {pomdp.horizon}" if timed else "")
     lines = [
         f"// {header}: {pomdp.n_states} states (v, o{', t' if timed else ''}); o = the observation emitted by the step "
-        f"that entered v (-1: none yet)",
+        f"that entered v (-1: none yet); v = -1, o = -2: the draw state, every action draws v_0 ~ mu_0",
         *_comment_map("product states v", pomdp.state_names),
         *_comment_map("observations o", pomdp.observation_symbols),
         *_comment_map("actions", [f"{label} = {name}" for label, name in zip(labels, pomdp.actions)]),
@@ -117,7 +117,7 @@ def pomdp_prism(pomdp: SplitPOMDP) -> str:
         "",
         "module split",
         f"  v : [-1..{len(pomdp.state_names) - 1}] init -1;",
-        f"  o : [-1..{len(pomdp.observation_symbols) - 1}] init -1;",
+        f"  o : [-2..{len(pomdp.observation_symbols) - 1}] init -2;",
     ]
     if timed:
         lines.append(f"  t : [0..{pomdp.horizon}] init 0;")

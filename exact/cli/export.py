@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 
 from model_export import dtmc_drn, dtmc_prism, induced_dtmc, pomdp_drn, pomdp_prism, softmax_policy, split_pomdp
-from model_export.crosscheck import ARITHMETICS, exact_inputs
+from model_export.checks import ARITHMETICS, exact_inputs
 
 from .common import Settings, add_problem_options
 
