@@ -98,7 +98,8 @@ def test_every_estimator_is_unbiased_on_random_models() -> None:
     """Each variant (plain / leave-one-out baseline, posterior / indicator P; one drawn per model), and under
     transition-last the authors' biased estimator (no baseline: its score's mean is not 0) against the engine's
     biased expectation, within 4 SE of the engine on 60 random models. The union bound on false alarms is asserted
-    below (measured: 765 comparisons, 0.048)."""
+    below (measured: 583 to 765 comparisons, 0.037 to 0.048: hypothesis's draws depend on the modules loaded
+    before, since it mines their constants, so the counts vary with the test order)."""
     comparisons = Comparisons()
     cases = Counter()
 
@@ -125,8 +126,8 @@ def test_every_estimator_is_unbiased_on_random_models() -> None:
     run()
     counts = comparisons.count
     assert cases["biased"] >= 10 and all(cases[variant] >= 5 for variant in VARIANTS), cases
-    assert min(counts["powerful grad H"], counts["powerful grad P"]) >= 50, counts
-    assert counts["powerful H"] >= 30 and counts["powerful P"] >= 30, counts
+    assert min(counts["powerful grad H"], counts["powerful grad P"]) >= 25, counts  # measured 45..117
+    assert counts["powerful H"] >= 25 and counts["powerful P"] >= 25, counts  # measured 55..72
     assert comparisons.false_alarm_bound <= 0.06, counts
 
 
