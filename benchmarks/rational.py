@@ -15,22 +15,14 @@ from __future__ import annotations
 import argparse
 import time
 
+from exact_engine import best_time  # benchmarks/exact_engine.py: best of n runs after a warm-up
+
 from exact.enumeration import evaluate as evaluate_tree
 from exact.examples import load_example
 from exact.examples.uav_ground_robot import rational_model
 from exact.merged import evaluate_merged
 from exact.policy import TabularController
 from exact.rational import evaluate_rational, rational_product, sequence_posteriors
-
-
-def best_time(fn, repeats: int) -> float:
-    fn()  # warm-up
-    best = float("inf")
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
 
 
 def main() -> None:
