@@ -3,9 +3,8 @@
 This package imports :mod:`exact`; :mod:`exact` never imports it. The construction and the formulas are
 documented in ``docs/storm.md``.
 
-Probabilities, in floats or exact rationals
-    ProbabilityTables, float_tables, rational_tables, decimal_fraction      model_export.tables
-    ActionProbabilities, check_policy, uniform_policy, softmax_policy       model_export.policies
+Probabilities, in floats or exact rationals (policies: exact.policy.TabularController for exact ones)
+    FloatTables, float_tables, decimal_product, decimal_fraction            model_export.tables
 Objects to export
     InducedDTMC, induced_dtmc, forward_probabilities, is_absorbing          model_export.chain
     SplitPOMDP, split_pomdp                                                 model_export.pomdp
@@ -17,24 +16,22 @@ Storm
     StormBounds, storm_bounds                                               model_export.bounds
     Comparison, CrossCheck, crosscheck                                      model_export.checks
 Errors
-    ExportError, InvalidPolicy, NotRational, StormFailure                   model_export.errors
+    ExportError, StormFailure                                               model_export.errors
 """
 
 from .bounds import StormBounds, storm_bounds
 from .chain import InducedDTMC, forward_probabilities, induced_dtmc, is_absorbing
 from .checks import Comparison, CrossCheck, crosscheck
 from .drn import dtmc_drn, pomdp_drn
-from .errors import ExportError, InvalidPolicy, NotRational, StormFailure
-from .policies import ActionProbabilities, check_policy, softmax_policy, uniform_policy
+from .errors import ExportError, StormFailure
 from .pomdp import SplitPOMDP, split_pomdp
 from .prism import dtmc_prism, pomdp_prism
 from .storm import StormModel, build_model
-from .tables import ProbabilityTables, decimal_fraction, float_tables, rational_tables
+from .tables import FloatTables, decimal_fraction, decimal_product, float_tables
 
 __all__ = [
-    "ActionProbabilities", "Comparison", "CrossCheck", "ExportError", "InducedDTMC", "InvalidPolicy", "NotRational",
-    "ProbabilityTables", "SplitPOMDP", "StormBounds", "StormFailure", "StormModel", "build_model", "check_policy",
-    "crosscheck", "decimal_fraction", "dtmc_drn", "dtmc_prism", "float_tables", "forward_probabilities",
-    "induced_dtmc", "is_absorbing", "pomdp_drn", "pomdp_prism", "rational_tables", "softmax_policy", "split_pomdp",
-    "storm_bounds", "uniform_policy",
+    "Comparison", "CrossCheck", "ExportError", "FloatTables", "InducedDTMC", "SplitPOMDP", "StormBounds",
+    "StormFailure", "StormModel", "build_model", "crosscheck", "decimal_fraction", "decimal_product", "dtmc_drn",
+    "dtmc_prism", "float_tables", "forward_probabilities", "induced_dtmc", "is_absorbing", "pomdp_drn",
+    "pomdp_prism", "split_pomdp", "storm_bounds",
 ]

@@ -27,7 +27,7 @@ from .chain import label_atom
 from .drn import pomdp_drn
 from .pomdp import split_pomdp
 from .storm import build_model
-from .tables import Number, ProbabilityTables
+from .tables import Number, Tables
 
 #: Seconds Storm's belief unfolding may explore before it is reported as incomplete.
 BELIEF_EXPLORATION_SECONDS = 60
@@ -65,12 +65,13 @@ def storm_bounds(
     actions: tuple[str, ...],
     horizon: int,
     *,
-    tables: ProbabilityTables | None = None,
+    tables: Tables | None = None,
     belief: bool = True,
     max_exploration_time: int = BELIEF_EXPLORATION_SECONDS,
 ) -> StormBounds:
-    """The bounds of the module docstring over policies choosing among ``actions``; ``tables`` (default floats)
-    fix the arithmetic; ``belief=False`` skips the belief unfolding."""
+    """The bounds of the module docstring over policies choosing among ``actions``; ``tables`` (default the
+    product's floats, or a :class:`~exact.rational.RationalProduct`) fix the arithmetic of the fully observable
+    bound; ``belief=False`` skips the belief unfolding."""
     pomdp = split_pomdp(product, actions, horizon=horizon, tables=tables)
     model = build_model(pomdp_drn(pomdp), "drn", exact=pomdp.exact, pomdp=True)
     target = f'("read" & {label_atom("final", pomdp.labels["final"])})'
@@ -78,7 +79,8 @@ def storm_bounds(
     observation_based, complete, beliefs = None, False, None
     if belief:
         if pomdp.exact:
-            model = build_model(pomdp_drn(split_pomdp(product, actions, horizon=horizon)), "drn", exact=False, pomdp=True)
+            model = build_model(pomdp_drn(split_pomdp(product, actions, horizon=horizon)), "drn", exact=False,
+                                pomdp=True)
         value, complete, beliefs = model.belief_unfolding(f"Pmax=? [F {target}]",
                                                           max_exploration_time=max_exploration_time)
         observation_based = value if complete else None

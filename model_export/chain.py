@@ -37,11 +37,11 @@ from exact.errors import InvalidModel
 from exact.operators import check_engine_arguments, controller_action_indices
 from exact.policy import FiniteStateController
 from exact.product import ProductPOMDP
+from exact.rational import exact_action_probabilities
 from exact.result import TimeConvention
 
 from .errors import ExportError
-from .policies import ActionProbabilities
-from .tables import ProbabilityTables, float_tables, rational_tables
+from .tables import Tables, is_exact, product_tables
 
 #: The chain's labels, each a set of state ids.
 LABELS = ("final", "secret", "read")
@@ -96,37 +96,27 @@ def label_atom(label: str, states) -> str:
     return f'"{label}"' if states else "false"
 
 
-def tables_for(product: ProductPOMDP, exact: bool, tables: ProbabilityTables | None) -> ProbabilityTables:
-    """``tables`` checked to be in the requested arithmetic, or the product's own (floats, or decimals read exactly)."""
-    if tables is None:
-        return rational_tables(product) if exact else float_tables(product)
-    if tables.exact != exact:
-        raise ExportError(f"the probability tables are {'exact' if tables.exact else 'float'} but the policy is "
-                          f"{'exact' if exact else 'float'}; give both in the same arithmetic")
-    return tables
-
-
 def induced_dtmc(
     product: ProductPOMDP,
     controller: FiniteStateController,
-    policy: ActionProbabilities,
+    theta,
     horizon: int,
     *,
     convention: TimeConvention | str = TimeConvention.OBSERVE_LAST,
-    tables: ProbabilityTables | None = None,
+    tables: Tables | None = None,
 ) -> InducedDTMC:
-    """The chain of the module docstring for ``policy`` (from :func:`~model_export.policies.check_policy`); exact
-    when the policy is, with ``tables`` (default :func:`~model_export.tables.rational_tables` of the product for an
-    exact policy, :func:`~model_export.tables.float_tables` otherwise)."""
+    """The chain of the module docstring for ``controller`` at ``theta`` (as for the engines: the empty array, or
+    None, for a :class:`~exact.policy.TabularController`), in floats (``tables`` None or a
+    :class:`~model_export.tables.FloatTables`), or exactly when ``tables`` is a
+    :class:`~exact.rational.RationalProduct`; then psi must be exact too (a ``TabularController`` of Fractions, e.g.
+    ``TabularController.uniform(c)`` for theta = 0), else :class:`~exact.rational.NotRational`."""
     convention = check_engine_arguments(convention, horizon, 1.0, "bits", "true")
     horizon = int(horizon)
-    if not isinstance(policy, ActionProbabilities):
-        raise ExportError(f"policy must be ActionProbabilities (model_export.check_policy); got {type(policy).__name__}")
     actions = controller_action_indices(product, controller)
-    if len(policy.rows) != controller.n_memory or any(len(row) != len(actions) for row in policy.rows):
-        raise ExportError("the policy table does not have the controller's shape (memory states, actions)")
-    tables = tables_for(product, policy.exact, tables)
-    one = Fraction(1) if policy.exact else 1.0
+    tables = product_tables(product, tables)
+    exact = is_exact(tables)
+    psi = exact_action_probabilities(controller) if exact else controller.action_probabilities(theta).tolist()
+    one = Fraction(1) if exact else 1.0
     update = controller.memory_update
     steps: dict = {}
 
@@ -136,13 +126,12 @@ def induced_dtmc(
         if key not in steps:
             out: dict = {}
             for i, a in enumerate(actions):
-                psi = policy.rows[x][i]
-                if psi == 0:
+                if psi[x][i] == 0:
                     continue
                 for o, e in tables.emission[a][v]:
                     x2 = int(update[x, o])
                     for v2, d in (tables.transition[a][v] if moves else ((v, one),)):
-                        out[(v2, x2)] = out.get((v2, x2), 0) + psi * e * d
+                        out[(v2, x2)] = out.get((v2, x2), 0) + psi[x][i] * e * d
             steps[key] = out
         return steps[key]
 
@@ -171,7 +160,7 @@ def induced_dtmc(
     }
     return InducedDTMC(
         states=tuple(states), rows=rows, labels=labels, horizon=horizon, convention=convention, decisions=decisions,
-        exact=policy.exact, state_names=product.states, memory_names=tuple(getattr(
+        exact=exact, state_names=product.states, memory_names=tuple(getattr(
             controller, "memory_names", range(controller.n_memory))),
     )
 

@@ -6,9 +6,10 @@
    default) against Storm's ``P=? [F<=D ("read" & "final")]`` and ``... "secret"`` on the float induced DTMC
    (:mod:`model_export.chain`), within :data:`FLOAT_TOLERANCE`, for each export format; Storm's state count
    against the chain's;
-2. exact, when the policy and the model are rational (:mod:`model_export.tables`, :mod:`model_export.policies`):
-   the exact forward pass over the rational DTMC against Storm's rational value, equal to the last digit, for each
-   format; and the forward pass against the engine, within :data:`FLOAT_TOLERANCE`;
+2. exact, when the policy and the model are rational (:mod:`model_export.tables`): the exact forward pass over the
+   rational DTMC against Storm's rational value, equal to the last digit, for each format; against the rational
+   engine (:func:`exact.rational.evaluate_rational`, a second exact algorithm), equal too; and against the float
+   engine, within :data:`FLOAT_TOLERANCE`;
 3. when F (or F_sec) is absorbing under the controller's actions: the engine's value against Storm's classic
    ``P=? [F<=D "final"]`` on the float chain (a general F is not absorbing, and then that formula is not
    P(W_T = 1));
@@ -25,19 +26,17 @@ import numpy as np
 
 from exact.engines import evaluate
 from exact.errors import InvalidModel
-from exact.io import ModelSpec
-from exact.policy import SoftmaxController
+from exact.policy import SoftmaxController, TabularController
 from exact.product import ProductPOMDP
+from exact.rational import RationalProduct, evaluate_rational
 from exact.result import TimeConvention
 
 from .bounds import StormBounds, storm_bounds
 from .chain import forward_probabilities, induced_dtmc, is_absorbing
 from .drn import dtmc_drn
-from .errors import NotRational
-from .policies import softmax_policy
 from .prism import dtmc_prism
 from .storm import FORMATS, build_model
-from .tables import Number, rational_tables
+from .tables import Number, decimal_product
 
 #: Largest difference accepted between two floating-point computations of one probability.
 FLOAT_TOLERANCE = 1e-12
@@ -134,19 +133,23 @@ def exact_inputs(
     theta: np.ndarray | None = None,
     *,
     arithmetic: str = "auto",
-    spec: ModelSpec | None = None,
+    exact: RationalProduct | None = None,
 ) -> tuple:
-    """``(policy, tables, skipped)`` for exact arithmetic: the exact policy at ``theta`` (None without a controller)
-    and the rational tables of the product (from ``spec`` if given), or ``(None, None, reason)`` when ``arithmetic``
-    is 'float', or is 'auto' and an input is not rational; 'exact' raises :class:`NotRational` instead."""
+    """``(policy, tables, skipped)`` for exact arithmetic: the softmax at ``theta`` as exact fractions
+    (:meth:`~exact.policy.TabularController.from_softmax`; None without a controller) and the product's rational
+    twin (``exact`` if given, else :func:`~model_export.tables.decimal_product`); or ``(None, None, reason)`` when
+    ``arithmetic`` is 'float', or is 'auto' and an input is not rational, which 'exact' refuses instead (the error
+    names the theta row or the model row)."""
     if arithmetic not in ARITHMETICS:
         raise InvalidModel(f"unknown arithmetic {arithmetic!r} (known: {', '.join(ARITHMETICS)})")
     if arithmetic == "float":
         return None, None, "float arithmetic was asked for"
-    try:
-        policy = None if controller is None else softmax_policy(controller, theta, exact=True)
-        return policy, rational_tables(product, spec), None
-    except NotRational as err:
+    if controller is not None:
+        theta = controller.check_parameters(controller.zero_parameters() if theta is None else theta)
+    try:  # theta and the product are valid: what can fail here is rationality (a theta row, a model row)
+        policy = None if controller is None else TabularController.from_softmax(controller, theta)
+        return policy, decimal_product(product) if exact is None else exact, None
+    except InvalidModel as err:
         if arithmetic == "exact":
             raise
         return None, None, str(err)
@@ -160,7 +163,7 @@ def crosscheck(
     *,
     convention: TimeConvention | str = TimeConvention.OBSERVE_LAST,
     arithmetic: str = "auto",
-    spec: ModelSpec | None = None,
+    exact: RationalProduct | None = None,
     formats: tuple[str, ...] = FORMATS,
     bounds: bool = True,
     belief: bool = True,
@@ -169,20 +172,20 @@ def crosscheck(
     """Run the comparisons of the module docstring for the softmax controller at ``theta`` (None = 0).
 
     ``arithmetic``: 'auto' adds the exact comparisons when the policy (every row of theta constant) and the model
-    (``spec``'s fractions, or the product's floats read as decimals) are rational; 'exact' requires them (raises
-    :class:`NotRational` otherwise); 'float' skips them. ``bounds`` / ``belief``: compute the Storm bounds / the
+    (``exact``, the product's rational twin, or else its floats read as decimals) are rational; 'exact' requires
+    them (raises :class:`~exact.errors.InvalidModel` naming what is not); 'float' skips them. ``bounds`` / ``belief``: compute the Storm bounds / the
     belief unfolding among them. ``engine_options`` choose the exact engine and its budgets
     (:func:`exact.engines.evaluate`: ``engine``, default 'tree', the enumeration oracle; ``max_sequences``,
     ``max_nodes``).
     """
     convention = TimeConvention(convention)
     theta = controller.zero_parameters() if theta is None else controller.check_parameters(theta)
-    policy, tables, skipped = exact_inputs(product, controller, theta, arithmetic=arithmetic, spec=spec)
+    policy, tables, skipped = exact_inputs(product, controller, theta, arithmetic=arithmetic, exact=exact)
     engine_options.setdefault("engine", "tree")
     ev = evaluate(product, controller, theta, horizon, convention=convention, **engine_options)
     source = f"{engine_options['engine']} engine"
     engine = {"final": ("P(W_T=1)", ev.success_probability), "secret": ("P(Z_T=1)", ev.secret_probability)}
-    dtmc = induced_dtmc(product, controller, softmax_policy(controller, theta), horizon, convention=convention)
+    dtmc = induced_dtmc(product, controller, theta, horizon, convention=convention)
     checks = [(quantity, source, value, dtmc.formula(label)) for label, (quantity, value) in engine.items()]
     checks += [(engine[label][0], source, engine[label][1], dtmc.visit_formula(label))
                for label, mask in (("final", product.final), ("secret", product.secret))
@@ -190,10 +193,14 @@ def crosscheck(
     comparisons = _storm_comparisons(dtmc, checks, formats, FLOAT_TOLERANCE)
 
     if tables is not None:
-        exact_dtmc = induced_dtmc(product, controller, policy, horizon, convention=convention, tables=tables)
+        exact_dtmc = induced_dtmc(product, policy, None, horizon, convention=convention, tables=tables)
         forward = dict(zip(("final", "secret"), forward_probabilities(exact_dtmc)))
+        rational = evaluate_rational(tables, policy, horizon, convention=convention)
+        rational = {"final": rational.success_probability, "secret": rational.secret_probability}
         for label, (quantity, value) in engine.items():
             comparisons.append(Comparison(quantity, "exact forward pass", forward[label], source, value))
+            comparisons.append(Comparison(quantity, "exact forward pass", forward[label], "rational engine",
+                                          rational[label], tolerance=0))
         checks = [(engine[label][0], "exact forward pass", forward[label], exact_dtmc.formula(label))
                   for label in forward]
         comparisons += _storm_comparisons(exact_dtmc, checks, formats, 0)

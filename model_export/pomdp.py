@@ -40,7 +40,7 @@ from dataclasses import dataclass
 from exact.errors import InvalidModel
 from exact.product import ProductPOMDP
 
-from .tables import ProbabilityTables, float_tables
+from .tables import Tables, is_exact, product_tables
 
 #: The observation names of the draw state and of the states (v_0, none) at time 0.
 DRAW_OBSERVATION, START_OBSERVATION = "draw", "start"
@@ -88,17 +88,19 @@ def split_pomdp(
     actions: tuple[str, ...] | None = None,
     *,
     horizon: int | None = None,
-    tables: ProbabilityTables | None = None,
+    tables: Tables | None = None,
 ) -> SplitPOMDP:
     """The split POMDP of ``product`` over ``actions`` (default: all the product's; the example's controller has
-    a, b, c but not the dummy e), unrolled to ``horizon`` H >= 1 if given, with ``tables`` (default: floats)."""
+    a, b, c but not the dummy e), unrolled to ``horizon`` H >= 1 if given, in the arithmetic of ``tables``
+    (default: the product's floats; a :class:`~exact.rational.RationalProduct` for Fractions)."""
     actions = tuple(product.actions if actions is None else actions)
     for name in actions:
         if name not in product.actions:
             raise InvalidModel(f"unknown action {name!r} (product actions: {', '.join(product.actions)})")
     if horizon is not None and (isinstance(horizon, bool) or int(horizon) != horizon or horizon < 1):
         raise InvalidModel(f"the unrolled POMDP needs a whole horizon >= 1; got {horizon!r}")
-    tables = float_tables(product) if tables is None else tables
+    tables = product_tables(product, tables)
+    exact = is_exact(tables)
     act = [product.actions.index(name) for name in actions]
     moves: dict = {}
 
@@ -112,7 +114,7 @@ def split_pomdp(
             moves[(v, k)] = out
         return moves[(v, k)]
 
-    one = 1 if tables.exact else 1.0
+    one = 1 if exact else 1.0
     draw = (None, None, None if horizon is None else 0)
     states, index, rows = [draw], {draw: 0}, []
 
@@ -152,5 +154,5 @@ def split_pomdp(
     return SplitPOMDP(
         states=tuple(states), observations=(0,) + tuple(classes[(o, t)] for _, o, t in states[1:]),
         observation_names=names, actions=actions, rows=tuple(rows), labels=labels, horizon=horizon,
-        exact=tables.exact, state_names=product.states, observation_symbols=product.observations,
+        exact=exact, state_names=product.states, observation_symbols=product.observations,
     )

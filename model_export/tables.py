@@ -1,25 +1,26 @@
 """The probabilities of a product POMDP as sparse rows, in floating point or in exact rational arithmetic.
 
-Every export, and the exact forward pass over an induced chain, reads the product through one
-:class:`ProbabilityTables`:
+Every export, and the forward pass over an induced chain, reads the product through one table object with the
+layout of :class:`exact.rational.RationalProduct`:
 
     transition[a][v] = ((v2, Delta(v2 | v, a)), ...)    positive entries, v2 increasing
     emission[a][v]   = ((o, E(o | v, a)), ...)          positive entries, o increasing
     initial          = ((v, mu_0(v)), ...)              positive entries, v increasing
 
-(product indices, paper Definition 3), every probability a float (:func:`float_tables`) or a
-:class:`fractions.Fraction` (:func:`rational_tables`).
+(product indices, paper Definition 3): a :class:`FloatTables` of floats (:func:`float_tables`), or a
+``RationalProduct`` of Fractions, the exact twin of the product. Exact numbers come from where they are written:
+a model file's fractions or the built-in example's own (``exact.rational.rational_product`` with
+``RationalModel.from_spec`` or ``exact.examples.uav_ground_robot.rational_model``), or, for a product that has only
+floats, from :func:`decimal_product`.
 
-Reading floats as rationals: a float x of the model is read as the decimal it stands for, the decimal of at most
-:data:`DECIMAL_DIGITS` = 15 significant digits nearest to it, ``Fraction(format(x, ".15g"))``
+Reading floats as rationals (:func:`decimal_product`): a float x is read as the decimal it stands for, the decimal of
+at most :data:`DECIMAL_DIGITS` = 15 significant digits nearest to it, ``Fraction(format(x, ".15g"))``
 (:func:`decimal_fraction`). Every decimal of at most 15 significant digits survives a round trip through a double
-(DBL_DIG = 15), so 0.9 is read as 9/10, and the products the paper's example computes in floating point, such as
+(DBL_DIG = 15), so 0.9 is read as 9/10, and products computed in floating point, such as the example's
 0.9 * 0.1 = 0.09000000000000001, are read as the decimals they stand for (9/100). The shortest round-trip repr would
-keep the rounding error (9000000000000001/10^17) and the row would no longer sum to 1. After reading, every row must
-sum to exactly 1, otherwise :class:`~model_export.errors.NotRational` names the row: a model whose floats are not
-short decimals (1/3, say) needs a model file that writes the fraction ``"1/3"``, or float arithmetic. A JSON model
-file keeps its exact fractions (:class:`exact.io.ModelSpec`); ``rational_tables(product, spec)`` takes them from
-there through ``product.origin``.
+keep the rounding error (9000000000000001/10^17) and the row would no longer sum to 1. After reading, every row
+must sum to exactly 1 (``RationalProduct`` checks it, naming the row): a product whose floats are not short
+decimals (1/3, say) needs its fractions written in a model file (``"1/3"``), or float arithmetic.
 """
 
 from __future__ import annotations
@@ -30,33 +31,43 @@ from typing import Union
 
 import numpy as np
 
-from exact.io import ModelSpec
 from exact.product import ProductPOMDP
+from exact.rational import RationalProduct
 
-from .errors import ExportError, NotRational
+from .errors import ExportError
 
 #: A probability: a float, or an exact Fraction.
 Number = Union[float, Fraction]
 #: Significant digits of the decimal a float is read as (DBL_DIG: every such decimal round-trips through a double).
 DECIMAL_DIGITS = 15
-#: Largest difference allowed between a model file's fraction and the product's float built from it.
-SPEC_MATCH_TOLERANCE = 1e-12
-
-
-def decimal_fraction(x: float) -> Fraction:
-    """The decimal of at most 15 significant digits nearest to ``x``, as a Fraction (module docstring)."""
-    return Fraction(format(float(x), f".{DECIMAL_DIGITS}g"))
 
 
 @dataclass(frozen=True, eq=False)
-class ProbabilityTables:
-    """Sparse rows of a product's Delta, E and mu_0 (index order in the module docstring); ``exact`` is True when
-    every probability is a Fraction."""
+class FloatTables:
+    """Sparse float rows of a product's Delta, E and mu_0 (layout in the module docstring)."""
 
     transition: tuple
     emission: tuple
     initial: tuple
-    exact: bool
+
+
+#: Either kind of table.
+Tables = Union[FloatTables, RationalProduct]
+
+
+def is_exact(tables: Tables) -> bool:
+    """Whether ``tables`` hold Fractions (a ``RationalProduct``)."""
+    return isinstance(tables, RationalProduct)
+
+
+def product_tables(product: ProductPOMDP, tables: Tables | None) -> Tables:
+    """``tables``, or the product's floats when None; rational tables of another product (other states) are
+    refused."""
+    if tables is None:
+        return float_tables(product)
+    if is_exact(tables) and tables.states != product.states:
+        raise ExportError("the rational tables are not those of this product (their states differ)")
+    return tables
 
 
 def _csr_rows(matrix, convert) -> tuple:
@@ -70,94 +81,35 @@ def _dense_rows(array: np.ndarray, convert) -> tuple:
     return tuple(tuple((int(j), convert(array[i, j])) for j in np.flatnonzero(array[i] > 0)) for i in range(len(array)))
 
 
-def float_tables(product: ProductPOMDP) -> ProbabilityTables:
-    """The product's probabilities as floats, exactly as the engine uses them."""
-    return ProbabilityTables(
-        transition=tuple(_csr_rows(m, float) for m in product.transition),
-        emission=tuple(_dense_rows(product.emission[a], float) for a in range(product.n_actions)),
-        initial=tuple((int(v), float(product.initial[v])) for v in np.flatnonzero(product.initial > 0)),
-        exact=False,
+def _rows(product: ProductPOMDP, convert) -> dict:
+    return {
+        "transition": tuple(_csr_rows(m, convert) for m in product.transition),
+        "emission": tuple(_dense_rows(product.emission[a], convert) for a in range(product.n_actions)),
+        "initial": tuple((int(v), convert(product.initial[v])) for v in np.flatnonzero(product.initial > 0)),
+    }
+
+
+def float_tables(product: ProductPOMDP) -> FloatTables:
+    """The product's probabilities as floats, exactly as the engines use them."""
+    return FloatTables(**_rows(product, float))
+
+
+def decimal_fraction(x: float) -> Fraction:
+    """The decimal of at most 15 significant digits nearest to ``x``, as a Fraction (module docstring)."""
+    return Fraction(format(float(x), f".{DECIMAL_DIGITS}g"))
+
+
+def decimal_product(product: ProductPOMDP) -> RationalProduct:
+    """The exact twin of ``product`` with its floats read as decimals (module docstring); raises
+    :class:`~exact.errors.InvalidModel` naming the first row that does not sum to exactly 1."""
+    rows = _rows(product, decimal_fraction)
+    return RationalProduct(
+        states=product.states, actions=product.actions, observations=product.observations,
+        transition=[[dict(row) for row in per_action] for per_action in rows["transition"]],
+        emission=[[dict(row) for row in per_action] for per_action in rows["emission"]],
+        initial=dict(rows["initial"]), final=tuple(product.final), secret=tuple(product.secret),
+        origin=product.origin,
     )
-
-
-def rational_tables(product: ProductPOMDP, spec: ModelSpec | None = None) -> ProbabilityTables:
-    """The product's probabilities as Fractions: its floats read as decimals, or, with ``spec`` (the model file the
-    product was built from by :func:`exact.product.build_product`), the file's own fractions.
-
-    Raises :class:`NotRational` naming the first row that does not sum to exactly 1, and :class:`ExportError` when
-    ``spec`` does not describe ``product``.
-    """
-    if spec is None:
-        tables = ProbabilityTables(
-            transition=tuple(_csr_rows(m, decimal_fraction) for m in product.transition),
-            emission=tuple(_dense_rows(product.emission[a], decimal_fraction) for a in range(product.n_actions)),
-            initial=tuple((int(v), decimal_fraction(product.initial[v])) for v in np.flatnonzero(product.initial > 0)),
-            exact=True,
-        )
-        how = "read as decimals of at most 15 significant digits"
-    else:
-        tables = _spec_tables(product, spec)
-        how = f"as written in {spec.source}"
-    _check_sums(product, tables, how)
-    return tables
-
-
-def _spec_tables(product: ProductPOMDP, spec: ModelSpec) -> ProbabilityTables:
-    """Fractions from the model file through ``origin[v] = (s, q)``; each is checked against the product's float."""
-    if tuple(spec.actions) != product.actions or tuple(spec.observations) != product.observations:
-        raise ExportError(f"the model file {spec.source} does not describe this product (actions or observations differ)")
-    model_state = []
-    for v, pair in enumerate(product.origin):
-        if pair is None:
-            raise ExportError(
-                f"product state {product.states[v]!r} has no model state, so its probabilities cannot be taken from "
-                f"{spec.source}; build the product with exact.product.build_product"
-            )
-        model_state.append(spec.states[pair[0]])
-
-    def matched(value: Fraction | None, approx: float, where: str) -> Fraction:
-        if value is None or abs(float(value) - approx) > SPEC_MATCH_TOLERANCE:
-            raise ExportError(f"the model file {spec.source} does not describe this product: {where} is {approx!r} in "
-                              f"the product and {value} in the file")
-        return value
-
-    transition, emission = [], []
-    for a, name in enumerate(product.actions):
-        rows = _csr_rows(product.transition[a], float)
-        transition.append(tuple(
-            tuple((v2, matched(spec.transitions[name][model_state[v]].get(model_state[v2]), p,
-                             f"P({product.states[v2]!r} | {product.states[v]!r}, {name!r})")) for v2, p in row)
-            for v, row in enumerate(rows)
-        ))
-        rows = _dense_rows(product.emission[a], float)
-        emission.append(tuple(
-            tuple((o, matched(spec.emissions[name][model_state[v]].get(product.observations[o]), p,
-                            f"E({product.observations[o]!r} | {product.states[v]!r}, {name!r})")) for o, p in row)
-            for v, row in enumerate(rows)
-        ))
-    initial = tuple(
-        (int(v), matched(spec.initial.get(model_state[v]), float(product.initial[v]), f"mu_0({product.states[v]!r})"))
-        for v in np.flatnonzero(product.initial > 0)
-    )
-    return ProbabilityTables(transition=tuple(transition), emission=tuple(emission), initial=initial, exact=True)
-
-
-def _check_sums(product: ProductPOMDP, tables: ProbabilityTables, how: str) -> None:
-    """Every row of ``tables`` sums to exactly 1, or :class:`NotRational` names the first that does not."""
-
-    def check(row, what: str) -> None:
-        total = sum(p for _, p in row)
-        if total != 1:
-            raise NotRational(
-                f"{what} {how} sums to {total} = 1 - {1 - total}, not exactly 1; exact arithmetic needs rational "
-                f"probabilities (write fractions such as \"1/3\" in a model file), or use float arithmetic"
-            )
-
-    for a, name in enumerate(product.actions):
-        for v, state in enumerate(product.states):
-            check(tables.transition[a][v], f"transition row Delta(.|v={state!r}, a={name!r})")
-            check(tables.emission[a][v], f"emission row E(.|v={state!r}, a={name!r})")
-    check(tables.initial, "initial distribution mu_0")
 
 
 def probability_literal(p: Number) -> str:

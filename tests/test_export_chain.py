@@ -1,4 +1,5 @@
-"""Tests of model_export's tables, policies and induced DTMC (no Storm here; see test_storm_*.py).
+"""Tests of model_export's tables and induced DTMC, policies as exact.policy.TabularController (no Storm here; see
+test_storm_*.py).
 
 Where each expected number comes from:
 
@@ -21,17 +22,19 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from exact.enumeration import evaluate
-from exact.errors import ExactError, InvalidModel
+from exact.errors import InvalidModel
 from exact.examples import load_example
+from exact.examples.uav_ground_robot import rational_model
 from exact.io import parse_model
-from exact.policy import SoftmaxController, last_observations_controller
+from exact.policy import SoftmaxController, TabularController, last_observations_controller
 from exact.product import ProductPOMDP
+from exact.rational import NotRational, RationalModel, rational_product
 from exact.result import TimeConvention
 from exact.testing.strategies import finite_state_controllers, parameters, product_pomdps
 from model_export import (
-    ExportError, InvalidPolicy, NotRational, check_policy, decimal_fraction, float_tables, forward_probabilities,
-    induced_dtmc, is_absorbing, rational_tables, softmax_policy, uniform_policy,
+    ExportError, decimal_fraction, decimal_product, float_tables, forward_probabilities, induced_dtmc, is_absorbing,
 )
+from model_export.checks import exact_inputs
 
 OBSERVE_LAST, TRANSITION_LAST = TimeConvention.OBSERVE_LAST, TimeConvention.TRANSITION_LAST
 SETTINGS = dict(deadline=None, derandomize=True)
@@ -50,10 +53,17 @@ def drift_product(initial=(1.0, 0.0)) -> ProductPOMDP:
     )
 
 
-def drift_policy(controller: SoftmaxController):
+def drift_policy(controller: SoftmaxController) -> TabularController:
     """K = 1 memory (), (x,), (y,): psi(.|()) = (stay 1, swap 0), psi(.|x) = (1/3, 2/3), psi(.|y) = (1, 0)."""
     rows = {(): (1, 0), ("x",): (Fraction(1, 3), Fraction(2, 3)), ("y",): (1, 0)}
-    return check_policy(controller, [rows[name] for name in controller.memory_names])
+    return TabularController(controller, [rows[name] for name in controller.memory_names])
+
+
+def uniform(product, controller, horizon, convention, tables=None):
+    """The exact chain of the uniform policy (theta = 0), tables default: the product's floats read as decimals."""
+    tables = decimal_product(product) if tables is None else tables
+    return induced_dtmc(product, TabularController.uniform(controller), None, horizon, convention=convention,
+                        tables=tables)
 
 
 # ------------------------------------------------------------------------------------------- the chain, by hand
@@ -68,7 +78,8 @@ def test_drift_chain_by_hand(convention, states):
     observe-last adds layer 3, the observation of v_2 (v unchanged, memory = o_2): again four, 11 in all."""
     product = drift_product()
     controller = last_observations_controller(product.observations, product.actions, 1)
-    dtmc = induced_dtmc(product, controller, drift_policy(controller), 2, convention=convention)
+    dtmc = induced_dtmc(product, drift_policy(controller), None, 2, convention=convention,
+                        tables=decimal_product(product))
     assert dtmc.exact and dtmc.n_states == states and dtmc.decisions == convention.decisions(2)
     x, y = controller.memory_names.index(("x",)), controller.memory_names.index(("y",))
     start = {dtmc.states[j]: p for j, p in dtmc.rows[0]}
@@ -86,15 +97,14 @@ def test_uniform_drift_is_a_two_state_chain(horizon, expected):
     for memory in (0, 1, 2):
         controller = last_observations_controller(product.observations, product.actions, memory)
         for convention in (OBSERVE_LAST, TRANSITION_LAST):
-            dtmc = induced_dtmc(product, controller, uniform_policy(controller), horizon, convention=convention)
-            assert forward_probabilities(dtmc) == (expected, 1 - expected)
+            assert forward_probabilities(uniform(product, controller, horizon, convention)) == (expected, 1 - expected)
 
 
 def test_observe_last_horizon_zero_reads_the_initial_state():
     """T = 0 under observe-last: one decision that only observes, W and Z read on v_0 ~ mu_0 = (1/4, 3/4)."""
     product = drift_product(initial=(0.25, 0.75))
     controller = last_observations_controller(product.observations, product.actions, 1)
-    dtmc = induced_dtmc(product, controller, uniform_policy(controller), 0, convention=OBSERVE_LAST)
+    dtmc = uniform(product, controller, 0, OBSERVE_LAST)
     assert dtmc.decisions == 1 and forward_probabilities(dtmc) == (Fraction(3, 4), Fraction(1, 4))
     assert {v for v, _, t in dtmc.states if t == 1} == {0, 1}
 
@@ -143,10 +153,14 @@ def reachable_layer_sizes(product, controller, horizon, convention) -> list[int]
 def test_example_chain_size_and_values_at_theta_zero(semantics, goals):
     """At T = 5 and theta = 0 the exact pass equals the engine to 1e-12, P(Z_5 = 1) is exactly 1/2 under paper
     semantics and P(W_5 = 1) is exactly 8/27 under authors-code with overlapping goals (module docstring); the
-    chain has as many states as the oracle's reachable (v, x, t)."""
+    chain has as many states as the oracle's reachable (v, x, t). The example's own fractions
+    (``rational_model``) and its floats read as decimals give the same tables."""
     problem = load_example("uav-ground-robot", semantics=semantics, goals=goals)
     controller = problem.controller()
-    dtmc = induced_dtmc(problem.product, controller, uniform_policy(controller), 5, convention=problem.convention)
+    twin = rational_product(problem.product, rational_model(goals))
+    decimals = decimal_product(problem.product)
+    assert (twin.transition, twin.emission, twin.initial) == (decimals.transition, decimals.emission, decimals.initial)
+    dtmc = uniform(problem.product, controller, 5, problem.convention, twin)
     assert dtmc.n_states == sum(reachable_layer_sizes(problem.product, controller, 5, problem.convention))
     success, secret = forward_probabilities(dtmc)
     assert isinstance(success, Fraction) and isinstance(secret, Fraction)
@@ -165,7 +179,7 @@ def test_example_float_chain_at_a_random_theta(semantics):
     problem = load_example("uav-ground-robot", semantics=semantics)
     controller = problem.controller()
     theta = np.random.default_rng(4).normal(size=controller.parameter_shape)
-    dtmc = induced_dtmc(problem.product, controller, softmax_policy(controller, theta), 5, convention=problem.convention)
+    dtmc = induced_dtmc(problem.product, controller, theta, 5, convention=problem.convention)
     assert not dtmc.exact
     assert dtmc.n_states == sum(reachable_layer_sizes(problem.product, controller, 5, problem.convention))
     ev = evaluate(problem.product, controller, theta, 5, convention=problem.convention)
@@ -203,7 +217,7 @@ def test_float_chain_equals_the_engine_on_random_models(data):
     theta = data.draw(parameters(controller))
     convention = data.draw(st.sampled_from([OBSERVE_LAST, TRANSITION_LAST]))
     horizon = data.draw(st.integers(0 if convention is OBSERVE_LAST else 1, 3))
-    dtmc = induced_dtmc(product, controller, softmax_policy(controller, theta), horizon, convention=convention)
+    dtmc = induced_dtmc(product, controller, theta, horizon, convention=convention)
     ev = evaluate(product, controller, theta, horizon, convention=convention)
     assert forward_probabilities(dtmc) == pytest.approx((ev.success_probability, ev.secret_probability), abs=1e-12)
 
@@ -217,8 +231,8 @@ def test_exact_chain_equals_the_float_chain_and_the_engine_on_rational_models(da
     controller = data.draw(finite_state_controllers(product, max_memory_states=3))
     convention = data.draw(st.sampled_from([OBSERVE_LAST, TRANSITION_LAST]))
     horizon = data.draw(st.integers(1, 3))
-    exact = induced_dtmc(product, controller, uniform_policy(controller), horizon, convention=convention)
-    floats = induced_dtmc(product, controller, softmax_policy(controller, None), horizon, convention=convention)
+    exact = uniform(product, controller, horizon, convention)
+    floats = induced_dtmc(product, controller, controller.zero_parameters(), horizon, convention=convention)
     assert exact.exact and not floats.exact and exact.states == floats.states
     values = forward_probabilities(exact)
     assert all(isinstance(v, Fraction) for v in values)
@@ -227,7 +241,7 @@ def test_exact_chain_equals_the_float_chain_and_the_engine_on_rational_models(da
     assert [float(v) for v in values] == pytest.approx([ev.success_probability, ev.secret_probability], abs=1e-12)
 
 
-# ---------------------------------------------------------------------------------- rational tables
+# ------------------------------------------------------------------------------------------ exact numbers
 
 
 def test_floats_are_read_as_their_short_decimals():
@@ -235,14 +249,6 @@ def test_floats_are_read_as_their_short_decimals():
     assert decimal_fraction(0.9 * 0.1) == Fraction(9, 100) != Fraction(repr(0.9 * 0.1))
     assert decimal_fraction(0.1) == Fraction(1, 10) and decimal_fraction(1.0) == 1
     assert decimal_fraction(0.375) == Fraction(3, 8)
-
-
-def test_example_tables_are_exact_decimals():
-    """The example's probabilities are products of 1/2, 9/10, 1/10 and 1: every one read exactly, rows sum to 1."""
-    problem = load_example("uav-ground-robot")
-    tables = rational_tables(problem.product)
-    values = {p for rows in tables.transition for row in rows for _, p in row}
-    assert values == {Fraction(k, 100) for k in (1, 5, 9, 45, 50, 81, 90, 100)} | {Fraction(1, 10)}
 
 
 def test_thirds_in_floats_are_refused_in_exact_arithmetic():
@@ -253,9 +259,9 @@ def test_thirds_in_floats_are_refused_in_exact_arithmetic():
         transition=np.full((1, 3, 3), 1 / 3), emission=np.ones((1, 3, 1)), initial=np.array([1.0, 0.0, 0.0]),
         final=np.array([False, False, True]), secret=np.array([True, False, False]),
     )
-    with pytest.raises(NotRational, match=r"transition row Delta\(\.\|v='v0', a='a0'\) read as decimals .* sums to "
-                                          r"999999999999999/1000000000000000 = 1 - 1/1000000000000000"):
-        rational_tables(product)
+    with pytest.raises(InvalidModel, match=r"transition row Delta\(\.\|v='v0', a='a0'\) sums to "
+                                           r"999999999999999/1000000000000000, not exactly 1"):
+        decimal_product(product)
     assert float_tables(product).transition[0][0] == ((0, 1 / 3), (1, 1 / 3), (2, 1 / 3))
 
 
@@ -275,64 +281,45 @@ def test_model_file_fractions_are_used_exactly():
     so P(v_2 in F) = 1/3 + 1/3 + 1/3 * 1/3 = 7/9 (s0 -> s2; s0 -> s1 -> s2; s0 -> s0 -> s2)."""
     spec = parse_model(THIRDS_FILE, source="thirds.json")
     problem = spec.problem()
-    tables = rational_tables(problem.product, spec)
-    assert {p for _, p in tables.transition[0][0]} == {Fraction(1, 3)}
-    controller = problem.controller(0)
-    dtmc = induced_dtmc(problem.product, controller, uniform_policy(controller), 2, tables=tables)
+    twin = rational_product(problem.product, RationalModel.from_spec(spec))
+    dtmc = uniform(problem.product, problem.controller(0), 2, OBSERVE_LAST, twin)
     assert forward_probabilities(dtmc)[0] == Fraction(7, 9)
-    with pytest.raises(NotRational, match="transition row"):
-        rational_tables(problem.product)  # the floats alone are not exact decimals
+    with pytest.raises(InvalidModel, match="transition row"):
+        decimal_product(problem.product)  # the floats alone are not exact decimals
+    with pytest.raises(ExportError, match="rational tables are not those of this product"):
+        uniform(drift_product(), last_observations_controller(("x", "y"), ("stay", "swap"), 0), 2, OBSERVE_LAST, twin)
 
 
-def test_a_model_file_of_another_product_is_refused():
-    spec = parse_model(THIRDS_FILE, source="thirds.json")
-    with pytest.raises(ExportError, match="thirds.json does not describe this product"):
-        rational_tables(drift_product(), spec)
-
-
-# ------------------------------------------------------------------------------------------------ policies
-
-
-def test_policies_are_checked_before_export():
+def test_exact_inputs():
+    """'auto' falls back to floats naming why; 'exact' refuses; 'float' skips; a policy row that does not sum to 1
+    is refused before any export."""
     product = drift_product()
     controller = last_observations_controller(product.observations, product.actions, 1)
-    with pytest.raises(InvalidPolicy, match="2 rows .* needs 3 rows"):
-        check_policy(controller, [[0.5, 0.5]] * 2)
-    with pytest.raises(InvalidPolicy, match=r"memory \('x',\) sum to 0.9 \(must be 1 within"):
-        check_policy(controller, [[0.5, 0.5], [0.5, 0.4], [1.0, 0.0]])
-    with pytest.raises(InvalidPolicy, match=r"psi\('stay' \| memory \(\)\) is -0.5"):
-        check_policy(controller, [[-0.5, 1.5], [0.5, 0.5], [1.0, 0.0]])
-    almost = Fraction(1, 2) - Fraction(1, 10**20)  # within any float tolerance, but not exactly 1
-    with pytest.raises(InvalidPolicy, match="must be exactly 1"):
-        check_policy(controller, [[almost, Fraction(1, 2)], [1, 0], [0, 1]])
-    mixed = check_policy(controller, [[Fraction(1, 2), 0.5], [1, 0], [0, 1]])
-    assert not mixed.exact and mixed.rows[0] == (0.5, 0.5)
-
-
-def test_softmax_policies():
-    """theta with constant rows is uniform, exactly; a varying row has no rational softmax in general."""
-    product = drift_product()
-    controller = last_observations_controller(product.observations, product.actions, 1)
-    theta = np.array([[2.0, 2.0], [0.0, 0.0], [-1.0, -1.0]])
-    assert softmax_policy(controller, theta, exact=True).rows == ((Fraction(1, 2),) * 2,) * 3
-    theta[1, 0] = 1.0
-    with pytest.raises(NotRational, match=r"theta row 1 \(memory \('x',\)\) is not constant"):
-        softmax_policy(controller, theta, exact=True)
-    rows = softmax_policy(controller, theta).rows
-    assert rows[1] == pytest.approx((np.e / (1 + np.e), 1 / (1 + np.e)), abs=1e-15)
+    theta = np.array([[2.0, 2.0], [0.0, 1.0], [-1.0, -1.0]])
+    policy, tables, skipped = exact_inputs(product, controller, theta)
+    assert policy is None and tables is None and "theta row 1 (memory ('x',)) is not constant" in skipped
+    with pytest.raises(InvalidModel, match="theta row 1"):
+        exact_inputs(product, controller, theta, arithmetic="exact")
+    assert exact_inputs(product, controller, theta, arithmetic="float") == (None, None, "float arithmetic was asked for")
+    theta[1, 1] = 0.0
+    policy, tables, skipped = exact_inputs(product, controller, theta, arithmetic="exact")
+    assert skipped is None and policy.probabilities == ((Fraction(1, 2),) * 2,) * 3
+    assert tables.transition[1][0] == ((0, Fraction(1, 2)), (1, Fraction(1, 2)))
+    with pytest.raises(InvalidModel, match=r"memory \('x',\) sum to 0.9 \(must be 1 within"):
+        TabularController(controller, [[0.5, 0.5], [0.5, 0.4], [1.0, 0.0]])
+    with pytest.raises(InvalidModel, match="unknown arithmetic 'decimal'"):
+        exact_inputs(product, controller, theta, arithmetic="decimal")
 
 
 def test_bad_inputs_of_the_chain_are_refused():
     product = drift_product()
     controller = last_observations_controller(product.observations, product.actions, 1)
-    policy = uniform_policy(controller)
     with pytest.raises(InvalidModel, match="horizon must be a whole number >= 1"):
-        induced_dtmc(product, controller, policy, 0, convention=TRANSITION_LAST)
-    with pytest.raises(ExportError, match="policy must be ActionProbabilities"):
-        induced_dtmc(product, controller, [[0.5, 0.5]] * 3, 2)
-    with pytest.raises(ExportError, match="tables are float but the policy is exact"):
-        induced_dtmc(product, controller, policy, 2, tables=float_tables(product))
+        induced_dtmc(product, controller, controller.zero_parameters(), 0, convention=TRANSITION_LAST)
+    with pytest.raises(NotRational, match="a SoftmaxController has none"):
+        induced_dtmc(product, controller, controller.zero_parameters(), 2, tables=decimal_product(product))
+    with pytest.raises(NotRational, match=r"psi\('stay' \| memory \(\)\) is the float 0.5"):
+        induced_dtmc(product, TabularController(controller, [[0.5, 0.5]] * 3), None, 2, tables=decimal_product(product))
     other = last_observations_controller(product.observations, ("stay", "jump"), 1)
     with pytest.raises(InvalidModel, match="'jump' is not an action of the product"):
-        induced_dtmc(product, other, uniform_policy(other), 2)
-    assert issubclass(InvalidPolicy, ExactError) and issubclass(NotRational, ExactError)
+        induced_dtmc(product, other, other.zero_parameters(), 2)

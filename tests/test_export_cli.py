@@ -100,5 +100,5 @@ def test_clear_errors(capsys, tmp_path):
     assert main(["export", "--model", str(tmp_path / "almost.json"), "--format", "prism", "--what", "pomdp",
                  "--arithmetic", "exact", "--out", str(tmp_path / "x.prism")]) == 2
     err = capsys.readouterr().err
-    assert "transition row Delta(.|v='s0|q0', a='go')" in err and "sums to 9999999999/10000000000" in err
+    assert "transition row P(.|s='s0', a='go') sums to 9999999999/10000000000, not exactly 1" in err
     assert not (tmp_path / "x.prism").exists()

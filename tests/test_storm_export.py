@@ -12,17 +12,19 @@ from fractions import Fraction
 import numpy as np
 import pytest
 
+from exact.errors import InvalidModel
 from exact.io import parse_model
 from exact.policy import last_observations_controller
 from exact.product import ProductPOMDP
+from exact.rational import RationalModel, rational_product
 from exact.result import TimeConvention
 from model_export import (
-    ExportError, NotRational, StormFailure, build_model, dtmc_drn, dtmc_prism, induced_dtmc, pomdp_drn, pomdp_prism,
-    rational_tables, softmax_policy, split_pomdp, storm_bounds, uniform_policy,
+    ExportError, StormFailure, build_model, decimal_product, dtmc_drn, dtmc_prism, induced_dtmc, pomdp_drn,
+    pomdp_prism, split_pomdp, storm_bounds,
 )
 from model_export.prism import action_identifiers
 from model_export.tables import probability_literal
-from test_export_chain import THIRDS_FILE, drift_policy, drift_product
+from test_export_chain import THIRDS_FILE, drift_policy, drift_product, uniform
 
 OBSERVE_LAST, TRANSITION_LAST = TimeConvention.OBSERVE_LAST, TimeConvention.TRANSITION_LAST
 DTMC_WRITERS = {"prism": dtmc_prism, "drn": dtmc_drn}
@@ -58,7 +60,8 @@ def test_drift_dtmc_files(model_format, convention, states, transitions):
     only); the float build gives the same numbers to 1e-12."""
     product = drift_product()
     controller = last_observations_controller(product.observations, product.actions, 1)
-    dtmc = induced_dtmc(product, controller, drift_policy(controller), 2, convention=convention)
+    dtmc = induced_dtmc(product, drift_policy(controller), None, 2, convention=convention,
+                        tables=decimal_product(product))
     text = DTMC_WRITERS[model_format](dtmc)
     model = build_model(text, model_format, exact=True)
     assert model.n_states == states and model.model.nr_transitions == transitions == dtmc.n_transitions
@@ -75,7 +78,7 @@ def test_visiting_a_set_that_is_not_absorbing_is_not_reading_it(model_format):
     1 - P(A, A, A) = 1 - (3/4)^2 = 7/16: ``F<=D "final"`` is W_T only for absorbing F."""
     product = drift_product()
     controller = last_observations_controller(product.observations, product.actions, 0)
-    dtmc = induced_dtmc(product, controller, uniform_policy(controller), 2, convention=TRANSITION_LAST)
+    dtmc = uniform(product, controller, 2, TRANSITION_LAST)
     model = build_model(DTMC_WRITERS[model_format](dtmc), model_format, exact=True)
     assert model.check(dtmc.formula("final")) == Fraction(3, 8)
     assert model.check(dtmc.visit_formula("final")) == Fraction(7, 16)
@@ -87,7 +90,7 @@ def test_split_drift_pomdp_files(model_format, horizon, states, observations):
     """Split drift from A: the draw state leads to (A, none), which reaches (A,x), (A,y) by stay and all four
     (v, o) by swap: 6 states, observations draw, start, x, y; unrolled to 2: draw + 1 + 4 + 4 = 10 states,
     observations draw, start@0, x@1, y@1, x@2, y@2. Both actions everywhere: 2 choices a state."""
-    pomdp = split_pomdp(drift_product(), horizon=horizon, tables=rational_tables(drift_product()))
+    pomdp = split_pomdp(drift_product(), horizon=horizon, tables=decimal_product(drift_product()))
     model = build_model(POMDP_WRITERS[model_format](pomdp), model_format, exact=True, pomdp=True)
     assert pomdp.n_states == model.n_states == states
     assert model.model.nr_observations == len(pomdp.observation_names) == observations
@@ -99,7 +102,7 @@ def test_drift_bounds():
     Seeing only the observations: after the first step the policy knows v only through o_0; swap shows nothing, so
     after swap the belief is (1/2, 1/2) and either action gives 1/2; after stay v = A surely and a swap gives 1/2.
     The best observation-based value is 1/2."""
-    bounds = storm_bounds(drift_product(), ("stay", "swap"), 2, tables=rational_tables(drift_product()))
+    bounds = storm_bounds(drift_product(), ("stay", "swap"), 2, tables=decimal_product(drift_product()))
     assert bounds.exact and bounds.fully_observable == Fraction(3, 4)
     assert bounds.belief_complete and bounds.observation_based == pytest.approx(0.5, abs=1e-12)
 
@@ -108,7 +111,7 @@ def test_drift_bounds():
 def test_peek_coin_bounds(horizon, expected):
     """The peek-coin optimum of the docstring of :func:`peek_coin`; the fully observable MDP guesses right: 1."""
     product = peek_coin()
-    bounds = storm_bounds(product, product.actions, horizon, tables=rational_tables(product))
+    bounds = storm_bounds(product, product.actions, horizon, tables=decimal_product(product))
     assert bounds.fully_observable == 1
     assert bounds.belief_complete and bounds.observation_based == pytest.approx(expected, abs=1e-12)
 
@@ -135,17 +138,17 @@ def test_renamed_actions_reach_storm():
 
 def test_a_file_whose_fractions_do_not_sum_to_one_is_refused_before_export():
     """0.3333333333 three times sums to 1 - 10^-10, inside the float tolerance (the file loads), but not 1: exact
-    export refuses it, naming the row and the file; float export works."""
+    arithmetic refuses it, naming the row; float export works."""
     data = {**THIRDS_FILE, "transitions": {"go": {**THIRDS_FILE["transitions"]["go"],
                                                   "s0": {"s0": "0.3333333333", "s1": "0.3333333333",
                                                          "s2": "0.3333333333"}}}}
     spec = parse_model(data, source="almost.json")
     product = spec.problem().product
-    with pytest.raises(NotRational, match=r"transition row Delta\(\.\|v='s0\|q0', a='go'\) as written in almost.json "
-                                          r"sums to 9999999999/10000000000"):
-        rational_tables(product, spec)
+    with pytest.raises(InvalidModel, match=r"transition row P\(\.\|s='s0', a='go'\) sums to 9999999999/10000000000, "
+                                           r"not exactly 1"):
+        rational_product(product, RationalModel.from_spec(spec))
     controller = last_observations_controller(product.observations, product.actions, 0)
-    text = dtmc_drn(induced_dtmc(product, controller, softmax_policy(controller, None), 2))
+    text = dtmc_drn(induced_dtmc(product, controller, controller.zero_parameters(), 2))
     assert build_model(text, "drn", exact=False).n_states > 1
 
 
@@ -157,7 +160,6 @@ def test_storm_errors_are_reported_with_storms_message():
     with pytest.raises(ExportError, match="unknown model format 'jani'"):
         build_model(text, "jani", exact=True)
     controller = last_observations_controller(("x", "y"), ("stay", "swap"), 0)
-    model = build_model(dtmc_drn(induced_dtmc(drift_product(), controller, uniform_policy(controller), 1)), "drn",
-                        exact=True)
+    model = build_model(dtmc_drn(uniform(drift_product(), controller, 1, OBSERVE_LAST)), "drn", exact=True)
     with pytest.raises(StormFailure, match="unknown label 'goal'"):
         model.check('P=? [F "goal"]')

@@ -3,13 +3,14 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 from model_export import crosscheck
 from model_export.storm import FORMATS
 
 from .common import Settings, add_problem_options, engine_options, write_json
-from .export import add_arithmetic_option, model_spec
+from .export import add_arithmetic_option, rational_twin
 
 
 def register(sub) -> None:
@@ -48,11 +49,13 @@ def table(info: dict, result) -> str:
 def run(args) -> int:
     s = Settings(args)
     pr = s.problem
-    spec = model_spec(args)
+    twin, skipped = rational_twin(args, s)
     formats = FORMATS if args.format == "both" else (args.format,)
     result = crosscheck(pr.product, s.controller, s.theta, s.horizon, convention=pr.convention,
-                        arithmetic=args.arithmetic, spec=spec, formats=formats, bounds=not args.no_bounds,
-                        belief=not args.no_belief, **engine_options(args))
+                        arithmetic=args.arithmetic if twin is not None else "float", exact=twin, formats=formats,
+                        bounds=not args.no_bounds, belief=not args.no_belief, **engine_options(args))
+    if twin is None:
+        result = dataclasses.replace(result, exact_skipped=skipped)
     info = s.describe()
     payload = {**info, **result.to_dict()}
     if args.out is not None:

@@ -6,10 +6,12 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from model_export import dtmc_drn, dtmc_prism, induced_dtmc, pomdp_drn, pomdp_prism, softmax_policy, split_pomdp
+from model_export import dtmc_drn, dtmc_prism, induced_dtmc, pomdp_drn, pomdp_prism, split_pomdp
 from model_export.checks import ARITHMETICS, exact_inputs
 
+from ..errors import InvalidModel
 from .common import Settings, add_problem_options
+from .evaluate import exact_product
 
 WRITERS = {("dtmc", "prism"): dtmc_prism, ("dtmc", "drn"): dtmc_drn,
            ("pomdp", "prism"): pomdp_prism, ("pomdp", "drn"): pomdp_drn}
@@ -21,13 +23,18 @@ def add_arithmetic_option(p) -> None:
                         "constant, e.g. the default 0); float: shortest float reprs; auto (default): exact if possible")
 
 
-def model_spec(args):
-    """The exact tables of ``--model`` (:class:`exact.io.ModelSpec`), or None for a built-in example."""
-    if args.model is None:
-        return None
-    from exact.io import read_model
-
-    return read_model(args.model)
+def rational_twin(args, s: Settings) -> tuple:
+    """``(twin, reason)``: the product's rational twin from the problem's own exact numbers (the model file's
+    fractions, or the example's; :func:`exact.cli.evaluate.exact_product`), or None and why not (float arithmetic;
+    under 'auto', numbers that are not exact). Under 'exact' the error is raised."""
+    if args.arithmetic == "float":
+        return None, "float arithmetic was asked for"
+    try:
+        return exact_product(args, s), None
+    except InvalidModel as err:
+        if args.arithmetic == "exact":
+            raise
+        return None, str(err)
 
 
 def register(sub) -> None:
@@ -48,14 +55,15 @@ def register(sub) -> None:
 def run(args) -> int:
     s = Settings(args)
     pr = s.problem
-    spec = model_spec(args)
+    twin, skipped = rational_twin(args, s)
+    tables = None
+    if twin is not None:
+        controller = s.controller if args.what == "dtmc" else None
+        policy, tables, skipped = exact_inputs(pr.product, controller, s.theta, arithmetic=args.arithmetic, exact=twin)
     if args.what == "dtmc":
-        policy, tables, skipped = exact_inputs(pr.product, s.controller, s.theta, arithmetic=args.arithmetic,
-                                               spec=spec)
-        policy = policy or softmax_policy(s.controller, s.theta)
-        exported = induced_dtmc(pr.product, s.controller, policy, s.horizon, convention=pr.convention, tables=tables)
+        controller, theta = (policy, None) if tables is not None else (s.controller, s.theta)
+        exported = induced_dtmc(pr.product, controller, theta, s.horizon, convention=pr.convention, tables=tables)
     else:
-        _, tables, skipped = exact_inputs(pr.product, arithmetic=args.arithmetic, spec=spec)
         exported = split_pomdp(pr.product, pr.controller_actions, horizon=s.horizon if args.unroll else None,
                                tables=tables)
     args.out_file.parent.mkdir(parents=True, exist_ok=True)
