@@ -20,8 +20,7 @@ Estimators, for y_1..y_M i.i.d. ~ P_theta and the score s_k = grad log P_theta(y
 and the baseline versions (1/M) sum_k (f_k - b_k) s_k with the leave-one-out mean b_k = sum_{j != k} f_j / (M - 1):
 b_k is independent of y_k and E[s_k] = sum_y grad P_theta(y) = grad 1 = 0, so E[b_k s_k] = E[b_k] E[s_k] = 0 and
 the estimator stays unbiased (docs/estimators.md); the authors' biased score below has a non-zero mean, so it takes
-no baseline. Every standard error is the sample standard deviation of the
-per-sample terms over sqrt(M).
+no baseline. Every standard error is the sample standard deviation of the per-sample terms over sqrt(M).
 
 ``gradient="biased"`` (transition-last only) is the authors' estimator (spec DIFF 8): s_k gains
 ``controller.outside_action_score`` at the memory x_T after the last real observation (for the softmax,
@@ -170,7 +169,8 @@ class Sampler:
         M = _check_samples(samples)
         rng = generator(rng)
         psi = self.controller.action_probabilities(theta)
-        policy, log_psi = _RowSampler(psi), np.log(psi)
+        with np.errstate(divide="ignore"):  # psi may underflow to 0 for large theta; such actions are never drawn
+            policy, log_psi = _RowSampler(psi), np.log(psi)
         chunks = [self._draw_chunk(policy, log_psi, min(SAMPLE_CHUNK, M - start), rng)
                   for start in range(0, M, SAMPLE_CHUNK)]
         arrays = {name: np.concatenate([chunk[name] for chunk in chunks]) for name in chunks[0]}
@@ -463,6 +463,6 @@ def estimate(
 
 
 __all__ = [
-    "BASELINES", "Estimate", "SUCCESS_ESTIMATORS", "SampleBatch", "SampledEvaluation", "Sampler", "estimate",
-    "mean_estimate", "sample_sequences", "score_function_estimate",
+    "BASELINES", "Estimate", "GRADIENTS", "SAMPLE_CHUNK", "SUCCESS_ESTIMATORS", "SampleBatch", "SampledEvaluation",
+    "Sampler", "estimate", "generator", "mean_estimate", "sample_sequences", "score_function_estimate",
 ]
