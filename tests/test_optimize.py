@@ -159,5 +159,9 @@ def test_cli_sampled_gradient_equals_the_library(capsys, tmp_path):
     with open(tmp_path / "history.csv") as f:
         assert float(list(csv.DictReader(f))[-1]["objective_se"]) == pytest.approx(res.history[-1]["objective_se"])
     assert main(argv) == 0 and json.loads(capsys.readouterr().out)["objective"] == res.fun
-    assert main(["optimize", "--samples", "10", "--iterations", "1"]) == 2
-    assert "--samples and --seed need --gradient sampled" in capsys.readouterr().err
+    for bad, message in [(["--samples", "10"], "--samples and --seed need --gradient sampled"),
+                         (["--gradient", "sampled", "--seed", "-3"], "--seed must be a whole number >= 0; got -3"),
+                         (["--gradient", "sampled", "--samples", "1"], "samples must be a whole number >= 2")]:
+        assert main(["optimize", "--iterations", "1", "--horizon", "2", *bad]) == 2
+        err = capsys.readouterr().err
+        assert message in err and "Traceback" not in err

@@ -45,6 +45,8 @@ def run(args) -> int:
             raise UsageError("--samples and --seed need --gradient sampled")
         method = dict(method="exact", max_sequences=args.max_sequences)
     else:
+        if args.seed is not None and args.seed < 0:
+            raise UsageError(f"--seed must be a whole number >= 0; got {args.seed}")
         method = dict(method="sampled", samples=DEFAULT_SAMPLES if args.samples is None else args.samples,
                       rng=0 if args.seed is None else args.seed)
     bar = progress_bar(iterations, not (args.json or args.no_progress))
