@@ -194,7 +194,7 @@ class Sampler:
             o = self.emission.draw(a * N + v, rng.random(M))
             alpha *= self.emission_rows[a, o]
             likelihood = alpha.sum(axis=1)  # P(o_t | o_{0:t-1}, a_{0:t}), alpha being normalised before
-            alpha /= likelihood[:, None]
+            alpha *= (1.0 / likelihood)[:, None]
             log_probability += log_psi[x, i] + np.log(likelihood)
             actions[:, t], observations[:, t] = i, o
             x = self.controller.memory_update[x, o]
@@ -221,13 +221,12 @@ class Sampler:
         M, D = batch.actions.shape
         n_actions = len(self.act)
         edges = batch.memory[:, :D] * n_actions + batch.actions
-        visits = sp.csr_array(
-            (np.ones(M * D), (np.repeat(np.arange(M), D), edges.ravel())),
-            shape=(M, self.controller.n_memory * n_actions),
-        )
+        # row k counts the visits of sample k to each (memory, action) pair: D entries a row (repeats add up)
+        visits = sp.csr_array((np.ones(M * D), edges.ravel(), np.arange(0, M * D + 1, D)),
+                              shape=(M, self.controller.n_memory * n_actions))
         scores = visits @ _edge_scores(self.controller, theta)
         if gradient == "biased":
-            last = sp.csr_array((np.ones(M), (np.arange(M), batch.memory[:, D])), shape=(M, self.controller.n_memory))
+            last = sp.csr_array((np.ones(M), batch.memory[:, D], np.arange(M + 1)), shape=(M, self.controller.n_memory))
             scores = scores + last @ _outside_scores(self.controller, theta)
         return sp.csr_array(scores)
 
