@@ -175,7 +175,8 @@ def forward_probabilities(dtmc: InducedDTMC) -> tuple:
         if i not in read:
             for j, p in row:
                 mass[j] += mass[i] * p
-    final, secret = (sum((mass[i] for i in read & dtmc.labels[name]), start=0 * mass[0]) for name in ("final", "secret"))
+    final, secret = (sum((mass[i] for i in read & dtmc.labels[name]), start=0 * mass[0])
+                     for name in ("final", "secret"))
     return final, secret
 
 

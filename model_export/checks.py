@@ -173,8 +173,8 @@ def crosscheck(
 
     ``arithmetic``: 'auto' adds the exact comparisons when the policy (every row of theta constant) and the model
     (``exact``, the product's rational twin, or else its floats read as decimals) are rational; 'exact' requires
-    them (raises :class:`~exact.errors.InvalidModel` naming what is not); 'float' skips them. ``bounds`` / ``belief``: compute the Storm bounds / the
-    belief unfolding among them. ``engine_options`` choose the exact engine and its budgets
+    them (raises :class:`~exact.errors.InvalidModel` naming what is not); 'float' skips them. ``bounds`` /
+    ``belief``: compute the Storm bounds / the belief unfolding among them. ``engine_options`` choose the exact engine and its budgets
     (:func:`exact.engines.evaluate`: ``engine``, default 'tree', the enumeration oracle; ``max_sequences``,
     ``max_nodes``).
     """

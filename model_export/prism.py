@@ -7,9 +7,10 @@ rationals in an exact build, and as the nearest double in a float build), a floa
 
 DTMC variables: ``v`` (product state, -1 in the start state before v_0 is drawn), ``x`` (memory state), ``t``
 (decisions taken, 0..D). POMDP variables: ``v`` (hidden; -1 in the draw state), ``o`` (the last emitted
-observation, -1 at time 0, -2 in the draw state) and, when unrolled, ``t``; ``observables o[, t]``. Labels ``final``, ``secret``, ``read`` as in the exported object
-(:mod:`model_export.chain`, :mod:`model_export.pomdp`); Storm adds ``init`` itself. Header comments map every v, x
-and o value back to its name. Returns text; writing a file is the caller's business.
+observation, -1 at time 0, -2 in the draw state) and, when unrolled, ``t``; ``observables o[, t]``. Labels
+``final``, ``secret``, ``read`` as in the exported object (:mod:`model_export.chain`, :mod:`model_export.pomdp`);
+Storm adds ``init`` itself. Header comments map every v, x and o value back to its name. Returns text; writing a
+file is the caller's business.
 """
 
 from __future__ import annotations
@@ -127,7 +128,8 @@ def pomdp_prism(pomdp: SplitPOMDP) -> str:
     if timed:
         lines += [f"  [{label}] t={pomdp.horizon} -> true;" for label in labels]
     lines += ["endmodule", ""]
-    lines += [_label_line(name, pomdp.labels[name], lambda i: f"v={pomdp.states[i][0]}") for name in ("final", "secret")]
+    lines += [_label_line(name, pomdp.labels[name], lambda i: f"v={pomdp.states[i][0]}")
+              for name in ("final", "secret")]
     if timed:
         lines.append(f'label "read" = t={pomdp.horizon};')
     return "\n".join(lines) + "\n"

@@ -300,7 +300,8 @@ def test_exact_inputs():
     assert policy is None and tables is None and "theta row 1 (memory ('x',)) is not constant" in skipped
     with pytest.raises(InvalidModel, match="theta row 1"):
         exact_inputs(product, controller, theta, arithmetic="exact")
-    assert exact_inputs(product, controller, theta, arithmetic="float") == (None, None, "float arithmetic was asked for")
+    skipped = "float arithmetic was asked for"
+    assert exact_inputs(product, controller, theta, arithmetic="float") == (None, None, skipped)
     theta[1, 1] = 0.0
     policy, tables, skipped = exact_inputs(product, controller, theta, arithmetic="exact")
     assert skipped is None and policy.probabilities == ((Fraction(1, 2),) * 2,) * 3

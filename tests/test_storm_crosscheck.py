@@ -137,8 +137,8 @@ def split_oracle(product, controller, theta, horizon: int) -> tuple[float, float
                     x2 = x if o is None else int(controller.memory_update[x, o])
                     after[(entry.column, x2)] = after.get((entry.column, x2), 0.0) + share * entry.value
         mass = after
-    read = lambda name: sum(p for (s, _), p in mass.items() if name in model.labeling.get_labels_of_state(s))  # noqa: E731
-    return read("final"), read("secret")
+    return tuple(sum(p for (s, _), p in mass.items() if name in model.labeling.get_labels_of_state(s))
+                 for name in ("final", "secret"))
 
 
 def assert_split_preserves(product, controller, theta, horizon: int, convention) -> None:
