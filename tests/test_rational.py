@@ -38,8 +38,7 @@ from exact.rational import (
 )
 from exact.result import TimeConvention
 from exact.testing.strategies import controllers, finite_state_controllers
-from model_export import ProbabilityTables, build_model, check_policy, dtmc_drn, dtmc_prism, induced_dtmc
-from model_export import rational_tables as model_export_rational_tables
+from model_export import build_model, decimal_product, dtmc_drn, dtmc_prism, induced_dtmc
 
 OBSERVE_LAST, TRANSITION_LAST = TimeConvention.OBSERVE_LAST, TimeConvention.TRANSITION_LAST
 SETTINGS = dict(deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
@@ -316,14 +315,13 @@ def test_lifted_example_equals_the_float_product_entry_by_entry() -> None:
 # ----------------------------------------------------------------------------------------------------------------
 
 
-def storm_exact(float_product, tables: ProbabilityTables, controller: TabularController, horizon, convention,
+def storm_exact(float_product, tables: RationalProduct, controller: TabularController, horizon, convention,
                 model_format: str = "drn") -> tuple[Fraction, Fraction]:
     """Storm's rational P(W_T = 1), P(Z_T = 1): model_export's induced DTMC of the closed loop over ``tables``,
     exported (DRN or PRISM), built and checked by Storm in exact arithmetic."""
-    policy = check_policy(controller, controller.probabilities)
-    dtmc = induced_dtmc(float_product, controller, policy, horizon, convention=convention, tables=tables)
+    dtmc = induced_dtmc(float_product, controller, None, horizon, convention=convention, tables=tables)
     model = build_model((dtmc_drn if model_format == "drn" else dtmc_prism)(dtmc), model_format, exact=True)
-    assert model.n_states == dtmc.n_states
+    assert dtmc.exact and model.n_states == dtmc.n_states
     return model.check(dtmc.formula("final")), model.check(dtmc.formula("secret"))
 
 
@@ -331,16 +329,17 @@ def storm_exact(float_product, tables: ProbabilityTables, controller: TabularCon
 @pytest.mark.parametrize("semantics", ["paper", "authors-code"])
 def test_storm_exact_equals_rational_engine_on_paper_example(semantics: str, goals: str) -> None:
     """T = 5, theta = 0. Storm's tables are model_export's own exact reading of the float product (each float as
-    the decimal of <= 15 digits it stands for), not the lifted twin, and they agree with it row by row; Storm's
-    P(W_T = 1) and P(Z_T = 1) equal the rational engine's as Fractions (DRN and PRISM)."""
+    the decimal of <= 15 digits it stands for, ``decimal_product``), not the lifted twin, and they agree with it row
+    by row; Storm's P(W_T = 1) and P(Z_T = 1) equal the rational engine's as Fractions (DRN and PRISM)."""
     problem = load_example("uav-ground-robot", goals=goals, semantics=semantics)
     exact = rational_product(problem.product, rational_model(goals))
     controller = TabularController.uniform(problem.controller())
     ev = evaluate_rational(exact, controller, 5, convention=problem.convention)
-    tables = model_export_rational_tables(problem.product)
-    assert (tables.transition, tables.emission, tables.initial) == (exact.transition, exact.emission, exact.initial)
+    decimals = decimal_product(problem.product)
+    assert (decimals.transition, decimals.emission, decimals.initial) == (exact.transition, exact.emission,
+                                                                          exact.initial)
     for model_format in ("drn", "prism"):
-        storm = storm_exact(problem.product, tables, controller, 5, problem.convention, model_format)
+        storm = storm_exact(problem.product, decimals, controller, 5, problem.convention, model_format)
         assert storm == (ev.success_probability, ev.secret_probability)
 
 
@@ -352,10 +351,8 @@ def test_storm_exact_equals_rational_engine_on_random_rational_models() -> None:
     def run(case) -> None:
         product, twin, controller, horizon, convention = case
         ev = evaluate_rational(product, controller, horizon, convention=convention)
-        tables = ProbabilityTables(transition=product.transition, emission=product.emission, initial=product.initial,
-                                   exact=True)
-        assert storm_exact(twin, tables, controller, horizon, convention) == (ev.success_probability,
-                                                                               ev.secret_probability)
+        assert storm_exact(twin, product, controller, horizon, convention) == (ev.success_probability,
+                                                                                ev.secret_probability)
 
     run()
 
@@ -420,9 +417,9 @@ def test_float_entries_are_refused_naming_the_row_and_entry(value, kind) -> None
 def test_exact_numbers_accepted() -> None:
     assert exact_number(sympy.Rational(2, 3), "x") == F(2, 3) and exact_number(np.int64(1), "x") == 1
     assert isinstance(exact_number(3, "x"), Fraction)
-    with pytest.raises(NotRational, match="x is the float"):
-        exact_number(True * 1.0, "x")
-    with pytest.raises(NotRational):
+    with pytest.raises(NotRational, match="x is the float 1.0"):
+        exact_number(1.0, "x")
+    with pytest.raises(NotRational, match="x is not a number: True"):
         exact_number(True, "x")
 
 

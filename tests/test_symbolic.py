@@ -174,7 +174,6 @@ def two_contexts() -> tuple[RationalProduct, SoftmaxController]:
     start = [(ctx, c) for ctx in "AB" for c in (0, 1)]
     coin = [(ctx, c, k) for ctx in "AB" for c in (0, 1) for k in (0, 1)]
     names = tuple(f"{ctx}{c}" for ctx, c in start) + tuple(f"{ctx}{c}k{k}" for ctx, c, k in coin)
-    index = {name: i for i, name in enumerate(names)}
     observations = ("A", "B", "0", "1", "n")
     accuracy = {"A": F(1), "B": F(3, 4)}
 
@@ -205,7 +204,6 @@ def two_contexts() -> tuple[RationalProduct, SoftmaxController]:
     update = np.array([[1, 2, 0, 0, 0], [1] * 5, [2] * 5])
     controller = SoftmaxController(memory_names=("m0", "mA", "mB"), actions=("L", "S"), observations=observations,
                                    memory_update=update)
-    assert index["A0k0"] == 4
     return product, controller
 
 
