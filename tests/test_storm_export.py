@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from exact.errors import InvalidModel
+from exact.examples import load_example
 from exact.io import parse_model
 from exact.policy import last_observations_controller
 from exact.product import ProductPOMDP
@@ -24,7 +25,7 @@ from model_export import (
 )
 from model_export.prism import action_identifiers
 from model_export.tables import probability_literal
-from test_export_chain import THIRDS_FILE, drift_policy, drift_product, uniform
+from test_export_chain import THIRDS_FILE, drift_policy, drift_product, reachable_layer_sizes, uniform
 
 OBSERVE_LAST, TRANSITION_LAST = TimeConvention.OBSERVE_LAST, TimeConvention.TRANSITION_LAST
 DTMC_WRITERS = {"prism": dtmc_prism, "drn": dtmc_drn}
@@ -163,3 +164,40 @@ def test_storm_errors_are_reported_with_storms_message():
     model = build_model(dtmc_drn(uniform(drift_product(), controller, 1, OBSERVE_LAST)), "drn", exact=True)
     with pytest.raises(StormFailure, match="unknown label 'goal'"):
         model.check('P=? [F "goal"]')
+
+
+def split_state_count(product, actions, horizon=None) -> int:
+    """Oracle: the draw state plus the (v, o[, t]) reachable from (v_0, none[, 0]), by a plain search over the
+    supports of E and Delta (independent of model_export.pomdp)."""
+    frontier = {(int(v), None, 0) for v in np.flatnonzero(product.initial > 0)}
+    seen = set(frontier)
+    while frontier:
+        frontier = {
+            (int(v2), int(o), t + 1)
+            for v, _, t in frontier if horizon is None or t < horizon
+            for a in (product.actions.index(name) for name in actions)
+            for o in np.flatnonzero(product.emission[a, v] > 0)
+            for v2 in product.transition[a][[v]].indices
+        }
+        frontier = {s if horizon is not None else (s[0], s[1], 0) for s in frontier} - seen
+        seen |= frontier
+    return 1 + len(seen)
+
+
+@pytest.mark.parametrize("semantics, goals, dtmc_states, split_states, unrolled_states", [
+    ("paper", "overlapping", 373, 88, 199), ("paper", "disjoint", 383, 109, 198),
+    ("authors-code", "overlapping", 256, 87, 199), ("authors-code", "disjoint", 272, 101, 200),
+])
+def test_example_prism_files_build_to_the_expected_sizes(semantics, goals, dtmc_states, split_states,
+                                                         unrolled_states):
+    """T = 5, K = 2, theta = 0. The chain sizes are the reachability oracle's (test_export_chain), the split POMDP
+    sizes (time-free, and unrolled to 5) :func:`split_state_count`'s; Storm builds the PRISM programs to them."""
+    problem = load_example("uav-ground-robot", semantics=semantics, goals=goals)
+    controller, actions = problem.controller(), problem.controller_actions
+    assert sum(reachable_layer_sizes(problem.product, controller, 5, problem.convention)) == dtmc_states
+    dtmc = uniform(problem.product, controller, 5, problem.convention)
+    assert build_model(dtmc_prism(dtmc), "prism", exact=True).n_states == dtmc_states
+    for horizon, states in ((None, split_states), (5, unrolled_states)):
+        assert split_state_count(problem.product, actions, horizon) == states
+        pomdp = split_pomdp(problem.product, actions, horizon=horizon)
+        assert build_model(pomdp_prism(pomdp), "prism", exact=False, pomdp=True).n_states == states
