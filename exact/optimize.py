@@ -18,7 +18,9 @@ from typing import Callable
 import numpy as np
 from scipy.optimize import OptimizeResult
 
-from .enumeration import DEFAULT_MAX_SEQUENCES, evaluate
+from .engines import DEFAULT_ENGINE, evaluate
+from .enumeration import DEFAULT_MAX_SEQUENCES
+from .merged import DEFAULT_MAX_NODES
 from .errors import InvalidModel
 from .estimators import SampledEvaluation, Sampler, generator
 from .policy import FiniteStateController
@@ -67,6 +69,8 @@ def minimize_objective(
     callback: Callable[[OptimizeResult], None] | None = None,
     max_sequences: int | None = DEFAULT_MAX_SEQUENCES,
     gradient: str = "true",
+    engine: str = DEFAULT_ENGINE,
+    max_nodes: int | None = DEFAULT_MAX_NODES,
     samples: int | None = None,
     rng: np.random.Generator | int | None = None,
     baseline: str | None = None,
@@ -74,8 +78,8 @@ def minimize_objective(
 ) -> OptimizeResult:
     """Fixed-step gradient descent of eq. (4) from ``theta0`` (default 0, the uniform policy).
 
-    ``method="exact"`` descends the exact gradients of :func:`exact.enumeration.evaluate` (``max_sequences`` bounds
-    its enumeration). ``method="sampled"`` is the paper's algorithm: every iteration draws ``samples`` fresh sequences
+    ``method="exact"`` descends the exact gradients of :func:`exact.engines.evaluate` with ``engine`` ('merged', the
+    default, or 'tree'; ``max_nodes`` and ``max_sequences`` bound them). ``method="sampled"`` is the paper's algorithm: every iteration draws ``samples`` fresh sequences
     (default :data:`DEFAULT_SAMPLES`) from ``rng`` (a Generator, a seed, or None for fresh entropy; seeded runs are
     deterministic) and descends the estimates of :func:`exact.estimators.estimate` with ``baseline`` (default None,
     the paper's) and ``success_estimator`` (default 'posterior'); its history records the estimates and their
@@ -100,7 +104,8 @@ def minimize_objective(
         given = [name for name, value in sampling.items() if value is not None]
         if given:
             raise InvalidModel(f"{', '.join(given)} apply to method='sampled' only; method is 'exact'")
-        result = _descend_exact(product, controller, horizon, convention, objective, loop, max_sequences)
+        budgets = dict(engine=engine, max_sequences=max_sequences, max_nodes=max_nodes)
+        result = _descend_exact(product, controller, horizon, convention, objective, loop, budgets)
     else:
         estimators = dict(baseline=baseline, success_estimator=success_estimator or "posterior")
         result = _descend_sampled(product, controller, horizon, convention, objective, loop,
@@ -109,13 +114,13 @@ def minimize_objective(
     return result
 
 
-def _descend_exact(product, controller, horizon, convention, objective: dict, loop: dict, max_sequences) -> OptimizeResult:
-    """The descent on :func:`~exact.enumeration.evaluate`; the first call refuses an enumeration too large before
-    any descent, the later ones run without the size estimate."""
+def _descend_exact(product, controller, horizon, convention, objective: dict, loop: dict, budgets: dict) -> OptimizeResult:
+    """The descent on :func:`~exact.engines.evaluate`; the first call refuses an evaluation too large before any
+    descent, the later ones run without the size checks."""
 
     def evaluate_at(theta: np.ndarray, first: bool) -> Evaluation:
-        return evaluate(product, controller, theta, horizon, convention=convention,
-                        max_sequences=max_sequences if first else None, **objective)
+        limits = budgets if first else {**budgets, "max_sequences": None, "max_nodes": None}
+        return evaluate(product, controller, theta, horizon, convention=convention, **limits, **objective)
 
     return _descend(evaluate_at, **loop)
 

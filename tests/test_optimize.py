@@ -69,7 +69,19 @@ def test_misuse_is_refused_before_any_work(example):
     with pytest.raises(InvalidModel, match="step"):
         minimize_objective(pr.product, c, 2, convention=pr.convention, step=-1.0)
     with pytest.raises(EnumerationTooLarge, match="horizon 9"):
-        minimize_objective(pr.product, c, 9, convention=pr.convention, max_sequences=1000)
+        minimize_objective(pr.product, c, 9, convention=pr.convention, engine="tree", max_sequences=1000)
+    with pytest.raises(EnumerationTooLarge, match="over the budget of 1,000"):
+        minimize_objective(pr.product, c, 12, convention=pr.convention, max_nodes=1000)
+    with pytest.raises(InvalidModel, match="unknown engine 'fast'"):
+        minimize_objective(pr.product, c, 2, convention=pr.convention, engine="fast")
+
+
+def test_both_engines_give_the_same_descent(example):
+    pr, c = example
+    runs = [minimize_objective(pr.product, c, 4, convention=pr.convention, iterations=5, engine=engine)
+            for engine in ("merged", "tree")]
+    np.testing.assert_allclose(runs[0].x, runs[1].x, rtol=0, atol=1e-12)
+    assert runs[0].evaluation.engine == "merged" and runs[1].evaluation.engine == "tree"
 
 
 # ----------------------------------------------------------------------------------------------------------------

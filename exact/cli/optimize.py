@@ -10,7 +10,8 @@ import numpy as np
 
 from ..estimators import SampledEvaluation
 from ..optimize import DEFAULT_SAMPLES, minimize_objective
-from .common import Settings, UsageError, add_problem_options, evaluation_table, progress_bar, write_json
+from .common import (Settings, UsageError, add_problem_options, engine_options, evaluation_table, progress_bar,
+                     write_json)
 
 
 def register(sub) -> None:
@@ -43,7 +44,7 @@ def run(args) -> int:
     if args.gradient == "exact":
         if args.samples is not None or args.seed is not None:
             raise UsageError("--samples and --seed need --gradient sampled")
-        method = dict(method="exact", max_sequences=args.max_sequences)
+        method = dict(method="exact", **engine_options(args))
     else:
         if args.seed is not None and args.seed < 0:
             raise UsageError(f"--seed must be a whole number >= 0; got {args.seed}")
