@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import importlib.util
+import os
 import sys
 
 from ..errors import ExactError
@@ -49,3 +50,6 @@ def main(argv: list[str] | None = None) -> int:
     except ExactError as err:
         print(f"exact-perception: error: {err}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # the reader (e.g. `| head`) went away: not an error of ours
+        sys.stderr = open(os.devnull, "w")
+        return 0

@@ -13,6 +13,7 @@ import numpy as np
 from ..engines import DEFAULT_ENGINE, ENGINES
 from ..enumeration import DEFAULT_MAX_SEQUENCES
 from ..merged import DEFAULT_MAX_NODES
+from ..rational import DEFAULT_MAX_NODES as RATIONAL_MAX_NODES
 from ..errors import ExactError
 from ..examples import EXAMPLES, load_example
 from ..examples.uav_ground_robot import GOALS, SEMANTICS
@@ -47,8 +48,9 @@ def add_problem_options(p: argparse.ArgumentParser) -> None:
                    help="exact engine: merged prefixes (default, fast) or the tree of sequences (the oracle)")
     p.add_argument("--max-sequences", type=int, default=DEFAULT_MAX_SEQUENCES,
                    help=f"tree engine: refuse enumerations larger than this (default {DEFAULT_MAX_SEQUENCES:,})")
-    p.add_argument("--max-nodes", type=int, default=DEFAULT_MAX_NODES,
-                   help=f"merged engine: refuse graphs larger than this (default {DEFAULT_MAX_NODES:,})")
+    p.add_argument("--max-nodes", type=int,
+                   help=f"merged engine: refuse graphs larger than this (default {DEFAULT_MAX_NODES:,}; "
+                        f"{RATIONAL_MAX_NODES:,} for the rational engine of evaluate --exact)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p.add_argument("--out", type=Path, help="directory to write results into")
 
@@ -126,7 +128,8 @@ def theta_from_args(args, shape) -> np.ndarray:
 
 def engine_options(args) -> dict:
     """The engine and its budgets, as keyword arguments of :func:`exact.engines.evaluate`."""
-    return {"engine": args.engine, "max_sequences": args.max_sequences, "max_nodes": args.max_nodes}
+    max_nodes = DEFAULT_MAX_NODES if args.max_nodes is None else args.max_nodes
+    return {"engine": args.engine, "max_sequences": args.max_sequences, "max_nodes": max_nodes}
 
 
 def evaluation_table(info: dict, ev: Evaluation) -> str:

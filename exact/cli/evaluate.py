@@ -9,6 +9,7 @@ from fractions import Fraction
 from ..engines import evaluate
 from ..examples.uav_ground_robot import rational_model
 from ..policy import TabularController
+from ..rational import DEFAULT_MAX_NODES as RATIONAL_MAX_NODES
 from ..rational import (
     RationalEvaluation, RationalModel, RationalProduct, decimal_digits, evaluate_rational, rational_product,
 )
@@ -84,7 +85,7 @@ def run_exact(args, s: Settings) -> int:
         raise UsageError(f"--digits must be >= 1; got {args.digits}")
     controller = TabularController.from_softmax(s.controller, s.theta)
     ev = evaluate_rational(exact_product(args, s), controller, s.horizon, convention=s.problem.convention,
-                           max_nodes=args.max_nodes)
+                           max_nodes=RATIONAL_MAX_NODES if args.max_nodes is None else args.max_nodes)
     info = s.describe()
     # alpha as the decimal it was written in (the shortest repr of the float read from it)
     payload = exact_payload(info, ev, Fraction(repr(s.alpha)), args.entropy_unit, args.digits)
