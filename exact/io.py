@@ -587,11 +587,14 @@ def problem_to_dict(
     convention: TimeConvention | str = TimeConvention.OBSERVE_LAST,
     controller_actions: Sequence[str] | None = None,
     defaults: Mapping[str, Any] | None = None,
+    exact=None,
 ) -> dict:
     """The model file (format :data:`FORMAT`) describing ``model`` and ``dfa``, as a JSON-ready dict.
 
-    Probabilities are written as JSON numbers that read back to the same floats; zero entries and empty labels
-    are left out; in ``transitions`` and ``emissions`` the largest group of (at least two) actions with identical
+    Probabilities are written as JSON numbers that read back to the same floats, or, when ``exact`` (a
+    :class:`~exact.rational.RationalModel` with the same states, actions and observations) is given, as its exact
+    fractions (``"9/20"``; whole numbers as integers), so that the file serves the rational mode too; zero entries
+    and empty labels are left out; in ``transitions`` and ``emissions`` the largest group of (at least two) actions with identical
     tables is written once under ``"*"``. ``controller_actions`` is written only when it differs from all actions.
     Raises :class:`InvalidModel` when the DFA uses a proposition the model does not declare.
     """
@@ -602,7 +605,21 @@ def problem_to_dict(
         extra = sorted(set(defaults) - set(_DEFAULT_FIELDS))
         if extra:
             raise InvalidModel(f"unknown default {extra[0]!r} (known: {', '.join(_DEFAULT_FIELDS)})")
-    dense = model.dense_transition()
+    if exact is not None:
+        if (exact.states, exact.actions, exact.observations) != (model.states, model.actions, model.observations):
+            raise InvalidModel("the exact tables name other states, actions or observations than the model")
+        initial = _exact_sparse_row(exact.initial, model.states)
+        transitions = [{s: _exact_sparse_row(exact.transition[a][i], model.states) for i, s in enumerate(model.states)}
+                       for a in range(model.n_actions)]
+        emissions = [{s: _exact_sparse_row(exact.emission[a][i], model.observations)
+                      for i, s in enumerate(model.states)} for a in range(model.n_actions)]
+    else:
+        dense = model.dense_transition()
+        initial = _sparse_row(model.initial, model.states)
+        transitions = [{s: _sparse_row(dense[a, i], model.states) for i, s in enumerate(model.states)}
+                       for a in range(model.n_actions)]
+        emissions = [{s: _sparse_row(model.emission[a, i], model.observations) for i, s in enumerate(model.states)}
+                     for a in range(model.n_actions)]
     data: dict[str, Any] = {"format": FORMAT, "name": name}
     if description:
         data["description"] = description
@@ -611,16 +628,10 @@ def problem_to_dict(
         actions=list(model.actions),
         observations=list(model.observations),
         propositions=list(model.propositions),
-        initial=_sparse_row(model.initial, model.states),
+        initial=initial,
         labels={s: sorted(lab) for s, lab in zip(model.states, model.labels) if lab},
-        transitions=_action_tables(model.actions, [
-            {s: _sparse_row(dense[a, i], model.states) for i, s in enumerate(model.states)}
-            for a in range(model.n_actions)
-        ]),
-        emissions=_action_tables(model.actions, [
-            {s: _sparse_row(model.emission[a, i], model.observations) for i, s in enumerate(model.states)}
-            for a in range(model.n_actions)
-        ]),
+        transitions=_action_tables(model.actions, transitions),
+        emissions=_action_tables(model.actions, emissions),
         automaton=automaton_to_dict(dfa),
         convention=TimeConvention(convention).value,
     )
@@ -689,6 +700,11 @@ def _sparse_row(row: np.ndarray, names: Sequence[str]) -> dict[str, int | float]
     return {names[i]: _number(row[i]) for i in np.flatnonzero(row)}
 
 
+def _exact_sparse_row(row, names: Sequence[str]) -> dict[str, int | str]:
+    """An exact row ``((index, Fraction), ...)`` as ``{name: "n/d"}`` (whole numbers as integers), zeros left out."""
+    return {names[i]: int(p) if p.denominator == 1 else f"{p.numerator}/{p.denominator}" for i, p in row if p != 0}
+
+
 def _action_tables(actions: Sequence[str], tables: list[dict]) -> dict:
     """``{action: table}``, with the largest group of >= 2 actions sharing one table written once under ``"*"``."""
     groups: list[list[int]] = []
@@ -722,13 +738,14 @@ EXAMPLE_FILES = {"uav-ground-robot-overlapping": "overlapping", "uav-ground-robo
 
 def example_dict(goals: str) -> dict:
     """The model file of the paper's UAV / ground-robot example (paper semantics) for ``goals``
-    ('overlapping' | 'disjoint'), written from :mod:`exact.examples.uav_ground_robot`."""
-    from .examples.uav_ground_robot import uav_ground_robot
+    ('overlapping' | 'disjoint'), written from :mod:`exact.examples.uav_ground_robot` with its exact fractions."""
+    from .examples.uav_ground_robot import rational_model, uav_ground_robot
 
     problem = uav_ground_robot(goals=goals, semantics="paper")
     return problem_to_dict(
         problem.model,
         problem.dfa,
+        exact=rational_model(goals),
         name=problem.name,
         description=problem.description,
         convention=problem.convention,

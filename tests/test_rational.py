@@ -390,13 +390,15 @@ def test_model_file_with_fraction_strings(tmp_path) -> None:
     assert ev.success_probability == F(1, 3) and ev.posterior_law == {F(1, 7): F(7, 12), F(3, 5): F(5, 12)}
 
 
-def test_shipped_example_files_are_refused_naming_the_rounded_row() -> None:
-    """The shipped example files hold float products such as 0.09000000000000001 (0.1 * 0.9 in floats): read
-    exactly, such a row does not sum to 1, and rational mode says which row."""
-    spec = read_model("exact/examples/uav-ground-robot-disjoint.json")
-    with pytest.raises(InvalidModel, match=r"transition row P\(\.\|s='g5u5t0', a='a'\) sums to "
-                                           r"500000000000000011/500000000000000000, not exactly 1"):
-        RationalModel.from_spec(spec)
+@pytest.mark.parametrize("goals", ["overlapping", "disjoint"])
+def test_shipped_example_files_hold_the_exact_fractions(goals) -> None:
+    """The shipped example files are written with the example's exact fractions (e.g. "9/20" = 1/2 * 9/10): read
+    exactly they give the built-in rational model, table for table."""
+    spec = read_model(f"exact/examples/uav-ground-robot-{goals}.json")
+    from_file, builtin = RationalModel.from_spec(spec), rational_model(goals)
+    assert from_file.transition == builtin.transition
+    assert from_file.emission == builtin.emission
+    assert from_file.initial == builtin.initial
 
 
 # ----------------------------------------------------------------------------------------------------------------

@@ -100,17 +100,21 @@ def labeled_pomdp(goals: str = "overlapping", adversary_prior: float = 0.5) -> L
         raise InvalidModel(f"unknown goal setting {goals!r} (known: {', '.join(GOALS)})")
     if not 0.0 <= adversary_prior <= 1.0:
         raise InvalidModel(f"adversary_prior must be a probability in [0, 1]; got {adversary_prior!r}")
-    chains = [GRAPH[list(robot_policy(g)), np.arange(NODES), :] for g in GOALS[goals]]  # chain[tau][g, g']
     states = list(itertools.product(range(NODES), range(NODES), (0, 1)))
     index = {s: i for i, s in enumerate(states)}
     S = len(states)
+    # every probability is the float nearest to its exact value (rational_model), so that a model file written with
+    # the exact fractions reads back to this very model
+    exact = rational_model(goals)
     transition = np.zeros((3, S, S))
+    for a in range(3):
+        for i in range(S):
+            for j, p in exact.transition[a][i]:
+                transition[a, i, j] = float(p)
     emission = np.zeros((3, S, len(OBSERVATIONS)))
     labels = []
     for (g, u, tau), i in index.items():
         for a in range(3):
-            for g2, u2 in itertools.product(range(NODES), range(NODES)):
-                transition[a, i, index[(g2, u2, tau)]] = chains[tau][g, g2] * GRAPH[a, u, u2]
             if g == u:
                 emission[a, i, g] = float(SENSOR_ACCURACY)
                 emission[a, i, OBSERVATIONS.index("n")] = float(1 - SENSOR_ACCURACY)
