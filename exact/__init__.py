@@ -6,11 +6,14 @@ Model and task
     (LTLf formulas to minimal DFAs: exact.ltlf.ltlf_dfa, task_secret_dfa)            exact.ltlf
     ProductPOMDP, build_product   product POMDP, reachable part (Def. 3)             exact.product
 Controllers
-    SoftmaxController, last_observations_controller, FiniteStateController          exact.policy
+    SoftmaxController, last_observations_controller, TabularController, FiniteStateController  exact.policy
 Engines and results
     evaluate                       exact H, P and gradients; engine="merged" (default) or "tree"  exact.engines
     evaluate_merged, evaluate_tree the two engines: merged prefixes; tree of sequences (the oracle) exact.merged, exact.enumeration
     estimate_sequences             size of the tree enumeration, before running it                exact.enumeration
+    evaluate_rational, RationalProduct, rational_product   exact rational arithmetic (P as a fraction) exact.rational
+    symbolic_evaluation            H and P as closed forms in symbolic theta (tiny models)        exact.symbolic
+    estimate                       Monte-Carlo estimators (the paper's algorithm)                 exact.estimators
     Evaluation, TimeConvention     result type and time conventions                  exact.result
 Optimisation
     minimize_objective             fixed-step gradient descent (eq. 4)                exact.optimize
@@ -30,14 +33,19 @@ from .examples import load_example
 from .io import load_problem
 from .model import LabeledPOMDP
 from .optimize import minimize_objective
-from .policy import FiniteStateController, SoftmaxController, last_observations_controller
+from .estimators import estimate
+from .policy import FiniteStateController, SoftmaxController, TabularController, last_observations_controller
+from .rational import RationalProduct, evaluate_rational, rational_product
+from .symbolic import symbolic_evaluation
 from .problem import Problem
 from .product import ProductPOMDP, build_product
 from .result import Evaluation, TimeConvention
 
 __all__ = [
     "DFA", "EnumerationTooLarge", "Evaluation", "ExactError", "FiniteStateController", "InvalidAutomaton",
-    "InvalidModel", "InvalidModelFile", "LabeledPOMDP", "Problem", "ProductPOMDP", "SoftmaxController",
+    "InvalidModel", "InvalidModelFile", "LabeledPOMDP", "Problem", "ProductPOMDP", "RationalProduct",
+    "SoftmaxController", "TabularController", "estimate", "evaluate_rational", "rational_product",
+    "symbolic_evaluation",
     "TimeConvention", "build_product", "estimate_sequences", "evaluate", "evaluate_merged", "evaluate_tree",
     "last_observations_controller",
     "load_example", "load_problem", "minimize_objective", "parse_guard",
