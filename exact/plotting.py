@@ -7,12 +7,14 @@ from typing import Mapping, Sequence
 
 
 def plot_history(
-    history: Sequence[Mapping], path: str | Path, *, title: str = "", reference: Mapping[str, float] | None = None
+    history: Sequence[Mapping], path: str | Path, *, title: str = "", reference: Mapping[str, float] | None = None,
+    overlay: tuple[Sequence[Mapping], str] | None = None,
 ) -> Path:
     """Write a PNG with H(Z_T|Y) (bits), P(W_T=1) and the objective against the iteration.
 
     ``reference`` may give a value per key (``entropy_bits``, ``success_probability``, ``objective``) drawn as a
-    dashed line, e.g. the paper's reported figure.
+    dashed line, e.g. the paper's reported figure; ``overlay`` = (history, label) draws a second, thinner
+    trajectory under the first, e.g. a sampled run's estimates under the exact values.
     """
     import matplotlib
 
@@ -23,9 +25,14 @@ def plot_history(
     it = [h["iteration"] for h in history]
     fig, axes = plt.subplots(1, 3, figsize=(12, 3.4), constrained_layout=True)
     for ax, (key, label) in zip(axes, keys):
-        ax.plot(it, [h[key] for h in history], lw=1.5)
+        if overlay is not None:
+            other, other_label = overlay
+            ax.plot([h["iteration"] for h in other], [h[key] for h in other], lw=0.6, alpha=0.6, color="tab:orange",
+                    label=other_label)
+        ax.plot(it, [h[key] for h in history], lw=1.5, color="tab:blue", label="exact" if overlay else None)
         if reference and key in reference:
             ax.axhline(reference[key], ls="--", color="gray", lw=1, label="paper")
+        if (reference and key in reference) or overlay is not None:
             ax.legend(loc="best", fontsize=8)
         ax.set_xlabel("iteration")
         ax.set_title(label, fontsize=10)

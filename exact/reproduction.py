@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .enumeration import evaluate
+from .engines import evaluate
 from .examples import load_example
 from .optimize import minimize_objective
 
@@ -35,7 +35,9 @@ RUNS = (("authors-code", "biased"), ("authors-code", "true"), ("paper", "true"))
 
 @dataclass
 class Run:
-    """One descent: its setting, its history (true exact values per iteration), final theta and exact finals."""
+    """One descent: its setting, its history, final theta and exact finals. ``method`` is 'exact' (the history
+    holds the true exact values per iteration) or 'sampled' (the authors' algorithm: the history holds the
+    per-iteration estimates from M fresh samples, with their standard errors; ``final`` is still exact)."""
 
     setting: str
     semantics: str
@@ -43,13 +45,14 @@ class Run:
     history: list
     theta: np.ndarray
     final: dict = field(default_factory=dict)
+    method: str = "exact"
 
     def paper_figure(self) -> dict:
         return {k: v for k, v in PAPER_FIGURES[self.setting].items() if k in ("entropy_bits", "success_probability")}
 
     def to_dict(self) -> dict:
         return {"setting": self.setting, "semantics": self.semantics, "gradient": self.gradient,
-                "history": self.history, "final": self.final, "paper": self.paper_figure()}
+                "method": self.method, "history": self.history, "final": self.final, "paper": self.paper_figure()}
 
 
 def single_prior_values(setting: str, semantics: str, theta: np.ndarray, horizon: int = 5) -> dict:
@@ -76,16 +79,21 @@ def paper_single_prior_consistency() -> dict:
             "consistent": abs(implied - fig["success_probability"]) < 0.01}
 
 
-def run_descent(setting: str, semantics: str, gradient: str, *, iterations: int = 1000, callback=None) -> Run:
-    """One run of the reproduction (see the module docstring)."""
+def run_descent(setting: str, semantics: str, gradient: str, *, iterations: int = 1000, callback=None,
+                samples: int | None = None, seed: int | None = None) -> Run:
+    """One run of the reproduction (see the module docstring); with ``samples`` (M) the authors' sampled algorithm
+    itself, M fresh sequences an iteration drawn from a generator seeded with ``seed``, their estimator (with the
+    spurious term when ``gradient="biased"``)."""
     problem = load_example("uav-ground-robot", goals=setting, semantics=semantics)
     controller = problem.controller()
+    method = {} if samples is None else {"method": "sampled", "samples": samples, "rng": 0 if seed is None else seed}
     result = minimize_objective(
         problem.product, controller, problem.horizon, convention=problem.convention, alpha=problem.alpha,
-        step=problem.step, iterations=iterations, gradient=gradient, callback=callback,
+        step=problem.step, iterations=iterations, gradient=gradient, callback=callback, **method,
     )
-    ev = result.evaluation  # the true exact values at the final theta
-    run = Run(setting, semantics, gradient, result.history, result.x)
+    # the true exact values at the final theta
+    ev = evaluate(problem.product, controller, result.x, problem.horizon, convention=problem.convention)
+    run = Run(setting, semantics, gradient, result.history, result.x, method=method.get("method", "exact"))
     run.final = {
         "entropy_bits": ev.entropy_bits, "success_probability": ev.success_probability, "objective": ev.objective,
         "secret_probability": ev.secret_probability, "priors": single_prior_values(setting, semantics, result.x),
@@ -93,7 +101,15 @@ def run_descent(setting: str, semantics: str, gradient: str, *, iterations: int 
     return run
 
 
-def reproduce(*, iterations: int = 1000, settings=("overlapping", "disjoint"), callback=None) -> list[Run]:
-    """All runs of the reproduction, in the order of :data:`RUNS`, for each goal setting."""
-    return [run_descent(setting, semantics, gradient, iterations=iterations, callback=callback)
-            for setting in settings for semantics, gradient in RUNS]
+def reproduce(*, iterations: int = 1000, settings=("overlapping", "disjoint"), callback=None,
+              samples: int | None = None, seed: int | None = None) -> list[Run]:
+    """All exact runs of the reproduction, in the order of :data:`RUNS`, for each goal setting; with ``samples``,
+    each followed by its sampled twin (the authors' algorithm with M = ``samples``, seeded with ``seed``)."""
+    runs = []
+    for setting in settings:
+        for semantics, gradient in RUNS:
+            runs.append(run_descent(setting, semantics, gradient, iterations=iterations, callback=callback))
+            if samples is not None:
+                runs.append(run_descent(setting, semantics, gradient, iterations=iterations, callback=callback,
+                                        samples=samples, seed=seed))
+    return runs

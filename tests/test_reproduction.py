@@ -72,3 +72,24 @@ def test_cli_json(capsys, tmp_path):
                for r in runs)
     assert (tmp_path / "overlapping-authors-code-biased.png").stat().st_size > 1000
     assert np.load(tmp_path / "disjoint-paper-true.npy").shape == (57, 3)
+
+
+def test_sampled_reproduction_is_seeded_and_tracks_the_exact_run():
+    # The authors' algorithm itself (M fresh samples an iteration, their biased estimator): the same seed gives the
+    # same trajectory; after 200 steps with M = 500 its final policy is within 0.02 (exact values) of the exact
+    # descent's, far closer than the 0.12-bit gap between the biased and true descents' entropies.
+    a = run_descent("overlapping", "authors-code", "biased", iterations=200, samples=500, seed=3)
+    b = run_descent("overlapping", "authors-code", "biased", iterations=200, samples=500, seed=3)
+    assert a.method == "sampled" and a.history == b.history
+    assert {"entropy_bits_se", "success_probability_se"} <= set(a.history[-1])
+    exact = run_descent("overlapping", "authors-code", "biased", iterations=200)
+    assert a.final["entropy_bits"] == pytest.approx(exact.final["entropy_bits"], abs=0.02)
+    assert a.final["success_probability"] == pytest.approx(exact.final["success_probability"], abs=0.02)
+
+
+def test_cli_sampled_json(capsys):
+    assert main(["reproduce", "--iterations", "2", "--sampled", "--samples", "50", "--seed", "1", "--json"]) == 0
+    runs = json.loads(capsys.readouterr().out)["runs"]
+    assert [r["method"] for r in runs] == ["exact", "sampled"] * 6
+    assert main(["reproduce", "--sampled", "--samples", "0"]) == 2
+    assert "--samples must be >= 1" in capsys.readouterr().err

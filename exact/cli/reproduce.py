@@ -7,7 +7,7 @@ import json
 import numpy as np
 
 from ..reproduction import PAPER_FIGURES, linearity_gap, paper_single_prior_consistency, reproduce
-from .common import progress_bar, write_json
+from .common import UsageError, progress_bar, write_json
 from .optimize import write_history
 
 
@@ -16,6 +16,11 @@ def register(sub) -> None:
     p.add_argument("--iterations", type=int, default=1000, help="descent steps per run (default 1000, the paper's)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of tables")
     p.add_argument("--out", type=str, help="directory for each run's history.csv, theta.npy and plot")
+    p.add_argument("--sampled", action="store_true",
+                   help="also run the authors' sampled algorithm itself beside each exact run (M fresh samples an "
+                        "iteration, their estimator), for plotting its noisy trajectory over the exact one")
+    p.add_argument("--samples", type=int, default=1000, help="with --sampled: M, samples per iteration (default 1000)")
+    p.add_argument("--seed", type=int, default=0, help="with --sampled: seed of the draws (default 0)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(handler=run)
 
@@ -27,11 +32,14 @@ def _fmt(x) -> str:
 def run(args) -> int:
     from pathlib import Path
 
-    total = args.iterations * 6
+    if args.samples < 1 or args.seed < 0:
+        raise UsageError(f"--samples must be >= 1 and --seed >= 0; got {args.samples} and {args.seed}")
+    total = args.iterations * (12 if args.sampled else 6)
     bar = progress_bar(total, not (args.json or args.no_progress), desc="reproduce")
     callback = (lambda r: bar.update(1) if r.nit > 0 else None) if bar is not None else None
+    sampling = {"samples": args.samples, "seed": args.seed} if args.sampled else {}
     try:
-        runs = reproduce(iterations=args.iterations, callback=callback)
+        runs = reproduce(iterations=args.iterations, callback=callback, **sampling)
     finally:
         if bar is not None:
             bar.close()
@@ -41,22 +49,28 @@ def run(args) -> int:
         out.mkdir(parents=True, exist_ok=True)
         from ..plotting import plot_history
 
+        exact_runs = [r for r in runs if r.method == "exact"]
         for r in runs:
-            stem = f"{r.setting}-{r.semantics}-{r.gradient}"
+            stem = f"{r.setting}-{r.semantics}-{r.gradient}" + ("-sampled" if r.method == "sampled" else "")
             write_history(out / f"{stem}.csv", r.history)
             np.save(out / f"{stem}.npy", r.theta)
-            plot_history(r.history, out / f"{stem}.png", reference=r.paper_figure(),
-                         title=f"{r.setting} goals, {r.semantics} semantics, {r.gradient} gradient")
+        for r in exact_runs:
+            twin = next((t for t in runs if t.method == "sampled" and (t.setting, t.semantics, t.gradient)
+                         == (r.setting, r.semantics, r.gradient)), None)
+            plot_history(r.history, out / f"{r.setting}-{r.semantics}-{r.gradient}.png", reference=r.paper_figure(),
+                         title=f"{r.setting} goals, {r.semantics} semantics, {r.gradient} gradient",
+                         overlay=None if twin is None else (twin.history, f"sampled, M = {args.samples}"))
     if args.json:
         print(json.dumps({"iterations": args.iterations, "runs": [r.to_dict() for r in runs],
                           "paper_single_prior_consistency": consistency}))
         return 0
-    print(f"exact final values after {args.iterations} iterations from theta = 0 (T = 5, K = 2, alpha = 1, step 0.5)")
-    print(f"{'setting':12} {'semantics':13} {'gradient':8} {'H bits':>7} {'paper':>6} {'P(W=1)':>7} {'paper':>6} "
-          f"{'objective':>9} {'P nominal':>9} {'P adv.':>7} {'lin. gap':>9}")
+    print(f"exact final values after {args.iterations} iterations from theta = 0 (T = 5, K = 2, alpha = 1, step 0.5)"
+          + (f"; sampled runs: M = {args.samples}, seed {args.seed}" if args.sampled else ""))
+    print(f"{'setting':12} {'semantics':13} {'gradient':8} {'method':8} {'H bits':>7} {'paper':>6} {'P(W=1)':>7} "
+          f"{'paper':>6} {'objective':>9} {'P nominal':>9} {'P adv.':>7} {'lin. gap':>9}")
     for r in runs:
         f, paper, priors = r.final, PAPER_FIGURES[r.setting], r.final["priors"]
-        print(f"{r.setting:12} {r.semantics:13} {r.gradient:8} {_fmt(f['entropy_bits']):>7} "
+        print(f"{r.setting:12} {r.semantics:13} {r.gradient:8} {r.method:8} {_fmt(f['entropy_bits']):>7} "
               f"{_fmt(paper['entropy_bits']):>6} {_fmt(f['success_probability']):>7} "
               f"{_fmt(paper['success_probability']):>6} {f['objective']:9.4f} "
               f"{_fmt(priors['nominal_only']['success_probability']):>9} "
