@@ -163,3 +163,18 @@ def test_product_sizes():
     assert {"sink1", "sink2", "sink3"} <= set(authors.states)
     # every authors-code state but the sinks maps back to a (s, q) pair
     assert sum(o is None for o in authors.origin) == 3
+
+
+@pytest.mark.parametrize("goals", GOAL_SETTINGS)
+def test_uniform_policy_paper_horizon_t_equals_authors_code_horizon_t_plus_2(goals):
+    # By hand: under theta = 0 every action is uniform whatever the memory, so the state chain is the same Markov
+    # chain in both semantics; paper W_T is "the task holds on L(s_0)..L(s_T)", authors-code W_{T+2} the same event
+    # (DIFF 3 and 5: the DFA lags a step and the sinks another). The merged engine checks it at long horizons too.
+    from exact.merged import evaluate_merged
+
+    paper, authors = problem(goals, "paper"), problem(goals, "authors-code")
+    theta = np.zeros((57, 3))
+    for horizon in (1, 3, 8):
+        p = evaluate_merged(paper.product, paper.controller(), theta, horizon, convention=paper.convention)
+        a = evaluate_merged(authors.product, authors.controller(), theta, horizon + 2, convention=authors.convention)
+        assert p.success_probability == pytest.approx(a.success_probability, abs=1e-13)
