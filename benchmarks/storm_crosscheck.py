@@ -15,22 +15,29 @@ tree engine's ``evaluate`` at the same T, which also returns H and both gradient
   check (our exact forward pass included, as the cross-check runs it);
 
 and the difference |Storm - engine| in floats, to show the number is the same.
+
+BLAS runs on one thread (unless the environment says otherwise): with its default threads on the shared 2-core
+machines, identical tree-engine calls at T = 5 took 12 to 50 ms, against a steady 2.5 ms on one thread.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
-import numpy as np
+for _variable in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_variable, "1")  # before numpy is imported (module docstring)
 
-from exact.engines import evaluate as evaluate_with
-from exact.enumeration import evaluate
-from exact.examples import load_example
-from exact.examples.uav_ground_robot import rational_model
-from exact.policy import TabularController
-from exact.rational import rational_product
-from model_export import build_model, dtmc_drn, dtmc_prism, forward_probabilities, induced_dtmc
+import numpy as np  # noqa: E402
+
+from exact.engines import evaluate as evaluate_with  # noqa: E402
+from exact.enumeration import evaluate  # noqa: E402
+from exact.examples import load_example  # noqa: E402
+from exact.examples.uav_ground_robot import rational_model  # noqa: E402
+from exact.policy import TabularController  # noqa: E402
+from exact.rational import rational_product  # noqa: E402
+from model_export import build_model, dtmc_drn, dtmc_prism, forward_probabilities, induced_dtmc  # noqa: E402
 
 
 def best_time(fn, repeats: int):
