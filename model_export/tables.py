@@ -16,7 +16,7 @@ floats, from :func:`decimal_product`.
 Reading floats as rationals (:func:`decimal_product`): a float x is read as the decimal it stands for, the decimal of
 at most :data:`DECIMAL_DIGITS` = 15 significant digits nearest to it, ``Fraction(format(x, ".15g"))``
 (:func:`decimal_fraction`). Every decimal of at most 15 significant digits survives a round trip through a double
-(DBL_DIG = 15), so 0.9 is read as 9/10, and products computed in floating point, such as the example's
+(DBL_DIG = 15), so 0.9 is read as 9/10, and products computed in floating point, such as
 0.9 * 0.1 = 0.09000000000000001, are read as the decimals they stand for (9/100). The shortest round-trip repr would
 keep the rounding error (9000000000000001/10^17) and the row would no longer sum to 1. After reading, every row
 must sum to exactly 1 (``RationalProduct`` checks it, naming the row): a product whose floats are not short
