@@ -95,7 +95,7 @@ RANDOM_SAMPLES = 4000
 
 
 def test_every_estimator_is_unbiased_on_random_models() -> None:
-    """Each variant (plain / leave-one-out baseline, posterior / indicator P; one drawn per model), and under
+    """Each variant (plain / leave-one-out baseline, posterior / indicator P; one per model, in turn), and under
     transition-last the authors' biased estimator (no baseline: its score's mean is not 0) against the engine's
     biased expectation, within 4 SE of the engine on 60 random models. The union bound on false alarms is asserted
     below (measured: 583 to 765 comparisons, 0.037 to 0.048: hypothesis's draws depend on the modules loaded
@@ -104,9 +104,11 @@ def test_every_estimator_is_unbiased_on_random_models() -> None:
     cases = Counter()
 
     @settings(max_examples=60, **SETTINGS)
-    @given(evaluation_cases(max_horizon=3, max_sequences=2000), st.sampled_from(VARIANTS))
-    def run(case: EvaluationCase, variant: tuple) -> None:
+    @given(evaluation_cases(max_horizon=3, max_sequences=2000))
+    def run(case: EvaluationCase) -> None:
         product, controller, theta, horizon, convention = case
+        # the variants in turn, so that each is checked on a fixed share of the models whatever hypothesis draws
+        variant = VARIANTS[sum(cases[v] for v in VARIANTS) % len(VARIANTS)]
         baseline, success_estimator = variant
         sampler = Sampler(product, controller, horizon, convention)
         decisions = convention.decisions(horizon)
