@@ -14,7 +14,8 @@ from __future__ import annotations
 
 import argparse
 import shutil
-import time
+
+from exact_engine import best_time  # benchmarks/exact_engine.py: best of n runs after a warm-up
 
 from exact.ltlf import ltlf_dfa, ltlf_table, task_secret_dfa
 
@@ -22,16 +23,6 @@ FORMULAS = {
     "paper task": "(!tau -> F a) & (tau -> F p)",
     "5 propositions": "G (a -> F b) & (c U d) & F e",
 }
-
-
-def best_time(fn, repeats: int) -> float:
-    fn()  # warm-up (sympy's caches, MONA's page cache)
-    best = float("inf")
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
 
 
 def main() -> None:

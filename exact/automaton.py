@@ -61,7 +61,6 @@ def parse_guard(text: str, propositions: Sequence[str] | None = None) -> sympy.B
         return tokens[i][0]
 
     def expect(what: str):
-        nonlocal i
         tok, at = tokens[i]
         raise InvalidAutomaton(f"guard {text!r}: expected {what} at position {at}, found {tok!r}")
 

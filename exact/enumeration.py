@@ -30,7 +30,6 @@ import numpy as np
 
 from .errors import EnumerationTooLarge
 from .operators import StepOperators, check_engine_arguments
-from .operators import binary_entropy_nats, controller_action_indices  # noqa: F401  (re-exported)
 from .policy import FiniteStateController
 from .product import ProductPOMDP
 from .result import Evaluation, TimeConvention

@@ -35,7 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from .enumeration import binary_entropy_nats, controller_action_indices
+from .operators import binary_entropy_nats, controller_action_indices
 from .errors import InvalidModel
 from .policy import FiniteStateController, SoftmaxController
 from .product import ProductPOMDP
@@ -145,7 +145,7 @@ class Sampler:
         self.decisions = self.convention.decisions(self.horizon)
         self.product, self.controller = product, controller
         self.act = controller_action_indices(product, controller)
-        N, O = product.n_states, product.n_observations
+        O = product.n_observations
         self.initial = _RowSampler(product.initial[None, :])
         self.emission = _RowSampler(product.emission.reshape(-1, O))  # row a * N + v
         self.transition = _RowSampler(sp.vstack(product.transition, format="csr"))  # row a * N + v

@@ -7,7 +7,7 @@ import json
 import numpy as np
 
 from ..reproduction import PAPER_FIGURES, linearity_gap, paper_single_prior_consistency, reproduce
-from .common import UsageError, progress_bar, write_json
+from .common import UsageError, progress_bar
 from .optimize import write_history
 
 
