@@ -152,7 +152,8 @@ def evaluate(
             raise EnumerationTooLarge(
                 f"exact enumeration at horizon {horizon} would visit {size} sequences, over the budget "
                 f"of {max_sequences:,}; use a smaller horizon or memory, or raise the budget "
-                f"(max_sequences=..., --max-sequences N) if you can wait (roughly 1e6 sequences per second)",
+                f"(max_sequences=..., --max-sequences N, or --force) if you can wait (roughly 1e6 sequences per second), or "
+                f"use the merged engine (--engine merged)",
                 estimate=estimate,
                 budget=max_sequences,
             )

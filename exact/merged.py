@@ -99,8 +99,8 @@ class _Layers(StepOperators):
                     raise EnumerationTooLarge(
                         f"the merged engine would build about {projected:.3g} nodes (layer {t + 1} has {n:,}, "
                         f"growing {growth:.2f}x per step), over the budget of {max_nodes:,}; use a smaller "
-                        f"horizon or memory, the sampled estimators, or raise the budget (max_nodes=..., "
-                        f"--max-nodes N)",
+                        f"horizon or memory, the sampled estimators (--gradient sampled), or raise the budget "
+                        f"(max_nodes=..., --max-nodes N, or --force to lift it)",
                         estimate=projected, budget=max_nodes)
         self.last = {"beliefs": beliefs, "memory": memory, "mass": mass, "count": count}
         self.nodes = total_nodes

@@ -86,3 +86,10 @@ def test_python_dash_m_exact():
     done = subprocess.run([sys.executable, "-m", "exact", "evaluate", "--horizon", "1", "--json"],
                           capture_output=True, text=True, check=True)
     assert json.loads(done.stdout)["sequences"] == 9  # 3 actions x 3 actions, o_0 = o_1 = n surely
+
+
+def test_force_lifts_the_budget(capsys):
+    assert main(["evaluate", "--horizon", "6", "--max-nodes", "10"]) == 2
+    assert "--force" in capsys.readouterr().err
+    out = run_json(capsys, "evaluate", "--horizon", "6", "--max-nodes", "10", "--force", "--json")
+    assert out["sequences"] == 38022  # the tree engine's count at T = 6 (benchmarks/exact_engine.py)

@@ -51,6 +51,7 @@ def add_problem_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-nodes", type=int,
                    help=f"merged engine: refuse graphs larger than this (default {DEFAULT_MAX_NODES:,}; "
                         f"{RATIONAL_MAX_NODES:,} for the rational engine of evaluate --exact)")
+    p.add_argument("--force", action="store_true", help="lift the size budgets (--max-nodes, --max-sequences)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p.add_argument("--out", type=Path, help="directory to write results into")
 
@@ -128,6 +129,8 @@ def theta_from_args(args, shape) -> np.ndarray:
 
 def engine_options(args) -> dict:
     """The engine and its budgets, as keyword arguments of :func:`exact.engines.evaluate`."""
+    if args.force:
+        return {"engine": args.engine, "max_sequences": None, "max_nodes": None}
     max_nodes = DEFAULT_MAX_NODES if args.max_nodes is None else args.max_nodes
     return {"engine": args.engine, "max_sequences": args.max_sequences, "max_nodes": max_nodes}
 
