@@ -30,7 +30,7 @@ from exact.policy import SoftmaxController, last_observations_controller
 from exact.product import ProductPOMDP, build_product
 from exact.result import LN2, Evaluation, TimeConvention
 from exact.testing import check_gradient
-from exact.testing.strategies import controllers, finite_state_controllers, parameters, product_pomdps, products
+from exact.testing.strategies import evaluation_cases
 
 OBSERVE_LAST, TRANSITION_LAST = TimeConvention.OBSERVE_LAST, TimeConvention.TRANSITION_LAST
 SETTINGS = dict(deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
@@ -141,25 +141,11 @@ def leaf_count(product: ProductPOMDP, controller: SoftmaxController, horizon: in
 
 @st.composite
 def cases(draw, *, budget: int = 20_000, max_horizon: int = 3):
-    """(product, controller, theta, horizon, convention, alpha) from the library strategies: a product of a model and
-    a DFA (at least two DFA states and one proposition) or one drawn directly, with at least two states, actions and
-    observations; sparse or dense rows; a last-K-observations controller
-    or one with a random memory update and initial memory, choosing among a subset of the actions one time in eight;
-    the horizon is lowered until the oracle visits <= ``budget`` leaves."""
-    sizes = dict(max_states=3, min_states=2, min_actions=2, min_observations=2, sparse=draw(st.booleans()))
-    if draw(st.booleans()):
-        product = draw(products(max_dfa_states=3, min_dfa_states=2, min_propositions=1, **sizes))
-    else:
-        product = draw(product_pomdps(**sizes))
-    subset = draw(st.integers(0, 7)) == 3  # not 0: hypothesis draws the simplest value often
-    if draw(st.booleans()):
-        controller = draw(controllers(product, max_memory=1, subset=subset))
-    else:
-        controller = draw(finite_state_controllers(product, max_memory_states=3, subset=subset))
-    theta = draw(parameters(controller))
-    convention = draw(st.sampled_from([OBSERVE_LAST, TRANSITION_LAST]))
+    """(product, controller, theta, horizon, convention, alpha): a library :func:`evaluation_cases` case whose
+    horizon is lowered further until the oracle visits <= ``budget`` leaves, and a weight alpha."""
+    product, controller, theta, horizon, convention = draw(
+        evaluation_cases(max_horizon=max_horizon, max_sequences=budget))
     lowest = 0 if convention is OBSERVE_LAST else 1
-    horizon = draw(st.integers(lowest, max_horizon))
     while horizon > lowest and leaf_count(product, controller, horizon, convention) > budget:
         horizon -= 1
     alpha = draw(st.floats(-2.0, 2.0))
