@@ -25,7 +25,6 @@ from collections import Counter
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings, target
-from hypothesis import strategies as st
 
 from exact.enumeration import evaluate
 from exact.errors import ExactError, InvalidModel
