@@ -110,7 +110,14 @@ class ModelSpec:
             product = build_product(self.model, self.dfa)
         except ExactError as err:
             raise InvalidModelFile(f"{self.source}: {err}") from err
+        from .rational import RationalModel
+
+        try:  # the exact numbers, for rational mode, when the file's rows sum to exactly 1
+            exact_model = RationalModel.from_spec(self)
+        except ExactError:
+            exact_model = None
         return Problem(
+            exact_model=exact_model,
             name=self.name,
             product=product,
             convention=self.convention,

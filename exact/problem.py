@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from .automaton import DFA
+from .errors import InvalidModel
 from .model import LabeledPOMDP
 from .policy import SoftmaxController, last_observations_controller
 from .product import ProductPOMDP
@@ -18,7 +19,8 @@ from .result import TimeConvention
 @dataclass(frozen=True, eq=False)
 class Problem:
     """Everything needed to evaluate or optimise: ``product`` under ``convention``; the controller chooses among
-    ``controller_actions``; ``horizon``, ``memory`` (K), ``alpha``, ``step`` and ``iterations`` are the defaults."""
+    ``controller_actions``; ``horizon``, ``memory`` (K), ``alpha``, ``step`` and ``iterations`` are the defaults;
+    ``exact_model`` holds the model's exact numbers when they are known (for rational mode)."""
 
     name: str
     product: ProductPOMDP
@@ -32,6 +34,19 @@ class Problem:
     model: LabeledPOMDP | None = None
     dfa: DFA | None = None
     description: str = ""
+    exact_model: object | None = None
+
+    def exact_product(self):
+        """The product's rational twin (:func:`exact.rational.rational_product`) from ``exact_model``, the exact
+        numbers of the model (a :class:`~exact.rational.RationalModel`: the built-in examples have them, and model
+        files whose probabilities are exact fractions summing to 1); raises :class:`~exact.errors.InvalidModel`
+        when the problem has none."""
+        from .rational import rational_product
+
+        if self.exact_model is None:
+            raise InvalidModel(f"{self.name}: no exact model data for rational mode (a model file needs its "
+                               f"probabilities as fractions, e.g. \"1/3\", with every row summing to exactly 1)")
+        return rational_product(self.product, self.exact_model)
 
     def controller(self, memory: int | None = None) -> SoftmaxController:
         """The paper's last-K-observations softmax controller over this problem's observations and actions."""

@@ -419,3 +419,26 @@ def test_every_message_in_the_doc_error_table_is_produced():
     assert len(checked) >= 20
     missing = [m for m in checked if m not in produced]
     assert not missing, missing
+
+
+def test_problems_carry_their_exact_numbers():
+    # The shipped file (exact fractions) and the built-in example give the same exact P(W_3 = 1) in rational mode;
+    # the built-in value is itself checked against the float engine and Storm in tests/test_rational.py.
+    from exact.policy import TabularController
+    from exact.rational import evaluate_rational
+
+    loaded = io.load_problem(EXAMPLES / "uav-ground-robot-overlapping.json")
+    builtin = load_example("uav-ground-robot", goals="overlapping", semantics="paper")
+    values = []
+    for problem in (loaded, builtin):
+        uniform = TabularController.uniform(problem.controller())
+        values.append(evaluate_rational(problem.exact_product(), uniform, 3, convention=problem.convention))
+    assert values[0].success_probability == values[1].success_probability
+    assert isinstance(values[0].success_probability, Fraction)
+    # a file whose rows are decimals that do not sum to exactly 1 has no exact numbers, and says so: small_model's
+    # row (1/3, 2/3) is written as the floats 0.3333333333333333 and 0.6666666666666666, which sum to 0.9999999999999999
+    model, dfa = small_model()
+    problem = io.problem_from_dict(io.problem_to_dict(model, dfa, name="thirds"))
+    assert problem.exact_model is None
+    with pytest.raises(InvalidModel, match="no exact model data for rational mode"):
+        problem.exact_product()

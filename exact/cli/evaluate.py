@@ -7,19 +7,12 @@ import json
 from fractions import Fraction
 
 from ..engines import evaluate
-from ..examples.uav_ground_robot import rational_model
 from ..policy import TabularController
 from ..rational import DEFAULT_MAX_NODES as RATIONAL_MAX_NODES
-from ..rational import (
-    RationalEvaluation, RationalModel, RationalProduct, decimal_digits, evaluate_rational, rational_product,
-)
+from ..rational import RationalEvaluation, decimal_digits, evaluate_rational
 from .common import (
     Settings, UsageError, add_problem_options, engine_options, evaluation_table, progress_bar, write_json,
 )
-
-#: The exact tables of each built-in example, by name (for ``--exact``).
-EXAMPLE_RATIONAL_MODELS = {"uav-ground-robot": rational_model}
-
 
 def register(sub) -> None:
     p = sub.add_parser("evaluate", help="exact H, P and their gradients at one theta")
@@ -53,16 +46,6 @@ def run(args) -> int:
     return 0
 
 
-def exact_product(args, s: Settings) -> RationalProduct:
-    """The rational twin of the problem's product: from the model file's exact tables, or the example's."""
-    if args.model is not None:
-        from ..io import read_model
-
-        return rational_product(s.problem.product, RationalModel.from_spec(read_model(args.model)))
-    return rational_product(s.problem.product, EXAMPLE_RATIONAL_MODELS[args.example or "uav-ground-robot"](
-        args.goals or "overlapping"))
-
-
 def exact_payload(info: dict, ev: RationalEvaluation, alpha: Fraction, unit: str, digits: int) -> dict:
     """The JSON object of ``evaluate --exact``: exact values as strings (``*_exact`` fractions, ``*_digits``
     decimals), their floats under the float engine's keys."""
@@ -84,7 +67,7 @@ def run_exact(args, s: Settings) -> int:
     if args.digits < 1:
         raise UsageError(f"--digits must be >= 1; got {args.digits}")
     controller = TabularController.from_softmax(s.controller, s.theta)
-    ev = evaluate_rational(exact_product(args, s), controller, s.horizon, convention=s.problem.convention,
+    ev = evaluate_rational(s.problem.exact_product(), controller, s.horizon, convention=s.problem.convention,
                            max_nodes=RATIONAL_MAX_NODES if args.max_nodes is None else args.max_nodes)
     info = s.describe()
     # alpha as the decimal it was written in (the shortest repr of the float read from it)

@@ -11,7 +11,6 @@ from model_export.checks import ARITHMETICS, exact_inputs
 
 from ..errors import InvalidModel
 from .common import Settings, add_problem_options
-from .evaluate import exact_product
 
 WRITERS = {("dtmc", "prism"): dtmc_prism, ("dtmc", "drn"): dtmc_drn,
            ("pomdp", "prism"): pomdp_prism, ("pomdp", "drn"): pomdp_drn}
@@ -25,12 +24,12 @@ def add_arithmetic_option(p) -> None:
 
 def rational_twin(args, s: Settings) -> tuple:
     """``(twin, reason)``: the product's rational twin from the problem's own exact numbers (the model file's
-    fractions, or the example's; :func:`exact.cli.evaluate.exact_product`), or None and why not (float arithmetic;
+    fractions, or the example's; :meth:`exact.problem.Problem.exact_product`), or None and why not (float arithmetic;
     under 'auto', numbers that are not exact). Under 'exact' the error is raised."""
     if args.arithmetic == "float":
         return None, "float arithmetic was asked for"
     try:
-        return exact_product(args, s), None
+        return s.problem.exact_product(), None
     except InvalidModel as err:
         if args.arithmetic == "exact":
             raise

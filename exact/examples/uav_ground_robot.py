@@ -263,6 +263,7 @@ def uav_ground_robot(goals: str = "overlapping", semantics: str = "paper", adver
         controller_actions=ACTIONS,
         model=model,
         dfa=dfa,
+        exact_model=rational_model(goals, Fraction(str(adversary_prior))),
         description=f"UAV / ground robot (paper, Section V), {goals} goals, {semantics} semantics"
         + ("" if adversary_prior == 0.5 else f", P(adversary) = {adversary_prior:g}"),
     )
