@@ -6,13 +6,20 @@
 
 Both return the same :class:`~exact.result.Evaluation` (``engine`` says which ran; ``nodes`` is set by the merged
 engine, ``sequences`` by both).
+
+The engines' dense products are small (N x N with N the product's states, at most
+:data:`~exact.operators.DENSE_STATES`): a multi-threaded BLAS only adds overhead to them, and on a busy 2-core
+machine made identical calls several times slower (docs/benchmarks.md). :func:`evaluate` therefore runs them with
+BLAS limited to one thread (threadpoolctl), restoring the caller's setting afterwards.
 """
 
 from __future__ import annotations
 
+from functools import lru_cache
 from typing import Callable
 
 import numpy as np
+from threadpoolctl import ThreadpoolController
 
 from .enumeration import DEFAULT_MAX_SEQUENCES
 from .enumeration import evaluate as evaluate_tree
@@ -47,8 +54,16 @@ def evaluate(
     (merged only) is called with (layer, nodes) after each layer.
     """
     common = dict(convention=convention, alpha=alpha, entropy_unit=entropy_unit, gradient=gradient)
-    if engine == "merged":
-        return evaluate_merged(product, controller, theta, horizon, max_nodes=max_nodes, progress=progress, **common)
-    if engine == "tree":
+    if engine not in ENGINES:
+        raise InvalidModel(f"unknown engine {engine!r} (known: {', '.join(ENGINES)})")
+    with _blas_threads().limit(limits=1, user_api="blas"):
+        if engine == "merged":
+            return evaluate_merged(product, controller, theta, horizon, max_nodes=max_nodes, progress=progress,
+                                   **common)
         return evaluate_tree(product, controller, theta, horizon, max_sequences=max_sequences, **common)
-    raise InvalidModel(f"unknown engine {engine!r} (known: {', '.join(ENGINES)})")
+
+
+@lru_cache(maxsize=1)
+def _blas_threads() -> ThreadpoolController:
+    """The BLAS libraries loaded in this process, found once (a later ``limit`` costs microseconds)."""
+    return ThreadpoolController()
