@@ -113,11 +113,12 @@ class ModelSpec:
         from .rational import RationalModel
 
         try:  # the exact numbers, for rational mode, when the file's rows sum to exactly 1
-            exact_model = RationalModel.from_spec(self)
-        except ExactError:
-            exact_model = None
+            exact_model, missing = RationalModel.from_spec(self), ""
+        except ExactError as err:
+            exact_model, missing = None, str(err)
         return Problem(
             exact_model=exact_model,
+            exact_model_missing=missing,
             name=self.name,
             product=product,
             convention=self.convention,

@@ -35,6 +35,8 @@ class Problem:
     dfa: DFA | None = None
     description: str = ""
     exact_model: object | None = None
+    #: why ``exact_model`` is None, when that is known (e.g. the file row that does not sum to exactly 1)
+    exact_model_missing: str = ""
 
     def exact_product(self):
         """The product's rational twin (:func:`exact.rational.rational_product`) from ``exact_model``, the exact
@@ -44,8 +46,9 @@ class Problem:
         from .rational import rational_product
 
         if self.exact_model is None:
-            raise InvalidModel(f"{self.name}: no exact model data for rational mode (a model file needs its "
-                               f"probabilities as fractions, e.g. \"1/3\", with every row summing to exactly 1)")
+            why = self.exact_model_missing or ("a model file needs its probabilities as fractions, e.g. \"1/3\", "
+                                               "with every row summing to exactly 1")
+            raise InvalidModel(f"{self.name}: no exact model data for rational mode: {why}")
         return rational_product(self.product, self.exact_model)
 
     def controller(self, memory: int | None = None) -> SoftmaxController:
