@@ -1,7 +1,9 @@
 """Errors raised by the package.
 
-Every error derives from :class:`ExactError` and from :class:`ValueError`, so callers may catch either.
-Each message names the culprit (the state, action, row, field or proposition at fault).
+Every error derives from :class:`ExactError` and from :class:`ValueError`, so callers may catch either
+(:class:`InvalidArgument` also from :class:`TypeError`). Each message names the culprit (the state, action, row,
+field, argument or proposition at fault; a position in a formula). The catalogue, with an example message of each,
+is in ``docs/reliability.md``.
 """
 
 from __future__ import annotations
@@ -9,6 +11,11 @@ from __future__ import annotations
 
 class ExactError(ValueError):
     """Base class of every error this package raises on purpose."""
+
+
+class InvalidArgument(ExactError, TypeError):
+    """An argument of a library call is wrong (a horizon that is not a whole number, a theta holding strings, ...),
+    as opposed to a malformed model; the message names the argument."""
 
 
 class InvalidModel(ExactError):

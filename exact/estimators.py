@@ -36,10 +36,11 @@ import numpy as np
 import scipy.sparse as sp
 
 from .operators import binary_entropy_nats, controller_action_indices
-from .errors import InvalidModel
+from .errors import InvalidArgument, InvalidModel
 from .policy import FiniteStateController, SoftmaxController
 from .product import ProductPOMDP
-from .result import Evaluation, TimeConvention
+from .result import Evaluation, TimeConvention, time_convention
+from .validation import horizon as check_horizon, parameter_array, real_number, shown, whole_number
 
 BASELINES = (None, "leave-one-out")
 SUCCESS_ESTIMATORS = ("posterior", "indicator")
@@ -51,22 +52,22 @@ SAMPLE_CHUNK = 4096
 
 def _check_choice(name: str, value, known: tuple) -> None:
     if value not in known:
-        raise InvalidModel(f"{name} must be one of {', '.join(repr(k) for k in known)}; got {value!r}")
+        raise InvalidArgument(f"{name} must be one of {', '.join(repr(k) for k in known)}; got {shown(value)}")
 
 
 def _check_samples(samples) -> int:
-    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 2:
-        raise InvalidModel(f"samples must be a whole number >= 2 (standard errors need two); got {samples!r}")
-    return int(samples)
+    if isinstance(samples, float):  # a float count is a mistake even when integral
+        raise InvalidArgument(f"samples must be a whole number >= 2 (standard errors need two); got {samples!r}")
+    return whole_number(samples, "samples", least=2, where="(standard errors need two)")
 
 
 def generator(rng: np.random.Generator | int | None) -> np.random.Generator:
     """``numpy.random.default_rng(rng)`` for a Generator (used as is), a seed >= 0 or None (fresh entropy); anything
-    else raises :class:`~exact.errors.InvalidModel` naming it."""
+    else raises :class:`~exact.errors.InvalidArgument` naming it."""
     if rng is None or isinstance(rng, np.random.Generator):
         return np.random.default_rng(rng)
     if isinstance(rng, bool) or not isinstance(rng, (int, np.integer)) or rng < 0:
-        raise InvalidModel(f"rng must be a numpy.random.Generator, a whole-number seed >= 0 or None; got {rng!r}")
+        raise InvalidArgument(f"rng must be a numpy.random.Generator, a whole-number seed >= 0 or None; got {rng!r}")
     return np.random.default_rng(int(rng))
 
 
@@ -137,11 +138,9 @@ class Sampler:
         horizon: int,
         convention: TimeConvention | str = TimeConvention.OBSERVE_LAST,
     ) -> None:
-        self.convention = TimeConvention(convention)
+        self.convention = time_convention(convention)
         lowest = 1 if self.convention is TimeConvention.TRANSITION_LAST else 0
-        if isinstance(horizon, bool) or int(horizon) != horizon or horizon < lowest:
-            raise InvalidModel(f"horizon must be a whole number >= {lowest} for {self.convention.value}; got {horizon!r}")
-        self.horizon = int(horizon)
+        self.horizon = check_horizon(horizon, least=lowest, convention=self.convention.value)
         self.decisions = self.convention.decisions(self.horizon)
         self.product, self.controller = product, controller
         self.act = controller_action_indices(product, controller)
@@ -216,8 +215,8 @@ class Sampler:
         x_T (spec DIFF 8)."""
         _check_choice("gradient", gradient, GRADIENTS)
         if gradient == "biased" and self.convention is not TimeConvention.TRANSITION_LAST:
-            raise InvalidModel("gradient='biased' is the authors' estimator, defined for the transition-last "
-                               "convention (authors-code semantics) only")
+            raise InvalidArgument("gradient='biased' is the authors' estimator, defined for the transition-last "
+                                  "convention (authors-code semantics) only")
         M, D = batch.actions.shape
         n_actions = len(self.act)
         edges = batch.memory[:, :D] * n_actions + batch.actions
@@ -248,11 +247,10 @@ class Sampler:
         _check_choice("success_estimator", success_estimator, SUCCESS_ESTIMATORS)
         _check_choice("entropy_unit", entropy_unit, ("bits", "nats"))
         if baseline is not None and gradient == "biased":
-            raise InvalidModel("a baseline keeps the estimate's mean only for a score of mean 0; the authors' biased "
-                               "score (gradient='biased') has a non-zero mean, so it is used without a baseline")
-        if not math.isfinite(alpha):
-            raise InvalidModel(f"alpha must be a finite number; got {alpha!r}")
-        theta = np.asarray(theta, dtype=float)
+            raise InvalidArgument("a baseline keeps the estimate's mean only for a score of mean 0; the authors' biased "
+                                  "score (gradient='biased') has a non-zero mean, so it is used without a baseline")
+        alpha = real_number(alpha, "alpha")
+        theta = parameter_array(theta)
         batch = self.draw(theta, samples, rng)
         scores = self.scores(theta, batch, gradient)
         squared = scores.copy()

@@ -12,14 +12,13 @@ action with precomputed read operators. The engines differ only in how they orga
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
-from .errors import InvalidModel
+from .errors import InvalidArgument, InvalidModel
 from .policy import FiniteStateController
 from .product import ProductPOMDP
-from .result import TimeConvention
+from .result import TimeConvention, time_convention
+from .validation import horizon as check_horizon, real_number, shown
 
 #: Products with at most this many states use dense transition matrices in the engines.
 DENSE_STATES = 1024
@@ -53,19 +52,18 @@ def controller_action_indices(product: ProductPOMDP, controller: FiniteStateCont
 
 
 def check_engine_arguments(convention, horizon, alpha: float, entropy_unit: str, gradient: str) -> TimeConvention:
-    """The argument checks every engine shares; returns the convention."""
-    convention = TimeConvention(convention)
+    """The argument checks every engine shares (:mod:`exact.validation`); returns the convention."""
+    convention = time_convention(convention)
     if gradient not in ("true", "biased"):
-        raise InvalidModel(f"gradient must be 'true' or 'biased'; got {gradient!r}")
+        raise InvalidArgument(f"gradient must be 'true' or 'biased'; got {shown(gradient)}")
     if gradient == "biased" and convention is not TimeConvention.TRANSITION_LAST:
-        raise InvalidModel("gradient='biased' is the authors' estimator, defined for the transition-last convention "
-                           "(authors-code semantics) only")
+        raise InvalidArgument("gradient='biased' is the authors' estimator, defined for the transition-last "
+                              "convention (authors-code semantics) only")
     if entropy_unit not in ("bits", "nats"):
-        raise InvalidModel(f"entropy_unit must be 'bits' or 'nats'; got {entropy_unit!r}")
-    if not math.isfinite(alpha):
-        raise InvalidModel(f"alpha must be a finite number; got {alpha!r}")
-    if int(horizon) != horizon or horizon < (1 if convention is TimeConvention.TRANSITION_LAST else 0):
-        raise InvalidModel(f"horizon must be a whole number >= 1 (>= 0 for observe-last); got {horizon!r}")
+        raise InvalidArgument(f"entropy_unit must be 'bits' or 'nats'; got {shown(entropy_unit)}")
+    real_number(alpha, "alpha")
+    check_horizon(horizon, least=1 if convention is TimeConvention.TRANSITION_LAST else 0,
+                  convention=convention.value)
     return convention
 
 

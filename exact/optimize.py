@@ -21,11 +21,12 @@ from scipy.optimize import OptimizeResult
 from .engines import DEFAULT_ENGINE, evaluate
 from .enumeration import DEFAULT_MAX_SEQUENCES
 from .merged import DEFAULT_MAX_NODES
-from .errors import InvalidModel
+from .errors import InvalidArgument
 from .estimators import SampledEvaluation, Sampler, generator
 from .policy import FiniteStateController
 from .product import ProductPOMDP
 from .result import Evaluation, TimeConvention
+from .validation import parameter_array, real_number, shown, whole_number
 
 STATUS_MESSAGES = {
     0: "completed the requested number of iterations",
@@ -91,19 +92,19 @@ def minimize_objective(
     ``nit`` and ``evaluation``; raising ``StopIteration`` in it ends the run with status 99.
     """
     if method not in METHODS:
-        raise InvalidModel(f"unknown method {method!r} (known: {', '.join(METHODS)})")
-    if int(iterations) != iterations or iterations < 0:
-        raise InvalidModel(f"iterations must be a whole number >= 0; got {iterations!r}")
-    if not (math.isfinite(step) and step > 0):
-        raise InvalidModel(f"step must be a finite number > 0; got {step!r}")
-    theta = np.zeros(controller.parameter_shape) if theta0 is None else np.array(theta0, dtype=float)
+        raise InvalidArgument(f"unknown method {shown(method)} (known: {', '.join(METHODS)})")
+    iterations = whole_number(iterations, "iterations", least=0)
+    step = real_number(step, "step", positive=True)
+    if gtol is not None:
+        gtol = real_number(gtol, "gtol")
+    theta = np.zeros(controller.parameter_shape) if theta0 is None else parameter_array(theta0, "theta0").copy()
     loop = dict(theta=theta, step=step, iterations=int(iterations), gtol=gtol, callback=callback)
     objective = dict(alpha=alpha, entropy_unit=entropy_unit, gradient=gradient)
     if method == "exact":
         sampling = {"samples": samples, "rng": rng, "baseline": baseline, "success_estimator": success_estimator}
         given = [name for name, value in sampling.items() if value is not None]
         if given:
-            raise InvalidModel(f"{', '.join(given)} apply to method='sampled' only; method is 'exact'")
+            raise InvalidArgument(f"{', '.join(given)} apply to method='sampled' only; method is 'exact'")
         budgets = dict(engine=engine, max_sequences=max_sequences, max_nodes=max_nodes)
         result = _descend_exact(product, controller, horizon, convention, objective, loop, budgets)
     else:

@@ -24,8 +24,9 @@ from typing import Protocol, Sequence
 
 import numpy as np
 
-from .errors import InvalidModel
-from .model import ROW_SUM_TOLERANCE, _float_array, _names
+from .errors import InvalidArgument, InvalidModel
+from .model import ROW_SUM_TOLERANCE, _names
+from .validation import parameter_array, whole_number
 
 #: Largest number of memory states :func:`last_observations_controller` builds (sum of O^k, k <= K).
 MAX_MEMORY_STATES = 1_000_000
@@ -113,15 +114,15 @@ class SoftmaxController:
         return self._check_table(theta, "theta")
 
     def _check_table(self, table, what: str) -> np.ndarray:
-        table = _float_array(table, what)
+        table = parameter_array(table, what)
         if table.shape != self.parameter_shape:
-            raise InvalidModel(
+            raise InvalidArgument(
                 f"{what} has shape {table.shape}; this controller expects {self.parameter_shape} "
                 f"= (memory states, actions)"
             )
         if not np.all(np.isfinite(table)):
             x, a = np.argwhere(~np.isfinite(table))[0]
-            raise InvalidModel(
+            raise InvalidArgument(
                 f"{what}[{x}, {a}] (memory {self.memory_names[x]!r}, action {self.actions[a]!r}) is "
                 f"{table[x, a]} (must be finite)"
             )
@@ -160,9 +161,7 @@ def last_observations_controller(
     order of ``observations`` (for 7 observations and K = 2: the empty string, 7 singles, 49 pairs = 57 states).
     Each memory name is a tuple of observation names. T(x, o) = suffix^{=K}(x . o).
     """
-    if isinstance(memory, bool) or not isinstance(memory, numbers.Real) or not float(memory).is_integer() or memory < 0:
-        raise InvalidModel(f"memory length K must be a whole number >= 0; got {memory!r}")
-    K = int(memory)
+    K = whole_number(memory, "memory length K", least=0)
     observations = _names("observation", observations)
     O = len(observations)
     count, layer = 1, 1

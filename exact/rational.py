@@ -42,12 +42,16 @@ import scipy.sparse as sp
 import sympy
 
 from .operators import controller_action_indices
-from .errors import EnumerationTooLarge, InvalidModel
+from .errors import EnumerationTooLarge, InvalidArgument, InvalidModel
 from .model import TabularPOMDP, _names
 from .policy import FiniteStateController, TabularController
 from .product import ProductPOMDP
-from .result import TimeConvention
+from .result import TimeConvention, time_convention
+from .validation import horizon as check_horizon, whole_number
 
+#: Most significant digits :meth:`RationalEvaluation.entropy` computes (10,000 digits of a few hundred logarithms
+#: take seconds; more is refused rather than left to run for minutes).
+MAX_DIGITS = 10_000
 #: Default budget on the number of (memory, belief) nodes the rational pass expands.
 DEFAULT_MAX_NODES = 200_000
 #: Largest difference tolerated between a lifted rational entry and the float product's entry.
@@ -344,8 +348,9 @@ class RationalEvaluation:
     def entropy(self, digits: int = 30, unit: str = "bits") -> mpmath.mpf:
         """H(Z_T | Y) as an mpmath number correct to ``digits`` significant digits (every term c_r log r is >= 0, so
         the sum has no cancellation: ``digits`` + 10 working digits suffice)."""
-        if isinstance(digits, bool) or not isinstance(digits, int) or digits < 1:
-            raise InvalidModel(f"digits must be a whole number >= 1; got {digits!r}")
+        return self._entropy(check_digits(digits), unit)
+
+    def _entropy(self, digits: int, unit: str) -> mpmath.mpf:
         with mpmath.workdps(digits + 10):
             total = mpmath.fsum(_mpf(c) * mpmath.log(_mpf(r)) for r, c in self.log_coefficients().items())
             value = total if _unit(unit) == "nats" else total / mpmath.log(2)
@@ -359,7 +364,7 @@ class RationalEvaluation:
         """H(Z_T | Y) - alpha P(W_T = 1) (Problem 2), H in ``unit``, to ``digits`` significant digits (``digits`` +
         10 working digits: enough unless the two terms cancel to that depth); ``alpha`` must be rational."""
         alpha = exact_number(alpha, "alpha")
-        entropy = self.entropy(digits + 10, unit)
+        entropy = self._entropy(check_digits(digits) + 10, unit)
         with mpmath.workdps(digits + 20):
             return +(entropy - _mpf(alpha * self.success_probability))
 
@@ -372,12 +377,20 @@ class RationalEvaluation:
         return float(self.entropy(20, "bits"))
 
 
+def check_digits(digits) -> int:
+    """``digits`` checked to be a whole number between 1 and :data:`MAX_DIGITS` (an int, not a float)."""
+    if isinstance(digits, float):
+        raise InvalidArgument(f"digits must be a whole number >= 1 (at most {MAX_DIGITS:,}); got {digits!r}")
+    return whole_number(digits, "digits", least=1, most=MAX_DIGITS)
+
+
 def _mpf(value: Fraction) -> mpmath.mpf:
     return mpmath.mpf(value.numerator) / value.denominator
 
 
 def decimal_digits(value: Fraction | mpmath.mpf, digits: int) -> str:
     """``value`` (a Fraction or an mpmath number) written in fixed notation with ``digits`` significant digits."""
+    digits = check_digits(digits)
     with mpmath.workdps(digits + 10):
         number = _mpf(value) if isinstance(value, Fraction) else value
         return mpmath.nstr(number, digits, strip_zeros=False, min_fixed=-math.inf, max_fixed=math.inf)
@@ -396,12 +409,12 @@ class _Pass:
         if not isinstance(product, RationalProduct):
             raise InvalidModel(f"rational mode needs a RationalProduct (see rational_product); got "
                                f"{type(product).__name__}")
-        self.convention = TimeConvention(convention)
+        self.convention = time_convention(convention)
         least = 1 if self.convention is TimeConvention.TRANSITION_LAST else 0
-        if isinstance(horizon, bool) or not isinstance(horizon, numbers.Integral) or horizon < least:
-            raise InvalidModel(f"horizon must be a whole number >= {least} for {self.convention.value}; got "
-                               f"{horizon!r}")
-        self.horizon = int(horizon)
+        if isinstance(horizon, float):
+            raise InvalidArgument(f"horizon must be a whole number >= {least} for {self.convention.value}; got "
+                                  f"{horizon!r}")
+        self.horizon = check_horizon(horizon, least=least, convention=self.convention.value)
         self.decisions = self.convention.decisions(self.horizon)
         self.act = [int(a) for a in controller_action_indices(product, controller)]
         self.psi = exact_action_probabilities(controller)

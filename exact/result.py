@@ -24,6 +24,9 @@ from enum import Enum
 
 import numpy as np
 
+from .errors import InvalidArgument
+from .validation import shown
+
 LN2 = math.log(2.0)
 
 
@@ -34,6 +37,16 @@ class TimeConvention(str, Enum):
     def decisions(self, horizon: int) -> int:
         """Number of decision steps (actions drawn from the controller) for horizon T."""
         return horizon + 1 if self is TimeConvention.OBSERVE_LAST else horizon
+
+
+def time_convention(value) -> TimeConvention:
+    """``value`` (a :class:`TimeConvention` or its string) as a TimeConvention; anything else raises
+    :class:`~exact.errors.InvalidArgument` naming the known ones."""
+    try:
+        return TimeConvention(value)
+    except (ValueError, TypeError):
+        known = ", ".join(repr(c.value) for c in TimeConvention)
+        raise InvalidArgument(f"convention must be one of {known}; got {shown(value)}") from None
 
 
 @dataclass(frozen=True)

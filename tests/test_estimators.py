@@ -27,7 +27,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings, target
 
 from exact.enumeration import evaluate
-from exact.errors import ExactError, InvalidModel
+from exact.errors import ExactError, InvalidArgument, InvalidModel
 from exact.estimators import (
     Sampler, SampledEvaluation, estimate, mean_estimate, sample_sequences, score_function_estimate,
 )
@@ -276,7 +276,7 @@ def test_biased_estimator_matches_the_engines_biased_expectation(authors) -> Non
 
 def test_biased_estimator_is_refused_under_observe_last(paper) -> None:
     problem, controller, theta = paper
-    with pytest.raises(InvalidModel, match="transition-last"):
+    with pytest.raises(InvalidArgument, match="transition-last"):
         estimate(problem.product, controller, theta, 3, samples=10, rng=0, convention=OBSERVE_LAST, gradient="biased")
 
 
@@ -379,5 +379,5 @@ def test_bad_input_is_named(paper, call, message) -> None:
     sampler = Sampler(problem.product, controller, 2, problem.convention)
     with pytest.raises(ExactError, match=message):
         call(sampler, theta)
-    with pytest.raises(InvalidModel, match="horizon must be a whole number >= 1"):
+    with pytest.raises(InvalidArgument, match="horizon must be a whole number >= 1"):
         Sampler(problem.product, controller, 0, TRANSITION_LAST)

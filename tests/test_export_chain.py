@@ -22,7 +22,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from exact.enumeration import evaluate
-from exact.errors import InvalidModel
+from exact.errors import InvalidArgument, InvalidModel
 from exact.examples import load_example
 from exact.examples.uav_ground_robot import rational_model
 from exact.io import parse_model
@@ -315,7 +315,7 @@ def test_exact_inputs():
 def test_bad_inputs_of_the_chain_are_refused():
     product = drift_product()
     controller = last_observations_controller(product.observations, product.actions, 1)
-    with pytest.raises(InvalidModel, match="horizon must be a whole number >= 1"):
+    with pytest.raises(InvalidArgument, match="horizon must be a whole number >= 1"):
         induced_dtmc(product, controller, controller.zero_parameters(), 0, convention=TRANSITION_LAST)
     with pytest.raises(NotRational, match="a SoftmaxController has none"):
         induced_dtmc(product, controller, controller.zero_parameters(), 2, tables=decimal_product(product))

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from exact.enumeration import evaluate
-from exact.errors import EnumerationTooLarge, InvalidModel
+from exact.errors import EnumerationTooLarge, InvalidArgument
 from exact.examples import load_example
 from exact.optimize import STATUS_MESSAGES, minimize_objective
 
@@ -64,15 +64,15 @@ def test_stopping_rules(example):
 
 def test_misuse_is_refused_before_any_work(example):
     pr, c = example
-    with pytest.raises(InvalidModel, match="unknown method 'adam'"):
+    with pytest.raises(InvalidArgument, match="unknown method 'adam'"):
         minimize_objective(pr.product, c, 2, convention=pr.convention, method="adam")
-    with pytest.raises(InvalidModel, match="step"):
+    with pytest.raises(InvalidArgument, match="step"):
         minimize_objective(pr.product, c, 2, convention=pr.convention, step=-1.0)
     with pytest.raises(EnumerationTooLarge, match="horizon 9"):
         minimize_objective(pr.product, c, 9, convention=pr.convention, engine="tree", max_sequences=1000)
     with pytest.raises(EnumerationTooLarge, match="over the budget of 1,000"):
         minimize_objective(pr.product, c, 12, convention=pr.convention, max_nodes=1000)
-    with pytest.raises(InvalidModel, match="unknown engine 'fast'"):
+    with pytest.raises(InvalidArgument, match="unknown engine 'fast'"):
         minimize_objective(pr.product, c, 2, convention=pr.convention, engine="fast")
 
 
@@ -142,11 +142,11 @@ def test_sampled_and_exact_descent_start_alike_and_end_within_a_band(semantics):
 
 def test_sampling_options_need_the_sampled_method(example):
     pr, c = example
-    with pytest.raises(InvalidModel, match="samples, rng apply to method='sampled' only"):
+    with pytest.raises(InvalidArgument, match="samples, rng apply to method='sampled' only"):
         minimize_objective(pr.product, c, 2, convention=pr.convention, samples=10, rng=0)
-    with pytest.raises(InvalidModel, match="samples must be a whole number >= 2"):
+    with pytest.raises(InvalidArgument, match="samples must be a whole number >= 2"):
         minimize_objective(pr.product, c, 2, convention=pr.convention, method="sampled", samples=1)
-    with pytest.raises(InvalidModel, match="transition-last"):
+    with pytest.raises(InvalidArgument, match="transition-last"):
         minimize_objective(pr.product, c, 2, convention=pr.convention, method="sampled", gradient="biased")
 
 

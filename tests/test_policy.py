@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from exact.errors import InvalidModel
+from exact.errors import InvalidArgument, InvalidModel
 from exact.policy import MAX_MEMORY_STATES, SoftmaxController, last_observations_controller
 
 OBS7 = ("0", "1", "2", "3", "4", "5", "n")
@@ -105,29 +105,29 @@ def test_score_gradient_by_hand():
 
 def test_theta_and_weights_errors():
     c = last_observations_controller(("o1", "o2"), ("a", "b"), 1)  # 3 memory states, 2 actions
-    with pytest.raises(InvalidModel, match=r"theta has shape \(2, 3\); this controller expects \(3, 2\) = \(memory states, actions\)"):
+    with pytest.raises(InvalidArgument, match=r"theta has shape \(2, 3\); this controller expects \(3, 2\) = \(memory states, actions\)"):
         c.action_probabilities(np.zeros((2, 3)))
     theta = np.zeros((3, 2))
     theta[2, 1] = np.nan
-    with pytest.raises(InvalidModel, match=r"theta\[2, 1\] \(memory \('o2',\), action 'b'\) is nan \(must be finite\)"):
+    with pytest.raises(InvalidArgument, match=r"theta\[2, 1\] \(memory \('o2',\), action 'b'\) is nan \(must be finite\)"):
         c.action_probabilities(theta)
     theta[2, 1] = -np.inf
-    with pytest.raises(InvalidModel, match=r"theta\[2, 1\] .* is -inf"):
+    with pytest.raises(InvalidArgument, match=r"theta\[2, 1\] .* is -inf"):
         c.check_parameters(theta)
-    with pytest.raises(InvalidModel, match=r"theta must be an array of numbers"):
+    with pytest.raises(InvalidArgument, match=r"theta must be an array of numbers"):
         c.action_probabilities([["x", 0], [0, 0], [0, 0]])
     # a (3, 1) weight table would broadcast silently; it is refused
-    with pytest.raises(InvalidModel, match=r"weights has shape \(3, 1\); this controller expects \(3, 2\)"):
+    with pytest.raises(InvalidArgument, match=r"weights has shape \(3, 1\); this controller expects \(3, 2\)"):
         c.score_gradient(np.zeros((3, 2)), np.ones((3, 1)))
     w = np.ones((3, 2))
     w[0, 0] = np.nan
-    with pytest.raises(InvalidModel, match=r"weights\[0, 0\] \(memory \(\), action 'a'\) is nan"):
+    with pytest.raises(InvalidArgument, match=r"weights\[0, 0\] \(memory \(\), action 'a'\) is nan"):
         c.score_gradient(np.zeros((3, 2)), w)
 
 
 @pytest.mark.parametrize("K", [-1, 1.5, None, "2", True, float("nan")])
 def test_bad_memory_length(K):
-    with pytest.raises(InvalidModel, match=r"memory length K must be a whole number >= 0; got"):
+    with pytest.raises(InvalidArgument, match=r"memory length K must be a whole number >= 0; got"):
         last_observations_controller(OBS7, ("a",), K)
 
 

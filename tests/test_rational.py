@@ -27,7 +27,7 @@ from hypothesis import strategies as st
 
 from exact.cli import main
 from exact.enumeration import evaluate
-from exact.errors import EnumerationTooLarge, ExactError, InvalidModel
+from exact.errors import EnumerationTooLarge, ExactError, InvalidArgument, InvalidModel
 from exact.examples import load_example
 from exact.examples.uav_ground_robot import rational_model
 from exact.io import read_model
@@ -476,7 +476,7 @@ def test_lift_refuses_tables_of_another_model() -> None:
 
 def test_horizon_and_budget_are_checked() -> None:
     controller = TabularController.uniform(one_state_memory())
-    with pytest.raises(InvalidModel, match="horizon must be a whole number >= 1 for transition-last"):
+    with pytest.raises(InvalidArgument, match="horizon must be a whole number >= 1 for transition-last"):
         evaluate_rational(coin(), controller, 0, convention=TRANSITION_LAST)
     with pytest.raises(EnumerationTooLarge, match="more than 3 \\(memory, belief\\) nodes") as refused:
         evaluate_rational(coin(), controller, 5, max_nodes=3)

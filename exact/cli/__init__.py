@@ -12,8 +12,9 @@ import importlib
 import importlib.util
 import os
 import sys
+import traceback
 
-from ..errors import ExactError
+from ..errors import ExactError, InvalidArgument
 
 #: Subcommand modules, in the order ``--help`` lists them. A module in this list whose file does not exist (yet) is
 #: skipped; one that exists but fails to import raises, as it should.
@@ -44,12 +45,49 @@ def run(argv: list[str] | None = None) -> int:
     return args.handler(args)
 
 
+#: The library's argument names and the options that set them: an :class:`InvalidArgument` about one of them is
+#: reported with its option, since library messages do not know about the command line.
+ARGUMENT_OPTIONS = {
+    "horizon": "--horizon", "alpha": "--alpha", "memory length K": "--memory", "theta": "--theta",
+    "step": "--step", "iterations": "--iterations", "samples": "--samples", "digits": "--digits", "gtol": "--gtol",
+    "entropy_unit": "--entropy-unit", "rng": "--seed",
+}
+#: The line printed under the traceback of an error that is not one of the package's refusals.
+REPORT = ("exact-perception: internal error (a bug, not a problem with your input): please report it with the "
+          "command line and the traceback above")
+
+
+def error_message(err: Exception) -> str:
+    """The message of a refusal, with the command-line option of the library argument it names."""
+    text = str(err)
+    if isinstance(err, InvalidArgument):
+        for argument, option in ARGUMENT_OPTIONS.items():
+            if text.startswith(argument + " ") or text.startswith(argument + "["):
+                return f"{option}: {text}"
+    return text
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Run the command line; every refusal of the package (and an unreadable or unwritable path) prints
+    ``exact-perception: error: ...`` and returns 2; any other exception is a bug: its traceback is printed with
+    :data:`REPORT`, and 1 is returned."""
     try:
         return run(argv)
     except ExactError as err:
-        print(f"exact-perception: error: {err}", file=sys.stderr)
+        print(f"exact-perception: error: {error_message(err)}", file=sys.stderr)
         return 2
     except BrokenPipeError:  # the reader (e.g. `| head`) went away: not an error of ours
         sys.stderr = open(os.devnull, "w")
         return 0
+    except OSError as err:  # the file system refused (full disk, permissions): the environment, not a bug
+        where = f": {err.filename}" if err.filename else ""
+        print(f"exact-perception: error: {err.strerror or err}{where}", file=sys.stderr)
+        return 2
+    except MemoryError:
+        print("exact-perception: error: out of memory (lower --horizon or --memory, or the size budgets "
+              "--max-nodes / --max-sequences)", file=sys.stderr)
+        return 2
+    except Exception:
+        traceback.print_exc()
+        print(REPORT, file=sys.stderr)
+        return 1

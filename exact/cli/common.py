@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import stat
 import sys
 from dataclasses import replace
 from pathlib import Path
@@ -21,6 +23,7 @@ from ..ltlf import task_secret_dfa
 from ..problem import Problem
 from ..product import build_product
 from ..result import Evaluation
+from ..validation import parameter_array, shown
 
 
 class UsageError(ExactError):
@@ -99,7 +102,7 @@ class Settings:
         self.controller = pr.controller(self.memory)
         self.theta = theta_from_args(args, self.controller.parameter_shape)
         if args.out is not None:
-            args.out.mkdir(parents=True, exist_ok=True)
+            output_directory(args.out)
 
     def describe(self) -> dict:
         return {
@@ -112,16 +115,53 @@ class Settings:
         }
 
 
+def input_file(path: Path, option: str) -> Path:
+    """``path`` checked to be a regular file (not missing, a directory or a FIFO, which would block the read)."""
+    try:
+        mode = path.stat().st_mode
+    except FileNotFoundError:
+        raise UsageError(f"{option}: no such file {str(path)!r}") from None
+    except OSError as err:
+        raise UsageError(f"{option}: cannot read {str(path)!r} ({err.strerror or err})") from None
+    if not stat.S_ISREG(mode):
+        raise UsageError(f"{option}: {str(path)!r} is not a regular file")
+    return path
+
+
+def output_directory(path: Path, option: str = "--out") -> Path:
+    """``path`` as a directory to write into, created (with its parents) if missing; an existing file, a path
+    under a file or an unwritable place is refused naming ``option``."""
+    if path.exists() and not path.is_dir():
+        raise UsageError(f"{option}: {str(path)!r} exists and is not a directory")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise UsageError(f"{option}: cannot create the directory {str(path)!r} ({err.strerror or err})") from None
+    if not os.access(path, os.W_OK | os.X_OK):
+        raise UsageError(f"{option}: the directory {str(path)!r} is not writable")
+    return path
+
+
+def output_file(path: Path, option: str = "--out") -> Path:
+    """``path`` as a file to (over)write: not a directory, its folder created if missing and writable."""
+    if path.is_dir():
+        raise UsageError(f"{option}: {str(path)!r} is a directory; give the file to write")
+    if path.exists() and not os.access(path, os.W_OK):
+        raise UsageError(f"{option}: the file {str(path)!r} is not writable")
+    output_directory(path.parent, option)
+    return path
+
+
 def theta_from_args(args, shape) -> np.ndarray:
     if args.theta is None:
         return np.zeros(shape)
-    path = args.theta
-    if not path.exists():
-        raise UsageError(f"--theta: no such file {str(path)!r}")
+    path = input_file(args.theta, "--theta")
     try:
-        theta = np.load(path) if path.suffix == ".npy" else np.array(json.loads(path.read_text()), dtype=float)
-    except (ValueError, OSError) as err:
-        raise UsageError(f"--theta: cannot read {str(path)!r} as .npy or a JSON nested list ({err})") from None
+        raw = np.load(path, allow_pickle=False) if path.suffix == ".npy" else json.loads(path.read_text())
+    except (ValueError, OSError, EOFError, RecursionError, UnicodeDecodeError) as err:
+        reason = "nested too deeply" if isinstance(err, RecursionError) else shown(str(err))
+        raise UsageError(f"--theta: cannot read {str(path)!r} as .npy or a JSON nested list ({reason})") from None
+    theta = parameter_array(raw, "--theta")
     if theta.shape != tuple(shape):
         raise UsageError(f"--theta: {str(path)!r} has shape {theta.shape}; this controller needs {tuple(shape)}")
     return theta

@@ -9,9 +9,9 @@ from fractions import Fraction
 from ..engines import evaluate
 from ..policy import TabularController
 from ..rational import DEFAULT_MAX_NODES as RATIONAL_MAX_NODES
-from ..rational import RationalEvaluation, decimal_digits, evaluate_rational
+from ..rational import MAX_DIGITS, RationalEvaluation, check_digits, decimal_digits, evaluate_rational
 from .common import (
-    Settings, UsageError, add_problem_options, engine_options, evaluation_table, progress_bar, write_json,
+    Settings, add_problem_options, engine_options, evaluation_table, progress_bar, write_json,
 )
 
 def register(sub) -> None:
@@ -21,7 +21,7 @@ def register(sub) -> None:
                    help="exact rational arithmetic: P as a fraction, H to --digits digits, no gradients (needs "
                         "rational model data and a theta whose rows are constant, e.g. the default 0; --max-nodes "
                         "bounds its merged pass)")
-    p.add_argument("--digits", type=int, default=30, help="with --exact: significant digits of H (default 30)")
+    p.add_argument("--digits", type=int, default=30, help=f"with --exact: significant digits of H (default 30, at most {MAX_DIGITS:,})")
     p.set_defaults(handler=run)
 
 
@@ -64,8 +64,7 @@ def exact_payload(info: dict, ev: RationalEvaluation, alpha: Fraction, unit: str
 
 
 def run_exact(args, s: Settings) -> int:
-    if args.digits < 1:
-        raise UsageError(f"--digits must be >= 1; got {args.digits}")
+    check_digits(args.digits)
     controller = TabularController.from_softmax(s.controller, s.theta)
     ev = evaluate_rational(s.problem.exact_product(), controller, s.horizon, convention=s.problem.convention,
                            max_nodes=RATIONAL_MAX_NODES if args.max_nodes is None else args.max_nodes)

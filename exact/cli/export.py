@@ -10,7 +10,7 @@ from model_export import dtmc_drn, dtmc_prism, induced_dtmc, pomdp_drn, pomdp_pr
 from model_export.checks import ARITHMETICS, exact_inputs
 
 from ..errors import InvalidModel
-from .common import Settings, add_problem_options
+from .common import Settings, add_problem_options, output_file
 
 WRITERS = {("dtmc", "prism"): dtmc_prism, ("dtmc", "drn"): dtmc_drn,
            ("pomdp", "prism"): pomdp_prism, ("pomdp", "drn"): pomdp_drn}
@@ -65,8 +65,7 @@ def run(args) -> int:
     else:
         exported = split_pomdp(pr.product, pr.controller_actions, horizon=s.horizon if args.unroll else None,
                                tables=tables)
-    args.out_file.parent.mkdir(parents=True, exist_ok=True)
-    args.out_file.write_text(WRITERS[(args.what, args.format)](exported))
+    output_file(args.out_file).write_text(WRITERS[(args.what, args.format)](exported))
     payload = {**s.describe(), "what": args.what, "format": args.format, "file": str(args.out_file),
                "states": exported.n_states, "exact": exported.exact, "exact_skipped": skipped}
     if args.json:

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 
 from ..reproduction import PAPER_FIGURES, linearity_gap, paper_single_prior_consistency, reproduce
-from .common import UsageError, progress_bar
+from .common import UsageError, output_directory, progress_bar
 from .optimize import write_history
 
 
@@ -30,10 +31,9 @@ def _fmt(x) -> str:
 
 
 def run(args) -> int:
-    from pathlib import Path
-
     if args.samples < 1 or args.seed < 0:
         raise UsageError(f"--samples must be >= 1 and --seed >= 0; got {args.samples} and {args.seed}")
+    out = output_directory(Path(args.out)) if args.out else None
     total = args.iterations * (12 if args.sampled else 6)
     bar = progress_bar(total, not (args.json or args.no_progress), desc="reproduce")
     callback = (lambda r: bar.update(1) if r.nit > 0 else None) if bar is not None else None
@@ -44,9 +44,7 @@ def run(args) -> int:
         if bar is not None:
             bar.close()
     consistency = paper_single_prior_consistency()
-    if args.out:
-        out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
+    if out is not None:
         from ..plotting import plot_history
 
         exact_runs = [r for r in runs if r.method == "exact"]
