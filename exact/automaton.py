@@ -9,8 +9,11 @@ collection of proposition names; ``[[]]`` is the empty label). Guard syntax, loo
 
 At construction the DFA is checked to be *complete* (from every state, every label in 2^AP satisfies some guard) and
 *deterministic* (no label satisfies two guards of one state); each violation raises
-:class:`~exact.errors.InvalidAutomaton` naming the state, the guards involved and a witness label. The checks are
-decided with sympy's SAT solver, so they do not enumerate 2^AP.
+:class:`~exact.errors.InvalidAutomaton` naming the state, the guards involved and a witness label. The checks
+evaluate a state's guards at once on every letter over the k propositions they read (k <=
+:data:`TRUTH_TABLE_PROPOSITIONS`: 2^k letters, vectorised), and fall back to sympy's SAT solver, one call per pair
+of guards, for a state reading more. Guards are parsed without recursion and may nest at most
+:data:`~exact.validation.MAX_NESTING` levels deep.
 
 On explicit tables of delta (:class:`TransitionTable`, over the letters of the propositions the guards read):
 :func:`minimize` (Moore's partition refinement, optionally with the empty word's verdict free),
@@ -28,110 +31,190 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import sympy
 from sympy.logic import SOPform
-from sympy.logic.boolalg import BooleanTrue, BooleanFalse, And, Or, Not, Implies, Equivalent
+from sympy.logic.boolalg import And, Or, Not, Implies, Equivalent
 from sympy.logic.inference import satisfiable
 
 from .errors import InvalidAutomaton
 from .model import _names
+from .validation import MAX_NESTING, shown
+
+#: A state whose guards read at most this many propositions is checked on their truth tables (2^k letters at
+#: once); a state reading more is checked with sympy's SAT solver, one call per pair of guards.
+TRUTH_TABLE_PROPOSITIONS = 16
+#: :func:`guard_text` writes shortest sums of products over at most this many propositions.
+SHORTEST_GUARD_PROPOSITIONS = 6
 
 _TOKEN = re.compile(r"<->|->|[!~&|()]|[A-Za-z_][A-Za-z0-9_]*")
 _SPACE = re.compile(r"\s*")
 _NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 
 
-def parse_guard(text: str, propositions: Sequence[str] | None = None) -> sympy.Basic:
-    """Parse a propositional guard such as ``"p & !tau"`` into a sympy boolean expression.
+#: Binary guard operators: binding level (loosest 1) and whether they associate to the right.
+_BINARY = {"<->": (1, False), "->": (2, True), "|": (3, False), "&": (4, False)}
+_OPERAND = "a proposition, 'true', 'false', '!' or '('"
 
-    Raises :class:`InvalidAutomaton` with the position of a syntax error, or naming a proposition that is not in
-    ``propositions`` (when given).
+
+@dataclass(frozen=True)
+class Guard:
+    """A compiled guard: ``program`` is the formula in postfix order (``("ap", name)``, ``("true",)``,
+    ``("false",)``, ``("!",)``, ``("&",)``, ``("|",)``, ``("->",)``, ``("<->",)``), or, for a label-set guard,
+    ``labels`` is the set of labels over ``over`` (AP) it holds on. Evaluated without recursion, so a guard's depth
+    costs nothing but its length; ``propositions`` are those it reads."""
+
+    text: str
+    propositions: frozenset
+    program: tuple = ()
+    labels: frozenset | None = None
+    over: tuple[str, ...] = ()
+
+    def table(self, propositions: Sequence[str]) -> np.ndarray:
+        """The guard's value on every letter of 2^``propositions`` (which contain :attr:`propositions`), letter k
+        holding ``propositions[j]`` iff bit j of k is set."""
+        codes = np.arange(2 ** len(propositions))
+        bit = {p: (codes >> j & 1).astype(bool) for j, p in enumerate(propositions)}
+        if self.labels is not None:
+            index = {p: j for j, p in enumerate(propositions)}
+            out = np.zeros(codes.size, dtype=bool)
+            for label in self.labels:
+                out[sum(1 << index[p] for p in label)] = True
+            absent = [p for p in propositions if p not in self.over]  # the guard holds only where they are false
+            for p in absent:
+                out &= ~bit[p]
+            return out
+        return self._run(lambda name: bit[name], lambda value: np.full(codes.size, value))
+
+    def holds(self, label: frozenset) -> bool:
+        """The guard's value on one label (a set of propositions)."""
+        if self.labels is not None:
+            return frozenset(label) & frozenset(self.over) in self.labels
+        return bool(self._run(lambda name: name in label, lambda value: value))
+
+    def _run(self, atom: Callable, constant: Callable):
+        stack: list = []
+        for op, *name in self.program:
+            if op == "ap":
+                stack.append(atom(name[0]))
+            elif op in ("true", "false"):
+                stack.append(constant(op == "true"))
+            elif op == "!":
+                stack.append(~stack.pop() if isinstance(stack[-1], np.ndarray) else not stack.pop())
+            else:
+                right, left = stack.pop(), stack.pop()
+                if op == "&":
+                    stack.append(left & right)
+                elif op == "|":
+                    stack.append(left | right)
+                elif op == "->":
+                    stack.append(~left | right if isinstance(left, np.ndarray) else (not left) or right)
+                else:
+                    stack.append(left == right)
+        return stack.pop()
+
+    def expression(self) -> sympy.Basic:
+        """The guard as a sympy boolean expression (built without recursion)."""
+        if self.labels is not None:
+            return label_set_guard(self.labels, self.over)
+        constants = {"true": sympy.true, "false": sympy.false}
+        stack: list = []
+        for op, *name in self.program:
+            if op == "ap":
+                stack.append(sympy.Symbol(name[0]))
+            elif op in constants:
+                stack.append(constants[op])
+            elif op == "!":
+                stack.append(Not(stack.pop()))
+            else:
+                right, left = stack.pop(), stack.pop()
+                stack.append({"&": And, "|": Or, "->": Implies, "<->": Equivalent}[op](left, right))
+        return stack.pop()
+
+
+def compile_guard(text: str, propositions: Sequence[str] | None = None) -> Guard:
+    """Parse a propositional guard such as ``"p & !tau"`` (grammar in the module docstring) into a :class:`Guard`.
+
+    The parser is iterative (operator precedence), so no guard can exhaust Python's stack; a guard nesting deeper
+    than :data:`~exact.validation.MAX_NESTING` levels is refused. Raises :class:`InvalidAutomaton` with the position
+    of a syntax error, or naming a proposition that is not in ``propositions`` (when given).
     """
+    if not isinstance(text, str):
+        raise InvalidAutomaton(f"a guard must be a string; got {type(text).__name__} {shown(text)}")
+    head = f"guard {shown(text)}"
     tokens: list[tuple[str, int]] = []
-    text = str(text)
     pos = _SPACE.match(text, 0).end()
     while pos < len(text):
         m = _TOKEN.match(text, pos)
         if not m:
-            raise InvalidAutomaton(f"guard {text!r}: unexpected character {text[pos]!r} at position {pos}")
-        tokens.append((m.group(), pos))
+            raise InvalidAutomaton(f"{head}: unexpected character {text[pos]!r} at position {pos}")
+        tokens.append(("!" if m.group() == "~" else m.group(), m.start()))
         pos = _SPACE.match(text, m.end()).end()
     tokens.append(("<end>", len(text)))
-    i = 0
+    program: list[tuple] = []
+    depths: list[tuple[int, str]] = []  # (depth, operator) of each operand on the (virtual) operand stack
+    pending: list[tuple[str, int]] = []  # operators and '(' not yet emitted
+    used: set[str] = set()
 
-    def peek() -> str:
-        return tokens[i][0]
+    def emit(op: str) -> None:
+        # a chain of & (or of |) is one n-ary level, as sympy flattens it
+        arity = 1 if op == "!" else 2
+        depth = max(d + (child != op or op not in ("&", "|")) for d, child in depths[-arity:])
+        del depths[-arity:]
+        if depth > MAX_NESTING:
+            raise InvalidAutomaton(f"{head}: nests deeper than {MAX_NESTING} levels (the most a guard may have)")
+        depths.append((depth, op))
+        program.append((op,))
 
-    def expect(what: str):
-        tok, at = tokens[i]
-        raise InvalidAutomaton(f"guard {text!r}: expected {what} at position {at}, found {tok!r}")
+    def fail(expected: str, tok: str, at: int):
+        raise InvalidAutomaton(f"{head}: expected {expected} at position {at}, found {tok!r}")
 
-    def take() -> str:
-        nonlocal i
-        tok = tokens[i][0]
-        i += 1
-        return tok
+    expect_operand = True
+    for tok, at in tokens:
+        if expect_operand:
+            if tok in ("!", "("):
+                pending.append((tok, at))
+            elif tok in ("true", "false"):
+                program.append((tok,))
+                depths.append((1, ""))
+                expect_operand = False
+            elif _NAME.fullmatch(tok):
+                if propositions is not None and tok not in propositions:
+                    raise InvalidAutomaton(f"{head}: unknown proposition {tok!r} (declared: "
+                                           f"{', '.join(propositions) or 'none'})")
+                program.append(("ap", tok))
+                used.add(tok)
+                depths.append((1, ""))
+                expect_operand = False
+            else:
+                fail(_OPERAND, tok, at)
+            continue
+        if tok in _BINARY:
+            level, right = _BINARY[tok]
+            while pending and pending[-1][0] != "(":
+                top = pending[-1][0]
+                top_level = 5 if top == "!" else _BINARY[top][0]
+                if top_level > level or (top_level == level and not right):
+                    emit(pending.pop()[0])
+                else:
+                    break
+            pending.append((tok, at))
+            expect_operand = True
+        elif tok == ")" or tok == "<end>":
+            while pending and pending[-1][0] != "(":
+                emit(pending.pop()[0])
+            if tok == ")":
+                if not pending:
+                    fail("an operator or the end of the guard", tok, at)
+                pending.pop()
+            elif pending:
+                fail("')'", tok, at)
+        else:
+            fail("')'" if any(p == "(" for p, _ in pending) else "an operator or the end of the guard", tok, at)
+    return Guard(text=text, propositions=frozenset(used), program=tuple(program))
 
-    def iff():
-        left = impl()
-        while peek() == "<->":
-            take()
-            left = Equivalent(left, impl())
-        return left
 
-    def impl():
-        left = disj()
-        if peek() == "->":
-            take()
-            return Implies(left, impl())
-        return left
-
-    def disj():
-        left = conj()
-        while peek() == "|":
-            take()
-            left = Or(left, conj())
-        return left
-
-    def conj():
-        left = unary()
-        while peek() == "&":
-            take()
-            left = And(left, unary())
-        return left
-
-    def unary():
-        if peek() in ("!", "~"):
-            take()
-            return Not(unary())
-        return atom()
-
-    def atom():
-        tok = peek()
-        if tok == "(":
-            take()
-            inner = iff()
-            if peek() != ")":
-                expect("')'")
-            take()
-            return inner
-        if tok == "true":
-            take()
-            return sympy.true
-        if tok == "false":
-            take()
-            return sympy.false
-        if _NAME.fullmatch(tok):
-            if propositions is not None and tok not in propositions:
-                raise InvalidAutomaton(
-                    f"guard {text!r}: unknown proposition {tok!r} (declared: {', '.join(propositions) or 'none'})"
-                )
-            take()
-            return sympy.Symbol(tok)
-        expect("a proposition, 'true', 'false', '!' or '('")
-
-    result = iff()
-    if peek() != "<end>":
-        expect("an operator or the end of the guard")
-    return result
+def parse_guard(text: str, propositions: Sequence[str] | None = None) -> sympy.Basic:
+    """Parse a propositional guard such as ``"p & !tau"`` into a sympy boolean expression (:func:`compile_guard`,
+    then :meth:`Guard.expression`); raises :class:`InvalidAutomaton` as :func:`compile_guard` does."""
+    return compile_guard(text, propositions).expression()
 
 
 def _as_labels(guard, where: str = "label-set guard") -> tuple[frozenset, ...]:
@@ -183,16 +266,45 @@ def _as_label(label, where: str) -> frozenset:
     return _name_set(label, f"{where}: label", "proposition")
 
 
+def _label_guard(labels, propositions: Sequence[str]) -> Guard:
+    """The :class:`Guard` true exactly on the given labels over 2^``propositions``."""
+    labels = _as_labels(labels)
+    for lab in labels:
+        unknown = sorted(lab - set(propositions))
+        if unknown:
+            raise InvalidAutomaton(
+                f"label set {sorted(lab)} uses unknown proposition {unknown[0]!r} "
+                f"(declared: {', '.join(propositions) or 'none'})"
+            )
+    return Guard(text=_label_text(labels), propositions=frozenset(propositions), labels=frozenset(labels),
+                 over=tuple(propositions))
+
+
+def _letter_text(k: int, propositions: Sequence[str]) -> str:
+    return "{" + ", ".join(sorted(p for j, p in enumerate(propositions) if k >> j & 1)) + "}"
+
+
+def _check_row_by_sat(q: str, row, propositions) -> None:
+    """The determinism and completeness checks of one state with sympy's SAT solver, for rows that read too many
+    propositions for truth tables."""
+    expressions = [g.expression() for g, _, _ in row]
+    for i in range(len(row)):
+        for j in range(i + 1, len(row)):
+            both = satisfiable(And(expressions[i], expressions[j]))
+            if both:
+                raise InvalidAutomaton(
+                    f"DFA state {q!r} is not deterministic: guards {row[i][2]!r} and {row[j][2]!r} overlap, "
+                    f"e.g. on label {_witness(both, propositions)}"
+                )
+    missing = satisfiable(Not(Or(*expressions)))
+    if missing is not False:
+        witness = _witness(missing, propositions) if isinstance(missing, dict) else "{}"
+        raise InvalidAutomaton(f"DFA state {q!r} is not complete: no guard covers label {witness}")
+
+
 def _witness(model: Mapping, propositions: Sequence[str]) -> str:
     true_props = sorted(str(k) for k, v in model.items() if v and str(k) in propositions)
     return "{" + ", ".join(true_props) + "}"
-
-
-def _evaluate(guard: sympy.Basic, label: frozenset, propositions: Sequence[str]) -> bool:
-    value = guard.xreplace({sympy.Symbol(p): (sympy.true if p in label else sympy.false) for p in propositions})
-    if not isinstance(value, (BooleanTrue, BooleanFalse)):
-        raise InvalidAutomaton(f"guard {guard} did not reduce to true/false on label {sorted(label)}")
-    return bool(value)
 
 
 @dataclass(frozen=True, eq=False)
@@ -263,14 +375,14 @@ class DFA:
             for row in table.values():
                 for guard, _ in row:
                     if isinstance(guard, str):
-                        found |= {str(sym) for sym in parse_guard(guard).free_symbols}
+                        found |= compile_guard(guard).propositions
                     else:
                         found |= set().union(*guard)
             propositions = tuple(sorted(found))
         else:
             propositions = _names("DFA proposition", self.propositions, allow_empty=True, error=InvalidAutomaton)
 
-        compiled = []
+        compiled, tables = [], []
         for q in states:
             edges = table.get(q)
             if not edges:
@@ -278,11 +390,11 @@ class DFA:
             row = []
             for guard, target in edges:
                 if isinstance(guard, str):
-                    text, expr = guard, parse_guard(guard, propositions)
+                    text, compiled_guard = guard, compile_guard(guard, propositions)
                 else:
-                    text, expr = _label_text(guard), label_set_guard(guard, propositions)
-                row.append((expr, state_index(target, f"transition from {q!r} on {text!r}"), text))
-            self._check_row(q, row, propositions)
+                    text, compiled_guard = _label_text(guard), _label_guard(guard, propositions)
+                row.append((compiled_guard, state_index(target, f"transition from {q!r} on {text!r}"), text))
+            tables.append(self._check_row(q, row, propositions))
             compiled.append(tuple(row))
 
         object.__setattr__(self, "states", states)
@@ -291,25 +403,35 @@ class DFA:
         object.__setattr__(self, "secret", secret)
         object.__setattr__(self, "propositions", propositions)
         object.__setattr__(self, "guards", tuple(compiled))
+        object.__setattr__(self, "_tables", tuple(tables))
         object.__setattr__(self, "_alphabet", frozenset(propositions))
         object.__setattr__(self, "_cache", {})
 
     @staticmethod
-    def _check_row(q: str, row, propositions) -> None:
-        for i in range(len(row)):
-            for j in range(i + 1, len(row)):
-                both = satisfiable(And(row[i][0], row[j][0]))
-                if both:
-                    raise InvalidAutomaton(
-                        f"DFA state {q!r} is not deterministic: guards {row[i][2]!r} and {row[j][2]!r} overlap, "
-                        f"e.g. on label {_witness(both, propositions)}"
-                    )
-        missing = satisfiable(Not(Or(*[g for g, _, _ in row])))
-        if missing is not False:
-            witness = _witness(missing, propositions) if isinstance(missing, dict) else "{}"
+    def _check_row(q: str, row, propositions) -> tuple | None:
+        """Check that the guards of state ``q`` are deterministic and complete; returns ``(read, targets)`` with
+        ``targets[k]`` = the target on letter k over the propositions ``read`` the row reads, or None for a row
+        reading more than :data:`TRUTH_TABLE_PROPOSITIONS` (then decided by SAT, pair by pair)."""
+        read = tuple(p for p in propositions if any(p in g.propositions or g.labels is not None for g, _, _ in row))
+        if len(read) > TRUTH_TABLE_PROPOSITIONS:
+            _check_row_by_sat(q, row, propositions)
+            return None
+        values = np.array([g.table(read) for g, _, _ in row])  # (guards, letters)
+        cover = values.sum(axis=0)
+        if (cover > 1).any():
+            # the first overlapping pair (i, j), as a pairwise check would find it
+            i = next(i for i in range(len(row)) if (values[i] & values[i + 1:]).any())
+            j = i + 1 + int(np.flatnonzero((values[i] & values[i + 1:]).any(axis=1))[0])
+            k = int(np.flatnonzero(values[i] & values[j])[0])
             raise InvalidAutomaton(
-                f"DFA state {q!r} is not complete: no guard covers label {witness}"
+                f"DFA state {q!r} is not deterministic: guards {row[i][2]!r} and {row[j][2]!r} overlap, "
+                f"e.g. on label {_letter_text(k, read)}"
             )
+        if (cover == 0).any():
+            k = int(np.flatnonzero(cover == 0)[0])
+            raise InvalidAutomaton(f"DFA state {q!r} is not complete: no guard covers label {_letter_text(k, read)}")
+        targets = np.array([t for _, t, _ in row])[values.argmax(axis=0)]
+        return read, tuple(int(t) for t in targets)
 
     @property
     def n_states(self) -> int:
@@ -334,10 +456,12 @@ class DFA:
         if key not in cache:
             if isinstance(q, bool) or not isinstance(q, (int, np.integer)) or not 0 <= q < len(self.states):
                 raise InvalidAutomaton(f"step: {q!r} is not a DFA state index (0..{len(self.states) - 1})")
-            for expr, target, _ in self.guards[q]:
-                if _evaluate(expr, label, self.propositions):
-                    cache[key] = target
-                    break
+            table = self._tables[q]  # type: ignore[attr-defined]
+            if table is not None:
+                read, targets = table
+                cache[key] = targets[sum(1 << j for j, p in enumerate(read) if p in label)]
+            else:
+                cache[key] = next(target for guard, target, _ in self.guards[q] if guard.holds(label))
         return cache[key]
 
     def run(self, word: Iterable[Iterable[str]]) -> int:
@@ -385,7 +509,8 @@ def letters(propositions: Sequence[str]) -> tuple[frozenset, ...]:
 
 def guard_propositions(dfa: DFA) -> tuple[str, ...]:
     """The propositions of AP that some guard of ``dfa`` mentions, in AP order."""
-    used = {str(sym) for row in dfa.guards for expr, _, _ in row for sym in expr.free_symbols}
+    used = {p for row in dfa.guards for guard, _, _ in row
+            for p in (guard.over if guard.labels is not None else guard.propositions)}
     return tuple(p for p in dfa.propositions if p in used)
 
 
@@ -481,8 +606,16 @@ def explored_table(start: Hashable, step: Callable[[Hashable, int], Hashable], p
 
 
 def guard_text(labels: Iterable[frozenset], propositions: Sequence[str]) -> str:
-    """A shortest sum-of-products guard over ``propositions`` true exactly on ``labels`` (Quine-McCluskey, sympy's
-    ``SOPform``), written in the guard syntax: ``"true"``, ``"a & !tau | p & tau"``, ..."""
+    """A guard over ``propositions`` true exactly on ``labels``, in the guard syntax: ``"true"``,
+    ``"a & !tau | p & tau"``, ... Over at most :data:`SHORTEST_GUARD_PROPOSITIONS` propositions it is a shortest sum
+    of products (Quine-McCluskey, sympy's ``SOPform``, whose cost grows about sevenfold a proposition); over more, the
+    Shannon expansion of its truth table, simplified where a cofactor is constant."""
+    if len(propositions) > SHORTEST_GUARD_PROPOSITIONS:
+        index = {p: j for j, p in enumerate(propositions)}
+        truth = np.zeros(2 ** len(propositions), dtype=bool)
+        for lab in labels:
+            truth[sum(1 << index[p] for p in lab)] = True
+        return _shannon_text(truth, tuple(propositions))[0]
     symbols = [sympy.Symbol(p) for p in propositions]
     minterms = [[int(p in lab) for p in propositions] for lab in labels]
     if not minterms:
@@ -499,6 +632,33 @@ def guard_text(labels: Iterable[frozenset], propositions: Sequence[str]) -> str:
     texts = [" & ".join(text for _, text in sorted(literal(x) for x in (t.args if isinstance(t, And) else (t,))))
              for t in terms]
     return " | ".join(sorted(texts, key=lambda t: (t.count("&"), t)))
+
+
+def _shannon_text(truth: np.ndarray, propositions: tuple[str, ...]) -> tuple[str, bool]:
+    """The guard text of the truth table ``truth`` (letter k holds ``propositions[j]`` iff bit j of k is set) and
+    whether its top operator is ``|``, by Shannon expansion on the last proposition."""
+    if truth.all():
+        return "true", False
+    if not truth.any():
+        return "false", False
+    half = truth.size // 2
+    low, high, p, rest = truth[:half], truth[half:], propositions[-1], propositions[:-1]
+    if np.array_equal(low, high):  # the guard does not read p
+        return _shannon_text(low, rest)
+
+    def conjunction(literal: str, part: np.ndarray) -> str:
+        text, is_or = _shannon_text(part, rest)
+        return literal if text == "true" else f"{literal} & ({text})" if is_or else f"{literal} & {text}"
+
+    if not low.any():
+        return conjunction(p, high), False
+    if not high.any():
+        return conjunction(f"!{p}", low), False
+    if high.all():
+        return f"{p} | {_shannon_text(low, rest)[0]}", True
+    if low.all():
+        return f"!{p} | {_shannon_text(high, rest)[0]}", True
+    return f"{conjunction(p, high)} | {conjunction('!' + p, low)}", True
 
 
 def dfa_from_table(table: TransitionTable, propositions: Sequence[str] | None = None) -> DFA:

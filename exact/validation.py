@@ -18,6 +18,9 @@ from .errors import ExactError, InvalidArgument
 
 #: Largest horizon any engine accepts (the size budgets refuse far smaller ones on most models).
 MAX_HORIZON = 100_000
+#: Deepest nesting a DFA guard or an LTLf formula may have (prefix operators and operands of binary operators,
+#: counted as the depth of the syntax tree; parentheses alone add nothing). Deeper input is refused when it is read.
+MAX_NESTING = 100
 #: Longest value shown in a message; longer ones are cut in the middle.
 SHOWN_CHARACTERS = 60
 
@@ -121,5 +124,5 @@ def name_problem(value: str) -> str | None:
     return None
 
 
-__all__ = ["MAX_HORIZON", "horizon", "name", "name_problem", "parameter_array", "real_number", "shown",
+__all__ = ["MAX_HORIZON", "MAX_NESTING", "horizon", "name", "name_problem", "parameter_array", "real_number", "shown",
            "whole_number"]

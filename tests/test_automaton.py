@@ -393,3 +393,39 @@ def test_to_dot_by_hand():
         "}",
         "",
     ])
+
+
+# ------------------------------------------------------------------------------------------ issue 14: limits
+
+
+@pytest.mark.parametrize("guard", ["(" * 165 + "a" + ")" * 165, " & ".join(["a"] * 990), " | ".join(["a"] * 990)])
+def test_guards_nested_in_parentheses_or_long_chains_parse(guard):
+    """Issue 14: 165 parentheses crashed the recursive parser; the parser is iterative, and a chain of & (or |) is
+    one n-ary level."""
+    dfa = DFA(states=("q",), initial="q", transitions={"q": [(guard, "q"), (f"!({guard})", "q")]}, final=(),
+              secret=())
+    assert dfa.step(0, {"a"}) == 0 and dfa.propositions == ("a",)
+    assert parse_guard(guard) == parse_guard("a")  # sympy folds a & a & ... to a
+
+
+@pytest.mark.parametrize("guard", ["!" * 990 + "a", "a -> " * 990 + "a", "a <-> " * 101 + "a"])
+def test_guards_nested_too_deep_are_refused_with_the_limit(guard):
+    with pytest.raises(InvalidAutomaton, match=r"guard '.*\.\.\..*': nests deeper than 100 levels"):
+        parse_guard(guard)
+
+
+def test_sixteen_term_equivalence_guard_is_checked_on_its_truth_table():
+    """Issue 14: a 16-term <-> guard hung sympy's SAT check; the row is decided on its 2^16 letters. The chain
+    p0 <-> ... <-> p15 (left-associated) holds iff an even number of the 16 propositions is false."""
+    import time
+
+    props = [f"p{i}" for i in range(16)]
+    guard = " <-> ".join(props)
+    start = time.perf_counter()
+    dfa = DFA(states=("even", "odd"), initial="even", transitions={"even": [(guard, "even"), (f"!({guard})", "odd")],
+                                                                    "odd": [("true", "odd")]}, final=(), secret=())
+    assert time.perf_counter() - start < 5
+    for label in (set(), {"p0"}, {"p0", "p1"}, set(props), set(props[1:])):
+        assert dfa.step(0, label) == (0 if (16 - len(label)) % 2 == 0 else 1)
+    with pytest.raises(InvalidAutomaton, match=r"DFA state 'even' is not complete: no guard covers label \{\}"):
+        DFA(states=("even",), initial="even", transitions={"even": [(f"!({guard})", "even")]}, final=(), secret=())

@@ -154,8 +154,28 @@ def test_formula_errors_are_exact_errors():
         satisfies("a", [])
     with pytest.raises(InvalidFormula, match="must be a string"):
         parse_formula(3)
-    with pytest.raises(InvalidFormula, match="nests deeper than Python's recursion limit"):
-        parse_formula("(" * 5000 + "a" + ")" * 5000)
+    # parentheses alone add no depth: the iterative parser reads 5000 of them
+    assert parse_formula("(" * 5000 + "a" + ")" * 5000) == a
+
+
+@pytest.mark.parametrize("text", ["X " * 500 + "a", " & ".join(["a"] * 500), "!" * 990 + "a", "a -> " * 990 + "a",
+                                  "F (" * 101 + "a" + ")" * 101])
+def test_formulas_nested_too_deep_are_refused_when_read(text):
+    """Issue 14: 500-990 levels crashed later passes (propositions, NNF, printing) with RecursionError."""
+    with pytest.raises(InvalidFormula, match=r"nests deeper than 100 levels \(the most a formula may have"):
+        ltlf_dfa(text)
+
+
+def test_the_deepest_accepted_formula_translates():
+    deepest = "X " * 99 + "a"  # 100 levels: X 99 times over the atom
+    assert parse_formula(deepest).op == "X"
+    dfa = ltlf_dfa(deepest)  # a must hold at position 99: states 0..99, the accepting one and the sink
+    assert dfa.n_states == 102
+    deep = op("X", a)
+    for _ in range(150):
+        deep = op("X", deep)
+    with pytest.raises(InvalidFormula, match="a formula object nests deeper than 100 levels"):
+        ltlf_dfa(deep)
 
 
 # -------------------------------------------------------------------------------------------------- semantics
@@ -613,3 +633,52 @@ def test_cli_formula_errors(capsys, argv, message):
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert message in err and "Traceback" not in err
+
+
+# ------------------------------------------------------------------------------------------ issue 14: hangs
+
+
+def test_seven_eventualities_finish_with_their_128_states():
+    """Issue 14: F p0 & ... & F p6 took > 15 s (one SAT call per pair of guards); its minimal DFA has one state
+    per subset of the propositions already seen, 2^7 = 128 (by hand), and it must finish in under 10 s."""
+    import time
+
+    start = time.perf_counter()
+    dfa = ltlf_dfa(" & ".join(f"F p{i}" for i in range(7)))
+    assert time.perf_counter() - start < 10
+    assert dfa.n_states == 128 and len(dfa.final) == 1
+
+
+def test_equivalence_chains_do_not_double_per_operator():
+    """Issue 14: 'a <-> ' * 19 + 'a' took 16 s (NNF duplicated both sides of each <->). Left-associated, the chain
+    of 20 a's is ((a <-> a) <-> a) ...: a <-> a is true, true <-> a is a, a <-> a is true, ...: 20 a's give true."""
+    import time
+
+    start = time.perf_counter()
+    dfa = ltlf_dfa("a <-> " * 19 + "a")
+    assert time.perf_counter() - start < 2
+    assert dfa.n_states == 1 and dfa.final == frozenset({"q0"})
+    assert ltlf_dfa("a <-> " * 20 + "a").n_states == 3  # 21 a's: the formula a (initial, accepting, sink)
+
+
+@pytest.mark.parametrize("formula", [" U ".join(f"p{i}" for i in range(10)),
+                                     " & ".join(f"G F p{i}" for i in range(10)),
+                                     " <-> ".join(f"p{i}" for i in range(12))])
+def test_costly_translations_are_refused_with_their_estimate(formula):
+    """Issue 14: p0 U p1 U ... U p9 ran > 15 s. Translations over the work budget are refused, naming what was
+    explored or estimated, within a few seconds."""
+    import time
+
+    start = time.perf_counter()
+    with pytest.raises(InvalidFormula, match=r"its translation would take too long: ") as refused:
+        ltlf_dfa(formula)
+    assert time.perf_counter() - start < 5
+    message = str(refused.value)
+    assert "work units" in message and re.search(r"2\^1[02] = [0-9,]+ letters", message)
+
+
+def test_task_and_secret_over_too_many_propositions_together_are_refused():
+    task = " | ".join(f"a{i}" for i in range(7))
+    secret = " | ".join(f"b{i}" for i in range(7))
+    with pytest.raises(InvalidFormula, match="use 14 propositions together; .* at most 12"):
+        task_secret_dfa(task, secret)

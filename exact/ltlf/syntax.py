@@ -20,6 +20,10 @@ Boolean levels are those of the DFA guards (:func:`exact.automaton.parse_guard`)
 ``X``, ``WX``, ``U``, ``R``, ``F`` and ``G`` are reserved; a word is read whole, so ``Fa`` is the proposition ``Fa``,
 not ``F a``.
 
+The parser works without recursion; a formula whose syntax tree is deeper than
+:data:`~exact.validation.MAX_NESTING` levels (``X X ... X a`` with 100 ``X``, or 100 operands joined by ``&``) is
+refused, so that the later passes (propositions, NNF, progression, printing) stay within Python's stack.
+
 Every syntax error raises :class:`InvalidFormula` with the position (0-based character offset), what was expected
 there and what was found, followed by the formula and a caret under the position.
 """
@@ -27,11 +31,11 @@ there and what was found, followed by the formula and a caret under the position
 from __future__ import annotations
 
 import re
-import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 from ..errors import InvalidAutomaton
+from ..validation import MAX_NESTING, shown
 
 
 class InvalidFormula(InvalidAutomaton):
@@ -49,6 +53,7 @@ _LEVEL = {"<->": 1, "->": 2, "|": 3, "&": 4, "U": 5, "R": 5}
 _RIGHT_ASSOCIATIVE = {"->", "U", "R"}
 
 _TOKEN = re.compile(r"<->|->|[!~&|()]|[A-Za-z_][A-Za-z0-9_]*")
+_WORD = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 _SPACE = re.compile(r"\s*")
 
 
@@ -118,68 +123,66 @@ def parse_formula(text: str, propositions: Sequence[str] | None = None) -> Formu
     while pos < len(text):
         m = _TOKEN.match(text, pos)
         if not m:
-            raise InvalidFormula(f"formula {text!r}: unexpected character {text[pos]!r} at position {pos}"
+            raise InvalidFormula(f"formula {shown(text)}: unexpected character {text[pos]!r} at position {pos}"
                                  + _pointer(text, pos))
         tokens.append(("!" if m.group() == "~" else m.group(), pos))
         pos = _SPACE.match(text, m.end()).end()
     tokens.append(("<end>", len(text)))
-    i = 0
 
-    def peek() -> str:
-        return tokens[i][0]
-
-    def take() -> str:
-        nonlocal i
-        i += 1
-        return tokens[i - 1][0]
-
-    def fail(expected: str):
-        tok, at = tokens[i]
+    def fail(expected: str, tok: str, at: int):
         found = "the end of the formula" if tok == "<end>" else repr(tok)
-        raise InvalidFormula(f"formula {text!r}: expected {expected} at position {at}, found {found}"
+        raise InvalidFormula(f"formula {shown(text)}: expected {expected} at position {at}, found {found}"
                              + _pointer(text, at))
 
-    def binary(level: int) -> Formula:
-        if level == 6:
-            return unary()
-        left = binary(level + 1)
-        while peek() in _LEVEL and _LEVEL[peek()] == level:
-            op = take()
-            if op in _RIGHT_ASSOCIATIVE:
-                return Formula(op, (left, binary(level)))
-            left = Formula(op, (left, binary(level + 1)))
-        return left
+    operands: list[tuple[Formula, int]] = []  # (subformula, depth)
+    pending: list[str] = []  # operators and '(' not yet applied
 
-    def unary() -> Formula:
-        if peek() in UNARY:
-            op = take()
-            return Formula(op, (unary(),))
-        return atom()
+    def apply(op: str) -> None:
+        arity = 1 if op in UNARY else 2
+        args = operands[-arity:]
+        del operands[-arity:]
+        depth = 1 + max(d for _, d in args)
+        if depth > MAX_NESTING:
+            raise InvalidFormula(f"formula {shown(text)} nests deeper than {MAX_NESTING} levels (the most a formula "
+                                 f"may have; docs/ltlf.md)")
+        operands.append((Formula(op, tuple(f for f, _ in args)), depth))
 
-    def atom() -> Formula:
-        tok = peek()
-        if tok == "(":
-            take()
-            inner = binary(1)
-            if peek() != ")":
-                fail("')' or a binary operator")
-            take()
-            return inner
-        if tok in ("true", "false"):
-            take()
-            return TRUE if tok == "true" else FALSE
-        if tok not in RESERVED and re.fullmatch(r"[A-Za-z_]\w*", tok):
-            take()
-            return proposition(tok)
-        fail("a proposition, 'true', 'false', a prefix operator (! X WX F G) or '('")
-
-    try:
-        formula = binary(1)
-    except RecursionError:
-        raise InvalidFormula(f"formula of {len(text)} characters nests deeper than Python's recursion limit "
-                             f"({sys.getrecursionlimit()}) allows") from None
-    if peek() != "<end>":
-        fail("a binary operator (<-> -> | & U R) or the end of the formula")
+    expect_operand = True
+    for tok, at in tokens:  # operator precedence, without recursion
+        if expect_operand:
+            if tok in UNARY or tok == "(":
+                pending.append(tok)
+            elif tok in ("true", "false"):
+                operands.append((TRUE if tok == "true" else FALSE, 1))
+                expect_operand = False
+            elif tok not in RESERVED and _WORD.fullmatch(tok):
+                operands.append((proposition(tok), 1))
+                expect_operand = False
+            else:
+                fail("a proposition, 'true', 'false', a prefix operator (! X WX F G) or '('", tok, at)
+        elif tok in _LEVEL:
+            level = _LEVEL[tok]
+            while pending and pending[-1] != "(":
+                top = pending[-1]
+                top_level = 6 if top in UNARY else _LEVEL[top]
+                if top_level > level or (top_level == level and tok not in _RIGHT_ASSOCIATIVE):
+                    apply(pending.pop())
+                else:
+                    break
+            pending.append(tok)
+            expect_operand = True
+        elif tok in (")", "<end>"):
+            while pending and pending[-1] != "(":
+                apply(pending.pop())
+            if tok == ")" and pending:
+                pending.pop()
+            elif tok == ")" or pending:
+                fail("a binary operator (<-> -> | & U R) or the end of the formula" if tok == ")"
+                     else "')' or a binary operator", tok, at)
+        else:
+            fail("')' or a binary operator" if "(" in pending
+                 else "a binary operator (<-> -> | & U R) or the end of the formula", tok, at)
+    formula = operands[0][0]
     if propositions is not None:
         _check_propositions(text, tokens, propositions)
     return formula
@@ -203,14 +206,27 @@ def _check_propositions(text: str, tokens: list[tuple[str, int]], propositions: 
             break
     plural = "s" if len(names) > 1 else ""
     raise InvalidFormula(
-        f"formula {text!r}: unknown proposition{plural} {', '.join(map(repr, names))} at position {unknown[0][1]} "
+        f"formula {shown(text)}: unknown proposition{plural} {', '.join(map(repr, names))} at position {unknown[0][1]} "
         f"(the propositions are: {', '.join(propositions) or 'none'}){hint}" + _pointer(text, unknown[0][1])
     )
+
+
+def _depth(formula: Formula) -> int:
+    """The depth of the syntax tree (at most MAX_NESTING + 1), level by level without recursion; shared
+    subformulas are visited once a level."""
+    level, depth = {id(formula): formula}, 0
+    while level and depth <= MAX_NESTING:
+        depth += 1
+        level = {id(arg): arg for f in level.values() for arg in f.args}
+    return depth
 
 
 def as_formula(formula: Formula | str, propositions: Sequence[str] | None = None) -> Formula:
     """``formula`` parsed when it is a string (see :func:`parse_formula`), else checked against ``propositions``."""
     if isinstance(formula, Formula):
+        depth = _depth(formula)
+        if depth > MAX_NESTING:
+            raise InvalidFormula(f"a formula object nests deeper than {MAX_NESTING} levels (the most a formula may have)")
         if propositions is not None:
             unknown = sorted(formula.propositions - set(propositions))
             if unknown:

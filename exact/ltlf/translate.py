@@ -30,10 +30,19 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from ..automaton import DFA, TransitionTable, dfa_from_table, explored_table, letters, minimal_table, product_dfa
+from ..validation import shown
 from .syntax import Formula, InvalidFormula, as_formula
 
 #: The translation enumerates the 2^|P| letters over the formula's propositions P; more than this many is refused.
 MAX_PROPOSITIONS = 12
+#: Budget of the translation in work units (one a progression computed, a term of a state stepped, or a pair of
+#: DNF terms combined; about 1-2 s on one core): a formula whose translation needs more is refused with what was
+#: explored, rather than left to run for minutes.
+MAX_WORK = 100_000
+
+
+class _OverBudget(Exception):
+    """The translation passed :data:`MAX_WORK`."""
 
 _Term = frozenset  # of atoms: 2 * node + 1 for S(node), 2 * node for W(node)
 _Dnf = frozenset  # of terms; frozenset() is false, frozenset({frozenset()}) is true
@@ -60,6 +69,9 @@ def _and(x: _Dnf, y: _Dnf) -> _Dnf:
     return _irredundant(a | b for a in x for b in y)
 
 
+_DUAL = {"&": "|", "|": "&", "X": "WX", "WX": "X", "U": "R", "R": "U", "F": "G", "G": "F"}
+
+
 class _Progression:
     """The NNF of one formula, hash-consed into numbered nodes ``(op, children, name)``, and its progression."""
 
@@ -67,7 +79,19 @@ class _Progression:
         self.nodes: list[tuple[str, tuple[int, ...], str]] = []
         self._ids: dict[tuple, int] = {}
         self._memo: dict[tuple[int, frozenset], _Dnf] = {}
+        self._polarities: dict[tuple[int, bool], int] = {}
         self.root = self._nnf(formula, False)
+        self.work = 0  # pairs of terms combined so far: the cost of the translation
+        self.states_seen: set = set()
+
+    def _spend(self, units: int) -> None:
+        self.work += units
+        if self.work > MAX_WORK:
+            raise _OverBudget
+
+    def _and(self, x: _Dnf, y: _Dnf) -> _Dnf:
+        self._spend(len(x) * len(y))
+        return _and(x, y)
 
     def _node(self, op: str, children: tuple[int, ...] = (), name: str = "") -> int:
         key = (op, children, name)
@@ -77,31 +101,38 @@ class _Progression:
         return self._ids[key]
 
     def _nnf(self, f: Formula, negated: bool) -> int:
-        """The node of f (of !f when ``negated``) in negation normal form."""
+        """The node of f (of !f when ``negated``) in negation normal form; memoised on (subformula, polarity), so
+        that ``<->``, which reads both polarities of both sides, costs linear time, not doubling per level."""
+        key = (id(f), negated)
+        if key in self._polarities:
+            return self._polarities[key]
         op, args = f.op, f.args
         if op in ("true", "false"):
-            return self._node("true" if (op == "true") != negated else "false")
-        if op == "ap":
-            return self._node("!ap" if negated else "ap", (), f.name)
-        if op == "!":
-            return self._nnf(args[0], not negated)
-        if op == "->":  # f -> g = !f | g
-            return self._nnf(Formula("|", (Formula("!", (args[0],)), args[1])), negated)
-        if op == "<->":  # (f & g) | (!f & !g); its negation (f & !g) | (!f & g)
-            f1, g1 = args
-            nf, ng = Formula("!", (f1,)), Formula("!", (g1,))
-            pairs = ((f1, ng), (nf, g1)) if negated else ((f1, g1), (nf, ng))
-            return self._nnf(Formula("|", tuple(Formula("&", p) for p in pairs)), False)
-        dual = {"&": "|", "|": "&", "X": "WX", "WX": "X", "U": "R", "R": "U", "F": "G", "G": "F"}
-        if op not in dual:
+            node = self._node("true" if (op == "true") != negated else "false")
+        elif op == "ap":
+            node = self._node("!ap" if negated else "ap", (), f.name)
+        elif op == "!":
+            node = self._nnf(args[0], not negated)
+        elif op == "->":  # f -> g = !f | g; its negation f & !g
+            node = self._node("&" if negated else "|", (self._nnf(args[0], not negated), self._nnf(args[1], negated)))
+        elif op == "<->":  # (f & g) | (!f & !g); its negation (f & !g) | (!f & g)
+            (f1, g1), pos, neg = args, self._nnf(args[0], False), self._nnf(args[0], True)
+            g_pos, g_neg = (self._nnf(g1, True), self._nnf(g1, False)) if negated else \
+                (self._nnf(g1, False), self._nnf(g1, True))
+            node = self._node("|", (self._node("&", (pos, g_pos)), self._node("&", (neg, g_neg))))
+        elif op in _DUAL:
+            node = self._node(_DUAL[op] if negated else op, tuple(self._nnf(a, negated) for a in args))
+        else:
             raise InvalidFormula(f"unknown LTLf operator {op!r}")
-        return self._node(dual[op] if negated else op, tuple(self._nnf(a, negated) for a in args))
+        self._polarities[key] = node
+        return node
 
     def prog(self, node: int, letter: frozenset) -> _Dnf:
         """prog(node, letter) as an irredundant DNF of S/W atoms (module docstring)."""
         key = (node, letter)
         if key in self._memo:
             return self._memo[key]
+        self._spend(1)
         op, children, name = self.nodes[node]
         if op == "true":
             out = _TRUE
@@ -110,7 +141,7 @@ class _Progression:
         elif op in ("ap", "!ap"):
             out = _TRUE if (name in letter) == (op == "ap") else _FALSE
         elif op == "&":
-            out = _and(self.prog(children[0], letter), self.prog(children[1], letter))
+            out = self._and(self.prog(children[0], letter), self.prog(children[1], letter))
         elif op == "|":
             out = _or(self.prog(children[0], letter), self.prog(children[1], letter))
         elif op in ("X", "WX"):
@@ -118,21 +149,23 @@ class _Progression:
         elif op in ("U", "F"):
             now = self.prog(children[-1], letter)
             keep = _TRUE if op == "F" else self.prog(children[0], letter)
-            out = _or(now, _and(keep, frozenset({frozenset({2 * node + 1})})))
+            out = _or(now, self._and(keep, frozenset({frozenset({2 * node + 1})})))
         else:  # R, G
             now = self.prog(children[-1], letter)
             keep = _FALSE if op == "G" else self.prog(children[0], letter)
-            out = _and(now, _or(keep, frozenset({frozenset({2 * node})})))
+            out = self._and(now, _or(keep, frozenset({frozenset({2 * node})})))
         self._memo[key] = out
         return out
 
     def step(self, state: _Dnf, letter: frozenset) -> _Dnf:
         """The state after reading ``letter``: every atom replaced by the progression of its formula."""
+        self.states_seen.add(state)
+        self._spend(len(state))
         out = _FALSE
         for term in state:
             conjunction = _TRUE
             for atom in term:
-                conjunction = _and(conjunction, self.prog(atom // 2, letter))
+                conjunction = self._and(conjunction, self.prog(atom // 2, letter))
                 if not conjunction:
                     break
             out = _or(out, conjunction)
@@ -156,9 +189,26 @@ def ltlf_table(formula: Formula | str, propositions: Sequence[str] | None = None
         )
     alphabet = letters(props)
     progression = _Progression(formula)
+    estimate = len(progression.nodes) * len(alphabet)  # each subformula progressed through each letter, at least
+    if estimate > MAX_WORK:
+        raise InvalidFormula(
+            f"formula {shown(str(formula))}: its translation would take too long: its {len(progression.nodes)} "
+            f"subformulas progressed through the 2^{len(props)} = {len(alphabet):,} letters of its propositions "
+            f"need at least {estimate:,} work units, over the budget of {MAX_WORK:,} (exact.ltlf.translate.MAX_WORK); "
+            f"use fewer propositions or a smaller formula, or give the DFA itself (a model file's 'automaton')"
+        )
     initial: _Dnf = frozenset({frozenset({2 * progression.root + 1})})  # S(phi)
-    table = explored_table(initial, lambda state, k: progression.step(state, alphabet[k]), props,
-                           lambda state: (_accepts(state), False))
+    try:
+        table = explored_table(initial, lambda state, k: progression.step(state, alphabet[k]), props,
+                               lambda state: (_accepts(state), False))
+    except _OverBudget:
+        states = len(progression.states_seen)
+        raise InvalidFormula(
+            f"formula {shown(str(formula))}: its translation would take too long: it needs more than "
+            f"{MAX_WORK:,} work units (exact.ltlf.translate.MAX_WORK) after exploring {states:,} states over the "
+            f"2^{len(props)} = {len(alphabet):,} letters of its propositions (at least {states * len(alphabet):,} "
+            f"steps); use fewer propositions or a smaller formula, or give the DFA itself (a model file's 'automaton')"
+        ) from None
     return minimal_table(table, ignore_empty_word=True)
 
 
@@ -177,5 +227,11 @@ def task_secret_dfa(task: Formula | str, secret: Formula | str | None = None,
     task_dfa = ltlf_dfa(task, propositions)
     if secret is None:
         return task_dfa
+    read = as_formula(task).propositions | as_formula(secret).propositions
+    if len(read) > MAX_PROPOSITIONS:  # the product enumerates the letters over both formulas' propositions
+        raise InvalidFormula(
+            f"the task and the secret use {len(read)} propositions together; their product enumerates the 2^|P| "
+            f"letters and accepts at most {MAX_PROPOSITIONS}"
+        )
     secret_dfa = ltlf_dfa(secret, propositions)
     return product_dfa(task_dfa, secret_dfa)
