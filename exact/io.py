@@ -26,6 +26,7 @@ import difflib
 import json
 import math
 import re
+import stat
 from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
@@ -37,10 +38,12 @@ import scipy.sparse as sp
 from .automaton import DFA, parse_guard
 from .errors import ExactError, InvalidAutomaton, InvalidModel, InvalidModelFile
 from .ltlf import parse_formula, task_secret_dfa
-from .model import LabeledPOMDP, check_distribution
+from .ltlf.syntax import RESERVED
+from .model import ROW_SUM_TOLERANCE, LabeledPOMDP, off_by_more_than_rounding
 from .problem import Problem
 from .product import build_product
 from .result import TimeConvention
+from .validation import MAX_HORIZON, name_problem, shown
 
 #: The value of the ``format`` field this module reads and writes.
 FORMAT = "exact-perception/1"
@@ -59,6 +62,14 @@ _EDGE = {"guard": False, "labels": False, "to": True}
 _DEFAULT_FIELDS = ("horizon", "memory", "alpha", "step", "iterations")
 _PROBLEM_DEFAULTS = {f.name: f.default for f in dataclasses.fields(Problem) if f.name in _DEFAULT_FIELDS}
 _PROPOSITION = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+#: A probability written as a string: a decimal (``0.25``, ``1e-3``) or a fraction (``1/3``), ASCII digits only, no
+#: underscores, no spaces, exponents of at most 4 digits.
+_NUMBER_TEXT = re.compile(r"-?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]{1,4})?(?:/[0-9]+)?")
+#: Longest integer literal (in digits) and longest probability string a model file may hold.
+MAX_INTEGER_DIGITS = 100
+MAX_NUMBER_CHARACTERS = 400
+#: Largest whole number a ``defaults`` field may hold (the horizon is bounded again, by the engines).
+MAX_DEFAULT = MAX_HORIZON
 _PLAIN_KEY = re.compile(r"[A-Za-z0-9_*\-]+")
 
 
@@ -81,6 +92,8 @@ class ModelSpec:
     :class:`~fractions.Fraction` of every probability written in the file (entries not written are 0; ``"*"`` is
     already expanded, so every action has its table). ``model`` and ``dfa`` are built from them with floats. When
     the file gives LTLf formulas, ``task`` and ``secret`` hold them and ``automaton`` is their translation.
+    ``renormalised`` lists the JSON paths of the rows whose exact sum is not 1 (but within the tolerance): ``model``
+    holds them divided by their sum; the exact tables hold them as written, so rational mode refuses them.
     """
 
     source: str
@@ -102,6 +115,7 @@ class ModelSpec:
     dfa: DFA
     task: str | None = None
     secret: str | None = None
+    renormalised: tuple[str, ...] = ()
 
     def problem(self) -> Problem:
         """The :class:`~exact.problem.Problem`: the product of ``model`` and ``dfa`` (paper semantics) with this
@@ -126,6 +140,7 @@ class ModelSpec:
             model=self.model,
             dfa=self.dfa,
             description=self.description,
+            renormalised=self.renormalised,
             **self.defaults,
         )
 
@@ -146,17 +161,23 @@ def read_model(path: str | Path) -> ModelSpec:
     """Read and validate the model file at ``path`` into a :class:`ModelSpec` (the exact tables and the model)."""
     path = Path(path)
     try:
+        if not stat.S_ISREG(path.stat().st_mode):  # a FIFO or a device would block the read, a directory fail it
+            raise InvalidModelFile(f"{path}: not a regular file")
         text = path.read_text(encoding="utf-8")
     except OSError as err:
         raise InvalidModelFile(f"{path}: cannot read the model file ({err.strerror or err})") from err
     except UnicodeDecodeError as err:
         raise InvalidModelFile(f"{path}: the model file is not UTF-8 text ({err.reason} at byte {err.start})") from err
     try:
-        data = json.loads(text, object_pairs_hook=_JSONObject.from_pairs, parse_constant=_reject_constant)
+        data = json.loads(text, object_pairs_hook=_JSONObject.from_pairs, parse_constant=_reject_constant,
+                          parse_float=_JSONFloat.parse, parse_int=_parse_int)
     except json.JSONDecodeError as err:
         raise InvalidModelFile(f"{path}:{err.lineno}:{err.colno}: invalid JSON: {err.msg}") from err
     except _NonFiniteNumber as err:
         raise InvalidModelFile(f"{path}: invalid JSON: {err} is not a JSON number") from err
+    except RecursionError:
+        raise InvalidModelFile(f"{path}: invalid JSON: arrays or objects nested too deeply for the JSON reader "
+                               f"(a model file needs 6 levels)") from None
     return parse_model(data, source=str(path), default_name=path.stem)
 
 
@@ -174,6 +195,34 @@ def parse_model(data: Mapping, *, source: str = "<dict>", default_name: str = "m
 
 class _NonFiniteNumber(ValueError):
     pass
+
+
+class _JSONFloat(float):
+    """A JSON number with a fraction or exponent, remembering how it was written (``1e-400`` reads as the float
+    0.0, but is not 0)."""
+
+    text: str = ""
+
+    @classmethod
+    def parse(cls, text: str) -> "_JSONFloat":
+        number = cls(text)
+        number.text = text
+        return number
+
+
+class _HugeInteger:
+    """A JSON integer literal too long to be any number of a model file (kept as text: Python refuses to convert
+    integers of more than 4300 digits, and nothing in a model file needs more than :data:`MAX_INTEGER_DIGITS`)."""
+
+    def __init__(self, text: str):
+        self.text = text
+
+    def __repr__(self) -> str:
+        return f"an integer of {len(self.text.lstrip('-'))} digits"
+
+
+def _parse_int(text: str) -> int | _HugeInteger:
+    return _HugeInteger(text) if len(text) > MAX_INTEGER_DIGITS else int(text)
 
 
 def _reject_constant(name: str):
@@ -220,6 +269,7 @@ class _Reader:
 
     def __init__(self, source: str):
         self.source = source
+        self.renormalised: list[str] = []  # JSON paths of the rows whose exact sum is not 1
 
     def fail(self, path: str, message: str) -> InvalidModelFile:
         return InvalidModelFile(f"{self.source}: {path or '(top level)'}: {message}")
@@ -258,18 +308,19 @@ class _Reader:
         return value
 
     def names(self, value: Any, path: str, kind: str, *, allow_empty: bool = False) -> tuple[str, ...]:
-        """A list of distinct, non-empty names."""
+        """A list of distinct names, each non-empty, printable and without leading or trailing whitespace."""
         items = self.array(value, path)
         if not items and not allow_empty:
             raise self.fail(path, f"the model needs at least one {kind}")
-        out: list[str] = []
+        out: dict[str, None] = {}
         for i, item in enumerate(items):
             name = self.string(item, _join(path, i))
-            if not name:
-                raise self.fail(_join(path, i), f"{kind} name is empty")
+            problem = name_problem(name)
+            if problem:
+                raise self.fail(_join(path, i), f"{kind} name {shown(name)} {problem}")
             if name in out:
                 raise self.fail(_join(path, i), f"{kind} {name!r} is declared twice")
-            out.append(name)
+            out[name] = None
         return tuple(out)
 
     def ref(self, value: Any, path: str, known: Sequence[str], kind: str) -> str:
@@ -285,33 +336,46 @@ class _Reader:
                 raise self.fail(_join(path, key), f"unknown {kind} {key!r} ({kind}s: {_describe_names(known)})")
 
     def probability(self, value: Any, path: str) -> Fraction:
-        """A JSON number, or a string holding a fraction or decimal, as an exact non-negative Fraction."""
+        """A JSON number (by its shortest decimal form: ``0.1`` is 1/10), or a string holding a fraction or decimal,
+        as an exact Fraction in [0, 1] that a float can hold: non-finite, huge, non-ASCII and underscored forms
+        are refused, and so is a positive probability that underflows to 0.0 (``1e-400``)."""
         if isinstance(value, bool) or not isinstance(value, (int, float, str)):
             raise self.fail(path, f"a probability must be a number or a string such as \"1/3\", not {_json_type(value)}")
+        text = value if isinstance(value, str) else (getattr(value, "text", "") or repr(value)) \
+            if isinstance(value, float) else None
+        if text is not None and (len(text) > MAX_NUMBER_CHARACTERS or not _NUMBER_TEXT.fullmatch(text)):
+            raise self.fail(path, f"{shown(text)} is not a probability (write a number, or a string such as \"1/3\" "
+                                  f"or \"0.25\", in ASCII digits without spaces or underscores)")
         try:
-            if isinstance(value, float):
-                if not math.isfinite(value):
-                    raise ValueError
+            if isinstance(value, float) and value != 0 and math.isfinite(value):
                 p = Fraction(repr(value))
             else:
-                p = Fraction(value.strip() if isinstance(value, str) else value)
-        except (ValueError, ZeroDivisionError):
-            raise self.fail(path, f"{value!r} is not a probability (write a number, or a string such as \"1/3\" "
-                                  f"or \"0.25\")") from None
+                p = Fraction(text if text is not None else value)
+        except ZeroDivisionError:
+            raise self.fail(path, f"{shown(text)} is not a probability (division by zero)") from None
+        written = shown(value) if isinstance(value, str) else getattr(value, "text", "") or shown(value)
         if p < 0:
-            raise self.fail(path, f"probability {value!r} is negative")
+            raise self.fail(path, f"probability {written} is negative")
+        if p > 1:
+            raise self.fail(path, f"probability {written} is above 1")
+        if p > 0 and float(p) == 0.0:
+            raise self.fail(path, f"probability {written} is positive but below the smallest float (about 5e-324): "
+                                  f"it would become 0")
         return p
 
     def distribution(self, value: Any, path: str, domain: Sequence[str], kind: str) -> dict[str, Fraction]:
-        """``{name: probability}`` over ``domain`` (names not listed have probability 0), summing to 1."""
+        """``{name: probability}`` over ``domain`` (names not listed have probability 0), summing to 1 within
+        :data:`~exact.model.ROW_SUM_TOLERANCE`; a row whose floats sum to 1 only within the tolerance, not within
+        rounding, is recorded in ``renormalised`` (the float model divides it by its exact sum)."""
         row = {key: self.probability(p, _join(path, key)) for key, p in self.obj(value, path).items()}
         self.keys(row, path, domain, kind)
         if not row:
             raise self.fail(path, "row is empty (its probabilities must sum to 1)")
-        try:
-            check_distribution(np.array([float(p) for p in row.values()]), "row", list(row))
-        except InvalidModel as err:
-            raise self.fail(path, str(err)) from None
+        total = sum(row.values())
+        if not abs(total - 1) <= ROW_SUM_TOLERANCE:
+            raise self.fail(path, f"row sums to {float(total):.12g} (must be 1 within {ROW_SUM_TOLERANCE})")
+        if off_by_more_than_rounding(sum(float(p) for p in row.values()), len(row)):
+            self.renormalised.append(path)
         return row
 
     # --- fields
@@ -333,15 +397,18 @@ class _Reader:
         observations = self.names(data["observations"], "observations", "observation")
         propositions = self.names(data["propositions"], "propositions", "proposition", allow_empty=True)
         for i, p in enumerate(propositions):
-            if not _PROPOSITION.fullmatch(p) or p in ("true", "false"):
-                raise self.fail(_join("propositions", i), f"proposition {p!r} cannot be used in a guard (use letters, "
-                                                          "digits and '_', not starting with a digit; not true/false)")
+            if not _PROPOSITION.fullmatch(p) or p in RESERVED:
+                raise self.fail(_join("propositions", i), f"proposition {p!r} cannot be used in a guard or a formula "
+                                                          "(use letters, digits and '_', not starting with a digit; "
+                                                          f"not one of the reserved words {', '.join(RESERVED)})")
         initial = self.distribution(data["initial"], "initial", states, "state")
         labels = self.labels(data.get("labels", {}), "labels", states, propositions)
         transitions = self.table(data["transitions"], "transitions", actions, states, states, "state")
         emissions = self.table(data["emissions"], "emissions", actions, states, observations, "observation")
         formulas = self.formulas(data, propositions)
         automaton = None if formulas else self.automaton(data["automaton"], "automaton", propositions)
+        if automaton is not None:
+            self.product_names(states, automaton.states)
         try:
             convention = TimeConvention(self.string(data.get("convention", TimeConvention.OBSERVE_LAST.value),
                                                     "convention"))
@@ -367,8 +434,23 @@ class _Reader:
             observations=observations, propositions=propositions, initial=initial, labels=labels,
             transitions=transitions, emissions=emissions, automaton=automaton, convention=convention,
             controller_actions=controller_actions, defaults=defaults, model=model, dfa=dfa,
-            task=formulas.get("task"), secret=formulas.get("secret"),
+            task=formulas.get("task"), secret=formulas.get("secret"), renormalised=tuple(self.renormalised),
         )
+
+    def product_names(self, states: Sequence[str], dfa_states: Sequence[str]) -> None:
+        """Refuse a model state and a DFA state whose product name ``"s|q"`` is another pair's (``"goal|x"`` with
+        ``"qn"``, and ``"goal"`` with ``"x|qn"``)."""
+        if not any("|" in q for q in dfa_states) or not any("|" in s for s in states):
+            return  # a collision needs a '|' on both sides
+        seen: dict[str, tuple[int, int]] = {}
+        for i, s in enumerate(states):
+            for j, q in enumerate(dfa_states):
+                pair = seen.setdefault(f"{s}|{q}", (i, j))
+                if pair != (i, j):
+                    raise self.fail(_join("automaton.states", j), f"DFA state {q!r} with model state {s!r} "
+                                    f"(states[{i}]) names the product state {s + '|' + q!r}, as DFA state "
+                                    f"{dfa_states[pair[1]]!r} does with model state {states[pair[0]]!r} "
+                                    f"(states[{pair[0]}]); rename one of them")
 
     def build(self, path: str, make: Callable, dfa_states: Sequence[str] = ()):
         """Run a constructor, turning its InvalidModel / InvalidAutomaton into InvalidModelFile at ``path``.
@@ -510,13 +592,17 @@ class _Reader:
         }
         for key, v in given.items():
             whole, least, rule = checks[key]
-            ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+            ok = isinstance(v, (int, float)) and not isinstance(v, bool)
             if ok and whole:
-                ok = isinstance(v, int) and v >= least
-            elif ok and least is not None:
-                ok = v > least
+                ok = isinstance(v, int) and least <= v <= MAX_DEFAULT
+            elif ok:
+                try:
+                    ok = math.isfinite(float(v)) and (least is None or v > least)
+                except OverflowError:  # an integer beyond the floats
+                    ok = False
             if not ok:
-                raise self.fail(_join(path, key), f"{v!r} is not valid: must be {rule}")
+                raise self.fail(_join(path, key), f"{shown(v)} is not valid: must be {rule}"
+                                                  + (f" (at most {MAX_DEFAULT:,})" if whole else ""))
             out[key] = int(v) if whole else float(v)
         return out
 
@@ -526,17 +612,20 @@ def _json_type(value: Any) -> str:
         return "null"
     if isinstance(value, bool):
         return "a boolean"
+    if isinstance(value, _HugeInteger):
+        return repr(value)
     if isinstance(value, (int, float)):
-        return f"the number {value!r}"
+        return f"the number {shown(value)}"
     if isinstance(value, str):
-        return f"the string {value!r}"
+        return f"the string {shown(value)}"
     if isinstance(value, list):
         return "an array"
     return "an object" if isinstance(value, Mapping) else type(value).__name__
 
 
 def _labeled_pomdp(states, actions, observations, propositions, initial, labels, transitions, emissions) -> LabeledPOMDP:
-    """The float model from the exact tables; transition matrices are built sparse, rows in state order."""
+    """The float model from the exact tables; transition matrices are built sparse, rows in state order. A row
+    whose exact sum is not 1 (within the tolerance) is divided by its sum exactly before it is rounded to floats."""
     s_index = {s: i for i, s in enumerate(states)}
     o_index = {o: i for i, o in enumerate(observations)}
     S = len(states)
@@ -545,22 +634,32 @@ def _labeled_pomdp(states, actions, observations, propositions, initial, labels,
     for a_i, a in enumerate(actions):
         r, c, p = [], [], []
         for s in states:
-            for s2, prob in transitions[a][s].items():
+            for s2, prob in _normalised(transitions[a][s]):
                 r.append(s_index[s])
                 c.append(s_index[s2])
-                p.append(float(prob))
-            for o, prob in emissions[a][s].items():
-                emission[a_i, s_index[s], o_index[o]] = float(prob)
+                p.append(prob)
+            for o, prob in _normalised(emissions[a][s]):
+                emission[a_i, s_index[s], o_index[o]] = prob
         m = sp.csr_array((p, (r, c)), shape=(S, S))
         m.sort_indices()
         matrices.append(m)
     mu0 = np.zeros(S)
-    for s, prob in initial.items():
-        mu0[s_index[s]] = float(prob)
+    for s, prob in _normalised(initial):
+        mu0[s_index[s]] = prob
     return LabeledPOMDP(
         states=states, actions=actions, observations=observations, transition=tuple(matrices), emission=emission,
         initial=mu0, propositions=propositions, labels=tuple(labels[s] for s in states),
     )
+
+
+def _normalised(row: Mapping[str, Fraction]) -> list[tuple[str, float]]:
+    """The row's entries as floats; when their sum is off from 1 by more than rounding, the row is divided by its
+    exact sum first (:func:`exact.model.off_by_more_than_rounding`)."""
+    floats = [float(p) for p in row.values()]
+    if not off_by_more_than_rounding(sum(floats), len(floats)):
+        return list(zip(row, floats))
+    total = sum(row.values())
+    return [(key, float(p / total)) for key, p in row.items()]
 
 
 def _automaton_spec(dfa: DFA) -> AutomatonSpec:

@@ -9,28 +9,33 @@ M = <S, O, A, P, E, mu_0, AP, L>. Index order, stated once:
 - ``initial[s] = mu_0(s)``;
 - ``labels[s]`` is the set L(s) of atomic propositions true in ``s`` (a plain string is one proposition name).
 
-Every row of P and E and the initial distribution must be non-negative, finite and sum to 1 within
+Every row of P and E and the initial distribution must be finite, in [0, 1] entry by entry, and sum to 1 within
 :data:`ROW_SUM_TOLERANCE`; a violation raises :class:`~exact.errors.InvalidModel` naming the state, action and row.
-Rows are validated vectorised (sparse transitions through their CSR data), so large sparse models stay cheap.
+A row whose sum is off by more than float rounding (n entries * machine epsilon) but within the tolerance is
+divided by its sum, and named in the model's ``renormalised`` (so no probability downstream exceeds 1 by more than
+rounding). Rows are validated vectorised (sparse transitions through their CSR data), so large sparse models stay
+cheap.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
 
 from .errors import InvalidModel
+from .validation import name_problem, shown
 
 #: Absolute tolerance on the sum of every probability row (P(.|s,a), E(.|s,a), mu_0).
 ROW_SUM_TOLERANCE = 1e-9
 
 
 def _names(kind: str, names: Iterable[str], *, allow_empty: bool = False, error: type = InvalidModel) -> tuple[str, ...]:
-    """Names of one kind ('state', 'action', ...) as a tuple of strings, checked non-empty and unique; a violation
-    raises ``error`` (an :class:`~exact.errors.ExactError` subclass)."""
+    """Names of one kind ('state', 'action', ...) as a tuple of strings, checked unique, non-empty, printable and
+    without leading or trailing whitespace (:func:`exact.validation.name_problem`); a violation raises ``error`` (an
+    :class:`~exact.errors.ExactError` subclass)."""
     if isinstance(names, str):
         raise error(f"{kind} names must be a sequence of names, not the single string {names!r}")
     try:
@@ -43,6 +48,9 @@ def _names(kind: str, names: Iterable[str], *, allow_empty: bool = False, error:
     for n in out:
         if n in seen:
             raise error(f"{kind} name {n!r} is declared twice")
+        problem = name_problem(n)
+        if problem:
+            raise error(f"{kind} name {shown(n)} {problem}")
         seen.add(n)
     return out
 
@@ -65,6 +73,10 @@ def _row_problem(values: np.ndarray, columns: np.ndarray, total: float, what: st
     if neg.any():
         i = int(np.flatnonzero(neg)[0])
         return f"{what}: entry for {names[columns[i]]!r} is {values[i]} (probabilities must be non-negative)"
+    above = values > 1
+    if above.any():
+        i = int(np.flatnonzero(above)[0])
+        return f"{what}: entry for {names[columns[i]]!r} is {float(values[i])!r} (a probability cannot exceed 1)"
     if not abs(total - 1.0) <= ROW_SUM_TOLERANCE:
         return f"{what} sums to {total:.12g} (must be 1 within {ROW_SUM_TOLERANCE})"
     return None
@@ -78,28 +90,43 @@ def check_distribution(row: np.ndarray, what: str, names: Sequence[str]) -> None
         raise InvalidModel(problem)
 
 
-def _check_dense_rows(rows: np.ndarray, describe: Callable[[int], str], names: Sequence[str]) -> None:
-    """Validate every row of a 2-D array at once; on failure name the first bad row (``describe(r)``)."""
+def off_by_more_than_rounding(sums, entries):
+    """Rows whose (float) sum differs from 1 by more than the rounding of adding ``entries`` floats: those that
+    are divided by their sum (module docstring). Works on arrays and on single numbers."""
+    return np.abs(sums - 1.0) > np.maximum(entries, 1) * np.finfo(float).eps
+
+
+def _check_dense_rows(rows: np.ndarray, describe: Callable[[int], str], names: Sequence[str]) -> list[int]:
+    """Validate every row of a 2-D array at once (on failure name the first bad row, ``describe(r)``); rows off by
+    more than rounding are divided by their sum in place. Returns the indices of those rows."""
     sums = rows.sum(axis=1)
-    bad = (~np.isfinite(rows) | (rows < 0)).any(axis=1) | ~(np.abs(sums - 1.0) <= ROW_SUM_TOLERANCE)
+    bad = (~np.isfinite(rows) | (rows < 0) | (rows > 1)).any(axis=1) | ~(np.abs(sums - 1.0) <= ROW_SUM_TOLERANCE)
     if bad.any():
         r = int(np.flatnonzero(bad)[0])
         raise InvalidModel(_row_problem(rows[r], np.arange(rows.shape[1]), float(sums[r]), describe(r), names))
+    off = np.flatnonzero(off_by_more_than_rounding(sums, np.count_nonzero(rows, axis=1)))
+    rows[off] /= sums[off, None]
+    return [int(r) for r in off]
 
 
-def _check_sparse_rows(m: sp.csr_array, describe: Callable[[int], str], names: Sequence[str]) -> None:
-    """Validate every row of a CSR matrix from its data and row sums, without densifying it."""
+def _check_sparse_rows(m: sp.csr_array, describe: Callable[[int], str], names: Sequence[str]) -> list[int]:
+    """Validate every row of a CSR matrix from its data and row sums, without densifying it; rows off by more than
+    rounding are divided by their sum in place. Returns the indices of those rows."""
     n = m.shape[0]
     data, indptr = m.data, m.indptr
     sums = np.asarray(m.sum(axis=1), dtype=float).ravel()
     bad = ~(np.abs(sums - 1.0) <= ROW_SUM_TOLERANCE)
-    bad_entry = ~np.isfinite(data) | (data < 0)
+    bad_entry = ~np.isfinite(data) | (data < 0) | (data > 1)
     if bad_entry.any():
         bad[np.repeat(np.arange(n), np.diff(indptr))[bad_entry]] = True
     if bad.any():
         r = int(np.flatnonzero(bad)[0])
         lo, hi = indptr[r], indptr[r + 1]
         raise InvalidModel(_row_problem(data[lo:hi], m.indices[lo:hi], float(sums[r]), describe(r), names))
+    off = np.flatnonzero(off_by_more_than_rounding(sums, np.diff(indptr)))
+    if off.size:
+        data /= np.repeat(np.where(off_by_more_than_rounding(sums, np.diff(indptr)), sums, 1.0), np.diff(indptr))
+    return [int(r) for r in off]
 
 
 def _as_csr(mat, what: str) -> sp.csr_array:
@@ -117,10 +144,12 @@ def _as_csr(mat, what: str) -> sp.csr_array:
 
 
 def as_transition_matrices(
-    transition, n_actions: int, n_states: int, action_names, state_names, *, state_symbol: str = "s"
+    transition, n_actions: int, n_states: int, action_names, state_names, *, state_symbol: str = "s",
+    renormalised: list | None = None,
 ) -> tuple:
     """Convert dense ``(A, S, S)`` input or a sequence of per-action (sparse or dense) matrices to CSR arrays,
-    validating shapes and rows (vectorised over the CSR data: no matrix is densified)."""
+    validating shapes and rows (vectorised over the CSR data: no matrix is densified); the names of the rows divided
+    by their sum (module docstring) are appended to ``renormalised``."""
     if sp.issparse(transition):
         raise InvalidModel(
             f"transition is a single sparse matrix of shape {transition.shape}; give a sequence of one "
@@ -139,40 +168,43 @@ def as_transition_matrices(
         if m.shape != (n_states, n_states):
             raise InvalidModel(f"{what} has shape {m.shape}; expected {(n_states, n_states)}")
         m.sum_duplicates()
-        _check_sparse_rows(
-            m,
-            lambda s: f"transition row P(.|{state_symbol}={state_names[s]!r}, a={action_names[a]!r})",
-            state_names,
-        )
+        describe = lambda s: f"transition row P(.|{state_symbol}={state_names[s]!r}, a={action_names[a]!r})"  # noqa: E731
+        off = _check_sparse_rows(m, describe, state_names)
+        if renormalised is not None:
+            renormalised.extend(describe(s) for s in off)
         m.eliminate_zeros()
         out.append(m)
     return tuple(out)
 
 
-def as_emission(emission, action_names, state_names, observation_names, *, state_symbol: str = "s") -> np.ndarray:
-    """The ``(A, S, O)`` emission array, read-only, every row E(.|s, a) checked to be a distribution."""
+def as_emission(emission, action_names, state_names, observation_names, *, state_symbol: str = "s",
+                renormalised: list | None = None) -> np.ndarray:
+    """The ``(A, S, O)`` emission array, read-only, every row E(.|s, a) checked to be a distribution (rows divided
+    by their sum are named in ``renormalised``)."""
     A, S, O = len(action_names), len(state_names), len(observation_names)
     emission = _float_array(emission, "emission")
     if emission.shape != (A, S, O):
         raise InvalidModel(f"emission has shape {emission.shape}; expected (actions, states, observations) = {(A, S, O)}")
-    _check_dense_rows(
-        emission.reshape(A * S, O),
-        lambda r: f"emission row E(.|{state_symbol}={state_names[r % S]!r}, a={action_names[r // S]!r})",
-        observation_names,
-    )
     emission = emission.copy()
+    describe = lambda r: f"emission row E(.|{state_symbol}={state_names[r % S]!r}, a={action_names[r // S]!r})"  # noqa: E731
+    off = _check_dense_rows(emission.reshape(A * S, O), describe, observation_names)
+    if renormalised is not None:
+        renormalised.extend(describe(r) for r in off)
     emission.setflags(write=False)
     return emission
 
 
-def as_initial(initial, state_names) -> np.ndarray:
-    """The ``(S,)`` initial distribution, read-only, checked to be a distribution."""
+def as_initial(initial, state_names, *, renormalised: list | None = None) -> np.ndarray:
+    """The ``(S,)`` initial distribution, read-only, checked to be a distribution (divided by its sum, and named in
+    ``renormalised``, when it is off by more than rounding)."""
     S = len(state_names)
     initial = _float_array(initial, "initial distribution")
     if initial.shape != (S,):
         raise InvalidModel(f"initial distribution has shape {initial.shape}; expected ({S},)")
-    check_distribution(initial, "initial distribution mu_0", state_names)
     initial = initial.copy()
+    if _check_dense_rows(initial[None, :], lambda r: "initial distribution mu_0", state_names):
+        if renormalised is not None:
+            renormalised.append("initial distribution mu_0")
     initial.setflags(write=False)
     return initial
 
@@ -233,6 +265,8 @@ class LabeledPOMDP(TabularPOMDP):
     initial: np.ndarray
     propositions: tuple[str, ...]
     labels: tuple[frozenset, ...]
+    #: the rows that were divided by their sum (off from 1 by more than rounding, within the tolerance), by name
+    renormalised: tuple[str, ...] = field(default=(), init=False)
 
     def __post_init__(self) -> None:
         states = _names("state", self.states)
@@ -240,9 +274,11 @@ class LabeledPOMDP(TabularPOMDP):
         observations = _names("observation", self.observations)
         propositions = _names("proposition", self.propositions, allow_empty=True)
         S = len(states)
-        transition = as_transition_matrices(self.transition, len(actions), S, actions, states)
-        emission = as_emission(self.emission, actions, states, observations)
-        initial = as_initial(self.initial, states)
+        renormalised: list[str] = []
+        transition = as_transition_matrices(self.transition, len(actions), S, actions, states,
+                                            renormalised=renormalised)
+        emission = as_emission(self.emission, actions, states, observations, renormalised=renormalised)
+        initial = as_initial(self.initial, states, renormalised=renormalised)
 
         if isinstance(self.labels, (str, Mapping)) or not hasattr(self.labels, "__iter__"):
             raise InvalidModel(
@@ -263,6 +299,7 @@ class LabeledPOMDP(TabularPOMDP):
         for name, value in [
             ("states", states), ("actions", actions), ("observations", observations), ("transition", transition),
             ("emission", emission), ("initial", initial), ("propositions", propositions), ("labels", labels),
+            ("renormalised", tuple(renormalised)),
         ]:
             object.__setattr__(self, name, value)
 

@@ -37,6 +37,8 @@ class Problem:
     exact_model: object | None = None
     #: why ``exact_model`` is None, when that is known (e.g. the file row that does not sum to exactly 1)
     exact_model_missing: str = ""
+    #: the rows of the model (JSON paths in its file) that were divided by their sum (off from 1 within the tolerance)
+    renormalised: tuple[str, ...] = ()
 
     def exact_product(self):
         """The product's rational twin (:func:`exact.rational.rational_product`) from ``exact_model``, the exact

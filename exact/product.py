@@ -117,8 +117,19 @@ def build_product(model: LabeledPOMDP, dfa: DFA) -> ProductPOMDP:
         initial[index[(int(s0), dfa.step(iota, model.labels[s0]))]] += model.initial[s0]
     final_q = {dfa.index(q) for q in dfa.final}
     secret_q = {dfa.index(q) for q in dfa.secret}
+    names = tuple(f"{model.states[s]}|{dfa.states[q]}" for s, q in pairs)
+    if len(set(names)) < len(names):
+        first: dict[str, tuple[int, int]] = {}
+        for name, (s, q) in zip(names, pairs):
+            s0, q0 = first.setdefault(name, (s, q))
+            if (s0, q0) != (s, q):
+                raise InvalidModel(
+                    f"model state {model.states[s]!r} with DFA state {dfa.states[q]!r} and model state "
+                    f"{model.states[s0]!r} with DFA state {dfa.states[q0]!r} both name the product state {name!r}; "
+                    f"rename one of them"
+                )
     return ProductPOMDP(
-        states=tuple(f"{model.states[s]}|{dfa.states[q]}" for s, q in pairs),
+        states=names,
         actions=model.actions,
         observations=model.observations,
         transition=tuple(transition),

@@ -342,6 +342,37 @@ ERRORS = [
     ("defaults typo", _set(("defaults", "horzon"), 1), "defaults.horzon: unknown key (did you mean 'horizon'?"),
     ("key with spaces", _set(("emissions", "look", "my state"), {}), 'emissions.look["my state"]: unknown state'),
     ("format not a string", _set(("format",), []), "format: must be a string, not an array"),
+    # issue 14: numbers, names and propositions that were silently accepted or crashed the reader
+    ("above 1", _set(("transitions", "go", "nominal", "goal"), "1e999"),
+     "transitions.go.nominal.goal: probability '1e999' is above 1"),
+    ("huge integer", _set(("transitions", "go", "nominal", "goal"), 10 ** 400),
+     "transitions.go.nominal.goal: probability an integer of about 401 digits is above 1"),
+    ("underflow", _set(("transitions", "go", "nominal", "goal"), "1e-400"),
+     "transitions.go.nominal.goal: probability '1e-400' is positive but below the smallest float"),
+    ("entry above 1 within the tolerance", _set(("transitions", "*", "goal", "goal"), 1 + 1e-10),
+     "transitions.*.goal.goal: probability 1.0000000001 is above 1"),
+    ("arabic digits", _set(("initial", "nominal"), "\u0661/\u0662"), "initial.nominal: '\u0661/\u0662' is not a probability"),
+    ("fullwidth digits", _set(("initial", "nominal"), "\uff11/\uff12"), "initial.nominal: '\uff11/\uff12' is not a probability"),
+    ("underscores", _set(("initial", "nominal"), "1_0/2_0"), "initial.nominal: '1_0/2_0' is not a probability"),
+    ("spaces", _set(("initial", "nominal"), " 1/2"), "initial.nominal: ' 1/2' is not a probability"),
+    ("huge exponent", _set(("initial", "nominal"), "1e-999999999"), "initial.nominal: '1e-999999999' is not a"),
+    ("nested list as a number", _set(("defaults", "step"), [[[[0.5]]]]),
+     "defaults.step: [[[[0.5]]]] is not valid: must be a finite number > 0"),
+    ("huge default", _set(("defaults", "horizon"), 10 ** 400),
+     "defaults.horizon: an integer of about 401 digits is not valid: must be a whole number >= 0"),
+    ("infinite alpha", _set(("defaults", "alpha"), float("inf")), "defaults.alpha: inf is not valid"),
+    ("padded name", _set(("states",), ["nominal", "adversary", "goal "]),
+     "states[2]: state name 'goal ' has leading or trailing whitespace"),
+    ("blank name", _set(("observations",), ["green", " ", "none"]),
+     "observations[1]: observation name ' ' has leading or trailing whitespace"),
+    ("empty name", _set(("actions",), ["look", ""]), "actions[1]: action name '' is empty"),
+    ("NUL in a name", _set(("actions",), ["look", "go\x00"]),
+     "actions[1]: action name 'go\\x00' holds the non-printable character U+0000"),
+    ("lone surrogate", _set(("actions",), ["look", "go\ud800"]),
+     "actions[1]: action name 'go\\ud800' holds the non-printable character U+D800"),
+    ("reserved proposition", _set(("propositions",), ["X", "g"]),
+     "propositions[0]: proposition 'X' cannot be used in a guard or a formula"),
+    ("reserved proposition G", _set(("propositions",), ["tau", "G"]), "propositions[1]: proposition 'G' cannot"),
     ("format missing", lambda d: d.clear() or d.update(states=[]),
      'format: required field is missing (a model file has "format": "exact-perception/1")'),
 ]
@@ -442,3 +473,111 @@ def test_problems_carry_their_exact_numbers():
     assert problem.exact_model is None
     with pytest.raises(InvalidModel, match="no exact model data for rational mode"):
         problem.exact_product()
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# Issue 14: files that crashed the reader, or were read wrong
+
+
+def _write(tmp_path, text: str, name: str = "m.json"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def test_json_numbers_beyond_the_floats_are_refused_with_their_path(tmp_path):
+    text = json.dumps(doc_example())
+    # "1e999" as a JSON number reads as infinity; "1e-400" as 0.0: neither is taken as it reads
+    huge = _write(tmp_path, text.replace('"adversary": 0.5}', '"adversary": 1e999}', 1))
+    with pytest.raises(InvalidModelFile, match=r"m.json: initial.adversary: probability 1e999 is above 1$"):
+        io.load_problem(huge)
+    tiny = _write(tmp_path, text.replace('"adversary": 0.5}', '"adversary": 1e-400}', 1))
+    with pytest.raises(InvalidModelFile, match=r"m.json: initial.adversary: probability 1e-400 is positive but below"):
+        io.load_problem(tiny)
+    # a 5000-digit literal: beyond Python's int-to-string limit, which the error message must not trip over
+    digits = _write(tmp_path, text.replace('"adversary": 0.5}', '"adversary": ' + "7" * 5000 + "}", 1))
+    with pytest.raises(InvalidModelFile, match=r"initial.adversary: a probability must be a number .*, not an "
+                                               r"integer of 5000 digits$"):
+        io.load_problem(digits)
+    horizon = _write(tmp_path, text.replace('"horizon": 1', '"horizon": 1' + "0" * 400, 1))
+    with pytest.raises(InvalidModelFile, match=r"defaults.horizon: an integer of 401 digits is not valid"):
+        io.load_problem(horizon)
+
+
+def test_deep_nesting_is_refused_cleanly(tmp_path):
+    """Issue 14: 100,000 nested '[' crashed the JSON reader with RecursionError."""
+    deep = _write(tmp_path, "[" * 100_000 + "]" * 100_000, "deep.json")
+    with pytest.raises(InvalidModelFile, match=r"deep.json: invalid JSON: arrays or objects nested too deeply"):
+        io.load_problem(deep)
+    data = doc_example()
+    nested: list = []
+    for _ in range(5000):
+        nested = [nested]
+    data["defaults"]["step"] = nested  # its repr would exceed the recursion limit
+    with pytest.raises(InvalidModelFile, match=r"defaults.step: .* is not valid: must be a finite number > 0"):
+        io.problem_from_dict(data)
+
+
+def test_only_regular_files_are_read(tmp_path):
+    """Issue 14: --model naming a FIFO hung (the read blocks until a writer comes)."""
+    import os
+
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    with pytest.raises(InvalidModelFile, match=r"fifo: not a regular file$"):
+        io.load_problem(fifo)
+    with pytest.raises(InvalidModelFile, match=r": not a regular file$"):
+        io.load_problem(tmp_path)
+
+
+def test_product_state_names_may_not_collide():
+    """Issue 14: model state 'goal|x' with DFA state 'qn' and 'goal' with 'x|qn' are both the product state
+    'goal|x|qn'; the refusal names the JSON path."""
+    rows = {"goal|x": {"goal|x": 1}, "goal": {"goal": 1}}
+    data = {"format": io.FORMAT, "states": ["goal|x", "goal"], "actions": ["a"], "observations": ["o"],
+            "propositions": [], "initial": {"goal|x": 1}, "transitions": {"a": rows},
+            "emissions": {"a": {"goal|x": {"o": 1}, "goal": {"o": 1}}},
+            "automaton": {"states": ["q0", "qn", "x|qn"], "initial": "q0", "final": [], "secret": [],
+                          "transitions": {q: [{"guard": "true", "to": q}] for q in ("q0", "qn", "x|qn")}}}
+    with pytest.raises(InvalidModelFile, match=re.escape(
+            "m.json: automaton.states[2]: DFA state 'x|qn' with model state 'goal' (states[1]) names the product state "
+            "'goal|x|qn', as DFA state 'qn' does with model state 'goal|x' (states[0]); rename one of them")):
+        io.problem_from_dict(data, source="m.json")
+
+
+def test_rows_within_the_tolerance_are_renormalised_and_recorded():
+    """Issue 14: three rows off by +1e-10 gave sum_y P(y) = 1 + 3e-10 at T = 20. They are divided by their sum, so
+    sum_y P(y) stays 1 to rounding, and the file's rows are named in Problem.renormalised."""
+    from exact.engines import evaluate
+
+    data = doc_example()
+    data["transitions"]["go"]["nominal"] = {"goal": 0.5 + 1e-10, "nominal": 0.5}
+    data["transitions"]["go"]["adversary"] = {"goal": 0.5 + 1e-10, "adversary": 0.5}
+    data["emissions"]["look"]["nominal"] = {"green": 0.75 + 1e-10, "red": 0.25}
+    problem = io.problem_from_dict(data, source="m.json")
+    assert problem.renormalised == ("transitions.go.nominal", "transitions.go.adversary", "emissions.look.nominal")
+    model = problem.model
+    assert model.transition[1][0].sum() == pytest.approx(1, abs=2e-16)  # go from nominal
+    assert (model.emission <= 1).all() and abs(model.emission.sum(axis=2) - 1).max() <= 2.3e-16
+    controller = problem.controller(1)
+    ev = evaluate(problem.product, controller, controller.zero_parameters(), 20, convention=problem.convention)
+    assert ev.total_probability <= 1 + 1e-15
+    # the untouched file has nothing to record, and its numbers are the same floats as before
+    assert io.problem_from_dict(doc_example()).renormalised == ()
+    # the exact tables keep the rows as written: rational mode refuses them, naming the row
+    with pytest.raises(InvalidModel, match="no exact model data for rational mode: .*not exactly 1"):
+        problem.exact_product()
+
+
+def test_float_arrays_within_the_tolerance_are_renormalised_by_the_model():
+    from exact.model import LabeledPOMDP
+
+    model = LabeledPOMDP(states=("s", "t"), actions=("a",), observations=("o", "p"),
+                         transition=[[[0.5 + 1e-10, 0.5], [0.0, 1.0]]], emission=[[[1.0, 0.0], [0.3, 0.7]]],
+                         initial=[1.0, 0.0], propositions=(), labels=((), ()))
+    assert model.renormalised == ("transition row P(.|s='s', a='a')",)
+    assert model.transition[0][[0], :].sum() == pytest.approx(1.0, abs=1e-16)
+    with pytest.raises(InvalidModel, match=r"entry for 's' is 1.0000000001 \(a probability cannot exceed 1\)"):
+        LabeledPOMDP(states=("s", "t"), actions=("a",), observations=("o",),
+                     transition=[[[1 + 1e-10, 0.0], [0.0, 1.0]]], emission=[[[1.0], [1.0]]],
+                     initial=[1.0, 0.0], propositions=(), labels=((), ()))

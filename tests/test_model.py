@@ -238,3 +238,17 @@ def test_the_callers_sparse_matrix_is_not_modified():
     assert m.transition[0].nnz == 3
     np.testing.assert_array_equal(go.indptr, [0, 2, 4])
     np.testing.assert_array_equal(go.data, [0.0, 1.0, 0.5, 0.5])
+
+
+@pytest.mark.parametrize("name, problem", [
+    ("", "is empty"), (" ", "has leading or trailing whitespace"), ("s1 ", "has leading or trailing whitespace"),
+    ("s\x00", "holds the non-printable character U\\+0000"), ("s\ud800", "holds the non-printable character U\\+D800"),
+    ("a\tb", "holds the non-printable character U\\+0009"),
+])
+def test_names_must_be_printable_and_unpadded(name, problem):
+    """Issue 14: blank names, NUL, lone surrogates and names differing only by trailing spaces were accepted."""
+    from exact.model import LabeledPOMDP
+
+    with pytest.raises(InvalidModel, match=rf"state name .* {problem}"):
+        LabeledPOMDP(states=("s0", name), actions=("a",), observations=("o",), transition=[np.eye(2)],
+                     emission=[[[1.0], [1.0]]], initial=[1.0, 0.0], propositions=(), labels=((), ()))

@@ -181,3 +181,17 @@ def test_paper_example_reachable_product_matches_an_independent_bfs(goals, reach
         for a in range(3):
             out = {product.origin[v2][0]: pdense[a, v, v2] for v2 in np.flatnonzero(pdense[a, v])}
             assert out == {int(s2): dense[a, s, s2] for s2 in np.flatnonzero(dense[a, s])}
+
+
+def test_product_state_names_that_collide_are_refused():
+    """Issue 14: model state 'goal|x' with DFA state 'qn' and model state 'goal' with DFA state 'x|qn' would both be
+    the product state 'goal|x|qn'. The DFA moves to x|qn on p (true in 'goal') and stays in qn otherwise."""
+    model = LabeledPOMDP(states=("goal|x", "goal"), actions=("a",), observations=("o",),
+                         transition=[[[0.5, 0.5], [0.0, 1.0]]], emission=[[[1.0], [1.0]]], initial=[1.0, 0.0],
+                         propositions=("p",), labels=((), ("p",)))
+    dfa = DFA(states=("qn", "x|qn"), initial="qn", transitions={"qn": [("p", "x|qn"), ("!p", "qn")],
+                                                                 "x|qn": [("true", "x|qn")]},
+              final=(), secret=(), propositions=("p",))
+    with pytest.raises(InvalidModel, match=r"model state 'goal' with DFA state 'x\|qn' and model state 'goal\|x' with "
+                                           r"DFA state 'qn' both name the product state 'goal\|x\|qn'"):
+        build_product(model, dfa)
