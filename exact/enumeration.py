@@ -30,6 +30,7 @@ import numpy as np
 
 from .errors import EnumerationTooLarge
 from .operators import StepOperators, check_engine_arguments
+from .validation import parameter_array
 from .policy import FiniteStateController
 from .product import ProductPOMDP
 from .result import Evaluation, TimeConvention
@@ -144,7 +145,7 @@ def evaluate(
     ``grad_biased H = grad H + sum_y P(y) H(y) s_e(x_T(y))`` and likewise for P with w_y. Values are unchanged.
     """
     check_engine_arguments(convention, horizon, alpha, entropy_unit, gradient)
-    theta = np.asarray(theta, dtype=float)
+    theta = parameter_array(theta)
     if max_sequences is not None:
         estimate, exact = estimate_sequences(product, controller, theta, horizon, convention)
         if estimate > max_sequences:

@@ -28,6 +28,7 @@ import numpy as np
 
 from .errors import EnumerationTooLarge
 from .operators import StepOperators, check_engine_arguments
+from .validation import parameter_array
 from .policy import FiniteStateController
 from .product import ProductPOMDP
 from .result import Evaluation, TimeConvention
@@ -126,7 +127,7 @@ def evaluate_merged(
     ``progress(layer, nodes)``, called after each layer. ``result.nodes`` is the number of merged nodes built.
     """
     convention = check_engine_arguments(convention, horizon, alpha, entropy_unit, gradient)
-    theta = np.asarray(theta, dtype=float)
+    theta = parameter_array(theta)
     g = _Layers(product, controller, theta, horizon, convention)
     g.forward(product.initial, controller.initial_memory, max_nodes=max_nodes, progress=progress)
     X, A = g.pi.shape

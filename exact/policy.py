@@ -171,7 +171,7 @@ def last_observations_controller(
         if count > MAX_MEMORY_STATES:
             break
     if count > MAX_MEMORY_STATES:
-        raise InvalidModel(
+        raise InvalidArgument(
             f"memory length K = {K} over {O} observations gives more than {MAX_MEMORY_STATES} memory states; "
             f"use a smaller K"
         )

@@ -29,7 +29,7 @@ def shown(value) -> str:
     """``repr(value)``, shortened to about :data:`SHOWN_CHARACTERS` characters; a huge integer is described by
     its number of digits (Python refuses to print integers of more than 4300 digits)."""
     if isinstance(value, numbers.Integral) and not isinstance(value, bool) and abs(int(value)) > 10 ** 40:
-        return f"an integer of about {int(abs(int(value)).bit_length() * math.log10(2)) + 1} digits"
+        return f"an integer of about {int(math.log10(abs(int(value)))) + 1} digits"
     try:
         text = repr(value)
     except Exception:  # a repr that fails (numpy huge arrays do not, a user's object might)
@@ -68,14 +68,15 @@ def horizon(value, *, least: int = 0, convention: str = "") -> int:
 
 def real_number(value, name: str, *, positive: bool = False) -> float:
     """``value`` as a finite float (a real number, not a bool or a string); ``positive`` asks for > 0."""
+    rule = f"{name} must be a finite number{' > 0' if positive else ''}"
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise InvalidArgument(f"{name} must be a finite number; got {shown(value)} ({type(value).__name__})")
+        raise InvalidArgument(f"{rule}; got {shown(value)} ({type(value).__name__})")
     try:
         number = float(value)
     except OverflowError:
         number = math.inf
     if not math.isfinite(number) or (positive and not number > 0):
-        raise InvalidArgument(f"{name} must be a finite number{' > 0' if positive else ''}; got {shown(value)}")
+        raise InvalidArgument(f"{rule}; got {shown(value)}")
     return number
 
 

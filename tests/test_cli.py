@@ -93,3 +93,98 @@ def test_force_lifts_the_budget(capsys):
     assert "--force" in capsys.readouterr().err
     out = run_json(capsys, "evaluate", "--horizon", "6", "--max-nodes", "10", "--force", "--json")
     assert out["sequences"] == 38022  # the tree engine's count at T = 6 (benchmarks/exact_engine.py)
+
+
+# ------------------------------------------------------------------------------------------ issue 14: bad input
+
+
+@pytest.fixture
+def junk(tmp_path):
+    """Files that are not what an option expects."""
+    import os
+
+    (tmp_path / "afile").write_text("x")
+    os.mkfifo(tmp_path / "fifo")
+    (tmp_path / "string.json").write_text('"x"')
+    (tmp_path / "dict.json").write_text('{"a": 1}')
+    (tmp_path / "deep.json").write_text("[" * 100_000 + "]" * 100_000)
+    np.save(tmp_path / "complex.npy", np.zeros((57, 3)) + 1j)
+    np.save(tmp_path / "empty.npy", np.zeros(0))
+    (tmp_path / "broken.npy").write_bytes(b"")
+    return tmp_path
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["evaluate", "--out", "{d}/afile"], "--out: '{d}/afile' exists and is not a directory"),
+    (["evaluate", "--out", "{d}/afile/sub"], "--out: cannot create the directory '{d}/afile/sub' (Not a directory)"),
+    (["export", "--format", "prism", "--what", "pomdp", "--out", "{d}"], "--out: '{d}' is a directory; give the file"),
+    (["export", "--format", "drn", "--what", "pomdp", "--out", "{d}/afile/x.drn"], "--out: '{d}/afile' exists and is not a"),
+    (["reproduce", "--iterations", "1", "--out", "{d}/afile"], "--out: '{d}/afile' exists and is not a directory"),
+    (["evaluate", "--model", "{d}/fifo"], "{d}/fifo: not a regular file"),
+    (["evaluate", "--theta", "{d}/fifo"], "--theta: '{d}/fifo' is not a regular file"),
+    (["evaluate", "--theta", "{d}/string.json"], "--theta: theta must be an array of numbers; got str 'x'"),
+    (["evaluate", "--theta", "{d}/dict.json"], "--theta: theta must be an array of numbers; got dict"),
+    (["evaluate", "--theta", "{d}/deep.json"], "--theta: cannot read '{d}/deep.json' as .npy or a JSON nested list "
+                                               "(nested too deeply)"),
+    (["evaluate", "--theta", "{d}/complex.npy"], "--theta: theta must be an array of numbers; it holds complex"),
+    (["evaluate", "--theta", "{d}/empty.npy"], "has shape (0,); this controller needs (57, 3)"),
+    (["evaluate", "--theta", "{d}/broken.npy"], "--theta: cannot read '{d}/broken.npy' as .npy"),
+    (["evaluate", "--horizon", "1000000"], "--horizon: horizon must be a whole number >= 0 for observe-last (at most "
+                                           "100,000); got 1000000"),
+    (["evaluate", "--alpha", "nan"], "--alpha: alpha must be a finite number; got nan"),
+    (["optimize", "--step", "inf", "--iterations", "1"], "--step: step must be a finite number > 0; got inf"),
+    (["evaluate", "--exact", "--digits", "100000"], "--digits: digits must be a whole number >= 1 (at most 10,000)"),
+    (["evaluate", "--memory", "100"], "--memory: memory length K = 100 over 7 observations gives more than"),
+    (["evaluate", "--task", "X " * 500 + "a"], "nests deeper than 100 levels"),
+    (["dfa", " & ".join(f"G F p{i}" for i in range(10))], "its translation would take too long"),
+])
+def test_bad_input_is_one_line_and_exit_status_2(capsys, junk, argv, message):
+    """Issue 14: each of these ended in a traceback (FileExistsError, NotADirectoryError, IsADirectoryError, EOFError,
+    TypeError, RecursionError, ...) or hung (a FIFO, --digits 100000)."""
+    argv = [a.format(d=junk) for a in argv]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("exact-perception: error: ") and message.format(d=junk) in err
+    assert "Traceback" not in err
+
+
+def test_an_internal_error_shows_its_traceback_and_asks_for_a_report(capsys, monkeypatch):
+    from exact.cli import REPORT
+    from exact.cli import evaluate as evaluate_command
+
+    def broken(*args, **kwargs):
+        raise ZeroDivisionError("a bug")
+
+    monkeypatch.setattr(evaluate_command, "evaluate", broken)
+    assert main(["evaluate", "--horizon", "1"]) == 1
+    err = capsys.readouterr().err
+    assert "Traceback" in err and "ZeroDivisionError: a bug" in err and err.rstrip().endswith(REPORT)
+
+
+def test_parallel_runs_write_byte_identical_json(tmp_path):
+    """Issue 14: the same inputs give byte-identical JSON across processes run at once, each in its own temporary
+    directory (and nothing is written outside --out)."""
+    import os
+
+    commands = [["evaluate", "--horizon", "3", "--json"], ["optimize", "--horizon", "2", "--iterations", "3", "--json",
+                                                            "--no-progress"],
+                ["optimize", "--horizon", "2", "--iterations", "2", "--gradient", "sampled", "--samples", "50",
+                 "--seed", "7", "--json", "--no-progress"]]
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    for command in commands:
+        runs = []
+        for k in range(3):
+            folder = tmp_path / f"{command[0]}-{len(command)}-{k}"
+            folder.mkdir()
+            runs.append((folder, subprocess.Popen([sys.executable, "-m", "exact", *command, "--out", "out"],
+                                                  cwd=folder, env=env, stdout=subprocess.PIPE,
+                                                  stderr=subprocess.PIPE)))
+        outputs = []
+        for folder, process in runs:
+            stdout, stderr = process.communicate(timeout=300)
+            assert process.returncode == 0, stderr.decode()
+            written = sorted(p.name for p in (folder / "out").iterdir())
+            assert sorted(p.name for p in folder.iterdir()) == ["out"]  # nothing outside --out
+            json_file = next(name for name in written if name.endswith(".json"))
+            outputs.append((stdout, (folder / "out" / json_file).read_bytes()))
+        assert outputs[0][0].startswith(b"{") and all(out == outputs[0] for out in outputs)

@@ -138,7 +138,7 @@ def test_memory_length_as_a_whole_float_is_accepted():
 def test_too_many_memory_states_is_refused_up_front():
     # 7 observations, K = 8: 1 + 7 + ... + 7^8 = 6,725,601 > 1,000,000
     assert MAX_MEMORY_STATES == 1_000_000
-    with pytest.raises(InvalidModel, match=r"K = 8 over 7 observations gives more than 1000000 memory states"):
+    with pytest.raises(InvalidArgument, match=r"K = 8 over 7 observations gives more than 1000000 memory states"):
         last_observations_controller(OBS7, ("a",), 8)
 
 

@@ -161,7 +161,7 @@ def theta_from_args(args, shape) -> np.ndarray:
     except (ValueError, OSError, EOFError, RecursionError, UnicodeDecodeError) as err:
         reason = "nested too deeply" if isinstance(err, RecursionError) else shown(str(err))
         raise UsageError(f"--theta: cannot read {str(path)!r} as .npy or a JSON nested list ({reason})") from None
-    theta = parameter_array(raw, "--theta")
+    theta = parameter_array(raw, "theta")
     if theta.shape != tuple(shape):
         raise UsageError(f"--theta: {str(path)!r} has shape {theta.shape}; this controller needs {tuple(shape)}")
     return theta
