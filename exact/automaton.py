@@ -38,9 +38,11 @@ from .errors import InvalidAutomaton
 from .model import _names
 from .validation import MAX_NESTING, shown
 
-#: A state whose guards read at most this many propositions is checked on their truth tables (2^k letters at
-#: once); a state reading more is checked with sympy's SAT solver, one call per pair of guards.
-TRUTH_TABLE_PROPOSITIONS = 16
+#: A state whose guards read at most this many propositions is checked on their truth tables (2^k letters, in
+#: vectorised blocks of 2^16: about a second at 22); a state reading more is checked with sympy's SAT solver, one
+#: call per pair of guards, which can take long on guards such as 23-term equivalence chains.
+TRUTH_TABLE_PROPOSITIONS = 22
+_BLOCK_PROPOSITIONS = 16
 #: :func:`guard_text` writes shortest sums of products over at most this many propositions.
 SHORTEST_GUARD_PROPOSITIONS = 6
 
@@ -67,21 +69,25 @@ class Guard:
     labels: frozenset | None = None
     over: tuple[str, ...] = ()
 
-    def table(self, propositions: Sequence[str]) -> np.ndarray:
-        """The guard's value on every letter of 2^``propositions`` (which contain :attr:`propositions`), letter k
-        holding ``propositions[j]`` iff bit j of k is set."""
+    def table(self, propositions: Sequence[str], fixed: Mapping[str, bool] | None = None) -> np.ndarray:
+        """The guard's value on every letter of 2^``propositions``, letter k holding ``propositions[j]`` iff bit j of
+        k is set, with the propositions of ``fixed`` set to their values (together they contain
+        :attr:`propositions`)."""
+        fixed = fixed or {}
         codes = np.arange(2 ** len(propositions))
         bit = {p: (codes >> j & 1).astype(bool) for j, p in enumerate(propositions)}
         if self.labels is not None:
             index = {p: j for j, p in enumerate(propositions)}
             out = np.zeros(codes.size, dtype=bool)
             for label in self.labels:
-                out[sum(1 << index[p] for p in label)] = True
+                if all((p in label) == value for p, value in fixed.items()):
+                    out[sum(1 << index[p] for p in label if p in index)] = True
             absent = [p for p in propositions if p not in self.over]  # the guard holds only where they are false
             for p in absent:
                 out &= ~bit[p]
             return out
-        return self._run(lambda name: bit[name], lambda value: np.full(codes.size, value))
+        return self._run(lambda name: bit[name] if name in bit else np.full(codes.size, fixed[name]),
+                         lambda value: np.full(codes.size, value))
 
     def holds(self, label: frozenset) -> bool:
         """The guard's value on one label (a set of propositions)."""
@@ -409,27 +415,35 @@ class DFA:
 
     @staticmethod
     def _check_row(q: str, row, propositions) -> tuple | None:
-        """Check that the guards of state ``q`` are deterministic and complete; returns ``(read, targets)`` with
-        ``targets[k]`` = the target on letter k over the propositions ``read`` the row reads, or None for a row
-        reading more than :data:`TRUTH_TABLE_PROPOSITIONS` (then decided by SAT, pair by pair)."""
+        """Check that the guards of state ``q`` are deterministic and complete, on the truth tables of the guards
+        over the propositions ``read`` the row reads (by blocks of 2^16 letters beyond 16 of them; by SAT beyond
+        :data:`TRUTH_TABLE_PROPOSITIONS`). Returns ``(read, targets)`` with ``targets[k]`` = the target on letter k,
+        or None when the row reads more than 16 propositions (:meth:`step` then evaluates the guards)."""
         read = tuple(p for p in propositions if any(p in g.propositions or g.labels is not None for g, _, _ in row))
         if len(read) > TRUTH_TABLE_PROPOSITIONS:
             _check_row_by_sat(q, row, propositions)
             return None
-        values = np.array([g.table(read) for g, _, _ in row])  # (guards, letters)
-        cover = values.sum(axis=0)
-        if (cover > 1).any():
-            # the first overlapping pair (i, j), as a pairwise check would find it
-            i = next(i for i in range(len(row)) if (values[i] & values[i + 1:]).any())
-            j = i + 1 + int(np.flatnonzero((values[i] & values[i + 1:]).any(axis=1))[0])
-            k = int(np.flatnonzero(values[i] & values[j])[0])
-            raise InvalidAutomaton(
-                f"DFA state {q!r} is not deterministic: guards {row[i][2]!r} and {row[j][2]!r} overlap, "
-                f"e.g. on label {_letter_text(k, read)}"
-            )
-        if (cover == 0).any():
-            k = int(np.flatnonzero(cover == 0)[0])
-            raise InvalidAutomaton(f"DFA state {q!r} is not complete: no guard covers label {_letter_text(k, read)}")
+        low, high = read[:_BLOCK_PROPOSITIONS], read[_BLOCK_PROPOSITIONS:]
+        for block in range(2 ** len(high)):
+            fixed = {p: bool(block >> j & 1) for j, p in enumerate(high)}
+            values = np.array([g.table(low, fixed) for g, _, _ in row])  # (guards, letters of the block)
+            cover = values.sum(axis=0)
+            shift = block << len(low)
+            if (cover > 1).any():
+                # the first overlapping pair (i, j), as a pairwise check would find it
+                i = next(i for i in range(len(row)) if (values[i] & values[i + 1:]).any())
+                j = i + 1 + int(np.flatnonzero((values[i] & values[i + 1:]).any(axis=1))[0])
+                k = shift + int(np.flatnonzero(values[i] & values[j])[0])
+                raise InvalidAutomaton(
+                    f"DFA state {q!r} is not deterministic: guards {row[i][2]!r} and {row[j][2]!r} overlap, "
+                    f"e.g. on label {_letter_text(k, read)}"
+                )
+            if (cover == 0).any():
+                k = shift + int(np.flatnonzero(cover == 0)[0])
+                raise InvalidAutomaton(f"DFA state {q!r} is not complete: no guard covers label "
+                                       f"{_letter_text(k, read)}")
+        if high:
+            return None
         targets = np.array([t for _, t, _ in row])[values.argmax(axis=0)]
         return read, tuple(int(t) for t in targets)
 

@@ -24,6 +24,7 @@ from threadpoolctl import ThreadpoolController
 from .enumeration import DEFAULT_MAX_SEQUENCES
 from .enumeration import evaluate as evaluate_tree
 from .errors import InvalidArgument
+from .validation import shown, whole_number
 from .merged import DEFAULT_MAX_NODES, evaluate_merged
 from .policy import FiniteStateController
 from .product import ProductPOMDP
@@ -55,7 +56,10 @@ def evaluate(
     """
     common = dict(convention=convention, alpha=alpha, entropy_unit=entropy_unit, gradient=gradient)
     if engine not in ENGINES:
-        raise InvalidArgument(f"unknown engine {engine!r} (known: {', '.join(ENGINES)})")
+        raise InvalidArgument(f"unknown engine {shown(engine)} (known: {', '.join(ENGINES)})")
+    for name, budget in (("max_sequences", max_sequences), ("max_nodes", max_nodes)):
+        if budget is not None:
+            whole_number(budget, name, least=0)
     with _blas_threads().limit(limits=1, user_api="blas"):
         if engine == "merged":
             return evaluate_merged(product, controller, theta, horizon, max_nodes=max_nodes, progress=progress,

@@ -45,6 +45,8 @@ from .validation import horizon as check_horizon, parameter_array, real_number, 
 BASELINES = (None, "leave-one-out")
 SUCCESS_ESTIMATORS = ("posterior", "indicator")
 GRADIENTS = ("true", "biased")
+#: Most sequences one estimate draws (more would take hours; a larger count is a mistake).
+MAX_SAMPLES = 100_000_000
 #: Largest number of sequences drawn in one vectorised pass; larger batches are drawn in chunks of this size (their
 #: (chunk, states) arrays stay in cache: about 4x the samples per second of one pass at M = 10^5 on the example).
 SAMPLE_CHUNK = 4096
@@ -58,7 +60,7 @@ def _check_choice(name: str, value, known: tuple) -> None:
 def _check_samples(samples) -> int:
     if isinstance(samples, float):  # a float count is a mistake even when integral
         raise InvalidArgument(f"samples must be a whole number >= 2 (standard errors need two); got {samples!r}")
-    return whole_number(samples, "samples", least=2, where="(standard errors need two)")
+    return whole_number(samples, "samples", least=2, most=MAX_SAMPLES, where="(standard errors need two)")
 
 
 def generator(rng: np.random.Generator | int | None) -> np.random.Generator:

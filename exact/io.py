@@ -64,7 +64,7 @@ _PROBLEM_DEFAULTS = {f.name: f.default for f in dataclasses.fields(Problem) if f
 _PROPOSITION = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 #: A probability written as a string: a decimal (``0.25``, ``1e-3``) or a fraction (``1/3``), ASCII digits only, no
 #: underscores, no spaces, exponents of at most 4 digits.
-_NUMBER_TEXT = re.compile(r"-?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]{1,4})?(?:/[0-9]+)?")
+_NUMBER_TEXT = re.compile(r"-?(?:[0-9]+/[0-9]+|(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]{1,4})?)")
 #: Longest integer literal (in digits) and longest probability string a model file may hold.
 MAX_INTEGER_DIGITS = 100
 MAX_NUMBER_CHARACTERS = 400
@@ -353,6 +353,9 @@ class _Reader:
                 p = Fraction(text if text is not None else value)
         except ZeroDivisionError:
             raise self.fail(path, f"{shown(text)} is not a probability (division by zero)") from None
+        except ValueError:  # a form the pattern lets through but Fraction does not read
+            raise self.fail(path, f"{shown(text)} is not a probability (write a number, or a string such as "
+                                  f"\"1/3\" or \"0.25\")") from None
         written = shown(value) if isinstance(value, str) else getattr(value, "text", "") or shown(value)
         if p < 0:
             raise self.fail(path, f"probability {written} is negative")
@@ -409,11 +412,11 @@ class _Reader:
         automaton = None if formulas else self.automaton(data["automaton"], "automaton", propositions)
         if automaton is not None:
             self.product_names(states, automaton.states)
+        written = self.string(data.get("convention", TimeConvention.OBSERVE_LAST.value), "convention")
         try:
-            convention = TimeConvention(self.string(data.get("convention", TimeConvention.OBSERVE_LAST.value),
-                                                    "convention"))
+            convention = TimeConvention(written)
         except ValueError:
-            raise self.fail("convention", f"unknown convention {data['convention']!r} (known: "
+            raise self.fail("convention", f"unknown convention {shown(written)} (known: "
                                           f"{', '.join(c.value for c in TimeConvention)})") from None
         controller_actions = actions
         if "controller_actions" in data:

@@ -37,6 +37,8 @@ STATUS_MESSAGES = {
 METHODS = ("exact", "sampled")
 #: Samples per iteration of ``method="sampled"`` when not given (the paper's M).
 DEFAULT_SAMPLES = 1000
+#: Most descent steps one call accepts (a larger count is a mistake, not a long run).
+MAX_ITERATIONS = 10_000_000
 
 
 def history_entry(iteration: int, ev: Evaluation | SampledEvaluation) -> dict:
@@ -93,7 +95,7 @@ def minimize_objective(
     """
     if method not in METHODS:
         raise InvalidArgument(f"unknown method {shown(method)} (known: {', '.join(METHODS)})")
-    iterations = whole_number(iterations, "iterations", least=0)
+    iterations = whole_number(iterations, "iterations", least=0, most=MAX_ITERATIONS)
     step = real_number(step, "step", positive=True)
     if gtol is not None:
         gtol = real_number(gtol, "gtol")

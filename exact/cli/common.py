@@ -23,7 +23,7 @@ from ..ltlf import task_secret_dfa
 from ..problem import Problem
 from ..product import build_product
 from ..result import Evaluation
-from ..validation import parameter_array, shown
+from ..validation import parameter_array, real_number, shown
 
 
 class UsageError(ExactError):
@@ -98,7 +98,7 @@ class Settings:
         pr = self.problem
         self.horizon = pr.horizon if args.horizon is None else args.horizon
         self.memory = pr.memory if args.memory is None else args.memory
-        self.alpha = pr.alpha if args.alpha is None else args.alpha
+        self.alpha = real_number(pr.alpha if args.alpha is None else args.alpha, "alpha")
         self.controller = pr.controller(self.memory)
         self.theta = theta_from_args(args, self.controller.parameter_shape)
         if args.out is not None:

@@ -35,10 +35,12 @@ from .syntax import Formula, InvalidFormula, as_formula
 
 #: The translation enumerates the 2^|P| letters over the formula's propositions P; more than this many is refused.
 MAX_PROPOSITIONS = 12
-#: Budget of the translation in work units (one a progression computed, a term of a state stepped, or a pair of
-#: DNF terms combined; about 1-2 s on one core): a formula whose translation needs more is refused with what was
-#: explored, rather than left to run for minutes.
-MAX_WORK = 100_000
+#: Budget of the translation in work units (:data:`PROGRESSION_COST` a progression computed, one a term of a state
+#: stepped, a pair of DNF terms combined, a subsumption test; 1-2 s on one core: F p0 & ... & F p6 needs 155,648): a formula whose
+#: translation needs more is refused with what was explored, rather than left to run for minutes.
+MAX_WORK = 200_000
+#: Work units of one progression of a subformula through a letter (measured: about four subsumption tests).
+PROGRESSION_COST = 4
 
 
 class _OverBudget(Exception):
@@ -48,25 +50,6 @@ _Term = frozenset  # of atoms: 2 * node + 1 for S(node), 2 * node for W(node)
 _Dnf = frozenset  # of terms; frozenset() is false, frozenset({frozenset()}) is true
 _TRUE: _Dnf = frozenset({frozenset()})
 _FALSE: _Dnf = frozenset()
-
-
-def _irredundant(terms) -> _Dnf:
-    """The DNF with terms that contain another term removed, and W(f) dropped from a term holding S(f)
-    (S(f) implies W(f))."""
-    cleaned = {frozenset(a for a in t if not (a % 2 == 0 and a + 1 in t)) for t in terms}
-    kept: list[frozenset] = []
-    for t in sorted(cleaned, key=len):
-        if not any(k <= t for k in kept):
-            kept.append(t)
-    return frozenset(kept)
-
-
-def _or(x: _Dnf, y: _Dnf) -> _Dnf:
-    return _irredundant(x | y)
-
-
-def _and(x: _Dnf, y: _Dnf) -> _Dnf:
-    return _irredundant(a | b for a in x for b in y)
 
 
 _DUAL = {"&": "|", "|": "&", "X": "WX", "WX": "X", "U": "R", "R": "U", "F": "G", "G": "F"}
@@ -89,9 +72,23 @@ class _Progression:
         if self.work > MAX_WORK:
             raise _OverBudget
 
+    def _irredundant(self, terms) -> _Dnf:
+        """The DNF with terms that contain another term removed, and W(f) dropped from a term holding S(f)
+        (S(f) implies W(f)); each candidate term costs one unit per term kept before it."""
+        cleaned = {frozenset(a for a in t if not (a % 2 == 0 and a + 1 in t)) for t in terms}
+        kept: list[frozenset] = []
+        for t in sorted(cleaned, key=len):
+            self._spend(1 + len(kept))
+            if not any(k <= t for k in kept):
+                kept.append(t)
+        return frozenset(kept)
+
+    def _or(self, x: _Dnf, y: _Dnf) -> _Dnf:
+        return self._irredundant(x | y)
+
     def _and(self, x: _Dnf, y: _Dnf) -> _Dnf:
         self._spend(len(x) * len(y))
-        return _and(x, y)
+        return self._irredundant(a | b for a in x for b in y)
 
     def _node(self, op: str, children: tuple[int, ...] = (), name: str = "") -> int:
         key = (op, children, name)
@@ -132,7 +129,7 @@ class _Progression:
         key = (node, letter)
         if key in self._memo:
             return self._memo[key]
-        self._spend(1)
+        self._spend(PROGRESSION_COST)
         op, children, name = self.nodes[node]
         if op == "true":
             out = _TRUE
@@ -143,17 +140,17 @@ class _Progression:
         elif op == "&":
             out = self._and(self.prog(children[0], letter), self.prog(children[1], letter))
         elif op == "|":
-            out = _or(self.prog(children[0], letter), self.prog(children[1], letter))
+            out = self._or(self.prog(children[0], letter), self.prog(children[1], letter))
         elif op in ("X", "WX"):
             out = frozenset({frozenset({2 * children[0] + (op == "X")})})
         elif op in ("U", "F"):
             now = self.prog(children[-1], letter)
             keep = _TRUE if op == "F" else self.prog(children[0], letter)
-            out = _or(now, self._and(keep, frozenset({frozenset({2 * node + 1})})))
+            out = self._or(now, self._and(keep, frozenset({frozenset({2 * node + 1})})))
         else:  # R, G
             now = self.prog(children[-1], letter)
             keep = _FALSE if op == "G" else self.prog(children[0], letter)
-            out = self._and(now, _or(keep, frozenset({frozenset({2 * node})})))
+            out = self._and(now, self._or(keep, frozenset({frozenset({2 * node})})))
         self._memo[key] = out
         return out
 
@@ -168,7 +165,7 @@ class _Progression:
                 conjunction = self._and(conjunction, self.prog(atom // 2, letter))
                 if not conjunction:
                     break
-            out = _or(out, conjunction)
+            out = self._or(out, conjunction)
         return out
 
 
@@ -189,7 +186,8 @@ def ltlf_table(formula: Formula | str, propositions: Sequence[str] | None = None
         )
     alphabet = letters(props)
     progression = _Progression(formula)
-    estimate = len(progression.nodes) * len(alphabet)  # each subformula progressed through each letter, at least
+    # each subformula is progressed through each letter at least once
+    estimate = PROGRESSION_COST * len(progression.nodes) * len(alphabet)
     if estimate > MAX_WORK:
         raise InvalidFormula(
             f"formula {shown(str(formula))}: its translation would take too long: its {len(progression.nodes)} "
@@ -224,14 +222,15 @@ def task_secret_dfa(task: Formula | str, secret: Formula | str | None = None,
     """One minimal DFA for a task formula and a secret formula: F = states after the traces that satisfy the task,
     F_sec = states after those that satisfy the secret (:func:`exact.automaton.product_dfa` of the two
     :func:`ltlf_dfa`). Without a secret, F_sec is empty."""
-    task_dfa = ltlf_dfa(task, propositions)
     if secret is None:
-        return task_dfa
-    read = as_formula(task).propositions | as_formula(secret).propositions
+        return ltlf_dfa(task, propositions)
+    task, secret = as_formula(task, propositions), as_formula(secret, propositions)  # both read before any work
+    read = task.propositions | secret.propositions
     if len(read) > MAX_PROPOSITIONS:  # the product enumerates the letters over both formulas' propositions
         raise InvalidFormula(
             f"the task and the secret use {len(read)} propositions together; their product enumerates the 2^|P| "
             f"letters and accepts at most {MAX_PROPOSITIONS}"
         )
+    task_dfa = ltlf_dfa(task, propositions)
     secret_dfa = ltlf_dfa(secret, propositions)
     return product_dfa(task_dfa, secret_dfa)
