@@ -21,7 +21,7 @@ import numpy as np
 
 from exact.enumeration import evaluate as evaluate_tree
 from exact.examples import load_example
-from exact.merged import evaluate_merged
+from exact.engines import evaluate as evaluate_engine
 
 TARGETS = {5: 0.005, 10: 1.0, 12: 10.0}  # seconds per value+gradient, merged engine, paper semantics
 
@@ -72,8 +72,7 @@ def main() -> None:
             out = {}
 
             def run():
-                out["ev"] = evaluate_tree(problem.product, controller, theta, horizon,
-                                          convention=problem.convention, max_sequences=None)
+                out["ev"] = evaluate_tree(problem.product, controller, theta, horizon, max_sequences=None)
 
             seconds = best_time(run, args.repeats if horizon < 8 else 1)
             n = out["ev"].sequences
@@ -89,8 +88,7 @@ def main() -> None:
     theta = np.random.default_rng(0).normal(size=controller.parameter_shape)
     for horizon in range(3, args.merged_max + 1):
         def run():
-            return evaluate_merged(problem.product, controller, theta, horizon, convention=problem.convention,
-                                   max_nodes=None)
+            return evaluate_engine(problem.product, controller, theta, horizon, engine="merged", max_nodes=None)
 
         seconds = best_time(run, args.repeats if horizon < 10 else 1)
         peak, ev = peak_memory(run)

@@ -5,7 +5,7 @@ Run:  python benchmarks/rational.py [--max-horizon 5] [--repeats 5]
 For each semantics and T = 3..max-horizon: the rational engine (:func:`exact.rational.evaluate_rational`, the
 uniform policy as Fractions, P exact and the law of the posterior from which H is a closed form), its per-sequence
 variant (:func:`exact.rational.sequence_posteriors`, no merging), and, as the baseline in the same process, the float
-engines at theta = 0 (:func:`exact.enumeration.evaluate`, the tree; :func:`exact.merged.evaluate_merged`), each one
+engines at theta = 0 (:func:`exact.enumeration.evaluate`, the tree; :func:`exact.engines.evaluate` with ``engine="merged"``, compile + evaluate), each one
 value+gradient call. The rational time excludes the one-off lift of the product (reported once) and the digits of H
 (reported at T = 5). Best of ``repeats`` runs after a warm-up.
 """
@@ -20,7 +20,7 @@ from exact_engine import best_time  # benchmarks/exact_engine.py: best of n runs
 from exact.enumeration import evaluate as evaluate_tree
 from exact.examples import load_example
 from exact.examples.uav_ground_robot import rational_model
-from exact.merged import evaluate_merged
+from exact.engines import evaluate as evaluate_engine
 from exact.policy import TabularController
 from exact.rational import evaluate_rational, rational_product, sequence_posteriors
 
@@ -43,11 +43,11 @@ def main() -> None:
         uniform = TabularController.uniform(softmax)
         for horizon in range(3, args.max_horizon + 1):
             out = {}
-            kw = dict(convention=problem.convention)
-            tree = best_time(lambda: evaluate_tree(problem.product, softmax, theta, horizon, **kw), args.repeats)
-            merged = best_time(lambda: evaluate_merged(problem.product, softmax, theta, horizon, **kw), args.repeats)
-            rational = best_time(lambda: out.update(ev=evaluate_rational(exact, uniform, horizon, **kw)), args.repeats)
-            listed = best_time(lambda: sequence_posteriors(exact, uniform, horizon, **kw), args.repeats)
+            tree = best_time(lambda: evaluate_tree(problem.product, softmax, theta, horizon), args.repeats)
+            merged = best_time(lambda: evaluate_engine(problem.product, softmax, theta, horizon, engine="merged"),
+                               args.repeats)
+            rational = best_time(lambda: out.update(ev=evaluate_rational(exact, uniform, horizon)), args.repeats)
+            listed = best_time(lambda: sequence_posteriors(exact, uniform, horizon), args.repeats)
             ev = out["ev"]
             print(f"| {semantics} | {horizon} | {ev.sequences} | {ev.nodes} | {tree * 1e3:.2f} | {merged * 1e3:.2f} | "
                   f"{rational * 1e3:.1f} | {listed * 1e3:.1f} | {rational / tree:.0f} | {rational / merged:.0f} | "

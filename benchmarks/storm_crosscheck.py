@@ -62,21 +62,21 @@ def main() -> None:
     print("|---|---|---|---|---|---|---|---|---|---|")
     for semantics in ("paper", "authors-code"):
         problem = load_example("uav-ground-robot", goals="overlapping", semantics=semantics)
-        product, controller, convention = problem.product, problem.controller(), problem.convention
+        product, controller = problem.product, problem.controller()
         theta = np.random.default_rng(0).normal(size=controller.parameter_shape)
         twin, uniform = rational_product(product, rational_model("overlapping")), TabularController.uniform(controller)
         for horizon in range(args.min_horizon, args.max_horizon + 1):
-            engine, ev = best_time(lambda: evaluate(product, controller, theta, horizon, convention=convention,
+            engine, ev = best_time(lambda: evaluate(product, controller, theta, horizon,
                                                     max_sequences=None), args.repeats)
 
-            merged, _ = best_time(lambda: evaluate_with(product, controller, theta, horizon, convention=convention,
+            merged, _ = best_time(lambda: evaluate_with(product, controller, theta, horizon,
                                                         engine="merged", max_nodes=None), args.repeats)
 
             def chain():
-                return induced_dtmc(product, controller, theta, horizon, convention=convention)
+                return induced_dtmc(product, controller, theta, horizon)
 
             def storm(writer, model_format, exact=False):
-                dtmc = (induced_dtmc(product, uniform, None, horizon, convention=convention, tables=twin)
+                dtmc = (induced_dtmc(product, uniform, None, horizon, tables=twin)
                         if exact else chain())
                 if exact:
                     forward_probabilities(dtmc)

@@ -1,6 +1,8 @@
 """One entry point for the exact engines: ``evaluate(..., engine="merged" | "tree")``.
 
-- ``merged`` (default): :func:`exact.merged.evaluate_merged`, layers of merged (memory, belief) nodes; fast.
+- ``merged`` (default): :func:`exact.graph.compile_graph` then :meth:`~exact.graph.SequenceGraph.evaluate`, the
+  graph of merged (memory, belief) nodes; fast. To evaluate one problem at many thetas, compile the graph once
+  yourself (the optimizers do).
 - ``tree``: :func:`exact.enumeration.evaluate`, one leaf per observation-action sequence; the simple oracle the
   merged engine is tested against (``tests/test_merged.py``).
 
@@ -23,11 +25,11 @@ from threadpoolctl import ThreadpoolController
 
 from .enumeration import DEFAULT_MAX_SEQUENCES
 from .enumeration import evaluate as evaluate_tree
-from .errors import InvalidModel
-from .merged import DEFAULT_MAX_NODES, evaluate_merged
+from .errors import InvalidArgument
+from .graph import DEFAULT_MAX_NODES, compile_graph
 from .policy import FiniteStateController
 from .product import ProductPOMDP
-from .result import Evaluation, TimeConvention
+from .result import Evaluation, TimeConvention, product_convention
 
 ENGINES = ("merged", "tree")
 DEFAULT_ENGINE = "merged"
@@ -40,7 +42,7 @@ def evaluate(
     horizon: int,
     *,
     engine: str = DEFAULT_ENGINE,
-    convention: TimeConvention | str = TimeConvention.OBSERVE_LAST,
+    convention: TimeConvention | str | None = None,
     alpha: float = 1.0,
     entropy_unit: str = "bits",
     gradient: str = "true",
@@ -50,17 +52,25 @@ def evaluate(
 ) -> Evaluation:
     """Exact H(Z_T|Y), P(W_T=1) and their gradients with the chosen engine (see the module docstring).
 
+    The time convention is the product's own (``product.convention``); ``convention``, where given, is a check
+    only: a different one raises :class:`~exact.errors.InvalidArgument`.
     ``max_sequences`` bounds the tree engine, ``max_nodes`` the merged one (``None`` lifts a bound); ``progress``
     (merged only) is called with (layer, nodes) after each layer.
     """
-    common = dict(convention=convention, alpha=alpha, entropy_unit=entropy_unit, gradient=gradient)
     if engine not in ENGINES:
-        raise InvalidModel(f"unknown engine {engine!r} (known: {', '.join(ENGINES)})")
-    with _blas_threads().limit(limits=1, user_api="blas"):
+        raise InvalidArgument(f"unknown engine {engine!r} (known: {', '.join(ENGINES)})")
+    product_convention(product, convention)
+    objective = dict(alpha=alpha, entropy_unit=entropy_unit, gradient=gradient)
+    with single_blas_thread():
         if engine == "merged":
-            return evaluate_merged(product, controller, theta, horizon, max_nodes=max_nodes, progress=progress,
-                                   **common)
-        return evaluate_tree(product, controller, theta, horizon, max_sequences=max_sequences, **common)
+            graph = compile_graph(product, controller, horizon, max_nodes=max_nodes, progress=progress)
+            return graph.evaluate(theta, **objective)
+        return evaluate_tree(product, controller, theta, horizon, max_sequences=max_sequences, **objective)
+
+
+def single_blas_thread():
+    """A context in which BLAS runs on one thread (module docstring); the caller's setting is restored after."""
+    return _blas_threads().limit(limits=1, user_api="blas")
 
 
 @lru_cache(maxsize=1)

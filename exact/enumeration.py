@@ -45,8 +45,8 @@ _COUNT_LAYER_LIMIT = 500
 class _Tree(StepOperators):
     """One enumeration: the shared operators plus the accumulators of the depth-first expansion."""
 
-    def __init__(self, product, controller, theta, horizon, convention):
-        super().__init__(product, controller, theta, horizon, convention)
+    def __init__(self, product, controller, theta, horizon):
+        super().__init__(product, controller, controller.action_probabilities(theta), horizon)
         X, A = self.pi.shape
         self.edge_entropy = np.zeros(X * A)
         self.edge_success = np.zeros(X * A)
@@ -100,12 +100,13 @@ def estimate_sequences(
     controller: FiniteStateController,
     theta: np.ndarray,
     horizon: int,
-    convention: TimeConvention | str = TimeConvention.OBSERVE_LAST,
+    convention: TimeConvention | str | None = None,
 ) -> tuple[float, bool]:
     """Number of positive-probability sequences: ``(count, True)`` when every layer could be counted exactly,
-    else ``(estimate, False)``, extrapolating the growth of the last counted layer geometrically."""
-    check_engine_arguments(convention, horizon, 1.0, "bits", "true")
-    tree = StepOperators(product, controller, theta, horizon, convention)
+    else ``(estimate, False)``, extrapolating the growth of the last counted layer geometrically. The product's
+    convention is used (``convention``, if given, must agree)."""
+    _, horizon = check_engine_arguments(product, convention, horizon, 1.0, "bits", "true")
+    tree = StepOperators(product, controller, controller.action_probabilities(theta), horizon)
     alpha, memory = product.initial[None, :], np.array([controller.initial_memory])
     sizes = [1]
     for t in range(tree.decisions):
@@ -126,7 +127,7 @@ def evaluate(
     theta: np.ndarray,
     horizon: int,
     *,
-    convention: TimeConvention | str = TimeConvention.OBSERVE_LAST,
+    convention: TimeConvention | str | None = None,
     alpha: float = 1.0,
     entropy_unit: str = "bits",
     max_sequences: int | None = DEFAULT_MAX_SEQUENCES,
@@ -134,6 +135,7 @@ def evaluate(
 ) -> Evaluation:
     """H(Z_T|Y), P(W_T=1), their gradients and the objective H - alpha P, exactly (see the module docstring).
 
+    The time convention is the product's (``product.convention``); ``convention``, if given, is a check only.
     ``max_sequences``: refuse up front (:class:`EnumerationTooLarge`, with the estimate) when the enumeration would
     visit more sequences; ``None`` lifts the budget.
 
@@ -143,10 +145,10 @@ def evaluate(
     policy: ``controller.outside_action_score`` (for the softmax, -psi(.|x_T) in row x_T). So
     ``grad_biased H = grad H + sum_y P(y) H(y) s_e(x_T(y))`` and likewise for P with w_y. Values are unchanged.
     """
-    check_engine_arguments(convention, horizon, alpha, entropy_unit, gradient)
+    _, horizon = check_engine_arguments(product, convention, horizon, alpha, entropy_unit, gradient)
     theta = np.asarray(theta, dtype=float)
     if max_sequences is not None:
-        estimate, exact = estimate_sequences(product, controller, theta, horizon, convention)
+        estimate, exact = estimate_sequences(product, controller, theta, horizon)
         if estimate > max_sequences:
             size = f"exactly {int(estimate):,}" if exact else f"about {estimate:.3g}"
             raise EnumerationTooLarge(
@@ -157,7 +159,7 @@ def evaluate(
                 estimate=estimate,
                 budget=max_sequences,
             )
-    tree = _Tree(product, controller, theta, horizon, convention)
+    tree = _Tree(product, controller, theta, horizon)
     if gradient == "biased":
         tree.track_final_memory()
     tree.expand(product.initial[None, :].copy(), np.array([controller.initial_memory]), 0)

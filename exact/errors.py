@@ -15,6 +15,11 @@ class InvalidModel(ExactError):
     """A labeled POMDP, product or controller is malformed (a row does not sum to 1, shapes disagree, ...)."""
 
 
+class InvalidArgument(ExactError, TypeError):
+    """An argument of a library call is malformed (a horizon that is not a whole number, an unknown option, a
+    convention that contradicts the product's); distinct from :class:`InvalidModel`, which is about models."""
+
+
 class InvalidAutomaton(ExactError):
     """A DFA is malformed: incomplete, non-deterministic, unknown state or proposition, bad guard syntax."""
 

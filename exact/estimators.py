@@ -39,7 +39,7 @@ from .operators import binary_entropy_nats, controller_action_indices
 from .errors import InvalidModel
 from .policy import FiniteStateController, SoftmaxController
 from .product import ProductPOMDP
-from .result import Evaluation, TimeConvention
+from .result import Evaluation, TimeConvention, product_convention
 
 BASELINES = (None, "leave-one-out")
 SUCCESS_ESTIMATORS = ("posterior", "indicator")
@@ -127,21 +127,19 @@ class SampleBatch:
 
 
 class Sampler:
-    """The theta-independent set-up for drawing sequences of ``product`` under ``controller`` at one horizon and
-    convention (row samplers for mu_0, E and Delta, operators for the forward vectors); :meth:`draw` samples."""
+    """The theta-independent set-up for drawing sequences of ``product`` under ``controller`` at one horizon, in the
+    product's convention (row samplers for mu_0, E and Delta, operators for the forward vectors); :meth:`draw`
+    samples. ``convention``, if given, is a check only (it must be the product's)."""
 
     def __init__(
         self,
         product: ProductPOMDP,
         controller: FiniteStateController,
         horizon: int,
-        convention: TimeConvention | str = TimeConvention.OBSERVE_LAST,
+        convention: TimeConvention | str | None = None,
     ) -> None:
-        self.convention = TimeConvention(convention)
-        lowest = 1 if self.convention is TimeConvention.TRANSITION_LAST else 0
-        if isinstance(horizon, bool) or int(horizon) != horizon or horizon < lowest:
-            raise InvalidModel(f"horizon must be a whole number >= {lowest} for {self.convention.value}; got {horizon!r}")
-        self.horizon = int(horizon)
+        self.convention = product_convention(product, convention)
+        self.horizon = self.convention.check_horizon(horizon)
         self.decisions = self.convention.decisions(self.horizon)
         self.product, self.controller = product, controller
         self.act = controller_action_indices(product, controller)
@@ -198,7 +196,7 @@ class Sampler:
             log_probability += log_psi[x, i] + np.log(likelihood)
             actions[:, t], observations[:, t] = i, o
             x = self.controller.memory_update[x, o]
-            if t < D - 1 or self.convention is TimeConvention.TRANSITION_LAST:
+            if self.convention.moves(t, D):
                 v = self.transition.draw(a * N + v, rng.random(M))
                 alpha = self._move_forward(alpha, i)
         states[:, T], memory[:, D] = v, x
@@ -430,7 +428,7 @@ def sample_sequences(
     horizon: int,
     samples: int,
     *,
-    convention: TimeConvention | str = TimeConvention.OBSERVE_LAST,
+    convention: TimeConvention | str | None = None,
     rng: np.random.Generator | int | None = None,
 ) -> SampleBatch:
     """``samples`` sequences drawn at once from P_theta (see :class:`SampleBatch` and the module docstring)."""
@@ -445,7 +443,7 @@ def estimate(
     *,
     samples: int = 1000,
     rng: np.random.Generator | int | None = None,
-    convention: TimeConvention | str = TimeConvention.OBSERVE_LAST,
+    convention: TimeConvention | str | None = None,
     **options,
 ) -> SampledEvaluation:
     """Monte-Carlo H(Z_T|Y), P(W_T=1), P(Z_T=1), their gradients and the objective H - alpha P from ``samples``

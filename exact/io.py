@@ -107,7 +107,7 @@ class ModelSpec:
         """The :class:`~exact.problem.Problem`: the product of ``model`` and ``dfa`` (paper semantics) with this
         file's convention, controller actions and defaults."""
         try:
-            product = build_product(self.model, self.dfa)
+            product = build_product(self.model, self.dfa, convention=self.convention)
         except ExactError as err:
             raise InvalidModelFile(f"{self.source}: {err}") from err
         from .rational import RationalModel
@@ -121,7 +121,6 @@ class ModelSpec:
             exact_model_missing=missing,
             name=self.name,
             product=product,
-            convention=self.convention,
             controller_actions=self.controller_actions,
             model=self.model,
             dfa=self.dfa,
@@ -500,7 +499,7 @@ class _Reader:
     def defaults(self, value: Any, path: str, convention: TimeConvention) -> dict:
         given = self.obj(value, path, dict.fromkeys(_DEFAULT_FIELDS, False))
         out = dict(_PROBLEM_DEFAULTS)
-        least_horizon = 1 if convention is TimeConvention.TRANSITION_LAST else 0
+        least_horizon = convention.least_horizon
         checks = {
             "horizon": (True, least_horizon, f"a whole number >= {least_horizon} (for {convention.value})"),
             "memory": (True, 0, "a whole number >= 0"),

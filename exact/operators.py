@@ -19,7 +19,7 @@ import numpy as np
 from .errors import InvalidModel
 from .policy import FiniteStateController
 from .product import ProductPOMDP
-from .result import TimeConvention
+from .result import TimeConvention, product_convention
 
 #: Products with at most this many states use dense transition matrices in the engines.
 DENSE_STATES = 1024
@@ -52,9 +52,12 @@ def controller_action_indices(product: ProductPOMDP, controller: FiniteStateCont
     return np.array(indices, dtype=np.intp)
 
 
-def check_engine_arguments(convention, horizon, alpha: float, entropy_unit: str, gradient: str) -> TimeConvention:
-    """The argument checks every engine shares; returns the convention."""
-    convention = TimeConvention(convention)
+def check_engine_arguments(product, convention, horizon, alpha: float, entropy_unit: str,
+                           gradient: str) -> tuple[TimeConvention, int]:
+    """The argument checks every engine shares; returns the product's convention (``convention``, if stated, must
+    agree: :func:`~exact.result.product_convention`) and the horizon as an int."""
+    convention = product_convention(product, convention)
+    horizon = convention.check_horizon(horizon)
     if gradient not in ("true", "biased"):
         raise InvalidModel(f"gradient must be 'true' or 'biased'; got {gradient!r}")
     if gradient == "biased" and convention is not TimeConvention.TRANSITION_LAST:
@@ -64,19 +67,20 @@ def check_engine_arguments(convention, horizon, alpha: float, entropy_unit: str,
         raise InvalidModel(f"entropy_unit must be 'bits' or 'nats'; got {entropy_unit!r}")
     if not math.isfinite(alpha):
         raise InvalidModel(f"alpha must be a finite number; got {alpha!r}")
-    if int(horizon) != horizon or horizon < (1 if convention is TimeConvention.TRANSITION_LAST else 0):
-        raise InvalidModel(f"horizon must be a whole number >= 1 (>= 0 for observe-last); got {horizon!r}")
-    return convention
+    return convention, horizon
 
 
 class StepOperators:
-    """Operators, masks and action probabilities of one (product, controller, theta, horizon, convention)."""
+    """Operators, masks and action weights of one (product, controller, horizon) under the product's convention.
 
-    def __init__(self, product, controller, theta, horizon, convention):
-        self.convention = TimeConvention(convention)
+    ``pi[x, i]`` weighs action i in memory x: psi_theta(a_i | x) for the tree engine, which enumerates one theta;
+    1 (or 0 where the action is unavailable) for the compiled graph, whose edges do not depend on theta."""
+
+    def __init__(self, product, controller, pi: np.ndarray, horizon):
+        self.convention = TimeConvention(product.convention)
         self.decisions = self.convention.decisions(int(horizon))
         self.act = controller_action_indices(product, controller)
-        self.pi = controller.action_probabilities(theta)
+        self.pi = pi
         self.update = controller.memory_update
         self.emission = product.emission  # (A, N, O)
         self.emission_rows = np.ascontiguousarray(product.emission.transpose(0, 2, 1))  # (A, O, N)
@@ -103,7 +107,7 @@ class StepOperators:
         by action: returns (parent, action, obs, child vectors)."""
         probs = self.pi[memory]  # (n, A_pol)
         action, parent, obs = np.nonzero(self.masses(alpha, memory) > 0)  # sorted by action
-        moves = t < self.decisions - 1 or self.convention is TimeConvention.TRANSITION_LAST
+        moves = self.convention.moves(t, self.decisions)
         bounds = np.searchsorted(action, np.arange(len(self.act) + 1))
         blocks = []
         for i, a in enumerate(self.act):

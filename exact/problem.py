@@ -18,13 +18,12 @@ from .result import TimeConvention
 
 @dataclass(frozen=True, eq=False)
 class Problem:
-    """Everything needed to evaluate or optimise: ``product`` under ``convention``; the controller chooses among
-    ``controller_actions``; ``horizon``, ``memory`` (K), ``alpha``, ``step`` and ``iterations`` are the defaults;
+    """Everything needed to evaluate or optimise: ``product`` (which carries its time convention); the controller
+    chooses among ``controller_actions``; ``horizon``, ``memory`` (K), ``alpha``, ``step`` and ``iterations`` are the defaults;
     ``exact_model`` holds the model's exact numbers when they are known (for rational mode)."""
 
     name: str
     product: ProductPOMDP
-    convention: TimeConvention
     controller_actions: tuple[str, ...]
     horizon: int = 5
     memory: int = 2
@@ -37,6 +36,11 @@ class Problem:
     exact_model: object | None = None
     #: why ``exact_model`` is None, when that is known (e.g. the file row that does not sum to exactly 1)
     exact_model_missing: str = ""
+
+    @property
+    def convention(self) -> TimeConvention:
+        """The product's time convention (``product.convention``)."""
+        return self.product.convention
 
     def exact_product(self):
         """The product's rational twin (:func:`exact.rational.rational_product`) from ``exact_model``, the exact

@@ -10,10 +10,16 @@ Index order, as in :mod:`exact.model`: ``transition[a][v, v2] = Delta(v2 | v, a)
 ``initial[v]``; ``final[v]`` and ``secret[v]`` are boolean masks. :func:`build_product` keeps only the part reachable
 from the initial states, and ``origin[v] = (s, q)`` maps each product state back to its model and DFA states
 (``None`` for states that have no such pair, e.g. the sinks of the authors-code example).
+
+A product carries its time convention (``convention``, :class:`~exact.result.TimeConvention`): which decisions a
+horizon has and where W_T and Z_T are read. The paper's Definition 3 is read with ``observe-last`` (the default of
+:func:`build_product`); the authors-code example and model files set their own. Engines read it from the product;
+the same arrays under the other convention are another problem (:meth:`ProductPOMDP.with_convention`).
 """
 
 from __future__ import annotations
 
+import copy
 from collections import deque
 from dataclasses import dataclass
 
@@ -23,6 +29,7 @@ import scipy.sparse as sp
 from .automaton import DFA
 from .errors import InvalidModel
 from .model import LabeledPOMDP, TabularPOMDP, _names, as_emission, as_initial, as_transition_matrices
+from .result import TimeConvention
 
 
 @dataclass(frozen=True, eq=False)
@@ -38,6 +45,7 @@ class ProductPOMDP(TabularPOMDP):
     final: np.ndarray
     secret: np.ndarray
     origin: tuple = ()
+    convention: TimeConvention = TimeConvention.OBSERVE_LAST
 
     def __post_init__(self) -> None:
         states = _names("state", self.states)
@@ -58,16 +66,34 @@ class ProductPOMDP(TabularPOMDP):
         origin = origin or (None,) * N
         if len(origin) != N:
             raise InvalidModel(f"origin has {len(origin)} entries; the product has {N} states")
+        try:
+            convention = TimeConvention(self.convention)
+        except ValueError:
+            raise InvalidModel(f"unknown time convention {self.convention!r} (known: "
+                               f"{', '.join(c.value for c in TimeConvention)})") from None
         for name, value in [
             ("states", states), ("actions", actions), ("observations", observations), ("transition", transition),
             ("emission", emission), ("initial", initial), ("final", masks["final"]), ("secret", masks["secret"]),
-            ("origin", origin),
+            ("origin", origin), ("convention", convention),
         ]:
             object.__setattr__(self, name, value)
 
 
-def build_product(model: LabeledPOMDP, dfa: DFA) -> ProductPOMDP:
-    """The reachable part of the product of ``model`` and ``dfa`` (paper, Definition 3; see the module docstring).
+    def with_convention(self, convention: TimeConvention | str) -> "ProductPOMDP":
+        """The same product under ``convention`` (a new object; this one is unchanged)."""
+        convention = TimeConvention(convention)
+        if convention is self.convention:
+            return self
+        twin = copy.copy(self)  # the arrays are read-only and already checked
+        object.__setattr__(twin, "convention", convention)
+        return twin
+
+
+def build_product(
+    model: LabeledPOMDP, dfa: DFA, *, convention: TimeConvention | str = TimeConvention.OBSERVE_LAST
+) -> ProductPOMDP:
+    """The reachable part of the product of ``model`` and ``dfa`` (paper, Definition 3; see the module docstring),
+    under ``convention`` (default observe-last, the paper's reading of Definition 3).
 
     States are numbered in breadth-first order from the initial states (taken in model-state order), successors in
     (action, next-state) order; names are ``"s|q"``.
@@ -127,4 +153,5 @@ def build_product(model: LabeledPOMDP, dfa: DFA) -> ProductPOMDP:
         final=np.array([q in final_q for q in q_of], dtype=bool),
         secret=np.array([q in secret_q for q in q_of], dtype=bool),
         origin=tuple(pairs),
+        convention=convention,
     )

@@ -31,6 +31,7 @@ sequence y with its exact P(y), z_y and w_y.
 from __future__ import annotations
 
 import math
+import copy
 import numbers
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
@@ -46,7 +47,7 @@ from .errors import EnumerationTooLarge, InvalidModel
 from .model import TabularPOMDP, _names
 from .policy import FiniteStateController, TabularController
 from .product import ProductPOMDP
-from .result import TimeConvention
+from .result import TimeConvention, product_convention
 
 #: Default budget on the number of (memory, belief) nodes the rational pass expands.
 DEFAULT_MAX_NODES = 200_000
@@ -172,11 +173,12 @@ class RationalModel(TabularPOMDP):
 class RationalProduct(RationalModel):
     """The rational twin of a :class:`~exact.product.ProductPOMDP`: tables as in :class:`RationalModel`
     (Delta(.|v, a), E(.|v, a), mu_0 over product states), ``final`` (F) and ``secret`` (F_sec) as boolean masks,
-    ``origin[v]`` = (s, q) or None."""
+    ``origin[v]`` = (s, q) or None, and the time ``convention`` (as the float product's)."""
 
     final: tuple = ()
     secret: tuple = ()
     origin: tuple = ()
+    convention: TimeConvention = TimeConvention.OBSERVE_LAST
 
     state_symbol, transition_symbol = "v", "Delta"
 
@@ -192,6 +194,19 @@ class RationalProduct(RationalModel):
         if len(origin) != N:
             raise InvalidModel(f"origin has {len(origin)} entries; the product has {N} states")
         object.__setattr__(self, "origin", origin)
+        try:
+            object.__setattr__(self, "convention", TimeConvention(self.convention))
+        except ValueError:
+            raise InvalidModel(f"unknown time convention {self.convention!r}") from None
+
+    def with_convention(self, convention: TimeConvention | str) -> "RationalProduct":
+        """The same tables under ``convention`` (as :meth:`exact.product.ProductPOMDP.with_convention`)."""
+        convention = TimeConvention(convention)
+        if convention is self.convention:
+            return self
+        twin = copy.copy(self)  # the tables are immutable and already checked
+        object.__setattr__(twin, "convention", convention)
+        return twin
 
     def to_float(self) -> ProductPOMDP:
         """The float :class:`~exact.product.ProductPOMDP` with each entry rounded to the nearest float (for the float
@@ -209,7 +224,7 @@ class RationalProduct(RationalModel):
             transition=tuple(sp.csr_array(np.array([dense(r, N) for r in rows])) for rows in self.transition),
             emission=np.array([[dense(r, O) for r in rows] for rows in self.emission]),
             initial=dense(self.initial, N), final=np.array(self.final), secret=np.array(self.secret),
-            origin=self.origin,
+            origin=self.origin, convention=self.convention,
         )
 
 
@@ -268,7 +283,8 @@ def rational_product(product: ProductPOMDP, model: RationalModel) -> RationalPro
                             f"mu_0({product.states[v]!r})") for v in np.flatnonzero(product.initial > 0)}
     return RationalProduct(states=product.states, actions=product.actions, observations=product.observations,
                            transition=transition, emission=emission, initial=initial,
-                           final=tuple(product.final), secret=tuple(product.secret), origin=origin)
+                           final=tuple(product.final), secret=tuple(product.secret), origin=origin,
+                           convention=product.convention)
 
 
 def exact_action_probabilities(controller: FiniteStateController) -> tuple[tuple[Fraction, ...], ...]:
@@ -392,16 +408,12 @@ def _unit(unit: str) -> str:
 class _Pass:
     """One layered pass (module docstring): the decisions, the exact policy and the product's rows as Python lists."""
 
-    def __init__(self, product: RationalProduct, controller: FiniteStateController, horizon: int, convention):
+    def __init__(self, product: RationalProduct, controller: FiniteStateController, horizon: int, convention=None):
         if not isinstance(product, RationalProduct):
             raise InvalidModel(f"rational mode needs a RationalProduct (see rational_product); got "
                                f"{type(product).__name__}")
-        self.convention = TimeConvention(convention)
-        least = 1 if self.convention is TimeConvention.TRANSITION_LAST else 0
-        if isinstance(horizon, bool) or not isinstance(horizon, numbers.Integral) or horizon < least:
-            raise InvalidModel(f"horizon must be a whole number >= {least} for {self.convention.value}; got "
-                               f"{horizon!r}")
-        self.horizon = int(horizon)
+        self.convention = product_convention(product, convention)
+        self.horizon = self.convention.check_horizon(horizon)
         self.decisions = self.convention.decisions(self.horizon)
         self.act = [int(a) for a in controller_action_indices(product, controller)]
         self.psi = exact_action_probabilities(controller)
@@ -453,7 +465,7 @@ class _Pass:
                     for o, p_o, e in self.children(belief, a):
                         step = path + ((x, i, o),) if not merge else ()
                         if last:
-                            read = self.move(e, a) if self.convention is TimeConvention.TRANSITION_LAST else e
+                            read = self.move(e, a) if self.convention.moves(t, self.decisions) else e
                             z = sum((r for v, r in read.items() if self.secret[v]), Fraction(0)) / p_o
                             w = sum((r for v, r in read.items() if self.final[v]), Fraction(0)) / p_o
                             yield (step or None), weight * p_o, count, z, w
@@ -470,7 +482,7 @@ def evaluate_rational(
     controller: FiniteStateController,
     horizon: int,
     *,
-    convention: TimeConvention | str = TimeConvention.OBSERVE_LAST,
+    convention: TimeConvention | str | None = None,
     max_nodes: int | None = DEFAULT_MAX_NODES,
 ) -> RationalEvaluation:
     """P(W_T = 1), P(Z_T = 1) and the law of P(Z_T = 1 | Y) exactly, hence H(Z_T | Y) in closed form (module
@@ -499,7 +511,7 @@ def sequence_posteriors(
     controller: FiniteStateController,
     horizon: int,
     *,
-    convention: TimeConvention | str = TimeConvention.OBSERVE_LAST,
+    convention: TimeConvention | str | None = None,
     max_nodes: int | None = DEFAULT_MAX_NODES,
 ) -> list[SequencePosterior]:
     """Every sequence y of positive probability with its exact P(y), P(Z_T = 1 | y) and P(W_T = 1 | y) (the pass of

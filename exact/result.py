@@ -19,21 +19,66 @@ Here alpha_t(v) = P(v_t = v, o_{0:t-1} | a_{0:t-1}) is the forward vector of Pro
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 from enum import Enum
 
 import numpy as np
 
+from .errors import InvalidArgument
+
 LN2 = math.log(2.0)
 
 
 class TimeConvention(str, Enum):
+    """The two time conventions (module docstring). A :class:`~exact.product.ProductPOMDP` carries its own
+    (``product.convention``); every engine, estimator and exporter reads it from there. This class owns the rules
+    that follow from a convention: how many decisions a horizon has, which horizons are valid, which steps move."""
+
     OBSERVE_LAST = "observe-last"
     TRANSITION_LAST = "transition-last"
 
+    @property
+    def least_horizon(self) -> int:
+        """The smallest valid horizon: 0 for observe-last (one decision, no move), 1 for transition-last."""
+        return 0 if self is TimeConvention.OBSERVE_LAST else 1
+
     def decisions(self, horizon: int) -> int:
-        """Number of decision steps (actions drawn from the controller) for horizon T."""
+        """Number of decision steps (actions drawn from the controller) for horizon T: T + 1 or T."""
         return horizon + 1 if self is TimeConvention.OBSERVE_LAST else horizon
+
+    def moves(self, t: int, decisions: int) -> bool:
+        """Whether decision t (0-based, of ``decisions``) moves the state: every one, except the last decision
+        under observe-last (it emits o_T from v_T and stops)."""
+        return t < decisions - 1 or self is TimeConvention.TRANSITION_LAST
+
+    def check_horizon(self, horizon) -> int:
+        """``horizon`` as an int, refused (:class:`~exact.errors.InvalidArgument`) unless it is a whole number
+        >= :attr:`least_horizon`."""
+        if isinstance(horizon, bool) or not isinstance(horizon, numbers.Real) or not math.isfinite(horizon) \
+                or int(horizon) != horizon or horizon < self.least_horizon:
+            raise InvalidArgument(f"horizon must be a whole number >= {self.least_horizon} for {self.value}; "
+                                  f"got {horizon!r}")
+        return int(horizon)
+
+
+def product_convention(product, convention=None) -> TimeConvention:
+    """The convention of ``product`` (``product.convention``). ``convention``, where a caller still states one, is
+    a check only: a different one is refused (:class:`~exact.errors.InvalidArgument`), never an override, because
+    the same product under the other convention is another problem (docs/conventions.md)."""
+    own = TimeConvention(product.convention)
+    if convention is not None:
+        try:
+            stated = TimeConvention(convention)
+        except ValueError:
+            raise InvalidArgument(f"unknown convention {convention!r} (known: "
+                                  f"{', '.join(c.value for c in TimeConvention)})") from None
+        if stated is not own:
+            raise InvalidArgument(
+                f"convention={stated.value!r} contradicts the product's own convention {own.value!r}; the product "
+                f"carries its convention (give a product built with the one you mean, e.g. "
+                f"product.with_convention({stated.value!r}), or drop the argument)")
+    return own
 
 
 @dataclass(frozen=True)

@@ -32,7 +32,7 @@ import sympy
 from .errors import InvalidModel
 from .policy import FiniteStateController, TabularController
 from .rational import RationalProduct, sequence_posteriors
-from .result import TimeConvention
+from .result import TimeConvention, product_convention
 
 #: Default budget on the prefixes the per-sequence pass expands (symbolic mode is for tiny models).
 DEFAULT_MAX_PREFIXES = 5_000
@@ -107,7 +107,7 @@ def symbolic_evaluation(
     controller: FiniteStateController,
     horizon: int,
     *,
-    convention: TimeConvention | str = TimeConvention.OBSERVE_LAST,
+    convention: TimeConvention | str | None = None,
     theta: sympy.Matrix | None = None,
     max_prefixes: int | None = DEFAULT_MAX_PREFIXES,
 ) -> SymbolicEvaluation:
@@ -120,9 +120,8 @@ def symbolic_evaluation(
     if theta.shape != (X, A):
         raise InvalidModel(f"theta has shape {theta.shape}; this controller needs {(X, A)} = (memory states, actions)")
     psi = softmax_probabilities(theta)
-    convention = TimeConvention(convention)
-    sequences = sequence_posteriors(product, TabularController.uniform(controller), horizon, convention=convention,
-                                    max_nodes=max_prefixes)
+    convention = product_convention(product, convention)
+    sequences = sequence_posteriors(product, TabularController.uniform(controller), horizon, max_nodes=max_prefixes)
     scale = Fraction(A) ** convention.decisions(horizon)  # P(o | a) = |A|^D P_uniform(y)
     groups: dict = {}  # counts of (memory, action) -> [{r: c_r} of H, P coefficient, P(Z) coefficient]
     for seq in sequences:

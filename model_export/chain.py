@@ -102,16 +102,17 @@ def induced_dtmc(
     theta,
     horizon: int,
     *,
-    convention: TimeConvention | str = TimeConvention.OBSERVE_LAST,
+    convention: TimeConvention | str | None = None,
     tables: Tables | None = None,
 ) -> InducedDTMC:
     """The chain of the module docstring for ``controller`` at ``theta`` (as for the engines: the empty array, or
     None, for a :class:`~exact.policy.TabularController`), in floats (``tables`` None or a
     :class:`~model_export.tables.FloatTables`), or exactly when ``tables`` is a
     :class:`~exact.rational.RationalProduct`; then psi must be exact too (a ``TabularController`` of Fractions, e.g.
-    ``TabularController.uniform(c)`` for theta = 0), else :class:`~exact.rational.NotRational`."""
-    convention = check_engine_arguments(convention, horizon, 1.0, "bits", "true")
-    horizon = int(horizon)
+    ``TabularController.uniform(c)`` for theta = 0), else :class:`~exact.rational.NotRational`. The time convention
+    is the product's (``convention``, if given, must agree)."""
+    convention, horizon = check_engine_arguments(product, convention, horizon, 1.0, "bits", "true")
+    decisions = convention.decisions(horizon)
     actions = controller_action_indices(product, controller)
     tables = product_tables(product, tables)
     exact = is_exact(tables)
@@ -135,10 +136,9 @@ def induced_dtmc(
             steps[key] = out
         return steps[key]
 
-    decisions = convention.decisions(horizon)
     start: dict = {}
     for v0, mu in tables.initial:
-        for target, p in step(v0, controller.initial_memory, 0 < horizon).items():
+        for target, p in step(v0, controller.initial_memory, convention.moves(0, decisions)).items():
             start[target] = start.get(target, 0) + mu * p
     states = [(None, controller.initial_memory, 0)]
     successors = [start]
@@ -146,7 +146,7 @@ def induced_dtmc(
     for t in range(1, decisions + 1):
         first = len(states)
         states.extend((v, x, t) for v, x in layer)
-        successors.extend(step(v, x, t < horizon) if t < decisions else None for v, x in layer)
+        successors.extend(step(v, x, convention.moves(t, decisions)) if t < decisions else None for v, x in layer)
         layer = sorted({target for nxt in successors[first:] if nxt is not None for target in nxt})
     index = {state: i for i, state in enumerate(states)}
     rows = tuple(

@@ -29,7 +29,7 @@ from exact.errors import InvalidModel
 from exact.policy import SoftmaxController, TabularController
 from exact.product import ProductPOMDP
 from exact.rational import RationalProduct, evaluate_rational
-from exact.result import TimeConvention
+from exact.result import TimeConvention, product_convention
 
 from .bounds import StormBounds, storm_bounds
 from .chain import forward_probabilities, induced_dtmc, is_absorbing
@@ -161,7 +161,7 @@ def crosscheck(
     theta: np.ndarray | None,
     horizon: int,
     *,
-    convention: TimeConvention | str = TimeConvention.OBSERVE_LAST,
+    convention: TimeConvention | str | None = None,
     arithmetic: str = "auto",
     exact: RationalProduct | None = None,
     formats: tuple[str, ...] = FORMATS,
@@ -178,14 +178,14 @@ def crosscheck(
     (:func:`exact.engines.evaluate`: ``engine``, default 'tree', the enumeration oracle; ``max_sequences``,
     ``max_nodes``).
     """
-    convention = TimeConvention(convention)
+    convention = product_convention(product, convention)
     theta = controller.zero_parameters() if theta is None else controller.check_parameters(theta)
     policy, tables, skipped = exact_inputs(product, controller, theta, arithmetic=arithmetic, exact=exact)
     engine_options.setdefault("engine", "tree")
-    ev = evaluate(product, controller, theta, horizon, convention=convention, **engine_options)
+    ev = evaluate(product, controller, theta, horizon, **engine_options)
     source = f"{engine_options['engine']} engine"
     engine = {"final": ("P(W_T=1)", ev.success_probability), "secret": ("P(Z_T=1)", ev.secret_probability)}
-    dtmc = induced_dtmc(product, controller, theta, horizon, convention=convention)
+    dtmc = induced_dtmc(product, controller, theta, horizon)
     checks = [(quantity, source, value, dtmc.formula(label)) for label, (quantity, value) in engine.items()]
     checks += [(engine[label][0], source, engine[label][1], dtmc.visit_formula(label))
                for label, mask in (("final", product.final), ("secret", product.secret))
@@ -193,9 +193,9 @@ def crosscheck(
     comparisons = _storm_comparisons(dtmc, checks, formats, FLOAT_TOLERANCE)
 
     if tables is not None:
-        exact_dtmc = induced_dtmc(product, policy, None, horizon, convention=convention, tables=tables)
+        exact_dtmc = induced_dtmc(product, policy, None, horizon, tables=tables)
         forward = dict(zip(("final", "secret"), forward_probabilities(exact_dtmc)))
-        rational = evaluate_rational(tables, policy, horizon, convention=convention)
+        rational = evaluate_rational(tables, policy, horizon)
         rational = {"final": rational.success_probability, "secret": rational.secret_probability}
         for label, (quantity, value) in engine.items():
             comparisons.append(Comparison(quantity, "exact forward pass", forward[label], source, value))

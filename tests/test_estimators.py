@@ -19,6 +19,7 @@ gradient entry, whose score entries lie in [-1, 1] per decision. Every random dr
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import Counter
 
@@ -27,7 +28,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings, target
 
 from exact.enumeration import evaluate
-from exact.errors import ExactError, InvalidModel
+from exact.errors import ExactError, InvalidArgument, InvalidModel
 from exact.estimators import (
     Sampler, SampledEvaluation, estimate, mean_estimate, sample_sequences, score_function_estimate,
 )
@@ -111,12 +112,12 @@ def test_every_estimator_is_unbiased_on_random_models() -> None:
         baseline, success_estimator = variant
         sampler = Sampler(product, controller, horizon, convention)
         decisions = convention.decisions(horizon)
-        exact = evaluate(product, controller, theta, horizon, convention=convention)
+        exact = evaluate(product.with_convention(convention), controller, theta, horizon)
         sampled = sampler.estimate(theta, RANDOM_SAMPLES, 2024, baseline=baseline,
                                    success_estimator=success_estimator)
         check_against_engine(comparisons, sampled, exact, decisions)
         if convention is TRANSITION_LAST:
-            biased = evaluate(product, controller, theta, horizon, convention=convention, gradient="biased")
+            biased = evaluate(product.with_convention(convention), controller, theta, horizon, gradient="biased")
             sampled = sampler.estimate(theta, RANDOM_SAMPLES, 2025, gradient="biased",
                                        success_estimator=success_estimator)
             check_against_engine(comparisons, sampled, biased, decisions)
@@ -139,11 +140,8 @@ def test_every_estimator_is_unbiased_on_random_models() -> None:
 
 def with_masks(product: ProductPOMDP, *, final: bool, secret: bool) -> ProductPOMDP:
     """The same product with F and F_sec replaced by all states (True) or none (False)."""
-    return ProductPOMDP(
-        states=product.states, actions=product.actions, observations=product.observations,
-        transition=product.transition, emission=product.emission, initial=product.initial,
-        final=np.full(product.n_states, final), secret=np.full(product.n_states, secret), origin=product.origin,
-    )
+    return dataclasses.replace(product, final=np.full(product.n_states, final),
+                               secret=np.full(product.n_states, secret))
 
 
 @settings(max_examples=40, **SETTINGS)
@@ -176,7 +174,7 @@ def test_invariants_of_the_samples_on_random_models(case: EvaluationCase) -> Non
     keys = np.concatenate([batch.observations, batch.actions], axis=1)
     distinct, first, counts = np.unique(keys, axis=0, return_index=True, return_counts=True)
     probability = np.exp(batch.log_probability[first])
-    exact = evaluate(product, controller, theta, horizon, convention=convention)
+    exact = evaluate(product.with_convention(convention), controller, theta, horizon)
     assert probability.sum() <= 1 + 1e-9
     if len(distinct) == exact.sequences:
         assert probability.sum() == pytest.approx(1.0, abs=1e-9)
@@ -198,7 +196,7 @@ def test_bounds_and_constant_objectives_on_random_models(case: EvaluationCase) -
         assert 0 <= got.entropy_bits <= 1 + 1e-12
         assert 0 <= got.success_probability <= 1 and 0 <= got.secret_probability <= 1
     constant = with_masks(product, final=True, secret=False)
-    exact = evaluate(constant, controller, theta, horizon, convention=convention)
+    exact = evaluate(constant.with_convention(convention), controller, theta, horizon)
     assert exact.entropy_nats == 0 and exact.success_probability == pytest.approx(1, abs=1e-12)
     assert np.all(exact.entropy_gradient_nats == 0)
     np.testing.assert_allclose(exact.success_gradient, 0, atol=1e-12)
@@ -244,7 +242,7 @@ def test_true_estimators_are_unbiased_on_the_example(request, example: str) -> N
     the controller choosing among a, b, c of the product's a, b, c, e (authors-code). 4 variants x 345 comparisons:
     false-alarm bound 1380 x 6.3e-5 = 0.09."""
     problem, controller, theta = request.getfixturevalue(example)
-    exact = evaluate(problem.product, controller, theta, 5, convention=problem.convention)
+    exact = evaluate(problem.product, controller, theta, 5)
     sampler = Sampler(problem.product, controller, 5, problem.convention)
     comparisons = Comparisons()
     for baseline, success_estimator in VARIANTS:
@@ -260,8 +258,8 @@ def test_biased_estimator_matches_the_engines_biased_expectation(authors) -> Non
     entries, which the true estimator matches: the test tells the two apart."""
     problem, controller, theta = authors
     sampler = Sampler(problem.product, controller, 5, problem.convention)
-    true = evaluate(problem.product, controller, theta, 5, convention=problem.convention)
-    biased = evaluate(problem.product, controller, theta, 5, convention=problem.convention, gradient="biased")
+    true = evaluate(problem.product, controller, theta, 5)
+    biased = evaluate(problem.product, controller, theta, 5, gradient="biased")
     comparisons = Comparisons()
     sampled_biased = sampler.estimate(theta, EXAMPLE_SAMPLES, 12, gradient="biased")
     check_against_engine(comparisons, sampled_biased, biased, 5)
@@ -277,7 +275,7 @@ def test_biased_estimator_matches_the_engines_biased_expectation(authors) -> Non
 def test_biased_estimator_is_refused_under_observe_last(paper) -> None:
     problem, controller, theta = paper
     with pytest.raises(InvalidModel, match="transition-last"):
-        estimate(problem.product, controller, theta, 3, samples=10, rng=0, convention=OBSERVE_LAST, gradient="biased")
+        estimate(problem.product.with_convention(OBSERVE_LAST), controller, theta, 3, samples=10, rng=0, gradient="biased")
 
 
 @pytest.mark.parametrize("example", ["paper", "authors"])
@@ -297,7 +295,7 @@ def test_rao_blackwellised_success_has_no_larger_variance(request, example: str)
     """Var(w_k) = Var(E[1[W_T=1] | y]) <= Var(1[W_T=1]) = p (1 - p) (law of total variance), with p from the engine;
     the sample variances of the two estimates and the summed variance of their gradients (same draws) agree."""
     problem, controller, theta = request.getfixturevalue(example)
-    p = evaluate(problem.product, controller, theta, 5, convention=problem.convention).success_probability
+    p = evaluate(problem.product, controller, theta, 5).success_probability
     sampler = Sampler(problem.product, controller, 5, problem.convention)
     M = 20_000
     posterior = sampler.estimate(theta, M, 14)
@@ -315,7 +313,7 @@ def test_error_shrinks_like_one_over_root_samples(paper) -> None:
     gradients' errors are summed over the 171 entries (a spread of a few % at most)."""
     problem, controller, theta = paper
     horizon = 3
-    exact = evaluate(problem.product, controller, theta, horizon, convention=problem.convention)
+    exact = evaluate(problem.product, controller, theta, horizon)
     sampler = Sampler(problem.product, controller, horizon, problem.convention)
     draws = np.random.default_rng(15)
     squared = {M: Counter() for M in (100, 1600)}
@@ -342,7 +340,7 @@ def test_public_pieces_compose_to_the_estimate(authors) -> None:
     seed gives the same draws; the biased scores are the true ones plus -psi(.|x_T) in row x_T."""
     problem, controller, theta = authors
     sampler = Sampler(problem.product, controller, 4, problem.convention)
-    got = estimate(problem.product, controller, theta, 4, samples=300, rng=21, convention=problem.convention,
+    got = estimate(problem.product, controller, theta, 4, samples=300, rng=21,
                    baseline="leave-one-out")
     batch = sampler.draw(theta, 300, 21)
     scores = sampler.scores(theta, batch).toarray()
@@ -379,5 +377,7 @@ def test_bad_input_is_named(paper, call, message) -> None:
     sampler = Sampler(problem.product, controller, 2, problem.convention)
     with pytest.raises(ExactError, match=message):
         call(sampler, theta)
-    with pytest.raises(InvalidModel, match="horizon must be a whole number >= 1"):
-        Sampler(problem.product, controller, 0, TRANSITION_LAST)
+    with pytest.raises(InvalidArgument, match="horizon must be a whole number >= 1"):
+        Sampler(problem.product.with_convention(TRANSITION_LAST), controller, 0)
+    with pytest.raises(InvalidArgument, match="contradicts the product's own convention 'observe-last'"):
+        Sampler(problem.product, controller, 2, TRANSITION_LAST)

@@ -4,6 +4,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from fractions import Fraction
 
 import numpy as np
@@ -12,7 +13,6 @@ import pytest
 from exact.enumeration import evaluate
 from exact.examples import load_example
 from exact.examples.uav_ground_robot import GOALS, labeled_pomdp, robot_policy
-from exact.product import ProductPOMDP
 
 GOAL_SETTINGS = sorted(GOALS)
 
@@ -23,7 +23,7 @@ def problem(goals="overlapping", semantics="paper"):
 
 def run(pr, theta, horizon, product=None):
     c = pr.controller()
-    return evaluate(product or pr.product, c, theta, horizon, convention=pr.convention)
+    return evaluate((product or pr.product).with_convention(pr.convention), c, theta, horizon)
 
 
 def random_theta(pr, seed):
@@ -108,8 +108,7 @@ def test_authors_code_sink2_is_never_reached():
     p = pr.product
     only_sink2 = np.array([name == "sink2" for name in p.states])
     assert only_sink2.any()
-    probe = ProductPOMDP(p.states, p.actions, p.observations, p.transition, p.emission, p.initial, p.final,
-                         only_sink2, p.origin)
+    probe = dataclasses.replace(p, secret=only_sink2)
     for horizon in range(1, 6):
         assert run(pr, random_theta(pr, horizon), horizon, product=probe).secret_probability == 0.0
 
@@ -169,11 +168,11 @@ def test_uniform_policy_paper_horizon_t_equals_authors_code_horizon_t_plus_2(goa
     # By hand: under theta = 0 every action is uniform whatever the memory, so the state chain is the same Markov
     # chain in both semantics; paper W_T is "the task holds on L(s_0)..L(s_T)", authors-code W_{T+2} the same event
     # (DIFF 3 and 5: the DFA lags a step and the sinks another). The merged engine checks it at long horizons too.
-    from exact.merged import evaluate_merged
+    from exact import evaluate
 
     paper, authors = problem(goals, "paper"), problem(goals, "authors-code")
     theta = np.zeros((57, 3))
     for horizon in (1, 3, 8):
-        p = evaluate_merged(paper.product, paper.controller(), theta, horizon, convention=paper.convention)
-        a = evaluate_merged(authors.product, authors.controller(), theta, horizon + 2, convention=authors.convention)
+        p = evaluate(paper.product, paper.controller(), theta, horizon, engine="merged")
+        a = evaluate(authors.product, authors.controller(), theta, horizon + 2, engine="merged")
         assert p.success_probability == pytest.approx(a.success_probability, abs=1e-13)

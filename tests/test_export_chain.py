@@ -22,7 +22,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from exact.enumeration import evaluate
-from exact.errors import InvalidModel
+from exact.errors import InvalidArgument, InvalidModel
 from exact.examples import load_example
 from exact.examples.uav_ground_robot import rational_model
 from exact.io import parse_model
@@ -62,7 +62,7 @@ def drift_policy(controller: SoftmaxController) -> TabularController:
 def uniform(product, controller, horizon, convention, tables=None):
     """The exact chain of the uniform policy (theta = 0), tables default: the product's floats read as decimals."""
     tables = decimal_product(product) if tables is None else tables
-    return induced_dtmc(product, TabularController.uniform(controller), None, horizon, convention=convention,
+    return induced_dtmc(product.with_convention(convention), TabularController.uniform(controller), None, horizon,
                         tables=tables)
 
 
@@ -78,7 +78,7 @@ def test_drift_chain_by_hand(convention, states):
     observe-last adds layer 3, the observation of v_2 (v unchanged, memory = o_2): again four, 11 in all."""
     product = drift_product()
     controller = last_observations_controller(product.observations, product.actions, 1)
-    dtmc = induced_dtmc(product, drift_policy(controller), None, 2, convention=convention,
+    dtmc = induced_dtmc(product.with_convention(convention), drift_policy(controller), None, 2,
                         tables=decimal_product(product))
     assert dtmc.exact and dtmc.n_states == states and dtmc.decisions == convention.decisions(2)
     x, y = controller.memory_names.index(("x",)), controller.memory_names.index(("y",))
@@ -164,7 +164,7 @@ def test_example_chain_size_and_values_at_theta_zero(semantics, goals):
     assert dtmc.n_states == sum(reachable_layer_sizes(problem.product, controller, 5, problem.convention))
     success, secret = forward_probabilities(dtmc)
     assert isinstance(success, Fraction) and isinstance(secret, Fraction)
-    ev = evaluate(problem.product, controller, controller.zero_parameters(), 5, convention=problem.convention)
+    ev = evaluate(problem.product, controller, controller.zero_parameters(), 5)
     assert float(success) == pytest.approx(ev.success_probability, abs=1e-12)
     assert float(secret) == pytest.approx(ev.secret_probability, abs=1e-12)
     if semantics == "paper":
@@ -179,10 +179,10 @@ def test_example_float_chain_at_a_random_theta(semantics):
     problem = load_example("uav-ground-robot", semantics=semantics)
     controller = problem.controller()
     theta = np.random.default_rng(4).normal(size=controller.parameter_shape)
-    dtmc = induced_dtmc(problem.product, controller, theta, 5, convention=problem.convention)
+    dtmc = induced_dtmc(problem.product, controller, theta, 5)
     assert not dtmc.exact
     assert dtmc.n_states == sum(reachable_layer_sizes(problem.product, controller, 5, problem.convention))
-    ev = evaluate(problem.product, controller, theta, 5, convention=problem.convention)
+    ev = evaluate(problem.product, controller, theta, 5)
     assert forward_probabilities(dtmc) == pytest.approx((ev.success_probability, ev.secret_probability), abs=1e-12)
 
 
@@ -217,8 +217,8 @@ def test_float_chain_equals_the_engine_on_random_models(data):
     theta = data.draw(parameters(controller))
     convention = data.draw(st.sampled_from([OBSERVE_LAST, TRANSITION_LAST]))
     horizon = data.draw(st.integers(0 if convention is OBSERVE_LAST else 1, 3))
-    dtmc = induced_dtmc(product, controller, theta, horizon, convention=convention)
-    ev = evaluate(product, controller, theta, horizon, convention=convention)
+    dtmc = induced_dtmc(product.with_convention(convention), controller, theta, horizon)
+    ev = evaluate(product.with_convention(convention), controller, theta, horizon)
     assert forward_probabilities(dtmc) == pytest.approx((ev.success_probability, ev.secret_probability), abs=1e-12)
 
 
@@ -232,11 +232,11 @@ def test_exact_chain_equals_the_float_chain_and_the_engine_on_rational_models(da
     convention = data.draw(st.sampled_from([OBSERVE_LAST, TRANSITION_LAST]))
     horizon = data.draw(st.integers(1, 3))
     exact = uniform(product, controller, horizon, convention)
-    floats = induced_dtmc(product, controller, controller.zero_parameters(), horizon, convention=convention)
+    floats = induced_dtmc(product.with_convention(convention), controller, controller.zero_parameters(), horizon)
     assert exact.exact and not floats.exact and exact.states == floats.states
     values = forward_probabilities(exact)
     assert all(isinstance(v, Fraction) for v in values)
-    ev = evaluate(product, controller, controller.zero_parameters(), horizon, convention=convention)
+    ev = evaluate(product.with_convention(convention), controller, controller.zero_parameters(), horizon)
     assert [float(v) for v in values] == pytest.approx(list(forward_probabilities(floats)), abs=1e-12)
     assert [float(v) for v in values] == pytest.approx([ev.success_probability, ev.secret_probability], abs=1e-12)
 
@@ -315,8 +315,8 @@ def test_exact_inputs():
 def test_bad_inputs_of_the_chain_are_refused():
     product = drift_product()
     controller = last_observations_controller(product.observations, product.actions, 1)
-    with pytest.raises(InvalidModel, match="horizon must be a whole number >= 1"):
-        induced_dtmc(product, controller, controller.zero_parameters(), 0, convention=TRANSITION_LAST)
+    with pytest.raises(InvalidArgument, match="horizon must be a whole number >= 1"):
+        induced_dtmc(product.with_convention(TRANSITION_LAST), controller, controller.zero_parameters(), 0)
     with pytest.raises(NotRational, match="a SoftmaxController has none"):
         induced_dtmc(product, controller, controller.zero_parameters(), 2, tables=decimal_product(product))
     with pytest.raises(NotRational, match=r"psi\('stay' \| memory \(\)\) is the float 0.5"):

@@ -72,7 +72,7 @@ def test_crosscheck_json_equals_the_library(capsys):
     out = run_json(capsys, "crosscheck", "--semantics", "authors-code", "--horizon", "4", "--engine", "tree",
                    "--json")
     problem = load_example("uav-ground-robot", semantics="authors-code")
-    library = crosscheck(problem.product, problem.controller(), None, 4, convention=problem.convention)
+    library = crosscheck(problem.product, problem.controller(), None, 4)
     assert out["agrees"] and out["exact"] and out == {**out, **json.loads(json.dumps(library.to_dict()))}
     assert {c["judge_source"] for c in out["comparisons"]} >= {
         'Storm exact PRISM P=? [F<=4 ("read" & "final")]', "Storm belief unfolding Pmax"}

@@ -78,8 +78,8 @@ def test_shipped_file_gives_the_builtin_problem(goals):
     controller = loaded.controller()
     assert controller.parameter_shape == builtin.controller().parameter_shape == (57, 3)
     for theta in (controller.zero_parameters(), np.random.default_rng(7).normal(size=controller.parameter_shape)):
-        mine = evaluate(loaded.product, controller, theta, 4, convention=loaded.convention)
-        theirs = evaluate(builtin.product, builtin.controller(), theta, 4, convention=builtin.convention)
+        mine = evaluate(loaded.product, controller, theta, 4)
+        theirs = evaluate(builtin.product, builtin.controller(), theta, 4)
         assert mine.entropy_nats == theirs.entropy_nats
         assert mine.success_probability == theirs.success_probability
         assert mine.secret_probability == theirs.secret_probability == pytest.approx(0.5)
@@ -127,8 +127,7 @@ def test_doc_example_values_derived_by_hand():
     controller = problem.controller()
     assert controller.memory_names == ((), ("green",), ("red",), ("none",))
     assert controller.actions == ("look", "go")
-    ev = evaluate(problem.product, controller, controller.zero_parameters(), problem.horizon,
-                  convention=problem.convention)
+    ev = evaluate(problem.product, controller, controller.zero_parameters(), problem.horizon)
     h1, h4 = h2(0.1), h2(0.25)
     entropy = 5 / 32 * h1 + 3 / 8 * h4 + 15 / 32
     assert ev.entropy_bits == pytest.approx(entropy, abs=1e-12)
@@ -432,7 +431,7 @@ def test_problems_carry_their_exact_numbers():
     values = []
     for problem in (loaded, builtin):
         uniform = TabularController.uniform(problem.controller())
-        values.append(evaluate_rational(problem.exact_product(), uniform, 3, convention=problem.convention))
+        values.append(evaluate_rational(problem.exact_product(), uniform, 3))
     assert values[0].success_probability == values[1].success_probability
     assert isinstance(values[0].success_probability, Fraction)
     # a file whose rows are decimals that do not sum to exactly 1 has no exact numbers, and says so: small_model's

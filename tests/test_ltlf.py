@@ -315,8 +315,8 @@ def test_paper_example_from_formulas_has_the_same_H_and_P(goals):
     controller = builtin.controller()
     rng = np.random.default_rng(8)
     for theta in (controller.zero_parameters(), rng.normal(size=controller.parameter_shape)):
-        ours = evaluate(product, controller, theta, 5, convention=builtin.convention)
-        theirs = evaluate(builtin.product, controller, theta, 5, convention=builtin.convention)
+        ours = evaluate(product.with_convention(builtin.convention), controller, theta, 5)
+        theirs = evaluate(builtin.product, controller, theta, 5)
         assert ours.sequences == theirs.sequences
         assert abs(ours.entropy_bits - theirs.entropy_bits) <= 1e-12
         assert abs(ours.success_probability - theirs.success_probability) <= 1e-12
@@ -521,8 +521,7 @@ def test_model_file_with_formulas_gives_the_hand_built_automaton():
     assert shortest_difference(spec.dfa, hand.dfa, compare=("final", "secret")) is None
     problem = spec.problem()
     controller = hand.controller()
-    ours, theirs = (evaluate(pr.product, controller, controller.zero_parameters(), hand.horizon,
-                             convention=hand.convention) for pr in (problem, hand))
+    ours, theirs = (evaluate(pr.product.with_convention(hand.convention), controller, controller.zero_parameters(), hand.horizon) for pr in (problem, hand))
     assert (ours.entropy_bits, ours.success_probability) == (theirs.entropy_bits, theirs.success_probability)
     # written back, the file holds the translated automaton, which reads back to the same DFA
     again = io.problem_from_dict(io.problem_to_dict(problem.model, problem.dfa, name="again"))

@@ -27,7 +27,7 @@ from hypothesis import strategies as st
 
 from exact.cli import main
 from exact.enumeration import evaluate
-from exact.errors import EnumerationTooLarge, ExactError, InvalidModel
+from exact.errors import EnumerationTooLarge, ExactError, InvalidArgument, InvalidModel
 from exact.examples import load_example
 from exact.examples.uav_ground_robot import rational_model
 from exact.io import read_model
@@ -141,8 +141,8 @@ def rational_cases(draw, *, max_horizon: int = 3):
 def assert_rational_equals_float(product, twin, controller, horizon, convention):
     """The rational engine's values equal the float engine's on the float twin to 1e-12; sum_y P(y) = 1 exactly.
     Returns the rational result."""
-    got = evaluate_rational(product, controller, horizon, convention=convention)
-    want = evaluate(twin, controller, controller.zero_parameters(), horizon, convention=convention)
+    got = evaluate_rational(product.with_convention(convention), controller, horizon)
+    want = evaluate(twin.with_convention(convention), controller, controller.zero_parameters(), horizon)
     assert got.total_probability == 1
     assert abs(float(got.success_probability) - want.success_probability) <= 1e-12
     assert abs(float(got.secret_probability) - want.secret_probability) <= 1e-12
@@ -179,7 +179,7 @@ def test_coin_closed_form_by_hand(convention, horizon) -> None:
     P(h) = 1/3 * 3/4 + 2/3 * 1/4 = 5/12, P(heads | h) = (1/4) / (5/12) = 3/5; P(t) = 7/12, P(heads | t) = 1/7.
     H = 5/12 h(3/5) + 7/12 h(1/7), i.e. c_{3/5} = -5/12 * 3/5 = -1/4, c_{2/5} = -1/6, c_{1/7} = -1/12,
     c_{6/7} = -1/2; P(W_T = 1) = P(Z_T = 1) = 1/3."""
-    ev = evaluate_rational(coin(), TabularController.uniform(one_state_memory()), horizon, convention=convention)
+    ev = evaluate_rational(coin().with_convention(convention), TabularController.uniform(one_state_memory()), horizon)
     assert ev.success_probability == F(1, 3) and ev.secret_probability == F(1, 3) and ev.total_probability == 1
     assert ev.posterior_law == {F(1, 7): F(7, 12), F(3, 5): F(5, 12)}
     assert ev.log_coefficients() == {F(1, 7): F(-1, 12), F(2, 5): F(-1, 6), F(3, 5): F(-1, 4), F(6, 7): F(-1, 2)}
@@ -243,7 +243,7 @@ def test_every_sequence_equals_exact_brute_force_on_random_models() -> None:
     def run(case) -> None:
         product, _, controller, horizon, convention = case
         oracle = exact_brute_force(product, controller, horizon, convention)
-        listed = sequence_posteriors(product, controller, horizon, convention=convention)
+        listed = sequence_posteriors(product.with_convention(convention), controller, horizon)
         assert len(listed) == len(oracle)
         law: dict = {}
         for seq in listed:
@@ -251,7 +251,7 @@ def test_every_sequence_equals_exact_brute_force_on_random_models() -> None:
             assert seq.probability == p_y and seq.secret_posterior == p_z / p_y and seq.success_posterior == p_w / p_y
             assert seq.memories[0] == controller.initial_memory
             law[seq.secret_posterior] = law.get(seq.secret_posterior, 0) + seq.probability
-        assert evaluate_rational(product, controller, horizon, convention=convention).posterior_law == law
+        assert evaluate_rational(product.with_convention(convention), controller, horizon).posterior_law == law
 
     run()
 
@@ -286,7 +286,7 @@ def test_paper_example_at_theta_zero_equals_float_engine(semantics: str, goals: 
     controller = TabularController.uniform(problem.controller())
     got = assert_rational_equals_float(exact, problem.product, controller, 5, problem.convention)
     softmax = problem.controller()
-    float_run = evaluate(problem.product, softmax, softmax.zero_parameters(), 5, convention=problem.convention)
+    float_run = evaluate(problem.product, softmax, softmax.zero_parameters(), 5)
     assert abs(got.entropy_bits - float_run.entropy_bits) <= 1e-12
     if semantics == "authors-code":
         assert got.success_probability == F(8, 27)
@@ -320,7 +320,7 @@ def storm_exact(float_product, tables: RationalProduct, controller: TabularContr
                 model_format: str = "drn") -> tuple[Fraction, Fraction]:
     """Storm's rational P(W_T = 1), P(Z_T = 1): model_export's induced DTMC of the closed loop over ``tables``,
     exported (DRN or PRISM), built and checked by Storm in exact arithmetic."""
-    dtmc = induced_dtmc(float_product, controller, None, horizon, convention=convention, tables=tables)
+    dtmc = induced_dtmc(float_product.with_convention(convention), controller, None, horizon, tables=tables)
     model = build_model((dtmc_drn if model_format == "drn" else dtmc_prism)(dtmc), model_format, exact=True)
     assert dtmc.exact and model.n_states == dtmc.n_states
     return model.check(dtmc.formula("final")), model.check(dtmc.formula("secret"))
@@ -335,7 +335,7 @@ def test_storm_exact_equals_rational_engine_on_paper_example(semantics: str, goa
     problem = load_example("uav-ground-robot", goals=goals, semantics=semantics)
     exact = rational_product(problem.product, rational_model(goals))
     controller = TabularController.uniform(problem.controller())
-    ev = evaluate_rational(exact, controller, 5, convention=problem.convention)
+    ev = evaluate_rational(exact, controller, 5)
     decimals = decimal_product(problem.product)
     assert (decimals.transition, decimals.emission, decimals.initial) == (exact.transition, exact.emission,
                                                                           exact.initial)
@@ -351,7 +351,7 @@ def test_storm_exact_equals_rational_engine_on_random_rational_models() -> None:
     @given(rational_cases(max_horizon=2))
     def run(case) -> None:
         product, twin, controller, horizon, convention = case
-        ev = evaluate_rational(product, controller, horizon, convention=convention)
+        ev = evaluate_rational(product.with_convention(convention), controller, horizon)
         assert storm_exact(twin, product, controller, horizon, convention) == (ev.success_probability,
                                                                                 ev.secret_probability)
 
@@ -476,8 +476,8 @@ def test_lift_refuses_tables_of_another_model() -> None:
 
 def test_horizon_and_budget_are_checked() -> None:
     controller = TabularController.uniform(one_state_memory())
-    with pytest.raises(InvalidModel, match="horizon must be a whole number >= 1 for transition-last"):
-        evaluate_rational(coin(), controller, 0, convention=TRANSITION_LAST)
+    with pytest.raises(InvalidArgument, match="horizon must be a whole number >= 1 for transition-last"):
+        evaluate_rational(coin().with_convention(TRANSITION_LAST), controller, 0)
     with pytest.raises(EnumerationTooLarge, match="more than 3 \\(memory, belief\\) nodes") as refused:
         evaluate_rational(coin(), controller, 5, max_nodes=3)
     assert refused.value.budget == 3
@@ -495,8 +495,8 @@ def test_cli_exact_prints_the_fraction_and_30_digits(capsys) -> None:
     assert main(["evaluate", "--exact", "--semantics", "authors-code"]) == 0
     out = capsys.readouterr().out
     problem = load_example("uav-ground-robot", semantics="authors-code")
-    ev = evaluate_rational(rational_product(problem.product, rational_model("overlapping")),
-                           TabularController.uniform(problem.controller()), 5, convention=problem.convention)
+    ev = evaluate_rational((rational_product(problem.product, rational_model("overlapping"))),
+                           TabularController.uniform(problem.controller()), 5)
     assert "P(W_T = 1)     8/27   (= 0.296296296296296296296296296296)" in out
     assert f"H(Z_T | Y)     {ev.entropy_digits(30)} bits" in out and len(ev.entropy_digits(30)) == 32
 

@@ -51,7 +51,7 @@ def test_example_at_theta_zero_exact_and_float(semantics, goals):
     """Every comparison holds: Storm exact (PRISM and DRN) equals the exact forward pass, Storm float and the
     forward pass equal the engine within 1e-12, Storm builds the chain's states; the hand-derived values."""
     problem = load_example("uav-ground-robot", semantics=semantics, goals=goals)
-    result = crosscheck(problem.product, problem.controller(), None, 5, convention=problem.convention, bounds=False)
+    result = crosscheck(problem.product, problem.controller(), None, 5, bounds=False)
     assert result.exact and result.agrees
     quantities = {(c.quantity, c.source, c.judge_source.split(" P=?")[0]) for c in result.comparisons}
     for model_format in ("PRISM", "DRN"):
@@ -75,9 +75,9 @@ def test_example_at_a_random_theta(semantics, goals):
     problem = load_example("uav-ground-robot", semantics=semantics, goals=goals)
     controller = problem.controller()
     theta = np.random.default_rng(7).normal(size=controller.parameter_shape)
-    result = crosscheck(problem.product, controller, theta, 5, convention=problem.convention, bounds=False)
+    result = crosscheck(problem.product, controller, theta, 5, bounds=False)
     assert result.agrees and not result.exact and "theta row 0" in result.exact_skipped
-    ev = evaluate(problem.product, controller, theta, 5, convention=problem.convention)
+    ev = evaluate(problem.product, controller, theta, 5)
     assert result.success_probability == ev.success_probability
     classic_formula = f'P=? [F<={problem.convention.decisions(5)} "final"]'
     classic = [c for c in result.comparisons if c.judge_source.endswith(classic_formula)]
@@ -89,7 +89,7 @@ def test_example_bounds():
     observable MDP, which equals backward induction on the product MDP (:func:`mdp_optimum`), exactly."""
     for semantics in ("paper", "authors-code"):
         problem = load_example("uav-ground-robot", semantics=semantics)
-        result = crosscheck(problem.product, problem.controller(), None, 5, convention=problem.convention,
+        result = crosscheck(problem.product, problem.controller(), None, 5,
                             formats=("drn",))
         assert result.agrees and result.bounds.belief_complete
         bounds = result.bounds
@@ -143,7 +143,7 @@ def split_oracle(product, controller, theta, horizon: int) -> tuple[float, float
 
 def assert_split_preserves(product, controller, theta, horizon: int, convention) -> None:
     """The split oracle's P(v_T in F), P(v_T in F_sec) equal the engine's P(W_T = 1), P(Z_T = 1) within 1e-12."""
-    ev = evaluate(product, controller, theta, horizon, convention=convention)
+    ev = evaluate(product.with_convention(convention), controller, theta, horizon)
     assert split_oracle(product, controller, theta, horizon) == pytest.approx(
         (ev.success_probability, ev.secret_probability), abs=1e-12)
 
@@ -190,7 +190,7 @@ def test_storm_agrees_on_random_models(data):
     theta = data.draw(parameters(controller))
     convention = data.draw(st.sampled_from([OBSERVE_LAST, TRANSITION_LAST]))
     horizon = data.draw(st.integers(1, 3))
-    result = crosscheck(product, controller, theta, horizon, convention=convention, arithmetic="float")
+    result = crosscheck(product.with_convention(convention), controller, theta, horizon, arithmetic="float")
     assert result.agrees, [c for c in result.comparisons if not c.agrees]
     optimum = mdp_optimum(product, controller.actions, horizon, float_tables(product))
     assert result.bounds.fully_observable == pytest.approx(optimum, abs=1e-12)
@@ -205,7 +205,7 @@ def test_storm_agrees_exactly_on_rational_models(data):
     controller = data.draw(finite_state_controllers(product, max_memory_states=2))
     convention = data.draw(st.sampled_from([OBSERVE_LAST, TRANSITION_LAST]))
     horizon = data.draw(st.integers(1, 3))
-    result = crosscheck(product, controller, None, horizon, convention=convention, arithmetic="exact",
+    result = crosscheck(product.with_convention(convention), controller, None, horizon, arithmetic="exact",
                         belief=False)
     assert result.exact and result.agrees, [c for c in result.comparisons if not c.agrees]
     exact = [c for c in result.comparisons if c.judge_source.startswith("Storm exact") and c.quantity != "states"]
@@ -221,7 +221,7 @@ def test_a_disagreement_is_reported(monkeypatch):
 
     monkeypatch.setattr(importlib.import_module("model_export.checks"), "evaluate", shifted)
     problem = load_example("uav-ground-robot", semantics="authors-code")
-    result = crosscheck(problem.product, problem.controller(), None, 3, convention=problem.convention, bounds=False)
+    result = crosscheck(problem.product, problem.controller(), None, 3, bounds=False)
     failed = [c for c in result.comparisons if not c.agrees]
     assert not result.agrees and failed and all(c.quantity == "P(W_T=1)" for c in failed)
     assert all(abs(abs(float(c.difference)) - 1e-9) < 1e-12 for c in failed)

@@ -61,7 +61,7 @@ def test_drift_dtmc_files(model_format, convention, states, transitions):
     only); the float build gives the same numbers to 1e-12."""
     product = drift_product()
     controller = last_observations_controller(product.observations, product.actions, 1)
-    dtmc = induced_dtmc(product, drift_policy(controller), None, 2, convention=convention,
+    dtmc = induced_dtmc(product.with_convention(convention), drift_policy(controller), None, 2,
                         tables=decimal_product(product))
     text = DTMC_WRITERS[model_format](dtmc)
     model = build_model(text, model_format, exact=True)

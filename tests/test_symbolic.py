@@ -39,8 +39,8 @@ def assert_symbolic_equals_float(product, controller, horizon, convention, theta
     """H, P, P(Z), H_bits - P/2 and the gradients of H, P (and of the objective), lambdified at theta, equal the
     float engine's to 1e-10 (gradients reshaped to the parameter table: the default parameters are theta[x, a] row
     by row)."""
-    ev = symbolic_evaluation(product, controller, horizon, convention=convention)
-    got = evaluate(product.to_float(), controller, theta, horizon, convention=convention, alpha=0.5)
+    ev = symbolic_evaluation(product.with_convention(convention), controller, horizon)
+    got = evaluate(product.to_float().with_convention(convention), controller, theta, horizon, alpha=0.5)
     values = theta.ravel()
     objective = ev.objective(sympy.Rational(1, 2))
     numeric = ev.numeric([ev.entropy_nats, ev.success_probability, ev.secret_probability, objective])(*values)
@@ -64,7 +64,7 @@ def test_symbolic_gradient_equals_float_engine_on_tiny_random_models() -> None:
         assume(len(controller.actions) >= 2 and horizon >= 1)  # else the gradient is 0 by construction
         theta = np.random.default_rng(seed).uniform(-1.5, 1.5, controller.parameter_shape)
         assert_symbolic_equals_float(product, controller, horizon, convention, theta, objective_gradient=False)
-        gradient = evaluate(product.to_float(), controller, theta, horizon, convention=convention).entropy_gradient_nats
+        gradient = evaluate(product.to_float().with_convention(convention), controller, theta, horizon).entropy_gradient_nats
         seen["gradient"] += np.abs(gradient).max() > 1e-6
         seen["cases"] += 1
 
@@ -87,9 +87,9 @@ def test_symbolic_at_zero_is_the_rational_closed_form() -> None:
     problem = load_example("uav-ground-robot", goals="disjoint", semantics="authors-code")
     exact = rational_product(problem.product, rational_model("disjoint"))
     controller = problem.controller(memory=1)
-    ev = symbolic_evaluation(exact, controller, 4, convention=problem.convention)
+    ev = symbolic_evaluation(exact, controller, 4)
     zero = {p: 0 for p in ev.parameters}
-    rational = evaluate_rational(exact, TabularController.uniform(controller), 4, convention=problem.convention)
+    rational = evaluate_rational(exact, TabularController.uniform(controller), 4)
     assert sympy.expand(ev.entropy_nats.subs(zero) - rational.entropy_expression("nats")) == 0
     assert ev.success_probability.subs(zero) == sympy.Rational(1, 6) == rational.success_probability
     assert len(ev.parameters) == 8 * 3 and ev.parameters[:2] == tuple(parameter_symbols(controller)[0, :2])

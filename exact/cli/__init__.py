@@ -13,7 +13,7 @@ import importlib.util
 import os
 import sys
 
-from ..errors import ExactError
+from ..errors import EnumerationTooLarge, ExactError
 
 #: Subcommand modules, in the order ``--help`` lists them. A module in this list whose file does not exist (yet) is
 #: skipped; one that exists but fails to import raises, as it should.
@@ -48,7 +48,11 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return run(argv)
     except ExactError as err:
-        print(f"exact-perception: error: {err}", file=sys.stderr)
+        hint = ""
+        if isinstance(err, EnumerationTooLarge):  # the library names its arguments; here they are flags
+            hint = (" (on the command line: --max-nodes N for the merged engine, --max-sequences N for the tree "
+                    "engine, --force to lift both; --gradient sampled for the sampled estimators)")
+        print(f"exact-perception: error: {err}{hint}", file=sys.stderr)
         return 2
     except BrokenPipeError:  # the reader (e.g. `| head`) went away: not an error of ours
         sys.stderr = open(os.devnull, "w")

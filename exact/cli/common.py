@@ -12,7 +12,7 @@ import numpy as np
 
 from ..engines import DEFAULT_ENGINE, ENGINES
 from ..enumeration import DEFAULT_MAX_SEQUENCES
-from ..merged import DEFAULT_MAX_NODES
+from ..graph import DEFAULT_MAX_NODES
 from ..rational import DEFAULT_MAX_NODES as RATIONAL_MAX_NODES
 from ..errors import ExactError
 from ..examples import EXAMPLES, load_example

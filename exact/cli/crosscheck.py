@@ -51,7 +51,7 @@ def run(args) -> int:
     pr = s.problem
     twin, skipped = rational_twin(args, s)
     formats = FORMATS if args.format == "both" else (args.format,)
-    result = crosscheck(pr.product, s.controller, s.theta, s.horizon, convention=pr.convention,
+    result = crosscheck(pr.product, s.controller, s.theta, s.horizon,
                         arithmetic=args.arithmetic if twin is not None else "float", exact=twin, formats=formats,
                         bounds=not args.no_bounds, belief=not args.no_belief, **engine_options(args))
     if twin is None:

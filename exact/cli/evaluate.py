@@ -32,7 +32,7 @@ def run(args) -> int:
     layers = s.problem.convention.decisions(s.horizon) - 1
     bar = progress_bar(layers, args.engine == "merged" and not args.json and s.horizon >= 9, desc="layers")
     try:
-        ev = evaluate(s.problem.product, s.controller, s.theta, s.horizon, convention=s.problem.convention,
+        ev = evaluate(s.problem.product, s.controller, s.theta, s.horizon,
                       alpha=s.alpha, entropy_unit=args.entropy_unit, **engine_options(args),
                       progress=(lambda layer, nodes: bar.update(1)) if bar is not None else None)
     finally:
@@ -67,7 +67,7 @@ def run_exact(args, s: Settings) -> int:
     if args.digits < 1:
         raise UsageError(f"--digits must be >= 1; got {args.digits}")
     controller = TabularController.from_softmax(s.controller, s.theta)
-    ev = evaluate_rational(s.problem.exact_product(), controller, s.horizon, convention=s.problem.convention,
+    ev = evaluate_rational(s.problem.exact_product(), controller, s.horizon,
                            max_nodes=RATIONAL_MAX_NODES if args.max_nodes is None else args.max_nodes)
     info = s.describe()
     # alpha as the decimal it was written in (the shortest repr of the float read from it)

@@ -61,7 +61,7 @@ def run(args) -> int:
         policy, tables, skipped = exact_inputs(pr.product, controller, s.theta, arithmetic=args.arithmetic, exact=twin)
     if args.what == "dtmc":
         controller, theta = (policy, None) if tables is not None else (s.controller, s.theta)
-        exported = induced_dtmc(pr.product, controller, theta, s.horizon, convention=pr.convention, tables=tables)
+        exported = induced_dtmc(pr.product, controller, theta, s.horizon, tables=tables)
     else:
         exported = split_pomdp(pr.product, pr.controller_actions, horizon=s.horizon if args.unroll else None,
                                tables=tables)

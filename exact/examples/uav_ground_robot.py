@@ -243,6 +243,7 @@ def authors_code_product(model: LabeledPOMDP, dfa: DFA) -> ProductPOMDP:
         final=np.array([k in ("sink1", "sink3") for k in order], dtype=bool),
         secret=np.array([k in ("sink2", "sink3") for k in order], dtype=bool),
         origin=tuple(None if k in sinks else k for k in order),
+        convention=TimeConvention.TRANSITION_LAST,
     )
 
 
@@ -253,13 +254,12 @@ def uav_ground_robot(goals: str = "overlapping", semantics: str = "paper", adver
         raise InvalidModel(f"unknown semantics {semantics!r} (known: {', '.join(SEMANTICS)})")
     model, dfa = labeled_pomdp(goals, adversary_prior), task_dfa()
     if semantics == "paper":
-        product, convention = build_product(model, dfa), TimeConvention.OBSERVE_LAST
+        product = build_product(model, dfa, convention=TimeConvention.OBSERVE_LAST)
     else:
-        product, convention = authors_code_product(model, dfa), TimeConvention.TRANSITION_LAST
+        product = authors_code_product(model, dfa)
     return Problem(
         name=f"uav-ground-robot/{goals}/{semantics}",
         product=product,
-        convention=convention,
         controller_actions=ACTIONS,
         model=model,
         dfa=dfa,

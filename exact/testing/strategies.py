@@ -269,9 +269,10 @@ def evaluation_cases(
         controller = draw(finite_state_controllers(product, max_memory_states=3, subset=subset))
     theta = draw(parameters(controller, bound=bound))
     convention = draw(conventions())
-    lowest = 0 if convention is TimeConvention.OBSERVE_LAST else 1
+    product = product.with_convention(convention)
+    lowest = convention.least_horizon
     horizon = draw(st.integers(lowest, max(lowest, max_horizon)))
-    while horizon > lowest and estimate_sequences(product, controller, theta, horizon, convention)[0] > max_sequences:
+    while horizon > lowest and estimate_sequences(product, controller, theta, horizon)[0] > max_sequences:
         horizon -= 1
     return EvaluationCase(product, controller, theta, horizon, convention)
 

@@ -1,0 +1,541 @@
+"""The compiled sequence graph: built once per (product, controller memory, horizon), evaluated at any theta.
+
+A node of decision t is (memory x_t, normalised forward vector b_t). The belief b_t is the posterior over product
+states given the observed actions and observations: the policy's factors psi(a|x) cancel in its normalisation, and
+x_t is a function of the observations. So the graph -- nodes, their (action) groups, the observation edges with
+q = P(o | b, a) = sum_v E(o|v,a) b(v) and the children's beliefs b' = (b * E(o|.,a)) T^a / q (Prop. 1) -- and the
+leaf data depend on the product, the controller's memory structure, the horizon and the convention only. Theta
+enters through psi_theta(a | x) on the groups. Children with the same memory and belief are merged (as in
+:func:`merge_keys`), so the graph has as many nodes as there are distinct (t, x, b), not one per sequence.
+
+Layout. Decision t has ``n_t`` nodes; each node has one *group* per available action (node, a), with key
+``x * A + a`` (the row of psi). A non-last decision stores ``transition``, a CSR matrix (groups x next nodes) whose
+entry (g, c) is q of the edge from group g to child c (several observations may reach one merged child, then they
+are summed). The last decision stores, per group, the four sums over its observations o of, per unit mass of the
+parent: q H(Z_T | leaf) in nats, P(W_T = 1, o), P(Z_T = 1, o) and q (Prop. 4); and, for the authors' biased
+estimator (transition-last), the same H and W sums split by the memory x_T after the last observation.
+
+Evaluation at theta (:meth:`SequenceGraph.evaluate`): with p_g = psi(a_g | x_g),
+
+    forward:  m(root) = 1,  M_g = m(parent_g) p_g,  m(c) = sum_g M_g Q[g, c]           (masses of prefixes)
+    leaves:   H = sum_g M_g h_g,  P(W_T=1) = sum_g M_g w_g,  P(Z_T=1), sum_y P(y) likewise
+    backward: S_g = sum_c Q[g, c] V(c),  V(n) = sum_{g of n} p_g S_g  (values-to-go per unit mass)
+    gradient: sum_g M_g S_g grad log psi(a_g | x_g)   (Lemma 1, Props. 3 and 5, grouped by (memory, action))
+
+which is the merged-prefix form of the tree engine's sums (:mod:`exact.enumeration`, the oracle this module is
+tested against). Every pass is a few sparse products and segment sums over stored integer arrays.
+
+Controllers whose action probabilities can be exactly 0 (a :class:`~exact.policy.TabularController`), and softmax
+rows that underflow, keep their groups with zero mass: the graph never depends on theta. Actions a controller
+declares unavailable (an optional boolean ``action_mask[x, a]``) have no groups.
+
+Merging floating-point beliefs: two beliefs merge when they have the same support and every entry rounds to the
+same multiple of :data:`MERGE_TOLERANCE` (so they differ by at most that much, entry by entry). The rows are
+hashed, and every merge is verified against the rounded rows themselves, so a hash collision never merges two
+different beliefs.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import scipy.sparse as sp
+
+try:  # the compiled CSR kernels behind scipy.sparse's `@`, called without its per-call checks (see _times)
+    from scipy.sparse import _sparsetools
+except ImportError:  # pragma: no cover - a scipy without them: the public operator
+    _sparsetools = None
+
+from .errors import EnumerationTooLarge, InvalidArgument
+from .operators import StepOperators, check_engine_arguments, controller_action_indices
+from .policy import FiniteStateController
+from .product import ProductPOMDP
+from .result import Evaluation, TimeConvention
+
+#: Beliefs merge when every entry agrees to within this (absolute; beliefs sum to 1) and the supports are equal.
+MERGE_TOLERANCE = 1e-12
+#: Default budget on the number of merged nodes over all layers.
+DEFAULT_MAX_NODES = 5_000_000
+#: Version of the saved-graph format (:meth:`SequenceGraph.save`).
+GRAPH_FORMAT = "exact-perception-graph/1"
+_HASH_WEIGHTS_SEED = 20261213
+#: The budget is extrapolated from the layers' growth once a layer has at least this many nodes.
+_PROJECT_FROM_LAYER = 1000
+#: Sequence counts are exact in float64 below this; above it they are recounted with Python integers.
+_EXACT_FLOAT_COUNT = 2.0**53
+
+
+def merge_keys(memory: np.ndarray, belief: np.ndarray, tolerance: float = MERGE_TOLERANCE) -> tuple:
+    """Merge rows: ``(node, first)`` where ``node[i]`` is the merged node of row i (nodes numbered by first
+    occurrence) and ``first[k]`` the row that represents node k. Rows merge when their memories are equal, their
+    supports are equal and every belief entry rounds to the same multiple of ``tolerance``."""
+    grid = np.multiply(belief, 1.0 / tolerance)
+    np.rint(grid, out=grid)
+    grid += belief > 0  # the support is part of the key (integers below 2^53: exact in float64)
+    weights = np.random.default_rng(_HASH_WEIGHTS_SEED).random(grid.shape[1] + 1) + 0.5
+    digest = grid @ weights[:-1] + memory * weights[-1]  # a hash; every merge is verified below
+    _, first, inverse = np.unique(digest, return_index=True, return_inverse=True)
+    inverse = inverse.ravel()
+    merged = np.flatnonzero(first[inverse] != np.arange(len(inverse)))  # rows represented by another row
+    rep = first[inverse[merged]]
+    if not (np.array_equal(grid[rep], grid[merged]) and np.array_equal(memory[rep], memory[merged])):
+        # a hash collision: fall back to exact row comparison (correct, slower)
+        _, first, inverse = np.unique(np.column_stack([memory, grid]), axis=0, return_index=True,
+                                      return_inverse=True)
+    order = np.argsort(first, kind="stable")  # renumber nodes by first occurrence
+    rank = np.empty_like(order)
+    rank[order] = np.arange(len(order))
+    return rank[inverse.ravel()], first[order]
+
+
+@dataclass(frozen=True, eq=False)
+class GraphLayer:
+    """One decision of a :class:`SequenceGraph` (module docstring): ``memory[n]`` = x of node n; per group g (sorted
+    by node), ``group_node[g]``, ``group_key[g]`` = x * A + a and ``group_start`` (the first group of each node);
+    ``transition`` (groups x next nodes, entries q) for a non-last decision; for the last, ``leaf[g]`` = (q H nats,
+    P(W_T=1, o), P(Z_T=1, o), q) summed over o, ``leaf_sequences[g]`` = the number of observations o with q > 0,
+    and, when the biased estimator is possible, ``leaf_memory_entropy`` / ``leaf_memory_success`` (groups x memory
+    states: the H and W sums split by x_T)."""
+
+    memory: np.ndarray
+    group_node: np.ndarray
+    group_key: np.ndarray
+    group_start: np.ndarray
+    transition: sp.csr_array | None = None
+    leaf: np.ndarray | None = None
+    leaf_sequences: np.ndarray | None = None
+    leaf_memory_entropy: sp.csr_array | None = None
+    leaf_memory_success: sp.csr_array | None = None
+
+    @property
+    def n_nodes(self) -> int:
+        return len(self.memory)
+
+    @property
+    def n_groups(self) -> int:
+        return len(self.group_key)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """Every stored array by name (sparse matrices as their CSR parts), for :attr:`SequenceGraph.nbytes` and
+        :meth:`SequenceGraph.save`."""
+        out = {"memory": self.memory, "group_node": self.group_node, "group_key": self.group_key,
+               "group_start": self.group_start}
+        for name in ("transition", "leaf_memory_entropy", "leaf_memory_success"):
+            matrix = getattr(self, name)
+            if matrix is not None:
+                out.update({f"{name}.data": matrix.data, f"{name}.indices": matrix.indices,
+                            f"{name}.indptr": matrix.indptr, f"{name}.shape": np.array(matrix.shape)})
+        for name in ("leaf", "leaf_sequences"):
+            if getattr(self, name) is not None:
+                out[name] = getattr(self, name)
+        return out
+
+    @classmethod
+    def from_arrays(cls, arrays: dict[str, np.ndarray]) -> "GraphLayer":
+        fields = {k: arrays[k] for k in ("memory", "group_node", "group_key", "group_start")}
+        for name in ("transition", "leaf_memory_entropy", "leaf_memory_success"):
+            if f"{name}.data" in arrays:
+                fields[name] = sp.csr_array((arrays[f"{name}.data"], arrays[f"{name}.indices"],
+                                             arrays[f"{name}.indptr"]), shape=tuple(arrays[f"{name}.shape"]))
+        for name in ("leaf", "leaf_sequences"):
+            if name in arrays:
+                fields[name] = arrays[name]
+        return cls(**fields)
+
+
+def _times(matrix: sp.csr_array, x: np.ndarray) -> np.ndarray:
+    """``matrix @ x`` for a CSR matrix and a C-contiguous float64 array of one or more columns. The graph's passes
+    make thousands of these products on small layers, where the public operator's argument checks cost more than
+    the product; the kernel it would call (scipy's ``csr_matvec`` / ``csr_matvecs``) is called directly."""
+    if _sparsetools is None:
+        return matrix @ x
+    rows, cols = matrix.shape
+    if x.ndim == 1:
+        out = np.zeros(rows)
+        _sparsetools.csr_matvec(rows, cols, matrix.indptr, matrix.indices, matrix.data, x, out)
+    else:
+        out = np.zeros((rows, x.shape[1]))
+        _sparsetools.csr_matvecs(rows, cols, x.shape[1], matrix.indptr, matrix.indices, matrix.data, x.ravel(),
+                                 out.ravel())
+    return out
+
+
+def _transpose_times(matrix: sp.csr_array, x: np.ndarray) -> np.ndarray:
+    """``matrix.T @ x`` for a CSR matrix and a float64 vector: the CSR arrays of ``matrix`` are the CSC arrays of
+    its transpose (scipy's ``csc_matvec``), so no transpose is built."""
+    if _sparsetools is None:
+        return matrix.T @ x
+    rows, cols = matrix.shape
+    out = np.zeros(cols)
+    _sparsetools.csc_matvec(cols, rows, matrix.indptr, matrix.indices, matrix.data, x, out)
+    return out
+
+
+def _index_dtype(size: int):
+    return np.int32 if size < 2**31 else np.int64
+
+
+def _groups(node: np.ndarray, action: np.ndarray, memory: np.ndarray, n_nodes: int, n_actions: int):
+    """Sort edges by (node, action): ``order`` of the edges, the group of each sorted edge, and per group its node,
+    key x * A + a and, per node, the position of its first group."""
+    order = np.lexsort((action, node))
+    node, action = node[order], action[order]
+    new = np.ones(len(node), dtype=bool)
+    new[1:] = (node[1:] != node[:-1]) | (action[1:] != action[:-1])
+    group = np.cumsum(new) - 1
+    starts = np.flatnonzero(new)
+    group_node = node[starts]
+    itype = _index_dtype(max(n_nodes, len(starts), int(memory.max(initial=0) + 1) * n_actions))
+    group_key = (memory[group_node].astype(np.int64) * n_actions + action[starts]).astype(itype)
+    group_start = np.searchsorted(group_node, np.arange(n_nodes)).astype(itype)
+    if np.any(np.bincount(group_node, minlength=n_nodes) == 0):  # every node has an action, hence a group
+        raise AssertionError("a graph node without groups")
+    return order, group, starts, group_node.astype(itype), group_key, group_start
+
+
+def _log_projection(sizes: list[int], remaining: int) -> float:
+    """log of the nodes the remaining layers are projected to add, from the last layers' growth (module
+    docstring of :func:`compile_graph`): polynomial when the per-layer growth has been falling for three layers
+    (e.g. linear growth), else geometric at the geometric mean of the last three ratios. In logs: never
+    overflows."""
+    if remaining <= 0:
+        return -math.inf
+    n = sizes[-1]
+    recent = sizes[-4:]
+    ratios = [b / max(a, 1) for a, b in zip(recent, recent[1:])]
+    t = len(sizes) - 1
+    if len(ratios) >= 3 and ratios[0] > ratios[1] > ratios[2] and t >= 3:
+        power = max(0.0, math.log(n / max(sizes[-4], 1)) / math.log(t / (t - 3)))
+        # sum_{k=1..r} n ((t + k) / t)^p <= r n ((t + r) / t)^p
+        return math.log(n) + math.log(remaining) + power * math.log((t + remaining) / t)
+    growth = math.exp(sum(math.log(max(r, 1e-300)) for r in ratios) / len(ratios)) if ratios else 1.0
+    if growth <= 1.0 + 1e-12:
+        return math.log(n) + math.log(remaining)
+    log_g = math.log(growth)
+    # sum_{k=1..r} g^k = g (g^r - 1) / (g - 1)
+    log_geometric = remaining * log_g + (math.log1p(-math.exp(-remaining * log_g)) if remaining * log_g < 700 else 0)
+    return math.log(n) + log_g + log_geometric - math.log(growth - 1.0)
+
+
+def _format_log_size(log_size: float) -> str:
+    return f"{math.exp(log_size):.3g}" if log_size < 700 else f"10^{log_size / math.log(10):.1f}"
+
+
+def _structure_weights(controller: FiniteStateController) -> np.ndarray:
+    """1 where the controller may choose an action, 0 where it declares it unavailable (``action_mask``)."""
+    shape = (controller.n_memory, len(controller.actions))
+    mask = getattr(controller, "action_mask", None)
+    if mask is None:
+        return np.ones(shape)
+    mask = np.asarray(mask, dtype=bool)
+    if mask.shape != shape:
+        raise InvalidArgument(f"the controller's action_mask has shape {mask.shape}; expected {shape} "
+                              f"(memory states, actions)")
+    return mask.astype(float)
+
+
+def _hash(*parts) -> str:
+    digest = hashlib.sha256()
+    for part in parts:
+        if isinstance(part, np.ndarray):
+            digest.update(str((part.dtype.str, part.shape)).encode())
+            digest.update(np.ascontiguousarray(part).tobytes())
+        else:
+            digest.update(json.dumps(part, default=str).encode())
+        digest.update(b"|")
+    return digest.hexdigest()
+
+
+def fingerprint(product: ProductPOMDP, controller: FiniteStateController, horizon: int) -> dict[str, str | int]:
+    """What a graph depends on, as hashes: the product's tables and names, the controller's memory structure
+    (actions, memory update, initial memory, action mask), the horizon and the convention."""
+    tables = [part for m in product.transition for part in (m.data, m.indices, m.indptr)]
+    mask = getattr(controller, "action_mask", None)
+    return {
+        "product": _hash(list(product.states), list(product.actions), list(product.observations), *tables,
+                         product.emission, product.initial, product.final, product.secret),
+        "controller memory": _hash(list(controller.actions), np.asarray(controller.memory_update, dtype=np.int64),
+                                   int(controller.initial_memory),
+                                   None if mask is None else np.asarray(mask, dtype=bool)),
+        "horizon": int(horizon),
+        "convention": TimeConvention(product.convention).value,
+        "merge tolerance": repr(MERGE_TOLERANCE),
+    }
+
+
+class SequenceGraph:
+    """The theta-independent graph of merged (memory, belief) prefixes (module docstring); built by
+    :func:`compile_graph`, evaluated at any theta by :meth:`evaluate`, saved by :meth:`save` and read back by
+    :func:`load_graph`."""
+
+    def __init__(self, product: ProductPOMDP, controller: FiniteStateController, horizon: int,
+                 layers: list[GraphLayer], node_sequences: np.ndarray, fingerprint_: dict):
+        self.product = product
+        self.controller = controller
+        self.horizon = int(horizon)
+        self.convention = TimeConvention(product.convention)
+        self.layers = layers
+        self.fingerprint = fingerprint_
+        self._node_sequences = node_sequences  # sequences through each last-layer node, all actions possible
+        self._n_keys = controller.n_memory * len(controller.actions)
+
+    @property
+    def nodes(self) -> int:
+        """Number of (t, memory, belief) nodes over all decisions."""
+        return sum(layer.n_nodes for layer in self.layers)
+
+    @property
+    def groups(self) -> int:
+        """Number of (node, action) groups over all decisions."""
+        return sum(layer.n_groups for layer in self.layers)
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes of the stored arrays (what the passes read)."""
+        return sum(a.nbytes for layer in self.layers for a in layer.arrays().values()) + self._node_sequences.nbytes
+
+    def __repr__(self) -> str:
+        return (f"SequenceGraph(horizon={self.horizon}, convention={self.convention.value!r}, "
+                f"decisions={len(self.layers)}, nodes={self.nodes:,}, groups={self.groups:,}, "
+                f"nbytes={self.nbytes:,})")
+
+    def with_controller(self, controller: FiniteStateController) -> "SequenceGraph":
+        """This graph for another controller of the same memory structure (actions, memory update, initial memory,
+        action mask), e.g. a :class:`~exact.policy.TabularController` on this one's memory; refused
+        (:class:`~exact.errors.InvalidArgument`) for any other."""
+        own = self.fingerprint["controller memory"]
+        if fingerprint(self.product, controller, self.horizon)["controller memory"] != own:
+            raise InvalidArgument("the controller's memory structure (actions, memory update, initial memory, action "
+                                  "mask) is not the one this graph was compiled for")
+        return SequenceGraph(self.product, controller, self.horizon, self.layers, self._node_sequences,
+                             self.fingerprint)
+
+    # ------------------------------------------------------------------------------------------------ evaluation
+
+    def evaluate(self, theta: np.ndarray, *, alpha: float = 1.0, entropy_unit: str = "bits",
+                 gradient: str = "true") -> Evaluation:
+        """H(Z_T|Y), P(W_T=1), P(Z_T=1), both gradients and the objective H - alpha P at ``theta`` (the passes of
+        the module docstring); the same :class:`~exact.result.Evaluation` as the tree engine, ``engine="merged"``.
+        ``gradient="biased"`` (transition-last only) gives the exact expectation of the authors' estimator."""
+        check_engine_arguments(self.product, None, self.horizon, alpha, entropy_unit, gradient)
+        psi = self.controller.action_probabilities(theta)
+        flat = psi.ravel()
+        K = self._n_keys
+        mass = np.ones(1)
+        group_mass, group_psi = [], []
+        for layer in self.layers[:-1]:
+            p = flat[layer.group_key]
+            m = mass[layer.group_node] * p
+            group_psi.append(p)
+            group_mass.append(m)
+            mass = _transpose_times(layer.transition, m)
+        last = self.layers[-1]
+        p = flat[last.group_key]
+        m = mass[last.group_node] * p
+        entropy, success, secret, total = (m @ last.leaf).tolist()
+        values = last.leaf[:, :2]  # per group: (q H, W) per unit mass of the group
+        edge_entropy = np.bincount(last.group_key, weights=m * values[:, 0], minlength=K)
+        edge_success = np.bincount(last.group_key, weights=m * values[:, 1], minlength=K)
+        to_go = np.add.reduceat(p[:, None] * values, last.group_start, axis=0)
+        for layer, p_g, m_g in zip(reversed(self.layers[:-1]), reversed(group_psi), reversed(group_mass)):
+            down = _times(layer.transition, to_go)  # (groups, 2): sum_c Q[g, c] V(c)
+            edge_entropy += np.bincount(layer.group_key, weights=m_g * down[:, 0], minlength=K)
+            edge_success += np.bincount(layer.group_key, weights=m_g * down[:, 1], minlength=K)
+            to_go = np.add.reduceat(p_g[:, None] * down, layer.group_start, axis=0)
+
+        shape = psi.shape
+        entropy_gradient = self.controller.score_gradient(theta, edge_entropy.reshape(shape))
+        success_gradient = self.controller.score_gradient(theta, edge_success.reshape(shape))
+        if gradient == "biased":
+            entropy_gradient = entropy_gradient + self.controller.outside_action_score(
+                theta, _transpose_times(last.leaf_memory_entropy, m))
+            success_gradient = success_gradient + self.controller.outside_action_score(
+                theta, _transpose_times(last.leaf_memory_success, m))
+        return Evaluation(
+            entropy_nats=entropy, success_probability=success, secret_probability=secret,
+            entropy_gradient_nats=entropy_gradient, success_gradient=success_gradient,
+            sequences=self.sequences(psi), total_probability=total, horizon=self.horizon,
+            convention=self.convention, alpha=float(alpha), entropy_unit=entropy_unit, engine="merged",
+            gradient=gradient, nodes=self.nodes,
+        )
+
+    def sequences(self, psi: np.ndarray | None = None) -> int:
+        """The number of observation-action sequences of positive probability under action probabilities ``psi``
+        (all the graph's sequences when None, or when no action probability is 0), as an exact integer."""
+        flat = None if psi is None else np.asarray(psi).ravel()
+        if flat is None or not np.any(flat == 0):
+            counts = self._node_sequences
+            last = self.layers[-1]
+            return _exact_sum(counts[last.group_node], last.leaf_sequences)
+        counts = np.ones(1)
+        for layer in self.layers[:-1]:
+            active = (flat[layer.group_key] > 0).astype(float)
+            counts = _count_children(layer, counts, active)
+        last = self.layers[-1]
+        active = flat[last.group_key] > 0
+        return _exact_sum(counts[last.group_node], last.leaf_sequences * active)
+
+    # ------------------------------------------------------------------------------------------------ files
+
+    def save(self, path: str | Path) -> Path:
+        """Write the graph to one ``.npz`` file (uncompressed), with its :func:`fingerprint`, so that
+        :func:`load_graph` can refuse it for another problem."""
+        path = Path(path)
+        counts = self._node_sequences  # exact Python ints (object) are written as decimal strings
+        arrays = {"node_sequences": counts.astype(str) if counts.dtype == object else counts}
+        for t, layer in enumerate(self.layers):
+            arrays.update({f"layer{t}/{name}": a for name, a in layer.arrays().items()})
+        meta = {"format": GRAPH_FORMAT, "fingerprint": self.fingerprint, "decisions": len(self.layers)}
+        with path.open("wb") as handle:
+            np.savez(handle, meta=np.array(json.dumps(meta, sort_keys=True)), **arrays)
+        return path
+
+
+def _exact_sum(counts: np.ndarray, multiplicity: np.ndarray) -> int:
+    """sum_i counts[i] * multiplicity[i] as an exact int (object arithmetic when floats could round)."""
+    if counts.dtype != object and float(counts.max(initial=0)) * float(multiplicity.sum()) < _EXACT_FLOAT_COUNT:
+        return int(round(float(np.dot(counts, multiplicity))))
+    return int(sum(int(c) * int(k) for c, k in zip(counts.tolist(), multiplicity.tolist())))
+
+
+def _count_children(layer: GraphLayer, counts: np.ndarray, active: np.ndarray) -> np.ndarray:
+    """Sequences through each child: sum over the groups' edges (one edge per observation) of the parent's count,
+    for active groups; exact (Python ints) once float64 could round."""
+    matrix = layer.transition
+    edges = np.diff(matrix.indptr)  # edges per group (merged duplicates are separate entries)
+    if counts.dtype != object:
+        weights = counts[layer.group_node] * active
+        out = np.bincount(matrix.indices, weights=np.repeat(weights, edges), minlength=matrix.shape[1])
+        if float(out.max(initial=0)) < _EXACT_FLOAT_COUNT:
+            return out
+        counts = np.array([int(c) for c in counts.tolist()], dtype=object)
+    weights = counts[layer.group_node] * np.array([int(a) for a in active.tolist()], dtype=object)
+    out = np.zeros(matrix.shape[1], dtype=object)
+    np.add.at(out, matrix.indices, np.repeat(weights, edges))
+    return out
+
+
+def compile_graph(
+    product: ProductPOMDP,
+    controller: FiniteStateController,
+    horizon: int,
+    *,
+    max_nodes: int | None = DEFAULT_MAX_NODES,
+    progress: Callable[[int, int], None] | None = None,
+) -> SequenceGraph:
+    """Build the :class:`SequenceGraph` of ``product`` (in its own convention) under ``controller``'s memory
+    structure at ``horizon``, once; evaluate it at any theta with :meth:`SequenceGraph.evaluate`.
+
+    ``max_nodes`` bounds the nodes over all layers (``None`` lifts it): the build is refused
+    (:class:`~exact.errors.EnumerationTooLarge`, with the estimate) as soon as the layers are projected to exceed
+    it, from the growth of the last layers (geometric, or polynomial when the growth ratio has been falling, as for
+    a linearly growing graph), and always once the nodes built exceed it. ``progress(layer, nodes)`` is called
+    after each layer.
+    """
+    convention, horizon = check_engine_arguments(product, None, horizon, 1.0, "bits", "true")
+    if max_nodes is not None and (isinstance(max_nodes, bool) or not isinstance(max_nodes, (int, np.integer))
+                                  or max_nodes < 1):
+        raise InvalidArgument(f"max_nodes must be a whole number >= 1 or None; got {max_nodes!r}")
+    structure = _structure_weights(controller)
+    ops = StepOperators(product, controller, structure, horizon)
+    A = len(controller.actions)
+    beliefs, memory = product.initial[None, :].copy(), np.array([controller.initial_memory])
+    counts = np.ones(1)
+    layers: list[GraphLayer] = []
+    sizes = [1]
+    for t in range(ops.decisions - 1):
+        parent, action, obs, child = ops.children(beliefs, memory, t)
+        q = child.sum(axis=1)
+        child /= q[:, None]
+        child_memory = ops.update[memory[parent], obs]
+        key, first = merge_keys(child_memory, child)
+        n = len(first)
+        order, group, starts, group_node, group_key, group_start = _groups(parent, action, memory, len(memory), A)
+        itype = _index_dtype(n)
+        transition = sp.csr_array((q[order], key[order].astype(itype), np.append(starts, len(order)).astype(itype)),
+                                  shape=(len(starts), n))
+        layer = GraphLayer(memory=memory.astype(_index_dtype(controller.n_memory)), group_node=group_node,
+                           group_key=group_key, group_start=group_start, transition=transition)
+        layers.append(layer)
+        counts = _count_children(layer, counts, np.ones(layer.n_groups))
+        beliefs, memory = child[first], child_memory[first]
+        sizes.append(n)
+        if progress is not None:
+            progress(t + 1, n)
+        if max_nodes is not None:
+            built = sum(sizes)
+            ahead = _log_projection(sizes, ops.decisions - 2 - t) if n >= _PROJECT_FROM_LAYER else -math.inf
+            log_total = math.log(built + math.exp(min(ahead, 700))) if ahead < 700 else ahead
+            if built > max_nodes or log_total > math.log(max_nodes):
+                growth = sizes[-1] / max(sizes[-2], 1)
+                raise EnumerationTooLarge(
+                    f"the sequence graph at horizon {horizon} would have about {_format_log_size(log_total)} nodes "
+                    f"(layer {t + 1} of {ops.decisions - 1} has {n:,}, growing {growth:.2f}x per step), over the "
+                    f"budget of {max_nodes:,} (max_nodes); use a smaller horizon or memory, the sampled estimators, "
+                    f"or raise max_nodes (None lifts it)",
+                    estimate=math.exp(min(log_total, 709)), budget=max_nodes)
+    layers.append(_leaf_layer(ops, beliefs, memory, controller, A))
+    return SequenceGraph(product, controller, horizon, layers, counts, fingerprint(product, controller, horizon))
+
+
+def _leaf_layer(ops: StepOperators, beliefs: np.ndarray, memory: np.ndarray, controller, A: int) -> GraphLayer:
+    """The last decision: per (node, action) group, the sums over o of the leaf values (Prop. 4)."""
+    leaf = ops.leaf_edges(beliefs, memory)
+    order, group, starts, group_node, group_key, group_start = _groups(leaf["parent"], leaf["action"], memory,
+                                                                         len(memory), A)
+    columns = np.column_stack([leaf["entropy"], leaf["final"], leaf["positive"],
+                               leaf["positive"] + leaf["negative"]])[order]
+    values = np.add.reduceat(columns, starts, axis=0)
+    leaf_sequences = np.diff(np.append(starts, len(order))).astype(np.int64)
+    fields = dict(memory=memory.astype(_index_dtype(controller.n_memory)), group_node=group_node,
+                  group_key=group_key, group_start=group_start, leaf=values, leaf_sequences=leaf_sequences)
+    if ops.convention is TimeConvention.TRANSITION_LAST:  # the authors' biased estimator needs x_T per leaf
+        x_last = ops.update[memory[leaf["parent"]], leaf["obs"]][order]
+        shape = (len(starts), controller.n_memory)
+        for name, column in (("leaf_memory_entropy", 0), ("leaf_memory_success", 1)):
+            matrix = sp.csr_array((columns[:, column], (group, x_last)), shape=shape)
+            matrix.sum_duplicates()
+            fields[name] = matrix
+    return GraphLayer(**fields)
+
+
+def load_graph(path: str | Path, product: ProductPOMDP, controller: FiniteStateController) -> SequenceGraph:
+    """Read a graph written by :meth:`SequenceGraph.save` for ``product`` and ``controller``; refused
+    (:class:`~exact.errors.InvalidArgument`, naming what differs) when it was compiled for another product,
+    controller memory, horizon or convention."""
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            meta = json.loads(str(data["meta"]))
+            arrays = {name: data[name] for name in data.files if name != "meta"}
+    except (OSError, ValueError, KeyError) as err:
+        raise InvalidArgument(f"{path}: not a saved sequence graph ({err})") from None
+    if meta.get("format") != GRAPH_FORMAT:
+        raise InvalidArgument(f"{path}: format {meta.get('format')!r}, expected {GRAPH_FORMAT!r}")
+    saved = meta["fingerprint"]
+    horizon = int(saved["horizon"])
+    controller_action_indices(product, controller)
+    here = fingerprint(product, controller, horizon)
+    differ = [name for name in here if here[name] != saved.get(name)]
+    if differ:
+        raise InvalidArgument(f"{path}: the graph was compiled for another problem: its {', '.join(differ)} "
+                              f"differ{'s' if len(differ) == 1 else ''} from the given "
+                              f"product and controller's")
+    layers = []
+    for t in range(int(meta["decisions"])):
+        prefix = f"layer{t}/"
+        layers.append(GraphLayer.from_arrays({k[len(prefix):]: v for k, v in arrays.items() if k.startswith(prefix)}))
+    counts = arrays["node_sequences"]
+    if counts.dtype.kind == "U":
+        counts = np.array([int(c) for c in counts.tolist()], dtype=object)
+    return SequenceGraph(product, controller, horizon, layers, counts, here)
+
+
+__all__ = ["DEFAULT_MAX_NODES", "GRAPH_FORMAT", "GraphLayer", "MERGE_TOLERANCE", "SequenceGraph", "compile_graph",
+           "fingerprint", "load_graph", "merge_keys"]
