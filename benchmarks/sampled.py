@@ -4,7 +4,7 @@ M = 1000, T = 5 (the paper's setting), and samples per second at M = 10^5, under
 Run:  python benchmarks/sampled.py [--repeats 5] [--iterations 50]
 
 One iteration = M fresh sequences drawn, H, P, P(Z), both gradients and the standard errors estimated, one step
-of eq. (4): ``minimize_objective(method="sampled")`` timed over ``--iterations`` steps, divided by its evaluations.
+of eq. (4): ``minimize_objective(method="fixed-step", estimator="sampled")`` timed over ``--iterations`` steps, divided by its evaluations.
 Every time is also printed as a ratio to two baselines timed in the same process: the calibration workload of
 benchmarks/exact_engine.py, and one exact value+gradient of the tree engine at the same T (the exact alternative).
 The paper's 4.7 s per iteration (i7-12700) and the authors' loop at 12.5 s on these machines are quoted, not run.
@@ -40,14 +40,14 @@ def main() -> None:
         problem = load_example("uav-ground-robot", semantics=semantics)
         controller = problem.controller()
         theta = np.random.default_rng(0).normal(size=controller.parameter_shape)
-        product, convention = problem.product, problem.convention
-        tree = best_time(lambda: evaluate(product, controller, theta, 5, convention=convention), args.repeats)
-        sampler = Sampler(product, controller, 5, convention)
+        product = problem.product
+        tree = best_time(lambda: evaluate(product, controller, theta, 5), args.repeats)
+        sampler = Sampler(product, controller, 5)
         for gradient in gradients:
             def descend():
-                return minimize_objective(product, controller, 5, convention=convention, theta0=theta,
-                                          iterations=args.iterations, method="sampled", samples=1000, rng=1,
-                                          gradient=gradient)
+                return minimize_objective(product, controller, 5, theta0=theta, method="fixed-step",
+                                          options={"maxiter": args.iterations}, estimator="sampled",
+                                          samples=1000, rng=1, gradient=gradient)
 
             iteration = best_time(descend, args.repeats) / (args.iterations + 1)
             drawn = best_time(lambda: sampler.draw(theta, 100_000, 2), args.repeats)

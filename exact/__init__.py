@@ -9,30 +9,34 @@ Controllers
     SoftmaxController, last_observations_controller, TabularController, FiniteStateController  exact.policy
 Engines and results
     evaluate                       exact H, P and gradients; engine="merged" (default) or "tree"  exact.engines
-    evaluate_merged, evaluate_tree the two engines: merged prefixes; tree of sequences (the oracle) exact.merged, exact.enumeration
+    compile_graph, SequenceGraph   the sequence graph, compiled once, evaluated at any theta  exact.graph
+    load_graph                     a graph saved with SequenceGraph.save, checked against the problem exact.graph
+    evaluate_tree                  the tree of sequences (the oracle of the graph)                exact.enumeration
     estimate_sequences             size of the tree enumeration, before running it                exact.enumeration
     evaluate_rational, RationalProduct, rational_product   exact rational arithmetic (P as a fraction) exact.rational
     symbolic_evaluation            H and P as closed forms in symbolic theta (tiny models)        exact.symbolic
     estimate                       Monte-Carlo estimators (the paper's algorithm)                 exact.estimators
     Evaluation, TimeConvention     result type and time conventions                  exact.result
 Optimisation
-    minimize_objective             fixed-step gradient descent (eq. 4)                exact.optimize
+    minimize_objective             H - alpha P by L-BFGS-B (or any scipy gradient method) on exact
+                                   gradients, multi-start; the paper's fixed step (eq. 4)        exact.optimize
+    minimize_entropy, maximize_success   min H s.t. P >= p; max P s.t. H <= h (SLSQP, exact gradients) exact.optimize
 Problems, examples, files
     Problem, load_example, load_problem                                              exact.problem, exact.examples, exact.io
 Errors
-    ExactError, InvalidModel, InvalidAutomaton, InvalidModelFile, EnumerationTooLarge exact.errors
+    ExactError, InvalidArgument, InvalidModel, InvalidAutomaton, InvalidModelFile, EnumerationTooLarge exact.errors
 """
 
 from .automaton import DFA, parse_guard
 from .engines import evaluate
 from .enumeration import estimate_sequences
 from .enumeration import evaluate as evaluate_tree
-from .merged import evaluate_merged
-from .errors import EnumerationTooLarge, ExactError, InvalidAutomaton, InvalidModel, InvalidModelFile
+from .graph import SequenceGraph, compile_graph, load_graph
+from .errors import EnumerationTooLarge, ExactError, InvalidArgument, InvalidAutomaton, InvalidModel, InvalidModelFile
 from .examples import load_example
 from .io import load_problem
 from .model import LabeledPOMDP
-from .optimize import minimize_objective
+from .optimize import maximize_success, minimize_entropy, minimize_objective
 from .estimators import estimate
 from .policy import FiniteStateController, SoftmaxController, TabularController, last_observations_controller
 from .rational import RationalProduct, evaluate_rational, rational_product
@@ -43,10 +47,11 @@ from .result import Evaluation, TimeConvention
 
 __all__ = [
     "DFA", "EnumerationTooLarge", "Evaluation", "ExactError", "FiniteStateController", "InvalidAutomaton",
-    "InvalidModel", "InvalidModelFile", "LabeledPOMDP", "Problem", "ProductPOMDP", "RationalProduct",
+    "InvalidArgument", "InvalidModel", "InvalidModelFile", "LabeledPOMDP", "Problem", "ProductPOMDP", "RationalProduct",
     "SoftmaxController", "TabularController", "estimate", "evaluate_rational", "rational_product",
     "symbolic_evaluation",
-    "TimeConvention", "build_product", "estimate_sequences", "evaluate", "evaluate_merged", "evaluate_tree",
+    "TimeConvention", "build_product", "estimate_sequences", "evaluate", "evaluate_tree", "compile_graph", "load_graph",
+    "SequenceGraph",
     "last_observations_controller",
-    "load_example", "load_problem", "minimize_objective", "parse_guard",
+    "load_example", "load_problem", "maximize_success", "minimize_entropy", "minimize_objective", "parse_guard",
 ]

@@ -1,47 +1,119 @@
-"""Gradient descent on the objective H(Z_T | Y) - alpha * P(W_T = 1) (paper, eq. 4).
+"""Optimising the controller: H(Z_T | Y) - alpha * P(W_T = 1) (paper, eq. 4), and its constrained forms.
 
-    theta_{k+1} = theta_k - eta * (grad H(Z_T | Y; theta_k) - alpha * grad P_{theta_k}(W_T = 1))
+:func:`minimize_objective` minimises f(theta) = H - alpha P over the controller's parameters with
 
-with a fixed step eta. :func:`minimize_objective` returns a :class:`scipy.optimize.OptimizeResult`: ``x`` (final
-theta), ``fun`` (final objective), ``jac`` (its gradient), ``nit``, ``nfev``, ``status``, ``success``, ``message``
-(from :data:`STATUS_MESSAGES`), plus ``history`` (one entry per evaluated theta, the first at theta_0 and the last at
-the final theta), ``entropy``, ``success_probability``, ``evaluation`` (the final :class:`~exact.result.Evaluation`, or
-:class:`~exact.estimators.SampledEvaluation` for ``method="sampled"``), ``method`` and ``gradient``.
-Deterministic: the same inputs (with a seeded ``rng`` for ``method="sampled"``) give the same trajectory.
+- ``method="fixed-step"``: the paper's update theta_{k+1} = theta_k - eta * (grad H - alpha grad P), with exact
+  gradients (``estimator="exact"``) or the paper's sampled ones (``estimator="sampled"``, the authors' algorithm);
+- any gradient method of :func:`scipy.optimize.minimize` (:data:`SCIPY_METHODS`, default ``"L-BFGS-B"``), with the
+  exact gradient as ``jac`` on the flattened parameters and scipy's ``options`` for the method's settings.
+
+Exact values come from one :class:`~exact.graph.SequenceGraph` compiled before the first step (``engine="merged"``)
+and evaluated at every theta, or from the tree engine per call (``engine="tree"``, the oracle).
+
+:func:`minimize_entropy` (min H s.t. P(W_T = 1) >= p) and :func:`maximize_success` (max P s.t. H <= h) use SLSQP (or
+trust-constr) with the exact constraint gradients.
+
+Every function returns a :class:`ControllerOptimizeResult`, a :class:`scipy.optimize.OptimizeResult` whose
+``success`` and ``message`` mean what they mean in scipy (running out of iterations is not success), with ``x``
+(theta, in the controller's parameter shape), ``fun``, ``jac``, ``nit``, ``nfev``, ``status``, plus ``history`` (one
+entry per evaluated theta), ``entropy``, ``success_probability``, ``evaluation`` (the final
+:class:`~exact.result.Evaluation`), ``determinism_gap`` (the largest 1 - max_a psi(a | x) over the memory states the
+graph reaches) and ``deterministic`` (that gap <= :data:`DETERMINISTIC_TOLERANCE`: the usual optimum, where theta runs
+off to infinity),
+``method``, ``estimator``, and with ``starts > 1`` ``runs`` (a summary of every start). Multi-start: theta0 (default 0)
+first, then ``starts - 1`` starts drawn from N(0, :data:`START_SCALE`^2) with ``seed``; the best run is returned.
+Deterministic: the same inputs (and seeds) give the same result.
 """
 
 from __future__ import annotations
 
 import math
+import warnings
+from fractions import Fraction
 from typing import Callable
 
 import numpy as np
-from scipy.optimize import OptimizeResult
+from scipy.optimize import NonlinearConstraint, OptimizeResult, minimize
 
-from .engines import DEFAULT_ENGINE, evaluate
+from .engines import DEFAULT_ENGINE, ENGINES, single_blas_thread
 from .enumeration import DEFAULT_MAX_SEQUENCES
-from .merged import DEFAULT_MAX_NODES
-from .errors import InvalidModel
+from .enumeration import evaluate as evaluate_tree
+from .errors import InvalidArgument
 from .estimators import SampledEvaluation, Sampler, generator
-from .policy import FiniteStateController
+from .graph import DEFAULT_MAX_NODES, SequenceGraph, compile_graph
+from .policy import FiniteStateController, TabularController
 from .product import ProductPOMDP
-from .result import Evaluation, TimeConvention
+from .result import Evaluation, product_convention
 
-STATUS_MESSAGES = {
-    0: "completed the requested number of iterations",
-    1: "the gradient's largest entry fell below gtol",
+#: The gradient methods of scipy.optimize.minimize that take an exact ``jac`` and need no Hessian.
+SCIPY_METHODS = ("L-BFGS-B", "BFGS", "CG", "Newton-CG", "SLSQP", "trust-constr")
+METHODS = ("fixed-step",) + SCIPY_METHODS
+DEFAULT_METHOD = "L-BFGS-B"
+#: Constrained forms: methods that take nonlinear constraints.
+CONSTRAINED_METHODS = ("SLSQP", "trust-constr")
+ESTIMATORS = ("exact", "sampled")
+#: The options of ``method="fixed-step"`` and their defaults: step eta, iterations, stop when max |grad| < gtol.
+FIXED_STEP_OPTIONS = {"step": 0.5, "maxiter": 1000, "gtol": None}
+FIXED_STEP_MESSAGES = {
+    0: "the gradient's largest entry fell below gtol",
+    1: "the maximum number of iterations was reached",
     2: "the objective became non-finite; stopped",
-    99: "stopped by the callback",
+    99: "`callback` raised `StopIteration`.",
 }
-METHODS = ("exact", "sampled")
-#: Samples per iteration of ``method="sampled"`` when not given (the paper's M).
+#: A policy counts as (numerically) deterministic when every reached memory state gives its likeliest action at
+#: least 1 - this (the softmax saturates as theta runs off to infinity; |theta| ~ 14 gives 1 - 1e-6).
+DETERMINISTIC_TOLERANCE = 1e-6
+#: Package defaults of scipy's options, merged under the caller's: the objective is in bits, its gradients near a
+#: saturated optimum are tiny, and scipy's own defaults (gtol 1e-5) stop L-BFGS-B far from it (docs/optimize.md).
+SCIPY_DEFAULT_OPTIONS = {
+    "L-BFGS-B": {"gtol": 1e-10, "ftol": 1e-15},
+    "BFGS": {"gtol": 1e-10},
+    "CG": {"gtol": 1e-10},
+    "SLSQP": {"ftol": 1e-10, "maxiter": 500},
+}
+#: Random starts of a multi-start run are theta ~ N(0, START_SCALE^2), entry by entry.
+START_SCALE = 2.0
+#: Samples per iteration of ``estimator="sampled"`` when not given (the paper's M).
 DEFAULT_SAMPLES = 1000
+#: Largest constraint violation a constrained result may have and still be reported a success.
+FEASIBILITY_TOLERANCE = 1e-8
 
 
-def history_entry(iteration: int, ev: Evaluation | SampledEvaluation) -> dict:
+class StochasticOptimumWarning(UserWarning):
+    """Rounding an optimised policy to its likeliest actions changed H or P by more than 1e-9."""
+
+
+class ControllerOptimizeResult(OptimizeResult):
+    """A :class:`scipy.optimize.OptimizeResult` of this module (see the module docstring), with
+    :meth:`deterministic_policy`."""
+
+    def deterministic_policy(self) -> TabularController:
+        """The likeliest action of psi_x(.) in each memory state (ties: the first action), as a
+        :class:`~exact.policy.TabularController` of exact 0/1 probabilities. It is evaluated exactly; the
+        :class:`~exact.result.Evaluation` is stored as ``self.deterministic_evaluation``, and a
+        :class:`StochasticOptimumWarning` says when rounding changed H or P by more than 1e-9 (a stochastic
+        optimum, or a run that stopped before saturating)."""
+        objective: ExactObjective = self.__dict__["_objective"]
+        controller = objective.controller
+        psi = controller.action_probabilities(self.x)
+        best = psi.argmax(axis=1)
+        rows = [tuple(Fraction(int(i == b)) for i in range(psi.shape[1])) for b in best]
+        policy = TabularController(controller, rows)
+        ev = objective.evaluate_other(policy)
+        self["deterministic_evaluation"] = ev
+        change_h = abs(ev.entropy_bits - self.evaluation.entropy_bits)
+        change_p = abs(ev.success_probability - self.evaluation.success_probability)
+        if max(change_h, change_p) > 1e-9:
+            warnings.warn(f"rounding the policy to its likeliest actions changes H by {change_h:.3g} bits and P by "
+                          f"{change_p:.3g}: the optimum found is stochastic (or not saturated)",
+                          StochasticOptimumWarning, stacklevel=2)
+        return policy
+
+
+def history_entry(index: int, ev: Evaluation | SampledEvaluation) -> dict:
     """One row of an optimisation history; a sampled evaluation adds the standard errors of its estimates."""
     entry = {
-        "iteration": iteration,
+        "evaluation": index,
         "entropy_bits": ev.entropy_bits,
         "entropy_nats": ev.entropy_nats,
         "success_probability": ev.success_probability,
@@ -53,108 +125,228 @@ def history_entry(iteration: int, ev: Evaluation | SampledEvaluation) -> dict:
     return entry
 
 
+class ExactObjective:
+    """theta -> the exact :class:`~exact.result.Evaluation` of one problem: on a graph compiled once
+    (``engine="merged"``) or by the tree engine per call (``engine="tree"``, whose size is checked on the first call
+    only). Remembers the last evaluation (scipy asks for the value, the gradient and the constraints at one theta)
+    and records every distinct theta evaluated in :attr:`history`."""
+
+    def __init__(self, product: ProductPOMDP, controller: FiniteStateController, horizon: int, *, engine: str,
+                 max_nodes: int | None, max_sequences: int | None, alpha: float, entropy_unit: str, gradient: str):
+        if engine not in ENGINES:
+            raise InvalidArgument(f"unknown engine {engine!r} (known: {', '.join(ENGINES)})")
+        self.product, self.controller, self.horizon, self.engine = product, controller, horizon, engine
+        self.objective = dict(alpha=alpha, entropy_unit=entropy_unit, gradient=gradient)
+        self.graph: SequenceGraph | None = None
+        self._max_sequences = max_sequences
+        with single_blas_thread():
+            if engine == "merged":
+                self.graph = compile_graph(product, controller, horizon, max_nodes=max_nodes)
+        self._last: tuple[bytes, Evaluation] | None = None
+        self.history: list[dict] = []
+
+    def __call__(self, theta: np.ndarray) -> Evaluation:
+        theta = np.asarray(theta, dtype=float).reshape(self.controller.parameter_shape)
+        key = theta.tobytes()
+        if self._last is not None and self._last[0] == key:
+            return self._last[1]
+        with single_blas_thread():
+            if self.graph is not None:
+                ev = self.graph.evaluate(theta, **self.objective)
+            else:
+                ev = evaluate_tree(self.product, self.controller, theta, self.horizon,
+                                   max_sequences=self._max_sequences, **self.objective)
+                self._max_sequences = None  # the size was checked; later calls run unchecked
+        self._last = (key, ev)
+        self.history.append(history_entry(len(self.history), ev))
+        return ev
+
+    def evaluate_other(self, controller: FiniteStateController) -> Evaluation:
+        """The same problem under another controller of the same memory structure (e.g. a rounded policy)."""
+        options = dict(self.objective, gradient="true")
+        with single_blas_thread():
+            if self.graph is not None:
+                return self.graph.with_controller(controller).evaluate(controller.zero_parameters(), **options)
+            return evaluate_tree(self.product, controller, controller.zero_parameters(), self.horizon,
+                                 max_sequences=None, **options)
+
+    def reached_memory(self) -> np.ndarray:
+        """Boolean mask of the memory states in which the controller acts with positive probability at some
+        decision: from the graph's nodes; for the tree engine, the memory states reachable through the memory
+        update within the horizon (an over-approximation)."""
+        reached = np.zeros(self.controller.n_memory, dtype=bool)
+        if self.graph is not None:
+            for layer in self.graph.layers:
+                reached[layer.memory] = True
+            return reached
+        frontier = {int(self.controller.initial_memory)}
+        update = self.controller.memory_update
+        for _ in range(product_convention(self.product).decisions(self.horizon)):
+            reached[list(frontier)] = True
+            frontier = {int(x) for m in frontier for x in update[m]}
+        return reached
+
+
+def _check_choice(name: str, value, known) -> None:
+    if value not in known:
+        raise InvalidArgument(f"unknown {name} {value!r} (known: {', '.join(map(str, known))})")
+
+
+def _check_starts(starts, seed) -> np.random.Generator:
+    if isinstance(starts, bool) or not isinstance(starts, (int, np.integer)) or starts < 1:
+        raise InvalidArgument(f"starts must be a whole number >= 1; got {starts!r}")
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0):
+        raise InvalidArgument(f"seed must be a whole number >= 0 or None; got {seed!r}")
+    return np.random.default_rng(seed)
+
+
+def _start_points(controller, theta0, starts: int, seed) -> list[np.ndarray]:
+    rng = _check_starts(starts, seed)
+    shape = controller.parameter_shape
+    first = np.zeros(shape) if theta0 is None else controller.check_parameters(theta0).astype(float)
+    return [first] + [rng.normal(0.0, START_SCALE, shape) for _ in range(starts - 1)]
+
+
+def _finish(result: OptimizeResult, controller: FiniteStateController, objective: ExactObjective | None, ev,
+            method: str, estimator: str, history: list[dict]) -> ControllerOptimizeResult:
+    """The common fields of every result (module docstring)."""
+    out = ControllerOptimizeResult(result)
+    out.update(x=np.asarray(result.x, dtype=float).reshape(controller.parameter_shape), evaluation=ev, entropy=ev.entropy, success_probability=ev.success_probability, history=history,
+               method=method, estimator=estimator)
+    if objective is not None:
+        out.__dict__["_objective"] = objective
+        psi = objective.controller.action_probabilities(out.x)
+        gap = float(np.max(1.0 - psi.max(axis=1)[objective.reached_memory()], initial=0.0))
+        out.update(determinism_gap=gap, deterministic=gap <= DETERMINISTIC_TOLERANCE)
+    return out
+
+
+def _multistart(run: Callable[[np.ndarray], ControllerOptimizeResult], starts: list[np.ndarray],
+                key: Callable[[ControllerOptimizeResult], float]) -> ControllerOptimizeResult:
+    """Run from every start; the best result (ties: the earliest start) with ``runs`` summarising them all."""
+    results = [run(theta) for theta in starts]
+    best = min(range(len(results)), key=lambda i: (key(results[i]), i))
+    out = results[best]
+    if len(results) > 1:
+        out["runs"] = [{"start": i, "fun": r.fun, "entropy": r.entropy, "success_probability": r.success_probability,
+                        "nit": r.nit, "nfev": r.nfev, "success": bool(r.success), "message": r.message}
+                       for i, r in enumerate(results)]
+        out["best_start"] = best
+    return out
+
+
 def minimize_objective(
     product: ProductPOMDP,
     controller: FiniteStateController,
     horizon: int,
     *,
-    convention: TimeConvention | str = TimeConvention.OBSERVE_LAST,
+    method: str = DEFAULT_METHOD,
     theta0: np.ndarray | None = None,
     alpha: float = 1.0,
-    step: float = 0.5,
-    iterations: int = 1000,
     entropy_unit: str = "bits",
-    gtol: float | None = None,
-    method: str = "exact",
-    callback: Callable[[OptimizeResult], None] | None = None,
-    max_sequences: int | None = DEFAULT_MAX_SEQUENCES,
     gradient: str = "true",
+    options: dict | None = None,
+    callback: Callable[[OptimizeResult], None] | None = None,
+    starts: int = 1,
+    seed: int | None = None,
+    estimator: str = "exact",
     engine: str = DEFAULT_ENGINE,
     max_nodes: int | None = DEFAULT_MAX_NODES,
+    max_sequences: int | None = DEFAULT_MAX_SEQUENCES,
     samples: int | None = None,
     rng: np.random.Generator | int | None = None,
     baseline: str | None = None,
     success_estimator: str | None = None,
-) -> OptimizeResult:
-    """Fixed-step gradient descent of eq. (4) from ``theta0`` (default 0, the uniform policy).
+    convention=None,
+) -> ControllerOptimizeResult:
+    """Minimise H(Z_T | Y) - alpha * P(W_T = 1) over theta (module docstring) from ``theta0`` (default 0).
 
-    ``method="exact"`` descends the exact gradients of :func:`exact.engines.evaluate` with ``engine`` ('merged', the
-    default, or 'tree'; ``max_nodes`` and ``max_sequences`` bound them). ``method="sampled"`` is the paper's algorithm: every iteration draws ``samples`` fresh sequences
-    (default :data:`DEFAULT_SAMPLES`) from ``rng`` (a Generator, a seed, or None for fresh entropy; seeded runs are
-    deterministic) and descends the estimates of :func:`exact.estimators.estimate` with ``baseline`` (default None,
-    the paper's) and ``success_estimator`` (default 'posterior'); its history records the estimates and their
-    standard errors, and ``evaluation`` is the last :class:`~exact.estimators.SampledEvaluation`.
-
-    ``gradient="biased"`` descends the authors' biased estimator (transition-last only): its exact expectation
-    (exact) or its samples (sampled); the history still records the values, which it does not change.
-    ``callback(intermediate)`` is called after every evaluation with an OptimizeResult holding ``x``, ``fun``,
-    ``nit`` and ``evaluation``; raising ``StopIteration`` in it ends the run with status 99.
+    ``method``: ``"fixed-step"`` (the paper's update; ``options`` ``step`` (0.5), ``maxiter`` (1000), ``gtol``
+    (None)) or one of :data:`SCIPY_METHODS` (``options`` passed to scipy as they are, e.g. ``{"maxiter": 200}``).
+    ``estimator="sampled"`` (fixed-step only) is the paper's algorithm: each step draws ``samples`` sequences
+    (default :data:`DEFAULT_SAMPLES`) from ``rng`` and descends :meth:`~exact.estimators.Sampler.estimate` with
+    ``baseline`` and ``success_estimator`` (default 'posterior'). ``gradient="biased"`` descends the exact
+    expectation (or the samples) of the authors' biased estimator (transition-last only). ``callback`` gets an
+    OptimizeResult with ``x``, ``fun``, ``nit`` and ``evaluation`` after each iteration; raising ``StopIteration``
+    ends the run (status 99, not a success, as in scipy). ``starts``/``seed``: multi-start (module docstring).
+    The product's own convention is used (``convention``, if given, is a check only).
     """
-    if method not in METHODS:
-        raise InvalidModel(f"unknown method {method!r} (known: {', '.join(METHODS)})")
-    if int(iterations) != iterations or iterations < 0:
-        raise InvalidModel(f"iterations must be a whole number >= 0; got {iterations!r}")
-    if not (math.isfinite(step) and step > 0):
-        raise InvalidModel(f"step must be a finite number > 0; got {step!r}")
-    theta = np.zeros(controller.parameter_shape) if theta0 is None else np.array(theta0, dtype=float)
-    loop = dict(theta=theta, step=step, iterations=int(iterations), gtol=gtol, callback=callback)
-    objective = dict(alpha=alpha, entropy_unit=entropy_unit, gradient=gradient)
-    if method == "exact":
-        sampling = {"samples": samples, "rng": rng, "baseline": baseline, "success_estimator": success_estimator}
+    product_convention(product, convention)
+    _check_choice("method", method, METHODS)
+    _check_choice("estimator", estimator, ESTIMATORS)
+    sampling = {"samples": samples, "rng": rng, "baseline": baseline, "success_estimator": success_estimator}
+    if estimator == "exact":
         given = [name for name, value in sampling.items() if value is not None]
         if given:
-            raise InvalidModel(f"{', '.join(given)} apply to method='sampled' only; method is 'exact'")
-        budgets = dict(engine=engine, max_sequences=max_sequences, max_nodes=max_nodes)
-        result = _descend_exact(product, controller, horizon, convention, objective, loop, budgets)
+            raise InvalidArgument(f"{', '.join(given)} apply to estimator='sampled' only; estimator is 'exact'")
+    elif method != "fixed-step":
+        raise InvalidArgument(f"estimator='sampled' needs method='fixed-step' (the paper's algorithm); {method!r} "
+                              f"needs exact values for its line searches")
+    options = dict(options or {})
+    if method == "fixed-step":
+        unknown = sorted(set(options) - set(FIXED_STEP_OPTIONS))
+        if unknown:
+            raise InvalidArgument(f"unknown option {unknown[0]!r} for method='fixed-step' (known: "
+                                  f"{', '.join(FIXED_STEP_OPTIONS)})")
+        options = {**FIXED_STEP_OPTIONS, **options}
+        _check_fixed_step_options(options)
     else:
+        options = {**SCIPY_DEFAULT_OPTIONS.get(method, {}), **options}
+    starts_list = _start_points(controller, theta0, starts, seed)
+    objective_options = dict(alpha=alpha, entropy_unit=entropy_unit, gradient=gradient)
+    if estimator == "sampled":
+        sampler = Sampler(product, controller, horizon)
+        samples = DEFAULT_SAMPLES if samples is None else samples
+        draws = generator(rng)
         estimators = dict(baseline=baseline, success_estimator=success_estimator or "posterior")
-        result = _descend_sampled(product, controller, horizon, convention, objective, loop,
-                                  DEFAULT_SAMPLES if samples is None else samples, rng, estimators)
-    result.update(method=method, gradient=gradient)
-    return result
+
+        def run_sampled(theta: np.ndarray) -> ControllerOptimizeResult:
+            history: list[dict] = []
+
+            def estimate_at(point: np.ndarray) -> SampledEvaluation:
+                est = sampler.estimate(point, samples, draws, **objective_options, **estimators)
+                history.append(history_entry(len(history), est))
+                return est
+
+            result, ev = _fixed_step(estimate_at, theta, options, callback)
+            out = _finish(result, controller, None, ev, method, estimator, history)
+            out["samples"] = samples
+            return out
+
+        return _multistart(run_sampled, starts_list, key=lambda r: r.fun)
+
+    objective = ExactObjective(product, controller, horizon, engine=engine, max_nodes=max_nodes,
+                               max_sequences=max_sequences, **objective_options)
+
+    def run_exact(theta: np.ndarray) -> ControllerOptimizeResult:
+        objective.history = []
+        if method == "fixed-step":
+            result, ev = _fixed_step(objective, theta, options, callback)
+        else:
+            result = _scipy_minimize(objective, theta, method, options, callback,
+                                     value=lambda e: (e.objective, e.objective_gradient))
+            ev = objective(result.x)
+        return _finish(result, controller, objective, ev, method, estimator, objective.history)
+
+    return _multistart(run_exact, starts_list, key=lambda r: r.fun)
 
 
-def _descend_exact(product, controller, horizon, convention, objective: dict, loop: dict, budgets: dict) -> OptimizeResult:
-    """The descent on :func:`~exact.engines.evaluate`; the first call refuses an evaluation too large before any
-    descent, the later ones run without the size checks."""
-
-    def evaluate_at(theta: np.ndarray, first: bool) -> Evaluation:
-        limits = budgets if first else {**budgets, "max_sequences": None, "max_nodes": None}
-        return evaluate(product, controller, theta, horizon, convention=convention, **limits, **objective)
-
-    return _descend(evaluate_at, **loop)
-
-
-def _descend_sampled(
-    product, controller, horizon, convention, objective: dict, loop: dict, samples: int, rng, estimators: dict
-) -> OptimizeResult:
-    """The paper's algorithm: the descent on :meth:`~exact.estimators.Sampler.estimate`, ``samples`` fresh sequences
-    an iteration, all drawn from one generator."""
-    sampler = Sampler(product, controller, horizon, convention)
-    draws = generator(rng)
-
-    def estimate_at(theta: np.ndarray, first: bool) -> SampledEvaluation:
-        return sampler.estimate(theta, samples, draws, **objective, **estimators)
-
-    result = _descend(estimate_at, **loop)
-    result.update(samples=samples)
-    return result
+def _check_fixed_step_options(options: dict) -> None:
+    step, maxiter, gtol = options["step"], options["maxiter"], options["gtol"]
+    if isinstance(step, bool) or not isinstance(step, (int, float)) or not (math.isfinite(step) and step > 0):
+        raise InvalidArgument(f"option step must be a finite number > 0; got {step!r}")
+    if isinstance(maxiter, bool) or not isinstance(maxiter, (int, np.integer)) or maxiter < 0:
+        raise InvalidArgument(f"option maxiter must be a whole number >= 0; got {maxiter!r}")
+    if gtol is not None and (isinstance(gtol, bool) or not isinstance(gtol, (int, float)) or not gtol >= 0):
+        raise InvalidArgument(f"option gtol must be a number >= 0 or None; got {gtol!r}")
 
 
-def _descend(
-    evaluate_at: Callable[[np.ndarray, bool], Evaluation | SampledEvaluation],
-    *,
-    theta: np.ndarray,
-    step: float,
-    iterations: int,
-    gtol: float | None,
-    callback: Callable[[OptimizeResult], None] | None,
-) -> OptimizeResult:
-    """The loop of eq. (4) shared by every method: theta <- theta - step * objective_gradient, with the stopping
-    rules of :data:`STATUS_MESSAGES`; ``evaluate_at(theta, first)`` gives the values and gradients at theta."""
-    ev = evaluate_at(theta, True)
-    history = [history_entry(0, ev)]
-    status, nit = 0, 0
+def _fixed_step(evaluate_at: Callable, theta: np.ndarray, options: dict, callback) -> tuple[OptimizeResult, object]:
+    """The loop of eq. (4): theta <- theta - step * objective_gradient, with the stopping rules of
+    :data:`FIXED_STEP_MESSAGES`; ``evaluate_at(theta)`` gives the values and gradients at theta."""
+    step, maxiter, gtol = options["step"], options["maxiter"], options["gtol"]
+    ev = evaluate_at(theta)
+    status, nit, nfev = 1, 0, 1
     while True:
         if not math.isfinite(ev.objective):
             status = 2
@@ -165,26 +357,176 @@ def _descend(
             except StopIteration:
                 status = 99
                 break
-        if gtol is not None and np.max(np.abs(ev.objective_gradient)) < gtol:
-            status = 1
+        if gtol is not None and np.max(np.abs(ev.objective_gradient), initial=0.0) < gtol:
+            status = 0
             break
-        if nit == iterations:
+        if nit == maxiter:
             break
         theta = theta - step * ev.objective_gradient
         nit += 1
-        ev = evaluate_at(theta, False)
-        history.append(history_entry(nit, ev))
-    return OptimizeResult(
-        x=theta,
-        fun=ev.objective,
-        jac=ev.objective_gradient,
-        nit=nit,
-        nfev=len(history),
-        status=status,
-        success=status in (0, 1, 99),
-        message=STATUS_MESSAGES[status],
-        history=history,
-        entropy=ev.entropy,
-        success_probability=ev.success_probability,
-        evaluation=ev,
-    )
+        ev = evaluate_at(theta)
+        nfev += 1
+    result = OptimizeResult(x=theta, fun=ev.objective, jac=ev.objective_gradient, nit=nit, nfev=nfev,
+                            status=status, success=status == 0, message=FIXED_STEP_MESSAGES[status])
+    return result, ev
+
+
+def _scipy_minimize(objective: ExactObjective, theta: np.ndarray, method: str, options: dict, callback,
+                    value: Callable[[Evaluation], tuple[float, np.ndarray]], constraints=()) -> OptimizeResult:
+    """scipy.optimize.minimize on the flattened parameters, f and its exact gradient from ``value(evaluation)``;
+    the user's callback sees parameter-shaped x and the evaluation."""
+    shape = theta.shape
+    iterations = [0]
+
+    def fun(x: np.ndarray):
+        f, g = value(objective(x))
+        return f, np.asarray(g, dtype=float).ravel()
+
+    def on_iteration(intermediate_result: OptimizeResult) -> None:
+        iterations[0] += 1
+        if callback is not None:
+            ev = objective(intermediate_result.x)
+            callback(OptimizeResult(x=np.reshape(intermediate_result.x, shape).copy(), fun=value(ev)[0],
+                                    nit=iterations[0], evaluation=ev))
+
+    with warnings.catch_warnings():
+        # trust-constr warns that a jac-only problem's Hessian is approximated (its documented default)
+        warnings.filterwarnings("ignore", message="delta_grad == 0.0", category=UserWarning)
+        result = minimize(fun, theta.ravel(), jac=True, method=method, options=options or None,
+                          callback=on_iteration, constraints=constraints)
+    result.x = np.reshape(result.x, shape)
+    result.jac = np.reshape(value(objective(result.x))[1], shape)
+    if "nit" not in result:
+        result.nit = iterations[0]
+    return result
+
+
+def _constrained(product, controller, horizon, *, value, constraint, bound, method, theta0, starts, seed,
+                 options, callback, engine, max_nodes, max_sequences, entropy_unit, convention, what: str):
+    """Shared body of :func:`minimize_entropy` and :func:`maximize_success`: minimise ``value(ev)`` subject to
+    ``constraint(ev)[0] >= 0`` (with its gradient ``constraint(ev)[1]``) when ``bound`` is given."""
+    product_convention(product, convention)
+    _check_choice("method", method, CONSTRAINED_METHODS if bound is not None else SCIPY_METHODS)
+    starts_list = _start_points(controller, theta0, starts, seed)
+    objective = ExactObjective(product, controller, horizon, engine=engine, max_nodes=max_nodes,
+                               max_sequences=max_sequences, alpha=0.0, entropy_unit=entropy_unit, gradient="true")
+    constraints = ()
+    if bound is not None:
+        def c_value(x):
+            return constraint(objective(x))[0]
+
+        def c_jac(x):
+            return np.asarray(constraint(objective(x))[1], dtype=float).ravel()
+
+        if method == "SLSQP":
+            constraints = ({"type": "ineq", "fun": c_value, "jac": c_jac},)
+        else:
+            constraints = (NonlinearConstraint(c_value, 0.0, np.inf, jac=lambda x: c_jac(x)[None, :]),)
+
+    def run(theta: np.ndarray) -> ControllerOptimizeResult:
+        objective.history = []
+        result = _scipy_minimize(objective, theta, method, {**SCIPY_DEFAULT_OPTIONS.get(method, {}), **(options or {})},
+                                 callback, value=value, constraints=constraints)
+        ev = objective(result.x)
+        out = _finish(result, controller, objective, ev, method, "exact", objective.history)
+        violation = 0.0 if bound is None else max(0.0, -constraint(ev)[0])
+        out["constraint_violation"] = violation
+        out["constraint"] = what
+        if violation > FEASIBILITY_TOLERANCE:
+            out.update(success=False, message=f"{out.message} (the constraint {what} is violated by "
+                                              f"{violation:.3g}: infeasible, or not reached from this start)")
+        return out
+
+    def key(r: ControllerOptimizeResult):  # feasible runs first, then the value
+        return (r.constraint_violation > FEASIBILITY_TOLERANCE, r.fun)
+
+    results = [run(theta) for theta in starts_list]
+    best = min(range(len(results)), key=lambda i: (key(results[i]), i))
+    out = results[best]
+    if len(results) > 1:
+        out["runs"] = [{"start": i, "fun": r.fun, "entropy": r.entropy, "success_probability": r.success_probability,
+                        "constraint_violation": r.constraint_violation, "nit": r.nit, "nfev": r.nfev,
+                        "success": bool(r.success), "message": r.message} for i, r in enumerate(results)]
+        out["best_start"] = best
+    return out
+
+
+def minimize_entropy(
+    product: ProductPOMDP,
+    controller: FiniteStateController,
+    horizon: int,
+    *,
+    min_success: float | None = None,
+    method: str | None = None,
+    theta0: np.ndarray | None = None,
+    starts: int = 1,
+    seed: int | None = None,
+    options: dict | None = None,
+    callback: Callable[[OptimizeResult], None] | None = None,
+    entropy_unit: str = "bits",
+    engine: str = DEFAULT_ENGINE,
+    max_nodes: int | None = DEFAULT_MAX_NODES,
+    max_sequences: int | None = DEFAULT_MAX_SEQUENCES,
+    convention=None,
+) -> ControllerOptimizeResult:
+    """min H(Z_T | Y) subject to P(W_T = 1) >= ``min_success`` (unconstrained when None), with the exact gradients
+    of both; ``method`` SLSQP (default with a constraint) or trust-constr, L-BFGS-B (default) without one.
+    ``fun`` is H in ``entropy_unit``; ``constraint_violation`` = max(0, p - P); a run that ends infeasible (by
+    more than :data:`FEASIBILITY_TOLERANCE`) is not a success. Multi-start as :func:`minimize_objective`."""
+    bound = _probability_bound("min_success", min_success)
+    return _constrained(
+        product, controller, horizon, value=lambda e: (e.entropy, e.entropy_gradient),
+        constraint=lambda e: (e.success_probability - bound, e.success_gradient), bound=bound,
+        method=method or ("SLSQP" if bound is not None else DEFAULT_METHOD), theta0=theta0, starts=starts,
+        seed=seed, options=options, callback=callback, engine=engine, max_nodes=max_nodes,
+        max_sequences=max_sequences, entropy_unit=entropy_unit, convention=convention,
+        what=f"P(W_T = 1) >= {bound}")
+
+
+def maximize_success(
+    product: ProductPOMDP,
+    controller: FiniteStateController,
+    horizon: int,
+    *,
+    max_entropy: float | None = None,
+    method: str | None = None,
+    theta0: np.ndarray | None = None,
+    starts: int = 1,
+    seed: int | None = None,
+    options: dict | None = None,
+    callback: Callable[[OptimizeResult], None] | None = None,
+    entropy_unit: str = "bits",
+    engine: str = DEFAULT_ENGINE,
+    max_nodes: int | None = DEFAULT_MAX_NODES,
+    max_sequences: int | None = DEFAULT_MAX_SEQUENCES,
+    convention=None,
+) -> ControllerOptimizeResult:
+    """max P(W_T = 1) subject to H(Z_T | Y) <= ``max_entropy`` (in ``entropy_unit``; unconstrained when None).
+    ``fun`` is -P (what was minimised); ``success_probability`` is P. Otherwise as :func:`minimize_entropy`."""
+    if max_entropy is not None and (isinstance(max_entropy, bool) or not isinstance(max_entropy, (int, float))
+                                    or not math.isfinite(max_entropy) or max_entropy < 0):
+        raise InvalidArgument(f"max_entropy must be a finite number >= 0 or None; got {max_entropy!r}")
+    bound = None if max_entropy is None else float(max_entropy)
+    return _constrained(
+        product, controller, horizon, value=lambda e: (-e.success_probability, -e.success_gradient),
+        constraint=lambda e: (bound - e.entropy, -e.entropy_gradient), bound=bound,
+        method=method or ("SLSQP" if bound is not None else DEFAULT_METHOD), theta0=theta0, starts=starts,
+        seed=seed, options=options, callback=callback, engine=engine, max_nodes=max_nodes,
+        max_sequences=max_sequences, entropy_unit=entropy_unit, convention=convention,
+        what=f"H(Z_T | Y) <= {bound} {entropy_unit}")
+
+
+def _probability_bound(name: str, value) -> float | None:
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value <= 1:
+        raise InvalidArgument(f"{name} must be a probability in [0, 1] or None; got {value!r}")
+    return float(value)
+
+
+__all__ = [
+    "CONSTRAINED_METHODS", "ControllerOptimizeResult", "DEFAULT_METHOD", "DEFAULT_SAMPLES", "DETERMINISTIC_TOLERANCE",
+    "ESTIMATORS", "ExactObjective", "FIXED_STEP_MESSAGES", "FIXED_STEP_OPTIONS", "METHODS", "SCIPY_METHODS",
+    "START_SCALE", "StochasticOptimumWarning", "history_entry", "maximize_success", "minimize_entropy",
+    "minimize_objective",
+]

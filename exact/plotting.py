@@ -22,19 +22,19 @@ def plot_history(
     import matplotlib.pyplot as plt
 
     keys = [("entropy_bits", "H(Z_T | Y) [bits]"), ("success_probability", "P(W_T = 1)"), ("objective", "objective")]
-    it = [h["iteration"] for h in history]
+    it = [h["evaluation"] for h in history]
     fig, axes = plt.subplots(1, 3, figsize=(12, 3.4), constrained_layout=True)
     for ax, (key, label) in zip(axes, keys):
         if overlay is not None:
             other, other_label = overlay
-            ax.plot([h["iteration"] for h in other], [h[key] for h in other], lw=0.6, alpha=0.6, color="tab:orange",
+            ax.plot([h["evaluation"] for h in other], [h[key] for h in other], lw=0.6, alpha=0.6, color="tab:orange",
                     label=other_label)
         ax.plot(it, [h[key] for h in history], lw=1.5, color="tab:blue", label="exact" if overlay else None)
         if reference and key in reference:
             ax.axhline(reference[key], ls="--", color="gray", lw=1, label="paper")
         if (reference and key in reference) or overlay is not None:
             ax.legend(loc="best", fontsize=8)
-        ax.set_xlabel("iteration")
+        ax.set_xlabel("evaluation (fixed step: iteration)")
         ax.set_title(label, fontsize=10)
         ax.grid(alpha=0.3)
     if title:

@@ -60,7 +60,7 @@ def single_prior_values(setting: str, semantics: str, theta: np.ndarray, horizon
     out = {}
     for key, prior in (("nominal_only", 0.0), ("paper_prior", 0.5), ("adversary_only", 1.0)):
         problem = load_example("uav-ground-robot", goals=setting, semantics=semantics, adversary_prior=prior)
-        ev = evaluate(problem.product, problem.controller(), theta, horizon, convention=problem.convention)
+        ev = evaluate(problem.product, problem.controller(), theta, horizon)
         out[key] = {"success_probability": ev.success_probability, "entropy_bits": ev.entropy_bits}
     return out
 
@@ -86,14 +86,15 @@ def run_descent(setting: str, semantics: str, gradient: str, *, iterations: int 
     spurious term when ``gradient="biased"``)."""
     problem = load_example("uav-ground-robot", goals=setting, semantics=semantics)
     controller = problem.controller()
-    method = {} if samples is None else {"method": "sampled", "samples": samples, "rng": 0 if seed is None else seed}
+    method = {} if samples is None else {"estimator": "sampled", "samples": samples,
+                                         "rng": 0 if seed is None else seed}
     result = minimize_objective(
-        problem.product, controller, problem.horizon, convention=problem.convention, alpha=problem.alpha,
-        step=problem.step, iterations=iterations, gradient=gradient, callback=callback, **method,
+        problem.product, controller, problem.horizon, method="fixed-step", alpha=problem.alpha,
+        options={"step": problem.step, "maxiter": iterations}, gradient=gradient, callback=callback, **method,
     )
     # the true exact values at the final theta
-    ev = evaluate(problem.product, controller, result.x, problem.horizon, convention=problem.convention)
-    run = Run(setting, semantics, gradient, result.history, result.x, method=method.get("method", "exact"))
+    ev = evaluate(problem.product, controller, result.x, problem.horizon)
+    run = Run(setting, semantics, gradient, result.history, result.x, method=method.get("estimator", "exact"))
     run.final = {
         "entropy_bits": ev.entropy_bits, "success_probability": ev.success_probability, "objective": ev.objective,
         "secret_probability": ev.secret_probability, "priors": single_prior_values(setting, semantics, result.x),

@@ -28,7 +28,7 @@ def test_evaluate_json_equals_the_library(capsys, semantics):
     argv = ["evaluate", "--example", "uav-ground-robot", "--goals", "disjoint", "--semantics", semantics,
             "--horizon", "3", "--json"]
     pr = load_example("uav-ground-robot", goals="disjoint", semantics=semantics)
-    ev = evaluate(pr.product, pr.controller(), np.zeros((57, 3)), 3, convention=pr.convention)
+    ev = evaluate(pr.product, pr.controller(), np.zeros((57, 3)), 3)
     tree = run_json(capsys, *argv, "--engine", "tree")  # the same engine as the library call: equal to the bit
     assert KEYS <= set(tree) and tree["engine"] == "tree"
     assert tree["entropy_bits"] == ev.entropy_bits and tree["success_probability"] == ev.success_probability
@@ -46,15 +46,16 @@ def test_theta_file_and_memory(capsys, tmp_path):
     out = run_json(capsys, "evaluate", "--memory", "1", "--horizon", "2", "--theta", str(tmp_path / "theta.npy"),
                    "--alpha", "2.5", "--json")
     pr = load_example("uav-ground-robot")
-    ev = evaluate(pr.product, pr.controller(1), theta, 2, convention=pr.convention, alpha=2.5)
+    ev = evaluate(pr.product, pr.controller(1), theta, 2, alpha=2.5)
     assert out["objective"] == pytest.approx(ev.objective, abs=1e-15)
 
 
 def test_optimize_writes_history_theta_and_plot(capsys, tmp_path):
-    out = run_json(capsys, "optimize", "--horizon", "2", "--iterations", "3", "--step", "0.5", "--json",
+    out = run_json(capsys, "optimize", "--horizon", "2", "--method", "fixed-step", "--iterations", "3", "--step", "0.5",
+                   "--json",
                    "--out", str(tmp_path))
-    assert [h["iteration"] for h in out["history"]] == [0, 1, 2, 3]
-    assert set(out["history"][0]) >= {"iteration", "entropy_bits", "success_probability", "objective"}
+    assert [h["evaluation"] for h in out["history"]] == [0, 1, 2, 3]
+    assert set(out["history"][0]) >= {"evaluation", "entropy_bits", "success_probability", "objective"}
     with open(tmp_path / "history.csv") as f:
         rows = list(csv.DictReader(f))
     assert float(rows[-1]["objective"]) == pytest.approx(out["objective"], abs=1e-12)

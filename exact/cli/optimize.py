@@ -1,5 +1,7 @@
-"""``exact-perception optimize``: fixed-step gradient descent (paper, eq. 4) on exact gradients, or on sampled
-estimates (``--gradient sampled --samples M --seed S``, the paper's algorithm)."""
+"""``exact-perception optimize``: minimise H - alpha P with L-BFGS-B (default) or any method of
+:data:`exact.optimize.METHODS` on exact gradients (``--starts N --seed S`` for multi-start), or the paper's
+fixed-step descent (``--method fixed-step``), on exact or sampled gradients (``--gradient sampled --samples M
+--seed S``, the paper's algorithm; implies ``--method fixed-step``)."""
 
 from __future__ import annotations
 
@@ -9,22 +11,28 @@ import json
 import numpy as np
 
 from ..estimators import SampledEvaluation
-from ..optimize import DEFAULT_SAMPLES, minimize_objective
+from ..optimize import DEFAULT_METHOD, DEFAULT_SAMPLES, METHODS, minimize_objective
 from .common import (Settings, UsageError, add_problem_options, engine_options, evaluation_table, progress_bar,
                      write_json)
 
 
 def register(sub) -> None:
-    p = sub.add_parser("optimize", help="fixed-step gradient descent on exact or sampled gradients (paper, eq. 4)")
+    p = sub.add_parser("optimize", help="minimise H - alpha P (L-BFGS-B on exact gradients; or the paper's "
+                                        "fixed-step descent, eq. 4, on exact or sampled gradients)")
     add_problem_options(p)
+    p.add_argument("--method", choices=METHODS, help=f"optimizer (default {DEFAULT_METHOD}; fixed-step with "
+                                                     f"--gradient sampled)")
+    p.add_argument("--starts", type=int, default=1, help="multi-start: theta_0 first, then N - 1 random starts")
     p.add_argument("--gradient", choices=("exact", "sampled"), default="exact",
                    help="exact gradients (default), or the paper's Monte-Carlo estimates from fresh samples")
     p.add_argument("--samples", type=int, help=f"with --gradient sampled: sequences per iteration "
                                                 f"(default {DEFAULT_SAMPLES})")
-    p.add_argument("--seed", type=int, help="with --gradient sampled: seed of the draws (default 0)")
-    p.add_argument("--step", type=float, help="fixed step eta (default 0.5)")
-    p.add_argument("--iterations", type=int, help="number of descent steps (default 1000)")
-    p.add_argument("--gtol", type=float, help="stop when every gradient entry is below this")
+    p.add_argument("--seed", type=int, help="seed of the random starts and of the draws of --gradient sampled "
+                                            "(default 0)")
+    p.add_argument("--step", type=float, help="with --method fixed-step: the step eta (default 0.5)")
+    p.add_argument("--iterations", type=int, help="iteration limit (fixed-step: default 1000 steps; scipy methods: "
+                                                  "their maxiter)")
+    p.add_argument("--gtol", type=float, help="stop when the gradient is below this (the method's gtol)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(handler=run)
 
@@ -39,24 +47,37 @@ def write_history(path, history) -> None:
 def run(args) -> int:
     s = Settings(args)
     pr = s.problem
-    iterations = pr.iterations if args.iterations is None else args.iterations
-    step = pr.step if args.step is None else args.step
+    method_name = args.method or ("fixed-step" if args.gradient == "sampled" else DEFAULT_METHOD)
+    if args.seed is not None and args.seed < 0:
+        raise UsageError(f"--seed must be a whole number >= 0; got {args.seed}")
+    if args.step is not None and method_name != "fixed-step":
+        raise UsageError(f"--step is the step of --method fixed-step; {method_name} chooses its own steps")
+    options = {}
+    if method_name == "fixed-step":
+        options.update(step=pr.step if args.step is None else args.step,
+                       maxiter=pr.iterations if args.iterations is None else args.iterations)
+    elif args.iterations is not None:
+        options["maxiter"] = args.iterations
+    if args.gtol is not None:
+        options["gtol"] = args.gtol
+    seed = 0 if args.seed is None else args.seed
     if args.gradient == "exact":
-        if args.samples is not None or args.seed is not None:
-            raise UsageError("--samples and --seed need --gradient sampled")
-        method = dict(method="exact", **engine_options(args))
+        if args.samples is not None:
+            raise UsageError("--samples needs --gradient sampled")
+        method = dict(estimator="exact", **engine_options(args))
     else:
-        if args.seed is not None and args.seed < 0:
-            raise UsageError(f"--seed must be a whole number >= 0; got {args.seed}")
-        method = dict(method="sampled", samples=DEFAULT_SAMPLES if args.samples is None else args.samples,
-                      rng=0 if args.seed is None else args.seed)
-    bar = progress_bar(iterations, not (args.json or args.no_progress))
+        if method_name != "fixed-step":
+            raise UsageError(f"--gradient sampled is the paper's fixed-step algorithm; --method {method_name} needs "
+                             f"exact values for its line searches")
+        method = dict(estimator="sampled", samples=DEFAULT_SAMPLES if args.samples is None else args.samples,
+                      rng=seed)
+    bar = progress_bar(options.get("maxiter"), not (args.json or args.no_progress))
     callback = (lambda r: bar.update(1) if r.nit > 0 else None) if bar is not None else None
     try:
         result = minimize_objective(
-            pr.product, s.controller, s.horizon, convention=pr.convention, theta0=s.theta, alpha=s.alpha,
-            step=step, iterations=iterations, entropy_unit=args.entropy_unit, gtol=args.gtol,
-            callback=callback, **method,
+            pr.product, s.controller, s.horizon, method=method_name, theta0=s.theta, alpha=s.alpha,
+            options=options, entropy_unit=args.entropy_unit, callback=callback, starts=args.starts, seed=seed,
+            **method,
         )
     finally:
         if bar is not None:
@@ -64,11 +85,14 @@ def run(args) -> int:
     ev = result.evaluation
     info = s.describe()
     payload = {
-        **info, **ev.to_dict(), "step": step, "iterations": result.nit, "status": int(result.status),
-        "message": result.message, "history": result.history,
+        **info, **ev.to_dict(), "method": method_name, "options": options, "iterations": int(result.nit),
+        "evaluations": int(result.nfev), "status": int(result.status), "success": bool(result.success),
+        "message": str(result.message), "seed": seed, "starts": args.starts, "history": result.history,
     }
-    if "rng" in method:
-        payload["seed"] = method["rng"]
+    if "deterministic" in result:
+        payload.update(deterministic=bool(result.deterministic), determinism_gap=result.determinism_gap)
+    if "runs" in result:
+        payload["runs"] = result.runs
     if args.out is not None:
         write_json(args.out / "result.json", payload)
         np.save(args.out / "theta.npy", result.x)
@@ -80,8 +104,16 @@ def run(args) -> int:
         print(json.dumps(payload))
         return 0
     first = result.history[0]
-    print(sampled_table(info, ev, method["rng"]) if isinstance(ev, SampledEvaluation) else evaluation_table(info, ev))
-    print(f"descent        {result.nit} steps of {step:g}: {result.message}")
+    print(sampled_table(info, ev, seed) if isinstance(ev, SampledEvaluation) else evaluation_table(info, ev))
+    steps = f"{result.nit} steps of {options['step']:g}" if method_name == "fixed-step" else \
+        f"{result.nit} iterations, {result.nfev} evaluations"
+    print(f"{method_name:<14} {steps}: {'success' if result.success else 'no success'}: {result.message}")
+    if "runs" in result:
+        print(f"starts         {args.starts} (seed {seed}); best is start {result.best_start}: "
+              + ", ".join(f"{r['fun']:.6f}" for r in result.runs))
+    if "deterministic" in result:
+        print(f"policy         {'deterministic' if result.deterministic else 'stochastic'} "
+              f"(largest 1 - max psi over reached memory: {result.determinism_gap:.3g})")
     print(f"from theta_0   H = {first['entropy_bits']:.6f} bits, P = {first['success_probability']:.6f}, "
           f"objective = {first['objective']:.6f}" + ("   (estimates)" if "rng" in method else ""))
     if args.out is not None:
