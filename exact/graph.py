@@ -41,6 +41,7 @@ import hashlib
 import json
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 from typing import Callable
 
@@ -116,6 +117,30 @@ class GraphLayer:
     @property
     def n_nodes(self) -> int:
         return len(self.memory)
+
+    @cached_property
+    def groups_per_node(self) -> int:
+        """k when every node has exactly k groups (every action available everywhere), else 0."""
+        n, G = len(self.memory), len(self.group_key)
+        k = G // n if n and G % n == 0 else 0
+        return k if k and np.array_equal(self.group_start, np.arange(0, G, k)) else 0
+
+    def node_sums(self, values: np.ndarray) -> np.ndarray:
+        """sum over each node's groups of ``values`` (groups first; any trailing shape): a reshape when every node
+        has the same number of groups, else a segment sum."""
+        k = self.groups_per_node
+        if k:  # k - 1 strided adds: several times faster than reduceat or a reshaped sum over the middle axis
+            by_node = values.reshape((len(self.memory), k) + values.shape[1:])
+            out = by_node[:, 0].copy()
+            for j in range(1, k):
+                out += by_node[:, j]
+            return out
+        return np.add.reduceat(values, self.group_start, axis=0)
+
+    def node_values(self, per_node: np.ndarray) -> np.ndarray:
+        """``per_node[group_node]``: each group's node's entry (a repeat when every node has k groups)."""
+        k = self.groups_per_node
+        return np.repeat(per_node, k, axis=0) if k else per_node[self.group_node]
 
     @property
     def n_groups(self) -> int:
@@ -283,6 +308,8 @@ class SequenceGraph:
         self.layers = layers
         self.fingerprint = fingerprint_
         self._node_sequences = node_sequences  # sequences through each last-layer node, all actions possible
+        last = layers[-1]
+        self._all_sequences = _exact_sum(node_sequences[last.group_node], last.leaf_sequences)
         self._n_keys = controller.n_memory * len(controller.actions)
 
     @property
@@ -331,23 +358,24 @@ class SequenceGraph:
         group_mass, group_psi = [], []
         for layer in self.layers[:-1]:
             p = flat[layer.group_key]
-            m = mass[layer.group_node] * p
+            m = layer.node_values(mass) * p
             group_psi.append(p)
             group_mass.append(m)
             mass = _transpose_times(layer.transition, m)
         last = self.layers[-1]
         p = flat[last.group_key]
-        m = mass[last.group_node] * p
+        m = last.node_values(mass) * p
         entropy, success, secret, total = (m @ last.leaf).tolist()
         values = last.leaf[:, :2]  # per group: (q H, W) per unit mass of the group
         edge_entropy = np.bincount(last.group_key, weights=m * values[:, 0], minlength=K)
         edge_success = np.bincount(last.group_key, weights=m * values[:, 1], minlength=K)
-        to_go = np.add.reduceat(p[:, None] * values, last.group_start, axis=0)
+        to_go = last.node_sums(p[:, None] * values)
         for layer, p_g, m_g in zip(reversed(self.layers[:-1]), reversed(group_psi), reversed(group_mass)):
             down = _times(layer.transition, to_go)  # (groups, 2): sum_c Q[g, c] V(c)
             edge_entropy += np.bincount(layer.group_key, weights=m_g * down[:, 0], minlength=K)
             edge_success += np.bincount(layer.group_key, weights=m_g * down[:, 1], minlength=K)
-            to_go = np.add.reduceat(p_g[:, None] * down, layer.group_start, axis=0)
+            down *= p_g[:, None]
+            to_go = layer.node_sums(down)
 
         shape = psi.shape
         entropy_gradient = self.controller.score_gradient(theta, edge_entropy.reshape(shape))
@@ -370,9 +398,7 @@ class SequenceGraph:
         (all the graph's sequences when None, or when no action probability is 0), as an exact integer."""
         flat = None if psi is None else np.asarray(psi).ravel()
         if flat is None or not np.any(flat == 0):
-            counts = self._node_sequences
-            last = self.layers[-1]
-            return _exact_sum(counts[last.group_node], last.leaf_sequences)
+            return self._all_sequences
         counts = np.ones(1)
         for layer in self.layers[:-1]:
             active = (flat[layer.group_key] > 0).astype(float)
