@@ -21,6 +21,7 @@ Optimisation
     minimize_objective             H - alpha P by L-BFGS-B (or any scipy gradient method) on exact
                                    gradients, multi-start; the paper's fixed step (eq. 4)        exact.optimize
     minimize_entropy, maximize_success   min H s.t. P >= p; max P s.t. H <= h (SLSQP, exact gradients) exact.optimize
+    trace_front, Front             the exact H-P front (constrained form or alpha sweep)           exact.front
 Problems, examples, files
     Problem, load_example, load_problem                                              exact.problem, exact.examples, exact.io
 Errors
@@ -37,6 +38,7 @@ from .examples import load_example
 from .io import load_problem
 from .model import LabeledPOMDP
 from .optimize import maximize_success, minimize_entropy, minimize_objective
+from .front import Front, trace_front
 from .estimators import estimate
 from .policy import FiniteStateController, SoftmaxController, TabularController, last_observations_controller
 from .rational import RationalProduct, evaluate_rational, rational_product
@@ -53,5 +55,5 @@ __all__ = [
     "TimeConvention", "build_product", "estimate_sequences", "evaluate", "evaluate_tree", "compile_graph", "load_graph",
     "SequenceGraph",
     "last_observations_controller",
-    "load_example", "load_problem", "maximize_success", "minimize_entropy", "minimize_objective", "parse_guard",
+    "load_example", "load_problem", "maximize_success", "minimize_entropy", "minimize_objective", "Front", "trace_front", "parse_guard",
 ]

@@ -132,15 +132,22 @@ class ExactObjective:
     and records every distinct theta evaluated in :attr:`history`."""
 
     def __init__(self, product: ProductPOMDP, controller: FiniteStateController, horizon: int, *, engine: str,
-                 max_nodes: int | None, max_sequences: int | None, alpha: float, entropy_unit: str, gradient: str):
+                 max_nodes: int | None, max_sequences: int | None, alpha: float, entropy_unit: str, gradient: str,
+                 graph: SequenceGraph | None = None):
         if engine not in ENGINES:
             raise InvalidArgument(f"unknown engine {engine!r} (known: {', '.join(ENGINES)})")
         self.product, self.controller, self.horizon, self.engine = product, controller, horizon, engine
         self.objective = dict(alpha=alpha, entropy_unit=entropy_unit, gradient=gradient)
         self.graph: SequenceGraph | None = None
         self._max_sequences = max_sequences
+        if graph is not None:  # a graph compiled by the caller (e.g. one for all the solves of a front)
+            if engine != "merged":
+                raise InvalidArgument(f"a compiled graph is the merged engine; engine is {engine!r}")
+            if graph.product is not product or graph.horizon != horizon:
+                raise InvalidArgument("the graph was compiled for another product or horizon")
+            self.graph = graph.with_controller(controller)
         with single_blas_thread():
-            if engine == "merged":
+            if engine == "merged" and self.graph is None:
                 self.graph = compile_graph(product, controller, horizon, max_nodes=max_nodes)
         self._last: tuple[bytes, Evaluation] | None = None
         self.history: list[dict] = []
@@ -258,6 +265,7 @@ def minimize_objective(
     baseline: str | None = None,
     success_estimator: str | None = None,
     convention=None,
+    graph: SequenceGraph | None = None,
 ) -> ControllerOptimizeResult:
     """Minimise H(Z_T | Y) - alpha * P(W_T = 1) over theta (module docstring) from ``theta0`` (default 0).
 
@@ -269,7 +277,9 @@ def minimize_objective(
     expectation (or the samples) of the authors' biased estimator (transition-last only). ``callback`` gets an
     OptimizeResult with ``x``, ``fun``, ``nit`` and ``evaluation`` after each iteration; raising ``StopIteration``
     ends the run (status 99, not a success, as in scipy). ``starts``/``seed``: multi-start (module docstring).
-    The product's own convention is used (``convention``, if given, is a check only).
+    The product's own convention is used (``convention``, if given, is a check only). ``graph``: a
+    :class:`~exact.graph.SequenceGraph` already compiled for this product and horizon (and this controller's
+    memory), used instead of compiling one.
     """
     product_convention(product, convention)
     _check_choice("method", method, METHODS)
@@ -316,7 +326,7 @@ def minimize_objective(
         return _multistart(run_sampled, starts_list, key=lambda r: r.fun)
 
     objective = ExactObjective(product, controller, horizon, engine=engine, max_nodes=max_nodes,
-                               max_sequences=max_sequences, **objective_options)
+                               max_sequences=max_sequences, graph=graph, **objective_options)
 
     def run_exact(theta: np.ndarray) -> ControllerOptimizeResult:
         objective.history = []
@@ -402,14 +412,15 @@ def _scipy_minimize(objective: ExactObjective, theta: np.ndarray, method: str, o
 
 
 def _constrained(product, controller, horizon, *, value, constraint, bound, method, theta0, starts, seed,
-                 options, callback, engine, max_nodes, max_sequences, entropy_unit, convention, what: str):
+                 options, callback, engine, max_nodes, max_sequences, entropy_unit, convention, graph, what: str):
     """Shared body of :func:`minimize_entropy` and :func:`maximize_success`: minimise ``value(ev)`` subject to
     ``constraint(ev)[0] >= 0`` (with its gradient ``constraint(ev)[1]``) when ``bound`` is given."""
     product_convention(product, convention)
     _check_choice("method", method, CONSTRAINED_METHODS if bound is not None else SCIPY_METHODS)
     starts_list = _start_points(controller, theta0, starts, seed)
     objective = ExactObjective(product, controller, horizon, engine=engine, max_nodes=max_nodes,
-                               max_sequences=max_sequences, alpha=0.0, entropy_unit=entropy_unit, gradient="true")
+                               max_sequences=max_sequences, alpha=0.0, entropy_unit=entropy_unit, gradient="true",
+                               graph=graph)
     constraints = ()
     if bound is not None:
         def c_value(x):
@@ -468,6 +479,7 @@ def minimize_entropy(
     max_nodes: int | None = DEFAULT_MAX_NODES,
     max_sequences: int | None = DEFAULT_MAX_SEQUENCES,
     convention=None,
+    graph: SequenceGraph | None = None,
 ) -> ControllerOptimizeResult:
     """min H(Z_T | Y) subject to P(W_T = 1) >= ``min_success`` (unconstrained when None), with the exact gradients
     of both; ``method`` SLSQP (default with a constraint) or trust-constr, L-BFGS-B (default) without one.
@@ -479,7 +491,7 @@ def minimize_entropy(
         constraint=lambda e: (e.success_probability - bound, e.success_gradient), bound=bound,
         method=method or ("SLSQP" if bound is not None else DEFAULT_METHOD), theta0=theta0, starts=starts,
         seed=seed, options=options, callback=callback, engine=engine, max_nodes=max_nodes,
-        max_sequences=max_sequences, entropy_unit=entropy_unit, convention=convention,
+        max_sequences=max_sequences, entropy_unit=entropy_unit, convention=convention, graph=graph,
         what=f"P(W_T = 1) >= {bound}")
 
 
@@ -500,6 +512,7 @@ def maximize_success(
     max_nodes: int | None = DEFAULT_MAX_NODES,
     max_sequences: int | None = DEFAULT_MAX_SEQUENCES,
     convention=None,
+    graph: SequenceGraph | None = None,
 ) -> ControllerOptimizeResult:
     """max P(W_T = 1) subject to H(Z_T | Y) <= ``max_entropy`` (in ``entropy_unit``; unconstrained when None).
     ``fun`` is -P (what was minimised); ``success_probability`` is P. Otherwise as :func:`minimize_entropy`."""
@@ -512,7 +525,7 @@ def maximize_success(
         constraint=lambda e: (bound - e.entropy, -e.entropy_gradient), bound=bound,
         method=method or ("SLSQP" if bound is not None else DEFAULT_METHOD), theta0=theta0, starts=starts,
         seed=seed, options=options, callback=callback, engine=engine, max_nodes=max_nodes,
-        max_sequences=max_sequences, entropy_unit=entropy_unit, convention=convention,
+        max_sequences=max_sequences, entropy_unit=entropy_unit, convention=convention, graph=graph,
         what=f"H(Z_T | Y) <= {bound} {entropy_unit}")
 
 

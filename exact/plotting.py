@@ -43,3 +43,36 @@ def plot_history(
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def plot_front(front, path, *, sweep=None, fixed_step=None, published=None, title: str = "") -> Path:
+    """The H-P front (:class:`exact.front.Front`): its points joined by increasing P, the points of an alpha sweep
+    (another Front) as circles, the fixed-step end point(s) (dicts with ``entropy_bits`` and
+    ``success_probability``) as crosses, and a published figure as a star."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5.6, 4.2), constrained_layout=True)
+    ax.plot([p.success_probability for p in front.points], [p.entropy_bits for p in front.points], "-o", ms=3.5,
+            color="tab:blue", label=f"front ({front.mode})")
+    if sweep is not None:
+        ax.plot([p.success_probability for p in sweep.points], [p.entropy_bits for p in sweep.points], "o",
+                mfc="none", ms=8, color="tab:orange", label="alpha sweep")
+    for i, point in enumerate([fixed_step] if isinstance(fixed_step, dict) else fixed_step or []):
+        ax.plot(point["success_probability"], point["entropy_bits"], "x", ms=9, color="tab:red",
+                label="fixed step (eq. 4)" if i == 0 else None)
+    if published:
+        ax.plot(published["success_probability"], published["entropy_bits"], "*", ms=12, color="gray",
+                label="paper (published)")
+    ax.set_xlabel("P(W_T = 1)")
+    ax.set_ylabel("H(Z_T | Y) [bits]")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    if title:
+        ax.set_title(title, fontsize=10)
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
