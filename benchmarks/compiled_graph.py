@@ -74,7 +74,6 @@ def evaluation_table(max_horizon: int, repeats: int) -> None:
         print(f"| {horizon} | {graph.nodes:,} | {graph.groups:,} | {graph.nbytes / 2**20:.1f} | {compile_seconds:.3f} "
               f"| {peak:.0f} | {graph_seconds * 1e3:.3f} | {per_call * 1e3:.2f} | {per_call / graph_seconds:.0f}x | "
               f"{f'{tree * 1e3:.2f}' if tree else '-'} | {mark} |")
-        del graph
 
 
 def fixed_step_descent() -> None:
