@@ -612,3 +612,27 @@ def test_cli_formula_errors(capsys, argv, message):
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert message in err and "Traceback" not in err
+
+
+def test_task_formula_keeps_a_model_files_convention(tmp_path, capsys):
+    """--task rebuilds the product from the model file's labeled POMDP; the file says transition-last, and the
+    rebuilt product must stay transition-last (T decisions, not T + 1): the same numbers as the file's own
+    product evaluated under that convention with the same DFA."""
+    import json
+
+    from exact import io
+    from exact.cli import main
+
+    example = load_example("uav-ground-robot")
+    path = io.dump_problem(tmp_path / "tl.json", example.model, example.dfa, name="tl",
+                           convention="transition-last")
+    assert main(["evaluate", "--model", str(path), "--task", PAPER_TASK, "--secret", PAPER_SECRET, "--horizon",
+                 "3", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["convention"] == "transition-last"
+    problem = io.load_problem(path)
+    dfa = task_secret_dfa(PAPER_TASK, PAPER_SECRET, problem.model.propositions)
+    product = build_product(problem.model, dfa, convention="transition-last")
+    c = problem.controller()
+    want = evaluate(product, c, c.zero_parameters(), 3)
+    assert out["sequences"] == want.sequences and out["entropy_bits"] == pytest.approx(want.entropy_bits, abs=1e-14)

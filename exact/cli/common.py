@@ -83,7 +83,8 @@ def with_formulas(problem: Problem, task: str | None, secret: str | None) -> Pro
         raise UsageError(f"--task needs the labeled POMDP of the problem; {problem.name} does not keep one")
     dfa = task_secret_dfa(task, secret, problem.model.propositions)
     described = f"task {task}" + (f", secret {secret}" if secret is not None else "")
-    return replace(problem, name=f"{problem.name} [{described}]", product=build_product(problem.model, dfa), dfa=dfa,
+    product = build_product(problem.model, dfa, convention=problem.convention)  # the problem keeps its convention
+    return replace(problem, name=f"{problem.name} [{described}]", product=product, dfa=dfa,
                    description=f"{problem.description} ({described})".strip())
 
 
