@@ -40,6 +40,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import os
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -68,6 +69,8 @@ GRAPH_FORMAT = "exact-perception-graph/1"
 _HASH_WEIGHTS_SEED = 20261213
 #: The budget is extrapolated from the layers' growth once a layer has at least this many nodes.
 _PROJECT_FROM_LAYER = 1000
+#: The default memory budget of a compile: this fraction of the memory available when it starts.
+MEMORY_FRACTION = 0.5
 #: Sequence counts are exact in float64 below this; above it they are recounted with Python integers.
 _EXACT_FLOAT_COUNT = 2.0**53
 
@@ -224,11 +227,11 @@ def _groups(node: np.ndarray, action: np.ndarray, memory: np.ndarray, n_nodes: i
     return order, group, starts, group_node.astype(itype), group_key, group_start
 
 
-def _log_projection(sizes: list[int], remaining: int) -> float:
-    """log of the nodes the remaining layers are projected to add, from the last layers' growth (module
-    docstring of :func:`compile_graph`): polynomial when the per-layer growth has been falling for three layers
-    (e.g. linear growth), else geometric at the geometric mean of the last three ratios. In logs: never
-    overflows."""
+def _log_projection(sizes: list[int], remaining: int, *, last: bool = False) -> float:
+    """log of the nodes the remaining layers are projected to add (``last``: log of the size of the last of them),
+    from the last layers' growth (module docstring of :func:`compile_graph`): polynomial when the per-layer growth
+    has been falling for three layers (e.g. linear growth), else geometric at the geometric mean of the last three
+    ratios. In logs: never overflows."""
     if remaining <= 0:
         return -math.inf
     n = sizes[-1]
@@ -237,15 +240,55 @@ def _log_projection(sizes: list[int], remaining: int) -> float:
     t = len(sizes) - 1
     if len(ratios) >= 3 and ratios[0] > ratios[1] > ratios[2] and t >= 3:
         power = max(0.0, math.log(n / max(sizes[-4], 1)) / math.log(t / (t - 3)))
-        # sum_{k=1..r} n ((t + k) / t)^p <= r n ((t + r) / t)^p
-        return math.log(n) + math.log(remaining) + power * math.log((t + remaining) / t)
+        if last:  # n ((t + r) / t)^p
+            return math.log(n) + power * math.log((t + remaining) / t)
+        # sum_{k=1..r} n ((t + k) / t)^p ~ n / t^p * integral of x^p over [t + 1/2, t + r + 1/2] (midpoint rule)
+        high, low = t + remaining + 0.5, t + 0.5
+        return (math.log(n) - power * math.log(t) - math.log(power + 1) + (power + 1) * math.log(high)
+                + math.log1p(-math.exp((power + 1) * (math.log(low) - math.log(high)))))
     growth = math.exp(sum(math.log(max(r, 1e-300)) for r in ratios) / len(ratios)) if ratios else 1.0
     if growth <= 1.0 + 1e-12:
-        return math.log(n) + math.log(remaining)
+        return math.log(n) + (0.0 if last else math.log(remaining))
     log_g = math.log(growth)
+    if last:
+        return math.log(n) + remaining * log_g
     # sum_{k=1..r} g^k = g (g^r - 1) / (g - 1)
     log_geometric = remaining * log_g + (math.log1p(-math.exp(-remaining * log_g)) if remaining * log_g < 700 else 0)
     return math.log(n) + log_g + log_geometric - math.log(growth - 1.0)
+
+
+def available_memory() -> int | None:
+    """Bytes of memory available to this process now (``MemAvailable`` of /proc/meminfo, else the physical memory
+    the OS reports); None when unknown."""
+    try:
+        with open("/proc/meminfo") as handle:
+            for line in handle:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def _memory_budget(max_memory) -> int | None:
+    if max_memory == "auto":
+        free = available_memory()
+        return None if free is None else int(MEMORY_FRACTION * free)
+    if max_memory is None:
+        return None
+    if isinstance(max_memory, bool) or not isinstance(max_memory, (int, np.integer)) or max_memory < 1:
+        raise InvalidArgument(f"max_memory must be a number of bytes >= 1, 'auto' or None; got {max_memory!r}")
+    return int(max_memory)
+
+
+def _format_bytes(size: float) -> str:
+    for unit, scale in (("GB", 2**30), ("MB", 2**20), ("KB", 2**10)):
+        if size >= scale:
+            return f"{size / scale:.3g} {unit}"
+    return f"{size:.0f} B"
 
 
 def _format_log_size(log_size: float) -> str:
@@ -453,21 +496,30 @@ def compile_graph(
     horizon: int,
     *,
     max_nodes: int | None = DEFAULT_MAX_NODES,
+    max_memory: int | str | None = "auto",
     progress: Callable[[int, int], None] | None = None,
 ) -> SequenceGraph:
     """Build the :class:`SequenceGraph` of ``product`` (in its own convention) under ``controller``'s memory
     structure at ``horizon``, once; evaluate it at any theta with :meth:`SequenceGraph.evaluate`.
 
-    ``max_nodes`` bounds the nodes over all layers (``None`` lifts it): the build is refused
-    (:class:`~exact.errors.EnumerationTooLarge`, with the estimate) as soon as the layers are projected to exceed
-    it, from the growth of the last layers (geometric, or polynomial when the growth ratio has been falling, as for
-    a linearly growing graph), and always once the nodes built exceed it. ``progress(layer, nodes)`` is called
-    after each layer.
+    Two budgets, each ``None`` to lift it; the build is refused (:class:`~exact.errors.EnumerationTooLarge`, with
+    the estimate, the budget and the ways out) as soon as the layers are projected to exceed one, from the growth
+    of the last layers (geometric, or polynomial when the growth ratio has been falling, as for a linearly growing
+    graph), and always once what was built exceeds it:
+
+    - ``max_nodes``: the nodes over all layers;
+    - ``max_memory``: bytes (``"auto"``: :data:`MEMORY_FRACTION` of the memory available at the start): the graph's
+      arrays, projected at the bytes per node measured so far, or the peak of building the largest layer (its
+      children's dense belief rows and their merge grid, 2 x edges x states x 8 bytes, at the edges per node
+      measured so far), whichever is larger.
+
+    ``progress(layer, nodes)`` is called after each layer.
     """
     convention, horizon = check_engine_arguments(product, None, horizon, 1.0, "bits", "true")
     if max_nodes is not None and (isinstance(max_nodes, bool) or not isinstance(max_nodes, (int, np.integer))
                                   or max_nodes < 1):
         raise InvalidArgument(f"max_nodes must be a whole number >= 1 or None; got {max_nodes!r}")
+    memory_budget = _memory_budget(max_memory)
     structure = _structure_weights(controller)
     ops = StepOperators(product, controller, structure, horizon)
     A = len(controller.actions)
@@ -475,6 +527,7 @@ def compile_graph(
     counts = np.ones(1)
     layers: list[GraphLayer] = []
     sizes = [1]
+    graph_bytes = 0
     for t in range(ops.decisions - 1):
         parent, action, obs, child = ops.children(beliefs, memory, t)
         q = child.sum(axis=1)
@@ -506,6 +559,29 @@ def compile_graph(
                     f"budget of {max_nodes:,} (max_nodes); use a smaller horizon or memory, the sampled estimators, "
                     f"or raise max_nodes (None lifts it)",
                     estimate=math.exp(min(log_total, 709)), budget=max_nodes)
+        if memory_budget is not None:
+            graph_bytes += sum(a.nbytes for a in layer.arrays().values())
+            remaining = ops.decisions - 2 - t
+            per_node = graph_bytes / sum(sizes[1:])  # stored bytes per node built
+            edges_per_node = len(parent) / max(len(sizes) > 1 and sizes[-2], 1)
+            project = remaining > 0 and n >= _PROJECT_FROM_LAYER  # as for the nodes: once growth means something
+            log_ahead = _log_projection(sizes, remaining) if project else -math.inf
+            log_last = _log_projection(sizes, remaining, last=True) if project else math.log(n)
+            # the largest layer's construction: its children's dense beliefs (and the merge grid, as large)
+            log_peak = log_last + math.log(2 * edges_per_node * product.n_states * 8 + 1)
+            log_graph = math.log(graph_bytes + 1) if log_ahead == -math.inf else \
+                math.log(graph_bytes + 1) + math.log1p(math.exp(min(log_ahead + math.log(per_node + 1e-300)
+                                                                   - math.log(graph_bytes + 1), 700)))
+            log_bytes = max(log_graph, log_peak) if project else log_graph
+            if log_bytes > math.log(memory_budget):
+                raise EnumerationTooLarge(
+                    f"the sequence graph at horizon {horizon} would need about "
+                    f"{_format_bytes(math.exp(min(log_bytes, 709)))} of memory (layer {t + 1} of "
+                    f"{ops.decisions - 1} has {n:,} nodes, {_format_bytes(per_node)} stored per node, "
+                    f"{edges_per_node:.1f} edges of {product.n_states} states per node to build), over the memory "
+                    f"budget of {_format_bytes(memory_budget)} (max_memory); use a smaller horizon or memory, the "
+                    f"sampled estimators, or raise max_memory (None lifts it)",
+                    estimate=math.exp(min(log_bytes, 709)), budget=memory_budget)
     layers.append(_leaf_layer(ops, beliefs, memory, controller, A))
     return SequenceGraph(product, controller, horizon, layers, counts, fingerprint(product, controller, horizon))
 

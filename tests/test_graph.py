@@ -244,13 +244,70 @@ def test_refuses_with_a_projection_and_reports_layers():
 def test_projection_is_in_logarithms_and_follows_the_recent_growth():
     """Geometric growth 3x per layer: 800 more layers after 81 nodes add 81 (3 + ... + 3^800) = 81 * 3 (3^800 - 1)
     / 2 nodes, projected without overflow (about 10^383.8). A linearly growing graph (sizes 1000, ..., 4000, the
-    ratio falling) is projected polynomially (power log 4 / log 4 = 1): 20 more layers add at most
-    20 x 4000 x (24 / 4) = 480,000, and at least the true 290,000, where compounding the last ratio 4/3 would give
-    about 4000 x (4/3)^20 x 4 = 5e6."""
+    ratio falling) is projected polynomially (power log 4 / log 4 = 1): 20 more layers add 4000 / 4 x
+    (24.5^2 - 4.5^2) / 2 = 290,000 by the midpoint rule, exactly the true 5000 + ... + 24000, where compounding the
+    last ratio 4/3 would give about 4000 x (4/3)^20 x 4 = 5e6."""
     log_geometric = graph_module._log_projection([1, 3, 9, 27, 81], 800)
     assert log_geometric == pytest.approx(805 * np.log(3) - np.log(2), rel=1e-12)
     assert graph_module._format_log_size(log_geometric) == "10^383.8"
     sizes = [1, 1000, 2000, 3000, 4000]
     log_linear = graph_module._log_projection(sizes, 20)
-    assert np.exp(log_linear) == pytest.approx(20 * 4000 * 24 / 4, rel=1e-12)
-    assert np.exp(log_linear) >= sum(4000 + 1000 * k for k in range(1, 21))  # at least the true linear sum
+    assert np.exp(log_linear) == pytest.approx(sum(4000 + 1000 * k for k in range(1, 21)), rel=1e-12)
+
+
+def coin_product(accuracy: float):
+    """A hidden coin that never changes (heads w.p. 1/2), read by one action with the given accuracy: after t
+    readings the belief depends only on the number of heads seen, so layer t has up to t + 1 beliefs (until they
+    come within the merge tolerance of 0 or 1), and every one of the 2^(t+1) observation sequences has positive
+    probability."""
+    from exact.product import ProductPOMDP
+
+    wrong = 1.0 - accuracy
+    return ProductPOMDP(states=("heads", "tails"), actions=("look",), observations=("h", "t"),
+                        transition=np.array([np.eye(2)]), emission=np.array([[[accuracy, wrong], [wrong, accuracy]]]),
+                        initial=np.array([0.5, 0.5]), final=np.array([True, False]), secret=np.array([True, False]))
+
+
+def test_a_linearly_growing_graph_is_not_refused():
+    """accuracy 0.505: the log-odds move by log(101/99) per reading, so beliefs stay apart for over 1,000 layers and
+    the layers grow linearly (layer t has t + 1 nodes), past the 1,000 nodes from which the build projects its
+    size. Under a budget 2% above the true total the build must finish: the projection follows the linear growth
+    (compounding the growth ratio 1.001 of layer 1,000 would overshoot the true remainder); 2% below, it is
+    refused before the last layer is built."""
+    product = coin_product(0.505)
+    c = last_observations_controller(product.observations, product.actions, 0)
+    sizes = []
+    graph = compile_graph(product, c, 1100, max_nodes=None, progress=lambda t, n: sizes.append(n))
+    assert sizes == list(range(2, 1102))  # linear: layer t has t + 1 nodes
+    assert compile_graph(product, c, 1100, max_nodes=int(graph.nodes * 1.02)).nodes == graph.nodes
+    built = []
+    with pytest.raises(EnumerationTooLarge):
+        compile_graph(product, c, 1100, max_nodes=int(graph.nodes * 0.98), progress=lambda t, n: built.append(t))
+    assert len(built) < 1100
+    ev = graph.evaluate(c.zero_parameters())
+    assert ev.total_probability == pytest.approx(1.0, abs=1e-12)
+
+
+def test_long_horizon_on_a_near_deterministic_model_finishes_with_exact_counts():
+    """accuracy 0.99 at T = 500 (observe-last: 501 readings): the beliefs saturate within a few dozen layers, so
+    the graph stays small; the sequence count is 2^501 exactly (far past float64), and P(Z_T = 1) = 1/2."""
+    product = coin_product(0.99)
+    c = last_observations_controller(product.observations, product.actions, 0)
+    graph = compile_graph(product, c, 500)
+    ev = graph.evaluate(c.zero_parameters())
+    assert ev.sequences == 2**501
+    # merged beliefs may differ by the merge tolerance (1e-12) per layer: over 500 layers the drift stays below 1e-9
+    assert ev.secret_probability == pytest.approx(0.5, abs=1e-9) and ev.entropy_nats < 1e-9
+    assert graph.nodes < 50_000
+
+
+def test_memory_budget_refuses_with_bytes_named():
+    problem = load_example("uav-ground-robot")
+    c = problem.controller()
+    with pytest.raises(EnumerationTooLarge, match=r"would need about .* of memory .* over the memory budget of "
+                                                  r"50 MB \(max_memory\)") as refused:
+        compile_graph(problem.product, c, 12, max_memory=50 * 2**20)
+    assert refused.value.budget == 50 * 2**20 and refused.value.estimate > refused.value.budget
+    assert compile_graph(problem.product, c, 6, max_memory=50 * 2**20).nodes == 1195
+    with pytest.raises(InvalidArgument, match="max_memory must be a number of bytes"):
+        compile_graph(problem.product, c, 3, max_memory=-1)
