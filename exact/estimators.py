@@ -39,8 +39,8 @@ from .operators import binary_entropy_nats, controller_action_indices
 from .errors import InvalidArgument, InvalidModel
 from .policy import FiniteStateController, SoftmaxController
 from .product import ProductPOMDP
-from .result import Evaluation, TimeConvention, time_convention
-from .validation import horizon as check_horizon, parameter_array, real_number, shown, whole_number
+from .result import Evaluation, TimeConvention, product_convention
+from .validation import parameter_array, real_number, shown, whole_number
 
 BASELINES = (None, "leave-one-out")
 SUCCESS_ESTIMATORS = ("posterior", "indicator")
@@ -130,19 +130,19 @@ class SampleBatch:
 
 
 class Sampler:
-    """The theta-independent set-up for drawing sequences of ``product`` under ``controller`` at one horizon and
-    convention (row samplers for mu_0, E and Delta, operators for the forward vectors); :meth:`draw` samples."""
+    """The theta-independent set-up for drawing sequences of ``product`` under ``controller`` at one horizon, in the
+    product's convention (row samplers for mu_0, E and Delta, operators for the forward vectors); :meth:`draw`
+    samples. ``convention``, if given, is a check only (it must be the product's)."""
 
     def __init__(
         self,
         product: ProductPOMDP,
         controller: FiniteStateController,
         horizon: int,
-        convention: TimeConvention | str = TimeConvention.OBSERVE_LAST,
+        convention: TimeConvention | str | None = None,
     ) -> None:
-        self.convention = time_convention(convention)
-        lowest = 1 if self.convention is TimeConvention.TRANSITION_LAST else 0
-        self.horizon = check_horizon(horizon, least=lowest, convention=self.convention.value)
+        self.convention = product_convention(product, convention)
+        self.horizon = self.convention.check_horizon(horizon)
         self.decisions = self.convention.decisions(self.horizon)
         self.product, self.controller = product, controller
         self.act = controller_action_indices(product, controller)
@@ -199,7 +199,7 @@ class Sampler:
             log_probability += log_psi[x, i] + np.log(likelihood)
             actions[:, t], observations[:, t] = i, o
             x = self.controller.memory_update[x, o]
-            if t < D - 1 or self.convention is TimeConvention.TRANSITION_LAST:
+            if self.convention.moves(t, D):
                 v = self.transition.draw(a * N + v, rng.random(M))
                 alpha = self._move_forward(alpha, i)
         states[:, T], memory[:, D] = v, x
@@ -249,8 +249,9 @@ class Sampler:
         _check_choice("success_estimator", success_estimator, SUCCESS_ESTIMATORS)
         _check_choice("entropy_unit", entropy_unit, ("bits", "nats"))
         if baseline is not None and gradient == "biased":
-            raise InvalidArgument("a baseline keeps the estimate's mean only for a score of mean 0; the authors' biased "
-                                  "score (gradient='biased') has a non-zero mean, so it is used without a baseline")
+            raise InvalidArgument("a baseline keeps the estimate's mean only for a score of mean 0; the authors' "
+                                  "biased score (gradient='biased') has a non-zero mean, so it is used without a "
+                                  "baseline")
         alpha = real_number(alpha, "alpha")
         theta = parameter_array(theta)
         batch = self.draw(theta, samples, rng)
@@ -430,7 +431,7 @@ def sample_sequences(
     horizon: int,
     samples: int,
     *,
-    convention: TimeConvention | str = TimeConvention.OBSERVE_LAST,
+    convention: TimeConvention | str | None = None,
     rng: np.random.Generator | int | None = None,
 ) -> SampleBatch:
     """``samples`` sequences drawn at once from P_theta (see :class:`SampleBatch` and the module docstring)."""
@@ -445,7 +446,7 @@ def estimate(
     *,
     samples: int = 1000,
     rng: np.random.Generator | int | None = None,
-    convention: TimeConvention | str = TimeConvention.OBSERVE_LAST,
+    convention: TimeConvention | str | None = None,
     **options,
 ) -> SampledEvaluation:
     """Monte-Carlo H(Z_T|Y), P(W_T=1), P(Z_T=1), their gradients and the objective H - alpha P from ``samples``

@@ -22,23 +22,56 @@ def plot_history(
     import matplotlib.pyplot as plt
 
     keys = [("entropy_bits", "H(Z_T | Y) [bits]"), ("success_probability", "P(W_T = 1)"), ("objective", "objective")]
-    it = [h["iteration"] for h in history]
+    it = [h["evaluation"] for h in history]
     fig, axes = plt.subplots(1, 3, figsize=(12, 3.4), constrained_layout=True)
     for ax, (key, label) in zip(axes, keys):
         if overlay is not None:
             other, other_label = overlay
-            ax.plot([h["iteration"] for h in other], [h[key] for h in other], lw=0.6, alpha=0.6, color="tab:orange",
+            ax.plot([h["evaluation"] for h in other], [h[key] for h in other], lw=0.6, alpha=0.6, color="tab:orange",
                     label=other_label)
         ax.plot(it, [h[key] for h in history], lw=1.5, color="tab:blue", label="exact" if overlay else None)
         if reference and key in reference:
             ax.axhline(reference[key], ls="--", color="gray", lw=1, label="paper")
         if (reference and key in reference) or overlay is not None:
             ax.legend(loc="best", fontsize=8)
-        ax.set_xlabel("iteration")
+        ax.set_xlabel("evaluation (fixed step: iteration)")
         ax.set_title(label, fontsize=10)
         ax.grid(alpha=0.3)
     if title:
         fig.suptitle(title, fontsize=11)
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_front(front, path, *, sweep=None, fixed_step=None, published=None, title: str = "") -> Path:
+    """The H-P front (:class:`exact.front.Front`): its points joined by increasing P, the points of an alpha sweep
+    (another Front) as circles, the fixed-step end point(s) (dicts with ``entropy_bits`` and
+    ``success_probability``) as crosses, and a published figure as a star."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5.6, 4.2), constrained_layout=True)
+    ax.plot([p.success_probability for p in front.points], [p.entropy_bits for p in front.points], "-o", ms=3.5,
+            color="tab:blue", label=f"front ({front.mode})")
+    if sweep is not None:
+        ax.plot([p.success_probability for p in sweep.points], [p.entropy_bits for p in sweep.points], "o",
+                mfc="none", ms=8, color="tab:orange", label="alpha sweep")
+    for i, point in enumerate([fixed_step] if isinstance(fixed_step, dict) else fixed_step or []):
+        ax.plot(point["success_probability"], point["entropy_bits"], "x", ms=9, color="tab:red",
+                label="fixed step (eq. 4)" if i == 0 else None)
+    if published:
+        ax.plot(published["success_probability"], published["entropy_bits"], "*", ms=12, color="gray",
+                label="paper (published)")
+    ax.set_xlabel("P(W_T = 1)")
+    ax.set_ylabel("H(Z_T | Y) [bits]")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    if title:
+        ax.set_title(title, fontsize=10)
     path = Path(path)
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -18,13 +18,12 @@ from .result import TimeConvention
 
 @dataclass(frozen=True, eq=False)
 class Problem:
-    """Everything needed to evaluate or optimise: ``product`` under ``convention``; the controller chooses among
-    ``controller_actions``; ``horizon``, ``memory`` (K), ``alpha``, ``step`` and ``iterations`` are the defaults;
+    """Everything needed to evaluate or optimise: ``product`` (which carries its time convention); the controller
+    chooses among ``controller_actions``; ``horizon``, ``memory`` (K), ``alpha``, ``step`` and ``iterations`` are the defaults;
     ``exact_model`` holds the model's exact numbers when they are known (for rational mode)."""
 
     name: str
     product: ProductPOMDP
-    convention: TimeConvention
     controller_actions: tuple[str, ...]
     horizon: int = 5
     memory: int = 2
@@ -39,6 +38,11 @@ class Problem:
     exact_model_missing: str = ""
     #: the rows of the model (JSON paths in its file) that were divided by their sum (off from 1 within the tolerance)
     renormalised: tuple[str, ...] = ()
+
+    @property
+    def convention(self) -> TimeConvention:
+        """The product's time convention (``product.convention``)."""
+        return self.product.convention
 
     def exact_product(self):
         """The product's rational twin (:func:`exact.rational.rational_product`) from ``exact_model``, the exact

@@ -25,18 +25,52 @@ from enum import Enum
 import numpy as np
 
 from .errors import InvalidArgument
-from .validation import shown
+from .validation import horizon as checked_horizon, shown
 
 LN2 = math.log(2.0)
 
 
 class TimeConvention(str, Enum):
+    """The two time conventions (module docstring). A :class:`~exact.product.ProductPOMDP` carries its own
+    (``product.convention``); every engine, estimator and exporter reads it from there. This class owns the rules
+    that follow from a convention: how many decisions a horizon has, which horizons are valid, which steps move."""
+
     OBSERVE_LAST = "observe-last"
     TRANSITION_LAST = "transition-last"
 
+    @property
+    def least_horizon(self) -> int:
+        """The smallest valid horizon: 0 for observe-last (one decision, no move), 1 for transition-last."""
+        return 0 if self is TimeConvention.OBSERVE_LAST else 1
+
     def decisions(self, horizon: int) -> int:
-        """Number of decision steps (actions drawn from the controller) for horizon T."""
+        """Number of decision steps (actions drawn from the controller) for horizon T: T + 1 or T."""
         return horizon + 1 if self is TimeConvention.OBSERVE_LAST else horizon
+
+    def moves(self, t: int, decisions: int) -> bool:
+        """Whether decision t (0-based, of ``decisions``) moves the state: every one, except the last decision
+        under observe-last (it emits o_T from v_T and stops)."""
+        return t < decisions - 1 or self is TimeConvention.TRANSITION_LAST
+
+    def check_horizon(self, horizon) -> int:
+        """``horizon`` as an int, refused (:class:`~exact.errors.InvalidArgument`) unless it is a whole number
+        between :attr:`least_horizon` and :data:`exact.validation.MAX_HORIZON` (:func:`exact.validation.horizon`)."""
+        return checked_horizon(horizon, least=self.least_horizon, convention=self.value)
+
+
+def product_convention(product, convention=None) -> TimeConvention:
+    """The convention of ``product`` (``product.convention``). ``convention``, where a caller still states one, is
+    a check only: a different one is refused (:class:`~exact.errors.InvalidArgument`), never an override, because
+    the same product under the other convention is another problem (docs/conventions.md)."""
+    own = TimeConvention(product.convention)
+    if convention is not None:
+        stated = time_convention(convention)
+        if stated is not own:
+            raise InvalidArgument(
+                f"convention={stated.value!r} contradicts the product's own convention {own.value!r}; the product "
+                f"carries its convention (give a product built with the one you mean, e.g. "
+                f"product.with_convention({stated.value!r}), or drop the argument)")
+    return own
 
 
 def time_convention(value) -> TimeConvention:

@@ -335,8 +335,8 @@ def test_paper_example_from_formulas_has_the_same_H_and_P(goals):
     controller = builtin.controller()
     rng = np.random.default_rng(8)
     for theta in (controller.zero_parameters(), rng.normal(size=controller.parameter_shape)):
-        ours = evaluate(product, controller, theta, 5, convention=builtin.convention)
-        theirs = evaluate(builtin.product, controller, theta, 5, convention=builtin.convention)
+        ours = evaluate(product.with_convention(builtin.convention), controller, theta, 5)
+        theirs = evaluate(builtin.product, controller, theta, 5)
         assert ours.sequences == theirs.sequences
         assert abs(ours.entropy_bits - theirs.entropy_bits) <= 1e-12
         assert abs(ours.success_probability - theirs.success_probability) <= 1e-12
@@ -541,8 +541,7 @@ def test_model_file_with_formulas_gives_the_hand_built_automaton():
     assert shortest_difference(spec.dfa, hand.dfa, compare=("final", "secret")) is None
     problem = spec.problem()
     controller = hand.controller()
-    ours, theirs = (evaluate(pr.product, controller, controller.zero_parameters(), hand.horizon,
-                             convention=hand.convention) for pr in (problem, hand))
+    ours, theirs = (evaluate(pr.product.with_convention(hand.convention), controller, controller.zero_parameters(), hand.horizon) for pr in (problem, hand))
     assert (ours.entropy_bits, ours.success_probability) == (theirs.entropy_bits, theirs.success_probability)
     # written back, the file holds the translated automaton, which reads back to the same DFA
     again = io.problem_from_dict(io.problem_to_dict(problem.model, problem.dfa, name="again"))
@@ -682,3 +681,25 @@ def test_task_and_secret_over_too_many_propositions_together_are_refused():
     secret = " | ".join(f"b{i}" for i in range(7))
     with pytest.raises(InvalidFormula, match="use 14 propositions together; .* at most 12"):
         task_secret_dfa(task, secret)
+def test_task_formula_keeps_a_model_files_convention(tmp_path, capsys):
+    """--task rebuilds the product from the model file's labeled POMDP; the file says transition-last, and the
+    rebuilt product must stay transition-last (T decisions, not T + 1): the same numbers as the file's own
+    product evaluated under that convention with the same DFA."""
+    import json
+
+    from exact import io
+    from exact.cli import main
+
+    example = load_example("uav-ground-robot")
+    path = io.dump_problem(tmp_path / "tl.json", example.model, example.dfa, name="tl",
+                           convention="transition-last")
+    assert main(["evaluate", "--model", str(path), "--task", PAPER_TASK, "--secret", PAPER_SECRET, "--horizon",
+                 "3", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["convention"] == "transition-last"
+    problem = io.load_problem(path)
+    dfa = task_secret_dfa(PAPER_TASK, PAPER_SECRET, problem.model.propositions)
+    product = build_product(problem.model, dfa, convention="transition-last")
+    c = problem.controller()
+    want = evaluate(product, c, c.zero_parameters(), 3)
+    assert out["sequences"] == want.sequences and out["entropy_bits"] == pytest.approx(want.entropy_bits, abs=1e-14)

@@ -59,7 +59,7 @@ def test_bad_horizons_reach_no_engine(example, value):
                      engine=engine)
 
 
-@pytest.mark.parametrize("convention", [None, "observe-first", 3])
+@pytest.mark.parametrize("convention", ["observe-first", 3, ["observe-last"]])
 def test_bad_conventions_are_named(example, convention):
     problem, controller = example
     with pytest.raises(InvalidArgument, match=r"^convention must be one of 'observe-last', 'transition-last'; got"):
@@ -85,13 +85,16 @@ def test_bad_thetas_are_named(example, theta, message):
 
 def test_optimizer_arguments_are_checked_before_any_work(example):
     problem, controller = example
-    with pytest.raises(InvalidArgument, match=r"^iterations must be a whole number >= 0; got nan"):
-        minimize_objective(problem.product, controller, 1, convention=problem.convention, iterations=float("nan"))
-    with pytest.raises(InvalidArgument, match=r"^step must be a finite number > 0; got '0.5' \(str\)"):
-        minimize_objective(problem.product, controller, 1, convention=problem.convention, step="0.5")
-    with pytest.raises(InvalidArgument, match=r"^theta0 must be an array of numbers; it holds complex numbers"):
-        minimize_objective(problem.product, controller, 1, convention=problem.convention,
-                           theta0=np.zeros(controller.parameter_shape) + 1j)
+    fixed = {"method": "fixed-step"}
+    with pytest.raises(InvalidArgument, match=r"^option maxiter must be a whole number >= 0; got nan"):
+        minimize_objective(problem.product, controller, 1, options={"maxiter": float("nan")}, **fixed)
+    with pytest.raises(InvalidArgument, match=r"^option maxiter must be a whole number >= 0 \(at most "
+                                              r"10,000,000\); got an integer of about 401 digits"):
+        minimize_objective(problem.product, controller, 1, options={"maxiter": 10 ** 400}, **fixed)
+    with pytest.raises(InvalidArgument, match=r"^option step must be a finite number > 0; got '0.5' \(str\)"):
+        minimize_objective(problem.product, controller, 1, options={"step": "0.5"}, **fixed)
+    with pytest.raises(InvalidArgument, match=r"^theta must be an array of numbers; it holds complex numbers"):
+        minimize_objective(problem.product, controller, 1, theta0=np.zeros(controller.parameter_shape) + 1j)
 
 
 def test_shown_values_are_short():

@@ -14,11 +14,11 @@ import os
 import sys
 import traceback
 
-from ..errors import ExactError, InvalidArgument
+from ..errors import EnumerationTooLarge, ExactError, InvalidArgument
 
 #: Subcommand modules, in the order ``--help`` lists them. A module in this list whose file does not exist (yet) is
 #: skipped; one that exists but fails to import raises, as it should.
-COMMAND_MODULES = ("evaluate", "optimize", "reproduce", "export", "crosscheck", "dfa")
+COMMAND_MODULES = ("evaluate", "optimize", "front", "reproduce", "export", "crosscheck", "dfa")
 
 
 def commands() -> list:
@@ -49,8 +49,8 @@ def run(argv: list[str] | None = None) -> int:
 #: reported with its option, since library messages do not know about the command line.
 ARGUMENT_OPTIONS = {
     "horizon": "--horizon", "alpha": "--alpha", "memory length K": "--memory", "theta": "--theta",
-    "step": "--step", "iterations": "--iterations", "samples": "--samples", "digits": "--digits", "gtol": "--gtol",
-    "entropy_unit": "--entropy-unit", "rng": "--seed",
+    "option step": "--step", "option maxiter": "--iterations", "option gtol": "--gtol", "samples": "--samples",
+    "digits": "--digits", "entropy_unit": "--entropy-unit", "rng": "--seed", "starts": "--starts", "seed": "--seed",
 }
 #: The line printed under the traceback of an error that is not one of the package's refusals.
 REPORT = ("exact-perception: internal error (a bug, not a problem with your input): please report it with the "
@@ -58,8 +58,12 @@ REPORT = ("exact-perception: internal error (a bug, not a problem with your inpu
 
 
 def error_message(err: Exception) -> str:
-    """The message of a refusal, with the command-line option of the library argument it names."""
+    """The message of a refusal, with the command-line option of the library argument it names, or the options
+    that lift a size budget."""
     text = str(err)
+    if isinstance(err, EnumerationTooLarge):  # the library names its arguments; here they are flags
+        return (f"{text} (on the command line: --max-nodes N for the merged engine, --max-sequences N for the tree "
+                "engine, --force to lift both; --gradient sampled for the sampled estimators)")
     if isinstance(err, InvalidArgument):
         for argument, option in ARGUMENT_OPTIONS.items():
             if text.startswith(argument + " ") or text.startswith(argument + "["):

@@ -330,7 +330,7 @@ def check_guard(text: str) -> str:
 
 _HORIZONS = (0, 1, 2, 3, -1, 2.0, 2.5, float("nan"), float("inf"), None, True, "2", 10 ** 400, 100_001, np.int64(2))
 _ALPHAS = (1, 0, -3.5, 2.0, "1", float("nan"), float("inf"), 10 ** 400, None, [1], 1j, np.float32(0.5))
-_CONVENTIONS = ("observe-last", "transition-last", None, "x", 3)
+_CONVENTIONS = ("observe-last", None, "transition-last", "x", 3)
 
 
 def generate_engine_arguments(rng: random.Random) -> dict:
@@ -382,9 +382,7 @@ def check_engine_arguments(args: dict) -> str:
     from ..optimize import minimize_objective
 
     problem = _doc_problem()
-    convention = args["convention"]
-    if convention == "transition-last" and isinstance(args["horizon"], int) and args["horizon"] == 0:
-        convention = "observe-last"
+    convention = args["convention"]  # the product's own (observe-last), None, another one, or junk
     controller = problem.controller(1)
     theta = _theta(args["theta"], controller.parameter_shape, args["seed"])
     common = dict(convention=convention, alpha=args["alpha"], entropy_unit=args["entropy_unit"],
@@ -394,7 +392,8 @@ def check_engine_arguments(args: dict) -> str:
     def run() -> str:
         if args["optimize"]:
             result = minimize_objective(problem.product, controller, args["horizon"], theta0=theta,
-                                        iterations=args["iterations"], step=args["step"], **common)
+                                        method="fixed-step", options={"maxiter": args["iterations"],
+                                                                      "step": args["step"]}, **common)
             _check_evaluation(result.evaluation)
         else:
             _check_evaluation(evaluate(problem.product, controller, theta, args["horizon"], **common))
