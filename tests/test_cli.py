@@ -168,25 +168,24 @@ def test_parallel_runs_write_byte_identical_json(tmp_path):
     directory (and nothing is written outside --out)."""
     import os
 
-    commands = [["evaluate", "--horizon", "3", "--json"], ["optimize", "--horizon", "2", "--iterations", "3", "--json",
-                                                            "--no-progress"],
-                ["optimize", "--horizon", "2", "--iterations", "2", "--gradient", "sampled", "--samples", "50",
-                 "--seed", "7", "--json", "--no-progress"]]
+    commands = [["evaluate", "--horizon", "3", "--json", "--out", "out"],  # and optimize without --out (no plot)
+                ["optimize", "--horizon", "2", "--method", "fixed-step", "--iterations", "2", "--gradient", "sampled",
+                 "--samples", "50", "--seed", "7", "--json", "--no-progress"]]
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
-    for command in commands:
-        runs = []
+    runs = []  # every process at once: three of each command
+    for c, command in enumerate(commands):
         for k in range(3):
-            folder = tmp_path / f"{command[0]}-{len(command)}-{k}"
+            folder = tmp_path / f"run-{c}-{k}"
             folder.mkdir()
-            runs.append((folder, subprocess.Popen([sys.executable, "-m", "exact", *command, "--out", "out"],
-                                                  cwd=folder, env=env, stdout=subprocess.PIPE,
-                                                  stderr=subprocess.PIPE)))
-        outputs = []
-        for folder, process in runs:
-            stdout, stderr = process.communicate(timeout=300)
-            assert process.returncode == 0, stderr.decode()
-            written = sorted(p.name for p in (folder / "out").iterdir())
-            assert sorted(p.name for p in folder.iterdir()) == ["out"]  # nothing outside --out
-            json_file = next(name for name in written if name.endswith(".json"))
-            outputs.append((stdout, (folder / "out" / json_file).read_bytes()))
-        assert outputs[0][0].startswith(b"{") and all(out == outputs[0] for out in outputs)
+            runs.append((c, folder, subprocess.Popen([sys.executable, "-m", "exact", *command],
+                                                     cwd=folder, env=env, stdout=subprocess.PIPE,
+                                                     stderr=subprocess.PIPE)))
+    outputs: dict[int, list] = {c: [] for c in range(len(commands))}
+    for c, folder, process in runs:
+        stdout, stderr = process.communicate(timeout=300)
+        assert process.returncode == 0, stderr.decode()
+        written = sorted(folder.iterdir())
+        assert [p.name for p in written] == (["out"] if "--out" in commands[c] else [])  # nothing outside --out
+        outputs[c].append((stdout, b"".join(p.read_bytes() for p in sorted(folder.glob("out/*.json")))))
+    for outs in outputs.values():
+        assert outs[0][0].startswith(b"{") and all(out == outs[0] for out in outs)

@@ -27,6 +27,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+import exact.cli  # noqa: E402,F401 - a package that does not import fails here, not in every worker
 from exact.testing.fuzz import SURFACES, WrongResult  # noqa: E402
 
 OUTCOMES = ("accepted", "refused", "crashed", "hung", "wrong", "memory")
