@@ -133,6 +133,9 @@ def junk(tmp_path):
     (["evaluate", "--horizon", "1000000"], "--horizon: horizon must be a whole number >= 0 for observe-last (at most "
                                            "100,000); got 1000000"),
     (["evaluate", "--alpha", "nan"], "--alpha: alpha must be a finite number; got nan"),
+    # found by tools/fuzz.py: export reads the horizon without an engine, and unrolled 10^20 steps
+    (["export", "--format", "drn", "--what", "pomdp", "--unroll", "--horizon", "99999999999999999999", "--out",
+      "{d}/x.drn"], "--horizon: horizon must be a whole number >= 0 for observe-last (at most 100,000)"),
     (["optimize", "--method", "fixed-step", "--step", "inf", "--iterations", "1"],
      "--step: option step must be a finite number > 0; got inf"),
     (["evaluate", "--exact", "--digits", "100000"], "--digits: digits must be a whole number >= 1 (at most 10,000)"),

@@ -22,7 +22,7 @@ from ..examples.uav_ground_robot import GOALS, SEMANTICS
 from ..ltlf import task_secret_dfa
 from ..problem import Problem
 from ..product import build_product
-from ..result import Evaluation
+from ..result import Evaluation, TimeConvention
 from ..validation import parameter_array, real_number, shown
 
 
@@ -97,7 +97,8 @@ class Settings:
     def __init__(self, args):
         self.problem = problem_from_args(args)
         pr = self.problem
-        self.horizon = pr.horizon if args.horizon is None else args.horizon
+        self.horizon = TimeConvention(pr.convention).check_horizon(
+            pr.horizon if args.horizon is None else args.horizon)
         self.memory = pr.memory if args.memory is None else args.memory
         self.alpha = real_number(pr.alpha if args.alpha is None else args.alpha, "alpha")
         self.controller = pr.controller(self.memory)
