@@ -30,6 +30,9 @@ from .policy import FiniteStateController
 from .product import ProductPOMDP
 from .result import product_convention
 
+#: SLSQP iterations of one constrained solve of the front (a level that does not converge by then keeps what it
+#: reached; the sweeps from both ends and the better-of-two rule cover it).
+SOLVE_ITERATIONS = 60
 #: Points closer than this in both H and P count as one when filtering dominated points.
 DOMINANCE_TOLERANCE = 1e-12
 MODES = ("constrained", "alpha")
@@ -137,7 +140,7 @@ def trace_front(
 
         def solve(level, theta0):
             return minimize_entropy(product, controller, horizon, min_success=float(min(max(level, 0.0), 1.0)),
-                                    theta0=theta0, **common)
+                                    theta0=theta0, options={"maxiter": SOLVE_ITERATIONS}, **common)
 
         def better(a, b):
             feasible = [r for r in (a, b) if r.constraint_violation <= 1e-8]
@@ -156,20 +159,22 @@ def trace_front(
             return min((a, b), key=lambda r: r.fun)
 
     total, done = 2 * len(levels), 0
-    up, down = [], [None] * len(levels)
-    theta = None if low is None else low.x
-    for level in levels:
-        result = solve(level, theta)
-        up.append(result)
+    up, down = [None] * len(levels), [None] * len(levels)
+    # downwards from the largest-P end first (feasible all the way: each solution satisfies the next, lower
+    # level), then upwards from the least-H end, each step warm-started from the previous upward solution when it
+    # was feasible, else from the downward solution at that level (an infeasible warm start makes SLSQP flail)
+    theta = None if high is None else high.x
+    for i in reversed(range(len(levels))):
+        down[i] = result = solve(levels[i], theta)
         theta = result.x
         done += 1
         if progress is not None:
             progress(done, total)
-    theta = None if high is None else high.x
-    for i in reversed(range(len(levels))):
-        result = solve(levels[i], theta)
-        down[i] = result
-        theta = result.x
+    theta = None if low is None else low.x
+    for i, level in enumerate(levels):
+        up[i] = result = solve(level, theta)
+        feasible = getattr(result, "constraint_violation", 0.0) <= 1e-8
+        theta = result.x if feasible or mode == "alpha" else down[min(i + 1, len(levels) - 1)].x
         done += 1
         if progress is not None:
             progress(done, total)
@@ -177,16 +182,21 @@ def trace_front(
     if mode == "constrained":
         candidates += [point(levels[0], low), point(levels[-1], high)]
         # Levels where the constraint is inactive collapse onto one point of a flat stretch; refine the largest
-        # P-gaps between the front's points until it has `points` points (at most `refinements` rounds).
+        # P-gaps between the front's points not tried yet, until the front has `points` points, no new gap is
+        # left, or `refinements` rounds have run.
+        tried: set[tuple[float, float]] = set()
         for _ in range(refinements):
             front = non_dominated(candidates)
             missing = points - len(front)
-            if missing <= 0:
+            gaps = [(a, b) for a, b in zip(front, front[1:])
+                    if (a.success_probability, b.success_probability) not in tried]
+            if missing <= 0 or not gaps:
                 break
-            gaps = sorted(zip(front, front[1:]), key=lambda ab: ab[0].success_probability - ab[1].success_probability)
+            gaps.sort(key=lambda ab: ab[0].success_probability - ab[1].success_probability)
             for a, b in gaps[:missing]:
+                tried.add((a.success_probability, b.success_probability))
                 level = (a.success_probability + b.success_probability) / 2
-                result = better(solve(level, a.theta), solve(level, b.theta))
+                result = better(solve(level, b.theta), solve(level, a.theta))
                 candidates.append(point(level, result))
     return Front(mode=mode, horizon=int(horizon), convention=convention.value,
                  points=tuple(non_dominated(candidates)), candidates=tuple(candidates))

@@ -31,7 +31,7 @@ def summary():
 
 
 def test_the_notebook_draws_its_figures(summary):
-    assert summary["figures"] == 2  # the six-panel convergence figure and the bias heat maps
+    assert summary["figures"] == 3  # the six-panel convergence figure, the bias heat maps, the four fronts
     assert summary["iterations"] == 1000
 
 
@@ -59,3 +59,16 @@ def test_priors_and_bias(summary):
     assert summary["bias_spread_at_zero"] < 1e-15
     assert summary["bias_spread_at_final"] > 1e-4
     assert summary["bias_rows_outside_final_memories"] < 1e-15
+
+
+def test_fronts_of_the_four_settings(summary):
+    """Each front is monotone (P up, H up) and its verdict on the published point follows from its points."""
+    assert set(summary["fronts"]) == {f"{g}/{s}" for g in ("overlapping", "disjoint") for s in ("paper", "authors-code")}
+    for key, front in summary["fronts"].items():
+        points = front["points"]
+        assert len(points) >= 2
+        for (h0, p0), (h1, p1) in zip(points, points[1:]):
+            assert p1 > p0 and h1 >= h0 - 1e-12
+        published = {"overlapping": (0.127, 0.468), "disjoint": (0.056, 0.501)}[key.split("/")[0]]
+        above = [h for h, p in points if p >= published[1] - 1e-12]
+        assert front["published_inside"] == (bool(above) and min(above) <= published[0] + 1e-12)
