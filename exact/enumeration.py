@@ -26,6 +26,8 @@ matrix product per action with precomputed read operators.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .errors import EnumerationTooLarge
@@ -116,7 +118,8 @@ def estimate_sequences(
         sizes.append(len(child))
         if len(child) > _COUNT_LAYER_LIMIT:
             growth = sizes[-1] / max(sizes[-2], 1)
-            return sizes[-1] * growth ** (tree.decisions - 1 - t), False
+            log_estimate = math.log(sizes[-1]) + (tree.decisions - 1 - t) * math.log(max(growth, 1e-300))
+            return (math.exp(log_estimate) if log_estimate < 709 else math.inf), False  # in logs: never overflows
         alpha, memory = child, tree.update[memory[parent], obs]
     return float(sizes[-1]), True
 
@@ -150,12 +153,13 @@ def evaluate(
     if max_sequences is not None:
         estimate, exact = estimate_sequences(product, controller, theta, horizon)
         if estimate > max_sequences:
-            size = f"exactly {int(estimate):,}" if exact else f"about {estimate:.3g}"
+            size = f"exactly {int(estimate):,}" if exact else (
+                f"about {estimate:.3g}" if math.isfinite(estimate) else "more than 1e308")
             raise EnumerationTooLarge(
                 f"exact enumeration at horizon {horizon} would visit {size} sequences, over the budget "
                 f"of {max_sequences:,}; use a smaller horizon or memory, or raise the budget "
-                f"(max_sequences=..., --max-sequences N, or --force) if you can wait (roughly 1e6 sequences per second), or "
-                f"use the merged engine (--engine merged)",
+                f"(max_sequences=...; None lifts it) if you can wait (roughly 1e6 sequences per second), or "
+                f"use the merged engine (engine='merged')",
                 estimate=estimate,
                 budget=max_sequences,
             )

@@ -55,7 +55,7 @@ except ImportError:  # pragma: no cover - a scipy without them: the public opera
     _sparsetools = None
 
 from .errors import EnumerationTooLarge, InvalidArgument
-from .operators import StepOperators, check_engine_arguments, controller_action_indices
+from .operators import StepOperators, check_engine_arguments, controller_action_indices, format_log_size
 from .policy import FiniteStateController
 from .product import ProductPOMDP
 from .result import Evaluation, TimeConvention
@@ -229,16 +229,27 @@ def _groups(node: np.ndarray, action: np.ndarray, memory: np.ndarray, n_nodes: i
 
 def _log_projection(sizes: list[int], remaining: int, *, last: bool = False) -> float:
     """log of the nodes the remaining layers are projected to add (``last``: log of the size of the last of them),
-    from the last layers' growth (module docstring of :func:`compile_graph`): polynomial when the per-layer growth
-    has been falling for three layers (e.g. linear growth), else geometric at the geometric mean of the last three
-    ratios. In logs: never overflows."""
+    from the last layers' growth (module docstring of :func:`compile_graph`), in logs (never overflows).
+
+    Of the last three growth ratios r_k = n_k / n_{k-1}: geometric growth keeps r_k - 1 constant, polynomial growth
+    n_k ~ k^p keeps (r_k - 1) k ~ p constant. The model whose quantity varies less (relative spread) is used:
+    polynomial (power fitted on the last three layers), or geometric at the geometric mean of the ratios."""
     if remaining <= 0:
         return -math.inf
     n = sizes[-1]
     recent = sizes[-4:]
     ratios = [b / max(a, 1) for a, b in zip(recent, recent[1:])]
     t = len(sizes) - 1
-    if len(ratios) >= 3 and ratios[0] > ratios[1] > ratios[2] and t >= 3:
+
+    def spread(values: list[float]) -> float:
+        mean = sum(values) / len(values)
+        return math.inf if mean <= 0 else (max(values) - min(values)) / mean
+
+    polynomial = False
+    if len(ratios) >= 3 and t >= 3 and all(r > 1 for r in ratios):
+        steps = [t - 2, t - 1, t]
+        polynomial = spread([(r - 1) * k for r, k in zip(ratios, steps)]) < spread([r - 1 for r in ratios])
+    if polynomial:
         power = max(0.0, math.log(n / max(sizes[-4], 1)) / math.log(t / (t - 3)))
         if last:  # n ((t + r) / t)^p
             return math.log(n) + power * math.log((t + remaining) / t)
@@ -289,10 +300,6 @@ def _format_bytes(size: float) -> str:
         if size >= scale:
             return f"{size / scale:.3g} {unit}"
     return f"{size:.0f} B"
-
-
-def _format_log_size(log_size: float) -> str:
-    return f"{math.exp(log_size):.3g}" if log_size < 700 else f"10^{log_size / math.log(10):.1f}"
 
 
 def _structure_weights(controller: FiniteStateController) -> np.ndarray:
@@ -554,7 +561,7 @@ def compile_graph(
             if built > max_nodes or log_total > math.log(max_nodes):
                 growth = sizes[-1] / max(sizes[-2], 1)
                 raise EnumerationTooLarge(
-                    f"the sequence graph at horizon {horizon} would have about {_format_log_size(log_total)} nodes "
+                    f"the sequence graph at horizon {horizon} would have about {format_log_size(log_total)} nodes "
                     f"(layer {t + 1} of {ops.decisions - 1} has {n:,}, growing {growth:.2f}x per step), over the "
                     f"budget of {max_nodes:,} (max_nodes); use a smaller horizon or memory, the sampled estimators, "
                     f"or raise max_nodes (None lifts it)",

@@ -25,6 +25,11 @@ from .result import TimeConvention, product_convention
 DENSE_STATES = 1024
 
 
+def format_log_size(log_size: float) -> str:
+    """A count given by its natural logarithm, for messages: ``1.43e+07``, or ``10^383.8`` past floats."""
+    return f"{math.exp(log_size):.3g}" if log_size < 700 else f"10^{log_size / math.log(10):.1f}"
+
+
 def binary_entropy_nats(positive: np.ndarray, negative: np.ndarray) -> np.ndarray:
     """H = -z log z - (1-z) log(1-z) with z = positive / (positive + negative), 0 log 0 = 0, in nats."""
     total = positive + negative

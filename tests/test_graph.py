@@ -249,7 +249,7 @@ def test_projection_is_in_logarithms_and_follows_the_recent_growth():
     last ratio 4/3 would give about 4000 x (4/3)^20 x 4 = 5e6."""
     log_geometric = graph_module._log_projection([1, 3, 9, 27, 81], 800)
     assert log_geometric == pytest.approx(805 * np.log(3) - np.log(2), rel=1e-12)
-    assert graph_module._format_log_size(log_geometric) == "10^383.8"
+    assert graph_module.format_log_size(log_geometric) == "10^383.8"
     sizes = [1, 1000, 2000, 3000, 4000]
     log_linear = graph_module._log_projection(sizes, 20)
     assert np.exp(log_linear) == pytest.approx(sum(4000 + 1000 * k for k in range(1, 21)), rel=1e-12)
