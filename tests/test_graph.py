@@ -311,3 +311,20 @@ def test_memory_budget_refuses_with_bytes_named():
     assert compile_graph(problem.product, c, 6, max_memory=50 * 2**20).nodes == 1195
     with pytest.raises(InvalidArgument, match="max_memory must be a number of bytes"):
         compile_graph(problem.product, c, 3, max_memory=-1)
+
+
+def test_saturated_thetas_raise_no_warnings():
+    """Line searches try huge |theta|: psi underflows to exact zeros, the graph's passes divide by nothing, so
+    there is no RuntimeWarning, and the values equal the tree engine's."""
+    import warnings
+
+    problem = load_example("uav-ground-robot", goals="overlapping", semantics="authors-code")
+    c = problem.controller()
+    graph = compile_graph(problem.product, c, 4)
+    theta = np.random.default_rng(5).normal(0, 1e6, c.parameter_shape)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        got = graph.evaluate(theta)
+        biased = graph.evaluate(theta, gradient="biased")
+    assert_same(got, tree(problem.product, c, theta, 4))
+    assert np.all(np.isfinite(biased.entropy_gradient_nats)) and got.sequences < graph.sequences()
