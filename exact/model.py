@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
+from types import MappingProxyType
 
 import numpy as np
 import scipy.sparse as sp
@@ -177,6 +178,27 @@ def as_initial(initial, state_names) -> np.ndarray:
     return initial
 
 
+def as_availability(available, actions: Sequence[str], observations: Sequence[str]):
+    """``available`` (observation -> actions available right after it was emitted) validated: known observations,
+    non-empty lists of known actions, each once; returned as a read-only mapping of tuples in action order (None
+    stays None: every action everywhere)."""
+    if available is None:
+        return None
+    if not isinstance(available, Mapping):
+        raise InvalidModel(f"available must map observations to lists of actions; got {type(available).__name__}")
+    out = {}
+    for o, acts in available.items():
+        if o not in observations:
+            raise InvalidModel(f"available: unknown observation {o!r} (observations: {', '.join(observations)})")
+        names = _names(f"available action after observation {o!r}", acts)
+        for a in names:
+            if a not in actions:
+                raise InvalidModel(f"available: unknown action {a!r} after observation {o!r} "
+                                   f"(actions: {', '.join(actions)})")
+        out[o] = tuple(a for a in actions if a in names)
+    return MappingProxyType(out)
+
+
 def _label(lab, state: str) -> frozenset:
     if isinstance(lab, str):
         return frozenset({lab})
@@ -223,6 +245,9 @@ class LabeledPOMDP(TabularPOMDP):
     emission: ``(A, S, O)`` array, E(o|s,a).
     initial: ``(S,)`` array, mu_0.
     labels: one iterable of proposition names per state, L(s) (a plain string is a single proposition).
+    available: optional ``{observation: [actions]}``, the actions the controller may take right after that
+        observation was emitted (observations not listed: every action); see :func:`exact.policy.availability_mask`.
+        The rows of unavailable actions are still present (importers fill them with self-loops) but carry no mass.
     """
 
     states: tuple[str, ...]
@@ -233,6 +258,7 @@ class LabeledPOMDP(TabularPOMDP):
     initial: np.ndarray
     propositions: tuple[str, ...]
     labels: tuple[frozenset, ...]
+    available: Mapping | None = None
 
     def __post_init__(self) -> None:
         states = _names("state", self.states)
@@ -263,6 +289,7 @@ class LabeledPOMDP(TabularPOMDP):
         for name, value in [
             ("states", states), ("actions", actions), ("observations", observations), ("transition", transition),
             ("emission", emission), ("initial", initial), ("propositions", propositions), ("labels", labels),
+            ("available", as_availability(self.available, actions, observations)),
         ]:
             object.__setattr__(self, name, value)
 

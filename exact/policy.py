@@ -11,6 +11,11 @@ What every controller provides (the :class:`FiniteStateController` protocol), an
   sequences has been grouped by the (memory, action) pairs the sequences pass through.
 
 The action at step t is drawn with the memory of o_0..o_{t-1}: x_t = T(...T(x_0, o_0)..., o_{t-1}).
+
+Action availability (optional): a controller may carry ``action_mask[x, a]`` (boolean, shape
+``(n_memory, n_actions)``; absent means every entry True). A masked action has probability exactly 0 in that memory
+state, so the engines give it no mass and its gradient is 0. :func:`availability_mask` derives the mask from a
+model's ``available`` table (observation -> actions available right after that observation was emitted).
 """
 
 from __future__ import annotations
@@ -33,6 +38,7 @@ MAX_MEMORY_STATES = 1_000_000
 
 class FiniteStateController(Protocol):
     actions: tuple[str, ...]
+    # optional: action_mask, a boolean (n_memory, n_actions) array; psi(a|x) = 0 where it is False
     n_memory: int
     initial_memory: int
     memory_update: np.ndarray
@@ -50,7 +56,11 @@ class SoftmaxController:
     """A finite-state controller with a softmax output, psi_theta(a|x) = exp(theta[x, a]) / sum_b exp(theta[x, b]).
 
     ``theta`` has shape ``(n_memory, n_actions)``: row ``x`` is the memory state ``memory_names[x]``, column ``a`` the
-    action ``actions[a]``. theta = 0 is the uniform policy.
+    action ``actions[a]``. theta = 0 is the uniform policy (over the available actions).
+
+    With ``action_mask`` (boolean, same shape, at least one True per row) the softmax ranges over the available
+    actions only: psi_theta(a|x) = m[x,a] exp(theta[x,a]) / sum_b m[x,b] exp(theta[x,b]); masked entries of theta
+    are ignored and get gradient 0.
     """
 
     memory_names: tuple
@@ -58,6 +68,7 @@ class SoftmaxController:
     observations: tuple[str, ...]
     memory_update: np.ndarray
     initial_memory: int = 0
+    action_mask: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         actions = _names("controller action", self.actions)
@@ -90,6 +101,8 @@ class SoftmaxController:
             raise InvalidModel(f"initial_memory {initial!r} is not one of the {X} memory indices 0..{X - 1}")
         update = update.astype(np.intp)
         update.setflags(write=False)
+        if self.action_mask is not None:
+            object.__setattr__(self, "action_mask", _checked_mask(self.action_mask, names, actions))
         object.__setattr__(self, "memory_update", update)
         object.__setattr__(self, "actions", actions)
         object.__setattr__(self, "observations", observations)
@@ -130,15 +143,21 @@ class SoftmaxController:
     def action_probabilities(self, theta: np.ndarray) -> np.ndarray:
         """psi_theta(a|x) for all (x, a), shape ``(n_memory, n_actions)`` (paper, Section V)."""
         theta = self.check_parameters(theta)
-        z = np.exp(theta - theta.max(axis=1, keepdims=True))
+        if self.action_mask is None:
+            z = np.exp(theta - theta.max(axis=1, keepdims=True))
+        else:
+            masked = np.where(self.action_mask, theta, -np.inf)
+            z = np.exp(masked - masked.max(axis=1, keepdims=True))  # exactly 0 where masked
         return z / z.sum(axis=1, keepdims=True)
 
     def score_gradient(self, theta: np.ndarray, weights: np.ndarray) -> np.ndarray:
         """sum_{x,a} weights[x,a] grad_theta log psi(a|x); for the softmax,
-        d log psi(a|x) / d theta[x, b] = 1[a = b] - psi(b|x), hence ``W[x,b] - psi(b|x) * sum_a W[x,a]``."""
+        d log psi(a|x) / d theta[x, b] = 1[a = b] - psi(b|x), hence ``W[x,b] - psi(b|x) * sum_a W[x,a]``
+        (0 at masked entries, which no sequence passes through)."""
         psi = self.action_probabilities(theta)
         weights = self._check_table(weights, "weights")
-        return weights - psi * weights.sum(axis=1, keepdims=True)
+        grad = weights - psi * weights.sum(axis=1, keepdims=True)
+        return grad if self.action_mask is None else np.where(self.action_mask, grad, 0.0)
 
     def outside_action_score(self, theta: np.ndarray, weights: np.ndarray) -> np.ndarray:
         """sum_x weights[x] * "grad log psi(e|x)" for an action e outside the controller's actions, computed as the
@@ -151,14 +170,90 @@ class SoftmaxController:
         return -psi * weights[:, None]
 
 
+def _checked_mask(mask, memory_names: Sequence, actions: Sequence[str]) -> np.ndarray:
+    """``mask`` as a read-only boolean (memory states, actions) array with at least one True per row."""
+    mask = np.asarray(mask)
+    if mask.shape != (len(memory_names), len(actions)) or mask.dtype != bool:
+        raise InvalidModel(f"action_mask must be a boolean array of shape (memory states, actions) = "
+                           f"{(len(memory_names), len(actions))}; got {mask.dtype} {mask.shape}")
+    empty = np.flatnonzero(~mask.any(axis=1))
+    if empty.size:
+        raise InvalidModel(f"action_mask leaves memory {memory_names[int(empty[0])]!r} without any action")
+    mask = mask.copy()
+    mask.setflags(write=False)
+    return mask
+
+
+def availability_mask(
+    memory_update: np.ndarray,
+    initial_memory: int,
+    observations: Sequence[str],
+    actions: Sequence[str],
+    available: dict | None,
+    *,
+    initial_observation: str | None = None,
+    memory_names: Sequence | None = None,
+) -> np.ndarray | None:
+    """The action mask of a controller on a model with per-observation action sets.
+
+    ``available[o]`` lists the actions available right after observation ``o`` was emitted (an observation not
+    listed allows every action). A memory state x can follow every observation o with T(x', o) = x for some x';
+    the initial memory x_0 also stands for the start, where ``initial_observation`` (if given) is known and every
+    action is available otherwise. The rule: m[x, a] = 1 iff ``a`` is available after every observation x can
+    follow (and at the start, if x = x_0): the controller may be in any state those observations lead to, so only
+    actions available in all of them are safe. For the last-K controller with K >= 1 this is available[last
+    observation of x]; for K = 0 it is the intersection over all observations. Returns None when ``available`` is
+    None; raises :class:`InvalidModel` naming the observations when a memory state is left with no action.
+    """
+    if available is None:
+        return None
+    actions = tuple(actions)
+    update = np.asarray(memory_update)
+    X = update.shape[0]
+    names = memory_names if memory_names is not None else tuple(range(X))
+    allowed = {o: np.array([a in available.get(o, actions) for a in actions]) for o in observations}
+    mask = np.ones((X, len(actions)), dtype=bool)
+    follows: list[list[str]] = [[] for _ in range(X)]
+    for x_prev in range(X):
+        for i, o in enumerate(observations):
+            x = int(update[x_prev, i])
+            if o not in follows[x]:
+                follows[x].append(o)
+                mask[x] &= allowed[o]
+    if initial_observation is not None:
+        if initial_observation not in allowed:
+            raise InvalidModel(f"initial observation {initial_observation!r} is not an observation "
+                               f"(observations: {', '.join(observations)})")
+        mask[initial_memory] &= allowed[initial_observation]
+    empty = np.flatnonzero(~mask.any(axis=1))
+    if empty.size:
+        x = int(empty[0])
+        seen = follows[x] + ([initial_observation] if x == initial_memory and initial_observation else [])
+        raise InvalidModel(
+            f"no action is available in memory {names[x]!r}: it follows observations {', '.join(map(repr, seen))}, "
+            f"whose available actions have none in common (controller actions: {', '.join(actions)}); the "
+            f"controller cannot tell these observations apart: give it more memory (K >= 1)"
+        )
+    return mask
+
+
 def last_observations_controller(
-    observations: Sequence[str], actions: Sequence[str], memory: int
+    observations: Sequence[str],
+    actions: Sequence[str],
+    memory: int,
+    *,
+    available: dict | None = None,
+    initial_observation: str | None = None,
 ) -> SoftmaxController:
     """The paper's controller: memory = the last ``memory`` (= K >= 0) observations, softmax output.
 
     Memory states are the observation strings of length <= K, ordered by length, then lexicographically in the
     order of ``observations`` (for 7 observations and K = 2: the empty string, 7 singles, 49 pairs = 57 states).
     Each memory name is a tuple of observation names. T(x, o) = suffix^{=K}(x . o).
+
+    ``initial_observation``: an observation known before the first action (Storm's models, where the agent sees
+    its initial state's observation): x_0 = T((), o) instead of the empty string. ``available``: per-observation
+    action sets, turned into ``action_mask`` by :func:`availability_mask`.
     """
     if isinstance(memory, bool) or not isinstance(memory, numbers.Real) or not float(memory).is_integer() or memory < 0:
         raise InvalidModel(f"memory length K must be a whole number >= 0; got {memory!r}")
@@ -184,7 +279,16 @@ def last_observations_controller(
             nxt = (w + (o,))[-K:] if K > 0 else ()
             update[i, o] = index[nxt]
     names = tuple(tuple(observations[o] for o in w) for w in words)
-    return SoftmaxController(memory_names=names, actions=tuple(actions), observations=observations, memory_update=update)
+    initial = 0
+    if initial_observation is not None:
+        if initial_observation not in observations:
+            raise InvalidModel(f"initial observation {initial_observation!r} is not an observation "
+                               f"(observations: {', '.join(observations)})")
+        initial = int(update[0, observations.index(initial_observation)])
+    mask = availability_mask(update, initial, observations, actions, available,
+                             initial_observation=initial_observation, memory_names=names)
+    return SoftmaxController(memory_names=names, actions=tuple(actions), observations=observations,
+                             memory_update=update, initial_memory=initial, action_mask=mask)
 
 
 def _table_entry(p, what: str):
@@ -231,6 +335,12 @@ class TabularController:
                 raise InvalidModel(f"probabilities row of memory {names[x]!r} has {len(row)} entries; the controller "
                                    f"has {width} actions")
             row = tuple(_table_entry(p, f"psi({a!r} | memory {names[x]!r})") for p, a in zip(row, self.memory.actions))
+            mask = self.action_mask
+            if mask is not None:
+                for a in np.flatnonzero(~mask[x]):
+                    if row[a] != 0:
+                        raise InvalidModel(f"psi({self.memory.actions[a]!r} | memory {names[x]!r}) is {row[a]}, but "
+                                           f"that action is not available there (it must be 0)")
             exact = all(isinstance(p, Fraction) for p in row)
             total = sum(row)
             if (total != 1) if exact else not abs(total - 1.0) <= ROW_SUM_TOLERANCE:
@@ -241,16 +351,23 @@ class TabularController:
 
     @classmethod
     def uniform(cls, memory: FiniteStateController) -> "TabularController":
-        """psi(a | x) = 1/|A| exactly in every memory state: the softmax policy at theta = 0."""
-        share = Fraction(1, len(memory.actions))
-        return cls(memory, ((share,) * len(memory.actions),) * memory.n_memory)
+        """psi(a | x) = 1/|A(x)| exactly over the actions A(x) available in each memory state (all of them without an
+        ``action_mask``): the softmax policy at theta = 0."""
+        mask = getattr(memory, "action_mask", None)
+        if mask is None:
+            share = Fraction(1, len(memory.actions))
+            return cls(memory, ((share,) * len(memory.actions),) * memory.n_memory)
+        return cls(memory, tuple(tuple(Fraction(int(m), int(row.sum())) for m in row) for row in mask))
 
     @classmethod
     def from_softmax(cls, controller: SoftmaxController, theta) -> "TabularController":
         """The softmax policy at ``theta`` as exact fractions, which exist when every row of theta is constant
         (psi(.|x) = 1/|A| there); another row raises :class:`InvalidModel` naming it."""
         theta = controller.check_parameters(theta)
-        varying = np.flatnonzero(theta.max(axis=1) != theta.min(axis=1))
+        mask = controller.action_mask
+        if mask is not None:
+            theta = np.where(mask, theta, np.nan)
+        varying = np.flatnonzero(np.nanmax(theta, axis=1) != np.nanmin(theta, axis=1))
         if varying.size:
             x = int(varying[0])
             raise InvalidModel(
@@ -275,6 +392,11 @@ class TabularController:
     @property
     def memory_update(self) -> np.ndarray:
         return self.memory.memory_update
+
+    @property
+    def action_mask(self) -> np.ndarray | None:
+        """The memory controller's action mask (None: every action available)."""
+        return getattr(self.memory, "action_mask", None)
 
     @property
     def memory_names(self) -> tuple:

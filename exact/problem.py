@@ -37,6 +37,8 @@ class Problem:
     exact_model: object | None = None
     #: why ``exact_model`` is None, when that is known (e.g. the file row that does not sum to exactly 1)
     exact_model_missing: str = ""
+    #: an observation the controller knows before its first action (Storm's models: the initial state's), or None
+    initial_observation: str | None = None
 
     def exact_product(self):
         """The product's rational twin (:func:`exact.rational.rational_product`) from ``exact_model``, the exact
@@ -52,7 +54,9 @@ class Problem:
         return rational_product(self.product, self.exact_model)
 
     def controller(self, memory: int | None = None) -> SoftmaxController:
-        """The paper's last-K-observations softmax controller over this problem's observations and actions."""
+        """The paper's last-K-observations softmax controller over this problem's observations and actions, with the
+        product's action availability and the problem's initial observation."""
         return last_observations_controller(
-            self.product.observations, self.controller_actions, self.memory if memory is None else memory
+            self.product.observations, self.controller_actions, self.memory if memory is None else memory,
+            available=self.product.available, initial_observation=self.initial_observation,
         )

@@ -8,13 +8,14 @@ M = (V, O, A, Delta, E, mu_0, F, F_sec) with, in the paper's semantics,
 
 Index order, as in :mod:`exact.model`: ``transition[a][v, v2] = Delta(v2 | v, a)`` (CSR), ``emission[a, v, o]``,
 ``initial[v]``; ``final[v]`` and ``secret[v]`` are boolean masks. :func:`build_product` keeps only the part reachable
-from the initial states, and ``origin[v] = (s, q)`` maps each product state back to its model and DFA states
+from the initial states (``available``, the per-observation action sets, is the model's), and ``origin[v] = (s, q)`` maps each product state back to its model and DFA states
 (``None`` for states that have no such pair, e.g. the sinks of the authors-code example).
 """
 
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -22,7 +23,8 @@ import scipy.sparse as sp
 
 from .automaton import DFA
 from .errors import InvalidModel
-from .model import LabeledPOMDP, TabularPOMDP, _names, as_emission, as_initial, as_transition_matrices
+from .model import (LabeledPOMDP, TabularPOMDP, _names, as_availability, as_emission, as_initial,
+                    as_transition_matrices)
 
 
 @dataclass(frozen=True, eq=False)
@@ -38,6 +40,7 @@ class ProductPOMDP(TabularPOMDP):
     final: np.ndarray
     secret: np.ndarray
     origin: tuple = ()
+    available: Mapping | None = None
 
     def __post_init__(self) -> None:
         states = _names("state", self.states)
@@ -61,7 +64,7 @@ class ProductPOMDP(TabularPOMDP):
         for name, value in [
             ("states", states), ("actions", actions), ("observations", observations), ("transition", transition),
             ("emission", emission), ("initial", initial), ("final", masks["final"]), ("secret", masks["secret"]),
-            ("origin", origin),
+            ("origin", origin), ("available", as_availability(self.available, actions, observations)),
         ]:
             object.__setattr__(self, name, value)
 
@@ -127,4 +130,5 @@ def build_product(model: LabeledPOMDP, dfa: DFA) -> ProductPOMDP:
         final=np.array([q in final_q for q in q_of], dtype=bool),
         secret=np.array([q in secret_q for q in q_of], dtype=bool),
         origin=tuple(pairs),
+        available=model.available,
     )

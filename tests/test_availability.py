@@ -1,0 +1,178 @@
+"""Per-observation action availability: :func:`exact.policy.availability_mask`, the masked softmax, and the engines.
+
+Where each expected number comes from: a brute force written here that walks every state path and, at each step,
+only the actions available after the last observation (the rule derived by hand for the last-K controller: K = 1
+reads ``available[last observation]``, every action before the first observation; K = 0 intersects the sets of all
+observations), with psi = exp(theta) / sum over the available actions; it sums H, P and the score function per
+sequence. The engines must equal it on random models with random availability patterns.
+"""
+
+from __future__ import annotations
+
+import math
+from fractions import Fraction
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from exact import evaluate
+from exact.errors import InvalidModel
+from exact.policy import TabularController, availability_mask, last_observations_controller
+from exact.product import ProductPOMDP
+from exact.result import TimeConvention
+from exact.testing.strategies import parameters, product_pomdps
+
+SETTINGS = dict(deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
+
+
+def available_actions(product: ProductPOMDP, available: dict, memory: int, observations: tuple) -> list[int]:
+    """The actions the controller may take after ``observations`` (the hand-derived rule, see the module docstring)."""
+    every = list(range(product.n_actions))
+    if memory == 0:
+        keep = set(every)
+        for o in product.observations:
+            keep &= {product.actions.index(a) for a in available.get(o, product.actions)}
+        return sorted(keep)
+    if not observations:
+        return every
+    last = product.observations[observations[-1]]
+    return [product.actions.index(a) for a in available.get(last, product.actions)]
+
+
+def brute_force(product, available, memory, theta, horizon, convention):
+    """(H in nats, P(W=1), grad H, grad P, sequences) over the available actions only."""
+    controller_rows = last_observations_controller(product.observations, product.actions, memory)
+
+    def row(observations):
+        x = controller_rows.initial_memory
+        for o in observations:
+            x = int(controller_rows.memory_update[x, o])
+        return x
+
+    observe_last = convention is TimeConvention.OBSERVE_LAST
+    decisions = horizon + 1 if observe_last else horizon
+    delta = product.dense_transition()
+    joint: dict = {}
+
+    def psi(observations):
+        acts = available_actions(product, available, memory, observations)
+        x = row(observations)
+        z = np.array([math.exp(theta[x, a]) for a in acts])
+        return x, dict(zip(acts, z / z.sum()))
+
+    def walk(t, v, prob, observations, actions):
+        if t == decisions:
+            entry = joint.setdefault((observations, actions), [0.0, 0.0, 0.0])
+            entry[0] += prob
+            entry[1] += prob if product.secret[v] else 0.0
+            entry[2] += prob if product.final[v] else 0.0
+            return
+        _, probs = psi(observations)
+        for a, pa in probs.items():
+            for o in range(product.n_observations):
+                p = prob * pa * product.emission[a, v, o]
+                if p == 0.0:
+                    continue
+                if observe_last and t == decisions - 1:
+                    walk(t + 1, v, p, observations + (o,), actions + (a,))
+                    continue
+                for v2 in np.flatnonzero(delta[a, v]):
+                    walk(t + 1, int(v2), p * delta[a, v, v2], observations + (o,), actions + (a,))
+
+    for v0 in np.flatnonzero(product.initial):
+        walk(0, int(v0), float(product.initial[v0]), (), ())
+    entropy = success = 0.0
+    grad_h, grad_w = np.zeros(theta.shape), np.zeros(theta.shape)
+    for (observations, actions), (p_y, p_z, p_w) in joint.items():
+        score = np.zeros(theta.shape)
+        for t, a in enumerate(actions):
+            x, probs = psi(observations[:t])
+            for b, pb in probs.items():
+                score[x, b] -= pb
+            score[x, a] += 1.0
+        z = p_z / p_y
+        h = -sum(q * math.log(q) for q in (z, 1 - z) if q > 0)
+        entropy += p_y * h
+        success += p_w
+        grad_h += p_y * h * score
+        grad_w += p_w * score
+    return entropy, success, grad_h, grad_w, len(joint)
+
+
+@st.composite
+def availability_cases(draw):
+    product = draw(product_pomdps(max_states=3, max_actions=3, max_observations=2))
+    available = {}
+    for o in product.observations:
+        if draw(st.booleans()):
+            keep = draw(st.lists(st.sampled_from(product.actions), min_size=1, unique=True))
+            available[o] = keep
+    memory = draw(st.integers(0, 1))
+    convention = draw(st.sampled_from(list(TimeConvention)))
+    horizon = draw(st.integers(1, 3))
+    return product, available, memory, convention, horizon
+
+
+@settings(max_examples=150, **SETTINGS)
+@given(availability_cases(), st.data())
+def test_engines_equal_a_brute_force_over_the_available_actions(case, data) -> None:
+    product, available, memory, convention, horizon = case
+    product = ProductPOMDP(**{**product.__dict__, "available": available})
+    try:
+        controller = last_observations_controller(product.observations, product.actions, memory,
+                                                  available=product.available)
+    except InvalidModel as err:  # K = 0 with disjoint sets: refused, naming the observations
+        assert memory == 0 and "have none in common" in str(err)
+        assert not available_actions(product, available, 0, ())
+        return
+    theta = data.draw(parameters(controller))
+    h, p, gh, gw, count = brute_force(product, available, memory, theta, horizon, convention)
+    for engine in ("tree", "merged"):
+        got = evaluate(product, controller, theta, horizon, engine=engine, convention=convention)
+        tol = dict(rtol=0.0, atol=1e-12)
+        np.testing.assert_allclose(got.entropy_nats, h, **tol)
+        np.testing.assert_allclose(got.success_probability, p, **tol)
+        np.testing.assert_allclose(got.entropy_gradient_nats, gh, **tol)
+        np.testing.assert_allclose(got.success_gradient, gw, **tol)
+        assert got.sequences == count
+        assert np.all(got.entropy_gradient_nats[~controller.action_mask] == 0.0)
+
+
+def test_masked_softmax_is_exactly_zero_and_renormalised() -> None:
+    """By hand: observations {x, y}; after 'y' only 'b' and 'c' are available; theta = 0 gives 1/2, 1/2 there."""
+    c = last_observations_controller(("x", "y"), ("a", "b", "c"), 1, available={"y": ["c", "b"]})
+    assert c.memory_names == ((), ("x",), ("y",))
+    assert c.action_mask.tolist() == [[True, True, True], [True, True, True], [False, True, True]]
+    psi = c.action_probabilities(np.array([[0.0] * 3, [0.0] * 3, [50.0, 0.0, 0.0]]))
+    assert psi[2].tolist() == [0.0, 0.5, 0.5]
+    np.testing.assert_allclose(psi[0], [1 / 3] * 3, rtol=0, atol=1e-15)
+    grad = c.score_gradient(np.zeros((3, 3)), np.ones((3, 3)))
+    assert grad[2, 0] == 0.0
+    table = TabularController.uniform(c)
+    assert table.probabilities[2] == (0, Fraction(1, 2), Fraction(1, 2))
+
+
+def test_initial_observation_starts_the_memory_after_it() -> None:
+    c = last_observations_controller(("x", "y"), ("a", "b"), 1, available={"y": ["b"]}, initial_observation="y")
+    assert c.memory_names[c.initial_memory] == ("y",)
+    assert c.action_mask[c.initial_memory].tolist() == [False, True]
+
+
+def test_k0_with_disjoint_sets_is_refused_naming_the_observations() -> None:
+    with pytest.raises(InvalidModel, match=r"memory \(\).*'x', 'y'.*none in common"):
+        last_observations_controller(("x", "y"), ("a", "b"), 0, available={"x": ["a"], "y": ["b"]})
+
+
+def test_tabular_probability_on_an_unavailable_action_is_refused() -> None:
+    c = last_observations_controller(("x",), ("a", "b"), 1, available={"x": ["a"]})
+    with pytest.raises(InvalidModel, match=r"psi\('b' \| memory \('x',\)\).*not available"):
+        TabularController(c, ((Fraction(1, 2),) * 2, (Fraction(1, 2),) * 2))
+
+
+def test_general_memory_intersects_the_observations_leading_to_it() -> None:
+    """Memory 1 follows 'x' and 'y' (update table below); 'x' allows {a, b}, 'y' allows {b, c}: only b is safe."""
+    update = np.array([[1, 1], [1, 0]])
+    mask = availability_mask(update, 0, ("x", "y"), ("a", "b", "c"), {"x": ["a", "b"], "y": ["b", "c"]})
+    assert mask.tolist() == [[False, True, True], [False, True, False]]
