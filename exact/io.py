@@ -32,12 +32,11 @@ from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import numpy as np
-import scipy.sparse as sp
 
 from .automaton import DFA, parse_guard
 from .errors import ExactError, InvalidAutomaton, InvalidModel, InvalidModelFile
 from .ltlf import parse_formula, task_secret_dfa
-from .model import LabeledPOMDP, check_distribution
+from .model import LabeledPOMDP, check_distribution, model_from_rows
 from .problem import Problem
 from .product import build_product
 from .result import TimeConvention
@@ -355,7 +354,7 @@ class _Reader:
                 self.ref(a, _join("controller_actions", i), actions, "action")
         defaults = self.defaults(data.get("defaults", {}), "defaults", convention)
 
-        model = self.build("(model)", lambda: _labeled_pomdp(states, actions, observations, propositions, initial,
+        model = self.build("(model)", lambda: model_from_rows(states, actions, observations, propositions, initial,
                                                               labels, transitions, emissions))
         if formulas:
             dfa = self.build("task", lambda: task_secret_dfa(formulas["task"], formulas.get("secret"), propositions))
@@ -533,34 +532,6 @@ def _json_type(value: Any) -> str:
     if isinstance(value, list):
         return "an array"
     return "an object" if isinstance(value, Mapping) else type(value).__name__
-
-
-def _labeled_pomdp(states, actions, observations, propositions, initial, labels, transitions, emissions) -> LabeledPOMDP:
-    """The float model from the exact tables; transition matrices are built sparse, rows in state order."""
-    s_index = {s: i for i, s in enumerate(states)}
-    o_index = {o: i for i, o in enumerate(observations)}
-    S = len(states)
-    matrices = []
-    emission = np.zeros((len(actions), S, len(observations)))
-    for a_i, a in enumerate(actions):
-        r, c, p = [], [], []
-        for s in states:
-            for s2, prob in transitions[a][s].items():
-                r.append(s_index[s])
-                c.append(s_index[s2])
-                p.append(float(prob))
-            for o, prob in emissions[a][s].items():
-                emission[a_i, s_index[s], o_index[o]] = float(prob)
-        m = sp.csr_array((p, (r, c)), shape=(S, S))
-        m.sort_indices()
-        matrices.append(m)
-    mu0 = np.zeros(S)
-    for s, prob in initial.items():
-        mu0[s_index[s]] = float(prob)
-    return LabeledPOMDP(
-        states=states, actions=actions, observations=observations, transition=tuple(matrices), emission=emission,
-        initial=mu0, propositions=propositions, labels=tuple(labels[s] for s in states),
-    )
 
 
 def _automaton_spec(dfa: DFA) -> AutomatonSpec:

@@ -304,3 +304,44 @@ class LabeledPOMDP(TabularPOMDP):
             return names.index(name)
         except ValueError:
             raise InvalidModel(f"unknown {kind} {name!r} (known: {', '.join(names)})") from None
+
+
+def model_from_rows(
+    states: Sequence[str],
+    actions: Sequence[str],
+    observations: Sequence[str],
+    propositions: Sequence[str],
+    initial: Mapping[str, object],
+    labels: Mapping[str, Iterable[str]],
+    transitions: Mapping[str, Mapping[str, Mapping[str, object]]],
+    emissions: Mapping[str, Mapping[str, Mapping[str, object]]],
+    available: Mapping[str, Sequence[str]] | None = None,
+) -> LabeledPOMDP:
+    """The float :class:`LabeledPOMDP` from rows by name: ``transitions[a][s][s2]`` = P(s2|s,a),
+    ``emissions[a][s][o]`` = E(o|s,a), ``initial[s]`` (entries not given are 0; values are anything ``float``
+    accepts, e.g. Fractions); transition matrices are built sparse, rows in state order."""
+    s_index = {s: i for i, s in enumerate(states)}
+    o_index = {o: i for i, o in enumerate(observations)}
+    S = len(states)
+    matrices = []
+    emission = np.zeros((len(actions), S, len(observations)))
+    for a_i, a in enumerate(actions):
+        r, c, p = [], [], []
+        for s in states:
+            for s2, prob in transitions[a][s].items():
+                r.append(s_index[s])
+                c.append(s_index[s2])
+                p.append(float(prob))
+            for o, prob in emissions[a][s].items():
+                emission[a_i, s_index[s], o_index[o]] = float(prob)
+        m = sp.csr_array((p, (r, c)), shape=(S, S))
+        m.sort_indices()
+        matrices.append(m)
+    mu0 = np.zeros(S)
+    for s, prob in initial.items():
+        mu0[s_index[s]] = float(prob)
+    return LabeledPOMDP(
+        states=tuple(states), actions=tuple(actions), observations=tuple(observations), transition=tuple(matrices),
+        emission=emission, initial=mu0, propositions=tuple(propositions),
+        labels=tuple(labels.get(s, frozenset()) for s in states), available=available,
+    )
