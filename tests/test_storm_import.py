@@ -1,0 +1,231 @@
+"""PRISM / JANI / DRN import through stormpy (:mod:`exact.formats.storm`).
+
+Where each expected number comes from: Storm. For a memoryless observation-based policy (given by name, or uniform
+over each state's choices, which is theta = 0), the test builds the induced DTMC itself from Storm's model of the
+*original* PRISM file (one row per state: the chosen choices' rows, weighted) and asks Storm for P=? [F<=T "goal"];
+our engine must give the same number on the imported problem to 1e-12, and the rational engine the same fraction as
+Storm's exact engine.
+"""
+
+from __future__ import annotations
+
+import warnings
+from fractions import Fraction
+from pathlib import Path
+
+import pytest
+import stormpy
+import stormpy.examples.files as storm_files
+from stormpy import datastructures as D
+from stormpy import models as M
+
+from exact import evaluate, evaluate_rational
+from exact.errors import InvalidModel, InvalidModelFile
+from exact.formats.storm import from_drn, from_jani, from_prism
+from exact.policy import TabularController
+
+POMDPS = Path(storm_files.prism_pomdp_maze).parent
+MAZE, GRID, CONCISE = str(POMDPS / "maze_2.prism"), str(POMDPS / "3x3grid.prism"), str(POMDPS / "maze-concise.prism")
+GOAL = {MAZE: {}, GRID: {}, CONCISE: {"goal": "goal"}}  # maze-concise has goal as a formula, not a label
+
+
+def storm_value(path: str, horizon: int, choose, *, exact: bool):
+    """Storm's P(F<=T goal) on the DTMC induced by ``choose(model, state, choice labels) -> {choice: weight}``,
+    built from Storm's model of the PRISM file at ``path``."""
+    value_type = stormpy.Rational if exact else float
+    program = stormpy.parse_prism_program(path)
+    goal = GOAL[path].get("goal", '"goal"')
+    prop = stormpy.parse_properties(f"P=? [F<={horizon} {goal}]", program)[0]
+    options = stormpy.BuilderOptions([prop])
+    options.set_build_all_labels()
+    options.set_build_choice_labels()
+    options.set_build_observation_valuations()
+    model = stormpy.build_model[value_type](program, options=options)
+    matrix = model.transition_matrix
+    n = model.nr_states
+    builder = D.SparseMatrixBuilder[value_type](rows=n, columns=n, entries=0, force_dimensions=False)
+    for s in range(n):
+        start, end = matrix.get_row_group_start(s), matrix.get_row_group_end(s)
+        names = [sorted(model.choice_labeling.get_labels_of_choice(r)) for r in range(start, end)]
+        row: dict[int, object] = {}
+        for local, weight in choose(model, s, names).items():
+            for e in matrix.get_row(start + local):
+                row[e.column] = row.get(e.column, 0) + weight * e.value
+        for column in sorted(row):
+            builder.add_next_value(s, column, row[column])
+    dtmc = M.SparseDtmc[value_type](M.SparseModelComponents[value_type](transition_matrix=builder.build(),
+                                                                         state_labeling=model.labeling))
+    result = stormpy.model_checking(dtmc, prop)
+    value = result.get_value(model.initial_states[0])
+    return Fraction(str(value)) if exact else value
+
+
+def uniform_choice(model, s, names):
+    k = len(names)
+    return {i: (stormpy.Rational(Fraction(1, k)) if model.is_exact else 1 / k) for i in range(k)}
+
+
+def import_problem(path: str):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # rewards and deadlocks, tested below
+        return from_prism(path, task="F goal", labels=GOAL[path])
+
+
+@pytest.mark.parametrize("path", [MAZE, GRID, CONCISE])
+def test_theta_zero_equals_storm_on_the_induced_dtmc(path: str) -> None:
+    problem = import_problem(path)
+    controller = problem.controller(1)
+    uniform = TabularController.uniform(controller)
+    for horizon in (1, 2, 3, 4):
+        ev = evaluate(problem.product, controller, controller.zero_parameters(), horizon,
+                      convention=problem.convention)
+        assert ev.success_probability == pytest.approx(storm_value(path, horizon, uniform_choice, exact=False),
+                                                       abs=1e-12)
+        exact = evaluate_rational(problem.exact_product(), uniform, horizon, convention=problem.convention)
+        assert exact.success_probability == storm_value(path, horizon, uniform_choice, exact=True)
+
+
+def test_a_named_observation_policy_equals_storm_on_the_maze() -> None:
+    """sigma reads the current observation o (the PRISM variable); Storm's states with o = k take sigma[k]."""
+    sigma = {0: "#0", 1: "east", 2: "east", 3: "south", 4: "south", 5: "south", 6: "north", 7: "done"}
+
+    def choose(model, s, names):
+        k = int(str(model.observation_valuations.to_string(model.observations[s])).strip("[]").split("=")[1])
+        wanted = [] if sigma[k].startswith("#") else [sigma[k]]
+        (i,) = [i for i, labels in enumerate(names) if labels == wanted] or [0]  # deadlocks: their self-loop
+        return {i: stormpy.Rational(1) if model.is_exact else 1.0}
+
+    problem = import_problem(MAZE)
+    memory = problem.controller(1)
+    assert memory.memory_names[memory.initial_memory] == ("o=0",)  # the initial observation is known
+    rows = []
+    for x, name in enumerate(memory.memory_names):
+        target = sigma[int(name[0].split("=")[1])] if name else memory.actions[0]
+        rows.append(tuple(Fraction(int(a == target)) for a in memory.actions))
+    policy = TabularController(memory, tuple(rows))
+    for horizon in (1, 3, 5, 8):
+        ev = evaluate(problem.product, policy, policy.zero_parameters(), horizon, convention=problem.convention)
+        assert ev.success_probability == pytest.approx(storm_value(MAZE, horizon, choose, exact=False), abs=1e-12)
+        exact = evaluate_rational(problem.exact_product(), policy, horizon, convention=problem.convention)
+        assert exact.success_probability == storm_value(MAZE, horizon, choose, exact=True)
+    assert exact.success_probability > 0
+
+
+def test_maze_import_sizes_names_and_availability() -> None:
+    """15 Storm states; the initial state (o=0) moves to 13 states with 6 distinct observations, so it splits in 6
+    (one per observation its only action can show); every other move is deterministic: 14 + 6 = 20 states."""
+    with pytest.warns(UserWarning, match="reward model .* is not used"):
+        problem = from_prism(MAZE, task="F goal")
+    model = problem.model
+    assert model.n_states == 20 and "s=13,o=7" in model.states and "s=-1,o=0~5" in model.states
+    assert model.actions == ("#0", "east", "west", "north", "south", "done")
+    assert model.available["o=0"] == ("#0",) and model.available["o=7"] == ("done",)
+    assert set(model.propositions) == {"goal", "bad", "deadlock"}
+    assert problem.initial_observation == "o=0"
+    with pytest.raises(InvalidModel, match="no action is available in memory"):
+        problem.controller(0)  # blind: no action is available after every observation
+
+
+def test_drn_imports_and_names_its_inexact_row() -> None:
+    """Storm's maze.drn writes 1/13 as 0.07692307692: the float model equals Storm's PRISM build to 1e-9 per
+    entry, and rational mode is refused naming the row."""
+    problem = from_drn(storm_files.drn_pomdp_maze, task="F goal")
+    assert problem.model.n_states == 20
+    assert "sums to 24999999999/25000000000" in problem.exact_model_missing
+    controller = problem.controller(1)
+    ev = evaluate(problem.product, controller, controller.zero_parameters(), 4, convention=problem.convention)
+    assert ev.success_probability == pytest.approx(storm_value(MAZE, 4, uniform_choice, exact=False), abs=1e-9)
+    with pytest.raises(InvalidModel, match="no exact model data"):
+        problem.exact_product()
+
+
+def write(tmp_path: Path, text: str, name: str = "m.prism") -> str:
+    path = tmp_path / name
+    path.write_text(text)
+    return str(path)
+
+
+PEEK = """\
+pomdp
+observables o endobservables
+module m
+  s : [0..3] init 0;  // 0: start; 1, 2: the two sides; 3: done
+  o : [0..3] init 0;
+  [] s=0 -> 1/2 : (s'=1) & (o'=1) + 1/2 : (s'=2) & (o'=2);
+  [a] s=1 -> (s'=3) & (o'=3);
+  [b] s=1 -> (s'=0) & (o'=0);
+  [a] s=2 -> (s'=0) & (o'=0);
+  [b] s=2 -> (s'=3) & (o'=3);
+  [a] s=3 -> true;
+  [b] s=3 -> true;
+endmodule
+label "done" = s=3;
+"""
+
+
+def test_the_controller_sees_the_entered_state_before_acting(tmp_path: Path) -> None:
+    """By hand: after the first move the observation tells the side; 'a' on side 1 and 'b' on side 2 reach done at
+    T = 2 surely. A controller that acted on the previous observation only could do no better than 1/2."""
+    problem = from_prism(write(tmp_path, PEEK), task="F done")
+    memory = problem.controller(1)
+    choice = {("o=1",): "a", ("o=2",): "b"}
+    rows = []
+    for name in memory.memory_names:
+        allowed = [a for a, ok in zip(memory.actions, memory.action_mask[memory.memory_names.index(name)]) if ok]
+        target = choice.get(name, allowed[0])
+        rows.append(tuple(Fraction(int(a == target)) for a in memory.actions))
+    policy = TabularController(memory, tuple(rows))
+    exact = evaluate_rational(problem.exact_product(), policy, 2, convention=problem.convention)
+    assert exact.success_probability == 1
+
+
+def test_label_expressions_become_propositions(tmp_path: Path) -> None:
+    problem = from_prism(write(tmp_path, PEEK), task="F done", secret="X side1", labels={"side1": "s=1 & o=1"})
+    model = problem.model
+    assert [s for s, lab in zip(model.states, model.labels) if "side1" in lab] == ["s=1,o=1"]
+
+
+def test_deadlocks_become_absorbing_with_one_warning(tmp_path: Path) -> None:
+    text = PEEK.replace("  [a] s=3 -> true;\n  [b] s=3 -> true;\n", "")
+    with pytest.warns(UserWarning, match=r"1 deadlock state\(s\) \(first: 's=3,o=3'\) made absorbing"):
+        problem = from_prism(write(tmp_path, text), task="F done")
+    model = problem.model
+    v = model.states.index("s=3,o=3")
+    for a in range(model.n_actions):
+        assert model.transition[a][v, v] == 1.0
+
+
+def test_undefined_constants_are_named_and_can_be_given(tmp_path: Path) -> None:
+    with pytest.raises(InvalidModelFile, match=r"undefined constant i: give it a value"):
+        from_prism(storm_files.prism_par_pomdp_maze, task="F goal")
+    text = PEEK.replace("module m", "const double p;\nmodule m").replace("1/2 : (s'=1)", "p : (s'=1)") \
+        .replace("1/2 : (s'=2)", "(1-p) : (s'=2)")
+    problem = from_prism(write(tmp_path, text), task="F done", constants={"p": Fraction(1, 4)})
+    assert problem.exact_model is not None
+    with pytest.raises(InvalidModelFile, match="undefined constant p"):
+        from_prism(write(tmp_path, text), task="F done")
+
+
+def test_other_model_types_and_inconsistent_actions_are_refused(tmp_path: Path) -> None:
+    with pytest.raises(InvalidModelFile, match="the program is a MDP, not a POMDP"):
+        from_prism(write(tmp_path, "mdp\nmodule m\n s : [0..1];\n [a] true -> (s'=1-s);\nendmodule\n"), task="true")
+    text = PEEK.replace("  [b] s=2 -> (s'=3) & (o'=3);\n", "").replace("(s'=2) & (o'=2)", "(s'=2) & (o'=1)")
+    with pytest.raises(InvalidModelFile, match=r"same observation 'o=1' but offer different actions"):
+        from_prism(write(tmp_path, text), task="F done")
+    with pytest.raises(InvalidModelFile, match="cannot parse the PRISM program"):
+        from_prism(write(tmp_path, "pomdp\nmodule m\n s : [0..1]\nendmodule\n"), task="true")
+
+
+def test_jani_models_are_read_and_non_pomdps_refused(tmp_path: Path) -> None:
+    """Storm 2.0's JANI parser knows no POMDP type (its own exporter writes "undefined" for one, and "pomdp" is
+    "not recognized"), so a JANI file holds an MDP at best: refused naming its type; a "pomdp" file is refused with
+    Storm's message."""
+    program = stormpy.parse_prism_program(write(tmp_path, PEEK.replace("pomdp\nobservables o endobservables", "mdp")))
+    jani, _ = program.to_jani([])
+    path = tmp_path / "m.jani"
+    stormpy.io.export_jani_to_file(path, jani)
+    with pytest.raises(InvalidModelFile, match="m.jani: the model is a MDP, not a POMDP .*no POMDP type"):
+        from_jani(path, task="true")
+    path.write_text(path.read_text().replace('"type": "mdp"', '"type": "pomdp"').replace('"type":"mdp"', '"type":"pomdp"'))
+    with pytest.raises(InvalidModelFile, match="cannot parse the JANI model: .*Model type pomdp not recognized"):
+        from_jani(path, task="true")
