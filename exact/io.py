@@ -50,7 +50,7 @@ _TOP_LEVEL = {
     "format": True, "name": False, "description": False, "states": True, "actions": True, "observations": True,
     "propositions": True, "initial": True, "labels": False, "transitions": True, "emissions": True,
     "automaton": False, "task": False, "secret": False, "convention": False, "controller_actions": False,
-    "defaults": False,
+    "defaults": False, "available": False, "initial_observation": False,
 }  # key -> required; "automaton", or "task" (with an optional "secret") in its place, is checked on its own
 _AUTOMATON = {"states": True, "initial": True, "final": True, "secret": True, "transitions": True}
 _EDGE = {"guard": False, "labels": False, "to": True}
@@ -101,6 +101,8 @@ class ModelSpec:
     dfa: DFA
     task: str | None = None
     secret: str | None = None
+    #: an observation known before the first action (Storm's models), see :attr:`Problem.initial_observation`
+    initial_observation: str | None = None
 
     def problem(self) -> Problem:
         """The :class:`~exact.problem.Problem`: the product of ``model`` and ``dfa`` (paper semantics) with this
@@ -125,6 +127,7 @@ class ModelSpec:
             model=self.model,
             dfa=self.dfa,
             description=self.description,
+            initial_observation=self.initial_observation,
             **self.defaults,
         )
 
@@ -337,8 +340,16 @@ class _Reader:
                                                           "digits and '_', not starting with a digit; not true/false)")
         initial = self.distribution(data["initial"], "initial", states, "state")
         labels = self.labels(data.get("labels", {}), "labels", states, propositions)
-        transitions = self.table(data["transitions"], "transitions", actions, states, states, "state")
-        emissions = self.table(data["emissions"], "emissions", actions, states, observations, "observation")
+        available = self.available(data["available"], "available", actions, observations) \
+            if "available" in data else None
+        initial_observation = self.ref(data["initial_observation"], "initial_observation", observations,
+                                       "observation") if "initial_observation" in data else None
+        partial = available is not None
+        transitions = self.table(data["transitions"], "transitions", actions, states, states, "state", partial)
+        emissions = self.table(data["emissions"], "emissions", actions, states, observations, "observation", partial)
+        if partial:
+            self.complete_rows(transitions, emissions, initial, actions, states, observations, available,
+                               initial_observation)
         formulas = self.formulas(data, propositions)
         automaton = None if formulas else self.automaton(data["automaton"], "automaton", propositions)
         try:
@@ -355,7 +366,7 @@ class _Reader:
         defaults = self.defaults(data.get("defaults", {}), "defaults", convention)
 
         model = self.build("(model)", lambda: model_from_rows(states, actions, observations, propositions, initial,
-                                                              labels, transitions, emissions))
+                                                              labels, transitions, emissions, available))
         if formulas:
             dfa = self.build("task", lambda: task_secret_dfa(formulas["task"], formulas.get("secret"), propositions))
             automaton = _automaton_spec(dfa)
@@ -366,7 +377,7 @@ class _Reader:
             observations=observations, propositions=propositions, initial=initial, labels=labels,
             transitions=transitions, emissions=emissions, automaton=automaton, convention=convention,
             controller_actions=controller_actions, defaults=defaults, model=model, dfa=dfa,
-            task=formulas.get("task"), secret=formulas.get("secret"),
+            task=formulas.get("task"), secret=formulas.get("secret"), initial_observation=initial_observation,
         )
 
     def build(self, path: str, make: Callable, dfa_states: Sequence[str] = ()):
@@ -422,9 +433,51 @@ class _Reader:
             out[s] = frozenset(props)
         return out
 
+    def available(self, value: Any, path: str, actions: Sequence[str], observations: Sequence[str]) -> dict:
+        """``{observation: [action, ...]}``: the actions available right after that observation."""
+        given = self.obj(value, path)
+        self.keys(given, path, observations, "observation")
+        out = {}
+        for o, acts in given.items():
+            where = _join(path, o)
+            names = self.names(acts, where, "available action")
+            for i, a in enumerate(names):
+                self.ref(a, _join(where, i), actions, "action")
+            out[o] = names
+        return out
+
+    def complete_rows(self, transitions: dict, emissions: dict, initial: Mapping, actions: Sequence[str],
+                      states: Sequence[str], observations: Sequence[str], available: Mapping,
+                      initial_observation: str | None) -> None:
+        """With ``available``, a state needs rows only for the actions available after an observation that can
+        precede it (every action at the start, or those after ``initial_observation``): found by a fixpoint from
+        the initial states; a missing needed row is an error naming why it is needed, the other missing rows
+        become self-loops emitting the first observation (no controller honouring the mask takes them)."""
+        after = {o: set(available.get(o, actions)) for o in observations}
+        start = after[initial_observation] if initial_observation else set(actions)
+        allowed: dict[str, set] = {s: set() for s in states}
+        queue = [(s, a, "at the start") for s in initial for a in sorted(start, key=actions.index)]
+        while queue:
+            s, a, reason = queue.pop()
+            if a in allowed[s]:
+                continue
+            allowed[s].add(a)
+            for table, path in ((transitions, "transitions"), (emissions, "emissions")):
+                if s not in table[a]:
+                    raise self.fail(_join(_join(path, a), s), f"no row for state {s!r}: action {a!r} is available "
+                                                              f"there ({reason})")
+            for o in emissions[a][s]:
+                for s2 in transitions[a][s]:
+                    queue += [(s2, b, f"after observation {o!r}") for b in after[o] if b not in allowed[s2]]
+        for a in actions:
+            for s in states:
+                transitions[a].setdefault(s, {s: Fraction(1)})
+                emissions[a].setdefault(s, {observations[0]: Fraction(1)})
+
     def table(self, value: Any, path: str, actions: Sequence[str], states: Sequence[str], domain: Sequence[str],
-              kind: str) -> dict:
-        """``{action: {state: row}}`` with the ``"*"`` entry expanded; every state needs a row under every action."""
+              kind: str, partial: bool = False) -> dict:
+        """``{action: {state: row}}`` with the ``"*"`` entry expanded; every state needs a row under every action
+        (``partial``: rows may be missing, see :meth:`complete_rows`)."""
         given = self.obj(value, path)
         for key in given:
             if key != WILDCARD:
@@ -441,12 +494,12 @@ class _Reader:
             rows = self.obj(rows, where)
             self.keys(rows, where, states, "state")
             for s in states:
-                if s not in rows:
+                if s not in rows and not partial:
                     needed = f" (it stands for action{'s' if len(missing) > 1 else ''} {', '.join(missing)})" \
                         if key == WILDCARD else ""
                     raise self.fail(where, f"no row for state {s!r}{needed}")
-            parsed[key] = {s: self.distribution(rows[s], _join(where, s), domain, kind) for s in states}
-        return {a: parsed[a if a in given else WILDCARD] for a in actions}
+            parsed[key] = {s: self.distribution(rows[s], _join(where, s), domain, kind) for s in states if s in rows}
+        return {a: dict(parsed[a if a in given else WILDCARD]) for a in actions}
 
     def automaton(self, value: Any, path: str, propositions: Sequence[str]) -> AutomatonSpec:
         given = self.obj(value, path, _AUTOMATON)
@@ -567,6 +620,7 @@ def problem_to_dict(
     controller_actions: Sequence[str] | None = None,
     defaults: Mapping[str, Any] | None = None,
     exact=None,
+    initial_observation: str | None = None,
 ) -> dict:
     """The model file (format :data:`FORMAT`) describing ``model`` and ``dfa``, as a JSON-ready dict.
 
@@ -574,7 +628,9 @@ def problem_to_dict(
     :class:`~exact.rational.RationalModel` with the same states, actions and observations) is given, as its exact
     fractions (``"9/20"``; whole numbers as integers), so that the file serves the rational mode too; zero entries
     and empty labels are left out; in ``transitions`` and ``emissions`` the largest group of (at least two) actions with identical
-    tables is written once under ``"*"``. ``controller_actions`` is written only when it differs from all actions.
+    tables is written once under ``"*"``. ``controller_actions`` is written only when it differs from all actions;
+    ``available`` (the model's) and ``initial_observation`` only when set (all rows are written, those of unavailable
+    actions too).
     Raises :class:`InvalidModel` when the DFA uses a proposition the model does not declare.
     """
     unknown = sorted(set(dfa.propositions) - set(model.propositions))
@@ -616,6 +672,10 @@ def problem_to_dict(
     )
     if controller_actions is not None and tuple(controller_actions) != model.actions:
         data["controller_actions"] = list(controller_actions)
+    if model.available is not None:
+        data["available"] = {o: list(acts) for o, acts in model.available.items()}
+    if initial_observation is not None:
+        data["initial_observation"] = initial_observation
     if defaults:
         data["defaults"] = {k: defaults[k] for k in _DEFAULT_FIELDS if k in defaults}
     return data

@@ -18,7 +18,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from exact import evaluate
-from exact.errors import InvalidModel
+from exact.errors import InvalidModel, InvalidModelFile
+from exact.io import parse_model, problem_from_dict, problem_to_dict
 from exact.policy import TabularController, availability_mask, last_observations_controller
 from exact.product import ProductPOMDP
 from exact.result import TimeConvention
@@ -176,3 +177,43 @@ def test_general_memory_intersects_the_observations_leading_to_it() -> None:
     update = np.array([[1, 1], [1, 0]])
     mask = availability_mask(update, 0, ("x", "y"), ("a", "b", "c"), {"x": ["a", "b"], "y": ["b", "c"]})
     assert mask.tolist() == [[False, True, True], [False, True, False]]
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# The model-file field
+
+
+def availability_file() -> dict:
+    """Two rooms; 'go' from r0 emits o1 (a door opens) and leads to r1, where only 'stay' is available after o1;
+    so r1, entered only after o1, needs no 'go' row (the start is r0, where every action is available)."""
+    return {
+        "format": "exact-perception/1", "states": ["r0", "r1"], "actions": ["go", "stay"],
+        "observations": ["o0", "o1"], "propositions": ["in1"], "initial": {"r0": 1}, "labels": {"r1": ["in1"]},
+        "available": {"o1": ["stay"]},
+        "transitions": {"go": {"r0": {"r1": 1}}, "stay": {"r0": {"r0": 1}, "r1": {"r1": 1}}},
+        "emissions": {"go": {"r0": {"o1": 1}}, "stay": {"r0": {"o0": 1}, "r1": {"o1": 1}}},
+        "task": "F in1", "convention": "transition-last",
+    }
+
+
+def test_model_files_need_no_rows_for_unavailable_actions() -> None:
+    problem = problem_from_dict(availability_file())
+    assert dict(problem.product.available) == {"o1": ("stay",)}
+    controller = problem.controller(1)
+    assert controller.action_mask[controller.memory_names.index(("o1",))].tolist() == [False, True]
+    model = problem.model
+    r1 = model.states.index("r1")
+    assert model.transition[0][r1, r1] == 1.0  # the filled self-loop of the unavailable 'go'
+    # theta = 0, T = 2: a_0 in {go, stay} 1/2 each; W = in1 reached by s_2 iff a_0 = go or (stay then go): 3/4
+    ev = evaluate(problem.product, controller, controller.zero_parameters(), 2, convention=problem.convention)
+    assert ev.success_probability == pytest.approx(0.75, abs=1e-15)
+    back = parse_model(problem_to_dict(model, problem.dfa, name="rooms", convention="transition-last"))
+    assert dict(back.model.available) == {"o1": ("stay",)}
+
+
+def test_a_missing_row_of_an_available_action_is_named_with_its_reason() -> None:
+    data = availability_file()
+    data["available"] = {"o1": ["go", "stay"]}
+    with pytest.raises(InvalidModelFile, match=r"transitions\.go\.r1: no row for state 'r1': action 'go' is "
+                                               r"available there \(after observation 'o1'\)"):
+        problem_from_dict(data)
