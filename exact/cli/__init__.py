@@ -12,12 +12,13 @@ import importlib
 import importlib.util
 import os
 import sys
+import warnings
 
 from ..errors import ExactError
 
 #: Subcommand modules, in the order ``--help`` lists them. A module in this list whose file does not exist (yet) is
 #: skipped; one that exists but fails to import raises, as it should.
-COMMAND_MODULES = ("evaluate", "optimize", "reproduce", "export", "crosscheck", "dfa")
+COMMAND_MODULES = ("evaluate", "optimize", "reproduce", "export", "crosscheck", "dfa", "importer")
 
 
 def commands() -> list:
@@ -44,9 +45,15 @@ def run(argv: list[str] | None = None) -> int:
     return args.handler(args)
 
 
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    print(f"exact-perception: warning: {message}", file=sys.stderr)
+
+
 def main(argv: list[str] | None = None) -> int:
     try:
-        return run(argv)
+        with warnings.catch_warnings():
+            warnings.showwarning = _show_warning  # library warnings (e.g. an import's) as one plain line
+            return run(argv)
     except ExactError as err:
         print(f"exact-perception: error: {err}", file=sys.stderr)
         return 2

@@ -35,6 +35,7 @@ def add_problem_options(p: argparse.ArgumentParser) -> None:
     src.add_argument("--goals", choices=sorted(GOALS), help="example goal setting (default: overlapping)")
     src.add_argument("--semantics", choices=SEMANTICS, help="example semantics (default: paper)")
     src.add_argument("--model", type=Path, help="JSON model file (docs/model-format.md)")
+    add_import_options(src)
     src.add_argument("--task", metavar="FORMULA",
                      help="LTLf task formula in place of the problem's DFA (docs/ltlf.md), e.g. '(!tau -> F a) & "
                           "(tau -> F p)'; with the example, paper semantics only")
@@ -56,7 +57,61 @@ def add_problem_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=Path, help="directory to write results into")
 
 
+def add_import_options(group) -> None:
+    """--prism / --pomdp (a model of another tool, docs/real-models.md) with --constants and --label."""
+    group.add_argument("--prism", type=Path, metavar="FILE", help="PRISM POMDP, read through stormpy (needs --task)")
+    group.add_argument("--pomdp", type=Path, metavar="FILE", help="Cassandra .pomdp file (needs --task)")
+    group.add_argument("--constants", metavar="N=3,...", help="values of the PRISM program's undefined constants")
+    group.add_argument("--label", action="append", default=[], metavar="NAME=EXPR",
+                       help="a proposition: a PRISM expression over the state variables, or for .pomdp a "
+                            "comma-separated list of states (repeatable)")
+
+
+def _labels(args) -> dict:
+    out = {}
+    for item in args.label:
+        name, sep, expression = item.partition("=")
+        if not sep or not name.strip() or not expression.strip():
+            raise UsageError(f"--label {item!r}: write NAME=EXPR")
+        out[name.strip()] = expression.strip()
+    return out
+
+
+def imported_problem(path: Path, kind: str, args) -> Problem:
+    """The problem of a model of another tool (``kind``: prism, drn or pomdp) with the --task, --secret,
+    --constants and --label arguments."""
+    if args.task is None:
+        raise UsageError(f"--{'prism' if kind == 'prism' else kind} needs --task (an LTLf formula over the model's "
+                         f"labels and --label propositions)")
+    if not path.exists():
+        raise UsageError(f"no such file {str(path)!r}")
+    labels = _labels(args)
+    if kind == "pomdp":
+        from ..formats.cassandra import load_cassandra
+
+        if args.constants:
+            raise UsageError("--constants applies to PRISM programs only")
+        states = {name: [s.strip() for s in value.split(",")] for name, value in labels.items()}
+        return load_cassandra(path, task=args.task, secret=args.secret, labels=states)
+    from ..formats.storm import from_drn, from_prism
+
+    if kind == "drn":
+        if args.constants or labels:
+            raise UsageError("--constants and --label apply to PRISM programs (a DRN file has no variables)")
+        return from_drn(path, task=args.task, secret=args.secret)
+    return from_prism(path, task=args.task, secret=args.secret, constants=args.constants, labels=labels)
+
+
 def problem_from_args(args) -> Problem:
+    sources = [name for name in ("model", "prism", "pomdp") if getattr(args, name, None) is not None]
+    if len(sources) > 1:
+        raise UsageError(f"give one of --model, --prism, --pomdp (got {', '.join('--' + n for n in sources)})")
+    if sources and sources[0] != "model":
+        if args.example or args.goals or args.semantics:
+            raise UsageError(f"--{sources[0]} cannot be combined with --example, --goals or --semantics")
+        return imported_problem(getattr(args, sources[0]), sources[0], args)
+    if args.constants or args.label:
+        raise UsageError("--constants and --label go with --prism or --pomdp")
     if args.model is not None:
         if args.example or args.goals or args.semantics:
             raise UsageError("--model cannot be combined with --example, --goals or --semantics")

@@ -1,0 +1,44 @@
+"""``exact-perception import FILE``: a PRISM or DRN POMDP (through stormpy) or a Cassandra ``.pomdp`` file, with an
+LTLf task and secret, written as our JSON model file (docs/real-models.md, docs/model-format.md)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ..io import dumps, problem_to_dict
+from .common import UsageError, imported_problem
+
+#: File suffix -> kind of model.
+SUFFIXES = {".prism": "prism", ".pm": "prism", ".nm": "prism", ".drn": "drn", ".pomdp": "pomdp"}
+
+
+def register(sub) -> None:
+    p = sub.add_parser("import", help="convert a PRISM / DRN / Cassandra .pomdp model to a JSON model file")
+    p.add_argument("file", type=Path, help="the model (.prism/.pm/.nm, .drn, .pomdp)")
+    p.add_argument("--constants", metavar="N=3,...", help="values of the PRISM program's undefined constants")
+    p.add_argument("--label", action="append", default=[], metavar="NAME=EXPR",
+                   help="a proposition: a PRISM expression over the state variables, or for .pomdp a "
+                        "comma-separated list of states (repeatable)")
+    p.add_argument("--task", required=True, metavar="FORMULA", help="LTLf task formula (docs/ltlf.md)")
+    p.add_argument("--secret", metavar="FORMULA", help="LTLf secret formula")
+    p.add_argument("--out", type=Path, required=True, help="the JSON model file to write")
+    p.set_defaults(handler=run)
+
+
+def run(args) -> int:
+    kind = SUFFIXES.get(args.file.suffix.lower())
+    if kind is None:
+        raise UsageError(f"{args.file}: unknown kind of model file (suffixes: {', '.join(SUFFIXES)})")
+    problem = imported_problem(args.file, kind, args)
+    data = problem_to_dict(
+        problem.model, problem.dfa, name=problem.name, description=problem.description,
+        convention=problem.convention, exact=problem.exact_model, initial_observation=problem.initial_observation,
+        defaults={"horizon": problem.horizon, "memory": problem.memory},
+    )
+    args.out.write_text(dumps(data), encoding="utf-8")
+    print(f"wrote {args.out}: {problem.model.n_states} states, {problem.model.n_actions} actions, "
+          f"{problem.model.n_observations} observations, {problem.product.n_states} product states "
+          f"({problem.convention.value}"
+          + (f", initial observation {problem.initial_observation}" if problem.initial_observation else "")
+          + ("" if problem.exact_model is not None else f"; not exact: {problem.exact_model_missing}") + ")")
+    return 0
