@@ -33,14 +33,20 @@ def storm_value(path: str, horizon: int, choose, *, exact: bool):
     """Storm's P(F<=T goal) on the DTMC induced by ``choose(model, state, choice labels) -> {choice: weight}``,
     built from Storm's model of the PRISM file at ``path``."""
     value_type = stormpy.Rational if exact else float
-    program = stormpy.parse_prism_program(path)
-    goal = GOAL[path].get("goal", '"goal"')
-    prop = stormpy.parse_properties(f"P=? [F<={horizon} {goal}]", program)[0]
-    options = stormpy.BuilderOptions([prop])
-    options.set_build_all_labels()
-    options.set_build_choice_labels()
-    options.set_build_observation_valuations()
-    model = stormpy.build_model[value_type](program, options=options)
+    if path.endswith(".drn"):
+        options = stormpy.io.DirectEncodingParserOptions()
+        options.build_choice_labeling = True
+        model = stormpy.build_model_from_drn[value_type](path, options=options)
+        prop = stormpy.parse_property(f'P=? [F<={horizon} "goal"]')
+    else:
+        program = stormpy.parse_prism_program(path)
+        goal = GOAL[path].get("goal", '"goal"')
+        prop = stormpy.parse_properties(f"P=? [F<={horizon} {goal}]", program)[0]
+        options = stormpy.BuilderOptions([prop])
+        options.set_build_all_labels()
+        options.set_build_choice_labels()
+        options.set_build_observation_valuations()
+        model = stormpy.build_model[value_type](program, options=options)
     matrix = model.transition_matrix
     n = model.nr_states
     builder = D.SparseMatrixBuilder[value_type](rows=n, columns=n, entries=0, force_dimensions=False)
@@ -126,15 +132,32 @@ def test_maze_import_sizes_names_and_availability() -> None:
         problem.controller(0)  # blind: no action is available after every observation
 
 
+def test_label_expressions_do_not_change_the_model() -> None:
+    """Regression: a label built as the atom of P=? [F (x=0)] made Storm stop exploring at x=0 (its terminal-state
+    optimisation), and the grid, which starts there, had 1 state instead of 10."""
+    plain = import_problem(GRID)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        labelled = from_prism(GRID, task="F goal", labels={"left": "x=0"})
+    assert labelled.model.states == plain.model.states and len(plain.model.states) == 10
+    assert sum("left" in lab for lab in labelled.model.labels) == 4  # the initial state and (0,0), (0,1), (0,2)
+    c = labelled.controller(1)
+    ev = evaluate(labelled.product, c, c.zero_parameters(), 4, convention=labelled.convention)
+    assert ev.success_probability == pytest.approx(storm_value(GRID, 4, uniform_choice, exact=False), abs=1e-12)
+
+
 def test_drn_imports_and_names_its_inexact_row() -> None:
-    """Storm's maze.drn writes 1/13 as 0.07692307692: the float model equals Storm's PRISM build to 1e-9 per
-    entry, and rational mode is refused naming the row."""
+    """Storm's maze.drn (another maze than maze_2.prism) writes 1/13 as 0.07692307692: P equals Storm's on the
+    DRN model to 1e-9 (our rows are renormalised), and rational mode is refused naming the row."""
     problem = from_drn(storm_files.drn_pomdp_maze, task="F goal")
     assert problem.model.n_states == 20
     assert "sums to 24999999999/25000000000" in problem.exact_model_missing
     controller = problem.controller(1)
-    ev = evaluate(problem.product, controller, controller.zero_parameters(), 4, convention=problem.convention)
-    assert ev.success_probability == pytest.approx(storm_value(MAZE, 4, uniform_choice, exact=False), abs=1e-9)
+    for horizon in (4, 8):
+        ev = evaluate(problem.product, controller, controller.zero_parameters(), horizon,
+                      convention=problem.convention)
+        want = storm_value(storm_files.drn_pomdp_maze, horizon, uniform_choice, exact=False)
+        assert ev.success_probability == pytest.approx(want, abs=1e-9)
     with pytest.raises(InvalidModel, match="no exact model data"):
         problem.exact_product()
 

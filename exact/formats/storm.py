@@ -10,8 +10,9 @@ choice labels, state valuations and observation valuations, and read into an
   for boolean ``observable "name" = ...`` declarations), actions from choice labels; a choice without a label is named
   by its index within its state, ``#0``, ``#1``, ...;
 - the PRISM labels become propositions (except Storm's ``init``); ``labels={"name": "EXPR"}`` adds a proposition
-  for a PRISM expression over the state variables, evaluated by Storm (the expression is an atom of a property
-  the model is built for, so Storm labels the states where it holds);
+  for a PRISM expression over the state variables, evaluated by Storm (the expression is the atom of a property
+  ``P=? [X (EXPR)]`` the model is built for, so Storm labels the states where it holds; ``X`` because for ``F``
+  Storm's builder would make those states terminal);
 - per-observation action sets: the states with one observation must offer the same set of action labels (Storm
   requires it too); it becomes the model's ``available`` (:func:`exact.policy.availability_mask`);
 - deadlock states (Storm's ``deadlock`` label, where Storm added a self-loop) become absorbing under every action of
@@ -132,11 +133,13 @@ def _prism_problem(stormpy, path: Path, program, constants, labels, task, secret
     labels = dict(labels or {})
     formulas, atoms = [], {}
     for name, expression in labels.items():
-        props = _storm_call(path, f"label {name!r}: cannot parse the expression {expression!r}",
-                            stormpy.parse_properties, f"P=? [F ({expression})]", program)
-        formula = props[0].get_raw_formula()
-        formulas.append(formula)
-        atoms[name] = str(formula.subformula.subformula)
+        # built for X, not F: for F (and U) Storm's builder makes the states satisfying the atom terminal; the F
+        # form only names the label (Storm names it after the atom, e.g. "(s = 3)")
+        built, named = (_storm_call(path, f"label {name!r}: cannot parse the expression {expression!r}",
+                                    stormpy.parse_properties, f"P=? [{op} ({expression})]", program)[0]
+                        for op in ("X", "F"))
+        formulas.append(built.get_raw_formula())
+        atoms[name] = str(named.get_raw_formula().subformula.subformula)
     options = stormpy.BuilderOptions(formulas) if formulas else stormpy.BuilderOptions()
     options.set_build_all_labels()
     options.set_build_state_valuations()

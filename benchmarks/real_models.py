@@ -1,0 +1,88 @@
+"""Benchmark of the exact engine on the POMDPs stormpy ships (``stormpy.examples.files``), imported through
+:mod:`exact.formats.storm` with the tasks and secrets of docs/real-models.md.
+
+Run:  python benchmarks/real_models.py [--budget 20] [--max-horizon 30] [--memory 1 2]
+
+For each model and memory K, T = 1, 2, ... until one evaluation (value and both gradients, merged engine, theta = 0)
+takes longer than ``--budget`` seconds: H(Z_T|Y) in bits, P(W_T = 1), sequences, merged nodes, seconds, and the
+peak memory the evaluation allocates per node (tracemalloc, numpy's allocations included). K = 0 is refused on these
+models (their initial state offers only its own action: no action is available after every observation), and says
+so.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+import tracemalloc
+import warnings
+from pathlib import Path
+
+import stormpy.examples.files as storm_files
+
+from exact import evaluate
+from exact.errors import ExactError
+from exact.formats.storm import from_drn, from_prism
+
+FOLDER = Path(storm_files.prism_pomdp_maze).parent
+#: name -> (loader, its keyword arguments): the task, the secret and the label expressions they use.
+MODELS = {
+    "maze_2.prism": (from_prism, dict(path=FOLDER / "maze_2.prism", task="F goal", secret="X west",
+                                      labels={"west": "s=0 | s=5 | s=8 | s=11"})),
+    "3x3grid.prism": (from_prism, dict(path=FOLDER / "3x3grid.prism", task="F goal", secret="X left",
+                                       labels={"left": "x=0"})),
+    "maze-concise.prism": (from_prism, dict(path=FOLDER / "maze-concise.prism", task="F goal", secret="X west",
+                                            labels={"goal": "goal", "west": "x=0"})),
+    "maze.drn": (from_drn, dict(path=storm_files.drn_pomdp_maze, task="F goal", secret=None)),
+}
+
+
+def load(name: str):
+    loader, options = MODELS[name]
+    options = dict(options)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the reward models these files carry
+        return loader(options.pop("path"), **options)
+
+
+def measure(problem, memory: int, horizon: int) -> tuple:
+    controller = problem.controller(memory)
+    tracemalloc.start()
+    t0 = time.perf_counter()
+    ev = evaluate(problem.product, controller, controller.zero_parameters(), horizon, convention=problem.convention,
+                  max_nodes=None)
+    seconds = time.perf_counter() - t0
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    return ev, seconds, peak
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--budget", type=float, default=20.0, help="stop a series after a run this long (s)")
+    parser.add_argument("--max-horizon", type=int, default=30)
+    parser.add_argument("--memory", type=int, nargs="+", default=[1, 2])
+    args = parser.parse_args()
+    print("| model | Storm states | our states | product states | K | T | H (bits) | P(W_T=1) | sequences | nodes "
+          "| seconds | KB/node |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for name in MODELS:
+        problem = load(name)
+        storm_states = len({s.split("~")[0] for s in problem.model.states})  # the lookahead's s~j are one s
+        sizes = f"| {name} | {storm_states} | {problem.model.n_states} | {problem.product.n_states} |"
+        try:
+            problem.controller(0)
+        except ExactError:
+            print(f"{sizes} 0 | - | refused: no action is available after every observation | | | | | |")
+        for memory in args.memory:
+            for horizon in range(1, args.max_horizon + 1):
+                ev, seconds, peak = measure(problem, memory, horizon)
+                print(f"{sizes} {memory} | {horizon} | {ev.entropy_bits:.6f} | {ev.success_probability:.6f} | "
+                      f"{ev.sequences:.4g} | {ev.nodes} | {seconds:.3g} | {peak / 1024 / max(ev.nodes, 1):.2f} |",
+                      flush=True)
+                if seconds > args.budget:
+                    break
+
+
+if __name__ == "__main__":
+    main()
