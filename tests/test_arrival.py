@@ -1,0 +1,124 @@
+"""The lookahead construction (:mod:`exact.formats.arrival`) against a second algorithm: a brute force that walks the
+*arrival* POMDP itself (s' ~ T(.|s,a), then o ~ O(.|s',a), seen before the next action; Storm's initial observation
+seen before the first), with the last-observation controller's masked softmax computed here. H, P and both gradients
+of the engine on the converted problem must equal it, on random models (hypothesis)."""
+
+from __future__ import annotations
+
+import math
+from fractions import Fraction
+
+import numpy as np
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from exact import evaluate
+from exact.formats.arrival import ArrivalPOMDP, arrival_problem
+from exact.testing.strategies import parameters
+
+SETTINGS = dict(deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow], max_examples=120)
+
+
+@st.composite
+def rows(draw, names, *, min_support=1):
+    weights = [draw(st.integers(0, 3)) for _ in names]
+    if sum(weights) == 0:
+        weights[draw(st.integers(0, len(names) - 1))] = 1
+    total = sum(weights)
+    return {n: Fraction(w, total) for n, w in zip(names, weights) if w}
+
+
+@st.composite
+def arrival_cases(draw):
+    states = tuple(f"s{i}" for i in range(draw(st.integers(2, 3))))
+    actions = ("a", "b")
+    observations = tuple(f"o{i}" for i in range(draw(st.integers(1, 2))))
+    storm = draw(st.booleans())  # Storm-like: deterministic obs(s'), an initial observation, per-obs action sets
+    if storm:
+        obs = {s: draw(st.sampled_from(observations)) for s in states}
+        available = {o: tuple(draw(st.sampled_from([("a",), ("b",), ("a", "b")]))) for o in observations}
+        observation = {a: {s: {obs[s]: Fraction(1)} for s in states} for a in actions}
+        transition = {a: {s: draw(rows(states)) for s in states if a in available[obs[s]]} for a in actions}
+        s0 = draw(st.sampled_from(states))
+        initial, initial_observation = {s0: Fraction(1)}, obs[s0]
+    else:
+        available, initial_observation = None, None
+        observation = {a: {s: draw(rows(observations)) for s in states} for a in actions}
+        transition = {a: {s: draw(rows(states)) for s in states} for a in actions}
+        initial = draw(rows(states))
+    labels = {s: frozenset(p for p in ("g", "h") if draw(st.booleans())) for s in states}
+    labels[states[0]] |= {"h"}  # h and g each hold somewhere and fail somewhere: Z and W are not constant
+    labels[states[-1]] = labels[states[-1]] - {"h"} | {"g"}
+    arrival = ArrivalPOMDP(states=states, actions=actions, observations=observations, transition=transition,
+                           observation=observation, initial=initial, propositions=("g", "h"), labels=labels,
+                           available=available, initial_observation=initial_observation)
+    return arrival, draw(st.integers(1, 3))
+
+
+def brute_force(arrival: ArrivalPOMDP, controller, theta: np.ndarray, horizon: int):
+    """(H nats, P(F g by T), grad H, grad P) by walking the arrival POMDP; Z = "h seen by T"."""
+    names = controller.memory_names
+
+    def policy(seen):
+        last = seen[-1] if seen else None
+        x = names.index((last,) if last is not None else ())
+        acts = [a for a in arrival.actions
+                if last is None or arrival.available is None or a in arrival.available[last]]
+        z = {a: math.exp(theta[x, arrival.actions.index(a)]) for a in acts}
+        total = sum(z.values())
+        return x, {a: v / total for a, v in z.items()}
+
+    joint: dict = {}
+
+    def walk(t, s, prob, seen, acts, g, h):
+        g, h = g or "g" in arrival.labels[s], h or "h" in arrival.labels[s]
+        if t == horizon:
+            entry = joint.setdefault((seen, acts), [0.0, 0.0, 0.0])
+            entry[0] += prob
+            entry[1] += prob * h
+            entry[2] += prob * g
+            return
+        _, probs = policy(seen)
+        for a, pa in probs.items():
+            for s2, p in arrival.transition[a][s].items():
+                for o, q in arrival.observation[a][s2].items():
+                    walk(t + 1, s2, prob * pa * float(p * q), seen + (o,), acts + (a,), g, h)
+
+    start = (arrival.initial_observation,) if arrival.initial_observation else ()
+    for s, p in arrival.initial.items():
+        walk(0, s, float(p), start, (), False, False)
+    entropy = success = 0.0
+    grad_h, grad_w = np.zeros(theta.shape), np.zeros(theta.shape)
+    for (seen, acts), (p_y, p_z, p_w) in joint.items():
+        score = np.zeros(theta.shape)
+        for t, a in enumerate(acts):
+            x, probs = policy(seen[:len(start) + t])
+            for b, pb in probs.items():
+                score[x, arrival.actions.index(b)] -= pb
+            score[x, arrival.actions.index(a)] += 1.0
+        z = p_z / p_y
+        h = -sum(q * math.log(q) for q in (z, 1 - z) if q > 0)
+        entropy += p_y * h
+        success += p_w
+        grad_h += p_y * h * score
+        grad_w += p_w * score
+    return entropy, success, grad_h, grad_w
+
+
+@settings(**SETTINGS)
+@given(arrival_cases(), st.data())
+def test_converted_problem_equals_the_arrival_pomdp(case, data) -> None:
+    arrival, horizon = case
+    problem = arrival_problem(arrival, name="random", task="F g", secret="F h")
+    controller = problem.controller(1)
+    theta = data.draw(parameters(controller))
+    h, p, gh, gw = brute_force(arrival, controller, theta, horizon)
+    ev = evaluate(problem.product, controller, theta, horizon, convention=problem.convention, engine="tree")
+    tol = dict(rtol=0, atol=1e-12)
+    np.testing.assert_allclose(ev.entropy_nats, h, **tol)
+    np.testing.assert_allclose(ev.success_probability, p, **tol)
+    np.testing.assert_allclose(ev.entropy_gradient_nats, gh, **tol)
+    np.testing.assert_allclose(ev.success_gradient, gw, **tol)
+    n_pieces = {s: 1 + sum(len({o for s2 in arrival.transition[a].get(s, {}) for o in arrival.observation[a][s2]})
+                           - 1 for a in arrival.actions if s in arrival.transition[a]) for s in arrival.states}
+    assert problem.model.n_states <= sum(n_pieces.values())  # the size bound of the module docstring
