@@ -19,6 +19,7 @@ Optimisation
     minimize_objective             fixed-step gradient descent (eq. 4)                exact.optimize
 Problems, examples, files
     Problem, load_example, load_problem                                              exact.problem, exact.examples, exact.io
+    from_prism, from_drn, load_cassandra   PRISM / DRN (stormpy), Cassandra .pomdp  exact.formats (docs/real-models.md)
 Errors
     ExactError, InvalidModel, InvalidAutomaton, InvalidModelFile, EnumerationTooLarge exact.errors
 """
@@ -30,6 +31,8 @@ from .enumeration import evaluate as evaluate_tree
 from .merged import evaluate_merged
 from .errors import EnumerationTooLarge, ExactError, InvalidAutomaton, InvalidModel, InvalidModelFile
 from .examples import load_example
+from .formats.cassandra import load_cassandra
+from .formats.storm import from_drn, from_prism
 from .io import load_problem
 from .model import LabeledPOMDP
 from .optimize import minimize_objective
@@ -48,5 +51,5 @@ __all__ = [
     "symbolic_evaluation",
     "TimeConvention", "build_product", "estimate_sequences", "evaluate", "evaluate_merged", "evaluate_tree",
     "last_observations_controller",
-    "load_example", "load_problem", "minimize_objective", "parse_guard",
+    "load_example", "load_problem", "minimize_objective", "parse_guard", "from_prism", "from_drn", "load_cassandra",
 ]
