@@ -147,7 +147,7 @@ def test_label_expressions_do_not_change_the_model() -> None:
 
 
 def test_drn_imports_and_names_its_inexact_row() -> None:
-    """Storm's maze.drn (another maze than maze_2.prism) writes 1/13 as 0.07692307692: P equals Storm's on the
+    """Storm's maze.drn (the maze of maze_2.prism) writes 1/13 as 0.07692307692: P equals Storm's on the
     DRN model to 1e-9 (our rows are renormalised), and rational mode is refused naming the row."""
     problem = from_drn(storm_files.drn_pomdp_maze, task="F goal")
     assert problem.model.n_states == 20
