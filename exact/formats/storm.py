@@ -70,7 +70,7 @@ def from_prism(
     if program.model_type != stormpy.io.PrismModelType.POMDP:
         raise InvalidModelFile(f"{path}: the program is a {program.model_type.name}, not a POMDP")
     if program.reward_models:
-        names = ", ".join(repr(r.name) or "(unnamed)" for r in program.reward_models)
+        names = ", ".join(repr(r.name) if r.name else "(unnamed)" for r in program.reward_models)
         warnings.warn(f"{path}: reward model {names} is not used (rewards play no part here)", stacklevel=2)
     return _prism_problem(stormpy, path, program, constants, labels, task, secret, horizon, memory)
 
