@@ -48,6 +48,12 @@ def _names(kind: str, names: Iterable[str], *, allow_empty: bool = False, error:
     return out
 
 
+def check_names(kind: str, names: Iterable[str], *, allow_empty: bool = False) -> tuple[str, ...]:
+    """Names of one kind ('state', 'action', ...) as a tuple of strings, checked non-empty and unique (raises
+    :class:`InvalidModel` naming the kind and the repeated name)."""
+    return _names(kind, names, allow_empty=allow_empty)
+
+
 def _float_array(value, what: str) -> np.ndarray:
     """``np.asarray(value, dtype=float)``, with a clear error for ragged or non-numeric input."""
     try:

@@ -9,10 +9,12 @@ import math
 from fractions import Fraction
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from exact import evaluate
+from exact.errors import InvalidModel
 from exact.formats.arrival import ArrivalPOMDP, arrival_problem
 from exact.testing.strategies import parameters
 
@@ -122,3 +124,20 @@ def test_converted_problem_equals_the_arrival_pomdp(case, data) -> None:
     n_pieces = {s: 1 + sum(len({o for s2 in arrival.transition[a].get(s, {}) for o in arrival.observation[a][s2]})
                            - 1 for a in arrival.actions if s in arrival.transition[a]) for s in arrival.states}
     assert problem.model.n_states <= sum(n_pieces.values())  # the size bound of the module docstring
+
+
+def test_malformed_arrival_pomdps_are_refused_naming_the_culprit() -> None:
+    one = Fraction(1)
+    good = dict(states=("s",), actions=("a",), observations=("o",), transition={"a": {"s": {"s": one}}},
+                observation={"a": {"s": {"o": one}}}, initial={"s": one})
+    ArrivalPOMDP(**good)
+    for change, message in [
+        ({"transition": {"a": {"s": {"t": one}}}}, r"transition\['a'\]\['s'\]: unknown state 't'"),
+        ({"observation": {"b": {}}}, "unknown action 'b'"),
+        ({"initial": {"x": one}}, "initial: unknown state 'x'"),
+        ({"initial_observation": "p"}, "initial observation 'p' is not an observation"),
+        ({"available": {"o": ["z"]}}, "unknown action 'z' after observation 'o'"),
+        ({"transition": {"a": {"s": {"s": 1.0}}}}, "must be Fractions"),
+    ]:
+        with pytest.raises(InvalidModel, match=message):
+            ArrivalPOMDP(**{**good, **change})

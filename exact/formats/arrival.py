@@ -42,7 +42,7 @@ from fractions import Fraction
 
 from ..errors import InvalidModel
 from ..ltlf import task_secret_dfa
-from ..model import ROW_SUM_TOLERANCE, LabeledPOMDP, model_from_rows
+from ..model import ROW_SUM_TOLERANCE, LabeledPOMDP, as_availability, check_names, model_from_rows
 from ..problem import Problem
 from ..product import build_product
 from ..rational import RationalModel
@@ -79,6 +79,41 @@ class ArrivalPOMDP:
     labels: Mapping[str, frozenset] | None = None
     available: Mapping[str, tuple[str, ...]] | None = None
     initial_observation: str | None = None
+
+    def __post_init__(self) -> None:
+        states = check_names("state", self.states)
+        actions = check_names("action", self.actions)
+        observations = check_names("observation", self.observations)
+        propositions = check_names("proposition", self.propositions, allow_empty=True)
+        for table, kind, domain in ((self.transition, "transition", states), (self.observation, "observation",
+                                                                               observations)):
+            unknown = sorted(set(table) - set(actions))
+            if unknown or set(actions) - set(table):
+                raise InvalidModel(f"{kind} must have one table per action; "
+                                   + (f"unknown action {unknown[0]!r}" if unknown else
+                                      f"none for {sorted(set(actions) - set(table))[0]!r}"))
+            for a, rows in table.items():
+                for s, row in rows.items():
+                    if s not in states:
+                        raise InvalidModel(f"{kind}[{a!r}]: unknown state {s!r}")
+                    bad = [k for k in row if k not in domain]
+                    if bad:
+                        what = "state" if domain is states else "observation"
+                        raise InvalidModel(f"{kind}[{a!r}][{s!r}]: unknown {what} {bad[0]!r}")
+                    if any(not isinstance(p, Fraction) or p < 0 for p in row.values()):
+                        raise InvalidModel(f"{kind}[{a!r}][{s!r}]: probabilities must be Fractions >= 0")
+        if any(s not in states for s in self.initial):
+            raise InvalidModel(f"initial: unknown state {next(s for s in self.initial if s not in states)!r}")
+        if self.initial_observation is not None and self.initial_observation not in observations:
+            raise InvalidModel(f"initial observation {self.initial_observation!r} is not an observation")
+        labels = dict(self.labels or {})
+        for s, lab in labels.items():
+            if s not in states or not set(lab) <= set(propositions):
+                raise InvalidModel(f"labels: state {s!r} or one of its propositions {sorted(lab)} is unknown")
+        for name, value in (("states", states), ("actions", actions), ("observations", observations),
+                            ("propositions", propositions), ("labels", labels),
+                            ("available", as_availability(self.available, actions, observations))):
+            object.__setattr__(self, name, value)
 
     def to_departure(self) -> Departure:
         """The lookahead construction of the module docstring."""
