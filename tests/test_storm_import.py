@@ -13,13 +13,14 @@ import warnings
 from fractions import Fraction
 from pathlib import Path
 
+import numpy as np
 import pytest
 import stormpy
 import stormpy.examples.files as storm_files
 from stormpy import datastructures as D
 from stormpy import models as M
 
-from exact import evaluate, evaluate_rational
+from exact import estimate, evaluate, evaluate_rational
 from exact.errors import InvalidModel, InvalidModelFile
 from exact.formats.storm import from_drn, from_jani, from_prism
 from exact.policy import TabularController
@@ -253,3 +254,18 @@ def test_jani_models_are_read_and_non_pomdps_refused(tmp_path: Path) -> None:
     path.write_text(path.read_text().replace('"type": "mdp"', '"type": "pomdp"').replace('"type":"mdp"', '"type":"pomdp"'))
     with pytest.raises(InvalidModelFile, match="cannot parse the JANI model: .*Model type pomdp not recognized"):
         from_jani(path, task="true")
+
+
+def test_the_sampled_estimators_respect_availability() -> None:
+    """The paper's Monte-Carlo estimators on the imported maze (a second algorithm): within 4 standard errors of
+    the exact values, and exactly 0 on the masked actions (never drawn)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        problem = from_prism(MAZE, task="F goal", secret="X west", labels={"west": "s=0 | s=5 | s=8 | s=11"})
+    controller = problem.controller(1)
+    theta = np.random.default_rng(0).normal(size=controller.parameter_shape)
+    exact = evaluate(problem.product, controller, theta, 4, convention=problem.convention)
+    sampled = estimate(problem.product, controller, theta, 4, convention=problem.convention, samples=20_000, rng=1)
+    assert abs(sampled.success_probability - exact.success_probability) <= 4 * sampled.success_probability_se
+    assert abs(sampled.entropy_nats - exact.entropy_nats) <= 4 * sampled.entropy_nats_se
+    assert np.all(sampled.entropy_gradient_nats[~controller.action_mask] == 0.0)
