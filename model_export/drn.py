@@ -55,4 +55,5 @@ def pomdp_drn(pomdp: SplitPOMDP) -> str:
     comment = (f"split product POMDP{'' if pomdp.horizon is None else f', unrolled to horizon {pomdp.horizon}'}; "
                f"state i = (v, o, t) = SplitPOMDP.states[i]; actions {', '.join(labels)}")
     return _drn("POMDP", comment, pomdp.exact, pomdp.labels,
-                ((obs, list(zip(labels, choices))) for obs, choices in zip(pomdp.observations, pomdp.rows)))
+                ((obs, [(label, row) for label, row in zip(labels, choices) if row is not None])
+                 for obs, choices in zip(pomdp.observations, pomdp.rows)))

@@ -29,6 +29,10 @@ as a move, so "read" is reached at step :attr:`SplitPOMDP.steps` = H + 1 exactly
 policies: an upper bound for every observation-based one. Without a horizon there is no time and no ``read`` label:
 that is the product POMDP itself, as exported by ``exact-perception export --what pomdp``.
 
+Per-observation action sets (``product.available``): a split state (v, o, t) offers only the actions available
+after o (``rows[i][k]`` is None for the others), which all states of its observation class share, as Storm requires;
+the draw state, the start states and the read layer offer every action (at the start every action is available).
+
 States are numbered in breadth-first order from the draw state (state 0), successors by (v', o'); observation
 classes are numbered draw (0), start (1), then by (o, t).
 """
@@ -53,7 +57,7 @@ class SplitPOMDP:
     ``states[i] = (v, o, t)`` (``v`` and ``o`` None for the draw state 0, ``o`` None at time 0, ``t`` None without a
     horizon);
     ``observations[i]`` = the observation class of state i, named ``observation_names[c]``; ``rows[i][k] =
-    ((j, p), ...)`` under ``actions[k]``, targets increasing; ``labels`` = frozensets of state ids for ``final``
+    ((j, p), ...)`` under ``actions[k]``, targets increasing (None where the action is not available); ``labels`` = frozensets of state ids for ``final``
     (v in F), ``secret`` (v in F_sec) and ``read`` (t = H; empty without a horizon); ``exact`` when every p is a
     Fraction; ``state_names`` and ``observation_symbols`` name the v and o of ``states``.
     """
@@ -75,7 +79,7 @@ class SplitPOMDP:
 
     @property
     def n_choices(self) -> int:
-        return len(self.states) * len(self.actions)
+        return sum(row is not None for rows in self.rows for row in rows)
 
     @property
     def steps(self) -> int | None:
@@ -102,6 +106,9 @@ def split_pomdp(
     tables = product_tables(product, tables)
     exact = is_exact(tables)
     act = [product.actions.index(name) for name in actions]
+    available = product.available or {}
+    offered = {o: tuple(name in available.get(symbol, actions) for name in actions)
+               for o, symbol in enumerate(product.observations)}
     moves: dict = {}
 
     def move(v: int, k: int) -> dict:
@@ -136,6 +143,7 @@ def split_pomdp(
             after = None if t is None else t + 1
             rows.append(tuple(
                 tuple(sorted((state_id((v2, o2, after)), p) for (v2, o2), p in sorted(move(v, k).items())))
+                if o is None or offered[o][k] else None
                 for k in range(len(actions))
             ))
         i += 1

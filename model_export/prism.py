@@ -124,7 +124,8 @@ def pomdp_prism(pomdp: SplitPOMDP) -> str:
         lines.append(f"  t : [0..{pomdp.horizon}] init 0;")
     for i, choices in enumerate(pomdp.rows):
         if i not in read:
-            lines += [f"  [{label}] {guard(i)} -> {_distribution(row, values)};" for label, row in zip(labels, choices)]
+            lines += [f"  [{label}] {guard(i)} -> {_distribution(row, values)};" for label, row in zip(labels, choices)
+                      if row is not None]
     if timed:
         lines += [f"  [{label}] t={pomdp.horizon} -> true;" for label in labels]
     lines += ["endmodule", ""]

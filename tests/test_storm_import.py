@@ -24,6 +24,7 @@ from exact import estimate, evaluate, evaluate_rational
 from exact.errors import InvalidModel, InvalidModelFile
 from exact.formats.storm import from_drn, from_jani, from_prism
 from exact.policy import TabularController
+from model_export import split_pomdp, storm_bounds
 
 POMDPS = Path(storm_files.prism_pomdp_maze).parent
 MAZE, GRID, CONCISE = str(POMDPS / "maze_2.prism"), str(POMDPS / "3x3grid.prism"), str(POMDPS / "maze-concise.prism")
@@ -269,3 +270,20 @@ def test_the_sampled_estimators_respect_availability() -> None:
     assert abs(sampled.success_probability - exact.success_probability) <= 4 * sampled.success_probability_se
     assert abs(sampled.entropy_nats - exact.entropy_nats) <= 4 * sampled.entropy_nats_se
     assert np.all(sampled.entropy_gradient_nats[~controller.action_mask] == 0.0)
+
+
+def test_the_split_export_offers_only_the_available_actions() -> None:
+    """Export of the imported maze (model_export.split_pomdp): after o=7 only 'done', after o=1 the four moves;
+    Storm takes it as a POMDP (its observation classes agree on their actions), and the best observation-based
+    P(F<=4 goal) is 3/13 (by hand: placed in s=2, 6 or 9, south reaches s=13 within the 3 moves left; from elsewhere
+    it takes more)."""
+    problem = import_problem(MAZE)
+    pomdp = split_pomdp(problem.product, problem.controller_actions, horizon=4)
+    obs = problem.product.observations
+    for (v, o, t), choices in zip(pomdp.states, pomdp.rows):
+        if v is not None and o is not None and t < 4:
+            offered = {a for a, row in zip(pomdp.actions, choices) if row is not None}
+            assert offered == set(problem.product.available[obs[o]])
+    assert pomdp.n_choices < pomdp.n_states * len(pomdp.actions)
+    bounds = storm_bounds(problem.product, problem.controller_actions, 4)
+    assert bounds.belief_complete and bounds.observation_based == pytest.approx(3 / 13, abs=1e-9)
