@@ -153,6 +153,10 @@ class _Parser:
         raise self.fail(tok, f"unknown {kind} {tok!r} ({kind}s: {shown}; or a number 0..{len(names) - 1}, or *)")
 
     def numbers(self, toks: list[_Token], count: int, what: str, at: _Token, **kw) -> list[Fraction]:
+        for tok in toks:
+            if tok in ("uniform", "identity", "reset"):
+                raise self.fail(tok, f"'{tok}' cannot stand for {what} (uniform: T and O rows and matrices, start; "
+                                     "identity: T matrices; reset: T rows)")
         if len(toks) != count:
             where = toks[count] if len(toks) > count else at
             raise self.fail(where, f"{what} needs {count} numbers; {len(toks)} given")
