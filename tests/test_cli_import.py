@@ -45,11 +45,11 @@ def test_import_prism_writes_a_model_file_with_storm_numbers(tmp_path: Path, cap
 
 def test_import_pomdp_and_evaluate_pomdp_agree(tmp_path: Path, capsys) -> None:
     source = tmp_path / "guess.pomdp"
-    source.write_text(GUESS)
+    source.write_text(GUESS + "R: * : * : win : * 1\n")
     out = tmp_path / "guess.json"
     argv = ["--task", "F won", "--secret", "left", "--label", "won=win", "--label", "left=Left"]
     assert main(["import", str(source), *argv, "--out", str(out)]) == 0
-    capsys.readouterr()
+    assert "warning: " in (err := capsys.readouterr().err) and "1 R: line(s) parsed and not used" in err
     a = run_json(capsys, "evaluate", "--model", out, "--horizon", 1, "--memory", 1, "--json")
     b = run_json(capsys, "evaluate", "--pomdp", source, *argv, "--horizon", 1, "--memory", 1, "--json")
     assert a["success_probability"] == pytest.approx(1 / 3, abs=1e-15) == b["success_probability"]

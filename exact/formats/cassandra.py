@@ -27,6 +27,7 @@ O(o' | (v', o), a) = 1[o' = o], start((v, o_first)) = mu_0(v); |V| x |O| states 
 from __future__ import annotations
 
 import re
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from fractions import Fraction
@@ -459,5 +460,8 @@ def load_cassandra(
     (:func:`exact.formats.arrival.arrival_problem`, transition-last convention)."""
     path = Path(path)
     pomdp = read_cassandra(path)
+    if pomdp.rewards:
+        warnings.warn(f"{path}: {pomdp.rewards} R: line(s) parsed and not used (rewards play no part here)",
+                      stacklevel=2)
     return arrival_problem(pomdp.to_arrival(labels), name=path.stem, task=task, secret=secret, horizon=horizon,
                            memory=memory, description=f"{path.name} (Cassandra .pomdp; rewards ignored)")
