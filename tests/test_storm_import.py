@@ -251,10 +251,10 @@ def test_jani_models_are_read_and_non_pomdps_refused(tmp_path: Path) -> None:
     path = tmp_path / "m.jani"
     stormpy.io.export_jani_to_file(path, jani)
     with pytest.raises(InvalidModelFile, match="m.jani: the model is a MDP, not a POMDP .*no POMDP type"):
-        from_jani(path, task="true")
+        from_jani(path)
     path.write_text(path.read_text().replace('"type": "mdp"', '"type": "pomdp"').replace('"type":"mdp"', '"type":"pomdp"'))
     with pytest.raises(InvalidModelFile, match="cannot parse the JANI model: .*Model type pomdp not recognized"):
-        from_jani(path, task="true")
+        from_jani(path)
 
 
 def test_the_sampled_estimators_respect_availability() -> None:

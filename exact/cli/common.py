@@ -57,10 +57,11 @@ def add_problem_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=Path, help="directory to write results into")
 
 
-def add_import_options(group) -> None:
-    """--prism / --pomdp (a model of another tool, docs/real-models.md) with --constants and --label."""
-    group.add_argument("--prism", type=Path, metavar="FILE", help="PRISM POMDP, read through stormpy (needs --task)")
-    group.add_argument("--pomdp", type=Path, metavar="FILE", help="Cassandra .pomdp file (needs --task)")
+def add_import_options(group, *, sources: bool = True) -> None:
+    """--prism / --pomdp (a model of another tool, docs/real-models.md; with ``sources``) and --constants, --label."""
+    if sources:
+        group.add_argument("--prism", type=Path, metavar="FILE", help="PRISM POMDP, read through stormpy (needs --task)")
+        group.add_argument("--pomdp", type=Path, metavar="FILE", help="Cassandra .pomdp file (needs --task)")
     group.add_argument("--constants", metavar="N=3,...", help="values of the PRISM program's undefined constants")
     group.add_argument("--label", action="append", default=[], metavar="NAME=EXPR",
                        help="a proposition: a PRISM expression over the state variables, or for .pomdp a "

@@ -6,7 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..io import dumps, problem_to_dict
-from .common import UsageError, imported_problem
+from .common import UsageError, add_import_options, imported_problem
 
 #: File suffix -> kind of model.
 SUFFIXES = {".prism": "prism", ".pm": "prism", ".nm": "prism", ".drn": "drn", ".pomdp": "pomdp"}
@@ -15,10 +15,7 @@ SUFFIXES = {".prism": "prism", ".pm": "prism", ".nm": "prism", ".drn": "drn", ".
 def register(sub) -> None:
     p = sub.add_parser("import", help="convert a PRISM / DRN / Cassandra .pomdp model to a JSON model file")
     p.add_argument("file", type=Path, help="the model (.prism/.pm/.nm, .drn, .pomdp)")
-    p.add_argument("--constants", metavar="N=3,...", help="values of the PRISM program's undefined constants")
-    p.add_argument("--label", action="append", default=[], metavar="NAME=EXPR",
-                   help="a proposition: a PRISM expression over the state variables, or for .pomdp a "
-                        "comma-separated list of states (repeatable)")
+    add_import_options(p, sources=False)
     p.add_argument("--task", required=True, metavar="FORMULA", help="LTLf task formula (docs/ltlf.md)")
     p.add_argument("--secret", metavar="FORMULA", help="LTLf secret formula")
     p.add_argument("--out", type=Path, required=True, help="the JSON model file to write")

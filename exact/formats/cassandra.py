@@ -33,8 +33,8 @@ from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
 
-from ..errors import InvalidModelFile
-from ..model import ROW_SUM_TOLERANCE, LabeledPOMDP
+from ..errors import InvalidModel, InvalidModelFile
+from ..model import ROW_SUM_TOLERANCE, LabeledPOMDP, check_names
 from ..problem import Problem
 from .arrival import ArrivalPOMDP, arrival_problem
 
@@ -60,6 +60,15 @@ class CassandraPOMDP:
     discount: Fraction | None = None
     values: str | None = None
     rewards: int = 0
+
+    def __post_init__(self) -> None:
+        for kind, names in (("state", self.states), ("action", self.actions), ("observation", self.observations)):
+            object.__setattr__(self, f"{kind}s", check_names(kind, names))
+        for table, name in ((self.transition, "T"), (self.observation, "O")):
+            for a in self.actions:
+                missing = [s for s in self.states if s not in table.get(a, {})]
+                if missing:
+                    raise InvalidModel(f"{name}(.|{missing[0]}, {a}) is missing")
 
     def to_arrival(self, labels: Mapping[str, Sequence[str]] | None = None) -> ArrivalPOMDP:
         """The arrival POMDP with propositions ``labels`` (proposition -> the states where it holds)."""

@@ -75,11 +75,11 @@ def from_prism(
     return _prism_problem(stormpy, path, program, constants, labels, task, secret, horizon, memory)
 
 
-def from_jani(path: str | Path, **options) -> Problem:
+def from_jani(path: str | Path) -> Problem:
     """JANI through stormpy: Storm 2.0's JANI support has no POMDP model type (``JaniModelType`` lists LTS, DTMC,
     CTMC, MDP, ...; its exporter writes "undefined" for a POMDP and its parser rejects "pomdp"), so no JANI file can
-    hold one. The file is parsed (a syntax error is reported as such) and refused, naming its type; ``options`` are
-    those of :func:`from_prism`, for when Storm gains the type."""
+    hold one. The file is parsed (a syntax error is reported as such) and refused with
+    :class:`~exact.errors.InvalidModelFile`, naming its type."""
     stormpy = _stormpy()
     path = Path(path)
     model, _ = _storm_call(path, "cannot parse the JANI model", stormpy.parse_jani_model, str(path))
