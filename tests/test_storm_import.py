@@ -22,9 +22,10 @@ from stormpy import models as M
 
 from exact import estimate, evaluate, evaluate_rational
 from exact.errors import InvalidModel, InvalidModelFile
+from exact.examples import load_example
 from exact.formats.storm import from_drn, from_jani, from_prism
 from exact.policy import TabularController
-from model_export import split_pomdp, storm_bounds
+from model_export import pomdp_prism, split_pomdp, storm_bounds
 
 POMDPS = Path(storm_files.prism_pomdp_maze).parent
 MAZE, GRID, CONCISE = str(POMDPS / "maze_2.prism"), str(POMDPS / "3x3grid.prism"), str(POMDPS / "maze-concise.prism")
@@ -287,3 +288,34 @@ def test_the_split_export_offers_only_the_available_actions() -> None:
     assert pomdp.n_choices < pomdp.n_states * len(pomdp.actions)
     bounds = storm_bounds(problem.product, problem.controller_actions, 4)
     assert bounds.belief_complete and bounds.observation_based == pytest.approx(3 / 13, abs=1e-9)
+
+
+def test_prism_export_imports_back_to_the_same_numbers(tmp_path: Path) -> None:
+    """Our product -> the split POMDP as PRISM (model_export, exact fractions) -> from_prism: Storm's timing makes
+    the split states' observation (the last emitted one) visible before acting, as our controller's memory is, after
+    one extra draw step; so with the same last-observation policy (rows mapped by name: ("o=k",) is our
+    (observations[k],), the start ("o=-1",) our ()), H and P at horizon T + 1 equal the original's at T, and P is
+    the same fraction."""
+    problem = load_example("uav-ground-robot", goals="overlapping", semantics="paper")
+    path = write(tmp_path, pomdp_prism(split_pomdp(problem.product, tables=problem.exact_product())), "split.prism")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the split model's deadlock label (empty)
+        imported = from_prism(path, task="F final", secret="F secret")
+    rng = np.random.default_rng(3)
+    ours, theirs = problem.controller(1), imported.controller(1)
+    rows = {name: tuple(Fraction(int(w), 10) for w in rng.multinomial(10, [1 / 3] * 3)) for name in ours.memory_names}
+
+    def ours_of(name):  # the import's memory name -> ours
+        k = int(name[0].split("=")[1]) if name else -2
+        return () if k == -1 else (problem.product.observations[k],) if k >= 0 else ()
+
+    original = TabularController(ours, tuple(rows[x] for x in ours.memory_names))
+    again = TabularController(theirs, tuple(rows[ours_of(x)] for x in theirs.memory_names))
+    for horizon in (2, 3):
+        a = evaluate(problem.product, original, original.zero_parameters(), horizon, convention="transition-last")
+        b = evaluate(imported.product, again, again.zero_parameters(), horizon + 1, convention=imported.convention)
+        assert b.entropy_nats == pytest.approx(a.entropy_nats, abs=1e-12) and a.entropy_nats > 0.1
+        assert b.success_probability == pytest.approx(a.success_probability, abs=1e-12)
+    exact_a = evaluate_rational(problem.exact_product(), original, 3, convention="transition-last")
+    exact_b = evaluate_rational(imported.exact_product(), again, 4, convention=imported.convention)
+    assert exact_a.success_probability == exact_b.success_probability
