@@ -298,9 +298,7 @@ def test_prism_export_imports_back_to_the_same_numbers(tmp_path: Path) -> None:
     the same fraction."""
     problem = load_example("uav-ground-robot", goals="overlapping", semantics="paper")
     path = write(tmp_path, pomdp_prism(split_pomdp(problem.product, tables=problem.exact_product())), "split.prism")
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # the split model's deadlock label (empty)
-        imported = from_prism(path, task="F final", secret="F secret")
+    imported = from_prism(path, task="F final", secret="F secret")
     rng = np.random.default_rng(3)
     ours, theirs = problem.controller(1), imported.controller(1)
     rows = {name: tuple(Fraction(int(w), 10) for w in rng.multinomial(10, [1 / 3] * 3)) for name in ours.memory_names}
