@@ -85,8 +85,9 @@ class ArrivalPOMDP:
         actions = check_names("action", self.actions)
         observations = check_names("observation", self.observations)
         propositions = check_names("proposition", self.propositions, allow_empty=True)
-        for table, kind, domain in ((self.transition, "transition", states), (self.observation, "observation",
-                                                                               observations)):
+        known_states, known_observations = set(states), set(observations)
+        for table, kind, domain in ((self.transition, "transition", known_states),
+                                    (self.observation, "observation", known_observations)):
             unknown = sorted(set(table) - set(actions))
             if unknown or set(actions) - set(table):
                 raise InvalidModel(f"{kind} must have one table per action; "
@@ -94,21 +95,21 @@ class ArrivalPOMDP:
                                       f"none for {sorted(set(actions) - set(table))[0]!r}"))
             for a, rows in table.items():
                 for s, row in rows.items():
-                    if s not in states:
+                    if s not in known_states:
                         raise InvalidModel(f"{kind}[{a!r}]: unknown state {s!r}")
                     bad = [k for k in row if k not in domain]
                     if bad:
-                        what = "state" if domain is states else "observation"
+                        what = "state" if domain is known_states else "observation"
                         raise InvalidModel(f"{kind}[{a!r}][{s!r}]: unknown {what} {bad[0]!r}")
                     if any(not isinstance(p, Fraction) or p < 0 for p in row.values()):
                         raise InvalidModel(f"{kind}[{a!r}][{s!r}]: probabilities must be Fractions >= 0")
-        if any(s not in states for s in self.initial):
-            raise InvalidModel(f"initial: unknown state {next(s for s in self.initial if s not in states)!r}")
+        if any(s not in known_states for s in self.initial):
+            raise InvalidModel(f"initial: unknown state {next(s for s in self.initial if s not in known_states)!r}")
         if self.initial_observation is not None and self.initial_observation not in observations:
             raise InvalidModel(f"initial observation {self.initial_observation!r} is not an observation")
         labels = dict(self.labels or {})
         for s, lab in labels.items():
-            if s not in states or not set(lab) <= set(propositions):
+            if s not in known_states or not set(lab) <= set(propositions):
                 raise InvalidModel(f"labels: state {s!r} or one of its propositions {sorted(lab)} is unknown")
         for name, value in (("states", states), ("actions", actions), ("observations", observations),
                             ("propositions", propositions), ("labels", labels),
@@ -149,7 +150,8 @@ class ArrivalPOMDP:
                         seen.add(s2)
                         queue.append(s2)
                 marginals[s][a] = m
-        reachable.sort(key=self.states.index)
+        position = {s: i for i, s in enumerate(self.states)}
+        reachable.sort(key=position.__getitem__)
         pieces = {s: _coupling(marginals[s], self.observations) for s in reachable}
         names, origin = [], []
         for s in reachable:
@@ -184,9 +186,18 @@ class ArrivalPOMDP:
         model = model_from_rows(names, self.actions, self.observations, self.propositions, mu0,
                                 {name_of[o]: labels.get(o[0], frozenset()) for o in origin}, transitions, emissions,
                                 available=self.available)
-        exact = None if problems else RationalModel(states=tuple(names), actions=self.actions,
-                                                    observations=self.observations, transition=transitions,
-                                                    emission=emissions, initial=mu0)
+        exact = None
+        if not problems:  # rows keyed by index: RationalModel then needs no name look-ups (O(N) each)
+            v_of = {v: i for i, v in enumerate(names)}
+            o_of = {o: i for i, o in enumerate(self.observations)}
+
+            def indexed(table, index):
+                return {a: {v: {index[k]: p for k, p in row.items()} for v, row in rows.items()}
+                        for a, rows in table.items()}
+
+            exact = RationalModel(states=tuple(names), actions=self.actions, observations=self.observations,
+                                  transition=indexed(transitions, v_of), emission=indexed(emissions, o_of),
+                                  initial={v_of[v]: p for v, p in mu0.items()})
         return Departure(model=model, exact=exact, exact_missing=problems[0] if problems else "", origin=tuple(origin))
 
 
