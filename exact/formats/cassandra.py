@@ -117,6 +117,8 @@ class _Parser:
                 self.tokens.append(tok)
         self.end = (len(text.splitlines()) + 1, 1)  # reported for what is missing: the end of the file
         self.names: dict[str, tuple[str, ...]] = {}
+        self.known: dict[str, frozenset] = {}  # the same names, for O(1) look-ups
+        self.values: dict[str, Fraction] = {}
         self.rewards = 0
 
     def fail(self, at, message: str) -> InvalidModelFile:
@@ -143,9 +145,11 @@ class _Parser:
     # --- values
 
     def number(self, tok: _Token, *, probability: bool = True) -> Fraction:
-        if not _NUMBER.fullmatch(tok):
-            raise self.fail(tok, f"{tok!r} is not a number")
-        value = Fraction(tok)
+        value = self.values.get(tok)  # files repeat few distinct numbers (0 above all): parse each text once
+        if value is None:
+            if not _NUMBER.fullmatch(tok):
+                raise self.fail(tok, f"{tok!r} is not a number")
+            value = self.values[str(tok)] = Fraction(tok)
         if probability and not 0 <= value <= 1:
             raise self.fail(tok, f"probability {tok} is not in [0, 1]")
         return value
@@ -155,7 +159,7 @@ class _Parser:
         names = self.names[kind]
         if tok == "*":
             return list(names)
-        if tok in names:
+        if tok in self.known[kind]:
             return [tok]
         if tok.isdigit() and int(tok) < len(names):
             return [names[int(tok)]]
@@ -241,6 +245,7 @@ class _Parser:
             if count < 1:
                 raise self.fail(items[0], f"at least one {kind} is needed")
             self.names[kind] = tuple(str(i) for i in range(count))
+            self.known[kind] = frozenset(self.names[kind])
             return
         seen: list[str] = []
         for tok in items:
@@ -252,6 +257,7 @@ class _Parser:
                 raise self.fail(tok, f"{kind} {tok!r} is declared twice")
             seen.append(str(tok))
         self.names[kind] = tuple(seen)
+        self.known[kind] = frozenset(seen)
 
     def start(self, stmt: list[_Token]) -> dict[str, Fraction]:
         states = self.names["state"]
@@ -325,7 +331,8 @@ class _Parser:
             elif len(values) == 1 and values[0] == "reset" and name == "T":
                 row = dict(start)
             else:
-                row = dict(zip(targets, self.numbers(values, len(targets), f"a row of {name}:", s_tok)))
+                row = {x: p for x, p in zip(targets, self.numbers(values, len(targets), f"a row of {name}:", s_tok))
+                       if p}
             for a in actions:
                 for s in self.refs(s_tok, "state"):
                     table[a][s] = dict(row)
@@ -341,7 +348,8 @@ class _Parser:
         else:
             flat = self.numbers(values, len(sources) * len(targets), f"the matrix of {name}: "
                                 f"({len(sources)} x {len(targets)})", stmt[0])
-            rows = {s: dict(zip(targets, flat[i * len(targets):(i + 1) * len(targets)])) for i, s in enumerate(sources)}
+            rows = {s: {x: p for x, p in zip(targets, flat[i * len(targets):(i + 1) * len(targets)]) if p}
+                    for i, s in enumerate(sources)}
         for a in actions:
             for s in sources:
                 table[a][s] = dict(rows[s])
