@@ -60,6 +60,7 @@ def test_import_pomdp_and_evaluate_pomdp_agree(tmp_path: Path, capsys) -> None:
     (["evaluate", "--prism", MAZE, "--model", "x.json", "--task", "F goal"], "give one of --model, --prism, --pomdp"),
     (["evaluate", "--example", "uav-ground-robot", "--constants", "N=3"], "--constants and --label go with"),
     (["import", "model.txt", "--task", "true", "--out", "x.json"], "unknown kind of model file"),
+    (["import", "missing.prism", "--task", "true", "--out", "x.json"], "no such file 'missing.prism'"),
     (["evaluate", "--prism", str(Path(MAZE).parent / "maze_2_par.prism"), "--task", "F goal"],
      "undefined constant i"),
 ])

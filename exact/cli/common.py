@@ -79,7 +79,7 @@ def _labels(args) -> dict:
 
 
 def imported_problem(path: Path, kind: str, args) -> Problem:
-    """The problem of a model of another tool (``kind``: prism, drn or pomdp) with the --task, --secret,
+    """The problem of a model of another tool (``kind``: prism, drn, pomdp or jani) with the --task, --secret,
     --constants and --label arguments."""
     if args.task is None:
         raise UsageError(f"--{'prism' if kind == 'prism' else kind} needs --task (an LTLf formula over the model's "
@@ -94,8 +94,10 @@ def imported_problem(path: Path, kind: str, args) -> Problem:
             raise UsageError("--constants applies to PRISM programs only")
         states = {name: [s.strip() for s in value.split(",")] for name, value in labels.items()}
         return load_cassandra(path, task=args.task, secret=args.secret, labels=states)
-    from ..formats.storm import from_drn, from_prism
+    from ..formats.storm import from_drn, from_jani, from_prism
 
+    if kind == "jani":
+        return from_jani(path)  # refuses, naming why
     if kind == "drn":
         if args.constants or labels:
             raise UsageError("--constants and --label apply to PRISM programs (a DRN file has no variables)")

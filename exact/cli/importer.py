@@ -9,12 +9,13 @@ from ..io import dumps, problem_to_dict
 from .common import UsageError, add_import_options, imported_problem
 
 #: File suffix -> kind of model.
-SUFFIXES = {".prism": "prism", ".pm": "prism", ".nm": "prism", ".drn": "drn", ".pomdp": "pomdp"}
+SUFFIXES = {".prism": "prism", ".pm": "prism", ".nm": "prism", ".drn": "drn", ".pomdp": "pomdp", ".jani": "jani"}
 
 
 def register(sub) -> None:
     p = sub.add_parser("import", help="convert a PRISM / DRN / Cassandra .pomdp model to a JSON model file")
-    p.add_argument("file", type=Path, help="the model (.prism/.pm/.nm, .drn, .pomdp)")
+    p.add_argument("file", type=Path, help="the model (.prism/.pm/.nm, .drn, .pomdp; .jani is refused: Storm has no "
+                                           "JANI POMDPs)")
     add_import_options(p, sources=False)
     p.add_argument("--task", required=True, metavar="FORMULA", help="LTLf task formula (docs/ltlf.md)")
     p.add_argument("--secret", metavar="FORMULA", help="LTLf secret formula")
