@@ -120,7 +120,7 @@ def availability_cases(draw):
 @given(availability_cases(), st.data())
 def test_engines_equal_a_brute_force_over_the_available_actions(case, data) -> None:
     product, available, memory, convention, horizon = case
-    product = ProductPOMDP(**{**product.__dict__, "available": available})
+    product = ProductPOMDP(**{**product.__dict__, "available": available, "convention": convention})
     try:
         controller = last_observations_controller(product.observations, product.actions, memory,
                                                   available=product.available)

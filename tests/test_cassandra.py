@@ -200,14 +200,14 @@ def test_export_of_our_model_imports_back_to_the_same_values() -> None:
               for p in model.propositions}
     arrival = back.to_arrival(labels)
     departure = arrival.to_departure()
-    imported = build_product(departure.model, problem.dfa)
+    imported = build_product(departure.model, problem.dfa, convention="transition-last")
     for memory in (0, 1):
         ours = last_observations_controller(model.observations, model.actions, memory)
         theirs = last_observations_controller(departure.model.observations, model.actions, memory)
         rng = np.random.default_rng(memory)
         theta = rng.normal(size=ours.parameter_shape)
-        a = evaluate(problem.product, ours, theta, 3, convention="transition-last")
-        b = evaluate(imported, theirs, theta, 3, convention="transition-last")
+        a = evaluate(problem.product.with_convention("transition-last"), ours, theta, 3)
+        b = evaluate(imported, theirs, theta, 3)
         assert b.entropy_nats == pytest.approx(a.entropy_nats, abs=1e-12)
         assert b.success_probability == pytest.approx(a.success_probability, abs=1e-12)
         np.testing.assert_allclose(b.entropy_gradient_nats, a.entropy_gradient_nats, rtol=0, atol=1e-12)

@@ -310,10 +310,11 @@ def test_prism_export_imports_back_to_the_same_numbers(tmp_path: Path) -> None:
     original = TabularController(ours, tuple(rows[x] for x in ours.memory_names))
     again = TabularController(theirs, tuple(rows[ours_of(x)] for x in theirs.memory_names))
     for horizon in (2, 3):
-        a = evaluate(problem.product, original, original.zero_parameters(), horizon, convention="transition-last")
+        a = evaluate(problem.product.with_convention("transition-last"), original, original.zero_parameters(),
+                     horizon)
         b = evaluate(imported.product, again, again.zero_parameters(), horizon + 1, convention=imported.convention)
         assert b.entropy_nats == pytest.approx(a.entropy_nats, abs=1e-12) and a.entropy_nats > 0.1
         assert b.success_probability == pytest.approx(a.success_probability, abs=1e-12)
-    exact_a = evaluate_rational(problem.exact_product(), original, 3, convention="transition-last")
+    exact_a = evaluate_rational(problem.exact_product().with_convention("transition-last"), original, 3)
     exact_b = evaluate_rational(imported.exact_product(), again, 4, convention=imported.convention)
     assert exact_a.success_probability == exact_b.success_probability

@@ -12,7 +12,7 @@ import numpy as np
 
 from ..engines import DEFAULT_ENGINE, ENGINES
 from ..enumeration import DEFAULT_MAX_SEQUENCES
-from ..merged import DEFAULT_MAX_NODES
+from ..graph import DEFAULT_MAX_NODES
 from ..rational import DEFAULT_MAX_NODES as RATIONAL_MAX_NODES
 from ..errors import ExactError
 from ..examples import EXAMPLES, load_example
@@ -141,7 +141,8 @@ def with_formulas(problem: Problem, task: str | None, secret: str | None) -> Pro
         raise UsageError(f"--task needs the labeled POMDP of the problem; {problem.name} does not keep one")
     dfa = task_secret_dfa(task, secret, problem.model.propositions)
     described = f"task {task}" + (f", secret {secret}" if secret is not None else "")
-    return replace(problem, name=f"{problem.name} [{described}]", product=build_product(problem.model, dfa), dfa=dfa,
+    product = build_product(problem.model, dfa, convention=problem.convention)  # the file's convention, kept
+    return replace(problem, name=f"{problem.name} [{described}]", product=product, dfa=dfa,
                    description=f"{problem.description} ({described})".strip())
 
 

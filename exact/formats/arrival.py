@@ -217,7 +217,7 @@ def arrival_problem(
     departure = arrival.to_departure()
     dfa = task_secret_dfa(task, secret, departure.model.propositions)
     return Problem(
-        name=name, product=build_product(departure.model, dfa), convention=TimeConvention.TRANSITION_LAST,
+        name=name, product=build_product(departure.model, dfa, convention=TimeConvention.TRANSITION_LAST),
         controller_actions=departure.model.actions, horizon=horizon, memory=memory, model=departure.model, dfa=dfa,
         description=description, exact_model=departure.exact, exact_model_missing=departure.exact_missing,
         initial_observation=arrival.initial_observation,
