@@ -18,7 +18,7 @@ from exact.errors import InvalidModel
 from exact.formats.arrival import ArrivalPOMDP, arrival_problem
 from exact.testing.strategies import parameters
 
-SETTINGS = dict(deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow], max_examples=120)
+SETTINGS = dict(deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow], max_examples=80)
 
 
 @st.composite

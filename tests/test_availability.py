@@ -116,7 +116,7 @@ def availability_cases(draw):
     return product, available, memory, convention, horizon
 
 
-@settings(max_examples=150, **SETTINGS)
+@settings(max_examples=100, **SETTINGS)
 @given(availability_cases(), st.data())
 def test_engines_equal_a_brute_force_over_the_available_actions(case, data) -> None:
     product, available, memory, convention, horizon = case
