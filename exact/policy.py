@@ -211,24 +211,20 @@ def availability_mask(
     update = np.asarray(memory_update)
     X = update.shape[0]
     names = memory_names if memory_names is not None else tuple(range(X))
-    allowed = {o: np.array([a in available.get(o, actions) for a in actions]) for o in observations}
+    allowed = np.array([[a in available.get(o, actions) for a in actions] for o in observations], dtype=bool)
     mask = np.ones((X, len(actions)), dtype=bool)
-    follows: list[list[str]] = [[] for _ in range(X)]
-    for x_prev in range(X):
-        for i, o in enumerate(observations):
-            x = int(update[x_prev, i])
-            if o not in follows[x]:
-                follows[x].append(o)
-                mask[x] &= allowed[o]
+    for i in range(len(observations)):  # vectorised over memory states: every x that observation i leads to
+        mask[np.unique(update[:, i])] &= allowed[i]
     if initial_observation is not None:
-        if initial_observation not in allowed:
+        if initial_observation not in observations:
             raise InvalidModel(f"initial observation {initial_observation!r} is not an observation "
                                f"(observations: {', '.join(observations)})")
-        mask[initial_memory] &= allowed[initial_observation]
+        mask[initial_memory] &= allowed[list(observations).index(initial_observation)]
     empty = np.flatnonzero(~mask.any(axis=1))
     if empty.size:
         x = int(empty[0])
-        seen = follows[x] + ([initial_observation] if x == initial_memory and initial_observation else [])
+        seen = [o for i, o in enumerate(observations) if (update[:, i] == x).any()]
+        seen += [initial_observation] if x == initial_memory and initial_observation else []
         raise InvalidModel(
             f"no action is available in memory {names[x]!r}: it follows observations {', '.join(map(repr, seen))}, "
             f"whose available actions have none in common (controller actions: {', '.join(actions)}); the "
@@ -272,12 +268,19 @@ def last_observations_controller(
             f"use a smaller K"
         )
     words = [w for k in range(K + 1) for w in itertools.product(range(O), repeat=k)]
-    index = {w: i for i, w in enumerate(words)}
+    # The word w of length k has index offset[k] + (w read as a base-O number): appending o gives the number
+    # n * O + o at length k + 1, or, at length K, (n mod O^(K-1)) * O + o (the oldest observation drops out).
+    offset = np.cumsum([0] + [O ** k for k in range(K + 1)])
     update = np.zeros((len(words), O), dtype=np.intp)
-    for w, i in index.items():
-        for o in range(O):
-            nxt = (w + (o,))[-K:] if K > 0 else ()
-            update[i, o] = index[nxt]
+    for k in range(K + 1):
+        n = np.arange(O ** k)[:, None]
+        if K == 0:
+            target = np.zeros((1, O), dtype=np.intp)
+        elif k < K:
+            target = offset[k + 1] + n * O + np.arange(O)
+        else:
+            target = offset[K] + (n % O ** (K - 1)) * O + np.arange(O)
+        update[offset[k]:offset[k + 1]] = target
     names = tuple(tuple(observations[o] for o in w) for w in words)
     initial = 0
     if initial_observation is not None:
