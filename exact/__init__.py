@@ -24,6 +24,7 @@ Optimisation
     trace_front, Front             the exact H-P front (constrained form or alpha sweep)           exact.front
 Problems, examples, files
     Problem, load_example, load_problem                                              exact.problem, exact.examples, exact.io
+    from_prism, from_drn, load_cassandra   PRISM / DRN (stormpy), Cassandra .pomdp  exact.formats (docs/real-models.md)
 Errors
     ExactError, InvalidArgument, InvalidModel, InvalidAutomaton, InvalidModelFile, EnumerationTooLarge exact.errors
 """
@@ -35,6 +36,8 @@ from .enumeration import evaluate as evaluate_tree
 from .graph import SequenceGraph, compile_graph, load_graph
 from .errors import EnumerationTooLarge, ExactError, InvalidArgument, InvalidAutomaton, InvalidModel, InvalidModelFile
 from .examples import load_example
+from .formats.cassandra import load_cassandra
+from .formats.storm import from_drn, from_prism
 from .io import load_problem
 from .model import LabeledPOMDP
 from .optimize import maximize_success, minimize_entropy, minimize_objective
@@ -55,5 +58,6 @@ __all__ = [
     "TimeConvention", "build_product", "estimate_sequences", "evaluate", "evaluate_tree", "compile_graph", "load_graph",
     "SequenceGraph",
     "last_observations_controller",
-    "load_example", "load_problem", "maximize_success", "minimize_entropy", "minimize_objective", "Front", "trace_front", "parse_guard",
+    "load_example", "load_problem", "maximize_success", "minimize_entropy", "minimize_objective", "Front",
+    "trace_front", "parse_guard", "from_prism", "from_drn", "load_cassandra",
 ]
