@@ -21,6 +21,11 @@ Optimisation
     minimize_objective             H - alpha P by L-BFGS-B (or any scipy gradient method) on exact
                                    gradients, multi-start; the paper's fixed step (eq. 4)        exact.optimize
     minimize_entropy, maximize_success   min H s.t. P >= p; max P s.t. H <= h (SLSQP, exact gradients) exact.optimize
+The best any controller can do (belief DP over all observation-based controllers)
+    optimal_policy, OptimalPolicy  exact optimum of H - alpha P, max P or min H, and its policy   exact.optimum
+    fully_observable_success       max P over policies that see the state (MDP value iteration)    exact.optimum
+    entropy_lower_bound            bound on min H s.t. P >= p (Lagrangian: convex envelope)        exact.optimum
+    optimal_success_rational       max P as an exact Fraction (RationalProduct)                    exact.optimum
 Problems, examples, files
     Problem, load_example, load_problem                                              exact.problem, exact.examples, exact.io
 Errors
@@ -37,6 +42,8 @@ from .examples import load_example
 from .io import load_problem
 from .model import LabeledPOMDP
 from .optimize import maximize_success, minimize_entropy, minimize_objective
+from .optimum import (OptimalPolicy, entropy_lower_bound, fully_observable_success, optimal_policy,
+                      optimal_success_rational)
 from .estimators import estimate
 from .policy import FiniteStateController, SoftmaxController, TabularController, last_observations_controller
 from .rational import RationalProduct, evaluate_rational, rational_product
@@ -54,4 +61,5 @@ __all__ = [
     "SequenceGraph",
     "last_observations_controller",
     "load_example", "load_problem", "maximize_success", "minimize_entropy", "minimize_objective", "parse_guard",
+    "OptimalPolicy", "entropy_lower_bound", "fully_observable_success", "optimal_policy", "optimal_success_rational",
 ]

@@ -10,8 +10,9 @@ enters through psi_theta(a | x) on the groups. Children with the same memory and
 
 Layout. Decision t has ``n_t`` nodes; each node has one *group* per available action (node, a), with key
 ``x * A + a`` (the row of psi). A non-last decision stores ``transition``, a CSR matrix (groups x next nodes) whose
-entry (g, c) is q of the edge from group g to child c (several observations may reach one merged child, then they
-are summed). The last decision stores, per group, the four sums over its observations o of, per unit mass of the
+entry (g, c) is q of the edge from group g to child c (several observations may reach one merged child: one stored
+entry each, summed by every product), and ``edge_observation`` the observation of each stored entry (aligned with
+``transition.data``), so that a deterministic policy on the graph can name the child each observation leads to. The last decision stores, per group, the four sums over its observations o of, per unit mass of the
 parent: q H(Z_T | leaf) in nats, P(W_T = 1, o), P(Z_T = 1, o) and q (Prop. 4); and, for the authors' biased
 estimator (transition-last), the same H and W sums split by the memory x_T after the last observation.
 
@@ -98,7 +99,8 @@ def merge_keys(memory: np.ndarray, belief: np.ndarray, tolerance: float = MERGE_
 class GraphLayer:
     """One decision of a :class:`SequenceGraph` (module docstring): ``memory[n]`` = x of node n; per group g (sorted
     by node), ``group_node[g]``, ``group_key[g]`` = x * A + a and ``group_start`` (the first group of each node);
-    ``transition`` (groups x next nodes, entries q) for a non-last decision; for the last, ``leaf[g]`` = (q H nats,
+    ``transition`` (groups x next nodes, entries q) and ``edge_observation`` (the o of each stored entry) for a
+    non-last decision; for the last, ``leaf[g]`` = (q H nats,
     P(W_T=1, o), P(Z_T=1, o), q) summed over o, ``leaf_sequences[g]`` = the number of observations o with q > 0,
     and, when the biased estimator is possible, ``leaf_memory_entropy`` / ``leaf_memory_success`` (groups x memory
     states: the H and W sums split by x_T)."""
@@ -108,6 +110,7 @@ class GraphLayer:
     group_key: np.ndarray
     group_start: np.ndarray
     transition: sp.csr_array | None = None
+    edge_observation: np.ndarray | None = None
     leaf: np.ndarray | None = None
     leaf_sequences: np.ndarray | None = None
     leaf_memory_entropy: sp.csr_array | None = None
@@ -131,7 +134,7 @@ class GraphLayer:
             if matrix is not None:
                 out.update({f"{name}.data": matrix.data, f"{name}.indices": matrix.indices,
                             f"{name}.indptr": matrix.indptr, f"{name}.shape": np.array(matrix.shape)})
-        for name in ("leaf", "leaf_sequences"):
+        for name in ("edge_observation", "leaf", "leaf_sequences"):
             if getattr(self, name) is not None:
                 out[name] = getattr(self, name)
         return out
@@ -143,7 +146,7 @@ class GraphLayer:
             if f"{name}.data" in arrays:
                 fields[name] = sp.csr_array((arrays[f"{name}.data"], arrays[f"{name}.indices"],
                                              arrays[f"{name}.indptr"]), shape=tuple(arrays[f"{name}.shape"]))
-        for name in ("leaf", "leaf_sequences"):
+        for name in ("edge_observation", "leaf", "leaf_sequences"):
             if name in arrays:
                 fields[name] = arrays[name]
         return cls(**fields)
@@ -461,7 +464,8 @@ def compile_graph(
         transition = sp.csr_array((q[order], key[order].astype(itype), np.append(starts, len(order)).astype(itype)),
                                   shape=(len(starts), n))
         layer = GraphLayer(memory=memory.astype(_index_dtype(controller.n_memory)), group_node=group_node,
-                           group_key=group_key, group_start=group_start, transition=transition)
+                           group_key=group_key, group_start=group_start, transition=transition,
+                           edge_observation=obs[order].astype(_index_dtype(product.n_observations)))
         layers.append(layer)
         counts = _count_children(layer, counts, np.ones(layer.n_groups))
         beliefs, memory = child[first], child_memory[first]

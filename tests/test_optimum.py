@@ -1,0 +1,268 @@
+"""The belief DP (exact.optimum) against brute force over every deterministic observation-based policy.
+
+Expected numbers: the brute-force oracle below, which enumerates policy trees (a deterministic map from
+observation-action histories to actions, expanded only along histories of positive probability) and evaluates each
+by a direct sum over its sequences from the model's arrays (it shares no code with the graph); the tree engine
+(exact.enumeration) for last-K softmax controllers; on the paper's example, the values Storm's belief unfolding gave
+(docs/storm.md: 0.9075 and 0.66 at T = 5) and the fully observable bounds 3873/4000 and 363/400 (Storm's exact MDP
+Pmax, docs/storm.md); by hand on a one-step model.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from fractions import Fraction
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
+
+import exact
+from exact import evaluate, load_example
+from exact.errors import InvalidArgument
+from exact.optimum import (TIE_TOLERANCE, belief_graph, entropy_lower_bound, fully_observable_success,
+                           optimal_policy, optimal_success_rational)
+from exact.product import ProductPOMDP
+from exact.result import TimeConvention
+from exact.testing.strategies import controllers, parameters, product_pomdps, products
+
+SETTINGS = dict(deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
+LN2 = math.log(2)
+#: Largest number of policy trees the oracle enumerates for one case.
+MAX_POLICIES = 3000
+
+
+def binary_entropy(z: float) -> float:
+    return -sum(p * math.log(p) for p in (z, 1 - z) if p > 0)
+
+
+def policy_values(product: ProductPOMDP, horizon: int, actions=None) -> list[tuple[float, float]]:
+    """(H nats, P) of every deterministic observation-based policy tree (module docstring)."""
+    convention = TimeConvention(product.convention)
+    decisions = convention.decisions(horizon)
+    act = [product.actions.index(a) for a in (actions or product.actions)]
+    T = [m.toarray() for m in product.transition]
+    E = product.emission
+
+    def subtree(alpha: np.ndarray, t: int) -> list[tuple[float, float]]:
+        """(sum_y P(y) H(y), sum_y P(y) w_y) below an unnormalised forward vector, one entry per policy tree."""
+        out = []
+        for a in act:
+            branches = []
+            for o in range(product.n_observations):
+                e = alpha * E[a, :, o]
+                if e.sum() <= 0:
+                    continue
+                if t == decisions - 1:
+                    read = e if convention is TimeConvention.OBSERVE_LAST else e @ T[a]
+                    mass = read.sum()
+                    branches.append([(mass * binary_entropy(read[product.secret].sum() / mass),
+                                      read[product.final].sum())])
+                else:
+                    branches.append(subtree(e @ T[a], t + 1))
+            for combo in itertools.product(*branches):
+                out.append((sum(h for h, _ in combo), sum(w for _, w in combo)))
+        return out
+
+    return subtree(product.initial.copy(), 0)
+
+
+def policy_count(product: ProductPOMDP, horizon: int) -> int:
+    """How many trees :func:`policy_values` enumerates (the same recursion, counting)."""
+    convention = TimeConvention(product.convention)
+    decisions = convention.decisions(horizon)
+    T = [m.toarray() for m in product.transition]
+
+    def count(alpha, t):
+        total = 0
+        for a in range(product.n_actions):
+            n = 1
+            for o in range(product.n_observations):
+                e = alpha * product.emission[a, :, o]
+                if e.sum() > 0 and t < decisions - 1:
+                    n *= count(e @ T[a], t + 1)
+                    if n > MAX_POLICIES:
+                        return n
+            total += n
+        return total
+
+    return count(product.initial.copy(), 0)
+
+
+@st.composite
+def cases(draw):
+    """A tiny product (from a model and a DFA, or drawn directly) in either convention, T <= 3, whose policy trees
+    the oracle can enumerate."""
+    sizes = dict(max_states=3, min_states=2, max_actions=2, min_actions=2, max_observations=2, min_observations=2,
+                 sparse=draw(st.booleans()))
+    product = draw(products(max_dfa_states=2, min_dfa_states=2, min_propositions=1, **sizes)
+                   if draw(st.booleans()) else product_pomdps(**sizes))
+    convention = draw(st.sampled_from(list(TimeConvention)))
+    product = product.with_convention(convention)
+    horizon = 3 - draw(st.integers(0, 2))  # largest first; T = 0 (one decision) is tested by hand below
+    while horizon > 1 and policy_count(product, horizon) > MAX_POLICIES:
+        horizon -= 1
+    assume(policy_count(product, horizon) <= MAX_POLICIES)
+    return product, horizon
+
+
+def brute_force(product, horizon, objective, alpha=1.0, unit="bits"):
+    scale = 1 / LN2 if unit == "bits" else 1.0
+    values = policy_values(product, horizon)
+    if objective == "combined":
+        return min(scale * h - alpha * p for h, p in values)
+    if objective == "success":
+        return max(p for _, p in values)
+    return min(scale * h for h, _ in values)
+
+
+@settings(max_examples=60, **SETTINGS)
+@given(cases(), st.sampled_from([0.0, 0.4, 1.0, 3.0]), st.sampled_from(["bits", "nats"]))
+def test_dp_equals_brute_force_over_every_deterministic_policy(case, alpha, unit):
+    product, horizon = case
+    graph = belief_graph(product, horizon)
+    for objective in ("combined", "success", "entropy"):
+        got = optimal_policy(product, horizon, objective=objective, alpha=alpha, entropy_unit=unit, graph=graph)
+        assert got.value == pytest.approx(brute_force(product, horizon, objective, alpha, unit), abs=1e-12)
+        # the figures are those of one policy the oracle lists
+        assert any(abs(h - got.entropy_nats) <= 1e-12 and abs(p - got.success_probability) <= 1e-12
+                   for h, p in policy_values(product, horizon))
+
+
+@settings(max_examples=40, **SETTINGS)
+@given(cases(), st.data())
+def test_dp_policy_evaluated_by_the_engines_gives_the_dp_value(case, data):
+    product, horizon = case
+    objective = data.draw(st.sampled_from(["combined", "success", "entropy"]))
+    result = optimal_policy(product, horizon, objective=objective, alpha=0.7)
+    policy = result.policy
+    for engine in ("merged", "tree"):
+        ev = evaluate(product, policy, policy.zero_parameters(), horizon, engine=engine, alpha=0.7)
+        assert ev.entropy_nats == pytest.approx(result.entropy_nats, abs=1e-12)
+        assert ev.success_probability == pytest.approx(result.success_probability, abs=1e-12)
+        if objective == "combined":
+            assert ev.objective == pytest.approx(result.value, abs=1e-12)
+
+
+@settings(max_examples=40, **SETTINGS)
+@given(cases(), st.data())
+def test_no_last_k_softmax_controller_beats_the_dp(case, data):
+    product, horizon = case
+    controller = data.draw(controllers(product, max_memory=2))
+    combined = optimal_policy(product, horizon, alpha=1.0)
+    success = optimal_policy(product, horizon, objective="success")
+    entropy = optimal_policy(product, horizon, objective="entropy")
+    for _ in range(3):
+        theta = data.draw(parameters(controller, bound=4.0))
+        ev = evaluate(product, controller, theta, horizon, engine="tree", max_sequences=None)
+        assert combined.value <= ev.objective + 1e-12
+        assert success.value >= ev.success_probability - 1e-12
+        assert entropy.value <= ev.entropy_bits + 1e-12
+        assert success.value <= fully_observable_success(product, horizon) + 1e-12
+
+
+@settings(max_examples=30, **SETTINGS)
+@given(cases())
+def test_entropy_lower_bound_is_below_every_constrained_deterministic_optimum(case):
+    """For every p: min H over the policies with P >= p (brute force) >= the envelope, with equality at the
+    envelope's vertices (each is a policy's point)."""
+    product, horizon = case
+    bound = entropy_lower_bound(product, horizon)
+    values = [(p, h / LN2) for h, p in policy_values(product, horizon)]
+    for p in sorted({p for p, _ in values}):
+        assert bound.at(p) <= min(h for q, h in values if q >= p - 1e-13) + 1e-10
+    for p, h in bound.vertices:
+        assert min(hh for q, hh in values if q >= p - 1e-12) == pytest.approx(h, abs=1e-10)
+    assert bound.at(max(p for p, _ in values) + 1e-6) == math.inf
+    assert all(a <= b + 1e-9 for a, b in zip(bound.alphas, bound.alphas[1:]))  # convex
+
+
+def one_step_model() -> ProductPOMDP:
+    """A hidden coin v in {heads (secret, final), tails}, one decision (observe-last, T = 0): ``peek`` shows the
+    coin exactly, ``blind`` shows nothing. By hand: peek gives H = 0, P = 1/2; blind gives H = 1 bit, P = 1/2."""
+    eye = np.eye(2)
+    return ProductPOMDP(states=("heads", "tails"), actions=("blind", "peek"), observations=("h", "t"),
+                        transition=(eye, eye), emission=np.array([[[1, 0], [1, 0]], [[1, 0], [0, 1]]], float),
+                        initial=np.array([0.5, 0.5]), final=np.array([True, False]),
+                        secret=np.array([True, False]))
+
+
+def test_ties_by_hand_on_a_one_step_model():
+    product = one_step_model()
+    # entropy: peek (H = 0) beats blind (1 bit)
+    entropy = optimal_policy(product, 0, objective="entropy")
+    assert (entropy.value, entropy.decisions[0].tolist(), entropy.success_probability) == (0.0, [1], 0.5)
+    # success: both give P = 1/2; the tie goes to the smaller H, peek, over the lower action index
+    success = optimal_policy(product, 0, objective="success")
+    assert success.decisions[0].tolist() == [1] and success.entropy_bits == 0.0
+    # with blind only, the value is 1 bit, by hand
+    blind = optimal_policy(product, 0, objective="entropy", controller_actions=("blind",))
+    assert blind.entropy_bits == pytest.approx(1.0, abs=1e-15) and blind.actions == ("blind",)
+    assert TIE_TOLERANCE == 1e-12
+    assert fully_observable_success(product, 0) == 0.5
+
+
+EXAMPLE_SETTINGS = [(s, g) for s in ("paper", "authors-code") for g in ("overlapping", "disjoint")]
+
+
+@pytest.mark.parametrize("semantics,goals", EXAMPLE_SETTINGS)
+def test_example_success_optimum_and_bounds(semantics, goals):
+    """P-only optimum at T = 5: 0.9075 (paper) and 0.66 (authors-code), the values of Storm's completed belief
+    unfolding in docs/storm.md, here also as exact fractions 363/400 and 33/50 (rational DP); fully observable:
+    Storm's exact MDP values 3873/4000 and 363/400 (docs/storm.md), in floats and Fractions."""
+    problem = load_example("uav-ground-robot", goals=goals, semantics=semantics)
+    actions = problem.controller_actions
+    result = optimal_policy(problem.product, 5, objective="success", controller_actions=actions)
+    exact_value = Fraction(363, 400) if semantics == "paper" else Fraction(33, 50)
+    assert result.value == pytest.approx(float(exact_value), abs=1e-12)
+    rational = optimal_success_rational(problem.exact_product(), 5, controller_actions=actions)
+    assert rational.value == exact_value
+    assert rational.nodes == result.nodes  # float merging finds the exact beliefs
+    mdp = Fraction(3873, 4000) if semantics == "paper" else Fraction(363, 400)
+    assert fully_observable_success(problem.exact_product(), 5, controller_actions=actions) == mdp
+    assert fully_observable_success(problem.product, 5, controller_actions=actions) == pytest.approx(float(mdp),
+                                                                                                     abs=1e-12)
+    policy = result.policy
+    ev = evaluate(problem.product, policy, policy.zero_parameters(), 5)
+    assert ev.success_probability == pytest.approx(result.success_probability, abs=1e-12)
+    assert ev.entropy_nats == pytest.approx(result.entropy_nats, abs=1e-12)
+
+
+def test_example_dp_beats_the_optimized_last_2_controller():
+    """The paper's K = 2 controller at T = 5 cannot go below the DP for alpha = 1 (paper semantics)."""
+    problem = load_example("uav-ground-robot", goals="overlapping", semantics="paper")
+    dp = optimal_policy(problem.product, 5, controller_actions=problem.controller_actions)
+    found = exact.minimize_objective(problem.product, problem.controller(2), 5, options={"maxiter": 100})
+    assert dp.value <= found.fun + 1e-12
+
+
+def test_reached_nodes_and_prefixes():
+    problem = load_example("uav-ground-robot", goals="overlapping", semantics="authors-code")
+    result = optimal_policy(problem.product, 3, objective="success", controller_actions=problem.controller_actions)
+    reached = result.reached()
+    assert reached[0] == {"t": 0, "node": 0, "action": result.actions[int(result.decisions[0][0])],
+                          "probability": 1.0, "prefix": []}
+    for t in range(result.graph.convention.decisions(3)):
+        layer = [r for r in reached if r["t"] == t]
+        assert sum(r["probability"] for r in layer) == pytest.approx(1.0, abs=1e-12)
+        assert all(len(r["prefix"]) == t for r in layer)
+        for r in layer:  # each prefix follows the policy's own decisions
+            assert r["action"] == result.actions[int(result.decisions[t][r["node"]])]
+
+
+def test_bad_arguments_are_named():
+    product = one_step_model()
+    with pytest.raises(InvalidArgument, match="unknown objective 'fast'"):
+        optimal_policy(product, 0, objective="fast")
+    with pytest.raises(InvalidArgument, match="alpha must be a finite number"):
+        optimal_policy(product, 0, alpha=math.nan)
+    with pytest.raises(InvalidArgument, match="controller action 'jump' is not an action"):
+        optimal_policy(product, 0, controller_actions=("jump",))
+    with pytest.raises(InvalidArgument, match="horizon must be a whole number"):
+        optimal_policy(product, -1)
+    with pytest.raises(InvalidArgument, match="not the belief graph"):
+        optimal_policy(product, 0, graph=belief_graph(product, 0, controller_actions=("peek",)))
+    with pytest.raises(InvalidArgument, match="needs a RationalProduct"):
+        optimal_success_rational(product, 0)
