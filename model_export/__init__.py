@@ -13,13 +13,13 @@ Writers (text in, text out)
     dtmc_drn, pomdp_drn                                                     model_export.drn
 Storm
     StormModel, build_model                                                 model_export.storm
-    StormBounds, storm_bounds                                               model_export.bounds
+    StormBounds, storm_bounds, BeliefBounds, belief_bounds                  model_export.bounds
     Comparison, CrossCheck, crosscheck                                      model_export.checks
 Errors
     ExportError, StormFailure                                               model_export.errors
 """
 
-from .bounds import StormBounds, storm_bounds
+from .bounds import BeliefBounds, StormBounds, belief_bounds, storm_bounds
 from .chain import InducedDTMC, forward_probabilities, induced_dtmc, is_absorbing
 from .checks import Comparison, CrossCheck, crosscheck
 from .drn import dtmc_drn, pomdp_drn
@@ -30,7 +30,7 @@ from .storm import StormModel, build_model
 from .tables import FloatTables, decimal_fraction, decimal_product, float_tables
 
 __all__ = [
-    "Comparison", "CrossCheck", "ExportError", "FloatTables", "InducedDTMC", "SplitPOMDP", "StormBounds",
+    "BeliefBounds", "belief_bounds", "Comparison", "CrossCheck", "ExportError", "FloatTables", "InducedDTMC", "SplitPOMDP", "StormBounds",
     "StormFailure", "StormModel", "build_model", "crosscheck", "decimal_fraction", "decimal_product", "dtmc_drn",
     "dtmc_prism", "float_tables", "forward_probabilities", "induced_dtmc", "is_absorbing", "pomdp_drn",
     "pomdp_prism", "split_pomdp", "storm_bounds",

@@ -15,6 +15,10 @@ observe-last convention's last decision does not move):
   took 31 s at T = 5 and 199 s at T = 6 on the paper's example (0.03 s and 0.05 s in floats, same values to 1e-15).
 
 So ``P_theta(W_T = 1) <= observation_based <= fully_observable`` for every theta.
+
+:func:`belief_bounds` brackets the observation-based optimum itself (the belief DP of :mod:`exact.optimum` must lie
+inside): Storm's belief unfolding is a lower bound (the value of a policy it found; the optimum when the exploration
+completes) and its belief discretization (Freudenthal triangulation at a resolution) an upper bound.
 """
 
 from __future__ import annotations
@@ -58,6 +62,38 @@ class StormBounds:
             "belief_states": self.belief_states,
             "pomdp_states": self.pomdp_states,
         }
+
+
+@dataclass(frozen=True)
+class BeliefBounds:
+    """:func:`belief_bounds` at ``horizon``: ``lower`` (belief unfolding; ``lower_complete`` when its exploration
+    completed, then it is the optimum) and ``upper`` (belief discretization at ``resolution``), floats; the sizes of
+    the two belief MDPs Storm built."""
+
+    horizon: int
+    lower: float
+    lower_complete: bool
+    lower_beliefs: int
+    upper: float
+    resolution: int
+    upper_beliefs: int
+
+    def to_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+def belief_bounds(product: ProductPOMDP, actions: tuple[str, ...], horizon: int, *, resolution: int = 2,
+                  max_exploration_time: int = BELIEF_EXPLORATION_SECONDS) -> BeliefBounds:
+    """Storm's lower and upper bounds (module docstring) on max P(W_T = 1) over the observation-based policies
+    choosing among ``actions``, on the split POMDP unrolled to ``horizon`` (floats; Storm's default environment)."""
+    pomdp = split_pomdp(product, actions, horizon=horizon)
+    model = build_model(pomdp_drn(pomdp), "drn", exact=False, pomdp=True)
+    formula = f'Pmax=? [F ("read" & {label_atom("final", pomdp.labels["final"])})]'
+    lower, complete, lower_beliefs = model.belief_unfolding(formula, max_exploration_time=max_exploration_time)
+    upper, _, upper_beliefs = model.belief_discretization(formula, resolution=resolution)
+    return BeliefBounds(horizon=int(horizon), lower=float(lower), lower_complete=complete,
+                        lower_beliefs=lower_beliefs, upper=float(upper), resolution=int(resolution),
+                        upper_beliefs=upper_beliefs)
 
 
 def storm_bounds(

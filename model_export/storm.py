@@ -70,6 +70,16 @@ class StormModel:
             raise StormFailure(f"Storm's belief unfolding failed on {formula}: {err}") from err
         return self._value(result.value), bool(result.completed_exploration), int(result.statistics.belief_mdp_states)
 
+    def belief_discretization(self, formula: str, *, resolution: int) -> tuple[Number, bool, int]:
+        """Storm's belief discretization (Freudenthal triangulation at ``resolution``) of a POMDP for an unbounded
+        ``Pmax`` formula: (value, whether the exploration of the discretized MDP completed, its number of states).
+        The value is an upper bound of the optimum over observation-based policies."""
+        try:
+            result = stormpy.pomdp.verify_with_belief_discretization(self.model, self._property(formula), resolution)
+        except _STORM_ERRORS as err:
+            raise StormFailure(f"Storm's belief discretization failed on {formula}: {err}") from err
+        return self._value(result.value), bool(result.completed_exploration), int(result.statistics.belief_mdp_states)
+
     def _initial_state(self) -> int:
         initial = list(self.model.initial_states)
         if len(initial) != 1:

@@ -266,3 +266,24 @@ def test_bad_arguments_are_named():
         optimal_policy(product, 0, graph=belief_graph(product, 0, controller_actions=("peek",)))
     with pytest.raises(InvalidArgument, match="needs a RationalProduct"):
         optimal_success_rational(product, 0)
+
+
+@pytest.mark.parametrize("semantics", ["paper", "authors-code"])
+def test_storm_belief_bounds_bracket_the_success_optimum(semantics):
+    """Storm's belief unfolding (lower; complete, so the optimum) and discretization (upper) on the split POMDP
+    unrolled to T: the DP lies between them (to 1e-9: Storm iterates in floats), equals the completed unfolding, and
+    the fully observable value iteration equals Storm's exact MDP Pmax on the same unrolled model."""
+    from model_export import belief_bounds, storm_bounds
+
+    problem = load_example("uav-ground-robot", goals="overlapping", semantics=semantics)
+    actions = problem.controller_actions
+    for horizon in (3, 5):
+        dp = optimal_policy(problem.product, horizon, objective="success", controller_actions=actions).value
+        for resolution in (2, 4):
+            storm = belief_bounds(problem.product, actions, horizon, resolution=resolution)
+            assert storm.lower_complete
+            assert storm.lower - 1e-9 <= dp <= storm.upper + 1e-9
+            assert dp == pytest.approx(storm.lower, abs=1e-9)
+        mdp = storm_bounds(problem.product, actions, horizon, tables=problem.exact_product(), belief=False)
+        assert mdp.exact and fully_observable_success(problem.exact_product(), horizon,
+                                                      controller_actions=actions) == mdp.fully_observable
