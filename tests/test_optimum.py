@@ -11,6 +11,7 @@ Pmax, docs/storm.md); by hand on a one-step model.
 from __future__ import annotations
 
 import itertools
+import json
 import math
 from fractions import Fraction
 
@@ -287,3 +288,41 @@ def test_storm_belief_bounds_bracket_the_success_optimum(semantics):
         mdp = storm_bounds(problem.product, actions, horizon, tables=problem.exact_product(), belief=False)
         assert mdp.exact and fully_observable_success(problem.exact_product(), horizon,
                                                       controller_actions=actions) == mdp.fully_observable
+
+
+def run_cli(capsys, *argv):
+    from exact.cli import main
+
+    assert main(list(argv)) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def test_cli_optimum_json_gap_and_policy_file(capsys, tmp_path):
+    """The command's numbers are the library's; the gap is the optimum minus what the optimizer reaches, >= 0;
+    policy.json lists the reached nodes, whose prefixes replay the policy's decisions."""
+    out = run_cli(capsys, "optimum", "--semantics", "authors-code", "--horizon", "3", "--objective", "success",
+                  "--memory", "1", "--starts", "2", "--exact", "--json", "--out", str(tmp_path))
+    problem = load_example("uav-ground-robot", semantics="authors-code")
+    want = optimal_policy(problem.product, 3, objective="success", controller_actions=problem.controller_actions)
+    assert out["value"] == want.value and out["nodes"] == want.nodes
+    assert Fraction(out["success_optimum_exact"]) == optimal_success_rational(
+        problem.exact_product(), 3, controller_actions=problem.controller_actions).value
+    found = exact.maximize_success(problem.product, problem.controller(1), 3, starts=2, seed=0)
+    assert out["controller"]["value"] == pytest.approx(found.success_probability, abs=1e-12)
+    assert out["controller"]["gap"] == pytest.approx(want.value - found.success_probability, abs=1e-12)
+    assert out["controller"]["gap"] >= -1e-12
+    policy = json.loads((tmp_path / "policy.json").read_text())
+    assert policy["nodes"] == json.loads(json.dumps(want.reached()))
+    assert json.loads((tmp_path / "optimum.json").read_text()) == out
+
+
+def test_cli_optimum_table_and_errors(capsys):
+    from exact.cli import main
+
+    assert main(["optimum", "--horizon", "2"]) == 0
+    text = capsys.readouterr().out
+    assert "over all observation-based controllers" in text and "fully observ." in text
+    assert main(["optimum", "--horizon", "2", "--starts", "0"]) == 2
+    assert "--starts must be a whole number >= 1; got 0" in capsys.readouterr().err
+    assert main(["optimum", "--horizon", "2", "--theta", "x.npy"]) == 2
+    assert "--theta does not apply to optimum" in capsys.readouterr().err

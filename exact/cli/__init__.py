@@ -17,7 +17,7 @@ from ..errors import EnumerationTooLarge, ExactError
 
 #: Subcommand modules, in the order ``--help`` lists them. A module in this list whose file does not exist (yet) is
 #: skipped; one that exists but fails to import raises, as it should.
-COMMAND_MODULES = ("evaluate", "optimize", "reproduce", "export", "crosscheck", "dfa")
+COMMAND_MODULES = ("evaluate", "optimize", "optimum", "reproduce", "export", "crosscheck", "dfa")
 
 
 def commands() -> list:

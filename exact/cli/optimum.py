@@ -1,0 +1,107 @@
+"""``exact-perception optimum``: the best any observation-based controller can do (the belief DP of
+:mod:`exact.optimum`), the fully observable bound on P, and, with ``--memory K``, the best last-K controller the
+optimizer finds (``--starts N`` multi-start) and its gap to the optimum. ``--exact`` adds max P as a fraction;
+``--out DIR`` writes ``optimum.json`` and ``policy.json`` (each belief node the optimal policy reaches: its action,
+its probability and an observation-action prefix that reaches it)."""
+
+from __future__ import annotations
+
+import json
+
+from ..optimize import maximize_success, minimize_entropy, minimize_objective
+from ..optimum import OBJECTIVES, fully_observable_success, optimal_policy, optimal_success_rational
+from .common import Settings, UsageError, add_problem_options, engine_options, write_json
+
+#: What each objective optimises, for the table.
+LABELS = {"combined": "min H - alpha P", "success": "max P(W_T = 1)", "entropy": "min H(Z_T | Y)"}
+
+
+def register(sub) -> None:
+    p = sub.add_parser("optimum", help="the optimum over all observation-based controllers (belief DP), the fully "
+                                       "observable bound, and the gap of the best last-K controller")
+    add_problem_options(p)
+    p.add_argument("--objective", choices=OBJECTIVES, default="combined",
+                   help="combined: min H - alpha P (default); success: max P(W_T = 1); entropy: min H(Z_T | Y)")
+    p.add_argument("--starts", type=int, default=1, help="with --memory K: starts of the last-K optimizer")
+    p.add_argument("--seed", type=int, default=0, help="seed of the optimizer's random starts (default 0)")
+    p.add_argument("--exact", action="store_true", help="also max P over all controllers as an exact fraction "
+                                                        "(needs rational model data)")
+    p.set_defaults(handler=run)
+
+
+def best_last_k(s: Settings, objective: str, args) -> dict:
+    """The optimizer's best last-K controller for ``objective``: its value, H, P."""
+    common = dict(starts=args.starts, seed=args.seed, entropy_unit=args.entropy_unit,
+                  max_nodes=engine_options(args)["max_nodes"])
+    pr = s.problem
+    if objective == "combined":
+        found = minimize_objective(pr.product, s.controller, s.horizon, alpha=s.alpha, **common)
+        value = found.fun
+    elif objective == "success":
+        found = maximize_success(pr.product, s.controller, s.horizon, **common)
+        value = found.success_probability
+    else:
+        found = minimize_entropy(pr.product, s.controller, s.horizon, **common)
+        value = found.entropy
+    ev = found.evaluation
+    return {"memory": s.memory, "starts": args.starts, "seed": args.seed, "value": float(value),
+            "entropy_bits": ev.entropy_bits, "success_probability": ev.success_probability,
+            "success": bool(found.success), "message": str(found.message)}
+
+
+def run(args) -> int:
+    if args.starts < 1:
+        raise UsageError(f"--starts must be a whole number >= 1; got {args.starts}")
+    if args.seed < 0:
+        raise UsageError(f"--seed must be a whole number >= 0; got {args.seed}")
+    if args.theta is not None:
+        raise UsageError("--theta does not apply to optimum (it optimises over all controllers)")
+    s = Settings(args)
+    pr = s.problem
+    actions = pr.controller_actions
+    result = optimal_policy(pr.product, s.horizon, objective=args.objective, alpha=s.alpha,
+                            entropy_unit=args.entropy_unit, controller_actions=actions,
+                            max_nodes=engine_options(args)["max_nodes"])
+    payload = {"problem": pr.name, "product_states": pr.product.n_states, **result.to_dict(),
+               "fully_observable_success": fully_observable_success(pr.product, s.horizon,
+                                                                    controller_actions=actions)}
+    if args.exact:
+        exact_product = pr.exact_product()
+        rational = optimal_success_rational(exact_product, s.horizon, controller_actions=actions)
+        payload["success_optimum_exact"] = str(rational.value)
+        payload["fully_observable_success_exact"] = str(fully_observable_success(exact_product, s.horizon,
+                                                                                 controller_actions=actions))
+    if args.memory is not None:
+        found = best_last_k(s, args.objective, args)
+        better = 1.0 if args.objective == "success" else -1.0  # +1: larger is better
+        found["gap"] = better * (result.value - found["value"])
+        payload["controller"] = found
+    if args.out is not None:
+        write_json(args.out / "optimum.json", payload)
+        write_json(args.out / "policy.json", {"actions": list(result.actions), "horizon": result.horizon,
+                                              "convention": result.convention.value, "nodes": result.reached()})
+    if args.json:
+        print(json.dumps(payload))
+        return 0
+    unit = args.entropy_unit
+    lines = [
+        f"problem        {pr.name} ({pr.product.n_states} product states, {result.convention.value})",
+        f"settings       T = {s.horizon}, objective {LABELS[args.objective]}"
+        + (f", alpha = {s.alpha:g}" if args.objective == "combined" else "") + f", H in {unit}",
+        f"optimum        {result.value:.12f}   over all observation-based controllers (belief DP, "
+        f"{result.nodes} belief nodes)",
+        f"  its H, P     H = {result.entropy:.12f} {unit}, P(W_T = 1) = {result.success_probability:.12f}",
+        f"fully observ.  max P(W_T = 1) = {payload['fully_observable_success']:.12f}   (a policy that sees the state)",
+    ]
+    if args.exact:
+        lines.append(f"exact          max P(W_T = 1) = {payload['success_optimum_exact']} over observation-based "
+                     f"controllers, {payload['fully_observable_success_exact']} fully observable")
+    if args.memory is not None:
+        c = payload["controller"]
+        lines.append(f"last-{c['memory']} best    {c['value']:.12f}   (H = {c['entropy_bits']:.6f} bits, "
+                     f"P = {c['success_probability']:.6f}; {c['starts']} start(s), seed {c['seed']})")
+        lines.append(f"gap            {c['gap']:.3g}   (how far the last-{c['memory']} controller is from the optimum)")
+    if args.out is not None:
+        lines.append(f"written        {args.out}/optimum.json, policy.json")
+    print("\n".join(lines))
+    return 0
