@@ -25,6 +25,7 @@ from exact import evaluate, load_example
 from exact.errors import InvalidArgument
 from exact.optimum import (TIE_TOLERANCE, belief_graph, entropy_lower_bound, fully_observable_success,
                            optimal_policy, optimal_success_rational)
+from exact.policy import TabularController, last_observations_controller
 from exact.product import ProductPOMDP
 from exact.result import TimeConvention
 from exact.testing.strategies import controllers, parameters, product_pomdps, products
@@ -326,3 +327,36 @@ def test_cli_optimum_table_and_errors(capsys):
     assert "--starts must be a whole number >= 1; got 0" in capsys.readouterr().err
     assert main(["optimum", "--horizon", "2", "--theta", "x.npy"]) == 2
     assert "--theta does not apply to optimum" in capsys.readouterr().err
+
+
+def reveal_or_goal_model() -> ProductPOMDP:
+    """A hidden coin (secret = heads, 1/2 each), one decision (transition-last, T = 1) among ``reveal`` (shows the
+    coin, never reaches F), ``goal`` (shows nothing, reaches F surely) and ``half`` (shows nothing, reaches F with
+    probability 1/2). By hand, the deterministic (P, H bits) points are (0, 0), (1, 1) and (1/2, 1)."""
+    states = ("h0", "t0", "h1", "t1")  # coin, and whether the state is in F
+    reveal = np.array([[1, 0, 0, 0], [0, 1, 0, 0], [1, 0, 0, 0], [0, 1, 0, 0]], float)
+    goal = np.array([[0, 0, 1, 0], [0, 0, 0, 1], [0, 0, 1, 0], [0, 0, 0, 1]], float)
+    half = (reveal + goal) / 2
+    shows = np.array([[1, 0, 0], [0, 1, 0], [1, 0, 0], [0, 1, 0]], float)  # observations h, t, n
+    blind = np.array([[0, 0, 1]] * 4, float)
+    return ProductPOMDP(states=states, actions=("reveal", "goal", "half"), observations=("h", "t", "n"),
+                        transition=(reveal, goal, half), emission=np.array([shows, blind, blind]),
+                        initial=np.array([0.5, 0.5, 0, 0]), final=np.array([False, False, True, True]),
+                        secret=np.array([True, False, True, False]), convention="transition-last")
+
+
+def test_lagrangian_bound_is_loose_for_deterministic_and_met_by_randomised_controllers():
+    """By hand: the envelope of (0, 0) and (1, 1) gives min H s.t. P >= 1/2 >= 1/2 bit; every deterministic policy
+    with P >= 1/2 has H = 1 bit (goal or half: the coin stays hidden), so the bound is loose by 1/2 bit for them;
+    reveal or goal with probability 1/2 each reaches (1/2, 1/2) exactly (the action shows which was drawn)."""
+    product = reveal_or_goal_model()
+    bound = entropy_lower_bound(product, 1)
+    assert bound.vertices == ((0.0, 0.0), (1.0, pytest.approx(1.0, abs=1e-15)))
+    assert bound.at(0.5) == pytest.approx(0.5, abs=1e-15)
+    deterministic = [(p, h / LN2) for h, p in policy_values(product, 1)]
+    assert sorted(deterministic) == [(0.0, 0.0), (0.5, pytest.approx(1.0)), (1.0, pytest.approx(1.0))]
+    assert min(h for p, h in deterministic if p >= 0.5) == pytest.approx(1.0, abs=1e-15)
+    mixed = TabularController(last_observations_controller(product.observations, product.actions, 0),
+                              [(Fraction(1, 2), Fraction(1, 2), Fraction(0))])
+    ev = evaluate(product, mixed, mixed.zero_parameters(), 1)
+    assert (ev.success_probability, ev.entropy_bits) == (pytest.approx(0.5, abs=1e-15), pytest.approx(0.5, abs=1e-15))
