@@ -16,25 +16,15 @@ H - P (alpha = 1) and of P alone, beside the best last-K controllers (K = 0..max
 from __future__ import annotations
 
 import argparse
-import time
-import tracemalloc
 
 import numpy as np
+from exact_engine import best_time, peak_memory  # the sibling script's timers (warm-up, best of repeats)
 
 from exact import evaluate, load_example, maximize_success, minimize_objective
 from exact.optimum import belief_graph, optimal_policy
 
 SETTINGS = [(g, s) for s in ("paper", "authors-code") for g in ("overlapping", "disjoint")]
 TARGET_T10_SECONDS = 2.0
-
-
-def best_time(fn, repeats: int) -> float:
-    best = float("inf")
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
 
 
 def timings(max_horizon: int, repeats: int) -> None:
@@ -56,10 +46,7 @@ def timings(max_horizon: int, repeats: int) -> None:
             graph = belief_graph(problem.product, horizon, controller_actions=actions, max_nodes=None)
             pass_seconds = best_time(lambda: optimal_policy(problem.product, horizon, controller_actions=actions,
                                                             graph=graph), runs)
-            tracemalloc.start()
-            result = dp()
-            peak = tracemalloc.get_traced_memory()[1] / 2**20
-            tracemalloc.stop()
+            peak, result = peak_memory(dp)
             evaluation = best_time(lambda: evaluate(problem.product, controller, theta, horizon, max_nodes=None), runs)
             print(f"| {semantics} | {horizon} | {result.nodes:,} | {seconds:.3f} | {pass_seconds:.3f} | {peak:.1f} "
                   f"| {evaluation:.3f} | {seconds / evaluation:.2f} |")
