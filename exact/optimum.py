@@ -362,6 +362,12 @@ class EntropyLowerBound:
             return math.inf
         return float(np.interp(p, ps, hs))
 
+    def achieved(self, p: float) -> float:
+        """The least H of a vertex with P >= p (``inf`` if none): a deterministic belief policy reaches it, so the
+        optimum of min H s.t. P >= p, over deterministic and randomised controllers alike, lies in
+        [:meth:`at`, :meth:`achieved`]."""
+        return min((h for q, h in self.vertices if q >= p - TIE_TOLERANCE), default=math.inf)
+
 
 def entropy_lower_bound(product: ProductPOMDP, horizon: int, *, entropy_unit: str = "bits",
                         controller_actions: Sequence[str] | None = None,

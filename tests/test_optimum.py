@@ -174,7 +174,8 @@ def test_entropy_lower_bound_is_below_every_constrained_deterministic_optimum(ca
     bound = entropy_lower_bound(product, horizon)
     values = [(p, h / LN2) for h, p in policy_values(product, horizon)]
     for p in sorted({p for p, _ in values}):
-        assert bound.at(p) <= min(h for q, h in values if q >= p - 1e-13) + 1e-10
+        best = min(h for q, h in values if q >= p - 1e-13)
+        assert bound.at(p) <= best + 1e-10 <= bound.achieved(p) + 2e-10
     for p, h in bound.vertices:
         assert min(hh for q, hh in values if q >= p - 1e-12) == pytest.approx(h, abs=1e-10)
     assert bound.at(max(p for p, _ in values) + 1e-6) == math.inf
@@ -352,7 +353,7 @@ def test_lagrangian_bound_is_loose_for_deterministic_and_met_by_randomised_contr
     product = reveal_or_goal_model()
     bound = entropy_lower_bound(product, 1)
     assert bound.vertices == ((0.0, 0.0), (1.0, pytest.approx(1.0, abs=1e-15)))
-    assert bound.at(0.5) == pytest.approx(0.5, abs=1e-15)
+    assert bound.at(0.5) == pytest.approx(0.5, abs=1e-15) and bound.achieved(0.5) == pytest.approx(1.0, abs=1e-15)
     deterministic = [(p, h / LN2) for h, p in policy_values(product, 1)]
     assert sorted(deterministic) == [(0.0, 0.0), (0.5, pytest.approx(1.0)), (1.0, pytest.approx(1.0))]
     assert min(h for p, h in deterministic if p >= 0.5) == pytest.approx(1.0, abs=1e-15)
@@ -360,3 +361,21 @@ def test_lagrangian_bound_is_loose_for_deterministic_and_met_by_randomised_contr
                               [(Fraction(1, 2), Fraction(1, 2), Fraction(0))])
     ev = evaluate(product, mixed, mixed.zero_parameters(), 1)
     assert (ev.success_probability, ev.entropy_bits) == (pytest.approx(0.5, abs=1e-15), pytest.approx(0.5, abs=1e-15))
+
+
+def test_cli_constrained_entropy_bound_brackets(capsys):
+    """--objective entropy --min-success p: the Lagrangian bound and the vertex a deterministic policy reaches are
+    the library's; above the largest P there is no controller (null in JSON)."""
+    out = run_cli(capsys, "optimum", "--horizon", "4", "--objective", "entropy", "--min-success", "0.4", "--json")
+    problem = load_example("uav-ground-robot")
+    bound = entropy_lower_bound(problem.product, 4, controller_actions=problem.controller_actions)
+    assert (out["value"], out["achieved"]) == (bound.at(0.4), bound.achieved(0.4))
+    assert out["value"] <= out["achieved"] and out["envelope"] == [list(v) for v in bound.vertices]
+    assert out["unconstrained_value"] == optimal_policy(problem.product, 4, objective="entropy",
+                                                        controller_actions=problem.controller_actions).value
+    none = run_cli(capsys, "optimum", "--horizon", "4", "--objective", "entropy", "--min-success", "0.99", "--json")
+    assert none["value"] is None and none["achieved"] is None
+    from exact.cli import main
+
+    assert main(["optimum", "--min-success", "0.5"]) == 2
+    assert "--min-success needs --objective entropy" in capsys.readouterr().err

@@ -1,15 +1,19 @@
 """``exact-perception optimum``: the best any observation-based controller can do (the belief DP of
 :mod:`exact.optimum`), the fully observable bound on P, and, with ``--memory K``, the best last-K controller the
-optimizer finds (``--starts N`` multi-start) and its gap to the optimum. ``--exact`` adds max P as a fraction;
+optimizer finds (``--starts N`` multi-start) and its gap to the optimum. ``--objective entropy --min-success p``:
+the constrained form min H s.t. P >= p, with the Lagrangian lower bound over all controllers (the convex envelope,
+:func:`exact.optimum.entropy_lower_bound`) in place of the optimum. ``--exact`` adds max P as a fraction;
 ``--out DIR`` writes ``optimum.json`` and ``policy.json`` (each belief node the optimal policy reaches: its action,
 its probability and an observation-action prefix that reaches it)."""
 
 from __future__ import annotations
 
 import json
+import math
 
-from ..optimize import maximize_success, minimize_entropy, minimize_objective
-from ..optimum import OBJECTIVES, fully_observable_success, optimal_policy, optimal_success_rational
+from ..optimize import FEASIBILITY_TOLERANCE, maximize_success, minimize_entropy, minimize_objective
+from ..optimum import (OBJECTIVES, entropy_lower_bound, fully_observable_success, optimal_policy,
+                       optimal_success_rational)
 from .common import Settings, UsageError, add_problem_options, engine_options, write_json
 
 #: What each objective optimises, for the table.
@@ -22,11 +26,23 @@ def register(sub) -> None:
     add_problem_options(p)
     p.add_argument("--objective", choices=OBJECTIVES, default="combined",
                    help="combined: min H - alpha P (default); success: max P(W_T = 1); entropy: min H(Z_T | Y)")
+    p.add_argument("--min-success", type=float, metavar="P",
+                   help="with --objective entropy: min H s.t. P(W_T = 1) >= P; the bound is the Lagrangian one")
     p.add_argument("--starts", type=int, default=1, help="with --memory K: starts of the last-K optimizer")
     p.add_argument("--seed", type=int, default=0, help="seed of the optimizer's random starts (default 0)")
     p.add_argument("--exact", action="store_true", help="also max P over all controllers as an exact fraction "
                                                         "(needs rational model data)")
     p.set_defaults(handler=run)
+
+
+def json_ready(value):
+    """``value`` with every non-finite float as None (JSON has no infinity: an unreachable bound, an infeasible
+    run)."""
+    if isinstance(value, dict):
+        return {k: json_ready(v) for k, v in value.items()}
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
 
 
 def best_last_k(s: Settings, objective: str, args) -> dict:
@@ -41,8 +57,10 @@ def best_last_k(s: Settings, objective: str, args) -> dict:
         found = maximize_success(pr.product, s.controller, s.horizon, **common)
         value = found.success_probability
     else:
-        found = minimize_entropy(pr.product, s.controller, s.horizon, **common)
+        found = minimize_entropy(pr.product, s.controller, s.horizon, min_success=args.min_success, **common)
         value = found.entropy
+        if args.min_success is not None and found.constraint_violation > FEASIBILITY_TOLERANCE:
+            value = float("inf")  # the constraint is not met: no certificate to compare
     ev = found.evaluation
     return {"memory": s.memory, "starts": args.starts, "seed": args.seed, "value": float(value),
             "entropy_bits": ev.entropy_bits, "success_probability": ev.success_probability,
@@ -56,6 +74,9 @@ def run(args) -> int:
         raise UsageError(f"--seed must be a whole number >= 0; got {args.seed}")
     if args.theta is not None:
         raise UsageError("--theta does not apply to optimum (it optimises over all controllers)")
+    if args.min_success is not None and (args.objective != "entropy" or not 0 <= args.min_success <= 1):
+        raise UsageError(f"--min-success needs --objective entropy and a probability in [0, 1]; got objective "
+                         f"{args.objective}, {args.min_success}")
     s = Settings(args)
     pr = s.problem
     actions = pr.controller_actions
@@ -65,6 +86,12 @@ def run(args) -> int:
     payload = {"problem": pr.name, "product_states": pr.product.n_states, **result.to_dict(),
                "fully_observable_success": fully_observable_success(pr.product, s.horizon,
                                                                     controller_actions=actions)}
+    if args.min_success is not None:
+        bound = entropy_lower_bound(pr.product, s.horizon, entropy_unit=args.entropy_unit, controller_actions=actions,
+                                    max_nodes=engine_options(args)["max_nodes"])
+        payload.update(min_success=args.min_success, unconstrained_value=result.value,
+                       value=bound.at(args.min_success), achieved=bound.achieved(args.min_success),
+                       envelope=[list(v) for v in bound.vertices])
     if args.exact:
         exact_product = pr.exact_product()
         rational = optimal_success_rational(exact_product, s.horizon, controller_actions=actions)
@@ -77,22 +104,29 @@ def run(args) -> int:
         found["gap"] = better * (result.value - found["value"])
         payload["controller"] = found
     if args.out is not None:
-        write_json(args.out / "optimum.json", payload)
+        write_json(args.out / "optimum.json", json_ready(payload))
         write_json(args.out / "policy.json", {"actions": list(result.actions), "horizon": result.horizon,
                                               "convention": result.convention.value, "nodes": result.reached()})
     if args.json:
-        print(json.dumps(payload))
+        print(json.dumps(json_ready(payload)))
         return 0
     unit = args.entropy_unit
     lines = [
         f"problem        {pr.name} ({pr.product.n_states} product states, {result.convention.value})",
         f"settings       T = {s.horizon}, objective {LABELS[args.objective]}"
-        + (f", alpha = {s.alpha:g}" if args.objective == "combined" else "") + f", H in {unit}",
-        f"optimum        {result.value:.12f}   over all observation-based controllers (belief DP, "
-        f"{result.nodes} belief nodes)",
+        + (f", alpha = {s.alpha:g}" if args.objective == "combined" else "")
+        + (f" s.t. P(W_T = 1) >= {args.min_success:g}" if args.min_success is not None else "") + f", H in {unit}",
+        f"{'unconstrained' if args.min_success is not None else 'optimum':<14} {result.value:.12f}   over all "
+        f"observation-based controllers (belief DP, {result.nodes} belief nodes)",
         f"  its H, P     H = {result.entropy:.12f} {unit}, P(W_T = 1) = {result.success_probability:.12f}",
         f"fully observ.  max P(W_T = 1) = {payload['fully_observable_success']:.12f}   (a policy that sees the state)",
     ]
+    if args.min_success is not None:
+        lines.append(f"bound          {payload['value']:.12f}   min H s.t. P >= {args.min_success:g} over all controllers "
+                     f"is at least this (Lagrangian: the envelope of {len(payload['envelope'])} vertices; exact for "
+                     f"randomised ones)")
+        lines.append(f"achieved       {payload['achieved']:.12f}   by a deterministic belief policy with P >= "
+                     f"{args.min_success:g} (an envelope vertex): the constrained optimum lies between the two")
     if args.exact:
         lines.append(f"exact          max P(W_T = 1) = {payload['success_optimum_exact']} over observation-based "
                      f"controllers, {payload['fully_observable_success_exact']} fully observable")
@@ -100,7 +134,8 @@ def run(args) -> int:
         c = payload["controller"]
         lines.append(f"last-{c['memory']} best    {c['value']:.12f}   (H = {c['entropy_bits']:.6f} bits, "
                      f"P = {c['success_probability']:.6f}; {c['starts']} start(s), seed {c['seed']})")
-        lines.append(f"gap            {c['gap']:.3g}   (how far the last-{c['memory']} controller is from the optimum)")
+        target = "the bound" if args.min_success is not None else "the optimum"
+        lines.append(f"gap            {c['gap']:.3g}   (how far the last-{c['memory']} controller is from {target})")
     if args.out is not None:
         lines.append(f"written        {args.out}/optimum.json, policy.json")
     print("\n".join(lines))
