@@ -12,8 +12,9 @@ Layout. Decision t has ``n_t`` nodes; each node has one *group* per available ac
 ``x * A + a`` (the row of psi). A non-last decision stores ``transition``, a CSR matrix (groups x next nodes) whose
 entry (g, c) is q of the edge from group g to child c (several observations may reach one merged child: one stored
 entry each, summed by every product), and ``edge_observation`` the observation of each stored entry (aligned with
-``transition.data``), so that a deterministic policy on the graph can name the child each observation leads to. The last decision stores, per group, the four sums over its observations o of, per unit mass of the
-parent: q H(Z_T | leaf) in nats, P(W_T = 1, o), P(Z_T = 1, o) and q (Prop. 4); and, for the authors' biased
+``transition.data``), so that a deterministic policy on the graph can name the child each observation leads to.
+The last decision stores, per group, the four sums over its observations o of, per unit mass of the parent:
+q H(Z_T | leaf) in nats, P(W_T = 1, o), P(Z_T = 1, o) and q (Prop. 4); and, for the authors' biased
 estimator (transition-last), the same H and W sums split by the memory x_T after the last observation.
 
 Evaluation at theta (:meth:`SequenceGraph.evaluate`): with p_g = psi(a_g | x_g),

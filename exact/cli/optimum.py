@@ -122,8 +122,8 @@ def run(args) -> int:
         f"fully observ.  max P(W_T = 1) = {payload['fully_observable_success']:.12f}   (a policy that sees the state)",
     ]
     if args.min_success is not None:
-        lines.append(f"bound          {payload['value']:.12f}   min H s.t. P >= {args.min_success:g} over all controllers "
-                     f"is at least this (Lagrangian: the envelope of {len(payload['envelope'])} vertices; exact for "
+        lines.append(f"bound          {payload['value']:.12f}   min H s.t. P >= {args.min_success:g} over all "
+                     f"controllers is at least this (Lagrangian: the envelope of {len(payload['envelope'])} vertices; exact for "
                      f"randomised ones)")
         lines.append(f"achieved       {payload['achieved']:.12f}   by a deterministic belief policy with P >= "
                      f"{args.min_success:g} (an envelope vertex): the constrained optimum lies between the two")
