@@ -379,3 +379,23 @@ def test_cli_constrained_entropy_bound_brackets(capsys):
 
     assert main(["optimum", "--min-success", "0.5"]) == 2
     assert "--min-success needs --objective entropy" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("goals", ["overlapping", "disjoint"])
+def test_published_figures_are_out_of_reach_under_paper_semantics(goals):
+    """The paper's published (H, P) at T = 5 (exact.reproduction.PAPER_FIGURES): under paper semantics no controller
+    of any memory has P >= the published P with H <= the published H (the Lagrangian bound is above it), and for
+    overlapping goals the published H - P is below the optimum; under authors-code semantics both are within
+    reach."""
+    from exact.reproduction import PAPER_FIGURES
+
+    published = PAPER_FIGURES[goals]
+    h, p = published["entropy_bits"], published["success_probability"]
+    for semantics, reachable in (("paper", False), ("authors-code", True)):
+        problem = load_example("uav-ground-robot", goals=goals, semantics=semantics)
+        actions = problem.controller_actions
+        bound = entropy_lower_bound(problem.product, 5, controller_actions=actions)
+        optimum = optimal_policy(problem.product, 5, controller_actions=actions).value
+        assert (bound.at(p) <= h) is reachable
+        if reachable or goals == "overlapping":
+            assert (optimum <= h - p) is reachable
