@@ -49,11 +49,12 @@ from typing import Sequence
 import numpy as np
 
 from .engines import single_blas_thread
-from .errors import InvalidArgument
+from .errors import EnumerationTooLarge, InvalidArgument
 from .graph import DEFAULT_MAX_NODES, SequenceGraph, compile_graph
 from .operators import check_engine_arguments
 from .policy import SoftmaxController, TabularController, last_observations_controller
 from .product import ProductPOMDP
+from .rational import DEFAULT_MAX_NODES as RATIONAL_MAX_NODES
 from .rational import RationalProduct
 from .result import LN2, TimeConvention
 
@@ -293,9 +294,11 @@ class RationalOptimum:
 
 
 def optimal_success_rational(product: RationalProduct, horizon: int, *,
-                             controller_actions: Sequence[str] | None = None) -> RationalOptimum:
+                             controller_actions: Sequence[str] | None = None,
+                             max_nodes: int | None = RATIONAL_MAX_NODES) -> RationalOptimum:
     """max P(W_T = 1) over all observation-based controllers in exact arithmetic: the DP of the module docstring
-    with objective ``"success"`` on exact beliefs (tuples of Fractions, merged when equal)."""
+    with objective ``"success"`` on exact beliefs (tuples of Fractions, merged when equal). ``max_nodes``: refuse
+    (:class:`~exact.errors.EnumerationTooLarge`) once more belief nodes have been expanded; ``None`` lifts it."""
     if not isinstance(product, RationalProduct):
         raise InvalidArgument(f"optimal_success_rational needs a RationalProduct (exact.rational_product, or "
                               f"Problem.exact_product()); got {type(product).__name__}")
@@ -306,6 +309,7 @@ def optimal_success_rational(product: RationalProduct, horizon: int, *,
     rows = [[dict(row) for row in per_action] for per_action in product.transition]
     final = product.final
     cache: list[dict] = [{} for _ in range(decisions)]
+    expanded = [0]
 
     def move(weighted: dict, a: int) -> dict:
         out: dict = {}
@@ -317,6 +321,12 @@ def optimal_success_rational(product: RationalProduct, horizon: int, *,
     def value(t: int, belief: tuple) -> Fraction:
         if belief in cache[t]:
             return cache[t][belief]
+        expanded[0] += 1
+        if max_nodes is not None and expanded[0] > max_nodes:
+            raise EnumerationTooLarge(
+                f"the rational belief DP at horizon {horizon} needs more than {max_nodes:,} exact belief nodes "
+                f"(reached at decision {t}); use a smaller horizon, the float optimum (optimal_policy), or raise "
+                f"max_nodes", estimate=expanded[0], budget=max_nodes)
         best = None
         for a in act:
             if t == decisions - 1:  # sum_o sum_F of the read vector = the F-mass of b (moved under transition-last)

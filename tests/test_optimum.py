@@ -22,7 +22,7 @@ from hypothesis import strategies as st
 
 import exact
 from exact import evaluate, load_example
-from exact.errors import InvalidArgument
+from exact.errors import EnumerationTooLarge, InvalidArgument
 from exact.optimum import (TIE_TOLERANCE, belief_graph, entropy_lower_bound, fully_observable_success,
                            optimal_policy, optimal_success_rational)
 from exact.policy import TabularController, last_observations_controller
@@ -269,6 +269,10 @@ def test_bad_arguments_are_named():
         optimal_policy(product, 0, graph=belief_graph(product, 0, controller_actions=("peek",)))
     with pytest.raises(InvalidArgument, match="needs a RationalProduct"):
         optimal_success_rational(product, 0)
+    problem = load_example("uav-ground-robot")
+    with pytest.raises(EnumerationTooLarge, match="more than 10 exact belief nodes"):
+        optimal_success_rational(problem.exact_product(), 5, controller_actions=problem.controller_actions,
+                                 max_nodes=10)
 
 
 @pytest.mark.parametrize("semantics", ["paper", "authors-code"])
@@ -399,3 +403,19 @@ def test_published_figures_are_out_of_reach_under_paper_semantics(goals):
         assert (bound.at(p) <= h) is reachable
         if reachable or goals == "overlapping":
             assert (optimum <= h - p) is reachable
+
+
+def test_a_saved_belief_graph_keeps_the_edge_observations(tmp_path):
+    """The DP on a belief graph saved and read back (exact.graph.load_graph) gives the same decisions and a policy
+    whose memory update is the same (the edges' observations are stored)."""
+    problem = load_example("uav-ground-robot", semantics="authors-code")
+    actions = problem.controller_actions
+    graph = belief_graph(problem.product, 4, controller_actions=actions)
+    path = graph.save(tmp_path / "beliefs.npz")
+    loaded = exact.load_graph(path, problem.product, graph.controller)
+    assert all(np.array_equal(a.edge_observation, b.edge_observation)
+               for a, b in zip(graph.layers[:-1], loaded.layers[:-1]))
+    here = optimal_policy(problem.product, 4, objective="success", controller_actions=actions, graph=graph)
+    there = optimal_policy(problem.product, 4, objective="success", controller_actions=actions, graph=loaded)
+    assert all(np.array_equal(a, b) for a, b in zip(here.decisions, there.decisions))
+    np.testing.assert_array_equal(here.policy.memory_update, there.policy.memory_update)

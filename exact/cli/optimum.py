@@ -14,6 +14,7 @@ import math
 from ..optimize import FEASIBILITY_TOLERANCE, maximize_success, minimize_entropy, minimize_objective
 from ..optimum import (OBJECTIVES, entropy_lower_bound, fully_observable_success, optimal_policy,
                        optimal_success_rational)
+from ..rational import DEFAULT_MAX_NODES as RATIONAL_MAX_NODES
 from .common import Settings, UsageError, add_problem_options, engine_options, write_json
 
 #: What each objective optimises, for the table.
@@ -94,7 +95,8 @@ def run(args) -> int:
                        envelope=[list(v) for v in bound.vertices])
     if args.exact:
         exact_product = pr.exact_product()
-        rational = optimal_success_rational(exact_product, s.horizon, controller_actions=actions)
+        budget = None if args.force else (RATIONAL_MAX_NODES if args.max_nodes is None else args.max_nodes)
+        rational = optimal_success_rational(exact_product, s.horizon, controller_actions=actions, max_nodes=budget)
         payload["success_optimum_exact"] = str(rational.value)
         payload["fully_observable_success_exact"] = str(fully_observable_success(exact_product, s.horizon,
                                                                                  controller_actions=actions))
