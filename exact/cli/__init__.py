@@ -18,7 +18,8 @@ from ..errors import EnumerationTooLarge, ExactError
 
 #: Subcommand modules, in the order ``--help`` lists them. A module in this list whose file does not exist (yet) is
 #: skipped; one that exists but fails to import raises, as it should.
-COMMAND_MODULES = ("evaluate", "optimize", "front", "reproduce", "export", "crosscheck", "dfa", "importer")
+COMMAND_MODULES = ("evaluate", "optimize", "optimum", "front", "reproduce", "export", "crosscheck", "dfa",
+                   "importer")
 
 
 def commands() -> list:
