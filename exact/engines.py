@@ -27,6 +27,7 @@ from .enumeration import DEFAULT_MAX_SEQUENCES
 from .enumeration import evaluate as evaluate_tree
 from .errors import InvalidArgument
 from .graph import DEFAULT_MAX_NODES, compile_graph
+from .validation import shown, whole_number
 from .policy import FiniteStateController
 from .product import ProductPOMDP
 from .result import Evaluation, TimeConvention, product_convention
@@ -58,7 +59,10 @@ def evaluate(
     (merged only) is called with (layer, nodes) after each layer.
     """
     if engine not in ENGINES:
-        raise InvalidArgument(f"unknown engine {engine!r} (known: {', '.join(ENGINES)})")
+        raise InvalidArgument(f"unknown engine {shown(engine)} (known: {', '.join(ENGINES)})")
+    for name, budget in (("max_sequences", max_sequences), ("max_nodes", max_nodes)):
+        if budget is not None:
+            whole_number(budget, name, least=0)
     product_convention(product, convention)
     objective = dict(alpha=alpha, entropy_unit=entropy_unit, gradient=gradient)
     with single_blas_thread():

@@ -43,6 +43,8 @@ class Problem:
     def convention(self) -> TimeConvention:
         """The product's time convention (``product.convention``)."""
         return self.product.convention
+    #: the rows of the model (JSON paths in its file) that were divided by their sum (off from 1 within the tolerance)
+    renormalised: tuple[str, ...] = ()
 
     def exact_product(self):
         """The product's rational twin (:func:`exact.rational.rational_product`) from ``exact_model``, the exact

@@ -19,13 +19,13 @@ Here alpha_t(v) = P(v_t = v, o_{0:t-1} | a_{0:t-1}) is the forward vector of Pro
 from __future__ import annotations
 
 import math
-import numbers
 from dataclasses import dataclass
 from enum import Enum
 
 import numpy as np
 
 from .errors import InvalidArgument
+from .validation import horizon as validated_horizon, shown
 
 LN2 = math.log(2.0)
 
@@ -53,13 +53,9 @@ class TimeConvention(str, Enum):
         return t < decisions - 1 or self is TimeConvention.TRANSITION_LAST
 
     def check_horizon(self, horizon) -> int:
-        """``horizon`` as an int, refused (:class:`~exact.errors.InvalidArgument`) unless it is a whole number
-        >= :attr:`least_horizon`."""
-        if isinstance(horizon, bool) or not isinstance(horizon, numbers.Real) or not math.isfinite(horizon) \
-                or int(horizon) != horizon or horizon < self.least_horizon:
-            raise InvalidArgument(f"horizon must be a whole number >= {self.least_horizon} for {self.value}; "
-                                  f"got {horizon!r}")
-        return int(horizon)
+        """``horizon`` as an int, refused (:class:`~exact.errors.InvalidArgument`) unless it is a whole number from
+        :attr:`least_horizon` to :data:`exact.validation.MAX_HORIZON` (:func:`exact.validation.horizon`)."""
+        return validated_horizon(horizon, least=self.least_horizon, convention=self.value)
 
 
 def product_convention(product, convention=None) -> TimeConvention:
@@ -68,17 +64,23 @@ def product_convention(product, convention=None) -> TimeConvention:
     the same product under the other convention is another problem (docs/conventions.md)."""
     own = TimeConvention(product.convention)
     if convention is not None:
-        try:
-            stated = TimeConvention(convention)
-        except ValueError:
-            raise InvalidArgument(f"unknown convention {convention!r} (known: "
-                                  f"{', '.join(c.value for c in TimeConvention)})") from None
+        stated = time_convention(convention)
         if stated is not own:
             raise InvalidArgument(
                 f"convention={stated.value!r} contradicts the product's own convention {own.value!r}; the product "
                 f"carries its convention (give a product built with the one you mean, e.g. "
                 f"product.with_convention({stated.value!r}), or drop the argument)")
     return own
+
+
+def time_convention(value) -> TimeConvention:
+    """``value`` (a :class:`TimeConvention` or its string) as a TimeConvention; anything else raises
+    :class:`~exact.errors.InvalidArgument` naming the known ones."""
+    try:
+        return TimeConvention(value)
+    except (ValueError, TypeError):
+        known = ", ".join(repr(c.value) for c in TimeConvention)
+        raise InvalidArgument(f"convention must be one of {known}; got {shown(value)}") from None
 
 
 @dataclass(frozen=True)

@@ -314,9 +314,9 @@ def test_sampling_options_need_the_sampled_estimator(example):
         minimize_objective(pr.product, c, 2, samples=10, rng=0)
     with pytest.raises(InvalidArgument, match="estimator='sampled' needs method='fixed-step'"):
         minimize_objective(pr.product, c, 2, estimator="sampled")
-    with pytest.raises(Exception, match="samples must be a whole number >= 2"):
+    with pytest.raises(InvalidArgument, match="samples must be a whole number >= 2"):
         minimize_objective(pr.product, c, 2, estimator="sampled", samples=1, **fixed(1))
-    with pytest.raises(Exception, match="transition-last"):
+    with pytest.raises(InvalidArgument, match="transition-last"):
         minimize_objective(pr.product, c, 2, estimator="sampled", gradient="biased", **fixed(1))
 
 

@@ -12,9 +12,10 @@ import importlib
 import importlib.util
 import os
 import sys
+import traceback
 import warnings
 
-from ..errors import EnumerationTooLarge, ExactError
+from ..errors import EnumerationTooLarge, ExactError, InvalidArgument
 
 #: Subcommand modules, in the order ``--help`` lists them. A module in this list whose file does not exist (yet) is
 #: skipped; one that exists but fails to import raises, as it should.
@@ -48,9 +49,33 @@ def run(argv: list[str] | None = None) -> int:
 
 def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
     print(f"exact-perception: warning: {message}", file=sys.stderr)
+#: The library's argument names and the options that set them: an :class:`InvalidArgument` about one of them is
+#: reported with its option, since library messages do not know about the command line.
+ARGUMENT_OPTIONS = {
+    "horizon": "--horizon", "alpha": "--alpha", "memory length K": "--memory", "theta": "--theta",
+    "step": "--step", "iterations": "--iterations", "samples": "--samples", "digits": "--digits", "gtol": "--gtol",
+    "entropy_unit": "--entropy-unit", "rng": "--seed", "option step": "--step", "option maxiter": "--iterations",
+    "option gtol": "--gtol", "starts": "--starts", "seed": "--seed",
+}
+#: The line printed under the traceback of an error that is not one of the package's refusals.
+REPORT = ("exact-perception: internal error (a bug, not a problem with your input): please report it with the "
+          "command line and the traceback above")
+
+
+def error_message(err: Exception) -> str:
+    """The message of a refusal, with the command-line option of the library argument it names."""
+    text = str(err)
+    if isinstance(err, InvalidArgument):
+        for argument, option in ARGUMENT_OPTIONS.items():
+            if text.startswith(argument + " ") or text.startswith(argument + "["):
+                return f"{option}: {text}"
+    return text
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the command line; every refusal of the package (and an unreadable or unwritable path) prints
+    ``exact-perception: error: ...`` and returns 2; any other exception is a bug: its traceback is printed with
+    :data:`REPORT`, and 1 is returned."""
     try:
         with warnings.catch_warnings():
             warnings.showwarning = _show_warning  # library warnings (e.g. an import's) as one plain line
@@ -60,8 +85,20 @@ def main(argv: list[str] | None = None) -> int:
         if isinstance(err, EnumerationTooLarge):  # the library names its arguments; here they are flags
             hint = (" (on the command line: --max-nodes N for the merged engine, --max-sequences N for the tree "
                     "engine, --force to lift both; --gradient sampled for the sampled estimators)")
-        print(f"exact-perception: error: {err}{hint}", file=sys.stderr)
+        print(f"exact-perception: error: {error_message(err)}{hint}", file=sys.stderr)
         return 2
     except BrokenPipeError:  # the reader (e.g. `| head`) went away: not an error of ours
         sys.stderr = open(os.devnull, "w")
         return 0
+    except OSError as err:  # the file system refused (full disk, permissions): the environment, not a bug
+        where = f": {err.filename}" if err.filename else ""
+        print(f"exact-perception: error: {err.strerror or err}{where}", file=sys.stderr)
+        return 2
+    except MemoryError:
+        print("exact-perception: error: out of memory (lower --horizon or --memory, or the size budgets "
+              "--max-nodes / --max-sequences)", file=sys.stderr)
+        return 2
+    except Exception:
+        traceback.print_exc()
+        print(REPORT, file=sys.stderr)
+        return 1
