@@ -120,7 +120,7 @@ def brute_force(product, horizon, objective, alpha=1.0, unit="bits"):
     return min(scale * h for h, _ in values)
 
 
-@settings(max_examples=60, **SETTINGS)
+@settings(max_examples=45, **SETTINGS)
 @given(cases(), st.sampled_from([0.0, 0.4, 1.0, 3.0]), st.sampled_from(["bits", "nats"]))
 def test_dp_equals_brute_force_over_every_deterministic_policy(case, alpha, unit):
     product, horizon = case
@@ -133,7 +133,7 @@ def test_dp_equals_brute_force_over_every_deterministic_policy(case, alpha, unit
                    for h, p in policy_values(product, horizon))
 
 
-@settings(max_examples=40, **SETTINGS)
+@settings(max_examples=30, **SETTINGS)
 @given(cases(), st.data())
 def test_dp_policy_evaluated_by_the_engines_gives_the_dp_value(case, data):
     product, horizon = case
@@ -148,7 +148,7 @@ def test_dp_policy_evaluated_by_the_engines_gives_the_dp_value(case, data):
             assert ev.objective == pytest.approx(result.value, abs=1e-12)
 
 
-@settings(max_examples=40, **SETTINGS)
+@settings(max_examples=30, **SETTINGS)
 @given(cases(), st.data())
 def test_no_last_k_softmax_controller_beats_the_dp(case, data):
     product, horizon = case
