@@ -102,6 +102,7 @@ class OptimalPolicy:
     def policy(self) -> TabularController:
         """The optimal policy as a finite-state controller whose memory is the belief node reached (module
         docstring): memory names (t, n), 0/1 Fraction rows."""
+        self._check_edge_observations()
         offsets = np.cumsum([0] + [layer.n_nodes for layer in self.graph.layers])
         n_memory, n_obs = int(offsets[-1]), self.graph.product.n_observations
         update = np.repeat(np.arange(n_memory, dtype=np.intp)[:, None], n_obs, axis=1)
@@ -120,10 +121,16 @@ class OptimalPolicy:
                 for decisions in self.decisions for a in decisions.tolist()]
         return TabularController(memory, rows)
 
+    def _check_edge_observations(self) -> None:
+        if any(layer.edge_observation is None for layer in self.graph.layers[:-1]):
+            raise InvalidArgument("the belief graph has no edge observations (saved by an older version of "
+                                  "exact.graph); compile it again with belief_graph to name the policy's children")
+
     def reached(self) -> list[dict]:
         """The nodes the optimal policy reaches with positive probability, decision by decision: ``t``, ``node``,
         ``action`` (name), ``probability`` of reaching the node, and ``prefix``, one observation-action history
         that reaches it, as [[action, observation], ...] (the first in (node, observation) order)."""
+        self._check_edge_observations()
         product = self.graph.product
         layers = self.graph.layers
         out = []
