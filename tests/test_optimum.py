@@ -424,13 +424,13 @@ def test_a_saved_belief_graph_keeps_the_edge_observations(tmp_path):
 def test_a_graph_without_edge_observations_is_refused_by_name():
     """A belief graph saved before the edges' observations were stored (edge_observation None) still gives the
     optimum, but building the policy or the prefixes is refused with the reason."""
+    import copy
     from dataclasses import replace
 
     product = one_step_model()
     graph = belief_graph(product, 1)
-    old = exact.SequenceGraph(product, graph.controller, 1, [replace(layer, edge_observation=None) if k == 0 else
-                                                             layer for k, layer in enumerate(graph.layers)],
-                              np.ones(1), graph.fingerprint)
+    old = copy.copy(graph)  # the same graph, its first layer as an older file would load it
+    old.layers = [replace(layer, edge_observation=None) if k == 0 else layer for k, layer in enumerate(graph.layers)]
     result = optimal_policy(product, 1, objective="entropy", graph=old)
     assert result.value == 0.0
     for build in (lambda: result.policy, result.reached):
