@@ -1,7 +1,7 @@
 """Benchmark of the exact engine on the POMDPs stormpy ships (``stormpy.examples.files``), imported through
 :mod:`exact.formats.storm` with the tasks and secrets of docs/real-models.md.
 
-Run:  python benchmarks/real_models.py [--budget 20] [--max-horizon 30] [--memory 1 2]
+Run:  python benchmarks/real_models.py [--budget 20] [--max-horizon 30] [--memory 1 2] [--grid 40]
 
 For each model and memory K, T = 1, 2, ... until one evaluation (value and both gradients, merged engine, theta = 0)
 takes longer than ``--budget`` seconds: H(Z_T|Y) in bits, P(W_T = 1), sequences, merged nodes, seconds, and the
@@ -13,6 +13,7 @@ so.
 from __future__ import annotations
 
 import argparse
+import tempfile
 import time
 import tracemalloc
 import warnings
@@ -21,7 +22,7 @@ from pathlib import Path
 import stormpy.examples.files as storm_files
 
 from exact import evaluate
-from exact.errors import ExactError
+from exact.errors import EnumerationTooLarge, ExactError
 from exact.formats.storm import from_drn, from_prism
 
 FOLDER = Path(storm_files.prism_pomdp_maze).parent
@@ -35,6 +36,23 @@ MODELS = {
                                             labels={"goal": "goal", "west": "x=0"})),
     "maze.drn": (from_drn, dict(path=storm_files.drn_pomdp_maze, task="F goal", secret=None)),
 }
+
+
+#: A synthetic slippery grid (N x N states, 4 observations x + y mod 4), written to a temporary file by
+#: ``--grid N``: a model past the engine's DENSE_STATES, with beliefs of small support.
+GRID = """pomdp
+observables o endobservables
+const int N = {n};
+module grid
+  x : [0..N-1] init 0;
+  y : [0..N-1] init 0;
+  o : [0..3] init 0;
+  [e] true -> 0.8 : (x'=min(x+1,N-1)) & (o'=mod(min(x+1,N-1)+y,4)) + 0.2 : (y'=min(y+1,N-1)) & (o'=mod(x+min(y+1,N-1),4));
+  [n] true -> 0.8 : (y'=min(y+1,N-1)) & (o'=mod(x+min(y+1,N-1),4)) + 0.2 : (x'=min(x+1,N-1)) & (o'=mod(min(x+1,N-1)+y,4));
+  [w] true -> 0.9 : (x'=max(x-1,0)) & (o'=mod(max(x-1,0)+y,4)) + 0.1 : true;
+endmodule
+label "goal" = x=N-1 & y=N-1;
+"""
 
 
 def load(name: str):
@@ -62,7 +80,12 @@ def main() -> None:
     parser.add_argument("--budget", type=float, default=20.0, help="stop a series after a run this long (s)")
     parser.add_argument("--max-horizon", type=int, default=30)
     parser.add_argument("--memory", type=int, nargs="+", default=[1, 2])
+    parser.add_argument("--grid", type=int, metavar="N", help="also the synthetic N x N grid (GRID)")
     args = parser.parse_args()
+    if args.grid:
+        path = Path(tempfile.mkdtemp()) / f"grid{args.grid}.prism"
+        path.write_text(GRID.format(n=args.grid))
+        MODELS[path.name] = (from_prism, dict(path=path, task="F goal", secret="X X right", labels={"right": "x=1"}))
     print("| model | Storm states | our states | product states | K | T | H (bits) | P(W_T=1) | sequences | nodes "
           "| seconds | KB/node |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|")
@@ -76,7 +99,12 @@ def main() -> None:
             print(f"{sizes} 0 | - | refused: no action is available after every observation | | | | | |")
         for memory in args.memory:
             for horizon in range(1, args.max_horizon + 1):
-                ev, seconds, peak = measure(problem, memory, horizon)
+                try:
+                    ev, seconds, peak = measure(problem, memory, horizon)
+                except EnumerationTooLarge as err:  # the engine's own budget (e.g. its memory projection)
+                    tracemalloc.stop()
+                    print(f"{sizes} {memory} | {horizon} | refused: {err} | | | | | |", flush=True)
+                    break
                 print(f"{sizes} {memory} | {horizon} | {ev.entropy_bits:.6f} | {ev.success_probability:.6f} | "
                       f"{ev.sequences:.4g} | {ev.nodes} | {seconds:.3g} | {peak / 1024 / max(ev.nodes, 1):.2f} |",
                       flush=True)
