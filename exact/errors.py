@@ -1,7 +1,9 @@
 """Errors raised by the package.
 
-Every error derives from :class:`ExactError` and from :class:`ValueError`, so callers may catch either.
-Each message names the culprit (the state, action, row, field or proposition at fault).
+Every error derives from :class:`ExactError` and from :class:`ValueError`, so callers may catch either
+(:class:`InvalidArgument` also from :class:`TypeError`). Each message names the culprit (the state, action, row,
+field, argument or proposition at fault; a position in a formula). The catalogue, with an example message of each,
+is in ``docs/reliability.md``.
 """
 
 from __future__ import annotations
@@ -11,13 +13,13 @@ class ExactError(ValueError):
     """Base class of every error this package raises on purpose."""
 
 
+class InvalidArgument(ExactError, TypeError):
+    """An argument of a library call is wrong (a horizon that is not a whole number, a theta holding strings, ...),
+    as opposed to a malformed model; the message names the argument."""
+
+
 class InvalidModel(ExactError):
     """A labeled POMDP, product or controller is malformed (a row does not sum to 1, shapes disagree, ...)."""
-
-
-class InvalidArgument(ExactError, TypeError):
-    """An argument of a library call is malformed (a horizon that is not a whole number, an unknown option, a
-    convention that contradicts the product's); distinct from :class:`InvalidModel`, which is about models."""
 
 
 class InvalidAutomaton(ExactError):

@@ -16,10 +16,11 @@ import math
 
 import numpy as np
 
-from .errors import InvalidModel
+from .errors import InvalidArgument, InvalidModel
 from .policy import FiniteStateController
 from .product import ProductPOMDP
 from .result import TimeConvention, product_convention
+from .validation import real_number, shown
 
 #: Products with at most this many states use dense transition matrices in the engines.
 DENSE_STATES = 1024
@@ -59,19 +60,18 @@ def controller_action_indices(product: ProductPOMDP, controller: FiniteStateCont
 
 def check_engine_arguments(product, convention, horizon, alpha: float, entropy_unit: str,
                            gradient: str) -> tuple[TimeConvention, int]:
-    """The argument checks every engine shares; returns the product's convention (``convention``, if stated, must
-    agree: :func:`~exact.result.product_convention`) and the horizon as an int."""
+    """The argument checks every engine shares (:mod:`exact.validation`); returns the product's convention
+    (``convention``, if stated, must agree: :func:`~exact.result.product_convention`) and the horizon as an int."""
     convention = product_convention(product, convention)
     horizon = convention.check_horizon(horizon)
     if gradient not in ("true", "biased"):
-        raise InvalidModel(f"gradient must be 'true' or 'biased'; got {gradient!r}")
+        raise InvalidArgument(f"gradient must be 'true' or 'biased'; got {shown(gradient)}")
     if gradient == "biased" and convention is not TimeConvention.TRANSITION_LAST:
-        raise InvalidModel("gradient='biased' is the authors' estimator, defined for the transition-last convention "
-                           "(authors-code semantics) only")
+        raise InvalidArgument("gradient='biased' is the authors' estimator, defined for the transition-last "
+                              "convention (authors-code semantics) only")
     if entropy_unit not in ("bits", "nats"):
-        raise InvalidModel(f"entropy_unit must be 'bits' or 'nats'; got {entropy_unit!r}")
-    if not math.isfinite(alpha):
-        raise InvalidModel(f"alpha must be a finite number; got {alpha!r}")
+        raise InvalidArgument(f"entropy_unit must be 'bits' or 'nats'; got {shown(entropy_unit)}")
+    real_number(alpha, "alpha")
     return convention, horizon
 
 

@@ -44,6 +44,7 @@ from .graph import DEFAULT_MAX_NODES, SequenceGraph, compile_graph
 from .policy import FiniteStateController, TabularController
 from .product import ProductPOMDP
 from .result import Evaluation, product_convention
+from .validation import parameter_array, real_number, shown, whole_number
 
 #: The gradient methods of scipy.optimize.minimize that take an exact ``jac`` and need no Hessian.
 SCIPY_METHODS = ("L-BFGS-B", "BFGS", "CG", "Newton-CG", "SLSQP", "trust-constr")
@@ -77,6 +78,8 @@ START_SCALE = 2.0
 DEFAULT_SAMPLES = 1000
 #: Largest constraint violation a constrained result may have and still be reported a success.
 FEASIBILITY_TOLERANCE = 1e-8
+#: Most descent steps one call accepts (a larger count is a mistake, not a long run).
+MAX_ITERATIONS = 10_000_000
 
 
 class StochasticOptimumWarning(UserWarning):
@@ -195,22 +198,19 @@ class ExactObjective:
 
 
 def _check_choice(name: str, value, known) -> None:
-    if value not in known:
-        raise InvalidArgument(f"unknown {name} {value!r} (known: {', '.join(map(str, known))})")
+    if not isinstance(value, str) or value not in known:
+        raise InvalidArgument(f"unknown {name} {shown(value)} (known: {', '.join(map(str, known))})")
 
 
 def _check_starts(starts, seed) -> np.random.Generator:
-    if isinstance(starts, bool) or not isinstance(starts, (int, np.integer)) or starts < 1:
-        raise InvalidArgument(f"starts must be a whole number >= 1; got {starts!r}")
-    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0):
-        raise InvalidArgument(f"seed must be a whole number >= 0 or None; got {seed!r}")
-    return np.random.default_rng(seed)
+    whole_number(starts, "starts", least=1, most=MAX_ITERATIONS)
+    return np.random.default_rng(None if seed is None else whole_number(seed, "seed", least=0))
 
 
 def _start_points(controller, theta0, starts: int, seed) -> list[np.ndarray]:
     rng = _check_starts(starts, seed)
     shape = controller.parameter_shape
-    first = np.zeros(shape) if theta0 is None else controller.check_parameters(theta0).astype(float)
+    first = np.zeros(shape) if theta0 is None else controller.check_parameters(parameter_array(theta0, "theta0")).copy()
     return [first] + [rng.normal(0.0, START_SCALE, shape) for _ in range(starts - 1)]
 
 
@@ -342,13 +342,12 @@ def minimize_objective(
 
 
 def _check_fixed_step_options(options: dict) -> None:
-    step, maxiter, gtol = options["step"], options["maxiter"], options["gtol"]
-    if isinstance(step, bool) or not isinstance(step, (int, float)) or not (math.isfinite(step) and step > 0):
-        raise InvalidArgument(f"option step must be a finite number > 0; got {step!r}")
-    if isinstance(maxiter, bool) or not isinstance(maxiter, (int, np.integer)) or maxiter < 0:
-        raise InvalidArgument(f"option maxiter must be a whole number >= 0; got {maxiter!r}")
-    if gtol is not None and (isinstance(gtol, bool) or not isinstance(gtol, (int, float)) or not gtol >= 0):
-        raise InvalidArgument(f"option gtol must be a number >= 0 or None; got {gtol!r}")
+    options["step"] = real_number(options["step"], "option step", positive=True)
+    options["maxiter"] = whole_number(options["maxiter"], "option maxiter", least=0, most=MAX_ITERATIONS)
+    if options["gtol"] is not None:
+        options["gtol"] = real_number(options["gtol"], "option gtol")
+        if options["gtol"] < 0:
+            raise InvalidArgument(f"option gtol must be a number >= 0 or None; got {shown(options['gtol'])}")
 
 
 def _fixed_step(evaluate_at: Callable, theta: np.ndarray, options: dict, callback) -> tuple[OptimizeResult, object]:

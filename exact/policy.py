@@ -29,8 +29,9 @@ from typing import Protocol, Sequence
 
 import numpy as np
 
-from .errors import InvalidModel
-from .model import ROW_SUM_TOLERANCE, _float_array, _names
+from .errors import InvalidArgument, InvalidModel
+from .model import ROW_SUM_TOLERANCE, _names
+from .validation import parameter_array, whole_number
 
 #: Largest number of memory states :func:`last_observations_controller` builds (sum of O^k, k <= K).
 MAX_MEMORY_STATES = 1_000_000
@@ -126,15 +127,15 @@ class SoftmaxController:
         return self._check_table(theta, "theta")
 
     def _check_table(self, table, what: str) -> np.ndarray:
-        table = _float_array(table, what)
+        table = parameter_array(table, what)
         if table.shape != self.parameter_shape:
-            raise InvalidModel(
+            raise InvalidArgument(
                 f"{what} has shape {table.shape}; this controller expects {self.parameter_shape} "
                 f"= (memory states, actions)"
             )
         if not np.all(np.isfinite(table)):
             x, a = np.argwhere(~np.isfinite(table))[0]
-            raise InvalidModel(
+            raise InvalidArgument(
                 f"{what}[{x}, {a}] (memory {self.memory_names[x]!r}, action {self.actions[a]!r}) is "
                 f"{table[x, a]} (must be finite)"
             )
@@ -251,9 +252,7 @@ def last_observations_controller(
     its initial state's observation): x_0 = T((), o) instead of the empty string. ``available``: per-observation
     action sets, turned into ``action_mask`` by :func:`availability_mask`.
     """
-    if isinstance(memory, bool) or not isinstance(memory, numbers.Real) or not float(memory).is_integer() or memory < 0:
-        raise InvalidModel(f"memory length K must be a whole number >= 0; got {memory!r}")
-    K = int(memory)
+    K = whole_number(memory, "memory length K", least=0)
     observations = _names("observation", observations)
     O = len(observations)
     count, layer = 1, 1
@@ -263,7 +262,7 @@ def last_observations_controller(
         if count > MAX_MEMORY_STATES:
             break
     if count > MAX_MEMORY_STATES:
-        raise InvalidModel(
+        raise InvalidArgument(
             f"memory length K = {K} over {O} observations gives more than {MAX_MEMORY_STATES} memory states; "
             f"use a smaller K"
         )

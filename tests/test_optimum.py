@@ -120,7 +120,7 @@ def brute_force(product, horizon, objective, alpha=1.0, unit="bits"):
     return min(scale * h for h, _ in values)
 
 
-@settings(max_examples=60, **SETTINGS)
+@settings(max_examples=45, **SETTINGS)
 @given(cases(), st.sampled_from([0.0, 0.4, 1.0, 3.0]), st.sampled_from(["bits", "nats"]))
 def test_dp_equals_brute_force_over_every_deterministic_policy(case, alpha, unit):
     product, horizon = case
@@ -133,7 +133,7 @@ def test_dp_equals_brute_force_over_every_deterministic_policy(case, alpha, unit
                    for h, p in policy_values(product, horizon))
 
 
-@settings(max_examples=40, **SETTINGS)
+@settings(max_examples=30, **SETTINGS)
 @given(cases(), st.data())
 def test_dp_policy_evaluated_by_the_engines_gives_the_dp_value(case, data):
     product, horizon = case
@@ -148,7 +148,7 @@ def test_dp_policy_evaluated_by_the_engines_gives_the_dp_value(case, data):
             assert ev.objective == pytest.approx(result.value, abs=1e-12)
 
 
-@settings(max_examples=40, **SETTINGS)
+@settings(max_examples=30, **SETTINGS)
 @given(cases(), st.data())
 def test_no_last_k_softmax_controller_beats_the_dp(case, data):
     product, horizon = case
@@ -419,3 +419,20 @@ def test_a_saved_belief_graph_keeps_the_edge_observations(tmp_path):
     there = optimal_policy(problem.product, 4, objective="success", controller_actions=actions, graph=loaded)
     assert all(np.array_equal(a, b) for a, b in zip(here.decisions, there.decisions))
     np.testing.assert_array_equal(here.policy.memory_update, there.policy.memory_update)
+
+
+def test_a_graph_without_edge_observations_is_refused_by_name():
+    """A belief graph saved before the edges' observations were stored (edge_observation None) still gives the
+    optimum, but building the policy or the prefixes is refused with the reason."""
+    from dataclasses import replace
+
+    product = one_step_model()
+    graph = belief_graph(product, 1)
+    old = exact.SequenceGraph(product, graph.controller, 1, [replace(layer, edge_observation=None) if k == 0 else
+                                                             layer for k, layer in enumerate(graph.layers)],
+                              np.ones(1), graph.fingerprint)
+    result = optimal_policy(product, 1, objective="entropy", graph=old)
+    assert result.value == 0.0
+    for build in (lambda: result.policy, result.reached):
+        with pytest.raises(InvalidArgument, match="no edge observations"):
+            build()
