@@ -249,8 +249,9 @@ class Sampler:
         _check_choice("success_estimator", success_estimator, SUCCESS_ESTIMATORS)
         _check_choice("entropy_unit", entropy_unit, ("bits", "nats"))
         if baseline is not None and gradient == "biased":
-            raise InvalidArgument("a baseline keeps the estimate's mean only for a score of mean 0; the authors' biased "
-                                  "score (gradient='biased') has a non-zero mean, so it is used without a baseline")
+            raise InvalidArgument("a baseline keeps the estimate's mean only for a score of mean 0; the authors' "
+                                  "biased score (gradient='biased') has a non-zero mean, so it is used without a "
+                                  "baseline")
         alpha = real_number(alpha, "alpha")
         theta = parameter_array(theta)
         batch = self.draw(theta, samples, rng)

@@ -63,8 +63,12 @@ REPORT = ("exact-perception: internal error (a bug, not a problem with your inpu
 
 
 def error_message(err: Exception) -> str:
-    """The message of a refusal, with the command-line option of the library argument it names."""
+    """The message of a refusal, with the command-line option of the library argument it names, or the options
+    that lift a size budget."""
     text = str(err)
+    if isinstance(err, EnumerationTooLarge):  # the library names its arguments; here they are flags
+        return (f"{text} (on the command line: --max-nodes N for the merged engine, --max-sequences N for the tree "
+                "engine, --force to lift both; --gradient sampled for the sampled estimators)")
     if isinstance(err, InvalidArgument):
         for argument, option in ARGUMENT_OPTIONS.items():
             if text.startswith(argument + " ") or text.startswith(argument + "["):
@@ -81,11 +85,7 @@ def main(argv: list[str] | None = None) -> int:
             warnings.showwarning = _show_warning  # library warnings (e.g. an import's) as one plain line
             return run(argv)
     except ExactError as err:
-        hint = ""
-        if isinstance(err, EnumerationTooLarge):  # the library names its arguments; here they are flags
-            hint = (" (on the command line: --max-nodes N for the merged engine, --max-sequences N for the tree "
-                    "engine, --force to lift both; --gradient sampled for the sampled estimators)")
-        print(f"exact-perception: error: {error_message(err)}{hint}", file=sys.stderr)
+        print(f"exact-perception: error: {error_message(err)}", file=sys.stderr)
         return 2
     except BrokenPipeError:  # the reader (e.g. `| head`) went away: not an error of ours
         sys.stderr = open(os.devnull, "w")

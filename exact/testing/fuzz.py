@@ -330,7 +330,7 @@ def check_guard(text: str) -> str:
 
 _HORIZONS = (0, 1, 2, 3, -1, 2.0, 2.5, float("nan"), float("inf"), None, True, "2", 10 ** 400, 100_001, np.int64(2))
 _ALPHAS = (1, 0, -3.5, 2.0, "1", float("nan"), float("inf"), 10 ** 400, None, [1], 1j, np.float32(0.5))
-_CONVENTIONS = ("observe-last", "transition-last", None, "x", 3)
+_CONVENTIONS = ("observe-last", None, "transition-last", "x", 3)
 
 
 def generate_engine_arguments(rng: random.Random) -> dict:
