@@ -23,21 +23,12 @@ import time
 import tracemalloc
 
 import numpy as np
+from exact_engine import best_time  # benchmarks/exact_engine.py: best of n runs after a warm-up
 
 from exact import compile_graph, evaluate, load_example, minimize_objective
 from exact.engines import single_blas_thread
 
 EVALUATION_TARGETS = {5: 0.3e-3, 10: 15e-3, 12: 80e-3}
-
-
-def best_time(fn, repeats: int) -> float:
-    fn()
-    best = float("inf")
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
 
 
 def verdict(ok: bool) -> str:
