@@ -432,8 +432,11 @@ class SequenceGraph:
             to_go = layer.node_sums(down)
 
         shape = psi.shape
-        entropy_gradient = self.controller.score_gradient(theta, edge_entropy.reshape(shape))
-        success_gradient = self.controller.score_gradient(theta, edge_success.reshape(shape))
+        tables = (edge_entropy.reshape(shape), edge_success.reshape(shape))
+        if hasattr(self.controller, "score_gradients"):  # theta checked once for both
+            entropy_gradient, success_gradient = self.controller.score_gradients(theta, tables)
+        else:
+            entropy_gradient, success_gradient = (self.controller.score_gradient(theta, w) for w in tables)
         if gradient == "biased":
             entropy_gradient = entropy_gradient + self.controller.outside_action_score(
                 theta, _transpose_times(last.leaf_memory_entropy, m))

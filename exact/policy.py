@@ -7,7 +7,8 @@ What every controller provides (the :class:`FiniteStateController` protocol), an
   observation index ``o`` of the product;
 - ``parameter_shape`` and ``action_probabilities(theta)[x, a]`` = psi_theta(a | x);
 - ``score_gradient(theta, weights)`` = sum_{x,a} weights[x, a] * grad_theta log psi_theta(a | x), an array of
-  ``parameter_shape``. Every gradient in the paper (Lemma 1, Props. 3 and 5) is of this form once the sum over
+  ``parameter_shape`` (optionally also ``score_gradients(theta, [w1, w2, ...])``, the same for several tables at
+  once, which the compiled graph uses when present). Every gradient in the paper (Lemma 1, Props. 3 and 5) is of this form once the sum over
   sequences has been grouped by the (memory, action) pairs the sequences pass through.
 
 The action at step t is drawn with the memory of o_0..o_{t-1}: x_t = T(...T(x_0, o_0)..., o_{t-1}).
@@ -155,9 +156,14 @@ class SoftmaxController:
         """sum_{x,a} weights[x,a] grad_theta log psi(a|x); for the softmax,
         d log psi(a|x) / d theta[x, b] = 1[a = b] - psi(b|x), hence ``W[x,b] - psi(b|x) * sum_a W[x,a]``
         (0 at masked entries, which no sequence passes through)."""
+        return self.score_gradients(theta, [weights])[0]
+
+    def score_gradients(self, theta: np.ndarray, weights) -> np.ndarray:
+        """:meth:`score_gradient` for several weight tables at once (a sequence of them, or an array with a leading
+        axis), theta checked and psi computed once: the engines need two (H and P) per evaluation."""
         psi = self.action_probabilities(theta)
-        weights = self._check_table(weights, "weights")
-        grad = weights - psi * weights.sum(axis=1, keepdims=True)
+        tables = np.stack([self._check_table(w, "weights") for w in weights])
+        grad = tables - psi * tables.sum(axis=2, keepdims=True)
         return grad if self.action_mask is None else np.where(self.action_mask, grad, 0.0)
 
     def outside_action_score(self, theta: np.ndarray, weights: np.ndarray) -> np.ndarray:
@@ -427,3 +433,8 @@ class TabularController:
         """The gradient with respect to no parameters: the empty array."""
         self._check_no_parameters(theta)
         return np.zeros(self.parameter_shape)
+
+    def score_gradients(self, theta, weights) -> np.ndarray:
+        """:meth:`score_gradient` for several weight tables: a stack of empty arrays."""
+        self._check_no_parameters(theta)
+        return np.zeros((len(weights),) + self.parameter_shape)
