@@ -22,8 +22,14 @@ Optimisation
                                    gradients, multi-start; the paper's fixed step (eq. 4)        exact.optimize
     minimize_entropy, maximize_success   min H s.t. P >= p; max P s.t. H <= h (SLSQP, exact gradients) exact.optimize
     trace_front, Front             the exact H-P front (constrained form or alpha sweep)           exact.front
+The best any controller can do (belief DP over all observation-based controllers)
+    optimal_policy, OptimalPolicy  exact optimum of H - alpha P, max P or min H, and its policy   exact.optimum
+    fully_observable_success       max P over policies that see the state (MDP value iteration)    exact.optimum
+    entropy_lower_bound            bound on min H s.t. P >= p (Lagrangian: convex envelope)        exact.optimum
+    optimal_success_rational       max P as an exact Fraction (RationalProduct)                    exact.optimum
 Problems, examples, files
     Problem, load_example, load_problem                                              exact.problem, exact.examples, exact.io
+    from_prism, from_drn, load_cassandra   PRISM / DRN (stormpy), Cassandra .pomdp  exact.formats (docs/real-models.md)
 Errors
     ExactError, InvalidArgument, InvalidModel, InvalidAutomaton, InvalidModelFile, EnumerationTooLarge exact.errors
 """
@@ -35,10 +41,14 @@ from .enumeration import evaluate as evaluate_tree
 from .graph import SequenceGraph, compile_graph, load_graph
 from .errors import EnumerationTooLarge, ExactError, InvalidArgument, InvalidAutomaton, InvalidModel, InvalidModelFile
 from .examples import load_example
+from .formats.cassandra import load_cassandra
+from .formats.storm import from_drn, from_prism
 from .io import load_problem
 from .model import LabeledPOMDP
 from .optimize import maximize_success, minimize_entropy, minimize_objective
 from .front import Front, trace_front
+from .optimum import (OptimalPolicy, entropy_lower_bound, fully_observable_success, optimal_policy,
+                      optimal_success_rational)
 from .estimators import estimate
 from .policy import FiniteStateController, SoftmaxController, TabularController, last_observations_controller
 from .rational import RationalProduct, evaluate_rational, rational_product
@@ -55,5 +65,7 @@ __all__ = [
     "TimeConvention", "build_product", "estimate_sequences", "evaluate", "evaluate_tree", "compile_graph", "load_graph",
     "SequenceGraph",
     "last_observations_controller",
-    "load_example", "load_problem", "maximize_success", "minimize_entropy", "minimize_objective", "Front", "trace_front", "parse_guard",
+    "load_example", "load_problem", "maximize_success", "minimize_entropy", "minimize_objective", "Front",
+    "trace_front", "parse_guard", "from_prism", "from_drn", "load_cassandra",
+    "OptimalPolicy", "entropy_lower_bound", "fully_observable_success", "optimal_policy", "optimal_success_rational",
 ]

@@ -27,10 +27,10 @@ from .enumeration import DEFAULT_MAX_SEQUENCES
 from .enumeration import evaluate as evaluate_tree
 from .errors import InvalidArgument
 from .graph import DEFAULT_MAX_NODES, compile_graph
+from .validation import shown, whole_number
 from .policy import FiniteStateController
 from .product import ProductPOMDP
 from .result import Evaluation, TimeConvention, product_convention
-from .validation import shown, whole_number
 
 ENGINES = ("merged", "tree")
 DEFAULT_ENGINE = "merged"

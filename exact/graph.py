@@ -10,9 +10,11 @@ enters through psi_theta(a | x) on the groups. Children with the same memory and
 
 Layout. Decision t has ``n_t`` nodes; each node has one *group* per available action (node, a), with key
 ``x * A + a`` (the row of psi). A non-last decision stores ``transition``, a CSR matrix (groups x next nodes) whose
-entry (g, c) is q of the edge from group g to child c (several observations may reach one merged child, then they
-are summed). The last decision stores, per group, the four sums over its observations o of, per unit mass of the
-parent: q H(Z_T | leaf) in nats, P(W_T = 1, o), P(Z_T = 1, o) and q (Prop. 4); and, for the authors' biased
+entry (g, c) is q of the edge from group g to child c (several observations may reach one merged child: one stored
+entry each, summed by every product), and ``edge_observation`` the observation of each stored entry (aligned with
+``transition.data``), so that a deterministic policy on the graph can name the child each observation leads to.
+The last decision stores, per group, the four sums over its observations o of, per unit mass of the parent:
+q H(Z_T | leaf) in nats, P(W_T = 1, o), P(Z_T = 1, o) and q (Prop. 4); and, for the authors' biased
 estimator (transition-last), the same H and W sums split by the memory x_T after the last observation.
 
 Evaluation at theta (:meth:`SequenceGraph.evaluate`): with p_g = psi(a_g | x_g),
@@ -55,7 +57,7 @@ except ImportError:  # pragma: no cover - a scipy without them: the public opera
     _sparsetools = None
 
 from .errors import EnumerationTooLarge, InvalidArgument
-from .operators import StepOperators, check_engine_arguments, controller_action_indices
+from .operators import StepOperators, check_engine_arguments, controller_action_indices, format_log_size
 from .policy import FiniteStateController
 from .product import ProductPOMDP
 from .result import Evaluation, TimeConvention
@@ -102,7 +104,8 @@ def merge_keys(memory: np.ndarray, belief: np.ndarray, tolerance: float = MERGE_
 class GraphLayer:
     """One decision of a :class:`SequenceGraph` (module docstring): ``memory[n]`` = x of node n; per group g (sorted
     by node), ``group_node[g]``, ``group_key[g]`` = x * A + a and ``group_start`` (the first group of each node);
-    ``transition`` (groups x next nodes, entries q) for a non-last decision; for the last, ``leaf[g]`` = (q H nats,
+    ``transition`` (groups x next nodes, entries q) and ``edge_observation`` (the o of each stored entry) for a
+    non-last decision; for the last, ``leaf[g]`` = (q H nats,
     P(W_T=1, o), P(Z_T=1, o), q) summed over o, ``leaf_sequences[g]`` = the number of observations o with q > 0,
     and, when the biased estimator is possible, ``leaf_memory_entropy`` / ``leaf_memory_success`` (groups x memory
     states: the H and W sums split by x_T)."""
@@ -112,6 +115,7 @@ class GraphLayer:
     group_key: np.ndarray
     group_start: np.ndarray
     transition: sp.csr_array | None = None
+    edge_observation: np.ndarray | None = None
     leaf: np.ndarray | None = None
     leaf_sequences: np.ndarray | None = None
     leaf_memory_entropy: sp.csr_array | None = None
@@ -159,7 +163,7 @@ class GraphLayer:
             if matrix is not None:
                 out.update({f"{name}.data": matrix.data, f"{name}.indices": matrix.indices,
                             f"{name}.indptr": matrix.indptr, f"{name}.shape": np.array(matrix.shape)})
-        for name in ("leaf", "leaf_sequences"):
+        for name in ("edge_observation", "leaf", "leaf_sequences"):
             if getattr(self, name) is not None:
                 out[name] = getattr(self, name)
         return out
@@ -171,7 +175,7 @@ class GraphLayer:
             if f"{name}.data" in arrays:
                 fields[name] = sp.csr_array((arrays[f"{name}.data"], arrays[f"{name}.indices"],
                                              arrays[f"{name}.indptr"]), shape=tuple(arrays[f"{name}.shape"]))
-        for name in ("leaf", "leaf_sequences"):
+        for name in ("edge_observation", "leaf", "leaf_sequences"):
             if name in arrays:
                 fields[name] = arrays[name]
         return cls(**fields)
@@ -229,16 +233,27 @@ def _groups(node: np.ndarray, action: np.ndarray, memory: np.ndarray, n_nodes: i
 
 def _log_projection(sizes: list[int], remaining: int, *, last: bool = False) -> float:
     """log of the nodes the remaining layers are projected to add (``last``: log of the size of the last of them),
-    from the last layers' growth (module docstring of :func:`compile_graph`): polynomial when the per-layer growth
-    has been falling for three layers (e.g. linear growth), else geometric at the geometric mean of the last three
-    ratios. In logs: never overflows."""
+    from the last layers' growth (module docstring of :func:`compile_graph`), in logs (never overflows).
+
+    Of the last three growth ratios r_k = n_k / n_{k-1}: geometric growth keeps r_k - 1 constant, polynomial growth
+    n_k ~ k^p keeps (r_k - 1) k ~ p constant. The model whose quantity varies less (relative spread) is used:
+    polynomial (power fitted on the last three layers), or geometric at the geometric mean of the ratios."""
     if remaining <= 0:
         return -math.inf
     n = sizes[-1]
     recent = sizes[-4:]
     ratios = [b / max(a, 1) for a, b in zip(recent, recent[1:])]
     t = len(sizes) - 1
-    if len(ratios) >= 3 and ratios[0] > ratios[1] > ratios[2] and t >= 3:
+
+    def spread(values: list[float]) -> float:
+        mean = sum(values) / len(values)
+        return math.inf if mean <= 0 else (max(values) - min(values)) / mean
+
+    polynomial = False
+    if len(ratios) >= 3 and t >= 3 and all(r > 1 for r in ratios):
+        steps = [t - 2, t - 1, t]
+        polynomial = spread([(r - 1) * k for r, k in zip(ratios, steps)]) < spread([r - 1 for r in ratios])
+    if polynomial:
         power = max(0.0, math.log(n / max(sizes[-4], 1)) / math.log(t / (t - 3)))
         if last:  # n ((t + r) / t)^p
             return math.log(n) + power * math.log((t + remaining) / t)
@@ -289,10 +304,6 @@ def _format_bytes(size: float) -> str:
         if size >= scale:
             return f"{size / scale:.3g} {unit}"
     return f"{size:.0f} B"
-
-
-def _format_log_size(log_size: float) -> str:
-    return f"{math.exp(log_size):.3g}" if log_size < 700 else f"10^{log_size / math.log(10):.1f}"
 
 
 def _structure_weights(controller: FiniteStateController) -> np.ndarray:
@@ -421,8 +432,11 @@ class SequenceGraph:
             to_go = layer.node_sums(down)
 
         shape = psi.shape
-        entropy_gradient = self.controller.score_gradient(theta, edge_entropy.reshape(shape))
-        success_gradient = self.controller.score_gradient(theta, edge_success.reshape(shape))
+        tables = (edge_entropy.reshape(shape), edge_success.reshape(shape))
+        if hasattr(self.controller, "score_gradients"):  # theta checked once for both
+            entropy_gradient, success_gradient = self.controller.score_gradients(theta, tables)
+        else:
+            entropy_gradient, success_gradient = (self.controller.score_gradient(theta, w) for w in tables)
         if gradient == "biased":
             entropy_gradient = entropy_gradient + self.controller.outside_action_score(
                 theta, _transpose_times(last.leaf_memory_entropy, m))
@@ -540,7 +554,8 @@ def compile_graph(
         transition = sp.csr_array((q[order], key[order].astype(itype), np.append(starts, len(order)).astype(itype)),
                                   shape=(len(starts), n))
         layer = GraphLayer(memory=memory.astype(_index_dtype(controller.n_memory)), group_node=group_node,
-                           group_key=group_key, group_start=group_start, transition=transition)
+                           group_key=group_key, group_start=group_start, transition=transition,
+                           edge_observation=obs[order].astype(_index_dtype(product.n_observations)))
         layers.append(layer)
         counts = _count_children(layer, counts, np.ones(layer.n_groups))
         beliefs, memory = child[first], child_memory[first]
@@ -554,7 +569,7 @@ def compile_graph(
             if built > max_nodes or log_total > math.log(max_nodes):
                 growth = sizes[-1] / max(sizes[-2], 1)
                 raise EnumerationTooLarge(
-                    f"the sequence graph at horizon {horizon} would have about {_format_log_size(log_total)} nodes "
+                    f"the sequence graph at horizon {horizon} would have about {format_log_size(log_total)} nodes "
                     f"(layer {t + 1} of {ops.decisions - 1} has {n:,}, growing {growth:.2f}x per step), over the "
                     f"budget of {max_nodes:,} (max_nodes); use a smaller horizon or memory, the sampled estimators, "
                     f"or raise max_nodes (None lifts it)",

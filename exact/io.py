@@ -33,13 +33,12 @@ from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import numpy as np
-import scipy.sparse as sp
 
 from .automaton import DFA, parse_guard
 from .errors import ExactError, InvalidAutomaton, InvalidModel, InvalidModelFile
 from .ltlf import parse_formula, task_secret_dfa
 from .ltlf.syntax import RESERVED
-from .model import ROW_SUM_TOLERANCE, LabeledPOMDP, off_by_more_than_rounding
+from .model import ROW_SUM_TOLERANCE, LabeledPOMDP, model_from_rows, off_by_more_than_rounding
 from .problem import Problem
 from .product import build_product
 from .result import TimeConvention
@@ -54,7 +53,7 @@ _TOP_LEVEL = {
     "format": True, "name": False, "description": False, "states": True, "actions": True, "observations": True,
     "propositions": True, "initial": True, "labels": False, "transitions": True, "emissions": True,
     "automaton": False, "task": False, "secret": False, "convention": False, "controller_actions": False,
-    "defaults": False,
+    "defaults": False, "available": False, "initial_observation": False,
 }  # key -> required; "automaton", or "task" (with an optional "secret") in its place, is checked on its own
 _AUTOMATON = {"states": True, "initial": True, "final": True, "secret": True, "transitions": True}
 _EDGE = {"guard": False, "labels": False, "to": True}
@@ -115,6 +114,8 @@ class ModelSpec:
     dfa: DFA
     task: str | None = None
     secret: str | None = None
+    #: an observation known before the first action (Storm's models), see :attr:`Problem.initial_observation`
+    initial_observation: str | None = None
     renormalised: tuple[str, ...] = ()
 
     def problem(self) -> Problem:
@@ -139,6 +140,7 @@ class ModelSpec:
             model=self.model,
             dfa=self.dfa,
             description=self.description,
+            initial_observation=self.initial_observation,
             renormalised=self.renormalised,
             **self.defaults,
         )
@@ -405,8 +407,16 @@ class _Reader:
                                                           f"not one of the reserved words {', '.join(RESERVED)})")
         initial = self.distribution(data["initial"], "initial", states, "state")
         labels = self.labels(data.get("labels", {}), "labels", states, propositions)
-        transitions = self.table(data["transitions"], "transitions", actions, states, states, "state")
-        emissions = self.table(data["emissions"], "emissions", actions, states, observations, "observation")
+        available = self.available(data["available"], "available", actions, observations) \
+            if "available" in data else None
+        initial_observation = self.ref(data["initial_observation"], "initial_observation", observations,
+                                       "observation") if "initial_observation" in data else None
+        partial = available is not None
+        transitions = self.table(data["transitions"], "transitions", actions, states, states, "state", partial)
+        emissions = self.table(data["emissions"], "emissions", actions, states, observations, "observation", partial)
+        if partial:
+            self.complete_rows(transitions, emissions, initial, actions, states, observations, available,
+                               initial_observation)
         formulas = self.formulas(data, propositions)
         automaton = None if formulas else self.automaton(data["automaton"], "automaton", propositions)
         if automaton is not None:
@@ -424,8 +434,8 @@ class _Reader:
                 self.ref(a, _join("controller_actions", i), actions, "action")
         defaults = self.defaults(data.get("defaults", {}), "defaults", convention)
 
-        model = self.build("(model)", lambda: _labeled_pomdp(states, actions, observations, propositions, initial,
-                                                              labels, transitions, emissions))
+        model = self.build("(model)", lambda: model_from_rows(states, actions, observations, propositions, initial,
+                                                              labels, transitions, emissions, available))
         if formulas:
             dfa = self.build("task", lambda: task_secret_dfa(formulas["task"], formulas.get("secret"), propositions))
             automaton = _automaton_spec(dfa)
@@ -436,7 +446,8 @@ class _Reader:
             observations=observations, propositions=propositions, initial=initial, labels=labels,
             transitions=transitions, emissions=emissions, automaton=automaton, convention=convention,
             controller_actions=controller_actions, defaults=defaults, model=model, dfa=dfa,
-            task=formulas.get("task"), secret=formulas.get("secret"), renormalised=tuple(self.renormalised),
+            task=formulas.get("task"), secret=formulas.get("secret"), initial_observation=initial_observation,
+            renormalised=tuple(self.renormalised),
         )
 
     def product_names(self, states: Sequence[str], dfa_states: Sequence[str]) -> None:
@@ -507,9 +518,51 @@ class _Reader:
             out[s] = frozenset(props)
         return out
 
+    def available(self, value: Any, path: str, actions: Sequence[str], observations: Sequence[str]) -> dict:
+        """``{observation: [action, ...]}``: the actions available right after that observation."""
+        given = self.obj(value, path)
+        self.keys(given, path, observations, "observation")
+        out = {}
+        for o, acts in given.items():
+            where = _join(path, o)
+            names = self.names(acts, where, "available action")
+            for i, a in enumerate(names):
+                self.ref(a, _join(where, i), actions, "action")
+            out[o] = names
+        return out
+
+    def complete_rows(self, transitions: dict, emissions: dict, initial: Mapping, actions: Sequence[str],
+                      states: Sequence[str], observations: Sequence[str], available: Mapping,
+                      initial_observation: str | None) -> None:
+        """With ``available``, a state needs rows only for the actions available after an observation that can
+        precede it (every action at the start, or those after ``initial_observation``): found by a fixpoint from
+        the initial states; a missing needed row is an error naming why it is needed, the other missing rows
+        become self-loops emitting the first observation (no controller honouring the mask takes them)."""
+        after = {o: set(available.get(o, actions)) for o in observations}
+        start = after[initial_observation] if initial_observation else set(actions)
+        allowed: dict[str, set] = {s: set() for s in states}
+        queue = [(s, a, "at the start") for s in initial for a in sorted(start, key=actions.index)]
+        while queue:
+            s, a, reason = queue.pop()
+            if a in allowed[s]:
+                continue
+            allowed[s].add(a)
+            for table, path in ((transitions, "transitions"), (emissions, "emissions")):
+                if s not in table[a]:
+                    raise self.fail(_join(_join(path, a), s), f"no row for state {s!r}: action {a!r} is available "
+                                                              f"there ({reason})")
+            for o in emissions[a][s]:
+                for s2 in transitions[a][s]:
+                    queue += [(s2, b, f"after observation {o!r}") for b in after[o] if b not in allowed[s2]]
+        for a in actions:
+            for s in states:
+                transitions[a].setdefault(s, {s: Fraction(1)})
+                emissions[a].setdefault(s, {observations[0]: Fraction(1)})
+
     def table(self, value: Any, path: str, actions: Sequence[str], states: Sequence[str], domain: Sequence[str],
-              kind: str) -> dict:
-        """``{action: {state: row}}`` with the ``"*"`` entry expanded; every state needs a row under every action."""
+              kind: str, partial: bool = False) -> dict:
+        """``{action: {state: row}}`` with the ``"*"`` entry expanded; every state needs a row under every action
+        (``partial``: rows may be missing, see :meth:`complete_rows`)."""
         given = self.obj(value, path)
         for key in given:
             if key != WILDCARD:
@@ -526,12 +579,12 @@ class _Reader:
             rows = self.obj(rows, where)
             self.keys(rows, where, states, "state")
             for s in states:
-                if s not in rows:
+                if s not in rows and not partial:
                     needed = f" (it stands for action{'s' if len(missing) > 1 else ''} {', '.join(missing)})" \
                         if key == WILDCARD else ""
                     raise self.fail(where, f"no row for state {s!r}{needed}")
-            parsed[key] = {s: self.distribution(rows[s], _join(where, s), domain, kind) for s in states}
-        return {a: parsed[a if a in given else WILDCARD] for a in actions}
+            parsed[key] = {s: self.distribution(rows[s], _join(where, s), domain, kind) for s in states if s in rows}
+        return {a: dict(parsed[a if a in given else WILDCARD]) for a in actions}
 
     def automaton(self, value: Any, path: str, propositions: Sequence[str]) -> AutomatonSpec:
         given = self.obj(value, path, _AUTOMATON)
@@ -625,45 +678,6 @@ def _json_type(value: Any) -> str:
     return "an object" if isinstance(value, Mapping) else type(value).__name__
 
 
-def _labeled_pomdp(states, actions, observations, propositions, initial, labels, transitions, emissions) -> LabeledPOMDP:
-    """The float model from the exact tables; transition matrices are built sparse, rows in state order. A row
-    whose exact sum is not 1 (within the tolerance) is divided by its sum exactly before it is rounded to floats."""
-    s_index = {s: i for i, s in enumerate(states)}
-    o_index = {o: i for i, o in enumerate(observations)}
-    S = len(states)
-    matrices = []
-    emission = np.zeros((len(actions), S, len(observations)))
-    for a_i, a in enumerate(actions):
-        r, c, p = [], [], []
-        for s in states:
-            for s2, prob in _normalised(transitions[a][s]):
-                r.append(s_index[s])
-                c.append(s_index[s2])
-                p.append(prob)
-            for o, prob in _normalised(emissions[a][s]):
-                emission[a_i, s_index[s], o_index[o]] = prob
-        m = sp.csr_array((p, (r, c)), shape=(S, S))
-        m.sort_indices()
-        matrices.append(m)
-    mu0 = np.zeros(S)
-    for s, prob in _normalised(initial):
-        mu0[s_index[s]] = prob
-    return LabeledPOMDP(
-        states=states, actions=actions, observations=observations, transition=tuple(matrices), emission=emission,
-        initial=mu0, propositions=propositions, labels=tuple(labels[s] for s in states),
-    )
-
-
-def _normalised(row: Mapping[str, Fraction]) -> list[tuple[str, float]]:
-    """The row's entries as floats; when their sum is off from 1 by more than rounding, the row is divided by its
-    exact sum first (:func:`exact.model.off_by_more_than_rounding`)."""
-    floats = [float(p) for p in row.values()]
-    if not off_by_more_than_rounding(sum(floats), len(floats)):
-        return list(zip(row, floats))
-    total = sum(row.values())
-    return [(key, float(p / total)) for key, p in row.items()]
-
-
 def _automaton_spec(dfa: DFA) -> AutomatonSpec:
     """The ``automaton`` field that describes ``dfa`` (built with formula-string guards, as the translator's)."""
     return AutomatonSpec(
@@ -697,6 +711,7 @@ def problem_to_dict(
     controller_actions: Sequence[str] | None = None,
     defaults: Mapping[str, Any] | None = None,
     exact=None,
+    initial_observation: str | None = None,
 ) -> dict:
     """The model file (format :data:`FORMAT`) describing ``model`` and ``dfa``, as a JSON-ready dict.
 
@@ -704,7 +719,9 @@ def problem_to_dict(
     :class:`~exact.rational.RationalModel` with the same states, actions and observations) is given, as its exact
     fractions (``"9/20"``; whole numbers as integers), so that the file serves the rational mode too; zero entries
     and empty labels are left out; in ``transitions`` and ``emissions`` the largest group of (at least two) actions with identical
-    tables is written once under ``"*"``. ``controller_actions`` is written only when it differs from all actions.
+    tables is written once under ``"*"``. ``controller_actions`` is written only when it differs from all actions;
+    ``available`` (the model's) and ``initial_observation`` only when set (all rows are written, those of unavailable
+    actions too).
     Raises :class:`InvalidModel` when the DFA uses a proposition the model does not declare.
     """
     unknown = sorted(set(dfa.propositions) - set(model.propositions))
@@ -746,6 +763,10 @@ def problem_to_dict(
     )
     if controller_actions is not None and tuple(controller_actions) != model.actions:
         data["controller_actions"] = list(controller_actions)
+    if model.available is not None:
+        data["available"] = {o: list(acts) for o, acts in model.available.items()}
+    if initial_observation is not None:
+        data["initial_observation"] = initial_observation
     if defaults:
         data["defaults"] = {k: defaults[k] for k in _DEFAULT_FIELDS if k in defaults}
     return data

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
+from types import MappingProxyType
 
 import numpy as np
 import scipy.sparse as sp
@@ -53,6 +54,12 @@ def _names(kind: str, names: Iterable[str], *, allow_empty: bool = False, error:
             raise error(f"{kind} name {shown(n)} {problem}")
         seen.add(n)
     return out
+
+
+def check_names(kind: str, names: Iterable[str], *, allow_empty: bool = False) -> tuple[str, ...]:
+    """Names of one kind ('state', 'action', ...) as a tuple of strings, checked non-empty and unique (raises
+    :class:`InvalidModel` naming the kind and the repeated name)."""
+    return _names(kind, names, allow_empty=allow_empty)
 
 
 def _float_array(value, what: str) -> np.ndarray:
@@ -209,6 +216,27 @@ def as_initial(initial, state_names, *, renormalised: list | None = None) -> np.
     return initial
 
 
+def as_availability(available, actions: Sequence[str], observations: Sequence[str]):
+    """``available`` (observation -> actions available right after it was emitted) validated: known observations,
+    non-empty lists of known actions, each once; returned as a read-only mapping of tuples in action order (None
+    stays None: every action everywhere)."""
+    if available is None:
+        return None
+    if not isinstance(available, Mapping):
+        raise InvalidModel(f"available must map observations to lists of actions; got {type(available).__name__}")
+    out = {}
+    for o, acts in available.items():
+        if o not in observations:
+            raise InvalidModel(f"available: unknown observation {o!r} (observations: {', '.join(observations)})")
+        names = _names(f"available action after observation {o!r}", acts)
+        for a in names:
+            if a not in actions:
+                raise InvalidModel(f"available: unknown action {a!r} after observation {o!r} "
+                                   f"(actions: {', '.join(actions)})")
+        out[o] = tuple(a for a in actions if a in names)
+    return MappingProxyType(out)
+
+
 def _label(lab, state: str) -> frozenset:
     if isinstance(lab, str):
         return frozenset({lab})
@@ -255,6 +283,9 @@ class LabeledPOMDP(TabularPOMDP):
     emission: ``(A, S, O)`` array, E(o|s,a).
     initial: ``(S,)`` array, mu_0.
     labels: one iterable of proposition names per state, L(s) (a plain string is a single proposition).
+    available: optional ``{observation: [actions]}``, the actions the controller may take right after that
+        observation was emitted (observations not listed: every action); see :func:`exact.policy.availability_mask`.
+        The rows of unavailable actions are still present (importers fill them with self-loops) but carry no mass.
     """
 
     states: tuple[str, ...]
@@ -265,6 +296,7 @@ class LabeledPOMDP(TabularPOMDP):
     initial: np.ndarray
     propositions: tuple[str, ...]
     labels: tuple[frozenset, ...]
+    available: Mapping | None = None
     #: the rows that were divided by their sum (off from 1 by more than rounding, within the tolerance), by name
     renormalised: tuple[str, ...] = field(default=(), init=False)
 
@@ -299,6 +331,7 @@ class LabeledPOMDP(TabularPOMDP):
         for name, value in [
             ("states", states), ("actions", actions), ("observations", observations), ("transition", transition),
             ("emission", emission), ("initial", initial), ("propositions", propositions), ("labels", labels),
+            ("available", as_availability(self.available, actions, observations)),
             ("renormalised", tuple(renormalised)),
         ]:
             object.__setattr__(self, name, value)
@@ -314,3 +347,56 @@ class LabeledPOMDP(TabularPOMDP):
             return names.index(name)
         except ValueError:
             raise InvalidModel(f"unknown {kind} {name!r} (known: {', '.join(names)})") from None
+
+
+def normalised_row(row: Mapping[str, object]) -> list[tuple[str, float]]:
+    """The row's entries as floats; when their float sum is off from 1 by more than rounding, the row is divided by
+    its sum first, in the entries' own arithmetic (exact for Fractions; :func:`off_by_more_than_rounding`)."""
+    floats = [float(p) for p in row.values()]
+    if not off_by_more_than_rounding(sum(floats), len(floats)):
+        return list(zip(row, floats))
+    total = sum(row.values())
+    return [(key, float(p / total)) for key, p in row.items()]
+
+
+def model_from_rows(
+    states: Sequence[str],
+    actions: Sequence[str],
+    observations: Sequence[str],
+    propositions: Sequence[str],
+    initial: Mapping[str, object],
+    labels: Mapping[str, Iterable[str]],
+    transitions: Mapping[str, Mapping[str, Mapping[str, object]]],
+    emissions: Mapping[str, Mapping[str, Mapping[str, object]]],
+    available: Mapping[str, Sequence[str]] | None = None,
+) -> LabeledPOMDP:
+    """The float :class:`LabeledPOMDP` from rows by name: ``transitions[a][s][s2]`` = P(s2|s,a),
+    ``emissions[a][s][o]`` = E(o|s,a), ``initial[s]`` (entries not given are 0; values are anything ``float``
+    accepts, e.g. Fractions); transition matrices are built sparse, rows in state order. A row whose sum is off
+    from 1 by more than rounding (but within the tolerance the model checks) is divided by its sum in its own
+    arithmetic (exactly, for Fractions) before it is rounded to floats (:func:`normalised_row`)."""
+    s_index = {s: i for i, s in enumerate(states)}
+    o_index = {o: i for i, o in enumerate(observations)}
+    S = len(states)
+    matrices = []
+    emission = np.zeros((len(actions), S, len(observations)))
+    for a_i, a in enumerate(actions):
+        r, c, p = [], [], []
+        for s in states:
+            for s2, prob in normalised_row(transitions[a][s]):
+                r.append(s_index[s])
+                c.append(s_index[s2])
+                p.append(prob)
+            for o, prob in normalised_row(emissions[a][s]):
+                emission[a_i, s_index[s], o_index[o]] = prob
+        m = sp.csr_array((p, (r, c)), shape=(S, S))
+        m.sort_indices()
+        matrices.append(m)
+    mu0 = np.zeros(S)
+    for s, prob in normalised_row(initial):
+        mu0[s_index[s]] = prob
+    return LabeledPOMDP(
+        states=tuple(states), actions=tuple(actions), observations=tuple(observations), transition=tuple(matrices),
+        emission=emission, initial=mu0, propositions=tuple(propositions),
+        labels=tuple(labels.get(s, frozenset()) for s in states), available=available,
+    )

@@ -12,6 +12,8 @@ action with precomputed read operators. The engines differ only in how they orga
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .errors import InvalidArgument, InvalidModel
@@ -22,6 +24,11 @@ from .validation import real_number, shown
 
 #: Products with at most this many states use dense transition matrices in the engines.
 DENSE_STATES = 1024
+
+
+def format_log_size(log_size: float) -> str:
+    """A count given by its natural logarithm, for messages: ``1.43e+07``, or ``10^383.8`` past floats."""
+    return f"{math.exp(log_size):.3g}" if log_size < 700 else f"10^{log_size / math.log(10):.1f}"
 
 
 def binary_entropy_nats(positive: np.ndarray, negative: np.ndarray) -> np.ndarray:
@@ -53,8 +60,8 @@ def controller_action_indices(product: ProductPOMDP, controller: FiniteStateCont
 
 def check_engine_arguments(product, convention, horizon, alpha: float, entropy_unit: str,
                            gradient: str) -> tuple[TimeConvention, int]:
-    """The argument checks every engine shares; returns the product's convention (``convention``, if stated, must
-    agree: :func:`~exact.result.product_convention`) and the horizon as an int."""
+    """The argument checks every engine shares (:mod:`exact.validation`); returns the product's convention
+    (``convention``, if stated, must agree: :func:`~exact.result.product_convention`) and the horizon as an int."""
     convention = product_convention(product, convention)
     horizon = convention.check_horizon(horizon)
     if gradient not in ("true", "biased"):

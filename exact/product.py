@@ -8,7 +8,7 @@ M = (V, O, A, Delta, E, mu_0, F, F_sec) with, in the paper's semantics,
 
 Index order, as in :mod:`exact.model`: ``transition[a][v, v2] = Delta(v2 | v, a)`` (CSR), ``emission[a, v, o]``,
 ``initial[v]``; ``final[v]`` and ``secret[v]`` are boolean masks. :func:`build_product` keeps only the part reachable
-from the initial states, and ``origin[v] = (s, q)`` maps each product state back to its model and DFA states
+from the initial states (``available``, the per-observation action sets, is the model's), and ``origin[v] = (s, q)`` maps each product state back to its model and DFA states
 (``None`` for states that have no such pair, e.g. the sinks of the authors-code example).
 
 A product carries its time convention (``convention``, :class:`~exact.result.TimeConvention`): which decisions a
@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import copy
 from collections import deque
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -28,7 +29,8 @@ import scipy.sparse as sp
 
 from .automaton import DFA
 from .errors import InvalidModel
-from .model import LabeledPOMDP, TabularPOMDP, _names, as_emission, as_initial, as_transition_matrices
+from .model import (LabeledPOMDP, TabularPOMDP, _names, as_availability, as_emission, as_initial,
+                    as_transition_matrices)
 from .result import TimeConvention
 
 
@@ -46,6 +48,7 @@ class ProductPOMDP(TabularPOMDP):
     secret: np.ndarray
     origin: tuple = ()
     convention: TimeConvention = TimeConvention.OBSERVE_LAST
+    available: Mapping | None = None
 
     def __post_init__(self) -> None:
         states = _names("state", self.states)
@@ -75,6 +78,7 @@ class ProductPOMDP(TabularPOMDP):
             ("states", states), ("actions", actions), ("observations", observations), ("transition", transition),
             ("emission", emission), ("initial", initial), ("final", masks["final"]), ("secret", masks["secret"]),
             ("origin", origin), ("convention", convention),
+            ("available", as_availability(self.available, actions, observations)),
         ]:
             object.__setattr__(self, name, value)
 
@@ -165,4 +169,5 @@ def build_product(
         secret=np.array([q in secret_q for q in q_of], dtype=bool),
         origin=tuple(pairs),
         convention=convention,
+        available=model.available,
     )

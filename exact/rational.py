@@ -426,6 +426,9 @@ class _Pass:
             raise InvalidModel(f"rational mode needs a RationalProduct (see rational_product); got "
                                f"{type(product).__name__}")
         self.convention = product_convention(product, convention)
+        if isinstance(horizon, float):  # exact mode takes exact numbers
+            raise InvalidArgument(f"horizon must be a whole number >= {self.convention.least_horizon} for "
+                                  f"{self.convention.value}; got {horizon!r}")
         self.horizon = self.convention.check_horizon(horizon)
         self.decisions = self.convention.decisions(self.horizon)
         self.act = [int(a) for a in controller_action_indices(product, controller)]

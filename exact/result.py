@@ -25,7 +25,7 @@ from enum import Enum
 import numpy as np
 
 from .errors import InvalidArgument
-from .validation import horizon as checked_horizon, shown
+from .validation import horizon as validated_horizon, shown
 
 LN2 = math.log(2.0)
 
@@ -53,9 +53,9 @@ class TimeConvention(str, Enum):
         return t < decisions - 1 or self is TimeConvention.TRANSITION_LAST
 
     def check_horizon(self, horizon) -> int:
-        """``horizon`` as an int, refused (:class:`~exact.errors.InvalidArgument`) unless it is a whole number
-        between :attr:`least_horizon` and :data:`exact.validation.MAX_HORIZON` (:func:`exact.validation.horizon`)."""
-        return checked_horizon(horizon, least=self.least_horizon, convention=self.value)
+        """``horizon`` as an int, refused (:class:`~exact.errors.InvalidArgument`) unless it is a whole number from
+        :attr:`least_horizon` to :data:`exact.validation.MAX_HORIZON` (:func:`exact.validation.horizon`)."""
+        return validated_horizon(horizon, least=self.least_horizon, convention=self.value)
 
 
 def product_convention(product, convention=None) -> TimeConvention:

@@ -138,6 +138,8 @@ def junk(tmp_path):
       "{d}/x.drn"], "--horizon: horizon must be a whole number >= 0 for observe-last (at most 100,000)"),
     (["optimize", "--method", "fixed-step", "--step", "inf", "--iterations", "1"],
      "--step: option step must be a finite number > 0; got inf"),
+    (["optimize", "--method", "fixed-step", "--iterations", "-2"],
+     "--iterations: option maxiter must be a whole number >= 0"),
     (["evaluate", "--exact", "--digits", "100000"], "--digits: digits must be a whole number >= 1 (at most 10,000)"),
     (["evaluate", "--memory", "100"], "--memory: memory length K = 100 over 7 observations gives more than"),
     (["evaluate", "--task", "X " * 500 + "a"], "nests deeper than 100 levels"),

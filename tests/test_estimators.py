@@ -28,7 +28,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings, target
 
 from exact.enumeration import evaluate
-from exact.errors import ExactError, InvalidArgument, InvalidModel
+from exact.errors import ExactError, InvalidArgument
 from exact.estimators import (
     Sampler, SampledEvaluation, estimate, mean_estimate, sample_sequences, score_function_estimate,
 )
@@ -275,7 +275,8 @@ def test_biased_estimator_matches_the_engines_biased_expectation(authors) -> Non
 def test_biased_estimator_is_refused_under_observe_last(paper) -> None:
     problem, controller, theta = paper
     with pytest.raises(InvalidArgument, match="transition-last"):
-        estimate(problem.product.with_convention(OBSERVE_LAST), controller, theta, 3, samples=10, rng=0, gradient="biased")
+        estimate(problem.product.with_convention(OBSERVE_LAST), controller, theta, 3, samples=10, rng=0,
+                 gradient="biased")
 
 
 @pytest.mark.parametrize("example", ["paper", "authors"])

@@ -249,7 +249,7 @@ def test_projection_is_in_logarithms_and_follows_the_recent_growth():
     last ratio 4/3 would give about 4000 x (4/3)^20 x 4 = 5e6."""
     log_geometric = graph_module._log_projection([1, 3, 9, 27, 81], 800)
     assert log_geometric == pytest.approx(805 * np.log(3) - np.log(2), rel=1e-12)
-    assert graph_module._format_log_size(log_geometric) == "10^383.8"
+    assert graph_module.format_log_size(log_geometric) == "10^383.8"
     sizes = [1, 1000, 2000, 3000, 4000]
     log_linear = graph_module._log_projection(sizes, 20)
     assert np.exp(log_linear) == pytest.approx(sum(4000 + 1000 * k for k in range(1, 21)), rel=1e-12)
@@ -311,3 +311,20 @@ def test_memory_budget_refuses_with_bytes_named():
     assert compile_graph(problem.product, c, 6, max_memory=50 * 2**20).nodes == 1195
     with pytest.raises(InvalidArgument, match="max_memory must be a number of bytes"):
         compile_graph(problem.product, c, 3, max_memory=-1)
+
+
+def test_saturated_thetas_raise_no_warnings():
+    """Line searches try huge |theta|: psi underflows to exact zeros, the graph's passes divide by nothing, so
+    there is no RuntimeWarning, and the values equal the tree engine's."""
+    import warnings
+
+    problem = load_example("uav-ground-robot", goals="overlapping", semantics="authors-code")
+    c = problem.controller()
+    graph = compile_graph(problem.product, c, 4)
+    theta = np.random.default_rng(5).normal(0, 1e6, c.parameter_shape)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        got = graph.evaluate(theta)
+        biased = graph.evaluate(theta, gradient="biased")
+    assert_same(got, tree(problem.product, c, theta, 4))
+    assert np.all(np.isfinite(biased.entropy_gradient_nats)) and got.sequences < graph.sequences()

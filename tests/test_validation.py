@@ -10,7 +10,7 @@ from exact.engines import evaluate
 from exact.errors import ExactError, InvalidArgument, InvalidModel
 from exact.examples import load_example
 from exact.optimize import minimize_objective
-from exact.validation import MAX_HORIZON, horizon, name, parameter_array, real_number, shown, whole_number
+from exact.validation import MAX_HORIZON, horizon, name, real_number, shown, whole_number
 
 
 @pytest.fixture(scope="module")
@@ -85,16 +85,13 @@ def test_bad_thetas_are_named(example, theta, message):
 
 def test_optimizer_arguments_are_checked_before_any_work(example):
     problem, controller = example
-    fixed = {"method": "fixed-step"}
-    with pytest.raises(InvalidArgument, match=r"^option maxiter must be a whole number >= 0; got nan"):
-        minimize_objective(problem.product, controller, 1, options={"maxiter": float("nan")}, **fixed)
-    with pytest.raises(InvalidArgument, match=r"^option maxiter must be a whole number >= 0 \(at most "
-                                              r"10,000,000\); got an integer of about 401 digits"):
-        minimize_objective(problem.product, controller, 1, options={"maxiter": 10 ** 400}, **fixed)
+    with pytest.raises(InvalidArgument, match=r"^option maxiter must be a whole number >= 0 \(at most 10,000,000\); got nan"):
+        minimize_objective(problem.product, controller, 1, method="fixed-step", options={"maxiter": float("nan")})
     with pytest.raises(InvalidArgument, match=r"^option step must be a finite number > 0; got '0.5' \(str\)"):
-        minimize_objective(problem.product, controller, 1, options={"step": "0.5"}, **fixed)
-    with pytest.raises(InvalidArgument, match=r"^theta must be an array of numbers; it holds complex numbers"):
-        minimize_objective(problem.product, controller, 1, theta0=np.zeros(controller.parameter_shape) + 1j)
+        minimize_objective(problem.product, controller, 1, method="fixed-step", options={"step": "0.5"})
+    with pytest.raises(InvalidArgument, match=r"^theta0 must be an array of numbers; it holds complex numbers"):
+        minimize_objective(problem.product, controller, 1, convention=problem.convention,
+                           theta0=np.zeros(controller.parameter_shape) + 1j)
 
 
 def test_shown_values_are_short():

@@ -13,12 +13,14 @@ import importlib.util
 import os
 import sys
 import traceback
+import warnings
 
 from ..errors import EnumerationTooLarge, ExactError, InvalidArgument
 
 #: Subcommand modules, in the order ``--help`` lists them. A module in this list whose file does not exist (yet) is
 #: skipped; one that exists but fails to import raises, as it should.
-COMMAND_MODULES = ("evaluate", "optimize", "front", "reproduce", "export", "crosscheck", "dfa")
+COMMAND_MODULES = ("evaluate", "optimize", "optimum", "front", "reproduce", "export", "crosscheck", "dfa",
+                   "importer")
 
 
 def commands() -> list:
@@ -45,12 +47,15 @@ def run(argv: list[str] | None = None) -> int:
     return args.handler(args)
 
 
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    print(f"exact-perception: warning: {message}", file=sys.stderr)
 #: The library's argument names and the options that set them: an :class:`InvalidArgument` about one of them is
 #: reported with its option, since library messages do not know about the command line.
 ARGUMENT_OPTIONS = {
     "horizon": "--horizon", "alpha": "--alpha", "memory length K": "--memory", "theta": "--theta",
-    "option step": "--step", "option maxiter": "--iterations", "option gtol": "--gtol", "samples": "--samples",
-    "digits": "--digits", "entropy_unit": "--entropy-unit", "rng": "--seed", "starts": "--starts", "seed": "--seed",
+    "step": "--step", "iterations": "--iterations", "samples": "--samples", "digits": "--digits", "gtol": "--gtol",
+    "entropy_unit": "--entropy-unit", "rng": "--seed", "option step": "--step", "option maxiter": "--iterations",
+    "option gtol": "--gtol", "starts": "--starts", "seed": "--seed",
 }
 #: The line printed under the traceback of an error that is not one of the package's refusals.
 REPORT = ("exact-perception: internal error (a bug, not a problem with your input): please report it with the "
@@ -76,7 +81,9 @@ def main(argv: list[str] | None = None) -> int:
     ``exact-perception: error: ...`` and returns 2; any other exception is a bug: its traceback is printed with
     :data:`REPORT`, and 1 is returned."""
     try:
-        return run(argv)
+        with warnings.catch_warnings():
+            warnings.showwarning = _show_warning  # library warnings (e.g. an import's) as one plain line
+            return run(argv)
     except ExactError as err:
         print(f"exact-perception: error: {error_message(err)}", file=sys.stderr)
         return 2

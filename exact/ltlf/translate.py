@@ -113,7 +113,7 @@ class _Progression:
         elif op == "->":  # f -> g = !f | g; its negation f & !g
             node = self._node("&" if negated else "|", (self._nnf(args[0], not negated), self._nnf(args[1], negated)))
         elif op == "<->":  # (f & g) | (!f & !g); its negation (f & !g) | (!f & g)
-            (f1, g1), pos, neg = args, self._nnf(args[0], False), self._nnf(args[0], True)
+            (_, g1), pos, neg = args, self._nnf(args[0], False), self._nnf(args[0], True)
             g_pos, g_neg = (self._nnf(g1, True), self._nnf(g1, False)) if negated else \
                 (self._nnf(g1, False), self._nnf(g1, True))
             node = self._node("|", (self._node("&", (pos, g_pos)), self._node("&", (neg, g_neg))))

@@ -117,7 +117,7 @@ def _check_problem(problem) -> str:
 
     controller = problem.controller(1)
     theta = controller.zero_parameters()
-    results = [evaluate(problem.product, controller, theta, 1, convention=problem.convention, engine=engine)
+    results = [evaluate(problem.product, controller, theta, 1, engine=engine)
                for engine in ("merged", "tree")]
     _check_evaluation(results[0])
     if abs(results[0].entropy_nats - results[1].entropy_nats) > 1e-9 or \
@@ -382,21 +382,26 @@ def check_engine_arguments(args: dict) -> str:
     from ..optimize import minimize_objective
 
     problem = _doc_problem()
-    convention = args["convention"]  # the product's own (observe-last), None, another one, or junk
+    convention = args["convention"]
+    if convention == "transition-last" and isinstance(args["horizon"], int) and args["horizon"] == 0:
+        convention = "observe-last"
+    product = problem.product
+    if convention in ("observe-last", "transition-last"):  # products carry their convention: build it so
+        product = product.with_convention(convention)
     controller = problem.controller(1)
     theta = _theta(args["theta"], controller.parameter_shape, args["seed"])
-    common = dict(convention=convention, alpha=args["alpha"], entropy_unit=args["entropy_unit"],
-                  gradient=args["gradient"], engine=args["engine"], max_nodes=args["budget"],
-                  max_sequences=args["budget"])
+    # an invalid convention is still passed, as the check it is (it must be refused, naming it)
+    common = dict(convention=None if convention in ("observe-last", "transition-last") else convention,
+                  alpha=args["alpha"], entropy_unit=args["entropy_unit"], gradient=args["gradient"],
+                  engine=args["engine"], max_nodes=args["budget"], max_sequences=args["budget"])
 
     def run() -> str:
         if args["optimize"]:
-            result = minimize_objective(problem.product, controller, args["horizon"], theta0=theta,
-                                        method="fixed-step", options={"maxiter": args["iterations"],
-                                                                      "step": args["step"]}, **common)
+            result = minimize_objective(product, controller, args["horizon"], theta0=theta, method="fixed-step",
+                                        options={"maxiter": args["iterations"], "step": args["step"]}, **common)
             _check_evaluation(result.evaluation)
         else:
-            _check_evaluation(evaluate(problem.product, controller, theta, args["horizon"], **common))
+            _check_evaluation(evaluate(product, controller, theta, args["horizon"], **common))
         return "accepted"
 
     return _refusal(run)
