@@ -18,8 +18,10 @@ Every function returns a :class:`ControllerOptimizeResult`, a :class:`scipy.opti
 (theta, in the controller's parameter shape), ``fun``, ``jac``, ``nit``, ``nfev``, ``status``, plus ``history`` (one
 entry per evaluated theta), ``entropy``, ``success_probability``, ``evaluation`` (the final
 :class:`~exact.result.Evaluation`), ``determinism_gap`` (the largest 1 - max_a psi(a | x) over the memory states the
-graph reaches) and ``deterministic`` (that gap <= :data:`DETERMINISTIC_TOLERANCE`: the usual optimum, where theta runs
-off to infinity),
+graph reaches, including those whose choice changes nothing, which keep their start), ``rounding_change`` (how much
+rounding psi to its likeliest actions moves H (bits) or P, evaluated exactly) and ``deterministic`` (the gap is at
+most :data:`DETERMINISTIC_TOLERANCE` or rounding moves nothing beyond :data:`ROUNDING_TOLERANCE`: the usual optimum,
+where theta runs off to infinity),
 ``method``, ``estimator``, and with ``starts > 1`` ``runs`` (a summary of every start). Multi-start: theta0 (default 0)
 first, then ``starts - 1`` starts drawn from N(0, :data:`START_SCALE`^2) with ``seed``; the best run is returned.
 Deterministic: the same inputs (and seeds) give the same result.
@@ -64,6 +66,8 @@ FIXED_STEP_MESSAGES = {
 #: A policy counts as (numerically) deterministic when every reached memory state gives its likeliest action at
 #: least 1 - this (the softmax saturates as theta runs off to infinity; |theta| ~ 14 gives 1 - 1e-6).
 DETERMINISTIC_TOLERANCE = 1e-6
+#: Rounding the policy to its likeliest actions counts as changing nothing below this change of H (bits) and P.
+ROUNDING_TOLERANCE = 1e-9
 #: Package defaults of scipy's options, merged under the caller's: the objective is in bits, its gradients near a
 #: saturated optimum are tiny, and scipy's own defaults (gtol 1e-5) stop L-BFGS-B far from it (docs/optimize.md).
 SCIPY_DEFAULT_OPTIONS = {
@@ -96,21 +100,25 @@ class ControllerOptimizeResult(OptimizeResult):
         :class:`~exact.result.Evaluation` is stored as ``self.deterministic_evaluation``, and a
         :class:`StochasticOptimumWarning` says when rounding changed H or P by more than 1e-9 (a stochastic
         optimum, or a run that stopped before saturating)."""
-        objective: ExactObjective = self.__dict__["_objective"]
-        controller = objective.controller
-        psi = controller.action_probabilities(self.x)
-        best = psi.argmax(axis=1)
-        rows = [tuple(Fraction(int(i == b)) for i in range(psi.shape[1])) for b in best]
-        policy = TabularController(controller, rows)
-        ev = objective.evaluate_other(policy)
+        policy, ev = _rounded(self.__dict__["_objective"], self.x)
         self["deterministic_evaluation"] = ev
         change_h = abs(ev.entropy_bits - self.evaluation.entropy_bits)
         change_p = abs(ev.success_probability - self.evaluation.success_probability)
-        if max(change_h, change_p) > 1e-9:
+        if max(change_h, change_p) > ROUNDING_TOLERANCE:
             warnings.warn(f"rounding the policy to its likeliest actions changes H by {change_h:.3g} bits and P by "
                           f"{change_p:.3g}: the optimum found is stochastic (or not saturated)",
                           StochasticOptimumWarning, stacklevel=2)
         return policy
+
+
+def _rounded(objective: "ExactObjective", theta: np.ndarray) -> tuple[TabularController, Evaluation]:
+    """The likeliest action in each memory state (ties: the first) as a 0/1 TabularController, evaluated exactly."""
+    controller = objective.controller
+    best = controller.action_probabilities(theta).argmax(axis=1)
+    width = len(controller.actions)
+    rows = [tuple(Fraction(int(i == b)) for i in range(width)) for b in best]
+    policy = TabularController(controller, rows)
+    return policy, objective.evaluate_other(policy)
 
 
 def history_entry(index: int, ev: Evaluation | SampledEvaluation) -> dict:
@@ -224,7 +232,11 @@ def _finish(result: OptimizeResult, controller: FiniteStateController, objective
         out.__dict__["_objective"] = objective
         psi = objective.controller.action_probabilities(out.x)
         gap = float(np.max(1.0 - psi.max(axis=1)[objective.reached_memory()], initial=0.0))
-        out.update(determinism_gap=gap, deterministic=gap <= DETERMINISTIC_TOLERANCE)
+        _, rounded = _rounded(objective, out.x)
+        change = max(abs(rounded.entropy_bits - ev.entropy_bits),
+                     abs(rounded.success_probability - ev.success_probability))
+        out.update(determinism_gap=gap, rounding_change=change,
+                   deterministic=bool(gap <= DETERMINISTIC_TOLERANCE or change <= ROUNDING_TOLERANCE))
     return out
 
 
@@ -538,7 +550,8 @@ def _probability_bound(name: str, value) -> float | None:
 
 __all__ = [
     "CONSTRAINED_METHODS", "ControllerOptimizeResult", "DEFAULT_METHOD", "DEFAULT_SAMPLES", "DETERMINISTIC_TOLERANCE",
-    "ESTIMATORS", "ExactObjective", "FIXED_STEP_MESSAGES", "FIXED_STEP_OPTIONS", "METHODS", "SCIPY_METHODS",
+    "ESTIMATORS", "ExactObjective", "FIXED_STEP_MESSAGES", "FIXED_STEP_OPTIONS", "METHODS", "ROUNDING_TOLERANCE",
+    "SCIPY_METHODS",
     "START_SCALE", "StochasticOptimumWarning", "history_entry", "maximize_success", "minimize_entropy",
     "minimize_objective",
 ]

@@ -204,7 +204,10 @@ def test_deterministic_policy_is_exact(example):
     assert res.determinism_gap == pytest.approx(max(1 - psi[x].max() for x in np.flatnonzero(
         np.isin(np.arange(c.n_memory), np.concatenate([layer.memory for layer in
                                                        res.__dict__["_objective"].graph.layers])))), abs=1e-15)
-    assert res.deterministic == (res.determinism_gap <= DETERMINISTIC_TOLERANCE)
+    assert res.deterministic == (res.determinism_gap <= DETERMINISTIC_TOLERANCE or res.rounding_change <= 1e-9)
+    assert res.rounding_change == pytest.approx(max(
+        abs(exact.entropy_bits - res.evaluation.entropy_bits),
+        abs(exact.success_probability - res.evaluation.success_probability)), abs=1e-12)
     start = minimize_objective(pr.product, c, 3, **fixed(0))
     with pytest.warns(StochasticOptimumWarning, match="rounding the policy"):
         start.deterministic_policy()

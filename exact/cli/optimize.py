@@ -90,7 +90,8 @@ def run(args) -> int:
         "message": str(result.message), "seed": seed, "starts": args.starts, "history": result.history,
     }
     if "deterministic" in result:
-        payload.update(deterministic=bool(result.deterministic), determinism_gap=result.determinism_gap)
+        payload.update(deterministic=bool(result.deterministic), determinism_gap=result.determinism_gap,
+                       rounding_change=result.rounding_change)
     if "runs" in result:
         payload["runs"] = result.runs
     if args.out is not None:
@@ -112,8 +113,9 @@ def run(args) -> int:
         print(f"starts         {args.starts} (seed {seed}); best is start {result.best_start}: "
               + ", ".join(f"{r['fun']:.6f}" for r in result.runs))
     if "deterministic" in result:
-        print(f"policy         {'deterministic' if result.deterministic else 'stochastic'} "
-              f"(largest 1 - max psi over reached memory: {result.determinism_gap:.3g})")
+        print(f"policy         {'deterministic' if result.deterministic else 'stochastic'}: rounding to the "
+              f"likeliest actions moves H or P by {result.rounding_change:.3g} (largest 1 - max psi over reached "
+              f"memory: {result.determinism_gap:.3g})")
     print(f"from theta_0   H = {first['entropy_bits']:.6f} bits, P = {first['success_probability']:.6f}, "
           f"objective = {first['objective']:.6f}" + ("   (estimates)" if "rng" in method else ""))
     if args.out is not None:
