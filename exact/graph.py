@@ -77,15 +77,35 @@ MEMORY_FRACTION = 0.5
 _EXACT_FLOAT_COUNT = 2.0**53
 
 
+def merge_grid(belief: np.ndarray, tolerance: float = MERGE_TOLERANCE) -> np.ndarray:
+    """The rows' merge key apart from the memory: rint(belief / tolerance) + [belief > 0] entrywise (the support
+    is part of the key; integers below 2^53, exact in float64). Rows merge iff their memories and grids are equal
+    (:func:`merge_keys`)."""
+    grid = np.multiply(belief, 1.0 / tolerance)
+    np.rint(grid, out=grid)
+    grid += belief > 0
+    return grid
+
+
+def merge_digest(memory: np.ndarray, grid: np.ndarray) -> np.ndarray:
+    """A 64-bit hash of each row's merge key (memory, :func:`merge_grid`): sum_j bits(grid_j) c_j + x c modulo 2^64
+    with fixed odd multipliers c. Integer arithmetic is exact in any order, so equal keys always get equal digests
+    (a float dot product does not: its rounding depends on the row's alignment in memory, and equal rows then failed
+    to merge); :mod:`exact.distributed` routes rows by it."""
+    multipliers = np.random.default_rng(_HASH_WEIGHTS_SEED).integers(1, 2**63, size=grid.shape[1] + 1,
+                                                                      dtype=np.uint64) | np.uint64(1)
+    with np.errstate(over="ignore"):
+        digest = np.ascontiguousarray(grid).view(np.uint64) @ multipliers[:-1]  # the bits of whole numbers
+        digest += memory.astype(np.uint64) * multipliers[-1]
+    return digest
+
+
 def merge_keys(memory: np.ndarray, belief: np.ndarray, tolerance: float = MERGE_TOLERANCE) -> tuple:
     """Merge rows: ``(node, first)`` where ``node[i]`` is the merged node of row i (nodes numbered by first
     occurrence) and ``first[k]`` the row that represents node k. Rows merge when their memories are equal, their
     supports are equal and every belief entry rounds to the same multiple of ``tolerance``."""
-    grid = np.multiply(belief, 1.0 / tolerance)
-    np.rint(grid, out=grid)
-    grid += belief > 0  # the support is part of the key (integers below 2^53: exact in float64)
-    weights = np.random.default_rng(_HASH_WEIGHTS_SEED).random(grid.shape[1] + 1) + 0.5
-    digest = grid @ weights[:-1] + memory * weights[-1]  # a hash; every merge is verified below
+    grid = merge_grid(belief, tolerance)
+    digest = merge_digest(memory, grid)  # a hash; every merge is verified below
     _, first, inverse = np.unique(digest, return_index=True, return_inverse=True)
     inverse = inverse.ravel()
     merged = np.flatnonzero(first[inverse] != np.arange(len(inverse)))  # rows represented by another row

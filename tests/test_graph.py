@@ -213,14 +213,31 @@ def test_merge_rule_by_hand():
     assert MERGE_TOLERANCE == 1e-12
 
 
+def test_equal_rows_merge_wherever_they_sit():
+    # Every row twice, the copies in another order (so at other offsets in memory): each pair must merge. The old
+    # float digest (a BLAS dot product, whose rounding depends on the row's alignment) left 2 of these 257 pairs
+    # apart for 13, 59 and 96 columns; the integer digest is exact.
+    rng = np.random.default_rng(3)
+    for n in (13, 59, 96):
+        rows = rng.random((257, n))
+        rows[rows < 0.5] = 0.0
+        rows[:, 0] += 0.01
+        rows /= rows.sum(axis=1)[:, None]
+        memory = rng.integers(0, 5, 257)
+        order = rng.permutation(257)
+        node, first = merge_keys(np.concatenate([memory, memory[order]]), np.concatenate([rows, rows[order]]))
+        assert len(first) == 257
+        assert np.array_equal(node[257:], node[:257][order])
+
+
 def test_hash_collisions_fall_back_to_exact_comparison(monkeypatch):
-    # With all hash weights equal, permuted rows collide; the verification must catch it and still merge right.
+    # With all hash multipliers equal, permuted rows collide; the verification must catch it and still merge right.
     class Constant:
         def __init__(self, seed):
             pass
 
-        def random(self, n):
-            return np.zeros(n)
+        def integers(self, low, high, size, dtype):
+            return np.zeros(size, dtype=dtype)  # the multipliers become all 1 (odd)
 
     monkeypatch.setattr(graph_module.np.random, "default_rng", Constant)
     b = np.array([[0.25, 0.75], [0.75, 0.25], [0.25, 0.75]])
