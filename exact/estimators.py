@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 import scipy.sparse as sp
@@ -47,8 +48,9 @@ SUCCESS_ESTIMATORS = ("posterior", "indicator")
 GRADIENTS = ("true", "biased")
 #: Most sequences one estimate draws (more would take hours; a larger count is a mistake).
 MAX_SAMPLES = 100_000_000
-#: Largest number of sequences drawn in one vectorised pass; larger batches are drawn in chunks of this size (their
-#: (chunk, states) arrays stay in cache: about 4x the samples per second of one pass at M = 10^5 on the example).
+#: Sequences drawn in one vectorised pass: M samples are drawn in chunks of this size (their (chunk, states) arrays
+#: stay in cache: about 4x the samples per second of one pass at M = 10^5 on the example), each from its own stream
+#: (:func:`sample_streams`), so that any number of workers draws the same samples (:mod:`exact.distributed`).
 SAMPLE_CHUNK = 4096
 
 
@@ -71,6 +73,22 @@ def generator(rng: np.random.Generator | int | None) -> np.random.Generator:
     if isinstance(rng, bool) or not isinstance(rng, (int, np.integer)) or rng < 0:
         raise InvalidArgument(f"rng must be a numpy.random.Generator, a whole-number seed >= 0 or None; got {rng!r}")
     return np.random.default_rng(int(rng))
+
+
+def sample_streams(samples: int, rng: np.random.Generator | int | None) -> list[tuple[int, np.random.SeedSequence]]:
+    """The chunks of a draw of ``samples`` sequences: chunk c holds min(SAMPLE_CHUNK, M - c SAMPLE_CHUNK) samples,
+    drawn from ``default_rng(s_c)`` with s_c the c-th of ``SeedSequence.spawn`` of the seed: ``SeedSequence(seed)``
+    for a seed, a Generator's own seed sequence (each call spawns new children, so successive draws from one
+    Generator are independent), fresh entropy for None. The samples are a function of the seed alone, however the
+    chunks are shared out."""
+    M = _check_samples(samples)
+    count = -(-M // SAMPLE_CHUNK)
+    sizes = [min(SAMPLE_CHUNK, M - c * SAMPLE_CHUNK) for c in range(count)]
+    rng = generator(rng)
+    seed_sequence = getattr(rng.bit_generator, "seed_seq", None)
+    if not isinstance(seed_sequence, np.random.SeedSequence):  # a bit generator seeded otherwise: seed from it
+        seed_sequence = np.random.SeedSequence(rng.integers(0, 2**63, size=4).tolist())
+    return list(zip(sizes, seed_sequence.spawn(count)))
 
 
 class _RowSampler:
@@ -166,14 +184,18 @@ class Sampler:
 
     def draw(self, theta: np.ndarray, samples: int, rng: np.random.Generator | int | None = None) -> SampleBatch:
         """``samples`` sequences drawn from P_theta (see :class:`SampleBatch`), seeded by ``rng`` (a Generator, a
-        seed, or None for fresh entropy); in chunks of at most :data:`SAMPLE_CHUNK`, whose arrays stay in cache."""
-        M = _check_samples(samples)
-        rng = generator(rng)
+        seed, or None for fresh entropy): the chunks of :func:`sample_streams`, in order."""
+        return self.batch(self.draw_chunks(theta, sample_streams(samples, rng)))
+
+    def draw_chunks(self, theta: np.ndarray, streams: list[tuple[int, np.random.SeedSequence]]) -> list[dict]:
+        """The arrays of :class:`SampleBatch` for each chunk (size, seed sequence) of :func:`sample_streams`."""
         psi = self.controller.action_probabilities(theta)
         with np.errstate(divide="ignore"):  # psi may underflow to 0 for large theta; such actions are never drawn
             policy, log_psi = _RowSampler(psi), np.log(psi)
-        chunks = [self._draw_chunk(policy, log_psi, min(SAMPLE_CHUNK, M - start), rng)
-                  for start in range(0, M, SAMPLE_CHUNK)]
+        return [self._draw_chunk(policy, log_psi, size, np.random.default_rng(seed)) for size, seed in streams]
+
+    def batch(self, chunks: list[dict]) -> SampleBatch:
+        """The :class:`SampleBatch` of chunks drawn by :meth:`draw_chunks`, in their order."""
         arrays = {name: np.concatenate([chunk[name] for chunk in chunks]) for name in chunks[0]}
         return SampleBatch(**arrays, horizon=self.horizon, convention=self.convention)
 
@@ -242,9 +264,12 @@ class Sampler:
         gradient: str = "true",
         baseline: str | None = None,
         success_estimator: str = "posterior",
+        draw: Callable[[np.ndarray, int, object], SampleBatch] | None = None,
     ) -> SampledEvaluation:
         """Draw ``samples`` sequences and estimate H, P, P(Z_T = 1), both gradients and the objective H - alpha P
-        (eq. 4) with their standard errors (module docstring); options as :func:`estimate`."""
+        (eq. 4) with their standard errors (module docstring); options as :func:`estimate`. ``draw``: what draws
+        them (default :meth:`draw`; :func:`exact.distributed.estimate_distributed` passes its own, which draws the
+        same samples on a cluster's workers)."""
         _check_choice("baseline", baseline, BASELINES)
         _check_choice("success_estimator", success_estimator, SUCCESS_ESTIMATORS)
         _check_choice("entropy_unit", entropy_unit, ("bits", "nats"))
@@ -254,7 +279,7 @@ class Sampler:
                                   "baseline")
         alpha = real_number(alpha, "alpha")
         theta = parameter_array(theta)
-        batch = self.draw(theta, samples, rng)
+        batch = (draw or self.draw)(theta, samples, rng)
         scores = self.scores(theta, batch, gradient)
         squared = scores.copy()
         squared.data **= 2
@@ -464,5 +489,6 @@ def estimate(
 
 __all__ = [
     "BASELINES", "Estimate", "GRADIENTS", "SAMPLE_CHUNK", "SUCCESS_ESTIMATORS", "SampleBatch", "SampledEvaluation",
-    "Sampler", "estimate", "generator", "mean_estimate", "sample_sequences", "score_function_estimate",
+    "Sampler", "estimate", "generator", "mean_estimate", "sample_sequences", "sample_streams",
+    "score_function_estimate",
 ]

@@ -1,0 +1,222 @@
+"""The distributed engine (exact.distributed) on a real local Ray cluster started by this module (no mocks).
+
+Expected numbers come from a second algorithm: the single-process engine (exact.graph, itself tested against the
+tree of sequences), run on the same problem in this process. The graph's sequence count is exact and does not
+depend on merging, so it must be equal; values and gradients are sums in another order and to 1e-12.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import psutil
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from exact import compile_graph, evaluate
+from exact.errors import EnumerationTooLarge, InvalidArgument
+from exact.estimators import SAMPLE_CHUNK, estimate
+from exact.examples import load_example
+from exact.testing.strategies import evaluation_cases
+
+distributed = pytest.importorskip("exact.distributed")  # the module itself needs no Ray to import
+ray = pytest.importorskip("ray")  # in the [test] extra: installed, so this never skips there
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    with distributed.RayCluster(3) as local:
+        yield local
+
+
+def assert_same(got, want, tolerance: float = 1e-12) -> None:
+    assert got.engine == "distributed"
+    assert got.sequences == want.sequences
+    for name in ("entropy_nats", "success_probability", "secret_probability", "total_probability"):
+        assert abs(getattr(got, name) - getattr(want, name)) <= tolerance, name
+    for name in ("entropy_gradient_nats", "success_gradient"):
+        np.testing.assert_allclose(getattr(got, name), getattr(want, name), rtol=0, atol=tolerance, err_msg=name)
+
+
+@pytest.mark.parametrize("semantics", ["paper", "authors-code"])
+def test_equals_the_single_process_engine_on_the_example(cluster, semantics):
+    problem = load_example("uav-ground-robot", goals="overlapping", semantics=semantics)
+    controller = problem.controller()
+    theta = np.random.default_rng(4).normal(size=controller.parameter_shape)
+    single = compile_graph(problem.product, controller, 6)
+    gradients = ("true", "biased") if semantics == "authors-code" else ("true",)
+    for workers in (1, 2, 3):
+        graph = distributed.compile_distributed_graph(problem.product, controller, 6, cluster, workers=workers)
+        try:
+            assert graph.nodes == single.nodes and graph.groups == single.groups
+            assert graph.layer_nodes[0] == [1] + [0] * (workers - 1)
+            for gradient in gradients:
+                for point in (theta, np.zeros_like(theta)):  # compile once, evaluate many
+                    assert_same(graph.evaluate(point, alpha=0.7, gradient=gradient),
+                                single.evaluate(point, alpha=0.7, gradient=gradient))
+        finally:
+            graph.close()
+
+
+@settings(max_examples=6, deadline=None, derandomize=True, suppress_health_check=list(HealthCheck))
+@given(st.data())
+def test_equals_the_single_process_engine_on_random_models(cluster, data):
+    case = data.draw(evaluation_cases(max_horizon=4))
+    workers = data.draw(st.integers(1, 3))
+    single = compile_graph(case.product, case.controller, case.horizon)
+    graph = distributed.compile_distributed_graph(case.product, case.controller, case.horizon, cluster,
+                                                  workers=workers)
+    try:
+        assert_same(graph.evaluate(case.theta), single.evaluate(case.theta))
+        psi = case.controller.action_probabilities(case.theta)
+        assert graph.sequences(psi) == single.sequences(psi)
+    finally:
+        graph.close()
+
+
+def test_a_deterministic_policy_counts_only_its_sequences(cluster):
+    # psi with exact zeros: the count runs over the active groups only (second pass, as in exact.graph)
+    problem = load_example("uav-ground-robot")
+    controller = problem.controller()
+    graph = distributed.compile_distributed_graph(problem.product, controller, 5, cluster, workers=2)
+    try:
+        psi = np.zeros(controller.parameter_shape)
+        psi[:, 0] = 1.0
+        assert graph.sequences(psi) == compile_graph(problem.product, controller, 5).sequences(psi)
+        assert graph.sequences(psi) < graph.sequences()
+    finally:
+        graph.close()
+
+
+def test_the_engine_entry_point(cluster):
+    # One Ray connection a process: evaluate(engine="distributed") joins the module's cluster (the CLI test below
+    # starts and stops its own); the same Evaluation as the merged engine.
+    problem = load_example("uav-ground-robot")
+    controller = problem.controller()
+    theta = np.random.default_rng(3).normal(size=controller.parameter_shape)
+    reports = []
+    got = evaluate(problem.product, controller, theta, 5, engine="distributed", workers=2, progress=reports.append)
+    assert_same(got, evaluate(problem.product, controller, theta, 5))
+    assert [r.layer for r in reports] == [1, 2, 3, 4, 5] and all(len(r.nodes) == 2 for r in reports)
+    assert sum(r.bytes for r in reports) > 0
+    with pytest.raises(InvalidArgument, match="workers and address are options of engine='distributed'"):
+        evaluate(problem.product, controller, theta, 5, workers=2)
+
+
+def test_spills_edges_to_disk_past_the_budget_and_still_agrees(cluster, tmp_path):
+    problem = load_example("uav-ground-robot")
+    controller = problem.controller()
+    theta = np.random.default_rng(1).normal(size=controller.parameter_shape)
+    # about 200 KB of edges a worker at T = 8: past 50 KB, each new layer goes to disk
+    graph = distributed.compile_distributed_graph(problem.product, controller, 8, cluster, workers=2,
+                                                  spill_after=50_000, spill_directory=tmp_path)
+    try:
+        stats = graph.stats()
+        assert all(s["spilled_bytes"] > 100_000 for s in stats)
+        assert all(s["resident_bytes"] <= 50_000 for s in stats)
+        assert list(tmp_path.rglob("*.npy"))
+        assert_same(graph.evaluate(theta), compile_graph(problem.product, controller, 8).evaluate(theta))
+    finally:
+        graph.close()
+    assert not list(tmp_path.rglob("*.npy"))  # close removes the spilled files
+
+
+def test_budgets_are_refused_up_front_per_worker(cluster):
+    problem = load_example("uav-ground-robot")
+    controller = problem.controller()
+    with pytest.raises(EnumerationTooLarge, match="per-worker memory budget of 1 MB") as refused:
+        distributed.compile_distributed_graph(problem.product, controller, 14, cluster, workers=2,
+                                              max_memory=2**20)
+    assert refused.value.estimate > 2**20
+    with pytest.raises(EnumerationTooLarge, match="over the budget of 1,000 \\(max_nodes\\)"):
+        distributed.compile_distributed_graph(problem.product, controller, 14, cluster, workers=3, max_nodes=1000)
+    with pytest.raises(InvalidArgument, match="workers must be a whole number >= 1"):
+        distributed.compile_distributed_graph(problem.product, controller, 3, cluster, workers=0)
+
+
+def test_a_worker_killed_during_a_layer_is_named(cluster):
+    problem = load_example("uav-ground-robot")
+    controller = problem.controller()
+
+    def kill_worker_1(report):
+        if report.layer == 2:
+            os.kill(report.pids[1], signal.SIGKILL)
+
+    with pytest.raises(distributed.WorkerLost, match="worker 1 of 3 was lost during layer 3 of the construction") \
+            as lost:
+        distributed.compile_distributed_graph(problem.product, controller, 8, cluster, workers=3,
+                                              progress=kill_worker_1)
+    assert (lost.value.layer, lost.value.worker) == (3, 1)
+    # ... and during an evaluation: the first layer of the forward pass
+    graph = distributed.compile_distributed_graph(problem.product, controller, 5, cluster, workers=2)
+    os.kill(graph.reports[-1].pids[1], signal.SIGKILL)
+    time.sleep(1.0)
+    with pytest.raises(distributed.WorkerLost, match="worker 1 of 2 was lost during layer 0 of the evaluation"):
+        graph.evaluate(np.zeros(controller.parameter_shape))
+    graph.close()
+
+
+def test_sampled_estimates_are_byte_identical_for_any_number_of_workers(cluster):
+    problem = load_example("uav-ground-robot")
+    controller = problem.controller()
+    theta = np.random.default_rng(2).normal(size=controller.parameter_shape)
+    samples = 3 * SAMPLE_CHUNK + 77  # four chunks, shared out unevenly
+    single = estimate(problem.product, controller, theta, 4, samples=samples, rng=5, baseline="leave-one-out")
+    for workers in (1, 2, 3):
+        got = distributed.estimate_distributed(problem.product, controller, theta, 4, cluster, workers=workers,
+                                               samples=samples, rng=5, baseline="leave-one-out")
+        assert got.to_dict() == single.to_dict()
+        assert got.entropy_gradient_nats.tobytes() == single.entropy_gradient_nats.tobytes()
+    other = estimate(problem.product, controller, theta, 4, samples=samples, rng=6, baseline="leave-one-out")
+    assert other.entropy_nats != single.entropy_nats  # the seed matters
+
+
+def cluster_processes(root: psutil.Process) -> list[psutil.Process]:
+    try:
+        return [p for p in root.children(recursive=True)]
+    except psutil.Error:
+        return []
+
+
+@pytest.mark.parametrize("how", [signal.SIGINT, signal.SIGTERM])
+def test_an_interrupted_command_leaves_no_process_behind(tmp_path, how):
+    command = [sys.executable, "-m", "exact", "evaluate", "--engine", "distributed", "--workers", "2",
+               "--horizon", "14", "--force"]
+    env = dict(os.environ, PYTHONPATH=ROOT, OMP_NUM_THREADS="1")
+    process = subprocess.Popen(command, cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    root = psutil.Process(process.pid)
+    seen: dict[int, psutil.Process] = {}
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and process.poll() is None:  # until the workers are up
+        for p in cluster_processes(root):
+            seen[p.pid] = p
+        try:
+            if sum("GraphShard" in " ".join(p.cmdline()) or p.name() == "ray::GraphShard" for p in seen.values()
+                   if p.is_running()) >= 2:
+                break
+        except psutil.Error:
+            pass
+        time.sleep(0.2)
+    assert process.poll() is None, process.communicate()
+    time.sleep(2.0)  # a layer or two into the build
+    for p in cluster_processes(root):
+        seen[p.pid] = p
+    process.send_signal(how)
+    process.communicate(timeout=120)
+    alive = []
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline:
+        alive = [p for p in seen.values() if p.is_running() and p.status() != psutil.STATUS_ZOMBIE]
+        if not alive:
+            break
+        time.sleep(0.5)
+    assert not alive, [(p.pid, p.name()) for p in alive]
+    assert len(seen) >= 3  # the cluster's daemons and the two workers were there
