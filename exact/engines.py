@@ -5,6 +5,10 @@
   yourself (the optimizers do).
 - ``tree``: :func:`exact.enumeration.evaluate`, one leaf per observation-action sequence; the simple oracle the
   merged engine is tested against (``tests/test_merged.py``).
+- ``distributed``: the merged engine's graph sharded over the workers of a Ray cluster
+  (:mod:`exact.distributed`): a local cluster of ``workers`` processes started and stopped by the call, or the
+  cluster at ``address``. To evaluate at many thetas, compile a
+  :func:`~exact.distributed.compile_distributed_graph` once yourself.
 
 Both return the same :class:`~exact.result.Evaluation` (``engine`` says which ran; ``nodes`` is set by the merged
 engine, ``sequences`` by both).
@@ -32,7 +36,7 @@ from .policy import FiniteStateController
 from .product import ProductPOMDP
 from .result import Evaluation, TimeConvention, product_convention
 
-ENGINES = ("merged", "tree")
+ENGINES = ("merged", "tree", "distributed")
 DEFAULT_ENGINE = "merged"
 
 
@@ -49,14 +53,18 @@ def evaluate(
     gradient: str = "true",
     max_sequences: int | None = DEFAULT_MAX_SEQUENCES,
     max_nodes: int | None = DEFAULT_MAX_NODES,
-    progress: Callable[[int, int], None] | None = None,
+    progress: Callable | None = None,
+    workers: int | None = None,
+    address: str | None = None,
 ) -> Evaluation:
     """Exact H(Z_T|Y), P(W_T=1) and their gradients with the chosen engine (see the module docstring).
 
     The time convention is the product's own (``product.convention``); ``convention``, where given, is a check
     only: a different one raises :class:`~exact.errors.InvalidArgument`.
-    ``max_sequences`` bounds the tree engine, ``max_nodes`` the merged one (``None`` lifts a bound); ``progress``
-    (merged only) is called with (layer, nodes) after each layer.
+    ``max_sequences`` bounds the tree engine, ``max_nodes`` the merged and distributed ones (``None`` lifts a
+    bound); ``progress`` is called after each layer: with (layer, nodes) by the merged engine, with a
+    :class:`~exact.distributed.LayerReport` by the distributed one. ``workers`` or ``address``: the distributed
+    engine's cluster (see the module docstring).
     """
     if engine not in ENGINES:
         raise InvalidArgument(f"unknown engine {shown(engine)} (known: {', '.join(ENGINES)})")
@@ -65,6 +73,18 @@ def evaluate(
             whole_number(budget, name, least=0)
     product_convention(product, convention)
     objective = dict(alpha=alpha, entropy_unit=entropy_unit, gradient=gradient)
+    if engine == "distributed":
+        from .distributed import RayCluster, compile_distributed_graph
+
+        with RayCluster(workers, address=address) as cluster:
+            graph = compile_distributed_graph(product, controller, horizon, cluster, max_nodes=max_nodes,
+                                              progress=progress)
+            try:
+                return graph.evaluate(theta, **objective)
+            finally:
+                graph.close()
+    if workers is not None or address is not None:
+        raise InvalidArgument(f"workers and address are options of engine='distributed'; engine is {shown(engine)}")
     with single_blas_thread():
         if engine == "merged":
             graph = compile_graph(product, controller, horizon, max_nodes=max_nodes, progress=progress)

@@ -147,6 +147,9 @@ class ExactObjective:
                  graph: SequenceGraph | None = None):
         if engine not in ENGINES:
             raise InvalidArgument(f"unknown engine {engine!r} (known: {', '.join(ENGINES)})")
+        if engine == "distributed":
+            raise InvalidArgument("the optimizers run on the merged or tree engine; for the distributed engine, "
+                                  "compile an exact.distributed.compile_distributed_graph and evaluate it")
         self.product, self.controller, self.horizon, self.engine = product, controller, horizon, engine
         self.objective = dict(alpha=alpha, entropy_unit=entropy_unit, gradient=gradient)
         self.graph: SequenceGraph | None = None

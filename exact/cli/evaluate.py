@@ -4,6 +4,7 @@ arithmetic (P as a fraction, H to ``--digits`` digits; see :mod:`exact.rational`
 from __future__ import annotations
 
 import json
+import signal
 from fractions import Fraction
 
 from ..engines import evaluate
@@ -11,7 +12,7 @@ from ..policy import TabularController
 from ..rational import DEFAULT_MAX_NODES as RATIONAL_MAX_NODES
 from ..rational import MAX_DIGITS, RationalEvaluation, check_digits, decimal_digits, evaluate_rational
 from .common import (
-    Settings, add_problem_options, engine_options, evaluation_table, progress_bar, write_json,
+    Settings, UsageError, add_problem_options, engine_options, evaluation_table, progress_bar, write_json,
 )
 
 def register(sub) -> None:
@@ -22,6 +23,10 @@ def register(sub) -> None:
                         "rational model data and a theta whose rows are constant, e.g. the default 0; --max-nodes "
                         "bounds its merged pass)")
     p.add_argument("--digits", type=int, default=30, help=f"with --exact: significant digits of H (default 30, at most {MAX_DIGITS:,})")
+    cluster = p.add_argument_group("distributed engine (--engine distributed; needs the [distributed] extra)")
+    cluster.add_argument("--workers", type=int, help="a local Ray cluster of N worker processes, started and stopped "
+                                                     "by the command")
+    cluster.add_argument("--address", metavar="HOST:PORT", help="an existing Ray cluster (ray start --head ...)")
     p.set_defaults(handler=run)
 
 
@@ -30,20 +35,57 @@ def run(args) -> int:
     if args.exact:
         return run_exact(args, s)
     layers = s.problem.convention.decisions(s.horizon) - 1
-    bar = progress_bar(layers, args.engine == "merged" and not args.json and s.horizon >= 9, desc="layers")
+    distributed = cluster_options(args)
+    bar = progress_bar(layers, (distributed or args.engine == "merged") and not args.json and s.horizon >= 9,
+                       desc="layers")
+    previous = signal.signal(signal.SIGTERM, _interrupt) if distributed else None
     try:
         ev = evaluate(s.problem.product, s.controller, s.theta, s.horizon,
-                      alpha=s.alpha, entropy_unit=args.entropy_unit, **engine_options(args),
-                      progress=(lambda layer, nodes: bar.update(1)) if bar is not None else None)
+                      alpha=s.alpha, entropy_unit=args.entropy_unit, **engine_options(args), **distributed,
+                      progress=_layer_progress(bar, bool(distributed)) if bar is not None else None)
     finally:
         if bar is not None:
             bar.close()
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
     info = s.describe()
     payload = {**info, **ev.to_dict()}
     if args.out is not None:
         write_json(args.out / "evaluation.json", payload)
     print(json.dumps(payload) if args.json else evaluation_table(info, ev))
     return 0
+
+
+def cluster_options(args) -> dict:
+    """--workers / --address as keywords of :func:`exact.engines.evaluate` (empty for the other engines)."""
+    given = [f"--{name}" for name in ("workers", "address") if getattr(args, name) is not None]
+    if args.engine != "distributed":
+        if given:
+            raise UsageError(f"{' and '.join(given)} {'go' if len(given) > 1 else 'goes'} with --engine distributed")
+        return {}
+    if len(given) != 1:
+        raise UsageError("--engine distributed needs one of --workers N (a local cluster) or --address HOST:PORT")
+    if args.workers is not None and args.workers < 1:
+        raise UsageError(f"--workers must be a whole number >= 1; got {args.workers}")
+    return {"workers": args.workers, "address": args.address}
+
+
+def _interrupt(signum, frame):
+    """SIGTERM as Ctrl-C, so that the local cluster is stopped on the way out."""
+    raise KeyboardInterrupt
+
+
+def _layer_progress(bar, distributed: bool):
+    """The progress callback: one step a layer; for the distributed engine, nodes per worker and bytes moved."""
+    if not distributed:
+        return lambda layer, nodes: bar.update(1)
+
+    def report(layer) -> None:
+        bar.set_postfix_str(f"nodes per worker {'/'.join(f'{n:,}' for n in layer.nodes)}, "
+                            f"moved {layer.bytes / 2**20:.1f} MB")
+        bar.update(1)
+
+    return report
 
 
 def exact_payload(info: dict, ev: RationalEvaluation, alpha: Fraction, unit: str, digits: int) -> dict:
