@@ -132,22 +132,10 @@ class GraphLayer:
         k = G // n if n and G % n == 0 else 0
         return k if k and np.array_equal(self.group_start, np.arange(0, G, k)) else 0
 
-    def node_sums(self, values: np.ndarray) -> np.ndarray:
-        """sum over each node's groups of ``values`` (groups first; any trailing shape): a reshape when every node
-        has the same number of groups, else a segment sum."""
-        k = self.groups_per_node
-        if k:  # k - 1 strided adds: several times faster than reduceat or a reshaped sum over the middle axis
-            by_node = values.reshape((len(self.memory), k) + values.shape[1:])
-            out = by_node[:, 0].copy()
-            for j in range(1, k):
-                out += by_node[:, j]
-            return out
-        return np.add.reduceat(values, self.group_start, axis=0)
-
     def node_values(self, per_node: np.ndarray) -> np.ndarray:
         """``per_node[group_node]``: each group's node's entry (a repeat when every node has k groups)."""
         k = self.groups_per_node
-        return np.repeat(per_node, k, axis=0) if k else per_node[self.group_node]
+        return per_node.repeat(k) if k else per_node[self.group_node]
 
     @property
     def n_groups(self) -> int:
@@ -181,23 +169,6 @@ class GraphLayer:
         return cls(**fields)
 
 
-def _times(matrix: sp.csr_array, x: np.ndarray) -> np.ndarray:
-    """``matrix @ x`` for a CSR matrix and a C-contiguous float64 array of one or more columns. The graph's passes
-    make thousands of these products on small layers, where the public operator's argument checks cost more than
-    the product; the kernel it would call (scipy's ``csr_matvec`` / ``csr_matvecs``) is called directly."""
-    if _sparsetools is None:
-        return matrix @ x
-    rows, cols = matrix.shape
-    if x.ndim == 1:
-        out = np.zeros(rows)
-        _sparsetools.csr_matvec(rows, cols, matrix.indptr, matrix.indices, matrix.data, x, out)
-    else:
-        out = np.zeros((rows, x.shape[1]))
-        _sparsetools.csr_matvecs(rows, cols, x.shape[1], matrix.indptr, matrix.indices, matrix.data, x.ravel(),
-                                 out.ravel())
-    return out
-
-
 def _transpose_times(matrix: sp.csr_array, x: np.ndarray) -> np.ndarray:
     """``matrix.T @ x`` for a CSR matrix and a float64 vector: the CSR arrays of ``matrix`` are the CSC arrays of
     its transpose (scipy's ``csc_matvec``), so no transpose is built."""
@@ -206,6 +177,45 @@ def _transpose_times(matrix: sp.csr_array, x: np.ndarray) -> np.ndarray:
     rows, cols = matrix.shape
     out = np.zeros(cols)
     _sparsetools.csc_matvec(cols, rows, matrix.indptr, matrix.indices, matrix.data, x, out)
+    return out
+
+
+def _times(matrix: sp.csr_array, x: np.ndarray) -> np.ndarray:
+    """``matrix @ x`` for a CSR matrix and a C-contiguous float64 array of shape (columns, k): scipy's
+    ``csr_matvecs``, called without the public operator's per-call checks (the passes make thousands of products
+    on small layers, where those checks cost more than the product)."""
+    if _sparsetools is None:  # pragma: no cover - a scipy without the kernels
+        return np.asarray(matrix @ x)
+    rows, cols = matrix.shape
+    out = np.zeros((rows, x.shape[1]))
+    _sparsetools.csr_matvecs(rows, cols, x.shape[1], matrix.indptr, matrix.indices, matrix.data, x, out)
+    return out
+
+
+def _key_sums(layer: GraphLayer, group_mass: np.ndarray, values: np.ndarray, n_keys: int, aranges) -> np.ndarray:
+    """``out[k] = sum over the groups g with key k of group_mass[g] * values[g]`` (values: (groups, c), C-contiguous):
+    a weighted bincount of several columns in one pass (the CSC kernel, one entry per column g at row key g)."""
+    G, c = values.shape
+    out = np.zeros((n_keys, c))
+    if _sparsetools is None:  # pragma: no cover
+        for j in range(c):
+            out[:, j] = np.bincount(layer.group_key, weights=group_mass * values[:, j], minlength=n_keys)
+        return out
+    keys = layer.group_key
+    _sparsetools.csc_matvecs(n_keys, G, c, aranges[keys.dtype][: G + 1], keys, group_mass, values, out)
+    return out
+
+
+def _node_sums(indptr: np.ndarray, group_psi: np.ndarray, values: np.ndarray, aranges) -> np.ndarray:
+    """``out[n] = sum over the groups g of node n of group_psi[g] * values[g]`` (values: (groups, c), C-contiguous):
+    the CSR kernel with each node's groups as its row (``indptr`` = the layer's ``group_start`` and its number of
+    groups)."""
+    G, c = values.shape
+    n = len(indptr) - 1
+    if _sparsetools is None:  # pragma: no cover
+        return np.add.reduceat(values * group_psi[:, None], indptr[:-1], axis=0)
+    out = np.zeros((n, c))
+    _sparsetools.csr_matvecs(n, G, c, indptr, aranges[indptr.dtype][:G], group_psi, values, out)
     return out
 
 
@@ -365,6 +375,14 @@ class SequenceGraph:
         last = layers[-1]
         self._all_sequences = _exact_sum(node_sequences[last.group_node], last.leaf_sequences)
         self._n_keys = controller.n_memory * len(controller.actions)
+        # derived, for the passes (:meth:`_passes`): 0, 1, ..., groups of the largest layer, per index dtype
+        self._aranges = {}
+        self._node_indptr = [np.append(layer.group_start, layer.n_groups).astype(layer.group_start.dtype)
+                             for layer in layers]
+        for layer in layers:
+            for dtype in (layer.group_key.dtype, layer.group_start.dtype):
+                if len(self._aranges.get(dtype, ())) < layer.n_groups + 1:
+                    self._aranges[dtype] = np.arange(layer.n_groups + 1, dtype=dtype)
 
     @property
     def nodes(self) -> int:
@@ -406,42 +424,17 @@ class SequenceGraph:
         ``gradient="biased"`` (transition-last only) gives the exact expectation of the authors' estimator."""
         check_engine_arguments(self.product, None, self.horizon, alpha, entropy_unit, gradient)
         psi = self.controller.action_probabilities(theta)
-        flat = psi.ravel()
-        K = self._n_keys
-        mass = np.ones(1)
-        group_mass, group_psi = [], []
-        for layer in self.layers[:-1]:
-            p = flat[layer.group_key]
-            m = layer.node_values(mass) * p
-            group_psi.append(p)
-            group_mass.append(m)
-            mass = _transpose_times(layer.transition, m)
-        last = self.layers[-1]
-        p = flat[last.group_key]
-        m = last.node_values(mass) * p
-        entropy, success, secret, total = (m @ last.leaf).tolist()
-        values = last.leaf[:, :2]  # per group: (q H, W) per unit mass of the group
-        edge_entropy = np.bincount(last.group_key, weights=m * values[:, 0], minlength=K)
-        edge_success = np.bincount(last.group_key, weights=m * values[:, 1], minlength=K)
-        to_go = last.node_sums(p[:, None] * values)
-        for layer, p_g, m_g in zip(reversed(self.layers[:-1]), reversed(group_psi), reversed(group_mass)):
-            down = _times(layer.transition, to_go)  # (groups, 2): sum_c Q[g, c] V(c)
-            edge_entropy += np.bincount(layer.group_key, weights=m_g * down[:, 0], minlength=K)
-            edge_success += np.bincount(layer.group_key, weights=m_g * down[:, 1], minlength=K)
-            down *= p_g[:, None]
-            to_go = layer.node_sums(down)
-
-        shape = psi.shape
-        tables = (edge_entropy.reshape(shape), edge_success.reshape(shape))
-        if hasattr(self.controller, "score_gradients"):  # theta checked once for both
-            entropy_gradient, success_gradient = self.controller.score_gradients(theta, tables)
+        entropy, success, secret, total, tables, last_mass = self._passes(psi)
+        if hasattr(self.controller, "score_gradients"):  # theta checked and psi computed once for both
+            entropy_gradient, success_gradient = self.controller.score_gradients(theta, tables, psi=psi)
         else:
             entropy_gradient, success_gradient = (self.controller.score_gradient(theta, w) for w in tables)
         if gradient == "biased":
+            last = self.layers[-1]
             entropy_gradient = entropy_gradient + self.controller.outside_action_score(
-                theta, _transpose_times(last.leaf_memory_entropy, m))
+                theta, _transpose_times(last.leaf_memory_entropy, last_mass))
             success_gradient = success_gradient + self.controller.outside_action_score(
-                theta, _transpose_times(last.leaf_memory_success, m))
+                theta, _transpose_times(last.leaf_memory_success, last_mass))
         return Evaluation(
             entropy_nats=entropy, success_probability=success, secret_probability=secret,
             entropy_gradient_nats=entropy_gradient, success_gradient=success_gradient,
@@ -449,6 +442,47 @@ class SequenceGraph:
             convention=self.convention, alpha=float(alpha), entropy_unit=entropy_unit, engine="merged",
             gradient=gradient, nodes=self.nodes,
         )
+
+    def _passes(self, psi: np.ndarray):
+        """The forward and backward passes at action probabilities ``psi`` (module docstring): H in nats, P(W_T=1),
+        P(Z_T=1), sum_y P(y), the weight tables sum_g M_g S_g of (H, P) per (memory, action), and the last
+        decision's group masses.
+
+        Every step is one compiled sparse product over a layer (the graph is memory-bound on large layers and
+        call-bound on small ones, and each product is one pass with no temporary of the layer's size):
+
+            M = diag(p) N m              group masses, N the (groups x nodes) incidence of each group's node
+            m' = Q^T M                   masses of the next layer's nodes
+            S = Q V'                     values-to-go (H, P) per unit mass of each group (the leaf data at the end)
+            V = N^T diag(p) S            values-to-go of the nodes
+            tables += K diag(M) S        K the (keys x groups) incidence of each group's key x * A + a
+
+        N, N^T and K are never stored: their CSR/CSC arrays are the layer's ``group_node``, ``group_start`` and
+        ``group_key`` and a shared ``arange``. S and V are row-major (rows, 2) arrays."""
+        flat = psi.ravel()
+        K = self._n_keys
+        mass = np.ones(1)
+        group_psi, group_mass = [], []
+        for layer in self.layers:
+            p = flat[layer.group_key]
+            m = layer.node_values(mass)
+            m *= p
+            group_psi.append(p)
+            group_mass.append(m)
+            if layer.transition is not None:
+                mass = _transpose_times(layer.transition, m)
+        last = self.layers[-1]
+        leaf_tables = _key_sums(last, group_mass[-1], last.leaf, K, self._aranges)  # (K, 4)
+        entropy, success, secret, total = leaf_tables.sum(axis=0).tolist()
+        tables = np.ascontiguousarray(leaf_tables[:, :2])
+        aranges, indptrs = self._aranges, self._node_indptr
+        to_go = np.ascontiguousarray(_node_sums(indptrs[-1], group_psi[-1], last.leaf, aranges)[:, :2])
+        for t in range(len(self.layers) - 2, -1, -1):
+            down = _times(self.layers[t].transition, to_go)  # (groups, 2)
+            tables += _key_sums(self.layers[t], group_mass[t], down, K, aranges)
+            to_go = _node_sums(indptrs[t], group_psi[t], down, aranges)
+        return entropy, success, secret, total, (tables[:, 0].reshape(psi.shape), tables[:, 1].reshape(psi.shape)), \
+            group_mass[-1]
 
     def sequences(self, psi: np.ndarray | None = None) -> int:
         """The number of observation-action sequences of positive probability under action probabilities ``psi``

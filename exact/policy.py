@@ -7,8 +7,9 @@ What every controller provides (the :class:`FiniteStateController` protocol), an
   observation index ``o`` of the product;
 - ``parameter_shape`` and ``action_probabilities(theta)[x, a]`` = psi_theta(a | x);
 - ``score_gradient(theta, weights)`` = sum_{x,a} weights[x, a] * grad_theta log psi_theta(a | x), an array of
-  ``parameter_shape`` (optionally also ``score_gradients(theta, [w1, w2, ...])``, the same for several tables at
-  once, which the compiled graph uses when present). Every gradient in the paper (Lemma 1, Props. 3 and 5) is of this form once the sum over
+  ``parameter_shape`` (optionally also ``score_gradients(theta, [w1, w2, ...], psi=psi)``, the same for several
+  tables at once given ``psi = action_probabilities(theta)``, which the compiled graph uses when present).
+  Every gradient in the paper (Lemma 1, Props. 3 and 5) is of this form once the sum over
   sequences has been grouped by the (memory, action) pairs the sequences pass through.
 
 The action at step t is drawn with the memory of o_0..o_{t-1}: x_t = T(...T(x_0, o_0)..., o_{t-1}).
@@ -128,13 +129,14 @@ class SoftmaxController:
         return self._check_table(theta, "theta")
 
     def _check_table(self, table, what: str) -> np.ndarray:
-        table = parameter_array(table, what)
+        if not (type(table) is np.ndarray and table.dtype == np.float64):  # the engines' own arrays skip this
+            table = parameter_array(table, what)
         if table.shape != self.parameter_shape:
             raise InvalidArgument(
                 f"{what} has shape {table.shape}; this controller expects {self.parameter_shape} "
                 f"= (memory states, actions)"
             )
-        if not np.all(np.isfinite(table)):
+        if not np.isfinite(table).all():
             x, a = np.argwhere(~np.isfinite(table))[0]
             raise InvalidArgument(
                 f"{what}[{x}, {a}] (memory {self.memory_names[x]!r}, action {self.actions[a]!r}) is "
@@ -158,11 +160,16 @@ class SoftmaxController:
         (0 at masked entries, which no sequence passes through)."""
         return self.score_gradients(theta, [weights])[0]
 
-    def score_gradients(self, theta: np.ndarray, weights) -> np.ndarray:
+    def score_gradients(self, theta: np.ndarray, weights, *, psi: np.ndarray | None = None) -> np.ndarray:
         """:meth:`score_gradient` for several weight tables at once (a sequence of them, or an array with a leading
-        axis), theta checked and psi computed once: the engines need two (H and P) per evaluation."""
-        psi = self.action_probabilities(theta)
-        tables = np.stack([self._check_table(w, "weights") for w in weights])
+        axis), theta checked and psi computed once: the engines need two (H and P) per evaluation. ``psi``: this
+        controller's ``action_probabilities(theta)``, passed by an engine that has just computed it together with
+        weight tables it built itself (then neither theta nor the tables are checked again)."""
+        if psi is None:
+            psi = self.action_probabilities(theta)
+            tables = np.stack([self._check_table(w, "weights") for w in weights])
+        else:
+            tables = np.stack(weights)
         grad = tables - psi * tables.sum(axis=2, keepdims=True)
         return grad if self.action_mask is None else np.where(self.action_mask, grad, 0.0)
 
@@ -434,7 +441,7 @@ class TabularController:
         self._check_no_parameters(theta)
         return np.zeros(self.parameter_shape)
 
-    def score_gradients(self, theta, weights) -> np.ndarray:
-        """:meth:`score_gradient` for several weight tables: a stack of empty arrays."""
+    def score_gradients(self, theta, weights, *, psi: np.ndarray | None = None) -> np.ndarray:
+        """:meth:`score_gradient` for several weight tables: a stack of empty arrays (``psi`` is not needed)."""
         self._check_no_parameters(theta)
         return np.zeros((len(weights),) + self.parameter_shape)
