@@ -1,6 +1,9 @@
 """Benchmark of the compiled sequence graph (issue "Compile once, evaluate many") on the paper's example.
 
-Run:  python benchmarks/compiled_graph.py [--max-horizon 12] [--repeats 20] [--skip-front]
+Run:  python benchmarks/compiled_graph.py [--max-horizon 12] [--repeats 20] [--skip-front] [--clock cpu]
+
+``--clock cpu`` times the evaluations and compiles by this process's CPU time (``time.process_time``) instead of
+wall time: on a machine shared with other work, wall time measures the others too. Single BLAS thread throughout.
 
 1. Value + both gradients on a compiled graph (paper semantics, overlapping goals, K = 2), T = 5..max-horizon,
    against the per-call engine in the same process (``exact.evaluate(..., engine="merged")``: compile + evaluate,
@@ -35,8 +38,8 @@ def verdict(ok: bool) -> str:
     return "met" if ok else "NOT met"
 
 
-def evaluation_table(max_horizon: int, repeats: int) -> None:
-    print("1. value + both gradients, paper semantics, overlapping goals, K = 2")
+def evaluation_table(max_horizon: int, repeats: int, clock) -> None:
+    print(f"1. value + both gradients, paper semantics, overlapping goals, K = 2 ({clock.__name__})")
     print("| T | nodes | groups | graph MB | compile s | compile peak MB | graph eval ms | per-call engine ms "
           "| ratio | tree ms | target |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")
@@ -46,16 +49,16 @@ def evaluation_table(max_horizon: int, repeats: int) -> None:
     for horizon in range(5, max_horizon + 1):
         with single_blas_thread():
             tracemalloc.start()
-            t0 = time.perf_counter()
-            graph = compile_graph(problem.product, c, horizon, max_nodes=None)
-            compile_seconds = time.perf_counter() - t0
+            t0 = clock()
+            graph = compile_graph(problem.product, c, horizon, max_nodes=None, max_memory=None)
+            compile_seconds = clock() - t0
             peak = tracemalloc.get_traced_memory()[1] / 2**20
             tracemalloc.stop()
             reps = repeats if horizon <= 10 else max(3, repeats // 4)
-            graph_seconds = best_time(lambda: graph.evaluate(theta), reps)
-        per_call = best_time(lambda: evaluate(problem.product, c, theta, horizon, max_nodes=None),
-                             max(1, reps // 4) if horizon < 11 else 1)
-        tree = (best_time(lambda: evaluate(problem.product, c, theta, horizon, engine="tree"), 3)
+            graph_seconds = best_time(lambda: graph.evaluate(theta), reps, clock)
+        per_call = best_time(lambda: evaluate(problem.product, c, theta, horizon, max_nodes=None, max_memory=None),
+                             max(1, reps // 4) if horizon < 11 else 1, clock)
+        tree = (best_time(lambda: evaluate(problem.product, c, theta, horizon, engine="tree"), 3, clock)
                 if horizon <= 7 else None)
         target = EVALUATION_TARGETS.get(horizon)
         mark = f"<= {target * 1e3:g} ms: {verdict(graph_seconds <= target)}" if target else "-"
@@ -113,8 +116,9 @@ def main() -> None:
     parser.add_argument("--max-horizon", type=int, default=12)
     parser.add_argument("--repeats", type=int, default=20)
     parser.add_argument("--skip-front", action="store_true")
+    parser.add_argument("--clock", choices=("wall", "cpu"), default="wall")
     args = parser.parse_args()
-    evaluation_table(args.max_horizon, args.repeats)
+    evaluation_table(args.max_horizon, args.repeats, time.process_time if args.clock == "cpu" else time.perf_counter)
     fixed_step_descent()
     lbfgsb_against_fixed_step()
     if not args.skip_front:

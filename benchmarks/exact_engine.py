@@ -26,13 +26,15 @@ from exact.engines import evaluate as evaluate_engine
 TARGETS = {5: 0.005, 10: 1.0, 12: 10.0}  # seconds per value+gradient, merged engine, paper semantics
 
 
-def best_time(fn, repeats: int) -> float:
+def best_time(fn, repeats: int, clock=time.perf_counter) -> float:
+    """The best of ``repeats`` runs of ``fn`` after a warm-up, by ``clock`` (wall time by default;
+    ``time.process_time`` measures this process's CPU time, which other processes on the machine disturb less)."""
     fn()  # warm-up
     best = float("inf")
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = clock()
         fn()
-        best = min(best, time.perf_counter() - t0)
+        best = min(best, clock() - t0)
     return best
 
 

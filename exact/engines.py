@@ -49,13 +49,15 @@ def evaluate(
     gradient: str = "true",
     max_sequences: int | None = DEFAULT_MAX_SEQUENCES,
     max_nodes: int | None = DEFAULT_MAX_NODES,
+    max_memory: int | str | None = "auto",
     progress: Callable[[int, int], None] | None = None,
 ) -> Evaluation:
     """Exact H(Z_T|Y), P(W_T=1) and their gradients with the chosen engine (see the module docstring).
 
     The time convention is the product's own (``product.convention``); ``convention``, where given, is a check
     only: a different one raises :class:`~exact.errors.InvalidArgument`.
-    ``max_sequences`` bounds the tree engine, ``max_nodes`` the merged one (``None`` lifts a bound); ``progress``
+    ``max_sequences`` bounds the tree engine, ``max_nodes`` and ``max_memory`` (bytes; ``"auto"``: half the
+    available memory) the merged one (:func:`~exact.graph.compile_graph`; ``None`` lifts a bound); ``progress``
     (merged only) is called with (layer, nodes) after each layer.
     """
     if engine not in ENGINES:
@@ -67,7 +69,8 @@ def evaluate(
     objective = dict(alpha=alpha, entropy_unit=entropy_unit, gradient=gradient)
     with single_blas_thread():
         if engine == "merged":
-            graph = compile_graph(product, controller, horizon, max_nodes=max_nodes, progress=progress)
+            graph = compile_graph(product, controller, horizon, max_nodes=max_nodes, max_memory=max_memory,
+                                  progress=progress)
             return graph.evaluate(theta, **objective)
         return evaluate_tree(product, controller, theta, horizon, max_sequences=max_sequences, **objective)
 

@@ -110,6 +110,7 @@ def trace_front(
     starts: int = 1,
     seed: int | None = 0,
     max_nodes: int | None = DEFAULT_MAX_NODES,
+    max_memory: int | str | None = "auto",
     refinements: int = 5,
     progress: Callable[[int, int], None] | None = None,
 ) -> Front:
@@ -117,14 +118,15 @@ def trace_front(
     ``refinements`` rounds that solve at the midpoints of the largest P-gaps (warm-started from both neighbours)
     while the front has fewer than ``points`` points (levels whose constraint is inactive collapse onto one point).
     ``mode="alpha"``: ``alphas`` (default ``points`` values from 0 to 4). ``starts``/``seed`` go to the anchor runs
-    (the least H and the largest P); ``progress(done, total)`` is called after each solve of the sweeps."""
+    (the least H and the largest P); ``progress(done, total)`` is called after each solve of the sweeps;
+    ``max_nodes`` and ``max_memory`` bound the graph (:func:`~exact.graph.compile_graph`)."""
     convention = product_convention(product)
     if mode not in MODES:
         raise InvalidArgument(f"unknown mode {mode!r} (known: {', '.join(MODES)})")
     if isinstance(points, bool) or not isinstance(points, (int, np.integer)) or points < 2:
         raise InvalidArgument(f"points must be a whole number >= 2; got {points!r}")
     with single_blas_thread():
-        graph = compile_graph(product, controller, horizon, max_nodes=max_nodes)
+        graph = compile_graph(product, controller, horizon, max_nodes=max_nodes, max_memory=max_memory)
     common = dict(graph=graph)
 
     def point(level: float, result) -> FrontPoint:

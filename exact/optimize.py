@@ -144,7 +144,7 @@ class ExactObjective:
 
     def __init__(self, product: ProductPOMDP, controller: FiniteStateController, horizon: int, *, engine: str,
                  max_nodes: int | None, max_sequences: int | None, alpha: float, entropy_unit: str, gradient: str,
-                 graph: SequenceGraph | None = None):
+                 graph: SequenceGraph | None = None, max_memory: int | str | None = "auto"):
         if engine not in ENGINES:
             raise InvalidArgument(f"unknown engine {engine!r} (known: {', '.join(ENGINES)})")
         self.product, self.controller, self.horizon, self.engine = product, controller, horizon, engine
@@ -159,7 +159,7 @@ class ExactObjective:
             self.graph = graph.with_controller(controller)
         with single_blas_thread():
             if engine == "merged" and self.graph is None:
-                self.graph = compile_graph(product, controller, horizon, max_nodes=max_nodes)
+                self.graph = compile_graph(product, controller, horizon, max_nodes=max_nodes, max_memory=max_memory)
         self._last: tuple[bytes, Evaluation] | None = None
         self.history: list[dict] = []
 
@@ -271,6 +271,7 @@ def minimize_objective(
     estimator: str = "exact",
     engine: str = DEFAULT_ENGINE,
     max_nodes: int | None = DEFAULT_MAX_NODES,
+    max_memory: int | str | None = "auto",
     max_sequences: int | None = DEFAULT_MAX_SEQUENCES,
     samples: int | None = None,
     rng: np.random.Generator | int | None = None,
@@ -291,7 +292,8 @@ def minimize_objective(
     ends the run (status 99, not a success, as in scipy). ``starts``/``seed``: multi-start (module docstring).
     The product's own convention is used (``convention``, if given, is a check only). ``graph``: a
     :class:`~exact.graph.SequenceGraph` already compiled for this product and horizon (and this controller's
-    memory), used instead of compiling one.
+    memory), used instead of compiling one. ``max_nodes``, ``max_memory``, ``max_sequences``: the engines' size
+    budgets, as in :func:`~exact.engines.evaluate`.
     """
     product_convention(product, convention)
     _check_choice("method", method, METHODS)
@@ -338,7 +340,8 @@ def minimize_objective(
         return _multistart(run_sampled, starts_list, key=lambda r: r.fun)
 
     objective = ExactObjective(product, controller, horizon, engine=engine, max_nodes=max_nodes,
-                               max_sequences=max_sequences, graph=graph, **objective_options)
+                               max_memory=max_memory, max_sequences=max_sequences, graph=graph,
+                               **objective_options)
 
     def run_exact(theta: np.ndarray) -> ControllerOptimizeResult:
         objective.history = []
@@ -423,14 +426,15 @@ def _scipy_minimize(objective: ExactObjective, theta: np.ndarray, method: str, o
 
 
 def _constrained(product, controller, horizon, *, value, constraint, bound, method, theta0, starts, seed,
-                 options, callback, engine, max_nodes, max_sequences, entropy_unit, convention, graph, what: str):
+                 options, callback, engine, max_nodes, max_memory, max_sequences, entropy_unit, convention, graph,
+                 what: str):
     """Shared body of :func:`minimize_entropy` and :func:`maximize_success`: minimise ``value(ev)`` subject to
     ``constraint(ev)[0] >= 0`` (with its gradient ``constraint(ev)[1]``) when ``bound`` is given."""
     product_convention(product, convention)
     _check_choice("method", method, CONSTRAINED_METHODS if bound is not None else SCIPY_METHODS)
     starts_list = _start_points(controller, theta0, starts, seed)
     objective = ExactObjective(product, controller, horizon, engine=engine, max_nodes=max_nodes,
-                               max_sequences=max_sequences, alpha=0.0, entropy_unit=entropy_unit, gradient="true",
+                               max_memory=max_memory, max_sequences=max_sequences, alpha=0.0, entropy_unit=entropy_unit, gradient="true",
                                graph=graph)
     constraints = ()
     if bound is not None:
@@ -488,6 +492,7 @@ def minimize_entropy(
     entropy_unit: str = "bits",
     engine: str = DEFAULT_ENGINE,
     max_nodes: int | None = DEFAULT_MAX_NODES,
+    max_memory: int | str | None = "auto",
     max_sequences: int | None = DEFAULT_MAX_SEQUENCES,
     convention=None,
     graph: SequenceGraph | None = None,
@@ -502,7 +507,7 @@ def minimize_entropy(
         constraint=lambda e: (e.success_probability - bound, e.success_gradient), bound=bound,
         method=method or ("SLSQP" if bound is not None else DEFAULT_METHOD), theta0=theta0, starts=starts,
         seed=seed, options=options, callback=callback, engine=engine, max_nodes=max_nodes,
-        max_sequences=max_sequences, entropy_unit=entropy_unit, convention=convention, graph=graph,
+        max_memory=max_memory, max_sequences=max_sequences, entropy_unit=entropy_unit, convention=convention, graph=graph,
         what=f"P(W_T = 1) >= {bound}")
 
 
@@ -521,6 +526,7 @@ def maximize_success(
     entropy_unit: str = "bits",
     engine: str = DEFAULT_ENGINE,
     max_nodes: int | None = DEFAULT_MAX_NODES,
+    max_memory: int | str | None = "auto",
     max_sequences: int | None = DEFAULT_MAX_SEQUENCES,
     convention=None,
     graph: SequenceGraph | None = None,
@@ -536,7 +542,7 @@ def maximize_success(
         constraint=lambda e: (bound - e.entropy, -e.entropy_gradient), bound=bound,
         method=method or ("SLSQP" if bound is not None else DEFAULT_METHOD), theta0=theta0, starts=starts,
         seed=seed, options=options, callback=callback, engine=engine, max_nodes=max_nodes,
-        max_sequences=max_sequences, entropy_unit=entropy_unit, convention=convention, graph=graph,
+        max_memory=max_memory, max_sequences=max_sequences, entropy_unit=entropy_unit, convention=convention, graph=graph,
         what=f"H(Z_T | Y) <= {bound} {entropy_unit}")
 
 

@@ -196,13 +196,14 @@ def _controller_actions(product: ProductPOMDP, controller_actions) -> tuple[str,
 
 
 def belief_graph(product: ProductPOMDP, horizon: int, *, controller_actions: Sequence[str] | None = None,
-                 max_nodes: int | None = DEFAULT_MAX_NODES) -> SequenceGraph:
+                 max_nodes: int | None = DEFAULT_MAX_NODES, max_memory: int | str | None = "auto") -> SequenceGraph:
     """The graph of beliefs merged without memory: :func:`~exact.graph.compile_graph` under the memoryless
-    controller (K = 0) over ``controller_actions`` (default: all the product's actions)."""
+    controller (K = 0) over ``controller_actions`` (default: all the product's actions), within the budgets
+    ``max_nodes`` and ``max_memory`` of :func:`~exact.graph.compile_graph`."""
     actions = _controller_actions(product, controller_actions)
     controller = last_observations_controller(product.observations, actions, 0)
     with single_blas_thread():
-        return compile_graph(product, controller, horizon, max_nodes=max_nodes)
+        return compile_graph(product, controller, horizon, max_nodes=max_nodes, max_memory=max_memory)
 
 
 def optimal_policy(
@@ -214,17 +215,20 @@ def optimal_policy(
     entropy_unit: str = "bits",
     controller_actions: Sequence[str] | None = None,
     max_nodes: int | None = DEFAULT_MAX_NODES,
+    max_memory: int | str | None = "auto",
     graph: SequenceGraph | None = None,
 ) -> OptimalPolicy:
     """The exact optimum over all observation-based controllers (module docstring) of ``objective``:
     ``"combined"`` min H - alpha P (H in ``entropy_unit``), ``"success"`` max P(W_T = 1), ``"entropy"`` min
     H(Z_T | Y); with the optimal deterministic decision at every belief node. ``controller_actions``: the actions
     the controller chooses among (default all the product's). ``graph``: a :func:`belief_graph` of the same
-    product, horizon and actions, to reuse (e.g. for many alphas); ``max_nodes`` bounds a graph built here."""
+    product, horizon and actions, to reuse (e.g. for many alphas); ``max_nodes`` and ``max_memory`` bound a graph
+    built here."""
     alpha = _check_objective(objective, alpha)
     check_engine_arguments(product, None, horizon, alpha, entropy_unit, "true")
     if graph is None:
-        graph = belief_graph(product, horizon, controller_actions=controller_actions, max_nodes=max_nodes)
+        graph = belief_graph(product, horizon, controller_actions=controller_actions, max_nodes=max_nodes,
+                             max_memory=max_memory)
     else:
         actions = _controller_actions(product, controller_actions)
         if graph.product is not product or graph.horizon != int(horizon) or graph.controller.actions != actions \
@@ -388,7 +392,8 @@ class EntropyLowerBound:
 
 def entropy_lower_bound(product: ProductPOMDP, horizon: int, *, entropy_unit: str = "bits",
                         controller_actions: Sequence[str] | None = None,
-                        max_nodes: int | None = DEFAULT_MAX_NODES) -> EntropyLowerBound:
+                        max_nodes: int | None = DEFAULT_MAX_NODES,
+                        max_memory: int | str | None = "auto") -> EntropyLowerBound:
     """A lower bound of min H(Z_T | Y) s.t. P(W_T = 1) >= p over all observation-based controllers, for every p
     (Lagrangian duality): for alpha >= 0 and any controller with P >= p,
 
@@ -403,7 +408,8 @@ def entropy_lower_bound(product: ProductPOMDP, horizon: int, *, entropy_unit: st
     the segment between theirs. The envelope is therefore the optimum over randomised controllers (with enough
     memory); over deterministic ones (or a restricted class, such as last-K controllers) it can be strictly lower,
     between vertices, where their front is not convex."""
-    graph = belief_graph(product, horizon, controller_actions=controller_actions, max_nodes=max_nodes)
+    graph = belief_graph(product, horizon, controller_actions=controller_actions, max_nodes=max_nodes,
+                         max_memory=max_memory)
     common = dict(entropy_unit=entropy_unit, controller_actions=controller_actions, graph=graph)
     left = optimal_policy(product, horizon, objective="entropy", **common)
     right = optimal_policy(product, horizon, objective="success", **common)

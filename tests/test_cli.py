@@ -96,6 +96,23 @@ def test_force_lifts_the_budget(capsys):
     assert out["sequences"] == 38022  # the tree engine's count at T = 6 (benchmarks/exact_engine.py)
 
 
+def test_memory_budget_on_the_command_line(capsys):
+    # the refusal names the flag that lifts it, --force lifts it too, and every command that compiles a graph
+    # passes it on (front used to ignore --force)
+    assert main(["evaluate", "--horizon", "6", "--max-memory", "1KB"]) == 2
+    err = capsys.readouterr().err
+    assert "over the memory budget of 1 KB" in err and "--max-memory SIZE" in err
+    out = run_json(capsys, "evaluate", "--horizon", "6", "--max-memory", "1KB", "--force", "--json")
+    assert out["sequences"] == 38022
+    assert main(["front", "--horizon", "6", "--max-memory", "1KB", "--no-fixed-step", "--points", "2"]) == 2
+    assert "over the memory budget of 1 KB" in capsys.readouterr().err
+    assert main(["optimum", "--horizon", "6", "--max-memory", "1KB"]) == 2
+    assert "over the memory budget of 1 KB" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["evaluate", "--max-memory", "8 parsecs"])
+    assert "expected a size such as 8GB" in capsys.readouterr().err
+
+
 # ------------------------------------------------------------------------------------------ issue 14: bad input
 
 

@@ -15,7 +15,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import exact.graph as graph_module
-from exact import evaluate
+from exact import evaluate, minimize_objective
 from exact.errors import EnumerationTooLarge, InvalidArgument
 from exact.examples import load_example
 from exact.graph import MERGE_TOLERANCE, compile_graph, load_graph, merge_keys
@@ -311,6 +311,14 @@ def test_memory_budget_refuses_with_bytes_named():
     assert compile_graph(problem.product, c, 6, max_memory=50 * 2**20).nodes == 1195
     with pytest.raises(InvalidArgument, match="max_memory must be a number of bytes"):
         compile_graph(problem.product, c, 3, max_memory=-1)
+    # the budget the message names is an argument of everything that compiles a graph (it used to be compile_graph's
+    # only: evaluate(..., max_memory=None), as the message says, was a TypeError)
+    theta = c.zero_parameters()
+    with pytest.raises(EnumerationTooLarge, match=r"\(max_memory\)"):
+        evaluate(problem.product, c, theta, 8, max_memory=50 * 2**10)
+    with pytest.raises(EnumerationTooLarge, match=r"\(max_memory\)"):
+        minimize_objective(problem.product, c, 8, max_memory=50 * 2**10)
+    assert evaluate(problem.product, c, theta, 6, max_memory=None).nodes == 1195
 
 
 def test_saturated_thetas_raise_no_warnings():

@@ -67,8 +67,9 @@ def error_message(err: Exception) -> str:
     that lift a size budget."""
     text = str(err)
     if isinstance(err, EnumerationTooLarge):  # the library names its arguments; here they are flags
-        return (f"{text} (on the command line: --max-nodes N for the merged engine, --max-sequences N for the tree "
-                "engine, --force to lift both; --gradient sampled for the sampled estimators)")
+        return (f"{text} (on the command line: --max-nodes N and --max-memory SIZE for the merged engine, "
+                "--max-sequences N for the tree engine, --force to lift them all; --gradient sampled for the sampled "
+                "estimators)")
     if isinstance(err, InvalidArgument):
         for argument, option in ARGUMENT_OPTIONS.items():
             if text.startswith(argument + " ") or text.startswith(argument + "["):
@@ -96,7 +97,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     except MemoryError:
         print("exact-perception: error: out of memory (lower --horizon or --memory, or the size budgets "
-              "--max-nodes / --max-sequences)", file=sys.stderr)
+              "--max-nodes / --max-memory / --max-sequences)", file=sys.stderr)
         return 2
     except Exception:
         traceback.print_exc()

@@ -55,7 +55,11 @@ def add_problem_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-nodes", type=int,
                    help=f"merged engine: refuse graphs larger than this (default {DEFAULT_MAX_NODES:,}; "
                         f"{RATIONAL_MAX_NODES:,} for the rational engine of evaluate --exact)")
-    p.add_argument("--force", action="store_true", help="lift the size budgets (--max-nodes, --max-sequences)")
+    p.add_argument("--max-memory", type=memory_size, metavar="SIZE",
+                   help="merged engine: refuse graphs projected to need more memory than this, e.g. 8GB or 500MB "
+                        "(default: half the memory available when the build starts)")
+    p.add_argument("--force", action="store_true",
+                   help="lift the size budgets (--max-nodes, --max-memory, --max-sequences)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p.add_argument("--out", type=Path, help="directory to write results into")
 
@@ -227,12 +231,34 @@ def theta_from_args(args, shape) -> np.ndarray:
     return theta
 
 
+def memory_size(text: str) -> int:
+    """``--max-memory``: a number of bytes, optionally with a unit KB, MB, GB or TB (powers of 1024)."""
+    units = {"TB": 2**40, "GB": 2**30, "MB": 2**20, "KB": 2**10, "B": 1}
+    raw = text.strip().upper()
+    unit = next((u for u in units if raw.endswith(u)), "B")
+    try:
+        value = float(raw[: len(raw) - len(unit)] if raw.endswith(unit) else raw)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a size such as 8GB, 500MB or 1000000; got {text!r}") from None
+    if not value > 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"the size must be positive; got {text!r}")
+    return int(value * units[unit])
+
+
+def graph_budgets(args) -> dict:
+    """The compiled graph's budgets (``max_nodes``, ``max_memory``), as keyword arguments of
+    :func:`exact.graph.compile_graph` and of what builds one."""
+    return {k: v for k, v in engine_options(args).items() if k in ("max_nodes", "max_memory")}
+
+
 def engine_options(args) -> dict:
     """The engine and its budgets, as keyword arguments of :func:`exact.engines.evaluate`."""
     if args.force:
-        return {"engine": args.engine, "max_sequences": None, "max_nodes": None}
+        return {"engine": args.engine, "max_sequences": None, "max_nodes": None, "max_memory": None}
     max_nodes = DEFAULT_MAX_NODES if args.max_nodes is None else args.max_nodes
-    return {"engine": args.engine, "max_sequences": args.max_sequences, "max_nodes": max_nodes}
+    max_memory = "auto" if args.max_memory is None else args.max_memory
+    return {"engine": args.engine, "max_sequences": args.max_sequences, "max_nodes": max_nodes,
+            "max_memory": max_memory}
 
 
 def evaluation_table(info: dict, ev: Evaluation) -> str:

@@ -17,7 +17,7 @@ import numpy as np
 from ..front import trace_front
 from ..optimize import minimize_objective
 from ..reproduction import PAPER_FIGURES
-from .common import Settings, UsageError, add_problem_options, progress_bar, write_json
+from .common import Settings, UsageError, add_problem_options, graph_budgets, progress_bar, write_json
 
 
 def register(sub) -> None:
@@ -54,7 +54,7 @@ def run(args) -> int:
     mode, alphas = ("alpha", _alphas(args.alphas, "--alphas")) if args.alphas else ("constrained", None)
     if alphas is not None and not alphas:
         raise UsageError("--alphas needs at least one value")
-    budget = {} if args.force else {"max_nodes": args.max_nodes} if args.max_nodes is not None else {}
+    budget = graph_budgets(args)
     bar = progress_bar(None, not (args.json or args.no_progress), desc="front")
     progress = (lambda done, total: bar.update(1)) if bar is not None else None
     try:

@@ -15,7 +15,7 @@ from ..optimize import FEASIBILITY_TOLERANCE, maximize_success, minimize_entropy
 from ..optimum import (OBJECTIVES, entropy_lower_bound, fully_observable_success, optimal_policy,
                        optimal_success_rational)
 from ..rational import DEFAULT_MAX_NODES as RATIONAL_MAX_NODES
-from .common import Settings, UsageError, add_problem_options, engine_options, write_json
+from .common import Settings, UsageError, add_problem_options, graph_budgets, write_json
 
 #: What each objective optimises, for the table.
 LABELS = {"combined": "min H - alpha P", "success": "max P(W_T = 1)", "entropy": "min H(Z_T | Y)"}
@@ -49,7 +49,7 @@ def json_ready(value):
 def best_last_k(s: Settings, objective: str, args) -> dict:
     """The optimizer's best last-K controller for ``objective``: its value, H, P."""
     common = dict(starts=args.starts, seed=args.seed, entropy_unit=args.entropy_unit,
-                  max_nodes=engine_options(args)["max_nodes"])
+                  **graph_budgets(args))
     pr = s.problem
     if objective == "combined":
         found = minimize_objective(pr.product, s.controller, s.horizon, alpha=s.alpha, **common)
@@ -83,13 +83,13 @@ def run(args) -> int:
     actions = pr.controller_actions
     result = optimal_policy(pr.product, s.horizon, objective=args.objective, alpha=s.alpha,
                             entropy_unit=args.entropy_unit, controller_actions=actions,
-                            max_nodes=engine_options(args)["max_nodes"])
+                            **graph_budgets(args))
     payload = {"problem": pr.name, "product_states": pr.product.n_states, **result.to_dict(),
                "fully_observable_success": fully_observable_success(pr.product, s.horizon,
                                                                     controller_actions=actions)}
     if args.min_success is not None:
         bound = entropy_lower_bound(pr.product, s.horizon, entropy_unit=args.entropy_unit, controller_actions=actions,
-                                    max_nodes=engine_options(args)["max_nodes"])
+                                    **graph_budgets(args))
         payload.update(min_success=args.min_success, unconstrained_value=result.value,
                        value=bound.at(args.min_success), achieved=bound.achieved(args.min_success),
                        envelope=[list(v) for v in bound.vertices])
