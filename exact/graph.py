@@ -180,29 +180,30 @@ def _transpose_times(matrix: sp.csr_array, x: np.ndarray) -> np.ndarray:
     return out
 
 
-def _times(matrix: sp.csr_array, x: np.ndarray) -> np.ndarray:
-    """``matrix @ x`` for a CSR matrix and a C-contiguous float64 array of shape (columns, k): scipy's
-    ``csr_matvecs``, called without the public operator's per-call checks (the passes make thousands of products
-    on small layers, where those checks cost more than the product)."""
+def _times_into(matrix: sp.csr_array, x: np.ndarray, out: np.ndarray) -> None:
+    """``out += matrix @ x`` for a CSR matrix and C-contiguous float64 arrays of shapes (columns, k) and (rows, k)
+    (``out`` may be a block of rows of a larger array): scipy's ``csr_matvecs``, called without the public
+    operator's per-call checks (the passes make thousands of products on small layers, where those checks cost more
+    than the product)."""
     if _sparsetools is None:  # pragma: no cover - a scipy without the kernels
-        return np.asarray(matrix @ x)
+        out += matrix @ x
+        return
     rows, cols = matrix.shape
-    out = np.zeros((rows, x.shape[1]))
     _sparsetools.csr_matvecs(rows, cols, x.shape[1], matrix.indptr, matrix.indices, matrix.data, x, out)
-    return out
 
 
-def _key_sums(layer: GraphLayer, group_mass: np.ndarray, values: np.ndarray, n_keys: int, aranges) -> np.ndarray:
-    """``out[k] = sum over the groups g with key k of group_mass[g] * values[g]`` (values: (groups, c), C-contiguous):
-    a weighted bincount of several columns in one pass (the CSC kernel, one entry per column g at row key g)."""
+def _key_sums(keys: np.ndarray, group_mass: np.ndarray, values: np.ndarray, n_keys: int,
+              arange: np.ndarray) -> np.ndarray:
+    """``out[k] = sum over the groups g with keys[g] = k of group_mass[g] * values[g]`` (values: (groups, c),
+    C-contiguous; ``arange`` = 0, 1, ... of the keys' dtype): a weighted bincount of several columns in one pass
+    (the CSC kernel of the (keys x groups) matrix with one entry per column g, at row keys[g])."""
     G, c = values.shape
     out = np.zeros((n_keys, c))
     if _sparsetools is None:  # pragma: no cover
         for j in range(c):
-            out[:, j] = np.bincount(layer.group_key, weights=group_mass * values[:, j], minlength=n_keys)
+            out[:, j] = np.bincount(keys, weights=group_mass * values[:, j], minlength=n_keys)
         return out
-    keys = layer.group_key
-    _sparsetools.csc_matvecs(n_keys, G, c, aranges[keys.dtype][: G + 1], keys, group_mass, values, out)
+    _sparsetools.csc_matvecs(n_keys, G, c, arange[: G + 1], keys, group_mass, values, out)
     return out
 
 
@@ -376,6 +377,7 @@ class SequenceGraph:
         self._all_sequences = _exact_sum(node_sequences[last.group_node], last.leaf_sequences)
         self._n_keys = controller.n_memory * len(controller.actions)
         # derived, for the passes (:meth:`_passes`): 0, 1, ..., groups of the largest layer, per index dtype
+        # and every group's key and the layers' slices of them (the groups of all layers in one array)
         self._aranges = {}
         self._node_indptr = [np.append(layer.group_start, layer.n_groups).astype(layer.group_start.dtype)
                              for layer in layers]
@@ -383,6 +385,12 @@ class SequenceGraph:
             for dtype in (layer.group_key.dtype, layer.group_start.dtype):
                 if len(self._aranges.get(dtype, ())) < layer.n_groups + 1:
                     self._aranges[dtype] = np.arange(layer.n_groups + 1, dtype=dtype)
+        ends = np.cumsum([0] + [layer.n_groups for layer in layers])
+        self._spans = list(zip(ends[:-1].tolist(), ends[1:].tolist()))
+        key_type = _index_dtype(max(int(ends[-1]) + 1, self._n_keys))
+        self._keys = np.concatenate([layer.group_key for layer in layers]).astype(key_type)
+        if len(self._aranges.get(np.dtype(key_type), ())) < ends[-1] + 1:
+            self._aranges[np.dtype(key_type)] = np.arange(ends[-1] + 1, dtype=key_type)
 
     @property
     def nodes(self) -> int:
@@ -459,36 +467,35 @@ class SequenceGraph:
 
         N, N^T and K are never stored: their CSR/CSC arrays are the layer's ``group_node``, ``group_start`` and
         ``group_key`` and a shared ``arange``. S and V are row-major (rows, 2) arrays."""
-        flat = psi.ravel()
         K = self._n_keys
+        layers, spans, indptrs, aranges = self.layers, self._spans, self._node_indptr, self._aranges
+        p_all = psi.ravel()[self._keys]
+        m_all = np.empty(len(p_all))
+        inner = spans[-1][0]  # the groups of the non-last decisions come first
+        s_all = np.zeros((inner, 2))
         mass = np.ones(1)
-        group_psi, group_mass = [], []
-        for layer in self.layers:
-            p = flat[layer.group_key]
-            m = layer.node_values(mass)
-            m *= p
-            group_psi.append(p)
-            group_mass.append(m)
+        for layer, (lo, hi) in zip(layers, spans):
+            np.multiply(layer.node_values(mass), p_all[lo:hi], out=m_all[lo:hi])
             if layer.transition is not None:
-                mass = _transpose_times(layer.transition, m)
-        last = self.layers[-1]
-        leaf_tables = _key_sums(last, group_mass[-1], last.leaf, K, self._aranges)  # (K, 4)
+                mass = _transpose_times(layer.transition, m_all[lo:hi])
+        last, (lo, hi) = layers[-1], spans[-1]
+        last_mass = m_all[lo:hi]
+        leaf_tables = _key_sums(last.group_key, last_mass, last.leaf, K, aranges[last.group_key.dtype])  # (K, 4)
         entropy, success, secret, total = leaf_tables.sum(axis=0).tolist()
-        tables = np.ascontiguousarray(leaf_tables[:, :2])
-        aranges, indptrs = self._aranges, self._node_indptr
-        to_go = np.ascontiguousarray(_node_sums(indptrs[-1], group_psi[-1], last.leaf, aranges)[:, :2])
-        for t in range(len(self.layers) - 2, -1, -1):
-            down = _times(self.layers[t].transition, to_go)  # (groups, 2)
-            tables += _key_sums(self.layers[t], group_mass[t], down, K, aranges)
-            to_go = _node_sums(indptrs[t], group_psi[t], down, aranges)
+        to_go = np.ascontiguousarray(_node_sums(indptrs[-1], p_all[lo:hi], last.leaf, aranges)[:, :2])
+        for t in range(len(layers) - 2, -1, -1):
+            lo, hi = spans[t]
+            _times_into(layers[t].transition, to_go, s_all[lo:hi])  # S = Q V', (groups, 2)
+            to_go = _node_sums(indptrs[t], p_all[lo:hi], s_all[lo:hi], aranges)
+        tables = leaf_tables[:, :2] + _key_sums(self._keys[:inner], m_all[:inner], s_all, K, aranges[self._keys.dtype])
         return entropy, success, secret, total, (tables[:, 0].reshape(psi.shape), tables[:, 1].reshape(psi.shape)), \
-            group_mass[-1]
+            last_mass
 
     def sequences(self, psi: np.ndarray | None = None) -> int:
         """The number of observation-action sequences of positive probability under action probabilities ``psi``
         (all the graph's sequences when None, or when no action probability is 0), as an exact integer."""
         flat = None if psi is None else np.asarray(psi).ravel()
-        if flat is None or not np.any(flat == 0):
+        if flat is None or flat.all():  # no action probability is 0
             return self._all_sequences
         counts = np.ones(1)
         for layer in self.layers[:-1]:
