@@ -54,8 +54,9 @@ import scipy.sparse as sp
 from .errors import EnumerationTooLarge, ExactError, InvalidArgument
 from .estimators import SampleBatch, SampledEvaluation, Sampler, sample_streams
 from .graph import (DEFAULT_MAX_NODES, MEMORY_FRACTION, GraphLayer, _count_children, _exact_sum, _format_bytes,
-                    _groups, _index_dtype, _leaf_layer, _log_projection, _structure_weights, _times,
-                    _transpose_times, available_memory, fingerprint, merge_digest, merge_grid, merge_keys)
+                    _groups, _index_dtype, _leaf_layer, _log_projection, _node_sums, _structure_weights,
+                    _times_into, _transpose_times, available_memory, fingerprint, merge_digest, merge_grid,
+                    merge_keys)
 from .operators import StepOperators, check_engine_arguments, format_log_size
 from .policy import FiniteStateController
 from .product import ProductPOMDP
@@ -82,6 +83,13 @@ def owners(memory: np.ndarray, belief: np.ndarray, workers: int) -> np.ndarray:
         return np.zeros(len(memory), dtype=np.intp)
     digest = merge_digest(memory, merge_grid(belief))
     return ((digest >> np.uint64(32)) % np.uint64(workers)).astype(np.intp)
+
+
+def _per_node(layer: GraphLayer, group_psi: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """sum over each node's groups g of ``group_psi[g] * values[g]`` (values: (groups, 2)), the graph's kernel."""
+    indptr = np.append(layer.group_start, layer.n_groups).astype(layer.group_start.dtype)
+    aranges = {indptr.dtype: np.arange(layer.n_groups + 1, dtype=indptr.dtype)}
+    return _node_sums(indptr, group_psi, np.ascontiguousarray(values), aranges)
 
 
 def _peak_rss() -> int:
@@ -285,7 +293,7 @@ class GraphShard:
         self._passes["sums"] = sums
         if t == 0:
             return [None] * self.workers + [self._passes.pop("sums")]
-        to_go = layer.node_sums(p[:, None] * values)
+        to_go = _per_node(layer, p, values)
         return [to_go[rows] for rows in self.incoming[t]] + [None]
 
     def backward(self, t: int, *pieces: np.ndarray) -> list:
@@ -294,12 +302,12 @@ class GraphShard:
         this worker's sums, :meth:`leaf`)."""
         layer = self.layers[t]
         p, m = self._passes.pop(t)
-        down = _times(layer.transition, np.ascontiguousarray(np.concatenate(pieces)))
+        down = np.zeros((layer.n_groups, 2))
+        _times_into(layer.transition, np.ascontiguousarray(np.concatenate(pieces)).reshape(-1, 2), down)
         sums = self._passes["sums"]
         sums["entropy"] += np.bincount(layer.group_key, weights=m * down[:, 0], minlength=self.n_keys)
         sums["success"] += np.bincount(layer.group_key, weights=m * down[:, 1], minlength=self.n_keys)
-        down *= p[:, None]
-        to_go = layer.node_sums(down)
+        to_go = _per_node(layer, p, down)
         if t == 0:
             return [None] * self.workers + [self._passes.pop("sums")]
         return [to_go[rows] for rows in self.incoming[t]] + [None]
@@ -566,7 +574,7 @@ class DistributedGraph:
         shape = psi.shape
         tables = tuple(np.sum([s[name] for s in sums], axis=0).reshape(shape) for name in ("entropy", "success"))
         if hasattr(self.controller, "score_gradients"):
-            entropy_gradient, success_gradient = self.controller.score_gradients(theta, tables)
+            entropy_gradient, success_gradient = self.controller.score_gradients(theta, tables, psi=psi)
         else:
             entropy_gradient, success_gradient = (self.controller.score_gradient(theta, w) for w in tables)
         if gradient == "biased":

@@ -53,6 +53,7 @@ def evaluate(
     gradient: str = "true",
     max_sequences: int | None = DEFAULT_MAX_SEQUENCES,
     max_nodes: int | None = DEFAULT_MAX_NODES,
+    max_memory: int | str | None = "auto",
     progress: Callable | None = None,
     workers: int | None = None,
     address: str | None = None,
@@ -61,8 +62,10 @@ def evaluate(
 
     The time convention is the product's own (``product.convention``); ``convention``, where given, is a check
     only: a different one raises :class:`~exact.errors.InvalidArgument`.
-    ``max_sequences`` bounds the tree engine, ``max_nodes`` the merged and distributed ones (``None`` lifts a
-    bound); ``progress`` is called after each layer: with (layer, nodes) by the merged engine, with a
+    ``max_sequences`` bounds the tree engine, ``max_nodes`` and ``max_memory`` (bytes; ``"auto"``: half the
+    available memory) the merged one (:func:`~exact.graph.compile_graph`; ``None`` lifts a bound) and the
+    distributed one (``max_memory`` per worker: :func:`~exact.distributed.compile_distributed_graph`);
+    ``progress`` is called after each layer: with (layer, nodes) by the merged engine, with a
     :class:`~exact.distributed.LayerReport` by the distributed one. ``workers`` or ``address``: the distributed
     engine's cluster (see the module docstring).
     """
@@ -78,7 +81,7 @@ def evaluate(
 
         with RayCluster(workers, address=address) as cluster:
             graph = compile_distributed_graph(product, controller, horizon, cluster, max_nodes=max_nodes,
-                                              progress=progress)
+                                              max_memory=max_memory, progress=progress)
             try:
                 return graph.evaluate(theta, **objective)
             finally:
@@ -87,7 +90,8 @@ def evaluate(
         raise InvalidArgument(f"workers and address are options of engine='distributed'; engine is {shown(engine)}")
     with single_blas_thread():
         if engine == "merged":
-            graph = compile_graph(product, controller, horizon, max_nodes=max_nodes, progress=progress)
+            graph = compile_graph(product, controller, horizon, max_nodes=max_nodes, max_memory=max_memory,
+                                  progress=progress)
             return graph.evaluate(theta, **objective)
         return evaluate_tree(product, controller, theta, horizon, max_sequences=max_sequences, **objective)
 
