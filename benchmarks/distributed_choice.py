@@ -80,8 +80,12 @@ class DaskBackend:
     def lost(self, err: BaseException) -> bool:
         return isinstance(err, OSError)
 
-    def kill(self, handles: list) -> None:
-        handles.clear()
+    def discard(self) -> None:
+        pass
+
+    def release(self, handles: list) -> None:
+        for handle in handles:
+            handle.remove_spill().result()
 
     def close(self) -> None:
         self.client.close()

@@ -345,10 +345,17 @@ class RayCluster:
         self.default_workers = int(workers) if workers is not None else max(1, int(ray.cluster_resources()
                                                                                .get("CPU", 1)))
         self._ray = ray
+        self._workers: list = []
+        self._graphs = 0
 
     def close(self) -> None:
-        if self._ray is not None and self.owned and self._ray.is_initialized():
-            self._ray.shutdown()
+        """Stop the workers, and the local cluster if it was started here."""
+        if self._ray is not None and self._ray.is_initialized():
+            for actor in self._workers:
+                self._ray.kill(actor)
+            if self.owned:
+                self._ray.shutdown()
+        self._workers = []
         self._ray = None
 
     def __enter__(self) -> "RayCluster":
@@ -357,18 +364,29 @@ class RayCluster:
     def __exit__(self, *exc) -> None:
         self.close()
 
-    # the backend interface of DistributedGraph: start, call, put, get, kill
+    # the backend interface of DistributedGraph: start, call, put, get, lost, release
+
+    def _pool(self, workers: int) -> list:
+        """The first ``workers`` worker processes (Ray actors), started when missing; they outlive a graph, so
+        compiling again does not pay their start-up (each one imports this package)."""
+        if len(self._workers) < workers:
+            actor = self._ray.remote(num_cpus=0, max_restarts=0)(_Worker)
+            strategy = "DEFAULT" if self.local else "SPREAD"
+            self._workers += [actor.options(scheduling_strategy=strategy).remote()
+                              for _ in range(workers - len(self._workers))]
+        return self._workers[:workers]
 
     def start(self, workers: int, *args) -> list:
-        actor = self._ray.remote(num_cpus=1, max_restarts=0)(GraphShard)
-        strategy = "DEFAULT" if self.local else "SPREAD"
-        return [actor.options(scheduling_strategy=strategy).remote(w, workers, *args) for w in range(workers)]
+        self._graphs += 1
+        handles = [(actor, self._graphs) for actor in self._pool(workers)]
+        self._ray.get([actor.create.remote(key, w, workers, *args) for w, (actor, key) in enumerate(handles)])
+        return handles
 
     def call(self, handle, method: str, *args, returns: int = 1) -> list:
-        remote = getattr(handle, method)
+        actor, key = handle
         if returns == 1:
-            return [remote.remote(*args)]
-        return list(remote.options(num_returns=returns).remote(*args))
+            return [actor.call.remote(key, method, *args)]
+        return list(actor.call.options(num_returns=returns).remote(key, method, *args))
 
     def put(self, value):
         return self._ray.put(value)
@@ -379,22 +397,53 @@ class RayCluster:
     def lost(self, err: BaseException) -> bool:
         """Whether ``err`` says a worker died or became unreachable."""
         exceptions = self._ray.exceptions
-        return isinstance(err, (exceptions.RayActorError, exceptions.ObjectLostError,
-                                exceptions.OwnerDiedError, exceptions.WorkerCrashedError))
+        return isinstance(err, (exceptions.RayActorError, exceptions.ObjectLostError, exceptions.OwnerDiedError,
+                                exceptions.WorkerCrashedError))
 
-    def map(self, function: Callable, arguments: list[tuple], shared: tuple = ()) -> list:
-        """``[function(*shared, *a) for a in arguments]``, one Ray task each (``shared`` put in the object store
-        once)."""
-        task = self._ray.remote(num_cpus=1, max_retries=0)(function)
+    def discard(self) -> None:
+        """Let every worker go (after one was lost: the graphs they hold parts of are incomplete); the next graph
+        starts fresh ones."""
+        for actor in self._workers:
+            self._ray.kill(actor)
+        self._workers = []
+
+    def release(self, handles: list) -> None:
+        """Drop a graph's shards (and their spilled files) from its workers."""
+        alive = set(map(id, self._workers))
+        refs = [actor.drop.remote(key) for actor, key in handles if id(actor) in alive]
+        try:
+            self._ray.get(refs)
+        except Exception:  # a worker lost meanwhile: nothing of it to drop
+            pass
+
+    def map(self, method: str, arguments: list[tuple], shared: tuple = ()) -> list:
+        """``[worker_w.method(*shared, *arguments[w])]`` on the first len(arguments) workers (``shared`` put in the
+        object store once)."""
         refs = [self._ray.put(value) for value in shared]
-        return self._ray.get([task.remote(*refs, *a) for a in arguments])
+        pool = self._pool(len(arguments))
+        return self._ray.get([getattr(actor, method).remote(*refs, *a) for actor, a in zip(pool, arguments)])
 
-    def kill(self, handles: list) -> None:
-        for handle in handles:
-            try:
-                self._ray.kill(handle)
-            except Exception:  # already gone
-                pass
+
+class _Worker:
+    """A worker process of a :class:`RayCluster`: the :class:`GraphShard` of each graph it holds part of, by key."""
+
+    def __init__(self):
+        self.shards: dict[int, GraphShard] = {}
+
+    def create(self, key: int, *args) -> None:
+        self.shards[key] = GraphShard(*args)
+
+    def call(self, key: int, method: str, *args):
+        return getattr(self.shards[key], method)(*args)
+
+    def drop(self, key: int) -> None:
+        shard = self.shards.pop(key, None)
+        if shard is not None:
+            shard.remove_spill()
+
+    def draw_chunks(self, product, controller, horizon: int, theta: np.ndarray, streams: list) -> list[dict]:
+        """The chunks of ``streams`` (:func:`~exact.estimators.sample_streams`), drawn."""
+        return Sampler(product, controller, horizon).draw_chunks(theta, streams)
 
 
 def _import_ray():
@@ -407,12 +456,6 @@ def _import_ray():
 
 
 # ------------------------------------------------------------------------------------------------ sampling
-
-
-def _draw_chunks(product: ProductPOMDP, controller: FiniteStateController, horizon: int, theta: np.ndarray,
-                 streams: list) -> list[dict]:
-    """A worker's task: the chunks of ``streams`` (:func:`~exact.estimators.sample_streams`), drawn."""
-    return Sampler(product, controller, horizon).draw_chunks(theta, streams)
 
 
 def estimate_distributed(product: ProductPOMDP, controller: FiniteStateController, theta: np.ndarray,
@@ -430,7 +473,7 @@ def estimate_distributed(product: ProductPOMDP, controller: FiniteStateControlle
     def draw(point: np.ndarray, count: int, seed) -> SampleBatch:
         streams = sample_streams(count, seed)
         cuts = np.linspace(0, len(streams), min(int(W), len(streams)) + 1).round().astype(int)
-        parts = cluster.map(_draw_chunks, [(streams[a:b],) for a, b in zip(cuts, cuts[1:])],
+        parts = cluster.map("draw_chunks", [(streams[a:b],) for a, b in zip(cuts, cuts[1:])],
                             shared=(product, controller, sampler.horizon, point))
         return sampler.batch([chunk for part in parts for chunk in part])
 
@@ -491,11 +534,7 @@ class DistributedGraph:
     def close(self) -> None:
         """Free the workers' parts of the graph (and their spilled files)."""
         if self.shards:
-            try:
-                self.backend.get([self.backend.call(shard, "remove_spill")[0] for shard in self.shards])
-            except Exception:  # a lost worker has nothing left to remove
-                pass
-            self.backend.kill(self.shards)
+            self.backend.release(self.shards)
         self.shards = []
 
     def _run(self, calls: list, phase: str) -> list:
@@ -515,6 +554,8 @@ class DistributedGraph:
                     raise
                 first = err
                 break
+        self.backend.discard()
+        self.shards = []
         where = "" if layer is None else f" during layer {layer} of the {phase}"
         raise WorkerLost(f"worker {worker} of {self.workers} was lost{where} ({type(first).__name__}); the "
                          f"distributed graph is gone: compile it again", layer=layer, worker=worker, phase=phase) \

@@ -142,7 +142,23 @@ def test_budgets_are_refused_up_front_per_worker(cluster):
         distributed.compile_distributed_graph(problem.product, controller, 3, cluster, workers=0)
 
 
+def test_sampled_estimates_are_byte_identical_for_any_number_of_workers(cluster):
+    problem = load_example("uav-ground-robot")
+    controller = problem.controller()
+    theta = np.random.default_rng(2).normal(size=controller.parameter_shape)
+    samples = 3 * SAMPLE_CHUNK + 77  # four chunks, shared out unevenly
+    single = estimate(problem.product, controller, theta, 4, samples=samples, rng=5, baseline="leave-one-out")
+    for workers in (1, 2, 3):
+        got = distributed.estimate_distributed(problem.product, controller, theta, 4, cluster, workers=workers,
+                                               samples=samples, rng=5, baseline="leave-one-out")
+        assert got.to_dict() == single.to_dict()
+        assert got.entropy_gradient_nats.tobytes() == single.entropy_gradient_nats.tobytes()
+    other = estimate(problem.product, controller, theta, 4, samples=samples, rng=6, baseline="leave-one-out")
+    assert other.entropy_nats != single.entropy_nats  # the seed matters
+
+
 def test_a_worker_killed_during_a_layer_is_named(cluster):
+    # (last of the tests on the module's cluster: a lost worker makes the cluster start fresh ones)
     problem = load_example("uav-ground-robot")
     controller = problem.controller()
 
@@ -164,21 +180,6 @@ def test_a_worker_killed_during_a_layer_is_named(cluster):
     graph.close()
 
 
-def test_sampled_estimates_are_byte_identical_for_any_number_of_workers(cluster):
-    problem = load_example("uav-ground-robot")
-    controller = problem.controller()
-    theta = np.random.default_rng(2).normal(size=controller.parameter_shape)
-    samples = 3 * SAMPLE_CHUNK + 77  # four chunks, shared out unevenly
-    single = estimate(problem.product, controller, theta, 4, samples=samples, rng=5, baseline="leave-one-out")
-    for workers in (1, 2, 3):
-        got = distributed.estimate_distributed(problem.product, controller, theta, 4, cluster, workers=workers,
-                                               samples=samples, rng=5, baseline="leave-one-out")
-        assert got.to_dict() == single.to_dict()
-        assert got.entropy_gradient_nats.tobytes() == single.entropy_gradient_nats.tobytes()
-    other = estimate(problem.product, controller, theta, 4, samples=samples, rng=6, baseline="leave-one-out")
-    assert other.entropy_nats != single.entropy_nats  # the seed matters
-
-
 def cluster_processes(root: psutil.Process) -> list[psutil.Process]:
     try:
         return [p for p in root.children(recursive=True)]
@@ -186,8 +187,8 @@ def cluster_processes(root: psutil.Process) -> list[psutil.Process]:
         return []
 
 
-@pytest.mark.parametrize("how", [signal.SIGINT, signal.SIGTERM])
-def test_an_interrupted_command_leaves_no_process_behind(tmp_path, how):
+def test_an_interrupted_command_leaves_no_process_behind(tmp_path):
+    # Ctrl-C in the middle of the build (SIGTERM takes the same path: the command turns it into KeyboardInterrupt)
     command = [sys.executable, "-m", "exact", "evaluate", "--engine", "distributed", "--workers", "2",
                "--horizon", "14", "--force"]
     env = dict(os.environ, PYTHONPATH=ROOT, OMP_NUM_THREADS="1")
@@ -199,7 +200,7 @@ def test_an_interrupted_command_leaves_no_process_behind(tmp_path, how):
         for p in cluster_processes(root):
             seen[p.pid] = p
         try:
-            if sum("GraphShard" in " ".join(p.cmdline()) or p.name() == "ray::GraphShard" for p in seen.values()
+            if sum("_Worker" in " ".join(p.cmdline()) or p.name() == "ray::_Worker" for p in seen.values()
                    if p.is_running()) >= 2:
                 break
         except psutil.Error:
@@ -209,7 +210,7 @@ def test_an_interrupted_command_leaves_no_process_behind(tmp_path, how):
     time.sleep(2.0)  # a layer or two into the build
     for p in cluster_processes(root):
         seen[p.pid] = p
-    process.send_signal(how)
+    process.send_signal(signal.SIGINT)
     process.communicate(timeout=120)
     alive = []
     deadline = time.monotonic() + 30
