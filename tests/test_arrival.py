@@ -10,7 +10,7 @@ from fractions import Fraction
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from exact import evaluate
@@ -18,7 +18,6 @@ from exact.errors import InvalidModel
 from exact.formats.arrival import ArrivalPOMDP, arrival_problem
 from exact.testing.strategies import parameters
 
-SETTINGS = dict(deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow], max_examples=80)
 
 
 @st.composite
@@ -107,7 +106,7 @@ def brute_force(arrival: ArrivalPOMDP, controller, theta: np.ndarray, horizon: i
     return entropy, success, grad_h, grad_w
 
 
-@settings(**SETTINGS)
+@settings(max_examples=80)
 @given(arrival_cases(), st.data())
 def test_converted_problem_equals_the_arrival_pomdp(case, data) -> None:
     arrival, horizon = case

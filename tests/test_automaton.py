@@ -285,7 +285,7 @@ def words_up_to(n, propositions=AP2, *, min_length=0):
         yield from itertools.product(alphabet, repeat=length)
 
 
-@settings(max_examples=60, deadline=None, derandomize=True)
+@settings(max_examples=60)
 @given(dfas(AP2, max_states=5), st.booleans())
 def test_minimize_keeps_f_and_f_sec_after_every_word(dfa, ignore_empty_word):
     small = minimize(dfa, ignore_empty_word=ignore_empty_word)
@@ -307,7 +307,7 @@ def test_minimize_by_hand():
     assert minimize(re_entered, ignore_empty_word=True).n_states == 2
 
 
-@settings(max_examples=60, deadline=None, derandomize=True)
+@settings(max_examples=60)
 @given(dfas(AP2, max_states=3), dfas(("q", "r"), max_states=3))
 def test_product_dfa_reads_f_of_the_task_and_f_of_the_secret(task, secret):
     joint = product_dfa(task, secret)
@@ -319,7 +319,7 @@ def test_product_dfa_reads_f_of_the_task_and_f_of_the_secret(task, secret):
         assert outputs_after(joint, word) == (q in task.final, r in secret.final), word
 
 
-@settings(max_examples=60, deadline=None, derandomize=True)
+@settings(max_examples=60)
 @given(dfas(AP2, max_states=3), dfas(AP2, max_states=2), st.sampled_from([("final",), ("secret",), ("final", "secret")]))
 def test_shortest_difference_is_the_first_differing_word(first, second, compare):
     """Against all words by length: a first difference lies within 6 letters (at most 3 x 2 pairs of states)."""
@@ -368,7 +368,7 @@ def test_guard_text_by_hand(labels, text):
         assert true_on(text, AP2) == {frozenset(x) for x in labels}
 
 
-@settings(max_examples=40, deadline=None, derandomize=True)
+@settings(max_examples=40)
 @given(dfas(AP2, max_states=4))
 def test_dfa_from_table_round_trip(dfa):
     table = transition_table(dfa, AP2)

@@ -14,7 +14,7 @@ from fractions import Fraction
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from exact import evaluate
@@ -25,7 +25,6 @@ from exact.product import ProductPOMDP
 from exact.result import TimeConvention
 from exact.testing.strategies import parameters, product_pomdps
 
-SETTINGS = dict(deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 
 
 def available_actions(product: ProductPOMDP, available: dict, memory: int, observations: tuple) -> list[int]:
@@ -116,7 +115,7 @@ def availability_cases(draw):
     return product, available, memory, convention, horizon
 
 
-@settings(max_examples=100, **SETTINGS)
+@settings(max_examples=100)
 @given(availability_cases(), st.data())
 def test_engines_equal_a_brute_force_over_the_available_actions(case, data) -> None:
     product, available, memory, convention, horizon = case

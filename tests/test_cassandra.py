@@ -19,6 +19,7 @@ from exact.formats.cassandra import cassandra_from_model, cassandra_text, parse_
 from exact.policy import TabularController, last_observations_controller
 from exact.product import build_product
 from exact.result import TimeConvention
+from exact.testing.models import GUESS_POMDP
 
 F = Fraction
 TIGER = """\
@@ -118,26 +119,7 @@ def test_malformed_files_name_line_and_column(text: str, where: str, message: st
         parse_cassandra(text, source="bad.pomdp")
 
 
-GUESS = """\
-# Hidden side Left or Right; 'listen' hears it right with probability 0.85; a guess ends in win or lose.
-states: Left Right win lose
-actions: listen guessL guessR
-observations: hl hr none
-start include: Left Right
-T: * : win : win 1
-T: * : lose : lose 1
-T: listen : Left : Left 1
-T: listen : Right : Right 1
-T: guessL : Left : win 1
-T: guessL : Right : lose 1
-T: guessR : Left : lose 1
-T: guessR : Right : win 1
-O: * uniform
-O: listen : Left 0.85 0.15 0
-O: listen : Right 0.15 0.85 0
-O: * : win 0 0 1
-O: * : lose 0 0 1
-"""
+
 
 
 def h2(p: float) -> float:
@@ -145,7 +127,7 @@ def h2(p: float) -> float:
 
 
 def guess_problem():
-    c = parse_cassandra(GUESS)
+    c = parse_cassandra(GUESS_POMDP)
     return arrival_problem(c.to_arrival({"left": ["Left"], "won": ["win"]}), name="guess", task="F won", secret="left")
 
 
@@ -180,7 +162,7 @@ def test_construction_size_and_uniform_policy_by_hand() -> None:
 
 
 def test_text_round_trip_gives_the_same_tables() -> None:
-    for text in (TIGER, GUESS, COUNTS.format(start="start: 0.2 0.3 0.5")):
+    for text in (TIGER, GUESS_POMDP, COUNTS.format(start="start: 0.2 0.3 0.5")):
         c = parse_cassandra(text)
         back = parse_cassandra(cassandra_text(c))
         assert (back.states, back.actions, back.observations) == (c.states, c.actions, c.observations)

@@ -18,40 +18,35 @@ KEYS = {"entropy_bits", "entropy_nats", "success_probability", "objective", "seq
         "entropy_gradient", "success_gradient"}
 
 
-def run_json(capsys, *argv):
-    assert main(list(argv)) == 0
-    return json.loads(capsys.readouterr().out)
-
-
 @pytest.mark.parametrize("semantics", ["paper", "authors-code"])
-def test_evaluate_json_equals_the_library(capsys, semantics):
+def test_evaluate_json_equals_the_library(run_json, semantics):
     argv = ["evaluate", "--example", "uav-ground-robot", "--goals", "disjoint", "--semantics", semantics,
             "--horizon", "3", "--json"]
     pr = load_example("uav-ground-robot", goals="disjoint", semantics=semantics)
     ev = evaluate(pr.product, pr.controller(), np.zeros((57, 3)), 3)
-    tree = run_json(capsys, *argv, "--engine", "tree")  # the same engine as the library call: equal to the bit
+    tree = run_json(*argv, "--engine", "tree")  # the same engine as the library call: equal to the bit
     assert KEYS <= set(tree) and tree["engine"] == "tree"
     assert tree["entropy_bits"] == ev.entropy_bits and tree["success_probability"] == ev.success_probability
     np.testing.assert_array_equal(np.array(tree["entropy_gradient"]), ev.entropy_gradient_bits)
-    merged = run_json(capsys, *argv)  # the default engine
+    merged = run_json(*argv)  # the default engine
     assert merged["engine"] == "merged" and merged["nodes"] < merged["sequences"] == ev.sequences
     assert merged["entropy_bits"] == pytest.approx(ev.entropy_bits, abs=1e-12)
     assert np.array(merged["success_gradient"]).shape == (57, 3)
     np.testing.assert_allclose(np.array(merged["success_gradient"]), ev.success_gradient, rtol=0, atol=1e-12)
 
 
-def test_theta_file_and_memory(capsys, tmp_path):
+def test_theta_file_and_memory(run_json, tmp_path):
     theta = np.random.default_rng(0).normal(size=(8, 3))  # K = 1: 1 + 7 memory states
     np.save(tmp_path / "theta.npy", theta)
-    out = run_json(capsys, "evaluate", "--memory", "1", "--horizon", "2", "--theta", str(tmp_path / "theta.npy"),
+    out = run_json("evaluate", "--memory", "1", "--horizon", "2", "--theta", str(tmp_path / "theta.npy"),
                    "--alpha", "2.5", "--json")
     pr = load_example("uav-ground-robot")
     ev = evaluate(pr.product, pr.controller(1), theta, 2, alpha=2.5)
     assert out["objective"] == pytest.approx(ev.objective, abs=1e-15)
 
 
-def test_optimize_writes_history_theta_and_plot(capsys, tmp_path):
-    out = run_json(capsys, "optimize", "--horizon", "2", "--method", "fixed-step", "--iterations", "3", "--step", "0.5",
+def test_optimize_writes_history_theta_and_plot(run_json, tmp_path):
+    out = run_json("optimize", "--horizon", "2", "--method", "fixed-step", "--iterations", "3", "--step", "0.5",
                    "--json",
                    "--out", str(tmp_path))
     assert [h["evaluation"] for h in out["history"]] == [0, 1, 2, 3]
@@ -89,10 +84,10 @@ def test_python_dash_m_exact():
     assert json.loads(done.stdout)["sequences"] == 9  # 3 actions x 3 actions, o_0 = o_1 = n surely
 
 
-def test_force_lifts_the_budget(capsys):
+def test_force_lifts_the_budget(capsys, run_json):
     assert main(["evaluate", "--horizon", "6", "--max-nodes", "10"]) == 2
     assert "--force" in capsys.readouterr().err
-    out = run_json(capsys, "evaluate", "--horizon", "6", "--max-nodes", "10", "--force", "--json")
+    out = run_json("evaluate", "--horizon", "6", "--max-nodes", "10", "--force", "--json")
     assert out["sequences"] == 38022  # the tree engine's count at T = 6 (benchmarks/exact_engine.py)
 
 

@@ -17,7 +17,7 @@ from functools import lru_cache
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings, target
+from hypothesis import given, settings, target
 from hypothesis import strategies as st
 
 from exact import enumeration
@@ -33,7 +33,6 @@ from exact.testing import check_gradient
 from exact.testing.strategies import evaluation_cases
 
 OBSERVE_LAST, TRANSITION_LAST = TimeConvention.OBSERVE_LAST, TimeConvention.TRANSITION_LAST
-SETTINGS = dict(deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 
 
 # ----------------------------------------------------------------------------------------------------------------
@@ -157,7 +156,7 @@ def run_on_random_cases(check, *, examples: int, budget: int = 20_000) -> Counte
     Counter, the cases where H, grad H and grad P are non-zero, steering hypothesis towards them."""
     seen: Counter = Counter()
 
-    @settings(max_examples=examples, **SETTINGS)
+    @settings(max_examples=examples)
     @given(cases(budget=budget))
     def run(case) -> None:
         steer(check(*case), seen)
@@ -234,7 +233,7 @@ def test_biased_gradient_equals_brute_force_with_the_spurious_term() -> None:
             product.with_convention(TRANSITION_LAST), controller, theta, horizon).success_gradient).max() > 1e-9)
         return got
 
-    @settings(max_examples=80, **SETTINGS)
+    @settings(max_examples=80)
     @given(cases(budget=5_000))
     def run(case) -> None:
         product, controller, theta, horizon, convention, alpha = case

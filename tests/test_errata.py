@@ -5,28 +5,17 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from exact.automaton import DFA
 from exact.enumeration import evaluate
 from exact.examples import load_example
-from exact.model import LabeledPOMDP
 from exact.policy import last_observations_controller
-from exact.product import build_product
 from exact.result import TimeConvention
+from exact.testing.models import hidden_coin
 
 
 def coin(sensor_accuracy: float) -> tuple:
-    """A fair hidden coin (heads carries the proposition h), one action, a sensor reading the coin with the given
-    accuracy at every step; the secret is "heads" (F_sec = F = {yes})."""
-    acc = sensor_accuracy
-    model = LabeledPOMDP(
-        states=("heads", "tails"), actions=("look",), observations=("H", "T"),
-        transition=np.eye(2)[None], emission=np.array([[[acc, 1 - acc], [1 - acc, acc]]]),
-        initial=np.array([0.5, 0.5]), propositions=("h",), labels=({"h"}, set()),
-    )
-    dfa = DFA(states=("start", "yes", "no"), initial="start",
-              transitions={"start": [("h", "yes"), ("!h", "no")], "yes": [("true", "yes")], "no": [("true", "no")]},
-              final={"yes"}, secret={"yes"})
-    product = build_product(model, dfa)
+    """The hidden fair coin (:func:`exact.testing.models.hidden_coin`) read with the given accuracy at every step;
+    the secret is "heads" (F_sec = F = {heads}); a memoryless controller over its one action."""
+    product = hidden_coin(sensor_accuracy)
     return product, last_observations_controller(product.observations, ("look",), 0)
 
 

@@ -25,7 +25,7 @@ from collections import Counter
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings, target
+from hypothesis import given, settings, target
 
 from exact.enumeration import evaluate
 from exact.errors import ExactError, InvalidArgument
@@ -38,7 +38,6 @@ from exact.result import LN2, TimeConvention
 from exact.testing.strategies import EvaluationCase, evaluation_cases
 
 OBSERVE_LAST, TRANSITION_LAST = TimeConvention.OBSERVE_LAST, TimeConvention.TRANSITION_LAST
-SETTINGS = dict(deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 Z = 4.0
 TAIL = math.erfc(Z / math.sqrt(2.0))  # 6.3e-5: two-sided normal tail beyond 4 standard errors
 VARIANTS = [(None, "posterior"), (None, "indicator"), ("leave-one-out", "posterior"), ("leave-one-out", "indicator")]
@@ -103,7 +102,7 @@ def test_every_estimator_is_unbiased_on_random_models() -> None:
     comparisons = Comparisons()
     cases = Counter()
 
-    @settings(max_examples=60, **SETTINGS)
+    @settings(max_examples=60)
     @given(evaluation_cases(max_horizon=3, max_sequences=2000))
     def run(case: EvaluationCase) -> None:
         product, controller, theta, horizon, convention = case
@@ -144,7 +143,7 @@ def with_masks(product: ProductPOMDP, *, final: bool, secret: bool) -> ProductPO
                                secret=np.full(product.n_states, secret))
 
 
-@settings(max_examples=40, **SETTINGS)
+@settings(max_examples=40)
 @given(evaluation_cases(max_horizon=3, max_sequences=300))
 def test_invariants_of_the_samples_on_random_models(case: EvaluationCase) -> None:
     """Bounds 0 <= h(z_k) <= log 2 and 0 <= w_k, z_k <= 1; the sampled paths are paths of the model and the memory
@@ -182,7 +181,7 @@ def test_invariants_of_the_samples_on_random_models(case: EvaluationCase) -> Non
     assert np.all(np.abs(frequency - probability) <= 5 * np.sqrt(probability * (1 - probability) / M) + 1 / M)
 
 
-@settings(max_examples=30, **SETTINGS)
+@settings(max_examples=30)
 @given(evaluation_cases(max_horizon=3, max_sequences=2000))
 def test_bounds_and_constant_objectives_on_random_models(case: EvaluationCase) -> None:
     """0 <= H <= 1 bit and 0 <= P <= 1 for every estimate. A constant objective has gradient 0: with no secret state

@@ -3,10 +3,11 @@ test_storm_*.py).
 
 Where each expected number comes from:
 
-- the two-state "drift" model below, whose chains are derived by hand in the docstrings of its tests;
+- the two-state "drift" model (exact.testing.models.drift_product), whose chains are derived by hand in the
+  docstrings of the tests below;
 - the exact engine (exact.enumeration.evaluate), a second algorithm, for the forward pass over the chain;
-- a reachability oracle written here (:func:`reachable_layer_sizes`: kernel supports as Kronecker products, layers
-  as vector-matrix products of supports), for the number of chain states of the paper's example;
+- a reachability oracle (:func:`exact.testing.oracles.reachable_layer_sizes`: kernel supports as Kronecker
+  products, layers as vector-matrix products of supports), for the number of chain states of the paper's example;
 - the paper example's facts documented in docs/conventions.md and derived by hand in tests/test_examples.py:
   P(Z_T = 1) = 1/2 under paper semantics for every theta, P(W_5 = 1) = 8/27 under authors-code at theta = 0.
 """
@@ -17,7 +18,6 @@ from fractions import Fraction
 
 import numpy as np
 import pytest
-import scipy.sparse as sp
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -26,37 +26,20 @@ from exact.errors import InvalidArgument, InvalidModel
 from exact.examples import load_example
 from exact.examples.uav_ground_robot import rational_model
 from exact.io import parse_model
-from exact.policy import SoftmaxController, TabularController, last_observations_controller
+from exact.policy import TabularController, last_observations_controller
 from exact.product import ProductPOMDP
 from exact.rational import NotRational, RationalModel, rational_product
 from exact.result import TimeConvention
-from exact.testing.strategies import finite_state_controllers, parameters, product_pomdps
+from exact.testing.models import drift_policy, drift_product, thirds_file
+from exact.testing.oracles import reachable_layer_sizes
+from exact.testing.strategies import eighths_products, finite_state_controllers, parameters, product_pomdps
 from model_export import (
     ExportError, decimal_fraction, decimal_product, float_tables, forward_probabilities, induced_dtmc, is_absorbing,
 )
 from model_export.checks import exact_inputs
 
 OBSERVE_LAST, TRANSITION_LAST = TimeConvention.OBSERVE_LAST, TimeConvention.TRANSITION_LAST
-SETTINGS = dict(deadline=None, derandomize=True)
 EXAMPLES = [(semantics, goals) for semantics in ("paper", "authors-code") for goals in ("overlapping", "disjoint")]
-
-
-def drift_product(initial=(1.0, 0.0)) -> ProductPOMDP:
-    """Two states A (secret) and B (final), actions ``stay`` (identity) and ``swap`` (to either state, 1/2 each),
-    observations x, y: under stay A shows x w.p. 3/4 and B shows y w.p. 3/4; under swap both show x or y, 1/2 each.
-    F = {B} is not absorbing (swap leaves it)."""
-    return ProductPOMDP(
-        states=("A", "B"), actions=("stay", "swap"), observations=("x", "y"),
-        transition=np.array([[[1.0, 0.0], [0.0, 1.0]], [[0.5, 0.5], [0.5, 0.5]]]),
-        emission=np.array([[[0.75, 0.25], [0.25, 0.75]], [[0.5, 0.5], [0.5, 0.5]]]),
-        initial=np.array(initial), final=np.array([False, True]), secret=np.array([True, False]),
-    )
-
-
-def drift_policy(controller: SoftmaxController) -> TabularController:
-    """K = 1 memory (), (x,), (y,): psi(.|()) = (stay 1, swap 0), psi(.|x) = (1/3, 2/3), psi(.|y) = (1, 0)."""
-    rows = {(): (1, 0), ("x",): (Fraction(1, 3), Fraction(2, 3)), ("y",): (1, 0)}
-    return TabularController(controller, [rows[name] for name in controller.memory_names])
 
 
 def uniform(product, controller, horizon, convention, tables=None):
@@ -126,29 +109,6 @@ def test_absorbing_sets():
 # ------------------------------------------------------------------------------------ the chain, paper example
 
 
-def reachable_layer_sizes(product, controller, horizon, convention) -> list[int]:
-    """Oracle: the number of chain states per layer (start first), from the supports of one decision as Kronecker
-    products over (v, x) and vector-matrix products of supports, independent of model_export's search.
-    Every controller action has positive probability (softmax)."""
-    N, X, O = product.n_states, controller.n_memory, product.n_observations
-    move = look = sp.csr_array((N * X, N * X), dtype=float)
-    for name in controller.actions:
-        a = product.actions.index(name)
-        support = product.transition[a].toarray() > 0
-        for o in range(O):
-            emits = product.emission[a, :, o] > 0
-            update = sp.csr_array((np.ones(X), (np.arange(X), controller.memory_update[:, o])), shape=(X, X))
-            move = move + sp.kron(sp.csr_array((emits[:, None] & support).astype(float)), update)
-            look = look + sp.kron(sp.diags_array(emits.astype(float)), update)
-    layer = np.zeros(N * X)
-    layer[np.flatnonzero(product.initial > 0) * X + controller.initial_memory] = 1.0
-    sizes = [1]
-    for t in range(TimeConvention(convention).decisions(horizon)):
-        layer = ((move if t < horizon else look).T @ layer > 0).astype(float)
-        sizes.append(int(layer.sum()))
-    return sizes
-
-
 @pytest.mark.parametrize("semantics, goals", EXAMPLES)
 def test_example_chain_size_and_values_at_theta_zero(semantics, goals):
     """At T = 5 and theta = 0 the exact pass equals the engine to 1e-12, P(Z_5 = 1) is exactly 1/2 under paper
@@ -189,26 +149,7 @@ def test_example_float_chain_at_a_random_theta(semantics):
 # ------------------------------------------------------------------------------------------ random models
 
 
-@st.composite
-def eighths_products(draw) -> ProductPOMDP:
-    """A product POMDP whose every probability is a multiple of 1/8 (an exact short decimal, e.g. 0.375)."""
-
-    def row(width):
-        cuts = sorted(draw(st.lists(st.integers(0, 8), min_size=width - 1, max_size=width - 1)))
-        return [(b - a) / 8 for a, b in zip([0] + cuts, cuts + [8])]
-
-    n, actions, observations = draw(st.integers(1, 3)), draw(st.integers(1, 2)), draw(st.integers(1, 3))
-    mask = lambda: np.array([draw(st.booleans()) for _ in range(n)])  # noqa: E731
-    return ProductPOMDP(
-        states=tuple(f"v{i}" for i in range(n)), actions=tuple(f"a{i}" for i in range(actions)),
-        observations=tuple(f"o{i}" for i in range(observations)),
-        transition=np.array([[row(n) for _ in range(n)] for _ in range(actions)]),
-        emission=np.array([[row(observations) for _ in range(n)] for _ in range(actions)]),
-        initial=np.array(row(n)), final=mask(), secret=mask(),
-    )
-
-
-@settings(max_examples=40, **SETTINGS)
+@settings(max_examples=40)
 @given(st.data())
 def test_float_chain_equals_the_engine_on_random_models(data):
     """The forward pass over the float chain of a random product and controller equals the engine (1e-12)."""
@@ -222,7 +163,7 @@ def test_float_chain_equals_the_engine_on_random_models(data):
     assert forward_probabilities(dtmc) == pytest.approx((ev.success_probability, ev.secret_probability), abs=1e-12)
 
 
-@settings(max_examples=40, **SETTINGS)
+@settings(max_examples=40)
 @given(st.data())
 def test_exact_chain_equals_the_float_chain_and_the_engine_on_rational_models(data):
     """A random model in eighths, uniform policy: the exact chain's values are Fractions equal (1e-12) to the float
@@ -265,21 +206,10 @@ def test_thirds_in_floats_are_refused_in_exact_arithmetic():
     assert float_tables(product).transition[0][0] == ((0, 1 / 3), (1, 1 / 3), (2, 1 / 3))
 
 
-THIRDS_FILE = {
-    "format": "exact-perception/1", "states": ["s0", "s1", "s2"], "actions": ["go"], "observations": ["o"],
-    "propositions": ["g"], "initial": {"s0": 1}, "labels": {"s2": ["g"]},
-    "transitions": {"go": {"s0": {"s0": "1/3", "s1": "1/3", "s2": "1/3"}, "s1": {"s2": 1}, "s2": {"s2": 1}}},
-    "emissions": {"go": {"s0": {"o": 1}, "s1": {"o": 1}, "s2": {"o": 1}}},
-    "automaton": {"states": ["q0", "q1"], "initial": "q0", "final": ["q1"], "secret": ["q1"],
-                  "transitions": {"q0": [{"guard": "g", "to": "q1"}, {"guard": "!g", "to": "q0"}],
-                                  "q1": [{"guard": "true", "to": "q1"}]}},
-}
-
-
 def test_model_file_fractions_are_used_exactly():
     """With the file's fractions: from s0, s2 (g, hence q1, final) is reached in one step w.p. 1/3 and via s1 in two,
     so P(v_2 in F) = 1/3 + 1/3 + 1/3 * 1/3 = 7/9 (s0 -> s2; s0 -> s1 -> s2; s0 -> s0 -> s2)."""
-    spec = parse_model(THIRDS_FILE, source="thirds.json")
+    spec = parse_model(thirds_file(), source="thirds.json")
     problem = spec.problem()
     twin = rational_product(problem.product, RationalModel.from_spec(spec))
     dtmc = uniform(problem.product, problem.controller(0), 2, OBSERVE_LAST, twin)

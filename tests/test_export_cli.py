@@ -2,8 +2,8 @@
 library's, exit status 1 on a disagreement, clear errors (status 2).
 
 Where each expected number comes from: Storm builds the written files (DTMC state counts against the reachability
-oracle of test_export_chain); the library call (model_export.crosscheck) for the JSON; the hand-derived value 7/9 of
-the thirds model file (test_export_chain).
+oracle exact.testing.oracles.reachable_layer_sizes); the library call (model_export.crosscheck) for the JSON; the hand-derived value 7/9 of
+the thirds model file (exact.testing.models.thirds_file, derived in test_export_chain).
 """
 
 from __future__ import annotations
@@ -19,20 +19,16 @@ from exact.cli import main
 from exact.enumeration import evaluate
 from exact.examples import load_example
 from model_export import build_model, crosscheck
-from test_export_chain import THIRDS_FILE, reachable_layer_sizes
-
-
-def run_json(capsys, *argv) -> dict:
-    assert main(list(argv)) == 0
-    return json.loads(capsys.readouterr().out)
+from exact.testing.models import thirds_file
+from exact.testing.oracles import reachable_layer_sizes
 
 
 @pytest.mark.parametrize("what", ["dtmc", "pomdp"])
 @pytest.mark.parametrize("model_format", ["prism", "drn"])
-def test_export_writes_files_storm_builds(capsys, tmp_path, what, model_format):
+def test_export_writes_files_storm_builds(run_json, tmp_path, what, model_format):
     """T = 3, paper semantics, theta = 0: exact rationals; the DTMC has the oracle's number of states."""
     out = tmp_path / f"model.{model_format}"
-    info = run_json(capsys, "export", "--format", model_format, "--what", what, "--horizon", "3", "--json",
+    info = run_json("export", "--format", model_format, "--what", what, "--horizon", "3", "--json",
                     "--out", str(out))
     assert info["exact"] and info["exact_skipped"] is None and info["file"] == str(out)
     text = out.read_text()
@@ -45,22 +41,22 @@ def test_export_writes_files_storm_builds(capsys, tmp_path, what, model_format):
                                                            problem.convention))
 
 
-def test_export_unrolled_pomdp_and_a_random_theta(capsys, tmp_path):
-    info = run_json(capsys, "export", "--format", "prism", "--what", "pomdp", "--unroll", "--horizon", "2",
+def test_export_unrolled_pomdp_and_a_random_theta(run_json, tmp_path):
+    info = run_json("export", "--format", "prism", "--what", "pomdp", "--unroll", "--horizon", "2",
                     "--json", "--out", str(tmp_path / "p.prism"))
     assert 'label "read" = t=2;' in (tmp_path / "p.prism").read_text()
     assert build_model((tmp_path / "p.prism").read_text(), "prism", exact=True, pomdp=True).n_states == info["states"]
     np.save(tmp_path / "theta.npy", np.random.default_rng(0).normal(size=(57, 3)))
-    info = run_json(capsys, "export", "--format", "drn", "--what", "dtmc", "--horizon", "2", "--theta",
+    info = run_json("export", "--format", "drn", "--what", "dtmc", "--horizon", "2", "--theta",
                     str(tmp_path / "theta.npy"), "--json", "--out", str(tmp_path / "d.drn"))
     assert not info["exact"] and "theta row 0" in info["exact_skipped"]
     assert "@value_type: double" in (tmp_path / "d.drn").read_text()
 
 
-def test_export_model_file_with_fractions(capsys, tmp_path):
+def test_export_model_file_with_fractions(run_json, tmp_path):
     """The thirds file keeps its 1/3 exactly; Storm's exact value of the exported chain is 7/9 (by hand)."""
-    (tmp_path / "thirds.json").write_text(json.dumps({**THIRDS_FILE, "defaults": {"horizon": 2, "memory": 0}}))
-    run_json(capsys, "export", "--model", str(tmp_path / "thirds.json"), "--format", "drn", "--what", "dtmc",
+    (tmp_path / "thirds.json").write_text(json.dumps({**thirds_file(), "defaults": {"horizon": 2, "memory": 0}}))
+    run_json("export", "--model", str(tmp_path / "thirds.json"), "--format", "drn", "--what", "dtmc",
              "--json", "--out", str(tmp_path / "t.drn"))
     text = (tmp_path / "t.drn").read_text()
     assert " : 1/3" in text
@@ -68,8 +64,8 @@ def test_export_model_file_with_fractions(capsys, tmp_path):
     assert str(model.check('P=? [F<=3 ("read" & "final")]')) == "7/9"
 
 
-def test_crosscheck_json_equals_the_library(capsys):
-    out = run_json(capsys, "crosscheck", "--semantics", "authors-code", "--horizon", "4", "--engine", "tree",
+def test_crosscheck_json_equals_the_library(run_json):
+    out = run_json("crosscheck", "--semantics", "authors-code", "--horizon", "4", "--engine", "tree",
                    "--json")
     problem = load_example("uav-ground-robot", semantics="authors-code")
     library = crosscheck(problem.product, problem.controller(), None, 4)
@@ -94,7 +90,7 @@ def test_clear_errors(capsys, tmp_path):
     np.save(tmp_path / "theta.npy", np.random.default_rng(0).normal(size=(57, 3)))
     assert main(["crosscheck", "--horizon", "2", "--arithmetic", "exact", "--theta", str(tmp_path / "theta.npy")]) == 2
     assert "theta row 0 (memory ()) is not constant" in capsys.readouterr().err
-    almost = {**THIRDS_FILE, "transitions": {"go": {**THIRDS_FILE["transitions"]["go"], "s0": {
+    almost = {**thirds_file(), "transitions": {"go": {**thirds_file()["transitions"]["go"], "s0": {
         "s0": "0.3333333333", "s1": "0.3333333333", "s2": "0.3333333333"}}}}
     (tmp_path / "almost.json").write_text(json.dumps(almost))
     assert main(["export", "--model", str(tmp_path / "almost.json"), "--format", "prism", "--what", "pomdp",

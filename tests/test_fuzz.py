@@ -23,8 +23,7 @@ EXAMPLES = {"model files (text)": 200, "model files (dict)": 200, "LTLf formulas
 def test_every_input_is_accepted_correctly_or_refused_cleanly(surface):
     outcomes = []
 
-    @settings(max_examples=EXAMPLES[surface], derandomize=True, deadline=None, database=None,
-              suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+    @settings(max_examples=EXAMPLES[surface], suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
     @given(st.integers(0, 2 ** 32))
     def run(seed):  # a seed rather than st.randoms(): hypothesis's own draws shrink to the same few inputs
         outcomes.append(SURFACES[surface].check(SURFACES[surface].generate(random.Random(seed))))

@@ -11,7 +11,7 @@ from fractions import Fraction
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import exact.graph as graph_module
@@ -21,9 +21,9 @@ from exact.examples import load_example
 from exact.graph import MERGE_TOLERANCE, compile_graph, load_graph, merge_keys
 from exact.policy import TabularController, last_observations_controller
 from exact.result import TimeConvention
+from exact.testing.models import hidden_coin
 from exact.testing.strategies import controllers, evaluation_cases, parameters, product_pomdps, products
 
-SETTINGS = dict(deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 TOL = dict(rtol=0.0, atol=1e-12)
 
 
@@ -52,7 +52,7 @@ def cases(draw):
     return product.with_convention(convention), controller, theta, horizon
 
 
-@settings(max_examples=150, **SETTINGS)
+@settings(max_examples=150)
 @given(cases())
 def test_graph_equals_tree_on_random_models(case):
     product, controller, theta, horizon = case
@@ -61,7 +61,7 @@ def test_graph_equals_tree_on_random_models(case):
     assert got.engine == "merged" and 1 <= got.nodes
 
 
-@settings(max_examples=60, **SETTINGS)
+@settings(max_examples=60)
 @given(evaluation_cases(max_horizon=3, max_sequences=2000))
 def test_graph_equals_tree_on_library_cases_at_several_thetas(case):
     """The package's own strategy (both conventions, subsets of actions, finite-state controllers): one compiled
@@ -76,7 +76,7 @@ def test_graph_equals_tree_on_library_cases_at_several_thetas(case):
             assert got.objective == pytest.approx(want.objective, abs=1e-12)
 
 
-@settings(max_examples=60, **SETTINGS)
+@settings(max_examples=60)
 @given(cases())
 def test_graph_biased_gradient_equals_tree(case):
     product, controller, theta, horizon = case
@@ -255,26 +255,15 @@ def test_projection_is_in_logarithms_and_follows_the_recent_growth():
     assert np.exp(log_linear) == pytest.approx(sum(4000 + 1000 * k for k in range(1, 21)), rel=1e-12)
 
 
-def coin_product(accuracy: float):
-    """A hidden coin that never changes (heads w.p. 1/2), read by one action with the given accuracy: after t
-    readings the belief depends only on the number of heads seen, so layer t has up to t + 1 beliefs (until they
-    come within the merge tolerance of 0 or 1), and every one of the 2^(t+1) observation sequences has positive
-    probability."""
-    from exact.product import ProductPOMDP
-
-    wrong = 1.0 - accuracy
-    return ProductPOMDP(states=("heads", "tails"), actions=("look",), observations=("h", "t"),
-                        transition=np.array([np.eye(2)]), emission=np.array([[[accuracy, wrong], [wrong, accuracy]]]),
-                        initial=np.array([0.5, 0.5]), final=np.array([True, False]), secret=np.array([True, False]))
-
-
 def test_a_linearly_growing_graph_is_not_refused():
-    """accuracy 0.505: the log-odds move by log(101/99) per reading, so beliefs stay apart for over 1,000 layers and
+    """The hidden coin (heads w.p. 1/2) read by one action: after t readings the belief depends only on the number
+    of heads seen, so layer t has up to t + 1 beliefs (until they come within the merge tolerance of 0 or 1), and
+    every one of the 2^(t+1) observation sequences has positive probability. accuracy 0.505: the log-odds move by log(101/99) per reading, so beliefs stay apart for over 1,000 layers and
     the layers grow linearly (layer t has t + 1 nodes), past the 1,000 nodes from which the build projects its
     size. Under a budget 2% above the true total the build must finish: the projection follows the linear growth
     (compounding the growth ratio 1.001 of layer 1,000 would overshoot the true remainder); 2% below, it is
     refused before the last layer is built."""
-    product = coin_product(0.505)
+    product = hidden_coin(0.505)
     c = last_observations_controller(product.observations, product.actions, 0)
     sizes = []
     graph = compile_graph(product, c, 1100, max_nodes=None, progress=lambda t, n: sizes.append(n))
@@ -291,7 +280,7 @@ def test_a_linearly_growing_graph_is_not_refused():
 def test_long_horizon_on_a_near_deterministic_model_finishes_with_exact_counts():
     """accuracy 0.99 at T = 500 (observe-last: 501 readings): the beliefs saturate within a few dozen layers, so
     the graph stays small; the sequence count is 2^501 exactly (far past float64), and P(Z_T = 1) = 1/2."""
-    product = coin_product(0.99)
+    product = hidden_coin(0.99)
     c = last_observations_controller(product.observations, product.actions, 0)
     graph = compile_graph(product, c, 500)
     ev = graph.evaluate(c.zero_parameters())

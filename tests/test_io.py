@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from exact import io
@@ -256,7 +256,7 @@ def test_writer_refuses_a_dfa_over_undeclared_propositions():
         io.problem_to_dict(model, dfa, name="bad")
 
 
-@settings(max_examples=25, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=25)
 @given(st.data())
 def test_round_trip_of_random_models(data):
     model = data.draw(labeled_pomdps())

@@ -109,7 +109,7 @@ def formulas(propositions, *, max_depth: int = 3):
     return tree(max_depth)
 
 
-@settings(max_examples=200, deadline=None, derandomize=True)
+@settings(max_examples=200)
 @given(formulas(("a", "b", "c"), max_depth=4))
 def test_printed_formulas_parse_back(formula):
     assert parse_formula(str(formula)) == formula
@@ -217,7 +217,7 @@ def run(dfa: DFA, word) -> str:
     return dfa.states[dfa.run(word)]
 
 
-@settings(max_examples=150, deadline=None, derandomize=True)
+@settings(max_examples=150)
 @given(st.sampled_from([("a",), ("a", "b"), ("a", "b", "c")]).flatmap(
     lambda props: st.tuples(st.just(props), formulas(props))))
 def test_dfa_accepts_exactly_the_satisfying_traces(case):
@@ -256,7 +256,7 @@ def distinguishable_by_brute_force(dfa: DFA) -> bool:
     return True
 
 
-@settings(max_examples=120, deadline=None, derandomize=True)
+@settings(max_examples=120)
 @given(formulas(("a", "b")))
 def test_dfas_are_complete_and_minimal(formula):
     dfa = ltlf_dfa(formula, ("a", "b"))
@@ -499,7 +499,7 @@ def test_generated_formulas_match_mona(mona):
     """>= 500 distinct generated formulas over 2 or 3 propositions (hypothesis, derandomised)."""
     seen: set[str] = set()
 
-    @settings(max_examples=800, deadline=None, derandomize=True, database=None)
+    @settings(max_examples=800)
     @given(st.sampled_from([("a", "b"), ("a", "b", "c")]).flatmap(
         lambda props: st.tuples(st.just(props), formulas(props))))
     def check(case):

@@ -17,7 +17,7 @@ from fractions import Fraction
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 import exact
@@ -30,7 +30,6 @@ from exact.product import ProductPOMDP
 from exact.result import TimeConvention
 from exact.testing.strategies import controllers, parameters, product_pomdps, products
 
-SETTINGS = dict(deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 LN2 = math.log(2)
 #: Largest number of policy trees the oracle enumerates for one case.
 MAX_POLICIES = 3000
@@ -120,7 +119,7 @@ def brute_force(product, horizon, objective, alpha=1.0, unit="bits"):
     return min(scale * h for h, _ in values)
 
 
-@settings(max_examples=45, **SETTINGS)
+@settings(max_examples=45)
 @given(cases(), st.sampled_from([0.0, 0.4, 1.0, 3.0]), st.sampled_from(["bits", "nats"]))
 def test_dp_equals_brute_force_over_every_deterministic_policy(case, alpha, unit):
     product, horizon = case
@@ -133,7 +132,7 @@ def test_dp_equals_brute_force_over_every_deterministic_policy(case, alpha, unit
                    for h, p in policy_values(product, horizon))
 
 
-@settings(max_examples=30, **SETTINGS)
+@settings(max_examples=30)
 @given(cases(), st.data())
 def test_dp_policy_evaluated_by_the_engines_gives_the_dp_value(case, data):
     product, horizon = case
@@ -148,7 +147,7 @@ def test_dp_policy_evaluated_by_the_engines_gives_the_dp_value(case, data):
             assert ev.objective == pytest.approx(result.value, abs=1e-12)
 
 
-@settings(max_examples=30, **SETTINGS)
+@settings(max_examples=30)
 @given(cases(), st.data())
 def test_no_last_k_softmax_controller_beats_the_dp(case, data):
     product, horizon = case
@@ -165,7 +164,7 @@ def test_no_last_k_softmax_controller_beats_the_dp(case, data):
         assert success.value <= fully_observable_success(product, horizon) + 1e-12
 
 
-@settings(max_examples=30, **SETTINGS)
+@settings(max_examples=30)
 @given(cases())
 def test_entropy_lower_bound_is_below_every_constrained_deterministic_optimum(case):
     """For every p: min H over the policies with P >= p (brute force) >= the envelope, with equality at the

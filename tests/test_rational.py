@@ -22,8 +22,7 @@ import mpmath
 import numpy as np
 import pytest
 import sympy
-from hypothesis import HealthCheck, given, settings
-from hypothesis import strategies as st
+from hypothesis import given, settings
 
 from exact.cli import main
 from exact.enumeration import evaluate
@@ -37,11 +36,11 @@ from exact.rational import (
     sequence_posteriors,
 )
 from exact.result import TimeConvention
-from exact.testing.strategies import controllers, finite_state_controllers
+from exact.testing.models import hidden_coin_file, hidden_coin_rational
+from exact.testing.strategies import rational_cases
 from model_export import build_model, decimal_product, dtmc_drn, dtmc_prism, induced_dtmc
 
 OBSERVE_LAST, TRANSITION_LAST = TimeConvention.OBSERVE_LAST, TimeConvention.TRANSITION_LAST
-SETTINGS = dict(deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 F = Fraction
 
 
@@ -89,55 +88,6 @@ def exact_brute_force(product: RationalProduct, controller: TabularController, h
     return joint
 
 
-def _rational_rows(draw, count: int, width: int) -> list[list[Fraction]]:
-    """``count`` probability rows of ``width`` Fractions, integer weights 1..6 over their sum, a zero one time in
-    four (a row of zeros gets one positive entry)."""
-    rows = []
-    for _ in range(count):
-        weights = [0 if draw(st.integers(0, 3)) == 3 else draw(st.integers(1, 6)) for _ in range(width)]
-        if not any(weights):
-            weights[draw(st.integers(0, width - 1))] = 1
-        rows.append([F(w, sum(weights)) for w in weights])
-    return rows
-
-
-@st.composite
-def rational_products(draw, *, max_states: int = 3, max_actions: int = 2, max_observations: int = 3):
-    """A random RationalProduct (2..max states, actions, observations), masks with a state in and out."""
-    N = draw(st.integers(2, max_states))
-    A = draw(st.integers(1, max_actions))
-    O = draw(st.integers(2, max_observations))
-    masks = []
-    for _ in range(2):
-        mask = [draw(st.booleans()) for _ in range(N)]
-        if all(mask) or not any(mask):
-            mask[draw(st.integers(0, N - 1))] ^= True
-        masks.append(mask)
-    return RationalProduct(
-        states=tuple(f"v{i}" for i in range(N)), actions=tuple(f"a{i}" for i in range(A)),
-        observations=tuple(f"o{i}" for i in range(O)),
-        transition=[_rational_rows(draw, N, N) for _ in range(A)], emission=[_rational_rows(draw, N, O) for _ in range(A)],
-        initial=_rational_rows(draw, 1, N)[0], final=masks[0], secret=masks[1],
-    )
-
-
-@st.composite
-def rational_cases(draw, *, max_horizon: int = 3):
-    """(rational product, its float twin, a tabular controller with random rational rows on a last-K or random
-    memory, horizon, convention)."""
-    product = draw(rational_products())
-    twin = product.to_float()
-    subset = draw(st.integers(0, 3)) == 1
-    if draw(st.booleans()):
-        memory = draw(controllers(twin, max_memory=1, subset=subset))
-    else:
-        memory = draw(finite_state_controllers(twin, max_memory_states=3, subset=subset))
-    controller = TabularController(memory, _rational_rows(draw, memory.n_memory, len(memory.actions)))
-    convention = draw(st.sampled_from([OBSERVE_LAST, TRANSITION_LAST]))
-    horizon = draw(st.integers(0 if convention is OBSERVE_LAST else 1, max_horizon))
-    return product, twin, controller, horizon, convention
-
-
 def assert_rational_equals_float(product, twin, controller, horizon, convention):
     """The rational engine's values equal the float engine's on the float twin to 1e-12; sum_y P(y) = 1 exactly.
     Returns the rational result."""
@@ -156,17 +106,8 @@ def assert_rational_equals_float(product, twin, controller, horizon, convention)
 # ----------------------------------------------------------------------------------------------------------------
 # Hand-derived: a hidden coin
 # ----------------------------------------------------------------------------------------------------------------
-
-
-def coin(prior_heads: Fraction = F(1, 3), accuracy: Fraction = F(3, 4)) -> RationalProduct:
-    """A coin that never changes, heads with probability ``prior_heads``; ``look`` reads it correctly with
-    probability ``accuracy`` (observations h, t). F = F_sec = {heads}."""
-    wrong = 1 - accuracy
-    return RationalProduct(
-        states=("heads", "tails"), actions=("look",), observations=("h", "t"),
-        transition=[[[1, 0], [0, 1]]], emission=[[[accuracy, wrong], [wrong, accuracy]]],
-        initial=[prior_heads, 1 - prior_heads], final=[True, False], secret=[True, False],
-    )
+# exact.testing.models.hidden_coin_rational(prior_heads=1/3, accuracy=3/4): a coin that never changes, heads with
+# probability prior_heads; look reads it correctly with probability accuracy (h, t); F = F_sec = {heads}.
 
 
 def one_state_memory(actions=("look",), observations=("h", "t")) -> SoftmaxController:
@@ -179,7 +120,8 @@ def test_coin_closed_form_by_hand(convention, horizon) -> None:
     P(h) = 1/3 * 3/4 + 2/3 * 1/4 = 5/12, P(heads | h) = (1/4) / (5/12) = 3/5; P(t) = 7/12, P(heads | t) = 1/7.
     H = 5/12 h(3/5) + 7/12 h(1/7), i.e. c_{3/5} = -5/12 * 3/5 = -1/4, c_{2/5} = -1/6, c_{1/7} = -1/12,
     c_{6/7} = -1/2; P(W_T = 1) = P(Z_T = 1) = 1/3."""
-    ev = evaluate_rational(coin().with_convention(convention), TabularController.uniform(one_state_memory()), horizon)
+    ev = evaluate_rational(hidden_coin_rational().with_convention(convention),
+                           TabularController.uniform(one_state_memory()), horizon)
     assert ev.success_probability == F(1, 3) and ev.secret_probability == F(1, 3) and ev.total_probability == 1
     assert ev.posterior_law == {F(1, 7): F(7, 12), F(3, 5): F(5, 12)}
     assert ev.log_coefficients() == {F(1, 7): F(-1, 12), F(2, 5): F(-1, 6), F(3, 5): F(-1, 4), F(6, 7): F(-1, 2)}
@@ -192,7 +134,7 @@ def test_coin_closed_form_by_hand(convention, horizon) -> None:
 
 def test_digits_equal_sympy_evaluation_of_the_closed_form() -> None:
     """mpmath digits of H (bits and nats) = sympy's evalf of the closed form, at 30 and 60 digits."""
-    ev = evaluate_rational(coin(F(2, 7), F(5, 9)), TabularController.uniform(one_state_memory()), 0)
+    ev = evaluate_rational(hidden_coin_rational(F(2, 7), F(5, 9)), TabularController.uniform(one_state_memory()), 0)
     for unit in ("bits", "nats"):
         for digits in (30, 60):
             text = ev.entropy_digits(digits, unit)
@@ -205,7 +147,7 @@ def test_digits_equal_sympy_evaluation_of_the_closed_form() -> None:
 
 def test_objective_is_h_minus_alpha_p_exactly() -> None:
     """H - alpha P with alpha = 1/2: the coin's H (bits, hand form above) minus 1/6, to 40 digits."""
-    ev = evaluate_rational(coin(), TabularController.uniform(one_state_memory()), 0)
+    ev = evaluate_rational(hidden_coin_rational(), TabularController.uniform(one_state_memory()), 0)
     expected = sympy.N(ev.entropy_expression("bits") - sympy.Rational(1, 6), 50)
     with mpmath.workdps(50):
         assert abs(ev.objective(F(1, 2), 40) - mpmath.mpf(str(expected))) <= mpmath.mpf(10) ** -40
@@ -221,7 +163,7 @@ def test_objective_is_h_minus_alpha_p_exactly() -> None:
 def test_rational_equals_float_engine_on_random_rational_models() -> None:
     seen = {"entropy": 0, "cases": 0, "merged": 0}
 
-    @settings(max_examples=150, **SETTINGS)
+    @settings(max_examples=150)
     @given(rational_cases())
     def run(case) -> None:
         got = assert_rational_equals_float(*case)
@@ -238,7 +180,7 @@ def test_every_sequence_equals_exact_brute_force_on_random_models() -> None:
     """sequence_posteriors lists exactly the oracle's sequences, with P(y), P(Z_T=1|y), P(W_T=1|y) equal as
     Fractions; the merged engine's posterior law is the per-sequence one grouped by z."""
 
-    @settings(max_examples=80, **SETTINGS)
+    @settings(max_examples=80)
     @given(rational_cases(max_horizon=2))
     def run(case) -> None:
         product, _, controller, horizon, convention = case
@@ -259,7 +201,7 @@ def test_every_sequence_equals_exact_brute_force_on_random_models() -> None:
 def test_float_tabular_controller_in_the_float_engine() -> None:
     """A TabularController holding floats runs in the float engine (empty gradients) and equals the rational engine
     run with the same probabilities as Fractions."""
-    product = coin()
+    product = hidden_coin_rational()
     memory = last_observations_controller(("h", "t"), ("look",), 1)
     twin = product.to_float()
     exact = TabularController(memory, [[1], [1], [1]])
@@ -347,7 +289,7 @@ def test_storm_exact_equals_rational_engine_on_paper_example(semantics: str, goa
 def test_storm_exact_equals_rational_engine_on_random_rational_models() -> None:
     """Random fractions such as 1/3 (not decimals), random rational policies: Storm's exact values = ours."""
 
-    @settings(max_examples=15, **SETTINGS)
+    @settings(max_examples=15)
     @given(rational_cases(max_horizon=2))
     def run(case) -> None:
         product, twin, controller, horizon, convention = case
@@ -364,21 +306,10 @@ def test_storm_exact_equals_rational_engine_on_random_rational_models() -> None:
 
 
 def coin_file(tmp_path, prior: str = "1/3", accuracy: str = "3/4", wrong: str = "1/4"):
-    """The coin above as a model file with probabilities written as fractions: the label c marks heads, and the
-    DFA (q_h, q_t) reads it, so F = F_sec = S x {q_h} is "heads"."""
-    data = {
-        "format": "exact-perception/1", "name": "coin", "states": ["heads", "tails"], "actions": ["look"],
-        "observations": ["h", "t"], "propositions": ["c"],
-        "initial": {"heads": prior, "tails": str(1 - Fraction(prior))}, "labels": {"heads": ["c"]},
-        "transitions": {"look": {"heads": {"heads": 1}, "tails": {"tails": 1}}},
-        "emissions": {"look": {"heads": {"h": accuracy, "t": wrong}, "tails": {"h": wrong, "t": accuracy}}},
-        "automaton": {"states": ["qh", "qt"], "initial": "qt", "final": ["qh"], "secret": ["qh"],
-                      "transitions": {"qh": [{"guard": "c", "to": "qh"}, {"guard": "!c", "to": "qt"}],
-                                      "qt": [{"guard": "c", "to": "qh"}, {"guard": "!c", "to": "qt"}]}},
-        "defaults": {"horizon": 0, "memory": 0},
-    }
+    """The hidden coin (:func:`exact.testing.models.hidden_coin_file`) written to a file, probabilities as
+    fraction strings."""
     path = tmp_path / "coin.json"
-    path.write_text(json.dumps(data))
+    path.write_text(json.dumps(hidden_coin_file(prior, accuracy, wrong)))
     return path
 
 
@@ -477,12 +408,12 @@ def test_lift_refuses_tables_of_another_model() -> None:
 def test_horizon_and_budget_are_checked() -> None:
     controller = TabularController.uniform(one_state_memory())
     with pytest.raises(InvalidArgument, match="horizon must be a whole number >= 1 for transition-last"):
-        evaluate_rational(coin().with_convention(TRANSITION_LAST), controller, 0)
+        evaluate_rational(hidden_coin_rational().with_convention(TRANSITION_LAST), controller, 0)
     with pytest.raises(EnumerationTooLarge, match="more than 3 \\(memory, belief\\) nodes") as refused:
-        evaluate_rational(coin(), controller, 5, max_nodes=3)
+        evaluate_rational(hidden_coin_rational(), controller, 5, max_nodes=3)
     assert refused.value.budget == 3
     with pytest.raises(InvalidModel, match="needs a RationalProduct"):
-        evaluate_rational(coin().to_float(), controller, 1)
+        evaluate_rational(hidden_coin_rational().to_float(), controller, 1)
 
 
 # ----------------------------------------------------------------------------------------------------------------

@@ -29,15 +29,14 @@ from exact.enumeration import evaluate
 from exact.examples import load_example
 from exact.policy import last_observations_controller
 from exact.result import TimeConvention
-from exact.testing.strategies import finite_state_controllers, parameters, product_pomdps
+from exact.testing.strategies import eighths_products, finite_state_controllers, parameters, product_pomdps
 from model_export import build_model, crosscheck, decimal_product, float_tables, pomdp_drn, split_pomdp
 from model_export.prism import action_identifiers
 from model_export.tables import is_exact
-from test_export_chain import EXAMPLES, eighths_products
-from test_storm_export import peek_coin
+from exact.testing.models import peek_coin
 
 OBSERVE_LAST, TRANSITION_LAST = TimeConvention.OBSERVE_LAST, TimeConvention.TRANSITION_LAST
-SETTINGS = dict(deadline=None, derandomize=True)
+EXAMPLES = [(semantics, goals) for semantics in ("paper", "authors-code") for goals in ("overlapping", "disjoint")]
 
 
 def storm_value(result, quantity: str, judge: str):
@@ -157,7 +156,7 @@ def test_the_split_encoding_preserves_the_example_probabilities(semantics):
 
 
 def test_the_split_encoding_preserves_action_dependent_observations():
-    """The peek coin (test_storm_export): only peek shows the coin, so the observations depend on the action, which
+    """The peek coin (exact.testing.models.peek_coin): only peek shows the coin, so the observations depend on the action, which
     the example's do not; a controller with the last observation as memory, its actions in another order than the
     product's, and a seeded random theta."""
     product = peek_coin()
@@ -167,7 +166,7 @@ def test_the_split_encoding_preserves_action_dependent_observations():
         assert_split_preserves(product, controller, theta, horizon, TRANSITION_LAST)
 
 
-@settings(max_examples=25, **SETTINGS)
+@settings(max_examples=25)
 @given(st.data())
 def test_the_split_encoding_preserves_probabilities_on_random_models(data):
     """At least two actions and two observations, so that what a step shows depends on the action taken."""
@@ -179,7 +178,7 @@ def test_the_split_encoding_preserves_probabilities_on_random_models(data):
     assert_split_preserves(product, controller, theta, data.draw(st.integers(1, 3)), convention)
 
 
-@settings(max_examples=25, **SETTINGS)
+@settings(max_examples=25)
 @given(st.data())
 def test_storm_agrees_on_random_models(data):
     """Random products, controllers (memory update arbitrary, actions a subset) and theta: every float comparison
@@ -196,7 +195,7 @@ def test_storm_agrees_on_random_models(data):
     assert result.bounds.fully_observable == pytest.approx(optimum, abs=1e-12)
 
 
-@settings(max_examples=25, **SETTINGS)
+@settings(max_examples=25)
 @given(st.data())
 def test_storm_agrees_exactly_on_rational_models(data):
     """Random models in eighths at theta = 0: the exact comparisons run and Storm's rationals equal the forward

@@ -25,30 +25,19 @@ from model_export import (
 )
 from model_export.prism import action_identifiers
 from model_export.tables import probability_literal
-from test_export_chain import THIRDS_FILE, drift_policy, drift_product, reachable_layer_sizes, uniform
+from exact.policy import TabularController
+from exact.testing.models import drift_policy, drift_product, peek_coin, thirds_file
+from exact.testing.oracles import reachable_layer_sizes
 
 OBSERVE_LAST, TRANSITION_LAST = TimeConvention.OBSERVE_LAST, TimeConvention.TRANSITION_LAST
 DTMC_WRITERS = {"prism": dtmc_prism, "drn": dtmc_drn}
 POMDP_WRITERS = {"prism": pomdp_prism, "drn": pomdp_drn}
 
 
-def peek_coin() -> ProductPOMDP:
-    """A hidden fair coin H / T. ``peek`` stays and shows the true side w.p. 3/4 (h or t); ``guessH`` / ``guessT``
-    move to W (final) if right and L if wrong, showing n; W and L are absorbing and show n. The observation of a
-    peek at step t reaches the policy at step t + 1, so with T moves the best observation-based policy peeks T - 1
-    times and guesses the majority: T = 1: 1/2 (blind); T = 2: 3/4; T = 3: 9/16 + 6/16 * 1/2 = 3/4 (a tie is a coin
-    flip); T = 4: 27/64 + 27/64 = 27/32. Seeing the state, one guesses right surely: 1."""
-    identity = np.eye(4)
-    guess_h = np.array([[0, 0, 1, 0], [0, 0, 0, 1], [0, 0, 1, 0], [0, 0, 0, 1]], dtype=float)
-    guess_t = np.array([[0, 0, 0, 1], [0, 0, 1, 0], [0, 0, 1, 0], [0, 0, 0, 1]], dtype=float)
-    silent = np.tile([0.0, 0.0, 1.0], (4, 1))
-    peek = np.array([[0.75, 0.25, 0], [0.25, 0.75, 0], [0, 0, 1], [0, 0, 1]])
-    return ProductPOMDP(
-        states=("H", "T", "W", "L"), actions=("peek", "guessH", "guessT"), observations=("h", "t", "n"),
-        transition=np.stack([identity, guess_h, guess_t]), emission=np.stack([peek, silent, silent]),
-        initial=np.array([0.5, 0.5, 0, 0]), final=np.array([False, False, True, False]),
-        secret=np.array([True, False, False, False]),
-    )
+def uniform(product, controller, horizon, convention):
+    """The exact chain of the uniform policy (theta = 0) on the product's floats read as decimals."""
+    return induced_dtmc(product.with_convention(convention), TabularController.uniform(controller), None, horizon,
+                        tables=decimal_product(product))
 
 
 @pytest.mark.parametrize("convention, states, transitions", [(TRANSITION_LAST, 7, 12), (OBSERVE_LAST, 11, 20)])
@@ -140,7 +129,7 @@ def test_renamed_actions_reach_storm():
 def test_a_file_whose_fractions_do_not_sum_to_one_is_refused_before_export():
     """0.3333333333 three times sums to 1 - 10^-10, inside the float tolerance (the file loads), but not 1: exact
     arithmetic refuses it, naming the row; float export works."""
-    data = {**THIRDS_FILE, "transitions": {"go": {**THIRDS_FILE["transitions"]["go"],
+    data = {**thirds_file(), "transitions": {"go": {**thirds_file()["transitions"]["go"],
                                                   "s0": {"s0": "0.3333333333", "s1": "0.3333333333",
                                                          "s2": "0.3333333333"}}}}
     spec = parse_model(data, source="almost.json")
@@ -190,7 +179,7 @@ def split_state_count(product, actions, horizon=None) -> int:
 ])
 def test_example_prism_files_build_to_the_expected_sizes(semantics, goals, dtmc_states, split_states,
                                                          unrolled_states):
-    """T = 5, K = 2, theta = 0. The chain sizes are the reachability oracle's (test_export_chain), the split POMDP
+    """T = 5, K = 2, theta = 0. The chain sizes are the reachability oracle's (exact.testing.oracles), the split POMDP
     sizes (time-free, and unrolled to 5) :func:`split_state_count`'s; Storm builds the PRISM programs to them."""
     problem = load_example("uav-ground-robot", semantics=semantics, goals=goals)
     controller, actions = problem.controller(), problem.controller_actions

@@ -17,62 +17,14 @@ import numpy as np
 import pytest
 import stormpy
 import stormpy.examples.files as storm_files
-from stormpy import datastructures as D
-from stormpy import models as M
 
 from exact import estimate, evaluate, evaluate_rational
 from exact.errors import InvalidModel, InvalidModelFile
 from exact.examples import load_example
 from exact.formats.storm import from_drn, from_jani, from_prism
 from exact.policy import TabularController
+from exact.testing.storm import CONCISE, GOAL, GRID, MAZE, storm_value, uniform_choice
 from model_export import pomdp_prism, split_pomdp, storm_bounds
-
-POMDPS = Path(storm_files.prism_pomdp_maze).parent
-MAZE, GRID, CONCISE = str(POMDPS / "maze_2.prism"), str(POMDPS / "3x3grid.prism"), str(POMDPS / "maze-concise.prism")
-GOAL = {MAZE: {}, GRID: {}, CONCISE: {"goal": "goal"}}  # maze-concise has goal as a formula, not a label
-
-
-def storm_value(path: str, horizon: int, choose, *, exact: bool):
-    """Storm's P(F<=T goal) on the DTMC induced by ``choose(model, state, choice labels) -> {choice: weight}``,
-    built from Storm's model of the PRISM file at ``path``."""
-    value_type = stormpy.Rational if exact else float
-    if path.endswith(".drn"):
-        options = stormpy.io.DirectEncodingParserOptions()
-        options.build_choice_labeling = True
-        model = stormpy.build_model_from_drn[value_type](path, options=options)
-        prop = stormpy.parse_property(f'P=? [F<={horizon} "goal"]')
-    else:
-        program = stormpy.parse_prism_program(path)
-        goal = GOAL[path].get("goal", '"goal"')
-        prop = stormpy.parse_properties(f"P=? [F<={horizon} {goal}]", program)[0]
-        options = stormpy.BuilderOptions([prop])
-        options.set_build_all_labels()
-        options.set_build_choice_labels()
-        options.set_build_observation_valuations()
-        model = stormpy.build_model[value_type](program, options=options)
-    matrix = model.transition_matrix
-    n = model.nr_states
-    builder = D.SparseMatrixBuilder[value_type](rows=n, columns=n, entries=0, force_dimensions=False)
-    for s in range(n):
-        start, end = matrix.get_row_group_start(s), matrix.get_row_group_end(s)
-        names = [sorted(model.choice_labeling.get_labels_of_choice(r)) for r in range(start, end)]
-        row: dict[int, object] = {}
-        for local, weight in choose(model, s, names).items():
-            for e in matrix.get_row(start + local):
-                row[e.column] = row.get(e.column, 0) + weight * e.value
-        for column in sorted(row):
-            builder.add_next_value(s, column, row[column])
-    dtmc = M.SparseDtmc[value_type](M.SparseModelComponents[value_type](transition_matrix=builder.build(),
-                                                                         state_labeling=model.labeling))
-    result = stormpy.model_checking(dtmc, prop)
-    value = result.get_value(model.initial_states[0])
-    return Fraction(str(value)) if exact else value
-
-
-def uniform_choice(model, s, names):
-    k = len(names)
-    return {i: (stormpy.Rational(Fraction(1, k)) if model.is_exact else 1 / k) for i in range(k)}
-
 
 def import_problem(path: str):
     with warnings.catch_warnings():

@@ -27,7 +27,7 @@ from exact.policy import SoftmaxController, TabularController, last_observations
 from exact.rational import RationalProduct, evaluate_rational, rational_product
 from exact.result import TimeConvention
 from exact.symbolic import parameter_symbols, stationary_points, symbolic_evaluation
-from test_rational import rational_cases
+from exact.testing.strategies import rational_cases
 
 OBSERVE_LAST, TRANSITION_LAST = TimeConvention.OBSERVE_LAST, TimeConvention.TRANSITION_LAST
 F = Fraction
@@ -56,7 +56,7 @@ def assert_symbolic_equals_float(product, controller, horizon, convention, theta
 def test_symbolic_gradient_equals_float_engine_on_tiny_random_models() -> None:
     seen = {"gradient": 0, "cases": 0}
 
-    @settings(max_examples=12, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+    @settings(max_examples=12, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
     @given(rational_cases(max_horizon=2), st.integers(0, 2**32 - 1))
     def run(case, seed) -> None:
         product, _, tabular, horizon, convention = case

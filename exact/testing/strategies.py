@@ -15,6 +15,9 @@ default: the exact engines enumerate sequences, and horizons up to 3 stay fast.
 - :func:`finite_state_controllers`: softmax controllers with a random memory update and initial memory;
 - :func:`parameters`: theta arrays for a controller, entries in ``[-bound, bound]``;
 - :func:`conventions`: the two time conventions;
+- :func:`eighths_products`: product POMDPs whose probabilities are multiples of 1/8 (exact short decimals);
+- :func:`rational_products`, :func:`rational_cases`: :class:`~exact.rational.RationalProduct` with random rational
+  rows, and whole cases for the rational engine (with a tabular controller of rational rows);
 - :func:`evaluation_cases`: a whole :class:`EvaluationCase` (product, controller, theta, horizon, convention), the
   horizon lowered until the exact engine visits at most ``max_sequences`` sequences.
 
@@ -31,6 +34,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from fractions import Fraction
 from typing import NamedTuple, Sequence
 
 import numpy as np
@@ -40,8 +44,9 @@ from hypothesis.extra import numpy as hnp
 from ..automaton import DFA
 from ..enumeration import estimate_sequences
 from ..model import LabeledPOMDP
-from ..policy import FiniteStateController, SoftmaxController, last_observations_controller
+from ..policy import FiniteStateController, SoftmaxController, TabularController, last_observations_controller
 from ..product import ProductPOMDP, build_product
+from ..rational import RationalProduct
 from ..result import TimeConvention
 
 #: Smallest positive weight drawn before normalisation; keeps positive probabilities well away from 0.
@@ -293,3 +298,71 @@ __all__ = [
     "products",
     "stochastic_rows",
 ]
+
+
+@st.composite
+def eighths_products(draw) -> ProductPOMDP:
+    """A product POMDP whose every probability is a multiple of 1/8 (an exact short decimal, e.g. 0.375)."""
+
+    def row(width):
+        cuts = sorted(draw(st.lists(st.integers(0, 8), min_size=width - 1, max_size=width - 1)))
+        return [(b - a) / 8 for a, b in zip([0] + cuts, cuts + [8])]
+
+    n, actions, observations = draw(st.integers(1, 3)), draw(st.integers(1, 2)), draw(st.integers(1, 3))
+    mask = lambda: np.array([draw(st.booleans()) for _ in range(n)])  # noqa: E731
+    return ProductPOMDP(
+        states=tuple(f"v{i}" for i in range(n)), actions=tuple(f"a{i}" for i in range(actions)),
+        observations=tuple(f"o{i}" for i in range(observations)),
+        transition=np.array([[row(n) for _ in range(n)] for _ in range(actions)]),
+        emission=np.array([[row(observations) for _ in range(n)] for _ in range(actions)]),
+        initial=np.array(row(n)), final=mask(), secret=mask(),
+    )
+
+
+def _rational_rows(draw, count: int, width: int) -> list[list[Fraction]]:
+    """``count`` probability rows of ``width`` Fractions, integer weights 1..6 over their sum, a zero one time in
+    four (a row of zeros gets one positive entry)."""
+    rows = []
+    for _ in range(count):
+        weights = [0 if draw(st.integers(0, 3)) == 3 else draw(st.integers(1, 6)) for _ in range(width)]
+        if not any(weights):
+            weights[draw(st.integers(0, width - 1))] = 1
+        rows.append([Fraction(w, sum(weights)) for w in weights])
+    return rows
+
+
+@st.composite
+def rational_products(draw, *, max_states: int = 3, max_actions: int = 2, max_observations: int = 3):
+    """A random RationalProduct (2..max states, actions, observations), masks with a state in and out."""
+    N = draw(st.integers(2, max_states))
+    A = draw(st.integers(1, max_actions))
+    O = draw(st.integers(2, max_observations))
+    masks = []
+    for _ in range(2):
+        mask = [draw(st.booleans()) for _ in range(N)]
+        if all(mask) or not any(mask):
+            mask[draw(st.integers(0, N - 1))] ^= True
+        masks.append(mask)
+    return RationalProduct(
+        states=tuple(f"v{i}" for i in range(N)), actions=tuple(f"a{i}" for i in range(A)),
+        observations=tuple(f"o{i}" for i in range(O)),
+        transition=[_rational_rows(draw, N, N) for _ in range(A)], emission=[_rational_rows(draw, N, O) for _ in range(A)],
+        initial=_rational_rows(draw, 1, N)[0], final=masks[0], secret=masks[1],
+    )
+
+
+@st.composite
+def rational_cases(draw, *, max_horizon: int = 3):
+    """(rational product, its float twin, a tabular controller with random rational rows on a last-K or random
+    memory, horizon, convention)."""
+    product = draw(rational_products())
+    twin = product.to_float()
+    subset = draw(st.integers(0, 3)) == 1
+    if draw(st.booleans()):
+        memory = draw(controllers(twin, max_memory=1, subset=subset))
+    else:
+        memory = draw(finite_state_controllers(twin, max_memory_states=3, subset=subset))
+    controller = TabularController(memory, _rational_rows(draw, memory.n_memory, len(memory.actions)))
+    convention = draw(st.sampled_from([TimeConvention.OBSERVE_LAST, TimeConvention.TRANSITION_LAST]))
+    horizon = draw(st.integers(0 if convention is TimeConvention.OBSERVE_LAST else 1, max_horizon))
+    return product, twin, controller, horizon, convention
