@@ -19,7 +19,7 @@ import tracemalloc
 
 import numpy as np
 
-from exact.enumeration import evaluate as evaluate_tree
+from exact.enumeration import evaluate_tree
 from exact.examples import load_example
 from exact.engines import evaluate as evaluate_engine
 

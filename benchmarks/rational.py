@@ -5,7 +5,7 @@ Run:  python benchmarks/rational.py [--max-horizon 5] [--repeats 5]
 For each semantics and T = 3..max-horizon: the rational engine (:func:`exact.rational.evaluate_rational`, the
 uniform policy as Fractions, P exact and the law of the posterior from which H is a closed form), its per-sequence
 variant (:func:`exact.rational.sequence_posteriors`, no merging), and, as the baseline in the same process, the float
-engines at theta = 0 (:func:`exact.enumeration.evaluate`, the tree; :func:`exact.engines.evaluate` with ``engine="merged"``, compile + evaluate), each one
+engines at theta = 0 (:func:`exact.enumeration.evaluate_tree`, the tree; :func:`exact.engines.evaluate` with ``engine="merged"``, compile + evaluate), each one
 value+gradient call. The rational time excludes the one-off lift of the product (reported once) and the digits of H
 (reported at T = 5). Best of ``repeats`` runs after a warm-up.
 """
@@ -17,7 +17,7 @@ import time
 
 from exact_engine import best_time  # benchmarks/exact_engine.py: best of n runs after a warm-up
 
-from exact.enumeration import evaluate as evaluate_tree
+from exact.enumeration import evaluate_tree
 from exact.examples import load_example
 from exact.examples.uav_ground_robot import rational_model
 from exact.engines import evaluate as evaluate_engine

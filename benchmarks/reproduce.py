@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 import time
 
-from exact.enumeration import evaluate
+from exact.enumeration import evaluate_tree
 from exact.examples import load_example
 from exact.reproduction import reproduce
 
@@ -22,10 +22,10 @@ def main() -> None:
     args = parser.parse_args()
     pr = load_example("uav-ground-robot", semantics="paper")
     c = pr.controller()
-    evaluate(pr.product, c, c.zero_parameters(), 5)
+    evaluate_tree(pr.product, c, c.zero_parameters(), 5)
     t0 = time.perf_counter()
     for _ in range(20):
-        evaluate(pr.product, c, c.zero_parameters(), 5)
+        evaluate_tree(pr.product, c, c.zero_parameters(), 5)
     baseline = (time.perf_counter() - t0) / 20
     t0 = time.perf_counter()
     reproduce(iterations=args.iterations)

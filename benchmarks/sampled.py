@@ -17,7 +17,7 @@ import argparse
 import numpy as np
 from exact_engine import best_time, calibration
 
-from exact.enumeration import evaluate
+from exact.enumeration import evaluate_tree
 from exact.estimators import Sampler
 from exact.examples import load_example
 from exact.optimize import minimize_objective
@@ -41,7 +41,7 @@ def main() -> None:
         controller = problem.controller()
         theta = np.random.default_rng(0).normal(size=controller.parameter_shape)
         product = problem.product
-        tree = best_time(lambda: evaluate(product, controller, theta, 5), args.repeats)
+        tree = best_time(lambda: evaluate_tree(product, controller, theta, 5), args.repeats)
         sampler = Sampler(product, controller, 5)
         for gradient in gradients:
             def descend():

@@ -4,9 +4,9 @@ exact evaluation of the same number, T = 5..8, both semantics, overlapping goals
 Run:  python benchmarks/storm_crosscheck.py [--min-horizon 5] [--max-horizon 8] [--repeats 3]
 
 Columns (best of ``--repeats`` runs, seconds; every ratio divides by the baseline measured in the same process, the
-tree engine's ``evaluate`` at the same T, which also returns H and both gradients):
+tree engine's ``evaluate_tree`` at the same T, which also returns H and both gradients):
 
-- ``engine``: :func:`exact.enumeration.evaluate` (the baseline), at a seeded random theta;
+- ``engine``: :func:`exact.enumeration.evaluate_tree` (the baseline), at a seeded random theta;
 - ``merged``: the merged-prefix engine (:func:`exact.engines.evaluate` with ``engine="merged"``, the default);
 - ``chain``: :func:`model_export.induced_dtmc` + :func:`model_export.forward_probabilities` in floats (our number
   the cheap way, no Storm);
@@ -32,7 +32,7 @@ for _variable in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 import numpy as np  # noqa: E402
 
 from exact.engines import evaluate as evaluate_with  # noqa: E402
-from exact.enumeration import evaluate  # noqa: E402
+from exact.enumeration import evaluate_tree  # noqa: E402
 from exact.examples import load_example  # noqa: E402
 from exact.examples.uav_ground_robot import rational_model  # noqa: E402
 from exact.policy import TabularController  # noqa: E402
@@ -66,7 +66,7 @@ def main() -> None:
         theta = np.random.default_rng(0).normal(size=controller.parameter_shape)
         twin, uniform = rational_product(product, rational_model("overlapping")), TabularController.uniform(controller)
         for horizon in range(args.min_horizon, args.max_horizon + 1):
-            engine, ev = best_time(lambda: evaluate(product, controller, theta, horizon,
+            engine, ev = best_time(lambda: evaluate_tree(product, controller, theta, horizon,
                                                     max_sequences=None), args.repeats)
 
             merged, _ = best_time(lambda: evaluate_with(product, controller, theta, horizon,

@@ -36,8 +36,7 @@ Errors
 
 from .automaton import DFA, parse_guard
 from .engines import evaluate
-from .enumeration import estimate_sequences
-from .enumeration import evaluate as evaluate_tree
+from .enumeration import estimate_sequences, evaluate_tree
 from .graph import SequenceGraph, compile_graph, load_graph
 from .errors import EnumerationTooLarge, ExactError, InvalidArgument, InvalidAutomaton, InvalidModel, InvalidModelFile
 from .examples import load_example

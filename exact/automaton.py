@@ -35,8 +35,7 @@ from sympy.logic.boolalg import And, Or, Not, Implies, Equivalent
 from sympy.logic.inference import satisfiable
 
 from .errors import InvalidAutomaton
-from .model import _names
-from .validation import MAX_NESTING, shown
+from .validation import MAX_NESTING, check_names, shown
 
 #: A state whose guards read at most this many propositions is checked on their truth tables (2^k letters, in
 #: vectorised blocks of 2^16: about a second at 22); a state reading more is checked with sympy's SAT solver, one
@@ -335,7 +334,7 @@ class DFA:
     guards: tuple = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        states = _names("DFA state", self.states, error=InvalidAutomaton)
+        states = check_names("DFA state", self.states, error=InvalidAutomaton)
         index = {q: i for i, q in enumerate(states)}
 
         def state_index(q, where: str) -> int:
@@ -386,7 +385,7 @@ class DFA:
                         found |= set().union(*guard)
             propositions = tuple(sorted(found))
         else:
-            propositions = _names("DFA proposition", self.propositions, allow_empty=True, error=InvalidAutomaton)
+            propositions = check_names("DFA proposition", self.propositions, allow_empty=True, error=InvalidAutomaton)
 
         compiled, tables = [], []
         for q in states:

@@ -3,7 +3,7 @@
 - ``merged`` (default): :func:`exact.graph.compile_graph` then :meth:`~exact.graph.SequenceGraph.evaluate`, the
   graph of merged (memory, belief) nodes; fast. To evaluate one problem at many thetas, compile the graph once
   yourself (the optimizers do).
-- ``tree``: :func:`exact.enumeration.evaluate`, one leaf per observation-action sequence; the simple oracle the
+- ``tree``: :func:`exact.enumeration.evaluate_tree`, one leaf per observation-action sequence; the simple oracle the
   merged engine is tested against (``tests/test_merged.py``).
 
 Both return the same :class:`~exact.result.Evaluation` (``engine`` says which ran; ``nodes`` is set by the merged
@@ -23,11 +23,9 @@ from typing import Callable
 import numpy as np
 from threadpoolctl import ThreadpoolController
 
-from .enumeration import DEFAULT_MAX_SEQUENCES
-from .enumeration import evaluate as evaluate_tree
-from .errors import InvalidArgument
+from .enumeration import DEFAULT_MAX_SEQUENCES, evaluate_tree
 from .graph import DEFAULT_MAX_NODES, compile_graph
-from .validation import shown, whole_number
+from .validation import choice, whole_number
 from .policy import FiniteStateController
 from .product import ProductPOMDP
 from .result import Evaluation, TimeConvention, product_convention
@@ -58,8 +56,7 @@ def evaluate(
     ``max_sequences`` bounds the tree engine, ``max_nodes`` the merged one (``None`` lifts a bound); ``progress``
     (merged only) is called with (layer, nodes) after each layer.
     """
-    if engine not in ENGINES:
-        raise InvalidArgument(f"unknown engine {shown(engine)} (known: {', '.join(ENGINES)})")
+    choice(engine, "engine", ENGINES)
     for name, budget in (("max_sequences", max_sequences), ("max_nodes", max_nodes)):
         if budget is not None:
             whole_number(budget, name, least=0)

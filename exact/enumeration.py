@@ -37,7 +37,7 @@ from .policy import FiniteStateController
 from .product import ProductPOMDP
 from .result import Evaluation, TimeConvention
 
-#: Default budget on the number of sequences; :func:`evaluate` refuses larger enumerations up front.
+#: Default budget on the number of sequences; :func:`evaluate_tree` refuses larger enumerations up front.
 DEFAULT_MAX_SEQUENCES = 5_000_000
 #: Largest batch of forward vectors (in floats) expanded at once.
 BATCH_FLOATS = 1 << 22
@@ -71,7 +71,7 @@ class _Tree(StepOperators):
         self.secret_mass += leaf["positive"].sum()
         self.total += (leaf["positive"] + leaf["negative"]).sum()
         self.sequences += len(h)
-        if self.final_memory_entropy is not None:  # the authors' spurious term needs x_T, see evaluate()
+        if self.final_memory_entropy is not None:  # the authors' spurious term needs x_T, see evaluate_tree()
             x_last = self.update[memory[leaf["parent"]], leaf["obs"]]
             size = len(self.final_memory_entropy)
             self.final_memory_entropy += np.bincount(x_last, weights=h, minlength=size)
@@ -125,7 +125,7 @@ def estimate_sequences(
     return float(sizes[-1]), True
 
 
-def evaluate(
+def evaluate_tree(
     product: ProductPOMDP,
     controller: FiniteStateController,
     theta: np.ndarray,

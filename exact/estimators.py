@@ -40,7 +40,7 @@ from .errors import InvalidArgument, InvalidModel
 from .policy import FiniteStateController, SoftmaxController
 from .product import ProductPOMDP
 from .result import Evaluation, TimeConvention, product_convention
-from .validation import parameter_array, real_number, shown, whole_number
+from .validation import choice, entropy_unit as check_entropy_unit, parameter_array, real_number, whole_number
 
 BASELINES = (None, "leave-one-out")
 SUCCESS_ESTIMATORS = ("posterior", "indicator")
@@ -50,11 +50,6 @@ MAX_SAMPLES = 100_000_000
 #: Largest number of sequences drawn in one vectorised pass; larger batches are drawn in chunks of this size (their
 #: (chunk, states) arrays stay in cache: about 4x the samples per second of one pass at M = 10^5 on the example).
 SAMPLE_CHUNK = 4096
-
-
-def _check_choice(name: str, value, known: tuple) -> None:
-    if value not in known:
-        raise InvalidArgument(f"{name} must be one of {', '.join(repr(k) for k in known)}; got {shown(value)}")
 
 
 def _check_samples(samples) -> int:
@@ -215,7 +210,7 @@ class Sampler:
         """The per-sample scores as a sparse (M, parameters) array: row k is grad log P_theta(y_k) = sum_t grad log
         psi(a_t | x_t) (Prop. 3) flattened, plus, for ``gradient="biased"``, the authors' outside-action term at
         x_T (spec DIFF 8)."""
-        _check_choice("gradient", gradient, GRADIENTS)
+        choice(gradient, "gradient", GRADIENTS)
         if gradient == "biased" and self.convention is not TimeConvention.TRANSITION_LAST:
             raise InvalidArgument("gradient='biased' is the authors' estimator, defined for the transition-last "
                                   "convention (authors-code semantics) only")
@@ -245,9 +240,9 @@ class Sampler:
     ) -> SampledEvaluation:
         """Draw ``samples`` sequences and estimate H, P, P(Z_T = 1), both gradients and the objective H - alpha P
         (eq. 4) with their standard errors (module docstring); options as :func:`estimate`."""
-        _check_choice("baseline", baseline, BASELINES)
-        _check_choice("success_estimator", success_estimator, SUCCESS_ESTIMATORS)
-        _check_choice("entropy_unit", entropy_unit, ("bits", "nats"))
+        choice(baseline, "baseline", BASELINES)
+        choice(success_estimator, "success_estimator", SUCCESS_ESTIMATORS)
+        check_entropy_unit(entropy_unit)
         if baseline is not None and gradient == "biased":
             raise InvalidArgument("a baseline keeps the estimate's mean only for a score of mean 0; the authors' "
                                   "biased score (gradient='biased') has a non-zero mean, so it is used without a "
@@ -351,7 +346,7 @@ def score_function_estimate(
     """The score-function estimate (1/M) sum_k (f_k - b_k) s_k of grad E[f(y)] (Lemma 1, Prop. 5), b_k = 0 or the
     leave-one-out mean of the other f_j (``baseline="leave-one-out"``); ``scores`` is (M, parameters), row k = s_k
     (e.g. :meth:`Sampler.scores`); ``values[k]`` = f_k. The value is flat, in the scores' column order."""
-    _check_choice("baseline", baseline, BASELINES)
+    choice(baseline, "baseline", BASELINES)
     values = np.asarray(values, dtype=float)
     scores = sp.csr_array(scores)
     if scores.shape[0] != len(values):
@@ -451,7 +446,7 @@ def estimate(
 ) -> SampledEvaluation:
     """Monte-Carlo H(Z_T|Y), P(W_T=1), P(Z_T=1), their gradients and the objective H - alpha P from ``samples``
     fresh sequences (paper, Section IV, last equations, with W for the paper's Z in the task gradient), each with its
-    standard error; the counterpart of :func:`exact.enumeration.evaluate`.
+    standard error; the counterpart of :func:`exact.enumeration.evaluate_tree`.
 
     ``rng``: a ``numpy.random.Generator``, a seed, or None (fresh entropy). ``options`` (see
     :meth:`Sampler.estimate`): ``alpha`` and ``entropy_unit`` as for ``evaluate``; ``success_estimator``:

@@ -35,6 +35,7 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 import numpy as np
 
 from .automaton import DFA, parse_guard
+from .decimal_fractions import decimal_fraction
 from .errors import ExactError, InvalidAutomaton, InvalidModel, InvalidModelFile
 from .ltlf import parse_formula, task_secret_dfa
 from .ltlf.syntax import RESERVED
@@ -349,7 +350,7 @@ class _Reader:
                                   f"or \"0.25\", in ASCII digits without spaces or underscores)")
         try:
             if isinstance(value, float) and value != 0 and math.isfinite(value):
-                p = Fraction(repr(value))
+                p = decimal_fraction(value)
             else:
                 p = Fraction(text if text is not None else value)
         except ZeroDivisionError:

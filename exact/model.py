@@ -27,39 +27,10 @@ import numpy as np
 import scipy.sparse as sp
 
 from .errors import InvalidModel
-from .validation import name_problem, shown
+from .validation import check_names
 
 #: Absolute tolerance on the sum of every probability row (P(.|s,a), E(.|s,a), mu_0).
 ROW_SUM_TOLERANCE = 1e-9
-
-
-def _names(kind: str, names: Iterable[str], *, allow_empty: bool = False, error: type = InvalidModel) -> tuple[str, ...]:
-    """Names of one kind ('state', 'action', ...) as a tuple of strings, checked unique, non-empty, printable and
-    without leading or trailing whitespace (:func:`exact.validation.name_problem`); a violation raises ``error`` (an
-    :class:`~exact.errors.ExactError` subclass)."""
-    if isinstance(names, str):
-        raise error(f"{kind} names must be a sequence of names, not the single string {names!r}")
-    try:
-        out = tuple(str(n) for n in names)
-    except TypeError:
-        raise error(f"{kind} names must be a sequence of names; got {type(names).__name__}") from None
-    if not out and not allow_empty:
-        raise error(f"at least one {kind} is needed; none is declared")
-    seen: set[str] = set()
-    for n in out:
-        if n in seen:
-            raise error(f"{kind} name {n!r} is declared twice")
-        problem = name_problem(n)
-        if problem:
-            raise error(f"{kind} name {shown(n)} {problem}")
-        seen.add(n)
-    return out
-
-
-def check_names(kind: str, names: Iterable[str], *, allow_empty: bool = False) -> tuple[str, ...]:
-    """Names of one kind ('state', 'action', ...) as a tuple of strings, checked non-empty and unique (raises
-    :class:`InvalidModel` naming the kind and the repeated name)."""
-    return _names(kind, names, allow_empty=allow_empty)
 
 
 def _float_array(value, what: str) -> np.ndarray:
@@ -228,7 +199,7 @@ def as_availability(available, actions: Sequence[str], observations: Sequence[st
     for o, acts in available.items():
         if o not in observations:
             raise InvalidModel(f"available: unknown observation {o!r} (observations: {', '.join(observations)})")
-        names = _names(f"available action after observation {o!r}", acts)
+        names = check_names(f"available action after observation {o!r}", acts)
         for a in names:
             if a not in actions:
                 raise InvalidModel(f"available: unknown action {a!r} after observation {o!r} "
@@ -301,10 +272,10 @@ class LabeledPOMDP(TabularPOMDP):
     renormalised: tuple[str, ...] = field(default=(), init=False)
 
     def __post_init__(self) -> None:
-        states = _names("state", self.states)
-        actions = _names("action", self.actions)
-        observations = _names("observation", self.observations)
-        propositions = _names("proposition", self.propositions, allow_empty=True)
+        states = check_names("state", self.states)
+        actions = check_names("action", self.actions)
+        observations = check_names("observation", self.observations)
+        propositions = check_names("proposition", self.propositions, allow_empty=True)
         S = len(states)
         renormalised: list[str] = []
         transition = as_transition_matrices(self.transition, len(actions), S, actions, states,

@@ -20,7 +20,7 @@ from .errors import InvalidArgument, InvalidModel
 from .policy import FiniteStateController
 from .product import ProductPOMDP
 from .result import TimeConvention, product_convention
-from .validation import real_number, shown
+from .validation import entropy_unit as check_entropy_unit, real_number, shown
 
 #: Products with at most this many states use dense transition matrices in the engines.
 DENSE_STATES = 1024
@@ -69,8 +69,7 @@ def check_engine_arguments(product, convention, horizon, alpha: float, entropy_u
     if gradient == "biased" and convention is not TimeConvention.TRANSITION_LAST:
         raise InvalidArgument("gradient='biased' is the authors' estimator, defined for the transition-last "
                               "convention (authors-code semantics) only")
-    if entropy_unit not in ("bits", "nats"):
-        raise InvalidArgument(f"entropy_unit must be 'bits' or 'nats'; got {shown(entropy_unit)}")
+    check_entropy_unit(entropy_unit)
     real_number(alpha, "alpha")
     return convention, horizon
 

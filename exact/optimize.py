@@ -38,15 +38,14 @@ import numpy as np
 from scipy.optimize import NonlinearConstraint, OptimizeResult, minimize
 
 from .engines import DEFAULT_ENGINE, ENGINES, single_blas_thread
-from .enumeration import DEFAULT_MAX_SEQUENCES
-from .enumeration import evaluate as evaluate_tree
+from .enumeration import DEFAULT_MAX_SEQUENCES, evaluate_tree
 from .errors import InvalidArgument
 from .estimators import SampledEvaluation, Sampler, generator
 from .graph import DEFAULT_MAX_NODES, SequenceGraph, compile_graph
 from .policy import FiniteStateController, TabularController
 from .product import ProductPOMDP
 from .result import Evaluation, product_convention
-from .validation import parameter_array, real_number, shown, whole_number
+from .validation import choice, parameter_array, real_number, shown, whole_number
 
 #: The gradient methods of scipy.optimize.minimize that take an exact ``jac`` and need no Hessian.
 SCIPY_METHODS = ("L-BFGS-B", "BFGS", "CG", "Newton-CG", "SLSQP", "trust-constr")
@@ -145,8 +144,7 @@ class ExactObjective:
     def __init__(self, product: ProductPOMDP, controller: FiniteStateController, horizon: int, *, engine: str,
                  max_nodes: int | None, max_sequences: int | None, alpha: float, entropy_unit: str, gradient: str,
                  graph: SequenceGraph | None = None):
-        if engine not in ENGINES:
-            raise InvalidArgument(f"unknown engine {engine!r} (known: {', '.join(ENGINES)})")
+        choice(engine, "engine", ENGINES)
         self.product, self.controller, self.horizon, self.engine = product, controller, horizon, engine
         self.objective = dict(alpha=alpha, entropy_unit=entropy_unit, gradient=gradient)
         self.graph: SequenceGraph | None = None
@@ -203,11 +201,6 @@ class ExactObjective:
             reached[list(frontier)] = True
             frontier = {int(x) for m in frontier for x in update[m]}
         return reached
-
-
-def _check_choice(name: str, value, known) -> None:
-    if not isinstance(value, str) or value not in known:
-        raise InvalidArgument(f"unknown {name} {shown(value)} (known: {', '.join(map(str, known))})")
 
 
 def _check_starts(starts, seed) -> np.random.Generator:
@@ -294,8 +287,8 @@ def minimize_objective(
     memory), used instead of compiling one.
     """
     product_convention(product, convention)
-    _check_choice("method", method, METHODS)
-    _check_choice("estimator", estimator, ESTIMATORS)
+    choice(method, "method", METHODS)
+    choice(estimator, "estimator", ESTIMATORS)
     sampling = {"samples": samples, "rng": rng, "baseline": baseline, "success_estimator": success_estimator}
     if estimator == "exact":
         given = [name for name, value in sampling.items() if value is not None]
@@ -427,7 +420,7 @@ def _constrained(product, controller, horizon, *, value, constraint, bound, meth
     """Shared body of :func:`minimize_entropy` and :func:`maximize_success`: minimise ``value(ev)`` subject to
     ``constraint(ev)[0] >= 0`` (with its gradient ``constraint(ev)[1]``) when ``bound`` is given."""
     product_convention(product, convention)
-    _check_choice("method", method, CONSTRAINED_METHODS if bound is not None else SCIPY_METHODS)
+    choice(method, "method", CONSTRAINED_METHODS if bound is not None else SCIPY_METHODS)
     starts_list = _start_points(controller, theta0, starts, seed)
     objective = ExactObjective(product, controller, horizon, engine=engine, max_nodes=max_nodes,
                                max_sequences=max_sequences, alpha=0.0, entropy_unit=entropy_unit, gradient="true",

@@ -31,8 +31,8 @@ from typing import Protocol, Sequence
 import numpy as np
 
 from .errors import InvalidArgument, InvalidModel
-from .model import ROW_SUM_TOLERANCE, _names
-from .validation import parameter_array, whole_number
+from .model import ROW_SUM_TOLERANCE
+from .validation import check_names, parameter_array, whole_number
 
 #: Largest number of memory states :func:`last_observations_controller` builds (sum of O^k, k <= K).
 MAX_MEMORY_STATES = 1_000_000
@@ -73,8 +73,8 @@ class SoftmaxController:
     action_mask: np.ndarray | None = None
 
     def __post_init__(self) -> None:
-        actions = _names("controller action", self.actions)
-        observations = _names("controller observation", self.observations)
+        actions = check_names("controller action", self.actions)
+        observations = check_names("controller observation", self.observations)
         names = tuple(self.memory_names)
         if not names:
             raise InvalidModel("a controller needs at least one memory state")
@@ -259,7 +259,7 @@ def last_observations_controller(
     action sets, turned into ``action_mask`` by :func:`availability_mask`.
     """
     K = whole_number(memory, "memory length K", least=0)
-    observations = _names("observation", observations)
+    observations = check_names("observation", observations)
     O = len(observations)
     count, layer = 1, 1
     for _ in range(K):
@@ -420,7 +420,7 @@ class TabularController:
 
     def _check_no_parameters(self, theta) -> None:
         if np.size(theta) != 0:
-            raise InvalidModel(f"a TabularController has no parameters; theta must be empty (zero_parameters()), "
+            raise InvalidArgument(f"a TabularController has no parameters; theta must be empty (zero_parameters()), "
                                f"got shape {np.shape(theta)}")
 
     def action_probabilities(self, theta=None) -> np.ndarray:

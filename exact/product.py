@@ -28,10 +28,11 @@ import numpy as np
 import scipy.sparse as sp
 
 from .automaton import DFA
-from .errors import InvalidModel
-from .model import (LabeledPOMDP, TabularPOMDP, _names, as_availability, as_emission, as_initial,
+from .errors import InvalidArgument, InvalidModel
+from .model import (LabeledPOMDP, TabularPOMDP, as_availability, as_emission, as_initial,
                     as_transition_matrices)
 from .result import TimeConvention
+from .validation import check_names
 
 
 @dataclass(frozen=True, eq=False)
@@ -51,9 +52,9 @@ class ProductPOMDP(TabularPOMDP):
     available: Mapping | None = None
 
     def __post_init__(self) -> None:
-        states = _names("state", self.states)
-        actions = _names("action", self.actions)
-        observations = _names("observation", self.observations)
+        states = check_names("state", self.states)
+        actions = check_names("action", self.actions)
+        observations = check_names("observation", self.observations)
         N = len(states)
         transition = as_transition_matrices(self.transition, len(actions), N, actions, states, state_symbol="v")
         emission = as_emission(self.emission, actions, states, observations, state_symbol="v")
@@ -103,9 +104,9 @@ def build_product(
     (action, next-state) order; names are ``"s|q"``.
     """
     if not isinstance(model, LabeledPOMDP):
-        raise InvalidModel(f"build_product needs a LabeledPOMDP as its model; got {type(model).__name__}")
+        raise InvalidArgument(f"build_product needs a LabeledPOMDP as its model; got {type(model).__name__}")
     if not isinstance(dfa, DFA):
-        raise InvalidModel(f"build_product needs a DFA as its automaton; got {type(dfa).__name__}")
+        raise InvalidArgument(f"build_product needs a DFA as its automaton; got {type(dfa).__name__}")
     unknown = sorted(set(dfa.propositions) - set(model.propositions))
     if unknown:
         raise InvalidModel(

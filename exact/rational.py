@@ -43,12 +43,12 @@ import scipy.sparse as sp
 import sympy
 
 from .operators import controller_action_indices
-from .errors import EnumerationTooLarge, InvalidArgument, InvalidModel
-from .model import TabularPOMDP, _names
+from .errors import EnumerationTooLarge, ExactError, InvalidArgument, InvalidModel
+from .model import TabularPOMDP
 from .policy import FiniteStateController, TabularController
 from .product import ProductPOMDP
 from .result import TimeConvention, product_convention
-from .validation import whole_number
+from .validation import check_names, entropy_unit as check_entropy_unit, whole_number
 
 #: Most significant digits :meth:`RationalEvaluation.entropy` computes (10,000 digits of a few hundred logarithms
 #: take seconds; more is refused rather than left to run for minutes).
@@ -65,14 +65,15 @@ class NotRational(InvalidModel):
     """Rational mode was given a number that is not exact (a float, a sympy Float, a softmax probability)."""
 
 
-def exact_number(value, what: str) -> Fraction:
+def exact_number(value, what: str, *, error: type[ExactError] | None = None) -> Fraction:
     """``value`` as a Fraction when it is a rational (Fraction, int, sympy Rational); a float or any other number
-    raises :class:`NotRational` naming ``what``, so no rounding enters silently."""
+    raises ``error`` (default :class:`NotRational`, for a model's numbers; :class:`~exact.errors.InvalidArgument` for
+    an argument) naming ``what``, so no rounding enters silently."""
     if isinstance(value, numbers.Rational) and not isinstance(value, bool):
         return Fraction(value.numerator, value.denominator)
     number = isinstance(value, numbers.Real) and not isinstance(value, bool)
     shown = f"the float {value}" if number else f"not a number: {value!r}"
-    raise NotRational(
+    raise (error or NotRational)(
         f"{what} is {shown}; rational mode takes exact numbers only (Fraction, int or sympy Rational; "
         f"\"1/3\" in a model file), so that no rounding enters silently"
     )
@@ -138,9 +139,9 @@ class RationalModel(TabularPOMDP):
     state_symbol, transition_symbol = "s", "P"
 
     def __post_init__(self) -> None:
-        states = _names("state", self.states)
-        actions = _names("action", self.actions)
-        observations = _names("observation", self.observations)
+        states = check_names("state", self.states)
+        actions = check_names("action", self.actions)
+        observations = check_names("observation", self.observations)
         v = self.state_symbol
         tables = {}
         for field, domain, fn in [("transition", states, self.transition_symbol), ("emission", observations, "E")]:
@@ -330,7 +331,11 @@ class RationalEvaluation:
     ``success_probability`` = P(W_T = 1), ``secret_probability`` = P(Z_T = 1), ``total_probability`` = sum_y P(y)
     (exactly 1), all Fractions; ``posterior_law`` = {z: P(P(Z_T = 1 | Y) = z)}, the exact law of the posterior, from
     which H is computed; ``sequences`` = number of sequences of positive probability; ``nodes`` = (memory, belief)
-    nodes the merged pass expanded.
+    nodes the merged pass expanded; ``alpha`` (a Fraction) and ``entropy_unit`` define the objective H - alpha P.
+
+    The result protocol (:mod:`exact.result`): ``entropy_bits``, ``entropy_nats`` and ``objective`` are floats
+    (correctly rounded from 20 digits); the precision-controlled forms are :meth:`entropy_digits`,
+    :meth:`entropy_value`, :meth:`entropy_expression`, :meth:`objective_digits` and :meth:`objective_value`.
     """
 
     success_probability: Fraction
@@ -341,6 +346,8 @@ class RationalEvaluation:
     nodes: int
     horizon: int
     convention: TimeConvention
+    alpha: Fraction = Fraction(1)
+    entropy_unit: str = "bits"
 
     def log_coefficients(self) -> dict[Fraction, Fraction]:
         """{r: c_r} with H(Z_T | Y) = sum_r c_r log r in nats: each posterior z of mass m adds -m z to c_z and
@@ -357,11 +364,11 @@ class RationalEvaluation:
         nats = sympy.Add(*[sympy.Rational(c.numerator, c.denominator) * sympy.log(sympy.Rational(r.numerator,
                                                                                                    r.denominator))
                            for r, c in self.log_coefficients().items()])
-        if _unit(unit) == "nats":
+        if check_entropy_unit(unit, "unit") == "nats":
             return nats
         return sympy.Add(*[term / sympy.log(2) for term in sympy.Add.make_args(nats)])
 
-    def entropy(self, digits: int = 30, unit: str = "bits") -> mpmath.mpf:
+    def entropy_value(self, digits: int = 30, unit: str = "bits") -> mpmath.mpf:
         """H(Z_T | Y) as an mpmath number correct to ``digits`` significant digits (every term c_r log r is >= 0, so
         the sum has no cancellation: ``digits`` + 10 working digits suffice)."""
         return self._entropy(check_digits(digits), unit)
@@ -369,28 +376,36 @@ class RationalEvaluation:
     def _entropy(self, digits: int, unit: str) -> mpmath.mpf:
         with mpmath.workdps(digits + 10):
             total = mpmath.fsum(_mpf(c) * mpmath.log(_mpf(r)) for r, c in self.log_coefficients().items())
-            value = total if _unit(unit) == "nats" else total / mpmath.log(2)
+            value = total if check_entropy_unit(unit, "unit") == "nats" else total / mpmath.log(2)
             return +value
 
     def entropy_digits(self, digits: int = 30, unit: str = "bits") -> str:
         """H(Z_T | Y) written with ``digits`` significant digits."""
-        return decimal_digits(self.entropy(digits, unit), digits)
+        return decimal_digits(self.entropy_value(digits, unit), digits)
 
-    def objective(self, alpha: numbers.Rational, digits: int = 30, unit: str = "bits") -> mpmath.mpf:
-        """H(Z_T | Y) - alpha P(W_T = 1) (Problem 2), H in ``unit``, to ``digits`` significant digits (``digits`` +
-        10 working digits: enough unless the two terms cancel to that depth); ``alpha`` must be rational."""
-        alpha = exact_number(alpha, "alpha")
-        entropy = self._entropy(check_digits(digits) + 10, unit)
+    def objective_value(self, digits: int = 30) -> mpmath.mpf:
+        """H(Z_T | Y) - alpha P(W_T = 1) (Problem 2), H in ``entropy_unit``, to ``digits`` significant digits
+        (``digits`` + 10 working digits: enough unless the two terms cancel to that depth)."""
+        entropy = self._entropy(check_digits(digits) + 10, self.entropy_unit)
         with mpmath.workdps(digits + 20):
-            return +(entropy - _mpf(alpha * self.success_probability))
+            return +(entropy - _mpf(self.alpha * self.success_probability))
+
+    def objective_digits(self, digits: int = 30) -> str:
+        """H(Z_T | Y) - alpha P(W_T = 1) written with ``digits`` significant digits."""
+        return decimal_digits(self.objective_value(digits), digits)
 
     @property
     def entropy_nats(self) -> float:
-        return float(self.entropy(20, "nats"))
+        return float(self.entropy_value(20, "nats"))
 
     @property
     def entropy_bits(self) -> float:
-        return float(self.entropy(20, "bits"))
+        return float(self.entropy_value(20, "bits"))
+
+    @property
+    def objective(self) -> float:
+        """H(Z_T | Y) - alpha P(W_T = 1) as a float (from 20 digits)."""
+        return float(self.objective_value(20))
 
 
 def check_digits(digits) -> int:
@@ -412,18 +427,12 @@ def decimal_digits(value: Fraction | mpmath.mpf, digits: int) -> str:
         return mpmath.nstr(number, digits, strip_zeros=False, min_fixed=-math.inf, max_fixed=math.inf)
 
 
-def _unit(unit: str) -> str:
-    if unit not in ("bits", "nats"):
-        raise InvalidModel(f"entropy unit must be 'bits' or 'nats'; got {unit!r}")
-    return unit
-
-
 class _Pass:
     """One layered pass (module docstring): the decisions, the exact policy and the product's rows as Python lists."""
 
     def __init__(self, product: RationalProduct, controller: FiniteStateController, horizon: int, convention=None):
         if not isinstance(product, RationalProduct):
-            raise InvalidModel(f"rational mode needs a RationalProduct (see rational_product); got "
+            raise InvalidArgument(f"rational mode needs a RationalProduct (see rational_product); got "
                                f"{type(product).__name__}")
         self.convention = product_convention(product, convention)
         if isinstance(horizon, float):  # exact mode takes exact numbers
@@ -499,12 +508,17 @@ def evaluate_rational(
     horizon: int,
     *,
     convention: TimeConvention | str | None = None,
+    alpha: numbers.Rational = 1,
+    entropy_unit: str = "bits",
     max_nodes: int | None = DEFAULT_MAX_NODES,
 ) -> RationalEvaluation:
     """P(W_T = 1), P(Z_T = 1) and the law of P(Z_T = 1 | Y) exactly, hence H(Z_T | Y) in closed form (module
     docstring); ``controller`` must give rational action probabilities (a :class:`~exact.policy.TabularController`).
+    ``alpha`` (rational: an int, a Fraction, not a float) and ``entropy_unit`` define the result's objective.
     ``max_nodes``: refuse (:class:`~exact.errors.EnumerationTooLarge`) once the merged pass has expanded more nodes;
     ``None`` lifts the budget."""
+    alpha = exact_number(alpha, "alpha", error=InvalidArgument)
+    unit = check_entropy_unit(entropy_unit)
     run = _Pass(product, controller, horizon, convention)
     success = secret = total = Fraction(0)
     law: dict[Fraction, Fraction] = {}
@@ -518,7 +532,7 @@ def evaluate_rational(
     return RationalEvaluation(
         success_probability=success, secret_probability=secret, total_probability=total,
         posterior_law=dict(sorted(law.items())), sequences=sequences, nodes=run.nodes, horizon=run.horizon,
-        convention=run.convention,
+        convention=run.convention, alpha=alpha, entropy_unit=unit,
     )
 
 

@@ -1,4 +1,4 @@
-"""What every engine shares: the time convention and the result type.
+"""What every engine shares: the time convention, the result type and the result protocol.
 
 Time conventions (the one definition all engines use; horizon T >= 1 for ``TRANSITION_LAST``, T >= 0 for
 ``OBSERVE_LAST``). At every decision step t the controller draws a_t ~ psi(.|x_t) with the memory x_t of
@@ -14,6 +14,21 @@ to v_{t+1} ~ Delta(.|v_t, a_t).
   (a_T = e, o_T = n) is deterministic and carries no information, so it is left out of y.)
 
 Here alpha_t(v) = P(v_t = v, o_{0:t-1} | a_{0:t-1}) is the forward vector of Prop. 1.
+
+The result protocol (the one place it is written). Every result type -- :class:`Evaluation` (the merged and tree
+engines), :class:`~exact.estimators.SampledEvaluation` (estimates), :class:`~exact.rational.RationalEvaluation`
+and :class:`~exact.symbolic.SymbolicEvaluation` -- has the attributes
+
+- ``entropy_bits``, ``entropy_nats``: H(Z_T | Y) in bits and in nats;
+- ``success_probability``: P(W_T = 1); ``secret_probability``: P(Z_T = 1);
+- ``objective``: H(Z_T | Y) - alpha P(W_T = 1) (Problem 2), H in the result's ``entropy_unit``, with its ``alpha``;
+- ``horizon``: T; ``convention``: the :class:`TimeConvention`.
+
+Their type is the result's kind of number: floats (estimates, with ``*_se`` standard errors beside them); for the
+rational result the probabilities are Fractions and H and the objective floats; for the symbolic result all are
+sympy expressions. Forms that take a precision or another unit have their own names: ``entropy_digits(n)``,
+``entropy_value(n)``, ``objective_digits(n)``, ``entropy_expression(unit)`` (rational), ``entropy_expression(unit)``
+and ``objective_expression(alpha, unit)`` (symbolic).
 """
 
 from __future__ import annotations

@@ -29,10 +29,11 @@ from fractions import Fraction
 import numpy as np
 import sympy
 
-from .errors import InvalidModel
+from .errors import InvalidArgument
 from .policy import FiniteStateController, TabularController
 from .rational import RationalProduct, sequence_posteriors
 from .result import TimeConvention, product_convention
+from .validation import entropy_unit as check_entropy_unit
 
 #: Default budget on the prefixes the per-sequence pass expands (symbolic mode is for tiny models).
 DEFAULT_MAX_PREFIXES = 5_000
@@ -63,7 +64,12 @@ class SymbolicEvaluation:
     """H(Z_T | Y) in nats (``entropy_nats``), P(W_T = 1) (``success_probability``) and P(Z_T = 1)
     (``secret_probability``) as sympy expressions of ``parameters``, the free symbols of ``theta`` in row-major
     order (with the default theta, theta[x, a] row by row, so a gradient reshaped to ``theta.shape`` is the float
-    engine's table); ``sequences`` = number of sequences of positive probability."""
+    engine's table); ``sequences`` = number of sequences of positive probability; ``alpha`` (a number or a sympy
+    expression) and ``entropy_unit`` define ``objective``.
+
+    The result protocol (:mod:`exact.result`), with expressions for values: ``entropy_bits``, ``entropy_nats``,
+    ``success_probability``, ``secret_probability``, ``objective``; :meth:`entropy_expression` and
+    :meth:`objective_expression` take another unit or alpha."""
 
     entropy_nats: sympy.Expr
     success_probability: sympy.Expr
@@ -73,16 +79,27 @@ class SymbolicEvaluation:
     sequences: int
     horizon: int
     convention: TimeConvention
+    alpha: object = 1
+    entropy_unit: str = "bits"
 
-    def entropy(self, unit: str = "bits") -> sympy.Expr:
+    def entropy_expression(self, unit: str = "bits") -> sympy.Expr:
         """H(Z_T | Y) in ``unit`` ('bits' divides the nats by log 2)."""
-        if unit not in ("bits", "nats"):
-            raise InvalidModel(f"entropy unit must be 'bits' or 'nats'; got {unit!r}")
-        return self.entropy_nats if unit == "nats" else self.entropy_nats / sympy.log(2)
+        return self.entropy_nats if check_entropy_unit(unit, "unit") == "nats" else self.entropy_nats / sympy.log(2)
 
-    def objective(self, alpha=1, unit: str = "bits") -> sympy.Expr:
-        """H(Z_T | Y) - alpha P(W_T = 1) (Problem 2); ``alpha`` a number or a sympy expression."""
-        return self.entropy(unit) - sympy.sympify(alpha) * self.success_probability
+    @property
+    def entropy_bits(self) -> sympy.Expr:
+        return self.entropy_expression("bits")
+
+    def objective_expression(self, alpha=None, unit: str | None = None) -> sympy.Expr:
+        """H(Z_T | Y) - alpha P(W_T = 1) (Problem 2), by default with the result's ``alpha`` and ``entropy_unit``;
+        ``alpha`` a number or a sympy expression."""
+        alpha = self.alpha if alpha is None else alpha
+        return self.entropy_expression(self.entropy_unit if unit is None else unit) - (
+            sympy.sympify(alpha) * self.success_probability)
+
+    @property
+    def objective(self) -> sympy.Expr:
+        return self.objective_expression()
 
     def gradient(self, expression: sympy.Expr) -> tuple:
         """(d expression / d p for p in ``parameters``)."""
@@ -109,16 +126,20 @@ def symbolic_evaluation(
     *,
     convention: TimeConvention | str | None = None,
     theta: sympy.Matrix | None = None,
+    alpha=1,
+    entropy_unit: str = "bits",
     max_prefixes: int | None = DEFAULT_MAX_PREFIXES,
 ) -> SymbolicEvaluation:
     """H, P and P(Z_T = 1) in closed form in theta (module docstring) for the softmax output on ``controller``'s
     memory (its memory update, initial memory and actions); ``theta`` is a matrix of sympy expressions of the
-    controller's parameter shape (default :func:`parameter_symbols`), e.g. ``[[t, 0]]`` for a one-parameter problem.
+    controller's parameter shape (default :func:`parameter_symbols`), e.g. ``[[t, 0]]`` for a one-parameter problem;
+    ``alpha`` and ``entropy_unit`` define the result's ``objective``.
     ``max_prefixes`` bounds the per-sequence pass (:class:`~exact.errors.EnumerationTooLarge` beyond it)."""
+    check_entropy_unit(entropy_unit)
     X, A = controller.n_memory, len(controller.actions)
     theta = parameter_symbols(controller) if theta is None else sympy.Matrix(theta)
     if theta.shape != (X, A):
-        raise InvalidModel(f"theta has shape {theta.shape}; this controller needs {(X, A)} = (memory states, actions)")
+        raise InvalidArgument(f"theta has shape {theta.shape}; this controller needs {(X, A)} = (memory states, actions)")
     psi = softmax_probabilities(theta)
     convention = product_convention(product, convention)
     sequences = sequence_posteriors(product, TabularController.uniform(controller), horizon, max_nodes=max_prefixes)
@@ -145,6 +166,7 @@ def symbolic_evaluation(
     return SymbolicEvaluation(
         entropy_nats=sympy.Add(*entropy), success_probability=sympy.Add(*success), secret_probability=sympy.Add(*secret),
         theta=theta, parameters=parameters, sequences=len(sequences), horizon=int(horizon), convention=convention,
+        alpha=alpha, entropy_unit=entropy_unit,
     )
 
 
@@ -160,17 +182,17 @@ def stationary_points(evaluation: SymbolicEvaluation, expression: sympy.Expr) ->
     """The interior stationary points of ``expression`` (an expression of ``evaluation.parameters``, e.g. its
     objective) solved exactly: ``[{p: value}, ...]`` with every value real (module docstring: u = exp(p) > 0).
 
-    Raises :class:`~exact.errors.InvalidModel` when there are more than two parameters (symbolic solving is for
+    Raises :class:`~exact.errors.InvalidArgument` when there are more than two parameters (symbolic solving is for
     one- and two-parameter problems) or when the expression is not a function of exp(p) alone."""
     parameters = evaluation.parameters
     if not 1 <= len(parameters) <= 2:
-        raise InvalidModel(f"stationary_points solves one- and two-parameter problems; this one has "
+        raise InvalidArgument(f"stationary_points solves one- and two-parameter problems; this one has "
                            f"{len(parameters)} parameters ({', '.join(map(str, parameters))})")
     u = [sympy.Symbol(f"u_{p}", positive=True) for p in parameters]
     in_u = expression.subs({sympy.exp(p): ui for p, ui in zip(parameters, u)})
     left = set(parameters) & in_u.free_symbols
     if left:
-        raise InvalidModel(f"the expression is not a function of exp({sorted(map(str, left))[0]}) alone, so it cannot "
+        raise InvalidArgument(f"the expression is not a function of exp({sorted(map(str, left))[0]}) alone, so it cannot "
                            f"be solved as a rational function of u = exp(parameter)")
     equations = [sympy.numer(sympy.together(sympy.diff(in_u, ui))) for ui in u]
     solutions = sympy.solve(equations, u, dict=True)

@@ -1,4 +1,5 @@
-"""The argument checks the library shares: horizons, real numbers, parameter arrays and names.
+"""The argument checks the library shares: horizons, real numbers, choices among named options, parameter arrays
+and names.
 
 Each check returns the value in its canonical type (``int``, ``float``, a float array, ``str``) or raises
 :class:`~exact.errors.InvalidArgument` (a ``ValueError`` and a ``TypeError``) naming the argument, with the value
@@ -10,11 +11,11 @@ from __future__ import annotations
 
 import math
 import numbers
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 
 import numpy as np
 
-from .errors import ExactError, InvalidArgument
+from .errors import ExactError, InvalidArgument, InvalidModel
 
 #: Largest horizon any engine accepts (the size budgets refuse far smaller ones on most models).
 MAX_HORIZON = 100_000
@@ -23,6 +24,8 @@ MAX_HORIZON = 100_000
 MAX_NESTING = 100
 #: Longest value shown in a message; longer ones are cut in the middle.
 SHOWN_CHARACTERS = 60
+#: The units of H(Z_T | Y): bits (log base 2) or nats (natural log).
+ENTROPY_UNITS = ("bits", "nats")
 
 
 def shown(value) -> str:
@@ -80,6 +83,20 @@ def real_number(value, name: str, *, positive: bool = False) -> float:
     return number
 
 
+def choice(value, name: str, known: Iterable):
+    """``value`` checked to be one of ``known`` (names of options, e.g. engines or methods, and possibly None);
+    returns it."""
+    known = tuple(known)
+    if not (value is None or isinstance(value, str)) or value not in known:
+        raise InvalidArgument(f"{name} must be one of {', '.join(repr(k) for k in known)}; got {shown(value)}")
+    return value
+
+
+def entropy_unit(value, name: str = "entropy_unit") -> str:
+    """``value`` checked to be one of :data:`ENTROPY_UNITS`."""
+    return choice(value, name, ENTROPY_UNITS)
+
+
 def parameter_array(value, name: str = "theta") -> np.ndarray:
     """``value`` as a float array: numbers only (no strings, mappings, complex or boolean entries, no ragged
     nesting). Finiteness is left to the caller, which names the entry."""
@@ -113,6 +130,30 @@ def name(value, kind: str, *, error: type[ExactError] = InvalidArgument) -> str:
     return value
 
 
+def check_names(kind: str, values: Iterable[str], *, allow_empty: bool = False,
+                error: type[ExactError] = InvalidModel) -> tuple[str, ...]:
+    """Names of one kind ('state', 'action', ...) as a tuple of strings, checked unique, non-empty, printable and
+    without leading or trailing whitespace (:func:`name_problem`); a violation raises ``error`` (by default
+    :class:`~exact.errors.InvalidModel`: the names a model declares)."""
+    if isinstance(values, str):
+        raise error(f"{kind} names must be a sequence of names, not the single string {values!r}")
+    try:
+        out = tuple(str(n) for n in values)
+    except TypeError:
+        raise error(f"{kind} names must be a sequence of names; got {type(values).__name__}") from None
+    if not out and not allow_empty:
+        raise error(f"at least one {kind} is needed; none is declared")
+    seen: set[str] = set()
+    for n in out:
+        if n in seen:
+            raise error(f"{kind} name {n!r} is declared twice")
+        problem = name_problem(n)
+        if problem:
+            raise error(f"{kind} name {shown(n)} {problem}")
+        seen.add(n)
+    return out
+
+
 def name_problem(value: str) -> str | None:
     """Why the string ``value`` is not a valid name, or None."""
     if not value:
@@ -125,5 +166,5 @@ def name_problem(value: str) -> str | None:
     return None
 
 
-__all__ = ["MAX_HORIZON", "MAX_NESTING", "horizon", "name", "name_problem", "parameter_array", "real_number", "shown",
-           "whole_number"]
+__all__ = ["ENTROPY_UNITS", "MAX_HORIZON", "MAX_NESTING", "check_names", "choice", "entropy_unit", "horizon", "name",
+           "name_problem", "parameter_array", "real_number", "shown", "whole_number"]

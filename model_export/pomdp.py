@@ -42,6 +42,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from exact.errors import InvalidModel
+from exact.validation import whole_number
 from exact.product import ProductPOMDP
 
 from .tables import Tables, is_exact, product_tables
@@ -101,8 +102,8 @@ def split_pomdp(
     for name in actions:
         if name not in product.actions:
             raise InvalidModel(f"unknown action {name!r} (product actions: {', '.join(product.actions)})")
-    if horizon is not None and (isinstance(horizon, bool) or int(horizon) != horizon or horizon < 1):
-        raise InvalidModel(f"the unrolled POMDP needs a whole horizon >= 1; got {horizon!r}")
+    if horizon is not None:
+        horizon = whole_number(horizon, "horizon", least=1, where="for the unrolled POMDP")
     tables = product_tables(product, tables)
     exact = is_exact(tables)
     act = [product.actions.index(name) for name in actions]

@@ -13,14 +13,12 @@ a model file's fractions or the built-in example's own (``exact.rational.rationa
 ``RationalModel.from_spec`` or ``exact.examples.uav_ground_robot.rational_model``), or, for a product that has only
 floats, from :func:`decimal_product`.
 
-Reading floats as rationals (:func:`decimal_product`): a float x is read as the decimal it stands for, the decimal of
-at most :data:`DECIMAL_DIGITS` = 15 significant digits nearest to it, ``Fraction(format(x, ".15g"))``
-(:func:`decimal_fraction`). Every decimal of at most 15 significant digits survives a round trip through a double
-(DBL_DIG = 15), so 0.9 is read as 9/10, and products computed in floating point, such as
-0.9 * 0.1 = 0.09000000000000001, are read as the decimals they stand for (9/100). The shortest round-trip repr would
-keep the rounding error (9000000000000001/10^17) and the row would no longer sum to 1. After reading, every row
-must sum to exactly 1 (``RationalProduct`` checks it, naming the row): a product whose floats are not short
-decimals (1/3, say) needs its fractions written in a model file (``"1/3"``), or float arithmetic.
+Reading floats as rationals (:func:`decimal_product`): a float x is read by the package's one rule,
+:func:`exact.decimal_fractions.decimal_fraction`, the shortest decimal that reads back to x (0.9 is 9/10). A float
+computed in floating point keeps its rounding error (0.9 * 0.1 = 0.09000000000000001 is 9000000000000001/10^17);
+after reading, every row must sum to exactly 1 (``RationalProduct`` checks it, naming the row): a product whose
+floats are not the decimals someone wrote (1/3, or 0.9 * 0.1) needs its fractions written in a model file
+(``"1/3"``), or float arithmetic.
 """
 
 from __future__ import annotations
@@ -31,6 +29,7 @@ from typing import Union
 
 import numpy as np
 
+from exact.decimal_fractions import decimal_fraction
 from exact.product import ProductPOMDP
 from exact.rational import RationalProduct
 
@@ -38,8 +37,6 @@ from .errors import ExportError
 
 #: A probability: a float, or an exact Fraction.
 Number = Union[float, Fraction]
-#: Significant digits of the decimal a float is read as (DBL_DIG: every such decimal round-trips through a double).
-DECIMAL_DIGITS = 15
 
 
 @dataclass(frozen=True, eq=False)
@@ -92,11 +89,6 @@ def _rows(product: ProductPOMDP, convert) -> dict:
 def float_tables(product: ProductPOMDP) -> FloatTables:
     """The product's probabilities as floats, exactly as the engines use them."""
     return FloatTables(**_rows(product, float))
-
-
-def decimal_fraction(x: float) -> Fraction:
-    """The decimal of at most 15 significant digits nearest to ``x``, as a Fraction (module docstring)."""
-    return Fraction(format(float(x), f".{DECIMAL_DIGITS}g"))
 
 
 def decimal_product(product: ProductPOMDP) -> RationalProduct:

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from exact.cli import main
-from exact.enumeration import evaluate
+from exact import evaluate
 from exact.examples import load_example
 
 KEYS = {"entropy_bits", "entropy_nats", "success_probability", "objective", "sequences", "total_probability",
@@ -23,7 +23,7 @@ def test_evaluate_json_equals_the_library(run_json, semantics):
     argv = ["evaluate", "--example", "uav-ground-robot", "--goals", "disjoint", "--semantics", semantics,
             "--horizon", "3", "--json"]
     pr = load_example("uav-ground-robot", goals="disjoint", semantics=semantics)
-    ev = evaluate(pr.product, pr.controller(), np.zeros((57, 3)), 3)
+    ev = evaluate(pr.product, pr.controller(), np.zeros((57, 3)), 3, engine="tree")
     tree = run_json(*argv, "--engine", "tree")  # the same engine as the library call: equal to the bit
     assert KEYS <= set(tree) and tree["engine"] == "tree"
     assert tree["entropy_bits"] == ev.entropy_bits and tree["success_probability"] == ev.success_probability
@@ -41,7 +41,7 @@ def test_theta_file_and_memory(run_json, tmp_path):
     out = run_json("evaluate", "--memory", "1", "--horizon", "2", "--theta", str(tmp_path / "theta.npy"),
                    "--alpha", "2.5", "--json")
     pr = load_example("uav-ground-robot")
-    ev = evaluate(pr.product, pr.controller(1), theta, 2, alpha=2.5)
+    ev = evaluate(pr.product, pr.controller(1), theta, 2, alpha=2.5, engine="tree")
     assert out["objective"] == pytest.approx(ev.objective, abs=1e-15)
 
 

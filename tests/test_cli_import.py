@@ -56,7 +56,7 @@ def test_import_pomdp_and_evaluate_pomdp_agree(tmp_path: Path, capsys, run_json)
     (["import", "model.txt", "--task", "true", "--out", "x.json"], "unknown kind of model file"),
     (["import", "missing.prism", "--task", "true", "--out", "x.json"], "no such file 'missing.prism'"),
     (["evaluate", "--prism", str(Path(MAZE).parent / "maze_2_par.prism"), "--task", "F goal"],
-     "undefined constant i"),
+     "undefined constant i: give it a value (constants={'i': ...}) (on the command line: --constants i=...)"),
 ])
 def test_import_errors_name_the_culprit(argv, message, capsys) -> None:
     assert main(argv) == 2

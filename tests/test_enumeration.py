@@ -1,4 +1,5 @@
-"""Tests of the tree-enumeration engine :func:`exact.enumeration.evaluate`.
+"""Tests of the tree-enumeration engine :func:`exact.enumeration.evaluate_tree`, called as
+``exact.evaluate(..., engine="tree")``.
 
 Where each expected number comes from:
 
@@ -20,9 +21,9 @@ import pytest
 from hypothesis import given, settings, target
 from hypothesis import strategies as st
 
-from exact import enumeration
+from exact import enumeration, evaluate
 from exact.automaton import DFA
-from exact.enumeration import estimate_sequences, evaluate
+from exact.enumeration import estimate_sequences
 from exact.errors import EnumerationTooLarge
 from exact.examples import load_example
 from exact.model import LabeledPOMDP
@@ -187,7 +188,7 @@ def steer(result, seen: Counter) -> None:
 def assert_matches_oracle(product, controller, theta, horizon, convention, alpha=1.0):
     """Every value of the engine equals the oracle's to 1e-12 (abs); bounds and normalisation hold. Returns the
     engine's result."""
-    got = evaluate(product.with_convention(convention), controller, theta, horizon, alpha=alpha)
+    got = evaluate(product.with_convention(convention), controller, theta, horizon, alpha=alpha, engine="tree")
     want = brute_force(product, controller, theta, horizon, convention)
     tol = dict(rtol=0.0, atol=1e-12)
     np.testing.assert_allclose(got.entropy_nats, want.entropy_nats, **tol)
@@ -224,13 +225,14 @@ def test_biased_gradient_equals_brute_force_with_the_spurious_term() -> None:
     seen: Counter = Counter()
 
     def check(product, controller, theta, horizon, convention, alpha):
-        got = evaluate(product.with_convention(TRANSITION_LAST), controller, theta, horizon, gradient="biased")
+        got = evaluate(product.with_convention(TRANSITION_LAST), controller, theta, horizon, gradient="biased",
+                       engine="tree")
         want = brute_force(product, controller, theta, max(horizon, 1), TRANSITION_LAST, biased=True)
         np.testing.assert_allclose(got.entropy_gradient_nats, want.entropy_gradient_nats, rtol=0, atol=1e-12)
         np.testing.assert_allclose(got.success_gradient, want.success_gradient, rtol=0, atol=1e-12)
         np.testing.assert_allclose(got.entropy_nats, want.entropy_nats, rtol=0, atol=1e-12)
-        seen["spurious"] += bool(np.abs(got.success_gradient - evaluate(
-            product.with_convention(TRANSITION_LAST), controller, theta, horizon).success_gradient).max() > 1e-9)
+        true = evaluate(product.with_convention(TRANSITION_LAST), controller, theta, horizon, engine="tree")
+        seen["spurious"] += bool(np.abs(got.success_gradient - true.success_gradient).max() > 1e-9)
         return got
 
     @settings(max_examples=80)
@@ -247,7 +249,8 @@ def test_biased_gradient_is_refused_under_observe_last() -> None:
     problem = load_example("uav-ground-robot", semantics="paper")
     c = problem.controller(0)
     with pytest.raises(ValueError, match="transition-last"):
-        evaluate(problem.product.with_convention(OBSERVE_LAST), c, c.zero_parameters(), 2, gradient="biased")
+        evaluate(problem.product.with_convention(OBSERVE_LAST), c, c.zero_parameters(), 2, gradient="biased",
+                 engine="tree")
 
 
 def test_engine_in_one_node_batches_equals_brute_force(monkeypatch) -> None:
@@ -284,7 +287,7 @@ def assert_gradients_match_differences(product, controller, theta, horizon, conv
     @lru_cache(maxsize=None)
     def at(key: bytes):
         point = np.frombuffer(key).reshape(controller.parameter_shape)
-        return evaluate(product.with_convention(convention), controller, point, horizon, alpha=alpha)
+        return evaluate(product.with_convention(convention), controller, point, horizon, alpha=alpha, engine="tree")
 
     here = at(np.asarray(theta, dtype=float).tobytes())
     for value, gradient in [
@@ -394,7 +397,7 @@ def assert_coin(product, controller, theta, horizon, convention, *, entropy, d_e
     """Engine and oracle both equal the hand-derived numbers; d_* are the derivatives in theta[0, look], and the
     derivatives in theta[0, toss] are their negatives (the softmax depends on theta_look - theta_toss only)."""
     for got in (
-        evaluate(product.with_convention(convention), controller, theta, horizon),
+        evaluate(product.with_convention(convention), controller, theta, horizon, engine="tree"),
         brute_force(product, controller, theta, horizon, convention),
     ):
         assert got.entropy_nats == pytest.approx(entropy, abs=1e-14)
@@ -461,13 +464,14 @@ def test_hidden_coin_bits_and_objective() -> None:
     """The same numbers in bits, and the objective H - alpha P (eq. 4) in bits and in nats, at theta = 0 (l = 1/2),
     T = 0: H = (I1 + h(0.3)) / 2 nats, P = 0.3 (constant), dH/dtheta_look = (I1 - h(0.3)) / 4."""
     product, controller = coin_problem()
-    got = evaluate(product.with_convention(OBSERVE_LAST), controller, np.zeros((1, 2)), 0, alpha=0.75)
+    got = evaluate(product.with_convention(OBSERVE_LAST), controller, np.zeros((1, 2)), 0, alpha=0.75, engine="tree")
     entropy_bits = (H_ONE_LOOK + H_PRIOR) / 2 / math.log(2)
     assert got.entropy_bits == pytest.approx(entropy_bits, abs=1e-14)
     assert got.objective == pytest.approx(entropy_bits - 0.75 * P_HEADS, abs=1e-14)
     d_bits = (H_ONE_LOOK - H_PRIOR) / 4 / math.log(2)
     np.testing.assert_allclose(got.objective_gradient, [[d_bits, -d_bits]], rtol=0, atol=1e-14)
-    nats = evaluate(product.with_convention(OBSERVE_LAST), controller, np.zeros((1, 2)), 0, alpha=0.75, entropy_unit="nats")
+    nats = evaluate(product.with_convention(OBSERVE_LAST), controller, np.zeros((1, 2)), 0, alpha=0.75,
+                    entropy_unit="nats", engine="tree")
     assert nats.objective == pytest.approx((H_ONE_LOOK + H_PRIOR) / 2 - 0.75 * P_HEADS, abs=1e-14)
 
 
@@ -492,11 +496,11 @@ def test_refuses_over_budget_before_running_with_the_exact_count(monkeypatch) ->
     controller = problem.controller(memory=2)
     theta = np.zeros(controller.parameter_shape)
     count = brute_force(problem.product, controller, theta, 4, problem.convention).sequences
-    allowed = evaluate(problem.product, controller, theta, 4, max_sequences=count)
+    allowed = evaluate(problem.product, controller, theta, 4, max_sequences=count, engine="tree")
     assert allowed.sequences == count
     forbid_expansion(monkeypatch)
     with pytest.raises(EnumerationTooLarge) as refused:
-        evaluate(problem.product, controller, theta, 4, max_sequences=count - 1)
+        evaluate(problem.product, controller, theta, 4, max_sequences=count - 1, engine="tree")
     assert refused.value.estimate == count and refused.value.budget == count - 1
     assert f"exactly {count:,} sequences" in str(refused.value)
     assert f"{count - 1:,}" in str(refused.value)
@@ -511,7 +515,7 @@ def test_refuses_a_huge_enumeration_with_an_estimate(monkeypatch) -> None:
         evaluate(
             problem.product, controller, np.zeros(controller.parameter_shape), 40,
             max_sequences=1000,
-        )
+         engine="tree",)
     estimate = refused.value.estimate
     assert estimate > 1e6 and refused.value.budget == 1000
     assert f"about {estimate:.3g} sequences" in str(refused.value)

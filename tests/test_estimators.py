@@ -2,7 +2,7 @@
 
 Where each expected number comes from:
 
-- the exact engine :func:`exact.enumeration.evaluate` (itself checked against a brute-force oracle and finite
+- the exact engine ``exact.evaluate(..., engine="tree")`` (itself checked against a brute-force oracle and finite
   differences in tests/test_enumeration.py) gives every value and gradient the estimators estimate, including the
   exact expectation of the authors' biased estimator (``gradient="biased"``);
 - the variance of the indicator of W_T is p (1 - p) with p = P(W_T = 1) from the engine;
@@ -27,7 +27,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, target
 
-from exact.enumeration import evaluate
+from exact import evaluate
 from exact.errors import ExactError, InvalidArgument
 from exact.estimators import (
     Sampler, SampledEvaluation, estimate, mean_estimate, sample_sequences, score_function_estimate,
@@ -97,8 +97,8 @@ def test_every_estimator_is_unbiased_on_random_models() -> None:
     """Each variant (plain / leave-one-out baseline, posterior / indicator P; one per model, in turn), and under
     transition-last the authors' biased estimator (no baseline: its score's mean is not 0) against the engine's
     biased expectation, within 4 SE of the engine on 60 random models. The union bound on false alarms is asserted
-    below (measured: 583 to 765 comparisons, 0.037 to 0.048: hypothesis's draws depend on the modules loaded
-    before, since it mines their constants, so the counts vary with the test order)."""
+    below (measured: 583 to 1,098 comparisons, 0.037 to 0.069: hypothesis's draws depend on the modules loaded
+    before, since it mines their constants, so the counts vary with the test order and the package's modules)."""
     comparisons = Comparisons()
     cases = Counter()
 
@@ -111,12 +111,13 @@ def test_every_estimator_is_unbiased_on_random_models() -> None:
         baseline, success_estimator = variant
         sampler = Sampler(product, controller, horizon, convention)
         decisions = convention.decisions(horizon)
-        exact = evaluate(product.with_convention(convention), controller, theta, horizon)
+        exact = evaluate(product.with_convention(convention), controller, theta, horizon, engine="tree")
         sampled = sampler.estimate(theta, RANDOM_SAMPLES, 2024, baseline=baseline,
                                    success_estimator=success_estimator)
         check_against_engine(comparisons, sampled, exact, decisions)
         if convention is TRANSITION_LAST:
-            biased = evaluate(product.with_convention(convention), controller, theta, horizon, gradient="biased")
+            biased = evaluate(product.with_convention(convention), controller, theta, horizon, gradient="biased",
+                              engine="tree")
             sampled = sampler.estimate(theta, RANDOM_SAMPLES, 2025, gradient="biased",
                                        success_estimator=success_estimator)
             check_against_engine(comparisons, sampled, biased, decisions)
@@ -129,7 +130,7 @@ def test_every_estimator_is_unbiased_on_random_models() -> None:
     assert cases["biased"] >= 10 and all(cases[variant] >= 5 for variant in VARIANTS), cases
     assert min(counts["powerful grad H"], counts["powerful grad P"]) >= 25, counts  # measured 45..117
     assert counts["powerful H"] >= 25 and counts["powerful P"] >= 25, counts  # measured 55..72
-    assert comparisons.false_alarm_bound <= 0.06, counts
+    assert comparisons.false_alarm_bound <= 0.08, counts
 
 
 # ----------------------------------------------------------------------------------------------------------------
@@ -173,7 +174,7 @@ def test_invariants_of_the_samples_on_random_models(case: EvaluationCase) -> Non
     keys = np.concatenate([batch.observations, batch.actions], axis=1)
     distinct, first, counts = np.unique(keys, axis=0, return_index=True, return_counts=True)
     probability = np.exp(batch.log_probability[first])
-    exact = evaluate(product.with_convention(convention), controller, theta, horizon)
+    exact = evaluate(product.with_convention(convention), controller, theta, horizon, engine="tree")
     assert probability.sum() <= 1 + 1e-9
     if len(distinct) == exact.sequences:
         assert probability.sum() == pytest.approx(1.0, abs=1e-9)
@@ -195,7 +196,7 @@ def test_bounds_and_constant_objectives_on_random_models(case: EvaluationCase) -
         assert 0 <= got.entropy_bits <= 1 + 1e-12
         assert 0 <= got.success_probability <= 1 and 0 <= got.secret_probability <= 1
     constant = with_masks(product, final=True, secret=False)
-    exact = evaluate(constant.with_convention(convention), controller, theta, horizon)
+    exact = evaluate(constant.with_convention(convention), controller, theta, horizon, engine="tree")
     assert exact.entropy_nats == 0 and exact.success_probability == pytest.approx(1, abs=1e-12)
     assert np.all(exact.entropy_gradient_nats == 0)
     np.testing.assert_allclose(exact.success_gradient, 0, atol=1e-12)
@@ -241,7 +242,7 @@ def test_true_estimators_are_unbiased_on_the_example(request, example: str) -> N
     the controller choosing among a, b, c of the product's a, b, c, e (authors-code). 4 variants x 345 comparisons:
     false-alarm bound 1380 x 6.3e-5 = 0.09."""
     problem, controller, theta = request.getfixturevalue(example)
-    exact = evaluate(problem.product, controller, theta, 5)
+    exact = evaluate(problem.product, controller, theta, 5, engine="tree")
     sampler = Sampler(problem.product, controller, 5, problem.convention)
     comparisons = Comparisons()
     for baseline, success_estimator in VARIANTS:
@@ -257,8 +258,8 @@ def test_biased_estimator_matches_the_engines_biased_expectation(authors) -> Non
     entries, which the true estimator matches: the test tells the two apart."""
     problem, controller, theta = authors
     sampler = Sampler(problem.product, controller, 5, problem.convention)
-    true = evaluate(problem.product, controller, theta, 5)
-    biased = evaluate(problem.product, controller, theta, 5, gradient="biased")
+    true = evaluate(problem.product, controller, theta, 5, engine="tree")
+    biased = evaluate(problem.product, controller, theta, 5, gradient="biased", engine="tree")
     comparisons = Comparisons()
     sampled_biased = sampler.estimate(theta, EXAMPLE_SAMPLES, 12, gradient="biased")
     check_against_engine(comparisons, sampled_biased, biased, 5)
@@ -295,7 +296,7 @@ def test_rao_blackwellised_success_has_no_larger_variance(request, example: str)
     """Var(w_k) = Var(E[1[W_T=1] | y]) <= Var(1[W_T=1]) = p (1 - p) (law of total variance), with p from the engine;
     the sample variances of the two estimates and the summed variance of their gradients (same draws) agree."""
     problem, controller, theta = request.getfixturevalue(example)
-    p = evaluate(problem.product, controller, theta, 5).success_probability
+    p = evaluate(problem.product, controller, theta, 5, engine="tree").success_probability
     sampler = Sampler(problem.product, controller, 5, problem.convention)
     M = 20_000
     posterior = sampler.estimate(theta, M, 14)
@@ -313,7 +314,7 @@ def test_error_shrinks_like_one_over_root_samples(paper) -> None:
     gradients' errors are summed over the 171 entries (a spread of a few % at most)."""
     problem, controller, theta = paper
     horizon = 3
-    exact = evaluate(problem.product, controller, theta, horizon)
+    exact = evaluate(problem.product, controller, theta, horizon, engine="tree")
     sampler = Sampler(problem.product, controller, horizon, problem.convention)
     draws = np.random.default_rng(15)
     squared = {M: Counter() for M in (100, 1600)}

@@ -10,7 +10,7 @@ from fractions import Fraction
 import numpy as np
 import pytest
 
-from exact.enumeration import evaluate
+from exact import evaluate
 from exact.examples import load_example
 from exact.examples.uav_ground_robot import GOALS, labeled_pomdp, robot_policy
 
@@ -23,7 +23,7 @@ def problem(goals="overlapping", semantics="paper"):
 
 def run(pr, theta, horizon, product=None):
     c = pr.controller()
-    return evaluate((product or pr.product).with_convention(pr.convention), c, theta, horizon)
+    return evaluate((product or pr.product).with_convention(pr.convention), c, theta, horizon, engine="tree")
 
 
 def random_theta(pr, seed):
@@ -168,7 +168,6 @@ def test_uniform_policy_paper_horizon_t_equals_authors_code_horizon_t_plus_2(goa
     # By hand: under theta = 0 every action is uniform whatever the memory, so the state chain is the same Markov
     # chain in both semantics; paper W_T is "the task holds on L(s_0)..L(s_T)", authors-code W_{T+2} the same event
     # (DIFF 3 and 5: the DFA lags a step and the sinks another). The merged engine checks it at long horizons too.
-    from exact import evaluate
 
     paper, authors = problem(goals, "paper"), problem(goals, "authors-code")
     theta = np.zeros((57, 3))

@@ -5,7 +5,7 @@ Where each expected number comes from:
 
 - the two-state "drift" model (exact.testing.models.drift_product), whose chains are derived by hand in the
   docstrings of the tests below;
-- the exact engine (exact.enumeration.evaluate), a second algorithm, for the forward pass over the chain;
+- the exact engine (exact.evaluate(..., engine="tree")), a second algorithm, for the forward pass over the chain;
 - a reachability oracle (:func:`exact.testing.oracles.reachable_layer_sizes`: kernel supports as Kronecker
   products, layers as vector-matrix products of supports), for the number of chain states of the paper's example;
 - the paper example's facts documented in docs/conventions.md and derived by hand in tests/test_examples.py:
@@ -21,7 +21,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from exact.enumeration import evaluate
+from exact import evaluate
 from exact.errors import InvalidArgument, InvalidModel
 from exact.examples import load_example
 from exact.examples.uav_ground_robot import rational_model
@@ -124,7 +124,7 @@ def test_example_chain_size_and_values_at_theta_zero(semantics, goals):
     assert dtmc.n_states == sum(reachable_layer_sizes(problem.product, controller, 5, problem.convention))
     success, secret = forward_probabilities(dtmc)
     assert isinstance(success, Fraction) and isinstance(secret, Fraction)
-    ev = evaluate(problem.product, controller, controller.zero_parameters(), 5)
+    ev = evaluate(problem.product, controller, controller.zero_parameters(), 5, engine="tree")
     assert float(success) == pytest.approx(ev.success_probability, abs=1e-12)
     assert float(secret) == pytest.approx(ev.secret_probability, abs=1e-12)
     if semantics == "paper":
@@ -142,7 +142,7 @@ def test_example_float_chain_at_a_random_theta(semantics):
     dtmc = induced_dtmc(problem.product, controller, theta, 5)
     assert not dtmc.exact
     assert dtmc.n_states == sum(reachable_layer_sizes(problem.product, controller, 5, problem.convention))
-    ev = evaluate(problem.product, controller, theta, 5)
+    ev = evaluate(problem.product, controller, theta, 5, engine="tree")
     assert forward_probabilities(dtmc) == pytest.approx((ev.success_probability, ev.secret_probability), abs=1e-12)
 
 
@@ -159,7 +159,7 @@ def test_float_chain_equals_the_engine_on_random_models(data):
     convention = data.draw(st.sampled_from([OBSERVE_LAST, TRANSITION_LAST]))
     horizon = data.draw(st.integers(0 if convention is OBSERVE_LAST else 1, 3))
     dtmc = induced_dtmc(product.with_convention(convention), controller, theta, horizon)
-    ev = evaluate(product.with_convention(convention), controller, theta, horizon)
+    ev = evaluate(product.with_convention(convention), controller, theta, horizon, engine="tree")
     assert forward_probabilities(dtmc) == pytest.approx((ev.success_probability, ev.secret_probability), abs=1e-12)
 
 
@@ -177,7 +177,7 @@ def test_exact_chain_equals_the_float_chain_and_the_engine_on_rational_models(da
     assert exact.exact and not floats.exact and exact.states == floats.states
     values = forward_probabilities(exact)
     assert all(isinstance(v, Fraction) for v in values)
-    ev = evaluate(product.with_convention(convention), controller, controller.zero_parameters(), horizon)
+    ev = evaluate(product.with_convention(convention), controller, controller.zero_parameters(), horizon, engine="tree")
     assert [float(v) for v in values] == pytest.approx(list(forward_probabilities(floats)), abs=1e-12)
     assert [float(v) for v in values] == pytest.approx([ev.success_probability, ev.secret_probability], abs=1e-12)
 
@@ -185,15 +185,25 @@ def test_exact_chain_equals_the_float_chain_and_the_engine_on_rational_models(da
 # ------------------------------------------------------------------------------------------ exact numbers
 
 
-def test_floats_are_read_as_their_short_decimals():
-    """0.9 * 0.1 is 0.09000000000000001 in floats: read as 9/100 (its shortest repr would keep the error)."""
-    assert decimal_fraction(0.9 * 0.1) == Fraction(9, 100) != Fraction(repr(0.9 * 0.1))
+def test_floats_are_read_as_the_decimals_written():
+    """The one rule (exact.decimal_fractions): the shortest decimal that reads back to the float. A written 0.1 is
+    1/10 and a written 16-digit decimal is kept (rounding to 15 digits would change it); 0.9 * 0.1, computed in
+    floats, is 0.09000000000000001 and is not guessed to be 9/100, so a row built from it is refused."""
     assert decimal_fraction(0.1) == Fraction(1, 10) and decimal_fraction(1.0) == 1
     assert decimal_fraction(0.375) == Fraction(3, 8)
+    assert decimal_fraction(0.1234567890123456) == Fraction("0.1234567890123456")
+    assert decimal_fraction(0.9 * 0.1) == Fraction(9000000000000001, 10 ** 17)
+    product = ProductPOMDP(
+        states=("v0", "v1"), actions=("a0",), observations=("o0",),
+        transition=np.array([[[0.9 * 0.1, 1 - 0.9 * 0.1], [0.0, 1.0]]]), emission=np.ones((1, 2, 1)),
+        initial=np.array([1.0, 0.0]), final=np.array([False, True]), secret=np.array([True, False]),
+    )
+    with pytest.raises(InvalidModel, match=r"transition row Delta\(\.\|v='v0', a='a0'\) sums to"):
+        decimal_product(product)
 
 
 def test_thirds_in_floats_are_refused_in_exact_arithmetic():
-    """A row 1/3, 1/3, 1/3 in floats reads as 3 x 0.333333333333333, which sums to 1 - 10^-15: refused, the row
+    """A row 1/3, 1/3, 1/3 in floats reads as 3 x 0.3333333333333333, which sums to 1 - 10^-16: refused, the row
     named; float tables keep the floats."""
     product = ProductPOMDP(
         states=("v0", "v1", "v2"), actions=("a0",), observations=("o0",),
@@ -201,7 +211,7 @@ def test_thirds_in_floats_are_refused_in_exact_arithmetic():
         final=np.array([False, False, True]), secret=np.array([True, False, False]),
     )
     with pytest.raises(InvalidModel, match=r"transition row Delta\(\.\|v='v0', a='a0'\) sums to "
-                                           r"999999999999999/1000000000000000, not exactly 1"):
+                                           r"9999999999999999/10000000000000000, not exactly 1"):
         decimal_product(product)
     assert float_tables(product).transition[0][0] == ((0, 1 / 3), (1, 1 / 3), (2, 1 / 3))
 

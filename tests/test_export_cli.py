@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from exact.cli import main
-from exact.enumeration import evaluate
+from exact import evaluate
 from exact.examples import load_example
 from model_export import build_model, crosscheck
 from exact.testing.models import thirds_file
@@ -77,7 +77,7 @@ def test_crosscheck_json_equals_the_library(run_json):
 
 def test_crosscheck_exits_1_on_a_disagreement(capsys, monkeypatch):
     def shifted(*args, **kwargs):
-        ev = evaluate(*args, **{k: v for k, v in kwargs.items() if k in ("convention", "max_sequences")})
+        ev = evaluate(*args, **{k: v for k, v in kwargs.items() if k in ("convention", "max_sequences")}, engine="tree")
         return dataclasses.replace(ev, secret_probability=ev.secret_probability + 1e-6)
 
     monkeypatch.setattr(importlib.import_module("model_export.checks"), "evaluate", shifted)

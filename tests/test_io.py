@@ -24,9 +24,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from exact import io
+from exact import evaluate, io
 from exact.automaton import DFA
-from exact.enumeration import evaluate
 from exact.errors import InvalidModel, InvalidModelFile
 from exact.examples import load_example
 from exact.model import LabeledPOMDP
@@ -78,8 +77,8 @@ def test_shipped_file_gives_the_builtin_problem(goals):
     controller = loaded.controller()
     assert controller.parameter_shape == builtin.controller().parameter_shape == (57, 3)
     for theta in (controller.zero_parameters(), np.random.default_rng(7).normal(size=controller.parameter_shape)):
-        mine = evaluate(loaded.product, controller, theta, 4)
-        theirs = evaluate(builtin.product, builtin.controller(), theta, 4)
+        mine = evaluate(loaded.product, controller, theta, 4, engine="tree")
+        theirs = evaluate(builtin.product, builtin.controller(), theta, 4, engine="tree")
         assert mine.entropy_nats == theirs.entropy_nats
         assert mine.success_probability == theirs.success_probability
         assert mine.secret_probability == theirs.secret_probability == pytest.approx(0.5)
@@ -127,7 +126,7 @@ def test_doc_example_values_derived_by_hand():
     controller = problem.controller()
     assert controller.memory_names == ((), ("green",), ("red",), ("none",))
     assert controller.actions == ("look", "go")
-    ev = evaluate(problem.product, controller, controller.zero_parameters(), problem.horizon)
+    ev = evaluate(problem.product, controller, controller.zero_parameters(), problem.horizon, engine="tree")
     h1, h4 = h2(0.1), h2(0.25)
     entropy = 5 / 32 * h1 + 3 / 8 * h4 + 15 / 32
     assert ev.entropy_bits == pytest.approx(entropy, abs=1e-12)
@@ -547,8 +546,6 @@ def test_product_state_names_may_not_collide():
 def test_rows_within_the_tolerance_are_renormalised_and_recorded():
     """Issue 14: three rows off by +1e-10 gave sum_y P(y) = 1 + 3e-10 at T = 20. They are divided by their sum, so
     sum_y P(y) stays 1 to rounding, and the file's rows are named in Problem.renormalised."""
-    from exact.engines import evaluate
-
     data = doc_example()
     data["transitions"]["go"]["nominal"] = {"goal": 0.5 + 1e-10, "nominal": 0.5}
     data["transitions"]["go"]["adversary"] = {"goal": 0.5 + 1e-10, "adversary": 0.5}

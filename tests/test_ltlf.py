@@ -32,7 +32,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from exact.automaton import DFA, TransitionTable, letters, minimal_table, shortest_difference, transition_table
-from exact.enumeration import evaluate
+from exact import evaluate
 from exact.examples import load_example
 from exact.examples.uav_ground_robot import PROPOSITIONS, labeled_pomdp, task_dfa
 from exact.ltlf import (
@@ -335,8 +335,8 @@ def test_paper_example_from_formulas_has_the_same_H_and_P(goals):
     controller = builtin.controller()
     rng = np.random.default_rng(8)
     for theta in (controller.zero_parameters(), rng.normal(size=controller.parameter_shape)):
-        ours = evaluate(product.with_convention(builtin.convention), controller, theta, 5)
-        theirs = evaluate(builtin.product, controller, theta, 5)
+        ours = evaluate(product.with_convention(builtin.convention), controller, theta, 5, engine="tree")
+        theirs = evaluate(builtin.product, controller, theta, 5, engine="tree")
         assert ours.sequences == theirs.sequences
         assert abs(ours.entropy_bits - theirs.entropy_bits) <= 1e-12
         assert abs(ours.success_probability - theirs.success_probability) <= 1e-12
@@ -541,7 +541,8 @@ def test_model_file_with_formulas_gives_the_hand_built_automaton():
     assert shortest_difference(spec.dfa, hand.dfa, compare=("final", "secret")) is None
     problem = spec.problem()
     controller = hand.controller()
-    ours, theirs = (evaluate(pr.product.with_convention(hand.convention), controller, controller.zero_parameters(), hand.horizon) for pr in (problem, hand))
+    ours, theirs = (evaluate(pr.product.with_convention(hand.convention), controller, controller.zero_parameters(),
+                             hand.horizon, engine="tree") for pr in (problem, hand))
     assert (ours.entropy_bits, ours.success_probability) == (theirs.entropy_bits, theirs.success_probability)
     # written back, the file holds the translated automaton, which reads back to the same DFA
     again = io.problem_from_dict(io.problem_to_dict(problem.model, problem.dfa, name="again"))
@@ -654,7 +655,7 @@ def test_task_formula_keeps_a_model_files_convention(tmp_path, capsys):
     dfa = task_secret_dfa(PAPER_TASK, PAPER_SECRET, problem.model.propositions)
     product = build_product(problem.model, dfa, convention="transition-last")
     c = problem.controller()
-    want = evaluate(product, c, c.zero_parameters(), 3)
+    want = evaluate(product, c, c.zero_parameters(), 3, engine="tree")
     assert out["sequences"] == want.sequences and out["entropy_bits"] == pytest.approx(want.entropy_bits, abs=1e-14)
 # ------------------------------------------------------------------------------------------ issue 14: hangs
 

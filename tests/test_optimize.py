@@ -88,7 +88,7 @@ def test_stopping_rules(example):
 
 def test_misuse_is_refused_before_any_work(example):
     pr, c = example
-    with pytest.raises(InvalidArgument, match="unknown method 'adam'"):
+    with pytest.raises(InvalidArgument, match=r"^method must be one of .*; got 'adam'"):
         minimize_objective(pr.product, c, 2, method="adam")
     with pytest.raises(InvalidArgument, match="option step must be a finite number > 0"):
         minimize_objective(pr.product, c, 2, method="fixed-step", options={"step": -1.0})
@@ -98,7 +98,7 @@ def test_misuse_is_refused_before_any_work(example):
         minimize_objective(pr.product, c, 9, engine="tree", max_sequences=1000)
     with pytest.raises(EnumerationTooLarge, match="over the budget of 1,000"):
         minimize_objective(pr.product, c, 12, max_nodes=1000)
-    with pytest.raises(InvalidArgument, match="unknown engine 'fast'"):
+    with pytest.raises(InvalidArgument, match=r"^engine must be one of 'merged', 'tree'; got 'fast'"):
         minimize_objective(pr.product, c, 2, engine="fast")
     with pytest.raises(InvalidArgument, match="starts must be a whole number >= 1"):
         minimize_objective(pr.product, c, 2, starts=0)
@@ -252,7 +252,7 @@ def test_max_success_subject_to_entropy(example):
     assert "violated" in infeasible.message
     with pytest.raises(InvalidArgument, match="min_success must be a probability"):
         minimize_entropy(pr.product, c, 3, min_success=1.5)
-    with pytest.raises(InvalidArgument, match="unknown method 'L-BFGS-B'"):
+    with pytest.raises(InvalidArgument, match=r"^method must be one of .*; got 'L-BFGS-B'"):
         minimize_entropy(pr.product, c, 3, min_success=0.5, method="L-BFGS-B")
 
 

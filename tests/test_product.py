@@ -7,7 +7,7 @@ import pytest
 import scipy.sparse as sp
 
 from exact.automaton import DFA
-from exact.errors import InvalidModel
+from exact.errors import InvalidArgument, InvalidModel
 from exact.examples.uav_ground_robot import labeled_pomdp, task_dfa
 from exact.model import LabeledPOMDP
 from exact.product import ProductPOMDP, build_product
@@ -91,9 +91,9 @@ def test_dfa_proposition_missing_from_the_model():
               final=(), secret=())
     with pytest.raises(InvalidModel, match=r"the DFA uses proposition 'zz', which the model does not declare \(model propositions: p\)"):
         build_product(tiny_model(), dfa)
-    with pytest.raises(InvalidModel, match=r"build_product needs a DFA as its automaton; got str"):
+    with pytest.raises(InvalidArgument, match=r"build_product needs a DFA as its automaton; got str"):
         build_product(tiny_model(), "q0")
-    with pytest.raises(InvalidModel, match=r"build_product needs a LabeledPOMDP as its model; got dict"):
+    with pytest.raises(InvalidArgument, match=r"build_product needs a LabeledPOMDP as its model; got dict"):
         build_product({}, counter_dfa())
 
 

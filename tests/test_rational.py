@@ -5,7 +5,7 @@ Where each expected number comes from:
 - a hidden coin whose posteriors and closed form are derived by hand in the docstrings below;
 - an exact brute-force oracle written here (:func:`exact_brute_force`): every state path v_0..v_T multiplied out in
   Fractions entry by entry, grouped by y, with no beliefs and no merging;
-- the float engine :func:`exact.enumeration.evaluate` (itself checked against a float brute force in
+- the float engine ``exact.evaluate(..., engine="tree")`` (itself checked against a float brute force in
   tests/test_enumeration.py), to 1e-12, on random rational models and on the paper's example;
 - the paper example's P(W_5 = 1) = 8/27 under authors-code, derived by hand in tests/test_examples.py, and
   P(Z_T = 1) = 1/2 under paper semantics (the type prior, docs/conventions.md);
@@ -25,7 +25,7 @@ import sympy
 from hypothesis import given, settings
 
 from exact.cli import main
-from exact.enumeration import evaluate
+from exact import evaluate
 from exact.errors import EnumerationTooLarge, ExactError, InvalidArgument, InvalidModel
 from exact.examples import load_example
 from exact.examples.uav_ground_robot import rational_model
@@ -92,7 +92,7 @@ def assert_rational_equals_float(product, twin, controller, horizon, convention)
     """The rational engine's values equal the float engine's on the float twin to 1e-12; sum_y P(y) = 1 exactly.
     Returns the rational result."""
     got = evaluate_rational(product.with_convention(convention), controller, horizon)
-    want = evaluate(twin.with_convention(convention), controller, controller.zero_parameters(), horizon)
+    want = evaluate(twin.with_convention(convention), controller, controller.zero_parameters(), horizon, engine="tree")
     assert got.total_probability == 1
     assert abs(float(got.success_probability) - want.success_probability) <= 1e-12
     assert abs(float(got.secret_probability) - want.secret_probability) <= 1e-12
@@ -147,12 +147,14 @@ def test_digits_equal_sympy_evaluation_of_the_closed_form() -> None:
 
 def test_objective_is_h_minus_alpha_p_exactly() -> None:
     """H - alpha P with alpha = 1/2: the coin's H (bits, hand form above) minus 1/6, to 40 digits."""
-    ev = evaluate_rational(hidden_coin_rational(), TabularController.uniform(one_state_memory()), 0)
+    ev = evaluate_rational(hidden_coin_rational(), TabularController.uniform(one_state_memory()), 0, alpha=F(1, 2))
     expected = sympy.N(ev.entropy_expression("bits") - sympy.Rational(1, 6), 50)
     with mpmath.workdps(50):
-        assert abs(ev.objective(F(1, 2), 40) - mpmath.mpf(str(expected))) <= mpmath.mpf(10) ** -40
-    with pytest.raises(NotRational, match="alpha is the float 0.5"):
-        ev.objective(0.5)
+        assert abs(ev.objective_value(40) - mpmath.mpf(str(expected))) <= mpmath.mpf(10) ** -40
+    assert ev.objective == float(ev.objective_value(20)) and ev.objective_digits(40) == decimal_digits(
+        ev.objective_value(40), 40)
+    with pytest.raises(InvalidArgument, match="alpha is the float 0.5"):
+        evaluate_rational(hidden_coin_rational(), TabularController.uniform(one_state_memory()), 0, alpha=0.5)
 
 
 # ----------------------------------------------------------------------------------------------------------------
@@ -206,7 +208,7 @@ def test_float_tabular_controller_in_the_float_engine() -> None:
     twin = product.to_float()
     exact = TabularController(memory, [[1], [1], [1]])
     floats = TabularController(memory, [[1.0], [1.0], [1.0]])
-    got = evaluate(twin, floats, floats.zero_parameters(), 2)
+    got = evaluate(twin, floats, floats.zero_parameters(), 2, engine="tree")
     want = evaluate_rational(product, exact, 2)
     assert abs(got.entropy_nats - want.entropy_nats) <= 1e-14 and got.entropy_gradient_nats.shape == (0,)
     with pytest.raises(NotRational, match=r"psi\('look' \| memory \(\)\) is the float 1.0"):
@@ -228,7 +230,7 @@ def test_paper_example_at_theta_zero_equals_float_engine(semantics: str, goals: 
     controller = TabularController.uniform(problem.controller())
     got = assert_rational_equals_float(exact, problem.product, controller, 5, problem.convention)
     softmax = problem.controller()
-    float_run = evaluate(problem.product, softmax, softmax.zero_parameters(), 5)
+    float_run = evaluate(problem.product, softmax, softmax.zero_parameters(), 5, engine="tree")
     assert abs(got.entropy_bits - float_run.entropy_bits) <= 1e-12
     if semantics == "authors-code":
         assert got.success_probability == F(8, 27)
@@ -389,7 +391,7 @@ def test_tabular_controller_checks_its_table() -> None:
         TabularController(memory, [[2, -1]])
     with pytest.raises(InvalidModel, match="1 entries; the controller has 2 actions"):
         TabularController(memory, [[1]])
-    with pytest.raises(InvalidModel, match="theta must be empty"):
+    with pytest.raises(InvalidArgument, match="theta must be empty"):
         TabularController.uniform(memory).action_probabilities(np.zeros((1, 2)))
     mixed = TabularController(memory, [[sympy.Rational(1, 3), 2 / 3]])
     assert mixed.probabilities == ((F(1, 3), 2 / 3),)
@@ -412,7 +414,7 @@ def test_horizon_and_budget_are_checked() -> None:
     with pytest.raises(EnumerationTooLarge, match="more than 3 \\(memory, belief\\) nodes") as refused:
         evaluate_rational(hidden_coin_rational(), controller, 5, max_nodes=3)
     assert refused.value.budget == 3
-    with pytest.raises(InvalidModel, match="needs a RationalProduct"):
+    with pytest.raises(InvalidArgument, match="needs a RationalProduct"):
         evaluate_rational(hidden_coin_rational().to_float(), controller, 1)
 
 

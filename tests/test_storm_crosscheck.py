@@ -25,7 +25,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from exact.enumeration import evaluate
+from exact import evaluate
 from exact.examples import load_example
 from exact.policy import last_observations_controller
 from exact.result import TimeConvention
@@ -76,7 +76,7 @@ def test_example_at_a_random_theta(semantics, goals):
     theta = np.random.default_rng(7).normal(size=controller.parameter_shape)
     result = crosscheck(problem.product, controller, theta, 5, bounds=False)
     assert result.agrees and not result.exact and "theta row 0" in result.exact_skipped
-    ev = evaluate(problem.product, controller, theta, 5)
+    ev = evaluate(problem.product, controller, theta, 5, engine="tree")
     assert result.success_probability == ev.success_probability
     classic_formula = f'P=? [F<={problem.convention.decisions(5)} "final"]'
     classic = [c for c in result.comparisons if c.judge_source.endswith(classic_formula)]
@@ -142,7 +142,7 @@ def split_oracle(product, controller, theta, horizon: int) -> tuple[float, float
 
 def assert_split_preserves(product, controller, theta, horizon: int, convention) -> None:
     """The split oracle's P(v_T in F), P(v_T in F_sec) equal the engine's P(W_T = 1), P(Z_T = 1) within 1e-12."""
-    ev = evaluate(product.with_convention(convention), controller, theta, horizon)
+    ev = evaluate(product.with_convention(convention), controller, theta, horizon, engine="tree")
     assert split_oracle(product, controller, theta, horizon) == pytest.approx(
         (ev.success_probability, ev.secret_probability), abs=1e-12)
 
@@ -215,7 +215,7 @@ def test_storm_agrees_exactly_on_rational_models(data):
 def test_a_disagreement_is_reported(monkeypatch):
     """An engine that is off by 1e-9 must be caught (the tolerance is 1e-12)."""
     def shifted(*args, **kwargs):
-        ev = evaluate(*args, **{k: v for k, v in kwargs.items() if k != "engine"})
+        ev = evaluate(*args, **{k: v for k, v in kwargs.items() if k != "engine"}, engine="tree")
         return dataclasses.replace(ev, success_probability=ev.success_probability + 1e-9)
 
     monkeypatch.setattr(importlib.import_module("model_export.checks"), "evaluate", shifted)

@@ -174,9 +174,10 @@ def test_deadlocks_become_absorbing_with_one_warning(tmp_path: Path) -> None:
 
 
 def test_undefined_constants_are_named_and_can_be_given(tmp_path: Path) -> None:
-    with pytest.raises(InvalidModelFile, match=r"undefined constant i: give it a value"), \
+    with pytest.raises(InvalidModelFile, match=r"undefined constant i: give it a value") as refused, \
             pytest.warns(UserWarning, match=r"reward model \(unnamed\) is not used"):
         from_prism(storm_files.prism_par_pomdp_maze, task="F goal")
+    assert "--" not in str(refused.value)  # the library names its argument; the CLI adds its option
     text = PEEK.replace("module m", "const double p;\nmodule m").replace("1/2 : (s'=1)", "p : (s'=1)") \
         .replace("1/2 : (s'=2)", "(1-p) : (s'=2)")
     problem = from_prism(write(tmp_path, text), task="F done", constants={"p": Fraction(1, 4)})

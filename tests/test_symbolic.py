@@ -2,7 +2,7 @@
 
 Where each expected number comes from:
 
-- the float engine :func:`exact.enumeration.evaluate` (checked against brute force and finite differences in
+- the float engine ``exact.evaluate(..., engine="tree")`` (checked against brute force and finite differences in
   tests/test_enumeration.py): values and gradients at random theta, to 1e-10, on random tiny rational models and on
   the paper's example with K = 0;
 - the rational engine at theta = 0 (same closed form, exactly);
@@ -19,8 +19,8 @@ import sympy
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from exact.enumeration import evaluate
-from exact.errors import EnumerationTooLarge, InvalidModel
+from exact import evaluate
+from exact.errors import EnumerationTooLarge, InvalidArgument
 from exact.examples import load_example
 from exact.examples.uav_ground_robot import rational_model
 from exact.policy import SoftmaxController, TabularController, last_observations_controller
@@ -40,9 +40,9 @@ def assert_symbolic_equals_float(product, controller, horizon, convention, theta
     float engine's to 1e-10 (gradients reshaped to the parameter table: the default parameters are theta[x, a] row
     by row)."""
     ev = symbolic_evaluation(product.with_convention(convention), controller, horizon)
-    got = evaluate(product.to_float().with_convention(convention), controller, theta, horizon, alpha=0.5)
+    got = evaluate(product.to_float().with_convention(convention), controller, theta, horizon, alpha=0.5, engine="tree")
     values = theta.ravel()
-    objective = ev.objective(sympy.Rational(1, 2))
+    objective = ev.objective_expression(sympy.Rational(1, 2))
     numeric = ev.numeric([ev.entropy_nats, ev.success_probability, ev.secret_probability, objective])(*values)
     np.testing.assert_allclose(numeric, [got.entropy_nats, got.success_probability, got.secret_probability,
                                          got.objective], rtol=0, atol=1e-10)
@@ -64,7 +64,8 @@ def test_symbolic_gradient_equals_float_engine_on_tiny_random_models() -> None:
         assume(len(controller.actions) >= 2 and horizon >= 1)  # else the gradient is 0 by construction
         theta = np.random.default_rng(seed).uniform(-1.5, 1.5, controller.parameter_shape)
         assert_symbolic_equals_float(product, controller, horizon, convention, theta, objective_gradient=False)
-        gradient = evaluate(product.to_float().with_convention(convention), controller, theta, horizon).entropy_gradient_nats
+        gradient = evaluate(product.to_float().with_convention(convention), controller, theta, horizon,
+                            engine="tree").entropy_gradient_nats
         seen["gradient"] += np.abs(gradient).max() > 1e-6
         seen["cases"] += 1
 
@@ -128,11 +129,11 @@ def test_perfect_sensor_optimum_by_hand() -> None:
     alpha = 2/3 gives p* = 2/3, t* = log(p* / (1 - p*)) = log 2."""
     ev = one_parameter(F(1))
     p = sympy.exp(t) / (sympy.exp(t) + 1)
-    assert sympy.simplify(ev.entropy("bits") - (1 - p) ** 2) == 0
+    assert sympy.simplify(ev.entropy_bits - (1 - p) ** 2) == 0
     assert sympy.simplify(ev.success_probability - (1 - p)) == 0
-    assert stationary_points(ev, ev.objective(sympy.Rational(2, 3))) == [{t: sympy.log(2)}]
-    assert stationary_points(ev, ev.objective(1)) == [{t: 0}]  # p* = 1/2
-    assert stationary_points(ev, ev.objective(3)) == []  # p* = -1/2: no interior point
+    assert stationary_points(ev, ev.objective_expression(sympy.Rational(2, 3))) == [{t: sympy.log(2)}]
+    assert stationary_points(ev, ev.objective_expression(1)) == [{t: 0}]  # p* = 1/2
+    assert stationary_points(ev, ev.objective_expression(3)) == []  # p* = -1/2: no interior point
 
 
 def noisy_optimum(alpha):
@@ -159,8 +160,8 @@ def test_noisy_sensor_optimum_by_hand() -> None:
     entropy, p_star = noisy_optimum(sympy.Rational(1, 3))
     p = sympy.exp(t) / (sympy.exp(t) + 1)
     for point in (sympy.Rational(-7, 10), sympy.Rational(3, 10), 2):
-        assert_same_number(ev.entropy("bits").subs(t, point), entropy(p).subs(t, point))
-    points = stationary_points(ev, ev.objective(sympy.Rational(1, 3)))
+        assert_same_number(ev.entropy_bits.subs(t, point), entropy(p).subs(t, point))
+    points = stationary_points(ev, ev.objective_expression(sympy.Rational(1, 3)))
     assert len(points) == 1
     assert_same_number(points[0][t], sympy.log(p_star / (1 - p_star)))
     assert 0.48 < float(p_star) < 0.49
@@ -216,22 +217,22 @@ def test_two_parameter_stationary_point_by_hand() -> None:
     ev = symbolic_evaluation(product, controller, 2, theta=theta)
     alpha = sympy.Rational(1, 3)
     _, q_star = noisy_optimum(alpha)
-    points = stationary_points(ev, ev.objective(alpha))
+    points = stationary_points(ev, ev.objective_expression(alpha))
     assert ev.parameters == (t, s) and len(points) == 1
     assert points[0][t] == sympy.log(5)
     assert_same_number(points[0][s], sympy.log(q_star / (1 - q_star)))
     full = symbolic_evaluation(product, controller, 2)
-    with pytest.raises(InvalidModel, match="one- and two-parameter problems; this one has 6 parameters"):
-        stationary_points(full, full.objective(1))
+    with pytest.raises(InvalidArgument, match="one- and two-parameter problems; this one has 6 parameters"):
+        stationary_points(full, full.objective_expression(1))
 
 
 def test_shape_and_budget_are_checked() -> None:
     product = look_or_skip(F(1))
     controller = last_observations_controller(product.observations, product.actions, 0)
-    with pytest.raises(InvalidModel, match=r"theta has shape \(1, 3\); this controller needs \(1, 2\)"):
+    with pytest.raises(InvalidArgument, match=r"theta has shape \(1, 3\); this controller needs \(1, 2\)"):
         symbolic_evaluation(product, controller, 1, theta=sympy.Matrix([[t, 0, 0]]))
     with pytest.raises(EnumerationTooLarge):
         symbolic_evaluation(product, controller, 6, max_prefixes=10)
     ev = symbolic_evaluation(product, controller, 1, theta=sympy.Matrix([[t, t ** 2]]))
-    with pytest.raises(InvalidModel, match=r"not a function of exp\(t\) alone"):
-        stationary_points(ev, ev.objective(1))
+    with pytest.raises(InvalidArgument, match=r"not a function of exp\(t\) alone"):
+        stationary_points(ev, ev.objective_expression(1))

@@ -15,7 +15,7 @@ import sys
 import traceback
 import warnings
 
-from ..errors import EnumerationTooLarge, ExactError, InvalidArgument
+from ..errors import EnumerationTooLarge, ExactError, InvalidArgument, InvalidModelFile
 
 #: Subcommand modules, in the order ``--help`` lists them. A module in this list whose file does not exist (yet) is
 #: skipped; one that exists but fails to import raises, as it should.
@@ -55,7 +55,7 @@ ARGUMENT_OPTIONS = {
     "horizon": "--horizon", "alpha": "--alpha", "memory length K": "--memory", "theta": "--theta",
     "step": "--step", "iterations": "--iterations", "samples": "--samples", "digits": "--digits", "gtol": "--gtol",
     "entropy_unit": "--entropy-unit", "rng": "--seed", "option step": "--step", "option maxiter": "--iterations",
-    "option gtol": "--gtol", "starts": "--starts", "seed": "--seed",
+    "option gtol": "--gtol", "starts": "--starts", "seed": "--seed", "method": "--method", "engine": "--engine",
 }
 #: The line printed under the traceback of an error that is not one of the package's refusals.
 REPORT = ("exact-perception: internal error (a bug, not a problem with your input): please report it with the "
@@ -69,6 +69,9 @@ def error_message(err: Exception) -> str:
     if isinstance(err, EnumerationTooLarge):  # the library names its arguments; here they are flags
         return (f"{text} (on the command line: --max-nodes N for the merged engine, --max-sequences N for the tree "
                 "engine, --force to lift both; --gradient sampled for the sampled estimators)")
+    if isinstance(err, InvalidModelFile) and ": undefined constant" in text:
+        name = text.split(": undefined constant", 1)[1].split(":")[0].split()[-1].rstrip(",")
+        return f"{text} (on the command line: --constants {name}=...)"
     if isinstance(err, InvalidArgument):
         for argument, option in ARGUMENT_OPTIONS.items():
             if text.startswith(argument + " ") or text.startswith(argument + "["):

@@ -4,8 +4,8 @@ arithmetic (P as a fraction, H to ``--digits`` digits; see :mod:`exact.rational`
 from __future__ import annotations
 
 import json
-from fractions import Fraction
 
+from ..decimal_fractions import decimal_fraction
 from ..engines import evaluate
 from ..policy import TabularController
 from ..rational import DEFAULT_MAX_NODES as RATIONAL_MAX_NODES
@@ -46,12 +46,12 @@ def run(args) -> int:
     return 0
 
 
-def exact_payload(info: dict, ev: RationalEvaluation, alpha: Fraction, unit: str, digits: int) -> dict:
+def exact_payload(info: dict, ev: RationalEvaluation, digits: int) -> dict:
     """The JSON object of ``evaluate --exact``: exact values as strings (``*_exact`` fractions, ``*_digits``
     decimals), their floats under the float engine's keys."""
-    objective = ev.objective(alpha, digits, unit)
+    objective = ev.objective_value(digits)
     return {
-        **info, "engine": "rational", "digits": digits, "alpha": float(alpha), "entropy_unit": unit,
+        **info, "engine": "rational", "digits": digits, "alpha": float(ev.alpha), "entropy_unit": ev.entropy_unit,
         "success_probability_exact": str(ev.success_probability), "success_probability": float(ev.success_probability),
         "secret_probability_exact": str(ev.secret_probability), "secret_probability": float(ev.secret_probability),
         "total_probability_exact": str(ev.total_probability),
@@ -66,11 +66,12 @@ def exact_payload(info: dict, ev: RationalEvaluation, alpha: Fraction, unit: str
 def run_exact(args, s: Settings) -> int:
     check_digits(args.digits)
     controller = TabularController.from_softmax(s.controller, s.theta)
-    ev = evaluate_rational(s.problem.exact_product(), controller, s.horizon,
+    # alpha as the decimal it was written in (exact.decimal_fractions)
+    ev = evaluate_rational(s.problem.exact_product(), controller, s.horizon, alpha=decimal_fraction(s.alpha),
+                           entropy_unit=args.entropy_unit,
                            max_nodes=RATIONAL_MAX_NODES if args.max_nodes is None else args.max_nodes)
     info = s.describe()
-    # alpha as the decimal it was written in (the shortest repr of the float read from it)
-    payload = exact_payload(info, ev, Fraction(repr(s.alpha)), args.entropy_unit, args.digits)
+    payload = exact_payload(info, ev, args.digits)
     if args.out is not None:
         write_json(args.out / "evaluation.json", payload)
     if args.json:

@@ -6,8 +6,8 @@
 
 from __future__ import annotations
 
-from ..errors import InvalidModel
 from ..problem import Problem
+from ..validation import choice
 from .uav_ground_robot import uav_ground_robot
 
 EXAMPLES = {"uav-ground-robot": uav_ground_robot}
@@ -15,8 +15,7 @@ EXAMPLES = {"uav-ground-robot": uav_ground_robot}
 
 def load_example(name: str, **options) -> Problem:
     """The built-in example ``name`` with its options (see the module docstring)."""
-    if name not in EXAMPLES:
-        raise InvalidModel(f"unknown example {name!r} (known: {', '.join(EXAMPLES)})")
+    choice(name, "example", EXAMPLES)
     return EXAMPLES[name](**options)
 
 

@@ -35,12 +35,14 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..automaton import DFA
-from ..errors import InvalidModel
+from ..decimal_fractions import decimal_fraction
+from ..errors import InvalidArgument
 from ..model import LabeledPOMDP
 from ..problem import Problem
 from ..product import ProductPOMDP, build_product
 from ..rational import RationalModel
 from ..result import TimeConvention
+from ..validation import choice
 
 NODES = 6
 ACTIONS = ("a", "b", "c")
@@ -96,10 +98,9 @@ def state_name(g: int, u: int, tau: int) -> str:
 def labeled_pomdp(goals: str = "overlapping", adversary_prior: float = 0.5) -> LabeledPOMDP:
     """The 72-state labeled POMDP of the experiment (see the module docstring); ``adversary_prior`` is
     P(tau = 1) in mu_0 (the paper's mu_0 is 1/2; its single-type priors mu_0^0 and mu_0^1 are 0 and 1)."""
-    if goals not in GOALS:
-        raise InvalidModel(f"unknown goal setting {goals!r} (known: {', '.join(GOALS)})")
+    choice(goals, "goals", GOALS)
     if not 0.0 <= adversary_prior <= 1.0:
-        raise InvalidModel(f"adversary_prior must be a probability in [0, 1]; got {adversary_prior!r}")
+        raise InvalidArgument(f"adversary_prior must be a probability in [0, 1]; got {adversary_prior!r}")
     states = list(itertools.product(range(NODES), range(NODES), (0, 1)))
     index = {s: i for i, s in enumerate(states)}
     S = len(states)
@@ -139,10 +140,9 @@ def rational_model(goals: str = "overlapping", adversary_prior: Fraction = Fract
     """The exact numbers of :func:`labeled_pomdp` (same states, actions and observations) as a
     :class:`~exact.rational.RationalModel`: P(s2|s,a) = chain_tau(g -> g2) * graph(u -> u2 | a) and the sensor, from
     :data:`GRAPH_FRACTIONS` and :data:`SENSOR_ACCURACY`; ``adversary_prior`` = P(tau = 1) must be rational."""
-    if goals not in GOALS:
-        raise InvalidModel(f"unknown goal setting {goals!r} (known: {', '.join(GOALS)})")
+    choice(goals, "goals", GOALS)
     if not (isinstance(adversary_prior, numbers.Rational) and 0 <= adversary_prior <= 1):
-        raise InvalidModel(f"adversary_prior must be a rational probability in [0, 1]; got {adversary_prior!r}")
+        raise InvalidArgument(f"adversary_prior must be a rational probability in [0, 1]; got {adversary_prior!r}")
     robot = [robot_policy(g) for g in GOALS[goals]]  # robot[tau][g] = the robot's action at node g
     states = tuple(itertools.product(range(NODES), range(NODES), (0, 1)))
     transition = [[{state_name(g2, u2, tau): pg * pu
@@ -250,8 +250,7 @@ def authors_code_product(model: LabeledPOMDP, dfa: DFA) -> ProductPOMDP:
 def uav_ground_robot(goals: str = "overlapping", semantics: str = "paper", adversary_prior: float = 0.5) -> Problem:
     """The paper's experiment as a :class:`~exact.problem.Problem` (defaults T = 5, K = 2, alpha = 1, step 0.5,
     1000 iterations); ``adversary_prior`` = P(tau = 1) (1/2 in the paper)."""
-    if semantics not in SEMANTICS:
-        raise InvalidModel(f"unknown semantics {semantics!r} (known: {', '.join(SEMANTICS)})")
+    choice(semantics, "semantics", SEMANTICS)
     model, dfa = labeled_pomdp(goals, adversary_prior), task_dfa()
     if semantics == "paper":
         product = build_product(model, dfa, convention=TimeConvention.OBSERVE_LAST)
@@ -263,7 +262,8 @@ def uav_ground_robot(goals: str = "overlapping", semantics: str = "paper", adver
         controller_actions=ACTIONS,
         model=model,
         dfa=dfa,
-        exact_model=rational_model(goals, Fraction(str(adversary_prior))),
+        exact_model=rational_model(goals, Fraction(adversary_prior) if isinstance(adversary_prior, numbers.Rational)
+                                   else decimal_fraction(adversary_prior)),
         description=f"UAV / ground robot (paper, Section V), {goals} goals, {semantics} semantics"
         + ("" if adversary_prior == 0.5 else f", P(adversary) = {adversary_prior:g}"),
     )

@@ -42,7 +42,8 @@ from fractions import Fraction
 
 from ..errors import InvalidModel
 from ..ltlf import task_secret_dfa
-from ..model import ROW_SUM_TOLERANCE, LabeledPOMDP, as_availability, check_names, model_from_rows
+from ..model import ROW_SUM_TOLERANCE, LabeledPOMDP, as_availability, model_from_rows
+from ..validation import check_names
 from ..problem import Problem
 from ..product import build_product
 from ..rational import RationalModel

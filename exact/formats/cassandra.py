@@ -34,7 +34,8 @@ from fractions import Fraction
 from pathlib import Path
 
 from ..errors import InvalidModel, InvalidModelFile
-from ..model import ROW_SUM_TOLERANCE, LabeledPOMDP, check_names
+from ..model import ROW_SUM_TOLERANCE, LabeledPOMDP
+from ..validation import check_names
 from ..problem import Problem
 from .arrival import ArrivalPOMDP, arrival_problem
 

@@ -129,7 +129,7 @@ def _prism_problem(stormpy, path: Path, program, constants, labels, task, secret
     if undefined:
         raise InvalidModelFile(f"{path}: undefined constant{'s' if len(undefined) > 1 else ''} "
                                f"{', '.join(undefined)}: give {'them' if len(undefined) > 1 else 'it'} a value "
-                               f"(constants={{{undefined[0]!r}: ...}}, --constants {undefined[0]}=...)")
+                               f"(constants={{{undefined[0]!r}: ...}})")
     labels = dict(labels or {})
     formulas, atoms = [], {}
     for name, expression in labels.items():
