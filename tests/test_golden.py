@@ -1,8 +1,10 @@
 """The CLI's outputs on the example and on seeded random models equal the files recorded under tests/golden/
 (tools/golden.py): a refactor changes no number the package computes.
 
-The expected files were written by ``python tools/golden.py tests/golden`` at commit 2fc3350 (before issue 13's
-refactor); a change that alters one of them on purpose re-records them and says why in its commit.
+The expected files were written by ``python tools/golden.py tests/golden`` from main's code before issue 13's
+refactor: first at 2fc3350, then again at 565ec2e, whose faster merged engine changed the last bits of the merged
+engine's floats (the branch's tree at the merge gave the same 83 files as 565ec2e itself). A change that alters one
+of them on purpose re-records them and says why in its commit.
 """
 
 from __future__ import annotations
