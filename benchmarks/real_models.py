@@ -39,7 +39,7 @@ MODELS = {
 
 
 #: A synthetic slippery grid (N x N states, 4 observations x + y mod 4), written to a temporary file by
-#: ``--grid N``: a model past the engine's DENSE_STATES, with beliefs of small support.
+#: ``--grid N``: a model of thousands of states whose beliefs have a small support.
 GRID = """pomdp
 observables o endobservables
 const int N = {n};
@@ -53,6 +53,36 @@ module grid
 endmodule
 label "goal" = x=N-1 & y=N-1;
 """
+
+
+#: PAYNT's PRISM POMDPs (github.com/randriu/synthesis, models/.../pomdp), read from a local folder by ``--paynt DIR``:
+#: file name -> the task, the secret and the label expressions they use.
+PAYNT = {
+    "crypt3.prism": dict(task="F goal", secret="F payer1", labels={"payer1": "pay=1"}),
+}
+
+
+def register_grid(n: int) -> str:
+    """Write the synthetic n x n grid (GRID) to a temporary file and add it to MODELS; returns its name."""
+    path = Path(tempfile.mkdtemp()) / f"grid{n}.prism"
+    path.write_text(GRID.format(n=n))
+    MODELS[path.name] = (from_prism, dict(path=path, task="F goal", secret="X X right", labels={"right": "x=1"}))
+    return path.name
+
+
+def load_grid(n: int):
+    """The problem of the synthetic n x n grid (GRID)."""
+    return load(register_grid(n))
+
+
+def load_paynt(folder: Path) -> dict:
+    """The problems of the PAYNT files of :data:`PAYNT` found in ``folder``, by file name."""
+    out = {}
+    for name, options in PAYNT.items():
+        if (folder / name).exists():
+            MODELS[name] = (from_prism, dict(path=folder / name, **options))
+            out[name] = load(name)
+    return out
 
 
 def load(name: str):
@@ -83,9 +113,7 @@ def main() -> None:
     parser.add_argument("--grid", type=int, metavar="N", help="also the synthetic N x N grid (GRID)")
     args = parser.parse_args()
     if args.grid:
-        path = Path(tempfile.mkdtemp()) / f"grid{args.grid}.prism"
-        path.write_text(GRID.format(n=args.grid))
-        MODELS[path.name] = (from_prism, dict(path=path, task="F goal", secret="X X right", labels={"right": "x=1"}))
+        register_grid(args.grid)
     print("| model | Storm states | our states | product states | K | T | H (bits) | P(W_T=1) | sequences | nodes "
           "| seconds | KB/node |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|")

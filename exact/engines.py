@@ -9,8 +9,8 @@
 Both return the same :class:`~exact.result.Evaluation` (``engine`` says which ran; ``nodes`` is set by the merged
 engine, ``sequences`` by both).
 
-The engines' dense products are small (N x N with N the product's states, at most
-:data:`~exact.operators.DENSE_STATES`): a multi-threaded BLAS only adds overhead to them, and on a busy 2-core
+The engines' dense products are small (batches of belief rows against N x 3O read operators, N the product's
+states; the transitions are CSR): a multi-threaded BLAS only adds overhead to them, and on a busy 2-core
 machine made identical calls several times slower (docs/benchmarks.md). :func:`evaluate` therefore runs them with
 BLAS limited to one thread (threadpoolctl), restoring the caller's setting afterwards.
 """

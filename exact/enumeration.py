@@ -81,7 +81,7 @@ class _Tree(StepOperators):
     def expand(self, alpha, memory, t):
         """Visit the subtrees of a batch of nodes at step t; return, per node, the sums over its leaves of
         P(y) H(Z|y) and of P(y) P(W|y); accumulate the edge weights of every decision below."""
-        n = len(alpha)
+        n = alpha.shape[0]  # dense or CSR rows (StepOperators.children)
         limit = max(1, BATCH_FLOATS // (self.N * len(self.act) * self.O))
         if n > limit:
             h, w = zip(*(self.expand(alpha[i:i + limit], memory[i:i + limit], t) for i in range(0, n, limit)))
@@ -116,8 +116,8 @@ def estimate_sequences(
         if t == tree.decisions - 1:  # the leaves: count them without building their vectors
             return float(np.count_nonzero(tree.masses(alpha, memory))), True
         parent, action, obs, child = tree.children(alpha, memory, t)
-        sizes.append(len(child))
-        if len(child) > _COUNT_LAYER_LIMIT:
+        sizes.append(child.shape[0])
+        if child.shape[0] > _COUNT_LAYER_LIMIT:
             growth = sizes[-1] / max(sizes[-2], 1)
             log_estimate = math.log(sizes[-1]) + (tree.decisions - 1 - t) * math.log(max(growth, 1e-300))
             return (math.exp(log_estimate) if log_estimate < 709 else math.inf), False  # in logs: never overflows

@@ -57,7 +57,8 @@ except ImportError:  # pragma: no cover - a scipy without them: the public opera
     _sparsetools = None
 
 from .errors import EnumerationTooLarge, InvalidArgument
-from .operators import StepOperators, check_engine_arguments, controller_action_indices, format_log_size
+from .operators import (StepOperators, check_engine_arguments, controller_action_indices, format_log_size,
+                        normalise_rows, take_rows)
 from .policy import FiniteStateController
 from .product import ProductPOMDP
 from .result import Evaluation, TimeConvention
@@ -73,19 +74,26 @@ _HASH_WEIGHTS_SEED = 20261213
 _PROJECT_FROM_LAYER = 1000
 #: The default memory budget of a compile: this fraction of the memory available when it starts.
 MEMORY_FRACTION = 0.5
+#: Bytes of building one stored entry of a sparse child belief: its value, index, grid and hash terms, and the
+#: products' temporaries (measured by tracemalloc on the real models: benchmarks/sparse_beliefs.py).
+SPARSE_ENTRY_BYTES = 64
 #: Sequence counts are exact in float64 below this; above it they are recounted with Python integers.
 _EXACT_FLOAT_COUNT = 2.0**53
 
 
-def merge_keys(memory: np.ndarray, belief: np.ndarray, tolerance: float = MERGE_TOLERANCE) -> tuple:
+def merge_keys(memory: np.ndarray, belief, tolerance: float = MERGE_TOLERANCE) -> tuple:
     """Merge rows: ``(node, first)`` where ``node[i]`` is the merged node of row i (nodes numbered by first
     occurrence) and ``first[k]`` the row that represents node k. Rows merge when their memories are equal, their
-    supports are equal and every belief entry rounds to the same multiple of ``tolerance``."""
+    supports are equal and every belief entry rounds to the same multiple of ``tolerance``. ``belief`` is a dense
+    ``(rows, N)`` array or a canonical CSR array (:mod:`exact.operators`: sorted indices, no stored zeros); both
+    give the same result for the same numbers."""
+    weights = np.random.default_rng(_HASH_WEIGHTS_SEED).random(belief.shape[1] + 1) + 0.5
+    if sp.issparse(belief):
+        return _sparse_merge_keys(memory, belief, tolerance, weights)
     grid = np.multiply(belief, 1.0 / tolerance)
     np.rint(grid, out=grid)
     grid += belief > 0  # the support is part of the key (integers below 2^53: exact in float64)
-    weights = np.random.default_rng(_HASH_WEIGHTS_SEED).random(grid.shape[1] + 1) + 0.5
-    digest = grid @ weights[:-1] + memory * weights[-1]  # a hash; every merge is verified below
+    digest = _row_hash(grid, weights[:-1]) + memory * weights[-1]  # every merge is verified below
     _, first, inverse = np.unique(digest, return_index=True, return_inverse=True)
     inverse = inverse.ravel()
     merged = np.flatnonzero(first[inverse] != np.arange(len(inverse)))  # rows represented by another row
@@ -94,10 +102,57 @@ def merge_keys(memory: np.ndarray, belief: np.ndarray, tolerance: float = MERGE_
         # a hash collision: fall back to exact row comparison (correct, slower)
         _, first, inverse = np.unique(np.column_stack([memory, grid]), axis=0, return_index=True,
                                       return_inverse=True)
-    order = np.argsort(first, kind="stable")  # renumber nodes by first occurrence
+    return _by_first_occurrence(first, inverse.ravel())
+
+
+def _row_hash(grid: np.ndarray, weights: np.ndarray, chunk: int = 4096) -> np.ndarray:
+    """sum_j grid[i, j] weights[j] per row, by numpy's row reduction: equal rows get equal hashes wherever they
+    are in the batch (BLAS's ``grid @ weights`` does not guarantee that: it missed merges); in chunks of rows, so
+    the temporary stays small."""
+    out = np.empty(len(grid))
+    for lo in range(0, len(grid), chunk):
+        out[lo:lo + chunk] = (grid[lo:lo + chunk] * weights).sum(axis=1)
+    return out
+
+
+def _sparse_merge_keys(memory: np.ndarray, belief: sp.csr_array, tolerance: float, weights: np.ndarray) -> tuple:
+    """:func:`merge_keys` on CSR rows: the same grid on the stored entries (all positive: +1 for the support)."""
+    n = belief.shape[0]
+    lengths = np.diff(belief.indptr)
+    grid = np.multiply(belief.data, 1.0 / tolerance)
+    np.rint(grid, out=grid)
+    grid += 1.0
+    entry_row = np.repeat(np.arange(n), lengths)
+    digest = np.bincount(entry_row, weights=grid * weights[belief.indices], minlength=n) + memory * weights[-1]
+    _, first, inverse = np.unique(digest, return_index=True, return_inverse=True)
+    inverse = inverse.ravel()
+    merged = np.flatnonzero(first[inverse] != np.arange(n))
+    rep = first[inverse[merged]]
+    same = np.array_equal(lengths[rep], lengths[merged]) and np.array_equal(memory[rep], memory[merged])
+    if same and len(merged):
+        def entries(rows):  # positions of the stored entries of these rows, row after row
+            starts, sizes = belief.indptr[rows], lengths[rows]
+            return np.arange(sizes.sum()) + np.repeat(starts - np.cumsum(sizes) + sizes, sizes)
+        a, b = entries(rep), entries(merged)
+        same = np.array_equal(belief.indices[a], belief.indices[b]) and np.array_equal(grid[a], grid[b])
+    if not same:  # a hash collision: group the rows by their exact contents (correct, slower)
+        seen: dict = {}
+        inverse = np.empty(n, dtype=np.intp)
+        for r in range(n):
+            lo, hi = belief.indptr[r], belief.indptr[r + 1]
+            key = (int(memory[r]), belief.indices[lo:hi].tobytes(), grid[lo:hi].tobytes())
+            inverse[r] = seen.setdefault(key, len(seen))
+        first = np.full(len(seen), n, dtype=np.intp)
+        np.minimum.at(first, inverse, np.arange(n))
+    return _by_first_occurrence(first, inverse)
+
+
+def _by_first_occurrence(first: np.ndarray, inverse: np.ndarray) -> tuple:
+    """(node of each row, representative row of each node), nodes renumbered by their first row."""
+    order = np.argsort(first, kind="stable")
     rank = np.empty_like(order)
     rank[order] = np.arange(len(order))
-    return rank[inverse.ravel()], first[order]
+    return rank[inverse], first[order]
 
 
 @dataclass(frozen=True, eq=False)
@@ -512,6 +567,7 @@ def compile_graph(
     max_nodes: int | None = DEFAULT_MAX_NODES,
     max_memory: int | str | None = "auto",
     progress: Callable[[int, int], None] | None = None,
+    beliefs: str = "auto",
 ) -> SequenceGraph:
     """Build the :class:`SequenceGraph` of ``product`` (in its own convention) under ``controller``'s memory
     structure at ``horizon``, once; evaluate it at any theta with :meth:`SequenceGraph.evaluate`.
@@ -524,10 +580,13 @@ def compile_graph(
     - ``max_nodes``: the nodes over all layers;
     - ``max_memory``: bytes (``"auto"``: :data:`MEMORY_FRACTION` of the memory available at the start): the graph's
       arrays, projected at the bytes per node measured so far, or the peak of building the largest layer (its
-      children's dense belief rows and their merge grid, 2 x edges x states x 8 bytes, at the edges per node
-      measured so far), whichever is larger.
+      children's belief rows and their merge grid, at the edges per node measured so far: 2 x states x 8 bytes an
+      edge for dense rows, :data:`SPARSE_ENTRY_BYTES` per stored entry (at the entries per edge measured so far)
+      for sparse ones), whichever is larger.
 
-    ``progress(layer, nodes)`` is called after each layer.
+    ``progress(layer, nodes)`` is called after each layer. ``beliefs``: the representation of the belief rows
+    (:class:`~exact.operators.StepOperators`: ``"auto"`` chooses by the measured rule, ``"dense"`` / ``"sparse"``
+    force one); the graph is the same up to the order of float sums (nodes and edges equal, numbers to 1e-15).
     """
     convention, horizon = check_engine_arguments(product, None, horizon, 1.0, "bits", "true")
     if max_nodes is not None and (isinstance(max_nodes, bool) or not isinstance(max_nodes, (int, np.integer))
@@ -535,17 +594,16 @@ def compile_graph(
         raise InvalidArgument(f"max_nodes must be a whole number >= 1 or None; got {max_nodes!r}")
     memory_budget = _memory_budget(max_memory)
     structure = _structure_weights(controller)
-    ops = StepOperators(product, controller, structure, horizon)
+    ops = StepOperators(product, controller, structure, horizon, beliefs)
     A = len(controller.actions)
-    beliefs, memory = product.initial[None, :].copy(), np.array([controller.initial_memory])
+    belief_rows, memory = product.initial[None, :].copy(), np.array([controller.initial_memory])
     counts = np.ones(1)
     layers: list[GraphLayer] = []
     sizes = [1]
     graph_bytes = 0
     for t in range(ops.decisions - 1):
-        parent, action, obs, child = ops.children(beliefs, memory, t)
-        q = child.sum(axis=1)
-        child /= q[:, None]
+        parent, action, obs, child = ops.children(belief_rows, memory, t)
+        q = normalise_rows(child)
         child_memory = ops.update[memory[parent], obs]
         key, first = merge_keys(child_memory, child)
         n = len(first)
@@ -558,7 +616,8 @@ def compile_graph(
                            edge_observation=obs[order].astype(_index_dtype(product.n_observations)))
         layers.append(layer)
         counts = _count_children(layer, counts, np.ones(layer.n_groups))
-        beliefs, memory = child[first], child_memory[first]
+        belief_rows = take_rows(child, first) if sp.issparse(child) else child[first]
+        memory = child_memory[first]
         sizes.append(n)
         if progress is not None:
             progress(t + 1, n)
@@ -582,8 +641,10 @@ def compile_graph(
             project = remaining > 0 and n >= _PROJECT_FROM_LAYER  # as for the nodes: once growth means something
             log_ahead = _log_projection(sizes, remaining) if project else -math.inf
             log_last = _log_projection(sizes, remaining, last=True) if project else math.log(n)
-            # the largest layer's construction: its children's dense beliefs (and the merge grid, as large)
-            log_peak = log_last + math.log(2 * edges_per_node * product.n_states * 8 + 1)
+            # the largest layer's construction: its children's beliefs (and the merge grid, as large)
+            per_edge = (SPARSE_ENTRY_BYTES * child.nnz / max(len(parent), 1) if sp.issparse(child)
+                        else 2 * product.n_states * 8)
+            log_peak = log_last + math.log(edges_per_node * per_edge + 1)
             log_graph = math.log(graph_bytes + 1) if log_ahead == -math.inf else \
                 math.log(graph_bytes + 1) + math.log1p(math.exp(min(log_ahead + math.log(per_node + 1e-300)
                                                                    - math.log(graph_bytes + 1), 700)))
@@ -597,7 +658,7 @@ def compile_graph(
                     f"budget of {_format_bytes(memory_budget)} (max_memory); use a smaller horizon or memory, the "
                     f"sampled estimators, or raise max_memory (None lifts it)",
                     estimate=math.exp(min(log_bytes, 709)), budget=memory_budget)
-    layers.append(_leaf_layer(ops, beliefs, memory, controller, A))
+    layers.append(_leaf_layer(ops, belief_rows, memory, controller, A))
     return SequenceGraph(product, controller, horizon, layers, counts, fingerprint(product, controller, horizon))
 
 

@@ -8,6 +8,12 @@ decision step computes every positive-probability child (action a, observation o
 except at the last decision under observe-last, where the state does not move. At the last decision only three
 numbers per child are needed (Prop. 4): its mass in F_sec, outside F_sec, and in F; they are one matrix product per
 action with precomputed read operators. The engines differ only in how they organise the nodes.
+
+Belief rows are held one of two ways, chosen per batch by :func:`sparse_rows_pay` (a rule measured in
+docs/benchmarks.md, "Sparse beliefs"): dense ``(rows, N)`` float arrays, or canonical CSR arrays
+(``scipy.sparse.csr_array``: sorted column indices, no stored zeros: the stored entries are the support), whose
+bytes and work follow the support of the beliefs, not N. Both give the same numbers up to the order of float sums
+(1e-15); :func:`normalise_rows` and :func:`exact.graph.merge_keys` take either.
 """
 
 from __future__ import annotations
@@ -15,6 +21,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import scipy.sparse as sp
 
 from .errors import InvalidArgument, InvalidModel
 from .policy import FiniteStateController
@@ -22,8 +29,86 @@ from .product import ProductPOMDP
 from .result import TimeConvention, product_convention
 from .validation import real_number, shown
 
-#: Products with at most this many states use dense transition matrices in the engines.
-DENSE_STATES = 1024
+#: :func:`sparse_rows_pay`'s cost model, in units of one stored entry of a CSR row (measured, docs/benchmarks.md,
+#: "Sparse beliefs"): the fixed cost of a CSR row, and the cost of one entry of a dense row.
+SPARSE_ROW_COST = 5.0
+DENSE_ENTRY_COST = 0.3
+#: Batches of fewer than this many dense entries (rows x N) stay dense: a few ms either way, and fewer calls.
+SPARSE_MIN_BATCH = 20_000
+#: Representations of the belief rows an engine may be asked for (``beliefs=``).
+BELIEF_ROWS = ("auto", "dense", "sparse")
+
+
+def sparse_rows_pay(n_states: int, mean_support: float, rows: int) -> bool:
+    """Whether CSR belief rows are faster than dense ones for a batch of ``rows`` rows of ``n_states`` entries with
+    ``mean_support`` positive entries on average: ``rows * n_states >= SPARSE_MIN_BATCH`` and
+    ``SPARSE_ROW_COST + mean_support <= DENSE_ENTRY_COST * n_states``. The cost model fits one layer's work (children,
+    normalisation, merge keys) measured by ``benchmarks/sparse_beliefs.py rule``: the crossover lies at about a
+    fifth of N stored for N = 59 and a third for N >= 1024; sparse rows are 5-38x faster at a fiftieth of N stored,
+    dense ones 4x faster at full rows."""
+    return rows * n_states >= SPARSE_MIN_BATCH and SPARSE_ROW_COST + mean_support <= DENSE_ENTRY_COST * n_states
+
+
+def mean_support(rows) -> float:
+    """The mean number of positive entries per row of a dense or CSR batch of belief rows."""
+    n = rows.shape[0]
+    if n == 0:
+        return 0.0
+    return (rows.nnz if sp.issparse(rows) else np.count_nonzero(rows)) / n
+
+
+def take_rows(rows: sp.csr_array, index: np.ndarray) -> sp.csr_array:
+    """``rows[index]`` of a canonical CSR array, canonical (one vectorised gather; scipy's fancy indexing is
+    slower)."""
+    starts = rows.indptr[index]
+    lengths = rows.indptr[index + 1] - starts
+    indptr = np.zeros(len(index) + 1, dtype=rows.indptr.dtype)
+    np.cumsum(lengths, out=indptr[1:])
+    position = np.arange(indptr[-1], dtype=rows.indptr.dtype) + np.repeat(starts - indptr[:-1], lengths)
+    return _csr(rows.data[position], rows.indices[position], indptr, rows.shape[1])
+
+
+def stack_rows(blocks: list, n_states: int):
+    """The blocks of rows one under the other (all dense, or all CSR); an empty dense batch when there are none."""
+    if not blocks:
+        return np.zeros((0, n_states))
+    if not sp.issparse(blocks[0]):
+        out = np.empty((sum(len(b) for b in blocks), n_states), order="F")  # as the blocks: cheap row sums
+        return np.concatenate(blocks, out=out)
+    offsets = np.cumsum([0] + [b.nnz for b in blocks[:-1]])
+    indptr = np.concatenate([[0]] + [b.indptr[1:] + off for b, off in zip(blocks, offsets)])
+    return _csr(np.concatenate([b.data for b in blocks]), np.concatenate([b.indices for b in blocks]),
+                indptr.astype(np.int64 if indptr[-1] >= 2**31 else np.int32), n_states)
+
+
+def normalise_rows(rows) -> np.ndarray:
+    """Divide each row (dense or CSR) in place by its sum q (b = alpha / q); returns q. Both sum a row's entries
+    one after the other in column order (a dense row's zeros add nothing), so equal rows give equal bits."""
+    if sp.issparse(rows):
+        lengths = np.diff(rows.indptr)
+        q = np.bincount(np.repeat(np.arange(rows.shape[0]), lengths), weights=rows.data, minlength=rows.shape[0])
+        rows.data /= np.repeat(q, lengths)
+    else:
+        q = np.asfortranarray(rows).sum(axis=1)  # along a strided axis numpy adds in order (not pairwise)
+        rows /= q[:, None]
+    return q
+
+
+def as_rows(rows, sparse: bool):
+    """A batch of belief rows in the asked representation (a canonical CSR array when ``sparse``)."""
+    if sparse == sp.issparse(rows):
+        return rows
+    if sparse:
+        out = sp.csr_array(rows)
+        out.eliminate_zeros()
+        return out
+    return rows.toarray()
+
+
+def _csr(data, indices, indptr, n_states: int) -> sp.csr_array:
+    out = sp.csr_array((data, indices, indptr), shape=(len(indptr) - 1, n_states))
+    out.has_sorted_indices = True  # built from sorted rows: spare scipy the check
+    return out
 
 
 def format_log_size(log_size: float) -> str:
@@ -79,9 +164,15 @@ class StepOperators:
     """Operators, masks and action weights of one (product, controller, horizon) under the product's convention.
 
     ``pi[x, i]`` weighs action i in memory x: psi_theta(a_i | x) for the tree engine, which enumerates one theta;
-    1 (or 0 where the action is unavailable) for the compiled graph, whose edges do not depend on theta."""
+    1 (or 0 where the action is unavailable) for the compiled graph, whose edges do not depend on theta.
+    ``beliefs`` (:data:`BELIEF_ROWS`): the representation of the children :meth:`children` builds: ``"auto"``
+    chooses per batch by :func:`sparse_rows_pay` from the parents' support, ``"dense"`` / ``"sparse"`` force one;
+    the methods accept parents in either."""
 
-    def __init__(self, product, controller, pi: np.ndarray, horizon):
+    def __init__(self, product, controller, pi: np.ndarray, horizon, beliefs: str = "auto"):
+        if beliefs not in BELIEF_ROWS:
+            raise InvalidArgument(f"beliefs must be one of {', '.join(map(repr, BELIEF_ROWS))}; got {shown(beliefs)}")
+        self.beliefs = beliefs
         self.convention = TimeConvention(product.convention)
         self.decisions = self.convention.decisions(int(horizon))
         self.act = controller_action_indices(product, controller)
@@ -89,9 +180,20 @@ class StepOperators:
         self.update = controller.memory_update
         self.emission = product.emission  # (A, N, O)
         self.emission_rows = np.ascontiguousarray(product.emission.transpose(0, 2, 1))  # (A, O, N)
-        # Dense operators are several times faster than CSR for small products; large ones stay sparse.
-        self.dense = product.n_states <= DENSE_STATES
-        self.transition = [m.toarray() if self.dense else m.T.tocsr() for m in product.transition]
+        # T^a as canonical CSR, rows = the state left (for CSR belief rows) and its transpose (for dense rows): both
+        # paths then add the same products in the same order (the sources in increasing order), so their
+        # beliefs are equal to the last bit and merge alike (a BLAS product's order differs; merging is
+        # sensitive to it: beliefs of decimal models lie exactly on the merge grid's cell boundaries)
+        self.transition_rows, self.transition = [], []
+        for m in product.transition:
+            m = sp.csr_array(m, copy=True)
+            m.sum_duplicates()
+            m.eliminate_zeros()
+            m.sort_indices()
+            moved = m.T.tocsr()
+            moved.sort_indices()
+            self.transition_rows.append(m)
+            self.transition.append(moved)
         self.N = product.n_states
         self.O = product.n_observations
         # With the read masks m (after the last move under transition-last: T^a m),
@@ -107,9 +209,19 @@ class StepOperators:
         probs = self.pi[memory]  # (n, A_pol)
         return np.stack([(alpha @ self.emission[a]) * probs[:, [i]] for i, a in enumerate(self.act)])
 
+    def sparse_rows(self, alpha) -> bool:
+        """Whether :meth:`children` of the batch ``alpha`` are built as CSR rows (class docstring)."""
+        if self.beliefs != "auto":
+            return self.beliefs == "sparse"
+        rows = alpha.shape[0]
+        return rows * self.N >= SPARSE_MIN_BATCH and sparse_rows_pay(self.N, mean_support(alpha), rows)
+
     def children(self, alpha, memory, t):
         """All positive-probability (action, observation) children of a batch of nodes at step t < last, grouped
-        by action: returns (parent, action, obs, child vectors)."""
+        by action: returns (parent, action, obs, child vectors). ``alpha`` is dense or CSR; the children are CSR
+        when :meth:`sparse_rows` says so (then canonical: sorted indices, no stored zeros), else dense."""
+        sparse = self.sparse_rows(alpha)
+        alpha = as_rows(alpha, sparse)
         probs = self.pi[memory]  # (n, A_pol)
         action, parent, obs = np.nonzero(self.masses(alpha, memory) > 0)  # sorted by action
         moves = self.convention.moves(t, self.decisions)
@@ -120,22 +232,40 @@ class StepOperators:
             if lo == hi:
                 continue
             p, o = parent[lo:hi], obs[lo:hi]
-            block = alpha[p]  # a new array: scaled in place below
-            block *= self.emission_rows[a, o]
-            block *= probs[p, i][:, None]
-            if moves:
-                op = self.transition[a]
-                block = block @ op if self.dense else (op @ block.T).T
-            blocks.append(block)
-        child = np.concatenate(blocks) if blocks else np.zeros((0, self.N))
-        return parent, action, obs, child
+            blocks.append(self._sparse_block(alpha, p, o, i, a, probs, moves) if sparse else
+                          self._dense_block(alpha, p, o, i, a, probs, moves))
+        return parent, action, obs, stack_rows(blocks, self.N)
+
+    def _dense_block(self, alpha, p, o, i, a, probs, moves):
+        block = alpha[p]  # a new array: scaled in place below
+        block *= self.emission_rows[a, o]
+        block *= probs[p, i][:, None]
+        if moves:
+            block = (self.transition[a] @ block.T).T  # (N, n) C-ordered: the block is F-ordered
+        return block
+
+    def _sparse_block(self, alpha, p, o, i, a, probs, moves):
+        """The dense block's numbers on the support: the same products entry by entry, then T^a as CSR."""
+        rows = take_rows(alpha, p)
+        entry_row = np.repeat(np.arange(len(p)), np.diff(rows.indptr))
+        data = rows.data * self.emission[a, rows.indices, o[entry_row]]
+        data *= probs[p, i][entry_row]
+        keep = data > 0  # the emission's zeros (and underflow) leave the support
+        indptr = np.zeros(len(p) + 1, dtype=rows.indptr.dtype)
+        np.cumsum(np.bincount(entry_row[keep], minlength=len(p)), out=indptr[1:])
+        block = _csr(data[keep], rows.indices[keep], indptr, self.N)
+        if moves:
+            block = block @ self.transition_rows[a]
+            block.sort_indices()
+            block.eliminate_zeros()  # products that underflow to 0
+        return block
 
     def leaf_edges(self, alpha, memory):
         """The last decision, for every positive-probability leaf edge (parent, action i, o): its mass in F_sec
         (``positive``), outside it (``negative``), in F (``final``), and ``entropy`` = (positive + negative) *
         H(Z_T | leaf) in nats; masses include psi(a_i | x). Returns a dict of equal-length arrays."""
         probs = self.pi[memory]
-        n = len(alpha)
+        n = alpha.shape[0]
         parts: dict[str, list] = {k: [] for k in ("parent", "action", "obs", "positive", "negative", "final")}
         for i, a in enumerate(self.act):
             split = (alpha @ self.leaf_ops[a]).reshape(n, 3, self.O) * probs[:, i, None, None]
