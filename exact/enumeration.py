@@ -48,8 +48,8 @@ _COUNT_LAYER_LIMIT = 500
 class _Tree(StepOperators):
     """One enumeration: the shared operators plus the accumulators of the depth-first expansion."""
 
-    def __init__(self, product, controller, theta, horizon):
-        super().__init__(product, controller, controller.action_probabilities(theta), horizon)
+    def __init__(self, product, controller, theta, horizon, beliefs="auto"):
+        super().__init__(product, controller, controller.action_probabilities(theta), horizon, beliefs)
         X, A = self.pi.shape
         self.edge_entropy = np.zeros(X * A)
         self.edge_success = np.zeros(X * A)
@@ -136,12 +136,14 @@ def evaluate(
     entropy_unit: str = "bits",
     max_sequences: int | None = DEFAULT_MAX_SEQUENCES,
     gradient: str = "true",
+    beliefs: str = "auto",
 ) -> Evaluation:
     """H(Z_T|Y), P(W_T=1), their gradients and the objective H - alpha P, exactly (see the module docstring).
 
     The time convention is the product's (``product.convention``); ``convention``, if given, is a check only.
     ``max_sequences``: refuse up front (:class:`EnumerationTooLarge`, with the estimate) when the enumeration would
-    visit more sequences; ``None`` lifts the budget.
+    visit more sequences; ``None`` lifts the budget. ``beliefs``: dense or CSR forward vectors
+    (:class:`~exact.operators.StepOperators`; ``"auto"``: the measured rule); the numbers agree to 1e-15.
 
     ``gradient="biased"`` (transition-last only) returns, in place of the true gradients, the exact expectation of
     the authors' sampled estimator (spec DIFF 8): their score for y adds to sum_t grad log psi(a_t|x_t) the score of
@@ -164,7 +166,7 @@ def evaluate(
                 estimate=estimate,
                 budget=max_sequences,
             )
-    tree = _Tree(product, controller, theta, horizon)
+    tree = _Tree(product, controller, theta, horizon, beliefs)
     if gradient == "biased":
         tree.track_final_memory()
     tree.expand(product.initial[None, :].copy(), np.array([controller.initial_memory]), 0)

@@ -74,9 +74,12 @@ _HASH_WEIGHTS_SEED = 20261213
 _PROJECT_FROM_LAYER = 1000
 #: The default memory budget of a compile: this fraction of the memory available when it starts.
 MEMORY_FRACTION = 0.5
-#: Bytes of building one stored entry of a sparse child belief: its value, index, grid and hash terms, and the
-#: products' temporaries (measured by tracemalloc on the real models: benchmarks/sparse_beliefs.py).
-SPARSE_ENTRY_BYTES = 64
+#: Peak bytes of building one child belief (children, normalisation, merge keys; tracemalloc on maze-concise and
+#: a 4,007-state grid): per stored entry of a CSR row (its value, index, grid and hash terms and the products'
+#: temporaries; measured 44-67) and per state of a dense row (the rows, the transposed product, the grid and its
+#: hash; measured 24-30).
+SPARSE_ENTRY_BYTES = 72
+DENSE_STATE_BYTES = 32
 #: Sequence counts are exact in float64 below this; above it they are recounted with Python integers.
 _EXACT_FLOAT_COUNT = 2.0**53
 
@@ -621,9 +624,9 @@ def compile_graph(
     - ``max_nodes``: the nodes over all layers;
     - ``max_memory``: bytes (``"auto"``: :data:`MEMORY_FRACTION` of the memory available at the start): the graph's
       arrays, projected at the bytes per node measured so far, or the peak of building the largest layer (its
-      children's belief rows and their merge grid, at the edges per node measured so far: 2 x states x 8 bytes an
-      edge for dense rows, :data:`SPARSE_ENTRY_BYTES` per stored entry (at the entries per edge measured so far)
-      for sparse ones), whichever is larger.
+      children's belief rows and their merge grid, at the edges per node measured so far: :data:`DENSE_STATE_BYTES`
+      x states an edge for dense rows, :data:`SPARSE_ENTRY_BYTES` per stored entry, at the entries per edge
+      measured so far, for sparse ones), whichever is larger.
 
     ``progress(layer, nodes)`` is called after each layer. ``beliefs``: the representation of the belief rows
     (:class:`~exact.operators.StepOperators`: ``"auto"`` chooses by the measured rule, ``"dense"`` / ``"sparse"``
@@ -682,9 +685,12 @@ def compile_graph(
             project = remaining > 0 and n >= _PROJECT_FROM_LAYER  # as for the nodes: once growth means something
             log_ahead = _log_projection(sizes, remaining) if project else -math.inf
             log_last = _log_projection(sizes, remaining, last=True) if project else math.log(n)
-            # the largest layer's construction: its children's beliefs (and the merge grid, as large)
-            per_edge = (SPARSE_ENTRY_BYTES * child.nnz / max(len(parent), 1) if sp.issparse(child)
-                        else 2 * product.n_states * 8)
+            # the largest layer's construction: its children's beliefs, in the representation used
+            if sp.issparse(child):
+                entries = child.nnz / max(len(parent), 1)
+                per_edge, row = SPARSE_ENTRY_BYTES * entries, f"{entries:.1f} stored entries"
+            else:
+                per_edge, row = DENSE_STATE_BYTES * product.n_states, f"{product.n_states} states"
             log_peak = log_last + math.log(edges_per_node * per_edge + 1)
             log_graph = math.log(graph_bytes + 1) if log_ahead == -math.inf else \
                 math.log(graph_bytes + 1) + math.log1p(math.exp(min(log_ahead + math.log(per_node + 1e-300)
@@ -695,7 +701,7 @@ def compile_graph(
                     f"the sequence graph at horizon {horizon} would need about "
                     f"{_format_bytes(math.exp(min(log_bytes, 709)))} of memory (layer {t + 1} of "
                     f"{ops.decisions - 1} has {n:,} nodes, {_format_bytes(per_node)} stored per node, "
-                    f"{edges_per_node:.1f} edges of {product.n_states} states per node to build), over the memory "
+                    f"{edges_per_node:.1f} edges of {row} per node to build), over the memory "
                     f"budget of {_format_bytes(memory_budget)} (max_memory); use a smaller horizon or memory, the "
                     f"sampled estimators, or raise max_memory (None lifts it)",
                     estimate=math.exp(min(log_bytes, 709)), budget=memory_budget)

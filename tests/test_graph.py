@@ -11,6 +11,7 @@ from fractions import Fraction
 
 import numpy as np
 import pytest
+import scipy.sparse as sp
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -213,8 +214,10 @@ def test_merge_rule_by_hand():
     assert MERGE_TOLERANCE == 1e-12
 
 
-def test_hash_collisions_fall_back_to_exact_comparison(monkeypatch):
-    # With all hash weights equal, permuted rows collide; the verification must catch it and still merge right.
+@pytest.mark.parametrize("rows", [np.array, sp.csr_array], ids=["dense", "csr"])
+def test_hash_collisions_fall_back_to_exact_comparison(monkeypatch, rows):
+    # With all hash weights equal, permuted rows collide; the verification must catch it and still merge right
+    # (for CSR rows also rows of one length with other columns: the last row).
     class Constant:
         def __init__(self, seed):
             pass
@@ -223,9 +226,9 @@ def test_hash_collisions_fall_back_to_exact_comparison(monkeypatch):
             return np.zeros(n)
 
     monkeypatch.setattr(graph_module.np.random, "default_rng", Constant)
-    b = np.array([[0.25, 0.75], [0.75, 0.25], [0.25, 0.75]])
-    node, first = merge_keys(np.zeros(3, dtype=int), b)
-    assert node.tolist() == [0, 1, 0] and first.tolist() == [0, 1]
+    b = rows(np.array([[0.25, 0.75, 0.0], [0.75, 0.25, 0.0], [0.25, 0.75, 0.0], [0.0, 0.25, 0.75]]))
+    node, first = merge_keys(np.zeros(4, dtype=int), b)
+    assert node.tolist() == [0, 1, 0, 2] and first.tolist() == [0, 1, 3]
 
 
 def test_refuses_with_a_projection_and_reports_layers():
