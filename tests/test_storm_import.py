@@ -244,9 +244,8 @@ def test_other_model_types_and_inconsistent_actions_are_refused(tmp_path: Path) 
 
 
 def test_jani_models_are_read_and_non_pomdps_refused(tmp_path: Path) -> None:
-    """Storm 2.0's JANI parser knows no POMDP type (its own exporter writes "undefined" for one, and "pomdp" is
-    "not recognized"), so a JANI file holds an MDP at best: refused naming its type; a "pomdp" file is refused with
-    Storm's message."""
+    """Storm 2.0's JANI parser knows no POMDP type, so a JANI file holds an MDP at best: refused naming its type; a
+    "pomdp" file is refused with Storm's own message."""
     program = stormpy.parse_prism_program(write(tmp_path, PEEK.replace("pomdp\nobservables o endobservables", "mdp")))
     jani, _ = program.to_jani([])
     path = tmp_path / "m.jani"
@@ -254,7 +253,28 @@ def test_jani_models_are_read_and_non_pomdps_refused(tmp_path: Path) -> None:
     with pytest.raises(InvalidModelFile, match="m.jani: the model is a MDP, not a POMDP .*no POMDP type"):
         from_jani(path)
     path.write_text(path.read_text().replace('"type": "mdp"', '"type": "pomdp"').replace('"type":"mdp"', '"type":"pomdp"'))
-    with pytest.raises(InvalidModelFile, match="cannot parse the JANI model: .*Model type pomdp not recognized"):
+    with pytest.raises(InvalidModelFile, match="Storm cannot read a JANI POMDP: its JANI parser knows the model types "
+                                               "lts, dtmc, ctmc, mdp, .* and stops with: .*Model type pomdp not "
+                                               "recognized; write the model in PRISM or DRN"):
+        from_jani(path)
+
+
+def test_storm_cannot_build_a_pomdp_from_jani(tmp_path: Path) -> None:
+    """What from_jani's refusal rests on, shown on Storm itself (if a later Storm can, these fail: implement
+    from_jani): Storm's conversion of the maze POMDP to JANI has no model type ("undefined", written so to the file,
+    which its parser then refuses), and building the converted model in memory fails."""
+    program = stormpy.parse_prism_program(MAZE)
+    assert program.model_type == stormpy.io.PrismModelType.POMDP
+    jani, _ = program.to_jani([])
+    assert jani.model_type.name == "UNDEFINED"
+    with pytest.raises(RuntimeError, match="WrongFormatException: Invalid model type"):
+        stormpy.build_model(jani)
+    path = tmp_path / "maze.jani"
+    stormpy.io.export_jani_to_file(path, jani)
+    assert '"type": "undefined"' in path.read_text()
+    with pytest.raises(RuntimeError, match="InvalidJaniException: Model type undefined not recognized"):
+        stormpy.parse_jani_model(str(path))
+    with pytest.raises(InvalidModelFile, match="Model type undefined not recognized"):
         from_jani(path)
 
 

@@ -1,5 +1,5 @@
 """PRISM and DRN POMDPs through stormpy: :func:`from_prism`, :func:`from_drn` (and :func:`from_jani`, which can only
-refuse: Storm's JANI support has no POMDP type).
+refuse: Storm 2.0 cannot build a POMDP from JANI, docs/real-models.md).
 
 The model is built by Storm (exact arithmetic: ``build_model[stormpy.Rational]``, so PRISM's ``0.1`` is 1/10) with
 choice labels, state valuations and observation valuations, and read into an
@@ -75,14 +75,30 @@ def from_prism(
     return _prism_problem(stormpy, path, program, constants, labels, task, secret, horizon, memory)
 
 
+#: The model types Storm 2.0's JANI parser accepts (storm/storage/jani/ModelType.cpp, ``getModelType``): no POMDP.
+STORM_JANI_TYPES = ("lts", "dtmc", "ctmc", "mdp", "ctmdp", "ma", "ta", "pta", "sta", "ha", "pha", "sha")
+
+
 def from_jani(path: str | Path) -> Problem:
-    """JANI through stormpy: Storm 2.0's JANI support has no POMDP model type (``JaniModelType`` lists LTS, DTMC,
-    CTMC, MDP, ...; its exporter writes "undefined" for a POMDP and its parser rejects "pomdp"), so no JANI file can
-    hold one. The file is parsed (a syntax error is reported as such) and refused with
-    :class:`~exact.errors.InvalidModelFile`, naming its type."""
+    """JANI through stormpy: refused, because Storm 2.0 cannot build a POMDP from JANI (docs/real-models.md, "JANI").
+    Its JANI model types (:data:`STORM_JANI_TYPES`) have no POMDP: a file of type ``"pomdp"`` stops its parser
+    (``InvalidJaniException: Model type pomdp not recognized``), Storm's own conversion of a PRISM POMDP writes type
+    ``"undefined"`` (refused the same way), and building that converted model in memory fails
+    (``WrongFormatException: Invalid model type``). The file is parsed, so a syntax error is reported as such; a
+    parsed model is refused naming its type. Raises :class:`~exact.errors.InvalidModelFile`."""
     stormpy = _stormpy()
+    from stormpy.exceptions import StormError
+
     path = Path(path)
-    model, _ = _storm_call(path, "cannot parse the JANI model", stormpy.parse_jani_model, str(path))
+    try:
+        model, _ = stormpy.parse_jani_model(str(path))
+    except (RuntimeError, OSError, StormError) as err:
+        if "Model type" in str(err) and "not recognized" in str(err):
+            raise InvalidModelFile(
+                f"{path}: Storm cannot read a JANI POMDP: its JANI parser knows the model types "
+                f"{', '.join(STORM_JANI_TYPES)} only, and stops with: {str(err).rstrip('.')}; write the model in "
+                f"PRISM or DRN (from_prism, from_drn)") from err
+        raise InvalidModelFile(f"{path}: cannot parse the JANI model: {err}") from err
     raise InvalidModelFile(f"{path}: the model is a {model.model_type.name}, not a POMDP (Storm's JANI support has "
                            f"no POMDP type; write the model in PRISM or DRN)")
 
@@ -228,4 +244,4 @@ def storm_arrival(model, *, source: str = "<storm model>", expressions: Mapping[
     )
 
 
-__all__: Sequence[str] = ("from_prism", "from_jani", "from_drn", "storm_arrival", "STORM_LABELS")
+__all__: Sequence[str] = ("from_prism", "from_jani", "from_drn", "storm_arrival", "STORM_JANI_TYPES", "STORM_LABELS")
