@@ -48,8 +48,8 @@ _COUNT_LAYER_LIMIT = 500
 class _Tree(StepOperators):
     """One enumeration: the shared operators plus the accumulators of the depth-first expansion."""
 
-    def __init__(self, product, controller, theta, horizon):
-        super().__init__(product, controller, controller.action_probabilities(theta), horizon)
+    def __init__(self, product, controller, theta, horizon, beliefs="auto"):
+        super().__init__(product, controller, controller.action_probabilities(theta), horizon, beliefs)
         X, A = self.pi.shape
         self.edge_entropy = np.zeros(X * A)
         self.edge_success = np.zeros(X * A)
@@ -81,7 +81,7 @@ class _Tree(StepOperators):
     def expand(self, alpha, memory, t):
         """Visit the subtrees of a batch of nodes at step t; return, per node, the sums over its leaves of
         P(y) H(Z|y) and of P(y) P(W|y); accumulate the edge weights of every decision below."""
-        n = len(alpha)
+        n = alpha.shape[0]  # dense or CSR rows (StepOperators.children)
         limit = max(1, BATCH_FLOATS // (self.N * len(self.act) * self.O))
         if n > limit:
             h, w = zip(*(self.expand(alpha[i:i + limit], memory[i:i + limit], t) for i in range(0, n, limit)))
@@ -116,8 +116,8 @@ def estimate_sequences(
         if t == tree.decisions - 1:  # the leaves: count them without building their vectors
             return float(np.count_nonzero(tree.masses(alpha, memory))), True
         parent, action, obs, child = tree.children(alpha, memory, t)
-        sizes.append(len(child))
-        if len(child) > _COUNT_LAYER_LIMIT:
+        sizes.append(child.shape[0])
+        if child.shape[0] > _COUNT_LAYER_LIMIT:
             growth = sizes[-1] / max(sizes[-2], 1)
             log_estimate = math.log(sizes[-1]) + (tree.decisions - 1 - t) * math.log(max(growth, 1e-300))
             return (math.exp(log_estimate) if log_estimate < 709 else math.inf), False  # in logs: never overflows
@@ -136,12 +136,14 @@ def evaluate_tree(
     entropy_unit: str = "bits",
     max_sequences: int | None = DEFAULT_MAX_SEQUENCES,
     gradient: str = "true",
+    beliefs: str = "auto",
 ) -> Evaluation:
     """H(Z_T|Y), P(W_T=1), their gradients and the objective H - alpha P, exactly (see the module docstring).
 
     The time convention is the product's (``product.convention``); ``convention``, if given, is a check only.
     ``max_sequences``: refuse up front (:class:`EnumerationTooLarge`, with the estimate) when the enumeration would
-    visit more sequences; ``None`` lifts the budget.
+    visit more sequences; ``None`` lifts the budget. ``beliefs``: dense or CSR forward vectors
+    (:class:`~exact.operators.StepOperators`; ``"auto"``: the measured rule); the numbers agree to 1e-15.
 
     ``gradient="biased"`` (transition-last only) returns, in place of the true gradients, the exact expectation of
     the authors' sampled estimator (spec DIFF 8): their score for y adds to sum_t grad log psi(a_t|x_t) the score of
@@ -164,7 +166,7 @@ def evaluate_tree(
                 estimate=estimate,
                 budget=max_sequences,
             )
-    tree = _Tree(product, controller, theta, horizon)
+    tree = _Tree(product, controller, theta, horizon, beliefs)
     if gradient == "biased":
         tree.track_final_memory()
     tree.expand(product.initial[None, :].copy(), np.array([controller.initial_memory]), 0)
