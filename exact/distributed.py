@@ -1,9 +1,10 @@
 """The sequence graph sharded over the workers of a Ray cluster: built once, evaluated at any theta.
 
 The graph is :mod:`exact.graph`'s (same nodes, groups, edges, leaf sums, merge rule); only where its arrays live
-changes. Layer t's nodes are partitioned over W workers by a hash of their merge key (memory x, and the belief's
-:func:`~exact.graph.merge_grid`): rows that merge have equal keys, so they always meet on one worker, and merging
-never depends on how the graph was split.
+changes. Layer t's nodes are partitioned over W workers by a hash of their merge key (:func:`owners`: memory x and
+the belief rounded as :func:`~exact.graph.merge_keys` rounds it): rows that merge have equal keys, so they always
+meet on one worker, and merging never depends on how the graph was split. Belief rows travel dense or CSR, as
+:meth:`~exact.operators.StepOperators.children` made them.
 
 Construction, layer by layer (one exchange a layer): each worker expands the nodes it owns
 (:meth:`~exact.operators.StepOperators.children`), merges its own children (:func:`~exact.graph.merge_keys`, which
@@ -53,11 +54,11 @@ import scipy.sparse as sp
 
 from .errors import EnumerationTooLarge, ExactError, InvalidArgument
 from .estimators import SampleBatch, SampledEvaluation, Sampler, sample_streams
-from .graph import (DEFAULT_MAX_NODES, MEMORY_FRACTION, GraphLayer, _count_children, _exact_sum, _format_bytes,
-                    _groups, _index_dtype, _leaf_layer, _log_projection, _node_sums, _structure_weights,
-                    _times_into, _transpose_times, available_memory, fingerprint, merge_digest, merge_grid,
-                    merge_keys)
-from .operators import StepOperators, check_engine_arguments, format_log_size
+from .graph import (DEFAULT_MAX_NODES, MEMORY_FRACTION, MERGE_TOLERANCE, GraphLayer, _count_children, _exact_sum,
+                    _format_bytes, _groups, _index_dtype, _leaf_layer, _log_projection, _node_sums, _times_into,
+                    _transpose_times, available_memory, fingerprint, merge_keys, structure_weights)
+from .operators import (StepOperators, as_rows, check_engine_arguments, format_log_size, normalise_rows, stack_rows,
+                        take_rows)
 from .policy import FiniteStateController
 from .product import ProductPOMDP
 from .result import Evaluation, TimeConvention
@@ -76,13 +77,36 @@ class WorkerLost(ExactError):
         self.layer, self.worker, self.phase = layer, worker, phase
 
 
-def owners(memory: np.ndarray, belief: np.ndarray, workers: int) -> np.ndarray:
-    """The worker owning each row: its :func:`~exact.graph.merge_digest` (exact integer arithmetic, so rows that
-    merge always hash alike, on any machine) modulo ``workers``, from the digest's high bits."""
-    if workers == 1:
-        return np.zeros(len(memory), dtype=np.intp)
-    digest = merge_digest(memory, merge_grid(belief))
+#: Seed of the routing hash's multipliers (fixed: a key's owner never changes).
+_ROUTING_SEED = 20261215
+
+
+def owners(memory: np.ndarray, belief, workers: int) -> np.ndarray:
+    """The worker owning each row (dense or canonical CSR): a hash of its merge key, the key of
+    :func:`~exact.graph.merge_keys` (memory x and grid_j = rint(b_j / MERGE_TOLERANCE) + [b_j > 0]), as
+    sum_j bits(grid_j) c_j + x c modulo 2^64, reduced modulo ``workers``. Integer arithmetic is exact in any order
+    and zero entries add nothing, so rows that merge hash alike in either representation, on any machine."""
+    n = belief.shape[0]
+    if workers == 1 or n == 0:
+        return np.zeros(n, dtype=np.intp)
+    multipliers = np.random.default_rng(_ROUTING_SEED).integers(1, 2**63, size=belief.shape[1] + 1,
+                                                                 dtype=np.uint64) | np.uint64(1)
+    values = belief.data if sp.issparse(belief) else belief
+    grid = np.multiply(values, 1.0 / MERGE_TOLERANCE)
+    np.rint(grid, out=grid)
+    grid += values > 0
+    bits = np.ascontiguousarray(grid).view(np.uint64)  # whole numbers: equal grids, equal bits
+    with np.errstate(over="ignore"):
+        if sp.issparse(belief):
+            digest = np.add.reduceat(bits * multipliers[belief.indices], belief.indptr[:-1].astype(np.intp))
+        else:
+            digest = bits @ multipliers[:-1]
+        digest += memory.astype(np.uint64) * multipliers[-1]
     return ((digest >> np.uint64(32)) % np.uint64(workers)).astype(np.intp)
+
+
+def _nbytes(rows) -> int:
+    return rows.data.nbytes + rows.indices.nbytes + rows.indptr.nbytes if sp.issparse(rows) else rows.nbytes
 
 
 def _per_node(layer: GraphLayer, group_psi: np.ndarray, values: np.ndarray) -> np.ndarray:
@@ -117,7 +141,7 @@ class GraphShard:
                  horizon: int, spill_directory: str | None = None):
         self.index, self.workers = index, workers
         self.controller = controller
-        self.ops = StepOperators(product, controller, _structure_weights(controller), horizon)
+        self.ops = StepOperators(product, controller, structure_weights(controller), horizon)
         self.n_actions = len(controller.actions)
         self.n_keys = controller.n_memory * self.n_actions
         root = index == 0  # layer 0 (the root) lives on worker 0
@@ -156,11 +180,11 @@ class GraphShard:
         (``{"belief", "memory"}``), then a stats dict (rows, bytes sent to others, edges)."""
         ops = self.ops
         parent, action, obs, child = ops.children(self.beliefs, self.memory, t)
-        q = child.sum(axis=1)
-        child /= q[:, None]
+        q = normalise_rows(child)
         child_memory = ops.update[self.memory[parent], obs]
         key, first = merge_keys(child_memory, child)  # local merge: fewer rows to send
-        rows, rows_memory = child[first], child_memory[first]
+        sparse = sp.issparse(child)
+        rows, rows_memory = take_rows(child, first) if sparse else child[first], child_memory[first]
         del child
         owner = owners(rows_memory, rows, self.workers)
         by_owner = np.argsort(owner, kind="stable")
@@ -179,10 +203,10 @@ class GraphShard:
         packages, sent, sent_rows = [], 0, 0
         for d in range(self.workers):
             chosen = by_owner[bounds[d]:bounds[d + 1]]
-            package = {"belief": rows[chosen], "memory": rows_memory[chosen]}
+            package = {"belief": take_rows(rows, chosen) if sparse else rows[chosen], "memory": rows_memory[chosen]}
             packages.append(package)
             if d != self.index:
-                sent += package["belief"].nbytes + package["memory"].nbytes
+                sent += _nbytes(package["belief"]) + package["memory"].nbytes
                 sent_rows += len(chosen)
         self.beliefs = self.memory = None
         return packages + [{"rows": len(first), "edges": len(order), "groups": layer.n_groups, "bytes_sent": sent,
@@ -190,12 +214,14 @@ class GraphShard:
 
     def merge(self, t: int, *packages: dict) -> dict:
         """Merge the rows every worker sent (in worker order) into this worker's part of layer t + 1."""
-        beliefs = np.concatenate([p["belief"] for p in packages])
+        sparse = any(sp.issparse(p["belief"]) for p in packages)  # senders may choose differently: one for all
+        beliefs = stack_rows([as_rows(p["belief"], sparse) for p in packages], self.ops.N)
         memory = np.concatenate([p["memory"] for p in packages])
-        key, first = merge_keys(memory, beliefs)
+        key, first = merge_keys(memory, beliefs)  # the single-process engine's merge rule
         cuts = np.cumsum([0] + [len(p["memory"]) for p in packages])
         self.incoming.append([key[cuts[s]:cuts[s + 1]] for s in range(len(packages))])
-        self.beliefs, self.memory = beliefs[first], memory[first]
+        self.beliefs = take_rows(beliefs, first) if sp.issparse(beliefs) else beliefs[first]
+        self.memory = memory[first]
         return {"nodes": len(first), "received": int(cuts[-1]), "peak_rss": _peak_rss()}
 
     def finish(self) -> dict:
@@ -375,6 +401,10 @@ class RayCluster:
             self._workers += [actor.options(scheduling_strategy=strategy).remote()
                               for _ in range(workers - len(self._workers))]
         return self._workers[:workers]
+
+    def warm_up(self, workers: int) -> None:
+        """Start ``workers`` worker processes now (a timed compile then does not include their start-up)."""
+        self._ray.get([actor.drop.remote(-1) for actor in self._pool(workers)])
 
     def start(self, workers: int, *args) -> list:
         self._graphs += 1
@@ -672,7 +702,7 @@ def compile_distributed_graph(
     if spill_after is not None and (isinstance(spill_after, bool) or not isinstance(spill_after, (int, np.integer))
                                     or spill_after < 0):
         raise InvalidArgument(f"spill_after must be a number of bytes >= 0 or None; got {spill_after!r}")
-    _structure_weights(controller)  # a malformed action mask is refused here, not on a worker
+    structure_weights(controller)  # a malformed action mask is refused here, not on a worker
     shards = cluster.start(W, product, controller, horizon, None if spill_directory is None else str(spill_directory))
     graph = DistributedGraph(cluster, shards, product, controller, horizon, fingerprint(product, controller, horizon))
     try:

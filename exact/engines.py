@@ -3,8 +3,12 @@
 - ``merged`` (default): :func:`exact.graph.compile_graph` then :meth:`~exact.graph.SequenceGraph.evaluate`, the
   graph of merged (memory, belief) nodes; fast. To evaluate one problem at many thetas, compile the graph once
   yourself (the optimizers do).
-- ``tree``: :func:`exact.enumeration.evaluate`, one leaf per observation-action sequence; the simple oracle the
+- ``tree``: :func:`exact.enumeration.evaluate_tree`, one leaf per observation-action sequence; the simple oracle the
   merged engine is tested against (``tests/test_merged.py``).
+- ``distributed``: the merged engine's graph sharded over the workers of a Ray cluster
+  (:mod:`exact.distributed`): a local cluster of ``workers`` processes started and stopped by the call, or the
+  cluster at ``address``. To evaluate at many thetas, compile a
+  :func:`~exact.distributed.compile_distributed_graph` once yourself.
 - ``distributed``: the merged engine's graph sharded over the workers of a Ray cluster
   (:mod:`exact.distributed`): a local cluster of ``workers`` processes started and stopped by the call, or the
   cluster at ``address``. To evaluate at many thetas, compile a
@@ -13,8 +17,8 @@
 Both return the same :class:`~exact.result.Evaluation` (``engine`` says which ran; ``nodes`` is set by the merged
 engine, ``sequences`` by both).
 
-The engines' dense products are small (N x N with N the product's states, at most
-:data:`~exact.operators.DENSE_STATES`): a multi-threaded BLAS only adds overhead to them, and on a busy 2-core
+The engines' dense products are small (batches of belief rows against N x 3O read operators, N the product's
+states; the transitions are CSR): a multi-threaded BLAS only adds overhead to them, and on a busy 2-core
 machine made identical calls several times slower (docs/benchmarks.md). :func:`evaluate` therefore runs them with
 BLAS limited to one thread (threadpoolctl), restoring the caller's setting afterwards.
 """
@@ -27,11 +31,10 @@ from typing import Callable
 import numpy as np
 from threadpoolctl import ThreadpoolController
 
-from .enumeration import DEFAULT_MAX_SEQUENCES
-from .enumeration import evaluate as evaluate_tree
-from .errors import InvalidArgument
+from .enumeration import DEFAULT_MAX_SEQUENCES, evaluate_tree
 from .graph import DEFAULT_MAX_NODES, compile_graph
-from .validation import shown, whole_number
+from .errors import InvalidArgument
+from .validation import choice, shown, whole_number
 from .policy import FiniteStateController
 from .product import ProductPOMDP
 from .result import Evaluation, TimeConvention, product_convention
@@ -69,8 +72,7 @@ def evaluate(
     :class:`~exact.distributed.LayerReport` by the distributed one. ``workers`` or ``address``: the distributed
     engine's cluster (see the module docstring).
     """
-    if engine not in ENGINES:
-        raise InvalidArgument(f"unknown engine {shown(engine)} (known: {', '.join(ENGINES)})")
+    choice(engine, "engine", ENGINES)
     for name, budget in (("max_sequences", max_sequences), ("max_nodes", max_nodes)):
         if budget is not None:
             whole_number(budget, name, least=0)

@@ -16,6 +16,7 @@ import time
 import numpy as np
 import psutil
 import pytest
+import scipy.sparse as sp
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -23,6 +24,7 @@ from exact import compile_graph, evaluate
 from exact.errors import EnumerationTooLarge, InvalidArgument
 from exact.estimators import SAMPLE_CHUNK, estimate
 from exact.examples import load_example
+from exact.graph import merge_keys
 from exact.testing.strategies import evaluation_cases
 
 distributed = pytest.importorskip("exact.distributed")  # the module itself needs no Ray to import
@@ -80,6 +82,29 @@ def test_equals_the_single_process_engine_on_random_models(cluster, data):
         assert graph.sequences(psi) == single.sequences(psi)
     finally:
         graph.close()
+
+
+def test_rows_that_merge_have_one_owner_in_either_representation():
+    # The routing hash against the merge rule itself (exact.graph.merge_keys), on rows with repeats and rows 1e-14
+    # apart (which merge), dense and CSR: every merged group has one owner, the same in both representations.
+    rng = np.random.default_rng(8)
+    rows = rng.random((200, 30))
+    rows[rows < 0.6] = 0.0
+    rows[:, 0] += 0.01
+    rows /= rows.sum(axis=1)[:, None]
+    nudged = rows.copy()
+    nudged[:, 0] += 1e-14 * (rows[:, 0] > 0)
+    batch = np.concatenate([rows, nudged, rows[::-1]])
+    memory = np.concatenate([np.arange(200) % 3, np.arange(200) % 3, (np.arange(200) % 3)[::-1]])
+    node, first = merge_keys(memory, batch)
+    assert 200 <= len(first) < 220  # the copies merge (a nudged entry may cross a rounding boundary: its own node)
+    for workers in (2, 3, 5):
+        dense = distributed.owners(memory, batch, workers)
+        csr = sp.csr_array(batch)
+        csr.eliminate_zeros()
+        assert np.array_equal(distributed.owners(memory, csr, workers), dense)
+        assert all(len(set(dense[node == k])) == 1 for k in range(len(first)))
+        assert len(set(dense.tolist())) == workers  # and the hash spreads them
 
 
 def test_a_deterministic_policy_counts_only_its_sequences(cluster):
