@@ -84,6 +84,14 @@ def test_equals_the_single_process_engine_on_random_models(cluster, data):
         graph.close()
 
 
+def test_the_package_never_imports_ray_by_itself():
+    # The single-process engines need nothing of the extra: importing exact, or even exact.distributed, loads no Ray.
+    code = "import sys, exact, exact.distributed, exact.cli; print('ray' in sys.modules)"
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT,
+                          env=dict(os.environ, PYTHONPATH=ROOT))
+    assert done.stdout.strip() == "False", done.stderr
+
+
 def test_rows_that_merge_have_one_owner_in_either_representation():
     # The routing hash against the merge rule itself (exact.graph.merge_keys), on rows with repeats and rows 1e-14
     # apart (which merge), dense and CSR: every merged group has one owner, the same in both representations.
