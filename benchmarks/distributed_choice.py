@@ -26,12 +26,22 @@ wall times measure them too, CPU times less so.
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import os
+import sys
 import time
 
 import numpy as np
 import psutil
-from sensing_model import sensing_controller, sensing_model  # benchmarks/sensing_model.py
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+# benchmarks/distributed.py would shadow Dask's package `distributed`: this folder leaves the path (also in Dask's
+# worker processes, which import this script again), and benchmarks/sensing_model.py is loaded from its file.
+sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != HERE]
+_spec = importlib.util.spec_from_file_location("sensing_model", os.path.join(HERE, "sensing_model.py"))
+_sensing = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(_sensing)
+sensing_model, sensing_controller = _sensing.sensing_model, _sensing.sensing_controller
 
 from exact import compile_graph, load_example
 from exact.distributed import GraphShard, RayCluster, compile_distributed_graph
