@@ -1,11 +1,14 @@
 """Benchmark of the exact engine on the POMDPs stormpy ships (``stormpy.examples.files``), imported through
 :mod:`exact.formats.storm` with the tasks and secrets of docs/real-models.md.
 
-Run:  python benchmarks/real_models.py [--budget 20] [--max-horizon 30] [--memory 1 2] [--grid 40]
+Run:  OMP_NUM_THREADS=1 python benchmarks/real_models.py [--budget 20] [--max-horizon 30] [--memory 1 2] [--grid 40]
+      [--paynt DIR] [--only NAME ...]
 
 For each model and memory K, T = 1, 2, ... until one evaluation (value and both gradients, merged engine, theta = 0)
-takes longer than ``--budget`` seconds: H(Z_T|Y) in bits, P(W_T = 1), sequences, merged nodes, seconds, and the
-peak memory the evaluation allocates per node (tracemalloc, numpy's allocations included). K = 0 is refused on these
+takes longer than ``--budget`` CPU seconds: H(Z_T|Y) in bits, P(W_T = 1), sequences, merged nodes, CPU seconds
+(time.process_time: the machine is shared), nodes per CPU second, and the peak memory the evaluation allocates per
+node (tracemalloc, numpy's allocations included; tracemalloc slows numpy's allocations down a little).
+``--only`` keeps the models whose names contain one of the given strings. K = 0 is refused on these
 models (their initial state offers only its own action: no action is available after every observation), and says
 so.
 """
@@ -77,12 +80,15 @@ def load_grid(n: int):
 
 def load_paynt(folder: Path) -> dict:
     """The problems of the PAYNT files of :data:`PAYNT` found in ``folder``, by file name."""
-    out = {}
-    for name, options in PAYNT.items():
-        if (folder / name).exists():
-            MODELS[name] = (from_prism, dict(path=folder / name, **options))
-            out[name] = load(name)
-    return out
+    return {name: load(name) for name in register_paynt(folder)}
+
+
+def register_paynt(folder: Path) -> list[str]:
+    """Add the PAYNT files of :data:`PAYNT` found in ``folder`` to MODELS; returns their names."""
+    names = [name for name in PAYNT if (folder / name).exists()]
+    for name in names:
+        MODELS[name] = (from_prism, dict(path=folder / name, **PAYNT[name]))
+    return names
 
 
 def load(name: str):
@@ -96,10 +102,10 @@ def load(name: str):
 def measure(problem, memory: int, horizon: int) -> tuple:
     controller = problem.controller(memory)
     tracemalloc.start()
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     ev = evaluate(problem.product, controller, controller.zero_parameters(), horizon, convention=problem.convention,
                   max_nodes=None)
-    seconds = time.perf_counter() - t0
+    seconds = time.process_time() - t0
     peak = tracemalloc.get_traced_memory()[1]
     tracemalloc.stop()
     return ev, seconds, peak
@@ -111,12 +117,19 @@ def main() -> None:
     parser.add_argument("--max-horizon", type=int, default=30)
     parser.add_argument("--memory", type=int, nargs="+", default=[1, 2])
     parser.add_argument("--grid", type=int, metavar="N", help="also the synthetic N x N grid (GRID)")
+    parser.add_argument("--paynt", type=Path, metavar="DIR", help="also the PAYNT files of PAYNT found in DIR")
+    parser.add_argument("--only", nargs="+", metavar="NAME", help="only the models whose names contain one of these")
     args = parser.parse_args()
     if args.grid:
         register_grid(args.grid)
+    if args.paynt:
+        register_paynt(args.paynt)
+    if args.only:
+        for name in [m for m in MODELS if not any(part in m for part in args.only)]:
+            del MODELS[name]
     print("| model | Storm states | our states | product states | K | T | H (bits) | P(W_T=1) | sequences | nodes "
-          "| seconds | KB/node |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+          "| CPU s | nodes/s | KB/node |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for name in MODELS:
         problem = load(name)
         storm_states = len({s.split("~")[0] for s in problem.model.states})  # the lookahead's s~j are one s
@@ -124,17 +137,18 @@ def main() -> None:
         try:
             problem.controller(0)
         except ExactError:
-            print(f"{sizes} 0 | - | refused: no action is available after every observation | | | | | |")
+            print(f"{sizes} 0 | - | refused: no action is available after every observation | | | | | | |")
         for memory in args.memory:
             for horizon in range(1, args.max_horizon + 1):
                 try:
                     ev, seconds, peak = measure(problem, memory, horizon)
                 except EnumerationTooLarge as err:  # the engine's own budget (e.g. its memory projection)
                     tracemalloc.stop()
-                    print(f"{sizes} {memory} | {horizon} | refused: {err} | | | | | |", flush=True)
+                    print(f"{sizes} {memory} | {horizon} | refused: {err} | | | | | | |", flush=True)
                     break
                 print(f"{sizes} {memory} | {horizon} | {ev.entropy_bits:.6f} | {ev.success_probability:.6f} | "
-                      f"{ev.sequences:.4g} | {ev.nodes} | {seconds:.3g} | {peak / 1024 / max(ev.nodes, 1):.2f} |",
+                      f"{ev.sequences:.4g} | {ev.nodes} | {seconds:.3g} | {ev.nodes / max(seconds, 1e-9):,.0f} | "
+                      f"{peak / 1024 / max(ev.nodes, 1):.2f} |",
                       flush=True)
                 if seconds > args.budget:
                     break
