@@ -13,10 +13,10 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 import stormpy.examples.files as storm_files
-from hypothesis import HealthCheck, given, settings
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from exact.enumeration import evaluate as evaluate_tree
+from exact.enumeration import evaluate_tree
 from exact.errors import EnumerationTooLarge, InvalidArgument
 from exact.examples import load_example
 from exact.formats.storm import from_drn, from_prism
@@ -26,7 +26,6 @@ from exact.policy import last_observations_controller
 from exact.product import ProductPOMDP
 from exact.testing.strategies import evaluation_cases
 
-SETTINGS = dict(deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 POMDPS = Path(storm_files.prism_pomdp_maze).parent
 
 
@@ -48,7 +47,7 @@ def graphs(product, controller, horizon):
     return {b: compile_graph(product, controller, horizon, beliefs=b) for b in ("dense", "sparse", "auto")}
 
 
-@settings(max_examples=100, **SETTINGS)
+@settings(max_examples=100)
 @given(evaluation_cases(max_horizon=5, max_sequences=20_000, max_states=6))
 def test_sparse_and_dense_rows_build_the_same_graph_on_random_models(case):
     product, controller, theta, horizon, _ = case
@@ -117,7 +116,7 @@ def test_the_tree_engine_through_sparse_rows_on_maze_concise():
     np.testing.assert_allclose(sparse.success_gradient, dense.success_gradient, rtol=0, atol=1e-14)
 
 
-@settings(max_examples=50, **SETTINGS)
+@settings(max_examples=50)
 @given(st.integers(1, 40), st.integers(1, 30), st.integers(0, 2**32 - 1))
 def test_merge_keys_on_csr_rows_equal_the_dense_ones(n_states, rows, seed):
     """Random rows with exact copies, near copies (1e-14 apart: merge) and copies with one more entry (do not)."""

@@ -25,19 +25,18 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from exact.enumeration import evaluate
+from exact import evaluate
 from exact.examples import load_example
 from exact.policy import last_observations_controller
 from exact.result import TimeConvention
-from exact.testing.strategies import finite_state_controllers, parameters, product_pomdps
+from exact.testing.strategies import eighths_products, finite_state_controllers, parameters, product_pomdps
 from model_export import build_model, crosscheck, decimal_product, float_tables, pomdp_drn, split_pomdp
 from model_export.prism import action_identifiers
 from model_export.tables import is_exact
-from test_export_chain import EXAMPLES, eighths_products
-from test_storm_export import peek_coin
+from exact.testing.models import peek_coin
 
 OBSERVE_LAST, TRANSITION_LAST = TimeConvention.OBSERVE_LAST, TimeConvention.TRANSITION_LAST
-SETTINGS = dict(deadline=None, derandomize=True)
+EXAMPLES = [(semantics, goals) for semantics in ("paper", "authors-code") for goals in ("overlapping", "disjoint")]
 
 
 def storm_value(result, quantity: str, judge: str):
@@ -77,7 +76,7 @@ def test_example_at_a_random_theta(semantics, goals):
     theta = np.random.default_rng(7).normal(size=controller.parameter_shape)
     result = crosscheck(problem.product, controller, theta, 5, bounds=False)
     assert result.agrees and not result.exact and "theta row 0" in result.exact_skipped
-    ev = evaluate(problem.product, controller, theta, 5)
+    ev = evaluate(problem.product, controller, theta, 5, engine="tree")
     assert result.success_probability == ev.success_probability
     classic_formula = f'P=? [F<={problem.convention.decisions(5)} "final"]'
     classic = [c for c in result.comparisons if c.judge_source.endswith(classic_formula)]
@@ -143,7 +142,7 @@ def split_oracle(product, controller, theta, horizon: int) -> tuple[float, float
 
 def assert_split_preserves(product, controller, theta, horizon: int, convention) -> None:
     """The split oracle's P(v_T in F), P(v_T in F_sec) equal the engine's P(W_T = 1), P(Z_T = 1) within 1e-12."""
-    ev = evaluate(product.with_convention(convention), controller, theta, horizon)
+    ev = evaluate(product.with_convention(convention), controller, theta, horizon, engine="tree")
     assert split_oracle(product, controller, theta, horizon) == pytest.approx(
         (ev.success_probability, ev.secret_probability), abs=1e-12)
 
@@ -157,7 +156,7 @@ def test_the_split_encoding_preserves_the_example_probabilities(semantics):
 
 
 def test_the_split_encoding_preserves_action_dependent_observations():
-    """The peek coin (test_storm_export): only peek shows the coin, so the observations depend on the action, which
+    """The peek coin (exact.testing.models.peek_coin): only peek shows the coin, so the observations depend on the action, which
     the example's do not; a controller with the last observation as memory, its actions in another order than the
     product's, and a seeded random theta."""
     product = peek_coin()
@@ -167,7 +166,7 @@ def test_the_split_encoding_preserves_action_dependent_observations():
         assert_split_preserves(product, controller, theta, horizon, TRANSITION_LAST)
 
 
-@settings(max_examples=25, **SETTINGS)
+@settings(max_examples=25)
 @given(st.data())
 def test_the_split_encoding_preserves_probabilities_on_random_models(data):
     """At least two actions and two observations, so that what a step shows depends on the action taken."""
@@ -179,7 +178,7 @@ def test_the_split_encoding_preserves_probabilities_on_random_models(data):
     assert_split_preserves(product, controller, theta, data.draw(st.integers(1, 3)), convention)
 
 
-@settings(max_examples=25, **SETTINGS)
+@settings(max_examples=25)
 @given(st.data())
 def test_storm_agrees_on_random_models(data):
     """Random products, controllers (memory update arbitrary, actions a subset) and theta: every float comparison
@@ -196,7 +195,7 @@ def test_storm_agrees_on_random_models(data):
     assert result.bounds.fully_observable == pytest.approx(optimum, abs=1e-12)
 
 
-@settings(max_examples=25, **SETTINGS)
+@settings(max_examples=25)
 @given(st.data())
 def test_storm_agrees_exactly_on_rational_models(data):
     """Random models in eighths at theta = 0: the exact comparisons run and Storm's rationals equal the forward
@@ -216,7 +215,7 @@ def test_storm_agrees_exactly_on_rational_models(data):
 def test_a_disagreement_is_reported(monkeypatch):
     """An engine that is off by 1e-9 must be caught (the tolerance is 1e-12)."""
     def shifted(*args, **kwargs):
-        ev = evaluate(*args, **{k: v for k, v in kwargs.items() if k != "engine"})
+        ev = evaluate(*args, **{k: v for k, v in kwargs.items() if k != "engine"}, engine="tree")
         return dataclasses.replace(ev, success_probability=ev.success_probability + 1e-9)
 
     monkeypatch.setattr(importlib.import_module("model_export.checks"), "evaluate", shifted)
