@@ -149,8 +149,8 @@ def storm_problems(args) -> dict:
 def models_table(args) -> None:
     cases = []  # (name, problem, memory, horizons)
     example = load_example("uav-ground-robot")
-    cases += [("uav-ground-robot", example, 2, (8, 10) if args.quick else (8, 10, 12)),
-              ("uav-ground-robot", example, 0, (10,) if args.quick else (10, 14))]
+    cases += [] if args.skip_example else [("uav-ground-robot", example, 2, (8, 10) if args.quick else (8, 10, 12)),
+              ("uav-ground-robot", example, 0, (10,) if args.quick else (10, 12))]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         for name, problem in storm_problems(args).items():
@@ -192,6 +192,7 @@ def mean_graph_support(problem, memory: int, horizon: int) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("what", choices=("rule", "models"))
+    parser.add_argument("--skip-example", action="store_true", help="models: not the paper's example")
     parser.add_argument("--rows", type=int, default=2000)
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--successors", type=int, default=3)
@@ -201,7 +202,8 @@ def main() -> None:
     parser.add_argument("--paynt", metavar="DIR", help="also the PAYNT PRISM files of real_models.PAYNT in DIR")
     parser.add_argument("--quick", action="store_true", help="fewer horizons")
     args = parser.parse_args()
-    args.storm_horizons = {"maze_2.prism": (10, 20), "3x3grid.prism": (10, 20), "maze-concise.prism": (8, 10)}
+    args.storm_horizons = {"maze_2.prism": (10, 20), "3x3grid.prism": (10, 20), "maze-concise.prism": (8, 10),
+                           f"grid{args.grid} (synthetic)": (6, 8), "crypt3.prism": (5, 8)}
     rule_table(args) if args.what == "rule" else models_table(args)
 
 
