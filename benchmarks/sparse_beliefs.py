@@ -29,7 +29,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from exact.examples import load_example
-from exact.graph import _structure_weights, compile_graph, merge_keys
+from exact.graph import structure_weights, compile_graph, merge_keys
 from exact.operators import (DENSE_ENTRY_COST, SPARSE_MIN_BATCH, SPARSE_ROW_COST, StepOperators, normalise_rows,
                              sparse_rows_pay)
 from exact.policy import last_observations_controller
@@ -87,7 +87,7 @@ def rule_table(args) -> None:
     for n_states in args.states:
         product = ring_product(n_states, args.successors)
         controller = last_observations_controller(product.observations, product.actions, 1)
-        weights = _structure_weights(controller)
+        weights = structure_weights(controller)
         dense = StepOperators(product, controller, weights, 3, "dense")
         sparse = StepOperators(product, controller, weights, 3, "sparse")
         memory = np.zeros(args.rows, dtype=np.intp)
@@ -178,7 +178,7 @@ def models_table(args) -> None:
 def mean_graph_support(problem, memory: int, horizon: int) -> float:
     """The mean support of the beliefs of the last built layer (the largest), through the sparse path."""
     controller = problem.controller(memory)
-    ops = StepOperators(problem.product, controller, _structure_weights(controller), horizon, "sparse")
+    ops = StepOperators(problem.product, controller, structure_weights(controller), horizon, "sparse")
     beliefs, mem = sp.csr_array(problem.product.initial[None, :]), np.array([controller.initial_memory])
     for t in range(ops.decisions - 1):
         parent, action, obs, child = ops.children(beliefs, mem, t)

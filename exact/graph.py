@@ -375,7 +375,7 @@ def _format_bytes(size: float) -> str:
     return f"{size:.0f} B"
 
 
-def _structure_weights(controller: FiniteStateController) -> np.ndarray:
+def structure_weights(controller: FiniteStateController) -> np.ndarray:
     """1 where the controller may choose an action, 0 where it declares it unavailable (``action_mask``)."""
     shape = (controller.n_memory, len(controller.actions))
     mask = getattr(controller, "action_mask", None)
@@ -637,7 +637,7 @@ def compile_graph(
                                   or max_nodes < 1):
         raise InvalidArgument(f"max_nodes must be a whole number >= 1 or None; got {max_nodes!r}")
     memory_budget = _memory_budget(max_memory)
-    structure = _structure_weights(controller)
+    structure = structure_weights(controller)
     ops = StepOperators(product, controller, structure, horizon, beliefs)
     A = len(controller.actions)
     belief_rows, memory = product.initial[None, :].copy(), np.array([controller.initial_memory])
@@ -763,4 +763,4 @@ def load_graph(path: str | Path, product: ProductPOMDP, controller: FiniteStateC
 
 
 __all__ = ["DEFAULT_MAX_NODES", "GRAPH_FORMAT", "GraphLayer", "MERGE_TOLERANCE", "SequenceGraph", "compile_graph",
-           "fingerprint", "load_graph", "merge_keys"]
+           "fingerprint", "load_graph", "merge_keys", "structure_weights"]

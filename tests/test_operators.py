@@ -20,7 +20,7 @@ from exact.enumeration import evaluate_tree
 from exact.errors import EnumerationTooLarge, InvalidArgument
 from exact.examples import load_example
 from exact.formats.storm import from_drn, from_prism
-from exact.graph import _structure_weights, compile_graph, merge_keys
+from exact.graph import structure_weights, compile_graph, merge_keys
 from exact.operators import StepOperators, normalise_rows, sparse_rows_pay
 from exact.policy import last_observations_controller
 from exact.product import ProductPOMDP
@@ -190,7 +190,7 @@ def test_the_memory_projection_follows_the_representation():
 def test_children_are_canonical_csr_and_equal_to_the_dense_ones_to_the_bit():
     product = ring_product(300)
     controller = last_observations_controller(product.observations, product.actions, 1)
-    weights = _structure_weights(controller)
+    weights = structure_weights(controller)
     dense, sparse = (StepOperators(product, controller, weights, 6, b) for b in ("dense", "sparse"))
     rows, memory = product.initial[None, :].copy(), np.array([controller.initial_memory])
     for t in range(4):
