@@ -12,8 +12,9 @@ action with precomputed read operators. The engines differ only in how they orga
 Belief rows are held one of two ways, chosen per batch by :func:`sparse_rows_pay` (a rule measured in
 docs/benchmarks.md, "Sparse beliefs"): dense ``(rows, N)`` float arrays, or canonical CSR arrays
 (``scipy.sparse.csr_array``: sorted column indices, no stored zeros: the stored entries are the support), whose
-bytes and work follow the support of the beliefs, not N. Both give the same numbers up to the order of float sums
-(1e-15); :func:`normalise_rows` and :func:`exact.graph.merge_keys` take either.
+bytes and work follow the support of the beliefs, not N. Both add the same products in the same order, so their
+children and normalised beliefs are equal to the last bit (and merge alike); the leaf reads agree to 1e-15.
+:func:`normalise_rows` and :func:`exact.graph.merge_keys` take either.
 """
 
 from __future__ import annotations
@@ -73,8 +74,7 @@ def stack_rows(blocks: list, n_states: int):
     if not blocks:
         return np.zeros((0, n_states))
     if not sp.issparse(blocks[0]):
-        out = np.empty((sum(len(b) for b in blocks), n_states), order="F")  # as the blocks: cheap row sums
-        return np.concatenate(blocks, out=out)
+        return np.concatenate(blocks)
     offsets = np.cumsum([0] + [b.nnz for b in blocks[:-1]])
     indptr = np.concatenate([[0]] + [b.indptr[1:] + off for b, off in zip(blocks, offsets)])
     return _csr(np.concatenate([b.data for b in blocks]), np.concatenate([b.indices for b in blocks]),
@@ -89,7 +89,7 @@ def normalise_rows(rows) -> np.ndarray:
         q = np.bincount(np.repeat(np.arange(rows.shape[0]), lengths), weights=rows.data, minlength=rows.shape[0])
         rows.data /= np.repeat(q, lengths)
     else:
-        q = np.asfortranarray(rows).sum(axis=1)  # along a strided axis numpy adds in order (not pairwise)
+        q = np.cumsum(rows, axis=1)[:, -1]  # in column order (a sum may add pairwise); q of an empty row: 0
         rows /= q[:, None]
     return q
 

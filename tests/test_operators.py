@@ -211,3 +211,16 @@ def test_unknown_belief_representations_are_refused():
     with pytest.raises(InvalidArgument, match="beliefs must be one of 'auto', 'dense', 'sparse'; got 'csr'"):
         compile_graph(problem.product, problem.controller(0), 3, beliefs="csr")
 
+
+
+@pytest.mark.parametrize("rows", [1, 2, 5])
+def test_row_sums_are_the_same_bits_for_dense_and_csr_rows(rows):
+    """Regression: numpy sums one-row batches pairwise (an F-ordered batch of several rows in column order), so a
+    single dense child's q differed from its CSR twin in the last bit; both now add in column order."""
+    rng = np.random.default_rng(rows)
+    for n_states in (9, 59, 300):
+        b = rng.random((rows, n_states)) * (rng.random((rows, n_states)) < 0.5) + np.eye(rows, n_states)
+        for dense in (b.copy(), np.asfortranarray(b)):
+            csr = sp.csr_array(b)
+            np.testing.assert_array_equal(normalise_rows(dense), normalise_rows(csr))
+            np.testing.assert_array_equal(dense, csr.toarray())
