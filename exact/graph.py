@@ -113,8 +113,8 @@ def _row_hash(grid: np.ndarray, weights: np.ndarray, chunk: int = 4096) -> np.nd
     are in the batch (BLAS's ``grid @ weights`` does not guarantee that: it missed merges); in chunks of rows, so
     the temporary stays small."""
     out = np.empty(len(grid))
-    for lo in range(0, len(grid), chunk):
-        out[lo:lo + chunk] = (grid[lo:lo + chunk] * weights).sum(axis=1)
+    for lo in range(0, len(grid), chunk):  # C order: numpy then sums every row alike (F order: not a lone row)
+        out[lo:lo + chunk] = (np.ascontiguousarray(grid[lo:lo + chunk]) * weights).sum(axis=1)
     return out
 
 

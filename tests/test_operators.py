@@ -146,9 +146,19 @@ def test_equal_rows_merge_wherever_they_are_in_the_batch(batch_rows, n_states):
     row = rng.random(n_states)
     row /= row.sum()
     belief = np.vstack([rng.random((3, n_states)), np.tile(row, (batch_rows, 1))])
-    for rows in (belief, sp.csr_array(belief)):
+    for rows in (belief, np.asfortranarray(belief), sp.csr_array(belief)):
         node, first = merge_keys(np.zeros(len(belief), dtype=int), rows)
         assert len(first) == 4 and set(node[3:].tolist()) == {3}
+
+
+@pytest.mark.parametrize("order", ["C", "F"])
+def test_equal_rows_merge_across_the_hash_chunks(order):
+    """Regression: the hash sums rows in chunks of 4,096; an F-ordered batch summed a lone row of its last chunk
+    pairwise and the others in column order, so 4,097 equal rows made 2 nodes."""
+    row = np.random.default_rng(0).random(59)
+    belief = np.asarray(np.tile(row / row.sum(), (4097, 1)), order=order)
+    node, first = merge_keys(np.zeros(4097, dtype=int), belief)
+    assert len(first) == 1 and not node.any()
 
 
 def ring_product(n_states: int) -> ProductPOMDP:
