@@ -218,7 +218,8 @@ class StepOperators:
     def children(self, alpha, memory, t):
         """All positive-probability (action, observation) children of a batch of nodes at step t < last, grouped
         by action: returns (parent, action, obs, child vectors). ``alpha`` is dense or CSR; the children are CSR
-        when :meth:`sparse_rows` says so (then canonical: sorted indices, no stored zeros), else dense."""
+        when :meth:`sparse_rows` says so (then canonical: sorted indices, no stored zeros), else dense: normalise
+        them with :func:`normalise_rows`, gather rows with :func:`take_rows` (CSR) or indexing (dense)."""
         sparse = self.sparse_rows(alpha)
         alpha = as_rows(alpha, sparse)
         probs = self.pi[memory]  # (n, A_pol)
