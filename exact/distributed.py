@@ -303,8 +303,9 @@ class GraphShard:
 
     def leaf(self, flat_psi: np.ndarray, gradient: str, *pieces: np.ndarray) -> list:
         """The last layer: per sender s, the values-to-go V of the rows s sent here (``(rows, 2)``: H and W), then
-        None (or, when the last layer is the first, this worker's sums: ``{"totals": (H nats, P(W), P(Z), sum P(y)), "entropy", "success" (gradient tables by
-        group key), "biased_entropy", "biased_success" (with ``gradient="biased"``)}``)."""
+        None; when the last layer is the first, W Nones and this worker's sums: ``{"totals": (H nats, P(W), P(Z),
+        sum P(y)), "entropy", "success" (gradient tables by group key), "biased_entropy", "biased_success" (with
+        ``gradient="biased"``)}`` (otherwise :meth:`backward` at layer 0 returns them)."""
         t = len(self.layers) - 1
         layer = self.layers[t]
         p = flat_psi[layer.group_key]

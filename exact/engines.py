@@ -39,7 +39,9 @@ from .policy import FiniteStateController
 from .product import ProductPOMDP
 from .result import Evaluation, TimeConvention, product_convention
 
-ENGINES = ("merged", "tree", "distributed")
+#: The engines that run in this process (what the optimizers accept).
+SINGLE_PROCESS_ENGINES = ("merged", "tree")
+ENGINES = SINGLE_PROCESS_ENGINES + ("distributed",)
 DEFAULT_ENGINE = "merged"
 
 

@@ -37,7 +37,7 @@ from typing import Callable
 import numpy as np
 from scipy.optimize import NonlinearConstraint, OptimizeResult, minimize
 
-from .engines import DEFAULT_ENGINE, ENGINES, single_blas_thread
+from .engines import DEFAULT_ENGINE, SINGLE_PROCESS_ENGINES, single_blas_thread
 from .enumeration import DEFAULT_MAX_SEQUENCES, evaluate_tree
 from .errors import InvalidArgument
 from .estimators import SampledEvaluation, Sampler, generator
@@ -144,10 +144,10 @@ class ExactObjective:
     def __init__(self, product: ProductPOMDP, controller: FiniteStateController, horizon: int, *, engine: str,
                  max_nodes: int | None, max_sequences: int | None, alpha: float, entropy_unit: str, gradient: str,
                  graph: SequenceGraph | None = None, max_memory: int | str | None = "auto"):
-        choice(engine, "engine", ENGINES)
         if engine == "distributed":
             raise InvalidArgument("the optimizers run on the merged or tree engine; for the distributed engine, "
                                   "compile an exact.distributed.compile_distributed_graph and evaluate it")
+        choice(engine, "engine", SINGLE_PROCESS_ENGINES)
         self.product, self.controller, self.horizon, self.engine = product, controller, horizon, engine
         self.objective = dict(alpha=alpha, entropy_unit=entropy_unit, gradient=gradient)
         self.graph: SequenceGraph | None = None

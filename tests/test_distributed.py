@@ -254,3 +254,14 @@ def test_an_interrupted_command_leaves_no_process_behind(tmp_path):
         time.sleep(0.5)
     assert not alive, [(p.pid, p.name()) for p in alive]
     assert len(seen) >= 3  # the cluster's daemons and the two workers were there
+
+
+def test_command_line_misuse_is_refused_by_name(capsys):
+    from exact.cli import main
+
+    assert main(["evaluate", "--workers", "2", "--horizon", "2"]) == 2
+    assert "--workers goes with --engine distributed" in capsys.readouterr().err
+    assert main(["evaluate", "--engine", "distributed", "--horizon", "2"]) == 2
+    assert "needs one of --workers N (a local cluster) or --address HOST:PORT" in capsys.readouterr().err
+    assert main(["optimize", "--engine", "distributed", "--horizon", "2"]) == 2  # not the tree engine in its place
+    assert "the optimizers run on the merged or tree engine" in capsys.readouterr().err
