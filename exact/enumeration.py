@@ -54,6 +54,7 @@ class _Tree(StepOperators):
         self.edge_entropy = np.zeros(X * A)
         self.edge_success = np.zeros(X * A)
         self.entropy = self.success = self.secret_mass = self.total = 0.0
+        self.class_mass = np.zeros(self.classes)
         self.sequences = 0
         self.final_memory_entropy = self.final_memory_success = None
 
@@ -68,8 +69,9 @@ class _Tree(StepOperators):
         h, w = leaf["entropy"], leaf["final"]
         self.entropy += h.sum()
         self.success += w.sum()
-        self.secret_mass += leaf["positive"].sum()
-        self.total += (leaf["positive"] + leaf["negative"]).sum()
+        self.secret_mass += leaf["classes"][:, 0].sum()
+        self.class_mass += leaf["classes"].sum(axis=0)
+        self.total += leaf["total"].sum()
         self.sequences += len(h)
         if self.final_memory_entropy is not None:  # the authors' spurious term needs x_T, see evaluate()
             x_last = self.update[memory[leaf["parent"]], leaf["obs"]]
@@ -188,4 +190,6 @@ def evaluate(
         alpha=float(alpha),
         entropy_unit=entropy_unit,
         engine="tree",
+        class_probabilities=tuple(tree.class_mass.tolist()),
+        class_names=product.secret_classes.names,
     )

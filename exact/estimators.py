@@ -35,7 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from .operators import binary_entropy_nats, controller_action_indices
+from .operators import categorical_entropy_nats, controller_action_indices
 from .errors import InvalidArgument, InvalidModel
 from .policy import FiniteStateController, SoftmaxController
 from .product import ProductPOMDP
@@ -102,8 +102,10 @@ class SampleBatch:
 
     ``states[k, t]`` = v_t (t = 0..T); ``actions[k, t]`` = a_t as an index into ``controller.actions``;
     ``observations[k, t]`` = o_t (t < D); ``memory[k, t]`` = x_t (t = 0..D; x_D is the memory after the last
-    observation); ``secret_posterior[k]`` = P(Z_T = 1 | y_k) and ``success_posterior[k]`` = P(W_T = 1 | y_k) from
-    the batched forward vectors; ``secret[k]`` = Z_T and ``success[k]`` = W_T on the sampled v_T;
+    observation); ``class_posterior[k, c]`` = P(C = c | y_k) for the secret's classes (:mod:`exact.secret`),
+    ``secret_posterior[k]`` = its class 0 (P(Z_T = 1 | y_k) for the bit) and ``success_posterior[k]`` = P(W_T = 1 |
+    y_k), from the batched forward vectors; ``secret_class[k]`` = C, ``secret[k]`` = 1[C = class 0] = Z_T and
+    ``success[k]`` = W_T on the sampled v_T;
     ``log_probability[k]`` = log P_theta(y_k) = sum_t log psi(a_t | x_t) + log P(o_t | o_{0:t-1}, a_{0:t}).
     """
 
@@ -111,8 +113,10 @@ class SampleBatch:
     actions: np.ndarray
     observations: np.ndarray
     memory: np.ndarray
+    class_posterior: np.ndarray
     secret_posterior: np.ndarray
     success_posterior: np.ndarray
+    secret_class: np.ndarray
     secret: np.ndarray
     success: np.ndarray
     log_probability: np.ndarray
@@ -125,8 +129,8 @@ class SampleBatch:
 
     @property
     def entropy_nats(self) -> np.ndarray:
-        """h(z_k) = H(Z_T | Y = y_k) in nats, per sample."""
-        return binary_entropy_nats(self.secret_posterior, 1.0 - self.secret_posterior)
+        """H(C | Y = y_k) in nats, per sample (h(z_k) for the bit)."""
+        return categorical_entropy_nats(self.class_posterior)
 
 
 class Sampler:
@@ -203,11 +207,15 @@ class Sampler:
                 v = self.transition.draw(a * N + v, rng.random(M))
                 alpha = self._move_forward(alpha, i)
         states[:, T], memory[:, D] = v, x
-        secret, not_secret = alpha[:, self.product.secret].sum(axis=1), alpha[:, ~self.product.secret].sum(axis=1)
-        final, total = alpha[:, self.product.final].sum(axis=1), secret + not_secret
+        partition = self.product.secret_classes
+        masses = np.column_stack([alpha[:, mask].sum(axis=1) for mask in partition.masks()])
+        final, total = alpha[:, self.product.final].sum(axis=1), masses.sum(axis=1)
+        posterior = masses / total[:, None]
+        if partition.k == 2:  # (z, 1 - z): the binary estimator's roundings
+            posterior[:, 1] = 1.0 - posterior[:, 0]
         return dict(
-            states=states, actions=actions, observations=observations, memory=memory,
-            secret_posterior=secret / total, success_posterior=final / total,
+            states=states, actions=actions, observations=observations, memory=memory, class_posterior=posterior,
+            secret_posterior=posterior[:, 0], success_posterior=final / total, secret_class=partition.class_of[v],
             secret=self.product.secret[v], success=self.product.final[v], log_probability=log_probability,
         )
 
@@ -263,6 +271,7 @@ class Sampler:
         w = batch.success_posterior if success_estimator == "posterior" else batch.success.astype(float)
         objective_values = (h if entropy_unit == "nats" else h / math.log(2.0)) - alpha * w
         entropy, success, secret = (mean_estimate(f) for f in (h, w, batch.secret_posterior))
+        classes = [mean_estimate(f) for f in batch.class_posterior.T]
         grad_h, grad_w, grad_objective = (
             _score_function(scores, squared, f, shape, baseline) for f in (h, w, objective_values)
         )
@@ -275,6 +284,8 @@ class Sampler:
             objective_gradient_se=grad_objective.standard_error, samples=batch.samples, horizon=self.horizon,
             convention=self.convention, alpha=float(alpha), entropy_unit=entropy_unit, gradient=gradient,
             baseline=baseline, success_estimator=success_estimator,
+            class_names=self.product.secret_classes.names, class_probabilities=tuple(c.value for c in classes),
+            class_probabilities_se=tuple(c.standard_error for c in classes),
         )
 
 
@@ -369,7 +380,8 @@ class SampledEvaluation:
     The fields without ``_se`` have the meaning (and units) of the same fields of :class:`~exact.result.Evaluation`;
     each ``<field>_se`` is the standard error of ``<field>``. ``objective_se`` and ``objective_gradient_se`` are in
     ``entropy_unit``. ``samples`` = M; ``gradient`` ('true' or 'biased'), ``baseline`` (None or 'leave-one-out') and
-    ``success_estimator`` ('posterior' or 'indicator') say which estimators were used.
+    ``success_estimator`` ('posterior' or 'indicator') say which estimators were used; ``class_probabilities``
+    (P(C = c), Rao-Blackwellised) and ``class_probabilities_se`` are per class of ``class_names``.
     """
 
     entropy_nats: float
@@ -393,6 +405,9 @@ class SampledEvaluation:
     gradient: str = "true"
     baseline: str | None = None
     success_estimator: str = "posterior"
+    class_names: tuple[str, ...] = ()
+    class_probabilities: tuple[float, ...] = ()
+    class_probabilities_se: tuple[float, ...] = ()
 
     # The derived quantities are Evaluation's own definitions (units, objective H - alpha P of eq. 4).
     entropy_bits = Evaluation.entropy_bits
@@ -413,6 +428,8 @@ class SampledEvaluation:
         for name in _DICT_KEYS:
             value = getattr(self, name)
             out[name] = value.tolist() if isinstance(value, np.ndarray) else getattr(value, "value", value)
+        out["class_probabilities"] = dict(zip(self.class_names, self.class_probabilities))
+        out["class_probabilities_se"] = dict(zip(self.class_names, self.class_probabilities_se))
         return out
 
 

@@ -14,7 +14,8 @@ entry (g, c) is q of the edge from group g to child c (several observations may 
 entry each, summed by every product), and ``edge_observation`` the observation of each stored entry (aligned with
 ``transition.data``), so that a deterministic policy on the graph can name the child each observation leads to.
 The last decision stores, per group, the four sums over its observations o of, per unit mass of the parent:
-q H(Z_T | leaf) in nats, P(W_T = 1, o), P(Z_T = 1, o) and q (Prop. 4); and, for the authors' biased
+q H(C | leaf) in nats (the categorical entropy of the secret's classes, :mod:`exact.secret`; H(Z_T | leaf) for the
+bit), P(W_T = 1, o), P(Z_T = 1, o) (class 0) and q (Prop. 4), the k sums of P(C = c, o); and, for the authors' biased
 estimator (transition-last), the same H and W sums split by the memory x_T after the last observation.
 
 Evaluation at theta (:meth:`SequenceGraph.evaluate`): with p_g = psi(a_g | x_g),
@@ -108,7 +109,8 @@ class GraphLayer:
     non-last decision; for the last, ``leaf[g]`` = (q H nats,
     P(W_T=1, o), P(Z_T=1, o), q) summed over o, ``leaf_sequences[g]`` = the number of observations o with q > 0,
     and, when the biased estimator is possible, ``leaf_memory_entropy`` / ``leaf_memory_success`` (groups x memory
-    states: the H and W sums split by x_T)."""
+    states: the H and W sums split by x_T); ``leaf_classes[g, c]`` = P(C = c, o) summed over o, per unit mass of the
+    parent, for the secret's k classes (absent from graphs saved before secrets had classes: binary ones)."""
 
     memory: np.ndarray
     group_node: np.ndarray
@@ -120,6 +122,7 @@ class GraphLayer:
     leaf_sequences: np.ndarray | None = None
     leaf_memory_entropy: sp.csr_array | None = None
     leaf_memory_success: sp.csr_array | None = None
+    leaf_classes: np.ndarray | None = None
 
     @property
     def n_nodes(self) -> int:
@@ -163,7 +166,7 @@ class GraphLayer:
             if matrix is not None:
                 out.update({f"{name}.data": matrix.data, f"{name}.indices": matrix.indices,
                             f"{name}.indptr": matrix.indptr, f"{name}.shape": np.array(matrix.shape)})
-        for name in ("edge_observation", "leaf", "leaf_sequences"):
+        for name in ("edge_observation", "leaf", "leaf_sequences", "leaf_classes"):
             if getattr(self, name) is not None:
                 out[name] = getattr(self, name)
         return out
@@ -175,7 +178,7 @@ class GraphLayer:
             if f"{name}.data" in arrays:
                 fields[name] = sp.csr_array((arrays[f"{name}.data"], arrays[f"{name}.indices"],
                                              arrays[f"{name}.indptr"]), shape=tuple(arrays[f"{name}.shape"]))
-        for name in ("edge_observation", "leaf", "leaf_sequences"):
+        for name in ("edge_observation", "leaf", "leaf_sequences", "leaf_classes"):
             if name in arrays:
                 fields[name] = arrays[name]
         return cls(**fields)
@@ -338,7 +341,9 @@ def fingerprint(product: ProductPOMDP, controller: FiniteStateController, horizo
     mask = getattr(controller, "action_mask", None)
     return {
         "product": _hash(list(product.states), list(product.actions), list(product.observations), *tables,
-                         product.emission, product.initial, product.final, product.secret),
+                         product.emission, product.initial, product.final, product.secret,
+                         *(() if product.partition is None else (list(product.partition.names),
+                                                                 product.partition.class_of))),
         "controller memory": _hash(list(controller.actions), np.asarray(controller.memory_update, dtype=np.int64),
                                    int(controller.initial_memory),
                                    None if mask is None else np.asarray(mask, dtype=bool)),
@@ -420,6 +425,7 @@ class SequenceGraph:
         p = flat[last.group_key]
         m = last.node_values(mass) * p
         entropy, success, secret, total = (m @ last.leaf).tolist()
+        classes = (m @ last.leaf_classes).tolist() if last.leaf_classes is not None else [secret, total - secret]
         values = last.leaf[:, :2]  # per group: (q H, W) per unit mass of the group
         edge_entropy = np.bincount(last.group_key, weights=m * values[:, 0], minlength=K)
         edge_success = np.bincount(last.group_key, weights=m * values[:, 1], minlength=K)
@@ -447,7 +453,8 @@ class SequenceGraph:
             entropy_gradient_nats=entropy_gradient, success_gradient=success_gradient,
             sequences=self.sequences(psi), total_probability=total, horizon=self.horizon,
             convention=self.convention, alpha=float(alpha), entropy_unit=entropy_unit, engine="merged",
-            gradient=gradient, nodes=self.nodes,
+            gradient=gradient, nodes=self.nodes, class_probabilities=tuple(classes),
+            class_names=self.product.secret_classes.names,
         )
 
     def sequences(self, psi: np.ndarray | None = None) -> int:
@@ -606,12 +613,13 @@ def _leaf_layer(ops: StepOperators, beliefs: np.ndarray, memory: np.ndarray, con
     leaf = ops.leaf_edges(beliefs, memory)
     order, group, starts, group_node, group_key, group_start = _groups(leaf["parent"], leaf["action"], memory,
                                                                          len(memory), A)
-    columns = np.column_stack([leaf["entropy"], leaf["final"], leaf["positive"],
-                               leaf["positive"] + leaf["negative"]])[order]
+    columns = np.column_stack([leaf["entropy"], leaf["final"], leaf["classes"][:, 0], leaf["total"]])[order]
     values = np.add.reduceat(columns, starts, axis=0)
+    leaf_classes = np.add.reduceat(leaf["classes"][order], starts, axis=0)
     leaf_sequences = np.diff(np.append(starts, len(order))).astype(np.int64)
     fields = dict(memory=memory.astype(_index_dtype(controller.n_memory)), group_node=group_node,
-                  group_key=group_key, group_start=group_start, leaf=values, leaf_sequences=leaf_sequences)
+                  group_key=group_key, group_start=group_start, leaf=values, leaf_sequences=leaf_sequences,
+                  leaf_classes=leaf_classes)
     if ops.convention is TimeConvention.TRANSITION_LAST:  # the authors' biased estimator needs x_T per leaf
         x_last = ops.update[memory[leaf["parent"]], leaf["obs"]][order]
         shape = (len(starts), controller.n_memory)

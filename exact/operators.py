@@ -5,9 +5,10 @@ decision step computes every positive-probability child (action a, observation o
 
     child = psi(a | x) * (alpha * E(o | ., a)) @ T^a        (= psi(a|x) A_{o|a} alpha, Prop. 1)
 
-except at the last decision under observe-last, where the state does not move. At the last decision only three
-numbers per child are needed (Prop. 4): its mass in F_sec, outside F_sec, and in F; they are one matrix product per
-action with precomputed read operators. The engines differ only in how they organise the nodes.
+except at the last decision under observe-last, where the state does not move. At the last decision only k + 1
+numbers per child are needed (Prop. 4): its mass in each of the secret's k classes (F_sec and its complement for
+the paper's bit; :mod:`exact.secret`) and in F; they are one matrix product per action with precomputed read
+operators. The engines differ only in how they organise the nodes.
 """
 
 from __future__ import annotations
@@ -31,13 +32,14 @@ def format_log_size(log_size: float) -> str:
     return f"{math.exp(log_size):.3g}" if log_size < 700 else f"10^{log_size / math.log(10):.1f}"
 
 
-def binary_entropy_nats(positive: np.ndarray, negative: np.ndarray) -> np.ndarray:
-    """H = -z log z - (1-z) log(1-z) with z = positive / (positive + negative), 0 log 0 = 0, in nats."""
-    total = positive + negative
+def categorical_entropy_nats(masses: np.ndarray) -> np.ndarray:
+    """H = -sum_c p_c log p_c with p_c = masses[:, c] / sum_c masses[:, c], 0 log 0 = 0, in nats, one value per row.
+    For two classes (z, 1 - z) this is the binary entropy -z log z - (1-z) log(1-z), with the same roundings."""
+    total = masses.sum(axis=1)
     with np.errstate(divide="ignore", invalid="ignore"):
-        z, nz = positive / total, negative / total
-        h = -np.where(z > 0, z * np.log(z), 0.0) - np.where(nz > 0, nz * np.log(nz), 0.0)
-    return h
+        p = masses / total[:, None]
+        terms = np.where(p > 0, p * np.log(p), 0.0)
+    return -terms.sum(axis=1)
 
 
 def controller_action_indices(product: ProductPOMDP, controller: FiniteStateController) -> np.ndarray:
@@ -94,9 +96,10 @@ class StepOperators:
         self.transition = [m.toarray() if self.dense else m.T.tocsr() for m in product.transition]
         self.N = product.n_states
         self.O = product.n_observations
-        # With the read masks m (after the last move under transition-last: T^a m),
-        # leaf_ops[a][:, k*O + o] = E(o|v,a) m_k(v) for m_0 = F_sec, m_1 = not F_sec, m_2 = F.
-        masks = np.stack([product.secret, ~product.secret, product.final]).astype(float)  # (3, N)
+        # With the read masks m (after the last move under transition-last: T^a m), leaf_ops[a][:, j*O + o] =
+        # E(o|v,a) m_j(v) for m_c = the secret's class c (c < k; F_sec and not F_sec for the bit), m_k = F.
+        self.classes = product.secret_classes.k
+        masks = np.concatenate([product.secret_classes.masks(), product.final[None, :]]).astype(float)  # (k+1, N)
         self.leaf_ops = {}
         for a in self.act:
             read = masks if self.convention is TimeConvention.OBSERVE_LAST else (product.transition[a] @ masks.T).T
@@ -131,19 +134,21 @@ class StepOperators:
         return parent, action, obs, child
 
     def leaf_edges(self, alpha, memory):
-        """The last decision, for every positive-probability leaf edge (parent, action i, o): its mass in F_sec
-        (``positive``), outside it (``negative``), in F (``final``), and ``entropy`` = (positive + negative) *
-        H(Z_T | leaf) in nats; masses include psi(a_i | x). Returns a dict of equal-length arrays."""
+        """The last decision, for every positive-probability leaf edge (parent, action i, o): its mass in each
+        secret class (``classes``, edges x k; class 0 is F_sec for the bit), in all of them (``total``), in F
+        (``final``), and ``entropy`` = total * H(C | leaf) in nats; masses include psi(a_i | x). Returns a dict of
+        arrays with one row per edge."""
         probs = self.pi[memory]
-        n = len(alpha)
-        parts: dict[str, list] = {k: [] for k in ("parent", "action", "obs", "positive", "negative", "final")}
+        n, k = len(alpha), self.classes
+        parts: dict[str, list] = {key: [] for key in ("parent", "action", "obs", "classes", "total", "final")}
         for i, a in enumerate(self.act):
-            split = (alpha @ self.leaf_ops[a]).reshape(n, 3, self.O) * probs[:, i, None, None]
-            positive, negative, final = split[:, 0], split[:, 1], split[:, 2]
-            p, o = np.nonzero(positive + negative > 0)
-            for key, value in (("parent", p), ("action", np.full(len(p), i)), ("obs", o), ("positive", positive[p, o]),
-                               ("negative", negative[p, o]), ("final", final[p, o])):
+            split = (alpha @ self.leaf_ops[a]).reshape(n, k + 1, self.O) * probs[:, i, None, None]
+            classes, final = split[:, :k], split[:, k]
+            total = classes.sum(axis=1)
+            p, o = np.nonzero(total > 0)
+            for key, value in (("parent", p), ("action", np.full(len(p), i)), ("obs", o), ("classes", classes[p, :, o]),
+                               ("total", total[p, o]), ("final", final[p, o])):
                 parts[key].append(value)
-        out = {k: np.concatenate(v) for k, v in parts.items()}
-        out["entropy"] = (out["positive"] + out["negative"]) * binary_entropy_nats(out["positive"], out["negative"])
+        out = {key: np.concatenate(value) for key, value in parts.items()}
+        out["entropy"] = out["total"] * categorical_entropy_nats(out["classes"])
         return out

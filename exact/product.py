@@ -7,7 +7,9 @@ M = (V, O, A, Delta, E, mu_0, F, F_sec) with, in the paper's semantics,
     E(o | (s, q), a) = E(o | s, a),   F = S x F_dfa,   F_sec = S x F_sec,dfa.
 
 Index order, as in :mod:`exact.model`: ``transition[a][v, v2] = Delta(v2 | v, a)`` (CSR), ``emission[a, v, o]``,
-``initial[v]``; ``final[v]`` and ``secret[v]`` are boolean masks. :func:`build_product` keeps only the part reachable
+``initial[v]``; ``final[v]`` and ``secret[v]`` are boolean masks; ``partition`` (optional) makes the secret a
+categorical one, a :class:`~exact.secret.SecretPartition` of the states into k named classes (its class 0 is
+``secret``); without it the secret is the paper's bit, :attr:`ProductPOMDP.secret_classes` = (F_sec, not F_sec). :func:`build_product` keeps only the part reachable
 from the initial states (``available``, the per-observation action sets, is the model's), and ``origin[v] = (s, q)`` maps each product state back to its model and DFA states
 (``None`` for states that have no such pair, e.g. the sinks of the authors-code example).
 
@@ -32,6 +34,7 @@ from .errors import InvalidModel
 from .model import (LabeledPOMDP, TabularPOMDP, _names, as_availability, as_emission, as_initial,
                     as_transition_matrices)
 from .result import TimeConvention
+from .secret import SecretPartition, binary_partition, partition_of
 
 
 @dataclass(frozen=True, eq=False)
@@ -49,6 +52,7 @@ class ProductPOMDP(TabularPOMDP):
     origin: tuple = ()
     convention: TimeConvention = TimeConvention.OBSERVE_LAST
     available: Mapping | None = None
+    partition: SecretPartition | None = None
 
     def __post_init__(self) -> None:
         states = _names("state", self.states)
@@ -74,6 +78,17 @@ class ProductPOMDP(TabularPOMDP):
         except ValueError:
             raise InvalidModel(f"unknown time convention {self.convention!r} (known: "
                                f"{', '.join(c.value for c in TimeConvention)})") from None
+        if self.partition is not None:
+            if not isinstance(self.partition, SecretPartition):
+                raise InvalidModel(f"partition must be a SecretPartition; got {type(self.partition).__name__}")
+            if len(self.partition.class_of) != N:
+                raise InvalidModel(f"the secret partition classifies {len(self.partition.class_of)} states; the "
+                                   f"product has {N}")
+            wrong = np.flatnonzero((self.partition.class_of == 0) != masks["secret"])
+            if wrong.size:
+                raise InvalidModel(f"secret must be the states of the partition's first class "
+                                   f"{self.partition.names[0]!r}; state {states[int(wrong[0])]!r} disagrees "
+                                   f"(ProductPOMDP.with_secret sets both)")
         for name, value in [
             ("states", states), ("actions", actions), ("observations", observations), ("transition", transition),
             ("emission", emission), ("initial", initial), ("final", masks["final"]), ("secret", masks["secret"]),
@@ -83,14 +98,48 @@ class ProductPOMDP(TabularPOMDP):
             object.__setattr__(self, name, value)
 
 
+    @property
+    def secret_classes(self) -> SecretPartition:
+        """The secret as a partition of the states: ``partition``, or the binary (F_sec, not F_sec)."""
+        return self.partition if self.partition is not None else binary_partition(self.secret)
+
+    def with_secret(self, partition: SecretPartition | Mapping) -> "ProductPOMDP":
+        """The same product with the categorical secret ``partition`` (a :class:`~exact.secret.SecretPartition`, or
+        ``{class name: product state names}``, checked mutually exclusive and covering); ``secret`` becomes its
+        first class. A new object; this one is unchanged."""
+        if not isinstance(partition, SecretPartition):
+            partition = partition_of(self.states, partition, what="product state")
+        return _replaced(self, secret=partition.class_of == 0, partition=partition)
+
+    def with_dfa_secret(self, dfa_states: tuple, classes: Mapping) -> "ProductPOMDP":
+        """The categorical secret "which DFA state the run is in" (language-based opacity, H(q_T | Y)): ``classes``
+        = ``{class name: DFA state names}``, mutually exclusive and covering ``dfa_states`` (the DFA's state names,
+        in the DFA's order); product state v = (s, q) is in the class of q (``origin``)."""
+        by_dfa = partition_of(tuple(dfa_states), classes, what="DFA state")
+        if any(pair is None for pair in self.origin):
+            raise InvalidModel("a secret on DFA states needs every product state's (s, q) origin; this product has "
+                               "states without one")
+        return self.with_secret(SecretPartition(by_dfa.names, np.array([by_dfa.class_of[q] for _, q in self.origin],
+                                                                        dtype=np.intp)))
+
     def with_convention(self, convention: TimeConvention | str) -> "ProductPOMDP":
         """The same product under ``convention`` (a new object; this one is unchanged)."""
         convention = TimeConvention(convention)
         if convention is self.convention:
             return self
-        twin = copy.copy(self)  # the arrays are read-only and already checked
-        object.__setattr__(twin, "convention", convention)
-        return twin
+        return _replaced(self, convention=convention)
+
+
+def _replaced(product: ProductPOMDP, **fields) -> ProductPOMDP:
+    """A copy of ``product`` with ``fields`` set (the arrays are read-only and already checked; the new values
+    are the callers' checked ones)."""
+    twin = copy.copy(product)
+    for name, value in fields.items():
+        if isinstance(value, np.ndarray):
+            value = value.copy()
+            value.setflags(write=False)
+        object.__setattr__(twin, name, value)
+    return twin
 
 
 def build_product(

@@ -242,6 +242,10 @@ def rational_product(product: ProductPOMDP, model: RationalModel) -> RationalPro
     :data:`LIFT_TOLERANCE` of the float one, so tables of another model are refused, naming the entry."""
     if not isinstance(product, ProductPOMDP):
         raise InvalidModel(f"rational_product needs a ProductPOMDP; got {type(product).__name__}")
+    if product.secret_classes.k != 2:
+        raise InvalidArgument(f"the rational engine computes the one-bit secret's entropy only; this product's secret "
+                              f"has {product.secret_classes.k} classes ({', '.join(product.secret_classes.names)}): "
+                              f"use the float engines (evaluate)")
     if product.observations != model.observations:
         raise InvalidModel(f"the product's observations {product.observations} are not the model's "
                            f"{model.observations}")

@@ -93,7 +93,9 @@ class Evaluation:
     ``sequences`` = number of observation-action sequences of positive probability;
     ``total_probability`` = sum_y P(y) (1 up to rounding); ``engine`` names the engine that ran; ``gradient`` is
     'true', or 'biased' for the exact expectation of the authors' estimator (spec DIFF 8); ``nodes`` is the number of
-    merged nodes the merged engine built (None for the tree engine, which visits ``sequences`` leaves).
+    merged nodes the merged engine built (None for the tree engine, which visits ``sequences`` leaves);
+    ``class_names`` and ``class_probabilities`` are the secret's classes C and P(C = c) (:mod:`exact.secret`; for the
+    paper's bit ('Z=1', 'Z=0'), so ``secret_probability`` = P(C = class 0)), and the entropy is H(C | Y).
     """
 
     entropy_nats: float
@@ -110,6 +112,8 @@ class Evaluation:
     engine: str = "tree"
     gradient: str = "true"
     nodes: int | None = None
+    class_probabilities: tuple[float, ...] = ()
+    class_names: tuple[str, ...] = ()
 
     @property
     def entropy_bits(self) -> float:
@@ -155,6 +159,7 @@ class Evaluation:
             "engine": self.engine,
             "gradient": self.gradient,
             "nodes": self.nodes,
+            "class_probabilities": dict(zip(self.class_names, self.class_probabilities)),
             "entropy_gradient": self.entropy_gradient.tolist(),
             "success_gradient": self.success_gradient.tolist(),
             "objective_gradient": self.objective_gradient.tolist(),

@@ -11,6 +11,7 @@ default: the exact engines enumerate sequences, and horizons up to 3 stay fast.
   explicit label sets that partition 2^AP in every state, random final and secret sets;
 - :func:`products`: :func:`~exact.product.build_product` of the two;
 - :func:`product_pomdps`: a product POMDP drawn directly (random rows and final / secret masks), no DFA;
+- :func:`secret_partitions`: a categorical secret (k classes) on a product;
 - :func:`controllers`: :func:`~exact.policy.last_observations_controller` for a product;
 - :func:`finite_state_controllers`: softmax controllers with a random memory update and initial memory;
 - :func:`parameters`: theta arrays for a controller, entries in ``[-bound, bound]``;
@@ -43,6 +44,7 @@ from ..model import LabeledPOMDP
 from ..policy import FiniteStateController, SoftmaxController, last_observations_controller
 from ..product import ProductPOMDP, build_product
 from ..result import TimeConvention
+from ..secret import SecretPartition
 
 #: Smallest positive weight drawn before normalisation; keeps positive probabilities well away from 0.
 MIN_WEIGHT = 0.05
@@ -181,6 +183,15 @@ def product_pomdps(draw, **bounds) -> ProductPOMDP:
     return ProductPOMDP(final=masks[0], secret=masks[1], **arrays)
 
 
+@st.composite
+def secret_partitions(draw, product: ProductPOMDP, *, max_classes: int = 4) -> SecretPartition:
+    """A categorical secret on ``product``: k in 2..``max_classes`` classes ``c0..``, each state in a random class
+    (classes may be empty)."""
+    k = draw(st.integers(2, max_classes))
+    class_of = np.array([draw(st.integers(0, k - 1)) for _ in product.states], dtype=np.intp)
+    return SecretPartition(tuple(f"c{i}" for i in range(k)), class_of)
+
+
 def _controller_actions(draw, product: ProductPOMDP, subset: bool) -> tuple[str, ...]:
     """All the product's actions, or a non-empty subset of them in a random order."""
     if not subset:
@@ -291,5 +302,6 @@ __all__ = [
     "pomdp_arrays",
     "product_pomdps",
     "products",
+    "secret_partitions",
     "stochastic_rows",
 ]

@@ -1,0 +1,110 @@
+"""A brute-force oracle over state paths, for testing the engines (it is the oracle of every exact engine, not a
+second implementation of one): slow, simple, no shared code with the engines beyond the product's arrays.
+
+Every path (v_0..v_T, a_0.., o_0..) of positive probability is enumerated under the product's time convention
+(:mod:`exact.result`); its probability is
+
+    P(path) = mu_0(v_0) prod_t psi(a_t | r_t) E(o_t | v_t, a_t) Delta(v_{t+1} | v_t, a_t)
+
+(no move at the last decision under observe-last), with the controller's row r_t = x_t, the memory of o_0..o_{t-1}
+(a finite-state controller), or r_t = v_t (a state controller, ``controller.reads == "state"``). The observer's y
+is (o, a) (``observer="observations+actions"``) or o alone (``"observations"``: the actions are summed over). With
+the joint P(y, c) of y and the secret's class c = class(v_T) (:mod:`exact.secret`):
+
+    H(C | Y) = -sum_{y, c} P(y, c) log(P(y, c) / P(y)),      P(W_T = 1) = sum_{paths, v_T in F} P(path),
+    grad H   = -sum_{y, c} log(P(y, c) / P(y)) grad P(y, c)   (the terms of grad P(y) sum to 0 over c),
+
+and grad P(y, c) = sum over its paths of P(path) sum_t grad log psi(a_t | r_t), by the controller's
+``score_gradient`` of the (row, action) visit counts weighted by P(path).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+
+import numpy as np
+
+from ..product import ProductPOMDP
+from ..result import Evaluation, TimeConvention
+
+OBSERVERS = ("observations+actions", "observations")
+
+
+def brute_force(product: ProductPOMDP, controller, theta, horizon: int, *,
+                observer: str = "observations+actions", max_paths: int = 200_000) -> Evaluation:
+    """H(C | Y), P(C = c), P(W_T = 1) and both gradients by summing over every state path (module docstring),
+    as an :class:`~exact.result.Evaluation` with ``engine="brute-force"``; ``sequences`` counts the y of positive
+    probability. Refuses (ValueError) to walk more than ``max_paths`` paths."""
+    if observer not in OBSERVERS:
+        raise ValueError(f"observer must be one of {OBSERVERS}; got {observer!r}")
+    convention = TimeConvention(product.convention)
+    decisions = convention.decisions(int(horizon))
+    delta = np.stack([m.toarray() for m in product.transition])
+    emit = product.emission
+    acts = [product.actions.index(name) for name in controller.actions]
+    psi = controller.action_probabilities(theta)
+    by_state = getattr(controller, "reads", "observations") == "state"
+    partition = product.secret_classes
+    joint: dict = defaultdict(float)  # (y, c) -> P(y, c)
+    weights: dict = {}  # (y, c) -> sum over paths of P(path) * visits(row, action)
+    success, success_weights = 0.0, np.zeros(psi.shape)
+    paths = 0
+
+    def walk(t, v, x, prob, observations, actions, visits):
+        nonlocal success, success_weights, paths
+        if t == decisions:
+            paths += 1
+            if paths > max_paths:
+                raise ValueError(f"brute_force: more than {max_paths:,} paths")
+            y = (observations, actions) if observer == "observations+actions" else observations
+            key = (y, int(partition.class_of[v]))
+            joint[key] += prob
+            table = weights.setdefault(key, np.zeros(psi.shape))
+            for row, i in visits:
+                table[row, i] += prob
+            if product.final[v]:
+                success += prob
+                for row, i in visits:
+                    success_weights[row, i] += prob
+            return
+        row = v if by_state else x
+        for i, a in enumerate(acts):
+            for o in range(product.n_observations):
+                p = prob * psi[row, i] * emit[a, v, o]
+                if p == 0.0:
+                    continue
+                x2 = int(controller.memory_update[x, o]) if not by_state else x
+                step = (observations + (o,), actions + (i,), visits + ((row, i),))
+                if not convention.moves(t, decisions):
+                    walk(t + 1, v, x2, p, *step)
+                    continue
+                for v2 in np.flatnonzero(delta[a, v]):
+                    walk(t + 1, int(v2), x2, p * delta[a, v, v2], *step)
+
+    start = 0 if by_state else controller.initial_memory
+    for v0 in np.flatnonzero(product.initial > 0):
+        walk(0, int(v0), start, float(product.initial[v0]), (), (), ())
+
+    marginal: dict = defaultdict(float)
+    for (y, _), p in joint.items():
+        marginal[y] += p
+    entropy, classes = 0.0, np.zeros(partition.k)
+    entropy_weights = np.zeros(psi.shape)
+    for (y, c), p in joint.items():
+        classes[c] += p
+        if p > 0:
+            log_posterior = math.log(p / marginal[y])
+            entropy -= p * log_posterior
+            entropy_weights -= log_posterior * weights[(y, c)]
+    return Evaluation(
+        entropy_nats=entropy, success_probability=success, secret_probability=float(classes[0]),
+        entropy_gradient_nats=controller.score_gradient(theta, entropy_weights),
+        success_gradient=controller.score_gradient(theta, success_weights),
+        sequences=sum(1 for p in marginal.values() if p > 0), total_probability=float(sum(marginal.values())),
+        horizon=int(horizon), convention=convention, engine="brute-force",
+        class_probabilities=tuple(classes.tolist()), class_names=partition.names,
+    )
+
+
+__all__ = ["OBSERVERS", "brute_force"]

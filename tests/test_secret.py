@@ -1,0 +1,140 @@
+"""Categorical secrets (exact.secret; issue 16, item 1): a partition of the product's states into k named classes.
+
+Expected numbers: the brute-force oracle over state paths (exact.testing.oracle.brute_force, which multiplies mu_0,
+psi, E and Delta entry by entry and groups paths by y); central finite differences of the engines' own values;
+hand derivations in the docstrings of the small cases.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from exact import evaluate
+from exact.errors import InvalidModel
+from exact.examples import load_example
+from exact.product import ProductPOMDP
+from exact.secret import BINARY_CLASSES, SecretPartition, binary_partition
+from exact.testing import check_gradient
+from exact.testing.oracle import brute_force
+from exact.testing.strategies import evaluation_cases, secret_partitions
+
+SETTINGS = dict(deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
+TOL = dict(rtol=0.0, atol=1e-12)
+
+
+def assert_equal_values(got, want):
+    for name in ("entropy_nats", "success_probability", "secret_probability", "total_probability"):
+        np.testing.assert_allclose(getattr(got, name), getattr(want, name), **TOL, err_msg=name)
+    np.testing.assert_allclose(got.class_probabilities, want.class_probabilities, **TOL)
+    np.testing.assert_allclose(got.entropy_gradient_nats, want.entropy_gradient_nats, **TOL)
+    np.testing.assert_allclose(got.success_gradient, want.success_gradient, **TOL)
+    assert got.class_names == want.class_names
+    assert got.sequences == want.sequences
+
+
+@settings(max_examples=60, **SETTINGS)
+@given(st.data())
+def test_categorical_secret_equals_brute_force_over_state_paths(data):
+    case = data.draw(evaluation_cases(max_horizon=3, max_sequences=800))
+    product = case.product.with_secret(data.draw(secret_partitions(case.product)))
+    want = brute_force(product, case.controller, case.theta, case.horizon)
+    assert abs(sum(want.class_probabilities) - 1.0) <= 1e-12
+    assert -1e-15 <= want.entropy_nats <= math.log(product.secret_classes.k) + 1e-12
+    for engine in ("tree", "merged"):
+        got = evaluate(product, case.controller, case.theta, case.horizon, engine=engine, max_sequences=None)
+        assert_equal_values(got, want)
+
+
+@settings(max_examples=20, **SETTINGS)
+@given(st.data())
+def test_categorical_entropy_gradient_equals_finite_differences(data):
+    case = data.draw(evaluation_cases(max_horizon=3, max_sequences=500))
+    product = case.product.with_secret(data.draw(secret_partitions(case.product)))
+    got = evaluate(product, case.controller, case.theta, case.horizon, engine="merged")
+
+    def entropy(theta):
+        return evaluate(product, case.controller, theta, case.horizon, engine="merged").entropy_nats
+
+    error, _ = check_gradient(entropy, got.entropy_gradient_nats, case.theta, step=1e-6, floor=1e-6)
+    assert error < 1e-5
+
+
+def test_binary_secret_is_the_two_class_partition_bit_for_bit():
+    """The bit as an explicit partition (F_sec, not F_sec), under other class names, gives the same floats: the
+    arithmetic does not depend on how the partition was given."""
+    problem = load_example("uav-ground-robot")
+    controller = problem.controller(memory=1)
+    theta = np.random.default_rng(3).normal(size=controller.parameter_shape)
+    plain = problem.product
+    named = plain.with_secret(SecretPartition(("adversary", "nominal"), binary_partition(plain.secret).class_of))
+    for engine in ("tree", "merged"):
+        a = evaluate(plain, controller, theta, 3, engine=engine)
+        b = evaluate(named, controller, theta, 3, engine=engine)
+        assert a.entropy_nats == b.entropy_nats and a.secret_probability == b.secret_probability
+        assert np.array_equal(a.entropy_gradient_nats, b.entropy_gradient_nats)
+        assert a.class_names == BINARY_CLASSES and b.class_names == ("adversary", "nominal")
+        assert a.class_probabilities == b.class_probabilities
+
+
+def three_state_product() -> ProductPOMDP:
+    """Three states, one action, two observations; the initial state is uniform and never moves; v0 emits o0
+    surely, v1 and v2 emit o0 or o1 with probability 1/2 each."""
+    emission = np.array([[[1.0, 0.0], [0.5, 0.5], [0.5, 0.5]]])
+    return ProductPOMDP(states=("v0", "v1", "v2"), actions=("a",), observations=("o0", "o1"),
+                        transition=(np.eye(3),), emission=emission, initial=np.full(3, 1 / 3),
+                        final=np.array([True, False, False]), secret=np.array([True, False, False]),
+                        convention="observe-last")
+
+
+def test_three_classes_by_hand():
+    """Horizon 0 (one observation), classes {v0}, {v1}, {v2}. P(o0) = 1/3 + 1/6 + 1/6 = 2/3 with posterior
+    (1/2, 1/4, 1/4): entropy 1.5 bits; P(o1) = 1/3 with posterior (0, 1/2, 1/2): 1 bit. H = 2/3 * 1.5 + 1/3 * 1
+    = 4/3 bits; P(C = c) = 1/3 each."""
+    from exact.policy import last_observations_controller
+
+    product = three_state_product().with_secret({"first": ["v0"], "second": ["v1"], "third": ["v2"]})
+    controller = last_observations_controller(product.observations, product.actions, 0)
+    for engine in ("tree", "merged"):
+        result = evaluate(product, controller, controller.zero_parameters(), 0, engine=engine)
+        assert result.entropy_bits == pytest.approx(4 / 3, abs=1e-14)
+        assert result.class_probabilities == pytest.approx((1 / 3,) * 3, abs=1e-15)
+        assert result.class_names == ("first", "second", "third")
+
+
+@pytest.mark.parametrize("classes, message", [
+    ({"a": ["v0", "v1"], "b": ["v1", "v2"]}, "not mutually exclusive: product state 'v1' is in class 'a' and in "
+                                             "class 'b'"),
+    ({"a": ["v0"], "b": ["v1"]}, "do not cover every product state: 'v2' is in none of 'a', 'b'"),
+    ({"a": ["v0", "v1", "v2"]}, "at least two classes"),
+    ({"a": ["v0"], "b": ["v1", "w"]}, "class 'b' names 'w', which is not a product state"),
+])
+def test_bad_partitions_are_refused_naming_the_state(classes, message):
+    with pytest.raises(InvalidModel, match=message.replace("(", r"\(")):
+        three_state_product().with_secret(classes)
+
+
+def test_dfa_state_secret_names_the_offending_dfa_state():
+    problem = load_example("uav-ground-robot")
+    states = problem.dfa.states
+    with pytest.raises(InvalidModel, match="do not cover every DFA state: 'q4' is in none"):
+        problem.product.with_dfa_secret(states, {"early": ["q0", "q1"], "late": ["q2", "q3"]})
+    opacity = problem.product.with_dfa_secret(states, {"q0/q1": ["q0", "q1"], "q2": ["q2"], "q3/q4": ["q3", "q4"]})
+    assert opacity.secret_classes.k == 3
+    q_of = [problem.dfa.states[q] for _, q in opacity.origin]
+    assert [opacity.secret_classes.names[c] for c in opacity.secret_classes.class_of] == [
+        {"q0": "q0/q1", "q1": "q0/q1", "q2": "q2", "q3": "q3/q4", "q4": "q3/q4"}[q] for q in q_of]
+
+
+def test_rational_engine_refuses_categorical_secrets():
+    from exact.errors import InvalidArgument
+    from exact.rational import rational_product
+
+    problem = load_example("uav-ground-robot")
+    opacity = problem.product.with_dfa_secret(problem.dfa.states, {"a": ["q0", "q1"], "b": ["q2"], "c": ["q3", "q4"]})
+    with pytest.raises(InvalidArgument, match="one-bit secret's entropy only; this product's secret has 3 classes"):
+        rational_product(opacity, problem.exact_model)
