@@ -36,12 +36,13 @@ import numpy as np
 
 from .automaton import DFA, parse_guard
 from .errors import ExactError, InvalidAutomaton, InvalidModel, InvalidModelFile
-from .ltlf import parse_formula, task_secret_dfa
+from .ltlf import parse_formula, task_classes_dfa, task_secret_dfa
 from .ltlf.syntax import RESERVED
 from .model import ROW_SUM_TOLERANCE, LabeledPOMDP, model_from_rows, off_by_more_than_rounding
 from .problem import Problem
 from .product import build_product
 from .result import TimeConvention
+from .secret import partition_of
 from .validation import MAX_HORIZON, name_problem, shown
 
 #: The value of the ``format`` field this module reads and writes.
@@ -53,7 +54,7 @@ _TOP_LEVEL = {
     "format": True, "name": False, "description": False, "states": True, "actions": True, "observations": True,
     "propositions": True, "initial": True, "labels": False, "transitions": True, "emissions": True,
     "automaton": False, "task": False, "secret": False, "convention": False, "controller_actions": False,
-    "defaults": False, "available": False, "initial_observation": False,
+    "defaults": False, "available": False, "initial_observation": False, "secret_classes": False,
 }  # key -> required; "automaton", or "task" (with an optional "secret") in its place, is checked on its own
 _AUTOMATON = {"states": True, "initial": True, "final": True, "secret": True, "transitions": True}
 _EDGE = {"guard": False, "labels": False, "to": True}
@@ -81,6 +82,8 @@ class AutomatonSpec:
     final: tuple[str, ...]
     secret: tuple[str, ...]
     transitions: Mapping[str, tuple]
+    #: a categorical secret on DFA states (``"secret"`` given as a list of DFA-state lists): {class: DFA states}
+    secret_classes: Mapping[str, tuple[str, ...]] | None = None
 
 
 @dataclass(frozen=True)
@@ -90,7 +93,10 @@ class ModelSpec:
     ``initial[s]``, ``transitions[a][s][s2]`` = P(s2|s,a) and ``emissions[a][s][o]`` = E(o|s,a) hold the exact
     :class:`~fractions.Fraction` of every probability written in the file (entries not written are 0; ``"*"`` is
     already expanded, so every action has its table). ``model`` and ``dfa`` are built from them with floats. When
-    the file gives LTLf formulas, ``task`` and ``secret`` hold them and ``automaton`` is their translation.
+    the file gives LTLf formulas, ``task`` and ``secret`` hold them and ``automaton`` is their translation (a
+    categorical secret's formulas: ``secret`` is their tuple). ``secret_classes`` = ``{class: DFA states}`` for a
+    categorical secret (issue 16; from a list of formulas, a list of DFA-state lists, or the ``secret_classes``
+    field), None for the bit F_sec.
     ``renormalised`` lists the JSON paths of the rows whose exact sum is not 1 (but within the tolerance): ``model``
     holds them divided by their sum; the exact tables hold them as written, so rational mode refuses them.
     """
@@ -113,7 +119,8 @@ class ModelSpec:
     model: LabeledPOMDP
     dfa: DFA
     task: str | None = None
-    secret: str | None = None
+    secret: str | tuple[str, ...] | None = None
+    secret_classes: Mapping[str, tuple[str, ...]] | None = None
     #: an observation known before the first action (Storm's models), see :attr:`Problem.initial_observation`
     initial_observation: str | None = None
     renormalised: tuple[str, ...] = ()
@@ -123,6 +130,8 @@ class ModelSpec:
         file's convention, controller actions and defaults."""
         try:
             product = build_product(self.model, self.dfa, convention=self.convention)
+            if self.secret_classes is not None:
+                product = product.with_dfa_secret(self.dfa.states, self.secret_classes)
         except ExactError as err:
             raise InvalidModelFile(f"{self.source}: {err}") from err
         from .rational import RationalModel
@@ -436,18 +445,26 @@ class _Reader:
 
         model = self.build("(model)", lambda: model_from_rows(states, actions, observations, propositions, initial,
                                                               labels, transitions, emissions, available))
-        if formulas:
+        secret_classes = None
+        if formulas and isinstance(formulas.get("secret"), tuple):
+            dfa, secret_classes = self.build("secret", lambda: task_classes_dfa(formulas["task"], formulas["secret"],
+                                                                                propositions))
+            automaton = _automaton_spec(dfa)
+        elif formulas:
             dfa = self.build("task", lambda: task_secret_dfa(formulas["task"], formulas.get("secret"), propositions))
             automaton = _automaton_spec(dfa)
         else:
             dfa = self.build("automaton", lambda: _dfa(automaton, propositions), automaton.states)
+            secret_classes = automaton.secret_classes
+        if "secret_classes" in data:
+            secret_classes = self.secret_classes(data["secret_classes"], "secret_classes", automaton, formulas)
         return ModelSpec(
             source=self.source, name=name, description=description, states=states, actions=actions,
             observations=observations, propositions=propositions, initial=initial, labels=labels,
             transitions=transitions, emissions=emissions, automaton=automaton, convention=convention,
             controller_actions=controller_actions, defaults=defaults, model=model, dfa=dfa,
             task=formulas.get("task"), secret=formulas.get("secret"), initial_observation=initial_observation,
-            renormalised=tuple(self.renormalised),
+            renormalised=tuple(self.renormalised), secret_classes=secret_classes,
         )
 
     def product_names(self, states: Sequence[str], dfa_states: Sequence[str]) -> None:
@@ -494,12 +511,40 @@ class _Reader:
                                          "'task', and the secret in 'secret')")
         out = {}
         for key in given:
+            if key == "secret" and isinstance(data[key], list):  # a categorical secret: one formula a class
+                texts = tuple(self.string(f, _join(key, i)) for i, f in enumerate(data[key]))
+                for i, text in enumerate(texts):
+                    self.formula(text, _join(key, i), propositions)
+                if len(texts) < 2:
+                    raise self.fail(key, "a list of secret formulas needs at least two (one a class)")
+                out[key] = texts
+                continue
             out[key] = self.string(data[key], key)
-            try:
-                parse_formula(out[key], propositions)
-            except InvalidAutomaton as err:
-                raise self.fail(key, str(err)) from None
+            self.formula(out[key], key, propositions)
         return out
+
+    def formula(self, text: str, path: str, propositions: Sequence[str]) -> None:
+        try:
+            parse_formula(text, propositions)
+        except InvalidAutomaton as err:
+            raise self.fail(path, str(err)) from None
+
+    def secret_classes(self, value: Any, path: str, automaton: AutomatonSpec, formulas: Mapping) -> dict:
+        """``{"class": ["DFA state", ...], ...}``: a categorical secret on the automaton's states, mutually exclusive
+        and covering (checked, naming the state); only with ``automaton``, whose ``secret`` it replaces."""
+        if formulas:
+            raise self.fail(path, "secret classes on DFA states need the DFA as 'automaton' (with LTLf formulas, "
+                                  "give the classes as a list of formulas in 'secret')")
+        if automaton.secret_classes is not None or automaton.secret:
+            raise self.fail(path, "the secret is given twice: 'secret_classes' replaces the automaton's 'secret' "
+                                  "(leave it empty: [])")
+        given = self.obj(value, path)
+        classes = {name: self.names(given[name], _join(path, name), "DFA state", allow_empty=True) for name in given}
+        try:
+            partition_of(automaton.states, classes, what="DFA state")
+        except InvalidModel as err:
+            raise self.fail(path, str(err)) from None
+        return classes
 
     def labels(self, value: Any, path: str, states: Sequence[str], propositions: Sequence[str]) -> dict:
         given = self.obj(value, path)
@@ -590,7 +635,18 @@ class _Reader:
         given = self.obj(value, path, _AUTOMATON)
         states = self.names(given["states"], _join(path, "states"), "DFA state")
         initial = self.ref(given["initial"], _join(path, "initial"), states, "DFA state")
-        sets = {}
+        sets, secret_classes = {}, None
+        written = given["secret"]
+        if isinstance(written, list) and written and all(isinstance(c, list) for c in written):
+            where = _join(path, "secret")  # a categorical secret: a list of DFA-state lists, one a class
+            classes = {"{" + ", ".join(self.names(c, _join(where, i), "DFA state")) + "}": tuple(c)
+                       for i, c in enumerate(written)}
+            try:
+                partition_of(states, classes, what="DFA state")
+            except InvalidModel as err:
+                raise self.fail(where, str(err)) from None
+            secret_classes = classes
+            given = {**given, "secret": written[0]}
         for field in ("final", "secret"):
             where = _join(path, field)
             sets[field] = self.names(given[field], where, "DFA state", allow_empty=True)
@@ -609,7 +665,7 @@ class _Reader:
             transitions[q] = tuple(self.edge(e, _join(_join(where, q), i), states, propositions)
                                    for i, e in enumerate(edges))
         return AutomatonSpec(states=states, initial=initial, final=sets["final"], secret=sets["secret"],
-                             transitions=transitions)
+                             transitions=transitions, secret_classes=secret_classes)
 
     def edge(self, value: Any, path: str, states: Sequence[str], propositions: Sequence[str]) -> tuple:
         given = self.obj(value, path, _EDGE)

@@ -138,3 +138,88 @@ def test_rational_engine_refuses_categorical_secrets():
     opacity = problem.product.with_dfa_secret(problem.dfa.states, {"a": ["q0", "q1"], "b": ["q2"], "c": ["q3", "q4"]})
     with pytest.raises(InvalidArgument, match="one-bit secret's entropy only; this product's secret has 3 classes"):
         rational_product(opacity, problem.exact_model)
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# Model files: "secret" as a list of formulas or of DFA-state lists, "secret_classes"
+
+
+def doc_problem(**changes):
+    from exact.io import problem_from_dict
+    from exact.testing.fuzz import doc_example, task_example
+
+    data = task_example() if "task" in changes.get("base", "") else doc_example()
+    changes.pop("base", None)
+    for key, value in changes.items():
+        if key == "automaton_secret":
+            data["automaton"]["secret"] = value
+        else:
+            data[key] = value
+    return problem_from_dict(data, source="m.json")
+
+
+def doc_values(problem, horizon=1):
+    controller = problem.controller(1)
+    return evaluate(problem.product, controller, controller.zero_parameters(), horizon, engine="merged")
+
+
+@pytest.mark.parametrize("form", ["secret_classes", "automaton lists", "formula list"])
+def test_model_file_two_class_secret_forms_give_the_binary_numbers(form):
+    """The worked example of docs/model-format.md (secret = the type) with its secret given as two classes: the
+    same H and P(Z = 1) as the binary file (whose numbers tests/test_io.py derives by hand)."""
+    binary = doc_values(doc_problem())
+    if form == "secret_classes":
+        problem = doc_problem(automaton_secret=[], secret_classes={"adversary": ["qa", "fa"],
+                                                                   "nominal": ["q0", "qn", "fn"]})
+    elif form == "automaton lists":
+        problem = doc_problem(automaton_secret=[["qa", "fa"], ["q0", "qn", "fn"]])
+    else:
+        problem = doc_problem(base="task", secret=["tau", "!tau"])
+    got = doc_values(problem)
+    assert got.entropy_nats == pytest.approx(binary.entropy_nats, abs=1e-15)
+    assert got.class_probabilities == pytest.approx(binary.class_probabilities, abs=1e-15)
+    assert got.class_names[0] in ("adversary", "{qa, fa}", "tau")
+
+
+def test_model_file_three_formula_classes_equal_brute_force():
+    """Three classes by LTLf formulas on the worked example (the type, and for the nominal type whether the goal
+    is reached); the engines equal the oracle over state paths at T = 2."""
+    problem = doc_problem(base="task", secret=["tau", "!tau & F g", "!tau & !F g"])
+    assert problem.product.secret_classes.names == ("tau", "!tau & F g", "!tau & !F g")
+    controller = problem.controller(1)
+    theta = np.random.default_rng(5).normal(size=controller.parameter_shape)
+    want = brute_force(problem.product, controller, theta, 2)
+    for engine in ("tree", "merged"):
+        assert_equal_values(evaluate(problem.product, controller, theta, 2, engine=engine), want)
+    assert want.class_probabilities[0] == pytest.approx(0.5, abs=1e-15)
+
+
+@pytest.mark.parametrize("changes, message", [
+    (dict(automaton_secret=[], secret_classes={"a": ["qa", "fa"], "b": ["q0", "qn", "fn", "fa"]}),
+     "m.json: secret_classes: the secret classes are not mutually exclusive: DFA state 'fa' is in class 'a' and in "
+     "class 'b'"),
+    (dict(automaton_secret=[], secret_classes={"a": ["qa", "fa"], "b": ["q0", "qn"]}),
+     "m.json: secret_classes: the secret classes do not cover every DFA state: 'fn' is in none of 'a', 'b'"),
+    (dict(secret_classes={"a": ["qa", "fa"], "b": ["q0", "qn", "fn"]}),
+     "m.json: secret_classes: the secret is given twice"),
+    (dict(automaton_secret=[["qa", "fa"], ["q0", "qn"]]),
+     "m.json: automaton.secret: the secret classes do not cover every DFA state: 'fn' is in none"),
+    (dict(base="task", secret=["tau", "F g"]),
+     "m.json: secret: the secret classes are not mutually exclusive and covering: after the trace {}, none of the "
+     "secret formulas holds"),
+    (dict(base="task", secret=["tau", "!tau", "g"]),
+     "m.json: secret: the secret classes are not mutually exclusive and covering: after the trace {g}, the secret "
+     "formulas '!tau', 'g' all hold"),
+    (dict(base="task", secret=["tau & g", "!tau"]),
+     "m.json: secret: the secret classes are not mutually exclusive and covering: after the trace {tau}, none of "
+     "the secret formulas holds"),
+    (dict(base="task", secret=["tau"]), "m.json: secret: a list of secret formulas needs at least two"),
+    (dict(base="task", secret=["tau", "!tau"], secret_classes={"a": ["q0"]}), "m.json: secret_classes: secret "
+     "classes on DFA states need the DFA as 'automaton'"),
+])
+def test_model_file_bad_secret_classes_are_refused_by_name(changes, message):
+    from exact.errors import InvalidModelFile
+
+    with pytest.raises(InvalidModelFile) as err:
+        doc_problem(**changes)
+    assert str(err.value).startswith(message)

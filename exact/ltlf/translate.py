@@ -28,8 +28,10 @@ state's acceptance is chosen to give the fewest states (rejecting on a tie). Gua
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import replace
 
-from ..automaton import DFA, TransitionTable, dfa_from_table, explored_table, letters, minimal_table, product_dfa
+from ..automaton import (DFA, TransitionTable, _on, dfa_from_table, explored_table, letters, minimal_table,
+                         product_dfa)
 from ..validation import shown
 from .syntax import Formula, InvalidFormula, as_formula
 
@@ -234,3 +236,50 @@ def task_secret_dfa(task: Formula | str, secret: Formula | str | None = None,
     task_dfa = ltlf_dfa(task, propositions)
     secret_dfa = ltlf_dfa(secret, propositions)
     return product_dfa(task_dfa, secret_dfa)
+
+
+def task_classes_dfa(task: Formula | str, classes: Sequence[Formula | str],
+                     propositions: Sequence[str] | None = None) -> tuple[DFA, dict[str, tuple[str, ...]]]:
+    """One minimal DFA for a task formula and a categorical secret given by k >= 2 LTLf formulas, one a class
+    (issue 16, item 1): after every non-empty trace exactly one of them must hold (mutually exclusive and covering;
+    otherwise :class:`InvalidFormula` gives a shortest trace where none or several hold). Returns the DFA (F = the
+    task's states, F_sec = the first class's) and ``{class: DFA states}``, a partition of the DFA's states, each
+    class named by its formula as written (iota, when no non-empty trace returns to it, is put in the first class:
+    the product never reads it)."""
+    if isinstance(classes, (str, Formula)) or len(classes) < 2:
+        raise InvalidFormula("a categorical secret needs a list of at least two formulas, one a class")
+    names = [text if isinstance(text, str) else str(text) for text in classes]
+    if len(set(names)) < len(names):
+        raise InvalidFormula(f"the secret formula {next(n for n in names if names.count(n) > 1)!r} is given twice")
+    formulas = [as_formula(f, propositions) for f in (task, *classes)]  # all read before any work
+    read = set().union(*(f.propositions for f in formulas))
+    if len(read) > MAX_PROPOSITIONS:
+        raise InvalidFormula(f"the task and the secret classes use {len(read)} propositions together; their product "
+                             f"enumerates the 2^|P| letters and accepts at most {MAX_PROPOSITIONS}")
+    props = tuple(sorted(read))
+    tables = [_on(ltlf_table(f, propositions), props) for f in formulas]
+    table = explored_table(tuple(t.initial for t in tables),
+                           lambda state, k: tuple(t.successors[q][k] for t, q in zip(tables, state)), props,
+                           lambda state: tuple(t.outputs[q][0] for t, q in zip(tables, state)))
+    alphabet = letters(props)
+    word: dict[int, tuple] = {}  # a shortest non-empty word to each state reached by one (breadth-first)
+    queue = [(r, (k,)) for k, r in enumerate(table.successors[table.initial])]
+    for q, w in queue:
+        if q not in word:
+            word[q] = w
+            queue.extend((r, w + (k,)) for k, r in enumerate(table.successors[q]))
+    outputs = []
+    for q, (final, *holds) in enumerate(table.outputs):
+        held = [names[c] for c, h in enumerate(holds) if h]
+        if q in word and len(held) != 1:
+            trace = " ".join("{" + ", ".join(sorted(alphabet[k])) + "}" for k in word[q])
+            problem = "none of the secret formulas holds" if not held else (
+                f"the secret formulas {', '.join(map(repr, held))} all hold")
+            raise InvalidFormula(f"the secret classes are not mutually exclusive and covering: after the trace "
+                                 f"{trace}, {problem}")
+        outputs.append((final, names.index(held[0]) if len(held) == 1 else -1))
+    minimal = minimal_table(replace(table, outputs=tuple(outputs)), ignore_empty_word=True)
+    dfa = dfa_from_table(replace(minimal, outputs=tuple((f, c <= 0) for f, c in minimal.outputs)), propositions)
+    partition = {name: tuple(q for q, (_, c) in zip(dfa.states, minimal.outputs) if max(c, 0) == i)
+                 for i, name in enumerate(names)}
+    return dfa, partition
