@@ -2,7 +2,8 @@
 became partitions (issue 16: "k = 2 reproduces today's binary numbers bit for bit").
 
 Expected numbers: ``tests/data/binary_reference.json``, written by ``python tests/test_binary_reference.py
---record`` at commit 2fc3350 (before the change), as ``float.hex`` strings, for the paper's example (both goal
+--record`` on main at commit 2c02983 (before the change; re-recorded there because that commit changed the
+compiled graph's summation order), as ``float.hex`` strings, for the paper's example (both goal
 settings, both semantics) and seeded random products, through the tree engine, the compiled graph and the sampled
 estimator.
 """
