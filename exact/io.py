@@ -121,6 +121,8 @@ class ModelSpec:
     task: str | None = None
     secret: str | tuple[str, ...] | None = None
     secret_classes: Mapping[str, tuple[str, ...]] | None = None
+    #: an initial-state secret ``{class: model states}`` (``"secret": {"initial": ...}``), see build_product
+    initial_classes: Mapping[str, tuple[str, ...]] | None = None
     #: an observation known before the first action (Storm's models), see :attr:`Problem.initial_observation`
     initial_observation: str | None = None
     renormalised: tuple[str, ...] = ()
@@ -129,7 +131,8 @@ class ModelSpec:
         """The :class:`~exact.problem.Problem`: the product of ``model`` and ``dfa`` (paper semantics) with this
         file's convention, controller actions and defaults."""
         try:
-            product = build_product(self.model, self.dfa, convention=self.convention)
+            product = build_product(self.model, self.dfa, convention=self.convention,
+                                    initial_classes=self.initial_classes)
             if self.secret_classes is not None:
                 product = product.with_dfa_secret(self.dfa.states, self.secret_classes)
         except ExactError as err:
@@ -426,8 +429,15 @@ class _Reader:
         if partial:
             self.complete_rows(transitions, emissions, initial, actions, states, observations, available,
                                initial_observation)
+        initial_classes = None
+        if isinstance(data.get("secret"), Mapping):  # an initial-state secret: {"initial": {class: states}}
+            initial_classes = self.initial_classes(data["secret"], "secret", states, initial)
+            data = {k: v for k, v in data.items() if k != "secret"}
         formulas = self.formulas(data, propositions)
         automaton = None if formulas else self.automaton(data["automaton"], "automaton", propositions)
+        if initial_classes is not None and automaton is not None and (automaton.secret or automaton.secret_classes):
+            raise self.fail("secret", "the secret is given twice: the initial-state secret replaces the automaton's "
+                                      "'secret' (leave it empty: [])")
         if automaton is not None:
             self.product_names(states, automaton.states)
         written = self.string(data.get("convention", TimeConvention.OBSERVE_LAST.value), "convention")
@@ -464,7 +474,7 @@ class _Reader:
             transitions=transitions, emissions=emissions, automaton=automaton, convention=convention,
             controller_actions=controller_actions, defaults=defaults, model=model, dfa=dfa,
             task=formulas.get("task"), secret=formulas.get("secret"), initial_observation=initial_observation,
-            renormalised=tuple(self.renormalised), secret_classes=secret_classes,
+            renormalised=tuple(self.renormalised), secret_classes=secret_classes, initial_classes=initial_classes,
         )
 
     def product_names(self, states: Sequence[str], dfa_states: Sequence[str]) -> None:
@@ -528,6 +538,31 @@ class _Reader:
             parse_formula(text, propositions)
         except InvalidAutomaton as err:
             raise self.fail(path, str(err)) from None
+
+    def initial_classes(self, value: Mapping, path: str, states: Sequence[str], initial: Mapping) -> dict:
+        """``{"initial": {"class": ["model state", ...], ...}}``: the secret is the class of s_0; every state of
+        positive initial probability in exactly one class (checked, naming the state)."""
+        given = self.obj(value, path, {"initial": True})
+        where = _join(path, "initial")
+        classes = self.obj(given["initial"], where)
+        out = {}
+        seen: dict[str, str] = {}
+        for name in classes:
+            out[name] = self.names(classes[name], _join(where, name), "model state")
+            for i, state in enumerate(out[name]):
+                self.ref(state, _join(_join(where, name), i), states, "state")
+                if seen.setdefault(state, name) != name:
+                    raise self.fail(_join(where, name), f"the initial secret classes are not mutually exclusive: "
+                                                        f"state {state!r} is in class {seen[state]!r} and in class "
+                                                        f"{name!r}")
+        if len(out) < 2:
+            raise self.fail(where, "an initial-state secret needs at least two classes")
+        for state in states:
+            if initial.get(state, 0) > 0 and state not in seen:
+                raise self.fail(where, f"the initial secret classes do not cover the initial states: {state!r} "
+                                       f"(initial probability {initial[state]}) is in none of "
+                                       f"{', '.join(map(repr, out))}")
+        return out
 
     def secret_classes(self, value: Any, path: str, automaton: AutomatonSpec, formulas: Mapping) -> dict:
         """``{"class": ["DFA state", ...], ...}``: a categorical secret on the automaton's states, mutually exclusive

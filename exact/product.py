@@ -143,13 +143,21 @@ def _replaced(product: ProductPOMDP, **fields) -> ProductPOMDP:
 
 
 def build_product(
-    model: LabeledPOMDP, dfa: DFA, *, convention: TimeConvention | str = TimeConvention.OBSERVE_LAST
+    model: LabeledPOMDP, dfa: DFA, *, convention: TimeConvention | str = TimeConvention.OBSERVE_LAST,
+    initial_classes: Mapping | None = None,
 ) -> ProductPOMDP:
     """The reachable part of the product of ``model`` and ``dfa`` (paper, Definition 3; see the module docstring),
     under ``convention`` (default observe-last, the paper's reading of Definition 3).
 
     States are numbered in breadth-first order from the initial states (taken in model-state order), successors in
     (action, next-state) order; names are ``"s|q"``.
+
+    ``initial_classes`` = ``{class: model states}`` makes the secret the class of the *initial* state, C = C(s_0)
+    (an initial-state secret, H(C(s_0) | Y); issue 16, item 2): every initial state must be in exactly one class.
+    The product then records the class: its states are the reachable (c, s, q), named ``"c:s|q"``, with the moves
+    of (s, q) and c never changing, and the secret is the partition by c, so every engine reads C on v_T unchanged.
+    Cost: (s, q) is duplicated once per class whose initial states reach it, so the product has at most k times the
+    states of the plain one (exactly as many when the classes reach disjoint parts, e.g. a type kept in the state).
     """
     if not isinstance(model, LabeledPOMDP):
         raise InvalidModel(f"build_product needs a LabeledPOMDP as its model; got {type(model).__name__}")
@@ -161,29 +169,34 @@ def build_product(
             f"the DFA uses proposition {unknown[0]!r}, which the model does not declare "
             f"(model propositions: {', '.join(model.propositions) or 'none'})"
         )
+    class_names, class_of_initial = _initial_classes(model, initial_classes)
     iota = dfa.index(dfa.initial)
-    index: dict[tuple[int, int], int] = {}
-    pairs: list[tuple[int, int]] = []
-    queue: deque[tuple[int, int]] = deque()
+    index: dict[tuple[int, int, int], int] = {}
+    keys: list[tuple[int, int, int]] = []  # (class of the initial state, s, q); class 0 without initial_classes
+    queue: deque[tuple[int, int, int]] = deque()
 
-    def visit(pair: tuple[int, int]) -> int:
-        if pair not in index:
-            index[pair] = len(pairs)
-            pairs.append(pair)
-            queue.append(pair)
-        return index[pair]
+    def visit(key: tuple[int, int, int]) -> int:
+        if key not in index:
+            index[key] = len(keys)
+            keys.append(key)
+            queue.append(key)
+        return index[key]
+
+    def start(s0: int) -> tuple[int, int, int]:
+        return (class_of_initial.get(s0, 0), s0, dfa.step(iota, model.labels[s0]))
 
     for s0 in np.flatnonzero(model.initial > 0):
-        visit((int(s0), dfa.step(iota, model.labels[s0])))
+        visit(start(int(s0)))
     rows: list[list[tuple[int, int, float]]] = [[] for _ in model.actions]
     while queue:
-        s, q = queue.popleft()
-        v = index[(s, q)]
+        c, s, q = queue.popleft()
+        v = index[(c, s, q)]
         for a, mat in enumerate(model.transition):
-            start, end = mat.indptr[s], mat.indptr[s + 1]
-            for s2, p in zip(mat.indices[start:end], mat.data[start:end]):
-                v2 = visit((int(s2), dfa.step(q, model.labels[s2])))
+            begin, end = mat.indptr[s], mat.indptr[s + 1]
+            for s2, p in zip(mat.indices[begin:end], mat.data[begin:end]):
+                v2 = visit((c, int(s2), dfa.step(q, model.labels[s2])))
                 rows[a].append((v, v2, float(p)))
+    pairs = [(s, q) for _, s, q in keys]
     N = len(pairs)
     transition = []
     for entries in rows:
@@ -193,20 +206,24 @@ def build_product(
     q_of = [q for _, q in pairs]
     initial = np.zeros(N)
     for s0 in np.flatnonzero(model.initial > 0):
-        initial[index[(int(s0), dfa.step(iota, model.labels[s0]))]] += model.initial[s0]
+        initial[index[start(int(s0))]] += model.initial[s0]
     final_q = {dfa.index(q) for q in dfa.final}
     secret_q = {dfa.index(q) for q in dfa.secret}
     names = tuple(f"{model.states[s]}|{dfa.states[q]}" for s, q in pairs)
+    if class_names:
+        names = tuple(f"{class_names[c]}:{name}" for (c, _, _), name in zip(keys, names))
     if len(set(names)) < len(names):
-        first: dict[str, tuple[int, int]] = {}
-        for name, (s, q) in zip(names, pairs):
-            s0, q0 = first.setdefault(name, (s, q))
-            if (s0, q0) != (s, q):
+        first: dict[str, tuple[int, int, int]] = {}
+        for name, key in zip(names, keys):
+            c0, s0, q0 = first.setdefault(name, key)
+            if (c0, s0, q0) != key:
                 raise InvalidModel(
-                    f"model state {model.states[s]!r} with DFA state {dfa.states[q]!r} and model state "
+                    f"model state {model.states[key[1]]!r} with DFA state {dfa.states[key[2]]!r} and model state "
                     f"{model.states[s0]!r} with DFA state {dfa.states[q0]!r} both name the product state {name!r}; "
                     f"rename one of them"
                 )
+    partition = SecretPartition(class_names, np.array([c for c, _, _ in keys], dtype=np.intp)) \
+        if class_names else None
     return ProductPOMDP(
         states=names,
         actions=model.actions,
@@ -215,8 +232,37 @@ def build_product(
         emission=model.emission[:, s_of, :],
         initial=initial,
         final=np.array([q in final_q for q in q_of], dtype=bool),
-        secret=np.array([q in secret_q for q in q_of], dtype=bool),
+        secret=np.array([q in secret_q for q in q_of], dtype=bool) if partition is None else partition.class_of == 0,
         origin=tuple(pairs),
         convention=convention,
+        partition=partition,
         available=model.available,
     )
+
+
+def _initial_classes(model: LabeledPOMDP, classes: Mapping | None) -> tuple[tuple[str, ...], dict[int, int]]:
+    """The class names and ``{initial model state: class}`` of an initial-state secret (:func:`build_product`);
+    every state with mu_0(s) > 0 in exactly one class, the classes named states of the model."""
+    if classes is None:
+        return (), {}
+    if not isinstance(classes, Mapping) or len(classes) < 2:
+        raise InvalidModel("an initial-state secret needs a mapping of at least two classes to model states")
+    names = tuple(classes)
+    class_of: dict[int, int] = {}
+    for c, name in enumerate(names):
+        members = classes[name]
+        if isinstance(members, (str, bytes)) or not hasattr(members, "__iter__"):
+            raise InvalidModel(f"initial secret class {name!r} must list model states; got {members!r}")
+        for state in members:
+            if state not in model.states:
+                raise InvalidModel(f"initial secret class {name!r} names {state!r}, which is not a model state")
+            s = model.states.index(state)
+            if class_of.setdefault(s, c) != c:
+                raise InvalidModel(f"the initial secret classes are not mutually exclusive: model state {state!r} is "
+                                   f"in class {names[class_of[s]]!r} and in class {name!r}")
+    for s in np.flatnonzero(model.initial > 0):
+        if int(s) not in class_of:
+            raise InvalidModel(f"the initial secret classes do not cover the initial states: {model.states[s]!r} "
+                               f"(mu_0 = {model.initial[s]:.6g}) is in none of {', '.join(map(repr, names))}")
+    SecretPartition(names, np.zeros(1, dtype=np.intp))  # the names' checks
+    return names, class_of
