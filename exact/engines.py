@@ -5,6 +5,9 @@
   yourself (the optimizers do).
 - ``tree``: :func:`exact.enumeration.evaluate`, one leaf per observation-action sequence; the simple oracle the
   merged engine is tested against (``tests/test_merged.py``).
+- ``per-call`` and ``per-call-tree``: :func:`exact.percall.evaluate_per_call`, the forward and reverse passes at
+  each theta, merged or not; the only engines where the observer's beliefs depend on theta (hidden actions, a
+  controller on the product state).
 
 Both return the same :class:`~exact.result.Evaluation` (``engine`` says which ran; ``nodes`` is set by the merged
 engine, ``sequences`` by both).
@@ -27,12 +30,13 @@ from .enumeration import DEFAULT_MAX_SEQUENCES
 from .enumeration import evaluate as evaluate_tree
 from .errors import InvalidArgument
 from .graph import DEFAULT_MAX_NODES, compile_graph
+from .percall import DEFAULT_OBSERVER, beliefs_depend_on_theta, evaluate_per_call
 from .validation import shown, whole_number
 from .policy import FiniteStateController
 from .product import ProductPOMDP
 from .result import Evaluation, TimeConvention, product_convention
 
-ENGINES = ("merged", "tree")
+ENGINES = ("merged", "tree", "per-call", "per-call-tree")
 DEFAULT_ENGINE = "merged"
 
 
@@ -51,6 +55,7 @@ def evaluate(
     max_nodes: int | None = DEFAULT_MAX_NODES,
     max_memory: int | str | None = "auto",
     progress: Callable[[int, int], None] | None = None,
+    observer: str = DEFAULT_OBSERVER,
 ) -> Evaluation:
     """Exact H(Z_T|Y), P(W_T=1) and their gradients with the chosen engine (see the module docstring).
 
@@ -59,20 +64,38 @@ def evaluate(
     ``max_sequences`` bounds the tree engine, ``max_nodes`` and ``max_memory`` (bytes; ``"auto"``: half the
     available memory) the merged one (:func:`~exact.graph.compile_graph`; ``None`` lifts a bound); ``progress``
     (merged only) is called with (layer, nodes) after each layer.
+
+    ``observer``: what Y holds, ``"observations+actions"`` (the paper's) or ``"observations"`` (the actions hidden).
+    Where the observer's beliefs depend on theta (hidden actions, or a controller on the product state:
+    :mod:`exact.percall`) only the per-call engines apply, ``"per-call"`` (merged at each call; ``max_nodes`` bounds
+    it) and ``"per-call-tree"``; ``"merged"`` and ``"tree"`` refuse, naming them.
     """
     if engine not in ENGINES:
         raise InvalidArgument(f"unknown engine {shown(engine)} (known: {', '.join(ENGINES)})")
+    if engine in ("merged", "tree") and beliefs_depend_on_theta(controller, observer):
+        raise InvalidArgument(theta_dependent_message(engine, controller, observer))
     for name, budget in (("max_sequences", max_sequences), ("max_nodes", max_nodes)):
         if budget is not None:
             whole_number(budget, name, least=0)
     product_convention(product, convention)
     objective = dict(alpha=alpha, entropy_unit=entropy_unit, gradient=gradient)
     with single_blas_thread():
+        if engine in ("per-call", "per-call-tree"):
+            return evaluate_per_call(product, controller, theta, horizon, observer=observer,
+                                     merge=engine == "per-call", max_nodes=max_nodes, **objective)
         if engine == "merged":
             graph = compile_graph(product, controller, horizon, max_nodes=max_nodes, max_memory=max_memory,
                                   progress=progress)
             return graph.evaluate(theta, **objective)
         return evaluate_tree(product, controller, theta, horizon, max_sequences=max_sequences, **objective)
+
+
+def theta_dependent_message(engine: str, controller, observer: str) -> str:
+    """Why ``engine`` (the compiled graph or the tree engine) cannot evaluate this setting."""
+    why = "the actions are hidden from the observer (observer='observations')" if observer == "observations" else \
+        "the controller acts on the product state"
+    return (f"engine={engine!r} needs beliefs that do not depend on theta, but {why}: the observer's posterior "
+            f"depends on the policy; use engine='per-call' (or 'per-call-tree')")
 
 
 def single_blas_thread():

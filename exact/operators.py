@@ -43,7 +43,12 @@ def categorical_entropy_nats(masses: np.ndarray) -> np.ndarray:
 
 
 def controller_action_indices(product: ProductPOMDP, controller: FiniteStateController) -> np.ndarray:
-    """The product's index of each of the controller's actions; raises naming an action the product lacks."""
+    """The product's index of each of the controller's actions; raises naming an action the product lacks, and
+    refuses a controller on the product's states, whose beliefs depend on theta (:mod:`exact.percall`)."""
+    if getattr(controller, "reads", "observations") == "state":
+        raise InvalidArgument("a controller on the product's states (StateController) makes the observer's beliefs "
+                              "depend on theta: the compiled graph, the tree engine and this estimator do not "
+                              "evaluate it; use engine='per-call' (or 'per-call-tree')")
     indices = []
     for name in controller.actions:
         if name not in product.actions:

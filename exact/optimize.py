@@ -37,7 +37,8 @@ from typing import Callable
 import numpy as np
 from scipy.optimize import NonlinearConstraint, OptimizeResult, minimize
 
-from .engines import DEFAULT_ENGINE, ENGINES, single_blas_thread
+from .engines import DEFAULT_ENGINE, ENGINES, single_blas_thread, theta_dependent_message
+from .percall import DEFAULT_OBSERVER, beliefs_depend_on_theta, check_observer, evaluate_per_call
 from .enumeration import DEFAULT_MAX_SEQUENCES
 from .enumeration import evaluate as evaluate_tree
 from .errors import InvalidArgument
@@ -144,10 +145,14 @@ class ExactObjective:
 
     def __init__(self, product: ProductPOMDP, controller: FiniteStateController, horizon: int, *, engine: str,
                  max_nodes: int | None, max_sequences: int | None, alpha: float, entropy_unit: str, gradient: str,
-                 graph: SequenceGraph | None = None, max_memory: int | str | None = "auto"):
+                 graph: SequenceGraph | None = None, max_memory: int | str | None = "auto",
+                 observer: str = DEFAULT_OBSERVER):
         if engine not in ENGINES:
             raise InvalidArgument(f"unknown engine {engine!r} (known: {', '.join(ENGINES)})")
+        if engine in ("merged", "tree") and beliefs_depend_on_theta(controller, observer):
+            raise InvalidArgument(theta_dependent_message(engine, controller, observer))
         self.product, self.controller, self.horizon, self.engine = product, controller, horizon, engine
+        self.observer, self._max_nodes = observer, max_nodes
         self.objective = dict(alpha=alpha, entropy_unit=entropy_unit, gradient=gradient)
         self.graph: SequenceGraph | None = None
         self._max_sequences = max_sequences
@@ -171,6 +176,9 @@ class ExactObjective:
         with single_blas_thread():
             if self.graph is not None:
                 ev = self.graph.evaluate(theta, **self.objective)
+            elif self.engine in ("per-call", "per-call-tree"):
+                ev = evaluate_per_call(self.product, self.controller, theta, self.horizon, observer=self.observer,
+                                       merge=self.engine == "per-call", max_nodes=self._max_nodes, **self.objective)
             else:
                 ev = evaluate_tree(self.product, self.controller, theta, self.horizon,
                                    max_sequences=self._max_sequences, **self.objective)
@@ -185,6 +193,10 @@ class ExactObjective:
         with single_blas_thread():
             if self.graph is not None:
                 return self.graph.with_controller(controller).evaluate(controller.zero_parameters(), **options)
+            if self.engine in ("per-call", "per-call-tree"):
+                return evaluate_per_call(self.product, controller, controller.zero_parameters(), self.horizon,
+                                         observer=self.observer, merge=self.engine == "per-call",
+                                         max_nodes=self._max_nodes, **options)
             return evaluate_tree(self.product, controller, controller.zero_parameters(), self.horizon,
                                  max_sequences=None, **options)
 
@@ -279,6 +291,7 @@ def minimize_objective(
     success_estimator: str | None = None,
     convention=None,
     graph: SequenceGraph | None = None,
+    observer: str = DEFAULT_OBSERVER,
 ) -> ControllerOptimizeResult:
     """Minimise H(Z_T | Y) - alpha * P(W_T = 1) over theta (module docstring) from ``theta0`` (default 0).
 
@@ -293,9 +306,15 @@ def minimize_objective(
     The product's own convention is used (``convention``, if given, is a check only). ``graph``: a
     :class:`~exact.graph.SequenceGraph` already compiled for this product and horizon (and this controller's
     memory), used instead of compiling one. ``max_nodes``, ``max_memory``, ``max_sequences``: the engines' size
-    budgets, as in :func:`~exact.engines.evaluate`.
+    budgets, as in :func:`~exact.engines.evaluate`. ``observer="observations"`` (the actions hidden from the
+    observer) and controllers on the product state need ``engine="per-call"`` (or ``"per-call-tree"``), whose
+    beliefs are recomputed at every theta (:mod:`exact.percall`); the exact estimator only.
     """
     product_convention(product, convention)
+    check_observer(observer)
+    if estimator == "sampled" and beliefs_depend_on_theta(controller, observer):
+        raise InvalidArgument("estimator='sampled' estimates the paper's setting only (actions observed, a "
+                              "finite-state controller); use estimator='exact' with engine='per-call'")
     _check_choice("method", method, METHODS)
     _check_choice("estimator", estimator, ESTIMATORS)
     sampling = {"samples": samples, "rng": rng, "baseline": baseline, "success_estimator": success_estimator}
@@ -341,7 +360,7 @@ def minimize_objective(
 
     objective = ExactObjective(product, controller, horizon, engine=engine, max_nodes=max_nodes,
                                max_memory=max_memory, max_sequences=max_sequences, graph=graph,
-                               **objective_options)
+                               observer=observer, **objective_options)
 
     def run_exact(theta: np.ndarray) -> ControllerOptimizeResult:
         objective.history = []

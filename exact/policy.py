@@ -72,6 +72,9 @@ class SoftmaxController:
     memory_update: np.ndarray
     initial_memory: int = 0
     action_mask: np.ndarray | None = None
+    #: what a row of psi is indexed by: the controller's memory (observations) or the product state (state)
+    reads = "observations"
+    _row_kind = "memory"
 
     def __post_init__(self) -> None:
         actions = _names("controller action", self.actions)
@@ -134,12 +137,12 @@ class SoftmaxController:
         if table.shape != self.parameter_shape:
             raise InvalidArgument(
                 f"{what} has shape {table.shape}; this controller expects {self.parameter_shape} "
-                f"= (memory states, actions)"
+                f"= ({self._row_kind} states, actions)"
             )
         if not np.isfinite(table).all():
             x, a = np.argwhere(~np.isfinite(table))[0]
             raise InvalidArgument(
-                f"{what}[{x}, {a}] (memory {self.memory_names[x]!r}, action {self.actions[a]!r}) is "
+                f"{what}[{x}, {a}] ({self._row_kind} {self.memory_names[x]!r}, action {self.actions[a]!r}) is "
                 f"{table[x, a]} (must be finite)"
             )
         return table
@@ -182,6 +185,37 @@ class SoftmaxController:
         if weights.shape != (self.n_memory,):
             raise InvalidModel(f"weights has shape {weights.shape}; expected ({self.n_memory},) = (memory states,)")
         return -psi * weights[:, None]
+
+
+class StateController(SoftmaxController):
+    """A softmax policy on the product state (an MDP policy: the controller knows where it is, the observer does
+    not), psi_theta(a | v) = exp(theta[v, a]) / sum_b exp(theta[v, b]) (issue 16, item 4). ``theta`` has shape
+    ``(states, actions)``, row v = ``state_names[v]`` = the product's state v. Its rows are the product's states, not
+    a memory: ``reads == "state"``, and the observer's posterior depends on theta (psi(a | v) does not cancel), so
+    only the per-call engines (:mod:`exact.percall`) evaluate it; the others refuse it. Build it with
+    :func:`state_controller`."""
+
+    reads = "state"
+    _row_kind = "state"
+
+    @property
+    def state_names(self) -> tuple:
+        return self.memory_names
+
+
+def state_controller(product, actions: Sequence[str] | None = None) -> StateController:
+    """The softmax :class:`StateController` psi_theta(a | v) on ``product``'s states over ``actions`` (default: the
+    product's actions); theta = 0 is uniform."""
+    states = tuple(product.states)
+    return StateController(memory_names=states, actions=tuple(product.actions if actions is None else actions),
+                           observations=tuple(product.observations),
+                           memory_update=np.zeros((len(states), len(product.observations)), dtype=np.intp))
+
+
+def controller_reads(controller) -> str:
+    """What the controller's rows of psi are indexed by: ``"observations"`` (its memory, a function of the
+    observations: every finite-state controller) or ``"state"`` (the product state: :class:`StateController`)."""
+    return getattr(controller, "reads", "observations")
 
 
 def _checked_mask(mask, memory_names: Sequence, actions: Sequence[str]) -> np.ndarray:
@@ -407,6 +441,12 @@ class TabularController:
     @property
     def memory_update(self) -> np.ndarray:
         return self.memory.memory_update
+
+    @property
+    def reads(self) -> str:
+        """The rows' meaning, the memory controller's (:func:`controller_reads`): a table on a
+        :class:`StateController` is a fixed policy on the product's states."""
+        return controller_reads(self.memory)
 
     @property
     def action_mask(self) -> np.ndarray | None:

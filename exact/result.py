@@ -95,7 +95,8 @@ class Evaluation:
     'true', or 'biased' for the exact expectation of the authors' estimator (spec DIFF 8); ``nodes`` is the number of
     merged nodes the merged engine built (None for the tree engine, which visits ``sequences`` leaves);
     ``class_names`` and ``class_probabilities`` are the secret's classes C and P(C = c) (:mod:`exact.secret`; for the
-    paper's bit ('Z=1', 'Z=0'), so ``secret_probability`` = P(C = class 0)), and the entropy is H(C | Y).
+    paper's bit ('Z=1', 'Z=0'), so ``secret_probability`` = P(C = class 0)), and the entropy is H(C | Y);
+    ``observer`` says what Y holds: 'observations+actions' (the paper's) or 'observations' (:mod:`exact.percall`).
     """
 
     entropy_nats: float
@@ -114,6 +115,7 @@ class Evaluation:
     nodes: int | None = None
     class_probabilities: tuple[float, ...] = ()
     class_names: tuple[str, ...] = ()
+    observer: str = "observations+actions"
 
     @property
     def entropy_bits(self) -> float:
@@ -160,6 +162,7 @@ class Evaluation:
             "gradient": self.gradient,
             "nodes": self.nodes,
             "class_probabilities": dict(zip(self.class_names, self.class_probabilities)),
+            "observer": self.observer,
             "entropy_gradient": self.entropy_gradient.tolist(),
             "success_gradient": self.success_gradient.tolist(),
             "objective_gradient": self.objective_gradient.tolist(),

@@ -17,7 +17,7 @@ from exact import evaluate
 from exact.errors import InvalidModel
 from exact.policy import last_observations_controller
 from exact.product import build_product
-from exact.testing.oracle import brute_force
+from exact.testing.oracle import assert_same_values, brute_force
 from exact.testing.strategies import dfas, labeled_pomdps, parameters
 
 SETTINGS = dict(deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
@@ -50,12 +50,7 @@ def test_initial_state_secret_equals_brute_force(case):
     plain = build_product(model, dfa, convention=product.convention)
     assert product.n_states <= len(classes) * plain.n_states
     for engine in ("tree", "merged"):
-        got = evaluate(product, controller, theta, horizon, engine=engine, max_sequences=None)
-        for name in ("entropy_nats", "success_probability", "total_probability"):
-            np.testing.assert_allclose(getattr(got, name), getattr(want, name), **TOL)
-        np.testing.assert_allclose(got.class_probabilities, want.class_probabilities, **TOL)
-        np.testing.assert_allclose(got.entropy_gradient_nats, want.entropy_gradient_nats, **TOL)
-        np.testing.assert_allclose(got.success_gradient, want.success_gradient, **TOL)
+        assert_same_values(evaluate(product, controller, theta, horizon, engine=engine, max_sequences=None), want)
 
 
 @settings(max_examples=40, **SETTINGS)

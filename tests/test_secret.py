@@ -20,21 +20,11 @@ from exact.examples import load_example
 from exact.product import ProductPOMDP
 from exact.secret import BINARY_CLASSES, SecretPartition, binary_partition
 from exact.testing import check_gradient
-from exact.testing.oracle import brute_force
+from exact.testing.oracle import assert_same_values, brute_force
 from exact.testing.strategies import evaluation_cases, secret_partitions
 
 SETTINGS = dict(deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 TOL = dict(rtol=0.0, atol=1e-12)
-
-
-def assert_equal_values(got, want):
-    for name in ("entropy_nats", "success_probability", "secret_probability", "total_probability"):
-        np.testing.assert_allclose(getattr(got, name), getattr(want, name), **TOL, err_msg=name)
-    np.testing.assert_allclose(got.class_probabilities, want.class_probabilities, **TOL)
-    np.testing.assert_allclose(got.entropy_gradient_nats, want.entropy_gradient_nats, **TOL)
-    np.testing.assert_allclose(got.success_gradient, want.success_gradient, **TOL)
-    assert got.class_names == want.class_names
-    assert got.sequences == want.sequences
 
 
 @settings(max_examples=60, **SETTINGS)
@@ -47,7 +37,7 @@ def test_categorical_secret_equals_brute_force_over_state_paths(data):
     assert -1e-15 <= want.entropy_nats <= math.log(product.secret_classes.k) + 1e-12
     for engine in ("tree", "merged"):
         got = evaluate(product, case.controller, case.theta, case.horizon, engine=engine, max_sequences=None)
-        assert_equal_values(got, want)
+        assert_same_values(got, want)
 
 
 @settings(max_examples=20, **SETTINGS)
@@ -190,7 +180,7 @@ def test_model_file_three_formula_classes_equal_brute_force():
     theta = np.random.default_rng(5).normal(size=controller.parameter_shape)
     want = brute_force(problem.product, controller, theta, 2)
     for engine in ("tree", "merged"):
-        assert_equal_values(evaluate(problem.product, controller, theta, 2, engine=engine), want)
+        assert_same_values(evaluate(problem.product, controller, theta, 2, engine=engine), want)
     assert want.class_probabilities[0] == pytest.approx(0.5, abs=1e-15)
 
 

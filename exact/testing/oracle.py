@@ -107,4 +107,16 @@ def brute_force(product: ProductPOMDP, controller, theta, horizon: int, *,
     )
 
 
-__all__ = ["OBSERVERS", "brute_force"]
+def assert_same_values(got: Evaluation, want: Evaluation, *, atol: float = 1e-12) -> None:
+    """Raise AssertionError unless ``got`` and ``want`` agree to ``atol`` (absolute) on H, P(W_T = 1), P(C = c),
+    sum_y P(y) and both gradients, and exactly on the class names and the number of sequences."""
+    for name in ("entropy_nats", "success_probability", "secret_probability", "total_probability"):
+        np.testing.assert_allclose(getattr(got, name), getattr(want, name), rtol=0.0, atol=atol, err_msg=name)
+    np.testing.assert_allclose(got.class_probabilities, want.class_probabilities, rtol=0.0, atol=atol)
+    np.testing.assert_allclose(got.entropy_gradient_nats, want.entropy_gradient_nats, rtol=0.0, atol=atol)
+    np.testing.assert_allclose(got.success_gradient, want.success_gradient, rtol=0.0, atol=atol)
+    assert got.class_names == want.class_names, (got.class_names, want.class_names)
+    assert got.sequences == want.sequences, (got.sequences, want.sequences)
+
+
+__all__ = ["OBSERVERS", "assert_same_values", "brute_force"]

@@ -1,0 +1,272 @@
+"""The per-call engines: exact H(C | Y), P(W_T = 1) and their gradients when the observer's beliefs depend on theta
+(issue 16, items 3 and 4). Derivation: docs/secrets.md, "Beliefs that depend on theta".
+
+Two settings make the observer's posterior a function of theta, so that no graph can be compiled once:
+
+- ``observer="observations"``: Y is the observation sequence only; the actions are hidden and summed over;
+- a controller on the product state (:class:`~exact.policy.StateController`, psi_theta(a | v)): the factor
+  psi(a | v) does not cancel in the posterior, in either observer mode.
+
+A node of decision t is (memory x, unnormalised forward vector alpha) (x = 0 for a state controller; for a
+finite-state controller x is a function of the observations, so the observer knows it). One step maps alpha, for the
+observer's symbol y_t = (a, o) or o, to
+
+    alpha' = sum_{a in A(y_t)} (alpha * w_a * E(o | ., a)) T^a       (no T^a at the last decision under observe-last)
+
+with w_a = psi(a | x) (a number) or psi(a | .) (a vector over states), A(y_t) = {a} or every action. At a leaf the
+read vector r = alpha' gives V(r) = -sum_c m_c log(m_c / sum m) (m_c = r's mass in class c) and P(W, y) = r . F.
+
+Every map is linear in alpha and V is homogeneous of degree one in r, so the value-to-go of a node is homogeneous of
+degree one in alpha and its gradient (the adjoint) homogeneous of degree zero: prefixes with the same memory and
+the same normalised belief share their adjoint, and the merged engine (``merge=True``, engine ``"per-call"``)
+merges them as :func:`exact.graph.merge_keys` does, at each call (the beliefs are theta's). The reverse pass carries
+the adjoints g = dV / d alpha:
+
+    g(node) = sum_{edges} sum_{a in A(y)} w_a * E(o | ., a) * (T^a g(child)),
+    dV / d psi(a | x) += sum_{edges at x} (alpha * E(o | ., a)) . (T^a g(child))       (finite-state controller)
+    dV / d psi(a | v) += sum_{edges} alpha(v) E(o | v, a) (T^a g(child))(v)             (state controller)
+
+with the leaf adjoints dV / dr(v) = -log p_{c(v)} (0 where p_c = 0) and d(r . F) / dr = F, and the gradient in
+theta is ``controller.score_gradient(theta, psi * dV/dpsi)`` (d psi(a|r) / d theta = psi(a|r) d log psi(a|r) / d
+theta). ``merge=False`` (engine ``"per-call-tree"``) keeps one node per prefix: the same passes without merging.
+In the paper's setting (actions observed, a finite-state controller) both equal the compiled graph.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .errors import EnumerationTooLarge, InvalidArgument, InvalidModel
+from .graph import DEFAULT_MAX_NODES, _log_projection, merge_keys
+from .operators import DENSE_STATES, categorical_entropy_nats, check_engine_arguments, format_log_size
+from .policy import controller_reads
+from .product import ProductPOMDP
+from .result import Evaluation
+from .validation import parameter_array, shown, whole_number
+
+OBSERVERS = ("observations+actions", "observations")
+DEFAULT_OBSERVER = "observations+actions"
+
+
+def check_observer(observer) -> str:
+    """``observer`` if it is one of :data:`OBSERVERS`, else :class:`~exact.errors.InvalidArgument` naming them."""
+    if not isinstance(observer, str) or observer not in OBSERVERS:
+        raise InvalidArgument(f"observer must be one of {', '.join(map(repr, OBSERVERS))}; got {shown(observer)}")
+    return observer
+
+
+def beliefs_depend_on_theta(controller, observer: str) -> bool:
+    """Whether the observer's posterior depends on theta: hidden actions, or a controller on the product state."""
+    return check_observer(observer) == "observations" or controller_reads(controller) == "state"
+
+
+def _action_indices(product: ProductPOMDP, controller) -> np.ndarray:
+    """The product's index of each controller action, checked; the rows of a state controller must be the
+    product's states, a finite-state controller's update must read the product's observations."""
+    missing = [a for a in controller.actions if a not in product.actions]
+    if missing:
+        raise InvalidModel(f"the controller's action {missing[0]!r} is not an action of the product (product "
+                           f"actions: {', '.join(product.actions)})")
+    if controller_reads(controller) == "state":
+        names = tuple(getattr(controller, "memory_names", ()))
+        if names != tuple(product.states):
+            raise InvalidModel(f"the state controller's rows are {len(names)} states, not this product's "
+                               f"{product.n_states} states (build it with state_controller(product))")
+    elif controller.memory_update.shape[1] != product.n_observations:
+        raise InvalidModel(f"the controller's memory update reads {controller.memory_update.shape[1]} observations; "
+                           f"the product has {product.n_observations}")
+    return np.array([product.actions.index(a) for a in controller.actions], dtype=np.intp)
+
+
+class _Passes:
+    """The operators of one (product, controller, horizon, observer) and the forward and reverse passes."""
+
+    def __init__(self, product: ProductPOMDP, controller, horizon: int, observer: str, merge: bool,
+                 max_nodes: int | None):
+        self.product, self.controller, self.observer, self.merge = product, controller, observer, merge
+        self.convention = product.convention
+        self.decisions = self.convention.decisions(horizon)
+        self.act = _action_indices(product, controller)
+        self.by_state = controller_reads(controller) == "state"
+        self.N, self.O = product.n_states, product.n_observations
+        self.emission_rows = np.ascontiguousarray(product.emission.transpose(0, 2, 1))  # (A, O, N)
+        dense = self.N <= DENSE_STATES
+        self.transition = [m.toarray() if dense else m.tocsr() for m in product.transition]
+        partition = product.secret_classes
+        self.class_of, self.k = partition.class_of, partition.k
+        self.masks = np.concatenate([partition.masks(), product.final[None, :]]).astype(float).T  # (N, k + 1)
+        self.final = product.final.astype(float)
+        self.max_nodes = max_nodes
+        # the observer's symbols: (action i, o) or o alone; symbol_actions[s] = the actions it sums over
+        A = len(self.act)
+        if observer == "observations+actions":
+            self.symbol_obs = np.tile(np.arange(self.O), A)
+            self.symbol_actions = [[i] for i in range(A) for _ in range(self.O)]
+        else:
+            self.symbol_obs = np.arange(self.O)
+            self.symbol_actions = [list(range(A))] * self.O
+
+    def weights(self, psi: np.ndarray, memory: np.ndarray, i: int) -> np.ndarray:
+        """w_{a_i} per node: psi(a_i | x_n) as an (n, 1) column, or psi(a_i | .) as a (1, N) row."""
+        return psi[None, :, i] if self.by_state else psi[memory, i][:, None]
+
+    def move(self, block: np.ndarray, a: int, moves: bool) -> np.ndarray:
+        """block @ T^a (rows are vectors over states), or block when the step does not move."""
+        if not moves:
+            return block
+        op = self.transition[self.act[a]]
+        return block @ op if isinstance(op, np.ndarray) else (op.T @ block.T).T
+
+    def move_back(self, block: np.ndarray, a: int, moves: bool) -> np.ndarray:
+        """T^a g for a batch of adjoints g of shape (n, N, 2)."""
+        if not moves:
+            return block
+        op = self.transition[self.act[a]]
+        if isinstance(op, np.ndarray):
+            return np.einsum("vw,nwk->nvk", op, block)
+        return np.stack([(op @ block[:, :, j].T).T for j in range(block.shape[2])], axis=2)
+
+    def step(self, beliefs: np.ndarray, memory: np.ndarray, psi: np.ndarray, t: int) -> np.ndarray:
+        """child[n, s] = the unnormalised child of node n's belief under symbol s (per unit mass of node n)."""
+        moves = self.convention.moves(t, self.decisions)
+        n, S = len(beliefs), len(self.symbol_obs)
+        child = np.zeros((n, S, self.N))
+        for s, (o, actions) in enumerate(zip(self.symbol_obs, self.symbol_actions)):
+            for i in actions:
+                block = beliefs * self.weights(psi, memory, i) * self.emission_rows[self.act[i], o]
+                child[:, s] += self.move(block, i, moves)
+        return child
+
+    def forward(self, psi: np.ndarray):
+        """The layers (beliefs, masses, memory, edges (parent, symbol, child node), sequence counts) and the
+        leaves (parent, symbol, read vectors r per unit parent mass)."""
+        beliefs = self.product.initial[None, :].copy()
+        mass, counts = np.ones(1), np.ones(1)
+        memory = np.array([0 if self.by_state else self.controller.initial_memory])
+        layers, sizes = [], [1]
+        for t in range(self.decisions):
+            child = self.step(beliefs, memory, psi, t)
+            q = child.sum(axis=2)
+            parent, symbol = np.nonzero(q > 0)
+            vectors = child[parent, symbol]
+            if t == self.decisions - 1:
+                layers.append(dict(beliefs=beliefs, mass=mass, memory=memory, parent=parent, symbol=symbol))
+                return layers, vectors, counts
+            vectors /= q[parent, symbol][:, None]
+            obs = self.symbol_obs[symbol]
+            child_memory = np.zeros(len(parent), dtype=np.intp) if self.by_state else \
+                self.controller.memory_update[memory[parent], obs]
+            if self.merge:
+                node, first = merge_keys(child_memory, vectors)
+            else:
+                node, first = np.arange(len(parent)), np.arange(len(parent))
+            n = len(first)
+            layers.append(dict(beliefs=beliefs, mass=mass, memory=memory, parent=parent, symbol=symbol, child=node))
+            mass = np.bincount(node, weights=mass[parent] * q[parent, symbol], minlength=n)
+            counts = np.bincount(node, weights=counts[parent], minlength=n)
+            beliefs, memory = vectors[first], child_memory[first]
+            sizes.append(n)
+            self.check_budget(sizes, t)
+        raise AssertionError("unreachable")  # pragma: no cover
+
+    def check_budget(self, sizes: list[int], t: int) -> None:
+        if self.max_nodes is None:
+            return
+        built = sum(sizes)
+        ahead = _log_projection(sizes, self.decisions - 2 - t) if sizes[-1] >= 1000 else -math.inf
+        log_total = math.log(built + math.exp(min(ahead, 700))) if ahead < 700 else ahead
+        if built > self.max_nodes or log_total > math.log(self.max_nodes):
+            raise EnumerationTooLarge(
+                f"the per-call engine at horizon {self.decisions} decisions would build about "
+                f"{format_log_size(log_total)} nodes (layer {t + 1} has {sizes[-1]:,}), over the budget of "
+                f"{self.max_nodes:,} (max_nodes); use a smaller horizon or memory, the sampled estimators, or "
+                f"raise max_nodes (None lifts it)", estimate=math.exp(min(log_total, 709)), budget=self.max_nodes)
+
+    def backward(self, psi: np.ndarray, layers: list[dict], child_adjoint: np.ndarray) -> np.ndarray:
+        """dV/dpsi for V = (H, P(W)) from the adjoints of the last layer's edges (edges, N, 2): the reverse pass of
+        the module docstring. Returns (rows of psi, actions, 2)."""
+        grad_psi = np.zeros(psi.shape + (2,))
+        for t in range(len(layers) - 1, -1, -1):
+            layer = layers[t]
+            moves = self.convention.moves(t, self.decisions)
+            parent, symbol = layer["parent"], layer["symbol"]
+            g = child_adjoint if t == len(layers) - 1 else child_adjoint[layer["child"]]
+            beliefs, mass, memory = layer["beliefs"], layer["mass"], layer["memory"]
+            adjoint = np.zeros((len(beliefs), self.N, 2))
+            obs = self.symbol_obs[symbol]
+            for i in range(len(self.act)):
+                edges = np.flatnonzero([i in self.symbol_actions[s] for s in symbol])
+                if not edges.size:
+                    continue
+                p = parent[edges]
+                emitted = self.emission_rows[self.act[i], obs[edges]]  # (E, N)
+                back = self.move_back(g[edges], i, moves) * emitted[:, :, None]  # E(o|v,a) (T^a g)(v)
+                w = self.weights(psi, memory[p], i)
+                np.add.at(adjoint, p, w[:, :, None] * back)
+                alpha = beliefs[p] * mass[p][:, None]  # (E, N)
+                if self.by_state:
+                    grad_psi[:, i] += np.einsum("ev,evk->vk", alpha, back)
+                else:
+                    per_edge = np.einsum("ev,evk->ek", alpha, back)
+                    for j in range(2):
+                        grad_psi[:, i, j] += np.bincount(memory[p], weights=per_edge[:, j], minlength=psi.shape[0])
+            child_adjoint = adjoint
+        return grad_psi
+
+
+def evaluate_per_call(
+    product: ProductPOMDP,
+    controller,
+    theta: np.ndarray,
+    horizon: int,
+    *,
+    observer: str = DEFAULT_OBSERVER,
+    merge: bool = True,
+    convention=None,
+    alpha: float = 1.0,
+    entropy_unit: str = "bits",
+    gradient: str = "true",
+    max_nodes: int | None = DEFAULT_MAX_NODES,
+) -> Evaluation:
+    """H(C|Y), P(W_T=1), P(C = c), both gradients and the objective H - alpha P by the passes of the module
+    docstring, for any observer (``observer``) and any controller (finite-state, or on the product state), with
+    ``merge`` (engine ``"per-call"``) or without (``"per-call-tree"``). ``max_nodes`` bounds the nodes built over
+    all layers (refused with the projection, as the compiled graph's budget; None lifts it)."""
+    _, horizon = check_engine_arguments(product, convention, horizon, alpha, entropy_unit, gradient)
+    check_observer(observer)
+    if gradient != "true":
+        raise InvalidArgument("gradient='biased' (the authors' estimator) is defined for the paper's observer and "
+                              "controller only: use the compiled graph or the tree engine")
+    if max_nodes is not None:
+        whole_number(max_nodes, "max_nodes", least=1)
+    theta = parameter_array(theta)
+    passes = _Passes(product, controller, horizon, observer, bool(merge), max_nodes)
+    psi = controller.action_probabilities(theta)
+    layers, reads, counts = passes.forward(psi)
+    last = layers[-1]
+    mass = last["mass"][last["parent"]]
+    split = reads @ passes.masks  # (E, k + 1): per class, then F
+    classes, success = split[:, :passes.k], split[:, passes.k]
+    total = classes.sum(axis=1)
+    entropy = total * categorical_entropy_nats(classes)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        log_posterior = np.where(classes > 0, np.log(classes / total[:, None]), 0.0)  # (E, k)
+    leaf_adjoint = np.stack([-log_posterior[:, passes.class_of],
+                             np.broadcast_to(passes.final, reads.shape)], axis=2)  # dV/dr, (E, N, 2)
+    grad_psi = passes.backward(psi, layers, leaf_adjoint)
+    tables = [grad_psi[..., j] * psi for j in range(2)]
+    entropy_gradient, success_gradient = (controller.score_gradient(theta, w) for w in tables)
+    return Evaluation(
+        entropy_nats=float(mass @ entropy), success_probability=float(mass @ success),
+        secret_probability=float(mass @ classes[:, 0]), entropy_gradient_nats=entropy_gradient,
+        success_gradient=success_gradient, sequences=int(round(float(counts[last["parent"]].sum()))),
+        total_probability=float(mass @ total), horizon=horizon, convention=passes.convention, alpha=float(alpha),
+        entropy_unit=entropy_unit, engine="per-call" if merge else "per-call-tree",
+        nodes=sum(len(layer["beliefs"]) for layer in layers), class_probabilities=tuple((mass @ classes).tolist()),
+        class_names=product.secret_classes.names, observer=observer,
+    )
+
+
+__all__ = ["DEFAULT_OBSERVER", "OBSERVERS", "beliefs_depend_on_theta", "check_observer", "evaluate_per_call"]
