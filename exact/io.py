@@ -15,7 +15,8 @@ stay in :class:`ModelSpec`, while the model itself is built with floats.
 Every malformed file raises :class:`~exact.errors.InvalidModelFile`, whose message is ``"<source>: <JSON path>:
 <what is wrong>"``, e.g. ``model.json: transitions.b.s1: row sums to 0.9 (must be 1 within 1e-09)``.
 
-Public functions: :func:`load_problem`, :func:`problem_from_dict`, :func:`parse_model` (read), :func:`problem_to_dict`,
+Public functions: :func:`load_problem`, :func:`problem_from_dict`, :func:`parse_model`, :func:`load_policy`,
+:func:`policy_from_dict`, :func:`memory_label` (read), :func:`problem_to_dict`,
 :func:`dump_problem`, :func:`dumps`, :func:`automaton_to_dict` (write), :func:`write_examples` (regenerate the shipped example files).
 """
 
@@ -55,6 +56,7 @@ _TOP_LEVEL = {
     "propositions": True, "initial": True, "labels": False, "transitions": True, "emissions": True,
     "automaton": False, "task": False, "secret": False, "convention": False, "controller_actions": False,
     "defaults": False, "available": False, "initial_observation": False, "secret_classes": False,
+    "observer": False, "controller": False,
 }  # key -> required; "automaton", or "task" (with an optional "secret") in its place, is checked on its own
 _AUTOMATON = {"states": True, "initial": True, "final": True, "secret": True, "transitions": True}
 _EDGE = {"guard": False, "labels": False, "to": True}
@@ -123,6 +125,9 @@ class ModelSpec:
     secret_classes: Mapping[str, tuple[str, ...]] | None = None
     #: an initial-state secret ``{class: model states}`` (``"secret": {"initial": ...}``), see build_product
     initial_classes: Mapping[str, tuple[str, ...]] | None = None
+    #: what the observer sees and what the controller reads (:class:`~exact.problem.Problem`)
+    observer: str = "observations+actions"
+    controller_reads: str = "observations"
     #: an observation known before the first action (Storm's models), see :attr:`Problem.initial_observation`
     initial_observation: str | None = None
     renormalised: tuple[str, ...] = ()
@@ -154,6 +159,8 @@ class ModelSpec:
             description=self.description,
             initial_observation=self.initial_observation,
             renormalised=self.renormalised,
+            observer=self.observer,
+            controller_reads=self.controller_reads,
             **self.defaults,
         )
 
@@ -173,16 +180,23 @@ def load_problem(path: str | Path) -> Problem:
 def read_model(path: str | Path) -> ModelSpec:
     """Read and validate the model file at ``path`` into a :class:`ModelSpec` (the exact tables and the model)."""
     path = Path(path)
+    return parse_model(_json_file(path, "model file", nesting=6), source=str(path), default_name=path.stem)
+
+
+def _json_file(path: Path, what: str, *, nesting: int):
+    """The JSON content of the file at ``path`` read strictly (numbers remembered as written, duplicate keys,
+    non-finite numbers and overly long integers refused); every failure an :class:`InvalidModelFile` naming the
+    file (``what`` and ``nesting``, the levels such a file needs, for the messages)."""
     try:
         if not stat.S_ISREG(path.stat().st_mode):  # a FIFO or a device would block the read, a directory fail it
             raise InvalidModelFile(f"{path}: not a regular file")
         text = path.read_text(encoding="utf-8")
     except OSError as err:
-        raise InvalidModelFile(f"{path}: cannot read the model file ({err.strerror or err})") from err
+        raise InvalidModelFile(f"{path}: cannot read the {what} ({err.strerror or err})") from err
     except UnicodeDecodeError as err:
-        raise InvalidModelFile(f"{path}: the model file is not UTF-8 text ({err.reason} at byte {err.start})") from err
+        raise InvalidModelFile(f"{path}: the {what} is not UTF-8 text ({err.reason} at byte {err.start})") from err
     try:
-        data = json.loads(text, object_pairs_hook=_JSONObject.from_pairs, parse_constant=_reject_constant,
+        return json.loads(text, object_pairs_hook=_JSONObject.from_pairs, parse_constant=_reject_constant,
                           parse_float=_JSONFloat.parse, parse_int=_parse_int)
     except json.JSONDecodeError as err:
         raise InvalidModelFile(f"{path}:{err.lineno}:{err.colno}: invalid JSON: {err.msg}") from err
@@ -190,8 +204,75 @@ def read_model(path: str | Path) -> ModelSpec:
         raise InvalidModelFile(f"{path}: invalid JSON: {err} is not a JSON number") from err
     except RecursionError:
         raise InvalidModelFile(f"{path}: invalid JSON: arrays or objects nested too deeply for the JSON reader "
-                               f"(a model file needs 6 levels)") from None
-    return parse_model(data, source=str(path), default_name=path.stem)
+                               f"(a {what} needs {nesting} levels)") from None
+
+
+def memory_label(name) -> str:
+    """A memory state's name as policy files write it: a tuple of observation names (a last-K memory) as
+    ``"(o1, o2)"`` (``"()"`` for the empty one), any other name as ``str(name)``."""
+    return "(" + ", ".join(map(str, name)) + ")" if isinstance(name, tuple) else str(name)
+
+
+def load_policy(path: str | Path, controller, problem: Problem | None = None):
+    """A fixed policy by names (issue 16, item 5), read from the JSON file at ``path`` (:func:`policy_from_dict`)."""
+    path = Path(path)
+    return policy_from_dict(_json_file(path, "policy file", nesting=2), controller, problem, source=str(path))
+
+
+def policy_from_dict(data: Mapping, controller, problem: Problem | None = None, *, source: str = "<dict>"):
+    """The :class:`~exact.policy.TabularController` on ``controller``'s memory given by names,
+    ``{"memory or state name": {"action": probability, ...}, ...}`` (docs/model-format.md, "Policy files"):
+
+    - keys are memory names as :func:`memory_label` writes them (``"()"``, ``"(green)"``, ``"(green, none)"`` for
+      the last-K controller), or, for a :class:`~exact.policy.StateController`, product state names (``"s|q"``)
+      or model state names (the row then holds for every product state (s, q) of that s; needs ``problem``, whose
+      model and product name them);
+      ``"*"`` is the row of every memory or state not listed; a row not given (and no ``"*"``) is an error;
+    - probabilities as in model files (numbers, or strings ``"1/3"``), each row summing to 1 within 1e-9 over the
+      controller's actions (actions not listed have probability 0). Rows that sum to exactly 1 stay exact
+      Fractions, so the rational engine can use the table.
+
+    Raises :class:`InvalidModelFile` naming ``source`` and the key at fault."""
+    from .policy import TabularController, controller_reads
+
+    reader = _Reader(source)
+    given = reader.obj(data, "")
+    names = [memory_label(n) for n in getattr(controller, "memory_names", range(controller.n_memory))]
+    by_state = controller_reads(controller) == "state"
+    index = {name: [x] for x, name in enumerate(names)}
+    if by_state and problem is not None and problem.model is not None:
+        for x, pair in enumerate(problem.product.origin):
+            model_state = problem.model.states[pair[0]] if pair is not None else None
+            if model_state is not None and model_state not in names:  # a product state's own name wins
+                index.setdefault(model_state, []).append(x)
+    rows: dict[int, tuple] = {}
+    default = None
+    for key, value in given.items():
+        row = reader.distribution(value, _join("", key), controller.actions, "action")
+        entries = tuple(row.get(a, Fraction(0)) for a in controller.actions)
+        if sum(entries) != 1:  # within the tolerance only: floats (the table then sums within it)
+            entries = tuple(float(p) for p in entries)
+        if key == WILDCARD:
+            default = entries
+            continue
+        if key not in index:
+            kind = "state" if by_state else "memory state"
+            known = ", ".join(names[:8]) + (", ..." if len(names) > 8 else "")
+            raise reader.fail(_join("", key), f"unknown {kind} {key!r} (the controller's: {known})")
+        for x in index[key]:
+            if x in rows:
+                raise reader.fail(_join("", key), f"the row of {names[x]!r} is given twice (by name and by its "
+                                                  f"model state)")
+            rows[x] = entries
+    missing = [names[x] for x in range(len(names)) if x not in rows]
+    if missing and default is None:
+        raise reader.fail("", f"no row for {missing[0]!r}" + (f" and {len(missing) - 1} more" if len(missing) > 1
+                                                                else "") + " (give every row, or a default \"*\")")
+    table = [rows.get(x, default) for x in range(len(names))]
+    try:
+        return TabularController(controller, tuple(table))
+    except InvalidModel as err:
+        raise InvalidModelFile(f"{source}: {err}") from None
 
 
 def problem_from_dict(data: Mapping, *, source: str = "<dict>") -> Problem:
@@ -475,6 +556,8 @@ class _Reader:
             controller_actions=controller_actions, defaults=defaults, model=model, dfa=dfa,
             task=formulas.get("task"), secret=formulas.get("secret"), initial_observation=initial_observation,
             renormalised=tuple(self.renormalised), secret_classes=secret_classes, initial_classes=initial_classes,
+            observer=self.choice(data, "observer", ("observations+actions", "observations")),
+            controller_reads=self.choice(data, "controller", ("observations", "state")),
         )
 
     def product_names(self, states: Sequence[str], dfa_states: Sequence[str]) -> None:
@@ -538,6 +621,13 @@ class _Reader:
             parse_formula(text, propositions)
         except InvalidAutomaton as err:
             raise self.fail(path, str(err)) from None
+
+    def choice(self, data: Mapping, key: str, known: tuple[str, ...]) -> str:
+        """``data[key]``, one of ``known`` (default: the first)."""
+        value = self.string(data.get(key, known[0]), key)
+        if value not in known:
+            raise self.fail(key, f"unknown {key} {shown(value)} (known: {', '.join(map(repr, known))})")
+        return value
 
     def initial_classes(self, value: Mapping, path: str, states: Sequence[str], initial: Mapping) -> dict:
         """``{"initial": {"class": ["model state", ...], ...}}``: the secret is the class of s_0; every state of

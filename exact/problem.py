@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from .automaton import DFA
 from .errors import InvalidModel
 from .model import LabeledPOMDP
-from .policy import SoftmaxController, last_observations_controller
+from .policy import SoftmaxController, last_observations_controller, state_controller
 from .product import ProductPOMDP
 from .result import TimeConvention
 
@@ -45,6 +45,10 @@ class Problem:
         return self.product.convention
     #: the rows of the model (JSON paths in its file) that were divided by their sum (off from 1 within the tolerance)
     renormalised: tuple[str, ...] = ()
+    #: what the observer sees, "observations+actions" (the paper's) or "observations" (:mod:`exact.percall`)
+    observer: str = "observations+actions"
+    #: what the controller reads: "observations" (the last-K controller) or "state" (a state controller)
+    controller_reads: str = "observations"
 
     def exact_product(self):
         """The product's rational twin (:func:`exact.rational.rational_product`) from ``exact_model``, the exact
@@ -61,7 +65,13 @@ class Problem:
 
     def controller(self, memory: int | None = None) -> SoftmaxController:
         """The paper's last-K-observations softmax controller over this problem's observations and actions, with the
-        product's action availability and the problem's initial observation."""
+        product's action availability and the problem's initial observation; with ``controller_reads == "state"``,
+        the softmax :class:`~exact.policy.StateController` on the product's states (``memory`` unused)."""
+        if self.controller_reads == "state":
+            if self.product.available is not None:
+                raise InvalidModel(f"{self.name}: per-observation action sets ('available') restrict controllers "
+                                   f"on observations; a state controller cannot use them")
+            return state_controller(self.product, self.controller_actions)
         return last_observations_controller(
             self.product.observations, self.controller_actions, self.memory if memory is None else memory,
             available=self.product.available, initial_observation=self.initial_observation,

@@ -22,7 +22,9 @@ from ..examples.uav_ground_robot import GOALS, SEMANTICS
 from ..ltlf import task_secret_dfa
 from ..problem import Problem
 from ..product import build_product
+from ..percall import OBSERVERS, beliefs_depend_on_theta
 from ..result import Evaluation, TimeConvention
+from ..secret import BINARY_CLASSES
 from ..validation import parameter_array, real_number, shown
 
 
@@ -48,8 +50,18 @@ def add_problem_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--alpha", type=float, help="weight of P(W_T=1) in the objective (default 1)")
     p.add_argument("--entropy-unit", choices=("bits", "nats"), default="bits", help="unit of H in the objective")
     p.add_argument("--theta", type=Path, help="parameter array (.npy or .json nested list); default 0 (uniform)")
-    p.add_argument("--engine", choices=ENGINES, default=DEFAULT_ENGINE,
-                   help="exact engine: merged prefixes (default, fast) or the tree of sequences (the oracle)")
+    p.add_argument("--engine", choices=ENGINES,
+                   help="exact engine: merged prefixes (default, fast), the tree of sequences (the oracle), or "
+                        "per-call / per-call-tree (recomputed at each theta; the default, and the only ones, where "
+                        "the observer's beliefs depend on theta: --observer observations, --controller state)")
+    p.add_argument("--observer", choices=OBSERVERS,
+                   help="what the observer sees (default: the problem's, observations+actions as in the paper)")
+    p.add_argument("--controller", choices=("observations", "state"),
+                   help="the controller: the last K observations (softmax), or a softmax policy on the product "
+                        "state (default: the problem's)")
+    p.add_argument("--policy", type=Path, metavar="FILE.json",
+                   help="a fixed policy by names, {\"memory or state name\": {\"action\": probability}} "
+                        "(docs/model-format.md); replaces --theta")
     p.add_argument("--max-sequences", type=int, default=DEFAULT_MAX_SEQUENCES,
                    help=f"tree engine: refuse enumerations larger than this (default {DEFAULT_MAX_SEQUENCES:,})")
     p.add_argument("--max-nodes", type=int,
@@ -158,15 +170,36 @@ class Settings:
 
     def __init__(self, args):
         self.problem = problem_from_args(args)
+        self.args_policy = args.policy
         pr = self.problem
         self.horizon = TimeConvention(pr.convention).check_horizon(
             pr.horizon if args.horizon is None else args.horizon)
         self.memory = pr.memory if args.memory is None else args.memory
         self.alpha = real_number(pr.alpha if args.alpha is None else args.alpha, "alpha")
+        self.observer = args.observer or pr.observer
+        if args.controller is not None:
+            pr = self.problem = replace(pr, controller_reads=args.controller)
         self.controller = pr.controller(self.memory)
+        if args.policy is not None:
+            if args.theta is not None:
+                raise UsageError("--policy is a fixed policy: it replaces --theta (give one of them)")
+            from ..io import load_policy
+
+            self.controller = load_policy(input_file(args.policy, "--policy"), self.controller, pr)
         self.theta = theta_from_args(args, self.controller.parameter_shape)
+        if args.engine is None:
+            args.engine = "per-call" if beliefs_depend_on_theta(self.controller, self.observer) else DEFAULT_ENGINE
         if args.out is not None:
             output_directory(args.out)
+
+    def refuse_theta_dependent_beliefs(self, command: str) -> None:
+        """Refuse (UsageError) an observer without actions or a state controller in a command that only handles
+        the paper's setting, rather than ignore it."""
+        if beliefs_depend_on_theta(self.controller, self.observer) or self.args_policy is not None:
+            what = "--policy" if self.args_policy is not None else (
+                "the observer without actions" if self.observer == "observations" else "the state controller")
+            raise UsageError(f"{command} handles the paper's setting only (observations and actions observed, a "
+                             f"last-K controller); {what} needs evaluate or optimize")
 
     def describe(self) -> dict:
         return {
@@ -176,6 +209,9 @@ class Settings:
             "horizon": self.horizon,
             "memory": self.memory,
             "parameter_shape": list(self.controller.parameter_shape),
+            "observer": self.observer,
+            "controller": self.problem.controller_reads,
+            "policy": None if self.args_policy is None else str(self.args_policy),
         }
 
 
@@ -252,7 +288,8 @@ def graph_budgets(args) -> dict:
 
 
 def engine_options(args) -> dict:
-    """The engine and its budgets, as keyword arguments of :func:`exact.engines.evaluate`."""
+    """The engine and its budgets, as keyword arguments of :func:`exact.engines.evaluate` (the engine as
+    :class:`Settings` resolved it: ``--engine``, or the default for the problem's observer and controller)."""
     if args.force:
         return {"engine": args.engine, "max_sequences": None, "max_nodes": None, "max_memory": None}
     max_nodes = DEFAULT_MAX_NODES if args.max_nodes is None else args.max_nodes
@@ -263,18 +300,25 @@ def engine_options(args) -> dict:
 
 def evaluation_table(info: dict, ev: Evaluation) -> str:
     deficit = 1.0 - ev.total_probability
+    binary = ev.class_names in ((), BINARY_CLASSES)
+    secret = "Z_T" if binary else "C"
+    classes = [f"P(Z_T = 1)     {ev.secret_probability:.12f}"] if binary else [
+        f"P(C = {name})".ljust(14) + f" {p:.12f}" for name, p in zip(ev.class_names, ev.class_probabilities)]
     return "\n".join([
         f"problem        {info['problem']} ({info['product_states']} product states, {info['convention']})",
         f"settings       T = {info['horizon']}, K = {info['memory']}, theta shape {tuple(info['parameter_shape'])}, "
-        f"alpha = {ev.alpha:g}",
-        f"H(Z_T | Y)     {ev.entropy_bits:.12f} bits   ({ev.entropy_nats:.12f} nats)",
+        f"alpha = {ev.alpha:g}" + ("" if ev.observer == "observations+actions" else ", observer sees observations "
+                                   "only") + (", controller on the state" if info.get("controller") == "state" else "")
+        + (f", policy {info['policy']}" if info.get("policy") else ""),
+        f"H({secret} | Y)".ljust(14) + f" {ev.entropy_bits:.12f} bits   ({ev.entropy_nats:.12f} nats)",
         f"P(W_T = 1)     {ev.success_probability:.12f}",
-        f"P(Z_T = 1)     {ev.secret_probability:.12f}",
+        *classes,
         f"objective      {ev.objective:.12f}   (H in {ev.entropy_unit} - alpha * P)",
         f"sequences      {ev.sequences}   (sum_y P(y) = 1 - {deficit:.1e}; {ev.engine} engine"
         + (f", {ev.nodes} nodes)" if ev.nodes is not None else ")"),
-        f"|grad H|_max   {np.max(np.abs(ev.entropy_gradient)):.6g} ({ev.entropy_unit})",
-        f"|grad P|_max   {np.max(np.abs(ev.success_gradient)):.6g}",
+        *([f"|grad H|_max   {np.max(np.abs(ev.entropy_gradient)):.6g} ({ev.entropy_unit})",
+           f"|grad P|_max   {np.max(np.abs(ev.success_gradient)):.6g}"] if np.size(ev.entropy_gradient) else
+          ["gradients      none (a fixed policy has no parameters)"]),
     ])
 
 

@@ -48,6 +48,7 @@ def table(info: dict, result) -> str:
 
 def run(args) -> int:
     s = Settings(args)
+    s.refuse_theta_dependent_beliefs("crosscheck")
     pr = s.problem
     twin, skipped = rational_twin(args, s)
     formats = FORMATS if args.format == "both" else (args.format,)

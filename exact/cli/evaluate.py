@@ -33,7 +33,7 @@ def run(args) -> int:
     bar = progress_bar(layers, args.engine == "merged" and not args.json and s.horizon >= 9, desc="layers")
     try:
         ev = evaluate(s.problem.product, s.controller, s.theta, s.horizon,
-                      alpha=s.alpha, entropy_unit=args.entropy_unit, **engine_options(args),
+                      alpha=s.alpha, entropy_unit=args.entropy_unit, observer=s.observer, **engine_options(args),
                       progress=(lambda layer, nodes: bar.update(1)) if bar is not None else None)
     finally:
         if bar is not None:

@@ -53,6 +53,7 @@ def register(sub) -> None:
 
 def run(args) -> int:
     s = Settings(args)
+    s.refuse_theta_dependent_beliefs("export")
     pr = s.problem
     twin, skipped = rational_twin(args, s)
     tables = None

@@ -46,6 +46,7 @@ def _alphas(text: str, flag: str) -> list[float]:
 
 def run(args) -> int:
     s = Settings(args)
+    s.refuse_theta_dependent_beliefs("front")
     pr = s.problem
     if args.points < 2:
         raise UsageError(f"--points must be >= 2; got {args.points}")

@@ -64,7 +64,7 @@ def run(args) -> int:
     if args.gradient == "exact":
         if args.samples is not None:
             raise UsageError("--samples needs --gradient sampled")
-        method = dict(estimator="exact", **engine_options(args))
+        method = dict(estimator="exact", observer=s.observer, **engine_options(args))
     else:
         if method_name != "fixed-step":
             raise UsageError(f"--gradient sampled is the paper's fixed-step algorithm; --method {method_name} needs "

@@ -79,6 +79,7 @@ def run(args) -> int:
         raise UsageError(f"--min-success needs --objective entropy and a probability in [0, 1]; got objective "
                          f"{args.objective}, {args.min_success}")
     s = Settings(args)
+    s.refuse_theta_dependent_beliefs("optimum")
     pr = s.problem
     actions = pr.controller_actions
     result = optimal_policy(pr.product, s.horizon, objective=args.objective, alpha=s.alpha,
