@@ -2,7 +2,7 @@
 became partitions (issue 16: "k = 2 reproduces today's binary numbers bit for bit").
 
 Expected numbers: ``tests/data/binary_reference.json``, written by ``python tests/test_binary_reference.py
---record`` on main at commit 2c02983 (before the change; re-recorded there because that commit changed the
+--record`` on main at commit 565ec2e (before the change; re-recorded on main after each merge that changes the
 compiled graph's summation order), as ``float.hex`` strings, for the paper's example (both goal
 settings, both semantics) and seeded random products, through the tree engine, the compiled graph and the sampled
 estimator.
