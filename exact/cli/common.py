@@ -141,8 +141,13 @@ def problem_from_args(args) -> Problem:
 
         problem = load_problem(args.model)
     else:
-        options = {"goals": args.goals or "overlapping", "semantics": args.semantics or "paper"}
-        problem = load_example(args.example or "uav-ground-robot", **options)
+        name = args.example or "uav-ground-robot"
+        if name == "uav-ground-robot":
+            problem = load_example(name, goals=args.goals or "overlapping", semantics=args.semantics or "paper")
+        elif args.goals or args.semantics:
+            raise UsageError(f"--goals and --semantics are options of the uav-ground-robot example, not {name}")
+        else:
+            problem = load_example(name)
     if args.task is None and args.secret is None:
         return problem
     if args.semantics == "authors-code":

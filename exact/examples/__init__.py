@@ -2,15 +2,19 @@
 
 - ``uav-ground-robot``: the paper's experiment (Section V), :func:`uav_ground_robot`, with options
   ``goals`` ('overlapping' | 'disjoint') and ``semantics`` ('paper' | 'authors-code').
+- ``type-inference``: a hidden type among three, an initial-state secret (:func:`type_inference`; issue 16).
+- ``opacity``: a state policy, an observer without actions, secret = the DFA state at T (:func:`opacity`).
 """
 
 from __future__ import annotations
 
 from ..errors import InvalidModel
 from ..problem import Problem
+from .opacity import opacity
+from .type_inference import type_inference
 from .uav_ground_robot import uav_ground_robot
 
-EXAMPLES = {"uav-ground-robot": uav_ground_robot}
+EXAMPLES = {"uav-ground-robot": uav_ground_robot, "type-inference": type_inference, "opacity": opacity}
 
 
 def load_example(name: str, **options) -> Problem:
@@ -20,4 +24,4 @@ def load_example(name: str, **options) -> Problem:
     return EXAMPLES[name](**options)
 
 
-__all__ = ["EXAMPLES", "load_example", "uav_ground_robot"]
+__all__ = ["EXAMPLES", "load_example", "opacity", "type_inference", "uav_ground_robot"]

@@ -1,0 +1,55 @@
+"""A small opacity example (issue 16, item 7): a state-based policy, an observer who sees noisy observations and
+no actions, and the secret "which DFA state the run is in at T" (language-based opacity; docs/secrets.md, worked
+by hand).
+
+- States: ``home``, ``left``, ``right``; the robot starts at home. Action ``L`` moves it to left, ``R`` to right
+  (from left and right both actions stay). At home it shows ``h``; at left ``l`` with probability 3/4 (``r`` 1/4),
+  at right ``r`` with probability 3/4 (``l`` 1/4), whatever the action.
+- Propositions ``left``, ``right``; the DFA remembers which side was entered first: q0 -> qL on left, q0 -> qR on
+  right, qL and qR absorbing. F = {qL} (the task: go left); the secret is the DFA state at T, classes
+  {q0}, {qL}, {qR}.
+- The controller is a softmax policy on the product state (``controller_reads="state"``); the observer sees the
+  observations only (``observer="observations"``); observe-last, T = 1.
+
+With p = psi(L | home): H(C | Y) = h(p) + h(1/4) - h(1/4 + p/2) (h the binary entropy): h(1/4) = 0.811278... bits at
+p = 1/2, the uniform policy; an observer who also saw the actions would know the side, H = 0.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..automaton import DFA
+from ..model import LabeledPOMDP
+from ..problem import Problem
+from ..product import build_product
+from ..result import TimeConvention
+
+STATES = ("home", "left", "right")
+ACTIONS = ("L", "R")
+OBSERVATIONS = ("h", "l", "r")
+#: probability that the side is shown correctly
+ACCURACY = 0.75
+
+
+def opacity() -> Problem:
+    """The example of the module docstring (defaults T = 1, alpha = 0; the secret classes are the DFA states)."""
+    transition = np.zeros((2, 3, 3))
+    transition[0, 0, 1] = transition[1, 0, 2] = 1.0  # L: home -> left, R: home -> right
+    transition[:, 1, 1] = transition[:, 2, 2] = 1.0  # left and right stay
+    emission = np.zeros((2, 3, 3))
+    emission[:, 0, 0] = 1.0
+    emission[:, 1, 1], emission[:, 1, 2] = ACCURACY, 1 - ACCURACY
+    emission[:, 2, 2], emission[:, 2, 1] = ACCURACY, 1 - ACCURACY
+    model = LabeledPOMDP(states=STATES, actions=ACTIONS, observations=OBSERVATIONS, transition=transition,
+                         emission=emission, initial=np.array([1.0, 0.0, 0.0]), propositions=("left", "right"),
+                         labels=((), ("left",), ("right",)))
+    dfa = DFA(states=("q0", "qL", "qR"), initial="q0",
+              transitions={"q0": [("left", "qL"), ("right & !left", "qR"), ("!left & !right", "q0")],
+                           "qL": [("true", "qL")], "qR": [("true", "qR")]},
+              final=frozenset({"qL"}), secret=frozenset(), propositions=("left", "right"))
+    product = build_product(model, dfa, convention=TimeConvention.OBSERVE_LAST)
+    product = product.with_dfa_secret(dfa.states, {"q0": ["q0"], "qL": ["qL"], "qR": ["qR"]})
+    return Problem(name="opacity", product=product, controller_actions=ACTIONS, horizon=1, memory=0, alpha=0.0,
+                   model=model, dfa=dfa, observer="observations", controller_reads="state",
+                   description="opacity: a state policy, noisy observations, no actions seen; secret = q_T")
