@@ -25,6 +25,14 @@ no baseline. Every standard error is the sample standard deviation of the per-sa
 ``gradient="biased"`` (transition-last only) is the authors' estimator (spec DIFF 8): s_k gains
 ``controller.outside_action_score`` at the memory x_T after the last real observation (for the softmax,
 -psi(. | x_T) in row x_T); its exact expectation is ``evaluate(..., gradient="biased")``.
+
+Categorical secrets (:mod:`exact.secret`): h(z_k) becomes H(C | Y = y_k) of the class posterior, and P(C = c) is
+estimated by the mean posterior of class c. Where the observer's beliefs depend on theta (``observer=
+"observations"``, the actions hidden; a controller on the product state), y_k is what the observer sees, s_k the
+score of its marginal P_theta(y_k) (the hidden actions summed over), and each term gains the gradient through the
+posterior: grad H ~ (1/M) sum_k [(h_k - b_k) s_k + grad H(C | Y = y_k)], likewise for P with w_k, both from the
+per-call passes restricted to the sampled y_k (:func:`exact.percall.sequence_terms`). Unbiased: the mean of
+h(y) s(y) + grad h(y) over y ~ P_theta is sum_y grad [P_theta(y) h(y)] = grad H.
 """
 
 from __future__ import annotations
@@ -36,6 +44,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from .operators import categorical_entropy_nats, controller_action_indices
+from .percall import DEFAULT_OBSERVER, beliefs_depend_on_theta, check_observer, sequence_terms
+from .policy import controller_reads
 from .errors import InvalidArgument, InvalidModel
 from .policy import FiniteStateController, SoftmaxController
 from .product import ProductPOMDP
@@ -107,6 +117,9 @@ class SampleBatch:
     y_k), from the batched forward vectors; ``secret_class[k]`` = C, ``secret[k]`` = 1[C = class 0] = Z_T and
     ``success[k]`` = W_T on the sampled v_T;
     ``log_probability[k]`` = log P_theta(y_k) = sum_t log psi(a_t | x_t) + log P(o_t | o_{0:t-1}, a_{0:t}).
+    Where the observer's beliefs depend on theta (hidden actions, a state controller), y_k is what the observer
+    sees, the posteriors and log P_theta(y_k) are those of :func:`exact.percall.sequence_terms`, and
+    ``posterior_terms`` holds its per-sequence scores and posterior gradients (None otherwise).
     """
 
     states: np.ndarray
@@ -122,6 +135,7 @@ class SampleBatch:
     log_probability: np.ndarray
     horizon: int
     convention: TimeConvention
+    posterior_terms: dict | None = None
 
     @property
     def samples(self) -> int:
@@ -144,12 +158,16 @@ class Sampler:
         controller: FiniteStateController,
         horizon: int,
         convention: TimeConvention | str | None = None,
+        observer: str = DEFAULT_OBSERVER,
     ) -> None:
         self.convention = product_convention(product, convention)
         self.horizon = self.convention.check_horizon(horizon)
         self.decisions = self.convention.decisions(self.horizon)
         self.product, self.controller = product, controller
-        self.act = controller_action_indices(product, controller)
+        self.observer = check_observer(observer)
+        self.dependent = beliefs_depend_on_theta(controller, observer)  # posteriors from exact.percall
+        self.by_state = controller_reads(controller) == "state"
+        self.act = controller_action_indices(product, controller, allow_state=True)
         O = product.n_observations
         self.initial = _RowSampler(product.initial[None, :])
         self.emission = _RowSampler(product.emission.reshape(-1, O))  # row a * N + v
@@ -179,7 +197,13 @@ class Sampler:
         chunks = [self._draw_chunk(policy, log_psi, min(SAMPLE_CHUNK, M - start), rng)
                   for start in range(0, M, SAMPLE_CHUNK)]
         arrays = {name: np.concatenate([chunk[name] for chunk in chunks]) for name in chunks[0]}
-        return SampleBatch(**arrays, horizon=self.horizon, convention=self.convention)
+        terms = None
+        if self.dependent:  # the observer's posteriors and their gradients, by the per-call passes on each y_k
+            terms = sequence_terms(self.product, self.controller, theta, self.horizon, arrays["observations"],
+                                   arrays["actions"], observer=self.observer)
+            arrays.update(class_posterior=terms["class_posterior"], secret_posterior=terms["class_posterior"][:, 0],
+                          success_posterior=terms["success_posterior"], log_probability=terms["log_probability"])
+        return SampleBatch(**arrays, horizon=self.horizon, convention=self.convention, posterior_terms=terms)
 
     def _draw_chunk(self, policy: _RowSampler, log_psi: np.ndarray, M: int, rng: np.random.Generator) -> dict:
         """The arrays of :class:`SampleBatch` for M sequences, step by step over all of them at once."""
@@ -194,13 +218,14 @@ class Sampler:
         log_probability = np.zeros(M)
         for t in range(D):
             states[:, t], memory[:, t] = v, x
-            i = policy.draw(x, rng.random(M))
+            row = v if self.by_state else x
+            i = policy.draw(row, rng.random(M))
             a = self.act[i]
             o = self.emission.draw(a * N + v, rng.random(M))
             alpha *= self.emission_rows[a, o]
             likelihood = alpha.sum(axis=1)  # P(o_t | o_{0:t-1}, a_{0:t}), alpha being normalised before
             alpha *= (1.0 / likelihood)[:, None]
-            log_probability += log_psi[x, i] + np.log(likelihood)
+            log_probability += log_psi[row, i] + np.log(likelihood)
             actions[:, t], observations[:, t] = i, o
             x = self.controller.memory_update[x, o]
             if self.convention.moves(t, D):
@@ -224,6 +249,11 @@ class Sampler:
         psi(a_t | x_t) (Prop. 3) flattened, plus, for ``gradient="biased"``, the authors' outside-action term at
         x_T (spec DIFF 8)."""
         _check_choice("gradient", gradient, GRADIENTS)
+        if batch.posterior_terms is not None:
+            if gradient != "true":
+                raise InvalidArgument("gradient='biased' (the authors' estimator) is defined for the paper's observer "
+                                      "and controller only")
+            return sp.csr_array(batch.posterior_terms["score"])
         if gradient == "biased" and self.convention is not TimeConvention.TRANSITION_LAST:
             raise InvalidArgument("gradient='biased' is the authors' estimator, defined for the transition-last "
                                   "convention (authors-code semantics) only")
@@ -272,8 +302,17 @@ class Sampler:
         objective_values = (h if entropy_unit == "nats" else h / math.log(2.0)) - alpha * w
         entropy, success, secret = (mean_estimate(f) for f in (h, w, batch.secret_posterior))
         classes = [mean_estimate(f) for f in batch.class_posterior.T]
+        terms = batch.posterior_terms
+        if terms is not None and success_estimator != "posterior":
+            raise InvalidArgument("where the observer's beliefs depend on theta, P(W_T = 1) is estimated from the "
+                                  "posterior (success_estimator='posterior')")
+        extra = (None, None, None) if terms is None else (
+            terms["entropy_gradient"], terms["success_gradient"],
+            (terms["entropy_gradient"] if entropy_unit == "nats" else terms["entropy_gradient"] / math.log(2.0))
+            - alpha * terms["success_gradient"])
         grad_h, grad_w, grad_objective = (
-            _score_function(scores, squared, f, shape, baseline) for f in (h, w, objective_values)
+            _score_function(scores, squared, f, shape, baseline, posterior)
+            for f, posterior in zip((h, w, objective_values), extra)
         )
         return SampledEvaluation(
             entropy_nats=entropy.value, success_probability=success.value, secret_probability=secret.value,
@@ -344,12 +383,17 @@ def mean_estimate(values: np.ndarray) -> Estimate:
     return Estimate(float(values.mean()), float(values.std(ddof=1) / math.sqrt(M)), M)
 
 
-def _score_function(scores, squared, values, shape, baseline) -> Estimate:
+def _score_function(scores, squared, values, shape, baseline, posterior=None) -> Estimate:
     """(1/M) sum_k c_k s_k, c_k = f_k (no baseline) or f_k - b_k (leave-one-out mean b_k), with the entrywise
     standard error of the per-sample terms g_k = c_k s_k: sqrt((sum_k g_k^2 - M mean^2) / (M - 1) / M); ``scores``
-    and ``squared`` (its entrywise square) are sparse (M, parameters)."""
+    and ``squared`` (its entrywise square) are sparse (M, parameters). ``posterior`` (dense (M, parameters), where
+    the beliefs depend on theta): grad f(y_k) through the posterior, added to each term, g_k = c_k s_k + grad f_k."""
     M = len(values)
     weights = values if baseline is None else values - (values.sum() - values) / (M - 1)
+    if posterior is not None:
+        terms = scores.toarray() * weights[:, None] + posterior
+        return Estimate(terms.mean(axis=0).reshape(shape), (terms.std(axis=0, ddof=1) / math.sqrt(M)).reshape(shape),
+                        M)
     mean = scores.T @ weights / M
     second = squared.T @ weights**2
     variance = np.maximum(second - M * mean**2, 0.0) / (M - 1)
@@ -464,6 +508,7 @@ def estimate(
     samples: int = 1000,
     rng: np.random.Generator | int | None = None,
     convention: TimeConvention | str | None = None,
+    observer: str = DEFAULT_OBSERVER,
     **options,
 ) -> SampledEvaluation:
     """Monte-Carlo H(Z_T|Y), P(W_T=1), P(Z_T=1), their gradients and the objective H - alpha P from ``samples``
@@ -474,9 +519,12 @@ def estimate(
     :meth:`Sampler.estimate`): ``alpha`` and ``entropy_unit`` as for ``evaluate``; ``success_estimator``:
     'posterior' (Rao-Blackwellised, w_k = P(W_T=1|y_k), the default) or 'indicator' (1[v_T in F]); ``baseline``:
     None (the paper's estimator) or 'leave-one-out'; ``gradient``: 'true', or 'biased' for the authors' estimator
-    (transition-last only).
+    (transition-last only). ``observer``: ``"observations"`` hides the actions from the observer; there, and for a
+    controller on the product state, each sample's posterior and its gradient come from the per-call passes
+    (:func:`exact.percall.sequence_terms`): grad H ~ (1/M) sum_k [(h_k - b_k) s_k + grad H(C | y_k)], s_k the
+    score of the observer's y_k (module docstring; docs/estimators.md).
     """
-    return Sampler(product, controller, horizon, convention).estimate(theta, samples, rng, **options)
+    return Sampler(product, controller, horizon, convention, observer).estimate(theta, samples, rng, **options)
 
 
 __all__ = [

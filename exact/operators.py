@@ -42,10 +42,12 @@ def categorical_entropy_nats(masses: np.ndarray) -> np.ndarray:
     return -terms.sum(axis=1)
 
 
-def controller_action_indices(product: ProductPOMDP, controller: FiniteStateController) -> np.ndarray:
+def controller_action_indices(product: ProductPOMDP, controller: FiniteStateController, *,
+                              allow_state: bool = False) -> np.ndarray:
     """The product's index of each of the controller's actions; raises naming an action the product lacks, and
-    refuses a controller on the product's states, whose beliefs depend on theta (:mod:`exact.percall`)."""
-    if getattr(controller, "reads", "observations") == "state":
+    refuses a controller on the product's states, whose beliefs depend on theta (:mod:`exact.percall`), unless
+    ``allow_state`` (the samplers, which draw its actions by state)."""
+    if getattr(controller, "reads", "observations") == "state" and not allow_state:
         raise InvalidArgument("a controller on the product's states (StateController) makes the observer's beliefs "
                               "depend on theta: the compiled graph, the tree engine and this estimator do not "
                               "evaluate it; use engine='per-call' (or 'per-call-tree')")

@@ -120,7 +120,7 @@ class _Passes:
         return block @ op if isinstance(op, np.ndarray) else (op.T @ block.T).T
 
     def move_back(self, block: np.ndarray, a: int, moves: bool) -> np.ndarray:
-        """T^a g for a batch of adjoints g of shape (n, N, 2)."""
+        """T^a g for a batch of adjoints g of shape (n, N, J)."""
         if not moves:
             return block
         op = self.transition[self.act[a]]
@@ -128,16 +128,22 @@ class _Passes:
             return np.einsum("vw,nwk->nvk", op, block)
         return np.stack([(op @ block[:, :, j].T).T for j in range(block.shape[2])], axis=2)
 
+    def pushed(self, beliefs: np.ndarray, memory: np.ndarray, psi: np.ndarray, t: int, s: int) -> np.ndarray:
+        """L_y(b) for symbol s and every row b of ``beliefs``: sum_{a in A(s)} (b * w_a * E(o|., a)) T^a."""
+        moves = self.convention.moves(t, self.decisions)
+        o = self.symbol_obs[s]
+        child = np.zeros_like(beliefs)
+        for i in self.symbol_actions[s]:
+            child += self.move(beliefs * self.weights(psi, memory, i) * self.emission_rows[self.act[i], o], i, moves)
+        return child
+
     def step(self, beliefs: np.ndarray, memory: np.ndarray, psi: np.ndarray, t: int) -> np.ndarray:
         """child[n, s] = the unnormalised child of node n's belief under symbol s (per unit mass of node n)."""
-        moves = self.convention.moves(t, self.decisions)
-        n, S = len(beliefs), len(self.symbol_obs)
-        child = np.zeros((n, S, self.N))
-        for s, (o, actions) in enumerate(zip(self.symbol_obs, self.symbol_actions)):
-            for i in actions:
-                block = beliefs * self.weights(psi, memory, i) * self.emission_rows[self.act[i], o]
-                child[:, s] += self.move(block, i, moves)
-        return child
+        return np.stack([self.pushed(beliefs, memory, psi, t, s) for s in range(len(self.symbol_obs))], axis=1)
+
+    def symbol_of(self, actions: np.ndarray, observations: np.ndarray) -> np.ndarray:
+        """The observer's symbol of each (controller action index, observation) pair."""
+        return actions * self.O + observations if self.observer == "observations+actions" else observations
 
     def forward(self, psi: np.ndarray):
         """The layers (beliefs, masses, memory, edges (parent, symbol, child node), sequence counts) and the
@@ -184,17 +190,21 @@ class _Passes:
                 f"{self.max_nodes:,} (max_nodes); use a smaller horizon or memory, the sampled estimators, or "
                 f"raise max_nodes (None lifts it)", estimate=math.exp(min(log_total, 709)), budget=self.max_nodes)
 
-    def backward(self, psi: np.ndarray, layers: list[dict], child_adjoint: np.ndarray) -> np.ndarray:
-        """dV/dpsi for V = (H, P(W)) from the adjoints of the last layer's edges (edges, N, 2): the reverse pass of
-        the module docstring. Returns (rows of psi, actions, 2)."""
-        grad_psi = np.zeros(psi.shape + (2,))
+    def backward(self, psi: np.ndarray, layers: list[dict], child_adjoint: np.ndarray, *,
+                 per_node: bool = False) -> np.ndarray:
+        """dV/dpsi for J values V (e.g. H and P(W)) from their adjoints at the last layer's edges (edges, N, J):
+        the reverse pass of the module docstring. Returns (rows of psi, actions, J); with ``per_node`` (layers of
+        one node a sequence, as :func:`sequence_terms` builds), the table of each node apart, (nodes, rows,
+        actions, J)."""
+        J = child_adjoint.shape[2]
+        grad_psi = np.zeros(((len(layers[0]["beliefs"]),) if per_node else ()) + psi.shape + (J,))
         for t in range(len(layers) - 1, -1, -1):
             layer = layers[t]
             moves = self.convention.moves(t, self.decisions)
             parent, symbol = layer["parent"], layer["symbol"]
             g = child_adjoint if t == len(layers) - 1 else child_adjoint[layer["child"]]
             beliefs, mass, memory = layer["beliefs"], layer["mass"], layer["memory"]
-            adjoint = np.zeros((len(beliefs), self.N, 2))
+            adjoint = np.zeros((len(beliefs), self.N, J))
             obs = self.symbol_obs[symbol]
             for i in range(len(self.act)):
                 edges = np.flatnonzero([i in self.symbol_actions[s] for s in symbol])
@@ -206,11 +216,15 @@ class _Passes:
                 w = self.weights(psi, memory[p], i)
                 np.add.at(adjoint, p, w[:, :, None] * back)
                 alpha = beliefs[p] * mass[p][:, None]  # (E, N)
-                if self.by_state:
+                if per_node and self.by_state:
+                    np.add.at(grad_psi[:, :, i], p, alpha[:, :, None] * back)
+                elif per_node:
+                    np.add.at(grad_psi[:, :, i], (p, memory[p]), np.einsum("ev,evk->ek", alpha, back))
+                elif self.by_state:
                     grad_psi[:, i] += np.einsum("ev,evk->vk", alpha, back)
                 else:
                     per_edge = np.einsum("ev,evk->ek", alpha, back)
-                    for j in range(2):
+                    for j in range(J):
                         grad_psi[:, i, j] += np.bincount(memory[p], weights=per_edge[:, j], minlength=psi.shape[0])
             child_adjoint = adjoint
         return grad_psi
@@ -269,4 +283,69 @@ def evaluate_per_call(
     )
 
 
-__all__ = ["DEFAULT_OBSERVER", "OBSERVERS", "beliefs_depend_on_theta", "check_observer", "evaluate_per_call"]
+def sequence_terms(product: ProductPOMDP, controller, theta: np.ndarray, horizon: int, observations: np.ndarray,
+                   actions: np.ndarray, *, observer: str = DEFAULT_OBSERVER) -> dict[str, np.ndarray]:
+    """The per-sequence terms of the sampled estimators where beliefs depend on theta (:mod:`exact.estimators`), for
+    M sequences given by ``observations[k, t]`` and ``actions[k, t]`` (controller action indices, read only when
+    the observer sees them): the passes of the module docstring restricted to these sequences, one node each.
+
+    Returns arrays with one row per sequence k: ``class_posterior`` P(C = c | y_k), ``success_posterior``
+    P(W_T = 1 | y_k), ``entropy_nats`` H(C | y_k), ``log_probability`` log P_theta(y_k), and, flattened over theta,
+    ``score`` s_k = grad log P_theta(y_k) (the score of the observer's y, the actions summed over where hidden),
+    ``entropy_gradient`` grad H(C | y_k) and ``success_gradient`` grad P(W_T = 1 | y_k) (the terms through the
+    posterior). So grad_theta [P(y) H(C|y)] / P(y) = H(C|y_k) s_k + grad H(C|y_k), whose mean over y_k ~ P_theta is
+    grad H(C | Y)."""
+    passes = _Passes(product, controller, int(horizon), check_observer(observer), False, None)
+    psi = controller.action_probabilities(theta)
+    observations, actions = np.asarray(observations, dtype=np.intp), np.asarray(actions, dtype=np.intp)
+    M, D = observations.shape
+    if D != passes.decisions or actions.shape != (M, D):
+        raise InvalidArgument(f"sequence_terms needs (sequences, {passes.decisions}) observations and actions; got "
+                              f"{observations.shape} and {actions.shape}")
+    symbols = passes.symbol_of(actions, observations)
+    beliefs = np.broadcast_to(product.initial, (M, passes.N)).copy()
+    memory = np.full(M, 0 if passes.by_state else controller.initial_memory, dtype=np.intp)
+    layers, steps = [], []
+    for t in range(D):
+        child = np.zeros_like(beliefs)
+        for symbol in np.unique(symbols[:, t]):
+            rows = symbols[:, t] == symbol
+            child[rows] = passes.pushed(beliefs[rows], memory[rows], psi, t, symbol)
+        layers.append(dict(beliefs=beliefs, memory=memory, parent=np.arange(M), symbol=symbols[:, t],
+                           child=np.arange(M)))
+        steps.append(child.sum(axis=1))  # P(y_t | y_{0:t-1})
+        if t < D - 1:
+            beliefs = child / steps[-1][:, None]
+            if not passes.by_state:
+                memory = controller.memory_update[memory, observations[:, t]]
+    steps = np.array(steps)
+    if np.any(steps <= 0):
+        raise InvalidArgument("a given sequence has probability 0 under theta")
+    to_go = np.cumprod(steps[::-1], axis=0)[::-1]  # prod_{s >= t} P(y_s | y_{0:s-1}) = P(y) / P(y_{0:t-1})
+    for layer, rest in zip(layers, to_go):
+        layer["mass"] = 1.0 / rest  # P(y_{0:t-1}) / P(y): the backward pass then gives d/dtheta [.] / P(y)
+    split = child @ passes.masks
+    classes, final = split[:, :passes.k], split[:, passes.k]
+    total = classes.sum(axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        log_posterior = np.where(classes > 0, np.log(classes / total[:, None]), 0.0)
+    adjoint = np.stack([-log_posterior[:, passes.class_of], np.broadcast_to(passes.final, child.shape),
+                        np.ones_like(child)], axis=2)  # dV/dr, dW/dr, d(sum r)/dr
+    tables = passes.backward(psi, layers, adjoint, per_node=True) * psi[None, :, :, None]
+    flat = []
+    for j in range(3):
+        if hasattr(controller, "score_gradients"):
+            grads = controller.score_gradients(theta, tables[..., j])
+        else:
+            grads = np.stack([controller.score_gradient(theta, w) for w in tables[..., j]])
+        flat.append(np.asarray(grads).reshape(M, -1))
+    entropy = categorical_entropy_nats(classes)
+    success = final / total
+    score = flat[2]
+    return dict(class_posterior=classes / total[:, None], success_posterior=success, entropy_nats=entropy,
+                log_probability=np.log(steps).sum(axis=0), score=score,
+                entropy_gradient=flat[0] - entropy[:, None] * score, success_gradient=flat[1] - success[:, None] * score)
+
+
+__all__ = ["DEFAULT_OBSERVER", "OBSERVERS", "beliefs_depend_on_theta", "check_observer", "evaluate_per_call",
+           "sequence_terms"]
