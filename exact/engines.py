@@ -3,7 +3,7 @@
 - ``merged`` (default): :func:`exact.graph.compile_graph` then :meth:`~exact.graph.SequenceGraph.evaluate`, the
   graph of merged (memory, belief) nodes; fast. To evaluate one problem at many thetas, compile the graph once
   yourself (the optimizers do).
-- ``tree``: :func:`exact.enumeration.evaluate`, one leaf per observation-action sequence; the simple oracle the
+- ``tree``: :func:`exact.enumeration.evaluate_tree`, one leaf per observation-action sequence; the simple oracle the
   merged engine is tested against (``tests/test_merged.py``).
 - ``per-call`` and ``per-call-tree``: :func:`exact.percall.evaluate_per_call`, the forward and reverse passes at
   each theta, merged or not; the only engines where the observer's beliefs depend on theta (hidden actions, a
@@ -12,8 +12,8 @@
 Both return the same :class:`~exact.result.Evaluation` (``engine`` says which ran; ``nodes`` is set by the merged
 engine, ``sequences`` by both).
 
-The engines' dense products are small (N x N with N the product's states, at most
-:data:`~exact.operators.DENSE_STATES`): a multi-threaded BLAS only adds overhead to them, and on a busy 2-core
+The engines' dense products are small (batches of belief rows against N x 3O read operators, N the product's
+states; the transitions are CSR): a multi-threaded BLAS only adds overhead to them, and on a busy 2-core
 machine made identical calls several times slower (docs/benchmarks.md). :func:`evaluate` therefore runs them with
 BLAS limited to one thread (threadpoolctl), restoring the caller's setting afterwards.
 """
@@ -26,12 +26,11 @@ from typing import Callable
 import numpy as np
 from threadpoolctl import ThreadpoolController
 
-from .enumeration import DEFAULT_MAX_SEQUENCES
-from .enumeration import evaluate as evaluate_tree
-from .errors import InvalidArgument
+from .enumeration import DEFAULT_MAX_SEQUENCES, evaluate_tree
 from .graph import DEFAULT_MAX_NODES, compile_graph
+from .errors import InvalidArgument
 from .percall import DEFAULT_OBSERVER, beliefs_depend_on_theta, evaluate_per_call
-from .validation import shown, whole_number
+from .validation import choice, whole_number
 from .policy import FiniteStateController
 from .product import ProductPOMDP
 from .result import Evaluation, TimeConvention, product_convention
@@ -70,8 +69,7 @@ def evaluate(
     :mod:`exact.percall`) only the per-call engines apply, ``"per-call"`` (merged at each call; ``max_nodes`` bounds
     it) and ``"per-call-tree"``; ``"merged"`` and ``"tree"`` refuse, naming them.
     """
-    if engine not in ENGINES:
-        raise InvalidArgument(f"unknown engine {shown(engine)} (known: {', '.join(ENGINES)})")
+    choice(engine, "engine", ENGINES)
     if engine in ("merged", "tree") and beliefs_depend_on_theta(controller, observer):
         raise InvalidArgument(theta_dependent_message(engine, controller, observer))
     for name, budget in (("max_sequences", max_sequences), ("max_nodes", max_nodes)):

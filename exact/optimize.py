@@ -38,16 +38,15 @@ import numpy as np
 from scipy.optimize import NonlinearConstraint, OptimizeResult, minimize
 
 from .engines import DEFAULT_ENGINE, ENGINES, single_blas_thread, theta_dependent_message
+from .enumeration import DEFAULT_MAX_SEQUENCES, evaluate_tree
 from .percall import DEFAULT_OBSERVER, beliefs_depend_on_theta, check_observer, evaluate_per_call
-from .enumeration import DEFAULT_MAX_SEQUENCES
-from .enumeration import evaluate as evaluate_tree
 from .errors import InvalidArgument
 from .estimators import SampledEvaluation, Sampler, generator
 from .graph import DEFAULT_MAX_NODES, SequenceGraph, compile_graph
 from .policy import FiniteStateController, TabularController
 from .product import ProductPOMDP
 from .result import Evaluation, product_convention
-from .validation import parameter_array, real_number, shown, whole_number
+from .validation import choice, parameter_array, real_number, shown, whole_number
 
 #: The gradient methods of scipy.optimize.minimize that take an exact ``jac`` and need no Hessian.
 SCIPY_METHODS = ("L-BFGS-B", "BFGS", "CG", "Newton-CG", "SLSQP", "trust-constr")
@@ -147,8 +146,7 @@ class ExactObjective:
                  max_nodes: int | None, max_sequences: int | None, alpha: float, entropy_unit: str, gradient: str,
                  graph: SequenceGraph | None = None, max_memory: int | str | None = "auto",
                  observer: str = DEFAULT_OBSERVER):
-        if engine not in ENGINES:
-            raise InvalidArgument(f"unknown engine {engine!r} (known: {', '.join(ENGINES)})")
+        choice(engine, "engine", ENGINES)
         if engine in ("merged", "tree") and beliefs_depend_on_theta(controller, observer):
             raise InvalidArgument(theta_dependent_message(engine, controller, observer))
         self.product, self.controller, self.horizon, self.engine = product, controller, horizon, engine
@@ -215,11 +213,6 @@ class ExactObjective:
             reached[list(frontier)] = True
             frontier = {int(x) for m in frontier for x in update[m]}
         return reached
-
-
-def _check_choice(name: str, value, known) -> None:
-    if not isinstance(value, str) or value not in known:
-        raise InvalidArgument(f"unknown {name} {shown(value)} (known: {', '.join(map(str, known))})")
 
 
 def _check_starts(starts, seed) -> np.random.Generator:
@@ -308,15 +301,12 @@ def minimize_objective(
     memory), used instead of compiling one. ``max_nodes``, ``max_memory``, ``max_sequences``: the engines' size
     budgets, as in :func:`~exact.engines.evaluate`. ``observer="observations"`` (the actions hidden from the
     observer) and controllers on the product state need ``engine="per-call"`` (or ``"per-call-tree"``), whose
-    beliefs are recomputed at every theta (:mod:`exact.percall`); the exact estimator only.
+    beliefs are recomputed at every theta (:mod:`exact.percall`); the sampled estimator handles them as well.
     """
     product_convention(product, convention)
     check_observer(observer)
-    if estimator == "sampled" and beliefs_depend_on_theta(controller, observer):
-        raise InvalidArgument("estimator='sampled' estimates the paper's setting only (actions observed, a "
-                              "finite-state controller); use estimator='exact' with engine='per-call'")
-    _check_choice("method", method, METHODS)
-    _check_choice("estimator", estimator, ESTIMATORS)
+    choice(method, "method", METHODS)
+    choice(estimator, "estimator", ESTIMATORS)
     sampling = {"samples": samples, "rng": rng, "baseline": baseline, "success_estimator": success_estimator}
     if estimator == "exact":
         given = [name for name, value in sampling.items() if value is not None]
@@ -338,7 +328,7 @@ def minimize_objective(
     starts_list = _start_points(controller, theta0, starts, seed)
     objective_options = dict(alpha=alpha, entropy_unit=entropy_unit, gradient=gradient)
     if estimator == "sampled":
-        sampler = Sampler(product, controller, horizon)
+        sampler = Sampler(product, controller, horizon, observer=observer)
         samples = DEFAULT_SAMPLES if samples is None else samples
         draws = generator(rng)
         estimators = dict(baseline=baseline, success_estimator=success_estimator or "posterior")
@@ -450,10 +440,11 @@ def _constrained(product, controller, horizon, *, value, constraint, bound, meth
     """Shared body of :func:`minimize_entropy` and :func:`maximize_success`: minimise ``value(ev)`` subject to
     ``constraint(ev)[0] >= 0`` (with its gradient ``constraint(ev)[1]``) when ``bound`` is given."""
     product_convention(product, convention)
-    _check_choice("method", method, CONSTRAINED_METHODS if bound is not None else SCIPY_METHODS)
+    choice(method, "method", CONSTRAINED_METHODS if bound is not None else SCIPY_METHODS)
     starts_list = _start_points(controller, theta0, starts, seed)
     objective = ExactObjective(product, controller, horizon, engine=engine, max_nodes=max_nodes,
-                               max_memory=max_memory, max_sequences=max_sequences, alpha=0.0, entropy_unit=entropy_unit, gradient="true",
+                               max_memory=max_memory, max_sequences=max_sequences, alpha=0.0, entropy_unit=entropy_unit,
+                               gradient="true",
                                graph=graph)
     constraints = ()
     if bound is not None:

@@ -37,10 +37,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import scipy.sparse as sp
 
 from .errors import EnumerationTooLarge, InvalidArgument, InvalidModel
 from .graph import DEFAULT_MAX_NODES, _log_projection, merge_keys
-from .operators import DENSE_STATES, categorical_entropy_nats, check_engine_arguments, format_log_size
+from .operators import categorical_entropy_nats, check_engine_arguments, format_log_size
 from .policy import controller_reads
 from .product import ProductPOMDP
 from .result import Evaluation
@@ -92,8 +93,8 @@ class _Passes:
         self.by_state = controller_reads(controller) == "state"
         self.N, self.O = product.n_states, product.n_observations
         self.emission_rows = np.ascontiguousarray(product.emission.transpose(0, 2, 1))  # (A, O, N)
-        dense = self.N <= DENSE_STATES
-        self.transition = [m.toarray() if dense else m.tocsr() for m in product.transition]
+        self.transition = [sp.csr_array(m) for m in product.transition]  # [v, v2] = Delta(v2 | v, a)
+        self.transition_t = [m.T.tocsr() for m in self.transition]
         partition = product.secret_classes
         self.class_of, self.k = partition.class_of, partition.k
         self.masks = np.concatenate([partition.masks(), product.final[None, :]]).astype(float).T  # (N, k + 1)
@@ -116,17 +117,15 @@ class _Passes:
         """block @ T^a (rows are vectors over states), or block when the step does not move."""
         if not moves:
             return block
-        op = self.transition[self.act[a]]
-        return block @ op if isinstance(op, np.ndarray) else (op.T @ block.T).T
+        return (self.transition_t[self.act[a]] @ block.T).T
 
     def move_back(self, block: np.ndarray, a: int, moves: bool) -> np.ndarray:
         """T^a g for a batch of adjoints g of shape (n, N, J)."""
         if not moves:
             return block
         op = self.transition[self.act[a]]
-        if isinstance(op, np.ndarray):
-            return np.einsum("vw,nwk->nvk", op, block)
-        return np.stack([(op @ block[:, :, j].T).T for j in range(block.shape[2])], axis=2)
+        n, N, J = block.shape
+        return (op @ block.transpose(1, 0, 2).reshape(N, n * J)).reshape(N, n, J).transpose(1, 0, 2)
 
     def pushed(self, beliefs: np.ndarray, memory: np.ndarray, psi: np.ndarray, t: int, s: int) -> np.ndarray:
         """L_y(b) for symbol s and every row b of ``beliefs``: sum_{a in A(s)} (b * w_a * E(o|., a)) T^a."""

@@ -3,10 +3,11 @@ test_storm_*.py).
 
 Where each expected number comes from:
 
-- the two-state "drift" model below, whose chains are derived by hand in the docstrings of its tests;
-- the exact engine (exact.enumeration.evaluate), a second algorithm, for the forward pass over the chain;
-- a reachability oracle written here (:func:`reachable_layer_sizes`: kernel supports as Kronecker products, layers
-  as vector-matrix products of supports), for the number of chain states of the paper's example;
+- the two-state "drift" model (exact.testing.models.drift_product), whose chains are derived by hand in the
+  docstrings of the tests below;
+- the exact engine (exact.evaluate(..., engine="tree")), a second algorithm, for the forward pass over the chain;
+- a reachability oracle (:func:`exact.testing.oracles.reachable_layer_sizes`: kernel supports as Kronecker
+  products, layers as vector-matrix products of supports), for the number of chain states of the paper's example;
 - the paper example's facts documented in docs/conventions.md and derived by hand in tests/test_examples.py:
   P(Z_T = 1) = 1/2 under paper semantics for every theta, P(W_5 = 1) = 8/27 under authors-code at theta = 0.
 """
@@ -17,46 +18,28 @@ from fractions import Fraction
 
 import numpy as np
 import pytest
-import scipy.sparse as sp
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from exact.enumeration import evaluate
+from exact import evaluate
 from exact.errors import InvalidArgument, InvalidModel
 from exact.examples import load_example
 from exact.examples.uav_ground_robot import rational_model
 from exact.io import parse_model
-from exact.policy import SoftmaxController, TabularController, last_observations_controller
+from exact.policy import TabularController, last_observations_controller
 from exact.product import ProductPOMDP
 from exact.rational import NotRational, RationalModel, rational_product
 from exact.result import TimeConvention
-from exact.testing.strategies import finite_state_controllers, parameters, product_pomdps
+from exact.testing.models import drift_policy, drift_product, thirds_file
+from exact.testing.oracles import reachable_layer_sizes
+from exact.testing.strategies import eighths_products, finite_state_controllers, parameters, product_pomdps
 from model_export import (
     ExportError, decimal_fraction, decimal_product, float_tables, forward_probabilities, induced_dtmc, is_absorbing,
 )
 from model_export.checks import exact_inputs
 
 OBSERVE_LAST, TRANSITION_LAST = TimeConvention.OBSERVE_LAST, TimeConvention.TRANSITION_LAST
-SETTINGS = dict(deadline=None, derandomize=True)
 EXAMPLES = [(semantics, goals) for semantics in ("paper", "authors-code") for goals in ("overlapping", "disjoint")]
-
-
-def drift_product(initial=(1.0, 0.0)) -> ProductPOMDP:
-    """Two states A (secret) and B (final), actions ``stay`` (identity) and ``swap`` (to either state, 1/2 each),
-    observations x, y: under stay A shows x w.p. 3/4 and B shows y w.p. 3/4; under swap both show x or y, 1/2 each.
-    F = {B} is not absorbing (swap leaves it)."""
-    return ProductPOMDP(
-        states=("A", "B"), actions=("stay", "swap"), observations=("x", "y"),
-        transition=np.array([[[1.0, 0.0], [0.0, 1.0]], [[0.5, 0.5], [0.5, 0.5]]]),
-        emission=np.array([[[0.75, 0.25], [0.25, 0.75]], [[0.5, 0.5], [0.5, 0.5]]]),
-        initial=np.array(initial), final=np.array([False, True]), secret=np.array([True, False]),
-    )
-
-
-def drift_policy(controller: SoftmaxController) -> TabularController:
-    """K = 1 memory (), (x,), (y,): psi(.|()) = (stay 1, swap 0), psi(.|x) = (1/3, 2/3), psi(.|y) = (1, 0)."""
-    rows = {(): (1, 0), ("x",): (Fraction(1, 3), Fraction(2, 3)), ("y",): (1, 0)}
-    return TabularController(controller, [rows[name] for name in controller.memory_names])
 
 
 def uniform(product, controller, horizon, convention, tables=None):
@@ -126,29 +109,6 @@ def test_absorbing_sets():
 # ------------------------------------------------------------------------------------ the chain, paper example
 
 
-def reachable_layer_sizes(product, controller, horizon, convention) -> list[int]:
-    """Oracle: the number of chain states per layer (start first), from the supports of one decision as Kronecker
-    products over (v, x) and vector-matrix products of supports, independent of model_export's search.
-    Every controller action has positive probability (softmax)."""
-    N, X, O = product.n_states, controller.n_memory, product.n_observations
-    move = look = sp.csr_array((N * X, N * X), dtype=float)
-    for name in controller.actions:
-        a = product.actions.index(name)
-        support = product.transition[a].toarray() > 0
-        for o in range(O):
-            emits = product.emission[a, :, o] > 0
-            update = sp.csr_array((np.ones(X), (np.arange(X), controller.memory_update[:, o])), shape=(X, X))
-            move = move + sp.kron(sp.csr_array((emits[:, None] & support).astype(float)), update)
-            look = look + sp.kron(sp.diags_array(emits.astype(float)), update)
-    layer = np.zeros(N * X)
-    layer[np.flatnonzero(product.initial > 0) * X + controller.initial_memory] = 1.0
-    sizes = [1]
-    for t in range(TimeConvention(convention).decisions(horizon)):
-        layer = ((move if t < horizon else look).T @ layer > 0).astype(float)
-        sizes.append(int(layer.sum()))
-    return sizes
-
-
 @pytest.mark.parametrize("semantics, goals", EXAMPLES)
 def test_example_chain_size_and_values_at_theta_zero(semantics, goals):
     """At T = 5 and theta = 0 the exact pass equals the engine to 1e-12, P(Z_5 = 1) is exactly 1/2 under paper
@@ -164,7 +124,7 @@ def test_example_chain_size_and_values_at_theta_zero(semantics, goals):
     assert dtmc.n_states == sum(reachable_layer_sizes(problem.product, controller, 5, problem.convention))
     success, secret = forward_probabilities(dtmc)
     assert isinstance(success, Fraction) and isinstance(secret, Fraction)
-    ev = evaluate(problem.product, controller, controller.zero_parameters(), 5)
+    ev = evaluate(problem.product, controller, controller.zero_parameters(), 5, engine="tree")
     assert float(success) == pytest.approx(ev.success_probability, abs=1e-12)
     assert float(secret) == pytest.approx(ev.secret_probability, abs=1e-12)
     if semantics == "paper":
@@ -182,33 +142,14 @@ def test_example_float_chain_at_a_random_theta(semantics):
     dtmc = induced_dtmc(problem.product, controller, theta, 5)
     assert not dtmc.exact
     assert dtmc.n_states == sum(reachable_layer_sizes(problem.product, controller, 5, problem.convention))
-    ev = evaluate(problem.product, controller, theta, 5)
+    ev = evaluate(problem.product, controller, theta, 5, engine="tree")
     assert forward_probabilities(dtmc) == pytest.approx((ev.success_probability, ev.secret_probability), abs=1e-12)
 
 
 # ------------------------------------------------------------------------------------------ random models
 
 
-@st.composite
-def eighths_products(draw) -> ProductPOMDP:
-    """A product POMDP whose every probability is a multiple of 1/8 (an exact short decimal, e.g. 0.375)."""
-
-    def row(width):
-        cuts = sorted(draw(st.lists(st.integers(0, 8), min_size=width - 1, max_size=width - 1)))
-        return [(b - a) / 8 for a, b in zip([0] + cuts, cuts + [8])]
-
-    n, actions, observations = draw(st.integers(1, 3)), draw(st.integers(1, 2)), draw(st.integers(1, 3))
-    mask = lambda: np.array([draw(st.booleans()) for _ in range(n)])  # noqa: E731
-    return ProductPOMDP(
-        states=tuple(f"v{i}" for i in range(n)), actions=tuple(f"a{i}" for i in range(actions)),
-        observations=tuple(f"o{i}" for i in range(observations)),
-        transition=np.array([[row(n) for _ in range(n)] for _ in range(actions)]),
-        emission=np.array([[row(observations) for _ in range(n)] for _ in range(actions)]),
-        initial=np.array(row(n)), final=mask(), secret=mask(),
-    )
-
-
-@settings(max_examples=40, **SETTINGS)
+@settings(max_examples=40)
 @given(st.data())
 def test_float_chain_equals_the_engine_on_random_models(data):
     """The forward pass over the float chain of a random product and controller equals the engine (1e-12)."""
@@ -218,11 +159,11 @@ def test_float_chain_equals_the_engine_on_random_models(data):
     convention = data.draw(st.sampled_from([OBSERVE_LAST, TRANSITION_LAST]))
     horizon = data.draw(st.integers(0 if convention is OBSERVE_LAST else 1, 3))
     dtmc = induced_dtmc(product.with_convention(convention), controller, theta, horizon)
-    ev = evaluate(product.with_convention(convention), controller, theta, horizon)
+    ev = evaluate(product.with_convention(convention), controller, theta, horizon, engine="tree")
     assert forward_probabilities(dtmc) == pytest.approx((ev.success_probability, ev.secret_probability), abs=1e-12)
 
 
-@settings(max_examples=40, **SETTINGS)
+@settings(max_examples=40)
 @given(st.data())
 def test_exact_chain_equals_the_float_chain_and_the_engine_on_rational_models(data):
     """A random model in eighths, uniform policy: the exact chain's values are Fractions equal (1e-12) to the float
@@ -236,7 +177,7 @@ def test_exact_chain_equals_the_float_chain_and_the_engine_on_rational_models(da
     assert exact.exact and not floats.exact and exact.states == floats.states
     values = forward_probabilities(exact)
     assert all(isinstance(v, Fraction) for v in values)
-    ev = evaluate(product.with_convention(convention), controller, controller.zero_parameters(), horizon)
+    ev = evaluate(product.with_convention(convention), controller, controller.zero_parameters(), horizon, engine="tree")
     assert [float(v) for v in values] == pytest.approx(list(forward_probabilities(floats)), abs=1e-12)
     assert [float(v) for v in values] == pytest.approx([ev.success_probability, ev.secret_probability], abs=1e-12)
 
@@ -244,15 +185,25 @@ def test_exact_chain_equals_the_float_chain_and_the_engine_on_rational_models(da
 # ------------------------------------------------------------------------------------------ exact numbers
 
 
-def test_floats_are_read_as_their_short_decimals():
-    """0.9 * 0.1 is 0.09000000000000001 in floats: read as 9/100 (its shortest repr would keep the error)."""
-    assert decimal_fraction(0.9 * 0.1) == Fraction(9, 100) != Fraction(repr(0.9 * 0.1))
+def test_floats_are_read_as_the_decimals_written():
+    """The one rule (exact.decimal_fractions): the shortest decimal that reads back to the float. A written 0.1 is
+    1/10 and a written 16-digit decimal is kept (rounding to 15 digits would change it); 0.9 * 0.1, computed in
+    floats, is 0.09000000000000001 and is not guessed to be 9/100, so a row built from it is refused."""
     assert decimal_fraction(0.1) == Fraction(1, 10) and decimal_fraction(1.0) == 1
     assert decimal_fraction(0.375) == Fraction(3, 8)
+    assert decimal_fraction(0.1234567890123456) == Fraction("0.1234567890123456")
+    assert decimal_fraction(0.9 * 0.1) == Fraction(9000000000000001, 10 ** 17)
+    product = ProductPOMDP(
+        states=("v0", "v1"), actions=("a0",), observations=("o0",),
+        transition=np.array([[[0.9 * 0.1, 1 - 0.9 * 0.1], [0.0, 1.0]]]), emission=np.ones((1, 2, 1)),
+        initial=np.array([1.0, 0.0]), final=np.array([False, True]), secret=np.array([True, False]),
+    )
+    with pytest.raises(InvalidModel, match=r"transition row Delta\(\.\|v='v0', a='a0'\) sums to"):
+        decimal_product(product)
 
 
 def test_thirds_in_floats_are_refused_in_exact_arithmetic():
-    """A row 1/3, 1/3, 1/3 in floats reads as 3 x 0.333333333333333, which sums to 1 - 10^-15: refused, the row
+    """A row 1/3, 1/3, 1/3 in floats reads as 3 x 0.3333333333333333, which sums to 1 - 10^-16: refused, the row
     named; float tables keep the floats."""
     product = ProductPOMDP(
         states=("v0", "v1", "v2"), actions=("a0",), observations=("o0",),
@@ -260,26 +211,15 @@ def test_thirds_in_floats_are_refused_in_exact_arithmetic():
         final=np.array([False, False, True]), secret=np.array([True, False, False]),
     )
     with pytest.raises(InvalidModel, match=r"transition row Delta\(\.\|v='v0', a='a0'\) sums to "
-                                           r"999999999999999/1000000000000000, not exactly 1"):
+                                           r"9999999999999999/10000000000000000, not exactly 1"):
         decimal_product(product)
     assert float_tables(product).transition[0][0] == ((0, 1 / 3), (1, 1 / 3), (2, 1 / 3))
-
-
-THIRDS_FILE = {
-    "format": "exact-perception/1", "states": ["s0", "s1", "s2"], "actions": ["go"], "observations": ["o"],
-    "propositions": ["g"], "initial": {"s0": 1}, "labels": {"s2": ["g"]},
-    "transitions": {"go": {"s0": {"s0": "1/3", "s1": "1/3", "s2": "1/3"}, "s1": {"s2": 1}, "s2": {"s2": 1}}},
-    "emissions": {"go": {"s0": {"o": 1}, "s1": {"o": 1}, "s2": {"o": 1}}},
-    "automaton": {"states": ["q0", "q1"], "initial": "q0", "final": ["q1"], "secret": ["q1"],
-                  "transitions": {"q0": [{"guard": "g", "to": "q1"}, {"guard": "!g", "to": "q0"}],
-                                  "q1": [{"guard": "true", "to": "q1"}]}},
-}
 
 
 def test_model_file_fractions_are_used_exactly():
     """With the file's fractions: from s0, s2 (g, hence q1, final) is reached in one step w.p. 1/3 and via s1 in two,
     so P(v_2 in F) = 1/3 + 1/3 + 1/3 * 1/3 = 7/9 (s0 -> s2; s0 -> s1 -> s2; s0 -> s0 -> s2)."""
-    spec = parse_model(THIRDS_FILE, source="thirds.json")
+    spec = parse_model(thirds_file(), source="thirds.json")
     problem = spec.problem()
     twin = rational_product(problem.product, RationalModel.from_spec(spec))
     dtmc = uniform(problem.product, problem.controller(0), 2, OBSERVE_LAST, twin)

@@ -1,7 +1,7 @@
 """Initial-state secrets (issue 16, item 2): C = the class of s_0, recorded in the product by build_product's
 ``initial_classes`` so that every engine reads it on v_T unchanged.
 
-Expected numbers: the brute-force oracle over state paths (exact.testing.oracle); the look-or-go example of
+Expected numbers: the brute-force oracle over state paths (exact.testing.oracles); the look-or-go example of
 docs/model-format.md, whose DFA secret F_sec = {qa, fa} is the type, which is the initial state's class; the
 information inequality H(C | Y_{0:T+1}) <= H(C | Y_{0:T}) (conditioning on more never increases entropy).
 """
@@ -10,17 +10,16 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from exact import evaluate
 from exact.errors import InvalidModel
 from exact.policy import last_observations_controller
 from exact.product import build_product
-from exact.testing.oracle import assert_same_values, brute_force
+from exact.testing.oracles import assert_same_values, brute_force
 from exact.testing.strategies import dfas, labeled_pomdps, parameters
 
-SETTINGS = dict(deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 TOL = dict(rtol=0.0, atol=1e-12)
 
 
@@ -40,7 +39,7 @@ def initial_secret_cases(draw, max_horizon=2):
     return model, dfa, classes, product, controller, theta, horizon
 
 
-@settings(max_examples=40, **SETTINGS)
+@settings(max_examples=40)
 @given(initial_secret_cases())
 def test_initial_state_secret_equals_brute_force(case):
     model, dfa, classes, product, controller, theta, horizon = case
@@ -53,7 +52,7 @@ def test_initial_state_secret_equals_brute_force(case):
         assert_same_values(evaluate(product, controller, theta, horizon, engine=engine, max_sequences=None), want)
 
 
-@settings(max_examples=40, **SETTINGS)
+@settings(max_examples=40)
 @given(initial_secret_cases(max_horizon=3))
 def test_conditioning_on_more_never_increases_the_initial_secrets_entropy(case):
     """H(C | Y_{0:T+1}) <= H(C | Y_{0:T}): Y_{0:T} is a function of Y_{0:T+1} and C does not depend on T."""

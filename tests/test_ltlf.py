@@ -32,7 +32,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from exact.automaton import DFA, TransitionTable, letters, minimal_table, shortest_difference, transition_table
-from exact.enumeration import evaluate
+from exact import evaluate
 from exact.examples import load_example
 from exact.examples.uav_ground_robot import PROPOSITIONS, labeled_pomdp, task_dfa
 from exact.ltlf import (
@@ -109,7 +109,7 @@ def formulas(propositions, *, max_depth: int = 3):
     return tree(max_depth)
 
 
-@settings(max_examples=200, deadline=None, derandomize=True)
+@settings(max_examples=200)
 @given(formulas(("a", "b", "c"), max_depth=4))
 def test_printed_formulas_parse_back(formula):
     assert parse_formula(str(formula)) == formula
@@ -217,7 +217,7 @@ def run(dfa: DFA, word) -> str:
     return dfa.states[dfa.run(word)]
 
 
-@settings(max_examples=150, deadline=None, derandomize=True)
+@settings(max_examples=150)
 @given(st.sampled_from([("a",), ("a", "b"), ("a", "b", "c")]).flatmap(
     lambda props: st.tuples(st.just(props), formulas(props))))
 def test_dfa_accepts_exactly_the_satisfying_traces(case):
@@ -256,7 +256,7 @@ def distinguishable_by_brute_force(dfa: DFA) -> bool:
     return True
 
 
-@settings(max_examples=120, deadline=None, derandomize=True)
+@settings(max_examples=120)
 @given(formulas(("a", "b")))
 def test_dfas_are_complete_and_minimal(formula):
     dfa = ltlf_dfa(formula, ("a", "b"))
@@ -335,8 +335,8 @@ def test_paper_example_from_formulas_has_the_same_H_and_P(goals):
     controller = builtin.controller()
     rng = np.random.default_rng(8)
     for theta in (controller.zero_parameters(), rng.normal(size=controller.parameter_shape)):
-        ours = evaluate(product.with_convention(builtin.convention), controller, theta, 5)
-        theirs = evaluate(builtin.product, controller, theta, 5)
+        ours = evaluate(product.with_convention(builtin.convention), controller, theta, 5, engine="tree")
+        theirs = evaluate(builtin.product, controller, theta, 5, engine="tree")
         assert ours.sequences == theirs.sequences
         assert abs(ours.entropy_bits - theirs.entropy_bits) <= 1e-12
         assert abs(ours.success_probability - theirs.success_probability) <= 1e-12
@@ -499,7 +499,7 @@ def test_generated_formulas_match_mona(mona):
     """>= 500 distinct generated formulas over 2 or 3 propositions (hypothesis, derandomised)."""
     seen: set[str] = set()
 
-    @settings(max_examples=800, deadline=None, derandomize=True, database=None)
+    @settings(max_examples=800)
     @given(st.sampled_from([("a", "b"), ("a", "b", "c")]).flatmap(
         lambda props: st.tuples(st.just(props), formulas(props))))
     def check(case):
@@ -541,7 +541,8 @@ def test_model_file_with_formulas_gives_the_hand_built_automaton():
     assert shortest_difference(spec.dfa, hand.dfa, compare=("final", "secret")) is None
     problem = spec.problem()
     controller = hand.controller()
-    ours, theirs = (evaluate(pr.product.with_convention(hand.convention), controller, controller.zero_parameters(), hand.horizon) for pr in (problem, hand))
+    ours, theirs = (evaluate(pr.product.with_convention(hand.convention), controller, controller.zero_parameters(),
+                             hand.horizon, engine="tree") for pr in (problem, hand))
     assert (ours.entropy_bits, ours.success_probability) == (theirs.entropy_bits, theirs.success_probability)
     # written back, the file holds the translated automaton, which reads back to the same DFA
     again = io.problem_from_dict(io.problem_to_dict(problem.model, problem.dfa, name="again"))
@@ -654,7 +655,7 @@ def test_task_formula_keeps_a_model_files_convention(tmp_path, capsys):
     dfa = task_secret_dfa(PAPER_TASK, PAPER_SECRET, problem.model.propositions)
     product = build_product(problem.model, dfa, convention="transition-last")
     c = problem.controller()
-    want = evaluate(product, c, c.zero_parameters(), 3)
+    want = evaluate(product, c, c.zero_parameters(), 3, engine="tree")
     assert out["sequences"] == want.sequences and out["entropy_bits"] == pytest.approx(want.entropy_bits, abs=1e-14)
 # ------------------------------------------------------------------------------------------ issue 14: hangs
 

@@ -1,7 +1,7 @@
 """The per-call engines (exact.percall): observers that do not see the actions and controllers on the product
 state (issue 16, items 3 and 4), where the observer's beliefs depend on theta.
 
-Expected numbers: the brute-force oracle over state paths (exact.testing.oracle.brute_force), which sums over the
+Expected numbers: the brute-force oracle over state paths (exact.testing.oracles.brute_force), which sums over the
 hidden action sequences and multiplies psi(a | x) or psi(a | v) entry by entry; central finite differences of the
 engine's own values; the compiled graph in the paper's setting; for a deterministic controller, the other observer
 mode (the actions are a function of the observations, so hiding them changes nothing).
@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from exact import evaluate
@@ -21,10 +21,9 @@ from exact.graph import compile_graph
 from exact.optimize import minimize_objective
 from exact.policy import TabularController, last_observations_controller, state_controller
 from exact.testing import check_gradient
-from exact.testing.oracle import assert_same_values, brute_force
+from exact.testing.oracles import assert_same_values, brute_force
 from exact.testing.strategies import evaluation_cases, parameters, secret_partitions
 
-SETTINGS = dict(deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 TOL = dict(rtol=0.0, atol=1e-12)
 OBSERVERS = ("observations+actions", "observations")
 
@@ -44,7 +43,7 @@ def per_call_cases(draw):
     return product, controller, theta, case.horizon, draw(st.sampled_from(OBSERVERS))
 
 
-@settings(max_examples=80, **SETTINGS)
+@settings(max_examples=80)
 @given(per_call_cases())
 def test_per_call_engines_equal_brute_force(case):
     product, controller, theta, horizon, observer = case
@@ -55,7 +54,7 @@ def test_per_call_engines_equal_brute_force(case):
         assert got.observer == observer
 
 
-@settings(max_examples=25, **SETTINGS)
+@settings(max_examples=25)
 @given(per_call_cases())
 def test_per_call_gradients_equal_finite_differences(case):
     """The gradient through the posterior (hidden actions, state controllers) against central differences."""
@@ -71,7 +70,7 @@ def test_per_call_gradients_equal_finite_differences(case):
         assert error < 1e-5, which
 
 
-@settings(max_examples=40, **SETTINGS)
+@settings(max_examples=40)
 @given(evaluation_cases(max_horizon=3, max_sequences=400))
 def test_per_call_engine_equals_the_compiled_graph_in_the_papers_setting(case):
     got = evaluate(case.product, case.controller, case.theta, case.horizon, engine="per-call")
@@ -79,7 +78,7 @@ def test_per_call_engine_equals_the_compiled_graph_in_the_papers_setting(case):
     assert_same_values(got, want)
 
 
-@settings(max_examples=40, **SETTINGS)
+@settings(max_examples=40)
 @given(st.data())
 def test_deterministic_controller_gives_the_same_entropy_in_both_observer_modes(data):
     """A deterministic controller's actions are a function of the observations (its memory), so the observer learns

@@ -6,7 +6,7 @@ checked against the brute force over state paths in tests/test_percall.py), seed
 from __future__ import annotations
 
 import numpy as np
-from hypothesis import HealthCheck, given, settings
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from exact import evaluate
@@ -15,7 +15,6 @@ from exact.examples import load_example
 from exact.policy import state_controller
 from exact.testing.strategies import evaluation_cases, parameters, secret_partitions
 
-SETTINGS = dict(deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 SAMPLES = 4000
 
 
@@ -30,7 +29,7 @@ def assert_within(est, exact, z=5.0):
         assert np.all(np.abs(value - want) <= z * se + 1e-9), (value, se, want)
 
 
-@settings(max_examples=25, **SETTINGS)
+@settings(max_examples=25)
 @given(st.data())
 def test_sampled_estimates_agree_with_the_exact_engines(data):
     case = data.draw(evaluation_cases(max_horizon=3, max_sequences=400))

@@ -1,6 +1,6 @@
 """Categorical secrets (exact.secret; issue 16, item 1): a partition of the product's states into k named classes.
 
-Expected numbers: the brute-force oracle over state paths (exact.testing.oracle.brute_force, which multiplies mu_0,
+Expected numbers: the brute-force oracle over state paths (exact.testing.oracles.brute_force, which multiplies mu_0,
 psi, E and Delta entry by entry and groups paths by y); central finite differences of the engines' own values;
 hand derivations in the docstrings of the small cases.
 """
@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from exact import evaluate
@@ -20,14 +20,13 @@ from exact.examples import load_example
 from exact.product import ProductPOMDP
 from exact.secret import BINARY_CLASSES, SecretPartition, binary_partition
 from exact.testing import check_gradient
-from exact.testing.oracle import assert_same_values, brute_force
+from exact.testing.oracles import assert_same_values, brute_force
 from exact.testing.strategies import evaluation_cases, secret_partitions
 
-SETTINGS = dict(deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 TOL = dict(rtol=0.0, atol=1e-12)
 
 
-@settings(max_examples=60, **SETTINGS)
+@settings(max_examples=60)
 @given(st.data())
 def test_categorical_secret_equals_brute_force_over_state_paths(data):
     case = data.draw(evaluation_cases(max_horizon=3, max_sequences=800))
@@ -40,7 +39,7 @@ def test_categorical_secret_equals_brute_force_over_state_paths(data):
         assert_same_values(got, want)
 
 
-@settings(max_examples=20, **SETTINGS)
+@settings(max_examples=20)
 @given(st.data())
 def test_categorical_entropy_gradient_equals_finite_differences(data):
     case = data.draw(evaluation_cases(max_horizon=3, max_sequences=500))

@@ -17,62 +17,14 @@ import numpy as np
 import pytest
 import stormpy
 import stormpy.examples.files as storm_files
-from stormpy import datastructures as D
-from stormpy import models as M
 
 from exact import estimate, evaluate, evaluate_rational
 from exact.errors import InvalidModel, InvalidModelFile
 from exact.examples import load_example
 from exact.formats.storm import from_drn, from_jani, from_prism
 from exact.policy import TabularController
+from exact.testing.storm import CONCISE, GOAL, GRID, MAZE, storm_value, uniform_choice
 from model_export import pomdp_prism, split_pomdp, storm_bounds
-
-POMDPS = Path(storm_files.prism_pomdp_maze).parent
-MAZE, GRID, CONCISE = str(POMDPS / "maze_2.prism"), str(POMDPS / "3x3grid.prism"), str(POMDPS / "maze-concise.prism")
-GOAL = {MAZE: {}, GRID: {}, CONCISE: {"goal": "goal"}}  # maze-concise has goal as a formula, not a label
-
-
-def storm_value(path: str, horizon: int, choose, *, exact: bool):
-    """Storm's P(F<=T goal) on the DTMC induced by ``choose(model, state, choice labels) -> {choice: weight}``,
-    built from Storm's model of the PRISM file at ``path``."""
-    value_type = stormpy.Rational if exact else float
-    if path.endswith(".drn"):
-        options = stormpy.io.DirectEncodingParserOptions()
-        options.build_choice_labeling = True
-        model = stormpy.build_model_from_drn[value_type](path, options=options)
-        prop = stormpy.parse_property(f'P=? [F<={horizon} "goal"]')
-    else:
-        program = stormpy.parse_prism_program(path)
-        goal = GOAL[path].get("goal", '"goal"')
-        prop = stormpy.parse_properties(f"P=? [F<={horizon} {goal}]", program)[0]
-        options = stormpy.BuilderOptions([prop])
-        options.set_build_all_labels()
-        options.set_build_choice_labels()
-        options.set_build_observation_valuations()
-        model = stormpy.build_model[value_type](program, options=options)
-    matrix = model.transition_matrix
-    n = model.nr_states
-    builder = D.SparseMatrixBuilder[value_type](rows=n, columns=n, entries=0, force_dimensions=False)
-    for s in range(n):
-        start, end = matrix.get_row_group_start(s), matrix.get_row_group_end(s)
-        names = [sorted(model.choice_labeling.get_labels_of_choice(r)) for r in range(start, end)]
-        row: dict[int, object] = {}
-        for local, weight in choose(model, s, names).items():
-            for e in matrix.get_row(start + local):
-                row[e.column] = row.get(e.column, 0) + weight * e.value
-        for column in sorted(row):
-            builder.add_next_value(s, column, row[column])
-    dtmc = M.SparseDtmc[value_type](M.SparseModelComponents[value_type](transition_matrix=builder.build(),
-                                                                         state_labeling=model.labeling))
-    result = stormpy.model_checking(dtmc, prop)
-    value = result.get_value(model.initial_states[0])
-    return Fraction(str(value)) if exact else value
-
-
-def uniform_choice(model, s, names):
-    k = len(names)
-    return {i: (stormpy.Rational(Fraction(1, k)) if model.is_exact else 1 / k) for i in range(k)}
-
 
 def import_problem(path: str):
     with warnings.catch_warnings():
@@ -222,9 +174,10 @@ def test_deadlocks_become_absorbing_with_one_warning(tmp_path: Path) -> None:
 
 
 def test_undefined_constants_are_named_and_can_be_given(tmp_path: Path) -> None:
-    with pytest.raises(InvalidModelFile, match=r"undefined constant i: give it a value"), \
+    with pytest.raises(InvalidModelFile, match=r"undefined constant i: give it a value") as refused, \
             pytest.warns(UserWarning, match=r"reward model \(unnamed\) is not used"):
         from_prism(storm_files.prism_par_pomdp_maze, task="F goal")
+    assert "--" not in str(refused.value)  # the library names its argument; the CLI adds its option
     text = PEEK.replace("module m", "const double p;\nmodule m").replace("1/2 : (s'=1)", "p : (s'=1)") \
         .replace("1/2 : (s'=2)", "(1-p) : (s'=2)")
     problem = from_prism(write(tmp_path, text), task="F done", constants={"p": Fraction(1, 4)})
@@ -244,9 +197,8 @@ def test_other_model_types_and_inconsistent_actions_are_refused(tmp_path: Path) 
 
 
 def test_jani_models_are_read_and_non_pomdps_refused(tmp_path: Path) -> None:
-    """Storm 2.0's JANI parser knows no POMDP type (its own exporter writes "undefined" for one, and "pomdp" is
-    "not recognized"), so a JANI file holds an MDP at best: refused naming its type; a "pomdp" file is refused with
-    Storm's message."""
+    """Storm 2.0's JANI parser knows no POMDP type, so a JANI file holds an MDP at best: refused naming its type; a
+    "pomdp" file is refused with Storm's own message."""
     program = stormpy.parse_prism_program(write(tmp_path, PEEK.replace("pomdp\nobservables o endobservables", "mdp")))
     jani, _ = program.to_jani([])
     path = tmp_path / "m.jani"
@@ -254,7 +206,28 @@ def test_jani_models_are_read_and_non_pomdps_refused(tmp_path: Path) -> None:
     with pytest.raises(InvalidModelFile, match="m.jani: the model is a MDP, not a POMDP .*no POMDP type"):
         from_jani(path)
     path.write_text(path.read_text().replace('"type": "mdp"', '"type": "pomdp"').replace('"type":"mdp"', '"type":"pomdp"'))
-    with pytest.raises(InvalidModelFile, match="cannot parse the JANI model: .*Model type pomdp not recognized"):
+    with pytest.raises(InvalidModelFile, match="Storm cannot read a JANI POMDP: its JANI parser knows the model types "
+                                               "lts, dtmc, ctmc, mdp, .* and stops with: .*Model type pomdp not "
+                                               "recognized; write the model in PRISM or DRN"):
+        from_jani(path)
+
+
+def test_storm_cannot_build_a_pomdp_from_jani(tmp_path: Path) -> None:
+    """What from_jani's refusal rests on, shown on Storm itself (if a later Storm can, these fail: implement
+    from_jani): Storm's conversion of the maze POMDP to JANI has no model type ("undefined", written so to the file,
+    which its parser then refuses), and building the converted model in memory fails."""
+    program = stormpy.parse_prism_program(MAZE)
+    assert program.model_type == stormpy.io.PrismModelType.POMDP
+    jani, _ = program.to_jani([])
+    assert jani.model_type.name == "UNDEFINED"
+    with pytest.raises(RuntimeError, match="WrongFormatException: Invalid model type"):
+        stormpy.build_model(jani)
+    path = tmp_path / "maze.jani"
+    stormpy.io.export_jani_to_file(path, jani)
+    assert '"type": "undefined"' in path.read_text()
+    with pytest.raises(RuntimeError, match="InvalidJaniException: Model type undefined not recognized"):
+        stormpy.parse_jani_model(str(path))
+    with pytest.raises(InvalidModelFile, match="Model type undefined not recognized"):
         from_jani(path)
 
 

@@ -14,7 +14,7 @@ from exact import evaluate
 from exact.errors import InvalidArgument
 from exact.examples import load_example
 from exact.policy import TabularController
-from exact.testing.oracle import assert_same_values, brute_force
+from exact.testing.oracles import assert_same_values, brute_force
 
 
 def h(x: float) -> float:

@@ -8,8 +8,8 @@
 
 from __future__ import annotations
 
-from ..errors import InvalidModel
 from ..problem import Problem
+from ..validation import choice
 from .opacity import opacity
 from .type_inference import type_inference
 from .uav_ground_robot import uav_ground_robot
@@ -19,8 +19,7 @@ EXAMPLES = {"uav-ground-robot": uav_ground_robot, "type-inference": type_inferen
 
 def load_example(name: str, **options) -> Problem:
     """The built-in example ``name`` with its options (see the module docstring)."""
-    if name not in EXAMPLES:
-        raise InvalidModel(f"unknown example {name!r} (known: {', '.join(EXAMPLES)})")
+    choice(name, "example", EXAMPLES)
     return EXAMPLES[name](**options)
 
 

@@ -1,5 +1,12 @@
-"""A brute-force oracle over state paths, for testing the engines (it is the oracle of every exact engine, not a
-second implementation of one): slow, simple, no shared code with the engines beyond the product's arrays.
+"""Oracles for the test suite: second algorithms, independent of the code they check.
+
+- :func:`reachable_layer_sizes`: the number of induced-chain states per layer, from supports as Kronecker products;
+- :func:`brute_force`: H(C | Y), P(C = c), P(W_T = 1) and both gradients by summing over every state path, for any
+  secret partition, observer and controller (issue 16: the oracle of every exact engine); below;
+- :func:`assert_same_values`: two evaluations equal to 1e-12.
+
+Brute force over state paths (the oracle of every exact engine, not a second implementation of one): slow,
+simple, no shared code with the engines beyond the product's arrays.
 
 Every path (v_0..v_T, a_0.., o_0..) of positive probability is enumerated under the product's time convention
 (:mod:`exact.result`); its probability is
@@ -24,9 +31,33 @@ import math
 from collections import defaultdict
 
 import numpy as np
+import scipy.sparse as sp
 
 from ..product import ProductPOMDP
 from ..result import Evaluation, TimeConvention
+
+
+def reachable_layer_sizes(product, controller, horizon, convention) -> list[int]:
+    """Oracle: the number of chain states per layer (start first), from the supports of one decision as Kronecker
+    products over (v, x) and vector-matrix products of supports, independent of model_export's search.
+    Every controller action has positive probability (softmax)."""
+    N, X, O = product.n_states, controller.n_memory, product.n_observations
+    move = look = sp.csr_array((N * X, N * X), dtype=float)
+    for name in controller.actions:
+        a = product.actions.index(name)
+        support = product.transition[a].toarray() > 0
+        for o in range(O):
+            emits = product.emission[a, :, o] > 0
+            update = sp.csr_array((np.ones(X), (np.arange(X), controller.memory_update[:, o])), shape=(X, X))
+            move = move + sp.kron(sp.csr_array((emits[:, None] & support).astype(float)), update)
+            look = look + sp.kron(sp.diags_array(emits.astype(float)), update)
+    layer = np.zeros(N * X)
+    layer[np.flatnonzero(product.initial > 0) * X + controller.initial_memory] = 1.0
+    sizes = [1]
+    for t in range(TimeConvention(convention).decisions(horizon)):
+        layer = ((move if t < horizon else look).T @ layer > 0).astype(float)
+        sizes.append(int(layer.sum()))
+    return sizes
 
 OBSERVERS = ("observations+actions", "observations")
 
@@ -117,6 +148,3 @@ def assert_same_values(got: Evaluation, want: Evaluation, *, atol: float = 1e-12
     np.testing.assert_allclose(got.success_gradient, want.success_gradient, rtol=0.0, atol=atol)
     assert got.class_names == want.class_names, (got.class_names, want.class_names)
     assert got.sequences == want.sequences, (got.sequences, want.sequences)
-
-
-__all__ = ["OBSERVERS", "assert_same_values", "brute_force"]
