@@ -4,11 +4,15 @@ Model and task
     LabeledPOMDP            labeled POMDP (paper, Definition 1)                      exact.model
     DFA, parse_guard        DFA over 2^AP with final and secret states (Def. 2)      exact.automaton
     (LTLf formulas to minimal DFAs: exact.ltlf.ltlf_dfa, task_secret_dfa)            exact.ltlf
-    ProductPOMDP, build_product   product POMDP, reachable part (Def. 3)             exact.product
+    ProductPOMDP, build_product   product POMDP, reachable part (Def. 3); initial-state secrets exact.product
+    SecretPartition          a secret with k classes (the bit is two)                 exact.secret
 Controllers
     SoftmaxController, last_observations_controller, TabularController, FiniteStateController  exact.policy
+    StateController, state_controller   a softmax policy on the product state        exact.policy
 Engines and results
-    evaluate                       exact H, P and gradients; engine="merged" (default) or "tree"  exact.engines
+    evaluate                       exact H, P and gradients; engine="merged" (default), "tree", or
+                                   "per-call" where beliefs depend on theta (observer=...)        exact.engines
+    evaluate_per_call              hidden actions and state controllers, per theta                exact.percall
     compile_graph, SequenceGraph   the sequence graph, compiled once, evaluated at any theta  exact.graph
     load_graph                     a graph saved with SequenceGraph.save, checked against the problem exact.graph
     evaluate_tree                  the tree of sequences (the oracle of the graph)                exact.enumeration
@@ -29,6 +33,7 @@ The best any controller can do (belief DP over all observation-based controllers
     optimal_success_rational       max P as an exact Fraction (RationalProduct)                    exact.optimum
 Problems, examples, files
     Problem, load_example, load_problem                                              exact.problem, exact.examples, exact.io
+    load_policy                    a fixed policy by names (TabularController)       exact.io
     from_prism, from_drn, load_cassandra   PRISM / DRN (stormpy), Cassandra .pomdp  exact.formats (docs/real-models.md)
 Errors
     ExactError, InvalidArgument, InvalidModel, InvalidAutomaton, InvalidModelFile, EnumerationTooLarge exact.errors
@@ -42,19 +47,22 @@ from .errors import EnumerationTooLarge, ExactError, InvalidArgument, InvalidAut
 from .examples import load_example
 from .formats.cassandra import load_cassandra
 from .formats.storm import from_drn, from_prism
-from .io import load_problem
+from .io import load_policy, load_problem
 from .model import LabeledPOMDP
 from .optimize import maximize_success, minimize_entropy, minimize_objective
 from .front import Front, trace_front
 from .optimum import (OptimalPolicy, entropy_lower_bound, fully_observable_success, optimal_policy,
                       optimal_success_rational)
 from .estimators import estimate
-from .policy import FiniteStateController, SoftmaxController, TabularController, last_observations_controller
+from .percall import evaluate_per_call
+from .policy import (FiniteStateController, SoftmaxController, StateController, TabularController,
+                     last_observations_controller, state_controller)
 from .rational import RationalProduct, evaluate_rational, rational_product
 from .symbolic import symbolic_evaluation
 from .problem import Problem
 from .product import ProductPOMDP, build_product
 from .result import Evaluation, TimeConvention
+from .secret import SecretPartition
 
 __all__ = [
     "DFA", "EnumerationTooLarge", "Evaluation", "ExactError", "FiniteStateController", "InvalidAutomaton",
@@ -67,4 +75,5 @@ __all__ = [
     "load_example", "load_problem", "maximize_success", "minimize_entropy", "minimize_objective", "Front",
     "trace_front", "parse_guard", "from_prism", "from_drn", "load_cassandra",
     "OptimalPolicy", "entropy_lower_bound", "fully_observable_success", "optimal_policy", "optimal_success_rational",
+    "SecretPartition", "StateController", "state_controller", "evaluate_per_call", "load_policy",
 ]
