@@ -212,3 +212,24 @@ def test_model_file_bad_secret_classes_are_refused_by_name(changes, message):
     with pytest.raises(InvalidModelFile) as err:
         doc_problem(**changes)
     assert str(err.value).startswith(message)
+
+
+def test_saved_graph_keeps_the_classes(tmp_path):
+    """A compiled graph of a categorical secret saved and loaded gives the same H and P(C = c); a graph of the
+    binary product is refused for the categorical one (the fingerprint includes the partition)."""
+    from exact.errors import InvalidArgument
+    from exact.graph import compile_graph, load_graph
+
+    problem = load_example("uav-ground-robot")
+    opacity = problem.product.with_dfa_secret(problem.dfa.states, {"a": ["q0", "q1"], "b": ["q2"], "c": ["q3", "q4"]})
+    controller = problem.controller(memory=1)
+    theta = np.random.default_rng(2).normal(size=controller.parameter_shape)
+    graph = compile_graph(opacity, controller, 2)
+    path = graph.save(tmp_path / "g.npz")
+    again = load_graph(path, opacity, controller).evaluate(theta)
+    first = graph.evaluate(theta)
+    assert again.entropy_nats == first.entropy_nats and again.class_probabilities == first.class_probabilities
+    assert len(first.class_probabilities) == 3
+    compile_graph(problem.product, controller, 2).save(tmp_path / "binary.npz")
+    with pytest.raises(InvalidArgument, match="product differs"):
+        load_graph(tmp_path / "binary.npz", opacity, controller)
