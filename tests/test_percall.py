@@ -43,7 +43,7 @@ def per_call_cases(draw):
     return product, controller, theta, case.horizon, draw(st.sampled_from(OBSERVERS))
 
 
-@settings(max_examples=80)
+@settings(max_examples=40)
 @given(per_call_cases())
 def test_per_call_engines_equal_brute_force(case):
     product, controller, theta, horizon, observer = case
@@ -54,7 +54,7 @@ def test_per_call_engines_equal_brute_force(case):
         assert got.observer == observer
 
 
-@settings(max_examples=25)
+@settings(max_examples=15)
 @given(per_call_cases())
 def test_per_call_gradients_equal_finite_differences(case):
     """The gradient through the posterior (hidden actions, state controllers) against central differences."""

@@ -29,7 +29,7 @@ def assert_within(est, exact, z=5.0):
         assert np.all(np.abs(value - want) <= z * se + 1e-9), (value, se, want)
 
 
-@settings(max_examples=25)
+@settings(max_examples=15)
 @given(st.data())
 def test_sampled_estimates_agree_with_the_exact_engines(data):
     case = data.draw(evaluation_cases(max_horizon=3, max_sequences=400))

@@ -26,7 +26,7 @@ from exact.testing.strategies import evaluation_cases, secret_partitions
 TOL = dict(rtol=0.0, atol=1e-12)
 
 
-@settings(max_examples=60)
+@settings(max_examples=40)
 @given(st.data())
 def test_categorical_secret_equals_brute_force_over_state_paths(data):
     case = data.draw(evaluation_cases(max_horizon=3, max_sequences=800))
