@@ -132,3 +132,24 @@ def test_model_file_initial_secret():
     data["secret"] = {"initial": {"adversary": ["adversary"], "nominal": ["nominl"]}}
     with pytest.raises(InvalidModelFile, match="m.json: secret.initial.nominal\\[0\\]: unknown state 'nominl'"):
         problem_from_dict(data, source="m.json")
+
+
+def test_rational_engine_on_a_two_class_initial_secret():
+    """The rational engine lifts the class-tagged product through its (s, q) origin: on the look-or-go example the
+    initial-state secret {adversary, nominal} is the DFA's secret, so P(C = adversary) = 1/2 and H are exactly those
+    of the plain file, and equal the float engine's to rounding."""
+    from exact.io import problem_from_dict
+    from exact.policy import TabularController
+    from exact.rational import evaluate_rational
+    from exact.testing.fuzz import doc_example
+
+    data = doc_example()
+    data["automaton"]["secret"] = []
+    data["secret"] = {"initial": {"adversary": ["adversary"], "nominal": ["nominal"]}}
+    initial, plain = problem_from_dict(data), problem_from_dict(doc_example())
+    table = TabularController.uniform(initial.controller(1))
+    got = evaluate_rational(initial.exact_product(), table, 2)
+    want = evaluate_rational(plain.exact_product(), table, 2)
+    assert got.secret_probability == want.secret_probability == 1 / 2 and got.entropy_nats == want.entropy_nats
+    floats = evaluate(initial.product, table, table.zero_parameters(), 2)
+    assert abs(floats.entropy_nats - float(got.entropy_nats)) <= 1e-14
