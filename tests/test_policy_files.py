@@ -120,3 +120,17 @@ def test_cli_prints_each_class_and_runs_the_per_call_engine(tmp_path, capsys):
     assert set(payload["class_probabilities"]) == {"adversary", "nominal", "done-nominal"}
     assert main(["front", "--model", str(model), "--horizon", "1"]) == 2
     assert "front handles the paper's setting only" in capsys.readouterr().err
+
+
+def test_cli_exact_mode_takes_a_policy_file_and_refuses_hidden_actions(tmp_path, capsys):
+    """evaluate --exact with --policy: the table as it is, P(W_T = 1) = 3/8 exactly (by hand above); with the
+    observer without actions it refuses rather than compute the observer-with-actions number."""
+    data = doc_example()
+    model, policy = tmp_path / "m.json", tmp_path / "p.json"
+    model.write_text(json.dumps(data))
+    policy.write_text(json.dumps(POLICY))
+    argv = ["evaluate", "--model", str(model), "--horizon", "2", "--memory", "1", "--policy", str(policy), "--exact"]
+    assert main(argv + ["--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["success_probability_exact"] == "3/8"
+    assert main(argv + ["--observer", "observations"]) == 2
+    assert "evaluate --exact handles the paper's setting only" in capsys.readouterr().err

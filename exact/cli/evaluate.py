@@ -7,11 +7,12 @@ import json
 
 from ..decimal_fractions import decimal_fraction
 from ..engines import evaluate
+from ..percall import beliefs_depend_on_theta
 from ..policy import TabularController
 from ..rational import DEFAULT_MAX_NODES as RATIONAL_MAX_NODES
 from ..rational import MAX_DIGITS, RationalEvaluation, check_digits, decimal_digits, evaluate_rational
 from .common import (
-    Settings, add_problem_options, engine_options, evaluation_table, progress_bar, write_json,
+    Settings, UsageError, add_problem_options, engine_options, evaluation_table, progress_bar, write_json,
 )
 
 def register(sub) -> None:
@@ -65,7 +66,12 @@ def exact_payload(info: dict, ev: RationalEvaluation, digits: int) -> dict:
 
 def run_exact(args, s: Settings) -> int:
     check_digits(args.digits)
-    controller = TabularController.from_softmax(s.controller, s.theta)
+    if beliefs_depend_on_theta(s.controller, s.observer):
+        raise UsageError("evaluate --exact handles the paper's setting only (observations and actions observed, a "
+                         "finite-state controller); the observer without actions or the state controller needs the "
+                         "float engines (drop --exact)")
+    controller = s.controller if isinstance(s.controller, TabularController) else \
+        TabularController.from_softmax(s.controller, s.theta)  # a --policy table is used as it is
     # alpha as the decimal it was written in (exact.decimal_fractions)
     ev = evaluate_rational(s.problem.exact_product(), controller, s.horizon, alpha=decimal_fraction(s.alpha),
                            entropy_unit=args.entropy_unit,
