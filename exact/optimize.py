@@ -436,7 +436,7 @@ def _scipy_minimize(objective: ExactObjective, theta: np.ndarray, method: str, o
 
 def _constrained(product, controller, horizon, *, value, constraint, bound, method, theta0, starts, seed,
                  options, callback, engine, max_nodes, max_memory, max_sequences, entropy_unit, convention, graph,
-                 what: str):
+                 observer, what: str):
     """Shared body of :func:`minimize_entropy` and :func:`maximize_success`: minimise ``value(ev)`` subject to
     ``constraint(ev)[0] >= 0`` (with its gradient ``constraint(ev)[1]``) when ``bound`` is given."""
     product_convention(product, convention)
@@ -444,8 +444,7 @@ def _constrained(product, controller, horizon, *, value, constraint, bound, meth
     starts_list = _start_points(controller, theta0, starts, seed)
     objective = ExactObjective(product, controller, horizon, engine=engine, max_nodes=max_nodes,
                                max_memory=max_memory, max_sequences=max_sequences, alpha=0.0, entropy_unit=entropy_unit,
-                               gradient="true",
-                               graph=graph)
+                               gradient="true", graph=graph, observer=observer)
     constraints = ()
     if bound is not None:
         def c_value(x):
@@ -506,11 +505,13 @@ def minimize_entropy(
     max_sequences: int | None = DEFAULT_MAX_SEQUENCES,
     convention=None,
     graph: SequenceGraph | None = None,
+    observer: str = DEFAULT_OBSERVER,
 ) -> ControllerOptimizeResult:
     """min H(Z_T | Y) subject to P(W_T = 1) >= ``min_success`` (unconstrained when None), with the exact gradients
     of both; ``method`` SLSQP (default with a constraint) or trust-constr, L-BFGS-B (default) without one.
     ``fun`` is H in ``entropy_unit``; ``constraint_violation`` = max(0, p - P); a run that ends infeasible (by
-    more than :data:`FEASIBILITY_TOLERANCE`) is not a success. Multi-start as :func:`minimize_objective`."""
+    more than :data:`FEASIBILITY_TOLERANCE`) is not a success. Multi-start as :func:`minimize_objective`; engines,
+    budgets and ``observer`` as there."""
     bound = _probability_bound("min_success", min_success)
     return _constrained(
         product, controller, horizon, value=lambda e: (e.entropy, e.entropy_gradient),
@@ -518,6 +519,7 @@ def minimize_entropy(
         method=method or ("SLSQP" if bound is not None else DEFAULT_METHOD), theta0=theta0, starts=starts,
         seed=seed, options=options, callback=callback, engine=engine, max_nodes=max_nodes,
         max_memory=max_memory, max_sequences=max_sequences, entropy_unit=entropy_unit, convention=convention, graph=graph,
+        observer=observer,
         what=f"P(W_T = 1) >= {bound}")
 
 
@@ -540,6 +542,7 @@ def maximize_success(
     max_sequences: int | None = DEFAULT_MAX_SEQUENCES,
     convention=None,
     graph: SequenceGraph | None = None,
+    observer: str = DEFAULT_OBSERVER,
 ) -> ControllerOptimizeResult:
     """max P(W_T = 1) subject to H(Z_T | Y) <= ``max_entropy`` (in ``entropy_unit``; unconstrained when None).
     ``fun`` is -P (what was minimised); ``success_probability`` is P. Otherwise as :func:`minimize_entropy`."""
@@ -553,6 +556,7 @@ def maximize_success(
         method=method or ("SLSQP" if bound is not None else DEFAULT_METHOD), theta0=theta0, starts=starts,
         seed=seed, options=options, callback=callback, engine=engine, max_nodes=max_nodes,
         max_memory=max_memory, max_sequences=max_sequences, entropy_unit=entropy_unit, convention=convention, graph=graph,
+        observer=observer,
         what=f"H(Z_T | Y) <= {bound} {entropy_unit}")
 
 

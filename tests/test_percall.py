@@ -149,3 +149,26 @@ def test_optimizer_runs_on_the_per_call_engine(setting):
     assert result.fun < start.objective - 1e-3
     final = evaluate(problem.product, controller, result.x, 2, engine="per-call", observer=observer)
     assert final.objective == pytest.approx(result.fun, abs=1e-12)
+
+
+def test_constrained_optimizers_run_on_the_per_call_engine():
+    """minimize_entropy / maximize_success take the observer too: with the actions hidden, min H s.t. P >= p ends
+    feasible (re-evaluated by the engine at the returned theta) below the uniform start's H, and max P never ends
+    below the start's P; without engine='per-call' the setting is refused, never evaluated as the paper's."""
+    from exact.optimize import maximize_success, minimize_entropy
+
+    problem = load_example("uav-ground-robot")
+    controller, observer = problem.controller(memory=1), "observations"
+    start = evaluate(problem.product, controller, controller.zero_parameters(), 4, engine="per-call",
+                     observer=observer)
+    with pytest.raises(InvalidArgument, match="use engine='per-call'"):
+        minimize_entropy(problem.product, controller, 4, min_success=0.1, observer=observer)
+    level = start.success_probability / 2
+    low = minimize_entropy(problem.product, controller, 4, min_success=level, engine="per-call", observer=observer,
+                           options={"maxiter": 30})
+    final = evaluate(problem.product, controller, low.x, 4, engine="per-call", observer=observer)
+    assert final.success_probability >= level - 1e-6 and final.entropy_bits < start.entropy_bits - 1e-3
+    assert final.entropy_bits == pytest.approx(low.fun, abs=1e-12)
+    high = maximize_success(problem.product, controller, 4, engine="per-call", observer=observer,
+                            options={"maxiter": 15})
+    assert high.success_probability >= start.success_probability - 1e-12
