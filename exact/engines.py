@@ -9,10 +9,9 @@
   (:mod:`exact.distributed`): a local cluster of ``workers`` processes started and stopped by the call, or the
   cluster at ``address``. To evaluate at many thetas, compile a
   :func:`~exact.distributed.compile_distributed_graph` once yourself.
-- ``distributed``: the merged engine's graph sharded over the workers of a Ray cluster
-  (:mod:`exact.distributed`): a local cluster of ``workers`` processes started and stopped by the call, or the
-  cluster at ``address``. To evaluate at many thetas, compile a
-  :func:`~exact.distributed.compile_distributed_graph` once yourself.
+- ``per-call`` and ``per-call-tree``: :func:`exact.percall.evaluate_per_call`, the forward and reverse passes at
+  each theta, merged or not; the only engines where the observer's beliefs depend on theta (hidden actions, a
+  controller on the product state).
 
 Both return the same :class:`~exact.result.Evaluation` (``engine`` says which ran; ``nodes`` is set by the merged
 engine, ``sequences`` by both).
@@ -34,13 +33,14 @@ from threadpoolctl import ThreadpoolController
 from .enumeration import DEFAULT_MAX_SEQUENCES, evaluate_tree
 from .graph import DEFAULT_MAX_NODES, compile_graph
 from .errors import InvalidArgument
+from .percall import DEFAULT_OBSERVER, beliefs_depend_on_theta, evaluate_per_call
 from .validation import choice, shown, whole_number
 from .policy import FiniteStateController
 from .product import ProductPOMDP
 from .result import Evaluation, TimeConvention, product_convention
 
 #: The engines that run in this process (what the optimizers accept).
-SINGLE_PROCESS_ENGINES = ("merged", "tree")
+SINGLE_PROCESS_ENGINES = ("merged", "tree", "per-call", "per-call-tree")
 ENGINES = SINGLE_PROCESS_ENGINES + ("distributed",)
 DEFAULT_ENGINE = "merged"
 
@@ -60,6 +60,7 @@ def evaluate(
     max_nodes: int | None = DEFAULT_MAX_NODES,
     max_memory: int | str | None = "auto",
     progress: Callable | None = None,
+    observer: str = DEFAULT_OBSERVER,
     workers: int | None = None,
     address: str | None = None,
 ) -> Evaluation:
@@ -73,8 +74,15 @@ def evaluate(
     ``progress`` is called after each layer: with (layer, nodes) by the merged engine, with a
     :class:`~exact.distributed.LayerReport` by the distributed one. ``workers`` or ``address``: the distributed
     engine's cluster (see the module docstring).
+
+    ``observer``: what Y holds, ``"observations+actions"`` (the paper's) or ``"observations"`` (the actions hidden).
+    Where the observer's beliefs depend on theta (hidden actions, or a controller on the product state:
+    :mod:`exact.percall`) only the per-call engines apply, ``"per-call"`` (merged at each call; ``max_nodes`` bounds
+    it) and ``"per-call-tree"``; ``"merged"`` and ``"tree"`` refuse, naming them.
     """
     choice(engine, "engine", ENGINES)
+    if engine in ("merged", "tree", "distributed") and beliefs_depend_on_theta(controller, observer):
+        raise InvalidArgument(theta_dependent_message(engine, controller, observer))
     for name, budget in (("max_sequences", max_sequences), ("max_nodes", max_nodes)):
         if budget is not None:
             whole_number(budget, name, least=0)
@@ -93,11 +101,22 @@ def evaluate(
     if workers is not None or address is not None:
         raise InvalidArgument(f"workers and address are options of engine='distributed'; engine is {shown(engine)}")
     with single_blas_thread():
+        if engine in ("per-call", "per-call-tree"):
+            return evaluate_per_call(product, controller, theta, horizon, observer=observer,
+                                     merge=engine == "per-call", max_nodes=max_nodes, **objective)
         if engine == "merged":
             graph = compile_graph(product, controller, horizon, max_nodes=max_nodes, max_memory=max_memory,
                                   progress=progress)
             return graph.evaluate(theta, **objective)
         return evaluate_tree(product, controller, theta, horizon, max_sequences=max_sequences, **objective)
+
+
+def theta_dependent_message(engine: str, controller, observer: str) -> str:
+    """Why ``engine`` (the compiled graph or the tree engine) cannot evaluate this setting."""
+    why = "the actions are hidden from the observer (observer='observations')" if observer == "observations" else \
+        "the controller acts on the product state"
+    return (f"engine={engine!r} needs beliefs that do not depend on theta, but {why}: the observer's posterior "
+            f"depends on the policy; use engine='per-call' (or 'per-call-tree')")
 
 
 def single_blas_thread():

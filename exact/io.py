@@ -15,7 +15,8 @@ stay in :class:`ModelSpec`, while the model itself is built with floats.
 Every malformed file raises :class:`~exact.errors.InvalidModelFile`, whose message is ``"<source>: <JSON path>:
 <what is wrong>"``, e.g. ``model.json: transitions.b.s1: row sums to 0.9 (must be 1 within 1e-09)``.
 
-Public functions: :func:`load_problem`, :func:`problem_from_dict`, :func:`parse_model` (read), :func:`problem_to_dict`,
+Public functions: :func:`load_problem`, :func:`problem_from_dict`, :func:`parse_model`, :func:`load_policy`,
+:func:`policy_from_dict`, :func:`memory_label` (read), :func:`problem_to_dict`,
 :func:`dump_problem`, :func:`dumps`, :func:`automaton_to_dict` (write), :func:`write_examples` (regenerate the shipped example files).
 """
 
@@ -37,12 +38,13 @@ import numpy as np
 from .automaton import DFA, parse_guard
 from .decimal_fractions import decimal_fraction
 from .errors import ExactError, InvalidAutomaton, InvalidModel, InvalidModelFile
-from .ltlf import parse_formula, task_secret_dfa
+from .ltlf import parse_formula, task_classes_dfa, task_secret_dfa
 from .ltlf.syntax import RESERVED
 from .model import ROW_SUM_TOLERANCE, LabeledPOMDP, model_from_rows, off_by_more_than_rounding
 from .problem import Problem
 from .product import build_product
 from .result import TimeConvention
+from .secret import partition_of
 from .validation import MAX_HORIZON, name_problem, shown
 
 #: The value of the ``format`` field this module reads and writes.
@@ -54,7 +56,8 @@ _TOP_LEVEL = {
     "format": True, "name": False, "description": False, "states": True, "actions": True, "observations": True,
     "propositions": True, "initial": True, "labels": False, "transitions": True, "emissions": True,
     "automaton": False, "task": False, "secret": False, "convention": False, "controller_actions": False,
-    "defaults": False, "available": False, "initial_observation": False,
+    "defaults": False, "available": False, "initial_observation": False, "secret_classes": False,
+    "observer": False, "controller": False,
 }  # key -> required; "automaton", or "task" (with an optional "secret") in its place, is checked on its own
 _AUTOMATON = {"states": True, "initial": True, "final": True, "secret": True, "transitions": True}
 _EDGE = {"guard": False, "labels": False, "to": True}
@@ -82,6 +85,8 @@ class AutomatonSpec:
     final: tuple[str, ...]
     secret: tuple[str, ...]
     transitions: Mapping[str, tuple]
+    #: a categorical secret on DFA states (``"secret"`` given as a list of DFA-state lists): {class: DFA states}
+    secret_classes: Mapping[str, tuple[str, ...]] | None = None
 
 
 @dataclass(frozen=True)
@@ -91,7 +96,10 @@ class ModelSpec:
     ``initial[s]``, ``transitions[a][s][s2]`` = P(s2|s,a) and ``emissions[a][s][o]`` = E(o|s,a) hold the exact
     :class:`~fractions.Fraction` of every probability written in the file (entries not written are 0; ``"*"`` is
     already expanded, so every action has its table). ``model`` and ``dfa`` are built from them with floats. When
-    the file gives LTLf formulas, ``task`` and ``secret`` hold them and ``automaton`` is their translation.
+    the file gives LTLf formulas, ``task`` and ``secret`` hold them and ``automaton`` is their translation (a
+    categorical secret's formulas: ``secret`` is their tuple). ``secret_classes`` = ``{class: DFA states}`` for a
+    categorical secret (issue 16; from a list of formulas, a list of DFA-state lists, or the ``secret_classes``
+    field), None for the bit F_sec.
     ``renormalised`` lists the JSON paths of the rows whose exact sum is not 1 (but within the tolerance): ``model``
     holds them divided by their sum; the exact tables hold them as written, so rational mode refuses them.
     """
@@ -114,7 +122,13 @@ class ModelSpec:
     model: LabeledPOMDP
     dfa: DFA
     task: str | None = None
-    secret: str | None = None
+    secret: str | tuple[str, ...] | None = None
+    secret_classes: Mapping[str, tuple[str, ...]] | None = None
+    #: an initial-state secret ``{class: model states}`` (``"secret": {"initial": ...}``), see build_product
+    initial_classes: Mapping[str, tuple[str, ...]] | None = None
+    #: what the observer sees and what the controller reads (:class:`~exact.problem.Problem`)
+    observer: str = "observations+actions"
+    controller_reads: str = "observations"
     #: an observation known before the first action (Storm's models), see :attr:`Problem.initial_observation`
     initial_observation: str | None = None
     renormalised: tuple[str, ...] = ()
@@ -123,7 +137,10 @@ class ModelSpec:
         """The :class:`~exact.problem.Problem`: the product of ``model`` and ``dfa`` (paper semantics) with this
         file's convention, controller actions and defaults."""
         try:
-            product = build_product(self.model, self.dfa, convention=self.convention)
+            product = build_product(self.model, self.dfa, convention=self.convention,
+                                    initial_classes=self.initial_classes)
+            if self.secret_classes is not None:
+                product = product.with_dfa_secret(self.dfa.states, self.secret_classes)
         except ExactError as err:
             raise InvalidModelFile(f"{self.source}: {err}") from err
         from .rational import RationalModel
@@ -143,6 +160,8 @@ class ModelSpec:
             description=self.description,
             initial_observation=self.initial_observation,
             renormalised=self.renormalised,
+            observer=self.observer,
+            controller_reads=self.controller_reads,
             **self.defaults,
         )
 
@@ -162,16 +181,23 @@ def load_problem(path: str | Path) -> Problem:
 def read_model(path: str | Path) -> ModelSpec:
     """Read and validate the model file at ``path`` into a :class:`ModelSpec` (the exact tables and the model)."""
     path = Path(path)
+    return parse_model(_json_file(path, "model file", nesting=6), source=str(path), default_name=path.stem)
+
+
+def _json_file(path: Path, what: str, *, nesting: int):
+    """The JSON content of the file at ``path`` read strictly (numbers remembered as written, duplicate keys,
+    non-finite numbers and overly long integers refused); every failure an :class:`InvalidModelFile` naming the
+    file (``what`` and ``nesting``, the levels such a file needs, for the messages)."""
     try:
         if not stat.S_ISREG(path.stat().st_mode):  # a FIFO or a device would block the read, a directory fail it
             raise InvalidModelFile(f"{path}: not a regular file")
         text = path.read_text(encoding="utf-8")
     except OSError as err:
-        raise InvalidModelFile(f"{path}: cannot read the model file ({err.strerror or err})") from err
+        raise InvalidModelFile(f"{path}: cannot read the {what} ({err.strerror or err})") from err
     except UnicodeDecodeError as err:
-        raise InvalidModelFile(f"{path}: the model file is not UTF-8 text ({err.reason} at byte {err.start})") from err
+        raise InvalidModelFile(f"{path}: the {what} is not UTF-8 text ({err.reason} at byte {err.start})") from err
     try:
-        data = json.loads(text, object_pairs_hook=_JSONObject.from_pairs, parse_constant=_reject_constant,
+        return json.loads(text, object_pairs_hook=_JSONObject.from_pairs, parse_constant=_reject_constant,
                           parse_float=_JSONFloat.parse, parse_int=_parse_int)
     except json.JSONDecodeError as err:
         raise InvalidModelFile(f"{path}:{err.lineno}:{err.colno}: invalid JSON: {err.msg}") from err
@@ -179,8 +205,75 @@ def read_model(path: str | Path) -> ModelSpec:
         raise InvalidModelFile(f"{path}: invalid JSON: {err} is not a JSON number") from err
     except RecursionError:
         raise InvalidModelFile(f"{path}: invalid JSON: arrays or objects nested too deeply for the JSON reader "
-                               f"(a model file needs 6 levels)") from None
-    return parse_model(data, source=str(path), default_name=path.stem)
+                               f"(a {what} needs {nesting} levels)") from None
+
+
+def memory_label(name) -> str:
+    """A memory state's name as policy files write it: a tuple of observation names (a last-K memory) as
+    ``"(o1, o2)"`` (``"()"`` for the empty one), any other name as ``str(name)``."""
+    return "(" + ", ".join(map(str, name)) + ")" if isinstance(name, tuple) else str(name)
+
+
+def load_policy(path: str | Path, controller, problem: Problem | None = None):
+    """A fixed policy by names (issue 16, item 5), read from the JSON file at ``path`` (:func:`policy_from_dict`)."""
+    path = Path(path)
+    return policy_from_dict(_json_file(path, "policy file", nesting=2), controller, problem, source=str(path))
+
+
+def policy_from_dict(data: Mapping, controller, problem: Problem | None = None, *, source: str = "<dict>"):
+    """The :class:`~exact.policy.TabularController` on ``controller``'s memory given by names,
+    ``{"memory or state name": {"action": probability, ...}, ...}`` (docs/model-format.md, "Policy files"):
+
+    - keys are memory names as :func:`memory_label` writes them (``"()"``, ``"(green)"``, ``"(green, none)"`` for
+      the last-K controller), or, for a :class:`~exact.policy.StateController`, product state names (``"s|q"``)
+      or model state names (the row then holds for every product state (s, q) of that s; needs ``problem``, whose
+      model and product name them);
+      ``"*"`` is the row of every memory or state not listed; a row not given (and no ``"*"``) is an error;
+    - probabilities as in model files (numbers, or strings ``"1/3"``), each row summing to 1 within 1e-9 over the
+      controller's actions (actions not listed have probability 0). Rows that sum to exactly 1 stay exact
+      Fractions, so the rational engine can use the table.
+
+    Raises :class:`InvalidModelFile` naming ``source`` and the key at fault."""
+    from .policy import TabularController, controller_reads
+
+    reader = _Reader(source)
+    given = reader.obj(data, "")
+    names = [memory_label(n) for n in getattr(controller, "memory_names", range(controller.n_memory))]
+    by_state = controller_reads(controller) == "state"
+    index = {name: [x] for x, name in enumerate(names)}
+    if by_state and problem is not None and problem.model is not None:
+        for x, pair in enumerate(problem.product.origin):
+            model_state = problem.model.states[pair[0]] if pair is not None else None
+            if model_state is not None and model_state not in names:  # a product state's own name wins
+                index.setdefault(model_state, []).append(x)
+    rows: dict[int, tuple] = {}
+    default = None
+    for key, value in given.items():
+        row = reader.distribution(value, _join("", key), controller.actions, "action")
+        entries = tuple(row.get(a, Fraction(0)) for a in controller.actions)
+        if sum(entries) != 1:  # within the tolerance only: floats (the table then sums within it)
+            entries = tuple(float(p) for p in entries)
+        if key == WILDCARD:
+            default = entries
+            continue
+        if key not in index:
+            kind = "state" if by_state else "memory state"
+            known = ", ".join(names[:8]) + (", ..." if len(names) > 8 else "")
+            raise reader.fail(_join("", key), f"unknown {kind} {key!r} (the controller's: {known})")
+        for x in index[key]:
+            if x in rows:
+                raise reader.fail(_join("", key), f"the row of {names[x]!r} is given twice (by name and by its "
+                                                  f"model state)")
+            rows[x] = entries
+    missing = [names[x] for x in range(len(names)) if x not in rows]
+    if missing and default is None:
+        raise reader.fail("", f"no row for {missing[0]!r}" + (f" and {len(missing) - 1} more" if len(missing) > 1
+                                                                else "") + " (give every row, or a default \"*\")")
+    table = [rows.get(x, default) for x in range(len(names))]
+    try:
+        return TabularController(controller, tuple(table))
+    except InvalidModel as err:
+        raise InvalidModelFile(f"{source}: {err}") from None
 
 
 def problem_from_dict(data: Mapping, *, source: str = "<dict>") -> Problem:
@@ -418,8 +511,15 @@ class _Reader:
         if partial:
             self.complete_rows(transitions, emissions, initial, actions, states, observations, available,
                                initial_observation)
+        initial_classes = None
+        if isinstance(data.get("secret"), Mapping):  # an initial-state secret: {"initial": {class: states}}
+            initial_classes = self.initial_classes(data["secret"], "secret", states, initial)
+            data = {k: v for k, v in data.items() if k != "secret"}
         formulas = self.formulas(data, propositions)
         automaton = None if formulas else self.automaton(data["automaton"], "automaton", propositions)
+        if initial_classes is not None and automaton is not None and (automaton.secret or automaton.secret_classes):
+            raise self.fail("secret", "the secret is given twice: the initial-state secret replaces the automaton's "
+                                      "'secret' (leave it empty: [])")
         if automaton is not None:
             self.product_names(states, automaton.states)
         written = self.string(data.get("convention", TimeConvention.OBSERVE_LAST.value), "convention")
@@ -437,18 +537,28 @@ class _Reader:
 
         model = self.build("(model)", lambda: model_from_rows(states, actions, observations, propositions, initial,
                                                               labels, transitions, emissions, available))
-        if formulas:
+        secret_classes = None
+        if formulas and isinstance(formulas.get("secret"), tuple):
+            dfa, secret_classes = self.build("secret", lambda: task_classes_dfa(formulas["task"], formulas["secret"],
+                                                                                propositions))
+            automaton = _automaton_spec(dfa)
+        elif formulas:
             dfa = self.build("task", lambda: task_secret_dfa(formulas["task"], formulas.get("secret"), propositions))
             automaton = _automaton_spec(dfa)
         else:
             dfa = self.build("automaton", lambda: _dfa(automaton, propositions), automaton.states)
+            secret_classes = automaton.secret_classes
+        if "secret_classes" in data:
+            secret_classes = self.secret_classes(data["secret_classes"], "secret_classes", automaton, formulas)
         return ModelSpec(
             source=self.source, name=name, description=description, states=states, actions=actions,
             observations=observations, propositions=propositions, initial=initial, labels=labels,
             transitions=transitions, emissions=emissions, automaton=automaton, convention=convention,
             controller_actions=controller_actions, defaults=defaults, model=model, dfa=dfa,
             task=formulas.get("task"), secret=formulas.get("secret"), initial_observation=initial_observation,
-            renormalised=tuple(self.renormalised),
+            renormalised=tuple(self.renormalised), secret_classes=secret_classes, initial_classes=initial_classes,
+            observer=self.choice(data, "observer", ("observations+actions", "observations")),
+            controller_reads=self.choice(data, "controller", ("observations", "state")),
         )
 
     def product_names(self, states: Sequence[str], dfa_states: Sequence[str]) -> None:
@@ -495,12 +605,72 @@ class _Reader:
                                          "'task', and the secret in 'secret')")
         out = {}
         for key in given:
+            if key == "secret" and isinstance(data[key], list):  # a categorical secret: one formula a class
+                texts = tuple(self.string(f, _join(key, i)) for i, f in enumerate(data[key]))
+                for i, text in enumerate(texts):
+                    self.formula(text, _join(key, i), propositions)
+                if len(texts) < 2:
+                    raise self.fail(key, "a list of secret formulas needs at least two (one a class)")
+                out[key] = texts
+                continue
             out[key] = self.string(data[key], key)
-            try:
-                parse_formula(out[key], propositions)
-            except InvalidAutomaton as err:
-                raise self.fail(key, str(err)) from None
+            self.formula(out[key], key, propositions)
         return out
+
+    def formula(self, text: str, path: str, propositions: Sequence[str]) -> None:
+        try:
+            parse_formula(text, propositions)
+        except InvalidAutomaton as err:
+            raise self.fail(path, str(err)) from None
+
+    def choice(self, data: Mapping, key: str, known: tuple[str, ...]) -> str:
+        """``data[key]``, one of ``known`` (default: the first)."""
+        value = self.string(data.get(key, known[0]), key)
+        if value not in known:
+            raise self.fail(key, f"unknown {key} {shown(value)} (known: {', '.join(map(repr, known))})")
+        return value
+
+    def initial_classes(self, value: Mapping, path: str, states: Sequence[str], initial: Mapping) -> dict:
+        """``{"initial": {"class": ["model state", ...], ...}}``: the secret is the class of s_0; every state of
+        positive initial probability in exactly one class (checked, naming the state)."""
+        given = self.obj(value, path, {"initial": True})
+        where = _join(path, "initial")
+        classes = self.obj(given["initial"], where)
+        out = {}
+        seen: dict[str, str] = {}
+        for name in classes:
+            out[name] = self.names(classes[name], _join(where, name), "model state")
+            for i, state in enumerate(out[name]):
+                self.ref(state, _join(_join(where, name), i), states, "state")
+                if seen.setdefault(state, name) != name:
+                    raise self.fail(_join(where, name), f"the initial secret classes are not mutually exclusive: "
+                                                        f"state {state!r} is in class {seen[state]!r} and in class "
+                                                        f"{name!r}")
+        if len(out) < 2:
+            raise self.fail(where, "an initial-state secret needs at least two classes")
+        for state in states:
+            if initial.get(state, 0) > 0 and state not in seen:
+                raise self.fail(where, f"the initial secret classes do not cover the initial states: {state!r} "
+                                       f"(initial probability {initial[state]}) is in none of "
+                                       f"{', '.join(map(repr, out))}")
+        return out
+
+    def secret_classes(self, value: Any, path: str, automaton: AutomatonSpec, formulas: Mapping) -> dict:
+        """``{"class": ["DFA state", ...], ...}``: a categorical secret on the automaton's states, mutually exclusive
+        and covering (checked, naming the state); only with ``automaton``, whose ``secret`` it replaces."""
+        if formulas:
+            raise self.fail(path, "secret classes on DFA states need the DFA as 'automaton' (with LTLf formulas, "
+                                  "give the classes as a list of formulas in 'secret')")
+        if automaton.secret_classes is not None or automaton.secret:
+            raise self.fail(path, "the secret is given twice: 'secret_classes' replaces the automaton's 'secret' "
+                                  "(leave it empty: [])")
+        given = self.obj(value, path)
+        classes = {name: self.names(given[name], _join(path, name), "DFA state", allow_empty=True) for name in given}
+        try:
+            partition_of(automaton.states, classes, what="DFA state")
+        except InvalidModel as err:
+            raise self.fail(path, str(err)) from None
+        return classes
 
     def labels(self, value: Any, path: str, states: Sequence[str], propositions: Sequence[str]) -> dict:
         given = self.obj(value, path)
@@ -591,7 +761,18 @@ class _Reader:
         given = self.obj(value, path, _AUTOMATON)
         states = self.names(given["states"], _join(path, "states"), "DFA state")
         initial = self.ref(given["initial"], _join(path, "initial"), states, "DFA state")
-        sets = {}
+        sets, secret_classes = {}, None
+        written = given["secret"]
+        if isinstance(written, list) and written and all(isinstance(c, list) for c in written):
+            where = _join(path, "secret")  # a categorical secret: a list of DFA-state lists, one a class
+            classes = {"{" + ", ".join(self.names(c, _join(where, i), "DFA state")) + "}": tuple(c)
+                       for i, c in enumerate(written)}
+            try:
+                partition_of(states, classes, what="DFA state")
+            except InvalidModel as err:
+                raise self.fail(where, str(err)) from None
+            secret_classes = classes
+            given = {**given, "secret": written[0]}
         for field in ("final", "secret"):
             where = _join(path, field)
             sets[field] = self.names(given[field], where, "DFA state", allow_empty=True)
@@ -610,7 +791,7 @@ class _Reader:
             transitions[q] = tuple(self.edge(e, _join(_join(where, q), i), states, propositions)
                                    for i, e in enumerate(edges))
         return AutomatonSpec(states=states, initial=initial, final=sets["final"], secret=sets["secret"],
-                             transitions=transitions)
+                             transitions=transitions, secret_classes=secret_classes)
 
     def edge(self, value: Any, path: str, states: Sequence[str], propositions: Sequence[str]) -> tuple:
         given = self.obj(value, path, _EDGE)

@@ -37,8 +37,9 @@ from typing import Callable
 import numpy as np
 from scipy.optimize import NonlinearConstraint, OptimizeResult, minimize
 
-from .engines import DEFAULT_ENGINE, SINGLE_PROCESS_ENGINES, single_blas_thread
+from .engines import DEFAULT_ENGINE, SINGLE_PROCESS_ENGINES, single_blas_thread, theta_dependent_message
 from .enumeration import DEFAULT_MAX_SEQUENCES, evaluate_tree
+from .percall import DEFAULT_OBSERVER, beliefs_depend_on_theta, check_observer, evaluate_per_call
 from .errors import InvalidArgument
 from .estimators import SampledEvaluation, Sampler, generator
 from .graph import DEFAULT_MAX_NODES, SequenceGraph, compile_graph
@@ -143,12 +144,16 @@ class ExactObjective:
 
     def __init__(self, product: ProductPOMDP, controller: FiniteStateController, horizon: int, *, engine: str,
                  max_nodes: int | None, max_sequences: int | None, alpha: float, entropy_unit: str, gradient: str,
-                 graph: SequenceGraph | None = None, max_memory: int | str | None = "auto"):
+                 graph: SequenceGraph | None = None, max_memory: int | str | None = "auto",
+                 observer: str = DEFAULT_OBSERVER):
         if engine == "distributed":
-            raise InvalidArgument("the optimizers run on the merged or tree engine; for the distributed engine, "
+            raise InvalidArgument("the optimizers run on the single-process engines; for the distributed engine, "
                                   "compile an exact.distributed.compile_distributed_graph and evaluate it")
         choice(engine, "engine", SINGLE_PROCESS_ENGINES)
+        if engine in ("merged", "tree") and beliefs_depend_on_theta(controller, observer):
+            raise InvalidArgument(theta_dependent_message(engine, controller, observer))
         self.product, self.controller, self.horizon, self.engine = product, controller, horizon, engine
+        self.observer, self._max_nodes = observer, max_nodes
         self.objective = dict(alpha=alpha, entropy_unit=entropy_unit, gradient=gradient)
         self.graph: SequenceGraph | None = None
         self._max_sequences = max_sequences
@@ -172,6 +177,9 @@ class ExactObjective:
         with single_blas_thread():
             if self.graph is not None:
                 ev = self.graph.evaluate(theta, **self.objective)
+            elif self.engine in ("per-call", "per-call-tree"):
+                ev = evaluate_per_call(self.product, self.controller, theta, self.horizon, observer=self.observer,
+                                       merge=self.engine == "per-call", max_nodes=self._max_nodes, **self.objective)
             else:
                 ev = evaluate_tree(self.product, self.controller, theta, self.horizon,
                                    max_sequences=self._max_sequences, **self.objective)
@@ -186,6 +194,10 @@ class ExactObjective:
         with single_blas_thread():
             if self.graph is not None:
                 return self.graph.with_controller(controller).evaluate(controller.zero_parameters(), **options)
+            if self.engine in ("per-call", "per-call-tree"):
+                return evaluate_per_call(self.product, controller, controller.zero_parameters(), self.horizon,
+                                         observer=self.observer, merge=self.engine == "per-call",
+                                         max_nodes=self._max_nodes, **options)
             return evaluate_tree(self.product, controller, controller.zero_parameters(), self.horizon,
                                  max_sequences=None, **options)
 
@@ -275,6 +287,7 @@ def minimize_objective(
     success_estimator: str | None = None,
     convention=None,
     graph: SequenceGraph | None = None,
+    observer: str = DEFAULT_OBSERVER,
 ) -> ControllerOptimizeResult:
     """Minimise H(Z_T | Y) - alpha * P(W_T = 1) over theta (module docstring) from ``theta0`` (default 0).
 
@@ -289,9 +302,12 @@ def minimize_objective(
     The product's own convention is used (``convention``, if given, is a check only). ``graph``: a
     :class:`~exact.graph.SequenceGraph` already compiled for this product and horizon (and this controller's
     memory), used instead of compiling one. ``max_nodes``, ``max_memory``, ``max_sequences``: the engines' size
-    budgets, as in :func:`~exact.engines.evaluate`.
+    budgets, as in :func:`~exact.engines.evaluate`. ``observer="observations"`` (the actions hidden from the
+    observer) and controllers on the product state need ``engine="per-call"`` (or ``"per-call-tree"``), whose
+    beliefs are recomputed at every theta (:mod:`exact.percall`); the sampled estimator handles them as well.
     """
     product_convention(product, convention)
+    check_observer(observer)
     choice(method, "method", METHODS)
     choice(estimator, "estimator", ESTIMATORS)
     sampling = {"samples": samples, "rng": rng, "baseline": baseline, "success_estimator": success_estimator}
@@ -315,7 +331,7 @@ def minimize_objective(
     starts_list = _start_points(controller, theta0, starts, seed)
     objective_options = dict(alpha=alpha, entropy_unit=entropy_unit, gradient=gradient)
     if estimator == "sampled":
-        sampler = Sampler(product, controller, horizon)
+        sampler = Sampler(product, controller, horizon, observer=observer)
         samples = DEFAULT_SAMPLES if samples is None else samples
         draws = generator(rng)
         estimators = dict(baseline=baseline, success_estimator=success_estimator or "posterior")
@@ -337,7 +353,7 @@ def minimize_objective(
 
     objective = ExactObjective(product, controller, horizon, engine=engine, max_nodes=max_nodes,
                                max_memory=max_memory, max_sequences=max_sequences, graph=graph,
-                               **objective_options)
+                               observer=observer, **objective_options)
 
     def run_exact(theta: np.ndarray) -> ControllerOptimizeResult:
         objective.history = []
@@ -423,7 +439,7 @@ def _scipy_minimize(objective: ExactObjective, theta: np.ndarray, method: str, o
 
 def _constrained(product, controller, horizon, *, value, constraint, bound, method, theta0, starts, seed,
                  options, callback, engine, max_nodes, max_memory, max_sequences, entropy_unit, convention, graph,
-                 what: str):
+                 observer, what: str):
     """Shared body of :func:`minimize_entropy` and :func:`maximize_success`: minimise ``value(ev)`` subject to
     ``constraint(ev)[0] >= 0`` (with its gradient ``constraint(ev)[1]``) when ``bound`` is given."""
     product_convention(product, convention)
@@ -431,8 +447,7 @@ def _constrained(product, controller, horizon, *, value, constraint, bound, meth
     starts_list = _start_points(controller, theta0, starts, seed)
     objective = ExactObjective(product, controller, horizon, engine=engine, max_nodes=max_nodes,
                                max_memory=max_memory, max_sequences=max_sequences, alpha=0.0, entropy_unit=entropy_unit,
-                               gradient="true",
-                               graph=graph)
+                               gradient="true", graph=graph, observer=observer)
     constraints = ()
     if bound is not None:
         def c_value(x):
@@ -493,11 +508,13 @@ def minimize_entropy(
     max_sequences: int | None = DEFAULT_MAX_SEQUENCES,
     convention=None,
     graph: SequenceGraph | None = None,
+    observer: str = DEFAULT_OBSERVER,
 ) -> ControllerOptimizeResult:
     """min H(Z_T | Y) subject to P(W_T = 1) >= ``min_success`` (unconstrained when None), with the exact gradients
     of both; ``method`` SLSQP (default with a constraint) or trust-constr, L-BFGS-B (default) without one.
     ``fun`` is H in ``entropy_unit``; ``constraint_violation`` = max(0, p - P); a run that ends infeasible (by
-    more than :data:`FEASIBILITY_TOLERANCE`) is not a success. Multi-start as :func:`minimize_objective`."""
+    more than :data:`FEASIBILITY_TOLERANCE`) is not a success. Multi-start as :func:`minimize_objective`; engines,
+    budgets and ``observer`` as there."""
     bound = _probability_bound("min_success", min_success)
     return _constrained(
         product, controller, horizon, value=lambda e: (e.entropy, e.entropy_gradient),
@@ -505,6 +522,7 @@ def minimize_entropy(
         method=method or ("SLSQP" if bound is not None else DEFAULT_METHOD), theta0=theta0, starts=starts,
         seed=seed, options=options, callback=callback, engine=engine, max_nodes=max_nodes,
         max_memory=max_memory, max_sequences=max_sequences, entropy_unit=entropy_unit, convention=convention, graph=graph,
+        observer=observer,
         what=f"P(W_T = 1) >= {bound}")
 
 
@@ -527,6 +545,7 @@ def maximize_success(
     max_sequences: int | None = DEFAULT_MAX_SEQUENCES,
     convention=None,
     graph: SequenceGraph | None = None,
+    observer: str = DEFAULT_OBSERVER,
 ) -> ControllerOptimizeResult:
     """max P(W_T = 1) subject to H(Z_T | Y) <= ``max_entropy`` (in ``entropy_unit``; unconstrained when None).
     ``fun`` is -P (what was minimised); ``success_probability`` is P. Otherwise as :func:`minimize_entropy`."""
@@ -540,6 +559,7 @@ def maximize_success(
         method=method or ("SLSQP" if bound is not None else DEFAULT_METHOD), theta0=theta0, starts=starts,
         seed=seed, options=options, callback=callback, engine=engine, max_nodes=max_nodes,
         max_memory=max_memory, max_sequences=max_sequences, entropy_unit=entropy_unit, convention=convention, graph=graph,
+        observer=observer,
         what=f"H(Z_T | Y) <= {bound} {entropy_unit}")
 
 

@@ -264,4 +264,4 @@ def test_command_line_misuse_is_refused_by_name(capsys):
     assert main(["evaluate", "--engine", "distributed", "--horizon", "2"]) == 2
     assert "needs one of --workers N (a local cluster) or --address HOST:PORT" in capsys.readouterr().err
     assert main(["optimize", "--engine", "distributed", "--horizon", "2"]) == 2  # not the tree engine in its place
-    assert "the optimizers run on the merged or tree engine" in capsys.readouterr().err
+    assert "the optimizers run on the single-process engines" in capsys.readouterr().err

@@ -3,7 +3,9 @@
 
 The expected files were written by ``python tools/golden.py tests/golden`` from main's code before issue 13's
 refactor: first at 2fc3350, then again at 565ec2e, whose faster merged engine changed the last bits of the merged
-engine's floats (the branch's tree at the merge gave the same 83 files as 565ec2e itself). A change that alters one
+engine's floats (the branch's tree at the merge gave the same 83 files as 565ec2e itself), and once more by issue 16,
+whose outputs only gained keys (``observer``, ``controller``, ``policy``, ``class_probabilities``,
+``class_probabilities_se``): every key of the earlier files kept its value exactly (compared as parsed JSON). A change that alters one
 of them on purpose re-records them and says why in its commit.
 """
 

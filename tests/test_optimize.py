@@ -98,7 +98,8 @@ def test_misuse_is_refused_before_any_work(example):
         minimize_objective(pr.product, c, 9, engine="tree", max_sequences=1000)
     with pytest.raises(EnumerationTooLarge, match="over the budget of 1,000"):
         minimize_objective(pr.product, c, 12, max_nodes=1000)
-    with pytest.raises(InvalidArgument, match=r"^engine must be one of 'merged', 'tree'; got 'fast'"):
+    with pytest.raises(InvalidArgument,
+                       match=r"^engine must be one of 'merged', 'tree', 'per-call', 'per-call-tree'; got 'fast'"):
         minimize_objective(pr.product, c, 2, engine="fast")
     with pytest.raises(InvalidArgument, match="starts must be a whole number >= 1"):
         minimize_objective(pr.product, c, 2, starts=0)
