@@ -506,7 +506,7 @@ def estimate_distributed(product: ProductPOMDP, controller: FiniteStateControlle
         cuts = np.linspace(0, len(streams), min(int(W), len(streams)) + 1).round().astype(int)
         parts = cluster.map("draw_chunks", [(streams[a:b],) for a, b in zip(cuts, cuts[1:])],
                             shared=(product, controller, sampler.horizon, point))
-        return sampler.batch([chunk for part in parts for chunk in part])
+        return sampler.batch(point, [chunk for part in parts for chunk in part])
 
     return sampler.estimate(theta, samples, rng, draw=draw, **options)
 

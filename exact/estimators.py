@@ -202,7 +202,7 @@ class Sampler:
     def draw(self, theta: np.ndarray, samples: int, rng: np.random.Generator | int | None = None) -> SampleBatch:
         """``samples`` sequences drawn from P_theta (see :class:`SampleBatch`), seeded by ``rng`` (a Generator, a
         seed, or None for fresh entropy): the chunks of :func:`sample_streams`, in order."""
-        return self.batch(self.draw_chunks(theta, sample_streams(samples, rng)))
+        return self.batch(theta, self.draw_chunks(theta, sample_streams(samples, rng)))
 
     def draw_chunks(self, theta: np.ndarray, streams: list[tuple[int, np.random.SeedSequence]]) -> list[dict]:
         """The arrays of :class:`SampleBatch` for each chunk (size, seed sequence) of :func:`sample_streams`."""
@@ -211,8 +211,8 @@ class Sampler:
             policy, log_psi = _RowSampler(psi), np.log(psi)
         return [self._draw_chunk(policy, log_psi, size, np.random.default_rng(seed)) for size, seed in streams]
 
-    def batch(self, chunks: list[dict]) -> SampleBatch:
-        """The :class:`SampleBatch` of chunks drawn by :meth:`draw_chunks`, in their order."""
+    def batch(self, theta: np.ndarray, chunks: list[dict]) -> SampleBatch:
+        """The :class:`SampleBatch` of chunks drawn at ``theta`` by :meth:`draw_chunks`, in their order."""
         arrays = {name: np.concatenate([chunk[name] for chunk in chunks]) for name in chunks[0]}
         terms = None
         if self.dependent:  # the observer's posteriors and their gradients, by the per-call passes on each y_k

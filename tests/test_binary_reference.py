@@ -5,7 +5,9 @@ Expected numbers: ``tests/data/binary_reference.json``, written by ``python test
 --record`` on main at commit 5c9e31a (before the change; re-recorded on main after each merge that changes the
 compiled graph's summation order), as ``float.hex`` strings, for the paper's example (both goal
 settings, both semantics) and seeded random products, through the tree engine, the compiled graph and the sampled
-estimator.
+estimator. The sampled entries were re-recorded on branch s3-issue-17, whose sampled estimators draw each chunk of
+samples from its own SeedSequence.spawn stream (one seed, the same samples for any number of workers); the tree
+and graph entries are unchanged.
 """
 
 from __future__ import annotations
