@@ -13,7 +13,8 @@ Engines and results
     load_graph                     a graph saved with SequenceGraph.save, checked against the problem exact.graph
     evaluate_tree                  the tree of sequences (the oracle of the graph)                exact.enumeration
     estimate_sequences             size of the tree enumeration, before running it                exact.enumeration
-    evaluate_rational, RationalProduct, rational_product   exact rational arithmetic (P as a fraction) exact.rational
+    evaluate_rational              exact rational arithmetic (P as a fraction, H in closed form)  exact.rational
+    RationalProduct, rational_product   a product's exact tables (Fractions)                     exact.rational_tables
     symbolic_evaluation            H and P as closed forms in symbolic theta (tiny models)        exact.symbolic
     estimate                       Monte-Carlo estimators (the paper's algorithm)                 exact.estimators
     Evaluation, TimeConvention     result type and time conventions                  exact.result
@@ -50,7 +51,8 @@ from .optimum import (OptimalPolicy, entropy_lower_bound, fully_observable_succe
                       optimal_success_rational)
 from .estimators import estimate
 from .policy import FiniteStateController, SoftmaxController, TabularController, last_observations_controller
-from .rational import RationalProduct, evaluate_rational, rational_product
+from .rational import evaluate_rational
+from .rational_tables import RationalProduct, rational_product
 from .symbolic import symbolic_evaluation
 from .problem import Problem
 from .product import ProductPOMDP, build_product

@@ -1,5 +1,6 @@
-"""JSON model files: a labeled POMDP and its DFA in one file, read into a :class:`~exact.problem.Problem` and written
-from a model.
+"""JSON model files, reading: a labeled POMDP and its DFA in one file, read into a :class:`~exact.problem.Problem`
+(writing is :mod:`exact.model_writer`, its functions re-exported here; the shipped example files are regenerated
+by :mod:`exact.examples.files`).
 
 The format, ``"exact-perception/1"``, is documented field by field in ``docs/model-format.md``. In short: names of
 states, actions, observations and propositions; ``initial``, ``labels``; ``transitions[action][state][next]`` and
@@ -15,8 +16,9 @@ stay in :class:`ModelSpec`, while the model itself is built with floats.
 Every malformed file raises :class:`~exact.errors.InvalidModelFile`, whose message is ``"<source>: <JSON path>:
 <what is wrong>"``, e.g. ``model.json: transitions.b.s1: row sums to 0.9 (must be 1 within 1e-09)``.
 
-Public functions: :func:`load_problem`, :func:`problem_from_dict`, :func:`parse_model` (read), :func:`problem_to_dict`,
-:func:`dump_problem`, :func:`dumps`, :func:`automaton_to_dict` (write), :func:`write_examples` (regenerate the shipped example files).
+Public functions: :func:`load_problem`, :func:`read_model`, :func:`problem_from_dict`, :func:`parse_model` (read);
+re-exported from :mod:`exact.model_writer`: :func:`problem_to_dict`, :func:`dump_problem`, :func:`dumps`,
+:func:`automaton_to_dict` (write).
 """
 
 from __future__ import annotations
@@ -32,10 +34,11 @@ from fractions import Fraction
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
-import numpy as np
 
 from .automaton import DFA, parse_guard
 from .decimal_fractions import decimal_fraction
+from .file_format import DEFAULT_FIELDS, FORMAT, WILDCARD
+from .formula_tokens import PROPOSITION
 from .errors import ExactError, InvalidAutomaton, InvalidModel, InvalidModelFile
 from .ltlf import parse_formula, task_secret_dfa
 from .ltlf.syntax import RESERVED
@@ -44,11 +47,8 @@ from .problem import Problem
 from .product import build_product
 from .result import TimeConvention
 from .validation import MAX_HORIZON, name_problem, shown
-
-#: The value of the ``format`` field this module reads and writes.
-FORMAT = "exact-perception/1"
-#: The key that stands for every action without its own entry in ``transitions`` and ``emissions``.
-WILDCARD = "*"
+# writing, re-exported: ``from exact.io import problem_to_dict`` keeps working
+from .model_writer import automaton_to_dict, dump_problem, dumps, problem_to_dict
 
 _TOP_LEVEL = {
     "format": True, "name": False, "description": False, "states": True, "actions": True, "observations": True,
@@ -58,10 +58,8 @@ _TOP_LEVEL = {
 }  # key -> required; "automaton", or "task" (with an optional "secret") in its place, is checked on its own
 _AUTOMATON = {"states": True, "initial": True, "final": True, "secret": True, "transitions": True}
 _EDGE = {"guard": False, "labels": False, "to": True}
-#: ``defaults`` keys, each with its Problem default and the check its value must pass.
-_DEFAULT_FIELDS = ("horizon", "memory", "alpha", "step", "iterations")
-_PROBLEM_DEFAULTS = {f.name: f.default for f in dataclasses.fields(Problem) if f.name in _DEFAULT_FIELDS}
-_PROPOSITION = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+#: ``defaults`` keys (:data:`~exact.file_format.DEFAULT_FIELDS`), each with its Problem default.
+_PROBLEM_DEFAULTS = {f.name: f.default for f in dataclasses.fields(Problem) if f.name in DEFAULT_FIELDS}
 #: A probability written as a string: a decimal (``0.25``, ``1e-3``) or a fraction (``1/3``), ASCII digits only, no
 #: underscores, no spaces, exponents of at most 4 digits.
 _NUMBER_TEXT = re.compile(r"-?(?:[0-9]+/[0-9]+|(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]{1,4})?)")
@@ -126,7 +124,7 @@ class ModelSpec:
             product = build_product(self.model, self.dfa, convention=self.convention)
         except ExactError as err:
             raise InvalidModelFile(f"{self.source}: {err}") from err
-        from .rational import RationalModel
+        from .rational_tables import RationalModel
 
         try:  # the exact numbers, for rational mode, when the file's rows sum to exactly 1
             exact_model, missing = RationalModel.from_spec(self), ""
@@ -402,7 +400,7 @@ class _Reader:
         observations = self.names(data["observations"], "observations", "observation")
         propositions = self.names(data["propositions"], "propositions", "proposition", allow_empty=True)
         for i, p in enumerate(propositions):
-            if not _PROPOSITION.fullmatch(p) or p in RESERVED:
+            if not PROPOSITION.fullmatch(p) or p in RESERVED:
                 raise self.fail(_join("propositions", i), f"proposition {p!r} cannot be used in a guard or a formula "
                                                           "(use letters, digits and '_', not starting with a digit; "
                                                           f"not one of the reserved words {', '.join(RESERVED)})")
@@ -636,7 +634,7 @@ class _Reader:
         return tuple(labels), target
 
     def defaults(self, value: Any, path: str, convention: TimeConvention) -> dict:
-        given = self.obj(value, path, dict.fromkeys(_DEFAULT_FIELDS, False))
+        given = self.obj(value, path, dict.fromkeys(DEFAULT_FIELDS, False))
         out = dict(_PROBLEM_DEFAULTS)
         least_horizon = convention.least_horizon
         checks = {
@@ -699,205 +697,7 @@ def _dfa(automaton: AutomatonSpec, propositions: Sequence[str]) -> DFA:
     )
 
 
-# ----------------------------------------------------------------------------------------------------- writing
-
-
-def problem_to_dict(
-    model: LabeledPOMDP,
-    dfa: DFA,
-    *,
-    name: str,
-    description: str = "",
-    convention: TimeConvention | str = TimeConvention.OBSERVE_LAST,
-    controller_actions: Sequence[str] | None = None,
-    defaults: Mapping[str, Any] | None = None,
-    exact=None,
-    initial_observation: str | None = None,
-) -> dict:
-    """The model file (format :data:`FORMAT`) describing ``model`` and ``dfa``, as a JSON-ready dict.
-
-    Probabilities are written as JSON numbers that read back to the same floats, or, when ``exact`` (a
-    :class:`~exact.rational.RationalModel` with the same states, actions and observations) is given, as its exact
-    fractions (``"9/20"``; whole numbers as integers), so that the file serves the rational mode too; zero entries
-    and empty labels are left out; in ``transitions`` and ``emissions`` the largest group of (at least two) actions with identical
-    tables is written once under ``"*"``. ``controller_actions`` is written only when it differs from all actions;
-    ``available`` (the model's) and ``initial_observation`` only when set (all rows are written, those of unavailable
-    actions too).
-    Raises :class:`InvalidModel` when the DFA uses a proposition the model does not declare.
-    """
-    unknown = sorted(set(dfa.propositions) - set(model.propositions))
-    if unknown:
-        raise InvalidModel(f"the DFA uses proposition {unknown[0]!r}, which the model does not declare")
-    if defaults is not None:
-        extra = sorted(set(defaults) - set(_DEFAULT_FIELDS))
-        if extra:
-            raise InvalidModel(f"unknown default {extra[0]!r} (known: {', '.join(_DEFAULT_FIELDS)})")
-    if exact is not None:
-        if (exact.states, exact.actions, exact.observations) != (model.states, model.actions, model.observations):
-            raise InvalidModel("the exact tables name other states, actions or observations than the model")
-        initial = _exact_sparse_row(exact.initial, model.states)
-        transitions = [{s: _exact_sparse_row(exact.transition[a][i], model.states) for i, s in enumerate(model.states)}
-                       for a in range(model.n_actions)]
-        emissions = [{s: _exact_sparse_row(exact.emission[a][i], model.observations)
-                      for i, s in enumerate(model.states)} for a in range(model.n_actions)]
-    else:
-        dense = model.dense_transition()
-        initial = _sparse_row(model.initial, model.states)
-        transitions = [{s: _sparse_row(dense[a, i], model.states) for i, s in enumerate(model.states)}
-                       for a in range(model.n_actions)]
-        emissions = [{s: _sparse_row(model.emission[a, i], model.observations) for i, s in enumerate(model.states)}
-                     for a in range(model.n_actions)]
-    data: dict[str, Any] = {"format": FORMAT, "name": name}
-    if description:
-        data["description"] = description
-    data.update(
-        states=list(model.states),
-        actions=list(model.actions),
-        observations=list(model.observations),
-        propositions=list(model.propositions),
-        initial=initial,
-        labels={s: sorted(lab) for s, lab in zip(model.states, model.labels) if lab},
-        transitions=_action_tables(model.actions, transitions),
-        emissions=_action_tables(model.actions, emissions),
-        automaton=automaton_to_dict(dfa),
-        convention=TimeConvention(convention).value,
-    )
-    if controller_actions is not None and tuple(controller_actions) != model.actions:
-        data["controller_actions"] = list(controller_actions)
-    if model.available is not None:
-        data["available"] = {o: list(acts) for o, acts in model.available.items()}
-    if initial_observation is not None:
-        data["initial_observation"] = initial_observation
-    if defaults:
-        data["defaults"] = {k: defaults[k] for k in _DEFAULT_FIELDS if k in defaults}
-    return data
-
-
-def automaton_to_dict(dfa: DFA) -> dict:
-    """The ``automaton`` object of a model file describing ``dfa``, as a JSON-ready dict."""
-    return {
-        "states": list(dfa.states),
-        "initial": dfa.initial,
-        "final": [q for q in dfa.states if q in dfa.final],
-        "secret": [q for q in dfa.states if q in dfa.secret],
-        "transitions": {q: [_edge(g, t) for g, t in dfa.transitions[q]] for q in dfa.states},
-    }
-
-
-def dump_problem(path: str | Path, model: LabeledPOMDP, dfa: DFA, **options) -> Path:
-    """Write :func:`problem_to_dict` ``(model, dfa, **options)`` to ``path`` (formatted by :func:`dumps`);
-    returns the path."""
-    path = Path(path)
-    path.write_text(dumps(problem_to_dict(model, dfa, **options)), encoding="utf-8")
-    return path
-
-
-def dumps(data: Any, *, width: int = 110) -> str:
-    """JSON text with every array or object that fits in ``width`` columns on one line, and a final newline."""
-    return _format(data, 0, 0, width) + "\n"
-
-
-def _format(value: Any, indent: int, column: int, width: int) -> str:
-    flat = json.dumps(value, separators=(", ", ": "), ensure_ascii=False)
-    if column + len(flat) <= width or not isinstance(value, (dict, list)) or not value:
-        return flat
-    pad = " " * (indent + 2)
-    if isinstance(value, dict):
-        items = []
-        for k, v in value.items():
-            key = json.dumps(k, ensure_ascii=False) + ": "
-            items.append(pad + key + _format(v, indent + 2, indent + 2 + len(key), width))
-        return "{\n" + ",\n".join(items) + "\n" + " " * indent + "}"
-    if not any(isinstance(v, (dict, list)) for v in value):  # a long list of names: fill the lines
-        lines, line = [], pad
-        for v in value:
-            item = json.dumps(v, ensure_ascii=False) + ","
-            if line != pad and len(line) + 1 + len(item) > width:
-                lines.append(line)
-                line = pad
-            line += ("" if line == pad else " ") + item
-        return "[\n" + "\n".join(lines + [line])[:-1] + "\n" + " " * indent + "]"
-    items = [pad + _format(v, indent + 2, indent + 2, width) for v in value]
-    return "[\n" + ",\n".join(items) + "\n" + " " * indent + "]"
-
-
-def _number(p: float) -> int | float:
-    """A probability as a JSON number that reads back to the same float (whole numbers without '.0')."""
-    p = float(p)
-    return int(p) if p.is_integer() else p
-
-
-def _sparse_row(row: np.ndarray, names: Sequence[str]) -> dict[str, int | float]:
-    return {names[i]: _number(row[i]) for i in np.flatnonzero(row)}
-
-
-def _exact_sparse_row(row, names: Sequence[str]) -> dict[str, int | str]:
-    """An exact row ``((index, Fraction), ...)`` as ``{name: "n/d"}`` (whole numbers as integers), zeros left out."""
-    return {names[i]: int(p) if p.denominator == 1 else f"{p.numerator}/{p.denominator}" for i, p in row if p != 0}
-
-
-def _action_tables(actions: Sequence[str], tables: list[dict]) -> dict:
-    """``{action: table}``, with the largest group of >= 2 actions sharing one table written once under ``"*"``."""
-    groups: list[list[int]] = []
-    for a, table in enumerate(tables):
-        for group in groups:
-            if tables[group[0]] == table:
-                group.append(a)
-                break
-        else:
-            groups.append([a])
-    shared = max(groups, key=len)
-    if len(shared) < 2:
-        shared = []
-    out = {actions[a]: tables[a] for a in range(len(actions)) if a not in shared}
-    if shared:
-        out[WILDCARD] = tables[shared[0]]
-    return out
-
-
-def _edge(guard, target: str) -> dict:
-    if isinstance(guard, str):
-        return {"guard": guard, "to": str(target)}
-    return {"labels": [sorted(str(p) for p in label) for label in guard], "to": str(target)}
-
-
-# ----------------------------------------------------------------------------------------------------- examples
-
-#: The shipped example files, ``exact/examples/<name>.json``, and the goal setting each one holds.
-EXAMPLE_FILES = {"uav-ground-robot-overlapping": "overlapping", "uav-ground-robot-disjoint": "disjoint"}
-
-
-def example_dict(goals: str) -> dict:
-    """The model file of the paper's UAV / ground-robot example (paper semantics) for ``goals``
-    ('overlapping' | 'disjoint'), written from :mod:`exact.examples.uav_ground_robot` with its exact fractions."""
-    from .examples.uav_ground_robot import rational_model, uav_ground_robot
-
-    problem = uav_ground_robot(goals=goals, semantics="paper")
-    return problem_to_dict(
-        problem.model,
-        problem.dfa,
-        exact=rational_model(goals),
-        name=problem.name,
-        description=problem.description,
-        convention=problem.convention,
-        controller_actions=problem.controller_actions,
-        defaults={k: getattr(problem, k) for k in _DEFAULT_FIELDS},
-    )
-
-
-def write_examples(directory: str | Path | None = None) -> list[Path]:
-    """(Re)write the shipped example files into ``directory`` (default: the ``exact/examples`` package folder);
-    returns the paths written. Command: ``python -c "from exact.io import write_examples; write_examples()"``."""
-    folder = Path(directory) if directory is not None else Path(__file__).parent / "examples"
-    paths = []
-    for stem, goals in EXAMPLE_FILES.items():
-        path = folder / f"{stem}.json"
-        path.write_text(dumps(example_dict(goals)), encoding="utf-8")
-        paths.append(path)
-    return paths
-
-
 __all__ = [
-    "FORMAT", "WILDCARD", "EXAMPLE_FILES", "AutomatonSpec", "ModelSpec", "load_problem", "read_model",
-    "problem_from_dict", "parse_model", "problem_to_dict", "dump_problem", "dumps", "example_dict", "write_examples",
+    "FORMAT", "WILDCARD", "AutomatonSpec", "ModelSpec", "load_problem", "read_model", "problem_from_dict",
+    "parse_model", "problem_to_dict", "dump_problem", "dumps", "automaton_to_dict",
 ]

@@ -55,7 +55,7 @@ from .operators import check_engine_arguments
 from .policy import SoftmaxController, TabularController, last_observations_controller
 from .product import ProductPOMDP
 from .rational import DEFAULT_MAX_NODES as RATIONAL_MAX_NODES
-from .rational import RationalProduct
+from .rational_tables import RationalProduct
 from .result import LN2, TimeConvention
 
 OBJECTIVES = ("combined", "success", "entropy")
@@ -277,7 +277,7 @@ def fully_observable_success(product: ProductPOMDP | RationalProduct, horizon: i
 
     T moves under both conventions (the observe-last convention's last decision does not move), over
     ``controller_actions`` (default all). An upper bound of the observation-based optimum; a Fraction for a
-    :class:`~exact.rational.RationalProduct`."""
+    :class:`~exact.rational_tables.RationalProduct`."""
     convention = TimeConvention(product.convention)
     horizon = convention.check_horizon(horizon)
     act = [product.actions.index(a) for a in _controller_actions(product, controller_actions)]

@@ -47,11 +47,11 @@ class Problem:
     renormalised: tuple[str, ...] = ()
 
     def exact_product(self):
-        """The product's rational twin (:func:`exact.rational.rational_product`) from ``exact_model``, the exact
-        numbers of the model (a :class:`~exact.rational.RationalModel`: the built-in examples have them, and model
+        """The product's rational twin (:func:`exact.rational_tables.rational_product`) from ``exact_model``, the exact
+        numbers of the model (a :class:`~exact.rational_tables.RationalModel`: the built-in examples have them, and model
         files whose probabilities are exact fractions summing to 1); raises :class:`~exact.errors.InvalidModel`
         when the problem has none."""
-        from .rational import rational_product
+        from .rational_tables import rational_product
 
         if self.exact_model is None:
             why = self.exact_model_missing or ("a model file needs its probabilities as fractions, e.g. \"1/3\", "

@@ -16,7 +16,7 @@ to v_{t+1} ~ Delta(.|v_t, a_t).
 Here alpha_t(v) = P(v_t = v, o_{0:t-1} | a_{0:t-1}) is the forward vector of Prop. 1.
 
 The result protocol (the one place it is written). Every result type -- :class:`Evaluation` (the merged and tree
-engines), :class:`~exact.estimators.SampledEvaluation` (estimates), :class:`~exact.rational.RationalEvaluation`
+engines), :class:`~exact.estimators.SampledEvaluation` (estimates), :class:`~exact.rational_results.RationalEvaluation`
 and :class:`~exact.symbolic.SymbolicEvaluation` -- has the attributes
 
 - ``entropy_bits``, ``entropy_nats``: H(Z_T | Y) in bits and in nats;

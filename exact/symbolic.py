@@ -31,7 +31,8 @@ import sympy
 
 from .errors import InvalidArgument
 from .policy import FiniteStateController, TabularController
-from .rational import RationalProduct, sequence_posteriors
+from .rational import sequence_posteriors
+from .rational_tables import RationalProduct
 from .result import TimeConvention, product_convention
 from .validation import entropy_unit as check_entropy_unit
 

@@ -28,7 +28,8 @@ from exact.engines import evaluate
 from exact.errors import InvalidModel
 from exact.policy import SoftmaxController, TabularController
 from exact.product import ProductPOMDP
-from exact.rational import RationalProduct, evaluate_rational
+from exact.rational import evaluate_rational
+from exact.rational_tables import RationalProduct
 from exact.result import TimeConvention, product_convention
 
 from .bounds import StormBounds, storm_bounds

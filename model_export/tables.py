@@ -31,7 +31,7 @@ import numpy as np
 
 from exact.decimal_fractions import decimal_fraction
 from exact.product import ProductPOMDP
-from exact.rational import RationalProduct
+from exact.rational_tables import RationalProduct
 
 from .errors import ExportError
 

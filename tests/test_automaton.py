@@ -265,8 +265,9 @@ def test_step_rejects_a_non_collection_label():
 from hypothesis import given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
-from exact.automaton import (  # noqa: E402
-    TransitionTable, dfa_from_table, guard_text, minimal_table, minimize, product_dfa, shortest_difference, to_dot,
+from exact.automaton import to_dot  # noqa: E402
+from exact.dfa_tables import (  # noqa: E402
+    TransitionTable, dfa_from_table, guard_text, minimal_table, minimize, product_dfa, shortest_difference,
     transition_table,
 )
 from exact.testing.strategies import dfas  # noqa: E402

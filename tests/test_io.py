@@ -25,6 +25,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from exact import evaluate, io
+from exact.examples import files as example_files
 from exact.automaton import DFA
 from exact.errors import InvalidModel, InvalidModelFile
 from exact.examples import load_example
@@ -90,8 +91,8 @@ def test_shipped_file_gives_the_builtin_problem(goals):
 @pytest.mark.parametrize("goals", GOALS)
 def test_shipped_files_are_what_the_writer_writes(goals, tmp_path):
     shipped = EXAMPLES / f"uav-ground-robot-{goals}.json"
-    assert json.loads(shipped.read_text()) == io.example_dict(goals)
-    written = {p.name: p.read_text() for p in io.write_examples(tmp_path)}
+    assert json.loads(shipped.read_text()) == example_files.example_dict(goals)
+    written = {p.name: p.read_text() for p in example_files.write_examples(tmp_path)}
     assert written[shipped.name] == shipped.read_text()
 
 

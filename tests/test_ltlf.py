@@ -31,7 +31,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from exact.automaton import DFA, TransitionTable, letters, minimal_table, shortest_difference, transition_table
+from exact.automaton import DFA
+from exact.dfa_tables import TransitionTable, letters, minimal_table, shortest_difference, transition_table
 from exact import evaluate
 from exact.examples import load_example
 from exact.examples.uav_ground_robot import PROPOSITIONS, labeled_pomdp, task_dfa

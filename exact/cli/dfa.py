@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from ..automaton import DFA, to_dot
-from ..io import automaton_to_dict, dumps
+from ..model_writer import automaton_to_dict, dumps
 from ..ltlf import task_secret_dfa
 
 

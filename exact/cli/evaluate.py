@@ -9,7 +9,8 @@ from ..decimal_fractions import decimal_fraction
 from ..engines import evaluate
 from ..policy import TabularController
 from ..rational import DEFAULT_MAX_NODES as RATIONAL_MAX_NODES
-from ..rational import MAX_DIGITS, RationalEvaluation, check_digits, decimal_digits, evaluate_rational
+from ..rational import evaluate_rational
+from ..rational_results import MAX_DIGITS, RationalEvaluation, check_digits, decimal_digits
 from .common import (
     Settings, add_problem_options, engine_options, evaluation_table, progress_bar, write_json,
 )

@@ -40,7 +40,7 @@ from ..errors import InvalidArgument
 from ..model import LabeledPOMDP
 from ..problem import Problem
 from ..product import ProductPOMDP, build_product
-from ..rational import RationalModel
+from ..rational_tables import RationalModel
 from ..result import TimeConvention
 from ..validation import choice
 

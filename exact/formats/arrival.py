@@ -46,7 +46,7 @@ from ..model import ROW_SUM_TOLERANCE, LabeledPOMDP, as_availability, model_from
 from ..validation import check_names
 from ..problem import Problem
 from ..product import build_product
-from ..rational import RationalModel
+from ..rational_tables import RationalModel
 from ..result import TimeConvention
 
 Row = Mapping[str, Fraction]

@@ -30,11 +30,11 @@ there and what was found, followed by the formula and a caret under the position
 
 from __future__ import annotations
 
-import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 from ..errors import InvalidAutomaton
+from ..formula_tokens import BOOLEAN_OPERATORS, PROPOSITION, tokenize
 from ..validation import MAX_NESTING, shown
 
 
@@ -45,16 +45,12 @@ class InvalidFormula(InvalidAutomaton):
 #: Prefix operators (level 6) and binary temporal operators (level 5).
 UNARY = ("!", "X", "WX", "F", "G")
 TEMPORAL_BINARY = ("U", "R")
-#: Binary Boolean operators, loosest first (levels 1-4).
-BOOLEAN_BINARY = ("<->", "->", "|", "&")
+#: Binary Boolean operators, loosest first (levels 1-4; the guards' own, :mod:`exact.formula_tokens`).
+BOOLEAN_BINARY = tuple(BOOLEAN_OPERATORS)
 OPERATOR_WORDS = ("WX", "X", "U", "R", "F", "G")
 RESERVED = ("true", "false") + OPERATOR_WORDS
-_LEVEL = {"<->": 1, "->": 2, "|": 3, "&": 4, "U": 5, "R": 5}
-_RIGHT_ASSOCIATIVE = {"->", "U", "R"}
-
-_TOKEN = re.compile(r"<->|->|[!~&|()]|[A-Za-z_][A-Za-z0-9_]*")
-_WORD = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
-_SPACE = re.compile(r"\s*")
+_LEVEL = {**{op: level for op, (level, _) in BOOLEAN_OPERATORS.items()}, "U": 5, "R": 5}
+_RIGHT_ASSOCIATIVE = {op for op, (_, right) in BOOLEAN_OPERATORS.items() if right} | {"U", "R"}
 
 
 @dataclass(frozen=True)
@@ -118,16 +114,8 @@ def parse_formula(text: str, propositions: Sequence[str] | None = None) -> Formu
     """
     if not isinstance(text, str):
         raise InvalidFormula(f"an LTLf formula must be a string; got {type(text).__name__}")
-    tokens: list[tuple[str, int]] = []
-    pos = _SPACE.match(text, 0).end()
-    while pos < len(text):
-        m = _TOKEN.match(text, pos)
-        if not m:
-            raise InvalidFormula(f"formula {shown(text)}: unexpected character {text[pos]!r} at position {pos}"
-                                 + _pointer(text, pos))
-        tokens.append(("!" if m.group() == "~" else m.group(), pos))
-        pos = _SPACE.match(text, m.end()).end()
-    tokens.append(("<end>", len(text)))
+    tokens = tokenize(text, lambda pos: InvalidFormula(
+        f"formula {shown(text)}: unexpected character {text[pos]!r} at position {pos}" + _pointer(text, pos)))
 
     def fail(expected: str, tok: str, at: int):
         found = "the end of the formula" if tok == "<end>" else repr(tok)
@@ -155,7 +143,7 @@ def parse_formula(text: str, propositions: Sequence[str] | None = None) -> Formu
             elif tok in ("true", "false"):
                 operands.append((TRUE if tok == "true" else FALSE, 1))
                 expect_operand = False
-            elif tok not in RESERVED and _WORD.fullmatch(tok):
+            elif tok not in RESERVED and PROPOSITION.fullmatch(tok):
                 operands.append((proposition(tok), 1))
                 expect_operand = False
             else:
@@ -192,7 +180,7 @@ def _check_propositions(text: str, tokens: list[tuple[str, int]], propositions: 
     """Raise naming every proposition of the formula outside ``propositions`` (position of the first)."""
     declared = set(propositions)
     unknown = [(tok, at) for tok, at in tokens
-               if tok not in RESERVED and re.fullmatch(r"[A-Za-z_]\w*", tok) and tok not in declared]
+               if tok not in RESERVED and PROPOSITION.fullmatch(tok) and tok not in declared]
     if not unknown:
         return
     names = list(dict.fromkeys(tok for tok, _ in unknown))

@@ -20,16 +20,17 @@ one). A state accepts (the trace may end here) iff a term has only W atoms. The 
 is non-empty and satisfies phi, and the DFA reads L(s_0) first, as the product of :mod:`exact.product` does.
 
 The states reached breadth-first over the letters of 2^P (P = the formula's propositions) form a complete DFA;
-:func:`exact.automaton.minimal_table` then merges equivalent states. The empty word is not a trace, so the initial
+:func:`exact.dfa_tables.minimal_table` then merges equivalent states. The empty word is not a trace, so the initial
 state's acceptance is chosen to give the fewest states (rejecting on a tie). Guards are shortest sums of products
-(:func:`exact.automaton.guard_text`).
+(:func:`exact.dfa_tables.guard_text`).
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 
-from ..automaton import DFA, TransitionTable, dfa_from_table, explored_table, letters, minimal_table, product_dfa
+from ..automaton import DFA
+from ..dfa_tables import TransitionTable, dfa_from_table, explored_table, letters, minimal_table, product_dfa
 from ..validation import shown
 from .syntax import Formula, InvalidFormula, as_formula
 
@@ -220,7 +221,7 @@ def ltlf_dfa(formula: Formula | str, propositions: Sequence[str] | None = None) 
 def task_secret_dfa(task: Formula | str, secret: Formula | str | None = None,
                     propositions: Sequence[str] | None = None) -> DFA:
     """One minimal DFA for a task formula and a secret formula: F = states after the traces that satisfy the task,
-    F_sec = states after those that satisfy the secret (:func:`exact.automaton.product_dfa` of the two
+    F_sec = states after those that satisfy the secret (:func:`exact.dfa_tables.product_dfa` of the two
     :func:`ltlf_dfa`). Without a secret, F_sec is empty."""
     if secret is None:
         return ltlf_dfa(task, propositions)

@@ -302,7 +302,8 @@ def generate_guard(rng: random.Random) -> str:
 
 
 def check_guard(text: str) -> str:
-    from ..automaton import DFA, compile_guard, parse_guard
+    from ..automaton import DFA
+    from ..guards import compile_guard, parse_guard
 
     def run() -> str:
         dfa = DFA(states=("yes", "no"), initial="yes", transitions={"yes": [(text, "yes"), (f"!({text})", "no")],

@@ -46,7 +46,7 @@ from ..enumeration import estimate_sequences
 from ..model import LabeledPOMDP
 from ..policy import FiniteStateController, SoftmaxController, TabularController, last_observations_controller
 from ..product import ProductPOMDP, build_product
-from ..rational import RationalProduct
+from ..rational_tables import RationalProduct
 from ..result import TimeConvention
 
 #: Smallest positive weight drawn before normalisation; keeps positive probabilities well away from 0.
