@@ -14,6 +14,9 @@ docs/benchmarks.md, "Sparse beliefs"): dense ``(rows, N)`` float arrays, or cano
 (``scipy.sparse.csr_array``: sorted column indices, no stored zeros: the stored entries are the support), whose
 bytes and work follow the support of the beliefs, not N. Both give the same numbers up to the order of float sums
 (1e-15); :func:`normalise_rows` and :func:`exact.graph.merge_keys` take either.
+
+Specification: these operators compute, on arrays and for speed, the closed-loop step of :mod:`exact.closed_loop`
+(:func:`~exact.closed_loop.closed_loop_step`), whose number-generic loop is the one definition of that step.
 """
 
 from __future__ import annotations

@@ -29,6 +29,7 @@ import numbers
 from collections.abc import Iterator
 from fractions import Fraction
 
+from .closed_loop import observe_and_move
 from .errors import EnumerationTooLarge, InvalidArgument
 from .operators import controller_action_indices
 from .policy import FiniteStateController, TabularController
@@ -76,29 +77,22 @@ class _Pass:
         self.psi = exact_action_probabilities(controller)
         self.update = controller.memory_update.tolist()
         self.x0 = int(controller.initial_memory)
-        self.transition = [[dict(row) for row in rows] for rows in product.transition]
-        self.emission = product.emission
+        self.tables = product
         self.final = product.final
         self.secret = product.secret
         self.initial = product.initial
 
-    def children(self, belief: Row, a: int) -> Iterator[tuple[int, Fraction, dict]]:
-        """(o, sum_v e(v), e) for every observation o of positive probability, e(v) = b(v) E(o | v, a)."""
-        weighted: dict[int, dict[int, Fraction]] = {}
+    def children(self, belief: Row, a: int, moves: bool) -> Iterator[tuple[int, Fraction, dict]]:
+        """(o, P(o | b, a), r) for every observation o of positive probability, with r(v') = sum_v b(v) E(o | v, a)
+        Delta(v' | v, a) (the closed-loop step, :func:`exact.closed_loop.observe_and_move`; without ``moves``,
+        r(v) = b(v) E(o | v, a)); P(o | b, a) = sum r, exactly, since the rows of Delta sum to 1."""
+        read: dict[int, dict[int, Fraction]] = {}
         for v, b in belief:
-            for o, e in self.emission[a][v]:
-                weighted.setdefault(o, {})[v] = b * e
-        for o, e in sorted(weighted.items()):
-            yield o, sum(e.values()), e
-
-    def move(self, weighted: dict, a: int) -> dict[int, Fraction]:
-        """(e Delta^a)(v') = sum_v e(v) Delta(v' | v, a)."""
-        out: dict[int, Fraction] = {}
-        rows = self.transition[a]
-        for v, e in weighted.items():
-            for v2, p in rows[v].items():
-                out[v2] = out.get(v2, 0) + e * p
-        return out
+            for o, v2, p in observe_and_move(self.tables, a, v, moves):
+                row = read.setdefault(o, {})
+                row[v2] = row.get(v2, 0) + b * p
+        for o, r in sorted(read.items()):
+            yield o, sum(r.values()), r
 
     def leaves(self, merge: bool, max_nodes: int | None) -> Iterator[tuple]:
         """(path, P(y), count, z, w) for every leaf: with ``merge``, leaves of merged prefixes (``path`` None,
@@ -119,15 +113,14 @@ class _Pass:
                     if not self.psi[x][i]:
                         continue
                     weight = mass * self.psi[x][i]
-                    for o, p_o, e in self.children(belief, a):
+                    for o, p_o, read in self.children(belief, a, self.convention.moves(t, self.decisions)):
                         step = path + ((x, i, o),) if not merge else ()
                         if last:
-                            read = self.move(e, a) if self.convention.moves(t, self.decisions) else e
                             z = sum((r for v, r in read.items() if self.secret[v]), Fraction(0)) / p_o
                             w = sum((r for v, r in read.items() if self.final[v]), Fraction(0)) / p_o
                             yield (step or None), weight * p_o, count, z, w
                             continue
-                        child = tuple(sorted((v, u / p_o) for v, u in self.move(e, a).items()))
+                        child = tuple(sorted((v, u / p_o) for v, u in read.items()))
                         entry = following.setdefault((self.update[x][o], child, step), [Fraction(0), 0])
                         entry[0] += weight * p_o
                         entry[1] += count

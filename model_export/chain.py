@@ -33,6 +33,7 @@ from fractions import Fraction
 
 import numpy as np
 
+from exact.closed_loop import closed_loop_step
 from exact.errors import InvalidModel
 from exact.operators import check_engine_arguments, controller_action_indices
 from exact.policy import FiniteStateController
@@ -126,13 +127,9 @@ def induced_dtmc(
         key = (v, x, moves)
         if key not in steps:
             out: dict = {}
-            for i, a in enumerate(actions):
-                if psi[x][i] == 0:
-                    continue
-                for o, e in tables.emission[a][v]:
-                    x2 = int(update[x, o])
-                    for v2, d in (tables.transition[a][v] if moves else ((v, one),)):
-                        out[(v2, x2)] = out.get((v2, x2), 0) + psi[x][i] * e * d
+            for _, o, v2, p in closed_loop_step(tables, actions, psi[x], v, moves, one):
+                target = (v2, int(update[x, o]))
+                out[target] = out.get(target, 0) + p
             steps[key] = out
         return steps[key]
 

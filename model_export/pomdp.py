@@ -41,6 +41,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from exact.closed_loop import observe_and_move
 from exact.errors import InvalidModel
 from exact.validation import whole_number
 from exact.product import ProductPOMDP
@@ -115,10 +116,9 @@ def split_pomdp(
     def move(v: int, k: int) -> dict:
         """{(v', o'): probability} from v under actions[k]."""
         if (v, k) not in moves:
-            a, out = act[k], {}
-            for o, e in tables.emission[a][v]:
-                for v2, d in tables.transition[a][v]:
-                    out[(v2, o)] = out.get((v2, o), 0) + e * d
+            out = {}
+            for o, v2, p in observe_and_move(tables, act[k], v, True):
+                out[(v2, o)] = out.get((v2, o), 0) + p
             moves[(v, k)] = out
         return moves[(v, k)]
 

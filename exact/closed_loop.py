@@ -1,0 +1,50 @@
+"""One decision of the closed loop, number-generic (floats or Fractions): the specification every engine follows.
+
+At decision t, in state v with controller memory x (paper, Problem 2 and Props. 1, 2; time conventions in
+:mod:`exact.result`):
+
+    P(a, o, v' | v, x) = psi(a | x) E(o | v, a) Delta(v' | v, a)
+
+except that a decision that does not move (the last one under observe-last, :meth:`TimeConvention.moves
+<exact.result.TimeConvention.moves>`) keeps v' = v: its factor Delta is 1. The number of decisions is
+:meth:`TimeConvention.decisions <exact.result.TimeConvention.decisions>` (the horizon rule).
+
+The tables are sparse rows of the layout of :class:`~exact.rational_tables.RationalProduct` (``transition[a][v] =
+((v', Delta), ...)``, ``emission[a][v] = ((o, E), ...)``; positive entries only), in Fractions (a
+``RationalProduct``) or floats (``model_export.tables.FloatTables``). Users: the rational engine
+(:mod:`exact.rational`), the induced DTMC and the split POMDP (:mod:`model_export.chain`, :mod:`model_export.pomdp`)
+and the brute-force oracle of the tests (:mod:`exact.testing.oracles`). The vectorised float operators
+(:mod:`exact.operators`, the sampler of :mod:`exact.estimators`) compute the same step on arrays for speed; this
+module is their specification.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Sequence
+
+
+def observe_and_move(tables, a: int, v: int, moves: bool, one=1) -> Iterator[tuple[int, int, object]]:
+    """``(o, v', E(o | v, a) Delta(v' | v, a))`` for every observation o and next state v' of positive probability
+    from v under action index ``a``; without ``moves``, v' = v and Delta = ``one`` (the 1 of the tables' numbers)."""
+    stay = ((v, one),)
+    for o, e in tables.emission[a][v]:
+        for v2, d in (tables.transition[a][v] if moves else stay):
+            yield o, v2, e * d
+
+
+def closed_loop_step(tables, actions: Sequence[int], psi: Sequence, v: int, moves: bool,
+                     one=1) -> Iterator[tuple[int, int, int, object]]:
+    """``(i, o, v', psi(a_i | x) E(o | v, a_i) Delta(v' | v, a_i))`` for every controller action i (product action
+    index ``actions[i]``) with ``psi[i]`` > 0 and every o, v' of positive probability (module docstring); ``psi`` is
+    the row psi(. | x) of the memory x. The product is taken left to right, (psi E) Delta."""
+    stay = ((v, one),)
+    for i, a in enumerate(actions):
+        if psi[i] == 0:
+            continue
+        for o, e in tables.emission[a][v]:
+            weight = psi[i] * e
+            for v2, d in (tables.transition[a][v] if moves else stay):
+                yield i, o, v2, weight * d
+
+
+__all__ = ["closed_loop_step", "observe_and_move"]
