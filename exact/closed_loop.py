@@ -11,7 +11,7 @@ except that a decision that does not move (the last one under observe-last, :met
 
 The tables are sparse rows of the layout of :class:`~exact.rational_tables.RationalProduct` (``transition[a][v] =
 ((v', Delta), ...)``, ``emission[a][v] = ((o, E), ...)``; positive entries only), in Fractions (a
-``RationalProduct``) or floats (``model_export.tables.FloatTables``). Users: the rational engine
+``RationalProduct``) or floats (:class:`~exact.product_tables.FloatTables`). Users: the rational engine
 (:mod:`exact.rational`), the induced DTMC and the split POMDP (:mod:`model_export.chain`, :mod:`model_export.pomdp`)
 and the brute-force oracle of the tests (:mod:`exact.testing.oracles`). The vectorised float operators
 (:mod:`exact.operators`, the sampler of :mod:`exact.estimators`) compute the same step on arrays for speed; this

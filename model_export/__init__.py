@@ -4,7 +4,8 @@ This package imports :mod:`exact`; :mod:`exact` never imports it. The constructi
 documented in ``docs/storm.md``.
 
 Probabilities, in floats or exact rationals (policies: exact.policy.TabularController for exact ones)
-    FloatTables, float_tables, decimal_product, decimal_fraction            model_export.tables
+    FloatTables, float_tables, decimal_product      exact.product_tables (re-exported by model_export.tables)
+    decimal_fraction                                 exact.decimal_fractions
 Objects to export
     InducedDTMC, induced_dtmc, forward_probabilities, is_absorbing          model_export.chain
     SplitPOMDP, split_pomdp                                                 model_export.pomdp
@@ -27,7 +28,9 @@ from .errors import ExportError, StormFailure
 from .pomdp import SplitPOMDP, split_pomdp
 from .prism import dtmc_prism, pomdp_prism
 from .storm import StormModel, build_model
-from .tables import FloatTables, decimal_fraction, decimal_product, float_tables
+from exact.decimal_fractions import decimal_fraction
+
+from .tables import FloatTables, decimal_product, float_tables
 
 __all__ = [
     "BeliefBounds", "belief_bounds", "Comparison", "CrossCheck", "ExportError", "FloatTables", "InducedDTMC", "SplitPOMDP", "StormBounds",

@@ -23,6 +23,7 @@ from exact.io import parse_model, problem_from_dict, problem_to_dict
 from exact.policy import TabularController, availability_mask, last_observations_controller
 from exact.product import ProductPOMDP
 from exact.result import TimeConvention
+from exact.testing.oracles import memory_after, sequence_joint
 from exact.testing.strategies import parameters, product_pomdps
 
 
@@ -45,47 +46,16 @@ def brute_force(product, available, memory, theta, horizon, convention):
     """(H in nats, P(W=1), grad H, grad P, sequences) over the available actions only."""
     controller_rows = last_observations_controller(product.observations, product.actions, memory)
 
-    def row(observations):
-        x = controller_rows.initial_memory
-        for o in observations:
-            x = int(controller_rows.memory_update[x, o])
-        return x
-
-    observe_last = convention is TimeConvention.OBSERVE_LAST
-    decisions = horizon + 1 if observe_last else horizon
-    delta = product.dense_transition()
-    joint: dict = {}
-
     def psi(observations):
         acts = available_actions(product, available, memory, observations)
-        x = row(observations)
+        x = memory_after(controller_rows, observations)
         z = np.array([math.exp(theta[x, a]) for a in acts])
         return x, dict(zip(acts, z / z.sum()))
 
-    def walk(t, v, prob, observations, actions):
-        if t == decisions:
-            entry = joint.setdefault((observations, actions), [0.0, 0.0, 0.0])
-            entry[0] += prob
-            entry[1] += prob if product.secret[v] else 0.0
-            entry[2] += prob if product.final[v] else 0.0
-            return
-        _, probs = psi(observations)
-        for a, pa in probs.items():
-            for o in range(product.n_observations):
-                p = prob * pa * product.emission[a, v, o]
-                if p == 0.0:
-                    continue
-                if observe_last and t == decisions - 1:
-                    walk(t + 1, v, p, observations + (o,), actions + (a,))
-                    continue
-                for v2 in np.flatnonzero(delta[a, v]):
-                    walk(t + 1, int(v2), p * delta[a, v, v2], observations + (o,), actions + (a,))
-
-    for v0 in np.flatnonzero(product.initial):
-        walk(0, int(v0), float(product.initial[v0]), (), ())
+    joint = sequence_joint(product, horizon, lambda y: [(a, a, p) for a, p in psi(y)[1].items()], convention)
     entropy = success = 0.0
     grad_h, grad_w = np.zeros(theta.shape), np.zeros(theta.shape)
-    for (observations, actions), (p_y, p_z, p_w) in joint.items():
+    for (observations, actions), (p_y, p_z, _, p_w) in joint.items():
         score = np.zeros(theta.shape)
         for t, a in enumerate(actions):
             x, probs = psi(observations[:t])

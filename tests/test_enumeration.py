@@ -31,6 +31,7 @@ from exact.policy import SoftmaxController, last_observations_controller
 from exact.product import ProductPOMDP, build_product
 from exact.result import LN2, Evaluation, TimeConvention
 from exact.testing import check_gradient
+from exact.testing.oracles import memory_after, sequence_joint
 from exact.testing.strategies import evaluation_cases
 
 OBSERVE_LAST, TRANSITION_LAST = TimeConvention.OBSERVE_LAST, TimeConvention.TRANSITION_LAST
@@ -58,45 +59,19 @@ def brute_force(
     ``biased``: add to each sequence's score the authors' spurious term -psi(.|x_T) in the row of the memory after
     the last observation (spec DIFF 8).
     """
-    observe_last = TimeConvention(convention) is OBSERVE_LAST
-    decisions = horizon + 1 if observe_last else horizon
-    delta = product.dense_transition()
-    emit = product.emission
     acts = [product.actions.index(name) for name in controller.actions]
     expo = np.exp(np.asarray(theta, dtype=float))
     psi = expo / expo.sum(axis=1, keepdims=True)
 
     def memory(observations: tuple) -> int:
-        x = controller.initial_memory
-        for o in observations:
-            x = int(controller.memory_update[x, o])
-        return x
+        return memory_after(controller, observations)
 
-    joint: dict = {}  # y -> [P(y), P(y, Z=1), P(y, Z=0), P(y, W=1)]
-
-    def walk(t: int, v: int, prob: float, observations: tuple, actions: tuple) -> None:
-        if t == decisions:
-            entry = joint.setdefault((observations, actions), [0.0, 0.0, 0.0, 0.0])
-            entry[0] += prob
-            entry[1 if product.secret[v] else 2] += prob
-            entry[3] += prob if product.final[v] else 0.0
-            return
+    def actions_after(observations: tuple) -> list:
         x = memory(observations)
-        for i, a in enumerate(acts):
-            for o in range(product.n_observations):
-                p = prob * psi[x, i] * emit[a, v, o]
-                if p == 0.0:
-                    continue
-                if observe_last and t == decisions - 1:
-                    walk(t + 1, v, p, observations + (o,), actions + (i,))
-                    continue
-                for v2 in range(product.n_states):
-                    if delta[a, v, v2] > 0.0:
-                        walk(t + 1, v2, p * delta[a, v, v2], observations + (o,), actions + (i,))
+        return [(i, a, psi[x, i]) for i, a in enumerate(acts)]
 
-    for v0 in range(product.n_states):
-        if product.initial[v0] > 0.0:
-            walk(0, v0, float(product.initial[v0]), (), ())
+    # y -> [P(y), P(y, Z=1), P(y, Z=0), P(y, W=1)], the one brute force (exact.testing.oracles)
+    joint = sequence_joint(product, horizon, actions_after, convention)
 
     entropy = success = secret = total = 0.0
     grad_h, grad_w = np.zeros(psi.shape), np.zeros(psi.shape)

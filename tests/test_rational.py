@@ -3,8 +3,8 @@
 Where each expected number comes from:
 
 - a hidden coin whose posteriors and closed form are derived by hand in the docstrings below;
-- an exact brute-force oracle written here (:func:`exact_brute_force`): every state path v_0..v_T multiplied out in
-  Fractions entry by entry, grouped by y, with no beliefs and no merging;
+- the brute-force oracle :func:`exact.testing.oracles.sequence_joint` in Fractions: every state path v_0..v_T
+  multiplied out entry by entry, grouped by y, with no beliefs and no merging;
 - the float engine ``exact.evaluate(..., engine="tree")`` (itself checked against a float brute force in
   tests/test_enumeration.py), to 1e-12, on random rational models and on the paper's example;
 - the paper example's P(W_5 = 1) = 8/27 under authors-code, derived by hand in tests/test_examples.py, and
@@ -37,6 +37,7 @@ from exact.rational import (
 )
 from exact.result import TimeConvention
 from exact.testing.models import hidden_coin_file, hidden_coin_rational
+from exact.testing.oracles import memory_after, sequence_joint
 from exact.testing.strategies import rational_cases
 from model_export import build_model, decimal_product, dtmc_drn, dtmc_prism, induced_dtmc
 
@@ -45,47 +46,8 @@ F = Fraction
 
 
 # ----------------------------------------------------------------------------------------------------------------
-# Oracle and random rational models
+# Random rational models
 # ----------------------------------------------------------------------------------------------------------------
-
-
-def exact_brute_force(product: RationalProduct, controller: TabularController, horizon: int, convention) -> dict:
-    """{(observations, actions): [P(y), P(y, Z_T = 1), P(y, W_T = 1)]} by walking every state path with every action
-    and observation, multiplying mu_0, psi, E and Delta entry by entry in Fractions (observe-last: the last step
-    emits and does not move)."""
-    observe_last = TimeConvention(convention) is OBSERVE_LAST
-    decisions = horizon + 1 if observe_last else horizon
-    acts = [product.actions.index(a) for a in controller.actions]
-    joint: dict = {}
-
-    def memory(observations: tuple) -> int:
-        x = controller.initial_memory
-        for o in observations:
-            x = int(controller.memory_update[x, o])
-        return x
-
-    def walk(t: int, v: int, prob: Fraction, observations: tuple, actions: tuple) -> None:
-        if t == decisions:
-            entry = joint.setdefault((observations, actions), [F(0), F(0), F(0)])
-            entry[0] += prob
-            entry[1] += prob if product.secret[v] else 0
-            entry[2] += prob if product.final[v] else 0
-            return
-        x = memory(observations)
-        for i, a in enumerate(acts):
-            for o, e in product.emission[a][v]:
-                p = prob * controller.probabilities[x][i] * e
-                if p == 0:
-                    continue
-                if observe_last and t == decisions - 1:
-                    walk(t + 1, v, p, observations + (o,), actions + (i,))
-                    continue
-                for v2, d in product.transition[a][v]:
-                    walk(t + 1, v2, p * d, observations + (o,), actions + (i,))
-
-    for v0, p0 in product.initial:
-        walk(0, v0, p0, (), ())
-    return joint
 
 
 def assert_rational_equals_float(product, twin, controller, horizon, convention):
@@ -186,12 +148,14 @@ def test_every_sequence_equals_exact_brute_force_on_random_models() -> None:
     @given(rational_cases(max_horizon=2))
     def run(case) -> None:
         product, _, controller, horizon, convention = case
-        oracle = exact_brute_force(product, controller, horizon, convention)
+        actions = [product.actions.index(a) for a in controller.actions]
+        oracle = sequence_joint(product, horizon, lambda y: [
+            (i, a, controller.probabilities[memory_after(controller, y)][i]) for i, a in enumerate(actions)], convention)
         listed = sequence_posteriors(product.with_convention(convention), controller, horizon)
         assert len(listed) == len(oracle)
         law: dict = {}
         for seq in listed:
-            p_y, p_z, p_w = oracle[(seq.observations, seq.actions)]
+            p_y, p_z, _, p_w = oracle[(seq.observations, seq.actions)]
             assert seq.probability == p_y and seq.secret_posterior == p_z / p_y and seq.success_posterior == p_w / p_y
             assert seq.memories[0] == controller.initial_memory
             law[seq.secret_posterior] = law.get(seq.secret_posterior, 0) + seq.probability

@@ -1,14 +1,72 @@
-"""Oracles for the test suite: second algorithms, independent of the code they check.
+"""Oracles for the test suite: second algorithms, independent of the engines they check.
 
+- :func:`sequence_joint`: the brute force, every state path with every action and observation, the joint law of
+  the observation-action sequences with Z_T and W_T, in floats or Fractions (the one brute force of the tests);
 - :func:`reachable_layer_sizes`: the number of induced-chain states per layer, from supports as Kronecker products.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
+from fractions import Fraction
+
 import numpy as np
 import scipy.sparse as sp
 
+from ..closed_loop import observe_and_move
+from ..product import ProductPOMDP
+from ..product_tables import float_tables
+from ..rational_tables import RationalProduct
 from ..result import TimeConvention
+
+
+def sequence_joint(
+    product, horizon: int, actions_after: Callable[[tuple], Sequence[tuple]], convention=None,
+) -> dict[tuple, list]:
+    """``{(observations, actions): [P(y), P(y, Z_T = 1), P(y, Z_T = 0), P(y, W_T = 1)]}`` over every sequence
+    y of positive probability, by walking every state path v_0..v_D with every action and observation and
+    multiplying mu_0(v_0) and the closed-loop steps (:mod:`exact.closed_loop`) entry by entry.
+
+    ``product``: a :class:`~exact.product.ProductPOMDP` (floats) or a
+    :class:`~exact.rational_tables.RationalProduct` (Fractions, exact sums); ``convention`` defaults to the
+    product's. ``actions_after(observations)`` gives the controller's choices after the observations so far, as
+    ``(label, product action index, probability)`` triples; ``label`` is what ``actions`` records (e.g. the index
+    among the controller's actions). W_T and Z_T are read on the last state (observe-last: the last decision emits
+    and does not move)."""
+    convention = TimeConvention(product.convention if convention is None else convention)
+    decisions = convention.decisions(horizon)
+    tables = float_tables(product) if isinstance(product, ProductPOMDP) else product
+    one = Fraction(1) if isinstance(tables, RationalProduct) else 1.0
+    joint: dict = {}
+
+    def walk(t: int, v: int, prob, observations: tuple, actions: tuple) -> None:
+        if t == decisions:
+            entry = joint.setdefault((observations, actions), [0 * one, 0 * one, 0 * one, 0 * one])
+            entry[0] += prob
+            entry[1 if product.secret[v] else 2] += prob
+            if product.final[v]:
+                entry[3] += prob
+            return
+        moves = convention.moves(t, decisions)
+        for label, a, p in actions_after(observations):
+            if p == 0:
+                continue
+            for o, v2, q in observe_and_move(tables, a, v, moves, one):
+                reached = prob * p * q
+                if reached != 0:  # a float product can underflow: such a y has no positive probability
+                    walk(t + 1, v2, reached, observations + (o,), actions + (label,))
+
+    for v0, p0 in tables.initial:
+        walk(0, v0, p0, (), ())
+    return joint
+
+
+def memory_after(controller, observations: tuple) -> int:
+    """The memory of ``controller`` after ``observations`` (its update applied from the initial memory)."""
+    x = controller.initial_memory
+    for o in observations:
+        x = int(controller.memory_update[x, o])
+    return x
 
 
 def reachable_layer_sizes(product, controller, horizon, convention) -> list[int]:
