@@ -4,7 +4,7 @@ M = 1000, T = 5 (the paper's setting), and samples per second at M = 10^5, under
 Run:  python benchmarks/sampled.py [--repeats 5] [--iterations 50]
 
 One iteration = M fresh sequences drawn, H, P, P(Z), both gradients and the standard errors estimated, one step
-of eq. (4): ``minimize_objective(method="fixed-step", estimator="sampled")`` timed over ``--iterations`` steps, divided by its evaluations.
+of eq. (3): ``minimize_objective(method="fixed-step", estimator="sampled")`` timed over ``--iterations`` steps, divided by its evaluations.
 Every time is also printed as a ratio to two baselines timed in the same process: the calibration workload of
 benchmarks/exact_engine.py, and one exact value+gradient of the tree engine at the same T (the exact alternative).
 The paper's 4.7 s per iteration (i7-12700) and the authors' loop at 12.5 s on these machines are quoted, not run.

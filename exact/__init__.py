@@ -2,9 +2,9 @@
 
 Model and task
     LabeledPOMDP            labeled POMDP (paper, Definition 1)                      exact.model
-    DFA, parse_guard        DFA over 2^AP with final and secret states (Def. 2)      exact.automaton
+    DFA, parse_guard        DFA over 2^AP with final and secret states (Def. 3)      exact.automaton
     (LTLf formulas to minimal DFAs: exact.ltlf.ltlf_dfa, task_secret_dfa)            exact.ltlf
-    ProductPOMDP, build_product   product POMDP, reachable part (Def. 3)             exact.product
+    ProductPOMDP, build_product   product POMDP, reachable part (Def. 4)             exact.product
 Controllers
     SoftmaxController, last_observations_controller, TabularController, FiniteStateController  exact.policy
 Engines and results
@@ -20,7 +20,7 @@ Engines and results
     Evaluation, TimeConvention     result type and time conventions                  exact.result
 Optimisation
     minimize_objective             H - alpha P by L-BFGS-B (or any scipy gradient method) on exact
-                                   gradients, multi-start; the paper's fixed step (eq. 4)        exact.optimize
+                                   gradients, multi-start; the paper's fixed step (eq. 3)        exact.optimize
     minimize_entropy, maximize_success   min H s.t. P >= p; max P s.t. H <= h (SLSQP, exact gradients) exact.optimize
     trace_front, Front             the exact H-P front (constrained form or alpha sweep)           exact.front
 The best any controller can do (belief DP over all observation-based controllers)

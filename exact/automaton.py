@@ -1,4 +1,4 @@
-"""DFA over 2^AP with final and secret states (paper, Definition 2 and Problem 1).
+"""DFA over 2^AP with final and secret states (paper, Definition 3 and Problem 1).
 
 A = (Q, 2^AP, delta, iota, F, F_sec). Transitions are given per state as a list of ``(guard, target)`` pairs; a guard
 is a propositional formula (a string such as ``"p & !tau"``) or an explicit collection of labels (the guard
@@ -230,7 +230,7 @@ class DFA:
         return cache[key]
 
     def run(self, word: Iterable[Iterable[str]]) -> int:
-        """delta(iota, w) for a word of labels over 2^AP (extended transition function, Definition 2); returns the
+        """delta(iota, w) for a word of labels over 2^AP (extended transition function, Definition 3); returns the
         index of the state reached. Unlike :meth:`step`, a proposition outside AP is an error here."""
         if isinstance(word, (str, bytes)) or not isinstance(word, Iterable):
             raise InvalidAutomaton(f"a word must be a sequence of labels (sets of propositions); got {word!r}")

@@ -239,7 +239,7 @@ class Sampler:
         success_estimator: str = "posterior",
     ) -> SampledEvaluation:
         """Draw ``samples`` sequences and estimate H, P, P(Z_T = 1), both gradients and the objective H - alpha P
-        (eq. 4) with their standard errors (module docstring); options as :func:`estimate`."""
+        (eq. 3) with their standard errors (module docstring); options as :func:`estimate`."""
         choice(baseline, "baseline", BASELINES)
         choice(success_estimator, "success_estimator", SUCCESS_ESTIMATORS)
         check_entropy_unit(entropy_unit)
@@ -389,7 +389,7 @@ class SampledEvaluation:
     baseline: str | None = None
     success_estimator: str = "posterior"
 
-    # The derived quantities are Evaluation's own definitions (units, objective H - alpha P of eq. 4).
+    # The derived quantities are Evaluation's own definitions (units, objective H - alpha P of eq. 3).
     entropy_bits = Evaluation.entropy_bits
     entropy_gradient_bits = Evaluation.entropy_gradient_bits
     entropy = Evaluation.entropy

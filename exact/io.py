@@ -7,7 +7,7 @@ states, actions, observations and propositions; ``initial``, ``labels``; ``trans
 ``emissions[action][state][observation]`` (``"*"`` stands for every action without its own entry); the DFA under
 ``automaton``, or an LTLf ``task`` formula and optionally a ``secret`` formula in its place (translated by
 :func:`exact.ltlf.task_secret_dfa`); optionally ``convention``, ``controller_actions`` and ``defaults``. The product is
-:func:`exact.product.build_product` (the paper's Definition 3).
+:func:`exact.product.build_product` (the paper's Definition 4).
 
 Probabilities are JSON numbers or strings holding a fraction or decimal (``"1/3"``, ``"0.25"``). Each is parsed to a
 :class:`fractions.Fraction` (a JSON number by its shortest decimal form, so ``0.1`` is ``1/10``); the exact tables

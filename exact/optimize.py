@@ -1,4 +1,4 @@
-"""Optimising the controller: H(Z_T | Y) - alpha * P(W_T = 1) (paper, eq. 4), and its constrained forms.
+"""Optimising the controller: H(Z_T | Y) - alpha * P(W_T = 1) (paper, eq. 3), and its constrained forms.
 
 :func:`minimize_objective` minimises f(theta) = H - alpha P over the controller's parameters with
 
@@ -359,7 +359,7 @@ def _check_fixed_step_options(options: dict) -> None:
 
 
 def _fixed_step(evaluate_at: Callable, theta: np.ndarray, options: dict, callback) -> tuple[OptimizeResult, object]:
-    """The loop of eq. (4): theta <- theta - step * objective_gradient, with the stopping rules of
+    """The loop of eq. (3): theta <- theta - step * objective_gradient, with the stopping rules of
     :data:`FIXED_STEP_MESSAGES`; ``evaluate_at(theta)`` gives the values and gradients at theta."""
     step, maxiter, gtol = options["step"], options["maxiter"], options["gtol"]
     ev = evaluate_at(theta)

@@ -62,7 +62,7 @@ def plot_front(front, path, *, sweep=None, fixed_step=None, published=None, titl
                 mfc="none", ms=8, color="tab:orange", label="alpha sweep")
     for i, point in enumerate([fixed_step] if isinstance(fixed_step, dict) else fixed_step or []):
         ax.plot(point["success_probability"], point["entropy_bits"], "x", ms=9, color="tab:red",
-                label="fixed step (eq. 4)" if i == 0 else None)
+                label="fixed step (eq. 3)" if i == 0 else None)
     if published:
         ax.plot(published["success_probability"], published["entropy_bits"], "*", ms=12, color="gray",
                 label="paper (published)")

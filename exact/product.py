@@ -1,4 +1,4 @@
-"""Product POMDP (paper, Definition 3), the object every engine consumes.
+"""Product POMDP (paper, Definition 4), the object every engine consumes.
 
 M = (V, O, A, Delta, E, mu_0, F, F_sec) with, in the paper's semantics,
 
@@ -12,7 +12,7 @@ from the initial states (``available``, the per-observation action sets, is the 
 (``None`` for states that have no such pair, e.g. the sinks of the authors-code example).
 
 A product carries its time convention (``convention``, :class:`~exact.result.TimeConvention`): which decisions a
-horizon has and where W_T and Z_T are read. The paper's Definition 3 is read with ``observe-last`` (the default of
+horizon has and where W_T and Z_T are read. The paper's Definition 4 is read with ``observe-last`` (the default of
 :func:`build_product`); the authors-code example and model files set their own. Engines read it from the product;
 the same arrays under the other convention are another problem (:meth:`ProductPOMDP.with_convention`).
 """
@@ -97,8 +97,8 @@ class ProductPOMDP(TabularPOMDP):
 def build_product(
     model: LabeledPOMDP, dfa: DFA, *, convention: TimeConvention | str = TimeConvention.OBSERVE_LAST
 ) -> ProductPOMDP:
-    """The reachable part of the product of ``model`` and ``dfa`` (paper, Definition 3; see the module docstring),
-    under ``convention`` (default observe-last, the paper's reading of Definition 3).
+    """The reachable part of the product of ``model`` and ``dfa`` (paper, Definition 4; see the module docstring),
+    under ``convention`` (default observe-last, the paper's reading of Definition 4).
 
     States are numbered in breadth-first order from the initial states (taken in model-state order), successors in
     (action, next-state) order; names are ``"s|q"``.

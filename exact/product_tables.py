@@ -6,7 +6,7 @@ brute-force oracle (:mod:`exact.testing.oracles`) read, that of :class:`exact.ra
     emission[a][v]   = ((o, E(o | v, a)), ...)          positive entries, o increasing
     initial          = ((v, mu_0(v)), ...)              positive entries, v increasing
 
-(product indices, paper Definition 3): a :class:`FloatTables` of floats (:func:`float_tables`), or a
+(product indices, paper Definition 4): a :class:`FloatTables` of floats (:func:`float_tables`), or a
 ``RationalProduct`` of Fractions, the exact twin of the product. Exact numbers come from where they are written:
 a model file's fractions or the built-in example's own (``exact.rational.rational_product`` with
 ``RationalModel.from_spec`` or ``exact.examples.uav_ground_robot.rational_model``), or, for a product that has only

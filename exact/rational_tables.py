@@ -6,7 +6,7 @@ of the built-in example, :func:`exact.examples.uav_ground_robot.rational_model`)
 rational twin of a :class:`~exact.product.ProductPOMDP` (same states, actions, observations, masks and origin;
 ``transition[a][v]``, ``emission[a][v]`` and ``initial`` as sparse rows of ``(index, Fraction)`` pairs).
 :func:`rational_product` lifts a float product to its twin through its origin map (s, q), so reachability and the
-product's own structure (Definition 3, or the authors-code product) are reused, not rebuilt. Every entry must be a
+product's own structure (Definition 4, or the authors-code product) are reused, not rebuilt. Every entry must be a
 rational (``Fraction``, ``int``, sympy ``Rational``) and every row must sum to exactly 1; a float is refused with
 :class:`NotRational` naming the row and the entry, never converted.
 """
@@ -211,7 +211,7 @@ def rational_product(product: ProductPOMDP, model: RationalModel) -> RationalPro
     authors-code product) with the exact numbers of ``model``, through ``product.origin``:
 
     Delta(v2 | v, a) = P(s2 | s, a) and E(o | v, a) = E(o | s, a) when v = (s, q), v2 = (s2, q2) and a is a model
-    action (Definition 3); mu_0(v) = mu_0(s). Every other entry (sinks, dummy actions) must be exactly 1 in the float
+    action (Definition 4); mu_0(v) = mu_0(s). Every other entry (sinks, dummy actions) must be exactly 1 in the float
     product. The float product fixes the support; every lifted entry is checked to be within
     :data:`LIFT_TOLERANCE` of the float one, so tables of another model are refused, naming the entry."""
     if not isinstance(product, ProductPOMDP):

@@ -104,7 +104,7 @@ class Evaluation:
 
     Fields: ``entropy_nats`` = H(Z_T | Y) in nats; ``success_probability`` = P(W_T = 1); ``secret_probability`` =
     P(Z_T = 1); ``entropy_gradient_nats`` and ``success_gradient`` in the controller's parameter shape;
-    ``alpha`` and ``entropy_unit`` ('bits' or 'nats') define the objective H - alpha * P (eq. 4);
+    ``alpha`` and ``entropy_unit`` ('bits' or 'nats') define the objective H - alpha * P (eq. 3);
     ``sequences`` = number of observation-action sequences of positive probability;
     ``total_probability`` = sum_y P(y) (1 up to rounding); ``engine`` names the engine that ran; ``gradient`` is
     'true', or 'biased' for the exact expectation of the authors' estimator (spec DIFF 8); ``nodes`` is the number of
@@ -150,7 +150,7 @@ class Evaluation:
 
     @property
     def objective_gradient(self) -> np.ndarray:
-        """grad H - alpha * grad P, the descent direction of eq. (4)."""
+        """grad H - alpha * grad P, the descent direction of eq. (3)."""
         return self.entropy_gradient - self.alpha * self.success_gradient
 
     def to_dict(self) -> dict:

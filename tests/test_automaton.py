@@ -1,4 +1,4 @@
-"""DFA over 2^AP (paper, Definition 2): guard syntax and semantics, completeness/determinism checks, run on words."""
+"""DFA over 2^AP (paper, Definition 3): guard syntax and semantics, completeness/determinism checks, run on words."""
 
 import itertools
 

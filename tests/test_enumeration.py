@@ -436,7 +436,7 @@ def test_hidden_coin_two_decisions_observe_last(theta: np.ndarray) -> None:
 
 
 def test_hidden_coin_bits_and_objective() -> None:
-    """The same numbers in bits, and the objective H - alpha P (eq. 4) in bits and in nats, at theta = 0 (l = 1/2),
+    """The same numbers in bits, and the objective H - alpha P (eq. 3) in bits and in nats, at theta = 0 (l = 1/2),
     T = 0: H = (I1 + h(0.3)) / 2 nats, P = 0.3 (constant), dH/dtheta_look = (I1 - h(0.3)) / 4."""
     product, controller = coin_problem()
     got = evaluate(product.with_convention(OBSERVE_LAST), controller, np.zeros((1, 2)), 0, alpha=0.75, engine="tree")

@@ -1,4 +1,4 @@
-"""The optimizers: the paper's fixed step (eq. 4), scipy's methods on exact gradients, multi-start, the rounded
+"""The optimizers: the paper's fixed step (eq. 3), scipy's methods on exact gradients, multi-start, the rounded
 deterministic policy, and the constrained forms.
 
 Expected numbers: trajectories rebuilt by hand from the engines; scipy's own minimize on the engine's values (a

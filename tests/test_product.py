@@ -1,4 +1,4 @@
-"""Product POMDP (paper, Definition 3): q0 = delta(iota, L(s0)), q' = delta(q, L(s')), reachable part only."""
+"""Product POMDP (paper, Definition 4): q0 = delta(iota, L(s0)), q' = delta(q, L(s')), reachable part only."""
 
 from collections import deque
 

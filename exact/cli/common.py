@@ -141,7 +141,7 @@ def problem_from_args(args) -> Problem:
 
 def with_formulas(problem: Problem, task: str | None, secret: str | None) -> Problem:
     """``problem`` with its DFA replaced by the minimal DFA of the LTLf ``task`` and ``secret``
-    (:func:`exact.ltlf.task_secret_dfa` over the model's AP), and the product rebuilt (paper, Definition 3)."""
+    (:func:`exact.ltlf.task_secret_dfa` over the model's AP), and the product rebuilt (paper, Definition 4)."""
     if task is None:
         raise UsageError("--secret needs --task (the task formula whose DFA it joins)")
     if problem.model is None:

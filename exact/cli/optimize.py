@@ -18,7 +18,7 @@ from .common import (Settings, UsageError, add_problem_options, engine_options, 
 
 def register(sub) -> None:
     p = sub.add_parser("optimize", help="minimise H - alpha P (L-BFGS-B on exact gradients; or the paper's "
-                                        "fixed-step descent, eq. 4, on exact or sampled gradients)")
+                                        "fixed-step descent, eq. 3, on exact or sampled gradients)")
     add_problem_options(p)
     p.add_argument("--method", choices=METHODS, help=f"optimizer (default {DEFAULT_METHOD}; fixed-step with "
                                                      f"--gradient sampled)")
