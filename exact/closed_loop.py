@@ -12,8 +12,9 @@ except that a decision that does not move (the last one under observe-last, :met
 The tables are sparse rows of the layout of :class:`~exact.rational_tables.RationalProduct` (``transition[a][v] =
 ((v', Delta), ...)``, ``emission[a][v] = ((o, E), ...)``; positive entries only), in Fractions (a
 ``RationalProduct``) or floats (:class:`~exact.product_tables.FloatTables`). Users: the rational engine
-(:mod:`exact.rational`), the induced DTMC and the split POMDP (:mod:`model_export.chain`, :mod:`model_export.pomdp`)
-and the brute-force oracle of the tests (:mod:`exact.testing.oracles`). The vectorised float operators
+(:mod:`exact.rational`) and the exact belief DP (:func:`exact.optimum.optimal_success_rational`), both through
+:func:`observation_children`; the induced DTMC and the split POMDP (:mod:`model_export.chain`,
+:mod:`model_export.pomdp`); the brute-force oracle of the tests (:mod:`exact.testing.oracles`). The vectorised float operators
 (:mod:`exact.operators`, the sampler of :mod:`exact.estimators`) compute the same step on arrays for speed; this
 module is their specification.
 """
@@ -47,4 +48,17 @@ def closed_loop_step(tables, actions: Sequence[int], psi: Sequence, v: int, move
                 yield i, o, v2, weight * d
 
 
-__all__ = ["closed_loop_step", "observe_and_move"]
+def observation_children(tables, belief, a: int, moves: bool) -> list[tuple[int, object, dict]]:
+    """``[(o, P(o | b, a), r), ...]`` in observation order, for every o of positive probability from the belief (or
+    any weighting) ``belief`` = ``((v, b(v)), ...)`` under action index ``a``: ``r(v') = sum_v b(v) E(o | v, a)
+    Delta(v' | v, a)`` (without ``moves``, ``r(v) = b(v) E(o | v, a)``) and ``P(o | b, a) = sum r``, exactly in
+    Fractions since the rows of Delta sum to 1 (Props. 1, 2: ``r / P(o | b, a)`` is the next belief)."""
+    read: dict[int, dict] = {}
+    for v, b in belief:
+        for o, v2, p in observe_and_move(tables, a, v, moves):
+            row = read.setdefault(o, {})
+            row[v2] = row.get(v2, 0) + b * p
+    return [(o, sum(r.values()), r) for o, r in sorted(read.items())]
+
+
+__all__ = ["closed_loop_step", "observation_children", "observe_and_move"]

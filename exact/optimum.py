@@ -49,6 +49,7 @@ from typing import Sequence
 import numpy as np
 
 from .engines import single_blas_thread
+from .closed_loop import observation_children
 from .errors import EnumerationTooLarge, InvalidArgument
 from .graph import DEFAULT_MAX_NODES, SequenceGraph, compile_graph
 from .operators import check_engine_arguments
@@ -317,17 +318,9 @@ def optimal_success_rational(product: RationalProduct, horizon: int, *,
     horizon = convention.check_horizon(horizon)
     decisions = convention.decisions(horizon)
     act = [product.actions.index(a) for a in _controller_actions(product, controller_actions)]
-    rows = [[dict(row) for row in per_action] for per_action in product.transition]
     final = product.final
     cache: list[dict] = [{} for _ in range(decisions)]
     expanded = [0]
-
-    def move(weighted: dict, a: int) -> dict:
-        out: dict = {}
-        for v, e in weighted.items():
-            for w, p in rows[a][v].items():
-                out[w] = out.get(w, 0) + e * p
-        return out
 
     def value(t: int, belief: tuple) -> Fraction:
         if belief in cache[t]:
@@ -339,19 +332,14 @@ def optimal_success_rational(product: RationalProduct, horizon: int, *,
                 f"(reached at decision {t}); use a smaller horizon, the float optimum (optimal_policy), or raise "
                 f"max_nodes", estimate=expanded[0], budget=max_nodes)
         best = None
-        for a in act:
-            if t == decisions - 1:  # sum_o sum_F of the read vector = the F-mass of b (moved under transition-last)
-                read = move(dict(belief), a) if convention.moves(t, decisions) else dict(belief)
-                total = sum((r for v, r in read.items() if final[v]), Fraction(0))
+        for a in act:  # the closed-loop step (exact.closed_loop), one child per observation
+            children = observation_children(product, belief, a, convention.moves(t, decisions))
+            if t == decisions - 1:  # the F-mass of the read vectors, summed over o (moved under transition-last)
+                total = sum((r for _, _, read in children for v, r in read.items() if final[v]), Fraction(0))
             else:
-                weighted: dict = {}
-                for v, b in belief:
-                    for o, e in product.emission[a][v]:
-                        weighted.setdefault(o, {})[v] = b * e
                 total = Fraction(0)
-                for o, e in sorted(weighted.items()):
-                    q = sum(e.values())
-                    child = tuple(sorted((w, u / q) for w, u in move(e, a).items()))
+                for _, q, read in children:
+                    child = tuple(sorted((w, u / q) for w, u in read.items()))
                     total += q * value(t + 1, child)
             best = total if best is None or total > best else best
         cache[t][belief] = best

@@ -29,12 +29,12 @@ import numbers
 from collections.abc import Iterator
 from fractions import Fraction
 
-from .closed_loop import observe_and_move
+from .closed_loop import observation_children
 from .errors import EnumerationTooLarge, InvalidArgument
 from .operators import controller_action_indices
 from .policy import FiniteStateController, TabularController
 from .rational_results import MAX_DIGITS, RationalEvaluation, SequencePosterior, check_digits, decimal_digits
-from .rational_tables import (LIFT_TOLERANCE, NotRational, RationalModel, RationalProduct, Row, exact_number,
+from .rational_tables import (LIFT_TOLERANCE, NotRational, RationalModel, RationalProduct, exact_number,
                               rational_product)
 from .result import TimeConvention, product_convention
 from .validation import entropy_unit as check_entropy_unit
@@ -82,18 +82,6 @@ class _Pass:
         self.secret = product.secret
         self.initial = product.initial
 
-    def children(self, belief: Row, a: int, moves: bool) -> Iterator[tuple[int, Fraction, dict]]:
-        """(o, P(o | b, a), r) for every observation o of positive probability, with r(v') = sum_v b(v) E(o | v, a)
-        Delta(v' | v, a) (the closed-loop step, :func:`exact.closed_loop.observe_and_move`; without ``moves``,
-        r(v) = b(v) E(o | v, a)); P(o | b, a) = sum r, exactly, since the rows of Delta sum to 1."""
-        read: dict[int, dict[int, Fraction]] = {}
-        for v, b in belief:
-            for o, v2, p in observe_and_move(self.tables, a, v, moves):
-                row = read.setdefault(o, {})
-                row[v2] = row.get(v2, 0) + b * p
-        for o, r in sorted(read.items()):
-            yield o, sum(r.values()), r
-
     def leaves(self, merge: bool, max_nodes: int | None) -> Iterator[tuple]:
         """(path, P(y), count, z, w) for every leaf: with ``merge``, leaves of merged prefixes (``path`` None,
         ``count`` prefixes each); without, one per sequence y (``path`` = ((x_t, i_t, o_t), ...), count 1)."""
@@ -113,7 +101,8 @@ class _Pass:
                     if not self.psi[x][i]:
                         continue
                     weight = mass * self.psi[x][i]
-                    for o, p_o, read in self.children(belief, a, self.convention.moves(t, self.decisions)):
+                    moves = self.convention.moves(t, self.decisions)
+                    for o, p_o, read in observation_children(self.tables, belief, a, moves):
                         step = path + ((x, i, o),) if not merge else ()
                         if last:
                             z = sum((r for v, r in read.items() if self.secret[v]), Fraction(0)) / p_o

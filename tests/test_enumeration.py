@@ -100,17 +100,16 @@ def brute_force(
 
 def leaf_count(product: ProductPOMDP, controller: SoftmaxController, horizon: int, convention: TimeConvention) -> int:
     """How many (path, actions, observations) leaves :func:`brute_force` visits (its cost); counted on supports."""
-    observe_last = convention is OBSERVE_LAST
-    decisions = horizon + 1 if observe_last else horizon
+    decisions = convention.decisions(horizon)
     acts = [product.actions.index(name) for name in controller.actions]
     branching = (product.emission[acts] > 0).sum(axis=2)  # (acts, N): observations per (action, state)
     moves = (product.dense_transition()[acts] > 0).astype(float)  # (acts, N, N)
     count = (product.initial > 0).astype(float)
     for t in range(decisions):
-        if observe_last and t == decisions - 1:
-            count = (branching * count).sum(axis=0)
-        else:
+        if convention.moves(t, decisions):
             count = np.einsum("av,avw->w", branching * count, moves)
+        else:
+            count = (branching * count).sum(axis=0)
     return int(count.sum())
 
 

@@ -86,7 +86,9 @@ def reachable_layer_sizes(product, controller, horizon, convention) -> list[int]
     layer = np.zeros(N * X)
     layer[np.flatnonzero(product.initial > 0) * X + controller.initial_memory] = 1.0
     sizes = [1]
-    for t in range(TimeConvention(convention).decisions(horizon)):
-        layer = ((move if t < horizon else look).T @ layer > 0).astype(float)
+    convention = TimeConvention(convention)
+    decisions = convention.decisions(horizon)
+    for t in range(decisions):
+        layer = ((move if convention.moves(t, decisions) else look).T @ layer > 0).astype(float)
         sizes.append(int(layer.sum()))
     return sizes
