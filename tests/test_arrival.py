@@ -16,6 +16,7 @@ from hypothesis import strategies as st
 from exact import evaluate
 from exact.errors import InvalidModel
 from exact.formats.arrival import ArrivalPOMDP, arrival_problem
+from exact.testing.oracles import joint_values
 from exact.testing.strategies import parameters
 
 
@@ -74,10 +75,10 @@ def brute_force(arrival: ArrivalPOMDP, controller, theta: np.ndarray, horizon: i
     def walk(t, s, prob, seen, acts, g, h):
         g, h = g or "g" in arrival.labels[s], h or "h" in arrival.labels[s]
         if t == horizon:
-            entry = joint.setdefault((seen, acts), [0.0, 0.0, 0.0])
+            entry = joint.setdefault((seen, acts), [0.0, 0.0, 0.0, 0.0])  # P(y), P(y, Z), P(y, not Z), P(y, W)
             entry[0] += prob
-            entry[1] += prob * h
-            entry[2] += prob * g
+            entry[1 if h else 2] += prob
+            entry[3] += prob * g
             return
         _, probs = policy(seen)
         for a, pa in probs.items():
@@ -88,22 +89,18 @@ def brute_force(arrival: ArrivalPOMDP, controller, theta: np.ndarray, horizon: i
     start = (arrival.initial_observation,) if arrival.initial_observation else ()
     for s, p in arrival.initial.items():
         walk(0, s, float(p), start, (), False, False)
-    entropy = success = 0.0
-    grad_h, grad_w = np.zeros(theta.shape), np.zeros(theta.shape)
-    for (seen, acts), (p_y, p_z, p_w) in joint.items():
-        score = np.zeros(theta.shape)
+
+    def score(seen, acts):
+        out = np.zeros(theta.shape)
         for t, a in enumerate(acts):
             x, probs = policy(seen[:len(start) + t])
             for b, pb in probs.items():
-                score[x, arrival.actions.index(b)] -= pb
-            score[x, arrival.actions.index(a)] += 1.0
-        z = p_z / p_y
-        h = -sum(q * math.log(q) for q in (z, 1 - z) if q > 0)
-        entropy += p_y * h
-        success += p_w
-        grad_h += p_y * h * score
-        grad_w += p_w * score
-    return entropy, success, grad_h, grad_w
+                out[x, arrival.actions.index(b)] -= pb
+            out[x, arrival.actions.index(a)] += 1.0
+        return out
+
+    v = joint_values(joint, score)
+    return v["entropy_nats"], v["success"], v["entropy_gradient_nats"], v["success_gradient"]
 
 
 @settings(max_examples=80)

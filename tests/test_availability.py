@@ -23,7 +23,7 @@ from exact.io import parse_model, problem_from_dict, problem_to_dict
 from exact.policy import TabularController, availability_mask, last_observations_controller
 from exact.product import ProductPOMDP
 from exact.result import TimeConvention
-from exact.testing.oracles import memory_after, sequence_joint
+from exact.testing.oracles import joint_values, memory_after, sequence_joint
 from exact.testing.strategies import parameters, product_pomdps
 
 
@@ -53,22 +53,18 @@ def brute_force(product, available, memory, theta, horizon, convention):
         return x, dict(zip(acts, z / z.sum()))
 
     joint = sequence_joint(product, horizon, lambda y: [(a, a, p) for a, p in psi(y)[1].items()], convention)
-    entropy = success = 0.0
-    grad_h, grad_w = np.zeros(theta.shape), np.zeros(theta.shape)
-    for (observations, actions), (p_y, p_z, _, p_w) in joint.items():
-        score = np.zeros(theta.shape)
+
+    def score(observations, actions):
+        out = np.zeros(theta.shape)
         for t, a in enumerate(actions):
             x, probs = psi(observations[:t])
             for b, pb in probs.items():
-                score[x, b] -= pb
-            score[x, a] += 1.0
-        z = p_z / p_y
-        h = -sum(q * math.log(q) for q in (z, 1 - z) if q > 0)
-        entropy += p_y * h
-        success += p_w
-        grad_h += p_y * h * score
-        grad_w += p_w * score
-    return entropy, success, grad_h, grad_w, len(joint)
+                out[x, b] -= pb
+            out[x, a] += 1.0
+        return out
+
+    v = joint_values(joint, score)
+    return v["entropy_nats"], v["success"], v["entropy_gradient_nats"], v["success_gradient"], len(joint)
 
 
 @st.composite

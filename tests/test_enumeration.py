@@ -31,7 +31,7 @@ from exact.policy import SoftmaxController, last_observations_controller
 from exact.product import ProductPOMDP, build_product
 from exact.result import LN2, Evaluation, TimeConvention
 from exact.testing import check_gradient
-from exact.testing.oracles import memory_after, sequence_joint
+from exact.testing.oracles import joint_values, memory_after, sequence_joint
 from exact.testing.strategies import evaluation_cases
 
 OBSERVE_LAST, TRANSITION_LAST = TimeConvention.OBSERVE_LAST, TimeConvention.TRANSITION_LAST
@@ -73,27 +73,23 @@ def brute_force(
     # y -> [P(y), P(y, Z=1), P(y, Z=0), P(y, W=1)], the one brute force (exact.testing.oracles)
     joint = sequence_joint(product, horizon, actions_after, convention)
 
-    entropy = success = secret = total = 0.0
-    grad_h, grad_w = np.zeros(psi.shape), np.zeros(psi.shape)
-    for (observations, actions), (p_y, p_z, p_not_z, p_w) in joint.items():
-        score = np.zeros(psi.shape)  # sum_t grad log psi(a_t | x_t): 1[a = b] - psi(b | x) in row x
+    def score(observations: tuple, actions: tuple) -> np.ndarray:
+        out = np.zeros(psi.shape)  # sum_t grad log psi(a_t | x_t): 1[a = b] - psi(b | x) in row x
         for t, i in enumerate(actions):
             x = memory(observations[:t])
-            score[x] -= psi[x]
-            score[x, i] += 1.0
+            out[x] -= psi[x]
+            out[x, i] += 1.0
         if biased:
             x = memory(observations)
-            score[x] -= psi[x]
-        h_y = -plogp(p_z / p_y) - plogp(p_not_z / p_y)
-        entropy += p_y * h_y
-        success += p_w
-        secret += p_z
-        total += p_y
-        grad_h += p_y * h_y * score
-        grad_w += p_w * score
+            out[x] -= psi[x]
+        return out
+
+    v = joint_values(joint, score)
     return Evaluation(
-        entropy_nats=entropy, success_probability=success, secret_probability=secret, entropy_gradient_nats=grad_h,
-        success_gradient=grad_w, sequences=len(joint), total_probability=total, horizon=horizon,
+        entropy_nats=v["entropy_nats"], success_probability=v["success"], secret_probability=v["secret"],
+        entropy_gradient_nats=v["entropy_gradient_nats"] + np.zeros(psi.shape),
+        success_gradient=v["success_gradient"] + np.zeros(psi.shape), sequences=len(joint),
+        total_probability=v["total"], horizon=horizon,
         convention=TimeConvention(convention), engine="brute-force",
     )
 

@@ -2,11 +2,13 @@
 
 - :func:`sequence_joint`: the brute force, every state path with every action and observation, the joint law of
   the observation-action sequences with Z_T and W_T, in floats or Fractions (the one brute force of the tests);
+- :func:`joint_values`: H, P, P(Z) and the score-function gradients (Lemma 1, Props. 3 and 5) from such a law;
 - :func:`reachable_layer_sizes`: the number of induced-chain states per layer, from supports as Kronecker products.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from fractions import Fraction
 
@@ -59,6 +61,31 @@ def sequence_joint(
     for v0, p0 in tables.initial:
         walk(0, v0, p0, (), ())
     return joint
+
+
+def joint_values(joint: dict, score: Callable[[tuple, tuple], np.ndarray]) -> dict:
+    """From a joint law ``{(observations, actions): [P(y), P(y, Z=1), P(y, Z=0), P(y, W=1)]}`` (floats), with
+    ``score(observations, actions)`` = sum_t grad log psi(a_t | x_t) for y: ``{"entropy_nats", "success",
+    "secret", "total", "entropy_gradient_nats", "success_gradient"}`` by the definitions,
+
+        H = sum_y P(y) h(P(Z=1 | y)),   grad H = sum_y P(y) h(P(Z=1 | y)) score(y),   grad P = sum_y P(y, W=1) score(y)
+
+    (Problem 2 with the sign of docs/errata.md; Lemma 1, Props. 3 and 5: the posteriors do not depend on theta)."""
+
+    def plogp(q: float) -> float:
+        return q * math.log(q) if q > 0 else 0.0
+
+    out = dict(entropy_nats=0.0, success=0.0, secret=0.0, total=0.0, entropy_gradient_nats=0.0, success_gradient=0.0)
+    for (observations, actions), (p_y, p_z, p_not_z, p_w) in joint.items():
+        s = score(observations, actions)
+        h_y = -plogp(p_z / p_y) - plogp(p_not_z / p_y)
+        out["entropy_nats"] += p_y * h_y
+        out["success"] += p_w
+        out["secret"] += p_z
+        out["total"] += p_y
+        out["entropy_gradient_nats"] = out["entropy_gradient_nats"] + p_y * h_y * s
+        out["success_gradient"] = out["success_gradient"] + p_w * s
+    return out
 
 
 def memory_after(controller, observations: tuple) -> int:
