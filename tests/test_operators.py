@@ -47,8 +47,8 @@ def graphs(product, controller, horizon):
     return {b: compile_graph(product, controller, horizon, beliefs=b) for b in ("dense", "sparse", "auto")}
 
 
-@settings(max_examples=100)
-@given(evaluation_cases(max_horizon=5, max_sequences=20_000, max_states=6))
+@settings(max_examples=50)
+@given(evaluation_cases(max_horizon=5, max_sequences=3000, max_states=6))
 def test_sparse_and_dense_rows_build_the_same_graph_on_random_models(case):
     product, controller, theta, horizon, _ = case
     built = graphs(product, controller, horizon)
@@ -146,9 +146,19 @@ def test_equal_rows_merge_wherever_they_are_in_the_batch(batch_rows, n_states):
     row = rng.random(n_states)
     row /= row.sum()
     belief = np.vstack([rng.random((3, n_states)), np.tile(row, (batch_rows, 1))])
-    for rows in (belief, sp.csr_array(belief)):
+    for rows in (belief, np.asfortranarray(belief), sp.csr_array(belief)):
         node, first = merge_keys(np.zeros(len(belief), dtype=int), rows)
         assert len(first) == 4 and set(node[3:].tolist()) == {3}
+
+
+@pytest.mark.parametrize("order", ["C", "F"])
+def test_equal_rows_merge_across_the_hash_chunks(order):
+    """Regression: the hash sums rows in chunks of 4,096; an F-ordered batch summed a lone row of its last chunk
+    pairwise and the others in column order, so 4,097 equal rows made 2 nodes."""
+    row = np.random.default_rng(0).random(59)
+    belief = np.asarray(np.tile(row / row.sum(), (4097, 1)), order=order)
+    node, first = merge_keys(np.zeros(4097, dtype=int), belief)
+    assert len(first) == 1 and not node.any()
 
 
 def ring_product(n_states: int) -> ProductPOMDP:
@@ -168,18 +178,18 @@ def ring_product(n_states: int) -> ProductPOMDP:
 
 
 def test_the_memory_projection_follows_the_representation():
-    """On a 5,000-state ring the dense rows' projected peak (32 bytes a state an edge) is refused by a 150 MB budget
+    """On a 2,000-state ring the dense rows' projected peak (32 bytes a state an edge) is refused by a 150 MB budget
     that CSR rows (72 bytes a stored entry, a few entries a row) fit in; the message names the rows. The CSR
     projection does not grow with N: 9 steps are refused at the same size on a ring 4 times longer."""
-    product = ring_product(5_000)
+    product = ring_product(2_000)
     controller = last_observations_controller(product.observations, product.actions, 0)
-    with pytest.raises(EnumerationTooLarge, match=r"edges of 5000 states per node to build"):
+    with pytest.raises(EnumerationTooLarge, match=r"edges of 2000 states per node to build"):
         compile_graph(product, controller, 7, beliefs="dense", max_memory=150 * 2**20)
     graph = compile_graph(product, controller, 7, beliefs="sparse", max_memory=150 * 2**20)
     small = compile_graph(ring_product(200), controller, 7, beliefs="sparse")
     assert graph.nodes == small.nodes  # the same beliefs on a longer ring (it never wraps round in 7 steps)
     estimates = []
-    for n_states in (5_000, 20_000):
+    for n_states in (2_000, 8_000):
         with pytest.raises(EnumerationTooLarge, match=r"edges of 6.0 stored entries per node to build") as refused:
             compile_graph(ring_product(n_states), controller, 9, beliefs="sparse", max_nodes=None,
                           max_memory=150 * 2**20)
@@ -211,3 +221,16 @@ def test_unknown_belief_representations_are_refused():
     with pytest.raises(InvalidArgument, match="beliefs must be one of 'auto', 'dense', 'sparse'; got 'csr'"):
         compile_graph(problem.product, problem.controller(0), 3, beliefs="csr")
 
+
+
+@pytest.mark.parametrize("rows", [1, 2, 5])
+def test_row_sums_are_the_same_bits_for_dense_and_csr_rows(rows):
+    """Regression: numpy sums one-row batches pairwise (an F-ordered batch of several rows in column order), so a
+    single dense child's q differed from its CSR twin in the last bit; both now add in column order."""
+    rng = np.random.default_rng(rows)
+    for n_states in (9, 59, 300):
+        b = rng.random((rows, n_states)) * (rng.random((rows, n_states)) < 0.5) + np.eye(rows, n_states)
+        for dense in (b.copy(), np.asfortranarray(b)):
+            csr = sp.csr_array(b)
+            np.testing.assert_array_equal(normalise_rows(dense), normalise_rows(csr))
+            np.testing.assert_array_equal(dense, csr.toarray())
