@@ -303,7 +303,7 @@ def _groups(node: np.ndarray, action: np.ndarray, memory: np.ndarray, n_nodes: i
     return order, group, starts, group_node.astype(itype), group_key, group_start
 
 
-def _log_projection(sizes: list[int], remaining: int, *, last: bool = False) -> float:
+def log_projection(sizes: list[int], remaining: int, *, last: bool = False) -> float:
     """log of the nodes the remaining layers are projected to add (``last``: log of the size of the last of them),
     from the last layers' growth (module docstring of :func:`compile_graph`), in logs (never overflows).
 
@@ -676,7 +676,7 @@ def compile_graph(
             progress(t + 1, n)
         if max_nodes is not None:
             built = sum(sizes)
-            ahead = _log_projection(sizes, ops.decisions - 2 - t) if n >= _PROJECT_FROM_LAYER else -math.inf
+            ahead = log_projection(sizes, ops.decisions - 2 - t) if n >= _PROJECT_FROM_LAYER else -math.inf
             log_total = math.log(built + math.exp(min(ahead, 700))) if ahead < 700 else ahead
             if built > max_nodes or log_total > math.log(max_nodes):
                 growth = sizes[-1] / max(sizes[-2], 1)
@@ -692,8 +692,8 @@ def compile_graph(
             per_node = graph_bytes / sum(sizes[1:])  # stored bytes per node built
             edges_per_node = len(parent) / max(len(sizes) > 1 and sizes[-2], 1)
             project = remaining > 0 and n >= _PROJECT_FROM_LAYER  # as for the nodes: once growth means something
-            log_ahead = _log_projection(sizes, remaining) if project else -math.inf
-            log_last = _log_projection(sizes, remaining, last=True) if project else math.log(n)
+            log_ahead = log_projection(sizes, remaining) if project else -math.inf
+            log_last = log_projection(sizes, remaining, last=True) if project else math.log(n)
             # the largest layer's construction: its children's beliefs, in the representation used
             if sp.issparse(child):
                 entries = child.nnz / max(len(parent), 1)

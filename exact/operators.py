@@ -16,6 +16,9 @@ docs/benchmarks.md, "Sparse beliefs"): dense ``(rows, N)`` float arrays, or cano
 bytes and work follow the support of the beliefs, not N. Both add the same products in the same order, so their
 children and normalised beliefs are equal to the last bit (and merge alike); the leaf reads agree to 1e-15.
 :func:`normalise_rows` and :func:`exact.graph.merge_keys` take either.
+
+Specification: these operators compute, on arrays and for speed, the closed-loop step of :mod:`exact.closed_loop`
+(:func:`~exact.closed_loop.closed_loop_step`), whose number-generic loop is the one definition of that step.
 """
 
 from __future__ import annotations

@@ -40,7 +40,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .errors import EnumerationTooLarge, InvalidArgument, InvalidModel
-from .graph import DEFAULT_MAX_NODES, _log_projection, merge_keys
+from .graph import DEFAULT_MAX_NODES, log_projection, merge_keys
 from .operators import categorical_entropy_nats, check_engine_arguments, format_log_size
 from .policy import controller_reads
 from .product import ProductPOMDP
@@ -180,7 +180,7 @@ class _Passes:
         if self.max_nodes is None:
             return
         built = sum(sizes)
-        ahead = _log_projection(sizes, self.decisions - 2 - t) if sizes[-1] >= 1000 else -math.inf
+        ahead = log_projection(sizes, self.decisions - 2 - t) if sizes[-1] >= 1000 else -math.inf
         log_total = math.log(built + math.exp(min(ahead, 700))) if ahead < 700 else ahead
         if built > self.max_nodes or log_total > math.log(self.max_nodes):
             raise EnumerationTooLarge(

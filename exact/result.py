@@ -16,7 +16,7 @@ to v_{t+1} ~ Delta(.|v_t, a_t).
 Here alpha_t(v) = P(v_t = v, o_{0:t-1} | a_{0:t-1}) is the forward vector of Prop. 1.
 
 The result protocol (the one place it is written). Every result type -- :class:`Evaluation` (the merged and tree
-engines), :class:`~exact.estimators.SampledEvaluation` (estimates), :class:`~exact.rational.RationalEvaluation`
+engines), :class:`~exact.estimators.SampledEvaluation` (estimates), :class:`~exact.rational_results.RationalEvaluation`
 and :class:`~exact.symbolic.SymbolicEvaluation` -- has the attributes
 
 - ``entropy_bits``, ``entropy_nats``: H(Z_T | Y) in bits and in nats;
@@ -104,7 +104,7 @@ class Evaluation:
 
     Fields: ``entropy_nats`` = H(Z_T | Y) in nats; ``success_probability`` = P(W_T = 1); ``secret_probability`` =
     P(Z_T = 1); ``entropy_gradient_nats`` and ``success_gradient`` in the controller's parameter shape;
-    ``alpha`` and ``entropy_unit`` ('bits' or 'nats') define the objective H - alpha * P (eq. 4);
+    ``alpha`` and ``entropy_unit`` ('bits' or 'nats') define the objective H - alpha * P (eq. 3);
     ``sequences`` = number of observation-action sequences of positive probability;
     ``total_probability`` = sum_y P(y) (1 up to rounding); ``engine`` names the engine that ran; ``gradient`` is
     'true', or 'biased' for the exact expectation of the authors' estimator (spec DIFF 8); ``nodes`` is the number of
@@ -156,7 +156,7 @@ class Evaluation:
 
     @property
     def objective_gradient(self) -> np.ndarray:
-        """grad H - alpha * grad P, the descent direction of eq. (4)."""
+        """grad H - alpha * grad P, the descent direction of eq. (3)."""
         return self.entropy_gradient - self.alpha * self.success_gradient
 
     def to_dict(self) -> dict:

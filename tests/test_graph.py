@@ -250,11 +250,11 @@ def test_projection_is_in_logarithms_and_follows_the_recent_growth():
     ratio falling) is projected polynomially (power log 4 / log 4 = 1): 20 more layers add 4000 / 4 x
     (24.5^2 - 4.5^2) / 2 = 290,000 by the midpoint rule, exactly the true 5000 + ... + 24000, where compounding the
     last ratio 4/3 would give about 4000 x (4/3)^20 x 4 = 5e6."""
-    log_geometric = graph_module._log_projection([1, 3, 9, 27, 81], 800)
+    log_geometric = graph_module.log_projection([1, 3, 9, 27, 81], 800)
     assert log_geometric == pytest.approx(805 * np.log(3) - np.log(2), rel=1e-12)
     assert graph_module.format_log_size(log_geometric) == "10^383.8"
     sizes = [1, 1000, 2000, 3000, 4000]
-    log_linear = graph_module._log_projection(sizes, 20)
+    log_linear = graph_module.log_projection(sizes, 20)
     assert np.exp(log_linear) == pytest.approx(sum(4000 + 1000 * k for k in range(1, 21)), rel=1e-12)
 
 
