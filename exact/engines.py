@@ -5,6 +5,10 @@
   yourself (the optimizers do).
 - ``tree``: :func:`exact.enumeration.evaluate_tree`, one leaf per observation-action sequence; the simple oracle the
   merged engine is tested against (``tests/test_merged.py``).
+- ``distributed``: the merged engine's graph sharded over the workers of a Ray cluster
+  (:mod:`exact.distributed`): a local cluster of ``workers`` processes started and stopped by the call, or the
+  cluster at ``address``. To evaluate at many thetas, compile a
+  :func:`~exact.distributed.compile_distributed_graph` once yourself.
 - ``per-call`` and ``per-call-tree``: :func:`exact.percall.evaluate_per_call`, the forward and reverse passes at
   each theta, merged or not; the only engines where the observer's beliefs depend on theta (hidden actions, a
   controller on the product state).
@@ -30,12 +34,14 @@ from .enumeration import DEFAULT_MAX_SEQUENCES, evaluate_tree
 from .graph import DEFAULT_MAX_NODES, compile_graph
 from .errors import InvalidArgument
 from .percall import DEFAULT_OBSERVER, beliefs_depend_on_theta, evaluate_per_call
-from .validation import choice, whole_number
+from .validation import choice, shown, whole_number
 from .policy import FiniteStateController
 from .product import ProductPOMDP
 from .result import Evaluation, TimeConvention, product_convention
 
-ENGINES = ("merged", "tree", "per-call", "per-call-tree")
+#: The engines that run in this process (what the optimizers accept).
+SINGLE_PROCESS_ENGINES = ("merged", "tree", "per-call", "per-call-tree")
+ENGINES = SINGLE_PROCESS_ENGINES + ("distributed",)
 DEFAULT_ENGINE = "merged"
 
 
@@ -53,16 +59,21 @@ def evaluate(
     max_sequences: int | None = DEFAULT_MAX_SEQUENCES,
     max_nodes: int | None = DEFAULT_MAX_NODES,
     max_memory: int | str | None = "auto",
-    progress: Callable[[int, int], None] | None = None,
+    progress: Callable | None = None,
     observer: str = DEFAULT_OBSERVER,
+    workers: int | None = None,
+    address: str | None = None,
 ) -> Evaluation:
     """Exact H(Z_T|Y), P(W_T=1) and their gradients with the chosen engine (see the module docstring).
 
     The time convention is the product's own (``product.convention``); ``convention``, where given, is a check
     only: a different one raises :class:`~exact.errors.InvalidArgument`.
     ``max_sequences`` bounds the tree engine, ``max_nodes`` and ``max_memory`` (bytes; ``"auto"``: half the
-    available memory) the merged one (:func:`~exact.graph.compile_graph`; ``None`` lifts a bound); ``progress``
-    (merged only) is called with (layer, nodes) after each layer.
+    available memory) the merged one (:func:`~exact.graph.compile_graph`; ``None`` lifts a bound) and the
+    distributed one (``max_memory`` per worker: :func:`~exact.distributed.compile_distributed_graph`);
+    ``progress`` is called after each layer: with (layer, nodes) by the merged engine, with a
+    :class:`~exact.distributed.LayerReport` by the distributed one. ``workers`` or ``address``: the distributed
+    engine's cluster (see the module docstring).
 
     ``observer``: what Y holds, ``"observations+actions"`` (the paper's) or ``"observations"`` (the actions hidden).
     Where the observer's beliefs depend on theta (hidden actions, or a controller on the product state:
@@ -70,13 +81,25 @@ def evaluate(
     it) and ``"per-call-tree"``; ``"merged"`` and ``"tree"`` refuse, naming them.
     """
     choice(engine, "engine", ENGINES)
-    if engine in ("merged", "tree") and beliefs_depend_on_theta(controller, observer):
+    if engine in ("merged", "tree", "distributed") and beliefs_depend_on_theta(controller, observer):
         raise InvalidArgument(theta_dependent_message(engine, controller, observer))
     for name, budget in (("max_sequences", max_sequences), ("max_nodes", max_nodes)):
         if budget is not None:
             whole_number(budget, name, least=0)
     product_convention(product, convention)
     objective = dict(alpha=alpha, entropy_unit=entropy_unit, gradient=gradient)
+    if engine == "distributed":
+        from .distributed import RayCluster, compile_distributed_graph
+
+        with RayCluster(workers, address=address) as cluster:
+            graph = compile_distributed_graph(product, controller, horizon, cluster, max_nodes=max_nodes,
+                                              max_memory=max_memory, progress=progress)
+            try:
+                return graph.evaluate(theta, **objective)
+            finally:
+                graph.close()
+    if workers is not None or address is not None:
+        raise InvalidArgument(f"workers and address are options of engine='distributed'; engine is {shown(engine)}")
     with single_blas_thread():
         if engine in ("per-call", "per-call-tree"):
             return evaluate_per_call(product, controller, theta, horizon, observer=observer,

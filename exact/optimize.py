@@ -37,7 +37,7 @@ from typing import Callable
 import numpy as np
 from scipy.optimize import NonlinearConstraint, OptimizeResult, minimize
 
-from .engines import DEFAULT_ENGINE, ENGINES, single_blas_thread, theta_dependent_message
+from .engines import DEFAULT_ENGINE, SINGLE_PROCESS_ENGINES, single_blas_thread, theta_dependent_message
 from .enumeration import DEFAULT_MAX_SEQUENCES, evaluate_tree
 from .percall import DEFAULT_OBSERVER, beliefs_depend_on_theta, check_observer, evaluate_per_call
 from .errors import InvalidArgument
@@ -146,7 +146,10 @@ class ExactObjective:
                  max_nodes: int | None, max_sequences: int | None, alpha: float, entropy_unit: str, gradient: str,
                  graph: SequenceGraph | None = None, max_memory: int | str | None = "auto",
                  observer: str = DEFAULT_OBSERVER):
-        choice(engine, "engine", ENGINES)
+        if engine == "distributed":
+            raise InvalidArgument("the optimizers run on the single-process engines; for the distributed engine, "
+                                  "compile an exact.distributed.compile_distributed_graph and evaluate it")
+        choice(engine, "engine", SINGLE_PROCESS_ENGINES)
         if engine in ("merged", "tree") and beliefs_depend_on_theta(controller, observer):
             raise InvalidArgument(theta_dependent_message(engine, controller, observer))
         self.product, self.controller, self.horizon, self.engine = product, controller, horizon, engine

@@ -159,8 +159,8 @@ def test_sequence_counts_are_exact_integers_past_float_precision():
     counts = graph._node_sequences
     assert graph.sequences() == tree(problem.product, c, c.zero_parameters(), 3).sequences
     big = np.array([2**60, 3], dtype=object)
-    assert graph_module._exact_sum(big, np.array([5, 7])) == 5 * 2**60 + 21
-    assert graph_module._exact_sum(np.array([2.0**52]), np.array([4])) == 2**54
+    assert graph_module.exact_sum(big, np.array([5, 7])) == 5 * 2**60 + 21
+    assert graph_module.exact_sum(np.array([2.0**52]), np.array([4])) == 2**54
     assert counts.dtype == float
 
 
