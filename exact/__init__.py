@@ -2,9 +2,9 @@
 
 Model and task
     LabeledPOMDP            labeled POMDP (paper, Definition 1)                      exact.model
-    DFA, parse_guard        DFA over 2^AP with final and secret states (Def. 2)      exact.automaton
+    DFA, parse_guard        DFA over 2^AP with final and secret states (Def. 3)      exact.automaton
     (LTLf formulas to minimal DFAs: exact.ltlf.ltlf_dfa, task_secret_dfa)            exact.ltlf
-    ProductPOMDP, build_product   product POMDP, reachable part (Def. 3); initial-state secrets exact.product
+    ProductPOMDP, build_product   product POMDP, reachable part (Def. 4); initial-state secrets exact.product
     SecretPartition          a secret with k classes (the bit is two)                 exact.secret
 Controllers
     SoftmaxController, last_observations_controller, TabularController, FiniteStateController  exact.policy
@@ -17,13 +17,14 @@ Engines and results
     load_graph                     a graph saved with SequenceGraph.save, checked against the problem exact.graph
     evaluate_tree                  the tree of sequences (the oracle of the graph)                exact.enumeration
     estimate_sequences             size of the tree enumeration, before running it                exact.enumeration
-    evaluate_rational, RationalProduct, rational_product   exact rational arithmetic (P as a fraction) exact.rational
+    evaluate_rational              exact rational arithmetic (P as a fraction, H in closed form)  exact.rational
+    RationalProduct, rational_product   a product's exact tables (Fractions)                     exact.rational_tables
     symbolic_evaluation            H and P as closed forms in symbolic theta (tiny models)        exact.symbolic
     estimate                       Monte-Carlo estimators (the paper's algorithm)                 exact.estimators
     Evaluation, TimeConvention     result type and time conventions                  exact.result
 Optimisation
     minimize_objective             H - alpha P by L-BFGS-B (or any scipy gradient method) on exact
-                                   gradients, multi-start; the paper's fixed step (eq. 4)        exact.optimize
+                                   gradients, multi-start; the paper's fixed step (eq. 3)        exact.optimize
     minimize_entropy, maximize_success   min H s.t. P >= p; max P s.t. H <= h (SLSQP, exact gradients) exact.optimize
     trace_front, Front             the exact H-P front (constrained form or alpha sweep)           exact.front
 The best any controller can do (belief DP over all observation-based controllers)
@@ -57,7 +58,8 @@ from .estimators import estimate
 from .percall import evaluate_per_call
 from .policy import (FiniteStateController, SoftmaxController, StateController, TabularController,
                      last_observations_controller, state_controller)
-from .rational import RationalProduct, evaluate_rational, rational_product
+from .rational import evaluate_rational
+from .rational_tables import RationalProduct, rational_product
 from .symbolic import symbolic_evaluation
 from .problem import Problem
 from .product import ProductPOMDP, build_product

@@ -54,9 +54,9 @@ import scipy.sparse as sp
 
 from .errors import EnumerationTooLarge, ExactError, InvalidArgument
 from .estimators import SampleBatch, SampledEvaluation, Sampler, sample_streams
-from .graph import (DEFAULT_MAX_NODES, MEMORY_FRACTION, MERGE_TOLERANCE, GraphLayer, _count_children, _exact_sum,
-                    _format_bytes, _groups, _index_dtype, _leaf_layer, _log_projection, _node_sums, _times_into,
-                    _transpose_times, available_memory, fingerprint, merge_keys, structure_weights)
+from .graph import (DEFAULT_MAX_NODES, MEMORY_FRACTION, MERGE_TOLERANCE, GraphLayer, count_children, exact_sum,
+                    format_bytes, group_edges, index_dtype, leaf_layer, log_projection, node_sums, times_into,
+                    transpose_times, available_memory, fingerprint, merge_keys, structure_weights)
 from .operators import (StepOperators, as_rows, check_engine_arguments, format_log_size, normalise_rows, stack_rows,
                         take_rows)
 from .policy import FiniteStateController
@@ -113,7 +113,7 @@ def _per_node(layer: GraphLayer, group_psi: np.ndarray, values: np.ndarray) -> n
     """sum over each node's groups g of ``group_psi[g] * values[g]`` (values: (groups, 2)), the graph's kernel."""
     indptr = np.append(layer.group_start, layer.n_groups).astype(layer.group_start.dtype)
     aranges = {indptr.dtype: np.arange(layer.n_groups + 1, dtype=indptr.dtype)}
-    return _node_sums(indptr, group_psi, np.ascontiguousarray(values), aranges)
+    return node_sums(indptr, group_psi, np.ascontiguousarray(values), aranges)
 
 
 def _peak_rss() -> int:
@@ -191,12 +191,12 @@ class GraphShard:
         column = np.empty(len(first), dtype=np.intp)
         column[by_owner] = np.arange(len(first))
         bounds = np.searchsorted(owner[by_owner], np.arange(self.workers + 1))
-        order, group, starts, group_node, group_key, group_start = _groups(parent, action, self.memory,
+        order, group, starts, group_node, group_key, group_start = group_edges(parent, action, self.memory,
                                                                              len(self.memory), self.n_actions)
-        itype = _index_dtype(max(len(first), len(order)))
+        itype = index_dtype(max(len(first), len(order)))
         transition = sp.csr_array((q[order], column[key[order]].astype(itype),
                                    np.append(starts, len(order)).astype(itype)), shape=(len(starts), len(first)))
-        layer = GraphLayer(memory=self.memory.astype(_index_dtype(self.controller.n_memory)), group_node=group_node,
+        layer = GraphLayer(memory=self.memory.astype(index_dtype(self.controller.n_memory)), group_node=group_node,
                            group_key=group_key, group_start=group_start, transition=transition)
         self.layers.append(self._keep(layer, t))
         self.bounds.append(bounds)
@@ -226,7 +226,7 @@ class GraphShard:
 
     def finish(self) -> dict:
         """The last layer's leaf sums (Prop. 4) from this worker's nodes."""
-        layer = _leaf_layer(self.ops, self.beliefs, self.memory, self.controller, self.n_actions)
+        layer = leaf_layer(self.ops, self.beliefs, self.memory, self.controller, self.n_actions)
         self.layers.append(layer)
         self.beliefs = self.memory = None
         return {"nodes": layer.n_nodes, "groups": layer.n_groups, "peak_rss": _peak_rss()}
@@ -259,7 +259,7 @@ class GraphShard:
 
     def _gather(self, t: int, pieces: tuple, counts: bool = False) -> np.ndarray:
         """Layer t's per-node sums of the pieces the workers sent (piece s: one value per row s sent here); for
-        ``counts``, exact: Python ints once float64 could round (as :func:`exact.graph._count_children`)."""
+        ``counts``, exact: Python ints once float64 could round (as :func:`exact.graph.count_children`)."""
         n = self.layers[t].n_nodes if t < len(self.layers) else len(self.memory)
         if t == 0:
             return np.ones(n)
@@ -288,9 +288,9 @@ class GraphShard:
         counts = self._gather(t, pieces, counts=True)
         active = np.ones(layer.n_groups) if flat_psi is None else (flat_psi[layer.group_key] > 0).astype(float)
         if layer.transition is None:
-            return [None] * self.workers + [_exact_sum(counts[layer.group_node],
+            return [None] * self.workers + [exact_sum(counts[layer.group_node],
                                                        layer.leaf_sequences * active.astype(np.int64))]
-        return self._scatter(t, _count_children(layer, counts, active)) + [None]
+        return self._scatter(t, count_children(layer, counts, active)) + [None]
 
     def forward(self, t: int, flat_psi: np.ndarray, *pieces: np.ndarray) -> list:
         """The forward pass at non-last layer t: group masses M_g, kept for the backward pass; returns per
@@ -299,7 +299,7 @@ class GraphShard:
         p = flat_psi[layer.group_key]
         m = layer.node_values(self._gather(t, pieces)) * p
         self._passes[t] = (p, m)
-        return self._scatter(t, _transpose_times(layer.transition, m)) + [None]
+        return self._scatter(t, transpose_times(layer.transition, m)) + [None]
 
     def leaf(self, flat_psi: np.ndarray, gradient: str, *pieces: np.ndarray) -> list:
         """The last layer: per sender s, the values-to-go V of the rows s sent here (``(rows, 2)``: H and W), then
@@ -315,8 +315,8 @@ class GraphShard:
                 "entropy": np.bincount(layer.group_key, weights=m * values[:, 0], minlength=self.n_keys),
                 "success": np.bincount(layer.group_key, weights=m * values[:, 1], minlength=self.n_keys)}
         if gradient == "biased":
-            sums["biased_entropy"] = _transpose_times(layer.leaf_memory_entropy, m)
-            sums["biased_success"] = _transpose_times(layer.leaf_memory_success, m)
+            sums["biased_entropy"] = transpose_times(layer.leaf_memory_entropy, m)
+            sums["biased_success"] = transpose_times(layer.leaf_memory_success, m)
         self._passes["sums"] = sums
         if t == 0:
             return [None] * self.workers + [self._passes.pop("sums")]
@@ -330,7 +330,7 @@ class GraphShard:
         layer = self.layers[t]
         p, m = self._passes.pop(t)
         down = np.zeros((layer.n_groups, 2))
-        _times_into(layer.transition, np.ascontiguousarray(np.concatenate(pieces)).reshape(-1, 2), down)
+        times_into(layer.transition, np.ascontiguousarray(np.concatenate(pieces)).reshape(-1, 2), down)
         sums = self._passes["sums"]
         sums["entropy"] += np.bincount(layer.group_key, weights=m * down[:, 0], minlength=self.n_keys)
         sums["success"] += np.bincount(layer.group_key, weights=m * down[:, 1], minlength=self.n_keys)
@@ -774,7 +774,7 @@ def _check_budgets(graph: DistributedGraph, sizes: list[int], budgets: list, max
     remaining = graph.decisions - 2 - t
     if max_nodes is not None:
         built = sum(sizes)
-        ahead = _log_projection(sizes, remaining) if n >= 1000 else -math.inf
+        ahead = log_projection(sizes, remaining) if n >= 1000 else -math.inf
         log_total = math.log(built + math.exp(min(ahead, 700))) if ahead < 700 else ahead
         if built > max_nodes or log_total > math.log(max_nodes):
             raise EnumerationTooLarge(
@@ -788,16 +788,16 @@ def _check_budgets(graph: DistributedGraph, sizes: list[int], budgets: list, max
         return
     busiest = max(report.nodes) / max(n, 1)  # the busiest worker's share of a layer
     edges_per_node = report.edges / max(sizes[-2], 1)
-    log_last = _log_projection(sizes, remaining, last=True) if n >= 1000 else math.log(max(n, 1))
+    log_last = log_projection(sizes, remaining, last=True) if n >= 1000 else math.log(max(n, 1))
     log_peak = log_last + math.log(busiest * 2 * edges_per_node * N * 8 + 1)
     budget = min(known)
     if log_peak > math.log(budget):
         raise EnumerationTooLarge(
             f"building the sequence graph at horizon {graph.horizon} would need about "
-            f"{_format_bytes(math.exp(min(log_peak, 709)))} on its busiest worker (layer {report.layer} of "
+            f"{format_bytes(math.exp(min(log_peak, 709)))} on its busiest worker (layer {report.layer} of "
             f"{graph.decisions - 1} has {n:,} nodes, {busiest:.0%} of them on the busiest of {graph.workers} "
             f"workers, {edges_per_node:.1f} edges of {N} states per node to build), over the per-worker memory "
-            f"budget of {_format_bytes(budget)} (max_memory); use more workers, a smaller horizon or memory, or "
+            f"budget of {format_bytes(budget)} (max_memory); use more workers, a smaller horizon or memory, or "
             f"raise max_memory (None lifts it)", estimate=math.exp(min(log_peak, 709)), budget=budget)
 
 

@@ -300,7 +300,7 @@ class Sampler:
         draw: Callable[[np.ndarray, int, object], SampleBatch] | None = None,
     ) -> SampledEvaluation:
         """Draw ``samples`` sequences and estimate H, P, P(Z_T = 1), both gradients and the objective H - alpha P
-        (eq. 4) with their standard errors (module docstring); options as :func:`estimate`. ``draw``: what draws
+        (eq. 3) with their standard errors (module docstring); options as :func:`estimate`. ``draw``: what draws
         them (default :meth:`draw`; :func:`exact.distributed.estimate_distributed` passes its own, which draws the
         same samples on a cluster's workers)."""
         choice(baseline, "baseline", BASELINES)
@@ -473,7 +473,7 @@ class SampledEvaluation:
     class_probabilities: tuple[float, ...] = ()
     class_probabilities_se: tuple[float, ...] = ()
 
-    # The derived quantities are Evaluation's own definitions (units, objective H - alpha P of eq. 4).
+    # The derived quantities are Evaluation's own definitions (units, objective H - alpha P of eq. 3).
     entropy_bits = Evaluation.entropy_bits
     entropy_gradient_bits = Evaluation.entropy_gradient_bits
     entropy = Evaluation.entropy

@@ -36,6 +36,11 @@ Merging floating-point beliefs: two beliefs merge when they have the same suppor
 same multiple of :data:`MERGE_TOLERANCE` (so they differ by at most that much, entry by entry). The rows are
 hashed, and every merge is verified against the rounded rows themselves, so a hash collision never merges two
 different beliefs.
+
+The layer kernels (:func:`transpose_times`, :func:`times_into`, :func:`node_sums`, :func:`group_edges`,
+:func:`leaf_layer`, :func:`count_children`, :func:`exact_sum`, :func:`log_projection`, :func:`format_bytes`) are
+public because the sharded engine (:mod:`exact.distributed`) builds and passes its shards with them: one
+implementation of each step for both.
 """
 
 from __future__ import annotations
@@ -230,7 +235,7 @@ class GraphLayer:
         return cls(**fields)
 
 
-def _transpose_times(matrix: sp.csr_array, x: np.ndarray) -> np.ndarray:
+def transpose_times(matrix: sp.csr_array, x: np.ndarray) -> np.ndarray:
     """``matrix.T @ x`` for a CSR matrix and a float64 vector: the CSR arrays of ``matrix`` are the CSC arrays of
     its transpose (scipy's ``csc_matvec``), so no transpose is built."""
     if _sparsetools is None:
@@ -241,7 +246,7 @@ def _transpose_times(matrix: sp.csr_array, x: np.ndarray) -> np.ndarray:
     return out
 
 
-def _times_into(matrix: sp.csr_array, x: np.ndarray, out: np.ndarray) -> None:
+def times_into(matrix: sp.csr_array, x: np.ndarray, out: np.ndarray) -> None:
     """``out += matrix @ x`` for a CSR matrix and C-contiguous float64 arrays of shapes (columns, k) and (rows, k)
     (``out`` may be a block of rows of a larger array): scipy's ``csr_matvecs``, called without the public
     operator's per-call checks (the passes make thousands of products on small layers, where those checks cost more
@@ -268,7 +273,7 @@ def _key_sums(keys: np.ndarray, group_mass: np.ndarray, values: np.ndarray, n_ke
     return out
 
 
-def _node_sums(indptr: np.ndarray, group_psi: np.ndarray, values: np.ndarray, aranges) -> np.ndarray:
+def node_sums(indptr: np.ndarray, group_psi: np.ndarray, values: np.ndarray, aranges) -> np.ndarray:
     """``out[n] = sum over the groups g of node n of group_psi[g] * values[g]`` (values: (groups, c), C-contiguous):
     the CSR kernel with each node's groups as its row (``indptr`` = the layer's ``group_start`` and its number of
     groups)."""
@@ -281,11 +286,12 @@ def _node_sums(indptr: np.ndarray, group_psi: np.ndarray, values: np.ndarray, ar
     return out
 
 
-def _index_dtype(size: int):
+def index_dtype(size: int):
+    """int32 for indices below 2^31, else int64 (the stored arrays' index type)."""
     return np.int32 if size < 2**31 else np.int64
 
 
-def _groups(node: np.ndarray, action: np.ndarray, memory: np.ndarray, n_nodes: int, n_actions: int):
+def group_edges(node: np.ndarray, action: np.ndarray, memory: np.ndarray, n_nodes: int, n_actions: int):
     """Sort edges by (node, action): ``order`` of the edges, the group of each sorted edge, and per group its node,
     key x * A + a and, per node, the position of its first group."""
     order = np.lexsort((action, node))
@@ -295,7 +301,7 @@ def _groups(node: np.ndarray, action: np.ndarray, memory: np.ndarray, n_nodes: i
     group = np.cumsum(new) - 1
     starts = np.flatnonzero(new)
     group_node = node[starts]
-    itype = _index_dtype(max(n_nodes, len(starts), int(memory.max(initial=0) + 1) * n_actions))
+    itype = index_dtype(max(n_nodes, len(starts), int(memory.max(initial=0) + 1) * n_actions))
     group_key = (memory[group_node].astype(np.int64) * n_actions + action[starts]).astype(itype)
     group_start = np.searchsorted(group_node, np.arange(n_nodes)).astype(itype)
     if np.any(np.bincount(group_node, minlength=n_nodes) == 0):  # every node has an action, hence a group
@@ -303,7 +309,7 @@ def _groups(node: np.ndarray, action: np.ndarray, memory: np.ndarray, n_nodes: i
     return order, group, starts, group_node.astype(itype), group_key, group_start
 
 
-def _log_projection(sizes: list[int], remaining: int, *, last: bool = False) -> float:
+def log_projection(sizes: list[int], remaining: int, *, last: bool = False) -> float:
     """log of the nodes the remaining layers are projected to add (``last``: log of the size of the last of them),
     from the last layers' growth (module docstring of :func:`compile_graph`), in logs (never overflows).
 
@@ -371,7 +377,7 @@ def _memory_budget(max_memory) -> int | None:
     return int(max_memory)
 
 
-def _format_bytes(size: float) -> str:
+def format_bytes(size: float) -> str:
     for unit, scale in (("GB", 2**30), ("MB", 2**20), ("KB", 2**10)):
         if size >= scale:
             return f"{size / scale:.3g} {unit}"
@@ -437,7 +443,7 @@ class SequenceGraph:
         self.fingerprint = fingerprint_
         self._node_sequences = node_sequences  # sequences through each last-layer node, all actions possible
         last = layers[-1]
-        self._all_sequences = _exact_sum(node_sequences[last.group_node], last.leaf_sequences)
+        self._all_sequences = exact_sum(node_sequences[last.group_node], last.leaf_sequences)
         self._n_keys = controller.n_memory * len(controller.actions)
         # derived, for the passes (:meth:`_passes`): 0, 1, ..., groups of the largest layer, per index dtype
         # and every group's key and the layers' slices of them (the groups of all layers in one array)
@@ -450,7 +456,7 @@ class SequenceGraph:
                     self._aranges[dtype] = np.arange(layer.n_groups + 1, dtype=dtype)
         ends = np.cumsum([0] + [layer.n_groups for layer in layers])
         self._spans = list(zip(ends[:-1].tolist(), ends[1:].tolist()))
-        key_type = _index_dtype(max(int(ends[-1]) + 1, self._n_keys))
+        key_type = index_dtype(max(int(ends[-1]) + 1, self._n_keys))
         self._keys = np.concatenate([layer.group_key for layer in layers]).astype(key_type)
         if len(self._aranges.get(np.dtype(key_type), ())) < ends[-1] + 1:
             self._aranges[np.dtype(key_type)] = np.arange(ends[-1] + 1, dtype=key_type)
@@ -506,9 +512,9 @@ class SequenceGraph:
         if gradient == "biased":
             last = self.layers[-1]
             entropy_gradient = entropy_gradient + self.controller.outside_action_score(
-                theta, _transpose_times(last.leaf_memory_entropy, last_mass))
+                theta, transpose_times(last.leaf_memory_entropy, last_mass))
             success_gradient = success_gradient + self.controller.outside_action_score(
-                theta, _transpose_times(last.leaf_memory_success, last_mass))
+                theta, transpose_times(last.leaf_memory_success, last_mass))
         return Evaluation(
             entropy_nats=entropy, success_probability=success, secret_probability=secret,
             entropy_gradient_nats=entropy_gradient, success_gradient=success_gradient,
@@ -544,16 +550,16 @@ class SequenceGraph:
         for layer, (lo, hi) in zip(layers, spans):
             np.multiply(layer.node_values(mass), p_all[lo:hi], out=m_all[lo:hi])
             if layer.transition is not None:
-                mass = _transpose_times(layer.transition, m_all[lo:hi])
+                mass = transpose_times(layer.transition, m_all[lo:hi])
         last, (lo, hi) = layers[-1], spans[-1]
         last_mass = m_all[lo:hi]
         leaf_tables = _key_sums(last.group_key, last_mass, last.leaf, K, aranges[last.group_key.dtype])  # (K, 4)
         entropy, success, secret, total = leaf_tables.sum(axis=0).tolist()
-        to_go = np.ascontiguousarray(_node_sums(indptrs[-1], p_all[lo:hi], last.leaf, aranges)[:, :2])
+        to_go = np.ascontiguousarray(node_sums(indptrs[-1], p_all[lo:hi], last.leaf, aranges)[:, :2])
         for t in range(len(layers) - 2, -1, -1):
             lo, hi = spans[t]
-            _times_into(layers[t].transition, to_go, s_all[lo:hi])  # S = Q V', (groups, 2)
-            to_go = _node_sums(indptrs[t], p_all[lo:hi], s_all[lo:hi], aranges)
+            times_into(layers[t].transition, to_go, s_all[lo:hi])  # S = Q V', (groups, 2)
+            to_go = node_sums(indptrs[t], p_all[lo:hi], s_all[lo:hi], aranges)
         tables = leaf_tables[:, :2] + _key_sums(self._keys[:inner], m_all[:inner], s_all, K, aranges[self._keys.dtype])
         return entropy, success, secret, total, (tables[:, 0].reshape(psi.shape), tables[:, 1].reshape(psi.shape)), \
             last_mass
@@ -567,10 +573,10 @@ class SequenceGraph:
         counts = np.ones(1)
         for layer in self.layers[:-1]:
             active = (flat[layer.group_key] > 0).astype(float)
-            counts = _count_children(layer, counts, active)
+            counts = count_children(layer, counts, active)
         last = self.layers[-1]
         active = flat[last.group_key] > 0
-        return _exact_sum(counts[last.group_node], last.leaf_sequences * active)
+        return exact_sum(counts[last.group_node], last.leaf_sequences * active)
 
     # ------------------------------------------------------------------------------------------------ files
 
@@ -588,14 +594,14 @@ class SequenceGraph:
         return path
 
 
-def _exact_sum(counts: np.ndarray, multiplicity: np.ndarray) -> int:
+def exact_sum(counts: np.ndarray, multiplicity: np.ndarray) -> int:
     """sum_i counts[i] * multiplicity[i] as an exact int (object arithmetic when floats could round)."""
     if counts.dtype != object and float(counts.max(initial=0)) * float(multiplicity.sum()) < _EXACT_FLOAT_COUNT:
         return int(round(float(np.dot(counts, multiplicity))))
     return int(sum(int(c) * int(k) for c, k in zip(counts.tolist(), multiplicity.tolist())))
 
 
-def _count_children(layer: GraphLayer, counts: np.ndarray, active: np.ndarray) -> np.ndarray:
+def count_children(layer: GraphLayer, counts: np.ndarray, active: np.ndarray) -> np.ndarray:
     """Sequences through each child: sum over the groups' edges (one edge per observation) of the parent's count,
     for active groups; exact (Python ints) once float64 could round."""
     matrix = layer.transition
@@ -660,15 +666,15 @@ def compile_graph(
         child_memory = ops.update[memory[parent], obs]
         key, first = merge_keys(child_memory, child)
         n = len(first)
-        order, group, starts, group_node, group_key, group_start = _groups(parent, action, memory, len(memory), A)
-        itype = _index_dtype(n)
+        order, group, starts, group_node, group_key, group_start = group_edges(parent, action, memory, len(memory), A)
+        itype = index_dtype(n)
         transition = sp.csr_array((q[order], key[order].astype(itype), np.append(starts, len(order)).astype(itype)),
                                   shape=(len(starts), n))
-        layer = GraphLayer(memory=memory.astype(_index_dtype(controller.n_memory)), group_node=group_node,
+        layer = GraphLayer(memory=memory.astype(index_dtype(controller.n_memory)), group_node=group_node,
                            group_key=group_key, group_start=group_start, transition=transition,
-                           edge_observation=obs[order].astype(_index_dtype(product.n_observations)))
+                           edge_observation=obs[order].astype(index_dtype(product.n_observations)))
         layers.append(layer)
-        counts = _count_children(layer, counts, np.ones(layer.n_groups))
+        counts = count_children(layer, counts, np.ones(layer.n_groups))
         belief_rows = take_rows(child, first) if sp.issparse(child) else child[first]
         memory = child_memory[first]
         sizes.append(n)
@@ -676,7 +682,7 @@ def compile_graph(
             progress(t + 1, n)
         if max_nodes is not None:
             built = sum(sizes)
-            ahead = _log_projection(sizes, ops.decisions - 2 - t) if n >= _PROJECT_FROM_LAYER else -math.inf
+            ahead = log_projection(sizes, ops.decisions - 2 - t) if n >= _PROJECT_FROM_LAYER else -math.inf
             log_total = math.log(built + math.exp(min(ahead, 700))) if ahead < 700 else ahead
             if built > max_nodes or log_total > math.log(max_nodes):
                 growth = sizes[-1] / max(sizes[-2], 1)
@@ -692,8 +698,8 @@ def compile_graph(
             per_node = graph_bytes / sum(sizes[1:])  # stored bytes per node built
             edges_per_node = len(parent) / max(len(sizes) > 1 and sizes[-2], 1)
             project = remaining > 0 and n >= _PROJECT_FROM_LAYER  # as for the nodes: once growth means something
-            log_ahead = _log_projection(sizes, remaining) if project else -math.inf
-            log_last = _log_projection(sizes, remaining, last=True) if project else math.log(n)
+            log_ahead = log_projection(sizes, remaining) if project else -math.inf
+            log_last = log_projection(sizes, remaining, last=True) if project else math.log(n)
             # the largest layer's construction: its children's beliefs, in the representation used
             if sp.issparse(child):
                 entries = child.nnz / max(len(parent), 1)
@@ -708,26 +714,26 @@ def compile_graph(
             if log_bytes > math.log(memory_budget):
                 raise EnumerationTooLarge(
                     f"the sequence graph at horizon {horizon} would need about "
-                    f"{_format_bytes(math.exp(min(log_bytes, 709)))} of memory (layer {t + 1} of "
-                    f"{ops.decisions - 1} has {n:,} nodes, {_format_bytes(per_node)} stored per node, "
+                    f"{format_bytes(math.exp(min(log_bytes, 709)))} of memory (layer {t + 1} of "
+                    f"{ops.decisions - 1} has {n:,} nodes, {format_bytes(per_node)} stored per node, "
                     f"{edges_per_node:.1f} edges of {row} per node to build), over the memory "
-                    f"budget of {_format_bytes(memory_budget)} (max_memory); use a smaller horizon or memory, the "
+                    f"budget of {format_bytes(memory_budget)} (max_memory); use a smaller horizon or memory, the "
                     f"sampled estimators, or raise max_memory (None lifts it)",
                     estimate=math.exp(min(log_bytes, 709)), budget=memory_budget)
-    layers.append(_leaf_layer(ops, belief_rows, memory, controller, A))
+    layers.append(leaf_layer(ops, belief_rows, memory, controller, A))
     return SequenceGraph(product, controller, horizon, layers, counts, fingerprint(product, controller, horizon))
 
 
-def _leaf_layer(ops: StepOperators, beliefs: np.ndarray, memory: np.ndarray, controller, A: int) -> GraphLayer:
+def leaf_layer(ops: StepOperators, beliefs: np.ndarray, memory: np.ndarray, controller, A: int) -> GraphLayer:
     """The last decision: per (node, action) group, the sums over o of the leaf values (Prop. 4)."""
     leaf = ops.leaf_edges(beliefs, memory)
-    order, group, starts, group_node, group_key, group_start = _groups(leaf["parent"], leaf["action"], memory,
+    order, group, starts, group_node, group_key, group_start = group_edges(leaf["parent"], leaf["action"], memory,
                                                                          len(memory), A)
     columns = np.column_stack([leaf["entropy"], leaf["final"], leaf["classes"][:, 0], leaf["total"]])[order]
     values = np.add.reduceat(columns, starts, axis=0)
     leaf_classes = np.add.reduceat(leaf["classes"][order], starts, axis=0)
     leaf_sequences = np.diff(np.append(starts, len(order))).astype(np.int64)
-    fields = dict(memory=memory.astype(_index_dtype(controller.n_memory)), group_node=group_node,
+    fields = dict(memory=memory.astype(index_dtype(controller.n_memory)), group_node=group_node,
                   group_key=group_key, group_start=group_start, leaf=values, leaf_sequences=leaf_sequences,
                   leaf_classes=leaf_classes)
     if ops.convention is TimeConvention.TRANSITION_LAST:  # the authors' biased estimator needs x_T per leaf

@@ -31,6 +31,7 @@ from exact.policy import SoftmaxController, last_observations_controller
 from exact.product import ProductPOMDP, build_product
 from exact.result import LN2, Evaluation, TimeConvention
 from exact.testing import check_gradient
+from exact.testing.oracles import joint_values, memory_after, sequence_joint
 from exact.testing.strategies import evaluation_cases
 
 OBSERVE_LAST, TRANSITION_LAST = TimeConvention.OBSERVE_LAST, TimeConvention.TRANSITION_LAST
@@ -58,84 +59,53 @@ def brute_force(
     ``biased``: add to each sequence's score the authors' spurious term -psi(.|x_T) in the row of the memory after
     the last observation (spec DIFF 8).
     """
-    observe_last = TimeConvention(convention) is OBSERVE_LAST
-    decisions = horizon + 1 if observe_last else horizon
-    delta = product.dense_transition()
-    emit = product.emission
     acts = [product.actions.index(name) for name in controller.actions]
     expo = np.exp(np.asarray(theta, dtype=float))
     psi = expo / expo.sum(axis=1, keepdims=True)
 
     def memory(observations: tuple) -> int:
-        x = controller.initial_memory
-        for o in observations:
-            x = int(controller.memory_update[x, o])
-        return x
+        return memory_after(controller, observations)
 
-    joint: dict = {}  # y -> [P(y), P(y, Z=1), P(y, Z=0), P(y, W=1)]
-
-    def walk(t: int, v: int, prob: float, observations: tuple, actions: tuple) -> None:
-        if t == decisions:
-            entry = joint.setdefault((observations, actions), [0.0, 0.0, 0.0, 0.0])
-            entry[0] += prob
-            entry[1 if product.secret[v] else 2] += prob
-            entry[3] += prob if product.final[v] else 0.0
-            return
+    def actions_after(observations: tuple) -> list:
         x = memory(observations)
-        for i, a in enumerate(acts):
-            for o in range(product.n_observations):
-                p = prob * psi[x, i] * emit[a, v, o]
-                if p == 0.0:
-                    continue
-                if observe_last and t == decisions - 1:
-                    walk(t + 1, v, p, observations + (o,), actions + (i,))
-                    continue
-                for v2 in range(product.n_states):
-                    if delta[a, v, v2] > 0.0:
-                        walk(t + 1, v2, p * delta[a, v, v2], observations + (o,), actions + (i,))
+        return [(i, a, psi[x, i]) for i, a in enumerate(acts)]
 
-    for v0 in range(product.n_states):
-        if product.initial[v0] > 0.0:
-            walk(0, v0, float(product.initial[v0]), (), ())
+    # y -> [P(y), P(y, Z=1), P(y, Z=0), P(y, W=1)], the one brute force (exact.testing.oracles)
+    joint = sequence_joint(product, horizon, actions_after, convention)
 
-    entropy = success = secret = total = 0.0
-    grad_h, grad_w = np.zeros(psi.shape), np.zeros(psi.shape)
-    for (observations, actions), (p_y, p_z, p_not_z, p_w) in joint.items():
-        score = np.zeros(psi.shape)  # sum_t grad log psi(a_t | x_t): 1[a = b] - psi(b | x) in row x
+    def score(observations: tuple, actions: tuple) -> np.ndarray:
+        out = np.zeros(psi.shape)  # sum_t grad log psi(a_t | x_t): 1[a = b] - psi(b | x) in row x
         for t, i in enumerate(actions):
             x = memory(observations[:t])
-            score[x] -= psi[x]
-            score[x, i] += 1.0
+            out[x] -= psi[x]
+            out[x, i] += 1.0
         if biased:
             x = memory(observations)
-            score[x] -= psi[x]
-        h_y = -plogp(p_z / p_y) - plogp(p_not_z / p_y)
-        entropy += p_y * h_y
-        success += p_w
-        secret += p_z
-        total += p_y
-        grad_h += p_y * h_y * score
-        grad_w += p_w * score
+            out[x] -= psi[x]
+        return out
+
+    v = joint_values(joint, score)
     return Evaluation(
-        entropy_nats=entropy, success_probability=success, secret_probability=secret, entropy_gradient_nats=grad_h,
-        success_gradient=grad_w, sequences=len(joint), total_probability=total, horizon=horizon,
+        entropy_nats=v["entropy_nats"], success_probability=v["success"], secret_probability=v["secret"],
+        entropy_gradient_nats=v["entropy_gradient_nats"] + np.zeros(psi.shape),
+        success_gradient=v["success_gradient"] + np.zeros(psi.shape), sequences=len(joint),
+        total_probability=v["total"], horizon=horizon,
         convention=TimeConvention(convention), engine="brute-force",
     )
 
 
 def leaf_count(product: ProductPOMDP, controller: SoftmaxController, horizon: int, convention: TimeConvention) -> int:
     """How many (path, actions, observations) leaves :func:`brute_force` visits (its cost); counted on supports."""
-    observe_last = convention is OBSERVE_LAST
-    decisions = horizon + 1 if observe_last else horizon
+    decisions = convention.decisions(horizon)
     acts = [product.actions.index(name) for name in controller.actions]
     branching = (product.emission[acts] > 0).sum(axis=2)  # (acts, N): observations per (action, state)
     moves = (product.dense_transition()[acts] > 0).astype(float)  # (acts, N, N)
     count = (product.initial > 0).astype(float)
     for t in range(decisions):
-        if observe_last and t == decisions - 1:
-            count = (branching * count).sum(axis=0)
-        else:
+        if convention.moves(t, decisions):
             count = np.einsum("av,avw->w", branching * count, moves)
+        else:
+            count = (branching * count).sum(axis=0)
     return int(count.sum())
 
 
@@ -461,7 +431,7 @@ def test_hidden_coin_two_decisions_observe_last(theta: np.ndarray) -> None:
 
 
 def test_hidden_coin_bits_and_objective() -> None:
-    """The same numbers in bits, and the objective H - alpha P (eq. 4) in bits and in nats, at theta = 0 (l = 1/2),
+    """The same numbers in bits, and the objective H - alpha P (eq. 3) in bits and in nats, at theta = 0 (l = 1/2),
     T = 0: H = (I1 + h(0.3)) / 2 nats, P = 0.3 (constant), dH/dtheta_look = (I1 - h(0.3)) / 4."""
     product, controller = coin_problem()
     got = evaluate(product.with_convention(OBSERVE_LAST), controller, np.zeros((1, 2)), 0, alpha=0.75, engine="tree")

@@ -11,7 +11,8 @@ from ..engines import evaluate
 from ..percall import beliefs_depend_on_theta
 from ..policy import TabularController
 from ..rational import DEFAULT_MAX_NODES as RATIONAL_MAX_NODES
-from ..rational import MAX_DIGITS, RationalEvaluation, check_digits, decimal_digits, evaluate_rational
+from ..rational import evaluate_rational
+from ..rational_results import MAX_DIGITS, RationalEvaluation, check_digits, decimal_digits
 from .common import (
     Settings, UsageError, add_problem_options, engine_options, evaluation_table, progress_bar, write_json,
 )
