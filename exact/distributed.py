@@ -57,8 +57,8 @@ from .estimators import SampleBatch, SampledEvaluation, Sampler, sample_streams
 from .graph import (DEFAULT_MAX_NODES, MEMORY_FRACTION, MERGE_TOLERANCE, GraphLayer, count_children, exact_sum,
                     format_bytes, group_edges, index_dtype, leaf_layer, log_projection, node_sums, times_into,
                     transpose_times, available_memory, fingerprint, merge_keys, structure_weights)
-from .operators import (StepOperators, as_rows, check_engine_arguments, format_log_size, normalise_rows, stack_rows,
-                        take_rows)
+from .operators import (StepOperators, as_rows, check_engine_arguments, controller_action_indices, format_log_size,
+                        normalise_rows, stack_rows, take_rows)
 from .policy import FiniteStateController
 from .product import ProductPOMDP
 from .result import Evaluation, TimeConvention
@@ -704,6 +704,7 @@ def compile_distributed_graph(
                                     or spill_after < 0):
         raise InvalidArgument(f"spill_after must be a number of bytes >= 0 or None; got {spill_after!r}")
     structure_weights(controller)  # a malformed action mask is refused here, not on a worker
+    controller_action_indices(product, controller)  # so is a controller on the states (beliefs depend on theta)
     shards = cluster.start(W, product, controller, horizon, None if spill_directory is None else str(spill_directory))
     graph = DistributedGraph(cluster, shards, product, controller, horizon, fingerprint(product, controller, horizon))
     try:

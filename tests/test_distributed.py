@@ -25,6 +25,7 @@ from exact.errors import EnumerationTooLarge, InvalidArgument
 from exact.estimators import SAMPLE_CHUNK, estimate
 from exact.examples import load_example
 from exact.graph import merge_keys
+from exact.policy import state_controller
 from exact.testing.strategies import evaluation_cases
 
 distributed = pytest.importorskip("exact.distributed")  # the module itself needs no Ray to import
@@ -173,6 +174,10 @@ def test_budgets_are_refused_up_front_per_worker(cluster):
         distributed.compile_distributed_graph(problem.product, controller, 14, cluster, workers=3, max_nodes=1000)
     with pytest.raises(InvalidArgument, match="workers must be a whole number >= 1"):
         distributed.compile_distributed_graph(problem.product, controller, 3, cluster, workers=0)
+    # a controller on the product's states makes beliefs depend on theta: refused before any worker builds
+    with pytest.raises(InvalidArgument, match="depend on theta"):
+        distributed.compile_distributed_graph(problem.product, state_controller(problem.product), 3, cluster,
+                                              workers=2)
 
 
 def test_sampled_estimates_are_byte_identical_for_any_number_of_workers(cluster):
