@@ -38,6 +38,7 @@ docs/distributed.md says why Ray (a measured comparison with Dask) and how to ru
 
 from __future__ import annotations
 
+import copy
 import math
 import os
 import resource
@@ -552,6 +553,17 @@ class DistributedGraph:
     @property
     def nodes(self) -> int:
         return sum(sum(layer) for layer in self.layer_nodes)
+
+    def with_controller(self, controller: FiniteStateController) -> "DistributedGraph":
+        """This graph (the same shards) for another controller of the same memory structure, as
+        :meth:`exact.graph.SequenceGraph.with_controller`: what the optimizers use to evaluate a rounded policy."""
+        if fingerprint(self.product, controller, self.horizon)["controller memory"] != \
+                self.fingerprint["controller memory"]:
+            raise InvalidArgument("the controller's memory structure (actions, memory update, initial memory, action "
+                                  "mask) is not the one this graph was compiled for")
+        twin = copy.copy(self)
+        twin.controller = controller
+        return twin
 
     @property
     def evaluation_bytes(self) -> int:

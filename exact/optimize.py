@@ -147,8 +147,8 @@ class ExactObjective:
                  graph: SequenceGraph | None = None, max_memory: int | str | None = "auto",
                  observer: str = DEFAULT_OBSERVER):
         if engine == "distributed":
-            raise InvalidArgument("the optimizers run on the single-process engines; for the distributed engine, "
-                                  "compile an exact.distributed.compile_distributed_graph and evaluate it")
+            raise InvalidArgument("the optimizers take the distributed engine as a compiled graph: pass "
+                                  "graph=exact.distributed.compile_distributed_graph(...) (engine as default)")
         choice(engine, "engine", SINGLE_PROCESS_ENGINES)
         if engine in ("merged", "tree") and beliefs_depend_on_theta(controller, observer):
             raise InvalidArgument(theta_dependent_message(engine, controller, observer))
@@ -157,7 +157,7 @@ class ExactObjective:
         self.objective = dict(alpha=alpha, entropy_unit=entropy_unit, gradient=gradient)
         self.graph: SequenceGraph | None = None
         self._max_sequences = max_sequences
-        if graph is not None:  # a graph compiled by the caller (e.g. one for all the solves of a front)
+        if graph is not None:  # a graph compiled by the caller (one for all the solves of a front; a distributed one)
             if engine != "merged":
                 raise InvalidArgument(f"a compiled graph is the merged engine; engine is {engine!r}")
             if graph.product is not product or graph.horizon != horizon:
@@ -204,9 +204,10 @@ class ExactObjective:
     def reached_memory(self) -> np.ndarray:
         """Boolean mask of the memory states in which the controller acts with positive probability at some
         decision: from the graph's nodes; for the tree engine, the memory states reachable through the memory
-        update within the horizon (an over-approximation)."""
+        update within the horizon (an over-approximation; also for a distributed graph, whose nodes live on the
+        workers)."""
         reached = np.zeros(self.controller.n_memory, dtype=bool)
-        if self.graph is not None:
+        if getattr(self.graph, "layers", None) is not None:
             for layer in self.graph.layers:
                 reached[layer.memory] = True
             return reached

@@ -180,6 +180,28 @@ def test_budgets_are_refused_up_front_per_worker(cluster):
                                               workers=2)
 
 
+def test_the_optimizers_run_on_a_distributed_graph(cluster):
+    """minimize_objective(graph=<distributed graph>): every iteration is only the sharded passes; the run equals
+    the single-process one (same iterates to rounding), and the rounded policy is evaluated on the same shards."""
+    from exact.optimize import StochasticOptimumWarning, minimize_objective
+
+    problem = load_example("uav-ground-robot")
+    controller = problem.controller()
+    graph = distributed.compile_distributed_graph(problem.product, controller, 4, cluster, workers=2)
+    try:
+        got = minimize_objective(problem.product, controller, 4, graph=graph, options={"maxiter": 8})
+        with pytest.warns(StochasticOptimumWarning):  # 8 iterations: not saturated
+            rounded = graph.with_controller(got.deterministic_policy()).evaluate(np.zeros(0))
+    finally:
+        graph.close()
+    want = minimize_objective(problem.product, controller, 4, options={"maxiter": 8})
+    assert got.nfev == want.nfev and abs(got.fun - want.fun) < 1e-10
+    assert np.max(np.abs(got.x - want.x)) < 1e-6
+    with pytest.warns(StochasticOptimumWarning):
+        single = compile_graph(problem.product, controller, 4).with_controller(want.deterministic_policy())
+    assert abs(rounded.objective - single.evaluate(np.zeros(0)).objective) < 1e-12
+
+
 def test_sampled_estimates_are_byte_identical_for_any_number_of_workers(cluster):
     problem = load_example("uav-ground-robot")
     controller = problem.controller()
@@ -269,4 +291,4 @@ def test_command_line_misuse_is_refused_by_name(capsys):
     assert main(["evaluate", "--engine", "distributed", "--horizon", "2"]) == 2
     assert "needs one of --workers N (a local cluster) or --address HOST:PORT" in capsys.readouterr().err
     assert main(["optimize", "--engine", "distributed", "--horizon", "2"]) == 2  # not the tree engine in its place
-    assert "the optimizers run on the single-process engines" in capsys.readouterr().err
+    assert "the optimizers take the distributed engine as a compiled graph" in capsys.readouterr().err
