@@ -55,9 +55,9 @@ import scipy.sparse as sp
 
 from .errors import EnumerationTooLarge, ExactError, InvalidArgument
 from .estimators import SampleBatch, SampledEvaluation, Sampler, sample_streams
-from .graph import (DEFAULT_MAX_NODES, MEMORY_FRACTION, MERGE_TOLERANCE, GraphLayer, count_children, exact_sum,
-                    format_bytes, group_edges, index_dtype, leaf_layer, log_projection, node_sums, times_into,
-                    transpose_times, available_memory, fingerprint, merge_keys, structure_weights)
+from .graph import (DEFAULT_MAX_NODES, MEMORY_FRACTION, MERGE_TOLERANCE, GraphLayer, available_memory, count_children,
+                    exact_sum, fingerprint, format_bytes, group_edges, index_dtype, leaf_layer, log_projection,
+                    log_total_nodes, merge_keys, node_sums, structure_weights, times_into, transpose_times)
 from .operators import (StepOperators, as_rows, check_engine_arguments, controller_action_indices, format_log_size,
                         normalise_rows, stack_rows, take_rows)
 from .policy import FiniteStateController
@@ -786,10 +786,8 @@ def _check_budgets(graph: DistributedGraph, sizes: list[int], budgets: list, max
     n = sizes[-1]
     remaining = graph.decisions - 2 - t
     if max_nodes is not None:
-        built = sum(sizes)
-        ahead = log_projection(sizes, remaining) if n >= 1000 else -math.inf
-        log_total = math.log(built + math.exp(min(ahead, 700))) if ahead < 700 else ahead
-        if built > max_nodes or log_total > math.log(max_nodes):
+        log_total = log_total_nodes(sizes, remaining)
+        if sum(sizes) > max_nodes or log_total > math.log(max_nodes):
             raise EnumerationTooLarge(
                 f"the sequence graph at horizon {graph.horizon} would have about {format_log_size(log_total)} nodes "
                 f"(layer {report.layer} of {graph.decisions - 1} has {n:,} over {graph.workers} workers, growing "

@@ -309,6 +309,15 @@ def group_edges(node: np.ndarray, action: np.ndarray, memory: np.ndarray, n_node
     return order, group, starts, group_node.astype(itype), group_key, group_start
 
 
+def log_total_nodes(sizes: list[int], remaining: int) -> float:
+    """log of the nodes built so far (``sizes``, one per layer) plus the nodes the ``remaining`` layers are projected
+    to add (:func:`log_projection`, once the last layer has :data:`_PROJECT_FROM_LAYER` nodes): the quantity every
+    node budget (single-process, distributed, per-call) is checked against."""
+    built = sum(sizes)
+    ahead = log_projection(sizes, remaining) if sizes[-1] >= _PROJECT_FROM_LAYER else -math.inf
+    return math.log(built + math.exp(min(ahead, 700))) if ahead < 700 else ahead
+
+
 def log_projection(sizes: list[int], remaining: int, *, last: bool = False) -> float:
     """log of the nodes the remaining layers are projected to add (``last``: log of the size of the last of them),
     from the last layers' growth (module docstring of :func:`compile_graph`), in logs (never overflows).
@@ -681,10 +690,8 @@ def compile_graph(
         if progress is not None:
             progress(t + 1, n)
         if max_nodes is not None:
-            built = sum(sizes)
-            ahead = log_projection(sizes, ops.decisions - 2 - t) if n >= _PROJECT_FROM_LAYER else -math.inf
-            log_total = math.log(built + math.exp(min(ahead, 700))) if ahead < 700 else ahead
-            if built > max_nodes or log_total > math.log(max_nodes):
+            log_total = log_total_nodes(sizes, ops.decisions - 2 - t)
+            if sum(sizes) > max_nodes or log_total > math.log(max_nodes):
                 growth = sizes[-1] / max(sizes[-2], 1)
                 raise EnumerationTooLarge(
                     f"the sequence graph at horizon {horizon} would have about {format_log_size(log_total)} nodes "
@@ -779,4 +786,4 @@ def load_graph(path: str | Path, product: ProductPOMDP, controller: FiniteStateC
 
 
 __all__ = ["DEFAULT_MAX_NODES", "GRAPH_FORMAT", "GraphLayer", "MERGE_TOLERANCE", "SequenceGraph", "compile_graph",
-           "fingerprint", "load_graph", "merge_keys", "structure_weights"]
+           "fingerprint", "load_graph", "log_total_nodes", "merge_keys", "structure_weights"]

@@ -40,7 +40,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .errors import EnumerationTooLarge, InvalidArgument, InvalidModel
-from .graph import DEFAULT_MAX_NODES, log_projection, merge_keys
+from .graph import DEFAULT_MAX_NODES, log_total_nodes, merge_keys
 from .operators import categorical_entropy_nats, check_engine_arguments, format_log_size
 from .policy import controller_reads
 from .product import ProductPOMDP
@@ -179,10 +179,8 @@ class _Passes:
     def check_budget(self, sizes: list[int], t: int) -> None:
         if self.max_nodes is None:
             return
-        built = sum(sizes)
-        ahead = log_projection(sizes, self.decisions - 2 - t) if sizes[-1] >= 1000 else -math.inf
-        log_total = math.log(built + math.exp(min(ahead, 700))) if ahead < 700 else ahead
-        if built > self.max_nodes or log_total > math.log(self.max_nodes):
+        log_total = log_total_nodes(sizes, self.decisions - 2 - t)
+        if sum(sizes) > self.max_nodes or log_total > math.log(self.max_nodes):
             raise EnumerationTooLarge(
                 f"the per-call engine at horizon {self.decisions} decisions would build about "
                 f"{format_log_size(log_total)} nodes (layer {t + 1} has {sizes[-1]:,}), over the budget of "
