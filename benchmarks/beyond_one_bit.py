@@ -44,7 +44,7 @@ from exact.enumeration import DEFAULT_MAX_SEQUENCES, estimate_sequences
 from exact.errors import EnumerationTooLarge
 from exact.graph import compile_graph
 from exact.model import LabeledPOMDP
-from exact.percall import _Passes
+from exact.percall import PerCallPasses
 from exact.policy import last_observations_controller, state_controller
 from exact.product import build_product
 
@@ -88,7 +88,7 @@ def sensing_model(seed: int = 16):
 
 def per_call_layers(product, controller, theta, horizon, observer) -> list[int]:
     """The nodes of each layer the merged per-call engine builds at theta."""
-    passes = _Passes(product, controller, horizon, observer, True, None)
+    passes = PerCallPasses(product, controller, horizon, observer, True, None)
     layers, _, _ = passes.forward(controller.action_probabilities(theta))
     return [len(layer["beliefs"]) for layer in layers]
 

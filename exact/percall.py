@@ -81,7 +81,7 @@ def _action_indices(product: ProductPOMDP, controller) -> np.ndarray:
     return np.array([product.actions.index(a) for a in controller.actions], dtype=np.intp)
 
 
-class _Passes:
+class PerCallPasses:
     """The operators of one (product, controller, horizon, observer) and the forward and reverse passes."""
 
     def __init__(self, product: ProductPOMDP, controller, horizon: int, observer: str, merge: bool,
@@ -253,7 +253,7 @@ def evaluate_per_call(
     if max_nodes is not None:
         whole_number(max_nodes, "max_nodes", least=1)
     theta = parameter_array(theta)
-    passes = _Passes(product, controller, horizon, observer, bool(merge), max_nodes)
+    passes = PerCallPasses(product, controller, horizon, observer, bool(merge), max_nodes)
     psi = controller.action_probabilities(theta)
     layers, reads, counts = passes.forward(psi)
     last = layers[-1]
@@ -292,7 +292,7 @@ def sequence_terms(product: ProductPOMDP, controller, theta: np.ndarray, horizon
     ``entropy_gradient`` grad H(C | y_k) and ``success_gradient`` grad P(W_T = 1 | y_k) (the terms through the
     posterior). So grad_theta [P(y) H(C|y)] / P(y) = H(C|y_k) s_k + grad H(C|y_k), whose mean over y_k ~ P_theta is
     grad H(C | Y)."""
-    passes = _Passes(product, controller, int(horizon), check_observer(observer), False, None)
+    passes = PerCallPasses(product, controller, int(horizon), check_observer(observer), False, None)
     psi = controller.action_probabilities(theta)
     observations, actions = np.asarray(observations, dtype=np.intp), np.asarray(actions, dtype=np.intp)
     M, D = observations.shape
