@@ -55,11 +55,11 @@ import scipy.sparse as sp
 
 from .errors import EnumerationTooLarge, ExactError, InvalidArgument
 from .estimators import SampleBatch, SampledEvaluation, Sampler, sample_streams
-from .graph import (DEFAULT_MAX_NODES, MEMORY_FRACTION, MERGE_TOLERANCE, GraphLayer, available_memory, count_children,
-                    exact_sum, fingerprint, format_bytes, group_edges, index_dtype, leaf_layer, log_projection,
-                    log_total_nodes, merge_keys, node_sums, structure_weights, times_into, transpose_times)
-from .operators import (StepOperators, as_rows, check_engine_arguments, controller_action_indices, format_log_size,
-                        normalise_rows, stack_rows, take_rows)
+from .graph import (DEFAULT_MAX_NODES, MEMORY_FRACTION, MERGE_TOLERANCE, GraphLayer, available_memory,
+                    check_node_budget, count_children, exact_sum, fingerprint, format_bytes, group_edges, index_dtype,
+                    leaf_layer, log_projection, merge_keys, node_sums, structure_weights, times_into, transpose_times)
+from .operators import (StepOperators, as_rows, check_engine_arguments, controller_action_indices, normalise_rows,
+                        stack_rows, take_rows)
 from .policy import FiniteStateController
 from .product import ProductPOMDP
 from .result import Evaluation, TimeConvention
@@ -785,15 +785,8 @@ def _check_budgets(graph: DistributedGraph, sizes: list[int], budgets: list, max
     t = report.layer - 1
     n = sizes[-1]
     remaining = graph.decisions - 2 - t
-    if max_nodes is not None:
-        log_total = log_total_nodes(sizes, remaining)
-        if sum(sizes) > max_nodes or log_total > math.log(max_nodes):
-            raise EnumerationTooLarge(
-                f"the sequence graph at horizon {graph.horizon} would have about {format_log_size(log_total)} nodes "
-                f"(layer {report.layer} of {graph.decisions - 1} has {n:,} over {graph.workers} workers, growing "
-                f"{n / max(sizes[-2], 1):.2f}x per step), over the budget of {max_nodes:,} (max_nodes); use a "
-                f"smaller horizon or memory, more workers' budget, or raise max_nodes (None lifts it)",
-                estimate=math.exp(min(log_total, 709)), budget=max_nodes)
+    check_node_budget(sizes, remaining, max_nodes, horizon=graph.horizon, layers=graph.decisions - 1,
+                      where=f" over {graph.workers} workers", advice="more workers' budget")
     known = [budget for budget in budgets if budget is not None]
     if not known or remaining <= 0:
         return

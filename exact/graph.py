@@ -318,6 +318,24 @@ def log_total_nodes(sizes: list[int], remaining: int) -> float:
     return math.log(built + math.exp(min(ahead, 700))) if ahead < 700 else ahead
 
 
+def check_node_budget(sizes: list[int], remaining: int, max_nodes: int | None, *, horizon: int, layers: int,
+                      where: str = "", advice: str = "the sampled estimators") -> None:
+    """Refuse (:class:`~exact.errors.EnumerationTooLarge`) once the nodes built (``sizes``, one per layer) or
+    projected over the ``remaining`` layers (:func:`log_total_nodes`) exceed ``max_nodes`` (None: no budget);
+    ``where`` qualifies the last layer's size (e.g. " over 2 workers"), ``advice`` is the way out besides a smaller
+    horizon or memory."""
+    if max_nodes is None:
+        return
+    log_total = log_total_nodes(sizes, remaining)
+    if sum(sizes) > max_nodes or log_total > math.log(max_nodes):
+        raise EnumerationTooLarge(
+            f"the sequence graph at horizon {horizon} would have about {format_log_size(log_total)} nodes "
+            f"(layer {len(sizes) - 1} of {layers} has {sizes[-1]:,}{where}, growing "
+            f"{sizes[-1] / max(sizes[-2], 1):.2f}x per step), over the budget of {max_nodes:,} (max_nodes); use a "
+            f"smaller horizon or memory, {advice}, or raise max_nodes (None lifts it)",
+            estimate=math.exp(min(log_total, 709)), budget=max_nodes)
+
+
 def log_projection(sizes: list[int], remaining: int, *, last: bool = False) -> float:
     """log of the nodes the remaining layers are projected to add (``last``: log of the size of the last of them),
     from the last layers' growth (module docstring of :func:`compile_graph`), in logs (never overflows).
@@ -689,16 +707,7 @@ def compile_graph(
         sizes.append(n)
         if progress is not None:
             progress(t + 1, n)
-        if max_nodes is not None:
-            log_total = log_total_nodes(sizes, ops.decisions - 2 - t)
-            if sum(sizes) > max_nodes or log_total > math.log(max_nodes):
-                growth = sizes[-1] / max(sizes[-2], 1)
-                raise EnumerationTooLarge(
-                    f"the sequence graph at horizon {horizon} would have about {format_log_size(log_total)} nodes "
-                    f"(layer {t + 1} of {ops.decisions - 1} has {n:,}, growing {growth:.2f}x per step), over the "
-                    f"budget of {max_nodes:,} (max_nodes); use a smaller horizon or memory, the sampled estimators, "
-                    f"or raise max_nodes (None lifts it)",
-                    estimate=math.exp(min(log_total, 709)), budget=max_nodes)
+        check_node_budget(sizes, ops.decisions - 2 - t, max_nodes, horizon=horizon, layers=ops.decisions - 1)
         if memory_budget is not None:
             graph_bytes += sum(a.nbytes for a in layer.arrays().values())
             remaining = ops.decisions - 2 - t
@@ -786,4 +795,4 @@ def load_graph(path: str | Path, product: ProductPOMDP, controller: FiniteStateC
 
 
 __all__ = ["DEFAULT_MAX_NODES", "GRAPH_FORMAT", "GraphLayer", "MERGE_TOLERANCE", "SequenceGraph", "compile_graph",
-           "fingerprint", "load_graph", "log_total_nodes", "merge_keys", "structure_weights"]
+           "check_node_budget", "fingerprint", "load_graph", "log_total_nodes", "merge_keys", "structure_weights"]
