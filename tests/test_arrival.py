@@ -1,12 +1,14 @@
 """The lookahead construction (:mod:`exact.formats.arrival`) against a second algorithm: a brute force that walks the
 *arrival* POMDP itself (s' ~ T(.|s,a), then o ~ O(.|s',a), seen before the next action; Storm's initial observation
-seen before the first), with the last-observation controller's masked softmax computed here. H, P and both gradients
-of the engine on the converted problem must equal it, on random models (hypothesis)."""
+seen before the first), with the last-observation controller's masked softmax computed here; its paths are grouped
+and reduced to H, P and the gradients by the brute force's own functions (exact.testing.oracles). H, P and both
+gradients of the engine on the converted problem must equal it, on random models (hypothesis)."""
 
 from __future__ import annotations
 
-import math
+from collections import defaultdict
 from fractions import Fraction
+from functools import partial
 
 import numpy as np
 import pytest
@@ -16,7 +18,8 @@ from hypothesis import strategies as st
 from exact import evaluate
 from exact.errors import InvalidModel
 from exact.formats.arrival import ArrivalPOMDP, arrival_problem
-from exact.testing.oracles import joint_values
+from exact.result import Evaluation
+from exact.testing.oracles import evaluation_of, masses_by_sequence, softmax_score
 from exact.testing.strategies import parameters
 
 
@@ -57,50 +60,39 @@ def arrival_cases(draw):
     return arrival, draw(st.integers(1, 3))
 
 
-def brute_force(arrival: ArrivalPOMDP, controller, theta: np.ndarray, horizon: int):
-    """(H nats, P(F g by T), grad H, grad P) by walking the arrival POMDP; Z = "h seen by T"."""
+def brute_force(arrival: ArrivalPOMDP, controller, theta: np.ndarray, horizon: int) -> Evaluation:
+    """The arrival POMDP's own paths (its step, s' ~ T(.|s, a) then o ~ O(.|s', a), is not the product's, so the walk
+    is here), summed and reduced by the brute force's grouping (:func:`exact.testing.oracles.masses_by_sequence`,
+    :func:`~exact.testing.oracles.evaluation_of`); psi is the last-observation controller's masked softmax computed
+    here by hand, Z = "h seen by T" (class 0 when true), W = "g seen by T"."""
     names = controller.memory_names
+    psi = np.zeros(theta.shape)
+    for x, seen in enumerate(names):  # memory () before any observation, (o,) after o
+        acts = [i for i, a in enumerate(arrival.actions)
+                if not seen or arrival.available is None or a in arrival.available[seen[-1]]]
+        z = np.exp(theta[x, acts])
+        psi[x, acts] = z / z.sum()
+    paths: dict = defaultdict(float)  # (y, visits, class of Z, W) -> P
 
-    def policy(seen):
-        last = seen[-1] if seen else None
-        x = names.index((last,) if last is not None else ())
-        acts = [a for a in arrival.actions
-                if last is None or arrival.available is None or a in arrival.available[last]]
-        z = {a: math.exp(theta[x, arrival.actions.index(a)]) for a in acts}
-        total = sum(z.values())
-        return x, {a: v / total for a, v in z.items()}
-
-    joint: dict = {}
-
-    def walk(t, s, prob, seen, acts, g, h):
+    def walk(t, s, prob, seen, acts, visits, g, h):
         g, h = g or "g" in arrival.labels[s], h or "h" in arrival.labels[s]
         if t == horizon:
-            entry = joint.setdefault((seen, acts), [0.0, 0.0, 0.0, 0.0])  # P(y), P(y, Z), P(y, not Z), P(y, W)
-            entry[0] += prob
-            entry[1 if h else 2] += prob
-            entry[3] += prob * g
+            paths[((seen, acts), visits, 0 if h else 1, g)] += prob
             return
-        _, probs = policy(seen)
-        for a, pa in probs.items():
+        x = names.index(seen[-1:])
+        for i, a in enumerate(arrival.actions):
+            if psi[x, i] == 0:
+                continue
             for s2, p in arrival.transition[a][s].items():
                 for o, q in arrival.observation[a][s2].items():
-                    walk(t + 1, s2, prob * pa * float(p * q), seen + (o,), acts + (a,), g, h)
+                    walk(t + 1, s2, prob * psi[x, i] * float(p * q), seen + (o,), acts + (a,), visits + ((x, i),),
+                         g, h)
 
     start = (arrival.initial_observation,) if arrival.initial_observation else ()
     for s, p in arrival.initial.items():
-        walk(0, s, float(p), start, (), False, False)
-
-    def score(seen, acts):
-        out = np.zeros(theta.shape)
-        for t, a in enumerate(acts):
-            x, probs = policy(seen[:len(start) + t])
-            for b, pb in probs.items():
-                out[x, arrival.actions.index(b)] -= pb
-            out[x, arrival.actions.index(a)] += 1.0
-        return out
-
-    v = joint_values(joint, score)
-    return v["entropy_nats"], v["success"], v["entropy_gradient_nats"], v["success_gradient"]
+        walk(0, s, float(p), start, (), (), False, False)
+    masses = masses_by_sequence(paths, classes=2, shape=psi.shape)
+    return evaluation_of(masses, partial(softmax_score, psi), horizon=horizon, convention="transition-last")
 
 
 @settings(max_examples=80)
@@ -110,13 +102,13 @@ def test_converted_problem_equals_the_arrival_pomdp(case, data) -> None:
     problem = arrival_problem(arrival, name="random", task="F g", secret="F h")
     controller = problem.controller(1)
     theta = data.draw(parameters(controller))
-    h, p, gh, gw = brute_force(arrival, controller, theta, horizon)
+    want = brute_force(arrival, controller, theta, horizon)
     ev = evaluate(problem.product, controller, theta, horizon, convention=problem.convention, engine="tree")
     tol = dict(rtol=0, atol=1e-12)
-    np.testing.assert_allclose(ev.entropy_nats, h, **tol)
-    np.testing.assert_allclose(ev.success_probability, p, **tol)
-    np.testing.assert_allclose(ev.entropy_gradient_nats, gh, **tol)
-    np.testing.assert_allclose(ev.success_gradient, gw, **tol)
+    np.testing.assert_allclose(ev.entropy_nats, want.entropy_nats, **tol)
+    np.testing.assert_allclose(ev.success_probability, want.success_probability, **tol)
+    np.testing.assert_allclose(ev.entropy_gradient_nats, want.entropy_gradient_nats, **tol)
+    np.testing.assert_allclose(ev.success_gradient, want.success_gradient, **tol)
     n_pieces = {s: 1 + sum(len({o for s2 in arrival.transition[a].get(s, {}) for o in arrival.observation[a][s2]})
                            - 1 for a in arrival.actions if s in arrival.transition[a]) for s in arrival.states}
     assert problem.model.n_states <= sum(n_pieces.values())  # the size bound of the module docstring

@@ -1,16 +1,16 @@
 """Per-observation action availability: :func:`exact.policy.availability_mask`, the masked softmax, and the engines.
 
-Where each expected number comes from: a brute force written here that walks every state path and, at each step,
-only the actions available after the last observation (the rule derived by hand for the last-K controller: K = 1
-reads ``available[last observation]``, every action before the first observation; K = 0 intersects the sets of all
-observations), with psi = exp(theta) / sum over the available actions; it sums H, P and the score function per
-sequence. The engines must equal it on random models with random availability patterns.
+Where each expected number comes from: the brute force over state paths (:mod:`exact.testing.oracles`) run with a
+psi derived here, which puts mass only on the actions available after the last observation (the rule derived by
+hand for the last-K controller: K = 1 reads ``available[last observation]``, every action before the first
+observation; K = 0 intersects the sets of all observations), psi = exp(theta) / sum over the available actions,
+and the softmax score by hand; it sums H, P and the score function over the paths. The engines must equal it on random models with random availability patterns.
 """
 
 from __future__ import annotations
 
-import math
 from fractions import Fraction
+from functools import partial
 
 import numpy as np
 import pytest
@@ -22,8 +22,8 @@ from exact.errors import InvalidModel, InvalidModelFile
 from exact.io import parse_model, problem_from_dict, problem_to_dict
 from exact.policy import TabularController, availability_mask, last_observations_controller
 from exact.product import ProductPOMDP
-from exact.result import TimeConvention
-from exact.testing.oracles import joint_values, memory_after, sequence_joint
+from exact.result import Evaluation, TimeConvention
+from exact.testing.oracles import evaluation_of, sequence_masses, softmax_score
 from exact.testing.strategies import parameters, product_pomdps
 
 
@@ -42,29 +42,18 @@ def available_actions(product: ProductPOMDP, available: dict, memory: int, obser
     return [product.actions.index(a) for a in available.get(last, product.actions)]
 
 
-def brute_force(product, available, memory, theta, horizon, convention):
-    """(H in nats, P(W=1), grad H, grad P, sequences) over the available actions only."""
-    controller_rows = last_observations_controller(product.observations, product.actions, memory)
-
-    def psi(observations):
-        acts = available_actions(product, available, memory, observations)
-        x = memory_after(controller_rows, observations)
-        z = np.array([math.exp(theta[x, a]) for a in acts])
-        return x, dict(zip(acts, z / z.sum()))
-
-    joint = sequence_joint(product, horizon, lambda y: [(a, a, p) for a, p in psi(y)[1].items()], convention)
-
-    def score(observations, actions):
-        out = np.zeros(theta.shape)
-        for t, a in enumerate(actions):
-            x, probs = psi(observations[:t])
-            for b, pb in probs.items():
-                out[x, b] -= pb
-            out[x, a] += 1.0
-        return out
-
-    v = joint_values(joint, score)
-    return v["entropy_nats"], v["success"], v["entropy_gradient_nats"], v["success_gradient"], len(joint)
+def brute_force(product, available, memory, theta, horizon) -> Evaluation:
+    """The one brute force over state paths (:mod:`exact.testing.oracles`) with psi = exp(theta) / sum over the
+    actions the hand-derived rule allows (the memory of the last-K controller without availability names the last K
+    observations, which is all the rule reads), and the softmax score by hand."""
+    memory_only = last_observations_controller(product.observations, product.actions, memory)
+    psi = np.zeros(theta.shape)
+    for x, seen in enumerate(memory_only.memory_names):
+        acts = available_actions(product, available, memory, tuple(product.observations.index(o) for o in seen))
+        z = np.exp(theta[x, acts])
+        psi[x, acts] = z / z.sum()
+    masses = sequence_masses(product, memory_only, psi, horizon)
+    return evaluation_of(masses, partial(softmax_score, psi), horizon=horizon, convention=product.convention)
 
 
 @st.composite
@@ -94,15 +83,15 @@ def test_engines_equal_a_brute_force_over_the_available_actions(case, data) -> N
         assert not available_actions(product, available, 0, ())
         return
     theta = data.draw(parameters(controller))
-    h, p, gh, gw, count = brute_force(product, available, memory, theta, horizon, convention)
+    want = brute_force(product, available, memory, theta, horizon)
     for engine in ("tree", "merged"):
         got = evaluate(product, controller, theta, horizon, engine=engine, convention=convention)
         tol = dict(rtol=0.0, atol=1e-12)
-        np.testing.assert_allclose(got.entropy_nats, h, **tol)
-        np.testing.assert_allclose(got.success_probability, p, **tol)
-        np.testing.assert_allclose(got.entropy_gradient_nats, gh, **tol)
-        np.testing.assert_allclose(got.success_gradient, gw, **tol)
-        assert got.sequences == count
+        np.testing.assert_allclose(got.entropy_nats, want.entropy_nats, **tol)
+        np.testing.assert_allclose(got.success_probability, want.success_probability, **tol)
+        np.testing.assert_allclose(got.entropy_gradient_nats, want.entropy_gradient_nats, **tol)
+        np.testing.assert_allclose(got.success_gradient, want.success_gradient, **tol)
+        assert got.sequences == want.sequences
         assert np.all(got.entropy_gradient_nats[~controller.action_mask] == 0.0)
 
 

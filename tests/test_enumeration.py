@@ -3,9 +3,11 @@
 
 Where each expected number comes from:
 
-- a brute-force oracle written here (:func:`brute_force`): it walks every state path v_0..v_T with every action and
-  observation sequence, multiplies mu_0, psi, E and Delta entry by entry (no observable operators, no matrix
-  products), groups the paths by y = (observations, actions), and sums the score function explicitly per sequence;
+- the brute-force oracle over state paths (:func:`exact.testing.oracles.sequence_masses`, through :func:`brute_force`
+  here): it walks every state path v_0..v_T with every action and observation sequence, multiplies mu_0 and the
+  closed-loop steps psi E Delta entry by entry (no observable operators, no matrix products), groups the paths by
+  y = (observations, actions), and sums the score function explicitly; psi and its score are the softmax computed
+  here by hand;
 - central finite differences of the engine's own values (:func:`exact.testing.check_gradient`);
 - a hidden-coin model whose values are derived by hand in the docstrings of its tests.
 """
@@ -14,7 +16,8 @@ from __future__ import annotations
 
 import math
 from collections import Counter
-from functools import lru_cache
+from dataclasses import replace
+from functools import lru_cache, partial
 
 import numpy as np
 import pytest
@@ -31,7 +34,7 @@ from exact.policy import SoftmaxController, last_observations_controller
 from exact.product import ProductPOMDP, build_product
 from exact.result import LN2, Evaluation, TimeConvention
 from exact.testing import check_gradient
-from exact.testing.oracles import joint_values, memory_after, sequence_joint
+from exact.testing.oracles import evaluation_of, memory_after, sequence_masses, softmax_score
 from exact.testing.strategies import evaluation_cases
 
 OBSERVE_LAST, TRANSITION_LAST = TimeConvention.OBSERVE_LAST, TimeConvention.TRANSITION_LAST
@@ -50,48 +53,27 @@ def brute_force(
     product: ProductPOMDP, controller: SoftmaxController, theta: np.ndarray, horizon: int, convention: TimeConvention,
     *, biased: bool = False,
 ) -> Evaluation:
-    """Enumerate every (v_0..v_T, a_0.., o_0..) of positive probability and sum over them (module docstring); the
-    values in an :class:`Evaluation` (``engine="brute-force"``).
+    """The one brute force over state paths (:mod:`exact.testing.oracles`) under ``convention``, with the softmax
+    psi and its score function computed here by hand (not by the controller), as an :class:`Evaluation`.
 
-    observe-last: T + 1 decisions; step t < T emits o_t from v_t under a_t and moves, the last step emits o_T from
-    v_T and does not move. transition-last: T decisions, each emits and moves. W and Z are read on v_T. The action
-    at step t is drawn with the memory x_t of o_0..o_{t-1}, starting from the controller's initial memory.
-    ``biased``: add to each sequence's score the authors' spurious term -psi(.|x_T) in the row of the memory after
-    the last observation (spec DIFF 8).
+    ``biased``: add to each sequence's score the authors' spurious term -psi(.|x_T) in the row of the memory x_T
+    after the last observation (spec DIFF 8): grad H gains sum_y [-sum_c P(y, c) log P(c | y)] (-psi(.|x_T)) and
+    grad P gains sum_y P(y, W) (-psi(.|x_T)), from the oracle's per-sequence sums.
     """
-    acts = [product.actions.index(name) for name in controller.actions]
     expo = np.exp(np.asarray(theta, dtype=float))
     psi = expo / expo.sum(axis=1, keepdims=True)
-
-    def memory(observations: tuple) -> int:
-        return memory_after(controller, observations)
-
-    def actions_after(observations: tuple) -> list:
-        x = memory(observations)
-        return [(i, a, psi[x, i]) for i, a in enumerate(acts)]
-
-    # y -> [P(y), P(y, Z=1), P(y, Z=0), P(y, W=1)], the one brute force (exact.testing.oracles)
-    joint = sequence_joint(product, horizon, actions_after, convention)
-
-    def score(observations: tuple, actions: tuple) -> np.ndarray:
-        out = np.zeros(psi.shape)  # sum_t grad log psi(a_t | x_t): 1[a = b] - psi(b | x) in row x
-        for t, i in enumerate(actions):
-            x = memory(observations[:t])
-            out[x] -= psi[x]
-            out[x, i] += 1.0
-        if biased:
-            x = memory(observations)
-            out[x] -= psi[x]
-        return out
-
-    v = joint_values(joint, score)
-    return Evaluation(
-        entropy_nats=v["entropy_nats"], success_probability=v["success"], secret_probability=v["secret"],
-        entropy_gradient_nats=v["entropy_gradient_nats"] + np.zeros(psi.shape),
-        success_gradient=v["success_gradient"] + np.zeros(psi.shape), sequences=len(joint),
-        total_probability=v["total"], horizon=horizon,
-        convention=TimeConvention(convention), engine="brute-force",
-    )
+    product = product.with_convention(convention)
+    masses = sequence_masses(product, controller, psi, horizon)
+    want = evaluation_of(masses, partial(softmax_score, psi), horizon=horizon, convention=convention)
+    if not biased:
+        return want
+    spurious_h, spurious_w = np.zeros(psi.shape), np.zeros(psi.shape)
+    for (observations, _), mass in masses.items():
+        x = memory_after(controller, observations)
+        spurious_h[x] += psi[x] * sum(plogp(p / mass.probability) for p in mass.classes) * mass.probability
+        spurious_w[x] -= psi[x] * mass.success
+    return replace(want, entropy_gradient_nats=want.entropy_gradient_nats + spurious_h,
+                   success_gradient=want.success_gradient + spurious_w)
 
 
 def leaf_count(product: ProductPOMDP, controller: SoftmaxController, horizon: int, convention: TimeConvention) -> int:

@@ -1,8 +1,9 @@
 """The belief DP (exact.optimum) against brute force over every deterministic observation-based policy.
 
-Expected numbers: the brute-force oracle below, which enumerates policy trees (a deterministic map from
+Expected numbers: the brute-force optimum below, which enumerates policy trees (a deterministic map from
 observation-action histories to actions, expanded only along histories of positive probability) and evaluates each
-by a direct sum over its sequences from the model's arrays (it shares no code with the graph); the tree engine
+by a direct sum over its sequences, its forward weights stepped by the one closed-loop step
+(exact.closed_loop.observation_children; it shares no code with the graph); the tree engine
 (exact.enumeration) for last-K softmax controllers; on the paper's example, the values Storm's belief unfolding gave
 (docs/storm.md: 0.9075 and 0.66 at T = 5) and the fully observable bounds 3873/4000 and 363/400 (Storm's exact MDP
 Pmax, docs/storm.md); by hand on a one-step model.
@@ -22,11 +23,13 @@ from hypothesis import strategies as st
 
 import exact
 from exact import evaluate, load_example
+from exact.closed_loop import observation_children
 from exact.errors import EnumerationTooLarge, InvalidArgument
 from exact.optimum import (TIE_TOLERANCE, belief_graph, entropy_lower_bound, fully_observable_success,
                            optimal_policy, optimal_success_rational)
 from exact.policy import TabularController, last_observations_controller
 from exact.product import ProductPOMDP
+from exact.product_tables import float_tables
 from exact.result import TimeConvention
 from exact.testing.strategies import controllers, parameters, product_pomdps, products
 
@@ -40,56 +43,53 @@ def binary_entropy(z: float) -> float:
 
 
 def policy_values(product: ProductPOMDP, horizon: int, actions=None) -> list[tuple[float, float]]:
-    """(H nats, P) of every deterministic observation-based policy tree (module docstring)."""
+    """(H nats, P) of every deterministic observation-based policy tree (module docstring): the tree's forward
+    weights follow the one closed-loop step (:func:`exact.closed_loop.observation_children`), one child per
+    observation; a tree is one action per node, so the trees below a node are every combination of its children's."""
     convention = TimeConvention(product.convention)
     decisions = convention.decisions(horizon)
     act = [product.actions.index(a) for a in (actions or product.actions)]
-    T = [m.toarray() for m in product.transition]
-    E = product.emission
+    tables = float_tables(product)
 
-    def subtree(alpha: np.ndarray, t: int) -> list[tuple[float, float]]:
-        """(sum_y P(y) H(y), sum_y P(y) w_y) below an unnormalised forward vector, one entry per policy tree."""
+    def subtree(weights, t: int) -> list[tuple[float, float]]:
+        """(sum_y P(y) H(y), sum_y P(y) w_y) below the unnormalised forward weights ((v, r(v)), ...), one entry per
+        policy tree."""
         out = []
         for a in act:
             branches = []
-            for o in range(product.n_observations):
-                e = alpha * E[a, :, o]
-                if e.sum() <= 0:
-                    continue
+            for _, mass, read in observation_children(tables, weights, a, convention.moves(t, decisions)):
                 if t == decisions - 1:
-                    read = e if convention is TimeConvention.OBSERVE_LAST else e @ T[a]
-                    mass = read.sum()
-                    branches.append([(mass * binary_entropy(read[product.secret].sum() / mass),
-                                      read[product.final].sum())])
+                    secret = sum(r for v, r in read.items() if product.secret[v])
+                    branches.append([(mass * binary_entropy(secret / mass),
+                                      sum(r for v, r in read.items() if product.final[v]))])
                 else:
-                    branches.append(subtree(e @ T[a], t + 1))
+                    branches.append(subtree(read.items(), t + 1))
             for combo in itertools.product(*branches):
                 out.append((sum(h for h, _ in combo), sum(w for _, w in combo)))
         return out
 
-    return subtree(product.initial.copy(), 0)
+    return subtree(tables.initial, 0)
 
 
 def policy_count(product: ProductPOMDP, horizon: int) -> int:
     """How many trees :func:`policy_values` enumerates (the same recursion, counting)."""
     convention = TimeConvention(product.convention)
     decisions = convention.decisions(horizon)
-    T = [m.toarray() for m in product.transition]
+    tables = float_tables(product)
 
-    def count(alpha, t):
+    def count(weights, t):
         total = 0
         for a in range(product.n_actions):
             n = 1
-            for o in range(product.n_observations):
-                e = alpha * product.emission[a, :, o]
-                if e.sum() > 0 and t < decisions - 1:
-                    n *= count(e @ T[a], t + 1)
+            if t < decisions - 1:
+                for _, _, read in observation_children(tables, weights, a, convention.moves(t, decisions)):
+                    n *= count(read.items(), t + 1)
                     if n > MAX_POLICIES:
                         return n
             total += n
         return total
 
-    return count(product.initial.copy(), 0)
+    return count(tables.initial, 0)
 
 
 @st.composite

@@ -3,8 +3,8 @@
 Where each expected number comes from:
 
 - a hidden coin whose posteriors and closed form are derived by hand in the docstrings below;
-- the brute-force oracle :func:`exact.testing.oracles.sequence_joint` in Fractions: every state path v_0..v_T
-  multiplied out entry by entry, grouped by y, with no beliefs and no merging;
+- the brute-force oracle over state paths :func:`exact.testing.oracles.sequence_masses` in Fractions: every state
+  path v_0..v_T multiplied out entry by entry, grouped by y, with no beliefs and no merging;
 - the float engine ``exact.evaluate(..., engine="tree")`` (itself checked against a float brute force in
   tests/test_enumeration.py), to 1e-12, on random rational models and on the paper's example;
 - the paper example's P(W_5 = 1) = 8/27 under authors-code, derived by hand in tests/test_examples.py, and
@@ -37,7 +37,7 @@ from exact.rational import (
 )
 from exact.result import TimeConvention
 from exact.testing.models import hidden_coin_file, hidden_coin_rational
-from exact.testing.oracles import memory_after, sequence_joint
+from exact.testing.oracles import sequence_masses
 from exact.testing.strategies import rational_cases
 from model_export import build_model, decimal_product, dtmc_drn, dtmc_prism, induced_dtmc
 
@@ -148,14 +148,14 @@ def test_every_sequence_equals_exact_brute_force_on_random_models() -> None:
     @given(rational_cases(max_horizon=2))
     def run(case) -> None:
         product, _, controller, horizon, convention = case
-        actions = [product.actions.index(a) for a in controller.actions]
-        oracle = sequence_joint(product, horizon, lambda y: [
-            (i, a, controller.probabilities[memory_after(controller, y)][i]) for i, a in enumerate(actions)], convention)
+        oracle = sequence_masses(product.with_convention(convention), controller, controller.probabilities, horizon)
         listed = sequence_posteriors(product.with_convention(convention), controller, horizon)
         assert len(listed) == len(oracle)
         law: dict = {}
         for seq in listed:
-            p_y, p_z, _, p_w = oracle[(seq.observations, seq.actions)]
+            mass = oracle[(seq.observations, seq.actions)]
+            p_y, p_z, p_w = mass.probability, mass.classes[0], mass.success
+            assert isinstance(p_y, Fraction) and isinstance(p_z, Fraction) and isinstance(p_w, Fraction)
             assert seq.probability == p_y and seq.secret_posterior == p_z / p_y and seq.success_posterior == p_w / p_y
             assert seq.memories[0] == controller.initial_memory
             law[seq.secret_posterior] = law.get(seq.secret_posterior, 0) + seq.probability

@@ -1,115 +1,218 @@
 """Oracles for the test suite: second algorithms, independent of the engines they check.
 
-- :func:`sequence_joint`: the brute force, every state path with every action and observation, the joint law of
-  the observation-action sequences with Z_T and W_T, in floats or Fractions;
-- :func:`joint_values`: H, P, P(Z) and the score-function gradients (Lemma 1, Props. 3 and 5) from such a law;
+- :func:`sequence_masses`: the brute force, every state path with every action and observation walked with the one
+  closed-loop step, grouped by the observer's sequence y, in floats or Fractions (:class:`SequenceMass`);
+- :func:`evaluation_of`: H(C | Y), P(C = c), P(W_T = 1) and both gradients from those sums, as an
+  :class:`~exact.result.Evaluation`; :func:`brute_force`: the two for a controller at theta;
+- :func:`masses_by_sequence`: the grouping alone, for a test that walks another model (the arrival POMDP of
+  :mod:`exact.formats.arrival`, whose step is not the product's);
+- :func:`softmax_score`: the score function of a softmax row, by hand (the oracle of
+  :meth:`exact.policy.SoftmaxController.score_gradient`); :func:`memory_after`: a controller's memory after a word;
+- :func:`assert_same_values`: two evaluations equal to 1e-12;
 - :func:`reachable_layer_sizes`: the number of induced-chain states per layer, from supports as Kronecker products.
-- :func:`brute_force`: H(C | Y), P(C = c), P(W_T = 1) and both gradients by summing over every state path, for any
-  secret partition, observer and controller (issue 16); :func:`assert_same_values`: two evaluations equal to 1e-12.
 
-Two brute forces, both oracles, not engines: :func:`sequence_joint` walks the closed-loop step in floats or
-Fractions for the one-bit secret under observation-action observers; :func:`brute_force` covers what issue 16 added
-(k-class secrets, observers without actions, state controllers) in floats. (To be made one: the second generalises
-the first except for Fractions.)
-
-Brute force over state paths (:func:`brute_force`): every path (v_0..v_T, a_0.., o_0..) of positive probability is
-enumerated under the product's time convention (:mod:`exact.result`); its probability is
+The brute force over state paths (one algorithm, the oracle of every engine): every path (v_0..v_T, a_0.., o_0..) of
+positive probability is enumerated under the product's time convention (``TimeConvention.decisions``: T + 1
+decisions under observe-last, T under transition-last; ``TimeConvention.moves``: every decision moves except the
+last under observe-last), and its probability is the product of mu_0(v_0) and the closed-loop steps
+(:func:`exact.closed_loop.closed_loop_step`),
 
     P(path) = mu_0(v_0) prod_t psi(a_t | r_t) E(o_t | v_t, a_t) Delta(v_{t+1} | v_t, a_t)
 
-(no move at the last decision under observe-last), with the controller's row r_t = x_t, the memory of o_0..o_{t-1}
-(a finite-state controller), or r_t = v_t (a state controller, ``controller.reads == "state"``). The observer's y
-is (o, a) (``observer="observations+actions"``) or o alone (``"observations"``: the actions are summed over). With
-the joint P(y, c) of y and the secret's class c = class(v_T) (:mod:`exact.secret`):
+with the controller's row r_t = x_t, the memory of o_0..o_{t-1} (a finite-state controller), or r_t = v_t (a state
+controller, ``controller.reads == "state"``). The observer's y is (o, a) (``observer="observations+actions"``) or o
+alone (``"observations"``: the actions are summed over). With the secret's class c = class(v_T)
+(:mod:`exact.secret`; the bit Z_T = 1[v_T in F_sec] is class 0 of two) and W_T = 1[v_T in F], per sequence y:
 
-    H(C | Y) = -sum_{y, c} P(y, c) log(P(y, c) / P(y)),      P(W_T = 1) = sum_{paths, v_T in F} P(path),
-    grad H   = -sum_{y, c} log(P(y, c) / P(y)) grad P(y, c)   (the terms of grad P(y) sum to 0 over c),
+    P(y, c)   = sum over the paths of y with class(v_T) = c of P(path),     P(y) = sum_c P(y, c),
+    P(y, W)   = sum over the paths of y with v_T in F of P(path),
+    N_{y,c}[r, i] = sum over those paths of P(path) #{t : (r_t, a_t) = (r, i)}     (N_{y,W} likewise),
 
-and grad P(y, c) = sum over its paths of P(path) sum_t grad log psi(a_t | r_t), by the controller's
-``score_gradient`` of the (row, action) visit counts weighted by P(path).
+and from them, with S(N) = sum_{r,i} N[r, i] grad log psi(a_i | r) (the score function, linear in N),
+
+    H(C | Y) = -sum_{y, c} P(y, c) log(P(y, c) / P(y)),      P(W_T = 1) = sum_y P(y, W),
+    grad H   = -sum_{y, c} log(P(y, c) / P(y)) S(N_{y,c}),    grad P   = sum_y S(N_{y,W})
+
+(grad P(y, c) = S(N_{y,c}); the terms of grad P(y) sum to 0 over c). In Fractions (a
+:class:`~exact.rational_tables.RationalProduct` and exact psi) the per-sequence sums are exact.
 """
 
 from __future__ import annotations
 
 import math
+import numbers
 from collections import defaultdict
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from fractions import Fraction
 
 import numpy as np
 import scipy.sparse as sp
 
-from ..closed_loop import observe_and_move
+from ..closed_loop import closed_loop_step
+from ..policy import controller_reads
 from ..product import ProductPOMDP
-from ..product_tables import float_tables
-from ..rational_tables import RationalProduct
+from ..product_tables import float_tables, is_exact
 from ..result import Evaluation, TimeConvention
+from ..secret import BINARY_CLASSES, binary_partition
+
+OBSERVERS = ("observations+actions", "observations")
+
+#: How many state paths :func:`sequence_masses` walks before it refuses (a guard against a test drawing too much).
+MAX_PATHS = 200_000
 
 
-def sequence_joint(
-    product, horizon: int, actions_after: Callable[[tuple], Sequence[tuple]], convention=None,
-) -> dict[tuple, list]:
-    """``{(observations, actions): [P(y), P(y, Z_T = 1), P(y, Z_T = 0), P(y, W_T = 1)]}`` over every sequence
-    y of positive probability, by walking every state path v_0..v_D with every action and observation and
-    multiplying mu_0(v_0) and the closed-loop steps (:mod:`exact.closed_loop`) entry by entry.
+@dataclass
+class SequenceMass:
+    """The sums over the state paths of one observer's sequence y (module docstring): ``classes[c]`` = P(y, c),
+    ``success`` = P(y, W), ``class_visits[c]`` = N_{y,c} and ``success_visits`` = N_{y,W}, arrays of the shape of
+    the controller's psi table (rows, actions); floats, or Fractions (object arrays) from exact tables."""
 
-    ``product``: a :class:`~exact.product.ProductPOMDP` (floats) or a
-    :class:`~exact.rational_tables.RationalProduct` (Fractions, exact sums); ``convention`` defaults to the
-    product's. ``actions_after(observations)`` gives the controller's choices after the observations so far, as
-    ``(label, product action index, probability)`` triples; ``label`` is what ``actions`` records (e.g. the index
-    among the controller's actions). W_T and Z_T are read on the last state (observe-last: the last decision emits
-    and does not move)."""
-    convention = TimeConvention(product.convention if convention is None else convention)
-    decisions = convention.decisions(horizon)
-    tables = float_tables(product) if isinstance(product, ProductPOMDP) else product
-    one = Fraction(1) if isinstance(tables, RationalProduct) else 1.0
-    joint: dict = {}
+    classes: list
+    success: object
+    class_visits: list
+    success_visits: np.ndarray
 
-    def walk(t: int, v: int, prob, observations: tuple, actions: tuple) -> None:
+    @property
+    def probability(self):
+        """P(y) = sum_c P(y, c)."""
+        return sum(self.classes)
+
+
+def masses_by_sequence(paths: Mapping, *, classes: int, shape: tuple, zero=0.0) -> dict:
+    """``{y: SequenceMass}`` from ``paths[(y, visits, c, final)]`` = the summed P(path) of the paths with observer
+    sequence y, (row, action index) pairs ``visits`` (one per decision), class c of v_T and ``final`` = 1[v_T in F]
+    (module docstring); ``classes`` = k, ``shape`` = that of psi, ``zero`` = the 0 of the numbers."""
+    dtype = object if isinstance(zero, Fraction) else float
+    masses: dict = {}
+    for (y, visits, c, final), prob in paths.items():
+        mass = masses.get(y)
+        if mass is None:
+            tables = [np.full(shape, zero, dtype=dtype) for _ in range(classes + 1)]
+            mass = masses[y] = SequenceMass([zero] * classes, zero, tables[:classes], tables[classes])
+        mass.classes[c] += prob
+        for row, i in visits:
+            mass.class_visits[c][row, i] += prob
+        if final:
+            mass.success += prob
+            for row, i in visits:
+                mass.success_visits[row, i] += prob
+    return masses
+
+
+def _tables_and_partition(product):
+    """The sparse rows the closed-loop step reads and the secret's partition: a ProductPOMDP's floats and classes,
+    or a RationalProduct's Fractions and its bit."""
+    if isinstance(product, ProductPOMDP):
+        return float_tables(product), product.secret_classes
+    if is_exact(product):
+        return product, binary_partition(np.asarray(product.secret, dtype=bool))
+    raise TypeError(f"the brute force walks a ProductPOMDP or a RationalProduct; got {type(product).__name__}")
+
+
+def _psi_rows(psi, exact: bool) -> list:
+    """psi as nested lists (Python numbers, fast to multiply); exact tables need exact entries."""
+    rows = psi.tolist() if isinstance(psi, np.ndarray) else [list(row) for row in psi]
+    if exact:
+        for r, row in enumerate(rows):
+            for i, p in enumerate(row):
+                if not isinstance(p, numbers.Rational):
+                    raise TypeError(f"exact tables need exact psi; psi[{r}][{i}] is {p!r}")
+    return rows
+
+
+def sequence_masses(product, controller, psi, horizon: int, *, observer: str = "observations+actions",
+                    max_paths: int = MAX_PATHS) -> dict:
+    """``{y: SequenceMass}`` over every sequence y of positive probability, by walking every state path with the
+    closed-loop step (module docstring). ``product``: a :class:`~exact.product.ProductPOMDP` (floats) or a
+    :class:`~exact.rational_tables.RationalProduct` (Fractions, with exact ``psi``); its convention is used.
+    ``controller`` gives the actions, the memory update and what its rows read; ``psi[r][i]`` = psi(a_i | r) (the
+    controller's own ``action_probabilities(theta)``, a TabularController's ``probabilities``, or one a test derived
+    by hand). y = ``(observations, actions)`` (actions as indices into ``controller.actions``) or ``observations``.
+    Refuses (ValueError) to walk more than ``max_paths`` paths."""
+    if observer not in OBSERVERS:
+        raise ValueError(f"observer must be one of {OBSERVERS}; got {observer!r}")
+    tables, partition = _tables_and_partition(product)
+    exact = is_exact(tables)
+    one = Fraction(1) if exact else 1.0
+    rows = _psi_rows(psi, exact)
+    convention = TimeConvention(product.convention)
+    decisions = convention.decisions(int(horizon))
+    acts = [product.actions.index(name) for name in controller.actions]
+    by_state = controller_reads(controller) == "state"
+    update = np.asarray(controller.memory_update).tolist()
+    class_of, final = partition.class_of.tolist(), [bool(f) for f in product.final]
+    with_actions = observer == "observations+actions"
+    paths: dict = defaultdict(lambda: 0 * one)
+    walked = 0
+
+    def walk(t: int, v: int, x: int, prob, observations: tuple, actions: tuple, visits: tuple) -> None:
+        nonlocal walked
         if t == decisions:
-            entry = joint.setdefault((observations, actions), [0 * one, 0 * one, 0 * one, 0 * one])
-            entry[0] += prob
-            entry[1 if product.secret[v] else 2] += prob
-            if product.final[v]:
-                entry[3] += prob
+            walked += 1
+            if walked > max_paths:
+                raise ValueError(f"sequence_masses: more than {max_paths:,} paths")
+            y = (observations, actions) if with_actions else observations
+            paths[(y, visits, class_of[v], final[v])] += prob
             return
-        moves = convention.moves(t, decisions)
-        for label, a, p in actions_after(observations):
-            if p == 0:
-                continue
-            for o, v2, q in observe_and_move(tables, a, v, moves, one):
-                reached = prob * p * q
-                if reached != 0:  # a float product can underflow: such a y has no positive probability
-                    walk(t + 1, v2, reached, observations + (o,), actions + (label,))
+        row = v if by_state else x
+        for i, o, v2, p in closed_loop_step(tables, acts, rows[row], v, convention.moves(t, decisions), one):
+            reached = prob * p
+            if reached != 0:  # a float product can underflow: such a path has no positive probability
+                walk(t + 1, v2, x if by_state else update[x][o], reached, observations + (o,), actions + (i,),
+                     visits + ((row, i),))
 
+    start = 0 if by_state else controller.initial_memory
     for v0, p0 in tables.initial:
-        walk(0, v0, p0, (), ())
-    return joint
+        walk(0, v0, start, p0, (), (), ())
+    return masses_by_sequence(paths, classes=partition.k, shape=(len(rows), len(acts)), zero=0 * one)
 
 
-def joint_values(joint: dict, score: Callable[[tuple, tuple], np.ndarray]) -> dict:
-    """From a joint law ``{(observations, actions): [P(y), P(y, Z=1), P(y, Z=0), P(y, W=1)]}`` (floats), with
-    ``score(observations, actions)`` = sum_t grad log psi(a_t | x_t) for y: ``{"entropy_nats", "success",
-    "secret", "total", "entropy_gradient_nats", "success_gradient"}`` by the definitions,
+def evaluation_of(masses: Mapping, score: Callable[[np.ndarray], np.ndarray], *, horizon: int, convention,
+                  class_names: tuple = BINARY_CLASSES, observer: str = "observations+actions") -> Evaluation:
+    """H(C | Y), P(C = c), P(W_T = 1) and the gradients grad H = -sum log(P(y, c) / P(y)) S(N_{y,c}), grad P =
+    sum S(N_{y,W}) (module docstring) from float ``masses`` ``{y: SequenceMass}``, with ``score`` = S, as an
+    :class:`~exact.result.Evaluation` with ``engine="brute-force"``; ``sequences`` counts the y of positive
+    probability."""
+    shape = next(iter(masses.values())).success_visits.shape
+    entropy = success = total = 0.0
+    classes = [0.0] * len(class_names)
+    entropy_weights, success_weights = np.zeros(shape), np.zeros(shape)
+    for mass in masses.values():
+        p_y = mass.probability
+        total += p_y
+        success += mass.success
+        success_weights += mass.success_visits
+        for c, p in enumerate(mass.classes):
+            classes[c] += p
+            if p > 0:
+                log_posterior = math.log(p / p_y)
+                entropy -= p * log_posterior
+                entropy_weights -= log_posterior * mass.class_visits[c]
+    return Evaluation(
+        entropy_nats=entropy, success_probability=success, secret_probability=classes[0],
+        entropy_gradient_nats=score(entropy_weights), success_gradient=score(success_weights),
+        sequences=sum(1 for mass in masses.values() if mass.probability > 0), total_probability=total,
+        horizon=int(horizon), convention=TimeConvention(convention), engine="brute-force",
+        class_probabilities=tuple(classes), class_names=tuple(class_names), observer=observer,
+    )
 
-        H = sum_y P(y) h(P(Z=1 | y)),   grad H = sum_y P(y) h(P(Z=1 | y)) score(y),   grad P = sum_y P(y, W=1) score(y)
 
-    (Problem 2 with the sign of docs/errata.md; Lemma 1, Props. 3 and 5: the posteriors do not depend on theta)."""
+def brute_force(product: ProductPOMDP, controller, theta, horizon: int, *,
+                observer: str = "observations+actions", max_paths: int = MAX_PATHS) -> Evaluation:
+    """The brute force's :class:`~exact.result.Evaluation` of ``controller`` at ``theta`` on a float product:
+    :func:`evaluation_of` the :func:`sequence_masses` of the controller's psi, with S its ``score_gradient``."""
+    psi = controller.action_probabilities(theta)
+    masses = sequence_masses(product, controller, psi, horizon, observer=observer, max_paths=max_paths)
+    return evaluation_of(masses, lambda weights: controller.score_gradient(theta, weights), horizon=horizon,
+                         convention=product.convention, class_names=product.secret_classes.names, observer=observer)
 
-    def plogp(q: float) -> float:
-        return q * math.log(q) if q > 0 else 0.0
 
-    out = dict(entropy_nats=0.0, success=0.0, secret=0.0, total=0.0, entropy_gradient_nats=0.0, success_gradient=0.0)
-    for (observations, actions), (p_y, p_z, p_not_z, p_w) in joint.items():
-        s = score(observations, actions)
-        h_y = -plogp(p_z / p_y) - plogp(p_not_z / p_y)
-        out["entropy_nats"] += p_y * h_y
-        out["success"] += p_w
-        out["secret"] += p_z
-        out["total"] += p_y
-        out["entropy_gradient_nats"] = out["entropy_gradient_nats"] + p_y * h_y * s
-        out["success_gradient"] = out["success_gradient"] + p_w * s
-    return out
+def softmax_score(psi: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """S(N) for a softmax psi(a | r) = exp(theta[r, a]) / sum_b exp(theta[r, b]) (over the available actions, psi
+    0 elsewhere): d log psi(a_i | r) / d theta[r, b] = 1[i = b] - psi(b | r), so S(N)[r, b] = N[r, b] - psi(b | r)
+    sum_i N[r, i]. Derived here by hand, the oracle of :meth:`exact.policy.SoftmaxController.score_gradient`."""
+    return weights - psi * weights.sum(axis=1, keepdims=True)
 
 
 def memory_after(controller, observations: tuple) -> int:
@@ -143,84 +246,6 @@ def reachable_layer_sizes(product, controller, horizon, convention) -> list[int]
         layer = ((move if convention.moves(t, decisions) else look).T @ layer > 0).astype(float)
         sizes.append(int(layer.sum()))
     return sizes
-
-OBSERVERS = ("observations+actions", "observations")
-
-
-def brute_force(product: ProductPOMDP, controller, theta, horizon: int, *,
-                observer: str = "observations+actions", max_paths: int = 200_000) -> Evaluation:
-    """H(C | Y), P(C = c), P(W_T = 1) and both gradients by summing over every state path (module docstring),
-    as an :class:`~exact.result.Evaluation` with ``engine="brute-force"``; ``sequences`` counts the y of positive
-    probability. Refuses (ValueError) to walk more than ``max_paths`` paths."""
-    if observer not in OBSERVERS:
-        raise ValueError(f"observer must be one of {OBSERVERS}; got {observer!r}")
-    convention = TimeConvention(product.convention)
-    decisions = convention.decisions(int(horizon))
-    delta = np.stack([m.toarray() for m in product.transition])
-    emit = product.emission
-    acts = [product.actions.index(name) for name in controller.actions]
-    psi = controller.action_probabilities(theta)
-    by_state = getattr(controller, "reads", "observations") == "state"
-    partition = product.secret_classes
-    joint: dict = defaultdict(float)  # (y, c) -> P(y, c)
-    weights: dict = {}  # (y, c) -> sum over paths of P(path) * visits(row, action)
-    success, success_weights = 0.0, np.zeros(psi.shape)
-    paths = 0
-
-    def walk(t, v, x, prob, observations, actions, visits):
-        nonlocal success, success_weights, paths
-        if t == decisions:
-            paths += 1
-            if paths > max_paths:
-                raise ValueError(f"brute_force: more than {max_paths:,} paths")
-            y = (observations, actions) if observer == "observations+actions" else observations
-            key = (y, int(partition.class_of[v]))
-            joint[key] += prob
-            table = weights.setdefault(key, np.zeros(psi.shape))
-            for row, i in visits:
-                table[row, i] += prob
-            if product.final[v]:
-                success += prob
-                for row, i in visits:
-                    success_weights[row, i] += prob
-            return
-        row = v if by_state else x
-        for i, a in enumerate(acts):
-            for o in range(product.n_observations):
-                p = prob * psi[row, i] * emit[a, v, o]
-                if p == 0.0:
-                    continue
-                x2 = int(controller.memory_update[x, o]) if not by_state else x
-                step = (observations + (o,), actions + (i,), visits + ((row, i),))
-                if not convention.moves(t, decisions):
-                    walk(t + 1, v, x2, p, *step)
-                    continue
-                for v2 in np.flatnonzero(delta[a, v]):
-                    walk(t + 1, int(v2), x2, p * delta[a, v, v2], *step)
-
-    start = 0 if by_state else controller.initial_memory
-    for v0 in np.flatnonzero(product.initial > 0):
-        walk(0, int(v0), start, float(product.initial[v0]), (), (), ())
-
-    marginal: dict = defaultdict(float)
-    for (y, _), p in joint.items():
-        marginal[y] += p
-    entropy, classes = 0.0, np.zeros(partition.k)
-    entropy_weights = np.zeros(psi.shape)
-    for (y, c), p in joint.items():
-        classes[c] += p
-        if p > 0:
-            log_posterior = math.log(p / marginal[y])
-            entropy -= p * log_posterior
-            entropy_weights -= log_posterior * weights[(y, c)]
-    return Evaluation(
-        entropy_nats=entropy, success_probability=success, secret_probability=float(classes[0]),
-        entropy_gradient_nats=controller.score_gradient(theta, entropy_weights),
-        success_gradient=controller.score_gradient(theta, success_weights),
-        sequences=sum(1 for p in marginal.values() if p > 0), total_probability=float(sum(marginal.values())),
-        horizon=int(horizon), convention=convention, engine="brute-force",
-        class_probabilities=tuple(classes.tolist()), class_names=partition.names,
-    )
 
 
 def assert_same_values(got: Evaluation, want: Evaluation, *, atol: float = 1e-12) -> None:
