@@ -109,9 +109,11 @@ def cases(draw):
     return product, horizon
 
 
-def brute_force(product, horizon, objective, alpha=1.0, unit="bits"):
+def best_policy_tree(values, objective, alpha=1.0, unit="bits"):
+    """The optimum of ``objective`` over the (H, P) ``values`` of every deterministic policy tree
+    (:func:`policy_values`): an optimum, not an evaluation, so not the brute force of exact.testing.oracles (which
+    evaluates one controller)."""
     scale = 1 / LN2 if unit == "bits" else 1.0
-    values = policy_values(product, horizon)
     if objective == "combined":
         return min(scale * h - alpha * p for h, p in values)
     if objective == "success":
@@ -124,12 +126,13 @@ def brute_force(product, horizon, objective, alpha=1.0, unit="bits"):
 def test_dp_equals_brute_force_over_every_deterministic_policy(case, alpha, unit):
     product, horizon = case
     graph = belief_graph(product, horizon)
+    values = policy_values(product, horizon)
     for objective in ("combined", "success", "entropy"):
         got = optimal_policy(product, horizon, objective=objective, alpha=alpha, entropy_unit=unit, graph=graph)
-        assert got.value == pytest.approx(brute_force(product, horizon, objective, alpha, unit), abs=1e-12)
+        assert got.value == pytest.approx(best_policy_tree(values, objective, alpha, unit), abs=1e-12)
         # the figures are those of one policy the oracle lists
         assert any(abs(h - got.entropy_nats) <= 1e-12 and abs(p - got.success_probability) <= 1e-12
-                   for h, p in policy_values(product, horizon))
+                   for h, p in values)
 
 
 @settings(max_examples=30)
