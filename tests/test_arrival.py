@@ -72,6 +72,7 @@ def brute_force(arrival: ArrivalPOMDP, controller, theta: np.ndarray, horizon: i
                 if not seen or arrival.available is None or a in arrival.available[seen[-1]]]
         z = np.exp(theta[x, acts])
         psi[x, acts] = z / z.sum()
+    rows, memory_of = psi.tolist(), {name: x for x, name in enumerate(names)}
     paths: dict = defaultdict(float)  # (y, visits, class of Z, W) -> P
 
     def walk(t, s, prob, seen, acts, visits, g, h):
@@ -79,20 +80,21 @@ def brute_force(arrival: ArrivalPOMDP, controller, theta: np.ndarray, horizon: i
         if t == horizon:
             paths[((seen, acts), visits, 0 if h else 1, g)] += prob
             return
-        x = names.index(seen[-1:])
+        x = memory_of[seen[-1:]]
         for i, a in enumerate(arrival.actions):
-            if psi[x, i] == 0:
+            if rows[x][i] == 0:
                 continue
             for s2, p in arrival.transition[a][s].items():
                 for o, q in arrival.observation[a][s2].items():
-                    walk(t + 1, s2, prob * psi[x, i] * float(p * q), seen + (o,), acts + (a,), visits + ((x, i),),
+                    walk(t + 1, s2, prob * rows[x][i] * float(p * q), seen + (o,), acts + (a,), visits + ((x, i),),
                          g, h)
 
     start = (arrival.initial_observation,) if arrival.initial_observation else ()
     for s, p in arrival.initial.items():
         walk(0, s, float(p), start, (), (), False, False)
-    masses = masses_by_sequence(paths, classes=2, shape=psi.shape)
-    return evaluation_of(masses, partial(softmax_score, psi), horizon=horizon, convention="transition-last")
+    masses = masses_by_sequence(paths, classes=2)
+    return evaluation_of(masses, partial(softmax_score, psi), shape=psi.shape, horizon=horizon,
+                         convention="transition-last")
 
 
 @settings(max_examples=80)

@@ -53,7 +53,8 @@ def brute_force(product, available, memory, theta, horizon) -> Evaluation:
         z = np.exp(theta[x, acts])
         psi[x, acts] = z / z.sum()
     masses = sequence_masses(product, memory_only, psi, horizon)
-    return evaluation_of(masses, partial(softmax_score, psi), horizon=horizon, convention=product.convention)
+    return evaluation_of(masses, partial(softmax_score, psi), shape=psi.shape, horizon=horizon,
+                         convention=product.convention)
 
 
 @st.composite

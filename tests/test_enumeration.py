@@ -64,7 +64,7 @@ def brute_force(
     psi = expo / expo.sum(axis=1, keepdims=True)
     product = product.with_convention(convention)
     masses = sequence_masses(product, controller, psi, horizon)
-    want = evaluation_of(masses, partial(softmax_score, psi), horizon=horizon, convention=convention)
+    want = evaluation_of(masses, partial(softmax_score, psi), shape=psi.shape, horizon=horizon, convention=convention)
     if not biased:
         return want
     spurious_h, spurious_w = np.zeros(psi.shape), np.zeros(psi.shape)

@@ -65,13 +65,13 @@ MAX_PATHS = 200_000
 @dataclass
 class SequenceMass:
     """The sums over the state paths of one observer's sequence y (module docstring): ``classes[c]`` = P(y, c),
-    ``success`` = P(y, W), ``class_visits[c]`` = N_{y,c} and ``success_visits`` = N_{y,W}, arrays of the shape of
-    the controller's psi table (rows, actions); floats, or Fractions (object arrays) from exact tables."""
+    ``success`` = P(y, W), ``class_visits[c]`` = N_{y,c} and ``success_visits`` = N_{y,W} as ``{(row, action
+    index): weight}`` (entries of positive weight only); floats, or Fractions from exact tables."""
 
     classes: list
     success: object
     class_visits: list
-    success_visits: np.ndarray
+    success_visits: dict
 
     @property
     def probability(self):
@@ -79,24 +79,24 @@ class SequenceMass:
         return sum(self.classes)
 
 
-def masses_by_sequence(paths: Mapping, *, classes: int, shape: tuple, zero=0.0) -> dict:
+def masses_by_sequence(paths: Mapping, *, classes: int, zero=0.0) -> dict:
     """``{y: SequenceMass}`` from ``paths[(y, visits, c, final)]`` = the summed P(path) of the paths with observer
     sequence y, (row, action index) pairs ``visits`` (one per decision), class c of v_T and ``final`` = 1[v_T in F]
-    (module docstring); ``classes`` = k, ``shape`` = that of psi, ``zero`` = the 0 of the numbers."""
-    dtype = object if isinstance(zero, Fraction) else float
+    (module docstring); ``classes`` = k, ``zero`` = the 0 of the numbers."""
     masses: dict = {}
     for (y, visits, c, final), prob in paths.items():
         mass = masses.get(y)
         if mass is None:
-            tables = [np.full(shape, zero, dtype=dtype) for _ in range(classes + 1)]
-            mass = masses[y] = SequenceMass([zero] * classes, zero, tables[:classes], tables[classes])
+            mass = masses[y] = SequenceMass([zero] * classes, zero, [{} for _ in range(classes)], {})
         mass.classes[c] += prob
-        for row, i in visits:
-            mass.class_visits[c][row, i] += prob
+        counts = mass.class_visits[c]
+        for visit in visits:
+            counts[visit] = counts.get(visit, zero) + prob
         if final:
             mass.success += prob
-            for row, i in visits:
-                mass.success_visits[row, i] += prob
+            counts = mass.success_visits
+            for visit in visits:
+                counts[visit] = counts.get(visit, zero) + prob
     return masses
 
 
@@ -111,13 +111,14 @@ def _tables_and_partition(product):
 
 
 def _psi_rows(psi, exact: bool) -> list:
-    """psi as nested lists (Python numbers, fast to multiply); exact tables need exact entries."""
+    """psi as nested lists (Python numbers, fast to multiply), each row a distribution (summing to 1 within 1e-9,
+    or exactly with exact tables, whose psi must be exact too); raises ValueError naming the first bad row."""
     rows = psi.tolist() if isinstance(psi, np.ndarray) else [list(row) for row in psi]
-    if exact:
-        for r, row in enumerate(rows):
-            for i, p in enumerate(row):
-                if not isinstance(p, numbers.Rational):
-                    raise TypeError(f"exact tables need exact psi; psi[{r}][{i}] is {p!r}")
+    for r, row in enumerate(rows):
+        if exact and not all(isinstance(p, numbers.Rational) for p in row):
+            raise ValueError(f"exact tables need exact psi; psi[{r}] is {row!r}")
+        if (sum(row) != 1) if exact else not abs(sum(row) - 1.0) <= 1e-9:
+            raise ValueError(f"psi[{r}] = {row!r} sums to {sum(row)}, not 1")
     return rows
 
 
@@ -165,33 +166,43 @@ def sequence_masses(product, controller, psi, horizon: int, *, observer: str = "
     start = 0 if by_state else controller.initial_memory
     for v0, p0 in tables.initial:
         walk(0, v0, start, p0, (), (), ())
-    return masses_by_sequence(paths, classes=partition.k, shape=(len(rows), len(acts)), zero=0 * one)
+    return masses_by_sequence(paths, classes=partition.k, zero=0 * one)
 
 
-def evaluation_of(masses: Mapping, score: Callable[[np.ndarray], np.ndarray], *, horizon: int, convention,
-                  class_names: tuple = BINARY_CLASSES, observer: str = "observations+actions") -> Evaluation:
+def evaluation_of(masses: Mapping, score: Callable[[np.ndarray], np.ndarray], *, shape: tuple, horizon: int,
+                  convention, class_names: tuple = BINARY_CLASSES,
+                  observer: str = "observations+actions") -> Evaluation:
     """H(C | Y), P(C = c), P(W_T = 1) and the gradients grad H = -sum log(P(y, c) / P(y)) S(N_{y,c}), grad P =
-    sum S(N_{y,W}) (module docstring) from float ``masses`` ``{y: SequenceMass}``, with ``score`` = S, as an
-    :class:`~exact.result.Evaluation` with ``engine="brute-force"``; ``sequences`` counts the y of positive
-    probability."""
-    shape = next(iter(masses.values())).success_visits.shape
+    sum S(N_{y,W}) (module docstring) from float ``masses`` ``{y: SequenceMass}``, with ``score`` = S applied to
+    weight arrays of psi's ``shape`` (rows, actions), as an :class:`~exact.result.Evaluation` with
+    ``engine="brute-force"``; ``sequences`` counts the y of positive probability."""
     entropy = success = total = 0.0
     classes = [0.0] * len(class_names)
-    entropy_weights, success_weights = np.zeros(shape), np.zeros(shape)
+    entropy_weights: dict = defaultdict(float)
+    success_weights: dict = defaultdict(float)
     for mass in masses.values():
         p_y = mass.probability
         total += p_y
         success += mass.success
-        success_weights += mass.success_visits
+        for visit, weight in mass.success_visits.items():
+            success_weights[visit] += weight
         for c, p in enumerate(mass.classes):
             classes[c] += p
             if p > 0:
                 log_posterior = math.log(p / p_y)
                 entropy -= p * log_posterior
-                entropy_weights -= log_posterior * mass.class_visits[c]
+                for visit, weight in mass.class_visits[c].items():
+                    entropy_weights[visit] -= log_posterior * weight
+
+    def array(weights: dict) -> np.ndarray:
+        out = np.zeros(shape)
+        for visit, weight in weights.items():
+            out[visit] = weight
+        return out
+
     return Evaluation(
         entropy_nats=entropy, success_probability=success, secret_probability=classes[0],
-        entropy_gradient_nats=score(entropy_weights), success_gradient=score(success_weights),
+        entropy_gradient_nats=score(array(entropy_weights)), success_gradient=score(array(success_weights)),
         sequences=sum(1 for mass in masses.values() if mass.probability > 0), total_probability=total,
         horizon=int(horizon), convention=TimeConvention(convention), engine="brute-force",
         class_probabilities=tuple(classes), class_names=tuple(class_names), observer=observer,
@@ -204,8 +215,9 @@ def brute_force(product: ProductPOMDP, controller, theta, horizon: int, *,
     :func:`evaluation_of` the :func:`sequence_masses` of the controller's psi, with S its ``score_gradient``."""
     psi = controller.action_probabilities(theta)
     masses = sequence_masses(product, controller, psi, horizon, observer=observer, max_paths=max_paths)
-    return evaluation_of(masses, lambda weights: controller.score_gradient(theta, weights), horizon=horizon,
-                         convention=product.convention, class_names=product.secret_classes.names, observer=observer)
+    return evaluation_of(masses, lambda weights: controller.score_gradient(theta, weights), shape=psi.shape,
+                         horizon=horizon, convention=product.convention, class_names=product.secret_classes.names,
+                         observer=observer)
 
 
 def softmax_score(psi: np.ndarray, weights: np.ndarray) -> np.ndarray:
