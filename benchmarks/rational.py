@@ -6,7 +6,7 @@ For each semantics and T = 3..max-horizon: the rational engine (:func:`exact.rat
 uniform policy as Fractions, P exact and the law of the posterior from which H is a closed form), its per-sequence
 variant (:func:`exact.rational.sequence_posteriors`, no merging), and, as the baseline in the same process, the float
 engines at theta = 0 (:func:`exact.enumeration.evaluate_tree`, the tree; :func:`exact.engines.evaluate` with ``engine="merged"``, compile + evaluate), each one
-value+gradient call. The rational time excludes the one-off lift of the product (reported once) and the digits of H
+value+gradient call (the product carries its exact numbers, so there is nothing to convert). The rational time excludes the digits of H
 (reported at T = 5). Best of ``repeats`` runs after a warm-up.
 """
 
@@ -19,10 +19,9 @@ from exact_engine import best_time  # benchmarks/exact_engine.py: best of n runs
 
 from exact.enumeration import evaluate_tree
 from exact.examples import load_example
-from exact.examples.uav_ground_robot import rational_model
 from exact.engines import evaluate as evaluate_engine
 from exact.policy import TabularController
-from exact.rational import evaluate_rational, rational_product, sequence_posteriors
+from exact.rational import evaluate_rational, sequence_posteriors
 
 
 def main() -> None:
@@ -37,9 +36,7 @@ def main() -> None:
         problem = load_example("uav-ground-robot", goals="overlapping", semantics=semantics)
         softmax = problem.controller()
         theta = softmax.zero_parameters()
-        t0 = time.perf_counter()
-        exact = rational_product(problem.product, rational_model("overlapping"))
-        lift = time.perf_counter() - t0
+        exact = problem.exact_product()  # the product carries its exact numbers (exact.tables)
         uniform = TabularController.uniform(softmax)
         for horizon in range(3, args.max_horizon + 1):
             out = {}
@@ -53,7 +50,7 @@ def main() -> None:
                   f"{rational * 1e3:.1f} | {listed * 1e3:.1f} | {rational / tree:.0f} | {rational / merged:.0f} | "
                   f"{ev.success_probability} |")
         digits = best_time(lambda: out["ev"].entropy_digits(30), args.repeats)
-        print(f"\n{semantics}: lift of the product to Fractions {lift * 1e3:.1f} ms (once); H to 30 digits at "
+        print(f"\n{semantics}: H to 30 digits at "
               f"T = {args.max_horizon}: {digits * 1e3:.1f} ms ({len(out['ev'].log_coefficients())} terms c_r log r)\n")
 
 

@@ -34,9 +34,7 @@ import numpy as np  # noqa: E402
 from exact.engines import evaluate as evaluate_with  # noqa: E402
 from exact.enumeration import evaluate_tree  # noqa: E402
 from exact.examples import load_example  # noqa: E402
-from exact.examples.uav_ground_robot import rational_model  # noqa: E402
 from exact.policy import TabularController  # noqa: E402
-from exact.rational import rational_product  # noqa: E402
 from model_export import build_model, dtmc_drn, dtmc_prism, forward_probabilities, induced_dtmc  # noqa: E402
 
 
@@ -64,7 +62,7 @@ def main() -> None:
         problem = load_example("uav-ground-robot", goals="overlapping", semantics=semantics)
         product, controller = problem.product, problem.controller()
         theta = np.random.default_rng(0).normal(size=controller.parameter_shape)
-        twin, uniform = rational_product(product, rational_model("overlapping")), TabularController.uniform(controller)
+        uniform = TabularController.uniform(controller)
         for horizon in range(args.min_horizon, args.max_horizon + 1):
             engine, ev = best_time(lambda: evaluate_tree(product, controller, theta, horizon,
                                                     max_sequences=None), args.repeats)
@@ -76,7 +74,7 @@ def main() -> None:
                 return induced_dtmc(product, controller, theta, horizon)
 
             def storm(writer, model_format, exact=False):
-                dtmc = (induced_dtmc(product, uniform, None, horizon, tables=twin)
+                dtmc = (induced_dtmc(product, uniform, None, horizon, exact=True)
                         if exact else chain())
                 if exact:
                     forward_probabilities(dtmc)

@@ -18,7 +18,8 @@ Engines and results
     evaluate_tree                  the tree of sequences (the oracle of the graph)                exact.enumeration
     estimate_sequences             size of the tree enumeration, before running it                exact.enumeration
     evaluate_rational              exact rational arithmetic (P as a fraction, H in closed form)  exact.rational
-    RationalProduct, rational_product   a product's exact tables (Fractions)                     exact.rational_tables
+    Tables, exact_tables           the one table of probabilities (floats or exact Fractions)     exact.tables
+    product_from_exact, decimal_product   a product with exact numbers (``product.exact``)          exact.product
     symbolic_evaluation            H and P as closed forms in symbolic theta (tiny models)        exact.symbolic
     estimate                       Monte-Carlo estimators (the paper's algorithm)                 exact.estimators
     Evaluation, TimeConvention     result type and time conventions                  exact.result
@@ -31,7 +32,7 @@ The best any controller can do (belief DP over all observation-based controllers
     optimal_policy, OptimalPolicy  exact optimum of H - alpha P, max P or min H, and its policy   exact.optimum
     fully_observable_success       max P over policies that see the state (MDP value iteration)    exact.optimum
     entropy_lower_bound            bound on min H s.t. P >= p (Lagrangian: convex envelope)        exact.optimum
-    optimal_success_rational       max P as an exact Fraction (RationalProduct)                    exact.optimum
+    optimal_success_rational       max P as an exact Fraction (product.exact)                      exact.optimum
 Problems, examples, files
     Problem, load_example, load_problem                                              exact.problem, exact.examples, exact.io
     load_policy                    a fixed policy by names (TabularController)       exact.io
@@ -59,17 +60,18 @@ from .percall import evaluate_per_call
 from .policy import (FiniteStateController, SoftmaxController, StateController, TabularController,
                      last_observations_controller, state_controller)
 from .rational import evaluate_rational
-from .rational_tables import RationalProduct, rational_product
+from .tables import Tables, exact_tables
 from .symbolic import symbolic_evaluation
 from .problem import Problem
-from .product import ProductPOMDP, build_product
+from .product import ProductPOMDP, build_product, decimal_product, product_from_exact
 from .result import Evaluation, TimeConvention
 from .secret import SecretPartition
 
 __all__ = [
     "DFA", "EnumerationTooLarge", "Evaluation", "ExactError", "FiniteStateController", "InvalidAutomaton",
-    "InvalidArgument", "InvalidModel", "InvalidModelFile", "LabeledPOMDP", "Problem", "ProductPOMDP", "RationalProduct",
-    "SoftmaxController", "TabularController", "estimate", "evaluate_rational", "rational_product",
+    "InvalidArgument", "InvalidModel", "InvalidModelFile", "LabeledPOMDP", "Problem", "ProductPOMDP", "Tables",
+    "SoftmaxController", "TabularController", "estimate", "evaluate_rational", "exact_tables", "product_from_exact",
+    "decimal_product",
     "symbolic_evaluation",
     "TimeConvention", "build_product", "estimate_sequences", "evaluate", "evaluate_tree", "compile_graph", "load_graph",
     "SequenceGraph",

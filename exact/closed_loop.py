@@ -9,9 +9,9 @@ except that a decision that does not move (the last one under observe-last, :met
 <exact.result.TimeConvention.moves>`) keeps v' = v: its factor Delta is 1. The number of decisions is
 :meth:`TimeConvention.decisions <exact.result.TimeConvention.decisions>` (the horizon rule).
 
-The tables are sparse rows of the layout of :class:`~exact.rational_tables.RationalProduct` (``transition[a][v] =
-((v', Delta), ...)``, ``emission[a][v] = ((o, E), ...)``; positive entries only), in Fractions (a
-``RationalProduct``) or floats (:class:`~exact.product_tables.FloatTables`). Users: the rational engine
+The tables are the one table of probabilities, :class:`exact.tables.Tables` (``transition[a][v] = ((v', Delta),
+...)``, ``emission[a][v] = ((o, E), ...)``; positive entries only), in Fractions (a product's ``exact``) or floats
+(:func:`exact.tables.float_tables`). Users: the rational engine
 (:mod:`exact.rational`) and the exact belief DP (:func:`exact.optimum.optimal_success_rational`), both through
 :func:`observation_children`; the induced DTMC and the split POMDP (:mod:`model_export.chain`,
 :mod:`model_export.pomdp`); the brute-force oracle of the tests (:mod:`exact.testing.oracles`). The vectorised float operators

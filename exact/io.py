@@ -44,6 +44,7 @@ from .errors import ExactError, InvalidAutomaton, InvalidModel, InvalidModelFile
 from .ltlf import parse_formula, task_classes_dfa, task_secret_dfa
 from .ltlf.syntax import RESERVED
 from .model import ROW_SUM_TOLERANCE, LabeledPOMDP, model_from_rows, off_by_more_than_rounding
+from .tables import exact_tables_or_reason
 from .problem import Problem
 from .product import build_product
 from .result import TimeConvention
@@ -93,7 +94,8 @@ class ModelSpec:
 
     ``initial[s]``, ``transitions[a][s][s2]`` = P(s2|s,a) and ``emissions[a][s][o]`` = E(o|s,a) hold the exact
     :class:`~fractions.Fraction` of every probability written in the file (entries not written are 0; ``"*"`` is
-    already expanded, so every action has its table). ``model`` and ``dfa`` are built from them with floats. When
+    already expanded, so every action has its table). ``model`` and ``dfa`` are built from them with floats, and
+    ``model.exact`` keeps them as exact tables (:mod:`exact.tables`) when every row sums to exactly 1. When
     the file gives LTLf formulas, ``task`` and ``secret`` hold them and ``automaton`` is their translation (a
     categorical secret's formulas: ``secret`` is their tuple). ``secret_classes`` = ``{class: DFA states}`` for a
     categorical secret (issue 16; from a list of formulas, a list of DFA-state lists, or the ``secret_classes``
@@ -130,6 +132,8 @@ class ModelSpec:
     #: an observation known before the first action (Storm's models), see :attr:`Problem.initial_observation`
     initial_observation: str | None = None
     renormalised: tuple[str, ...] = ()
+    #: why ``model.exact`` is None (the number that is not exact, or the row that does not sum to exactly 1)
+    exact_missing: str = ""
 
     def problem(self) -> Problem:
         """The :class:`~exact.problem.Problem`: the product of ``model`` and ``dfa`` (paper semantics) with this
@@ -141,15 +145,8 @@ class ModelSpec:
                 product = product.with_dfa_secret(self.dfa.states, self.secret_classes)
         except ExactError as err:
             raise InvalidModelFile(f"{self.source}: {err}") from err
-        from .rational_tables import RationalModel
-
-        try:  # the exact numbers, for rational mode, when the file's rows sum to exactly 1
-            exact_model, missing = RationalModel.from_spec(self), ""
-        except ExactError as err:
-            exact_model, missing = None, str(err)
         return Problem(
-            exact_model=exact_model,
-            exact_model_missing=missing,
+            exact_missing=self.exact_missing,
             name=self.name,
             product=product,
             controller_actions=self.controller_actions,
@@ -533,8 +530,10 @@ class _Reader:
                 self.ref(a, _join("controller_actions", i), actions, "action")
         defaults = self.defaults(data.get("defaults", {}), "defaults", convention)
 
+        # the file's own numbers, exact when every entry is and every row sums to exactly 1 (exact.tables)
+        exact, exact_missing = exact_tables_or_reason(states, actions, observations, transitions, emissions, initial)
         model = self.build("(model)", lambda: model_from_rows(states, actions, observations, propositions, initial,
-                                                              labels, transitions, emissions, available))
+                                                              labels, transitions, emissions, available, exact))
         secret_classes = None
         if formulas and isinstance(formulas.get("secret"), tuple):
             dfa, secret_classes = self.build("secret", lambda: task_classes_dfa(formulas["task"], formulas["secret"],
@@ -555,7 +554,7 @@ class _Reader:
             controller_actions=controller_actions, defaults=defaults, model=model, dfa=dfa,
             task=formulas.get("task"), secret=formulas.get("secret"), initial_observation=initial_observation,
             renormalised=tuple(self.renormalised), secret_classes=secret_classes, initial_classes=initial_classes,
-            observer=self.choice(data, "observer", ("observations+actions", "observations")),
+            exact_missing=exact_missing, observer=self.choice(data, "observer", ("observations+actions", "observations")),
             controller_reads=self.choice(data, "controller", ("observations", "state")),
         )
 

@@ -27,6 +27,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .errors import InvalidModel
+from .tables import Tables, check_floats
 from .validation import check_names
 
 #: Absolute tolerance on the sum of every probability row (P(.|s,a), E(.|s,a), mu_0).
@@ -257,6 +258,9 @@ class LabeledPOMDP(TabularPOMDP):
     available: optional ``{observation: [actions]}``, the actions the controller may take right after that
         observation was emitted (observations not listed: every action); see :func:`exact.policy.availability_mask`.
         The rows of unavailable actions are still present (importers fill them with self-loops) but carry no mass.
+    exact: optional exact :class:`~exact.tables.Tables` of the same numbers (a model file's fractions, the built-in
+        example's), carried forward into the product (:func:`~exact.product.build_product`) for exact arithmetic;
+        checked against the floats (each float the nearest float to its Fraction, :func:`exact.tables.check_floats`).
     """
 
     states: tuple[str, ...]
@@ -268,6 +272,7 @@ class LabeledPOMDP(TabularPOMDP):
     propositions: tuple[str, ...]
     labels: tuple[frozenset, ...]
     available: Mapping | None = None
+    exact: Tables | None = None
     #: the rows that were divided by their sum (off from 1 by more than rounding, within the tolerance), by name
     renormalised: tuple[str, ...] = field(default=(), init=False)
 
@@ -299,6 +304,8 @@ class LabeledPOMDP(TabularPOMDP):
                     f"label of state {states[s]!r} uses unknown proposition {unknown[0]!r} "
                     f"(declared: {', '.join(propositions) or 'none'})"
                 )
+        if self.exact is not None:
+            check_floats(self.exact, transition, emission, initial, states, actions, observations)
         for name, value in [
             ("states", states), ("actions", actions), ("observations", observations), ("transition", transition),
             ("emission", emission), ("initial", initial), ("propositions", propositions), ("labels", labels),
@@ -340,12 +347,14 @@ def model_from_rows(
     transitions: Mapping[str, Mapping[str, Mapping[str, object]]],
     emissions: Mapping[str, Mapping[str, Mapping[str, object]]],
     available: Mapping[str, Sequence[str]] | None = None,
+    exact: Tables | None = None,
 ) -> LabeledPOMDP:
     """The float :class:`LabeledPOMDP` from rows by name: ``transitions[a][s][s2]`` = P(s2|s,a),
     ``emissions[a][s][o]`` = E(o|s,a), ``initial[s]`` (entries not given are 0; values are anything ``float``
     accepts, e.g. Fractions); transition matrices are built sparse, rows in state order. A row whose sum is off
     from 1 by more than rounding (but within the tolerance the model checks) is divided by its sum in its own
-    arithmetic (exactly, for Fractions) before it is rounded to floats (:func:`normalised_row`)."""
+    arithmetic (exactly, for Fractions) before it is rounded to floats (:func:`normalised_row`). ``exact``: the
+    rows' exact tables (:func:`exact.tables.exact_tables_or_reason`), kept as the model's ``exact``."""
     s_index = {s: i for i, s in enumerate(states)}
     o_index = {o: i for i, o in enumerate(observations)}
     S = len(states)
@@ -369,5 +378,5 @@ def model_from_rows(
     return LabeledPOMDP(
         states=tuple(states), actions=tuple(actions), observations=tuple(observations), transition=tuple(matrices),
         emission=emission, initial=mu0, propositions=tuple(propositions),
-        labels=tuple(labels.get(s, frozenset()) for s in states), available=available,
+        labels=tuple(labels.get(s, frozenset()) for s in states), available=available, exact=exact,
     )

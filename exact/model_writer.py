@@ -29,14 +29,13 @@ def problem_to_dict(
     convention: TimeConvention | str = TimeConvention.OBSERVE_LAST,
     controller_actions: Sequence[str] | None = None,
     defaults: Mapping[str, Any] | None = None,
-    exact=None,
     initial_observation: str | None = None,
 ) -> dict:
     """The model file (format :data:`FORMAT`) describing ``model`` and ``dfa``, as a JSON-ready dict.
 
-    Probabilities are written as JSON numbers that read back to the same floats, or, when ``exact`` (a
-    :class:`~exact.rational_tables.RationalModel` with the same states, actions and observations) is given, as its exact
-    fractions (``"9/20"``; whole numbers as integers), so that the file serves the rational mode too; zero entries
+    Probabilities are written as the model's exact numbers when it has them (``model.exact``, :mod:`exact.tables`:
+    fractions ``"9/20"``, whole numbers as integers), so that the file serves exact arithmetic too and reads back to
+    the same floats; else as JSON numbers that read back to the same floats; zero entries
     and empty labels are left out; in ``transitions`` and ``emissions`` the largest group of (at least two) actions with identical
     tables is written once under ``"*"``. ``controller_actions`` is written only when it differs from all actions;
     ``available`` (the model's) and ``initial_observation`` only when set (all rows are written, those of unavailable
@@ -50,9 +49,8 @@ def problem_to_dict(
         extra = sorted(set(defaults) - set(DEFAULT_FIELDS))
         if extra:
             raise InvalidModel(f"unknown default {extra[0]!r} (known: {', '.join(DEFAULT_FIELDS)})")
+    exact = model.exact
     if exact is not None:
-        if (exact.states, exact.actions, exact.observations) != (model.states, model.actions, model.observations):
-            raise InvalidModel("the exact tables name other states, actions or observations than the model")
         initial = _exact_sparse_row(exact.initial, model.states)
         transitions = [{s: _exact_sparse_row(exact.transition[a][i], model.states) for i, s in enumerate(model.states)}
                        for a in range(model.n_actions)]

@@ -56,7 +56,7 @@ from .operators import check_engine_arguments
 from .policy import SoftmaxController, TabularController, last_observations_controller
 from .product import ProductPOMDP
 from .rational import DEFAULT_MAX_NODES as RATIONAL_MAX_NODES
-from .rational_tables import RationalProduct
+from .rational import exact_tables_of
 from .result import LN2, TimeConvention
 
 OBJECTIVES = ("combined", "success", "entropy")
@@ -270,24 +270,26 @@ def _best_groups(layer, score: np.ndarray, tie: np.ndarray) -> np.ndarray:
     return np.minimum.reduceat(index, starts)
 
 
-def fully_observable_success(product: ProductPOMDP | RationalProduct, horizon: int, *,
-                             controller_actions: Sequence[str] | None = None) -> float | Fraction:
+def fully_observable_success(product: ProductPOMDP, horizon: int, *,
+                             controller_actions: Sequence[str] | None = None,
+                             exact: bool = False) -> float | Fraction:
     """max P(W_T = 1) over the policies that see the product state (finite-horizon MDP value iteration):
 
         U_T = 1_F,   U_t(v) = max_a sum_v' Delta(v' | v, a) U_{t+1}(v'),   bound = sum_v mu_0(v) U_0(v)
 
     T moves under both conventions (the observe-last convention's last decision does not move), over
-    ``controller_actions`` (default all). An upper bound of the observation-based optimum; a Fraction for a
-    :class:`~exact.rational_tables.RationalProduct`."""
+    ``controller_actions`` (default all). An upper bound of the observation-based optimum; with ``exact``, a
+    Fraction, from the product's exact numbers (``product.exact``, :mod:`exact.tables`)."""
     convention = TimeConvention(product.convention)
     horizon = convention.check_horizon(horizon)
     act = [product.actions.index(a) for a in _controller_actions(product, controller_actions)]
-    if isinstance(product, RationalProduct):
+    if exact:
+        tables = exact_tables_of(product)
         to_go = [Fraction(int(f)) for f in product.final]
         for _ in range(horizon):
-            to_go = [max(sum((p * to_go[w] for w, p in product.transition[a][v]), Fraction(0)) for a in act)
+            to_go = [max(sum((p * to_go[w] for w, p in tables.transition[a][v]), Fraction(0)) for a in act)
                      for v in range(product.n_states)]
-        return sum((mu * to_go[v] for v, mu in product.initial), Fraction(0))
+        return sum((mu * to_go[v] for v, mu in tables.initial), Fraction(0))
     to_go = product.final.astype(float)
     for _ in range(horizon):
         to_go = np.max([product.transition[a] @ to_go for a in act], axis=0)
@@ -305,20 +307,19 @@ class RationalOptimum:
     convention: TimeConvention
 
 
-def optimal_success_rational(product: RationalProduct, horizon: int, *,
+def optimal_success_rational(product: ProductPOMDP, horizon: int, *,
                              controller_actions: Sequence[str] | None = None,
                              max_nodes: int | None = RATIONAL_MAX_NODES) -> RationalOptimum:
     """max P(W_T = 1) over all observation-based controllers in exact arithmetic: the DP of the module docstring
-    with objective ``"success"`` on exact beliefs (tuples of Fractions, merged when equal). ``max_nodes``: refuse
+    with objective ``"success"`` on exact beliefs (tuples of Fractions, merged when equal), from the product's
+    exact numbers (``product.exact``, :mod:`exact.tables`). ``max_nodes``: refuse
     (:class:`~exact.errors.EnumerationTooLarge`) once more belief nodes have been expanded; ``None`` lifts it."""
-    if not isinstance(product, RationalProduct):
-        raise InvalidArgument(f"optimal_success_rational needs a RationalProduct (exact.rational_product, or "
-                              f"Problem.exact_product()); got {type(product).__name__}")
+    tables = exact_tables_of(product)
     convention = TimeConvention(product.convention)
     horizon = convention.check_horizon(horizon)
     decisions = convention.decisions(horizon)
     act = [product.actions.index(a) for a in _controller_actions(product, controller_actions)]
-    final = product.final
+    final = product.final.tolist()
     cache: list[dict] = [{} for _ in range(decisions)]
     expanded = [0]
 
@@ -333,7 +334,7 @@ def optimal_success_rational(product: RationalProduct, horizon: int, *,
                 f"max_nodes", estimate=expanded[0], budget=max_nodes)
         best = None
         for a in act:  # the closed-loop step (exact.closed_loop), one child per observation
-            children = observation_children(product, belief, a, convention.moves(t, decisions))
+            children = observation_children(tables, belief, a, convention.moves(t, decisions))
             if t == decisions - 1:  # the F-mass of the read vectors, summed over o (moved under transition-last)
                 total = sum((r for _, _, read in children for v, r in read.items() if final[v]), Fraction(0))
             else:
@@ -345,7 +346,7 @@ def optimal_success_rational(product: RationalProduct, horizon: int, *,
         cache[t][belief] = best
         return best
 
-    optimum = value(0, tuple(product.initial))
+    optimum = value(0, tuple(tables.initial))
     return RationalOptimum(value=optimum, nodes=sum(len(c) for c in cache), horizon=horizon, convention=convention)
 
 

@@ -20,7 +20,8 @@ from .result import TimeConvention
 class Problem:
     """Everything needed to evaluate or optimise: ``product`` (which carries its time convention); the controller
     chooses among ``controller_actions``; ``horizon``, ``memory`` (K), ``alpha``, ``step`` and ``iterations`` are the defaults;
-    ``exact_model`` holds the model's exact numbers when they are known (for rational mode)."""
+    the product carries its exact numbers (``product.exact``, :mod:`exact.tables`) when they are known, for exact
+    arithmetic; ``exact_missing`` says why not."""
 
     name: str
     product: ProductPOMDP
@@ -33,9 +34,8 @@ class Problem:
     model: LabeledPOMDP | None = None
     dfa: DFA | None = None
     description: str = ""
-    exact_model: object | None = None
-    #: why ``exact_model`` is None, when that is known (e.g. the file row that does not sum to exactly 1)
-    exact_model_missing: str = ""
+    #: why ``product.exact`` is None, when that is known (e.g. the file row that does not sum to exactly 1)
+    exact_missing: str = ""
     #: an observation the controller knows before its first action (Storm's models: the initial state's), or None
     initial_observation: str | None = None
 
@@ -50,18 +50,15 @@ class Problem:
     #: what the controller reads: "observations" (the last-K controller) or "state" (a state controller)
     controller_reads: str = "observations"
 
-    def exact_product(self):
-        """The product's rational twin (:func:`exact.rational_tables.rational_product`) from ``exact_model``, the exact
-        numbers of the model (a :class:`~exact.rational_tables.RationalModel`: the built-in examples have them, and model
-        files whose probabilities are exact fractions summing to 1); raises :class:`~exact.errors.InvalidModel`
-        when the problem has none."""
-        from .rational_tables import rational_product
-
-        if self.exact_model is None:
-            why = self.exact_model_missing or ("a model file needs its probabilities as fractions, e.g. \"1/3\", "
-                                               "with every row summing to exactly 1")
-            raise InvalidModel(f"{self.name}: no exact model data for rational mode: {why}")
-        return rational_product(self.product, self.exact_model)
+    def exact_product(self) -> ProductPOMDP:
+        """The product, checked to carry its exact numbers (``product.exact``: the built-in examples have them, and
+        model files whose probabilities are exact fractions summing to 1), for exact arithmetic; raises
+        :class:`~exact.errors.InvalidModel` saying why when it has none."""
+        if self.product.exact is None:
+            why = self.exact_missing or ("a model file needs its probabilities as fractions, e.g. \"1/3\", "
+                                         "with every row summing to exactly 1")
+            raise InvalidModel(f"{self.name}: no exact numbers for exact arithmetic: {why}")
+        return self.product
 
     def controller(self, memory: int | None = None) -> SoftmaxController:
         """The paper's last-K-observations softmax controller over this problem's observations and actions, with the

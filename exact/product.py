@@ -13,6 +13,12 @@ categorical one, a :class:`~exact.secret.SecretPartition` of the states into k n
 from the initial states (``available``, the per-observation action sets, is the model's), and ``origin[v] = (s, q)`` maps each product state back to its model and DFA states
 (``None`` for states that have no such pair, e.g. the sinks of the authors-code example).
 
+A product may carry its probabilities' exact numbers, ``exact`` (:class:`~exact.tables.Tables` of Fractions, over
+product states), for exact arithmetic (:mod:`exact.rational`, :mod:`exact.symbolic`, exact exports):
+:func:`build_product` maps the model's exact rows (``model.exact``) with its floats, by the same state map, so they
+are carried forward from the model's source; :func:`product_from_exact` builds a product from exact rows by name;
+:func:`decimal_product` reads a float product's floats as decimals (:func:`exact.tables.decimal_tables`).
+
 A product carries its time convention (``convention``, :class:`~exact.result.TimeConvention`): which decisions a
 horizon has and where W_T and Z_T are read. The paper's Definition 4 is read with ``observe-last`` (the default of
 :func:`build_product`); the authors-code example and model files set their own. Engines read it from the product;
@@ -35,6 +41,7 @@ from .model import (LabeledPOMDP, TabularPOMDP, as_availability, as_emission, as
                     as_transition_matrices)
 from .result import TimeConvention
 from .secret import SecretPartition, binary_partition, partition_of
+from .tables import Tables, check_floats, decimal_tables, exact_tables, float_arrays
 from .validation import check_names
 
 
@@ -54,6 +61,7 @@ class ProductPOMDP(TabularPOMDP):
     convention: TimeConvention = TimeConvention.OBSERVE_LAST
     available: Mapping | None = None
     partition: SecretPartition | None = None
+    exact: Tables | None = None
 
     def __post_init__(self) -> None:
         states = check_names("state", self.states)
@@ -90,6 +98,9 @@ class ProductPOMDP(TabularPOMDP):
                 raise InvalidModel(f"secret must be the states of the partition's first class "
                                    f"{self.partition.names[0]!r}; state {states[int(wrong[0])]!r} disagrees "
                                    f"(ProductPOMDP.with_secret sets both)")
+        if self.exact is not None:
+            check_floats(self.exact, transition, emission, initial, states, actions, observations,
+                         state_symbol="v", transition_symbol="Delta")
         for name, value in [
             ("states", states), ("actions", actions), ("observations", observations), ("transition", transition),
             ("emission", emission), ("initial", initial), ("final", masks["final"]), ("secret", masks["secret"]),
@@ -129,6 +140,12 @@ class ProductPOMDP(TabularPOMDP):
         if convention is self.convention:
             return self
         return _replaced(self, convention=convention)
+
+    def with_exact(self, tables: Tables) -> "ProductPOMDP":
+        """The same product with the exact numbers ``tables`` (checked against its floats, as at construction)."""
+        check_floats(tables, self.transition, self.emission, self.initial, self.states, self.actions,
+                     self.observations, state_symbol="v", transition_symbol="Delta")
+        return _replaced(self, exact=tables)
 
 
 def _replaced(product: ProductPOMDP, **fields) -> ProductPOMDP:
@@ -225,6 +242,15 @@ def build_product(
                 )
     partition = SecretPartition(class_names, np.array([c for c, _, _ in keys], dtype=np.intp)) \
         if class_names else None
+    exact = None
+    if model.exact is not None:  # the model's exact rows, by the same map as the floats
+        mapped = model.exact
+        exact = Tables(
+            transition=tuple(tuple(tuple(sorted((index[(c, s2, dfa.step(q, model.labels[s2]))], p)
+                                                for s2, p in mapped.transition[a][s])) for c, s, q in keys)
+                             for a in range(model.n_actions)),
+            emission=tuple(tuple(mapped.emission[a][s] for _, s, _ in keys) for a in range(model.n_actions)),
+            initial=tuple(sorted((index[start(s0)], p) for s0, p in mapped.initial)), exact=True)
     return ProductPOMDP(
         states=names,
         actions=model.actions,
@@ -238,7 +264,42 @@ def build_product(
         convention=convention,
         partition=partition,
         available=model.available,
+        exact=exact,
     )
+
+
+def product_from_exact(
+    states, actions, observations, transition, emission, initial, final, secret, *,
+    origin: tuple = (), convention: TimeConvention | str = TimeConvention.OBSERVE_LAST,
+    available: Mapping | None = None,
+) -> ProductPOMDP:
+    """A product from exact rows (as :func:`exact.tables.exact_tables` takes them: mappings by name or index, or
+    sequences in order, of Fractions summing to exactly 1), with ``final`` and ``secret`` as boolean masks; its
+    floats are the nearest floats to those numbers, and ``exact`` holds the numbers themselves."""
+    states = check_names("state", states)
+    tables = exact_tables(states, actions, observations, transition, emission, initial,
+                          state_symbol="v", transition_symbol="Delta")
+    delta, emit, mu = float_arrays(tables, len(states), len(tuple(observations)))
+    return ProductPOMDP(states=states, actions=tuple(actions), observations=tuple(observations), transition=delta,
+                        emission=emit, initial=mu, final=np.asarray(final, dtype=bool) if _booleans(final) else final,
+                        secret=np.asarray(secret, dtype=bool) if _booleans(secret) else secret, origin=origin,
+                        convention=convention, available=available, exact=tables)
+
+
+def _booleans(mask) -> bool:
+    """Whether ``mask`` is a sequence of booleans (then it becomes a boolean array; anything else is left to the
+    product's own check, which names it)."""
+    values = list(mask) if hasattr(mask, "__iter__") else None
+    return values is not None and all(isinstance(m, (bool, np.bool_)) for m in values)
+
+
+def decimal_product(product: ProductPOMDP) -> ProductPOMDP:
+    """``product`` with exact numbers read from its floats as decimals (:func:`exact.tables.decimal_tables`: 0.1 is
+    1/10); a row that then does not sum to exactly 1 raises :class:`~exact.errors.InvalidModel` naming it. For a
+    product whose exact numbers are not known; one that has them (``exact``) is returned as it is."""
+    if product.exact is not None:
+        return product
+    return _replaced(product, exact=decimal_tables(product))
 
 
 def _initial_classes(model: LabeledPOMDP, classes: Mapping | None) -> tuple[tuple[str, ...], dict[int, int]]:

@@ -2,9 +2,9 @@
 P(Z_T = 1 | y) are exact rationals and H(Z_T | Y) is an exact closed form, a sum of rational multiples of logarithms
 of rationals.
 
-Data: :mod:`exact.rational_tables` (:class:`RationalModel`, :class:`RationalProduct`, :func:`rational_product`);
-results: :mod:`exact.rational_results` (:class:`RationalEvaluation`, :class:`SequencePosterior`); both re-exported
-here.
+Data: the product's exact numbers, ``product.exact`` (:mod:`exact.tables`: carried forward from a model file's
+fractions or the example's own numbers, or read as decimals by :func:`exact.product.decimal_product`); results:
+:mod:`exact.rational_results` (:class:`RationalEvaluation`, :class:`SequencePosterior`), re-exported here.
 
 Engine (:func:`evaluate_rational`). A layered pass over the decisions t = 0..D-1 (D = ``convention.decisions(T)``):
 a node is the pair (x_t, b_t) of the controller memory and the exact normalised belief b_t(v) = P(v_t = v | y_{<t}),
@@ -34,8 +34,8 @@ from .errors import EnumerationTooLarge, InvalidArgument
 from .operators import controller_action_indices
 from .policy import FiniteStateController, TabularController
 from .rational_results import MAX_DIGITS, RationalEvaluation, SequencePosterior, check_digits, decimal_digits
-from .rational_tables import (LIFT_TOLERANCE, NotRational, RationalModel, RationalProduct, exact_number,
-                              rational_product)
+from .product import ProductPOMDP
+from .tables import NotRational, exact_number
 from .result import TimeConvention, product_convention
 from .validation import entropy_unit as check_entropy_unit
 
@@ -60,13 +60,28 @@ def exact_action_probabilities(controller: FiniteStateController) -> tuple[tuple
     return controller.probabilities
 
 
+def exact_tables_of(product: ProductPOMDP):
+    """``product.exact``, the product's exact numbers (:mod:`exact.tables`), for exact arithmetic on the one-bit
+    secret; raises :class:`~exact.errors.InvalidArgument` saying how to get them when the product has none, and for
+    a categorical secret (its entropy is computed by the float engines)."""
+    if not isinstance(product, ProductPOMDP):
+        raise InvalidArgument(f"exact arithmetic needs a ProductPOMDP; got {type(product).__name__}")
+    if product.secret_classes.k != 2:
+        raise InvalidArgument(f"the rational engine computes the one-bit secret's entropy only; this product's secret "
+                              f"has {product.secret_classes.k} classes ({', '.join(product.secret_classes.names)}): "
+                              f"use the float engines (evaluate)")
+    if product.exact is None:
+        raise InvalidArgument("this product has no exact numbers (product.exact is None): build it from exact ones "
+                              "(a model file's fractions, exact.tables.exact_tables, exact.product.product_from_exact), "
+                              "or read its floats as decimals with exact.product.decimal_product(product)")
+    return product.exact
+
+
 class _Pass:
     """One layered pass (module docstring): the decisions, the exact policy and the product's rows as Python lists."""
 
-    def __init__(self, product: RationalProduct, controller: FiniteStateController, horizon: int, convention=None):
-        if not isinstance(product, RationalProduct):
-            raise InvalidArgument(f"rational mode needs a RationalProduct (see rational_product); got "
-                               f"{type(product).__name__}")
+    def __init__(self, product: ProductPOMDP, controller: FiniteStateController, horizon: int, convention=None):
+        self.tables = exact_tables_of(product)
         self.convention = product_convention(product, convention)
         if isinstance(horizon, float):  # exact mode takes exact numbers
             raise InvalidArgument(f"horizon must be a whole number >= {self.convention.least_horizon} for "
@@ -77,10 +92,9 @@ class _Pass:
         self.psi = exact_action_probabilities(controller)
         self.update = controller.memory_update.tolist()
         self.x0 = int(controller.initial_memory)
-        self.tables = product
-        self.final = product.final
-        self.secret = product.secret
-        self.initial = product.initial
+        self.final = product.final.tolist()
+        self.secret = product.secret.tolist()
+        self.initial = self.tables.initial
 
     def leaves(self, merge: bool, max_nodes: int | None) -> Iterator[tuple]:
         """(path, P(y), count, z, w) for every leaf: with ``merge``, leaves of merged prefixes (``path`` None,
@@ -117,7 +131,7 @@ class _Pass:
 
 
 def evaluate_rational(
-    product: RationalProduct,
+    product: ProductPOMDP,
     controller: FiniteStateController,
     horizon: int,
     *,
@@ -151,7 +165,7 @@ def evaluate_rational(
 
 
 def sequence_posteriors(
-    product: RationalProduct,
+    product: ProductPOMDP,
     controller: FiniteStateController,
     horizon: int,
     *,
@@ -170,7 +184,7 @@ def sequence_posteriors(
 
 
 __all__ = [
-    "DEFAULT_MAX_NODES", "LIFT_TOLERANCE", "MAX_DIGITS", "NotRational", "RationalEvaluation", "RationalModel",
-    "RationalProduct", "SequencePosterior", "check_digits", "decimal_digits", "evaluate_rational",
-    "exact_action_probabilities", "exact_number", "rational_product", "sequence_posteriors",
+    "DEFAULT_MAX_NODES", "MAX_DIGITS", "NotRational", "RationalEvaluation", "SequencePosterior", "check_digits",
+    "decimal_digits", "evaluate_rational", "exact_action_probabilities", "exact_number", "exact_tables_of",
+    "sequence_posteriors",
 ]

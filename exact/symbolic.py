@@ -32,7 +32,7 @@ import sympy
 from .errors import InvalidArgument
 from .policy import FiniteStateController, TabularController
 from .rational import sequence_posteriors
-from .rational_tables import RationalProduct
+from .product import ProductPOMDP
 from .result import TimeConvention, product_convention
 from .validation import entropy_unit as check_entropy_unit
 
@@ -121,7 +121,7 @@ class SymbolicEvaluation:
 
 
 def symbolic_evaluation(
-    product: RationalProduct,
+    product: ProductPOMDP,
     controller: FiniteStateController,
     horizon: int,
     *,

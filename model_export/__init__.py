@@ -4,7 +4,7 @@ This package imports :mod:`exact`; :mod:`exact` never imports it. The constructi
 documented in ``docs/storm.md``.
 
 Probabilities, in floats or exact rationals (policies: exact.policy.TabularController for exact ones)
-    FloatTables, float_tables, decimal_product      exact.product_tables (re-exported by model_export.tables)
+    (the one table: exact.tables; a product's exact numbers: product.exact, exact.product.decimal_product)
     decimal_fraction                                 exact.decimal_fractions
 Objects to export
     InducedDTMC, induced_dtmc, forward_probabilities, is_absorbing          model_export.chain
@@ -30,11 +30,9 @@ from .prism import dtmc_prism, pomdp_prism
 from .storm import StormModel, build_model
 from exact.decimal_fractions import decimal_fraction
 
-from .tables import FloatTables, decimal_product, float_tables
-
 __all__ = [
-    "BeliefBounds", "belief_bounds", "Comparison", "CrossCheck", "ExportError", "FloatTables", "InducedDTMC", "SplitPOMDP", "StormBounds",
-    "StormFailure", "StormModel", "build_model", "crosscheck", "decimal_fraction", "decimal_product", "dtmc_drn",
-    "dtmc_prism", "float_tables", "forward_probabilities", "induced_dtmc", "is_absorbing", "pomdp_drn",
+    "BeliefBounds", "belief_bounds", "Comparison", "CrossCheck", "ExportError", "InducedDTMC", "SplitPOMDP", "StormBounds",
+    "StormFailure", "StormModel", "build_model", "crosscheck", "decimal_fraction", "dtmc_drn",
+    "dtmc_prism", "forward_probabilities", "induced_dtmc", "is_absorbing", "pomdp_drn",
     "pomdp_prism", "split_pomdp", "storm_bounds",
 ]

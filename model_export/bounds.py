@@ -31,7 +31,7 @@ from .chain import label_atom
 from .drn import pomdp_drn
 from .pomdp import split_pomdp
 from .storm import build_model
-from .tables import Number, Tables
+from .tables import Number
 
 #: Seconds Storm's belief unfolding may explore before it is reported as incomplete.
 BELIEF_EXPLORATION_SECONDS = 60
@@ -101,14 +101,13 @@ def storm_bounds(
     actions: tuple[str, ...],
     horizon: int,
     *,
-    tables: Tables | None = None,
+    exact: bool = False,
     belief: bool = True,
     max_exploration_time: int = BELIEF_EXPLORATION_SECONDS,
 ) -> StormBounds:
-    """The bounds of the module docstring over policies choosing among ``actions``; ``tables`` (default the
-    product's floats, or a :class:`~exact.rational.RationalProduct`) fix the arithmetic of the fully observable
-    bound; ``belief=False`` skips the belief unfolding."""
-    pomdp = split_pomdp(product, actions, horizon=horizon, tables=tables)
+    """The bounds of the module docstring over policies choosing among ``actions``; ``exact``: the fully
+    observable bound in the product's exact numbers (``product.exact``), else in floats; ``belief=False`` skips the belief unfolding."""
+    pomdp = split_pomdp(product, actions, horizon=horizon, exact=exact)
     model = build_model(pomdp_drn(pomdp), "drn", exact=pomdp.exact, pomdp=True)
     target = f'("read" & {label_atom("final", pomdp.labels["final"])})'
     fully_observable = model.check(f"Pmax=? [F<={pomdp.steps} {target}]", force_fully_observable=True)

@@ -42,7 +42,7 @@ from exact.rational import exact_action_probabilities
 from exact.result import TimeConvention
 
 from .errors import ExportError
-from .tables import Tables, is_exact, product_tables
+from .tables import product_tables
 
 #: The chain's labels, each a set of state ids.
 LABELS = ("final", "secret", "read")
@@ -104,19 +104,17 @@ def induced_dtmc(
     horizon: int,
     *,
     convention: TimeConvention | str | None = None,
-    tables: Tables | None = None,
+    exact: bool = False,
 ) -> InducedDTMC:
     """The chain of the module docstring for ``controller`` at ``theta`` (as for the engines: the empty array, or
-    None, for a :class:`~exact.policy.TabularController`), in floats (``tables`` None or a
-    :class:`~model_export.tables.FloatTables`), or exactly when ``tables`` is a
-    :class:`~exact.rational.RationalProduct`; then psi must be exact too (a ``TabularController`` of Fractions, e.g.
-    ``TabularController.uniform(c)`` for theta = 0), else :class:`~exact.rational.NotRational`. The time convention
-    is the product's (``convention``, if given, must agree)."""
+    None, for a :class:`~exact.policy.TabularController`), in floats, or with ``exact`` in the product's exact
+    numbers (``product.exact``, :mod:`exact.tables`); then psi must be exact too (a ``TabularController`` of
+    Fractions, e.g. ``TabularController.uniform(c)`` for theta = 0), else :class:`~exact.tables.NotRational`. The
+    time convention is the product's (``convention``, if given, must agree)."""
     convention, horizon = check_engine_arguments(product, convention, horizon, 1.0, "bits", "true")
     decisions = convention.decisions(horizon)
     actions = controller_action_indices(product, controller)
-    tables = product_tables(product, tables)
-    exact = is_exact(tables)
+    tables = product_tables(product, exact)
     psi = exact_action_probabilities(controller) if exact else controller.action_probabilities(theta).tolist()
     one = Fraction(1) if exact else 1.0
     update = controller.memory_update

@@ -27,9 +27,8 @@ import numpy as np
 from exact.engines import evaluate
 from exact.errors import InvalidModel
 from exact.policy import SoftmaxController, TabularController
-from exact.product import ProductPOMDP
+from exact.product import ProductPOMDP, decimal_product
 from exact.rational import evaluate_rational
-from exact.rational_tables import RationalProduct
 from exact.result import TimeConvention, product_convention
 
 from .bounds import StormBounds, storm_bounds
@@ -37,7 +36,7 @@ from .chain import forward_probabilities, induced_dtmc, is_absorbing
 from .drn import dtmc_drn
 from .prism import dtmc_prism
 from .storm import FORMATS, build_model
-from .tables import Number, decimal_product
+from .tables import Number
 
 #: Largest difference accepted between two floating-point computations of one probability.
 FLOAT_TOLERANCE = 1e-12
@@ -134,11 +133,11 @@ def exact_inputs(
     theta: np.ndarray | None = None,
     *,
     arithmetic: str = "auto",
-    exact: RationalProduct | None = None,
 ) -> tuple:
-    """``(policy, tables, skipped)`` for exact arithmetic: the softmax at ``theta`` as exact fractions
-    (:meth:`~exact.policy.TabularController.from_softmax`; None without a controller) and the product's rational
-    twin (``exact`` if given, else :func:`~model_export.tables.decimal_product`); or ``(None, None, reason)`` when
+    """``(policy, exact_product, skipped)`` for exact arithmetic: the softmax at ``theta`` as exact fractions
+    (:meth:`~exact.policy.TabularController.from_softmax`; None without a controller) and the product with exact
+    numbers (its own ``exact``, else its floats read as decimals, :func:`~exact.product.decimal_product`); or
+    ``(None, None, reason)`` when
     ``arithmetic`` is 'float', or is 'auto' and an input is not rational, which 'exact' refuses instead (the error
     names the theta row or the model row)."""
     if arithmetic not in ARITHMETICS:
@@ -149,7 +148,7 @@ def exact_inputs(
         theta = controller.check_parameters(controller.zero_parameters() if theta is None else theta)
     try:  # theta and the product are valid: what can fail here is rationality (a theta row, a model row)
         policy = None if controller is None else TabularController.from_softmax(controller, theta)
-        return policy, decimal_product(product) if exact is None else exact, None
+        return policy, decimal_product(product), None
     except InvalidModel as err:
         if arithmetic == "exact":
             raise
@@ -164,7 +163,6 @@ def crosscheck(
     *,
     convention: TimeConvention | str | None = None,
     arithmetic: str = "auto",
-    exact: RationalProduct | None = None,
     formats: tuple[str, ...] = FORMATS,
     bounds: bool = True,
     belief: bool = True,
@@ -173,7 +171,7 @@ def crosscheck(
     """Run the comparisons of the module docstring for the softmax controller at ``theta`` (None = 0).
 
     ``arithmetic``: 'auto' adds the exact comparisons when the policy (every row of theta constant) and the model
-    (``exact``, the product's rational twin, or else its floats read as decimals) are rational; 'exact' requires
+    (its exact numbers ``product.exact``, or else its floats read as decimals) are rational; 'exact' requires
     them (raises :class:`~exact.errors.InvalidModel` naming what is not); 'float' skips them. ``bounds`` /
     ``belief``: compute the Storm bounds / the belief unfolding among them. ``engine_options`` choose the exact engine and its budgets
     (:func:`exact.engines.evaluate`: ``engine``, default 'tree', the enumeration oracle; ``max_sequences``,
@@ -181,7 +179,7 @@ def crosscheck(
     """
     convention = product_convention(product, convention)
     theta = controller.zero_parameters() if theta is None else controller.check_parameters(theta)
-    policy, tables, skipped = exact_inputs(product, controller, theta, arithmetic=arithmetic, exact=exact)
+    policy, exact_product, skipped = exact_inputs(product, controller, theta, arithmetic=arithmetic)
     engine_options.setdefault("engine", "tree")
     ev = evaluate(product, controller, theta, horizon, **engine_options)
     source = f"{engine_options['engine']} engine"
@@ -193,10 +191,10 @@ def crosscheck(
                if is_absorbing(product, mask, controller.actions)]
     comparisons = _storm_comparisons(dtmc, checks, formats, FLOAT_TOLERANCE)
 
-    if tables is not None:
-        exact_dtmc = induced_dtmc(product, policy, None, horizon, tables=tables)
+    if exact_product is not None:
+        exact_dtmc = induced_dtmc(exact_product, policy, None, horizon, exact=True)
         forward = dict(zip(("final", "secret"), forward_probabilities(exact_dtmc)))
-        rational = evaluate_rational(tables, policy, horizon)
+        rational = evaluate_rational(exact_product, policy, horizon)
         rational = {"final": rational.success_probability, "secret": rational.secret_probability}
         for label, (quantity, value) in engine.items():
             comparisons.append(Comparison(quantity, "exact forward pass", forward[label], source, value))
@@ -208,7 +206,9 @@ def crosscheck(
 
     found = None
     if bounds:
-        found = storm_bounds(product, controller.actions, horizon, tables=tables, belief=belief)
+        found = storm_bounds(product if exact_product is None else exact_product, controller.actions, horizon,
+                             exact=exact_product is not None,
+                             belief=belief)
         tolerance = 0 if found.exact else BOUND_TOLERANCE
         comparisons.append(Comparison("P(W_T=1) bound", source, ev.success_probability,
                                       "Storm fully observable MDP Pmax", found.fully_observable, "<=", tolerance))
@@ -222,5 +222,5 @@ def crosscheck(
     return CrossCheck(
         horizon=dtmc.horizon, convention=convention, success_probability=ev.success_probability,
         secret_probability=ev.secret_probability, dtmc_states=dtmc.n_states, comparisons=tuple(comparisons),
-        exact=tables is not None, exact_skipped=skipped, bounds=found,
+        exact=exact_product is not None, exact_skipped=skipped, bounds=found,
     )

@@ -46,7 +46,7 @@ from exact.errors import InvalidModel
 from exact.validation import whole_number
 from exact.product import ProductPOMDP
 
-from .tables import Tables, is_exact, product_tables
+from .tables import product_tables
 
 #: The observation names of the draw state and of the states (v_0, none) at time 0.
 DRAW_OBSERVATION, START_OBSERVATION = "draw", "start"
@@ -94,19 +94,18 @@ def split_pomdp(
     actions: tuple[str, ...] | None = None,
     *,
     horizon: int | None = None,
-    tables: Tables | None = None,
+    exact: bool = False,
 ) -> SplitPOMDP:
     """The split POMDP of ``product`` over ``actions`` (default: all the product's; the example's controller has
-    a, b, c but not the dummy e), unrolled to ``horizon`` H >= 1 if given, in the arithmetic of ``tables``
-    (default: the product's floats; a :class:`~exact.rational.RationalProduct` for Fractions)."""
+    a, b, c but not the dummy e), unrolled to ``horizon`` H >= 1 if given, in floats, or with ``exact`` in the
+    product's exact numbers (``product.exact``, :mod:`exact.tables`)."""
     actions = tuple(product.actions if actions is None else actions)
     for name in actions:
         if name not in product.actions:
             raise InvalidModel(f"unknown action {name!r} (product actions: {', '.join(product.actions)})")
     if horizon is not None:
         horizon = whole_number(horizon, "horizon", least=1, where="for the unrolled POMDP")
-    tables = product_tables(product, tables)
-    exact = is_exact(tables)
+    tables = product_tables(product, exact)
     act = [product.actions.index(name) for name in actions]
     available = product.available or {}
     offered = {o: tuple(name in available.get(symbol, actions) for name in actions)

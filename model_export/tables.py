@@ -1,25 +1,31 @@
-"""Tables as the exports use them: the product's sparse rows (:mod:`exact.product_tables`, re-exported here), the
-check that rational tables belong to the product (:func:`product_tables`), and numbers as PRISM and DRN write them
-(:func:`probability_literal`).
+"""Tables as the exports use them: the product's one table of probabilities (:mod:`exact.tables`), exact or in
+floats (:func:`product_tables`), and numbers as PRISM and DRN write them (:func:`probability_literal`).
 """
 
 from __future__ import annotations
 
 from fractions import Fraction
 
+from typing import Union
+
 from exact.product import ProductPOMDP
-from exact.product_tables import FloatTables, Number, Tables, decimal_product, float_tables, is_exact
+from exact.tables import Tables, float_tables
 
 from .errors import ExportError
 
-def product_tables(product: ProductPOMDP, tables: Tables | None) -> Tables:
-    """``tables``, or the product's floats when None; rational tables of another product (other states) are
-    refused."""
-    if tables is None:
+#: A probability as the exports write it: a float, or an exact Fraction.
+Number = Union[float, Fraction]
+
+
+def product_tables(product: ProductPOMDP, exact: bool) -> Tables:
+    """The product's exact numbers (``product.exact``) when ``exact``, else its floats as rows."""
+    if not exact:
         return float_tables(product)
-    if is_exact(tables) and tables.states != product.states:
-        raise ExportError("the rational tables are not those of this product (their states differ)")
-    return tables
+    if product.exact is None:
+        raise ExportError("an exact export needs the product's exact numbers, and this product has none "
+                          "(product.exact is None): build it from exact ones, or read its floats as decimals with "
+                          "exact.product.decimal_product(product)")
+    return product.exact
 
 
 def probability_literal(p: Number) -> str:
@@ -30,5 +36,4 @@ def probability_literal(p: Number) -> str:
     return repr(float(p))
 
 
-__all__ = ["FloatTables", "Number", "Tables", "decimal_product", "float_tables", "is_exact", "probability_literal",
-           "product_tables"]
+__all__ = ["Number", "probability_literal", "product_tables"]

@@ -176,7 +176,7 @@ def test_export_of_our_model_imports_back_to_the_same_values() -> None:
     H and P under transition-last, since both describe the same process (a second algorithm: the original model)."""
     problem = load_example("uav-ground-robot", goals="overlapping", semantics="paper")
     model = problem.model
-    pomdp, origin = cassandra_from_model(model, problem.exact_model)
+    pomdp, origin = cassandra_from_model(model)
     back = parse_cassandra(cassandra_text(pomdp))
     labels = {p: [x for x, (v, _) in zip(pomdp.states, origin) if p in model.labels[model.states.index(v)]]
               for p in model.propositions}

@@ -24,17 +24,17 @@ from hypothesis import strategies as st
 from exact import evaluate
 from exact.errors import InvalidArgument, InvalidModel
 from exact.examples import load_example
-from exact.examples.uav_ground_robot import rational_model
 from exact.io import parse_model
 from exact.policy import TabularController, last_observations_controller
-from exact.product import ProductPOMDP
-from exact.rational import NotRational, RationalModel, rational_product
+from exact.product import ProductPOMDP, decimal_product
+from exact.rational import NotRational
+from exact.tables import decimal_tables, float_tables
 from exact.result import TimeConvention
 from exact.testing.models import drift_policy, drift_product, thirds_file
 from exact.testing.oracles import reachable_layer_sizes
 from exact.testing.strategies import eighths_products, finite_state_controllers, parameters, product_pomdps
 from model_export import (
-    ExportError, decimal_fraction, decimal_product, float_tables, forward_probabilities, induced_dtmc, is_absorbing,
+    ExportError, decimal_fraction, forward_probabilities, induced_dtmc, is_absorbing,
 )
 from model_export.checks import exact_inputs
 
@@ -42,11 +42,11 @@ OBSERVE_LAST, TRANSITION_LAST = TimeConvention.OBSERVE_LAST, TimeConvention.TRAN
 EXAMPLES = [(semantics, goals) for semantics in ("paper", "authors-code") for goals in ("overlapping", "disjoint")]
 
 
-def uniform(product, controller, horizon, convention, tables=None):
-    """The exact chain of the uniform policy (theta = 0), tables default: the product's floats read as decimals."""
-    tables = decimal_product(product) if tables is None else tables
-    return induced_dtmc(product.with_convention(convention), TabularController.uniform(controller), None, horizon,
-                        tables=tables)
+def uniform(product, controller, horizon, convention):
+    """The exact chain of the uniform policy (theta = 0) on the product's exact numbers (its own, or else its floats
+    read as decimals)."""
+    return induced_dtmc(decimal_product(product).with_convention(convention), TabularController.uniform(controller),
+                        None, horizon, exact=True)
 
 
 # ------------------------------------------------------------------------------------------- the chain, by hand
@@ -61,8 +61,8 @@ def test_drift_chain_by_hand(convention, states):
     observe-last adds layer 3, the observation of v_2 (v unchanged, memory = o_2): again four, 11 in all."""
     product = drift_product()
     controller = last_observations_controller(product.observations, product.actions, 1)
-    dtmc = induced_dtmc(product.with_convention(convention), drift_policy(controller), None, 2,
-                        tables=decimal_product(product))
+    dtmc = induced_dtmc(decimal_product(product).with_convention(convention), drift_policy(controller), None, 2,
+                        exact=True)
     assert dtmc.exact and dtmc.n_states == states and dtmc.decisions == convention.decisions(2)
     x, y = controller.memory_names.index(("x",)), controller.memory_names.index(("y",))
     start = {dtmc.states[j]: p for j, p in dtmc.rows[0]}
@@ -113,14 +113,14 @@ def test_absorbing_sets():
 def test_example_chain_size_and_values_at_theta_zero(semantics, goals):
     """At T = 5 and theta = 0 the exact pass equals the engine to 1e-12, P(Z_5 = 1) is exactly 1/2 under paper
     semantics and P(W_5 = 1) is exactly 8/27 under authors-code with overlapping goals (module docstring); the
-    chain has as many states as the oracle's reachable (v, x, t). The example's own fractions
-    (``rational_model``) and its floats read as decimals give the same tables."""
+    chain has as many states as the oracle's reachable (v, x, t). The example's own fractions (``product.exact``)
+    and its floats read as decimals give the same tables."""
     problem = load_example("uav-ground-robot", semantics=semantics, goals=goals)
     controller = problem.controller()
-    twin = rational_product(problem.product, rational_model(goals))
-    decimals = decimal_product(problem.product)
-    assert (twin.transition, twin.emission, twin.initial) == (decimals.transition, decimals.emission, decimals.initial)
-    dtmc = uniform(problem.product, controller, 5, problem.convention, twin)
+    exact, decimals = problem.product.exact, decimal_tables(problem.product)
+    assert (exact.transition, exact.emission, exact.initial) == (decimals.transition, decimals.emission,
+                                                                 decimals.initial)
+    dtmc = uniform(problem.product, controller, 5, problem.convention)
     assert dtmc.n_states == sum(reachable_layer_sizes(problem.product, controller, 5, problem.convention))
     success, secret = forward_probabilities(dtmc)
     assert isinstance(success, Fraction) and isinstance(secret, Fraction)
@@ -221,13 +221,13 @@ def test_model_file_fractions_are_used_exactly():
     so P(v_2 in F) = 1/3 + 1/3 + 1/3 * 1/3 = 7/9 (s0 -> s2; s0 -> s1 -> s2; s0 -> s0 -> s2)."""
     spec = parse_model(thirds_file(), source="thirds.json")
     problem = spec.problem()
-    twin = rational_product(problem.product, RationalModel.from_spec(spec))
-    dtmc = uniform(problem.product, problem.controller(0), 2, OBSERVE_LAST, twin)
+    dtmc = uniform(problem.exact_product(), problem.controller(0), 2, OBSERVE_LAST)
     assert forward_probabilities(dtmc)[0] == Fraction(7, 9)
     with pytest.raises(InvalidModel, match="transition row"):
-        decimal_product(problem.product)  # the floats alone are not exact decimals
-    with pytest.raises(ExportError, match="rational tables are not those of this product"):
-        uniform(drift_product(), last_observations_controller(("x", "y"), ("stay", "swap"), 0), 2, OBSERVE_LAST, twin)
+        decimal_tables(problem.product)  # the floats alone are not exact decimals
+    drift = last_observations_controller(("x", "y"), ("stay", "swap"), 0)
+    with pytest.raises(ExportError, match=r"this product has none \(product.exact is None\)"):
+        induced_dtmc(drift_product(), TabularController.uniform(drift), None, 2, exact=True)
 
 
 def test_exact_inputs():
@@ -236,16 +236,16 @@ def test_exact_inputs():
     product = drift_product()
     controller = last_observations_controller(product.observations, product.actions, 1)
     theta = np.array([[2.0, 2.0], [0.0, 1.0], [-1.0, -1.0]])
-    policy, tables, skipped = exact_inputs(product, controller, theta)
-    assert policy is None and tables is None and "theta row 1 (memory ('x',)) is not constant" in skipped
+    policy, exact, skipped = exact_inputs(product, controller, theta)
+    assert policy is None and exact is None and "theta row 1 (memory ('x',)) is not constant" in skipped
     with pytest.raises(InvalidModel, match="theta row 1"):
         exact_inputs(product, controller, theta, arithmetic="exact")
     skipped = "float arithmetic was asked for"
     assert exact_inputs(product, controller, theta, arithmetic="float") == (None, None, skipped)
     theta[1, 1] = 0.0
-    policy, tables, skipped = exact_inputs(product, controller, theta, arithmetic="exact")
+    policy, exact, skipped = exact_inputs(product, controller, theta, arithmetic="exact")
     assert skipped is None and policy.probabilities == ((Fraction(1, 2),) * 2,) * 3
-    assert tables.transition[1][0] == ((0, Fraction(1, 2)), (1, Fraction(1, 2)))
+    assert exact.exact.transition[1][0] == ((0, Fraction(1, 2)), (1, Fraction(1, 2)))
     with pytest.raises(InvalidModel, match=r"memory \('x',\) sum to 0.9 \(must be 1 within"):
         TabularController(controller, [[0.5, 0.5], [0.5, 0.4], [1.0, 0.0]])
     with pytest.raises(InvalidModel, match="unknown arithmetic 'decimal'"):
@@ -258,9 +258,9 @@ def test_bad_inputs_of_the_chain_are_refused():
     with pytest.raises(InvalidArgument, match="horizon must be a whole number >= 1"):
         induced_dtmc(product.with_convention(TRANSITION_LAST), controller, controller.zero_parameters(), 0)
     with pytest.raises(NotRational, match="a SoftmaxController has none"):
-        induced_dtmc(product, controller, controller.zero_parameters(), 2, tables=decimal_product(product))
+        induced_dtmc(decimal_product(product), controller, controller.zero_parameters(), 2, exact=True)
     with pytest.raises(NotRational, match=r"psi\('stay' \| memory \(\)\) is the float 0.5"):
-        induced_dtmc(product, TabularController(controller, [[0.5, 0.5]] * 3), None, 2, tables=decimal_product(product))
+        induced_dtmc(decimal_product(product), TabularController(controller, [[0.5, 0.5]] * 3), None, 2, exact=True)
     other = last_observations_controller(product.observations, ("stay", "jump"), 1)
     with pytest.raises(InvalidModel, match="'jump' is not an action of the product"):
         induced_dtmc(product, other, other.zero_parameters(), 2)

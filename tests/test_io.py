@@ -469,8 +469,8 @@ def test_problems_carry_their_exact_numbers():
     # row (1/3, 2/3) is written as the floats 0.3333333333333333 and 0.6666666666666666, which sum to 0.9999999999999999
     model, dfa = small_model()
     problem = io.problem_from_dict(io.problem_to_dict(model, dfa, name="thirds"))
-    assert problem.exact_model is None
-    with pytest.raises(InvalidModel, match="no exact model data for rational mode"):
+    assert problem.product.exact is None and problem.model.exact is None
+    with pytest.raises(InvalidModel, match="no exact numbers for exact arithmetic"):
         problem.exact_product()
 
 
@@ -562,7 +562,7 @@ def test_rows_within_the_tolerance_are_renormalised_and_recorded():
     # the untouched file has nothing to record, and its numbers are the same floats as before
     assert io.problem_from_dict(doc_example()).renormalised == ()
     # the exact tables keep the rows as written: rational mode refuses them, naming the row
-    with pytest.raises(InvalidModel, match="no exact model data for rational mode: .*not exactly 1"):
+    with pytest.raises(InvalidModel, match="no exact numbers for exact arithmetic: .*not exactly 1"):
         problem.exact_product()
 
 

@@ -223,7 +223,7 @@ def test_example_success_optimum_and_bounds(semantics, goals):
     assert rational.value == exact_value
     assert rational.nodes == result.nodes  # float merging finds the exact beliefs
     mdp = Fraction(3873, 4000) if semantics == "paper" else Fraction(363, 400)
-    assert fully_observable_success(problem.exact_product(), 5, controller_actions=actions) == mdp
+    assert fully_observable_success(problem.exact_product(), 5, controller_actions=actions, exact=True) == mdp
     assert fully_observable_success(problem.product, 5, controller_actions=actions) == pytest.approx(float(mdp),
                                                                                                      abs=1e-12)
     policy = result.policy
@@ -266,7 +266,7 @@ def test_bad_arguments_are_named():
         optimal_policy(product, -1)
     with pytest.raises(InvalidArgument, match="not the belief graph"):
         optimal_policy(product, 0, graph=belief_graph(product, 0, controller_actions=("peek",)))
-    with pytest.raises(InvalidArgument, match="needs a RationalProduct"):
+    with pytest.raises(InvalidArgument, match=r"this product has no exact numbers \(product.exact is None\)"):
         optimal_success_rational(product, 0)
     problem = load_example("uav-ground-robot")
     with pytest.raises(EnumerationTooLarge, match="more than 10 exact belief nodes"):
@@ -290,9 +290,9 @@ def test_storm_belief_bounds_bracket_the_success_optimum(semantics):
             assert storm.lower_complete
             assert storm.lower - 1e-9 <= dp <= storm.upper + 1e-9
             assert dp == pytest.approx(storm.lower, abs=1e-9)
-        mdp = storm_bounds(problem.product, actions, horizon, tables=problem.exact_product(), belief=False)
-        assert mdp.exact and fully_observable_success(problem.exact_product(), horizon,
-                                                      controller_actions=actions) == mdp.fully_observable
+        mdp = storm_bounds(problem.exact_product(), actions, horizon, exact=True, belief=False)
+        assert mdp.exact and fully_observable_success(problem.exact_product(), horizon, controller_actions=actions,
+                                                      exact=True) == mdp.fully_observable
 
 
 def run_cli(capsys, *argv):

@@ -15,6 +15,7 @@ Where each expected number comes from:
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from fractions import Fraction
 
@@ -28,18 +29,19 @@ from exact.cli import main
 from exact import evaluate
 from exact.errors import EnumerationTooLarge, ExactError, InvalidArgument, InvalidModel
 from exact.examples import load_example
-from exact.examples.uav_ground_robot import rational_model
+from exact.examples.uav_ground_robot import labeled_pomdp, model_tables
 from exact.io import read_model
 from exact.policy import SoftmaxController, TabularController, last_observations_controller
+from exact.product import product_from_exact
 from exact.rational import (
-    NotRational, RationalModel, RationalProduct, decimal_digits, evaluate_rational, exact_number, rational_product,
-    sequence_posteriors,
+    NotRational, decimal_digits, evaluate_rational, exact_number, sequence_posteriors,
 )
 from exact.result import TimeConvention
+from exact.tables import decimal_tables, exact_tables, float_arrays
 from exact.testing.models import hidden_coin_file, hidden_coin_rational
 from exact.testing.oracles import memory_after, sequence_joint
 from exact.testing.strategies import rational_cases
-from model_export import build_model, decimal_product, dtmc_drn, dtmc_prism, induced_dtmc
+from model_export import build_model, dtmc_drn, dtmc_prism, induced_dtmc
 
 OBSERVE_LAST, TRANSITION_LAST = TimeConvention.OBSERVE_LAST, TimeConvention.TRANSITION_LAST
 F = Fraction
@@ -50,11 +52,12 @@ F = Fraction
 # ----------------------------------------------------------------------------------------------------------------
 
 
-def assert_rational_equals_float(product, twin, controller, horizon, convention):
-    """The rational engine's values equal the float engine's on the float twin to 1e-12; sum_y P(y) = 1 exactly.
-    Returns the rational result."""
+def assert_rational_equals_float(product, controller, horizon, convention):
+    """The rational engine's values (on the product's exact numbers) equal the float engine's (on its floats) to
+    1e-12; sum_y P(y) = 1 exactly. Returns the rational result."""
     got = evaluate_rational(product.with_convention(convention), controller, horizon)
-    want = evaluate(twin.with_convention(convention), controller, controller.zero_parameters(), horizon, engine="tree")
+    want = evaluate(product.with_convention(convention), controller, controller.zero_parameters(), horizon,
+                    engine="tree")
     assert got.total_probability == 1
     assert abs(float(got.success_probability) - want.success_probability) <= 1e-12
     assert abs(float(got.secret_probability) - want.secret_probability) <= 1e-12
@@ -147,10 +150,11 @@ def test_every_sequence_equals_exact_brute_force_on_random_models() -> None:
     @settings(max_examples=80)
     @given(rational_cases(max_horizon=2))
     def run(case) -> None:
-        product, _, controller, horizon, convention = case
+        product, controller, horizon, convention = case
         actions = [product.actions.index(a) for a in controller.actions]
         oracle = sequence_joint(product, horizon, lambda y: [
-            (i, a, controller.probabilities[memory_after(controller, y)][i]) for i, a in enumerate(actions)], convention)
+            (i, a, controller.probabilities[memory_after(controller, y)][i]) for i, a in enumerate(actions)], convention,
+            exact=True)
         listed = sequence_posteriors(product.with_convention(convention), controller, horizon)
         assert len(listed) == len(oracle)
         law: dict = {}
@@ -169,10 +173,9 @@ def test_float_tabular_controller_in_the_float_engine() -> None:
     run with the same probabilities as Fractions."""
     product = hidden_coin_rational()
     memory = last_observations_controller(("h", "t"), ("look",), 1)
-    twin = product.to_float()
     exact = TabularController(memory, [[1], [1], [1]])
     floats = TabularController(memory, [[1.0], [1.0], [1.0]])
-    got = evaluate(twin, floats, floats.zero_parameters(), 2, engine="tree")
+    got = evaluate(product, floats, floats.zero_parameters(), 2, engine="tree")
     want = evaluate_rational(product, exact, 2)
     assert abs(got.entropy_nats - want.entropy_nats) <= 1e-14 and got.entropy_gradient_nats.shape == (0,)
     with pytest.raises(NotRational, match=r"psi\('look' \| memory \(\)\) is the float 1.0"):
@@ -190,9 +193,8 @@ def test_paper_example_at_theta_zero_equals_float_engine(semantics: str, goals: 
     """T = 5, K = 2, the uniform policy: rational = float to 1e-12; authors-code P(W_5 = 1) = 8/27 and (overlapping)
     P(Z_5 = 1) = 11/54 by hand (tests/test_examples.py); paper P(Z_5 = 1) = 1/2 (the type prior)."""
     problem = load_example("uav-ground-robot", goals=goals, semantics=semantics)
-    exact = rational_product(problem.product, rational_model(goals))
     controller = TabularController.uniform(problem.controller())
-    got = assert_rational_equals_float(exact, problem.product, controller, 5, problem.convention)
+    got = assert_rational_equals_float(problem.exact_product(), controller, 5, problem.convention)
     softmax = problem.controller()
     float_run = evaluate(problem.product, softmax, softmax.zero_parameters(), 5, engine="tree")
     assert abs(got.entropy_bits - float_run.entropy_bits) <= 1e-12
@@ -205,18 +207,32 @@ def test_paper_example_at_theta_zero_equals_float_engine(semantics: str, goals: 
     assert got.nodes < got.sequences / 3  # merging pays off
 
 
-def test_lifted_example_equals_the_float_product_entry_by_entry() -> None:
-    """rational_product keeps the float product's states, masks and support, every entry within 1e-12 of it."""
-    problem = load_example("uav-ground-robot", goals="overlapping", semantics="authors-code")
-    exact = rational_product(problem.product, rational_model("overlapping"))
-    twin = exact.to_float()
-    assert exact.states == problem.product.states and exact.actions == problem.product.actions
-    np.testing.assert_allclose(exact.dense_transition().astype(float), problem.product.dense_transition(), rtol=0,
-                               atol=1e-15)
-    assert all(sum(row) == 1 for row in exact.dense_transition().reshape(-1, exact.n_states))
-    np.testing.assert_allclose(twin.emission, problem.product.emission, rtol=0, atol=1e-15)
-    assert (twin.final == problem.product.final).all() and (twin.secret == problem.product.secret).all()
-    assert exact.transition[0][0] == tuple(sorted(exact.transition[0][0]))
+@pytest.mark.parametrize("semantics", ["paper", "authors-code"])
+def test_example_product_carries_the_model_rows_forward(semantics: str) -> None:
+    """The product's exact rows are the model's own, mapped through origin (Definition 4 for paper, the authors'
+    construction with its sinks and dummy action e for authors-code): Delta((s2, .) | (s, q), a) = P(s2 | s, a),
+    E(. | (s, q), a) = E(. | s, a), mu_0 likewise; every other entry (sinks, e) is exactly 1; each row sums to
+    exactly 1; and the floats are those numbers rounded once (no tolerance)."""
+    problem = load_example("uav-ground-robot", goals="overlapping", semantics=semantics)
+    product, model = problem.product, problem.model
+    exact = product.exact
+    origin = product.origin
+    for a, name in enumerate(product.actions):
+        for v in range(product.n_states):
+            row = exact.transition[a][v]
+            assert sum(p for _, p in row) == 1 and [j for j, _ in row] == sorted(j for j, _ in row)
+            if origin[v] is None or name not in model.actions:
+                assert all(p == 1 for _, p in row) and all(p == 1 for _, p in exact.emission[a][v])
+                continue
+            s = origin[v][0]
+            moved = {origin[v2][0]: p for v2, p in row if origin[v2] is not None}
+            sink = [p for v2, p in row if origin[v2] is None]
+            assert (moved == dict(model.exact.transition[a][s])) or sink == [1]
+            assert exact.emission[a][v] == model.exact.emission[a][s]
+    assert {origin[v][0]: p for v, p in exact.initial} == dict(model.exact.initial)
+    transition, emission, initial = float_arrays(exact, product.n_states, product.n_observations)
+    assert all((m != f).nnz == 0 for m, f in zip(product.transition, transition))
+    assert (product.emission == emission).all() and (product.initial == initial).all()
 
 
 # ----------------------------------------------------------------------------------------------------------------
@@ -224,11 +240,11 @@ def test_lifted_example_equals_the_float_product_entry_by_entry() -> None:
 # ----------------------------------------------------------------------------------------------------------------
 
 
-def storm_exact(float_product, tables: RationalProduct, controller: TabularController, horizon, convention,
+def storm_exact(product, controller: TabularController, horizon, convention,
                 model_format: str = "drn") -> tuple[Fraction, Fraction]:
-    """Storm's rational P(W_T = 1), P(Z_T = 1): model_export's induced DTMC of the closed loop over ``tables``,
-    exported (DRN or PRISM), built and checked by Storm in exact arithmetic."""
-    dtmc = induced_dtmc(float_product.with_convention(convention), controller, None, horizon, tables=tables)
+    """Storm's rational P(W_T = 1), P(Z_T = 1): model_export's induced DTMC of the closed loop over the product's
+    exact numbers, exported (DRN or PRISM), built and checked by Storm in exact arithmetic."""
+    dtmc = induced_dtmc(product.with_convention(convention), controller, None, horizon, exact=True)
     model = build_model((dtmc_drn if model_format == "drn" else dtmc_prism)(dtmc), model_format, exact=True)
     assert dtmc.exact and model.n_states == dtmc.n_states
     return model.check(dtmc.formula("final")), model.check(dtmc.formula("secret"))
@@ -237,18 +253,19 @@ def storm_exact(float_product, tables: RationalProduct, controller: TabularContr
 @pytest.mark.parametrize("goals", ["overlapping", "disjoint"])
 @pytest.mark.parametrize("semantics", ["paper", "authors-code"])
 def test_storm_exact_equals_rational_engine_on_paper_example(semantics: str, goals: str) -> None:
-    """T = 5, theta = 0. Storm's tables are model_export's own exact reading of the float product (each float as
-    the decimal of <= 15 digits it stands for, ``decimal_product``), not the lifted twin, and they agree with it row
-    by row; Storm's P(W_T = 1) and P(Z_T = 1) equal the rational engine's as Fractions (DRN and PRISM)."""
+    """T = 5, theta = 0. The carried exact numbers equal the product's floats read as decimals
+    (``decimal_tables``, a second route to them) row by row; on a product holding those decimals, Storm's
+    P(W_T = 1) and P(Z_T = 1) equal the rational engine's (on the carried numbers) as Fractions (DRN and PRISM)."""
     problem = load_example("uav-ground-robot", goals=goals, semantics=semantics)
-    exact = rational_product(problem.product, rational_model(goals))
+    exact = problem.exact_product().exact
     controller = TabularController.uniform(problem.controller())
-    ev = evaluate_rational(exact, controller, 5)
-    decimals = decimal_product(problem.product)
+    ev = evaluate_rational(problem.product, controller, 5)
+    decimals = decimal_tables(problem.product)
     assert (decimals.transition, decimals.emission, decimals.initial) == (exact.transition, exact.emission,
                                                                           exact.initial)
+    from_decimals = dataclasses.replace(problem.product, exact=decimals)
     for model_format in ("drn", "prism"):
-        storm = storm_exact(problem.product, decimals, controller, 5, problem.convention, model_format)
+        storm = storm_exact(from_decimals, controller, 5, problem.convention, model_format)
         assert storm == (ev.success_probability, ev.secret_probability)
 
 
@@ -258,10 +275,10 @@ def test_storm_exact_equals_rational_engine_on_random_rational_models() -> None:
     @settings(max_examples=15)
     @given(rational_cases(max_horizon=2))
     def run(case) -> None:
-        product, twin, controller, horizon, convention = case
+        product, controller, horizon, convention = case
         ev = evaluate_rational(product.with_convention(convention), controller, horizon)
-        assert storm_exact(twin, product, controller, horizon, convention) == (ev.success_probability,
-                                                                                ev.secret_probability)
+        assert storm_exact(product, controller, horizon, convention) == (ev.success_probability,
+                                                                          ev.secret_probability)
 
     run()
 
@@ -283,8 +300,7 @@ def test_model_file_with_fraction_strings(tmp_path) -> None:
     """The coin as a JSON file with "1/3", "3/4": the same exact values as the hand derivation."""
     spec = read_model(coin_file(tmp_path))
     problem = spec.problem()
-    exact = rational_product(problem.product, RationalModel.from_spec(spec))
-    ev = evaluate_rational(exact, TabularController.uniform(problem.controller()), 0)
+    ev = evaluate_rational(problem.exact_product(), TabularController.uniform(problem.controller()), 0)
     assert ev.success_probability == F(1, 3) and ev.posterior_law == {F(1, 7): F(7, 12), F(3, 5): F(5, 12)}
 
 
@@ -293,7 +309,7 @@ def test_shipped_example_files_hold_the_exact_fractions(goals) -> None:
     """The shipped example files are written with the example's exact fractions (e.g. "9/20" = 1/2 * 9/10): read
     exactly they give the built-in rational model, table for table."""
     spec = read_model(f"exact/examples/uav-ground-robot-{goals}.json")
-    from_file, builtin = RationalModel.from_spec(spec), rational_model(goals)
+    from_file, builtin = spec.model.exact, model_tables(goals)
     assert from_file.transition == builtin.transition
     assert from_file.emission == builtin.emission
     assert from_file.initial == builtin.initial
@@ -309,9 +325,9 @@ def test_shipped_example_files_hold_the_exact_fractions(goals) -> None:
 def test_float_entries_are_refused_naming_the_row_and_entry(value, kind) -> None:
     emission = [[[F(3, 4), F(1, 4)], [value, F(1, 2)]]]
     with pytest.raises(NotRational, match=rf"emission row E\(\.\|v='tails', a='look'\): entry for 'h' is {kind}"):
-        RationalProduct(states=("heads", "tails"), actions=("look",), observations=("h", "t"),
-                        transition=[[[1, 0], [0, 1]]], emission=emission, initial=[F(1, 3), F(2, 3)],
-                        final=[True, False], secret=[True, False])
+        product_from_exact(states=("heads", "tails"), actions=("look",), observations=("h", "t"),
+                           transition=[[[1, 0], [0, 1]]], emission=emission, initial=[F(1, 3), F(2, 3)],
+                           final=[True, False], secret=[True, False])
 
 
 def test_exact_numbers_accepted() -> None:
@@ -325,21 +341,21 @@ def test_exact_numbers_accepted() -> None:
 
 def test_rows_must_sum_to_exactly_one() -> None:
     with pytest.raises(InvalidModel, match=r"initial distribution mu_0 sums to 999/1000, not exactly 1"):
-        RationalModel(states=("s",), actions=("a",), observations=("o",), transition=[[[1]]], emission=[[[1]]],
-                      initial={"s": F(999, 1000)})
+        exact_tables(states=("s",), actions=("a",), observations=("o",), transition=[[[1]]], emission=[[[1]]],
+                     initial={"s": F(999, 1000)})
     with pytest.raises(InvalidModel, match=r"transition row P\(\.\|s='s', a='a'\): unknown entry 'z'"):
-        RationalModel(states=("s",), actions=("a",), observations=("o",), transition=[[{"z": 1}]], emission=[[[1]]],
-                      initial=[1])
+        exact_tables(states=("s",), actions=("a",), observations=("o",), transition=[[{"z": 1}]], emission=[[[1]]],
+                     initial=[1])
     with pytest.raises(InvalidModel, match="transition has no entry for action .a."):
-        RationalModel(states=("s",), actions=("a",), observations=("o",), transition={"b": [[1]]}, emission=[[[1]]],
-                      initial=[1])
+        exact_tables(states=("s",), actions=("a",), observations=("o",), transition={"b": [[1]]}, emission=[[[1]]],
+                     initial=[1])
 
 
 def test_softmax_controller_and_varying_theta_are_refused() -> None:
     memory = one_state_memory(("look", "skip"))
-    product = RationalProduct(states=("s",), actions=("look", "skip"), observations=("h", "t"),
-                              transition=[[[1]], [[1]]], emission=[[[1, 0]], [[0, 1]]], initial=[1], final=[True],
-                              secret=[False])
+    product = product_from_exact(states=("s",), actions=("look", "skip"), observations=("h", "t"),
+                                 transition=[[[1]], [[1]]], emission=[[[1, 0]], [[0, 1]]], initial=[1], final=[True],
+                                 secret=[False])
     with pytest.raises(NotRational, match="a SoftmaxController has none in general"):
         evaluate_rational(product, memory, 1)
     with pytest.raises(InvalidModel, match=r"theta row 0 \(memory \(\)\) is not constant"):
@@ -361,14 +377,19 @@ def test_tabular_controller_checks_its_table() -> None:
     assert mixed.probabilities == ((F(1, 3), 2 / 3),)
 
 
-def test_lift_refuses_tables_of_another_model() -> None:
-    """The disjoint-goal tables do not describe the overlapping-goal product: at node 4 the nominal robot stays
-    (action c, goals {3, 4}) in one and moves to 5 (action a, goal {3}) in the other, so g4u5 -> g4u3 (UAV 5 -> 3
-    with 9/10 under a) has probability 0.9 in the product and 0 in the tables."""
-    problem = load_example("uav-ground-robot", goals="overlapping", semantics="paper")
-    with pytest.raises(InvalidModel, match=r"Delta\('g4u3t0\|q1' \| 'g4u5t0\|q1', 'a'\) is 0.9 in the product but 0 "
-                                           r"in the rational model: the tables do not describe this product"):
-        rational_product(problem.product, rational_model("disjoint"))
+def test_exact_numbers_of_another_model_are_refused() -> None:
+    """The disjoint-goal tables are not the overlapping-goal model's numbers: at node 4 the nominal robot stays
+    (action c, goals {3, 4}) in one and moves to 5 (action a, goal {3}) in the other, so the first entry in state
+    order that differs, g4u0 -> g4u1 (the robot stays at 4, the UAV 0 -> 1 with 1/2 under a), has probability 0.5
+    in the floats and 0 in the tables: refused at construction, named."""
+    model = labeled_pomdp("overlapping")
+    with pytest.raises(InvalidModel, match=r"P\('g4u1t0' \| s='g4u0t0', a='a'\) is 0.5 in the floats but 0 in the exact "
+                                           r"tables \(nearest float 0.0\): the exact tables are not this model's numbers"):
+        dataclasses.replace(model, exact=model_tables("disjoint"))
+    product = load_example("uav-ground-robot", goals="overlapping", semantics="paper").product
+    with pytest.raises(InvalidModel, match=r"E\('0' \| v='g0u5t0\|q1', a='a'\) is 0.0 in the floats but 1/10 "):
+        product.with_exact(dataclasses.replace(product.exact, emission=tuple(
+            tuple(((0, F(1, 10)), (6, F(9, 10))) for _ in rows) for rows in product.exact.emission)))
 
 
 def test_horizon_and_budget_are_checked() -> None:
@@ -378,8 +399,8 @@ def test_horizon_and_budget_are_checked() -> None:
     with pytest.raises(EnumerationTooLarge, match="more than 3 \\(memory, belief\\) nodes") as refused:
         evaluate_rational(hidden_coin_rational(), controller, 5, max_nodes=3)
     assert refused.value.budget == 3
-    with pytest.raises(InvalidArgument, match="needs a RationalProduct"):
-        evaluate_rational(hidden_coin_rational().to_float(), controller, 1)
+    with pytest.raises(InvalidArgument, match=r"this product has no exact numbers \(product.exact is None\)"):
+        evaluate_rational(dataclasses.replace(hidden_coin_rational(), exact=None), controller, 1)
 
 
 # ----------------------------------------------------------------------------------------------------------------
@@ -392,8 +413,7 @@ def test_cli_exact_prints_the_fraction_and_30_digits(capsys) -> None:
     assert main(["evaluate", "--exact", "--semantics", "authors-code"]) == 0
     out = capsys.readouterr().out
     problem = load_example("uav-ground-robot", semantics="authors-code")
-    ev = evaluate_rational((rational_product(problem.product, rational_model("overlapping"))),
-                           TabularController.uniform(problem.controller()), 5)
+    ev = evaluate_rational(problem.exact_product(), TabularController.uniform(problem.controller()), 5)
     assert "P(W_T = 1)     8/27   (= 0.296296296296296296296296296296)" in out
     assert f"H(Z_T | Y)     {ev.entropy_digits(30)} bits" in out and len(ev.entropy_digits(30)) == 32
 

@@ -33,7 +33,7 @@ HAND_NATS = 5 / 12 * h(3 / 5) + 7 / 12 * h(1 / 7)
 @pytest.fixture(scope="module")
 def results() -> dict:
     exact = hidden_coin_rational()
-    floats = exact.to_float()
+    floats = exact  # the same product: floats for the float engines, product.exact for the exact ones
     softmax = last_observations_controller(floats.observations, floats.actions, 0)
     uniform = TabularController.uniform(softmax)  # theta = 0, exactly
     theta = softmax.zero_parameters()

@@ -121,12 +121,14 @@ def test_dfa_state_secret_names_the_offending_dfa_state():
 
 def test_rational_engine_refuses_categorical_secrets():
     from exact.errors import InvalidArgument
-    from exact.rational import rational_product
+    from exact.policy import TabularController
+    from exact.rational import evaluate_rational
 
     problem = load_example("uav-ground-robot")
     opacity = problem.product.with_dfa_secret(problem.dfa.states, {"a": ["q0", "q1"], "b": ["q2"], "c": ["q3", "q4"]})
+    assert opacity.exact is problem.product.exact  # the exact numbers stay with the product
     with pytest.raises(InvalidArgument, match="one-bit secret's entropy only; this product's secret has 3 classes"):
-        rational_product(opacity, problem.exact_model)
+        evaluate_rational(opacity, TabularController.uniform(problem.controller()), 1)
 
 
 # ----------------------------------------------------------------------------------------------------------------

@@ -30,9 +30,10 @@ from exact.examples import load_example
 from exact.policy import last_observations_controller
 from exact.result import TimeConvention
 from exact.testing.strategies import eighths_products, finite_state_controllers, parameters, product_pomdps
-from model_export import build_model, crosscheck, decimal_product, float_tables, pomdp_drn, split_pomdp
+from exact.product import decimal_product
+from exact.tables import float_tables
+from model_export import build_model, crosscheck, pomdp_drn, split_pomdp
 from model_export.prism import action_identifiers
-from model_export.tables import is_exact
 from exact.testing.models import peek_coin
 
 OBSERVE_LAST, TRANSITION_LAST = TimeConvention.OBSERVE_LAST, TimeConvention.TRANSITION_LAST
@@ -99,10 +100,10 @@ def test_example_bounds():
 
 def mdp_optimum(product, actions, horizon: int, tables=None):
     """Oracle: max over policies that see the state of P(v_T in F), by backward induction (in the arithmetic of
-    ``tables``, default the product's decimals as Fractions): V_T = 1_F,
+    ``tables``, default the product's exact numbers, or its decimals as Fractions): V_T = 1_F,
     V_t(v) = max_a sum_v' Delta(v'|v,a) V_{t+1}(v'), answer sum_v mu_0(v) V_0(v)."""
-    tables = decimal_product(product) if tables is None else tables
-    zero = Fraction(0) if is_exact(tables) else 0.0
+    tables = decimal_product(product).exact if tables is None else tables
+    zero = Fraction(0) if tables.exact else 0.0
     acts = [product.actions.index(name) for name in actions]
     value = [zero + int(f) for f in product.final]
     for _ in range(horizon):

@@ -16,11 +16,10 @@ from exact.errors import InvalidModel
 from exact.examples import load_example
 from exact.io import parse_model
 from exact.policy import last_observations_controller
-from exact.product import ProductPOMDP
-from exact.rational import RationalModel, rational_product
+from exact.product import ProductPOMDP, decimal_product
 from exact.result import TimeConvention
 from model_export import (
-    ExportError, StormFailure, build_model, decimal_product, dtmc_drn, dtmc_prism, induced_dtmc, pomdp_drn,
+    ExportError, StormFailure, build_model, dtmc_drn, dtmc_prism, induced_dtmc, pomdp_drn,
     pomdp_prism, split_pomdp, storm_bounds,
 )
 from model_export.prism import action_identifiers
@@ -36,8 +35,8 @@ POMDP_WRITERS = {"prism": pomdp_prism, "drn": pomdp_drn}
 
 def uniform(product, controller, horizon, convention):
     """The exact chain of the uniform policy (theta = 0) on the product's floats read as decimals."""
-    return induced_dtmc(product.with_convention(convention), TabularController.uniform(controller), None, horizon,
-                        tables=decimal_product(product))
+    return induced_dtmc(decimal_product(product).with_convention(convention), TabularController.uniform(controller),
+                        None, horizon, exact=True)
 
 
 @pytest.mark.parametrize("convention, states, transitions", [(TRANSITION_LAST, 7, 12), (OBSERVE_LAST, 11, 20)])
@@ -50,8 +49,8 @@ def test_drift_dtmc_files(model_format, convention, states, transitions):
     only); the float build gives the same numbers to 1e-12."""
     product = drift_product()
     controller = last_observations_controller(product.observations, product.actions, 1)
-    dtmc = induced_dtmc(product.with_convention(convention), drift_policy(controller), None, 2,
-                        tables=decimal_product(product))
+    dtmc = induced_dtmc(decimal_product(product).with_convention(convention), drift_policy(controller), None, 2,
+                        exact=True)
     text = DTMC_WRITERS[model_format](dtmc)
     model = build_model(text, model_format, exact=True)
     assert model.n_states == states and model.model.nr_transitions == transitions == dtmc.n_transitions
@@ -80,7 +79,7 @@ def test_split_drift_pomdp_files(model_format, horizon, states, observations):
     """Split drift from A: the draw state leads to (A, none), which reaches (A,x), (A,y) by stay and all four
     (v, o) by swap: 6 states, observations draw, start, x, y; unrolled to 2: draw + 1 + 4 + 4 = 10 states,
     observations draw, start@0, x@1, y@1, x@2, y@2. Both actions everywhere: 2 choices a state."""
-    pomdp = split_pomdp(drift_product(), horizon=horizon, tables=decimal_product(drift_product()))
+    pomdp = split_pomdp(decimal_product(drift_product()), horizon=horizon, exact=True)
     model = build_model(POMDP_WRITERS[model_format](pomdp), model_format, exact=True, pomdp=True)
     assert pomdp.n_states == model.n_states == states
     assert model.model.nr_observations == len(pomdp.observation_names) == observations
@@ -92,7 +91,7 @@ def test_drift_bounds():
     Seeing only the observations: after the first step the policy knows v only through o_0; swap shows nothing, so
     after swap the belief is (1/2, 1/2) and either action gives 1/2; after stay v = A surely and a swap gives 1/2.
     The best observation-based value is 1/2."""
-    bounds = storm_bounds(drift_product(), ("stay", "swap"), 2, tables=decimal_product(drift_product()))
+    bounds = storm_bounds(decimal_product(drift_product()), ("stay", "swap"), 2, exact=True)
     assert bounds.exact and bounds.fully_observable == Fraction(3, 4)
     assert bounds.belief_complete and bounds.observation_based == pytest.approx(0.5, abs=1e-12)
 
@@ -101,7 +100,7 @@ def test_drift_bounds():
 def test_peek_coin_bounds(horizon, expected):
     """The peek-coin optimum of the docstring of :func:`peek_coin`; the fully observable MDP guesses right: 1."""
     product = peek_coin()
-    bounds = storm_bounds(product, product.actions, horizon, tables=decimal_product(product))
+    bounds = storm_bounds(decimal_product(product), product.actions, horizon, exact=True)
     assert bounds.fully_observable == 1
     assert bounds.belief_complete and bounds.observation_based == pytest.approx(expected, abs=1e-12)
 
@@ -133,10 +132,14 @@ def test_a_file_whose_fractions_do_not_sum_to_one_is_refused_before_export():
                                                   "s0": {"s0": "0.3333333333", "s1": "0.3333333333",
                                                          "s2": "0.3333333333"}}}}
     spec = parse_model(data, source="almost.json")
-    product = spec.problem().product
+    problem = spec.problem()
+    product = problem.product
+    assert spec.model.exact is None and product.exact is None
     with pytest.raises(InvalidModel, match=r"transition row P\(\.\|s='s0', a='go'\) sums to 9999999999/10000000000, "
                                            r"not exactly 1"):
-        rational_product(product, RationalModel.from_spec(spec))
+        problem.exact_product()
+    with pytest.raises(ExportError, match="this product has none"):
+        split_pomdp(product, exact=True)
     controller = last_observations_controller(product.observations, product.actions, 0)
     text = dtmc_drn(induced_dtmc(product, controller, controller.zero_parameters(), 2))
     assert build_model(text, "drn", exact=False).n_states > 1

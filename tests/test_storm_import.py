@@ -106,14 +106,14 @@ def test_drn_imports_and_names_its_inexact_row() -> None:
     DRN model to 1e-9 (our rows are renormalised), and rational mode is refused naming the row."""
     problem = from_drn(storm_files.drn_pomdp_maze, task="F goal")
     assert problem.model.n_states == 20
-    assert "sums to 24999999999/25000000000" in problem.exact_model_missing
+    assert "sums to 24999999999/25000000000" in problem.exact_missing
     controller = problem.controller(1)
     for horizon in (4, 8):
         ev = evaluate(problem.product, controller, controller.zero_parameters(), horizon,
                       convention=problem.convention)
         want = storm_value(storm_files.drn_pomdp_maze, horizon, uniform_choice, exact=False)
         assert ev.success_probability == pytest.approx(want, abs=1e-9)
-    with pytest.raises(InvalidModel, match="no exact model data"):
+    with pytest.raises(InvalidModel, match="no exact numbers for exact arithmetic"):
         problem.exact_product()
 
 
@@ -181,7 +181,7 @@ def test_undefined_constants_are_named_and_can_be_given(tmp_path: Path) -> None:
     text = PEEK.replace("module m", "const double p;\nmodule m").replace("1/2 : (s'=1)", "p : (s'=1)") \
         .replace("1/2 : (s'=2)", "(1-p) : (s'=2)")
     problem = from_prism(write(tmp_path, text), task="F done", constants={"p": Fraction(1, 4)})
-    assert problem.exact_model is not None
+    assert problem.model.exact is not None and problem.product.exact is not None
     with pytest.raises(InvalidModelFile, match="undefined constant p"):
         from_prism(write(tmp_path, text), task="F done")
 
@@ -270,7 +270,7 @@ def test_prism_export_imports_back_to_the_same_numbers(tmp_path: Path) -> None:
     (observations[k],), the start ("o=-1",) our ()), H and P at horizon T + 1 equal the original's at T, and P is
     the same fraction."""
     problem = load_example("uav-ground-robot", goals="overlapping", semantics="paper")
-    path = write(tmp_path, pomdp_prism(split_pomdp(problem.product, tables=problem.exact_product())), "split.prism")
+    path = write(tmp_path, pomdp_prism(split_pomdp(problem.exact_product(), exact=True)), "split.prism")
     imported = from_prism(path, task="F final", secret="F secret")
     rng = np.random.default_rng(3)
     ours, theirs = problem.controller(1), imported.controller(1)

@@ -22,9 +22,9 @@ from hypothesis import strategies as st
 from exact import evaluate
 from exact.errors import EnumerationTooLarge, InvalidArgument
 from exact.examples import load_example
-from exact.examples.uav_ground_robot import rational_model
 from exact.policy import SoftmaxController, TabularController, last_observations_controller
-from exact.rational import RationalProduct, evaluate_rational, rational_product
+from exact.product import ProductPOMDP, product_from_exact
+from exact.rational import evaluate_rational
 from exact.result import TimeConvention
 from exact.symbolic import parameter_symbols, stationary_points, symbolic_evaluation
 from exact.testing.strategies import rational_cases
@@ -40,7 +40,7 @@ def assert_symbolic_equals_float(product, controller, horizon, convention, theta
     float engine's to 1e-10 (gradients reshaped to the parameter table: the default parameters are theta[x, a] row
     by row)."""
     ev = symbolic_evaluation(product.with_convention(convention), controller, horizon)
-    got = evaluate(product.to_float().with_convention(convention), controller, theta, horizon, alpha=0.5, engine="tree")
+    got = evaluate(product.with_convention(convention), controller, theta, horizon, alpha=0.5, engine="tree")
     values = theta.ravel()
     objective = ev.objective_expression(sympy.Rational(1, 2))
     numeric = ev.numeric([ev.entropy_nats, ev.success_probability, ev.secret_probability, objective])(*values)
@@ -59,12 +59,12 @@ def test_symbolic_gradient_equals_float_engine_on_tiny_random_models() -> None:
     @settings(max_examples=12, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
     @given(rational_cases(max_horizon=2), st.integers(0, 2**32 - 1))
     def run(case, seed) -> None:
-        product, _, tabular, horizon, convention = case
+        product, tabular, horizon, convention = case
         controller = tabular.memory
         assume(len(controller.actions) >= 2 and horizon >= 1)  # else the gradient is 0 by construction
         theta = np.random.default_rng(seed).uniform(-1.5, 1.5, controller.parameter_shape)
         assert_symbolic_equals_float(product, controller, horizon, convention, theta, objective_gradient=False)
-        gradient = evaluate(product.to_float().with_convention(convention), controller, theta, horizon,
+        gradient = evaluate(product.with_convention(convention), controller, theta, horizon,
                             engine="tree").entropy_gradient_nats
         seen["gradient"] += np.abs(gradient).max() > 1e-6
         seen["cases"] += 1
@@ -77,7 +77,7 @@ def test_symbolic_gradient_equals_float_engine_on_tiny_random_models() -> None:
 def test_symbolic_gradient_equals_float_engine_on_paper_example(semantics: str, horizon: int) -> None:
     """K = 0 (one memory state, 3 parameters), a seeded theta: H, P and all gradients to 1e-10."""
     problem = load_example("uav-ground-robot", goals="overlapping", semantics=semantics)
-    exact = rational_product(problem.product, rational_model("overlapping"))
+    exact = problem.exact_product()
     controller = problem.controller(memory=0)
     theta = np.random.default_rng(3).uniform(-1, 1, controller.parameter_shape)
     assert_symbolic_equals_float(exact, controller, horizon, problem.convention, theta)
@@ -86,7 +86,7 @@ def test_symbolic_gradient_equals_float_engine_on_paper_example(semantics: str, 
 def test_symbolic_at_zero_is_the_rational_closed_form() -> None:
     """At theta = 0 the symbolic H is the rational engine's sum_r c_r log r, and P its fraction, exactly."""
     problem = load_example("uav-ground-robot", goals="disjoint", semantics="authors-code")
-    exact = rational_product(problem.product, rational_model("disjoint"))
+    exact = problem.exact_product()
     controller = problem.controller(memory=1)
     ev = symbolic_evaluation(exact, controller, 4)
     zero = {p: 0 for p in ev.parameters}
@@ -101,7 +101,7 @@ def test_symbolic_at_zero_is_the_rational_closed_form() -> None:
 # ----------------------------------------------------------------------------------------------------------------
 
 
-def look_or_skip(accuracy: Fraction) -> RationalProduct:
+def look_or_skip(accuracy: Fraction) -> ProductPOMDP:
     """A fair hidden coin c (secret: c = 1) and a counter k. ``L`` (look) reads c correctly with probability
     ``accuracy`` (observations 0, 1) and keeps k; ``S`` (skip) shows n and sets k = 1. F = {k = 1}. Observe-last,
     T = 1: two decisions a_0, a_1, one move (after a_0), so W = [a_0 = S]."""
@@ -109,7 +109,7 @@ def look_or_skip(accuracy: Fraction) -> RationalProduct:
     keep = [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]
     skip = [[0, 1, 0, 0], [0, 1, 0, 0], [0, 0, 0, 1], [0, 0, 0, 1]]
     read = [[accuracy, wrong, 0], [accuracy, wrong, 0], [wrong, accuracy, 0], [wrong, accuracy, 0]]
-    return RationalProduct(
+    return product_from_exact(
         states=("c0k0", "c0k1", "c1k0", "c1k1"), actions=("L", "S"), observations=("0", "1", "n"),
         transition=[keep, skip], emission=[read, [[0, 0, 1]] * 4], initial=[F(1, 2), 0, F(1, 2), 0],
         final=[False, True, False, True], secret=[False, False, True, True],
@@ -167,7 +167,7 @@ def test_noisy_sensor_optimum_by_hand() -> None:
     assert 0.48 < float(p_star) < 0.49
 
 
-def two_contexts() -> tuple[RationalProduct, SoftmaxController]:
+def two_contexts() -> tuple[ProductPOMDP, SoftmaxController]:
     """A fair context (A or B) is shown at t = 0 whatever the action; then the look-or-skip coin of
     :func:`look_or_skip` runs for two decisions, with a perfect sensor in A and a sensor correct w.p. 3/4 in B.
     States: ('A' or 'B', c) at the start (emitting the context), then (context, c, k). The controller's memory is the
@@ -197,7 +197,7 @@ def two_contexts() -> tuple[RationalProduct, SoftmaxController]:
             skip.append(row(name[:2] + "k1"))
             emit_look.append(reading(accuracy[name[0]], int(name[1])))
             emit_skip.append([0, 0, 0, 0, 1])
-    product = RationalProduct(
+    product = product_from_exact(
         states=names, actions=("L", "S"), observations=observations, transition=[look, skip],
         emission=[emit_look, emit_skip], initial=[F(1, 4)] * 4 + [0] * 8,
         final=[name.endswith("k1") for name in names], secret=[len(name) > 1 and name[1] == "1" for name in names],

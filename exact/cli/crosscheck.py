@@ -53,7 +53,7 @@ def run(args) -> int:
     twin, skipped = rational_twin(args, s)
     formats = FORMATS if args.format == "both" else (args.format,)
     result = crosscheck(pr.product, s.controller, s.theta, s.horizon,
-                        arithmetic=args.arithmetic if twin is not None else "float", exact=twin, formats=formats,
+                        arithmetic=args.arithmetic if twin is not None else "float", formats=formats,
                         bounds=not args.no_bounds, belief=not args.no_belief, **engine_options(args))
     if twin is None:
         result = dataclasses.replace(result, exact_skipped=skipped)

@@ -23,9 +23,9 @@ def add_arithmetic_option(p) -> None:
 
 
 def rational_twin(args, s: Settings) -> tuple:
-    """``(twin, reason)``: the product's rational twin from the problem's own exact numbers (the model file's
-    fractions, or the example's; :meth:`exact.problem.Problem.exact_product`), or None and why not (float arithmetic;
-    under 'auto', numbers that are not exact). Under 'exact' the error is raised."""
+    """``(product, reason)``: the problem's product when it carries its exact numbers (the model file's fractions,
+    or the example's; :meth:`exact.problem.Problem.exact_product`), or None and why not (float arithmetic; under
+    'auto', numbers that are not exact). Under 'exact' the error is raised."""
     if args.arithmetic == "float":
         return None, "float arithmetic was asked for"
     try:
@@ -56,16 +56,16 @@ def run(args) -> int:
     s.refuse_theta_dependent_beliefs("export")
     pr = s.problem
     twin, skipped = rational_twin(args, s)
-    tables = None
     if twin is not None:
         controller = s.controller if args.what == "dtmc" else None
-        policy, tables, skipped = exact_inputs(pr.product, controller, s.theta, arithmetic=args.arithmetic, exact=twin)
+        policy, twin, skipped = exact_inputs(twin, controller, s.theta, arithmetic=args.arithmetic)
+    exact = twin is not None
     if args.what == "dtmc":
-        controller, theta = (policy, None) if tables is not None else (s.controller, s.theta)
-        exported = induced_dtmc(pr.product, controller, theta, s.horizon, tables=tables)
+        controller, theta = (policy, None) if exact else (s.controller, s.theta)
+        exported = induced_dtmc(pr.product, controller, theta, s.horizon, exact=exact)
     else:
         exported = split_pomdp(pr.product, pr.controller_actions, horizon=s.horizon if args.unroll else None,
-                               tables=tables)
+                               exact=exact)
     output_file(args.out_file).write_text(WRITERS[(args.what, args.format)](exported))
     payload = {**s.describe(), "what": args.what, "format": args.format, "file": str(args.out_file),
                "states": exported.n_states, "exact": exported.exact, "exact_skipped": skipped}

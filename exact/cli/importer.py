@@ -30,7 +30,7 @@ def run(args) -> int:
     problem = imported_problem(args.file, kind, args)
     data = problem_to_dict(
         problem.model, problem.dfa, name=problem.name, description=problem.description,
-        convention=problem.convention, exact=problem.exact_model, initial_observation=problem.initial_observation,
+        convention=problem.convention, initial_observation=problem.initial_observation,
         defaults={"horizon": problem.horizon, "memory": problem.memory},
     )
     args.out.write_text(dumps(data), encoding="utf-8")
@@ -38,5 +38,5 @@ def run(args) -> int:
           f"{problem.model.n_observations} observations, {problem.product.n_states} product states "
           f"({problem.convention.value}"
           + (f", initial observation {problem.initial_observation}" if problem.initial_observation else "")
-          + ("" if problem.exact_model is not None else f"; not exact: {problem.exact_model_missing}") + ")")
+          + ("" if problem.model.exact is not None else f"; not exact: {problem.exact_missing}") + ")")
     return 0

@@ -100,7 +100,8 @@ def run(args) -> int:
         rational = optimal_success_rational(exact_product, s.horizon, controller_actions=actions, max_nodes=budget)
         payload["success_optimum_exact"] = str(rational.value)
         payload["fully_observable_success_exact"] = str(fully_observable_success(exact_product, s.horizon,
-                                                                                 controller_actions=actions))
+                                                                                 controller_actions=actions,
+                                                                                 exact=True))
     if args.memory is not None:
         found = best_last_k(s, args.objective, args)
         better = 1.0 if args.objective == "success" else -1.0  # +1: larger is better

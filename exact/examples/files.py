@@ -7,7 +7,7 @@ from pathlib import Path
 
 from ..file_format import DEFAULT_FIELDS
 from ..model_writer import dumps, problem_to_dict
-from .uav_ground_robot import rational_model, uav_ground_robot
+from .uav_ground_robot import uav_ground_robot
 
 #: The shipped example files, ``exact/examples/<name>.json``, and the goal setting each one holds.
 EXAMPLE_FILES = {"uav-ground-robot-overlapping": "overlapping", "uav-ground-robot-disjoint": "disjoint"}
@@ -15,12 +15,11 @@ EXAMPLE_FILES = {"uav-ground-robot-overlapping": "overlapping", "uav-ground-robo
 
 def example_dict(goals: str) -> dict:
     """The model file of the paper's UAV / ground-robot example (paper semantics) for ``goals``
-    ('overlapping' | 'disjoint'), written from :mod:`exact.examples.uav_ground_robot` with its exact fractions."""
+    ('overlapping' | 'disjoint'), written from :mod:`exact.examples.uav_ground_robot` with its exact fractions (the model's ``exact``)."""
     problem = uav_ground_robot(goals=goals, semantics="paper")
     return problem_to_dict(
         problem.model,
         problem.dfa,
-        exact=rational_model(goals),
         name=problem.name,
         description=problem.description,
         convention=problem.convention,

@@ -40,8 +40,8 @@ from ..errors import InvalidArgument
 from ..model import LabeledPOMDP
 from ..problem import Problem
 from ..product import ProductPOMDP, build_product
-from ..rational_tables import RationalModel
 from ..result import TimeConvention
+from ..tables import Tables, exact_tables, float_arrays
 from ..validation import choice
 
 NODES = 6
@@ -95,35 +95,24 @@ def state_name(g: int, u: int, tau: int) -> str:
     return f"g{g}u{u}t{tau}"
 
 
-def labeled_pomdp(goals: str = "overlapping", adversary_prior: float = 0.5) -> LabeledPOMDP:
+def labeled_pomdp(goals: str = "overlapping", adversary_prior: float | Fraction = Fraction(1, 2)) -> LabeledPOMDP:
     """The 72-state labeled POMDP of the experiment (see the module docstring); ``adversary_prior`` is
-    P(tau = 1) in mu_0 (the paper's mu_0 is 1/2; its single-type priors mu_0^0 and mu_0^1 are 0 and 1)."""
+    P(tau = 1) in mu_0 (the paper's mu_0 is 1/2; its single-type priors mu_0^0 and mu_0^1 are 0 and 1), a rational
+    or a float read as the decimal it was written in (:mod:`exact.decimal_fractions`).
+
+    The model carries its exact numbers (``exact``, :func:`model_tables`), and every float is the float nearest to
+    its exact value, so that a model file written with the exact fractions reads back to this very model."""
     choice(goals, "goals", GOALS)
-    if not 0.0 <= adversary_prior <= 1.0:
+    prior = adversary_prior if isinstance(adversary_prior, numbers.Rational) else None
+    if prior is None and isinstance(adversary_prior, numbers.Real) and not isinstance(adversary_prior, bool):
+        prior = decimal_fraction(adversary_prior) if np.isfinite(adversary_prior) else None
+    if prior is None or not 0 <= prior <= 1:
         raise InvalidArgument(f"adversary_prior must be a probability in [0, 1]; got {adversary_prior!r}")
+    exact = model_tables(goals, Fraction(prior))
     states = list(itertools.product(range(NODES), range(NODES), (0, 1)))
-    index = {s: i for i, s in enumerate(states)}
-    S = len(states)
-    # every probability is the float nearest to its exact value (rational_model), so that a model file written with
-    # the exact fractions reads back to this very model
-    exact = rational_model(goals)
-    transition = np.zeros((3, S, S))
-    for a in range(3):
-        for i in range(S):
-            for j, p in exact.transition[a][i]:
-                transition[a, i, j] = float(p)
-    emission = np.zeros((3, S, len(OBSERVATIONS)))
-    labels = []
-    for (g, u, tau), i in index.items():
-        for a in range(3):
-            if g == u:
-                emission[a, i, g] = float(SENSOR_ACCURACY)
-                emission[a, i, OBSERVATIONS.index("n")] = float(1 - SENSOR_ACCURACY)
-            else:
-                emission[a, i, OBSERVATIONS.index("n")] = 1.0
-        labels.append(({"tau"} if tau else set()) | ({"a"} if u == 2 else set()) | ({"p"} if g == u else set()))
-    initial = np.zeros(S)
-    initial[index[(0, 5, 0)]], initial[index[(0, 5, 1)]] = 1.0 - adversary_prior, adversary_prior
+    transition, emission, initial = float_arrays(exact, len(states), len(OBSERVATIONS))
+    labels = tuple(({"tau"} if tau else set()) | ({"a"} if u == 2 else set()) | ({"p"} if g == u else set())
+                   for g, u, tau in states)
     return LabeledPOMDP(
         states=tuple(state_name(*s) for s in states),
         actions=ACTIONS,
@@ -132,17 +121,16 @@ def labeled_pomdp(goals: str = "overlapping", adversary_prior: float = 0.5) -> L
         emission=emission,
         initial=initial,
         propositions=PROPOSITIONS,
-        labels=tuple(labels),
+        labels=labels,
+        exact=exact,
     )
 
 
-def rational_model(goals: str = "overlapping", adversary_prior: Fraction = Fraction(1, 2)) -> RationalModel:
-    """The exact numbers of :func:`labeled_pomdp` (same states, actions and observations) as a
-    :class:`~exact.rational.RationalModel`: P(s2|s,a) = chain_tau(g -> g2) * graph(u -> u2 | a) and the sensor, from
-    :data:`GRAPH_FRACTIONS` and :data:`SENSOR_ACCURACY`; ``adversary_prior`` = P(tau = 1) must be rational."""
+def model_tables(goals: str = "overlapping", adversary_prior: Fraction = Fraction(1, 2)) -> Tables:
+    """The exact numbers of :func:`labeled_pomdp` as :class:`~exact.tables.Tables` of Fractions: P(s2|s,a) =
+    chain_tau(g -> g2) * graph(u -> u2 | a) and the sensor, from :data:`GRAPH_FRACTIONS` and
+    :data:`SENSOR_ACCURACY`; mu_0 puts ``adversary_prior`` = P(tau = 1) (a rational) on the adversary."""
     choice(goals, "goals", GOALS)
-    if not (isinstance(adversary_prior, numbers.Rational) and 0 <= adversary_prior <= 1):
-        raise InvalidArgument(f"adversary_prior must be a rational probability in [0, 1]; got {adversary_prior!r}")
     robot = [robot_policy(g) for g in GOALS[goals]]  # robot[tau][g] = the robot's action at node g
     states = tuple(itertools.product(range(NODES), range(NODES), (0, 1)))
     transition = [[{state_name(g2, u2, tau): pg * pu
@@ -151,10 +139,8 @@ def rational_model(goals: str = "overlapping", adversary_prior: Fraction = Fract
     emission = [[{str(g): SENSOR_ACCURACY, "n": 1 - SENSOR_ACCURACY} if g == u else {"n": 1} for g, u, _ in states]
                 for _ in ACTIONS]
     prior = Fraction(adversary_prior)
-    return RationalModel(
-        states=tuple(state_name(*s) for s in states), actions=ACTIONS, observations=OBSERVATIONS,
-        transition=transition, emission=emission, initial={state_name(0, 5, 0): 1 - prior, state_name(0, 5, 1): prior},
-    )
+    return exact_tables(tuple(state_name(*s) for s in states), ACTIONS, OBSERVATIONS, transition, emission,
+                        {state_name(0, 5, 0): 1 - prior, state_name(0, 5, 1): prior})
 
 
 def task_dfa() -> DFA:
@@ -178,10 +164,14 @@ def task_dfa() -> DFA:
 def authors_code_product(model: LabeledPOMDP, dfa: DFA) -> ProductPOMDP:
     """The product POMDP the authors' code builds (module docstring, ``authors-code``), reachable part only.
 
-    Actions a, b, c and the dummy e; observations as the model's; states ``"s|q"`` and ``sink1..3``.
+    Actions a, b, c and the dummy e; observations as the model's; states ``"s|q"`` and ``sink1..3``. The model's
+    exact numbers (``model.exact``) are mapped with its floats into the product's ``exact`` (the sinks' and the
+    dummy action's entries are 1).
     """
     q3, q4, q2 = dfa.index("q3"), dfa.index("q4"), dfa.index("q2")
     sinks = ("sink1", "sink2", "sink3")
+    exact = model.exact
+    one = Fraction(1)
     index: dict = {}
     order: list = []
     queue: deque = deque()
@@ -196,30 +186,31 @@ def authors_code_product(model: LabeledPOMDP, dfa: DFA) -> ProductPOMDP:
     q0 = dfa.index(dfa.initial)
     for s0 in np.flatnonzero(model.initial > 0):
         visit((int(s0), q0))
-    entries = {a: [] for a in range(4)}  # action 3 is e
+    entries = {a: [] for a in range(4)}  # action 3 is e; (v, v2, float, Fraction or None)
     while queue:
         key = queue.popleft()
         v = index[key]
         if key in sinks:
             for a in range(4):
-                entries[a].append((v, v, 1.0))
+                entries[a].append((v, v, 1.0, one))
             continue
         s, q = key
         if q in (q3, q4):
             sink = visit("sink1" if q == q3 else "sink3")
             for a in range(3):
-                entries[a].append((v, sink, 1.0))
+                entries[a].append((v, sink, 1.0, one))
         else:
             q_next = dfa.step(q, model.labels[s])  # DIFF 3: the label of the current state
             for a, mat in enumerate(model.transition):
                 start, end = mat.indptr[s], mat.indptr[s + 1]
-                for s2, p in zip(mat.indices[start:end], mat.data[start:end]):
-                    entries[a].append((v, visit((int(s2), q_next)), float(p)))
-        entries[3].append((v, visit("sink2") if q == q2 else v, 1.0))
+                exact_row = exact.transition[a][s] if exact is not None else [(None, None)] * (end - start)
+                for s2, p, (_, q_exact) in zip(mat.indices[start:end], mat.data[start:end], exact_row):
+                    entries[a].append((v, visit((int(s2), q_next)), float(p), q_exact))
+        entries[3].append((v, visit("sink2") if q == q2 else v, 1.0, one))
     N = len(order)
     transition = []
     for a in range(4):
-        r, c, p = zip(*entries[a])
+        r, c, p, _ = zip(*entries[a])
         transition.append(sp.csr_array((p, (r, c)), shape=(N, N)))
     n_obs = model.observations.index("n")
     emission = np.zeros((4, N, model.n_observations))
@@ -232,6 +223,17 @@ def authors_code_product(model: LabeledPOMDP, dfa: DFA) -> ProductPOMDP:
     initial = np.zeros(N)
     for s0 in np.flatnonzero(model.initial > 0):
         initial[index[(int(s0), q0)]] = model.initial[s0]
+    tables = None
+    if exact is not None:
+        rows = [[[] for _ in range(N)] for _ in range(4)]
+        for a in range(4):
+            for v, v2, _, p in entries[a]:
+                rows[a][v].append((v2, p))
+        sensor = [[((n_obs, one),) if key in sinks or a == 3 else exact.emission[a][key[0]] for key in order]
+                  for a in range(4)]
+        tables = Tables(transition=tuple(tuple(tuple(sorted(row)) for row in per_action) for per_action in rows),
+                        emission=tuple(tuple(per_action) for per_action in sensor),
+                        initial=tuple(sorted((index[(s0, q0)], p) for s0, p in exact.initial)), exact=True)
     names = tuple(k if k in sinks else f"{model.states[k[0]]}|{dfa.states[k[1]]}" for k in order)
     return ProductPOMDP(
         states=names,
@@ -244,10 +246,12 @@ def authors_code_product(model: LabeledPOMDP, dfa: DFA) -> ProductPOMDP:
         secret=np.array([k in ("sink2", "sink3") for k in order], dtype=bool),
         origin=tuple(None if k in sinks else k for k in order),
         convention=TimeConvention.TRANSITION_LAST,
+        exact=tables,
     )
 
 
-def uav_ground_robot(goals: str = "overlapping", semantics: str = "paper", adversary_prior: float = 0.5) -> Problem:
+def uav_ground_robot(goals: str = "overlapping", semantics: str = "paper",
+                     adversary_prior: float | Fraction = Fraction(1, 2)) -> Problem:
     """The paper's experiment as a :class:`~exact.problem.Problem` (defaults T = 5, K = 2, alpha = 1, step 0.5,
     1000 iterations); ``adversary_prior`` = P(tau = 1) (1/2 in the paper)."""
     choice(semantics, "semantics", SEMANTICS)
@@ -262,8 +266,6 @@ def uav_ground_robot(goals: str = "overlapping", semantics: str = "paper", adver
         controller_actions=ACTIONS,
         model=model,
         dfa=dfa,
-        exact_model=rational_model(goals, Fraction(adversary_prior) if isinstance(adversary_prior, numbers.Rational)
-                                   else decimal_fraction(adversary_prior)),
         description=f"UAV / ground robot (paper, Section V), {goals} goals, {semantics} semantics"
-        + ("" if adversary_prior == 0.5 else f", P(adversary) = {adversary_prior:g}"),
+        + ("" if adversary_prior == 0.5 else f", P(adversary) = {float(adversary_prior):g}"),
     )

@@ -46,7 +46,7 @@ from ..model import ROW_SUM_TOLERANCE, LabeledPOMDP, as_availability, model_from
 from ..validation import check_names
 from ..problem import Problem
 from ..product import build_product
-from ..rational_tables import RationalModel
+from ..tables import exact_tables
 from ..result import TimeConvention
 
 Row = Mapping[str, Fraction]
@@ -54,11 +54,11 @@ Row = Mapping[str, Fraction]
 
 @dataclass(frozen=True)
 class Departure:
-    """The result of :meth:`ArrivalPOMDP.to_departure`: the float ``model``; its exact tables ``exact`` (None when
-    an input row does not sum to exactly 1, ``exact_missing`` says which); ``origin[v] = (s, j)`` for each state."""
+    """The result of :meth:`ArrivalPOMDP.to_departure`: the ``model``, with its exact tables ``model.exact`` (None
+    when an input row does not sum to exactly 1, ``exact_missing`` says which); ``origin[v] = (s, j)`` for each
+    state."""
 
     model: LabeledPOMDP
-    exact: RationalModel | None
     exact_missing: str
     origin: tuple
 
@@ -184,11 +184,8 @@ class ArrivalPOMDP:
         mu0 = {name_of[(s, j)]: initial[s] * q for s in reachable if initial.get(s, 0) > 0
                for j, (q, _) in enumerate(pieces[s])}
         labels = self.labels or {}
-        model = model_from_rows(names, self.actions, self.observations, self.propositions, mu0,
-                                {name_of[o]: labels.get(o[0], frozenset()) for o in origin}, transitions, emissions,
-                                available=self.available)
         exact = None
-        if not problems:  # rows keyed by index: RationalModel then needs no name look-ups (O(N) each)
+        if not problems:  # rows keyed by index: exact_tables then needs no name look-ups (O(N) each)
             v_of = {v: i for i, v in enumerate(names)}
             o_of = {o: i for i, o in enumerate(self.observations)}
 
@@ -196,10 +193,12 @@ class ArrivalPOMDP:
                 return {a: {v: {index[k]: p for k, p in row.items()} for v, row in rows.items()}
                         for a, rows in table.items()}
 
-            exact = RationalModel(states=tuple(names), actions=self.actions, observations=self.observations,
-                                  transition=indexed(transitions, v_of), emission=indexed(emissions, o_of),
-                                  initial={v_of[v]: p for v, p in mu0.items()})
-        return Departure(model=model, exact=exact, exact_missing=problems[0] if problems else "", origin=tuple(origin))
+            exact = exact_tables(tuple(names), self.actions, self.observations, indexed(transitions, v_of),
+                                 indexed(emissions, o_of), {v_of[v]: p for v, p in mu0.items()})
+        model = model_from_rows(names, self.actions, self.observations, self.propositions, mu0,
+                                {name_of[o]: labels.get(o[0], frozenset()) for o in origin}, transitions, emissions,
+                                available=self.available, exact=exact)
+        return Departure(model=model, exact_missing=problems[0] if problems else "", origin=tuple(origin))
 
 
 def arrival_problem(
@@ -220,7 +219,7 @@ def arrival_problem(
     return Problem(
         name=name, product=build_product(departure.model, dfa, convention=TimeConvention.TRANSITION_LAST),
         controller_actions=departure.model.actions, horizon=horizon, memory=memory, model=departure.model, dfa=dfa,
-        description=description, exact_model=departure.exact, exact_model_missing=departure.exact_missing,
+        description=description, exact_missing=departure.exact_missing,
         initial_observation=arrival.initial_observation,
     )
 

@@ -37,6 +37,7 @@ from ..errors import InvalidModel, InvalidModelFile
 from ..model import ROW_SUM_TOLERANCE, LabeledPOMDP
 from ..validation import check_names
 from ..problem import Problem
+from ..tables import decimal_tables
 from .arrival import ArrivalPOMDP, arrival_problem
 
 _KEYWORDS = ("discount", "values", "states", "actions", "observations", "start", "T", "O", "R")
@@ -420,21 +421,16 @@ def cassandra_text(pomdp: CassandraPOMDP) -> str:
     return "\n".join(lines) + "\n"
 
 
-def cassandra_from_model(model: LabeledPOMDP, exact=None) -> tuple[CassandraPOMDP, tuple]:
+def cassandra_from_model(model: LabeledPOMDP) -> tuple[CassandraPOMDP, tuple]:
     """Our model (emission on departure) in Cassandra's semantics (module docstring); returns the POMDP and
-    ``origin[i] = (v, o)`` for its i-th state. ``exact``: a :class:`~exact.rational.RationalModel` with the model's
-    exact numbers (else the floats are taken as exact binary fractions)."""
-    S, O = model.n_states, model.n_observations
-    if exact is not None:
-        T = exact.dense_transition()
-        E = [[dict(exact.emission[a][v]) for v in range(S)] for a in range(model.n_actions)]
-        mu0 = dict(exact.initial)
-    else:
-        dense = model.dense_transition()
-        T = [[[Fraction(dense[a, v, w]) for w in range(S)] for v in range(S)] for a in range(model.n_actions)]
-        E = [[{o: Fraction(model.emission[a, v, o]) for o in range(O) if model.emission[a, v, o]} for v in range(S)]
-             for a in range(model.n_actions)]
-        mu0 = {v: Fraction(model.initial[v]) for v in range(S) if model.initial[v]}
+    ``origin[i] = (v, o)`` for its i-th state. The numbers are the model's exact ones (``model.exact``), else its
+    floats read as decimals (:func:`exact.tables.decimal_tables`, rows as they are: a float row's decimals need not
+    sum to exactly 1, and the reader then takes the model as floats)."""
+    S = model.n_states
+    tables = model.exact if model.exact is not None else decimal_tables(model, exact_sums=False)
+    T = [[dict(row) for row in rows] for rows in tables.transition]
+    E = [[dict(row) for row in rows] for rows in tables.emission]
+    mu0 = dict(tables.initial)
     pairs: list[tuple[int, int]] = [(v, 0) for v in sorted(mu0)]
     index = {p: i for i, p in enumerate(pairs)}
     rows: dict[tuple[int, int], dict] = {}
@@ -444,8 +440,8 @@ def cassandra_from_model(model: LabeledPOMDP, exact=None) -> tuple[CassandraPOMD
         i += 1
         for a in range(model.n_actions):
             for o, e in E[a][v].items():
-                for w in range(S):
-                    p = T[a][v][w] * e if e else 0
+                for w, t in sorted(T[a][v].items()):
+                    p = t * e
                     if p:
                         if (w, o) not in index:
                             index[w, o] = len(pairs)

@@ -1,7 +1,7 @@
 """Small hand models whose numbers can be derived on paper, shared by the test suite (and free to use in a user's).
 
 - :func:`hidden_coin_file`: the hidden coin as a model file (format exact-perception/1), the one definition;
-- :func:`hidden_coin`: its product POMDP (floats), :func:`hidden_coin_rational`: its rational twin;
+- :func:`hidden_coin`: its product POMDP, :func:`hidden_coin_rational`: the same with exact fractions (``exact``);
 - :func:`drift_product`, :func:`drift_policy`: the two-state "drift" chain (its chains are derived by hand in
   tests/test_export_chain.py);
 - :func:`peek_coin`: a hidden coin read by a noisy peek, then guessed (best success by hand for each horizon);
@@ -54,8 +54,8 @@ def hidden_coin(accuracy=0.75, prior_heads=0.5) -> ProductPOMDP:
 
 
 def hidden_coin_rational(prior_heads=Fraction(1, 3), accuracy=Fraction(3, 4)):
-    """The hidden coin's rational product (:meth:`exact.problem.Problem.exact_product`), read from
-    :func:`hidden_coin_file` with exact fractions."""
+    """The hidden coin's product with its exact numbers (``product.exact``, :meth:`exact.problem.Problem.exact_product`),
+    read from :func:`hidden_coin_file` with exact fractions."""
     return problem_from_dict(hidden_coin_file(prior_heads, accuracy)).exact_product()
 
 

@@ -41,28 +41,27 @@ import scipy.sparse as sp
 
 from ..closed_loop import observe_and_move
 from ..product import ProductPOMDP
-from ..product_tables import float_tables
-from ..rational_tables import RationalProduct
+from ..tables import float_tables
 from ..result import Evaluation, TimeConvention
 
 
 def sequence_joint(
-    product, horizon: int, actions_after: Callable[[tuple], Sequence[tuple]], convention=None,
+    product, horizon: int, actions_after: Callable[[tuple], Sequence[tuple]], convention=None, *, exact: bool = False,
 ) -> dict[tuple, list]:
     """``{(observations, actions): [P(y), P(y, Z_T = 1), P(y, Z_T = 0), P(y, W_T = 1)]}`` over every sequence
     y of positive probability, by walking every state path v_0..v_D with every action and observation and
     multiplying mu_0(v_0) and the closed-loop steps (:mod:`exact.closed_loop`) entry by entry.
 
-    ``product``: a :class:`~exact.product.ProductPOMDP` (floats) or a
-    :class:`~exact.rational_tables.RationalProduct` (Fractions, exact sums); ``convention`` defaults to the
+    ``product``: a :class:`~exact.product.ProductPOMDP`, walked in floats, or its exact numbers
+    (``product.exact``, Fractions, exact sums) when ``exact``; ``convention`` defaults to the
     product's. ``actions_after(observations)`` gives the controller's choices after the observations so far, as
     ``(label, product action index, probability)`` triples; ``label`` is what ``actions`` records (e.g. the index
     among the controller's actions). W_T and Z_T are read on the last state (observe-last: the last decision emits
     and does not move)."""
     convention = TimeConvention(product.convention if convention is None else convention)
     decisions = convention.decisions(horizon)
-    tables = float_tables(product) if isinstance(product, ProductPOMDP) else product
-    one = Fraction(1) if isinstance(tables, RationalProduct) else 1.0
+    tables = product.exact if exact else float_tables(product)
+    one = tables.one
     joint: dict = {}
 
     def walk(t: int, v: int, prob, observations: tuple, actions: tuple) -> None:

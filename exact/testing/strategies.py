@@ -17,7 +17,7 @@ default: the exact engines enumerate sequences, and horizons up to 3 stay fast.
 - :func:`parameters`: theta arrays for a controller, entries in ``[-bound, bound]``;
 - :func:`conventions`: the two time conventions;
 - :func:`eighths_products`: product POMDPs whose probabilities are multiples of 1/8 (exact short decimals);
-- :func:`rational_products`, :func:`rational_cases`: :class:`~exact.rational.RationalProduct` with random rational
+- :func:`rational_products`, :func:`rational_cases`: products with random rational numbers (``product.exact``) with random rational
   rows, and whole cases for the rational engine (with a tabular controller of rational rows);
 - :func:`evaluation_cases`: a whole :class:`EvaluationCase` (product, controller, theta, horizon, convention), the
   horizon lowered until the exact engine visits at most ``max_sequences`` sequences.
@@ -46,8 +46,7 @@ from ..automaton import DFA
 from ..enumeration import estimate_sequences
 from ..model import LabeledPOMDP
 from ..policy import FiniteStateController, SoftmaxController, TabularController, last_observations_controller
-from ..product import ProductPOMDP, build_product
-from ..rational_tables import RationalProduct
+from ..product import ProductPOMDP, build_product, product_from_exact
 from ..result import TimeConvention
 from ..secret import SecretPartition
 
@@ -345,7 +344,8 @@ def _rational_rows(draw, count: int, width: int) -> list[list[Fraction]]:
 
 @st.composite
 def rational_products(draw, *, max_states: int = 3, max_actions: int = 2, max_observations: int = 3):
-    """A random RationalProduct (2..max states, actions, observations), masks with a state in and out."""
+    """A random product with exact numbers (:func:`exact.product.product_from_exact`; 2..max states, actions,
+    observations), masks with a state in and out."""
     N = draw(st.integers(2, max_states))
     A = draw(st.integers(1, max_actions))
     O = draw(st.integers(2, max_observations))
@@ -355,7 +355,7 @@ def rational_products(draw, *, max_states: int = 3, max_actions: int = 2, max_ob
         if all(mask) or not any(mask):
             mask[draw(st.integers(0, N - 1))] ^= True
         masks.append(mask)
-    return RationalProduct(
+    return product_from_exact(
         states=tuple(f"v{i}" for i in range(N)), actions=tuple(f"a{i}" for i in range(A)),
         observations=tuple(f"o{i}" for i in range(O)),
         transition=[_rational_rows(draw, N, N) for _ in range(A)], emission=[_rational_rows(draw, N, O) for _ in range(A)],
@@ -365,16 +365,15 @@ def rational_products(draw, *, max_states: int = 3, max_actions: int = 2, max_ob
 
 @st.composite
 def rational_cases(draw, *, max_horizon: int = 3):
-    """(rational product, its float twin, a tabular controller with random rational rows on a last-K or random
-    memory, horizon, convention)."""
+    """(product with exact numbers, a tabular controller with random rational rows on a last-K or random memory,
+    horizon, convention)."""
     product = draw(rational_products())
-    twin = product.to_float()
     subset = draw(st.integers(0, 3)) == 1
     if draw(st.booleans()):
-        memory = draw(controllers(twin, max_memory=1, subset=subset))
+        memory = draw(controllers(product, max_memory=1, subset=subset))
     else:
-        memory = draw(finite_state_controllers(twin, max_memory_states=3, subset=subset))
+        memory = draw(finite_state_controllers(product, max_memory_states=3, subset=subset))
     controller = TabularController(memory, _rational_rows(draw, memory.n_memory, len(memory.actions)))
     convention = draw(st.sampled_from([TimeConvention.OBSERVE_LAST, TimeConvention.TRANSITION_LAST]))
     horizon = draw(st.integers(0 if convention is TimeConvention.OBSERVE_LAST else 1, max_horizon))
-    return product, twin, controller, horizon, convention
+    return product, controller, horizon, convention
