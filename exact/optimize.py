@@ -29,6 +29,8 @@ Deterministic: the same inputs (and seeds) give the same result.
 
 from __future__ import annotations
 
+import functools
+import inspect
 import math
 import warnings
 from fractions import Fraction
@@ -250,15 +252,17 @@ def _finish(result: OptimizeResult, controller: FiniteStateController, objective
 
 
 def _multistart(run: Callable[[np.ndarray], ControllerOptimizeResult], starts: list[np.ndarray],
-                key: Callable[[ControllerOptimizeResult], float]) -> ControllerOptimizeResult:
-    """Run from every start; the best result (ties: the earliest start) with ``runs`` summarising them all."""
+                key: Callable[[ControllerOptimizeResult], object],
+                summary: tuple[str, ...] = ()) -> ControllerOptimizeResult:
+    """Run from every start; the best result by ``key`` (ties: the earliest start) with ``runs`` summarising them
+    all (the fields ``summary`` names after ``success_probability``)."""
     results = [run(theta) for theta in starts]
     best = min(range(len(results)), key=lambda i: (key(results[i]), i))
     out = results[best]
     if len(results) > 1:
         out["runs"] = [{"start": i, "fun": r.fun, "entropy": r.entropy, "success_probability": r.success_probability,
-                        "nit": r.nit, "nfev": r.nfev, "success": bool(r.success), "message": r.message}
-                       for i, r in enumerate(results)]
+                        **{name: r[name] for name in summary}, "nit": r.nit, "nfev": r.nfev,
+                        "success": bool(r.success), "message": r.message} for i, r in enumerate(results)]
         out["best_start"] = best
     return out
 
@@ -438,12 +442,14 @@ def _scipy_minimize(objective: ExactObjective, theta: np.ndarray, method: str, o
     return result
 
 
-def _constrained(product, controller, horizon, *, value, constraint, bound, method, theta0, starts, seed,
+def _constrained(product, controller, horizon, *, value, constraint, bound, what: str, method, theta0, starts, seed,
                  options, callback, engine, max_nodes, max_memory, max_sequences, entropy_unit, convention, graph,
-                 observer, what: str):
+                 observer):
     """Shared body of :func:`minimize_entropy` and :func:`maximize_success`: minimise ``value(ev)`` subject to
-    ``constraint(ev)[0] >= 0`` (with its gradient ``constraint(ev)[1]``) when ``bound`` is given."""
+    ``constraint(ev)[0] >= 0`` (with its gradient ``constraint(ev)[1]``) when ``bound`` is given; ``what`` states
+    the constraint in the result."""
     product_convention(product, convention)
+    method = method or ("SLSQP" if bound is not None else DEFAULT_METHOD)
     choice(method, "method", CONSTRAINED_METHODS if bound is not None else SCIPY_METHODS)
     starts_list = _start_points(controller, theta0, starts, seed)
     objective = ExactObjective(product, controller, horizon, engine=engine, max_nodes=max_nodes,
@@ -476,92 +482,68 @@ def _constrained(product, controller, horizon, *, value, constraint, bound, meth
                                               f"{violation:.3g}: infeasible, or not reached from this start)")
         return out
 
-    def key(r: ControllerOptimizeResult):  # feasible runs first, then the value
-        return (r.constraint_violation > FEASIBILITY_TOLERANCE, r.fun)
-
-    results = [run(theta) for theta in starts_list]
-    best = min(range(len(results)), key=lambda i: (key(results[i]), i))
-    out = results[best]
-    if len(results) > 1:
-        out["runs"] = [{"start": i, "fun": r.fun, "entropy": r.entropy, "success_probability": r.success_probability,
-                        "constraint_violation": r.constraint_violation, "nit": r.nit, "nfev": r.nfev,
-                        "success": bool(r.success), "message": r.message} for i, r in enumerate(results)]
-        out["best_start"] = best
-    return out
+    # feasible runs first, then the value
+    return _multistart(run, starts_list, key=lambda r: (r.constraint_violation > FEASIBILITY_TOLERANCE, r.fun),
+                       summary=("constraint_violation",))
 
 
-def minimize_entropy(
-    product: ProductPOMDP,
-    controller: FiniteStateController,
-    horizon: int,
-    *,
-    min_success: float | None = None,
-    method: str | None = None,
-    theta0: np.ndarray | None = None,
-    starts: int = 1,
-    seed: int | None = None,
-    options: dict | None = None,
-    callback: Callable[[OptimizeResult], None] | None = None,
-    entropy_unit: str = "bits",
-    engine: str = DEFAULT_ENGINE,
-    max_nodes: int | None = DEFAULT_MAX_NODES,
-    max_memory: int | str | None = "auto",
-    max_sequences: int | None = DEFAULT_MAX_SEQUENCES,
-    convention=None,
-    graph: SequenceGraph | None = None,
-    observer: str = DEFAULT_OBSERVER,
-) -> ControllerOptimizeResult:
+#: The keywords of :func:`minimize_objective` that belong to its objective H - alpha P or to the sampled estimator;
+#: the constrained forms take all its other keywords.
+_OBJECTIVE_KEYWORDS = ("alpha", "gradient", "estimator", "samples", "rng", "baseline", "success_estimator")
+
+
+def _constrained_form(form: Callable) -> Callable:
+    """Decorator of the constrained forms, written ``form(product, controller, horizon, *, <bound>=None,
+    **solver)``: their signature (``help()``, :func:`inspect.signature`) is ``form``'s own with ``**solver`` spelled
+    out as the keywords of :func:`minimize_objective` less :data:`_OBJECTIVE_KEYWORDS` (``method`` defaulting to
+    None: SLSQP with a bound, L-BFGS-B without), so those keywords are written and documented once, there. A call
+    is bound to that signature (a wrong keyword is a TypeError naming the form) and ``form`` gets every keyword,
+    the defaults filled in."""
+    own = inspect.signature(form)
+    shared = [p.replace(default=None, annotation="str | None") if p.name == "method" else p
+              for p in inspect.signature(minimize_objective).parameters.values()
+              if p.kind is p.KEYWORD_ONLY and p.name not in _OBJECTIVE_KEYWORDS]
+    signature = own.replace(parameters=[p for p in own.parameters.values() if p.kind is not p.VAR_KEYWORD] + shared)
+
+    @functools.wraps(form)
+    def bound_form(*args, **kwargs):
+        try:
+            call = signature.bind(*args, **kwargs)
+        except TypeError as error:
+            raise TypeError(f"{form.__name__}(): {error}") from None
+        call.apply_defaults()
+        return form(**call.arguments)
+
+    bound_form.__signature__ = signature
+    return bound_form
+
+
+@_constrained_form
+def minimize_entropy(product: ProductPOMDP, controller: FiniteStateController, horizon: int, *,
+                     min_success: float | None = None, **solver) -> ControllerOptimizeResult:
     """min H(Z_T | Y) subject to P(W_T = 1) >= ``min_success`` (unconstrained when None), with the exact gradients
     of both; ``method`` SLSQP (default with a constraint) or trust-constr, L-BFGS-B (default) without one.
     ``fun`` is H in ``entropy_unit``; ``constraint_violation`` = max(0, p - P); a run that ends infeasible (by
-    more than :data:`FEASIBILITY_TOLERANCE`) is not a success. Multi-start as :func:`minimize_objective`; engines,
-    budgets and ``observer`` as there."""
+    more than :data:`FEASIBILITY_TOLERANCE`) is not a success. The other keywords (multi-start, engines, budgets,
+    ``graph``, ``observer``) are those of :func:`minimize_objective`, and mean what they mean there."""
     bound = _probability_bound("min_success", min_success)
-    return _constrained(
-        product, controller, horizon, value=lambda e: (e.entropy, e.entropy_gradient),
-        constraint=lambda e: (e.success_probability - bound, e.success_gradient), bound=bound,
-        method=method or ("SLSQP" if bound is not None else DEFAULT_METHOD), theta0=theta0, starts=starts,
-        seed=seed, options=options, callback=callback, engine=engine, max_nodes=max_nodes,
-        max_memory=max_memory, max_sequences=max_sequences, entropy_unit=entropy_unit, convention=convention, graph=graph,
-        observer=observer,
-        what=f"P(W_T = 1) >= {bound}")
+    return _constrained(product, controller, horizon, value=lambda e: (e.entropy, e.entropy_gradient),
+                        constraint=lambda e: (e.success_probability - bound, e.success_gradient), bound=bound,
+                        what=f"P(W_T = 1) >= {bound}", **solver)
 
 
-def maximize_success(
-    product: ProductPOMDP,
-    controller: FiniteStateController,
-    horizon: int,
-    *,
-    max_entropy: float | None = None,
-    method: str | None = None,
-    theta0: np.ndarray | None = None,
-    starts: int = 1,
-    seed: int | None = None,
-    options: dict | None = None,
-    callback: Callable[[OptimizeResult], None] | None = None,
-    entropy_unit: str = "bits",
-    engine: str = DEFAULT_ENGINE,
-    max_nodes: int | None = DEFAULT_MAX_NODES,
-    max_memory: int | str | None = "auto",
-    max_sequences: int | None = DEFAULT_MAX_SEQUENCES,
-    convention=None,
-    graph: SequenceGraph | None = None,
-    observer: str = DEFAULT_OBSERVER,
-) -> ControllerOptimizeResult:
+@_constrained_form
+def maximize_success(product: ProductPOMDP, controller: FiniteStateController, horizon: int, *,
+                     max_entropy: float | None = None, **solver) -> ControllerOptimizeResult:
     """max P(W_T = 1) subject to H(Z_T | Y) <= ``max_entropy`` (in ``entropy_unit``; unconstrained when None).
     ``fun`` is -P (what was minimised); ``success_probability`` is P. Otherwise as :func:`minimize_entropy`."""
     if max_entropy is not None and (isinstance(max_entropy, bool) or not isinstance(max_entropy, (int, float))
                                     or not math.isfinite(max_entropy) or max_entropy < 0):
         raise InvalidArgument(f"max_entropy must be a finite number >= 0 or None; got {max_entropy!r}")
     bound = None if max_entropy is None else float(max_entropy)
-    return _constrained(
-        product, controller, horizon, value=lambda e: (-e.success_probability, -e.success_gradient),
-        constraint=lambda e: (bound - e.entropy, -e.entropy_gradient), bound=bound,
-        method=method or ("SLSQP" if bound is not None else DEFAULT_METHOD), theta0=theta0, starts=starts,
-        seed=seed, options=options, callback=callback, engine=engine, max_nodes=max_nodes,
-        max_memory=max_memory, max_sequences=max_sequences, entropy_unit=entropy_unit, convention=convention, graph=graph,
-        observer=observer,
-        what=f"H(Z_T | Y) <= {bound} {entropy_unit}")
+    return _constrained(product, controller, horizon, value=lambda e: (-e.success_probability, -e.success_gradient),
+                        constraint=lambda e: (bound - e.entropy, -e.entropy_gradient), bound=bound,
+                        what=f"H(Z_T | Y) <= {bound} {solver['entropy_unit']}", **solver)
 
 
 def _probability_bound(name: str, value) -> float | None:

@@ -8,6 +8,8 @@ re-evaluated result.
 
 from __future__ import annotations
 
+import inspect
+import pydoc
 import warnings
 
 import numpy as np
@@ -255,6 +257,27 @@ def test_max_success_subject_to_entropy(example):
         minimize_entropy(pr.product, c, 3, min_success=1.5)
     with pytest.raises(InvalidArgument, match=r"^method must be one of .*; got 'L-BFGS-B'"):
         minimize_entropy(pr.product, c, 3, min_success=0.5, method="L-BFGS-B")
+
+
+@pytest.mark.parametrize("form, bound", [(minimize_entropy, "min_success"), (maximize_success, "max_entropy")])
+def test_constrained_forms_show_minimize_objectives_keywords_and_refuse_others(example, form, bound):
+    """The signature help() shows: (product, controller, horizon, *, <bound>=None, then every keyword of
+    minimize_objective but its objective's and the sampled estimator's, with its default (method: None, chosen
+    from the bound)); a keyword outside it, or a fourth positional argument, is a TypeError naming the form."""
+    signature = inspect.signature(form)
+    names = list(signature.parameters)
+    assert names[:4] == ["product", "controller", "horizon", bound] and signature.parameters[bound].default is None
+    full = inspect.signature(minimize_objective).parameters
+    objective_only = {"alpha", "gradient", "estimator", "samples", "rng", "baseline", "success_estimator"}
+    assert names[4:] == [n for n in list(full)[3:] if n not in objective_only]
+    assert signature.parameters["method"].default is None
+    assert all(signature.parameters[n].default == full[n].default for n in names[4:] if n != "method")
+    assert f"{form.__name__}{signature}" in pydoc.render_doc(form, renderer=pydoc.plaintext)  # what help() prints
+    pr, c = example
+    with pytest.raises(TypeError, match=rf"^{form.__name__}\(\): got an unexpected keyword argument 'alpha'"):
+        form(pr.product, c, 3, alpha=1.0)
+    with pytest.raises(TypeError, match=rf"^{form.__name__}\(\): too many positional arguments"):
+        form(pr.product, c, 3, 0.5)
 
 
 # ----------------------------------------------------------------------------------------------------------------
