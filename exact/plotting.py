@@ -6,6 +6,24 @@ from pathlib import Path
 from typing import Mapping, Sequence
 
 
+def _pyplot():
+    """matplotlib.pyplot on the non-interactive Agg backend (imported on first use: the package does not need it)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, path: str | Path) -> Path:
+    """Write ``fig`` as a PNG at 110 dpi to ``path``, close it, and return the path."""
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    _pyplot().close(fig)
+    return path
+
+
 def plot_history(
     history: Sequence[Mapping], path: str | Path, *, title: str = "", reference: Mapping[str, float] | None = None,
     overlay: tuple[Sequence[Mapping], str] | None = None,
@@ -16,11 +34,7 @@ def plot_history(
     dashed line, e.g. the paper's reported figure; ``overlay`` = (history, label) draws a second, thinner
     trajectory under the first, e.g. a sampled run's estimates under the exact values.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = _pyplot()
     keys = [("entropy_bits", "H(Z_T | Y) [bits]"), ("success_probability", "P(W_T = 1)"), ("objective", "objective")]
     it = [h["evaluation"] for h in history]
     fig, axes = plt.subplots(1, 3, figsize=(12, 3.4), constrained_layout=True)
@@ -39,21 +53,14 @@ def plot_history(
         ax.grid(alpha=0.3)
     if title:
         fig.suptitle(title, fontsize=11)
-    path = Path(path)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_front(front, path, *, sweep=None, fixed_step=None, published=None, title: str = "") -> Path:
     """The H-P front (:class:`exact.front.Front`): its points joined by increasing P, the points of an alpha sweep
     (another Front) as circles, the fixed-step end point(s) (dicts with ``entropy_bits`` and
     ``success_probability``) as crosses, and a published figure as a star."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = _pyplot()
     fig, ax = plt.subplots(figsize=(5.6, 4.2), constrained_layout=True)
     ax.plot([p.success_probability for p in front.points], [p.entropy_bits for p in front.points], "-o", ms=3.5,
             color="tab:blue", label=f"front ({front.mode})")
@@ -72,7 +79,4 @@ def plot_front(front, path, *, sweep=None, fixed_step=None, published=None, titl
     ax.legend(loc="best", fontsize=8)
     if title:
         ax.set_title(title, fontsize=10)
-    path = Path(path)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
