@@ -36,7 +36,7 @@ import argparse
 import time
 
 import numpy as np
-from exact_engine import best_time  # benchmarks/exact_engine.py: best of n runs after a warm-up
+from timing import best_time  # benchmarks/timing.py: best of n runs after a warm-up
 
 from exact.automaton import DFA
 from exact.engines import evaluate, single_blas_thread

@@ -26,7 +26,7 @@ import time
 import tracemalloc
 
 import numpy as np
-from exact_engine import best_time  # benchmarks/exact_engine.py: best of n runs after a warm-up
+from timing import best_time  # benchmarks/timing.py: best of n runs after a warm-up
 
 from exact import compile_graph, evaluate, load_example, minimize_objective
 from exact.engines import single_blas_thread

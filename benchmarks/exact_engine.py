@@ -14,10 +14,8 @@ product), so that figures from different machines can be compared.
 from __future__ import annotations
 
 import argparse
-import time
-import tracemalloc
-
 import numpy as np
+from timing import best_time, peak_memory  # benchmarks/timing.py
 
 from exact.enumeration import evaluate_tree
 from exact.examples import load_example
@@ -26,31 +24,11 @@ from exact.engines import evaluate as evaluate_engine
 TARGETS = {5: 0.005, 10: 1.0, 12: 10.0}  # seconds per value+gradient, merged engine, paper semantics
 
 
-def best_time(fn, repeats: int, clock=time.perf_counter) -> float:
-    """The best of ``repeats`` runs of ``fn`` after a warm-up, by ``clock`` (wall time by default;
-    ``time.process_time`` measures this process's CPU time, which other processes on the machine disturb less)."""
-    fn()  # warm-up
-    best = float("inf")
-    for _ in range(repeats):
-        t0 = clock()
-        fn()
-        best = min(best, clock() - t0)
-    return best
-
-
 def calibration(repeats: int) -> float:
     """A fixed workload: 10 products of a (7644 x 64) block with a (64 x 64) matrix."""
     rng = np.random.default_rng(0)
     block, op = rng.random((7644, 64)), rng.random((64, 64))
     return best_time(lambda: [block @ op for _ in range(10)], repeats)
-
-
-def peak_memory(fn) -> tuple[float, object]:
-    tracemalloc.start()
-    result = fn()
-    peak = tracemalloc.get_traced_memory()[1]
-    tracemalloc.stop()
-    return peak / 2**20, result
 
 
 def main() -> None:

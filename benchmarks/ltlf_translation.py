@@ -15,7 +15,7 @@ from __future__ import annotations
 import argparse
 import shutil
 
-from exact_engine import best_time  # benchmarks/exact_engine.py: best of n runs after a warm-up
+from timing import best_time  # benchmarks/timing.py: best of n runs after a warm-up
 
 from exact.ltlf import ltlf_dfa, ltlf_table, task_secret_dfa
 

@@ -18,7 +18,7 @@ from __future__ import annotations
 import argparse
 
 import numpy as np
-from exact_engine import best_time, peak_memory  # the sibling script's timers (warm-up, best of repeats)
+from timing import best_time, peak_memory  # benchmarks/timing.py (warm-up, best of repeats)
 
 from exact import evaluate, load_example, maximize_success, minimize_objective
 from exact.optimum import belief_graph, optimal_policy

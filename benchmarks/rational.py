@@ -15,7 +15,7 @@ from __future__ import annotations
 import argparse
 import time
 
-from exact_engine import best_time  # benchmarks/exact_engine.py: best of n runs after a warm-up
+from timing import best_time  # benchmarks/timing.py: best of n runs after a warm-up
 
 from exact.enumeration import evaluate_tree
 from exact.examples import load_example

@@ -15,7 +15,8 @@ from __future__ import annotations
 import argparse
 
 import numpy as np
-from exact_engine import best_time, calibration
+from exact_engine import calibration  # benchmarks/exact_engine.py: a fixed workload
+from timing import best_time  # benchmarks/timing.py: best of n runs after a warm-up
 
 from exact.enumeration import evaluate_tree
 from exact.estimators import Sampler

@@ -24,12 +24,12 @@ from __future__ import annotations
 
 import argparse
 import os
-import time
 
 for _variable in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_variable, "1")  # before numpy is imported (module docstring)
 
 import numpy as np  # noqa: E402
+from timing import timed_runs  # noqa: E402  (benchmarks/timing.py)
 
 from exact.engines import evaluate as evaluate_with  # noqa: E402
 from exact.enumeration import evaluate_tree  # noqa: E402
@@ -38,17 +38,6 @@ from exact.examples.uav_ground_robot import rational_model  # noqa: E402
 from exact.policy import TabularController  # noqa: E402
 from exact.rational import rational_product  # noqa: E402
 from model_export import build_model, dtmc_drn, dtmc_prism, forward_probabilities, induced_dtmc  # noqa: E402
-
-
-def best_time(fn, repeats: int):
-    """(best seconds, last result) over ``repeats`` runs after one warm-up."""
-    result = fn()
-    best = float("inf")
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        result = fn()
-        best = min(best, time.perf_counter() - t0)
-    return best, result
 
 
 def main() -> None:
@@ -66,11 +55,11 @@ def main() -> None:
         theta = np.random.default_rng(0).normal(size=controller.parameter_shape)
         twin, uniform = rational_product(product, rational_model("overlapping")), TabularController.uniform(controller)
         for horizon in range(args.min_horizon, args.max_horizon + 1):
-            engine, ev = best_time(lambda: evaluate_tree(product, controller, theta, horizon,
-                                                    max_sequences=None), args.repeats)
+            engine, ev = timed_runs(lambda: evaluate_tree(product, controller, theta, horizon, max_sequences=None),
+                                    args.repeats)
 
-            merged, _ = best_time(lambda: evaluate_with(product, controller, theta, horizon,
-                                                        engine="merged", max_nodes=None), args.repeats)
+            merged, _ = timed_runs(lambda: evaluate_with(product, controller, theta, horizon, engine="merged",
+                                                         max_nodes=None), args.repeats)
 
             def chain():
                 return induced_dtmc(product, controller, theta, horizon)
@@ -82,10 +71,10 @@ def main() -> None:
                     forward_probabilities(dtmc)
                 return dtmc.n_states, build_model(writer(dtmc), model_format, exact=exact).check(dtmc.formula("final"))
 
-            ours, _ = best_time(lambda: forward_probabilities(chain()), args.repeats)
-            drn, (states, value) = best_time(lambda: storm(dtmc_drn, "drn"), args.repeats)
-            prism, _ = best_time(lambda: storm(dtmc_prism, "prism"), args.repeats)
-            exact, _ = best_time(lambda: storm(dtmc_drn, "drn", exact=True), args.repeats)
+            ours, _ = timed_runs(lambda: forward_probabilities(chain()), args.repeats)
+            drn, (states, value) = timed_runs(lambda: storm(dtmc_drn, "drn"), args.repeats)
+            prism, _ = timed_runs(lambda: storm(dtmc_prism, "prism"), args.repeats)
+            exact, _ = timed_runs(lambda: storm(dtmc_drn, "drn", exact=True), args.repeats)
             cells = [f"{t:.4f} ({t / engine:.2f})" for t in (merged, ours, drn, prism, exact)]
             print(f"| {semantics} | {horizon} | {states} | {engine:.4f} | {' | '.join(cells)} | "
                   f"{abs(value - ev.success_probability):.1e} |")
