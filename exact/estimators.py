@@ -50,7 +50,7 @@ from .policy import controller_reads
 from .errors import InvalidArgument, InvalidModel
 from .policy import FiniteStateController, SoftmaxController
 from .product import ProductPOMDP
-from .result import Evaluation, TimeConvention, product_convention
+from .result import LN2, Evaluation, TimeConvention, product_convention
 from .validation import choice, entropy_unit as check_entropy_unit, parameter_array, real_number, whole_number
 
 BASELINES = (None, "leave-one-out")
@@ -319,7 +319,7 @@ class Sampler:
         shape = self.controller.parameter_shape
         h = batch.entropy_nats
         w = batch.success_posterior if success_estimator == "posterior" else batch.success.astype(float)
-        objective_values = (h if entropy_unit == "nats" else h / math.log(2.0)) - alpha * w
+        objective_values = (h if entropy_unit == "nats" else h / LN2) - alpha * w
         entropy, success, secret = (mean_estimate(f) for f in (h, w, batch.secret_posterior))
         classes = [mean_estimate(f) for f in batch.class_posterior.T]
         terms = batch.posterior_terms
@@ -328,7 +328,7 @@ class Sampler:
                                   "posterior (success_estimator='posterior')")
         extra = (None, None, None) if terms is None else (
             terms["entropy_gradient"], terms["success_gradient"],
-            (terms["entropy_gradient"] if entropy_unit == "nats" else terms["entropy_gradient"] / math.log(2.0))
+            (terms["entropy_gradient"] if entropy_unit == "nats" else terms["entropy_gradient"] / LN2)
             - alpha * terms["success_gradient"])
         grad_h, grad_w, grad_objective = (
             _score_function(scores, squared, f, shape, baseline, posterior)
@@ -483,7 +483,7 @@ class SampledEvaluation:
 
     @property
     def entropy_bits_se(self) -> float:
-        return self.entropy_nats_se / math.log(2.0)
+        return self.entropy_nats_se / LN2
 
     def to_dict(self) -> dict:
         """Plain JSON-ready dict: the keys of ``Evaluation.to_dict`` that samples can estimate (not ``sequences``
