@@ -69,15 +69,35 @@ def stochastic_rows(draw, shape: int | Sequence[int], *, sparse: bool = True) ->
         raise ValueError(f"a probability row needs at least one entry; shape {shape}")
     rows = []
     for _ in range(math.prod(shape[:-1])):
-        weights = [
-            0.0 if sparse and draw(st.integers(0, 3)) == 3 else draw(st.floats(MIN_WEIGHT, 1.0))
-            for _ in range(width)
-        ]
-        if not any(weights):
-            weights[draw(st.integers(0, width - 1))] = 1.0
-        row = np.array(weights)
+        row = np.array(_weights(draw, width, st.floats(MIN_WEIGHT, 1.0), sparse), dtype=float)
         rows.append(row / row.sum())
     return np.array(rows).reshape(shape)
+
+
+def _weights(draw, width: int, positive: st.SearchStrategy, sparse: bool = True) -> list:
+    """``width`` weights of one probability row before normalisation, each drawn from ``positive`` or, when
+    ``sparse``, an exact 0 about one time in four (drawn on a value other than hypothesis's simplest one, which it
+    draws often); a row of zeros gets a 1 at a random place."""
+    weights = [0 if sparse and draw(st.integers(0, 3)) == 3 else draw(positive) for _ in range(width)]
+    if not any(weights):
+        weights[draw(st.integers(0, width - 1))] = 1
+    return weights
+
+
+def _names(n_states: int, n_actions: int, n_observations: int, state_prefix: str = "v") -> dict:
+    """The ``states`` (``<state_prefix>0..``), ``actions`` (``a0..``) and ``observations`` (``o0..``) keywords of a
+    model or product."""
+    return dict(states=tuple(f"{state_prefix}{i}" for i in range(n_states)),
+                actions=tuple(f"a{i}" for i in range(n_actions)),
+                observations=tuple(f"o{i}" for i in range(n_observations)))
+
+
+def _two_sided_mask(draw, n_states: int) -> list[bool]:
+    """A random state mask with a state in and a state out whenever there are two states or more."""
+    mask = [draw(st.booleans()) for _ in range(n_states)]
+    if n_states > 1 and (all(mask) or not any(mask)):
+        mask[draw(st.integers(0, n_states - 1))] ^= True
+    return mask
 
 
 @st.composite
@@ -100,9 +120,7 @@ def pomdp_arrays(
     n_actions = draw(st.integers(min_actions, max_actions))
     n_observations = draw(st.integers(min_observations, max_observations))
     return dict(
-        states=tuple(f"{state_prefix}{i}" for i in range(n_states)),
-        actions=tuple(f"a{i}" for i in range(n_actions)),
-        observations=tuple(f"o{i}" for i in range(n_observations)),
+        **_names(n_states, n_actions, n_observations, state_prefix),
         transition=draw(stochastic_rows((n_actions, n_states, n_states), sparse=sparse)),
         emission=draw(stochastic_rows((n_actions, n_states, n_observations), sparse=sparse)),
         initial=draw(stochastic_rows(n_states, sparse=sparse)),
@@ -178,14 +196,8 @@ def product_pomdps(draw, **bounds) -> ProductPOMDP:
     (``bounds`` are its keywords) and random final and secret masks, each with a state in and a state out whenever
     there are two states or more (so W and Z are never constant by construction)."""
     arrays = draw(pomdp_arrays(state_prefix="v", **bounds))
-    n_states = len(arrays["states"])
-    masks = []
-    for _ in ("final", "secret"):
-        mask = np.array([draw(st.booleans()) for _ in range(n_states)])
-        if n_states > 1 and (mask.all() or not mask.any()):
-            mask[draw(st.integers(0, n_states - 1))] ^= True
-        masks.append(mask)
-    return ProductPOMDP(final=masks[0], secret=masks[1], **arrays)
+    final, secret = (np.array(_two_sided_mask(draw, len(arrays["states"]))) for _ in ("final", "secret"))
+    return ProductPOMDP(final=final, secret=secret, **arrays)
 
 
 @st.composite
@@ -240,6 +252,13 @@ def parameters(draw, controller: FiniteStateController, *, bound: float = 2.0) -
     return draw(hnp.arrays(np.float64, controller.parameter_shape, elements=elements))
 
 
+def _small_controller(draw, product: ProductPOMDP, subset: bool) -> SoftmaxController:
+    """Of :func:`controllers` (K <= 1) or :func:`finite_state_controllers` (up to 3 memory states), one at random."""
+    if draw(st.booleans()):
+        return draw(controllers(product, max_memory=1, subset=subset))
+    return draw(finite_state_controllers(product, max_memory_states=3, subset=subset))
+
+
 def conventions() -> st.SearchStrategy[TimeConvention]:
     """Either time convention (observe-last first, so it is what failures shrink to)."""
     return st.sampled_from([TimeConvention.OBSERVE_LAST, TimeConvention.TRANSITION_LAST])
@@ -279,10 +298,7 @@ def evaluation_cases(
     else:
         product = draw(product_pomdps(**sizes))
     subset = draw(st.integers(0, 3)) == 3  # not 0: hypothesis draws the simplest value often
-    if draw(st.booleans()):
-        controller = draw(controllers(product, max_memory=1, subset=subset))
-    else:
-        controller = draw(finite_state_controllers(product, max_memory_states=3, subset=subset))
+    controller = _small_controller(draw, product, subset)
     theta = draw(parameters(controller, bound=bound))
     convention = draw(conventions())
     product = product.with_convention(convention)
@@ -323,8 +339,7 @@ def eighths_products(draw) -> ProductPOMDP:
     n, actions, observations = draw(st.integers(1, 3)), draw(st.integers(1, 2)), draw(st.integers(1, 3))
     mask = lambda: np.array([draw(st.booleans()) for _ in range(n)])  # noqa: E731
     return ProductPOMDP(
-        states=tuple(f"v{i}" for i in range(n)), actions=tuple(f"a{i}" for i in range(actions)),
-        observations=tuple(f"o{i}" for i in range(observations)),
+        **_names(n, actions, observations),
         transition=np.array([[row(n) for _ in range(n)] for _ in range(actions)]),
         emission=np.array([[row(observations) for _ in range(n)] for _ in range(actions)]),
         initial=np.array(row(n)), final=mask(), secret=mask(),
@@ -336,9 +351,7 @@ def _rational_rows(draw, count: int, width: int) -> list[list[Fraction]]:
     four (a row of zeros gets one positive entry)."""
     rows = []
     for _ in range(count):
-        weights = [0 if draw(st.integers(0, 3)) == 3 else draw(st.integers(1, 6)) for _ in range(width)]
-        if not any(weights):
-            weights[draw(st.integers(0, width - 1))] = 1
+        weights = _weights(draw, width, st.integers(1, 6))
         rows.append([Fraction(w, sum(weights)) for w in weights])
     return rows
 
@@ -349,17 +362,11 @@ def rational_products(draw, *, max_states: int = 3, max_actions: int = 2, max_ob
     N = draw(st.integers(2, max_states))
     A = draw(st.integers(1, max_actions))
     O = draw(st.integers(2, max_observations))
-    masks = []
-    for _ in range(2):
-        mask = [draw(st.booleans()) for _ in range(N)]
-        if all(mask) or not any(mask):
-            mask[draw(st.integers(0, N - 1))] ^= True
-        masks.append(mask)
+    final, secret = (_two_sided_mask(draw, N) for _ in ("final", "secret"))
     return RationalProduct(
-        states=tuple(f"v{i}" for i in range(N)), actions=tuple(f"a{i}" for i in range(A)),
-        observations=tuple(f"o{i}" for i in range(O)),
+        **_names(N, A, O),
         transition=[_rational_rows(draw, N, N) for _ in range(A)], emission=[_rational_rows(draw, N, O) for _ in range(A)],
-        initial=_rational_rows(draw, 1, N)[0], final=masks[0], secret=masks[1],
+        initial=_rational_rows(draw, 1, N)[0], final=final, secret=secret,
     )
 
 
@@ -370,11 +377,8 @@ def rational_cases(draw, *, max_horizon: int = 3):
     product = draw(rational_products())
     twin = product.to_float()
     subset = draw(st.integers(0, 3)) == 1
-    if draw(st.booleans()):
-        memory = draw(controllers(twin, max_memory=1, subset=subset))
-    else:
-        memory = draw(finite_state_controllers(twin, max_memory_states=3, subset=subset))
+    memory = _small_controller(draw, twin, subset)
     controller = TabularController(memory, _rational_rows(draw, memory.n_memory, len(memory.actions)))
-    convention = draw(st.sampled_from([TimeConvention.OBSERVE_LAST, TimeConvention.TRANSITION_LAST]))
-    horizon = draw(st.integers(0 if convention is TimeConvention.OBSERVE_LAST else 1, max_horizon))
+    convention = draw(conventions())
+    horizon = draw(st.integers(convention.least_horizon, max_horizon))
     return product, twin, controller, horizon, convention
