@@ -39,9 +39,9 @@ from typing import Callable
 import numpy as np
 from scipy.optimize import NonlinearConstraint, OptimizeResult, minimize
 
-from .engines import DEFAULT_ENGINE, SINGLE_PROCESS_ENGINES, single_blas_thread, theta_dependent_message
-from .enumeration import DEFAULT_MAX_SEQUENCES, evaluate_tree
-from .percall import DEFAULT_OBSERVER, beliefs_depend_on_theta, check_observer, evaluate_per_call
+from .engines import DEFAULT_ENGINE, SINGLE_PROCESS_ENGINES, evaluate, single_blas_thread, theta_dependent_message
+from .enumeration import DEFAULT_MAX_SEQUENCES
+from .percall import DEFAULT_OBSERVER, beliefs_depend_on_theta, check_observer
 from .errors import InvalidArgument
 from .estimators import SampledEvaluation, Sampler, generator
 from .graph import DEFAULT_MAX_NODES, SequenceGraph, compile_graph
@@ -176,32 +176,28 @@ class ExactObjective:
         key = theta.tobytes()
         if self._last is not None and self._last[0] == key:
             return self._last[1]
-        with single_blas_thread():
-            if self.graph is not None:
-                ev = self.graph.evaluate(theta, **self.objective)
-            elif self.engine in ("per-call", "per-call-tree"):
-                ev = evaluate_per_call(self.product, self.controller, theta, self.horizon, observer=self.observer,
-                                       merge=self.engine == "per-call", max_nodes=self._max_nodes, **self.objective)
-            else:
-                ev = evaluate_tree(self.product, self.controller, theta, self.horizon,
-                                   max_sequences=self._max_sequences, **self.objective)
-                self._max_sequences = None  # the size was checked; later calls run unchecked
+        ev = self._evaluate(self.controller, theta, self.graph, self._max_sequences, self.objective)
+        self._max_sequences = None  # the tree's size was checked; later calls run unchecked
         self._last = (key, ev)
         self.history.append(history_entry(len(self.history), ev))
         return ev
 
     def evaluate_other(self, controller: FiniteStateController) -> Evaluation:
         """The same problem under another controller of the same memory structure (e.g. a rounded policy)."""
-        options = dict(self.objective, gradient="true")
+        graph = None if self.graph is None else self.graph.with_controller(controller)
+        return self._evaluate(controller, controller.zero_parameters(), graph, None,
+                              dict(self.objective, gradient="true"))
+
+    def _evaluate(self, controller: FiniteStateController, theta: np.ndarray, graph, max_sequences,
+                  objective: dict) -> Evaluation:
+        """On ``graph`` (compiled once), or by :func:`exact.engines.evaluate` with this problem's engine (tree,
+        per-call) and budgets."""
+        if graph is None:
+            return evaluate(self.product, controller, theta, self.horizon, engine=self.engine,
+                            max_sequences=max_sequences, max_nodes=self._max_nodes, observer=self.observer,
+                            **objective)
         with single_blas_thread():
-            if self.graph is not None:
-                return self.graph.with_controller(controller).evaluate(controller.zero_parameters(), **options)
-            if self.engine in ("per-call", "per-call-tree"):
-                return evaluate_per_call(self.product, controller, controller.zero_parameters(), self.horizon,
-                                         observer=self.observer, merge=self.engine == "per-call",
-                                         max_nodes=self._max_nodes, **options)
-            return evaluate_tree(self.product, controller, controller.zero_parameters(), self.horizon,
-                                 max_sequences=None, **options)
+            return graph.evaluate(theta, **objective)
 
     def reached_memory(self) -> np.ndarray:
         """Boolean mask of the memory states in which the controller acts with positive probability at some
