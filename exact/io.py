@@ -92,16 +92,17 @@ class AutomatonSpec:
 class ModelSpec:
     """A model file as read, before the product is built.
 
-    ``initial[s]``, ``transitions[a][s][s2]`` = P(s2|s,a) and ``emissions[a][s][o]`` = E(o|s,a) hold the exact
-    :class:`~fractions.Fraction` of every probability written in the file (entries not written are 0; ``"*"`` is
-    already expanded, so every action has its table). ``model`` and ``dfa`` are built from them with floats, and
-    ``model.exact`` keeps them as exact tables (:mod:`exact.tables`) when every row sums to exactly 1. When
+    ``model`` is the labeled POMDP of the file's probabilities (each read as the exact Fraction it is written as,
+    ``"*"`` expanded so every action has its table, rounded once to floats); ``model.exact`` keeps those Fractions as
+    the one table of probabilities (:mod:`exact.tables`) when every row sums to exactly 1, and ``exact_missing`` says
+    why not otherwise. When
     the file gives LTLf formulas, ``task`` and ``secret`` hold them and ``automaton`` is their translation (a
     categorical secret's formulas: ``secret`` is their tuple). ``secret_classes`` = ``{class: DFA states}`` for a
     categorical secret (issue 16; from a list of formulas, a list of DFA-state lists, or the ``secret_classes``
     field), None for the bit F_sec.
     ``renormalised`` lists the JSON paths of the rows whose exact sum is not 1 (but within the tolerance): ``model``
-    holds them divided by their sum; the exact tables hold them as written, so rational mode refuses them.
+    holds them divided by their sum, and the model has no exact numbers (``exact_missing`` names the first such row),
+    so exact arithmetic refuses it.
     """
 
     source: str
@@ -111,10 +112,7 @@ class ModelSpec:
     actions: tuple[str, ...]
     observations: tuple[str, ...]
     propositions: tuple[str, ...]
-    initial: Mapping[str, Fraction]
     labels: Mapping[str, frozenset]
-    transitions: Mapping[str, Mapping[str, Mapping[str, Fraction]]]
-    emissions: Mapping[str, Mapping[str, Mapping[str, Fraction]]]
     automaton: AutomatonSpec
     convention: TimeConvention
     controller_actions: tuple[str, ...]
@@ -549,8 +547,7 @@ class _Reader:
             secret_classes = self.secret_classes(data["secret_classes"], "secret_classes", automaton, formulas)
         return ModelSpec(
             source=self.source, name=name, description=description, states=states, actions=actions,
-            observations=observations, propositions=propositions, initial=initial, labels=labels,
-            transitions=transitions, emissions=emissions, automaton=automaton, convention=convention,
+            observations=observations, propositions=propositions, labels=labels, automaton=automaton, convention=convention,
             controller_actions=controller_actions, defaults=defaults, model=model, dfa=dfa,
             task=formulas.get("task"), secret=formulas.get("secret"), initial_observation=initial_observation,
             renormalised=tuple(self.renormalised), secret_classes=secret_classes, initial_classes=initial_classes,

@@ -212,8 +212,9 @@ class StepOperators:
         self.classes = product.secret_classes.k
         masks = np.concatenate([product.secret_classes.masks(), product.final[None, :]]).astype(float)  # (k+1, N)
         self.leaf_ops = {}
+        last_moves = self.convention.moves(self.decisions - 1, self.decisions)
         for a in self.act:
-            read = masks if self.convention is TimeConvention.OBSERVE_LAST else (product.transition[a] @ masks.T).T
+            read = (product.transition[a] @ masks.T).T if last_moves else masks
             self.leaf_ops[a] = np.concatenate([product.emission[a] * m[:, None] for m in read], axis=1)
 
     def masses(self, alpha, memory):

@@ -57,7 +57,7 @@ from .policy import SoftmaxController, TabularController, last_observations_cont
 from .product import ProductPOMDP
 from .rational import DEFAULT_MAX_NODES as RATIONAL_MAX_NODES
 from .rational import exact_tables_of
-from .result import LN2, TimeConvention
+from .result import LN2, Evaluation, TimeConvention
 
 OBJECTIVES = ("combined", "success", "entropy")
 #: Values closer than this (absolute, in the objective's unit) are ties (module docstring).
@@ -90,14 +90,8 @@ class OptimalPolicy:
     to_go: tuple = field(repr=False)
     graph: SequenceGraph = field(repr=False)
 
-    @property
-    def entropy_bits(self) -> float:
-        return self.entropy_nats / LN2
-
-    @property
-    def entropy(self) -> float:
-        """H(Z_T | Y) of the optimal controller in ``entropy_unit``."""
-        return self.entropy_bits if self.entropy_unit == "bits" else self.entropy_nats
+    entropy_bits = Evaluation.entropy_bits  # the result protocol's unit rules (exact.result), not a copy
+    entropy = Evaluation.entropy
 
     @cached_property
     def policy(self) -> TabularController:

@@ -146,12 +146,22 @@ def test_doc_example_values_derived_by_hand():
         assert value in text, value
 
 
+def exact_row(model, table: str, action: str | None = None, state: str | None = None) -> dict:
+    """A row of ``model.exact`` (the file's Fractions) by names: ``table`` 'transition', 'emission' or 'initial'."""
+    if table == "initial":
+        return {model.states[s]: p for s, p in model.exact.initial}
+    names = model.observations if table == "emission" else model.states
+    rows = getattr(model.exact, table)[model.actions.index(action)][model.states.index(state)]
+    return {names[j]: p for j, p in rows}
+
+
 def test_doc_example_keeps_exact_fractions_and_expands_the_wildcard():
     spec = io.parse_model(doc_example())
-    assert spec.initial == {"nominal": Fraction(1, 2), "adversary": Fraction(1, 2)}
-    assert spec.emissions["look"]["adversary"] == {"green": Fraction(1, 4), "red": Fraction(3, 4)}
-    assert spec.emissions["go"]["nominal"] == {"none": 1}  # from "*"
-    assert spec.transitions["look"]["goal"] == {"goal": 1}  # from "*"
+    model = spec.model
+    assert exact_row(model, "initial") == {"nominal": Fraction(1, 2), "adversary": Fraction(1, 2)}
+    assert exact_row(model, "emission", "look", "adversary") == {"green": Fraction(1, 4), "red": Fraction(3, 4)}
+    assert exact_row(model, "emission", "go", "nominal") == {"none": 1}  # from "*"
+    assert exact_row(model, "transition", "look", "goal") == {"goal": 1}  # from "*"
     assert spec.labels == {"nominal": frozenset(), "adversary": frozenset({"tau"}), "goal": frozenset({"g"})}
     assert spec.automaton.transitions["qn"][0] == ((frozenset({"g"}), frozenset({"g", "tau"})), "fn")
     assert spec.model.emission[0, 0].tolist() == [0.75, 0.25, 0.0]
@@ -162,8 +172,8 @@ def test_decimal_numbers_and_strings_parse_to_the_same_fraction():
     data["transitions"]["go"]["nominal"] = {"goal": 0.1, "nominal": "0.9"}
     data["emissions"]["look"]["nominal"] = {"green": "1/3", "red": "2/3"}
     spec = io.parse_model(data)
-    assert spec.transitions["go"]["nominal"] == {"goal": Fraction(1, 10), "nominal": Fraction(9, 10)}
-    assert sum(spec.emissions["look"]["nominal"].values()) == 1
+    assert exact_row(spec.model, "transition", "go", "nominal") == {"goal": Fraction(1, 10), "nominal": Fraction(9, 10)}
+    assert sum(exact_row(spec.model, "emission", "look", "nominal").values()) == 1
     assert spec.model.emission[0, 0, 0] == 1 / 3
 
 

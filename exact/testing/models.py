@@ -22,6 +22,7 @@ from fractions import Fraction
 
 import numpy as np
 
+from ..decimal_fractions import decimal_fraction
 from ..io import problem_from_dict
 from ..policy import SoftmaxController, TabularController
 from ..product import ProductPOMDP
@@ -32,7 +33,7 @@ def hidden_coin_file(prior_heads="1/3", accuracy="3/4", wrong=None, *, horizon: 
     fraction it is written in (``0.9``, ``"1/3"``, a Fraction) and written as a fraction string; ``wrong`` (default
     1 - accuracy, exactly) is the probability of the wrong reading, written as given, so a test can write rows that
     do not sum to 1."""
-    prior_heads, accuracy = Fraction(str(prior_heads)), Fraction(str(accuracy))
+    prior_heads, accuracy = (decimal_fraction(x) if isinstance(x, float) else Fraction(x) for x in (prior_heads, accuracy))
     wrong = str(1 - accuracy) if wrong is None else wrong
     accuracy = str(accuracy)
     return {
