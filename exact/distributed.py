@@ -57,7 +57,8 @@ from .errors import EnumerationTooLarge, ExactError, InvalidArgument
 from .estimators import SampleBatch, SampledEvaluation, Sampler, sample_streams
 from .graph import (DEFAULT_MAX_NODES, MEMORY_FRACTION, MERGE_TOLERANCE, GraphLayer, available_memory,
                     check_node_budget, count_children, exact_sum, fingerprint, format_bytes, group_edges, index_dtype,
-                    leaf_layer, log_projection, merge_keys, node_sums, structure_weights, times_into, transpose_times)
+                    graph_evaluation, leaf_layer, log_projection, merge_keys, node_sums, structure_weights, times_into,
+                    transpose_times)
 from .operators import (StepOperators, as_rows, check_engine_arguments, controller_action_indices, normalise_rows,
                         stack_rows, take_rows)
 from .policy import FiniteStateController
@@ -305,14 +306,15 @@ class GraphShard:
     def leaf(self, flat_psi: np.ndarray, gradient: str, *pieces: np.ndarray) -> list:
         """The last layer: per sender s, the values-to-go V of the rows s sent here (``(rows, 2)``: H and W), then
         None; when the last layer is the first, W Nones and this worker's sums: ``{"totals": (H nats, P(W), P(Z),
-        sum P(y)), "entropy", "success" (gradient tables by group key), "biased_entropy", "biased_success" (with
-        ``gradient="biased"``)}`` (otherwise :meth:`backward` at layer 0 returns them)."""
+        sum P(y)), "classes" (P(C = c) for a categorical secret, else None), "entropy", "success" (gradient tables
+        by group key), "biased_entropy", "biased_success" (with ``gradient="biased"``)}`` (otherwise
+        :meth:`backward` at layer 0 returns them)."""
         t = len(self.layers) - 1
         layer = self.layers[t]
         p = flat_psi[layer.group_key]
         m = layer.node_values(self._gather(t, pieces)) * p
         values = layer.leaf[:, :2]
-        sums = {"totals": m @ layer.leaf,
+        sums = {"totals": m @ layer.leaf, "classes": None if layer.leaf_classes is None else m @ layer.leaf_classes,
                 "entropy": np.bincount(layer.group_key, weights=m * values[:, 0], minlength=self.n_keys),
                 "success": np.bincount(layer.group_key, weights=m * values[:, 1], minlength=self.n_keys)}
         if gradient == "biased":
@@ -655,24 +657,16 @@ class DistributedGraph:
 
     def _evaluation(self, theta, psi, sums: list[dict], alpha, entropy_unit, gradient) -> Evaluation:
         entropy, success, secret, total = np.sum([s["totals"] for s in sums], axis=0).tolist()
+        classes = [secret, total - secret] if sums[0]["classes"] is None else \
+            np.sum([s["classes"] for s in sums], axis=0).tolist()
         shape = psi.shape
         tables = tuple(np.sum([s[name] for s in sums], axis=0).reshape(shape) for name in ("entropy", "success"))
-        if hasattr(self.controller, "score_gradients"):
-            entropy_gradient, success_gradient = self.controller.score_gradients(theta, tables, psi=psi)
-        else:
-            entropy_gradient, success_gradient = (self.controller.score_gradient(theta, w) for w in tables)
+        biased = None
         if gradient == "biased":
-            entropy_gradient = entropy_gradient + self.controller.outside_action_score(
-                theta, np.sum([s["biased_entropy"] for s in sums], axis=0))
-            success_gradient = success_gradient + self.controller.outside_action_score(
-                theta, np.sum([s["biased_success"] for s in sums], axis=0))
-        return Evaluation(
-            entropy_nats=entropy, success_probability=success, secret_probability=secret,
-            entropy_gradient_nats=entropy_gradient, success_gradient=success_gradient,
-            sequences=self.sequences(psi), total_probability=total, horizon=self.horizon,
-            convention=self.convention, alpha=float(alpha), entropy_unit=entropy_unit, engine="distributed",
-            gradient=gradient, nodes=self.nodes,
-        )
+            biased = tuple(np.sum([s[name] for s in sums], axis=0) for name in ("biased_entropy", "biased_success"))
+        return graph_evaluation(self, theta, psi, (entropy, success, secret, total), tables, biased, alpha=alpha,
+                                entropy_unit=entropy_unit, gradient=gradient, engine="distributed",
+                                class_probabilities=tuple(classes))
 
 
 def compile_distributed_graph(

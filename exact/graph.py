@@ -455,6 +455,33 @@ def fingerprint(product: ProductPOMDP, controller: FiniteStateController, horizo
     }
 
 
+def graph_evaluation(graph, theta: np.ndarray, psi: np.ndarray, totals: tuple, tables: tuple, biased: tuple | None,
+                     *, alpha: float, entropy_unit: str, gradient: str, engine: str,
+                     class_probabilities: tuple) -> Evaluation:
+    """The :class:`~exact.result.Evaluation` of a sequence graph's passes (one process or sharded): ``totals`` =
+    (H in nats, P(W_T=1), P(Z_T=1), sum_y P(y)); the gradients are the controller's score gradients of the weight
+    ``tables`` (H, P) per (memory, action) (Lemma 1, Props. 3 and 5), plus, for ``gradient="biased"``, the authors'
+    spurious term on the last decision's ``biased`` = (H, P) weights per memory (spec DIFF 8);
+    ``class_probabilities`` = P(C = c) for each class of the product's secret."""
+    controller = graph.controller
+    if hasattr(controller, "score_gradients"):  # theta checked and psi computed once for both
+        entropy_gradient, success_gradient = controller.score_gradients(theta, tables, psi=psi)
+    else:
+        entropy_gradient, success_gradient = (controller.score_gradient(theta, w) for w in tables)
+    if biased is not None:
+        entropy_gradient = entropy_gradient + controller.outside_action_score(theta, biased[0])
+        success_gradient = success_gradient + controller.outside_action_score(theta, biased[1])
+    entropy, success, secret, total = totals
+    return Evaluation(
+        entropy_nats=entropy, success_probability=success, secret_probability=secret,
+        entropy_gradient_nats=entropy_gradient, success_gradient=success_gradient,
+        sequences=graph.sequences(psi), total_probability=total, horizon=graph.horizon,
+        convention=graph.convention, alpha=float(alpha), entropy_unit=entropy_unit, engine=engine,
+        gradient=gradient, nodes=graph.nodes, class_probabilities=class_probabilities,
+        class_names=graph.product.secret_classes.names,
+    )
+
+
 class SequenceGraph:
     """The theta-independent graph of merged (memory, belief) prefixes (module docstring); built by
     :func:`compile_graph`, evaluated at any theta by :meth:`evaluate`, saved by :meth:`save` and read back by
@@ -532,24 +559,13 @@ class SequenceGraph:
         last = self.layers[-1]
         classes = (last_mass @ last.leaf_classes).tolist() if last.leaf_classes is not None else [secret,
                                                                                                   total - secret]
-        if hasattr(self.controller, "score_gradients"):  # theta checked and psi computed once for both
-            entropy_gradient, success_gradient = self.controller.score_gradients(theta, tables, psi=psi)
-        else:
-            entropy_gradient, success_gradient = (self.controller.score_gradient(theta, w) for w in tables)
+        biased = None
         if gradient == "biased":
-            last = self.layers[-1]
-            entropy_gradient = entropy_gradient + self.controller.outside_action_score(
-                theta, transpose_times(last.leaf_memory_entropy, last_mass))
-            success_gradient = success_gradient + self.controller.outside_action_score(
-                theta, transpose_times(last.leaf_memory_success, last_mass))
-        return Evaluation(
-            entropy_nats=entropy, success_probability=success, secret_probability=secret,
-            entropy_gradient_nats=entropy_gradient, success_gradient=success_gradient,
-            sequences=self.sequences(psi), total_probability=total, horizon=self.horizon,
-            convention=self.convention, alpha=float(alpha), entropy_unit=entropy_unit, engine="merged",
-            gradient=gradient, nodes=self.nodes, class_probabilities=tuple(classes),
-            class_names=self.product.secret_classes.names,
-        )
+            biased = (transpose_times(last.leaf_memory_entropy, last_mass),
+                      transpose_times(last.leaf_memory_success, last_mass))
+        return graph_evaluation(self, theta, psi, (entropy, success, secret, total), tables, biased, alpha=alpha,
+                                entropy_unit=entropy_unit, gradient=gradient, engine="merged",
+                                class_probabilities=tuple(classes))
 
     def _passes(self, psi: np.ndarray):
         """The forward and backward passes at action probabilities ``psi`` (module docstring): H in nats, P(W_T=1),

@@ -26,6 +26,7 @@ from exact.estimators import SAMPLE_CHUNK, estimate
 from exact.examples import load_example
 from exact.graph import merge_keys
 from exact.policy import state_controller
+from exact.testing.oracles import assert_same_values
 from exact.testing.strategies import evaluation_cases
 
 distributed = pytest.importorskip("exact.distributed")  # the module itself needs no Ray to import
@@ -41,12 +42,24 @@ def cluster():
 
 
 def assert_same(got, want, tolerance: float = 1e-12) -> None:
+    """The result protocol's values (exact.testing.oracles.assert_same_values, class probabilities included)."""
     assert got.engine == "distributed"
-    assert got.sequences == want.sequences
-    for name in ("entropy_nats", "success_probability", "secret_probability", "total_probability"):
-        assert abs(getattr(got, name) - getattr(want, name)) <= tolerance, name
-    for name in ("entropy_gradient_nats", "success_gradient"):
-        np.testing.assert_allclose(getattr(got, name), getattr(want, name), rtol=0, atol=tolerance, err_msg=name)
+    assert_same_values(got, want, atol=tolerance)
+
+
+def test_a_categorical_secret_equals_the_single_process_engine(cluster):
+    """Language-based opacity with three classes of DFA states (k = 3): H(C | Y) and every P(C = c)."""
+    problem = load_example("uav-ground-robot")
+    opacity = problem.product.with_dfa_secret(problem.dfa.states, {"a": ["q0", "q1"], "b": ["q2"], "c": ["q3", "q4"]})
+    controller = problem.controller(1)
+    theta = np.random.default_rng(5).normal(size=controller.parameter_shape)
+    graph = distributed.compile_distributed_graph(opacity, controller, 4, cluster, workers=2)
+    try:
+        got = graph.evaluate(theta)
+        assert len(got.class_probabilities) == 3 and got.class_names == ("a", "b", "c")
+        assert_same(got, compile_graph(opacity, controller, 4).evaluate(theta))
+    finally:
+        graph.close()
 
 
 @pytest.mark.parametrize("semantics", ["paper", "authors-code"])
