@@ -1,7 +1,7 @@
 """Small hand models whose numbers can be derived on paper, shared by the test suite (and free to use in a user's).
 
 - :func:`hidden_coin_file`: the hidden coin as a model file (format exact-perception/1), the one definition;
-- :func:`hidden_coin`: its product POMDP (floats), :func:`hidden_coin_rational`: its rational twin;
+- :func:`hidden_coin`: its product POMDP, :func:`hidden_coin_rational`: the same with exact fractions (``exact``);
 - :func:`drift_product`, :func:`drift_policy`: the two-state "drift" chain (its chains are derived by hand in
   tests/test_export_chain.py);
 - :func:`peek_coin`: a hidden coin read by a noisy peek, then guessed (best success by hand for each horizon);
@@ -22,6 +22,7 @@ from fractions import Fraction
 
 import numpy as np
 
+from ..decimal_fractions import decimal_fraction
 from ..io import problem_from_dict
 from ..policy import SoftmaxController, TabularController
 from ..product import ProductPOMDP
@@ -32,7 +33,7 @@ def hidden_coin_file(prior_heads="1/3", accuracy="3/4", wrong=None, *, horizon: 
     fraction it is written in (``0.9``, ``"1/3"``, a Fraction) and written as a fraction string; ``wrong`` (default
     1 - accuracy, exactly) is the probability of the wrong reading, written as given, so a test can write rows that
     do not sum to 1."""
-    prior_heads, accuracy = Fraction(str(prior_heads)), Fraction(str(accuracy))
+    prior_heads, accuracy = (decimal_fraction(x) if isinstance(x, float) else Fraction(x) for x in (prior_heads, accuracy))
     wrong = str(1 - accuracy) if wrong is None else wrong
     accuracy = str(accuracy)
     return {
@@ -54,8 +55,8 @@ def hidden_coin(accuracy=0.75, prior_heads=0.5) -> ProductPOMDP:
 
 
 def hidden_coin_rational(prior_heads=Fraction(1, 3), accuracy=Fraction(3, 4)):
-    """The hidden coin's rational product (:meth:`exact.problem.Problem.exact_product`), read from
-    :func:`hidden_coin_file` with exact fractions."""
+    """The hidden coin's product with its exact numbers (``product.exact``, :meth:`exact.problem.Problem.exact_product`),
+    read from :func:`hidden_coin_file` with exact fractions."""
     return problem_from_dict(hidden_coin_file(prior_heads, accuracy)).exact_product()
 
 

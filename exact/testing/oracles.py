@@ -33,8 +33,8 @@ and from them, with S(N) = sum_{r,i} N[r, i] grad log psi(a_i | r) (the score fu
     H(C | Y) = -sum_{y, c} P(y, c) log(P(y, c) / P(y)),      P(W_T = 1) = sum_y P(y, W),
     grad H   = -sum_{y, c} log(P(y, c) / P(y)) S(N_{y,c}),    grad P   = sum_y S(N_{y,W})
 
-(grad P(y, c) = S(N_{y,c}); the terms of grad P(y) sum to 0 over c). In Fractions (a
-:class:`~exact.rational_tables.RationalProduct` and exact psi) the per-sequence sums are exact.
+(grad P(y, c) = S(N_{y,c}); the terms of grad P(y) sum to 0 over c). On a product's exact numbers
+(``product.exact``, Fractions) with an exact psi, the per-sequence sums are exact.
 """
 
 from __future__ import annotations
@@ -44,7 +44,6 @@ import numbers
 from collections import defaultdict
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from fractions import Fraction
 
 import numpy as np
 import scipy.sparse as sp
@@ -52,9 +51,9 @@ import scipy.sparse as sp
 from ..closed_loop import closed_loop_step
 from ..policy import controller_reads
 from ..product import ProductPOMDP
-from ..product_tables import float_tables, is_exact
 from ..result import Evaluation, TimeConvention
-from ..secret import BINARY_CLASSES, binary_partition
+from ..secret import BINARY_CLASSES
+from ..tables import float_tables
 
 OBSERVERS = ("observations+actions", "observations")
 
@@ -100,14 +99,13 @@ def masses_by_sequence(paths: Mapping, *, classes: int, zero=0.0) -> dict:
     return masses
 
 
-def _tables_and_partition(product):
-    """The sparse rows the closed-loop step reads and the secret's partition: a ProductPOMDP's floats and classes,
-    or a RationalProduct's Fractions and its bit."""
-    if isinstance(product, ProductPOMDP):
-        return float_tables(product), product.secret_classes
-    if is_exact(product):
-        return product, binary_partition(np.asarray(product.secret, dtype=bool))
-    raise TypeError(f"the brute force walks a ProductPOMDP or a RationalProduct; got {type(product).__name__}")
+def _tables(product: ProductPOMDP, exact: bool):
+    """The sparse rows the closed-loop step reads: the product's floats, or its exact numbers (``product.exact``)."""
+    if not exact:
+        return float_tables(product)
+    if product.exact is None:
+        raise ValueError("exact=True needs a product with exact numbers (product.exact); this one has floats only")
+    return product.exact
 
 
 def _psi_rows(psi, exact: bool) -> list:
@@ -122,20 +120,19 @@ def _psi_rows(psi, exact: bool) -> list:
     return rows
 
 
-def sequence_masses(product, controller, psi, horizon: int, *, observer: str = "observations+actions",
-                    max_paths: int = MAX_PATHS) -> dict:
+def sequence_masses(product: ProductPOMDP, controller, psi, horizon: int, *, exact: bool = False,
+                    observer: str = "observations+actions", max_paths: int = MAX_PATHS) -> dict:
     """``{y: SequenceMass}`` over every sequence y of positive probability, by walking every state path with the
-    closed-loop step (module docstring). ``product``: a :class:`~exact.product.ProductPOMDP` (floats) or a
-    :class:`~exact.rational_tables.RationalProduct` (Fractions, with exact ``psi``); its convention is used.
+    closed-loop step (module docstring), on the product's floats, or on its exact numbers (``product.exact``,
+    Fractions, with an exact ``psi``) when ``exact``; the product's convention and secret are used.
     ``controller`` gives the actions, the memory update and what its rows read; ``psi[r][i]`` = psi(a_i | r) (the
     controller's own ``action_probabilities(theta)``, a TabularController's ``probabilities``, or one a test derived
     by hand). y = ``(observations, actions)`` (actions as indices into ``controller.actions``) or ``observations``.
     Refuses (ValueError) to walk more than ``max_paths`` paths."""
     if observer not in OBSERVERS:
         raise ValueError(f"observer must be one of {OBSERVERS}; got {observer!r}")
-    tables, partition = _tables_and_partition(product)
-    exact = is_exact(tables)
-    one = Fraction(1) if exact else 1.0
+    tables, partition = _tables(product, exact), product.secret_classes
+    one = tables.one
     rows = _psi_rows(psi, exact)
     convention = TimeConvention(product.convention)
     decisions = convention.decisions(int(horizon))
