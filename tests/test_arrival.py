@@ -60,7 +60,7 @@ def arrival_cases(draw):
     return arrival, draw(st.integers(1, 3))
 
 
-def brute_force(arrival: ArrivalPOMDP, controller, theta: np.ndarray, horizon: int) -> Evaluation:
+def arrival_oracle(arrival: ArrivalPOMDP, controller, theta: np.ndarray, horizon: int) -> Evaluation:
     """The arrival POMDP's own paths (its step, s' ~ T(.|s, a) then o ~ O(.|s', a), is not the product's, so the walk
     is here), summed and reduced by the brute force's grouping (:func:`exact.testing.oracles.masses_by_sequence`,
     :func:`~exact.testing.oracles.evaluation_of`); psi is the last-observation controller's masked softmax computed
@@ -104,7 +104,7 @@ def test_converted_problem_equals_the_arrival_pomdp(case, data) -> None:
     problem = arrival_problem(arrival, name="random", task="F g", secret="F h")
     controller = problem.controller(1)
     theta = data.draw(parameters(controller))
-    want = brute_force(arrival, controller, theta, horizon)
+    want = arrival_oracle(arrival, controller, theta, horizon)
     ev = evaluate(problem.product, controller, theta, horizon, convention=problem.convention, engine="tree")
     tol = dict(rtol=0, atol=1e-12)
     np.testing.assert_allclose(ev.entropy_nats, want.entropy_nats, **tol)

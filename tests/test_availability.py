@@ -42,7 +42,7 @@ def available_actions(product: ProductPOMDP, available: dict, memory: int, obser
     return [product.actions.index(a) for a in available.get(last, product.actions)]
 
 
-def brute_force(product, available, memory, theta, horizon) -> Evaluation:
+def oracle_over_available_actions(product, available, memory, theta, horizon) -> Evaluation:
     """The one brute force over state paths (:mod:`exact.testing.oracles`) with psi = exp(theta) / sum over the
     actions the hand-derived rule allows (the memory of the last-K controller without availability names the last K
     observations, which is all the rule reads), and the softmax score by hand."""
@@ -84,7 +84,7 @@ def test_engines_equal_a_brute_force_over_the_available_actions(case, data) -> N
         assert not available_actions(product, available, 0, ())
         return
     theta = data.draw(parameters(controller))
-    want = brute_force(product, available, memory, theta, horizon)
+    want = oracle_over_available_actions(product, available, memory, theta, horizon)
     for engine in ("tree", "merged"):
         got = evaluate(product, controller, theta, horizon, engine=engine, convention=convention)
         tol = dict(rtol=0.0, atol=1e-12)

@@ -3,7 +3,7 @@
 
 Where each expected number comes from:
 
-- the brute-force oracle over state paths (:func:`exact.testing.oracles.sequence_masses`, through :func:`brute_force`
+- the brute-force oracle over state paths (:func:`exact.testing.oracles.sequence_masses`, through :func:`oracle`
   here): it walks every state path v_0..v_T with every action and observation sequence, multiplies mu_0 and the
   closed-loop steps psi E Delta entry by entry (no observable operators, no matrix products), groups the paths by
   y = (observations, actions), and sums the score function explicitly; psi and its score are the softmax computed
@@ -49,7 +49,7 @@ def plogp(p: float) -> float:
     return p * math.log(p) if p > 0 else 0.0
 
 
-def brute_force(
+def oracle(
     product: ProductPOMDP, controller: SoftmaxController, theta: np.ndarray, horizon: int, convention: TimeConvention,
     *, biased: bool = False,
 ) -> Evaluation:
@@ -77,7 +77,7 @@ def brute_force(
 
 
 def leaf_count(product: ProductPOMDP, controller: SoftmaxController, horizon: int, convention: TimeConvention) -> int:
-    """How many (path, actions, observations) leaves :func:`brute_force` visits (its cost); counted on supports."""
+    """How many (path, actions, observations) leaves :func:`oracle` visits (its cost); counted on supports."""
     decisions = convention.decisions(horizon)
     acts = [product.actions.index(name) for name in controller.actions]
     branching = (product.emission[acts] > 0).sum(axis=2)  # (acts, N): observations per (action, state)
@@ -141,7 +141,7 @@ def assert_matches_oracle(product, controller, theta, horizon, convention, alpha
     """Every value of the engine equals the oracle's to 1e-12 (abs); bounds and normalisation hold. Returns the
     engine's result."""
     got = evaluate(product.with_convention(convention), controller, theta, horizon, alpha=alpha, engine="tree")
-    want = brute_force(product, controller, theta, horizon, convention)
+    want = oracle(product, controller, theta, horizon, convention)
     tol = dict(rtol=0.0, atol=1e-12)
     np.testing.assert_allclose(got.entropy_nats, want.entropy_nats, **tol)
     np.testing.assert_allclose(got.success_probability, want.success_probability, **tol)
@@ -179,7 +179,7 @@ def test_biased_gradient_equals_brute_force_with_the_spurious_term() -> None:
     def check(product, controller, theta, horizon, convention, alpha):
         got = evaluate(product.with_convention(TRANSITION_LAST), controller, theta, horizon, gradient="biased",
                        engine="tree")
-        want = brute_force(product, controller, theta, max(horizon, 1), TRANSITION_LAST, biased=True)
+        want = oracle(product, controller, theta, max(horizon, 1), TRANSITION_LAST, biased=True)
         np.testing.assert_allclose(got.entropy_gradient_nats, want.entropy_gradient_nats, rtol=0, atol=1e-12)
         np.testing.assert_allclose(got.success_gradient, want.success_gradient, rtol=0, atol=1e-12)
         np.testing.assert_allclose(got.entropy_nats, want.entropy_nats, rtol=0, atol=1e-12)
@@ -350,7 +350,7 @@ def assert_coin(product, controller, theta, horizon, convention, *, entropy, d_e
     derivatives in theta[0, toss] are their negatives (the softmax depends on theta_look - theta_toss only)."""
     for got in (
         evaluate(product.with_convention(convention), controller, theta, horizon, engine="tree"),
-        brute_force(product, controller, theta, horizon, convention),
+        oracle(product, controller, theta, horizon, convention),
     ):
         assert got.entropy_nats == pytest.approx(entropy, abs=1e-14)
         assert got.success_probability == pytest.approx(success, abs=1e-14)
@@ -447,7 +447,7 @@ def test_refuses_over_budget_before_running_with_the_exact_count(monkeypatch) ->
     problem = load_example("uav-ground-robot", goals="overlapping", semantics="paper")
     controller = problem.controller(memory=2)
     theta = np.zeros(controller.parameter_shape)
-    count = brute_force(problem.product, controller, theta, 4, problem.convention).sequences
+    count = oracle(problem.product, controller, theta, 4, problem.convention).sequences
     allowed = evaluate(problem.product, controller, theta, 4, max_sequences=count, engine="tree")
     assert allowed.sequences == count
     forbid_expansion(monkeypatch)
