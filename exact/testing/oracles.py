@@ -49,6 +49,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..closed_loop import closed_loop_step
+from ..model import ROW_SUM_TOLERANCE
 from ..policy import controller_reads
 from ..product import ProductPOMDP
 from ..result import Evaluation, TimeConvention
@@ -109,13 +110,14 @@ def _tables(product: ProductPOMDP, exact: bool):
 
 
 def _psi_rows(psi, exact: bool) -> list:
-    """psi as nested lists (Python numbers, fast to multiply), each row a distribution (summing to 1 within 1e-9,
-    or exactly with exact tables, whose psi must be exact too); raises ValueError naming the first bad row."""
+    """psi as nested lists (Python numbers, fast to multiply), each row a distribution (summing to 1 within
+    :data:`~exact.model.ROW_SUM_TOLERANCE`, or exactly with exact tables, whose psi must be exact too); raises
+    ValueError naming the first bad row."""
     rows = psi.tolist() if isinstance(psi, np.ndarray) else [list(row) for row in psi]
     for r, row in enumerate(rows):
         if exact and not all(isinstance(p, numbers.Rational) for p in row):
             raise ValueError(f"exact tables need exact psi; psi[{r}] is {row!r}")
-        if (sum(row) != 1) if exact else not abs(sum(row) - 1.0) <= 1e-9:
+        if (sum(row) != 1) if exact else not abs(sum(row) - 1.0) <= ROW_SUM_TOLERANCE:
             raise ValueError(f"psi[{r}] = {row!r} sums to {sum(row)}, not 1")
     return rows
 
