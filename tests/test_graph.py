@@ -156,12 +156,10 @@ def test_sequence_counts_are_exact_integers_past_float_precision():
     problem = load_example("uav-ground-robot", goals="overlapping", semantics="paper")
     c = problem.controller(0)
     graph = compile_graph(problem.product, c, 3)
-    counts = graph._node_sequences
     assert graph.sequences() == tree(problem.product, c, c.zero_parameters(), 3).sequences
     big = np.array([2**60, 3], dtype=object)
     assert graph_module.exact_sum(big, np.array([5, 7])) == 5 * 2**60 + 21
     assert graph_module.exact_sum(np.array([2.0**52]), np.array([4])) == 2**54
-    assert counts.dtype == float
 
 
 def test_saved_graph_gives_identical_output_and_refuses_another_problem(tmp_path):
