@@ -1,10 +1,10 @@
 """The tokens of the package's two formula languages, DFA guards (:mod:`exact.guards`) and LTLf
-(:mod:`exact.ltlf.syntax`): one tokenizer, one proposition pattern and one table of the Boolean operators.
+(:mod:`exact.ltlf.syntax`): one tokenizer and one proposition pattern (their one grammar and parser:
+:mod:`exact.formula_grammar`).
 
 Tokens: ``<->``, ``->``, ``!`` (``~`` is read as ``!``), ``&``, ``|``, parentheses, and words (letters, digits and
 ``_``, not starting with a digit: propositions, ``true``, ``false`` and LTLf's operator words); white space
-separates them. Boolean binary operators, loosest binding first: ``<->`` (level 1), ``->`` (2, right-associative),
-``|`` (3), ``&`` (4).
+separates them.
 """
 
 from __future__ import annotations
@@ -16,8 +16,6 @@ from collections.abc import Callable
 PROPOSITION = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 TOKEN = re.compile(r"<->|->|[!~&|()]|" + PROPOSITION.pattern)
 SPACE = re.compile(r"\s*")
-#: Boolean binary operators: binding level (loosest 1) and whether they associate to the right.
-BOOLEAN_OPERATORS = {"<->": (1, False), "->": (2, True), "|": (3, False), "&": (4, False)}
 #: The token that ends every token list.
 END = "<end>"
 
@@ -37,4 +35,4 @@ def tokenize(text: str, unexpected: Callable[[int], Exception]) -> list[tuple[st
     return tokens
 
 
-__all__ = ["BOOLEAN_OPERATORS", "END", "PROPOSITION", "SPACE", "TOKEN", "tokenize"]
+__all__ = ["END", "PROPOSITION", "SPACE", "TOKEN", "tokenize"]

@@ -6,9 +6,10 @@ collection of proposition names; ``[[]]`` is the empty label). Formula syntax, l
     ``<->``  (equivalence)   ``->`` (implication, right-associative)   ``|``   ``&``   ``!`` or ``~`` (negation)
     atoms: proposition names (letters, digits, ``_``), ``true``, ``false``, parentheses.
 
-The tokens, the proposition pattern and the Boolean operators' binding levels are the LTLf parser's
-(:mod:`exact.formula_tokens`): a guard is an LTLf formula without temporal operators. Guards are parsed without
-recursion (operator precedence) and may nest at most :data:`~exact.validation.MAX_NESTING` levels deep; a compiled
+This is the propositional grammar of :mod:`exact.formula_grammar`, parsed by the one parser LTLf's grammar
+extends: a guard is an LTLf formula without temporal operators, and LTLf's operator words (``X``, ``F``, ...) are
+proposition names in a guard. Guards are parsed without recursion (operator precedence) and may nest at most
+:data:`~exact.validation.MAX_NESTING` levels deep (a chain of ``&``, or of ``|``, is one level); a compiled
 :class:`Guard` is evaluated without recursion too, on one label or on every letter of 2^P at once.
 """
 
@@ -22,10 +23,12 @@ import sympy
 from sympy.logic.boolalg import And, Equivalent, Implies, Not, Or
 
 from .errors import InvalidAutomaton
-from .formula_tokens import BOOLEAN_OPERATORS, PROPOSITION, tokenize
+from .formula_grammar import PROPOSITIONAL, fold_postfix, parse_postfix, unknown_propositions
 from .validation import MAX_NESTING, shown
 
-_OPERAND = "a proposition, 'true', 'false', '!' or '('"
+#: What a syntax error of each kind (:data:`exact.formula_grammar.SYNTAX_ERRORS`) says was expected.
+_EXPECTED = {"operand": "a proposition, 'true', 'false', '!' or '('", "closing": "')'",
+             "operator": "an operator or the end of the guard"}
 
 
 @dataclass(frozen=True)
@@ -68,118 +71,64 @@ class Guard:
         return bool(self._run(lambda name: name in label, lambda value: value))
 
     def _run(self, atom: Callable, constant: Callable):
-        stack: list = []
-        for op, *name in self.program:
-            if op == "ap":
-                stack.append(atom(name[0]))
-            elif op in ("true", "false"):
-                stack.append(constant(op == "true"))
-            elif op == "!":
-                stack.append(~stack.pop() if isinstance(stack[-1], np.ndarray) else not stack.pop())
-            else:
-                right, left = stack.pop(), stack.pop()
-                if op == "&":
-                    stack.append(left & right)
-                elif op == "|":
-                    stack.append(left | right)
-                elif op == "->":
-                    stack.append(~left | right if isinstance(left, np.ndarray) else (not left) or right)
-                else:
-                    stack.append(left == right)
-        return stack.pop()
+        def leaf(item: tuple):
+            return atom(item[1]) if item[0] == "ap" else constant(item[0] == "true")
+
+        def node(op: str, args: tuple):
+            if op == "!":
+                return ~args[0] if isinstance(args[0], np.ndarray) else not args[0]
+            left, right = args
+            if op == "&":
+                return left & right
+            if op == "|":
+                return left | right
+            if op == "->":
+                return ~left | right if isinstance(left, np.ndarray) else (not left) or right
+            return left == right
+
+        return fold_postfix(self.program, PROPOSITIONAL, leaf, node)
 
     def expression(self) -> sympy.Basic:
         """The guard as a sympy boolean expression (built without recursion)."""
         if self.labels is not None:
             return label_set_guard(self.labels, self.over)
-        constants = {"true": sympy.true, "false": sympy.false}
-        stack: list = []
-        for op, *name in self.program:
-            if op == "ap":
-                stack.append(sympy.Symbol(name[0]))
-            elif op in constants:
-                stack.append(constants[op])
-            elif op == "!":
-                stack.append(Not(stack.pop()))
-            else:
-                right, left = stack.pop(), stack.pop()
-                stack.append({"&": And, "|": Or, "->": Implies, "<->": Equivalent}[op](left, right))
-        return stack.pop()
+        return fold_postfix(self.program, PROPOSITIONAL, _sympy_atom, lambda op, args: _SYMPY[op](*args))
+
+
+_SYMPY = {"!": Not, "&": And, "|": Or, "->": Implies, "<->": Equivalent}
+
+
+def _sympy_atom(item: tuple) -> sympy.Basic:
+    return sympy.Symbol(item[1]) if item[0] == "ap" else {"true": sympy.true, "false": sympy.false}[item[0]]
 
 
 def compile_guard(text: str, propositions: Sequence[str] | None = None) -> Guard:
     """Parse a propositional guard such as ``"p & !tau"`` (grammar in the module docstring) into a :class:`Guard`.
 
-    The parser is iterative (operator precedence), so no guard can exhaust Python's stack; a guard nesting deeper
-    than :data:`~exact.validation.MAX_NESTING` levels is refused. Raises :class:`InvalidAutomaton` with the position
-    of a syntax error, or naming a proposition that is not in ``propositions`` (when given).
+    The parser is iterative (operator precedence, :func:`exact.formula_grammar.parse_postfix` with the
+    propositional grammar), so no guard can exhaust Python's stack; a guard nesting deeper than
+    :data:`~exact.validation.MAX_NESTING` levels is refused (a chain of ``&``, or of ``|``, is one level). Raises
+    :class:`InvalidAutomaton` with the position of a syntax error, or, for a guard without one, naming its first
+    proposition that is not in ``propositions`` (when given).
     """
     if not isinstance(text, str):
         raise InvalidAutomaton(f"a guard must be a string; got {type(text).__name__} {shown(text)}")
     head = f"guard {shown(text)}"
-    tokens = tokenize(text, lambda pos: InvalidAutomaton(f"{head}: unexpected character {text[pos]!r} at position "
-                                                         f"{pos}"))
-    program: list[tuple] = []
-    depths: list[tuple[int, str]] = []  # (depth, operator) of each operand on the (virtual) operand stack
-    pending: list[tuple[str, int]] = []  # operators and '(' not yet emitted
-    used: set[str] = set()
 
-    def emit(op: str) -> None:
-        # a chain of & (or of |) is one n-ary level, as sympy flattens it
-        arity = 1 if op == "!" else 2
-        depth = max(d + (child != op or op not in ("&", "|")) for d, child in depths[-arity:])
-        del depths[-arity:]
-        if depth > MAX_NESTING:
-            raise InvalidAutomaton(f"{head}: nests deeper than {MAX_NESTING} levels (the most a guard may have)")
-        depths.append((depth, op))
-        program.append((op,))
+    def error(kind: str, tok: str, at: int) -> InvalidAutomaton:
+        if kind == "character":
+            return InvalidAutomaton(f"{head}: unexpected character {tok!r} at position {at}")
+        if kind == "nesting":
+            return InvalidAutomaton(f"{head}: nests deeper than {MAX_NESTING} levels (the most a guard may have)")
+        return InvalidAutomaton(f"{head}: expected {_EXPECTED[kind]} at position {at}, found {tok!r}")
 
-    def fail(expected: str, tok: str, at: int):
-        raise InvalidAutomaton(f"{head}: expected {expected} at position {at}, found {tok!r}")
-
-    expect_operand = True
-    for tok, at in tokens:
-        if expect_operand:
-            if tok in ("!", "("):
-                pending.append((tok, at))
-            elif tok in ("true", "false"):
-                program.append((tok,))
-                depths.append((1, ""))
-                expect_operand = False
-            elif PROPOSITION.fullmatch(tok):
-                if propositions is not None and tok not in propositions:
-                    raise InvalidAutomaton(f"{head}: unknown proposition {tok!r} (declared: "
-                                           f"{', '.join(propositions) or 'none'})")
-                program.append(("ap", tok))
-                used.add(tok)
-                depths.append((1, ""))
-                expect_operand = False
-            else:
-                fail(_OPERAND, tok, at)
-            continue
-        if tok in BOOLEAN_OPERATORS:
-            level, right = BOOLEAN_OPERATORS[tok]
-            while pending and pending[-1][0] != "(":
-                top = pending[-1][0]
-                top_level = 5 if top == "!" else BOOLEAN_OPERATORS[top][0]
-                if top_level > level or (top_level == level and not right):
-                    emit(pending.pop()[0])
-                else:
-                    break
-            pending.append((tok, at))
-            expect_operand = True
-        elif tok == ")" or tok == "<end>":
-            while pending and pending[-1][0] != "(":
-                emit(pending.pop()[0])
-            if tok == ")":
-                if not pending:
-                    fail("an operator or the end of the guard", tok, at)
-                pending.pop()
-            elif pending:
-                fail("')'", tok, at)
-        else:
-            fail("')'" if any(p == "(" for p, _ in pending) else "an operator or the end of the guard", tok, at)
-    return Guard(text=text, propositions=frozenset(used), program=tuple(program))
+    postfix = parse_postfix(text, PROPOSITIONAL, error)
+    unknown = unknown_propositions(postfix, propositions) if propositions is not None else []
+    if unknown:
+        raise InvalidAutomaton(f"{head}: unknown proposition {unknown[0][0]!r} (declared: "
+                               f"{', '.join(propositions) or 'none'})")
+    program = tuple(item for item, _ in postfix)
+    return Guard(text=text, propositions=frozenset(item[1] for item in program if item[0] == "ap"), program=program)
 
 
 def parse_guard(text: str, propositions: Sequence[str] | None = None) -> sympy.Basic:
@@ -211,16 +160,21 @@ def labels_text(labels: Sequence[frozenset]) -> str:
 
 def label_set_guard(labels: Iterable[Iterable[str]], propositions: Sequence[str]) -> sympy.Basic:
     """The guard true exactly on the given labels (each a set of propositions) over 2^AP."""
-    terms = []
-    for lab in as_labels(labels):
+    return Or(*[And(*[sympy.Symbol(p) if p in lab else Not(sympy.Symbol(p)) for p in propositions])
+                for lab in _declared_labels(labels, propositions)])
+
+
+def _declared_labels(labels, propositions: Sequence[str]) -> tuple[frozenset, ...]:
+    """:func:`as_labels`, refusing a label with a proposition outside ``propositions``."""
+    labels = as_labels(labels)
+    for lab in labels:
         unknown = sorted(lab - set(propositions))
         if unknown:
             raise InvalidAutomaton(
                 f"label set {sorted(lab)} uses unknown proposition {unknown[0]!r} "
                 f"(declared: {', '.join(propositions) or 'none'})"
             )
-        terms.append(And(*[sympy.Symbol(p) if p in lab else Not(sympy.Symbol(p)) for p in propositions]))
-    return Or(*terms)
+    return labels
 
 
 def name_set(value, what: str, kind: str) -> frozenset:
@@ -239,14 +193,7 @@ def as_label(label, where: str) -> frozenset:
 
 def label_guard(labels, propositions: Sequence[str]) -> Guard:
     """The :class:`Guard` true exactly on the given labels over 2^``propositions``."""
-    labels = as_labels(labels)
-    for lab in labels:
-        unknown = sorted(lab - set(propositions))
-        if unknown:
-            raise InvalidAutomaton(
-                f"label set {sorted(lab)} uses unknown proposition {unknown[0]!r} "
-                f"(declared: {', '.join(propositions) or 'none'})"
-            )
+    labels = _declared_labels(labels, propositions)
     return Guard(text=labels_text(labels), propositions=frozenset(propositions), labels=frozenset(labels),
                  over=tuple(propositions))
 

@@ -15,13 +15,14 @@ Grammar (paper, Section II, Definition of LTLf syntax, with the usual sugar), lo
     ==========  =====================================================  ==============
 
 Atoms: ``true``, ``false``, proposition names (letters, digits, ``_``, not starting with a digit) and parentheses.
-So ``!tau -> F a & b U c`` reads ``(!tau) -> ((F a) & (b U c))``, and ``a U b U c`` reads ``a U (b U c)``. The
-Boolean levels are those of the DFA guards (:func:`exact.automaton.parse_guard`). The words ``true``, ``false``,
+So ``!tau -> F a & b U c`` reads ``(!tau) -> ((F a) & (b U c))``, and ``a U b U c`` reads ``a U (b U c)``. Levels
+1-4 and ``!`` are the DFA guards' grammar (:data:`exact.formula_grammar.PROPOSITIONAL`), which :data:`LTLF` extends,
+and both are read by one parser (:func:`exact.formula_grammar.parse_postfix`). The words ``true``, ``false``,
 ``X``, ``WX``, ``U``, ``R``, ``F`` and ``G`` are reserved; a word is read whole, so ``Fa`` is the proposition ``Fa``,
 not ``F a``.
 
 The parser works without recursion; a formula whose syntax tree is deeper than
-:data:`~exact.validation.MAX_NESTING` levels (``X X ... X a`` with 100 ``X``, or 100 operands joined by ``&``) is
+:data:`~exact.validation.MAX_NESTING` levels (``X X ... X a`` with 100 ``X``, or 101 operands joined by ``&``) is
 refused, so that the later passes (propositions, NNF, progression, printing) stay within Python's stack.
 
 Every syntax error raises :class:`InvalidFormula` with the position (0-based character offset), what was expected
@@ -34,7 +35,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from ..errors import InvalidAutomaton
-from ..formula_tokens import BOOLEAN_OPERATORS, PROPOSITION, tokenize
+from ..formula_grammar import CONSTANTS, PROPOSITIONAL, Grammar, fold_postfix, parse_postfix, unknown_propositions
+from ..formula_tokens import END
 from ..validation import MAX_NESTING, shown
 
 
@@ -42,15 +44,17 @@ class InvalidFormula(InvalidAutomaton):
     """An LTLf formula is malformed or uses a proposition outside the declared AP (a kind of bad automaton)."""
 
 
-#: Prefix operators (level 6) and binary temporal operators (level 5).
-UNARY = ("!", "X", "WX", "F", "G")
-TEMPORAL_BINARY = ("U", "R")
-#: Binary Boolean operators, loosest first (levels 1-4; the guards' own, :mod:`exact.formula_tokens`).
-BOOLEAN_BINARY = tuple(BOOLEAN_OPERATORS)
-OPERATOR_WORDS = ("WX", "X", "U", "R", "F", "G")
-RESERVED = ("true", "false") + OPERATOR_WORDS
-_LEVEL = {**{op: level for op, (level, _) in BOOLEAN_OPERATORS.items()}, "U": 5, "R": 5}
-_RIGHT_ASSOCIATIVE = {op for op, (_, right) in BOOLEAN_OPERATORS.items() if right} | {"U", "R"}
+#: LTLf's grammar: the propositional one (the guards', :data:`exact.formula_grammar.PROPOSITIONAL`, levels 1-4)
+#: with the binary temporal operators at level 5 and the temporal prefix operators.
+LTLF = Grammar(prefix=PROPOSITIONAL.prefix + ("X", "WX", "F", "G"),
+               binary={**PROPOSITIONAL.binary, "U": (5, True), "R": (5, True)})
+#: Prefix operators (level 6), binary Boolean operators (levels 1-4, loosest first), binary temporal operators.
+UNARY = LTLF.prefix
+BOOLEAN_BINARY = tuple(PROPOSITIONAL.binary)
+TEMPORAL_BINARY = tuple(op for op in LTLF.binary if op not in PROPOSITIONAL.binary)
+#: The operator words (reserved: not propositions in LTLf), prefix then binary.
+OPERATOR_WORDS = tuple(op for op in (*LTLF.prefix, *LTLF.binary) if op in LTLF.words)
+RESERVED = CONSTANTS + OPERATOR_WORDS
 
 
 @dataclass(frozen=True)
@@ -93,8 +97,7 @@ def _text(f: Formula, context: int) -> str:
     if f.op in UNARY:
         inner = _text(f.args[0], 6)
         return f"!{inner}" if f.op == "!" else f"{f.op} {inner}"
-    level = _LEVEL[f.op]
-    right = f.op in _RIGHT_ASSOCIATIVE
+    level, right = LTLF.binary[f.op]
     # an operand at the same level needs parentheses on the side the operator does not associate to
     left_text = _text(f.args[0], level + 1 if right else level)
     right_text = _text(f.args[1], level if right else level + 1)
@@ -102,91 +105,57 @@ def _text(f: Formula, context: int) -> str:
     return f"({text})" if level < context else text
 
 
+#: What a syntax error of each kind (:data:`exact.formula_grammar.SYNTAX_ERRORS`) says was expected.
+_EXPECTED = {"operand": f"a proposition, 'true', 'false', a prefix operator ({' '.join(LTLF.prefix)}) or '('",
+             "closing": "')' or a binary operator",
+             "operator": f"a binary operator ({' '.join(LTLF.binary)}) or the end of the formula"}
+
+
 def _pointer(text: str, at: int) -> str:
     return f"\n  {text}\n  {' ' * at}^"
 
 
 def parse_formula(text: str, propositions: Sequence[str] | None = None) -> Formula:
-    """Parse an LTLf formula (grammar in the module docstring).
+    """Parse an LTLf formula (grammar in the module docstring; :func:`exact.formula_grammar.parse_postfix` with
+    :data:`LTLF`, the guards' parser).
 
     With ``propositions`` (the model's AP), a proposition outside it is an error naming every such proposition.
     Raises :class:`InvalidFormula` with the position of a syntax error and what was expected there.
     """
     if not isinstance(text, str):
         raise InvalidFormula(f"an LTLf formula must be a string; got {type(text).__name__}")
-    tokens = tokenize(text, lambda pos: InvalidFormula(
-        f"formula {shown(text)}: unexpected character {text[pos]!r} at position {pos}" + _pointer(text, pos)))
 
-    def fail(expected: str, tok: str, at: int):
-        found = "the end of the formula" if tok == "<end>" else repr(tok)
-        raise InvalidFormula(f"formula {shown(text)}: expected {expected} at position {at}, found {found}"
-                             + _pointer(text, at))
+    def error(kind: str, tok: str, at: int) -> InvalidFormula:
+        if kind == "nesting":
+            return InvalidFormula(f"formula {shown(text)} nests deeper than {MAX_NESTING} levels (the most a formula "
+                                  f"may have; docs/ltlf.md)")
+        if kind == "character":
+            return InvalidFormula(f"formula {shown(text)}: unexpected character {tok!r} at position {at}"
+                                  + _pointer(text, at))
+        found = "the end of the formula" if tok == END else repr(tok)
+        return InvalidFormula(f"formula {shown(text)}: expected {_EXPECTED[kind]} at position {at}, found {found}"
+                              + _pointer(text, at))
 
-    operands: list[tuple[Formula, int]] = []  # (subformula, depth)
-    pending: list[str] = []  # operators and '(' not yet applied
-
-    def apply(op: str) -> None:
-        arity = 1 if op in UNARY else 2
-        args = operands[-arity:]
-        del operands[-arity:]
-        depth = 1 + max(d for _, d in args)
-        if depth > MAX_NESTING:
-            raise InvalidFormula(f"formula {shown(text)} nests deeper than {MAX_NESTING} levels (the most a formula "
-                                 f"may have; docs/ltlf.md)")
-        operands.append((Formula(op, tuple(f for f, _ in args)), depth))
-
-    expect_operand = True
-    for tok, at in tokens:  # operator precedence, without recursion
-        if expect_operand:
-            if tok in UNARY or tok == "(":
-                pending.append(tok)
-            elif tok in ("true", "false"):
-                operands.append((TRUE if tok == "true" else FALSE, 1))
-                expect_operand = False
-            elif tok not in RESERVED and PROPOSITION.fullmatch(tok):
-                operands.append((proposition(tok), 1))
-                expect_operand = False
-            else:
-                fail("a proposition, 'true', 'false', a prefix operator (! X WX F G) or '('", tok, at)
-        elif tok in _LEVEL:
-            level = _LEVEL[tok]
-            while pending and pending[-1] != "(":
-                top = pending[-1]
-                top_level = 6 if top in UNARY else _LEVEL[top]
-                if top_level > level or (top_level == level and tok not in _RIGHT_ASSOCIATIVE):
-                    apply(pending.pop())
-                else:
-                    break
-            pending.append(tok)
-            expect_operand = True
-        elif tok in (")", "<end>"):
-            while pending and pending[-1] != "(":
-                apply(pending.pop())
-            if tok == ")" and pending:
-                pending.pop()
-            elif tok == ")" or pending:
-                fail("a binary operator (<-> -> | & U R) or the end of the formula" if tok == ")"
-                     else "')' or a binary operator", tok, at)
-        else:
-            fail("')' or a binary operator" if "(" in pending
-                 else "a binary operator (<-> -> | & U R) or the end of the formula", tok, at)
-    formula = operands[0][0]
+    postfix = parse_postfix(text, LTLF, error)
     if propositions is not None:
-        _check_propositions(text, tokens, propositions)
-    return formula
+        _check_propositions(text, postfix, propositions)
+    return fold_postfix([item for item, _ in postfix], LTLF, _atom, lambda op, args: Formula(op, args))
 
 
-def _check_propositions(text: str, tokens: list[tuple[str, int]], propositions: Sequence[str]) -> None:
+def _atom(item: tuple) -> Formula:
+    return proposition(item[1]) if item[0] == "ap" else TRUE if item[0] == "true" else FALSE
+
+
+def _check_propositions(text: str, postfix, propositions: Sequence[str]) -> None:
     """Raise naming every proposition of the formula outside ``propositions`` (position of the first)."""
-    declared = set(propositions)
-    unknown = [(tok, at) for tok, at in tokens
-               if tok not in RESERVED and PROPOSITION.fullmatch(tok) and tok not in declared]
+    unknown = unknown_propositions(postfix, propositions)
     if not unknown:
         return
-    names = list(dict.fromkeys(tok for tok, _ in unknown))
+    declared = set(propositions)
+    names = list(dict.fromkeys(name for name, _ in unknown))
     hint = ""
     for name in names:
-        for op in OPERATOR_WORDS:  # WX before X
+        for op in OPERATOR_WORDS:
             if name.startswith(op) and name[len(op):] in declared:
                 hint = f"; did you mean {op + ' ' + name[len(op):]!r}? (an operator needs a space before its operand)"
                 break
