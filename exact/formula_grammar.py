@@ -49,8 +49,11 @@ class Grammar:
         for op in (*self.prefix, *self.binary):
             if not TOKEN.fullmatch(op) or op in ("(", ")") + CONSTANTS:
                 raise ValueError(f"operator {op!r} is not one token of exact.formula_tokens (or is reserved)")
-        if set(self.prefix) & set(self.binary) or not self.flat <= set(self.binary):
-            raise ValueError("an operator is both prefix and binary, or a flat operator is not binary")
+        both, loose = sorted(set(self.prefix) & set(self.binary)), sorted(self.flat - set(self.binary))
+        if both:
+            raise ValueError(f"operator {both[0]!r} is both prefix and binary")
+        if loose:
+            raise ValueError(f"flat operator {loose[0]!r} is not a binary operator")
 
     @property
     def words(self) -> frozenset[str]:

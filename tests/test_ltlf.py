@@ -32,6 +32,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from exact.automaton import DFA
+from exact.errors import InvalidAutomaton
+from exact.formula_grammar import PROPOSITIONAL, Grammar
+from exact.guards import compile_guard
 from exact.dfa_tables import TransitionTable, letters, minimal_table, shortest_difference, transition_table
 from exact import evaluate
 from exact.examples import load_example
@@ -39,7 +42,7 @@ from exact.examples.uav_ground_robot import PROPOSITIONS, labeled_pomdp, task_df
 from exact.ltlf import (
     FALSE, TRUE, Formula, InvalidFormula, ltlf_dfa, parse_formula, proposition, satisfies, task_secret_dfa,
 )
-from exact.ltlf.syntax import BOOLEAN_BINARY, TEMPORAL_BINARY, UNARY
+from exact.ltlf.syntax import BOOLEAN_BINARY, LTLF, TEMPORAL_BINARY, UNARY
 from exact.product import build_product
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -93,12 +96,12 @@ def test_printer_writes_the_fewest_parentheses(text, printed):
     assert str(parse_formula(text)) == printed
 
 
-def formulas(propositions, *, max_depth: int = 3):
-    """LTLf formulas over ``propositions`` with every operator of the grammar, nested at most ``max_depth`` deep;
-    below the top an operand is an atom one time in five, and an atom is true or false one time in 2 + 4 |P| (they
-    make formulas collapse to a constant). Shrinks towards atoms."""
+def formulas(propositions, *, max_depth: int = 3, operators=UNARY + BOOLEAN_BINARY + TEMPORAL_BINARY):
+    """LTLf formulas over ``propositions`` with the ``operators`` (every operator of the grammar by default), nested
+    at most ``max_depth`` deep; below the top an operand is an atom one time in five, and an atom is true or false
+    one time in 2 + 4 |P| (they make formulas collapse to a constant). Shrinks towards atoms."""
     atoms = st.sampled_from([proposition(n) for n in propositions] * 4 + [TRUE, FALSE])
-    operators = st.sampled_from(UNARY + BOOLEAN_BINARY + TEMPORAL_BINARY)
+    operators = st.sampled_from(operators)
 
     @st.composite
     def tree(draw, depth: int) -> Formula:
@@ -177,6 +180,139 @@ def test_the_deepest_accepted_formula_translates():
         deep = op("X", deep)
     with pytest.raises(InvalidFormula, match="a formula object nests deeper than 100 levels"):
         ltlf_dfa(deep)
+
+
+# ---------------------------------------------------------------------------- one parser for guards and LTLf
+# A guard is parsed by the same precedence parser as LTLf (exact.formula_grammar) with the propositional grammar;
+# the expected trees come from the drawn formula itself (printed, then read back by both languages) or from the
+# other language, and the truth tables from exact.ltlf.satisfies (direct semantics, no parser involved).
+
+BOOLEAN_TOKENS = ("a", "b", "true", "false", "!", "~", "&", "|", "->", "<->", "(", ")", "$")
+#: What each language says was expected, for the same kind of syntax error: guard wording -> LTLf wording.
+SAME_EXPECTATION = {
+    "a proposition, 'true', 'false', '!' or '('":
+        "a proposition, 'true', 'false', a prefix operator (! X WX F G) or '('",
+    "')'": "')' or a binary operator",
+    "an operator or the end of the guard": "a binary operator (<-> -> | & U R) or the end of the formula",
+}
+
+
+def postfix(formula: Formula) -> tuple:
+    """The items of ``formula`` in postfix order, as a compiled guard's program, by an explicit-stack walk of the
+    tree (no parser)."""
+    out, stack = [], [(formula, False)]
+    while stack:
+        f, children_done = stack.pop()
+        if f.op == "ap":
+            out.append(("ap", f.name))
+        elif not f.args or children_done:
+            out.append((f.op,))
+        else:
+            stack.append((f, True))
+            stack.extend((arg, False) for arg in reversed(f.args))
+    return tuple(out)
+
+
+def culprit(message: str) -> tuple:
+    """What an error message names, in LTLf's words: ("expected", what, position, found token or "the end"),
+    ("character", c, position) or ("unknown", first proposition named)."""
+    line = message.splitlines()[0]
+    if m := re.search(r"expected (.+) at position (\d+), found (.+)$", line):
+        what, found = m.group(1), m.group(3)
+        found = "the end" if found in ("'<end>'", "the end of the formula") else found
+        return "expected", SAME_EXPECTATION.get(what, what), int(m.group(2)), found
+    if m := re.search(r"unexpected character (.+) at position (\d+)$", line):
+        return "character", m.group(1), int(m.group(2))
+    m = re.search(r"unknown propositions? '(\w+)'", line)
+    assert m, message
+    return "unknown", m.group(1)
+
+
+def read_both(text: str, propositions=None) -> tuple:
+    """(guard or its error message, formula or its error message)."""
+    try:
+        guard = compile_guard(text, propositions)
+    except InvalidAutomaton as error:
+        guard = str(error)
+    try:
+        formula = parse_formula(text, propositions)
+    except InvalidFormula as error:
+        formula = str(error)
+    return guard, formula
+
+
+@settings(max_examples=400)
+@given(st.lists(st.tuples(st.sampled_from(BOOLEAN_TOKENS), st.sampled_from(("", " ", "  "))), max_size=14),
+       st.sampled_from([None, ("a",), ("a", "b")]))
+def test_guards_and_ltlf_read_every_boolean_token_string_alike(pieces, propositions):
+    """Both accept the same strings of Boolean tokens, with the same tree; on the others they name the same culprit
+    (the same position and token, or the same first unknown proposition when the syntax is right)."""
+    text = "".join(tok + space for tok, space in pieces)
+    guard, formula = read_both(text, propositions)
+    assert isinstance(guard, str) == isinstance(formula, str), (guard, formula)
+    if isinstance(guard, str):
+        assert culprit(guard) == culprit(formula)
+    else:
+        assert guard.program == postfix(formula)
+
+
+@settings(max_examples=200)
+@given(formulas(("a", "b", "c"), max_depth=5, operators=("!",) + BOOLEAN_BINARY))
+def test_a_printed_boolean_formula_is_the_same_guard(formula):
+    text = str(formula)
+    guard = compile_guard(text)
+    assert guard.program == postfix(formula)
+    letters = [frozenset(n for j, n in enumerate("abc") if k >> j & 1) for k in range(8)]
+    assert guard.table(("a", "b", "c")).tolist() == [satisfies(formula, [letter]) for letter in letters]
+
+
+@settings(max_examples=150)
+@given(formulas(("a", "b", "x", "y"), max_depth=4, operators=("!",) + BOOLEAN_BINARY),
+       st.sets(st.sampled_from(("a", "b", "x", "y"))))
+def test_guards_and_ltlf_name_the_same_unknown_proposition(formula, declared):
+    text, declared = str(formula), tuple(sorted(declared))
+    unknown = [(m.group(), m.start()) for m in re.finditer(r"\w+", text)
+               if m.group() not in ("true", "false") + declared]  # by hand: the words of the printed formula
+    guard, formula_read = read_both(text, declared)
+    if not unknown:
+        assert guard.program == postfix(formula) and formula_read == formula
+        return
+    assert culprit(guard) == culprit(formula_read) == ("unknown", unknown[0][0])
+    assert f"at position {unknown[0][1]} " in formula_read
+
+
+@pytest.mark.parametrize("text, position", [("zz & (", 6), ("zz zz", 3), ("(a & zz", 7)])
+def test_a_syntax_error_is_named_before_an_unknown_proposition(text, position):
+    guard, formula = read_both(text, ("a",))
+    assert culprit(guard) == culprit(formula) and culprit(guard)[2] == position
+
+
+@pytest.mark.parametrize("text", ["X", "F & G", "U | R", "!WX"])
+def test_ltlfs_operator_words_are_propositions_in_a_guard(text):
+    """The one intended difference: the LTLf grammar reserves its operator words, the propositional one has none."""
+    words = set(re.findall(r"\w+", text))
+    guard, formula = read_both(text)
+    assert guard.propositions == words
+    assert "expected a proposition" in formula or "expected a binary operator" in formula
+
+
+@pytest.mark.parametrize("depth, refused", [(100, False), (101, True)])
+def test_guards_and_ltlf_nest_negations_to_the_same_limit(depth, refused):
+    text = "!" * (depth - 1) + "a"  # depth - 1 negations over an atom: a tree of ``depth`` levels
+    guard, formula = read_both(text)
+    assert isinstance(guard, str) == isinstance(formula, str) == refused
+    if refused:
+        assert "nests deeper than 100 levels" in guard and "nests deeper than 100 levels" in formula
+
+
+def test_a_grammar_refuses_operators_the_tokenizer_cannot_read_or_that_clash():
+    with pytest.raises(ValueError, match="'%' is not one token"):
+        Grammar(prefix=("%",), binary={})
+    with pytest.raises(ValueError, match="'!' is both prefix and binary"):
+        Grammar(prefix=("!",), binary={"!": (1, False)})
+    with pytest.raises(ValueError, match="flat operator '[|]' is not a binary operator"):
+        Grammar(prefix=("!",), binary={"&": (1, False)}, flat=frozenset({"|"}))
+    assert LTLF.words == {"X", "WX", "F", "G", "U", "R"} and PROPOSITIONAL.words == frozenset()
 
 
 # -------------------------------------------------------------------------------------------------- semantics
