@@ -83,6 +83,7 @@ def parse_postfix(text: str, grammar: Grammar,
     postfix: list[tuple[tuple, int]] = []
     depths: list[tuple[int, str]] = []  # (depth, root operator) of each operand the program leaves on its stack
     pending: list[tuple[str, int]] = []  # operators and '(' read but not yet emitted, with their positions
+    prefix, binary, flat, words = grammar.prefix, grammar.binary, grammar.flat, grammar.words
 
     def operand(item: tuple, at: int) -> None:
         postfix.append((item, at))
@@ -90,7 +91,7 @@ def parse_postfix(text: str, grammar: Grammar,
 
     def emit(op: str, at: int) -> None:
         arity = grammar.arity(op)
-        depth = max(d + (root != op or op not in grammar.flat) for d, root in depths[-arity:])
+        depth = max(d + (root != op or op not in flat) for d, root in depths[-arity:])
         del depths[-arity:]
         if depth > MAX_NESTING:
             raise error("nesting", op, at)
@@ -100,21 +101,21 @@ def parse_postfix(text: str, grammar: Grammar,
     expect_operand = True
     for tok, at in tokens:
         if expect_operand:
-            if tok in grammar.prefix or tok == "(":
+            if tok in prefix or tok == "(":
                 pending.append((tok, at))
                 continue
             if tok in CONSTANTS:
                 operand((tok,), at)
-            elif tok not in grammar.words and PROPOSITION.fullmatch(tok):
+            elif tok not in words and PROPOSITION.fullmatch(tok):
                 operand(("ap", tok), at)
             else:
                 raise error("operand", tok, at)
             expect_operand = False
-        elif tok in grammar.binary:
-            level, right = grammar.binary[tok]
+        elif tok in binary:
+            level, right = binary[tok]
             while pending and pending[-1][0] != "(":
                 top = pending[-1][0]
-                top_level = level + 1 if top in grammar.prefix else grammar.binary[top][0]
+                top_level = level + 1 if top in prefix else binary[top][0]
                 if top_level < level or (top_level == level and right):
                     break
                 emit(*pending.pop())
