@@ -47,8 +47,9 @@ class Grammar:
 
     def __post_init__(self) -> None:
         for op in (*self.prefix, *self.binary):
-            if not TOKEN.fullmatch(op) or op in ("(", ")") + CONSTANTS:
-                raise ValueError(f"operator {op!r} is not one token of exact.formula_tokens (or is reserved)")
+            if not TOKEN.fullmatch(op) or op in ("(", ")", "~") + CONSTANTS:
+                raise ValueError(f"operator {op!r} is not one token of exact.formula_tokens (or is a parenthesis, "
+                                 f"'~' or a constant)")
         both, loose = sorted(set(self.prefix) & set(self.binary)), sorted(self.flat - set(self.binary))
         if both:
             raise ValueError(f"operator {both[0]!r} is both prefix and binary")

@@ -308,6 +308,8 @@ def test_guards_and_ltlf_nest_negations_to_the_same_limit(depth, refused):
 def test_a_grammar_refuses_operators_the_tokenizer_cannot_read_or_that_clash():
     with pytest.raises(ValueError, match="'%' is not one token"):
         Grammar(prefix=("%",), binary={})
+    with pytest.raises(ValueError, match="'~' is not one token"):  # the tokenizer reads it as '!'
+        Grammar(prefix=("~",), binary={})
     with pytest.raises(ValueError, match="'!' is both prefix and binary"):
         Grammar(prefix=("!",), binary={"!": (1, False)})
     with pytest.raises(ValueError, match="flat operator '[|]' is not a binary operator"):
