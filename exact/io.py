@@ -44,6 +44,7 @@ from .errors import ExactError, InvalidAutomaton, InvalidModel, InvalidModelFile
 from .ltlf import parse_formula, task_classes_dfa, task_secret_dfa
 from .ltlf.syntax import RESERVED
 from .model import ROW_SUM_TOLERANCE, LabeledPOMDP, model_from_rows, off_by_more_than_rounding
+from .tables import exact_tables_or_reason
 from .problem import Problem
 from .product import build_product
 from .result import TimeConvention
@@ -91,15 +92,17 @@ class AutomatonSpec:
 class ModelSpec:
     """A model file as read, before the product is built.
 
-    ``initial[s]``, ``transitions[a][s][s2]`` = P(s2|s,a) and ``emissions[a][s][o]`` = E(o|s,a) hold the exact
-    :class:`~fractions.Fraction` of every probability written in the file (entries not written are 0; ``"*"`` is
-    already expanded, so every action has its table). ``model`` and ``dfa`` are built from them with floats. When
+    ``model`` is the labeled POMDP of the file's probabilities (each read as the exact Fraction it is written as,
+    ``"*"`` expanded so every action has its table, rounded once to floats); ``model.exact`` keeps those Fractions as
+    the one table of probabilities (:mod:`exact.tables`) when every row sums to exactly 1, and ``exact_missing`` says
+    why not otherwise. When
     the file gives LTLf formulas, ``task`` and ``secret`` hold them and ``automaton`` is their translation (a
     categorical secret's formulas: ``secret`` is their tuple). ``secret_classes`` = ``{class: DFA states}`` for a
     categorical secret (issue 16; from a list of formulas, a list of DFA-state lists, or the ``secret_classes``
     field), None for the bit F_sec.
     ``renormalised`` lists the JSON paths of the rows whose exact sum is not 1 (but within the tolerance): ``model``
-    holds them divided by their sum; the exact tables hold them as written, so rational mode refuses them.
+    holds them divided by their sum, and the model has no exact numbers (``exact_missing`` names the first such row),
+    so exact arithmetic refuses it.
     """
 
     source: str
@@ -109,10 +112,7 @@ class ModelSpec:
     actions: tuple[str, ...]
     observations: tuple[str, ...]
     propositions: tuple[str, ...]
-    initial: Mapping[str, Fraction]
     labels: Mapping[str, frozenset]
-    transitions: Mapping[str, Mapping[str, Mapping[str, Fraction]]]
-    emissions: Mapping[str, Mapping[str, Mapping[str, Fraction]]]
     automaton: AutomatonSpec
     convention: TimeConvention
     controller_actions: tuple[str, ...]
@@ -130,6 +130,8 @@ class ModelSpec:
     #: an observation known before the first action (Storm's models), see :attr:`Problem.initial_observation`
     initial_observation: str | None = None
     renormalised: tuple[str, ...] = ()
+    #: why ``model.exact`` is None (the number that is not exact, or the row that does not sum to exactly 1)
+    exact_missing: str = ""
 
     def problem(self) -> Problem:
         """The :class:`~exact.problem.Problem`: the product of ``model`` and ``dfa`` (paper semantics) with this
@@ -141,15 +143,8 @@ class ModelSpec:
                 product = product.with_dfa_secret(self.dfa.states, self.secret_classes)
         except ExactError as err:
             raise InvalidModelFile(f"{self.source}: {err}") from err
-        from .rational_tables import RationalModel
-
-        try:  # the exact numbers, for rational mode, when the file's rows sum to exactly 1
-            exact_model, missing = RationalModel.from_spec(self), ""
-        except ExactError as err:
-            exact_model, missing = None, str(err)
         return Problem(
-            exact_model=exact_model,
-            exact_model_missing=missing,
+            exact_missing=self.exact_missing,
             name=self.name,
             product=product,
             controller_actions=self.controller_actions,
@@ -533,8 +528,10 @@ class _Reader:
                 self.ref(a, _join("controller_actions", i), actions, "action")
         defaults = self.defaults(data.get("defaults", {}), "defaults", convention)
 
+        # the file's own numbers, exact when every entry is and every row sums to exactly 1 (exact.tables)
+        exact, exact_missing = exact_tables_or_reason(states, actions, observations, transitions, emissions, initial)
         model = self.build("(model)", lambda: model_from_rows(states, actions, observations, propositions, initial,
-                                                              labels, transitions, emissions, available))
+                                                              labels, transitions, emissions, available, exact))
         secret_classes = None
         if formulas and isinstance(formulas.get("secret"), tuple):
             dfa, secret_classes = self.build("secret", lambda: task_classes_dfa(formulas["task"], formulas["secret"],
@@ -550,12 +547,11 @@ class _Reader:
             secret_classes = self.secret_classes(data["secret_classes"], "secret_classes", automaton, formulas)
         return ModelSpec(
             source=self.source, name=name, description=description, states=states, actions=actions,
-            observations=observations, propositions=propositions, initial=initial, labels=labels,
-            transitions=transitions, emissions=emissions, automaton=automaton, convention=convention,
+            observations=observations, propositions=propositions, labels=labels, automaton=automaton, convention=convention,
             controller_actions=controller_actions, defaults=defaults, model=model, dfa=dfa,
             task=formulas.get("task"), secret=formulas.get("secret"), initial_observation=initial_observation,
             renormalised=tuple(self.renormalised), secret_classes=secret_classes, initial_classes=initial_classes,
-            observer=self.choice(data, "observer", ("observations+actions", "observations")),
+            exact_missing=exact_missing, observer=self.choice(data, "observer", ("observations+actions", "observations")),
             controller_reads=self.choice(data, "controller", ("observations", "state")),
         )
 
