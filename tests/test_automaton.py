@@ -417,15 +417,12 @@ def test_guards_nested_too_deep_are_refused_with_the_limit(guard):
 
 def test_sixteen_term_equivalence_guard_is_checked_on_its_truth_table():
     """Issue 14: a 16-term <-> guard hung sympy's SAT check; the row is decided on its 2^16 letters. The chain
-    p0 <-> ... <-> p15 (left-associated) holds iff an even number of the 16 propositions is false."""
-    import time
-
+    p0 <-> ... <-> p15 (left-associated) holds iff an even number of the 16 propositions is false. (A return to
+    the SAT check would show as a hang of the suite; no timed assertion here.)"""
     props = [f"p{i}" for i in range(16)]
     guard = " <-> ".join(props)
-    start = time.perf_counter()
     dfa = DFA(states=("even", "odd"), initial="even", transitions={"even": [(guard, "even"), (f"!({guard})", "odd")],
                                                                     "odd": [("true", "odd")]}, final=(), secret=())
-    assert time.perf_counter() - start < 5
     for label in (set(), {"p0"}, {"p0", "p1"}, set(props), set(props[1:])):
         assert dfa.step(0, label) == (0 if (16 - len(label)) % 2 == 0 else 1)
     with pytest.raises(InvalidAutomaton, match=r"DFA state 'even' is not complete: no guard covers label \{\}"):

@@ -43,6 +43,7 @@ from exact.ltlf import (
     FALSE, TRUE, Formula, InvalidFormula, ltlf_dfa, parse_formula, proposition, satisfies, task_secret_dfa,
 )
 from exact.ltlf.syntax import BOOLEAN_BINARY, LTLF, TEMPORAL_BINARY, UNARY
+import exact.ltlf.translate as translate_module
 from exact.product import build_product
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -801,23 +802,21 @@ def test_task_formula_keeps_a_model_files_convention(tmp_path, capsys):
 
 def test_seven_eventualities_finish_with_their_128_states():
     """Issue 14: F p0 & ... & F p6 took > 15 s (one SAT call per pair of guards); its minimal DFA has one state
-    per subset of the propositions already seen, 2^7 = 128 (by hand), and it must finish in under 10 s."""
-    import time
-
-    start = time.perf_counter()
+    per subset of the propositions already seen, 2^7 = 128 (by hand). The translation is bounded by its work
+    budget (exact.ltlf.translate.MAX_WORK: over it, it is refused), so a return to the costly algorithm fails this
+    test instead of slowing it; its speed is benchmarks/ltlf_translation.py's to measure, not a timed assertion."""
     dfa = ltlf_dfa(" & ".join(f"F p{i}" for i in range(7)))
-    assert time.perf_counter() - start < 10
     assert dfa.n_states == 128 and len(dfa.final) == 1
 
 
 def test_equivalence_chains_do_not_double_per_operator():
     """Issue 14: 'a <-> ' * 19 + 'a' took 16 s (NNF duplicated both sides of each <->). Left-associated, the chain
-    of 20 a's is ((a <-> a) <-> a) ...: a <-> a is true, true <-> a is a, a <-> a is true, ...: 20 a's give true."""
-    import time
-
-    start = time.perf_counter()
-    dfa = ltlf_dfa("a <-> " * 19 + "a")
-    assert time.perf_counter() - start < 2
+    of 20 a's is ((a <-> a) <-> a) ...: a <-> a is true, true <-> a is a, a <-> a is true, ...: 20 a's give true.
+    It takes about a thousand work units; duplicating both sides of each <-> would need 2^19, so a budget of 2,000
+    (monkeypatched MAX_WORK) catches that regression deterministically, without timing."""
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(translate_module, "MAX_WORK", 2_000)
+        dfa = ltlf_dfa("a <-> " * 19 + "a")
     assert dfa.n_states == 1 and dfa.final == frozenset({"q0"})
     assert ltlf_dfa("a <-> " * 20 + "a").n_states == 3  # 21 a's: the formula a (initial, accepting, sink)
 
@@ -827,13 +826,9 @@ def test_equivalence_chains_do_not_double_per_operator():
                                      " <-> ".join(f"p{i}" for i in range(12))])
 def test_costly_translations_are_refused_with_their_estimate(formula):
     """Issue 14: p0 U p1 U ... U p9 ran > 15 s. Translations over the work budget are refused, naming what was
-    explored or estimated, within a few seconds."""
-    import time
-
-    start = time.perf_counter()
+    explored or estimated: the refusal is bounded by the work budget (exact.ltlf.translate.MAX_WORK), not timed."""
     with pytest.raises(InvalidFormula, match=r"its translation would take too long: ") as refused:
         ltlf_dfa(formula)
-    assert time.perf_counter() - start < 5
     message = str(refused.value)
     assert "work units" in message and re.search(r"2\^1[02] = [0-9,]+ letters", message)
 
