@@ -30,6 +30,8 @@ RESERVED = frozenset(
     "min module nondeterministic observable observables of player pomdp popta prob probabilistic pta rate rewards "
     "smg stochastic system true".split()
 )
+#: PRISM's identifier syntax (its manual, "Identifiers"): PRISM's grammar, not ours, though it reads like
+#: exact.formula_tokens.PROPOSITION; if either language changes, the other must not follow.
 _IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 
 
