@@ -35,7 +35,7 @@ from .operators import controller_action_indices
 from .policy import FiniteStateController, TabularController
 from .rational_results import MAX_DIGITS, RationalEvaluation, SequencePosterior, check_digits, decimal_digits
 from .product import ProductPOMDP
-from .tables import NotRational, exact_number
+from .tables import NotRational, exact_number, tables_of
 from .result import TimeConvention, product_convention
 from .validation import entropy_unit as check_entropy_unit
 
@@ -70,11 +70,7 @@ def exact_tables_of(product: ProductPOMDP):
         raise InvalidArgument(f"the rational engine computes the one-bit secret's entropy only; this product's secret "
                               f"has {product.secret_classes.k} classes ({', '.join(product.secret_classes.names)}): "
                               f"use the float engines (evaluate)")
-    if product.exact is None:
-        raise InvalidArgument("this product has no exact numbers (product.exact is None): build it from exact ones "
-                              "(a model file's fractions, exact.tables.exact_tables, exact.product.product_from_exact), "
-                              "or read its floats as decimals with exact.product.decimal_product(product)")
-    return product.exact
+    return tables_of(product, exact=True)
 
 
 class _Pass:

@@ -38,7 +38,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .decimal_fractions import decimal_fraction
-from .errors import ExactError, InvalidModel
+from .errors import ExactError, InvalidArgument, InvalidModel
 from .validation import check_names
 
 Row = tuple  # a sparse row: ((index, number), ...), indices increasing, zeros left out
@@ -194,6 +194,20 @@ def decimal_tables(pomdp, *, exact_sums: bool = True) -> Tables:
                         state_symbol=symbols[0], transition_symbol=symbols[1])
 
 
+def tables_of(pomdp, exact: bool) -> Tables:
+    """The rows the number-generic algorithms read (the closed-loop step and all built on it): the model's or
+    product's exact numbers (``pomdp.exact``) when ``exact``, else its floats (:func:`float_tables`). Raises
+    :class:`~exact.errors.InvalidArgument` saying how to get exact numbers when ``exact`` and there are none."""
+    if not exact:
+        return float_tables(pomdp)
+    if pomdp.exact is None:
+        raise InvalidArgument(
+            "this product has no exact numbers (product.exact is None): build it from exact ones (a model file's "
+            "fractions, exact.tables.exact_tables, exact.product.product_from_exact), or read its floats as "
+            "decimals with exact.product.decimal_product(product)")
+    return pomdp.exact
+
+
 def float_arrays(tables: Tables, n_states: int, n_observations: int) -> tuple[tuple, np.ndarray, np.ndarray]:
     """``(transition, emission, initial)`` as the float arrays of :mod:`exact.model` (one CSR matrix per action,
     ``(A, S, O)``, ``(S,)``), each entry the nearest float to the table's number."""
@@ -261,4 +275,4 @@ def check_floats(tables, transition: tuple, emission: np.ndarray, initial: np.nd
 
 
 __all__ = ["NotRational", "Row", "Tables", "check_floats", "decimal_tables", "exact_number", "exact_tables",
-           "exact_tables_or_reason", "float_arrays", "float_tables"]
+           "exact_tables_or_reason", "float_arrays", "float_tables", "tables_of"]

@@ -40,9 +40,9 @@ from exact.policy import FiniteStateController
 from exact.product import ProductPOMDP
 from exact.rational import exact_action_probabilities
 from exact.result import TimeConvention
+from exact.tables import tables_of
 
 from .errors import ExportError
-from .tables import product_tables
 
 #: The chain's labels, each a set of state ids.
 LABELS = ("final", "secret", "read")
@@ -114,7 +114,7 @@ def induced_dtmc(
     convention, horizon = check_engine_arguments(product, convention, horizon, 1.0, "bits", "true")
     decisions = convention.decisions(horizon)
     actions = controller_action_indices(product, controller)
-    tables = product_tables(product, exact)
+    tables = tables_of(product, exact)
     psi = exact_action_probabilities(controller) if exact else controller.action_probabilities(theta).tolist()
     one = Fraction(1) if exact else 1.0
     update = controller.memory_update

@@ -43,10 +43,10 @@ from dataclasses import dataclass
 
 from exact.closed_loop import observe_and_move
 from exact.errors import InvalidModel
+from exact.tables import tables_of
 from exact.validation import whole_number
 from exact.product import ProductPOMDP
 
-from .tables import product_tables
 
 #: The observation names of the draw state and of the states (v_0, none) at time 0.
 DRAW_OBSERVATION, START_OBSERVATION = "draw", "start"
@@ -105,7 +105,7 @@ def split_pomdp(
             raise InvalidModel(f"unknown action {name!r} (product actions: {', '.join(product.actions)})")
     if horizon is not None:
         horizon = whole_number(horizon, "horizon", least=1, where="for the unrolled POMDP")
-    tables = product_tables(product, exact)
+    tables = tables_of(product, exact)
     act = [product.actions.index(name) for name in actions]
     available = product.available or {}
     offered = {o: tuple(name in available.get(symbol, actions) for name in actions)

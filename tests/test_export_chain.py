@@ -226,7 +226,7 @@ def test_model_file_fractions_are_used_exactly():
     with pytest.raises(InvalidModel, match="transition row"):
         decimal_tables(problem.product)  # the floats alone are not exact decimals
     drift = last_observations_controller(("x", "y"), ("stay", "swap"), 0)
-    with pytest.raises(ExportError, match=r"this product has none \(product.exact is None\)"):
+    with pytest.raises(InvalidArgument, match=r"this product has no exact numbers \(product.exact is None\)"):
         induced_dtmc(drift_product(), TabularController.uniform(drift), None, 2, exact=True)
 
 

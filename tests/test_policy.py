@@ -5,16 +5,14 @@ import pytest
 
 from exact.errors import InvalidArgument, InvalidModel
 from exact.policy import MAX_MEMORY_STATES, SoftmaxController, last_observations_controller
+from exact.testing.oracles import memory_after
 
 OBS7 = ("0", "1", "2", "3", "4", "5", "n")
 
 
-def memory_after(controller, word):
-    """x_t = T(...T(x_0, o_0)..., o_{t-1}) by following memory_update."""
-    x = controller.initial_memory
-    for o in word:
-        x = controller.memory_update[x, controller.observations.index(o)]
-    return controller.memory_names[x]
+def memory_name_after(controller, word):
+    """The name of x_t = T(...T(x_0, o_0)..., o_{t-1}) (exact.testing.oracles.memory_after, by observation names)."""
+    return controller.memory_names[memory_after(controller, tuple(controller.observations.index(o) for o in word))]
 
 
 @pytest.mark.parametrize("K, expected", [(0, 1), (1, 1 + 7), (2, 1 + 7 + 49), (3, 1 + 7 + 49 + 343)])
@@ -52,7 +50,7 @@ def test_memory_names_are_ordered_by_length_then_observation_order():
 )
 def test_memory_update_keeps_the_last_K_observations(K, word, expected):
     c = last_observations_controller(OBS7, ("a", "b", "c"), K)
-    assert memory_after(c, word) == expected
+    assert memory_name_after(c, word) == expected
 
 
 def test_memory_update_is_the_suffix_everywhere():

@@ -12,7 +12,7 @@ from fractions import Fraction
 import numpy as np
 import pytest
 
-from exact.errors import InvalidModel
+from exact.errors import InvalidArgument, InvalidModel
 from exact.examples import load_example
 from exact.io import parse_model
 from exact.policy import last_observations_controller
@@ -138,7 +138,7 @@ def test_a_file_whose_fractions_do_not_sum_to_one_is_refused_before_export():
     with pytest.raises(InvalidModel, match=r"transition row P\(\.\|s='s0', a='go'\) sums to 9999999999/10000000000, "
                                            r"not exactly 1"):
         problem.exact_product()
-    with pytest.raises(ExportError, match="this product has none"):
+    with pytest.raises(InvalidArgument, match="this product has no exact numbers"):
         split_pomdp(product, exact=True)
     controller = last_observations_controller(product.observations, product.actions, 0)
     text = dtmc_drn(induced_dtmc(product, controller, controller.zero_parameters(), 2))

@@ -54,7 +54,7 @@ from ..policy import controller_reads
 from ..product import ProductPOMDP
 from ..result import Evaluation, TimeConvention
 from ..secret import BINARY_CLASSES
-from ..tables import float_tables
+from ..tables import tables_of
 
 OBSERVERS = ("observations+actions", "observations")
 
@@ -100,15 +100,6 @@ def masses_by_sequence(paths: Mapping, *, classes: int, zero=0.0) -> dict:
     return masses
 
 
-def _tables(product: ProductPOMDP, exact: bool):
-    """The sparse rows the closed-loop step reads: the product's floats, or its exact numbers (``product.exact``)."""
-    if not exact:
-        return float_tables(product)
-    if product.exact is None:
-        raise ValueError("exact=True needs a product with exact numbers (product.exact); this one has floats only")
-    return product.exact
-
-
 def _psi_rows(psi, exact: bool) -> list:
     """psi as nested lists (Python numbers, fast to multiply), each row a distribution (summing to 1 within
     :data:`~exact.model.ROW_SUM_TOLERANCE`, or exactly with exact tables, whose psi must be exact too); raises
@@ -133,7 +124,7 @@ def sequence_masses(product: ProductPOMDP, controller, psi, horizon: int, *, exa
     Refuses (ValueError) to walk more than ``max_paths`` paths."""
     if observer not in OBSERVERS:
         raise ValueError(f"observer must be one of {OBSERVERS}; got {observer!r}")
-    tables, partition = _tables(product, exact), product.secret_classes
+    tables, partition = tables_of(product, exact), product.secret_classes
     one = tables.one
     rows = _psi_rows(psi, exact)
     convention = TimeConvention(product.convention)
