@@ -179,9 +179,12 @@ def is_absorbing(product: ProductPOMDP, mask: np.ndarray, actions: tuple[str, ..
     """Whether no transition under ``actions`` (default: all) leaves the states of ``mask``: then "v_T in mask" and
     "mask visited by step T" are the same event, and ``F<=k`` formulas without a time layer read W_T (or Z_T)."""
     mask = np.asarray(mask, dtype=bool)
+    tables = tables_of(product, exact=False)
+    inside = np.flatnonzero(mask)
     for name in product.actions if actions is None else actions:
         if name not in product.actions:
             raise InvalidModel(f"unknown action {name!r} (product actions: {', '.join(product.actions)})")
-        if product.transition[product.actions.index(name)][mask][:, ~mask].nnz:
+        rows = tables.transition[product.actions.index(name)]
+        if any(not mask[v2] for v in inside for v2, _ in rows[v]):
             return False
     return True
