@@ -4,7 +4,9 @@ module is never used by it.
 
 Sampling (:class:`Sampler`, :func:`sample_sequences`). M sequences are drawn at once, step by step with numpy (no
 Python loop over samples), in the time conventions of :mod:`exact.result`: a_t ~ psi_theta(. | x_t), o_t ~
-E(. | v_t, a_t), x_{t+1} = T(x_t, o_t), v_{t+1} ~ Delta(. | v_t, a_t). Along each sample the forward vector
+E(. | v_t, a_t), x_{t+1} = T(x_t, o_t), v_{t+1} ~ Delta(. | v_t, a_t) (no move at the last decision under
+observe-last): the closed-loop step whose one specification is :func:`exact.closed_loop.closed_loop_step`, drawn
+from instead of summed over. Along each sample the forward vector
 (Prop. 1) is carried normalised, in batch: alpha_{t+1} = A_{o_t|a_t} alpha_t / P(o_t | o_{0:t-1}, a_{0:t}), so at the
 end it is the posterior over v_T (Prop. 4) and gives z_k = P(Z_T = 1 | y_k) and w_k = P(W_T = 1 | y_k) exactly.
 
