@@ -78,13 +78,15 @@ def exact_number(value, what: str, *, error: type[ExactError] | None = None) -> 
     )
 
 
-def _exact_row(row, names: Sequence[str], what: str) -> Row:
+def _exact_row(row, names: Sequence[str], what: str, index: Mapping[str, int] | None = None) -> Row:
     """A probability row given as a sequence over ``names`` or a mapping {name or index: p}, as a sparse row of
-    Fractions; every entry must be exact and >= 0 and the row must sum to exactly 1."""
+    Fractions; every entry must be exact and >= 0 and the row must sum to exactly 1. ``index``: ``{name: i}`` of
+    ``names`` (built here when not given; large tables pass theirs, so a row costs its entries, not |names|)."""
     if isinstance(row, Mapping):
+        index = {n: i for i, n in enumerate(names)} if index is None else index
         items = []
         for key, p in row.items():
-            j = names.index(key) if isinstance(key, str) and key in names else key
+            j = index.get(key, key) if isinstance(key, str) else key
             if isinstance(j, bool) or not isinstance(j, numbers.Integral) or not 0 <= j < len(names):
                 raise InvalidModel(f"{what}: unknown entry {key!r} (known: {', '.join(names)})")
             items.append((int(j), p))
@@ -137,8 +139,9 @@ def exact_tables(
     for field, given, domain, fn in [("transition", transition, states, transition_symbol),
                                      ("emission", emission, observations, "E")]:
         per_action = _by_name(given, actions, field, "action")
+        index = {n: i for i, n in enumerate(domain)}
         rows[field] = tuple(
-            tuple(_exact_row(row, domain, f"{field} row {fn}(.|{state_symbol}={states[s]!r}, a={name!r})")
+            tuple(_exact_row(row, domain, f"{field} row {fn}(.|{state_symbol}={states[s]!r}, a={name!r})", index)
                   for s, row in enumerate(_by_name(per_action[a], states, f"{field} of action {name!r}", "state")))
             for a, name in enumerate(actions))
     return Tables(transition=rows["transition"], emission=rows["emission"],
