@@ -13,7 +13,9 @@ The chain's states are ``(v, x, t)``, t = the number of decisions taken, 0..D wi
 t = 0 is one start state ``(None, x_0, 0)``: v_0 ~ mu_0 is drawn inside its step, so its row is the mu_0-mixture of
 the rows of (v_0, x_0) and the chain has one initial state. Only reachable states are kept, numbered layer by layer
 (start = 0), within a layer by (v, x); every transition goes from layer t to layer t + 1, so the numbering is a
-topological order. Labels: ``final`` (v in F), ``secret`` (v in F_sec), ``read`` (t = D).
+topological order. Labels: ``final`` (v in F), ``secret`` (v in F_sec), ``read`` (t = D), and for a categorical
+secret (:mod:`exact.secret`, ``product.partition``) ``class0`` .. ``class{k-1}`` (v in the secret's class c, named
+in ``class_names``; ``class0`` is ``secret``), so P(C = c) = P=? [F<=D ("read" & "classc")] too.
 
 W_T and Z_T are read on v_T, which is the v of layer D under both conventions (observe-last does not move at its
 last step), hence
@@ -44,9 +46,6 @@ from exact.tables import tables_of
 
 from .errors import ExportError
 
-#: The chain's labels, each a set of state ids.
-LABELS = ("final", "secret", "read")
-
 
 @dataclass(frozen=True, eq=False)
 class InducedDTMC:
@@ -54,7 +53,8 @@ class InducedDTMC:
 
     ``states[i] = (v, x, t)`` (``v`` None for the start state 0); ``rows[i] = ((j, p), ...)``, targets increasing,
     p a float or (``exact``) a Fraction; ``labels[name]`` = frozenset of state ids for ``final``, ``secret``,
-    ``read``; ``decisions`` = D; ``state_names`` and ``memory_names`` name the v and x of ``states``.
+    ``read`` (and ``class0``.. for a categorical secret, whose names are ``class_names``); ``decisions`` = D;
+    ``state_names`` and ``memory_names`` name the v and x of ``states``.
     """
 
     states: tuple
@@ -66,6 +66,7 @@ class InducedDTMC:
     exact: bool
     state_names: tuple
     memory_names: tuple
+    class_names: tuple = ()
 
     @property
     def n_states(self) -> int:
@@ -86,8 +87,8 @@ class InducedDTMC:
 
     def atom(self, label: str) -> str:
         """``"label"``, or ``false`` when no state has the label (a DRN file declares only the labels it uses)."""
-        if label not in LABELS:
-            raise ExportError(f"unknown label {label!r} (labels: {', '.join(LABELS)})")
+        if label not in self.labels:
+            raise ExportError(f"unknown label {label!r} (labels: {', '.join(self.labels)})")
         return label_atom(label, self.labels[label])
 
 
@@ -153,10 +154,16 @@ def induced_dtmc(
         "secret": frozenset(i for i, (v, _, _) in enumerate(states) if v is not None and product.secret[v]),
         "read": frozenset(i for i, (_, _, t) in enumerate(states) if t == decisions),
     }
+    partition = product.partition
+    if partition is not None:
+        for c in range(partition.k):
+            labels[f"class{c}"] = frozenset(i for i, (v, _, _) in enumerate(states)
+                                            if v is not None and partition.class_of[v] == c)
     return InducedDTMC(
         states=tuple(states), rows=rows, labels=labels, horizon=horizon, convention=convention, decisions=decisions,
         exact=exact, state_names=product.states, memory_names=tuple(getattr(
             controller, "memory_names", range(controller.n_memory))),
+        class_names=() if partition is None else partition.names,
     )
 
 

@@ -186,6 +186,8 @@ def crosscheck(
     engine = {"final": ("P(W_T=1)", ev.success_probability), "secret": ("P(Z_T=1)", ev.secret_probability)}
     dtmc = induced_dtmc(product, controller, theta, horizon)
     checks = [(quantity, source, value, dtmc.formula(label)) for label, (quantity, value) in engine.items()]
+    checks += [(f"P(C={name})", source, value, dtmc.formula(f"class{c}"))  # a categorical secret's classes
+               for c, (name, value) in enumerate(zip(dtmc.class_names, ev.class_probabilities))]
     checks += [(engine[label][0], source, engine[label][1], dtmc.visit_formula(label))
                for label, mask in (("final", product.final), ("secret", product.secret))
                if is_absorbing(product, mask, controller.actions)]

@@ -33,7 +33,7 @@ def _drn(kind: str, comment: str, exact: bool, labels: dict, states) -> str:
         "@model",
     ]
     for i, (observation, choices) in enumerate(states):
-        names = (["init"] if i == 0 else []) + [name for name in ("final", "secret", "read") if i in labels[name]]
+        names = (["init"] if i == 0 else []) + [name for name in labels if i in labels[name]]
         lines.append(" ".join([f"state {i}"] + ([f"{{{observation}}}"] if observation is not None else []) + names))
         for action, row in choices:
             lines.append(f"\taction {action}")

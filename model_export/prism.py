@@ -79,6 +79,7 @@ def dtmc_prism(dtmc: InducedDTMC) -> str:
         "// state (v, x, t): product state v (-1: v_0 not yet drawn from mu_0), memory x, decisions taken t",
         *_comment_map("product states v", dtmc.state_names),
         *_comment_map("memory states x", dtmc.memory_names),
+        *(_comment_map("secret classes (labels class0..)", dtmc.class_names) if dtmc.class_names else []),
         "dtmc",
         "",
         "module closed_loop",
@@ -88,7 +89,8 @@ def dtmc_prism(dtmc: InducedDTMC) -> str:
     ]
     lines += [f"  [] {guard(i)} -> {_distribution(row, values)};" for i, row in enumerate(dtmc.rows) if i not in read]
     lines += [f"  [] t={dtmc.decisions} -> true;", "endmodule", ""]
-    lines += [_label_line(name, dtmc.labels[name], lambda i: f"v={dtmc.states[i][0]}") for name in ("final", "secret")]
+    lines += [_label_line(name, dtmc.labels[name], lambda i: f"v={dtmc.states[i][0]}")
+              for name in dtmc.labels if name != "read"]
     lines.append(f'label "read" = t={dtmc.decisions};')
     return "\n".join(lines) + "\n"
 

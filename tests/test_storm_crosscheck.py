@@ -68,6 +68,25 @@ def test_example_at_theta_zero_exact_and_float(semantics, goals):
             assert success == Fraction(8, 27)
 
 
+def test_storm_checks_every_class_of_a_categorical_secret():
+    """Language-based opacity on the example (three classes of DFA states): the induced DTMC labels each class
+    (class0..class2), and Storm's P(F<=D ("read" & "classc")) equals the engine's P(C = c) for every class, in
+    PRISM and DRN; the three sum to 1 and class 0 is P(Z_T = 1)."""
+    problem = load_example("uav-ground-robot")
+    opacity = problem.product.with_dfa_secret(problem.dfa.states, {"a": ["q0", "q1"], "b": ["q2"], "c": ["q3", "q4"]})
+    controller = problem.controller(1)
+    theta = np.random.default_rng(11).normal(size=controller.parameter_shape)
+    result = crosscheck(opacity, controller, theta, 3, bounds=False)
+    assert result.agrees, [c for c in result.comparisons if not c.agrees]
+    ev = evaluate(opacity, controller, theta, 3)
+    for model_format in ("PRISM", "DRN"):
+        storm = [storm_value(result, f"P(C={name})", f"Storm float {model_format}") for name in ("a", "b", "c")]
+        assert storm == pytest.approx(list(ev.class_probabilities), abs=1e-12)
+        assert sum(storm) == pytest.approx(1.0, abs=1e-12) and storm[0] == pytest.approx(ev.secret_probability,
+                                                                                           abs=1e-12)
+    assert len(set(ev.class_probabilities)) == 3  # three different numbers: a label mix-up would show
+
+
 @pytest.mark.parametrize("semantics, goals", EXAMPLES)
 def test_example_at_a_random_theta(semantics, goals):
     """A seeded random theta has no rational softmax: float comparisons only, all within 1e-12; F and F_sec are
