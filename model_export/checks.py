@@ -196,12 +196,15 @@ def crosscheck(
     if exact_product is not None:
         exact_dtmc = induced_dtmc(exact_product, policy, None, horizon, exact=True)
         forward = dict(zip(("final", "secret"), forward_probabilities(exact_dtmc)))
-        rational = evaluate_rational(exact_product, policy, horizon)
-        rational = {"final": rational.success_probability, "secret": rational.secret_probability}
+        rational = None
+        if product.secret_classes.k == 2:  # the rational engine's entropy is the bit's (exact.rational)
+            rational = evaluate_rational(exact_product, policy, horizon)
+            rational = {"final": rational.success_probability, "secret": rational.secret_probability}
         for label, (quantity, value) in engine.items():
             comparisons.append(Comparison(quantity, "exact forward pass", forward[label], source, value))
-            comparisons.append(Comparison(quantity, "exact forward pass", forward[label], "rational engine",
-                                          rational[label], tolerance=0))
+            if rational is not None:
+                comparisons.append(Comparison(quantity, "exact forward pass", forward[label], "rational engine",
+                                              rational[label], tolerance=0))
         checks = [(engine[label][0], "exact forward pass", forward[label], exact_dtmc.formula(label))
                   for label in forward]
         comparisons += _storm_comparisons(exact_dtmc, checks, formats, 0)

@@ -68,6 +68,28 @@ def test_type_inference_sense_c_then_ab_reveals_the_type():
     assert evaluate(problem.product, twice, twice.zero_parameters(), 1).entropy_bits > 0.3
 
 
+def test_type_inference_carries_its_fractions_and_storm_agrees_exactly():
+    """The example's numbers are exact (mu_0 = 1/2, 1/3, 1/6; the sensor's 1/2): carried into the product, so the
+    cross-check runs its exact comparisons too: Storm's exact P(Z_T = 1) = P(C = A) = 1/2, and Storm's P(C = c)
+    (float, PRISM and DRN) is the prior at theta = 0, by hand (the type never changes). The rational engine is not among the judges:
+    its entropy is the bit's (exact.rational refuses a categorical secret, naming it)."""
+    from fractions import Fraction
+
+    from model_export import crosscheck
+
+    problem = load_example("type-inference")
+    assert problem.model.exact is not None and problem.product.exact is not None
+    assert dict(problem.model.exact.initial) == {0: Fraction(1, 2), 1: Fraction(1, 3), 2: Fraction(1, 6)}
+    result = crosscheck(problem.product, problem.controller(1), None, 1, arithmetic="exact", bounds=False)
+    assert result.exact and result.agrees, [c for c in result.comparisons if not c.agrees]
+    secret = {c.judge for c in result.comparisons if c.quantity == "P(Z_T=1)" and c.judge_source.startswith("Storm exact")}
+    assert secret == {Fraction(1, 2)}
+    assert not any(c.judge_source == "rational engine" for c in result.comparisons)
+    storm = [c for c in result.comparisons if c.quantity.startswith("P(C=")]
+    prior = {"P(C=A)": 1 / 2, "P(C=B)": 1 / 3, "P(C=C)": 1 / 6}
+    assert len(storm) == 6 and all(c.judge == pytest.approx(prior[c.quantity], abs=1e-15) for c in storm)
+
+
 def opacity_theta(p_left: float, controller) -> np.ndarray:
     theta = np.zeros(controller.parameter_shape)
     theta[controller.state_names.index("home|q0")] = [math.log(p_left / (1 - p_left)), 0.0]

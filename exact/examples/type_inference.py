@@ -15,13 +15,12 @@ from __future__ import annotations
 
 from fractions import Fraction
 
-import numpy as np
-
 from ..automaton import DFA
 from ..model import LabeledPOMDP
 from ..problem import Problem
 from ..product import build_product
 from ..result import TimeConvention
+from ..tables import exact_tables, float_arrays
 
 TYPES = ("A", "B", "C")
 ACTIONS = ("ab", "c")
@@ -35,15 +34,13 @@ EMISSION = {
 
 
 def type_inference() -> Problem:
-    """The example of the module docstring (defaults T = 1, K = 1, alpha = 0)."""
-    emission = np.zeros((len(ACTIONS), len(TYPES), len(OBSERVATIONS)))
-    for a, action in enumerate(ACTIONS):
-        for s, state in enumerate(TYPES):
-            for o, p in EMISSION[action][state].items():
-                emission[a, s, OBSERVATIONS.index(o)] = float(p)
-    model = LabeledPOMDP(states=TYPES, actions=ACTIONS, observations=OBSERVATIONS,
-                         transition=np.stack([np.eye(len(TYPES))] * len(ACTIONS)), emission=emission,
-                         initial=np.array([float(p) for p in PRIOR]), propositions=(), labels=((),) * len(TYPES))
+    """The example of the module docstring (defaults T = 1, K = 1, alpha = 0); the model carries its exact numbers
+    (``model.exact``), its floats are those rounded once."""
+    exact = exact_tables(TYPES, ACTIONS, OBSERVATIONS, {a: {t: {t: 1} for t in TYPES} for a in ACTIONS}, EMISSION,
+                         dict(zip(TYPES, PRIOR)))
+    transition, emission, initial = float_arrays(exact, len(TYPES), len(OBSERVATIONS))
+    model = LabeledPOMDP(states=TYPES, actions=ACTIONS, observations=OBSERVATIONS, transition=transition,
+                         emission=emission, initial=initial, propositions=(), labels=((),) * len(TYPES), exact=exact)
     dfa = DFA(states=("q",), initial="q", transitions={"q": [("true", "q")]}, final=frozenset(),
               secret=frozenset(), propositions=())
     product = build_product(model, dfa, convention=TimeConvention.OBSERVE_LAST,
