@@ -55,8 +55,9 @@ class Problem:
         model files whose probabilities are exact fractions summing to 1), for exact arithmetic; raises
         :class:`~exact.errors.InvalidModel` saying why when it has none."""
         if self.product.exact is None:
-            why = self.exact_missing or ("a model file needs its probabilities as fractions, e.g. \"1/3\", "
-                                         "with every row summing to exactly 1")
+            why = self.exact_missing or ("its numbers were given as floats (a model file needs its probabilities as "
+                                         "fractions or decimals, e.g. \"1/3\", with every row summing to exactly 1; "
+                                         "in Python, exact.tables.exact_tables gives a model its exact numbers)")
             raise InvalidModel(f"{self.name}: no exact numbers for exact arithmetic: {why}")
         return self.product
 
