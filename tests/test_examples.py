@@ -11,8 +11,9 @@ import numpy as np
 import pytest
 
 from exact import evaluate
-from exact.examples import load_example
+from exact.examples import EXAMPLES, load_example
 from exact.examples.uav_ground_robot import GOALS, labeled_pomdp, robot_policy
+from exact.tables import decimal_tables
 
 GOAL_SETTINGS = sorted(GOALS)
 
@@ -175,3 +176,15 @@ def test_uniform_policy_paper_horizon_t_equals_authors_code_horizon_t_plus_2(goa
         p = evaluate(paper.product, paper.controller(), theta, horizon, engine="merged")
         a = evaluate(authors.product, authors.controller(), theta, horizon + 2, engine="merged")
         assert p.success_probability == pytest.approx(a.success_probability, abs=1e-13)
+
+
+@pytest.mark.parametrize("name", sorted(EXAMPLES))
+def test_every_built_in_example_carries_its_exact_numbers(name):
+    """Each example's numbers are written as fractions in its module (exact.tables): the model and its product
+    carry them, and every float is its Fraction rounded once (the floats read as decimals give the same rows)."""
+    problem = load_example(name)
+    assert problem.model.exact is not None and problem.product.exact is not None
+    assert problem.exact_product() is problem.product
+    decimals = decimal_tables(problem.model)
+    assert (decimals.transition, decimals.emission, decimals.initial) == (
+        problem.model.exact.transition, problem.model.exact.emission, problem.model.exact.initial)

@@ -17,33 +17,34 @@ p = 1/2, the uniform policy; an observer who also saw the actions would know the
 
 from __future__ import annotations
 
-import numpy as np
+from fractions import Fraction
 
 from ..automaton import DFA
 from ..model import LabeledPOMDP
 from ..problem import Problem
 from ..product import build_product
 from ..result import TimeConvention
+from ..tables import exact_tables, float_arrays
 
 STATES = ("home", "left", "right")
 ACTIONS = ("L", "R")
 OBSERVATIONS = ("h", "l", "r")
 #: probability that the side is shown correctly
-ACCURACY = 0.75
+ACCURACY = Fraction(3, 4)
 
 
 def opacity() -> Problem:
-    """The example of the module docstring (defaults T = 1, alpha = 0; the secret classes are the DFA states)."""
-    transition = np.zeros((2, 3, 3))
-    transition[0, 0, 1] = transition[1, 0, 2] = 1.0  # L: home -> left, R: home -> right
-    transition[:, 1, 1] = transition[:, 2, 2] = 1.0  # left and right stay
-    emission = np.zeros((2, 3, 3))
-    emission[:, 0, 0] = 1.0
-    emission[:, 1, 1], emission[:, 1, 2] = ACCURACY, 1 - ACCURACY
-    emission[:, 2, 2], emission[:, 2, 1] = ACCURACY, 1 - ACCURACY
+    """The example of the module docstring (defaults T = 1, alpha = 0; the secret classes are the DFA states); the
+    model carries its exact numbers (``model.exact``), its floats are those rounded once."""
+    stay = {"left": {"left": 1}, "right": {"right": 1}}
+    sensor = {"home": {"h": 1}, "left": {"l": ACCURACY, "r": 1 - ACCURACY}, "right": {"r": ACCURACY, "l": 1 - ACCURACY}}
+    exact = exact_tables(STATES, ACTIONS, OBSERVATIONS,
+                         {"L": {"home": {"left": 1}, **stay}, "R": {"home": {"right": 1}, **stay}},
+                         {"L": sensor, "R": sensor}, {"home": 1})
+    transition, emission, initial = float_arrays(exact, len(STATES), len(OBSERVATIONS))
     model = LabeledPOMDP(states=STATES, actions=ACTIONS, observations=OBSERVATIONS, transition=transition,
-                         emission=emission, initial=np.array([1.0, 0.0, 0.0]), propositions=("left", "right"),
-                         labels=((), ("left",), ("right",)))
+                         emission=emission, initial=initial, propositions=("left", "right"),
+                         labels=((), ("left",), ("right",)), exact=exact)
     dfa = DFA(states=("q0", "qL", "qR"), initial="q0",
               transitions={"q0": [("left", "qL"), ("right & !left", "qR"), ("!left & !right", "q0")],
                            "qL": [("true", "qL")], "qR": [("true", "qR")]},
