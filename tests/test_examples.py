@@ -13,7 +13,6 @@ import pytest
 from exact import evaluate
 from exact.examples import EXAMPLES, load_example
 from exact.examples.uav_ground_robot import GOALS, labeled_pomdp, robot_policy
-from exact.tables import decimal_tables
 
 GOAL_SETTINGS = sorted(GOALS)
 
@@ -181,10 +180,18 @@ def test_uniform_policy_paper_horizon_t_equals_authors_code_horizon_t_plus_2(goa
 @pytest.mark.parametrize("name", sorted(EXAMPLES))
 def test_every_built_in_example_carries_its_exact_numbers(name):
     """Each example's numbers are written as fractions in its module (exact.tables): the model and its product
-    carry them, and every float is its Fraction rounded once (the floats read as decimals give the same rows)."""
+    carry them, they are exact distributions, and every float of the model is its Fraction rounded once (entry by
+    entry here, on the same support)."""
     problem = load_example(name)
-    assert problem.model.exact is not None and problem.product.exact is not None
+    model, exact = problem.model, problem.model.exact
+    assert exact is not None and problem.product.exact is not None
     assert problem.exact_product() is problem.product
-    decimals = decimal_tables(problem.model)
-    assert (decimals.transition, decimals.emission, decimals.initial) == (
-        problem.model.exact.transition, problem.model.exact.emission, problem.model.exact.initial)
+    assert sum(p for _, p in exact.initial) == 1 and all(isinstance(p, Fraction) for _, p in exact.initial)
+    for a in range(model.n_actions):
+        dense = model.transition[a].toarray()
+        for s in range(model.n_states):
+            for rows, floats in ((exact.transition[a][s], dense[s]), (exact.emission[a][s], model.emission[a, s])):
+                assert sum(p for _, p in rows) == 1
+                assert {j: float(p) for j, p in rows} == {int(j): float(floats[j]) for j in np.flatnonzero(floats)}
+    assert {s: float(p) for s, p in exact.initial} == {int(s): float(model.initial[s])
+                                                       for s in np.flatnonzero(model.initial)}
