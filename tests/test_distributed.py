@@ -7,6 +7,8 @@ depend on merging, so it must be equal; values and gradients are sums in another
 
 from __future__ import annotations
 
+import json
+
 import os
 import signal
 import subprocess
@@ -304,4 +306,25 @@ def test_command_line_misuse_is_refused_by_name(capsys):
     assert main(["evaluate", "--engine", "distributed", "--horizon", "2"]) == 2
     assert "needs one of --workers N (a local cluster) or --address HOST:PORT" in capsys.readouterr().err
     assert main(["optimize", "--engine", "distributed", "--horizon", "2"]) == 2  # not the tree engine in its place
-    assert "the optimizers take the distributed engine as a compiled graph" in capsys.readouterr().err
+    assert "needs one of --workers N (a local cluster) or --address HOST:PORT" in capsys.readouterr().err
+    assert main(["optimize", "--workers", "2", "--horizon", "2"]) == 2
+    assert "--workers goes with --engine distributed" in capsys.readouterr().err
+    assert main(["optimize", "--engine", "distributed", "--workers", "2", "--gradient", "sampled"]) == 2
+    assert "--gradient sampled draws its samples in this process" in capsys.readouterr().err
+
+
+def test_the_command_line_optimizes_on_a_distributed_graph(cluster, capsys):
+    """optimize --engine distributed --workers 2: the graph compiled once over the cluster, the same L-BFGS-B run
+    as in one process (the same number of evaluations, every history entry equal to 1e-12)."""
+    from exact.cli import main
+
+    runs = {}
+    for name, extra in (("distributed", ["--engine", "distributed", "--workers", "2"]), ("merged", [])):
+        assert main(["optimize", *extra, "--horizon", "3", "--iterations", "6", "--json"]) == 0
+        runs[name] = json.loads(capsys.readouterr().out)
+    got, want = runs["distributed"], runs["merged"]
+    assert got["engine"] == "distributed" and want["engine"] == "merged"
+    assert got["evaluations"] == want["evaluations"] and len(got["history"]) == len(want["history"])
+    for a, b in zip(got["history"], want["history"]):
+        assert a["objective"] == pytest.approx(b["objective"], abs=1e-12)
+    assert got["success_probability"] == pytest.approx(want["success_probability"], abs=1e-12)

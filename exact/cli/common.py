@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
+import signal
 import stat
 import sys
 from dataclasses import replace
@@ -290,6 +292,45 @@ def graph_budgets(args) -> dict:
     """The compiled graph's budgets (``max_nodes``, ``max_memory``), as keyword arguments of
     :func:`exact.graph.compile_graph` and of what builds one."""
     return {k: v for k, v in engine_options(args).items() if k in ("max_nodes", "max_memory")}
+
+
+def add_cluster_options(p: argparse.ArgumentParser) -> None:
+    """--workers / --address, the cluster of ``--engine distributed``."""
+    cluster = p.add_argument_group("distributed engine (--engine distributed; needs the [distributed] extra)")
+    cluster.add_argument("--workers", type=int, help="a local Ray cluster of N worker processes, started and stopped "
+                                                     "by the command")
+    cluster.add_argument("--address", metavar="HOST:PORT", help="an existing Ray cluster (ray start --head ...)")
+
+
+def cluster_options(args) -> dict:
+    """--workers / --address as keywords of :func:`exact.engines.evaluate` (empty for the other engines)."""
+    given = [f"--{name}" for name in ("workers", "address") if getattr(args, name) is not None]
+    if args.engine != "distributed":
+        if given:
+            raise UsageError(f"{' and '.join(given)} {'go' if len(given) > 1 else 'goes'} with --engine distributed")
+        return {}
+    if len(given) != 1:
+        raise UsageError("--engine distributed needs one of --workers N (a local cluster) or --address HOST:PORT")
+    if args.workers is not None and args.workers < 1:
+        raise UsageError(f"--workers must be a whole number >= 1; got {args.workers}")
+    return {"workers": args.workers, "address": args.address}
+
+
+@contextlib.contextmanager
+def stopped_on_sigterm(active: bool):
+    """While ``active``: SIGTERM raises KeyboardInterrupt, so that a local cluster is stopped on the way out."""
+    if not active:
+        yield
+        return
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def engine_options(args) -> dict:

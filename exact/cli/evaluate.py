@@ -4,7 +4,6 @@ arithmetic (P as a fraction, H to ``--digits`` digits; see :mod:`exact.rational`
 from __future__ import annotations
 
 import json
-import signal
 
 from ..decimal_fractions import decimal_fraction
 from ..engines import evaluate
@@ -14,7 +13,8 @@ from ..rational import DEFAULT_MAX_NODES as RATIONAL_MAX_NODES
 from ..rational import evaluate_rational
 from ..rational_results import MAX_DIGITS, RationalEvaluation, check_digits, decimal_digits
 from .common import (
-    Settings, UsageError, add_problem_options, engine_options, evaluation_table, progress_bar, write_json,
+    Settings, UsageError, add_cluster_options, add_problem_options, cluster_options, engine_options, evaluation_table,
+    progress_bar, stopped_on_sigterm, write_json,
 )
 
 def register(sub) -> None:
@@ -25,10 +25,7 @@ def register(sub) -> None:
                         "rational model data and a theta whose rows are constant, e.g. the default 0; --max-nodes "
                         "bounds its merged pass)")
     p.add_argument("--digits", type=int, default=30, help=f"with --exact: significant digits of H (default 30, at most {MAX_DIGITS:,})")
-    cluster = p.add_argument_group("distributed engine (--engine distributed; needs the [distributed] extra)")
-    cluster.add_argument("--workers", type=int, help="a local Ray cluster of N worker processes, started and stopped "
-                                                     "by the command")
-    cluster.add_argument("--address", metavar="HOST:PORT", help="an existing Ray cluster (ray start --head ...)")
+    add_cluster_options(p)
     p.set_defaults(handler=run)
 
 
@@ -40,41 +37,20 @@ def run(args) -> int:
     distributed = cluster_options(args)
     bar = progress_bar(layers, (distributed or args.engine == "merged") and not args.json and s.horizon >= 9,
                        desc="layers")
-    previous = signal.signal(signal.SIGTERM, _interrupt) if distributed else None
     try:
-        ev = evaluate(s.problem.product, s.controller, s.theta, s.horizon,
-                      alpha=s.alpha, entropy_unit=args.entropy_unit, observer=s.observer, **engine_options(args),
-                      **distributed, progress=_layer_progress(bar, bool(distributed)) if bar is not None else None)
+        with stopped_on_sigterm(bool(distributed)):
+            ev = evaluate(s.problem.product, s.controller, s.theta, s.horizon, alpha=s.alpha,
+                          entropy_unit=args.entropy_unit, observer=s.observer, **engine_options(args), **distributed,
+                          progress=_layer_progress(bar, bool(distributed)) if bar is not None else None)
     finally:
         if bar is not None:
             bar.close()
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
     info = s.describe()
     payload = {**info, **ev.to_dict()}
     if args.out is not None:
         write_json(args.out / "evaluation.json", payload)
     print(json.dumps(payload) if args.json else evaluation_table(info, ev))
     return 0
-
-
-def cluster_options(args) -> dict:
-    """--workers / --address as keywords of :func:`exact.engines.evaluate` (empty for the other engines)."""
-    given = [f"--{name}" for name in ("workers", "address") if getattr(args, name) is not None]
-    if args.engine != "distributed":
-        if given:
-            raise UsageError(f"{' and '.join(given)} {'go' if len(given) > 1 else 'goes'} with --engine distributed")
-        return {}
-    if len(given) != 1:
-        raise UsageError("--engine distributed needs one of --workers N (a local cluster) or --address HOST:PORT")
-    if args.workers is not None and args.workers < 1:
-        raise UsageError(f"--workers must be a whole number >= 1; got {args.workers}")
-    return {"workers": args.workers, "address": args.address}
-
-
-def _interrupt(signum, frame):
-    """SIGTERM as Ctrl-C, so that the local cluster is stopped on the way out."""
-    raise KeyboardInterrupt
 
 
 def _layer_progress(bar, distributed: bool):

@@ -12,8 +12,8 @@ import numpy as np
 
 from ..estimators import SampledEvaluation
 from ..optimize import DEFAULT_METHOD, DEFAULT_SAMPLES, METHODS, minimize_objective
-from .common import (Settings, UsageError, add_problem_options, engine_options, evaluation_table, progress_bar,
-                     write_json)
+from .common import (Settings, UsageError, add_cluster_options, add_problem_options, cluster_options, engine_options,
+                     evaluation_table, progress_bar, stopped_on_sigterm, write_json)
 
 
 def register(sub) -> None:
@@ -34,6 +34,7 @@ def register(sub) -> None:
                                                   "their maxiter)")
     p.add_argument("--gtol", type=float, help="stop when the gradient is below this (the method's gtol)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_cluster_options(p)
     p.set_defaults(handler=run)
 
 
@@ -42,6 +43,24 @@ def write_history(path, history) -> None:
         writer = csv.DictWriter(f, fieldnames=list(history[0]))
         writer.writeheader()
         writer.writerows(history)
+
+
+def _minimize(product, controller, horizon, distributed: dict, engine: dict, **options):
+    """:func:`~exact.optimize.minimize_objective` with the estimator and engine of ``engine``; for ``--engine
+    distributed``, on a graph compiled once over the cluster of ``distributed`` (closed, and a local cluster stopped,
+    on the way out)."""
+    if not distributed:
+        return minimize_objective(product, controller, horizon, **options, **engine)
+    from ..distributed import RayCluster, compile_distributed_graph
+
+    budgets = {k: engine[k] for k in ("max_nodes", "max_memory")}
+    rest = {k: v for k, v in engine.items() if k not in ("engine", "max_sequences", *budgets)}
+    with RayCluster(distributed["workers"], address=distributed["address"]) as cluster:
+        graph = compile_distributed_graph(product, controller, horizon, cluster, **budgets)
+        try:
+            return minimize_objective(product, controller, horizon, graph=graph, **options, **rest)
+        finally:
+            graph.close()
 
 
 def run(args) -> int:
@@ -61,24 +80,27 @@ def run(args) -> int:
     if args.gtol is not None:
         options["gtol"] = args.gtol
     seed = 0 if args.seed is None else args.seed
+    distributed = cluster_options(args)
+    if distributed and args.gradient != "exact":
+        raise UsageError("--engine distributed evaluates the exact gradients; --gradient sampled draws its samples in "
+                         "this process (drop --engine distributed)")
     if args.gradient == "exact":
         if args.samples is not None:
             raise UsageError("--samples needs --gradient sampled")
-        method = dict(estimator="exact", observer=s.observer, **engine_options(args))
+        engine = dict(estimator="exact", observer=s.observer, **engine_options(args))
     else:
         if method_name != "fixed-step":
             raise UsageError(f"--gradient sampled is the paper's fixed-step algorithm; --method {method_name} needs "
                              f"exact values for its line searches")
-        method = dict(estimator="sampled", samples=DEFAULT_SAMPLES if args.samples is None else args.samples,
+        engine = dict(estimator="sampled", samples=DEFAULT_SAMPLES if args.samples is None else args.samples,
                       rng=seed)
     bar = progress_bar(options.get("maxiter"), not (args.json or args.no_progress))
     callback = (lambda r: bar.update(1) if r.nit > 0 else None) if bar is not None else None
     try:
-        result = minimize_objective(
-            pr.product, s.controller, s.horizon, method=method_name, theta0=s.theta, alpha=s.alpha,
-            options=options, entropy_unit=args.entropy_unit, callback=callback, starts=args.starts, seed=seed,
-            **method,
-        )
+        with stopped_on_sigterm(bool(distributed)):
+            result = _minimize(pr.product, s.controller, s.horizon, distributed, engine, method=method_name,
+                               theta0=s.theta, alpha=s.alpha, options=options, entropy_unit=args.entropy_unit,
+                               callback=callback, starts=args.starts, seed=seed)
     finally:
         if bar is not None:
             bar.close()
@@ -117,7 +139,7 @@ def run(args) -> int:
               f"likeliest actions moves H or P by {result.rounding_change:.3g} (largest 1 - max psi over reached "
               f"memory: {result.determinism_gap:.3g})")
     print(f"from theta_0   H = {first['entropy_bits']:.6f} bits, P = {first['success_probability']:.6f}, "
-          f"objective = {first['objective']:.6f}" + ("   (estimates)" if "rng" in method else ""))
+          f"objective = {first['objective']:.6f}" + ("   (estimates)" if "rng" in engine else ""))
     if args.out is not None:
         print(f"written        {args.out}/result.json, theta.npy, history.csv, convergence.png")
     return 0
