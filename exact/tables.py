@@ -91,9 +91,11 @@ def _exact_row(row, names: Sequence[str], what: str, index: Mapping[str, int] | 
                 raise InvalidModel(f"{what}: unknown entry {key!r} (known: {', '.join(names)})")
             items.append((int(j), p))
     else:
-        if isinstance(row, str) or not hasattr(row, "__len__") or len(row) != len(names):
-            size = len(row) if hasattr(row, "__len__") else type(row).__name__
-            raise InvalidModel(f"{what} has {size} entries; expected {len(names)} (or a mapping)")
+        if isinstance(row, str) or not hasattr(row, "__len__"):
+            raise InvalidModel(f"{what} must be a mapping {{name: probability}} or a sequence of {len(names)} "
+                               f"probabilities; got {type(row).__name__}")
+        if len(row) != len(names):
+            raise InvalidModel(f"{what} has {len(row)} entries; expected {len(names)} (or a mapping)")
         items = list(enumerate(row))
     out: dict[int, Fraction] = {}
     for j, p in items:
@@ -116,9 +118,11 @@ def _by_name(table, names: tuple[str, ...], what: str, kind: str) -> list:
         if missing:
             raise InvalidModel(f"{what} has no entry for {kind} {missing[0]!r}")
         return [table[n] for n in names]
-    if isinstance(table, str) or not hasattr(table, "__len__") or len(table) != len(names):
-        size = len(table) if hasattr(table, "__len__") else type(table).__name__
-        raise InvalidModel(f"{what} has {size} entries; there are {len(names)} {kind}s")
+    if isinstance(table, str) or not hasattr(table, "__len__"):
+        raise InvalidModel(f"{what} must be a mapping by {kind} name or a sequence in {kind} order; got "
+                           f"{type(table).__name__}")
+    if len(table) != len(names):
+        raise InvalidModel(f"{what} has {len(table)} entries; there are {len(names)} {kind}s")
     return list(table)
 
 

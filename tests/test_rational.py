@@ -346,6 +346,14 @@ def test_rows_must_sum_to_exactly_one() -> None:
     with pytest.raises(InvalidModel, match=r"transition row P\(\.\|s='s', a='a'\): unknown entry 'z'"):
         exact_tables(states=("s",), actions=("a",), observations=("o",), transition=[[{"z": 1}]], emission=[[[1]]],
                      initial=[1])
+    with pytest.raises(InvalidModel, match="transition must be a mapping by action name or a sequence in action "
+                                           "order; got str"):
+        exact_tables(states=("s",), actions=("a",), observations=("o",), transition="a", emission=[[[1]]],
+                     initial=[1])
+    with pytest.raises(InvalidModel, match=r"transition row P\(\.\|s='s', a='a'\) must be a mapping \{name: "
+                                           r"probability\} or a sequence of 1 probabilities; got int"):
+        exact_tables(states=("s",), actions=("a",), observations=("o",), transition=[[5]], emission=[[[1]]],
+                     initial=[1])
     with pytest.raises(InvalidModel, match="transition has no entry for action .a."):
         exact_tables(states=("s",), actions=("a",), observations=("o",), transition={"b": [[1]]}, emission=[[[1]]],
                      initial=[1])
