@@ -14,7 +14,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from .automaton import DFA
-from .errors import InvalidModel
+from .errors import InvalidArgument, InvalidModel
 from .file_format import DEFAULT_FIELDS, FORMAT, WILDCARD
 from .model import LabeledPOMDP
 from .result import TimeConvention
@@ -30,6 +30,10 @@ def problem_to_dict(
     controller_actions: Sequence[str] | None = None,
     defaults: Mapping[str, Any] | None = None,
     initial_observation: str | None = None,
+    secret_classes: Mapping[str, Sequence[str]] | None = None,
+    initial_classes: Mapping[str, Sequence[str]] | None = None,
+    observer: str = "observations+actions",
+    controller_reads: str = "observations",
 ) -> dict:
     """The model file (format :data:`FORMAT`) describing ``model`` and ``dfa``, as a JSON-ready dict.
 
@@ -39,9 +43,16 @@ def problem_to_dict(
     and empty labels are left out; in ``transitions`` and ``emissions`` the largest group of (at least two) actions with identical
     tables is written once under ``"*"``. ``controller_actions`` is written only when it differs from all actions;
     ``available`` (the model's) and ``initial_observation`` only when set (all rows are written, those of unavailable
-    actions too).
+    actions too). A categorical secret (docs/model-format.md): ``secret_classes`` = ``{class: DFA states}`` (the
+    secret on DFA states, as :meth:`exact.product.ProductPOMDP.with_dfa_secret` takes it) or ``initial_classes`` =
+    ``{class: model states}`` (the secret of the initial state, as :func:`exact.product.build_product` takes it);
+    either replaces the automaton's F_sec, which is then written empty. ``observer`` and ``controller_reads``
+    (:class:`~exact.problem.Problem`) are written when they are not the paper's.
     Raises :class:`InvalidModel` when the DFA uses a proposition the model does not declare.
     """
+    if secret_classes is not None and initial_classes is not None:
+        raise InvalidArgument("give secret_classes (a secret on DFA states) or initial_classes (a secret of the "
+                              "initial state), not both")
     unknown = sorted(set(dfa.propositions) - set(model.propositions))
     if unknown:
         raise InvalidModel(f"the DFA uses proposition {unknown[0]!r}, which the model does not declare")
@@ -78,6 +89,16 @@ def problem_to_dict(
         automaton=automaton_to_dict(dfa),
         convention=TimeConvention(convention).value,
     )
+    if secret_classes is not None or initial_classes is not None:
+        data["automaton"]["secret"] = []
+    if secret_classes is not None:
+        data["secret_classes"] = {str(c): list(states) for c, states in secret_classes.items()}
+    if initial_classes is not None:
+        data["secret"] = {"initial": {str(c): list(states) for c, states in initial_classes.items()}}
+    if observer != "observations+actions":
+        data["observer"] = observer
+    if controller_reads != "observations":
+        data["controller"] = controller_reads
     if controller_actions is not None and tuple(controller_actions) != model.actions:
         data["controller_actions"] = list(controller_actions)
     if model.available is not None:

@@ -131,3 +131,30 @@ def test_the_figures_of_docs_secrets_md():
     for figure in (f"{H_AB:.6f}", f"{H_C:.6f}", f"{(H_AB + H_C) / 2:.6f}", f"{(H_AB - H_C) / 4:.6f}",
                    f"{h(0.25):.6f}", f"{h(0.75) + h(0.25) - h(5 / 8):.6f}"):
         assert figure in text, figure
+
+
+def test_categorical_problems_round_trip_through_a_model_file():
+    """problem_to_dict writes a categorical secret (on DFA states, or of the initial state), the observer and the
+    controller kind; read back, the problem evaluates to the same numbers (every class probability, H(C | Y), both
+    gradients) at a seeded theta, and its fractions stay exact."""
+    from exact.io import problem_from_dict, problem_to_dict
+
+    cases = [
+        ("type-inference", dict(initial_classes={t: [t] for t in ("A", "B", "C")})),
+        ("opacity", dict(secret_classes={"q0": ["q0"], "qL": ["qL"], "qR": ["qR"]}, observer="observations",
+                         controller_reads="state")),
+    ]
+    for name, options in cases:
+        problem = load_example(name)
+        data = problem_to_dict(problem.model, problem.dfa, name=name, convention=problem.convention, **options)
+        back = problem_from_dict(data)
+        assert (back.observer, back.controller_reads) == (problem.observer, problem.controller_reads)
+        assert back.product.secret_classes.names == problem.product.secret_classes.names
+        assert back.product.exact is not None
+        controller, again = problem.controller(1), back.controller(1)
+        theta = np.random.default_rng(2).normal(size=controller.parameter_shape)
+        engine = "per-call" if problem.observer != "observations+actions" else "merged"
+        assert_same_values(evaluate(back.product, again, theta, 1, observer=back.observer, engine=engine),
+                           evaluate(problem.product, controller, theta, 1, observer=problem.observer, engine=engine))
+    with pytest.raises(InvalidArgument, match="not both"):
+        problem_to_dict(problem.model, problem.dfa, name="x", secret_classes={}, initial_classes={})
