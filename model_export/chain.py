@@ -167,9 +167,10 @@ def induced_dtmc(
     )
 
 
-def forward_probabilities(dtmc: InducedDTMC) -> tuple:
+def forward_probabilities(dtmc: InducedDTMC, labels: tuple[str, ...] = ("final", "secret")) -> tuple:
     """(P(W_T = 1), P(Z_T = 1)) by one forward pass over the chain in its own arithmetic: the mass of state j is
-    sum_i mass(i) P(i, j) over the layers in order (the numbering is topological), read on the ``read`` layer."""
+    sum_i mass(i) P(i, j) over the layers in order (the numbering is topological), read on the ``read`` layer;
+    ``labels``: the probability of each of these labels at the read step instead (e.g. ``class0``.. : P(C = c))."""
     mass = [0] * dtmc.n_states
     mass[0] = Fraction(1) if dtmc.exact else 1.0
     read = dtmc.labels["read"]
@@ -177,9 +178,7 @@ def forward_probabilities(dtmc: InducedDTMC) -> tuple:
         if i not in read:
             for j, p in row:
                 mass[j] += mass[i] * p
-    final, secret = (sum((mass[i] for i in read & dtmc.labels[name]), start=0 * mass[0])
-                     for name in ("final", "secret"))
-    return final, secret
+    return tuple(sum((mass[i] for i in read & dtmc.labels[name]), start=0 * mass[0]) for name in labels)
 
 
 def is_absorbing(product: ProductPOMDP, mask: np.ndarray, actions: tuple[str, ...] | None = None) -> bool:

@@ -207,6 +207,11 @@ def crosscheck(
                                               rational[label], tolerance=0))
         checks = [(engine[label][0], "exact forward pass", forward[label], exact_dtmc.formula(label))
                   for label in forward]
+        classes = tuple(f"class{c}" for c in range(len(exact_dtmc.class_names)))
+        for c, (name, value) in enumerate(zip(exact_dtmc.class_names, forward_probabilities(exact_dtmc, classes))):
+            comparisons.append(Comparison(f"P(C={name})", "exact forward pass", value, source,
+                                          ev.class_probabilities[c]))
+            checks.append((f"P(C={name})", "exact forward pass", value, exact_dtmc.formula(f"class{c}")))
         comparisons += _storm_comparisons(exact_dtmc, checks, formats, 0)
 
     found = None

@@ -71,7 +71,8 @@ def test_type_inference_sense_c_then_ab_reveals_the_type():
 def test_type_inference_carries_its_fractions_and_storm_agrees_exactly():
     """The example's numbers are exact (mu_0 = 1/2, 1/3, 1/6; the sensor's 1/2): carried into the product, so the
     cross-check runs its exact comparisons too: Storm's exact P(Z_T = 1) = P(C = A) = 1/2, and Storm's P(C = c)
-    (float, PRISM and DRN) is the prior at theta = 0, by hand (the type never changes). The rational engine is not among the judges:
+    (float and exact, PRISM and DRN; the exact one equal to the exact forward pass) is the prior at theta = 0, by
+    hand (the type never changes). The rational engine is not among the judges:
     its entropy is the bit's (exact.rational refuses a categorical secret, naming it)."""
     from fractions import Fraction
 
@@ -86,8 +87,11 @@ def test_type_inference_carries_its_fractions_and_storm_agrees_exactly():
     assert secret == {Fraction(1, 2)}
     assert not any(c.judge_source == "rational engine" for c in result.comparisons)
     storm = [c for c in result.comparisons if c.quantity.startswith("P(C=")]
-    prior = {"P(C=A)": 1 / 2, "P(C=B)": 1 / 3, "P(C=C)": 1 / 6}
-    assert len(storm) == 6 and all(c.judge == pytest.approx(prior[c.quantity], abs=1e-15) for c in storm)
+    prior = {"P(C=A)": Fraction(1, 2), "P(C=B)": Fraction(1, 3), "P(C=C)": Fraction(1, 6)}
+    assert len(storm) == 6 + 3 + 6  # Storm float (PRISM, DRN); exact pass vs engine; Storm exact (PRISM, DRN)
+    assert all(c.judge == pytest.approx(float(prior[c.quantity]), abs=1e-15) for c in storm)
+    exact = [c for c in storm if c.judge_source.startswith("Storm exact")]
+    assert len(exact) == 6 and all(c.judge == c.ours == prior[c.quantity] for c in exact)
 
 
 def opacity_theta(p_left: float, controller) -> np.ndarray:
