@@ -1,6 +1,7 @@
 """Benchmark and gap table of the belief DP (exact.optimum) on the paper's example.
 
 Run:  python benchmarks/optimum.py timings [--max-horizon 12] [--repeats 3]
+      python benchmarks/optimum.py policy [--max-horizon 10] [--repeats 3]
       python benchmarks/optimum.py gaps [--horizon 5] [--max-memory 3] [--starts 4]
 
 ``timings``: the DP at T = 5..max-horizon under both semantics (overlapping goals, objective H - P): belief nodes,
@@ -16,9 +17,10 @@ H - P (alpha = 1) and of P alone, beside the best last-K controllers (K = 0..max
 from __future__ import annotations
 
 import argparse
+import time
 
 import numpy as np
-from timing import best_time, peak_memory  # benchmarks/timing.py (warm-up, best of repeats)
+from timing import best_time, peak_memory, timed_runs  # benchmarks/timing.py (warm-up, best of repeats)
 
 from exact import evaluate, load_example, maximize_success, minimize_objective
 from exact.optimum import belief_graph, optimal_policy
@@ -55,6 +57,20 @@ def timings(max_horizon: int, repeats: int) -> None:
                 print(f"|  | (T = 10 {verdict} the target DP <= {TARGET_T10_SECONDS} s) | | | | | | |")
 
 
+def policy_timings(max_horizon: int, repeats: int) -> None:
+    """OptimalPolicy.policy (the optimal policy as a TabularController, one memory state per belief node) beside
+    the DP that found it, CPU seconds, in the same process."""
+    print("| T | memory states | DP s | policy s | ratio policy / DP |")
+    print("|---|---|---|---|---|")
+    problem = load_example("uav-ground-robot", goals="overlapping", semantics="paper")
+    actions = problem.controller_actions
+    for horizon in range(6, max_horizon + 1, 2):
+        dp, result = timed_runs(lambda: optimal_policy(problem.product, horizon, controller_actions=actions,
+                                                       max_nodes=None), repeats, time.process_time)
+        policy, table = timed_runs(lambda: type(result).policy.func(result), repeats, time.process_time)
+        print(f"| {horizon} | {table.memory.n_memory:,} | {dp:.3f} | {policy:.3f} | {policy / dp:.2f} |")
+
+
 def gaps(horizon: int, max_memory: int, starts: int) -> None:
     print("| goals | semantics | objective | optimum (all controllers) | "
           + " | ".join(f"K = {k} (gap)" for k in range(max_memory + 1)) + " |")
@@ -86,6 +102,9 @@ def main() -> None:
     t = sub.add_parser("timings")
     t.add_argument("--max-horizon", type=int, default=12)
     t.add_argument("--repeats", type=int, default=3)
+    p = sub.add_parser("policy")
+    p.add_argument("--max-horizon", type=int, default=10)
+    p.add_argument("--repeats", type=int, default=3)
     g = sub.add_parser("gaps")
     g.add_argument("--horizon", type=int, default=5)
     g.add_argument("--max-memory", type=int, default=3)
@@ -93,6 +112,8 @@ def main() -> None:
     args = parser.parse_args()
     if args.part == "timings":
         timings(args.max_horizon, args.repeats)
+    elif args.part == "policy":
+        policy_timings(args.max_horizon, args.repeats)
     else:
         gaps(args.horizon, args.max_memory, args.starts)
 

@@ -379,24 +379,38 @@ class TabularController:
         if len(rows) != self.memory.n_memory:
             raise InvalidModel(f"probabilities have {len(rows)} rows; the memory has {self.memory.n_memory} states")
         table = []
+        checked: dict = {}  # a row as given (each entry with its type, so 1 and 1.0 differ) -> the row as stored
+        mask = self.action_mask
         for x, row in enumerate(rows):
             if len(row) != width:
                 raise InvalidModel(f"probabilities row of memory {names[x]!r} has {len(row)} entries; the controller "
                                    f"has {width} actions")
-            row = tuple(_table_entry(p, f"psi({a!r} | memory {names[x]!r})") for p, a in zip(row, self.memory.actions))
-            mask = self.action_mask
+            try:
+                key = tuple((type(p), p) for p in row)
+                stored = checked.get(key)
+            except TypeError:  # an unhashable entry: checked (and refused) below
+                key, stored = None, None
+            if stored is None:
+                stored = self._checked_row(row, names[x])
+                if key is not None:
+                    checked[key] = stored
             if mask is not None:
                 for a in np.flatnonzero(~mask[x]):
-                    if row[a] != 0:
-                        raise InvalidModel(f"psi({self.memory.actions[a]!r} | memory {names[x]!r}) is {row[a]}, but "
-                                           f"that action is not available there (it must be 0)")
-            exact = all(isinstance(p, Fraction) for p in row)
-            total = sum(row)
-            if (total != 1) if exact else not abs(total - 1.0) <= ROW_SUM_TOLERANCE:
-                rule = "exactly 1" if exact else f"1 within {ROW_SUM_TOLERANCE}"
-                raise InvalidModel(f"the action probabilities of memory {names[x]!r} sum to {total} (must be {rule})")
-            table.append(row)
+                    if stored[a] != 0:
+                        raise InvalidModel(f"psi({self.memory.actions[a]!r} | memory {names[x]!r}) is {stored[a]}, "
+                                           f"but that action is not available there (it must be 0)")
+            table.append(stored)
         object.__setattr__(self, "probabilities", tuple(table))
+
+    def _checked_row(self, row: tuple, name) -> tuple:
+        """One row's entries as stored (:func:`_table_entry`), checked to sum to 1 (exactly for Fractions)."""
+        row = tuple(_table_entry(p, f"psi({a!r} | memory {name!r})") for p, a in zip(row, self.memory.actions))
+        exact = all(isinstance(p, Fraction) for p in row)
+        total = sum(row)
+        if (total != 1) if exact else not abs(total - 1.0) <= ROW_SUM_TOLERANCE:
+            rule = "exactly 1" if exact else f"1 within {ROW_SUM_TOLERANCE}"
+            raise InvalidModel(f"the action probabilities of memory {name!r} sum to {total} (must be {rule})")
+        return row
 
     @classmethod
     def uniform(cls, memory: FiniteStateController) -> "TabularController":

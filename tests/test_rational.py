@@ -383,6 +383,10 @@ def test_tabular_controller_checks_its_table() -> None:
         TabularController.uniform(memory).action_probabilities(np.zeros((1, 2)))
     mixed = TabularController(memory, [[sympy.Rational(1, 3), 2 / 3]])
     assert mixed.probabilities == ((F(1, 3), 2 / 3),)
+    # equal rows are checked once, but a float row equal in value to an exact one stays float (refused exactly)
+    two = last_observations_controller(("h", "t"), ("look", "skip"), 1)
+    rows = TabularController(two, [[1, 0], [1.0, 0.0], [1, 0]]).probabilities
+    assert [type(p) for row in rows for p in row] == [Fraction, Fraction, float, float, Fraction, Fraction]
 
 
 def test_exact_numbers_of_another_model_are_refused() -> None:
