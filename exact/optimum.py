@@ -103,10 +103,11 @@ class OptimalPolicy:
         update = np.repeat(np.arange(n_memory, dtype=np.intp)[:, None], n_obs, axis=1)
         for t, layer in enumerate(self.graph.layers[:-1]):
             chosen = _chosen_groups(layer, self.decisions[t])
-            matrix = layer.transition
-            for n, g in enumerate(chosen.tolist()):
-                lo, hi = matrix.indptr[g], matrix.indptr[g + 1]
-                update[offsets[t] + n, layer.edge_observation[lo:hi]] = offsets[t + 1] + matrix.indices[lo:hi]
+            matrix = layer.transition  # group g's edges are matrix.indptr[g]..indptr[g+1], one per observation
+            starts, lengths = matrix.indptr[chosen], matrix.indptr[chosen + 1] - matrix.indptr[chosen]
+            node = np.repeat(np.arange(len(chosen)), lengths)
+            edge = np.repeat(starts - np.cumsum(lengths) + lengths, lengths) + np.arange(int(lengths.sum()))
+            update[offsets[t] + node, layer.edge_observation[edge]] = offsets[t + 1] + matrix.indices[edge]
         names = tuple((t, n) for t, layer in enumerate(self.graph.layers) for n in range(layer.n_nodes))
         memory = SoftmaxController(memory_names=names, actions=self.actions,
                                    observations=self.graph.product.observations, memory_update=update)
