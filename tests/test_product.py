@@ -5,12 +5,15 @@ from collections import deque
 import numpy as np
 import pytest
 import scipy.sparse as sp
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from exact.automaton import DFA
 from exact.errors import InvalidArgument, InvalidModel
 from exact.examples.uav_ground_robot import labeled_pomdp, task_dfa
 from exact.model import LabeledPOMDP
 from exact.product import ProductPOMDP, build_product
+from exact.testing.strategies import dfas, rational_labeled_pomdps
 
 
 def tiny_model(propositions=("p",)):
@@ -195,3 +198,44 @@ def test_product_state_names_that_collide_are_refused():
     with pytest.raises(InvalidModel, match=r"model state 'goal' with DFA state 'x\|qn' and model state 'goal\|x' with "
                                            r"DFA state 'qn' both name the product state 'goal\|x\|qn'"):
         build_product(model, dfa)
+
+
+@settings(max_examples=60)
+@given(st.data())
+def test_build_product_carries_the_models_exact_rows(data):
+    """Random models with exact rows (random fractions such as 2/7), random DFAs, sometimes an initial-state secret:
+    the product's exact rows are the model's mapped through ``origin`` (Definition 4, recomputed here entry by
+    entry: Delta((s2, q2) | (s, q), a) = P(s2 | s, a) with q2 = delta(q, L(s2)), E(. | (s, q), a) = E(. | s, a),
+    mu_0 summed over the initial states that reach (s, q0)); every row sums to exactly 1; every float of the product
+    is its Fraction rounded once."""
+    model = data.draw(rational_labeled_pomdps())
+    dfa = data.draw(dfas(model.propositions, max_states=3))
+    initial = [s for s in range(model.n_states) if model.initial[s] > 0]
+    classes = None
+    if len(initial) >= 2 and data.draw(st.booleans()):
+        classes = {"first": [model.states[initial[0]]], "rest": [model.states[s] for s in initial[1:]]}
+    product = build_product(model, dfa, initial_classes=classes)
+    exact, origin = product.exact, product.origin
+    index = {name: v for v, name in enumerate(product.states)}
+
+    def product_index(v_from: int, s2: int) -> int:
+        name = f"{model.states[s2]}|{dfa.states[dfa.step(origin[v_from][1], model.labels[s2])]}"
+        prefix = product.states[v_from].split(":")[0] + ":" if classes else ""
+        return index[prefix + name]
+
+    for a in range(model.n_actions):
+        for v in range(product.n_states):
+            s = origin[v][0]
+            want = sorted((product_index(v, s2), p) for s2, p in model.exact.transition[a][s])
+            assert list(exact.transition[a][v]) == want
+            assert exact.emission[a][v] == model.exact.emission[a][s]
+            assert sum(p for _, p in exact.transition[a][v]) == 1
+            dense = product.transition[a].toarray()[v]
+            assert {j: float(p) for j, p in exact.transition[a][v]} == {int(j): dense[j] for j in np.flatnonzero(dense)}
+    mass = {}
+    for s0, p in model.exact.initial:
+        name = f"{model.states[s0]}|{dfa.states[dfa.step(dfa.index(dfa.initial), model.labels[s0])]}"
+        prefix = ("first:" if model.states[s0] in classes["first"] else "rest:") if classes else ""
+        mass[index[prefix + name]] = mass.get(index[prefix + name], 0) + p
+    assert dict(exact.initial) == mass and sum(mass.values()) == 1
+    assert all(float(p) == product.initial[v] for v, p in exact.initial)

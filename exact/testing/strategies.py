@@ -17,6 +17,7 @@ default: the exact engines enumerate sequences, and horizons up to 3 stay fast.
 - :func:`parameters`: theta arrays for a controller, entries in ``[-bound, bound]``;
 - :func:`conventions`: the two time conventions;
 - :func:`eighths_products`: product POMDPs whose probabilities are multiples of 1/8 (exact short decimals);
+- :func:`rational_labeled_pomdps`: a labeled POMDP with random exact numbers (``model.exact``);
 - :func:`rational_products`, :func:`rational_cases`: products with random rational numbers (``product.exact``) with random rational
   rows, and whole cases for the rational engine (with a tabular controller of rational rows);
 - :func:`evaluation_cases`: a whole :class:`EvaluationCase` (product, controller, theta, horizon, convention), the
@@ -49,6 +50,7 @@ from ..policy import FiniteStateController, SoftmaxController, TabularController
 from ..product import ProductPOMDP, build_product, product_from_exact
 from ..result import TimeConvention
 from ..secret import SecretPartition
+from ..tables import exact_tables, float_arrays
 
 #: Smallest positive weight drawn before normalisation; keeps positive probabilities well away from 0.
 MIN_WEIGHT = 0.05
@@ -353,6 +355,23 @@ def _rational_rows(draw, count: int, width: int) -> list[list[Fraction]]:
         weights = _weights(draw, width, st.integers(1, 6))
         rows.append([Fraction(w, sum(weights)) for w in weights])
     return rows
+
+
+@st.composite
+def rational_labeled_pomdps(draw, *, max_states: int = 4, max_actions: int = 2, max_observations: int = 3,
+                            max_propositions: int = 2) -> LabeledPOMDP:
+    """A random labeled POMDP with exact numbers (``model.exact``, rows of :func:`_rational_rows`; floats rounded
+    once from them), propositions ``p0..`` and random labels."""
+    S, A, O = (draw(st.integers(lo, hi)) for lo, hi in ((1, max_states), (1, max_actions), (1, max_observations)))
+    names = _names(S, A, O, state_prefix="s")
+    exact = exact_tables(names["states"], names["actions"], names["observations"],
+                         [_rational_rows(draw, S, S) for _ in range(A)], [_rational_rows(draw, S, O) for _ in range(A)],
+                         _rational_rows(draw, 1, S)[0])
+    transition, emission, initial = float_arrays(exact, S, O)
+    propositions = tuple(f"p{i}" for i in range(draw(st.integers(0, max_propositions))))
+    labels = tuple(frozenset(p for p in propositions if draw(st.booleans())) for _ in range(S))
+    return LabeledPOMDP(**names, transition=transition, emission=emission, initial=initial,
+                        propositions=propositions, labels=labels, exact=exact)
 
 
 @st.composite
