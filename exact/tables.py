@@ -68,6 +68,8 @@ def exact_number(value, what: str, *, error: type[ExactError] | None = None) -> 
     """``value`` as a Fraction when it is a rational (Fraction, int, sympy Rational); a float or any other number
     raises ``error`` (default :class:`NotRational`, for a model's numbers; :class:`~exact.errors.InvalidArgument` for
     an argument) naming ``what``, so no rounding enters silently."""
+    if type(value) is Fraction:  # the common case, already exact and immutable
+        return value
     if isinstance(value, numbers.Rational) and not isinstance(value, bool):
         return Fraction(value.numerator, value.denominator)
     number = isinstance(value, numbers.Real) and not isinstance(value, bool)
@@ -103,7 +105,7 @@ def _exact_row(row, names: Sequence[str], what: str, index: Mapping[str, int] | 
         if q < 0:
             raise InvalidModel(f"{what}: entry for {names[j]!r} is {q} (probabilities must be non-negative)")
         if q:
-            out[j] = out.get(j, Fraction(0)) + q
+            out[j] = out[j] + q if j in out else q
     total = sum(out.values(), Fraction(0))
     if total != 1:
         raise InvalidModel(f"{what} sums to {total}, not exactly 1 (exact arithmetic needs exact rows; a rounded "
