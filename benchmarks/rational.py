@@ -13,7 +13,6 @@ value+gradient call (the product carries its exact numbers, so there is nothing 
 from __future__ import annotations
 
 import argparse
-import time
 
 from timing import best_time  # benchmarks/timing.py: best of n runs after a warm-up
 

@@ -34,7 +34,7 @@ from exact.testing.models import drift_policy, drift_product, thirds_file
 from exact.testing.oracles import reachable_layer_sizes
 from exact.testing.strategies import eighths_products, finite_state_controllers, parameters, product_pomdps
 from model_export import (
-    ExportError, decimal_fraction, forward_probabilities, induced_dtmc, is_absorbing,
+    decimal_fraction, forward_probabilities, induced_dtmc, is_absorbing,
 )
 from model_export.checks import exact_inputs
 

@@ -426,7 +426,6 @@ def cassandra_from_model(model: LabeledPOMDP) -> tuple[CassandraPOMDP, tuple]:
     ``origin[i] = (v, o)`` for its i-th state. The numbers are the model's exact ones (``model.exact``), else its
     floats read as decimals (:func:`exact.tables.decimal_tables`, rows as they are: a float row's decimals need not
     sum to exactly 1, and the reader then takes the model as floats)."""
-    S = model.n_states
     tables = model.exact if model.exact is not None else decimal_tables(model, exact_sums=False)
     T = [[dict(row) for row in rows] for rows in tables.transition]
     E = [[dict(row) for row in rows] for rows in tables.emission]
