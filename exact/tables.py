@@ -189,13 +189,10 @@ def float_tables(pomdp) -> Tables:
     return Tables(transition=transition, emission=emission, initial=initial, exact=False)
 
 
-def decimal_tables(pomdp, *, exact_sums: bool = True) -> Tables:
+def decimal_tables(pomdp) -> Tables:
     """The floats of a model or product read as decimals (module docstring), checked as :func:`exact_tables`
-    checks rows: a row that does not sum to exactly 1 raises :class:`~exact.errors.InvalidModel` naming it.
-    ``exact_sums=False``: the rows as read, unchecked (for writing a file whose reader takes such rows as floats)."""
+    checks rows: a row that does not sum to exactly 1 raises :class:`~exact.errors.InvalidModel` naming it."""
     transition, emission, initial = _rows(pomdp, decimal_fraction)
-    if not exact_sums:
-        return Tables(transition=transition, emission=emission, initial=initial, exact=True)
     symbols = ("v", "Delta") if hasattr(pomdp, "final") else ("s", "P")
     return exact_tables(pomdp.states, pomdp.actions, pomdp.observations,
                         [[dict(row) for row in rows] for rows in transition],

@@ -193,3 +193,24 @@ def test_export_of_our_model_imports_back_to_the_same_values() -> None:
         assert b.entropy_nats == pytest.approx(a.entropy_nats, abs=1e-12)
         assert b.success_probability == pytest.approx(a.success_probability, abs=1e-12)
         np.testing.assert_allclose(b.entropy_gradient_nats, a.entropy_gradient_nats, rtol=0, atol=1e-12)
+
+
+def test_a_model_of_floats_is_written_by_its_decimals():
+    """A model built from floats (no exact numbers): each float is read as the decimal it stands for (0.1, not the
+    55 digits of its binary fraction), so the file's products E * Delta are short exact decimals (0.9 * 0.7 = 0.63,
+    0.1 * 0.7 = 0.07, by hand), and reading the file back gives the same table."""
+    from exact.model import LabeledPOMDP
+
+    model = LabeledPOMDP(states=("s0", "s1"), actions=("a",), observations=("x", "y"),
+                         transition=np.array([[[0.9, 0.1], [0.0, 1.0]]]),
+                         emission=np.array([[[0.7, 0.3], [0.2, 0.8]]]), initial=np.array([1.0, 0.0]),
+                         propositions=(), labels=((), ()))
+    assert model.exact is None
+    pomdp, _ = cassandra_from_model(model)
+    text = cassandra_text(pomdp)
+    numbers = [word for line in text.splitlines() if line.startswith("T:") for word in line.split()[4:]]
+    assert {"0.63", "0.07", "0.27", "0.03"} <= set(numbers) and max(len(w) for w in numbers) <= 4
+    back = parse_cassandra(text)
+    assert back.transition == pomdp.transition and back.start == pomdp.start
+    assert {p for rows in pomdp.transition.values() for row in rows.values() for p in row.values()} >= {
+        Fraction(9, 10) * Fraction(7, 10), Fraction(1, 10) * Fraction(7, 10)}

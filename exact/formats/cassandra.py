@@ -37,7 +37,8 @@ from ..errors import InvalidModel, InvalidModelFile
 from ..model import ROW_SUM_TOLERANCE, LabeledPOMDP
 from ..validation import check_names
 from ..problem import Problem
-from ..tables import decimal_tables
+from ..decimal_fractions import decimal_fraction
+from ..tables import float_tables
 from .arrival import ArrivalPOMDP, arrival_problem
 
 _KEYWORDS = ("discount", "values", "states", "actions", "observations", "start", "T", "O", "R")
@@ -424,12 +425,16 @@ def cassandra_text(pomdp: CassandraPOMDP) -> str:
 def cassandra_from_model(model: LabeledPOMDP) -> tuple[CassandraPOMDP, tuple]:
     """Our model (emission on departure) in Cassandra's semantics (module docstring); returns the POMDP and
     ``origin[i] = (v, o)`` for its i-th state. The numbers are the model's exact ones (``model.exact``), else its
-    floats read as decimals (:func:`exact.tables.decimal_tables`, rows as they are: a float row's decimals need not
-    sum to exactly 1, and the reader then takes the model as floats)."""
-    tables = model.exact if model.exact is not None else decimal_tables(model, exact_sums=False)
-    T = [[dict(row) for row in rows] for rows in tables.transition]
-    E = [[dict(row) for row in rows] for rows in tables.emission]
-    mu0 = dict(tables.initial)
+    floats, each written as the decimal it reads as (:func:`exact.decimal_fractions.decimal_fraction`; such a row need
+    not sum to exactly 1, and the reader then takes the model as floats: these rows are numbers to write, not exact
+    tables)."""
+    if model.exact is not None:
+        tables, number = model.exact, (lambda p: p)
+    else:
+        tables, number = float_tables(model), decimal_fraction
+    T = [[{j: number(p) for j, p in row} for row in rows] for rows in tables.transition]
+    E = [[{o: number(p) for o, p in row} for row in rows] for rows in tables.emission]
+    mu0 = {v: number(p) for v, p in tables.initial}
     pairs: list[tuple[int, int]] = [(v, 0) for v in sorted(mu0)]
     index = {p: i for i, p in enumerate(pairs)}
     rows: dict[tuple[int, int], dict] = {}
