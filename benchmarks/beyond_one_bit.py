@@ -17,10 +17,10 @@ it, 39 product states), the controller the last-observation softmax (K = 1, 3 me
 Every time is this process's CPU time (``time.process_time``; the machine is shared), best of ``--repeats`` after a
 warm-up, one BLAS thread; ratios are against the compiled graph's evaluation in the same process. Engines:
 
-- ``graph``: :func:`exact.graph.compile_graph` once (its seconds apart), then ``SequenceGraph.evaluate`` (value and
+- ``graph``: :func:`exact.engines.graph.compiled.compile_graph` once (its seconds apart), then ``SequenceGraph.evaluate`` (value and
   both gradients); the baseline;
 - ``tree``: the tree engine, where its sequences are within its default budget (5,000,000), else its estimate;
-- ``per-call``: :func:`exact.percall.evaluate_per_call` in the paper's setting (it equals the graph there), with
+- ``per-call``: :func:`exact.engines.percall.evaluate_per_call` in the paper's setting (it equals the graph there), with
   the actions hidden (``observer="observations"``), and with a state controller (``state_controller``) seen with
   and without its actions;
 - ``per-call-tree``: the same passes without merging (hidden actions), while its nodes stay under 300,000.
@@ -40,15 +40,15 @@ from itertools import pairwise
 import numpy as np
 from timing import best_time  # benchmarks/timing.py: best of n runs after a warm-up
 
-from exact.automaton import DFA
-from exact.engines import evaluate, single_blas_thread
-from exact.enumeration import DEFAULT_MAX_SEQUENCES, estimate_sequences
+from exact.logic.dfa import DFA
+from exact.engines.dispatch import evaluate, single_blas_thread
+from exact.engines.tree import DEFAULT_MAX_SEQUENCES, estimate_sequences
 from exact.errors import EnumerationTooLarge
-from exact.graph import compile_graph
-from exact.model import LabeledPOMDP
-from exact.percall import PerCallPasses
-from exact.policy import last_observations_controller, state_controller
-from exact.product import build_product
+from exact.engines.graph.compiled import compile_graph
+from exact.model.pomdp import LabeledPOMDP
+from exact.engines.percall import PerCallPasses
+from exact.model.controllers import last_observations_controller, state_controller
+from exact.model.product import build_product
 
 CLOCK = time.process_time
 #: The per-call engine's budget here (its refusal, with the projected size, is what the table then shows).

@@ -1,4 +1,4 @@
-"""Certified intervals beyond the exact reach (exact.bounds): width against N against time.
+"""Certified intervals beyond the exact reach (exact.engines.bounds.compiled): width against N against time.
 
 Run:  OMP_NUM_THREADS=1 python benchmarks/bounds.py [--quick] [--out FILE.json]
       OMP_NUM_THREADS=1 python benchmarks/bounds.py row PROBLEM THETA T N RULE   (one row, printed as JSON)
@@ -32,9 +32,9 @@ from pathlib import Path
 import numpy as np
 
 from exact import evaluate, load_example
-from exact.bounds import compile_bounded
-from exact.engines import single_blas_thread
-from exact.optimize import minimize_objective
+from exact.engines.bounds.compiled import compile_bounded
+from exact.engines.dispatch import single_blas_thread
+from exact.optimize.minimize import minimize_objective
 
 PROBLEMS = {"grid": ("active-perception", 6), "example": ("uav-ground-robot", 8)}
 

@@ -35,7 +35,7 @@ import numpy as np
 from timing import best_time  # benchmarks/timing.py: best of n runs after a warm-up
 
 from exact import compile_graph, evaluate, load_example, minimize_objective
-from exact.engines import single_blas_thread
+from exact.engines.dispatch import single_blas_thread
 
 EVALUATION_TARGETS = {5: 0.3e-3, 10: 15e-3, 12: 80e-3}
 
@@ -167,7 +167,7 @@ def lbfgsb_against_fixed_step() -> None:
 
 
 def front_timing() -> None:
-    from exact.front import trace_front
+    from exact.optimize.front import trace_front
 
     problem = load_example("uav-ground-robot", goals="overlapping", semantics="paper")
     t0 = time.perf_counter()

@@ -34,15 +34,15 @@ sys.path.insert(0, HERE)
 from sensing_model import sensing_controller, sensing_model  # noqa: E402  (benchmarks/sensing_model.py)
 
 from exact import load_example  # noqa: E402
-from exact.distributed import RayCluster, compile_distributed_graph  # noqa: E402
-from exact.graph import available_memory  # noqa: E402
+from exact.engines.distributed.graph import RayCluster, compile_distributed_graph  # noqa: E402
+from exact.engines.graph.compiled import available_memory  # noqa: E402
 
 SINGLE = """
 import json, resource, sys, time
 import numpy as np
 sys.path.insert(0, {here!r})
 from exact import compile_graph
-from exact.engines import single_blas_thread
+from exact.engines.dispatch import single_blas_thread
 from distributed import problem
 product, controller = problem({model!r})
 theta = np.random.default_rng(0).normal(size=controller.parameter_shape)

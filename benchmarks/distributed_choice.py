@@ -2,12 +2,12 @@
 
 Run:  OMP_NUM_THREADS=1 python benchmarks/distributed_choice.py [--example-horizon 10] [--sensing-horizon 6]
 
-Both frameworks drive the same worker code, :class:`exact.distributed.GraphShard` (one per worker process: it
+Both frameworks drive the same worker code, :class:`exact.engines.distributed.graph.GraphShard` (one per worker process: it
 expands its nodes, routes each distinct child row to the owner of its merge key, merges what it receives, and runs
-its share of the passes), through the same driver, :func:`exact.distributed.compile_distributed_graph`; only the
+its share of the passes), through the same driver, :func:`exact.engines.distributed.graph.compile_distributed_graph`; only the
 backend differs:
 
-- Ray (:class:`exact.distributed.RayCluster`): one actor a worker; the pieces of each exchange are object refs that
+- Ray (:class:`exact.engines.distributed.graph.RayCluster`): one actor a worker; the pieces of each exchange are object refs that
   go from actor to actor through the object store (the driver only passes the refs; a whole pass is submitted at
   once and Ray orders it by the refs);
 - Dask (:class:`DaskBackend` below): one actor a worker of a ``LocalCluster`` (``distributed`` actors, one thread a
@@ -45,8 +45,8 @@ sensing_model, sensing_controller = _sensing.sensing_model, _sensing.sensing_con
 
 # Imported once this folder has left sys.path (above).
 from exact import compile_graph, load_example  # noqa: E402
-from exact.distributed import GraphShard, RayCluster, compile_distributed_graph  # noqa: E402
-from exact.engines import single_blas_thread  # noqa: E402
+from exact.engines.distributed.graph import GraphShard, RayCluster, compile_distributed_graph  # noqa: E402
+from exact.engines.dispatch import single_blas_thread  # noqa: E402
 
 
 class _Part:
@@ -61,7 +61,7 @@ class _Part:
 
 
 class DaskBackend:
-    """The backend interface of :class:`exact.distributed.DistributedGraph` on a Dask ``LocalCluster``."""
+    """The backend interface of :class:`exact.engines.distributed.graph.DistributedGraph` on a Dask ``LocalCluster``."""
 
     def __init__(self, workers: int):
         from distributed import Client, LocalCluster

@@ -18,8 +18,8 @@ import argparse
 import numpy as np
 from timing import best_time, peak_memory  # benchmarks/timing.py
 
-from exact.engines import evaluate as evaluate_engine
-from exact.enumeration import evaluate_tree
+from exact.engines.dispatch import evaluate as evaluate_engine
+from exact.engines.tree import evaluate_tree
 from exact.examples import load_example
 
 TARGETS = {5: 0.005, 10: 1.0, 12: 10.0}  # seconds per value+gradient, merged engine, paper semantics

@@ -1,4 +1,4 @@
-"""Benchmark of the LTLf translation: ours (exact.ltlf, progression + minimisation + guards) against ltlf2dfa + MONA.
+"""Benchmark of the LTLf translation: ours (exact.logic.ltlf, progression + minimisation + guards) against ltlf2dfa + MONA.
 
 Run:  python benchmarks/ltlf_translation.py [--repeats 20]
 
@@ -17,7 +17,7 @@ import shutil
 
 from timing import best_time  # benchmarks/timing.py: best of n runs after a warm-up
 
-from exact.ltlf import ltlf_dfa, ltlf_table, task_secret_dfa
+from exact.logic.ltlf import ltlf_dfa, ltlf_table, task_secret_dfa
 
 FORMULAS = {
     "paper task": "(!tau -> F a) & (tau -> F p)",

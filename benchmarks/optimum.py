@@ -1,4 +1,4 @@
-"""Benchmark and gap table of the belief DP (exact.optimum) on the paper's example.
+"""Benchmark and gap table of the belief DP (exact.optimize.belief_dp) on the paper's example.
 
 Run:  python benchmarks/optimum.py timings [--max-horizon 12] [--repeats 3]
       python benchmarks/optimum.py policy [--max-horizon 10] [--repeats 3]
@@ -23,7 +23,7 @@ import numpy as np
 from timing import best_time, peak_memory, timed_runs  # benchmarks/timing.py (warm-up, best of repeats)
 
 from exact import evaluate, load_example, maximize_success, minimize_objective
-from exact.optimum import belief_graph, optimal_policy
+from exact.optimize.belief_dp import belief_graph, optimal_policy
 
 SETTINGS = [(g, s) for s in ("paper", "authors-code") for g in ("overlapping", "disjoint")]
 TARGET_T10_SECONDS = 2.0

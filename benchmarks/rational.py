@@ -2,10 +2,10 @@
 
 Run:  python benchmarks/rational.py [--max-horizon 5] [--repeats 5]
 
-For each semantics and T = 3..max-horizon: the rational engine (:func:`exact.rational.evaluate_rational`, the
+For each semantics and T = 3..max-horizon: the rational engine (:func:`exact.engines.rational.evaluate_rational`, the
 uniform policy as Fractions, P exact and the law of the posterior from which H is a closed form), its per-sequence
-variant (:func:`exact.rational.sequence_posteriors`, no merging), and, as the baseline in the same process, the float
-engines at theta = 0 (:func:`exact.enumeration.evaluate_tree`, the tree; :func:`exact.engines.evaluate` with
+variant (:func:`exact.engines.rational.sequence_posteriors`, no merging), and, as the baseline in the same process, the float
+engines at theta = 0 (:func:`exact.engines.tree.evaluate_tree`, the tree; :func:`exact.engines.dispatch.evaluate` with
 ``engine="merged"``, compile + evaluate), each one value+gradient call (the product carries its exact numbers, so
 there is nothing to convert). The rational time excludes the digits of H (reported at T = 5). Best of ``repeats`` runs
 after a warm-up.
@@ -17,11 +17,11 @@ import argparse
 
 from timing import best_time  # benchmarks/timing.py: best of n runs after a warm-up
 
-from exact.engines import evaluate as evaluate_engine
-from exact.enumeration import evaluate_tree
+from exact.engines.dispatch import evaluate as evaluate_engine
+from exact.engines.tree import evaluate_tree
 from exact.examples import load_example
-from exact.policy import TabularController
-from exact.rational import evaluate_rational, sequence_posteriors
+from exact.model.controllers import TabularController
+from exact.engines.rational import evaluate_rational, sequence_posteriors
 
 
 def main() -> None:
@@ -38,7 +38,7 @@ def main() -> None:
         problem = load_example("uav-ground-robot", goals="overlapping", semantics=semantics)
         softmax = problem.controller()
         theta = softmax.zero_parameters()
-        exact = problem.exact_product()  # the product carries its exact numbers (exact.tables)
+        exact = problem.exact_product()  # the product carries its exact numbers (exact.model.tables)
         uniform = TabularController.uniform(softmax)
         for horizon in range(3, args.max_horizon + 1):
             out = {}

@@ -9,7 +9,7 @@ resident memory of the subprocess (``resource.getrusage(RUSAGE_SELF).ru_maxrss``
 the projection a dry run makes before building (:func:`exact.project_compile`, in another fresh subprocess: its peak
 and its ratio to the measured one), compile CPU seconds and one evaluation's CPU seconds (``time.process_time``).
 ``--values``: the value-only pass (:func:`exact.evaluate_values`) with its peak and CPU seconds, against its dry
-run's projection (:func:`exact.forward.project_value_pass`). ``--project``:
+run's projection (:func:`exact.engines.graph.forward.project_value_pass`). ``--project``:
 the dry run only (rows too large to run here). Default budgets throughout (no ``max_nodes=None``): a refusal is
 printed as such, unless ``--no-budgets`` lifts them (``max_nodes`` and ``max_memory`` None): run it under a cap,
 e.g. ``prlimit --as=$((17 * 2**30))``.
@@ -33,8 +33,8 @@ def child(kind: str, name: str, horizon: int, budgets: str = "default") -> None:
     import numpy as np
 
     from exact import compile_graph, evaluate_values, load_example, project_compile
-    from exact.forward import project_value_pass
-    from exact.engines import single_blas_thread
+    from exact.engines.graph.forward import project_value_pass
+    from exact.engines.dispatch import single_blas_thread
     from exact.errors import EnumerationTooLarge
 
     if name in REAL:

@@ -1,5 +1,5 @@
 """Benchmark of the exact engine on the POMDPs stormpy ships (``stormpy.examples.files``), imported through
-:mod:`exact.formats.storm` with the tasks and secrets of docs/real-models.md.
+:mod:`exact.io.storm` with the tasks and secrets of docs/real-models.md.
 
 Run:  OMP_NUM_THREADS=1 python benchmarks/real_models.py [--budget 20] [--max-horizon 30] [--memory 1 2] [--grid 40]
       [--paynt DIR] [--only NAME ...]
@@ -26,7 +26,7 @@ import stormpy.examples.files as storm_files
 
 from exact import evaluate
 from exact.errors import EnumerationTooLarge, ExactError
-from exact.formats.storm import from_drn, from_prism
+from exact.io.storm import from_drn, from_prism
 
 FOLDER = Path(storm_files.prism_pomdp_maze).parent
 #: name -> (loader, its keyword arguments): the task, the secret and the label expressions they use.

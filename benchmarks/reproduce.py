@@ -9,9 +9,9 @@ from __future__ import annotations
 import argparse
 import time
 
-from exact.enumeration import evaluate_tree
+from exact.engines.tree import evaluate_tree
 from exact.examples import load_example
-from exact.reproduction import reproduce
+from exact.paper.reproduction import reproduce
 
 PAPER_SECONDS_PER_ITERATION = 4.7  # the paper's footnote, sampled, M = 1000, on an i7-12700
 

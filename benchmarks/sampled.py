@@ -19,10 +19,10 @@ import numpy as np
 from exact_engine import calibration  # benchmarks/exact_engine.py: a fixed workload
 from timing import best_time  # benchmarks/timing.py: best of n runs after a warm-up
 
-from exact.enumeration import evaluate_tree
-from exact.estimators import Sampler
+from exact.engines.tree import evaluate_tree
+from exact.engines.sampled import Sampler
 from exact.examples import load_example
-from exact.optimize import minimize_objective
+from exact.optimize.minimize import minimize_objective
 
 TARGET_ITERATION_SECONDS = 0.010
 PAPER_SECONDS, AUTHORS_LOOP_SECONDS = 4.7, 12.5

@@ -1,4 +1,4 @@
-"""Dense against sparse (CSR) belief rows in the compile path (exact.operators, exact.graph.merge_keys).
+"""Dense against sparse (CSR) belief rows in the compile path (exact.engines.operators, exact.engines.graph.compiled.merge_keys).
 
 Run:  OMP_NUM_THREADS=1 python benchmarks/sparse_beliefs.py rule      [--rows 2000]
       OMP_NUM_THREADS=1 python benchmarks/sparse_beliefs.py models    [--grid 40] [--paynt DIR] [--quick]
@@ -6,9 +6,9 @@ Run:  OMP_NUM_THREADS=1 python benchmarks/sparse_beliefs.py rule      [--rows 20
 ``rule``: one layer's work (children, their normalisation and merge keys) on batches of random beliefs of N states
 and s nonzero entries, on a synthetic ring product (each action moves to one of ``--successors`` nearby states,
 4 observations): CPU seconds (time.process_time) of the dense and of the sparse path, and their ratio; the rule
-:func:`exact.operators.sparse_rows_pay` is read off this table.
+:func:`exact.engines.operators.sparse_rows_pay` is read off this table.
 
-``models``: whole compiles (:func:`exact.graph.compile_graph`) with ``beliefs="dense"``, ``"sparse"`` and
+``models``: whole compiles (:func:`exact.engines.graph.compiled.compile_graph`) with ``beliefs="dense"``, ``"sparse"`` and
 ``"auto"`` on the paper's example, random models, the POMDPs stormpy ships and (``--paynt DIR``) PAYNT's PRISM
 files in DIR: CPU seconds, nodes per second, bytes per node (the compile's tracemalloc peak, numpy included,
 divided by the nodes; a separate run, tracemalloc slows numpy down), and whether the dense and sparse graphs are
@@ -29,8 +29,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from exact.examples import load_example
-from exact.graph import compile_graph, merge_keys, structure_weights
-from exact.operators import (
+from exact.engines.graph.compiled import compile_graph, merge_keys, structure_weights
+from exact.engines.operators import (
     DENSE_ENTRY_COST,
     SPARSE_MIN_BATCH,
     SPARSE_ROW_COST,
@@ -38,8 +38,8 @@ from exact.operators import (
     normalise_rows,
     sparse_rows_pay,
 )
-from exact.policy import last_observations_controller
-from exact.product import ProductPOMDP
+from exact.model.controllers import last_observations_controller
+from exact.model.product import ProductPOMDP
 
 
 def ring_product(n_states: int, successors: int, seed: int = 0) -> ProductPOMDP:

@@ -6,8 +6,8 @@ Run:  python benchmarks/storm_crosscheck.py [--min-horizon 5] [--max-horizon 8] 
 Columns (best of ``--repeats`` runs, seconds; every ratio divides by the baseline measured in the same process, the
 tree engine's ``evaluate_tree`` at the same T, which also returns H and both gradients):
 
-- ``engine``: :func:`exact.enumeration.evaluate_tree` (the baseline), at a seeded random theta;
-- ``merged``: the merged-prefix engine (:func:`exact.engines.evaluate` with ``engine="merged"``, the default);
+- ``engine``: :func:`exact.engines.tree.evaluate_tree` (the baseline), at a seeded random theta;
+- ``merged``: the merged-prefix engine (:func:`exact.engines.dispatch.evaluate` with ``engine="merged"``, the default);
 - ``chain``: :func:`model_export.induced_dtmc` + :func:`model_export.forward_probabilities` in floats (our number
   the cheap way, no Storm);
 - ``storm DRN`` / ``storm PRISM``: induced DTMC + text + Storm build + Storm check of P(W_T = 1), floats;
@@ -31,10 +31,10 @@ for _variable in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 import numpy as np  # noqa: E402
 from timing import timed_runs  # noqa: E402  (benchmarks/timing.py)
 
-from exact.engines import evaluate as evaluate_with  # noqa: E402
-from exact.enumeration import evaluate_tree  # noqa: E402
+from exact.engines.dispatch import evaluate as evaluate_with  # noqa: E402
+from exact.engines.tree import evaluate_tree  # noqa: E402
 from exact.examples import load_example  # noqa: E402
-from exact.policy import TabularController  # noqa: E402
+from exact.model.controllers import TabularController  # noqa: E402
 from model_export import build_model, dtmc_drn, dtmc_prism, forward_probabilities, induced_dtmc  # noqa: E402
 
 

@@ -17,7 +17,7 @@ import time
 import numpy as np
 
 from exact import compile_graph, load_example
-from exact.engines import single_blas_thread
+from exact.engines.dispatch import single_blas_thread
 
 
 def same_graph(a, b) -> bool:

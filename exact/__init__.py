@@ -1,78 +1,78 @@
 """Exact verifier-optimizer for joint control and active perception in POMDPs with temporal-logic tasks.
 
 Model and task
-    LabeledPOMDP            labeled POMDP (paper, Definition 1)                      exact.model
-    DFA, parse_guard        DFA over 2^AP with final and secret states (Def. 3)      exact.automaton
-    (LTLf formulas to minimal DFAs: exact.ltlf.ltlf_dfa, task_secret_dfa)            exact.ltlf
-    ProductPOMDP, build_product   product POMDP, reachable part (Def. 4); initial-state secrets exact.product
-    SecretPartition          a secret with k classes (the bit is two)                 exact.secret
+    LabeledPOMDP            labeled POMDP (paper, Definition 1)                      exact.model.pomdp
+    DFA, parse_guard        DFA over 2^AP with final and secret states (Def. 3)      exact.logic.dfa
+    (LTLf formulas to minimal DFAs: exact.logic.ltlf.ltlf_dfa, task_secret_dfa)            exact.logic.ltlf
+    ProductPOMDP, build_product   product POMDP, reachable part (Def. 4); initial-state secrets exact.model.product
+    SecretPartition          a secret with k classes (the bit is two)                 exact.model.secret
 Controllers
-    SoftmaxController, last_observations_controller, TabularController, FiniteStateController  exact.policy
-    StateController, state_controller   a softmax policy on the product state        exact.policy
+    SoftmaxController, last_observations_controller, TabularController, FiniteStateController  exact.model.controllers
+    StateController, state_controller   a softmax policy on the product state        exact.model.controllers
 Engines and results
     evaluate                       exact H, P and gradients; engine="merged" (default), "tree", or
-                                   "per-call" where beliefs depend on theta (observer=...)        exact.engines
-    evaluate_per_call              hidden actions and state controllers, per theta                exact.percall
-    compile_graph, SequenceGraph   the sequence graph, compiled once, evaluated at any theta  exact.graph
-    project_compile                the projected nodes, peak memory and seconds of a compile  exact.graph
-    evaluate_values                the values only, by a forward pass over the frontier       exact.forward
-    project_value_pass             the projected nodes, peak memory and seconds of evaluate_values  exact.forward
-    compile_bounded, BoundedGraph  at most N nodes a layer: a certified interval for H, P exact  exact.bounds
+                                   "per-call" where beliefs depend on theta (observer=...)        exact.engines.dispatch
+    evaluate_per_call              hidden actions and state controllers, per theta                exact.engines.percall
+    compile_graph, SequenceGraph   the sequence graph, compiled once, evaluated at any theta  exact.engines.graph.compiled
+    project_compile                the projected nodes, peak memory and seconds of a compile  exact.engines.graph.compiled
+    evaluate_values                the values only, by a forward pass over the frontier       exact.engines.graph.forward
+    project_value_pass             the projected nodes, peak memory and seconds of evaluate_values  exact.engines.graph.forward
+    compile_bounded, BoundedGraph  at most N nodes a layer: a certified interval for H, P exact  exact.engines.bounds.compiled
     BoundedEvaluation              (evaluate / compile_graph with bound=N)
-    load_graph                     a graph saved with SequenceGraph.save, checked against the problem exact.graph
-    evaluate_tree                  the tree of sequences (the oracle of the graph)                exact.enumeration
-    estimate_sequences             size of the tree enumeration, before running it                exact.enumeration
-    evaluate_rational              exact rational arithmetic (P as a fraction, H in closed form)  exact.rational
-    Tables, exact_tables           the one table of probabilities (floats or exact Fractions)     exact.tables
-    product_from_exact, decimal_product   a product with exact numbers (``product.exact``)          exact.product
-    symbolic_evaluation            H and P as closed forms in symbolic theta (tiny models)        exact.symbolic
-    estimate                       Monte-Carlo estimators (the paper's algorithm)                 exact.estimators
-    Evaluation, TimeConvention     result type and time conventions                  exact.result
+    load_graph                     a graph saved with SequenceGraph.save, checked against the problem exact.engines.graph.compiled
+    evaluate_tree                  the tree of sequences (the oracle of the graph)                exact.engines.tree
+    estimate_sequences             size of the tree enumeration, before running it                exact.engines.tree
+    evaluate_rational              exact rational arithmetic (P as a fraction, H in closed form)  exact.engines.rational
+    Tables, exact_tables           the one table of probabilities (floats or exact Fractions)     exact.model.tables
+    product_from_exact, decimal_product   a product with exact numbers (``product.exact``)          exact.model.product
+    symbolic_evaluation            H and P as closed forms in symbolic theta (tiny models)        exact.engines.symbolic
+    estimate                       Monte-Carlo estimators (the paper's algorithm)                 exact.engines.sampled
+    Evaluation, TimeConvention     result type and time conventions                  exact.engines.result
 Optimisation
     minimize_objective             H - alpha P by L-BFGS-B (or any scipy gradient method) on exact
-                                   gradients, multi-start; the paper's fixed step (eq. 3)        exact.optimize
-    minimize_entropy, maximize_success   min H s.t. P >= p; max P s.t. H <= h (SLSQP, exact gradients) exact.optimize
-    trace_front, Front             the exact H-P front (constrained form or alpha sweep)           exact.front
+                                   gradients, multi-start; the paper's fixed step (eq. 3)        exact.optimize.minimize
+    minimize_entropy, maximize_success   min H s.t. P >= p; max P s.t. H <= h (SLSQP, exact gradients) exact.optimize.minimize
+    trace_front, Front             the exact H-P front (constrained form or alpha sweep)           exact.optimize.front
 The best any controller can do (belief DP over all observation-based controllers)
-    optimal_policy, OptimalPolicy  exact optimum of H - alpha P, max P or min H, and its policy   exact.optimum
-    fully_observable_success       max P over policies that see the state (MDP value iteration)    exact.optimum
-    entropy_lower_bound            bound on min H s.t. P >= p (Lagrangian: convex envelope)        exact.optimum
-    optimal_success_rational       max P as an exact Fraction (product.exact)                      exact.optimum
+    optimal_policy, OptimalPolicy  exact optimum of H - alpha P, max P or min H, and its policy   exact.optimize.belief_dp
+    fully_observable_success       max P over policies that see the state (MDP value iteration)    exact.optimize.belief_dp
+    entropy_lower_bound            bound on min H s.t. P >= p (Lagrangian: convex envelope)        exact.optimize.belief_dp
+    optimal_success_rational       max P as an exact Fraction (product.exact)                      exact.optimize.belief_dp
 Problems, examples, files
-    Problem, load_example, load_problem                                              exact.problem, exact.examples, exact.io
-    load_policy                    a fixed policy by names (TabularController)       exact.io
-    from_prism, from_drn, load_cassandra   PRISM / DRN (stormpy), Cassandra .pomdp  exact.formats (docs/real-models.md)
+    Problem, load_example, load_problem                                              exact.model.problem, exact.examples, exact.io.model_file
+    load_policy                    a fixed policy by names (TabularController)       exact.io.model_file
+    from_prism, from_drn, load_cassandra   PRISM / DRN (stormpy), Cassandra .pomdp  exact.io (docs/real-models.md)
 Errors
     ExactError, InvalidArgument, InvalidModel, InvalidAutomaton, InvalidModelFile, EnumerationTooLarge exact.errors
 """
 
-from .automaton import DFA, parse_guard
-from .bounds import BoundedEvaluation, BoundedGraph, compile_bounded
-from .engines import compile_graph, evaluate
-from .enumeration import estimate_sequences, evaluate_tree
-from .forward import ValueEvaluation, ValueProjection, evaluate_values, project_value_pass
-from .graph import BuildProjection, SequenceGraph, load_graph, project_compile
+from .logic.dfa import DFA, parse_guard
+from .engines.bounds.compiled import BoundedEvaluation, BoundedGraph, compile_bounded
+from .engines.dispatch import compile_graph, evaluate
+from .engines.tree import estimate_sequences, evaluate_tree
+from .engines.graph.forward import ValueEvaluation, ValueProjection, evaluate_values, project_value_pass
+from .engines.graph.compiled import BuildProjection, SequenceGraph, load_graph, project_compile
 from .errors import EnumerationTooLarge, ExactError, InvalidArgument, InvalidAutomaton, InvalidModel, InvalidModelFile
 from .examples import load_example
-from .formats.cassandra import load_cassandra
-from .formats.storm import from_drn, from_prism
-from .io import load_policy, load_problem
-from .model import LabeledPOMDP
-from .optimize import maximize_success, minimize_entropy, minimize_objective
-from .front import Front, trace_front
-from .optimum import (OptimalPolicy, entropy_lower_bound, fully_observable_success, optimal_policy,
+from .io.cassandra import load_cassandra
+from .io.storm import from_drn, from_prism
+from .io.model_file import load_policy, load_problem
+from .model.pomdp import LabeledPOMDP
+from .optimize.minimize import maximize_success, minimize_entropy, minimize_objective
+from .optimize.front import Front, trace_front
+from .optimize.belief_dp import (OptimalPolicy, entropy_lower_bound, fully_observable_success, optimal_policy,
                       optimal_success_rational)
-from .estimators import estimate
-from .percall import evaluate_per_call
-from .policy import (FiniteStateController, SoftmaxController, StateController, TabularController,
+from .engines.sampled import estimate
+from .engines.percall import evaluate_per_call
+from .model.controllers import (FiniteStateController, SoftmaxController, StateController, TabularController,
                      last_observations_controller, state_controller)
-from .rational import evaluate_rational
-from .tables import Tables, exact_tables
-from .symbolic import symbolic_evaluation
-from .problem import Problem
-from .product import ProductPOMDP, build_product, decimal_product, product_from_exact
-from .result import Evaluation, TimeConvention
-from .secret import SecretPartition
+from .engines.rational import evaluate_rational
+from .model.tables import Tables, exact_tables
+from .engines.symbolic import symbolic_evaluation
+from .model.problem import Problem
+from .model.product import ProductPOMDP, build_product, decimal_product, product_from_exact
+from .engines.result import Evaluation, TimeConvention
+from .model.secret import SecretPartition
 
 __all__ = [
     # model and task

@@ -3,9 +3,9 @@
 This package imports :mod:`exact`; :mod:`exact` never imports it. The construction and the formulas are
 documented in ``docs/storm.md``.
 
-Probabilities, in floats or exact rationals (policies: exact.policy.TabularController for exact ones)
-    (the one table: exact.tables; a product's exact numbers: product.exact, exact.product.decimal_product)
-    decimal_fraction                                 exact.decimal_fractions
+Probabilities, in floats or exact rationals (policies: exact.model.controllers.TabularController for exact ones)
+    (the one table: exact.model.tables; a product's exact numbers: product.exact, exact.model.product.decimal_product)
+    decimal_fraction                                 exact.model.decimal_fractions
 Objects to export
     InducedDTMC, induced_dtmc, forward_probabilities, is_absorbing          model_export.chain
     SplitPOMDP, split_pomdp                                                 model_export.pomdp
@@ -28,7 +28,7 @@ from .errors import ExportError, StormFailure
 from .pomdp import SplitPOMDP, split_pomdp
 from .prism import dtmc_prism, pomdp_prism
 from .storm import StormModel, build_model
-from exact.decimal_fractions import decimal_fraction
+from exact.model.decimal_fractions import decimal_fraction
 
 __all__ = [
     "BeliefBounds", "belief_bounds", "Comparison", "CrossCheck", "ExportError", "InducedDTMC", "SplitPOMDP", "StormBounds",

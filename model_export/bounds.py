@@ -16,7 +16,7 @@ observe-last convention's last decision does not move):
 
 So ``P_theta(W_T = 1) <= observation_based <= fully_observable`` for every theta.
 
-:func:`belief_bounds` brackets the observation-based optimum itself (the belief DP of :mod:`exact.optimum` must lie
+:func:`belief_bounds` brackets the observation-based optimum itself (the belief DP of :mod:`exact.optimize.belief_dp` must lie
 inside): Storm's belief unfolding is a lower bound (the value of a policy it found; the optimum when the exploration
 completes) and its belief discretization (Freudenthal triangulation at a resolution) an upper bound.
 """
@@ -25,7 +25,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from exact.product import ProductPOMDP
+from exact.model.product import ProductPOMDP
 
 from .chain import label_atom
 from .drn import pomdp_drn

@@ -1,6 +1,6 @@
 """The Markov chain induced by closing the loop of a product POMDP with a finite-state controller, unrolled in time.
 
-One DTMC step is one decision of :mod:`exact.result` (the paper's time convention): in state (v, x) at step t the
+One DTMC step is one decision of :mod:`exact.engines.result` (the paper's time convention): in state (v, x) at step t the
 controller draws a ~ psi(. | x), v emits o ~ E(. | v, a), the memory becomes x' = T(x, o), and the state moves to
 v' ~ Delta(. | v, a), except at the last decision of the observe-last convention, which emits o_T and updates the
 memory but does not move. So
@@ -14,7 +14,7 @@ t = 0 is one start state ``(None, x_0, 0)``: v_0 ~ mu_0 is drawn inside its step
 the rows of (v_0, x_0) and the chain has one initial state. Only reachable states are kept, numbered layer by layer
 (start = 0), within a layer by (v, x); every transition goes from layer t to layer t + 1, so the numbering is a
 topological order. Labels: ``final`` (v in F), ``secret`` (v in F_sec), ``read`` (t = D), and for a categorical
-secret (:mod:`exact.secret`, ``product.partition``) ``class0`` .. ``class{k-1}`` (v in the secret's class c, named
+secret (:mod:`exact.model.secret`, ``product.partition``) ``class0`` .. ``class{k-1}`` (v in the secret's class c, named
 in ``class_names``; ``class0`` is ``secret``), so P(C = c) = P=? [F<=D ("read" & "classc")] too.
 
 W_T and Z_T are read on v_T, which is the v of layer D under both conventions (observe-last does not move at its
@@ -35,14 +35,14 @@ from fractions import Fraction
 
 import numpy as np
 
-from exact.closed_loop import closed_loop_step
+from exact.engines.closed_loop import closed_loop_step
 from exact.errors import InvalidModel
-from exact.operators import check_engine_arguments, controller_action_indices
-from exact.policy import FiniteStateController
-from exact.product import ProductPOMDP
-from exact.rational import exact_action_probabilities
-from exact.result import TimeConvention
-from exact.tables import tables_of
+from exact.engines.operators import check_engine_arguments, controller_action_indices
+from exact.model.controllers import FiniteStateController
+from exact.model.product import ProductPOMDP
+from exact.engines.rational import exact_action_probabilities
+from exact.engines.result import TimeConvention
+from exact.model.tables import tables_of
 
 from .errors import ExportError
 
@@ -108,9 +108,9 @@ def induced_dtmc(
     exact: bool = False,
 ) -> InducedDTMC:
     """The chain of the module docstring for ``controller`` at ``theta`` (as for the engines: the empty array, or
-    None, for a :class:`~exact.policy.TabularController`), in floats, or with ``exact`` in the product's exact
-    numbers (``product.exact``, :mod:`exact.tables`); then psi must be exact too (a ``TabularController`` of
-    Fractions, e.g. ``TabularController.uniform(c)`` for theta = 0), else :class:`~exact.tables.NotRational`. The
+    None, for a :class:`~exact.model.controllers.TabularController`), in floats, or with ``exact`` in the product's exact
+    numbers (``product.exact``, :mod:`exact.model.tables`); then psi must be exact too (a ``TabularController`` of
+    Fractions, e.g. ``TabularController.uniform(c)`` for theta = 0), else :class:`~exact.model.tables.NotRational`. The
     time convention is the product's (``convention``, if given, must agree)."""
     convention, horizon = check_engine_arguments(product, convention, horizon, 1.0, "bits", "true")
     decisions = convention.decisions(horizon)

@@ -2,13 +2,13 @@
 
 :func:`crosscheck` makes these comparisons (each a :class:`Comparison`; all must hold for ``CrossCheck.agrees``):
 
-1. float: the exact engine's P(W_T = 1) and P(Z_T = 1) (:func:`exact.engines.evaluate`, the tree engine by
+1. float: the exact engine's P(W_T = 1) and P(Z_T = 1) (:func:`exact.engines.dispatch.evaluate`, the tree engine by
    default) against Storm's ``P=? [F<=D ("read" & "final")]`` and ``... "secret"`` on the float induced DTMC
    (:mod:`model_export.chain`), within :data:`FLOAT_TOLERANCE`, for each export format; Storm's state count
    against the chain's;
 2. exact, when the policy and the model are rational (:mod:`model_export.tables`): the exact forward pass over the
    rational DTMC against Storm's rational value, equal to the last digit, for each format; against the rational
-   engine (:func:`exact.rational.evaluate_rational`, a second exact algorithm), equal too; and against the float
+   engine (:func:`exact.engines.rational.evaluate_rational`, a second exact algorithm), equal too; and against the float
    engine, within :data:`FLOAT_TOLERANCE`;
 3. when F (or F_sec) is absorbing under the controller's actions: the engine's value against Storm's classic
    ``P=? [F<=D "final"]`` on the float chain (a general F is not absorbing, and then that formula is not
@@ -24,12 +24,12 @@ from fractions import Fraction
 
 import numpy as np
 
-from exact.engines import evaluate
+from exact.engines.dispatch import evaluate
 from exact.errors import InvalidModel
-from exact.policy import SoftmaxController, TabularController
-from exact.product import ProductPOMDP, decimal_product
-from exact.rational import evaluate_rational
-from exact.result import TimeConvention, product_convention
+from exact.model.controllers import SoftmaxController, TabularController
+from exact.model.product import ProductPOMDP, decimal_product
+from exact.engines.rational import evaluate_rational
+from exact.engines.result import TimeConvention, product_convention
 
 from .bounds import StormBounds, storm_bounds
 from .chain import forward_probabilities, induced_dtmc, is_absorbing
@@ -135,8 +135,8 @@ def exact_inputs(
     arithmetic: str = "auto",
 ) -> tuple:
     """``(policy, exact_product, skipped)`` for exact arithmetic: the softmax at ``theta`` as exact fractions
-    (:meth:`~exact.policy.TabularController.from_softmax`; None without a controller) and the product with exact
-    numbers (its own ``exact``, else its floats read as decimals, :func:`~exact.product.decimal_product`); or
+    (:meth:`~exact.model.controllers.TabularController.from_softmax`; None without a controller) and the product with exact
+    numbers (its own ``exact``, else its floats read as decimals, :func:`~exact.model.product.decimal_product`); or
     ``(None, None, reason)`` when
     ``arithmetic`` is 'float', or is 'auto' and an input is not rational, which 'exact' refuses instead (the error
     names the theta row or the model row)."""
@@ -174,7 +174,7 @@ def crosscheck(
     (its exact numbers ``product.exact``, or else its floats read as decimals) are rational; 'exact' requires
     them (raises :class:`~exact.errors.InvalidModel` naming what is not); 'float' skips them. ``bounds`` /
     ``belief``: compute the Storm bounds / the belief unfolding among them. ``engine_options`` choose the exact engine and its budgets
-    (:func:`exact.engines.evaluate`: ``engine``, default 'tree', the enumeration oracle; ``max_sequences``,
+    (:func:`exact.engines.dispatch.evaluate`: ``engine``, default 'tree', the enumeration oracle; ``max_sequences``,
     ``max_nodes``).
     """
     convention = product_convention(product, convention)
@@ -197,7 +197,7 @@ def crosscheck(
         exact_dtmc = induced_dtmc(exact_product, policy, None, horizon, exact=True)
         forward = dict(zip(("final", "secret"), forward_probabilities(exact_dtmc)))
         rational = None
-        if product.secret_classes.k == 2:  # the rational engine's entropy is the bit's (exact.rational)
+        if product.secret_classes.k == 2:  # the rational engine's entropy is the bit's (exact.engines.rational)
             rational = evaluate_rational(exact_product, policy, horizon)
             rational = {"final": rational.success_probability, "secret": rational.secret_probability}
         for label, (quantity, value) in engine.items():

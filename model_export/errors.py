@@ -1,6 +1,6 @@
 """Errors raised by :mod:`model_export`; all derive from :class:`exact.errors.ExactError` (and so from ValueError).
 A model or policy that is not rational where exact arithmetic is asked for raises :mod:`exact`'s own errors
-(:class:`exact.rational.NotRational`, :class:`exact.errors.InvalidModel`)."""
+(:class:`exact.engines.rational.NotRational`, :class:`exact.errors.InvalidModel`)."""
 
 from __future__ import annotations
 

@@ -41,11 +41,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from exact.closed_loop import observe_and_move
+from exact.engines.closed_loop import observe_and_move
 from exact.errors import InvalidModel
-from exact.tables import tables_of
-from exact.validation import whole_number
-from exact.product import ProductPOMDP
+from exact.model.tables import tables_of
+from exact._validation import whole_number
+from exact.model.product import ProductPOMDP
 
 
 #: The observation names of the draw state and of the states (v_0, none) at time 0.
@@ -98,7 +98,7 @@ def split_pomdp(
 ) -> SplitPOMDP:
     """The split POMDP of ``product`` over ``actions`` (default: all the product's; the example's controller has
     a, b, c but not the dummy e), unrolled to ``horizon`` H >= 1 if given, in floats, or with ``exact`` in the
-    product's exact numbers (``product.exact``, :mod:`exact.tables`)."""
+    product's exact numbers (``product.exact``, :mod:`exact.model.tables`)."""
     actions = tuple(product.actions if actions is None else actions)
     for name in actions:
         if name not in product.actions:

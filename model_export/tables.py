@@ -1,5 +1,5 @@
 """Numbers as the exports write them (:func:`probability_literal`); the exports read the product's one table of
-probabilities, exact or in floats, by :func:`exact.tables.tables_of`.
+probabilities, exact or in floats, by :func:`exact.model.tables.tables_of`.
 """
 
 from __future__ import annotations

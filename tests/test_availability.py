@@ -1,4 +1,4 @@
-"""Per-observation action availability: :func:`exact.policy.availability_mask`, the masked softmax, and the engines.
+"""Per-observation action availability: :func:`exact.model.controllers.availability_mask`, the masked softmax, and the engines.
 
 Where each expected number comes from: the brute force over state paths (:mod:`exact.testing.oracles`) run with a
 psi derived here, which puts mass only on the actions available after the last observation (the rule derived by
@@ -19,10 +19,10 @@ from hypothesis import strategies as st
 
 from exact import evaluate
 from exact.errors import InvalidModel, InvalidModelFile
-from exact.io import parse_model, problem_from_dict, problem_to_dict
-from exact.policy import TabularController, availability_mask, last_observations_controller
-from exact.product import ProductPOMDP
-from exact.result import Evaluation, TimeConvention
+from exact.io.model_file import parse_model, problem_from_dict, problem_to_dict
+from exact.model.controllers import TabularController, availability_mask, last_observations_controller
+from exact.model.product import ProductPOMDP
+from exact.engines.result import Evaluation, TimeConvention
 from exact.testing.oracles import evaluation_of, sequence_masses, softmax_score
 from exact.testing.strategies import parameters, product_pomdps
 

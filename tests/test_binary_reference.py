@@ -22,10 +22,10 @@ import numpy as np
 import pytest
 
 from exact import evaluate
-from exact.estimators import estimate
+from exact.engines.sampled import estimate
 from exact.examples import load_example
-from exact.policy import last_observations_controller
-from exact.product import ProductPOMDP
+from exact.model.controllers import last_observations_controller
+from exact.model.product import ProductPOMDP
 from exact.testing.recorded import differences, environment
 
 REFERENCE = Path(__file__).parent / "data" / "binary_reference.json"

@@ -82,7 +82,7 @@ def test_history_counts_iterations_and_the_best_so_far_never_increases(job):
     # the iterates' own objective never increases (so neither does the best so far the plot draws): a trial row
     # marked as an iteration, or an iteration lost, would show here as a rise
     assert all(b <= a + 1e-12 for a, b in zip(objective, objective[1:]))
-    from exact.plotting import best_so_far, iteration_rows
+    from exact.paper.plotting import best_so_far, iteration_rows
 
     plotted = iteration_rows(rows)  # what convergence.png draws
     assert plotted == iterations and best_so_far(objective) == objective

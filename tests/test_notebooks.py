@@ -1,6 +1,6 @@
 """notebooks/paper_reproduction.ipynb executes top to bottom, and the numbers it computes hold.
 
-Expected numbers: the paper's published figures (Section V); 8/27 (derived by hand in tests/test_examples.py);
+Expected numbers: the paper's published figures (Section V); 8/27 (derived by hand in tests/examples/test_examples.py);
 linearity in the prior; at theta = 0 the authors' spurious term -c_m pi(.|m) is constant within each row (pi is
 uniform), by hand.
 """

@@ -1,9 +1,9 @@
 """notebooks/optimum.ipynb executes top to bottom, and the numbers it computes hold.
 
 Expected numbers: 363/400 and 33/50 (max P over all controllers: the rational DP, equal to Storm's completed belief
-unfolding in tests/test_optimum.py), 3873/4000 and 363/400 (Storm's exact MDP Pmax, docs/storm.md); every last-K
+unfolding in tests/optimize/test_optimum.py), 3873/4000 and 363/400 (Storm's exact MDP Pmax, docs/storm.md); every last-K
 value at or above the optimum (the DP is a lower bound of every controller, tested against brute force); the
-paper's published H out of reach under paper semantics (tests/test_optimum.py).
+paper's published H out of reach under paper semantics (tests/optimize/test_optimum.py).
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import nbformat
 import pytest
 from nbclient import NotebookClient
 
-from exact.reproduction import PAPER_FIGURES
+from exact.paper.reproduction import PAPER_FIGURES
 
 NOTEBOOK = Path(__file__).resolve().parents[1] / "notebooks" / "optimum.ipynb"
 

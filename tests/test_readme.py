@@ -2,7 +2,7 @@
 
 Where each expected number comes from: the README itself (the numbers its comments state are parsed from it, so
 editing either the code or the README without the other fails here); the numbers were computed by the merged
-engine, which tests/test_graph.py checks against the tree engine, and that against brute force.
+engine, which tests/engines/test_graph.py checks against the tree engine, and that against brute force.
 """
 
 from __future__ import annotations

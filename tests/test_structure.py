@@ -1,7 +1,7 @@
 """The layering of the package, checked on the source with :mod:`ast`: no module of the project imports a
 private name (``_x``) of another (a name that starts with an underscore is its module's own business); the
 examples reach no engine; model_export reads a product's numbers only through the one table. Found by reading every Python file of the tree with :mod:`ast`; third-party
-modules' private names (scipy's compiled kernels in :mod:`exact.graph`) are not the project's to rule on.
+modules' private names (scipy's compiled kernels in :mod:`exact.engines.graph.compiled`) are not the project's to rule on.
 """
 
 from __future__ import annotations
@@ -49,10 +49,10 @@ def test_the_checker_sees_a_private_import(tmp_path):
     """The check itself: a relative and an absolute private import are found, a public one and a third-party
     private one are not."""
     source = tmp_path / "sample.py"
-    source.write_text("from .graph import _times, compile_graph\nfrom exact.io import _Reader\n"
+    source.write_text("from .graph import _times, compile_graph\nfrom exact.io.model_file import _Reader\n"
                       "from scipy.sparse import _sparsetools\nimport exact._hidden\n")
     assert private_imports(source, tmp_path) == ["sample.py:1: from .graph import _times",
-                                                 "sample.py:2: from exact.io import _Reader",
+                                                 "sample.py:2: from exact.io.model_file import _Reader",
                                                  "sample.py:4: import exact._hidden"]
 
 
@@ -65,9 +65,9 @@ def test_no_module_imports_a_private_name_of_another():
 
 # ---------------------------------------------------------------------------------------------------- layers
 
-ENGINES = {"exact.engines", "exact.enumeration", "exact.graph", "exact.distributed", "exact.percall",
-           "exact.rational", "exact.symbolic", "exact.estimators", "exact.optimize", "exact.optimum", "exact.front",
-           "exact.operators"}
+ENGINES = {"exact.engines.dispatch", "exact.engines.tree", "exact.engines.graph.compiled", "exact.engines.distributed.graph", "exact.engines.percall",
+           "exact.engines.rational", "exact.engines.symbolic", "exact.engines.sampled", "exact.optimize.minimize", "exact.optimize.belief_dp", "exact.optimize.front",
+           "exact.engines.operators"}
 
 
 def _module_name(path: Path) -> str:
@@ -116,12 +116,12 @@ def test_the_examples_import_no_engine():
     for path in sorted((ROOT / "exact" / "examples").glob("*.py")):
         reached = reached_modules(_module_name(path))
         assert not reached & ENGINES, (path.name, sorted(reached & ENGINES))
-    assert "exact.tables" in reached_modules("exact.examples.uav_ground_robot")  # the checker follows imports
+    assert "exact.model.tables" in reached_modules("exact.examples.uav_ground_robot")  # the checker follows imports
 
 
 def test_model_export_reads_a_products_numbers_only_through_the_one_table():
     """No model_export module reads a product's transition, emission or initial arrays: the numbers come from
-    exact.tables (tables_of: product.exact, or its floats as rows)."""
+    exact.model.tables (tables_of: product.exact, or its floats as rows)."""
     for path in sorted((ROOT / "model_export").glob("*.py")):
         for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
             if isinstance(node, ast.Attribute) and node.attr in ("transition", "emission", "initial") and \

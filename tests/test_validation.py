@@ -1,4 +1,4 @@
-"""Argument checks (exact.validation) and the engines' refusals of bad arguments, from hostile examples:
+"""Argument checks (exact._validation) and the engines' refusals of bad arguments, from hostile examples:
 each is an InvalidArgument (a ValueError and a TypeError) naming the argument, never numpy's or Python's own error."""
 
 from __future__ import annotations
@@ -6,11 +6,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from exact.engines import evaluate
+from exact.engines.dispatch import evaluate
 from exact.errors import ExactError, InvalidArgument, InvalidModel
 from exact.examples import load_example
-from exact.optimize import minimize_objective
-from exact.validation import MAX_HORIZON, horizon, name, real_number, shown, whole_number
+from exact.optimize.minimize import minimize_objective
+from exact._validation import MAX_HORIZON, horizon, name, real_number, shown, whole_number
 
 
 @pytest.fixture(scope="module")

@@ -91,7 +91,7 @@ def random_model(seed: int) -> dict:
 def interesting(data: dict) -> bool:
     """Whether the uniform controller leaves the secret uncertain and the task undecided (0 < H, 0 < P < 1)."""
     from exact import evaluate
-    from exact.io import problem_from_dict
+    from exact.io.model_file import problem_from_dict
 
     problem = problem_from_dict(data)
     controller = problem.controller()
@@ -181,8 +181,8 @@ def symbolic_case(models: Path) -> str:
     first of those): expressions and values at theta = 0 and at theta[x, a] = (x - a) / 3."""
     import sympy
 
-    from exact.io import load_problem
-    from exact.symbolic import symbolic_evaluation
+    from exact.io.model_file import load_problem
+    from exact.engines.symbolic import symbolic_evaluation
 
     files = {p: json.loads(p.read_text()) for p in sorted(models.glob("random-*.json"))}
     path = min((p for p, data in files.items() if len(data["actions"]) > 1), key=lambda p: (len(files[p]["states"]), len(files[p]["actions"])))

@@ -17,7 +17,7 @@ from pathlib import Path
 MODULE_LINES = 500
 FUNCTION_LINES = 60
 # Table-driven parsers, which read their grammar's table in one loop and are clearer whole (CONTRIBUTING.md).
-ALLOWED = {"exact/formula_grammar.py:parse_postfix"}
+ALLOWED = {"exact/logic/_grammar.py:parse_postfix"}
 
 
 def function_sizes(path: Path) -> list[tuple[int, int, str]]:

@@ -1,5 +1,5 @@
 """``--bound N`` and ``--bound-width W`` of ``evaluate`` and ``optimize``: the certified interval of
-:mod:`exact.bounds` (at most N nodes a layer; H between two bounds, P exact)."""
+:mod:`exact.engines.bounds.compiled` (at most N nodes a layer; H between two bounds, P exact)."""
 
 from __future__ import annotations
 
@@ -7,11 +7,11 @@ import json
 
 import numpy as np
 
-from ..bounds import CUT_RULES, DEFAULT_CUT_RULE, DEFAULT_START_BOUND, BoundedEvaluation, bound_to_width
-from ..engines import check_bounded, evaluate
+from ..engines.bounds.compiled import CUT_RULES, DEFAULT_CUT_RULE, DEFAULT_START_BOUND, BoundedEvaluation, bound_to_width
+from ..engines.dispatch import check_bounded, evaluate
 from ..errors import InvalidArgument
-from ..optimize import DEFAULT_BOUND_ROUNDS, DEFAULT_SAMPLES, minimize_upper_bound
-from ..secret import BINARY_CLASSES
+from ..optimize.minimize import DEFAULT_BOUND_ROUNDS, DEFAULT_SAMPLES, minimize_upper_bound
+from ..model.secret import BINARY_CLASSES
 from .common import Settings, UsageError, progress_bar, write_json
 
 

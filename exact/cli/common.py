@@ -14,20 +14,20 @@ from pathlib import Path
 
 import numpy as np
 
-from ..engines import DEFAULT_ENGINE, ENGINES
-from ..enumeration import DEFAULT_MAX_SEQUENCES
-from ..graph import DEFAULT_MAX_NODES
-from ..rational import RATIONAL_MAX_NODES
+from ..engines.dispatch import DEFAULT_ENGINE, ENGINES
+from ..engines.tree import DEFAULT_MAX_SEQUENCES
+from ..engines.graph.compiled import DEFAULT_MAX_NODES
+from ..engines.rational import RATIONAL_MAX_NODES
 from ..errors import ExactError
 from ..examples import EXAMPLES, load_example
 from ..examples.uav_ground_robot import GOALS, SEMANTICS
-from ..ltlf import task_secret_dfa
-from ..problem import Problem
-from ..product import build_product
-from ..percall import OBSERVERS, beliefs_depend_on_theta
-from ..result import Evaluation, TimeConvention
-from ..secret import BINARY_CLASSES
-from ..validation import parameter_array, real_number, shown
+from ..logic.ltlf import task_secret_dfa
+from ..model.problem import Problem
+from ..model.product import build_product
+from ..engines.percall import OBSERVERS, beliefs_depend_on_theta
+from ..engines.result import Evaluation, TimeConvention
+from ..model.secret import BINARY_CLASSES
+from .._validation import parameter_array, real_number, shown
 
 
 class UsageError(ExactError):
@@ -109,13 +109,13 @@ def imported_problem(path: Path, kind: str, args) -> Problem:
         raise UsageError(f"no such file {str(path)!r}")
     labels = _labels(args)
     if kind == "pomdp":
-        from ..formats.cassandra import load_cassandra
+        from ..io.cassandra import load_cassandra
 
         if args.constants:
             raise UsageError("--constants applies to PRISM programs only")
         states = {name: [s.strip() for s in value.split(",")] for name, value in labels.items()}
         return load_cassandra(path, task=args.task, secret=args.secret, labels=states)
-    from ..formats.storm import from_drn, from_jani, from_prism
+    from ..io.storm import from_drn, from_jani, from_prism
 
     if kind == "jani":
         return from_jani(path)  # refuses, naming why
@@ -139,7 +139,7 @@ def problem_from_args(args) -> Problem:
     if args.model is not None:
         if args.example or args.goals or args.semantics:
             raise UsageError("--model cannot be combined with --example, --goals or --semantics")
-        from ..io import load_problem
+        from ..io.model_file import load_problem
 
         problem = load_problem(args.model)
     else:
@@ -160,7 +160,7 @@ def problem_from_args(args) -> Problem:
 
 def with_formulas(problem: Problem, task: str | None, secret: str | None) -> Problem:
     """``problem`` with its DFA replaced by the minimal DFA of the LTLf ``task`` and ``secret``
-    (:func:`exact.ltlf.task_secret_dfa` over the model's AP), and the product rebuilt (paper, Definition 4)."""
+    (:func:`exact.logic.ltlf.task_secret_dfa` over the model's AP), and the product rebuilt (paper, Definition 4)."""
     if task is None:
         raise UsageError("--secret needs --task (the task formula whose DFA it joins)")
     if problem.model is None:
@@ -190,7 +190,7 @@ class Settings:
         if args.policy is not None:
             if args.theta is not None:
                 raise UsageError("--policy is a fixed policy: it replaces --theta (give one of them)")
-            from ..io import load_policy
+            from ..io.model_file import load_policy
 
             self.controller = load_policy(input_file(args.policy, "--policy"), self.controller, pr)
         self.theta = theta_from_args(args, self.controller.parameter_shape)
@@ -290,7 +290,7 @@ def memory_size(text: str) -> int:
 
 def graph_budgets(args) -> dict:
     """The compiled graph's budgets (``max_nodes``, ``max_memory``), as keyword arguments of
-    :func:`exact.graph.compile_graph` and of what builds one."""
+    :func:`exact.engines.graph.compiled.compile_graph` and of what builds one."""
     return {k: v for k, v in engine_options(args).items() if k in ("max_nodes", "max_memory")}
 
 
@@ -303,7 +303,7 @@ def add_cluster_options(p: argparse.ArgumentParser) -> None:
 
 
 def cluster_options(args) -> dict:
-    """--workers / --address as keywords of :func:`exact.engines.evaluate` (empty for the other engines)."""
+    """--workers / --address as keywords of :func:`exact.engines.dispatch.evaluate` (empty for the other engines)."""
     given = [f"--{name}" for name in ("workers", "address") if getattr(args, name) is not None]
     if args.engine != "distributed":
         if given:
@@ -334,7 +334,7 @@ def stopped_on_sigterm(active: bool):
 
 
 def engine_options(args) -> dict:
-    """The engine and its budgets, as keyword arguments of :func:`exact.engines.evaluate` (the engine as
+    """The engine and its budgets, as keyword arguments of :func:`exact.engines.dispatch.evaluate` (the engine as
     :class:`Settings` resolved it: ``--engine``, or the default for the problem's observer and controller)."""
     if args.force:
         return {"engine": args.engine, "max_sequences": None, "max_nodes": None, "max_memory": None}

@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from ..automaton import DFA, to_dot
-from ..model_writer import automaton_to_dict, dumps
-from ..ltlf import task_secret_dfa
+from ..logic.dfa import DFA, to_dot
+from ..io.write import automaton_to_dict, dumps
+from ..logic.ltlf import task_secret_dfa
 
 
 def register(sub) -> None:

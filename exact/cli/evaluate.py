@@ -1,19 +1,19 @@
 """``exact-perception evaluate``: exact H, P and their gradients at one theta; with ``--exact``, in exact rational
-arithmetic (P as a fraction, H to ``--digits`` digits; see :mod:`exact.rational`)."""
+arithmetic (P as a fraction, H to ``--digits`` digits; see :mod:`exact.engines.rational`)."""
 
 from __future__ import annotations
 
 import json
 
-from ..decimal_fractions import decimal_fraction
-from ..engines import evaluate
-from ..forward import project_value_pass
-from ..graph import format_bytes, project_compile
-from ..percall import beliefs_depend_on_theta
-from ..policy import TabularController
-from ..rational import RATIONAL_MAX_NODES
-from ..rational import evaluate_rational
-from ..rational_results import MAX_DIGITS, RationalEvaluation, check_digits, decimal_digits
+from ..model.decimal_fractions import decimal_fraction
+from ..engines.dispatch import evaluate
+from ..engines.graph.forward import project_value_pass
+from ..engines.graph.compiled import format_bytes, project_compile
+from ..engines.percall import beliefs_depend_on_theta
+from ..model.controllers import TabularController
+from ..engines.rational import RATIONAL_MAX_NODES
+from ..engines.rational import evaluate_rational
+from ..engines.rational_results import MAX_DIGITS, RationalEvaluation, check_digits, decimal_digits
 from .bounded import add_bound_options, bound_given, run_bounded
 from .common import (
     Settings, UsageError, add_cluster_options, add_problem_options, cluster_options, engine_options, evaluation_table,
@@ -72,8 +72,8 @@ def run(args) -> int:
 
 
 def run_dry(args, s: Settings, values: bool) -> int:
-    """``--dry-run``: the projection of the compile and one evaluation (:func:`exact.graph.project_compile`), or
-    of the value-only pass when that is what would run (:func:`exact.forward.project_value_pass`)."""
+    """``--dry-run``: the projection of the compile and one evaluation (:func:`exact.engines.graph.compiled.project_compile`), or
+    of the value-only pass when that is what would run (:func:`exact.engines.graph.forward.project_value_pass`)."""
     if values:
         projection = project_value_pass(s.problem.product, s.controller, s.theta, s.horizon)
         stored, work = "", "the value-only pass"
@@ -93,7 +93,7 @@ def run_dry(args, s: Settings, values: bool) -> int:
 
 
 def run_values(args, s: Settings) -> int:
-    """The value-only pass (``--no-gradient``, ``--policy``, a tabular controller): :func:`exact.forward.
+    """The value-only pass (``--no-gradient``, ``--policy``, a tabular controller): :func:`exact.engines.graph.forward.
     evaluate_values`."""
     if args.engine not in (None, "merged") or cluster_options(args):
         raise UsageError("--no-gradient (and a fixed policy) runs the value-only pass; drop --engine and the "
@@ -157,7 +157,7 @@ def run_exact(args, s: Settings) -> int:
                          "float engines (drop --exact)")
     controller = s.controller if isinstance(s.controller, TabularController) else \
         TabularController.from_softmax(s.controller, s.theta)  # a --policy table is used as it is
-    # alpha as the decimal it was written in (exact.decimal_fractions)
+    # alpha as the decimal it was written in (exact.model.decimal_fractions)
     ev = evaluate_rational(s.problem.exact_product(), controller, s.horizon, alpha=decimal_fraction(s.alpha),
                            entropy_unit=args.entropy_unit,
                            max_nodes=RATIONAL_MAX_NODES if args.max_nodes is None else args.max_nodes)

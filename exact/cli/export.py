@@ -24,7 +24,7 @@ def add_arithmetic_option(p) -> None:
 
 def rational_twin(args, s: Settings) -> tuple:
     """``(product, reason)``: the problem's product when it carries its exact numbers (the model file's fractions,
-    or the example's; :meth:`exact.problem.Problem.exact_product`), or None and why not (float arithmetic; under
+    or the example's; :meth:`exact.model.problem.Problem.exact_product`), or None and why not (float arithmetic; under
     'auto', numbers that are not exact). Under 'exact' the error is raised."""
     if args.arithmetic == "float":
         return None, "float arithmetic was asked for"

@@ -1,4 +1,4 @@
-"""``exact-perception front``: the exact H-P front of the last-K controllers (:func:`exact.front.trace_front`).
+"""``exact-perception front``: the exact H-P front of the last-K controllers (:func:`exact.optimize.front.trace_front`).
 
 The constrained form over a grid of p (default), or the alpha sweep (``--alphas``); beside it, on the plot, the
 points of an alpha sweep (``--sweep-alphas``, default 0, 0.5, ..., 4 when the front is constrained), the paper's
@@ -14,9 +14,9 @@ import json
 
 import numpy as np
 
-from ..front import trace_front
-from ..optimize import minimize_objective
-from ..reproduction import PAPER_FIGURES
+from ..optimize.front import trace_front
+from ..optimize.minimize import minimize_objective
+from ..paper.reproduction import PAPER_FIGURES
 from .common import Settings, UsageError, add_problem_options, graph_budgets, progress_bar, write_json
 
 
@@ -118,6 +118,6 @@ def write_outputs(out, front, sweep, fixed, published, alpha, title, payload) ->
         writer.writerows(rows)
     payload["front"]["theta_files"] = [r["theta"] for r in rows]
     write_json(out / "front.json", payload)
-    from ..plotting import plot_front
+    from ..paper.plotting import plot_front
 
     plot_front(front, out / "front.png", sweep=sweep, fixed_step=fixed, published=published, title=title)

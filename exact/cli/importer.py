@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..model_writer import dumps, problem_to_dict
+from ..io.write import dumps, problem_to_dict
 from .common import UsageError, add_import_options, imported_problem
 
 #: File suffix -> kind of model.

@@ -1,10 +1,10 @@
 """``exact-perception optimize``: minimise H - alpha P with L-BFGS-B (default) or any method of
-:data:`exact.optimize.METHODS` on exact gradients (multi-start: :data:`DEFAULT_STARTS` starts by default, ``--starts
+:data:`exact.optimize.minimize.METHODS` on exact gradients (multi-start: :data:`DEFAULT_STARTS` starts by default, ``--starts
 N --seed S``), or the paper's fixed-step descent (``--method fixed-step``, one start by default), on exact or sampled
 gradients (``--gradient sampled --samples M --seed S``, the paper's algorithm; implies ``--method fixed-step``).
 
 Below its result it prints, and writes into ``result.json`` as ``optimum``, the optimum over all observation-based
-controllers (the belief DP of :mod:`exact.optimum`, with its H and P) and the gap of the result to it, so that a
+controllers (the belief DP of :mod:`exact.optimize.belief_dp`, with its H and P) and the gap of the result to it, so that a
 local optimum, or a controller whose memory is too short, shows as such (``--no-optimum`` skips it; it is skipped,
 saying why, where the DP does not apply or would not fit its budgets)."""
 
@@ -16,10 +16,10 @@ import json
 import numpy as np
 
 from ..errors import EnumerationTooLarge, InvalidArgument
-from ..estimators import SampledEvaluation
-from ..optimize import DEFAULT_METHOD, DEFAULT_SAMPLES, METHODS, minimize_objective
-from ..optimum import optimal_policy
-from ..percall import beliefs_depend_on_theta
+from ..engines.sampled import SampledEvaluation
+from ..optimize.minimize import DEFAULT_METHOD, DEFAULT_SAMPLES, METHODS, minimize_objective
+from ..optimize.belief_dp import optimal_policy
+from ..engines.percall import beliefs_depend_on_theta
 from .bounded import add_bound_options, bound_given, run_bounded_optimize
 from .common import (Settings, UsageError, add_cluster_options, add_problem_options, cluster_options, engine_options,
                      evaluation_table, graph_budgets, progress_bar, stopped_on_sigterm, write_json)
@@ -65,12 +65,12 @@ def write_history(path, history) -> None:
 
 
 def _minimize(product, controller, horizon, distributed: dict, engine: dict, **options):
-    """:func:`~exact.optimize.minimize_objective` with the estimator and engine of ``engine``; for ``--engine
+    """:func:`~exact.optimize.minimize.minimize_objective` with the estimator and engine of ``engine``; for ``--engine
     distributed``, on a graph compiled once over the cluster of ``distributed`` (closed, and a local cluster stopped,
     on the way out)."""
     if not distributed:
         return minimize_objective(product, controller, horizon, **options, **engine)
-    from ..distributed import RayCluster, compile_distributed_graph
+    from ..engines.distributed.graph import RayCluster, compile_distributed_graph
 
     budgets = {k: engine[k] for k in ("max_nodes", "max_memory")}
     rest = {k: v for k, v in engine.items() if k not in ("engine", "max_sequences", *budgets)}
@@ -162,7 +162,7 @@ def run(args) -> int:
         write_json(args.out / "result.json", payload)
         np.save(args.out / "theta.npy", result.x)
         write_history(args.out / "history.csv", result.history)
-        from ..plotting import plot_history
+        from ..paper.plotting import plot_history
 
         plot_history(result.history, args.out / "convergence.png", title=pr.description or pr.name)
     if args.json:

@@ -1,8 +1,8 @@
 """``exact-perception optimum``: the best any observation-based controller can do (the belief DP of
-:mod:`exact.optimum`), the fully observable bound on P, and, with ``--memory K``, the best last-K controller the
+:mod:`exact.optimize.belief_dp`), the fully observable bound on P, and, with ``--memory K``, the best last-K controller the
 optimizer finds (``--starts N`` multi-start) and its gap to the optimum. ``--objective entropy --min-success p``:
 the constrained form min H s.t. P >= p, with the Lagrangian lower bound over all controllers (the convex envelope,
-:func:`exact.optimum.entropy_lower_bound`) in place of the optimum. ``--exact`` adds max P as a fraction;
+:func:`exact.optimize.belief_dp.entropy_lower_bound`) in place of the optimum. ``--exact`` adds max P as a fraction;
 ``--out DIR`` writes ``optimum.json`` and ``policy.json`` (each belief node the optimal policy reaches: its action,
 its probability and an observation-action prefix that reaches it)."""
 
@@ -11,10 +11,10 @@ from __future__ import annotations
 import json
 import math
 
-from ..optimize import FEASIBILITY_TOLERANCE, maximize_success, minimize_entropy, minimize_objective
-from ..optimum import (OBJECTIVES, entropy_lower_bound, fully_observable_success, optimal_policy,
+from ..optimize.minimize import FEASIBILITY_TOLERANCE, maximize_success, minimize_entropy, minimize_objective
+from ..optimize.belief_dp import (OBJECTIVES, entropy_lower_bound, fully_observable_success, optimal_policy,
                        optimal_success_rational)
-from ..rational import RATIONAL_MAX_NODES
+from ..engines.rational import RATIONAL_MAX_NODES
 from .common import Settings, UsageError, add_problem_options, graph_budgets, write_json
 
 #: What each objective optimises, for the table.

@@ -1,4 +1,4 @@
-"""``exact-perception reproduce``: the paper's experiment re-run exactly (see :mod:`exact.reproduction`)."""
+"""``exact-perception reproduce``: the paper's experiment re-run exactly (see :mod:`exact.paper.reproduction`)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..reproduction import PAPER_FIGURES, linearity_gap, paper_single_prior_consistency, reproduce
+from ..paper.reproduction import PAPER_FIGURES, linearity_gap, paper_single_prior_consistency, reproduce
 from .common import UsageError, output_directory, progress_bar
 from .optimize import write_history
 
@@ -45,7 +45,7 @@ def run(args) -> int:
             bar.close()
     consistency = paper_single_prior_consistency()
     if out is not None:
-        from ..plotting import plot_history
+        from ..paper.plotting import plot_history
 
         exact_runs = [r for r in runs if r.method == "exact"]
         for r in runs:

@@ -1,4 +1,4 @@
-"""Built-in, named examples. Each returns a :class:`~exact.problem.Problem`.
+"""Built-in, named examples. Each returns a :class:`~exact.model.problem.Problem`.
 
 - ``uav-ground-robot``: the paper's experiment (Section V), :func:`uav_ground_robot`, with options
   ``goals`` ('overlapping' | 'disjoint') and ``semantics`` ('paper' | 'authors-code').
@@ -13,8 +13,8 @@ from __future__ import annotations
 import inspect
 
 from ..errors import InvalidArgument
-from ..problem import Problem
-from ..validation import choice
+from ..model.problem import Problem
+from .._validation import choice
 from .active_perception import active_perception
 from .opacity import opacity
 from .type_inference import type_inference

@@ -44,11 +44,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..automaton import DFA
-from ..model import LabeledPOMDP
-from ..problem import Problem
-from ..product import build_product
-from ..result import TimeConvention
+from ..logic.dfa import DFA
+from ..model.pomdp import LabeledPOMDP
+from ..model.problem import Problem
+from ..model.product import build_product
+from ..engines.result import TimeConvention
 
 SIZE = 6
 OBSTACLES = ((2, 1), (5, 1), (0, 2), (3, 3))
@@ -190,7 +190,7 @@ def active_perception(horizon: int = HORIZON) -> Problem:
     Raises
     ------
     InvalidArgument
-        If ``horizon`` is not a whole number from 0 to :data:`exact.validation.MAX_HORIZON`.
+        If ``horizon`` is not a whole number from 0 to :data:`exact._validation.MAX_HORIZON`.
     """
     horizon = TimeConvention.OBSERVE_LAST.check_horizon(horizon)
     model = labeled_pomdp()

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..file_format import DEFAULT_FIELDS
-from ..model_writer import dumps, problem_to_dict
+from ..io.file_format import DEFAULT_FIELDS
+from ..io.write import dumps, problem_to_dict
 from .uav_ground_robot import uav_ground_robot
 
 #: The shipped example files, ``exact/examples/<name>.json``, and the goal setting each one holds.

@@ -15,12 +15,12 @@ from __future__ import annotations
 
 from fractions import Fraction
 
-from ..automaton import DFA
-from ..model import LabeledPOMDP
-from ..problem import Problem
-from ..product import build_product
-from ..result import TimeConvention
-from ..tables import exact_tables, float_arrays
+from ..logic.dfa import DFA
+from ..model.pomdp import LabeledPOMDP
+from ..model.problem import Problem
+from ..model.product import build_product
+from ..engines.result import TimeConvention
+from ..model.tables import exact_tables, float_arrays
 
 TYPES = ("A", "B", "C")
 ACTIONS = ("ab", "c")

@@ -15,7 +15,7 @@ See ``shared/notes/paper_example_spec.md`` for every place where paper and code 
 
 Two semantics:
 
-- ``paper``: :func:`exact.product.build_product` (the DFA reads L(s') and starts at delta(iota, L(s_0))); 59
+- ``paper``: :func:`exact.model.product.build_product` (the DFA reads L(s') and starts at delta(iota, L(s_0))); 59
   (overlapping) / 68 (disjoint) reachable product states of the 72 x 5 = 360 pairs; time convention observe-last (T + 1 decisions, W and Z on v_T).
 - ``authors-code``: the product the authors' code builds, directly: the DFA reads the label of the *current* state,
   (s, q) -> (s', delta(q, L(s))), and starts in q0 (DIFF 3); (s, q3) -> sink1 and (s, q4) -> sink3 under every
@@ -34,15 +34,15 @@ from fractions import Fraction
 import numpy as np
 import scipy.sparse as sp
 
-from ..automaton import DFA
-from ..decimal_fractions import decimal_fraction
+from ..logic.dfa import DFA
+from ..model.decimal_fractions import decimal_fraction
 from ..errors import InvalidArgument
-from ..model import LabeledPOMDP
-from ..problem import Problem
-from ..product import ProductPOMDP, build_product
-from ..result import TimeConvention
-from ..tables import Tables, exact_tables, float_arrays
-from ..validation import choice
+from ..model.pomdp import LabeledPOMDP
+from ..model.problem import Problem
+from ..model.product import ProductPOMDP, build_product
+from ..engines.result import TimeConvention
+from ..model.tables import Tables, exact_tables, float_arrays
+from .._validation import choice
 
 NODES = 6
 ACTIONS = ("a", "b", "c")
@@ -98,7 +98,7 @@ def state_name(g: int, u: int, tau: int) -> str:
 def labeled_pomdp(goals: str = "overlapping", adversary_prior: float | Fraction = Fraction(1, 2)) -> LabeledPOMDP:
     """The 72-state labeled POMDP of the experiment (see the module docstring); ``adversary_prior`` is
     P(tau = 1) in mu_0 (the paper's mu_0 is 1/2; its single-type priors mu_0^0 and mu_0^1 are 0 and 1), a rational
-    or a float read as the decimal it was written in (:mod:`exact.decimal_fractions`).
+    or a float read as the decimal it was written in (:mod:`exact.model.decimal_fractions`).
 
     The model carries its exact numbers (``exact``, :func:`model_tables`), and every float is the float nearest to
     its exact value, so that a model file written with the exact fractions reads back to this very model."""
@@ -127,7 +127,7 @@ def labeled_pomdp(goals: str = "overlapping", adversary_prior: float | Fraction 
 
 
 def model_tables(goals: str = "overlapping", adversary_prior: Fraction = Fraction(1, 2)) -> Tables:
-    """The exact numbers of :func:`labeled_pomdp` as :class:`~exact.tables.Tables` of Fractions: P(s2|s,a) =
+    """The exact numbers of :func:`labeled_pomdp` as :class:`~exact.model.tables.Tables` of Fractions: P(s2|s,a) =
     chain_tau(g -> g2) * graph(u -> u2 | a) and the sensor, from :data:`GRAPH_FRACTIONS` and
     :data:`SENSOR_ACCURACY`; mu_0 puts ``adversary_prior`` = P(tau = 1) (a rational) on the adversary."""
     choice(goals, "goals", GOALS)
@@ -252,7 +252,7 @@ def authors_code_product(model: LabeledPOMDP, dfa: DFA) -> ProductPOMDP:
 
 def uav_ground_robot(goals: str = "overlapping", semantics: str = "paper",
                      adversary_prior: float | Fraction = Fraction(1, 2)) -> Problem:
-    """The paper's experiment as a :class:`~exact.problem.Problem` (defaults T = 5, K = 2, alpha = 1, step 0.5,
+    """The paper's experiment as a :class:`~exact.model.problem.Problem` (defaults T = 5, K = 2, alpha = 1, step 0.5,
     1000 iterations); ``adversary_prior`` = P(tau = 1) (1/2 in the paper)."""
     choice(semantics, "semantics", SEMANTICS)
     model, dfa = labeled_pomdp(goals, adversary_prior), task_dfa()

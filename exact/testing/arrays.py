@@ -4,7 +4,7 @@
   (a softmax theta on a memory update, the last-K controller, or a fixed table) as an :class:`ArrayProblem`,
   whose :meth:`~ArrayProblem.evaluate` gives the exact values;
 - :func:`product_arrays`: a product's numbers as dense arrays (:class:`ProductArrays`), the inverse direction, to
-  run an estimator written on arrays on a drawn :class:`~exact.problem.Problem`;
+  run an estimator written on arrays on a drawn :class:`~exact.model.problem.Problem`;
 - :func:`describe`: a product's arrays as a short text (for ``hypothesis.note`` in a failing property test).
 
 The package's index order, which the arrays are transposed to: ``transition[a, s, s2]`` = P(s2 | s, a),
@@ -18,15 +18,15 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..automaton import DFA
-from ..engines import evaluate as evaluate_exactly
+from ..logic.dfa import DFA
+from ..engines.dispatch import evaluate as evaluate_exactly
 from ..errors import InvalidArgument
-from ..model import LabeledPOMDP
-from ..policy import FiniteStateController, SoftmaxController, TabularController, last_observations_controller
-from ..problem import Problem
-from ..product import ProductPOMDP, build_product
-from ..result import Evaluation, TimeConvention
-from ..secret import BINARY_CLASSES, SecretPartition
+from ..model.pomdp import LabeledPOMDP
+from ..model.controllers import FiniteStateController, SoftmaxController, TabularController, last_observations_controller
+from ..model.problem import Problem
+from ..model.product import ProductPOMDP, build_product
+from ..engines.result import Evaluation, TimeConvention
+from ..model.secret import BINARY_CLASSES, SecretPartition
 
 SECRET_TIMES = ("final", "initial")
 _FINAL = "final"  # the proposition that marks the states of the task's final set
@@ -98,12 +98,12 @@ def from_arrays(
     class_names=None,
     name: str = "arrays",
 ) -> ArrayProblem:
-    """A :class:`~exact.problem.Problem` and its controller from numpy arrays.
+    """A :class:`~exact.model.problem.Problem` and its controller from numpy arrays.
 
     The model is the labeled POMDP of the arrays (transposed to ``transition[a, s, s2]``, ``emission[a, s, o]``)
     and the task DFA reads one proposition, true in the ``final`` states, so W_T = 1[s_T in final]. The secret C
     is the class of s_T (``secret_at="final"``) or of s_0 (``"initial"``, an initial-state secret: the product
-    then keeps the class in its state, :func:`~exact.product.build_product` with ``initial_classes``). The
+    then keeps the class in its state, :func:`~exact.model.product.build_product` with ``initial_classes``). The
     controller is a softmax on a memory update (``theta``; theta = 0 when no ``policy`` is given), or a fixed
     table ``policy[x, a]`` = psi(a | x) on that memory.
 
@@ -135,7 +135,7 @@ def from_arrays(
         Softmax parameters of shape (memory states, actions); default 0 (uniform).
     memory_update : array_like of int, optional
         T(x, o) of shape (X, O), memory indices; with ``initial_memory`` x_0. Default: the last-``memory``
-        observations controller (:func:`~exact.policy.last_observations_controller`, whose memory order it
+        observations controller (:func:`~exact.model.controllers.last_observations_controller`, whose memory order it
         documents).
     initial_memory : int
         x_0, with ``memory_update``.

@@ -1,5 +1,5 @@
 """Hostile inputs for every surface of the package, and the check of one input (``tools/fuzz.py`` runs thousands
-in a process pool; ``tests/test_fuzz.py`` runs a few hundred under hypothesis).
+in a process pool; ``tests/testing/test_fuzz.py`` runs a few hundred under hypothesis).
 
 A surface is a pair of functions: ``generate(rng)`` draws one input from a :class:`random.Random` (mutated model
 files as text and as dicts, LTLf formulas, DFA guards, engine arguments, theta files, command lines), and
@@ -113,7 +113,7 @@ BASES = (doc_example, task_example)
 
 def _check_problem(problem) -> str:
     """Evaluate an accepted problem at T = 1 with K = 1 (both engines) and check the numbers."""
-    from ..engines import evaluate
+    from ..engines.dispatch import evaluate
 
     controller = problem.controller(1)
     theta = controller.zero_parameters()
@@ -192,7 +192,7 @@ def _token_spans(text: str, *, number: bool) -> list[tuple[int, int]]:
 
 
 def check_model_text(text: str) -> str:
-    from ..io import load_problem
+    from ..io.model_file import load_problem
 
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / "m.json"
@@ -236,7 +236,7 @@ def _mutate_tree(rng: random.Random, data: dict) -> None:
 
 
 def check_model_dict(data: dict) -> str:
-    from ..io import problem_from_dict
+    from ..io.model_file import problem_from_dict
 
     return _refusal(lambda: _check_problem(problem_from_dict(data)))
 
@@ -268,7 +268,7 @@ def generate_formula(rng: random.Random) -> tuple[str, str | None, tuple | None]
 
 
 def check_formula(item) -> str:
-    from ..ltlf import satisfies, task_secret_dfa
+    from ..logic.ltlf import satisfies, task_secret_dfa
 
     text, secret, propositions = item
 
@@ -302,8 +302,8 @@ def generate_guard(rng: random.Random) -> str:
 
 
 def check_guard(text: str) -> str:
-    from ..automaton import DFA
-    from ..guards import compile_guard, parse_guard
+    from ..logic.dfa import DFA
+    from ..logic.guards import compile_guard, parse_guard
 
     def run() -> str:
         dfa = DFA(states=("yes", "no"), initial="yes", transitions={"yes": [(text, "yes"), (f"!({text})", "no")],
@@ -372,15 +372,15 @@ _PROBLEMS: dict = {}
 
 def _doc_problem():
     if "doc" not in _PROBLEMS:
-        from ..io import problem_from_dict
+        from ..io.model_file import problem_from_dict
 
         _PROBLEMS["doc"] = problem_from_dict(doc_example())
     return _PROBLEMS["doc"]
 
 
 def check_engine_arguments(args: dict) -> str:
-    from ..engines import evaluate
-    from ..optimize import minimize_objective
+    from ..engines.dispatch import evaluate
+    from ..optimize.minimize import minimize_objective
 
     problem = _doc_problem()
     convention = args["convention"]

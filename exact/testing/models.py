@@ -3,7 +3,7 @@
 - :func:`hidden_coin_file`: the hidden coin as a model file (format exact-perception/1), the one definition;
 - :func:`hidden_coin`: its product POMDP, :func:`hidden_coin_rational`: the same with exact fractions (``exact``);
 - :func:`drift_product`, :func:`drift_policy`: the two-state "drift" chain (its chains are derived by hand in
-  tests/test_export_chain.py);
+  tests/export/test_export_chain.py);
 - :func:`peek_coin`: a hidden coin read by a noisy peek, then guessed (best success by hand for each horizon);
 - :func:`thirds_file`: a model file whose row 1/3, 1/3, 1/3 has no exact float;
 - :data:`GUESS_POMDP`: a Cassandra ``.pomdp`` text (listen, then guess a hidden side).
@@ -22,10 +22,10 @@ from fractions import Fraction
 
 import numpy as np
 
-from ..decimal_fractions import decimal_fraction
-from ..io import problem_from_dict
-from ..policy import SoftmaxController, TabularController
-from ..product import ProductPOMDP
+from ..model.decimal_fractions import decimal_fraction
+from ..io.model_file import problem_from_dict
+from ..model.controllers import SoftmaxController, TabularController
+from ..model.product import ProductPOMDP
 
 
 def hidden_coin_file(prior_heads="1/3", accuracy="3/4", wrong=None, *, horizon: int = 0, memory: int = 0) -> dict:
@@ -55,7 +55,7 @@ def hidden_coin(accuracy=0.75, prior_heads=0.5) -> ProductPOMDP:
 
 
 def hidden_coin_rational(prior_heads=Fraction(1, 3), accuracy=Fraction(3, 4)):
-    """The hidden coin's product with its exact numbers (``product.exact``, :meth:`exact.problem.Problem.exact_product`),
+    """The hidden coin's product with its exact numbers (``product.exact``, :meth:`exact.model.problem.Problem.exact_product`),
     read from :func:`hidden_coin_file` with exact fractions."""
     return problem_from_dict(hidden_coin_file(prior_heads, accuracy)).exact_product()
 

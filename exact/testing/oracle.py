@@ -11,9 +11,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..engines import evaluate as evaluate_exactly
-from ..problem import Problem
-from ..result import Evaluation
+from ..engines.dispatch import evaluate as evaluate_exactly
+from ..model.problem import Problem
+from ..engines.result import Evaluation
 from .arrays import ArrayProblem, from_arrays, product_arrays
 from .assertions import assert_estimate_matches, assert_gradient_matches, false_alarm_rate
 

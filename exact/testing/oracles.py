@@ -3,11 +3,11 @@
 - :func:`sequence_masses`: the brute force, every state path with every action and observation walked with the one
   closed-loop step, grouped by the observer's sequence y, in floats or Fractions (:class:`SequenceMass`);
 - :func:`evaluation_of`: H(C | Y), P(C = c), P(W_T = 1) and both gradients from those sums, as an
-  :class:`~exact.result.Evaluation`; :func:`brute_force`: the two for a controller at theta;
+  :class:`~exact.engines.result.Evaluation`; :func:`brute_force`: the two for a controller at theta;
 - :func:`masses_by_sequence`: the grouping alone, for a test that walks another model (the arrival POMDP of
-  :mod:`exact.formats.arrival`, whose step is not the product's);
+  :mod:`exact.io.arrival`, whose step is not the product's);
 - :func:`softmax_score`: the score function of a softmax row, by hand (the oracle of
-  :meth:`exact.policy.SoftmaxController.score_gradient`); :func:`memory_after`: a controller's memory after a word;
+  :meth:`exact.model.controllers.SoftmaxController.score_gradient`); :func:`memory_after`: a controller's memory after a word;
 - :func:`assert_same_values`: two evaluations equal to 1e-12;
 - :func:`reachable_layer_sizes`: the number of induced-chain states per layer, from supports as Kronecker products.
 
@@ -15,14 +15,14 @@ The brute force over state paths (one algorithm, the oracle of every engine): ev
 positive probability is enumerated under the product's time convention (``TimeConvention.decisions``: T + 1
 decisions under observe-last, T under transition-last; ``TimeConvention.moves``: every decision moves except the
 last under observe-last), and its probability is the product of mu_0(v_0) and the closed-loop steps
-(:func:`exact.closed_loop.closed_loop_step`),
+(:func:`exact.engines.closed_loop.closed_loop_step`),
 
     P(path) = mu_0(v_0) prod_t psi(a_t | r_t) E(o_t | v_t, a_t) Delta(v_{t+1} | v_t, a_t)
 
 with the controller's row r_t = x_t, the memory of o_0..o_{t-1} (a finite-state controller), or r_t = v_t (a state
 controller, ``controller.reads == "state"``). The observer's y is (o, a) (``observer="observations+actions"``) or o
 alone (``"observations"``: the actions are summed over). With the secret's class c = class(v_T)
-(:mod:`exact.secret`; the bit Z_T = 1[v_T in F_sec] is class 0 of two) and W_T = 1[v_T in F], per sequence y:
+(:mod:`exact.model.secret`; the bit Z_T = 1[v_T in F_sec] is class 0 of two) and W_T = 1[v_T in F], per sequence y:
 
     P(y, c)   = sum over the paths of y with class(v_T) = c of P(path),     P(y) = sum_c P(y, c),
     P(y, W)   = sum over the paths of y with v_T in F of P(path),
@@ -48,13 +48,13 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from ..closed_loop import closed_loop_step
-from ..model import ROW_SUM_TOLERANCE
-from ..policy import controller_reads
-from ..product import ProductPOMDP
-from ..result import Evaluation, TimeConvention
-from ..secret import BINARY_CLASSES
-from ..tables import tables_of
+from ..engines.closed_loop import closed_loop_step
+from ..model.pomdp import ROW_SUM_TOLERANCE
+from ..model.controllers import controller_reads
+from ..model.product import ProductPOMDP
+from ..engines.result import Evaluation, TimeConvention
+from ..model.secret import BINARY_CLASSES
+from ..model.tables import tables_of
 
 OBSERVERS = ("observations+actions", "observations")
 
@@ -102,7 +102,7 @@ def masses_by_sequence(paths: Mapping, *, classes: int, zero=0.0) -> dict:
 
 def _psi_rows(psi, exact: bool) -> list:
     """psi as nested lists (Python numbers, fast to multiply), each row a distribution (summing to 1 within
-    :data:`~exact.model.ROW_SUM_TOLERANCE`, or exactly with exact tables, whose psi must be exact too); raises
+    :data:`~exact.model.pomdp.ROW_SUM_TOLERANCE`, or exactly with exact tables, whose psi must be exact too); raises
     ValueError naming the first bad row."""
     rows = psi.tolist() if isinstance(psi, np.ndarray) else [list(row) for row in psi]
     for r, row in enumerate(rows):
@@ -164,7 +164,7 @@ def evaluation_of(masses: Mapping, score: Callable[[np.ndarray], np.ndarray], *,
                   observer: str = "observations+actions") -> Evaluation:
     """H(C | Y), P(C = c), P(W_T = 1) and the gradients grad H = -sum log(P(y, c) / P(y)) S(N_{y,c}), grad P =
     sum S(N_{y,W}) (module docstring) from float ``masses`` ``{y: SequenceMass}``, with ``score`` = S applied to
-    weight arrays of psi's ``shape`` (rows, actions), as an :class:`~exact.result.Evaluation` with
+    weight arrays of psi's ``shape`` (rows, actions), as an :class:`~exact.engines.result.Evaluation` with
     ``engine="brute-force"``; ``sequences`` counts the y of positive probability."""
     entropy = success = total = 0.0
     classes = [0.0] * len(class_names)
@@ -201,7 +201,7 @@ def evaluation_of(masses: Mapping, score: Callable[[np.ndarray], np.ndarray], *,
 
 def brute_force(product: ProductPOMDP, controller, theta, horizon: int, *,
                 observer: str = "observations+actions", max_paths: int = MAX_PATHS) -> Evaluation:
-    """The brute force's :class:`~exact.result.Evaluation` of ``controller`` at ``theta`` on a float product:
+    """The brute force's :class:`~exact.engines.result.Evaluation` of ``controller`` at ``theta`` on a float product:
     :func:`evaluation_of` the :func:`sequence_masses` of the controller's psi, with S its ``score_gradient``."""
     psi = controller.action_probabilities(theta)
     masses = sequence_masses(product, controller, psi, horizon, observer=observer, max_paths=max_paths)
@@ -213,7 +213,7 @@ def brute_force(product: ProductPOMDP, controller, theta, horizon: int, *,
 def softmax_score(psi: np.ndarray, weights: np.ndarray) -> np.ndarray:
     """S(N) for a softmax psi(a | r) = exp(theta[r, a]) / sum_b exp(theta[r, b]) (over the available actions, psi
     0 elsewhere): d log psi(a_i | r) / d theta[r, b] = 1[i = b] - psi(b | r), so S(N)[r, b] = N[r, b] - psi(b | r)
-    sum_i N[r, i]. Derived here by hand, the oracle of :meth:`exact.policy.SoftmaxController.score_gradient`."""
+    sum_i N[r, i]. Derived here by hand, the oracle of :meth:`exact.model.controllers.SoftmaxController.score_gradient`."""
     return weights - psi * weights.sum(axis=1, keepdims=True)
 
 

@@ -6,13 +6,13 @@ default: the exact engines enumerate sequences, and horizons up to 3 stay fast.
 
 - :func:`stochastic_rows`: arrays whose last axis are probability vectors (with exact zeros sometimes);
 - :func:`pomdp_arrays`: names and rows shared by models and products;
-- :func:`labeled_pomdps`: :class:`~exact.model.LabeledPOMDP` with names ``s0..``, ``a0..``, ``o0..``, ``p0..``;
-- :func:`dfas`: complete, deterministic :class:`~exact.automaton.DFA` over given propositions, guards given as
+- :func:`labeled_pomdps`: :class:`~exact.model.pomdp.LabeledPOMDP` with names ``s0..``, ``a0..``, ``o0..``, ``p0..``;
+- :func:`dfas`: complete, deterministic :class:`~exact.logic.dfa.DFA` over given propositions, guards given as
   explicit label sets that partition 2^AP in every state, random final and secret sets;
-- :func:`products`: :func:`~exact.product.build_product` of the two;
+- :func:`products`: :func:`~exact.model.product.build_product` of the two;
 - :func:`product_pomdps`: a product POMDP drawn directly (random rows and final / secret masks), no DFA;
 - :func:`secret_partitions`: a categorical secret (k classes) on a product;
-- :func:`controllers`: :func:`~exact.policy.last_observations_controller` for a product;
+- :func:`controllers`: :func:`~exact.model.controllers.last_observations_controller` for a product;
 - :func:`finite_state_controllers`: softmax controllers with a random memory update and initial memory;
 - :func:`parameters`: theta arrays for a controller, entries in ``[-bound, bound]``;
 - :func:`conventions`: the two time conventions;
@@ -24,7 +24,7 @@ default: the exact engines enumerate sequences, and horizons up to 3 stay fast.
   state (``build_product``'s ``initial_classes``) with a controller, theta and horizon;
 - :func:`evaluation_cases`: a whole :class:`EvaluationCase` (product, controller, theta, horizon, convention), the
   horizon lowered until the exact engine visits at most ``max_sequences`` sequences;
-- :func:`problems`: a whole :class:`~exact.problem.Problem` (model, DFA, product, controller settings and horizon)
+- :func:`problems`: a whole :class:`~exact.model.problem.Problem` (model, DFA, product, controller settings and horizon)
   with a secret of a chosen kind (:data:`SECRET_KINDS`: the bit Z_T at the end, a categorical class of the final
   state, or the class of the initial state), the strategy to test an estimator with; :func:`thetas` draws its
   controller's parameters.
@@ -55,15 +55,15 @@ from hypothesis import HealthCheck, Phase, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from ..automaton import DFA
-from ..enumeration import estimate_sequences
-from ..model import LabeledPOMDP
-from ..policy import FiniteStateController, SoftmaxController, TabularController, last_observations_controller
-from ..problem import Problem
-from ..product import ProductPOMDP, build_product, product_from_exact
-from ..result import TimeConvention
-from ..secret import SecretPartition
-from ..tables import exact_tables, float_arrays
+from ..logic.dfa import DFA
+from ..engines.tree import estimate_sequences
+from ..model.pomdp import LabeledPOMDP
+from ..model.controllers import FiniteStateController, SoftmaxController, TabularController, last_observations_controller
+from ..model.problem import Problem
+from ..model.product import ProductPOMDP, build_product, product_from_exact
+from ..engines.result import TimeConvention
+from ..model.secret import SecretPartition
+from ..model.tables import exact_tables, float_arrays
 from .arrays import describe
 
 #: Smallest positive weight drawn before normalisation; keeps positive probabilities well away from 0.
@@ -153,7 +153,7 @@ def pomdp_arrays(
     min_weight: float = MIN_WEIGHT,
     levels: int | None = None,
 ) -> dict:
-    """The keyword arguments shared by :class:`~exact.model.LabeledPOMDP` and :class:`~exact.product.ProductPOMDP`:
+    """The keyword arguments shared by :class:`~exact.model.pomdp.LabeledPOMDP` and :class:`~exact.model.product.ProductPOMDP`:
     names (``s0..`` or ``<state_prefix>0..``, ``a0..``, ``o0..``), transition, emission and initial rows (with exact
     zeros when ``sparse``, weights down to ``min_weight``, on ``levels`` when given, see :func:`stochastic_rows`);
     sizes drawn in min..max first."""
@@ -236,7 +236,7 @@ def products(
 
 @st.composite
 def product_pomdps(draw, **bounds) -> ProductPOMDP:
-    """A random :class:`~exact.product.ProductPOMDP` drawn directly, without a model or a DFA: :func:`pomdp_arrays`
+    """A random :class:`~exact.model.product.ProductPOMDP` drawn directly, without a model or a DFA: :func:`pomdp_arrays`
     (``bounds`` are its keywords) and random final and secret masks, each with a state in and a state out whenever
     there are two states or more (so W and Z are never constant by construction)."""
     arrays = draw(pomdp_arrays(state_prefix="v", **bounds))
@@ -334,7 +334,7 @@ def evaluation_cases(
     or a :func:`product_pomdps` one, sparse or dense rows; a :func:`controllers` or :func:`finite_state_controllers`
     controller, choosing among a subset of the actions one time in four; :func:`parameters` in ``[-bound, bound]``;
     a convention, and a horizon up to ``max_horizon``, lowered while
-    :func:`~exact.enumeration.estimate_sequences` exceeds ``max_sequences`` (so the exact engine stays fast)."""
+    :func:`~exact.engines.tree.estimate_sequences` exceeds ``max_sequences`` (so the exact engine stays fast)."""
     sizes = dict(max_states=max_states, min_states=min_states, min_actions=min_actions,
                  min_observations=min_observations, sparse=draw(st.booleans()))
     if draw(st.booleans()):
@@ -383,7 +383,7 @@ def problems(
     min_weight: float = 0.01,
     levels: int = 8,
 ) -> Problem:
-    """A random :class:`~exact.problem.Problem`: a model, a DFA, their product with a secret, a horizon and K.
+    """A random :class:`~exact.model.problem.Problem`: a model, a DFA, their product with a secret, a horizon and K.
 
     Drawn in this order, so that a failing example shrinks towards the first secret kind and convention listed,
     one state, one action, one observation, uniform rows, K = 0 and the least horizon:
@@ -399,7 +399,7 @@ def problems(
        state in one of 2..3 classes, the secret being the class of s_0 (``build_product(initial_classes=...)``);
     4. K in 0..``max_memory`` (the controller is ``problem.controller()``, last-K softmax over every action) and
        a horizon up to ``max_horizon``, lowered while the tree of sequences at theta = 0 would exceed
-       ``max_sequences`` (:func:`~exact.enumeration.estimate_sequences`), so the exact engines stay fast.
+       ``max_sequences`` (:func:`~exact.engines.tree.estimate_sequences`), so the exact engines stay fast.
 
     Parameters
     ----------
@@ -425,7 +425,7 @@ def problems(
     Returns
     -------
     hypothesis.strategies.SearchStrategy
-        Of :class:`~exact.problem.Problem`; ``name`` is ``"random-<kind>"`` and ``description`` the
+        Of :class:`~exact.model.problem.Problem`; ``name`` is ``"random-<kind>"`` and ``description`` the
         :func:`exact.testing.describe` text of its product.
 
     Examples
@@ -587,7 +587,7 @@ def rational_labeled_pomdps(draw, *, max_states: int = 4, max_actions: int = 2, 
 
 @st.composite
 def rational_products(draw, *, max_states: int = 3, max_actions: int = 2, max_observations: int = 3):
-    """A random product with exact numbers (:func:`exact.product.product_from_exact`; 2..max states, actions,
+    """A random product with exact numbers (:func:`exact.model.product.product_from_exact`; 2..max states, actions,
     observations), masks with a state in and out."""
     N = draw(st.integers(2, max_states))
     A = draw(st.integers(1, max_actions))

@@ -1,0 +1,1 @@
+"""Certified intervals for H and P from at most N nodes a layer."""

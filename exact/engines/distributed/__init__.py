@@ -1,0 +1,1 @@
+"""The sequence graph sharded over workers (Ray), summed exactly."""

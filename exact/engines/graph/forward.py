@@ -1,0 +1,278 @@
+"""The value-only pass: H(C | Y), P(W_T = 1) and P(Z_T = 1) at one theta by one forward sweep that keeps only the
+frontier, for a fixed policy or whenever no gradient is wanted.
+
+Layer by layer, each node of decision t is (memory x, belief b) with its mass m (the probability of its prefixes,
+psi included); its children under action a and observation o have mass m psi(a | x) q with q = P(o | b, a), and the
+children merge into the next layer's nodes by the graph's rule (:class:`~exact.engines.graph.merge.MergeTable`), their masses
+added. Only the current layer (rows, memories, masses), the next one and one chunk are held: no edges, no graph.
+The step into the last decision does not merge: each child's leaf sums (Prop. 4) are read from its unnormalised
+row, m psi(a | x) (b * E(o|.,a)) T^a, since every leaf sum is homogeneous of degree 1 in the row:
+
+    H = sum over leaves of M q H(C | leaf),   P(W_T = 1) = sum of M q P(F | leaf),   P(C = c) likewise
+
+The numbers equal the compiled graph's (:meth:`~exact.engines.graph.compiled.SequenceGraph.evaluate`) to rounding: the sums run in
+another order, and a last-layer node's leaf sums come from its own row, not its representative's (rows that merge
+differ by at most :data:`~exact.engines.graph.merge.MERGE_TOLERANCE` an entry).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .merge import GrowArray, MergeTable, RowStore
+from ...errors import EnumerationTooLarge
+from .compiled import (CHUNK_BYTES, CHUNK_WORK, DRY_RUN_NODES, PROJECT_FROM_LAYER, Projection, check_budget_arguments,
+                    expand_layer, format_bytes, log_projection, memory_budget, resident_bytes, structure_weights)
+from ..operators import StepOperators, check_engine_arguments
+from ...model.controllers import FiniteStateController
+from ...model.product import ProductPOMDP
+from ..result import TimeConvention, product_convention
+
+LN2 = math.log(2.0)
+
+
+@dataclass(frozen=True)
+class ValueEvaluation:
+    """The values of one (product, policy, horizon) without gradients (:func:`evaluate_values`): H(C | Y) in nats,
+    P(W_T = 1), P(Z_T = 1), sum_y P(y), P(C = c) per class, the objective H - alpha P in ``entropy_unit``, and
+    ``nodes`` (the merged nodes of the non-last decisions; the last is not merged)."""
+
+    entropy_nats: float
+    success_probability: float
+    secret_probability: float
+    total_probability: float
+    horizon: int
+    convention: TimeConvention
+    alpha: float
+    entropy_unit: str
+    nodes: int
+    class_probabilities: tuple[float, ...]
+    class_names: tuple[str, ...]
+    engine: str = "value"
+    gradient: str = "none"
+
+    @property
+    def entropy_bits(self) -> float:
+        return self.entropy_nats / LN2
+
+    @property
+    def entropy(self) -> float:
+        return self.entropy_bits if self.entropy_unit == "bits" else self.entropy_nats
+
+    @property
+    def objective(self) -> float:
+        return self.entropy - self.alpha * self.success_probability
+
+    def to_dict(self) -> dict:
+        return {"entropy_bits": self.entropy_bits, "entropy_nats": self.entropy_nats,
+                "success_probability": self.success_probability, "secret_probability": self.secret_probability,
+                "objective": self.objective, "alpha": self.alpha, "entropy_unit": self.entropy_unit,
+                "total_probability": self.total_probability, "horizon": self.horizon,
+                "convention": self.convention.value, "engine": self.engine, "gradient": self.gradient,
+                "nodes": self.nodes, "class_probabilities": dict(zip(self.class_names, self.class_probabilities))}
+
+
+#: Bytes the value-only pass holds per node of the layer it builds beyond its rows (the merge table's digest, node
+#: and memory, its mass, the look-up's copy on insertion) and per node of the layer it expands (memory and mass).
+VALUE_TABLE_NODE_BYTES = 48
+VALUE_PARENT_NODE_BYTES = 16
+
+
+@dataclass(frozen=True)
+class ValueProjection(Projection):
+    """The :class:`~exact.engines.graph.compiled.Projection` of the value-only pass (:func:`project_values`); ``nodes`` are the
+    merged decisions' (the last is not merged)."""
+
+    def to_dict(self) -> dict:
+        return {**super().to_dict(), "pass": "value-only"}
+
+
+class ValuePass:
+    """The value-only pass of the module docstring, one :meth:`step` a decision: ``t`` (the steps done), ``sizes``
+    (merged nodes per decision so far), ``edges`` and ``seconds`` (children and CPU seconds per step), ``row_bytes``
+    (bytes per belief row of the current decision), ``peak_own`` (the largest step's bytes, :func:`value_step_bytes`)
+    and ``base_bytes`` (the process's resident memory at the start)."""
+
+    def __init__(self, product: ProductPOMDP, controller: FiniteStateController, theta: np.ndarray, horizon: int,
+                 chunk_bytes: int = CHUNK_BYTES):
+        psi = np.asarray(controller.action_probabilities(theta), dtype=float) * structure_weights(controller)
+        self.product, self.chunk_bytes = product, int(chunk_bytes)
+        self.ops = StepOperators(product, controller, psi, horizon)
+        self.decisions = self.ops.decisions
+        self.store = RowStore.of(product.initial[None, :].copy())
+        self.memory = np.array([controller.initial_memory])
+        self.mass = np.ones(1)
+        self.sums = np.zeros(3 + self.ops.classes)  # H nats, P(W), sum_y P(y), P(C = c)
+        self.sizes, self.edges, self.seconds = [1], [], []
+        self.t = 0
+        self.base_bytes = resident_bytes()
+        self.peak_own = 0.0
+        self.row_bytes = 8.0 * self.ops.N
+        if self.decisions == 1:
+            _add_leaves(self.ops, self.store.all(), self.memory, self.mass, self.sums)
+
+    @property
+    def done(self) -> bool:
+        return self.t >= self.decisions - 1
+
+    def step(self) -> None:
+        """Expand decision t's nodes: into decision t + 1's merged nodes and masses, or, at the last step, into the
+        leaf sums."""
+        begin = time.process_time()
+        ops, t, store = self.ops, self.t, self.store
+        last = t == self.decisions - 2
+        sparse = ops.sparse_batch(len(self.memory), store.mean_support())
+        table = None if last else MergeTable(ops.N, RowStore(ops.N, sparse))
+        next_mass = GrowArray(np.float64)
+        edges = 0
+        for _, parent, _, child, child_memory, q in expand_layer(ops, store, self.memory, t, sparse,
+                                                                 self.chunk_bytes, normalise=not last):
+            edges += len(parent)
+            weight = self.mass[parent]
+            if last:
+                _add_leaves(ops, child, child_memory, weight, self.sums)
+                continue
+            node, new = table.add(child_memory, child)  # q = psi(a | x) P(o | b, a)
+            next_mass.append(np.zeros(len(new)))
+            np.add.at(next_mass.view, node, weight * q)
+        n = len(self.memory)
+        chunk = min(self.chunk_bytes, edges * self.row_bytes)
+        if last:
+            self.peak_own = max(self.peak_own, value_step_bytes(n, 0, store.nbytes / max(n, 1), 0, chunk))
+        else:
+            self.mass = next_mass.finish()
+            self.store, self.memory = table.store.finish(), table.memory.finish()
+            self.sizes.append(table.n)
+            next_rows = self.store.nbytes / max(table.n, 1)
+            self.peak_own = max(self.peak_own, value_step_bytes(n, table.n, self.row_bytes, next_rows, chunk))
+            self.row_bytes = next_rows
+        self.edges.append(edges)
+        self.seconds.append(time.process_time() - begin)
+        self.t += 1
+
+    def result(self, convention: TimeConvention, horizon: int, alpha: float, entropy_unit: str) -> ValueEvaluation:
+        entropy, success, total = self.sums[:3].tolist()
+        classes = tuple(self.sums[3:].tolist())
+        return ValueEvaluation(entropy_nats=entropy, success_probability=success, secret_probability=classes[0],
+                               total_probability=total, horizon=horizon, convention=convention, alpha=float(alpha),
+                               entropy_unit=entropy_unit, nodes=sum(self.sizes), class_probabilities=classes,
+                               class_names=self.product.secret_classes.names)
+
+
+def value_step_bytes(parents: int, children: int, parent_row_bytes: float, child_row_bytes: float,
+                     chunk: float) -> float:
+    """The bytes one step of :class:`ValuePass` holds at its peak: the parents' rows, memories and masses, the
+    children's merged rows with their table entries and masses, and the chunk's work (:data:`CHUNK_WORK` times
+    its rows)."""
+    return (parents * (parent_row_bytes + VALUE_PARENT_NODE_BYTES)
+            + children * (child_row_bytes + VALUE_TABLE_NODE_BYTES) + CHUNK_WORK * chunk)
+
+
+def project_values(run: ValuePass, *, grow: bool = True) -> ValueProjection:
+    """The projection of the rest of ``run`` (a :class:`ValuePass` part-way or done): the merged decisions not yet
+    built by :func:`~exact.engines.graph.compiled.log_projection` of the sizes measured (``grow=False``: as many as the last), their
+    rows at the bytes per row measured last; bytes by :func:`value_step_bytes` for each step ahead, seconds at the
+    CPU seconds per child of the last step done."""
+    sizes = list(run.sizes)
+    built = len(sizes)
+    merged = run.decisions - 1  # decisions 0..L-2 are merged; the last is not
+    measured = list(sizes)
+    for ahead in range(1, merged - built + 1):
+        log_size = log_projection(measured, ahead, last=True) if grow else math.log(measured[-1])
+        sizes.append(max(1, int(round(math.exp(min(log_size, 60))))))
+    peak = run.peak_own
+    children_per_node = run.edges[-1] / max(run.sizes[len(run.edges) - 1], 1) if run.edges else float(
+        run.ops.O * len(run.ops.act))
+    seconds = sum(run.seconds)
+    per_child = run.seconds[-1] / max(run.edges[-1], 1) if run.edges else 0.0
+    chunk = run.chunk_bytes
+    for t in range(run.t, run.decisions - 1):  # the steps not yet done: t -> t + 1
+        last = t == run.decisions - 2
+        parents = sizes[t]
+        peak = max(peak, value_step_bytes(parents, 0 if last else sizes[t + 1], run.row_bytes, run.row_bytes,
+                                          min(chunk, parents * children_per_node * run.row_bytes)))
+        seconds += parents * children_per_node * per_child
+    return ValueProjection(nodes=tuple(sizes), peak_bytes=run.base_bytes + int(peak), seconds=float(seconds),
+                           built=built, base_bytes=run.base_bytes)
+
+
+def check_values_budget(run: ValuePass, budget: int, horizon: int) -> None:
+    """Refuse (:class:`~exact.errors.EnumerationTooLarge`, with the projection, the budget and the ways out) a
+    value-only pass whose own peak (:attr:`ValueProjection.own_bytes`) is projected over ``budget`` bytes."""
+    projection = project_values(run, grow=run.sizes[-1] >= PROJECT_FROM_LAYER)
+    if projection.own_bytes > budget:
+        raise EnumerationTooLarge(
+            f"the value-only pass at horizon {horizon} would need about {format_bytes(projection.own_bytes)} of "
+            f"memory (layer {run.t} of {run.decisions - 1} has {run.sizes[-1]:,} nodes, about "
+            f"{projection.total_nodes:,} merged in all), over the memory budget of {format_bytes(budget)} "
+            f"(max_memory); use a smaller horizon or memory, the sampled estimators, or raise max_memory (None lifts "
+            f"it)", estimate=projection.own_bytes, budget=budget)
+
+
+def evaluate_values(product: ProductPOMDP, controller: FiniteStateController, theta: np.ndarray, horizon: int, *,
+                    alpha: float = 1.0, entropy_unit: str = "bits", chunk_bytes: int = CHUNK_BYTES,
+                    max_memory: int | str | None = "auto") -> ValueEvaluation:
+    """The value-only pass of the module docstring at ``theta`` (for a :class:`~exact.model.controllers.TabularController`,
+    its table; ``theta`` as its ``action_probabilities`` takes it). ``max_memory``: bytes the pass may hold
+    (``"auto"``: :data:`~exact.engines.graph.compiled.MEMORY_FRACTION` of the memory available at the start; None: no budget);
+    refused (:class:`~exact.errors.EnumerationTooLarge`) as soon as its projection (:func:`project_values`)
+    exceeds it.
+
+    Examples
+    --------
+    >>> from exact.examples import load_example
+    >>> problem = load_example("uav-ground-robot")
+    >>> c = problem.controller()
+    >>> round(evaluate_values(problem.product, c, c.zero_parameters(), 5).entropy_bits, 6)
+    0.738297
+    """
+    convention, horizon = check_engine_arguments(product, None, horizon, alpha, entropy_unit, "true")
+    check_budget_arguments(None, chunk_bytes, None)
+    budget = memory_budget(max_memory)
+    run = ValuePass(product, controller, theta, horizon, chunk_bytes)
+    while not run.done:
+        run.step()
+        if not run.done and budget is not None:
+            check_values_budget(run, budget, horizon)
+    return run.result(convention, horizon, alpha, entropy_unit)
+
+
+def project_value_pass(product: ProductPOMDP, controller: FiniteStateController, theta: np.ndarray, horizon: int, *,
+                       build_nodes: int = DRY_RUN_NODES, chunk_bytes: int = CHUNK_BYTES) -> ValueProjection:
+    """The projection of :func:`evaluate_values` (:func:`project_values`), from the decisions built while the next
+    one is projected to have at most ``build_nodes`` nodes (the rest is not built).
+
+    Examples
+    --------
+    >>> from exact.examples import load_example
+    >>> problem = load_example("uav-ground-robot")
+    >>> c = problem.controller()
+    >>> project_value_pass(problem.product, c, c.zero_parameters(), 6).built
+    6
+    """
+    product_convention(product).check_horizon(horizon)
+    check_budget_arguments(build_nodes, chunk_bytes, None)
+    run = ValuePass(product, controller, theta, horizon, chunk_bytes)
+    while not run.done:
+        if len(run.sizes) > 1 and math.exp(min(log_projection(run.sizes, 1, last=True), 60)) > build_nodes:
+            break
+        run.step()
+    return project_values(run)
+
+
+def _add_leaves(ops: StepOperators, rows, memory: np.ndarray, weight: np.ndarray, sums: np.ndarray) -> None:
+    """Add to ``sums`` the leaf sums of the rows (unnormalised: per unit mass of their parents) times ``weight``."""
+    leaf = ops.leaf_edges(rows, memory)
+    w = weight[leaf["parent"]]
+    sums[0] += w @ leaf["entropy"]
+    sums[1] += w @ leaf["final"]
+    sums[2] += w @ leaf["total"]
+    sums[3:] += w @ leaf["classes"]
+
+
+__all__ = ["ValuePass", "ValueEvaluation", "ValueProjection", "check_values_budget", "evaluate_values",
+           "project_value_pass", "project_values", "value_step_bytes"]

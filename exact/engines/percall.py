@@ -1,0 +1,348 @@
+"""The per-call engines: exact H(C | Y), P(W_T = 1) and their gradients when the observer's beliefs depend on theta.
+Derivation: docs/secrets.md, "Beliefs that depend on theta".
+
+Two settings make the observer's posterior a function of theta, so that no graph can be compiled once:
+
+- ``observer="observations"``: Y is the observation sequence only; the actions are hidden and summed over;
+- a controller on the product state (:class:`~exact.model.controllers.StateController`, psi_theta(a | v)): the factor
+  psi(a | v) does not cancel in the posterior, in either observer mode.
+
+A node of decision t is (memory x, unnormalised forward vector f) (x = 0 for a state controller; for a
+finite-state controller x is a function of the observations, so the observer knows it). One step maps f, for the
+observer's symbol y_t = (a, o) or o, to
+
+    f' = sum_{a in A(y_t)} (f * w_a * E(o | ., a)) T^a       (no T^a at the last decision under observe-last)
+
+with w_a = psi(a | x) (a number) or psi(a | .) (a vector over states), A(y_t) = {a} or every action. At a leaf the
+read vector r = f' gives V(r) = -sum_c m_c log(m_c / sum m) (m_c = r's mass in class c) and P(W, y) = r . F.
+
+Every map is linear in f and V is homogeneous of degree one in r, so the value-to-go of a node is homogeneous of
+degree one in f and its gradient (the adjoint) homogeneous of degree zero: prefixes with the same memory and
+the same normalised belief share their adjoint, and the merged engine (``merge=True``, engine ``"per-call"``)
+merges them as :func:`exact.engines.graph.compiled.merge_keys` does, at each call (the beliefs are theta's). The reverse pass carries
+the adjoints g = dV / d f:
+
+    g(node) = sum_{edges} sum_{a in A(y)} w_a * E(o | ., a) * (T^a g(child)),
+    dV / d psi(a | x) += sum_{edges at x} (f * E(o | ., a)) . (T^a g(child))       (finite-state controller)
+    dV / d psi(a | v) += sum_{edges} f(v) E(o | v, a) (T^a g(child))(v)             (state controller)
+
+with the leaf adjoints dV / dr(v) = -log p_{c(v)} (0 where p_c = 0) and d(r . F) / dr = F, and the gradient in
+theta is ``controller.score_gradient(theta, psi * dV/dpsi)`` (d psi(a|r) / d theta = psi(a|r) d log psi(a|r) / d
+theta). ``merge=False`` (engine ``"per-call-tree"``) keeps one node per prefix: the same passes without merging.
+In the paper's setting (actions observed, a finite-state controller) both equal the compiled graph.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..errors import EnumerationTooLarge, InvalidArgument, InvalidModel
+from .graph.compiled import DEFAULT_MAX_NODES, log_total_nodes, merge_keys
+from .operators import categorical_entropy_nats, check_engine_arguments, format_log_size
+from ..model.controllers import controller_reads
+from ..model.product import ProductPOMDP
+from .result import Evaluation
+from .._validation import parameter_array, shown, whole_number
+
+OBSERVERS = ("observations+actions", "observations")
+DEFAULT_OBSERVER = "observations+actions"
+
+
+def check_observer(observer) -> str:
+    """``observer`` if it is one of :data:`OBSERVERS`, else :class:`~exact.errors.InvalidArgument` naming them."""
+    if not isinstance(observer, str) or observer not in OBSERVERS:
+        raise InvalidArgument(f"observer must be one of {', '.join(map(repr, OBSERVERS))}; got {shown(observer)}")
+    return observer
+
+
+def beliefs_depend_on_theta(controller, observer: str) -> bool:
+    """Whether the observer's posterior depends on theta: hidden actions, or a controller on the product state."""
+    return check_observer(observer) == "observations" or controller_reads(controller) == "state"
+
+
+def _action_indices(product: ProductPOMDP, controller) -> np.ndarray:
+    """The product's index of each controller action, checked; the rows of a state controller must be the
+    product's states, a finite-state controller's update must read the product's observations."""
+    missing = [a for a in controller.actions if a not in product.actions]
+    if missing:
+        raise InvalidModel(f"the controller's action {missing[0]!r} is not an action of the product (product "
+                           f"actions: {', '.join(product.actions)})")
+    if controller_reads(controller) == "state":
+        names = tuple(getattr(controller, "memory_names", ()))
+        if names != tuple(product.states):
+            raise InvalidModel(f"the state controller's rows are {len(names)} states, not this product's "
+                               f"{product.n_states} states (build it with state_controller(product))")
+    elif controller.memory_update.shape[1] != product.n_observations:
+        raise InvalidModel(f"the controller's memory update reads {controller.memory_update.shape[1]} observations; "
+                           f"the product has {product.n_observations}")
+    return np.array([product.actions.index(a) for a in controller.actions], dtype=np.intp)
+
+
+class PerCallPasses:
+    """The operators of one (product, controller, horizon, observer) and the forward and reverse passes."""
+
+    def __init__(self, product: ProductPOMDP, controller, horizon: int, observer: str, merge: bool,
+                 max_nodes: int | None):
+        self.product, self.controller, self.observer, self.merge = product, controller, observer, merge
+        self.convention = product.convention
+        self.decisions = self.convention.decisions(horizon)
+        self.act = _action_indices(product, controller)
+        self.by_state = controller_reads(controller) == "state"
+        self.N, self.O = product.n_states, product.n_observations
+        self.emission_rows = np.ascontiguousarray(product.emission.transpose(0, 2, 1))  # (A, O, N)
+        self.transition = [sp.csr_array(m) for m in product.transition]  # [v, v2] = Delta(v2 | v, a)
+        self.transition_t = [m.T.tocsr() for m in self.transition]
+        partition = product.secret_classes
+        self.class_of, self.k = partition.class_of, partition.k
+        self.masks = np.concatenate([partition.masks(), product.final[None, :]]).astype(float).T  # (N, k + 1)
+        self.final = product.final.astype(float)
+        self.max_nodes = max_nodes
+        # the observer's symbols: (action i, o) or o alone; symbol_actions[s] = the actions it sums over
+        A = len(self.act)
+        if observer == "observations+actions":
+            self.symbol_obs = np.tile(np.arange(self.O), A)
+            self.symbol_actions = [[i] for i in range(A) for _ in range(self.O)]
+        else:
+            self.symbol_obs = np.arange(self.O)
+            self.symbol_actions = [list(range(A))] * self.O
+
+    def weights(self, psi: np.ndarray, memory: np.ndarray, i: int) -> np.ndarray:
+        """w_{a_i} per node: psi(a_i | x_n) as an (n, 1) column, or psi(a_i | .) as a (1, N) row."""
+        return psi[None, :, i] if self.by_state else psi[memory, i][:, None]
+
+    def move(self, block: np.ndarray, a: int, moves: bool) -> np.ndarray:
+        """block @ T^a (rows are vectors over states), or block when the step does not move."""
+        if not moves:
+            return block
+        return (self.transition_t[self.act[a]] @ block.T).T
+
+    def move_back(self, block: np.ndarray, a: int, moves: bool) -> np.ndarray:
+        """T^a g for a batch of adjoints g of shape (n, N, J)."""
+        if not moves:
+            return block
+        op = self.transition[self.act[a]]
+        n, N, J = block.shape
+        return (op @ block.transpose(1, 0, 2).reshape(N, n * J)).reshape(N, n, J).transpose(1, 0, 2)
+
+    def pushed(self, beliefs: np.ndarray, memory: np.ndarray, psi: np.ndarray, t: int, s: int) -> np.ndarray:
+        """L_y(b) for symbol s and every row b of ``beliefs``: sum_{a in A(s)} (b * w_a * E(o|., a)) T^a."""
+        moves = self.convention.moves(t, self.decisions)
+        o = self.symbol_obs[s]
+        child = np.zeros_like(beliefs)
+        for i in self.symbol_actions[s]:
+            child += self.move(beliefs * self.weights(psi, memory, i) * self.emission_rows[self.act[i], o], i, moves)
+        return child
+
+    def step(self, beliefs: np.ndarray, memory: np.ndarray, psi: np.ndarray, t: int) -> np.ndarray:
+        """child[n, s] = the unnormalised child of node n's belief under symbol s (per unit mass of node n)."""
+        return np.stack([self.pushed(beliefs, memory, psi, t, s) for s in range(len(self.symbol_obs))], axis=1)
+
+    def symbol_of(self, actions: np.ndarray, observations: np.ndarray) -> np.ndarray:
+        """The observer's symbol of each (controller action index, observation) pair."""
+        return actions * self.O + observations if self.observer == "observations+actions" else observations
+
+    def forward(self, psi: np.ndarray):
+        """The layers (beliefs, masses, memory, edges (parent, symbol, child node), sequence counts) and the
+        leaves (parent, symbol, read vectors r per unit parent mass)."""
+        beliefs = self.product.initial[None, :].copy()
+        mass, counts = np.ones(1), np.ones(1)
+        memory = np.array([0 if self.by_state else self.controller.initial_memory])
+        layers, sizes = [], [1]
+        for t in range(self.decisions):
+            child = self.step(beliefs, memory, psi, t)
+            q = child.sum(axis=2)
+            parent, symbol = np.nonzero(q > 0)
+            vectors = child[parent, symbol]
+            if t == self.decisions - 1:
+                layers.append(dict(beliefs=beliefs, mass=mass, memory=memory, parent=parent, symbol=symbol))
+                return layers, vectors, counts
+            vectors /= q[parent, symbol][:, None]
+            obs = self.symbol_obs[symbol]
+            child_memory = np.zeros(len(parent), dtype=np.intp) if self.by_state else \
+                self.controller.memory_update[memory[parent], obs]
+            if self.merge:
+                node, first = merge_keys(child_memory, vectors)
+            else:
+                node, first = np.arange(len(parent)), np.arange(len(parent))
+            n = len(first)
+            layers.append(dict(beliefs=beliefs, mass=mass, memory=memory, parent=parent, symbol=symbol, child=node))
+            mass = np.bincount(node, weights=mass[parent] * q[parent, symbol], minlength=n)
+            counts = np.bincount(node, weights=counts[parent], minlength=n)
+            beliefs, memory = vectors[first], child_memory[first]
+            sizes.append(n)
+            self.check_budget(sizes, t)
+        raise AssertionError("unreachable")  # pragma: no cover
+
+    def check_budget(self, sizes: list[int], t: int) -> None:
+        if self.max_nodes is None:
+            return
+        log_total = log_total_nodes(sizes, self.decisions - 2 - t)
+        if sum(sizes) > self.max_nodes or log_total > math.log(self.max_nodes):
+            raise EnumerationTooLarge(
+                f"the per-call engine at horizon {self.decisions} decisions would build about "
+                f"{format_log_size(log_total)} nodes (layer {t + 1} has {sizes[-1]:,}), over the budget of "
+                f"{self.max_nodes:,} (max_nodes); use a smaller horizon or memory, the sampled estimators, or "
+                f"raise max_nodes (None lifts it)", estimate=math.exp(min(log_total, 709)), budget=self.max_nodes)
+
+    def backward(self, psi: np.ndarray, layers: list[dict], child_adjoint: np.ndarray, *,
+                 per_node: bool = False) -> np.ndarray:
+        """dV/dpsi for J values V (e.g. H and P(W)) from their adjoints at the last layer's edges (edges, N, J):
+        the reverse pass of the module docstring. Returns (rows of psi, actions, J); with ``per_node`` (layers of
+        one node a sequence, as :func:`sequence_terms` builds), the table of each node apart, (nodes, rows,
+        actions, J)."""
+        J = child_adjoint.shape[2]
+        grad_psi = np.zeros(((len(layers[0]["beliefs"]),) if per_node else ()) + psi.shape + (J,))
+        for t in range(len(layers) - 1, -1, -1):
+            layer = layers[t]
+            moves = self.convention.moves(t, self.decisions)
+            parent, symbol = layer["parent"], layer["symbol"]
+            g = child_adjoint if t == len(layers) - 1 else child_adjoint[layer["child"]]
+            beliefs, mass, memory = layer["beliefs"], layer["mass"], layer["memory"]
+            adjoint = np.zeros((len(beliefs), self.N, J))
+            obs = self.symbol_obs[symbol]
+            for i in range(len(self.act)):
+                edges = np.flatnonzero([i in self.symbol_actions[s] for s in symbol])
+                if not edges.size:
+                    continue
+                p = parent[edges]
+                emitted = self.emission_rows[self.act[i], obs[edges]]  # (E, N)
+                back = self.move_back(g[edges], i, moves) * emitted[:, :, None]  # E(o|v,a) (T^a g)(v)
+                w = self.weights(psi, memory[p], i)
+                np.add.at(adjoint, p, w[:, :, None] * back)
+                forward = beliefs[p] * mass[p][:, None]  # (E, N)
+                if per_node and self.by_state:
+                    np.add.at(grad_psi[:, :, i], p, forward[:, :, None] * back)
+                elif per_node:
+                    np.add.at(grad_psi[:, :, i], (p, memory[p]), np.einsum("ev,evk->ek", forward, back))
+                elif self.by_state:
+                    grad_psi[:, i] += np.einsum("ev,evk->vk", forward, back)
+                else:
+                    per_edge = np.einsum("ev,evk->ek", forward, back)
+                    for j in range(J):
+                        grad_psi[:, i, j] += np.bincount(memory[p], weights=per_edge[:, j], minlength=psi.shape[0])
+            child_adjoint = adjoint
+        return grad_psi
+
+
+def evaluate_per_call(
+    product: ProductPOMDP,
+    controller,
+    theta: np.ndarray,
+    horizon: int,
+    *,
+    observer: str = DEFAULT_OBSERVER,
+    merge: bool = True,
+    convention=None,
+    alpha: float = 1.0,
+    entropy_unit: str = "bits",
+    gradient: str = "true",
+    max_nodes: int | None = DEFAULT_MAX_NODES,
+) -> Evaluation:
+    """H(C|Y), P(W_T=1), P(C = c), both gradients and the objective H - alpha P by the passes of the module
+    docstring, for any observer (``observer``) and any controller (finite-state, or on the product state), with
+    ``merge`` (engine ``"per-call"``) or without (``"per-call-tree"``). ``max_nodes`` bounds the nodes built over
+    all layers (refused with the projection, as the compiled graph's budget; None lifts it)."""
+    _, horizon = check_engine_arguments(product, convention, horizon, alpha, entropy_unit, gradient)
+    check_observer(observer)
+    if gradient != "true":
+        raise InvalidArgument("gradient='biased' (the authors' estimator) is defined for the paper's observer and "
+                              "controller only: use the compiled graph or the tree engine")
+    if max_nodes is not None:
+        whole_number(max_nodes, "max_nodes", least=1)
+    theta = parameter_array(theta)
+    passes = PerCallPasses(product, controller, horizon, observer, bool(merge), max_nodes)
+    psi = controller.action_probabilities(theta)
+    layers, reads, counts = passes.forward(psi)
+    last = layers[-1]
+    mass = last["mass"][last["parent"]]
+    split = reads @ passes.masks  # (E, k + 1): per class, then F
+    classes, success = split[:, :passes.k], split[:, passes.k]
+    total = classes.sum(axis=1)
+    entropy = total * categorical_entropy_nats(classes)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        log_posterior = np.where(classes > 0, np.log(classes / total[:, None]), 0.0)  # (E, k)
+    leaf_adjoint = np.stack([-log_posterior[:, passes.class_of],
+                             np.broadcast_to(passes.final, reads.shape)], axis=2)  # dV/dr, (E, N, 2)
+    grad_psi = passes.backward(psi, layers, leaf_adjoint)
+    tables = [grad_psi[..., j] * psi for j in range(2)]
+    entropy_gradient, success_gradient = (controller.score_gradient(theta, w) for w in tables)
+    return Evaluation(
+        entropy_nats=float(mass @ entropy), success_probability=float(mass @ success),
+        secret_probability=float(mass @ classes[:, 0]), entropy_gradient_nats=entropy_gradient,
+        success_gradient=success_gradient, sequences=int(round(float(counts[last["parent"]].sum()))),
+        total_probability=float(mass @ total), horizon=horizon, convention=passes.convention, alpha=float(alpha),
+        entropy_unit=entropy_unit, engine="per-call" if merge else "per-call-tree",
+        nodes=sum(len(layer["beliefs"]) for layer in layers), class_probabilities=tuple((mass @ classes).tolist()),
+        class_names=product.secret_classes.names, observer=observer,
+    )
+
+
+def sequence_terms(product: ProductPOMDP, controller, theta: np.ndarray, horizon: int, observations: np.ndarray,
+                   actions: np.ndarray, *, observer: str = DEFAULT_OBSERVER) -> dict[str, np.ndarray]:
+    """The per-sequence terms of the sampled estimators where beliefs depend on theta (:mod:`exact.engines.sampled`), for
+    M sequences given by ``observations[k, t]`` and ``actions[k, t]`` (controller action indices, read only when
+    the observer sees them): the passes of the module docstring restricted to these sequences, one node each.
+
+    Returns arrays with one row per sequence k: ``class_posterior`` P(C = c | y_k), ``success_posterior``
+    P(W_T = 1 | y_k), ``entropy_nats`` H(C | y_k), ``log_probability`` log P_theta(y_k), and, flattened over theta,
+    ``score`` s_k = grad log P_theta(y_k) (the score of the observer's y, the actions summed over where hidden),
+    ``entropy_gradient`` grad H(C | y_k) and ``success_gradient`` grad P(W_T = 1 | y_k) (the terms through the
+    posterior). So grad_theta [P(y) H(C|y)] / P(y) = H(C|y_k) s_k + grad H(C|y_k), whose mean over y_k ~ P_theta is
+    grad H(C | Y)."""
+    passes = PerCallPasses(product, controller, int(horizon), check_observer(observer), False, None)
+    psi = controller.action_probabilities(theta)
+    observations, actions = np.asarray(observations, dtype=np.intp), np.asarray(actions, dtype=np.intp)
+    M, D = observations.shape
+    if D != passes.decisions or actions.shape != (M, D):
+        raise InvalidArgument(f"sequence_terms needs (sequences, {passes.decisions}) observations and actions; got "
+                              f"{observations.shape} and {actions.shape}")
+    symbols = passes.symbol_of(actions, observations)
+    beliefs = np.broadcast_to(product.initial, (M, passes.N)).copy()
+    memory = np.full(M, 0 if passes.by_state else controller.initial_memory, dtype=np.intp)
+    layers, steps = [], []
+    for t in range(D):
+        child = np.zeros_like(beliefs)
+        for symbol in np.unique(symbols[:, t]):
+            rows = symbols[:, t] == symbol
+            child[rows] = passes.pushed(beliefs[rows], memory[rows], psi, t, symbol)
+        layers.append(dict(beliefs=beliefs, memory=memory, parent=np.arange(M), symbol=symbols[:, t],
+                           child=np.arange(M)))
+        steps.append(child.sum(axis=1))  # P(y_t | y_{0:t-1})
+        if t < D - 1:
+            beliefs = child / steps[-1][:, None]
+            if not passes.by_state:
+                memory = controller.memory_update[memory, observations[:, t]]
+    steps = np.array(steps)
+    if np.any(steps <= 0):
+        raise InvalidArgument("a given sequence has probability 0 under theta")
+    to_go = np.cumprod(steps[::-1], axis=0)[::-1]  # prod_{s >= t} P(y_s | y_{0:s-1}) = P(y) / P(y_{0:t-1})
+    for layer, rest in zip(layers, to_go):
+        layer["mass"] = 1.0 / rest  # P(y_{0:t-1}) / P(y): the backward pass then gives d/dtheta [.] / P(y)
+    split = child @ passes.masks
+    classes, final = split[:, :passes.k], split[:, passes.k]
+    total = classes.sum(axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        log_posterior = np.where(classes > 0, np.log(classes / total[:, None]), 0.0)
+    adjoint = np.stack([-log_posterior[:, passes.class_of], np.broadcast_to(passes.final, child.shape),
+                        np.ones_like(child)], axis=2)  # dV/dr, dW/dr, d(sum r)/dr
+    tables = passes.backward(psi, layers, adjoint, per_node=True) * psi[None, :, :, None]
+    flat = []
+    for j in range(3):
+        if hasattr(controller, "score_gradients"):
+            grads = controller.score_gradients(theta, tables[..., j])
+        else:
+            grads = np.stack([controller.score_gradient(theta, w) for w in tables[..., j]])
+        flat.append(np.asarray(grads).reshape(M, -1))
+    entropy = categorical_entropy_nats(classes)
+    success = final / total
+    score = flat[2]
+    return dict(class_posterior=classes / total[:, None], success_posterior=success, entropy_nats=entropy,
+                log_probability=np.log(steps).sum(axis=0), score=score,
+                entropy_gradient=flat[0] - entropy[:, None] * score, success_gradient=flat[1] - success[:, None] * score)
+
+
+__all__ = ["DEFAULT_OBSERVER", "OBSERVERS", "beliefs_depend_on_theta", "check_observer", "evaluate_per_call",
+           "sequence_terms"]

@@ -1,0 +1,186 @@
+"""Rational mode: the exact engine in exact arithmetic, so that P(W_T = 1), every P(y) and every posterior
+P(Z_T = 1 | y) are exact rationals and H(Z_T | Y) is an exact closed form, a sum of rational multiples of logarithms
+of rationals.
+
+Data: the product's exact numbers, ``product.exact`` (:mod:`exact.model.tables`: carried forward from a model file's
+fractions or the example's own numbers, or read as decimals by :func:`exact.model.product.decimal_product`); results:
+:mod:`exact.engines.rational_results` (:class:`RationalEvaluation`, :class:`SequencePosterior`), re-exported here.
+
+Engine (:func:`evaluate_rational`). A layered pass over the decisions t = 0..D-1 (D = ``convention.decisions(T)``):
+a node is the pair (x_t, b_t) of the controller memory and the exact normalised belief b_t(v) = P(v_t = v | y_{<t}),
+with the mass P(y_{<t}) and the number of prefixes it stands for. A child (a, o) of a node has (Props. 1, 2)
+
+    e(v) = b(v) E(o | v, a),   P(child) = P(node) psi(a | x) sum_v e(v),   b'(v') = sum_v e(v) Delta(v' | v, a) / sum_v e(v)
+
+and prefixes that reach the same (x, b) have the same future up to their mass, so merging them is exact: the pass is
+keyed by (memory, tuple of Fractions). At the last decision (Prop. 4) the read vector r is e (observe-last) or
+e Delta^a (transition-last), and z_y = P(Z_T = 1 | y) = sum_{F_sec} r / sum r, w_y = sum_F r / sum r. Then
+
+    P(W_T = 1) = sum_y P(y) w_y,    H(Z_T | Y) = -sum_y P(y) [z_y log z_y + (1 - z_y) log(1 - z_y)] = sum_r c_r log r
+
+(Problem 2, with the sign of docs/errata.md 2), the c_r grouped by the rational argument r; the digits come from
+mpmath, the closed form from sympy. :func:`sequence_posteriors` runs the same pass without merging and lists every
+sequence y with its exact P(y), z_y and w_y.
+"""
+
+from __future__ import annotations
+
+import numbers
+from collections.abc import Iterator
+from fractions import Fraction
+
+from .closed_loop import observation_children
+from ..errors import EnumerationTooLarge, InvalidArgument
+from .operators import controller_action_indices
+from ..model.controllers import FiniteStateController, TabularController
+from .rational_results import MAX_DIGITS, RationalEvaluation, SequencePosterior, check_digits, decimal_digits
+from ..model.product import ProductPOMDP
+from ..model.tables import NotRational, exact_number, tables_of
+from .result import TimeConvention, product_convention
+from .._validation import entropy_unit as check_entropy_unit
+
+#: Default budget on the number of (memory, belief) nodes the rational pass expands.
+RATIONAL_MAX_NODES = 200_000
+
+
+def exact_action_probabilities(controller: FiniteStateController) -> tuple[tuple[Fraction, ...], ...]:
+    """psi(a_i | x) as Fractions, from a :class:`~exact.model.controllers.TabularController` holding rationals; a float entry or
+    another kind of controller (a softmax) raises :class:`NotRational`."""
+    if not isinstance(controller, TabularController):
+        raise NotRational(
+            f"rational mode needs exact action probabilities, and a {type(controller).__name__} has none in general "
+            f"(softmax probabilities are not rational); give a TabularController: TabularController.uniform(c) for "
+            f"theta = 0, TabularController.from_softmax(c, theta) when every row of theta is constant, or explicit "
+            f"Fractions"
+        )
+    names = controller.memory_names
+    for x, row in enumerate(controller.probabilities):
+        for a, p in zip(controller.actions, row):
+            exact_number(p, f"psi({a!r} | memory {names[x]!r})")
+    return controller.probabilities
+
+
+def exact_tables_of(product: ProductPOMDP):
+    """``product.exact``, the product's exact numbers (:mod:`exact.model.tables`), for exact arithmetic on the one-bit
+    secret; raises :class:`~exact.errors.InvalidArgument` saying how to get them when the product has none, and for
+    a categorical secret (its entropy is computed by the float engines)."""
+    if not isinstance(product, ProductPOMDP):
+        raise InvalidArgument(f"exact arithmetic needs a ProductPOMDP; got {type(product).__name__}")
+    if product.secret_classes.k != 2:
+        raise InvalidArgument(f"the rational engine computes the one-bit secret's entropy only; this product's secret "
+                              f"has {product.secret_classes.k} classes ({', '.join(product.secret_classes.names)}): "
+                              f"use the float engines (evaluate)")
+    return tables_of(product, exact=True)
+
+
+class _Pass:
+    """One layered pass (module docstring): the decisions, the exact policy and the product's rows as Python lists."""
+
+    def __init__(self, product: ProductPOMDP, controller: FiniteStateController, horizon: int, convention=None):
+        self.tables = exact_tables_of(product)
+        self.convention = product_convention(product, convention)
+        if isinstance(horizon, float):  # exact mode takes exact numbers
+            raise InvalidArgument(f"horizon must be a whole number >= {self.convention.least_horizon} for "
+                                  f"{self.convention.value}; got {horizon!r}")
+        self.horizon = self.convention.check_horizon(horizon)
+        self.decisions = self.convention.decisions(self.horizon)
+        self.act = [int(a) for a in controller_action_indices(product, controller)]
+        self.psi = exact_action_probabilities(controller)
+        self.update = controller.memory_update.tolist()
+        self.x0 = int(controller.initial_memory)
+        self.final = product.final.tolist()
+        self.secret = product.secret.tolist()
+        self.initial = self.tables.initial
+
+    def leaves(self, merge: bool, max_nodes: int | None) -> Iterator[tuple]:
+        """(path, P(y), count, z, w) for every leaf: with ``merge``, leaves of merged prefixes (``path`` None,
+        ``count`` prefixes each); without, one per sequence y (``path`` = ((x_t, i_t, o_t), ...), count 1)."""
+        layer: dict = {(self.x0, self.initial, ()): [Fraction(1), 1]}
+        self.nodes = 0
+        for t in range(self.decisions):
+            last = t == self.decisions - 1
+            following: dict = {}
+            for (x, belief, path), (mass, count) in layer.items():
+                self.nodes += 1
+                if max_nodes is not None and self.nodes > max_nodes:
+                    raise EnumerationTooLarge(
+                        f"the rational pass at horizon {self.horizon} needs more than {max_nodes:,} (memory, belief) "
+                        f"nodes (reached at decision {t}); use a smaller horizon or memory, or raise the budget "
+                        f"(max_nodes=...)", estimate=self.nodes, budget=max_nodes)
+                for i, a in enumerate(self.act):
+                    if not self.psi[x][i]:
+                        continue
+                    weight = mass * self.psi[x][i]
+                    moves = self.convention.moves(t, self.decisions)
+                    for o, p_o, read in observation_children(self.tables, belief, a, moves):
+                        step = path + ((x, i, o),) if not merge else ()
+                        if last:
+                            z = sum((r for v, r in read.items() if self.secret[v]), Fraction(0)) / p_o
+                            w = sum((r for v, r in read.items() if self.final[v]), Fraction(0)) / p_o
+                            yield (step or None), weight * p_o, count, z, w
+                            continue
+                        child = tuple(sorted((v, u / p_o) for v, u in read.items()))
+                        entry = following.setdefault((self.update[x][o], child, step), [Fraction(0), 0])
+                        entry[0] += weight * p_o
+                        entry[1] += count
+            layer = following
+
+
+def evaluate_rational(
+    product: ProductPOMDP,
+    controller: FiniteStateController,
+    horizon: int,
+    *,
+    convention: TimeConvention | str | None = None,
+    alpha: numbers.Rational = 1,
+    entropy_unit: str = "bits",
+    max_nodes: int | None = RATIONAL_MAX_NODES,
+) -> RationalEvaluation:
+    """P(W_T = 1), P(Z_T = 1) and the law of P(Z_T = 1 | Y) exactly, hence H(Z_T | Y) in closed form (module
+    docstring); ``controller`` must give rational action probabilities (a :class:`~exact.model.controllers.TabularController`).
+    ``alpha`` (rational: an int, a Fraction, not a float) and ``entropy_unit`` define the result's objective.
+    ``max_nodes``: refuse (:class:`~exact.errors.EnumerationTooLarge`) once the merged pass has expanded more nodes;
+    ``None`` lifts the budget."""
+    alpha = exact_number(alpha, "alpha", error=InvalidArgument)
+    unit = check_entropy_unit(entropy_unit)
+    run = _Pass(product, controller, horizon, convention)
+    success = secret = total = Fraction(0)
+    law: dict[Fraction, Fraction] = {}
+    sequences = 0
+    for _, mass, count, z, w in run.leaves(merge=True, max_nodes=max_nodes):
+        success += mass * w
+        secret += mass * z
+        total += mass
+        law[z] = law.get(z, Fraction(0)) + mass
+        sequences += count
+    return RationalEvaluation(
+        success_probability=success, secret_probability=secret, total_probability=total,
+        posterior_law=dict(sorted(law.items())), sequences=sequences, nodes=run.nodes, horizon=run.horizon,
+        convention=run.convention, alpha=alpha, entropy_unit=unit,
+    )
+
+
+def sequence_posteriors(
+    product: ProductPOMDP,
+    controller: FiniteStateController,
+    horizon: int,
+    *,
+    convention: TimeConvention | str | None = None,
+    max_nodes: int | None = RATIONAL_MAX_NODES,
+) -> list[SequencePosterior]:
+    """Every sequence y of positive probability with its exact P(y), P(Z_T = 1 | y) and P(W_T = 1 | y) (the pass of
+    :func:`evaluate_rational` without merging; ``max_nodes`` bounds the prefixes expanded)."""
+    run = _Pass(product, controller, horizon, convention)
+    return [
+        SequencePosterior(memories=tuple(x for x, _, _ in path), actions=tuple(i for _, i, _ in path),
+                          observations=tuple(o for _, _, o in path), probability=mass, secret_posterior=z,
+                          success_posterior=w)
+        for path, mass, _, z, w in run.leaves(merge=False, max_nodes=max_nodes)
+    ]
+
+
+__all__ = [
+    "MAX_DIGITS", "NotRational", "RATIONAL_MAX_NODES", "RationalEvaluation", "SequencePosterior", "check_digits",
+    "decimal_digits", "evaluate_rational", "exact_action_probabilities", "exact_number", "exact_tables_of",
+    "sequence_posteriors",
+]

@@ -1,0 +1,1 @@
+"""The problem: labeled POMDP, tables, secrets, product POMDP, controllers and problems."""

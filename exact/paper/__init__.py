@@ -1,0 +1,1 @@
+"""The paper's experiment: its reproduction and its figures."""
