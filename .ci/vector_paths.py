@@ -26,10 +26,12 @@ except ImportError:
 print(json.dumps({"numpy": numpy.__version__, "baseline": list(b), "found": [x for x in d if f.get(x)]}))
 """
 
+
 def features(python: str, disabled: str) -> dict:
     env = {**os.environ, "NPY_DISABLE_CPU_FEATURES": disabled}
-    return json.loads(subprocess.run([python, "-c", FEATURES], env=env, check=True, capture_output=True,
-                                     text=True).stdout)
+    return json.loads(
+        subprocess.run([python, "-c", FEATURES], env=env, check=True, capture_output=True, text=True).stdout
+    )
 
 
 def plans(found: list[str]) -> list[list[str]]:
@@ -53,7 +55,9 @@ def main(argv: list[str]) -> int:
         setting = " ".join(off)
         now = features(python, setting)
         still = sorted(set(off) & set(now["found"]))
-        print(f"\n+ NPY_DISABLE_CPU_FEATURES='{setting}': dispatched now: {' '.join(now['found']) or '(baseline only)'}")
+        print(
+            f"\n+ NPY_DISABLE_CPU_FEATURES='{setting}': dispatched now: {' '.join(now['found']) or '(baseline only)'}"
+        )
         if still:
             print(f"the setting did not take effect: {', '.join(still)} still dispatched")
             return 1

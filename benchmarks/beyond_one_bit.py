@@ -40,14 +40,14 @@ from itertools import pairwise
 import numpy as np
 from timing import best_time  # benchmarks/timing.py: best of n runs after a warm-up
 
-from exact.logic.dfa import DFA
 from exact.engines.dispatch import evaluate, single_blas_thread
+from exact.engines.graph.compiled import compile_graph
+from exact.engines.percall import PerCallPasses
 from exact.engines.tree import DEFAULT_MAX_SEQUENCES, estimate_sequences
 from exact.errors import EnumerationTooLarge
-from exact.engines.graph.compiled import compile_graph
-from exact.model.pomdp import LabeledPOMDP
-from exact.engines.percall import PerCallPasses
+from exact.logic.dfa import DFA
 from exact.model.controllers import last_observations_controller, state_controller
+from exact.model.pomdp import LabeledPOMDP
 from exact.model.product import build_product
 
 CLOCK = time.process_time

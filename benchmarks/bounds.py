@@ -58,20 +58,35 @@ def row(name: str, theta_file: str, horizon: int, bound: int, rule: str) -> dict
         graph = compile_bounded(problem.product, controller, horizon, bound, theta=theta, rule=rule)
         ev = graph.evaluate(theta, alpha=problem.alpha)
         seconds = time.process_time() - start
-        out = {"problem": name, "theta": "zero" if theta_file == "zero" else "opt", "T": horizon, "N": bound,
-               "rule": rule, "lower": ev.entropy_bits_lower, "upper": ev.entropy_bits_upper, "width": ev.width,
-               "residual": ev.residual_mass, "width_lower_zero": ev.residual_entropy_nats / math.log(2),
-               "exact_graph": ev.exact, "nodes": ev.nodes, "seconds": seconds, "graph_mb": graph.nbytes / 2**20,
-               "projected_mb": None if graph.projected_bytes is None else graph.projected_bytes / 2**20}
+        out = {
+            "problem": name,
+            "theta": "zero" if theta_file == "zero" else "opt",
+            "T": horizon,
+            "N": bound,
+            "rule": rule,
+            "lower": ev.entropy_bits_lower,
+            "upper": ev.entropy_bits_upper,
+            "width": ev.width,
+            "residual": ev.residual_mass,
+            "width_lower_zero": ev.residual_entropy_nats / math.log(2),
+            "exact_graph": ev.exact,
+            "nodes": ev.nodes,
+            "seconds": seconds,
+            "graph_mb": graph.nbytes / 2**20,
+            "projected_mb": None if graph.projected_bytes is None else graph.projected_bytes / 2**20,
+        }
         out["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # before the exact run
         if name == "example" and horizon <= 12:
             start = time.process_time()
             want = evaluate(problem.product, controller, theta, horizon, alpha=problem.alpha)
             exact_seconds = time.process_time() - start
-            out.update(exact=want.entropy_bits, contains=bool(ev.entropy_bits_lower <= want.entropy_bits + 1e-12
-                                                                <= ev.entropy_bits_upper + 2e-12),
-                       exact_seconds=exact_seconds, time_ratio=seconds / exact_seconds,
-                       exact_peak_rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
+            out.update(
+                exact=want.entropy_bits,
+                contains=bool(ev.entropy_bits_lower <= want.entropy_bits + 1e-12 <= ev.entropy_bits_upper + 2e-12),
+                exact_seconds=exact_seconds,
+                time_ratio=seconds / exact_seconds,
+                exact_peak_rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+            )
     return out
 
 
@@ -80,16 +95,19 @@ def plan(quick: bool) -> list[tuple]:
     grid_t = (9, 12, 15) if quick else (9, 10, 12, 15, 20)
     example_t = (10, 12) if quick else (10, 12, 14, 16, 20)
     for T in grid_t:
-        for N in ((20_000,) if quick else (2_000, 20_000)):
+        for N in (20_000,) if quick else (2_000, 20_000):
             rows.append(("grid", "opt", T, N, "width"))
         rows.append(("grid", "zero", T, 20_000, "width"))
     if not quick:
-        rows += [("grid", "opt", 9, 20_000, "mass"), ("grid", "opt", 15, 20_000, "mass"),
-                 ("grid", "zero", 9, 20_000, "mass")]
+        rows += [
+            ("grid", "opt", 9, 20_000, "mass"),
+            ("grid", "opt", 15, 20_000, "mass"),
+            ("grid", "zero", 9, 20_000, "mass"),
+        ]
         rows += [("grid", "zero", T, N, "width") for T in (9, 10, 12) for N in (40_000, 80_000)]
     for T in example_t:
         for theta in ("opt", "zero"):
-            for N in ((2_000,) if quick else (2_000, 20_000)):
+            for N in (2_000,) if quick else (2_000, 20_000):
                 rows.append(("example", theta, T, N, "width"))
     rows += [("example", "zero", 12, 2_000, "mass")]
     return rows
@@ -101,23 +119,32 @@ def projection(r: dict) -> str:
 
 
 def table(results: list[dict]) -> str:
-    head = (f"{'problem':<8} {'theta':<5} {'T':>3} {'N':>7} {'rule':<5} {'lower':>10} {'upper':>10} {'width':>9} "
-            f"{'residual':>8} {'CPU s':>7} {'RSS MB':>7} {'proj.':>6}  exact (ratio)")
+    head = (
+        f"{'problem':<8} {'theta':<5} {'T':>3} {'N':>7} {'rule':<5} {'lower':>10} {'upper':>10} {'width':>9} "
+        f"{'residual':>8} {'CPU s':>7} {'RSS MB':>7} {'proj.':>6}  exact (ratio)"
+    )
     lines = [head]
     for r in results:
         extra = ""
         if "exact" in r:
-            extra = (f"{r['exact']:.6f} {'in' if r['contains'] else 'OUT'} ({r['time_ratio']:.2f}x exact's time, "
-                     f"exact's peak {r['exact_peak_rss_mb']:.0f} MB)")
-        lines.append(f"{r['problem']:<8} {r['theta']:<5} {r['T']:>3} {r['N']:>7,} {r['rule']:<5} {r['lower']:>10.6f} "
-                     f"{r['upper']:>10.6f} {r['width']:>9.2e} {r['residual']:>8.3f} {r['seconds']:>7.1f} "
-                     f"{r['peak_rss_mb']:>7.0f} {projection(r):>6}  {extra}")
+            extra = (
+                f"{r['exact']:.6f} {'in' if r['contains'] else 'OUT'} ({r['time_ratio']:.2f}x exact's time, "
+                f"exact's peak {r['exact_peak_rss_mb']:.0f} MB)"
+            )
+        lines.append(
+            f"{r['problem']:<8} {r['theta']:<5} {r['T']:>3} {r['N']:>7,} {r['rule']:<5} {r['lower']:>10.6f} "
+            f"{r['upper']:>10.6f} {r['width']:>9.2e} {r['residual']:>8.3f} {r['seconds']:>7.1f} "
+            f"{r['peak_rss_mb']:>7.0f} {projection(r):>6}  {extra}"
+        )
     by_key = {(r["problem"], r["theta"], r["T"], r["N"], r["rule"]): r for r in results}
     for key, r in by_key.items():
         if key[4] == "mass" and key[:4] + ("width",) in by_key:
             w = by_key[key[:4] + ("width",)]["width"]
-            lines.append(f"rule ratio {key[:4]}: mass width / width-rule width = {r['width'] / w:.3g}" if w > 0 else
-                         f"rule ratio {key[:4]}: width rule 0, mass {r['width']:.2e}")
+            lines.append(
+                f"rule ratio {key[:4]}: mass width / width-rule width = {r['width'] / w:.3g}"
+                if w > 0
+                else f"rule ratio {key[:4]}: width rule 0, mass {r['width']:.2e}"
+            )
     return "\n".join(lines)
 
 
@@ -138,8 +165,9 @@ def main(argv=None) -> int:
             np.save(thetas[name], optimised_theta(name))
         for name, theta, T, N, rule in plan(args.quick):
             arg = thetas[name] if theta == "opt" else "zero"
-            done = subprocess.run([sys.executable, __file__, "row", name, arg, str(T), str(N), rule],
-                                  capture_output=True, text=True)
+            done = subprocess.run(
+                [sys.executable, __file__, "row", name, arg, str(T), str(N), rule], capture_output=True, text=True
+            )
             if done.returncode != 0:
                 print(f"row {name} {theta} T={T} N={N} {rule} failed:\n{done.stderr[-2000:]}", file=sys.stderr)
                 continue

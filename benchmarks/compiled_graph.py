@@ -119,16 +119,22 @@ def against_baseline(checkout: str, horizon: int, repeats: int, clock) -> None:
             nodes[name] = graph.nodes
             del graph
     shutil.rmtree(folder)
-    print(f"0. T = {horizon}, {nodes['this']:,} nodes (baseline {nodes['baseline']:,}), best of {repeats} "
-          f"alternate runs ({clock.__name__})")
+    print(
+        f"0. T = {horizon}, {nodes['this']:,} nodes (baseline {nodes['baseline']:,}), best of {repeats} "
+        f"alternate runs ({clock.__name__})"
+    )
     print("| package | compile s | evaluation ms |")
     print("|---|---|---|")
     for name in packages:
         print(f"| {name} | {best[name][0]:.3f} | {best[name][1] * 1e3:.2f} |")
-    print(f"| ratio this / baseline | {best['this'][0] / best['baseline'][0]:.3f} | "
-          f"{best['this'][1] / best['baseline'][1]:.3f} |")
-    print(f"targets: compile <= 2.5 s: {verdict(best['this'][0] <= 2.5)}; evaluation <= 35 ms: "
-          f"{verdict(best['this'][1] <= 35e-3)}\n")
+    print(
+        f"| ratio this / baseline | {best['this'][0] / best['baseline'][0]:.3f} | "
+        f"{best['this'][1] / best['baseline'][1]:.3f} |"
+    )
+    print(
+        f"targets: compile <= 2.5 s: {verdict(best['this'][0] <= 2.5)}; evaluation <= 35 ms: "
+        f"{verdict(best['this'][1] <= 35e-3)}\n"
+    )
 
 
 def fixed_step_descent() -> None:

@@ -18,10 +18,10 @@ import argparse
 from timing import best_time  # benchmarks/timing.py: best of n runs after a warm-up
 
 from exact.engines.dispatch import evaluate as evaluate_engine
+from exact.engines.rational import evaluate_rational, sequence_posteriors
 from exact.engines.tree import evaluate_tree
 from exact.examples import load_example
 from exact.model.controllers import TabularController
-from exact.engines.rational import evaluate_rational, sequence_posteriors
 
 
 def main() -> None:

@@ -33,13 +33,14 @@ def child(kind: str, name: str, horizon: int, budgets: str = "default") -> None:
     import numpy as np
 
     from exact import compile_graph, evaluate_values, load_example, project_compile
-    from exact.engines.graph.forward import project_value_pass
     from exact.engines.dispatch import single_blas_thread
+    from exact.engines.graph.forward import project_value_pass
     from exact.errors import EnumerationTooLarge
 
     if name in REAL:
         sys.path.insert(0, str(__import__("pathlib").Path(__file__).parent))
         from real_models import load
+
         problem = load(name)
         controller = problem.controller(2)
     else:
@@ -56,8 +57,9 @@ def child(kind: str, name: str, horizon: int, budgets: str = "default") -> None:
             elif kind == "vproject":
                 out.update(project_value_pass(problem.product, controller, theta, horizon).to_dict())
             elif kind == "values":
-                ev = evaluate_values(problem.product, controller, theta, horizon,
-                                     **({"max_memory": None} if budgets == "none" else {}))
+                ev = evaluate_values(
+                    problem.product, controller, theta, horizon, **({"max_memory": None} if budgets == "none" else {})
+                )
                 out.update(entropy_bits=ev.entropy_bits, nodes=ev.nodes)
             else:
                 lifted = {"max_nodes": None, "max_memory": None} if budgets == "none" else {}
@@ -65,10 +67,14 @@ def child(kind: str, name: str, horizon: int, budgets: str = "default") -> None:
                 out["compile_seconds"] = time.process_time() - start
                 start = time.process_time()
                 ev = graph.evaluate(theta)
-                out.update(evaluation_seconds=time.process_time() - start, entropy_bits=ev.entropy_bits,
-                           seconds_both=out["compile_seconds"] + time.process_time() - start,
-                           nodes=graph.nodes, layers=[layer.n_nodes for layer in graph.layers],
-                           graph_bytes=graph.nbytes)
+                out.update(
+                    evaluation_seconds=time.process_time() - start,
+                    entropy_bits=ev.entropy_bits,
+                    seconds_both=out["compile_seconds"] + time.process_time() - start,
+                    nodes=graph.nodes,
+                    layers=[layer.n_nodes for layer in graph.layers],
+                    graph_bytes=graph.nbytes,
+                )
         except EnumerationTooLarge as err:
             out["refused"] = str(err)
     out["seconds"] = time.process_time() - start
@@ -77,8 +83,9 @@ def child(kind: str, name: str, horizon: int, budgets: str = "default") -> None:
 
 
 def run(kind: str, name: str, horizon: int, budgets: str = "default") -> dict:
-    result = subprocess.run([sys.executable, __file__, "--child", kind, name, str(horizon), budgets],
-                            capture_output=True, text=True)
+    result = subprocess.run(
+        [sys.executable, __file__, "--child", kind, name, str(horizon), budgets], capture_output=True, text=True
+    )
     if result.returncode != 0:
         return {"kind": kind, "name": name, "horizon": horizon, "error": result.stderr.strip().splitlines()[-1:]}
     return json.loads(result.stdout.strip().splitlines()[-1])
@@ -102,8 +109,10 @@ def refused(name: str, horizon: int, measured: dict, projection: dict) -> bool:
     """Print the row of a refused (or failed) run, with the projection's peak and nodes; whether it was."""
     if "refused" not in measured and "error" not in measured:
         return False
-    print(f"| {name} | {horizon} | refused: {measured.get('refused', measured.get('error'))} | | "
-          f"{gb(projection.get('projected_peak_bytes', 0))} | projected nodes {projection.get('projected_nodes')} |")
+    print(
+        f"| {name} | {horizon} | refused: {measured.get('refused', measured.get('error'))} | | "
+        f"{gb(projection.get('projected_peak_bytes', 0))} | projected nodes {projection.get('projected_nodes')} |"
+    )
     return True
 
 
@@ -118,8 +127,10 @@ def main() -> None:
     if args.child:
         child(args.child[0], args.child[1], int(args.child[2]), args.child[3])
         return
-    print("| model | T | nodes | nodes per layer (last 3) | peak GB (RSS) | projected GB | ratio | projected nodes "
-          "| compile s | evaluation s | projected s | ratio |")
+    print(
+        "| model | T | nodes | nodes per layer (last 3) | peak GB (RSS) | projected GB | ratio | projected nodes "
+        "| compile s | evaluation s | projected s | ratio |"
+    )
     print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for spec in args.rows:
         for name, horizon in rows(spec):
@@ -129,14 +140,18 @@ def main() -> None:
                 continue
             ratio = projection["projected_peak_bytes"] / measured["peak_bytes"]
             last3 = ", ".join(f"{n:,}" for n in measured["layers"][-3:])
-            print(f"| {name} | {horizon} | {measured['nodes']:,} | {last3}"
-                  f" | {gb(measured['peak_bytes'])} | {gb(projection['projected_peak_bytes'])} | {ratio:.2f} | "
-                  f"{projection['projected_nodes']:,} | {measured['compile_seconds']:.2f} | "
-                  f"{measured['evaluation_seconds']:.3f} | {projection['projected_seconds']:.2f} | "
-                  f"{projection['projected_seconds'] / measured['seconds_both']:.2f} |", flush=True)
+            print(
+                f"| {name} | {horizon} | {measured['nodes']:,} | {last3}"
+                f" | {gb(measured['peak_bytes'])} | {gb(projection['projected_peak_bytes'])} | {ratio:.2f} | "
+                f"{projection['projected_nodes']:,} | {measured['compile_seconds']:.2f} | "
+                f"{measured['evaluation_seconds']:.3f} | {projection['projected_seconds']:.2f} | "
+                f"{projection['projected_seconds'] / measured['seconds_both']:.2f} |",
+                flush=True,
+            )
     if args.values:
-        print("\n| value-only | T | merged nodes | peak GB (RSS) | projected GB | ratio | CPU s | projected s "
-              "| ratio |")
+        print(
+            "\n| value-only | T | merged nodes | peak GB (RSS) | projected GB | ratio | CPU s | projected s | ratio |"
+        )
         print("|---|---|---|---|---|---|---|---|---|")
     for spec in args.values:
         for name, horizon in rows(spec):
@@ -144,11 +159,14 @@ def main() -> None:
             measured = run("values", name, horizon, "none" if args.no_budgets else "default")
             if refused(name, horizon, measured, projection):
                 continue
-            print(f"| {name} | {horizon} | {measured['nodes']:,} | {gb(measured['peak_bytes'])} | "
-                  f"{gb(projection['projected_peak_bytes'])} | "
-                  f"{projection['projected_peak_bytes'] / measured['peak_bytes']:.2f} | {measured['seconds']:.2f} | "
-                  f"{projection['projected_seconds']:.2f} | "
-                  f"{projection['projected_seconds'] / measured['seconds']:.2f} |", flush=True)
+            print(
+                f"| {name} | {horizon} | {measured['nodes']:,} | {gb(measured['peak_bytes'])} | "
+                f"{gb(projection['projected_peak_bytes'])} | "
+                f"{projection['projected_peak_bytes'] / measured['peak_bytes']:.2f} | {measured['seconds']:.2f} | "
+                f"{projection['projected_seconds']:.2f} | "
+                f"{projection['projected_seconds'] / measured['seconds']:.2f} |",
+                flush=True,
+            )
     for spec in args.project:
         for name, horizon in rows(spec):
             print(f"dry run {name} T = {horizon}: {json.dumps(run('project', name, horizon))}", flush=True)

@@ -19,8 +19,8 @@ import numpy as np
 from exact_engine import calibration  # benchmarks/exact_engine.py: a fixed workload
 from timing import best_time  # benchmarks/timing.py: best of n runs after a warm-up
 
-from exact.engines.tree import evaluate_tree
 from exact.engines.sampled import Sampler
+from exact.engines.tree import evaluate_tree
 from exact.examples import load_example
 from exact.optimize.minimize import minimize_objective
 

@@ -28,7 +28,6 @@ from pathlib import Path
 import numpy as np
 import scipy.sparse as sp
 
-from exact.examples import load_example
 from exact.engines.graph.compiled import compile_graph, merge_keys, structure_weights
 from exact.engines.operators import (
     DENSE_ENTRY_COST,
@@ -38,6 +37,7 @@ from exact.engines.operators import (
     normalise_rows,
     sparse_rows_pay,
 )
+from exact.examples import load_example
 from exact.model.controllers import last_observations_controller
 from exact.model.product import ProductPOMDP
 

@@ -54,8 +54,11 @@ def main() -> None:
             if reference is None:
                 reference, base_wall = graph, wall
             same = same_graph(reference, graph)
-            print(f"| {horizon} | {graph.nodes:,} | {workers} | {wall:.2f} | {cpu:.2f} | {base_wall / wall:.2f}x | "
-                  f"{'yes' if same else 'NO'} |", flush=True)
+            print(
+                f"| {horizon} | {graph.nodes:,} | {workers} | {wall:.2f} | {cpu:.2f} | {base_wall / wall:.2f}x | "
+                f"{'yes' if same else 'NO'} |",
+                flush=True,
+            )
             del graph
         del reference
 

@@ -46,52 +46,111 @@ Errors
     ExactError, InvalidArgument, InvalidModel, InvalidAutomaton, InvalidModelFile, EnumerationTooLarge exact.errors
 """
 
-from .logic.dfa import DFA, parse_guard
 from .engines.bounds.compiled import BoundedEvaluation, BoundedGraph, compile_bounded
 from .engines.dispatch import compile_graph, evaluate
-from .engines.tree import estimate_sequences, evaluate_tree
-from .engines.graph.forward import ValueEvaluation, ValueProjection, evaluate_values, project_value_pass
 from .engines.graph.compiled import BuildProjection, SequenceGraph, load_graph, project_compile
+from .engines.graph.forward import ValueEvaluation, ValueProjection, evaluate_values, project_value_pass
+from .engines.percall import evaluate_per_call
+from .engines.rational import evaluate_rational
+from .engines.result import Evaluation, TimeConvention
+from .engines.sampled import estimate
+from .engines.symbolic import symbolic_evaluation
+from .engines.tree import estimate_sequences, evaluate_tree
 from .errors import EnumerationTooLarge, ExactError, InvalidArgument, InvalidAutomaton, InvalidModel, InvalidModelFile
 from .examples import load_example
 from .io.cassandra import load_cassandra
-from .io.storm import from_drn, from_prism
 from .io.model_file import load_policy, load_problem
+from .io.storm import from_drn, from_prism
+from .logic.dfa import DFA, parse_guard
+from .model.controllers import (
+    FiniteStateController,
+    SoftmaxController,
+    StateController,
+    TabularController,
+    last_observations_controller,
+    state_controller,
+)
 from .model.pomdp import LabeledPOMDP
-from .optimize.minimize import maximize_success, minimize_entropy, minimize_objective
-from .optimize.front import Front, trace_front
-from .optimize.belief_dp import (OptimalPolicy, entropy_lower_bound, fully_observable_success, optimal_policy,
-                      optimal_success_rational)
-from .engines.sampled import estimate
-from .engines.percall import evaluate_per_call
-from .model.controllers import (FiniteStateController, SoftmaxController, StateController, TabularController,
-                     last_observations_controller, state_controller)
-from .engines.rational import evaluate_rational
-from .model.tables import Tables, exact_tables
-from .engines.symbolic import symbolic_evaluation
 from .model.problem import Problem
 from .model.product import ProductPOMDP, build_product, decimal_product, product_from_exact
-from .engines.result import Evaluation, TimeConvention
 from .model.secret import SecretPartition
+from .model.tables import Tables, exact_tables
+from .optimize.belief_dp import (
+    OptimalPolicy,
+    entropy_lower_bound,
+    fully_observable_success,
+    optimal_policy,
+    optimal_success_rational,
+)
+from .optimize.front import Front, trace_front
+from .optimize.minimize import maximize_success, minimize_entropy, minimize_objective
 
 __all__ = [
     # model and task
-    "DFA", "LabeledPOMDP", "ProductPOMDP", "SecretPartition", "build_product", "parse_guard",
+    "DFA",
+    "LabeledPOMDP",
+    "ProductPOMDP",
+    "SecretPartition",
+    "build_product",
+    "parse_guard",
     # controllers
-    "FiniteStateController", "SoftmaxController", "StateController", "TabularController",
-    "last_observations_controller", "state_controller",
+    "FiniteStateController",
+    "SoftmaxController",
+    "StateController",
+    "TabularController",
+    "last_observations_controller",
+    "state_controller",
     # engines and results
-    "BoundedEvaluation", "BoundedGraph", "BuildProjection", "Evaluation", "SequenceGraph", "Tables", "TimeConvention",
-    "ValueEvaluation", "ValueProjection", "compile_bounded", "compile_graph", "decimal_product", "estimate",
-    "estimate_sequences", "evaluate", "evaluate_per_call", "evaluate_rational", "evaluate_tree", "evaluate_values",
-    "exact_tables", "load_graph", "product_from_exact", "project_compile", "project_value_pass",
+    "BoundedEvaluation",
+    "BoundedGraph",
+    "BuildProjection",
+    "Evaluation",
+    "SequenceGraph",
+    "Tables",
+    "TimeConvention",
+    "ValueEvaluation",
+    "ValueProjection",
+    "compile_bounded",
+    "compile_graph",
+    "decimal_product",
+    "estimate",
+    "estimate_sequences",
+    "evaluate",
+    "evaluate_per_call",
+    "evaluate_rational",
+    "evaluate_tree",
+    "evaluate_values",
+    "exact_tables",
+    "load_graph",
+    "product_from_exact",
+    "project_compile",
+    "project_value_pass",
     "symbolic_evaluation",
     # optimisation
-    "Front", "maximize_success", "minimize_entropy", "minimize_objective", "trace_front",
+    "Front",
+    "maximize_success",
+    "minimize_entropy",
+    "minimize_objective",
+    "trace_front",
     # the best any controller can do
-    "OptimalPolicy", "entropy_lower_bound", "fully_observable_success", "optimal_policy", "optimal_success_rational",
+    "OptimalPolicy",
+    "entropy_lower_bound",
+    "fully_observable_success",
+    "optimal_policy",
+    "optimal_success_rational",
     # problems, examples, files
-    "Problem", "from_drn", "from_prism", "load_cassandra", "load_example", "load_policy", "load_problem",
+    "Problem",
+    "from_drn",
+    "from_prism",
+    "load_cassandra",
+    "load_example",
+    "load_policy",
+    "load_problem",
     # errors
-    "EnumerationTooLarge", "ExactError", "InvalidArgument", "InvalidAutomaton", "InvalidModel", "InvalidModelFile",
+    "EnumerationTooLarge",
+    "ExactError",
+    "InvalidArgument",
+    "InvalidAutomaton",
+    "InvalidModel",
+    "InvalidModelFile",
 ]

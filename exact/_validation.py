@@ -31,7 +31,7 @@ ENTROPY_UNITS = ("bits", "nats")
 def shown(value) -> str:
     """``repr(value)``, shortened to about :data:`SHOWN_CHARACTERS` characters; a huge integer is described by
     its number of digits (Python refuses to print integers of more than 4300 digits)."""
-    if isinstance(value, numbers.Integral) and not isinstance(value, bool) and abs(int(value)) > 10 ** 40:
+    if isinstance(value, numbers.Integral) and not isinstance(value, bool) and abs(int(value)) > 10**40:
         return f"an integer of about {int(math.log10(abs(int(value)))) + 1} digits"
     try:
         text = repr(value)
@@ -66,7 +66,9 @@ def whole_number(value, name: str, *, least: int = 0, most: int | None = None, w
 def horizon(value, *, least: int = 0, convention: str = "") -> int:
     """A horizon T: a whole number between ``least`` (1 for transition-last, 0 for observe-last) and
     :data:`MAX_HORIZON`."""
-    return whole_number(value, "horizon", least=least, most=MAX_HORIZON, where=f"for {convention}" if convention else "")
+    return whole_number(
+        value, "horizon", least=least, most=MAX_HORIZON, where=f"for {convention}" if convention else ""
+    )
 
 
 def real_number(value, name: str, *, positive: bool = False) -> float:
@@ -112,8 +114,9 @@ def parameter_array(value, name: str = "theta") -> np.ndarray:
         except (TypeError, ValueError, OverflowError, RecursionError) as err:
             raise InvalidArgument(f"{name} must be an array of numbers ({shown(str(err))})") from None
     if array.dtype.kind not in "iuf":
-        kind = {"c": "complex numbers", "b": "booleans", "U": "strings", "S": "bytes"}.get(array.dtype.kind,
-                                                                                           str(array.dtype))
+        kind = {"c": "complex numbers", "b": "booleans", "U": "strings", "S": "bytes"}.get(
+            array.dtype.kind, str(array.dtype)
+        )
         raise InvalidArgument(f"{name} must be an array of numbers; it holds {kind}")
     with np.errstate(over="ignore"):
         return array.astype(float)
@@ -130,8 +133,9 @@ def name(value, kind: str, *, error: type[ExactError] = InvalidArgument) -> str:
     return value
 
 
-def check_names(kind: str, values: Iterable[str], *, allow_empty: bool = False,
-                error: type[ExactError] = InvalidModel) -> tuple[str, ...]:
+def check_names(
+    kind: str, values: Iterable[str], *, allow_empty: bool = False, error: type[ExactError] = InvalidModel
+) -> tuple[str, ...]:
     """Names of one kind ('state', 'action', ...) as a tuple of strings, checked unique, non-empty, printable and
     without leading or trailing whitespace (:func:`name_problem`); a violation raises ``error`` (by default
     :class:`~exact.errors.InvalidModel`: the names a model declares)."""
@@ -166,5 +170,18 @@ def name_problem(value: str) -> str | None:
     return None
 
 
-__all__ = ["ENTROPY_UNITS", "MAX_HORIZON", "MAX_NESTING", "check_names", "choice", "entropy_unit", "horizon", "name",
-           "name_problem", "parameter_array", "real_number", "shown", "whole_number"]
+__all__ = [
+    "ENTROPY_UNITS",
+    "MAX_HORIZON",
+    "MAX_NESTING",
+    "check_names",
+    "choice",
+    "entropy_unit",
+    "horizon",
+    "name",
+    "name_problem",
+    "parameter_array",
+    "real_number",
+    "shown",
+    "whole_number",
+]

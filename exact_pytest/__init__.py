@@ -29,9 +29,11 @@ MARKER = "exact_estimator"
 
 def pytest_configure(config: pytest.Config) -> None:
     config.addinivalue_line(
-        "markers", f"{MARKER}(**settings): a hypothesis test of an estimator against exact-perception's exact "
-                   f"values; runs it under exact.testing.strategies.ESTIMATOR_SETTINGS (seeded, 100 examples, no "
-                   f"database, no deadline), updated by the marker's keywords")
+        "markers",
+        f"{MARKER}(**settings): a hypothesis test of an estimator against exact-perception's exact "
+        f"values; runs it under exact.testing.strategies.ESTIMATOR_SETTINGS (seeded, 100 examples, no "
+        f"database, no deadline), updated by the marker's keywords",
+    )
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list) -> None:
@@ -50,8 +52,9 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list) -> None:
         if handle is None or id(function) in done:
             continue
         done.add(id(function))
-        if getattr(handle.inner_test, "_hypothesis_internal_settings_applied", False) or \
-                getattr(function, "_hypothesis_internal_settings_applied", False):
+        if getattr(handle.inner_test, "_hypothesis_internal_settings_applied", False) or getattr(
+            function, "_hypothesis_internal_settings_applied", False
+        ):
             continue  # the test's own @settings
         settings(ESTIMATOR_SETTINGS, **item.get_closest_marker(MARKER).kwargs)(function)
 

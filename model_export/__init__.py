@@ -20,6 +20,8 @@ Errors
     ExportError, StormFailure                                               model_export.errors
 """
 
+from exact.model.decimal_fractions import decimal_fraction
+
 from .bounds import BeliefBounds, StormBounds, belief_bounds, storm_bounds
 from .chain import InducedDTMC, forward_probabilities, induced_dtmc, is_absorbing
 from .checks import Comparison, CrossCheck, crosscheck
@@ -28,11 +30,28 @@ from .errors import ExportError, StormFailure
 from .pomdp import SplitPOMDP, split_pomdp
 from .prism import dtmc_prism, pomdp_prism
 from .storm import StormModel, build_model
-from exact.model.decimal_fractions import decimal_fraction
 
 __all__ = [
-    "BeliefBounds", "belief_bounds", "Comparison", "CrossCheck", "ExportError", "InducedDTMC", "SplitPOMDP", "StormBounds",
-    "StormFailure", "StormModel", "build_model", "crosscheck", "decimal_fraction", "dtmc_drn",
-    "dtmc_prism", "forward_probabilities", "induced_dtmc", "is_absorbing", "pomdp_drn",
-    "pomdp_prism", "split_pomdp", "storm_bounds",
+    "BeliefBounds",
+    "belief_bounds",
+    "Comparison",
+    "CrossCheck",
+    "ExportError",
+    "InducedDTMC",
+    "SplitPOMDP",
+    "StormBounds",
+    "StormFailure",
+    "StormModel",
+    "build_model",
+    "crosscheck",
+    "decimal_fraction",
+    "dtmc_drn",
+    "dtmc_prism",
+    "forward_probabilities",
+    "induced_dtmc",
+    "is_absorbing",
+    "pomdp_drn",
+    "pomdp_prism",
+    "split_pomdp",
+    "storm_bounds",
 ]

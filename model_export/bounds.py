@@ -82,8 +82,14 @@ class BeliefBounds:
         return dict(self.__dict__)
 
 
-def belief_bounds(product: ProductPOMDP, actions: tuple[str, ...], horizon: int, *, resolution: int = 2,
-                  max_exploration_time: int = BELIEF_EXPLORATION_SECONDS) -> BeliefBounds:
+def belief_bounds(
+    product: ProductPOMDP,
+    actions: tuple[str, ...],
+    horizon: int,
+    *,
+    resolution: int = 2,
+    max_exploration_time: int = BELIEF_EXPLORATION_SECONDS,
+) -> BeliefBounds:
     """Storm's lower and upper bounds (module docstring) on max P(W_T = 1) over the observation-based policies
     choosing among ``actions``, on the split POMDP unrolled to ``horizon`` (floats; Storm's default environment)."""
     pomdp = split_pomdp(product, actions, horizon=horizon)
@@ -91,9 +97,15 @@ def belief_bounds(product: ProductPOMDP, actions: tuple[str, ...], horizon: int,
     formula = f'Pmax=? [F ("read" & {label_atom("final", pomdp.labels["final"])})]'
     lower, complete, lower_beliefs = model.belief_unfolding(formula, max_exploration_time=max_exploration_time)
     upper, _, upper_beliefs = model.belief_discretization(formula, resolution=resolution)
-    return BeliefBounds(horizon=int(horizon), lower=float(lower), lower_complete=complete,
-                        lower_beliefs=lower_beliefs, upper=float(upper), resolution=int(resolution),
-                        upper_beliefs=upper_beliefs)
+    return BeliefBounds(
+        horizon=int(horizon),
+        lower=float(lower),
+        lower_complete=complete,
+        lower_beliefs=lower_beliefs,
+        upper=float(upper),
+        resolution=int(resolution),
+        upper_beliefs=upper_beliefs,
+    )
 
 
 def storm_bounds(
@@ -114,13 +126,19 @@ def storm_bounds(
     observation_based, complete, beliefs = None, False, None
     if belief:
         if pomdp.exact:
-            model = build_model(pomdp_drn(split_pomdp(product, actions, horizon=horizon)), "drn", exact=False,
-                                pomdp=True)
-        value, complete, beliefs = model.belief_unfolding(f"Pmax=? [F {target}]",
-                                                          max_exploration_time=max_exploration_time)
+            model = build_model(
+                pomdp_drn(split_pomdp(product, actions, horizon=horizon)), "drn", exact=False, pomdp=True
+            )
+        value, complete, beliefs = model.belief_unfolding(
+            f"Pmax=? [F {target}]", max_exploration_time=max_exploration_time
+        )
         observation_based = value if complete else None
     return StormBounds(
-        horizon=int(horizon), exact=pomdp.exact, fully_observable=fully_observable,
-        observation_based=observation_based, belief_complete=complete, belief_states=beliefs,
+        horizon=int(horizon),
+        exact=pomdp.exact,
+        fully_observable=fully_observable,
+        observation_based=observation_based,
+        belief_complete=complete,
+        belief_states=beliefs,
         pomdp_states=pomdp.n_states,
     )

@@ -36,12 +36,12 @@ from fractions import Fraction
 import numpy as np
 
 from exact.engines.closed_loop import closed_loop_step
-from exact.errors import InvalidModel
 from exact.engines.operators import check_engine_arguments, controller_action_indices
-from exact.model.controllers import FiniteStateController
-from exact.model.product import ProductPOMDP
 from exact.engines.rational import exact_action_probabilities
 from exact.engines.result import TimeConvention
+from exact.errors import InvalidModel
+from exact.model.controllers import FiniteStateController
+from exact.model.product import ProductPOMDP
 from exact.model.tables import tables_of
 
 from .errors import ExportError
@@ -157,12 +157,19 @@ def induced_dtmc(
     partition = product.partition
     if partition is not None:
         for c in range(partition.k):
-            labels[f"class{c}"] = frozenset(i for i, (v, _, _) in enumerate(states)
-                                            if v is not None and partition.class_of[v] == c)
+            labels[f"class{c}"] = frozenset(
+                i for i, (v, _, _) in enumerate(states) if v is not None and partition.class_of[v] == c
+            )
     return InducedDTMC(
-        states=tuple(states), rows=rows, labels=labels, horizon=horizon, convention=convention, decisions=decisions,
-        exact=exact, state_names=product.states, memory_names=tuple(getattr(
-            controller, "memory_names", range(controller.n_memory))),
+        states=tuple(states),
+        rows=rows,
+        labels=labels,
+        horizon=horizon,
+        convention=convention,
+        decisions=decisions,
+        exact=exact,
+        state_names=product.states,
+        memory_names=tuple(getattr(controller, "memory_names", range(controller.n_memory))),
         class_names=() if partition is None else partition.names,
     )
 

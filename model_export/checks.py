@@ -25,11 +25,11 @@ from fractions import Fraction
 import numpy as np
 
 from exact.engines.dispatch import evaluate
+from exact.engines.rational import evaluate_rational
+from exact.engines.result import TimeConvention, product_convention
 from exact.errors import InvalidModel
 from exact.model.controllers import SoftmaxController, TabularController
 from exact.model.product import ProductPOMDP, decimal_product
-from exact.engines.rational import evaluate_rational
-from exact.engines.result import TimeConvention, product_convention
 
 from .bounds import StormBounds, storm_bounds
 from .chain import forward_probabilities, induced_dtmc, is_absorbing
@@ -73,9 +73,17 @@ class Comparison:
         return abs(self.difference) <= self.tolerance
 
     def to_dict(self) -> dict:
-        out = {"quantity": self.quantity, "source": self.source, "ours": float(self.ours),
-               "judge_source": self.judge_source, "judge": float(self.judge), "relation": self.relation,
-               "difference": float(self.difference), "tolerance": self.tolerance, "agrees": self.agrees}
+        out = {
+            "quantity": self.quantity,
+            "source": self.source,
+            "ours": float(self.ours),
+            "judge_source": self.judge_source,
+            "judge": float(self.judge),
+            "relation": self.relation,
+            "difference": float(self.difference),
+            "tolerance": self.tolerance,
+            "agrees": self.agrees,
+        }
         for key in ("ours", "judge", "difference"):
             value = getattr(self, key)
             if isinstance(value, Fraction):
@@ -105,10 +113,15 @@ class CrossCheck:
 
     def to_dict(self) -> dict:
         return {
-            "horizon": self.horizon, "convention": self.convention.value,
-            "success_probability": self.success_probability, "secret_probability": self.secret_probability,
-            "dtmc_states": self.dtmc_states, "exact": self.exact, "exact_skipped": self.exact_skipped,
-            "agrees": self.agrees, "comparisons": [c.to_dict() for c in self.comparisons],
+            "horizon": self.horizon,
+            "convention": self.convention.value,
+            "success_probability": self.success_probability,
+            "secret_probability": self.secret_probability,
+            "dtmc_states": self.dtmc_states,
+            "exact": self.exact,
+            "exact_skipped": self.exact_skipped,
+            "agrees": self.agrees,
+            "comparisons": [c.to_dict() for c in self.comparisons],
             "bounds": None if self.bounds is None else self.bounds.to_dict(),
         }
 
@@ -122,8 +135,10 @@ def _storm_comparisons(dtmc, checks: list, formats, tolerance: float) -> list[Co
         model = build_model(_WRITERS[model_format](dtmc), model_format, exact=dtmc.exact)
         judge = f"Storm {kind} {model_format.upper()}"
         out.append(Comparison("states", "induced DTMC", dtmc.n_states, judge, model.n_states, tolerance=0))
-        out += [Comparison(quantity, source, value, f"{judge} {formula}", model.check(formula), tolerance=tolerance)
-                for quantity, source, value, formula in checks]
+        out += [
+            Comparison(quantity, source, value, f"{judge} {formula}", model.check(formula), tolerance=tolerance)
+            for quantity, source, value, formula in checks
+        ]
     return out
 
 
@@ -186,11 +201,15 @@ def crosscheck(
     engine = {"final": ("P(W_T=1)", ev.success_probability), "secret": ("P(Z_T=1)", ev.secret_probability)}
     dtmc = induced_dtmc(product, controller, theta, horizon)
     checks = [(quantity, source, value, dtmc.formula(label)) for label, (quantity, value) in engine.items()]
-    checks += [(f"P(C={name})", source, value, dtmc.formula(f"class{c}"))  # a categorical secret's classes
-               for c, (name, value) in enumerate(zip(dtmc.class_names, ev.class_probabilities))]
-    checks += [(engine[label][0], source, engine[label][1], dtmc.visit_formula(label))
-               for label, mask in (("final", product.final), ("secret", product.secret))
-               if is_absorbing(product, mask, controller.actions)]
+    checks += [
+        (f"P(C={name})", source, value, dtmc.formula(f"class{c}"))  # a categorical secret's classes
+        for c, (name, value) in enumerate(zip(dtmc.class_names, ev.class_probabilities))
+    ]
+    checks += [
+        (engine[label][0], source, engine[label][1], dtmc.visit_formula(label))
+        for label, mask in (("final", product.final), ("secret", product.secret))
+        if is_absorbing(product, mask, controller.actions)
+    ]
     comparisons = _storm_comparisons(dtmc, checks, formats, FLOAT_TOLERANCE)
 
     if exact_product is not None:
@@ -203,34 +222,74 @@ def crosscheck(
         for label, (quantity, value) in engine.items():
             comparisons.append(Comparison(quantity, "exact forward pass", forward[label], source, value))
             if rational is not None:
-                comparisons.append(Comparison(quantity, "exact forward pass", forward[label], "rational engine",
-                                              rational[label], tolerance=0))
-        checks = [(engine[label][0], "exact forward pass", forward[label], exact_dtmc.formula(label))
-                  for label in forward]
+                comparisons.append(
+                    Comparison(
+                        quantity, "exact forward pass", forward[label], "rational engine", rational[label], tolerance=0
+                    )
+                )
+        checks = [
+            (engine[label][0], "exact forward pass", forward[label], exact_dtmc.formula(label)) for label in forward
+        ]
         classes = tuple(f"class{c}" for c in range(len(exact_dtmc.class_names)))
         for c, (name, value) in enumerate(zip(exact_dtmc.class_names, forward_probabilities(exact_dtmc, classes))):
-            comparisons.append(Comparison(f"P(C={name})", "exact forward pass", value, source,
-                                          ev.class_probabilities[c]))
+            comparisons.append(
+                Comparison(f"P(C={name})", "exact forward pass", value, source, ev.class_probabilities[c])
+            )
             checks.append((f"P(C={name})", "exact forward pass", value, exact_dtmc.formula(f"class{c}")))
         comparisons += _storm_comparisons(exact_dtmc, checks, formats, 0)
 
     found = None
     if bounds:
-        found = storm_bounds(product if exact_product is None else exact_product, controller.actions, horizon,
-                             exact=exact_product is not None,
-                             belief=belief)
+        found = storm_bounds(
+            product if exact_product is None else exact_product,
+            controller.actions,
+            horizon,
+            exact=exact_product is not None,
+            belief=belief,
+        )
         tolerance = 0 if found.exact else BOUND_TOLERANCE
-        comparisons.append(Comparison("P(W_T=1) bound", source, ev.success_probability,
-                                      "Storm fully observable MDP Pmax", found.fully_observable, "<=", tolerance))
+        comparisons.append(
+            Comparison(
+                "P(W_T=1) bound",
+                source,
+                ev.success_probability,
+                "Storm fully observable MDP Pmax",
+                found.fully_observable,
+                "<=",
+                tolerance,
+            )
+        )
         if found.observation_based is not None:
-            comparisons.append(Comparison("P(W_T=1) bound", source, ev.success_probability,
-                                          "Storm belief unfolding Pmax", found.observation_based, "<=",
-                                          BOUND_TOLERANCE))
-            comparisons.append(Comparison("P(W_T=1) bound", "Storm belief unfolding Pmax", found.observation_based,
-                                          "Storm fully observable MDP Pmax", found.fully_observable, "<=",
-                                          BOUND_TOLERANCE))
+            comparisons.append(
+                Comparison(
+                    "P(W_T=1) bound",
+                    source,
+                    ev.success_probability,
+                    "Storm belief unfolding Pmax",
+                    found.observation_based,
+                    "<=",
+                    BOUND_TOLERANCE,
+                )
+            )
+            comparisons.append(
+                Comparison(
+                    "P(W_T=1) bound",
+                    "Storm belief unfolding Pmax",
+                    found.observation_based,
+                    "Storm fully observable MDP Pmax",
+                    found.fully_observable,
+                    "<=",
+                    BOUND_TOLERANCE,
+                )
+            )
     return CrossCheck(
-        horizon=dtmc.horizon, convention=convention, success_probability=ev.success_probability,
-        secret_probability=ev.secret_probability, dtmc_states=dtmc.n_states, comparisons=tuple(comparisons),
-        exact=exact_product is not None, exact_skipped=skipped, bounds=found,
+        horizon=dtmc.horizon,
+        convention=convention,
+        success_probability=ev.success_probability,
+        secret_probability=ev.secret_probability,
+        dtmc_states=dtmc.n_states,
+        comparisons=tuple(comparisons),
+        exact=exact_product is not None,
+        exact_skipped=skipped,
+        bounds=found,
     )

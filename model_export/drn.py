@@ -43,8 +43,10 @@ def _drn(kind: str, comment: str, exact: bool, labels: dict, states) -> str:
 
 def dtmc_drn(dtmc: InducedDTMC) -> str:
     """The induced DTMC in DRN (module docstring); state i is ``dtmc.states[i]``."""
-    comment = (f"DTMC induced by a finite-state controller, horizon T = {dtmc.horizon}, {dtmc.convention.value}, "
-               f"D = {dtmc.decisions}; P(W_T=1) = {dtmc.formula('final')}; state i = (v, x, t) = InducedDTMC.states[i]")
+    comment = (
+        f"DTMC induced by a finite-state controller, horizon T = {dtmc.horizon}, {dtmc.convention.value}, "
+        f"D = {dtmc.decisions}; P(W_T=1) = {dtmc.formula('final')}; state i = (v, x, t) = InducedDTMC.states[i]"
+    )
     return _drn("DTMC", comment, dtmc.exact, dtmc.labels, ((None, [(0, row)]) for row in dtmc.rows))
 
 
@@ -52,8 +54,17 @@ def pomdp_drn(pomdp: SplitPOMDP) -> str:
     """The split POMDP in DRN (module docstring); state i is ``pomdp.states[i]``, its observation class
     ``pomdp.observations[i]`` (named ``pomdp.observation_names``)."""
     labels = action_identifiers(pomdp.actions)
-    comment = (f"split product POMDP{'' if pomdp.horizon is None else f', unrolled to horizon {pomdp.horizon}'}; "
-               f"state i = (v, o, t) = SplitPOMDP.states[i]; actions {', '.join(labels)}")
-    return _drn("POMDP", comment, pomdp.exact, pomdp.labels,
-                ((obs, [(label, row) for label, row in zip(labels, choices) if row is not None])
-                 for obs, choices in zip(pomdp.observations, pomdp.rows)))
+    comment = (
+        f"split product POMDP{'' if pomdp.horizon is None else f', unrolled to horizon {pomdp.horizon}'}; "
+        f"state i = (v, o, t) = SplitPOMDP.states[i]; actions {', '.join(labels)}"
+    )
+    return _drn(
+        "POMDP",
+        comment,
+        pomdp.exact,
+        pomdp.labels,
+        (
+            (obs, [(label, row) for label, row in zip(labels, choices) if row is not None])
+            for obs, choices in zip(pomdp.observations, pomdp.rows)
+        ),
+    )

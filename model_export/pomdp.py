@@ -41,12 +41,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from exact._validation import whole_number
 from exact.engines.closed_loop import observe_and_move
 from exact.errors import InvalidModel
-from exact.model.tables import tables_of
-from exact._validation import whole_number
 from exact.model.product import ProductPOMDP
-
+from exact.model.tables import tables_of
 
 #: The observation names of the draw state and of the states (v_0, none) at time 0.
 DRAW_OBSERVATION, START_OBSERVATION = "draw", "start"
@@ -108,8 +107,10 @@ def split_pomdp(
     tables = tables_of(product, exact)
     act = [product.actions.index(name) for name in actions]
     available = product.available or {}
-    offered = {o: tuple(name in available.get(symbol, actions) for name in actions)
-               for o, symbol in enumerate(product.observations)}
+    offered = {
+        o: tuple(name in available.get(symbol, actions) for name in actions)
+        for o, symbol in enumerate(product.observations)
+    }
     moves: dict = {}
 
     def move(v: int, k: int) -> dict:
@@ -141,18 +142,22 @@ def split_pomdp(
             rows.append((((i, one),),) * len(actions))
         else:
             after = None if t is None else t + 1
-            rows.append(tuple(
-                tuple(sorted((state_id((v2, o2, after)), p) for (v2, o2), p in sorted(move(v, k).items())))
-                if o is None or offered[o][k] else None
-                for k in range(len(actions))
-            ))
+            rows.append(
+                tuple(
+                    tuple(sorted((state_id((v2, o2, after)), p) for (v2, o2), p in sorted(move(v, k).items())))
+                    if o is None or offered[o][k]
+                    else None
+                    for k in range(len(actions))
+                )
+            )
         i += 1
-    keys = sorted({(o, t) for _, o, t in states[1:]},
-                  key=lambda key: (-1 if key[0] is None else key[0], -1 if key[1] is None else key[1]))
+    keys = sorted(
+        {(o, t) for _, o, t in states[1:]},
+        key=lambda key: (-1 if key[0] is None else key[0], -1 if key[1] is None else key[1]),
+    )
     classes = {key: c + 1 for c, key in enumerate(keys)}
     names = (DRAW_OBSERVATION,) + tuple(
-        (START_OBSERVATION if o is None else product.observations[o]) + ("" if t is None else f"@{t}")
-        for o, t in keys
+        (START_OBSERVATION if o is None else product.observations[o]) + ("" if t is None else f"@{t}") for o, t in keys
     )
     labels = {
         "final": frozenset(i for i, (v, _, _) in enumerate(states) if v is not None and product.final[v]),
@@ -160,7 +165,14 @@ def split_pomdp(
         "read": frozenset(i for i, (_, _, t) in enumerate(states) if horizon is not None and t == horizon),
     }
     return SplitPOMDP(
-        states=tuple(states), observations=(0,) + tuple(classes[(o, t)] for _, o, t in states[1:]),
-        observation_names=names, actions=actions, rows=tuple(rows), labels=labels, horizon=horizon,
-        exact=exact, state_names=product.states, observation_symbols=product.observations,
+        states=tuple(states),
+        observations=(0,) + tuple(classes[(o, t)] for _, o, t in states[1:]),
+        observation_names=names,
+        actions=actions,
+        rows=tuple(rows),
+        labels=labels,
+        horizon=horizon,
+        exact=exact,
+        state_names=product.states,
+        observation_symbols=product.observations,
     )

@@ -89,8 +89,11 @@ def dtmc_prism(dtmc: InducedDTMC) -> str:
     ]
     lines += [f"  [] {guard(i)} -> {_distribution(row, values)};" for i, row in enumerate(dtmc.rows) if i not in read]
     lines += [f"  [] t={dtmc.decisions} -> true;", "endmodule", ""]
-    lines += [_label_line(name, dtmc.labels[name], lambda i: f"v={dtmc.states[i][0]}")
-              for name in dtmc.labels if name != "read"]
+    lines += [
+        _label_line(name, dtmc.labels[name], lambda i: f"v={dtmc.states[i][0]}")
+        for name in dtmc.labels
+        if name != "read"
+    ]
     lines.append(f'label "read" = t={dtmc.decisions};')
     return "\n".join(lines) + "\n"
 
@@ -128,13 +131,17 @@ def pomdp_prism(pomdp: SplitPOMDP) -> str:
         lines.append(f"  t : [0..{pomdp.horizon}] init 0;")
     for i, choices in enumerate(pomdp.rows):
         if i not in read:
-            lines += [f"  [{label}] {guard(i)} -> {_distribution(row, values)};" for label, row in zip(labels, choices)
-                      if row is not None]
+            lines += [
+                f"  [{label}] {guard(i)} -> {_distribution(row, values)};"
+                for label, row in zip(labels, choices)
+                if row is not None
+            ]
     if timed:
         lines += [f"  [{label}] t={pomdp.horizon} -> true;" for label in labels]
     lines += ["endmodule", ""]
-    lines += [_label_line(name, pomdp.labels[name], lambda i: f"v={pomdp.states[i][0]}")
-              for name in ("final", "secret")]
+    lines += [
+        _label_line(name, pomdp.labels[name], lambda i: f"v={pomdp.states[i][0]}") for name in ("final", "secret")
+    ]
     if timed:
         lines.append(f'label "read" = t={pomdp.horizon};')
     return "\n".join(lines) + "\n"

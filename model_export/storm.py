@@ -52,8 +52,12 @@ class StormModel:
     def check(self, formula: str, *, force_fully_observable: bool = False) -> Number:
         """The value of ``formula`` at the initial state; ``force_fully_observable`` checks a POMDP as its MDP."""
         try:
-            result = stormpy.model_checking(self.model, self._property(formula), only_initial_states=True,
-                                            force_fully_observable=force_fully_observable)
+            result = stormpy.model_checking(
+                self.model,
+                self._property(formula),
+                only_initial_states=True,
+                force_fully_observable=force_fully_observable,
+            )
             return self._value(result.get_value(self._initial_state()))
         except _STORM_ERRORS as err:
             raise StormFailure(f"Storm could not check {formula}: {err}") from err

@@ -15,7 +15,11 @@ from hypothesis import HealthCheck, settings
 #: database, no deadline (the exact engines' cost varies with the drawn model), and bounded: a test names its own
 #: ``max_examples`` where it differs from this default.
 settings.register_profile(
-    "exact", deadline=None, derandomize=True, database=None, max_examples=50,
+    "exact",
+    deadline=None,
+    derandomize=True,
+    database=None,
+    max_examples=50,
     suppress_health_check=[HealthCheck.too_slow],
 )
 settings.load_profile("exact")

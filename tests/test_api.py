@@ -20,7 +20,7 @@ def test_all_is_grouped_like_the_catalogue_and_sorted_within_each_group():
     import exact
 
     source = inspect.getsource(exact)
-    block = source[source.index("__all__ = ["):]
+    block = source[source.index("__all__ = [") :]
     block = block[: block.index("]") + 1]
     groups: list[list[str]] = []
     for line in block.splitlines()[1:-1]:

@@ -18,14 +18,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from exact import evaluate
+from exact.engines.result import Evaluation, TimeConvention
 from exact.errors import InvalidModel, InvalidModelFile
 from exact.io.model_file import parse_model, problem_from_dict, problem_to_dict
 from exact.model.controllers import TabularController, availability_mask, last_observations_controller
 from exact.model.product import ProductPOMDP
-from exact.engines.result import Evaluation, TimeConvention
 from exact.testing.oracles import evaluation_of, sequence_masses, softmax_score
 from exact.testing.strategies import parameters, product_pomdps
-
 
 
 def available_actions(product: ProductPOMDP, available: dict, memory: int, observations: tuple) -> list[int]:
@@ -53,8 +52,9 @@ def oracle_over_available_actions(product, available, memory, theta, horizon) ->
         z = np.exp(theta[x, acts])
         psi[x, acts] = z / z.sum()
     masses = sequence_masses(product, memory_only, psi, horizon)
-    return evaluation_of(masses, partial(softmax_score, psi), shape=psi.shape, horizon=horizon,
-                         convention=product.convention)
+    return evaluation_of(
+        masses, partial(softmax_score, psi), shape=psi.shape, horizon=horizon, convention=product.convention
+    )
 
 
 @st.composite
@@ -77,8 +77,9 @@ def test_engines_equal_a_brute_force_over_the_available_actions(case, data) -> N
     product, available, memory, convention, horizon = case
     product = ProductPOMDP(**{**product.__dict__, "available": available, "convention": convention})
     try:
-        controller = last_observations_controller(product.observations, product.actions, memory,
-                                                  available=product.available)
+        controller = last_observations_controller(
+            product.observations, product.actions, memory, available=product.available
+        )
     except InvalidModel as err:  # K = 0 with disjoint sets: refused, naming the observations
         assert memory == 0 and "have none in common" in str(err)
         assert not available_actions(product, available, 0, ())
@@ -142,12 +143,18 @@ def availability_file() -> dict:
     """Two rooms; 'go' from r0 emits o1 (a door opens) and leads to r1, where only 'stay' is available after o1;
     so r1, entered only after o1, needs no 'go' row (the start is r0, where every action is available)."""
     return {
-        "format": "exact-perception/1", "states": ["r0", "r1"], "actions": ["go", "stay"],
-        "observations": ["o0", "o1"], "propositions": ["in1"], "initial": {"r0": 1}, "labels": {"r1": ["in1"]},
+        "format": "exact-perception/1",
+        "states": ["r0", "r1"],
+        "actions": ["go", "stay"],
+        "observations": ["o0", "o1"],
+        "propositions": ["in1"],
+        "initial": {"r0": 1},
+        "labels": {"r1": ["in1"]},
         "available": {"o1": ["stay"]},
         "transitions": {"go": {"r0": {"r1": 1}}, "stay": {"r0": {"r0": 1}, "r1": {"r1": 1}}},
         "emissions": {"go": {"r0": {"o1": 1}}, "stay": {"r0": {"o0": 1}, "r1": {"o1": 1}}},
-        "task": "F in1", "convention": "transition-last",
+        "task": "F in1",
+        "convention": "transition-last",
     }
 
 
@@ -169,6 +176,9 @@ def test_model_files_need_no_rows_for_unavailable_actions() -> None:
 def test_a_missing_row_of_an_available_action_is_named_with_its_reason() -> None:
     data = availability_file()
     data["available"] = {"o1": ["go", "stay"]}
-    with pytest.raises(InvalidModelFile, match=r"transitions\.go\.r1: no row for state 'r1': action 'go' is "
-                                               r"available there \(after observation 'o1'\)"):
+    with pytest.raises(
+        InvalidModelFile,
+        match=r"transitions\.go\.r1: no row for state 'r1': action 'go' is "
+        r"available there \(after observation 'o1'\)",
+    ):
         problem_from_dict(data)

@@ -38,15 +38,22 @@ def random_product(seed: int, convention: str) -> ProductPOMDP:
 
     def rows(shape):
         weights = rng.random(shape) * (rng.random(shape) < 0.7)
-        weights[..., 0] += (weights.sum(axis=-1) == 0)
+        weights[..., 0] += weights.sum(axis=-1) == 0
         return weights / weights.sum(axis=-1, keepdims=True)
 
     secret = rng.random(N) < 0.5
     secret[0], secret[1] = True, False
     return ProductPOMDP(
-        states=tuple(f"v{i}" for i in range(N)), actions=tuple(f"a{i}" for i in range(A)),
-        observations=tuple(f"o{i}" for i in range(O)), transition=tuple(rows((A, N, N))), emission=rows((A, N, O)),
-        initial=rows(N), final=rng.random(N) < 0.5, secret=secret, convention=convention)
+        states=tuple(f"v{i}" for i in range(N)),
+        actions=tuple(f"a{i}" for i in range(A)),
+        observations=tuple(f"o{i}" for i in range(O)),
+        transition=tuple(rows((A, N, N))),
+        emission=rows((A, N, O)),
+        initial=rows(N),
+        final=rng.random(N) < 0.5,
+        secret=secret,
+        convention=convention,
+    )
 
 
 def cases():
@@ -68,18 +75,29 @@ def cases():
 
 def outputs(product, controller, theta, horizon) -> dict:
     """Every number of the binary path, as float.hex strings."""
+
     def hexes(values):
         return [float(v).hex() for v in np.ravel(values)]
 
     out = {}
     for engine in ("tree", "merged"):
         result = evaluate(product, controller, theta, horizon, engine=engine, max_sequences=None)
-        out[engine] = {name: hexes(getattr(result, name)) for name in (
-            "entropy_nats", "success_probability", "secret_probability", "total_probability",
-            "entropy_gradient_nats", "success_gradient")}
+        out[engine] = {
+            name: hexes(getattr(result, name))
+            for name in (
+                "entropy_nats",
+                "success_probability",
+                "secret_probability",
+                "total_probability",
+                "entropy_gradient_nats",
+                "success_gradient",
+            )
+        }
     sampled = estimate(product, controller, theta, horizon, samples=500, rng=7)
-    out["sampled"] = {name: hexes(getattr(sampled, name)) for name in (
-        "entropy_nats", "secret_probability", "entropy_gradient_nats", "entropy_nats_se")}
+    out["sampled"] = {
+        name: hexes(getattr(sampled, name))
+        for name in ("entropy_nats", "secret_probability", "entropy_gradient_nats", "entropy_nats_se")
+    }
     return out
 
 
@@ -91,8 +109,10 @@ def record() -> None:
 
 def as_floats(hexes: dict) -> dict:
     """The recorded ``float.hex`` strings of :func:`outputs` read back as floats."""
-    return {engine: {name: [float.fromhex(h) for h in values] for name, values in numbers.items()}
-            for engine, numbers in hexes.items()}
+    return {
+        engine: {name: [float.fromhex(h) for h in values] for name, values in numbers.items()}
+        for engine, numbers in hexes.items()
+    }
 
 
 @pytest.mark.parametrize("case", cases(), ids=lambda case: case[0])
@@ -106,8 +126,10 @@ def test_binary_secret_keeps_its_recorded_numbers(case):
 @pytest.mark.parametrize("case", cases(), ids=lambda case: case[0])
 def test_a_two_class_partition_is_the_bit_bit_for_bit(case):
     name, product, controller, theta, horizon = case
-    classes = {"secret": [v for v, s in zip(product.states, product.secret) if s],
-               "public": [v for v, s in zip(product.states, product.secret) if not s]}
+    classes = {
+        "secret": [v for v, s in zip(product.states, product.secret) if s],
+        "public": [v for v, s in zip(product.states, product.secret) if not s],
+    }
     two_classes = product.with_secret(classes)
     assert two_classes.partition.k == 2 and not two_classes.partition.is_binary
     assert outputs(two_classes, controller, theta, horizon) == outputs(product, controller, theta, horizon)

@@ -48,8 +48,10 @@ def test_the_same_outputs_are_made(fresh, recorded):
 @pytest.mark.parametrize("name", sorted(p.name for p in (ROOT / "outputs").iterdir() if p.name != "environment.json"))
 def test_output_matches_the_recorded_one(golden, fresh, recorded, name):
     found = golden.compare(name, recorded[name], fresh[name])
-    where = json.dumps({"recorded on": json.loads((ROOT / "outputs" / "environment.json").read_text()),
-                        "computed on": environment()}, indent=1)
+    where = json.dumps(
+        {"recorded on": json.loads((ROOT / "outputs" / "environment.json").read_text()), "computed on": environment()},
+        indent=1,
+    )
     assert not found, "\n".join([*found[:20], where])
 
 

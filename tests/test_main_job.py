@@ -98,7 +98,8 @@ def test_one_start_is_todays_single_start_and_says_how_far_it_is(run_json):
 
 
 def test_the_optimum_can_be_skipped_and_says_why_when_it_does_not_apply(run_json):
-    assert run_json("optimize", "--example", "uav-ground-robot", "--horizon", "2", "--starts", "1",
-                    "--no-optimum", "--json")["optimum"] == {"skipped": "--no-optimum"}
+    assert run_json(
+        "optimize", "--example", "uav-ground-robot", "--horizon", "2", "--starts", "1", "--no-optimum", "--json"
+    )["optimum"] == {"skipped": "--no-optimum"}
     skipped = run_json("optimize", "--example", "opacity", "--starts", "1", "--iterations", "2", "--json")["optimum"]
     assert "skipped" in skipped and "observations and actions" in skipped["skipped"]

@@ -20,11 +20,14 @@ NOTEBOOK = Path(__file__).resolve().parents[1] / "notebooks" / "paper_reproducti
 @pytest.fixture(scope="module")
 def summary():
     nb = nbformat.read(NOTEBOOK, as_version=4)
-    NotebookClient(nb, timeout=900, kernel_name="python3", resources={"metadata": {"path": str(NOTEBOOK.parent)}}).execute()
+    NotebookClient(
+        nb, timeout=900, kernel_name="python3", resources={"metadata": {"path": str(NOTEBOOK.parent)}}
+    ).execute()
     last = nb.cells[-1]
     text = "".join(o.get("text", "") for o in last.outputs if o.get("name") == "stdout")
-    figures = sum(1 for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])
-                  if "image/png" in o.get("data", {}))
+    figures = sum(
+        1 for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []) if "image/png" in o.get("data", {})
+    )
     data = json.loads(text)
     data["figures"] = figures
     return data
@@ -63,7 +66,9 @@ def test_priors_and_bias(summary):
 
 def test_fronts_of_the_four_settings(summary):
     """Each front is monotone (P up, H up) and its verdict on the published point follows from its points."""
-    assert set(summary["fronts"]) == {f"{g}/{s}" for g in ("overlapping", "disjoint") for s in ("paper", "authors-code")}
+    assert set(summary["fronts"]) == {
+        f"{g}/{s}" for g in ("overlapping", "disjoint") for s in ("paper", "authors-code")
+    }
     for key, front in summary["fronts"].items():
         points = front["points"]
         assert len(points) >= 2

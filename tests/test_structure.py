@@ -34,13 +34,16 @@ def private_imports(path: Path, root: Path = ROOT) -> list[str]:
         if isinstance(node, ast.ImportFrom) and _ours(node.module, node.level, path.parent):
             for alias in node.names:
                 if alias.name.startswith("_") and not alias.name.startswith("__"):
-                    found.append(f"{path.relative_to(root)}:{node.lineno}: from {'.' * node.level}"
-                                 f"{node.module or ''} import {alias.name}")
+                    found.append(
+                        f"{path.relative_to(root)}:{node.lineno}: from {'.' * node.level}"
+                        f"{node.module or ''} import {alias.name}"
+                    )
         elif isinstance(node, ast.Import):
             for alias in node.names:
                 parts = alias.name.split(".")
-                if parts[0] in ("exact", "model_export") and any(p.startswith("_") and not p.startswith("__")
-                                                                  for p in parts):
+                if parts[0] in ("exact", "model_export") and any(
+                    p.startswith("_") and not p.startswith("__") for p in parts
+                ):
                     found.append(f"{path.relative_to(root)}:{node.lineno}: import {alias.name}")
     return found
 
@@ -49,11 +52,15 @@ def test_the_checker_sees_a_private_import(tmp_path):
     """The check itself: a relative and an absolute private import are found, a public one and a third-party
     private one are not."""
     source = tmp_path / "sample.py"
-    source.write_text("from .graph import _times, compile_graph\nfrom exact.io.model_file import _Reader\n"
-                      "from scipy.sparse import _sparsetools\nimport exact._hidden\n")
-    assert private_imports(source, tmp_path) == ["sample.py:1: from .graph import _times",
-                                                 "sample.py:2: from exact.io.model_file import _Reader",
-                                                 "sample.py:4: import exact._hidden"]
+    source.write_text(
+        "from .graph import _times, compile_graph\nfrom exact.io.model_file import _Reader\n"
+        "from scipy.sparse import _sparsetools\nimport exact._hidden\n"
+    )
+    assert private_imports(source, tmp_path) == [
+        "sample.py:1: from .graph import _times",
+        "sample.py:2: from exact.io.model_file import _Reader",
+        "sample.py:4: import exact._hidden",
+    ]
 
 
 def test_no_module_imports_a_private_name_of_another():
@@ -65,9 +72,20 @@ def test_no_module_imports_a_private_name_of_another():
 
 # ---------------------------------------------------------------------------------------------------- layers
 
-ENGINES = {"exact.engines.dispatch", "exact.engines.tree", "exact.engines.graph.compiled", "exact.engines.distributed.graph", "exact.engines.percall",
-           "exact.engines.rational", "exact.engines.symbolic", "exact.engines.sampled", "exact.optimize.minimize", "exact.optimize.belief_dp", "exact.optimize.front",
-           "exact.engines.operators"}
+ENGINES = {
+    "exact.engines.dispatch",
+    "exact.engines.tree",
+    "exact.engines.graph.compiled",
+    "exact.engines.distributed.graph",
+    "exact.engines.percall",
+    "exact.engines.rational",
+    "exact.engines.symbolic",
+    "exact.engines.sampled",
+    "exact.optimize.minimize",
+    "exact.optimize.belief_dp",
+    "exact.optimize.front",
+    "exact.engines.operators",
+}
 
 
 def _module_name(path: Path) -> str:
@@ -84,12 +102,13 @@ def project_imports(path: Path) -> set[str]:
     found = set()
     for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
         if isinstance(node, ast.ImportFrom):
-            base = package[:len(package) - node.level + 1] if node.level else []
+            base = package[: len(package) - node.level + 1] if node.level else []
             module = ".".join(base + (node.module.split(".") if node.module else []))
             for alias in node.names:
                 candidate = f"{module}.{alias.name}"
-                is_module = (ROOT / Path(*candidate.split("."))).with_suffix(".py").exists() or \
-                    (ROOT / Path(*candidate.split(".")) / "__init__.py").exists()
+                is_module = (ROOT / Path(*candidate.split("."))).with_suffix(".py").exists() or (
+                    ROOT / Path(*candidate.split(".")) / "__init__.py"
+                ).exists()
                 found.add(candidate if is_module else module)
         elif isinstance(node, ast.Import):
             found.update(alias.name for alias in node.names)
@@ -124,6 +143,10 @@ def test_model_export_reads_a_products_numbers_only_through_the_one_table():
     exact.model.tables (tables_of: product.exact, or its floats as rows)."""
     for path in sorted((ROOT / "model_export").glob("*.py")):
         for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
-            if isinstance(node, ast.Attribute) and node.attr in ("transition", "emission", "initial") and \
-                    isinstance(node.value, ast.Name) and node.value.id == "product":
+            if (
+                isinstance(node, ast.Attribute)
+                and node.attr in ("transition", "emission", "initial")
+                and isinstance(node.value, ast.Name)
+                and node.value.id == "product"
+            ):
                 raise AssertionError(f"{path.name}:{node.lineno} reads product.{node.attr}")

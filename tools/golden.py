@@ -73,8 +73,12 @@ def random_model(seed: int) -> dict:
 
     task, secret = TASKS[seed % len(TASKS)]
     data = {
-        "format": "exact-perception/1", "name": f"random-{seed}",
-        "states": states, "actions": actions, "observations": observations, "propositions": ["p", "q"],
+        "format": "exact-perception/1",
+        "name": f"random-{seed}",
+        "states": states,
+        "actions": actions,
+        "observations": observations,
+        "propositions": ["p", "q"],
         "initial": sparse(states, bool(rng.integers(0, 2))),
         "labels": {s: [p for p in ("p", "q") if rng.random() < 0.5] for s in states},
         "transitions": {a: {s: sparse(states, bool(rng.integers(0, 2))) for s in states} for a in actions},
@@ -129,25 +133,66 @@ def cases(models: Path) -> dict[str, list[str]]:
         out[f"{tag}-optimize"] = ["optimize", *source, "--horizon", "3", "--iterations", "3", "--starts", "1"]
     tag = "example-overlapping-paper"
     source = ["--goals", "overlapping", "--semantics", "paper"]
-    out[f"{tag}-optimize-fixed"] = ["optimize", *source, "--horizon", "3", "--method", "fixed-step",
-                                    "--iterations", "3", "--alpha", "0.7"]
-    out[f"{tag}-optimize-sampled"] = ["optimize", *source, "--horizon", "3", "--gradient", "sampled",
-                                      "--samples", "40", "--seed", "5", "--iterations", "3"]
+    out[f"{tag}-optimize-fixed"] = [
+        "optimize",
+        *source,
+        "--horizon",
+        "3",
+        "--method",
+        "fixed-step",
+        "--iterations",
+        "3",
+        "--alpha",
+        "0.7",
+    ]
+    out[f"{tag}-optimize-sampled"] = [
+        "optimize",
+        *source,
+        "--horizon",
+        "3",
+        "--gradient",
+        "sampled",
+        "--samples",
+        "40",
+        "--seed",
+        "5",
+        "--iterations",
+        "3",
+    ]
     out[f"{tag}-ltlf-merged"] = ["evaluate", *source, "--task", "X F (a | p)", "--secret", "tau", "--horizon", "4"]
     for what in ("dtmc", "pomdp"):
         for fmt in ("prism", "drn"):
             for arithmetic in ("exact", "float"):
                 extra = ["--horizon", "3"] + (["--unroll"] if what == "pomdp" and fmt == "prism" else [])
                 out[f"{tag}-export-{what}-{fmt}-{arithmetic}"] = [
-                    "export", *source, "--what", what, "--format", fmt, "--arithmetic", arithmetic, *extra,
-                    "--out", "{out}"]
+                    "export",
+                    *source,
+                    "--what",
+                    what,
+                    "--format",
+                    fmt,
+                    "--arithmetic",
+                    arithmetic,
+                    *extra,
+                    "--out",
+                    "{out}",
+                ]
     for path in sorted(models.glob("random-*.json")):
         tag = path.stem
         source = ["--model", str(path)]
         out[f"{tag}-merged"] = ["evaluate", *source, "--memory", "2", "--alpha", "0.3"]
         out[f"{tag}-tree"] = ["evaluate", *source, "--memory", "2", "--alpha", "0.3", "--engine", "tree"]
-        out[f"{tag}-rational"] = ["evaluate", *source, "--exact", "--entropy-unit", "nats", "--alpha", "0.1",
-                                    "--horizon", "2"]
+        out[f"{tag}-rational"] = [
+            "evaluate",
+            *source,
+            "--exact",
+            "--entropy-unit",
+            "nats",
+            "--alpha",
+            "0.1",
+            "--horizon",
+            "2",
+        ]
         out[f"{tag}-optimize"] = ["optimize", *source, "--iterations", "2", "--starts", "1"]
         for what, fmt in (("dtmc", "drn"), ("pomdp", "prism")):
             out[f"{tag}-export-{what}-{fmt}"] = ["export", *source, "--what", what, "--format", fmt, "--out", "{out}"]
@@ -181,18 +226,24 @@ def symbolic_case(models: Path) -> str:
     first of those): expressions and values at theta = 0 and at theta[x, a] = (x - a) / 3."""
     import sympy
 
-    from exact.io.model_file import load_problem
     from exact.engines.symbolic import symbolic_evaluation
+    from exact.io.model_file import load_problem
 
     files = {p: json.loads(p.read_text()) for p in sorted(models.glob("random-*.json"))}
-    path = min((p for p, data in files.items() if len(data["actions"]) > 1), key=lambda p: (len(files[p]["states"]), len(files[p]["actions"])))
+    path = min(
+        (p for p, data in files.items() if len(data["actions"]) > 1),
+        key=lambda p: (len(files[p]["states"]), len(files[p]["actions"])),
+    )
     problem = load_problem(path)
     controller = problem.controller(1)
     ev = symbolic_evaluation(problem.exact_product(), controller, 2)
     point = [sympy.Rational(int(str(p).split("_")[1]) - int(str(p).split("_")[2]), 3) for p in ev.parameters]
     values = {}
-    for name, expression in (("entropy_nats", ev.entropy_nats), ("success_probability", ev.success_probability),
-                             ("secret_probability", ev.secret_probability)):
+    for name, expression in (
+        ("entropy_nats", ev.entropy_nats),
+        ("success_probability", ev.success_probability),
+        ("secret_probability", ev.secret_probability),
+    ):
         values[name] = str(expression)
         values[name + "_at_0"] = repr(float(expression.subs({p: 0 for p in ev.parameters})))
         values[name + "_at_point"] = repr(float(expression.subs(dict(zip(ev.parameters, point)))))
@@ -208,8 +259,9 @@ def run_cases(root: Path) -> dict[str, str]:
         scratch = Path(scratch)
         theta = _theta_file(scratch)
         for name, argv in cases(models).items():
-            suffix = {"prism": ".prism", "drn": ".drn"}.get(argv[argv.index("--format") + 1] if "--format" in argv
-                                                             else "", "")
+            suffix = {"prism": ".prism", "drn": ".drn"}.get(
+                argv[argv.index("--format") + 1] if "--format" in argv else "", ""
+            )
             export_file = scratch / f"{name}{suffix}"
             argv = [str(export_file) if a == "{out}" else str(theta) if a == "{theta}" else a for a in argv]
             text = run_cli([*argv, "--json"]).replace(str(scratch), "<scratch>").replace(str(models), "<models>")
@@ -250,8 +302,10 @@ def main(argv: list[str] | None = None) -> int:
     recorded = args.root / "outputs"
     if args.check:
         old = recorded_outputs(recorded)
-        differing = {name: compare(name, old[name], text) if name in old else [f"{name}: not recorded"]
-                     for name, text in outputs.items()}
+        differing = {
+            name: compare(name, old[name], text) if name in old else [f"{name}: not recorded"]
+            for name, text in outputs.items()
+        }
         differing = {name: lines for name, lines in differing.items() if lines}
         extra = sorted(set(old) - set(outputs))
         for lines in differing.values():

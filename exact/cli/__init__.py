@@ -19,8 +19,7 @@ from ..errors import EnumerationTooLarge, ExactError, InvalidArgument, InvalidMo
 
 #: Subcommand modules, in the order ``--help`` lists them. A module in this list whose file does not exist (yet) is
 #: skipped; one that exists but fails to import raises, as it should.
-COMMAND_MODULES = ("evaluate", "optimize", "optimum", "front", "reproduce", "export", "crosscheck", "dfa",
-                   "importer")
+COMMAND_MODULES = ("evaluate", "optimize", "optimum", "front", "reproduce", "export", "crosscheck", "dfa", "importer")
 
 
 def commands() -> list:
@@ -49,17 +48,35 @@ def run(argv: list[str] | None = None) -> int:
 
 def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
     print(f"exact-perception: warning: {message}", file=sys.stderr)
+
+
 #: The library's argument names and the options that set them: an :class:`InvalidArgument` about one of them is
 #: reported with its option, since library messages do not know about the command line.
 ARGUMENT_OPTIONS = {
-    "horizon": "--horizon", "alpha": "--alpha", "memory length K": "--memory", "theta": "--theta",
-    "step": "--step", "iterations": "--iterations", "samples": "--samples", "digits": "--digits", "gtol": "--gtol",
-    "entropy_unit": "--entropy-unit", "rng": "--seed", "option step": "--step", "option maxiter": "--iterations",
-    "option gtol": "--gtol", "starts": "--starts", "seed": "--seed", "method": "--method", "engine": "--engine",
+    "horizon": "--horizon",
+    "alpha": "--alpha",
+    "memory length K": "--memory",
+    "theta": "--theta",
+    "step": "--step",
+    "iterations": "--iterations",
+    "samples": "--samples",
+    "digits": "--digits",
+    "gtol": "--gtol",
+    "entropy_unit": "--entropy-unit",
+    "rng": "--seed",
+    "option step": "--step",
+    "option maxiter": "--iterations",
+    "option gtol": "--gtol",
+    "starts": "--starts",
+    "seed": "--seed",
+    "method": "--method",
+    "engine": "--engine",
 }
 #: The line printed under the traceback of an error that is not one of the package's refusals.
-REPORT = ("exact-perception: internal error (a bug, not a problem with your input): please report it with the "
-          "command line and the traceback above")
+REPORT = (
+    "exact-perception: internal error (a bug, not a problem with your input): please report it with the "
+    "command line and the traceback above"
+)
 
 
 def error_message(err: Exception) -> str:
@@ -67,9 +84,11 @@ def error_message(err: Exception) -> str:
     that lift a size budget."""
     text = str(err)
     if isinstance(err, EnumerationTooLarge):  # the library names its arguments; here they are flags
-        return (f"{text} (on the command line: --max-nodes N and --max-memory SIZE for the merged engine, "
-                "--max-sequences N for the tree engine, --force to lift them all; --gradient sampled for the sampled "
-                "estimators)")
+        return (
+            f"{text} (on the command line: --max-nodes N and --max-memory SIZE for the merged engine, "
+            "--max-sequences N for the tree engine, --force to lift them all; --gradient sampled for the sampled "
+            "estimators)"
+        )
     if isinstance(err, InvalidModelFile) and ": undefined constant" in text:
         name = text.split(": undefined constant", 1)[1].split(":")[0].split()[-1].rstrip(",")
         return f"{text} (on the command line: --constants {name}=...)"
@@ -99,8 +118,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"exact-perception: error: {err.strerror or err}{where}", file=sys.stderr)
         return 2
     except MemoryError:
-        print("exact-perception: error: out of memory (lower --horizon or --memory, or the size budgets "
-              "--max-nodes / --max-memory / --max-sequences)", file=sys.stderr)
+        print(
+            "exact-perception: error: out of memory (lower --horizon or --memory, or the size budgets "
+            "--max-nodes / --max-memory / --max-sequences)",
+            file=sys.stderr,
+        )
         return 2
     except Exception:
         traceback.print_exc()

@@ -7,30 +7,50 @@ import json
 
 import numpy as np
 
-from ..engines.bounds.compiled import CUT_RULES, DEFAULT_CUT_RULE, DEFAULT_START_BOUND, BoundedEvaluation, bound_to_width
+from ..engines.bounds.compiled import (
+    CUT_RULES,
+    DEFAULT_CUT_RULE,
+    DEFAULT_START_BOUND,
+    BoundedEvaluation,
+    bound_to_width,
+)
 from ..engines.dispatch import check_bounded, evaluate
 from ..errors import InvalidArgument
-from ..optimize.minimize import DEFAULT_BOUND_ROUNDS, DEFAULT_SAMPLES, minimize_upper_bound
 from ..model.secret import BINARY_CLASSES
+from ..optimize.minimize import DEFAULT_BOUND_ROUNDS, DEFAULT_SAMPLES, minimize_upper_bound
 from .common import Settings, UsageError, progress_bar, write_json
 
 
 def add_bound_options(p, *, optimize: bool = False) -> None:
     """--bound N, --bound-rule and --bound-width W (evaluate) or --bound-rounds R (``optimize``)."""
     group = p.add_argument_group("certified interval beyond the exact reach (docs/bounds.md)")
-    group.add_argument("--bound", type=int, metavar="N",
-                       help="keep at most N nodes a layer and cut the rest: H(C|Y) between two certified bounds, "
-                            "P(W_T = 1) and P(C = c) exact")
-    group.add_argument("--bound-rule", choices=CUT_RULES,
-                       help="which nodes to keep: width (the largest p_r (U_r - L_r), default) or mass (the "
-                            "heaviest)")
+    group.add_argument(
+        "--bound",
+        type=int,
+        metavar="N",
+        help="keep at most N nodes a layer and cut the rest: H(C|Y) between two certified bounds, "
+        "P(W_T = 1) and P(C = c) exact",
+    )
+    group.add_argument(
+        "--bound-rule",
+        choices=CUT_RULES,
+        help="which nodes to keep: width (the largest p_r (U_r - L_r), default) or mass (the heaviest)",
+    )
     if optimize:
-        group.add_argument("--bound-rounds", type=int, metavar="R",
-                           help=f"descents, each on a graph cut where the last ended (default {DEFAULT_BOUND_ROUNDS})")
+        group.add_argument(
+            "--bound-rounds",
+            type=int,
+            metavar="R",
+            help=f"descents, each on a graph cut where the last ended (default {DEFAULT_BOUND_ROUNDS})",
+        )
     else:
-        group.add_argument("--bound-width", type=float, metavar="W",
-                           help=f"grow N (from --bound, default {DEFAULT_START_BOUND:,}) until upper - lower <= W "
-                                f"(in --entropy-unit) or the memory budget is reached")
+        group.add_argument(
+            "--bound-width",
+            type=float,
+            metavar="W",
+            help=f"grow N (from --bound, default {DEFAULT_START_BOUND:,}) until upper - lower <= W "
+            f"(in --entropy-unit) or the memory budget is reached",
+        )
 
 
 def bound_given(args) -> bool:
@@ -38,8 +58,10 @@ def bound_given(args) -> bool:
     given = args.bound is not None or getattr(args, "bound_width", None) is not None
     for name in ("bound_rule", "bound_rounds"):
         if getattr(args, name, None) is not None and not given:
-            raise UsageError(f"--{name.replace('_', '-')} needs --bound N" + ("" if name == "bound_rounds" else
-                                                                               " (or --bound-width W)"))
+            raise UsageError(
+                f"--{name.replace('_', '-')} needs --bound N"
+                + ("" if name == "bound_rounds" else " (or --bound-width W)")
+            )
     return given
 
 
@@ -73,9 +95,19 @@ def run_bounded(args, s: Settings) -> int:
                 bar.update(1)
 
         try:
-            found = bound_to_width(s.problem.product, s.controller, s.theta, s.horizon, args.bound_width,
-                                   start=args.bound or DEFAULT_START_BOUND, rule=rule, alpha=s.alpha,
-                                   entropy_unit=args.entropy_unit, max_memory=budget, report=report)
+            found = bound_to_width(
+                s.problem.product,
+                s.controller,
+                s.theta,
+                s.horizon,
+                args.bound_width,
+                start=args.bound or DEFAULT_START_BOUND,
+                rule=rule,
+                alpha=s.alpha,
+                entropy_unit=args.entropy_unit,
+                max_memory=budget,
+                report=report,
+            )
         finally:
             if bar is not None:
                 bar.close()
@@ -84,17 +116,31 @@ def run_bounded(args, s: Settings) -> int:
         layers = s.problem.convention.decisions(s.horizon) - 1
         bar = progress_bar(layers, not args.json and s.horizon >= 9, desc="layers")
         try:
-            ev = evaluate(s.problem.product, s.controller, s.theta, s.horizon, alpha=s.alpha,
-                          entropy_unit=args.entropy_unit, observer=s.observer, bound=args.bound, bound_rule=rule,
-                          max_memory=budget, progress=(lambda layer, nodes: bar.update(1)) if bar else None)
+            ev = evaluate(
+                s.problem.product,
+                s.controller,
+                s.theta,
+                s.horizon,
+                alpha=s.alpha,
+                entropy_unit=args.entropy_unit,
+                observer=s.observer,
+                bound=args.bound,
+                bound_rule=rule,
+                max_memory=budget,
+                progress=(lambda layer, nodes: bar.update(1)) if bar else None,
+            )
         finally:
             if bar is not None:
                 bar.close()
     info = s.describe()
     payload = {**info, **ev.to_dict()}
     if steps is not None:
-        payload.update(bound_width=args.bound_width, width_reached=steps.reached, width_steps=list(steps.steps),
-                       width_stopped=steps.stopped)
+        payload.update(
+            bound_width=args.bound_width,
+            width_reached=steps.reached,
+            width_steps=list(steps.steps),
+            width_stopped=steps.stopped,
+        )
     if args.out is not None:
         write_json(args.out / "evaluation.json", payload)
     print(json.dumps(payload) if args.json else bounded_table(info, ev, steps))
@@ -105,11 +151,19 @@ def bounded_table(info: dict, ev: BoundedEvaluation, steps=None) -> str:
     """The interval, the exact probabilities and what was cut, as lines of text."""
     binary = ev.class_names in ((), BINARY_CLASSES)
     secret = "Z_T" if binary else "C"
-    classes = [f"P(Z_T = 1)     {ev.secret_probability:.12f}"] if binary else [
-        f"P(C = {name})".ljust(14) + f" {p:.12f}" for name, p in zip(ev.class_names, ev.class_probabilities)]
-    cut = "nothing cut: the interval is the exact value" if ev.exact else (
-        f"{ev.cut_nodes:,} nodes cut (residual mass {ev.residual_mass:.3g}), {ev.nodes:,} kept, at most "
-        f"{ev.kept_per_layer:,} a layer (rule {ev.rule})")
+    classes = (
+        [f"P(Z_T = 1)     {ev.secret_probability:.12f}"]
+        if binary
+        else [f"P(C = {name})".ljust(14) + f" {p:.12f}" for name, p in zip(ev.class_names, ev.class_probabilities)]
+    )
+    cut = (
+        "nothing cut: the interval is the exact value"
+        if ev.exact
+        else (
+            f"{ev.cut_nodes:,} nodes cut (residual mass {ev.residual_mass:.3g}), {ev.nodes:,} kept, at most "
+            f"{ev.kept_per_layer:,} a layer (rule {ev.rule})"
+        )
+    )
     lines = [
         f"problem        {info['problem']} ({info['product_states']} product states, {info['convention']})",
         f"settings       T = {info['horizon']}, K = {info['memory']}, theta shape {tuple(info['parameter_shape'])}, "
@@ -125,8 +179,10 @@ def bounded_table(info: dict, ev: BoundedEvaluation, steps=None) -> str:
     ]
     if steps is not None:
         tries = ", ".join(f"N = {st['bound']:,}: {st['width']:.3g} ({st['seconds']:.1f} s)" for st in steps.steps)
-        lines.append(f"--bound-width  {'reached' if steps.reached else 'not reached'}: {tries}"
-                     + (f"; stopped: {steps.stopped}" if steps.stopped else ""))
+        lines.append(
+            f"--bound-width  {'reached' if steps.reached else 'not reached'}: {tries}"
+            + (f"; stopped: {steps.stopped}" if steps.stopped else "")
+        )
     return "\n".join(lines)
 
 
@@ -134,10 +190,16 @@ def run_bounded_optimize(args, s: Settings) -> int:
     """``optimize --bound N``: L-BFGS-B on the exact gradient of the certified upper bound of H - alpha P (one
     bounded graph, its cut chosen at theta_0), then the final theta's interval and a plain sampled estimate."""
     checked_bound(args, s)
-    if args.gradient != "exact" or args.method not in (None, "L-BFGS-B") or args.starts not in (None, 1) \
-            or args.step is not None:
-        raise UsageError("optimize --bound minimises the certified upper bound by L-BFGS-B on its exact gradient, "
-                         "from one start (drop --gradient sampled, --method, --starts and --step)")
+    if (
+        args.gradient != "exact"
+        or args.method not in (None, "L-BFGS-B")
+        or args.starts not in (None, 1)
+        or args.step is not None
+    ):
+        raise UsageError(
+            "optimize --bound minimises the certified upper bound by L-BFGS-B on its exact gradient, "
+            "from one start (drop --gradient sampled, --method, --starts and --step)"
+        )
     if args.samples is not None and args.samples < 0:
         raise UsageError(f"--samples must be a whole number >= 0; got {args.samples}")
     if args.bound_rounds is not None and args.bound_rounds < 1:
@@ -152,21 +214,41 @@ def run_bounded_optimize(args, s: Settings) -> int:
     callback = (lambda r: bar.update(1)) if bar is not None else None
     try:
         result = minimize_upper_bound(
-            s.problem.product, s.controller, s.horizon, args.bound, theta0=s.theta, alpha=s.alpha,
-            entropy_unit=args.entropy_unit, rule=args.bound_rule or DEFAULT_CUT_RULE, options=options,
-            callback=callback, samples=DEFAULT_SAMPLES if args.samples is None else args.samples, seed=seed,
+            s.problem.product,
+            s.controller,
+            s.horizon,
+            args.bound,
+            theta0=s.theta,
+            alpha=s.alpha,
+            entropy_unit=args.entropy_unit,
+            rule=args.bound_rule or DEFAULT_CUT_RULE,
+            options=options,
+            callback=callback,
+            samples=DEFAULT_SAMPLES if args.samples is None else args.samples,
+            seed=seed,
             max_memory=None if args.force else ("auto" if args.max_memory is None else args.max_memory),
-            rounds=DEFAULT_BOUND_ROUNDS if args.bound_rounds is None else args.bound_rounds)
+            rounds=DEFAULT_BOUND_ROUNDS if args.bound_rounds is None else args.bound_rounds,
+        )
     finally:
         if bar is not None:
             bar.close()
     ev, sampled = result.evaluation, result.sampled
     info = s.describe()
-    payload = {**info, **ev.to_dict(), "method": "L-BFGS-B", "options": options, "iterations": int(result.nit),
-               "evaluations": int(result.nfev), "success": bool(result.success), "message": str(result.message),
-               "descent_objective_upper": float(result.fun), "rounds": result.rounds, "seed": seed,
-               "history": result.history,
-               "sampled": None if sampled is None else sampled.to_dict()}
+    payload = {
+        **info,
+        **ev.to_dict(),
+        "method": "L-BFGS-B",
+        "options": options,
+        "iterations": int(result.nit),
+        "evaluations": int(result.nfev),
+        "success": bool(result.success),
+        "message": str(result.message),
+        "descent_objective_upper": float(result.fun),
+        "rounds": result.rounds,
+        "seed": seed,
+        "history": result.history,
+        "sampled": None if sampled is None else sampled.to_dict(),
+    }
     if args.out is not None:
         write_json(args.out / "result.json", payload)
         np.save(args.out / "theta.npy", result.x)
@@ -174,13 +256,17 @@ def run_bounded_optimize(args, s: Settings) -> int:
         print(json.dumps(payload))
         return 0
     print(bounded_table(info, ev))
-    print(f"L-BFGS-B       {result.nit} iterations, {result.nfev} evaluations of the upper bound in {result.rounds} "
-          f"round(s), each cut where the last ended (the first at theta_0): "
-          f"{'success' if result.success else 'no success'}: {result.message}")
+    print(
+        f"L-BFGS-B       {result.nit} iterations, {result.nfev} evaluations of the upper bound in {result.rounds} "
+        f"round(s), each cut where the last ended (the first at theta_0): "
+        f"{'success' if result.success else 'no success'}: {result.message}"
+    )
     if sampled is not None:
-        print(f"sampled        H = {sampled.entropy_bits:.6f} +- {sampled.entropy_bits_se:.6f} bits, objective "
-              f"{sampled.objective:.6f} +- {sampled.objective_se:.6f} (M = {sampled.samples:,}, seed {seed}, +- 1 "
-              f"standard error)")
+        print(
+            f"sampled        H = {sampled.entropy_bits:.6f} +- {sampled.entropy_bits_se:.6f} bits, objective "
+            f"{sampled.objective:.6f} +- {sampled.objective_se:.6f} (M = {sampled.samples:,}, seed {seed}, +- 1 "
+            f"standard error)"
+        )
     if args.out is not None:
         print(f"written        {args.out}/result.json, theta.npy")
     return 0

@@ -14,20 +14,20 @@ from pathlib import Path
 
 import numpy as np
 
+from .._validation import parameter_array, real_number, shown
 from ..engines.dispatch import DEFAULT_ENGINE, ENGINES
-from ..engines.tree import DEFAULT_MAX_SEQUENCES
 from ..engines.graph.compiled import DEFAULT_MAX_NODES
+from ..engines.percall import OBSERVERS, beliefs_depend_on_theta
 from ..engines.rational import RATIONAL_MAX_NODES
+from ..engines.result import Evaluation, TimeConvention
+from ..engines.tree import DEFAULT_MAX_SEQUENCES
 from ..errors import ExactError
 from ..examples import EXAMPLES, load_example
 from ..examples.uav_ground_robot import GOALS, SEMANTICS
 from ..logic.ltlf import task_secret_dfa
 from ..model.problem import Problem
 from ..model.product import build_product
-from ..engines.percall import OBSERVERS, beliefs_depend_on_theta
-from ..engines.result import Evaluation, TimeConvention
 from ..model.secret import BINARY_CLASSES
-from .._validation import parameter_array, real_number, shown
 
 
 class UsageError(ExactError):
@@ -43,37 +43,65 @@ def add_problem_options(p: argparse.ArgumentParser) -> None:
     src.add_argument("--semantics", choices=SEMANTICS, help="example semantics (default: paper)")
     src.add_argument("--model", type=Path, help="JSON model file (docs/model-format.md)")
     add_import_options(src)
-    src.add_argument("--task", metavar="FORMULA",
-                     help="LTLf task formula in place of the problem's DFA (docs/ltlf.md), e.g. '(!tau -> F a) & "
-                          "(tau -> F p)'; with the example, paper semantics only")
+    src.add_argument(
+        "--task",
+        metavar="FORMULA",
+        help="LTLf task formula in place of the problem's DFA (docs/ltlf.md), e.g. '(!tau -> F a) & "
+        "(tau -> F p)'; with the example, paper semantics only",
+    )
     src.add_argument("--secret", metavar="FORMULA", help="LTLf secret formula (with --task), e.g. 'tau'")
     p.add_argument("--horizon", type=int, help="horizon T (default: the problem's, 5 for the example)")
     p.add_argument("--memory", type=int, help="controller memory K (last K observations; default 2)")
     p.add_argument("--alpha", type=float, help="weight of P(W_T=1) in the objective (default 1)")
     p.add_argument("--entropy-unit", choices=("bits", "nats"), default="bits", help="unit of H in the objective")
     p.add_argument("--theta", type=Path, help="parameter array (.npy or .json nested list); default 0 (uniform)")
-    p.add_argument("--engine", choices=ENGINES,
-                   help="exact engine: merged prefixes (default, fast), the tree of sequences (the oracle), or "
-                        "per-call / per-call-tree (recomputed at each theta; the default, and the only ones, where "
-                        "the observer's beliefs depend on theta: --observer observations, --controller state)")
-    p.add_argument("--observer", choices=OBSERVERS,
-                   help="what the observer sees (default: the problem's, observations+actions as in the paper)")
-    p.add_argument("--controller", choices=("observations", "state"),
-                   help="the controller: the last K observations (softmax), or a softmax policy on the product "
-                        "state (default: the problem's)")
-    p.add_argument("--policy", type=Path, metavar="FILE.json",
-                   help="a fixed policy by names, {\"memory or state name\": {\"action\": probability}} "
-                        "(docs/model-format.md); replaces --theta")
-    p.add_argument("--max-sequences", type=int, default=DEFAULT_MAX_SEQUENCES,
-                   help=f"tree engine: refuse enumerations larger than this (default {DEFAULT_MAX_SEQUENCES:,})")
-    p.add_argument("--max-nodes", type=int,
-                   help=f"merged engine: refuse graphs larger than this (default {DEFAULT_MAX_NODES:,}; "
-                        f"{RATIONAL_MAX_NODES:,} for the rational engine of evaluate --exact)")
-    p.add_argument("--max-memory", type=memory_size, metavar="SIZE",
-                   help="merged engine: refuse graphs projected to need more memory than this, e.g. 8GB or 500MB "
-                        "(default: half the memory available when the build starts)")
-    p.add_argument("--force", action="store_true",
-                   help="lift the size budgets (--max-nodes, --max-memory, --max-sequences)")
+    p.add_argument(
+        "--engine",
+        choices=ENGINES,
+        help="exact engine: merged prefixes (default, fast), the tree of sequences (the oracle), or "
+        "per-call / per-call-tree (recomputed at each theta; the default, and the only ones, where "
+        "the observer's beliefs depend on theta: --observer observations, --controller state)",
+    )
+    p.add_argument(
+        "--observer",
+        choices=OBSERVERS,
+        help="what the observer sees (default: the problem's, observations+actions as in the paper)",
+    )
+    p.add_argument(
+        "--controller",
+        choices=("observations", "state"),
+        help="the controller: the last K observations (softmax), or a softmax policy on the product "
+        "state (default: the problem's)",
+    )
+    p.add_argument(
+        "--policy",
+        type=Path,
+        metavar="FILE.json",
+        help='a fixed policy by names, {"memory or state name": {"action": probability}} '
+        "(docs/model-format.md); replaces --theta",
+    )
+    p.add_argument(
+        "--max-sequences",
+        type=int,
+        default=DEFAULT_MAX_SEQUENCES,
+        help=f"tree engine: refuse enumerations larger than this (default {DEFAULT_MAX_SEQUENCES:,})",
+    )
+    p.add_argument(
+        "--max-nodes",
+        type=int,
+        help=f"merged engine: refuse graphs larger than this (default {DEFAULT_MAX_NODES:,}; "
+        f"{RATIONAL_MAX_NODES:,} for the rational engine of evaluate --exact)",
+    )
+    p.add_argument(
+        "--max-memory",
+        type=memory_size,
+        metavar="SIZE",
+        help="merged engine: refuse graphs projected to need more memory than this, e.g. 8GB or 500MB "
+        "(default: half the memory available when the build starts)",
+    )
+    p.add_argument(
+        "--force", action="store_true", help="lift the size budgets (--max-nodes, --max-memory, --max-sequences)"
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p.add_argument("--out", type=Path, help="directory to write results into")
 
@@ -81,12 +109,19 @@ def add_problem_options(p: argparse.ArgumentParser) -> None:
 def add_import_options(group, *, sources: bool = True) -> None:
     """--prism / --pomdp (a model of another tool, docs/real-models.md; with ``sources``) and --constants, --label."""
     if sources:
-        group.add_argument("--prism", type=Path, metavar="FILE", help="PRISM POMDP, read through stormpy (needs --task)")
+        group.add_argument(
+            "--prism", type=Path, metavar="FILE", help="PRISM POMDP, read through stormpy (needs --task)"
+        )
         group.add_argument("--pomdp", type=Path, metavar="FILE", help="Cassandra .pomdp file (needs --task)")
     group.add_argument("--constants", metavar="N=3,...", help="values of the PRISM program's undefined constants")
-    group.add_argument("--label", action="append", default=[], metavar="NAME=EXPR",
-                       help="a proposition: a PRISM expression over the state variables, or for .pomdp a "
-                            "comma-separated list of states (repeatable)")
+    group.add_argument(
+        "--label",
+        action="append",
+        default=[],
+        metavar="NAME=EXPR",
+        help="a proposition: a PRISM expression over the state variables, or for .pomdp a "
+        "comma-separated list of states (repeatable)",
+    )
 
 
 def _labels(args) -> dict:
@@ -103,8 +138,10 @@ def imported_problem(path: Path, kind: str, args) -> Problem:
     """The problem of a model of another tool (``kind``: prism, drn, pomdp or jani) with the --task, --secret,
     --constants and --label arguments."""
     if args.task is None:
-        raise UsageError(f"--{'prism' if kind == 'prism' else kind} needs --task (an LTLf formula over the model's "
-                         f"labels and --label propositions)")
+        raise UsageError(
+            f"--{'prism' if kind == 'prism' else kind} needs --task (an LTLf formula over the model's "
+            f"labels and --label propositions)"
+        )
     if not path.exists():
         raise UsageError(f"no such file {str(path)!r}")
     labels = _labels(args)
@@ -153,8 +190,10 @@ def problem_from_args(args) -> Problem:
     if args.task is None and args.secret is None:
         return problem
     if args.semantics == "authors-code":
-        raise UsageError("--task needs --semantics paper: the authors-code product is built for the states of the "
-                         "Fig. 2 DFA (docs/conventions.md)")
+        raise UsageError(
+            "--task needs --semantics paper: the authors-code product is built for the states of the "
+            "Fig. 2 DFA (docs/conventions.md)"
+        )
     return with_formulas(problem, args.task, args.secret)
 
 
@@ -168,8 +207,13 @@ def with_formulas(problem: Problem, task: str | None, secret: str | None) -> Pro
     dfa = task_secret_dfa(task, secret, problem.model.propositions)
     described = f"task {task}" + (f", secret {secret}" if secret is not None else "")
     product = build_product(problem.model, dfa, convention=problem.convention)  # the problem keeps its convention
-    return replace(problem, name=f"{problem.name} [{described}]", product=product, dfa=dfa,
-                   description=f"{problem.description} ({described})".strip())
+    return replace(
+        problem,
+        name=f"{problem.name} [{described}]",
+        product=product,
+        dfa=dfa,
+        description=f"{problem.description} ({described})".strip(),
+    )
 
 
 class Settings:
@@ -179,8 +223,7 @@ class Settings:
         self.problem = problem_from_args(args)
         self.args_policy = args.policy
         pr = self.problem
-        self.horizon = TimeConvention(pr.convention).check_horizon(
-            pr.horizon if args.horizon is None else args.horizon)
+        self.horizon = TimeConvention(pr.convention).check_horizon(pr.horizon if args.horizon is None else args.horizon)
         self.memory = pr.memory if args.memory is None else args.memory
         self.alpha = real_number(pr.alpha if args.alpha is None else args.alpha, "alpha")
         self.observer = args.observer or pr.observer
@@ -203,10 +246,15 @@ class Settings:
         """Refuse (UsageError) an observer without actions or a state controller in a command that only handles
         the paper's setting, rather than ignore it."""
         if beliefs_depend_on_theta(self.controller, self.observer) or self.args_policy is not None:
-            what = "--policy" if self.args_policy is not None else (
-                "the observer without actions" if self.observer == "observations" else "the state controller")
-            raise UsageError(f"{command} handles the paper's setting only (observations and actions observed, a "
-                             f"last-K controller); {what} needs evaluate or optimize")
+            what = (
+                "--policy"
+                if self.args_policy is not None
+                else ("the observer without actions" if self.observer == "observations" else "the state controller")
+            )
+            raise UsageError(
+                f"{command} handles the paper's setting only (observations and actions observed, a "
+                f"last-K controller); {what} needs evaluate or optimize"
+            )
 
     def describe(self) -> dict:
         return {
@@ -297,8 +345,9 @@ def graph_budgets(args) -> dict:
 def add_cluster_options(p: argparse.ArgumentParser) -> None:
     """--workers / --address, the cluster of ``--engine distributed``."""
     cluster = p.add_argument_group("distributed engine (--engine distributed; needs the [distributed] extra)")
-    cluster.add_argument("--workers", type=int, help="a local Ray cluster of N worker processes, started and stopped "
-                                                     "by the command")
+    cluster.add_argument(
+        "--workers", type=int, help="a local Ray cluster of N worker processes, started and stopped by the command"
+    )
     cluster.add_argument("--address", metavar="HOST:PORT", help="an existing Ray cluster (ray start --head ...)")
 
 
@@ -340,8 +389,12 @@ def engine_options(args) -> dict:
         return {"engine": args.engine, "max_sequences": None, "max_nodes": None, "max_memory": None}
     max_nodes = DEFAULT_MAX_NODES if args.max_nodes is None else args.max_nodes
     max_memory = "auto" if args.max_memory is None else args.max_memory
-    return {"engine": args.engine, "max_sequences": args.max_sequences, "max_nodes": max_nodes,
-            "max_memory": max_memory}
+    return {
+        "engine": args.engine,
+        "max_sequences": args.max_sequences,
+        "max_nodes": max_nodes,
+        "max_memory": max_memory,
+    }
 
 
 def near_one(total: float) -> str:
@@ -355,24 +408,35 @@ def near_one(total: float) -> str:
 def evaluation_table(info: dict, ev: Evaluation) -> str:
     binary = ev.class_names in ((), BINARY_CLASSES)
     secret = "Z_T" if binary else "C"
-    classes = [f"P(Z_T = 1)     {ev.secret_probability:.12f}"] if binary else [
-        f"P(C = {name})".ljust(14) + f" {p:.12f}" for name, p in zip(ev.class_names, ev.class_probabilities)]
-    return "\n".join([
-        f"problem        {info['problem']} ({info['product_states']} product states, {info['convention']})",
-        f"settings       T = {info['horizon']}, K = {info['memory']}, theta shape {tuple(info['parameter_shape'])}, "
-        f"alpha = {ev.alpha:g}" + ("" if ev.observer == "observations+actions" else ", observer sees observations "
-                                   "only") + (", controller on the state" if info.get("controller") == "state" else "")
-        + (f", policy {info['policy']}" if info.get("policy") else ""),
-        f"H({secret} | Y)".ljust(14) + f" {ev.entropy_bits:.12f} bits   ({ev.entropy_nats:.12f} nats)",
-        f"P(W_T = 1)     {ev.success_probability:.12f}",
-        *classes,
-        f"objective      {ev.objective:.12f}   (H in {ev.entropy_unit} - alpha * P)",
-        f"sequences      {ev.sequences}   (sum_y P(y) = {near_one(ev.total_probability)}; {ev.engine} engine"
-        + (f", {ev.nodes} nodes)" if ev.nodes is not None else ")"),
-        *([f"|grad H|_max   {np.max(np.abs(ev.entropy_gradient)):.6g} ({ev.entropy_unit})",
-           f"|grad P|_max   {np.max(np.abs(ev.success_gradient)):.6g}"] if np.size(ev.entropy_gradient) else
-          ["gradients      none (a fixed policy has no parameters)"]),
-    ])
+    classes = (
+        [f"P(Z_T = 1)     {ev.secret_probability:.12f}"]
+        if binary
+        else [f"P(C = {name})".ljust(14) + f" {p:.12f}" for name, p in zip(ev.class_names, ev.class_probabilities)]
+    )
+    return "\n".join(
+        [
+            f"problem        {info['problem']} ({info['product_states']} product states, {info['convention']})",
+            f"settings       T = {info['horizon']}, K = {info['memory']}, theta shape {tuple(info['parameter_shape'])}, "
+            f"alpha = {ev.alpha:g}"
+            + ("" if ev.observer == "observations+actions" else ", observer sees observations only")
+            + (", controller on the state" if info.get("controller") == "state" else "")
+            + (f", policy {info['policy']}" if info.get("policy") else ""),
+            f"H({secret} | Y)".ljust(14) + f" {ev.entropy_bits:.12f} bits   ({ev.entropy_nats:.12f} nats)",
+            f"P(W_T = 1)     {ev.success_probability:.12f}",
+            *classes,
+            f"objective      {ev.objective:.12f}   (H in {ev.entropy_unit} - alpha * P)",
+            f"sequences      {ev.sequences}   (sum_y P(y) = {near_one(ev.total_probability)}; {ev.engine} engine"
+            + (f", {ev.nodes} nodes)" if ev.nodes is not None else ")"),
+            *(
+                [
+                    f"|grad H|_max   {np.max(np.abs(ev.entropy_gradient)):.6g} ({ev.entropy_unit})",
+                    f"|grad P|_max   {np.max(np.abs(ev.success_gradient)):.6g}",
+                ]
+                if np.size(ev.entropy_gradient)
+                else ["gradients      none (a fixed policy has no parameters)"]
+            ),
+        ]
+    )
 
 
 def write_json(path: Path, data) -> None:

@@ -32,17 +32,26 @@ def table(info: dict, result) -> str:
     ]
     for c in result.comparisons:
         ok = "ok" if c.agrees else "DISAGREES"
-        lines.append(f"{c.quantity:<15}{float(c.ours):.17g} ({c.source})  {c.relation}  {float(c.judge):.17g} "
-                     f"({c.judge_source})   difference {float(c.difference):.3g}   {ok}")
+        lines.append(
+            f"{c.quantity:<15}{float(c.ours):.17g} ({c.source})  {c.relation}  {float(c.judge):.17g} "
+            f"({c.judge_source})   difference {float(c.difference):.3g}   {ok}"
+        )
     if result.bounds is not None:
         b = result.bounds
-        belief = ("belief unfolding incomplete" if b.observation_based is None
-                  else f"{float(b.observation_based):.12g} (best observation-based policy, {b.belief_states} beliefs)")
-        lines.append(f"bounds         P(W_T=1) = {result.success_probability:.12g} <= {belief} <= "
-                     f"{float(b.fully_observable):.12g} (fully observable MDP)")
+        belief = (
+            "belief unfolding incomplete"
+            if b.observation_based is None
+            else f"{float(b.observation_based):.12g} (best observation-based policy, {b.belief_states} beliefs)"
+        )
+        lines.append(
+            f"bounds         P(W_T=1) = {result.success_probability:.12g} <= {belief} <= "
+            f"{float(b.fully_observable):.12g} (fully observable MDP)"
+        )
     failed = sum(not c.agrees for c in result.comparisons)
-    lines.append(f"verdict        {'all' if not failed else failed} of {len(result.comparisons)} comparisons "
-                 f"{'agree' if not failed else 'DISAGREE'}")
+    lines.append(
+        f"verdict        {'all' if not failed else failed} of {len(result.comparisons)} comparisons "
+        f"{'agree' if not failed else 'DISAGREE'}"
+    )
     return "\n".join(lines)
 
 
@@ -52,9 +61,17 @@ def run(args) -> int:
     pr = s.problem
     twin, skipped = rational_twin(args, s)
     formats = FORMATS if args.format == "both" else (args.format,)
-    result = crosscheck(pr.product, s.controller, s.theta, s.horizon,
-                        arithmetic=args.arithmetic if twin is not None else "float", formats=formats,
-                        bounds=not args.no_bounds, belief=not args.no_belief, **engine_options(args))
+    result = crosscheck(
+        pr.product,
+        s.controller,
+        s.theta,
+        s.horizon,
+        arithmetic=args.arithmetic if twin is not None else "float",
+        formats=formats,
+        bounds=not args.no_bounds,
+        belief=not args.no_belief,
+        **engine_options(args),
+    )
     if twin is None:
         result = dataclasses.replace(result, exact_skipped=skipped)
     info = s.describe()

@@ -2,19 +2,25 @@
 
 from __future__ import annotations
 
-from ..logic.dfa import DFA, to_dot
 from ..io.write import automaton_to_dict, dumps
+from ..logic.dfa import DFA, to_dot
 from ..logic.ltlf import task_secret_dfa
 
 
 def register(sub) -> None:
-    p = sub.add_parser("dfa", help="the minimal DFA of an LTLf formula (docs/ltlf.md)",
-                       description="Translate an LTLf task formula (and a secret formula) to its complete, minimal "
-                                   "DFA over 2^AP and print its states, guards, final (F) and secret (F_sec) states.")
+    p = sub.add_parser(
+        "dfa",
+        help="the minimal DFA of an LTLf formula (docs/ltlf.md)",
+        description="Translate an LTLf task formula (and a secret formula) to its complete, minimal "
+        "DFA over 2^AP and print its states, guards, final (F) and secret (F_sec) states.",
+    )
     p.add_argument("formula", help="LTLf task formula, e.g. '(!tau -> F a) & (tau -> F p)'")
     p.add_argument("--secret", metavar="FORMULA", help="LTLf secret formula: F_sec = the states where it holds")
-    p.add_argument("--propositions", metavar="P,Q,...",
-                   help="comma-separated AP the formulas must stay within (default: the propositions they use)")
+    p.add_argument(
+        "--propositions",
+        metavar="P,Q,...",
+        help="comma-separated AP the formulas must stay within (default: the propositions they use)",
+    )
     output = p.add_mutually_exclusive_group()
     output.add_argument("--dot", action="store_true", help="print Graphviz dot text")
     output.add_argument("--json", action="store_true", help="print the 'automaton' object of a model file")
@@ -37,6 +43,7 @@ def run(args) -> int:
 
 def dfa_table(dfa: DFA, task: str, secret: str | None) -> str:
     """The DFA as text: what it translates, AP, states, F, F_sec, then one line per edge."""
+
     def names(states) -> str:
         return ", ".join(q for q in dfa.states if q in states) or "(none)"
 

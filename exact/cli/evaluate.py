@@ -5,35 +5,57 @@ from __future__ import annotations
 
 import json
 
-from ..model.decimal_fractions import decimal_fraction
 from ..engines.dispatch import evaluate
-from ..engines.graph.forward import project_value_pass
 from ..engines.graph.compiled import format_bytes, project_compile
+from ..engines.graph.forward import project_value_pass
 from ..engines.percall import beliefs_depend_on_theta
-from ..model.controllers import TabularController
-from ..engines.rational import RATIONAL_MAX_NODES
-from ..engines.rational import evaluate_rational
+from ..engines.rational import RATIONAL_MAX_NODES, evaluate_rational
 from ..engines.rational_results import MAX_DIGITS, RationalEvaluation, check_digits, decimal_digits
+from ..model.controllers import TabularController
+from ..model.decimal_fractions import decimal_fraction
 from .bounded import add_bound_options, bound_given, run_bounded
 from .common import (
-    Settings, UsageError, add_cluster_options, add_problem_options, cluster_options, engine_options, evaluation_table,
-    progress_bar, stopped_on_sigterm, write_json,
+    Settings,
+    UsageError,
+    add_cluster_options,
+    add_problem_options,
+    cluster_options,
+    engine_options,
+    evaluation_table,
+    progress_bar,
+    stopped_on_sigterm,
+    write_json,
 )
+
 
 def register(sub) -> None:
     p = sub.add_parser("evaluate", help="exact H, P and their gradients at one theta")
     add_problem_options(p)
-    p.add_argument("--exact", action="store_true",
-                   help="exact rational arithmetic: P as a fraction, H to --digits digits, no gradients (needs "
-                        "rational model data and a theta whose rows are constant, e.g. the default 0; --max-nodes "
-                        "bounds its merged pass)")
-    p.add_argument("--digits", type=int, default=30, help=f"with --exact: significant digits of H (default 30, at most {MAX_DIGITS:,})")
-    p.add_argument("--no-gradient", action="store_true",
-                   help="values only, by a forward pass that keeps only the frontier (no graph, no gradients); "
-                        "a fixed policy (--policy) or a tabular controller uses it by itself")
-    p.add_argument("--dry-run", action="store_true",
-                   help="build only the first layers and print the projected nodes, peak memory (bytes) and CPU "
-                        "seconds of the compile and one evaluation")
+    p.add_argument(
+        "--exact",
+        action="store_true",
+        help="exact rational arithmetic: P as a fraction, H to --digits digits, no gradients (needs "
+        "rational model data and a theta whose rows are constant, e.g. the default 0; --max-nodes "
+        "bounds its merged pass)",
+    )
+    p.add_argument(
+        "--digits",
+        type=int,
+        default=30,
+        help=f"with --exact: significant digits of H (default 30, at most {MAX_DIGITS:,})",
+    )
+    p.add_argument(
+        "--no-gradient",
+        action="store_true",
+        help="values only, by a forward pass that keeps only the frontier (no graph, no gradients); "
+        "a fixed policy (--policy) or a tabular controller uses it by itself",
+    )
+    p.add_argument(
+        "--dry-run",
+        action="store_true",
+        help="build only the first layers and print the projected nodes, peak memory (bytes) and CPU "
+        "seconds of the compile and one evaluation",
+    )
     add_cluster_options(p)
     add_bound_options(p)
     p.set_defaults(handler=run)
@@ -43,27 +65,43 @@ def run(args) -> int:
     s = Settings(args)
     if args.exact:
         if bound_given(args):
-            raise UsageError("--exact is the exact rational engine; --bound / --bound-width are the certified "
-                             "interval of the float engine (give one of them)")
+            raise UsageError(
+                "--exact is the exact rational engine; --bound / --bound-width are the certified "
+                "interval of the float engine (give one of them)"
+            )
         return run_exact(args, s)
     if bound_given(args):
         return run_bounded(args, s)
     fixed = args.policy is not None or isinstance(s.controller, TabularController)
-    values = args.no_gradient or (fixed and args.engine in (None, "merged") and not cluster_options(args)
-                                  and not beliefs_depend_on_theta(s.controller, s.observer))
+    values = args.no_gradient or (
+        fixed
+        and args.engine in (None, "merged")
+        and not cluster_options(args)
+        and not beliefs_depend_on_theta(s.controller, s.observer)
+    )
     if args.dry_run:
         return run_dry(args, s, values)
     if values:
         return run_values(args, s)
     layers = s.problem.convention.decisions(s.horizon) - 1
     distributed = cluster_options(args)
-    bar = progress_bar(layers, (distributed or args.engine == "merged") and not args.json and s.horizon >= 9,
-                       desc="layers")
+    bar = progress_bar(
+        layers, (distributed or args.engine == "merged") and not args.json and s.horizon >= 9, desc="layers"
+    )
     try:
         with stopped_on_sigterm(bool(distributed)):
-            ev = evaluate(s.problem.product, s.controller, s.theta, s.horizon, alpha=s.alpha,
-                          entropy_unit=args.entropy_unit, observer=s.observer, **engine_options(args), **distributed,
-                          progress=_layer_progress(bar, bool(distributed)) if bar is not None else None)
+            ev = evaluate(
+                s.problem.product,
+                s.controller,
+                s.theta,
+                s.horizon,
+                alpha=s.alpha,
+                entropy_unit=args.entropy_unit,
+                observer=s.observer,
+                **engine_options(args),
+                **distributed,
+                progress=_layer_progress(bar, bool(distributed)) if bar is not None else None,
+            )
     finally:
         if bar is not None:
             bar.close()
@@ -83,12 +121,16 @@ def run_dry(args, s: Settings, values: bool) -> int:
     if args.json:
         print(json.dumps({**s.describe(), **projection.to_dict()}))
         return 0
-    print("\n".join([
-        f"projected nodes   {projection.total_nodes:,} ({', '.join(f'{n:,}' for n in projection.nodes)} per layer; "
-        f"the first {projection.built} built)",
-        f"projected peak    {format_bytes(projection.peak_bytes)} resident{stored}",
-        f"projected CPU     {projection.seconds:.3g} s ({work})",
-    ]))
+    print(
+        "\n".join(
+            [
+                f"projected nodes   {projection.total_nodes:,} ({', '.join(f'{n:,}' for n in projection.nodes)} per layer; "
+                f"the first {projection.built} built)",
+                f"projected peak    {format_bytes(projection.peak_bytes)} resident{stored}",
+                f"projected CPU     {projection.seconds:.3g} s ({work})",
+            ]
+        )
+    )
     return 0
 
 
@@ -96,19 +138,34 @@ def run_values(args, s: Settings) -> int:
     """The value-only pass (``--no-gradient``, ``--policy``, a tabular controller): :func:`exact.engines.graph.forward.
     evaluate_values`."""
     if args.engine not in (None, "merged") or cluster_options(args):
-        raise UsageError("--no-gradient (and a fixed policy) runs the value-only pass; drop --engine and the "
-                         "cluster options")
-    ev = evaluate(s.problem.product, s.controller, s.theta, s.horizon, alpha=s.alpha,
-                  entropy_unit=args.entropy_unit, observer=s.observer, gradient=False,
-                  max_memory=engine_options(args)["max_memory"])
+        raise UsageError(
+            "--no-gradient (and a fixed policy) runs the value-only pass; drop --engine and the cluster options"
+        )
+    ev = evaluate(
+        s.problem.product,
+        s.controller,
+        s.theta,
+        s.horizon,
+        alpha=s.alpha,
+        entropy_unit=args.entropy_unit,
+        observer=s.observer,
+        gradient=False,
+        max_memory=engine_options(args)["max_memory"],
+    )
     info = s.describe()
-    return report(args, {**info, **ev.to_dict()}, "\n".join([
-        f"problem        {info['problem']} ({info['product_states']} product states, {info['convention']})",
-        f"P(W_T = 1)     {ev.success_probability:.12g}",
-        f"H(C | Y)       {ev.entropy_bits:.12g} bits",
-        f"objective      {ev.objective:.12g}   (H in {args.entropy_unit} - alpha * P)",
-        f"nodes          {ev.nodes:,} (value-only pass: no gradients)",
-    ]))
+    return report(
+        args,
+        {**info, **ev.to_dict()},
+        "\n".join(
+            [
+                f"problem        {info['problem']} ({info['product_states']} product states, {info['convention']})",
+                f"P(W_T = 1)     {ev.success_probability:.12g}",
+                f"H(C | Y)       {ev.entropy_bits:.12g} bits",
+                f"objective      {ev.objective:.12g}   (H in {args.entropy_unit} - alpha * P)",
+                f"nodes          {ev.nodes:,} (value-only pass: no gradients)",
+            ]
+        ),
+    )
 
 
 def report(args, payload: dict, table: str) -> int:
@@ -125,8 +182,9 @@ def _layer_progress(bar, distributed: bool):
         return lambda layer, nodes: bar.update(1)
 
     def report(layer) -> None:
-        bar.set_postfix_str(f"nodes per worker {'/'.join(f'{n:,}' for n in layer.nodes)}, "
-                            f"moved {layer.bytes / 2**20:.1f} MB")
+        bar.set_postfix_str(
+            f"nodes per worker {'/'.join(f'{n:,}' for n in layer.nodes)}, moved {layer.bytes / 2**20:.1f} MB"
+        )
         bar.update(1)
 
     return report
@@ -137,42 +195,69 @@ def exact_payload(info: dict, ev: RationalEvaluation, digits: int) -> dict:
     decimals), their floats under the float engine's keys."""
     objective = ev.objective_value(digits)
     return {
-        **info, "engine": "rational", "digits": digits, "alpha": float(ev.alpha), "entropy_unit": ev.entropy_unit,
-        "success_probability_exact": str(ev.success_probability), "success_probability": float(ev.success_probability),
-        "secret_probability_exact": str(ev.secret_probability), "secret_probability": float(ev.secret_probability),
+        **info,
+        "engine": "rational",
+        "digits": digits,
+        "alpha": float(ev.alpha),
+        "entropy_unit": ev.entropy_unit,
+        "success_probability_exact": str(ev.success_probability),
+        "success_probability": float(ev.success_probability),
+        "secret_probability_exact": str(ev.secret_probability),
+        "secret_probability": float(ev.secret_probability),
         "total_probability_exact": str(ev.total_probability),
-        "entropy_bits_digits": ev.entropy_digits(digits, "bits"), "entropy_bits": ev.entropy_bits,
-        "entropy_nats_digits": ev.entropy_digits(digits, "nats"), "entropy_nats": ev.entropy_nats,
+        "entropy_bits_digits": ev.entropy_digits(digits, "bits"),
+        "entropy_bits": ev.entropy_bits,
+        "entropy_nats_digits": ev.entropy_digits(digits, "nats"),
+        "entropy_nats": ev.entropy_nats,
         "entropy_nats_expression": str(ev.entropy_expression("nats")),
-        "objective_digits": decimal_digits(objective, digits), "objective": float(objective),
-        "sequences": ev.sequences, "posterior_values": len(ev.posterior_law), "nodes": ev.nodes,
+        "objective_digits": decimal_digits(objective, digits),
+        "objective": float(objective),
+        "sequences": ev.sequences,
+        "posterior_values": len(ev.posterior_law),
+        "nodes": ev.nodes,
     }
 
 
 def run_exact(args, s: Settings) -> int:
     check_digits(args.digits)
     if beliefs_depend_on_theta(s.controller, s.observer):
-        raise UsageError("evaluate --exact handles the paper's setting only (observations and actions observed, a "
-                         "finite-state controller); the observer without actions or the state controller needs the "
-                         "float engines (drop --exact)")
-    controller = s.controller if isinstance(s.controller, TabularController) else \
-        TabularController.from_softmax(s.controller, s.theta)  # a --policy table is used as it is
+        raise UsageError(
+            "evaluate --exact handles the paper's setting only (observations and actions observed, a "
+            "finite-state controller); the observer without actions or the state controller needs the "
+            "float engines (drop --exact)"
+        )
+    controller = (
+        s.controller
+        if isinstance(s.controller, TabularController)
+        else TabularController.from_softmax(s.controller, s.theta)
+    )  # a --policy table is used as it is
     # alpha as the decimal it was written in (exact.model.decimal_fractions)
-    ev = evaluate_rational(s.problem.exact_product(), controller, s.horizon, alpha=decimal_fraction(s.alpha),
-                           entropy_unit=args.entropy_unit,
-                           max_nodes=RATIONAL_MAX_NODES if args.max_nodes is None else args.max_nodes)
+    ev = evaluate_rational(
+        s.problem.exact_product(),
+        controller,
+        s.horizon,
+        alpha=decimal_fraction(s.alpha),
+        entropy_unit=args.entropy_unit,
+        max_nodes=RATIONAL_MAX_NODES if args.max_nodes is None else args.max_nodes,
+    )
     info = s.describe()
     payload = exact_payload(info, ev, args.digits)
-    return report(args, payload, "\n".join([
-        f"problem        {info['problem']} ({info['product_states']} product states, {info['convention']})",
-        f"settings       T = {info['horizon']}, K = {info['memory']}, uniform policy (theta rows constant), "
-        f"alpha = {payload['alpha']:g}, exact rational arithmetic",
-        f"P(W_T = 1)     {ev.success_probability}   (= {decimal_digits(ev.success_probability, args.digits)})",
-        f"P(Z_T = 1)     {ev.secret_probability}",
-        f"H(Z_T | Y)     {payload['entropy_bits_digits']} bits",
-        f"               {payload['entropy_nats_digits']} nats",
-        f"objective      {payload['objective_digits']}   (H in {args.entropy_unit} - alpha * P)",
-        f"sequences      {ev.sequences}   (sum_y P(y) = {ev.total_probability} exactly)",
-        f"closed form    H = sum_r c_r log r over {len(ev.log_coefficients())} rationals r "
-        f"({len(ev.posterior_law)} posterior values); --json prints it",
-    ]))
+    return report(
+        args,
+        payload,
+        "\n".join(
+            [
+                f"problem        {info['problem']} ({info['product_states']} product states, {info['convention']})",
+                f"settings       T = {info['horizon']}, K = {info['memory']}, uniform policy (theta rows constant), "
+                f"alpha = {payload['alpha']:g}, exact rational arithmetic",
+                f"P(W_T = 1)     {ev.success_probability}   (= {decimal_digits(ev.success_probability, args.digits)})",
+                f"P(Z_T = 1)     {ev.secret_probability}",
+                f"H(Z_T | Y)     {payload['entropy_bits_digits']} bits",
+                f"               {payload['entropy_nats_digits']} nats",
+                f"objective      {payload['objective_digits']}   (H in {args.entropy_unit} - alpha * P)",
+                f"sequences      {ev.sequences}   (sum_y P(y) = {ev.total_probability} exactly)",
+                f"closed form    H = sum_r c_r log r over {len(ev.log_coefficients())} rationals r "
+                f"({len(ev.posterior_law)} posterior values); --json prints it",
+            ]
+        ),
+    )

@@ -12,14 +12,22 @@ from model_export.checks import ARITHMETICS, exact_inputs
 from ..errors import InvalidModel
 from .common import Settings, add_problem_options, output_file
 
-WRITERS = {("dtmc", "prism"): dtmc_prism, ("dtmc", "drn"): dtmc_drn,
-           ("pomdp", "prism"): pomdp_prism, ("pomdp", "drn"): pomdp_drn}
+WRITERS = {
+    ("dtmc", "prism"): dtmc_prism,
+    ("dtmc", "drn"): dtmc_drn,
+    ("pomdp", "prism"): pomdp_prism,
+    ("pomdp", "drn"): pomdp_drn,
+}
 
 
 def add_arithmetic_option(p) -> None:
-    p.add_argument("--arithmetic", choices=ARITHMETICS, default="auto",
-                   help="exact: rational probabilities (needs a rational model and, for a DTMC, a theta whose rows are "
-                        "constant, e.g. the default 0); float: shortest float reprs; auto (default): exact if possible")
+    p.add_argument(
+        "--arithmetic",
+        choices=ARITHMETICS,
+        default="auto",
+        help="exact: rational probabilities (needs a rational model and, for a DTMC, a theta whose rows are "
+        "constant, e.g. the default 0); float: shortest float reprs; auto (default): exact if possible",
+    )
 
 
 def rational_twin(args, s: Settings) -> tuple:
@@ -37,16 +45,26 @@ def rational_twin(args, s: Settings) -> tuple:
 
 
 def register(sub) -> None:
-    p = sub.add_parser("export", conflict_handler="resolve",
-                       help="write the product POMDP or the induced DTMC as a PRISM program or a DRN file")
+    p = sub.add_parser(
+        "export",
+        conflict_handler="resolve",
+        help="write the product POMDP or the induced DTMC as a PRISM program or a DRN file",
+    )
     add_problem_options(p)
     p.add_argument("--format", choices=("prism", "drn"), required=True, help="PRISM program or Storm's DRN")
-    p.add_argument("--what", choices=("pomdp", "dtmc"), required=True,
-                   help="pomdp: the product POMDP with observations split into the state; dtmc: the chain the "
-                        "controller at --theta induces over --horizon")
+    p.add_argument(
+        "--what",
+        choices=("pomdp", "dtmc"),
+        required=True,
+        help="pomdp: the product POMDP with observations split into the state; dtmc: the chain the "
+        "controller at --theta induces over --horizon",
+    )
     add_arithmetic_option(p)
-    p.add_argument("--unroll", action="store_true",
-                   help="pomdp: add the step counter t = 0..--horizon and the label 'read' at t = T")
+    p.add_argument(
+        "--unroll",
+        action="store_true",
+        help="pomdp: add the step counter t = 0..--horizon and the label 'read' at t = T",
+    )
     p.add_argument("--out", dest="out_file", type=Path, required=True, help="the file to write")
     p.set_defaults(handler=run, out=None)
 
@@ -64,11 +82,19 @@ def run(args) -> int:
         controller, theta = (policy, None) if exact else (s.controller, s.theta)
         exported = induced_dtmc(pr.product, controller, theta, s.horizon, exact=exact)
     else:
-        exported = split_pomdp(pr.product, pr.controller_actions, horizon=s.horizon if args.unroll else None,
-                               exact=exact)
+        exported = split_pomdp(
+            pr.product, pr.controller_actions, horizon=s.horizon if args.unroll else None, exact=exact
+        )
     output_file(args.out_file).write_text(WRITERS[(args.what, args.format)](exported))
-    payload = {**s.describe(), "what": args.what, "format": args.format, "file": str(args.out_file),
-               "states": exported.n_states, "exact": exported.exact, "exact_skipped": skipped}
+    payload = {
+        **s.describe(),
+        "what": args.what,
+        "format": args.format,
+        "file": str(args.out_file),
+        "states": exported.n_states,
+        "exact": exported.exact,
+        "exact_skipped": skipped,
+    }
     if args.json:
         print(json.dumps(payload))
     else:

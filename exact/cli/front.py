@@ -25,8 +25,11 @@ def register(sub) -> None:
     add_problem_options(p)
     p.add_argument("--points", type=int, default=21, help="levels of p (constrained form; default 21)")
     p.add_argument("--alphas", help="comma-separated alphas: trace the front by the alpha sweep instead")
-    p.add_argument("--sweep-alphas", default="0,0.5,1,1.5,2,2.5,3,3.5,4",
-                   help="alphas of the sweep drawn beside a constrained front ('' for none)")
+    p.add_argument(
+        "--sweep-alphas",
+        default="0,0.5,1,1.5,2,2.5,3,3.5,4",
+        help="alphas of the sweep drawn beside a constrained front ('' for none)",
+    )
     p.add_argument("--no-fixed-step", action="store_true", help="do not run the paper's fixed-step descent")
     p.add_argument("--starts", type=int, default=1, help="starts of the anchor runs (least H, largest P)")
     p.add_argument("--seed", type=int, default=0, help="seed of the random starts")
@@ -59,30 +62,64 @@ def run(args) -> int:
     bar = progress_bar(None, not (args.json or args.no_progress), desc="front")
     progress = (lambda done, total: bar.update(1)) if bar is not None else None
     try:
-        front = trace_front(pr.product, s.controller, s.horizon, mode=mode, points=args.points, alphas=alphas,
-                            starts=args.starts, seed=args.seed, progress=progress, **budget)
+        front = trace_front(
+            pr.product,
+            s.controller,
+            s.horizon,
+            mode=mode,
+            points=args.points,
+            alphas=alphas,
+            starts=args.starts,
+            seed=args.seed,
+            progress=progress,
+            **budget,
+        )
         sweep = None
         if mode == "constrained" and args.sweep_alphas:
-            sweep = trace_front(pr.product, s.controller, s.horizon, mode="alpha",
-                                alphas=_alphas(args.sweep_alphas, "--sweep-alphas"), progress=progress, **budget)
+            sweep = trace_front(
+                pr.product,
+                s.controller,
+                s.horizon,
+                mode="alpha",
+                alphas=_alphas(args.sweep_alphas, "--sweep-alphas"),
+                progress=progress,
+                **budget,
+            )
         fixed = None
         if not args.no_fixed_step:
-            result = minimize_objective(pr.product, s.controller, s.horizon, method="fixed-step", alpha=s.alpha,
-                                        options={"step": pr.step, "maxiter": pr.iterations})
-            fixed = {"entropy_bits": result.evaluation.entropy_bits,
-                     "success_probability": result.evaluation.success_probability, "alpha": s.alpha,
-                     "iterations": int(result.nit)}
+            result = minimize_objective(
+                pr.product,
+                s.controller,
+                s.horizon,
+                method="fixed-step",
+                alpha=s.alpha,
+                options={"step": pr.step, "maxiter": pr.iterations},
+            )
+            fixed = {
+                "entropy_bits": result.evaluation.entropy_bits,
+                "success_probability": result.evaluation.success_probability,
+                "alpha": s.alpha,
+                "iterations": int(result.nit),
+            }
     finally:
         if bar is not None:
             bar.close()
     published = None
     if pr.name.startswith("uav-ground-robot/"):
-        published = {k: v for k, v in PAPER_FIGURES[pr.name.split("/")[1]].items()
-                     if k in ("entropy_bits", "success_probability")}
+        published = {
+            k: v
+            for k, v in PAPER_FIGURES[pr.name.split("/")[1]].items()
+            if k in ("entropy_bits", "success_probability")
+        }
     info = s.describe()
-    payload = {**info, "front": front.to_dict(), "alpha": s.alpha,
-               "alpha_sweep": sweep.to_dict() if sweep is not None else None, "fixed_step": fixed,
-               "published": published}
+    payload = {
+        **info,
+        "front": front.to_dict(),
+        "alpha": s.alpha,
+        "alpha_sweep": sweep.to_dict() if sweep is not None else None,
+        "fixed_step": fixed,
+        "published": published,
+    }
     if args.out is not None:
         write_outputs(args.out, front, sweep, fixed, published, s.alpha, pr.description or pr.name, payload)
     if args.json:
@@ -92,11 +129,15 @@ def run(args) -> int:
     print(f"front          {front.mode}: {len(front.points)} non-dominated points of {len(front.candidates)} solved")
     print(front.table())
     if sweep is not None:
-        print(f"alpha sweep    {len(sweep.points)} distinct points: "
-              + ", ".join(f"(H {p.entropy_bits:.4f}, P {p.success_probability:.4f})" for p in sweep.points))
+        print(
+            f"alpha sweep    {len(sweep.points)} distinct points: "
+            + ", ".join(f"(H {p.entropy_bits:.4f}, P {p.success_probability:.4f})" for p in sweep.points)
+        )
     if fixed is not None:
-        print(f"fixed step     {fixed['iterations']} steps at alpha = {s.alpha:g}: H {fixed['entropy_bits']:.4f}, "
-              f"P {fixed['success_probability']:.4f}")
+        print(
+            f"fixed step     {fixed['iterations']} steps at alpha = {s.alpha:g}: H {fixed['entropy_bits']:.4f}, "
+            f"P {fixed['success_probability']:.4f}"
+        )
     if published is not None:
         print(f"published      H {published['entropy_bits']}, P {published['success_probability']} (paper, Sec. V)")
     if args.out is not None:
@@ -110,8 +151,15 @@ def write_outputs(out, front, sweep, fixed, published, alpha, title, payload) ->
     for i, p in enumerate(front.points):
         name = f"thetas/point_{i:02d}.npy"
         np.save(out / name, p.theta)
-        rows.append({"level": p.level, "entropy_bits": p.entropy_bits, "success_probability": p.success_probability,
-                     "objective": p.entropy_bits - alpha * p.success_probability, "theta": name})
+        rows.append(
+            {
+                "level": p.level,
+                "entropy_bits": p.entropy_bits,
+                "success_probability": p.success_probability,
+                "objective": p.entropy_bits - alpha * p.success_probability,
+                "theta": name,
+            }
+        )
     with open(out / "front.csv", "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=list(rows[0]))
         writer.writeheader()

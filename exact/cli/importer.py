@@ -14,8 +14,9 @@ SUFFIXES = {".prism": "prism", ".pm": "prism", ".nm": "prism", ".drn": "drn", ".
 
 def register(sub) -> None:
     p = sub.add_parser("import", help="convert a PRISM / DRN / Cassandra .pomdp model to a JSON model file")
-    p.add_argument("file", type=Path, help="the model (.prism/.pm/.nm, .drn, .pomdp; .jani is refused: Storm has no "
-                                           "JANI POMDPs)")
+    p.add_argument(
+        "file", type=Path, help="the model (.prism/.pm/.nm, .drn, .pomdp; .jani is refused: Storm has no JANI POMDPs)"
+    )
     add_import_options(p, sources=False)
     p.add_argument("--task", required=True, metavar="FORMULA", help="LTLf task formula (docs/ltlf.md)")
     p.add_argument("--secret", metavar="FORMULA", help="LTLf secret formula")
@@ -29,14 +30,21 @@ def run(args) -> int:
         raise UsageError(f"{args.file}: unknown kind of model file (suffixes: {', '.join(SUFFIXES)})")
     problem = imported_problem(args.file, kind, args)
     data = problem_to_dict(
-        problem.model, problem.dfa, name=problem.name, description=problem.description,
-        convention=problem.convention, initial_observation=problem.initial_observation,
+        problem.model,
+        problem.dfa,
+        name=problem.name,
+        description=problem.description,
+        convention=problem.convention,
+        initial_observation=problem.initial_observation,
         defaults={"horizon": problem.horizon, "memory": problem.memory},
     )
     args.out.write_text(dumps(data), encoding="utf-8")
-    print(f"wrote {args.out}: {problem.model.n_states} states, {problem.model.n_actions} actions, "
-          f"{problem.model.n_observations} observations, {problem.product.n_states} product states "
-          f"({problem.convention.value}"
-          + (f", initial observation {problem.initial_observation}" if problem.initial_observation else "")
-          + ("" if problem.model.exact is not None else f"; not exact: {problem.exact_missing}") + ")")
+    print(
+        f"wrote {args.out}: {problem.model.n_states} states, {problem.model.n_actions} actions, "
+        f"{problem.model.n_observations} observations, {problem.product.n_states} product states "
+        f"({problem.convention.value}"
+        + (f", initial observation {problem.initial_observation}" if problem.initial_observation else "")
+        + ("" if problem.model.exact is not None else f"; not exact: {problem.exact_missing}")
+        + ")"
+    )
     return 0

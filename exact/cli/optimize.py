@@ -15,14 +15,25 @@ import json
 
 import numpy as np
 
-from ..errors import EnumerationTooLarge, InvalidArgument
-from ..engines.sampled import SampledEvaluation
-from ..optimize.minimize import DEFAULT_METHOD, DEFAULT_SAMPLES, METHODS, minimize_objective
-from ..optimize.belief_dp import optimal_policy
 from ..engines.percall import beliefs_depend_on_theta
+from ..engines.sampled import SampledEvaluation
+from ..errors import EnumerationTooLarge, InvalidArgument
+from ..optimize.belief_dp import optimal_policy
+from ..optimize.minimize import DEFAULT_METHOD, DEFAULT_SAMPLES, METHODS, minimize_objective
 from .bounded import add_bound_options, bound_given, run_bounded_optimize
-from .common import (Settings, UsageError, add_cluster_options, add_problem_options, cluster_options, engine_options,
-                     evaluation_table, graph_budgets, progress_bar, stopped_on_sigterm, write_json)
+from .common import (
+    Settings,
+    UsageError,
+    add_cluster_options,
+    add_problem_options,
+    cluster_options,
+    engine_options,
+    evaluation_table,
+    graph_budgets,
+    progress_bar,
+    stopped_on_sigterm,
+    write_json,
+)
 
 #: Starts of the scipy methods by default: theta_0, then 20 random ones (seed 0). On the paper's example (T = 5,
 #: K = 2, alpha = 1) one start stops at the local optimum +0.019149; 11 or more reach -0.095292 (about 0.8 s for 21).
@@ -30,26 +41,44 @@ DEFAULT_STARTS = 21
 
 
 def register(sub) -> None:
-    p = sub.add_parser("optimize", help="minimise H - alpha P (L-BFGS-B on exact gradients; or the paper's "
-                                        "fixed-step descent, eq. 3, on exact or sampled gradients)")
+    p = sub.add_parser(
+        "optimize",
+        help="minimise H - alpha P (L-BFGS-B on exact gradients; or the paper's "
+        "fixed-step descent, eq. 3, on exact or sampled gradients)",
+    )
     add_problem_options(p)
-    p.add_argument("--method", choices=METHODS, help=f"optimizer (default {DEFAULT_METHOD}; fixed-step with "
-                                                     f"--gradient sampled)")
-    p.add_argument("--starts", type=int, help=f"multi-start: theta_0 first, then N - 1 random starts (default "
-                                              f"{DEFAULT_STARTS} for the scipy methods, 1 for --method fixed-step)")
-    p.add_argument("--gradient", choices=("exact", "sampled"), default="exact",
-                   help="exact gradients (default), or the paper's Monte-Carlo estimates from fresh samples")
-    p.add_argument("--samples", type=int, help=f"with --gradient sampled: sequences per iteration "
-                                                f"(default {DEFAULT_SAMPLES})")
-    p.add_argument("--seed", type=int, help="seed of the random starts and of the draws of --gradient sampled "
-                                            "(default 0)")
+    p.add_argument(
+        "--method", choices=METHODS, help=f"optimizer (default {DEFAULT_METHOD}; fixed-step with --gradient sampled)"
+    )
+    p.add_argument(
+        "--starts",
+        type=int,
+        help=f"multi-start: theta_0 first, then N - 1 random starts (default "
+        f"{DEFAULT_STARTS} for the scipy methods, 1 for --method fixed-step)",
+    )
+    p.add_argument(
+        "--gradient",
+        choices=("exact", "sampled"),
+        default="exact",
+        help="exact gradients (default), or the paper's Monte-Carlo estimates from fresh samples",
+    )
+    p.add_argument(
+        "--samples", type=int, help=f"with --gradient sampled: sequences per iteration (default {DEFAULT_SAMPLES})"
+    )
+    p.add_argument(
+        "--seed", type=int, help="seed of the random starts and of the draws of --gradient sampled (default 0)"
+    )
     p.add_argument("--step", type=float, help="with --method fixed-step: the step eta (default 0.5)")
-    p.add_argument("--iterations", type=int, help="iteration limit (fixed-step: default 1000 steps; scipy methods: "
-                                                  "their maxiter)")
+    p.add_argument(
+        "--iterations", type=int, help="iteration limit (fixed-step: default 1000 steps; scipy methods: their maxiter)"
+    )
     p.add_argument("--gtol", type=float, help="stop when the gradient is below this (the method's gtol)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.add_argument("--no-optimum", action="store_true", help="do not compute the optimum over all observation-based "
-                                                             "controllers (the belief DP) and the gap to it")
+    p.add_argument(
+        "--no-optimum",
+        action="store_true",
+        help="do not compute the optimum over all observation-based controllers (the belief DP) and the gap to it",
+    )
     add_cluster_options(p)
     # --- the certified objective beyond the exact reach (exact.cli.bounded) ---
     add_bound_options(p, optimize=True)
@@ -91,12 +120,25 @@ def belief_optimum(s: Settings, args, objective: float) -> dict:
         return {"skipped": "the belief DP covers controllers that see the observations and actions"}
     pr = s.problem
     try:
-        dp = optimal_policy(pr.product, s.horizon, objective="combined", alpha=s.alpha, entropy_unit=args.entropy_unit,
-                            controller_actions=pr.controller_actions, **graph_budgets(args))
+        dp = optimal_policy(
+            pr.product,
+            s.horizon,
+            objective="combined",
+            alpha=s.alpha,
+            entropy_unit=args.entropy_unit,
+            controller_actions=pr.controller_actions,
+            **graph_budgets(args),
+        )
     except (EnumerationTooLarge, InvalidArgument) as error:
         return {"skipped": str(error)}
-    return {"value": dp.value, "entropy_bits": dp.entropy_bits, "entropy_nats": dp.entropy_nats,
-            "success_probability": dp.success_probability, "nodes": dp.nodes, "gap": objective - dp.value}
+    return {
+        "value": dp.value,
+        "entropy_bits": dp.entropy_bits,
+        "entropy_nats": dp.entropy_nats,
+        "success_probability": dp.success_probability,
+        "nodes": dp.nodes,
+        "gap": objective - dp.value,
+    }
 
 
 def run(args) -> int:
@@ -114,8 +156,10 @@ def run(args) -> int:
         raise UsageError(f"--step is the step of --method fixed-step; {method_name} chooses its own steps")
     options = {}
     if method_name == "fixed-step":
-        options.update(step=pr.step if args.step is None else args.step,
-                       maxiter=pr.iterations if args.iterations is None else args.iterations)
+        options.update(
+            step=pr.step if args.step is None else args.step,
+            maxiter=pr.iterations if args.iterations is None else args.iterations,
+        )
     elif args.iterations is not None:
         options["maxiter"] = args.iterations
     if args.gtol is not None:
@@ -123,38 +167,65 @@ def run(args) -> int:
     seed = 0 if args.seed is None else args.seed
     distributed = cluster_options(args)
     if distributed and args.gradient != "exact":
-        raise UsageError("--engine distributed evaluates the exact gradients; --gradient sampled draws its samples in "
-                         "this process (drop --engine distributed)")
+        raise UsageError(
+            "--engine distributed evaluates the exact gradients; --gradient sampled draws its samples in "
+            "this process (drop --engine distributed)"
+        )
     if args.gradient == "exact":
         if args.samples is not None:
             raise UsageError("--samples needs --gradient sampled")
         engine = dict(estimator="exact", observer=s.observer, **engine_options(args))
     else:
         if method_name != "fixed-step":
-            raise UsageError(f"--gradient sampled is the paper's fixed-step algorithm; --method {method_name} needs "
-                             f"exact values for its line searches")
-        engine = dict(estimator="sampled", samples=DEFAULT_SAMPLES if args.samples is None else args.samples,
-                      rng=seed)
+            raise UsageError(
+                f"--gradient sampled is the paper's fixed-step algorithm; --method {method_name} needs "
+                f"exact values for its line searches"
+            )
+        engine = dict(estimator="sampled", samples=DEFAULT_SAMPLES if args.samples is None else args.samples, rng=seed)
     bar = progress_bar(options.get("maxiter"), not (args.json or args.no_progress))
     callback = (lambda r: bar.update(1) if r.nit > 0 else None) if bar is not None else None
     try:
         with stopped_on_sigterm(bool(distributed)):
-            result = _minimize(pr.product, s.controller, s.horizon, distributed, engine, method=method_name,
-                               theta0=s.theta, alpha=s.alpha, options=options, entropy_unit=args.entropy_unit,
-                               callback=callback, starts=starts, seed=seed)
+            result = _minimize(
+                pr.product,
+                s.controller,
+                s.horizon,
+                distributed,
+                engine,
+                method=method_name,
+                theta0=s.theta,
+                alpha=s.alpha,
+                options=options,
+                entropy_unit=args.entropy_unit,
+                callback=callback,
+                starts=starts,
+                seed=seed,
+            )
     finally:
         if bar is not None:
             bar.close()
     ev = result.evaluation
     info = s.describe()
     payload = {
-        **info, **ev.to_dict(), "method": method_name, "options": options, "iterations": int(result.nit),
-        "evaluations": int(result.nfev), "status": int(result.status), "success": bool(result.success),
-        "message": str(result.message), "seed": seed, "starts": starts, "history": result.history,
+        **info,
+        **ev.to_dict(),
+        "method": method_name,
+        "options": options,
+        "iterations": int(result.nit),
+        "evaluations": int(result.nfev),
+        "status": int(result.status),
+        "success": bool(result.success),
+        "message": str(result.message),
+        "seed": seed,
+        "starts": starts,
+        "history": result.history,
     }
     if "deterministic" in result:
-        payload.update(deterministic=bool(result.deterministic), determinism_gap=result.determinism_gap,
-                       rounding_change=result.rounding_change)
+        payload.update(
+            deterministic=bool(result.deterministic),
+            determinism_gap=result.determinism_gap,
+            rounding_change=result.rounding_change,
+        )
     if "runs" in result:
         payload["runs"] = result.runs
     payload["optimum"] = belief_optimum(s, args, float(result.fun))
@@ -170,20 +241,29 @@ def run(args) -> int:
         return 0
     first = result.history[0]
     print(sampled_table(info, ev, seed) if isinstance(ev, SampledEvaluation) else evaluation_table(info, ev))
-    steps = f"{result.nit} steps of {options['step']:g}" if method_name == "fixed-step" else \
-        f"{result.nit} iterations, {result.nfev} evaluations"
+    steps = (
+        f"{result.nit} steps of {options['step']:g}"
+        if method_name == "fixed-step"
+        else f"{result.nit} iterations, {result.nfev} evaluations"
+    )
     print(f"{method_name:<14} {steps}: {'success' if result.success else 'no success'}: {result.message}")
     if "runs" in result:
         values = sorted(r["fun"] for r in result.runs)
-        print(f"starts         {starts} (seed {seed}); best is start {result.best_start}; objectives from "
-              f"{values[0]:.6f} to {values[-1]:.6f}, {sum(v <= values[0] + 1e-6 for v in values)} at the best")
+        print(
+            f"starts         {starts} (seed {seed}); best is start {result.best_start}; objectives from "
+            f"{values[0]:.6f} to {values[-1]:.6f}, {sum(v <= values[0] + 1e-6 for v in values)} at the best"
+        )
     if "deterministic" in result:
-        print(f"policy         {'deterministic' if result.deterministic else 'stochastic'}: rounding to the "
-              f"likeliest actions moves H or P by {result.rounding_change:.3g} (largest 1 - max psi over reached "
-              f"memory: {result.determinism_gap:.3g})")
+        print(
+            f"policy         {'deterministic' if result.deterministic else 'stochastic'}: rounding to the "
+            f"likeliest actions moves H or P by {result.rounding_change:.3g} (largest 1 - max psi over reached "
+            f"memory: {result.determinism_gap:.3g})"
+        )
     origin = "from theta_0" if result.get("best_start", 0) == 0 else f"from start {result.best_start}"
-    print(f"{origin:<14} H = {first['entropy_bits']:.6f} bits, P = {first['success_probability']:.6f}, "
-          f"objective = {first['objective']:.6f}" + ("   (estimates)" if "rng" in engine else ""))
+    print(
+        f"{origin:<14} H = {first['entropy_bits']:.6f} bits, P = {first['success_probability']:.6f}, "
+        f"objective = {first['objective']:.6f}" + ("   (estimates)" if "rng" in engine else "")
+    )
     print(optimum_lines(payload["optimum"], args.entropy_unit, starts))
     if args.out is not None:
         print(f"written        {args.out}/result.json, theta.npy, history.csv, convergence.png")
@@ -195,26 +275,32 @@ def optimum_lines(optimum: dict, unit: str, starts: int) -> str:
     if "skipped" in optimum:
         return f"optimum        not computed: {optimum['skipped']}"
     gap = optimum["gap"]
-    verdict = ("the result is the optimum over all observation-based controllers" if gap <= 1e-9 else
-               f"a better controller exists: more memory (--memory) or more starts (--starts, now {starts}) may "
-               f"close it")
-    return "\n".join([
-        f"optimum        {optimum['value']:.12f}   over all observation-based controllers (belief DP, "
-        f"{optimum['nodes']} belief nodes): H = {optimum['entropy_bits']:.6f} bits, "
-        f"P(W_T = 1) = {optimum['success_probability']:.6f}",
-        f"gap            {gap:.6g}   ({verdict})",
-    ])
+    verdict = (
+        "the result is the optimum over all observation-based controllers"
+        if gap <= 1e-9
+        else f"a better controller exists: more memory (--memory) or more starts (--starts, now {starts}) may close it"
+    )
+    return "\n".join(
+        [
+            f"optimum        {optimum['value']:.12f}   over all observation-based controllers (belief DP, "
+            f"{optimum['nodes']} belief nodes): H = {optimum['entropy_bits']:.6f} bits, "
+            f"P(W_T = 1) = {optimum['success_probability']:.6f}",
+            f"gap            {gap:.6g}   ({verdict})",
+        ]
+    )
 
 
 def sampled_table(info: dict, ev: SampledEvaluation, seed: int) -> str:
     """The last iteration's estimates, each with its standard error."""
-    return "\n".join([
-        f"problem        {info['problem']} ({info['product_states']} product states, {info['convention']})",
-        f"settings       T = {info['horizon']}, K = {info['memory']}, theta shape {tuple(info['parameter_shape'])}, "
-        f"alpha = {ev.alpha:g}",
-        f"estimates      from M = {ev.samples} sequences sampled at the final theta (seed {seed}), +- 1 standard error",
-        f"H(Z_T | Y)     {ev.entropy_bits:.6f} +- {ev.entropy_bits_se:.6f} bits",
-        f"P(W_T = 1)     {ev.success_probability:.6f} +- {ev.success_probability_se:.6f}",
-        f"P(Z_T = 1)     {ev.secret_probability:.6f} +- {ev.secret_probability_se:.6f}",
-        f"objective      {ev.objective:.6f} +- {ev.objective_se:.6f}   (H in {ev.entropy_unit} - alpha * P)",
-    ])
+    return "\n".join(
+        [
+            f"problem        {info['problem']} ({info['product_states']} product states, {info['convention']})",
+            f"settings       T = {info['horizon']}, K = {info['memory']}, theta shape {tuple(info['parameter_shape'])}, "
+            f"alpha = {ev.alpha:g}",
+            f"estimates      from M = {ev.samples} sequences sampled at the final theta (seed {seed}), +- 1 standard error",
+            f"H(Z_T | Y)     {ev.entropy_bits:.6f} +- {ev.entropy_bits_se:.6f} bits",
+            f"P(W_T = 1)     {ev.success_probability:.6f} +- {ev.success_probability_se:.6f}",
+            f"P(Z_T = 1)     {ev.secret_probability:.6f} +- {ev.secret_probability_se:.6f}",
+            f"objective      {ev.objective:.6f} +- {ev.objective_se:.6f}   (H in {ev.entropy_unit} - alpha * P)",
+        ]
+    )

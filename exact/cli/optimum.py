@@ -11,10 +11,15 @@ from __future__ import annotations
 import json
 import math
 
-from ..optimize.minimize import FEASIBILITY_TOLERANCE, maximize_success, minimize_entropy, minimize_objective
-from ..optimize.belief_dp import (OBJECTIVES, entropy_lower_bound, fully_observable_success, optimal_policy,
-                       optimal_success_rational)
 from ..engines.rational import RATIONAL_MAX_NODES
+from ..optimize.belief_dp import (
+    OBJECTIVES,
+    entropy_lower_bound,
+    fully_observable_success,
+    optimal_policy,
+    optimal_success_rational,
+)
+from ..optimize.minimize import FEASIBILITY_TOLERANCE, maximize_success, minimize_entropy, minimize_objective
 from .common import Settings, UsageError, add_problem_options, graph_budgets, write_json
 
 #: What each objective optimises, for the table.
@@ -22,17 +27,31 @@ LABELS = {"combined": "min H - alpha P", "success": "max P(W_T = 1)", "entropy":
 
 
 def register(sub) -> None:
-    p = sub.add_parser("optimum", help="the optimum over all observation-based controllers (belief DP), the fully "
-                                       "observable bound, and the gap of the best last-K controller")
+    p = sub.add_parser(
+        "optimum",
+        help="the optimum over all observation-based controllers (belief DP), the fully "
+        "observable bound, and the gap of the best last-K controller",
+    )
     add_problem_options(p)
-    p.add_argument("--objective", choices=OBJECTIVES, default="combined",
-                   help="combined: min H - alpha P (default); success: max P(W_T = 1); entropy: min H(Z_T | Y)")
-    p.add_argument("--min-success", type=float, metavar="P",
-                   help="with --objective entropy: min H s.t. P(W_T = 1) >= P; the bound is the Lagrangian one")
+    p.add_argument(
+        "--objective",
+        choices=OBJECTIVES,
+        default="combined",
+        help="combined: min H - alpha P (default); success: max P(W_T = 1); entropy: min H(Z_T | Y)",
+    )
+    p.add_argument(
+        "--min-success",
+        type=float,
+        metavar="P",
+        help="with --objective entropy: min H s.t. P(W_T = 1) >= P; the bound is the Lagrangian one",
+    )
     p.add_argument("--starts", type=int, default=1, help="with --memory K: starts of the last-K optimizer")
     p.add_argument("--seed", type=int, default=0, help="seed of the optimizer's random starts (default 0)")
-    p.add_argument("--exact", action="store_true", help="also max P over all controllers as an exact fraction "
-                                                        "(needs rational model data)")
+    p.add_argument(
+        "--exact",
+        action="store_true",
+        help="also max P over all controllers as an exact fraction (needs rational model data)",
+    )
     p.set_defaults(handler=run)
 
 
@@ -48,8 +67,7 @@ def json_ready(value):
 
 def best_last_k(s: Settings, objective: str, args) -> dict:
     """The optimizer's best last-K controller for ``objective``: its value, H, P."""
-    common = dict(starts=args.starts, seed=args.seed, entropy_unit=args.entropy_unit,
-                  **graph_budgets(args))
+    common = dict(starts=args.starts, seed=args.seed, entropy_unit=args.entropy_unit, **graph_budgets(args))
     pr = s.problem
     if objective == "combined":
         found = minimize_objective(pr.product, s.controller, s.horizon, alpha=s.alpha, **common)
@@ -63,9 +81,16 @@ def best_last_k(s: Settings, objective: str, args) -> dict:
         if args.min_success is not None and found.constraint_violation > FEASIBILITY_TOLERANCE:
             value = float("inf")  # the constraint is not met: no certificate to compare
     ev = found.evaluation
-    return {"memory": s.memory, "starts": args.starts, "seed": args.seed, "value": float(value),
-            "entropy_bits": ev.entropy_bits, "success_probability": ev.success_probability,
-            "success": bool(found.success), "message": str(found.message)}
+    return {
+        "memory": s.memory,
+        "starts": args.starts,
+        "seed": args.seed,
+        "value": float(value),
+        "entropy_bits": ev.entropy_bits,
+        "success_probability": ev.success_probability,
+        "success": bool(found.success),
+        "message": str(found.message),
+    }
 
 
 def run(args) -> int:
@@ -76,32 +101,48 @@ def run(args) -> int:
     if args.theta is not None:
         raise UsageError("--theta does not apply to optimum (it optimises over all controllers)")
     if args.min_success is not None and (args.objective != "entropy" or not 0 <= args.min_success <= 1):
-        raise UsageError(f"--min-success needs --objective entropy and a probability in [0, 1]; got objective "
-                         f"{args.objective}, {args.min_success}")
+        raise UsageError(
+            f"--min-success needs --objective entropy and a probability in [0, 1]; got objective "
+            f"{args.objective}, {args.min_success}"
+        )
     s = Settings(args)
     s.refuse_theta_dependent_beliefs("optimum")
     pr = s.problem
     actions = pr.controller_actions
-    result = optimal_policy(pr.product, s.horizon, objective=args.objective, alpha=s.alpha,
-                            entropy_unit=args.entropy_unit, controller_actions=actions,
-                            **graph_budgets(args))
-    payload = {"problem": pr.name, "product_states": pr.product.n_states, **result.to_dict(),
-               "fully_observable_success": fully_observable_success(pr.product, s.horizon,
-                                                                    controller_actions=actions)}
+    result = optimal_policy(
+        pr.product,
+        s.horizon,
+        objective=args.objective,
+        alpha=s.alpha,
+        entropy_unit=args.entropy_unit,
+        controller_actions=actions,
+        **graph_budgets(args),
+    )
+    payload = {
+        "problem": pr.name,
+        "product_states": pr.product.n_states,
+        **result.to_dict(),
+        "fully_observable_success": fully_observable_success(pr.product, s.horizon, controller_actions=actions),
+    }
     if args.min_success is not None:
-        bound = entropy_lower_bound(pr.product, s.horizon, entropy_unit=args.entropy_unit, controller_actions=actions,
-                                    **graph_budgets(args))
-        payload.update(min_success=args.min_success, unconstrained_value=result.value,
-                       value=bound.at(args.min_success), achieved=bound.achieved(args.min_success),
-                       envelope=[list(v) for v in bound.vertices])
+        bound = entropy_lower_bound(
+            pr.product, s.horizon, entropy_unit=args.entropy_unit, controller_actions=actions, **graph_budgets(args)
+        )
+        payload.update(
+            min_success=args.min_success,
+            unconstrained_value=result.value,
+            value=bound.at(args.min_success),
+            achieved=bound.achieved(args.min_success),
+            envelope=[list(v) for v in bound.vertices],
+        )
     if args.exact:
         exact_product = pr.exact_product()
         budget = None if args.force else (RATIONAL_MAX_NODES if args.max_nodes is None else args.max_nodes)
         rational = optimal_success_rational(exact_product, s.horizon, controller_actions=actions, max_nodes=budget)
         payload["success_optimum_exact"] = str(rational.value)
-        payload["fully_observable_success_exact"] = str(fully_observable_success(exact_product, s.horizon,
-                                                                                 controller_actions=actions,
-                                                                                 exact=True))
+        payload["fully_observable_success_exact"] = str(
+            fully_observable_success(exact_product, s.horizon, controller_actions=actions, exact=True)
+        )
     if args.memory is not None:
         found = best_last_k(s, args.objective, args)
         better = 1.0 if args.objective == "success" else -1.0  # +1: larger is better
@@ -109,8 +150,15 @@ def run(args) -> int:
         payload["controller"] = found
     if args.out is not None:
         write_json(args.out / "optimum.json", json_ready(payload))
-        write_json(args.out / "policy.json", {"actions": list(result.actions), "horizon": result.horizon,
-                                              "convention": result.convention.value, "nodes": result.reached()})
+        write_json(
+            args.out / "policy.json",
+            {
+                "actions": list(result.actions),
+                "horizon": result.horizon,
+                "convention": result.convention.value,
+                "nodes": result.reached(),
+            },
+        )
     if args.json:
         print(json.dumps(json_ready(payload)))
         return 0
@@ -119,25 +167,34 @@ def run(args) -> int:
         f"problem        {pr.name} ({pr.product.n_states} product states, {result.convention.value})",
         f"settings       T = {s.horizon}, objective {LABELS[args.objective]}"
         + (f", alpha = {s.alpha:g}" if args.objective == "combined" else "")
-        + (f" s.t. P(W_T = 1) >= {args.min_success:g}" if args.min_success is not None else "") + f", H in {unit}",
+        + (f" s.t. P(W_T = 1) >= {args.min_success:g}" if args.min_success is not None else "")
+        + f", H in {unit}",
         f"{'unconstrained' if args.min_success is not None else 'optimum':<14} {result.value:.12f}   over all "
         f"observation-based controllers (belief DP, {result.nodes} belief nodes)",
         f"  its H, P     H = {result.entropy:.12f} {unit}, P(W_T = 1) = {result.success_probability:.12f}",
         f"fully observ.  max P(W_T = 1) = {payload['fully_observable_success']:.12f}   (a policy that sees the state)",
     ]
     if args.min_success is not None:
-        lines.append(f"bound          {payload['value']:.12f}   min H s.t. P >= {args.min_success:g} over all "
-                     f"controllers is at least this (Lagrangian: the envelope of {len(payload['envelope'])} vertices; exact for "
-                     f"randomised ones)")
-        lines.append(f"achieved       {payload['achieved']:.12f}   by a deterministic belief policy with P >= "
-                     f"{args.min_success:g} (an envelope vertex): the constrained optimum lies between the two")
+        lines.append(
+            f"bound          {payload['value']:.12f}   min H s.t. P >= {args.min_success:g} over all "
+            f"controllers is at least this (Lagrangian: the envelope of {len(payload['envelope'])} vertices; exact for "
+            f"randomised ones)"
+        )
+        lines.append(
+            f"achieved       {payload['achieved']:.12f}   by a deterministic belief policy with P >= "
+            f"{args.min_success:g} (an envelope vertex): the constrained optimum lies between the two"
+        )
     if args.exact:
-        lines.append(f"exact          max P(W_T = 1) = {payload['success_optimum_exact']} over observation-based "
-                     f"controllers, {payload['fully_observable_success_exact']} fully observable")
+        lines.append(
+            f"exact          max P(W_T = 1) = {payload['success_optimum_exact']} over observation-based "
+            f"controllers, {payload['fully_observable_success_exact']} fully observable"
+        )
     if args.memory is not None:
         c = payload["controller"]
-        lines.append(f"last-{c['memory']} best    {c['value']:.12f}   (H = {c['entropy_bits']:.6f} bits, "
-                     f"P = {c['success_probability']:.6f}; {c['starts']} start(s), seed {c['seed']})")
+        lines.append(
+            f"last-{c['memory']} best    {c['value']:.12f}   (H = {c['entropy_bits']:.6f} bits, "
+            f"P = {c['success_probability']:.6f}; {c['starts']} start(s), seed {c['seed']})"
+        )
         target = "the bound" if args.min_success is not None else "the optimum"
         lines.append(f"gap            {c['gap']:.3g}   (how far the last-{c['memory']} controller is from {target})")
     if args.out is not None:

@@ -29,12 +29,13 @@ def observe_and_move(tables, a: int, v: int, moves: bool, one=1) -> Iterator[tup
     from v under action index ``a``; without ``moves``, v' = v and Delta = ``one`` (the 1 of the tables' numbers)."""
     stay = ((v, one),)
     for o, e in tables.emission[a][v]:
-        for v2, d in (tables.transition[a][v] if moves else stay):
+        for v2, d in tables.transition[a][v] if moves else stay:
             yield o, v2, e * d
 
 
-def closed_loop_step(tables, actions: Sequence[int], psi: Sequence, v: int, moves: bool,
-                     one=1) -> Iterator[tuple[int, int, int, object]]:
+def closed_loop_step(
+    tables, actions: Sequence[int], psi: Sequence, v: int, moves: bool, one=1
+) -> Iterator[tuple[int, int, int, object]]:
     """``(i, o, v', psi(a_i | x) E(o | v, a_i) Delta(v' | v, a_i))`` for every controller action i (product action
     index ``actions[i]``) with ``psi[i]`` > 0 and every o, v' of positive probability (module docstring); ``psi`` is
     the row psi(. | x) of the memory x. The product is taken left to right, (psi E) Delta."""
@@ -44,7 +45,7 @@ def closed_loop_step(tables, actions: Sequence[int], psi: Sequence, v: int, move
             continue
         for o, e in tables.emission[a][v]:
             weight = psi[i] * e
-            for v2, d in (tables.transition[a][v] if moves else stay):
+            for v2, d in tables.transition[a][v] if moves else stay:
                 yield i, o, v2, weight * d
 
 

@@ -28,23 +28,23 @@ BLAS limited to one thread (threadpoolctl), restoring the caller's setting after
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from functools import lru_cache
-from typing import Callable
 
 import numpy as np
 from threadpoolctl import ThreadpoolController
 
-from .bounds.compiled import DEFAULT_CUT_RULE, BoundedEvaluation, BoundedGraph, compile_bounded
-from .tree import DEFAULT_MAX_SEQUENCES, evaluate_tree
-from .graph.forward import ValueEvaluation, evaluate_values
-from .graph.compiled import DEFAULT_MAX_NODES, SequenceGraph
-from .graph.compiled import compile_graph as compile_merged_graph
-from ..errors import InvalidArgument
-from .percall import DEFAULT_OBSERVER, beliefs_depend_on_theta, evaluate_per_call
 from .._validation import choice, shown, whole_number
+from ..errors import InvalidArgument
 from ..model.controllers import FiniteStateController
 from ..model.product import ProductPOMDP
+from .bounds.compiled import DEFAULT_CUT_RULE, BoundedEvaluation, BoundedGraph, compile_bounded
+from .graph.compiled import DEFAULT_MAX_NODES, SequenceGraph
+from .graph.compiled import compile_graph as compile_merged_graph
+from .graph.forward import ValueEvaluation, evaluate_values
+from .percall import DEFAULT_OBSERVER, beliefs_depend_on_theta, evaluate_per_call
 from .result import Evaluation, TimeConvention, product_convention
+from .tree import DEFAULT_MAX_SEQUENCES, evaluate_tree
 
 #: The engines that run in this process (what the optimizers accept).
 SINGLE_PROCESS_ENGINES = ("merged", "tree", "per-call", "per-call-tree")
@@ -100,17 +100,28 @@ def evaluate(
     if bound is not None:
         check_bounded(engine, controller, observer)
         with single_blas_thread():
-            graph = compile_bounded(product, controller, horizon, bound, theta=theta, rule=bound_rule,
-                                    max_memory=max_memory, progress=progress)
+            graph = compile_bounded(
+                product,
+                controller,
+                horizon,
+                bound,
+                theta=theta,
+                rule=bound_rule,
+                max_memory=max_memory,
+                progress=progress,
+            )
             return graph.evaluate(theta, alpha=alpha, entropy_unit=entropy_unit)
     if gradient is False:
         if engine != "merged" or beliefs_depend_on_theta(controller, observer):
-            raise InvalidArgument(f"gradient=False (the value-only pass) needs engine='merged' and beliefs that do "
-                                  f"not depend on theta; got engine={shown(engine)}, observer={shown(observer)}")
+            raise InvalidArgument(
+                f"gradient=False (the value-only pass) needs engine='merged' and beliefs that do "
+                f"not depend on theta; got engine={shown(engine)}, observer={shown(observer)}"
+            )
         product_convention(product, convention)
         with single_blas_thread():
-            return evaluate_values(product, controller, theta, horizon, alpha=alpha, entropy_unit=entropy_unit,
-                                   max_memory=max_memory)
+            return evaluate_values(
+                product, controller, theta, horizon, alpha=alpha, entropy_unit=entropy_unit, max_memory=max_memory
+            )
     if engine in ("merged", "tree", "distributed") and beliefs_depend_on_theta(controller, observer):
         raise InvalidArgument(theta_dependent_message(engine, controller, observer))
     for name, budget in (("max_sequences", max_sequences), ("max_nodes", max_nodes)):
@@ -122,8 +133,9 @@ def evaluate(
         from .distributed.graph import RayCluster, compile_distributed_graph
 
         with RayCluster(workers, address=address) as cluster:
-            graph = compile_distributed_graph(product, controller, horizon, cluster, max_nodes=max_nodes,
-                                              max_memory=max_memory, progress=progress)
+            graph = compile_distributed_graph(
+                product, controller, horizon, cluster, max_nodes=max_nodes, max_memory=max_memory, progress=progress
+            )
             try:
                 return graph.evaluate(theta, **objective)
             finally:
@@ -132,11 +144,20 @@ def evaluate(
         raise InvalidArgument(f"workers and address are options of engine='distributed'; engine is {shown(engine)}")
     with single_blas_thread():
         if engine in ("per-call", "per-call-tree"):
-            return evaluate_per_call(product, controller, theta, horizon, observer=observer,
-                                     merge=engine == "per-call", max_nodes=max_nodes, **objective)
+            return evaluate_per_call(
+                product,
+                controller,
+                theta,
+                horizon,
+                observer=observer,
+                merge=engine == "per-call",
+                max_nodes=max_nodes,
+                **objective,
+            )
         if engine == "merged":
-            graph = compile_merged_graph(product, controller, horizon, max_nodes=max_nodes, max_memory=max_memory,
-                                         progress=progress)
+            graph = compile_merged_graph(
+                product, controller, horizon, max_nodes=max_nodes, max_memory=max_memory, progress=progress
+            )
             return graph.evaluate(theta, **objective)
         return evaluate_tree(product, controller, theta, horizon, max_sequences=max_sequences, **objective)
 
@@ -159,34 +180,57 @@ def compile_graph(
     ``bound_rule`` at ``theta``; ``max_nodes`` does not apply to it)."""
     if bound is None:
         if theta is not None:
-            raise InvalidArgument("theta chooses the cut of a bounded graph; give bound=N with it (the sequence "
-                                  "graph does not depend on theta)")
-        return compile_merged_graph(product, controller, horizon, max_nodes=max_nodes, max_memory=max_memory,
-                                    progress=progress, beliefs=beliefs)
-    return compile_bounded(product, controller, horizon, bound, theta=theta, rule=bound_rule, beliefs=beliefs,
-                           max_memory=max_memory, progress=progress)
+            raise InvalidArgument(
+                "theta chooses the cut of a bounded graph; give bound=N with it (the sequence "
+                "graph does not depend on theta)"
+            )
+        return compile_merged_graph(
+            product, controller, horizon, max_nodes=max_nodes, max_memory=max_memory, progress=progress, beliefs=beliefs
+        )
+    return compile_bounded(
+        product,
+        controller,
+        horizon,
+        bound,
+        theta=theta,
+        rule=bound_rule,
+        beliefs=beliefs,
+        max_memory=max_memory,
+        progress=progress,
+    )
 
 
 def check_bounded(engine: str, controller, observer: str) -> None:
     """Refuse (:class:`~exact.errors.InvalidArgument`) a bound with an engine other than the merged one, or where
     the observer's beliefs depend on theta."""
     if engine != "merged":
-        raise InvalidArgument(f"bound=N is built on the merged engine's graph; engine is {shown(engine)} (drop "
-                              f"engine or bound)")
+        raise InvalidArgument(
+            f"bound=N is built on the merged engine's graph; engine is {shown(engine)} (drop engine or bound)"
+        )
     if beliefs_depend_on_theta(controller, observer):
-        why = "the observer without actions (observer='observations')" if observer == "observations" else \
-            "a controller on the product state"
-        raise InvalidArgument(f"bound=N is not supported for {why}: the observer's beliefs depend on theta, so a "
-                              f"cut fixed at compile time is not one; use engine='per-call' without a bound, or "
-                              f"the sampled estimators")
+        why = (
+            "the observer without actions (observer='observations')"
+            if observer == "observations"
+            else "a controller on the product state"
+        )
+        raise InvalidArgument(
+            f"bound=N is not supported for {why}: the observer's beliefs depend on theta, so a "
+            f"cut fixed at compile time is not one; use engine='per-call' without a bound, or "
+            f"the sampled estimators"
+        )
 
 
 def theta_dependent_message(engine: str, controller, observer: str) -> str:
     """Why ``engine`` (the compiled graph or the tree engine) cannot evaluate this setting."""
-    why = "the actions are hidden from the observer (observer='observations')" if observer == "observations" else \
-        "the controller acts on the product state"
-    return (f"engine={engine!r} needs beliefs that do not depend on theta, but {why}: the observer's posterior "
-            f"depends on the policy; use engine='per-call' (or 'per-call-tree')")
+    why = (
+        "the actions are hidden from the observer (observer='observations')"
+        if observer == "observations"
+        else "the controller acts on the product state"
+    )
+    return (
+        f"engine={engine!r} needs beliefs that do not depend on theta, but {why}: the observer's posterior "
+        f"depends on the policy; use engine='per-call' (or 'per-call-tree')"
+    )
 
 
 def single_blas_thread():

@@ -28,11 +28,12 @@ import math
 import numpy as np
 import scipy.sparse as sp
 
+from .._validation import entropy_unit as check_entropy_unit
+from .._validation import real_number, shown
 from ..errors import InvalidArgument, InvalidModel
 from ..model.controllers import FiniteStateController
 from ..model.product import ProductPOMDP
 from .result import TimeConvention, product_convention
-from .._validation import entropy_unit as check_entropy_unit, real_number, shown
 
 #: :func:`sparse_rows_pay`'s cost model, in units of one stored entry of a CSR row (measured, docs/benchmarks.md,
 #: "Sparse beliefs"): the fixed cost of a CSR row, and the cost of one entry of a dense row.
@@ -81,8 +82,12 @@ def stack_rows(blocks: list, n_states: int):
         return np.concatenate(blocks)
     offsets = np.cumsum([0] + [b.nnz for b in blocks[:-1]])
     indptr = np.concatenate([[0]] + [b.indptr[1:] + off for b, off in zip(blocks, offsets)])
-    return _csr(np.concatenate([b.data for b in blocks]), np.concatenate([b.indices for b in blocks]),
-                indptr.astype(np.int64 if indptr[-1] >= 2**31 else np.int32), n_states)
+    return _csr(
+        np.concatenate([b.data for b in blocks]),
+        np.concatenate([b.indices for b in blocks]),
+        indptr.astype(np.int64 if indptr[-1] >= 2**31 else np.int32),
+        n_states,
+    )
 
 
 def normalise_rows(rows) -> np.ndarray:
@@ -130,11 +135,11 @@ def row_products(rows, matrix: np.ndarray) -> np.ndarray:
     out = np.empty((n, matrix.shape[1]))
     full = n - n % ROW_BLOCK
     for lo in range(0, full, ROW_BLOCK):
-        np.matmul(rows[lo:lo + ROW_BLOCK], matrix, out=out[lo:lo + ROW_BLOCK])
+        np.matmul(rows[lo : lo + ROW_BLOCK], matrix, out=out[lo : lo + ROW_BLOCK])
     if full < n:
         block = np.zeros((ROW_BLOCK, rows.shape[1]))
-        block[:n - full] = rows[full:]
-        out[full:] = (block @ matrix)[:n - full]
+        block[: n - full] = rows[full:]
+        out[full:] = (block @ matrix)[: n - full]
     return out
 
 
@@ -153,15 +158,18 @@ def categorical_entropy_nats(masses: np.ndarray) -> np.ndarray:
     return -terms.sum(axis=1)
 
 
-def controller_action_indices(product: ProductPOMDP, controller: FiniteStateController, *,
-                              allow_state: bool = False) -> np.ndarray:
+def controller_action_indices(
+    product: ProductPOMDP, controller: FiniteStateController, *, allow_state: bool = False
+) -> np.ndarray:
     """The product's index of each of the controller's actions; raises naming an action the product lacks, and
     refuses a controller on the product's states, whose beliefs depend on theta (:mod:`exact.engines.percall`), unless
     ``allow_state`` (the samplers, which draw its actions by state)."""
     if getattr(controller, "reads", "observations") == "state" and not allow_state:
-        raise InvalidArgument("a controller on the product's states (StateController) makes the observer's beliefs "
-                              "depend on theta: the compiled graph, the tree engine and this estimator do not "
-                              "evaluate it; use engine='per-call' (or 'per-call-tree')")
+        raise InvalidArgument(
+            "a controller on the product's states (StateController) makes the observer's beliefs "
+            "depend on theta: the compiled graph, the tree engine and this estimator do not "
+            "evaluate it; use engine='per-call' (or 'per-call-tree')"
+        )
     indices = []
     for name in controller.actions:
         if name not in product.actions:
@@ -178,8 +186,9 @@ def controller_action_indices(product: ProductPOMDP, controller: FiniteStateCont
     return np.array(indices, dtype=np.intp)
 
 
-def check_engine_arguments(product, convention, horizon, alpha: float, entropy_unit: str,
-                           gradient: str) -> tuple[TimeConvention, int]:
+def check_engine_arguments(
+    product, convention, horizon, alpha: float, entropy_unit: str, gradient: str
+) -> tuple[TimeConvention, int]:
     """The argument checks every engine shares (:mod:`exact._validation`); returns the product's convention
     (``convention``, if stated, must agree: :func:`~exact.engines.result.product_convention`) and the horizon as an int."""
     convention = product_convention(product, convention)
@@ -187,8 +196,10 @@ def check_engine_arguments(product, convention, horizon, alpha: float, entropy_u
     if gradient not in ("true", "biased"):
         raise InvalidArgument(f"gradient must be 'true' or 'biased'; got {shown(gradient)}")
     if gradient == "biased" and convention is not TimeConvention.TRANSITION_LAST:
-        raise InvalidArgument("gradient='biased' is the authors' estimator, defined for the transition-last "
-                              "convention (authors-code semantics) only")
+        raise InvalidArgument(
+            "gradient='biased' is the authors' estimator, defined for the transition-last "
+            "convention (authors-code semantics) only"
+        )
     check_entropy_unit(entropy_unit)
     real_number(alpha, "alpha")
     return convention, horizon
@@ -270,10 +281,17 @@ class StepOperators:
         if action is not None:
             a = self.act[action]
             parent, obs = np.nonzero((forward @ self.emission[a]) * probs[:, [action]] > 0)
-            block = self._sparse_block(forward, parent, obs, action, a, probs, moves) if sparse else \
-                self._dense_block(forward, parent, obs, action, a, probs, moves)
-            return parent, np.full(len(parent), action, dtype=np.intp), obs, \
-                block if sparse else np.ascontiguousarray(block)
+            block = (
+                self._sparse_block(forward, parent, obs, action, a, probs, moves)
+                if sparse
+                else self._dense_block(forward, parent, obs, action, a, probs, moves)
+            )
+            return (
+                parent,
+                np.full(len(parent), action, dtype=np.intp),
+                obs,
+                block if sparse else np.ascontiguousarray(block),
+            )
         action, parent, obs = np.nonzero(self.masses(forward, memory) > 0)  # sorted by action
         bounds = np.searchsorted(action, np.arange(len(self.act) + 1))
         blocks = []
@@ -282,8 +300,11 @@ class StepOperators:
             if lo == hi:
                 continue
             p, o = parent[lo:hi], obs[lo:hi]
-            blocks.append(self._sparse_block(forward, p, o, i, a, probs, moves) if sparse else
-                          self._dense_block(forward, p, o, i, a, probs, moves))
+            blocks.append(
+                self._sparse_block(forward, p, o, i, a, probs, moves)
+                if sparse
+                else self._dense_block(forward, p, o, i, a, probs, moves)
+            )
         return parent, action, obs, stack_rows(blocks, self.N)
 
     def _dense_block(self, forward, p, o, i, a, probs, moves):
@@ -323,8 +344,14 @@ class StepOperators:
             classes, final = split[:, :k], split[:, k]
             total = classes.sum(axis=1)
             p, o = np.nonzero(total > 0)
-            for key, value in (("parent", p), ("action", np.full(len(p), i)), ("obs", o), ("classes", classes[p, :, o]),
-                               ("total", total[p, o]), ("final", final[p, o])):
+            for key, value in (
+                ("parent", p),
+                ("action", np.full(len(p), i)),
+                ("obs", o),
+                ("classes", classes[p, :, o]),
+                ("total", total[p, o]),
+                ("final", final[p, o]),
+            ):
                 parts[key].append(value)
         out = {key: np.concatenate(value) for key, value in parts.items()}
         out["entropy"] = out["total"] * categorical_entropy_nats(out["classes"])

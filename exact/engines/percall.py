@@ -39,13 +39,13 @@ import math
 import numpy as np
 import scipy.sparse as sp
 
+from .._validation import parameter_array, shown, whole_number
 from ..errors import EnumerationTooLarge, InvalidArgument, InvalidModel
-from .graph.compiled import DEFAULT_MAX_NODES, log_total_nodes, merge_keys
-from .operators import categorical_entropy_nats, check_engine_arguments, format_log_size
 from ..model.controllers import controller_reads
 from ..model.product import ProductPOMDP
+from .graph.compiled import DEFAULT_MAX_NODES, log_total_nodes, merge_keys
+from .operators import categorical_entropy_nats, check_engine_arguments, format_log_size
 from .result import Evaluation
-from .._validation import parameter_array, shown, whole_number
 
 OBSERVERS = ("observations+actions", "observations")
 DEFAULT_OBSERVER = "observations+actions"
@@ -68,24 +68,31 @@ def _action_indices(product: ProductPOMDP, controller) -> np.ndarray:
     product's states, a finite-state controller's update must read the product's observations."""
     missing = [a for a in controller.actions if a not in product.actions]
     if missing:
-        raise InvalidModel(f"the controller's action {missing[0]!r} is not an action of the product (product "
-                           f"actions: {', '.join(product.actions)})")
+        raise InvalidModel(
+            f"the controller's action {missing[0]!r} is not an action of the product (product "
+            f"actions: {', '.join(product.actions)})"
+        )
     if controller_reads(controller) == "state":
         names = tuple(getattr(controller, "memory_names", ()))
         if names != tuple(product.states):
-            raise InvalidModel(f"the state controller's rows are {len(names)} states, not this product's "
-                               f"{product.n_states} states (build it with state_controller(product))")
+            raise InvalidModel(
+                f"the state controller's rows are {len(names)} states, not this product's "
+                f"{product.n_states} states (build it with state_controller(product))"
+            )
     elif controller.memory_update.shape[1] != product.n_observations:
-        raise InvalidModel(f"the controller's memory update reads {controller.memory_update.shape[1]} observations; "
-                           f"the product has {product.n_observations}")
+        raise InvalidModel(
+            f"the controller's memory update reads {controller.memory_update.shape[1]} observations; "
+            f"the product has {product.n_observations}"
+        )
     return np.array([product.actions.index(a) for a in controller.actions], dtype=np.intp)
 
 
 class PerCallPasses:
     """The operators of one (product, controller, horizon, observer) and the forward and reverse passes."""
 
-    def __init__(self, product: ProductPOMDP, controller, horizon: int, observer: str, merge: bool,
-                 max_nodes: int | None):
+    def __init__(
+        self, product: ProductPOMDP, controller, horizon: int, observer: str, merge: bool, max_nodes: int | None
+    ):
         self.product, self.controller, self.observer, self.merge = product, controller, observer, merge
         self.convention = product.convention
         self.decisions = self.convention.decisions(horizon)
@@ -161,8 +168,11 @@ class PerCallPasses:
                 return layers, vectors, counts
             vectors /= q[parent, symbol][:, None]
             obs = self.symbol_obs[symbol]
-            child_memory = np.zeros(len(parent), dtype=np.intp) if self.by_state else \
-                self.controller.memory_update[memory[parent], obs]
+            child_memory = (
+                np.zeros(len(parent), dtype=np.intp)
+                if self.by_state
+                else self.controller.memory_update[memory[parent], obs]
+            )
             if self.merge:
                 node, first = merge_keys(child_memory, vectors)
             else:
@@ -185,10 +195,14 @@ class PerCallPasses:
                 f"the per-call engine at horizon {self.decisions} decisions would build about "
                 f"{format_log_size(log_total)} nodes (layer {t + 1} has {sizes[-1]:,}), over the budget of "
                 f"{self.max_nodes:,} (max_nodes); use a smaller horizon or memory, the sampled estimators, or "
-                f"raise max_nodes (None lifts it)", estimate=math.exp(min(log_total, 709)), budget=self.max_nodes)
+                f"raise max_nodes (None lifts it)",
+                estimate=math.exp(min(log_total, 709)),
+                budget=self.max_nodes,
+            )
 
-    def backward(self, psi: np.ndarray, layers: list[dict], child_adjoint: np.ndarray, *,
-                 per_node: bool = False) -> np.ndarray:
+    def backward(
+        self, psi: np.ndarray, layers: list[dict], child_adjoint: np.ndarray, *, per_node: bool = False
+    ) -> np.ndarray:
         """dV/dpsi for J values V (e.g. H and P(W)) from their adjoints at the last layer's edges (edges, N, J):
         the reverse pass of the module docstring. Returns (rows of psi, actions, J); with ``per_node`` (layers of
         one node a sequence, as :func:`sequence_terms` builds), the table of each node apart, (nodes, rows,
@@ -248,8 +262,10 @@ def evaluate_per_call(
     _, horizon = check_engine_arguments(product, convention, horizon, alpha, entropy_unit, gradient)
     check_observer(observer)
     if gradient != "true":
-        raise InvalidArgument("gradient='biased' (the authors' estimator) is defined for the paper's observer and "
-                              "controller only: use the compiled graph or the tree engine")
+        raise InvalidArgument(
+            "gradient='biased' (the authors' estimator) is defined for the paper's observer and "
+            "controller only: use the compiled graph or the tree engine"
+        )
     if max_nodes is not None:
         whole_number(max_nodes, "max_nodes", least=1)
     theta = parameter_array(theta)
@@ -259,29 +275,47 @@ def evaluate_per_call(
     last = layers[-1]
     mass = last["mass"][last["parent"]]
     split = reads @ passes.masks  # (E, k + 1): per class, then F
-    classes, success = split[:, :passes.k], split[:, passes.k]
+    classes, success = split[:, : passes.k], split[:, passes.k]
     total = classes.sum(axis=1)
     entropy = total * categorical_entropy_nats(classes)
     with np.errstate(divide="ignore", invalid="ignore"):
         log_posterior = np.where(classes > 0, np.log(classes / total[:, None]), 0.0)  # (E, k)
-    leaf_adjoint = np.stack([-log_posterior[:, passes.class_of],
-                             np.broadcast_to(passes.final, reads.shape)], axis=2)  # dV/dr, (E, N, 2)
+    leaf_adjoint = np.stack(
+        [-log_posterior[:, passes.class_of], np.broadcast_to(passes.final, reads.shape)], axis=2
+    )  # dV/dr, (E, N, 2)
     grad_psi = passes.backward(psi, layers, leaf_adjoint)
     tables = [grad_psi[..., j] * psi for j in range(2)]
     entropy_gradient, success_gradient = (controller.score_gradient(theta, w) for w in tables)
     return Evaluation(
-        entropy_nats=float(mass @ entropy), success_probability=float(mass @ success),
-        secret_probability=float(mass @ classes[:, 0]), entropy_gradient_nats=entropy_gradient,
-        success_gradient=success_gradient, sequences=int(round(float(counts[last["parent"]].sum()))),
-        total_probability=float(mass @ total), horizon=horizon, convention=passes.convention, alpha=float(alpha),
-        entropy_unit=entropy_unit, engine="per-call" if merge else "per-call-tree",
-        nodes=sum(len(layer["beliefs"]) for layer in layers), class_probabilities=tuple((mass @ classes).tolist()),
-        class_names=product.secret_classes.names, observer=observer,
+        entropy_nats=float(mass @ entropy),
+        success_probability=float(mass @ success),
+        secret_probability=float(mass @ classes[:, 0]),
+        entropy_gradient_nats=entropy_gradient,
+        success_gradient=success_gradient,
+        sequences=int(round(float(counts[last["parent"]].sum()))),
+        total_probability=float(mass @ total),
+        horizon=horizon,
+        convention=passes.convention,
+        alpha=float(alpha),
+        entropy_unit=entropy_unit,
+        engine="per-call" if merge else "per-call-tree",
+        nodes=sum(len(layer["beliefs"]) for layer in layers),
+        class_probabilities=tuple((mass @ classes).tolist()),
+        class_names=product.secret_classes.names,
+        observer=observer,
     )
 
 
-def sequence_terms(product: ProductPOMDP, controller, theta: np.ndarray, horizon: int, observations: np.ndarray,
-                   actions: np.ndarray, *, observer: str = DEFAULT_OBSERVER) -> dict[str, np.ndarray]:
+def sequence_terms(
+    product: ProductPOMDP,
+    controller,
+    theta: np.ndarray,
+    horizon: int,
+    observations: np.ndarray,
+    actions: np.ndarray,
+    *,
+    observer: str = DEFAULT_OBSERVER,
+) -> dict[str, np.ndarray]:
     """The per-sequence terms of the sampled estimators where beliefs depend on theta (:mod:`exact.engines.sampled`), for
     M sequences given by ``observations[k, t]`` and ``actions[k, t]`` (controller action indices, read only when
     the observer sees them): the passes of the module docstring restricted to these sequences, one node each.
@@ -297,8 +331,10 @@ def sequence_terms(product: ProductPOMDP, controller, theta: np.ndarray, horizon
     observations, actions = np.asarray(observations, dtype=np.intp), np.asarray(actions, dtype=np.intp)
     M, D = observations.shape
     if D != passes.decisions or actions.shape != (M, D):
-        raise InvalidArgument(f"sequence_terms needs (sequences, {passes.decisions}) observations and actions; got "
-                              f"{observations.shape} and {actions.shape}")
+        raise InvalidArgument(
+            f"sequence_terms needs (sequences, {passes.decisions}) observations and actions; got "
+            f"{observations.shape} and {actions.shape}"
+        )
     symbols = passes.symbol_of(actions, observations)
     beliefs = np.broadcast_to(product.initial, (M, passes.N)).copy()
     memory = np.full(M, 0 if passes.by_state else controller.initial_memory, dtype=np.intp)
@@ -308,8 +344,9 @@ def sequence_terms(product: ProductPOMDP, controller, theta: np.ndarray, horizon
         for symbol in np.unique(symbols[:, t]):
             rows = symbols[:, t] == symbol
             child[rows] = passes.pushed(beliefs[rows], memory[rows], psi, t, symbol)
-        layers.append(dict(beliefs=beliefs, memory=memory, parent=np.arange(M), symbol=symbols[:, t],
-                           child=np.arange(M)))
+        layers.append(
+            dict(beliefs=beliefs, memory=memory, parent=np.arange(M), symbol=symbols[:, t], child=np.arange(M))
+        )
         steps.append(child.sum(axis=1))  # P(y_t | y_{0:t-1})
         if t < D - 1:
             beliefs = child / steps[-1][:, None]
@@ -322,12 +359,13 @@ def sequence_terms(product: ProductPOMDP, controller, theta: np.ndarray, horizon
     for layer, rest in zip(layers, to_go):
         layer["mass"] = 1.0 / rest  # P(y_{0:t-1}) / P(y): the backward pass then gives d/dtheta [.] / P(y)
     split = child @ passes.masks
-    classes, final = split[:, :passes.k], split[:, passes.k]
+    classes, final = split[:, : passes.k], split[:, passes.k]
     total = classes.sum(axis=1)
     with np.errstate(divide="ignore", invalid="ignore"):
         log_posterior = np.where(classes > 0, np.log(classes / total[:, None]), 0.0)
-    adjoint = np.stack([-log_posterior[:, passes.class_of], np.broadcast_to(passes.final, child.shape),
-                        np.ones_like(child)], axis=2)  # dV/dr, dW/dr, d(sum r)/dr
+    adjoint = np.stack(
+        [-log_posterior[:, passes.class_of], np.broadcast_to(passes.final, child.shape), np.ones_like(child)], axis=2
+    )  # dV/dr, dW/dr, d(sum r)/dr
     tables = passes.backward(psi, layers, adjoint, per_node=True) * psi[None, :, :, None]
     flat = []
     for j in range(3):
@@ -339,10 +377,22 @@ def sequence_terms(product: ProductPOMDP, controller, theta: np.ndarray, horizon
     entropy = categorical_entropy_nats(classes)
     success = final / total
     score = flat[2]
-    return dict(class_posterior=classes / total[:, None], success_posterior=success, entropy_nats=entropy,
-                log_probability=np.log(steps).sum(axis=0), score=score,
-                entropy_gradient=flat[0] - entropy[:, None] * score, success_gradient=flat[1] - success[:, None] * score)
+    return dict(
+        class_posterior=classes / total[:, None],
+        success_posterior=success,
+        entropy_nats=entropy,
+        log_probability=np.log(steps).sum(axis=0),
+        score=score,
+        entropy_gradient=flat[0] - entropy[:, None] * score,
+        success_gradient=flat[1] - success[:, None] * score,
+    )
 
 
-__all__ = ["DEFAULT_OBSERVER", "OBSERVERS", "beliefs_depend_on_theta", "check_observer", "evaluate_per_call",
-           "sequence_terms"]
+__all__ = [
+    "DEFAULT_OBSERVER",
+    "OBSERVERS",
+    "beliefs_depend_on_theta",
+    "check_observer",
+    "evaluate_per_call",
+    "sequence_terms",
+]

@@ -29,15 +29,15 @@ import numbers
 from collections.abc import Iterator
 from fractions import Fraction
 
-from .closed_loop import observation_children
+from .._validation import entropy_unit as check_entropy_unit
 from ..errors import EnumerationTooLarge, InvalidArgument
-from .operators import controller_action_indices
 from ..model.controllers import FiniteStateController, TabularController
-from .rational_results import MAX_DIGITS, RationalEvaluation, SequencePosterior, check_digits, decimal_digits
 from ..model.product import ProductPOMDP
 from ..model.tables import NotRational, exact_number, tables_of
+from .closed_loop import observation_children
+from .operators import controller_action_indices
+from .rational_results import MAX_DIGITS, RationalEvaluation, SequencePosterior, check_digits, decimal_digits
 from .result import TimeConvention, product_convention
-from .._validation import entropy_unit as check_entropy_unit
 
 #: Default budget on the number of (memory, belief) nodes the rational pass expands.
 RATIONAL_MAX_NODES = 200_000
@@ -67,9 +67,11 @@ def exact_tables_of(product: ProductPOMDP):
     if not isinstance(product, ProductPOMDP):
         raise InvalidArgument(f"exact arithmetic needs a ProductPOMDP; got {type(product).__name__}")
     if product.secret_classes.k != 2:
-        raise InvalidArgument(f"the rational engine computes the one-bit secret's entropy only; this product's secret "
-                              f"has {product.secret_classes.k} classes ({', '.join(product.secret_classes.names)}): "
-                              f"use the float engines (evaluate)")
+        raise InvalidArgument(
+            f"the rational engine computes the one-bit secret's entropy only; this product's secret "
+            f"has {product.secret_classes.k} classes ({', '.join(product.secret_classes.names)}): "
+            f"use the float engines (evaluate)"
+        )
     return tables_of(product, exact=True)
 
 
@@ -80,8 +82,10 @@ class _Pass:
         self.tables = exact_tables_of(product)
         self.convention = product_convention(product, convention)
         if isinstance(horizon, float):  # exact mode takes exact numbers
-            raise InvalidArgument(f"horizon must be a whole number >= {self.convention.least_horizon} for "
-                                  f"{self.convention.value}; got {horizon!r}")
+            raise InvalidArgument(
+                f"horizon must be a whole number >= {self.convention.least_horizon} for "
+                f"{self.convention.value}; got {horizon!r}"
+            )
         self.horizon = self.convention.check_horizon(horizon)
         self.decisions = self.convention.decisions(self.horizon)
         self.act = [int(a) for a in controller_action_indices(product, controller)]
@@ -106,7 +110,10 @@ class _Pass:
                     raise EnumerationTooLarge(
                         f"the rational pass at horizon {self.horizon} needs more than {max_nodes:,} (memory, belief) "
                         f"nodes (reached at decision {t}); use a smaller horizon or memory, or raise the budget "
-                        f"(max_nodes=...)", estimate=self.nodes, budget=max_nodes)
+                        f"(max_nodes=...)",
+                        estimate=self.nodes,
+                        budget=max_nodes,
+                    )
                 for i, a in enumerate(self.act):
                     if not self.psi[x][i]:
                         continue
@@ -154,9 +161,16 @@ def evaluate_rational(
         law[z] = law.get(z, Fraction(0)) + mass
         sequences += count
     return RationalEvaluation(
-        success_probability=success, secret_probability=secret, total_probability=total,
-        posterior_law=dict(sorted(law.items())), sequences=sequences, nodes=run.nodes, horizon=run.horizon,
-        convention=run.convention, alpha=alpha, entropy_unit=unit,
+        success_probability=success,
+        secret_probability=secret,
+        total_probability=total,
+        posterior_law=dict(sorted(law.items())),
+        sequences=sequences,
+        nodes=run.nodes,
+        horizon=run.horizon,
+        convention=run.convention,
+        alpha=alpha,
+        entropy_unit=unit,
     )
 
 
@@ -172,15 +186,29 @@ def sequence_posteriors(
     :func:`evaluate_rational` without merging; ``max_nodes`` bounds the prefixes expanded)."""
     run = _Pass(product, controller, horizon, convention)
     return [
-        SequencePosterior(memories=tuple(x for x, _, _ in path), actions=tuple(i for _, i, _ in path),
-                          observations=tuple(o for _, _, o in path), probability=mass, secret_posterior=z,
-                          success_posterior=w)
+        SequencePosterior(
+            memories=tuple(x for x, _, _ in path),
+            actions=tuple(i for _, i, _ in path),
+            observations=tuple(o for _, _, o in path),
+            probability=mass,
+            secret_posterior=z,
+            success_posterior=w,
+        )
         for path, mass, _, z, w in run.leaves(merge=False, max_nodes=max_nodes)
     ]
 
 
 __all__ = [
-    "MAX_DIGITS", "NotRational", "RATIONAL_MAX_NODES", "RationalEvaluation", "SequencePosterior", "check_digits",
-    "decimal_digits", "evaluate_rational", "exact_action_probabilities", "exact_number", "exact_tables_of",
+    "MAX_DIGITS",
+    "NotRational",
+    "RATIONAL_MAX_NODES",
+    "RationalEvaluation",
+    "SequencePosterior",
+    "check_digits",
+    "decimal_digits",
+    "evaluate_rational",
+    "exact_action_probabilities",
+    "exact_number",
+    "exact_tables_of",
     "sequence_posteriors",
 ]

@@ -12,9 +12,10 @@ from fractions import Fraction
 import mpmath
 import sympy
 
+from .._validation import entropy_unit as check_entropy_unit
+from .._validation import whole_number
 from ..errors import InvalidArgument
 from .result import TimeConvention
-from .._validation import entropy_unit as check_entropy_unit, whole_number
 
 #: Most significant digits :meth:`RationalEvaluation.entropy_value` computes (10,000 digits of a few hundred
 #: logarithms take seconds; more is refused rather than left to run for minutes).
@@ -73,9 +74,12 @@ class RationalEvaluation:
 
     def entropy_expression(self, unit: str = "nats") -> sympy.Expr:
         """H(Z_T | Y) as a sympy expression, sum_r c_r log r (nats) or that divided by log 2 (bits)."""
-        nats = sympy.Add(*[sympy.Rational(c.numerator, c.denominator) * sympy.log(sympy.Rational(r.numerator,
-                                                                                                   r.denominator))
-                           for r, c in self.log_coefficients().items()])
+        nats = sympy.Add(
+            *[
+                sympy.Rational(c.numerator, c.denominator) * sympy.log(sympy.Rational(r.numerator, r.denominator))
+                for r, c in self.log_coefficients().items()
+            ]
+        )
         if check_entropy_unit(unit, "unit") == "nats":
             return nats
         return sympy.Add(*[term / sympy.log(2) for term in sympy.Add.make_args(nats)])

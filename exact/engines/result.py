@@ -39,8 +39,9 @@ from enum import Enum
 
 import numpy as np
 
+from .._validation import horizon as validated_horizon
+from .._validation import shown
 from ..errors import InvalidArgument
-from .._validation import horizon as validated_horizon, shown
 
 LN2 = math.log(2.0)
 
@@ -84,7 +85,8 @@ def product_convention(product, convention=None) -> TimeConvention:
             raise InvalidArgument(
                 f"convention={stated.value!r} contradicts the product's own convention {own.value!r}; the product "
                 f"carries its convention (give a product built with the one you mean, e.g. "
-                f"product.with_convention({stated.value!r}), or drop the argument)")
+                f"product.with_convention({stated.value!r}), or drop the argument)"
+            )
     return own
 
 

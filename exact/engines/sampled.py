@@ -40,20 +40,20 @@ h(y) s(y) + grad h(y) over y ~ P_theta is sum_y grad [P_theta(y) h(y)] = grad H.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 import scipy.sparse as sp
 
+from .._validation import choice, parameter_array, real_number, whole_number
+from .._validation import entropy_unit as check_entropy_unit
+from ..errors import InvalidArgument, InvalidModel
+from ..model.controllers import FiniteStateController, SoftmaxController, controller_reads
+from ..model.product import ProductPOMDP
 from .operators import categorical_entropy_nats, controller_action_indices
 from .percall import DEFAULT_OBSERVER, beliefs_depend_on_theta, check_observer, sequence_terms
-from ..model.controllers import controller_reads
-from ..errors import InvalidArgument, InvalidModel
-from ..model.controllers import FiniteStateController, SoftmaxController
-from ..model.product import ProductPOMDP
 from .result import LN2, Evaluation, TimeConvention, product_convention
-from .._validation import choice, entropy_unit as check_entropy_unit, parameter_array, real_number, whole_number
 
 BASELINES = (None, "leave-one-out")
 SUCCESS_ESTIMATORS = ("posterior", "indicator")
@@ -218,10 +218,21 @@ class Sampler:
         arrays = {name: np.concatenate([chunk[name] for chunk in chunks]) for name in chunks[0]}
         terms = None
         if self.dependent:  # the observer's posteriors and their gradients, by the per-call passes on each y_k
-            terms = sequence_terms(self.product, self.controller, theta, self.horizon, arrays["observations"],
-                                   arrays["actions"], observer=self.observer)
-            arrays.update(class_posterior=terms["class_posterior"], secret_posterior=terms["class_posterior"][:, 0],
-                          success_posterior=terms["success_posterior"], log_probability=terms["log_probability"])
+            terms = sequence_terms(
+                self.product,
+                self.controller,
+                theta,
+                self.horizon,
+                arrays["observations"],
+                arrays["actions"],
+                observer=self.observer,
+            )
+            arrays.update(
+                class_posterior=terms["class_posterior"],
+                secret_posterior=terms["class_posterior"][:, 0],
+                success_posterior=terms["success_posterior"],
+                log_probability=terms["log_probability"],
+            )
         return SampleBatch(**arrays, horizon=self.horizon, convention=self.convention, posterior_terms=terms)
 
     def _draw_chunk(self, policy: _RowSampler, log_psi: np.ndarray, M: int, rng: np.random.Generator) -> dict:
@@ -258,9 +269,17 @@ class Sampler:
         if partition.k == 2:  # (z, 1 - z): the binary estimator's roundings
             posterior[:, 1] = 1.0 - posterior[:, 0]
         return dict(
-            states=states, actions=actions, observations=observations, memory=memory, class_posterior=posterior,
-            secret_posterior=posterior[:, 0], success_posterior=final / total, secret_class=partition.class_of[v],
-            secret=self.product.secret[v], success=self.product.final[v], log_probability=log_probability,
+            states=states,
+            actions=actions,
+            observations=observations,
+            memory=memory,
+            class_posterior=posterior,
+            secret_posterior=posterior[:, 0],
+            success_posterior=final / total,
+            secret_class=partition.class_of[v],
+            secret=self.product.secret[v],
+            success=self.product.final[v],
+            log_probability=log_probability,
         )
 
     def scores(self, theta: np.ndarray, batch: SampleBatch, gradient: str = "true") -> sp.csr_array:
@@ -270,18 +289,22 @@ class Sampler:
         choice(gradient, "gradient", GRADIENTS)
         if batch.posterior_terms is not None:
             if gradient != "true":
-                raise InvalidArgument("gradient='biased' (the authors' estimator) is defined for the paper's observer "
-                                      "and controller only")
+                raise InvalidArgument(
+                    "gradient='biased' (the authors' estimator) is defined for the paper's observer and controller only"
+                )
             return sp.csr_array(batch.posterior_terms["score"])
         if gradient == "biased" and self.convention is not TimeConvention.TRANSITION_LAST:
-            raise InvalidArgument("gradient='biased' is the authors' estimator, defined for the transition-last "
-                                  "convention (authors-code semantics) only")
+            raise InvalidArgument(
+                "gradient='biased' is the authors' estimator, defined for the transition-last "
+                "convention (authors-code semantics) only"
+            )
         M, D = batch.actions.shape
         n_actions = len(self.act)
         edges = batch.memory[:, :D] * n_actions + batch.actions
         # row k counts the visits of sample k to each (memory, action) pair: D entries a row (repeats add up)
-        visits = sp.csr_array((np.ones(M * D), edges.ravel(), np.arange(0, M * D + 1, D)),
-                              shape=(M, self.controller.n_memory * n_actions))
+        visits = sp.csr_array(
+            (np.ones(M * D), edges.ravel(), np.arange(0, M * D + 1, D)), shape=(M, self.controller.n_memory * n_actions)
+        )
         scores = visits @ _edge_scores(self.controller, theta)
         if gradient == "biased":
             last = sp.csr_array((np.ones(M), batch.memory[:, D], np.arange(M + 1)), shape=(M, self.controller.n_memory))
@@ -309,9 +332,11 @@ class Sampler:
         choice(success_estimator, "success_estimator", SUCCESS_ESTIMATORS)
         check_entropy_unit(entropy_unit)
         if baseline is not None and gradient == "biased":
-            raise InvalidArgument("a baseline keeps the estimate's mean only for a score of mean 0; the authors' "
-                                  "biased score (gradient='biased') has a non-zero mean, so it is used without a "
-                                  "baseline")
+            raise InvalidArgument(
+                "a baseline keeps the estimate's mean only for a score of mean 0; the authors' "
+                "biased score (gradient='biased') has a non-zero mean, so it is used without a "
+                "baseline"
+            )
         alpha = real_number(alpha, "alpha")
         theta = parameter_array(theta)
         batch = (draw or self.draw)(theta, samples, rng)
@@ -326,26 +351,47 @@ class Sampler:
         classes = [mean_estimate(f) for f in batch.class_posterior.T]
         terms = batch.posterior_terms
         if terms is not None and success_estimator != "posterior":
-            raise InvalidArgument("where the observer's beliefs depend on theta, P(W_T = 1) is estimated from the "
-                                  "posterior (success_estimator='posterior')")
-        extra = (None, None, None) if terms is None else (
-            terms["entropy_gradient"], terms["success_gradient"],
-            (terms["entropy_gradient"] if entropy_unit == "nats" else terms["entropy_gradient"] / LN2)
-            - alpha * terms["success_gradient"])
+            raise InvalidArgument(
+                "where the observer's beliefs depend on theta, P(W_T = 1) is estimated from the "
+                "posterior (success_estimator='posterior')"
+            )
+        extra = (
+            (None, None, None)
+            if terms is None
+            else (
+                terms["entropy_gradient"],
+                terms["success_gradient"],
+                (terms["entropy_gradient"] if entropy_unit == "nats" else terms["entropy_gradient"] / LN2)
+                - alpha * terms["success_gradient"],
+            )
+        )
         grad_h, grad_w, grad_objective = (
             _score_function(scores, squared, f, shape, baseline, posterior)
             for f, posterior in zip((h, w, objective_values), extra)
         )
         return SampledEvaluation(
-            entropy_nats=entropy.value, success_probability=success.value, secret_probability=secret.value,
-            entropy_gradient_nats=grad_h.value, success_gradient=grad_w.value,
-            entropy_nats_se=entropy.standard_error, success_probability_se=success.standard_error,
-            secret_probability_se=secret.standard_error, entropy_gradient_nats_se=grad_h.standard_error,
-            success_gradient_se=grad_w.standard_error, objective_se=mean_estimate(objective_values).standard_error,
-            objective_gradient_se=grad_objective.standard_error, samples=batch.samples, horizon=self.horizon,
-            convention=self.convention, alpha=float(alpha), entropy_unit=entropy_unit, gradient=gradient,
-            baseline=baseline, success_estimator=success_estimator,
-            class_names=self.product.secret_classes.names, class_probabilities=tuple(c.value for c in classes),
+            entropy_nats=entropy.value,
+            success_probability=success.value,
+            secret_probability=secret.value,
+            entropy_gradient_nats=grad_h.value,
+            success_gradient=grad_w.value,
+            entropy_nats_se=entropy.standard_error,
+            success_probability_se=success.standard_error,
+            secret_probability_se=secret.standard_error,
+            entropy_gradient_nats_se=grad_h.standard_error,
+            success_gradient_se=grad_w.standard_error,
+            objective_se=mean_estimate(objective_values).standard_error,
+            objective_gradient_se=grad_objective.standard_error,
+            samples=batch.samples,
+            horizon=self.horizon,
+            convention=self.convention,
+            alpha=float(alpha),
+            entropy_unit=entropy_unit,
+            gradient=gradient,
+            baseline=baseline,
+            success_estimator=success_estimator,
+            class_names=self.product.secret_classes.names,
+            class_probabilities=tuple(c.value for c in classes),
             class_probabilities_se=tuple(c.standard_error for c in classes),
         )
 
@@ -377,8 +423,9 @@ def _outside_scores(controller: FiniteStateController, theta: np.ndarray) -> sp.
     """Row x = ``controller.outside_action_score`` for weight 1 at memory x (the authors' term, docs/conventions.md),
     flattened; one call for a softmax controller (row-local), one per memory state otherwise."""
     if not hasattr(controller, "outside_action_score"):
-        raise InvalidModel(f"gradient='biased' needs a controller with outside_action_score; "
-                           f"{type(controller).__name__} has none")
+        raise InvalidModel(
+            f"gradient='biased' needs a controller with outside_action_score; {type(controller).__name__} has none"
+        )
     X = controller.n_memory
     if isinstance(controller, SoftmaxController):
         table = controller.outside_action_score(theta, np.ones(X))  # (X, A), row x for memory x
@@ -414,8 +461,7 @@ def _score_function(scores, squared, values, shape, baseline, posterior=None) ->
     weights = values if baseline is None else values - (values.sum() - values) / (M - 1)
     if posterior is not None:
         terms = scores.toarray() * weights[:, None] + posterior
-        return Estimate(terms.mean(axis=0).reshape(shape), (terms.std(axis=0, ddof=1) / math.sqrt(M)).reshape(shape),
-                        M)
+        return Estimate(terms.mean(axis=0).reshape(shape), (terms.std(axis=0, ddof=1) / math.sqrt(M)).reshape(shape), M)
     mean = scores.T @ weights / M
     second = squared.T @ weights**2
     variance = np.maximum(second - M * mean**2, 0.0) / (M - 1)
@@ -500,10 +546,29 @@ class SampledEvaluation:
 
 
 _DICT_KEYS = (
-    "entropy_bits", "entropy_nats", "success_probability", "secret_probability", "objective", "entropy_bits_se",
-    "entropy_nats_se", "success_probability_se", "secret_probability_se", "objective_se", "alpha", "entropy_unit",
-    "samples", "horizon", "convention", "engine", "gradient", "baseline", "success_estimator", "entropy_gradient",
-    "success_gradient", "objective_gradient", "objective_gradient_se",
+    "entropy_bits",
+    "entropy_nats",
+    "success_probability",
+    "secret_probability",
+    "objective",
+    "entropy_bits_se",
+    "entropy_nats_se",
+    "success_probability_se",
+    "secret_probability_se",
+    "objective_se",
+    "alpha",
+    "entropy_unit",
+    "samples",
+    "horizon",
+    "convention",
+    "engine",
+    "gradient",
+    "baseline",
+    "success_estimator",
+    "entropy_gradient",
+    "success_gradient",
+    "objective_gradient",
+    "objective_gradient_se",
 )
 
 
@@ -550,7 +615,18 @@ def estimate(
 
 
 __all__ = [
-    "BASELINES", "Estimate", "GRADIENTS", "SAMPLE_CHUNK", "SUCCESS_ESTIMATORS", "SampleBatch", "SampledEvaluation",
-    "Sampler", "estimate", "generator", "mean_estimate", "sample_sequences", "sample_streams",
+    "BASELINES",
+    "Estimate",
+    "GRADIENTS",
+    "SAMPLE_CHUNK",
+    "SUCCESS_ESTIMATORS",
+    "SampleBatch",
+    "SampledEvaluation",
+    "Sampler",
+    "estimate",
+    "generator",
+    "mean_estimate",
+    "sample_sequences",
+    "sample_streams",
     "score_function_estimate",
 ]

@@ -29,12 +29,12 @@ from fractions import Fraction
 import numpy as np
 import sympy
 
+from .._validation import entropy_unit as check_entropy_unit
 from ..errors import InvalidArgument
 from ..model.controllers import FiniteStateController, TabularController
-from .rational import sequence_posteriors
 from ..model.product import ProductPOMDP
+from .rational import sequence_posteriors
 from .result import TimeConvention, product_convention
-from .._validation import entropy_unit as check_entropy_unit
 
 #: Default budget on the prefixes the per-sequence pass expands (symbolic mode is for tiny models).
 DEFAULT_MAX_PREFIXES = 5_000
@@ -96,7 +96,8 @@ class SymbolicEvaluation:
         ``alpha`` a number or a sympy expression."""
         alpha = self.alpha if alpha is None else alpha
         return self.entropy_expression(self.entropy_unit if unit is None else unit) - (
-            sympy.sympify(alpha) * self.success_probability)
+            sympy.sympify(alpha) * self.success_probability
+        )
 
     @property
     def objective(self) -> sympy.Expr:
@@ -140,7 +141,9 @@ def symbolic_evaluation(
     X, A = controller.n_memory, len(controller.actions)
     theta = parameter_symbols(controller) if theta is None else sympy.Matrix(theta)
     if theta.shape != (X, A):
-        raise InvalidArgument(f"theta has shape {theta.shape}; this controller needs {(X, A)} = (memory states, actions)")
+        raise InvalidArgument(
+            f"theta has shape {theta.shape}; this controller needs {(X, A)} = (memory states, actions)"
+        )
     psi = softmax_probabilities(theta)
     convention = product_convention(product, convention)
     sequences = sequence_posteriors(product, TabularController.uniform(controller), horizon, max_nodes=max_prefixes)
@@ -165,9 +168,16 @@ def symbolic_evaluation(
         secret.append(_rational(z) * monomial)
     parameters = tuple(dict.fromkeys(s for entry in theta for s in sorted(entry.free_symbols, key=str)))
     return SymbolicEvaluation(
-        entropy_nats=sympy.Add(*entropy), success_probability=sympy.Add(*success), secret_probability=sympy.Add(*secret),
-        theta=theta, parameters=parameters, sequences=len(sequences), horizon=int(horizon), convention=convention,
-        alpha=alpha, entropy_unit=entropy_unit,
+        entropy_nats=sympy.Add(*entropy),
+        success_probability=sympy.Add(*success),
+        secret_probability=sympy.Add(*secret),
+        theta=theta,
+        parameters=parameters,
+        sequences=len(sequences),
+        horizon=int(horizon),
+        convention=convention,
+        alpha=alpha,
+        entropy_unit=entropy_unit,
     )
 
 
@@ -187,14 +197,18 @@ def stationary_points(evaluation: SymbolicEvaluation, expression: sympy.Expr) ->
     one- and two-parameter problems) or when the expression is not a function of exp(p) alone."""
     parameters = evaluation.parameters
     if not 1 <= len(parameters) <= 2:
-        raise InvalidArgument(f"stationary_points solves one- and two-parameter problems; this one has "
-                           f"{len(parameters)} parameters ({', '.join(map(str, parameters))})")
+        raise InvalidArgument(
+            f"stationary_points solves one- and two-parameter problems; this one has "
+            f"{len(parameters)} parameters ({', '.join(map(str, parameters))})"
+        )
     u = [sympy.Symbol(f"u_{p}", positive=True) for p in parameters]
     in_u = expression.subs({sympy.exp(p): ui for p, ui in zip(parameters, u)})
     left = set(parameters) & in_u.free_symbols
     if left:
-        raise InvalidArgument(f"the expression is not a function of exp({sorted(map(str, left))[0]}) alone, so it cannot "
-                           f"be solved as a rational function of u = exp(parameter)")
+        raise InvalidArgument(
+            f"the expression is not a function of exp({sorted(map(str, left))[0]}) alone, so it cannot "
+            f"be solved as a rational function of u = exp(parameter)"
+        )
     equations = [sympy.numer(sympy.together(sympy.diff(in_u, ui))) for ui in u]
     solutions = sympy.solve(equations, u, dict=True)
     points = []
@@ -206,6 +220,10 @@ def stationary_points(evaluation: SymbolicEvaluation, expression: sympy.Expr) ->
 
 
 __all__ = [
-    "DEFAULT_MAX_PREFIXES", "SymbolicEvaluation", "parameter_symbols", "softmax_probabilities", "stationary_points",
+    "DEFAULT_MAX_PREFIXES",
+    "SymbolicEvaluation",
+    "parameter_symbols",
+    "softmax_probabilities",
+    "stationary_points",
     "symbolic_evaluation",
 ]

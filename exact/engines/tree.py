@@ -30,11 +30,11 @@ import math
 
 import numpy as np
 
-from ..errors import EnumerationTooLarge
-from .operators import StepOperators, check_engine_arguments
 from .._validation import parameter_array
+from ..errors import EnumerationTooLarge
 from ..model.controllers import FiniteStateController
 from ..model.product import ProductPOMDP
+from .operators import StepOperators, check_engine_arguments
 from .result import Evaluation, TimeConvention, product_convention
 
 #: Default budget on the number of sequences; :func:`evaluate_tree` refuses larger enumerations up front.
@@ -86,7 +86,7 @@ class _Tree(StepOperators):
         n = forward.shape[0]  # dense or CSR rows (StepOperators.children)
         limit = max(1, BATCH_FLOATS // (self.N * len(self.act) * self.O))
         if n > limit:
-            h, w = zip(*(self.expand(forward[i:i + limit], memory[i:i + limit], t) for i in range(0, n, limit)))
+            h, w = zip(*(self.expand(forward[i : i + limit], memory[i : i + limit], t) for i in range(0, n, limit)))
             return np.concatenate(h), np.concatenate(w)
         if t == self.decisions - 1:
             parent, action, h, w = self.leaves(forward, memory)
@@ -158,8 +158,11 @@ def evaluate_tree(
     if max_sequences is not None:
         estimate, exact = estimate_sequences(product, controller, theta, horizon)
         if estimate > max_sequences:
-            size = f"exactly {int(estimate):,}" if exact else (
-                f"about {estimate:.3g}" if math.isfinite(estimate) else "more than 1e308")
+            size = (
+                f"exactly {int(estimate):,}"
+                if exact
+                else (f"about {estimate:.3g}" if math.isfinite(estimate) else "more than 1e308")
+            )
             raise EnumerationTooLarge(
                 f"exact enumeration at horizon {horizon} would visit {size} sequences, over the budget "
                 f"of {max_sequences:,}; use a smaller horizon or memory, or raise the budget "

@@ -12,16 +12,20 @@ from __future__ import annotations
 
 import inspect
 
+from .._validation import choice
 from ..errors import InvalidArgument
 from ..model.problem import Problem
-from .._validation import choice
 from .active_perception import active_perception
 from .opacity import opacity
 from .type_inference import type_inference
 from .uav_ground_robot import uav_ground_robot
 
-EXAMPLES = {"uav-ground-robot": uav_ground_robot, "type-inference": type_inference, "opacity": opacity,
-            "active-perception": active_perception}
+EXAMPLES = {
+    "uav-ground-robot": uav_ground_robot,
+    "type-inference": type_inference,
+    "opacity": opacity,
+    "active-perception": active_perception,
+}
 
 
 def load_example(name: str, **options) -> Problem:

@@ -44,11 +44,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..engines.result import TimeConvention
 from ..logic.dfa import DFA
 from ..model.pomdp import LabeledPOMDP
 from ..model.problem import Problem
 from ..model.product import build_product
-from ..engines.result import TimeConvention
 
 SIZE = 6
 OBSTACLES = ((2, 1), (5, 1), (0, 2), (3, 3))
@@ -63,17 +63,50 @@ THRESHOLD = 0.01
 #: softmax temperature of the target's policy
 TEMPERATURE = 0.01
 #: the order in which the authors' value iteration updates the cells in place (their state list)
-SWEEP_ORDER = ((4, 0), (3, 4), (4, 3), (3, 1), (5, 4), (0, 5), (2, 2), (1, 0), (2, 5), (1, 3), (4, 2), (3, 0),
-               (4, 5), (5, 0), (5, 3), (0, 1), (2, 4), (1, 2), (0, 4), (1, 5), (3, 2), (4, 1), (3, 5), (5, 2),
-               (4, 4), (5, 5), (0, 0), (1, 1), (0, 3), (2, 0), (1, 4), (2, 3))
+SWEEP_ORDER = (
+    (4, 0),
+    (3, 4),
+    (4, 3),
+    (3, 1),
+    (5, 4),
+    (0, 5),
+    (2, 2),
+    (1, 0),
+    (2, 5),
+    (1, 3),
+    (4, 2),
+    (3, 0),
+    (4, 5),
+    (5, 0),
+    (5, 3),
+    (0, 1),
+    (2, 4),
+    (1, 2),
+    (0, 4),
+    (1, 5),
+    (3, 2),
+    (4, 1),
+    (3, 5),
+    (5, 2),
+    (4, 4),
+    (5, 5),
+    (0, 0),
+    (1, 1),
+    (0, 3),
+    (2, 0),
+    (1, 4),
+    (2, 3),
+)
 TYPES = ("type1", "type2", "type3")
 STARTS = ((3, 0), (0, 3), (5, 2))
 PRIOR = (0.1, 0.4, 0.5)
-SENSORS = (((1, 3), (1, 4), (2, 3), (2, 4)),
-           ((4, 3), (4, 4), (5, 3), (5, 4)),
-           ((3, 1), (3, 2), (4, 1), (4, 2)),
-           ((1, 5), (2, 5), (3, 5), (4, 5)),
-           ((0, 1), (1, 1), (1, 2), (2, 2)))
+SENSORS = (
+    ((1, 3), (1, 4), (2, 3), (2, 4)),
+    ((4, 3), (4, 4), (5, 3), (5, 4)),
+    ((3, 1), (3, 2), (4, 1), (4, 2)),
+    ((1, 5), (2, 5), (3, 5), (4, 5)),
+    ((0, 1), (1, 1), (1, 2), (2, 2)),
+)
 ACTIONS = ("1", "2", "3", "4", "5")
 OBSERVATIONS = ("1", "2", "3", "4", "5", "n")
 #: probability that a watched target is missed (shows n)
@@ -126,8 +159,9 @@ def target_policy(values: np.ndarray | None = None) -> np.ndarray:
     """pi(m | c), ``(cells, moves)``: softmax over m of Q(c, m) / tau, Q(c, m) = r(c) + gamma sum_c' P(c'|c, m)
     V(c') with V = :func:`goal_values` unless given, tau = ``TEMPERATURE``."""
     values = goal_values() if values is None else values
-    q = np.array([[(1.0 if c in GOALS else 0.0) + DISCOUNT * _expected_next(values, c, m) for m in MOVES]
-                  for c in CELLS])
+    q = np.array(
+        [[(1.0 if c in GOALS else 0.0) + DISCOUNT * _expected_next(values, c, m) for m in MOVES] for c in CELLS]
+    )
     z = np.exp((q - q.max(axis=1, keepdims=True)) / TEMPERATURE)
     return z / z.sum(axis=1, keepdims=True)
 
@@ -163,9 +197,16 @@ def labeled_pomdp() -> LabeledPOMDP:
     initial = np.zeros(len(CELLS))
     for cell, p in zip(STARTS, PRIOR):
         initial[CELLS.index(cell)] = p
-    return LabeledPOMDP(states=STATES, actions=ACTIONS, observations=OBSERVATIONS,
-                        transition=[chain] * len(ACTIONS), emission=sensor_emission(), initial=initial,
-                        propositions=(), labels=((),) * len(CELLS))
+    return LabeledPOMDP(
+        states=STATES,
+        actions=ACTIONS,
+        observations=OBSERVATIONS,
+        transition=[chain] * len(ACTIONS),
+        emission=sensor_emission(),
+        initial=initial,
+        propositions=(),
+        labels=((),) * len(CELLS),
+    )
 
 
 def active_perception(horizon: int = HORIZON) -> Problem:
@@ -194,13 +235,29 @@ def active_perception(horizon: int = HORIZON) -> Problem:
     """
     horizon = TimeConvention.OBSERVE_LAST.check_horizon(horizon)
     model = labeled_pomdp()
-    dfa = DFA(states=("q",), initial="q", transitions={"q": [("true", "q")]}, final=frozenset(),
-              secret=frozenset(), propositions=())
+    dfa = DFA(
+        states=("q",),
+        initial="q",
+        transitions={"q": [("true", "q")]},
+        final=frozenset(),
+        secret=frozenset(),
+        propositions=(),
+    )
     classes = {t: [STATES[CELLS.index(cell)]] for t, cell in zip(TYPES, STARTS)}
     product = build_product(model, dfa, convention=TimeConvention.OBSERVE_LAST, initial_classes=classes)
-    return Problem(name="active-perception", product=product, controller_actions=ACTIONS, horizon=horizon,
-                   memory=2, alpha=0.0, step=0.5, iterations=2000, model=model, dfa=dfa,
-                   exact_missing="the target's policy is a softmax of value-iteration values (exponentials of "
-                                 "floats), which has no exact rational form",
-                   description="a target's start cell among three (prior 0.1, 0.4, 0.5) on the authors' 6 x 6 grid, "
-                               "sensed by 5 sensors; secret = the start cell (arXiv 2409.16439)")
+    return Problem(
+        name="active-perception",
+        product=product,
+        controller_actions=ACTIONS,
+        horizon=horizon,
+        memory=2,
+        alpha=0.0,
+        step=0.5,
+        iterations=2000,
+        model=model,
+        dfa=dfa,
+        exact_missing="the target's policy is a softmax of value-iteration values (exponentials of "
+        "floats), which has no exact rational form",
+        description="a target's start cell among three (prior 0.1, 0.4, 0.5) on the authors' 6 x 6 grid, "
+        "sensed by 5 sensors; secret = the start cell (arXiv 2409.16439)",
+    )

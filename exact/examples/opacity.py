@@ -19,11 +19,11 @@ from __future__ import annotations
 
 from fractions import Fraction
 
+from ..engines.result import TimeConvention
 from ..logic.dfa import DFA
 from ..model.pomdp import LabeledPOMDP
 from ..model.problem import Problem
 from ..model.product import build_product
-from ..engines.result import TimeConvention
 from ..model.tables import exact_tables, float_arrays
 
 STATES = ("home", "left", "right")
@@ -38,19 +38,50 @@ def opacity() -> Problem:
     model carries its exact numbers (``model.exact``), its floats are those rounded once."""
     stay = {"left": {"left": 1}, "right": {"right": 1}}
     sensor = {"home": {"h": 1}, "left": {"l": ACCURACY, "r": 1 - ACCURACY}, "right": {"r": ACCURACY, "l": 1 - ACCURACY}}
-    exact = exact_tables(STATES, ACTIONS, OBSERVATIONS,
-                         {"L": {"home": {"left": 1}, **stay}, "R": {"home": {"right": 1}, **stay}},
-                         {"L": sensor, "R": sensor}, {"home": 1})
+    exact = exact_tables(
+        STATES,
+        ACTIONS,
+        OBSERVATIONS,
+        {"L": {"home": {"left": 1}, **stay}, "R": {"home": {"right": 1}, **stay}},
+        {"L": sensor, "R": sensor},
+        {"home": 1},
+    )
     transition, emission, initial = float_arrays(exact, len(STATES), len(OBSERVATIONS))
-    model = LabeledPOMDP(states=STATES, actions=ACTIONS, observations=OBSERVATIONS, transition=transition,
-                         emission=emission, initial=initial, propositions=("left", "right"),
-                         labels=((), ("left",), ("right",)), exact=exact)
-    dfa = DFA(states=("q0", "qL", "qR"), initial="q0",
-              transitions={"q0": [("left", "qL"), ("right & !left", "qR"), ("!left & !right", "q0")],
-                           "qL": [("true", "qL")], "qR": [("true", "qR")]},
-              final=frozenset({"qL"}), secret=frozenset(), propositions=("left", "right"))
+    model = LabeledPOMDP(
+        states=STATES,
+        actions=ACTIONS,
+        observations=OBSERVATIONS,
+        transition=transition,
+        emission=emission,
+        initial=initial,
+        propositions=("left", "right"),
+        labels=((), ("left",), ("right",)),
+        exact=exact,
+    )
+    dfa = DFA(
+        states=("q0", "qL", "qR"),
+        initial="q0",
+        transitions={
+            "q0": [("left", "qL"), ("right & !left", "qR"), ("!left & !right", "q0")],
+            "qL": [("true", "qL")],
+            "qR": [("true", "qR")],
+        },
+        final=frozenset({"qL"}),
+        secret=frozenset(),
+        propositions=("left", "right"),
+    )
     product = build_product(model, dfa, convention=TimeConvention.OBSERVE_LAST)
     product = product.with_dfa_secret(dfa.states, {"q0": ["q0"], "qL": ["qL"], "qR": ["qR"]})
-    return Problem(name="opacity", product=product, controller_actions=ACTIONS, horizon=1, memory=0, alpha=0.0,
-                   model=model, dfa=dfa, observer="observations", controller_reads="state",
-                   description="opacity: a state policy, noisy observations, no actions seen; secret = q_T")
+    return Problem(
+        name="opacity",
+        product=product,
+        controller_actions=ACTIONS,
+        horizon=1,
+        memory=0,
+        alpha=0.0,
+        model=model,
+        dfa=dfa,
+        observer="observations",
+        controller_reads="state",
+        description="opacity: a state policy, noisy observations, no actions seen; secret = q_T",
+    )

@@ -15,11 +15,11 @@ from __future__ import annotations
 
 from fractions import Fraction
 
+from ..engines.result import TimeConvention
 from ..logic.dfa import DFA
 from ..model.pomdp import LabeledPOMDP
 from ..model.problem import Problem
 from ..model.product import build_product
-from ..engines.result import TimeConvention
 from ..model.tables import exact_tables, float_arrays
 
 TYPES = ("A", "B", "C")
@@ -36,15 +36,43 @@ EMISSION = {
 def type_inference() -> Problem:
     """The example of the module docstring (defaults T = 1, K = 1, alpha = 0); the model carries its exact numbers
     (``model.exact``), its floats are those rounded once."""
-    exact = exact_tables(TYPES, ACTIONS, OBSERVATIONS, {a: {t: {t: 1} for t in TYPES} for a in ACTIONS}, EMISSION,
-                         dict(zip(TYPES, PRIOR)))
+    exact = exact_tables(
+        TYPES,
+        ACTIONS,
+        OBSERVATIONS,
+        {a: {t: {t: 1} for t in TYPES} for a in ACTIONS},
+        EMISSION,
+        dict(zip(TYPES, PRIOR)),
+    )
     transition, emission, initial = float_arrays(exact, len(TYPES), len(OBSERVATIONS))
-    model = LabeledPOMDP(states=TYPES, actions=ACTIONS, observations=OBSERVATIONS, transition=transition,
-                         emission=emission, initial=initial, propositions=(), labels=((),) * len(TYPES), exact=exact)
-    dfa = DFA(states=("q",), initial="q", transitions={"q": [("true", "q")]}, final=frozenset(),
-              secret=frozenset(), propositions=())
-    product = build_product(model, dfa, convention=TimeConvention.OBSERVE_LAST,
-                            initial_classes={t: [t] for t in TYPES})
-    return Problem(name="type-inference", product=product, controller_actions=ACTIONS, horizon=1, memory=1,
-                   alpha=0.0, model=model, dfa=dfa,
-                   description="a hidden type among three (prior 1/2, 1/3, 1/6), sensed by 'ab' and 'c'")
+    model = LabeledPOMDP(
+        states=TYPES,
+        actions=ACTIONS,
+        observations=OBSERVATIONS,
+        transition=transition,
+        emission=emission,
+        initial=initial,
+        propositions=(),
+        labels=((),) * len(TYPES),
+        exact=exact,
+    )
+    dfa = DFA(
+        states=("q",),
+        initial="q",
+        transitions={"q": [("true", "q")]},
+        final=frozenset(),
+        secret=frozenset(),
+        propositions=(),
+    )
+    product = build_product(model, dfa, convention=TimeConvention.OBSERVE_LAST, initial_classes={t: [t] for t in TYPES})
+    return Problem(
+        name="type-inference",
+        product=product,
+        controller_actions=ACTIONS,
+        horizon=1,
+        memory=1,
+        alpha=0.0,
+        model=model,
+        dfa=dfa,
+        description="a hidden type among three (prior 1/2, 1/3, 1/6), sensed by 'ab' and 'c'",
+    )

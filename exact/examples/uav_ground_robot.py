@@ -34,15 +34,15 @@ from fractions import Fraction
 import numpy as np
 import scipy.sparse as sp
 
+from .._validation import choice
+from ..engines.result import TimeConvention
+from ..errors import InvalidArgument
 from ..logic.dfa import DFA
 from ..model.decimal_fractions import decimal_fraction
-from ..errors import InvalidArgument
 from ..model.pomdp import LabeledPOMDP
 from ..model.problem import Problem
 from ..model.product import ProductPOMDP, build_product
-from ..engines.result import TimeConvention
 from ..model.tables import Tables, exact_tables, float_arrays
-from .._validation import choice
 
 NODES = 6
 ACTIONS = ("a", "b", "c")
@@ -56,14 +56,19 @@ _HALF, _NINE_TENTHS, _TENTH = Fraction(1, 2), Fraction(9, 10), Fraction(1, 10)
 #: The exact source of the graph: GRAPH_FRACTIONS[action][node] = {next node: P(next | node, action)} (Fig. 1 as the
 #: authors' code defines it; DIFF 1: 3->2 and 4->2 are action b); c always stays.
 GRAPH_FRACTIONS: tuple = tuple(
-    tuple(rows[a] if a < 2 else {node: Fraction(1)} for node, rows in enumerate([
-        ({1: _HALF, 2: _HALF}, {1: _HALF, 2: _HALF}),
-        ({3: _HALF, 4: _HALF}, {3: _HALF, 4: _HALF}),
-        ({3: _HALF, 4: _HALF}, {3: _HALF, 4: _HALF}),
-        ({5: Fraction(1)}, {1: _NINE_TENTHS, 2: _TENTH}),
-        ({5: Fraction(1)}, {1: _TENTH, 2: _NINE_TENTHS}),
-        ({3: _NINE_TENTHS, 4: _TENTH}, {3: _TENTH, 4: _NINE_TENTHS}),
-    ]))
+    tuple(
+        rows[a] if a < 2 else {node: Fraction(1)}
+        for node, rows in enumerate(
+            [
+                ({1: _HALF, 2: _HALF}, {1: _HALF, 2: _HALF}),
+                ({3: _HALF, 4: _HALF}, {3: _HALF, 4: _HALF}),
+                ({3: _HALF, 4: _HALF}, {3: _HALF, 4: _HALF}),
+                ({5: Fraction(1)}, {1: _NINE_TENTHS, 2: _TENTH}),
+                ({5: Fraction(1)}, {1: _TENTH, 2: _NINE_TENTHS}),
+                ({3: _NINE_TENTHS, 4: _TENTH}, {3: _TENTH, 4: _NINE_TENTHS}),
+            ]
+        )
+    )
     for a in range(3)
 )
 #: P(o = robot's node | co-located); n otherwise.
@@ -111,8 +116,10 @@ def labeled_pomdp(goals: str = "overlapping", adversary_prior: float | Fraction 
     exact = model_tables(goals, Fraction(prior))
     states = list(itertools.product(range(NODES), range(NODES), (0, 1)))
     transition, emission, initial = float_arrays(exact, len(states), len(OBSERVATIONS))
-    labels = tuple(({"tau"} if tau else set()) | ({"a"} if u == 2 else set()) | ({"p"} if g == u else set())
-                   for g, u, tau in states)
+    labels = tuple(
+        ({"tau"} if tau else set()) | ({"a"} if u == 2 else set()) | ({"p"} if g == u else set())
+        for g, u, tau in states
+    )
     return LabeledPOMDP(
         states=tuple(state_name(*s) for s in states),
         actions=ACTIONS,
@@ -133,14 +140,30 @@ def model_tables(goals: str = "overlapping", adversary_prior: Fraction = Fractio
     choice(goals, "goals", GOALS)
     robot = [robot_policy(g) for g in GOALS[goals]]  # robot[tau][g] = the robot's action at node g
     states = tuple(itertools.product(range(NODES), range(NODES), (0, 1)))
-    transition = [[{state_name(g2, u2, tau): pg * pu
-                    for g2, pg in GRAPH_FRACTIONS[robot[tau][g]][g].items() for u2, pu in GRAPH_FRACTIONS[a][u].items()}
-                   for g, u, tau in states] for a in range(len(ACTIONS))]
-    emission = [[{str(g): SENSOR_ACCURACY, "n": 1 - SENSOR_ACCURACY} if g == u else {"n": 1} for g, u, _ in states]
-                for _ in ACTIONS]
+    transition = [
+        [
+            {
+                state_name(g2, u2, tau): pg * pu
+                for g2, pg in GRAPH_FRACTIONS[robot[tau][g]][g].items()
+                for u2, pu in GRAPH_FRACTIONS[a][u].items()
+            }
+            for g, u, tau in states
+        ]
+        for a in range(len(ACTIONS))
+    ]
+    emission = [
+        [{str(g): SENSOR_ACCURACY, "n": 1 - SENSOR_ACCURACY} if g == u else {"n": 1} for g, u, _ in states]
+        for _ in ACTIONS
+    ]
     prior = Fraction(adversary_prior)
-    return exact_tables(tuple(state_name(*s) for s in states), ACTIONS, OBSERVATIONS, transition, emission,
-                        {state_name(0, 5, 0): 1 - prior, state_name(0, 5, 1): prior})
+    return exact_tables(
+        tuple(state_name(*s) for s in states),
+        ACTIONS,
+        OBSERVATIONS,
+        transition,
+        emission,
+        {state_name(0, 5, 0): 1 - prior, state_name(0, 5, 1): prior},
+    )
 
 
 def task_dfa() -> DFA:
@@ -229,11 +252,16 @@ def authors_code_product(model: LabeledPOMDP, dfa: DFA) -> ProductPOMDP:
         for a in range(4):
             for v, v2, _, p in entries[a]:
                 rows[a][v].append((v2, p))
-        sensor = [[((n_obs, one),) if key in sinks or a == 3 else exact.emission[a][key[0]] for key in order]
-                  for a in range(4)]
-        tables = Tables(transition=tuple(tuple(tuple(sorted(row)) for row in per_action) for per_action in rows),
-                        emission=tuple(tuple(per_action) for per_action in sensor),
-                        initial=tuple(sorted((index[(s0, q0)], p) for s0, p in exact.initial)), exact=True)
+        sensor = [
+            [((n_obs, one),) if key in sinks or a == 3 else exact.emission[a][key[0]] for key in order]
+            for a in range(4)
+        ]
+        tables = Tables(
+            transition=tuple(tuple(tuple(sorted(row)) for row in per_action) for per_action in rows),
+            emission=tuple(tuple(per_action) for per_action in sensor),
+            initial=tuple(sorted((index[(s0, q0)], p) for s0, p in exact.initial)),
+            exact=True,
+        )
     names = tuple(k if k in sinks else f"{model.states[k[0]]}|{dfa.states[k[1]]}" for k in order)
     return ProductPOMDP(
         states=names,
@@ -250,8 +278,9 @@ def authors_code_product(model: LabeledPOMDP, dfa: DFA) -> ProductPOMDP:
     )
 
 
-def uav_ground_robot(goals: str = "overlapping", semantics: str = "paper",
-                     adversary_prior: float | Fraction = Fraction(1, 2)) -> Problem:
+def uav_ground_robot(
+    goals: str = "overlapping", semantics: str = "paper", adversary_prior: float | Fraction = Fraction(1, 2)
+) -> Problem:
     """The paper's experiment as a :class:`~exact.model.problem.Problem` (defaults T = 5, K = 2, alpha = 1, step 0.5,
     1000 iterations); ``adversary_prior`` = P(tau = 1) (1/2 in the paper)."""
     choice(semantics, "semantics", SEMANTICS)

@@ -40,14 +40,14 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from fractions import Fraction
 
+from .._validation import check_names
+from ..engines.result import TimeConvention
 from ..errors import InvalidModel
 from ..logic.ltlf import task_secret_dfa
 from ..model.pomdp import ROW_SUM_TOLERANCE, LabeledPOMDP, as_availability, model_from_rows
-from .._validation import check_names
 from ..model.problem import Problem
 from ..model.product import build_product
 from ..model.tables import exact_tables
-from ..engines.result import TimeConvention
 
 Row = Mapping[str, Fraction]
 
@@ -87,13 +87,20 @@ class ArrivalPOMDP:
         observations = check_names("observation", self.observations)
         propositions = check_names("proposition", self.propositions, allow_empty=True)
         known_states, known_observations = set(states), set(observations)
-        for table, kind, domain in ((self.transition, "transition", known_states),
-                                    (self.observation, "observation", known_observations)):
+        for table, kind, domain in (
+            (self.transition, "transition", known_states),
+            (self.observation, "observation", known_observations),
+        ):
             unknown = sorted(set(table) - set(actions))
             if unknown or set(actions) - set(table):
-                raise InvalidModel(f"{kind} must have one table per action; "
-                                   + (f"unknown action {unknown[0]!r}" if unknown else
-                                      f"none for {sorted(set(actions) - set(table))[0]!r}"))
+                raise InvalidModel(
+                    f"{kind} must have one table per action; "
+                    + (
+                        f"unknown action {unknown[0]!r}"
+                        if unknown
+                        else f"none for {sorted(set(actions) - set(table))[0]!r}"
+                    )
+                )
             for a, rows in table.items():
                 for s, row in rows.items():
                     if s not in known_states:
@@ -112,9 +119,14 @@ class ArrivalPOMDP:
         for s, lab in labels.items():
             if s not in known_states or not set(lab) <= set(propositions):
                 raise InvalidModel(f"labels: state {s!r} or one of its propositions {sorted(lab)} is unknown")
-        for name, value in (("states", states), ("actions", actions), ("observations", observations),
-                            ("propositions", propositions), ("labels", labels),
-                            ("available", as_availability(self.available, actions, observations))):
+        for name, value in (
+            ("states", states),
+            ("actions", actions),
+            ("observations", observations),
+            ("propositions", propositions),
+            ("labels", labels),
+            ("available", as_availability(self.available, actions, observations)),
+        ):
             object.__setattr__(self, name, value)
 
     def to_departure(self) -> Departure:
@@ -141,8 +153,9 @@ class ArrivalPOMDP:
                         try:
                             obs = self.observation[a][s2]
                         except KeyError:
-                            raise InvalidModel(f"no observation row O(.|s'={s2!r}, a={a!r}) for the state entered "
-                                               f"from {s!r}") from None
+                            raise InvalidModel(
+                                f"no observation row O(.|s'={s2!r}, a={a!r}) for the state entered from {s!r}"
+                            ) from None
                         sees[a, s2] = _normalised(obs, f"observation row O(.|s'={s2!r}, a={a!r})", problems)
                     for o, q in sees[a, s2].items():
                         if q:
@@ -181,8 +194,12 @@ class ArrivalPOMDP:
                         for j2, (q, _) in enumerate(pieces[s2]):
                             row[name_of[(s2, j2)]] = joint / mass * q
                 transitions[a][v] = row
-        mu0 = {name_of[(s, j)]: initial[s] * q for s in reachable if initial.get(s, 0) > 0
-               for j, (q, _) in enumerate(pieces[s])}
+        mu0 = {
+            name_of[(s, j)]: initial[s] * q
+            for s in reachable
+            if initial.get(s, 0) > 0
+            for j, (q, _) in enumerate(pieces[s])
+        }
         labels = self.labels or {}
         exact = None
         if not problems:  # rows keyed by index: exact_tables then needs no name look-ups (O(N) each)
@@ -190,14 +207,31 @@ class ArrivalPOMDP:
             o_of = {o: i for i, o in enumerate(self.observations)}
 
             def indexed(table, index):
-                return {a: {v: {index[k]: p for k, p in row.items()} for v, row in rows.items()}
-                        for a, rows in table.items()}
+                return {
+                    a: {v: {index[k]: p for k, p in row.items()} for v, row in rows.items()}
+                    for a, rows in table.items()
+                }
 
-            exact = exact_tables(tuple(names), self.actions, self.observations, indexed(transitions, v_of),
-                                 indexed(emissions, o_of), {v_of[v]: p for v, p in mu0.items()})
-        model = model_from_rows(names, self.actions, self.observations, self.propositions, mu0,
-                                {name_of[o]: labels.get(o[0], frozenset()) for o in origin}, transitions, emissions,
-                                available=self.available, exact=exact)
+            exact = exact_tables(
+                tuple(names),
+                self.actions,
+                self.observations,
+                indexed(transitions, v_of),
+                indexed(emissions, o_of),
+                {v_of[v]: p for v, p in mu0.items()},
+            )
+        model = model_from_rows(
+            names,
+            self.actions,
+            self.observations,
+            self.propositions,
+            mu0,
+            {name_of[o]: labels.get(o[0], frozenset()) for o in origin},
+            transitions,
+            emissions,
+            available=self.available,
+            exact=exact,
+        )
         return Departure(model=model, exact_missing=problems[0] if problems else "", origin=tuple(origin))
 
 
@@ -217,9 +251,15 @@ def arrival_problem(
     departure = arrival.to_departure()
     dfa = task_secret_dfa(task, secret, departure.model.propositions)
     return Problem(
-        name=name, product=build_product(departure.model, dfa, convention=TimeConvention.TRANSITION_LAST),
-        controller_actions=departure.model.actions, horizon=horizon, memory=memory, model=departure.model, dfa=dfa,
-        description=description, exact_missing=departure.exact_missing,
+        name=name,
+        product=build_product(departure.model, dfa, convention=TimeConvention.TRANSITION_LAST),
+        controller_actions=departure.model.actions,
+        horizon=horizon,
+        memory=memory,
+        model=departure.model,
+        dfa=dfa,
+        description=description,
+        exact_missing=departure.exact_missing,
         initial_observation=arrival.initial_observation,
     )
 

@@ -33,11 +33,11 @@ from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
 
-from ..errors import InvalidModel, InvalidModelFile
-from ..model.pomdp import ROW_SUM_TOLERANCE, LabeledPOMDP
 from .._validation import check_names
-from ..model.problem import Problem
+from ..errors import InvalidModel, InvalidModelFile
 from ..model.decimal_fractions import decimal_fraction
+from ..model.pomdp import ROW_SUM_TOLERANCE, LabeledPOMDP
+from ..model.problem import Problem
 from ..model.tables import float_tables
 from .arrival import ArrivalPOMDP, arrival_problem
 
@@ -81,9 +81,16 @@ class CassandraPOMDP:
                 if s not in self.states:
                     raise InvalidModelFile(f"label {p!r}: unknown state {s!r} (states: {', '.join(self.states)})")
         per_state = {s: frozenset(p for p, where in labels.items() if s in where) for s in self.states}
-        return ArrivalPOMDP(states=self.states, actions=self.actions, observations=self.observations,
-                            transition=self.transition, observation=self.observation, initial=self.start,
-                            propositions=tuple(labels), labels=per_state)
+        return ArrivalPOMDP(
+            states=self.states,
+            actions=self.actions,
+            observations=self.observations,
+            transition=self.transition,
+            observation=self.observation,
+            initial=self.start,
+            propositions=tuple(labels),
+            labels=per_state,
+        )
 
 
 def read_cassandra(path: str | Path) -> CassandraPOMDP:
@@ -135,12 +142,17 @@ class _Parser:
         toks = self.tokens
         for i, tok in enumerate(toks):
             nxt = toks[i + 1] if i + 1 < len(toks) else None
-            starts = tok in _KEYWORDS and nxt is not None and (nxt == ":" or (tok == "start" and nxt in ("include", "exclude")))
+            starts = (
+                tok in _KEYWORDS
+                and nxt is not None
+                and (nxt == ":" or (tok == "start" and nxt in ("include", "exclude")))
+            )
             if starts:
                 out.append([tok])
             elif not out:
-                raise self.fail(tok, f"unexpected {tok!r}: a statement starts with one of {', '.join(_KEYWORDS)} "
-                                     "followed by ':'")
+                raise self.fail(
+                    tok, f"unexpected {tok!r}: a statement starts with one of {', '.join(_KEYWORDS)} followed by ':'"
+                )
             else:
                 out[-1].append(tok)
         return out
@@ -172,8 +184,11 @@ class _Parser:
     def numbers(self, toks: list[_Token], count: int, what: str, at: _Token, **kw) -> list[Fraction]:
         for tok in toks:
             if tok in ("uniform", "identity", "reset"):
-                raise self.fail(tok, f"'{tok}' cannot stand for {what} (uniform: T and O rows and matrices, start; "
-                                     "identity: T matrices; reset: T rows)")
+                raise self.fail(
+                    tok,
+                    f"'{tok}' cannot stand for {what} (uniform: T and O rows and matrices, start; "
+                    "identity: T matrices; reset: T rows)",
+                )
         if len(toks) != count:
             where = toks[count] if len(toks) > count else at
             raise self.fail(where, f"{what} needs {count} numbers; {len(toks)} given")
@@ -228,13 +243,25 @@ class _Parser:
                         raise self.fail(None, f"{name}(.|{s}, {a}) is never given (every row must sum to 1)")
                     total = sum(row.values())
                     if not abs(total - 1) <= ROW_SUM_TOLERANCE:
-                        raise self.fail(where[name, a, s], f"{name}(.|{s}, {a}) sums to {float(total):.12g} "
-                                                           f"(must be 1 within {ROW_SUM_TOLERANCE})")
-        T, O = ({a: {s: {x: p for x, p in row.items() if p} for s, row in rows.items()} for a, rows in table.items()}
-                for table in (T, O))
-        return CassandraPOMDP(states=states, actions=self.names["action"], observations=self.names["observation"],
-                              start=start, transition=T, observation=O, discount=discount, values=values,
-                              rewards=self.rewards)
+                        raise self.fail(
+                            where[name, a, s],
+                            f"{name}(.|{s}, {a}) sums to {float(total):.12g} (must be 1 within {ROW_SUM_TOLERANCE})",
+                        )
+        T, O = (
+            {a: {s: {x: p for x, p in row.items() if p} for s, row in rows.items()} for a, rows in table.items()}
+            for table in (T, O)
+        )
+        return CassandraPOMDP(
+            states=states,
+            actions=self.names["action"],
+            observations=self.names["observation"],
+            start=start,
+            transition=T,
+            observation=O,
+            discount=discount,
+            values=values,
+            rewards=self.rewards,
+        )
 
     def declare(self, stmt: list[_Token]) -> None:
         kind = str(stmt[0])[:-1]
@@ -305,8 +332,11 @@ class _Parser:
         targets = self.names[domain]
         sources = self.names["state"]
         if len(parts) > 3 or any(not p for p in parts[:-1]) or (len(parts) < 3 and not parts[-1]):
-            raise self.fail(stmt[0], f"malformed {name}: line (forms: '{name}: a : s : x p', '{name}: a : s' then a "
-                                     f"row, '{name}: a' then a matrix)")
+            raise self.fail(
+                stmt[0],
+                f"malformed {name}: line (forms: '{name}: a : s : x p', '{name}: a : s' then a "
+                f"row, '{name}: a' then a matrix)",
+            )
         if len(parts) > 1 and len(parts[0]) != 1:
             raise self.fail(parts[0][-1], f"{name}: expects one action before ':'")
         actions = self.refs(parts[0][0], "action")
@@ -334,8 +364,9 @@ class _Parser:
             elif len(values) == 1 and values[0] == "reset" and name == "T":
                 row = dict(start)
             else:
-                row = {x: p for x, p in zip(targets, self.numbers(values, len(targets), f"a row of {name}:", s_tok))
-                       if p}
+                row = {
+                    x: p for x, p in zip(targets, self.numbers(values, len(targets), f"a row of {name}:", s_tok)) if p
+                }
             for a in actions:
                 for s in self.refs(s_tok, "state"):
                     table[a][s] = dict(row)
@@ -349,10 +380,13 @@ class _Parser:
         elif len(values) == 1 and values[0] == "identity" and name == "T":
             rows = {s: {s: Fraction(1)} for s in sources}
         else:
-            flat = self.numbers(values, len(sources) * len(targets), f"the matrix of {name}: "
-                                f"({len(sources)} x {len(targets)})", stmt[0])
-            rows = {s: {x: p for x, p in zip(targets, flat[i * len(targets):(i + 1) * len(targets)]) if p}
-                    for i, s in enumerate(sources)}
+            flat = self.numbers(
+                values, len(sources) * len(targets), f"the matrix of {name}: ({len(sources)} x {len(targets)})", stmt[0]
+            )
+            rows = {
+                s: {x: p for x, p in zip(targets, flat[i * len(targets) : (i + 1) * len(targets)]) if p}
+                for i, s in enumerate(sources)
+            }
         for a in actions:
             for s in sources:
                 table[a][s] = dict(rows[s])
@@ -386,9 +420,9 @@ def _decimal(p: Fraction) -> str:
     if d != 1:
         return repr(float(p))
     digits = max(twos, fives)
-    scaled = p.numerator * 10 ** digits // p.denominator
+    scaled = p.numerator * 10**digits // p.denominator
     text = str(scaled).rjust(digits + 1, "0")
-    whole, frac = text[: len(text) - digits], text[len(text) - digits:]
+    whole, frac = text[: len(text) - digits], text[len(text) - digits :]
     return whole + ("." + frac.rstrip("0") if frac.rstrip("0") else "")
 
 
@@ -409,6 +443,7 @@ def cassandra_text(pomdp: CassandraPOMDP) -> str:
             lines.append(f"{kind}: {len(names)}")
             lines += [f"#   {i} = {n}" for i, n in enumerate(names)]
             refs[kind] = {n: str(i) for i, n in enumerate(names)}
+
     def values(row: Mapping[str, Fraction], domain: Sequence[str]) -> str:
         if len(row) == len(domain) and all(p == Fraction(1, len(domain)) for p in row.values()):
             return "uniform"  # exact even where 1/n has no decimal
@@ -454,13 +489,23 @@ def cassandra_from_model(model: LabeledPOMDP) -> tuple[CassandraPOMDP, tuple]:
     names = tuple(f"{model.states[v]}_{model.observations[o]}" for v, o in pairs)
     if len(set(names)) < len(names):
         names = tuple(f"x{i}" for i in range(len(pairs)))
-    transition = {model.actions[a]: {names[index[x]]: {names[index[y]]: p for y, p in rows[a, x[0]].items()}
-                                     for x in pairs} for a in range(model.n_actions)}
-    observation = {model.actions[a]: {names[index[x]]: {model.observations[x[1]]: Fraction(1)} for x in pairs}
-                   for a in range(model.n_actions)}
+    transition = {
+        model.actions[a]: {names[index[x]]: {names[index[y]]: p for y, p in rows[a, x[0]].items()} for x in pairs}
+        for a in range(model.n_actions)
+    }
+    observation = {
+        model.actions[a]: {names[index[x]]: {model.observations[x[1]]: Fraction(1)} for x in pairs}
+        for a in range(model.n_actions)
+    }
     start = {names[index[(v, 0)]]: p for v, p in mu0.items()}
-    pomdp = CassandraPOMDP(states=names, actions=model.actions, observations=model.observations, start=start,
-                           transition=transition, observation=observation)
+    pomdp = CassandraPOMDP(
+        states=names,
+        actions=model.actions,
+        observations=model.observations,
+        start=start,
+        transition=transition,
+        observation=observation,
+    )
     return pomdp, tuple((model.states[v], model.observations[o]) for v, o in pairs)
 
 
@@ -479,7 +524,15 @@ def load_cassandra(
     path = Path(path)
     pomdp = read_cassandra(path)
     if pomdp.rewards:
-        warnings.warn(f"{path}: {pomdp.rewards} R: line(s) parsed and not used (rewards play no part here)",
-                      stacklevel=2)
-    return arrival_problem(pomdp.to_arrival(labels), name=path.stem, task=task, secret=secret, horizon=horizon,
-                           memory=memory, description=f"{path.name} (Cassandra .pomdp; rewards ignored)")
+        warnings.warn(
+            f"{path}: {pomdp.rewards} R: line(s) parsed and not used (rewards play no part here)", stacklevel=2
+        )
+    return arrival_problem(
+        pomdp.to_arrival(labels),
+        name=path.stem,
+        task=task,
+        secret=secret,
+        horizon=horizon,
+        memory=memory,
+        description=f"{path.name} (Cassandra .pomdp; rewards ignored)",
+    )

@@ -30,35 +30,53 @@ import json
 import math
 import re
 import stat
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
-from typing import Any, Callable, Iterable, Mapping, Sequence
+from typing import Any
 
-
-from ..logic.dfa import DFA, parse_guard
-from ..model.decimal_fractions import decimal_fraction
-from .file_format import DEFAULT_FIELDS, FORMAT, WILDCARD
-from ..logic._tokens import PROPOSITION
+from .._validation import MAX_HORIZON, name_problem, shown
+from ..engines.result import TimeConvention
 from ..errors import ExactError, InvalidAutomaton, InvalidModel, InvalidModelFile
+from ..logic._tokens import PROPOSITION
+from ..logic.dfa import DFA, parse_guard
 from ..logic.ltlf import parse_formula, task_classes_dfa, task_secret_dfa
 from ..logic.ltlf.syntax import RESERVED
+from ..model.decimal_fractions import decimal_fraction
 from ..model.pomdp import ROW_SUM_TOLERANCE, LabeledPOMDP, model_from_rows, off_by_more_than_rounding
-from ..model.tables import exact_tables_or_reason
 from ..model.problem import Problem
 from ..model.product import build_product
-from ..engines.result import TimeConvention
 from ..model.secret import partition_of
-from .._validation import MAX_HORIZON, name_problem, shown
+from ..model.tables import exact_tables_or_reason
+from .file_format import DEFAULT_FIELDS, FORMAT, WILDCARD
+
 # writing, re-exported: ``from exact.io.model_file import problem_to_dict`` keeps working
 from .write import automaton_to_dict, dump_problem, dumps, problem_to_dict
 
 _TOP_LEVEL = {
-    "format": True, "name": False, "description": False, "states": True, "actions": True, "observations": True,
-    "propositions": True, "initial": True, "labels": False, "transitions": True, "emissions": True,
-    "automaton": False, "task": False, "secret": False, "convention": False, "controller_actions": False,
-    "defaults": False, "available": False, "initial_observation": False, "secret_classes": False,
-    "observer": False, "controller": False,
+    "format": True,
+    "name": False,
+    "description": False,
+    "states": True,
+    "actions": True,
+    "observations": True,
+    "propositions": True,
+    "initial": True,
+    "labels": False,
+    "transitions": True,
+    "emissions": True,
+    "automaton": False,
+    "task": False,
+    "secret": False,
+    "convention": False,
+    "controller_actions": False,
+    "defaults": False,
+    "available": False,
+    "initial_observation": False,
+    "secret_classes": False,
+    "observer": False,
+    "controller": False,
 }  # key -> required; "automaton", or "task" (with an optional "secret") in its place, is checked on its own
 _AUTOMATON = {"states": True, "initial": True, "final": True, "secret": True, "transitions": True}
 _EDGE = {"guard": False, "labels": False, "to": True}
@@ -137,8 +155,9 @@ class ModelSpec:
         """The :class:`~exact.model.problem.Problem`: the product of ``model`` and ``dfa`` (paper semantics) with this
         file's convention, controller actions and defaults."""
         try:
-            product = build_product(self.model, self.dfa, convention=self.convention,
-                                    initial_classes=self.initial_classes)
+            product = build_product(
+                self.model, self.dfa, convention=self.convention, initial_classes=self.initial_classes
+            )
             if self.secret_classes is not None:
                 product = product.with_dfa_secret(self.dfa.states, self.secret_classes)
         except ExactError as err:
@@ -190,15 +209,22 @@ def _json_file(path: Path, what: str, *, nesting: int):
     except UnicodeDecodeError as err:
         raise InvalidModelFile(f"{path}: the {what} is not UTF-8 text ({err.reason} at byte {err.start})") from err
     try:
-        return json.loads(text, object_pairs_hook=_JSONObject.from_pairs, parse_constant=_reject_constant,
-                          parse_float=_JSONFloat.parse, parse_int=_parse_int)
+        return json.loads(
+            text,
+            object_pairs_hook=_JSONObject.from_pairs,
+            parse_constant=_reject_constant,
+            parse_float=_JSONFloat.parse,
+            parse_int=_parse_int,
+        )
     except json.JSONDecodeError as err:
         raise InvalidModelFile(f"{path}:{err.lineno}:{err.colno}: invalid JSON: {err.msg}") from err
     except _NonFiniteNumber as err:
         raise InvalidModelFile(f"{path}: invalid JSON: {err} is not a JSON number") from err
     except RecursionError:
-        raise InvalidModelFile(f"{path}: invalid JSON: arrays or objects nested too deeply for the JSON reader "
-                               f"(a {what} needs {nesting} levels)") from None
+        raise InvalidModelFile(
+            f"{path}: invalid JSON: arrays or objects nested too deeply for the JSON reader "
+            f"(a {what} needs {nesting} levels)"
+        ) from None
 
 
 def memory_label(name) -> str:
@@ -255,13 +281,18 @@ def policy_from_dict(data: Mapping, controller, problem: Problem | None = None, 
             raise reader.fail(_join("", key), f"unknown {kind} {key!r} (the controller's: {known})")
         for x in index[key]:
             if x in rows:
-                raise reader.fail(_join("", key), f"the row of {names[x]!r} is given twice (by name and by its "
-                                                  f"model state)")
+                raise reader.fail(
+                    _join("", key), f"the row of {names[x]!r} is given twice (by name and by its model state)"
+                )
             rows[x] = entries
     missing = [names[x] for x in range(len(names)) if x not in rows]
     if missing and default is None:
-        raise reader.fail("", f"no row for {missing[0]!r}" + (f" and {len(missing) - 1} more" if len(missing) > 1
-                                                                else "") + " (give every row, or a default \"*\")")
+        raise reader.fail(
+            "",
+            f"no row for {missing[0]!r}"
+            + (f" and {len(missing) - 1} more" if len(missing) > 1 else "")
+            + ' (give every row, or a default "*")',
+        )
     table = [rows.get(x, default) for x in range(len(names))]
     try:
         return TabularController(controller, tuple(table))
@@ -292,7 +323,7 @@ class _JSONFloat(float):
     text: str = ""
 
     @classmethod
-    def parse(cls, text: str) -> "_JSONFloat":
+    def parse(cls, text: str) -> _JSONFloat:
         number = cls(text)
         number.text = text
         return number
@@ -323,7 +354,7 @@ class _JSONObject(dict):
     repeated: tuple[str, ...] = ()
 
     @classmethod
-    def from_pairs(cls, pairs: list[tuple[str, Any]]) -> "_JSONObject":
+    def from_pairs(cls, pairs: list[tuple[str, Any]]) -> _JSONObject:
         obj = cls(pairs)
         if len(obj) != len(pairs):
             seen: set[str] = set()
@@ -428,12 +459,20 @@ class _Reader:
         as an exact Fraction in [0, 1] that a float can hold: non-finite, huge, non-ASCII and underscored forms
         are refused, and so is a positive probability that underflows to 0.0 (``1e-400``)."""
         if isinstance(value, bool) or not isinstance(value, (int, float, str)):
-            raise self.fail(path, f"a probability must be a number or a string such as \"1/3\", not {_json_type(value)}")
-        text = value if isinstance(value, str) else (getattr(value, "text", "") or repr(value)) \
-            if isinstance(value, float) else None
+            raise self.fail(path, f'a probability must be a number or a string such as "1/3", not {_json_type(value)}')
+        text = (
+            value
+            if isinstance(value, str)
+            else (getattr(value, "text", "") or repr(value))
+            if isinstance(value, float)
+            else None
+        )
         if text is not None and (len(text) > MAX_NUMBER_CHARACTERS or not _NUMBER_TEXT.fullmatch(text)):
-            raise self.fail(path, f"{shown(text)} is not a probability (write a number, or a string such as \"1/3\" "
-                                  f"or \"0.25\", in ASCII digits without spaces or underscores)")
+            raise self.fail(
+                path,
+                f'{shown(text)} is not a probability (write a number, or a string such as "1/3" '
+                f'or "0.25", in ASCII digits without spaces or underscores)',
+            )
         try:
             if isinstance(value, float) and value != 0 and math.isfinite(value):
                 p = decimal_fraction(value)
@@ -442,16 +481,19 @@ class _Reader:
         except ZeroDivisionError:
             raise self.fail(path, f"{shown(text)} is not a probability (division by zero)") from None
         except ValueError:  # a form the pattern lets through but Fraction does not read
-            raise self.fail(path, f"{shown(text)} is not a probability (write a number, or a string such as "
-                                  f"\"1/3\" or \"0.25\")") from None
+            raise self.fail(
+                path, f'{shown(text)} is not a probability (write a number, or a string such as "1/3" or "0.25")'
+            ) from None
         written = shown(value) if isinstance(value, str) else getattr(value, "text", "") or shown(value)
         if p < 0:
             raise self.fail(path, f"probability {written} is negative")
         if p > 1:
             raise self.fail(path, f"probability {written} is above 1")
         if p > 0 and float(p) == 0.0:
-            raise self.fail(path, f"probability {written} is positive but below the smallest float (about 5e-324): "
-                                  f"it would become 0")
+            raise self.fail(
+                path,
+                f"probability {written} is positive but below the smallest float (about 5e-324): it would become 0",
+            )
         return p
 
     def distribution(self, value: Any, path: str, domain: Sequence[str], kind: str) -> dict[str, Fraction]:
@@ -473,7 +515,7 @@ class _Reader:
 
     def model(self, data: Any, default_name: str) -> ModelSpec:
         if "format" not in self.obj(data, ""):  # checked first: a JSON file of another kind is told so
-            raise self.fail("format", f"required field is missing (a model file has \"format\": \"{FORMAT}\")")
+            raise self.fail("format", f'required field is missing (a model file has "format": "{FORMAT}")')
         fmt = self.string(data["format"], "format")
         if fmt != FORMAT:
             raise self.fail("format", f"unsupported format {fmt!r} (this version reads {FORMAT!r})")
@@ -483,27 +525,37 @@ class _Reader:
         states = self.names(data["states"], "states", "state")
         actions = self.names(data["actions"], "actions", "action")
         if WILDCARD in actions:
-            raise self.fail(_join("actions", actions.index(WILDCARD)), f"{WILDCARD!r} is reserved (it means "
-                                                                       "'every other action'); rename the action")
+            raise self.fail(
+                _join("actions", actions.index(WILDCARD)),
+                f"{WILDCARD!r} is reserved (it means 'every other action'); rename the action",
+            )
         observations = self.names(data["observations"], "observations", "observation")
         propositions = self.names(data["propositions"], "propositions", "proposition", allow_empty=True)
         for i, p in enumerate(propositions):
             if not PROPOSITION.fullmatch(p) or p in RESERVED:
-                raise self.fail(_join("propositions", i), f"proposition {p!r} cannot be used in a guard or a formula "
-                                                          "(use letters, digits and '_', not starting with a digit; "
-                                                          f"not one of the reserved words {', '.join(RESERVED)})")
+                raise self.fail(
+                    _join("propositions", i),
+                    f"proposition {p!r} cannot be used in a guard or a formula "
+                    "(use letters, digits and '_', not starting with a digit; "
+                    f"not one of the reserved words {', '.join(RESERVED)})",
+                )
         initial = self.distribution(data["initial"], "initial", states, "state")
         labels = self.labels(data.get("labels", {}), "labels", states, propositions)
-        available = self.available(data["available"], "available", actions, observations) \
-            if "available" in data else None
-        initial_observation = self.ref(data["initial_observation"], "initial_observation", observations,
-                                       "observation") if "initial_observation" in data else None
+        available = (
+            self.available(data["available"], "available", actions, observations) if "available" in data else None
+        )
+        initial_observation = (
+            self.ref(data["initial_observation"], "initial_observation", observations, "observation")
+            if "initial_observation" in data
+            else None
+        )
         partial = available is not None
         transitions = self.table(data["transitions"], "transitions", actions, states, states, "state", partial)
         emissions = self.table(data["emissions"], "emissions", actions, states, observations, "observation", partial)
         if partial:
-            self.complete_rows(transitions, emissions, initial, actions, states, observations, available,
-                               initial_observation)
+            self.complete_rows(
+                transitions, emissions, initial, actions, states, observations, available, initial_observation
+            )
         initial_classes = None
         if isinstance(data.get("secret"), Mapping):  # an initial-state secret: {"initial": {class: states}}
             initial_classes = self.initial_classes(data["secret"], "secret", states, initial)
@@ -511,16 +563,21 @@ class _Reader:
         formulas = self.formulas(data, propositions)
         automaton = None if formulas else self.automaton(data["automaton"], "automaton", propositions)
         if initial_classes is not None and automaton is not None and (automaton.secret or automaton.secret_classes):
-            raise self.fail("secret", "the secret is given twice: the initial-state secret replaces the automaton's "
-                                      "'secret' (leave it empty: [])")
+            raise self.fail(
+                "secret",
+                "the secret is given twice: the initial-state secret replaces the automaton's "
+                "'secret' (leave it empty: [])",
+            )
         if automaton is not None:
             self.product_names(states, automaton.states)
         written = self.string(data.get("convention", TimeConvention.OBSERVE_LAST.value), "convention")
         try:
             convention = TimeConvention(written)
         except ValueError:
-            raise self.fail("convention", f"unknown convention {shown(written)} (known: "
-                                          f"{', '.join(c.value for c in TimeConvention)})") from None
+            raise self.fail(
+                "convention",
+                f"unknown convention {shown(written)} (known: {', '.join(c.value for c in TimeConvention)})",
+            ) from None
         controller_actions = actions
         if "controller_actions" in data:
             controller_actions = self.names(data["controller_actions"], "controller_actions", "controller action")
@@ -530,12 +587,17 @@ class _Reader:
 
         # the file's own numbers, exact when every entry is and every row sums to exactly 1 (exact.model.tables)
         exact, exact_missing = exact_tables_or_reason(states, actions, observations, transitions, emissions, initial)
-        model = self.build("(model)", lambda: model_from_rows(states, actions, observations, propositions, initial,
-                                                              labels, transitions, emissions, available, exact))
+        model = self.build(
+            "(model)",
+            lambda: model_from_rows(
+                states, actions, observations, propositions, initial, labels, transitions, emissions, available, exact
+            ),
+        )
         secret_classes = None
         if formulas and isinstance(formulas.get("secret"), tuple):
-            dfa, secret_classes = self.build("secret", lambda: task_classes_dfa(formulas["task"], formulas["secret"],
-                                                                                propositions))
+            dfa, secret_classes = self.build(
+                "secret", lambda: task_classes_dfa(formulas["task"], formulas["secret"], propositions)
+            )
             automaton = _automaton_spec(dfa)
         elif formulas:
             dfa = self.build("task", lambda: task_secret_dfa(formulas["task"], formulas.get("secret"), propositions))
@@ -546,12 +608,28 @@ class _Reader:
         if "secret_classes" in data:
             secret_classes = self.secret_classes(data["secret_classes"], "secret_classes", automaton, formulas)
         return ModelSpec(
-            source=self.source, name=name, description=description, states=states, actions=actions,
-            observations=observations, propositions=propositions, labels=labels, automaton=automaton, convention=convention,
-            controller_actions=controller_actions, defaults=defaults, model=model, dfa=dfa,
-            task=formulas.get("task"), secret=formulas.get("secret"), initial_observation=initial_observation,
-            renormalised=tuple(self.renormalised), secret_classes=secret_classes, initial_classes=initial_classes,
-            exact_missing=exact_missing, observer=self.choice(data, "observer", ("observations+actions", "observations")),
+            source=self.source,
+            name=name,
+            description=description,
+            states=states,
+            actions=actions,
+            observations=observations,
+            propositions=propositions,
+            labels=labels,
+            automaton=automaton,
+            convention=convention,
+            controller_actions=controller_actions,
+            defaults=defaults,
+            model=model,
+            dfa=dfa,
+            task=formulas.get("task"),
+            secret=formulas.get("secret"),
+            initial_observation=initial_observation,
+            renormalised=tuple(self.renormalised),
+            secret_classes=secret_classes,
+            initial_classes=initial_classes,
+            exact_missing=exact_missing,
+            observer=self.choice(data, "observer", ("observations+actions", "observations")),
             controller_reads=self.choice(data, "controller", ("observations", "state")),
         )
 
@@ -565,10 +643,13 @@ class _Reader:
             for j, q in enumerate(dfa_states):
                 pair = seen.setdefault(f"{s}|{q}", (i, j))
                 if pair != (i, j):
-                    raise self.fail(_join("automaton.states", j), f"DFA state {q!r} with model state {s!r} "
-                                    f"(states[{i}]) names the product state {s + '|' + q!r}, as DFA state "
-                                    f"{dfa_states[pair[1]]!r} does with model state {states[pair[0]]!r} "
-                                    f"(states[{pair[0]}]); rename one of them")
+                    raise self.fail(
+                        _join("automaton.states", j),
+                        f"DFA state {q!r} with model state {s!r} "
+                        f"(states[{i}]) names the product state {s + '|' + q!r}, as DFA state "
+                        f"{dfa_states[pair[1]]!r} does with model state {states[pair[0]]!r} "
+                        f"(states[{pair[0]}]); rename one of them",
+                    )
 
     def build(self, path: str, make: Callable, dfa_states: Sequence[str] = ()):
         """Run a constructor, turning its InvalidModel / InvalidAutomaton into InvalidModelFile at ``path``.
@@ -591,12 +672,17 @@ class _Reader:
         given = [key for key in ("task", "secret") if key in data]
         if "automaton" in data:
             if given:
-                raise self.fail(given[0], "the DFA is given twice: use either 'automaton' or the LTLf formulas "
-                                          "'task' (and 'secret'), not both")
+                raise self.fail(
+                    given[0],
+                    "the DFA is given twice: use either 'automaton' or the LTLf formulas "
+                    "'task' (and 'secret'), not both",
+                )
             return {}
         if "task" not in data:
-            raise self.fail("automaton", "required field is missing (or give the task as an LTLf formula in "
-                                         "'task', and the secret in 'secret')")
+            raise self.fail(
+                "automaton",
+                "required field is missing (or give the task as an LTLf formula in 'task', and the secret in 'secret')",
+            )
         out = {}
         for key in given:
             if key == "secret" and isinstance(data[key], list):  # a categorical secret: one formula a class
@@ -637,27 +723,38 @@ class _Reader:
             for i, state in enumerate(out[name]):
                 self.ref(state, _join(_join(where, name), i), states, "state")
                 if seen.setdefault(state, name) != name:
-                    raise self.fail(_join(where, name), f"the initial secret classes are not mutually exclusive: "
-                                                        f"state {state!r} is in class {seen[state]!r} and in class "
-                                                        f"{name!r}")
+                    raise self.fail(
+                        _join(where, name),
+                        f"the initial secret classes are not mutually exclusive: "
+                        f"state {state!r} is in class {seen[state]!r} and in class "
+                        f"{name!r}",
+                    )
         if len(out) < 2:
             raise self.fail(where, "an initial-state secret needs at least two classes")
         for state in states:
             if initial.get(state, 0) > 0 and state not in seen:
-                raise self.fail(where, f"the initial secret classes do not cover the initial states: {state!r} "
-                                       f"(initial probability {initial[state]}) is in none of "
-                                       f"{', '.join(map(repr, out))}")
+                raise self.fail(
+                    where,
+                    f"the initial secret classes do not cover the initial states: {state!r} "
+                    f"(initial probability {initial[state]}) is in none of "
+                    f"{', '.join(map(repr, out))}",
+                )
         return out
 
     def secret_classes(self, value: Any, path: str, automaton: AutomatonSpec, formulas: Mapping) -> dict:
         """``{"class": ["DFA state", ...], ...}``: a categorical secret on the automaton's states, mutually exclusive
         and covering (checked, naming the state); only with ``automaton``, whose ``secret`` it replaces."""
         if formulas:
-            raise self.fail(path, "secret classes on DFA states need the DFA as 'automaton' (with LTLf formulas, "
-                                  "give the classes as a list of formulas in 'secret')")
+            raise self.fail(
+                path,
+                "secret classes on DFA states need the DFA as 'automaton' (with LTLf formulas, "
+                "give the classes as a list of formulas in 'secret')",
+            )
         if automaton.secret_classes is not None or automaton.secret:
-            raise self.fail(path, "the secret is given twice: 'secret_classes' replaces the automaton's 'secret' "
-                                  "(leave it empty: [])")
+            raise self.fail(
+                path,
+                "the secret is given twice: 'secret_classes' replaces the automaton's 'secret' (leave it empty: [])",
+            )
         given = self.obj(value, path)
         classes = {name: self.names(given[name], _join(path, name), "DFA state", allow_empty=True) for name in given}
         try:
@@ -696,9 +793,17 @@ class _Reader:
             out[o] = names
         return out
 
-    def complete_rows(self, transitions: dict, emissions: dict, initial: Mapping, actions: Sequence[str],
-                      states: Sequence[str], observations: Sequence[str], available: Mapping,
-                      initial_observation: str | None) -> None:
+    def complete_rows(
+        self,
+        transitions: dict,
+        emissions: dict,
+        initial: Mapping,
+        actions: Sequence[str],
+        states: Sequence[str],
+        observations: Sequence[str],
+        available: Mapping,
+        initial_observation: str | None,
+    ) -> None:
         """With ``available``, a state needs rows only for the actions available after an observation that can
         precede it (every action at the start, or those after ``initial_observation``): found by a fixpoint from
         the initial states; a missing needed row is an error naming why it is needed, the other missing rows
@@ -714,8 +819,9 @@ class _Reader:
             allowed[s].add(a)
             for table, path in ((transitions, "transitions"), (emissions, "emissions")):
                 if s not in table[a]:
-                    raise self.fail(_join(_join(path, a), s), f"no row for state {s!r}: action {a!r} is available "
-                                                              f"there ({reason})")
+                    raise self.fail(
+                        _join(_join(path, a), s), f"no row for state {s!r}: action {a!r} is available there ({reason})"
+                    )
             for o in emissions[a][s]:
                 for s2 in transitions[a][s]:
                     queue += [(s2, b, f"after observation {o!r}") for b in after[o] if b not in allowed[s2]]
@@ -724,8 +830,16 @@ class _Reader:
                 transitions[a].setdefault(s, {s: Fraction(1)})
                 emissions[a].setdefault(s, {observations[0]: Fraction(1)})
 
-    def table(self, value: Any, path: str, actions: Sequence[str], states: Sequence[str], domain: Sequence[str],
-              kind: str, partial: bool = False) -> dict:
+    def table(
+        self,
+        value: Any,
+        path: str,
+        actions: Sequence[str],
+        states: Sequence[str],
+        domain: Sequence[str],
+        kind: str,
+        partial: bool = False,
+    ) -> dict:
         """``{action: {state: row}}`` with the ``"*"`` entry expanded; every state needs a row under every action
         (``partial``: rows may be missing, see :meth:`complete_rows`)."""
         given = self.obj(value, path)
@@ -734,8 +848,9 @@ class _Reader:
                 self.ref(key, _join(path, key), actions, "action")
         missing = [a for a in actions if a not in given]
         if missing and WILDCARD not in given:
-            raise self.fail(path, f"no entry for action {missing[0]!r}, and no {WILDCARD!r} entry for the actions "
-                                  "not listed")
+            raise self.fail(
+                path, f"no entry for action {missing[0]!r}, and no {WILDCARD!r} entry for the actions not listed"
+            )
         if WILDCARD in given and not missing:
             raise self.fail(_join(path, WILDCARD), "every action has its own entry, so this entry is never used")
         parsed = {}
@@ -745,8 +860,11 @@ class _Reader:
             self.keys(rows, where, states, "state")
             for s in states:
                 if s not in rows and not partial:
-                    needed = f" (it stands for action{'s' if len(missing) > 1 else ''} {', '.join(missing)})" \
-                        if key == WILDCARD else ""
+                    needed = (
+                        f" (it stands for action{'s' if len(missing) > 1 else ''} {', '.join(missing)})"
+                        if key == WILDCARD
+                        else ""
+                    )
                     raise self.fail(where, f"no row for state {s!r}{needed}")
             parsed[key] = {s: self.distribution(rows[s], _join(where, s), domain, kind) for s in states if s in rows}
         return {a: dict(parsed[a if a in given else WILDCARD]) for a in actions}
@@ -759,8 +877,10 @@ class _Reader:
         written = given["secret"]
         if isinstance(written, list) and written and all(isinstance(c, list) for c in written):
             where = _join(path, "secret")  # a categorical secret: a list of DFA-state lists, one a class
-            classes = {"{" + ", ".join(self.names(c, _join(where, i), "DFA state")) + "}": tuple(c)
-                       for i, c in enumerate(written)}
+            classes = {
+                "{" + ", ".join(self.names(c, _join(where, i), "DFA state")) + "}": tuple(c)
+                for i, c in enumerate(written)
+            }
             try:
                 partition_of(states, classes, what="DFA state")
             except InvalidModel as err:
@@ -782,10 +902,17 @@ class _Reader:
             edges = self.array(rows[q], _join(where, q))
             if not edges:
                 raise self.fail(_join(where, q), "no outgoing edges (the DFA must be complete)")
-            transitions[q] = tuple(self.edge(e, _join(_join(where, q), i), states, propositions)
-                                   for i, e in enumerate(edges))
-        return AutomatonSpec(states=states, initial=initial, final=sets["final"], secret=sets["secret"],
-                             transitions=transitions, secret_classes=secret_classes)
+            transitions[q] = tuple(
+                self.edge(e, _join(_join(where, q), i), states, propositions) for i, e in enumerate(edges)
+            )
+        return AutomatonSpec(
+            states=states,
+            initial=initial,
+            final=sets["final"],
+            secret=sets["secret"],
+            transitions=transitions,
+            secret_classes=secret_classes,
+        )
 
     def edge(self, value: Any, path: str, states: Sequence[str], propositions: Sequence[str]) -> tuple:
         given = self.obj(value, path, _EDGE)
@@ -804,8 +931,11 @@ class _Reader:
         labels = []
         for i, label in enumerate(self.array(given["labels"], where)):
             items = self.array(label, _join(where, i))
-            labels.append(frozenset(self.ref(p, _join(_join(where, i), j), propositions, "proposition")
-                                    for j, p in enumerate(items)))
+            labels.append(
+                frozenset(
+                    self.ref(p, _join(_join(where, i), j), propositions, "proposition") for j, p in enumerate(items)
+                )
+            )
         if not labels:
             raise self.fail(where, "an empty list of labels matches nothing (the empty label is [[]])")
         return tuple(labels), target
@@ -832,8 +962,10 @@ class _Reader:
                 except OverflowError:  # an integer beyond the floats
                     ok = False
             if not ok:
-                raise self.fail(_join(path, key), f"{shown(v)} is not valid: must be {rule}"
-                                                  + (f" (at most {MAX_DEFAULT:,})" if whole else ""))
+                raise self.fail(
+                    _join(path, key),
+                    f"{shown(v)} is not valid: must be {rule}" + (f" (at most {MAX_DEFAULT:,})" if whole else ""),
+                )
             out[key] = int(v) if whole else float(v)
         return out
 
@@ -857,8 +989,10 @@ def _json_type(value: Any) -> str:
 def _automaton_spec(dfa: DFA) -> AutomatonSpec:
     """The ``automaton`` field that describes ``dfa`` (built with formula-string guards, as the translator's)."""
     return AutomatonSpec(
-        states=dfa.states, initial=dfa.initial,
-        final=tuple(q for q in dfa.states if q in dfa.final), secret=tuple(q for q in dfa.states if q in dfa.secret),
+        states=dfa.states,
+        initial=dfa.initial,
+        final=tuple(q for q in dfa.states if q in dfa.final),
+        secret=tuple(q for q in dfa.states if q in dfa.secret),
         transitions={q: tuple(tuple(edge) for edge in dfa.transitions[q]) for q in dfa.states},
     )
 
@@ -875,7 +1009,19 @@ def _dfa(automaton: AutomatonSpec, propositions: Sequence[str]) -> DFA:
 
 
 __all__ = [
-    "FORMAT", "WILDCARD", "AutomatonSpec", "ModelSpec", "load_problem", "read_model", "problem_from_dict",
-    "parse_model", "load_policy", "policy_from_dict", "memory_label", "problem_to_dict", "dump_problem", "dumps",
+    "FORMAT",
+    "WILDCARD",
+    "AutomatonSpec",
+    "ModelSpec",
+    "load_problem",
+    "read_model",
+    "problem_from_dict",
+    "parse_model",
+    "load_policy",
+    "policy_from_dict",
+    "memory_label",
+    "problem_to_dict",
+    "dump_problem",
+    "dumps",
     "automaton_to_dict",
 ]

@@ -97,10 +97,13 @@ def from_jani(path: str | Path) -> Problem:
             raise InvalidModelFile(
                 f"{path}: Storm cannot read a JANI POMDP: its JANI parser knows the model types "
                 f"{', '.join(STORM_JANI_TYPES)} only, and stops with: {str(err).rstrip('.')}; write the model in "
-                f"PRISM or DRN (from_prism, from_drn)") from err
+                f"PRISM or DRN (from_prism, from_drn)"
+            ) from err
         raise InvalidModelFile(f"{path}: cannot parse the JANI model: {err}") from err
-    raise InvalidModelFile(f"{path}: the model is a {model.model_type.name}, not a POMDP (Storm's JANI support has "
-                           f"no POMDP type; write the model in PRISM or DRN)")
+    raise InvalidModelFile(
+        f"{path}: the model is a {model.model_type.name}, not a POMDP (Storm's JANI support has "
+        f"no POMDP type; write the model in PRISM or DRN)"
+    )
 
 
 def from_drn(
@@ -119,11 +122,19 @@ def from_drn(
     path = Path(path)
     options = stormpy.io.DirectEncodingParserOptions()
     options.build_choice_labeling = True
-    model = _storm_call(path, "cannot read the DRN file", stormpy.build_model_from_drn[stormpy.Rational], str(path),
-                        options=options)
+    model = _storm_call(
+        path, "cannot read the DRN file", stormpy.build_model_from_drn[stormpy.Rational], str(path), options=options
+    )
     arrival = storm_arrival(model, source=str(path))
-    return arrival_problem(arrival, name=path.stem, task=task, secret=secret, horizon=horizon, memory=memory,
-                           description=f"{path.name} (Storm DRN)")
+    return arrival_problem(
+        arrival,
+        name=path.stem,
+        task=task,
+        secret=secret,
+        horizon=horizon,
+        memory=memory,
+        description=f"{path.name} (Storm DRN)",
+    )
 
 
 def _storm_call(path: Path, what: str, function, *args, **kwargs):
@@ -138,22 +149,34 @@ def _storm_call(path: Path, what: str, function, *args, **kwargs):
 def _prism_problem(stormpy, path: Path, program, constants, labels, task, secret, horizon, memory) -> Problem:
     """Instantiate constants, build (exactly, with the label expressions), convert."""
     if constants:
-        given = constants if isinstance(constants, str) else {
-            k: stormpy.Rational(v) if isinstance(v, Fraction) else v for k, v in constants.items()}
+        given = (
+            constants
+            if isinstance(constants, str)
+            else {k: stormpy.Rational(v) if isinstance(v, Fraction) else v for k, v in constants.items()}
+        )
         program, _ = _storm_call(path, "cannot define the constants", stormpy.instantiate_constants, program, given)
     undefined = [c.name for c in program.get_undefined_constants()]
     if undefined:
-        raise InvalidModelFile(f"{path}: undefined constant{'s' if len(undefined) > 1 else ''} "
-                               f"{', '.join(undefined)}: give {'them' if len(undefined) > 1 else 'it'} a value "
-                               f"(constants={{{undefined[0]!r}: ...}})")
+        raise InvalidModelFile(
+            f"{path}: undefined constant{'s' if len(undefined) > 1 else ''} "
+            f"{', '.join(undefined)}: give {'them' if len(undefined) > 1 else 'it'} a value "
+            f"(constants={{{undefined[0]!r}: ...}})"
+        )
     labels = dict(labels or {})
     formulas, atoms = [], {}
     for name, expression in labels.items():
         # built for X, not F: for F (and U) Storm's builder makes the states satisfying the atom terminal; the F
         # form only names the label (Storm names it after the atom, e.g. "(s = 3)")
-        built, named = (_storm_call(path, f"label {name!r}: cannot parse the expression {expression!r}",
-                                    stormpy.parse_properties, f"P=? [{op} ({expression})]", program)[0]
-                        for op in ("X", "F"))
+        built, named = (
+            _storm_call(
+                path,
+                f"label {name!r}: cannot parse the expression {expression!r}",
+                stormpy.parse_properties,
+                f"P=? [{op} ({expression})]",
+                program,
+            )[0]
+            for op in ("X", "F")
+        )
         formulas.append(built.get_raw_formula())
         atoms[name] = str(named.get_raw_formula().subformula.subformula)
     options = stormpy.BuilderOptions(formulas) if formulas else stormpy.BuilderOptions()
@@ -161,11 +184,17 @@ def _prism_problem(stormpy, path: Path, program, constants, labels, task, secret
     options.set_build_state_valuations()
     options.set_build_choice_labels()
     options.set_build_observation_valuations()
-    model = _storm_call(path, "cannot build the model", stormpy.build_model[stormpy.Rational], program,
-                        options=options)
+    model = _storm_call(path, "cannot build the model", stormpy.build_model[stormpy.Rational], program, options=options)
     arrival = storm_arrival(model, source=str(path), expressions=atoms)
-    return arrival_problem(arrival, name=path.stem, task=task, secret=secret, horizon=horizon, memory=memory,
-                           description=f"{path.name} (Storm, exact build)")
+    return arrival_problem(
+        arrival,
+        name=path.stem,
+        task=task,
+        secret=secret,
+        horizon=horizon,
+        memory=memory,
+        description=f"{path.name} (Storm, exact build)",
+    )
 
 
 def _valuation(valuations, entity: int) -> str:
@@ -173,20 +202,25 @@ def _valuation(valuations, entity: int) -> str:
     return valuations.to_string(entity).strip("[]").replace("\t& ", ",").replace("\t", "")
 
 
-def storm_arrival(model, *, source: str = "<storm model>", expressions: Mapping[str, str] | None = None
-                  ) -> ArrivalPOMDP:
+def storm_arrival(
+    model, *, source: str = "<storm model>", expressions: Mapping[str, str] | None = None
+) -> ArrivalPOMDP:
     """A built stormpy POMDP (exact or float) as an :class:`ArrivalPOMDP` (module docstring); ``expressions`` maps
     extra proposition names to the Storm labels of their expressions."""
     if not model.is_partially_observable:
         raise InvalidModelFile(f"{source}: the model is a {model.model_type.name}, not a POMDP")
     if len(model.initial_states) != 1:
-        raise InvalidModelFile(f"{source}: the model has {len(model.initial_states)} initial states; Storm's POMDP "
-                               "semantics needs exactly one")
+        raise InvalidModelFile(
+            f"{source}: the model has {len(model.initial_states)} initial states; Storm's POMDP "
+            "semantics needs exactly one"
+        )
     n = model.nr_states
     states = [_valuation(model.state_valuations, s) if model.has_state_valuations() else str(s) for s in range(n)]
     obs_of = list(model.observations)
-    obs_names = [_valuation(model.observation_valuations, o) if model.has_observation_valuations() else str(o)
-                 for o in range(model.nr_observations)]
+    obs_names = [
+        _valuation(model.observation_valuations, o) if model.has_observation_valuations() else str(o)
+        for o in range(model.nr_observations)
+    ]
     if len(set(states)) < n:
         states = [str(s) for s in range(n)]
     if len(set(obs_names)) < len(obs_names) or "" in obs_names:  # Storm 1.x/2.0 mislabels boolean observables
@@ -205,10 +239,14 @@ def storm_arrival(model, *, source: str = "<storm model>", expressions: Mapping[
             given = sorted(choice_labels.get_labels_of_choice(row)) if choice_labels else []
             names.append("+".join(given) if given else f"#{local}")
         if len(set(names)) < len(names):
-            raise InvalidModelFile(f"{source}: state {states[s]!r} has two choices labelled "
-                                   f"{next(a for a in names if names.count(a) > 1)!r}")
-        rows[s] = {a: {states[e.column]: Fraction(str(e.value)) for e in matrix.get_row(row)}
-                   for a, row in zip(names, range(start, end))}
+            raise InvalidModelFile(
+                f"{source}: state {states[s]!r} has two choices labelled "
+                f"{next(a for a in names if names.count(a) > 1)!r}"
+            )
+        rows[s] = {
+            a: {states[e.column]: Fraction(str(e.value)) for e in matrix.get_row(row)}
+            for a, row in zip(names, range(start, end))
+        }
         if s in deadlocks:
             continue
         o = obs_of[s]
@@ -219,14 +257,18 @@ def storm_arrival(model, *, source: str = "<storm model>", expressions: Mapping[
             raise InvalidModelFile(
                 f"{source}: states {states[other]!r} and {states[s]!r} have the same observation {obs_names[o]!r} "
                 f"but offer different actions ({', '.join(available[o][0])} / {', '.join(names)}): the agent could "
-                f"tell them apart by their actions")
+                f"tell them apart by their actions"
+            )
         actions += [a for a in names if a not in actions]
     actions = actions or ["#0"]
     for s in deadlocks:
         rows[s] = {a: {states[s]: Fraction(1)} for a in actions}
     if deadlocks:
-        warnings.warn(f"{source}: {len(deadlocks)} deadlock state(s) (first: {states[min(deadlocks)]!r}) made "
-                      f"absorbing: every action stays", stacklevel=3)
+        warnings.warn(
+            f"{source}: {len(deadlocks)} deadlock state(s) (first: {states[min(deadlocks)]!r}) made "
+            f"absorbing: every action stays",
+            stacklevel=3,
+        )
     transition = {a: {states[s]: rows[s][a] for s in range(n) if a in rows[s]} for a in actions}
     observation = {a: {states[s]: {obs_names[obs_of[s]]: Fraction(1)} for s in range(n)} for a in actions}
     expressions = dict(expressions or {})
@@ -237,8 +279,14 @@ def storm_arrival(model, *, source: str = "<storm model>", expressions: Mapping[
     labels = {states[s]: frozenset(p for p in propositions if s in holds[p]) for s in range(n)}
     s0 = model.initial_states[0]
     return ArrivalPOMDP(
-        states=tuple(states), actions=tuple(actions), observations=tuple(obs_names), transition=transition,
-        observation=observation, initial={states[s0]: Fraction(1)}, propositions=propositions, labels=labels,
+        states=tuple(states),
+        actions=tuple(actions),
+        observations=tuple(obs_names),
+        transition=transition,
+        observation=observation,
+        initial={states[s0]: Fraction(1)},
+        propositions=propositions,
+        labels=labels,
         available={obs_names[o]: tuple(names) for o, (names, _) in available.items()},
         initial_observation=obs_names[obs_of[s0]],
     )

@@ -8,16 +8,17 @@ Probabilities are written as JSON numbers that read back to the same floats, or,
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
-from ..logic.dfa import DFA
-from ..errors import InvalidArgument, InvalidModel
-from .file_format import DEFAULT_FIELDS, FORMAT, WILDCARD
-from ..model.pomdp import LabeledPOMDP
 from ..engines.result import TimeConvention
+from ..errors import InvalidArgument, InvalidModel
+from ..logic.dfa import DFA
+from ..model.pomdp import LabeledPOMDP
+from .file_format import DEFAULT_FIELDS, FORMAT, WILDCARD
 
 
 def problem_to_dict(
@@ -51,8 +52,9 @@ def problem_to_dict(
     Raises :class:`InvalidModel` when the DFA uses a proposition the model does not declare.
     """
     if secret_classes is not None and initial_classes is not None:
-        raise InvalidArgument("give secret_classes (a secret on DFA states) or initial_classes (a secret of the "
-                              "initial state), not both")
+        raise InvalidArgument(
+            "give secret_classes (a secret on DFA states) or initial_classes (a secret of the initial state), not both"
+        )
     unknown = sorted(set(dfa.propositions) - set(model.propositions))
     if unknown:
         raise InvalidModel(f"the DFA uses proposition {unknown[0]!r}, which the model does not declare")
@@ -63,17 +65,25 @@ def problem_to_dict(
     exact = model.exact
     if exact is not None:
         initial = _exact_sparse_row(exact.initial, model.states)
-        transitions = [{s: _exact_sparse_row(exact.transition[a][i], model.states) for i, s in enumerate(model.states)}
-                       for a in range(model.n_actions)]
-        emissions = [{s: _exact_sparse_row(exact.emission[a][i], model.observations)
-                      for i, s in enumerate(model.states)} for a in range(model.n_actions)]
+        transitions = [
+            {s: _exact_sparse_row(exact.transition[a][i], model.states) for i, s in enumerate(model.states)}
+            for a in range(model.n_actions)
+        ]
+        emissions = [
+            {s: _exact_sparse_row(exact.emission[a][i], model.observations) for i, s in enumerate(model.states)}
+            for a in range(model.n_actions)
+        ]
     else:
         dense = model.dense_transition()
         initial = _sparse_row(model.initial, model.states)
-        transitions = [{s: _sparse_row(dense[a, i], model.states) for i, s in enumerate(model.states)}
-                       for a in range(model.n_actions)]
-        emissions = [{s: _sparse_row(model.emission[a, i], model.observations) for i, s in enumerate(model.states)}
-                     for a in range(model.n_actions)]
+        transitions = [
+            {s: _sparse_row(dense[a, i], model.states) for i, s in enumerate(model.states)}
+            for a in range(model.n_actions)
+        ]
+        emissions = [
+            {s: _sparse_row(model.emission[a, i], model.observations) for i, s in enumerate(model.states)}
+            for a in range(model.n_actions)
+        ]
     data: dict[str, Any] = {"format": FORMAT, "name": name}
     if description:
         data["description"] = description
@@ -196,7 +206,6 @@ def _edge(guard, target: str) -> dict:
     if isinstance(guard, str):
         return {"guard": guard, "to": str(target)}
     return {"labels": [sorted(str(p) for p in label) for label in guard], "to": str(target)}
-
 
 
 __all__ = ["automaton_to_dict", "dump_problem", "dumps", "problem_to_dict"]

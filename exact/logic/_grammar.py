@@ -22,8 +22,8 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
-from ._tokens import END, PROPOSITION, TOKEN, tokenize
 from .._validation import MAX_NESTING
+from ._tokens import END, PROPOSITION, TOKEN, tokenize
 
 #: The two constant atoms of both languages.
 CONSTANTS = ("true", "false")
@@ -48,8 +48,9 @@ class Grammar:
     def __post_init__(self) -> None:
         for op in (*self.prefix, *self.binary):
             if not TOKEN.fullmatch(op) or op in ("(", ")", "~") + CONSTANTS:
-                raise ValueError(f"operator {op!r} is not one token of exact.logic._tokens (or is a parenthesis, "
-                                 f"'~' or a constant)")
+                raise ValueError(
+                    f"operator {op!r} is not one token of exact.logic._tokens (or is a parenthesis, '~' or a constant)"
+                )
         both, loose = sorted(set(self.prefix) & set(self.binary)), sorted(self.flat - set(self.binary))
         if both:
             raise ValueError(f"operator {both[0]!r} is both prefix and binary")
@@ -67,12 +68,16 @@ class Grammar:
 
 
 #: The guards' grammar, the Boolean part of LTLf (module docstring).
-PROPOSITIONAL = Grammar(prefix=("!",), binary={"<->": (1, False), "->": (2, True), "|": (3, False), "&": (4, False)},
-                        flat=frozenset({"&", "|"}))
+PROPOSITIONAL = Grammar(
+    prefix=("!",),
+    binary={"<->": (1, False), "->": (2, True), "|": (3, False), "&": (4, False)},
+    flat=frozenset({"&", "|"}),
+)
 
 
-def parse_postfix(text: str, grammar: Grammar,
-                  error: Callable[[str, str, int], Exception]) -> tuple[tuple[tuple, int], ...]:
+def parse_postfix(
+    text: str, grammar: Grammar, error: Callable[[str, str, int], Exception]
+) -> tuple[tuple[tuple, int], ...]:
     """``((item, position), ...)``: ``text`` in postfix order under ``grammar`` (module docstring), read without
     recursion. A syntax error raises ``error(kind, token, position)`` (``kind`` one of :data:`SYNTAX_ERRORS`;
     the end of the text is the token :data:`~exact.logic._tokens.END`), so each language words its own messages.
@@ -136,8 +141,9 @@ def parse_postfix(text: str, grammar: Grammar,
     return tuple(postfix)
 
 
-def fold_postfix(program: Sequence[tuple], grammar: Grammar, leaf: Callable[[tuple], object],
-                 node: Callable[[str, tuple], object]):
+def fold_postfix(
+    program: Sequence[tuple], grammar: Grammar, leaf: Callable[[tuple], object], node: Callable[[str, tuple], object]
+):
     """The value of a postfix ``program`` (items as :func:`parse_postfix` gives them, without positions):
     ``leaf(item)`` for an atom, ``node(op, operand values)`` for an operator, without recursion."""
     stack: list = []
@@ -159,5 +165,12 @@ def unknown_propositions(postfix: Sequence[tuple[tuple, int]], propositions: Seq
     return [(item[1], at) for item, at in postfix if item[0] == "ap" and item[1] not in declared]
 
 
-__all__ = ["CONSTANTS", "PROPOSITIONAL", "SYNTAX_ERRORS", "Grammar", "fold_postfix", "parse_postfix",
-           "unknown_propositions"]
+__all__ = [
+    "CONSTANTS",
+    "PROPOSITIONAL",
+    "SYNTAX_ERRORS",
+    "Grammar",
+    "fold_postfix",
+    "parse_postfix",
+    "unknown_propositions",
+]

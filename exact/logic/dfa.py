@@ -24,11 +24,21 @@ import numpy as np
 from sympy.logic.boolalg import And, Not, Or
 from sympy.logic.inference import satisfiable
 
-from ..errors import InvalidAutomaton
-# the guard language, re-exported: ``from exact.logic.dfa import parse_guard`` keeps working
-from .guards import Guard, as_label, as_labels, compile_guard, label_guard, label_set_guard, labels_text, name_set
-from .guards import parse_guard
 from .._validation import check_names
+from ..errors import InvalidAutomaton
+
+# the guard language, re-exported: ``from exact.logic.dfa import parse_guard`` keeps working
+from .guards import (
+    Guard,
+    as_label,
+    as_labels,
+    compile_guard,
+    label_guard,
+    label_set_guard,
+    labels_text,
+    name_set,
+    parse_guard,
+)
 
 #: A state whose guards read at most this many propositions is checked on their truth tables (2^k letters, in
 #: vectorised blocks of 2^16: about a second at 22); a state reading more is checked with sympy's SAT solver, one
@@ -120,7 +130,9 @@ class DFA:
             for edge in edges:
                 pair = () if isinstance(edge, (str, bytes)) or not isinstance(edge, Iterable) else tuple(edge)
                 if len(pair) != 2:
-                    raise InvalidAutomaton(f"transitions of DFA state {str(q)!r}: {edge!r} is not a (guard, target) pair")
+                    raise InvalidAutomaton(
+                        f"transitions of DFA state {str(q)!r}: {edge!r} is not a (guard, target) pair"
+                    )
                 guard, target = pair
                 if not isinstance(guard, str):
                     guard = as_labels(guard, f"transition from {str(q)!r} to {target!r}")
@@ -182,8 +194,8 @@ class DFA:
             shift = block << len(low)
             if (cover > 1).any():
                 # the first overlapping pair (i, j), as a pairwise check would find it
-                i = next(i for i in range(len(row)) if (values[i] & values[i + 1:]).any())
-                j = i + 1 + int(np.flatnonzero((values[i] & values[i + 1:]).any(axis=1))[0])
+                i = next(i for i in range(len(row)) if (values[i] & values[i + 1 :]).any())
+                j = i + 1 + int(np.flatnonzero((values[i] & values[i + 1 :]).any(axis=1))[0])
                 k = shift + int(np.flatnonzero(values[i] & values[j])[0])
                 raise InvalidAutomaton(
                     f"DFA state {q!r} is not deterministic: guards {row[i][2]!r} and {row[j][2]!r} overlap, "
@@ -191,8 +203,9 @@ class DFA:
                 )
             if (cover == 0).any():
                 k = shift + int(np.flatnonzero(cover == 0)[0])
-                raise InvalidAutomaton(f"DFA state {q!r} is not complete: no guard covers label "
-                                       f"{_letter_text(k, read)}")
+                raise InvalidAutomaton(
+                    f"DFA state {q!r} is not complete: no guard covers label {_letter_text(k, read)}"
+                )
         if high:
             return None
         targets = np.array([t for _, t, _ in row])[values.argmax(axis=0)]

@@ -17,8 +17,8 @@ import sympy
 from sympy.logic import SOPform
 from sympy.logic.boolalg import And, Not, Or
 
-from .dfa import DFA
 from ..errors import InvalidAutomaton
+from .dfa import DFA
 
 #: :func:`guard_text` writes shortest sums of products over at most this many propositions.
 SHORTEST_GUARD_PROPOSITIONS = 6
@@ -46,8 +46,12 @@ def letters(propositions: Sequence[str]) -> tuple[frozenset, ...]:
 
 def guard_propositions(dfa: DFA) -> tuple[str, ...]:
     """The propositions of AP that some guard of ``dfa`` mentions, in AP order."""
-    used = {p for row in dfa.guards for guard, _, _ in row
-            for p in (guard.over if guard.labels is not None else guard.propositions)}
+    used = {
+        p
+        for row in dfa.guards
+        for guard, _, _ in row
+        for p in (guard.over if guard.labels is not None else guard.propositions)
+    }
     return tuple(p for p in dfa.propositions if p in used)
 
 
@@ -121,8 +125,12 @@ def _refined(table: TransitionTable) -> TransitionTable:
     )
 
 
-def explored_table(start: Hashable, step: Callable[[Hashable, int], Hashable], propositions: Sequence[str],
-                   output: Callable[[Hashable], tuple[bool, bool]]) -> TransitionTable:
+def explored_table(
+    start: Hashable,
+    step: Callable[[Hashable, int], Hashable],
+    propositions: Sequence[str],
+    output: Callable[[Hashable], tuple[bool, bool]],
+) -> TransitionTable:
     """The table of the deterministic system ``step(state, k)`` (k indexes the letters of 2^``propositions``),
     explored breadth-first from ``start`` (state 0): states are numbered in order of discovery, successors in
     letter order; ``output(state)`` gives (in F, in F_sec)."""
@@ -138,8 +146,12 @@ def explored_table(start: Hashable, step: Callable[[Hashable, int], Hashable], p
                 states.append(nxt)
             row.append(index[nxt])
         successors.append(tuple(row))
-    return TransitionTable(propositions=tuple(propositions), successors=tuple(successors),
-                           outputs=tuple(output(q) for q in states), initial=0)
+    return TransitionTable(
+        propositions=tuple(propositions),
+        successors=tuple(successors),
+        outputs=tuple(output(q) for q in states),
+        initial=0,
+    )
 
 
 def guard_text(labels: Iterable[frozenset], propositions: Sequence[str]) -> str:
@@ -166,8 +178,10 @@ def guard_text(labels: Iterable[frozenset], propositions: Sequence[str]) -> str:
         return (order[str(e.args[0])], f"!{e.args[0]}") if isinstance(e, Not) else (order[str(e)], str(e))
 
     terms = expr.args if isinstance(expr, Or) else (expr,)
-    texts = [" & ".join(text for _, text in sorted(literal(x) for x in (t.args if isinstance(t, And) else (t,))))
-             for t in terms]
+    texts = [
+        " & ".join(text for _, text in sorted(literal(x) for x in (t.args if isinstance(t, And) else (t,))))
+        for t in terms
+    ]
     return " | ".join(sorted(texts, key=lambda t: (t.count("&"), t)))
 
 
@@ -224,8 +238,7 @@ def dfa_from_table(table: TransitionTable, propositions: Sequence[str] | None = 
 def minimize(dfa: DFA, *, ignore_empty_word: bool = False) -> DFA:
     """The minimal DFA with the same F and F_sec membership after every word (after every non-empty word with
     ``ignore_empty_word``; see :func:`minimal_table`); states renamed ``q0`` (iota), ``q1``, ... breadth-first."""
-    return dfa_from_table(minimal_table(transition_table(dfa), ignore_empty_word=ignore_empty_word),
-                          dfa.propositions)
+    return dfa_from_table(minimal_table(transition_table(dfa), ignore_empty_word=ignore_empty_word), dfa.propositions)
 
 
 def _union(*groups: Sequence[str]) -> tuple[str, ...]:
@@ -252,8 +265,7 @@ def product_dfa(task: DFA, secret: DFA) -> DFA:
         propositions,
         lambda pair: (left.outputs[pair[0]][0], right.outputs[pair[1]][0]),
     )
-    return dfa_from_table(minimal_table(table, ignore_empty_word=True),
-                          _union(task.propositions, secret.propositions))
+    return dfa_from_table(minimal_table(table, ignore_empty_word=True), _union(task.propositions, secret.propositions))
 
 
 def table_over(automaton: DFA | TransitionTable, propositions: tuple[str, ...]) -> TransitionTable:
@@ -264,13 +276,20 @@ def table_over(automaton: DFA | TransitionTable, propositions: tuple[str, ...]) 
         raise InvalidAutomaton(f"expected a DFA or a TransitionTable; got {type(automaton).__name__}")
     bits = [propositions.index(p) for p in automaton.propositions]
     read = [sum(1 << j for j, b in enumerate(bits) if k >> b & 1) for k in range(2 ** len(propositions))]
-    return replace(automaton, propositions=propositions,
-                   successors=tuple(tuple(row[k] for k in read) for row in automaton.successors))
+    return replace(
+        automaton,
+        propositions=propositions,
+        successors=tuple(tuple(row[k] for k in read) for row in automaton.successors),
+    )
 
 
-def shortest_difference(first: DFA | TransitionTable, second: DFA | TransitionTable, *,
-                        compare: Sequence[str] = ("final",),
-                        include_empty_word: bool = False) -> tuple[frozenset, ...] | None:
+def shortest_difference(
+    first: DFA | TransitionTable,
+    second: DFA | TransitionTable,
+    *,
+    compare: Sequence[str] = ("final",),
+    include_empty_word: bool = False,
+) -> tuple[frozenset, ...] | None:
     """A shortest word after which the two automata disagree on membership in ``compare`` (``"final"`` for F,
     ``"secret"`` for F_sec), or None when they agree after every non-empty word (every word with
     ``include_empty_word``): language equivalence, decided breadth-first on the product of the two tables."""
@@ -306,6 +325,18 @@ def shortest_difference(first: DFA | TransitionTable, second: DFA | TransitionTa
     return None
 
 
-__all__ = ["SHORTEST_GUARD_PROPOSITIONS", "TransitionTable", "dfa_from_table", "explored_table", "guard_propositions",
-           "guard_text", "letters", "minimal_table", "minimize", "product_dfa", "shortest_difference",
-           "table_over", "transition_table"]
+__all__ = [
+    "SHORTEST_GUARD_PROPOSITIONS",
+    "TransitionTable",
+    "dfa_from_table",
+    "explored_table",
+    "guard_propositions",
+    "guard_text",
+    "letters",
+    "minimal_table",
+    "minimize",
+    "product_dfa",
+    "shortest_difference",
+    "table_over",
+    "transition_table",
+]

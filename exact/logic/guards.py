@@ -22,13 +22,16 @@ import numpy as np
 import sympy
 from sympy.logic.boolalg import And, Equivalent, Implies, Not, Or
 
+from .._validation import MAX_NESTING, shown
 from ..errors import InvalidAutomaton
 from ._grammar import PROPOSITIONAL, fold_postfix, parse_postfix, unknown_propositions
-from .._validation import MAX_NESTING, shown
 
 #: What a syntax error of each kind (:data:`exact.logic._grammar.SYNTAX_ERRORS`) says was expected.
-_EXPECTED = {"operand": "a proposition, 'true', 'false', '!' or '('", "closing": "')'",
-             "operator": "an operator or the end of the guard"}
+_EXPECTED = {
+    "operand": "a proposition, 'true', 'false', '!' or '('",
+    "closing": "')'",
+    "operator": "an operator or the end of the guard",
+}
 
 
 @dataclass(frozen=True)
@@ -61,8 +64,10 @@ class Guard:
             for p in absent:
                 out &= ~bit[p]
             return out
-        return self._run(lambda name: bit[name] if name in bit else np.full(codes.size, fixed[name]),
-                         lambda value: np.full(codes.size, value))
+        return self._run(
+            lambda name: bit[name] if name in bit else np.full(codes.size, fixed[name]),
+            lambda value: np.full(codes.size, value),
+        )
 
     def holds(self, label: frozenset) -> bool:
         """The guard's value on one label (a set of propositions)."""
@@ -125,8 +130,9 @@ def compile_guard(text: str, propositions: Sequence[str] | None = None) -> Guard
     postfix = parse_postfix(text, PROPOSITIONAL, error)
     unknown = unknown_propositions(postfix, propositions) if propositions is not None else []
     if unknown:
-        raise InvalidAutomaton(f"{head}: unknown proposition {unknown[0][0]!r} (declared: "
-                               f"{', '.join(propositions) or 'none'})")
+        raise InvalidAutomaton(
+            f"{head}: unknown proposition {unknown[0][0]!r} (declared: {', '.join(propositions) or 'none'})"
+        )
     program = tuple(item for item, _ in postfix)
     return Guard(text=text, propositions=frozenset(item[1] for item in program if item[0] == "ap"), program=program)
 
@@ -140,9 +146,7 @@ def parse_guard(text: str, propositions: Sequence[str] | None = None) -> sympy.B
 def as_labels(guard, where: str = "label-set guard") -> tuple[frozenset, ...]:
     """A label-set guard as a tuple of labels (frozensets of proposition names); rejects what is not one."""
     if isinstance(guard, (str, bytes)) or not isinstance(guard, Iterable):
-        raise InvalidAutomaton(
-            f"{where}: guard {guard!r} is neither a formula string nor a collection of labels"
-        )
+        raise InvalidAutomaton(f"{where}: guard {guard!r} is neither a formula string nor a collection of labels")
     labels = []
     for lab in guard:
         if isinstance(lab, (str, bytes)):
@@ -160,8 +164,12 @@ def labels_text(labels: Sequence[frozenset]) -> str:
 
 def label_set_guard(labels: Iterable[Iterable[str]], propositions: Sequence[str]) -> sympy.Basic:
     """The guard true exactly on the given labels (each a set of propositions) over 2^AP."""
-    return Or(*[And(*[sympy.Symbol(p) if p in lab else Not(sympy.Symbol(p)) for p in propositions])
-                for lab in _declared_labels(labels, propositions)])
+    return Or(
+        *[
+            And(*[sympy.Symbol(p) if p in lab else Not(sympy.Symbol(p)) for p in propositions])
+            for lab in _declared_labels(labels, propositions)
+        ]
+    )
 
 
 def _declared_labels(labels, propositions: Sequence[str]) -> tuple[frozenset, ...]:
@@ -194,9 +202,22 @@ def as_label(label, where: str) -> frozenset:
 def label_guard(labels, propositions: Sequence[str]) -> Guard:
     """The :class:`Guard` true exactly on the given labels over 2^``propositions``."""
     labels = _declared_labels(labels, propositions)
-    return Guard(text=labels_text(labels), propositions=frozenset(propositions), labels=frozenset(labels),
-                 over=tuple(propositions))
+    return Guard(
+        text=labels_text(labels),
+        propositions=frozenset(propositions),
+        labels=frozenset(labels),
+        over=tuple(propositions),
+    )
 
 
-__all__ = ["Guard", "as_label", "as_labels", "compile_guard", "label_guard", "label_set_guard", "labels_text",
-           "name_set", "parse_guard"]
+__all__ = [
+    "Guard",
+    "as_label",
+    "as_labels",
+    "compile_guard",
+    "label_guard",
+    "label_set_guard",
+    "labels_text",
+    "name_set",
+    "parse_guard",
+]

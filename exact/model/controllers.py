@@ -25,15 +25,16 @@ from __future__ import annotations
 import itertools
 import math
 import numbers
+from collections.abc import Sequence
 from dataclasses import dataclass
 from fractions import Fraction
-from typing import Protocol, Sequence
+from typing import Protocol
 
 import numpy as np
 
+from .._validation import check_names, parameter_array, whole_number
 from ..errors import InvalidArgument, InvalidModel
 from .pomdp import ROW_SUM_TOLERANCE
-from .._validation import check_names, parameter_array, whole_number
 
 #: Largest number of memory states :func:`last_observations_controller` builds (sum of O^k, k <= K).
 MAX_MEMORY_STATES = 1_000_000
@@ -207,9 +208,12 @@ def state_controller(product, actions: Sequence[str] | None = None) -> StateCont
     """The softmax :class:`StateController` psi_theta(a | v) on ``product``'s states over ``actions`` (default: the
     product's actions); theta = 0 is uniform."""
     states = tuple(product.states)
-    return StateController(memory_names=states, actions=tuple(product.actions if actions is None else actions),
-                           observations=tuple(product.observations),
-                           memory_update=np.zeros((len(states), len(product.observations)), dtype=np.intp))
+    return StateController(
+        memory_names=states,
+        actions=tuple(product.actions if actions is None else actions),
+        observations=tuple(product.observations),
+        memory_update=np.zeros((len(states), len(product.observations)), dtype=np.intp),
+    )
 
 
 def controller_reads(controller) -> str:
@@ -222,8 +226,10 @@ def _checked_mask(mask, memory_names: Sequence, actions: Sequence[str]) -> np.nd
     """``mask`` as a read-only boolean (memory states, actions) array with at least one True per row."""
     mask = np.asarray(mask)
     if mask.shape != (len(memory_names), len(actions)) or mask.dtype != bool:
-        raise InvalidModel(f"action_mask must be a boolean array of shape (memory states, actions) = "
-                           f"{(len(memory_names), len(actions))}; got {mask.dtype} {mask.shape}")
+        raise InvalidModel(
+            f"action_mask must be a boolean array of shape (memory states, actions) = "
+            f"{(len(memory_names), len(actions))}; got {mask.dtype} {mask.shape}"
+        )
     empty = np.flatnonzero(~mask.any(axis=1))
     if empty.size:
         raise InvalidModel(f"action_mask leaves memory {memory_names[int(empty[0])]!r} without any action")
@@ -265,8 +271,10 @@ def availability_mask(
         mask[np.unique(update[:, i])] &= allowed[i]
     if initial_observation is not None:
         if initial_observation not in observations:
-            raise InvalidModel(f"initial observation {initial_observation!r} is not an observation "
-                               f"(observations: {', '.join(observations)})")
+            raise InvalidModel(
+                f"initial observation {initial_observation!r} is not an observation "
+                f"(observations: {', '.join(observations)})"
+            )
         mask[initial_memory] &= allowed[list(observations).index(initial_observation)]
     empty = np.flatnonzero(~mask.any(axis=1))
     if empty.size:
@@ -316,28 +324,37 @@ def last_observations_controller(
     words = [w for k in range(K + 1) for w in itertools.product(range(O), repeat=k)]
     # The word w of length k has index offset[k] + (w read as a base-O number): appending o gives the number
     # n * O + o at length k + 1, or, at length K, (n mod O^(K-1)) * O + o (the oldest observation drops out).
-    offset = np.cumsum([0] + [O ** k for k in range(K + 1)])
+    offset = np.cumsum([0] + [O**k for k in range(K + 1)])
     update = np.zeros((len(words), O), dtype=np.intp)
     for k in range(K + 1):
-        n = np.arange(O ** k)[:, None]
+        n = np.arange(O**k)[:, None]
         if K == 0:
             target = np.zeros((1, O), dtype=np.intp)
         elif k < K:
             target = offset[k + 1] + n * O + np.arange(O)
         else:
             target = offset[K] + (n % O ** (K - 1)) * O + np.arange(O)
-        update[offset[k]:offset[k + 1]] = target
+        update[offset[k] : offset[k + 1]] = target
     names = tuple(tuple(observations[o] for o in w) for w in words)
     initial = 0
     if initial_observation is not None:
         if initial_observation not in observations:
-            raise InvalidModel(f"initial observation {initial_observation!r} is not an observation "
-                               f"(observations: {', '.join(observations)})")
+            raise InvalidModel(
+                f"initial observation {initial_observation!r} is not an observation "
+                f"(observations: {', '.join(observations)})"
+            )
         initial = int(update[0, observations.index(initial_observation)])
-    mask = availability_mask(update, initial, observations, actions, available,
-                             initial_observation=initial_observation, memory_names=names)
-    return SoftmaxController(memory_names=names, actions=tuple(actions), observations=observations,
-                             memory_update=update, initial_memory=initial, action_mask=mask)
+    mask = availability_mask(
+        update, initial, observations, actions, available, initial_observation=initial_observation, memory_names=names
+    )
+    return SoftmaxController(
+        memory_names=names,
+        actions=tuple(actions),
+        observations=observations,
+        memory_update=update,
+        initial_memory=initial,
+        action_mask=mask,
+    )
 
 
 def _table_entry(p, what: str):
@@ -374,8 +391,10 @@ class TabularController:
         try:
             rows = [tuple(row) for row in self.probabilities]
         except TypeError:
-            raise InvalidModel("probabilities must be a table of rows (memory states x actions); got "
-                               f"{type(self.probabilities).__name__}") from None
+            raise InvalidModel(
+                "probabilities must be a table of rows (memory states x actions); got "
+                f"{type(self.probabilities).__name__}"
+            ) from None
         if len(rows) != self.structure.n_memory:
             raise InvalidModel(f"probabilities have {len(rows)} rows; the memory has {self.structure.n_memory} states")
         table = []
@@ -383,8 +402,10 @@ class TabularController:
         mask = self.action_mask
         for x, row in enumerate(rows):
             if len(row) != width:
-                raise InvalidModel(f"probabilities row of memory {names[x]!r} has {len(row)} entries; the controller "
-                                   f"has {width} actions")
+                raise InvalidModel(
+                    f"probabilities row of memory {names[x]!r} has {len(row)} entries; the controller "
+                    f"has {width} actions"
+                )
             try:
                 key = tuple((type(p), p) for p in row)
                 stored = checked.get(key)
@@ -397,8 +418,10 @@ class TabularController:
             if mask is not None:
                 for a in np.flatnonzero(~mask[x]):
                     if stored[a] != 0:
-                        raise InvalidModel(f"psi({self.structure.actions[a]!r} | memory {names[x]!r}) is {stored[a]}, "
-                                           f"but that action is not available there (it must be 0)")
+                        raise InvalidModel(
+                            f"psi({self.structure.actions[a]!r} | memory {names[x]!r}) is {stored[a]}, "
+                            f"but that action is not available there (it must be 0)"
+                        )
             table.append(stored)
         object.__setattr__(self, "probabilities", tuple(table))
 
@@ -413,7 +436,7 @@ class TabularController:
         return row
 
     @classmethod
-    def uniform(cls, memory: FiniteStateController) -> "TabularController":
+    def uniform(cls, memory: FiniteStateController) -> TabularController:
         """psi(a | x) = 1/|A(x)| exactly over the actions A(x) available in each memory state (all of them without an
         ``action_mask``): the softmax policy at theta = 0."""
         mask = getattr(memory, "action_mask", None)
@@ -423,7 +446,7 @@ class TabularController:
         return cls(memory, tuple(tuple(Fraction(int(m), int(row.sum())) for m in row) for row in mask))
 
     @classmethod
-    def from_softmax(cls, controller: SoftmaxController, theta) -> "TabularController":
+    def from_softmax(cls, controller: SoftmaxController, theta) -> TabularController:
         """The softmax policy at ``theta`` as exact fractions, which exist when every row of theta is constant
         (psi(.|x) = 1/|A| there); another row raises :class:`InvalidModel` naming it."""
         theta = controller.check_parameters(theta)
@@ -481,8 +504,10 @@ class TabularController:
 
     def _check_no_parameters(self, theta) -> None:
         if np.size(theta) != 0:
-            raise InvalidArgument(f"a TabularController has no parameters; theta must be empty (zero_parameters()), "
-                               f"got shape {np.shape(theta)}")
+            raise InvalidArgument(
+                f"a TabularController has no parameters; theta must be empty (zero_parameters()), "
+                f"got shape {np.shape(theta)}"
+            )
 
     def action_probabilities(self, theta=None) -> np.ndarray:
         """psi(a|x) as a float array of shape ``(n_memory, n_actions)``."""

@@ -26,9 +26,9 @@ from types import MappingProxyType
 import numpy as np
 import scipy.sparse as sp
 
+from .._validation import check_names
 from ..errors import InvalidModel
 from .tables import Tables, check_floats
-from .._validation import check_names
 
 #: Absolute tolerance on the sum of every probability row (P(.|s,a), E(.|s,a), mu_0).
 ROW_SUM_TOLERANCE = 1e-9
@@ -123,7 +123,13 @@ def _as_csr(mat, what: str) -> sp.csr_array:
 
 
 def as_transition_matrices(
-    transition, n_actions: int, n_states: int, action_names, state_names, *, state_symbol: str = "s",
+    transition,
+    n_actions: int,
+    n_states: int,
+    action_names,
+    state_names,
+    *,
+    state_symbol: str = "s",
     renormalised: list | None = None,
 ) -> tuple:
     """Convert dense ``(A, S, S)`` input or a sequence of per-action (sparse or dense) matrices to CSR arrays,
@@ -156,14 +162,17 @@ def as_transition_matrices(
     return tuple(out)
 
 
-def as_emission(emission, action_names, state_names, observation_names, *, state_symbol: str = "s",
-                renormalised: list | None = None) -> np.ndarray:
+def as_emission(
+    emission, action_names, state_names, observation_names, *, state_symbol: str = "s", renormalised: list | None = None
+) -> np.ndarray:
     """The ``(A, S, O)`` emission array, read-only, every row E(.|s, a) checked to be a distribution (rows divided
     by their sum are named in ``renormalised``)."""
     A, S, O = len(action_names), len(state_names), len(observation_names)
     emission = _float_array(emission, "emission")
     if emission.shape != (A, S, O):
-        raise InvalidModel(f"emission has shape {emission.shape}; expected (actions, states, observations) = {(A, S, O)}")
+        raise InvalidModel(
+            f"emission has shape {emission.shape}; expected (actions, states, observations) = {(A, S, O)}"
+        )
     emission = emission.copy()
     describe = lambda r: f"emission row E(.|{state_symbol}={state_names[r % S]!r}, a={action_names[r // S]!r})"  # noqa: E731
     off = _check_dense_rows(emission.reshape(A * S, O), describe, observation_names)
@@ -203,8 +212,9 @@ def as_availability(available, actions: Sequence[str], observations: Sequence[st
         names = check_names(f"available action after observation {o!r}", acts)
         for a in names:
             if a not in actions:
-                raise InvalidModel(f"available: unknown action {a!r} after observation {o!r} "
-                                   f"(actions: {', '.join(actions)})")
+                raise InvalidModel(
+                    f"available: unknown action {a!r} after observation {o!r} (actions: {', '.join(actions)})"
+                )
         out[o] = tuple(a for a in actions if a in names)
     return MappingProxyType(out)
 
@@ -283,8 +293,9 @@ class LabeledPOMDP(TabularPOMDP):
         propositions = check_names("proposition", self.propositions, allow_empty=True)
         S = len(states)
         renormalised: list[str] = []
-        transition = as_transition_matrices(self.transition, len(actions), S, actions, states,
-                                            renormalised=renormalised)
+        transition = as_transition_matrices(
+            self.transition, len(actions), S, actions, states, renormalised=renormalised
+        )
         emission = as_emission(self.emission, actions, states, observations, renormalised=renormalised)
         initial = as_initial(self.initial, states, renormalised=renormalised)
 
@@ -307,13 +318,18 @@ class LabeledPOMDP(TabularPOMDP):
         if self.exact is not None:
             check_floats(self.exact, transition, emission, initial, states, actions, observations)
         for name, value in [
-            ("states", states), ("actions", actions), ("observations", observations), ("transition", transition),
-            ("emission", emission), ("initial", initial), ("propositions", propositions), ("labels", labels),
+            ("states", states),
+            ("actions", actions),
+            ("observations", observations),
+            ("transition", transition),
+            ("emission", emission),
+            ("initial", initial),
+            ("propositions", propositions),
+            ("labels", labels),
             ("available", as_availability(self.available, actions, observations)),
             ("renormalised", tuple(renormalised)),
         ]:
             object.__setattr__(self, name, value)
-
 
     def index(self, kind: str, name: str) -> int:
         """Index of a state, action or observation by name; ``kind`` is 'state', 'action' or 'observation'."""
@@ -376,7 +392,14 @@ def model_from_rows(
     for s, prob in normalised_row(initial):
         mu0[s_index[s]] = prob
     return LabeledPOMDP(
-        states=tuple(states), actions=tuple(actions), observations=tuple(observations), transition=tuple(matrices),
-        emission=emission, initial=mu0, propositions=tuple(propositions),
-        labels=tuple(labels.get(s, frozenset()) for s in states), available=available, exact=exact,
+        states=tuple(states),
+        actions=tuple(actions),
+        observations=tuple(observations),
+        transition=tuple(matrices),
+        emission=emission,
+        initial=mu0,
+        propositions=tuple(propositions),
+        labels=tuple(labels.get(s, frozenset()) for s in states),
+        available=available,
+        exact=exact,
     )

@@ -8,12 +8,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ..logic.dfa import DFA
-from ..errors import InvalidModel
-from .pomdp import LabeledPOMDP
-from .controllers import SoftmaxController, last_observations_controller, state_controller
-from .product import ProductPOMDP
 from ..engines.result import TimeConvention
+from ..errors import InvalidModel
+from ..logic.dfa import DFA
+from .controllers import SoftmaxController, last_observations_controller, state_controller
+from .pomdp import LabeledPOMDP
+from .product import ProductPOMDP
 
 
 @dataclass(frozen=True, eq=False)
@@ -43,6 +43,7 @@ class Problem:
     def convention(self) -> TimeConvention:
         """The product's time convention (``product.convention``)."""
         return self.product.convention
+
     #: the rows of the model (JSON paths in its file) that were divided by their sum (off from 1 within the tolerance)
     renormalised: tuple[str, ...] = ()
     #: what the observer sees, "observations+actions" (the paper's) or "observations" (:mod:`exact.engines.percall`)
@@ -55,9 +56,11 @@ class Problem:
         model files whose probabilities are exact fractions summing to 1), for exact arithmetic; raises
         :class:`~exact.errors.InvalidModel` saying why when it has none."""
         if self.product.exact is None:
-            why = self.exact_missing or ("its numbers were given as floats (a model file needs its probabilities as "
-                                         "fractions or decimals, e.g. \"1/3\", with every row summing to exactly 1; "
-                                         "in Python, exact.model.tables.exact_tables gives a model its exact numbers)")
+            why = self.exact_missing or (
+                "its numbers were given as floats (a model file needs its probabilities as "
+                'fractions or decimals, e.g. "1/3", with every row summing to exactly 1; '
+                "in Python, exact.model.tables.exact_tables gives a model its exact numbers)"
+            )
             raise InvalidModel(f"{self.name}: no exact numbers for exact arithmetic: {why}")
         return self.product
 
@@ -67,10 +70,15 @@ class Problem:
         the softmax :class:`~exact.model.controllers.StateController` on the product's states (``memory`` unused)."""
         if self.controller_reads == "state":
             if self.product.available is not None:
-                raise InvalidModel(f"{self.name}: per-observation action sets ('available') restrict controllers "
-                                   f"on observations; a state controller cannot use them")
+                raise InvalidModel(
+                    f"{self.name}: per-observation action sets ('available') restrict controllers "
+                    f"on observations; a state controller cannot use them"
+                )
             return state_controller(self.product, self.controller_actions)
         return last_observations_controller(
-            self.product.observations, self.controller_actions, self.memory if memory is None else memory,
-            available=self.product.available, initial_observation=self.initial_observation,
+            self.product.observations,
+            self.controller_actions,
+            self.memory if memory is None else memory,
+            available=self.product.available,
+            initial_observation=self.initial_observation,
         )

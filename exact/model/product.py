@@ -35,14 +35,13 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from ..logic.dfa import DFA
-from ..errors import InvalidArgument, InvalidModel
-from .pomdp import (LabeledPOMDP, TabularPOMDP, as_availability, as_emission, as_initial,
-                    as_transition_matrices)
+from .._validation import check_names
 from ..engines.result import TimeConvention
+from ..errors import InvalidArgument, InvalidModel
+from ..logic.dfa import DFA
+from .pomdp import LabeledPOMDP, TabularPOMDP, as_availability, as_emission, as_initial, as_transition_matrices
 from .secret import SecretPartition, binary_partition, partition_of
 from .tables import Tables, check_floats, decimal_tables, exact_tables, float_arrays
-from .._validation import check_names
 
 
 @dataclass(frozen=True, eq=False)
@@ -85,37 +84,56 @@ class ProductPOMDP(TabularPOMDP):
         try:
             convention = TimeConvention(self.convention)
         except ValueError:
-            raise InvalidModel(f"unknown time convention {self.convention!r} (known: "
-                               f"{', '.join(c.value for c in TimeConvention)})") from None
+            raise InvalidModel(
+                f"unknown time convention {self.convention!r} (known: {', '.join(c.value for c in TimeConvention)})"
+            ) from None
         if self.partition is not None:
             if not isinstance(self.partition, SecretPartition):
                 raise InvalidModel(f"partition must be a SecretPartition; got {type(self.partition).__name__}")
             if len(self.partition.class_of) != N:
-                raise InvalidModel(f"the secret partition classifies {len(self.partition.class_of)} states; the "
-                                   f"product has {N}")
+                raise InvalidModel(
+                    f"the secret partition classifies {len(self.partition.class_of)} states; the product has {N}"
+                )
             wrong = np.flatnonzero((self.partition.class_of == 0) != masks["secret"])
             if wrong.size:
-                raise InvalidModel(f"secret must be the states of the partition's first class "
-                                   f"{self.partition.names[0]!r}; state {states[int(wrong[0])]!r} disagrees "
-                                   f"(ProductPOMDP.with_secret sets both)")
+                raise InvalidModel(
+                    f"secret must be the states of the partition's first class "
+                    f"{self.partition.names[0]!r}; state {states[int(wrong[0])]!r} disagrees "
+                    f"(ProductPOMDP.with_secret sets both)"
+                )
         if self.exact is not None:
-            check_floats(self.exact, transition, emission, initial, states, actions, observations,
-                         state_symbol="v", transition_symbol="Delta")
+            check_floats(
+                self.exact,
+                transition,
+                emission,
+                initial,
+                states,
+                actions,
+                observations,
+                state_symbol="v",
+                transition_symbol="Delta",
+            )
         for name, value in [
-            ("states", states), ("actions", actions), ("observations", observations), ("transition", transition),
-            ("emission", emission), ("initial", initial), ("final", masks["final"]), ("secret", masks["secret"]),
-            ("origin", origin), ("convention", convention),
+            ("states", states),
+            ("actions", actions),
+            ("observations", observations),
+            ("transition", transition),
+            ("emission", emission),
+            ("initial", initial),
+            ("final", masks["final"]),
+            ("secret", masks["secret"]),
+            ("origin", origin),
+            ("convention", convention),
             ("available", as_availability(self.available, actions, observations)),
         ]:
             object.__setattr__(self, name, value)
-
 
     @property
     def secret_classes(self) -> SecretPartition:
         """The secret as a partition of the states: ``partition``, or the binary (F_sec, not F_sec)."""
         return self.partition if self.partition is not None else binary_partition(self.secret)
 
-    def with_secret(self, partition: SecretPartition | Mapping) -> "ProductPOMDP":
+    def with_secret(self, partition: SecretPartition | Mapping) -> ProductPOMDP:
         """The same product with the categorical secret ``partition`` (a :class:`~exact.model.secret.SecretPartition`, or
         ``{class name: product state names}``, checked mutually exclusive and covering); ``secret`` becomes its
         first class. A new object; this one is unchanged."""
@@ -123,28 +141,39 @@ class ProductPOMDP(TabularPOMDP):
             partition = partition_of(self.states, partition, what="product state")
         return _replaced(self, secret=partition.class_of == 0, partition=partition)
 
-    def with_dfa_secret(self, dfa_states: tuple, classes: Mapping) -> "ProductPOMDP":
+    def with_dfa_secret(self, dfa_states: tuple, classes: Mapping) -> ProductPOMDP:
         """The categorical secret "which DFA state the run is in" (language-based opacity, H(q_T | Y)): ``classes``
         = ``{class name: DFA state names}``, mutually exclusive and covering ``dfa_states`` (the DFA's state names,
         in the DFA's order); product state v = (s, q) is in the class of q (``origin``)."""
         by_dfa = partition_of(tuple(dfa_states), classes, what="DFA state")
         if any(pair is None for pair in self.origin):
-            raise InvalidModel("a secret on DFA states needs every product state's (s, q) origin; this product has "
-                               "states without one")
-        return self.with_secret(SecretPartition(by_dfa.names, np.array([by_dfa.class_of[q] for _, q in self.origin],
-                                                                        dtype=np.intp)))
+            raise InvalidModel(
+                "a secret on DFA states needs every product state's (s, q) origin; this product has states without one"
+            )
+        return self.with_secret(
+            SecretPartition(by_dfa.names, np.array([by_dfa.class_of[q] for _, q in self.origin], dtype=np.intp))
+        )
 
-    def with_convention(self, convention: TimeConvention | str) -> "ProductPOMDP":
+    def with_convention(self, convention: TimeConvention | str) -> ProductPOMDP:
         """The same product under ``convention`` (a new object; this one is unchanged)."""
         convention = TimeConvention(convention)
         if convention is self.convention:
             return self
         return _replaced(self, convention=convention)
 
-    def with_exact(self, tables: Tables) -> "ProductPOMDP":
+    def with_exact(self, tables: Tables) -> ProductPOMDP:
         """The same product with the exact numbers ``tables`` (checked against its floats, as at construction)."""
-        check_floats(tables, self.transition, self.emission, self.initial, self.states, self.actions,
-                     self.observations, state_symbol="v", transition_symbol="Delta")
+        check_floats(
+            tables,
+            self.transition,
+            self.emission,
+            self.initial,
+            self.states,
+            self.actions,
+            self.observations,
+            state_symbol="v",
+            transition_symbol="Delta",
+        )
         return _replaced(self, exact=tables)
 
 
@@ -161,7 +190,10 @@ def _replaced(product: ProductPOMDP, **fields) -> ProductPOMDP:
 
 
 def build_product(
-    model: LabeledPOMDP, dfa: DFA, *, convention: TimeConvention | str = TimeConvention.OBSERVE_LAST,
+    model: LabeledPOMDP,
+    dfa: DFA,
+    *,
+    convention: TimeConvention | str = TimeConvention.OBSERVE_LAST,
     initial_classes: Mapping | None = None,
 ) -> ProductPOMDP:
     """The reachable part of the product of ``model`` and ``dfa`` (paper, Definition 4; see the module docstring),
@@ -240,17 +272,24 @@ def build_product(
                     f"{model.states[s0]!r} with DFA state {dfa.states[q0]!r} both name the product state {name!r}; "
                     f"rename one of them"
                 )
-    partition = SecretPartition(class_names, np.array([c for c, _, _ in keys], dtype=np.intp)) \
-        if class_names else None
+    partition = SecretPartition(class_names, np.array([c for c, _, _ in keys], dtype=np.intp)) if class_names else None
     exact = None
     if model.exact is not None:  # the model's exact rows, by the same map as the floats
         mapped = model.exact
         exact = Tables(
-            transition=tuple(tuple(tuple(sorted((index[(c, s2, dfa.step(q, model.labels[s2]))], p)
-                                                for s2, p in mapped.transition[a][s])) for c, s, q in keys)
-                             for a in range(model.n_actions)),
+            transition=tuple(
+                tuple(
+                    tuple(
+                        sorted((index[(c, s2, dfa.step(q, model.labels[s2]))], p) for s2, p in mapped.transition[a][s])
+                    )
+                    for c, s, q in keys
+                )
+                for a in range(model.n_actions)
+            ),
             emission=tuple(tuple(mapped.emission[a][s] for _, s, _ in keys) for a in range(model.n_actions)),
-            initial=tuple(sorted((index[start(s0)], p) for s0, p in mapped.initial)), exact=True)
+            initial=tuple(sorted((index[start(s0)], p) for s0, p in mapped.initial)),
+            exact=True,
+        )
     return ProductPOMDP(
         states=names,
         actions=model.actions,
@@ -269,21 +308,41 @@ def build_product(
 
 
 def product_from_exact(
-    states, actions, observations, transition, emission, initial, final, secret, *,
-    origin: tuple = (), convention: TimeConvention | str = TimeConvention.OBSERVE_LAST,
+    states,
+    actions,
+    observations,
+    transition,
+    emission,
+    initial,
+    final,
+    secret,
+    *,
+    origin: tuple = (),
+    convention: TimeConvention | str = TimeConvention.OBSERVE_LAST,
     available: Mapping | None = None,
 ) -> ProductPOMDP:
     """A product from exact rows (as :func:`exact.model.tables.exact_tables` takes them: mappings by name or index, or
     sequences in order, of Fractions summing to exactly 1), with ``final`` and ``secret`` as boolean masks; its
     floats are the nearest floats to those numbers, and ``exact`` holds the numbers themselves."""
     states = check_names("state", states)
-    tables = exact_tables(states, actions, observations, transition, emission, initial,
-                          state_symbol="v", transition_symbol="Delta")
+    tables = exact_tables(
+        states, actions, observations, transition, emission, initial, state_symbol="v", transition_symbol="Delta"
+    )
     delta, emit, mu = float_arrays(tables, len(states), len(tuple(observations)))
-    return ProductPOMDP(states=states, actions=tuple(actions), observations=tuple(observations), transition=delta,
-                        emission=emit, initial=mu, final=np.asarray(final, dtype=bool) if _booleans(final) else final,
-                        secret=np.asarray(secret, dtype=bool) if _booleans(secret) else secret, origin=origin,
-                        convention=convention, available=available, exact=tables)
+    return ProductPOMDP(
+        states=states,
+        actions=tuple(actions),
+        observations=tuple(observations),
+        transition=delta,
+        emission=emit,
+        initial=mu,
+        final=np.asarray(final, dtype=bool) if _booleans(final) else final,
+        secret=np.asarray(secret, dtype=bool) if _booleans(secret) else secret,
+        origin=origin,
+        convention=convention,
+        available=available,
+        exact=tables,
+    )
 
 
 def _booleans(mask) -> bool:
@@ -320,11 +379,15 @@ def _initial_classes(model: LabeledPOMDP, classes: Mapping | None) -> tuple[tupl
                 raise InvalidModel(f"initial secret class {name!r} names {state!r}, which is not a model state")
             s = model.states.index(state)
             if class_of.setdefault(s, c) != c:
-                raise InvalidModel(f"the initial secret classes are not mutually exclusive: model state {state!r} is "
-                                   f"in class {names[class_of[s]]!r} and in class {name!r}")
+                raise InvalidModel(
+                    f"the initial secret classes are not mutually exclusive: model state {state!r} is "
+                    f"in class {names[class_of[s]]!r} and in class {name!r}"
+                )
     for s in np.flatnonzero(model.initial > 0):
         if int(s) not in class_of:
-            raise InvalidModel(f"the initial secret classes do not cover the initial states: {model.states[s]!r} "
-                               f"(mu_0 = {model.initial[s]:.6g}) is in none of {', '.join(map(repr, names))}")
+            raise InvalidModel(
+                f"the initial secret classes do not cover the initial states: {model.states[s]!r} "
+                f"(mu_0 = {model.initial[s]:.6g}) is in none of {', '.join(map(repr, names))}"
+            )
     SecretPartition(names, np.zeros(1, dtype=np.intp))  # the names' checks
     return names, class_of

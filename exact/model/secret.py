@@ -49,13 +49,15 @@ class SecretPartition:
             raise InvalidModel(f"secret class {twice!r} is named twice")
         class_of = np.asarray(self.class_of)
         if class_of.ndim != 1 or not np.issubdtype(class_of.dtype, np.integer):
-            raise InvalidModel(f"class_of must be a one-dimensional integer array; got {class_of.dtype} "
-                               f"{class_of.shape}")
+            raise InvalidModel(
+                f"class_of must be a one-dimensional integer array; got {class_of.dtype} {class_of.shape}"
+            )
         outside = np.flatnonzero((class_of < 0) | (class_of >= len(names)))
         if outside.size:
             v = int(outside[0])
-            raise InvalidModel(f"class_of[{v}] is {class_of[v]}, not one of the {len(names)} class indices "
-                               f"0..{len(names) - 1}")
+            raise InvalidModel(
+                f"class_of[{v}] is {class_of[v]}, not one of the {len(names)} class indices 0..{len(names) - 1}"
+            )
         class_of = class_of.astype(np.intp)
         class_of.setflags(write=False)
         object.__setattr__(self, "names", names)
@@ -86,8 +88,9 @@ def partition_of(items: tuple, classes: Mapping[str, Iterable], *, what: str) ->
     be in exactly one class (mutually exclusive and covering), else :class:`InvalidModel` names the item and its
     classes. ``what`` names the items in messages ("product state", "DFA state", ...)."""
     if not isinstance(classes, Mapping) or not classes:
-        raise InvalidModel(f"secret classes must be a non-empty mapping from class names to {what}s; got "
-                           f"{type(classes).__name__}")
+        raise InvalidModel(
+            f"secret classes must be a non-empty mapping from class names to {what}s; got {type(classes).__name__}"
+        )
     index = {item: i for i, item in enumerate(items)}
     class_of = np.full(len(items), -1, dtype=np.intp)
     names = tuple(classes)
@@ -97,18 +100,23 @@ def partition_of(items: tuple, classes: Mapping[str, Iterable], *, what: str) ->
             raise InvalidModel(f"secret class {name!r} must list {what}s; got {members!r}")
         for item in members:
             if item not in index:
-                raise InvalidModel(f"secret class {name!r} names {item!r}, which is not a {what} "
-                                   f"(known: {', '.join(map(str, items[:20]))}{', ...' if len(items) > 20 else ''})")
+                raise InvalidModel(
+                    f"secret class {name!r} names {item!r}, which is not a {what} "
+                    f"(known: {', '.join(map(str, items[:20]))}{', ...' if len(items) > 20 else ''})"
+                )
             i = index[item]
             if class_of[i] >= 0 and class_of[i] != c:
-                raise InvalidModel(f"the secret classes are not mutually exclusive: {what} {item!r} is in class "
-                                   f"{names[class_of[i]]!r} and in class {name!r}")
+                raise InvalidModel(
+                    f"the secret classes are not mutually exclusive: {what} {item!r} is in class "
+                    f"{names[class_of[i]]!r} and in class {name!r}"
+                )
             class_of[i] = c
     missing = np.flatnonzero(class_of < 0)
     if missing.size:
         item = items[int(missing[0])]
-        raise InvalidModel(f"the secret classes do not cover every {what}: {item!r} is in none of "
-                           f"{', '.join(map(repr, names))}")
+        raise InvalidModel(
+            f"the secret classes do not cover every {what}: {item!r} is in none of {', '.join(map(repr, names))}"
+        )
     return SecretPartition(names, class_of)
 
 

@@ -37,9 +37,9 @@ from fractions import Fraction
 import numpy as np
 import scipy.sparse as sp
 
-from .decimal_fractions import decimal_fraction
-from ..errors import ExactError, InvalidArgument, InvalidModel
 from .._validation import check_names
+from ..errors import ExactError, InvalidArgument, InvalidModel
+from .decimal_fractions import decimal_fraction
 
 Row = tuple  # a sparse row: ((index, number), ...), indices increasing, zeros left out
 
@@ -76,7 +76,7 @@ def exact_number(value, what: str, *, error: type[ExactError] | None = None) -> 
     shown = f"the float {value}" if number else f"not a number: {value!r}"
     raise (error or NotRational)(
         f"{what} is {shown}; exact arithmetic takes exact numbers only (Fraction, int or sympy Rational; "
-        f"\"1/3\" in a model file), so that no rounding enters silently"
+        f'"1/3" in a model file), so that no rounding enters silently'
     )
 
 
@@ -94,8 +94,10 @@ def _exact_row(row, names: Sequence[str], what: str, index: Mapping[str, int] | 
             items.append((int(j), p))
     else:
         if isinstance(row, str) or not hasattr(row, "__len__"):
-            raise InvalidModel(f"{what} must be a mapping {{name: probability}} or a sequence of {len(names)} "
-                               f"probabilities; got {type(row).__name__}")
+            raise InvalidModel(
+                f"{what} must be a mapping {{name: probability}} or a sequence of {len(names)} "
+                f"probabilities; got {type(row).__name__}"
+            )
         if len(row) != len(names):
             raise InvalidModel(f"{what} has {len(row)} entries; expected {len(names)} (or a mapping)")
         items = list(enumerate(row))
@@ -108,8 +110,10 @@ def _exact_row(row, names: Sequence[str], what: str, index: Mapping[str, int] | 
             out[j] = out[j] + q if j in out else q
     total = sum(out.values(), Fraction(0))
     if total != 1:
-        raise InvalidModel(f"{what} sums to {total}, not exactly 1 (exact arithmetic needs exact rows; a rounded "
-                           f"entry such as 0.09000000000000001 should be written \"9/100\")")
+        raise InvalidModel(
+            f"{what} sums to {total}, not exactly 1 (exact arithmetic needs exact rows; a rounded "
+            f'entry such as 0.09000000000000001 should be written "9/100")'
+        )
     return tuple(sorted(out.items()))
 
 
@@ -121,16 +125,24 @@ def _by_name(table, names: tuple[str, ...], what: str, kind: str) -> list:
             raise InvalidModel(f"{what} has no entry for {kind} {missing[0]!r}")
         return [table[n] for n in names]
     if isinstance(table, str) or not hasattr(table, "__len__"):
-        raise InvalidModel(f"{what} must be a mapping by {kind} name or a sequence in {kind} order; got "
-                           f"{type(table).__name__}")
+        raise InvalidModel(
+            f"{what} must be a mapping by {kind} name or a sequence in {kind} order; got {type(table).__name__}"
+        )
     if len(table) != len(names):
         raise InvalidModel(f"{what} has {len(table)} entries; there are {len(names)} {kind}s")
     return list(table)
 
 
 def exact_tables(
-    states: Sequence[str], actions: Sequence[str], observations: Sequence[str], transition, emission, initial, *,
-    state_symbol: str = "s", transition_symbol: str = "P",
+    states: Sequence[str],
+    actions: Sequence[str],
+    observations: Sequence[str],
+    transition,
+    emission,
+    initial,
+    *,
+    state_symbol: str = "s",
+    transition_symbol: str = "P",
 ) -> Tables:
     """Exact tables from rows by name or index: ``transition[a][s]`` = P(.|s, a), ``emission[a][s]`` = E(.|s, a),
     ``initial`` = mu_0, each row a mapping ``{name or index: p}`` or a sequence in state / observation order (the
@@ -142,16 +154,25 @@ def exact_tables(
     actions = check_names("action", actions)
     observations = check_names("observation", observations)
     rows = {}
-    for field, given, domain, fn in [("transition", transition, states, transition_symbol),
-                                     ("emission", emission, observations, "E")]:
+    for field, given, domain, fn in [
+        ("transition", transition, states, transition_symbol),
+        ("emission", emission, observations, "E"),
+    ]:
         per_action = _by_name(given, actions, field, "action")
         index = {n: i for i, n in enumerate(domain)}
         rows[field] = tuple(
-            tuple(_exact_row(row, domain, f"{field} row {fn}(.|{state_symbol}={states[s]!r}, a={name!r})", index)
-                  for s, row in enumerate(_by_name(per_action[a], states, f"{field} of action {name!r}", "state")))
-            for a, name in enumerate(actions))
-    return Tables(transition=rows["transition"], emission=rows["emission"],
-                  initial=_exact_row(initial, states, "initial distribution mu_0"), exact=True)
+            tuple(
+                _exact_row(row, domain, f"{field} row {fn}(.|{state_symbol}={states[s]!r}, a={name!r})", index)
+                for s, row in enumerate(_by_name(per_action[a], states, f"{field} of action {name!r}", "state"))
+            )
+            for a, name in enumerate(actions)
+        )
+    return Tables(
+        transition=rows["transition"],
+        emission=rows["emission"],
+        initial=_exact_row(initial, states, "initial distribution mu_0"),
+        exact=True,
+    )
 
 
 def exact_tables_or_reason(*args, **kwargs) -> tuple[Tables | None, str]:
@@ -177,9 +198,11 @@ def _rows_of_dense(array: np.ndarray, convert) -> tuple:
 def _rows(pomdp, convert) -> tuple[tuple, tuple, Row]:
     """The rows of a model's or product's arrays (``transition`` CSR per action, ``emission`` (A, S, O),
     ``initial``), each number passed through ``convert``."""
-    return (tuple(_rows_of_csr(m, convert) for m in pomdp.transition),
-            tuple(_rows_of_dense(pomdp.emission[a], convert) for a in range(len(pomdp.transition))),
-            tuple((int(v), convert(pomdp.initial[v])) for v in np.flatnonzero(pomdp.initial > 0)))
+    return (
+        tuple(_rows_of_csr(m, convert) for m in pomdp.transition),
+        tuple(_rows_of_dense(pomdp.emission[a], convert) for a in range(len(pomdp.transition))),
+        tuple((int(v), convert(pomdp.initial[v])) for v in np.flatnonzero(pomdp.initial > 0)),
+    )
 
 
 def float_tables(pomdp) -> Tables:
@@ -194,10 +217,16 @@ def decimal_tables(pomdp) -> Tables:
     checks rows: a row that does not sum to exactly 1 raises :class:`~exact.errors.InvalidModel` naming it."""
     transition, emission, initial = _rows(pomdp, decimal_fraction)
     symbols = ("v", "Delta") if hasattr(pomdp, "final") else ("s", "P")
-    return exact_tables(pomdp.states, pomdp.actions, pomdp.observations,
-                        [[dict(row) for row in rows] for rows in transition],
-                        [[dict(row) for row in rows] for rows in emission], dict(initial),
-                        state_symbol=symbols[0], transition_symbol=symbols[1])
+    return exact_tables(
+        pomdp.states,
+        pomdp.actions,
+        pomdp.observations,
+        [[dict(row) for row in rows] for rows in transition],
+        [[dict(row) for row in rows] for rows in emission],
+        dict(initial),
+        state_symbol=symbols[0],
+        transition_symbol=symbols[1],
+    )
 
 
 def tables_of(pomdp, exact: bool) -> Tables:
@@ -210,7 +239,8 @@ def tables_of(pomdp, exact: bool) -> Tables:
         raise InvalidArgument(
             "this product has no exact numbers (product.exact is None): build it from exact ones (a model file's "
             "fractions, exact.model.tables.exact_tables, exact.model.product.product_from_exact), or read its floats as "
-            "decimals with exact.model.product.decimal_product(product)")
+            "decimals with exact.model.product.decimal_product(product)"
+        )
     return pomdp.exact
 
 
@@ -235,30 +265,50 @@ def float_arrays(tables: Tables, n_states: int, n_observations: int) -> tuple[tu
     return tuple(transition), emission, initial
 
 
-def check_floats(tables, transition: tuple, emission: np.ndarray, initial: np.ndarray, states: Sequence[str],
-                 actions: Sequence[str], observations: Sequence[str], *, state_symbol: str = "s",
-                 transition_symbol: str = "P") -> Tables:
+def check_floats(
+    tables,
+    transition: tuple,
+    emission: np.ndarray,
+    initial: np.ndarray,
+    states: Sequence[str],
+    actions: Sequence[str],
+    observations: Sequence[str],
+    *,
+    state_symbol: str = "s",
+    transition_symbol: str = "P",
+) -> Tables:
     """``tables`` (exact :class:`Tables`) checked to be the exact numbers of the float arrays: the same sizes and
     support, each float the nearest float to its Fraction (no tolerance). Raises
     :class:`~exact.errors.InvalidModel` naming the first entry that differs."""
     if not isinstance(tables, Tables) or not tables.exact:
-        raise InvalidModel(f"exact must be exact Tables (exact.model.tables.exact_tables); got "
-                           f"{type(tables).__name__}{'' if not isinstance(tables, Tables) else ' of floats'}")
+        raise InvalidModel(
+            f"exact must be exact Tables (exact.model.tables.exact_tables); got "
+            f"{type(tables).__name__}{'' if not isinstance(tables, Tables) else ' of floats'}"
+        )
     S, A, O = len(states), len(actions), len(observations)
-    if len(tables.transition) != A or len(tables.emission) != A or \
-            any(len(rows) != S for rows in tables.transition + tables.emission):
-        raise InvalidModel(f"the exact tables have {len(tables.transition)} actions x "
-                           f"{[len(rows) for rows in tables.transition]} states; the floats have {A} x {S}")
-    if any(j >= S for rows in tables.transition for row in rows for j, _ in row) or \
-            any(o >= O for rows in tables.emission for row in rows for o, _ in row) or \
-            any(s >= S for s, _ in tables.initial):
+    if (
+        len(tables.transition) != A
+        or len(tables.emission) != A
+        or any(len(rows) != S for rows in tables.transition + tables.emission)
+    ):
+        raise InvalidModel(
+            f"the exact tables have {len(tables.transition)} actions x "
+            f"{[len(rows) for rows in tables.transition]} states; the floats have {A} x {S}"
+        )
+    if (
+        any(j >= S for rows in tables.transition for row in rows for j, _ in row)
+        or any(o >= O for rows in tables.emission for row in rows for o, _ in row)
+        or any(s >= S for s, _ in tables.initial)
+    ):
         raise InvalidModel(f"the exact tables index more states or observations than the floats have ({S}, {O})")
     exact_transition, exact_emission, exact_initial = float_arrays(tables, S, O)
     v = state_symbol
 
     def differs(what: str, at: float, exact) -> InvalidModel:
-        return InvalidModel(f"{what} is {at!r} in the floats but {exact} in the exact tables (nearest float "
-                            f"{float(exact)!r}): the exact tables are not this model's numbers")
+        return InvalidModel(
+            f"{what} is {at!r} in the floats but {exact} in the exact tables (nearest float "
+            f"{float(exact)!r}): the exact tables are not this model's numbers"
+        )
 
     for a, (got, want) in enumerate(zip(transition, exact_transition)):
         mismatch = abs(got - want)
@@ -266,13 +316,19 @@ def check_floats(tables, transition: tuple, emission: np.ndarray, initial: np.nd
         if mismatch.nnz:
             rows, cols = mismatch.nonzero()
             s, s2 = int(rows[0]), int(cols[0])
-            raise differs(f"{transition_symbol}({states[s2]!r} | {v}={states[s]!r}, a={actions[a]!r})",
-                          float(got[s, s2]), dict(tables.transition[a][s]).get(s2, Fraction(0)))
+            raise differs(
+                f"{transition_symbol}({states[s2]!r} | {v}={states[s]!r}, a={actions[a]!r})",
+                float(got[s, s2]),
+                dict(tables.transition[a][s]).get(s2, Fraction(0)),
+            )
     bad = np.argwhere(emission != exact_emission)
     if bad.size:
         a, s, o = (int(i) for i in bad[0])
-        raise differs(f"E({observations[o]!r} | {v}={states[s]!r}, a={actions[a]!r})", float(emission[a, s, o]),
-                      dict(tables.emission[a][s]).get(o, Fraction(0)))
+        raise differs(
+            f"E({observations[o]!r} | {v}={states[s]!r}, a={actions[a]!r})",
+            float(emission[a, s, o]),
+            dict(tables.emission[a][s]).get(o, Fraction(0)),
+        )
     bad = np.flatnonzero(initial != exact_initial)
     if bad.size:
         s = int(bad[0])
@@ -280,5 +336,16 @@ def check_floats(tables, transition: tuple, emission: np.ndarray, initial: np.nd
     return tables
 
 
-__all__ = ["NotRational", "Row", "Tables", "check_floats", "decimal_tables", "exact_number", "exact_tables",
-           "exact_tables_or_reason", "float_arrays", "float_tables", "tables_of"]
+__all__ = [
+    "NotRational",
+    "Row",
+    "Tables",
+    "check_floats",
+    "decimal_tables",
+    "exact_number",
+    "exact_tables",
+    "exact_tables_or_reason",
+    "float_arrays",
+    "float_tables",
+    "tables_of",
+]

@@ -41,23 +41,22 @@ it reproduces the DP's H and P.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from fractions import Fraction
 from functools import cached_property
-from typing import Sequence
 
 import numpy as np
 
-from ..engines.dispatch import single_blas_thread
 from ..engines.closed_loop import observation_children
-from ..errors import EnumerationTooLarge, InvalidArgument
+from ..engines.dispatch import single_blas_thread
 from ..engines.graph.compiled import DEFAULT_MAX_NODES, SequenceGraph, compile_graph
 from ..engines.operators import check_engine_arguments
+from ..engines.rational import RATIONAL_MAX_NODES, exact_tables_of
+from ..engines.result import LN2, Evaluation, TimeConvention
+from ..errors import EnumerationTooLarge, InvalidArgument
 from ..model.controllers import SoftmaxController, TabularController, last_observations_controller
 from ..model.product import ProductPOMDP
-from ..engines.rational import RATIONAL_MAX_NODES
-from ..engines.rational import exact_tables_of
-from ..engines.result import LN2, Evaluation, TimeConvention
 
 OBJECTIVES = ("combined", "success", "entropy")
 #: Values closer than this (absolute, in the objective's unit) are ties (module docstring).
@@ -109,18 +108,24 @@ class OptimalPolicy:
             edge = np.repeat(starts - np.cumsum(lengths) + lengths, lengths) + np.arange(int(lengths.sum()))
             update[offsets[t] + node, layer.edge_observation[edge]] = offsets[t + 1] + matrix.indices[edge]
         names = tuple((t, n) for t, layer in enumerate(self.graph.layers) for n in range(layer.n_nodes))
-        memory = SoftmaxController(memory_names=names, actions=self.actions,
-                                   observations=self.graph.product.observations, memory_update=update)
+        memory = SoftmaxController(
+            memory_names=names, actions=self.actions, observations=self.graph.product.observations, memory_update=update
+        )
         one, zero = Fraction(1), Fraction(0)
         width = len(self.actions)
-        rows = [tuple(one if i == a else zero for i in range(width))
-                for decisions in self.decisions for a in decisions.tolist()]
+        rows = [
+            tuple(one if i == a else zero for i in range(width))
+            for decisions in self.decisions
+            for a in decisions.tolist()
+        ]
         return TabularController(memory, rows)
 
     def _check_edge_observations(self) -> None:
         if any(layer.edge_observation is None for layer in self.graph.layers[:-1]):
-            raise InvalidArgument("the belief graph has no edge observations (saved by an older version of "
-                                  "exact.engines.graph.compiled); compile it again with belief_graph to name the policy's children")
+            raise InvalidArgument(
+                "the belief graph has no edge observations (saved by an older version of "
+                "exact.engines.graph.compiled); compile it again with belief_graph to name the policy's children"
+            )
 
     def reached(self) -> list[dict]:
         """The nodes the optimal policy reaches with positive probability, decision by decision: ``t``, ``node``,
@@ -139,8 +144,7 @@ class OptimalPolicy:
             chosen = None if last else _chosen_groups(layer, self.decisions[t])
             for n in sorted(mass):
                 a = int(self.decisions[t][n])
-                out.append({"t": t, "node": n, "action": self.actions[a], "probability": mass[n],
-                            "prefix": prefix[n]})
+                out.append({"t": t, "node": n, "action": self.actions[a], "probability": mass[n], "prefix": prefix[n]})
                 if last:
                     continue
                 matrix, g = layer.transition, int(chosen[n])
@@ -155,11 +159,20 @@ class OptimalPolicy:
 
     def to_dict(self) -> dict:
         """The figures as a JSON-ready dict (without the per-node decisions: see :meth:`reached`)."""
-        return {"objective": self.objective, "alpha": self.alpha, "entropy_unit": self.entropy_unit,
-                "value": self.value, "entropy_bits": self.entropy_bits, "entropy_nats": self.entropy_nats,
-                "success_probability": self.success_probability, "horizon": self.horizon,
-                "convention": self.convention.value, "nodes": self.nodes, "actions": list(self.actions),
-                "tie_tolerance": TIE_TOLERANCE}
+        return {
+            "objective": self.objective,
+            "alpha": self.alpha,
+            "entropy_unit": self.entropy_unit,
+            "value": self.value,
+            "entropy_bits": self.entropy_bits,
+            "entropy_nats": self.entropy_nats,
+            "success_probability": self.success_probability,
+            "horizon": self.horizon,
+            "convention": self.convention.value,
+            "nodes": self.nodes,
+            "actions": list(self.actions),
+            "tie_tolerance": TIE_TOLERANCE,
+        }
 
 
 def _chosen_groups(layer, decisions: np.ndarray) -> np.ndarray:
@@ -184,15 +197,23 @@ def _controller_actions(product: ProductPOMDP, controller_actions) -> tuple[str,
         raise InvalidArgument("controller_actions is empty; the controller needs at least one action")
     for name in actions:
         if name not in product.actions:
-            raise InvalidArgument(f"controller action {name!r} is not an action of the product (product actions: "
-                                  f"{', '.join(product.actions)})")
+            raise InvalidArgument(
+                f"controller action {name!r} is not an action of the product (product actions: "
+                f"{', '.join(product.actions)})"
+            )
     if len(set(actions)) != len(actions):
         raise InvalidArgument(f"controller_actions names an action twice: {actions}")
     return actions
 
 
-def belief_graph(product: ProductPOMDP, horizon: int, *, controller_actions: Sequence[str] | None = None,
-                 max_nodes: int | None = DEFAULT_MAX_NODES, max_memory: int | str | None = "auto") -> SequenceGraph:
+def belief_graph(
+    product: ProductPOMDP,
+    horizon: int,
+    *,
+    controller_actions: Sequence[str] | None = None,
+    max_nodes: int | None = DEFAULT_MAX_NODES,
+    max_memory: int | str | None = "auto",
+) -> SequenceGraph:
     """The graph of beliefs merged without memory: :func:`~exact.engines.graph.compiled.compile_graph` under the memoryless
     controller (K = 0) over ``controller_actions`` (default: all the product's actions), within the budgets
     ``max_nodes`` and ``max_memory`` of :func:`~exact.engines.graph.compiled.compile_graph`."""
@@ -223,18 +244,28 @@ def optimal_policy(
     alpha = _check_objective(objective, alpha)
     check_engine_arguments(product, None, horizon, alpha, entropy_unit, "true")
     if graph is None:
-        graph = belief_graph(product, horizon, controller_actions=controller_actions, max_nodes=max_nodes,
-                             max_memory=max_memory)
+        graph = belief_graph(
+            product, horizon, controller_actions=controller_actions, max_nodes=max_nodes, max_memory=max_memory
+        )
     else:
         actions = _controller_actions(product, controller_actions)
-        if graph.product is not product or graph.horizon != int(horizon) or graph.controller.actions != actions \
-                or graph.controller.n_memory != 1:
-            raise InvalidArgument("graph is not the belief graph (K = 0) of this product, horizon and controller "
-                                  "actions; build it with belief_graph(product, horizon, controller_actions=...)")
+        if (
+            graph.product is not product
+            or graph.horizon != int(horizon)
+            or graph.controller.actions != actions
+            or graph.controller.n_memory != 1
+        ):
+            raise InvalidArgument(
+                "graph is not the belief graph (K = 0) of this product, horizon and controller "
+                "actions; build it with belief_graph(product, horizon, controller_actions=...)"
+            )
     scale = 1.0 / LN2 if entropy_unit == "bits" else 1.0
     # (score, tie-break) as linear forms in (H nats, P): minimised, lexicographically within TIE_TOLERANCE
-    forms = {"combined": ((scale, -alpha), (0.0, -1.0)), "success": ((0.0, -1.0), (scale, 0.0)),
-             "entropy": ((scale, 0.0), (0.0, -1.0))}[objective]
+    forms = {
+        "combined": ((scale, -alpha), (0.0, -1.0)),
+        "success": ((0.0, -1.0), (scale, 0.0)),
+        "entropy": ((scale, 0.0), (0.0, -1.0)),
+    }[objective]
     score, tie = (np.array(f) for f in forms)
     A = len(graph.controller.actions)
     decisions, to_go = [], []
@@ -246,12 +277,24 @@ def optimal_policy(
         decisions.append((layer.group_key[chosen] % A).astype(np.intp))
         to_go.append(values)
     entropy_nats, success = (float(v) for v in values[0])
-    value = {"combined": scale * entropy_nats - alpha * success, "success": success,
-             "entropy": scale * entropy_nats}[objective]
-    return OptimalPolicy(objective=objective, alpha=alpha, entropy_unit=entropy_unit, value=value,
-                         entropy_nats=entropy_nats, success_probability=success, horizon=graph.horizon,
-                         convention=graph.convention, nodes=graph.nodes, actions=graph.controller.actions,
-                         decisions=tuple(reversed(decisions)), to_go=tuple(reversed(to_go)), graph=graph)
+    value = {"combined": scale * entropy_nats - alpha * success, "success": success, "entropy": scale * entropy_nats}[
+        objective
+    ]
+    return OptimalPolicy(
+        objective=objective,
+        alpha=alpha,
+        entropy_unit=entropy_unit,
+        value=value,
+        entropy_nats=entropy_nats,
+        success_probability=success,
+        horizon=graph.horizon,
+        convention=graph.convention,
+        nodes=graph.nodes,
+        actions=graph.controller.actions,
+        decisions=tuple(reversed(decisions)),
+        to_go=tuple(reversed(to_go)),
+        graph=graph,
+    )
 
 
 def _best_groups(layer, score: np.ndarray, tie: np.ndarray) -> np.ndarray:
@@ -265,9 +308,9 @@ def _best_groups(layer, score: np.ndarray, tie: np.ndarray) -> np.ndarray:
     return np.minimum.reduceat(index, starts)
 
 
-def fully_observable_success(product: ProductPOMDP, horizon: int, *,
-                             controller_actions: Sequence[str] | None = None,
-                             exact: bool = False) -> float | Fraction:
+def fully_observable_success(
+    product: ProductPOMDP, horizon: int, *, controller_actions: Sequence[str] | None = None, exact: bool = False
+) -> float | Fraction:
     """max P(W_T = 1) over the policies that see the product state (finite-horizon MDP value iteration):
 
         U_T = 1_F,   U_t(v) = max_a sum_v' Delta(v' | v, a) U_{t+1}(v'),   bound = sum_v mu_0(v) U_0(v)
@@ -282,8 +325,10 @@ def fully_observable_success(product: ProductPOMDP, horizon: int, *,
         tables = exact_tables_of(product)
         to_go = [Fraction(int(f)) for f in product.final]
         for _ in range(horizon):
-            to_go = [max(sum((p * to_go[w] for w, p in tables.transition[a][v]), Fraction(0)) for a in act)
-                     for v in range(product.n_states)]
+            to_go = [
+                max(sum((p * to_go[w] for w, p in tables.transition[a][v]), Fraction(0)) for a in act)
+                for v in range(product.n_states)
+            ]
         return sum((mu * to_go[v] for v, mu in tables.initial), Fraction(0))
     to_go = product.final.astype(float)
     for _ in range(horizon):
@@ -302,9 +347,13 @@ class RationalOptimum:
     convention: TimeConvention
 
 
-def optimal_success_rational(product: ProductPOMDP, horizon: int, *,
-                             controller_actions: Sequence[str] | None = None,
-                             max_nodes: int | None = RATIONAL_MAX_NODES) -> RationalOptimum:
+def optimal_success_rational(
+    product: ProductPOMDP,
+    horizon: int,
+    *,
+    controller_actions: Sequence[str] | None = None,
+    max_nodes: int | None = RATIONAL_MAX_NODES,
+) -> RationalOptimum:
     """max P(W_T = 1) over all observation-based controllers in exact arithmetic: the DP of the module docstring
     with objective ``"success"`` on exact beliefs (tuples of Fractions, merged when equal), from the product's
     exact numbers (``product.exact``, :mod:`exact.model.tables`). ``max_nodes``: refuse
@@ -326,7 +375,10 @@ def optimal_success_rational(product: ProductPOMDP, horizon: int, *,
             raise EnumerationTooLarge(
                 f"the rational belief DP at horizon {horizon} needs more than {max_nodes:,} exact belief nodes "
                 f"(reached at decision {t}); use a smaller horizon, the float optimum (optimal_policy), or raise "
-                f"max_nodes", estimate=expanded[0], budget=max_nodes)
+                f"max_nodes",
+                estimate=expanded[0],
+                budget=max_nodes,
+            )
         best = None
         for a in act:  # the closed-loop step (exact.engines.closed_loop), one child per observation
             children = observation_children(tables, belief, a, convention.moves(t, decisions))
@@ -374,10 +426,15 @@ class EntropyLowerBound:
         return min((h for q, h in self.vertices if q >= p - TIE_TOLERANCE), default=math.inf)
 
 
-def entropy_lower_bound(product: ProductPOMDP, horizon: int, *, entropy_unit: str = "bits",
-                        controller_actions: Sequence[str] | None = None,
-                        max_nodes: int | None = DEFAULT_MAX_NODES,
-                        max_memory: int | str | None = "auto") -> EntropyLowerBound:
+def entropy_lower_bound(
+    product: ProductPOMDP,
+    horizon: int,
+    *,
+    entropy_unit: str = "bits",
+    controller_actions: Sequence[str] | None = None,
+    max_nodes: int | None = DEFAULT_MAX_NODES,
+    max_memory: int | str | None = "auto",
+) -> EntropyLowerBound:
     """A lower bound of min H(Z_T | Y) s.t. P(W_T = 1) >= p over all observation-based controllers, for every p
     (Lagrangian duality): for alpha >= 0 and any controller with P >= p,
 
@@ -392,8 +449,9 @@ def entropy_lower_bound(product: ProductPOMDP, horizon: int, *, entropy_unit: st
     the segment between theirs. The envelope is therefore the optimum over randomised controllers (with enough
     memory); over deterministic ones (or a restricted class, such as last-K controllers) it can be strictly lower,
     between vertices, where their front is not convex."""
-    graph = belief_graph(product, horizon, controller_actions=controller_actions, max_nodes=max_nodes,
-                         max_memory=max_memory)
+    graph = belief_graph(
+        product, horizon, controller_actions=controller_actions, max_nodes=max_nodes, max_memory=max_memory
+    )
     common = dict(entropy_unit=entropy_unit, controller_actions=controller_actions, graph=graph)
     left = optimal_policy(product, horizon, objective="entropy", **common)
     right = optimal_policy(product, horizon, objective="success", **common)
@@ -420,5 +478,15 @@ def entropy_lower_bound(product: ProductPOMDP, horizon: int, *, entropy_unit: st
     return EntropyLowerBound(vertices=vertices, alphas=alphas, entropy_unit=entropy_unit, evaluations=runs[0])
 
 
-__all__ = ["EntropyLowerBound", "OBJECTIVES", "OptimalPolicy", "RationalOptimum", "TIE_TOLERANCE", "belief_graph",
-           "entropy_lower_bound", "fully_observable_success", "optimal_policy", "optimal_success_rational"]
+__all__ = [
+    "EntropyLowerBound",
+    "OBJECTIVES",
+    "OptimalPolicy",
+    "RationalOptimum",
+    "TIE_TOLERANCE",
+    "belief_graph",
+    "entropy_lower_bound",
+    "fully_observable_success",
+    "optimal_policy",
+    "optimal_success_rational",
+]

@@ -17,18 +17,18 @@ best any controller can do is bounded from the other side by the belief dynamic 
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
 from ..engines.dispatch import single_blas_thread
-from ..errors import InvalidArgument
 from ..engines.graph.compiled import DEFAULT_MAX_NODES, compile_graph
-from .minimize import maximize_success, minimize_entropy, minimize_objective
+from ..engines.result import product_convention
+from ..errors import InvalidArgument
 from ..model.controllers import FiniteStateController
 from ..model.product import ProductPOMDP
-from ..engines.result import product_convention
+from .minimize import maximize_success, minimize_entropy, minimize_objective
 
 #: SLSQP iterations of one constrained solve of the front (a level that does not converge by then keeps what it
 #: reached; the sweeps from both ends and the better-of-two rule cover it).
@@ -51,8 +51,13 @@ class FrontPoint:
     solver_success: bool
 
     def to_dict(self) -> dict:
-        return {"level": self.level, "entropy_bits": self.entropy_bits, "entropy_nats": self.entropy_nats,
-                "success_probability": self.success_probability, "solver_success": self.solver_success}
+        return {
+            "level": self.level,
+            "entropy_bits": self.entropy_bits,
+            "entropy_nats": self.entropy_nats,
+            "success_probability": self.success_probability,
+            "solver_success": self.solver_success,
+        }
 
 
 @dataclass(frozen=True)
@@ -69,13 +74,20 @@ class Front:
     def table(self) -> str:
         level = "p (P >= p)" if self.mode == "constrained" else "alpha"
         lines = [f"| {level} | H bits | P(W_T = 1) | solver success |", "|---|---|---|---|"]
-        lines += [f"| {p.level:.4f} | {p.entropy_bits:.6f} | {p.success_probability:.6f} | {p.solver_success} |"
-                  for p in self.points]
+        lines += [
+            f"| {p.level:.4f} | {p.entropy_bits:.6f} | {p.success_probability:.6f} | {p.solver_success} |"
+            for p in self.points
+        ]
         return "\n".join(lines)
 
     def to_dict(self) -> dict:
-        return {"mode": self.mode, "horizon": self.horizon, "convention": self.convention,
-                "points": [p.to_dict() for p in self.points], "candidates": [p.to_dict() for p in self.candidates]}
+        return {
+            "mode": self.mode,
+            "horizon": self.horizon,
+            "convention": self.convention,
+            "points": [p.to_dict() for p in self.points],
+            "candidates": [p.to_dict() for p in self.candidates],
+        }
 
 
 def non_dominated(points: list[FrontPoint]) -> list[FrontPoint]:
@@ -87,10 +99,14 @@ def non_dominated(points: list[FrontPoint]) -> list[FrontPoint]:
         for j, b in enumerate(points):
             if i == j:
                 continue
-            better_or_equal = (b.entropy_bits <= a.entropy_bits + DOMINANCE_TOLERANCE
-                               and b.success_probability >= a.success_probability - DOMINANCE_TOLERANCE)
-            strictly = (b.entropy_bits < a.entropy_bits - DOMINANCE_TOLERANCE
-                        or b.success_probability > a.success_probability + DOMINANCE_TOLERANCE)
+            better_or_equal = (
+                b.entropy_bits <= a.entropy_bits + DOMINANCE_TOLERANCE
+                and b.success_probability >= a.success_probability - DOMINANCE_TOLERANCE
+            )
+            strictly = (
+                b.entropy_bits < a.entropy_bits - DOMINANCE_TOLERANCE
+                or b.success_probability > a.success_probability + DOMINANCE_TOLERANCE
+            )
             if better_or_equal and (strictly or j < i):
                 dominated = True
                 break
@@ -132,8 +148,14 @@ def trace_front(
     def point(level: float, result) -> FrontPoint:
         with single_blas_thread():
             ev = graph.evaluate(result.x)  # every point re-evaluated exactly at its theta
-        return FrontPoint(float(level), ev.entropy_bits, ev.entropy_nats, ev.success_probability,
-                          np.array(result.x), bool(result.success))
+        return FrontPoint(
+            float(level),
+            ev.entropy_bits,
+            ev.entropy_nats,
+            ev.success_probability,
+            np.array(result.x),
+            bool(result.success),
+        )
 
     if mode == "constrained":
         low = minimize_entropy(product, controller, horizon, starts=starts, seed=seed, **common)
@@ -141,8 +163,15 @@ def trace_front(
         levels = np.linspace(low.success_probability, high.success_probability, points)
 
         def solve(level, theta0):
-            return minimize_entropy(product, controller, horizon, min_success=float(min(max(level, 0.0), 1.0)),
-                                    theta0=theta0, options={"maxiter": SOLVE_ITERATIONS}, **common)
+            return minimize_entropy(
+                product,
+                controller,
+                horizon,
+                min_success=float(min(max(level, 0.0), 1.0)),
+                theta0=theta0,
+                options={"maxiter": SOLVE_ITERATIONS},
+                **common,
+            )
 
         def better(a, b):
             feasible = [r for r in (a, b) if r.constraint_violation <= 1e-8]
@@ -190,8 +219,9 @@ def trace_front(
         for _ in range(refinements):
             front = non_dominated(candidates)
             missing = points - len(front)
-            gaps = [(a, b) for a, b in zip(front, front[1:])
-                    if (a.success_probability, b.success_probability) not in tried]
+            gaps = [
+                (a, b) for a, b in zip(front, front[1:]) if (a.success_probability, b.success_probability) not in tried
+            ]
             if missing <= 0 or not gaps:
                 break
             gaps.sort(key=lambda ab: ab[0].success_probability - ab[1].success_probability)
@@ -200,8 +230,13 @@ def trace_front(
                 level = (a.success_probability + b.success_probability) / 2
                 result = better(solve(level, b.theta), solve(level, a.theta))
                 candidates.append(point(level, result))
-    return Front(mode=mode, horizon=int(horizon), convention=convention.value,
-                 points=tuple(non_dominated(candidates)), candidates=tuple(candidates))
+    return Front(
+        mode=mode,
+        horizon=int(horizon),
+        convention=convention.value,
+        points=tuple(non_dominated(candidates)),
+        candidates=tuple(candidates),
+    )
 
 
 __all__ = ["DOMINANCE_TOLERANCE", "Front", "FrontPoint", "MODES", "non_dominated", "trace_front"]

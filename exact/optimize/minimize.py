@@ -33,23 +33,29 @@ import functools
 import inspect
 import math
 import warnings
+from collections.abc import Callable
 from fractions import Fraction
-from typing import Callable
 
 import numpy as np
 from scipy.optimize import NonlinearConstraint, OptimizeResult, minimize
 
-from ..engines.dispatch import DEFAULT_ENGINE, SINGLE_PROCESS_ENGINES, evaluate, single_blas_thread, theta_dependent_message
-from ..engines.tree import DEFAULT_MAX_SEQUENCES
-from ..engines.percall import DEFAULT_OBSERVER, beliefs_depend_on_theta, check_observer
-from ..errors import InvalidArgument
+from .._validation import choice, parameter_array, real_number, shown, whole_number
 from ..engines.bounds.compiled import compile_bounded
-from ..engines.sampled import SampledEvaluation, Sampler, estimate, generator
+from ..engines.dispatch import (
+    DEFAULT_ENGINE,
+    SINGLE_PROCESS_ENGINES,
+    evaluate,
+    single_blas_thread,
+    theta_dependent_message,
+)
 from ..engines.graph.compiled import DEFAULT_MAX_NODES, SequenceGraph, compile_graph
+from ..engines.percall import DEFAULT_OBSERVER, beliefs_depend_on_theta, check_observer
+from ..engines.result import Evaluation, product_convention
+from ..engines.sampled import SampledEvaluation, Sampler, estimate, generator
+from ..engines.tree import DEFAULT_MAX_SEQUENCES
+from ..errors import InvalidArgument
 from ..model.controllers import FiniteStateController, TabularController
 from ..model.product import ProductPOMDP
-from ..engines.result import Evaluation, product_convention
-from .._validation import choice, parameter_array, real_number, shown, whole_number
 
 #: The gradient methods of scipy.optimize.minimize that take an exact ``jac`` and need no Hessian.
 SCIPY_METHODS = ("L-BFGS-B", "BFGS", "CG", "Newton-CG", "SLSQP", "trust-constr")
@@ -108,13 +114,16 @@ class ControllerOptimizeResult(OptimizeResult):
         change_h = abs(ev.entropy_bits - self.evaluation.entropy_bits)
         change_p = abs(ev.success_probability - self.evaluation.success_probability)
         if max(change_h, change_p) > ROUNDING_TOLERANCE:
-            warnings.warn(f"rounding the policy to its likeliest actions changes H by {change_h:.3g} bits and P by "
-                          f"{change_p:.3g}: the optimum found is stochastic (or not saturated)",
-                          StochasticOptimumWarning, stacklevel=2)
+            warnings.warn(
+                f"rounding the policy to its likeliest actions changes H by {change_h:.3g} bits and P by "
+                f"{change_p:.3g}: the optimum found is stochastic (or not saturated)",
+                StochasticOptimumWarning,
+                stacklevel=2,
+            )
         return policy
 
 
-def _rounded(objective: "ExactObjective", theta: np.ndarray) -> tuple[TabularController, Evaluation]:
+def _rounded(objective: ExactObjective, theta: np.ndarray) -> tuple[TabularController, Evaluation]:
     """The likeliest action in each memory state (ties: the first) as a 0/1 TabularController, evaluated exactly."""
     controller = objective.controller
     best = controller.action_probabilities(theta).argmax(axis=1)
@@ -129,8 +138,9 @@ def _rounded(objective: "ExactObjective", theta: np.ndarray) -> tuple[TabularCon
 HISTORY_KINDS = ("iteration", "trial")
 
 
-def history_entry(index: int, ev: Evaluation | SampledEvaluation, *, kind: str = "iteration",
-                  iteration: int | None = None) -> dict:
+def history_entry(
+    index: int, ev: Evaluation | SampledEvaluation, *, kind: str = "iteration", iteration: int | None = None
+) -> dict:
     """One row of an optimisation history: the evaluation's index, its ``kind`` (:data:`HISTORY_KINDS`), the
     iteration it belongs to (an iteration's accepted point, or the iteration whose search tried it), and H, P and
     the objective; a sampled evaluation adds the standard errors of its estimates."""
@@ -144,8 +154,11 @@ def history_entry(index: int, ev: Evaluation | SampledEvaluation, *, kind: str =
         "objective": ev.objective,
     }
     if isinstance(ev, SampledEvaluation):
-        entry.update(entropy_bits_se=ev.entropy_bits_se, success_probability_se=ev.success_probability_se,
-                     objective_se=ev.objective_se)
+        entry.update(
+            entropy_bits_se=ev.entropy_bits_se,
+            success_probability_se=ev.success_probability_se,
+            objective_se=ev.objective_se,
+        )
     return entry
 
 
@@ -155,13 +168,27 @@ class ExactObjective:
     only). Remembers the last evaluation (scipy asks for the value, the gradient and the constraints at one theta)
     and records every distinct theta evaluated in :attr:`history`."""
 
-    def __init__(self, product: ProductPOMDP, controller: FiniteStateController, horizon: int, *, engine: str,
-                 max_nodes: int | None, max_sequences: int | None, alpha: float, entropy_unit: str, gradient: str,
-                 graph: SequenceGraph | None = None, max_memory: int | str | None = "auto",
-                 observer: str = DEFAULT_OBSERVER):
+    def __init__(
+        self,
+        product: ProductPOMDP,
+        controller: FiniteStateController,
+        horizon: int,
+        *,
+        engine: str,
+        max_nodes: int | None,
+        max_sequences: int | None,
+        alpha: float,
+        entropy_unit: str,
+        gradient: str,
+        graph: SequenceGraph | None = None,
+        max_memory: int | str | None = "auto",
+        observer: str = DEFAULT_OBSERVER,
+    ):
         if engine == "distributed":
-            raise InvalidArgument("the optimizers take the distributed engine as a compiled graph: pass "
-                                  "graph=exact.engines.distributed.graph.compile_distributed_graph(...) (engine as default)")
+            raise InvalidArgument(
+                "the optimizers take the distributed engine as a compiled graph: pass "
+                "graph=exact.engines.distributed.graph.compile_distributed_graph(...) (engine as default)"
+            )
         choice(engine, "engine", SINGLE_PROCESS_ENGINES)
         if engine in ("merged", "tree") and beliefs_depend_on_theta(controller, observer):
             raise InvalidArgument(theta_dependent_message(engine, controller, observer))
@@ -203,9 +230,14 @@ class ExactObjective:
             index = len(self.history)
             accepted = index == 0 or self._every_call_an_iteration
             self._rows[key] = index
-            self.history.append(history_entry(index, ev, kind="iteration" if accepted else "trial",
-                                              iteration=index if self._every_call_an_iteration else
-                                              self._iterations + (0 if index == 0 else 1)))
+            self.history.append(
+                history_entry(
+                    index,
+                    ev,
+                    kind="iteration" if accepted else "trial",
+                    iteration=index if self._every_call_an_iteration else self._iterations + (0 if index == 0 else 1),
+                )
+            )
         return ev
 
     def mark_iteration(self, theta: np.ndarray) -> Evaluation:
@@ -221,17 +253,27 @@ class ExactObjective:
     def evaluate_other(self, controller: FiniteStateController) -> Evaluation:
         """The same problem under another controller of the same memory structure (e.g. a rounded policy)."""
         graph = None if self.graph is None else self.graph.with_controller(controller)
-        return self._evaluate(controller, controller.zero_parameters(), graph, None,
-                              dict(self.objective, gradient="true"))
+        return self._evaluate(
+            controller, controller.zero_parameters(), graph, None, dict(self.objective, gradient="true")
+        )
 
-    def _evaluate(self, controller: FiniteStateController, theta: np.ndarray, graph, max_sequences,
-                  objective: dict) -> Evaluation:
+    def _evaluate(
+        self, controller: FiniteStateController, theta: np.ndarray, graph, max_sequences, objective: dict
+    ) -> Evaluation:
         """On ``graph`` (compiled once), or by :func:`exact.engines.dispatch.evaluate` with this problem's engine (tree,
         per-call) and budgets."""
         if graph is None:
-            return evaluate(self.product, controller, theta, self.horizon, engine=self.engine,
-                            max_sequences=max_sequences, max_nodes=self._max_nodes, observer=self.observer,
-                            **objective)
+            return evaluate(
+                self.product,
+                controller,
+                theta,
+                self.horizon,
+                engine=self.engine,
+                max_sequences=max_sequences,
+                max_nodes=self._max_nodes,
+                observer=self.observer,
+                **objective,
+            )
         with single_blas_thread():
             return graph.evaluate(theta, **objective)
 
@@ -265,36 +307,68 @@ def _start_points(controller, theta0, starts: int, seed) -> list[np.ndarray]:
     return [first] + [rng.normal(0.0, START_SCALE, shape) for _ in range(starts - 1)]
 
 
-def _finish(result: OptimizeResult, controller: FiniteStateController, objective: ExactObjective | None, ev,
-            method: str, estimator: str, history: list[dict]) -> ControllerOptimizeResult:
+def _finish(
+    result: OptimizeResult,
+    controller: FiniteStateController,
+    objective: ExactObjective | None,
+    ev,
+    method: str,
+    estimator: str,
+    history: list[dict],
+) -> ControllerOptimizeResult:
     """The common fields of every result (module docstring)."""
     out = ControllerOptimizeResult(result)
-    out.update(x=np.asarray(result.x, dtype=float).reshape(controller.parameter_shape), evaluation=ev, entropy=ev.entropy, success_probability=ev.success_probability, history=history,
-               method=method, estimator=estimator)
+    out.update(
+        x=np.asarray(result.x, dtype=float).reshape(controller.parameter_shape),
+        evaluation=ev,
+        entropy=ev.entropy,
+        success_probability=ev.success_probability,
+        history=history,
+        method=method,
+        estimator=estimator,
+    )
     if objective is not None:
         out.__dict__["_objective"] = objective
         psi = objective.controller.action_probabilities(out.x)
         gap = float(np.max(1.0 - psi.max(axis=1)[objective.reached_memory()], initial=0.0))
         _, rounded = _rounded(objective, out.x)
-        change = max(abs(rounded.entropy_bits - ev.entropy_bits),
-                     abs(rounded.success_probability - ev.success_probability))
-        out.update(determinism_gap=gap, rounding_change=change,
-                   deterministic=bool(gap <= DETERMINISTIC_TOLERANCE or change <= ROUNDING_TOLERANCE))
+        change = max(
+            abs(rounded.entropy_bits - ev.entropy_bits), abs(rounded.success_probability - ev.success_probability)
+        )
+        out.update(
+            determinism_gap=gap,
+            rounding_change=change,
+            deterministic=bool(gap <= DETERMINISTIC_TOLERANCE or change <= ROUNDING_TOLERANCE),
+        )
     return out
 
 
-def _multistart(run: Callable[[np.ndarray], ControllerOptimizeResult], starts: list[np.ndarray],
-                key: Callable[[ControllerOptimizeResult], object],
-                summary: tuple[str, ...] = ()) -> ControllerOptimizeResult:
+def _multistart(
+    run: Callable[[np.ndarray], ControllerOptimizeResult],
+    starts: list[np.ndarray],
+    key: Callable[[ControllerOptimizeResult], object],
+    summary: tuple[str, ...] = (),
+) -> ControllerOptimizeResult:
     """Run from every start; the best result by ``key`` (ties: the earliest start) with ``runs`` summarising them
     all (the fields ``summary`` names after ``success_probability``)."""
     results = [run(theta) for theta in starts]
     best = min(range(len(results)), key=lambda i: (key(results[i]), i))
     out = results[best]
     if len(results) > 1:
-        out["runs"] = [{"start": i, "fun": r.fun, "entropy": r.entropy, "success_probability": r.success_probability,
-                        **{name: r[name] for name in summary}, "nit": r.nit, "nfev": r.nfev,
-                        "success": bool(r.success), "message": r.message} for i, r in enumerate(results)]
+        out["runs"] = [
+            {
+                "start": i,
+                "fun": r.fun,
+                "entropy": r.entropy,
+                "success_probability": r.success_probability,
+                **{name: r[name] for name in summary},
+                "nit": r.nit,
+                "nfev": r.nfev,
+                "success": bool(r.success),
+                "message": r.message,
+            }
+            for i, r in enumerate(results)
+        ]
         out["best_start"] = best
     return out
 
@@ -353,14 +427,17 @@ def minimize_objective(
         if given:
             raise InvalidArgument(f"{', '.join(given)} apply to estimator='sampled' only; estimator is 'exact'")
     elif method != "fixed-step":
-        raise InvalidArgument(f"estimator='sampled' needs method='fixed-step' (the paper's algorithm); {method!r} "
-                              f"needs exact values for its line searches")
+        raise InvalidArgument(
+            f"estimator='sampled' needs method='fixed-step' (the paper's algorithm); {method!r} "
+            f"needs exact values for its line searches"
+        )
     options = dict(options or {})
     if method == "fixed-step":
         unknown = sorted(set(options) - set(FIXED_STEP_OPTIONS))
         if unknown:
-            raise InvalidArgument(f"unknown option {unknown[0]!r} for method='fixed-step' (known: "
-                                  f"{', '.join(FIXED_STEP_OPTIONS)})")
+            raise InvalidArgument(
+                f"unknown option {unknown[0]!r} for method='fixed-step' (known: {', '.join(FIXED_STEP_OPTIONS)})"
+            )
         options = {**FIXED_STEP_OPTIONS, **options}
         _check_fixed_step_options(options)
     else:
@@ -388,17 +465,27 @@ def minimize_objective(
 
         return _multistart(run_sampled, starts_list, key=lambda r: r.fun)
 
-    objective = ExactObjective(product, controller, horizon, engine=engine, max_nodes=max_nodes,
-                               max_memory=max_memory, max_sequences=max_sequences, graph=graph,
-                               observer=observer, **objective_options)
+    objective = ExactObjective(
+        product,
+        controller,
+        horizon,
+        engine=engine,
+        max_nodes=max_nodes,
+        max_memory=max_memory,
+        max_sequences=max_sequences,
+        graph=graph,
+        observer=observer,
+        **objective_options,
+    )
 
     def run_exact(theta: np.ndarray) -> ControllerOptimizeResult:
         objective.new_run(every_call_an_iteration=method == "fixed-step")
         if method == "fixed-step":
             result, ev = _fixed_step(objective, theta, options, callback)
         else:
-            result = _scipy_minimize(objective, theta, method, options, callback,
-                                     value=lambda e: (e.objective, e.objective_gradient))
+            result = _scipy_minimize(
+                objective, theta, method, options, callback, value=lambda e: (e.objective, e.objective_gradient)
+            )
             ev = objective(result.x)
         return _finish(result, controller, objective, ev, method, estimator, objective.history)
 
@@ -439,13 +526,28 @@ def _fixed_step(evaluate_at: Callable, theta: np.ndarray, options: dict, callbac
         nit += 1
         ev = evaluate_at(theta)
         nfev += 1
-    result = OptimizeResult(x=theta, fun=ev.objective, jac=ev.objective_gradient, nit=nit, nfev=nfev,
-                            status=status, success=status == 0, message=FIXED_STEP_MESSAGES[status])
+    result = OptimizeResult(
+        x=theta,
+        fun=ev.objective,
+        jac=ev.objective_gradient,
+        nit=nit,
+        nfev=nfev,
+        status=status,
+        success=status == 0,
+        message=FIXED_STEP_MESSAGES[status],
+    )
     return result, ev
 
 
-def _scipy_minimize(objective: ExactObjective, theta: np.ndarray, method: str, options: dict, callback,
-                    value: Callable[[Evaluation], tuple[float, np.ndarray]], constraints=()) -> OptimizeResult:
+def _scipy_minimize(
+    objective: ExactObjective,
+    theta: np.ndarray,
+    method: str,
+    options: dict,
+    callback,
+    value: Callable[[Evaluation], tuple[float, np.ndarray]],
+    constraints=(),
+) -> OptimizeResult:
     """scipy.optimize.minimize on the flattened parameters, f and its exact gradient from ``value(evaluation)``;
     the user's callback sees parameter-shaped x and the evaluation."""
     shape = theta.shape
@@ -461,14 +563,20 @@ def _scipy_minimize(objective: ExactObjective, theta: np.ndarray, method: str, o
         iterations[0] += 1
         ev = objective.mark_iteration(x)
         if callback is not None:
-            callback(OptimizeResult(x=np.reshape(x, shape).copy(), fun=value(ev)[0],
-                                    nit=iterations[0], evaluation=ev))
+            callback(OptimizeResult(x=np.reshape(x, shape).copy(), fun=value(ev)[0], nit=iterations[0], evaluation=ev))
 
     with warnings.catch_warnings():
         # trust-constr warns that a jac-only problem's Hessian is approximated (its documented default)
         warnings.filterwarnings("ignore", message="delta_grad == 0.0", category=UserWarning)
-        result = minimize(fun, theta.ravel(), jac=True, method=method, options=options or None,
-                          callback=on_iteration, constraints=constraints)
+        result = minimize(
+            fun,
+            theta.ravel(),
+            jac=True,
+            method=method,
+            options=options or None,
+            callback=on_iteration,
+            constraints=constraints,
+        )
     result.x = np.reshape(result.x, shape)
     result.jac = np.reshape(value(objective(result.x))[1], shape)
     if "nit" not in result:
@@ -476,9 +584,30 @@ def _scipy_minimize(objective: ExactObjective, theta: np.ndarray, method: str, o
     return result
 
 
-def _constrained(product, controller, horizon, *, value, constraint, bound, what: str, method, theta0, starts, seed,
-                 options, callback, engine, max_nodes, max_memory, max_sequences, entropy_unit, convention, graph,
-                 observer):
+def _constrained(
+    product,
+    controller,
+    horizon,
+    *,
+    value,
+    constraint,
+    bound,
+    what: str,
+    method,
+    theta0,
+    starts,
+    seed,
+    options,
+    callback,
+    engine,
+    max_nodes,
+    max_memory,
+    max_sequences,
+    entropy_unit,
+    convention,
+    graph,
+    observer,
+):
     """Shared body of :func:`minimize_entropy` and :func:`maximize_success`: minimise ``value(ev)`` subject to
     ``constraint(ev)[0] >= 0`` (with its gradient ``constraint(ev)[1]``) when ``bound`` is given; ``what`` states
     the constraint in the result."""
@@ -486,11 +615,23 @@ def _constrained(product, controller, horizon, *, value, constraint, bound, what
     method = method or ("SLSQP" if bound is not None else DEFAULT_METHOD)
     choice(method, "method", CONSTRAINED_METHODS if bound is not None else SCIPY_METHODS)
     starts_list = _start_points(controller, theta0, starts, seed)
-    objective = ExactObjective(product, controller, horizon, engine=engine, max_nodes=max_nodes,
-                               max_memory=max_memory, max_sequences=max_sequences, alpha=0.0, entropy_unit=entropy_unit,
-                               gradient="true", graph=graph, observer=observer)
+    objective = ExactObjective(
+        product,
+        controller,
+        horizon,
+        engine=engine,
+        max_nodes=max_nodes,
+        max_memory=max_memory,
+        max_sequences=max_sequences,
+        alpha=0.0,
+        entropy_unit=entropy_unit,
+        gradient="true",
+        graph=graph,
+        observer=observer,
+    )
     constraints = ()
     if bound is not None:
+
         def c_value(x):
             return constraint(objective(x))[0]
 
@@ -504,21 +645,35 @@ def _constrained(product, controller, horizon, *, value, constraint, bound, what
 
     def run(theta: np.ndarray) -> ControllerOptimizeResult:
         objective.new_run()
-        result = _scipy_minimize(objective, theta, method, {**SCIPY_DEFAULT_OPTIONS.get(method, {}), **(options or {})},
-                                 callback, value=value, constraints=constraints)
+        result = _scipy_minimize(
+            objective,
+            theta,
+            method,
+            {**SCIPY_DEFAULT_OPTIONS.get(method, {}), **(options or {})},
+            callback,
+            value=value,
+            constraints=constraints,
+        )
         ev = objective(result.x)
         out = _finish(result, controller, objective, ev, method, "exact", objective.history)
         violation = 0.0 if bound is None else max(0.0, -constraint(ev)[0])
         out["constraint_violation"] = violation
         out["constraint"] = what
         if violation > FEASIBILITY_TOLERANCE:
-            out.update(success=False, message=f"{out.message} (the constraint {what} is violated by "
-                                              f"{violation:.3g}: infeasible, or not reached from this start)")
+            out.update(
+                success=False,
+                message=f"{out.message} (the constraint {what} is violated by "
+                f"{violation:.3g}: infeasible, or not reached from this start)",
+            )
         return out
 
     # feasible runs first, then the value
-    return _multistart(run, starts_list, key=lambda r: (r.constraint_violation > FEASIBILITY_TOLERANCE, r.fun),
-                       summary=("constraint_violation",))
+    return _multistart(
+        run,
+        starts_list,
+        key=lambda r: (r.constraint_violation > FEASIBILITY_TOLERANCE, r.fun),
+        summary=("constraint_violation",),
+    )
 
 
 #: The keywords of :func:`minimize_objective` that belong to its objective H - alpha P or to the sampled estimator;
@@ -534,9 +689,11 @@ def _constrained_form(form: Callable) -> Callable:
     is bound to that signature (a wrong keyword is a TypeError naming the form) and ``form`` gets every keyword,
     the defaults filled in."""
     own = inspect.signature(form)
-    shared = [p.replace(default=None, annotation="str | None") if p.name == "method" else p
-              for p in inspect.signature(minimize_objective).parameters.values()
-              if p.kind is p.KEYWORD_ONLY and p.name not in _OBJECTIVE_KEYWORDS]
+    shared = [
+        p.replace(default=None, annotation="str | None") if p.name == "method" else p
+        for p in inspect.signature(minimize_objective).parameters.values()
+        if p.kind is p.KEYWORD_ONLY and p.name not in _OBJECTIVE_KEYWORDS
+    ]
     signature = own.replace(parameters=[p for p in own.parameters.values() if p.kind is not p.VAR_KEYWORD] + shared)
 
     @functools.wraps(form)
@@ -553,31 +710,61 @@ def _constrained_form(form: Callable) -> Callable:
 
 
 @_constrained_form
-def minimize_entropy(product: ProductPOMDP, controller: FiniteStateController, horizon: int, *,
-                     min_success: float | None = None, **solver) -> ControllerOptimizeResult:
+def minimize_entropy(
+    product: ProductPOMDP,
+    controller: FiniteStateController,
+    horizon: int,
+    *,
+    min_success: float | None = None,
+    **solver,
+) -> ControllerOptimizeResult:
     """min H(Z_T | Y) subject to P(W_T = 1) >= ``min_success`` (unconstrained when None), with the exact gradients
     of both; ``method`` SLSQP (default with a constraint) or trust-constr, L-BFGS-B (default) without one.
     ``fun`` is H in ``entropy_unit``; ``constraint_violation`` = max(0, p - P); a run that ends infeasible (by
     more than :data:`FEASIBILITY_TOLERANCE`) is not a success. The other keywords (multi-start, engines, budgets,
     ``graph``, ``observer``) are those of :func:`minimize_objective`, and mean what they mean there."""
     bound = _probability_bound("min_success", min_success)
-    return _constrained(product, controller, horizon, value=lambda e: (e.entropy, e.entropy_gradient),
-                        constraint=lambda e: (e.success_probability - bound, e.success_gradient), bound=bound,
-                        what=f"P(W_T = 1) >= {bound}", **solver)
+    return _constrained(
+        product,
+        controller,
+        horizon,
+        value=lambda e: (e.entropy, e.entropy_gradient),
+        constraint=lambda e: (e.success_probability - bound, e.success_gradient),
+        bound=bound,
+        what=f"P(W_T = 1) >= {bound}",
+        **solver,
+    )
 
 
 @_constrained_form
-def maximize_success(product: ProductPOMDP, controller: FiniteStateController, horizon: int, *,
-                     max_entropy: float | None = None, **solver) -> ControllerOptimizeResult:
+def maximize_success(
+    product: ProductPOMDP,
+    controller: FiniteStateController,
+    horizon: int,
+    *,
+    max_entropy: float | None = None,
+    **solver,
+) -> ControllerOptimizeResult:
     """max P(W_T = 1) subject to H(Z_T | Y) <= ``max_entropy`` (in ``entropy_unit``; unconstrained when None).
     ``fun`` is -P (what was minimised); ``success_probability`` is P. Otherwise as :func:`minimize_entropy`."""
-    if max_entropy is not None and (isinstance(max_entropy, bool) or not isinstance(max_entropy, (int, float))
-                                    or not math.isfinite(max_entropy) or max_entropy < 0):
+    if max_entropy is not None and (
+        isinstance(max_entropy, bool)
+        or not isinstance(max_entropy, (int, float))
+        or not math.isfinite(max_entropy)
+        or max_entropy < 0
+    ):
         raise InvalidArgument(f"max_entropy must be a finite number >= 0 or None; got {max_entropy!r}")
     bound = None if max_entropy is None else float(max_entropy)
-    return _constrained(product, controller, horizon, value=lambda e: (-e.success_probability, -e.success_gradient),
-                        constraint=lambda e: (bound - e.entropy, -e.entropy_gradient), bound=bound,
-                        what=f"H(Z_T | Y) <= {bound} {solver['entropy_unit']}", **solver)
+    return _constrained(
+        product,
+        controller,
+        horizon,
+        value=lambda e: (-e.success_probability, -e.success_gradient),
+        constraint=lambda e: (bound - e.entropy, -e.entropy_gradient),
+        bound=bound,
+        what=f"H(Z_T | Y) <= {bound} {solver['entropy_unit']}",
+        **solver,
+    )
 
 
 def _probability_bound(name: str, value) -> float | None:
@@ -587,6 +774,7 @@ def _probability_bound(name: str, value) -> float | None:
         raise InvalidArgument(f"{name} must be a probability in [0, 1] or None; got {value!r}")
     return float(value)
 
+
 # ------------------------------------------------------------------------------------------------------------------
 # The certified objective beyond the exact reach: the upper bound of H - alpha P on a bounded graph (exact.engines.bounds.compiled)
 
@@ -594,6 +782,7 @@ def _probability_bound(name: str, value) -> float | None:
 #: 2,000, from 0: one round ends at an upper bound of 0.2528 bits, certified 0.16254 +- 1e-6 after re-cutting;
 #: three at 0.141939, 1e-10 wide).
 DEFAULT_BOUND_ROUNDS = 3
+
 
 def minimize_upper_bound(
     product: ProductPOMDP,
@@ -670,13 +859,19 @@ def minimize_upper_bound(
     def at(x: np.ndarray):
         key = np.asarray(x, dtype=float).tobytes()
         if key not in cache:
-            ev = current["graph"].evaluate(np.reshape(x, shape), alpha=alpha, entropy_unit=entropy_unit,
-                                           gradient=True)
+            ev = current["graph"].evaluate(np.reshape(x, shape), alpha=alpha, entropy_unit=entropy_unit, gradient=True)
             cache.clear()
             cache[key] = ev
-            history.append({"evaluation": len(history), "round": current["round"],
-                            "entropy_bits_lower": ev.entropy_bits_lower, "entropy_bits_upper": ev.entropy_bits_upper,
-                            "success_probability": ev.success_probability, "objective_upper": ev.objective_upper})
+            history.append(
+                {
+                    "evaluation": len(history),
+                    "round": current["round"],
+                    "entropy_bits_lower": ev.entropy_bits_lower,
+                    "entropy_bits_upper": ev.entropy_bits_upper,
+                    "success_probability": ev.success_probability,
+                    "objective_upper": ev.objective_upper,
+                }
+            )
         return cache[key]
 
     def fun(x: np.ndarray):
@@ -688,17 +883,27 @@ def minimize_upper_bound(
     def on_iteration(intermediate: OptimizeResult) -> None:
         iterations[0] += 1
         if callback is not None:
-            callback(OptimizeResult(x=np.reshape(intermediate.x, shape).copy(), fun=at(intermediate.x).objective_upper,
-                                    nit=iterations[0]))
+            callback(
+                OptimizeResult(
+                    x=np.reshape(intermediate.x, shape).copy(),
+                    fun=at(intermediate.x).objective_upper,
+                    nit=iterations[0],
+                )
+            )
 
     nfev = 0
     with single_blas_thread():
         for round_ in range(rounds):  # each round cuts at the theta the last one reached
-            current.update(graph=compile_bounded(product, controller, horizon, bound, theta=theta, rule=rule,
-                                                 max_memory=max_memory), round=round_)
+            current.update(
+                graph=compile_bounded(
+                    product, controller, horizon, bound, theta=theta, rule=rule, max_memory=max_memory
+                ),
+                round=round_,
+            )
             cache.clear()
-            result = minimize(fun, theta.ravel(), jac=True, method="L-BFGS-B", options=options or None,
-                              callback=on_iteration)
+            result = minimize(
+                fun, theta.ravel(), jac=True, method="L-BFGS-B", options=options or None, callback=on_iteration
+            )
             nfev += int(result.nfev)
             theta = np.reshape(result.x, shape)
         result.x = theta
@@ -707,15 +912,35 @@ def minimize_upper_bound(
         result.history = history
         final = compile_bounded(product, controller, horizon, bound, theta=result.x, rule=rule, max_memory=max_memory)
         result.evaluation = final.evaluate(result.x, alpha=alpha, entropy_unit=entropy_unit)
-    result.sampled = estimate(product, controller, result.x, horizon, samples=samples, rng=seed, alpha=alpha,
-                              entropy_unit=entropy_unit) if samples else None
+    result.sampled = (
+        estimate(
+            product, controller, result.x, horizon, samples=samples, rng=seed, alpha=alpha, entropy_unit=entropy_unit
+        )
+        if samples
+        else None
+    )
     return result
 
 
 __all__ = [
-    "CONSTRAINED_METHODS", "ControllerOptimizeResult", "DEFAULT_METHOD", "DEFAULT_SAMPLES", "DETERMINISTIC_TOLERANCE",
-    "ESTIMATORS", "ExactObjective", "FIXED_STEP_MESSAGES", "FIXED_STEP_OPTIONS", "METHODS", "ROUNDING_TOLERANCE",
+    "CONSTRAINED_METHODS",
+    "ControllerOptimizeResult",
+    "DEFAULT_METHOD",
+    "DEFAULT_SAMPLES",
+    "DETERMINISTIC_TOLERANCE",
+    "ESTIMATORS",
+    "ExactObjective",
+    "FIXED_STEP_MESSAGES",
+    "FIXED_STEP_OPTIONS",
+    "METHODS",
+    "ROUNDING_TOLERANCE",
     "SCIPY_METHODS",
-    "START_SCALE", "StochasticOptimumWarning", "history_entry", "maximize_success", "minimize_entropy",
-    "minimize_objective", "minimize_upper_bound", "DEFAULT_BOUND_ROUNDS",
+    "START_SCALE",
+    "StochasticOptimumWarning",
+    "history_entry",
+    "maximize_success",
+    "minimize_entropy",
+    "minimize_objective",
+    "minimize_upper_bound",
+    "DEFAULT_BOUND_ROUNDS",
 ]

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Mapping, Sequence
 
 
 def _pyplot():
@@ -39,8 +39,13 @@ def best_so_far(values: Sequence[float]) -> list[float]:
 
 
 def plot_history(
-    history: Sequence[Mapping], path: str | Path, *, title: str = "", reference: Mapping[str, float] | None = None,
-    overlay: tuple[Sequence[Mapping], str] | None = None, best_objective: bool = True,
+    history: Sequence[Mapping],
+    path: str | Path,
+    *,
+    title: str = "",
+    reference: Mapping[str, float] | None = None,
+    overlay: tuple[Sequence[Mapping], str] | None = None,
+    best_objective: bool = True,
 ) -> Path:
     """Write a PNG with H(Z_T|Y) (bits), P(W_T=1) and the best objective so far (or, with ``best_objective=False``,
     each iterate's objective, as the paper's curves show it) against the iteration.
@@ -52,8 +57,11 @@ def plot_history(
     e.g. a sampled run's estimates under the exact values.
     """
     plt = _pyplot()
-    keys = [("entropy_bits", "H(Z_T | Y) [bits]"), ("success_probability", "P(W_T = 1)"),
-            ("objective", "objective, best so far" if best_objective else "objective")]
+    keys = [
+        ("entropy_bits", "H(Z_T | Y) [bits]"),
+        ("success_probability", "P(W_T = 1)"),
+        ("objective", "objective, best so far" if best_objective else "objective"),
+    ]
     rows = iteration_rows(history)
     it = [h["iteration"] if "iteration" in h else h["evaluation"] for h in rows]
     fig, axes = plt.subplots(1, 3, figsize=(12, 3.4), constrained_layout=True)
@@ -61,11 +69,22 @@ def plot_history(
         if overlay is not None:
             other, other_label = overlay
             other_rows = iteration_rows(other)
-            ax.plot([h.get("iteration", h["evaluation"]) for h in other_rows], [h[key] for h in other_rows], lw=0.6,
-                    alpha=0.6, color="tab:orange", label=other_label)
+            ax.plot(
+                [h.get("iteration", h["evaluation"]) for h in other_rows],
+                [h[key] for h in other_rows],
+                lw=0.6,
+                alpha=0.6,
+                color="tab:orange",
+                label=other_label,
+            )
         values = [h[key] for h in rows]
-        ax.plot(it, best_so_far(values) if key == "objective" and best_objective else values, lw=1.5, color="tab:blue",
-                label="exact" if overlay else None)
+        ax.plot(
+            it,
+            best_so_far(values) if key == "objective" and best_objective else values,
+            lw=1.5,
+            color="tab:blue",
+            label="exact" if overlay else None,
+        )
         if reference and key in reference:
             ax.axhline(reference[key], ls="--", color="gray", lw=1, label="paper")
         if (reference and key in reference) or overlay is not None:
@@ -84,17 +103,42 @@ def plot_front(front, path, *, sweep=None, fixed_step=None, published=None, titl
     ``success_probability``) as crosses, and a published figure as a star."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(5.6, 4.2), constrained_layout=True)
-    ax.plot([p.success_probability for p in front.points], [p.entropy_bits for p in front.points], "-o", ms=3.5,
-            color="tab:blue", label=f"front ({front.mode})")
+    ax.plot(
+        [p.success_probability for p in front.points],
+        [p.entropy_bits for p in front.points],
+        "-o",
+        ms=3.5,
+        color="tab:blue",
+        label=f"front ({front.mode})",
+    )
     if sweep is not None:
-        ax.plot([p.success_probability for p in sweep.points], [p.entropy_bits for p in sweep.points], "o",
-                mfc="none", ms=8, color="tab:orange", label="alpha sweep")
+        ax.plot(
+            [p.success_probability for p in sweep.points],
+            [p.entropy_bits for p in sweep.points],
+            "o",
+            mfc="none",
+            ms=8,
+            color="tab:orange",
+            label="alpha sweep",
+        )
     for i, point in enumerate([fixed_step] if isinstance(fixed_step, dict) else fixed_step or []):
-        ax.plot(point["success_probability"], point["entropy_bits"], "x", ms=9, color="tab:red",
-                label="fixed step (eq. 3)" if i == 0 else None)
+        ax.plot(
+            point["success_probability"],
+            point["entropy_bits"],
+            "x",
+            ms=9,
+            color="tab:red",
+            label="fixed step (eq. 3)" if i == 0 else None,
+        )
     if published:
-        ax.plot(published["success_probability"], published["entropy_bits"], "*", ms=12, color="gray",
-                label="paper (published)")
+        ax.plot(
+            published["success_probability"],
+            published["entropy_bits"],
+            "*",
+            ms=12,
+            color="gray",
+            label="paper (published)",
+        )
     ax.set_xlabel("P(W_T = 1)")
     ax.set_ylabel("H(Z_T | Y) [bits]")
     ax.grid(alpha=0.3)

@@ -25,8 +25,12 @@ from ..optimize.minimize import minimize_objective
 
 #: The paper's reported figures (Section V; final single iteration of a sampled run, M = 1000).
 PAPER_FIGURES = {
-    "overlapping": {"entropy_bits": 0.127, "success_probability": 0.468,
-                    "nominal_only": 0.667, "adversary_only": 0.852},
+    "overlapping": {
+        "entropy_bits": 0.127,
+        "success_probability": 0.468,
+        "nominal_only": 0.667,
+        "adversary_only": 0.852,
+    },
     "disjoint": {"entropy_bits": 0.056, "success_probability": 0.501},
 }
 #: The runs of the reproduction: (semantics, gradient).
@@ -51,8 +55,15 @@ class Run:
         return {k: v for k, v in PAPER_FIGURES[self.setting].items() if k in ("entropy_bits", "success_probability")}
 
     def to_dict(self) -> dict:
-        return {"setting": self.setting, "semantics": self.semantics, "gradient": self.gradient,
-                "method": self.method, "history": self.history, "final": self.final, "paper": self.paper_figure()}
+        return {
+            "setting": self.setting,
+            "semantics": self.semantics,
+            "gradient": self.gradient,
+            "method": self.method,
+            "history": self.history,
+            "final": self.final,
+            "paper": self.paper_figure(),
+        }
 
 
 def single_prior_values(setting: str, semantics: str, theta: np.ndarray, horizon: int = 5) -> dict:
@@ -68,42 +79,69 @@ def single_prior_values(setting: str, semantics: str, theta: np.ndarray, horizon
 def linearity_gap(values: dict) -> float:
     """P(mu_0) - (P(mu_0^0) + P(mu_0^1)) / 2, zero up to rounding for exact values (P is linear in the prior)."""
     return values["paper_prior"]["success_probability"] - 0.5 * (
-        values["nominal_only"]["success_probability"] + values["adversary_only"]["success_probability"])
+        values["nominal_only"]["success_probability"] + values["adversary_only"]["success_probability"]
+    )
 
 
 def paper_single_prior_consistency() -> dict:
     """What the paper's own single-prior figures imply for its 50/50 figure, by linearity (AMBIG 4)."""
     fig = PAPER_FIGURES["overlapping"]
     implied = 0.5 * (fig["nominal_only"] + fig["adversary_only"])
-    return {"implied_success_probability": implied, "reported_success_probability": fig["success_probability"],
-            "consistent": abs(implied - fig["success_probability"]) < 0.01}
+    return {
+        "implied_success_probability": implied,
+        "reported_success_probability": fig["success_probability"],
+        "consistent": abs(implied - fig["success_probability"]) < 0.01,
+    }
 
 
-def run_descent(setting: str, semantics: str, gradient: str, *, iterations: int = 1000, callback=None,
-                samples: int | None = None, seed: int | None = None) -> Run:
+def run_descent(
+    setting: str,
+    semantics: str,
+    gradient: str,
+    *,
+    iterations: int = 1000,
+    callback=None,
+    samples: int | None = None,
+    seed: int | None = None,
+) -> Run:
     """One run of the reproduction (see the module docstring); with ``samples`` (M) the authors' sampled algorithm
     itself, M fresh sequences an iteration drawn from a generator seeded with ``seed``, their estimator (with the
     spurious term when ``gradient="biased"``)."""
     problem = load_example("uav-ground-robot", goals=setting, semantics=semantics)
     controller = problem.controller()
-    method = {} if samples is None else {"estimator": "sampled", "samples": samples,
-                                         "rng": 0 if seed is None else seed}
+    method = {} if samples is None else {"estimator": "sampled", "samples": samples, "rng": 0 if seed is None else seed}
     result = minimize_objective(
-        problem.product, controller, problem.horizon, method="fixed-step", alpha=problem.alpha,
-        options={"step": problem.step, "maxiter": iterations}, gradient=gradient, callback=callback, **method,
+        problem.product,
+        controller,
+        problem.horizon,
+        method="fixed-step",
+        alpha=problem.alpha,
+        options={"step": problem.step, "maxiter": iterations},
+        gradient=gradient,
+        callback=callback,
+        **method,
     )
     # the true exact values at the final theta
     ev = evaluate(problem.product, controller, result.x, problem.horizon)
     run = Run(setting, semantics, gradient, result.history, result.x, method=method.get("estimator", "exact"))
     run.final = {
-        "entropy_bits": ev.entropy_bits, "success_probability": ev.success_probability, "objective": ev.objective,
-        "secret_probability": ev.secret_probability, "priors": single_prior_values(setting, semantics, result.x),
+        "entropy_bits": ev.entropy_bits,
+        "success_probability": ev.success_probability,
+        "objective": ev.objective,
+        "secret_probability": ev.secret_probability,
+        "priors": single_prior_values(setting, semantics, result.x),
     }
     return run
 
 
-def reproduce(*, iterations: int = 1000, settings=("overlapping", "disjoint"), callback=None,
-              samples: int | None = None, seed: int | None = None) -> list[Run]:
+def reproduce(
+    *,
+    iterations: int = 1000,
+    settings=("overlapping", "disjoint"),
+    callback=None,
+    samples: int | None = None,
+    seed: int | None = None,
+) -> list[Run]:
     """All exact runs of the reproduction, in the order of :data:`RUNS`, for each goal setting; with ``samples``,
     each followed by its sampled twin (the authors' algorithm with M = ``samples``, seeded with ``seed``)."""
     runs = []
@@ -111,6 +149,15 @@ def reproduce(*, iterations: int = 1000, settings=("overlapping", "disjoint"), c
         for semantics, gradient in RUNS:
             runs.append(run_descent(setting, semantics, gradient, iterations=iterations, callback=callback))
             if samples is not None:
-                runs.append(run_descent(setting, semantics, gradient, iterations=iterations, callback=callback,
-                                        samples=samples, seed=seed))
+                runs.append(
+                    run_descent(
+                        setting,
+                        semantics,
+                        gradient,
+                        iterations=iterations,
+                        callback=callback,
+                        samples=samples,
+                        seed=seed,
+                    )
+                )
     return runs

@@ -31,9 +31,13 @@ from __future__ import annotations
 import importlib
 
 _NAMES = {
-    "ArrayProblem": "arrays", "ProductArrays": "arrays", "describe": "arrays", "from_arrays": "arrays",
+    "ArrayProblem": "arrays",
+    "ProductArrays": "arrays",
+    "describe": "arrays",
+    "from_arrays": "arrays",
     "product_arrays": "arrays",
-    "assert_estimate_matches": "assertions", "assert_gradient_matches": "assertions",
+    "assert_estimate_matches": "assertions",
+    "assert_gradient_matches": "assertions",
     "false_alarm_rate": "assertions",
     "assert_storm_agrees": "storm",
     "ExactOracle": "oracle",

@@ -18,14 +18,19 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..logic.dfa import DFA
 from ..engines.dispatch import evaluate as evaluate_exactly
+from ..engines.result import Evaluation, TimeConvention
 from ..errors import InvalidArgument
+from ..logic.dfa import DFA
+from ..model.controllers import (
+    FiniteStateController,
+    SoftmaxController,
+    TabularController,
+    last_observations_controller,
+)
 from ..model.pomdp import LabeledPOMDP
-from ..model.controllers import FiniteStateController, SoftmaxController, TabularController, last_observations_controller
 from ..model.problem import Problem
 from ..model.product import ProductPOMDP, build_product
-from ..engines.result import Evaluation, TimeConvention
 from ..model.secret import BINARY_CLASSES, SecretPartition
 
 SECRET_TIMES = ("final", "initial")
@@ -166,16 +171,17 @@ def from_arrays(
     Examples
     --------
     >>> import numpy as np
-    >>> coin = from_arrays(np.eye(2)[None], [[[0.75, 0.25], [0.25, 0.75]]], [0.5, 0.5], horizon=0,
-    ...                    secret=[True, False])
-    >>> round(coin.evaluate(entropy_unit="bits").entropy_bits, 6)   # h(1/4): one look at a fair coin
+    >>> coin = from_arrays(np.eye(2)[None], [[[0.75, 0.25], [0.25, 0.75]]], [0.5, 0.5], horizon=0, secret=[True, False])
+    >>> round(coin.evaluate(entropy_unit="bits").entropy_bits, 6)  # h(1/4): one look at a fair coin
     0.811278
     """
     transition = _ordered(transition, transition_axes, ("a", "s", "s'"), "transition")
     emission = _ordered(emission, emission_axes, ("a", "s", "o"), "emission")
     if transition.shape[0] != emission.shape[0] or transition.shape[1] != emission.shape[1]:
-        raise InvalidArgument(f"transition (a, s, s') has shape {transition.shape} and emission (a, s, o) "
-                              f"{emission.shape}: they disagree on the actions or the states")
+        raise InvalidArgument(
+            f"transition (a, s, s') has shape {transition.shape} and emission (a, s, o) "
+            f"{emission.shape}: they disagree on the actions or the states"
+        )
     A, S, _ = transition.shape
     O = emission.shape[2]
     states = tuple(states) if states is not None else tuple(f"s{i}" for i in range(S))
@@ -185,12 +191,24 @@ def from_arrays(
         raise InvalidArgument(f"secret_at must be one of {', '.join(SECRET_TIMES)}; got {secret_at!r}")
     final_mask = _mask(final, S, "final")
     class_of, names = _classes(secret, S, class_names)
-    model = LabeledPOMDP(states=states, actions=actions, observations=observations, transition=transition,
-                         emission=emission, initial=initial, propositions=(_FINAL,),
-                         labels=tuple(frozenset({_FINAL}) if f else frozenset() for f in final_mask))
-    dfa = DFA(states=("in", "out"), initial="out", final=frozenset({"in"}), secret=frozenset(),
-              propositions=(_FINAL,),
-              transitions={q: [(_FINAL, "in"), (f"!{_FINAL}", "out")] for q in ("in", "out")})
+    model = LabeledPOMDP(
+        states=states,
+        actions=actions,
+        observations=observations,
+        transition=transition,
+        emission=emission,
+        initial=initial,
+        propositions=(_FINAL,),
+        labels=tuple(frozenset({_FINAL}) if f else frozenset() for f in final_mask),
+    )
+    dfa = DFA(
+        states=("in", "out"),
+        initial="out",
+        final=frozenset({"in"}),
+        secret=frozenset(),
+        propositions=(_FINAL,),
+        transitions={q: [(_FINAL, "in"), (f"!{_FINAL}", "out")] for q in ("in", "out")},
+    )
     if secret_at == "initial":
         classes = {n: [states[s] for s in range(S) if class_of[s] == c] for c, n in enumerate(names)}
         product = build_product(model, dfa, convention=convention, initial_classes=classes)
@@ -198,8 +216,9 @@ def from_arrays(
         product = build_product(model, dfa, convention=convention)
         by_state = np.array([class_of[s] for s, _ in product.origin], dtype=np.intp)
         product = product.with_secret(SecretPartition(names, by_state))
-    problem = Problem(name=name, product=product, controller_actions=actions, horizon=horizon, memory=memory,
-                      model=model, dfa=dfa)
+    problem = Problem(
+        name=name, product=product, controller_actions=actions, horizon=horizon, memory=memory, model=model, dfa=dfa
+    )
     controller, theta = _controller(problem, policy, theta, memory_update, initial_memory, memory)
     return ArrayProblem(problem, controller, theta)
 
@@ -226,9 +245,13 @@ def product_arrays(product: ProductPOMDP) -> ProductArrays:
     """
     partition = product.secret_classes
     return ProductArrays(
-        transition=np.stack([m.toarray() for m in product.transition]), emission=np.array(product.emission),
-        initial=np.array(product.initial), final=np.array(product.final), class_of=np.array(partition.class_of),
-        class_names=tuple(partition.names))
+        transition=np.stack([m.toarray() for m in product.transition]),
+        emission=np.array(product.emission),
+        initial=np.array(product.initial),
+        final=np.array(product.final),
+        class_of=np.array(partition.class_of),
+        class_names=tuple(partition.names),
+    )
 
 
 def describe(product: ProductPOMDP, *, digits: int = 3) -> str:
@@ -255,10 +278,13 @@ def describe(product: ProductPOMDP, *, digits: int = 3) -> str:
     """
     arrays = product_arrays(product)
     text = lambda array: np.array2string(np.round(array, digits), separator=", ")  # noqa: E731
-    lines = [f"{product.n_states} states, {product.n_actions} actions, {product.n_observations} observations, "
-             f"{product.convention.value}; secret classes {arrays.class_names}",
-             f"initial {text(arrays.initial)}", f"class of each state {arrays.class_of.tolist()}",
-             f"final {arrays.final.astype(int).tolist()}"]
+    lines = [
+        f"{product.n_states} states, {product.n_actions} actions, {product.n_observations} observations, "
+        f"{product.convention.value}; secret classes {arrays.class_names}",
+        f"initial {text(arrays.initial)}",
+        f"class of each state {arrays.class_of.tolist()}",
+        f"final {arrays.final.astype(int).tolist()}",
+    ]
     for a, action in enumerate(product.actions):
         lines.append(f"transition[{action}] {text(arrays.transition[a])}".replace("\n", ""))
         lines.append(f"emission[{action}] {text(arrays.emission[a])}".replace("\n", ""))
@@ -269,8 +295,10 @@ def _ordered(array, axes: str, wanted: tuple, what: str) -> np.ndarray:
     """``array`` (3-D) with its axes, named by the comma-separated ``axes``, put in the order ``wanted``."""
     names = tuple(part.strip() for part in str(axes).split(","))
     if sorted(names) != sorted(wanted):
-        raise InvalidArgument(f"{what}_axes must name the axes {', '.join(wanted)} once each, joined by commas "
-                              f"(e.g. {','.join(wanted)!r}); got {axes!r}")
+        raise InvalidArgument(
+            f"{what}_axes must name the axes {', '.join(wanted)} once each, joined by commas "
+            f"(e.g. {','.join(wanted)!r}); got {axes!r}"
+        )
     try:
         values = np.asarray(array, dtype=float)
     except (TypeError, ValueError):
@@ -316,9 +344,13 @@ def _controller(problem: Problem, policy, theta, memory_update, initial_memory: 
     if memory_update is not None:
         update = np.asarray(memory_update)
         names = tuple(f"m{x}" for x in range(update.shape[0])) if update.ndim == 2 else ()
-        controller = SoftmaxController(memory_names=names, actions=problem.controller_actions,
-                                       observations=product.observations, memory_update=update,
-                                       initial_memory=initial_memory)
+        controller = SoftmaxController(
+            memory_names=names,
+            actions=problem.controller_actions,
+            observations=product.observations,
+            memory_update=update,
+            initial_memory=initial_memory,
+        )
     else:
         controller = last_observations_controller(product.observations, problem.controller_actions, memory)
     if policy is not None:
@@ -326,8 +358,10 @@ def _controller(problem: Problem, policy, theta, memory_update, initial_memory: 
             raise InvalidArgument("give policy (a fixed table) or theta (softmax parameters), not both")
         table = np.asarray(policy, dtype=float)
         if table.shape != controller.parameter_shape:
-            raise InvalidArgument(f"policy has shape {table.shape}; the memory has shape (memory states, actions) "
-                                  f"= {controller.parameter_shape}")
+            raise InvalidArgument(
+                f"policy has shape {table.shape}; the memory has shape (memory states, actions) "
+                f"= {controller.parameter_shape}"
+            )
         tabular = TabularController(controller, table.tolist())
         return tabular, tabular.zero_parameters()
     theta = controller.zero_parameters() if theta is None else controller.check_parameters(theta)

@@ -128,7 +128,7 @@ def assert_estimate_matches(
     --------
     >>> round(assert_estimate_matches(0.52, 0.01, 0.5), 3)  # 2 standard errors: passes at z = 5
     0.4
-    >>> assert_estimate_matches(0.6, 0.01, 0.5)             # 10 standard errors: a bias
+    >>> assert_estimate_matches(0.6, 0.01, 0.5)  # 10 standard errors: a bias
     Traceback (most recent call last):
     ...
     AssertionError: the estimate 0.6 differs from the exact 0.5 by 0.1, more than the tolerance 0.05 (z = 5 ...
@@ -138,8 +138,10 @@ def assert_estimate_matches(
     atol = _finite(atol, "atol", least=0.0)
     alpha = false_alarm_rate(z)
     if (samples is None) != (value_range is None):
-        raise InvalidArgument("samples and value_range go together (the bound for bounded terms needs both); "
-                              f"got samples={samples!r}, value_range={value_range!r}")
+        raise InvalidArgument(
+            "samples and value_range go together (the bound for bounded terms needs both); "
+            f"got samples={samples!r}, value_range={value_range!r}"
+        )
     if samples is None:
         tolerance, how = z * se + atol, f"z = {z:g} standard errors of {se:.3g}"
     else:
@@ -151,9 +153,11 @@ def assert_estimate_matches(
         how = f"empirical Bernstein bound at z = {z:g}, M = {samples}, range {width:g}"
     gap = abs(estimate - exact)
     if not gap <= tolerance:
-        raise AssertionError(f"the estimate {estimate:.6g} differs from the exact {exact:.6g} by {gap:.3g}, more "
-                             f"than the tolerance {tolerance:.3g} ({how}; an unbiased estimator fails this with "
-                             f"probability {alpha:.2g})")
+        raise AssertionError(
+            f"the estimate {estimate:.6g} differs from the exact {exact:.6g} by {gap:.3g}, more "
+            f"than the tolerance {tolerance:.3g} ({how}; an unbiased estimator fails this with "
+            f"probability {alpha:.2g})"
+        )
     return gap / tolerance if tolerance > 0 else 0.0
 
 
@@ -251,7 +255,8 @@ def assert_gradient_matches(
             f"component {tuple(int(i) for i in worst)}: the estimate {estimate[worst]:.6g} differs from the exact "
             f"{exact[worst]:.6g} by {abs(gap[worst]):.3g}, more than the tolerance {tolerance[worst]:.3g} "
             f"(z_k = {z_k:.3g} standard errors, Bonferroni over k = {k}; an unbiased estimator fails this with "
-            f"probability at most {alpha:.2g})")
+            f"probability at most {alpha:.2g})"
+        )
     return float(ratio.max()) if ratio.size else 0.0
 
 
@@ -269,17 +274,21 @@ def _chi_square(gap: np.ndarray, covariance, alpha: float, atol: float) -> float
     projected = vectors.T @ d
     outside = float(np.abs(vectors[:, ~kept] @ projected[~kept]).max(initial=0.0))
     if not outside <= atol:
-        raise AssertionError(f"the gap has a part of size {outside:.3g} where the estimate has no variance (outside "
-                             f"the range of the covariance), more than atol = {atol:.3g}")
+        raise AssertionError(
+            f"the gap has a part of size {outside:.3g} where the estimate has no variance (outside "
+            f"the range of the covariance), more than atol = {atol:.3g}"
+        )
     rank = int(kept.sum())
     if rank == 0:
         return 0.0
     statistic = float(np.sum(projected[kept] ** 2 / values[kept]))
     threshold = float(special.chdtri(rank, alpha))
     if not statistic <= threshold:
-        raise AssertionError(f"the chi-square statistic of the gap is {statistic:.4g} on {rank} degrees of freedom, "
-                             f"more than the threshold {threshold:.4g} (an unbiased estimator fails this with "
-                             f"probability {alpha:.2g})")
+        raise AssertionError(
+            f"the chi-square statistic of the gap is {statistic:.4g} on {rank} degrees of freedom, "
+            f"more than the threshold {threshold:.4g} (an unbiased estimator fails this with "
+            f"probability {alpha:.2g})"
+        )
     return statistic / threshold
 
 
@@ -313,5 +322,11 @@ def _finite_array(value, name: str) -> np.ndarray:
     return array
 
 
-__all__ = ["DEFAULT_ATOL", "DEFAULT_Z", "METHODS", "assert_estimate_matches", "assert_gradient_matches",
-           "false_alarm_rate"]
+__all__ = [
+    "DEFAULT_ATOL",
+    "DEFAULT_Z",
+    "METHODS",
+    "assert_estimate_matches",
+    "assert_gradient_matches",
+    "false_alarm_rate",
+]

@@ -20,9 +20,10 @@ import json
 import math
 import random
 import tempfile
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -43,23 +44,165 @@ class Surface:
 # ----------------------------------------------------------------------------------------------------- pools
 
 #: Numbers as they may be written in a model file (JSON text).
-NUMBER_TEXTS = ("1e999", "-0", "1e-400", "NaN", "Infinity", "-Infinity", "7" * 5000, "1" + "0" * 400, "0.5000000001",
-                "1.0000000001", '"\u0661/\u0662"', '"\uff11/\uff12"', '"1_0/2_0"', '"1/0"', '" 1/2"', "[[[0.5]]]",
-                "null", "true", '"1e-999999"', "{}", "[]", '"0.5"', "0.5", "1", "0", '"1/3"', "2", "-1",
-                '"0x1p-1"', '"nan"', '"inf"', '"1/2/3"', '"1e5/1e5"', "1E-3", '"." ', "0.25")
+NUMBER_TEXTS = (
+    "1e999",
+    "-0",
+    "1e-400",
+    "NaN",
+    "Infinity",
+    "-Infinity",
+    "7" * 5000,
+    "1" + "0" * 400,
+    "0.5000000001",
+    "1.0000000001",
+    '"\u0661/\u0662"',
+    '"\uff11/\uff12"',
+    '"1_0/2_0"',
+    '"1/0"',
+    '" 1/2"',
+    "[[[0.5]]]",
+    "null",
+    "true",
+    '"1e-999999"',
+    "{}",
+    "[]",
+    '"0.5"',
+    "0.5",
+    "1",
+    "0",
+    '"1/3"',
+    "2",
+    "-1",
+    '"0x1p-1"',
+    '"nan"',
+    '"inf"',
+    '"1/2/3"',
+    '"1e5/1e5"',
+    "1E-3",
+    '"." ',
+    "0.25",
+)
 #: Strings as they may be written in a model file (JSON text).
-STRING_TEXTS = ('""', '" "', '"goal "', '" goal"', '"\\u0000"', '"\\ud800"', '"X"', '"G"', '"true"', '"U"', '"a|b"',
-                '"*"', '"' + "x" * 1000 + '"', '"goal|x"', '"\\t"', '"q0"', '"nominal"', '"look"', '"tau"', '"g"',
-                '"F a"', '"g &"', '"!" ', '"(((("', '"' + "!" * 500 + 'g"', '"exact-perception/2"')
+STRING_TEXTS = (
+    '""',
+    '" "',
+    '"goal "',
+    '" goal"',
+    '"\\u0000"',
+    '"\\ud800"',
+    '"X"',
+    '"G"',
+    '"true"',
+    '"U"',
+    '"a|b"',
+    '"*"',
+    '"' + "x" * 1000 + '"',
+    '"goal|x"',
+    '"\\t"',
+    '"q0"',
+    '"nominal"',
+    '"look"',
+    '"tau"',
+    '"g"',
+    '"F a"',
+    '"g &"',
+    '"!" ',
+    '"(((("',
+    '"' + "!" * 500 + 'g"',
+    '"exact-perception/2"',
+)
 #: Python values a dict-shaped model file may hold.
-VALUES = (None, True, False, 0, 1, -1, 2, 10 ** 400, 0.5, 1 + 1e-10, float("nan"), float("inf"), -0.0, "1e999",
-          "1e-400", "", " ", "goal ", "\x00", "\ud800", "X", "true", "1/3", "1/0", [], {}, [[[[]]]], [0.5], {"a": 1},
-          "nominal", "q0", "tau", "g", "*", "!g", "g & tau", "(" * 200 + "g" + ")" * 200, "!" * 500 + "g")
+VALUES = (
+    None,
+    True,
+    False,
+    0,
+    1,
+    -1,
+    2,
+    10**400,
+    0.5,
+    1 + 1e-10,
+    float("nan"),
+    float("inf"),
+    -0.0,
+    "1e999",
+    "1e-400",
+    "",
+    " ",
+    "goal ",
+    "\x00",
+    "\ud800",
+    "X",
+    "true",
+    "1/3",
+    "1/0",
+    [],
+    {},
+    [[[[]]]],
+    [0.5],
+    {"a": 1},
+    "nominal",
+    "q0",
+    "tau",
+    "g",
+    "*",
+    "!g",
+    "g & tau",
+    "(" * 200 + "g" + ")" * 200,
+    "!" * 500 + "g",
+)
 PROPOSITIONS = ("a", "b", "c", "p", "tau")
-FORMULA_TOKENS = PROPOSITIONS + ("X", "WX", "F", "G", "U", "R", "!", "~", "&", "|", "->", "<->", "(", ")", "(", ")",
-                                 "true", "false", "Fa", "Xb", "$", "\u00e9", "q", "1a", "_x")
-GUARD_TOKENS = ("p", "q", "r", "tau", "!", "~", "&", "|", "->", "<->", "(", ")", "(", ")", "true", "false", "x", "$",
-                "-", ">", "<")
+FORMULA_TOKENS = PROPOSITIONS + (
+    "X",
+    "WX",
+    "F",
+    "G",
+    "U",
+    "R",
+    "!",
+    "~",
+    "&",
+    "|",
+    "->",
+    "<->",
+    "(",
+    ")",
+    "(",
+    ")",
+    "true",
+    "false",
+    "Fa",
+    "Xb",
+    "$",
+    "\u00e9",
+    "q",
+    "1a",
+    "_x",
+)
+GUARD_TOKENS = (
+    "p",
+    "q",
+    "r",
+    "tau",
+    "!",
+    "~",
+    "&",
+    "|",
+    "->",
+    "<->",
+    "(",
+    ")",
+    "(",
+    ")",
+    "true",
+    "false",
+    "x",
+    "$",
+    "-",
+    ">",
+    "<",
+)
 
 
 def _deep_list(depth: int) -> list:
@@ -76,22 +219,43 @@ def doc_example() -> dict:
     """The worked example of docs/model-format.md (look-or-go: 3 states, 2 actions, 3 observations)."""
     rows = {"nominal": {"nominal": 1}, "adversary": {"adversary": 1}, "goal": {"goal": 1}}
     return {
-        "format": "exact-perception/1", "name": "look-or-go",
-        "states": ["nominal", "adversary", "goal"], "actions": ["look", "go"],
-        "observations": ["green", "red", "none"], "propositions": ["tau", "g"],
-        "initial": {"nominal": "1/2", "adversary": 0.5}, "labels": {"adversary": ["tau"], "goal": ["g"]},
-        "transitions": {"go": {"nominal": {"goal": "1/2", "nominal": "1/2"},
-                               "adversary": {"goal": 0.5, "adversary": 0.5}, "goal": {"goal": 1}}, "*": rows},
-        "emissions": {"look": {"nominal": {"green": "3/4", "red": "1/4"}, "adversary": {"green": 0.25, "red": "0.75"},
-                               "goal": {"none": 1}},
-                      "*": {"nominal": {"none": 1}, "adversary": {"none": 1}, "goal": {"none": 1}}},
-        "automaton": {"states": ["q0", "qn", "qa", "fn", "fa"], "initial": "q0", "final": ["fn", "fa"],
-                      "secret": ["qa", "fa"],
-                      "transitions": {"q0": [{"guard": "tau", "to": "qa"}, {"guard": "!tau", "to": "qn"}],
-                                      "qn": [{"labels": [["g"], ["g", "tau"]], "to": "fn"},
-                                             {"guard": "!g", "to": "qn"}],
-                                      "qa": [{"guard": "g", "to": "fa"}, {"guard": "!g", "to": "qa"}],
-                                      "fn": [{"guard": "true", "to": "fn"}], "fa": [{"guard": "true", "to": "fa"}]}},
+        "format": "exact-perception/1",
+        "name": "look-or-go",
+        "states": ["nominal", "adversary", "goal"],
+        "actions": ["look", "go"],
+        "observations": ["green", "red", "none"],
+        "propositions": ["tau", "g"],
+        "initial": {"nominal": "1/2", "adversary": 0.5},
+        "labels": {"adversary": ["tau"], "goal": ["g"]},
+        "transitions": {
+            "go": {
+                "nominal": {"goal": "1/2", "nominal": "1/2"},
+                "adversary": {"goal": 0.5, "adversary": 0.5},
+                "goal": {"goal": 1},
+            },
+            "*": rows,
+        },
+        "emissions": {
+            "look": {
+                "nominal": {"green": "3/4", "red": "1/4"},
+                "adversary": {"green": 0.25, "red": "0.75"},
+                "goal": {"none": 1},
+            },
+            "*": {"nominal": {"none": 1}, "adversary": {"none": 1}, "goal": {"none": 1}},
+        },
+        "automaton": {
+            "states": ["q0", "qn", "qa", "fn", "fa"],
+            "initial": "q0",
+            "final": ["fn", "fa"],
+            "secret": ["qa", "fa"],
+            "transitions": {
+                "q0": [{"guard": "tau", "to": "qa"}, {"guard": "!tau", "to": "qn"}],
+                "qn": [{"labels": [["g"], ["g", "tau"]], "to": "fn"}, {"guard": "!g", "to": "qn"}],
+                "qa": [{"guard": "g", "to": "fa"}, {"guard": "!g", "to": "qa"}],
+                "fn": [{"guard": "true", "to": "fn"}],
+                "fa": [{"guard": "true", "to": "fa"}],
+            },
+        },
         "convention": "observe-last",
         "defaults": {"horizon": 1, "memory": 1, "alpha": 1, "step": 0.5, "iterations": 200},
     }
@@ -117,19 +281,23 @@ def _check_problem(problem) -> str:
 
     controller = problem.controller(1)
     theta = controller.zero_parameters()
-    results = [evaluate(problem.product, controller, theta, 1, engine=engine)
-               for engine in ("merged", "tree")]
+    results = [evaluate(problem.product, controller, theta, 1, engine=engine) for engine in ("merged", "tree")]
     _check_evaluation(results[0])
-    if abs(results[0].entropy_nats - results[1].entropy_nats) > 1e-9 or \
-            abs(results[0].success_probability - results[1].success_probability) > 1e-9:
+    if (
+        abs(results[0].entropy_nats - results[1].entropy_nats) > 1e-9
+        or abs(results[0].success_probability - results[1].success_probability) > 1e-9
+    ):
         raise WrongResult(f"the engines disagree: {results[0].to_dict()} vs {results[1].to_dict()}")
     return "accepted"
 
 
 def _check_evaluation(ev) -> None:
     numbers = [ev.entropy_nats, ev.success_probability, ev.secret_probability, ev.total_probability, ev.objective]
-    if not all(math.isfinite(x) for x in numbers) or not np.isfinite(ev.entropy_gradient_nats).all() \
-            or not np.isfinite(ev.success_gradient).all():
+    if (
+        not all(math.isfinite(x) for x in numbers)
+        or not np.isfinite(ev.entropy_gradient_nats).all()
+        or not np.isfinite(ev.success_gradient).all()
+    ):
         raise WrongResult(f"a value is not finite: {numbers}")
     if not abs(ev.total_probability - 1) <= 1e-9 or not -1e-12 <= ev.success_probability <= 1 + 1e-12:
         raise WrongResult(f"sum_y P(y) = {ev.total_probability}, P(W) = {ev.success_probability}")
@@ -174,13 +342,16 @@ def _mutate_text(rng: random.Random, text: str) -> str:
             return text[:lo] + rng.choice(STRING_TEXTS) + text[hi:]
     at = rng.randrange(len(text) + 1)
     if kind == 5:
-        return text[:at] + text[at + rng.randint(1, 20):]
+        return text[:at] + text[at + rng.randint(1, 20) :]
     if kind == 6:
         return text[:at] + rng.choice('[]{}",:0123456789.e-/ \\x\u00e9\x00') + text[at:]
     if kind == 7:
         depth = rng.choice((3, 100, 1000, 100_000))
-        return text[:at] + "[" * depth + text[at:] if rng.random() < 0.5 else \
-            text[:at] + "[" * depth + "]" * depth + text[at:]
+        return (
+            text[:at] + "[" * depth + text[at:]
+            if rng.random() < 0.5
+            else text[:at] + "[" * depth + "]" * depth + text[at:]
+        )
     return text[: rng.randrange(len(text) + 1)]  # truncated
 
 
@@ -249,15 +420,26 @@ def generate_formula(rng: random.Random) -> tuple[str, str | None, tuple | None]
     if kind <= 2:
         text = " ".join(rng.choice(FORMULA_TOKENS) for _ in range(rng.randint(1, 25)))
     elif kind == 3:  # a valid formula, mutated
-        text = rng.choice(("(!tau -> F a) & (tau -> F p)", "G (a -> X b)", "a U b U c", "F a & F b & F c",
-                           "WX false | X (a R b)", "a <-> b <-> c"))
+        text = rng.choice(
+            (
+                "(!tau -> F a) & (tau -> F p)",
+                "G (a -> X b)",
+                "a U b U c",
+                "F a & F b & F c",
+                "WX false | X (a R b)",
+                "a <-> b <-> c",
+            )
+        )
         at = rng.randrange(len(text) + 1)
         text = text[:at] + rng.choice(FORMULA_TOKENS) + " " + text[at:]
     elif kind == 4:  # long chains
         n = rng.choice((5, 20, 99, 101, 500))
         op = rng.choice(("X ", "! ", "F ", "G ", "WX "))
-        text = op * n + "a" if rng.random() < 0.5 else f" {rng.choice(('&', '|', 'U', '<->', '->'))} ".join(
-            rng.choice(PROPOSITIONS) for _ in range(n))
+        text = (
+            op * n + "a"
+            if rng.random() < 0.5
+            else f" {rng.choice(('&', '|', 'U', '<->', '->'))} ".join(rng.choice(PROPOSITIONS) for _ in range(n))
+        )
     else:  # many propositions
         n = rng.randint(5, 14)
         op = rng.choice((" & ", " | ", " U ", " <-> "))
@@ -279,8 +461,9 @@ def check_formula(item) -> str:
         for _ in range(6):  # the DFA agrees with the direct semantics on a few traces
             trace = [frozenset(p for p in ap if rng.random() < 0.5) for _ in range(rng.randint(1, 4))]
             q = dfa.states[dfa.run(trace)]
-            if (q in dfa.final) != satisfies(text, trace) or \
-                    (secret is not None and (q in dfa.secret) != satisfies(secret, trace)):
+            if (q in dfa.final) != satisfies(text, trace) or (
+                secret is not None and (q in dfa.secret) != satisfies(secret, trace)
+            ):
                 raise WrongResult(f"the DFA of {text!r} disagrees with the semantics on {trace}")
         return "accepted"
 
@@ -306,8 +489,13 @@ def check_guard(text: str) -> str:
     from ..logic.guards import compile_guard, parse_guard
 
     def run() -> str:
-        dfa = DFA(states=("yes", "no"), initial="yes", transitions={"yes": [(text, "yes"), (f"!({text})", "no")],
-                                                                     "no": [("true", "no")]}, final=(), secret=())
+        dfa = DFA(
+            states=("yes", "no"),
+            initial="yes",
+            transitions={"yes": [(text, "yes"), (f"!({text})", "no")], "no": [("true", "no")]},
+            final=(),
+            secret=(),
+        )
         props = dfa.propositions
         guard = compile_guard(text)
         labels = (frozenset(c) for k in range(len(props) + 1) for c in itertools.combinations(props, k))
@@ -329,8 +517,8 @@ def check_guard(text: str) -> str:
 
 # ----------------------------------------------------------------------------------------------------- engine args
 
-_HORIZONS = (0, 1, 2, 3, -1, 2.0, 2.5, float("nan"), float("inf"), None, True, "2", 10 ** 400, 100_001, np.int64(2))
-_ALPHAS = (1, 0, -3.5, 2.0, "1", float("nan"), float("inf"), 10 ** 400, None, [1], 1j, np.float32(0.5))
+_HORIZONS = (0, 1, 2, 3, -1, 2.0, 2.5, float("nan"), float("inf"), None, True, "2", 10**400, 100_001, np.int64(2))
+_ALPHAS = (1, 0, -3.5, 2.0, "1", float("nan"), float("inf"), 10**400, None, [1], 1j, np.float32(0.5))
 _CONVENTIONS = ("observe-last", None, "transition-last", "x", 3)
 
 
@@ -343,12 +531,28 @@ def generate_engine_arguments(rng: random.Random) -> dict:
         "entropy_unit": rng.choice(("bits", "nats") if valid else ("bits", "nats", "BITS", None, 2)),
         "gradient": rng.choice(("true",) if valid else ("true", "biased", "x", None)),
         "engine": rng.choice(("merged", "tree") if valid else ("merged", "tree", "fast", None, ["merged"])),
-        "theta": rng.choice(("zeros", "normal") if valid else ("zeros", "normal", "strings", "dict", "complex",
-                                                                "shape", "nan", "huge", "bool", "ragged", "empty",
-                                                                "scalar", "deep")),
-        "budget": rng.choice((None,) if valid else (None, 0, -1, "x", 10 ** 400, 1.5, 10)),
+        "theta": rng.choice(
+            ("zeros", "normal")
+            if valid
+            else (
+                "zeros",
+                "normal",
+                "strings",
+                "dict",
+                "complex",
+                "shape",
+                "nan",
+                "huge",
+                "bool",
+                "ragged",
+                "empty",
+                "scalar",
+                "deep",
+            )
+        ),
+        "budget": rng.choice((None,) if valid else (None, 0, -1, "x", 10**400, 1.5, 10)),
         "optimize": rng.random() < 0.2,
-        "iterations": rng.choice((0, 1, 2) if valid else (0, 1, 2, -1, float("nan"), "1", 10 ** 400, None)),
+        "iterations": rng.choice((0, 1, 2) if valid else (0, 1, 2, -1, float("nan"), "1", 10**400, None)),
         "step": rng.choice((0.5,) if valid else (0.5, 0, -1, float("inf"), "0.5", None)),
         "seed": rng.randrange(1000),
     }
@@ -358,11 +562,18 @@ def generate_engine_arguments(rng: random.Random) -> dict:
 def _theta(kind: str, shape: tuple, seed: int):
     rng = np.random.default_rng(seed)
     return {
-        "zeros": lambda: np.zeros(shape), "normal": lambda: rng.normal(size=shape),
-        "strings": lambda: np.full(shape, "1"), "dict": lambda: {"theta": 0}, "complex": lambda: np.zeros(shape) + 1j,
-        "shape": lambda: np.zeros((shape[0] + 1, shape[1])), "nan": lambda: np.full(shape, np.nan),
-        "huge": lambda: np.full(shape, 1e308), "bool": lambda: np.zeros(shape, dtype=bool),
-        "ragged": lambda: [[0.0], [0.0, 0.0]], "empty": lambda: np.zeros(0), "scalar": lambda: 0.0,
+        "zeros": lambda: np.zeros(shape),
+        "normal": lambda: rng.normal(size=shape),
+        "strings": lambda: np.full(shape, "1"),
+        "dict": lambda: {"theta": 0},
+        "complex": lambda: np.zeros(shape) + 1j,
+        "shape": lambda: np.zeros((shape[0] + 1, shape[1])),
+        "nan": lambda: np.full(shape, np.nan),
+        "huge": lambda: np.full(shape, 1e308),
+        "bool": lambda: np.zeros(shape, dtype=bool),
+        "ragged": lambda: [[0.0], [0.0, 0.0]],
+        "empty": lambda: np.zeros(0),
+        "scalar": lambda: 0.0,
         "deep": lambda: _deep_list(3000),
     }[kind]()
 
@@ -392,14 +603,27 @@ def check_engine_arguments(args: dict) -> str:
     controller = problem.controller(1)
     theta = _theta(args["theta"], controller.parameter_shape, args["seed"])
     # an invalid convention is still passed, as the check it is (it must be refused, naming it)
-    common = dict(convention=None if convention in ("observe-last", "transition-last") else convention,
-                  alpha=args["alpha"], entropy_unit=args["entropy_unit"], gradient=args["gradient"],
-                  engine=args["engine"], max_nodes=args["budget"], max_sequences=args["budget"])
+    common = dict(
+        convention=None if convention in ("observe-last", "transition-last") else convention,
+        alpha=args["alpha"],
+        entropy_unit=args["entropy_unit"],
+        gradient=args["gradient"],
+        engine=args["engine"],
+        max_nodes=args["budget"],
+        max_sequences=args["budget"],
+    )
 
     def run() -> str:
         if args["optimize"]:
-            result = minimize_objective(product, controller, args["horizon"], theta0=theta, method="fixed-step",
-                                        options={"maxiter": args["iterations"], "step": args["step"]}, **common)
+            result = minimize_objective(
+                product,
+                controller,
+                args["horizon"],
+                theta0=theta,
+                method="fixed-step",
+                options={"maxiter": args["iterations"], "step": args["step"]},
+                **common,
+            )
             _check_evaluation(result.evaluation)
         else:
             _check_evaluation(evaluate(product, controller, theta, args["horizon"], **common))
@@ -427,10 +651,25 @@ def generate_theta_file(rng: random.Random) -> tuple[str, bytes]:
         return ".npy", data
     if kind == 3:
         return rng.choice((".npy", ".json")), bytes(rng.randrange(256) for _ in range(rng.randint(0, 200)))
-    values = rng.choice(('"x"', '{"a": 1}', "[" * 100_000 + "]" * 100_000, "[[1e999, 0], [0, 0], [0, 0], [0, 0]]",
-                         "[[0, 0], [0, 0], [0, 0], [0, 0]]", "[[0, 0], [0], [0, 0], [0, 0]]", "", "null", "[[NaN]]",
-                         "[[" + "9" * 5000 + ", 0], [0, 0], [0, 0], [0, 0]]", '[["0", "0"]]', "[[true, false]]",
-                         "[[0.5, -0.5], [1, 2], [3, 4], [5, 6]]", "\u00e9", "[[1e-400, 0], [0, 0], [0, 0], [0, 0]]"))
+    values = rng.choice(
+        (
+            '"x"',
+            '{"a": 1}',
+            "[" * 100_000 + "]" * 100_000,
+            "[[1e999, 0], [0, 0], [0, 0], [0, 0]]",
+            "[[0, 0], [0, 0], [0, 0], [0, 0]]",
+            "[[0, 0], [0], [0, 0], [0, 0]]",
+            "",
+            "null",
+            "[[NaN]]",
+            "[[" + "9" * 5000 + ", 0], [0, 0], [0, 0], [0, 0]]",
+            '[["0", "0"]]',
+            "[[true, false]]",
+            "[[0.5, -0.5], [1, 2], [3, 4], [5, 6]]",
+            "\u00e9",
+            "[[1e-400, 0], [0, 0], [0, 0], [0, 0]]",
+        )
+    )
     return ".json", values.encode("utf-8")
 
 
@@ -466,8 +705,9 @@ def check_theta_file(item: tuple[str, bytes]) -> str:
         model.write_text(json.dumps(doc_example()))
         theta = Path(folder) / f"theta{suffix}"
         theta.write_bytes(data)
-        return _cli(["evaluate", "--model", str(model), "--horizon", "1", "--memory", "1", "--theta", str(theta),
-                     "--json"])
+        return _cli(
+            ["evaluate", "--model", str(model), "--horizon", "1", "--memory", "1", "--theta", str(theta), "--json"]
+        )
 
 
 # ----------------------------------------------------------------------------------------------------- command lines
@@ -480,7 +720,8 @@ _OPTIONS = {
     "--engine": ("merged", "tree", "fast"),
     "--max-nodes": ("10", "0", "-5", "x", "100000"),
     "--max-sequences": ("10", "0", "-5", "1000000"),
-    "--json": None, "--force": None,
+    "--json": None,
+    "--force": None,
     "--task": ("F g", "(!tau -> F g) & (tau -> F g)", "F x", "X " * 200 + "g", "g U", "G F g"),
     "--secret": ("tau", "F tau", "tau &"),
     "--goals": ("overlapping", "disjoint", "none"),
@@ -490,11 +731,21 @@ _OPTIONS = {
 }
 _COMMAND_OPTIONS = {
     "evaluate": {"--exact": None, "--digits": ("1", "30", "0", "-3", "100000", "x")},
-    "optimize": {"--iterations": ("0", "1", "2", "-1", "x"), "--step": ("0.5", "0", "-1", "inf", "x"),
-                 "--gradient": ("exact", "sampled", "x"), "--samples": ("2", "10", "1", "0", "-1"),
-                 "--seed": ("0", "7", "-1", "x"), "--gtol": ("1e-3", "nan", "x"), "--no-progress": None},
-    "export": {"--format": ("prism", "drn", "x"), "--what": ("pomdp", "dtmc", "x"), "--unroll": None,
-               "--arithmetic": ("exact", "float", "auto", "x")},
+    "optimize": {
+        "--iterations": ("0", "1", "2", "-1", "x"),
+        "--step": ("0.5", "0", "-1", "inf", "x"),
+        "--gradient": ("exact", "sampled", "x"),
+        "--samples": ("2", "10", "1", "0", "-1"),
+        "--seed": ("0", "7", "-1", "x"),
+        "--gtol": ("1e-3", "nan", "x"),
+        "--no-progress": None,
+    },
+    "export": {
+        "--format": ("prism", "drn", "x"),
+        "--what": ("pomdp", "dtmc", "x"),
+        "--unroll": None,
+        "--arithmetic": ("exact", "float", "auto", "x"),
+    },
     "dfa": {},
 }
 

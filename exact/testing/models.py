@@ -22,9 +22,9 @@ from fractions import Fraction
 
 import numpy as np
 
-from ..model.decimal_fractions import decimal_fraction
 from ..io.model_file import problem_from_dict
 from ..model.controllers import SoftmaxController, TabularController
+from ..model.decimal_fractions import decimal_fraction
 from ..model.product import ProductPOMDP
 
 
@@ -33,18 +33,32 @@ def hidden_coin_file(prior_heads="1/3", accuracy="3/4", wrong=None, *, horizon: 
     fraction it is written in (``0.9``, ``"1/3"``, a Fraction) and written as a fraction string; ``wrong`` (default
     1 - accuracy, exactly) is the probability of the wrong reading, written as given, so a test can write rows that
     do not sum to 1."""
-    prior_heads, accuracy = (decimal_fraction(x) if isinstance(x, float) else Fraction(x) for x in (prior_heads, accuracy))
+    prior_heads, accuracy = (
+        decimal_fraction(x) if isinstance(x, float) else Fraction(x) for x in (prior_heads, accuracy)
+    )
     wrong = str(1 - accuracy) if wrong is None else wrong
     accuracy = str(accuracy)
     return {
-        "format": "exact-perception/1", "name": "coin", "states": ["heads", "tails"], "actions": ["look"],
-        "observations": ["h", "t"], "propositions": ["c"],
-        "initial": {"heads": str(prior_heads), "tails": str(1 - prior_heads)}, "labels": {"heads": ["c"]},
+        "format": "exact-perception/1",
+        "name": "coin",
+        "states": ["heads", "tails"],
+        "actions": ["look"],
+        "observations": ["h", "t"],
+        "propositions": ["c"],
+        "initial": {"heads": str(prior_heads), "tails": str(1 - prior_heads)},
+        "labels": {"heads": ["c"]},
         "transitions": {"look": {"heads": {"heads": 1}, "tails": {"tails": 1}}},
         "emissions": {"look": {"heads": {"h": accuracy, "t": wrong}, "tails": {"h": wrong, "t": accuracy}}},
-        "automaton": {"states": ["qh", "qt"], "initial": "qt", "final": ["qh"], "secret": ["qh"],
-                      "transitions": {"qh": [{"guard": "c", "to": "qh"}, {"guard": "!c", "to": "qt"}],
-                                      "qt": [{"guard": "c", "to": "qh"}, {"guard": "!c", "to": "qt"}]}},
+        "automaton": {
+            "states": ["qh", "qt"],
+            "initial": "qt",
+            "final": ["qh"],
+            "secret": ["qh"],
+            "transitions": {
+                "qh": [{"guard": "c", "to": "qh"}, {"guard": "!c", "to": "qt"}],
+                "qt": [{"guard": "c", "to": "qh"}, {"guard": "!c", "to": "qt"}],
+            },
+        },
         "defaults": {"horizon": horizon, "memory": memory},
     }
 
@@ -65,10 +79,14 @@ def drift_product(initial=(1.0, 0.0)) -> ProductPOMDP:
     observations x, y: under stay A shows x w.p. 3/4 and B shows y w.p. 3/4; under swap both show x or y, 1/2 each.
     F = {B} is not absorbing (swap leaves it)."""
     return ProductPOMDP(
-        states=("A", "B"), actions=("stay", "swap"), observations=("x", "y"),
+        states=("A", "B"),
+        actions=("stay", "swap"),
+        observations=("x", "y"),
         transition=np.array([[[1.0, 0.0], [0.0, 1.0]], [[0.5, 0.5], [0.5, 0.5]]]),
         emission=np.array([[[0.75, 0.25], [0.25, 0.75]], [[0.5, 0.5], [0.5, 0.5]]]),
-        initial=np.array(initial), final=np.array([False, True]), secret=np.array([True, False]),
+        initial=np.array(initial),
+        final=np.array([False, True]),
+        secret=np.array([True, False]),
     )
 
 
@@ -90,21 +108,37 @@ def peek_coin() -> ProductPOMDP:
     silent = np.tile([0.0, 0.0, 1.0], (4, 1))
     peek = np.array([[0.75, 0.25, 0], [0.25, 0.75, 0], [0, 0, 1], [0, 0, 1]])
     return ProductPOMDP(
-        states=("H", "T", "W", "L"), actions=("peek", "guessH", "guessT"), observations=("h", "t", "n"),
-        transition=np.stack([identity, guess_h, guess_t]), emission=np.stack([peek, silent, silent]),
-        initial=np.array([0.5, 0.5, 0, 0]), final=np.array([False, False, True, False]),
+        states=("H", "T", "W", "L"),
+        actions=("peek", "guessH", "guessT"),
+        observations=("h", "t", "n"),
+        transition=np.stack([identity, guess_h, guess_t]),
+        emission=np.stack([peek, silent, silent]),
+        initial=np.array([0.5, 0.5, 0, 0]),
+        final=np.array([False, False, True, False]),
         secret=np.array([True, False, False, False]),
     )
 
 
 _THIRDS_FILE = {
-    "format": "exact-perception/1", "states": ["s0", "s1", "s2"], "actions": ["go"], "observations": ["o"],
-    "propositions": ["g"], "initial": {"s0": 1}, "labels": {"s2": ["g"]},
+    "format": "exact-perception/1",
+    "states": ["s0", "s1", "s2"],
+    "actions": ["go"],
+    "observations": ["o"],
+    "propositions": ["g"],
+    "initial": {"s0": 1},
+    "labels": {"s2": ["g"]},
     "transitions": {"go": {"s0": {"s0": "1/3", "s1": "1/3", "s2": "1/3"}, "s1": {"s2": 1}, "s2": {"s2": 1}}},
     "emissions": {"go": {"s0": {"o": 1}, "s1": {"o": 1}, "s2": {"o": 1}}},
-    "automaton": {"states": ["q0", "q1"], "initial": "q0", "final": ["q1"], "secret": ["q1"],
-                  "transitions": {"q0": [{"guard": "g", "to": "q1"}, {"guard": "!g", "to": "q0"}],
-                                  "q1": [{"guard": "true", "to": "q1"}]}},
+    "automaton": {
+        "states": ["q0", "q1"],
+        "initial": "q0",
+        "final": ["q1"],
+        "secret": ["q1"],
+        "transitions": {
+            "q0": [{"guard": "g", "to": "q1"}, {"guard": "!g", "to": "q0"}],
+            "q1": [{"guard": "true", "to": "q1"}],
+        },
+    },
 }
 
 

@@ -12,8 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..engines.dispatch import evaluate as evaluate_exactly
-from ..model.problem import Problem
 from ..engines.result import Evaluation
+from ..model.problem import Problem
 from .arrays import ArrayProblem, from_arrays, product_arrays
 from .assertions import assert_estimate_matches, assert_gradient_matches, false_alarm_rate
 
@@ -36,8 +36,9 @@ class ExactOracle:
     engine: str = "merged"
     max_nodes: int | None = 2_000_000
 
-    def evaluate(self, problem: Problem | ArrayProblem, theta=None, *, controller=None, horizon: int | None = None,
-                 **options) -> Evaluation:
+    def evaluate(
+        self, problem: Problem | ArrayProblem, theta=None, *, controller=None, horizon: int | None = None, **options
+    ) -> Evaluation:
         """The exact H(C | Y), P(W_T = 1), P(C = c) and both gradients.
 
         Parameters
@@ -67,8 +68,9 @@ class ExactOracle:
         theta = controller.zero_parameters() if theta is None else np.asarray(theta, dtype=float)
         options.setdefault("engine", self.engine)
         options.setdefault("max_nodes", self.max_nodes)
-        return evaluate_exactly(problem.product, controller, theta, problem.horizon if horizon is None else horizon,
-                                **options)
+        return evaluate_exactly(
+            problem.product, controller, theta, problem.horizon if horizon is None else horizon, **options
+        )
 
     from_arrays = staticmethod(from_arrays)
     product_arrays = staticmethod(product_arrays)

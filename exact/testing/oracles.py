@@ -49,10 +49,10 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..engines.closed_loop import closed_loop_step
-from ..model.pomdp import ROW_SUM_TOLERANCE
-from ..model.controllers import controller_reads
-from ..model.product import ProductPOMDP
 from ..engines.result import Evaluation, TimeConvention
+from ..model.controllers import controller_reads
+from ..model.pomdp import ROW_SUM_TOLERANCE
+from ..model.product import ProductPOMDP
 from ..model.secret import BINARY_CLASSES
 from ..model.tables import tables_of
 
@@ -113,8 +113,16 @@ def _psi_rows(psi, exact: bool) -> list:
     return rows
 
 
-def sequence_masses(product: ProductPOMDP, controller, psi, horizon: int, *, exact: bool = False,
-                    observer: str = "observations+actions", max_paths: int = MAX_PATHS) -> dict:
+def sequence_masses(
+    product: ProductPOMDP,
+    controller,
+    psi,
+    horizon: int,
+    *,
+    exact: bool = False,
+    observer: str = "observations+actions",
+    max_paths: int = MAX_PATHS,
+) -> dict:
     """``{y: SequenceMass}`` over every sequence y of positive probability, by walking every state path with the
     closed-loop step (module docstring), on the product's floats, or on its exact numbers (``product.exact``,
     Fractions, with an exact ``psi``) when ``exact``; the product's convention and secret are used.
@@ -150,8 +158,15 @@ def sequence_masses(product: ProductPOMDP, controller, psi, horizon: int, *, exa
         for i, o, v2, p in closed_loop_step(tables, acts, rows[row], v, convention.moves(t, decisions), one):
             reached = prob * p
             if reached != 0:  # a float product can underflow: such a path has no positive probability
-                walk(t + 1, v2, x if by_state else update[x][o], reached, observations + (o,), actions + (i,),
-                     visits + ((row, i),))
+                walk(
+                    t + 1,
+                    v2,
+                    x if by_state else update[x][o],
+                    reached,
+                    observations + (o,),
+                    actions + (i,),
+                    visits + ((row, i),),
+                )
 
     start = 0 if by_state else controller.initial_memory
     for v0, p0 in tables.initial:
@@ -159,9 +174,16 @@ def sequence_masses(product: ProductPOMDP, controller, psi, horizon: int, *, exa
     return masses_by_sequence(paths, classes=partition.k, zero=0 * one)
 
 
-def evaluation_of(masses: Mapping, score: Callable[[np.ndarray], np.ndarray], *, shape: tuple, horizon: int,
-                  convention, class_names: tuple = BINARY_CLASSES,
-                  observer: str = "observations+actions") -> Evaluation:
+def evaluation_of(
+    masses: Mapping,
+    score: Callable[[np.ndarray], np.ndarray],
+    *,
+    shape: tuple,
+    horizon: int,
+    convention,
+    class_names: tuple = BINARY_CLASSES,
+    observer: str = "observations+actions",
+) -> Evaluation:
     """H(C | Y), P(C = c), P(W_T = 1) and the gradients grad H = -sum log(P(y, c) / P(y)) S(N_{y,c}), grad P =
     sum S(N_{y,W}) (module docstring) from float ``masses`` ``{y: SequenceMass}``, with ``score`` = S applied to
     weight arrays of psi's ``shape`` (rows, actions), as an :class:`~exact.engines.result.Evaluation` with
@@ -191,23 +213,44 @@ def evaluation_of(masses: Mapping, score: Callable[[np.ndarray], np.ndarray], *,
         return out
 
     return Evaluation(
-        entropy_nats=entropy, success_probability=success, secret_probability=classes[0],
-        entropy_gradient_nats=score(array(entropy_weights)), success_gradient=score(array(success_weights)),
-        sequences=sum(1 for mass in masses.values() if mass.probability > 0), total_probability=total,
-        horizon=int(horizon), convention=TimeConvention(convention), engine="brute-force",
-        class_probabilities=tuple(classes), class_names=tuple(class_names), observer=observer,
+        entropy_nats=entropy,
+        success_probability=success,
+        secret_probability=classes[0],
+        entropy_gradient_nats=score(array(entropy_weights)),
+        success_gradient=score(array(success_weights)),
+        sequences=sum(1 for mass in masses.values() if mass.probability > 0),
+        total_probability=total,
+        horizon=int(horizon),
+        convention=TimeConvention(convention),
+        engine="brute-force",
+        class_probabilities=tuple(classes),
+        class_names=tuple(class_names),
+        observer=observer,
     )
 
 
-def brute_force(product: ProductPOMDP, controller, theta, horizon: int, *,
-                observer: str = "observations+actions", max_paths: int = MAX_PATHS) -> Evaluation:
+def brute_force(
+    product: ProductPOMDP,
+    controller,
+    theta,
+    horizon: int,
+    *,
+    observer: str = "observations+actions",
+    max_paths: int = MAX_PATHS,
+) -> Evaluation:
     """The brute force's :class:`~exact.engines.result.Evaluation` of ``controller`` at ``theta`` on a float product:
     :func:`evaluation_of` the :func:`sequence_masses` of the controller's psi, with S its ``score_gradient``."""
     psi = controller.action_probabilities(theta)
     masses = sequence_masses(product, controller, psi, horizon, observer=observer, max_paths=max_paths)
-    return evaluation_of(masses, lambda weights: controller.score_gradient(theta, weights), shape=psi.shape,
-                         horizon=horizon, convention=product.convention, class_names=product.secret_classes.names,
-                         observer=observer)
+    return evaluation_of(
+        masses,
+        lambda weights: controller.score_gradient(theta, weights),
+        shape=psi.shape,
+        horizon=horizon,
+        convention=product.convention,
+        class_names=product.secret_classes.names,
+        observer=observer,
+    )
 
 
 def softmax_score(psi: np.ndarray, weights: np.ndarray) -> np.ndarray:

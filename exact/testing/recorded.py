@@ -91,13 +91,18 @@ def differences(expected: Any, fresh: Any, path: str = "", tolerance: float = RE
     """
     where = path or "<top>"
     if isinstance(expected, bool) or isinstance(fresh, bool) or expected is None or fresh is None:
-        return [] if expected is fresh or (type(expected) is type(fresh) and expected == fresh) else [
-            f"{where}: {fresh!r} differs from the recorded {expected!r}"]
+        return (
+            []
+            if expected is fresh or (type(expected) is type(fresh) and expected == fresh)
+            else [f"{where}: {fresh!r} differs from the recorded {expected!r}"]
+        )
     if isinstance(expected, float) and isinstance(fresh, float):
         if close(expected, fresh, tolerance):
             return []
-        return [f"{where}: {fresh!r} differs from the recorded {expected!r} by {abs(fresh - expected):.3g} "
-                f"(tolerance {tolerance:.3g})"]
+        return [
+            f"{where}: {fresh!r} differs from the recorded {expected!r} by {abs(fresh - expected):.3g} "
+            f"(tolerance {tolerance:.3g})"
+        ]
     if isinstance(expected, str) and isinstance(fresh, str):
         a, b = _float_text(expected), _float_text(fresh)
         if a is not None and b is not None:
@@ -117,8 +122,11 @@ def differences(expected: Any, fresh: Any, path: str = "", tolerance: float = RE
     if isinstance(expected, list) and isinstance(fresh, list):
         if len(expected) != len(fresh):
             return [f"{where}: {len(fresh)} entries, recorded {len(expected)}"]
-        return [line for i, (e, f) in enumerate(zip(expected, fresh))
-                for line in differences(e, f, f"{path}[{i}]", tolerance)]
+        return [
+            line
+            for i, (e, f) in enumerate(zip(expected, fresh))
+            for line in differences(e, f, f"{path}[{i}]", tolerance)
+        ]
     if type(expected) is type(fresh) and expected == fresh:
         return []
     return [f"{where}: {fresh!r} differs from the recorded {expected!r}"]
@@ -181,6 +189,9 @@ def environment() -> dict[str, Any]:
         "simd_baseline": list(__cpu_baseline__),
         "simd_dispatched": sorted(f for f in __cpu_dispatch__ if __cpu_features__.get(f)),
         "npy_disable_cpu_features": os.environ.get("NPY_DISABLE_CPU_FEATURES", ""),
-        "blas": [{key: info.get(key) for key in ("internal_api", "version", "architecture", "num_threads")}
-                 for info in threadpool_info() if info.get("user_api") == "blas"],
+        "blas": [
+            {key: info.get(key) for key in ("internal_api", "version", "architecture", "num_threads")}
+            for info in threadpool_info()
+            if info.get("user_api") == "blas"
+        ],
     }

@@ -17,7 +17,6 @@ import stormpy.examples.files as storm_files
 from stormpy import datastructures as D
 from stormpy import models as M
 
-
 POMDPS = Path(storm_files.prism_pomdp_maze).parent
 MAZE, GRID, CONCISE = str(POMDPS / "maze_2.prism"), str(POMDPS / "3x3grid.prism"), str(POMDPS / "maze-concise.prism")
 GOAL = {MAZE: {}, GRID: {}, CONCISE: {"goal": "goal"}}  # maze-concise has goal as a formula, not a label
@@ -53,8 +52,9 @@ def storm_value(path: str, horizon: int, choose, *, exact: bool):
                 row[e.column] = row.get(e.column, 0) + weight * e.value
         for column in sorted(row):
             builder.add_next_value(s, column, row[column])
-    dtmc = M.SparseDtmc[value_type](M.SparseModelComponents[value_type](transition_matrix=builder.build(),
-                                                                         state_labeling=model.labeling))
+    dtmc = M.SparseDtmc[value_type](
+        M.SparseModelComponents[value_type](transition_matrix=builder.build(), state_labeling=model.labeling)
+    )
     result = stormpy.model_checking(dtmc, prop)
     value = result.get_value(model.initial_states[0])
     return Fraction(str(value)) if exact else value
@@ -65,8 +65,16 @@ def uniform_choice(model, s, names):
     return {i: (stormpy.Rational(Fraction(1, k)) if model.is_exact else 1 / k) for i in range(k)}
 
 
-def assert_storm_agrees(problem, controller=None, theta=None, horizon: int | None = None, *,
-                        arithmetic: str = "auto", formats: tuple[str, ...] = ("prism", "drn"), **engine_options):
+def assert_storm_agrees(
+    problem,
+    controller=None,
+    theta=None,
+    horizon: int | None = None,
+    *,
+    arithmetic: str = "auto",
+    formats: tuple[str, ...] = ("prism", "drn"),
+    **engine_options,
+):
     """Raise AssertionError unless Storm, on the DTMC the controller induces, agrees with the exact engine.
 
     :func:`model_export.crosscheck` exports the induced chain on (memory, product state) pairs as PRISM and DRN,
@@ -114,11 +122,20 @@ def assert_storm_agrees(problem, controller=None, theta=None, horizon: int | Non
 
     controller = problem.controller() if controller is None else controller
     horizon = problem.horizon if horizon is None else horizon
-    result = crosscheck(problem.product, controller, theta, horizon, arithmetic=arithmetic, formats=formats,
-                        bounds=False, **engine_options)
+    result = crosscheck(
+        problem.product,
+        controller,
+        theta,
+        horizon,
+        arithmetic=arithmetic,
+        formats=formats,
+        bounds=False,
+        **engine_options,
+    )
     failed = [c for c in result.comparisons if not c.agrees]
     if failed:
-        lines = "; ".join(f"{c.quantity}: {c.source} {float(c.ours):.15g} vs {c.judge_source} {float(c.judge):.15g}"
-                          for c in failed)
+        lines = "; ".join(
+            f"{c.quantity}: {c.source} {float(c.ours):.15g} vs {c.judge_source} {float(c.judge):.15g}" for c in failed
+        )
         raise AssertionError(f"Storm disagrees with the exact engine on {problem.name!r} at T = {horizon}: {lines}")
     return result

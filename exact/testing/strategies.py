@@ -47,21 +47,27 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Sequence
 from fractions import Fraction
-from typing import NamedTuple, Sequence
+from typing import NamedTuple
 
 import numpy as np
 from hypothesis import HealthCheck, Phase, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from ..logic.dfa import DFA
+from ..engines.result import TimeConvention
 from ..engines.tree import estimate_sequences
+from ..logic.dfa import DFA
+from ..model.controllers import (
+    FiniteStateController,
+    SoftmaxController,
+    TabularController,
+    last_observations_controller,
+)
 from ..model.pomdp import LabeledPOMDP
-from ..model.controllers import FiniteStateController, SoftmaxController, TabularController, last_observations_controller
 from ..model.problem import Problem
 from ..model.product import ProductPOMDP, build_product, product_from_exact
-from ..engines.result import TimeConvention
 from ..model.secret import SecretPartition
 from ..model.tables import exact_tables, float_arrays
 from .arrays import describe
@@ -71,8 +77,9 @@ MIN_WEIGHT = 0.05
 
 
 @st.composite
-def stochastic_rows(draw, shape: int | Sequence[int], *, sparse: bool = True, min_weight: float = MIN_WEIGHT,
-                    levels: int | None = None) -> np.ndarray:
+def stochastic_rows(
+    draw, shape: int | Sequence[int], *, sparse: bool = True, min_weight: float = MIN_WEIGHT, levels: int | None = None
+) -> np.ndarray:
     """An array of ``shape`` whose rows along the last axis are probability vectors.
 
     Each entry is a weight in ``[min_weight, 1]`` (default :data:`MIN_WEIGHT`) or, when ``sparse``, an exact zero
@@ -125,9 +132,11 @@ def _weights(draw, width: int, positive: st.SearchStrategy, sparse: bool = True)
 def _names(n_states: int, n_actions: int, n_observations: int, state_prefix: str = "v") -> dict:
     """The ``states`` (``<state_prefix>0..``), ``actions`` (``a0..``) and ``observations`` (``o0..``) keywords of a
     model or product."""
-    return dict(states=tuple(f"{state_prefix}{i}" for i in range(n_states)),
-                actions=tuple(f"a{i}" for i in range(n_actions)),
-                observations=tuple(f"o{i}" for i in range(n_observations)))
+    return dict(
+        states=tuple(f"{state_prefix}{i}" for i in range(n_states)),
+        actions=tuple(f"a{i}" for i in range(n_actions)),
+        observations=tuple(f"o{i}" for i in range(n_observations)),
+    )
 
 
 def _two_sided_mask(draw, n_states: int) -> list[bool]:
@@ -162,12 +171,13 @@ def pomdp_arrays(
     n_observations = draw(st.integers(min_observations, max_observations))
     return dict(
         **_names(n_states, n_actions, n_observations, state_prefix),
-        transition=draw(stochastic_rows((n_actions, n_states, n_states), sparse=sparse, min_weight=min_weight,
-                                           levels=levels)),
-        emission=draw(stochastic_rows((n_actions, n_states, n_observations), sparse=sparse, min_weight=min_weight,
-                                           levels=levels)),
-        initial=draw(stochastic_rows(n_states, sparse=sparse, min_weight=min_weight,
-                                           levels=levels)),
+        transition=draw(
+            stochastic_rows((n_actions, n_states, n_states), sparse=sparse, min_weight=min_weight, levels=levels)
+        ),
+        emission=draw(
+            stochastic_rows((n_actions, n_states, n_observations), sparse=sparse, min_weight=min_weight, levels=levels)
+        ),
+        initial=draw(stochastic_rows(n_states, sparse=sparse, min_weight=min_weight, levels=levels)),
     )
 
 
@@ -335,8 +345,13 @@ def evaluation_cases(
     controller, choosing among a subset of the actions one time in four; :func:`parameters` in ``[-bound, bound]``;
     a convention, and a horizon up to ``max_horizon``, lowered while
     :func:`~exact.engines.tree.estimate_sequences` exceeds ``max_sequences`` (so the exact engine stays fast)."""
-    sizes = dict(max_states=max_states, min_states=min_states, min_actions=min_actions,
-                 min_observations=min_observations, sparse=draw(st.booleans()))
+    sizes = dict(
+        max_states=max_states,
+        min_states=min_states,
+        min_actions=min_actions,
+        min_observations=min_observations,
+        sparse=draw(st.booleans()),
+    )
     if draw(st.booleans()):
         product = draw(products(max_dfa_states=3, min_dfa_states=2, min_propositions=1, **sizes))
     else:
@@ -362,9 +377,15 @@ SECRET_KINDS = ("final", "categorical", "initial")
 #: examples, no example database, no deadline (sampling time varies with the drawn model), and no ``explain``
 #: phase (after shrinking it reruns the test on variations of the counterexample: on an estimator test it
 #: multiplied the time of a failing run by 2.6, 6.4 -> 16.5 CPU s, for a report the shrunk example already gives).
-ESTIMATOR_SETTINGS = settings(max_examples=100, derandomize=True, database=None, deadline=None, print_blob=False,
-                              phases=[Phase.explicit, Phase.reuse, Phase.generate, Phase.target, Phase.shrink],
-                              suppress_health_check=[HealthCheck.too_slow])
+ESTIMATOR_SETTINGS = settings(
+    max_examples=100,
+    derandomize=True,
+    database=None,
+    deadline=None,
+    print_blob=False,
+    phases=[Phase.explicit, Phase.reuse, Phase.generate, Phase.target, Phase.shrink],
+    suppress_health_check=[HealthCheck.too_slow],
+)
 
 
 @st.composite
@@ -442,8 +463,15 @@ def problems(
         raise ValueError(f"secrets must be a non-empty subset of {SECRET_KINDS}; got {tuple(secrets)!r}")
     kind = draw(st.sampled_from(tuple(secrets)))
     convention = TimeConvention(draw(st.sampled_from([TimeConvention(c) for c in conventions])))
-    model = draw(labeled_pomdps(max_states=max_states, max_actions=max_actions, max_observations=max_observations,
-                                min_weight=min_weight, levels=levels))
+    model = draw(
+        labeled_pomdps(
+            max_states=max_states,
+            max_actions=max_actions,
+            max_observations=max_observations,
+            min_weight=min_weight,
+            levels=levels,
+        )
+    )
     dfa = draw(dfas(model.propositions, max_states=max_dfa_states))
     if kind == "initial":
         k = draw(st.integers(2, 3))
@@ -458,11 +486,21 @@ def problems(
     controller = last_observations_controller(product.observations, model.actions, memory)
     lowest = convention.least_horizon
     horizon = draw(st.integers(lowest, max(lowest, max_horizon)))
-    while horizon > lowest and estimate_sequences(product, controller, controller.zero_parameters(),
-                                                  horizon)[0] > max_sequences:
+    while (
+        horizon > lowest
+        and estimate_sequences(product, controller, controller.zero_parameters(), horizon)[0] > max_sequences
+    ):
         horizon -= 1
-    return Problem(name=f"random-{kind}", product=product, controller_actions=model.actions, horizon=horizon,
-                   memory=memory, model=model, dfa=dfa, description=describe(product))
+    return Problem(
+        name=f"random-{kind}",
+        product=product,
+        controller_actions=model.actions,
+        horizon=horizon,
+        memory=memory,
+        model=model,
+        dfa=dfa,
+        description=describe(product),
+    )
 
 
 def thetas(controller: FiniteStateController, *, bound: float = 2.0) -> st.SearchStrategy[np.ndarray]:
@@ -554,7 +592,9 @@ def eighths_products(draw) -> ProductPOMDP:
         **_names(n, actions, observations),
         transition=np.array([[row(n) for _ in range(n)] for _ in range(actions)]),
         emission=np.array([[row(observations) for _ in range(n)] for _ in range(actions)]),
-        initial=np.array(row(n)), final=mask(), secret=mask(),
+        initial=np.array(row(n)),
+        final=mask(),
+        secret=mask(),
     )
 
 
@@ -569,20 +609,33 @@ def _rational_rows(draw, count: int, width: int) -> list[list[Fraction]]:
 
 
 @st.composite
-def rational_labeled_pomdps(draw, *, max_states: int = 4, max_actions: int = 2, max_observations: int = 3,
-                            max_propositions: int = 2) -> LabeledPOMDP:
+def rational_labeled_pomdps(
+    draw, *, max_states: int = 4, max_actions: int = 2, max_observations: int = 3, max_propositions: int = 2
+) -> LabeledPOMDP:
     """A random labeled POMDP with exact numbers (``model.exact``, rows of :func:`_rational_rows`; floats rounded
     once from them), propositions ``p0..`` and random labels."""
     S, A, O = (draw(st.integers(lo, hi)) for lo, hi in ((1, max_states), (1, max_actions), (1, max_observations)))
     names = _names(S, A, O, state_prefix="s")
-    exact = exact_tables(names["states"], names["actions"], names["observations"],
-                         [_rational_rows(draw, S, S) for _ in range(A)], [_rational_rows(draw, S, O) for _ in range(A)],
-                         _rational_rows(draw, 1, S)[0])
+    exact = exact_tables(
+        names["states"],
+        names["actions"],
+        names["observations"],
+        [_rational_rows(draw, S, S) for _ in range(A)],
+        [_rational_rows(draw, S, O) for _ in range(A)],
+        _rational_rows(draw, 1, S)[0],
+    )
     transition, emission, initial = float_arrays(exact, S, O)
     propositions = tuple(f"p{i}" for i in range(draw(st.integers(0, max_propositions))))
     labels = tuple(frozenset(p for p in propositions if draw(st.booleans())) for _ in range(S))
-    return LabeledPOMDP(**names, transition=transition, emission=emission, initial=initial,
-                        propositions=propositions, labels=labels, exact=exact)
+    return LabeledPOMDP(
+        **names,
+        transition=transition,
+        emission=emission,
+        initial=initial,
+        propositions=propositions,
+        labels=labels,
+        exact=exact,
+    )
 
 
 @st.composite
@@ -595,8 +648,11 @@ def rational_products(draw, *, max_states: int = 3, max_actions: int = 2, max_ob
     final, secret = (_two_sided_mask(draw, N) for _ in ("final", "secret"))
     return product_from_exact(
         **_names(N, A, O),
-        transition=[_rational_rows(draw, N, N) for _ in range(A)], emission=[_rational_rows(draw, N, O) for _ in range(A)],
-        initial=_rational_rows(draw, 1, N)[0], final=final, secret=secret,
+        transition=[_rational_rows(draw, N, N) for _ in range(A)],
+        emission=[_rational_rows(draw, N, O) for _ in range(A)],
+        initial=_rational_rows(draw, 1, N)[0],
+        final=final,
+        secret=secret,
     )
 
 

@@ -10,18 +10,36 @@ import sys
 import numpy as np
 import pytest
 
-from exact.cli import main
 from exact import evaluate
+from exact.cli import main
 from exact.examples import load_example
 
-KEYS = {"entropy_bits", "entropy_nats", "success_probability", "objective", "sequences", "total_probability",
-        "entropy_gradient", "success_gradient"}
+KEYS = {
+    "entropy_bits",
+    "entropy_nats",
+    "success_probability",
+    "objective",
+    "sequences",
+    "total_probability",
+    "entropy_gradient",
+    "success_gradient",
+}
 
 
 @pytest.mark.parametrize("semantics", ["paper", "authors-code"])
 def test_evaluate_json_equals_the_library(run_json, semantics):
-    argv = ["evaluate", "--example", "uav-ground-robot", "--goals", "disjoint", "--semantics", semantics,
-            "--horizon", "3", "--json"]
+    argv = [
+        "evaluate",
+        "--example",
+        "uav-ground-robot",
+        "--goals",
+        "disjoint",
+        "--semantics",
+        semantics,
+        "--horizon",
+        "3",
+        "--json",
+    ]
     pr = load_example("uav-ground-robot", goals="disjoint", semantics=semantics)
     ev = evaluate(pr.product, pr.controller(), np.zeros((57, 3)), 3, engine="tree")
     tree = run_json(*argv, "--engine", "tree")  # the same engine as the library call: equal to the bit
@@ -38,17 +56,38 @@ def test_evaluate_json_equals_the_library(run_json, semantics):
 def test_theta_file_and_memory(run_json, tmp_path):
     theta = np.random.default_rng(0).normal(size=(8, 3))  # K = 1: 1 + 7 memory states
     np.save(tmp_path / "theta.npy", theta)
-    out = run_json("evaluate", "--memory", "1", "--horizon", "2", "--theta", str(tmp_path / "theta.npy"),
-                   "--alpha", "2.5", "--json")
+    out = run_json(
+        "evaluate",
+        "--memory",
+        "1",
+        "--horizon",
+        "2",
+        "--theta",
+        str(tmp_path / "theta.npy"),
+        "--alpha",
+        "2.5",
+        "--json",
+    )
     pr = load_example("uav-ground-robot")
     ev = evaluate(pr.product, pr.controller(1), theta, 2, alpha=2.5, engine="tree")
     assert out["objective"] == pytest.approx(ev.objective, abs=1e-15)
 
 
 def test_optimize_writes_history_theta_and_plot(run_json, tmp_path):
-    out = run_json("optimize", "--horizon", "2", "--method", "fixed-step", "--iterations", "3", "--step", "0.5",
-                   "--json",
-                   "--out", str(tmp_path))
+    out = run_json(
+        "optimize",
+        "--horizon",
+        "2",
+        "--method",
+        "fixed-step",
+        "--iterations",
+        "3",
+        "--step",
+        "0.5",
+        "--json",
+        "--out",
+        str(tmp_path),
+    )
     assert [h["evaluation"] for h in out["history"]] == [0, 1, 2, 3]
     assert set(out["history"][0]) >= {"evaluation", "entropy_bits", "success_probability", "objective"}
     with open(tmp_path / "history.csv") as f:
@@ -59,13 +98,16 @@ def test_optimize_writes_history_theta_and_plot(run_json, tmp_path):
     assert json.loads((tmp_path / "result.json").read_text())["iterations"] == 3
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["evaluate", "--model", "x.json", "--goals", "disjoint"], "--model cannot be combined"),
-    (["evaluate", "--theta", "missing.npy"], "no such file 'missing.npy'"),
-    (["evaluate", "--horizon", "12", "--engine", "tree", "--max-sequences", "1000"], "would visit about"),
-    (["evaluate", "--horizon", "12", "--max-nodes", "1000"], "over the budget of 1,000"),
-    (["evaluate", "--memory", "-1"], "memory length K"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["evaluate", "--model", "x.json", "--goals", "disjoint"], "--model cannot be combined"),
+        (["evaluate", "--theta", "missing.npy"], "no such file 'missing.npy'"),
+        (["evaluate", "--horizon", "12", "--engine", "tree", "--max-sequences", "1000"], "would visit about"),
+        (["evaluate", "--horizon", "12", "--max-nodes", "1000"], "over the budget of 1,000"),
+        (["evaluate", "--memory", "-1"], "memory length K"),
+    ],
+)
 def test_errors_are_one_clear_line(capsys, argv, message):
     assert main(argv) == 2
     err = capsys.readouterr().err
@@ -79,8 +121,12 @@ def test_wrong_theta_shape_is_named(capsys, tmp_path):
 
 
 def test_python_dash_m_exact():
-    done = subprocess.run([sys.executable, "-m", "exact", "evaluate", "--horizon", "1", "--json"],
-                          capture_output=True, text=True, check=True)
+    done = subprocess.run(
+        [sys.executable, "-m", "exact", "evaluate", "--horizon", "1", "--json"],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     assert json.loads(done.stdout)["sequences"] == 9  # 3 actions x 3 actions, o_0 = o_1 = n surely
 
 
@@ -127,36 +173,72 @@ def junk(tmp_path):
     return tmp_path
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["evaluate", "--out", "{d}/afile"], "--out: '{d}/afile' exists and is not a directory"),
-    (["evaluate", "--out", "{d}/afile/sub"], "--out: cannot create the directory '{d}/afile/sub' (Not a directory)"),
-    (["export", "--format", "prism", "--what", "pomdp", "--out", "{d}"], "--out: '{d}' is a directory; give the file"),
-    (["export", "--format", "drn", "--what", "pomdp", "--out", "{d}/afile/x.drn"], "--out: '{d}/afile' exists and is not a"),
-    (["reproduce", "--iterations", "1", "--out", "{d}/afile"], "--out: '{d}/afile' exists and is not a directory"),
-    (["evaluate", "--model", "{d}/fifo"], "{d}/fifo: not a regular file"),
-    (["evaluate", "--theta", "{d}/fifo"], "--theta: '{d}/fifo' is not a regular file"),
-    (["evaluate", "--theta", "{d}/string.json"], "--theta: theta must be an array of numbers; got str 'x'"),
-    (["evaluate", "--theta", "{d}/dict.json"], "--theta: theta must be an array of numbers; got dict"),
-    (["evaluate", "--theta", "{d}/deep.json"], "--theta: cannot read '{d}/deep.json' as .npy or a JSON nested list "
-                                               "(nested too deeply)"),
-    (["evaluate", "--theta", "{d}/complex.npy"], "--theta: theta must be an array of numbers; it holds complex"),
-    (["evaluate", "--theta", "{d}/empty.npy"], "has shape (0,); this controller needs (57, 3)"),
-    (["evaluate", "--theta", "{d}/broken.npy"], "--theta: cannot read '{d}/broken.npy' as .npy"),
-    (["evaluate", "--horizon", "1000000"], "--horizon: horizon must be a whole number >= 0 for observe-last (at most "
-                                           "100,000); got 1000000"),
-    (["evaluate", "--alpha", "nan"], "--alpha: alpha must be a finite number; got nan"),
-    # found by tools/fuzz.py: export reads the horizon without an engine, and unrolled 10^20 steps
-    (["export", "--format", "drn", "--what", "pomdp", "--unroll", "--horizon", "99999999999999999999", "--out",
-      "{d}/x.drn"], "--horizon: horizon must be a whole number >= 0 for observe-last (at most 100,000)"),
-    (["optimize", "--method", "fixed-step", "--step", "inf", "--iterations", "1"],
-     "--step: option step must be a finite number > 0; got inf"),
-    (["optimize", "--method", "fixed-step", "--iterations", "-2"],
-     "--iterations: option maxiter must be a whole number >= 0"),
-    (["evaluate", "--exact", "--digits", "100000"], "--digits: digits must be a whole number >= 1 (at most 10,000)"),
-    (["evaluate", "--memory", "100"], "--memory: memory length K = 100 over 7 observations gives more than"),
-    (["evaluate", "--task", "X " * 500 + "a"], "nests deeper than 100 levels"),
-    (["dfa", " & ".join(f"G F p{i}" for i in range(10))], "its translation would take too long"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["evaluate", "--out", "{d}/afile"], "--out: '{d}/afile' exists and is not a directory"),
+        (
+            ["evaluate", "--out", "{d}/afile/sub"],
+            "--out: cannot create the directory '{d}/afile/sub' (Not a directory)",
+        ),
+        (
+            ["export", "--format", "prism", "--what", "pomdp", "--out", "{d}"],
+            "--out: '{d}' is a directory; give the file",
+        ),
+        (
+            ["export", "--format", "drn", "--what", "pomdp", "--out", "{d}/afile/x.drn"],
+            "--out: '{d}/afile' exists and is not a",
+        ),
+        (["reproduce", "--iterations", "1", "--out", "{d}/afile"], "--out: '{d}/afile' exists and is not a directory"),
+        (["evaluate", "--model", "{d}/fifo"], "{d}/fifo: not a regular file"),
+        (["evaluate", "--theta", "{d}/fifo"], "--theta: '{d}/fifo' is not a regular file"),
+        (["evaluate", "--theta", "{d}/string.json"], "--theta: theta must be an array of numbers; got str 'x'"),
+        (["evaluate", "--theta", "{d}/dict.json"], "--theta: theta must be an array of numbers; got dict"),
+        (
+            ["evaluate", "--theta", "{d}/deep.json"],
+            "--theta: cannot read '{d}/deep.json' as .npy or a JSON nested list (nested too deeply)",
+        ),
+        (["evaluate", "--theta", "{d}/complex.npy"], "--theta: theta must be an array of numbers; it holds complex"),
+        (["evaluate", "--theta", "{d}/empty.npy"], "has shape (0,); this controller needs (57, 3)"),
+        (["evaluate", "--theta", "{d}/broken.npy"], "--theta: cannot read '{d}/broken.npy' as .npy"),
+        (
+            ["evaluate", "--horizon", "1000000"],
+            "--horizon: horizon must be a whole number >= 0 for observe-last (at most 100,000); got 1000000",
+        ),
+        (["evaluate", "--alpha", "nan"], "--alpha: alpha must be a finite number; got nan"),
+        # found by tools/fuzz.py: export reads the horizon without an engine, and unrolled 10^20 steps
+        (
+            [
+                "export",
+                "--format",
+                "drn",
+                "--what",
+                "pomdp",
+                "--unroll",
+                "--horizon",
+                "99999999999999999999",
+                "--out",
+                "{d}/x.drn",
+            ],
+            "--horizon: horizon must be a whole number >= 0 for observe-last (at most 100,000)",
+        ),
+        (
+            ["optimize", "--method", "fixed-step", "--step", "inf", "--iterations", "1"],
+            "--step: option step must be a finite number > 0; got inf",
+        ),
+        (
+            ["optimize", "--method", "fixed-step", "--iterations", "-2"],
+            "--iterations: option maxiter must be a whole number >= 0",
+        ),
+        (
+            ["evaluate", "--exact", "--digits", "100000"],
+            "--digits: digits must be a whole number >= 1 (at most 10,000)",
+        ),
+        (["evaluate", "--memory", "100"], "--memory: memory length K = 100 over 7 observations gives more than"),
+        (["evaluate", "--task", "X " * 500 + "a"], "nests deeper than 100 levels"),
+        (["dfa", " & ".join(f"G F p{i}" for i in range(10))], "its translation would take too long"),
+    ],
+)
 def test_bad_input_is_one_line_and_exit_status_2(capsys, junk, argv, message):
     """Issue 14: each of these ended in a traceback (FileExistsError, NotADirectoryError, IsADirectoryError, EOFError,
     TypeError, RecursionError, ...) or hung (a FIFO, --digits 100000)."""
@@ -185,18 +267,45 @@ def test_parallel_runs_write_byte_identical_json(tmp_path):
     directory (and nothing is written outside --out)."""
     import os
 
-    commands = [["evaluate", "--horizon", "3", "--json", "--out", "out"],  # and optimize without --out (no plot)
-                ["optimize", "--horizon", "2", "--method", "fixed-step", "--iterations", "2", "--gradient", "sampled",
-                 "--samples", "50", "--seed", "7", "--json", "--no-progress"]]
+    commands = [
+        ["evaluate", "--horizon", "3", "--json", "--out", "out"],  # and optimize without --out (no plot)
+        [
+            "optimize",
+            "--horizon",
+            "2",
+            "--method",
+            "fixed-step",
+            "--iterations",
+            "2",
+            "--gradient",
+            "sampled",
+            "--samples",
+            "50",
+            "--seed",
+            "7",
+            "--json",
+            "--no-progress",
+        ],
+    ]
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
     runs = []  # every process at once: three of each command
     for c, command in enumerate(commands):
         for k in range(3):
             folder = tmp_path / f"run-{c}-{k}"
             folder.mkdir()
-            runs.append((c, folder, subprocess.Popen([sys.executable, "-m", "exact", *command],
-                                                     cwd=folder, env=env, stdout=subprocess.PIPE,
-                                                     stderr=subprocess.PIPE)))
+            runs.append(
+                (
+                    c,
+                    folder,
+                    subprocess.Popen(
+                        [sys.executable, "-m", "exact", *command],
+                        cwd=folder,
+                        env=env,
+                        stdout=subprocess.PIPE,
+                        stderr=subprocess.PIPE,
+                    ),
+                )
+            )
     outputs: dict[int, list] = {c: [] for c in range(len(commands))}
     for c, folder, process in runs:
         stdout, stderr = process.communicate(timeout=300)

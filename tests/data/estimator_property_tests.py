@@ -35,7 +35,7 @@ def sampled_entropy(problem, theta, samples=SAMPLES, seed=0, *, uniform_start=Fa
     start = (arrays.initial > 0) / np.count_nonzero(arrays.initial) if uniform_start else arrays.initial
     state = draw(rng, np.tile(start, (samples, 1)))
     memory = np.full(samples, controller.initial_memory)
-    belief = np.tile(arrays.initial, (samples, 1))          # the posterior starts from the prior
+    belief = np.tile(arrays.initial, (samples, 1))  # the posterior starts from the prior
     decisions = problem.convention.decisions(problem.horizon)
     for t in range(decisions):
         action = actions[draw(rng, psi[memory])]
@@ -43,7 +43,7 @@ def sampled_entropy(problem, theta, samples=SAMPLES, seed=0, *, uniform_start=Fa
         belief = belief * arrays.emission[action, :, observation]
         if problem.convention.moves(t, decisions):
             state = draw(rng, arrays.transition[action, state])
-            for a in np.unique(action):                     # one matrix product per action taken
+            for a in np.unique(action):  # one matrix product per action taken
                 belief[action == a] = belief[action == a] @ arrays.transition[a]
         belief /= belief.sum(axis=1, keepdims=True)
         memory = controller.memory_update[memory, observation]
@@ -58,8 +58,9 @@ def check(problem, data, exact_oracle, uniform_start):
     note(problem.description)
     exact = exact_oracle.evaluate(problem, theta).entropy_nats
     estimate, standard_error = sampled_entropy(problem, theta, uniform_start=uniform_start)
-    exact_oracle.assert_estimate_matches(estimate, standard_error, exact, samples=SAMPLES,
-                                         value_range=math.log(problem.product.secret_classes.k))
+    exact_oracle.assert_estimate_matches(
+        estimate, standard_error, exact, samples=SAMPLES, value_range=math.log(problem.product.secret_classes.k)
+    )
 
 
 @pytest.mark.exact_estimator

@@ -36,8 +36,10 @@ def secret_cases(draw, max_horizon: int = 3, max_sequences: int = 3000, kind: st
         product, controller, theta, horizon = case.product, case.controller, case.theta, case.horizon
         if kind == "categorical":
             product = product.with_secret(draw(secret_partitions(product)))
-    while horizon > product.convention.least_horizon and \
-            estimate_sequences(product, controller, theta, horizon)[0] > max_sequences:
+    while (
+        horizon > product.convention.least_horizon
+        and estimate_sequences(product, controller, theta, horizon)[0] > max_sequences
+    ):
         horizon -= 1
     return product, controller, theta, horizon, kind
 
@@ -146,8 +148,9 @@ def test_gradient_of_the_upper_bound_by_finite_differences(case):
         up, down = theta.copy(), theta.copy()
         up[index] += h
         down[index] -= h
-        numeric[index] = (graph.evaluate(up, alpha=0.7).objective_upper
-                          - graph.evaluate(down, alpha=0.7).objective_upper) / (2 * h)
+        numeric[index] = (
+            graph.evaluate(up, alpha=0.7).objective_upper - graph.evaluate(down, alpha=0.7).objective_upper
+        ) / (2 * h)
     np.testing.assert_allclose(grad, numeric, rtol=1e-5, atol=1e-7)
 
 
@@ -162,6 +165,7 @@ def test_bad_arguments_are_refused_by_name():
 
 def test_evaluate_and_compile_graph_dispatch_to_the_bounded_graph():
     from exact import BoundedGraph, compile_graph
+
     problem = load_example("uav-ground-robot")
     controller = problem.controller(2)
     theta = np.random.default_rng(5).normal(size=controller.parameter_shape)
@@ -180,13 +184,15 @@ def test_evaluate_and_compile_graph_dispatch_to_the_bounded_graph():
 
 def test_cli_evaluate_bound_and_bound_width(run_json):
     out = run_json("evaluate", "--horizon", 8, "--memory", 2, "--bound", 500, "--json")
-    want = evaluate(load_example("uav-ground-robot").product, load_example("uav-ground-robot").controller(2),
-                    np.zeros((57, 3)), 8)
+    want = evaluate(
+        load_example("uav-ground-robot").product, load_example("uav-ground-robot").controller(2), np.zeros((57, 3)), 8
+    )
     assert out["entropy_bits_lower"] <= want.entropy_bits + TOL <= out["entropy_bits_upper"] + 2 * TOL
     assert out["success_probability"] == pytest.approx(want.success_probability, abs=TOL)
     assert out["exact"] is False and out["residual_mass"] > 0 and out["kept_per_layer"] == 500
-    found = run_json("evaluate", "--example", "active-perception", "--horizon", 6, "--bound", 100,
-                     "--bound-width", 1e-3, "--json")
+    found = run_json(
+        "evaluate", "--example", "active-perception", "--horizon", 6, "--bound", 100, "--bound-width", 1e-3, "--json"
+    )
     widths = [step["width"] for step in found["width_steps"]]
     assert found["width_reached"] and found["width"] <= 1e-3 < widths[0]
     assert widths == sorted(widths, reverse=True)
@@ -196,6 +202,7 @@ def test_cli_evaluate_bound_and_bound_width(run_json):
 
 def test_cli_refuses_the_bound_where_it_does_not_apply(capsys):
     from exact.cli import main
+
     assert main(["evaluate", "--horizon", "4", "--bound", "10", "--observer", "observations"]) != 0
     assert "observer without actions" in capsys.readouterr().err
     assert main(["evaluate", "--horizon", "4", "--bound-rule", "mass"]) != 0
@@ -207,8 +214,9 @@ def test_cli_refuses_the_bound_where_it_does_not_apply(capsys):
 def test_optimize_bound_lowers_the_certified_objective(run_json, tmp_path):
     """optimize --bound: the final interval contains the exact value at the final theta (the compiled graph), the
     descent lowered the upper bound from theta_0, and the sampled estimate is reported."""
-    out = run_json("optimize", "--horizon", 7, "--memory", 1, "--bound", 50, "--samples", 500, "--json",
-                   "--out", tmp_path)
+    out = run_json(
+        "optimize", "--horizon", 7, "--memory", 1, "--bound", 50, "--samples", 500, "--json", "--out", tmp_path
+    )
     problem = load_example("uav-ground-robot")
     theta = np.load(tmp_path / "theta.npy")
     want = evaluate(problem.product, problem.controller(1), theta, 7)
@@ -227,6 +235,7 @@ def test_sampled_band_overlaps_the_interval_where_exact_is_refused(kind, data, s
     from hypothesis import assume
 
     from exact import EnumerationTooLarge, estimate
+
     product, controller, theta, horizon, _ = data.draw(secret_cases(max_horizon=2, max_sequences=400, kind=kind))
     for horizon in range(horizon, 14):
         try:
@@ -257,8 +266,9 @@ def test_deeper_lower_terms_stay_below_the_brute_force(case):
         ev = graph.evaluate(theta)
         check_contains(ev, want)
         lowers.append(ev.entropy_nats_lower)
-        check_contains(compile_bounded(product, controller, horizon, 2, theta=theta, lower_depth=depth)
-                       .evaluate(theta), want)
+        check_contains(
+            compile_bounded(product, controller, horizon, 2, theta=theta, lower_depth=depth).evaluate(theta), want
+        )
     assert all(b >= a - TOL for a, b in zip(lowers, lowers[1:])), lowers
 
 
@@ -266,6 +276,7 @@ def test_grid_under_an_optimised_controller_is_certified_where_the_value_pass_re
     """The authors' grid at T = 8 under the controller optimize finds at T = 6 (K = 2, from 0): with N = 2,000 the
     interval is narrower than 1e-9 and contains the exact value of the value-only pass (exact.engines.graph.forward)."""
     from exact.optimize.minimize import minimize_objective
+
     problem = load_example("active-perception")
     controller = problem.controller(2)
     theta = minimize_objective(problem.product, controller, 6, alpha=problem.alpha).x

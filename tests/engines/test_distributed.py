@@ -8,7 +8,6 @@ depend on merging, so it must be equal; values and gradients are sums in another
 from __future__ import annotations
 
 import json
-
 import os
 import signal
 import subprocess
@@ -23,10 +22,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from exact import compile_graph, evaluate
-from exact.errors import EnumerationTooLarge, InvalidArgument
-from exact.engines.sampled import SAMPLE_CHUNK, estimate
-from exact.examples import load_example
 from exact.engines.graph.compiled import merge_keys
+from exact.engines.sampled import SAMPLE_CHUNK, estimate
+from exact.errors import EnumerationTooLarge, InvalidArgument
+from exact.examples import load_example
 from exact.model.controllers import state_controller
 from exact.testing.oracles import assert_same_values
 from exact.testing.strategies import evaluation_cases
@@ -78,8 +77,10 @@ def test_equals_the_single_process_engine_on_the_example(cluster, semantics):
             assert graph.layer_nodes[0] == [1] + [0] * (workers - 1)
             for gradient in gradients:
                 for point in (theta, np.zeros_like(theta)):  # compile once, evaluate many
-                    assert_same(graph.evaluate(point, alpha=0.7, gradient=gradient),
-                                single.evaluate(point, alpha=0.7, gradient=gradient))
+                    assert_same(
+                        graph.evaluate(point, alpha=0.7, gradient=gradient),
+                        single.evaluate(point, alpha=0.7, gradient=gradient),
+                    )
         finally:
             graph.close()
 
@@ -90,8 +91,7 @@ def test_equals_the_single_process_engine_on_random_models(cluster, data):
     case = data.draw(evaluation_cases(max_horizon=4))
     workers = data.draw(st.integers(1, 3))
     single = compile_graph(case.product, case.controller, case.horizon)
-    graph = distributed.compile_distributed_graph(case.product, case.controller, case.horizon, cluster,
-                                                  workers=workers)
+    graph = distributed.compile_distributed_graph(case.product, case.controller, case.horizon, cluster, workers=workers)
     try:
         assert_same(graph.evaluate(case.theta), single.evaluate(case.theta))
         psi = case.controller.action_probabilities(case.theta)
@@ -103,8 +103,9 @@ def test_equals_the_single_process_engine_on_random_models(cluster, data):
 def test_the_package_never_imports_ray_by_itself():
     # The single-process engines need nothing of the extra: importing exact, or even exact.engines.distributed.graph, loads no Ray.
     code = "import sys, exact, exact.engines.distributed.graph, exact.cli; print('ray' in sys.modules)"
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT,
-                          env=dict(os.environ, PYTHONPATH=ROOT))
+    done = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, env=dict(os.environ, PYTHONPATH=ROOT)
+    )
     assert done.stdout.strip() == "False", done.stderr
 
 
@@ -165,8 +166,9 @@ def test_spills_edges_to_disk_past_the_budget_and_still_agrees(cluster, tmp_path
     controller = problem.controller()
     theta = np.random.default_rng(1).normal(size=controller.parameter_shape)
     # about 200 KB of edges a worker at T = 8: past 50 KB, each new layer goes to disk
-    graph = distributed.compile_distributed_graph(problem.product, controller, 8, cluster, workers=2,
-                                                  spill_after=50_000, spill_directory=tmp_path)
+    graph = distributed.compile_distributed_graph(
+        problem.product, controller, 8, cluster, workers=2, spill_after=50_000, spill_directory=tmp_path
+    )
     try:
         stats = graph.stats()
         assert all(s["spilled_bytes"] > 100_000 for s in stats)
@@ -182,8 +184,7 @@ def test_budgets_are_refused_up_front_per_worker(cluster):
     problem = load_example("uav-ground-robot")
     controller = problem.controller()
     with pytest.raises(EnumerationTooLarge, match="per-worker memory budget of 1 MB") as refused:
-        distributed.compile_distributed_graph(problem.product, controller, 14, cluster, workers=2,
-                                              max_memory=2**20)
+        distributed.compile_distributed_graph(problem.product, controller, 14, cluster, workers=2, max_memory=2**20)
     assert refused.value.estimate > 2**20
     with pytest.raises(EnumerationTooLarge, match="over the budget of 1,000 \\(max_nodes\\)"):
         distributed.compile_distributed_graph(problem.product, controller, 14, cluster, workers=3, max_nodes=1000)
@@ -191,8 +192,7 @@ def test_budgets_are_refused_up_front_per_worker(cluster):
         distributed.compile_distributed_graph(problem.product, controller, 3, cluster, workers=0)
     # a controller on the product's states makes beliefs depend on theta: refused before any worker builds
     with pytest.raises(InvalidArgument, match="depend on theta"):
-        distributed.compile_distributed_graph(problem.product, state_controller(problem.product), 3, cluster,
-                                              workers=2)
+        distributed.compile_distributed_graph(problem.product, state_controller(problem.product), 3, cluster, workers=2)
 
 
 def test_the_optimizers_run_on_a_distributed_graph(cluster):
@@ -224,8 +224,17 @@ def test_sampled_estimates_are_byte_identical_for_any_number_of_workers(cluster)
     samples = 3 * SAMPLE_CHUNK + 77  # four chunks, shared out unevenly
     single = estimate(problem.product, controller, theta, 4, samples=samples, rng=5, baseline="leave-one-out")
     for workers in (1, 2, 3):
-        got = distributed.estimate_distributed(problem.product, controller, theta, 4, cluster, workers=workers,
-                                               samples=samples, rng=5, baseline="leave-one-out")
+        got = distributed.estimate_distributed(
+            problem.product,
+            controller,
+            theta,
+            4,
+            cluster,
+            workers=workers,
+            samples=samples,
+            rng=5,
+            baseline="leave-one-out",
+        )
         assert got.to_dict() == single.to_dict()
         assert got.entropy_gradient_nats.tobytes() == single.entropy_gradient_nats.tobytes()
     other = estimate(problem.product, controller, theta, 4, samples=samples, rng=6, baseline="leave-one-out")
@@ -241,10 +250,12 @@ def test_a_worker_killed_during_a_layer_is_named(cluster):
         if report.layer == 2:
             os.kill(report.pids[1], signal.SIGKILL)
 
-    with pytest.raises(distributed.WorkerLost, match="worker 1 of 3 was lost during layer 3 of the construction") \
-            as lost:
-        distributed.compile_distributed_graph(problem.product, controller, 8, cluster, workers=3,
-                                              progress=kill_worker_1)
+    with pytest.raises(
+        distributed.WorkerLost, match="worker 1 of 3 was lost during layer 3 of the construction"
+    ) as lost:
+        distributed.compile_distributed_graph(
+            problem.product, controller, 8, cluster, workers=3, progress=kill_worker_1
+        )
     assert (lost.value.layer, lost.value.worker) == (3, 1)
     # ... and during an evaluation: the first layer of the forward pass
     graph = distributed.compile_distributed_graph(problem.product, controller, 5, cluster, workers=2)
@@ -264,8 +275,19 @@ def cluster_processes(root: psutil.Process) -> list[psutil.Process]:
 
 def test_an_interrupted_command_leaves_no_process_behind(tmp_path):
     # Ctrl-C in the middle of the build (SIGTERM takes the same path: the command turns it into KeyboardInterrupt)
-    command = [sys.executable, "-m", "exact", "evaluate", "--engine", "distributed", "--workers", "2",
-               "--horizon", "14", "--force"]
+    command = [
+        sys.executable,
+        "-m",
+        "exact",
+        "evaluate",
+        "--engine",
+        "distributed",
+        "--workers",
+        "2",
+        "--horizon",
+        "14",
+        "--force",
+    ]
     env = dict(os.environ, PYTHONPATH=ROOT, OMP_NUM_THREADS="1")
     process = subprocess.Popen(command, cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     root = psutil.Process(process.pid)
@@ -275,8 +297,14 @@ def test_an_interrupted_command_leaves_no_process_behind(tmp_path):
         for p in cluster_processes(root):
             seen[p.pid] = p
         try:
-            if sum("_Worker" in " ".join(p.cmdline()) or p.name() == "ray::_Worker" for p in seen.values()
-                   if p.is_running()) >= 2:
+            if (
+                sum(
+                    "_Worker" in " ".join(p.cmdline()) or p.name() == "ray::_Worker"
+                    for p in seen.values()
+                    if p.is_running()
+                )
+                >= 2
+            ):
                 break
         except psutil.Error:
             pass

@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 from collections import Counter
 from dataclasses import replace
-from functools import lru_cache, partial
+from functools import cache, partial
 
 import numpy as np
 import pytest
@@ -26,14 +26,14 @@ from hypothesis import strategies as st
 
 from exact import evaluate
 from exact.engines import tree
-from exact.logic.dfa import DFA
+from exact.engines.result import LN2, Evaluation, TimeConvention
 from exact.engines.tree import estimate_sequences
 from exact.errors import EnumerationTooLarge
 from exact.examples import load_example
-from exact.model.pomdp import LabeledPOMDP
+from exact.logic.dfa import DFA
 from exact.model.controllers import SoftmaxController, last_observations_controller
+from exact.model.pomdp import LabeledPOMDP
 from exact.model.product import ProductPOMDP, build_product
-from exact.engines.result import LN2, Evaluation, TimeConvention
 from exact.testing import check_gradient
 from exact.testing.oracles import evaluation_of, memory_after, sequence_masses, softmax_score
 from exact.testing.strategies import evaluation_cases
@@ -51,8 +51,13 @@ def plogp(p: float) -> float:
 
 
 def oracle(
-    product: ProductPOMDP, controller: SoftmaxController, theta: np.ndarray, horizon: int, convention: TimeConvention,
-    *, biased: bool = False,
+    product: ProductPOMDP,
+    controller: SoftmaxController,
+    theta: np.ndarray,
+    horizon: int,
+    convention: TimeConvention,
+    *,
+    biased: bool = False,
 ) -> Evaluation:
     """The one brute force over state paths (:mod:`exact.testing.oracles`) under ``convention``, with the softmax
     psi and its score function computed here by hand (not by the controller), as an :class:`Evaluation`.
@@ -73,8 +78,11 @@ def oracle(
         x = memory_after(controller, observations)
         spurious_h[x] += psi[x] * sum(plogp(p / mass.probability) for p in mass.classes) * mass.probability
         spurious_w[x] -= psi[x] * mass.success
-    return replace(want, entropy_gradient_nats=want.entropy_gradient_nats + spurious_h,
-                   success_gradient=want.success_gradient + spurious_w)
+    return replace(
+        want,
+        entropy_gradient_nats=want.entropy_gradient_nats + spurious_h,
+        success_gradient=want.success_gradient + spurious_w,
+    )
 
 
 def leaf_count(product: ProductPOMDP, controller: SoftmaxController, horizon: int, convention: TimeConvention) -> int:
@@ -97,7 +105,8 @@ def cases(draw, *, budget: int = 20_000, max_horizon: int = 3):
     """(product, controller, theta, horizon, convention, alpha): a library :func:`evaluation_cases` case whose
     horizon is lowered further until the oracle visits <= ``budget`` leaves, and a weight alpha."""
     product, controller, theta, horizon, convention = draw(
-        evaluation_cases(max_horizon=max_horizon, max_sequences=budget))
+        evaluation_cases(max_horizon=max_horizon, max_sequences=budget)
+    )
     lowest = 0 if convention is OBSERVE_LAST else 1
     while horizon > lowest and leaf_count(product, controller, horizon, convention) > budget:
         horizon -= 1
@@ -178,8 +187,9 @@ def test_biased_gradient_equals_brute_force_with_the_spurious_term() -> None:
     seen: Counter = Counter()
 
     def check(product, controller, theta, horizon, convention, alpha):
-        got = evaluate(product.with_convention(TRANSITION_LAST), controller, theta, horizon, gradient="biased",
-                       engine="tree")
+        got = evaluate(
+            product.with_convention(TRANSITION_LAST), controller, theta, horizon, gradient="biased", engine="tree"
+        )
         want = oracle(product, controller, theta, max(horizon, 1), TRANSITION_LAST, biased=True)
         np.testing.assert_allclose(got.entropy_gradient_nats, want.entropy_gradient_nats, rtol=0, atol=1e-12)
         np.testing.assert_allclose(got.success_gradient, want.success_gradient, rtol=0, atol=1e-12)
@@ -202,8 +212,9 @@ def test_biased_gradient_is_refused_under_observe_last() -> None:
     problem = load_example("uav-ground-robot", semantics="paper")
     c = problem.controller(0)
     with pytest.raises(ValueError, match="transition-last"):
-        evaluate(problem.product.with_convention(OBSERVE_LAST), c, c.zero_parameters(), 2, gradient="biased",
-                 engine="tree")
+        evaluate(
+            problem.product.with_convention(OBSERVE_LAST), c, c.zero_parameters(), 2, gradient="biased", engine="tree"
+        )
 
 
 def test_engine_in_one_node_batches_equals_brute_force(monkeypatch) -> None:
@@ -237,7 +248,7 @@ def assert_gradients_match_differences(product, controller, theta, horizon, conv
     """grad H (nats), grad P and grad of the objective H_bits - alpha P agree with central differences; returns the
     engine's result at theta."""
 
-    @lru_cache(maxsize=None)
+    @cache
     def at(key: bytes):
         point = np.frombuffer(key).reshape(controller.parameter_shape)
         return evaluate(product.with_convention(convention), controller, point, horizon, alpha=alpha, engine="tree")
@@ -383,8 +394,14 @@ def test_hidden_coin_one_decision(theta: np.ndarray) -> None:
     common = dict(entropy=entropy, d_entropy=d_entropy, count=3)
     assert_coin(product, controller, theta, 0, OBSERVE_LAST, success=P_HEADS, d_success=0.0, **common)
     assert_coin(
-        product, controller, theta, 1, TRANSITION_LAST,
-        success=0.5 - 0.2 * lam, d_success=-0.2 * lam * (1 - lam), **common,
+        product,
+        controller,
+        theta,
+        1,
+        TRANSITION_LAST,
+        success=0.5 - 0.2 * lam,
+        d_success=-0.2 * lam * (1 - lam),
+        **common,
     )
 
 
@@ -404,7 +421,11 @@ def test_hidden_coin_two_decisions_observe_last(theta: np.ndarray) -> None:
     product, controller = coin_problem()
     lam = look_probability(theta)
     assert_coin(
-        product, controller, theta, 1, OBSERVE_LAST,
+        product,
+        controller,
+        theta,
+        1,
+        OBSERVE_LAST,
         entropy=lam**2 * H_TWO_LOOKS + lam * (1 - lam) * H_ONE_LOOK + (1 - lam) * H_PRIOR,
         d_entropy=lam * (1 - lam) * (2 * lam * H_TWO_LOOKS + (1 - 2 * lam) * H_ONE_LOOK - H_PRIOR),
         success=0.5 - 0.2 * lam,
@@ -423,8 +444,15 @@ def test_hidden_coin_bits_and_objective() -> None:
     assert got.objective == pytest.approx(entropy_bits - 0.75 * P_HEADS, abs=1e-14)
     d_bits = (H_ONE_LOOK - H_PRIOR) / 4 / math.log(2)
     np.testing.assert_allclose(got.objective_gradient, [[d_bits, -d_bits]], rtol=0, atol=1e-14)
-    nats = evaluate(product.with_convention(OBSERVE_LAST), controller, np.zeros((1, 2)), 0, alpha=0.75,
-                    entropy_unit="nats", engine="tree")
+    nats = evaluate(
+        product.with_convention(OBSERVE_LAST),
+        controller,
+        np.zeros((1, 2)),
+        0,
+        alpha=0.75,
+        entropy_unit="nats",
+        engine="tree",
+    )
     assert nats.objective == pytest.approx((H_ONE_LOOK + H_PRIOR) / 2 - 0.75 * P_HEADS, abs=1e-14)
 
 
@@ -466,9 +494,13 @@ def test_refuses_a_huge_enumeration_with_an_estimate(monkeypatch) -> None:
     forbid_expansion(monkeypatch)
     with pytest.raises(EnumerationTooLarge) as refused:
         evaluate(
-            problem.product, controller, np.zeros(controller.parameter_shape), 40,
+            problem.product,
+            controller,
+            np.zeros(controller.parameter_shape),
+            40,
             max_sequences=1000,
-         engine="tree",)
+            engine="tree",
+        )
     estimate = refused.value.estimate
     assert estimate > 1e6 and refused.value.budget == 1000
     assert f"about {estimate:.3g} sequences" in str(refused.value)

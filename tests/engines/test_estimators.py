@@ -28,13 +28,18 @@ import pytest
 from hypothesis import given, settings, target
 
 from exact import evaluate
-from exact.errors import ExactError, InvalidArgument
+from exact.engines.result import LN2, TimeConvention
 from exact.engines.sampled import (
-    Sampler, SampledEvaluation, estimate, mean_estimate, sample_sequences, score_function_estimate,
+    SampledEvaluation,
+    Sampler,
+    estimate,
+    mean_estimate,
+    sample_sequences,
+    score_function_estimate,
 )
+from exact.errors import ExactError, InvalidArgument
 from exact.examples import load_example
 from exact.model.product import ProductPOMDP
-from exact.engines.result import LN2, TimeConvention
 from exact.testing.strategies import EvaluationCase, evaluation_cases
 
 OBSERVE_LAST, TRANSITION_LAST = TimeConvention.OBSERVE_LAST, TimeConvention.TRANSITION_LAST
@@ -98,14 +103,26 @@ def check_against_engine(comparisons: Comparisons, sampled: SampledEvaluation, e
     M = sampled.samples
     extra = 1 if sampled.gradient == "biased" else 0
     comparisons.check("H", sampled.entropy_nats, sampled.entropy_nats_se, exact.entropy_nats, unseen(LN2, M))
-    comparisons.check("P", sampled.success_probability, sampled.success_probability_se, exact.success_probability,
-                      unseen(1.0, M))
-    comparisons.check("P(Z)", sampled.secret_probability, sampled.secret_probability_se, exact.secret_probability,
-                      unseen(1.0, M))
-    comparisons.check("grad H", sampled.entropy_gradient_nats, sampled.entropy_gradient_nats_se,
-                      exact.entropy_gradient_nats, unseen(LN2 * (decisions + extra), M))
-    comparisons.check("grad P", sampled.success_gradient, sampled.success_gradient_se, exact.success_gradient,
-                      unseen(decisions + extra, M))
+    comparisons.check(
+        "P", sampled.success_probability, sampled.success_probability_se, exact.success_probability, unseen(1.0, M)
+    )
+    comparisons.check(
+        "P(Z)", sampled.secret_probability, sampled.secret_probability_se, exact.secret_probability, unseen(1.0, M)
+    )
+    comparisons.check(
+        "grad H",
+        sampled.entropy_gradient_nats,
+        sampled.entropy_gradient_nats_se,
+        exact.entropy_gradient_nats,
+        unseen(LN2 * (decisions + extra), M),
+    )
+    comparisons.check(
+        "grad P",
+        sampled.success_gradient,
+        sampled.success_gradient_se,
+        exact.success_gradient,
+        unseen(decisions + extra, M),
+    )
 
 
 # ----------------------------------------------------------------------------------------------------------------
@@ -135,14 +152,15 @@ def test_every_estimator_is_unbiased_on_random_models() -> None:
         sampler = Sampler(product, controller, horizon, convention)
         decisions = convention.decisions(horizon)
         exact = evaluate(product.with_convention(convention), controller, theta, horizon, engine="tree")
-        sampled = sampler.estimate(theta, RANDOM_SAMPLES, 2024, baseline=baseline,
-                                   success_estimator=success_estimator)
+        sampled = sampler.estimate(theta, RANDOM_SAMPLES, 2024, baseline=baseline, success_estimator=success_estimator)
         check_against_engine(comparisons, sampled, exact, decisions)
         if convention is TRANSITION_LAST:
-            biased = evaluate(product.with_convention(convention), controller, theta, horizon, gradient="biased",
-                              engine="tree")
-            sampled = sampler.estimate(theta, RANDOM_SAMPLES, 2025, gradient="biased",
-                                       success_estimator=success_estimator)
+            biased = evaluate(
+                product.with_convention(convention), controller, theta, horizon, gradient="biased", engine="tree"
+            )
+            sampled = sampler.estimate(
+                theta, RANDOM_SAMPLES, 2025, gradient="biased", success_estimator=success_estimator
+            )
             check_against_engine(comparisons, sampled, biased, decisions)
             cases["biased"] += 1
         target(float(np.abs(exact.success_gradient).sum() + np.abs(exact.entropy_gradient_nats).sum()))
@@ -164,8 +182,9 @@ def test_every_estimator_is_unbiased_on_random_models() -> None:
 
 def with_masks(product: ProductPOMDP, *, final: bool, secret: bool) -> ProductPOMDP:
     """The same product with F and F_sec replaced by all states (True) or none (False)."""
-    return dataclasses.replace(product, final=np.full(product.n_states, final),
-                               secret=np.full(product.n_states, secret))
+    return dataclasses.replace(
+        product, final=np.full(product.n_states, final), secret=np.full(product.n_states, secret)
+    )
 
 
 @settings(max_examples=40)
@@ -186,8 +205,9 @@ def test_invariants_of_the_samples_on_random_models(case: EvaluationCase) -> Non
         assert np.all((posterior >= -1e-15) & (posterior <= 1 + 1e-12))
     act = np.array([product.actions.index(a) for a in controller.actions])
     assert np.all(batch.memory[:, 0] == controller.initial_memory)
-    np.testing.assert_array_equal(batch.memory[:, 1:], controller.memory_update[batch.memory[:, :-1],
-                                                                                 batch.observations])
+    np.testing.assert_array_equal(
+        batch.memory[:, 1:], controller.memory_update[batch.memory[:, :-1], batch.observations]
+    )
     a = act[batch.actions]
     assert np.all(product.initial[batch.states[:, 0]] > 0)
     emitters = batch.states[:, :D]
@@ -291,16 +311,19 @@ def test_biased_estimator_matches_the_engines_biased_expectation(authors) -> Non
     check_against_engine(comparisons, sampled_true, true, 5)
     assert sampled_true.entropy_nats == sampled_biased.entropy_nats  # same draws: values unchanged by the term
     far = np.abs(sampled_biased.success_gradient - true.success_gradient) > 2 * Z * sampled_biased.success_gradient_se
-    far_h = (np.abs(sampled_biased.entropy_gradient_nats - true.entropy_gradient_nats)
-             > 2 * Z * sampled_biased.entropy_gradient_nats_se)
+    far_h = (
+        np.abs(sampled_biased.entropy_gradient_nats - true.entropy_gradient_nats)
+        > 2 * Z * sampled_biased.entropy_gradient_nats_se
+    )
     assert far.sum() >= 6 and far_h.sum() >= 6  # measured: 15 and 9 entries
 
 
 def test_biased_estimator_is_refused_under_observe_last(paper) -> None:
     problem, controller, theta = paper
     with pytest.raises(InvalidArgument, match="transition-last"):
-        estimate(problem.product.with_convention(OBSERVE_LAST), controller, theta, 3, samples=10, rng=0,
-                 gradient="biased")
+        estimate(
+            problem.product.with_convention(OBSERVE_LAST), controller, theta, 3, samples=10, rng=0, gradient="biased"
+        )
 
 
 @pytest.mark.parametrize("example", ["paper", "authors"])
@@ -325,10 +348,10 @@ def test_rao_blackwellised_success_has_no_larger_variance(request, example: str)
     M = 20_000
     posterior = sampler.estimate(theta, M, 14)
     indicator = sampler.estimate(theta, M, 14, success_estimator="indicator")
-    assert posterior.success_probability_se ** 2 * M <= p * (1 - p)
-    assert indicator.success_probability_se ** 2 * M == pytest.approx(p * (1 - p), rel=0.05)
+    assert posterior.success_probability_se**2 * M <= p * (1 - p)
+    assert indicator.success_probability_se**2 * M == pytest.approx(p * (1 - p), rel=0.05)
     assert posterior.success_probability_se < indicator.success_probability_se
-    assert (posterior.success_gradient_se ** 2).sum() < (indicator.success_gradient_se ** 2).sum()
+    assert (posterior.success_gradient_se**2).sum() < (indicator.success_gradient_se**2).sum()
 
 
 def test_error_shrinks_like_one_over_root_samples(paper) -> None:
@@ -365,8 +388,7 @@ def test_public_pieces_compose_to_the_estimate(authors) -> None:
     seed gives the same draws; the biased scores are the true ones plus -psi(.|x_T) in row x_T."""
     problem, controller, theta = authors
     sampler = Sampler(problem.product, controller, 4, problem.convention)
-    got = estimate(problem.product, controller, theta, 4, samples=300, rng=21,
-                   baseline="leave-one-out")
+    got = estimate(problem.product, controller, theta, 4, samples=300, rng=21, baseline="leave-one-out")
     batch = sampler.draw(theta, 300, 21)
     scores = sampler.scores(theta, batch).toarray()
     h = batch.entropy_nats
@@ -383,20 +405,24 @@ def test_public_pieces_compose_to_the_estimate(authors) -> None:
     psi = controller.action_probabilities(theta)
     spurious = np.zeros((M,) + shape)
     spurious[np.arange(M), batch.memory[:, -1]] = -psi[batch.memory[:, -1]]
-    np.testing.assert_allclose(sampler.scores(theta, batch, "biased").toarray() - scores, spurious.reshape(M, -1),
-                               rtol=0, atol=1e-15)
+    np.testing.assert_allclose(
+        sampler.scores(theta, batch, "biased").toarray() - scores, spurious.reshape(M, -1), rtol=0, atol=1e-15
+    )
     assert got.to_dict()["samples"] == 300 and got.to_dict()["baseline"] == "leave-one-out"
 
 
-@pytest.mark.parametrize("call, message", [
-    (lambda s, th: s.draw(th, 1), "samples must be a whole number >= 2"),
-    (lambda s, th: s.draw(th, 10, rng="seed"), "rng must be a numpy.random.Generator"),
-    (lambda s, th: s.estimate(th, 10, baseline="mean"), "baseline must be one of"),
-    (lambda s, th: s.estimate(th, 10, success_estimator="both"), "success_estimator must be one of"),
-    (lambda s, th: s.estimate(th, 10, gradient="wrong"), "gradient must be one of"),
-    (lambda s, th: s.estimate(th, 10, gradient="biased", baseline="leave-one-out"), "non-zero mean"),
-    (lambda s, th: s.draw(th[:3], 10), "theta has shape"),
-])
+@pytest.mark.parametrize(
+    "call, message",
+    [
+        (lambda s, th: s.draw(th, 1), "samples must be a whole number >= 2"),
+        (lambda s, th: s.draw(th, 10, rng="seed"), "rng must be a numpy.random.Generator"),
+        (lambda s, th: s.estimate(th, 10, baseline="mean"), "baseline must be one of"),
+        (lambda s, th: s.estimate(th, 10, success_estimator="both"), "success_estimator must be one of"),
+        (lambda s, th: s.estimate(th, 10, gradient="wrong"), "gradient must be one of"),
+        (lambda s, th: s.estimate(th, 10, gradient="biased", baseline="leave-one-out"), "non-zero mean"),
+        (lambda s, th: s.draw(th[:3], 10), "theta has shape"),
+    ],
+)
 def test_bad_input_is_named(paper, call, message) -> None:
     problem, controller, theta = paper
     sampler = Sampler(problem.product, controller, 2, problem.convention)

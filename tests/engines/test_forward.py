@@ -11,8 +11,8 @@ from hypothesis import given, settings
 
 from exact import compile_graph, evaluate
 from exact.cli import main
-from exact.examples import load_example
 from exact.engines.graph.forward import evaluate_values
+from exact.examples import load_example
 from exact.model.controllers import TabularController
 from exact.testing.strategies import evaluation_cases
 
@@ -48,8 +48,9 @@ def test_the_value_pass_equals_the_graph_on_the_examples_with_a_tabular_policy(n
     table /= table.sum(axis=1, keepdims=True)
     tabular = TabularController(structure=c, probabilities=table.tolist())
     zero = tabular.zero_parameters()
-    assert_values(evaluate_values(problem.product, tabular, zero, horizon),
-                  graph.with_controller(tabular).evaluate(zero))
+    assert_values(
+        evaluate_values(problem.product, tabular, zero, horizon), graph.with_controller(tabular).evaluate(zero)
+    )
 
 
 def test_the_cli_prints_values_without_gradients_and_a_dry_run(capsys):
@@ -61,8 +62,9 @@ def test_the_cli_prints_values_without_gradients_and_a_dry_run(capsys):
     assert values["gradient"] == "none" and "entropy_gradient" not in values
     assert main(["evaluate", "--example", "uav-ground-robot", "--horizon", "9", "--dry-run", "--json"]) == 0
     dry = json.loads(capsys.readouterr().out)
-    nodes = compile_graph(load_example("uav-ground-robot").product, load_example("uav-ground-robot").controller(),
-                          9).nodes
+    nodes = compile_graph(
+        load_example("uav-ground-robot").product, load_example("uav-ground-robot").controller(), 9
+    ).nodes
     assert 0.67 <= dry["projected_nodes"] / nodes <= 1.5
     assert dry["projected_peak_bytes"] > 0 and dry["projected_seconds"] > 0
 
@@ -74,13 +76,32 @@ def test_a_policy_file_on_the_command_line_takes_the_value_only_pass(tmp_path, c
 
     problem = load_example("uav-ground-robot")
     c = problem.controller(1)
-    rows = {"(0)": {"a": 0.5, "b": 0.25, "c": 0.25}, "(3)": {"a": 1}, "(n)": {"b": 0.1, "c": 0.9},
-            "*": {"a": 0.2, "b": 0.3, "c": 0.5}}
+    rows = {
+        "(0)": {"a": 0.5, "b": 0.25, "c": 0.25},
+        "(3)": {"a": 1},
+        "(n)": {"b": 0.1, "c": 0.9},
+        "*": {"a": 0.2, "b": 0.3, "c": 0.5},
+    }
     path = tmp_path / "policy.json"
     path.write_text(json.dumps(rows))
     assert {"(0)", "(3)", "(n)"} <= {memory_label(n) for n in c.memory_names}
-    assert main(["evaluate", "--example", "uav-ground-robot", "--memory", "1", "--horizon", "7", "--policy",
-                 str(path), "--json"]) == 0
+    assert (
+        main(
+            [
+                "evaluate",
+                "--example",
+                "uav-ground-robot",
+                "--memory",
+                "1",
+                "--horizon",
+                "7",
+                "--policy",
+                str(path),
+                "--json",
+            ]
+        )
+        == 0
+    )
     payload = json.loads(capsys.readouterr().out)
     assert payload["engine"] == "value" and payload["gradient"] == "none" and "entropy_gradient" not in payload
     table = policy_from_dict(rows, c)
@@ -94,14 +115,15 @@ def test_a_policy_file_on_the_command_line_takes_the_value_only_pass(tmp_path, c
 def test_the_value_pass_is_refused_over_its_memory_budget_by_its_projection():
     """A budget below the projected peak refuses the pass with the projection and the way out; the projection
     (nodes per merged decision, peak bytes) of the first layers holds against the measured run."""
-    from exact.errors import EnumerationTooLarge
     from exact.engines.graph.forward import ValuePass, project_value_pass, project_values
+    from exact.errors import EnumerationTooLarge
 
     problem = load_example("uav-ground-robot")
     c = problem.controller()
     theta = c.zero_parameters()
-    with pytest.raises(EnumerationTooLarge, match="value-only pass at horizon 11 would need about .* over the "
-                                                  "memory budget of 1 MB"):
+    with pytest.raises(
+        EnumerationTooLarge, match="value-only pass at horizon 11 would need about .* over the memory budget of 1 MB"
+    ):
         evaluate_values(problem.product, c, theta, 11, max_memory=2**20)
     grid = load_example("active-perception")
     c = grid.controller(2)
@@ -114,7 +136,7 @@ def test_the_value_pass_is_refused_over_its_memory_budget_by_its_projection():
     assert measured.seconds == pytest.approx(sum(run.seconds))
     early = project_value_pass(grid.product, c, theta, 8, build_nodes=15_000)
     assert early.built < len(run.sizes)
-    assert early.nodes[:early.built] == measured.nodes[:early.built]
+    assert early.nodes[: early.built] == measured.nodes[: early.built]
     assert 0.67 <= early.total_nodes / measured.total_nodes <= 1.5
     assert 0.67 <= early.own_bytes / measured.own_bytes <= 1.5
-    assert early.seconds > sum(run.seconds[:early.built - 1])
+    assert early.seconds > sum(run.seconds[: early.built - 1])

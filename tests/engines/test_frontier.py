@@ -11,11 +11,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import exact.engines.graph.compiled as graph_module
+from exact.engines.graph.compiled import LayerBuild, compile_graph, project_build, project_compile
+from exact.engines.graph.merge import MergeTable, RowStore, merge_keys
+from exact.engines.result import TimeConvention
 from exact.errors import InvalidArgument
 from exact.examples import load_example
-from exact.engines.graph.merge import MergeTable, RowStore, merge_keys
-from exact.engines.graph.compiled import LayerBuild, compile_graph, project_build, project_compile
-from exact.engines.result import TimeConvention
 from exact.testing.strategies import controllers, product_pomdps, products
 
 WHOLE = 2**40  # one chunk a layer and action
@@ -75,8 +75,11 @@ def test_two_workers_build_the_same_graph_as_one(semantics):
 @st.composite
 def cases(draw):
     sizes = dict(max_states=5, min_states=2, min_actions=2, min_observations=2, sparse=draw(st.booleans()))
-    product = draw(products(max_dfa_states=3, min_dfa_states=2, min_propositions=1, **sizes)
-                   if draw(st.booleans()) else product_pomdps(**sizes))
+    product = draw(
+        products(max_dfa_states=3, min_dfa_states=2, min_propositions=1, **sizes)
+        if draw(st.booleans())
+        else product_pomdps(**sizes)
+    )
     controller = draw(controllers(product, max_memory=2))
     convention = draw(st.sampled_from(list(TimeConvention)))
     return product.with_convention(convention), controller, draw(st.integers(1, 5)), draw(st.integers(1, 400))
@@ -86,8 +89,10 @@ def cases(draw):
 @given(cases())
 def test_chunks_build_the_same_graph_on_random_models(case):
     product, controller, horizon, chunk = case
-    assert_identical(compile_graph(product, controller, horizon, chunk_bytes=WHOLE),
-                     compile_graph(product, controller, horizon, chunk_bytes=chunk))
+    assert_identical(
+        compile_graph(product, controller, horizon, chunk_bytes=WHOLE),
+        compile_graph(product, controller, horizon, chunk_bytes=chunk),
+    )
 
 
 def test_merge_table_with_colliding_digests_merges_as_merge_keys():
@@ -107,8 +112,8 @@ def test_merge_table_with_colliding_digests_merges_as_merge_keys():
         table.weights = np.zeros(7)
         got = []
         for lo in range(0, 200, 37):
-            chunk = sp.csr_array(rows[lo:lo + 37]) if sparse else rows[lo:lo + 37]
-            node, _ = table.add(memory[lo:lo + 37], chunk)
+            chunk = sp.csr_array(rows[lo : lo + 37]) if sparse else rows[lo : lo + 37]
+            node, _ = table.add(memory[lo : lo + 37], chunk)
             got.append(node)
         assert np.array_equal(np.concatenate(got), want_node)
         assert table.collided and table.n == len(want_first)
@@ -143,8 +148,10 @@ def test_the_projection_from_the_first_layers_holds_on_the_built_graph(name, hor
         build.step()
     graph = build.graph()
     done = project_build(build)
-    assert done.nodes == tuple(layer.n_nodes for layer in graph.layers) and done.graph_bytes == \
-        graph.nbytes - graph._node_sequences.nbytes
+    assert (
+        done.nodes == tuple(layer.n_nodes for layer in graph.layers)
+        and done.graph_bytes == graph.nbytes - graph._node_sequences.nbytes
+    )
     assert 0.67 <= early.total_nodes / graph.nodes <= 1.5
     assert 0.67 <= early.graph_bytes / done.graph_bytes <= 1.5
     assert early.peak_bytes > early.base_bytes + graph.nbytes / 1.5
@@ -158,9 +165,12 @@ def test_the_projection_from_the_first_layers_holds_on_the_built_graph(name, hor
         dry.step()
     again = project_build(dry)
     sizes, edges_per_node = again.nodes, dry.edges_per_node
-    ahead = sum(sizes[t] * edges_per_node * (graph_module.LAST_STEP_SECONDS if t == len(sizes) - 2 else 1.0)
-                for t in range(dry.t, len(sizes) - 1))
+    ahead = sum(
+        sizes[t] * edges_per_node * (graph_module.LAST_STEP_SECONDS if t == len(sizes) - 2 else 1.0)
+        for t in range(dry.t, len(sizes) - 1)
+    )
     groups = sum(sizes) * dry.groups_per_node
-    assert again.seconds == pytest.approx(sum(dry.seconds) + ahead * dry.seconds_per_edge
-                                          + graph_module.EVALUATION_SECONDS_PER_GROUP * groups, rel=1e-9)
+    assert again.seconds == pytest.approx(
+        sum(dry.seconds) + ahead * dry.seconds_per_edge + graph_module.EVALUATION_SECONDS_PER_GROUP * groups, rel=1e-9
+    )
     assert again.seconds > sum(dry.seconds) and early.seconds > 0

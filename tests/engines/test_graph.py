@@ -17,11 +17,11 @@ from hypothesis import strategies as st
 
 import exact.engines.graph.compiled as graph_module
 from exact import evaluate, minimize_objective
+from exact.engines.graph.compiled import MERGE_TOLERANCE, compile_graph, load_graph, merge_keys
+from exact.engines.result import TimeConvention
 from exact.errors import EnumerationTooLarge, InvalidArgument
 from exact.examples import load_example
-from exact.engines.graph.compiled import MERGE_TOLERANCE, compile_graph, load_graph, merge_keys
 from exact.model.controllers import TabularController, last_observations_controller
-from exact.engines.result import TimeConvention
 from exact.testing.models import hidden_coin
 from exact.testing.strategies import controllers, evaluation_cases, parameters, product_pomdps, products
 
@@ -44,8 +44,11 @@ def tree(product, controller, theta, horizon, **kw):
 @st.composite
 def cases(draw):
     sizes = dict(max_states=4, min_states=2, min_actions=2, min_observations=2, sparse=draw(st.booleans()))
-    product = draw(products(max_dfa_states=3, min_dfa_states=2, min_propositions=1, **sizes)
-                   if draw(st.booleans()) else product_pomdps(**sizes))
+    product = draw(
+        products(max_dfa_states=3, min_dfa_states=2, min_propositions=1, **sizes)
+        if draw(st.booleans())
+        else product_pomdps(**sizes)
+    )
     controller = draw(controllers(product, max_memory=1))
     theta = draw(parameters(controller))
     convention = draw(st.sampled_from(list(TimeConvention)))
@@ -98,8 +101,9 @@ def test_graph_equals_tree_on_the_paper_example(goals, semantics, memory, horizo
         assert_same(graph.evaluate(theta), want)
         assert graph.nodes < want.sequences  # merging does happen on the example
         if semantics == "authors-code":
-            assert_same(graph.evaluate(theta, gradient="biased"),
-                        tree(problem.product, c, theta, horizon, gradient="biased"))
+            assert_same(
+                graph.evaluate(theta, gradient="biased"), tree(problem.product, c, theta, horizon, gradient="biased")
+            )
 
 
 def test_one_graph_at_twenty_thetas_equals_fresh_engine_calls():
@@ -221,14 +225,16 @@ def test_graph_reports_its_size():
 
 
 def test_merge_rule_by_hand():
-    b = np.array([
-        [0.5, 0.5, 0.0],
-        [0.5 + 1e-14, 0.5 - 1e-14, 0.0],   # within the tolerance: merges with row 0
-        [0.5, 0.5 - 1e-14, 1e-14],         # same entries to 1e-14 but a different support: its own node
-        [0.5 + 1e-9, 0.5 - 1e-9, 0.0],     # 1e-9 apart: its own node
-        [0.5, 0.5, 0.0],                   # equal to row 0 but another memory: its own node
-        [0.5, 0.5, 0.0],                   # equal to row 0, same memory: merges
-    ])
+    b = np.array(
+        [
+            [0.5, 0.5, 0.0],
+            [0.5 + 1e-14, 0.5 - 1e-14, 0.0],  # within the tolerance: merges with row 0
+            [0.5, 0.5 - 1e-14, 1e-14],  # same entries to 1e-14 but a different support: its own node
+            [0.5 + 1e-9, 0.5 - 1e-9, 0.0],  # 1e-9 apart: its own node
+            [0.5, 0.5, 0.0],  # equal to row 0 but another memory: its own node
+            [0.5, 0.5, 0.0],  # equal to row 0, same memory: merges
+        ]
+    )
     memory = np.array([3, 3, 3, 3, 4, 3])
     node, first = merge_keys(memory, b)
     assert node.tolist() == [0, 0, 1, 2, 3, 0]
@@ -318,8 +324,11 @@ def test_long_horizon_on_a_near_deterministic_model_finishes_with_exact_counts()
 def test_memory_budget_refuses_with_bytes_named():
     problem = load_example("uav-ground-robot")
     c = problem.controller()
-    with pytest.raises(EnumerationTooLarge, match=r"would need about .* of memory .* over the memory budget of "
-                                                  r"50 MB \(max_memory\)") as refused:
+    with pytest.raises(
+        EnumerationTooLarge,
+        match=r"would need about .* of memory .* over the memory budget of "
+        r"50 MB \(max_memory\)",
+    ) as refused:
         compile_graph(problem.product, c, 12, max_memory=50 * 2**20)
     assert refused.value.budget == 50 * 2**20 and refused.value.estimate > refused.value.budget
     assert compile_graph(problem.product, c, 6, max_memory=50 * 2**20).nodes == 1195

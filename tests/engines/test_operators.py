@@ -16,12 +16,12 @@ import stormpy.examples.files as storm_files
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from exact.engines.graph.compiled import compile_graph, merge_keys, structure_weights
+from exact.engines.operators import StepOperators, normalise_rows, sparse_rows_pay
 from exact.engines.tree import evaluate_tree
 from exact.errors import EnumerationTooLarge, InvalidArgument
 from exact.examples import load_example
 from exact.io.storm import from_drn, from_prism
-from exact.engines.graph.compiled import structure_weights, compile_graph, merge_keys
-from exact.engines.operators import StepOperators, normalise_rows, sparse_rows_pay
 from exact.model.controllers import last_observations_controller
 from exact.model.product import ProductPOMDP
 from exact.testing.strategies import evaluation_cases
@@ -83,11 +83,25 @@ def test_sparse_and_dense_rows_build_the_same_graph_on_the_paper_example(semanti
 def storm_problems():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # their reward models
-        yield "maze_2", from_prism(POMDPS / "maze_2.prism", task="F goal", secret="X west",
-                                   labels={"west": "s=0 | s=5 | s=8 | s=11"}), 12
-        yield "3x3grid", from_prism(POMDPS / "3x3grid.prism", task="F goal", secret="X left", labels={"left": "x=0"}), 10
-        yield "maze-concise", from_prism(POMDPS / "maze-concise.prism", task="F goal", secret="X west",
-                                         labels={"goal": "goal", "west": "x=0"}), 7
+        yield (
+            "maze_2",
+            from_prism(
+                POMDPS / "maze_2.prism", task="F goal", secret="X west", labels={"west": "s=0 | s=5 | s=8 | s=11"}
+            ),
+            12,
+        )
+        yield (
+            "3x3grid",
+            from_prism(POMDPS / "3x3grid.prism", task="F goal", secret="X left", labels={"left": "x=0"}),
+            10,
+        )
+        yield (
+            "maze-concise",
+            from_prism(
+                POMDPS / "maze-concise.prism", task="F goal", secret="X west", labels={"goal": "goal", "west": "x=0"}
+            ),
+            7,
+        )
         yield "maze.drn", from_drn(storm_files.drn_pomdp_maze, task="F goal"), 12
 
 
@@ -171,10 +185,16 @@ def ring_product(n_states: int) -> ProductPOMDP:
         transition.append(sp.csr_array((np.tile([0.7, 0.3], n_states), (rows, cols)), shape=(n_states, n_states)))
     emission = np.full((2, n_states, 4), 0.1 / 3)
     emission[:, np.arange(n_states), np.arange(n_states) % 4] = 0.9
-    return ProductPOMDP(states=tuple(f"v{k}" for k in range(n_states)), actions=("a", "b"),
-                        observations=("o0", "o1", "o2", "o3"), transition=tuple(transition), emission=emission,
-                        initial=np.eye(n_states)[0], final=np.arange(n_states) % 7 == 0,
-                        secret=np.arange(n_states) % 2 == 0)
+    return ProductPOMDP(
+        states=tuple(f"v{k}" for k in range(n_states)),
+        actions=("a", "b"),
+        observations=("o0", "o1", "o2", "o3"),
+        transition=tuple(transition),
+        emission=emission,
+        initial=np.eye(n_states)[0],
+        final=np.arange(n_states) % 7 == 0,
+        secret=np.arange(n_states) % 2 == 0,
+    )
 
 
 def test_the_memory_projection_follows_the_representation():
@@ -183,8 +203,11 @@ def test_the_memory_projection_follows_the_representation():
     projection does not grow with N: 9 steps are refused at the same size on a ring 4 times longer."""
     product = ring_product(2_000)
     controller = last_observations_controller(product.observations, product.actions, 0)
-    with pytest.raises(EnumerationTooLarge, match=r"horizon 7 would need about .* of memory to build and evaluate "
-                                                  r".* over the memory budget of 150 MB") as dense:
+    with pytest.raises(
+        EnumerationTooLarge,
+        match=r"horizon 7 would need about .* of memory to build and evaluate "
+        r".* over the memory budget of 150 MB",
+    ) as dense:
         compile_graph(product, controller, 7, beliefs="dense", max_memory=150 * 2**20)
     assert dense.value.estimate > 150 * 2**20
     graph = compile_graph(product, controller, 7, beliefs="sparse", max_memory=150 * 2**20)
@@ -192,10 +215,14 @@ def test_the_memory_projection_follows_the_representation():
     assert graph.nodes == small.nodes  # the same beliefs on a longer ring (it never wraps round in 7 steps)
     estimates = []
     for n_states in (2_000, 8_000):
-        with pytest.raises(EnumerationTooLarge, match=r"horizon 9 would need about .* over the memory budget of "
-                                                      r"150 MB") as refused:
-            compile_graph(ring_product(n_states), controller, 9, beliefs="sparse", max_nodes=None,
-                          max_memory=150 * 2**20)
+        with pytest.raises(
+            EnumerationTooLarge,
+            match=r"horizon 9 would need about .* over the memory budget of "
+            r"150 MB",
+        ) as refused:
+            compile_graph(
+                ring_product(n_states), controller, 9, beliefs="sparse", max_nodes=None, max_memory=150 * 2**20
+            )
         estimates.append(refused.value.estimate)
     assert estimates[1] == pytest.approx(estimates[0], rel=1e-9)
 
@@ -223,7 +250,6 @@ def test_unknown_belief_representations_are_refused():
     problem = load_example("uav-ground-robot")
     with pytest.raises(InvalidArgument, match="beliefs must be one of 'auto', 'dense', 'sparse'; got 'csr'"):
         compile_graph(problem.product, problem.controller(0), 3, beliefs="csr")
-
 
 
 @pytest.mark.parametrize("rows", [1, 2, 5])

@@ -15,11 +15,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from exact import evaluate
+from exact.engines.graph.compiled import compile_graph
 from exact.errors import InvalidArgument
 from exact.examples import load_example
-from exact.engines.graph.compiled import compile_graph
-from exact.optimize.minimize import minimize_objective
 from exact.model.controllers import TabularController, last_observations_controller, state_controller
+from exact.optimize.minimize import minimize_objective
 from exact.testing import check_gradient
 from exact.testing.oracles import assert_same_values, brute_force
 from exact.testing.strategies import evaluation_cases, parameters, secret_partitions
@@ -62,8 +62,9 @@ def test_per_call_gradients_equal_finite_differences(case):
     got = evaluate(product, controller, theta, horizon, engine="per-call", observer=observer)
 
     def value(which):
-        return lambda th: getattr(evaluate(product, controller, th, horizon, engine="per-call", observer=observer),
-                                  which)
+        return lambda th: getattr(
+            evaluate(product, controller, th, horizon, engine="per-call", observer=observer), which
+        )
 
     for which, gradient in (("entropy_nats", got.entropy_gradient_nats), ("success_probability", got.success_gradient)):
         error, _ = check_gradient(value(which), gradient, theta)
@@ -93,8 +94,10 @@ def test_deterministic_controller_gives_the_same_entropy_in_both_observer_modes(
     if getattr(controller, "action_mask", None) is not None:
         return
     table = TabularController(controller, rows)
-    hidden, seen = (evaluate(case.product, table, table.zero_parameters(), case.horizon, engine="per-call",
-                             observer=observer) for observer in ("observations", "observations+actions"))
+    hidden, seen = (
+        evaluate(case.product, table, table.zero_parameters(), case.horizon, engine="per-call", observer=observer)
+        for observer in ("observations", "observations+actions")
+    )
     compiled = evaluate(case.product, table, table.zero_parameters(), case.horizon, engine="merged")
     np.testing.assert_allclose(hidden.entropy_nats, seen.entropy_nats, **TOL)
     np.testing.assert_allclose(hidden.entropy_nats, compiled.entropy_nats, **TOL)
@@ -108,7 +111,9 @@ def test_memoryless_controller_with_hidden_actions_equals_the_sum_over_hidden_ac
     theta = np.array([[0.3, -0.2, 0.5]])
     want = brute_force(problem.product, controller, theta, 2, observer="observations")
     for engine in ("per-call", "per-call-tree"):
-        assert_same_values(evaluate(problem.product, controller, theta, 2, engine=engine, observer="observations"), want)
+        assert_same_values(
+            evaluate(problem.product, controller, theta, 2, engine=engine, observer="observations"), want
+        )
     seen = evaluate(problem.product, controller, theta, 2)
     assert want.entropy_nats >= seen.entropy_nats - 1e-12  # the observer without actions knows less
 
@@ -118,8 +123,11 @@ def test_theta_independent_engines_refuse_theta_dependent_beliefs(engine):
     problem = load_example("uav-ground-robot")
     controller = problem.controller(memory=1)
     theta = controller.zero_parameters()
-    with pytest.raises(InvalidArgument, match=f"engine='{engine}' needs beliefs that do not depend on theta, but "
-                                              "the actions are hidden from the observer"):
+    with pytest.raises(
+        InvalidArgument,
+        match=f"engine='{engine}' needs beliefs that do not depend on theta, but "
+        "the actions are hidden from the observer",
+    ):
         evaluate(problem.product, controller, theta, 2, engine=engine, observer="observations")
     states = state_controller(problem.product, problem.controller_actions)
     with pytest.raises(InvalidArgument, match="the controller acts on the product state"):
@@ -138,14 +146,13 @@ def test_optimizer_runs_on_the_per_call_engine(setting):
     if setting == "hidden actions":
         controller, observer = problem.controller(memory=1), "observations"
     else:
-        controller, observer = state_controller(problem.product, problem.controller_actions), \
-            "observations+actions"
-    start = evaluate(problem.product, controller, controller.zero_parameters(), 2, engine="per-call",
-                     observer=observer)
+        controller, observer = state_controller(problem.product, problem.controller_actions), "observations+actions"
+    start = evaluate(problem.product, controller, controller.zero_parameters(), 2, engine="per-call", observer=observer)
     with pytest.raises(InvalidArgument, match="use engine='per-call'"):
         minimize_objective(problem.product, controller, 2, observer=observer)
-    result = minimize_objective(problem.product, controller, 2, method="L-BFGS-B", engine="per-call",
-                                observer=observer, options={"maxiter": 15})
+    result = minimize_objective(
+        problem.product, controller, 2, method="L-BFGS-B", engine="per-call", observer=observer, options={"maxiter": 15}
+    )
     assert result.fun < start.objective - 1e-3
     final = evaluate(problem.product, controller, result.x, 2, engine="per-call", observer=observer)
     assert final.objective == pytest.approx(result.fun, abs=1e-12)
@@ -159,16 +166,17 @@ def test_constrained_optimizers_run_on_the_per_call_engine():
 
     problem = load_example("uav-ground-robot")
     controller, observer = problem.controller(memory=1), "observations"
-    start = evaluate(problem.product, controller, controller.zero_parameters(), 4, engine="per-call",
-                     observer=observer)
+    start = evaluate(problem.product, controller, controller.zero_parameters(), 4, engine="per-call", observer=observer)
     with pytest.raises(InvalidArgument, match="use engine='per-call'"):
         minimize_entropy(problem.product, controller, 4, min_success=0.1, observer=observer)
     level = start.success_probability / 2
-    low = minimize_entropy(problem.product, controller, 4, min_success=level, engine="per-call", observer=observer,
-                           options={"maxiter": 30})
+    low = minimize_entropy(
+        problem.product, controller, 4, min_success=level, engine="per-call", observer=observer, options={"maxiter": 30}
+    )
     final = evaluate(problem.product, controller, low.x, 4, engine="per-call", observer=observer)
     assert final.success_probability >= level - 1e-6 and final.entropy_bits < start.entropy_bits - 1e-3
     assert final.entropy_bits == pytest.approx(low.fun, abs=1e-12)
-    high = maximize_success(problem.product, controller, 4, engine="per-call", observer=observer,
-                            options={"maxiter": 15})
+    high = maximize_success(
+        problem.product, controller, 4, engine="per-call", observer=observer, options={"maxiter": 15}
+    )
     assert high.success_probability >= start.success_probability - 1e-12

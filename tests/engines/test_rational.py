@@ -25,18 +25,22 @@ import pytest
 import sympy
 from hypothesis import given, settings
 
-from exact.cli import main
 from exact import evaluate
+from exact.cli import main
+from exact.engines.rational import (
+    NotRational,
+    decimal_digits,
+    evaluate_rational,
+    exact_number,
+    sequence_posteriors,
+)
+from exact.engines.result import TimeConvention
 from exact.errors import EnumerationTooLarge, ExactError, InvalidArgument, InvalidModel
 from exact.examples import load_example
 from exact.examples.uav_ground_robot import labeled_pomdp, model_tables
 from exact.io.model_file import read_model
 from exact.model.controllers import SoftmaxController, TabularController, last_observations_controller
 from exact.model.product import product_from_exact
-from exact.engines.rational import (
-    NotRational, decimal_digits, evaluate_rational, exact_number, sequence_posteriors,
-)
-from exact.engines.result import TimeConvention
 from exact.model.tables import decimal_tables, exact_tables, float_arrays
 from exact.testing.models import hidden_coin_file, hidden_coin_rational
 from exact.testing.oracles import sequence_masses
@@ -56,8 +60,9 @@ def assert_rational_equals_float(product, controller, horizon, convention):
     """The rational engine's values (on the product's exact numbers) equal the float engine's (on its floats) to
     1e-12; sum_y P(y) = 1 exactly. Returns the rational result."""
     got = evaluate_rational(product.with_convention(convention), controller, horizon)
-    want = evaluate(product.with_convention(convention), controller, controller.zero_parameters(), horizon,
-                    engine="tree")
+    want = evaluate(
+        product.with_convention(convention), controller, controller.zero_parameters(), horizon, engine="tree"
+    )
     assert got.total_probability == 1
     assert abs(float(got.success_probability) - want.success_probability) <= 1e-12
     assert abs(float(got.secret_probability) - want.secret_probability) <= 1e-12
@@ -85,8 +90,9 @@ def test_coin_closed_form_by_hand(convention, horizon) -> None:
     P(h) = 1/3 * 3/4 + 2/3 * 1/4 = 5/12, P(heads | h) = (1/4) / (5/12) = 3/5; P(t) = 7/12, P(heads | t) = 1/7.
     H = 5/12 h(3/5) + 7/12 h(1/7), i.e. c_{3/5} = -5/12 * 3/5 = -1/4, c_{2/5} = -1/6, c_{1/7} = -1/12,
     c_{6/7} = -1/2; P(W_T = 1) = P(Z_T = 1) = 1/3."""
-    ev = evaluate_rational(hidden_coin_rational().with_convention(convention),
-                           TabularController.uniform(one_state_memory()), horizon)
+    ev = evaluate_rational(
+        hidden_coin_rational().with_convention(convention), TabularController.uniform(one_state_memory()), horizon
+    )
     assert ev.success_probability == F(1, 3) and ev.secret_probability == F(1, 3) and ev.total_probability == 1
     assert ev.posterior_law == {F(1, 7): F(7, 12), F(3, 5): F(5, 12)}
     assert ev.log_coefficients() == {F(1, 7): F(-1, 12), F(2, 5): F(-1, 6), F(3, 5): F(-1, 4), F(6, 7): F(-1, 2)}
@@ -117,7 +123,8 @@ def test_objective_is_h_minus_alpha_p_exactly() -> None:
     with mpmath.workdps(50):
         assert abs(ev.objective_value(40) - mpmath.mpf(str(expected))) <= mpmath.mpf(10) ** -40
     assert ev.objective == float(ev.objective_value(20)) and ev.objective_digits(40) == decimal_digits(
-        ev.objective_value(40), 40)
+        ev.objective_value(40), 40
+    )
     with pytest.raises(InvalidArgument, match="alpha is the float 0.5"):
         evaluate_rational(hidden_coin_rational(), TabularController.uniform(one_state_memory()), 0, alpha=0.5)
 
@@ -151,8 +158,9 @@ def test_every_sequence_equals_exact_brute_force_on_random_models() -> None:
     @given(rational_cases(max_horizon=2))
     def run(case) -> None:
         product, controller, horizon, convention = case
-        oracle = sequence_masses(product.with_convention(convention), controller, controller.probabilities, horizon,
-                                 exact=True)
+        oracle = sequence_masses(
+            product.with_convention(convention), controller, controller.probabilities, horizon, exact=True
+        )
         listed = sequence_posteriors(product.with_convention(convention), controller, horizon)
         assert len(listed) == len(oracle)
         law: dict = {}
@@ -240,8 +248,9 @@ def test_example_product_carries_the_model_rows_forward(semantics: str) -> None:
 # ----------------------------------------------------------------------------------------------------------------
 
 
-def storm_exact(product, controller: TabularController, horizon, convention,
-                model_format: str = "drn") -> tuple[Fraction, Fraction]:
+def storm_exact(
+    product, controller: TabularController, horizon, convention, model_format: str = "drn"
+) -> tuple[Fraction, Fraction]:
     """Storm's rational P(W_T = 1), P(Z_T = 1): model_export's induced DTMC of the closed loop over the product's
     exact numbers, exported (DRN or PRISM), built and checked by Storm in exact arithmetic."""
     dtmc = induced_dtmc(product.with_convention(convention), controller, None, horizon, exact=True)
@@ -261,8 +270,11 @@ def test_storm_exact_equals_rational_engine_on_paper_example(semantics: str, goa
     controller = TabularController.uniform(problem.controller())
     ev = evaluate_rational(problem.product, controller, 5)
     decimals = decimal_tables(problem.product)
-    assert (decimals.transition, decimals.emission, decimals.initial) == (exact.transition, exact.emission,
-                                                                          exact.initial)
+    assert (decimals.transition, decimals.emission, decimals.initial) == (
+        exact.transition,
+        exact.emission,
+        exact.initial,
+    )
     from_decimals = dataclasses.replace(problem.product, exact=decimals)
     for model_format in ("drn", "prism"):
         storm = storm_exact(from_decimals, controller, 5, problem.convention, model_format)
@@ -277,8 +289,7 @@ def test_storm_exact_equals_rational_engine_on_random_rational_models() -> None:
     def run(case) -> None:
         product, controller, horizon, convention = case
         ev = evaluate_rational(product.with_convention(convention), controller, horizon)
-        assert storm_exact(product, controller, horizon, convention) == (ev.success_probability,
-                                                                          ev.secret_probability)
+        assert storm_exact(product, controller, horizon, convention) == (ev.success_probability, ev.secret_probability)
 
     run()
 
@@ -320,14 +331,28 @@ def test_shipped_example_files_hold_the_exact_fractions(goals) -> None:
 # ----------------------------------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("value, kind", [(0.5, "the float 0.5"), (np.float64(0.5), "the float 0.5"),
-                                         (sympy.Float(0.5), "the float 0.5"), ("1/2", "not a number: '1/2'")])
+@pytest.mark.parametrize(
+    "value, kind",
+    [
+        (0.5, "the float 0.5"),
+        (np.float64(0.5), "the float 0.5"),
+        (sympy.Float(0.5), "the float 0.5"),
+        ("1/2", "not a number: '1/2'"),
+    ],
+)
 def test_float_entries_are_refused_naming_the_row_and_entry(value, kind) -> None:
     emission = [[[F(3, 4), F(1, 4)], [value, F(1, 2)]]]
     with pytest.raises(NotRational, match=rf"emission row E\(\.\|v='tails', a='look'\): entry for 'h' is {kind}"):
-        product_from_exact(states=("heads", "tails"), actions=("look",), observations=("h", "t"),
-                           transition=[[[1, 0], [0, 1]]], emission=emission, initial=[F(1, 3), F(2, 3)],
-                           final=[True, False], secret=[True, False])
+        product_from_exact(
+            states=("heads", "tails"),
+            actions=("look",),
+            observations=("h", "t"),
+            transition=[[[1, 0], [0, 1]]],
+            emission=emission,
+            initial=[F(1, 3), F(2, 3)],
+            final=[True, False],
+            secret=[True, False],
+        )
 
 
 def test_exact_numbers_accepted() -> None:
@@ -341,29 +366,48 @@ def test_exact_numbers_accepted() -> None:
 
 def test_rows_must_sum_to_exactly_one() -> None:
     with pytest.raises(InvalidModel, match=r"initial distribution mu_0 sums to 999/1000, not exactly 1"):
-        exact_tables(states=("s",), actions=("a",), observations=("o",), transition=[[[1]]], emission=[[[1]]],
-                     initial={"s": F(999, 1000)})
+        exact_tables(
+            states=("s",),
+            actions=("a",),
+            observations=("o",),
+            transition=[[[1]]],
+            emission=[[[1]]],
+            initial={"s": F(999, 1000)},
+        )
     with pytest.raises(InvalidModel, match=r"transition row P\(\.\|s='s', a='a'\): unknown entry 'z'"):
-        exact_tables(states=("s",), actions=("a",), observations=("o",), transition=[[{"z": 1}]], emission=[[[1]]],
-                     initial=[1])
-    with pytest.raises(InvalidModel, match="transition must be a mapping by action name or a sequence in action "
-                                           "order; got str"):
-        exact_tables(states=("s",), actions=("a",), observations=("o",), transition="a", emission=[[[1]]],
-                     initial=[1])
-    with pytest.raises(InvalidModel, match=r"transition row P\(\.\|s='s', a='a'\) must be a mapping \{name: "
-                                           r"probability\} or a sequence of 1 probabilities; got int"):
-        exact_tables(states=("s",), actions=("a",), observations=("o",), transition=[[5]], emission=[[[1]]],
-                     initial=[1])
+        exact_tables(
+            states=("s",), actions=("a",), observations=("o",), transition=[[{"z": 1}]], emission=[[[1]]], initial=[1]
+        )
+    with pytest.raises(
+        InvalidModel, match="transition must be a mapping by action name or a sequence in action order; got str"
+    ):
+        exact_tables(states=("s",), actions=("a",), observations=("o",), transition="a", emission=[[[1]]], initial=[1])
+    with pytest.raises(
+        InvalidModel,
+        match=r"transition row P\(\.\|s='s', a='a'\) must be a mapping \{name: "
+        r"probability\} or a sequence of 1 probabilities; got int",
+    ):
+        exact_tables(
+            states=("s",), actions=("a",), observations=("o",), transition=[[5]], emission=[[[1]]], initial=[1]
+        )
     with pytest.raises(InvalidModel, match="transition has no entry for action .a."):
-        exact_tables(states=("s",), actions=("a",), observations=("o",), transition={"b": [[1]]}, emission=[[[1]]],
-                     initial=[1])
+        exact_tables(
+            states=("s",), actions=("a",), observations=("o",), transition={"b": [[1]]}, emission=[[[1]]], initial=[1]
+        )
 
 
 def test_softmax_controller_and_varying_theta_are_refused() -> None:
     memory = one_state_memory(("look", "skip"))
-    product = product_from_exact(states=("s",), actions=("look", "skip"), observations=("h", "t"),
-                                 transition=[[[1]], [[1]]], emission=[[[1, 0]], [[0, 1]]], initial=[1], final=[True],
-                                 secret=[False])
+    product = product_from_exact(
+        states=("s",),
+        actions=("look", "skip"),
+        observations=("h", "t"),
+        transition=[[[1]], [[1]]],
+        emission=[[[1, 0]], [[0, 1]]],
+        initial=[1],
+        final=[True],
+        secret=[False],
+    )
     with pytest.raises(NotRational, match="a SoftmaxController has none in general"):
         evaluate_rational(product, memory, 1)
     with pytest.raises(InvalidModel, match=r"theta row 0 \(memory \(\)\) is not constant"):
@@ -395,13 +439,20 @@ def test_exact_numbers_of_another_model_are_refused() -> None:
     order that differs, g4u0 -> g4u1 (the robot stays at 4, the UAV 0 -> 1 with 1/2 under a), has probability 0.5
     in the floats and 0 in the tables: refused at construction, named."""
     model = labeled_pomdp("overlapping")
-    with pytest.raises(InvalidModel, match=r"P\('g4u1t0' \| s='g4u0t0', a='a'\) is 0.5 in the floats but 0 in the exact "
-                                           r"tables \(nearest float 0.0\): the exact tables are not this model's numbers"):
+    with pytest.raises(
+        InvalidModel,
+        match=r"P\('g4u1t0' \| s='g4u0t0', a='a'\) is 0.5 in the floats but 0 in the exact "
+        r"tables \(nearest float 0.0\): the exact tables are not this model's numbers",
+    ):
         dataclasses.replace(model, exact=model_tables("disjoint"))
     product = load_example("uav-ground-robot", goals="overlapping", semantics="paper").product
     with pytest.raises(InvalidModel, match=r"E\('0' \| v='g0u5t0\|q1', a='a'\) is 0.0 in the floats but 1/10 "):
-        product.with_exact(dataclasses.replace(product.exact, emission=tuple(
-            tuple(((0, F(1, 10)), (6, F(9, 10))) for _ in rows) for rows in product.exact.emission)))
+        product.with_exact(
+            dataclasses.replace(
+                product.exact,
+                emission=tuple(tuple(((0, F(1, 10)), (6, F(9, 10))) for _ in rows) for rows in product.exact.emission),
+            )
+        )
 
 
 def test_horizon_and_budget_are_checked() -> None:

@@ -18,8 +18,15 @@ from exact.errors import InvalidArgument
 from exact.model.controllers import TabularController, last_observations_controller
 from exact.testing.models import hidden_coin_rational
 
-PROTOCOL = ("entropy_bits", "entropy_nats", "success_probability", "secret_probability", "objective", "horizon",
-            "convention")
+PROTOCOL = (
+    "entropy_bits",
+    "entropy_nats",
+    "success_probability",
+    "secret_probability",
+    "objective",
+    "horizon",
+    "convention",
+)
 ALPHA = Fraction(1, 4)
 
 
@@ -54,7 +61,8 @@ def test_every_result_has_the_protocol(results, kind):
     assert result.horizon == 0 and result.convention.value == "observe-last"
     assert float(result.entropy_bits) == pytest.approx(float(result.entropy_nats) / math.log(2), rel=1e-12)
     assert float(result.objective) == pytest.approx(
-        float(result.entropy_bits) - float(ALPHA) * float(result.success_probability), rel=1e-12)
+        float(result.entropy_bits) - float(ALPHA) * float(result.success_probability), rel=1e-12
+    )
 
 
 @pytest.mark.parametrize("kind", ["merged", "tree", "rational", "symbolic"])

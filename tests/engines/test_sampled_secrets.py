@@ -19,13 +19,17 @@ SAMPLES = 4000
 
 
 def assert_within(est, exact, z=5.0):
-    pairs = [(est.entropy_nats, est.entropy_nats_se, exact.entropy_nats),
-             (est.success_probability, est.success_probability_se, exact.success_probability)]
+    pairs = [
+        (est.entropy_nats, est.entropy_nats_se, exact.entropy_nats),
+        (est.success_probability, est.success_probability_se, exact.success_probability),
+    ]
     pairs += list(zip(est.class_probabilities, est.class_probabilities_se, exact.class_probabilities))
     for value, se, want in pairs:
         assert abs(value - want) <= z * se + 1e-9, (value, se, want)
-    for value, se, want in ((est.entropy_gradient_nats, est.entropy_gradient_nats_se, exact.entropy_gradient_nats),
-                            (est.success_gradient, est.success_gradient_se, exact.success_gradient)):
+    for value, se, want in (
+        (est.entropy_gradient_nats, est.entropy_gradient_nats_se, exact.entropy_gradient_nats),
+        (est.success_gradient, est.success_gradient_se, exact.success_gradient),
+    ):
         assert np.all(np.abs(value - want) <= z * se + 1e-9), (value, se, want)
 
 
@@ -41,8 +45,16 @@ def test_sampled_estimates_agree_with_the_exact_engines(data):
     observer = data.draw(st.sampled_from(["observations+actions", "observations"]))
     baseline = data.draw(st.sampled_from([None, "leave-one-out"]))
     exact = evaluate(product, controller, theta, case.horizon, engine="per-call", observer=observer)
-    est = estimate(product, controller, theta, case.horizon, samples=SAMPLES, rng=data.draw(st.integers(0, 99)),
-                   observer=observer, baseline=baseline)
+    est = estimate(
+        product,
+        controller,
+        theta,
+        case.horizon,
+        samples=SAMPLES,
+        rng=data.draw(st.integers(0, 99)),
+        observer=observer,
+        baseline=baseline,
+    )
     assert est.class_names == exact.class_names
     assert_within(est, exact)
 

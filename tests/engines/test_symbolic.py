@@ -20,13 +20,13 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from exact import evaluate
+from exact.engines.rational import evaluate_rational
+from exact.engines.result import TimeConvention
+from exact.engines.symbolic import parameter_symbols, stationary_points, symbolic_evaluation
 from exact.errors import EnumerationTooLarge, InvalidArgument
 from exact.examples import load_example
 from exact.model.controllers import SoftmaxController, TabularController, last_observations_controller
 from exact.model.product import ProductPOMDP, product_from_exact
-from exact.engines.rational import evaluate_rational
-from exact.engines.result import TimeConvention
-from exact.engines.symbolic import parameter_symbols, stationary_points, symbolic_evaluation
 from exact.testing.strategies import rational_cases
 
 OBSERVE_LAST, TRANSITION_LAST = TimeConvention.OBSERVE_LAST, TimeConvention.TRANSITION_LAST
@@ -34,8 +34,9 @@ F = Fraction
 t, s = sympy.symbols("t s", real=True)
 
 
-def assert_symbolic_equals_float(product, controller, horizon, convention, theta: np.ndarray, *,
-                                 objective_gradient: bool = True) -> None:
+def assert_symbolic_equals_float(
+    product, controller, horizon, convention, theta: np.ndarray, *, objective_gradient: bool = True
+) -> None:
     """H, P, P(Z), H_bits - P/2 and the gradients of H, P (and of the objective), lambdified at theta, equal the
     float engine's to 1e-10 (gradients reshaped to the parameter table: the default parameters are theta[x, a] row
     by row)."""
@@ -44,8 +45,9 @@ def assert_symbolic_equals_float(product, controller, horizon, convention, theta
     values = theta.ravel()
     objective = ev.objective_expression(sympy.Rational(1, 2))
     numeric = ev.numeric([ev.entropy_nats, ev.success_probability, ev.secret_probability, objective])(*values)
-    np.testing.assert_allclose(numeric, [got.entropy_nats, got.success_probability, got.secret_probability,
-                                         got.objective], rtol=0, atol=1e-10)
+    np.testing.assert_allclose(
+        numeric, [got.entropy_nats, got.success_probability, got.secret_probability, got.objective], rtol=0, atol=1e-10
+    )
     checks = [(ev.entropy_nats, got.entropy_gradient_nats), (ev.success_probability, got.success_gradient)]
     for expression, gradient in checks + ([(objective, got.objective_gradient)] if objective_gradient else []):
         symbolic = ev.numeric(ev.gradient(expression))(*values).reshape(theta.shape)
@@ -64,8 +66,9 @@ def test_symbolic_gradient_equals_float_engine_on_tiny_random_models() -> None:
         assume(len(controller.actions) >= 2 and horizon >= 1)  # else the gradient is 0 by construction
         theta = np.random.default_rng(seed).uniform(-1.5, 1.5, controller.parameter_shape)
         assert_symbolic_equals_float(product, controller, horizon, convention, theta, objective_gradient=False)
-        gradient = evaluate(product.with_convention(convention), controller, theta, horizon,
-                            engine="tree").entropy_gradient_nats
+        gradient = evaluate(
+            product.with_convention(convention), controller, theta, horizon, engine="tree"
+        ).entropy_gradient_nats
         seen["gradient"] += np.abs(gradient).max() > 1e-6
         seen["cases"] += 1
 
@@ -110,9 +113,14 @@ def look_or_skip(accuracy: Fraction) -> ProductPOMDP:
     skip = [[0, 1, 0, 0], [0, 1, 0, 0], [0, 0, 0, 1], [0, 0, 0, 1]]
     read = [[accuracy, wrong, 0], [accuracy, wrong, 0], [wrong, accuracy, 0], [wrong, accuracy, 0]]
     return product_from_exact(
-        states=("c0k0", "c0k1", "c1k0", "c1k1"), actions=("L", "S"), observations=("0", "1", "n"),
-        transition=[keep, skip], emission=[read, [[0, 0, 1]] * 4], initial=[F(1, 2), 0, F(1, 2), 0],
-        final=[False, True, False, True], secret=[False, False, True, True],
+        states=("c0k0", "c0k1", "c1k0", "c1k1"),
+        actions=("L", "S"),
+        observations=("0", "1", "n"),
+        transition=[keep, skip],
+        emission=[read, [[0, 0, 1]] * 4],
+        initial=[F(1, 2), 0, F(1, 2), 0],
+        final=[False, True, False, True],
+        secret=[False, False, True, True],
     )
 
 
@@ -146,7 +154,7 @@ def noisy_optimum(alpha):
     h = lambda q: -q * log2(q) - (1 - q) * log2(1 - q)  # noqa: E731
     a = h(sympy.Rational(1, 4))
     b = sympy.Rational(5, 8) * h(sympy.Rational(1, 10)) + sympy.Rational(3, 8)
-    return (lambda p: p ** 2 * b + 2 * p * (1 - p) * a + (1 - p) ** 2), (2 - 2 * a - alpha) / (2 * (1 - 2 * a + b))
+    return (lambda p: p**2 * b + 2 * p * (1 - p) * a + (1 - p) ** 2), (2 - 2 * a - alpha) / (2 * (1 - 2 * a + b))
 
 
 def assert_same_number(x, y, digits: int = 60) -> None:
@@ -198,13 +206,19 @@ def two_contexts() -> tuple[ProductPOMDP, SoftmaxController]:
             emit_look.append(reading(accuracy[name[0]], int(name[1])))
             emit_skip.append([0, 0, 0, 0, 1])
     product = product_from_exact(
-        states=names, actions=("L", "S"), observations=observations, transition=[look, skip],
-        emission=[emit_look, emit_skip], initial=[F(1, 4)] * 4 + [0] * 8,
-        final=[name.endswith("k1") for name in names], secret=[len(name) > 1 and name[1] == "1" for name in names],
+        states=names,
+        actions=("L", "S"),
+        observations=observations,
+        transition=[look, skip],
+        emission=[emit_look, emit_skip],
+        initial=[F(1, 4)] * 4 + [0] * 8,
+        final=[name.endswith("k1") for name in names],
+        secret=[len(name) > 1 and name[1] == "1" for name in names],
     )
     update = np.array([[1, 2, 0, 0, 0], [1] * 5, [2] * 5])
-    controller = SoftmaxController(memory_names=("m0", "mA", "mB"), actions=("L", "S"), observations=observations,
-                                   memory_update=update)
+    controller = SoftmaxController(
+        memory_names=("m0", "mA", "mB"), actions=("L", "S"), observations=observations, memory_update=update
+    )
     return product, controller
 
 
@@ -233,6 +247,6 @@ def test_shape_and_budget_are_checked() -> None:
         symbolic_evaluation(product, controller, 1, theta=sympy.Matrix([[t, 0, 0]]))
     with pytest.raises(EnumerationTooLarge):
         symbolic_evaluation(product, controller, 6, max_prefixes=10)
-    ev = symbolic_evaluation(product, controller, 1, theta=sympy.Matrix([[t, t ** 2]]))
+    ev = symbolic_evaluation(product, controller, 1, theta=sympy.Matrix([[t, t**2]]))
     with pytest.raises(InvalidArgument, match=r"not a function of exp\(t\) alone"):
         stationary_points(ev, ev.objective_expression(1))

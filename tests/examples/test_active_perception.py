@@ -16,8 +16,13 @@ from exact.examples.active_perception import SWEEP_ORDER
 WIDTH = 6
 WALLS = [(2, 1), (5, 1), (0, 2), (3, 3)]
 STEPS = np.array([(1, 0), (-1, 0), (0, 1), (0, -1), (0, 0)])
-WATCHED = [[(1, 3), (1, 4), (2, 3), (2, 4)], [(4, 3), (4, 4), (5, 3), (5, 4)], [(3, 1), (3, 2), (4, 1), (4, 2)],
-           [(1, 5), (2, 5), (3, 5), (4, 5)], [(0, 1), (1, 1), (1, 2), (2, 2)]]
+WATCHED = [
+    [(1, 3), (1, 4), (2, 3), (2, 4)],
+    [(4, 3), (4, 4), (5, 3), (5, 4)],
+    [(3, 1), (3, 2), (4, 1), (4, 2)],
+    [(1, 5), (2, 5), (3, 5), (4, 5)],
+    [(0, 1), (1, 1), (1, 2), (2, 2)],
+]
 
 
 @pytest.fixture(scope="module")
@@ -145,8 +150,13 @@ def _forward(problem, theta, horizon, start_weights=None, lagged=False):
                     h = -sum(p * math.log2(p) for p in post if p > 0)
                     total += policy_mass * w * (weights @ seen.sum(axis=1)) * h
                 else:
-                    visit(reached @ P, seen @ L if lagged else None, (memory + (model.observations[o],))[-2:],
-                          t + 1, policy_mass * w)
+                    visit(
+                        reached @ P,
+                        seen @ L if lagged else None,
+                        (memory + (model.observations[o],))[-2:],
+                        t + 1,
+                        policy_mass * w,
+                    )
 
     visit(alpha0, beta0 if lagged else None, (), 0, 1.0)
     return total
@@ -171,8 +181,9 @@ def test_what_the_authors_sampler_estimates(problem):
     uniform = [1 / 3] * 3
     prior_entropy = -sum(p * math.log2(p) for p in (0.1, 0.4, 0.5))
     assert _forward(problem, theta, 0, uniform, lagged=True) == pytest.approx(prior_entropy, abs=1e-12)
-    assert _forward(problem, theta, 1, uniform, lagged=True) == pytest.approx(_forward(problem, theta, 1, uniform),
-                                                                              abs=1e-12)
+    assert _forward(problem, theta, 1, uniform, lagged=True) == pytest.approx(
+        _forward(problem, theta, 1, uniform), abs=1e-12
+    )
     assert _forward(problem, theta, 1, lagged=True) == pytest.approx(_forward(problem, theta, 1), abs=1e-12)
     exact = evaluate(problem.product, c, theta, 2, alpha=0.0).entropy_bits
     assert exact == pytest.approx(1.0212289781, abs=1e-9)

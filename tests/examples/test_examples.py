@@ -198,8 +198,9 @@ def test_every_built_in_example_carries_its_exact_numbers(name):
             for rows, floats in ((exact.transition[a][s], dense[s]), (exact.emission[a][s], model.emission[a, s])):
                 assert sum(p for _, p in rows) == 1
                 assert {j: float(p) for j, p in rows} == {int(j): float(floats[j]) for j in np.flatnonzero(floats)}
-    assert {s: float(p) for s, p in exact.initial} == {int(s): float(model.initial[s])
-                                                       for s in np.flatnonzero(model.initial)}
+    assert {s: float(p) for s, p in exact.initial} == {
+        int(s): float(model.initial[s]) for s in np.flatnonzero(model.initial)
+    }
 
 
 @pytest.mark.parametrize("name", sorted(FLOAT_ONLY))
@@ -210,13 +211,17 @@ def test_float_only_examples_say_why_and_refuse_exact_arithmetic(name):
         problem.exact_product()
 
 
-@pytest.mark.parametrize("name, options, named", [
-    ("opacity", {"goals": "overlapping"}, "'goals' (it takes no options)"),
-    ("uav-ground-robot", {"goal": "disjoint"}, "'goal' (it takes 'goals', 'semantics', 'adversary_prior')"),
-])
+@pytest.mark.parametrize(
+    "name, options, named",
+    [
+        ("opacity", {"goals": "overlapping"}, "'goals' (it takes no options)"),
+        ("uav-ground-robot", {"goal": "disjoint"}, "'goal' (it takes 'goals', 'semantics', 'adversary_prior')"),
+    ],
+)
 def test_an_unknown_example_option_is_named(name, options, named):
     from exact.errors import InvalidArgument
 
-    with pytest.raises(InvalidArgument, match=f"example '{name}' has no option {named}".replace("(", r"\(")
-                       .replace(")", r"\)")):
+    with pytest.raises(
+        InvalidArgument, match=f"example '{name}' has no option {named}".replace("(", r"\(").replace(")", r"\)")
+    ):
         load_example(name, **options)

@@ -83,7 +83,9 @@ def test_type_inference_carries_its_fractions_and_storm_agrees_exactly():
     assert dict(problem.model.exact.initial) == {0: Fraction(1, 2), 1: Fraction(1, 3), 2: Fraction(1, 6)}
     result = crosscheck(problem.product, problem.controller(1), None, 1, arithmetic="exact", bounds=False)
     assert result.exact and result.agrees, [c for c in result.comparisons if not c.agrees]
-    secret = {c.judge for c in result.comparisons if c.quantity == "P(Z_T=1)" and c.judge_source.startswith("Storm exact")}
+    secret = {
+        c.judge for c in result.comparisons if c.quantity == "P(Z_T=1)" and c.judge_source.startswith("Storm exact")
+    }
     assert secret == {Fraction(1, 2)}
     assert not any(c.judge_source == "rational engine" for c in result.comparisons)
     storm = [c for c in result.comparisons if c.quantity.startswith("P(C=")]
@@ -132,8 +134,14 @@ def test_opacity_by_hand(p):
 def test_the_figures_of_docs_secrets_md():
     """The decimals written in docs/secrets.md, from the closed forms above."""
     text = (__import__("pathlib").Path(__file__).parents[2] / "docs" / "secrets.md").read_text()
-    for figure in (f"{H_AB:.6f}", f"{H_C:.6f}", f"{(H_AB + H_C) / 2:.6f}", f"{(H_AB - H_C) / 4:.6f}",
-                   f"{h(0.25):.6f}", f"{h(0.75) + h(0.25) - h(5 / 8):.6f}"):
+    for figure in (
+        f"{H_AB:.6f}",
+        f"{H_C:.6f}",
+        f"{(H_AB + H_C) / 2:.6f}",
+        f"{(H_AB - H_C) / 4:.6f}",
+        f"{h(0.25):.6f}",
+        f"{h(0.75) + h(0.25) - h(5 / 8):.6f}",
+    ):
         assert figure in text, figure
 
 
@@ -145,8 +153,14 @@ def test_categorical_problems_round_trip_through_a_model_file():
 
     cases = [
         ("type-inference", dict(initial_classes={t: [t] for t in ("A", "B", "C")})),
-        ("opacity", dict(secret_classes={"q0": ["q0"], "qL": ["qL"], "qR": ["qR"]}, observer="observations",
-                         controller_reads="state")),
+        (
+            "opacity",
+            dict(
+                secret_classes={"q0": ["q0"], "qL": ["qL"], "qR": ["qR"]},
+                observer="observations",
+                controller_reads="state",
+            ),
+        ),
     ]
     for name, options in cases:
         problem = load_example(name)
@@ -158,7 +172,9 @@ def test_categorical_problems_round_trip_through_a_model_file():
         controller, again = problem.controller(1), back.controller(1)
         theta = np.random.default_rng(2).normal(size=controller.parameter_shape)
         engine = "per-call" if problem.observer != "observations+actions" else "merged"
-        assert_same_values(evaluate(back.product, again, theta, 1, observer=back.observer, engine=engine),
-                           evaluate(problem.product, controller, theta, 1, observer=problem.observer, engine=engine))
+        assert_same_values(
+            evaluate(back.product, again, theta, 1, observer=back.observer, engine=engine),
+            evaluate(problem.product, controller, theta, 1, observer=problem.observer, engine=engine),
+        )
     with pytest.raises(InvalidArgument, match="not both"):
         problem_to_dict(problem.model, problem.dfa, name="x", secret_classes={}, initial_classes={})

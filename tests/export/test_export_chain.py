@@ -22,19 +22,22 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from exact import evaluate
+from exact.engines.rational import NotRational
+from exact.engines.result import TimeConvention
 from exact.errors import InvalidArgument, InvalidModel
 from exact.examples import load_example
 from exact.io.model_file import parse_model
 from exact.model.controllers import TabularController, last_observations_controller
 from exact.model.product import ProductPOMDP, decimal_product
-from exact.engines.rational import NotRational
 from exact.model.tables import decimal_tables, float_tables
-from exact.engines.result import TimeConvention
 from exact.testing.models import drift_policy, drift_product, thirds_file
 from exact.testing.oracles import reachable_layer_sizes
 from exact.testing.strategies import eighths_products, finite_state_controllers, parameters, product_pomdps
 from model_export import (
-    decimal_fraction, forward_probabilities, induced_dtmc, is_absorbing,
+    decimal_fraction,
+    forward_probabilities,
+    induced_dtmc,
+    is_absorbing,
 )
 from model_export.checks import exact_inputs
 
@@ -45,8 +48,13 @@ EXAMPLES = [(semantics, goals) for semantics in ("paper", "authors-code") for go
 def uniform(product, controller, horizon, convention):
     """The exact chain of the uniform policy (theta = 0) on the product's exact numbers (its own, or else its floats
     read as decimals)."""
-    return induced_dtmc(decimal_product(product).with_convention(convention), TabularController.uniform(controller),
-                        None, horizon, exact=True)
+    return induced_dtmc(
+        decimal_product(product).with_convention(convention),
+        TabularController.uniform(controller),
+        None,
+        horizon,
+        exact=True,
+    )
 
 
 # ------------------------------------------------------------------------------------------- the chain, by hand
@@ -61,8 +69,9 @@ def test_drift_chain_by_hand(convention, states):
     observe-last adds layer 3, the observation of v_2 (v unchanged, memory = o_2): again four, 11 in all."""
     product = drift_product()
     controller = last_observations_controller(product.observations, product.actions, 1)
-    dtmc = induced_dtmc(decimal_product(product).with_convention(convention), drift_policy(controller), None, 2,
-                        exact=True)
+    dtmc = induced_dtmc(
+        decimal_product(product).with_convention(convention), drift_policy(controller), None, 2, exact=True
+    )
     assert dtmc.exact and dtmc.n_states == states and dtmc.decisions == convention.decisions(2)
     x, y = controller.memory_names.index(("x",)), controller.memory_names.index(("y",))
     start = {dtmc.states[j]: p for j, p in dtmc.rows[0]}
@@ -118,8 +127,11 @@ def test_example_chain_size_and_values_at_theta_zero(semantics, goals):
     problem = load_example("uav-ground-robot", semantics=semantics, goals=goals)
     controller = problem.controller()
     exact, decimals = problem.product.exact, decimal_tables(problem.product)
-    assert (exact.transition, exact.emission, exact.initial) == (decimals.transition, decimals.emission,
-                                                                 decimals.initial)
+    assert (exact.transition, exact.emission, exact.initial) == (
+        decimals.transition,
+        decimals.emission,
+        decimals.initial,
+    )
     dtmc = uniform(problem.product, controller, 5, problem.convention)
     assert dtmc.n_states == sum(reachable_layer_sizes(problem.product, controller, 5, problem.convention))
     success, secret = forward_probabilities(dtmc)
@@ -192,11 +204,16 @@ def test_floats_are_read_as_the_decimals_written():
     assert decimal_fraction(0.1) == Fraction(1, 10) and decimal_fraction(1.0) == 1
     assert decimal_fraction(0.375) == Fraction(3, 8)
     assert decimal_fraction(0.1234567890123456) == Fraction("0.1234567890123456")
-    assert decimal_fraction(0.9 * 0.1) == Fraction(9000000000000001, 10 ** 17)
+    assert decimal_fraction(0.9 * 0.1) == Fraction(9000000000000001, 10**17)
     product = ProductPOMDP(
-        states=("v0", "v1"), actions=("a0",), observations=("o0",),
-        transition=np.array([[[0.9 * 0.1, 1 - 0.9 * 0.1], [0.0, 1.0]]]), emission=np.ones((1, 2, 1)),
-        initial=np.array([1.0, 0.0]), final=np.array([False, True]), secret=np.array([True, False]),
+        states=("v0", "v1"),
+        actions=("a0",),
+        observations=("o0",),
+        transition=np.array([[[0.9 * 0.1, 1 - 0.9 * 0.1], [0.0, 1.0]]]),
+        emission=np.ones((1, 2, 1)),
+        initial=np.array([1.0, 0.0]),
+        final=np.array([False, True]),
+        secret=np.array([True, False]),
     )
     with pytest.raises(InvalidModel, match=r"transition row Delta\(\.\|v='v0', a='a0'\) sums to"):
         decimal_product(product)
@@ -206,12 +223,20 @@ def test_thirds_in_floats_are_refused_in_exact_arithmetic():
     """A row 1/3, 1/3, 1/3 in floats reads as 3 x 0.3333333333333333, which sums to 1 - 10^-16: refused, the row
     named; float tables keep the floats."""
     product = ProductPOMDP(
-        states=("v0", "v1", "v2"), actions=("a0",), observations=("o0",),
-        transition=np.full((1, 3, 3), 1 / 3), emission=np.ones((1, 3, 1)), initial=np.array([1.0, 0.0, 0.0]),
-        final=np.array([False, False, True]), secret=np.array([True, False, False]),
+        states=("v0", "v1", "v2"),
+        actions=("a0",),
+        observations=("o0",),
+        transition=np.full((1, 3, 3), 1 / 3),
+        emission=np.ones((1, 3, 1)),
+        initial=np.array([1.0, 0.0, 0.0]),
+        final=np.array([False, False, True]),
+        secret=np.array([True, False, False]),
     )
-    with pytest.raises(InvalidModel, match=r"transition row Delta\(\.\|v='v0', a='a0'\) sums to "
-                                           r"9999999999999999/10000000000000000, not exactly 1"):
+    with pytest.raises(
+        InvalidModel,
+        match=r"transition row Delta\(\.\|v='v0', a='a0'\) sums to "
+        r"9999999999999999/10000000000000000, not exactly 1",
+    ):
         decimal_product(product)
     assert float_tables(product).transition[0][0] == ((0, 1 / 3), (1, 1 / 3), (2, 1 / 3))
 

@@ -26,15 +26,15 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from exact import evaluate
+from exact.engines.result import TimeConvention
 from exact.examples import load_example
 from exact.model.controllers import last_observations_controller
-from exact.engines.result import TimeConvention
-from exact.testing.strategies import eighths_products, finite_state_controllers, parameters, product_pomdps
 from exact.model.product import decimal_product
 from exact.model.tables import float_tables
+from exact.testing.models import peek_coin
+from exact.testing.strategies import eighths_products, finite_state_controllers, parameters, product_pomdps
 from model_export import build_model, crosscheck, pomdp_drn, split_pomdp
 from model_export.prism import action_identifiers
-from exact.testing.models import peek_coin
 
 OBSERVE_LAST, TRANSITION_LAST = TimeConvention.OBSERVE_LAST, TimeConvention.TRANSITION_LAST
 EXAMPLES = [(semantics, goals) for semantics in ("paper", "authors-code") for goals in ("overlapping", "disjoint")]
@@ -82,8 +82,9 @@ def test_storm_checks_every_class_of_a_categorical_secret():
     for model_format in ("PRISM", "DRN"):
         storm = [storm_value(result, f"P(C={name})", f"Storm float {model_format}") for name in ("a", "b", "c")]
         assert storm == pytest.approx(list(ev.class_probabilities), abs=1e-12)
-        assert sum(storm) == pytest.approx(1.0, abs=1e-12) and storm[0] == pytest.approx(ev.secret_probability,
-                                                                                           abs=1e-12)
+        assert sum(storm) == pytest.approx(1.0, abs=1e-12) and storm[0] == pytest.approx(
+            ev.secret_probability, abs=1e-12
+        )
     assert len(set(ev.class_probabilities)) == 3  # three different numbers: a label mix-up would show
 
 
@@ -108,8 +109,7 @@ def test_example_bounds():
     observable MDP, which equals backward induction on the product MDP (:func:`mdp_optimum`), exactly."""
     for semantics in ("paper", "authors-code"):
         problem = load_example("uav-ground-robot", semantics=semantics)
-        result = crosscheck(problem.product, problem.controller(), None, 5,
-                            formats=("drn",))
+        result = crosscheck(problem.product, problem.controller(), None, 5, formats=("drn",))
         assert result.agrees and result.bounds.belief_complete
         bounds = result.bounds
         assert bounds.fully_observable == mdp_optimum(problem.product, problem.controller_actions, 5)
@@ -126,8 +126,10 @@ def mdp_optimum(product, actions, horizon: int, tables=None):
     acts = [product.actions.index(name) for name in actions]
     value = [zero + int(f) for f in product.final]
     for _ in range(horizon):
-        value = [max(sum((p * value[w] for w, p in tables.transition[a][v]), start=zero) for a in acts)
-                 for v in range(product.n_states)]
+        value = [
+            max(sum((p * value[w] for w, p in tables.transition[a][v]), start=zero) for a in acts)
+            for v in range(product.n_states)
+        ]
     return sum((mu * value[v] for v, mu in tables.initial), start=zero)
 
 
@@ -156,15 +158,18 @@ def split_oracle(product, controller, theta, horizon: int) -> tuple[float, float
                     x2 = x if o is None else int(controller.memory_update[x, o])
                     after[(entry.column, x2)] = after.get((entry.column, x2), 0.0) + share * entry.value
         mass = after
-    return tuple(sum(p for (s, _), p in mass.items() if name in model.labeling.get_labels_of_state(s))
-                 for name in ("final", "secret"))
+    return tuple(
+        sum(p for (s, _), p in mass.items() if name in model.labeling.get_labels_of_state(s))
+        for name in ("final", "secret")
+    )
 
 
 def assert_split_preserves(product, controller, theta, horizon: int, convention) -> None:
     """The split oracle's P(v_T in F), P(v_T in F_sec) equal the engine's P(W_T = 1), P(Z_T = 1) within 1e-12."""
     ev = evaluate(product.with_convention(convention), controller, theta, horizon, engine="tree")
     assert split_oracle(product, controller, theta, horizon) == pytest.approx(
-        (ev.success_probability, ev.secret_probability), abs=1e-12)
+        (ev.success_probability, ev.secret_probability), abs=1e-12
+    )
 
 
 @pytest.mark.parametrize("semantics", ["paper", "authors-code"])
@@ -190,8 +195,9 @@ def test_the_split_encoding_preserves_action_dependent_observations():
 @given(st.data())
 def test_the_split_encoding_preserves_probabilities_on_random_models(data):
     """At least two actions and two observations, so that what a step shows depends on the action taken."""
-    product = data.draw(product_pomdps(max_states=3, min_actions=2, max_actions=2, min_observations=2,
-                                       max_observations=3))
+    product = data.draw(
+        product_pomdps(max_states=3, min_actions=2, max_actions=2, min_observations=2, max_observations=3)
+    )
     controller = data.draw(finite_state_controllers(product, max_memory_states=3))
     theta = data.draw(parameters(controller))
     convention = data.draw(st.sampled_from([OBSERVE_LAST, TRANSITION_LAST]))
@@ -224,8 +230,9 @@ def test_storm_agrees_exactly_on_rational_models(data):
     controller = data.draw(finite_state_controllers(product, max_memory_states=2))
     convention = data.draw(st.sampled_from([OBSERVE_LAST, TRANSITION_LAST]))
     horizon = data.draw(st.integers(1, 3))
-    result = crosscheck(product.with_convention(convention), controller, None, horizon, arithmetic="exact",
-                        belief=False)
+    result = crosscheck(
+        product.with_convention(convention), controller, None, horizon, arithmetic="exact", belief=False
+    )
     assert result.exact and result.agrees, [c for c in result.comparisons if not c.agrees]
     exact = [c for c in result.comparisons if c.judge_source.startswith("Storm exact") and c.quantity != "states"]
     assert len(exact) == 4 and all(c.judge == c.ours for c in exact)
@@ -234,6 +241,7 @@ def test_storm_agrees_exactly_on_rational_models(data):
 
 def test_a_disagreement_is_reported(monkeypatch):
     """An engine that is off by 1e-9 must be caught (the tolerance is 1e-12)."""
+
     def shifted(*args, **kwargs):
         ev = evaluate(*args, **{k: v for k, v in kwargs.items() if k != "engine"}, engine="tree")
         return dataclasses.replace(ev, success_probability=ev.success_probability + 1e-9)

@@ -12,21 +12,28 @@ from fractions import Fraction
 import numpy as np
 import pytest
 
+from exact.engines.result import TimeConvention
 from exact.errors import InvalidArgument, InvalidModel
 from exact.examples import load_example
 from exact.io.model_file import parse_model
-from exact.model.controllers import last_observations_controller
+from exact.model.controllers import TabularController, last_observations_controller
 from exact.model.product import ProductPOMDP, decimal_product
-from exact.engines.result import TimeConvention
+from exact.testing.models import drift_policy, drift_product, peek_coin, thirds_file
+from exact.testing.oracles import reachable_layer_sizes
 from model_export import (
-    ExportError, StormFailure, build_model, dtmc_drn, dtmc_prism, induced_dtmc, pomdp_drn,
-    pomdp_prism, split_pomdp, storm_bounds,
+    ExportError,
+    StormFailure,
+    build_model,
+    dtmc_drn,
+    dtmc_prism,
+    induced_dtmc,
+    pomdp_drn,
+    pomdp_prism,
+    split_pomdp,
+    storm_bounds,
 )
 from model_export.prism import action_identifiers
 from model_export.tables import probability_literal
-from exact.model.controllers import TabularController
-from exact.testing.models import drift_policy, drift_product, peek_coin, thirds_file
-from exact.testing.oracles import reachable_layer_sizes
 
 OBSERVE_LAST, TRANSITION_LAST = TimeConvention.OBSERVE_LAST, TimeConvention.TRANSITION_LAST
 DTMC_WRITERS = {"prism": dtmc_prism, "drn": dtmc_drn}
@@ -35,8 +42,13 @@ POMDP_WRITERS = {"prism": pomdp_prism, "drn": pomdp_drn}
 
 def uniform(product, controller, horizon, convention):
     """The exact chain of the uniform policy (theta = 0) on the product's floats read as decimals."""
-    return induced_dtmc(decimal_product(product).with_convention(convention), TabularController.uniform(controller),
-                        None, horizon, exact=True)
+    return induced_dtmc(
+        decimal_product(product).with_convention(convention),
+        TabularController.uniform(controller),
+        None,
+        horizon,
+        exact=True,
+    )
 
 
 @pytest.mark.parametrize("convention, states, transitions", [(TRANSITION_LAST, 7, 12), (OBSERVE_LAST, 11, 20)])
@@ -49,8 +61,9 @@ def test_drift_dtmc_files(model_format, convention, states, transitions):
     only); the float build gives the same numbers to 1e-12."""
     product = drift_product()
     controller = last_observations_controller(product.observations, product.actions, 1)
-    dtmc = induced_dtmc(decimal_product(product).with_convention(convention), drift_policy(controller), None, 2,
-                        exact=True)
+    dtmc = induced_dtmc(
+        decimal_product(product).with_convention(convention), drift_policy(controller), None, 2, exact=True
+    )
     text = DTMC_WRITERS[model_format](dtmc)
     model = build_model(text, model_format, exact=True)
     assert model.n_states == states and model.model.nr_transitions == transitions == dtmc.n_transitions
@@ -116,9 +129,16 @@ def test_literals_and_action_labels():
 def test_renamed_actions_reach_storm():
     """Actions that are not PRISM identifiers are written act<k>: the POMDP still builds, with those labels."""
     base = drift_product()
-    product = ProductPOMDP(states=base.states, actions=("stay here", "init"), observations=base.observations,
-                           transition=base.transition, emission=base.emission, initial=base.initial,
-                           final=base.final, secret=base.secret)
+    product = ProductPOMDP(
+        states=base.states,
+        actions=("stay here", "init"),
+        observations=base.observations,
+        transition=base.transition,
+        emission=base.emission,
+        initial=base.initial,
+        final=base.final,
+        secret=base.secret,
+    )
     pomdp = split_pomdp(product)
     for model_format in ("prism", "drn"):
         model = build_model(POMDP_WRITERS[model_format](pomdp), model_format, exact=False, pomdp=True).model
@@ -128,15 +148,24 @@ def test_renamed_actions_reach_storm():
 def test_a_file_whose_fractions_do_not_sum_to_one_is_refused_before_export():
     """0.3333333333 three times sums to 1 - 10^-10, inside the float tolerance (the file loads), but not 1: exact
     arithmetic refuses it, naming the row; float export works."""
-    data = {**thirds_file(), "transitions": {"go": {**thirds_file()["transitions"]["go"],
-                                                  "s0": {"s0": "0.3333333333", "s1": "0.3333333333",
-                                                         "s2": "0.3333333333"}}}}
+    data = {
+        **thirds_file(),
+        "transitions": {
+            "go": {
+                **thirds_file()["transitions"]["go"],
+                "s0": {"s0": "0.3333333333", "s1": "0.3333333333", "s2": "0.3333333333"},
+            }
+        },
+    }
     spec = parse_model(data, source="almost.json")
     problem = spec.problem()
     product = problem.product
     assert spec.model.exact is None and product.exact is None
-    with pytest.raises(InvalidModel, match=r"transition row P\(\.\|s='s0', a='go'\) sums to 9999999999/10000000000, "
-                                           r"not exactly 1"):
+    with pytest.raises(
+        InvalidModel,
+        match=r"transition row P\(\.\|s='s0', a='go'\) sums to 9999999999/10000000000, "
+        r"not exactly 1",
+    ):
         problem.exact_product()
     with pytest.raises(InvalidArgument, match="this product has no exact numbers"):
         split_pomdp(product, exact=True)
@@ -166,7 +195,8 @@ def split_state_count(product, actions, horizon=None) -> int:
     while frontier:
         frontier = {
             (int(v2), int(o), t + 1)
-            for v, _, t in frontier if horizon is None or t < horizon
+            for v, _, t in frontier
+            if horizon is None or t < horizon
             for a in (product.actions.index(name) for name in actions)
             for o in np.flatnonzero(product.emission[a, v] > 0)
             for v2 in product.transition[a][[v]].indices
@@ -176,12 +206,16 @@ def split_state_count(product, actions, horizon=None) -> int:
     return 1 + len(seen)
 
 
-@pytest.mark.parametrize("semantics, goals, dtmc_states, split_states, unrolled_states", [
-    ("paper", "overlapping", 373, 88, 199), ("paper", "disjoint", 383, 109, 198),
-    ("authors-code", "overlapping", 256, 87, 199), ("authors-code", "disjoint", 272, 101, 200),
-])
-def test_example_prism_files_build_to_the_expected_sizes(semantics, goals, dtmc_states, split_states,
-                                                         unrolled_states):
+@pytest.mark.parametrize(
+    "semantics, goals, dtmc_states, split_states, unrolled_states",
+    [
+        ("paper", "overlapping", 373, 88, 199),
+        ("paper", "disjoint", 383, 109, 198),
+        ("authors-code", "overlapping", 256, 87, 199),
+        ("authors-code", "disjoint", 272, 101, 200),
+    ],
+)
+def test_example_prism_files_build_to_the_expected_sizes(semantics, goals, dtmc_states, split_states, unrolled_states):
     """T = 5, K = 2, theta = 0. The chain sizes are the reachability oracle's (exact.testing.oracles), the split POMDP
     sizes (time-free, and unrolled to 5) :func:`split_state_count`'s; Storm builds the PRISM programs to them."""
     problem = load_example("uav-ground-robot", semantics=semantics, goals=goals)

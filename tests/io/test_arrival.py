@@ -16,12 +16,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from exact import evaluate
+from exact.engines.result import Evaluation
 from exact.errors import InvalidModel
 from exact.io.arrival import ArrivalPOMDP, arrival_problem
-from exact.engines.result import Evaluation
 from exact.testing.oracles import evaluation_of, masses_by_sequence, softmax_score
 from exact.testing.strategies import parameters
-
 
 
 @st.composite
@@ -54,9 +53,18 @@ def arrival_cases(draw):
     labels = {s: frozenset(p for p in ("g", "h") if draw(st.booleans())) for s in states}
     labels[states[0]] |= {"h"}  # h and g each hold somewhere and fail somewhere: Z and W are not constant
     labels[states[-1]] = labels[states[-1]] - {"h"} | {"g"}
-    arrival = ArrivalPOMDP(states=states, actions=actions, observations=observations, transition=transition,
-                           observation=observation, initial=initial, propositions=("g", "h"), labels=labels,
-                           available=available, initial_observation=initial_observation)
+    arrival = ArrivalPOMDP(
+        states=states,
+        actions=actions,
+        observations=observations,
+        transition=transition,
+        observation=observation,
+        initial=initial,
+        propositions=("g", "h"),
+        labels=labels,
+        available=available,
+        initial_observation=initial_observation,
+    )
     return arrival, draw(st.integers(1, 3))
 
 
@@ -68,8 +76,11 @@ def arrival_oracle(arrival: ArrivalPOMDP, controller, theta: np.ndarray, horizon
     names = controller.memory_names
     psi = np.zeros(theta.shape)
     for x, seen in enumerate(names):  # memory () before any observation, (o,) after o
-        acts = [i for i, a in enumerate(arrival.actions)
-                if not seen or arrival.available is None or a in arrival.available[seen[-1]]]
+        acts = [
+            i
+            for i, a in enumerate(arrival.actions)
+            if not seen or arrival.available is None or a in arrival.available[seen[-1]]
+        ]
         z = np.exp(theta[x, acts])
         psi[x, acts] = z / z.sum()
     rows, memory_of = psi.tolist(), {name: x for x, name in enumerate(names)}
@@ -86,15 +97,17 @@ def arrival_oracle(arrival: ArrivalPOMDP, controller, theta: np.ndarray, horizon
                 continue
             for s2, p in arrival.transition[a][s].items():
                 for o, q in arrival.observation[a][s2].items():
-                    walk(t + 1, s2, prob * rows[x][i] * float(p * q), seen + (o,), acts + (a,), visits + ((x, i),),
-                         g, h)
+                    walk(
+                        t + 1, s2, prob * rows[x][i] * float(p * q), seen + (o,), acts + (a,), visits + ((x, i),), g, h
+                    )
 
     start = (arrival.initial_observation,) if arrival.initial_observation else ()
     for s, p in arrival.initial.items():
         walk(0, s, float(p), start, (), (), False, False)
     masses = masses_by_sequence(paths, classes=2)
-    return evaluation_of(masses, partial(softmax_score, psi), shape=psi.shape, horizon=horizon,
-                         convention="transition-last")
+    return evaluation_of(
+        masses, partial(softmax_score, psi), shape=psi.shape, horizon=horizon, convention="transition-last"
+    )
 
 
 @settings(max_examples=80)
@@ -111,15 +124,28 @@ def test_converted_problem_equals_the_arrival_pomdp(case, data) -> None:
     np.testing.assert_allclose(ev.success_probability, want.success_probability, **tol)
     np.testing.assert_allclose(ev.entropy_gradient_nats, want.entropy_gradient_nats, **tol)
     np.testing.assert_allclose(ev.success_gradient, want.success_gradient, **tol)
-    n_pieces = {s: 1 + sum(len({o for s2 in arrival.transition[a].get(s, {}) for o in arrival.observation[a][s2]})
-                           - 1 for a in arrival.actions if s in arrival.transition[a]) for s in arrival.states}
+    n_pieces = {
+        s: 1
+        + sum(
+            len({o for s2 in arrival.transition[a].get(s, {}) for o in arrival.observation[a][s2]}) - 1
+            for a in arrival.actions
+            if s in arrival.transition[a]
+        )
+        for s in arrival.states
+    }
     assert problem.model.n_states <= sum(n_pieces.values())  # the size bound of the module docstring
 
 
 def test_malformed_arrival_pomdps_are_refused_naming_the_culprit() -> None:
     one = Fraction(1)
-    good = dict(states=("s",), actions=("a",), observations=("o",), transition={"a": {"s": {"s": one}}},
-                observation={"a": {"s": {"o": one}}}, initial={"s": one})
+    good = dict(
+        states=("s",),
+        actions=("a",),
+        observations=("o",),
+        transition={"a": {"s": {"s": one}}},
+        observation={"a": {"s": {"o": one}}},
+        initial={"s": one},
+    )
     ArrivalPOMDP(**good)
     for change, message in [
         ({"transition": {"a": {"s": {"t": one}}}}, r"transition\['a'\]\['s'\]: unknown state 't'"),

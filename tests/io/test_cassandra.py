@@ -12,13 +12,13 @@ import numpy as np
 import pytest
 
 from exact import evaluate, evaluate_rational
+from exact.engines.result import TimeConvention
 from exact.errors import InvalidModelFile
 from exact.examples import load_example
 from exact.io.arrival import arrival_problem
 from exact.io.cassandra import cassandra_from_model, cassandra_text, parse_cassandra
 from exact.model.controllers import TabularController, last_observations_controller
 from exact.model.product import build_product
-from exact.engines.result import TimeConvention
 from exact.testing.models import GUESS_POMDP
 
 F = Fraction
@@ -54,8 +54,10 @@ def test_every_form_of_t_and_o_gives_the_hand_tables() -> None:
     assert c.start == half
     assert c.transition["listen"] == {"tiger-left": {"tiger-left": 1}, "tiger-right": {"tiger-right": 1}}
     assert c.transition["open-left"] == c.transition["open-right"] == {"tiger-left": half, "tiger-right": half}
-    assert c.observation["listen"] == {"tiger-left": {"hear-left": F(17, 20), "hear-right": F(3, 20)},
-                                       "tiger-right": {"hear-left": F(3, 20), "hear-right": F(17, 20)}}
+    assert c.observation["listen"] == {
+        "tiger-left": {"hear-left": F(17, 20), "hear-right": F(3, 20)},
+        "tiger-right": {"hear-left": F(3, 20), "hear-right": F(17, 20)},
+    }
     assert c.observation["open-left"]["tiger-left"] == {"hear-left": F(1, 2), "hear-right": F(1, 2)}
     assert c.discount == F(19, 20) and c.values == "reward" and c.rewards == 2
 
@@ -74,14 +76,17 @@ O: 0 : 2 1 0
 """
 
 
-@pytest.mark.parametrize("start, expected", [
-    ("start: 0.2 0.3 0.5", {"0": F(1, 5), "1": F(3, 10), "2": F(1, 2)}),
-    ("start: uniform", {"0": F(1, 3), "1": F(1, 3), "2": F(1, 3)}),
-    ("", {"0": F(1, 3), "1": F(1, 3), "2": F(1, 3)}),
-    ("start: 2", {"2": F(1)}),
-    ("start include: 0 2", {"0": F(1, 2), "2": F(1, 2)}),
-    ("start exclude: 1", {"0": F(1, 2), "2": F(1, 2)}),
-])
+@pytest.mark.parametrize(
+    "start, expected",
+    [
+        ("start: 0.2 0.3 0.5", {"0": F(1, 5), "1": F(3, 10), "2": F(1, 2)}),
+        ("start: uniform", {"0": F(1, 3), "1": F(1, 3), "2": F(1, 3)}),
+        ("", {"0": F(1, 3), "1": F(1, 3), "2": F(1, 3)}),
+        ("start: 2", {"2": F(1)}),
+        ("start include: 0 2", {"0": F(1, 2), "2": F(1, 2)}),
+        ("start exclude: 1", {"0": F(1, 2), "2": F(1, 2)}),
+    ],
+)
 def test_start_forms_and_counts(start: str, expected: dict) -> None:
     c = parse_cassandra(COUNTS.format(start=start))
     assert c.states == ("0", "1", "2") and c.actions == ("0", "1")
@@ -91,35 +96,42 @@ def test_start_forms_and_counts(start: str, expected: dict) -> None:
     assert c.observation["0"]["2"] == {"0": 1} and c.observation["1"]["2"] == {"0": F(1, 2), "1": F(1, 2)}
 
 
-@pytest.mark.parametrize("text, where, message", [
-    ("states: 2\nactions: 1\nobservations: 1\nT: 0 : 5 : 0 1", "4:8", "unknown state '5'"),
-    ("states: 2\nactions: 1\nobservations: 1\nT: 0 : 0 0.5\nT: 0 : 1 0 1\nO: 0 uniform", "4:8", "needs 2 numbers"),
-    ("states: 2\nactions: 1\nobservations: 1\nT: 0 identity\nO: 0 : 0 : 0 0.5\nO: 0 : 1 1", "5:14",
-     r"O\(.\|0, 0\) sums to 0.5"),
-    ("states: 2\nactions: 1\nobservations: 1\nO: 0 uniform", "5:1", r"T\(.\|0, 0\) is never given"),
-    ("states: 2\nactions: 1\nobservations: 1\nT: 0 identity\nO: 0 : 0 : 0 x", "5:14", "'x' is not a number"),
-    ("states: 2\nactions: 1\nobservations: 1\nT: 0 : 0 : 0 1.5", "4:14", r"1.5 is not in \[0, 1\]"),
-    ("hello\nstates: 2", "1:1", "unexpected 'hello'"),
-    ("states: 2\nstates: 3", "2:1", "declared twice"),
-    ("states: a b a", "1:13", "state 'a' is declared twice"),
-    ("states: L R", "1:11", "'R' is a keyword"),
-    ("values: gain", "1:9", "values: must be 'reward' or 'cost'"),
-    ("discount: x", "1:11", "'x' is not a number"),
-    ("states: 2\nactions: 1\nobservations: 1\nT: 0\n1 0 0", "4:1", r"the matrix of T: \(2 x 2\) needs 4 numbers"),
-    ("states: 2\nactions: 1\nobservations: 1\nT: 0 : 0", "4:8", "needs a row of 2 numbers"),
-    ("states: 2\nactions: 1\nobservations: 1\nR: 0 : 7 : * : * 1", "4:8", "unknown state '7'"),
-    ("states: 2\nactions: 1\nobservations: 1\nO: 0 identity", "4:6", "'identity' cannot stand for the matrix of O:"),
-    ("states: 2\nactions: 1\nobservations: 1\nO: 0 : 0 reset", "4:10", "'reset' cannot stand for a row of O:"),
-    ("states: 2\nactions: 1\nobservations: 1\nT: 0 identity\nstates: 3", "5:1", "must come before"),
-    ("states: 2\nactions: 1\nT: 0 identity", "4:1", "no 'observations:' declaration"),
-    ("states: 2\nactions: 1\nobservations: 1\nstart: 0.5 0.6", "4:1", "start distribution sums to 1.1"),
-])
+@pytest.mark.parametrize(
+    "text, where, message",
+    [
+        ("states: 2\nactions: 1\nobservations: 1\nT: 0 : 5 : 0 1", "4:8", "unknown state '5'"),
+        ("states: 2\nactions: 1\nobservations: 1\nT: 0 : 0 0.5\nT: 0 : 1 0 1\nO: 0 uniform", "4:8", "needs 2 numbers"),
+        (
+            "states: 2\nactions: 1\nobservations: 1\nT: 0 identity\nO: 0 : 0 : 0 0.5\nO: 0 : 1 1",
+            "5:14",
+            r"O\(.\|0, 0\) sums to 0.5",
+        ),
+        ("states: 2\nactions: 1\nobservations: 1\nO: 0 uniform", "5:1", r"T\(.\|0, 0\) is never given"),
+        ("states: 2\nactions: 1\nobservations: 1\nT: 0 identity\nO: 0 : 0 : 0 x", "5:14", "'x' is not a number"),
+        ("states: 2\nactions: 1\nobservations: 1\nT: 0 : 0 : 0 1.5", "4:14", r"1.5 is not in \[0, 1\]"),
+        ("hello\nstates: 2", "1:1", "unexpected 'hello'"),
+        ("states: 2\nstates: 3", "2:1", "declared twice"),
+        ("states: a b a", "1:13", "state 'a' is declared twice"),
+        ("states: L R", "1:11", "'R' is a keyword"),
+        ("values: gain", "1:9", "values: must be 'reward' or 'cost'"),
+        ("discount: x", "1:11", "'x' is not a number"),
+        ("states: 2\nactions: 1\nobservations: 1\nT: 0\n1 0 0", "4:1", r"the matrix of T: \(2 x 2\) needs 4 numbers"),
+        ("states: 2\nactions: 1\nobservations: 1\nT: 0 : 0", "4:8", "needs a row of 2 numbers"),
+        ("states: 2\nactions: 1\nobservations: 1\nR: 0 : 7 : * : * 1", "4:8", "unknown state '7'"),
+        (
+            "states: 2\nactions: 1\nobservations: 1\nO: 0 identity",
+            "4:6",
+            "'identity' cannot stand for the matrix of O:",
+        ),
+        ("states: 2\nactions: 1\nobservations: 1\nO: 0 : 0 reset", "4:10", "'reset' cannot stand for a row of O:"),
+        ("states: 2\nactions: 1\nobservations: 1\nT: 0 identity\nstates: 3", "5:1", "must come before"),
+        ("states: 2\nactions: 1\nT: 0 identity", "4:1", "no 'observations:' declaration"),
+        ("states: 2\nactions: 1\nobservations: 1\nstart: 0.5 0.6", "4:1", "start distribution sums to 1.1"),
+    ],
+)
 def test_malformed_files_name_line_and_column(text: str, where: str, message: str) -> None:
     with pytest.raises(InvalidModelFile, match=rf"^bad.pomdp:{where}: .*{message}"):
         parse_cassandra(text, source="bad.pomdp")
-
-
-
 
 
 def h2(p: float) -> float:
@@ -139,8 +151,9 @@ def test_the_next_action_knows_the_observation_of_arrival() -> None:
     memory = problem.controller(1)
     assert memory.memory_names[memory.initial_memory] == ()
     choice = {(): "listen", ("hl",): "guessL", ("hr",): "guessR", ("none",): "listen"}
-    table = TabularController(memory, tuple(tuple(F(int(a == choice[x])) for a in memory.actions)
-                                            for x in memory.memory_names))
+    table = TabularController(
+        memory, tuple(tuple(F(int(a == choice[x])) for a in memory.actions) for x in memory.memory_names)
+    )
     exact = evaluate_rational(problem.exact_product(), table, 2, convention=problem.convention)
     assert exact.success_probability == F(17, 20)
     ev = evaluate(problem.product, table, table.zero_parameters(), 2, convention=problem.convention)
@@ -155,8 +168,13 @@ def test_construction_size_and_uniform_policy_by_hand() -> None:
     = 2/3 * 1/2 = 1/3."""
     problem = guess_problem()
     assert problem.model.states == ("Left~0", "Left~1", "Right~0", "Right~1", "win", "lose")
-    ev = evaluate(problem.product, problem.controller(1), np.zeros(problem.controller(1).parameter_shape), 1,
-                  convention=problem.convention)
+    ev = evaluate(
+        problem.product,
+        problem.controller(1),
+        np.zeros(problem.controller(1).parameter_shape),
+        1,
+        convention=problem.convention,
+    )
     assert ev.entropy_bits == pytest.approx((h2(0.85) + 2) / 3, abs=1e-12)
     assert ev.success_probability == pytest.approx(1 / 3, abs=1e-15)
 
@@ -178,8 +196,10 @@ def test_export_of_our_model_imports_back_to_the_same_values() -> None:
     model = problem.model
     pomdp, origin = cassandra_from_model(model)
     back = parse_cassandra(cassandra_text(pomdp))
-    labels = {p: [x for x, (v, _) in zip(pomdp.states, origin) if p in model.labels[model.states.index(v)]]
-              for p in model.propositions}
+    labels = {
+        p: [x for x, (v, _) in zip(pomdp.states, origin) if p in model.labels[model.states.index(v)]]
+        for p in model.propositions
+    }
     arrival = back.to_arrival(labels)
     departure = arrival.to_departure()
     imported = build_product(departure.model, problem.dfa, convention="transition-last")
@@ -201,10 +221,16 @@ def test_a_model_of_floats_is_written_by_its_decimals():
     0.1 * 0.7 = 0.07, by hand), and reading the file back gives the same table."""
     from exact.model.pomdp import LabeledPOMDP
 
-    model = LabeledPOMDP(states=("s0", "s1"), actions=("a",), observations=("x", "y"),
-                         transition=np.array([[[0.9, 0.1], [0.0, 1.0]]]),
-                         emission=np.array([[[0.7, 0.3], [0.2, 0.8]]]), initial=np.array([1.0, 0.0]),
-                         propositions=(), labels=((), ()))
+    model = LabeledPOMDP(
+        states=("s0", "s1"),
+        actions=("a",),
+        observations=("x", "y"),
+        transition=np.array([[[0.9, 0.1], [0.0, 1.0]]]),
+        emission=np.array([[[0.7, 0.3], [0.2, 0.8]]]),
+        initial=np.array([1.0, 0.0]),
+        propositions=(),
+        labels=((), ()),
+    )
     assert model.exact is None
     pomdp, _ = cassandra_from_model(model)
     text = cassandra_text(pomdp)
@@ -213,4 +239,6 @@ def test_a_model_of_floats_is_written_by_its_decimals():
     back = parse_cassandra(text)
     assert back.transition == pomdp.transition and back.start == pomdp.start
     assert {p for rows in pomdp.transition.values() for row in rows.values() for p in row.values()} >= {
-        Fraction(9, 10) * Fraction(7, 10), Fraction(1, 10) * Fraction(7, 10)}
+        Fraction(9, 10) * Fraction(7, 10),
+        Fraction(1, 10) * Fraction(7, 10),
+    }

@@ -25,13 +25,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from exact import evaluate
-from exact.io import model_file as io
-from exact.examples import files as example_files
-from exact.logic.dfa import DFA
-from exact.errors import InvalidModel, InvalidModelFile
-from exact.examples import load_example
-from exact.model.pomdp import LabeledPOMDP
 from exact.engines.result import TimeConvention
+from exact.errors import InvalidModel, InvalidModelFile
+from exact.examples import files as example_files
+from exact.examples import load_example
+from exact.io import model_file as io
+from exact.logic.dfa import DFA
+from exact.model.pomdp import LabeledPOMDP
 from exact.testing.strategies import all_labels, dfas, labeled_pomdps
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -206,8 +206,13 @@ def small_model() -> tuple[LabeledPOMDP, DFA]:
 
 
 def assert_same_model(a: LabeledPOMDP, b: LabeledPOMDP) -> None:
-    assert (a.states, a.actions, a.observations, a.propositions, a.labels) == \
-           (b.states, b.actions, b.observations, b.propositions, b.labels)
+    assert (a.states, a.actions, a.observations, a.propositions, a.labels) == (
+        b.states,
+        b.actions,
+        b.observations,
+        b.propositions,
+        b.labels,
+    )
     assert np.array_equal(a.dense_transition(), b.dense_transition())
     assert np.array_equal(a.emission, b.emission)
     assert np.array_equal(a.initial, b.initial)
@@ -222,37 +227,59 @@ def assert_same_dfa(a: DFA, b: DFA) -> None:
 
 def test_round_trip_of_a_hand_written_model(tmp_path):
     model, dfa = small_model()
-    path = io.dump_problem(tmp_path / "small.json", model, dfa, name="small", description="two rooms",
-                           convention="transition-last", controller_actions=["switch"],
-                           defaults={"horizon": 3, "memory": 0})
+    path = io.dump_problem(
+        tmp_path / "small.json",
+        model,
+        dfa,
+        name="small",
+        description="two rooms",
+        convention="transition-last",
+        controller_actions=["switch"],
+        defaults={"horizon": 3, "memory": 0},
+    )
     data = json.loads(path.read_text())
     assert data["transitions"]["switch"]["right"] == {"left": 1 / 3, "right": 2 / 3}
     assert "*" not in data["transitions"] and "*" not in data["emissions"]  # the two actions' tables differ
     assert data["labels"] == {"right": ["lit"]} and data["initial"] == {"left": 0.25, "right": 0.75}
-    assert data["automaton"]["transitions"]["wait"] == [{"labels": [["lit"]], "to": "done"},
-                                                        {"guard": "!lit", "to": "wait"}]
+    assert data["automaton"]["transitions"]["wait"] == [
+        {"labels": [["lit"]], "to": "done"},
+        {"guard": "!lit", "to": "wait"},
+    ]
 
     problem = io.load_problem(path)
     assert_same_model(problem.model, model)
     assert_same_dfa(problem.dfa, dfa)
-    assert (problem.name, problem.description, problem.convention) == \
-           ("small", "two rooms", TimeConvention.TRANSITION_LAST)
+    assert (problem.name, problem.description, problem.convention) == (
+        "small",
+        "two rooms",
+        TimeConvention.TRANSITION_LAST,
+    )
     assert problem.controller_actions == ("switch",)
     assert (problem.horizon, problem.memory, problem.alpha, problem.step, problem.iterations) == (3, 0, 1.0, 0.5, 1000)
     # writing what was read gives the same file
-    again = io.problem_to_dict(problem.model, problem.dfa, name="small", description="two rooms",
-                               convention=problem.convention, controller_actions=problem.controller_actions,
-                               defaults={"horizon": 3, "memory": 0})
+    again = io.problem_to_dict(
+        problem.model,
+        problem.dfa,
+        name="small",
+        description="two rooms",
+        convention=problem.convention,
+        controller_actions=problem.controller_actions,
+        defaults={"horizon": 3, "memory": 0},
+    )
     assert again == data
 
 
 def test_writer_uses_the_wildcard_for_the_largest_group_of_equal_tables():
     model, dfa = small_model()
     three = LabeledPOMDP(
-        states=model.states, actions=("stay", "switch", "wait"), observations=model.observations,
+        states=model.states,
+        actions=("stay", "switch", "wait"),
+        observations=model.observations,
         transition=np.concatenate([model.dense_transition(), model.dense_transition()[:1]]),
-        emission=np.concatenate([model.emission, model.emission[1:]]), initial=model.initial,
-        propositions=model.propositions, labels=model.labels,
+        emission=np.concatenate([model.emission, model.emission[1:]]),
+        initial=model.initial,
+        propositions=model.propositions,
+        labels=model.labels,
     )
     data = io.problem_to_dict(three, dfa, name="three")
     assert set(data["transitions"]) == {"switch", "*"}  # stay and wait share their table
@@ -287,6 +314,7 @@ def _set(path: tuple, value):
         for key in path[:-1]:
             d = d[key]
         d[path[-1]] = value
+
     return mutate
 
 
@@ -295,96 +323,208 @@ def _delete(*path):
         for key in path[:-1]:
             d = d[key]
         del d[path[-1]]
+
     return mutate
 
 
 ERRORS = [
-    ("row sum", _set(("transitions", "go", "nominal", "goal"), 0.4),
-     "transitions.go.nominal: row sums to 0.9 (must be 1 within 1e-09)"),
+    (
+        "row sum",
+        _set(("transitions", "go", "nominal", "goal"), 0.4),
+        "transitions.go.nominal: row sums to 0.9 (must be 1 within 1e-09)",
+    ),
     ("missing row", _delete("transitions", "go", "goal"), "transitions.go: no row for state 'goal'"),
-    ("missing wildcard row", _delete("emissions", "*", "goal"),
-     "emissions.*: no row for state 'goal' (it stands for action go)"),
-    ("missing action", _delete("transitions", "*"),
-     "transitions: no entry for action 'look', and no '*' entry for the actions not listed"),
-    ("unused wildcard", _set(("transitions", "look"), {"nominal": {"nominal": 1}, "adversary": {"adversary": 1},
-                                                       "goal": {"goal": 1}}),
-     "transitions.*: every action has its own entry, so this entry is never used"),
-    ("unknown initial state", _set(("initial", "x"), 0), "initial.x: unknown state 'x' (states: nominal, adversary, goal)"),
-    ("unknown next state", _set(("transitions", "go", "goal"), {"gaol": 1}), "transitions.go.goal.gaol: unknown state 'gaol'"),
+    (
+        "missing wildcard row",
+        _delete("emissions", "*", "goal"),
+        "emissions.*: no row for state 'goal' (it stands for action go)",
+    ),
+    (
+        "missing action",
+        _delete("transitions", "*"),
+        "transitions: no entry for action 'look', and no '*' entry for the actions not listed",
+    ),
+    (
+        "unused wildcard",
+        _set(("transitions", "look"), {"nominal": {"nominal": 1}, "adversary": {"adversary": 1}, "goal": {"goal": 1}}),
+        "transitions.*: every action has its own entry, so this entry is never used",
+    ),
+    (
+        "unknown initial state",
+        _set(("initial", "x"), 0),
+        "initial.x: unknown state 'x' (states: nominal, adversary, goal)",
+    ),
+    (
+        "unknown next state",
+        _set(("transitions", "go", "goal"), {"gaol": 1}),
+        "transitions.go.goal.gaol: unknown state 'gaol'",
+    ),
     ("unknown action", _set(("emissions", "jump"), {}), "emissions.jump: unknown action 'jump' (actions: look, go)"),
     ("unknown top-level key", _set(("transition",), {}), "transition: unknown key (did you mean 'transitions'?"),
     ("missing field", _delete("automaton"), "automaton: required field is missing"),
     ("format", _set(("format",), "exact-perception/2"), "format: unsupported format 'exact-perception/2'"),
-    ("duplicate state", _set(("states",), ["nominal", "adversary", "goal", "goal"]),
-     "states[3]: state 'goal' is declared twice"),
-    ("bad probability", _set(("emissions", "look", "nominal", "red"), "1/x"),
-     "emissions.look.nominal.red: '1/x' is not a probability"),
-    ("negative probability", _set(("emissions", "look", "nominal", "red"), -0.25),
-     "emissions.look.nominal.red: probability -0.25 is negative"),
+    (
+        "duplicate state",
+        _set(("states",), ["nominal", "adversary", "goal", "goal"]),
+        "states[3]: state 'goal' is declared twice",
+    ),
+    (
+        "bad probability",
+        _set(("emissions", "look", "nominal", "red"), "1/x"),
+        "emissions.look.nominal.red: '1/x' is not a probability",
+    ),
+    (
+        "negative probability",
+        _set(("emissions", "look", "nominal", "red"), -0.25),
+        "emissions.look.nominal.red: probability -0.25 is negative",
+    ),
     ("boolean probability", _set(("initial", "nominal"), True), "initial.nominal: a probability must be a number"),
     ("empty row", _set(("emissions", "look", "goal"), {}), "emissions.look.goal: row is empty"),
-    ("label proposition", _set(("labels", "goal"), ["h"]), "labels.goal[0]: unknown proposition 'h' (propositions: tau, g)"),
-    ("bad proposition name", _set(("propositions",), ["tau", "g", "2x"]), "propositions[2]: proposition '2x' cannot be"),
+    (
+        "label proposition",
+        _set(("labels", "goal"), ["h"]),
+        "labels.goal[0]: unknown proposition 'h' (propositions: tau, g)",
+    ),
+    (
+        "bad proposition name",
+        _set(("propositions",), ["tau", "g", "2x"]),
+        "propositions[2]: proposition '2x' cannot be",
+    ),
     ("wildcard action", _set(("actions",), ["look", "go", "*"]), "actions[2]: '*' is reserved"),
-    ("guard syntax", _set(("automaton", "transitions", "qa", 0, "guard"), "g &"),
-     "automaton.transitions.qa[0].guard: guard 'g &': expected a proposition"),
-    ("guard proposition", _set(("automaton", "transitions", "qa", 0, "guard"), "g & z"),
-     "automaton.transitions.qa[0].guard: guard 'g & z': unknown proposition 'z'"),
-    ("edge target", _set(("automaton", "transitions", "qa", 0, "to"), "q9"),
-     "automaton.transitions.qa[0].to: unknown DFA state 'q9'"),
-    ("edge with both forms", _set(("automaton", "transitions", "qa", 0, "labels"), [["g"]]),
-     "automaton.transitions.qa[0]: an edge needs exactly one of 'guard' (a formula) and 'labels'"),
-    ("edge key typo", _set(("automaton", "transitions", "qa", 0, "target"), "fa"),
-     "automaton.transitions.qa[0].target: unknown key"),
-    ("label-set proposition", _set(("automaton", "transitions", "qn", 0, "labels"), [["g", "x"]]),
-     "automaton.transitions.qn[0].labels[0][1]: unknown proposition 'x'"),
-    ("missing DFA state entry", _delete("automaton", "transitions", "fa"),
-     "automaton.transitions: no entry for DFA state 'fa'"),
+    (
+        "guard syntax",
+        _set(("automaton", "transitions", "qa", 0, "guard"), "g &"),
+        "automaton.transitions.qa[0].guard: guard 'g &': expected a proposition",
+    ),
+    (
+        "guard proposition",
+        _set(("automaton", "transitions", "qa", 0, "guard"), "g & z"),
+        "automaton.transitions.qa[0].guard: guard 'g & z': unknown proposition 'z'",
+    ),
+    (
+        "edge target",
+        _set(("automaton", "transitions", "qa", 0, "to"), "q9"),
+        "automaton.transitions.qa[0].to: unknown DFA state 'q9'",
+    ),
+    (
+        "edge with both forms",
+        _set(("automaton", "transitions", "qa", 0, "labels"), [["g"]]),
+        "automaton.transitions.qa[0]: an edge needs exactly one of 'guard' (a formula) and 'labels'",
+    ),
+    (
+        "edge key typo",
+        _set(("automaton", "transitions", "qa", 0, "target"), "fa"),
+        "automaton.transitions.qa[0].target: unknown key",
+    ),
+    (
+        "label-set proposition",
+        _set(("automaton", "transitions", "qn", 0, "labels"), [["g", "x"]]),
+        "automaton.transitions.qn[0].labels[0][1]: unknown proposition 'x'",
+    ),
+    (
+        "missing DFA state entry",
+        _delete("automaton", "transitions", "fa"),
+        "automaton.transitions: no entry for DFA state 'fa'",
+    ),
     ("secret state", _set(("automaton", "secret"), ["qa", "fx"]), "automaton.secret[1]: unknown DFA state 'fx'"),
-    ("not deterministic", _set(("automaton", "transitions", "qa", 0, "guard"), "g | tau"),
-     "automaton.transitions.qa: DFA state 'qa' is not deterministic: guards 'g | tau' and '!g' overlap"),
-    ("not complete", _delete("automaton", "transitions", "qa", 1),
-     "automaton.transitions.qa: DFA state 'qa' is not complete: no guard covers label {}"),
+    (
+        "not deterministic",
+        _set(("automaton", "transitions", "qa", 0, "guard"), "g | tau"),
+        "automaton.transitions.qa: DFA state 'qa' is not deterministic: guards 'g | tau' and '!g' overlap",
+    ),
+    (
+        "not complete",
+        _delete("automaton", "transitions", "qa", 1),
+        "automaton.transitions.qa: DFA state 'qa' is not complete: no guard covers label {}",
+    ),
     ("convention", _set(("convention",), "observe-first"), "convention: unknown convention 'observe-first'"),
-    ("controller action", _set(("controller_actions",), ["look", "jump"]), "controller_actions[1]: unknown action 'jump'"),
+    (
+        "controller action",
+        _set(("controller_actions",), ["look", "jump"]),
+        "controller_actions[1]: unknown action 'jump'",
+    ),
     ("horizon", _set(("defaults", "horizon"), -1), "defaults.horizon: -1 is not valid: must be a whole number >= 0"),
     ("step", _set(("defaults", "step"), 0), "defaults.step: 0 is not valid: must be a finite number > 0"),
     ("defaults typo", _set(("defaults", "horzon"), 1), "defaults.horzon: unknown key (did you mean 'horizon'?"),
     ("key with spaces", _set(("emissions", "look", "my state"), {}), 'emissions.look["my state"]: unknown state'),
     ("format not a string", _set(("format",), []), "format: must be a string, not an array"),
     # numbers, names and propositions that were silently accepted or crashed the reader
-    ("above 1", _set(("transitions", "go", "nominal", "goal"), "1e999"),
-     "transitions.go.nominal.goal: probability '1e999' is above 1"),
-    ("huge integer", _set(("transitions", "go", "nominal", "goal"), 10 ** 400),
-     "transitions.go.nominal.goal: probability an integer of about 401 digits is above 1"),
-    ("underflow", _set(("transitions", "go", "nominal", "goal"), "1e-400"),
-     "transitions.go.nominal.goal: probability '1e-400' is positive but below the smallest float"),
-    ("entry above 1 within the tolerance", _set(("transitions", "*", "goal", "goal"), 1 + 1e-10),
-     "transitions.*.goal.goal: probability 1.0000000001 is above 1"),
-    ("arabic digits", _set(("initial", "nominal"), "\u0661/\u0662"), "initial.nominal: '\u0661/\u0662' is not a probability"),
-    ("fullwidth digits", _set(("initial", "nominal"), "\uff11/\uff12"), "initial.nominal: '\uff11/\uff12' is not a probability"),
+    (
+        "above 1",
+        _set(("transitions", "go", "nominal", "goal"), "1e999"),
+        "transitions.go.nominal.goal: probability '1e999' is above 1",
+    ),
+    (
+        "huge integer",
+        _set(("transitions", "go", "nominal", "goal"), 10**400),
+        "transitions.go.nominal.goal: probability an integer of about 401 digits is above 1",
+    ),
+    (
+        "underflow",
+        _set(("transitions", "go", "nominal", "goal"), "1e-400"),
+        "transitions.go.nominal.goal: probability '1e-400' is positive but below the smallest float",
+    ),
+    (
+        "entry above 1 within the tolerance",
+        _set(("transitions", "*", "goal", "goal"), 1 + 1e-10),
+        "transitions.*.goal.goal: probability 1.0000000001 is above 1",
+    ),
+    (
+        "arabic digits",
+        _set(("initial", "nominal"), "\u0661/\u0662"),
+        "initial.nominal: '\u0661/\u0662' is not a probability",
+    ),
+    (
+        "fullwidth digits",
+        _set(("initial", "nominal"), "\uff11/\uff12"),
+        "initial.nominal: '\uff11/\uff12' is not a probability",
+    ),
     ("underscores", _set(("initial", "nominal"), "1_0/2_0"), "initial.nominal: '1_0/2_0' is not a probability"),
     ("spaces", _set(("initial", "nominal"), " 1/2"), "initial.nominal: ' 1/2' is not a probability"),
     ("huge exponent", _set(("initial", "nominal"), "1e-999999999"), "initial.nominal: '1e-999999999' is not a"),
-    ("nested list as a number", _set(("defaults", "step"), [[[[0.5]]]]),
-     "defaults.step: [[[[0.5]]]] is not valid: must be a finite number > 0"),
-    ("huge default", _set(("defaults", "horizon"), 10 ** 400),
-     "defaults.horizon: an integer of about 401 digits is not valid: must be a whole number >= 0"),
+    (
+        "nested list as a number",
+        _set(("defaults", "step"), [[[[0.5]]]]),
+        "defaults.step: [[[[0.5]]]] is not valid: must be a finite number > 0",
+    ),
+    (
+        "huge default",
+        _set(("defaults", "horizon"), 10**400),
+        "defaults.horizon: an integer of about 401 digits is not valid: must be a whole number >= 0",
+    ),
     ("infinite alpha", _set(("defaults", "alpha"), float("inf")), "defaults.alpha: inf is not valid"),
-    ("padded name", _set(("states",), ["nominal", "adversary", "goal "]),
-     "states[2]: state name 'goal ' has leading or trailing whitespace"),
-    ("blank name", _set(("observations",), ["green", " ", "none"]),
-     "observations[1]: observation name ' ' has leading or trailing whitespace"),
+    (
+        "padded name",
+        _set(("states",), ["nominal", "adversary", "goal "]),
+        "states[2]: state name 'goal ' has leading or trailing whitespace",
+    ),
+    (
+        "blank name",
+        _set(("observations",), ["green", " ", "none"]),
+        "observations[1]: observation name ' ' has leading or trailing whitespace",
+    ),
     ("empty name", _set(("actions",), ["look", ""]), "actions[1]: action name '' is empty"),
-    ("NUL in a name", _set(("actions",), ["look", "go\x00"]),
-     "actions[1]: action name 'go\\x00' holds the non-printable character U+0000"),
-    ("lone surrogate", _set(("actions",), ["look", "go\ud800"]),
-     "actions[1]: action name 'go\\ud800' holds the non-printable character U+D800"),
-    ("reserved proposition", _set(("propositions",), ["X", "g"]),
-     "propositions[0]: proposition 'X' cannot be used in a guard or a formula"),
+    (
+        "NUL in a name",
+        _set(("actions",), ["look", "go\x00"]),
+        "actions[1]: action name 'go\\x00' holds the non-printable character U+0000",
+    ),
+    (
+        "lone surrogate",
+        _set(("actions",), ["look", "go\ud800"]),
+        "actions[1]: action name 'go\\ud800' holds the non-printable character U+D800",
+    ),
+    (
+        "reserved proposition",
+        _set(("propositions",), ["X", "g"]),
+        "propositions[0]: proposition 'X' cannot be used in a guard or a formula",
+    ),
     ("reserved proposition G", _set(("propositions",), ["tau", "G"]), "propositions[1]: proposition 'G' cannot"),
-    ("format missing", lambda d: d.clear() or d.update(states=[]),
-     'format: required field is missing (a model file has "format": "exact-perception/1")'),
+    (
+        "format missing",
+        lambda d: d.clear() or d.update(states=[]),
+        'format: required field is missing (a model file has "format": "exact-perception/1")',
+    ),
 ]
 
 
@@ -465,8 +605,8 @@ def test_every_message_in_the_doc_error_table_is_produced():
 def test_problems_carry_their_exact_numbers():
     # The shipped file (exact fractions) and the built-in example give the same exact P(W_3 = 1) in rational mode;
     # the built-in value is itself checked against the float engine and Storm in tests/engines/test_rational.py.
-    from exact.model.controllers import TabularController
     from exact.engines.rational import evaluate_rational
+    from exact.model.controllers import TabularController
 
     loaded = io.load_problem(EXAMPLES / "uav-ground-robot-overlapping.json")
     builtin = load_example("uav-ground-robot", goals="overlapping", semantics="paper")
@@ -506,8 +646,11 @@ def test_json_numbers_beyond_the_floats_are_refused_with_their_path(tmp_path):
         io.load_problem(tiny)
     # a 5000-digit literal: beyond Python's int-to-string limit, which the error message must not trip over
     digits = _write(tmp_path, text.replace('"adversary": 0.5}', '"adversary": ' + "7" * 5000 + "}", 1))
-    with pytest.raises(InvalidModelFile, match=r"initial.adversary: a probability must be a number .*, not an "
-                                               r"integer of 5000 digits$"):
+    with pytest.raises(
+        InvalidModelFile,
+        match=r"initial.adversary: a probability must be a number .*, not an "
+        r"integer of 5000 digits$",
+    ):
         io.load_problem(digits)
     horizon = _write(tmp_path, text.replace('"horizon": 1', '"horizon": 1' + "0" * 400, 1))
     with pytest.raises(InvalidModelFile, match=r"defaults.horizon: an integer of 401 digits is not valid"):
@@ -544,14 +687,30 @@ def test_product_state_names_may_not_collide():
     """Issue 14: model state 'goal|x' with DFA state 'qn' and 'goal' with 'x|qn' are both the product state
     'goal|x|qn'; the refusal names the JSON path."""
     rows = {"goal|x": {"goal|x": 1}, "goal": {"goal": 1}}
-    data = {"format": io.FORMAT, "states": ["goal|x", "goal"], "actions": ["a"], "observations": ["o"],
-            "propositions": [], "initial": {"goal|x": 1}, "transitions": {"a": rows},
-            "emissions": {"a": {"goal|x": {"o": 1}, "goal": {"o": 1}}},
-            "automaton": {"states": ["q0", "qn", "x|qn"], "initial": "q0", "final": [], "secret": [],
-                          "transitions": {q: [{"guard": "true", "to": q}] for q in ("q0", "qn", "x|qn")}}}
-    with pytest.raises(InvalidModelFile, match=re.escape(
+    data = {
+        "format": io.FORMAT,
+        "states": ["goal|x", "goal"],
+        "actions": ["a"],
+        "observations": ["o"],
+        "propositions": [],
+        "initial": {"goal|x": 1},
+        "transitions": {"a": rows},
+        "emissions": {"a": {"goal|x": {"o": 1}, "goal": {"o": 1}}},
+        "automaton": {
+            "states": ["q0", "qn", "x|qn"],
+            "initial": "q0",
+            "final": [],
+            "secret": [],
+            "transitions": {q: [{"guard": "true", "to": q}] for q in ("q0", "qn", "x|qn")},
+        },
+    }
+    with pytest.raises(
+        InvalidModelFile,
+        match=re.escape(
             "m.json: automaton.states[2]: DFA state 'x|qn' with model state 'goal' (states[1]) names the product state "
-            "'goal|x|qn', as DFA state 'qn' does with model state 'goal|x' (states[0]); rename one of them")):
+            "'goal|x|qn', as DFA state 'qn' does with model state 'goal|x' (states[0]); rename one of them"
+        ),
+    ):
         io.problem_from_dict(data, source="m.json")
 
 
@@ -580,12 +739,26 @@ def test_rows_within_the_tolerance_are_renormalised_and_recorded():
 def test_float_arrays_within_the_tolerance_are_renormalised_by_the_model():
     from exact.model.pomdp import LabeledPOMDP
 
-    model = LabeledPOMDP(states=("s", "t"), actions=("a",), observations=("o", "p"),
-                         transition=[[[0.5 + 1e-10, 0.5], [0.0, 1.0]]], emission=[[[1.0, 0.0], [0.3, 0.7]]],
-                         initial=[1.0, 0.0], propositions=(), labels=((), ()))
+    model = LabeledPOMDP(
+        states=("s", "t"),
+        actions=("a",),
+        observations=("o", "p"),
+        transition=[[[0.5 + 1e-10, 0.5], [0.0, 1.0]]],
+        emission=[[[1.0, 0.0], [0.3, 0.7]]],
+        initial=[1.0, 0.0],
+        propositions=(),
+        labels=((), ()),
+    )
     assert model.renormalised == ("transition row P(.|s='s', a='a')",)
     assert model.transition[0][[0], :].sum() == pytest.approx(1.0, abs=1e-16)
     with pytest.raises(InvalidModel, match=r"entry for 's' is 1.0000000001 \(a probability cannot exceed 1\)"):
-        LabeledPOMDP(states=("s", "t"), actions=("a",), observations=("o",),
-                     transition=[[[1 + 1e-10, 0.0], [0.0, 1.0]]], emission=[[[1.0], [1.0]]],
-                     initial=[1.0, 0.0], propositions=(), labels=((), ()))
+        LabeledPOMDP(
+            states=("s", "t"),
+            actions=("a",),
+            observations=("o",),
+            transition=[[[1 + 1e-10, 0.0], [0.0, 1.0]]],
+            emission=[[[1.0], [1.0]]],
+            initial=[1.0, 0.0],
+            propositions=(),
+            labels=((), ()),
+        )

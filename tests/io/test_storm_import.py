@@ -26,6 +26,7 @@ from exact.model.controllers import TabularController
 from exact.testing.storm import CONCISE, GOAL, GRID, MAZE, storm_value, uniform_choice
 from model_export import pomdp_prism, split_pomdp, storm_bounds
 
+
 def import_problem(path: str):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # rewards and deadlocks, tested below
@@ -38,10 +39,10 @@ def test_theta_zero_equals_storm_on_the_induced_dtmc(path: str) -> None:
     controller = problem.controller(1)
     uniform = TabularController.uniform(controller)
     for horizon in (1, 2, 3, 4):
-        ev = evaluate(problem.product, controller, controller.zero_parameters(), horizon,
-                      convention=problem.convention)
-        assert ev.success_probability == pytest.approx(storm_value(path, horizon, uniform_choice, exact=False),
-                                                       abs=1e-12)
+        ev = evaluate(problem.product, controller, controller.zero_parameters(), horizon, convention=problem.convention)
+        assert ev.success_probability == pytest.approx(
+            storm_value(path, horizon, uniform_choice, exact=False), abs=1e-12
+        )
         exact = evaluate_rational(problem.exact_product(), uniform, horizon, convention=problem.convention)
         assert exact.success_probability == storm_value(path, horizon, uniform_choice, exact=True)
 
@@ -109,8 +110,7 @@ def test_drn_imports_and_names_its_inexact_row() -> None:
     assert "sums to 24999999999/25000000000" in problem.exact_missing
     controller = problem.controller(1)
     for horizon in (4, 8):
-        ev = evaluate(problem.product, controller, controller.zero_parameters(), horizon,
-                      convention=problem.convention)
+        ev = evaluate(problem.product, controller, controller.zero_parameters(), horizon, convention=problem.convention)
         want = storm_value(storm_files.drn_pomdp_maze, horizon, uniform_choice, exact=False)
         assert ev.success_probability == pytest.approx(want, abs=1e-9)
     with pytest.raises(InvalidModel, match="no exact numbers for exact arithmetic"):
@@ -174,12 +174,17 @@ def test_deadlocks_become_absorbing_with_one_warning(tmp_path: Path) -> None:
 
 
 def test_undefined_constants_are_named_and_can_be_given(tmp_path: Path) -> None:
-    with pytest.raises(InvalidModelFile, match=r"undefined constant i: give it a value") as refused, \
-            pytest.warns(UserWarning, match=r"reward model \(unnamed\) is not used"):
+    with (
+        pytest.raises(InvalidModelFile, match=r"undefined constant i: give it a value") as refused,
+        pytest.warns(UserWarning, match=r"reward model \(unnamed\) is not used"),
+    ):
         from_prism(storm_files.prism_par_pomdp_maze, task="F goal")
     assert "--" not in str(refused.value)  # the library names its argument; the CLI adds its option
-    text = PEEK.replace("module m", "const double p;\nmodule m").replace("1/2 : (s'=1)", "p : (s'=1)") \
+    text = (
+        PEEK.replace("module m", "const double p;\nmodule m")
+        .replace("1/2 : (s'=1)", "p : (s'=1)")
         .replace("1/2 : (s'=2)", "(1-p) : (s'=2)")
+    )
     problem = from_prism(write(tmp_path, text), task="F done", constants={"p": Fraction(1, 4)})
     assert problem.model.exact is not None and problem.product.exact is not None
     with pytest.raises(InvalidModelFile, match="undefined constant p"):
@@ -205,10 +210,15 @@ def test_jani_models_are_read_and_non_pomdps_refused(tmp_path: Path) -> None:
     stormpy.io.export_jani_to_file(path, jani)
     with pytest.raises(InvalidModelFile, match="m.jani: the model is a MDP, not a POMDP .*no POMDP type"):
         from_jani(path)
-    path.write_text(path.read_text().replace('"type": "mdp"', '"type": "pomdp"').replace('"type":"mdp"', '"type":"pomdp"'))
-    with pytest.raises(InvalidModelFile, match="Storm cannot read a JANI POMDP: its JANI parser knows the model types "
-                                               "lts, dtmc, ctmc, mdp, .* and stops with: .*Model type pomdp not "
-                                               "recognized; write the model in PRISM or DRN"):
+    path.write_text(
+        path.read_text().replace('"type": "mdp"', '"type": "pomdp"').replace('"type":"mdp"', '"type":"pomdp"')
+    )
+    with pytest.raises(
+        InvalidModelFile,
+        match="Storm cannot read a JANI POMDP: its JANI parser knows the model types "
+        "lts, dtmc, ctmc, mdp, .* and stops with: .*Model type pomdp not "
+        "recognized; write the model in PRISM or DRN",
+    ):
         from_jani(path)
 
 
@@ -283,8 +293,7 @@ def test_prism_export_imports_back_to_the_same_numbers(tmp_path: Path) -> None:
     original = TabularController(ours, tuple(rows[x] for x in ours.memory_names))
     again = TabularController(theirs, tuple(rows[ours_of(x)] for x in theirs.memory_names))
     for horizon in (2, 3):
-        a = evaluate(problem.product.with_convention("transition-last"), original, original.zero_parameters(),
-                     horizon)
+        a = evaluate(problem.product.with_convention("transition-last"), original, original.zero_parameters(), horizon)
         b = evaluate(imported.product, again, again.zero_parameters(), horizon + 1, convention=imported.convention)
         assert b.entropy_nats == pytest.approx(a.entropy_nats, abs=1e-12) and a.entropy_nats > 0.1
         assert b.success_probability == pytest.approx(a.success_probability, abs=1e-12)

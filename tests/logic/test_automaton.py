@@ -4,9 +4,9 @@ import itertools
 
 import pytest
 
-from exact.logic.dfa import DFA, label_set_guard, parse_guard
 from exact.errors import InvalidAutomaton
 from exact.examples.uav_ground_robot import task_dfa
+from exact.logic.dfa import DFA, label_set_guard, parse_guard
 
 
 def all_labels(propositions):
@@ -88,13 +88,20 @@ def test_unknown_proposition_in_a_guard():
     with pytest.raises(InvalidAutomaton, match=r"guard 'p & x': unknown proposition 'x' \(declared: p, q\)"):
         parse_guard("p & x", ("p", "q"))
     with pytest.raises(InvalidAutomaton, match=r"unknown proposition 'x'"):
-        DFA(states=("q0",), initial="q0", transitions={"q0": [("x | !x", "q0")]}, final=(), secret=(),
-            propositions=("p",))
+        DFA(
+            states=("q0",),
+            initial="q0",
+            transitions={"q0": [("x | !x", "q0")]},
+            final=(),
+            secret=(),
+            propositions=("p",),
+        )
 
 
 def two_state(transitions, **kw):
-    args = dict(states=("q0", "q1"), initial="q0", transitions=transitions, final={"q1"}, secret=(),
-                propositions=("p", "q"))
+    args = dict(
+        states=("q0", "q1"), initial="q0", transitions=transitions, final={"q1"}, secret=(), propositions=("p", "q")
+    )
     args.update(kw)
     return DFA(**args)
 
@@ -119,7 +126,13 @@ def test_overlapping_guards_name_both_guards_and_a_witness():
     assert witness in true_on("p", ("p", "q")) & true_on("p | q", ("p", "q"))
     # three-way: only the first overlapping pair is reported; x & y overlaps with x exactly on {x, y}
     with pytest.raises(InvalidAutomaton, match=r"guards 'x' and 'x & y' overlap, e.g. on label \{x, y\}$"):
-        DFA(states=("q",), initial="q", transitions={"q": [("x", "q"), ("x & y", "q"), ("!x", "q")]}, final=(), secret=())
+        DFA(
+            states=("q",),
+            initial="q",
+            transitions={"q": [("x", "q"), ("x & y", "q"), ("!x", "q")]},
+            final=(),
+            secret=(),
+        )
     # explicit label sets overlapping on {q}
     with pytest.raises(InvalidAutomaton, match=r"guards \"labels \[\['q'\]\]\" and 'q' overlap, e.g. on label \{q\}"):
         two_state({"q0": [([["q"]], "q1"), ("q", "q1"), ("!q", "q0")], "q1": [("true", "q1")]})
@@ -128,29 +141,48 @@ def test_overlapping_guards_name_both_guards_and_a_witness():
 @pytest.mark.parametrize(
     "kw, message",
     [
-        ({"transitions": {"q0": [("true", "q9")], "q1": [("true", "q1")]}},
-         r"transition from 'q0' on 'true': unknown DFA state 'q9' \(states: q0, q1\)"),
-        ({"transitions": {"q0": [("true", "q1")], "q1": [("true", "q1")], "q7": [("true", "q0")]}},
-         r"transitions: unknown DFA state 'q7'"),
-        ({"transitions": {"q0": [("true", "q1")]}},
-         r"DFA state 'q1' has no outgoing transitions"),
-        ({"transitions": {"q0": [(3, "q1")], "q1": [("true", "q1")]}},
-         r"transition from 'q0' to 'q1': guard 3 is neither a formula string nor a collection of labels"),
-        ({"transitions": {"q0": [(True, "q1")], "q1": [("true", "q1")]}},
-         r"guard True is neither a formula string nor a collection of labels"),
-        ({"transitions": {"q0": [(["p", "q"], "q1")], "q1": [("true", "q1")]}},
-         r"label 'p' is a string; write each label as a collection of proposition names, e.g. \[\['p'\]\]"),
-        ({"transitions": {"q0": [([3], "q1")], "q1": [("true", "q1")]}},
-         r"label must be a proposition name or a collection of proposition names; got 3"),
-        ({"transitions": {"q0": ["true"], "q1": [("true", "q1")]}},
-         r"transitions of DFA state 'q0': 'true' is not a \(guard, target\) pair"),
-        ({"transitions": {"q0": [("true", "q1", "extra")], "q1": [("true", "q1")]}},
-         r"is not a \(guard, target\) pair"),
-        ({"transitions": {"q0": "true", "q1": [("true", "q1")]}},
-         r"transitions of DFA state 'q0' must be a list of \(guard, target\) pairs"),
+        (
+            {"transitions": {"q0": [("true", "q9")], "q1": [("true", "q1")]}},
+            r"transition from 'q0' on 'true': unknown DFA state 'q9' \(states: q0, q1\)",
+        ),
+        (
+            {"transitions": {"q0": [("true", "q1")], "q1": [("true", "q1")], "q7": [("true", "q0")]}},
+            r"transitions: unknown DFA state 'q7'",
+        ),
+        ({"transitions": {"q0": [("true", "q1")]}}, r"DFA state 'q1' has no outgoing transitions"),
+        (
+            {"transitions": {"q0": [(3, "q1")], "q1": [("true", "q1")]}},
+            r"transition from 'q0' to 'q1': guard 3 is neither a formula string nor a collection of labels",
+        ),
+        (
+            {"transitions": {"q0": [(True, "q1")], "q1": [("true", "q1")]}},
+            r"guard True is neither a formula string nor a collection of labels",
+        ),
+        (
+            {"transitions": {"q0": [(["p", "q"], "q1")], "q1": [("true", "q1")]}},
+            r"label 'p' is a string; write each label as a collection of proposition names, e.g. \[\['p'\]\]",
+        ),
+        (
+            {"transitions": {"q0": [([3], "q1")], "q1": [("true", "q1")]}},
+            r"label must be a proposition name or a collection of proposition names; got 3",
+        ),
+        (
+            {"transitions": {"q0": ["true"], "q1": [("true", "q1")]}},
+            r"transitions of DFA state 'q0': 'true' is not a \(guard, target\) pair",
+        ),
+        (
+            {"transitions": {"q0": [("true", "q1", "extra")], "q1": [("true", "q1")]}},
+            r"is not a \(guard, target\) pair",
+        ),
+        (
+            {"transitions": {"q0": "true", "q1": [("true", "q1")]}},
+            r"transitions of DFA state 'q0' must be a list of \(guard, target\) pairs",
+        ),
         ({"transitions": [("q0", "true", "q1")]}, r"transitions must be a mapping"),
-        ({"transitions": {"q0": [([["p", "x"]], "q1"), ("true", "q0")], "q1": [("true", "q1")]}},
-         r"label set \['p', 'x'\] uses unknown proposition 'x' \(declared: p, q\)"),
+        (
+            {"transitions": {"q0": [([["p", "x"]], "q1"), ("true", "q0")], "q1": [("true", "q1")]}},
+            r"label set \['p', 'x'\] uses unknown proposition 'x' \(declared: p, q\)",
+        ),
         ({"initial": "q5"}, r"initial state: unknown DFA state 'q5'"),
         ({"final": {"q1", "q3"}}, r"final set F: unknown DFA state 'q3'"),
         ({"final": "q3"}, r"final set F: unknown DFA state 'q3'"),
@@ -177,12 +209,18 @@ def test_final_and_secret_as_a_single_name():
 
 def test_explicit_label_set_guards():
     # q0 stays on {} and {p}, moves to q1 on {q} and {p, q}: i.e. the guard q, given by its labels
-    dfa = two_state({"q0": [([[], ["p"]], "q0"), ([["q"], ["p", "q"]], "q1")], "q1": [([[]], "q0"), ("!(!p & !q)", "q1")]})
+    dfa = two_state(
+        {"q0": [([[], ["p"]], "q0"), ([["q"], ["p", "q"]], "q1")], "q1": [([[]], "q0"), ("!(!p & !q)", "q1")]}
+    )
     assert [dfa.step(0, lab) for lab in (set(), {"p"}, {"q"}, {"p", "q"})] == [0, 0, 1, 1]
     assert [dfa.step(1, lab) for lab in (set(), {"p"}, {"q"}, {"p", "q"})] == [0, 1, 1, 1]
     # a generator of labels and a set of frozensets are accepted too
-    dfa = two_state({"q0": [(iter([frozenset(), frozenset({"p"})]), "q0"), ({frozenset({"q"}), frozenset({"p", "q"})}, "q1")],
-                     "q1": [("true", "q1")]})
+    dfa = two_state(
+        {
+            "q0": [(iter([frozenset(), frozenset({"p"})]), "q0"), ({frozenset({"q"}), frozenset({"p", "q"})}, "q1")],
+            "q1": [("true", "q1")],
+        }
+    )
     assert dfa.step(0, {"q"}) == 1
     # an empty label set is the guard false: it may stand beside a complete set of guards
     dfa = two_state({"q0": [([], "q1"), ("true", "q0")], "q1": [("true", "q1")]})
@@ -196,9 +234,13 @@ def test_explicit_label_set_guards():
 
 def test_propositions_are_inferred_from_guards_in_sorted_order():
     # the label set [['m']] is the single label {m}: m & !b & !z; the third guard is the rest
-    dfa = DFA(states=("a",), initial="a",
-              transitions={"a": [("z & b", "a"), ([["m"]], "a"), ("!(z & b) & !(m & !b & !z)", "a")]},
-              final=(), secret=())
+    dfa = DFA(
+        states=("a",),
+        initial="a",
+        transitions={"a": [("z & b", "a"), ([["m"]], "a"), ("!(z & b) & !(m & !b & !z)", "a")]},
+        final=(),
+        secret=(),
+    )
     assert dfa.propositions == ("b", "m", "z")
 
 
@@ -220,11 +262,16 @@ def test_run_on_words_of_the_paper_dfa():
 
 def test_run_rejects_letters_outside_ap_but_step_ignores_them():
     dfa = task_dfa()
-    with pytest.raises(InvalidAutomaton, match=r"letter 1 of the word, \['x'\], uses proposition 'x', which the DFA does not declare"):
+    with pytest.raises(
+        InvalidAutomaton, match=r"letter 1 of the word, \['x'\], uses proposition 'x', which the DFA does not declare"
+    ):
         dfa.run([set(), {"x"}])
     with pytest.raises(InvalidAutomaton, match=r"a word must be a sequence of labels"):
         dfa.run("tau")
-    with pytest.raises(InvalidAutomaton, match=r"letter 0 of the word: label must be a proposition name or a collection of proposition names; got 7"):
+    with pytest.raises(
+        InvalidAutomaton,
+        match=r"letter 0 of the word: label must be a proposition name or a collection of proposition names; got 7",
+    ):
         dfa.run([7])
     # step is what the product uses: the model's labels may carry propositions the DFA does not read
     assert dfa.step(dfa.index("q0"), {"x", "a"}) == dfa.index("q3")
@@ -253,7 +300,9 @@ def test_the_paper_dfa_matches_fig_2_on_every_label():
 
 
 def test_step_rejects_a_non_collection_label():
-    with pytest.raises(InvalidAutomaton, match=r"step: label must be a proposition name or a collection of proposition names; got 5"):
+    with pytest.raises(
+        InvalidAutomaton, match=r"step: label must be a proposition name or a collection of proposition names; got 5"
+    ):
         task_dfa().step(0, 5)
     assert task_dfa().step(0, "a") == task_dfa().index("q3")  # a plain string is one proposition
 
@@ -267,7 +316,13 @@ from hypothesis import strategies as st  # noqa: E402
 
 from exact.logic.dfa import to_dot  # noqa: E402
 from exact.logic.dfa_tables import (  # noqa: E402
-    TransitionTable, dfa_from_table, guard_text, minimal_table, minimize, product_dfa, shortest_difference,
+    TransitionTable,
+    dfa_from_table,
+    guard_text,
+    minimal_table,
+    minimize,
+    product_dfa,
+    shortest_difference,
     transition_table,
 )
 from exact.testing.strategies import dfas  # noqa: E402
@@ -299,12 +354,24 @@ def test_minimize_keeps_f_and_f_sec_after_every_word(dfa, ignore_empty_word):
 def test_minimize_by_hand():
     """Two accepting sinks merge; a rejecting iota that nothing re-enters merges with the sink once the empty word
     is free (the DFA of 'non-empty words' has 2 states, 1 when the empty word does not count)."""
-    dfa = DFA(states=("i", "s1", "s2"), initial="i", final={"s1", "s2"}, secret=(), propositions=("p",),
-              transitions={"i": [("p", "s1"), ("!p", "s2")], "s1": [("true", "s2")], "s2": [("true", "s1")]})
+    dfa = DFA(
+        states=("i", "s1", "s2"),
+        initial="i",
+        final={"s1", "s2"},
+        secret=(),
+        propositions=("p",),
+        transitions={"i": [("p", "s1"), ("!p", "s2")], "s1": [("true", "s2")], "s2": [("true", "s1")]},
+    )
     assert minimize(dfa).n_states == 2
     assert minimize(dfa, ignore_empty_word=True).n_states == 1
-    re_entered = DFA(states=("i", "s"), initial="i", final={"s"}, secret=(), propositions=("p",),
-                     transitions={"i": [("p", "s"), ("!p", "i")], "s": [("true", "s")]})  # F p: iota is "waiting"
+    re_entered = DFA(
+        states=("i", "s"),
+        initial="i",
+        final={"s"},
+        secret=(),
+        propositions=("p",),
+        transitions={"i": [("p", "s"), ("!p", "i")], "s": [("true", "s")]},
+    )  # F p: iota is "waiting"
     assert minimize(re_entered, ignore_empty_word=True).n_states == 2
 
 
@@ -321,7 +388,9 @@ def test_product_dfa_reads_f_of_the_task_and_f_of_the_secret(task, secret):
 
 
 @settings(max_examples=60)
-@given(dfas(AP2, max_states=3), dfas(AP2, max_states=2), st.sampled_from([("final",), ("secret",), ("final", "secret")]))
+@given(
+    dfas(AP2, max_states=3), dfas(AP2, max_states=2), st.sampled_from([("final",), ("secret",), ("final", "secret")])
+)
 def test_shortest_difference_is_the_first_differing_word(first, second, compare):
     """Against all words by length: a first difference lies within 6 letters (at most 3 x 2 pairs of states)."""
     picks = [("final", "secret").index(c) for c in compare]
@@ -344,10 +413,22 @@ def test_shortest_difference_is_the_first_differing_word(first, second, compare)
 def test_shortest_difference_by_hand():
     """F p and G p first differ on two letters: each one-letter word is in both ({p}) or in neither ({}); ({}, {p})
     is in F p and not in G p, and comes first (letters in the order {}, {p})."""
-    f_p = DFA(states=("w", "d"), initial="w", final={"d"}, secret=(), propositions=("p",),
-              transitions={"w": [("p", "d"), ("!p", "w")], "d": [("true", "d")]})
-    g_p = DFA(states=("ok", "x"), initial="ok", final={"ok"}, secret=(), propositions=("p",),
-              transitions={"ok": [("p", "ok"), ("!p", "x")], "x": [("true", "x")]})
+    f_p = DFA(
+        states=("w", "d"),
+        initial="w",
+        final={"d"},
+        secret=(),
+        propositions=("p",),
+        transitions={"w": [("p", "d"), ("!p", "w")], "d": [("true", "d")]},
+    )
+    g_p = DFA(
+        states=("ok", "x"),
+        initial="ok",
+        final={"ok"},
+        secret=(),
+        propositions=("p",),
+        transitions={"ok": [("p", "ok"), ("!p", "x")], "x": [("true", "x")]},
+    )
     assert shortest_difference(f_p, g_p) == (frozenset(), frozenset({"p"}))
     assert shortest_difference(f_p, g_p, include_empty_word=True) == ()  # iota: rejecting vs accepting
     assert shortest_difference(f_p, f_p) is None
@@ -355,14 +436,17 @@ def test_shortest_difference_by_hand():
         shortest_difference(f_p, g_p, compare=("accepting",))
 
 
-@pytest.mark.parametrize("labels, text", [
-    ([{"p"}], "p & !q"),
-    ([{"p"}, {"p", "q"}], "p"),
-    ([set(), {"p"}, {"q"}, {"p", "q"}], "true"),
-    ([], "false"),
-    ([set(), {"p", "q"}], "!p & !q | p & q"),
-    ([set(), {"p"}, {"q"}], "!p | !q"),
-])
+@pytest.mark.parametrize(
+    "labels, text",
+    [
+        ([{"p"}], "p & !q"),
+        ([{"p"}, {"p", "q"}], "p"),
+        ([set(), {"p"}, {"q"}, {"p", "q"}], "true"),
+        ([], "false"),
+        ([set(), {"p", "q"}], "!p & !q | p & q"),
+        ([set(), {"p"}, {"q"}], "!p | !q"),
+    ],
+)
 def test_guard_text_by_hand(labels, text):
     assert guard_text([frozenset(x) for x in labels], AP2) == text
     if text != "false":
@@ -379,21 +463,29 @@ def test_dfa_from_table_round_trip(dfa):
 
 
 def test_to_dot_by_hand():
-    dfa = DFA(states=("w", "d"), initial="w", final={"d"}, secret={"d"}, propositions=("p",),
-              transitions={"w": [("p", "d"), ("!p", "w")], "d": [("true", "d")]})
-    assert to_dot(dfa, name="F p") == "\n".join([
-        'digraph "F p" {',
-        "  rankdir=LR;",
-        '  __start [shape=point, label=""];',
-        '  "w" [shape=circle];',
-        '  "d" [shape=doublecircle, style=filled, fillcolor="#f4c7c3"];',
-        '  __start -> "w";',
-        '  "w" -> "d" [label="p"];',
-        '  "w" -> "w" [label="!p"];',
-        '  "d" -> "d" [label="true"];',
-        "}",
-        "",
-    ])
+    dfa = DFA(
+        states=("w", "d"),
+        initial="w",
+        final={"d"},
+        secret={"d"},
+        propositions=("p",),
+        transitions={"w": [("p", "d"), ("!p", "w")], "d": [("true", "d")]},
+    )
+    assert to_dot(dfa, name="F p") == "\n".join(
+        [
+            'digraph "F p" {',
+            "  rankdir=LR;",
+            '  __start [shape=point, label=""];',
+            '  "w" [shape=circle];',
+            '  "d" [shape=doublecircle, style=filled, fillcolor="#f4c7c3"];',
+            '  __start -> "w";',
+            '  "w" -> "d" [label="p"];',
+            '  "w" -> "w" [label="!p"];',
+            '  "d" -> "d" [label="true"];',
+            "}",
+            "",
+        ]
+    )
 
 
 # ---------------------------------------------------------------------------------------------------- limits
@@ -403,8 +495,7 @@ def test_to_dot_by_hand():
 def test_guards_nested_in_parentheses_or_long_chains_parse(guard):
     """Issue 14: 165 parentheses crashed the recursive parser; the parser is iterative, and a chain of & (or |) is
     one n-ary level."""
-    dfa = DFA(states=("q",), initial="q", transitions={"q": [(guard, "q"), (f"!({guard})", "q")]}, final=(),
-              secret=())
+    dfa = DFA(states=("q",), initial="q", transitions={"q": [(guard, "q"), (f"!({guard})", "q")]}, final=(), secret=())
     assert dfa.step(0, {"a"}) == 0 and dfa.propositions == ("a",)
     assert parse_guard(guard) == parse_guard("a")  # sympy folds a & a & ... to a
 
@@ -421,8 +512,13 @@ def test_sixteen_term_equivalence_guard_is_checked_on_its_truth_table():
     the SAT check would show as a hang of the suite; no timed assertion here.)"""
     props = [f"p{i}" for i in range(16)]
     guard = " <-> ".join(props)
-    dfa = DFA(states=("even", "odd"), initial="even", transitions={"even": [(guard, "even"), (f"!({guard})", "odd")],
-                                                                    "odd": [("true", "odd")]}, final=(), secret=())
+    dfa = DFA(
+        states=("even", "odd"),
+        initial="even",
+        transitions={"even": [(guard, "even"), (f"!({guard})", "odd")], "odd": [("true", "odd")]},
+        final=(),
+        secret=(),
+    )
     for label in (set(), {"p0"}, {"p0", "p1"}, set(props), set(props[1:])):
         assert dfa.step(0, label) == (0 if (16 - len(label)) % 2 == 0 else 1)
     with pytest.raises(InvalidAutomaton, match=r"DFA state 'even' is not complete: no guard covers label \{\}"):

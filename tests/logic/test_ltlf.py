@@ -31,19 +31,27 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from exact.logic.dfa import DFA
-from exact.errors import InvalidAutomaton
-from exact.logic._grammar import PROPOSITIONAL, Grammar
-from exact.logic.guards import compile_guard
-from exact.logic.dfa_tables import TransitionTable, letters, minimal_table, shortest_difference, transition_table
+import exact.logic.ltlf.translate as translate_module
 from exact import evaluate
+from exact.errors import InvalidAutomaton
 from exact.examples import load_example
 from exact.examples.uav_ground_robot import PROPOSITIONS, labeled_pomdp, task_dfa
+from exact.logic._grammar import PROPOSITIONAL, Grammar
+from exact.logic.dfa import DFA
+from exact.logic.dfa_tables import TransitionTable, letters, minimal_table, shortest_difference, transition_table
+from exact.logic.guards import compile_guard
 from exact.logic.ltlf import (
-    FALSE, TRUE, Formula, InvalidFormula, ltlf_dfa, parse_formula, proposition, satisfies, task_secret_dfa,
+    FALSE,
+    TRUE,
+    Formula,
+    InvalidFormula,
+    ltlf_dfa,
+    parse_formula,
+    proposition,
+    satisfies,
+    task_secret_dfa,
 )
 from exact.logic.ltlf.syntax import BOOLEAN_BINARY, LTLF, TEMPORAL_BINARY, UNARY
-import exact.logic.ltlf.translate as translate_module
 from exact.model.product import build_product
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -60,39 +68,45 @@ def op(name: str, *args: Formula) -> Formula:
 # ----------------------------------------------------------------------------------------------------- parser
 
 
-@pytest.mark.parametrize("text, tree", [
-    (PAPER_TASK, op("&", op("->", op("!", tau), op("F", a)), op("->", tau, op("F", p)))),
-    # unary binds tightest, then U/R, then &, |, ->, <->
-    ("!tau -> F a & b U c", op("->", op("!", tau), op("&", op("F", a), op("U", b, c)))),
-    ("F a U b", op("U", op("F", a), b)),
-    ("a | b & c", op("|", a, op("&", b, c))),
-    ("a <-> b -> c", op("<->", a, op("->", b, c))),
-    ("X a & WX b", op("&", op("X", a), op("WX", b))),
-    # associativity: -> U R to the right, the others to the left
-    ("a -> b -> c", op("->", a, op("->", b, c))),
-    ("a U b U c", op("U", a, op("U", b, c))),
-    ("a U b R c", op("U", a, op("R", b, c))),
-    ("a & b & c", op("&", op("&", a, b), c)),
-    ("a <-> b <-> c", op("<->", op("<->", a, b), c)),
-    # sugar and atoms
-    ("~a", op("!", a)),
-    ("G !F (true)", op("G", op("!", op("F", TRUE)))),
-    ("  ( a|false ) ", op("|", a, FALSE)),
-    ("WX X a", op("WX", op("X", a))),
-    ("Fa", proposition("Fa")),  # a word is read whole
-])
+@pytest.mark.parametrize(
+    "text, tree",
+    [
+        (PAPER_TASK, op("&", op("->", op("!", tau), op("F", a)), op("->", tau, op("F", p)))),
+        # unary binds tightest, then U/R, then &, |, ->, <->
+        ("!tau -> F a & b U c", op("->", op("!", tau), op("&", op("F", a), op("U", b, c)))),
+        ("F a U b", op("U", op("F", a), b)),
+        ("a | b & c", op("|", a, op("&", b, c))),
+        ("a <-> b -> c", op("<->", a, op("->", b, c))),
+        ("X a & WX b", op("&", op("X", a), op("WX", b))),
+        # associativity: -> U R to the right, the others to the left
+        ("a -> b -> c", op("->", a, op("->", b, c))),
+        ("a U b U c", op("U", a, op("U", b, c))),
+        ("a U b R c", op("U", a, op("R", b, c))),
+        ("a & b & c", op("&", op("&", a, b), c)),
+        ("a <-> b <-> c", op("<->", op("<->", a, b), c)),
+        # sugar and atoms
+        ("~a", op("!", a)),
+        ("G !F (true)", op("G", op("!", op("F", TRUE)))),
+        ("  ( a|false ) ", op("|", a, FALSE)),
+        ("WX X a", op("WX", op("X", a))),
+        ("Fa", proposition("Fa")),  # a word is read whole
+    ],
+)
 def test_parse_trees_follow_the_precedence_table(text, tree):
     assert parse_formula(text) == tree
 
 
-@pytest.mark.parametrize("text, printed", [
-    ("(a U b) U c", "(a U b) U c"),
-    ("a U (b U c)", "a U b U c"),
-    ("(a -> b) -> c", "(a -> b) -> c"),
-    ("F (a & b)", "F (a & b)"),
-    ("!(a | b) & (c <-> a)", "!(a | b) & (c <-> a)"),
-    ("(((a)))", "a"),
-])
+@pytest.mark.parametrize(
+    "text, printed",
+    [
+        ("(a U b) U c", "(a U b) U c"),
+        ("a U (b U c)", "a U b U c"),
+        ("(a -> b) -> c", "(a -> b) -> c"),
+        ("F (a & b)", "F (a & b)"),
+        ("!(a | b) & (c <-> a)", "!(a | b) & (c <-> a)"),
+        ("(((a)))", "a"),
+    ],
+)
 def test_printer_writes_the_fewest_parentheses(text, printed):
     assert str(parse_formula(text)) == printed
 
@@ -120,17 +134,23 @@ def test_printed_formulas_parse_back(formula):
     assert parse_formula(str(formula)) == formula
 
 
-@pytest.mark.parametrize("text, message", [
-    ("(a U", r"expected a proposition, 'true', 'false', a prefix operator \(! X WX F G\) or '\(' at position 4, "
-             r"found the end of the formula"),
-    ("a U U b", r"expected a proposition.* at position 4, found 'U'"),
-    ("(a & b", r"expected '\)' or a binary operator at position 6, found the end of the formula"),
-    ("a b", r"expected a binary operator \(<-> -> \| & U R\) or the end of the formula at position 2, found 'b'"),
-    ("F", r"at position 1, found the end of the formula"),
-    ("a $ b", r"unexpected character '\$' at position 2"),
-    ("", r"expected a proposition.* at position 0"),
-    ("a)", r"expected a binary operator .* at position 1, found '\)'"),
-])
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        (
+            "(a U",
+            r"expected a proposition, 'true', 'false', a prefix operator \(! X WX F G\) or '\(' at position 4, "
+            r"found the end of the formula",
+        ),
+        ("a U U b", r"expected a proposition.* at position 4, found 'U'"),
+        ("(a & b", r"expected '\)' or a binary operator at position 6, found the end of the formula"),
+        ("a b", r"expected a binary operator \(<-> -> \| & U R\) or the end of the formula at position 2, found 'b'"),
+        ("F", r"at position 1, found the end of the formula"),
+        ("a $ b", r"unexpected character '\$' at position 2"),
+        ("", r"expected a proposition.* at position 0"),
+        ("a)", r"expected a binary operator .* at position 1, found '\)'"),
+    ],
+)
 def test_syntax_errors_give_the_position_and_what_was_expected(text, message):
     with pytest.raises(InvalidFormula, match=message) as info:
         parse_formula(text)
@@ -140,8 +160,11 @@ def test_syntax_errors_give_the_position_and_what_was_expected(text, message):
 
 
 def test_unknown_propositions_are_named():
-    with pytest.raises(InvalidFormula, match=r"unknown propositions 'x', 'y' at position 2 \(the propositions are: "
-                                             r"a, p, tau\)"):
+    with pytest.raises(
+        InvalidFormula,
+        match=r"unknown propositions 'x', 'y' at position 2 \(the propositions are: "
+        r"a, p, tau\)",
+    ):
         parse_formula("F x & G (y | x | a)", PROPOSITIONS)
     with pytest.raises(InvalidFormula, match=r"unknown proposition 'Fa' at position 0 .*did you mean 'F a'\?"):
         parse_formula("Fa", PROPOSITIONS)
@@ -163,8 +186,10 @@ def test_formula_errors_are_exact_errors():
     assert parse_formula("(" * 5000 + "a" + ")" * 5000) == a
 
 
-@pytest.mark.parametrize("text", ["X " * 500 + "a", " & ".join(["a"] * 500), "!" * 990 + "a", "a -> " * 990 + "a",
-                                  "F (" * 101 + "a" + ")" * 101])
+@pytest.mark.parametrize(
+    "text",
+    ["X " * 500 + "a", " & ".join(["a"] * 500), "!" * 990 + "a", "a -> " * 990 + "a", "F (" * 101 + "a" + ")" * 101],
+)
 def test_formulas_nested_too_deep_are_refused_when_read(text):
     """Issue 14: 500-990 levels crashed later passes (propositions, NNF, printing) with RecursionError."""
     with pytest.raises(InvalidFormula, match=r"nests deeper than 100 levels \(the most a formula may have"):
@@ -191,8 +216,7 @@ def test_the_deepest_accepted_formula_translates():
 BOOLEAN_TOKENS = ("a", "b", "true", "false", "!", "~", "&", "|", "->", "<->", "(", ")", "$")
 #: What each language says was expected, for the same kind of syntax error: guard wording -> LTLf wording.
 SAME_EXPECTATION = {
-    "a proposition, 'true', 'false', '!' or '('":
-        "a proposition, 'true', 'false', a prefix operator (! X WX F G) or '('",
+    "a proposition, 'true', 'false', '!' or '('": "a proposition, 'true', 'false', a prefix operator (! X WX F G) or '('",
     "')'": "')' or a binary operator",
     "an operator or the end of the guard": "a binary operator (<-> -> | & U R) or the end of the formula",
 }
@@ -243,8 +267,10 @@ def read_both(text: str, propositions=None) -> tuple:
 
 
 @settings(max_examples=400)
-@given(st.lists(st.tuples(st.sampled_from(BOOLEAN_TOKENS), st.sampled_from(("", " ", "  "))), max_size=14),
-       st.sampled_from([None, ("a",), ("a", "b")]))
+@given(
+    st.lists(st.tuples(st.sampled_from(BOOLEAN_TOKENS), st.sampled_from(("", " ", "  "))), max_size=14),
+    st.sampled_from([None, ("a",), ("a", "b")]),
+)
 def test_guards_and_ltlf_read_every_boolean_token_string_alike(pieces, propositions):
     """Both accept the same strings of Boolean tokens, with the same tree; on the others they name the same culprit
     (the same position and token, or the same first unknown proposition when the syntax is right)."""
@@ -268,12 +294,15 @@ def test_a_printed_boolean_formula_is_the_same_guard(formula):
 
 
 @settings(max_examples=150)
-@given(formulas(("a", "b", "x", "y"), max_depth=4, operators=("!",) + BOOLEAN_BINARY),
-       st.sets(st.sampled_from(("a", "b", "x", "y"))))
+@given(
+    formulas(("a", "b", "x", "y"), max_depth=4, operators=("!",) + BOOLEAN_BINARY),
+    st.sets(st.sampled_from(("a", "b", "x", "y"))),
+)
 def test_guards_and_ltlf_name_the_same_unknown_proposition(formula, declared):
     text, declared = str(formula), tuple(sorted(declared))
-    unknown = [(m.group(), m.start()) for m in re.finditer(r"\w+", text)
-               if m.group() not in ("true", "false") + declared]  # by hand: the words of the printed formula
+    unknown = [
+        (m.group(), m.start()) for m in re.finditer(r"\w+", text) if m.group() not in ("true", "false") + declared
+    ]  # by hand: the words of the printed formula
     guard, formula_read = read_both(text, declared)
     if not unknown:
         assert guard.program == postfix(formula) and formula_read == formula
@@ -323,27 +352,30 @@ def test_a_grammar_refuses_operators_the_tokenizer_cannot_read_or_that_clash():
 E, A, B, AB = frozenset(), frozenset("a"), frozenset("b"), frozenset("ab")
 
 
-@pytest.mark.parametrize("formula, trace, expected", [
-    ("X a", [A], False),  # strong next: no next position
-    ("WX a", [E], True),  # weak next: holds at the last position
-    ("WX a", [E, E], False),
-    ("X a", [E, A], True),
-    ("F a", [E, E, A], True),
-    ("F a", [E, E], False),
-    ("G a", [A, A, E], False),
-    ("a U b", [A, A, B], True),
-    ("a U b", [A, A, A], False),  # b never comes
-    ("a U b", [A, E, B], False),  # a fails before b
-    ("a R b", [B, B, B], True),  # b to the end of the trace
-    ("a R b", [B, AB, E], True),  # released at position 1
-    ("a R b", [B, E, AB], False),
-    ("G F a", [E, A, E], False),  # on finite traces: a at the last position
-    ("G F a", [E, E, A], True),
-    ("WX false", [E], True),  # "this is the last position"
-    ("WX false", [E, E], False),
-    (PAPER_TASK, [E, A], True),  # nominal robot (tau false at position 0), UAV reaches node 2
-    (PAPER_TASK, [{"tau"}, {"a"}], False),  # an adversary needs p
-])
+@pytest.mark.parametrize(
+    "formula, trace, expected",
+    [
+        ("X a", [A], False),  # strong next: no next position
+        ("WX a", [E], True),  # weak next: holds at the last position
+        ("WX a", [E, E], False),
+        ("X a", [E, A], True),
+        ("F a", [E, E, A], True),
+        ("F a", [E, E], False),
+        ("G a", [A, A, E], False),
+        ("a U b", [A, A, B], True),
+        ("a U b", [A, A, A], False),  # b never comes
+        ("a U b", [A, E, B], False),  # a fails before b
+        ("a R b", [B, B, B], True),  # b to the end of the trace
+        ("a R b", [B, AB, E], True),  # released at position 1
+        ("a R b", [B, E, AB], False),
+        ("G F a", [E, A, E], False),  # on finite traces: a at the last position
+        ("G F a", [E, E, A], True),
+        ("WX false", [E], True),  # "this is the last position"
+        ("WX false", [E, E], False),
+        (PAPER_TASK, [E, A], True),  # nominal robot (tau false at position 0), UAV reaches node 2
+        (PAPER_TASK, [{"tau"}, {"a"}], False),  # an adversary needs p
+    ],
+)
 def test_semantics_by_hand(formula, trace, expected):
     assert satisfies(formula, trace) is expected
 
@@ -358,8 +390,11 @@ def run(dfa: DFA, word) -> str:
 
 
 @settings(max_examples=150)
-@given(st.sampled_from([("a",), ("a", "b"), ("a", "b", "c")]).flatmap(
-    lambda props: st.tuples(st.just(props), formulas(props))))
+@given(
+    st.sampled_from([("a",), ("a", "b"), ("a", "b", "c")]).flatmap(
+        lambda props: st.tuples(st.just(props), formulas(props))
+    )
+)
 def test_dfa_accepts_exactly_the_satisfying_traces(case):
     """Every trace up to length 4 (3 for three propositions): accepted iff it satisfies the formula."""
     propositions, formula = case
@@ -402,7 +437,7 @@ def test_dfas_are_complete_and_minimal(formula):
     dfa = ltlf_dfa(formula, ("a", "b"))
     table = transition_table(dfa, ("a", "b"))
     assert all(len(row) == 4 for row in table.successors)  # complete: a successor on every letter (DFA checks it too)
-    if 4 ** dfa.n_states <= 5000:
+    if 4**dfa.n_states <= 5000:
         assert distinguishable_by_brute_force(dfa), str(formula)
 
 
@@ -461,8 +496,14 @@ def test_task_and_secret_give_the_dfa_of_fig_2():
     assert dfa.propositions == PROPOSITIONS
     assert shortest_difference(dfa, task_dfa(), compare=("final", "secret")) is None
     # and the comparison can fail: F_sec = {q2} alone differs after {tau, p}
-    fig2_without_q4 = DFA(states=task_dfa().states, initial="q0", transitions=task_dfa().transitions,
-                          final={"q3", "q4"}, secret={"q2"}, propositions=PROPOSITIONS)
+    fig2_without_q4 = DFA(
+        states=task_dfa().states,
+        initial="q0",
+        transitions=task_dfa().transitions,
+        final={"q3", "q4"},
+        secret={"q2"},
+        propositions=PROPOSITIONS,
+    )
     assert shortest_difference(dfa, fig2_without_q4, compare=("secret",)) == (frozenset({"p", "tau"}),)
 
 
@@ -519,8 +560,9 @@ def mona_table(output: str, propositions: tuple[str, ...]) -> tuple[TransitionTa
         edges[int(q)].append((bits, int(target)))
 
     def successor(q: int, letter: frozenset) -> int:
-        matches = [t for bits, t in edges[q]
-                   if all(x == "X" or (x == "1") == (v in letter) for x, v in zip(bits, variables))]
+        matches = [
+            t for bits, t in edges[q] if all(x == "X" or (x == "1") == (v in letter) for x, v in zip(bits, variables))
+        ]
         assert len(matches) == 1, (q, letter, edges[q])
         return matches[0]
 
@@ -573,8 +615,12 @@ def reachable_count(table: TransitionTable, start: int) -> int:
 def count_with_empty_word(table: TransitionTable, accepted: bool) -> int:
     """States of the minimal DFA with the same non-empty words as ``table`` and the empty word ``accepted``."""
     n = len(table.successors)
-    fresh = TransitionTable(table.propositions, table.successors + (table.successors[table.initial],),
-                            table.outputs + ((accepted, False),), n)
+    fresh = TransitionTable(
+        table.propositions,
+        table.successors + (table.successors[table.initial],),
+        table.outputs + ((accepted, False),),
+        n,
+    )
     return len(minimal_table(fresh).successors)
 
 
@@ -640,8 +686,9 @@ def test_generated_formulas_match_mona(mona):
     seen: set[str] = set()
 
     @settings(max_examples=800)
-    @given(st.sampled_from([("a", "b"), ("a", "b", "c")]).flatmap(
-        lambda props: st.tuples(st.just(props), formulas(props))))
+    @given(
+        st.sampled_from([("a", "b"), ("a", "b", "c")]).flatmap(lambda props: st.tuples(st.just(props), formulas(props)))
+    )
     def check(case):
         propositions, formula = case
         key = f"{propositions} {formula}"
@@ -681,26 +728,48 @@ def test_model_file_with_formulas_gives_the_hand_built_automaton():
     assert shortest_difference(spec.dfa, hand.dfa, compare=("final", "secret")) is None
     problem = spec.problem()
     controller = hand.controller()
-    ours, theirs = (evaluate(pr.product.with_convention(hand.convention), controller, controller.zero_parameters(),
-                             hand.horizon, engine="tree") for pr in (problem, hand))
+    ours, theirs = (
+        evaluate(
+            pr.product.with_convention(hand.convention),
+            controller,
+            controller.zero_parameters(),
+            hand.horizon,
+            engine="tree",
+        )
+        for pr in (problem, hand)
+    )
     assert (ours.entropy_bits, ours.success_probability) == (theirs.entropy_bits, theirs.success_probability)
     # written back, the file holds the translated automaton, which reads back to the same DFA
     again = io.problem_from_dict(io.problem_to_dict(problem.model, problem.dfa, name="again"))
     assert shortest_difference(again.dfa, problem.dfa, compare=("final", "secret")) is None
 
 
-@pytest.mark.parametrize("fields, message", [
-    ({"automaton": {}, "task": "F g"}, "m.json: task: the DFA is given twice: use either 'automaton' or the LTLf "
-                                       "formulas 'task' (and 'secret'), not both"),
-    ({"secret": "tau"}, "m.json: automaton: required field is missing (or give the task as an LTLf formula in 'task'"),
-    ({"task": "F (g"}, "m.json: task: formula 'F (g': expected ')' or a binary operator at position 4, found the end"),
-    ({"task": "F g", "secret": "F x"}, "m.json: secret: formula 'F x': unknown proposition 'x' at position 2 (the "
-                                       "propositions are: tau, g)"),
-    ({"task": ["F g"]}, "m.json: task: must be a string, not an array"),
-])
+@pytest.mark.parametrize(
+    "fields, message",
+    [
+        (
+            {"automaton": {}, "task": "F g"},
+            "m.json: task: the DFA is given twice: use either 'automaton' or the LTLf "
+            "formulas 'task' (and 'secret'), not both",
+        ),
+        (
+            {"secret": "tau"},
+            "m.json: automaton: required field is missing (or give the task as an LTLf formula in 'task'",
+        ),
+        (
+            {"task": "F (g"},
+            "m.json: task: formula 'F (g': expected ')' or a binary operator at position 4, found the end",
+        ),
+        (
+            {"task": "F g", "secret": "F x"},
+            "m.json: secret: formula 'F x': unknown proposition 'x' at position 2 (the propositions are: tau, g)",
+        ),
+        ({"task": ["F g"]}, "m.json: task: must be a string, not an array"),
+    ],
+)
 def test_model_file_formula_errors(fields, message):
-    from exact.io import model_file as io
     from exact.errors import InvalidModelFile
+    from exact.io import model_file as io
 
     data = with_formulas(worked_example(), **fields)
     if "automaton" in fields:
@@ -738,9 +807,14 @@ def test_cli_dfa_dot_and_json(capsys):
     assert '"q0" -> "q1" [label="!a & !tau"];' in dot and '__start -> "q0";' in dot
     assert main(["dfa", PAPER_TASK, "--secret", PAPER_SECRET, "--json"]) == 0
     automaton = json.loads(capsys.readouterr().out)
-    dfa = DFA(states=automaton["states"], initial=automaton["initial"], final=automaton["final"],
-              secret=automaton["secret"], propositions=PROPOSITIONS,
-              transitions={q: [(e["guard"], e["to"]) for e in edges] for q, edges in automaton["transitions"].items()})
+    dfa = DFA(
+        states=automaton["states"],
+        initial=automaton["initial"],
+        final=automaton["final"],
+        secret=automaton["secret"],
+        propositions=PROPOSITIONS,
+        transitions={q: [(e["guard"], e["to"]) for e in edges] for q, edges in automaton["transitions"].items()},
+    )
     assert shortest_difference(dfa, task_dfa(), compare=("final", "secret")) is None
 
 
@@ -759,14 +833,19 @@ def test_cli_evaluate_with_task_and_secret_equals_the_builtin_example(capsys):
     assert ours["problem"] == f"uav-ground-robot/overlapping/paper [task {PAPER_TASK}, secret tau]"
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["evaluate", "--semantics", "authors-code", "--task", "F a"], "--task needs --semantics paper"),
-    (["evaluate", "--secret", "tau"], "--secret needs --task"),
-    (["evaluate", "--task", "F q"], "formula 'F q': unknown proposition 'q' at position 2 (the propositions are: "
-                                    "a, p, tau)"),
-    (["dfa", "F (a"], "formula 'F (a': expected ')' or a binary operator at position 4"),
-    (["dfa", "F x", "--propositions", "a, b"], "unknown proposition 'x'"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["evaluate", "--semantics", "authors-code", "--task", "F a"], "--task needs --semantics paper"),
+        (["evaluate", "--secret", "tau"], "--secret needs --task"),
+        (
+            ["evaluate", "--task", "F q"],
+            "formula 'F q': unknown proposition 'q' at position 2 (the propositions are: a, p, tau)",
+        ),
+        (["dfa", "F (a"], "formula 'F (a': expected ')' or a binary operator at position 4"),
+        (["dfa", "F x", "--propositions", "a, b"], "unknown proposition 'x'"),
+    ],
+)
 def test_cli_formula_errors(capsys, argv, message):
     from exact.cli import main
 
@@ -781,14 +860,28 @@ def test_task_formula_keeps_a_model_files_convention(tmp_path, capsys):
     product evaluated under that convention with the same DFA."""
     import json
 
-    from exact.io import model_file as io
     from exact.cli import main
+    from exact.io import model_file as io
 
     example = load_example("uav-ground-robot")
-    path = io.dump_problem(tmp_path / "tl.json", example.model, example.dfa, name="tl",
-                           convention="transition-last")
-    assert main(["evaluate", "--model", str(path), "--task", PAPER_TASK, "--secret", PAPER_SECRET, "--horizon",
-                 "3", "--json"]) == 0
+    path = io.dump_problem(tmp_path / "tl.json", example.model, example.dfa, name="tl", convention="transition-last")
+    assert (
+        main(
+            [
+                "evaluate",
+                "--model",
+                str(path),
+                "--task",
+                PAPER_TASK,
+                "--secret",
+                PAPER_SECRET,
+                "--horizon",
+                "3",
+                "--json",
+            ]
+        )
+        == 0
+    )
     out = json.loads(capsys.readouterr().out)
     assert out["convention"] == "transition-last"
     problem = io.load_problem(path)
@@ -797,6 +890,8 @@ def test_task_formula_keeps_a_model_files_convention(tmp_path, capsys):
     c = problem.controller()
     want = evaluate(product, c, c.zero_parameters(), 3, engine="tree")
     assert out["sequences"] == want.sequences and out["entropy_bits"] == pytest.approx(want.entropy_bits, abs=1e-14)
+
+
 # ----------------------------------------------------------------------------------------------------- hangs
 
 
@@ -821,9 +916,14 @@ def test_equivalence_chains_do_not_double_per_operator():
     assert ltlf_dfa("a <-> " * 20 + "a").n_states == 3  # 21 a's: the formula a (initial, accepting, sink)
 
 
-@pytest.mark.parametrize("formula", [" U ".join(f"p{i}" for i in range(10)),
-                                     " & ".join(f"G F p{i}" for i in range(10)),
-                                     " <-> ".join(f"p{i}" for i in range(12))])
+@pytest.mark.parametrize(
+    "formula",
+    [
+        " U ".join(f"p{i}" for i in range(10)),
+        " & ".join(f"G F p{i}" for i in range(10)),
+        " <-> ".join(f"p{i}" for i in range(12)),
+    ],
+)
 def test_costly_translations_are_refused_with_their_estimate(formula):
     """Issue 14: p0 U p1 U ... U p9 ran > 15 s. Translations over the work budget are refused, naming what was
     explored or estimated: the refusal is bounded by the work budget (exact.logic.ltlf.translate.MAX_WORK), not timed."""

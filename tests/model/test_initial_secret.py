@@ -52,8 +52,9 @@ def test_initial_secret_of_the_look_or_go_example_is_its_dfa_secret():
     from exact.testing.fuzz import doc_example
 
     problem = problem_from_dict(doc_example())
-    initial = build_product(problem.model, problem.dfa,
-                            initial_classes={"adversary": ["adversary"], "nominal": ["nominal", "goal"]})
+    initial = build_product(
+        problem.model, problem.dfa, initial_classes={"adversary": ["adversary"], "nominal": ["nominal", "goal"]}
+    )
     assert initial.states == ("nominal:nominal|qn", "adversary:adversary|qa", "nominal:goal|fn", "adversary:goal|fa")
     controller = problem.controller(1)
     for horizon in (1, 2, 3):
@@ -63,13 +64,18 @@ def test_initial_secret_of_the_look_or_go_example_is_its_dfa_secret():
         assert b.class_probabilities == pytest.approx((0.5, 0.5), abs=1e-15)
 
 
-@pytest.mark.parametrize("classes, message", [
-    ({"a": ["nominal"], "b": ["goal"]}, "do not cover the initial states: 'adversary' \\(mu_0 = 0.5\\) is in none"),
-    ({"a": ["nominal", "adversary"], "b": ["adversary"]}, "not mutually exclusive: model state 'adversary' is in "
-                                                          "class 'a' and in class 'b'"),
-    ({"a": ["nominal", "adversary"], "b": ["x"]}, "class 'b' names 'x', which is not a model state"),
-    ({"a": ["nominal", "adversary"]}, "at least two classes"),
-])
+@pytest.mark.parametrize(
+    "classes, message",
+    [
+        ({"a": ["nominal"], "b": ["goal"]}, "do not cover the initial states: 'adversary' \\(mu_0 = 0.5\\) is in none"),
+        (
+            {"a": ["nominal", "adversary"], "b": ["adversary"]},
+            "not mutually exclusive: model state 'adversary' is in class 'a' and in class 'b'",
+        ),
+        ({"a": ["nominal", "adversary"], "b": ["x"]}, "class 'b' names 'x', which is not a model state"),
+        ({"a": ["nominal", "adversary"]}, "at least two classes"),
+    ],
+)
 def test_bad_initial_classes_are_refused_by_name(classes, message):
     from exact.io.model_file import problem_from_dict
     from exact.testing.fuzz import doc_example
@@ -90,8 +96,11 @@ def test_model_file_initial_secret():
     for base in (doc_example, task_example):
         data = base()
         if "automaton" in data:
-            with pytest.raises(InvalidModelFile, match="m.json: secret: the secret is given twice: the initial-state "
-                                                       "secret replaces the automaton's 'secret'"):
+            with pytest.raises(
+                InvalidModelFile,
+                match="m.json: secret: the secret is given twice: the initial-state "
+                "secret replaces the automaton's 'secret'",
+            ):
                 problem_from_dict({**data, "secret": {"initial": classes}}, source="m.json")
             data["automaton"]["secret"] = []
         data["secret"] = {"initial": classes}
@@ -100,16 +109,23 @@ def test_model_file_initial_secret():
         controller = problem.controller(1)
         plain = problem_from_dict(doc_example())
         want = evaluate(plain.product, controller, controller.zero_parameters(), 2).entropy_nats
-        assert evaluate(problem.product, controller, controller.zero_parameters(), 2).entropy_nats == \
-            pytest.approx(want, abs=1e-15)
+        assert evaluate(problem.product, controller, controller.zero_parameters(), 2).entropy_nats == pytest.approx(
+            want, abs=1e-15
+        )
     data = doc_example()
     data["secret"] = {"initial": {"adversary": ["adversary"], "nominal": ["goal"]}}
-    with pytest.raises(InvalidModelFile, match="m.json: secret.initial: the initial secret classes do not cover the "
-                                               "initial states: 'nominal' \\(initial probability 1/2\\)"):
+    with pytest.raises(
+        InvalidModelFile,
+        match="m.json: secret.initial: the initial secret classes do not cover the "
+        "initial states: 'nominal' \\(initial probability 1/2\\)",
+    ):
         problem_from_dict(data, source="m.json")
     data["secret"] = {"initial": {"adversary": ["adversary"], "nominal": ["nominal", "adversary"]}}
-    with pytest.raises(InvalidModelFile, match="m.json: secret.initial.nominal: the initial secret classes are not "
-                                               "mutually exclusive: state 'adversary'"):
+    with pytest.raises(
+        InvalidModelFile,
+        match="m.json: secret.initial.nominal: the initial secret classes are not "
+        "mutually exclusive: state 'adversary'",
+    ):
         problem_from_dict(data, source="m.json")
     data["secret"] = {"initial": {"adversary": ["adversary"], "nominal": ["nominl"]}}
     with pytest.raises(InvalidModelFile, match="m.json: secret.initial.nominal\\[0\\]: unknown state 'nominl'"):
@@ -120,9 +136,9 @@ def test_rational_engine_on_a_two_class_initial_secret():
     """The rational engine lifts the class-tagged product through its (s, q) origin: on the look-or-go example the
     initial-state secret {adversary, nominal} is the DFA's secret, so P(C = adversary) = 1/2 and H are exactly those
     of the plain file, and equal the float engine's to rounding."""
+    from exact.engines.rational import evaluate_rational
     from exact.io.model_file import problem_from_dict
     from exact.model.controllers import TabularController
-    from exact.engines.rational import evaluate_rational
     from exact.testing.fuzz import doc_example
 
     data = doc_example()

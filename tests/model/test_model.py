@@ -115,9 +115,15 @@ def test_row_sum_tolerance_is_absolute_1e_9():
 @pytest.mark.parametrize(
     "overrides, message",
     [
-        ({"transition": np.ones((2, 2))}, r"transition must have shape \(actions, states, states\); got shape \(2, 2\)"),
+        (
+            {"transition": np.ones((2, 2))},
+            r"transition must have shape \(actions, states, states\); got shape \(2, 2\)",
+        ),
         ({"transition": np.full((3, 2, 2), 0.5)}, r"transition has 3 action matrices; the model declares 2 actions"),
-        ({"transition": [np.eye(2), np.eye(3)]}, r"transition matrix of action 'stay' has shape \(3, 3\); expected \(2, 2\)"),
+        (
+            {"transition": [np.eye(2), np.eye(3)]},
+            r"transition matrix of action 'stay' has shape \(3, 3\); expected \(2, 2\)",
+        ),
         ({"transition": [np.eye(2), np.ones(2)]}, r"transition matrix of action 'stay' must be 2-D"),
         ({"emission": np.full((2, 2, 3), 1 / 3)}, r"emission has shape \(2, 2, 3\); expected .* = \(2, 2, 2\)"),
         ({"initial": [0.2, 0.3, 0.5]}, r"initial distribution has shape \(3,\); expected \(2,\)"),
@@ -227,7 +233,9 @@ def test_large_sparse_model_is_validated_without_densifying():
 
 def test_labels_as_a_mapping_are_refused():
     # a dict would be iterated by its keys (the state names) and read as labels
-    with pytest.raises(InvalidModel, match=r"labels must be a sequence of one label per state, in state order; got dict"):
+    with pytest.raises(
+        InvalidModel, match=r"labels must be a sequence of one label per state, in state order; got dict"
+    ):
         LabeledPOMDP(**spec(labels={"s0": {"p"}, "s1": set()}))
 
 
@@ -240,15 +248,29 @@ def test_the_callers_sparse_matrix_is_not_modified():
     np.testing.assert_array_equal(go.data, [0.0, 1.0, 0.5, 0.5])
 
 
-@pytest.mark.parametrize("name, problem", [
-    ("", "is empty"), (" ", "has leading or trailing whitespace"), ("s1 ", "has leading or trailing whitespace"),
-    ("s\x00", "holds the non-printable character U\\+0000"), ("s\ud800", "holds the non-printable character U\\+D800"),
-    ("a\tb", "holds the non-printable character U\\+0009"),
-])
+@pytest.mark.parametrize(
+    "name, problem",
+    [
+        ("", "is empty"),
+        (" ", "has leading or trailing whitespace"),
+        ("s1 ", "has leading or trailing whitespace"),
+        ("s\x00", "holds the non-printable character U\\+0000"),
+        ("s\ud800", "holds the non-printable character U\\+D800"),
+        ("a\tb", "holds the non-printable character U\\+0009"),
+    ],
+)
 def test_names_must_be_printable_and_unpadded(name, problem):
     """Issue 14: blank names, NUL, lone surrogates and names differing only by trailing spaces were accepted."""
     from exact.model.pomdp import LabeledPOMDP
 
     with pytest.raises(InvalidModel, match=rf"state name .* {problem}"):
-        LabeledPOMDP(states=("s0", name), actions=("a",), observations=("o",), transition=[np.eye(2)],
-                     emission=[[[1.0], [1.0]]], initial=[1.0, 0.0], propositions=(), labels=((), ()))
+        LabeledPOMDP(
+            states=("s0", name),
+            actions=("a",),
+            observations=("o",),
+            transition=[np.eye(2)],
+            emission=[[[1.0], [1.0]]],
+            initial=[1.0, 0.0],
+            propositions=(),
+            labels=((), ()),
+        )

@@ -103,11 +103,16 @@ def test_score_gradient_by_hand():
 
 def test_theta_and_weights_errors():
     c = last_observations_controller(("o1", "o2"), ("a", "b"), 1)  # 3 memory states, 2 actions
-    with pytest.raises(InvalidArgument, match=r"theta has shape \(2, 3\); this controller expects \(3, 2\) = \(memory states, actions\)"):
+    with pytest.raises(
+        InvalidArgument,
+        match=r"theta has shape \(2, 3\); this controller expects \(3, 2\) = \(memory states, actions\)",
+    ):
         c.action_probabilities(np.zeros((2, 3)))
     theta = np.zeros((3, 2))
     theta[2, 1] = np.nan
-    with pytest.raises(InvalidArgument, match=r"theta\[2, 1\] \(memory \('o2',\), action 'b'\) is nan \(must be finite\)"):
+    with pytest.raises(
+        InvalidArgument, match=r"theta\[2, 1\] \(memory \('o2',\), action 'b'\) is nan \(must be finite\)"
+    ):
         c.action_probabilities(theta)
     theta[2, 1] = -np.inf
     with pytest.raises(InvalidArgument, match=r"theta\[2, 1\] .* is -inf"):
@@ -141,8 +146,13 @@ def test_too_many_memory_states_is_refused_up_front():
 
 
 def controller_spec(**overrides):
-    kwargs = dict(memory_names=("m0", "m1"), actions=("a", "b"), observations=("o",),
-                  memory_update=np.array([[1], [0]]), initial_memory=0)
+    kwargs = dict(
+        memory_names=("m0", "m1"),
+        actions=("a", "b"),
+        observations=("o",),
+        memory_update=np.array([[1], [0]]),
+        initial_memory=0,
+    )
     kwargs.update(overrides)
     return kwargs
 
@@ -150,18 +160,28 @@ def controller_spec(**overrides):
 @pytest.mark.parametrize(
     "overrides, message",
     [
-        ({"memory_update": np.array([[1, 0], [0, 1]])},
-         r"memory_update has shape \(2, 2\); expected \(memory states, observations\) = \(2, 1\)"),
-        ({"memory_update": np.array([[1.0], [0.0]])}, r"memory_update must hold integer memory indices; got dtype float64"),
-        ({"memory_update": np.array([[1], [2]])},
-         r"memory_update\[1, 0\] \(memory 'm1', observation 'o'\) is 2, not one of the 2 memory indices 0..1"),
+        (
+            {"memory_update": np.array([[1, 0], [0, 1]])},
+            r"memory_update has shape \(2, 2\); expected \(memory states, observations\) = \(2, 1\)",
+        ),
+        (
+            {"memory_update": np.array([[1.0], [0.0]])},
+            r"memory_update must hold integer memory indices; got dtype float64",
+        ),
+        (
+            {"memory_update": np.array([[1], [2]])},
+            r"memory_update\[1, 0\] \(memory 'm1', observation 'o'\) is 2, not one of the 2 memory indices 0..1",
+        ),
         ({"memory_update": np.array([[-1], [0]])}, r"memory_update\[0, 0\] .* is -1"),
         ({"initial_memory": 2}, r"initial_memory 2 is not one of the 2 memory indices 0..1"),
         ({"initial_memory": 0.5}, r"initial_memory 0.5 is not one of the 2 memory indices"),
         ({"actions": ()}, r"at least one controller action is needed"),
         ({"actions": ("a", "a")}, r"controller action name 'a' is declared twice"),
         ({"memory_names": ("m0", "m0")}, r"memory state 'm0' is declared twice"),
-        ({"memory_names": (), "memory_update": np.zeros((0, 1), dtype=int)}, r"a controller needs at least one memory state"),
+        (
+            {"memory_names": (), "memory_update": np.zeros((0, 1), dtype=int)},
+            r"a controller needs at least one memory state",
+        ),
     ],
 )
 def test_malformed_controller_is_named(overrides, message):

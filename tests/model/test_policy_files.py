@@ -15,10 +15,10 @@ import pytest
 
 from exact import evaluate
 from exact.cli import main
+from exact.engines.rational import evaluate_rational
 from exact.errors import InvalidModelFile
 from exact.io.model_file import load_policy, policy_from_dict, problem_from_dict
 from exact.model.controllers import StateController, TabularController
-from exact.engines.rational import evaluate_rational
 from exact.testing.fuzz import doc_example
 
 #: 'look' first, then after green go or look half and half, after anything else go.
@@ -56,9 +56,15 @@ def test_policy_file_on_disk_and_its_errors(tmp_path):
     path.write_text(json.dumps(POLICY))
     assert load_policy(path, memory).probabilities == policy_from_dict(POLICY, memory).probabilities
     cases = [
-        ({"()": {"look": 1}}, "p.json: (top level): no row for '(green)' and 2 more (give every row, or a default \"*\")"),
-        ({"()": {"look": 1}, "(gren)": {"go": 1}, "*": {"go": 1}}, "p.json: [\"(gren)\"]: unknown memory state '(gren)'"),
-        ({"()": {"look": "1/2"}, "*": {"go": 1}}, "p.json: [\"()\"]: row sums to 0.5"),
+        (
+            {"()": {"look": 1}},
+            "p.json: (top level): no row for '(green)' and 2 more (give every row, or a default \"*\")",
+        ),
+        (
+            {"()": {"look": 1}, "(gren)": {"go": 1}, "*": {"go": 1}},
+            "p.json: [\"(gren)\"]: unknown memory state '(gren)'",
+        ),
+        ({"()": {"look": "1/2"}, "*": {"go": 1}}, 'p.json: ["()"]: row sums to 0.5'),
         ({"()": {"fly": 1}, "*": {"go": 1}}, "p.json: [\"()\"].fly: unknown action 'fly'"),
     ]
     for data, message in cases:
@@ -99,8 +105,10 @@ def test_model_file_observer_and_controller_keys():
 def test_cli_prints_each_class_and_runs_the_per_call_engine(tmp_path, capsys):
     data = doc_example()
     data["automaton"]["secret"] = []
-    data.update(observer="observations", secret_classes={"adversary": ["qa", "fa"], "nominal": ["q0", "qn"],
-                                                         "done-nominal": ["fn"]})
+    data.update(
+        observer="observations",
+        secret_classes={"adversary": ["qa", "fa"], "nominal": ["q0", "qn"], "done-nominal": ["fn"]},
+    )
     model, policy = tmp_path / "m.json", tmp_path / "p.json"
     model.write_text(json.dumps(data))
     policy.write_text(json.dumps(POLICY))

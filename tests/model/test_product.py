@@ -8,9 +8,9 @@ import scipy.sparse as sp
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from exact.logic.dfa import DFA
 from exact.errors import InvalidArgument, InvalidModel
 from exact.examples.uav_ground_robot import labeled_pomdp, task_dfa
+from exact.logic.dfa import DFA
 from exact.model.pomdp import LabeledPOMDP
 from exact.model.product import ProductPOMDP, build_product
 from exact.testing.strategies import dfas, rational_labeled_pomdps
@@ -30,18 +30,25 @@ def tiny_model(propositions=("p",)):
         ]
     )
     return LabeledPOMDP(
-        states=("s0", "s1", "s2"), actions=("x", "y"), observations=("o0", "o1"),
-        transition=np.array([x, y], dtype=float), emission=emission, initial=[0.5, 0.5, 0],
-        propositions=propositions, labels=(set(), {"p"}, set()),
+        states=("s0", "s1", "s2"),
+        actions=("x", "y"),
+        observations=("o0", "o1"),
+        transition=np.array([x, y], dtype=float),
+        emission=emission,
+        initial=[0.5, 0.5, 0],
+        propositions=propositions,
+        labels=(set(), {"p"}, set()),
     )
 
 
 def counter_dfa():
     """Counts p up to two: q0 -p-> q1 -p-> q2 (absorbing); F = {q2}, F_sec = {q1}."""
     return DFA(
-        states=("q0", "q1", "q2"), initial="q0",
+        states=("q0", "q1", "q2"),
+        initial="q0",
         transitions={"q0": [("p", "q1"), ("!p", "q0")], "q1": [("p", "q2"), ("!p", "q1")], "q2": [("true", "q2")]},
-        final={"q2"}, secret={"q1"},
+        final={"q2"},
+        secret={"q1"},
     )
 
 
@@ -90,9 +97,12 @@ def test_product_ignores_model_propositions_the_dfa_does_not_read():
 
 
 def test_dfa_proposition_missing_from_the_model():
-    dfa = DFA(states=("q0",), initial="q0", transitions={"q0": [("p | zz", "q0"), ("!p & !zz", "q0")]},
-              final=(), secret=())
-    with pytest.raises(InvalidModel, match=r"the DFA uses proposition 'zz', which the model does not declare \(model propositions: p\)"):
+    dfa = DFA(
+        states=("q0",), initial="q0", transitions={"q0": [("p | zz", "q0"), ("!p & !zz", "q0")]}, final=(), secret=()
+    )
+    with pytest.raises(
+        InvalidModel, match=r"the DFA uses proposition 'zz', which the model does not declare \(model propositions: p\)"
+    ):
         build_product(tiny_model(), dfa)
     with pytest.raises(InvalidArgument, match=r"build_product needs a DFA as its automaton; got str"):
         build_product(tiny_model(), "q0")
@@ -102,10 +112,14 @@ def test_dfa_proposition_missing_from_the_model():
 
 def product_spec(**overrides):
     kwargs = dict(
-        states=("v0", "v1"), actions=("a",), observations=("o",),
+        states=("v0", "v1"),
+        actions=("a",),
+        observations=("o",),
         transition=[sp.csr_array(np.array([[0.0, 1.0], [0.0, 1.0]]))],
-        emission=np.ones((1, 2, 1)), initial=[1.0, 0.0],
-        final=np.array([False, True]), secret=np.array([False, False]),
+        emission=np.ones((1, 2, 1)),
+        initial=[1.0, 0.0],
+        final=np.array([False, True]),
+        secret=np.array([False, False]),
     )
     kwargs.update(overrides)
     return kwargs
@@ -189,14 +203,29 @@ def test_paper_example_reachable_product_matches_an_independent_bfs(goals, reach
 def test_product_state_names_that_collide_are_refused():
     """Issue 14: model state 'goal|x' with DFA state 'qn' and model state 'goal' with DFA state 'x|qn' would both be
     the product state 'goal|x|qn'. The DFA moves to x|qn on p (true in 'goal') and stays in qn otherwise."""
-    model = LabeledPOMDP(states=("goal|x", "goal"), actions=("a",), observations=("o",),
-                         transition=[[[0.5, 0.5], [0.0, 1.0]]], emission=[[[1.0], [1.0]]], initial=[1.0, 0.0],
-                         propositions=("p",), labels=((), ("p",)))
-    dfa = DFA(states=("qn", "x|qn"), initial="qn", transitions={"qn": [("p", "x|qn"), ("!p", "qn")],
-                                                                 "x|qn": [("true", "x|qn")]},
-              final=(), secret=(), propositions=("p",))
-    with pytest.raises(InvalidModel, match=r"model state 'goal' with DFA state 'x\|qn' and model state 'goal\|x' with "
-                                           r"DFA state 'qn' both name the product state 'goal\|x\|qn'"):
+    model = LabeledPOMDP(
+        states=("goal|x", "goal"),
+        actions=("a",),
+        observations=("o",),
+        transition=[[[0.5, 0.5], [0.0, 1.0]]],
+        emission=[[[1.0], [1.0]]],
+        initial=[1.0, 0.0],
+        propositions=("p",),
+        labels=((), ("p",)),
+    )
+    dfa = DFA(
+        states=("qn", "x|qn"),
+        initial="qn",
+        transitions={"qn": [("p", "x|qn"), ("!p", "qn")], "x|qn": [("true", "x|qn")]},
+        final=(),
+        secret=(),
+        propositions=("p",),
+    )
+    with pytest.raises(
+        InvalidModel,
+        match=r"model state 'goal' with DFA state 'x\|qn' and model state 'goal\|x' with "
+        r"DFA state 'qn' both name the product state 'goal\|x\|qn'",
+    ):
         build_product(model, dfa)
 
 

@@ -74,10 +74,17 @@ def three_state_product() -> ProductPOMDP:
     """Three states, one action, two observations; the initial state is uniform and never moves; v0 emits o0
     surely, v1 and v2 emit o0 or o1 with probability 1/2 each."""
     emission = np.array([[[1.0, 0.0], [0.5, 0.5], [0.5, 0.5]]])
-    return ProductPOMDP(states=("v0", "v1", "v2"), actions=("a",), observations=("o0", "o1"),
-                        transition=(np.eye(3),), emission=emission, initial=np.full(3, 1 / 3),
-                        final=np.array([True, False, False]), secret=np.array([True, False, False]),
-                        convention="observe-last")
+    return ProductPOMDP(
+        states=("v0", "v1", "v2"),
+        actions=("a",),
+        observations=("o0", "o1"),
+        transition=(np.eye(3),),
+        emission=emission,
+        initial=np.full(3, 1 / 3),
+        final=np.array([True, False, False]),
+        secret=np.array([True, False, False]),
+        convention="observe-last",
+    )
 
 
 def test_three_classes_by_hand():
@@ -95,13 +102,18 @@ def test_three_classes_by_hand():
         assert result.class_names == ("first", "second", "third")
 
 
-@pytest.mark.parametrize("classes, message", [
-    ({"a": ["v0", "v1"], "b": ["v1", "v2"]}, "not mutually exclusive: product state 'v1' is in class 'a' and in "
-                                             "class 'b'"),
-    ({"a": ["v0"], "b": ["v1"]}, "do not cover every product state: 'v2' is in none of 'a', 'b'"),
-    ({"a": ["v0", "v1", "v2"]}, "at least two classes"),
-    ({"a": ["v0"], "b": ["v1", "w"]}, "class 'b' names 'w', which is not a product state"),
-])
+@pytest.mark.parametrize(
+    "classes, message",
+    [
+        (
+            {"a": ["v0", "v1"], "b": ["v1", "v2"]},
+            "not mutually exclusive: product state 'v1' is in class 'a' and in class 'b'",
+        ),
+        ({"a": ["v0"], "b": ["v1"]}, "do not cover every product state: 'v2' is in none of 'a', 'b'"),
+        ({"a": ["v0", "v1", "v2"]}, "at least two classes"),
+        ({"a": ["v0"], "b": ["v1", "w"]}, "class 'b' names 'w', which is not a product state"),
+    ],
+)
 def test_bad_partitions_are_refused_naming_the_state(classes, message):
     with pytest.raises(InvalidModel, match=message.replace("(", r"\(")):
         three_state_product().with_secret(classes)
@@ -116,13 +128,14 @@ def test_dfa_state_secret_names_the_offending_dfa_state():
     assert opacity.secret_classes.k == 3
     q_of = [problem.dfa.states[q] for _, q in opacity.origin]
     assert [opacity.secret_classes.names[c] for c in opacity.secret_classes.class_of] == [
-        {"q0": "q0/q1", "q1": "q0/q1", "q2": "q2", "q3": "q3/q4", "q4": "q3/q4"}[q] for q in q_of]
+        {"q0": "q0/q1", "q1": "q0/q1", "q2": "q2", "q3": "q3/q4", "q4": "q3/q4"}[q] for q in q_of
+    ]
 
 
 def test_rational_engine_refuses_categorical_secrets():
+    from exact.engines.rational import evaluate_rational
     from exact.errors import InvalidArgument
     from exact.model.controllers import TabularController
-    from exact.engines.rational import evaluate_rational
 
     problem = load_example("uav-ground-robot")
     opacity = problem.product.with_dfa_secret(problem.dfa.states, {"a": ["q0", "q1"], "b": ["q2"], "c": ["q3", "q4"]})
@@ -160,8 +173,9 @@ def test_model_file_two_class_secret_forms_give_the_binary_numbers(form):
     same H and P(Z = 1) as the binary file (whose numbers tests/io/test_io.py derives by hand)."""
     binary = doc_values(doc_problem())
     if form == "secret_classes":
-        problem = doc_problem(automaton_secret=[], secret_classes={"adversary": ["qa", "fa"],
-                                                                   "nominal": ["q0", "qn", "fn"]})
+        problem = doc_problem(
+            automaton_secret=[], secret_classes={"adversary": ["qa", "fa"], "nominal": ["q0", "qn", "fn"]}
+        )
     elif form == "automaton lists":
         problem = doc_problem(automaton_secret=[["qa", "fa"], ["q0", "qn", "fn"]])
     else:
@@ -185,29 +199,48 @@ def test_model_file_three_formula_classes_equal_brute_force():
     assert want.class_probabilities[0] == pytest.approx(0.5, abs=1e-15)
 
 
-@pytest.mark.parametrize("changes, message", [
-    (dict(automaton_secret=[], secret_classes={"a": ["qa", "fa"], "b": ["q0", "qn", "fn", "fa"]}),
-     "m.json: secret_classes: the secret classes are not mutually exclusive: DFA state 'fa' is in class 'a' and in "
-     "class 'b'"),
-    (dict(automaton_secret=[], secret_classes={"a": ["qa", "fa"], "b": ["q0", "qn"]}),
-     "m.json: secret_classes: the secret classes do not cover every DFA state: 'fn' is in none of 'a', 'b'"),
-    (dict(secret_classes={"a": ["qa", "fa"], "b": ["q0", "qn", "fn"]}),
-     "m.json: secret_classes: the secret is given twice"),
-    (dict(automaton_secret=[["qa", "fa"], ["q0", "qn"]]),
-     "m.json: automaton.secret: the secret classes do not cover every DFA state: 'fn' is in none"),
-    (dict(base="task", secret=["tau", "F g"]),
-     "m.json: secret: the secret classes are not mutually exclusive and covering: after the trace {}, none of the "
-     "secret formulas holds"),
-    (dict(base="task", secret=["tau", "!tau", "g"]),
-     "m.json: secret: the secret classes are not mutually exclusive and covering: after the trace {g}, the secret "
-     "formulas '!tau', 'g' all hold"),
-    (dict(base="task", secret=["tau & g", "!tau"]),
-     "m.json: secret: the secret classes are not mutually exclusive and covering: after the trace {tau}, none of "
-     "the secret formulas holds"),
-    (dict(base="task", secret=["tau"]), "m.json: secret: a list of secret formulas needs at least two"),
-    (dict(base="task", secret=["tau", "!tau"], secret_classes={"a": ["q0"]}), "m.json: secret_classes: secret "
-     "classes on DFA states need the DFA as 'automaton'"),
-])
+@pytest.mark.parametrize(
+    "changes, message",
+    [
+        (
+            dict(automaton_secret=[], secret_classes={"a": ["qa", "fa"], "b": ["q0", "qn", "fn", "fa"]}),
+            "m.json: secret_classes: the secret classes are not mutually exclusive: DFA state 'fa' is in class 'a' and in "
+            "class 'b'",
+        ),
+        (
+            dict(automaton_secret=[], secret_classes={"a": ["qa", "fa"], "b": ["q0", "qn"]}),
+            "m.json: secret_classes: the secret classes do not cover every DFA state: 'fn' is in none of 'a', 'b'",
+        ),
+        (
+            dict(secret_classes={"a": ["qa", "fa"], "b": ["q0", "qn", "fn"]}),
+            "m.json: secret_classes: the secret is given twice",
+        ),
+        (
+            dict(automaton_secret=[["qa", "fa"], ["q0", "qn"]]),
+            "m.json: automaton.secret: the secret classes do not cover every DFA state: 'fn' is in none",
+        ),
+        (
+            dict(base="task", secret=["tau", "F g"]),
+            "m.json: secret: the secret classes are not mutually exclusive and covering: after the trace {}, none of the "
+            "secret formulas holds",
+        ),
+        (
+            dict(base="task", secret=["tau", "!tau", "g"]),
+            "m.json: secret: the secret classes are not mutually exclusive and covering: after the trace {g}, the secret "
+            "formulas '!tau', 'g' all hold",
+        ),
+        (
+            dict(base="task", secret=["tau & g", "!tau"]),
+            "m.json: secret: the secret classes are not mutually exclusive and covering: after the trace {tau}, none of "
+            "the secret formulas holds",
+        ),
+        (dict(base="task", secret=["tau"]), "m.json: secret: a list of secret formulas needs at least two"),
+        (
+            dict(base="task", secret=["tau", "!tau"], secret_classes={"a": ["q0"]}),
+            "m.json: secret_classes: secret classes on DFA states need the DFA as 'automaton'",
+        ),
+    ],
+)
 def test_model_file_bad_secret_classes_are_refused_by_name(changes, message):
     from exact.errors import InvalidModelFile
 
@@ -219,8 +252,8 @@ def test_model_file_bad_secret_classes_are_refused_by_name(changes, message):
 def test_saved_graph_keeps_the_classes(tmp_path):
     """A compiled graph of a categorical secret saved and loaded gives the same H and P(C = c); a graph of the
     binary product is refused for the categorical one (the fingerprint includes the partition)."""
-    from exact.errors import InvalidArgument
     from exact.engines.graph.compiled import compile_graph, load_graph
+    from exact.errors import InvalidArgument
 
     problem = load_example("uav-ground-robot")
     opacity = problem.product.with_dfa_secret(problem.dfa.states, {"a": ["q0", "q1"], "b": ["q2"], "c": ["q3", "q4"]})

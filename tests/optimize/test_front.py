@@ -36,8 +36,9 @@ def test_front_is_monotone_non_dominated_and_exact(traced):
         for b in front.candidates:
             assert not (b.entropy_bits < a.entropy_bits - 1e-9 and b.success_probability > a.success_probability + 1e-9)
         ev = evaluate(pr.product, c, a.theta, 3, engine="tree")
-        assert (a.entropy_bits, a.success_probability) == pytest.approx((ev.entropy_bits, ev.success_probability),
-                                                                          abs=1e-12)
+        assert (a.entropy_bits, a.success_probability) == pytest.approx(
+            (ev.entropy_bits, ev.success_probability), abs=1e-12
+        )
     # the ends: the least H found and the largest P found by the optimizers on their own
     least = minimize_entropy(pr.product, c, 3)
     most = maximize_success(pr.product, c, 3)
@@ -63,13 +64,26 @@ def test_alpha_sweep_points_lie_on_or_above_the_constrained_front(traced):
     for s in sweep.points:
         above = [p for p in front.points if p.success_probability >= s.success_probability - 1e-9]
         if above:
-            assert min(p.entropy_bits for p in above) <= s.entropy_bits + 1e-6 or \
-                above[0].success_probability > s.success_probability + 1e-6
+            assert (
+                min(p.entropy_bits for p in above) <= s.entropy_bits + 1e-6
+                or above[0].success_probability > s.success_probability + 1e-6
+            )
 
 
 def test_cli_front_writes_table_files_and_plot(capsys, tmp_path):
-    argv = ["front", "--horizon", "3", "--points", "4", "--sweep-alphas", "0,2", "--no-fixed-step", "--json",
-            "--out", str(tmp_path)]
+    argv = [
+        "front",
+        "--horizon",
+        "3",
+        "--points",
+        "4",
+        "--sweep-alphas",
+        "0,2",
+        "--no-fixed-step",
+        "--json",
+        "--out",
+        str(tmp_path),
+    ]
     assert main(argv) == 0
     out = json.loads(capsys.readouterr().out)
     points = out["front"]["points"]

@@ -19,8 +19,15 @@ from scipy.optimize import minimize
 from exact import evaluate
 from exact.errors import EnumerationTooLarge, InvalidArgument
 from exact.examples import load_example
-from exact.optimize.minimize import (DETERMINISTIC_TOLERANCE, FIXED_STEP_MESSAGES, SCIPY_METHODS, StochasticOptimumWarning,
-                            maximize_success, minimize_entropy, minimize_objective)
+from exact.optimize.minimize import (
+    DETERMINISTIC_TOLERANCE,
+    FIXED_STEP_MESSAGES,
+    SCIPY_METHODS,
+    StochasticOptimumWarning,
+    maximize_success,
+    minimize_entropy,
+    minimize_objective,
+)
 
 
 @pytest.fixture(scope="module")
@@ -100,8 +107,9 @@ def test_misuse_is_refused_before_any_work(example):
         minimize_objective(pr.product, c, 9, engine="tree", max_sequences=1000)
     with pytest.raises(EnumerationTooLarge, match="over the budget of 1,000"):
         minimize_objective(pr.product, c, 12, max_nodes=1000)
-    with pytest.raises(InvalidArgument,
-                       match=r"^engine must be one of 'merged', 'tree', 'per-call', 'per-call-tree'; got 'fast'"):
+    with pytest.raises(
+        InvalidArgument, match=r"^engine must be one of 'merged', 'tree', 'per-call', 'per-call-tree'; got 'fast'"
+    ):
         minimize_objective(pr.product, c, 2, engine="fast")
     with pytest.raises(InvalidArgument, match="starts must be a whole number >= 1"):
         minimize_objective(pr.product, c, 2, starts=0)
@@ -132,8 +140,13 @@ def test_lbfgsb_is_scipy_minimize_on_the_exact_values(example):
         ev = tree(pr, c, x.reshape(c.parameter_shape), 3)
         return ev.objective, ev.objective_gradient.ravel()
 
-    want = minimize(fun, np.zeros(c.parameter_shape).ravel(), jac=True, method="L-BFGS-B",
-                    options={"gtol": 1e-10, "ftol": 1e-15, "maxiter": 30})
+    want = minimize(
+        fun,
+        np.zeros(c.parameter_shape).ravel(),
+        jac=True,
+        method="L-BFGS-B",
+        options={"gtol": 1e-10, "ftol": 1e-15, "maxiter": 30},
+    )
     np.testing.assert_array_equal(got.x.ravel(), want.x)
     assert (got.nit, got.nfev, got.status, got.success) == (want.nit, want.nfev, want.status, want.success)
     assert got.fun == want.fun
@@ -152,14 +165,14 @@ def test_iteration_limit_is_not_success(example):
 def test_every_scipy_method_descends_and_reports_exact_values(example, method):
     pr, c = example
     seen = []
-    res = minimize_objective(pr.product, c, 2, method=method, options={"maxiter": 5},
-                             callback=lambda r: seen.append(r.nit))
+    res = minimize_objective(
+        pr.product, c, 2, method=method, options={"maxiter": 5}, callback=lambda r: seen.append(r.nit)
+    )
     start = tree(pr, c, c.zero_parameters(), 2).objective
     assert res.fun <= start + 1e-12
     assert res.x.shape == c.parameter_shape and res.jac.shape == c.parameter_shape
     ev = tree(pr, c, res.x, 2)
-    assert (res.entropy, res.success_probability) == pytest.approx((ev.entropy_bits, ev.success_probability),
-                                                                    abs=1e-12)
+    assert (res.entropy, res.success_probability) == pytest.approx((ev.entropy_bits, ev.success_probability), abs=1e-12)
     assert seen == list(range(1, len(seen) + 1))
 
 
@@ -204,13 +217,26 @@ def test_deterministic_policy_is_exact(example):
     assert res.deterministic_evaluation.success_probability == pytest.approx(exact.success_probability, abs=1e-12)
     psi = c.action_probabilities(res.x)
     assert np.array_equal(probabilities.argmax(axis=1), psi.argmax(axis=1))
-    assert res.determinism_gap == pytest.approx(max(1 - psi[x].max() for x in np.flatnonzero(
-        np.isin(np.arange(c.n_memory), np.concatenate([layer.memory for layer in
-                                                       res.__dict__["_objective"].graph.layers])))), abs=1e-15)
+    assert res.determinism_gap == pytest.approx(
+        max(
+            1 - psi[x].max()
+            for x in np.flatnonzero(
+                np.isin(
+                    np.arange(c.n_memory),
+                    np.concatenate([layer.memory for layer in res.__dict__["_objective"].graph.layers]),
+                )
+            )
+        ),
+        abs=1e-15,
+    )
     assert res.deterministic == (res.determinism_gap <= DETERMINISTIC_TOLERANCE or res.rounding_change <= 1e-9)
-    assert res.rounding_change == pytest.approx(max(
-        abs(exact.entropy_bits - res.evaluation.entropy_bits),
-        abs(exact.success_probability - res.evaluation.success_probability)), abs=1e-12)
+    assert res.rounding_change == pytest.approx(
+        max(
+            abs(exact.entropy_bits - res.evaluation.entropy_bits),
+            abs(exact.success_probability - res.evaluation.success_probability),
+        ),
+        abs=1e-12,
+    )
     start = minimize_objective(pr.product, c, 3, **fixed(0))
     with pytest.warns(StochasticOptimumWarning, match="rounding the policy"):
         start.deterministic_policy()
@@ -290,8 +316,9 @@ def test_sampled_steps_are_theta_minus_step_times_the_estimate(example):
     from exact.engines.sampled import Sampler
 
     pr, c = example
-    res = minimize_objective(pr.product, c, 3, estimator="sampled", samples=200, rng=9, baseline="leave-one-out",
-                             **fixed(3))
+    res = minimize_objective(
+        pr.product, c, 3, estimator="sampled", samples=200, rng=9, baseline="leave-one-out", **fixed(3)
+    )
     sampler, draws, theta = Sampler(pr.product, c, 3), np.random.default_rng(9), c.zero_parameters()
     for k in range(4):
         est = sampler.estimate(theta, 200, draws, baseline="leave-one-out")
@@ -301,8 +328,9 @@ def test_sampled_steps_are_theta_minus_step_times_the_estimate(example):
     np.testing.assert_array_equal(res.x, theta)
     assert (res.nit, res.nfev, res.status, res.estimator, res.samples) == (3, 4, 1, "sampled", 200)
     assert res.evaluation.baseline == "leave-one-out" and res.evaluation.samples == 200
-    again = minimize_objective(pr.product, c, 3, estimator="sampled", samples=200, rng=9, baseline="leave-one-out",
-                               **fixed(3))
+    again = minimize_objective(
+        pr.product, c, 3, estimator="sampled", samples=200, rng=9, baseline="leave-one-out", **fixed(3)
+    )
     np.testing.assert_array_equal(again.x, res.x)
 
 
@@ -319,8 +347,16 @@ def test_sampled_and_exact_descent_start_alike_and_end_within_a_band(semantics):
     c = pr.controller()
     exact = minimize_objective(pr.product, c, horizon, **fixed(150))
     first_steps = []
-    sampled = minimize_objective(pr.product, c, horizon, estimator="sampled", samples=1000, rng=1,
-                                 callback=lambda r: first_steps.append(r) if r.nit <= 1 else None, **fixed(150))
+    sampled = minimize_objective(
+        pr.product,
+        c,
+        horizon,
+        estimator="sampled",
+        samples=1000,
+        rng=1,
+        callback=lambda r: first_steps.append(r) if r.nit <= 1 else None,
+        **fixed(150),
+    )
     start, estimate0 = exact.history[0], sampled.history[0]
     for key in ("entropy_bits", "success_probability", "objective"):
         assert abs(estimate0[key] - start[key]) <= 4 * estimate0[key + "_se"]
@@ -355,8 +391,24 @@ def test_cli_sampled_gradient_equals_the_library(capsys, tmp_path):
 
     from exact.cli import main
 
-    argv = ["optimize", "--semantics", "authors-code", "--horizon", "3", "--iterations", "4", "--gradient", "sampled",
-            "--samples", "300", "--seed", "5", "--json", "--out", str(tmp_path)]
+    argv = [
+        "optimize",
+        "--semantics",
+        "authors-code",
+        "--horizon",
+        "3",
+        "--iterations",
+        "4",
+        "--gradient",
+        "sampled",
+        "--samples",
+        "300",
+        "--seed",
+        "5",
+        "--json",
+        "--out",
+        str(tmp_path),
+    ]
     assert main(argv) == 0
     out = json.loads(capsys.readouterr().out)
     pr = load_example("uav-ground-robot", semantics="authors-code")
@@ -368,11 +420,13 @@ def test_cli_sampled_gradient_equals_the_library(capsys, tmp_path):
     with open(tmp_path / "history.csv") as f:
         assert float(list(csv.DictReader(f))[-1]["objective_se"]) == pytest.approx(res.history[-1]["objective_se"])
     assert main(argv) == 0 and json.loads(capsys.readouterr().out)["objective"] == res.fun
-    for bad, message in [(["--samples", "10"], "--samples needs --gradient sampled"),
-                         (["--gradient", "sampled", "--seed", "-3"], "--seed must be a whole number >= 0; got -3"),
-                         (["--gradient", "sampled", "--samples", "1"], "samples must be a whole number >= 2"),
-                         (["--step", "0.1"], "--step is the step of --method fixed-step"),
-                         (["--gradient", "sampled", "--method", "BFGS"], "needs exact values")]:
+    for bad, message in [
+        (["--samples", "10"], "--samples needs --gradient sampled"),
+        (["--gradient", "sampled", "--seed", "-3"], "--seed must be a whole number >= 0; got -3"),
+        (["--gradient", "sampled", "--samples", "1"], "samples must be a whole number >= 2"),
+        (["--step", "0.1"], "--step is the step of --method fixed-step"),
+        (["--gradient", "sampled", "--method", "BFGS"], "needs exact values"),
+    ]:
         assert main(["optimize", "--iterations", "1", "--horizon", "2", "--out", str(tmp_path / "x"), *bad]) == 2
         err = capsys.readouterr().err
         assert message in err and "Traceback" not in err

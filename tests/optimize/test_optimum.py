@@ -24,13 +24,19 @@ from hypothesis import strategies as st
 import exact
 from exact import evaluate, load_example
 from exact.engines.closed_loop import observation_children
+from exact.engines.result import TimeConvention
 from exact.errors import EnumerationTooLarge, InvalidArgument
-from exact.optimize.belief_dp import (TIE_TOLERANCE, belief_graph, entropy_lower_bound, fully_observable_success,
-                           optimal_policy, optimal_success_rational)
 from exact.model.controllers import TabularController, last_observations_controller
 from exact.model.product import ProductPOMDP
-from exact.engines.result import TimeConvention
 from exact.model.tables import float_tables
+from exact.optimize.belief_dp import (
+    TIE_TOLERANCE,
+    belief_graph,
+    entropy_lower_bound,
+    fully_observable_success,
+    optimal_policy,
+    optimal_success_rational,
+)
 from exact.testing.strategies import controllers, parameters, product_pomdps, products
 
 LN2 = math.log(2)
@@ -60,8 +66,9 @@ def policy_values(product: ProductPOMDP, horizon: int, actions=None) -> list[tup
             for _, mass, read in observation_children(tables, weights, a, convention.moves(t, decisions)):
                 if t == decisions - 1:
                     secret = sum(r for v, r in read.items() if product.secret[v])
-                    branches.append([(mass * binary_entropy(secret / mass),
-                                      sum(r for v, r in read.items() if product.final[v]))])
+                    branches.append(
+                        [(mass * binary_entropy(secret / mass), sum(r for v, r in read.items() if product.final[v]))]
+                    )
                 else:
                     branches.append(subtree(read.items(), t + 1))
             for combo in itertools.product(*branches):
@@ -96,10 +103,20 @@ def policy_count(product: ProductPOMDP, horizon: int) -> int:
 def cases(draw):
     """A tiny product (from a model and a DFA, or drawn directly) in either convention, T <= 3, whose policy trees
     the oracle can enumerate."""
-    sizes = dict(max_states=3, min_states=2, max_actions=2, min_actions=2, max_observations=2, min_observations=2,
-                 sparse=draw(st.booleans()))
-    product = draw(products(max_dfa_states=2, min_dfa_states=2, min_propositions=1, **sizes)
-                   if draw(st.booleans()) else product_pomdps(**sizes))
+    sizes = dict(
+        max_states=3,
+        min_states=2,
+        max_actions=2,
+        min_actions=2,
+        max_observations=2,
+        min_observations=2,
+        sparse=draw(st.booleans()),
+    )
+    product = draw(
+        products(max_dfa_states=2, min_dfa_states=2, min_propositions=1, **sizes)
+        if draw(st.booleans())
+        else product_pomdps(**sizes)
+    )
     convention = draw(st.sampled_from(list(TimeConvention)))
     product = product.with_convention(convention)
     horizon = 3 - draw(st.integers(0, 2))  # largest first; T = 0 (one decision) is tested by hand below
@@ -131,8 +148,7 @@ def test_dp_equals_brute_force_over_every_deterministic_policy(case, alpha, unit
         got = optimal_policy(product, horizon, objective=objective, alpha=alpha, entropy_unit=unit, graph=graph)
         assert got.value == pytest.approx(best_policy_tree(values, objective, alpha, unit), abs=1e-12)
         # the figures are those of one policy the oracle lists
-        assert any(abs(h - got.entropy_nats) <= 1e-12 and abs(p - got.success_probability) <= 1e-12
-                   for h, p in values)
+        assert any(abs(h - got.entropy_nats) <= 1e-12 and abs(p - got.success_probability) <= 1e-12 for h, p in values)
 
 
 @settings(max_examples=30)
@@ -188,10 +204,16 @@ def one_step_model() -> ProductPOMDP:
     """A hidden coin v in {heads (secret, final), tails}, one decision (observe-last, T = 0): ``peek`` shows the
     coin exactly, ``blind`` shows nothing. By hand: peek gives H = 0, P = 1/2; blind gives H = 1 bit, P = 1/2."""
     eye = np.eye(2)
-    return ProductPOMDP(states=("heads", "tails"), actions=("blind", "peek"), observations=("h", "t"),
-                        transition=(eye, eye), emission=np.array([[[1, 0], [1, 0]], [[1, 0], [0, 1]]], float),
-                        initial=np.array([0.5, 0.5]), final=np.array([True, False]),
-                        secret=np.array([True, False]))
+    return ProductPOMDP(
+        states=("heads", "tails"),
+        actions=("blind", "peek"),
+        observations=("h", "t"),
+        transition=(eye, eye),
+        emission=np.array([[[1, 0], [1, 0]], [[1, 0], [0, 1]]], float),
+        initial=np.array([0.5, 0.5]),
+        final=np.array([True, False]),
+        secret=np.array([True, False]),
+    )
 
 
 def test_ties_by_hand_on_a_one_step_model():
@@ -227,8 +249,9 @@ def test_example_success_optimum_and_bounds(semantics, goals):
     assert rational.nodes == result.nodes  # float merging finds the exact beliefs
     mdp = Fraction(3873, 4000) if semantics == "paper" else Fraction(363, 400)
     assert fully_observable_success(problem.exact_product(), 5, controller_actions=actions, exact=True) == mdp
-    assert fully_observable_success(problem.product, 5, controller_actions=actions) == pytest.approx(float(mdp),
-                                                                                                     abs=1e-12)
+    assert fully_observable_success(problem.product, 5, controller_actions=actions) == pytest.approx(
+        float(mdp), abs=1e-12
+    )
     policy = result.policy
     ev = evaluate(problem.product, policy, policy.zero_parameters(), 5)
     assert ev.success_probability == pytest.approx(result.success_probability, abs=1e-12)
@@ -247,8 +270,13 @@ def test_reached_nodes_and_prefixes():
     problem = load_example("uav-ground-robot", goals="overlapping", semantics="authors-code")
     result = optimal_policy(problem.product, 3, objective="success", controller_actions=problem.controller_actions)
     reached = result.reached()
-    assert reached[0] == {"t": 0, "node": 0, "action": result.actions[int(result.decisions[0][0])],
-                          "probability": 1.0, "prefix": []}
+    assert reached[0] == {
+        "t": 0,
+        "node": 0,
+        "action": result.actions[int(result.decisions[0][0])],
+        "probability": 1.0,
+        "prefix": [],
+    }
     for t in range(result.graph.convention.decisions(3)):
         layer = [r for r in reached if r["t"] == t]
         assert sum(r["probability"] for r in layer) == pytest.approx(1.0, abs=1e-12)
@@ -273,8 +301,9 @@ def test_bad_arguments_are_named():
         optimal_success_rational(product, 0)
     problem = load_example("uav-ground-robot")
     with pytest.raises(EnumerationTooLarge, match="more than 10 exact belief nodes"):
-        optimal_success_rational(problem.exact_product(), 5, controller_actions=problem.controller_actions,
-                                 max_nodes=10)
+        optimal_success_rational(
+            problem.exact_product(), 5, controller_actions=problem.controller_actions, max_nodes=10
+        )
 
 
 @pytest.mark.parametrize("semantics", ["paper", "authors-code"])
@@ -294,8 +323,11 @@ def test_storm_belief_bounds_bracket_the_success_optimum(semantics):
             assert storm.lower - 1e-9 <= dp <= storm.upper + 1e-9
             assert dp == pytest.approx(storm.lower, abs=1e-9)
         mdp = storm_bounds(problem.exact_product(), actions, horizon, exact=True, belief=False)
-        assert mdp.exact and fully_observable_success(problem.exact_product(), horizon, controller_actions=actions,
-                                                      exact=True) == mdp.fully_observable
+        assert (
+            mdp.exact
+            and fully_observable_success(problem.exact_product(), horizon, controller_actions=actions, exact=True)
+            == mdp.fully_observable
+        )
 
 
 def run_cli(capsys, *argv):
@@ -308,13 +340,31 @@ def run_cli(capsys, *argv):
 def test_cli_optimum_json_gap_and_policy_file(capsys, tmp_path):
     """The command's numbers are the library's; the gap is the optimum minus what the optimizer reaches, >= 0;
     policy.json lists the reached nodes, whose prefixes replay the policy's decisions."""
-    out = run_cli(capsys, "optimum", "--semantics", "authors-code", "--horizon", "3", "--objective", "success",
-                  "--memory", "1", "--starts", "2", "--exact", "--json", "--out", str(tmp_path))
+    out = run_cli(
+        capsys,
+        "optimum",
+        "--semantics",
+        "authors-code",
+        "--horizon",
+        "3",
+        "--objective",
+        "success",
+        "--memory",
+        "1",
+        "--starts",
+        "2",
+        "--exact",
+        "--json",
+        "--out",
+        str(tmp_path),
+    )
     problem = load_example("uav-ground-robot", semantics="authors-code")
     want = optimal_policy(problem.product, 3, objective="success", controller_actions=problem.controller_actions)
     assert out["value"] == want.value and out["nodes"] == want.nodes
-    assert Fraction(out["success_optimum_exact"]) == optimal_success_rational(
-        problem.exact_product(), 3, controller_actions=problem.controller_actions).value
+    assert (
+        Fraction(out["success_optimum_exact"])
+        == optimal_success_rational(problem.exact_product(), 3, controller_actions=problem.controller_actions).value
+    )
     found = exact.maximize_success(problem.product, problem.controller(1), 3, starts=2, seed=0)
     assert out["controller"]["value"] == pytest.approx(found.success_probability, abs=1e-12)
     assert out["controller"]["gap"] == pytest.approx(want.value - found.success_probability, abs=1e-12)
@@ -346,10 +396,17 @@ def reveal_or_goal_model() -> ProductPOMDP:
     half = (reveal + goal) / 2
     shows = np.array([[1, 0, 0], [0, 1, 0], [1, 0, 0], [0, 1, 0]], float)  # observations h, t, n
     blind = np.array([[0, 0, 1]] * 4, float)
-    return ProductPOMDP(states=states, actions=("reveal", "goal", "half"), observations=("h", "t", "n"),
-                        transition=(reveal, goal, half), emission=np.array([shows, blind, blind]),
-                        initial=np.array([0.5, 0.5, 0, 0]), final=np.array([False, False, True, True]),
-                        secret=np.array([True, False, True, False]), convention="transition-last")
+    return ProductPOMDP(
+        states=states,
+        actions=("reveal", "goal", "half"),
+        observations=("h", "t", "n"),
+        transition=(reveal, goal, half),
+        emission=np.array([shows, blind, blind]),
+        initial=np.array([0.5, 0.5, 0, 0]),
+        final=np.array([False, False, True, True]),
+        secret=np.array([True, False, True, False]),
+        convention="transition-last",
+    )
 
 
 def test_lagrangian_bound_is_loose_for_deterministic_and_met_by_randomised_controllers():
@@ -363,8 +420,10 @@ def test_lagrangian_bound_is_loose_for_deterministic_and_met_by_randomised_contr
     deterministic = [(p, h / LN2) for h, p in policy_values(product, 1)]
     assert sorted(deterministic) == [(0.0, 0.0), (0.5, pytest.approx(1.0)), (1.0, pytest.approx(1.0))]
     assert min(h for p, h in deterministic if p >= 0.5) == pytest.approx(1.0, abs=1e-15)
-    mixed = TabularController(last_observations_controller(product.observations, product.actions, 0),
-                              [(Fraction(1, 2), Fraction(1, 2), Fraction(0))])
+    mixed = TabularController(
+        last_observations_controller(product.observations, product.actions, 0),
+        [(Fraction(1, 2), Fraction(1, 2), Fraction(0))],
+    )
     ev = evaluate(product, mixed, mixed.zero_parameters(), 1)
     assert (ev.success_probability, ev.entropy_bits) == (pytest.approx(0.5, abs=1e-15), pytest.approx(0.5, abs=1e-15))
 
@@ -377,8 +436,10 @@ def test_cli_constrained_entropy_bound_brackets(capsys):
     bound = entropy_lower_bound(problem.product, 4, controller_actions=problem.controller_actions)
     assert (out["value"], out["achieved"]) == (bound.at(0.4), bound.achieved(0.4))
     assert out["value"] <= out["achieved"] and out["envelope"] == [list(v) for v in bound.vertices]
-    assert out["unconstrained_value"] == optimal_policy(problem.product, 4, objective="entropy",
-                                                        controller_actions=problem.controller_actions).value
+    assert (
+        out["unconstrained_value"]
+        == optimal_policy(problem.product, 4, objective="entropy", controller_actions=problem.controller_actions).value
+    )
     none = run_cli(capsys, "optimum", "--horizon", "4", "--objective", "entropy", "--min-success", "0.99", "--json")
     assert none["value"] is None and none["achieved"] is None
     from exact.cli import main
@@ -415,8 +476,9 @@ def test_a_saved_belief_graph_keeps_the_edge_observations(tmp_path):
     graph = belief_graph(problem.product, 4, controller_actions=actions)
     path = graph.save(tmp_path / "beliefs.npz")
     loaded = exact.load_graph(path, problem.product, graph.controller)
-    assert all(np.array_equal(a.edge_observation, b.edge_observation)
-               for a, b in zip(graph.layers[:-1], loaded.layers[:-1]))
+    assert all(
+        np.array_equal(a.edge_observation, b.edge_observation) for a, b in zip(graph.layers[:-1], loaded.layers[:-1])
+    )
     here = optimal_policy(problem.product, 4, objective="success", controller_actions=actions, graph=graph)
     there = optimal_policy(problem.product, 4, objective="success", controller_actions=actions, graph=loaded)
     assert all(np.array_equal(a, b) for a, b in zip(here.decisions, there.decisions))

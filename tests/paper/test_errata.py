@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from exact import evaluate
+from exact.engines.result import TimeConvention
 from exact.examples import load_example
 from exact.model.controllers import last_observations_controller
-from exact.engines.result import TimeConvention
 from exact.testing.models import hidden_coin
 
 
@@ -23,8 +23,9 @@ def test_joint_probability_has_no_division_by_p_o0():
     # Perfect sensor, horizon 0: y = (o_0, a_0), two sequences, P(y) = 1/2 each (by hand). The paper's Prop. 2
     # would give P(o_0|a_0) / P(o_0|a_0) * pi(a_0) = 1 for each, a total of 2.
     product, c = coin(1.0)
-    ev = evaluate(product.with_convention(TimeConvention.OBSERVE_LAST), c, np.zeros(c.parameter_shape), 0,
-                  engine="tree")
+    ev = evaluate(
+        product.with_convention(TimeConvention.OBSERVE_LAST), c, np.zeros(c.parameter_shape), 0, engine="tree"
+    )
     assert ev.sequences == 2
     assert ev.total_probability == 1.0
     assert ev.entropy_bits == 0.0  # a perfect sensor reveals the secret
@@ -34,13 +35,15 @@ def test_entropy_is_non_negative_with_its_minus_sign():
     # Blind sensor (accuracy 1/2): P(Z = 1 | y) = 1/2 for every y, so H(Z|Y) = -2 * 1/2 log2 1/2 = 1 bit
     # (the paper's formula, without the minus, would give -1).
     product, c = coin(0.5)
-    ev = evaluate(product.with_convention(TimeConvention.OBSERVE_LAST), c, np.zeros(c.parameter_shape), 3,
-                  engine="tree")
+    ev = evaluate(
+        product.with_convention(TimeConvention.OBSERVE_LAST), c, np.zeros(c.parameter_shape), 3, engine="tree"
+    )
     assert ev.entropy_bits == pytest.approx(1.0, abs=1e-15)
     # Accuracy 0.9, horizon 0: P(Z=1 | H) = 0.9, so H = h2(0.9) = -(0.9 log2 0.9 + 0.1 log2 0.1) (by hand).
     product, c = coin(0.9)
-    ev = evaluate(product.with_convention(TimeConvention.OBSERVE_LAST), c, np.zeros(c.parameter_shape), 0,
-                  engine="tree")
+    ev = evaluate(
+        product.with_convention(TimeConvention.OBSERVE_LAST), c, np.zeros(c.parameter_shape), 0, engine="tree"
+    )
     assert ev.entropy_bits == pytest.approx(-(0.9 * np.log2(0.9) + 0.1 * np.log2(0.1)), abs=1e-15)
 
 

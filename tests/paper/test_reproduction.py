@@ -12,8 +12,13 @@ import numpy as np
 import pytest
 
 from exact.cli import main
-from exact.paper.reproduction import (PAPER_FIGURES, linearity_gap, paper_single_prior_consistency, run_descent,
-                                single_prior_values)
+from exact.paper.reproduction import (
+    PAPER_FIGURES,
+    linearity_gap,
+    paper_single_prior_consistency,
+    run_descent,
+    single_prior_values,
+)
 
 
 @pytest.fixture(scope="module")
@@ -52,7 +57,8 @@ def test_success_is_linear_in_the_prior(semantics):
     values = single_prior_values("overlapping", semantics, theta)
     assert abs(linearity_gap(values)) < 1e-14
     assert values["nominal_only"]["success_probability"] != pytest.approx(
-        values["adversary_only"]["success_probability"], abs=1e-3)
+        values["adversary_only"]["success_probability"], abs=1e-3
+    )
 
 
 def test_paper_single_prior_figures_are_inconsistent():
@@ -66,10 +72,13 @@ def test_cli_json(capsys, tmp_path):
     out = json.loads(capsys.readouterr().out)
     runs = out["runs"]
     assert [(r["setting"], r["semantics"], r["gradient"]) for r in runs] == [
-        (s, sem, g) for s in ("overlapping", "disjoint")
-        for sem, g in (("authors-code", "biased"), ("authors-code", "true"), ("paper", "true"))]
-    assert all(len(r["history"]) == 3 and {"entropy_bits", "success_probability", "objective"} <= set(r["final"])
-               for r in runs)
+        (s, sem, g)
+        for s in ("overlapping", "disjoint")
+        for sem, g in (("authors-code", "biased"), ("authors-code", "true"), ("paper", "true"))
+    ]
+    assert all(
+        len(r["history"]) == 3 and {"entropy_bits", "success_probability", "objective"} <= set(r["final"]) for r in runs
+    )
     assert (tmp_path / "overlapping-authors-code-biased.png").stat().st_size > 1000
     assert np.load(tmp_path / "disjoint-paper-true.npy").shape == (57, 3)
 

@@ -15,8 +15,15 @@ from hypothesis import strategies as st
 from exact.testing.fuzz import SURFACES
 
 #: Inputs per surface: the whole module stays under a minute on one core.
-EXAMPLES = {"model files (text)": 200, "model files (dict)": 200, "LTLf formulas": 100, "DFA guards": 60,
-            "engine arguments": 200, "theta files": 50, "command lines": 40}
+EXAMPLES = {
+    "model files (text)": 200,
+    "model files (dict)": 200,
+    "LTLf formulas": 100,
+    "DFA guards": 60,
+    "engine arguments": 200,
+    "theta files": 50,
+    "command lines": 40,
+}
 
 
 @pytest.mark.parametrize("surface", list(SURFACES))
@@ -24,7 +31,7 @@ def test_every_input_is_accepted_correctly_or_refused_cleanly(surface):
     outcomes = []
 
     @settings(max_examples=EXAMPLES[surface], suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
-    @given(st.integers(0, 2 ** 32))
+    @given(st.integers(0, 2**32))
     def run(seed):  # a seed rather than st.randoms(): hypothesis's own draws shrink to the same few inputs
         outcomes.append(SURFACES[surface].check(SURFACES[surface].generate(random.Random(seed))))
 

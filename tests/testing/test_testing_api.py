@@ -33,9 +33,17 @@ from nbclient import NotebookClient
 
 from exact import estimate, evaluate, last_observations_controller, load_example
 from exact.io.model_file import problem_from_dict
+from exact.testing import (
+    ExactOracle,
+    assert_estimate_matches,
+    assert_gradient_matches,
+    assert_storm_agrees,
+    false_alarm_rate,
+    from_arrays,
+    product_arrays,
+    strategies,
+)
 from exact.testing.models import drift_product
-from exact.testing import (ExactOracle, assert_estimate_matches, assert_gradient_matches, assert_storm_agrees,
-                           false_alarm_rate, from_arrays, product_arrays, strategies)
 
 ROOT = Path(__file__).resolve().parents[2]
 USER_TESTS = ROOT / "tests" / "data" / "estimator_property_tests.py"
@@ -64,12 +72,20 @@ def test_the_false_alarm_rates_on_the_package_estimator():
     for seed in range(n):
         sampled = estimate(product, controller, theta, 2, samples=400, rng=seed)
         checks = {
-            "normal": lambda: assert_estimate_matches(sampled.entropy_nats, sampled.entropy_nats_se,
-                                                      exact.entropy_nats, z=2.0),
-            "bounded": lambda: assert_estimate_matches(sampled.entropy_nats, sampled.entropy_nats_se,
-                                                       exact.entropy_nats, z=1.0, samples=400, value_range=math.log(2)),
-            "gradient": lambda: assert_gradient_matches(sampled.entropy_gradient_nats, sampled.entropy_gradient_nats_se,
-                                                        exact.entropy_gradient_nats, z=2.0),
+            "normal": lambda: assert_estimate_matches(
+                sampled.entropy_nats, sampled.entropy_nats_se, exact.entropy_nats, z=2.0
+            ),
+            "bounded": lambda: assert_estimate_matches(
+                sampled.entropy_nats,
+                sampled.entropy_nats_se,
+                exact.entropy_nats,
+                z=1.0,
+                samples=400,
+                value_range=math.log(2),
+            ),
+            "gradient": lambda: assert_gradient_matches(
+                sampled.entropy_gradient_nats, sampled.entropy_gradient_nats_se, exact.entropy_gradient_nats, z=2.0
+            ),
         }
         for name, check in checks.items():
             try:
@@ -122,7 +138,7 @@ def test_the_false_alarm_rates_of_assert_gradient_matches():
     assert abs(failures - n * rate) <= binomial_band(n, rate), failures
 
     mix = rng.standard_normal((4, 3))
-    mix -= mix.mean(axis=0)                      # every column sums to 0: the gap lies in a 3-d subspace
+    mix -= mix.mean(axis=0)  # every column sums to 0: the gap lies in a 3-d subspace
     covariance = mix @ mix.T
     failures = 0
     for _ in range(n):
@@ -144,8 +160,9 @@ def test_assert_gradient_matches_on_the_package_estimator():
     theta = np.random.default_rng(3).normal(size=controller.parameter_shape)
     exact = evaluate(problem.product, controller, theta, 2)
     sampled = estimate(problem.product, controller, theta, 2, samples=4000, rng=1)
-    assert_gradient_matches(sampled.entropy_gradient_nats, sampled.entropy_gradient_nats_se,
-                            exact.entropy_gradient_nats)
+    assert_gradient_matches(
+        sampled.entropy_gradient_nats, sampled.entropy_gradient_nats_se, exact.entropy_gradient_nats
+    )
     worst = np.unravel_index(int(np.argmax(sampled.entropy_gradient_nats_se)), controller.parameter_shape)
     shifted = sampled.entropy_gradient_nats.copy()
     shifted[worst] += 10 * sampled.entropy_gradient_nats_se[worst]
@@ -189,28 +206,47 @@ def _model_file(transition, emission, initial, final, secret, *, initial_secret=
     """The arrays (package order) as a model file written by hand: propositions f (final) and z (secret), a DFA
     whose state is the (f, z) label of the current state."""
     A, S, O = emission.shape
-    states, actions, observations = [f"s{i}" for i in range(S)], [f"a{i}" for i in range(A)], [f"o{i}" for i in
-                                                                                               range(O)]
+    states, actions, observations = (
+        [f"s{i}" for i in range(S)],
+        [f"a{i}" for i in range(A)],
+        [f"o{i}" for i in range(O)],
+    )
     row = lambda values, names: {n: float(p) for n, p in zip(names, values) if p > 0}  # noqa: E731
     dfa_states = ["q00", "q01", "q10", "q11"]
     edges = [{"guard": f"{'' if f else '!'}f & {'' if z else '!'}z", "to": f"q{f}{z}"} for f in (0, 1) for z in (0, 1)]
     data = {
-        "format": "exact-perception/1", "states": states, "actions": actions, "observations": observations,
-        "propositions": ["f", "z"], "initial": row(initial, states),
-        "labels": {s: [p for p, on in (("f", final[i]), ("z", secret[i] and not initial_secret)) if on]
-                   for i, s in enumerate(states)},
-        "transitions": {a: {s: row(transition[k, i], states) for i, s in enumerate(states)}
-                        for k, a in enumerate(actions)},
-        "emissions": {a: {s: row(emission[k, i], observations) for i, s in enumerate(states)}
-                      for k, a in enumerate(actions)},
-        "automaton": {"states": dfa_states, "initial": "q00", "final": ["q10", "q11"],
-                      "secret": [] if initial_secret else ["q01", "q11"],
-                      "transitions": {q: edges for q in dfa_states}},
+        "format": "exact-perception/1",
+        "states": states,
+        "actions": actions,
+        "observations": observations,
+        "propositions": ["f", "z"],
+        "initial": row(initial, states),
+        "labels": {
+            s: [p for p, on in (("f", final[i]), ("z", secret[i] and not initial_secret)) if on]
+            for i, s in enumerate(states)
+        },
+        "transitions": {
+            a: {s: row(transition[k, i], states) for i, s in enumerate(states)} for k, a in enumerate(actions)
+        },
+        "emissions": {
+            a: {s: row(emission[k, i], observations) for i, s in enumerate(states)} for k, a in enumerate(actions)
+        },
+        "automaton": {
+            "states": dfa_states,
+            "initial": "q00",
+            "final": ["q10", "q11"],
+            "secret": [] if initial_secret else ["q01", "q11"],
+            "transitions": {q: edges for q in dfa_states},
+        },
         "convention": convention,
     }
     if initial_secret:
-        data["secret"] = {"initial": {"Z=1": [s for s, z in zip(states, secret) if z],
-                                      "Z=0": [s for s, z in zip(states, secret) if not z]}}
+        data["secret"] = {
+            "initial": {
+                "Z=1": [s for s, z in zip(states, secret) if z],
+                "Z=0": [s for s, z in zip(states, secret) if not z],
+            }
+        }
     return data
 
 
@@ -223,12 +259,22 @@ def test_from_arrays_equals_the_example_and_its_model_file(axes):
     arrays = product_arrays(problem.product)
     emission = arrays.emission if axes == "a,s,o" else np.transpose(arrays.emission, (0, 2, 1))
     theta = np.random.default_rng(5).normal(size=problem.controller(1).parameter_shape)
-    ours = from_arrays(np.transpose(arrays.transition, (1, 0, 2)), emission, arrays.initial, horizon=3,
-                       transition_axes="s,a,s'", emission_axes=axes, final=arrays.final,
-                       secret=arrays.class_of == 0, memory=1, theta=theta).evaluate()
+    ours = from_arrays(
+        np.transpose(arrays.transition, (1, 0, 2)),
+        emission,
+        arrays.initial,
+        horizon=3,
+        transition_axes="s,a,s'",
+        emission_axes=axes,
+        final=arrays.final,
+        secret=arrays.class_of == 0,
+        memory=1,
+        theta=theta,
+    ).evaluate()
     want = evaluate(problem.product, problem.controller(1), theta, 3)
-    from_file = problem_from_dict(_model_file(arrays.transition, arrays.emission, arrays.initial, arrays.final,
-                                              arrays.class_of == 0))
+    from_file = problem_from_dict(
+        _model_file(arrays.transition, arrays.emission, arrays.initial, arrays.final, arrays.class_of == 0)
+    )
     by_file = evaluate(from_file.product, from_file.controller(1), theta, 3)
     for other in (want, by_file):
         for name in ("entropy_nats", "success_probability", "secret_probability"):
@@ -253,13 +299,23 @@ def test_from_arrays_equals_the_model_file_on_random_models(data):
     axes = data.draw(st.sampled_from(["a,s,o", "a,o,s"]))
     given_emission = emission if axes == "a,s,o" else np.transpose(emission, (0, 2, 1))
     horizon = data.draw(st.integers(1, 3))
-    ours = from_arrays(transition, given_emission, initial, horizon=horizon, emission_axes=axes, final=final,
-                       secret=secret, secret_at="initial" if initial_secret else "final", convention=convention,
-                       memory=1)
+    ours = from_arrays(
+        transition,
+        given_emission,
+        initial,
+        horizon=horizon,
+        emission_axes=axes,
+        final=final,
+        secret=secret,
+        secret_at="initial" if initial_secret else "final",
+        convention=convention,
+        memory=1,
+    )
     theta = data.draw(strategies.thetas(ours.controller))
     got = ours._replace(theta=theta).evaluate()
-    file_problem = problem_from_dict(_model_file(transition, emission, initial, final, secret,
-                                                 initial_secret=initial_secret, convention=convention))
+    file_problem = problem_from_dict(
+        _model_file(transition, emission, initial, final, secret, initial_secret=initial_secret, convention=convention)
+    )
     want = evaluate(file_problem.product, file_problem.controller(1), theta, horizon)
     for name in ("entropy_nats", "success_probability", "secret_probability"):
         assert getattr(got, name) == pytest.approx(getattr(want, name), abs=1e-12)
@@ -281,15 +337,28 @@ def test_from_arrays_refuses_bad_input_by_name():
 def test_assert_storm_agrees_on_problems_from_arrays():
     """Storm's probabilities on the induced chain equal the engine's: the hidden coin with a fixed rational
     policy would be exact; a random float model with a task and a softmax theta, in floats."""
-    coin = from_arrays(np.eye(2)[None], [[[0.75, 0.25], [0.25, 0.75]]], [0.25, 0.75], horizon=2,
-                       secret=[True, False], final=[True, False])
+    coin = from_arrays(
+        np.eye(2)[None],
+        [[[0.75, 0.25], [0.25, 0.75]]],
+        [0.25, 0.75],
+        horizon=2,
+        secret=[True, False],
+        final=[True, False],
+    )
     check = assert_storm_agrees(coin.problem, coin.controller, coin.theta)
     assert check.exact and check.success_probability == pytest.approx(0.25, abs=1e-15)  # F = heads, never moves
     rng = np.random.default_rng(2)
     transition, emission = rng.dirichlet(np.ones(3), size=(2, 3)), rng.dirichlet(np.ones(2), size=(2, 3))
-    noisy = from_arrays(transition, emission, [0.2, 0.3, 0.5], horizon=2, secret=np.array([0, 1, 2]),
-                        final=np.array([False, True, False]), memory=1,
-                        theta=rng.normal(size=(3, 2)))
+    noisy = from_arrays(
+        transition,
+        emission,
+        [0.2, 0.3, 0.5],
+        horizon=2,
+        secret=np.array([0, 1, 2]),
+        final=np.array([False, True, False]),
+        memory=1,
+        theta=rng.normal(size=(3, 2)),
+    )
     assert ExactOracle().assert_storm_agrees(noisy.problem, noisy.controller, noisy.theta).agrees
 
 
@@ -299,9 +368,17 @@ def test_the_plugin_is_an_installed_entry_point_that_imports_nothing_heavy(tmp_p
     keyword) and its fixtures reach a test; and the suite's own collection is the same with and without it."""
     (point,) = [e for e in entry_points(group="pytest11") if e.value == "exact_pytest"]
     assert point.dist.name == "exact-perception" and point.name == "exact-perception"
-    loaded = subprocess.run([sys.executable, "-c", "import sys, exact_pytest; "
-                             "print(sorted(m for m in ('exact', 'hypothesis', 'numpy') if m in sys.modules))"],
-                            capture_output=True, text=True, check=True, cwd=tmp_path)
+    loaded = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            "import sys, exact_pytest; print(sorted(m for m in ('exact', 'hypothesis', 'numpy') if m in sys.modules))",
+        ],
+        capture_output=True,
+        text=True,
+        check=True,
+        cwd=tmp_path,
+    )
     assert loaded.stdout.strip() == "[]"
     (tmp_path / "test_plugin.py").write_text(
         "import pytest\n"
@@ -316,15 +393,33 @@ def test_the_plugin_is_an_installed_entry_point_that_imports_nothing_heavy(tmp_p
         "    assert len(calls) == 7  # the marker's settings, with its keyword\n"
         "    assert exact_estimator_settings.max_examples == 100 and exact_estimator_settings.derandomize\n"
         "    value = exact_oracle.evaluate(load_example('type-inference'), horizon=0).entropy_bits\n"
-        "    assert round(value, 6) == 0.727536  # the example's docstring, by hand\n")
-    run = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "test_plugin.py"],
-                         capture_output=True, text=True, cwd=tmp_path)
+        "    assert round(value, 6) == 0.727536  # the example's docstring, by hand\n"
+    )
+    run = subprocess.run(
+        [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "test_plugin.py"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
     assert run.returncode == 0, run.stdout + run.stderr
     collected = []
     for extra in ([], ["-p", "no:exact-perception"]):
-        out = subprocess.run([sys.executable, "-m", "pytest", "--collect-only", "-q", "-p", "no:cacheprovider",
-                              *extra, "tests/test_structure.py"],
-                             capture_output=True, text=True, cwd=ROOT)
+        out = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "pytest",
+                "--collect-only",
+                "-q",
+                "-p",
+                "no:cacheprovider",
+                *extra,
+                "tests/test_structure.py",
+            ],
+            capture_output=True,
+            text=True,
+            cwd=ROOT,
+        )
         collected.append([line for line in out.stdout.splitlines() if "::" in line])
     assert collected[0] == collected[1] and len(collected[0]) >= 4
 
@@ -334,8 +429,12 @@ def test_a_users_test_file_finds_the_uniform_start_bias(tmp_path):
     installed plugin: the estimator with the uniform-initial-state mistake fails with hypothesis's shrunk
     counterexample, the corrected one passes its 100 examples."""
     shutil.copy(USER_TESTS, tmp_path / "test_my_estimator.py")
-    run = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-rf",
-                          "test_my_estimator.py"], capture_output=True, text=True, cwd=tmp_path)
+    run = subprocess.run(
+        [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-rf", "test_my_estimator.py"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
     out = run.stdout
     assert run.returncode == 1, out + run.stderr
     assert "1 failed, 1 passed" in out
@@ -348,8 +447,9 @@ def test_the_notebook_finds_fixes_and_checks_on_the_grid():
     counterexample, the fix passes, the corrected estimator agrees with the exact value on the grid at T = 7 and
     its band overlaps the certified interval at T = 9."""
     nb = nbformat.read(NOTEBOOK, as_version=4)
-    NotebookClient(nb, timeout=600, kernel_name="python3",
-                   resources={"metadata": {"path": str(NOTEBOOK.parent)}}).execute()
+    NotebookClient(
+        nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(NOTEBOOK.parent)}}
+    ).execute()
     summary = json.loads("".join(o.get("text", "") for o in nb.cells[-1].outputs if o.get("name") == "stdout"))
     assert summary["biased_found"] and summary["counterexample"]["model_states"] <= 3
     assert summary["counterexample"]["gap_in_standard_errors"] > 5

@@ -49,23 +49,38 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 import scipy.sparse as sp
 from scipy.special import entr
 
+from ..._validation import whole_number
 from ...errors import EnumerationTooLarge, InvalidArgument
-from ..graph.merge import MERGE_TOLERANCE, MergeTable, RowStore
-from ..graph.compiled import (GraphLayer, format_bytes, group_edges, index_dtype, leaf_layer, memory_budget, resident_bytes,
-                    structure_weights, transpose_times)
-from ..operators import (StepOperators, categorical_entropy_nats, check_engine_arguments, mean_support, normalise_rows,
-                        take_rows)
 from ...model.controllers import FiniteStateController
 from ...model.product import ProductPOMDP
+from ..graph.compiled import (
+    GraphLayer,
+    format_bytes,
+    group_edges,
+    index_dtype,
+    leaf_layer,
+    memory_budget,
+    resident_bytes,
+    structure_weights,
+    transpose_times,
+)
+from ..graph.merge import MERGE_TOLERANCE, MergeTable, RowStore
+from ..operators import (
+    StepOperators,
+    categorical_entropy_nats,
+    check_engine_arguments,
+    mean_support,
+    normalise_rows,
+    take_rows,
+)
 from ..result import LN2, TimeConvention, product_convention
-from ..._validation import whole_number
 
 #: One decade of the nested levels (times 10^k): the kept sets of the levels are nested (module docstring).
 NESTED_SERIES = (1.0, 1.25, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 8.0)
@@ -118,8 +133,9 @@ def initial_secret_lumps(product: ProductPOMDP) -> np.ndarray | None:
     if len(set(zip(lump.tolist(), cls.tolist()))) != product.n_states:
         return None
     n_lumps = len(keys)
-    to_lump = sp.csr_array((np.ones(product.n_states), (np.arange(product.n_states), lump)),
-                           shape=(product.n_states, n_lumps))
+    to_lump = sp.csr_array(
+        (np.ones(product.n_states), (np.arange(product.n_states), lump)), shape=(product.n_states, n_lumps)
+    )
     first = np.zeros(n_lumps, dtype=np.intp)
     first[lump[::-1]] = np.arange(product.n_states)[::-1]
     for a in range(product.n_actions):
@@ -138,8 +154,9 @@ def initial_secret_lumps(product: ProductPOMDP) -> np.ndarray | None:
 def _entropy_rows(rows) -> np.ndarray:
     """-sum_v b(v) log b(v) per row of a dense or CSR batch of normalised rows (nats; 0 log 0 = 0)."""
     if sp.issparse(rows):
-        return np.bincount(np.repeat(np.arange(rows.shape[0]), np.diff(rows.indptr)), weights=entr(rows.data),
-                           minlength=rows.shape[0])
+        return np.bincount(
+            np.repeat(np.arange(rows.shape[0]), np.diff(rows.indptr)), weights=entr(rows.data), minlength=rows.shape[0]
+        )
     return entr(rows).sum(axis=1)
 
 
@@ -166,8 +183,14 @@ class ClosedLoopReads:
     Built by :meth:`BoundedGraph.reads`; :meth:`psi_weights` is the adjoint of Phi's recursion: the weights on
     grad log psi(a|x) of a linear functional of the Phi's."""
 
-    def __init__(self, ops: StepOperators, psi: np.ndarray, masks: np.ndarray, depths: tuple[int, ...],
-                 sub_operators: StepOperators | None = None):
+    def __init__(
+        self,
+        ops: StepOperators,
+        psi: np.ndarray,
+        masks: np.ndarray,
+        depths: tuple[int, ...],
+        sub_operators: StepOperators | None = None,
+    ):
         self.ops, self.psi = ops, psi
         D, conv = ops.decisions, ops.convention
         M, N, J = psi.shape[0], ops.N, masks.shape[0]
@@ -176,8 +199,11 @@ class ClosedLoopReads:
         self.moved = [self._transition(i) @ masks.T for i in range(len(ops.act))]  # (N, J) per controller action
         last_moves = conv.moves(D - 1, D)
         phi = [None] * D
-        phi[D - 1] = np.einsum("xa,avj->xvj", psi, np.stack(self.moved)) if last_moves else \
-            np.broadcast_to(masks.T[None], (M, N, J)).copy()
+        phi[D - 1] = (
+            np.einsum("xa,avj->xvj", psi, np.stack(self.moved))
+            if last_moves
+            else np.broadcast_to(masks.T[None], (M, N, J)).copy()
+        )
         starts = {D - d: i for i, d in enumerate(depths) if D - d >= 1}
         ell = [np.zeros((M, N, len(depths))) for _ in range(D)]
         if D - 1 in starts:
@@ -288,8 +314,11 @@ def _content_hash(memory: np.ndarray, rows) -> np.ndarray:
     weights = np.random.default_rng(_HASH_SEED).random(rows.shape[1] + 1) + 0.5
     if sp.issparse(rows):
         grid = np.rint(rows.data / MERGE_TOLERANCE)
-        out = np.bincount(np.repeat(np.arange(rows.shape[0]), np.diff(rows.indptr)),
-                          weights=grid * weights[rows.indices], minlength=rows.shape[0])
+        out = np.bincount(
+            np.repeat(np.arange(rows.shape[0]), np.diff(rows.indptr)),
+            weights=grid * weights[rows.indices],
+            minlength=rows.shape[0],
+        )
     else:
         out = np.rint(rows / MERGE_TOLERANCE) @ weights[:-1]
     return out + memory * weights[-1]
@@ -317,8 +346,11 @@ class CutLayer:
     def nbytes(self) -> int:
         parts = [self.transition.data, self.transition.indices, self.transition.indptr, self.memory]
         if self.beliefs is not None:
-            parts += [self.beliefs.data, self.beliefs.indices, self.beliefs.indptr] if sp.issparse(self.beliefs) \
+            parts += (
+                [self.beliefs.data, self.beliefs.indices, self.beliefs.indptr]
+                if sp.issparse(self.beliefs)
                 else [self.beliefs]
+            )
         parts += [a for a in (self.upper, self.lower, self.classes) if a is not None]
         return sum(a.nbytes for a in parts)
 
@@ -402,16 +434,30 @@ class BoundedEvaluation:
     def to_dict(self) -> dict:
         """Plain JSON-ready dict."""
         out = {
-            "entropy_bits_lower": self.entropy_bits_lower, "entropy_bits_upper": self.entropy_bits_upper,
-            "entropy_nats_lower": self.entropy_nats_lower, "entropy_nats_upper": self.entropy_nats_upper,
-            "width": self.width, "objective_lower": self.objective_lower, "objective_upper": self.objective_upper,
-            "success_probability": self.success_probability, "secret_probability": self.secret_probability,
+            "entropy_bits_lower": self.entropy_bits_lower,
+            "entropy_bits_upper": self.entropy_bits_upper,
+            "entropy_nats_lower": self.entropy_nats_lower,
+            "entropy_nats_upper": self.entropy_nats_upper,
+            "width": self.width,
+            "objective_lower": self.objective_lower,
+            "objective_upper": self.objective_upper,
+            "success_probability": self.success_probability,
+            "secret_probability": self.secret_probability,
             "class_probabilities": dict(zip(self.class_names, self.class_probabilities)),
-            "residual_mass": self.residual_mass, "residual_entropy_nats": self.residual_entropy_nats,
+            "residual_mass": self.residual_mass,
+            "residual_entropy_nats": self.residual_entropy_nats,
             "total_probability": self.total_probability,
-            "exact": self.exact, "bound": self.bound, "kept_per_layer": self.kept_per_layer, "nodes": self.nodes,
-            "cut_nodes": self.cut_nodes, "rule": self.rule, "alpha": self.alpha, "entropy_unit": self.entropy_unit,
-            "horizon": self.horizon, "convention": self.convention.value, "engine": "bounded",
+            "exact": self.exact,
+            "bound": self.bound,
+            "kept_per_layer": self.kept_per_layer,
+            "nodes": self.nodes,
+            "cut_nodes": self.cut_nodes,
+            "rule": self.rule,
+            "alpha": self.alpha,
+            "entropy_unit": self.entropy_unit,
+            "horizon": self.horizon,
+            "convention": self.convention.value,
+            "engine": "bounded",
         }
         if self.entropy_gradient_nats_upper is not None:
             out["objective_gradient_upper"] = self.objective_gradient_upper.tolist()
@@ -423,9 +469,21 @@ class BoundedGraph:
     (:class:`CutLayer`, one per decision 1..last-1) of a bounded build (:func:`compile_bounded`); evaluated at any
     theta by :meth:`evaluate`."""
 
-    def __init__(self, product: ProductPOMDP, controller: FiniteStateController, horizon: int,
-                 layers: list[GraphLayer], cuts: list[CutLayer], *, bound: int, kept: int, rule: str,
-                 lumps: np.ndarray | None, ops: StepOperators, lower_depth: int = 0):
+    def __init__(
+        self,
+        product: ProductPOMDP,
+        controller: FiniteStateController,
+        horizon: int,
+        layers: list[GraphLayer],
+        cuts: list[CutLayer],
+        *,
+        bound: int,
+        kept: int,
+        rule: str,
+        lumps: np.ndarray | None,
+        ops: StepOperators,
+        lower_depth: int = 0,
+    ):
         self.product, self.controller, self.horizon = product, controller, int(horizon)
         self.convention = TimeConvention(product.convention)
         self.layers, self.cuts = layers, cuts
@@ -456,12 +514,15 @@ class BoundedGraph:
 
     @property
     def nbytes(self) -> int:
-        return sum(a.nbytes for layer in self.layers for a in layer.arrays().values()) + \
-            sum(cut.nbytes for cut in self.cuts)
+        return sum(a.nbytes for layer in self.layers for a in layer.arrays().values()) + sum(
+            cut.nbytes for cut in self.cuts
+        )
 
     def __repr__(self) -> str:
-        return (f"BoundedGraph(horizon={self.horizon}, convention={self.convention.value!r}, bound={self.bound:,}, "
-                f"kept_per_layer={self.kept_per_layer:,}, nodes={self.nodes:,}, cut_nodes={self.cut_nodes:,})")
+        return (
+            f"BoundedGraph(horizon={self.horizon}, convention={self.convention.value!r}, bound={self.bound:,}, "
+            f"kept_per_layer={self.kept_per_layer:,}, nodes={self.nodes:,}, cut_nodes={self.cut_nodes:,})"
+        )
 
     def reads(self, psi: np.ndarray) -> ClosedLoopReads:
         """Phi and ell at action probabilities ``psi``."""
@@ -471,12 +532,15 @@ class BoundedGraph:
 
     def cut_terms(self, t: int, cut: CutLayer, reads: ClosedLoopReads | None) -> dict[str, np.ndarray]:
         """Per unit mass of each cut node of decision t: ``classes`` (n, k), ``success``, ``upper``, ``lower``."""
-        return unit_terms(cut.beliefs, cut.memory, t, reads, self._class_masks, self._lump_matrix) \
-            if cut.beliefs is not None else {"classes": cut.classes, "success": np.zeros(cut.n_nodes),
-                                              "upper": cut.upper, "lower": cut.lower}
+        return (
+            unit_terms(cut.beliefs, cut.memory, t, reads, self._class_masks, self._lump_matrix)
+            if cut.beliefs is not None
+            else {"classes": cut.classes, "success": np.zeros(cut.n_nodes), "upper": cut.upper, "lower": cut.lower}
+        )
 
-    def evaluate(self, theta: np.ndarray, *, alpha: float = 1.0, entropy_unit: str = "bits",
-                 gradient: bool = False) -> BoundedEvaluation:
+    def evaluate(
+        self, theta: np.ndarray, *, alpha: float = 1.0, entropy_unit: str = "bits", gradient: bool = False
+    ) -> BoundedEvaluation:
         """The interval for H(C | Y), the exact P(W_T = 1) and P(C = c) at ``theta`` and, with ``gradient``, the
         gradients of the upper bound of H and of P (module docstring)."""
         check_engine_arguments(self.product, None, self.horizon, alpha, entropy_unit, "true")
@@ -519,13 +583,28 @@ class BoundedGraph:
         if gradient:
             grad_h, grad_p = self._gradients(theta, psi, group_masses, cut_masses, terms_all, reads)
         return BoundedEvaluation(
-            entropy_nats_lower=exact_h + lower, entropy_nats_upper=exact_h + upper, success_probability=success,
-            secret_probability=float(classes[0]), class_probabilities=tuple(classes.tolist()),
-            class_names=self.product.secret_classes.names, residual_mass=residual, total_probability=total,
-            horizon=self.horizon, convention=self.convention, bound=self.bound, kept_per_layer=self.kept_per_layer,
-            nodes=self.nodes, cut_nodes=self.cut_nodes, exact=self.exact, rule=self.rule,
-            residual_entropy_nats=upper, alpha=float(alpha),
-            entropy_unit=entropy_unit, entropy_gradient_nats_upper=grad_h, success_gradient=grad_p)
+            entropy_nats_lower=exact_h + lower,
+            entropy_nats_upper=exact_h + upper,
+            success_probability=success,
+            secret_probability=float(classes[0]),
+            class_probabilities=tuple(classes.tolist()),
+            class_names=self.product.secret_classes.names,
+            residual_mass=residual,
+            total_probability=total,
+            horizon=self.horizon,
+            convention=self.convention,
+            bound=self.bound,
+            kept_per_layer=self.kept_per_layer,
+            nodes=self.nodes,
+            cut_nodes=self.cut_nodes,
+            exact=self.exact,
+            rule=self.rule,
+            residual_entropy_nats=upper,
+            alpha=float(alpha),
+            entropy_unit=entropy_unit,
+            entropy_gradient_nats_upper=grad_h,
+            success_gradient=grad_p,
+        )
 
     def _gradients(self, theta, psi, group_masses, cut_masses, terms_all, reads) -> tuple[np.ndarray, np.ndarray]:
         """grad of the upper bound of H (nats) and of P(W_T = 1): Lemma 1 on the kept graph, whose cut children
@@ -586,8 +665,14 @@ class BoundedGraph:
         return adj_h, adj_p
 
 
-def unit_terms(beliefs, memory: np.ndarray, t: int, reads: ClosedLoopReads | None, class_masks: np.ndarray,
-               lump_matrix: sp.csr_array | None) -> dict[str, np.ndarray]:
+def unit_terms(
+    beliefs,
+    memory: np.ndarray,
+    t: int,
+    reads: ClosedLoopReads | None,
+    class_masks: np.ndarray,
+    lump_matrix: sp.csr_array | None,
+) -> dict[str, np.ndarray]:
     """Per unit mass of nodes (normalised ``beliefs`` rows, dense or CSR, and ``memory``) of decision t: the class
     distribution at the end ``classes``, P(W_T = 1 | r) ``success``, and the terms ``upper`` = H(C | r) and
     ``lower`` (nats; module docstring). ``class_masks`` (states, k); ``lump_matrix`` (states x lumps) for an
@@ -606,7 +691,7 @@ def unit_terms(beliefs, memory: np.ndarray, t: int, reads: ClosedLoopReads | Non
             classes[rows] = values[:, :k]
             success[rows] = values[:, k]
             if values.shape[1] > k + 1:
-                lower[rows] = np.maximum(values[:, k + 1:].max(axis=1), 0.0)
+                lower[rows] = np.maximum(values[:, k + 1 :].max(axis=1), 0.0)
     if lump_matrix is not None:
         classes = _times(beliefs, class_masks)
         lower = np.maximum(_entropy_rows(beliefs) - categorical_entropy_nats(_times(beliefs, lump_matrix)), 0.0)
@@ -622,8 +707,10 @@ def _columns(matrix: sp.csr_array, keep: np.ndarray, new_index: np.ndarray, n: i
     indptr = np.zeros(matrix.shape[0] + 1, dtype=np.int64)
     np.cumsum(np.bincount(rows, minlength=matrix.shape[0]), out=indptr[1:])
     itype = index_dtype(max(n, len(entries)))
-    out = sp.csr_array((matrix.data[entries], new_index[matrix.indices[entries]].astype(itype), indptr.astype(itype)),
-                       shape=(matrix.shape[0], n))
+    out = sp.csr_array(
+        (matrix.data[entries], new_index[matrix.indices[entries]].astype(itype), indptr.astype(itype)),
+        shape=(matrix.shape[0], n),
+    )
     return out, entries
 
 
@@ -716,11 +803,13 @@ def compile_bounded(
     budget = memory_budget(max_memory)
     levels = nested_levels(int(bound))
     whole_number(lower_depth, "lower_depth", least=0, most=MAX_LOWER_DEPTH)
-    graph = _build(product, controller, horizon, psi, levels, int(bound), rule, beliefs, budget, progress, False,
-                   lower_depth)
+    graph = _build(
+        product, controller, horizon, psi, levels, int(bound), rule, beliefs, budget, progress, False, lower_depth
+    )
     if not graph.exact and levels[-1] < bound:  # every layer may still fit in the bound itself
-        full = _build(product, controller, horizon, psi, [int(bound)], int(bound), rule, beliefs, budget, None, True,
-                      lower_depth)
+        full = _build(
+            product, controller, horizon, psi, [int(bound)], int(bound), rule, beliefs, budget, None, True, lower_depth
+        )
         if full is not None:
             graph = full
     return graph
@@ -737,8 +826,19 @@ def _build(product, controller, horizon, psi, levels, bound, rule, beliefs, budg
     masks = np.concatenate([product.secret_classes.masks(), product.final[None, :]]).astype(float)
     class_masks = np.ascontiguousarray(masks[:-1].T)
     theta_free = lumps is not None and not product.final.any()
-    partial = BoundedGraph(product, controller, horizon, [], [], bound=bound, kept=bound, rule=rule, lumps=lumps,
-                           ops=ops, lower_depth=lower_depth)
+    partial = BoundedGraph(
+        product,
+        controller,
+        horizon,
+        [],
+        [],
+        bound=bound,
+        kept=bound,
+        rule=rule,
+        lumps=lumps,
+        ops=ops,
+        lower_depth=lower_depth,
+    )
     reads = None if theta_free else partial.reads(psi)
     flat = psi.ravel()
     L = len(levels)
@@ -755,8 +855,9 @@ def _build(product, controller, horizon, psi, levels, bound, rule, beliefs, budg
         n = len(cand_memory)
         order, group, starts, group_node, group_key, group_start = group_edges(parent, action, memory, len(memory), A)
         itype = index_dtype(max(n, len(order)))
-        Q = sp.csr_array((q[order], key[order].astype(itype), np.append(starts, len(order)).astype(itype)),
-                         shape=(len(starts), n))
+        Q = sp.csr_array(
+            (q[order], key[order].astype(itype), np.append(starts, len(order)).astype(itype)), shape=(len(starts), n)
+        )
         observation = obs[order]
         entries_per_edge = cand_beliefs.nnz / max(n, 1) if sp.issparse(cand_beliefs) else float(product.n_states)
         parent_memory = memory
@@ -771,10 +872,20 @@ def _build(product, controller, horizon, psi, levels, bound, rule, beliefs, budg
             keep_order = np.arange(n)
         else:
             keep_order, new_mass, new_count = _select_nested(
-                levels, Q, group_node, group_key, group_start, level_mass, level_count, flat, rule,
-                lambda: computed.setdefault("terms", unit_terms(cand_beliefs, cand_memory, t + 1, reads, class_masks,
-                                                                lumps_matrix)),
-                lambda: _content_hash(cand_memory, cand_beliefs))
+                levels,
+                Q,
+                group_node,
+                group_key,
+                group_start,
+                level_mass,
+                level_count,
+                flat,
+                rule,
+                lambda: computed.setdefault(
+                    "terms", unit_terms(cand_beliefs, cand_memory, t + 1, reads, class_masks, lumps_matrix)
+                ),
+                lambda: _content_hash(cand_memory, cand_beliefs),
+            )
         is_kept = np.zeros(n, dtype=bool)
         is_kept[keep_order] = True
         new_index = np.zeros(n, dtype=np.int64)
@@ -784,15 +895,29 @@ def _build(product, controller, horizon, psi, levels, bound, rule, beliefs, budg
         cut_number = np.zeros(n, dtype=np.int64)
         cut_number[cut_index] = np.arange(len(cut_index))
         cut_matrix, _ = _columns(Q, ~is_kept, cut_number, len(cut_index))
-        layer = GraphLayer(memory=memory.astype(index_dtype(controller.n_memory)), group_node=group_node,
-                           group_key=group_key, group_start=group_start, transition=kept_matrix,
-                           edge_observation=observation[kept_entries].astype(index_dtype(product.n_observations)))
+        layer = GraphLayer(
+            memory=memory.astype(index_dtype(controller.n_memory)),
+            group_node=group_node,
+            group_key=group_key,
+            group_start=group_start,
+            transition=kept_matrix,
+            edge_observation=observation[kept_entries].astype(index_dtype(product.n_observations)),
+        )
         if theta_free:
-            cut_terms = {key: value[cut_index] for key, value in computed["terms"].items()} if "terms" in computed \
-                else unit_terms(_rows(cand_beliefs, cut_index), cand_memory[cut_index], t + 1, None, class_masks,
-                                lumps_matrix)
-            cut = CutLayer(cut_matrix, cand_memory[cut_index], upper=cut_terms["upper"], lower=cut_terms["lower"],
-                           classes=cut_terms["classes"])
+            cut_terms = (
+                {key: value[cut_index] for key, value in computed["terms"].items()}
+                if "terms" in computed
+                else unit_terms(
+                    _rows(cand_beliefs, cut_index), cand_memory[cut_index], t + 1, None, class_masks, lumps_matrix
+                )
+            )
+            cut = CutLayer(
+                cut_matrix,
+                cand_memory[cut_index],
+                upper=cut_terms["upper"],
+                lower=cut_terms["lower"],
+                classes=cut_terms["classes"],
+            )
         else:
             cut = CutLayer(cut_matrix, cand_memory[cut_index], beliefs=_rows(cand_beliefs, cut_index))
         layers.append(layer)
@@ -818,11 +943,25 @@ def _build(product, controller, horizon, psi, levels, bound, rule, beliefs, budg
                     f"{format_bytes(projected)} (layer {t + 1} of {ops.decisions - 1}: {fan_out:.1f} children a "
                     f"node of {entries_per_edge:.0f} belief entries, {format_bytes(per_node)} stored a node), over "
                     f"the memory budget of {format_bytes(budget)} (max_memory); use a smaller bound or raise "
-                    f"max_memory (None lifts it)", estimate=projected, budget=budget)
+                    f"max_memory (None lifts it)",
+                    estimate=projected,
+                    budget=budget,
+                )
     layers.append(leaf_layer(ops, belief_rows, memory, controller, A))
     kept_per_layer = bound if whole else levels[-1]
-    graph = BoundedGraph(product, controller, horizon, layers, cuts, bound=bound, kept=kept_per_layer, rule=rule,
-                         lumps=lumps, ops=ops, lower_depth=lower_depth)
+    graph = BoundedGraph(
+        product,
+        controller,
+        horizon,
+        layers,
+        cuts,
+        bound=bound,
+        kept=kept_per_layer,
+        rule=rule,
+        lumps=lumps,
+        ops=ops,
+        lower_depth=lower_depth,
+    )
     graph.projected_bytes = projection
     return graph
 
@@ -844,8 +983,9 @@ def _select_nested(levels, Q, group_node, group_key, group_start, level_mass, le
     worth = hashes = None
     for i, g in enumerate(levels):
         G = _groups(group_start, Q, level_count[i])
-        m = transpose_times(_prefix(Q, group_start, level_count[i]),
-                            level_mass[i][group_node[:G]] * flat[group_key[:G]])
+        m = transpose_times(
+            _prefix(Q, group_start, level_count[i]), level_mass[i][group_node[:G]] * flat[group_key[:G]]
+        )
         reached = first_level <= i
         eligible = np.flatnonzero(reached & ~kept)
         if hashes is None and len(eligible):
@@ -907,8 +1047,6 @@ def _prefix(Q: sp.csr_array, group_start: np.ndarray, nodes: int) -> sp.csr_arra
     return sp.csr_array((Q.data[:end], Q.indices[:end], Q.indptr[: G + 1]), shape=(G, Q.shape[1]))
 
 
-
-
 @dataclass(frozen=True)
 class WidthSearch:
     """What :func:`bound_to_width` found: the last ``evaluation``, every try as ``steps`` (dicts of ``bound``,
@@ -921,11 +1059,21 @@ class WidthSearch:
     stopped: str = ""
 
 
-def bound_to_width(product: ProductPOMDP, controller: FiniteStateController, theta: np.ndarray, horizon: int,
-                   width: float, *, start: int = DEFAULT_START_BOUND, max_bound: int | None = None,
-                   rule: str = DEFAULT_CUT_RULE, alpha: float = 1.0, entropy_unit: str = "bits",
-                   max_memory: int | str | None = "auto", report: Callable[[dict], None] | None = None
-                   ) -> WidthSearch:
+def bound_to_width(
+    product: ProductPOMDP,
+    controller: FiniteStateController,
+    theta: np.ndarray,
+    horizon: int,
+    width: float,
+    *,
+    start: int = DEFAULT_START_BOUND,
+    max_bound: int | None = None,
+    rule: str = DEFAULT_CUT_RULE,
+    alpha: float = 1.0,
+    entropy_unit: str = "bits",
+    max_memory: int | str | None = "auto",
+    report: Callable[[dict], None] | None = None,
+) -> WidthSearch:
     """Grow N (``start``, then the nested level at or above twice the last, :func:`nested_levels`) until the
     interval at ``theta`` is at most ``width`` wide (in ``entropy_unit``), the memory budget refuses the next build
     or N passes ``max_bound``; ``report(step)`` is called after each try. The widths never grow along the way (the
@@ -981,11 +1129,25 @@ def bound_to_width(product: ProductPOMDP, controller: FiniteStateController, the
             return WidthSearch(ev, tuple(steps), True)
         following = next(level for level in nested_levels(4 * bound) if level >= 2 * bound)
         if max_bound is not None and following > max_bound:
-            return WidthSearch(ev, tuple(steps), False, f"the next bound {following:,} is over max_bound "
-                                                       f"{max_bound:,}")
+            return WidthSearch(ev, tuple(steps), False, f"the next bound {following:,} is over max_bound {max_bound:,}")
         bound = following
 
 
-__all__ = ["bound_to_width", "BoundedEvaluation", "BoundedGraph", "ClosedLoopReads", "compile_bounded", "CUT_RULES",
-           "CutLayer", "DEFAULT_CUT_RULE", "DEFAULT_LOWER_DEPTH", "DEFAULT_START_BOUND", "initial_secret_lumps",
-           "MAX_LOWER_DEPTH", "nested_levels", "NESTED_SERIES", "unit_terms", "WidthSearch"]
+__all__ = [
+    "bound_to_width",
+    "BoundedEvaluation",
+    "BoundedGraph",
+    "ClosedLoopReads",
+    "compile_bounded",
+    "CUT_RULES",
+    "CutLayer",
+    "DEFAULT_CUT_RULE",
+    "DEFAULT_LOWER_DEPTH",
+    "DEFAULT_START_BOUND",
+    "initial_secret_lumps",
+    "MAX_LOWER_DEPTH",
+    "nested_levels",
+    "NESTED_SERIES",
+    "unit_terms",
+    "WidthSearch",
+]

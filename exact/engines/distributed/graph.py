@@ -47,24 +47,43 @@ import shutil
 import socket
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 import scipy.sparse as sp
 
 from ...errors import EnumerationTooLarge, ExactError, InvalidArgument
-from ..sampled import SampleBatch, SampledEvaluation, Sampler, sample_streams
-from ..graph.merge import GrowArray, MergeTable, RowStore
-from ..graph.compiled import (CHUNK_BYTES, DEFAULT_MAX_NODES, MEMORY_FRACTION, MERGE_TOLERANCE, GraphLayer, available_memory,
-                    check_node_budget, count_children, exact_sum, expand_layer, fingerprint, format_bytes, group_edges,
-                    index_dtype, graph_evaluation, leaf_layer, log_projection, node_sums, structure_weights, times_into,
-                    transpose_times)
-from ..operators import StepOperators, as_rows, check_engine_arguments, controller_action_indices, take_rows
 from ...model.controllers import FiniteStateController
 from ...model.product import ProductPOMDP
+from ..graph.compiled import (
+    CHUNK_BYTES,
+    DEFAULT_MAX_NODES,
+    MEMORY_FRACTION,
+    MERGE_TOLERANCE,
+    GraphLayer,
+    available_memory,
+    check_node_budget,
+    count_children,
+    exact_sum,
+    expand_layer,
+    fingerprint,
+    format_bytes,
+    graph_evaluation,
+    group_edges,
+    index_dtype,
+    leaf_layer,
+    log_projection,
+    node_sums,
+    structure_weights,
+    times_into,
+    transpose_times,
+)
+from ..graph.merge import GrowArray, MergeTable, RowStore
+from ..operators import StepOperators, as_rows, check_engine_arguments, controller_action_indices, take_rows
 from ..result import Evaluation, TimeConvention, product_convention
+from ..sampled import SampleBatch, SampledEvaluation, Sampler, sample_streams
 
 #: Sequence counts added in float64 are exact below this (as in :mod:`exact.engines.graph.compiled`).
 _EXACT_FLOAT_COUNT = 2.0**53
@@ -92,8 +111,9 @@ def owners(memory: np.ndarray, belief, workers: int) -> np.ndarray:
     n = belief.shape[0]
     if workers == 1 or n == 0:
         return np.zeros(n, dtype=np.intp)
-    multipliers = np.random.default_rng(_ROUTING_SEED).integers(1, 2**63, size=belief.shape[1] + 1,
-                                                                 dtype=np.uint64) | np.uint64(1)
+    multipliers = np.random.default_rng(_ROUTING_SEED).integers(
+        1, 2**63, size=belief.shape[1] + 1, dtype=np.uint64
+    ) | np.uint64(1)
     values = belief.data if sp.issparse(belief) else belief
     grid = np.multiply(values, 1.0 / MERGE_TOLERANCE)
     np.rint(grid, out=grid)
@@ -140,8 +160,15 @@ class GraphShard:
     distinct child rows this worker sent, ordered by destination: destination d's are ``bounds[t][d]`` to
     ``bounds[t][d + 1]``), ``incoming[t + 1][s]`` (the node of layer t + 1 each row from worker s became)."""
 
-    def __init__(self, index: int, workers: int, product: ProductPOMDP, controller: FiniteStateController,
-                 horizon: int, spill_directory: str | None = None):
+    def __init__(
+        self,
+        index: int,
+        workers: int,
+        product: ProductPOMDP,
+        controller: FiniteStateController,
+        horizon: int,
+        spill_directory: str | None = None,
+    ):
         self.index, self.workers = index, workers
         self.controller = controller
         self.ops = StepOperators(product, controller, structure_weights(controller), horizon)
@@ -172,10 +199,15 @@ class GraphShard:
 
     def stats(self) -> dict:
         """Peak and current resident memory, CPU seconds since the shard started, bytes stored and spilled."""
-        return {"peak_rss": _peak_rss(), "rss": _current_rss(), "cpu": time.process_time() - self._cpu_start,
-                "resident_bytes": self.resident_bytes, "spilled_bytes": self.spilled_bytes,
-                "nodes": [layer.n_nodes for layer in self.layers] + ([len(self.memory)] if self.beliefs is not None
-                                                                     else [])}
+        return {
+            "peak_rss": _peak_rss(),
+            "rss": _current_rss(),
+            "cpu": time.process_time() - self._cpu_start,
+            "resident_bytes": self.resident_bytes,
+            "spilled_bytes": self.spilled_bytes,
+            "nodes": [layer.n_nodes for layer in self.layers]
+            + ([len(self.memory)] if self.beliefs is not None else []),
+        }
 
     # ------------------------------------------------------------------------------------------------ construction
 
@@ -186,13 +218,18 @@ class GraphShard:
         store = RowStore.of(self.beliefs)
         sparse = ops.sparse_batch(len(store), store.mean_support())
         table = MergeTable(ops.N, RowStore(ops.N, sparse))  # local merge, chunk by chunk: fewer rows to send
-        parts = {name: GrowArray(dtype) for name, dtype in (("parent", np.int64), ("action", np.int16),
-                                                            ("q", np.float64), ("key", np.int64))}
-        for i, parent, _, child, child_memory, q in expand_layer(ops, store, self.memory, t, sparse,
-                                                                 self.chunk_bytes):
+        parts = {
+            name: GrowArray(dtype)
+            for name, dtype in (("parent", np.int64), ("action", np.int16), ("q", np.float64), ("key", np.int64))
+        }
+        for i, parent, _, child, child_memory, q in expand_layer(ops, store, self.memory, t, sparse, self.chunk_bytes):
             key, _ = table.add(child_memory, child)
-            for name, values in (("parent", parent), ("action", np.full(len(parent), i, dtype=np.int16)), ("q", q),
-                                 ("key", key)):
+            for name, values in (
+                ("parent", parent),
+                ("action", np.full(len(parent), i, dtype=np.int16)),
+                ("q", q),
+                ("key", key),
+            ):
                 parts[name].append(values)
         parent, action, q, key = (parts[name].finish() for name in ("parent", "action", "q", "key"))
         rows, rows_memory = table.store.finish().all(), table.memory.finish()
@@ -203,26 +240,43 @@ class GraphShard:
         column = np.empty(distinct, dtype=np.intp)
         column[by_owner] = np.arange(distinct)
         bounds = np.searchsorted(owner[by_owner], np.arange(self.workers + 1))
-        order, group, starts, group_node, group_key, group_start = group_edges(parent, action, self.memory,
-                                                                             len(self.memory), self.n_actions)
+        order, group, starts, group_node, group_key, group_start = group_edges(
+            parent, action, self.memory, len(self.memory), self.n_actions
+        )
         itype = index_dtype(max(distinct, len(order)))
-        transition = sp.csr_array((q[order], column[key[order]].astype(itype),
-                                   np.append(starts, len(order)).astype(itype)), shape=(len(starts), distinct))
-        layer = GraphLayer(memory=self.memory.astype(index_dtype(self.controller.n_memory)), group_node=group_node,
-                           group_key=group_key, group_start=group_start, transition=transition)
+        transition = sp.csr_array(
+            (q[order], column[key[order]].astype(itype), np.append(starts, len(order)).astype(itype)),
+            shape=(len(starts), distinct),
+        )
+        layer = GraphLayer(
+            memory=self.memory.astype(index_dtype(self.controller.n_memory)),
+            group_node=group_node,
+            group_key=group_key,
+            group_start=group_start,
+            transition=transition,
+        )
         self.layers.append(self._keep(layer, t))
         self.bounds.append(bounds)
         packages, sent, sent_rows = [], 0, 0
         for d in range(self.workers):
-            chosen = by_owner[bounds[d]:bounds[d + 1]]
+            chosen = by_owner[bounds[d] : bounds[d + 1]]
             package = {"belief": take_rows(rows, chosen) if sparse else rows[chosen], "memory": rows_memory[chosen]}
             packages.append(package)
             if d != self.index:
                 sent += _nbytes(package["belief"]) + package["memory"].nbytes
                 sent_rows += len(chosen)
         self.beliefs = self.memory = None
-        return packages + [{"rows": distinct, "edges": len(order), "groups": layer.n_groups, "bytes_sent": sent,
-                            "rows_sent": sent_rows, "peak_rss": _peak_rss(), "pid": os.getpid()}]
+        return packages + [
+            {
+                "rows": distinct,
+                "edges": len(order),
+                "groups": layer.n_groups,
+                "bytes_sent": sent,
+                "rows_sent": sent_rows,
+                "peak_rss": _peak_rss(),
+                "pid": os.getpid(),
+            }
+        ]
 
     def merge(self, t: int, *packages: dict) -> dict:
         """Merge the rows every worker sent (in worker order) into this worker's part of layer t + 1."""
@@ -287,7 +341,7 @@ class GraphShard:
     def _scatter(self, t: int, columns: np.ndarray) -> list:
         """Per destination d, the slice of a per-column array of layer t for d's rows."""
         bounds = self.bounds[t]
-        return [columns[bounds[d]:bounds[d + 1]] for d in range(self.workers)]
+        return [columns[bounds[d] : bounds[d + 1]] for d in range(self.workers)]
 
     def count(self, t: int, flat_psi: np.ndarray | None, *pieces: np.ndarray) -> list:
         """Sequence counts, forward: the counts of layer t's nodes (from the pieces) pushed along the edges of the
@@ -297,8 +351,9 @@ class GraphShard:
         counts = self._gather(t, pieces, counts=True)
         active = np.ones(layer.n_groups) if flat_psi is None else (flat_psi[layer.group_key] > 0).astype(float)
         if layer.transition is None:
-            return [None] * self.workers + [exact_sum(counts[layer.group_node],
-                                                       layer.leaf_sequences * active.astype(np.int64))]
+            return [None] * self.workers + [
+                exact_sum(counts[layer.group_node], layer.leaf_sequences * active.astype(np.int64))
+            ]
         return self._scatter(t, count_children(layer, counts, active)) + [None]
 
     def forward(self, t: int, flat_psi: np.ndarray, *pieces: np.ndarray) -> list:
@@ -322,9 +377,12 @@ class GraphShard:
         m = layer.node_values(self._gather(t, pieces)) * p
         values = layer.leaf
         totals, classes = layer.leaf_totals(m)
-        sums = {"totals": totals, "classes": classes,
-                "entropy": np.bincount(layer.group_key, weights=m * values[:, 0], minlength=self.n_keys),
-                "success": np.bincount(layer.group_key, weights=m * values[:, 1], minlength=self.n_keys)}
+        sums = {
+            "totals": totals,
+            "classes": classes,
+            "entropy": np.bincount(layer.group_key, weights=m * values[:, 0], minlength=self.n_keys),
+            "success": np.bincount(layer.group_key, weights=m * values[:, 1], minlength=self.n_keys),
+        }
         if gradient == "biased":
             sums["biased_entropy"] = transpose_times(layer.leaf_memory_entropy, m)
             sums["biased_success"] = transpose_times(layer.leaf_memory_success, m)
@@ -362,10 +420,13 @@ class RayCluster:
 
     def __init__(self, workers: int | None = None, *, address: str | None = None):
         if (workers is None) == (address is None):
-            raise InvalidArgument("give either workers (a local cluster of that many processes) or address (an "
-                                  "existing Ray cluster), not both or neither")
-        if workers is not None and (isinstance(workers, bool) or not isinstance(workers, (int, np.integer))
-                                    or workers < 1):
+            raise InvalidArgument(
+                "give either workers (a local cluster of that many processes) or address (an "
+                "existing Ray cluster), not both or neither"
+            )
+        if workers is not None and (
+            isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1
+        ):
             raise InvalidArgument(f"workers must be a whole number >= 1; got {workers!r}")
         ray = _import_ray()
         self.local = address is None
@@ -380,8 +441,9 @@ class RayCluster:
                 ray.init(address=address, **options)
             except ConnectionError as err:
                 raise InvalidArgument(f"address {address!r}: no Ray cluster there ({err})") from None
-        self.default_workers = int(workers) if workers is not None else max(1, int(ray.cluster_resources()
-                                                                               .get("CPU", 1)))
+        self.default_workers = (
+            int(workers) if workers is not None else max(1, int(ray.cluster_resources().get("CPU", 1)))
+        )
         self._ray = ray
         self._workers: list = []
         self._graphs = 0
@@ -396,7 +458,7 @@ class RayCluster:
         self._workers = []
         self._ray = None
 
-    def __enter__(self) -> "RayCluster":
+    def __enter__(self) -> RayCluster:
         return self
 
     def __exit__(self, *exc) -> None:
@@ -410,8 +472,9 @@ class RayCluster:
         if len(self._workers) < workers:
             actor = self._ray.remote(num_cpus=0, max_restarts=0)(_Worker)
             strategy = "DEFAULT" if self.local else "SPREAD"
-            self._workers += [actor.options(scheduling_strategy=strategy).remote()
-                              for _ in range(workers - len(self._workers))]
+            self._workers += [
+                actor.options(scheduling_strategy=strategy).remote() for _ in range(workers - len(self._workers))
+            ]
         return self._workers[:workers]
 
     def warm_up(self, workers: int) -> None:
@@ -439,8 +502,15 @@ class RayCluster:
     def lost(self, err: BaseException) -> bool:
         """Whether ``err`` says a worker died or became unreachable."""
         exceptions = self._ray.exceptions
-        return isinstance(err, (exceptions.RayActorError, exceptions.ObjectLostError, exceptions.OwnerDiedError,
-                                exceptions.WorkerCrashedError))
+        return isinstance(
+            err,
+            (
+                exceptions.RayActorError,
+                exceptions.ObjectLostError,
+                exceptions.OwnerDiedError,
+                exceptions.WorkerCrashedError,
+            ),
+        )
 
     def discard(self) -> None:
         """Let every worker go (after one was lost: the graphs they hold parts of are incomplete); the next graph
@@ -492,17 +562,25 @@ def _import_ray():
     try:
         import ray
     except ImportError:
-        raise InvalidArgument("the distributed engine needs Ray: pip install 'exact-perception[distributed]'") \
-            from None
+        raise InvalidArgument("the distributed engine needs Ray: pip install 'exact-perception[distributed]'") from None
     return ray
 
 
 # ------------------------------------------------------------------------------------------------ sampling
 
 
-def estimate_distributed(product: ProductPOMDP, controller: FiniteStateController, theta: np.ndarray,
-                         horizon: int, cluster: RayCluster, *, workers: int | None = None, samples: int = 1000,
-                         rng: np.random.Generator | int | None = None, **options) -> SampledEvaluation:
+def estimate_distributed(
+    product: ProductPOMDP,
+    controller: FiniteStateController,
+    theta: np.ndarray,
+    horizon: int,
+    cluster: RayCluster,
+    *,
+    workers: int | None = None,
+    samples: int = 1000,
+    rng: np.random.Generator | int | None = None,
+    **options,
+) -> SampledEvaluation:
     """:func:`exact.engines.sampled.estimate` with the M samples drawn by ``workers`` tasks on ``cluster``: the chunks
     of :func:`~exact.engines.sampled.sample_streams` (each its own ``SeedSequence.spawn`` stream) are shared out in
     contiguous runs and put back in order, so the same seed gives byte-identical estimates for any number of
@@ -515,8 +593,11 @@ def estimate_distributed(product: ProductPOMDP, controller: FiniteStateControlle
     def draw(point: np.ndarray, count: int, seed) -> SampleBatch:
         streams = sample_streams(count, seed)
         cuts = np.linspace(0, len(streams), min(int(W), len(streams)) + 1).round().astype(int)
-        parts = cluster.map("draw_chunks", [(streams[a:b],) for a, b in zip(cuts, cuts[1:])],
-                            shared=(product, controller, sampler.horizon, point))
+        parts = cluster.map(
+            "draw_chunks",
+            [(streams[a:b],) for a, b in zip(cuts, cuts[1:])],
+            shared=(product, controller, sampler.horizon, point),
+        )
         return sampler.batch(point, [chunk for part in parts for chunk in part])
 
     return sampler.estimate(theta, samples, rng, draw=draw, **options)
@@ -546,8 +627,15 @@ class DistributedGraph:
     built by :func:`compile_distributed_graph`, evaluated at any theta by :meth:`evaluate`; :meth:`close` frees the
     workers. ``reports``: a :class:`LayerReport` per layer built."""
 
-    def __init__(self, backend, shards: list, product: ProductPOMDP, controller: FiniteStateController,
-                 horizon: int, fingerprint_: dict):
+    def __init__(
+        self,
+        backend,
+        shards: list,
+        product: ProductPOMDP,
+        controller: FiniteStateController,
+        horizon: int,
+        fingerprint_: dict,
+    ):
         self.backend, self.shards = backend, shards
         self.product, self.controller = product, controller
         self.horizon = int(horizon)
@@ -564,13 +652,17 @@ class DistributedGraph:
     def nodes(self) -> int:
         return sum(sum(layer) for layer in self.layer_nodes)
 
-    def with_controller(self, controller: FiniteStateController) -> "DistributedGraph":
+    def with_controller(self, controller: FiniteStateController) -> DistributedGraph:
         """This graph (the same shards) for another controller of the same memory structure, as
         :meth:`exact.engines.graph.compiled.SequenceGraph.with_controller`: what the optimizers use to evaluate a rounded policy."""
-        if fingerprint(self.product, controller, self.horizon)["controller memory"] != \
-                self.fingerprint["controller memory"]:
-            raise InvalidArgument("the controller's memory structure (actions, memory update, initial memory, action "
-                                  "mask) is not the one this graph was compiled for")
+        if (
+            fingerprint(self.product, controller, self.horizon)["controller memory"]
+            != self.fingerprint["controller memory"]
+        ):
+            raise InvalidArgument(
+                "the controller's memory structure (actions, memory update, initial memory, action "
+                "mask) is not the one this graph was compiled for"
+            )
         twin = copy.copy(self)
         twin.controller = controller
         return twin
@@ -581,8 +673,10 @@ class DistributedGraph:
         return 24 * sum(report.rows for report in self.reports)
 
     def __repr__(self) -> str:
-        return (f"DistributedGraph(horizon={self.horizon}, convention={self.convention.value!r}, "
-                f"workers={self.workers}, decisions={self.decisions}, nodes={self.nodes:,})")
+        return (
+            f"DistributedGraph(horizon={self.horizon}, convention={self.convention.value!r}, "
+            f"workers={self.workers}, decisions={self.decisions}, nodes={self.nodes:,})"
+        )
 
     def close(self) -> None:
         """Free the workers' parts of the graph (and their spilled files)."""
@@ -610,14 +704,17 @@ class DistributedGraph:
         self.backend.discard()
         self.shards = []
         where = "" if layer is None else f" during layer {layer} of the {phase}"
-        raise WorkerLost(f"worker {worker} of {self.workers} was lost{where} ({type(first).__name__}); the "
-                         f"distributed graph is gone: compile it again", layer=layer, worker=worker, phase=phase) \
-            from None
+        raise WorkerLost(
+            f"worker {worker} of {self.workers} was lost{where} ({type(first).__name__}); the "
+            f"distributed graph is gone: compile it again",
+            layer=layer,
+            worker=worker,
+            phase=phase,
+        ) from None
 
     def stats(self) -> list[dict]:
         """Per worker: :meth:`GraphShard.stats` (peak and current resident bytes, CPU seconds, bytes spilled)."""
-        return self._run([(None, w, self.backend.call(s, "stats")[0]) for w, s in enumerate(self.shards)],
-                         "statistics")
+        return self._run([(None, w, self.backend.call(s, "stats")[0]) for w, s in enumerate(self.shards)], "statistics")
 
     # ------------------------------------------------------------------------------------------------ passes
 
@@ -638,8 +735,9 @@ class DistributedGraph:
             return self._all_sequences
         return self._count(self.backend.put(np.asarray(psi, dtype=float).ravel()))
 
-    def evaluate(self, theta: np.ndarray, *, alpha: float = 1.0, entropy_unit: str = "bits",
-                 gradient: str = "true") -> Evaluation:
+    def evaluate(
+        self, theta: np.ndarray, *, alpha: float = 1.0, entropy_unit: str = "bits", gradient: str = "true"
+    ) -> Evaluation:
         """As :meth:`exact.engines.graph.compiled.SequenceGraph.evaluate` (the same :class:`~exact.engines.result.Evaluation`, with
         ``engine="distributed"``): the forward and backward passes shard by shard, one exchange a layer each way."""
         if not self.shards:
@@ -671,9 +769,19 @@ class DistributedGraph:
         biased = None
         if gradient == "biased":
             biased = tuple(np.sum([s[name] for s in sums], axis=0) for name in ("biased_entropy", "biased_success"))
-        return graph_evaluation(self, theta, psi, (entropy, success, secret, total), tables, biased, alpha=alpha,
-                                entropy_unit=entropy_unit, gradient=gradient, engine="distributed",
-                                class_probabilities=tuple(classes))
+        return graph_evaluation(
+            self,
+            theta,
+            psi,
+            (entropy, success, secret, total),
+            tables,
+            biased,
+            alpha=alpha,
+            entropy_unit=entropy_unit,
+            gradient=gradient,
+            engine="distributed",
+            class_probabilities=tuple(classes),
+        )
 
 
 def compile_distributed_graph(
@@ -704,18 +812,21 @@ def compile_distributed_graph(
     """
     convention = product_convention(product)
     horizon = convention.check_horizon(horizon)
-    if max_nodes is not None and (isinstance(max_nodes, bool) or not isinstance(max_nodes, (int, np.integer))
-                                  or max_nodes < 1):
+    if max_nodes is not None and (
+        isinstance(max_nodes, bool) or not isinstance(max_nodes, (int, np.integer)) or max_nodes < 1
+    ):
         raise InvalidArgument(f"max_nodes must be a whole number >= 1 or None; got {max_nodes!r}")
-    if max_memory not in ("auto", None) and (isinstance(max_memory, bool)
-                                             or not isinstance(max_memory, (int, np.integer)) or max_memory < 1):
+    if max_memory not in ("auto", None) and (
+        isinstance(max_memory, bool) or not isinstance(max_memory, (int, np.integer)) or max_memory < 1
+    ):
         raise InvalidArgument(f"max_memory must be a number of bytes >= 1, 'auto' or None; got {max_memory!r}")
     W = cluster.default_workers if workers is None else workers
     if isinstance(W, bool) or not isinstance(W, (int, np.integer)) or W < 1:
         raise InvalidArgument(f"workers must be a whole number >= 1; got {workers!r}")
     W = int(W)
-    if spill_after is not None and (isinstance(spill_after, bool) or not isinstance(spill_after, (int, np.integer))
-                                    or spill_after < 0):
+    if spill_after is not None and (
+        isinstance(spill_after, bool) or not isinstance(spill_after, (int, np.integer)) or spill_after < 0
+    ):
         raise InvalidArgument(f"spill_after must be a number of bytes >= 0 or None; got {spill_after!r}")
     structure_weights(controller)  # a malformed action mask is refused here, not on a worker
     controller_action_indices(product, controller)  # so is a controller on the states (beliefs depend on theta)
@@ -742,14 +853,22 @@ def _worker_budgets(graph: DistributedGraph, max_memory, spill_after) -> list[in
         per_host = {}
         for h in hosts:
             per_host[h["host"]] = per_host.get(h["host"], 0) + 1
-        budgets = [None if h["available"] is None else int(MEMORY_FRACTION * h["available"] / per_host[h["host"]])
-                   for h in hosts]
+        budgets = [
+            None if h["available"] is None else int(MEMORY_FRACTION * h["available"] / per_host[h["host"]])
+            for h in hosts
+        ]
     else:
         budgets = [int(max_memory)] * graph.workers
-    thresholds = [spill_after if spill_after is not None else None if budget is None else budget // 2
-                  for budget in budgets]
-    graph._run([(None, w, b.call(s, "set_spill_threshold", threshold)[0])
-                for w, (s, threshold) in enumerate(zip(graph.shards, thresholds))], "start")
+    thresholds = [
+        spill_after if spill_after is not None else None if budget is None else budget // 2 for budget in budgets
+    ]
+    graph._run(
+        [
+            (None, w, b.call(s, "set_spill_threshold", threshold)[0])
+            for w, (s, threshold) in enumerate(zip(graph.shards, thresholds))
+        ],
+        "start",
+    )
     return budgets
 
 
@@ -766,29 +885,43 @@ def _build(graph: DistributedGraph, budgets: list, max_nodes, progress) -> None:
         graph.layer_nodes.append(nodes)
         graph.groups += sum(e["groups"] for e in expanded)
         total_sizes.append(sum(nodes))
-        report = LayerReport(layer=t + 1, nodes=nodes, edges=sum(e["edges"] for e in expanded),
-                             bytes=sum(e["bytes_sent"] for e in expanded), rows=sum(e["rows_sent"] for e in expanded),
-                             seconds=time.perf_counter() - start,
-                             peak_rss=[max(e["peak_rss"], m["peak_rss"]) for e, m in zip(expanded, merged)],
-                             pids=[e["pid"] for e in expanded])
+        report = LayerReport(
+            layer=t + 1,
+            nodes=nodes,
+            edges=sum(e["edges"] for e in expanded),
+            bytes=sum(e["bytes_sent"] for e in expanded),
+            rows=sum(e["rows_sent"] for e in expanded),
+            seconds=time.perf_counter() - start,
+            peak_rss=[max(e["peak_rss"], m["peak_rss"]) for e, m in zip(expanded, merged)],
+            pids=[e["pid"] for e in expanded],
+        )
         graph.reports.append(report)
         if progress is not None:
             progress(report)
         _check_budgets(graph, total_sizes, budgets, max_nodes, report, N)
-    finished = graph._run([(graph.decisions - 1, w, b.call(s, "finish")[0]) for w, s in enumerate(graph.shards)],
-                          "construction")
+    finished = graph._run(
+        [(graph.decisions - 1, w, b.call(s, "finish")[0]) for w, s in enumerate(graph.shards)], "construction"
+    )
     graph.groups += sum(f["groups"] for f in finished)
 
 
-def _check_budgets(graph: DistributedGraph, sizes: list[int], budgets: list, max_nodes, report: LayerReport,
-                   N: int) -> None:
+def _check_budgets(
+    graph: DistributedGraph, sizes: list[int], budgets: list, max_nodes, report: LayerReport, N: int
+) -> None:
     """The budgets of :func:`compile_distributed_graph` after layer ``report.layer``: nodes over all workers as
     in :func:`exact.engines.graph.compiled.compile_graph`; the busiest worker's share of the largest layer's construction."""
     t = report.layer - 1
     n = sizes[-1]
     remaining = graph.decisions - 2 - t
-    check_node_budget(sizes, remaining, max_nodes, horizon=graph.horizon, layers=graph.decisions - 1,
-                      where=f" over {graph.workers} workers", advice="more workers' budget")
+    check_node_budget(
+        sizes,
+        remaining,
+        max_nodes,
+        horizon=graph.horizon,
+        layers=graph.decisions - 1,
+        where=f" over {graph.workers} workers",
+        advice="more workers' budget",
+    )
     known = [budget for budget in budgets if budget is not None]
     if not known or remaining <= 0:
         return
@@ -804,8 +937,19 @@ def _check_budgets(graph: DistributedGraph, sizes: list[int], budgets: list, max
             f"{graph.decisions - 1} has {n:,} nodes, {busiest:.0%} of them on the busiest of {graph.workers} "
             f"workers, {edges_per_node:.1f} edges of {N} states per node to build), over the per-worker memory "
             f"budget of {format_bytes(budget)} (max_memory); use more workers, a smaller horizon or memory, or "
-            f"raise max_memory (None lifts it)", estimate=math.exp(min(log_peak, 709)), budget=budget)
+            f"raise max_memory (None lifts it)",
+            estimate=math.exp(min(log_peak, 709)),
+            budget=budget,
+        )
 
 
-__all__ = ["DistributedGraph", "GraphShard", "LayerReport", "RayCluster", "WorkerLost", "compile_distributed_graph",
-           "estimate_distributed", "owners"]
+__all__ = [
+    "DistributedGraph",
+    "GraphShard",
+    "LayerReport",
+    "RayCluster",
+    "WorkerLost",
+    "compile_distributed_graph",
+    "estimate_distributed",
+    "owners",
+]

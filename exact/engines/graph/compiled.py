@@ -52,11 +52,11 @@ import os
 import tempfile
 import time
 from collections import deque
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 import scipy.sparse as sp
@@ -67,12 +67,18 @@ except ImportError:  # pragma: no cover - a scipy without them: the public opera
     _sparsetools = None
 
 from ...errors import EnumerationTooLarge, InvalidArgument
-from .merge import MERGE_TOLERANCE, GrowArray, MergeTable, RowStore, merge_keys, spill_folder
-from ..operators import (StepOperators, check_engine_arguments, controller_action_indices, format_log_size,
-                        normalise_rows, take_rows)
 from ...model.controllers import FiniteStateController
 from ...model.product import ProductPOMDP
+from ..operators import (
+    StepOperators,
+    check_engine_arguments,
+    controller_action_indices,
+    format_log_size,
+    normalise_rows,
+    take_rows,
+)
 from ..result import Evaluation, TimeConvention, product_convention
+from .merge import MERGE_TOLERANCE, GrowArray, MergeTable, RowStore, merge_keys, spill_folder
 
 #: Default budget on the number of merged nodes over all layers.
 DEFAULT_MAX_NODES = 5_000_000
@@ -136,27 +142,39 @@ class GraphLayer:
     def arrays(self) -> dict[str, np.ndarray]:
         """Every stored array by name (sparse matrices as their CSR parts), for :attr:`SequenceGraph.nbytes` and
         :meth:`SequenceGraph.save`."""
-        out = {"memory": self.memory, "group_node": self.group_node, "group_key": self.group_key,
-               "group_start": self.group_start}
+        out = {
+            "memory": self.memory,
+            "group_node": self.group_node,
+            "group_key": self.group_key,
+            "group_start": self.group_start,
+        }
         for name in ("transition", "leaf_memory_entropy", "leaf_memory_success"):
             matrix = getattr(self, name)
             if matrix is not None:
-                out.update({f"{name}.data": matrix.data, f"{name}.indices": matrix.indices,
-                            f"{name}.indptr": matrix.indptr, f"{name}.shape": np.array(matrix.shape)})
+                out.update(
+                    {
+                        f"{name}.data": matrix.data,
+                        f"{name}.indices": matrix.indices,
+                        f"{name}.indptr": matrix.indptr,
+                        f"{name}.shape": np.array(matrix.shape),
+                    }
+                )
         for name in ("edge_observation", "leaf", "leaf_sequences", "leaf_classes"):
             if getattr(self, name) is not None:
                 out[name] = getattr(self, name)
         return out
 
     @classmethod
-    def from_arrays(cls, arrays: dict[str, np.ndarray]) -> "GraphLayer":
+    def from_arrays(cls, arrays: dict[str, np.ndarray]) -> GraphLayer:
         """The layer of :meth:`arrays`; a last decision saved in the first format (``leaf`` with the columns q H,
         P(W_T=1), P(Z_T=1), q, and ``leaf_classes`` absent for a binary secret) is read into this one."""
         fields = {k: arrays[k] for k in ("memory", "group_node", "group_key", "group_start")}
         for name in ("transition", "leaf_memory_entropy", "leaf_memory_success"):
             if f"{name}.data" in arrays:
-                fields[name] = sp.csr_array((arrays[f"{name}.data"], arrays[f"{name}.indices"],
-                                             arrays[f"{name}.indptr"]), shape=tuple(arrays[f"{name}.shape"]))
+                fields[name] = sp.csr_array(
+                    (arrays[f"{name}.data"], arrays[f"{name}.indices"], arrays[f"{name}.indptr"]),
+                    shape=tuple(arrays[f"{name}.shape"]),
+                )
         for name in ("edge_observation", "leaf", "leaf_sequences", "leaf_classes"):
             if name in arrays:
                 fields[name] = arrays[name]
@@ -182,7 +200,7 @@ class GraphLayer:
         classes = mass @ self.leaf_classes
         total = 0.0
         for lo in range(0, len(mass), block):
-            total += float(mass[lo:lo + block] @ self.leaf_classes[lo:lo + block].sum(axis=1))
+            total += float(mass[lo : lo + block] @ self.leaf_classes[lo : lo + block].sum(axis=1))
         return classes, total
 
 
@@ -209,8 +227,9 @@ def times_into(matrix: sp.csr_array, x: np.ndarray, out: np.ndarray) -> None:
     _sparsetools.csr_matvecs(rows, cols, x.shape[1], matrix.indptr, matrix.indices, matrix.data, x, out)
 
 
-def _key_sums(keys: np.ndarray, group_mass: np.ndarray, values: np.ndarray, n_keys: int,
-              arange: np.ndarray) -> np.ndarray:
+def _key_sums(
+    keys: np.ndarray, group_mass: np.ndarray, values: np.ndarray, n_keys: int, arange: np.ndarray
+) -> np.ndarray:
     """``out[k] = sum over the groups g with keys[g] = k of group_mass[g] * values[g]`` (values: (groups, c),
     C-contiguous; ``arange`` = 0, 1, ... of the keys' dtype): a weighted bincount of several columns in one pass
     (the CSC kernel of the (keys x groups) matrix with one entry per column g, at row keys[g])."""
@@ -274,8 +293,16 @@ def log_total_nodes(sizes: list[int], remaining: int) -> float:
     return math.log(built + math.exp(min(ahead, 700))) if ahead < 700 else ahead
 
 
-def check_node_budget(sizes: list[int], remaining: int, max_nodes: int | None, *, horizon: int, layers: int,
-                      where: str = "", advice: str = "the sampled estimators") -> None:
+def check_node_budget(
+    sizes: list[int],
+    remaining: int,
+    max_nodes: int | None,
+    *,
+    horizon: int,
+    layers: int,
+    where: str = "",
+    advice: str = "the sampled estimators",
+) -> None:
     """Refuse (:class:`~exact.errors.EnumerationTooLarge`) once the nodes built (``sizes``, one per layer) or
     projected over the ``remaining`` layers (:func:`log_total_nodes`) exceed ``max_nodes`` (None: no budget);
     ``where`` qualifies the last layer's size (e.g. " over 2 workers"), ``advice`` is the way out besides a smaller
@@ -289,7 +316,9 @@ def check_node_budget(sizes: list[int], remaining: int, max_nodes: int | None, *
             f"(layer {len(sizes) - 1} of {layers} has {sizes[-1]:,}{where}, growing "
             f"{sizes[-1] / max(sizes[-2], 1):.2f}x per step), over the budget of {max_nodes:,} (max_nodes); use a "
             f"smaller horizon or memory, {advice}, or raise max_nodes (None lifts it)",
-            estimate=math.exp(min(log_total, 709)), budget=max_nodes)
+            estimate=math.exp(min(log_total, 709)),
+            budget=max_nodes,
+        )
 
 
 def log_projection(sizes: list[int], remaining: int, *, last: bool = False) -> float:
@@ -320,8 +349,13 @@ def log_projection(sizes: list[int], remaining: int, *, last: bool = False) -> f
             return math.log(n) + power * math.log((t + remaining) / t)
         # sum_{k=1..r} n ((t + k) / t)^p ~ n / t^p * integral of x^p over [t + 1/2, t + r + 1/2] (midpoint rule)
         high, low = t + remaining + 0.5, t + 0.5
-        return (math.log(n) - power * math.log(t) - math.log(power + 1) + (power + 1) * math.log(high)
-                + math.log1p(-math.exp((power + 1) * (math.log(low) - math.log(high)))))
+        return (
+            math.log(n)
+            - power * math.log(t)
+            - math.log(power + 1)
+            + (power + 1) * math.log(high)
+            + math.log1p(-math.exp((power + 1) * (math.log(low) - math.log(high))))
+        )
     growth = math.exp(sum(math.log(max(r, 1e-300)) for r in ratios) / len(ratios)) if ratios else 1.0
     if growth <= 1.0 + 1e-12:
         return math.log(n) + (0.0 if last else math.log(remaining))
@@ -386,8 +420,9 @@ def structure_weights(controller: FiniteStateController) -> np.ndarray:
         return np.ones(shape)
     mask = np.asarray(mask, dtype=bool)
     if mask.shape != shape:
-        raise InvalidArgument(f"the controller's action_mask has shape {mask.shape}; expected {shape} "
-                              f"(memory states, actions)")
+        raise InvalidArgument(
+            f"the controller's action_mask has shape {mask.shape}; expected {shape} (memory states, actions)"
+        )
     return mask.astype(float)
 
 
@@ -409,22 +444,43 @@ def fingerprint(product: ProductPOMDP, controller: FiniteStateController, horizo
     tables = [part for m in product.transition for part in (m.data, m.indices, m.indptr)]
     mask = getattr(controller, "action_mask", None)
     return {
-        "product": _hash(list(product.states), list(product.actions), list(product.observations), *tables,
-                         product.emission, product.initial, product.final, product.secret,
-                         *(() if product.partition is None else (list(product.partition.names),
-                                                                 product.partition.class_of))),
-        "controller memory": _hash(list(controller.actions), np.asarray(controller.memory_update, dtype=np.int64),
-                                   int(controller.initial_memory),
-                                   None if mask is None else np.asarray(mask, dtype=bool)),
+        "product": _hash(
+            list(product.states),
+            list(product.actions),
+            list(product.observations),
+            *tables,
+            product.emission,
+            product.initial,
+            product.final,
+            product.secret,
+            *(() if product.partition is None else (list(product.partition.names), product.partition.class_of)),
+        ),
+        "controller memory": _hash(
+            list(controller.actions),
+            np.asarray(controller.memory_update, dtype=np.int64),
+            int(controller.initial_memory),
+            None if mask is None else np.asarray(mask, dtype=bool),
+        ),
         "horizon": int(horizon),
         "convention": TimeConvention(product.convention).value,
         "merge tolerance": repr(MERGE_TOLERANCE),
     }
 
 
-def graph_evaluation(graph, theta: np.ndarray, psi: np.ndarray, totals: tuple, tables: tuple, biased: tuple | None,
-                     *, alpha: float, entropy_unit: str, gradient: str, engine: str,
-                     class_probabilities: tuple) -> Evaluation:
+def graph_evaluation(
+    graph,
+    theta: np.ndarray,
+    psi: np.ndarray,
+    totals: tuple,
+    tables: tuple,
+    biased: tuple | None,
+    *,
+    alpha: float,
+    entropy_unit: str,
+    gradient: str,
+    engine: str,
+    class_probabilities: tuple,
+) -> Evaluation:
     """The :class:`~exact.engines.result.Evaluation` of a sequence graph's passes (one process or sharded): ``totals`` =
     (H in nats, P(W_T=1), P(Z_T=1), sum_y P(y)); the gradients are the controller's score gradients of the weight
     ``tables`` (H, P) per (memory, action) (Lemma 1, Props. 3 and 5), plus, for ``gradient="biased"``, the authors'
@@ -440,11 +496,21 @@ def graph_evaluation(graph, theta: np.ndarray, psi: np.ndarray, totals: tuple, t
         success_gradient = success_gradient + controller.outside_action_score(theta, biased[1])
     entropy, success, secret, total = totals
     return Evaluation(
-        entropy_nats=entropy, success_probability=success, secret_probability=secret,
-        entropy_gradient_nats=entropy_gradient, success_gradient=success_gradient,
-        sequences=graph.sequences(psi), total_probability=total, horizon=graph.horizon,
-        convention=graph.convention, alpha=float(alpha), entropy_unit=entropy_unit, engine=engine,
-        gradient=gradient, nodes=graph.nodes, class_probabilities=class_probabilities,
+        entropy_nats=entropy,
+        success_probability=success,
+        secret_probability=secret,
+        entropy_gradient_nats=entropy_gradient,
+        success_gradient=success_gradient,
+        sequences=graph.sequences(psi),
+        total_probability=total,
+        horizon=graph.horizon,
+        convention=graph.convention,
+        alpha=float(alpha),
+        entropy_unit=entropy_unit,
+        engine=engine,
+        gradient=gradient,
+        nodes=graph.nodes,
+        class_probabilities=class_probabilities,
         class_names=graph.product.secret_classes.names,
     )
 
@@ -454,8 +520,15 @@ class SequenceGraph:
     :func:`compile_graph`, evaluated at any theta by :meth:`evaluate`, saved by :meth:`save` and read back by
     :func:`load_graph`."""
 
-    def __init__(self, product: ProductPOMDP, controller: FiniteStateController, horizon: int,
-                 layers: list[GraphLayer], node_sequences: np.ndarray, fingerprint_: dict):
+    def __init__(
+        self,
+        product: ProductPOMDP,
+        controller: FiniteStateController,
+        horizon: int,
+        layers: list[GraphLayer],
+        node_sequences: np.ndarray,
+        fingerprint_: dict,
+    ):
         self.product = product
         self.controller = controller
         self.horizon = int(horizon)
@@ -469,8 +542,9 @@ class SequenceGraph:
         # derived, for the passes (:meth:`_passes`): 0, 1, ..., groups of the largest layer, per index dtype
         # and every group's key and the layers' slices of them (the groups of all layers in one array)
         self._aranges = {}
-        self._node_indptr = [np.append(layer.group_start, layer.n_groups).astype(layer.group_start.dtype)
-                             for layer in layers]
+        self._node_indptr = [
+            np.append(layer.group_start, layer.n_groups).astype(layer.group_start.dtype) for layer in layers
+        ]
         for layer in layers:
             for dtype in (layer.group_key.dtype, layer.group_start.dtype):
                 if len(self._aranges.get(dtype, ())) < layer.n_groups + 1:
@@ -498,25 +572,31 @@ class SequenceGraph:
         return sum(a.nbytes for layer in self.layers for a in layer.arrays().values()) + self._node_sequences.nbytes
 
     def __repr__(self) -> str:
-        return (f"SequenceGraph(horizon={self.horizon}, convention={self.convention.value!r}, "
-                f"decisions={len(self.layers)}, nodes={self.nodes:,}, groups={self.groups:,}, "
-                f"nbytes={self.nbytes:,})")
+        return (
+            f"SequenceGraph(horizon={self.horizon}, convention={self.convention.value!r}, "
+            f"decisions={len(self.layers)}, nodes={self.nodes:,}, groups={self.groups:,}, "
+            f"nbytes={self.nbytes:,})"
+        )
 
-    def with_controller(self, controller: FiniteStateController) -> "SequenceGraph":
+    def with_controller(self, controller: FiniteStateController) -> SequenceGraph:
         """This graph for another controller of the same memory structure (actions, memory update, initial memory,
         action mask), e.g. a :class:`~exact.model.controllers.TabularController` on this one's memory; refused
         (:class:`~exact.errors.InvalidArgument`) for any other."""
         own = self.fingerprint["controller memory"]
         if fingerprint(self.product, controller, self.horizon)["controller memory"] != own:
-            raise InvalidArgument("the controller's memory structure (actions, memory update, initial memory, action "
-                                  "mask) is not the one this graph was compiled for")
-        return SequenceGraph(self.product, controller, self.horizon, self.layers, self._node_sequences,
-                             self.fingerprint)
+            raise InvalidArgument(
+                "the controller's memory structure (actions, memory update, initial memory, action "
+                "mask) is not the one this graph was compiled for"
+            )
+        return SequenceGraph(
+            self.product, controller, self.horizon, self.layers, self._node_sequences, self.fingerprint
+        )
 
     # ------------------------------------------------------------------------------------------------ evaluation
 
-    def evaluate(self, theta: np.ndarray, *, alpha: float = 1.0, entropy_unit: str = "bits",
-                 gradient: str = "true") -> Evaluation:
+    def evaluate(
+        self, theta: np.ndarray, *, alpha: float = 1.0, entropy_unit: str = "bits", gradient: str = "true"
+    ) -> Evaluation:
         """H(Z_T|Y), P(W_T=1), P(Z_T=1), both gradients and the objective H - alpha P at ``theta`` (the passes of
         the module docstring); the same :class:`~exact.engines.result.Evaluation` as the tree engine, ``engine="merged"``.
         ``gradient="biased"`` (transition-last only) gives the exact expectation of the authors' estimator."""
@@ -528,11 +608,23 @@ class SequenceGraph:
         secret = float(classes[0])
         biased = None
         if gradient == "biased":
-            biased = (transpose_times(last.leaf_memory_entropy, last_mass),
-                      transpose_times(last.leaf_memory_success, last_mass))
-        return graph_evaluation(self, theta, psi, (entropy, success, secret, total), tables, biased, alpha=alpha,
-                                entropy_unit=entropy_unit, gradient=gradient, engine="merged",
-                                class_probabilities=tuple(classes.tolist()))
+            biased = (
+                transpose_times(last.leaf_memory_entropy, last_mass),
+                transpose_times(last.leaf_memory_success, last_mass),
+            )
+        return graph_evaluation(
+            self,
+            theta,
+            psi,
+            (entropy, success, secret, total),
+            tables,
+            biased,
+            alpha=alpha,
+            entropy_unit=entropy_unit,
+            gradient=gradient,
+            engine="merged",
+            class_probabilities=tuple(classes.tolist()),
+        )
 
     def _passes(self, psi: np.ndarray):
         """The forward and backward passes at action probabilities ``psi`` (module docstring): H in nats, P(W_T=1),
@@ -674,22 +766,40 @@ def compile_graph(
     budget = memory_budget(max_memory)
     if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
         raise InvalidArgument(f"workers must be a whole number >= 1; got {workers!r}")
-    build = LayerBuild(product, controller, horizon, beliefs=beliefs, chunk_bytes=chunk_bytes,
-                       spill_directory=spill_directory, spill_after=spill_after, workers=int(workers))
+    build = LayerBuild(
+        product,
+        controller,
+        horizon,
+        beliefs=beliefs,
+        chunk_bytes=chunk_bytes,
+        spill_directory=spill_directory,
+        spill_after=spill_after,
+        workers=int(workers),
+    )
     while not build.done:
         build.step()
         if progress is not None:
             progress(build.t, build.sizes[-1])
         if not build.done:
-            check_node_budget(build.sizes, build.decisions - 1 - build.t, max_nodes, horizon=horizon,
-                              layers=build.decisions - 1)
+            check_node_budget(
+                build.sizes, build.decisions - 1 - build.t, max_nodes, horizon=horizon, layers=build.decisions - 1
+            )
             if budget is not None:
                 check_memory_budget(build, budget)
     return build.graph()
 
 
-def expand_layer(ops: StepOperators, store: RowStore, memory: np.ndarray, t: int, sparse: bool, chunk_bytes: int,
-                 *, normalise: bool = True, pool: ThreadPoolExecutor | None = None):
+def expand_layer(
+    ops: StepOperators,
+    store: RowStore,
+    memory: np.ndarray,
+    t: int,
+    sparse: bool,
+    chunk_bytes: int,
+    *,
+    normalise: bool = True,
+    pool: ThreadPoolExecutor | None = None,
+):
     """The children of decision t's nodes (rows ``store``, memories ``memory``), chunk after chunk in the order of
     the whole layer's edges (action, parent, observation): yields ``(action, parent, obs, child, child_memory, q)``
     per chunk of parents whose child rows take about ``chunk_bytes``, ``parent`` numbered in the layer, ``child``
@@ -741,9 +851,18 @@ class LayerBuild:
     step's bytes, :func:`step_bytes`), ``spilled`` (bytes written to files), ``base_bytes`` (the process's resident
     memory when the build started)."""
 
-    def __init__(self, product: ProductPOMDP, controller: FiniteStateController, horizon: int, *,
-                 beliefs: str = "auto", chunk_bytes: int = CHUNK_BYTES, spill_directory: str | Path | None = None,
-                 spill_after: int | None = None, workers: int = 1):
+    def __init__(
+        self,
+        product: ProductPOMDP,
+        controller: FiniteStateController,
+        horizon: int,
+        *,
+        beliefs: str = "auto",
+        chunk_bytes: int = CHUNK_BYTES,
+        spill_directory: str | Path | None = None,
+        spill_after: int | None = None,
+        workers: int = 1,
+    ):
         self.product, self.controller, self.horizon = product, controller, int(horizon)
         self.workers = int(workers)
         self.ops = StepOperators(product, controller, structure_weights(controller), horizon, beliefs)
@@ -817,8 +936,9 @@ class LayerBuild:
         pool = ThreadPoolExecutor(self.workers - 1) if self.workers > 1 else None
         leaf_jobs: deque = deque()  # the leaf sums of new last-decision nodes, computed on the pool, kept in order
         try:
-            for i, parent, obs, child, child_memory, q in expand_layer(ops, store, memory, t, sparse,
-                                                                       self.chunk_bytes, pool=pool):
+            for i, parent, obs, child, child_memory, q in expand_layer(
+                ops, store, memory, t, sparse, self.chunk_bytes, pool=pool
+            ):
                 node, new = table.add(child_memory, child)
                 if last and len(new):
                     origin.append((parent[new].astype(np.int64) * A + i) * O + obs[new])
@@ -843,11 +963,18 @@ class LayerBuild:
         n_next = table.n
         order, group, starts, group_node, group_key, group_start = group_edges(parent, action, memory, n, A)
         itype = index_dtype(n_next)
-        transition = sp.csr_array((q[order], node[order].astype(itype), np.append(starts, len(order)).astype(itype)),
-                                  shape=(len(starts), n_next))
-        layer = GraphLayer(memory=memory.astype(index_dtype(self.controller.n_memory)), group_node=group_node,
-                           group_key=group_key, group_start=group_start, transition=transition,
-                           edge_observation=obs[order].astype(index_dtype(O)))
+        transition = sp.csr_array(
+            (q[order], node[order].astype(itype), np.append(starts, len(order)).astype(itype)),
+            shape=(len(starts), n_next),
+        )
+        layer = GraphLayer(
+            memory=memory.astype(index_dtype(self.controller.n_memory)),
+            group_node=group_node,
+            group_key=group_key,
+            group_start=group_start,
+            transition=transition,
+            edge_observation=obs[order].astype(index_dtype(O)),
+        )
         del parent, action, obs, q, node, order, group
         self.counts = count_children(layer, self.counts, np.ones(layer.n_groups))
         layer_bytes = _layer_bytes(layer)
@@ -873,8 +1000,10 @@ class LayerBuild:
         self.t += 1
         self.seconds.append(time.process_time() - start)
         self.seconds_per_edge = self.seconds[-1] / max(edges, 1)
-        self.peak_own = max(self.peak_own, step_bytes(graph_before, n, n_next, parent_rows, edges, leaf_bytes,
-                                                      layer_bytes, self.chunk_bytes))
+        self.peak_own = max(
+            self.peak_own,
+            step_bytes(graph_before, n, n_next, parent_rows, edges, leaf_bytes, layer_bytes, self.chunk_bytes),
+        )
 
     def _keep(self, layer: GraphLayer, name: str) -> None:
         """Add ``layer`` to the graph, or, once what is held exceeds ``spill_after``, its arrays written to files
@@ -910,8 +1039,14 @@ class LayerBuild:
 
     def graph(self) -> SequenceGraph:
         """The graph built (every step done)."""
-        return SequenceGraph(self.product, self.controller, self.horizon, self.layers, self.counts,
-                             fingerprint(self.product, self.controller, self.horizon))
+        return SequenceGraph(
+            self.product,
+            self.controller,
+            self.horizon,
+            self.layers,
+            self.counts,
+            fingerprint(self.product, self.controller, self.horizon),
+        )
 
 
 class _LeafParts:
@@ -922,12 +1057,14 @@ class _LeafParts:
         self.A, self.k = len(controller.actions), ops.classes
         path = (lambda name: None) if folder is None else (lambda name: folder / name)
         self.nodes = 0
-        self.parts = {"group_node": GrowArray(np.int32, path=path("group_node")),
-                      "group_key": GrowArray(np.int32, path=path("group_key")),
-                      "group_start": GrowArray(np.int32, path=path("group_start")),
-                      "leaf": GrowArray(np.float64, 2, path=path("leaf")),
-                      "leaf_sequences": GrowArray(sequence_dtype(ops.O), path=path("leaf_sequences")),
-                      "leaf_classes": GrowArray(np.float64, self.k, path=path("leaf_classes"))}
+        self.parts = {
+            "group_node": GrowArray(np.int32, path=path("group_node")),
+            "group_key": GrowArray(np.int32, path=path("group_key")),
+            "group_start": GrowArray(np.int32, path=path("group_start")),
+            "leaf": GrowArray(np.float64, 2, path=path("leaf")),
+            "leaf_sequences": GrowArray(sequence_dtype(ops.O), path=path("leaf_sequences")),
+            "leaf_classes": GrowArray(np.float64, self.k, path=path("leaf_classes")),
+        }
         self.biased = ops.convention is TimeConvention.TRANSITION_LAST
         if self.biased:
             for name in ("leaf_memory_entropy", "leaf_memory_success"):
@@ -968,16 +1105,23 @@ class _LeafParts:
         parts = {name: grow.finish() for name, grow in self.parts.items()}
         groups = len(parts["group_key"])
         if max(groups, self.nodes) >= 2**31:
-            raise EnumerationTooLarge(f"the last decision has {groups:,} groups: over the 2^31 its index arrays "
-                                      f"hold", estimate=groups, budget=2**31 - 1)
-        fields = {name: parts[name] for name in ("group_node", "group_key", "group_start", "leaf", "leaf_sequences",
-                                                 "leaf_classes")}
+            raise EnumerationTooLarge(
+                f"the last decision has {groups:,} groups: over the 2^31 its index arrays hold",
+                estimate=groups,
+                budget=2**31 - 1,
+            )
+        fields = {
+            name: parts[name]
+            for name in ("group_node", "group_key", "group_start", "leaf", "leaf_sequences", "leaf_classes")
+        }
         if self.biased:
             for name in ("leaf_memory_entropy", "leaf_memory_success"):
                 indptr = parts[f"{name}.indptr"]
                 itype = self.index_dtype if int(indptr[-1]) < 2**31 else np.int64
-                fields[name] = sp.csr_array((parts[f"{name}.data"], parts[f"{name}.indices"].astype(itype),
-                                             indptr.astype(itype)), shape=(groups, self.controller.n_memory))
+                fields[name] = sp.csr_array(
+                    (parts[f"{name}.data"], parts[f"{name}.indices"].astype(itype), indptr.astype(itype)),
+                    shape=(groups, self.controller.n_memory),
+                )
         return GraphLayer(memory=memory.astype(index_dtype(self.controller.n_memory)), **fields)
 
 
@@ -988,13 +1132,17 @@ def _layer_bytes(layer: GraphLayer) -> int:
 def check_budget_arguments(max_nodes, chunk_bytes, spill_after) -> None:
     """Refuse (:class:`~exact.errors.InvalidArgument`) a ``max_nodes``, ``chunk_bytes`` or ``spill_after`` that is
     not a whole number of the right range (``max_nodes`` and ``spill_after`` may be None)."""
-    for name, value, least, optional in (("max_nodes", max_nodes, 1, True), ("chunk_bytes", chunk_bytes, 1, False),
-                                         ("spill_after", spill_after, 0, True)):
+    for name, value, least, optional in (
+        ("max_nodes", max_nodes, 1, True),
+        ("chunk_bytes", chunk_bytes, 1, False),
+        ("spill_after", spill_after, 0, True),
+    ):
         if value is None and optional:
             continue
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < least:
-            raise InvalidArgument(f"{name} must be a whole number >= {least}{' or None' if optional else ''}; "
-                                  f"got {value!r}")
+            raise InvalidArgument(
+                f"{name} must be a whole number >= {least}{' or None' if optional else ''}; got {value!r}"
+            )
 
 
 #: Bytes an evaluation holds beyond the graph (:meth:`SequenceGraph._passes`; measured on the grid, 22.7M groups):
@@ -1039,8 +1187,13 @@ class Projection:
         return self.peak_bytes - self.base_bytes
 
     def to_dict(self) -> dict:
-        return {"projected_nodes": self.total_nodes, "projected_nodes_per_layer": list(self.nodes),
-                "projected_peak_bytes": self.peak_bytes, "projected_seconds": self.seconds, "layers_built": self.built}
+        return {
+            "projected_nodes": self.total_nodes,
+            "projected_nodes_per_layer": list(self.nodes),
+            "projected_peak_bytes": self.peak_bytes,
+            "projected_seconds": self.seconds,
+            "layers_built": self.built,
+        }
 
 
 @dataclass(frozen=True)
@@ -1054,7 +1207,7 @@ class BuildProjection(Projection):
         return {**super().to_dict(), "projected_graph_bytes": self.graph_bytes}
 
 
-def project_build(build: "LayerBuild", *, grow: bool = True) -> BuildProjection:
+def project_build(build: LayerBuild, *, grow: bool = True) -> BuildProjection:
     """The projection of the rest of ``build`` (a :class:`LayerBuild` part-way or done) and one evaluation.
 
     Nodes of the decisions not built: :func:`log_projection` of the sizes built (geometric or polynomial growth;
@@ -1078,8 +1231,9 @@ def project_build(build: "LayerBuild", *, grow: bool = True) -> BuildProjection:
     edges_per_node = build.edges_per_node
     row_bytes = build.row_bytes
     k = build.ops.classes
-    leaf_group_bytes = 4 + 4 + 8 * (2 + k) + sequence_dtype(build.ops.O).itemsize + (2 * (8 + 8 + 8) if build.biased
-                                                                                   else 0)
+    leaf_group_bytes = (
+        4 + 4 + 8 * (2 + k) + sequence_dtype(build.ops.O).itemsize + (2 * (8 + 8 + 8) if build.biased else 0)
+    )
     leaf_bytes = n_last * (groups_per_node * leaf_group_bytes + 8)
     inner_node_bytes = build.inner_bytes_per_node
     graph = build.graph_bytes
@@ -1088,24 +1242,52 @@ def project_build(build: "LayerBuild", *, grow: bool = True) -> BuildProjection:
         parents, children = sizes[t], sizes[t + 1]
         last = t + 1 == L - 1
         layer_bytes = parents * inner_node_bytes
-        peak_step = max(peak_step, step_bytes(graph, parents, children, row_bytes, parents * edges_per_node,
-                                              leaf_bytes if last else 0, layer_bytes, build.chunk_bytes))
+        peak_step = max(
+            peak_step,
+            step_bytes(
+                graph,
+                parents,
+                children,
+                row_bytes,
+                parents * edges_per_node,
+                leaf_bytes if last else 0,
+                layer_bytes,
+                build.chunk_bytes,
+            ),
+        )
         graph += layer_bytes + (leaf_bytes if last else 0)
     groups = sum(sizes) * groups_per_node
-    evaluation = graph + EVALUATION_GROUP_BYTES * groups + EVALUATION_INNER_GROUP_BYTES * (groups - n_last *
-                                                                                          groups_per_node) \
+    evaluation = (
+        graph
+        + EVALUATION_GROUP_BYTES * groups
+        + EVALUATION_INNER_GROUP_BYTES * (groups - n_last * groups_per_node)
         + EVALUATION_LEAF_NODE_BYTES * n_last
-    edges_ahead = sum(sizes[t] * edges_per_node * (LAST_STEP_SECONDS if t == L - 2 and t > built - 2 else 1.0)
-                      for t in range(built - 1, L - 1))
+    )
+    edges_ahead = sum(
+        sizes[t] * edges_per_node * (LAST_STEP_SECONDS if t == L - 2 and t > built - 2 else 1.0)
+        for t in range(built - 1, L - 1)
+    )
     seconds = sum(build.seconds) + edges_ahead * build.seconds_per_edge + EVALUATION_SECONDS_PER_GROUP * groups
     own = int(max(peak_step, evaluation))
-    return BuildProjection(nodes=tuple(sizes), peak_bytes=build.base_bytes + own, graph_bytes=int(graph),
-                           seconds=float(seconds), built=built, base_bytes=build.base_bytes)
+    return BuildProjection(
+        nodes=tuple(sizes),
+        peak_bytes=build.base_bytes + own,
+        graph_bytes=int(graph),
+        seconds=float(seconds),
+        built=built,
+        base_bytes=build.base_bytes,
+    )
 
 
-def project_compile(product: ProductPOMDP, controller: FiniteStateController, horizon: int, *,
-                    build_nodes: int = DRY_RUN_NODES, beliefs: str = "auto",
-                    chunk_bytes: int = CHUNK_BYTES) -> BuildProjection:
+def project_compile(
+    product: ProductPOMDP,
+    controller: FiniteStateController,
+    horizon: int,
+    *,
+    build_nodes: int = DRY_RUN_NODES,
+    beliefs: str = "auto",
+    chunk_bytes: int = CHUNK_BYTES,
+) -> BuildProjection:
     """The projection of :func:`compile_graph` and one evaluation (:func:`project_build`), from the decisions
     built while the next one is projected to have at most ``build_nodes`` nodes (the rest is not built).
 
@@ -1128,17 +1310,31 @@ def project_compile(product: ProductPOMDP, controller: FiniteStateController, ho
     return project_build(build)
 
 
-def step_bytes(graph: int, parents: int, children: int, row_bytes: float, edges: float, leaf_bytes: int,
-               layer_bytes: int, chunk_bytes: int) -> float:
+def step_bytes(
+    graph: int,
+    parents: int,
+    children: int,
+    row_bytes: float,
+    edges: float,
+    leaf_bytes: int,
+    layer_bytes: int,
+    chunk_bytes: int,
+) -> float:
     """The bytes one step of :class:`LayerBuild` holds at its peak: the ``graph`` before it, the parents' rows and
     the children's (``leaf_bytes`` > 0: the step into the last decision, whose rows are not kept, but its leaf
     arrays), the merge table, the edges' work, the stored layer and the chunk (:func:`project_build`)."""
-    return (graph + parents * row_bytes + (leaf_bytes if leaf_bytes else children * row_bytes)
-            + children * TABLE_NODE_BYTES + edges * EDGE_WORK_BYTES + layer_bytes
-            + CHUNK_WORK * min(chunk_bytes, edges * row_bytes))
+    return (
+        graph
+        + parents * row_bytes
+        + (leaf_bytes if leaf_bytes else children * row_bytes)
+        + children * TABLE_NODE_BYTES
+        + edges * EDGE_WORK_BYTES
+        + layer_bytes
+        + CHUNK_WORK * min(chunk_bytes, edges * row_bytes)
+    )
 
 
-def check_memory_budget(build: "LayerBuild", budget: int) -> None:
+def check_memory_budget(build: LayerBuild, budget: int) -> None:
     """Refuse (:class:`~exact.errors.EnumerationTooLarge`, naming the projection, the budget and the ways out) a
     build whose own peak (:attr:`BuildProjection.own_bytes`) is projected over ``budget`` bytes."""
     projection = project_build(build, grow=build.sizes[-1] >= PROJECT_FROM_LAYER)  # once growth means something
@@ -1149,7 +1345,9 @@ def check_memory_budget(build: "LayerBuild", budget: int) -> None:
             f"nodes, about {projection.total_nodes:,} in all, {format_bytes(projection.graph_bytes)} stored), over "
             f"the memory budget of {format_bytes(budget)} (max_memory); use a smaller horizon or memory, the "
             f"value-only pass (gradient=False), the sampled estimators, or raise max_memory (None lifts it)",
-            estimate=projection.own_bytes, budget=budget)
+            estimate=projection.own_bytes,
+            budget=budget,
+        )
 
 
 def leaf_layer(ops: StepOperators, beliefs, memory: np.ndarray, controller, A: int) -> GraphLayer:
@@ -1159,16 +1357,24 @@ def leaf_layer(ops: StepOperators, beliefs, memory: np.ndarray, controller, A: i
 
 def _leaf_fields(ops: StepOperators, beliefs, memory: np.ndarray, controller, A: int) -> dict:
     leaf = ops.leaf_edges(beliefs, memory)
-    order, group, starts, group_node, group_key, group_start = group_edges(leaf["parent"], leaf["action"], memory,
-                                                                         len(memory), A)
+    order, group, starts, group_node, group_key, group_start = group_edges(
+        leaf["parent"], leaf["action"], memory, len(memory), A
+    )
     columns = np.column_stack([leaf["entropy"], leaf["final"]])[order]
     values = np.add.reduceat(columns, starts, axis=0) if len(starts) else np.zeros((0, 2))
-    leaf_classes = np.add.reduceat(leaf["classes"][order], starts, axis=0) if len(starts) else \
-        np.zeros((0, ops.classes))
+    leaf_classes = (
+        np.add.reduceat(leaf["classes"][order], starts, axis=0) if len(starts) else np.zeros((0, ops.classes))
+    )
     leaf_sequences = np.diff(np.append(starts, len(order))).astype(sequence_dtype(ops.O))
-    fields = dict(memory=memory.astype(index_dtype(controller.n_memory)), group_node=group_node,
-                  group_key=group_key, group_start=group_start, leaf=values, leaf_sequences=leaf_sequences,
-                  leaf_classes=leaf_classes)
+    fields = dict(
+        memory=memory.astype(index_dtype(controller.n_memory)),
+        group_node=group_node,
+        group_key=group_key,
+        group_start=group_start,
+        leaf=values,
+        leaf_sequences=leaf_sequences,
+        leaf_classes=leaf_classes,
+    )
     if ops.convention is TimeConvention.TRANSITION_LAST:  # the authors' biased estimator needs x_T per leaf
         x_last = ops.update[memory[leaf["parent"]], leaf["obs"]][order]
         shape = (len(starts), controller.n_memory)
@@ -1198,19 +1404,35 @@ def load_graph(path: str | Path, product: ProductPOMDP, controller: FiniteStateC
     here = fingerprint(product, controller, horizon)
     differ = [name for name in here if here[name] != saved.get(name)]
     if differ:
-        raise InvalidArgument(f"{path}: the graph was compiled for another problem: its {', '.join(differ)} "
-                              f"differ{'s' if len(differ) == 1 else ''} from the given "
-                              f"product and controller's")
+        raise InvalidArgument(
+            f"{path}: the graph was compiled for another problem: its {', '.join(differ)} "
+            f"differ{'s' if len(differ) == 1 else ''} from the given "
+            f"product and controller's"
+        )
     layers = []
     for t in range(int(meta["decisions"])):
         prefix = f"layer{t}/"
-        layers.append(GraphLayer.from_arrays({k[len(prefix):]: v for k, v in arrays.items() if k.startswith(prefix)}))
+        layers.append(GraphLayer.from_arrays({k[len(prefix) :]: v for k, v in arrays.items() if k.startswith(prefix)}))
     counts = arrays["node_sequences"]
     if counts.dtype.kind == "U":
         counts = np.array([int(c) for c in counts.tolist()], dtype=object)
     return SequenceGraph(product, controller, horizon, layers, counts, here)
 
 
-__all__ = ["BuildProjection", "DEFAULT_MAX_NODES", "GRAPH_FORMAT", "GraphLayer", "Projection", "MERGE_TOLERANCE",
-           "SequenceGraph", "compile_graph", "check_node_budget", "fingerprint", "load_graph", "log_total_nodes",
-           "memory_budget", "merge_keys", "structure_weights"]
+__all__ = [
+    "BuildProjection",
+    "DEFAULT_MAX_NODES",
+    "GRAPH_FORMAT",
+    "GraphLayer",
+    "Projection",
+    "MERGE_TOLERANCE",
+    "SequenceGraph",
+    "compile_graph",
+    "check_node_budget",
+    "fingerprint",
+    "load_graph",
+    "log_total_nodes",
+    "memory_budget",
+    "merge_keys",
+    "structure_weights",
+]

@@ -23,14 +23,26 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .merge import GrowArray, MergeTable, RowStore
 from ...errors import EnumerationTooLarge
-from .compiled import (CHUNK_BYTES, CHUNK_WORK, DRY_RUN_NODES, PROJECT_FROM_LAYER, Projection, check_budget_arguments,
-                    expand_layer, format_bytes, log_projection, memory_budget, resident_bytes, structure_weights)
-from ..operators import StepOperators, check_engine_arguments
 from ...model.controllers import FiniteStateController
 from ...model.product import ProductPOMDP
+from ..operators import StepOperators, check_engine_arguments
 from ..result import TimeConvention, product_convention
+from .compiled import (
+    CHUNK_BYTES,
+    CHUNK_WORK,
+    DRY_RUN_NODES,
+    PROJECT_FROM_LAYER,
+    Projection,
+    check_budget_arguments,
+    expand_layer,
+    format_bytes,
+    log_projection,
+    memory_budget,
+    resident_bytes,
+    structure_weights,
+)
+from .merge import GrowArray, MergeTable, RowStore
 
 LN2 = math.log(2.0)
 
@@ -68,12 +80,22 @@ class ValueEvaluation:
         return self.entropy - self.alpha * self.success_probability
 
     def to_dict(self) -> dict:
-        return {"entropy_bits": self.entropy_bits, "entropy_nats": self.entropy_nats,
-                "success_probability": self.success_probability, "secret_probability": self.secret_probability,
-                "objective": self.objective, "alpha": self.alpha, "entropy_unit": self.entropy_unit,
-                "total_probability": self.total_probability, "horizon": self.horizon,
-                "convention": self.convention.value, "engine": self.engine, "gradient": self.gradient,
-                "nodes": self.nodes, "class_probabilities": dict(zip(self.class_names, self.class_probabilities))}
+        return {
+            "entropy_bits": self.entropy_bits,
+            "entropy_nats": self.entropy_nats,
+            "success_probability": self.success_probability,
+            "secret_probability": self.secret_probability,
+            "objective": self.objective,
+            "alpha": self.alpha,
+            "entropy_unit": self.entropy_unit,
+            "total_probability": self.total_probability,
+            "horizon": self.horizon,
+            "convention": self.convention.value,
+            "engine": self.engine,
+            "gradient": self.gradient,
+            "nodes": self.nodes,
+            "class_probabilities": dict(zip(self.class_names, self.class_probabilities)),
+        }
 
 
 #: Bytes the value-only pass holds per node of the layer it builds beyond its rows (the merge table's digest, node
@@ -97,8 +119,14 @@ class ValuePass:
     (bytes per belief row of the current decision), ``peak_own`` (the largest step's bytes, :func:`value_step_bytes`)
     and ``base_bytes`` (the process's resident memory at the start)."""
 
-    def __init__(self, product: ProductPOMDP, controller: FiniteStateController, theta: np.ndarray, horizon: int,
-                 chunk_bytes: int = CHUNK_BYTES):
+    def __init__(
+        self,
+        product: ProductPOMDP,
+        controller: FiniteStateController,
+        theta: np.ndarray,
+        horizon: int,
+        chunk_bytes: int = CHUNK_BYTES,
+    ):
         psi = np.asarray(controller.action_probabilities(theta), dtype=float) * structure_weights(controller)
         self.product, self.chunk_bytes = product, int(chunk_bytes)
         self.ops = StepOperators(product, controller, psi, horizon)
@@ -129,8 +157,9 @@ class ValuePass:
         table = None if last else MergeTable(ops.N, RowStore(ops.N, sparse))
         next_mass = GrowArray(np.float64)
         edges = 0
-        for _, parent, _, child, child_memory, q in expand_layer(ops, store, self.memory, t, sparse,
-                                                                 self.chunk_bytes, normalise=not last):
+        for _, parent, _, child, child_memory, q in expand_layer(
+            ops, store, self.memory, t, sparse, self.chunk_bytes, normalise=not last
+        ):
             edges += len(parent)
             weight = self.mass[parent]
             if last:
@@ -157,19 +186,32 @@ class ValuePass:
     def result(self, convention: TimeConvention, horizon: int, alpha: float, entropy_unit: str) -> ValueEvaluation:
         entropy, success, total = self.sums[:3].tolist()
         classes = tuple(self.sums[3:].tolist())
-        return ValueEvaluation(entropy_nats=entropy, success_probability=success, secret_probability=classes[0],
-                               total_probability=total, horizon=horizon, convention=convention, alpha=float(alpha),
-                               entropy_unit=entropy_unit, nodes=sum(self.sizes), class_probabilities=classes,
-                               class_names=self.product.secret_classes.names)
+        return ValueEvaluation(
+            entropy_nats=entropy,
+            success_probability=success,
+            secret_probability=classes[0],
+            total_probability=total,
+            horizon=horizon,
+            convention=convention,
+            alpha=float(alpha),
+            entropy_unit=entropy_unit,
+            nodes=sum(self.sizes),
+            class_probabilities=classes,
+            class_names=self.product.secret_classes.names,
+        )
 
 
-def value_step_bytes(parents: int, children: int, parent_row_bytes: float, child_row_bytes: float,
-                     chunk: float) -> float:
+def value_step_bytes(
+    parents: int, children: int, parent_row_bytes: float, child_row_bytes: float, chunk: float
+) -> float:
     """The bytes one step of :class:`ValuePass` holds at its peak: the parents' rows, memories and masses, the
     children's merged rows with their table entries and masses, and the chunk's work (:data:`CHUNK_WORK` times
     its rows)."""
-    return (parents * (parent_row_bytes + VALUE_PARENT_NODE_BYTES)
-            + children * (child_row_bytes + VALUE_TABLE_NODE_BYTES) + CHUNK_WORK * chunk)
+    return (
+        parents * (parent_row_bytes + VALUE_PARENT_NODE_BYTES)
+        + children * (child_row_bytes + VALUE_TABLE_NODE_BYTES)
+        + CHUNK_WORK * chunk
+    )
 
 
 def project_values(run: ValuePass, *, grow: bool = True) -> ValueProjection:
@@ -185,19 +227,33 @@ def project_values(run: ValuePass, *, grow: bool = True) -> ValueProjection:
         log_size = log_projection(measured, ahead, last=True) if grow else math.log(measured[-1])
         sizes.append(max(1, int(round(math.exp(min(log_size, 60))))))
     peak = run.peak_own
-    children_per_node = run.edges[-1] / max(run.sizes[len(run.edges) - 1], 1) if run.edges else float(
-        run.ops.O * len(run.ops.act))
+    children_per_node = (
+        run.edges[-1] / max(run.sizes[len(run.edges) - 1], 1) if run.edges else float(run.ops.O * len(run.ops.act))
+    )
     seconds = sum(run.seconds)
     per_child = run.seconds[-1] / max(run.edges[-1], 1) if run.edges else 0.0
     chunk = run.chunk_bytes
     for t in range(run.t, run.decisions - 1):  # the steps not yet done: t -> t + 1
         last = t == run.decisions - 2
         parents = sizes[t]
-        peak = max(peak, value_step_bytes(parents, 0 if last else sizes[t + 1], run.row_bytes, run.row_bytes,
-                                          min(chunk, parents * children_per_node * run.row_bytes)))
+        peak = max(
+            peak,
+            value_step_bytes(
+                parents,
+                0 if last else sizes[t + 1],
+                run.row_bytes,
+                run.row_bytes,
+                min(chunk, parents * children_per_node * run.row_bytes),
+            ),
+        )
         seconds += parents * children_per_node * per_child
-    return ValueProjection(nodes=tuple(sizes), peak_bytes=run.base_bytes + int(peak), seconds=float(seconds),
-                           built=built, base_bytes=run.base_bytes)
+    return ValueProjection(
+        nodes=tuple(sizes),
+        peak_bytes=run.base_bytes + int(peak),
+        seconds=float(seconds),
+        built=built,
+        base_bytes=run.base_bytes,
+    )
 
 
 def check_values_budget(run: ValuePass, budget: int, horizon: int) -> None:
@@ -210,12 +266,23 @@ def check_values_budget(run: ValuePass, budget: int, horizon: int) -> None:
             f"memory (layer {run.t} of {run.decisions - 1} has {run.sizes[-1]:,} nodes, about "
             f"{projection.total_nodes:,} merged in all), over the memory budget of {format_bytes(budget)} "
             f"(max_memory); use a smaller horizon or memory, the sampled estimators, or raise max_memory (None lifts "
-            f"it)", estimate=projection.own_bytes, budget=budget)
+            f"it)",
+            estimate=projection.own_bytes,
+            budget=budget,
+        )
 
 
-def evaluate_values(product: ProductPOMDP, controller: FiniteStateController, theta: np.ndarray, horizon: int, *,
-                    alpha: float = 1.0, entropy_unit: str = "bits", chunk_bytes: int = CHUNK_BYTES,
-                    max_memory: int | str | None = "auto") -> ValueEvaluation:
+def evaluate_values(
+    product: ProductPOMDP,
+    controller: FiniteStateController,
+    theta: np.ndarray,
+    horizon: int,
+    *,
+    alpha: float = 1.0,
+    entropy_unit: str = "bits",
+    chunk_bytes: int = CHUNK_BYTES,
+    max_memory: int | str | None = "auto",
+) -> ValueEvaluation:
     """The value-only pass of the module docstring at ``theta`` (for a :class:`~exact.model.controllers.TabularController`,
     its table; ``theta`` as its ``action_probabilities`` takes it). ``max_memory``: bytes the pass may hold
     (``"auto"``: :data:`~exact.engines.graph.compiled.MEMORY_FRACTION` of the memory available at the start; None: no budget);
@@ -241,8 +308,15 @@ def evaluate_values(product: ProductPOMDP, controller: FiniteStateController, th
     return run.result(convention, horizon, alpha, entropy_unit)
 
 
-def project_value_pass(product: ProductPOMDP, controller: FiniteStateController, theta: np.ndarray, horizon: int, *,
-                       build_nodes: int = DRY_RUN_NODES, chunk_bytes: int = CHUNK_BYTES) -> ValueProjection:
+def project_value_pass(
+    product: ProductPOMDP,
+    controller: FiniteStateController,
+    theta: np.ndarray,
+    horizon: int,
+    *,
+    build_nodes: int = DRY_RUN_NODES,
+    chunk_bytes: int = CHUNK_BYTES,
+) -> ValueProjection:
     """The projection of :func:`evaluate_values` (:func:`project_values`), from the decisions built while the next
     one is projected to have at most ``build_nodes`` nodes (the rest is not built).
 
@@ -274,5 +348,13 @@ def _add_leaves(ops: StepOperators, rows, memory: np.ndarray, weight: np.ndarray
     sums[3:] += w @ leaf["classes"]
 
 
-__all__ = ["ValuePass", "ValueEvaluation", "ValueProjection", "check_values_budget", "evaluate_values",
-           "project_value_pass", "project_values", "value_step_bytes"]
+__all__ = [
+    "ValuePass",
+    "ValueEvaluation",
+    "ValueProjection",
+    "check_values_budget",
+    "evaluate_values",
+    "project_value_pass",
+    "project_values",
+    "value_step_bytes",
+]

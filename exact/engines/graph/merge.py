@@ -24,8 +24,8 @@ from __future__ import annotations
 
 import mmap
 import os
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 import scipy.sparse as sp
@@ -42,8 +42,9 @@ def hash_weights(n_states: int) -> np.ndarray:
     return np.random.default_rng(_HASH_WEIGHTS_SEED).random(n_states + 1) + 0.5
 
 
-def merge_grid(memory: np.ndarray, belief, tolerance: float = MERGE_TOLERANCE,
-               weights: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+def merge_grid(
+    memory: np.ndarray, belief, tolerance: float = MERGE_TOLERANCE, weights: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """``(grid, digest)`` of a batch of rows (module docstring): ``grid`` is ``(rows, N)`` for dense rows, one value
     per stored entry for canonical CSR rows (all positive); ``digest[i]`` depends on row i only (not on the batch),
     and rows with equal keys have equal digests in either representation of one batch."""
@@ -91,8 +92,9 @@ def group_rows(memory: np.ndarray, belief, grid: np.ndarray, digest: np.ndarray)
     rep = first[inverse[merged]]
     if not sp.issparse(belief):
         if not (np.array_equal(grid[rep], grid[merged]) and np.array_equal(memory[rep], memory[merged])):
-            _, first, inverse = np.unique(np.column_stack([memory, grid]), axis=0, return_index=True,
-                                          return_inverse=True)
+            _, first, inverse = np.unique(
+                np.column_stack([memory, grid]), axis=0, return_index=True, return_inverse=True
+            )
         return _by_first_occurrence(first, inverse.ravel())
     n = belief.shape[0]
     lengths = np.diff(belief.indptr)
@@ -124,7 +126,7 @@ def _row_hash(grid: np.ndarray, weights: np.ndarray, chunk: int = 4096) -> np.nd
     the temporary stays small."""
     out = np.empty(len(grid))
     for lo in range(0, len(grid), chunk):  # C order: numpy then sums every row alike (F order: not a lone row)
-        out[lo:lo + chunk] = (np.ascontiguousarray(grid[lo:lo + chunk]) * weights).sum(axis=1)
+        out[lo : lo + chunk] = (np.ascontiguousarray(grid[lo : lo + chunk]) * weights).sum(axis=1)
     return out
 
 
@@ -145,7 +147,8 @@ class GrowArray:
     Examples
     --------
     >>> grow = GrowArray(np.int64)
-    >>> grow.append(np.arange(3)); grow.append(np.array([7]))
+    >>> grow.append(np.arange(3))
+    ... grow.append(np.array([7]))
     >>> grow.finish().tolist()
     [0, 1, 2, 7]
     """
@@ -175,19 +178,19 @@ class GrowArray:
             else:
                 self._map.resize(size)
             raw = np.frombuffer(self._map, dtype=np.uint8)
-        return raw[:capacity * self.row_bytes].view(self.dtype).reshape((capacity,) + self.tail)
+        return raw[: capacity * self.row_bytes].view(self.dtype).reshape((capacity,) + self.tail)
 
     def append(self, values: np.ndarray) -> None:
         k = len(values)
         need = self.n + k
         if need > len(self._array):
             self._array = self._resize(max(need, 2 * len(self._array)))
-        self._array[self.n:need] = values
+        self._array[self.n : need] = values
         self.n = need
 
     @property
     def view(self) -> np.ndarray:
-        return self._array[:self.n]
+        return self._array[: self.n]
 
     @property
     def nbytes(self) -> int:
@@ -196,10 +199,10 @@ class GrowArray:
     def finish(self) -> np.ndarray:
         """The rows appended, as one array (in memory: the map shrunk to them; on a file: its memory map)."""
         if self.path is None:
-            self._array = self._resize(self.n)[:self.n]
+            self._array = self._resize(self.n)[: self.n]
         else:
             self._map.flush()
-        return self._array[:self.n]
+        return self._array[: self.n]
 
 
 class RowStore:
@@ -220,7 +223,7 @@ class RowStore:
             self.dense = GrowArray(np.float64, n_states, path=path("rows"))
 
     @classmethod
-    def of(cls, rows, folder: str | Path | None = None) -> "RowStore":
+    def of(cls, rows, folder: str | Path | None = None) -> RowStore:
         """A finished store holding ``rows`` (dense or canonical CSR)."""
         store = cls(rows.shape[1], sp.issparse(rows), folder)
         store.append(rows)
@@ -251,7 +254,7 @@ class RowStore:
             self.dense.append(rows)
             self.positive += int(np.count_nonzero(rows))
 
-    def finish(self) -> "RowStore":
+    def finish(self) -> RowStore:
         """End the appends (the arrays take their final length)."""
         if self.sparse:
             self._finished = (self.data.finish(), self.indices.finish(), self.indptr.finish())
@@ -260,8 +263,11 @@ class RowStore:
         return self
 
     def _csr(self) -> sp.csr_array:
-        data, indices, indptr = getattr(self, "_finished", None) or (self.data.view, self.indices.view,
-                                                                     self.indptr.view)
+        data, indices, indptr = getattr(self, "_finished", None) or (
+            self.data.view,
+            self.indices.view,
+            self.indptr.view,
+        )
         out = sp.csr_array((data, indices, indptr), shape=(len(indptr) - 1, self.n_states))
         out.has_sorted_indices = True
         return out
@@ -275,8 +281,9 @@ class RowStore:
             return self._dense()[lo:hi]
         whole = self._csr()
         a, b = int(whole.indptr[lo]), int(whole.indptr[hi])
-        out = sp.csr_array((whole.data[a:b], whole.indices[a:b], whole.indptr[lo:hi + 1] - a),
-                           shape=(hi - lo, self.n_states))
+        out = sp.csr_array(
+            (whole.data[a:b], whole.indices[a:b], whole.indptr[lo : hi + 1] - a), shape=(hi - lo, self.n_states)
+        )
         out.has_sorted_indices = True
         return out
 
@@ -300,7 +307,8 @@ class DigestIndex:
     Examples
     --------
     >>> index = DigestIndex()
-    >>> index.insert(np.array([0.5, 2.0]), np.array([0, 1])); index.insert(np.array([1.0]), np.array([2]))
+    >>> index.insert(np.array([0.5, 2.0]), np.array([0, 1]))
+    ... index.insert(np.array([1.0]), np.array([2]))
     >>> index.find(np.array([2.0, 3.0, 1.0])).tolist(), len(index.runs)
     ([1, -1, 2], 2)
     """
@@ -341,8 +349,13 @@ class MergeTable:
     then ``recompute(nodes)`` must return the nodes' representative rows, dense or CSR, to verify a candidate
     merge)."""
 
-    def __init__(self, n_states: int, store: RowStore | None, recompute: Callable | None = None,
-                 tolerance: float = MERGE_TOLERANCE):
+    def __init__(
+        self,
+        n_states: int,
+        store: RowStore | None,
+        recompute: Callable | None = None,
+        tolerance: float = MERGE_TOLERANCE,
+    ):
         self.weights = hash_weights(n_states)
         self.tolerance = tolerance
         self.store, self.recompute = store, recompute
@@ -370,8 +383,9 @@ class MergeTable:
             hits = np.flatnonzero(found >= 0)
             if len(hits):
                 candidate = found[hits]
-                same = self._same(candidate, m[hits], take_rows(rows, first[hits]) if sp.issparse(rows)
-                                  else rows[first[hits]])
+                same = self._same(
+                    candidate, m[hits], take_rows(rows, first[hits]) if sp.issparse(rows) else rows[first[hits]]
+                )
                 if self.collided:
                     same &= ~np.isin(d[hits], np.fromiter(self.collided, dtype=float))
                 node[hits[same]] = candidate[same]
@@ -423,5 +437,16 @@ def spill_folder(directory: str | Path, name: str) -> Path:
     return folder
 
 
-__all__ = ["DigestIndex", "GrowArray", "MERGE_TOLERANCE", "MergeTable", "RowStore", "dense_grid", "group_rows",
-           "hash_weights", "merge_grid", "merge_keys", "spill_folder"]
+__all__ = [
+    "DigestIndex",
+    "GrowArray",
+    "MERGE_TOLERANCE",
+    "MergeTable",
+    "RowStore",
+    "dense_grid",
+    "group_rows",
+    "hash_weights",
+    "merge_grid",
+    "merge_keys",
+    "spill_folder",
+]

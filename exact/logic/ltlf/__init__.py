@@ -13,6 +13,17 @@ from .syntax import FALSE, TRUE, Formula, InvalidFormula, as_formula, parse_form
 from .translate import MAX_PROPOSITIONS, ltlf_dfa, ltlf_table, task_classes_dfa, task_secret_dfa
 
 __all__ = [
-    "FALSE", "Formula", "InvalidFormula", "MAX_PROPOSITIONS", "TRUE", "as_formula", "ltlf_dfa", "ltlf_table",
-    "parse_formula", "proposition", "satisfies", "task_classes_dfa", "task_secret_dfa",
+    "FALSE",
+    "Formula",
+    "InvalidFormula",
+    "MAX_PROPOSITIONS",
+    "TRUE",
+    "as_formula",
+    "ltlf_dfa",
+    "ltlf_table",
+    "parse_formula",
+    "proposition",
+    "satisfies",
+    "task_classes_dfa",
+    "task_secret_dfa",
 ]

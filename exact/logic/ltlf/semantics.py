@@ -15,7 +15,7 @@ This is the reference the translator (:mod:`exact.logic.ltlf.translate`) is test
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
-from functools import lru_cache
+from functools import cache
 
 from .syntax import Formula, InvalidFormula, as_formula
 
@@ -30,7 +30,7 @@ def satisfies(formula: Formula | str, trace: Sequence[Iterable[str]]) -> bool:
         raise InvalidFormula("LTLf is interpreted on non-empty traces; the trace is empty")
     n = len(letters)
 
-    @lru_cache(maxsize=None)
+    @cache
     def at(f: Formula, i: int) -> bool:
         op, args = f.op, f.args
         if op == "true":

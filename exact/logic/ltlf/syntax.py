@@ -34,10 +34,10 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from ..._validation import MAX_NESTING, shown
 from ...errors import InvalidAutomaton
 from .._grammar import CONSTANTS, PROPOSITIONAL, Grammar, fold_postfix, parse_postfix, unknown_propositions
 from .._tokens import END
-from ..._validation import MAX_NESTING, shown
 
 
 class InvalidFormula(InvalidAutomaton):
@@ -46,8 +46,9 @@ class InvalidFormula(InvalidAutomaton):
 
 #: LTLf's grammar: the propositional one (the guards', :data:`exact.logic._grammar.PROPOSITIONAL`, levels 1-4)
 #: with the binary temporal operators at level 5 and the temporal prefix operators.
-LTLF = Grammar(prefix=PROPOSITIONAL.prefix + ("X", "WX", "F", "G"),
-               binary={**PROPOSITIONAL.binary, "U": (5, True), "R": (5, True)})
+LTLF = Grammar(
+    prefix=PROPOSITIONAL.prefix + ("X", "WX", "F", "G"), binary={**PROPOSITIONAL.binary, "U": (5, True), "R": (5, True)}
+)
 #: Prefix operators (level 6), binary Boolean operators (levels 1-4, loosest first), binary temporal operators.
 UNARY = LTLF.prefix
 BOOLEAN_BINARY = tuple(PROPOSITIONAL.binary)
@@ -106,9 +107,11 @@ def _text(f: Formula, context: int) -> str:
 
 
 #: What a syntax error of each kind (:data:`exact.logic._grammar.SYNTAX_ERRORS`) says was expected.
-_EXPECTED = {"operand": f"a proposition, 'true', 'false', a prefix operator ({' '.join(LTLF.prefix)}) or '('",
-             "closing": "')' or a binary operator",
-             "operator": f"a binary operator ({' '.join(LTLF.binary)}) or the end of the formula"}
+_EXPECTED = {
+    "operand": f"a proposition, 'true', 'false', a prefix operator ({' '.join(LTLF.prefix)}) or '('",
+    "closing": "')' or a binary operator",
+    "operator": f"a binary operator ({' '.join(LTLF.binary)}) or the end of the formula",
+}
 
 
 def _pointer(text: str, at: int) -> str:
@@ -127,14 +130,18 @@ def parse_formula(text: str, propositions: Sequence[str] | None = None) -> Formu
 
     def error(kind: str, tok: str, at: int) -> InvalidFormula:
         if kind == "nesting":
-            return InvalidFormula(f"formula {shown(text)} nests deeper than {MAX_NESTING} levels (the most a formula "
-                                  f"may have; docs/ltlf.md)")
+            return InvalidFormula(
+                f"formula {shown(text)} nests deeper than {MAX_NESTING} levels (the most a formula "
+                f"may have; docs/ltlf.md)"
+            )
         if kind == "character":
-            return InvalidFormula(f"formula {shown(text)}: unexpected character {tok!r} at position {at}"
-                                  + _pointer(text, at))
+            return InvalidFormula(
+                f"formula {shown(text)}: unexpected character {tok!r} at position {at}" + _pointer(text, at)
+            )
         found = "the end of the formula" if tok == END else repr(tok)
-        return InvalidFormula(f"formula {shown(text)}: expected {_EXPECTED[kind]} at position {at}, found {found}"
-                              + _pointer(text, at))
+        return InvalidFormula(
+            f"formula {shown(text)}: expected {_EXPECTED[kind]} at position {at}, found {found}" + _pointer(text, at)
+        )
 
     postfix = parse_postfix(text, LTLF, error)
     if propositions is not None:
@@ -156,8 +163,8 @@ def _check_propositions(text: str, postfix, propositions: Sequence[str]) -> None
     hint = ""
     for name in names:
         for op in OPERATOR_WORDS:
-            if name.startswith(op) and name[len(op):] in declared:
-                hint = f"; did you mean {op + ' ' + name[len(op):]!r}? (an operator needs a space before its operand)"
+            if name.startswith(op) and name[len(op) :] in declared:
+                hint = f"; did you mean {op + ' ' + name[len(op) :]!r}? (an operator needs a space before its operand)"
                 break
         if hint:
             break
@@ -183,7 +190,9 @@ def as_formula(formula: Formula | str, propositions: Sequence[str] | None = None
     if isinstance(formula, Formula):
         depth = _depth(formula)
         if depth > MAX_NESTING:
-            raise InvalidFormula(f"a formula object nests deeper than {MAX_NESTING} levels (the most a formula may have)")
+            raise InvalidFormula(
+                f"a formula object nests deeper than {MAX_NESTING} levels (the most a formula may have)"
+            )
         if propositions is not None:
             unknown = sorted(formula.propositions - set(propositions))
             if unknown:

@@ -30,10 +30,17 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import replace
 
-from ..dfa import DFA
-from ..dfa_tables import (TransitionTable, dfa_from_table, explored_table, letters, minimal_table, product_dfa,
-                          table_over)
 from ..._validation import shown
+from ..dfa import DFA
+from ..dfa_tables import (
+    TransitionTable,
+    dfa_from_table,
+    explored_table,
+    letters,
+    minimal_table,
+    product_dfa,
+    table_over,
+)
 from .syntax import Formula, InvalidFormula, as_formula
 
 #: The translation enumerates the 2^|P| letters over the formula's propositions P; more than this many is refused.
@@ -48,6 +55,7 @@ PROGRESSION_COST = 4
 
 class _OverBudget(Exception):
     """The translation passed :data:`MAX_WORK`."""
+
 
 _Term = frozenset  # of atoms: 2 * node + 1 for S(node), 2 * node for W(node)
 _Dnf = frozenset  # of terms; frozenset() is false, frozenset({frozenset()}) is true
@@ -117,8 +125,9 @@ class _Progression:
             node = self._node("&" if negated else "|", (self._nnf(args[0], not negated), self._nnf(args[1], negated)))
         elif op == "<->":  # (f & g) | (!f & !g); its negation (f & !g) | (!f & g)
             (_, g1), pos, neg = args, self._nnf(args[0], False), self._nnf(args[0], True)
-            g_pos, g_neg = (self._nnf(g1, True), self._nnf(g1, False)) if negated else \
-                (self._nnf(g1, False), self._nnf(g1, True))
+            g_pos, g_neg = (
+                (self._nnf(g1, True), self._nnf(g1, False)) if negated else (self._nnf(g1, False), self._nnf(g1, True))
+            )
             node = self._node("|", (self._node("&", (pos, g_pos)), self._node("&", (neg, g_neg))))
         elif op in _DUAL:
             node = self._node(_DUAL[op] if negated else op, tuple(self._nnf(a, negated) for a in args))
@@ -200,8 +209,12 @@ def ltlf_table(formula: Formula | str, propositions: Sequence[str] | None = None
         )
     initial: _Dnf = frozenset({frozenset({2 * progression.root + 1})})  # S(phi)
     try:
-        table = explored_table(initial, lambda state, k: progression.step(state, alphabet[k]), props,
-                               lambda state: (_accepts(state), False))
+        table = explored_table(
+            initial,
+            lambda state, k: progression.step(state, alphabet[k]),
+            props,
+            lambda state: (_accepts(state), False),
+        )
     except _OverBudget:
         states = len(progression.states_seen)
         raise InvalidFormula(
@@ -220,8 +233,9 @@ def ltlf_dfa(formula: Formula | str, propositions: Sequence[str] | None = None) 
     return dfa_from_table(ltlf_table(formula, propositions), propositions)
 
 
-def task_secret_dfa(task: Formula | str, secret: Formula | str | None = None,
-                    propositions: Sequence[str] | None = None) -> DFA:
+def task_secret_dfa(
+    task: Formula | str, secret: Formula | str | None = None, propositions: Sequence[str] | None = None
+) -> DFA:
     """One minimal DFA for a task formula and a secret formula: F = states after the traces that satisfy the task,
     F_sec = states after those that satisfy the secret (:func:`exact.logic.dfa_tables.product_dfa` of the two
     :func:`ltlf_dfa`). Without a secret, F_sec is empty."""
@@ -239,8 +253,9 @@ def task_secret_dfa(task: Formula | str, secret: Formula | str | None = None,
     return product_dfa(task_dfa, secret_dfa)
 
 
-def task_classes_dfa(task: Formula | str, classes: Sequence[Formula | str],
-                     propositions: Sequence[str] | None = None) -> tuple[DFA, dict[str, tuple[str, ...]]]:
+def task_classes_dfa(
+    task: Formula | str, classes: Sequence[Formula | str], propositions: Sequence[str] | None = None
+) -> tuple[DFA, dict[str, tuple[str, ...]]]:
     """One minimal DFA for a task formula and a categorical secret given by k >= 2 LTLf formulas, one a class
     (docs/secrets.md): after every non-empty trace exactly one of them must hold (mutually exclusive and covering;
     otherwise :class:`InvalidFormula` gives a shortest trace where none or several hold). Returns the DFA (F = the
@@ -255,13 +270,18 @@ def task_classes_dfa(task: Formula | str, classes: Sequence[Formula | str],
     formulas = [as_formula(f, propositions) for f in (task, *classes)]  # all read before any work
     read = set().union(*(f.propositions for f in formulas))
     if len(read) > MAX_PROPOSITIONS:
-        raise InvalidFormula(f"the task and the secret classes use {len(read)} propositions together; their product "
-                             f"enumerates the 2^|P| letters and accepts at most {MAX_PROPOSITIONS}")
+        raise InvalidFormula(
+            f"the task and the secret classes use {len(read)} propositions together; their product "
+            f"enumerates the 2^|P| letters and accepts at most {MAX_PROPOSITIONS}"
+        )
     props = tuple(sorted(read))
     tables = [table_over(ltlf_table(f, propositions), props) for f in formulas]
-    table = explored_table(tuple(t.initial for t in tables),
-                           lambda state, k: tuple(t.successors[q][k] for t, q in zip(tables, state)), props,
-                           lambda state: tuple(t.outputs[q][0] for t, q in zip(tables, state)))
+    table = explored_table(
+        tuple(t.initial for t in tables),
+        lambda state, k: tuple(t.successors[q][k] for t, q in zip(tables, state)),
+        props,
+        lambda state: tuple(t.outputs[q][0] for t, q in zip(tables, state)),
+    )
     alphabet = letters(props)
     word: dict[int, tuple] = {}  # a shortest non-empty word to each state reached by one (breadth-first)
     queue = [(r, (k,)) for k, r in enumerate(table.successors[table.initial])]
@@ -274,13 +294,19 @@ def task_classes_dfa(task: Formula | str, classes: Sequence[Formula | str],
         held = [names[c] for c, h in enumerate(holds) if h]
         if q in word and len(held) != 1:
             trace = " ".join("{" + ", ".join(sorted(alphabet[k])) + "}" for k in word[q])
-            problem = "none of the secret formulas holds" if not held else (
-                f"the secret formulas {', '.join(map(repr, held))} all hold")
-            raise InvalidFormula(f"the secret classes are not mutually exclusive and covering: after the trace "
-                                 f"{trace}, {problem}")
+            problem = (
+                "none of the secret formulas holds"
+                if not held
+                else (f"the secret formulas {', '.join(map(repr, held))} all hold")
+            )
+            raise InvalidFormula(
+                f"the secret classes are not mutually exclusive and covering: after the trace {trace}, {problem}"
+            )
         outputs.append((final, names.index(held[0]) if len(held) == 1 else -1))
     minimal = minimal_table(replace(table, outputs=tuple(outputs)), ignore_empty_word=True)
     dfa = dfa_from_table(replace(minimal, outputs=tuple((f, c <= 0) for f, c in minimal.outputs)), propositions)
-    partition = {name: tuple(q for q, (_, c) in zip(dfa.states, minimal.outputs) if max(c, 0) == i)
-                 for i, name in enumerate(names)}
+    partition = {
+        name: tuple(q for q, (_, c) in zip(dfa.states, minimal.outputs) if max(c, 0) == i)
+        for i, name in enumerate(names)
+    }
     return dfa, partition
