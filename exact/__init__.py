@@ -52,7 +52,7 @@ from .engines.graph.compiled import BuildProjection, SequenceGraph, load_graph, 
 from .engines.graph.forward import ValueEvaluation, ValueProjection, evaluate_values, project_value_pass
 from .engines.percall import evaluate_per_call
 from .engines.rational import evaluate_rational
-from .engines.result import Evaluation, TimeConvention
+from .engines.result import Evaluation
 from .engines.sampled import estimate
 from .engines.symbolic import symbolic_evaluation
 from .engines.tree import estimate_sequences, evaluate_tree
@@ -75,6 +75,7 @@ from .model.problem import Problem
 from .model.product import ProductPOMDP, build_product, decimal_product, product_from_exact
 from .model.secret import SecretPartition
 from .model.tables import Tables, exact_tables
+from .model.time import TimeConvention
 from .optimize.belief_dp import (
     OptimalPolicy,
     entropy_lower_bound,

@@ -38,11 +38,11 @@ import numpy as np
 from exact.engines.closed_loop import closed_loop_step
 from exact.engines.operators import check_engine_arguments, controller_action_indices
 from exact.engines.rational import exact_action_probabilities
-from exact.engines.result import TimeConvention
 from exact.errors import InvalidModel
 from exact.model.controllers import FiniteStateController
 from exact.model.product import ProductPOMDP
 from exact.model.tables import tables_of
+from exact.model.time import TimeConvention
 
 from .errors import ExportError
 

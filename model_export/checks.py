@@ -26,10 +26,10 @@ import numpy as np
 
 from exact.engines.dispatch import evaluate
 from exact.engines.rational import evaluate_rational
-from exact.engines.result import TimeConvention, product_convention
 from exact.errors import InvalidModel
 from exact.model.controllers import SoftmaxController, TabularController
 from exact.model.product import ProductPOMDP, decimal_product
+from exact.model.time import TimeConvention, product_convention
 
 from .bounds import StormBounds, storm_bounds
 from .chain import forward_probabilities, induced_dtmc, is_absorbing

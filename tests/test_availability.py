@@ -18,11 +18,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from exact import evaluate
-from exact.engines.result import Evaluation, TimeConvention
+from exact.engines.result import Evaluation
 from exact.errors import InvalidModel, InvalidModelFile
 from exact.io.model_file import parse_model, problem_from_dict, problem_to_dict
 from exact.model.controllers import TabularController, availability_mask, last_observations_controller
 from exact.model.product import ProductPOMDP
+from exact.model.time import TimeConvention
 from exact.testing.oracles import evaluation_of, sequence_masses, softmax_score
 from exact.testing.strategies import parameters, product_pomdps
 

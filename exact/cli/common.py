@@ -19,7 +19,7 @@ from ..engines.dispatch import DEFAULT_ENGINE, ENGINES
 from ..engines.graph.compiled import DEFAULT_MAX_NODES
 from ..engines.percall import OBSERVERS, beliefs_depend_on_theta
 from ..engines.rational import RATIONAL_MAX_NODES
-from ..engines.result import Evaluation, TimeConvention
+from ..engines.result import Evaluation
 from ..engines.tree import DEFAULT_MAX_SEQUENCES
 from ..errors import ExactError
 from ..examples import EXAMPLES, load_example
@@ -28,6 +28,7 @@ from ..logic.ltlf import task_secret_dfa
 from ..model.problem import Problem
 from ..model.product import build_product
 from ..model.secret import BINARY_CLASSES
+from ..model.time import TimeConvention
 
 
 class UsageError(ExactError):

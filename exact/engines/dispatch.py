@@ -38,12 +38,13 @@ from .._validation import choice, shown, whole_number
 from ..errors import InvalidArgument
 from ..model.controllers import FiniteStateController
 from ..model.product import ProductPOMDP
+from ..model.time import TimeConvention, product_convention
 from .bounds.compiled import DEFAULT_CUT_RULE, BoundedEvaluation, BoundedGraph, compile_bounded
 from .graph.compiled import DEFAULT_MAX_NODES, SequenceGraph
 from .graph.compiled import compile_graph as compile_merged_graph
 from .graph.forward import ValueEvaluation, evaluate_values
 from .percall import DEFAULT_OBSERVER, beliefs_depend_on_theta, evaluate_per_call
-from .result import Evaluation, TimeConvention, product_convention
+from .result import Evaluation
 from .tree import DEFAULT_MAX_SEQUENCES, evaluate_tree
 
 #: The engines that run in this process (what the optimizers accept).

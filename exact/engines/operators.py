@@ -33,7 +33,7 @@ from .._validation import real_number, shown
 from ..errors import InvalidArgument, InvalidModel
 from ..model.controllers import FiniteStateController
 from ..model.product import ProductPOMDP
-from .result import TimeConvention, product_convention
+from ..model.time import TimeConvention, product_convention
 
 #: :func:`sparse_rows_pay`'s cost model, in units of one stored entry of a CSR row (measured, docs/benchmarks.md,
 #: "Sparse beliefs"): the fixed cost of a CSR row, and the cost of one entry of a dense row.

@@ -34,10 +34,10 @@ from ..errors import EnumerationTooLarge, InvalidArgument
 from ..model.controllers import FiniteStateController, TabularController
 from ..model.product import ProductPOMDP
 from ..model.tables import NotRational, exact_number, tables_of
+from ..model.time import TimeConvention, product_convention
 from .closed_loop import observation_children
 from .operators import controller_action_indices
 from .rational_results import MAX_DIGITS, RationalEvaluation, SequencePosterior, check_digits, decimal_digits
-from .result import TimeConvention, product_convention
 
 #: Default budget on the number of (memory, belief) nodes the rational pass expands.
 RATIONAL_MAX_NODES = 200_000

@@ -15,7 +15,7 @@ import sympy
 from .._validation import entropy_unit as check_entropy_unit
 from .._validation import whole_number
 from ..errors import InvalidArgument
-from .result import TimeConvention
+from ..model.time import TimeConvention
 
 #: Most significant digits :meth:`RationalEvaluation.entropy_value` computes (10,000 digits of a few hundred
 #: logarithms take seconds; more is refused rather than left to run for minutes).

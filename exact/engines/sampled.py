@@ -51,9 +51,10 @@ from .._validation import entropy_unit as check_entropy_unit
 from ..errors import InvalidArgument, InvalidModel
 from ..model.controllers import FiniteStateController, SoftmaxController, controller_reads
 from ..model.product import ProductPOMDP
+from ..model.time import TimeConvention, product_convention
 from .operators import categorical_entropy_nats, controller_action_indices
 from .percall import DEFAULT_OBSERVER, beliefs_depend_on_theta, check_observer, sequence_terms
-from .result import LN2, Evaluation, TimeConvention, product_convention
+from .result import LN2, Evaluation
 
 BASELINES = (None, "leave-one-out")
 SUCCESS_ESTIMATORS = ("posterior", "indicator")

@@ -33,8 +33,8 @@ from .._validation import entropy_unit as check_entropy_unit
 from ..errors import InvalidArgument
 from ..model.controllers import FiniteStateController, TabularController
 from ..model.product import ProductPOMDP
+from ..model.time import TimeConvention, product_convention
 from .rational import sequence_posteriors
-from .result import TimeConvention, product_convention
 
 #: Default budget on the prefixes the per-sequence pass expands (symbolic mode is for tiny models).
 DEFAULT_MAX_PREFIXES = 5_000

@@ -34,8 +34,9 @@ from .._validation import parameter_array
 from ..errors import EnumerationTooLarge
 from ..model.controllers import FiniteStateController
 from ..model.product import ProductPOMDP
+from ..model.time import TimeConvention, product_convention
 from .operators import StepOperators, check_engine_arguments
-from .result import Evaluation, TimeConvention, product_convention
+from .result import Evaluation
 
 #: Default budget on the number of sequences; :func:`evaluate_tree` refuses larger enumerations up front.
 DEFAULT_MAX_SEQUENCES = 5_000_000

@@ -44,11 +44,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..engines.result import TimeConvention
 from ..logic.dfa import DFA
 from ..model.pomdp import LabeledPOMDP
 from ..model.problem import Problem
 from ..model.product import build_product
+from ..model.time import TimeConvention
 
 SIZE = 6
 OBSTACLES = ((2, 1), (5, 1), (0, 2), (3, 3))

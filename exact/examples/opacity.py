@@ -19,12 +19,12 @@ from __future__ import annotations
 
 from fractions import Fraction
 
-from ..engines.result import TimeConvention
 from ..logic.dfa import DFA
 from ..model.pomdp import LabeledPOMDP
 from ..model.problem import Problem
 from ..model.product import build_product
 from ..model.tables import exact_tables, float_arrays
+from ..model.time import TimeConvention
 
 STATES = ("home", "left", "right")
 ACTIONS = ("L", "R")

@@ -35,7 +35,6 @@ import numpy as np
 import scipy.sparse as sp
 
 from .._validation import choice
-from ..engines.result import TimeConvention
 from ..errors import InvalidArgument
 from ..logic.dfa import DFA
 from ..model.decimal_fractions import decimal_fraction
@@ -43,6 +42,7 @@ from ..model.pomdp import LabeledPOMDP
 from ..model.problem import Problem
 from ..model.product import ProductPOMDP, build_product
 from ..model.tables import Tables, exact_tables, float_arrays
+from ..model.time import TimeConvention
 
 NODES = 6
 ACTIONS = ("a", "b", "c")

@@ -41,13 +41,13 @@ from dataclasses import dataclass
 from fractions import Fraction
 
 from .._validation import check_names
-from ..engines.result import TimeConvention
 from ..errors import InvalidModel
 from ..logic.ltlf import task_secret_dfa
 from ..model.pomdp import ROW_SUM_TOLERANCE, LabeledPOMDP, as_availability, model_from_rows
 from ..model.problem import Problem
 from ..model.product import build_product
 from ..model.tables import exact_tables
+from ..model.time import TimeConvention
 
 Row = Mapping[str, Fraction]
 

@@ -37,7 +37,6 @@ from pathlib import Path
 from typing import Any
 
 from .._validation import MAX_HORIZON, name_problem, shown
-from ..engines.result import TimeConvention
 from ..errors import ExactError, InvalidAutomaton, InvalidModel, InvalidModelFile
 from ..logic._tokens import PROPOSITION
 from ..logic.dfa import DFA, parse_guard
@@ -49,6 +48,7 @@ from ..model.problem import Problem
 from ..model.product import build_product
 from ..model.secret import partition_of
 from ..model.tables import exact_tables_or_reason
+from ..model.time import TimeConvention
 from .file_format import DEFAULT_FIELDS, FORMAT, WILDCARD
 
 # writing, re-exported: ``from exact.io.model_file import problem_to_dict`` keeps working

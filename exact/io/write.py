@@ -14,10 +14,10 @@ from typing import Any
 
 import numpy as np
 
-from ..engines.result import TimeConvention
 from ..errors import InvalidArgument, InvalidModel
 from ..logic.dfa import DFA
 from ..model.pomdp import LabeledPOMDP
+from ..model.time import TimeConvention
 from .file_format import DEFAULT_FIELDS, FORMAT, WILDCARD
 
 

@@ -8,12 +8,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ..engines.result import TimeConvention
 from ..errors import InvalidModel
 from ..logic.dfa import DFA
 from .controllers import SoftmaxController, last_observations_controller, state_controller
 from .pomdp import LabeledPOMDP
 from .product import ProductPOMDP
+from .time import TimeConvention
 
 
 @dataclass(frozen=True, eq=False)

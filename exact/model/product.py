@@ -36,12 +36,12 @@ import numpy as np
 import scipy.sparse as sp
 
 from .._validation import check_names
-from ..engines.result import TimeConvention
 from ..errors import InvalidArgument, InvalidModel
 from ..logic.dfa import DFA
 from .pomdp import LabeledPOMDP, TabularPOMDP, as_availability, as_emission, as_initial, as_transition_matrices
 from .secret import SecretPartition, binary_partition, partition_of
 from .tables import Tables, check_floats, decimal_tables, exact_tables, float_arrays
+from .time import TimeConvention
 
 
 @dataclass(frozen=True, eq=False)

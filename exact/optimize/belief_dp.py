@@ -53,10 +53,11 @@ from ..engines.dispatch import single_blas_thread
 from ..engines.graph.compiled import DEFAULT_MAX_NODES, SequenceGraph, compile_graph
 from ..engines.operators import check_engine_arguments
 from ..engines.rational import RATIONAL_MAX_NODES, exact_tables_of
-from ..engines.result import LN2, Evaluation, TimeConvention
+from ..engines.result import LN2, Evaluation
 from ..errors import EnumerationTooLarge, InvalidArgument
 from ..model.controllers import SoftmaxController, TabularController, last_observations_controller
 from ..model.product import ProductPOMDP
+from ..model.time import TimeConvention
 
 OBJECTIVES = ("combined", "success", "entropy")
 #: Values closer than this (absolute, in the objective's unit) are ties (module docstring).

@@ -24,10 +24,10 @@ import numpy as np
 
 from ..engines.dispatch import single_blas_thread
 from ..engines.graph.compiled import DEFAULT_MAX_NODES, compile_graph
-from ..engines.result import product_convention
 from ..errors import InvalidArgument
 from ..model.controllers import FiniteStateController
 from ..model.product import ProductPOMDP
+from ..model.time import product_convention
 from .minimize import maximize_success, minimize_entropy, minimize_objective
 
 #: SLSQP iterations of one constrained solve of the front (a level that does not converge by then keeps what it

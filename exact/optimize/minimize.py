@@ -50,12 +50,13 @@ from ..engines.dispatch import (
 )
 from ..engines.graph.compiled import DEFAULT_MAX_NODES, SequenceGraph, compile_graph
 from ..engines.percall import DEFAULT_OBSERVER, beliefs_depend_on_theta, check_observer
-from ..engines.result import Evaluation, product_convention
+from ..engines.result import Evaluation
 from ..engines.sampled import SampledEvaluation, Sampler, estimate, generator
 from ..engines.tree import DEFAULT_MAX_SEQUENCES
 from ..errors import InvalidArgument
 from ..model.controllers import FiniteStateController, TabularController
 from ..model.product import ProductPOMDP
+from ..model.time import product_convention
 
 #: The gradient methods of scipy.optimize.minimize that take an exact ``jac`` and need no Hessian.
 SCIPY_METHODS = ("L-BFGS-B", "BFGS", "CG", "Newton-CG", "SLSQP", "trust-constr")

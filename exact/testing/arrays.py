@@ -19,7 +19,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..engines.dispatch import evaluate as evaluate_exactly
-from ..engines.result import Evaluation, TimeConvention
+from ..engines.result import Evaluation
 from ..errors import InvalidArgument
 from ..logic.dfa import DFA
 from ..model.controllers import (
@@ -32,6 +32,7 @@ from ..model.pomdp import LabeledPOMDP
 from ..model.problem import Problem
 from ..model.product import ProductPOMDP, build_product
 from ..model.secret import BINARY_CLASSES, SecretPartition
+from ..model.time import TimeConvention
 
 SECRET_TIMES = ("final", "initial")
 _FINAL = "final"  # the proposition that marks the states of the task's final set

@@ -49,12 +49,13 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..engines.closed_loop import closed_loop_step
-from ..engines.result import Evaluation, TimeConvention
+from ..engines.result import Evaluation
 from ..model.controllers import controller_reads
 from ..model.pomdp import ROW_SUM_TOLERANCE
 from ..model.product import ProductPOMDP
 from ..model.secret import BINARY_CLASSES
 from ..model.tables import tables_of
+from ..model.time import TimeConvention
 
 OBSERVERS = ("observations+actions", "observations")
 

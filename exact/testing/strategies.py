@@ -56,7 +56,6 @@ from hypothesis import HealthCheck, Phase, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from ..engines.result import TimeConvention
 from ..engines.tree import estimate_sequences
 from ..logic.dfa import DFA
 from ..model.controllers import (
@@ -70,6 +69,7 @@ from ..model.problem import Problem
 from ..model.product import ProductPOMDP, build_product, product_from_exact
 from ..model.secret import SecretPartition
 from ..model.tables import exact_tables, float_arrays
+from ..model.time import TimeConvention
 from .arrays import describe
 
 #: Smallest positive weight drawn before normalisation; keeps positive probabilities well away from 0.

@@ -26,7 +26,7 @@ from hypothesis import strategies as st
 
 from exact import evaluate
 from exact.engines import tree
-from exact.engines.result import LN2, Evaluation, TimeConvention
+from exact.engines.result import LN2, Evaluation
 from exact.engines.tree import estimate_sequences
 from exact.errors import EnumerationTooLarge
 from exact.examples import load_example
@@ -34,6 +34,7 @@ from exact.logic.dfa import DFA
 from exact.model.controllers import SoftmaxController, last_observations_controller
 from exact.model.pomdp import LabeledPOMDP
 from exact.model.product import ProductPOMDP, build_product
+from exact.model.time import TimeConvention
 from exact.testing import check_gradient
 from exact.testing.oracles import evaluation_of, memory_after, sequence_masses, softmax_score
 from exact.testing.strategies import evaluation_cases

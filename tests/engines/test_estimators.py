@@ -28,7 +28,7 @@ import pytest
 from hypothesis import given, settings, target
 
 from exact import evaluate
-from exact.engines.result import LN2, TimeConvention
+from exact.engines.result import LN2
 from exact.engines.sampled import (
     SampledEvaluation,
     Sampler,
@@ -40,6 +40,7 @@ from exact.engines.sampled import (
 from exact.errors import ExactError, InvalidArgument
 from exact.examples import load_example
 from exact.model.product import ProductPOMDP
+from exact.model.time import TimeConvention
 from exact.testing.strategies import EvaluationCase, evaluation_cases
 
 OBSERVE_LAST, TRANSITION_LAST = TimeConvention.OBSERVE_LAST, TimeConvention.TRANSITION_LAST

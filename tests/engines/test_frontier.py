@@ -13,9 +13,9 @@ from hypothesis import strategies as st
 import exact.engines.graph.compiled as graph_module
 from exact.engines.graph.compiled import LayerBuild, compile_graph, project_build, project_compile
 from exact.engines.graph.merge import MergeTable, RowStore, merge_keys
-from exact.engines.result import TimeConvention
 from exact.errors import InvalidArgument
 from exact.examples import load_example
+from exact.model.time import TimeConvention
 from exact.testing.strategies import controllers, product_pomdps, products
 
 WHOLE = 2**40  # one chunk a layer and action

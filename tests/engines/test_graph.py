@@ -18,10 +18,10 @@ from hypothesis import strategies as st
 import exact.engines.graph.compiled as graph_module
 from exact import evaluate, minimize_objective
 from exact.engines.graph.compiled import MERGE_TOLERANCE, compile_graph, load_graph, merge_keys
-from exact.engines.result import TimeConvention
 from exact.errors import EnumerationTooLarge, InvalidArgument
 from exact.examples import load_example
 from exact.model.controllers import TabularController, last_observations_controller
+from exact.model.time import TimeConvention
 from exact.testing.models import hidden_coin
 from exact.testing.strategies import controllers, evaluation_cases, parameters, product_pomdps, products
 

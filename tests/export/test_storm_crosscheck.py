@@ -26,11 +26,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from exact import evaluate
-from exact.engines.result import TimeConvention
 from exact.examples import load_example
 from exact.model.controllers import last_observations_controller
 from exact.model.product import decimal_product
 from exact.model.tables import float_tables
+from exact.model.time import TimeConvention
 from exact.testing.models import peek_coin
 from exact.testing.strategies import eighths_products, finite_state_controllers, parameters, product_pomdps
 from model_export import build_model, crosscheck, pomdp_drn, split_pomdp

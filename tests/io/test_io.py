@@ -25,13 +25,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from exact import evaluate
-from exact.engines.result import TimeConvention
 from exact.errors import InvalidModel, InvalidModelFile
 from exact.examples import files as example_files
 from exact.examples import load_example
 from exact.io import model_file as io
 from exact.logic.dfa import DFA
 from exact.model.pomdp import LabeledPOMDP
+from exact.model.time import TimeConvention
 from exact.testing.strategies import all_labels, dfas, labeled_pomdps
 
 ROOT = Path(__file__).resolve().parents[2]

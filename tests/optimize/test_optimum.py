@@ -24,11 +24,11 @@ from hypothesis import strategies as st
 import exact
 from exact import evaluate, load_example
 from exact.engines.closed_loop import observation_children
-from exact.engines.result import TimeConvention
 from exact.errors import EnumerationTooLarge, InvalidArgument
 from exact.model.controllers import TabularController, last_observations_controller
 from exact.model.product import ProductPOMDP
 from exact.model.tables import float_tables
+from exact.model.time import TimeConvention
 from exact.optimize.belief_dp import (
     TIE_TOLERANCE,
     belief_graph,

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from exact import evaluate
-from exact.engines.result import TimeConvention
 from exact.examples import load_example
 from exact.model.controllers import last_observations_controller
+from exact.model.time import TimeConvention
 from exact.testing.models import hidden_coin
 
 

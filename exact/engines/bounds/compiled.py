@@ -60,6 +60,7 @@ from ..._validation import whole_number
 from ...errors import EnumerationTooLarge, InvalidArgument
 from ...model.controllers import FiniteStateController
 from ...model.product import ProductPOMDP
+from ...model.time import TimeConvention, product_convention
 from ..graph.compiled import (
     GraphLayer,
     format_bytes,
@@ -80,7 +81,7 @@ from ..operators import (
     normalise_rows,
     take_rows,
 )
-from ..result import LN2, TimeConvention, product_convention
+from ..result import LN2
 
 #: One decade of the nested levels (times 10^k): the kept sets of the levels are nested (module docstring).
 NESTED_SERIES = (1.0, 1.25, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 8.0)

@@ -57,6 +57,7 @@ import scipy.sparse as sp
 from ...errors import EnumerationTooLarge, ExactError, InvalidArgument
 from ...model.controllers import FiniteStateController
 from ...model.product import ProductPOMDP
+from ...model.time import TimeConvention, product_convention
 from ..graph.compiled import (
     CHUNK_BYTES,
     DEFAULT_MAX_NODES,
@@ -82,7 +83,7 @@ from ..graph.compiled import (
 )
 from ..graph.merge import GrowArray, MergeTable, RowStore
 from ..operators import StepOperators, as_rows, check_engine_arguments, controller_action_indices, take_rows
-from ..result import Evaluation, TimeConvention, product_convention
+from ..result import Evaluation
 from ..sampled import SampleBatch, SampledEvaluation, Sampler, sample_streams
 
 #: Sequence counts added in float64 are exact below this (as in :mod:`exact.engines.graph.compiled`).

@@ -69,6 +69,7 @@ except ImportError:  # pragma: no cover - a scipy without them: the public opera
 from ...errors import EnumerationTooLarge, InvalidArgument
 from ...model.controllers import FiniteStateController
 from ...model.product import ProductPOMDP
+from ...model.time import TimeConvention, product_convention
 from ..operators import (
     StepOperators,
     check_engine_arguments,
@@ -77,7 +78,7 @@ from ..operators import (
     normalise_rows,
     take_rows,
 )
-from ..result import Evaluation, TimeConvention, product_convention
+from ..result import Evaluation
 from .merge import MERGE_TOLERANCE, GrowArray, MergeTable, RowStore, merge_keys, spill_folder
 
 #: Default budget on the number of merged nodes over all layers.

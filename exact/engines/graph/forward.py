@@ -26,8 +26,8 @@ import numpy as np
 from ...errors import EnumerationTooLarge
 from ...model.controllers import FiniteStateController
 from ...model.product import ProductPOMDP
+from ...model.time import TimeConvention, product_convention
 from ..operators import StepOperators, check_engine_arguments
-from ..result import TimeConvention, product_convention
 from .compiled import (
     CHUNK_BYTES,
     CHUNK_WORK,
