@@ -1,7 +1,10 @@
-"""The layering of the package, checked on the source with :mod:`ast`: no module of the project imports a
-private name (``_x``) of another (a name that starts with an underscore is its module's own business); the
-examples reach no engine; model_export reads a product's numbers only through the one table. Found by reading every Python file of the tree with :mod:`ast`; third-party
-modules' private names (scipy's compiled kernels in :mod:`exact.engines.graph.compiled`) are not the project's to rule on.
+"""The structure of the package, checked on the source with :mod:`ast` (every Python file of the tree is read):
+
+- no module of the project imports a private name (``_x``) of another (a name that starts with an underscore is
+  its module's own business; third-party private names, such as scipy's compiled kernels, are not ours to rule on);
+- each subpackage imports only the layers below it (:data:`LAYERS`), and only the command line and the test kit
+  import model_export;
+- the examples reach no engine; model_export reads a product's numbers only through the one table.
 """
 
 from __future__ import annotations
@@ -72,20 +75,8 @@ def test_no_module_imports_a_private_name_of_another():
 
 # ---------------------------------------------------------------------------------------------------- layers
 
-ENGINES = {
-    "exact.engines.dispatch",
-    "exact.engines.tree",
-    "exact.engines.graph.compiled",
-    "exact.engines.distributed.graph",
-    "exact.engines.percall",
-    "exact.engines.rational",
-    "exact.engines.symbolic",
-    "exact.engines.sampled",
-    "exact.optimize.minimize",
-    "exact.optimize.belief_dp",
-    "exact.optimize.front",
-    "exact.engines.operators",
-}
+#: The subpackages that compute (an example reaches none of them).
+ENGINE_PACKAGES = ("exact.engines", "exact.optimize")
 
 
 def _module_name(path: Path) -> str:
@@ -134,7 +125,8 @@ def test_the_examples_import_no_engine():
     engine (so an example can be built without the engines, and the engines never depend on an example)."""
     for path in sorted((ROOT / "exact" / "examples").glob("*.py")):
         reached = reached_modules(_module_name(path))
-        assert not reached & ENGINES, (path.name, sorted(reached & ENGINES))
+        engines = sorted(m for m in reached if m.startswith(ENGINE_PACKAGES))
+        assert not engines, (path.name, engines)
     assert "exact.model.tables" in reached_modules("exact.examples.uav_ground_robot")  # the checker follows imports
 
 
@@ -150,3 +142,91 @@ def test_model_export_reads_a_products_numbers_only_through_the_one_table():
                 and node.value.id == "product"
             ):
                 raise AssertionError(f"{path.name}:{node.lineno} reads product.{node.attr}")
+
+
+# ---------------------------------------------------------------------------------------------------- layers
+
+#: What each subpackage of exact may import besides itself and the base modules (exact.errors, exact._validation):
+#: the problem (logic, model) below the engines, the engines below the optimizers, files, examples, the paper's
+#: experiment, the test kit and the command line on top. model_export stands beside cli: it reads problems and
+#: results and is read by the command line and the test kit only.
+LAYERS = {
+    "logic": set(),
+    "model": {"logic"},
+    "engines": {"logic", "model"},
+    "optimize": {"logic", "model", "engines"},
+    "io": {"logic", "model"},
+    "examples": {"logic", "model", "io"},
+    "paper": {"logic", "model", "engines", "optimize", "io", "examples"},
+    "model_export": {"logic", "model", "engines", "optimize", "io"},
+    "testing": {"logic", "model", "engines", "optimize", "io", "examples", "model_export", "cli"},
+    "cli": {"logic", "model", "engines", "optimize", "io", "examples", "paper", "model_export"},
+}
+BASE = {"exact", "exact.errors", "exact._validation"}
+
+
+def layer_of(module: str) -> str:
+    """The layer of a project module: its subpackage of exact (``exact.engines.graph.build`` -> ``engines``),
+    ``model_export``, or ``exact`` for the base modules."""
+    parts = module.split(".")
+    if parts[0] == "model_export":
+        return "model_export"
+    return parts[1] if len(parts) > 1 and parts[1] in LAYERS else "exact"
+
+
+def layer_violations(files: list[Path]) -> list[str]:
+    """``module -> imported`` for every import of ``files`` that its layer does not allow (:data:`LAYERS`)."""
+    found = []
+    for path in files:
+        module = _module_name(path)
+        layer = layer_of(module)
+        if module == "exact" or layer not in LAYERS:
+            continue
+        allowed = LAYERS[layer] | {layer}
+        for imported in sorted(project_imports(path)):
+            if imported in BASE or imported.startswith("exact._validation"):
+                continue
+            if layer_of(imported) not in allowed:
+                found.append(f"{module} -> {imported}")
+    return found
+
+
+def test_the_layer_checker_sees_an_upward_import(tmp_path, monkeypatch):
+    """The check itself: a model module importing an engine is a violation, importing logic is not."""
+    package = tmp_path / "exact" / "model"
+    package.mkdir(parents=True)
+    (tmp_path / "exact" / "__init__.py").write_text("")
+    (package / "__init__.py").write_text("")
+    (package / "bad.py").write_text("from ..engines.result import Evaluation\nfrom ..logic.dfa import DFA\n")
+    monkeypatch.setattr(__import__(__name__), "ROOT", tmp_path)
+    assert layer_violations([package / "bad.py"]) == ["exact.model.bad -> exact.engines.result"]
+
+
+def test_every_subpackage_imports_only_the_layers_below_it():
+    files = [p for p in _python_files() if p.relative_to(ROOT).parts[0] in ("exact", "model_export")]
+    assert {layer_of(_module_name(p)) for p in files} >= set(LAYERS)  # every layer was found
+    assert layer_violations(files) == []
+
+
+def test_only_the_command_line_and_the_test_kit_import_model_export():
+    users = {
+        _module_name(p)
+        for p in (ROOT / "exact").rglob("*.py")
+        if any(m.split(".")[0] == "model_export" for m in project_imports(p))
+    }
+    assert users and all(layer_of(m) in ("cli", "testing") for m in users), sorted(users)
+
+
+#: Inside the engines: the graph below the bounded and sharded graphs, the one entry point (dispatch) on top.
+ENGINE_LAYERS = {
+    "exact.engines.graph": ("exact.engines.bounds", "exact.engines.distributed", "exact.engines.dispatch"),
+    "exact.engines.bounds": ("exact.engines.distributed", "exact.engines.dispatch"),
+    "exact.engines.distributed": ("exact.engines.bounds", "exact.engines.dispatch"),
+}
+
+
+def test_the_graph_sits_below_the_bounded_and_sharded_graphs():
+    for package, above in ENGINE_LAYERS.items():
+        for path in (ROOT / Path(*package.split("."))).rglob("*.py"):
+            upward = sorted(m for m in project_imports(path) if m.startswith(above))
+            assert not upward, (_module_name(path), upward)
