@@ -17,8 +17,8 @@ it, 39 product states), the controller the last-observation softmax (K = 1, 3 me
 Every time is this process's CPU time (``time.process_time``; the machine is shared), best of ``--repeats`` after a
 warm-up, one BLAS thread; ratios are against the compiled graph's evaluation in the same process. Engines:
 
-- ``graph``: :func:`exact.engines.graph.compiled.compile_graph` once (its seconds apart), then ``SequenceGraph.evaluate`` (value and
-  both gradients); the baseline;
+- ``graph``: :func:`exact.engines.graph.compiled.compile_graph` once (its seconds apart), then
+  ``SequenceGraph.evaluate`` (value and both gradients); the baseline;
 - ``tree``: the tree engine, where its sequences are within its default budget (5,000,000), else its estimate;
 - ``per-call``: :func:`exact.engines.percall.evaluate_per_call` in the paper's setting (it equals the graph there), with
   the actions hidden (``observer="observations"``), and with a state controller (``state_controller``) seen with

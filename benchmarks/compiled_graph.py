@@ -28,6 +28,7 @@ four settings; the front (>= 20 points) <= 60 s. Each line says whether its targ
 from __future__ import annotations
 
 import argparse
+import functools
 import time
 import tracemalloc
 
@@ -113,7 +114,7 @@ def against_baseline(checkout: str, horizon: int, repeats: int, clock) -> None:
                 graph = package.compile_graph(problem.product, c, horizon, max_nodes=None, max_memory=None)
                 t1 = clock()
                 graph.evaluate(theta)
-                evaluation = best_time(lambda: graph.evaluate(theta), 10, clock)
+                evaluation = best_time(functools.partial(graph.evaluate, theta), 10, clock)
             best[name][0] = min(best[name][0], t1 - t0)
             best[name][1] = min(best[name][1], evaluation)
             nodes[name] = graph.nodes

@@ -1,4 +1,5 @@
-"""Benchmark of the LTLf translation: ours (exact.logic.ltlf, progression + minimisation + guards) against ltlf2dfa + MONA.
+"""Benchmark of the LTLf translation: ours (exact.logic.ltlf: progression, minimisation, guards) against ltlf2dfa
+and MONA.
 
 Run:  python benchmarks/ltlf_translation.py [--repeats 20]
 

@@ -5,8 +5,8 @@ Run:  python benchmarks/memory.py [--max-memory 4] [--starts 5] [--seed 0]
 
 Each figure is the best of ``--starts`` L-BFGS-B runs on exact gradients (theta = 0 first, then seeded random
 starts; max P also from the objective's optimum); local optima, so lower bounds on what the class can do (the
-belief dynamic programme of exact.optimize.belief_dp gives the other side). Also printed: graph nodes and parameters per K, and
-seconds per setting.
+belief dynamic programme of exact.optimize.belief_dp gives the other side). Also printed: graph nodes and parameters per
+K, and seconds per setting.
 """
 
 from __future__ import annotations

@@ -4,9 +4,9 @@ Run:  python benchmarks/rational.py [--max-horizon 5] [--repeats 5]
 
 For each semantics and T = 3..max-horizon: the rational engine (:func:`exact.engines.rational.evaluate_rational`, the
 uniform policy as Fractions, P exact and the law of the posterior from which H is a closed form), its per-sequence
-variant (:func:`exact.engines.rational.sequence_posteriors`, no merging), and, as the baseline in the same process, the float
-engines at theta = 0 (:func:`exact.engines.tree.evaluate_tree`, the tree; :func:`exact.engines.dispatch.evaluate` with
-``engine="merged"``, compile + evaluate), each one value+gradient call (the product carries its exact numbers, so
+variant (:func:`exact.engines.rational.sequence_posteriors`, no merging), and, as the baseline in the same process, the
+float engines at theta = 0 (:func:`exact.engines.tree.evaluate_tree`, the tree; :func:`exact.engines.dispatch.evaluate`
+with ``engine="merged"``, compile + evaluate), each one value+gradient call (the product carries its exact numbers, so
 there is nothing to convert). The rational time excludes the digits of H (reported at T = 5). Best of ``repeats`` runs
 after a warm-up.
 """

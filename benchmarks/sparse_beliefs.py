@@ -1,4 +1,4 @@
-"""Dense against sparse (CSR) belief rows in the compile path (exact.engines.operators, exact.engines.graph.compiled.merge_keys).
+"""Dense against sparse (CSR) belief rows in the compile path (exact.engines.operators and the graph's merge keys).
 
 Run:  OMP_NUM_THREADS=1 python benchmarks/sparse_beliefs.py rule      [--rows 2000]
       OMP_NUM_THREADS=1 python benchmarks/sparse_beliefs.py models    [--grid 40] [--paynt DIR] [--quick]
@@ -8,8 +8,8 @@ and s nonzero entries, on a synthetic ring product (each action moves to one of 
 4 observations): CPU seconds (time.process_time) of the dense and of the sparse path, and their ratio; the rule
 :func:`exact.engines.operators.sparse_rows_pay` is read off this table.
 
-``models``: whole compiles (:func:`exact.engines.graph.compiled.compile_graph`) with ``beliefs="dense"``, ``"sparse"`` and
-``"auto"`` on the paper's example, random models, the POMDPs stormpy ships and (``--paynt DIR``) PAYNT's PRISM
+``models``: whole compiles (:func:`exact.engines.graph.compiled.compile_graph`) with ``beliefs="dense"``, ``"sparse"``
+and ``"auto"`` on the paper's example, random models, the POMDPs stormpy ships and (``--paynt DIR``) PAYNT's PRISM
 files in DIR: CPU seconds, nodes per second, bytes per node (the compile's tracemalloc peak, numpy included,
 divided by the nodes; a separate run, tracemalloc slows numpy down), and whether the dense and sparse graphs are
 identical (same nodes, edges and observations; q and leaf values to 1e-15).

@@ -24,7 +24,7 @@ def same_graph(a, b) -> bool:
     """Every stored array of every layer equal (dtype, shape, values) and the sequence counts equal."""
     if len(a.layers) != len(b.layers):
         return False
-    for x, y in zip(a.layers, b.layers):
+    for x, y in zip(a.layers, b.layers, strict=True):
         u, v = x.arrays(), y.arrays()
         if u.keys() != v.keys() or any(u[k].dtype != v[k].dtype or not np.array_equal(u[k], v[k]) for k in u):
             return False

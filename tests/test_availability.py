@@ -1,10 +1,12 @@
-"""Per-observation action availability: :func:`exact.model.controllers.availability_mask`, the masked softmax, and the engines.
+"""Per-observation action availability: :func:`exact.model.controllers.availability_mask`, the masked softmax, and
+the engines.
 
 Where each expected number comes from: the brute force over state paths (:mod:`exact.testing.oracles`) run with a
 psi derived here, which puts mass only on the actions available after the last observation (the rule derived by
 hand for the last-K controller: K = 1 reads ``available[last observation]``, every action before the first
 observation; K = 0 intersects the sets of all observations), psi = exp(theta) / sum over the available actions,
-and the softmax score by hand; it sums H, P and the score function over the paths. The engines must equal it on random models with random availability patterns.
+and the softmax score by hand; it sums H, P and the score function over the paths. The engines must equal it on random
+models with random availability patterns.
 """
 
 from __future__ import annotations

@@ -34,7 +34,7 @@ REFERENCE = Path(__file__).parent / "data" / "binary_reference.json"
 def random_product(seed: int, convention: str) -> ProductPOMDP:
     """A seeded random product: 3-5 states, 2-3 actions, 2-3 observations, sparse rows, random F and F_sec."""
     rng = np.random.default_rng(seed)
-    N, A, O = rng.integers(3, 6), rng.integers(2, 4), rng.integers(2, 4)
+    N, A, n_obs = rng.integers(3, 6), rng.integers(2, 4), rng.integers(2, 4)
 
     def rows(shape):
         weights = rng.random(shape) * (rng.random(shape) < 0.7)
@@ -46,9 +46,9 @@ def random_product(seed: int, convention: str) -> ProductPOMDP:
     return ProductPOMDP(
         states=tuple(f"v{i}" for i in range(N)),
         actions=tuple(f"a{i}" for i in range(A)),
-        observations=tuple(f"o{i}" for i in range(O)),
+        observations=tuple(f"o{i}" for i in range(n_obs)),
         transition=tuple(rows((A, N, N))),
-        emission=rows((A, N, O)),
+        emission=rows((A, N, n_obs)),
         initial=rows(N),
         final=rng.random(N) < 0.5,
         secret=secret,
@@ -127,8 +127,8 @@ def test_binary_secret_keeps_its_recorded_numbers(case):
 def test_a_two_class_partition_is_the_bit_bit_for_bit(case):
     name, product, controller, theta, horizon = case
     classes = {
-        "secret": [v for v, s in zip(product.states, product.secret) if s],
-        "public": [v for v, s in zip(product.states, product.secret) if not s],
+        "secret": [v for v, s in zip(product.states, product.secret, strict=True) if s],
+        "public": [v for v, s in zip(product.states, product.secret, strict=True) if not s],
     }
     two_classes = product.with_secret(classes)
     assert two_classes.partition.k == 2 and not two_classes.partition.is_binary

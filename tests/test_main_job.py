@@ -81,7 +81,7 @@ def test_history_counts_iterations_and_the_best_so_far_never_increases(job):
     objective = [float(row["objective"]) for row in iterations]
     # the iterates' own objective never increases (so neither does the best so far the plot draws): a trial row
     # marked as an iteration, or an iteration lost, would show here as a rise
-    assert all(b <= a + 1e-12 for a, b in zip(objective, objective[1:]))
+    assert all(b <= a + 1e-12 for a, b in zip(objective, objective[1:], strict=False))
     from exact.paper.plotting import best_so_far, iteration_rows
 
     plotted = iteration_rows(rows)  # what convergence.png draws

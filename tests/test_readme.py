@@ -46,7 +46,7 @@ def test_the_stated_values(namespace):
     values = eval(expression, namespace)
     stated = NUMBER.findall(comment.split("(")[0])
     assert len(stated) == len(values) == 3
-    for value, text in zip(values, stated):
+    for value, text in zip(values, stated, strict=True):
         assert agrees(value, text), f"README states {text}, the code gives {value}"
     engine, nodes = re.search(r"\((\w+) engine, (\d+) nodes\)", comment).groups()
     ev = namespace["ev"]

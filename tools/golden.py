@@ -69,7 +69,7 @@ def random_model(seed: int) -> dict:
     observations = [f"o{i}" for i in range(n_observations)]
 
     def sparse(names, decimal):
-        return {n: v for n, v in zip(names, _probability_row(rng, len(names), decimal)) if v is not None}
+        return {n: v for n, v in zip(names, _probability_row(rng, len(names), decimal), strict=True) if v is not None}
 
     task, secret = TASKS[seed % len(TASKS)]
     data = {
@@ -246,7 +246,7 @@ def symbolic_case(models: Path) -> str:
     ):
         values[name] = str(expression)
         values[name + "_at_0"] = repr(float(expression.subs({p: 0 for p in ev.parameters})))
-        values[name + "_at_point"] = repr(float(expression.subs(dict(zip(ev.parameters, point)))))
+        values[name + "_at_point"] = repr(float(expression.subs(dict(zip(ev.parameters, point, strict=True)))))
     values["sequences"] = ev.sequences
     return json.dumps({"model": path.name, **values}, indent=1) + "\n"
 
