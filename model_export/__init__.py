@@ -1,11 +1,11 @@
 """Export of product POMDPs and induced DTMCs to PRISM and DRN, and Storm cross-checks of our probabilities.
 
-This package imports :mod:`exact`; :mod:`exact` never imports it. The construction and the formulas are
-documented in ``docs/storm.md``.
+This package imports :mod:`exact`; of :mod:`exact`, only the command line and the test kit import it. The
+construction and the formulas are documented in ``docs/storm.md``.
 
-Probabilities, in floats or exact rationals (policies: exact.model.controllers.TabularController for exact ones)
-    (the one table: exact.model.tables; a product's exact numbers: product.exact, exact.model.product.decimal_product)
-    decimal_fraction                                 exact.model.decimal_fractions
+Probabilities, in floats or exact rationals (policies: exact.model.controllers.TabularController for exact ones;
+the one table: exact.model.tables; a product's exact numbers: product.exact, exact.model.product.decimal_product)
+    decimal_fraction                                                        exact.model.decimal_fractions
 Objects to export
     InducedDTMC, induced_dtmc, forward_probabilities, is_absorbing          model_export.chain
     SplitPOMDP, split_pomdp                                                 model_export.pomdp
@@ -32,26 +32,31 @@ from .prism import dtmc_prism, pomdp_prism
 from .storm import StormModel, build_model
 
 __all__ = [
-    "BeliefBounds",
-    "belief_bounds",
-    "Comparison",
-    "CrossCheck",
-    "ExportError",
+    # probabilities
+    "decimal_fraction",
+    # objects to export
     "InducedDTMC",
     "SplitPOMDP",
-    "StormBounds",
-    "StormFailure",
-    "StormModel",
-    "build_model",
-    "crosscheck",
-    "decimal_fraction",
-    "dtmc_drn",
-    "dtmc_prism",
     "forward_probabilities",
     "induced_dtmc",
     "is_absorbing",
+    "split_pomdp",
+    # writers
+    "dtmc_drn",
+    "dtmc_prism",
     "pomdp_drn",
     "pomdp_prism",
-    "split_pomdp",
+    # Storm
+    "BeliefBounds",
+    "Comparison",
+    "CrossCheck",
+    "StormBounds",
+    "StormModel",
+    "belief_bounds",
+    "build_model",
+    "crosscheck",
     "storm_bounds",
+    # errors
+    "ExportError",
+    "StormFailure",
 ]

@@ -39,47 +39,97 @@ classes are numbered draw (0), start (1), then by (o, t).
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from functools import cache
 
 from exact._validation import whole_number
 from exact.engines.closed_loop import observe_and_move
-from exact.errors import InvalidModel
 from exact.model.product import ProductPOMDP
-from exact.model.tables import tables_of
+from exact.model.tables import Tables, tables_of
+
+from ._product import action_indices, states_in
+from .tables import Labels, Number, Row
 
 #: The observation names of the draw state and of the states (v_0, none) at time 0.
 DRAW_OBSERVATION, START_OBSERVATION = "draw", "start"
 
+#: A split state: (product state v, None for the draw state; the observation o that entered it, None at time 0;
+#: the time t, None without a horizon).
+SplitState = tuple[int | None, int | None, int | None]
+#: The rows of one split state, one per action (None where the action is not available).
+Choices = tuple[Row | None, ...]
+
 
 @dataclass(frozen=True, eq=False)
 class SplitPOMDP:
-    """The split POMDP of the module docstring.
+    """The product POMDP with its last observation moved into the state, for Storm (module docstring).
 
-    ``states[i] = (v, o, t)`` (``v`` and ``o`` None for the draw state 0, ``o`` None at time 0, ``t`` None without a
-    horizon);
-    ``observations[i]`` = the observation class of state i, named ``observation_names[c]``; ``rows[i][k] =
-    ((j, p), ...)`` under ``actions[k]``, targets increasing (None where the action is not available); ``labels`` = frozensets of state ids for ``final``
-    (v in F), ``secret`` (v in F_sec) and ``read`` (t = H; empty without a horizon); ``exact`` when every p is a
-    Fraction; ``state_names`` and ``observation_symbols`` name the v and o of ``states``.
+    P((v', o') | (v, o), a) = E(o' | v, a) Delta(v' | v, a); state (v, o) shows o; a draw state leads to (v_0, none)
+    w.p. mu_0(v_0). Every probability of the product is preserved, and so are the best values over
+    observation-based policies. Built by :func:`split_pomdp`.
+
+    Attributes
+    ----------
+    states : tuple of (int or None, int or None, int or None)
+        ``states[i] = (v, o, t)``: ``v`` and ``o`` None for the draw state 0, ``o`` None at time 0, ``t`` None
+        without a horizon. Numbered breadth-first from the draw state, successors by (v', o').
+    observations : tuple of int
+        ``observations[i]``: the observation class of state i, named ``observation_names[c]`` (draw 0, start 1,
+        then by (o, t)).
+    observation_names : tuple of str
+        The name of each observation class: ``draw``, ``start`` (``start@0`` with a horizon), then the product's
+        observation symbol (``x@1`` with a horizon).
+    actions : tuple of str
+        The actions, in the order of the rows.
+    rows : tuple of tuples of rows
+        ``rows[i][k] = ((j, p), ...)`` under ``actions[k]``, targets increasing; None where the action is not
+        available after the state's observation (``product.available``).
+    labels : dict of str to frozenset of int
+        The ids of the states labelled ``final`` (v in F), ``secret`` (v in F_sec) and ``read`` (t = H; empty
+        without a horizon).
+    horizon : int or None
+        H, the layers of the unrolled model.
+    exact : bool
+        Whether every probability is a Fraction.
+    state_names, observation_symbols : tuple of str
+        The names of the v and o of ``states``.
+
+    Examples
+    --------
+    The two-state drift model of the test kit, unrolled to H = 1: the draw state, the start state (A, none), and
+    four read states (v', o'):
+
+    >>> from exact.testing.models import drift_product
+    >>> from model_export import split_pomdp
+    >>> pomdp = split_pomdp(drift_product(), horizon=1)
+    >>> pomdp.n_states, pomdp.n_choices, pomdp.steps
+    (6, 12, 2)
+    >>> pomdp.states[1], pomdp.observation_names
+    ((0, None, 0), ('draw', 'start@0', 'x@1', 'y@1'))
+    >>> dict(zip(pomdp.actions, pomdp.rows[1], strict=True))["stay"]
+    ((2, 0.75), (3, 0.25))
     """
 
-    states: tuple
-    observations: tuple
-    observation_names: tuple
-    actions: tuple
-    rows: tuple
-    labels: dict
+    states: tuple[SplitState, ...]
+    observations: tuple[int, ...]
+    observation_names: tuple[str, ...]
+    actions: tuple[str, ...]
+    rows: tuple[Choices, ...]
+    labels: Labels
     horizon: int | None
     exact: bool
-    state_names: tuple
-    observation_symbols: tuple
+    state_names: tuple[str, ...]
+    observation_symbols: tuple[str, ...]
 
     @property
     def n_states(self) -> int:
+        """The number of states."""
         return len(self.states)
 
     @property
     def n_choices(self) -> int:
+        """The number of (state, available action) pairs."""
         return sum(row is not None for rows in self.rows for row in rows)
 
     @property
@@ -95,38 +145,102 @@ def split_pomdp(
     horizon: int | None = None,
     exact: bool = False,
 ) -> SplitPOMDP:
-    """The split POMDP of ``product`` over ``actions`` (default: all the product's; the example's controller has
-    a, b, c but not the dummy e), unrolled to ``horizon`` H >= 1 if given, in floats, or with ``exact`` in the
-    product's exact numbers (``product.exact``, :mod:`exact.model.tables`)."""
+    """The split POMDP of ``product``: its last emitted observation moved into the state (module docstring).
+
+        P((v', o') | (v, o), a) = E(o' | v, a) Delta(v' | v, a),    draw state -> (v_0, none) w.p. mu_0(v_0)
+
+    A Storm policy of the split model sees what our controllers see (paper, Definition 1: o_t is emitted by v_t
+    under a_t), so every probability and every optimum over observation-based policies is the product's.
+
+    Parameters
+    ----------
+    product : ProductPOMDP
+        The product POMDP (paper, Definition 4).
+    actions : tuple of str, optional
+        The actions the policies choose among (default: all the product's; the paper example's controller has
+        a, b, c but not the dummy e).
+    horizon : int, optional
+        Unroll to H >= 1 layers: states (v, o, t), layer H absorbing and labelled ``read``.
+    exact : bool, default False
+        Write the product's exact numbers (``product.exact``, :mod:`exact.model.tables`) instead of floats.
+
+    Returns
+    -------
+    SplitPOMDP
+        The states reachable from the draw state, their rows per action, observation classes and labels.
+
+    Raises
+    ------
+    exact.errors.InvalidModel
+        An action the product lacks.
+    exact.errors.InvalidArgument
+        A horizon that is not a whole number >= 1; ``exact`` for a product without exact numbers.
+
+    Examples
+    --------
+    Without a horizon, the drift model of the test kit has the draw state, (A, none) and the four (v, o):
+
+    >>> from exact.testing.models import drift_product
+    >>> from model_export import split_pomdp
+    >>> pomdp = split_pomdp(drift_product())
+    >>> pomdp.states
+    ((None, None, None), (0, None, None), (0, 0, None), (0, 1, None), (1, 0, None), (1, 1, None))
+    >>> pomdp.observations, pomdp.observation_names
+    ((0, 1, 2, 3, 2, 3), ('draw', 'start', 'x', 'y'))
+    >>> sorted(pomdp.labels["final"]), sorted(pomdp.labels["read"])
+    ([4, 5], [])
+    """
     actions = tuple(product.actions if actions is None else actions)
-    for name in actions:
-        if name not in product.actions:
-            raise InvalidModel(f"unknown action {name!r} (product actions: {', '.join(product.actions)})")
+    act = action_indices(product, actions)
     if horizon is not None:
         horizon = whole_number(horizon, "horizon", least=1, where="for the unrolled POMDP")
-    tables = tables_of(product, exact)
-    act = [product.actions.index(name) for name in actions]
+    states, rows = _explore(product, tables_of(product, exact), act, horizon)
+    observations, names = _observation_classes(product, states)
+    return SplitPOMDP(
+        states=tuple(states),
+        observations=observations,
+        observation_names=names,
+        actions=actions,
+        rows=tuple(rows),
+        labels={
+            "final": states_in(states, product.final),
+            "secret": states_in(states, product.secret),
+            "read": frozenset(i for i, (_, _, t) in enumerate(states) if horizon is not None and t == horizon),
+        },
+        horizon=horizon,
+        exact=exact,
+        state_names=product.states,
+        observation_symbols=product.observations,
+    )
+
+
+def _moves(tables: Tables, act: Sequence[int]) -> Callable[[int, int], dict[tuple[int, int], Number]]:
+    """{(v', o'): probability} from v under the k-th action, cached."""
+
+    @cache
+    def move(v: int, k: int) -> dict[tuple[int, int], Number]:
+        out: dict[tuple[int, int], Number] = {}
+        for o, v2, p in observe_and_move(tables, act[k], v, True):
+            out[(v2, o)] = out.get((v2, o), 0) + p
+        return out
+
+    return move
+
+
+def _explore(
+    product: ProductPOMDP, tables: Tables, act: list[int], horizon: int | None
+) -> tuple[list[SplitState], list[Choices]]:
+    """The split states breadth-first from the draw state (module docstring), with their rows per action."""
     available = product.available or {}
-    offered = {
-        o: tuple(name in available.get(symbol, actions) for name in actions)
-        for o, symbol in enumerate(product.observations)
-    }
-    moves: dict = {}
+    names = [product.actions[a] for a in act]
+    offered = [tuple(name in available.get(symbol, names) for name in names) for symbol in product.observations]
+    move = _moves(tables, act)
+    one = tables.one
+    draw: SplitState = (None, None, None if horizon is None else 0)
+    states, index = [draw], {draw: 0}
+    rows: list[Choices] = []
 
-    def move(v: int, k: int) -> dict:
-        """{(v', o'): probability} from v under actions[k]."""
-        if (v, k) not in moves:
-            out = {}
-            for o, v2, p in observe_and_move(tables, act[k], v, True):
-                out[(v2, o)] = out.get((v2, o), 0) + p
-            moves[(v, k)] = out
-        return moves[(v, k)]
-
-    one = 1 if exact else 1.0
-    draw = (None, None, None if horizon is None else 0)
-    states, index, rows = [draw], {draw: 0}, []
-
-    def state_id(state: tuple) -> int:
+    def state_id(state: SplitState) -> int:
         if state not in index:
             index[state] = len(states)
             states.append(state)
@@ -135,11 +249,10 @@ def split_pomdp(
     i = 0
     while i < len(states):
         v, o, t = states[i]
-        if v is None:
-            row = tuple((state_id((v0, None, t)), mu) for v0, mu in tables.initial)
-            rows.append((row,) * len(actions))
-        elif horizon is not None and t == horizon:
-            rows.append((((i, one),),) * len(actions))
+        if v is None:  # the draw state: every action draws v_0 ~ mu_0
+            rows.append((tuple((state_id((v0, None, t)), mu) for v0, mu in tables.initial),) * len(act))
+        elif horizon is not None and t == horizon:  # the read layer is absorbing
+            rows.append((((i, one),),) * len(act))
         else:
             after = None if t is None else t + 1
             rows.append(
@@ -147,10 +260,15 @@ def split_pomdp(
                     tuple(sorted((state_id((v2, o2, after)), p) for (v2, o2), p in sorted(move(v, k).items())))
                     if o is None or offered[o][k]
                     else None
-                    for k in range(len(actions))
+                    for k in range(len(act))
                 )
             )
         i += 1
+    return states, rows
+
+
+def _observation_classes(product: ProductPOMDP, states: list[SplitState]) -> tuple[tuple[int, ...], tuple[str, ...]]:
+    """The observation class of every state and the name of every class: draw (0), start (1), then by (o, t)."""
     keys = sorted(
         {(o, t) for _, o, t in states[1:]},
         key=lambda key: (-1 if key[0] is None else key[0], -1 if key[1] is None else key[1]),
@@ -159,20 +277,4 @@ def split_pomdp(
     names = (DRAW_OBSERVATION,) + tuple(
         (START_OBSERVATION if o is None else product.observations[o]) + ("" if t is None else f"@{t}") for o, t in keys
     )
-    labels = {
-        "final": frozenset(i for i, (v, _, _) in enumerate(states) if v is not None and product.final[v]),
-        "secret": frozenset(i for i, (v, _, _) in enumerate(states) if v is not None and product.secret[v]),
-        "read": frozenset(i for i, (_, _, t) in enumerate(states) if horizon is not None and t == horizon),
-    }
-    return SplitPOMDP(
-        states=tuple(states),
-        observations=(0,) + tuple(classes[(o, t)] for _, o, t in states[1:]),
-        observation_names=names,
-        actions=actions,
-        rows=tuple(rows),
-        labels=labels,
-        horizon=horizon,
-        exact=exact,
-        state_names=product.states,
-        observation_symbols=product.observations,
-    )
+    return (0,) + tuple(classes[(o, t)] for _, o, t in states[1:]), names

@@ -17,11 +17,15 @@ from __future__ import annotations
 
 import json
 import re
+from collections.abc import Callable, Collection, Iterable
 
 from .chain import InducedDTMC
 from .errors import ExportError
 from .pomdp import SplitPOMDP
-from .tables import probability_literal
+from .tables import Row, probability_literal
+
+#: The values of a state's variables, in PRISM's order: variable name -> value.
+Valuation = dict[str, int]
 
 #: Words PRISM reserves; an action name among them, or not an identifier, is written ``act<k>`` instead.
 RESERVED = frozenset(
@@ -44,27 +48,61 @@ def action_identifiers(actions: tuple[str, ...]) -> tuple[str, ...]:
     return out
 
 
-def _comment_map(title: str, names) -> list[str]:
+def _comment_map(title: str, names: Iterable[object]) -> list[str]:
     return [f"// {title}:"] + [f"//   {i} = {json.dumps(str(name))}" for i, name in enumerate(names)]
 
 
-def _label_line(name: str, states, valuation) -> str:
+def _label_line(name: str, states: Collection[int], valuation: Callable[[int], str]) -> str:
     terms = sorted({valuation(i) for i in states})
     return f'label "{name}" = {" | ".join(terms) if terms else "false"};'
 
 
-def _update(assignments: dict) -> str:
+def _update(assignments: Valuation) -> str:
     return "&".join(f"({var}'={value})" for var, value in assignments.items())
 
 
-def _distribution(row, assignments) -> str:
+def _distribution(row: Row, assignments: Callable[[int], Valuation]) -> str:
     return " + ".join(f"{probability_literal(p)}:{_update(assignments(j))}" for j, p in row)
 
 
 def dtmc_prism(dtmc: InducedDTMC) -> str:
-    """The induced DTMC as a PRISM ``dtmc`` program (module docstring)."""
+    """The induced DTMC as a PRISM ``dtmc`` program: one command per state, guarded by its full valuation.
 
-    def values(i: int) -> dict:
+    State i = (v, x, t) of ``dtmc.states`` is the valuation ``v=v & x=x & t=t`` (v = -1 in the start state), and its
+    row ``((j, p), ...)`` the command ``p:(v'=..)&(x'=..)&(t'=..) + ...``, so Storm builds exactly the chain's
+    states and P(W_T = 1) = ``P=? [F<=D ("read" & "final")]`` (module docstring).
+
+    Parameters
+    ----------
+    dtmc : InducedDTMC
+        The chain (:func:`~model_export.induced_dtmc`).
+
+    Returns
+    -------
+    str
+        The program, with header comments that name every v and x.
+
+    Examples
+    --------
+    >>> from exact.model.controllers import last_observations_controller
+    >>> from exact.testing.models import drift_product
+    >>> from model_export import dtmc_prism, induced_dtmc
+    >>> product = drift_product()
+    >>> controller = last_observations_controller(product.observations, product.actions, 0)
+    >>> text = dtmc_prism(induced_dtmc(product, controller, controller.zero_parameters(), 1))
+    >>> for line in text.splitlines():
+    ...     if line.startswith(("  [", "label")):
+    ...         print(line)
+      [] v=-1 & x=0 & t=0 -> 0.75:(v'=0)&(x'=0)&(t'=1) + 0.25:(v'=1)&(x'=0)&(t'=1);
+      [] v=0 & x=0 & t=1 -> 1.0:(v'=0)&(x'=0)&(t'=2);
+      [] v=1 & x=0 & t=1 -> 1.0:(v'=1)&(x'=0)&(t'=2);
+      [] t=2 -> true;
+    label "final" = v=1;
+    label "secret" = v=0;
+    label "read" = t=2;
+    """
+
+    def values(i: int) -> Valuation:
         v, x, t = dtmc.states[i]
         return {"v": -1 if v is None else v, "x": x, "t": t}
 
@@ -99,13 +137,47 @@ def dtmc_prism(dtmc: InducedDTMC) -> str:
 
 
 def pomdp_prism(pomdp: SplitPOMDP) -> str:
-    """The split POMDP as a PRISM ``pomdp`` program with ``observables`` (module docstring)."""
+    """The split POMDP as a PRISM ``pomdp`` program with ``observables o[, t]``: one command per state and action.
+
+    State i = (v, o, t) of ``pomdp.states`` is the valuation ``v=v & o=o & t=t`` (the draw state v = -1, o = -2;
+    o = -1 before the first observation), and its row under an action the command labelled with the action's
+    PRISM identifier (:func:`action_identifiers`); the observables make a Storm policy see o (and t), exactly
+    what the split model shows (module docstring).
+
+    Parameters
+    ----------
+    pomdp : SplitPOMDP
+        The split POMDP (:func:`~model_export.split_pomdp`).
+
+    Returns
+    -------
+    str
+        The program, with header comments that name every v, o and action.
+
+    Raises
+    ------
+    ExportError
+        Action names that give colliding PRISM identifiers.
+
+    Examples
+    --------
+    >>> from exact.testing.models import drift_product
+    >>> from model_export import pomdp_prism, split_pomdp
+    >>> text = pomdp_prism(split_pomdp(drift_product(), horizon=1))
+    >>> for line in text.splitlines():
+    ...     if line.startswith(("  [stay]", "observables")):
+    ...         print(line)
+    observables o, t endobservables
+      [stay] v=-1 & o=-2 & t=0 -> 1.0:(v'=0)&(o'=-1)&(t'=0);
+      [stay] v=0 & o=-1 & t=0 -> 0.75:(v'=0)&(o'=0)&(t'=1) + 0.25:(v'=0)&(o'=1)&(t'=1);
+      [stay] t=1 -> true;
+    """
     timed = pomdp.horizon is not None
 
-    def values(i: int) -> dict:
+    def values(i: int) -> Valuation:
         v, o, t = pomdp.states[i]
         out = {"v": -1 if v is None else v, "o": -2 if v is None else -1 if o is None else o}
-        return {**out, "t": t} if timed else out
+        return {**out, "t": t} if t is not None else out
 
     def guard(i: int) -> str:
         return " & ".join(f"{var}={value}" for var, value in values(i).items())
@@ -118,7 +190,7 @@ def pomdp_prism(pomdp: SplitPOMDP) -> str:
         f"that entered v (-1: none yet); v = -1, o = -2: the draw state, every action draws v_0 ~ mu_0",
         *_comment_map("product states v", pomdp.state_names),
         *_comment_map("observations o", pomdp.observation_symbols),
-        *_comment_map("actions", [f"{label} = {name}" for label, name in zip(labels, pomdp.actions)]),
+        *_comment_map("actions", [f"{label} = {name}" for label, name in zip(labels, pomdp.actions, strict=True)]),
         "pomdp",
         "",
         f"observables o{', t' if timed else ''} endobservables",
@@ -133,7 +205,7 @@ def pomdp_prism(pomdp: SplitPOMDP) -> str:
         if i not in read:
             lines += [
                 f"  [{label}] {guard(i)} -> {_distribution(row, values)};"
-                for label, row in zip(labels, choices)
+                for label, row in zip(labels, choices, strict=True)
                 if row is not None
             ]
     if timed:

@@ -13,8 +13,10 @@ from __future__ import annotations
 
 import os
 import tempfile
+from collections.abc import Iterable
 from dataclasses import dataclass
 from fractions import Fraction
+from typing import Protocol, SupportsFloat
 
 import stormpy
 import stormpy.pomdp
@@ -29,28 +31,71 @@ FORMATS = ("prism", "drn")
 _STORM_ERRORS = (RuntimeError, stormpy.exceptions.StormError)
 
 
+class SparseModel(Protocol):
+    """What this module reads of a model Storm built (``stormpy.SparseDtmc``, ``SparsePomdp``, their exact twins)."""
+
+    @property
+    def nr_states(self) -> int: ...
+
+    @property
+    def initial_states(self) -> Iterable[int]: ...
+
+
 @dataclass(frozen=True, eq=False)
 class StormModel:
-    """A model built by Storm; ``program`` is the parsed PRISM program (None for DRN), needed to parse formulas."""
+    """A model built by Storm from exported text, ready to check formulas at its initial state.
 
-    model: object
-    program: object
+    The value of a PCTL formula phi is Storm's P(phi) at the single initial state, in floats or (``exact``) in
+    Storm's rationals, returned as a Fraction. Built by :func:`build_model`.
+
+    Attributes
+    ----------
+    model : SparseModel
+        Storm's sparse model (a DTMC or a POMDP).
+    program : stormpy.PrismProgram or None
+        The parsed PRISM program, needed to parse formulas over its labels; None for DRN.
+    exact : bool
+        Whether the model holds rationals.
+
+    Examples
+    --------
+    The drift model of the test kit, uniform policy, T = 2: P(W_2 = 1) = P(v_2 = B) = (1 - 1/4) / 2 = 3/8:
+
+    >>> import exact
+    >>> from exact.model.controllers import TabularController, last_observations_controller
+    >>> from exact.testing.models import drift_product
+    >>> from model_export import build_model, dtmc_prism, induced_dtmc
+    >>> product = exact.decimal_product(drift_product())
+    >>> controller = last_observations_controller(product.observations, product.actions, 0)
+    >>> dtmc = induced_dtmc(product, TabularController.uniform(controller), None, 2, exact=True)
+    >>> model = build_model(dtmc_prism(dtmc), "prism", exact=True)
+    >>> model.n_states, model.check(dtmc.formula("final"))
+    (7, Fraction(3, 8))
+    """
+
+    model: SparseModel
+    program: object | None
     exact: bool
 
     @property
     def n_states(self) -> int:
+        """The number of states Storm built."""
         return self.model.nr_states
 
-    def _property(self, formula: str):
+    def _property(self, formula: str) -> object:
         if self.program is None:
             return stormpy.parse_property(formula)
         return stormpy.parse_properties(formula, self.program)[0]
 
-    def _value(self, value) -> Number:
+    def _value(self, value: SupportsFloat) -> Number:
+        """Storm's number as ours: an exact model's ``stormpy.Rational`` by its text ``n/d``, else a float."""
         return Fraction(str(value)) if self.exact else float(value)
 
     def check(self, formula: str, *, force_fully_observable: bool = False) -> Number:
-        """The value of ``formula`` at the initial state; ``force_fully_observable`` checks a POMDP as its MDP."""
+        """The value of ``formula`` at the initial state; ``force_fully_observable`` checks a POMDP as its MDP.
+
+        Raises :class:`~model_export.errors.StormFailure` with Storm's message when Storm refuses the formula.
+        """
         try:
             result = stormpy.model_checking(
                 self.model,
@@ -98,8 +143,50 @@ def _temporary(text: str, suffix: str) -> str:
 
 
 def build_model(text: str, model_format: str, *, exact: bool, pomdp: bool = False) -> StormModel:
-    """Parse and build exported ``text`` (``model_format`` 'prism' or 'drn'), all labels kept; exact builds use
-    rationals. ``pomdp`` keeps the choice labels Storm's POMDP analyses need."""
+    """Storm's model of exported PRISM or DRN ``text``, all labels kept.
+
+    The text is parsed and built by Storm as written (exact builds with ``stormpy.Rational`` numbers, PRISM ones
+    with Storm's exploration checks, which refuse a row that does not sum to 1); no number is repaired.
+
+    Parameters
+    ----------
+    text : str
+        A PRISM program or a DRN file (:func:`~model_export.dtmc_prism`, :func:`~model_export.pomdp_drn`, ...).
+    model_format : {"prism", "drn"}
+        The format of ``text``.
+    exact : bool
+        Build with rationals (the values are then Fractions).
+    pomdp : bool, default False
+        Keep the choice labels Storm's POMDP analyses need.
+
+    Returns
+    -------
+    StormModel
+        The built model.
+
+    Raises
+    ------
+    ExportError
+        An unknown ``model_format``.
+    StormFailure
+        Storm refused the text; the message carries Storm's.
+
+    Examples
+    --------
+    >>> from exact.model.controllers import last_observations_controller
+    >>> from exact.testing.models import drift_product
+    >>> from model_export import build_model, dtmc_drn, induced_dtmc
+    >>> product = drift_product()
+    >>> controller = last_observations_controller(product.observations, product.actions, 0)
+    >>> dtmc = induced_dtmc(product, controller, controller.zero_parameters(), 2)
+    >>> model = build_model(dtmc_drn(dtmc), "drn", exact=False)
+    >>> model.n_states == dtmc.n_states, round(model.check(dtmc.formula("final")), 6)
+    (True, 0.375)
+    >>> build_model("dtmc garbage", "prism", exact=False)
+    Traceback (most recent call last):
+    ...
+    model_export.errors.StormFailure: Storm could not build the PRISM model: ...
+    """
     if model_format not in FORMATS:
         raise ExportError(f"unknown model format {model_format!r} (known: {', '.join(FORMATS)})")
     value_type = stormpy.Rational if exact else float

@@ -1,14 +1,19 @@
-"""Numbers as the exports write them (:func:`probability_literal`); the exports read the product's one table of
-probabilities, exact or in floats, by :func:`exact.model.tables.tables_of`.
+"""Numbers as the exports write them (:func:`probability_literal`), and the types of the exported rows.
+
+The exports read the product's one table of probabilities, exact or in floats, by
+:func:`exact.model.tables.tables_of`.
 """
 
 from __future__ import annotations
 
 from fractions import Fraction
-from typing import Union
 
 #: A probability as the exports write it: a float, or an exact Fraction.
-Number = Union[float, Fraction]
+Number = float | Fraction
+#: A sparse row of an exported object: ``((target id, probability), ...)``, targets increasing.
+Row = tuple[tuple[int, Number], ...]
+#: The labels of an exported object: label name -> the ids of the states that carry it.
+Labels = dict[str, frozenset[int]]
 
 
 def probability_literal(p: Number) -> str:
@@ -19,4 +24,4 @@ def probability_literal(p: Number) -> str:
     return repr(float(p))
 
 
-__all__ = ["Number", "probability_literal"]
+__all__ = ["Labels", "Number", "Row", "probability_literal"]
