@@ -35,9 +35,9 @@ Optimisation
     trace_front, Front             the exact H-P front (constrained form or alpha sweep)           exact.optimize.front
 The best any controller can do (belief DP over all observation-based controllers)
     optimal_policy, OptimalPolicy  exact optimum of H - alpha P, max P or min H, and its policy   exact.optimize.belief_dp
-    fully_observable_success       max P over policies that see the state (MDP value iteration)    exact.optimize.belief_dp
-    entropy_lower_bound            bound on min H s.t. P >= p (Lagrangian: convex envelope)        exact.optimize.belief_dp
-    optimal_success_rational       max P as an exact Fraction (product.exact)                      exact.optimize.belief_dp
+    fully_observable_success       max P over policies seeing the state (value iteration) exact.optimize.success_optimum
+    entropy_lower_bound            bound on min H s.t. P >= p (Lagrangian: convex envelope) exact.optimize.entropy_bound
+    optimal_success_rational       max P as an exact Fraction (product.exact)             exact.optimize.success_optimum
 Problems, examples, files
     Problem, load_example, load_problem                                              exact.model.problem, exact.examples, exact.io.model_file
     load_policy                    a fixed policy by names (TabularController)       exact.io.model_file
@@ -76,15 +76,11 @@ from .model.product import ProductPOMDP, build_product, decimal_product, product
 from .model.secret import SecretPartition
 from .model.tables import Tables, exact_tables
 from .model.time import TimeConvention
-from .optimize.belief_dp import (
-    OptimalPolicy,
-    entropy_lower_bound,
-    fully_observable_success,
-    optimal_policy,
-    optimal_success_rational,
-)
+from .optimize.belief_dp import OptimalPolicy, optimal_policy
+from .optimize.entropy_bound import entropy_lower_bound
 from .optimize.front import Front, trace_front
 from .optimize.minimize import maximize_success, minimize_entropy, minimize_objective
+from .optimize.success_optimum import fully_observable_success, optimal_success_rational
 
 __all__ = [
     # model and task

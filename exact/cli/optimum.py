@@ -12,14 +12,10 @@ import json
 import math
 
 from ..engines.rational import RATIONAL_MAX_NODES
-from ..optimize.belief_dp import (
-    OBJECTIVES,
-    entropy_lower_bound,
-    fully_observable_success,
-    optimal_policy,
-    optimal_success_rational,
-)
+from ..optimize.belief_dp import OBJECTIVES, optimal_policy
+from ..optimize.entropy_bound import entropy_lower_bound
 from ..optimize.minimize import FEASIBILITY_TOLERANCE, maximize_success, minimize_entropy, minimize_objective
+from ..optimize.success_optimum import fully_observable_success, optimal_success_rational
 from .common import Settings, UsageError, add_problem_options, graph_budgets, write_json
 
 #: What each objective optimises, for the table.

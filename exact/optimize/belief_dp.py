@@ -13,11 +13,12 @@ beliefs reachable in t steps is exact:
     V_D-1(b) = min_a sum_o P(o | b, a) [h(z_{b,a,o}) / log 2 - alpha w_{b,a,o}]            (the last decision)
     V_t(b)   = min_a sum_o P(o | b, a) V_{t+1}(b'_{a,o}),     J* = V_0(mu_0)
 
-with D = ``convention.decisions(T)`` decisions (T + 1 under observe-last, whose last decision emits o_T and does not
-move; T under transition-last, read on the state reached by the last move). The beliefs are the nodes of the
-:class:`~exact.engines.graph.compiled.SequenceGraph` of the memoryless controller (K = 0: nodes = (t, belief), observations merged
-where they lead to the same belief), whose groups (node, action) carry sum_o P(o | b, a) [.] as a sparse row
-(``transition``) and, at the last decision, the leaf sums (``leaf``): the DP is one min-plus backward pass over it.
+with D = ``convention.decisions(T)`` decisions (T + 1 under observe-last, whose last decision emits o_T and does
+not move; T under transition-last, read on the state reached by the last move). The beliefs are the nodes of the
+:class:`~exact.engines.graph.compiled.SequenceGraph` of the memoryless controller (K = 0: nodes = (t, belief),
+observations merged where they lead to the same belief), whose groups (node, action) carry sum_o P(o | b, a) [.] as
+a sparse row (``transition``) and, at the last decision, the leaf sums (``leaf``): the DP is one min-plus backward
+pass over it.
 
 Why determinism suffices: a randomised controller's value at a belief is a mixture, over its actions, of the
 values-to-go of each action, and a mixture is never below its smallest term; so by induction from the last decision
@@ -25,7 +26,9 @@ no randomised or history-dependent controller beats the deterministic belief pol
 Two histories that reach the same belief have the same future, so one decision per belief node is enough.
 
 What the bound does not cover: controllers that see more than the observations (the state, say). For P alone,
-:func:`fully_observable_success` bounds those (finite-horizon value iteration on the product MDP).
+:func:`~exact.optimize.success_optimum.fully_observable_success` bounds those (finite-horizon value iteration on
+the product MDP); :func:`~exact.optimize.success_optimum.optimal_success_rational` is max P in exact arithmetic, and
+:func:`~exact.optimize.entropy_bound.entropy_lower_bound` the bound on min H s.t. P >= p that these optima give.
 
 Ties. Values within :data:`TIE_TOLERANCE` (absolute, in the objective's unit) of a node's best count as equal; among
 them the *other* quantity decides (``"combined"`` and ``"entropy"``: the larger P; ``"success"``: the smaller H), then
@@ -34,30 +37,30 @@ least H (and ``"entropy"`` among those of least H one of largest P): the two end
 
 The optimal policy as a controller (:attr:`OptimalPolicy.policy`): memory = the belief node reached, (t, n); the
 memory update maps (node, o) to the child reached by (node, a*(node), o) (an observation that cannot follow maps the
-node to itself); a :class:`~exact.model.controllers.TabularController` of 0/1 Fractions. The engines accept it, and evaluating
-it reproduces the DP's H and P.
+node to itself); a :class:`~exact.model.controllers.TabularController` of 0/1 Fractions. The engines accept it, and
+evaluating it reproduces the DP's H and P.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from fractions import Fraction
 from functools import cached_property
 
 import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
 
-from ..engines.closed_loop import observation_children
+from .._validation import entropy_unit as check_entropy_unit
+from .._validation import real_number
 from ..engines.dispatch import single_blas_thread
 from ..engines.graph.compiled import DEFAULT_MAX_NODES, SequenceGraph, compile_graph
-from ..engines.operators import check_engine_arguments
-from ..engines.rational import RATIONAL_MAX_NODES, exact_tables_of
-from ..engines.result import LN2, Evaluation
-from ..errors import EnumerationTooLarge, InvalidArgument
+from ..engines.result import LN2
+from ..errors import InvalidArgument
 from ..model.controllers import SoftmaxController, TabularController, last_observations_controller
 from ..model.product import ProductPOMDP
-from ..model.time import TimeConvention
+from ..model.time import TimeConvention, product_convention
 
 OBJECTIVES = ("combined", "success", "entropy")
 #: Values closer than this (absolute, in the objective's unit) are ties (module docstring).
@@ -66,14 +69,50 @@ TIE_TOLERANCE = 1e-12
 
 @dataclass(frozen=True, eq=False)
 class OptimalPolicy:
-    """The result of :func:`optimal_policy`.
+    """The optimum over all observation-based controllers and its deterministic belief policy.
 
-    ``value``: the optimum (``"combined"``: min H - alpha P with H in ``entropy_unit``; ``"success"``: max
-    P(W_T = 1); ``"entropy"``: min H in ``entropy_unit``); ``entropy_nats`` / :attr:`entropy_bits` and
-    ``success_probability`` of the optimal controller; ``nodes`` = belief nodes over all decisions; ``actions`` =
-    the controller actions; ``decisions[t][n]`` = index into ``actions`` of the optimal action at node n of
-    decision t (every node, reached by the optimal policy or not); ``to_go[t][n]`` = (H nats, P) to go from that
-    node under the optimal policy, per unit mass; ``graph`` = the belief graph (K = 0).
+    The result of :func:`optimal_policy`: J* = V_0(mu_0) of the belief DP (module docstring), with the decision
+    a*(t, b) at every belief node.
+
+    Attributes
+    ----------
+    objective : {"combined", "success", "entropy"}
+        What was optimised.
+    alpha : float
+        The weight of P in the combined objective.
+    entropy_unit : {"bits", "nats"}
+        The unit of H in ``value`` and :attr:`entropy`.
+    value : float
+        The optimum: min H - alpha P (``"combined"``), max P(W_T = 1) (``"success"``) or min H(Z_T | Y)
+        (``"entropy"``).
+    entropy_nats, success_probability : float
+        H(Z_T | Y) in nats and P(W_T = 1) of the optimal controller (:attr:`entropy_bits`, :attr:`entropy`).
+    horizon, convention : int, TimeConvention
+        T and the product's time convention.
+    nodes : int
+        Belief nodes over all decisions.
+    actions : tuple of str
+        The controller actions.
+    decisions : tuple of ndarray
+        ``decisions[t][n]`` = index into ``actions`` of the optimal action at node n of decision t (every node,
+        reached by the optimal policy or not).
+    to_go : tuple of ndarray
+        ``to_go[t][n]`` = (H nats, P) to go from that node under the optimal policy, per unit mass.
+    graph : SequenceGraph
+        The belief graph (K = 0).
+
+    Examples
+    --------
+    >>> import exact
+    >>> problem = exact.load_example("uav-ground-robot")
+    >>> best = exact.optimal_policy(problem.product, 3, objective="success")
+    >>> round(best.value, 6), round(best.entropy_bits, 6), best.nodes
+    (0.66, 1.0, 28)
+    >>> [(step["t"], step["action"]) for step in best.reached()][:3]
+    [(0, 'b'), (1, 'c'), (2, 'b')]
+    >>> ev = exact.evaluate(problem.product, best.policy, best.policy.zero_parameters(), 3)
+    >>> round(ev.success_probability, 6)
+    0.66
     """
 
     objective: str
@@ -86,79 +125,78 @@ class OptimalPolicy:
     convention: TimeConvention
     nodes: int
     actions: tuple[str, ...]
-    decisions: tuple = field(repr=False)
-    to_go: tuple = field(repr=False)
+    decisions: tuple[NDArray[np.intp], ...] = field(repr=False)
+    to_go: tuple[NDArray[np.float64], ...] = field(repr=False)
     graph: SequenceGraph = field(repr=False)
 
-    entropy_bits = Evaluation.entropy_bits  # the result protocol's unit rules (exact.engines.result), not a copy
-    entropy = Evaluation.entropy
+    @property
+    def entropy_bits(self) -> float:
+        """H(Z_T | Y) of the optimal controller in bits, H_nats / log 2."""
+        return self.entropy_nats / LN2
+
+    @property
+    def entropy(self) -> float:
+        """H(Z_T | Y) of the optimal controller in ``entropy_unit``."""
+        return self.entropy_bits if self.entropy_unit == "bits" else self.entropy_nats
 
     @cached_property
     def policy(self) -> TabularController:
         """The optimal policy as a finite-state controller whose memory is the belief node reached (module
         docstring): memory names (t, n), 0/1 Fraction rows."""
-        self._check_edge_observations()
         offsets = np.cumsum([0] + [layer.n_nodes for layer in self.graph.layers])
         n_memory, n_obs = int(offsets[-1]), self.graph.product.n_observations
         update = np.repeat(np.arange(n_memory, dtype=np.intp)[:, None], n_obs, axis=1)
-        for t, layer in enumerate(self.graph.layers[:-1]):
-            chosen = _chosen_groups(layer, self.decisions[t])
-            matrix = layer.transition  # group g's edges are matrix.indptr[g]..indptr[g+1], one per observation
+        for t in range(len(self.graph.layers) - 1):
+            chosen = _chosen_groups(self.graph, t, self.decisions[t])
+            matrix, observation = _edges(self.graph, t)  # group g's edges: matrix.indptr[g]..indptr[g+1]
             starts, lengths = matrix.indptr[chosen], matrix.indptr[chosen + 1] - matrix.indptr[chosen]
             node = np.repeat(np.arange(len(chosen)), lengths)
             edge = np.repeat(starts - np.cumsum(lengths) + lengths, lengths) + np.arange(int(lengths.sum()))
-            update[offsets[t] + node, layer.edge_observation[edge]] = offsets[t + 1] + matrix.indices[edge]
+            update[offsets[t] + node, observation[edge]] = offsets[t + 1] + matrix.indices[edge]
         names = tuple((t, n) for t, layer in enumerate(self.graph.layers) for n in range(layer.n_nodes))
         memory = SoftmaxController(
             memory_names=names, actions=self.actions, observations=self.graph.product.observations, memory_update=update
         )
         one, zero = Fraction(1), Fraction(0)
         width = len(self.actions)
-        rows = [
+        rows = tuple(
             tuple(one if i == a else zero for i in range(width))
             for decisions in self.decisions
             for a in decisions.tolist()
-        ]
+        )
         return TabularController(memory, rows)
 
-    def _check_edge_observations(self) -> None:
-        if any(layer.edge_observation is None for layer in self.graph.layers[:-1]):
-            raise InvalidArgument(
-                "the belief graph has no edge observations (saved by an older version of "
-                "exact.engines.graph.compiled); compile it again with belief_graph to name the policy's children"
-            )
-
-    def reached(self) -> list[dict]:
+    def reached(self) -> list[dict[str, object]]:
         """The nodes the optimal policy reaches with positive probability, decision by decision: ``t``, ``node``,
         ``action`` (name), ``probability`` of reaching the node, and ``prefix``, one observation-action history
         that reaches it, as [[action, observation], ...] (the first in (node, observation) order)."""
-        self._check_edge_observations()
         product = self.graph.product
-        layers = self.graph.layers
-        out = []
+        last = len(self.graph.layers) - 1
+        out: list[dict[str, object]] = []
         mass = {0: 1.0}
-        prefix = {0: []}
-        for t, layer in enumerate(layers):
+        prefix: dict[int, list[list[str]]] = {0: []}
+        for t in range(last + 1):
             following: dict[int, float] = {}
-            following_prefix: dict[int, list] = {}
-            last = t == len(layers) - 1
-            chosen = None if last else _chosen_groups(layer, self.decisions[t])
+            following_prefix: dict[int, list[list[str]]] = {}
+            if t < last:
+                matrix, observation = _edges(self.graph, t)
+                chosen = _chosen_groups(self.graph, t, self.decisions[t])
             for n in sorted(mass):
                 a = int(self.decisions[t][n])
                 out.append({"t": t, "node": n, "action": self.actions[a], "probability": mass[n], "prefix": prefix[n]})
-                if last:
+                if t == last:
                     continue
-                matrix, g = layer.transition, int(chosen[n])
+                g = int(chosen[n])
                 for k in range(matrix.indptr[g], matrix.indptr[g + 1]):
                     child, q = int(matrix.indices[k]), float(matrix.data[k])
                     following[child] = following.get(child, 0.0) + mass[n] * q
                     if child not in following_prefix:
-                        o = product.observations[int(layer.edge_observation[k])]
+                        o = product.observations[int(observation[k])]
                         following_prefix[child] = prefix[n] + [[self.actions[a], o]]
             mass, prefix = following, following_prefix
         return out
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, object]:
         """The figures as a JSON-ready dict (without the per-node decisions: see :meth:`reached`)."""
         return {
             "objective": self.objective,
@@ -176,23 +214,37 @@ class OptimalPolicy:
         }
 
 
-def _chosen_groups(layer, decisions: np.ndarray) -> np.ndarray:
-    """The group of (node, chosen action) of every node of a K = 0 layer (keys are action indices)."""
+def _transition(graph: SequenceGraph, t: int) -> sp.csr_array:
+    """The transition matrix (groups x next nodes) of decision t < D - 1 of a belief graph."""
+    matrix = graph.layers[t].transition
+    if matrix is None:
+        raise AssertionError(f"decision {t} of the belief graph has no transition matrix")
+    return matrix
+
+
+def _edges(graph: SequenceGraph, t: int) -> tuple[sp.csr_array, NDArray[np.intp]]:
+    """The transition matrix of decision t < D - 1 of a belief graph and the observation of each stored edge."""
+    observation = graph.layers[t].edge_observation
+    if observation is None:
+        raise InvalidArgument(
+            "the belief graph has no edge observations (saved by an older version of "
+            "exact.engines.graph.compiled); compile it again with belief_graph to name the policy's children"
+        )
+    return _transition(graph, t), observation
+
+
+def _chosen_groups(graph: SequenceGraph, t: int, decisions: NDArray[np.intp]) -> NDArray[np.intp]:
+    """The group of (node, chosen action) of every node of decision t of a K = 0 graph (keys are action indices)."""
+    layer = graph.layers[t]
     groups = np.flatnonzero(layer.group_key == decisions[layer.group_node])
     if len(groups) != layer.n_nodes:  # every node has one group per action, and one is chosen
         raise AssertionError("a node without its chosen group")
     return groups
 
 
-def _check_objective(objective: str, alpha) -> float:
-    if objective not in OBJECTIVES:
-        raise InvalidArgument(f"unknown objective {objective!r} (known: {', '.join(OBJECTIVES)})")
-    if isinstance(alpha, bool) or not isinstance(alpha, (int, float, np.floating)) or not math.isfinite(alpha):
-        raise InvalidArgument(f"alpha must be a finite number; got {alpha!r}")
-    return float(alpha)
-
-
-def _controller_actions(product: ProductPOMDP, controller_actions) -> tuple[str, ...]:
+def controller_action_names(product: ProductPOMDP, controller_actions: Sequence[str] | None) -> tuple[str, ...]:
+    """``controller_actions`` (default: all the product's) checked: not empty, each an action of the product, none
+    twice; else :class:`~exact.errors.InvalidArgument` naming the culprit."""
     actions = tuple(product.actions if controller_actions is None else controller_actions)
     if not actions:
         raise InvalidArgument("controller_actions is empty; the controller needs at least one action")
@@ -215,10 +267,10 @@ def belief_graph(
     max_nodes: int | None = DEFAULT_MAX_NODES,
     max_memory: int | str | None = "auto",
 ) -> SequenceGraph:
-    """The graph of beliefs merged without memory: :func:`~exact.engines.graph.compiled.compile_graph` under the memoryless
-    controller (K = 0) over ``controller_actions`` (default: all the product's actions), within the budgets
-    ``max_nodes`` and ``max_memory`` of :func:`~exact.engines.graph.compiled.compile_graph`."""
-    actions = _controller_actions(product, controller_actions)
+    """The graph of beliefs merged without memory: :func:`~exact.engines.graph.compiled.compile_graph` under the
+    memoryless controller (K = 0) over ``controller_actions`` (default: all the product's actions), within the
+    budgets ``max_nodes`` and ``max_memory`` of :func:`~exact.engines.graph.compiled.compile_graph`."""
+    actions = controller_action_names(product, controller_actions)
     controller = last_observations_controller(product.observations, actions, 0)
     with single_blas_thread():
         return compile_graph(product, controller, horizon, max_nodes=max_nodes, max_memory=max_memory)
@@ -236,30 +288,76 @@ def optimal_policy(
     max_memory: int | str | None = "auto",
     graph: SequenceGraph | None = None,
 ) -> OptimalPolicy:
-    """The exact optimum over all observation-based controllers (module docstring) of ``objective``:
-    ``"combined"`` min H - alpha P (H in ``entropy_unit``), ``"success"`` max P(W_T = 1), ``"entropy"`` min
-    H(Z_T | Y); with the optimal deterministic decision at every belief node. ``controller_actions``: the actions
-    the controller chooses among (default all the product's). ``graph``: a :func:`belief_graph` of the same
-    product, horizon and actions, to reuse (e.g. for many alphas); ``max_nodes`` and ``max_memory`` bound a graph
-    built here."""
-    alpha = _check_objective(objective, alpha)
-    check_engine_arguments(product, None, horizon, alpha, entropy_unit, "true")
+    """The exact optimum over all observation-based controllers, by dynamic programming over the beliefs.
+
+    J(pi) = H(Z_T | Y) - alpha P(W_T = 1) (Problem 2) is the expected terminal cost of the belief MDP (Props. 1
+    and 4), so, with D decisions,
+
+        V_D-1(b) = min_a sum_o P(o | b, a) [h(z_{b,a,o}) - alpha w_{b,a,o}],   V_t(b) = min_a sum_o P(o | b, a)
+        V_{t+1}(b'_{a,o}),   J* = V_0(mu_0)
+
+    and a deterministic decision per belief node is optimal among all controllers, randomised and
+    history-dependent ones too (module docstring).
+
+    Parameters
+    ----------
+    product : ProductPOMDP
+        The product POMDP (paper, Definition 4).
+    horizon : int
+        T.
+    objective : {"combined", "success", "entropy"}, default "combined"
+        ``"combined"``: min H - alpha P (H in ``entropy_unit``); ``"success"``: max P(W_T = 1) (ties: the least
+        H); ``"entropy"``: min H(Z_T | Y) (ties: the largest P).
+    alpha : float, default 1.0
+        The weight of P in the combined objective.
+    entropy_unit : {"bits", "nats"}, default "bits"
+        The unit of H.
+    controller_actions : sequence of str, optional
+        The actions the controller chooses among (default: all the product's).
+    max_nodes, max_memory : int or None, int or "auto" or None
+        The budgets of a graph built here (:func:`~exact.engines.graph.compiled.compile_graph`).
+    graph : SequenceGraph, optional
+        A :func:`belief_graph` of the same product, horizon and actions, to reuse (e.g. for many alphas).
+
+    Returns
+    -------
+    OptimalPolicy
+        The optimum, the H and P of the optimal controller, and its decision at every belief node.
+
+    Raises
+    ------
+    exact.errors.InvalidArgument
+        An unknown objective, a non-finite alpha, an unknown entropy unit, a horizon out of range, controller
+        actions the product lacks, or a ``graph`` that is not the belief graph of this problem.
+    exact.errors.EnumerationTooLarge
+        The belief graph exceeds ``max_nodes`` or ``max_memory``.
+
+    Examples
+    --------
+    The paper's example at T = 3: min H - P, and the ends of the (P, H) front:
+
+    >>> import exact
+    >>> product = exact.load_example("uav-ground-robot").product
+    >>> best = exact.optimal_policy(product, 3, alpha=1.0)
+    >>> round(best.value, 6), round(best.entropy_bits, 6), round(best.success_probability, 6)
+    (0.192505, 0.667505, 0.475)
+    >>> for objective in ("entropy", "success"):
+    ...     end = exact.optimal_policy(product, 3, objective=objective, graph=best.graph)
+    ...     print(objective, round(end.entropy_bits, 6), round(end.success_probability, 6))
+    entropy 0.647546 0.275
+    success 1.0 0.66
+    """
+    if objective not in OBJECTIVES:
+        raise InvalidArgument(f"unknown objective {objective!r} (known: {', '.join(OBJECTIVES)})")
+    alpha = real_number(alpha, "alpha")
+    check_entropy_unit(entropy_unit)
+    horizon = product_convention(product).check_horizon(horizon)
     if graph is None:
         graph = belief_graph(
             product, horizon, controller_actions=controller_actions, max_nodes=max_nodes, max_memory=max_memory
         )
     else:
-        actions = _controller_actions(product, controller_actions)
-        if (
-            graph.product is not product
-            or graph.horizon != int(horizon)
-            or graph.controller.actions != actions
-            or graph.controller.n_memory != 1
-        ):
-            raise InvalidArgument(
-                "graph is not the belief graph (K = 0) of this product, horizon and controller "
-                "actions; build it with belief_graph(product, horizon, controller_actions=...)"
-            )
+        _check_graph(graph, product, horizon, controller_action_names(product, controller_actions))
     scale = 1.0 / LN2 if entropy_unit == "bits" else 1.0
     # (score, tie-break) as linear forms in (H nats, P): minimised, lexicographically within TIE_TOLERANCE
     forms = {
@@ -267,40 +365,69 @@ def optimal_policy(
         "success": ((0.0, -1.0), (scale, 0.0)),
         "entropy": ((scale, 0.0), (0.0, -1.0)),
     }[objective]
-    score, tie = (np.array(f) for f in forms)
-    A = len(graph.controller.actions)
-    decisions, to_go = [], []
-    values = None
-    for layer in reversed(graph.layers):
-        group_values = layer.leaf[:, :2] if values is None else layer.transition @ values  # (H nats, P) per group
-        chosen = _best_groups(layer, group_values @ score, group_values @ tie)
-        values = group_values[chosen]
-        decisions.append((layer.group_key[chosen] % A).astype(np.intp))
-        to_go.append(values)
-    entropy_nats, success = (float(v) for v in values[0])
-    value = {"combined": scale * entropy_nats - alpha * success, "success": success, "entropy": scale * entropy_nats}[
-        objective
-    ]
+    decisions, to_go = _backward_pass(graph, np.array(forms[0]), np.array(forms[1]))
+    entropy_nats, success = (float(v) for v in to_go[0][0])
+    value = {"combined": scale * entropy_nats - alpha * success, "success": success, "entropy": scale * entropy_nats}
     return OptimalPolicy(
         objective=objective,
         alpha=alpha,
         entropy_unit=entropy_unit,
-        value=value,
+        value=value[objective],
         entropy_nats=entropy_nats,
         success_probability=success,
         horizon=graph.horizon,
         convention=graph.convention,
         nodes=graph.nodes,
         actions=graph.controller.actions,
-        decisions=tuple(reversed(decisions)),
-        to_go=tuple(reversed(to_go)),
+        decisions=decisions,
+        to_go=to_go,
         graph=graph,
     )
 
 
-def _best_groups(layer, score: np.ndarray, tie: np.ndarray) -> np.ndarray:
-    """Per node, the group of least ``score``; within :data:`TIE_TOLERANCE` of it, of least ``tie``; then the first
-    (the lowest action index: groups are sorted by node, then action)."""
+def _check_graph(graph: SequenceGraph, product: ProductPOMDP, horizon: int, actions: tuple[str, ...]) -> None:
+    if (
+        graph.product is not product
+        or graph.horizon != horizon
+        or graph.controller.actions != actions
+        or graph.controller.n_memory != 1
+    ):
+        raise InvalidArgument(
+            "graph is not the belief graph (K = 0) of this product, horizon and controller "
+            "actions; build it with belief_graph(product, horizon, controller_actions=...)"
+        )
+
+
+def _backward_pass(
+    graph: SequenceGraph, score: NDArray[np.float64], tie: NDArray[np.float64]
+) -> tuple[tuple[NDArray[np.intp], ...], tuple[NDArray[np.float64], ...]]:
+    """The min-plus backward pass (module docstring): per decision, the chosen action of every node and its (H nats,
+    P) to go, choosing per node the group of least ``score`` . (H, P), ties broken by ``tie`` . (H, P)."""
+    n_actions = len(graph.controller.actions)
+    decisions, to_go = [], []
+    values: NDArray[np.float64] | None = None
+    for t in reversed(range(len(graph.layers))):
+        layer = graph.layers[t]
+        if values is None:
+            leaf = layer.leaf
+            if leaf is None:
+                raise AssertionError("the last decision of a belief graph without its leaf sums")
+            group_values = leaf[:, :2]  # (H nats, P) per group
+        else:
+            group_values = _transition(graph, t) @ values
+        chosen = _best_groups(graph, t, group_values @ score, group_values @ tie)
+        values = group_values[chosen]
+        decisions.append((layer.group_key[chosen] % n_actions).astype(np.intp))
+        to_go.append(values)
+    return tuple(reversed(decisions)), tuple(reversed(to_go))
+
+
+def _best_groups(
+    graph: SequenceGraph, t: int, score: NDArray[np.float64], tie: NDArray[np.float64]
+) -> NDArray[np.intp]:
+    """Per node of decision t, the group of least ``score``; within :data:`TIE_TOLERANCE` of it, of least ``tie``;
+    then the first (the lowest action index: groups are sorted by node, then action)."""
+    layer = graph.layers[t]
     starts = layer.group_start
     candidate = score <= np.minimum.reduceat(score, starts)[layer.group_node] + TIE_TOLERANCE
     masked = np.where(candidate, tie, np.inf)
@@ -309,185 +436,11 @@ def _best_groups(layer, score: np.ndarray, tie: np.ndarray) -> np.ndarray:
     return np.minimum.reduceat(index, starts)
 
 
-def fully_observable_success(
-    product: ProductPOMDP, horizon: int, *, controller_actions: Sequence[str] | None = None, exact: bool = False
-) -> float | Fraction:
-    """max P(W_T = 1) over the policies that see the product state (finite-horizon MDP value iteration):
-
-        U_T = 1_F,   U_t(v) = max_a sum_v' Delta(v' | v, a) U_{t+1}(v'),   bound = sum_v mu_0(v) U_0(v)
-
-    T moves under both conventions (the observe-last convention's last decision does not move), over
-    ``controller_actions`` (default all). An upper bound of the observation-based optimum; with ``exact``, a
-    Fraction, from the product's exact numbers (``product.exact``, :mod:`exact.model.tables`)."""
-    convention = TimeConvention(product.convention)
-    horizon = convention.check_horizon(horizon)
-    act = [product.actions.index(a) for a in _controller_actions(product, controller_actions)]
-    if exact:
-        tables = exact_tables_of(product)
-        to_go = [Fraction(int(f)) for f in product.final]
-        for _ in range(horizon):
-            to_go = [
-                max(sum((p * to_go[w] for w, p in tables.transition[a][v]), Fraction(0)) for a in act)
-                for v in range(product.n_states)
-            ]
-        return sum((mu * to_go[v] for v, mu in tables.initial), Fraction(0))
-    to_go = product.final.astype(float)
-    for _ in range(horizon):
-        to_go = np.max([product.transition[a] @ to_go for a in act], axis=0)
-    return float(product.initial @ to_go)
-
-
-@dataclass(frozen=True)
-class RationalOptimum:
-    """:func:`optimal_success_rational`: ``value`` = max P(W_T = 1) over observation-based controllers as a
-    Fraction; ``nodes`` = exact belief nodes over all decisions."""
-
-    value: Fraction
-    nodes: int
-    horizon: int
-    convention: TimeConvention
-
-
-def optimal_success_rational(
-    product: ProductPOMDP,
-    horizon: int,
-    *,
-    controller_actions: Sequence[str] | None = None,
-    max_nodes: int | None = RATIONAL_MAX_NODES,
-) -> RationalOptimum:
-    """max P(W_T = 1) over all observation-based controllers in exact arithmetic: the DP of the module docstring
-    with objective ``"success"`` on exact beliefs (tuples of Fractions, merged when equal), from the product's
-    exact numbers (``product.exact``, :mod:`exact.model.tables`). ``max_nodes``: refuse
-    (:class:`~exact.errors.EnumerationTooLarge`) once more belief nodes have been expanded; ``None`` lifts it."""
-    tables = exact_tables_of(product)
-    convention = TimeConvention(product.convention)
-    horizon = convention.check_horizon(horizon)
-    decisions = convention.decisions(horizon)
-    act = [product.actions.index(a) for a in _controller_actions(product, controller_actions)]
-    final = product.final.tolist()
-    cache: list[dict] = [{} for _ in range(decisions)]
-    expanded = [0]
-
-    def value(t: int, belief: tuple) -> Fraction:
-        if belief in cache[t]:
-            return cache[t][belief]
-        expanded[0] += 1
-        if max_nodes is not None and expanded[0] > max_nodes:
-            raise EnumerationTooLarge(
-                f"the rational belief DP at horizon {horizon} needs more than {max_nodes:,} exact belief nodes "
-                f"(reached at decision {t}); use a smaller horizon, the float optimum (optimal_policy), or raise "
-                f"max_nodes",
-                estimate=expanded[0],
-                budget=max_nodes,
-            )
-        best = None
-        for a in act:  # the closed-loop step (exact.engines.closed_loop), one child per observation
-            children = observation_children(tables, belief, a, convention.moves(t, decisions))
-            if t == decisions - 1:  # the F-mass of the read vectors, summed over o (moved under transition-last)
-                total = sum((r for _, _, read in children for v, r in read.items() if final[v]), Fraction(0))
-            else:
-                total = Fraction(0)
-                for _, q, read in children:
-                    child = tuple(sorted((w, u / q) for w, u in read.items()))
-                    total += q * value(t + 1, child)
-            best = total if best is None or total > best else best
-        cache[t][belief] = best
-        return best
-
-    optimum = value(0, tuple(tables.initial))
-    return RationalOptimum(value=optimum, nodes=sum(len(c) for c in cache), horizon=horizon, convention=convention)
-
-
-@dataclass(frozen=True)
-class EntropyLowerBound:
-    """:func:`entropy_lower_bound`: the lower convex envelope of the (P, H) points of the belief-DP optima.
-
-    ``vertices`` = ((P, H), ...) sorted by P (H in ``entropy_unit``): the left end is the least H (and, among
-    those, the largest P), the right end the largest P (and, among those, the least H); ``alphas`` = the slopes
-    of the segments between them (the alpha at which both ends are optimal); ``evaluations`` = DP runs."""
-
-    vertices: tuple
-    alphas: tuple
-    entropy_unit: str
-    evaluations: int
-
-    def at(self, p: float) -> float:
-        """The bound on min H s.t. P(W_T = 1) >= p: H of the left end for p at or below its P, the envelope
-        between the vertices, ``inf`` above the largest P (no controller reaches it)."""
-        ps = [v[0] for v in self.vertices]
-        hs = [v[1] for v in self.vertices]
-        if p > ps[-1] + TIE_TOLERANCE:
-            return math.inf
-        return float(np.interp(p, ps, hs))
-
-    def achieved(self, p: float) -> float:
-        """The least H of a vertex with P >= p (``inf`` if none): a deterministic belief policy reaches it, so the
-        optimum of min H s.t. P >= p, over deterministic and randomised controllers alike, lies in
-        [:meth:`at`, :meth:`achieved`]."""
-        return min((h for q, h in self.vertices if q >= p - TIE_TOLERANCE), default=math.inf)
-
-
-def entropy_lower_bound(
-    product: ProductPOMDP,
-    horizon: int,
-    *,
-    entropy_unit: str = "bits",
-    controller_actions: Sequence[str] | None = None,
-    max_nodes: int | None = DEFAULT_MAX_NODES,
-    max_memory: int | str | None = "auto",
-) -> EntropyLowerBound:
-    """A lower bound of min H(Z_T | Y) s.t. P(W_T = 1) >= p over all observation-based controllers, for every p
-    (Lagrangian duality): for alpha >= 0 and any controller with P >= p,
-
-        H >= min_pi (H - alpha P) + alpha P >= J*(alpha) + alpha p,   so   H >= max_alpha [J*(alpha) + alpha p]
-
-    which is the lower convex envelope of the (P, H) points of the deterministic belief policies. Its vertices are
-    found exactly by the bisection of slopes: between two vertices, the DP at the slope alpha of their segment
-    either finds a point below it (a new vertex) or certifies the segment.
-
-    Exactness: H(Z_T | Y) = sum_y P(y) h(z_y) with z_y the same under every controller, so (H, P) is linear in the
-    law of Y, and a controller that flips a hidden coin once and follows one of two policies reaches every point of
-    the segment between theirs. The envelope is therefore the optimum over randomised controllers (with enough
-    memory); over deterministic ones (or a restricted class, such as last-K controllers) it can be strictly lower,
-    between vertices, where their front is not convex."""
-    graph = belief_graph(
-        product, horizon, controller_actions=controller_actions, max_nodes=max_nodes, max_memory=max_memory
-    )
-    common = dict(entropy_unit=entropy_unit, controller_actions=controller_actions, graph=graph)
-    left = optimal_policy(product, horizon, objective="entropy", **common)
-    right = optimal_policy(product, horizon, objective="success", **common)
-    points = {(left.success_probability, left.entropy), (right.success_probability, right.entropy)}
-    runs = [2]
-
-    def refine(lo: tuple, hi: tuple) -> None:
-        if hi[0] - lo[0] <= TIE_TOLERANCE:
-            return
-        alpha = max(0.0, (hi[1] - lo[1]) / (hi[0] - lo[0]))
-        found = optimal_policy(product, horizon, objective="combined", alpha=alpha, **common)
-        runs[0] += 1
-        if found.value < lo[1] - alpha * lo[0] - 1e3 * TIE_TOLERANCE:
-            middle = (found.success_probability, found.entropy)
-            points.add(middle)
-            refine(lo, middle)
-            refine(middle, hi)
-
-    ends = sorted(points)
-    if len(ends) == 2:
-        refine(*ends)
-    vertices = tuple(sorted(points))
-    alphas = tuple((b[1] - a[1]) / (b[0] - a[0]) for a, b in zip(vertices, vertices[1:]))
-    return EntropyLowerBound(vertices=vertices, alphas=alphas, entropy_unit=entropy_unit, evaluations=runs[0])
-
-
 __all__ = [
-    "EntropyLowerBound",
     "OBJECTIVES",
-    "OptimalPolicy",
-    "RationalOptimum",
     "TIE_TOLERANCE",
+    "OptimalPolicy",
     "belief_graph",
-    "entropy_lower_bound",
-    "fully_observable_success",
+    "controller_action_names",
     "optimal_policy",
-    "optimal_success_rational",
 ]

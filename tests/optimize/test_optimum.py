@@ -29,14 +29,9 @@ from exact.model.controllers import TabularController, last_observations_control
 from exact.model.product import ProductPOMDP
 from exact.model.tables import float_tables
 from exact.model.time import TimeConvention
-from exact.optimize.belief_dp import (
-    TIE_TOLERANCE,
-    belief_graph,
-    entropy_lower_bound,
-    fully_observable_success,
-    optimal_policy,
-    optimal_success_rational,
-)
+from exact.optimize.belief_dp import TIE_TOLERANCE, belief_graph, optimal_policy
+from exact.optimize.entropy_bound import entropy_lower_bound
+from exact.optimize.success_optimum import fully_observable_success, optimal_success_rational
 from exact.testing.strategies import controllers, parameters, product_pomdps, products
 
 LN2 = math.log(2)
@@ -197,7 +192,7 @@ def test_entropy_lower_bound_is_below_every_constrained_deterministic_optimum(ca
     for p, h in bound.vertices:
         assert min(hh for q, hh in values if q >= p - 1e-12) == pytest.approx(h, abs=1e-10)
     assert bound.at(max(p for p, _ in values) + 1e-6) == math.inf
-    assert all(a <= b + 1e-9 for a, b in zip(bound.alphas, bound.alphas[1:]))  # convex
+    assert all(a <= b + 1e-9 for a, b in zip(bound.alphas, bound.alphas[1:], strict=False))  # convex
 
 
 def one_step_model() -> ProductPOMDP:
@@ -450,9 +445,9 @@ def test_cli_constrained_entropy_bound_brackets(capsys):
 
 @pytest.mark.parametrize("goals", ["overlapping", "disjoint"])
 def test_published_figures_are_out_of_reach_under_paper_semantics(goals):
-    """The paper's published (H, P) at T = 5 (exact.paper.reproduction.PAPER_FIGURES): under paper semantics no controller
-    of any memory has P >= the published P with H <= the published H (the Lagrangian bound is above it), and for
-    overlapping goals the published H - P is below the optimum; under authors-code semantics both are within
+    """The paper's published (H, P) at T = 5 (exact.paper.reproduction.PAPER_FIGURES): under paper semantics no
+    controller of any memory has P >= the published P with H <= the published H (the Lagrangian bound is above it),
+    and for overlapping goals the published H - P is below the optimum; under authors-code semantics both are within
     reach."""
     from exact.paper.reproduction import PAPER_FIGURES
 
@@ -469,19 +464,18 @@ def test_published_figures_are_out_of_reach_under_paper_semantics(goals):
 
 
 def test_a_saved_belief_graph_keeps_the_edge_observations(tmp_path):
-    """The DP on a belief graph saved and read back (exact.engines.graph.compiled.load_graph) gives the same decisions and a policy
-    whose memory update is the same (the edges' observations are stored)."""
+    """The DP on a belief graph saved and read back (exact.engines.graph.compiled.load_graph) gives the same
+    decisions and a policy whose memory update is the same (the edges' observations are stored)."""
     problem = load_example("uav-ground-robot", semantics="authors-code")
     actions = problem.controller_actions
     graph = belief_graph(problem.product, 4, controller_actions=actions)
     path = graph.save(tmp_path / "beliefs.npz")
     loaded = exact.load_graph(path, problem.product, graph.controller)
-    assert all(
-        np.array_equal(a.edge_observation, b.edge_observation) for a, b in zip(graph.layers[:-1], loaded.layers[:-1])
-    )
+    pairs = zip(graph.layers[:-1], loaded.layers[:-1], strict=True)
+    assert all(np.array_equal(a.edge_observation, b.edge_observation) for a, b in pairs)
     here = optimal_policy(problem.product, 4, objective="success", controller_actions=actions, graph=graph)
     there = optimal_policy(problem.product, 4, objective="success", controller_actions=actions, graph=loaded)
-    assert all(np.array_equal(a, b) for a, b in zip(here.decisions, there.decisions))
+    assert all(np.array_equal(a, b) for a, b in zip(here.decisions, there.decisions, strict=True))
     np.testing.assert_array_equal(here.policy.memory_update, there.policy.memory_update)
 
 
