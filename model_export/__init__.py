@@ -3,9 +3,9 @@
 This package imports :mod:`exact`; of :mod:`exact`, only the command line and the test kit import it. The
 construction and the formulas are documented in ``docs/storm.md``.
 
-Probabilities, in floats or exact rationals (policies: exact.model.controllers.TabularController for exact ones;
-the one table: exact.model.tables; a product's exact numbers: product.exact, exact.model.product.decimal_product)
-    decimal_fraction                                                        exact.model.decimal_fractions
+Probabilities, in floats or exact rationals (policies: exact.model.controllers.TabularController for exact ones)
+    (the one table: exact.model.tables; a product's exact numbers: product.exact, exact.model.product.decimal_product)
+    decimal_fraction                                 exact.model.decimal_fractions
 Objects to export
     InducedDTMC, induced_dtmc, forward_probabilities, is_absorbing          model_export.chain
     SplitPOMDP, split_pomdp                                                 model_export.pomdp

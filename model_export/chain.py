@@ -316,7 +316,7 @@ def forward_probabilities(dtmc: InducedDTMC, labels: tuple[str, ...] = ("final",
 
     Raises
     ------
-    KeyError
+    ExportError
         A label the chain does not carry.
 
     Examples
@@ -330,6 +330,9 @@ def forward_probabilities(dtmc: InducedDTMC, labels: tuple[str, ...] = ("final",
     >>> [round(p, 6) for p in forward_probabilities(dtmc)]
     [0.375, 0.625]
     """
+    unknown = [name for name in labels if name not in dtmc.labels]
+    if unknown:
+        raise ExportError(f"unknown label {unknown[0]!r} (labels: {', '.join(dtmc.labels)})")
     zero: Number = Fraction(0) if dtmc.exact else 0.0
     mass = [zero] * dtmc.n_states
     mass[0] = Fraction(1) if dtmc.exact else 1.0

@@ -154,12 +154,18 @@ class CrossCheck:
 
     Examples
     --------
-    >>> import exact
+    The uniform policy on the drift model of the test kit moves v alone: P(W_2 = 1) = (1 - 1/4) / 2 = 3/8.
+
+    >>> from exact.model.controllers import last_observations_controller
+    >>> from exact.testing.models import drift_product
     >>> from model_export import crosscheck
-    >>> problem = exact.load_example("uav-ground-robot")
-    >>> check = crosscheck(problem.product, problem.controller(0), None, 2, bounds=False)
+    >>> product = drift_product()
+    >>> controller = last_observations_controller(product.observations, product.actions, 1)
+    >>> check = crosscheck(product, controller, None, 2, bounds=False)
     >>> check.agrees, check.exact, check.dtmc_states, len(check.comparisons)
-    (True, True, 53, 20)
+    (True, True, 13, 16)
+    >>> [(c.judge_source, c.judge) for c in check.comparisons if c.quantity == "P(W_T=1)"][-1]
+    ('Storm exact DRN P=? [F<=3 ("read" & "final")]', Fraction(3, 8))
     """
 
     horizon: int
@@ -228,10 +234,11 @@ def exact_inputs(
         raise InvalidModel(f"unknown arithmetic {arithmetic!r} (known: {', '.join(ARITHMETICS)})")
     if arithmetic == "float":
         return None, None, "float arithmetic was asked for"
-    if controller is not None:
-        theta = controller.check_parameters(controller.zero_parameters() if theta is None else theta)
-    try:  # theta and the product are valid: what can fail here is rationality (a theta row, a model row)
-        policy = None if controller is None else TabularController.from_softmax(controller, theta)
+    policy = None
+    try:  # a bad theta raises InvalidArgument; InvalidModel here is a theta row or a model row that is not rational
+        if controller is not None:
+            checked = controller.check_parameters(controller.zero_parameters() if theta is None else theta)
+            policy = TabularController.from_softmax(controller, checked)
         return policy, decimal_product(product), None
     except InvalidModel as err:
         if arithmetic == "exact":

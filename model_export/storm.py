@@ -4,7 +4,7 @@ Two steps, each testable alone: :func:`build_model` turns PRISM or DRN text into
 exact with ``stormpy.Rational``), :meth:`StormModel.check` returns the value at its single initial state (a float,
 or a :class:`fractions.Fraction` for exact models). PRISM must be parsed from a file, so the text goes through a
 temporary one. Exact PRISM builds run Storm's exploration checks (they refuse a row that does not sum to 1 or an
-update out of range; float builds with checks reject valid rows, see ``shared/notes/stormpy-2.0.md``). Storm's log
+update out of range; float builds with checks reject valid rows, docs/storm.md). Storm's log
 goes to stdout and is silenced when this module is imported. Every Storm error is re-raised as
 :class:`~model_export.errors.StormFailure` with Storm's message.
 """

@@ -1,5 +1,5 @@
-"""Tests of model_export's tables and induced DTMC, policies as exact.model.controllers.TabularController (no Storm here; see
-test_storm_*.py).
+"""Tests of model_export's tables and induced DTMC, policies as exact.model.controllers.TabularController (no
+Storm here; see test_storm_*.py).
 
 Where each expected number comes from:
 
@@ -34,6 +34,7 @@ from exact.testing.models import drift_policy, drift_product, thirds_file
 from exact.testing.oracles import reachable_layer_sizes
 from exact.testing.strategies import eighths_products, finite_state_controllers, parameters, product_pomdps
 from model_export import (
+    ExportError,
     decimal_fraction,
     forward_probabilities,
     induced_dtmc,
@@ -113,6 +114,16 @@ def test_absorbing_sets():
         assert is_absorbing(problem.product, problem.product.secret, problem.controller_actions)
     with pytest.raises(InvalidModel, match="unknown action 'jump'"):
         is_absorbing(product, product.final, ("jump",))
+
+
+def test_an_unknown_label_is_refused_by_name():
+    """The forward pass and the formulas name a label the chain does not carry, and the labels it does."""
+    product = drift_product()
+    controller = last_observations_controller(product.observations, product.actions, 0)
+    dtmc = induced_dtmc(product, controller, controller.zero_parameters(), 1)
+    for read in (lambda: forward_probabilities(dtmc, ("goal",)), lambda: dtmc.formula("goal")):
+        with pytest.raises(ExportError, match=r"unknown label 'goal' \(labels: final, secret, read\)"):
+            read()
 
 
 # ------------------------------------------------------------------------------------ the chain, paper example

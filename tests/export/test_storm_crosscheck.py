@@ -5,8 +5,8 @@ Where each expected number comes from:
 
 - Storm (stormpy 2.0), the judge, on our exports: equal to the exact forward pass to the last digit (rationals), and
   to the exact engine (exact.engines.tree / exact.engines.dispatch) within 1e-12 (floats);
-- by hand: P(W_5 = 1) = 8/27 under authors-code at theta = 0 (tests/examples/test_examples.py), P(Z_T = 1) = 1/2 under paper
-  semantics (Z is the robot's type, docs/conventions.md);
+- by hand: P(W_5 = 1) = 8/27 under authors-code at theta = 0 (tests/examples/test_examples.py), P(Z_T = 1) = 1/2
+  under paper semantics (Z is the robot's type, docs/conventions.md);
 - an oracle written here (:func:`split_oracle`) that runs a controller on the split POMDP *as Storm built it* from
   our DRN, under Storm's semantics (the policy sees the observation of the current state, then acts): it proves the
   encoding preserves P(W_T = 1) and P(Z_T = 1) by equality with the engine;
@@ -143,7 +143,7 @@ def split_oracle(product, controller, theta, horizon: int) -> tuple[float, float
     model = build_model(pomdp_drn(pomdp), "drn", exact=False, pomdp=True).model
     assert list(model.observations) == list(pomdp.observations)
     symbol = [product.observations.index(n) if n in product.observations else None for n in pomdp.observation_names]
-    label_to_action = dict(zip(action_identifiers(controller.actions), range(len(controller.actions))))
+    label_to_action = dict(zip(action_identifiers(controller.actions), range(len(controller.actions)), strict=True))
     psi = controller.action_probabilities(theta)
     matrix, choices = model.transition_matrix, model.choice_labeling
     mass = {(model.initial_states[0], controller.initial_memory): 1.0}
@@ -181,9 +181,9 @@ def test_the_split_encoding_preserves_the_example_probabilities(semantics):
 
 
 def test_the_split_encoding_preserves_action_dependent_observations():
-    """The peek coin (exact.testing.models.peek_coin): only peek shows the coin, so the observations depend on the action, which
-    the example's do not; a controller with the last observation as memory, its actions in another order than the
-    product's, and a seeded random theta."""
+    """The peek coin (exact.testing.models.peek_coin): only peek shows the coin, so the observations depend on the
+    action, which the example's do not; a controller with the last observation as memory, its actions in another
+    order than the product's, and a seeded random theta."""
     product = peek_coin()
     controller = last_observations_controller(product.observations, ("guessH", "peek", "guessT"), 1)
     theta = np.random.default_rng(5).normal(size=controller.parameter_shape) * 2
