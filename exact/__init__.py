@@ -40,7 +40,7 @@ The best any controller can do (belief DP over all observation-based controllers
     optimal_success_rational       max P as an exact Fraction (product.exact)                      exact.optimize.belief_dp
 Problems, examples, files
     Problem, load_example, load_problem                                              exact.model.problem, exact.examples, exact.io.model_file
-    load_policy                    a fixed policy by names (TabularController)       exact.io.model_file
+    load_policy                    a fixed policy by names (TabularController)       exact.io.policy_file
     from_prism, from_drn, load_cassandra   PRISM / DRN (stormpy), Cassandra .pomdp  exact.io (docs/real-models.md)
 Errors
     ExactError, InvalidArgument, InvalidModel, InvalidAutomaton, InvalidModelFile, EnumerationTooLarge exact.errors
@@ -59,7 +59,8 @@ from .engines.tree import estimate_sequences, evaluate_tree
 from .errors import EnumerationTooLarge, ExactError, InvalidArgument, InvalidAutomaton, InvalidModel, InvalidModelFile
 from .examples import load_example
 from .io.cassandra import load_cassandra
-from .io.model_file import load_policy, load_problem
+from .io.model_file import load_problem
+from .io.policy_file import load_policy
 from .io.storm import from_drn, from_prism
 from .logic.dfa import DFA, parse_guard
 from .model.controllers import (

@@ -234,7 +234,7 @@ class Settings:
         if args.policy is not None:
             if args.theta is not None:
                 raise UsageError("--policy is a fixed policy: it replaces --theta (give one of them)")
-            from ..io.model_file import load_policy
+            from ..io.policy_file import load_policy
 
             self.controller = load_policy(input_file(args.policy, "--policy"), self.controller, pr)
         self.theta = theta_from_args(args, self.controller.parameter_shape)

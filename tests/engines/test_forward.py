@@ -72,7 +72,7 @@ def test_the_cli_prints_values_without_gradients_and_a_dry_run(capsys):
 def test_a_policy_file_on_the_command_line_takes_the_value_only_pass(tmp_path, capsys):
     """evaluate --policy runs the value-only pass by itself (engine "value", no gradients) and its numbers equal the
     compiled graph's evaluate (value and both gradients) of the same table to 1e-12."""
-    from exact.io.model_file import memory_label, policy_from_dict
+    from exact.io.policy_file import memory_label, policy_from_dict
 
     problem = load_example("uav-ground-robot")
     c = problem.controller(1)

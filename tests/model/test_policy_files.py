@@ -1,4 +1,4 @@
-"""Named policy files (exact.io.model_file.load_policy / policy_from_dict), the model-file keys "observer"
+"""Named policy files (exact.io.policy_file.load_policy / policy_from_dict), the model-file keys "observer"
 and "controller", and the CLI's per-class output.
 
 Expected numbers: by hand on the worked example of docs/model-format.md (look-or-go: a hidden type, 'look' senses
@@ -17,7 +17,8 @@ from exact import evaluate
 from exact.cli import main
 from exact.engines.rational import evaluate_rational
 from exact.errors import InvalidModelFile
-from exact.io.model_file import load_policy, policy_from_dict, problem_from_dict
+from exact.io.model_file import problem_from_dict
+from exact.io.policy_file import load_policy, policy_from_dict
 from exact.model.controllers import StateController, TabularController
 from exact.testing.fuzz import doc_example
 
