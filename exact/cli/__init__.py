@@ -1,8 +1,11 @@
 """Command line: ``exact-perception <command>`` (also ``python -m exact``).
 
 The CLI package is the only place that parses arguments, prints, draws progress bars and writes files; it composes
-the library. One module a subcommand, each with ``register(subparsers)`` and ``run(args) -> int``; shared options
-and helpers live in :mod:`exact.cli.common`.
+the library. One module a subcommand, each with ``register(subparsers)`` and ``run(args) -> int``, and no subcommand
+imports another. What they share lives in :mod:`exact.cli.options` (the options and their parsing),
+:mod:`exact.cli.problems` (the problem and the settings), :mod:`exact.cli.engine_options` (the engine, its budgets
+and the cluster), :mod:`exact.cli.output` (tables, files, progress) and :mod:`exact.cli.bounded` (the certified
+interval of evaluate and optimize).
 """
 
 from __future__ import annotations

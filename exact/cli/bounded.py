@@ -3,22 +3,26 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 
 import numpy as np
+from scipy.optimize import OptimizeResult
 
 from ..engines.bounds.compiled import (
     CUT_RULES,
     DEFAULT_CUT_RULE,
     DEFAULT_START_BOUND,
     BoundedEvaluation,
+    WidthSearch,
     bound_to_width,
 )
 from ..engines.dispatch import check_bounded, evaluate
 from ..errors import InvalidArgument
-from ..model.secret import BINARY_CLASSES
 from ..optimize.minimize import DEFAULT_BOUND_ROUNDS, DEFAULT_SAMPLES, minimize_upper_bound
-from .common import Settings, UsageError, progress_bar, write_json
+from .options import UsageError
+from .output import Described, problem_line, progress_bar, secret_lines, settings_line, write_json
+from .problems import Settings
 
 
 def add_bound_options(p, *, optimize: bool = False) -> None:
@@ -87,31 +91,8 @@ def run_bounded(args, s: Settings) -> int:
     budget = None if args.force else ("auto" if args.max_memory is None else args.max_memory)
     steps = None
     if args.bound_width is not None:
-        bar = progress_bar(None, not args.json, desc="bound")
-
-        def report(step: dict) -> None:
-            if bar is not None:
-                bar.set_postfix_str(f"N = {step['bound']:,}, width {step['width']:.3g}")
-                bar.update(1)
-
-        try:
-            found = bound_to_width(
-                s.problem.product,
-                s.controller,
-                s.theta,
-                s.horizon,
-                args.bound_width,
-                start=args.bound or DEFAULT_START_BOUND,
-                rule=rule,
-                alpha=s.alpha,
-                entropy_unit=args.entropy_unit,
-                max_memory=budget,
-                report=report,
-            )
-        finally:
-            if bar is not None:
-                bar.close()
-        ev, steps = found.evaluation, found
+        steps = _to_width(args, s, rule, budget)
+        ev = steps.evaluation
     else:
         layers = s.problem.convention.decisions(s.horizon) - 1
         bar = progress_bar(layers, not args.json and s.horizon >= 9, desc="layers")
@@ -147,15 +128,38 @@ def run_bounded(args, s: Settings) -> int:
     return 0
 
 
-def bounded_table(info: dict, ev: BoundedEvaluation, steps=None) -> str:
+def _to_width(args: argparse.Namespace, s: Settings, rule: str, budget: int | str | None) -> WidthSearch:
+    """``--bound-width W``: N grown from --bound until the interval is at most W wide, with a progress bar."""
+    bar = progress_bar(None, not args.json, desc="bound")
+
+    def report(step: dict) -> None:
+        if bar is not None:
+            bar.set_postfix_str(f"N = {step['bound']:,}, width {step['width']:.3g}")
+            bar.update(1)
+
+    try:
+        found = bound_to_width(
+            s.problem.product,
+            s.controller,
+            s.theta,
+            s.horizon,
+            args.bound_width,
+            start=args.bound or DEFAULT_START_BOUND,
+            rule=rule,
+            alpha=s.alpha,
+            entropy_unit=args.entropy_unit,
+            max_memory=budget,
+            report=report,
+        )
+    finally:
+        if bar is not None:
+            bar.close()
+    return found
+
+
+def bounded_table(info: Described, ev: BoundedEvaluation, steps: WidthSearch | None = None) -> str:
     """The interval, the exact probabilities and what was cut, as lines of text."""
-    binary = ev.class_names in ((), BINARY_CLASSES)
-    secret = "Z_T" if binary else "C"
-    classes = (
-        [f"P(Z_T = 1)     {ev.secret_probability:.12f}"]
-        if binary
-        else [f"P(C = {name})".ljust(14) + f" {p:.12f}" for name, p in zip(ev.class_names, ev.class_probabilities)]
-    )
+    secret, classes = secret_lines(ev)
     cut = (
         "nothing cut: the interval is the exact value"
         if ev.exact
@@ -165,9 +169,8 @@ def bounded_table(info: dict, ev: BoundedEvaluation, steps=None) -> str:
         )
     )
     lines = [
-        f"problem        {info['problem']} ({info['product_states']} product states, {info['convention']})",
-        f"settings       T = {info['horizon']}, K = {info['memory']}, theta shape {tuple(info['parameter_shape'])}, "
-        f"alpha = {ev.alpha:g}, --bound {ev.bound:,}",
+        problem_line(info),
+        settings_line(info, ev.alpha) + f", --bound {ev.bound:,}",
         f"H({secret} | Y)".ljust(14) + f" in [{ev.entropy_bits_lower:.12f}, {ev.entropy_bits_upper:.12f}] bits"
         f"   (width {ev.entropy_bits_upper - ev.entropy_bits_lower:.3g})",
         f"               in [{ev.entropy_nats_lower:.12f}, {ev.entropy_nats_upper:.12f}] nats",
@@ -189,27 +192,7 @@ def bounded_table(info: dict, ev: BoundedEvaluation, steps=None) -> str:
 def run_bounded_optimize(args, s: Settings) -> int:
     """``optimize --bound N``: L-BFGS-B on the exact gradient of the certified upper bound of H - alpha P (one
     bounded graph, its cut chosen at theta_0), then the final theta's interval and a plain sampled estimate."""
-    checked_bound(args, s)
-    if (
-        args.gradient != "exact"
-        or args.method not in (None, "L-BFGS-B")
-        or args.starts not in (None, 1)
-        or args.step is not None
-    ):
-        raise UsageError(
-            "optimize --bound minimises the certified upper bound by L-BFGS-B on its exact gradient, "
-            "from one start (drop --gradient sampled, --method, --starts and --step)"
-        )
-    if args.samples is not None and args.samples < 0:
-        raise UsageError(f"--samples must be a whole number >= 0; got {args.samples}")
-    if args.bound_rounds is not None and args.bound_rounds < 1:
-        raise UsageError(f"--bound-rounds must be a whole number >= 1; got {args.bound_rounds}")
-    options = {} if args.iterations is None else {"maxiter": args.iterations}
-    if args.gtol is not None:
-        options["gtol"] = args.gtol
-    seed = 0 if args.seed is None else args.seed
-    if seed < 0:
-        raise UsageError(f"--seed must be a whole number >= 0; got {seed}")
+    options, seed = _optimize_options(args, s)
     bar = progress_bar(options.get("maxiter"), not (args.json or args.no_progress))
     callback = (lambda r: bar.update(1)) if bar is not None else None
     try:
@@ -232,29 +215,15 @@ def run_bounded_optimize(args, s: Settings) -> int:
     finally:
         if bar is not None:
             bar.close()
-    ev, sampled = result.evaluation, result.sampled
-    info = s.describe()
-    payload = {
-        **info,
-        **ev.to_dict(),
-        "method": "L-BFGS-B",
-        "options": options,
-        "iterations": int(result.nit),
-        "evaluations": int(result.nfev),
-        "success": bool(result.success),
-        "message": str(result.message),
-        "descent_objective_upper": float(result.fun),
-        "rounds": result.rounds,
-        "seed": seed,
-        "history": result.history,
-        "sampled": None if sampled is None else sampled.to_dict(),
-    }
+    payload = _optimize_payload(s, options, seed, result)
     if args.out is not None:
         write_json(args.out / "result.json", payload)
         np.save(args.out / "theta.npy", result.x)
     if args.json:
         print(json.dumps(payload))
         return 0
+    ev, sampled = result.evaluation, result.sampled
+    info = s.describe()
     print(bounded_table(info, ev))
     print(
         f"L-BFGS-B       {result.nit} iterations, {result.nfev} evaluations of the upper bound in {result.rounds} "
@@ -270,3 +239,50 @@ def run_bounded_optimize(args, s: Settings) -> int:
     if args.out is not None:
         print(f"written        {args.out}/result.json, theta.npy")
     return 0
+
+
+def _optimize_options(args: argparse.Namespace, s: Settings) -> tuple[dict[str, float], int]:
+    """The descent's options (``maxiter``, ``gtol``) and seed; what ``optimize --bound`` does not do is refused."""
+    checked_bound(args, s)
+    if (
+        args.gradient != "exact"
+        or args.method not in (None, "L-BFGS-B")
+        or args.starts not in (None, 1)
+        or args.step is not None
+    ):
+        raise UsageError(
+            "optimize --bound minimises the certified upper bound by L-BFGS-B on its exact gradient, "
+            "from one start (drop --gradient sampled, --method, --starts and --step)"
+        )
+    if args.samples is not None and args.samples < 0:
+        raise UsageError(f"--samples must be a whole number >= 0; got {args.samples}")
+    if args.bound_rounds is not None and args.bound_rounds < 1:
+        raise UsageError(f"--bound-rounds must be a whole number >= 1; got {args.bound_rounds}")
+    options = {} if args.iterations is None else {"maxiter": args.iterations}
+    if args.gtol is not None:
+        options["gtol"] = args.gtol
+    seed = 0 if args.seed is None else args.seed
+    if seed < 0:
+        raise UsageError(f"--seed must be a whole number >= 0; got {seed}")
+    return options, seed
+
+
+def _optimize_payload(s: Settings, options: dict[str, float], seed: int, result: OptimizeResult) -> dict[str, object]:
+    """The JSON object of ``optimize --bound``: the settings, the final interval, the descent and the sampled
+    estimate."""
+    ev, sampled = result.evaluation, result.sampled
+    return {
+        **s.describe(),
+        **ev.to_dict(),
+        "method": "L-BFGS-B",
+        "options": options,
+        "iterations": int(result.nit),
+        "evaluations": int(result.nfev),
+        "success": bool(result.success),
+        "message": str(result.message),
+        "descent_objective_upper": float(result.fun),
+        "rounds": result.rounds,
+        "seed": seed,
+        "history": result.history,
+        "sampled": None if sampled is None else sampled.to_dict(),
+    }

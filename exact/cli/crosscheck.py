@@ -9,8 +9,10 @@ import json
 from model_export import crosscheck
 from model_export.storm import FORMATS
 
-from .common import Settings, add_problem_options, engine_options, write_json
-from .export import add_arithmetic_option, rational_twin
+from .engine_options import engine_options
+from .options import add_arithmetic_option, add_problem_options
+from .output import problem_line, write_json
+from .problems import Settings, rational_twin
 
 
 def register(sub) -> None:
@@ -25,7 +27,7 @@ def register(sub) -> None:
 
 def table(info: dict, result) -> str:
     lines = [
-        f"problem        {info['problem']} ({info['product_states']} product states, {info['convention']})",
+        problem_line(info),
         f"settings       T = {info['horizon']}, K = {info['memory']}, theta shape {tuple(info['parameter_shape'])}; "
         f"induced DTMC: {result.dtmc_states} states",
         f"exact checks   {'yes' if result.exact else 'no: ' + result.exact_skipped}",

@@ -14,18 +14,10 @@ from ..engines.rational_results import MAX_DIGITS, RationalEvaluation, check_dig
 from ..model.controllers import TabularController
 from ..model.decimal_fractions import decimal_fraction
 from .bounded import add_bound_options, bound_given, run_bounded
-from .common import (
-    Settings,
-    UsageError,
-    add_cluster_options,
-    add_problem_options,
-    cluster_options,
-    engine_options,
-    evaluation_table,
-    progress_bar,
-    stopped_on_sigterm,
-    write_json,
-)
+from .engine_options import add_cluster_options, cluster_options, engine_options, stopped_on_sigterm
+from .options import UsageError, add_problem_options
+from .output import evaluation_table, problem_line, progress_bar, write_json
+from .problems import Settings
 
 
 def register(sub) -> None:
@@ -110,8 +102,9 @@ def run(args) -> int:
 
 
 def run_dry(args, s: Settings, values: bool) -> int:
-    """``--dry-run``: the projection of the compile and one evaluation (:func:`exact.engines.graph.compiled.project_compile`), or
-    of the value-only pass when that is what would run (:func:`exact.engines.graph.forward.project_value_pass`)."""
+    """``--dry-run``: the projection of the compile and one evaluation
+    (:func:`exact.engines.graph.compiled.project_compile`), or of the value-only pass when that is what would run
+    (:func:`exact.engines.graph.forward.project_value_pass`)."""
     if values:
         projection = project_value_pass(s.problem.product, s.controller, s.theta, s.horizon)
         stored, work = "", "the value-only pass"
@@ -121,10 +114,11 @@ def run_dry(args, s: Settings, values: bool) -> int:
     if args.json:
         print(json.dumps({**s.describe(), **projection.to_dict()}))
         return 0
+    per_layer = ", ".join(f"{n:,}" for n in projection.nodes)
     print(
         "\n".join(
             [
-                f"projected nodes   {projection.total_nodes:,} ({', '.join(f'{n:,}' for n in projection.nodes)} per layer; "
+                f"projected nodes   {projection.total_nodes:,} ({per_layer} per layer; "
                 f"the first {projection.built} built)",
                 f"projected peak    {format_bytes(projection.peak_bytes)} resident{stored}",
                 f"projected CPU     {projection.seconds:.3g} s ({work})",
@@ -158,7 +152,7 @@ def run_values(args, s: Settings) -> int:
         {**info, **ev.to_dict()},
         "\n".join(
             [
-                f"problem        {info['problem']} ({info['product_states']} product states, {info['convention']})",
+                problem_line(info),
                 f"P(W_T = 1)     {ev.success_probability:.12g}",
                 f"H(C | Y)       {ev.entropy_bits:.12g} bits",
                 f"objective      {ev.objective:.12g}   (H in {args.entropy_unit} - alpha * P)",
@@ -247,7 +241,7 @@ def run_exact(args, s: Settings) -> int:
         payload,
         "\n".join(
             [
-                f"problem        {info['problem']} ({info['product_states']} product states, {info['convention']})",
+                problem_line(info),
                 f"settings       T = {info['horizon']}, K = {info['memory']}, uniform policy (theta rows constant), "
                 f"alpha = {payload['alpha']:g}, exact rational arithmetic",
                 f"P(W_T = 1)     {ev.success_probability}   (= {decimal_digits(ev.success_probability, args.digits)})",

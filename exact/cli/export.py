@@ -7,10 +7,11 @@ import json
 from pathlib import Path
 
 from model_export import dtmc_drn, dtmc_prism, induced_dtmc, pomdp_drn, pomdp_prism, split_pomdp
-from model_export.checks import ARITHMETICS, exact_inputs
+from model_export.checks import exact_inputs
 
-from ..errors import InvalidModel
-from .common import Settings, add_problem_options, output_file
+from .options import add_arithmetic_option, add_problem_options
+from .output import output_file
+from .problems import Settings, rational_twin
 
 WRITERS = {
     ("dtmc", "prism"): dtmc_prism,
@@ -18,30 +19,6 @@ WRITERS = {
     ("pomdp", "prism"): pomdp_prism,
     ("pomdp", "drn"): pomdp_drn,
 }
-
-
-def add_arithmetic_option(p) -> None:
-    p.add_argument(
-        "--arithmetic",
-        choices=ARITHMETICS,
-        default="auto",
-        help="exact: rational probabilities (needs a rational model and, for a DTMC, a theta whose rows are "
-        "constant, e.g. the default 0); float: shortest float reprs; auto (default): exact if possible",
-    )
-
-
-def rational_twin(args, s: Settings) -> tuple:
-    """``(product, reason)``: the problem's product when it carries its exact numbers (the model file's fractions,
-    or the example's; :meth:`exact.model.problem.Problem.exact_product`), or None and why not (float arithmetic; under
-    'auto', numbers that are not exact). Under 'exact' the error is raised."""
-    if args.arithmetic == "float":
-        return None, "float arithmetic was asked for"
-    try:
-        return s.problem.exact_product(), None
-    except InvalidModel as err:
-        if args.arithmetic == "exact":
-            raise
-        return None, str(err)
 
 
 def register(sub) -> None:

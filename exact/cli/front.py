@@ -9,15 +9,19 @@ problem's alpha, theta file), ``thetas/point_NN.npy`` and ``front.png`` into ``-
 
 from __future__ import annotations
 
+import argparse
 import csv
 import json
 
 import numpy as np
 
-from ..optimize.front import trace_front
+from ..optimize.front import Front, trace_front
 from ..optimize.minimize import minimize_objective
 from ..paper.reproduction import PAPER_FIGURES
-from .common import Settings, UsageError, add_problem_options, graph_budgets, progress_bar, write_json
+from .engine_options import graph_budgets
+from .options import UsageError, add_problem_options
+from .output import progress_bar, write_json
+from .problems import Settings
 
 
 def register(sub) -> None:
@@ -47,7 +51,7 @@ def _alphas(text: str, flag: str) -> list[float]:
     return values
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     s = Settings(args)
     s.refuse_theta_dependent_beliefs("front")
     pr = s.problem
@@ -58,6 +62,38 @@ def run(args) -> int:
     mode, alphas = ("alpha", _alphas(args.alphas, "--alphas")) if args.alphas else ("constrained", None)
     if alphas is not None and not alphas:
         raise UsageError("--alphas needs at least one value")
+    front, sweep, fixed = _traced(args, s, mode, alphas)
+    published = None
+    if pr.name.startswith("uav-ground-robot/"):
+        published = {
+            k: v
+            for k, v in PAPER_FIGURES[pr.name.split("/")[1]].items()
+            if k in ("entropy_bits", "success_probability")
+        }
+    info = s.describe()
+    payload = {
+        **info,
+        "front": front.to_dict(),
+        "alpha": s.alpha,
+        "alpha_sweep": sweep.to_dict() if sweep is not None else None,
+        "fixed_step": fixed,
+        "published": published,
+    }
+    if args.out is not None:
+        write_outputs(args.out, front, sweep, fixed, published, s.alpha, pr.description or pr.name, payload)
+    if args.json:
+        print(json.dumps(payload))
+        return 0
+    print(_table(args, s, front, sweep, fixed, published))
+    return 0
+
+
+def _traced(
+    args: argparse.Namespace, s: Settings, mode: str, alphas: list[float] | None
+) -> tuple[Front, Front | None, dict[str, float] | None]:
+    """The front, the alpha sweep drawn beside a constrained one, and the paper's fixed-step descent, with a
+    progress bar on a terminal."""
+    pr = s.problem
     budget = graph_budgets(args)
     bar = progress_bar(None, not (args.json or args.no_progress), desc="front")
     progress = (lambda done, total: bar.update(1)) if bar is not None else None
@@ -104,45 +140,41 @@ def run(args) -> int:
     finally:
         if bar is not None:
             bar.close()
-    published = None
-    if pr.name.startswith("uav-ground-robot/"):
-        published = {
-            k: v
-            for k, v in PAPER_FIGURES[pr.name.split("/")[1]].items()
-            if k in ("entropy_bits", "success_probability")
-        }
+    return front, sweep, fixed
+
+
+def _table(
+    args: argparse.Namespace,
+    s: Settings,
+    front: Front,
+    sweep: Front | None,
+    fixed: dict[str, float] | None,
+    published: dict[str, float] | None,
+) -> str:
+    """The front's table, the sweep, the fixed step and the published figures, as lines of text."""
     info = s.describe()
-    payload = {
-        **info,
-        "front": front.to_dict(),
-        "alpha": s.alpha,
-        "alpha_sweep": sweep.to_dict() if sweep is not None else None,
-        "fixed_step": fixed,
-        "published": published,
-    }
-    if args.out is not None:
-        write_outputs(args.out, front, sweep, fixed, published, s.alpha, pr.description or pr.name, payload)
-    if args.json:
-        print(json.dumps(payload))
-        return 0
-    print(f"problem        {info['problem']} ({info['convention']}), T = {info['horizon']}, K = {info['memory']}")
-    print(f"front          {front.mode}: {len(front.points)} non-dominated points of {len(front.candidates)} solved")
-    print(front.table())
+    lines = [
+        f"problem        {info['problem']} ({info['convention']}), T = {info['horizon']}, K = {info['memory']}",
+        f"front          {front.mode}: {len(front.points)} non-dominated points of {len(front.candidates)} solved",
+        front.table(),
+    ]
     if sweep is not None:
-        print(
+        lines.append(
             f"alpha sweep    {len(sweep.points)} distinct points: "
             + ", ".join(f"(H {p.entropy_bits:.4f}, P {p.success_probability:.4f})" for p in sweep.points)
         )
     if fixed is not None:
-        print(
+        lines.append(
             f"fixed step     {fixed['iterations']} steps at alpha = {s.alpha:g}: H {fixed['entropy_bits']:.4f}, "
             f"P {fixed['success_probability']:.4f}"
         )
     if published is not None:
-        print(f"published      H {published['entropy_bits']}, P {published['success_probability']} (paper, Sec. V)")
+        lines.append(
+            f"published      H {published['entropy_bits']}, P {published['success_probability']} (paper, Sec. V)"
+        )
     if args.out is not None:
-        print(f"written        {args.out}/front.json, front.csv, thetas/, front.png")
-    return 0
+        lines.append(f"written        {args.out}/front.json, front.csv, thetas/, front.png")
+    return "\n".join(lines)
 
 
 def write_outputs(out, front, sweep, fixed, published, alpha, title, payload) -> None:

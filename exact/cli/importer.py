@@ -6,7 +6,8 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..io.write import dumps, problem_to_dict
-from .common import UsageError, add_import_options, imported_problem
+from .options import UsageError, add_import_options
+from .problems import imported_problem
 
 #: File suffix -> kind of model.
 SUFFIXES = {".prism": "prism", ".pm": "prism", ".nm": "prism", ".drn": "drn", ".pomdp": "pomdp", ".jani": "jani"}

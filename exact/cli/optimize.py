@@ -1,39 +1,48 @@
 """``exact-perception optimize``: minimise H - alpha P with L-BFGS-B (default) or any method of
-:data:`exact.optimize.minimize.METHODS` on exact gradients (multi-start: :data:`DEFAULT_STARTS` starts by default, ``--starts
-N --seed S``), or the paper's fixed-step descent (``--method fixed-step``, one start by default), on exact or sampled
-gradients (``--gradient sampled --samples M --seed S``, the paper's algorithm; implies ``--method fixed-step``).
+:data:`exact.optimize.minimize.METHODS` on exact gradients (multi-start: :data:`DEFAULT_STARTS` starts by default,
+``--starts N --seed S``), or the paper's fixed-step descent (``--method fixed-step``, one start by default), on exact
+or sampled gradients (``--gradient sampled --samples M --seed S``, the paper's algorithm; implies ``--method
+fixed-step``).
 
 Below its result it prints, and writes into ``result.json`` as ``optimum``, the optimum over all observation-based
-controllers (the belief DP of :mod:`exact.optimize.belief_dp`, with its H and P) and the gap of the result to it, so that a
-local optimum, or a controller whose memory is too short, shows as such (``--no-optimum`` skips it; it is skipped,
-saying why, where the DP does not apply or would not fit its budgets)."""
+controllers (the belief DP of :mod:`exact.optimize.belief_dp`, with its H and P) and the gap of the result to it, so
+that a local optimum, or a controller whose memory is too short, shows as such (``--no-optimum`` skips it; it is
+skipped, saying why, where the DP does not apply or would not fit its budgets)."""
 
 from __future__ import annotations
 
-import csv
+import argparse
 import json
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from ..engines.percall import beliefs_depend_on_theta
 from ..engines.sampled import SampledEvaluation
 from ..errors import EnumerationTooLarge, InvalidArgument
+from ..model.problem import Problem
 from ..optimize.belief_dp import optimal_policy
-from ..optimize.minimize import DEFAULT_METHOD, DEFAULT_SAMPLES, METHODS, minimize_objective
+from ..optimize.minimize import (
+    DEFAULT_METHOD,
+    DEFAULT_SAMPLES,
+    METHODS,
+    ControllerOptimizeResult,
+    minimize_objective,
+)
 from .bounded import add_bound_options, bound_given, run_bounded_optimize
-from .common import (
-    Settings,
-    UsageError,
-    add_cluster_options,
-    add_problem_options,
-    cluster_options,
-    engine_options,
+from .engine_options import add_cluster_options, cluster_options, engine_options, graph_budgets, stopped_on_sigterm
+from .options import UsageError, add_problem_options
+from .output import (
+    Described,
     evaluation_table,
-    graph_budgets,
+    problem_line,
     progress_bar,
-    stopped_on_sigterm,
+    settings_line,
+    write_history,
     write_json,
 )
+from .problems import Settings
 
 #: Starts of the scipy methods by default: theta_0, then 20 random ones (seed 0). On the paper's example (T = 5,
 #: K = 2, alpha = 1) one start stops at the local optimum +0.019149; 11 or more reach -0.095292 (about 0.8 s for 21).
@@ -86,13 +95,6 @@ def register(sub) -> None:
     p.set_defaults(handler=run)
 
 
-def write_history(path, history) -> None:
-    with open(path, "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(history[0]))
-        writer.writeheader()
-        writer.writerows(history)
-
-
 def _minimize(product, controller, horizon, distributed: dict, engine: dict, **options):
     """:func:`~exact.optimize.minimize.minimize_objective` with the estimator and engine of ``engine``; for ``--engine
     distributed``, on a graph compiled once over the cluster of ``distributed`` (closed, and a local cluster stopped,
@@ -141,13 +143,45 @@ def belief_optimum(s: Settings, args, objective: float) -> dict:
     }
 
 
-def run(args) -> int:
+@dataclass(frozen=True)
+class _Method:
+    """The optimizer as the options choose it: its name, starts, seed and options (``step``, ``maxiter``,
+    ``gtol``)."""
+
+    name: str
+    starts: int
+    seed: int
+    options: dict[str, float]
+
+
+def run(args: argparse.Namespace) -> int:
     s = Settings(args)
     # --- the certified objective beyond the exact reach (exact.cli.bounded) ---
     if bound_given(args):
         return run_bounded_optimize(args, s)
     # --- end of the certified objective ---
-    pr = s.problem
+    method = _method(args, s.problem)
+    distributed = cluster_options(args)
+    engine = _estimator(args, s, method, distributed)
+    result = _descend(args, s, method, distributed, engine)
+    payload = _payload(args, s, method, result)
+    if args.out is not None:
+        pr = s.problem
+        write_json(args.out / "result.json", payload)
+        np.save(args.out / "theta.npy", result.x)
+        write_history(args.out / "history.csv", result.history)
+        from ..paper.plotting import plot_history
+
+        plot_history(result.history, args.out / "convergence.png", title=pr.description or pr.name)
+    if args.json:
+        print(json.dumps(payload))
+        return 0
+    print(_report(args, s, method, result, payload, estimates="rng" in engine))
+    return 0
+
+
+def _method(args: argparse.Namespace, pr: Problem) -> _Method:
+    """The method (L-BFGS-B by default, fixed-step for sampled gradients), its starts, seed and options."""
     method_name = args.method or ("fixed-step" if args.gradient == "sampled" else DEFAULT_METHOD)
     starts = args.starts if args.starts is not None else (1 if method_name == "fixed-step" else DEFAULT_STARTS)
     if args.seed is not None and args.seed < 0:
@@ -165,7 +199,14 @@ def run(args) -> int:
     if args.gtol is not None:
         options["gtol"] = args.gtol
     seed = 0 if args.seed is None else args.seed
-    distributed = cluster_options(args)
+    return _Method(method_name, starts, seed, options)
+
+
+def _estimator(
+    args: argparse.Namespace, s: Settings, method: _Method, distributed: dict[str, object]
+) -> dict[str, object]:
+    """The estimator of the gradients and its engine: exact (with the engine options) or sampled."""
+    method_name, seed = method.name, method.seed
     if distributed and args.gradient != "exact":
         raise UsageError(
             "--engine distributed evaluates the exact gradients; --gradient sampled draws its samples in "
@@ -182,6 +223,19 @@ def run(args) -> int:
                 f"exact values for its line searches"
             )
         engine = dict(estimator="sampled", samples=DEFAULT_SAMPLES if args.samples is None else args.samples, rng=seed)
+    return engine
+
+
+def _descend(
+    args: argparse.Namespace,
+    s: Settings,
+    method: _Method,
+    distributed: dict[str, object],
+    engine: dict[str, object],
+) -> ControllerOptimizeResult:
+    """The descent, with a progress bar on a terminal (and SIGTERM stopping a local cluster)."""
+    pr = s.problem
+    method_name, options, starts, seed = method.name, method.options, method.starts, method.seed
     bar = progress_bar(options.get("maxiter"), not (args.json or args.no_progress))
     callback = (lambda r: bar.update(1) if r.nit > 0 else None) if bar is not None else None
     try:
@@ -204,20 +258,25 @@ def run(args) -> int:
     finally:
         if bar is not None:
             bar.close()
-    ev = result.evaluation
-    info = s.describe()
+    return result
+
+
+def _payload(
+    args: argparse.Namespace, s: Settings, method: _Method, result: ControllerOptimizeResult
+) -> dict[str, object]:
+    """The JSON object of the run: the settings, the final evaluation, the descent and the belief DP's optimum."""
     payload = {
-        **info,
-        **ev.to_dict(),
-        "method": method_name,
-        "options": options,
+        **s.describe(),
+        **result.evaluation.to_dict(),
+        "method": method.name,
+        "options": method.options,
         "iterations": int(result.nit),
         "evaluations": int(result.nfev),
         "status": int(result.status),
         "success": bool(result.success),
         "message": str(result.message),
-        "seed": seed,
-        "starts": starts,
+        "seed": method.seed,
+        "starts": method.starts,
         "history": result.history,
     }
     if "deterministic" in result:
@@ -229,45 +288,49 @@ def run(args) -> int:
     if "runs" in result:
         payload["runs"] = result.runs
     payload["optimum"] = belief_optimum(s, args, float(result.fun))
-    if args.out is not None:
-        write_json(args.out / "result.json", payload)
-        np.save(args.out / "theta.npy", result.x)
-        write_history(args.out / "history.csv", result.history)
-        from ..paper.plotting import plot_history
+    return payload
 
-        plot_history(result.history, args.out / "convergence.png", title=pr.description or pr.name)
-    if args.json:
-        print(json.dumps(payload))
-        return 0
-    first = result.history[0]
-    print(sampled_table(info, ev, seed) if isinstance(ev, SampledEvaluation) else evaluation_table(info, ev))
+
+def _report(
+    args: argparse.Namespace,
+    s: Settings,
+    method: _Method,
+    result: ControllerOptimizeResult,
+    payload: dict[str, Any],
+    *,
+    estimates: bool,
+) -> str:
+    """The table: the final evaluation, the descent, the starts, the policy, the start's values, the optimum."""
+    ev, info, seed, starts = result.evaluation, s.describe(), method.seed, method.starts
+    lines = [sampled_table(info, ev, seed) if isinstance(ev, SampledEvaluation) else evaluation_table(info, ev)]
     steps = (
-        f"{result.nit} steps of {options['step']:g}"
-        if method_name == "fixed-step"
+        f"{result.nit} steps of {method.options['step']:g}"
+        if method.name == "fixed-step"
         else f"{result.nit} iterations, {result.nfev} evaluations"
     )
-    print(f"{method_name:<14} {steps}: {'success' if result.success else 'no success'}: {result.message}")
+    lines.append(f"{method.name:<14} {steps}: {'success' if result.success else 'no success'}: {result.message}")
     if "runs" in result:
         values = sorted(r["fun"] for r in result.runs)
-        print(
+        lines.append(
             f"starts         {starts} (seed {seed}); best is start {result.best_start}; objectives from "
             f"{values[0]:.6f} to {values[-1]:.6f}, {sum(v <= values[0] + 1e-6 for v in values)} at the best"
         )
     if "deterministic" in result:
-        print(
+        lines.append(
             f"policy         {'deterministic' if result.deterministic else 'stochastic'}: rounding to the "
             f"likeliest actions moves H or P by {result.rounding_change:.3g} (largest 1 - max psi over reached "
             f"memory: {result.determinism_gap:.3g})"
         )
+    first = result.history[0]
     origin = "from theta_0" if result.get("best_start", 0) == 0 else f"from start {result.best_start}"
-    print(
+    lines.append(
         f"{origin:<14} H = {first['entropy_bits']:.6f} bits, P = {first['success_probability']:.6f}, "
-        f"objective = {first['objective']:.6f}" + ("   (estimates)" if "rng" in engine else "")
+        f"objective = {first['objective']:.6f}" + ("   (estimates)" if estimates else "")
     )
-    print(optimum_lines(payload["optimum"], args.entropy_unit, starts))
+    lines.append(optimum_lines(payload["optimum"], args.entropy_unit, starts))
     if args.out is not None:
-        print(f"written        {args.out}/result.json, theta.npy, history.csv, convergence.png")
-    return 0
+        lines.append(f"written        {args.out}/result.json, theta.npy, history.csv, convergence.png")
+    return "\n".join(lines)
 
 
 def optimum_lines(optimum: dict, unit: str, starts: int) -> str:
@@ -290,14 +353,14 @@ def optimum_lines(optimum: dict, unit: str, starts: int) -> str:
     )
 
 
-def sampled_table(info: dict, ev: SampledEvaluation, seed: int) -> str:
+def sampled_table(info: Described, ev: SampledEvaluation, seed: int) -> str:
     """The last iteration's estimates, each with its standard error."""
     return "\n".join(
         [
-            f"problem        {info['problem']} ({info['product_states']} product states, {info['convention']})",
-            f"settings       T = {info['horizon']}, K = {info['memory']}, theta shape {tuple(info['parameter_shape'])}, "
-            f"alpha = {ev.alpha:g}",
-            f"estimates      from M = {ev.samples} sequences sampled at the final theta (seed {seed}), +- 1 standard error",
+            problem_line(info),
+            settings_line(info, ev.alpha),
+            f"estimates      from M = {ev.samples} sequences sampled at the final theta (seed {seed}), "
+            "+- 1 standard error",
             f"H(Z_T | Y)     {ev.entropy_bits:.6f} +- {ev.entropy_bits_se:.6f} bits",
             f"P(W_T = 1)     {ev.success_probability:.6f} +- {ev.success_probability_se:.6f}",
             f"P(Z_T = 1)     {ev.secret_probability:.6f} +- {ev.secret_probability_se:.6f}",

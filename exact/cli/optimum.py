@@ -1,26 +1,33 @@
 """``exact-perception optimum``: the best any observation-based controller can do (the belief DP of
-:mod:`exact.optimize.belief_dp`), the fully observable bound on P, and, with ``--memory K``, the best last-K controller the
-optimizer finds (``--starts N`` multi-start) and its gap to the optimum. ``--objective entropy --min-success p``:
-the constrained form min H s.t. P >= p, with the Lagrangian lower bound over all controllers (the convex envelope,
-:func:`exact.optimize.belief_dp.entropy_lower_bound`) in place of the optimum. ``--exact`` adds max P as a fraction;
-``--out DIR`` writes ``optimum.json`` and ``policy.json`` (each belief node the optimal policy reaches: its action,
-its probability and an observation-action prefix that reaches it)."""
+:mod:`exact.optimize.belief_dp`), the fully observable bound on P, and, with ``--memory K``, the best last-K
+controller the optimizer finds (``--starts N`` multi-start) and its gap to the optimum. ``--objective entropy
+--min-success p``: the constrained form min H s.t. P >= p, with the Lagrangian lower bound over all controllers (the
+convex envelope, :func:`exact.optimize.belief_dp.entropy_lower_bound`) in place of the optimum. ``--exact`` adds max P
+as a fraction; ``--out DIR`` writes ``optimum.json`` and ``policy.json`` (each belief node the optimal policy
+reaches: its action, its probability and an observation-action prefix that reaches it)."""
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
+from pathlib import Path
+from typing import Any
 
 from ..engines.rational import RATIONAL_MAX_NODES
 from ..optimize.belief_dp import (
     OBJECTIVES,
+    OptimalPolicy,
     entropy_lower_bound,
     fully_observable_success,
     optimal_policy,
     optimal_success_rational,
 )
 from ..optimize.minimize import FEASIBILITY_TOLERANCE, maximize_success, minimize_entropy, minimize_objective
-from .common import Settings, UsageError, add_problem_options, graph_budgets, write_json
+from .engine_options import graph_budgets
+from .options import UsageError, add_problem_options
+from .output import write_json
+from .problems import Settings
 
 #: What each objective optimises, for the table.
 LABELS = {"combined": "min H - alpha P", "success": "max P(W_T = 1)", "entropy": "min H(Z_T | Y)"}
@@ -93,18 +100,8 @@ def best_last_k(s: Settings, objective: str, args) -> dict:
     }
 
 
-def run(args) -> int:
-    if args.starts < 1:
-        raise UsageError(f"--starts must be a whole number >= 1; got {args.starts}")
-    if args.seed < 0:
-        raise UsageError(f"--seed must be a whole number >= 0; got {args.seed}")
-    if args.theta is not None:
-        raise UsageError("--theta does not apply to optimum (it optimises over all controllers)")
-    if args.min_success is not None and (args.objective != "entropy" or not 0 <= args.min_success <= 1):
-        raise UsageError(
-            f"--min-success needs --objective entropy and a probability in [0, 1]; got objective "
-            f"{args.objective}, {args.min_success}"
-        )
+def run(args: argparse.Namespace) -> int:
+    _check(args)
     s = Settings(args)
     s.refuse_theta_dependent_beliefs("optimum")
     pr = s.problem
@@ -125,43 +122,85 @@ def run(args) -> int:
         "fully_observable_success": fully_observable_success(pr.product, s.horizon, controller_actions=actions),
     }
     if args.min_success is not None:
-        bound = entropy_lower_bound(
-            pr.product, s.horizon, entropy_unit=args.entropy_unit, controller_actions=actions, **graph_budgets(args)
-        )
-        payload.update(
-            min_success=args.min_success,
-            unconstrained_value=result.value,
-            value=bound.at(args.min_success),
-            achieved=bound.achieved(args.min_success),
-            envelope=[list(v) for v in bound.vertices],
-        )
+        payload.update(_constrained(args, s, result.value))
     if args.exact:
-        exact_product = pr.exact_product()
-        budget = None if args.force else (RATIONAL_MAX_NODES if args.max_nodes is None else args.max_nodes)
-        rational = optimal_success_rational(exact_product, s.horizon, controller_actions=actions, max_nodes=budget)
-        payload["success_optimum_exact"] = str(rational.value)
-        payload["fully_observable_success_exact"] = str(
-            fully_observable_success(exact_product, s.horizon, controller_actions=actions, exact=True)
-        )
+        payload.update(_exact(args, s))
     if args.memory is not None:
         found = best_last_k(s, args.objective, args)
         better = 1.0 if args.objective == "success" else -1.0  # +1: larger is better
         found["gap"] = better * (result.value - found["value"])
         payload["controller"] = found
     if args.out is not None:
-        write_json(args.out / "optimum.json", json_ready(payload))
-        write_json(
-            args.out / "policy.json",
-            {
-                "actions": list(result.actions),
-                "horizon": result.horizon,
-                "convention": result.convention.value,
-                "nodes": result.reached(),
-            },
-        )
+        _write(args.out, payload, result)
     if args.json:
         print(json.dumps(json_ready(payload)))
         return 0
+    print(_table(args, s, result, payload))
+    return 0
+
+
+def _check(args: argparse.Namespace) -> None:
+    """Refuse the options that do not go together, before the work starts."""
+    if args.starts < 1:
+        raise UsageError(f"--starts must be a whole number >= 1; got {args.starts}")
+    if args.seed < 0:
+        raise UsageError(f"--seed must be a whole number >= 0; got {args.seed}")
+    if args.theta is not None:
+        raise UsageError("--theta does not apply to optimum (it optimises over all controllers)")
+    if args.min_success is not None and (args.objective != "entropy" or not 0 <= args.min_success <= 1):
+        raise UsageError(
+            f"--min-success needs --objective entropy and a probability in [0, 1]; got objective "
+            f"{args.objective}, {args.min_success}"
+        )
+
+
+def _constrained(args: argparse.Namespace, s: Settings, unconstrained: float) -> dict[str, object]:
+    """min H s.t. P >= --min-success: the Lagrangian bound over all controllers and the envelope vertex that
+    achieves the constraint."""
+    pr, actions = s.problem, s.problem.controller_actions
+    bound = entropy_lower_bound(
+        pr.product, s.horizon, entropy_unit=args.entropy_unit, controller_actions=actions, **graph_budgets(args)
+    )
+    return {
+        "min_success": args.min_success,
+        "unconstrained_value": unconstrained,
+        "value": bound.at(args.min_success),
+        "achieved": bound.achieved(args.min_success),
+        "envelope": [list(v) for v in bound.vertices],
+    }
+
+
+def _exact(args: argparse.Namespace, s: Settings) -> dict[str, object]:
+    """max P over all observation-based controllers and over the fully observable ones, as exact fractions."""
+    pr, actions = s.problem, s.problem.controller_actions
+    exact_product = pr.exact_product()
+    budget = None if args.force else (RATIONAL_MAX_NODES if args.max_nodes is None else args.max_nodes)
+    rational = optimal_success_rational(exact_product, s.horizon, controller_actions=actions, max_nodes=budget)
+    return {
+        "success_optimum_exact": str(rational.value),
+        "fully_observable_success_exact": str(
+            fully_observable_success(exact_product, s.horizon, controller_actions=actions, exact=True)
+        ),
+    }
+
+
+def _write(out: Path, payload: dict[str, object], result: OptimalPolicy) -> None:
+    """``optimum.json`` and ``policy.json`` (each belief node the optimal policy reaches) into ``out``."""
+    write_json(out / "optimum.json", json_ready(payload))
+    write_json(
+        out / "policy.json",
+        {
+            "actions": list(result.actions),
+            "horizon": result.horizon,
+            "convention": result.convention.value,
+            "nodes": result.reached(),
+        },
+    )
+
+
+def _table(args: argparse.Namespace, s: Settings, result: OptimalPolicy, payload: dict[str, Any]) -> str:
+    """The optimum, its H and P, the fully observable bound, and what the options added, as lines of text."""
+    pr = s.problem
     unit = args.entropy_unit
     lines = [
         f"problem        {pr.name} ({pr.product.n_states} product states, {result.convention.value})",
@@ -199,5 +238,4 @@ def run(args) -> int:
         lines.append(f"gap            {c['gap']:.3g}   (how far the last-{c['memory']} controller is from {target})")
     if args.out is not None:
         lines.append(f"written        {args.out}/optimum.json, policy.json")
-    print("\n".join(lines))
-    return 0
+    return "\n".join(lines)

@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
+import argparse
 import json
+from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from ..paper.reproduction import PAPER_FIGURES, linearity_gap, paper_single_prior_consistency, reproduce
-from .common import UsageError, output_directory, progress_bar
-from .optimize import write_history
+from ..paper.reproduction import PAPER_FIGURES, Run, linearity_gap, paper_single_prior_consistency, reproduce
+from .options import UsageError
+from .output import output_directory, progress_bar, write_history
 
 
 def register(sub) -> None:
@@ -48,31 +51,7 @@ def run(args) -> int:
             bar.close()
     consistency = paper_single_prior_consistency()
     if out is not None:
-        from ..paper.plotting import plot_history
-
-        exact_runs = [r for r in runs if r.method == "exact"]
-        for r in runs:
-            stem = f"{r.setting}-{r.semantics}-{r.gradient}" + ("-sampled" if r.method == "sampled" else "")
-            write_history(out / f"{stem}.csv", r.history)
-            np.save(out / f"{stem}.npy", r.theta)
-        for r in exact_runs:
-            twin = next(
-                (
-                    t
-                    for t in runs
-                    if t.method == "sampled"
-                    and (t.setting, t.semantics, t.gradient) == (r.setting, r.semantics, r.gradient)
-                ),
-                None,
-            )
-            plot_history(
-                r.history,
-                out / f"{r.setting}-{r.semantics}-{r.gradient}.png",
-                reference=r.paper_figure(),
-                title=f"{r.setting} goals, {r.semantics} semantics, {r.gradient} gradient",
-                overlay=None if twin is None else (twin.history, f"sampled, M = {args.samples}"),
-                best_objective=False,
-            )
+        _write_runs(out, runs, args.samples)
     if args.json:
         print(
             json.dumps(
@@ -84,17 +63,50 @@ def run(args) -> int:
             )
         )
         return 0
-    print(
+    print(_table(args, runs, consistency))
+    return 0
+
+
+def _write_runs(out: Path, runs: Sequence[Run], samples: int) -> None:
+    """Each run's history (CSV) and theta (.npy), and a plot of each exact run with its sampled twin."""
+    from ..paper.plotting import plot_history
+
+    exact_runs = [r for r in runs if r.method == "exact"]
+    for r in runs:
+        stem = f"{r.setting}-{r.semantics}-{r.gradient}" + ("-sampled" if r.method == "sampled" else "")
+        write_history(out / f"{stem}.csv", r.history)
+        np.save(out / f"{stem}.npy", r.theta)
+    for r in exact_runs:
+        twin = next(
+            (
+                t
+                for t in runs
+                if t.method == "sampled"
+                and (t.setting, t.semantics, t.gradient) == (r.setting, r.semantics, r.gradient)
+            ),
+            None,
+        )
+        plot_history(
+            r.history,
+            out / f"{r.setting}-{r.semantics}-{r.gradient}.png",
+            reference=r.paper_figure(),
+            title=f"{r.setting} goals, {r.semantics} semantics, {r.gradient} gradient",
+            overlay=None if twin is None else (twin.history, f"sampled, M = {samples}"),
+            best_objective=False,
+        )
+
+
+def _table(args: argparse.Namespace, runs: Sequence[Run], consistency: dict[str, Any]) -> str:
+    """The final values of every run beside the paper's, and the consistency of the paper's figures."""
+    lines = [
         f"exact final values after {args.iterations} iterations from theta = 0 (T = 5, K = 2, alpha = 1, step 0.5)"
-        + (f"; sampled runs: M = {args.samples}, seed {args.seed}" if args.sampled else "")
-    )
-    print(
+        + (f"; sampled runs: M = {args.samples}, seed {args.seed}" if args.sampled else ""),
         f"{'setting':12} {'semantics':13} {'gradient':8} {'method':8} {'H bits':>7} {'paper':>6} {'P(W=1)':>7} "
-        f"{'paper':>6} {'objective':>9} {'P nominal':>9} {'P adv.':>7} {'lin. gap':>9}"
-    )
+        f"{'paper':>6} {'objective':>9} {'P nominal':>9} {'P adv.':>7} {'lin. gap':>9}",
+    ]
     for r in runs:
         f, paper, priors = r.final, PAPER_FIGURES[r.setting], r.final["priors"]
-        print(
+        lines.append(
             f"{r.setting:12} {r.semantics:13} {r.gradient:8} {r.method:8} {_fmt(f['entropy_bits']):>7} "
             f"{_fmt(paper['entropy_bits']):>6} {_fmt(f['success_probability']):>7} "
             f"{_fmt(paper['success_probability']):>6} {f['objective']:9.4f} "
@@ -102,12 +114,12 @@ def run(args) -> int:
             f"{_fmt(priors['adversary_only']['success_probability']):>7} {linearity_gap(priors):9.1e}"
         )
     fig = PAPER_FIGURES["overlapping"]
-    print(
+    lines.append(
         f"\npaper's single-prior figures (overlapping): nominal-only {fig['nominal_only']}, adversary-only "
         f"{fig['adversary_only']}; by linearity in the prior they imply P = "
         f"{consistency['implied_success_probability']:.4f} under the 50/50 prior, but the paper reports "
         f"{fig['success_probability']}: {'consistent' if consistency['consistent'] else 'NOT consistent'}."
     )
     if args.out:
-        print(f"written: {args.out}/<setting>-<semantics>-<gradient>.csv|.npy|.png")
-    return 0
+        lines.append(f"written: {args.out}/<setting>-<semantics>-<gradient>.csv|.npy|.png")
+    return "\n".join(lines)
