@@ -22,20 +22,22 @@ Given (s, a) the revealed z_a(j) has law m_{s,a} and the next state then has law
 law J. The other coordinates of j are never revealed and j' is drawn from s' alone, so every (state, observation,
 action) sequence has the arrival POMDP's probability. Our o_t is its o_{t+1}: under the transition-last convention
 with horizon T, a_t sees o_1..o_t, y = (o_{1:T}, a_{0:T-1}), and W_T, Z_T are read on s_T, as in the arrival POMDP
-at time T; Storm's o_0 becomes the controller's initial observation (:attr:`exact.model.problem.Problem.initial_observation`).
+at time T; Storm's o_0 becomes the controller's initial observation
+(:attr:`exact.model.problem.Problem.initial_observation`).
 
 Size: sum_s n_s states, n_s <= 1 + sum_a (|supp m_{s,a}| - 1); n_s = 1 (and the state keeps its name) where every
 action's next observation is certain, e.g. in Storm models with deterministic moves. Only states reachable from mu_0
 are kept.
 
 Per-observation action sets: ``available[o]`` are the actions of the states entered with observation o (all of them
-must have rows for exactly those actions); :func:`exact.model.controllers.availability_mask` turns them into a controller mask.
-An action without a row in a state gets a self-loop emitting the first observation, which no controller that honours
-the mask can take.
+must have rows for exactly those actions); :func:`exact.model.controllers.availability_mask` turns them into a
+controller mask. An action without a row in a state gets a self-loop emitting the first observation, which no
+controller that honours the mask can take.
 """
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from fractions import Fraction
@@ -46,10 +48,14 @@ from ..logic.ltlf import task_secret_dfa
 from ..model.pomdp import ROW_SUM_TOLERANCE, LabeledPOMDP, as_availability, model_from_rows
 from ..model.problem import Problem
 from ..model.product import build_product
-from ..model.tables import exact_tables
+from ..model.tables import Tables, exact_tables
 from ..model.time import TimeConvention
 
 Row = Mapping[str, Fraction]
+#: A row as the construction builds it.
+Law = dict[str, Fraction]
+#: A piece of the coupling: its length q_s(j) and the observations ``{a: z_a(j)}`` it fixes.
+_Piece = tuple[Fraction, dict[str, str]]
 
 
 @dataclass(frozen=True)
@@ -133,9 +139,49 @@ class ArrivalPOMDP:
         """The lookahead construction of the module docstring."""
         problems: list[str] = []
         initial = _normalised(self.initial, "initial distribution mu_0", problems)
-        marginals: dict[str, dict[str, dict[str, Fraction]]] = {}  # s -> a -> m_{s,a}
-        moves: dict[tuple[str, str], dict] = {}  # (s, a) -> T(.|s, a), normalised
-        sees: dict[tuple[str, str], dict] = {}  # (a, s') -> O(.|s', a), normalised
+        reachable, marginals, moves, sees = self._explore(initial, problems)
+        pieces = {s: _coupling(marginals[s], self.observations) for s in reachable}
+        names, origin = [], []
+        for s in reachable:
+            n = len(pieces[s])
+            for j in range(n):
+                names.append(s if n == 1 else f"{s}~{j}")
+                origin.append((s, j))
+        name_of = dict(zip(origin, names, strict=True))
+        transitions, emissions = self._rows(origin, name_of, pieces, marginals, moves, sees)
+        mu0 = {
+            name_of[(s, j)]: initial[s] * q
+            for s in reachable
+            if initial.get(s, 0) > 0
+            for j, (q, _) in enumerate(pieces[s])
+        }
+        labels = self.labels or {}
+        exact = None
+        if not problems:
+            exact = _indexed_exact_tables(names, self.actions, self.observations, transitions, emissions, mu0)
+        model = model_from_rows(
+            names,
+            self.actions,
+            self.observations,
+            self.propositions,
+            mu0,
+            {name_of[o]: labels.get(o[0], frozenset()) for o in origin},
+            transitions,
+            emissions,
+            available=self.available,
+            exact=exact,
+        )
+        return Departure(model=model, exact_missing=problems[0] if problems else "", origin=tuple(origin))
+
+    def _explore(
+        self, initial: Row, problems: list[str]
+    ) -> tuple[list[str], dict[str, dict[str, Law]], dict[tuple[str, str], Law], dict[tuple[str, str], Law]]:
+        """``(reachable, marginals, moves, sees)``: the states reachable from ``initial`` (in the order of
+        ``states``), m_{s,a} = ``marginals[s][a]``, T(. | s, a) = ``moves[s, a]`` and O(. | s', a) = ``sees[a, s']``
+        (each row normalised, a sum other than exactly 1 recorded in ``problems``)."""
+        marginals: dict[str, dict[str, Law]] = {}
+        moves: dict[tuple[str, str], Law] = {}
+        sees: dict[tuple[str, str], Law] = {}
         reachable, queue = [], [s for s in self.states if initial.get(s, 0) > 0]
         seen = set(queue)
         while queue:
@@ -143,11 +189,11 @@ class ArrivalPOMDP:
             reachable.append(s)
             marginals[s] = {}
             for a in self.actions:
-                row = self.transition[a].get(s)
-                if row is None:
+                written = self.transition[a].get(s)
+                if written is None:
                     continue
-                row = moves[s, a] = _normalised(row, f"transition row T(.|s={s!r}, a={a!r})", problems)
-                m: dict[str, Fraction] = {}
+                row = moves[s, a] = _normalised(written, f"transition row T(.|s={s!r}, a={a!r})", problems)
+                m: Law = {}
                 for s2, p in row.items():
                     if (a, s2) not in sees:
                         try:
@@ -166,16 +212,22 @@ class ArrivalPOMDP:
                 marginals[s][a] = m
         position = {s: i for i, s in enumerate(self.states)}
         reachable.sort(key=position.__getitem__)
-        pieces = {s: _coupling(marginals[s], self.observations) for s in reachable}
-        names, origin = [], []
-        for s in reachable:
-            n = len(pieces[s])
-            for j in range(n):
-                names.append(s if n == 1 else f"{s}~{j}")
-                origin.append((s, j))
-        name_of = dict(zip(origin, names))
-        transitions: dict[str, dict[str, dict[str, Fraction]]] = {a: {} for a in self.actions}
-        emissions: dict[str, dict[str, dict[str, Fraction]]] = {a: {} for a in self.actions}
+        return reachable, marginals, moves, sees
+
+    def _rows(
+        self,
+        origin: list[tuple[str, int]],
+        name_of: dict[tuple[str, int], str],
+        pieces: dict[str, list[_Piece]],
+        marginals: dict[str, dict[str, Law]],
+        moves: dict[tuple[str, str], Law],
+        sees: dict[tuple[str, str], Law],
+    ) -> tuple[dict[str, dict[str, Law]], dict[str, dict[str, Law]]]:
+        """``(transitions, emissions)`` of the departure model by name: E(o | (s, j), a) = 1[o = z_a(j)] and
+        Delta((s', j') | (s, j), a) = J(s', z | s, a) / m_{s,a}(z) q_{s'}(j'); an action the state does not offer
+        stays, emitting the first observation."""
+        transitions: dict[str, dict[str, Law]] = {a: {} for a in self.actions}
+        emissions: dict[str, dict[str, Law]] = {a: {} for a in self.actions}
         for s, j in origin:
             v = name_of[(s, j)]
             _, draws = pieces[s][j]
@@ -187,52 +239,42 @@ class ArrivalPOMDP:
                 z = draws[a]
                 emissions[a][v] = {z: Fraction(1)}
                 mass = marginals[s][a][z]
-                row: dict[str, Fraction] = {}
+                row: Law = {}
                 for s2, p in moves[s, a].items():
                     joint = p * sees[a, s2].get(z, Fraction(0))
                     if joint:
                         for j2, (q, _) in enumerate(pieces[s2]):
                             row[name_of[(s2, j2)]] = joint / mass * q
                 transitions[a][v] = row
-        mu0 = {
-            name_of[(s, j)]: initial[s] * q
-            for s in reachable
-            if initial.get(s, 0) > 0
-            for j, (q, _) in enumerate(pieces[s])
-        }
-        labels = self.labels or {}
-        exact = None
-        if not problems:  # rows keyed by index: exact_tables then needs no name look-ups (O(N) each)
-            v_of = {v: i for i, v in enumerate(names)}
-            o_of = {o: i for i, o in enumerate(self.observations)}
+        return transitions, emissions
 
-            def indexed(table, index):
-                return {
-                    a: {v: {index[k]: p for k, p in row.items()} for v, row in rows.items()}
-                    for a, rows in table.items()
-                }
 
-            exact = exact_tables(
-                tuple(names),
-                self.actions,
-                self.observations,
-                indexed(transitions, v_of),
-                indexed(emissions, o_of),
-                {v_of[v]: p for v, p in mu0.items()},
-            )
-        model = model_from_rows(
-            names,
-            self.actions,
-            self.observations,
-            self.propositions,
-            mu0,
-            {name_of[o]: labels.get(o[0], frozenset()) for o in origin},
-            transitions,
-            emissions,
-            available=self.available,
-            exact=exact,
-        )
-        return Departure(model=model, exact_missing=problems[0] if problems else "", origin=tuple(origin))
+def _indexed_exact_tables(
+    names: Sequence[str],
+    actions: tuple[str, ...],
+    observations: tuple[str, ...],
+    transitions: Mapping[str, Mapping[str, Law]],
+    emissions: Mapping[str, Mapping[str, Law]],
+    mu0: Law,
+) -> Tables:
+    """The exact tables of the departure model, its rows keyed by index (:func:`exact.model.tables.exact_tables`
+    then needs no name look-ups, O(N) each)."""
+    v_of = {v: i for i, v in enumerate(names)}
+    o_of = {o: i for i, o in enumerate(observations)}
+
+    def indexed(
+        table: Mapping[str, Mapping[str, Law]], index: Mapping[str, int]
+    ) -> dict[str, dict[str, dict[int, Fraction]]]:
+        return {a: {v: {index[k]: p for k, p in row.items()} for v, row in rows.items()} for a, rows in table.items()}
+
+    return exact_tables(
+        tuple(names),
+        actions,
+        observations,
+        indexed(transitions, v_of),
+        indexed(emissions, o_of),
+        {v_of[v]: p for v, p in mu0.items()},
+    )
 
 
 def arrival_problem(
@@ -245,9 +287,10 @@ def arrival_problem(
     horizon: int = 5,
     memory: int = 1,
 ) -> Problem:
-    """The :class:`~exact.model.problem.Problem` of an arrival POMDP: its departure model (:meth:`ArrivalPOMDP.to_departure`)
-    times the DFA of the LTLf ``task`` and ``secret`` (:func:`exact.logic.ltlf.task_secret_dfa`), under the transition-last
-    convention (horizon T = T steps of the arrival POMDP), with its initial observation and exact numbers."""
+    """The :class:`~exact.model.problem.Problem` of an arrival POMDP: its departure model
+    (:meth:`ArrivalPOMDP.to_departure`) times the DFA of the LTLf ``task`` and ``secret``
+    (:func:`exact.logic.ltlf.task_secret_dfa`), under the transition-last convention (horizon T = T steps of the
+    arrival POMDP), with its initial observation and exact numbers."""
     departure = arrival.to_departure()
     dfa = task_secret_dfa(task, secret, departure.model.propositions)
     return Problem(
@@ -276,7 +319,7 @@ def _normalised(row: Row, what: str, problems: list[str]) -> dict[str, Fraction]
     return {k: p / total for k, p in row.items()}
 
 
-def _coupling(laws: Mapping[str, Mapping[str, Fraction]], observations: Sequence[str]) -> list[tuple]:
+def _coupling(laws: Mapping[str, Mapping[str, Fraction]], observations: Sequence[str]) -> list[_Piece]:
     """The comonotone coupling of the laws m_a (module docstring): a list of pieces ``(q, {a: z_a})``."""
     cuts: set[Fraction] = set()
     steps = {}
@@ -290,7 +333,7 @@ def _coupling(laws: Mapping[str, Mapping[str, Fraction]], observations: Sequence
         cuts.update(c for c, _ in edges[:-1])
     bounds = [Fraction(0)] + sorted(cuts) + [Fraction(1)]
     out = []
-    for lo, hi in zip(bounds, bounds[1:]):
+    for lo, hi in itertools.pairwise(bounds):
         draws = {a: next(o for c, o in edges if lo < c) for a, edges in steps.items()}
         out.append((hi - lo, draws))
     return out

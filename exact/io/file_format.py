@@ -1,5 +1,5 @@
-"""The names of the model-file format that reading (:mod:`exact.io.model_file`) and writing (:mod:`exact.io.write`) share
-(``docs/model-format.md``)."""
+"""The names of the model-file format that reading (:mod:`exact.io.model_file`) and writing (:mod:`exact.io.write`)
+share (``docs/model-format.md``)."""
 
 from __future__ import annotations
 

@@ -32,10 +32,14 @@ import warnings
 from collections.abc import Mapping, Sequence
 from fractions import Fraction
 from pathlib import Path
+from typing import Any
 
 from ..errors import InvalidModelFile
 from ..model.problem import Problem
 from .arrival import ArrivalPOMDP, arrival_problem
+
+#: A built stormpy model or program (stormpy ships no type information).
+StormModel = Any
 
 #: Storm's own labels that do not become propositions.
 STORM_LABELS = ("init",)
@@ -59,11 +63,63 @@ def from_prism(
     horizon: int = 5,
     memory: int = 1,
 ) -> Problem:
-    """The :class:`~exact.model.problem.Problem` of the PRISM POMDP at ``path`` (module docstring): ``constants`` defines
-    its undefined constants (``{"N": 3}``, Fractions allowed, or ``"N=3,p=0.5"``), ``labels`` adds propositions from PRISM expressions,
-    ``task`` and ``secret`` are LTLf formulas over the propositions. Raises
-    :class:`~exact.errors.InvalidModelFile` naming the problem (undefined constants, another model type, a parse
-    error, inconsistent action sets)."""
+    """Read a PRISM POMDP through stormpy into a :class:`~exact.model.problem.Problem`.
+
+    Storm builds the model exactly (PRISM's ``0.1`` is 1/10); its emission on arrival, O(o | s', a) =
+    1[o = obs(s')], becomes our emission on departure by the lookahead construction of :mod:`exact.io.arrival`,
+    under the transition-last convention (horizon T is Storm's ``F<=T``). States are named by their valuations,
+    actions by their choice labels, and the initial state's observation is the controller's initial memory.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The PRISM program, of model type ``pomdp``.
+    task, secret : str
+        LTLf formulas over the propositions (the PRISM labels and ``labels``): W_T and Z_T.
+    constants : mapping or str, optional
+        Values of the program's undefined constants, ``{"N": 3}`` (Fractions allowed) or ``"N=3,p=0.5"``.
+    labels : mapping, optional
+        More propositions, ``{"name": "PRISM expression over the state variables"}``.
+    horizon, memory : int
+        The problem's default horizon T and controller memory K.
+
+    Returns
+    -------
+    Problem
+        The product of the converted model and the DFA of ``task`` and ``secret``, with exact numbers.
+
+    Raises
+    ------
+    InvalidModelFile
+        Naming the problem: a parse error, undefined constants, another model type, states of one observation that
+        offer different actions.
+
+    Examples
+    --------
+    A coin flipped once; both sides look the same:
+
+    >>> import pathlib, tempfile
+    >>> from exact import evaluate, from_prism
+    >>> path = pathlib.Path(tempfile.mkdtemp()) / "coin.prism"
+    >>> _ = path.write_text('''pomdp
+    ... observables seen endobservables
+    ... module coin
+    ...   s : [0..2] init 0;
+    ...   seen : [0..1] init 0;
+    ...   [flip] s=0 -> 1/2 : (s'=1) & (seen'=1) + 1/2 : (s'=2) & (seen'=1);
+    ...   [stay] s>0 -> true;
+    ... endmodule
+    ... label "heads" = s=1;
+    ... label "tails" = s=2;
+    ... ''')
+    >>> problem = from_prism(path, task="F (heads | tails)", secret="F heads", horizon=2)
+    >>> problem.model.states, problem.model.actions
+    (('s=0,seen=0', 's=1,seen=1', 's=2,seen=1'), ('flip', 'stay'))
+    >>> controller = problem.controller(1)
+    >>> ev = evaluate(problem.product, controller, controller.zero_parameters(), 2)
+    >>> print(f"P = {ev.success_probability:.6f}, H = {ev.entropy_bits:.6f} bits")
+    P = 1.000000, H = 1.000000 bits
+    """
     stormpy = _stormpy()
     path = Path(path)
     program = _storm_call(path, "cannot parse the PRISM program", stormpy.parse_prism_program, str(path))
@@ -114,10 +170,63 @@ def from_drn(
     horizon: int = 5,
     memory: int = 1,
 ) -> Problem:
-    """The :class:`~exact.model.problem.Problem` of a POMDP in Storm's explicit DRN format (states and observations are
-    named by number; its labels are the propositions). Probabilities are read exactly from their decimals; when a
-    row does not then sum to exactly 1 (e.g. 13 x 0.07692307692), it is normalised for the float model and rational
-    mode is refused, naming the row."""
+    """Read a POMDP in Storm's explicit DRN format into a :class:`~exact.model.problem.Problem`.
+
+    States and observations are named by their numbers and the DRN labels are the propositions; the conversion is
+    that of :func:`from_prism`. Probabilities are read exactly from their decimals; when a row does not then sum
+    to exactly 1 (e.g. 13 x 0.07692307692), it is normalised for the float model and rational mode is refused,
+    naming the row.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The DRN file (``@type: POMDP``).
+    task, secret : str
+        LTLf formulas over the DRN labels: W_T and Z_T.
+    horizon, memory : int
+        The problem's default horizon T and controller memory K.
+
+    Returns
+    -------
+    Problem
+        The product of the converted model and the DFA of ``task`` and ``secret``.
+
+    Raises
+    ------
+    InvalidModelFile
+        When Storm cannot read the file, or it is no POMDP, or states of one observation offer different actions.
+
+    Examples
+    --------
+    >>> import pathlib, tempfile
+    >>> from exact import evaluate, from_drn
+    >>> path = pathlib.Path(tempfile.mkdtemp()) / "coin.drn"
+    >>> _ = path.write_text('''@type: POMDP
+    ... @value_type: rational
+    ... @nr_states
+    ... 3
+    ... @nr_choices
+    ... 3
+    ... @model
+    ... state 0 {0} init
+    ...     action flip
+    ...         1 : 1/2
+    ...         2 : 1/2
+    ... state 1 {1} heads
+    ...     action stay
+    ...         1 : 1
+    ... state 2 {1} tails
+    ...     action stay
+    ...         2 : 1
+    ... ''')
+    >>> problem = from_drn(path, task="F (heads | tails)", secret="F heads", horizon=2)
+    >>> problem.model.states, problem.model.observations
+    (('0', '1', '2'), ('0', '1'))
+    >>> controller = problem.controller(1)
+    >>> ev = evaluate(problem.product, controller, controller.zero_parameters(), 2)
+    >>> print(f"P = {ev.success_probability:.6f}, H = {ev.entropy_bits:.6f} bits")
+    P = 1.000000, H = 1.000000 bits
+    """
     stormpy = _stormpy()
     path = Path(path)
     options = stormpy.io.DirectEncodingParserOptions()
@@ -203,7 +312,7 @@ def _valuation(valuations, entity: int) -> str:
 
 
 def storm_arrival(
-    model, *, source: str = "<storm model>", expressions: Mapping[str, str] | None = None
+    model: StormModel, *, source: str = "<storm model>", expressions: Mapping[str, str] | None = None
 ) -> ArrivalPOMDP:
     """A built stormpy POMDP (exact or float) as an :class:`ArrivalPOMDP` (module docstring); ``expressions`` maps
     extra proposition names to the Storm labels of their expressions."""
@@ -215,52 +324,10 @@ def storm_arrival(
             "semantics needs exactly one"
         )
     n = model.nr_states
-    states = [_valuation(model.state_valuations, s) if model.has_state_valuations() else str(s) for s in range(n)]
-    obs_of = list(model.observations)
-    obs_names = [
-        _valuation(model.observation_valuations, o) if model.has_observation_valuations() else str(o)
-        for o in range(model.nr_observations)
-    ]
-    if len(set(states)) < n:
-        states = [str(s) for s in range(n)]
-    if len(set(obs_names)) < len(obs_names) or "" in obs_names:  # Storm 1.x/2.0 mislabels boolean observables
-        obs_names = [str(o) for o in range(model.nr_observations)]
+    states, obs_of, obs_names = _names(model)
     storm_labels = model.labeling.get_labels()
     deadlocks = set(model.labeling.get_states("deadlock")) if "deadlock" in storm_labels else set()
-    matrix = model.transition_matrix
-    choice_labels = model.choice_labeling if model.has_choice_labeling() else None
-    actions: list[str] = []
-    rows: dict[int, dict[str, dict[str, Fraction]]] = {}
-    available: dict[int, tuple[list[str], int]] = {}  # observation -> (its actions, the first state offering them)
-    for s in range(n):
-        start, end = matrix.get_row_group_start(s), matrix.get_row_group_end(s)
-        names = []
-        for local, row in enumerate(range(start, end)):
-            given = sorted(choice_labels.get_labels_of_choice(row)) if choice_labels else []
-            names.append("+".join(given) if given else f"#{local}")
-        if len(set(names)) < len(names):
-            raise InvalidModelFile(
-                f"{source}: state {states[s]!r} has two choices labelled "
-                f"{next(a for a in names if names.count(a) > 1)!r}"
-            )
-        rows[s] = {
-            a: {states[e.column]: Fraction(str(e.value)) for e in matrix.get_row(row)}
-            for a, row in zip(names, range(start, end))
-        }
-        if s in deadlocks:
-            continue
-        o = obs_of[s]
-        if o not in available:
-            available[o] = (names, s)
-        elif set(available[o][0]) != set(names):
-            other = available[o][1]
-            raise InvalidModelFile(
-                f"{source}: states {states[other]!r} and {states[s]!r} have the same observation {obs_names[o]!r} "
-                f"but offer different actions ({', '.join(available[o][0])} / {', '.join(names)}): the agent could "
-                f"tell them apart by their actions"
-            )
-        actions += [a for a in names if a not in actions]
-    actions = actions or ["#0"]
+    rows, available, actions = _choices(model, states, obs_of, obs_names, deadlocks, source)
     for s in deadlocks:
         rows[s] = {a: {states[s]: Fraction(1)} for a in actions}
     if deadlocks:
@@ -290,6 +357,70 @@ def storm_arrival(
         available={obs_names[o]: tuple(names) for o, (names, _) in available.items()},
         initial_observation=obs_names[obs_of[s0]],
     )
+
+
+def _names(model: StormModel) -> tuple[list[str], list[int], list[str]]:
+    """``(states, obs_of, observations)``: the state names (valuations, else numbers), each state's observation,
+    and the observation names (valuations where they tell the observations apart, else numbers)."""
+    n = model.nr_states
+    states = [_valuation(model.state_valuations, s) if model.has_state_valuations() else str(s) for s in range(n)]
+    obs_of = list(model.observations)
+    obs_names = [
+        _valuation(model.observation_valuations, o) if model.has_observation_valuations() else str(o)
+        for o in range(model.nr_observations)
+    ]
+    if len(set(states)) < n:
+        states = [str(s) for s in range(n)]
+    if len(set(obs_names)) < len(obs_names) or "" in obs_names:  # Storm 1.x/2.0 mislabels boolean observables
+        obs_names = [str(o) for o in range(model.nr_observations)]
+    return states, obs_of, obs_names
+
+
+def _choices(
+    model: StormModel,
+    states: Sequence[str],
+    obs_of: Sequence[int],
+    obs_names: Sequence[str],
+    deadlocks: set[int],
+    source: str,
+) -> tuple[dict[int, dict[str, dict[str, Fraction]]], dict[int, tuple[list[str], int]], list[str]]:
+    """``(rows, available, actions)``: each state's choices by name with their rows, each observation's actions
+    with the first state offering them (the same for every state of the observation, deadlocks aside), and all
+    the actions in order of appearance (``#0`` for a model without any)."""
+    matrix = model.transition_matrix
+    choice_labels = model.choice_labeling if model.has_choice_labeling() else None
+    actions: list[str] = []
+    rows: dict[int, dict[str, dict[str, Fraction]]] = {}
+    available: dict[int, tuple[list[str], int]] = {}
+    for s in range(model.nr_states):
+        start, end = matrix.get_row_group_start(s), matrix.get_row_group_end(s)
+        names = []
+        for local, row in enumerate(range(start, end)):
+            given = sorted(choice_labels.get_labels_of_choice(row)) if choice_labels else []
+            names.append("+".join(given) if given else f"#{local}")
+        if len(set(names)) < len(names):
+            raise InvalidModelFile(
+                f"{source}: state {states[s]!r} has two choices labelled "
+                f"{next(a for a in names if names.count(a) > 1)!r}"
+            )
+        rows[s] = {
+            a: {states[e.column]: Fraction(str(e.value)) for e in matrix.get_row(row)}
+            for a, row in zip(names, range(start, end), strict=True)
+        }
+        if s in deadlocks:
+            continue
+        o = obs_of[s]
+        if o not in available:
+            available[o] = (names, s)
+        elif set(available[o][0]) != set(names):
+            other = available[o][1]
+            raise InvalidModelFile(
+                f"{source}: states {states[other]!r} and {states[s]!r} have the same observation {obs_names[o]!r} "
+                f"but offer different actions ({', '.join(available[o][0])} / {', '.join(names)}): the agent could "
+                f"tell them apart by their actions"
+            )
+        actions += [a for a in names if a not in actions]
+    return rows, available, actions or ["#0"]
 
 
 __all__: Sequence[str] = ("from_prism", "from_jani", "from_drn", "storm_arrival", "STORM_JANI_TYPES", "STORM_LABELS")

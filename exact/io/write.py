@@ -20,6 +20,9 @@ from ..model.pomdp import LabeledPOMDP
 from ..model.time import TimeConvention
 from .file_format import DEFAULT_FIELDS, FORMAT, WILDCARD
 
+#: A sparse row by name: exact fractions as ``"n/d"`` (whole numbers as integers), or JSON numbers.
+_Row = dict[str, int | float | str]
+
 
 def problem_to_dict(
     model: LabeledPOMDP,
@@ -35,20 +38,21 @@ def problem_to_dict(
     initial_classes: Mapping[str, Sequence[str]] | None = None,
     observer: str = "observations+actions",
     controller_reads: str = "observations",
-) -> dict:
+) -> dict[str, Any]:
     """The model file (format :data:`FORMAT`) describing ``model`` and ``dfa``, as a JSON-ready dict.
 
-    Probabilities are written as the model's exact numbers when it has them (``model.exact``, :mod:`exact.model.tables`:
-    fractions ``"9/20"``, whole numbers as integers), so that the file serves exact arithmetic too and reads back to
-    the same floats; else as JSON numbers that read back to the same floats; zero entries
-    and empty labels are left out; in ``transitions`` and ``emissions`` the largest group of (at least two) actions with identical
-    tables is written once under ``"*"``. ``controller_actions`` is written only when it differs from all actions;
-    ``available`` (the model's) and ``initial_observation`` only when set (all rows are written, those of unavailable
-    actions too). A categorical secret (docs/model-format.md): ``secret_classes`` = ``{class: DFA states}`` (the
-    secret on DFA states, as :meth:`exact.model.product.ProductPOMDP.with_dfa_secret` takes it) or ``initial_classes`` =
-    ``{class: model states}`` (the secret of the initial state, as :func:`exact.model.product.build_product` takes it);
-    either replaces the automaton's F_sec, which is then written empty. ``observer`` and ``controller_reads``
-    (:class:`~exact.model.problem.Problem`) are written when they are not the paper's.
+    Probabilities are written as the model's exact numbers when it has them (``model.exact``,
+    :mod:`exact.model.tables`: fractions ``"9/20"``, whole numbers as integers), so that the file serves exact
+    arithmetic too and reads back to the same floats; else as JSON numbers that read back to the same floats; zero
+    entries and empty labels are left out; in ``transitions`` and ``emissions`` the largest group of (at least two)
+    actions with identical tables is written once under ``"*"``. ``controller_actions`` is written only when it
+    differs from all actions; ``available`` (the model's) and ``initial_observation`` only when set (all rows are
+    written, those of unavailable actions too). A categorical secret (docs/model-format.md): ``secret_classes`` =
+    ``{class: DFA states}`` (the secret on DFA states, as :meth:`exact.model.product.ProductPOMDP.with_dfa_secret`
+    takes it) or ``initial_classes`` = ``{class: model states}`` (the secret of the initial state, as
+    :func:`exact.model.product.build_product` takes it); either replaces the automaton's F_sec, which is then
+    written empty. ``observer`` and ``controller_reads`` (:class:`~exact.model.problem.Problem`) are written when
+    they are not the paper's.
     Raises :class:`InvalidModel` when the DFA uses a proposition the model does not declare.
     """
     if secret_classes is not None and initial_classes is not None:
@@ -62,7 +66,32 @@ def problem_to_dict(
         extra = sorted(set(defaults) - set(DEFAULT_FIELDS))
         if extra:
             raise InvalidModel(f"unknown default {extra[0]!r} (known: {', '.join(DEFAULT_FIELDS)})")
+    initial, transitions, emissions = _rows(model)
+    data: dict[str, Any] = {"format": FORMAT, "name": name}
+    if description:
+        data["description"] = description
+    data.update(
+        states=list(model.states),
+        actions=list(model.actions),
+        observations=list(model.observations),
+        propositions=list(model.propositions),
+        initial=initial,
+        labels={s: sorted(lab) for s, lab in zip(model.states, model.labels, strict=True) if lab},
+        transitions=_action_tables(model.actions, transitions),
+        emissions=_action_tables(model.actions, emissions),
+        automaton=automaton_to_dict(dfa),
+        convention=TimeConvention(convention).value,
+    )
+    data.update(_secret(data["automaton"], secret_classes, initial_classes))
+    data.update(_settings(model, controller_actions, defaults, initial_observation, observer, controller_reads))
+    return data
+
+
+def _rows(model: LabeledPOMDP) -> tuple[_Row, list[dict[str, _Row]], list[dict[str, _Row]]]:
+    """``(initial, transitions, emissions)`` as sparse rows by name, ``transitions[a][s]``, ``emissions[a][s]``:
+    the exact numbers when the model has them, else its floats."""
     exact = model.exact
+    initial: _Row
     if exact is not None:
         initial = _exact_sparse_row(exact.initial, model.states)
         transitions = [
@@ -84,27 +113,36 @@ def problem_to_dict(
             {s: _sparse_row(model.emission[a, i], model.observations) for i, s in enumerate(model.states)}
             for a in range(model.n_actions)
         ]
-    data: dict[str, Any] = {"format": FORMAT, "name": name}
-    if description:
-        data["description"] = description
-    data.update(
-        states=list(model.states),
-        actions=list(model.actions),
-        observations=list(model.observations),
-        propositions=list(model.propositions),
-        initial=initial,
-        labels={s: sorted(lab) for s, lab in zip(model.states, model.labels) if lab},
-        transitions=_action_tables(model.actions, transitions),
-        emissions=_action_tables(model.actions, emissions),
-        automaton=automaton_to_dict(dfa),
-        convention=TimeConvention(convention).value,
-    )
+    return initial, transitions, emissions
+
+
+def _secret(
+    automaton: dict[str, Any],
+    secret_classes: Mapping[str, Sequence[str]] | None,
+    initial_classes: Mapping[str, Sequence[str]] | None,
+) -> dict[str, Any]:
+    """The fields of a categorical secret (on DFA states, or of the initial state), which empties the automaton's
+    F_sec."""
+    data: dict[str, Any] = {}
     if secret_classes is not None or initial_classes is not None:
-        data["automaton"]["secret"] = []
+        automaton["secret"] = []
     if secret_classes is not None:
         data["secret_classes"] = {str(c): list(states) for c, states in secret_classes.items()}
     if initial_classes is not None:
         data["secret"] = {"initial": {str(c): list(states) for c, states in initial_classes.items()}}
+    return data
+
+
+def _settings(
+    model: LabeledPOMDP,
+    controller_actions: Sequence[str] | None,
+    defaults: Mapping[str, Any] | None,
+    initial_observation: str | None,
+    observer: str,
+    controller_reads: str,
+) -> dict[str, Any]:
+    """The optional fields that differ from what a reader assumes without them."""
+    data: dict[str, Any] = {}
     if observer != "observations+actions":
         data["observer"] = observer
     if controller_reads != "observations":
