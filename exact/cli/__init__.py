@@ -17,6 +17,7 @@ import os
 import sys
 import traceback
 import warnings
+from typing import TextIO
 
 from ..errors import EnumerationTooLarge, ExactError, InvalidArgument, InvalidModelFile
 
@@ -49,7 +50,14 @@ def run(argv: list[str] | None = None) -> int:
     return args.handler(args)
 
 
-def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+def _show_warning(
+    message: Warning | str,
+    category: type[Warning],
+    filename: str,
+    lineno: int,
+    file: TextIO | None = None,
+    line: str | None = None,
+) -> None:
     print(f"exact-perception: warning: {message}", file=sys.stderr)
 
 

@@ -25,7 +25,7 @@ from .output import Described, problem_line, progress_bar, secret_lines, setting
 from .problems import Settings
 
 
-def add_bound_options(p, *, optimize: bool = False) -> None:
+def add_bound_options(p: argparse.ArgumentParser, *, optimize: bool = False) -> None:
     """--bound N, --bound-rule and --bound-width W (evaluate) or --bound-rounds R (``optimize``)."""
     group = p.add_argument_group("certified interval beyond the exact reach (docs/bounds.md)")
     group.add_argument(
@@ -57,7 +57,7 @@ def add_bound_options(p, *, optimize: bool = False) -> None:
         )
 
 
-def bound_given(args) -> bool:
+def bound_given(args: argparse.Namespace) -> bool:
     """Whether a --bound option was given (--bound-rule alone is refused: it needs --bound)."""
     given = args.bound is not None or getattr(args, "bound_width", None) is not None
     for name in ("bound_rule", "bound_rounds"):
@@ -69,7 +69,7 @@ def bound_given(args) -> bool:
     return given
 
 
-def checked_bound(args, s: Settings) -> None:
+def checked_bound(args: argparse.Namespace, s: Settings) -> None:
     """Refuse what the interval does not support, by name."""
     if args.bound is not None and args.bound < 1:
         raise UsageError(f"--bound must be a whole number >= 1; got {args.bound}")
@@ -84,7 +84,7 @@ def checked_bound(args, s: Settings) -> None:
         raise UsageError(f"--bound is built on the merged engine's graph; --engine is {args.engine}")
 
 
-def run_bounded(args, s: Settings) -> int:
+def run_bounded(args: argparse.Namespace, s: Settings) -> int:
     """``evaluate --bound N`` / ``--bound-width W``."""
     checked_bound(args, s)
     rule = args.bound_rule or DEFAULT_CUT_RULE
@@ -189,7 +189,7 @@ def bounded_table(info: Described, ev: BoundedEvaluation, steps: WidthSearch | N
     return "\n".join(lines)
 
 
-def run_bounded_optimize(args, s: Settings) -> int:
+def run_bounded_optimize(args: argparse.Namespace, s: Settings) -> int:
     """``optimize --bound N``: L-BFGS-B on the exact gradient of the certified upper bound of H - alpha P (one
     bounded graph, its cut chosen at theta_0), then the final theta's interval and a plain sampled estimate."""
     options, seed = _optimize_options(args, s)

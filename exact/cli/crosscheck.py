@@ -3,19 +3,21 @@
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import json
 
 from model_export import crosscheck
+from model_export.checks import CrossCheck
 from model_export.storm import FORMATS
 
 from .engine_options import engine_options
-from .options import add_arithmetic_option, add_problem_options
-from .output import problem_line, write_json
+from .options import Subparsers, add_arithmetic_option, add_problem_options
+from .output import Described, problem_line, write_json
 from .problems import Settings, rational_twin
 
 
-def register(sub) -> None:
+def register(sub: Subparsers) -> None:
     p = sub.add_parser("crosscheck", help="Storm's P(W_T=1) and P(Z_T=1) against ours, and Storm's bounds")
     add_problem_options(p)
     add_arithmetic_option(p)
@@ -25,12 +27,13 @@ def register(sub) -> None:
     p.set_defaults(handler=run)
 
 
-def table(info: dict, result) -> str:
+def table(info: Described, result: CrossCheck) -> str:
+    """The comparisons, the bounds and the verdict, as lines of text."""
     lines = [
         problem_line(info),
         f"settings       T = {info['horizon']}, K = {info['memory']}, theta shape {tuple(info['parameter_shape'])}; "
         f"induced DTMC: {result.dtmc_states} states",
-        f"exact checks   {'yes' if result.exact else 'no: ' + result.exact_skipped}",
+        f"exact checks   {'yes' if result.exact else f'no: {result.exact_skipped}'}",
     ]
     for c in result.comparisons:
         ok = "ok" if c.agrees else "DISAGREES"
@@ -57,7 +60,7 @@ def table(info: dict, result) -> str:
     return "\n".join(lines)
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     s = Settings(args)
     s.refuse_theta_dependent_beliefs("crosscheck")
     pr = s.problem

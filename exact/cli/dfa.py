@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+import argparse
+from collections.abc import Iterable
+
 from ..io.write import automaton_to_dict, dumps
 from ..logic.dfa import DFA, to_dot
 from ..logic.ltlf import task_secret_dfa
+from .options import Subparsers
 
 
-def register(sub) -> None:
+def register(sub: Subparsers) -> None:
     p = sub.add_parser(
         "dfa",
         help="the minimal DFA of an LTLf formula (docs/ltlf.md)",
@@ -27,7 +31,7 @@ def register(sub) -> None:
     p.set_defaults(handler=run)
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     propositions = None
     if args.propositions is not None:
         propositions = tuple(p.strip() for p in args.propositions.split(",") if p.strip())
@@ -44,14 +48,14 @@ def run(args) -> int:
 def dfa_table(dfa: DFA, task: str, secret: str | None) -> str:
     """The DFA as text: what it translates, AP, states, F, F_sec, then one line per edge."""
 
-    def names(states) -> str:
+    def names(states: Iterable[str]) -> str:
         return ", ".join(q for q in dfa.states if q in states) or "(none)"
 
     width = max(len(q) for q in dfa.states)
     lines = [
         f"task         {task}",
         *([f"secret       {secret}"] if secret is not None else []),
-        f"AP           {', '.join(dfa.propositions) or '(none)'}",
+        f"AP           {', '.join(dfa.propositions or ()) or '(none)'}",
         f"states       {dfa.n_states}: {', '.join(dfa.states)} (initial {dfa.initial})",
         f"F            {names(dfa.final)}   (the task holds)",
         f"F_sec        {names(dfa.secret)}" + ("   (the secret holds)" if secret is not None else ""),

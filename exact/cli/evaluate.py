@@ -3,11 +3,14 @@ arithmetic (P as a fraction, H to ``--digits`` digits; see :mod:`exact.engines.r
 
 from __future__ import annotations
 
+import argparse
 import json
+from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 from ..engines.dispatch import evaluate
-from ..engines.graph.compiled import format_bytes, project_compile
-from ..engines.graph.forward import project_value_pass
+from ..engines.graph.compiled import BuildProjection, format_bytes, project_compile
+from ..engines.graph.forward import ValueProjection, project_value_pass
 from ..engines.percall import beliefs_depend_on_theta
 from ..engines.rational import RATIONAL_MAX_NODES, evaluate_rational
 from ..engines.rational_results import MAX_DIGITS, RationalEvaluation, check_digits, decimal_digits
@@ -15,12 +18,17 @@ from ..model.controllers import TabularController
 from ..model.decimal_fractions import decimal_fraction
 from .bounded import add_bound_options, bound_given, run_bounded
 from .engine_options import add_cluster_options, cluster_options, engine_options, stopped_on_sigterm
-from .options import UsageError, add_problem_options
-from .output import evaluation_table, problem_line, progress_bar, write_json
+from .options import Subparsers, UsageError, add_problem_options
+from .output import Described, evaluation_table, problem_line, progress_bar, write_json
 from .problems import Settings
 
+if TYPE_CHECKING:
+    from tqdm import tqdm
 
-def register(sub) -> None:
+    from ..engines.distributed.graph import LayerReport
+
+
+def register(sub: Subparsers) -> None:
     p = sub.add_parser("evaluate", help="exact H, P and their gradients at one theta")
     add_problem_options(p)
     p.add_argument(
@@ -53,7 +61,7 @@ def register(sub) -> None:
     p.set_defaults(handler=run)
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     s = Settings(args)
     if args.exact:
         if bound_given(args):
@@ -101,16 +109,17 @@ def run(args) -> int:
     return report(args, {**info, **ev.to_dict()}, evaluation_table(info, ev))
 
 
-def run_dry(args, s: Settings, values: bool) -> int:
+def run_dry(args: argparse.Namespace, s: Settings, values: bool) -> int:
     """``--dry-run``: the projection of the compile and one evaluation
     (:func:`exact.engines.graph.compiled.project_compile`), or of the value-only pass when that is what would run
     (:func:`exact.engines.graph.forward.project_value_pass`)."""
+    projection: ValueProjection | BuildProjection
     if values:
         projection = project_value_pass(s.problem.product, s.controller, s.theta, s.horizon)
         stored, work = "", "the value-only pass"
     else:
-        projection = project_compile(s.problem.product, s.controller, s.horizon)
-        stored, work = f" ({format_bytes(projection.graph_bytes)} of graph)", "compile and one evaluation"
+        compiled = projection = project_compile(s.problem.product, s.controller, s.horizon)
+        stored, work = f" ({format_bytes(compiled.graph_bytes)} of graph)", "compile and one evaluation"
     if args.json:
         print(json.dumps({**s.describe(), **projection.to_dict()}))
         return 0
@@ -128,7 +137,7 @@ def run_dry(args, s: Settings, values: bool) -> int:
     return 0
 
 
-def run_values(args, s: Settings) -> int:
+def run_values(args: argparse.Namespace, s: Settings) -> int:
     """The value-only pass (``--no-gradient``, ``--policy``, a tabular controller): :func:`exact.engines.graph.forward.
     evaluate_values`."""
     if args.engine not in (None, "merged") or cluster_options(args):
@@ -162,7 +171,7 @@ def run_values(args, s: Settings) -> int:
     )
 
 
-def report(args, payload: dict, table: str) -> int:
+def report(args: argparse.Namespace, payload: dict, table: str) -> int:
     """Write ``payload`` to ``--out``/evaluation.json when asked, print it as JSON (``--json``) or ``table``."""
     if args.out is not None:
         write_json(args.out / "evaluation.json", payload)
@@ -170,12 +179,12 @@ def report(args, payload: dict, table: str) -> int:
     return 0
 
 
-def _layer_progress(bar, distributed: bool):
+def _layer_progress(bar: tqdm, distributed: bool) -> Callable[..., None]:
     """The progress callback: one step a layer; for the distributed engine, nodes per worker and bytes moved."""
     if not distributed:
         return lambda layer, nodes: bar.update(1)
 
-    def report(layer) -> None:
+    def report(layer: LayerReport) -> None:
         bar.set_postfix_str(
             f"nodes per worker {'/'.join(f'{n:,}' for n in layer.nodes)}, moved {layer.bytes / 2**20:.1f} MB"
         )
@@ -184,7 +193,7 @@ def _layer_progress(bar, distributed: bool):
     return report
 
 
-def exact_payload(info: dict, ev: RationalEvaluation, digits: int) -> dict:
+def exact_payload(info: Described, ev: RationalEvaluation, digits: int) -> dict[str, object]:
     """The JSON object of ``evaluate --exact``: exact values as strings (``*_exact`` fractions, ``*_digits``
     decimals), their floats under the float engine's keys."""
     objective = ev.objective_value(digits)
@@ -212,7 +221,7 @@ def exact_payload(info: dict, ev: RationalEvaluation, digits: int) -> dict:
     }
 
 
-def run_exact(args, s: Settings) -> int:
+def run_exact(args: argparse.Namespace, s: Settings) -> int:
     check_digits(args.digits)
     if beliefs_depend_on_theta(s.controller, s.observer):
         raise UsageError(

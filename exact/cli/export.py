@@ -3,17 +3,28 @@ on it, as a PRISM program or a DRN file (:mod:`model_export`; docs/storm.md)."""
 
 from __future__ import annotations
 
+import argparse
 import json
+from collections.abc import Callable
 from pathlib import Path
 
-from model_export import dtmc_drn, dtmc_prism, induced_dtmc, pomdp_drn, pomdp_prism, split_pomdp
+from model_export import (
+    InducedDTMC,
+    SplitPOMDP,
+    dtmc_drn,
+    dtmc_prism,
+    induced_dtmc,
+    pomdp_drn,
+    pomdp_prism,
+    split_pomdp,
+)
 from model_export.checks import exact_inputs
 
-from .options import add_arithmetic_option, add_problem_options
+from .options import Subparsers, add_arithmetic_option, add_problem_options
 from .output import output_file
 from .problems import Settings, rational_twin
 
-WRITERS = {
+WRITERS: dict[tuple[str, str], Callable[..., str]] = {
     ("dtmc", "prism"): dtmc_prism,
     ("dtmc", "drn"): dtmc_drn,
     ("pomdp", "prism"): pomdp_prism,
@@ -21,7 +32,7 @@ WRITERS = {
 }
 
 
-def register(sub) -> None:
+def register(sub: Subparsers) -> None:
     p = sub.add_parser(
         "export",
         conflict_handler="resolve",
@@ -46,7 +57,7 @@ def register(sub) -> None:
     p.set_defaults(handler=run, out=None)
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     s = Settings(args)
     s.refuse_theta_dependent_beliefs("export")
     pr = s.problem
@@ -55,6 +66,7 @@ def run(args) -> int:
         controller = s.controller if args.what == "dtmc" else None
         policy, twin, skipped = exact_inputs(twin, controller, s.theta, arithmetic=args.arithmetic)
     exact = twin is not None
+    exported: InducedDTMC | SplitPOMDP
     if args.what == "dtmc":
         controller, theta = (policy, None) if exact else (s.controller, s.theta)
         exported = induced_dtmc(pr.product, controller, theta, s.horizon, exact=exact)

@@ -12,6 +12,8 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -19,12 +21,12 @@ from ..optimize.front import Front, trace_front
 from ..optimize.minimize import minimize_objective
 from ..paper.reproduction import PAPER_FIGURES
 from .engine_options import graph_budgets
-from .options import UsageError, add_problem_options
+from .options import Subparsers, UsageError, add_problem_options
 from .output import progress_bar, write_json
 from .problems import Settings
 
 
-def register(sub) -> None:
+def register(sub: Subparsers) -> None:
     p = sub.add_parser("front", help="the exact H-P front: min H s.t. P >= p over a grid of p, or an alpha sweep")
     add_problem_options(p)
     p.add_argument("--points", type=int, default=21, help="levels of p (constrained form; default 21)")
@@ -177,7 +179,17 @@ def _table(
     return "\n".join(lines)
 
 
-def write_outputs(out, front, sweep, fixed, published, alpha, title, payload) -> None:
+def write_outputs(
+    out: Path,
+    front: Front,
+    sweep: Front | None,
+    fixed: dict[str, float] | None,
+    published: dict[str, float] | None,
+    alpha: float,
+    title: str,
+    payload: dict[str, Any],
+) -> None:
+    """The points (CSV, and each theta as .npy), the JSON object and the plot, into ``out``."""
     (out / "thetas").mkdir(parents=True, exist_ok=True)
     rows = []
     for i, p in enumerate(front.points):

@@ -32,7 +32,7 @@ from ..optimize.minimize import (
 )
 from .bounded import add_bound_options, bound_given, run_bounded_optimize
 from .engine_options import add_cluster_options, cluster_options, engine_options, graph_budgets, stopped_on_sigterm
-from .options import UsageError, add_problem_options
+from .options import Subparsers, UsageError, add_problem_options
 from .output import (
     Described,
     evaluation_table,
@@ -49,7 +49,7 @@ from .problems import Settings
 DEFAULT_STARTS = 21
 
 
-def register(sub) -> None:
+def register(sub: Subparsers) -> None:
     p = sub.add_parser(
         "optimize",
         help="minimise H - alpha P (L-BFGS-B on exact gradients; or the paper's "
@@ -113,7 +113,7 @@ def _minimize(product, controller, horizon, distributed: dict, engine: dict, **o
             graph.close()
 
 
-def belief_optimum(s: Settings, args, objective: float) -> dict:
+def belief_optimum(s: Settings, args: argparse.Namespace, objective: float) -> dict:
     """The optimum of H - alpha P over all observation-based controllers (belief DP), its H and P and the gap of
     ``objective`` to it; or ``{"skipped": reason}`` where the DP does not apply or would not fit its budgets."""
     if args.no_optimum:
@@ -188,7 +188,7 @@ def _method(args: argparse.Namespace, pr: Problem) -> _Method:
         raise UsageError(f"--seed must be a whole number >= 0; got {args.seed}")
     if args.step is not None and method_name != "fixed-step":
         raise UsageError(f"--step is the step of --method fixed-step; {method_name} chooses its own steps")
-    options = {}
+    options: dict[str, float] = {}
     if method_name == "fixed-step":
         options.update(
             step=pr.step if args.step is None else args.step,

@@ -25,7 +25,7 @@ from ..optimize.belief_dp import (
 )
 from ..optimize.minimize import FEASIBILITY_TOLERANCE, maximize_success, minimize_entropy, minimize_objective
 from .engine_options import graph_budgets
-from .options import UsageError, add_problem_options
+from .options import Subparsers, UsageError, add_problem_options
 from .output import write_json
 from .problems import Settings
 
@@ -33,7 +33,7 @@ from .problems import Settings
 LABELS = {"combined": "min H - alpha P", "success": "max P(W_T = 1)", "entropy": "min H(Z_T | Y)"}
 
 
-def register(sub) -> None:
+def register(sub: Subparsers) -> None:
     p = sub.add_parser(
         "optimum",
         help="the optimum over all observation-based controllers (belief DP), the fully "
@@ -62,7 +62,7 @@ def register(sub) -> None:
     p.set_defaults(handler=run)
 
 
-def json_ready(value):
+def json_ready(value: object) -> object:
     """``value`` with every non-finite float as None (JSON has no infinity: an unreachable bound, an infeasible
     run)."""
     if isinstance(value, dict):
@@ -72,7 +72,7 @@ def json_ready(value):
     return value
 
 
-def best_last_k(s: Settings, objective: str, args) -> dict:
+def best_last_k(s: Settings, objective: str, args: argparse.Namespace) -> dict:
     """The optimizer's best last-K controller for ``objective``: its value, H, P."""
     common = dict(starts=args.starts, seed=args.seed, entropy_unit=args.entropy_unit, **graph_budgets(args))
     pr = s.problem

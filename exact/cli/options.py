@@ -23,6 +23,9 @@ from ..errors import ExactError
 from ..examples import EXAMPLES
 from ..examples.uav_ground_robot import GOALS, SEMANTICS
 
+#: The ``add_subparsers`` object each subcommand's ``register`` adds its parser to.
+Subparsers = argparse._SubParsersAction
+
 
 class UsageError(ExactError):
     """A command-line argument is wrong."""

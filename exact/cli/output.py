@@ -117,7 +117,7 @@ def write_history(path: Path, history: Sequence[Mapping[str, object]]) -> None:
         writer.writerows(history)
 
 
-def progress_bar(total: int | None, enabled: bool, desc: str = "descent") -> tqdm | None:
+def progress_bar(total: float | None, enabled: bool, desc: str = "descent") -> tqdm | None:
     """A tqdm bar on stderr, or None when disabled or stderr is not a terminal."""
     if not enabled or not sys.stderr.isatty():
         return None

@@ -13,6 +13,7 @@ from ..engines.percall import beliefs_depend_on_theta
 from ..errors import InvalidModel
 from ..examples import load_example
 from ..logic.ltlf import task_secret_dfa
+from ..model.controllers import SoftmaxController, TabularController
 from ..model.problem import Problem
 from ..model.product import ProductPOMDP, build_product
 from ..model.time import TimeConvention
@@ -20,7 +21,7 @@ from .options import UsageError, input_file, theta_from_args
 from .output import Described, output_directory
 
 
-def _labels(args) -> dict:
+def _labels(args: argparse.Namespace) -> dict:
     out = {}
     for item in args.label:
         name, sep, expression = item.partition("=")
@@ -30,7 +31,7 @@ def _labels(args) -> dict:
     return out
 
 
-def imported_problem(path: Path, kind: str, args) -> Problem:
+def imported_problem(path: Path, kind: str, args: argparse.Namespace) -> Problem:
     """The problem of a model of another tool (``kind``: prism, drn, pomdp or jani) with the --task, --secret,
     --constants and --label arguments."""
     if args.task is None:
@@ -59,7 +60,7 @@ def imported_problem(path: Path, kind: str, args) -> Problem:
     return from_prism(path, task=args.task, secret=args.secret, constants=args.constants, labels=labels)
 
 
-def problem_from_args(args) -> Problem:
+def problem_from_args(args: argparse.Namespace) -> Problem:
     sources = [name for name in ("model", "prism", "pomdp") if getattr(args, name, None) is not None]
     if len(sources) > 1:
         raise UsageError(f"give one of --model, --prism, --pomdp (got {', '.join('--' + n for n in sources)})")
@@ -115,7 +116,7 @@ def with_formulas(problem: Problem, task: str | None, secret: str | None) -> Pro
 class Settings:
     """The problem and the settings resolved from the arguments and the problem's defaults."""
 
-    def __init__(self, args):
+    def __init__(self, args: argparse.Namespace) -> None:
         self.problem = problem_from_args(args)
         self.args_policy = args.policy
         pr = self.problem
@@ -125,7 +126,7 @@ class Settings:
         self.observer = args.observer or pr.observer
         if args.controller is not None:
             pr = self.problem = replace(pr, controller_reads=args.controller)
-        self.controller = pr.controller(self.memory)
+        self.controller: SoftmaxController | TabularController = pr.controller(self.memory)
         if args.policy is not None:
             if args.theta is not None:
                 raise UsageError("--policy is a fixed policy: it replaces --theta (give one of them)")

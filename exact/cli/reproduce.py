@@ -11,11 +11,11 @@ from typing import Any
 import numpy as np
 
 from ..paper.reproduction import PAPER_FIGURES, Run, linearity_gap, paper_single_prior_consistency, reproduce
-from .options import UsageError
+from .options import Subparsers, UsageError
 from .output import output_directory, progress_bar, write_history
 
 
-def register(sub) -> None:
+def register(sub: Subparsers) -> None:
     p = sub.add_parser("reproduce", help="the paper's experiment (Section V), exactly, under both semantics")
     p.add_argument("--iterations", type=int, default=1000, help="descent steps per run (default 1000, the paper's)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of tables")
@@ -32,11 +32,11 @@ def register(sub) -> None:
     p.set_defaults(handler=run)
 
 
-def _fmt(x) -> str:
+def _fmt(x: float | None) -> str:
     return "-" if x is None else f"{x:.4f}"
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     if args.samples < 1 or args.seed < 0:
         raise UsageError(f"--samples must be >= 1 and --seed >= 0; got {args.samples} and {args.seed}")
     out = output_directory(Path(args.out)) if args.out else None

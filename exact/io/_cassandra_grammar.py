@@ -263,7 +263,7 @@ class Parser:
             (s,) = self.refs(items[0], "state")
             return {s: Fraction(1)}
         probs = self.numbers(items, len(states), "start:", stmt[1])
-        total = sum(probs)
+        total = sum(probs, Fraction(0))
         if not abs(total - 1) <= ROW_SUM_TOLERANCE:
             raise self.fail(stmt[0], f"start distribution sums to {float(total):.12g} (must be 1)")
         return {s: p for s, p in zip(states, probs, strict=True) if p}

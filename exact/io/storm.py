@@ -29,23 +29,24 @@ choice labels, state valuations and observation valuations, and read into an
 from __future__ import annotations
 
 import warnings
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from fractions import Fraction
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from ..errors import InvalidModelFile
 from ..model.problem import Problem
 from .arrival import ArrivalPOMDP, arrival_problem
 
-#: A built stormpy model or program (stormpy ships no type information).
-StormModel = Any
+#: What stormpy gives: the module, its programs and models (stormpy ships no type information).
+StormObject = Any
+T = TypeVar("T")
 
 #: Storm's own labels that do not become propositions.
 STORM_LABELS = ("init",)
 
 
-def _stormpy():
+def _stormpy() -> StormObject:
     import stormpy
     import stormpy.pomdp  # noqa: F401  (registers the POMDP model types)
 
@@ -246,7 +247,7 @@ def from_drn(
     )
 
 
-def _storm_call(path: Path, what: str, function, *args, **kwargs):
+def _storm_call(path: Path, what: str, function: Callable[..., T], *args: object, **kwargs: object) -> T:
     from stormpy.exceptions import StormError
 
     try:
@@ -255,7 +256,17 @@ def _storm_call(path: Path, what: str, function, *args, **kwargs):
         raise InvalidModelFile(f"{path}: {what}: {err}") from err
 
 
-def _prism_problem(stormpy, path: Path, program, constants, labels, task, secret, horizon, memory) -> Problem:
+def _prism_problem(
+    stormpy: StormObject,
+    path: Path,
+    program: StormObject,
+    constants: Mapping[str, object] | str | None,
+    labels: Mapping[str, str] | None,
+    task: str,
+    secret: str | None,
+    horizon: int,
+    memory: int,
+) -> Problem:
     """Instantiate constants, build (exactly, with the label expressions), convert."""
     if constants:
         given = (
@@ -306,13 +317,13 @@ def _prism_problem(stormpy, path: Path, program, constants, labels, task, secret
     )
 
 
-def _valuation(valuations, entity: int) -> str:
+def _valuation(valuations: StormObject, entity: int) -> str:
     """``[s=3\t& o=2]`` -> ``s=3,o=2``."""
     return valuations.to_string(entity).strip("[]").replace("\t& ", ",").replace("\t", "")
 
 
 def storm_arrival(
-    model: StormModel, *, source: str = "<storm model>", expressions: Mapping[str, str] | None = None
+    model: StormObject, *, source: str = "<storm model>", expressions: Mapping[str, str] | None = None
 ) -> ArrivalPOMDP:
     """A built stormpy POMDP (exact or float) as an :class:`ArrivalPOMDP` (module docstring); ``expressions`` maps
     extra proposition names to the Storm labels of their expressions."""
@@ -359,7 +370,7 @@ def storm_arrival(
     )
 
 
-def _names(model: StormModel) -> tuple[list[str], list[int], list[str]]:
+def _names(model: StormObject) -> tuple[list[str], list[int], list[str]]:
     """``(states, obs_of, observations)``: the state names (valuations, else numbers), each state's observation,
     and the observation names (valuations where they tell the observations apart, else numbers)."""
     n = model.nr_states
@@ -377,7 +388,7 @@ def _names(model: StormModel) -> tuple[list[str], list[int], list[str]]:
 
 
 def _choices(
-    model: StormModel,
+    model: StormObject,
     states: Sequence[str],
     obs_of: Sequence[int],
     obs_names: Sequence[str],

@@ -8,7 +8,8 @@ Probabilities are written as JSON numbers that read back to the same floats, or,
 from __future__ import annotations
 
 import json
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
+from fractions import Fraction
 from pathlib import Path
 from typing import Any
 
@@ -21,7 +22,7 @@ from ..model.time import TimeConvention
 from .file_format import DEFAULT_FIELDS, FORMAT, WILDCARD
 
 #: A sparse row by name: exact fractions as ``"n/d"`` (whole numbers as integers), or JSON numbers.
-_Row = dict[str, int | float | str]
+_Row = Mapping[str, int | float | str]
 
 
 def problem_to_dict(
@@ -59,7 +60,7 @@ def problem_to_dict(
         raise InvalidArgument(
             "give secret_classes (a secret on DFA states) or initial_classes (a secret of the initial state), not both"
         )
-    unknown = sorted(set(dfa.propositions) - set(model.propositions))
+    unknown = sorted(set(dfa.propositions or ()) - set(model.propositions))
     if unknown:
         raise InvalidModel(f"the DFA uses proposition {unknown[0]!r}, which the model does not declare")
     if defaults is not None:
@@ -92,6 +93,8 @@ def _rows(model: LabeledPOMDP) -> tuple[_Row, list[dict[str, _Row]], list[dict[s
     the exact numbers when the model has them, else its floats."""
     exact = model.exact
     initial: _Row
+    transitions: list[dict[str, _Row]]
+    emissions: list[dict[str, _Row]]
     if exact is not None:
         initial = _exact_sparse_row(exact.initial, model.states)
         transitions = [
@@ -169,7 +172,7 @@ def automaton_to_dict(dfa: DFA) -> dict:
     }
 
 
-def dump_problem(path: str | Path, model: LabeledPOMDP, dfa: DFA, **options) -> Path:
+def dump_problem(path: str | Path, model: LabeledPOMDP, dfa: DFA, **options: Any) -> Path:
     """Write :func:`problem_to_dict` ``(model, dfa, **options)`` to ``path`` (formatted by :func:`dumps`);
     returns the path."""
     path = Path(path)
@@ -213,10 +216,10 @@ def _number(p: float) -> int | float:
 
 
 def _sparse_row(row: np.ndarray, names: Sequence[str]) -> dict[str, int | float]:
-    return {names[i]: _number(row[i]) for i in np.flatnonzero(row)}
+    return {names[int(i)]: _number(row[i]) for i in np.flatnonzero(row)}
 
 
-def _exact_sparse_row(row, names: Sequence[str]) -> dict[str, int | str]:
+def _exact_sparse_row(row: Iterable[tuple[int, Fraction]], names: Sequence[str]) -> dict[str, int | str]:
     """An exact row ``((index, Fraction), ...)`` as ``{name: "n/d"}`` (whole numbers as integers), zeros left out."""
     return {names[i]: int(p) if p.denominator == 1 else f"{p.numerator}/{p.denominator}" for i, p in row if p != 0}
 
@@ -240,7 +243,7 @@ def _action_tables(actions: Sequence[str], tables: list[dict]) -> dict:
     return out
 
 
-def _edge(guard, target: str) -> dict:
+def _edge(guard: str | Iterable[Iterable[str]], target: str) -> dict[str, object]:
     if isinstance(guard, str):
         return {"guard": guard, "to": str(target)}
     return {"labels": [sorted(str(p) for p in label) for label in guard], "to": str(target)}
