@@ -2,8 +2,8 @@
 library's, exit status 1 on a disagreement, clear errors (status 2).
 
 Where each expected number comes from: Storm builds the written files (DTMC state counts against the reachability
-oracle exact.testing.oracles.reachable_layer_sizes); the library call (model_export.crosscheck) for the JSON; the hand-derived value 7/9 of
-the thirds model file (exact.testing.models.thirds_file, derived in test_export_chain).
+oracle exact.testing.oracles.reachable_layer_sizes); the library call (model_export.crosscheck) for the JSON; the
+hand-derived value 7/9 of the thirds model file (exact.testing.models.thirds_file, derived in test_export_chain).
 """
 
 from __future__ import annotations

@@ -29,7 +29,7 @@ def rows(draw, names, *, min_support=1):
     if sum(weights) == 0:
         weights[draw(st.integers(0, len(names) - 1))] = 1
     total = sum(weights)
-    return {n: Fraction(w, total) for n, w in zip(names, weights) if w}
+    return {n: Fraction(w, total) for n, w in zip(names, weights, strict=True) if w}
 
 
 @st.composite

@@ -197,7 +197,7 @@ def test_export_of_our_model_imports_back_to_the_same_values() -> None:
     pomdp, origin = cassandra_from_model(model)
     back = parse_cassandra(cassandra_text(pomdp))
     labels = {
-        p: [x for x, (v, _) in zip(pomdp.states, origin) if p in model.labels[model.states.index(v)]]
+        p: [x for x, (v, _) in zip(pomdp.states, origin, strict=True) if p in model.labels[model.states.index(v)]]
         for p in model.propositions
     }
     arrival = back.to_arrival(labels)

@@ -64,7 +64,7 @@ def test_shipped_file_gives_the_builtin_problem(goals):
     assert loaded.product.states == builtin.product.states
     assert loaded.product.n_states == builtin.product.n_states < 72 * 5
     assert loaded.product.origin == builtin.product.origin
-    for mine, theirs in zip(loaded.product.transition, builtin.product.transition):
+    for mine, theirs in zip(loaded.product.transition, builtin.product.transition, strict=True):
         assert (mine != theirs).nnz == 0
     assert np.array_equal(loaded.product.emission, builtin.product.emission)
     assert np.array_equal(loaded.product.initial, builtin.product.initial)
@@ -586,7 +586,7 @@ def test_file_name_is_the_default_name(tmp_path):
 def test_every_message_in_the_doc_error_table_is_produced():
     """Each message the doc shows for the worked example (table "Errors") is the exact message of one case above."""
     produced = set()
-    for _, mutate, expected in ERRORS:
+    for _, mutate, _ in ERRORS:
         data = copy.deepcopy(doc_example())
         mutate(data)
         try:

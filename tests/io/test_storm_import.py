@@ -61,7 +61,7 @@ def test_a_named_observation_policy_equals_storm_on_the_maze() -> None:
     memory = problem.controller(1)
     assert memory.memory_names[memory.initial_memory] == ("o=0",)  # the initial observation is known
     rows = []
-    for x, name in enumerate(memory.memory_names):
+    for name in memory.memory_names:
         target = sigma[int(name[0].split("=")[1])] if name else memory.actions[0]
         rows.append(tuple(Fraction(int(a == target)) for a in memory.actions))
     policy = TabularController(memory, tuple(rows))
@@ -149,7 +149,9 @@ def test_the_controller_sees_the_entered_state_before_acting(tmp_path: Path) -> 
     choice = {("o=1",): "a", ("o=2",): "b"}
     rows = []
     for name in memory.memory_names:
-        allowed = [a for a, ok in zip(memory.actions, memory.action_mask[memory.memory_names.index(name)]) if ok]
+        allowed = [
+            a for a, ok in zip(memory.actions, memory.action_mask[memory.memory_names.index(name)], strict=True) if ok
+        ]
         target = choice.get(name, allowed[0])
         rows.append(tuple(Fraction(int(a == target)) for a in memory.actions))
     policy = TabularController(memory, tuple(rows))
@@ -160,7 +162,7 @@ def test_the_controller_sees_the_entered_state_before_acting(tmp_path: Path) -> 
 def test_label_expressions_become_propositions(tmp_path: Path) -> None:
     problem = from_prism(write(tmp_path, PEEK), task="F done", secret="X side1", labels={"side1": "s=1 & o=1"})
     model = problem.model
-    assert [s for s, lab in zip(model.states, model.labels) if "side1" in lab] == ["s=1,o=1"]
+    assert [s for s, lab in zip(model.states, model.labels, strict=True) if "side1" in lab] == ["s=1,o=1"]
 
 
 def test_deadlocks_become_absorbing_with_one_warning(tmp_path: Path) -> None:
@@ -264,9 +266,9 @@ def test_the_split_export_offers_only_the_available_actions() -> None:
     problem = import_problem(MAZE)
     pomdp = split_pomdp(problem.product, problem.controller_actions, horizon=4)
     obs = problem.product.observations
-    for (v, o, t), choices in zip(pomdp.states, pomdp.rows):
+    for (v, o, t), choices in zip(pomdp.states, pomdp.rows, strict=True):
         if v is not None and o is not None and t < 4:
-            offered = {a for a, row in zip(pomdp.actions, choices) if row is not None}
+            offered = {a for a, row in zip(pomdp.actions, choices, strict=True) if row is not None}
             assert offered == set(problem.product.available[obs[o]])
     assert pomdp.n_choices < pomdp.n_states * len(pomdp.actions)
     bounds = storm_bounds(problem.product, problem.controller_actions, 4)
