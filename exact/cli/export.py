@@ -3,16 +3,28 @@ on it, as a PRISM program or a DRN file (:mod:`model_export`; docs/storm.md)."""
 
 from __future__ import annotations
 
+import argparse
 import json
+from collections.abc import Callable
 from pathlib import Path
 
-from model_export import dtmc_drn, dtmc_prism, induced_dtmc, pomdp_drn, pomdp_prism, split_pomdp
-from model_export.checks import ARITHMETICS, exact_inputs
+from model_export import (
+    InducedDTMC,
+    SplitPOMDP,
+    dtmc_drn,
+    dtmc_prism,
+    induced_dtmc,
+    pomdp_drn,
+    pomdp_prism,
+    split_pomdp,
+)
+from model_export.checks import exact_inputs
 
-from ..errors import InvalidModel
-from .common import Settings, add_problem_options, output_file
+from .options import Subparsers, add_arithmetic_option, add_problem_options
+from .output import output_file
+from .problems import Settings, rational_twin
 
-WRITERS = {
+WRITERS: dict[tuple[str, str], Callable[..., str]] = {
     ("dtmc", "prism"): dtmc_prism,
     ("dtmc", "drn"): dtmc_drn,
     ("pomdp", "prism"): pomdp_prism,
@@ -20,31 +32,7 @@ WRITERS = {
 }
 
 
-def add_arithmetic_option(p) -> None:
-    p.add_argument(
-        "--arithmetic",
-        choices=ARITHMETICS,
-        default="auto",
-        help="exact: rational probabilities (needs a rational model and, for a DTMC, a theta whose rows are "
-        "constant, e.g. the default 0); float: shortest float reprs; auto (default): exact if possible",
-    )
-
-
-def rational_twin(args, s: Settings) -> tuple:
-    """``(product, reason)``: the problem's product when it carries its exact numbers (the model file's fractions,
-    or the example's; :meth:`exact.model.problem.Problem.exact_product`), or None and why not (float arithmetic; under
-    'auto', numbers that are not exact). Under 'exact' the error is raised."""
-    if args.arithmetic == "float":
-        return None, "float arithmetic was asked for"
-    try:
-        return s.problem.exact_product(), None
-    except InvalidModel as err:
-        if args.arithmetic == "exact":
-            raise
-        return None, str(err)
-
-
-def register(sub) -> None:
+def register(sub: Subparsers) -> None:
     p = sub.add_parser(
         "export",
         conflict_handler="resolve",
@@ -69,7 +57,7 @@ def register(sub) -> None:
     p.set_defaults(handler=run, out=None)
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     s = Settings(args)
     s.refuse_theta_dependent_beliefs("export")
     pr = s.problem
@@ -78,6 +66,7 @@ def run(args) -> int:
         controller = s.controller if args.what == "dtmc" else None
         policy, twin, skipped = exact_inputs(twin, controller, s.theta, arithmetic=args.arithmetic)
     exact = twin is not None
+    exported: InducedDTMC | SplitPOMDP
     if args.what == "dtmc":
         controller, theta = (policy, None) if exact else (s.controller, s.theta)
         exported = induced_dtmc(pr.product, controller, theta, s.horizon, exact=exact)
