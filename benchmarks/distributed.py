@@ -35,7 +35,7 @@ from sensing_model import sensing_controller, sensing_model  # noqa: E402  (benc
 
 from exact import load_example  # noqa: E402
 from exact.engines.distributed.graph import RayCluster, compile_distributed_graph  # noqa: E402
-from exact.engines.graph.compiled import available_memory  # noqa: E402
+from exact.engines.graph.budgets import available_memory  # noqa: E402
 
 SINGLE = """
 import json, resource, sys, time

@@ -28,7 +28,9 @@ from pathlib import Path
 import numpy as np
 import scipy.sparse as sp
 
-from exact.engines.graph.compiled import compile_graph, merge_keys, structure_weights
+from exact.engines.graph.compiled import compile_graph
+from exact.engines.graph.layers import structure_weights
+from exact.engines.graph.merge import merge_keys
 from exact.engines.operators import (
     DENSE_ENTRY_COST,
     SPARSE_MIN_BATCH,

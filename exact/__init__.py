@@ -48,7 +48,9 @@ Errors
 
 from .engines.bounds.compiled import BoundedEvaluation, BoundedGraph, compile_bounded
 from .engines.dispatch import compile_graph, evaluate
-from .engines.graph.compiled import BuildProjection, SequenceGraph, load_graph, project_compile
+from .engines.graph.budgets import BuildProjection
+from .engines.graph.build import project_compile
+from .engines.graph.compiled import SequenceGraph, load_graph
 from .engines.graph.forward import ValueEvaluation, ValueProjection, evaluate_values, project_value_pass
 from .engines.percall import evaluate_per_call
 from .engines.rational import evaluate_rational

@@ -16,7 +16,7 @@ import numpy as np
 
 from .._validation import parameter_array, real_number, shown
 from ..engines.dispatch import DEFAULT_ENGINE, ENGINES
-from ..engines.graph.compiled import DEFAULT_MAX_NODES
+from ..engines.graph.budgets import DEFAULT_MAX_NODES
 from ..engines.percall import OBSERVERS, beliefs_depend_on_theta
 from ..engines.rational import RATIONAL_MAX_NODES
 from ..engines.result import Evaluation

@@ -6,7 +6,8 @@ from __future__ import annotations
 import json
 
 from ..engines.dispatch import evaluate
-from ..engines.graph.compiled import format_bytes, project_compile
+from ..engines.graph.budgets import format_bytes
+from ..engines.graph.build import project_compile
 from ..engines.graph.forward import project_value_pass
 from ..engines.percall import beliefs_depend_on_theta
 from ..engines.rational import RATIONAL_MAX_NODES, evaluate_rational

@@ -40,7 +40,8 @@ from ..model.controllers import FiniteStateController
 from ..model.product import ProductPOMDP
 from ..model.time import TimeConvention, product_convention
 from .bounds.compiled import DEFAULT_CUT_RULE, BoundedEvaluation, BoundedGraph, compile_bounded
-from .graph.compiled import DEFAULT_MAX_NODES, SequenceGraph
+from .graph.budgets import DEFAULT_MAX_NODES
+from .graph.compiled import SequenceGraph
 from .graph.compiled import compile_graph as compile_merged_graph
 from .graph.forward import ValueEvaluation, evaluate_values
 from .percall import DEFAULT_OBSERVER, beliefs_depend_on_theta, evaluate_per_call

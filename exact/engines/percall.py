@@ -43,7 +43,8 @@ from .._validation import parameter_array, shown, whole_number
 from ..errors import EnumerationTooLarge, InvalidArgument, InvalidModel
 from ..model.controllers import controller_reads
 from ..model.product import ProductPOMDP
-from .graph.compiled import DEFAULT_MAX_NODES, log_total_nodes, merge_keys
+from .graph.budgets import DEFAULT_MAX_NODES, log_total_nodes
+from .graph.merge import merge_keys
 from .operators import categorical_entropy_nats, check_engine_arguments, format_log_size
 from .result import Evaluation
 

@@ -50,7 +50,8 @@ import numpy as np
 
 from ..engines.closed_loop import observation_children
 from ..engines.dispatch import single_blas_thread
-from ..engines.graph.compiled import DEFAULT_MAX_NODES, SequenceGraph, compile_graph
+from ..engines.graph.budgets import DEFAULT_MAX_NODES
+from ..engines.graph.compiled import SequenceGraph, compile_graph
 from ..engines.operators import check_engine_arguments
 from ..engines.rational import RATIONAL_MAX_NODES, exact_tables_of
 from ..engines.result import LN2, Evaluation

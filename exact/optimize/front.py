@@ -23,7 +23,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..engines.dispatch import single_blas_thread
-from ..engines.graph.compiled import DEFAULT_MAX_NODES, compile_graph
+from ..engines.graph.budgets import DEFAULT_MAX_NODES
+from ..engines.graph.compiled import compile_graph
 from ..errors import InvalidArgument
 from ..model.controllers import FiniteStateController
 from ..model.product import ProductPOMDP

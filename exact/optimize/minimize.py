@@ -48,7 +48,8 @@ from ..engines.dispatch import (
     single_blas_thread,
     theta_dependent_message,
 )
-from ..engines.graph.compiled import DEFAULT_MAX_NODES, SequenceGraph, compile_graph
+from ..engines.graph.budgets import DEFAULT_MAX_NODES
+from ..engines.graph.compiled import SequenceGraph, compile_graph
 from ..engines.percall import DEFAULT_OBSERVER, beliefs_depend_on_theta, check_observer
 from ..engines.result import Evaluation
 from ..engines.sampled import SampledEvaluation, Sampler, estimate, generator

@@ -22,7 +22,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from exact import compile_graph, evaluate
-from exact.engines.graph.compiled import merge_keys
+from exact.engines.graph.merge import merge_keys
 from exact.engines.sampled import SAMPLE_CHUNK, estimate
 from exact.errors import EnumerationTooLarge, InvalidArgument
 from exact.examples import load_example

@@ -1,5 +1,5 @@
-"""The value-only pass (exact.engines.graph.forward) against the compiled graph's evaluate and the brute-force oracle; the CLI's
---no-gradient and --dry-run."""
+"""The value-only pass (exact.engines.graph.forward) against the compiled graph's evaluate and the brute-force
+oracle; the CLI's --no-gradient and --dry-run."""
 
 from __future__ import annotations
 

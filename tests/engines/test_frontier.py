@@ -1,6 +1,6 @@
-"""The chunked build (exact.engines.graph.merge, exact.engines.graph.compiled.LayerBuild): the graph is the same for every chunk size, array for
-array and bit for bit (both built here, in one process); the merge table's collision path; spilling to disk; the
-projection of a build against the build."""
+"""The chunked build (exact.engines.graph.merge, exact.engines.graph.build.LayerBuild): the graph is the same for
+every chunk size, array for array and bit for bit (both built here, in one process); the merge table's collision
+path; spilling to disk; the projection of a build against the build."""
 
 from __future__ import annotations
 
@@ -10,8 +10,9 @@ import scipy.sparse as sp
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import exact.engines.graph.compiled as graph_module
-from exact.engines.graph.compiled import LayerBuild, compile_graph, project_build, project_compile
+from exact.engines.graph.budgets import EVALUATION_SECONDS_PER_GROUP, LAST_STEP_SECONDS, project_build
+from exact.engines.graph.build import LayerBuild, project_compile
+from exact.engines.graph.compiled import SequenceGraph, compile_graph
 from exact.engines.graph.merge import MergeTable, RowStore, merge_keys
 from exact.errors import InvalidArgument
 from exact.examples import load_example
@@ -24,7 +25,7 @@ WHOLE = 2**40  # one chunk a layer and action
 def assert_identical(a, b) -> None:
     """Every stored array of every layer equal, with its dtype, and the sequence counts equal."""
     assert len(a.layers) == len(b.layers)
-    for x, y in zip(a.layers, b.layers):
+    for x, y in zip(a.layers, b.layers, strict=True):
         arrays_x, arrays_y = x.arrays(), y.arrays()
         assert arrays_x.keys() == arrays_y.keys()
         for name in arrays_x:
@@ -146,7 +147,7 @@ def test_the_projection_from_the_first_layers_holds_on_the_built_graph(name, hor
     build = LayerBuild(problem.product, c, horizon)
     while not build.done:
         build.step()
-    graph = build.graph()
+    graph = SequenceGraph.from_build(build)
     done = project_build(build)
     assert (
         done.nodes == tuple(layer.n_nodes for layer in graph.layers)
@@ -158,7 +159,7 @@ def test_the_projection_from_the_first_layers_holds_on_the_built_graph(name, hor
     # seconds: once built, the CPU seconds measured per step plus one evaluation at the constant per group; from
     # the first layers, those built plus every edge ahead at the last step's seconds per edge (the step into the
     # last decision LAST_STEP_SECONDS times that), never less than what was built
-    evaluation = graph_module.EVALUATION_SECONDS_PER_GROUP * graph.groups
+    evaluation = EVALUATION_SECONDS_PER_GROUP * graph.groups
     assert done.seconds == pytest.approx(sum(build.seconds) + evaluation, rel=1e-12)
     dry = LayerBuild(problem.product, c, horizon)
     for _ in range(early.built - 1):
@@ -166,11 +167,11 @@ def test_the_projection_from_the_first_layers_holds_on_the_built_graph(name, hor
     again = project_build(dry)
     sizes, edges_per_node = again.nodes, dry.edges_per_node
     ahead = sum(
-        sizes[t] * edges_per_node * (graph_module.LAST_STEP_SECONDS if t == len(sizes) - 2 else 1.0)
+        sizes[t] * edges_per_node * (LAST_STEP_SECONDS if t == len(sizes) - 2 else 1.0)
         for t in range(dry.t, len(sizes) - 1)
     )
     groups = sum(sizes) * dry.groups_per_node
     assert again.seconds == pytest.approx(
-        sum(dry.seconds) + ahead * dry.seconds_per_edge + graph_module.EVALUATION_SECONDS_PER_GROUP * groups, rel=1e-9
+        sum(dry.seconds) + ahead * dry.seconds_per_edge + EVALUATION_SECONDS_PER_GROUP * groups, rel=1e-9
     )
     assert again.seconds > sum(dry.seconds) and early.seconds > 0

@@ -1,7 +1,8 @@
-"""The compiled sequence graph (exact.engines.graph.compiled) against its oracle, the tree engine (exact.engines.tree).
+"""The compiled sequence graph (exact.engines.graph.compiled) against its oracle, the tree engine
+(exact.engines.tree).
 
-Expected numbers: the tree engine (itself checked against brute force in tests/engines/test_enumeration.py); the merge rule
-of merge_keys, by hand on small arrays; sequence counts by hand (powers of the branching factor).
+Expected numbers: the tree engine (itself checked against brute force in tests/engines/test_enumeration.py); the
+merge rule of merge_keys, by hand on small arrays; sequence counts by hand (powers of the branching factor).
 """
 
 from __future__ import annotations
@@ -15,9 +16,12 @@ import scipy.sparse as sp
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import exact.engines.graph.compiled as graph_module
 from exact import evaluate, minimize_objective
-from exact.engines.graph.compiled import MERGE_TOLERANCE, compile_graph, load_graph, merge_keys
+from exact.engines.graph.budgets import log_projection
+from exact.engines.graph.compiled import compile_graph, load_graph
+from exact.engines.graph.layers import exact_sum
+from exact.engines.graph.merge import MERGE_TOLERANCE, merge_keys
+from exact.engines.operators import format_log_size
 from exact.errors import EnumerationTooLarge, InvalidArgument
 from exact.examples import load_example
 from exact.model.controllers import TabularController, last_observations_controller
@@ -162,8 +166,8 @@ def test_sequence_counts_are_exact_integers_past_float_precision():
     graph = compile_graph(problem.product, c, 3)
     assert graph.sequences() == tree(problem.product, c, c.zero_parameters(), 3).sequences
     big = np.array([2**60, 3], dtype=object)
-    assert graph_module.exact_sum(big, np.array([5, 7])) == 5 * 2**60 + 21
-    assert graph_module.exact_sum(np.array([2.0**52]), np.array([4])) == 2**54
+    assert exact_sum(big, np.array([5, 7])) == 5 * 2**60 + 21
+    assert exact_sum(np.array([2.0**52]), np.array([4])) == 2**54
 
 
 def test_saved_graph_gives_identical_output_and_refuses_another_problem(tmp_path):
@@ -253,7 +257,7 @@ def test_hash_collisions_fall_back_to_exact_comparison(monkeypatch, rows):
         def random(self, n):
             return np.zeros(n)
 
-    monkeypatch.setattr(graph_module.np.random, "default_rng", Constant)
+    monkeypatch.setattr(np.random, "default_rng", Constant)
     b = rows(np.array([[0.25, 0.75, 0.0], [0.75, 0.25, 0.0], [0.25, 0.75, 0.0], [0.0, 0.25, 0.75]]))
     node, first = merge_keys(np.zeros(4, dtype=int), b)
     assert node.tolist() == [0, 1, 0, 2] and first.tolist() == [0, 1, 3]
@@ -278,22 +282,22 @@ def test_projection_is_in_logarithms_and_follows_the_recent_growth():
     ratio falling) is projected polynomially (power log 4 / log 4 = 1): 20 more layers add 4000 / 4 x
     (24.5^2 - 4.5^2) / 2 = 290,000 by the midpoint rule, exactly the true 5000 + ... + 24000, where compounding the
     last ratio 4/3 would give about 4000 x (4/3)^20 x 4 = 5e6."""
-    log_geometric = graph_module.log_projection([1, 3, 9, 27, 81], 800)
+    log_geometric = log_projection([1, 3, 9, 27, 81], 800)
     assert log_geometric == pytest.approx(805 * np.log(3) - np.log(2), rel=1e-12)
-    assert graph_module.format_log_size(log_geometric) == "10^383.8"
+    assert format_log_size(log_geometric) == "10^383.8"
     sizes = [1, 1000, 2000, 3000, 4000]
-    log_linear = graph_module.log_projection(sizes, 20)
+    log_linear = log_projection(sizes, 20)
     assert np.exp(log_linear) == pytest.approx(sum(4000 + 1000 * k for k in range(1, 21)), rel=1e-12)
 
 
 def test_a_linearly_growing_graph_is_not_refused():
     """The hidden coin (heads w.p. 1/2) read by one action: after t readings the belief depends only on the number
     of heads seen, so layer t has up to t + 1 beliefs (until they come within the merge tolerance of 0 or 1), and
-    every one of the 2^(t+1) observation sequences has positive probability. accuracy 0.505: the log-odds move by log(101/99) per reading, so beliefs stay apart for over 1,000 layers and
-    the layers grow linearly (layer t has t + 1 nodes), past the 1,000 nodes from which the build projects its
-    size. Under a budget 2% above the true total the build must finish: the projection follows the linear growth
-    (compounding the growth ratio 1.001 of layer 1,000 would overshoot the true remainder); 2% below, it is
-    refused before the last layer is built."""
+    every one of the 2^(t+1) observation sequences has positive probability. accuracy 0.505: the log-odds move by
+    log(101/99) per reading, so beliefs stay apart for over 1,000 layers and the layers grow linearly (layer t
+    has t + 1 nodes), past the 1,000 nodes from which the build projects its size. Under a budget 2% above the
+    true total the build must finish: the projection follows the linear growth (compounding the growth ratio 1.001
+    of layer 1,000 would overshoot the true remainder); 2% below, it is refused before the last layer is built."""
     product = hidden_coin(0.505)
     c = last_observations_controller(product.observations, product.actions, 0)
     sizes = []

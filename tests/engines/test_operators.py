@@ -16,7 +16,9 @@ import stormpy.examples.files as storm_files
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from exact.engines.graph.compiled import compile_graph, merge_keys, structure_weights
+from exact.engines.graph.compiled import compile_graph
+from exact.engines.graph.layers import structure_weights
+from exact.engines.graph.merge import merge_keys
 from exact.engines.operators import StepOperators, normalise_rows, sparse_rows_pay
 from exact.engines.tree import evaluate_tree
 from exact.errors import EnumerationTooLarge, InvalidArgument

@@ -61,17 +61,8 @@ from ...errors import EnumerationTooLarge, InvalidArgument
 from ...model.controllers import FiniteStateController
 from ...model.product import ProductPOMDP
 from ...model.time import TimeConvention, product_convention
-from ..graph.compiled import (
-    GraphLayer,
-    format_bytes,
-    group_edges,
-    index_dtype,
-    leaf_layer,
-    memory_budget,
-    resident_bytes,
-    structure_weights,
-    transpose_times,
-)
+from ..graph.budgets import format_bytes, memory_budget, resident_bytes
+from ..graph.layers import GraphLayer, group_edges, index_dtype, leaf_layer, structure_weights, transpose_times
 from ..graph.merge import MERGE_TOLERANCE, MergeTable, RowStore
 from ..operators import (
     StepOperators,

@@ -58,30 +58,30 @@ from ...errors import EnumerationTooLarge, ExactError, InvalidArgument
 from ...model.controllers import FiniteStateController
 from ...model.product import ProductPOMDP
 from ...model.time import TimeConvention, product_convention
-from ..graph.compiled import (
-    CHUNK_BYTES,
+from ..graph.budgets import (
     DEFAULT_MAX_NODES,
     MEMORY_FRACTION,
-    MERGE_TOLERANCE,
-    GraphLayer,
     available_memory,
     check_node_budget,
+    format_bytes,
+    log_projection,
+)
+from ..graph.expand import CHUNK_BYTES, expand_layer
+from ..graph.layers import (
+    GraphLayer,
     count_children,
     exact_sum,
-    expand_layer,
-    fingerprint,
-    format_bytes,
     graph_evaluation,
     group_edges,
     index_dtype,
     leaf_layer,
-    log_projection,
     node_sums,
     structure_weights,
     times_into,
     transpose_times,
 )
-from ..graph.merge import GrowArray, MergeTable, RowStore
+from ..graph.merge import MERGE_TOLERANCE, GrowArray, MergeTable, RowStore
+from ..graph.store import fingerprint
 from ..operators import StepOperators, as_rows, check_engine_arguments, controller_action_indices, take_rows
 from ..result import Evaluation
 from ..sampled import SampleBatch, SampledEvaluation, Sampler, sample_streams

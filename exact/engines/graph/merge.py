@@ -1,8 +1,9 @@
 """The nodes of one layer, built chunk by chunk: merge keys, the merge table, growable arrays and row stores.
 
-A layer of the sequence graph (:mod:`exact.engines.graph.compiled`) is the set of distinct (memory x, belief b) rows among its
-parents' children. Two rows merge when their memories are equal, their supports are equal and every belief entry
-rounds to the same multiple of the tolerance (:func:`merge_keys`): the key of row i is (x_i, grid_i) with
+A layer of the sequence graph (:mod:`exact.engines.graph.compiled`) is the set of distinct (memory x, belief b) rows
+among its parents' children. Two rows merge when their memories are equal, their supports are equal and every
+belief entry rounds to the same multiple of the tolerance (:func:`merge_keys`): the key of row i is (x_i, grid_i)
+with
 
     grid_ij = rint(b_ij / tolerance) + [b_ij > 0]
 
@@ -14,10 +15,11 @@ A :class:`MergeTable` receives a layer's children in chunks, in the order of the
 each distinct key by its first occurrence, exactly as :func:`merge_keys` numbers the rows of the whole layer at once:
 node k is the k-th distinct key to arrive, its representative row the first row with that key. It holds, per node,
 the digest (in a :class:`DigestIndex`, for the look-ups), the memory and either the representative rows (a
-:class:`RowStore`) or, where the rows are not kept, each node's origin (the build recomputes a representative to verify a candidate merge).
+:class:`RowStore`) or, where the rows are not kept, each node's origin (the build recomputes a representative to
+verify a candidate merge).
 
-A :class:`GrowArray` grows at its end by ``ndarray.resize`` (in memory: the allocator remaps the block, and capacity
-not yet written is not resident) or on a memory-mapped file (spilled to disk), so a layer is never copied to grow.
+A :class:`GrowArray` grows at its end on an anonymous memory map (in memory: grown by ``mremap``, so capacity not
+yet written is not resident) or on a memory-mapped file (spilled to disk), so a layer is never copied to grow.
 """
 
 from __future__ import annotations
@@ -26,15 +28,21 @@ import mmap
 import os
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any, TypeAlias
 
 import numpy as np
 import scipy.sparse as sp
+from numpy.typing import DTypeLike, NDArray
 
 from ..operators import take_rows
 
 #: Beliefs merge when every entry agrees to within this (absolute; beliefs sum to 1) and the supports are equal.
 MERGE_TOLERANCE = 1e-12
 _HASH_WEIGHTS_SEED = 20261213
+
+#: A batch of belief rows: a dense ``(rows, N)`` float array or a canonical CSR array (:mod:`exact.engines.operators`);
+#: ``Any`` to the type checker, since scipy.sparse has no types and its ``issparse`` tells the two apart at run time.
+Rows: TypeAlias = Any
 
 
 def hash_weights(n_states: int) -> np.ndarray:
@@ -43,7 +51,7 @@ def hash_weights(n_states: int) -> np.ndarray:
 
 
 def merge_grid(
-    memory: np.ndarray, belief, tolerance: float = MERGE_TOLERANCE, weights: np.ndarray | None = None
+    memory: np.ndarray, belief: Rows, tolerance: float = MERGE_TOLERANCE, weights: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
     """``(grid, digest)`` of a batch of rows (module docstring): ``grid`` is ``(rows, N)`` for dense rows, one value
     per stored entry for canonical CSR rows (all positive); ``digest[i]`` depends on row i only (not on the batch),
@@ -64,7 +72,7 @@ def merge_grid(
     return grid, _row_hash(grid, weights[:-1]) + memory * weights[-1]
 
 
-def dense_grid(belief, tolerance: float = MERGE_TOLERANCE) -> np.ndarray:
+def dense_grid(belief: Rows, tolerance: float = MERGE_TOLERANCE) -> np.ndarray:
     """The ``(rows, N)`` grid of dense or CSR rows (a CSR row's grid scattered: 0 off its support)."""
     rows = belief.toarray() if sp.issparse(belief) else belief
     grid = np.multiply(rows, 1.0 / tolerance)
@@ -73,7 +81,7 @@ def dense_grid(belief, tolerance: float = MERGE_TOLERANCE) -> np.ndarray:
     return grid
 
 
-def merge_keys(memory: np.ndarray, belief, tolerance: float = MERGE_TOLERANCE) -> tuple:
+def merge_keys(memory: np.ndarray, belief: Rows, tolerance: float = MERGE_TOLERANCE) -> tuple[np.ndarray, np.ndarray]:
     """Merge rows: ``(node, first)`` where ``node[i]`` is the merged node of row i (nodes numbered by first
     occurrence) and ``first[k]`` the row that represents node k. Rows merge when their memories are equal, their
     supports are equal and every belief entry rounds to the same multiple of ``tolerance``. ``belief`` is a dense
@@ -83,7 +91,7 @@ def merge_keys(memory: np.ndarray, belief, tolerance: float = MERGE_TOLERANCE) -
     return group_rows(memory, belief, grid, digest)
 
 
-def group_rows(memory: np.ndarray, belief, grid: np.ndarray, digest: np.ndarray) -> tuple:
+def group_rows(memory: np.ndarray, belief: Rows, grid: np.ndarray, digest: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """:func:`merge_keys` from the rows' :func:`merge_grid`: the rows grouped by digest, every group verified on
     the grids, and grouped by the exact keys (slower) where a digest collides."""
     _, first, inverse = np.unique(digest, return_index=True, return_inverse=True)
@@ -103,7 +111,7 @@ def group_rows(memory: np.ndarray, belief, grid: np.ndarray, digest: np.ndarray)
         a, b = _entries(belief.indptr, rep), _entries(belief.indptr, merged)
         same = np.array_equal(belief.indices[a], belief.indices[b]) and np.array_equal(grid[a], grid[b])
     if not same:  # a digest collision: group the rows by their exact contents
-        seen: dict = {}
+        seen: dict[tuple[int, bytes, bytes], int] = {}
         inverse = np.empty(n, dtype=np.intp)
         for r in range(n):
             lo, hi = belief.indptr[r], belief.indptr[r + 1]
@@ -130,7 +138,7 @@ def _row_hash(grid: np.ndarray, weights: np.ndarray, chunk: int = 4096) -> np.nd
     return out
 
 
-def _by_first_occurrence(first: np.ndarray, inverse: np.ndarray) -> tuple:
+def _by_first_occurrence(first: np.ndarray, inverse: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(node of each row, representative row of each node), nodes renumbered by their first row."""
     order = np.argsort(first, kind="stable")
     rank = np.empty_like(order)
@@ -148,36 +156,40 @@ class GrowArray:
     --------
     >>> grow = GrowArray(np.int64)
     >>> grow.append(np.arange(3))
-    ... grow.append(np.array([7]))
+    >>> grow.append(np.array([7]))
     >>> grow.finish().tolist()
     [0, 1, 2, 7]
     """
 
-    def __init__(self, dtype, width: int | None = None, *, capacity: int = 1024, path: str | Path | None = None):
+    def __init__(
+        self, dtype: DTypeLike, width: int | None = None, *, capacity: int = 1024, path: str | Path | None = None
+    ):
         self.dtype = np.dtype(dtype)
         self.tail = () if width is None else (int(width),)
         self.row_bytes = self.dtype.itemsize * int(np.prod(self.tail, dtype=np.int64))
         self.n = 0
         self.path = None if path is None else Path(path)
-        self._map = None
+        self._anonymous: mmap.mmap | None = None  # in memory
+        self._file: np.memmap[Any, np.dtype[np.uint8]] | None = None  # on the file ``path``
+        self._array: NDArray[Any] = np.empty(0, dtype=self.dtype)
         self._array = self._resize(max(int(capacity), 1))
 
-    def _resize(self, capacity: int) -> np.ndarray:
+    def _resize(self, capacity: int) -> NDArray[Any]:
         size = max(capacity * self.row_bytes, 1)
-        self._array = None  # no buffer may be exported while the map moves
+        self._array = np.empty(0, dtype=self.dtype)  # no buffer may be exported while the map moves
+        raw: NDArray[np.uint8]
         if self.path is not None:
-            if self._map is not None:
-                self._map.flush()
+            if self._file is not None:
+                self._file.flush()
             with open(self.path, "r+b" if self.path.exists() else "w+b") as handle:
                 handle.truncate(size)
-            self._map = np.memmap(self.path, dtype=np.uint8, mode="r+", shape=(size,))
-            raw = self._map
+            self._file = raw = np.memmap(self.path, dtype=np.uint8, mode="r+", shape=(size,))
         else:
-            if self._map is None:
-                self._map = mmap.mmap(-1, size, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS)
+            if self._anonymous is None:
+                self._anonymous = mmap.mmap(-1, size, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS)
             else:
-                self._map.resize(size)
-            raw = np.frombuffer(self._map, dtype=np.uint8)
+                self._anonymous.resize(size)
+            raw = np.frombuffer(self._anonymous, dtype=np.uint8)
         return raw[: capacity * self.row_bytes].view(self.dtype).reshape((capacity,) + self.tail)
 
     def append(self, values: np.ndarray) -> None:
@@ -198,10 +210,10 @@ class GrowArray:
 
     def finish(self) -> np.ndarray:
         """The rows appended, as one array (in memory: the map shrunk to them; on a file: its memory map)."""
-        if self.path is None:
+        if self._file is None:
             self._array = self._resize(self.n)[: self.n]
         else:
-            self._map.flush()
+            self._file.flush()
         return self._array[: self.n]
 
 
@@ -213,7 +225,11 @@ class RowStore:
         self.n_states, self.sparse = int(n_states), bool(sparse)
         self.spilled = folder is not None
         self.positive = 0  # stored (positive) entries, for the mean support
-        path = (lambda name: None) if folder is None else (lambda name: Path(folder) / name)
+        self._finished: tuple[NDArray[Any], ...] | None = None
+
+        def path(name: str) -> Path | None:
+            return None if folder is None else Path(folder) / name
+
         if sparse:
             self.data = GrowArray(np.float64, path=path("data"))
             self.indices = GrowArray(np.int32, path=path("indices"))
@@ -223,7 +239,7 @@ class RowStore:
             self.dense = GrowArray(np.float64, n_states, path=path("rows"))
 
     @classmethod
-    def of(cls, rows, folder: str | Path | None = None) -> RowStore:
+    def of(cls, rows: Rows, folder: str | Path | None = None) -> RowStore:
         """A finished store holding ``rows`` (dense or canonical CSR)."""
         store = cls(rows.shape[1], sp.issparse(rows), folder)
         store.append(rows)
@@ -242,7 +258,8 @@ class RowStore:
     def mean_support(self) -> float:
         return self.positive / max(len(self), 1)
 
-    def append(self, rows) -> None:
+    def append(self, rows: Rows) -> None:
+        """Add rows at the end (CSR rows to a sparse store, dense rows to a dense one)."""
         if sp.issparse(rows):
             if not self.sparse:
                 raise ValueError("CSR rows appended to a dense store")
@@ -259,11 +276,11 @@ class RowStore:
         if self.sparse:
             self._finished = (self.data.finish(), self.indices.finish(), self.indptr.finish())
         else:
-            self._finished = self.dense.finish()
+            self._finished = (self.dense.finish(),)
         return self
 
     def _csr(self) -> sp.csr_array:
-        data, indices, indptr = getattr(self, "_finished", None) or (
+        data, indices, indptr = self._finished or (
             self.data.view,
             self.indices.view,
             self.indptr.view,
@@ -272,10 +289,10 @@ class RowStore:
         out.has_sorted_indices = True
         return out
 
-    def _dense(self) -> np.ndarray:
-        return self._finished if hasattr(self, "_finished") else self.dense.view
+    def _dense(self) -> NDArray[np.float64]:
+        return self._finished[0] if self._finished is not None else self.dense.view
 
-    def rows(self, lo: int, hi: int):
+    def rows(self, lo: int, hi: int) -> Rows:
         """Rows lo..hi - 1: a view for dense rows (valid until the next append), a CSR array for sparse ones."""
         if not self.sparse:
             return self._dense()[lo:hi]
@@ -287,12 +304,12 @@ class RowStore:
         out.has_sorted_indices = True
         return out
 
-    def take(self, index: np.ndarray):
+    def take(self, index: np.ndarray) -> Rows:
         """Rows ``index``, in that order (a copy)."""
         index = np.asarray(index, dtype=np.intp)
         return take_rows(self._csr(), index) if self.sparse else self._dense()[index]
 
-    def all(self):
+    def all(self) -> Rows:
         """Every row: the dense array or the CSR array."""
         return self._csr() if self.sparse else self._dense()
 
@@ -308,12 +325,12 @@ class DigestIndex:
     --------
     >>> index = DigestIndex()
     >>> index.insert(np.array([0.5, 2.0]), np.array([0, 1]))
-    ... index.insert(np.array([1.0]), np.array([2]))
+    >>> index.insert(np.array([1.0]), np.array([2]))
     >>> index.find(np.array([2.0, 3.0, 1.0])).tolist(), len(index.runs)
     ([1, -1, 2], 2)
     """
 
-    def __init__(self):
+    def __init__(self) -> None:
         self.runs: list[tuple[np.ndarray, np.ndarray]] = []
 
     def __len__(self) -> int:
@@ -353,7 +370,7 @@ class MergeTable:
         self,
         n_states: int,
         store: RowStore | None,
-        recompute: Callable | None = None,
+        recompute: Callable[[np.ndarray], Rows] | None = None,
         tolerance: float = MERGE_TOLERANCE,
     ):
         self.weights = hash_weights(n_states)
@@ -369,7 +386,7 @@ class MergeTable:
         """Bytes of the look-up arrays and memories (not the rows)."""
         return self._index.nbytes + self.memory.nbytes
 
-    def add(self, memory: np.ndarray, rows) -> tuple[np.ndarray, np.ndarray]:
+    def add(self, memory: np.ndarray, rows: Rows) -> tuple[np.ndarray, np.ndarray]:
         """Merge the chunk's rows (memory and belief, dense or canonical CSR): returns the node of each row and the
         rows that became new nodes (their positions in the chunk, in the order of their node numbers); their
         representatives are appended to the store, when there is one."""
@@ -405,9 +422,14 @@ class MergeTable:
             self.store.append(take_rows(rows, first[new]) if sp.issparse(rows) else rows[first[new]])
         return node[local], first[new]
 
-    def _same(self, nodes: np.ndarray, memory: np.ndarray, rows) -> np.ndarray:
+    def _same(self, nodes: np.ndarray, memory: np.ndarray, rows: Rows) -> np.ndarray:
         """Whether each row has the key of the node at its place (memory and grid)."""
-        stored = self.store.take(nodes) if self.store is not None else self.recompute(nodes)
+        if self.store is not None:
+            stored = self.store.take(nodes)
+        elif self.recompute is not None:
+            stored = self.recompute(nodes)
+        else:
+            raise ValueError("a merge table that keeps no rows needs recompute to verify a merge")
         same = self.memory.view[nodes] == memory
         same &= (dense_grid(stored, self.tolerance) == dense_grid(rows, self.tolerance)).all(axis=1)
         return same
@@ -438,11 +460,12 @@ def spill_folder(directory: str | Path, name: str) -> Path:
 
 
 __all__ = [
+    "MERGE_TOLERANCE",
     "DigestIndex",
     "GrowArray",
-    "MERGE_TOLERANCE",
     "MergeTable",
     "RowStore",
+    "Rows",
     "dense_grid",
     "group_rows",
     "hash_weights",
