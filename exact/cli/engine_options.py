@@ -9,7 +9,7 @@ import signal
 from collections.abc import Iterator
 from types import FrameType
 
-from ..engines.graph.compiled import DEFAULT_MAX_NODES
+from ..engines.graph.budgets import DEFAULT_MAX_NODES
 from .options import UsageError
 
 

@@ -9,7 +9,8 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 from ..engines.dispatch import evaluate
-from ..engines.graph.compiled import BuildProjection, format_bytes, project_compile
+from ..engines.graph.budgets import BuildProjection, format_bytes
+from ..engines.graph.build import project_compile
 from ..engines.graph.forward import ValueProjection, project_value_pass
 from ..engines.percall import beliefs_depend_on_theta
 from ..engines.rational import RATIONAL_MAX_NODES, evaluate_rational

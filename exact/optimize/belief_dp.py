@@ -55,7 +55,8 @@ from numpy.typing import NDArray
 from .._validation import entropy_unit as check_entropy_unit
 from .._validation import real_number
 from ..engines.dispatch import single_blas_thread
-from ..engines.graph.compiled import DEFAULT_MAX_NODES, SequenceGraph, compile_graph
+from ..engines.graph.budgets import DEFAULT_MAX_NODES
+from ..engines.graph.compiled import SequenceGraph, compile_graph
 from ..engines.result import LN2
 from ..errors import InvalidArgument
 from ..model.controllers import SoftmaxController, TabularController, last_observations_controller

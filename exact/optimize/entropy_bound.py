@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..engines.graph.compiled import DEFAULT_MAX_NODES
+from ..engines.graph.budgets import DEFAULT_MAX_NODES
 from ..model.product import ProductPOMDP
 from .belief_dp import TIE_TOLERANCE, belief_graph, optimal_policy
 
