@@ -12,6 +12,8 @@ Controllers
 Engines and results
     evaluate                       exact H, P and gradients; engine="merged" (default), "tree", or
                                    "per-call" where beliefs depend on theta (observer=...)        exact.engines.dispatch
+    EngineOptions                  an engine and its budgets, observer, cluster, bound (engine=)  exact.engines.options
+    SamplingOptions                the sampled estimator's M, rng and form (sampling=)            exact.engines.options
     evaluate_per_call              hidden actions and state controllers, per theta                exact.engines.percall
     compile_graph, SequenceGraph   the sequence graph, compiled once, evaluated at any theta  exact.engines.graph.compiled
     project_compile                the projected nodes, peak memory and seconds of a compile  exact.engines.graph.compiled
@@ -31,7 +33,7 @@ Engines and results
 Optimisation
     minimize_objective             H - alpha P by L-BFGS-B (or any scipy gradient method) on exact
                                    gradients, multi-start; the paper's fixed step (eq. 3)        exact.optimize.minimize
-    minimize_entropy, maximize_success   min H s.t. P >= p; max P s.t. H <= h (SLSQP, exact gradients) exact.optimize.minimize
+    minimize_entropy, maximize_success   min H s.t. P >= p; max P s.t. H <= h (SLSQP, exact gradients) exact.optimize.constrained
     trace_front, Front             the exact H-P front (constrained form or alpha sweep)           exact.optimize.front
 The best any controller can do (belief DP over all observation-based controllers)
     optimal_policy, OptimalPolicy  exact optimum of H - alpha P, max P or min H, and its policy   exact.optimize.belief_dp
@@ -50,6 +52,7 @@ from .engines.bounds.compiled import BoundedEvaluation, BoundedGraph, compile_bo
 from .engines.dispatch import compile_graph, evaluate
 from .engines.graph.compiled import BuildProjection, SequenceGraph, load_graph, project_compile
 from .engines.graph.forward import ValueEvaluation, ValueProjection, evaluate_values, project_value_pass
+from .engines.options import EngineOptions, SamplingOptions
 from .engines.percall import evaluate_per_call
 from .engines.rational import evaluate_rational
 from .engines.result import Evaluation
@@ -83,8 +86,9 @@ from .optimize.belief_dp import (
     optimal_policy,
     optimal_success_rational,
 )
+from .optimize.constrained import maximize_success, minimize_entropy
 from .optimize.front import Front, trace_front
-from .optimize.minimize import maximize_success, minimize_entropy, minimize_objective
+from .optimize.minimize import minimize_objective
 
 __all__ = [
     # model and task
@@ -105,7 +109,9 @@ __all__ = [
     "BoundedEvaluation",
     "BoundedGraph",
     "BuildProjection",
+    "EngineOptions",
     "Evaluation",
+    "SamplingOptions",
     "SequenceGraph",
     "Tables",
     "TimeConvention",

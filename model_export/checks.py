@@ -25,6 +25,7 @@ from fractions import Fraction
 import numpy as np
 
 from exact.engines.dispatch import evaluate
+from exact.engines.options import EngineOptions, as_engine_options
 from exact.engines.rational import evaluate_rational
 from exact.errors import InvalidModel
 from exact.model.controllers import SoftmaxController, TabularController
@@ -181,32 +182,31 @@ def crosscheck(
     formats: tuple[str, ...] = FORMATS,
     bounds: bool = True,
     belief: bool = True,
-    **engine_options,
+    engine: str | EngineOptions = "tree",
 ) -> CrossCheck:
     """Run the comparisons of the module docstring for the softmax controller at ``theta`` (None = 0).
 
     ``arithmetic``: 'auto' adds the exact comparisons when the policy (every row of theta constant) and the model
     (its exact numbers ``product.exact``, or else its floats read as decimals) are rational; 'exact' requires
     them (raises :class:`~exact.errors.InvalidModel` naming what is not); 'float' skips them. ``bounds`` /
-    ``belief``: compute the Storm bounds / the belief unfolding among them. ``engine_options`` choose the exact engine and its budgets
-    (:func:`exact.engines.dispatch.evaluate`: ``engine``, default 'tree', the enumeration oracle; ``max_sequences``,
-    ``max_nodes``).
+    ``belief``: compute the Storm bounds / the belief unfolding among them. ``engine`` chooses the exact engine and its budgets
+    (a name or an :class:`~exact.engines.options.EngineOptions`, as for :func:`exact.engines.dispatch.evaluate`;
+    default 'tree', the enumeration oracle).
     """
     convention = product_convention(product, convention)
     theta = controller.zero_parameters() if theta is None else controller.check_parameters(theta)
     policy, exact_product, skipped = exact_inputs(product, controller, theta, arithmetic=arithmetic)
-    engine_options.setdefault("engine", "tree")
-    ev = evaluate(product, controller, theta, horizon, **engine_options)
-    source = f"{engine_options['engine']} engine"
-    engine = {"final": ("P(W_T=1)", ev.success_probability), "secret": ("P(Z_T=1)", ev.secret_probability)}
+    ev = evaluate(product, controller, theta, horizon, engine=engine)
+    source = f"{as_engine_options(engine).engine} engine"
+    engine_values = {"final": ("P(W_T=1)", ev.success_probability), "secret": ("P(Z_T=1)", ev.secret_probability)}
     dtmc = induced_dtmc(product, controller, theta, horizon)
-    checks = [(quantity, source, value, dtmc.formula(label)) for label, (quantity, value) in engine.items()]
+    checks = [(quantity, source, value, dtmc.formula(label)) for label, (quantity, value) in engine_values.items()]
     checks += [
         (f"P(C={name})", source, value, dtmc.formula(f"class{c}"))  # a categorical secret's classes
         for c, (name, value) in enumerate(zip(dtmc.class_names, ev.class_probabilities))
     ]
     checks += [
-        (engine[label][0], source, engine[label][1], dtmc.visit_formula(label))
+        (engine_values[label][0], source, engine_values[label][1], dtmc.visit_formula(label))
         for label, mask in (("final", product.final), ("secret", product.secret))
         if is_absorbing(product, mask, controller.actions)
     ]
@@ -219,7 +219,7 @@ def crosscheck(
         if product.secret_classes.k == 2:  # the rational engine's entropy is the bit's (exact.engines.rational)
             rational = evaluate_rational(exact_product, policy, horizon)
             rational = {"final": rational.success_probability, "secret": rational.secret_probability}
-        for label, (quantity, value) in engine.items():
+        for label, (quantity, value) in engine_values.items():
             comparisons.append(Comparison(quantity, "exact forward pass", forward[label], source, value))
             if rational is not None:
                 comparisons.append(
@@ -228,7 +228,7 @@ def crosscheck(
                     )
                 )
         checks = [
-            (engine[label][0], "exact forward pass", forward[label], exact_dtmc.formula(label)) for label in forward
+            (engine_values[label][0], "exact forward pass", forward[label], exact_dtmc.formula(label)) for label in forward
         ]
         classes = tuple(f"class{c}" for c in range(len(exact_dtmc.class_names)))
         for c, (name, value) in enumerate(zip(exact_dtmc.class_names, forward_probabilities(exact_dtmc, classes))):

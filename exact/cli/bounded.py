@@ -15,9 +15,10 @@ from ..engines.bounds.compiled import (
     bound_to_width,
 )
 from ..engines.dispatch import check_bounded, evaluate
+from ..engines.options import DEFAULT_SAMPLES, EngineOptions, SamplingOptions
 from ..errors import InvalidArgument
 from ..model.secret import BINARY_CLASSES
-from ..optimize.minimize import DEFAULT_BOUND_ROUNDS, DEFAULT_SAMPLES, minimize_upper_bound
+from ..optimize.upper_bound import DEFAULT_BOUND_ROUNDS, minimize_upper_bound
 from .common import Settings, UsageError, progress_bar, write_json
 
 
@@ -73,7 +74,7 @@ def checked_bound(args, s: Settings) -> None:
     if width is not None and not width > 0:
         raise UsageError(f"--bound-width must be positive; got {width}")
     try:
-        check_bounded("merged", s.controller, s.observer)  # first: the engine defaults to per-call there
+        check_bounded(EngineOptions(observer=s.observer), s.controller)  # first: the engine defaults to per-call there
     except InvalidArgument as err:
         raise UsageError(str(err)) from None
     if args.engine not in ("merged", None):
@@ -123,11 +124,13 @@ def run_bounded(args, s: Settings) -> int:
                 s.horizon,
                 alpha=s.alpha,
                 entropy_unit=args.entropy_unit,
-                observer=s.observer,
-                bound=args.bound,
-                bound_rule=rule,
-                max_memory=budget,
-                progress=(lambda layer, nodes: bar.update(1)) if bar else None,
+                engine=EngineOptions(
+                    observer=s.observer,
+                    bound=args.bound,
+                    bound_rule=rule,
+                    max_memory=budget,
+                    progress=(lambda layer, nodes: bar.update(1)) if bar else None,
+                ),
             )
         finally:
             if bar is not None:
@@ -210,6 +213,7 @@ def run_bounded_optimize(args, s: Settings) -> int:
     seed = 0 if args.seed is None else args.seed
     if seed < 0:
         raise UsageError(f"--seed must be a whole number >= 0; got {seed}")
+    samples = DEFAULT_SAMPLES if args.samples is None else args.samples
     bar = progress_bar(options.get("maxiter"), not (args.json or args.no_progress))
     callback = (lambda r: bar.update(1)) if bar is not None else None
     try:
@@ -217,16 +221,17 @@ def run_bounded_optimize(args, s: Settings) -> int:
             s.problem.product,
             s.controller,
             s.horizon,
-            args.bound,
+            EngineOptions(
+                bound=args.bound,
+                bound_rule=args.bound_rule or DEFAULT_CUT_RULE,
+                max_memory=None if args.force else ("auto" if args.max_memory is None else args.max_memory),
+            ),
             theta0=s.theta,
             alpha=s.alpha,
             entropy_unit=args.entropy_unit,
-            rule=args.bound_rule or DEFAULT_CUT_RULE,
             options=options,
             callback=callback,
-            samples=DEFAULT_SAMPLES if args.samples is None else args.samples,
-            seed=seed,
-            max_memory=None if args.force else ("auto" if args.max_memory is None else args.max_memory),
+            sampling=SamplingOptions(samples=samples, rng=seed) if samples else None,
             rounds=DEFAULT_BOUND_ROUNDS if args.bound_rounds is None else args.bound_rounds,
         )
     finally:

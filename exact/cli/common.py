@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 
 from .._validation import parameter_array, real_number, shown
-from ..engines.dispatch import DEFAULT_ENGINE, ENGINES
 from ..engines.graph.compiled import DEFAULT_MAX_NODES
+from ..engines.options import DEFAULT_ENGINE, ENGINES, EngineOptions
 from ..engines.percall import OBSERVERS, beliefs_depend_on_theta
 from ..engines.rational import RATIONAL_MAX_NODES
 from ..engines.result import Evaluation
@@ -340,7 +340,8 @@ def memory_size(text: str) -> int:
 def graph_budgets(args) -> dict:
     """The compiled graph's budgets (``max_nodes``, ``max_memory``), as keyword arguments of
     :func:`exact.engines.graph.compiled.compile_graph` and of what builds one."""
-    return {k: v for k, v in engine_options(args).items() if k in ("max_nodes", "max_memory")}
+    options = engine_options(args)
+    return {"max_nodes": options.max_nodes, "max_memory": options.max_memory}
 
 
 def add_cluster_options(p: argparse.ArgumentParser) -> None:
@@ -383,19 +384,16 @@ def stopped_on_sigterm(active: bool):
         signal.signal(signal.SIGTERM, previous)
 
 
-def engine_options(args) -> dict:
-    """The engine and its budgets, as keyword arguments of :func:`exact.engines.dispatch.evaluate` (the engine as
-    :class:`Settings` resolved it: ``--engine``, or the default for the problem's observer and controller)."""
+def engine_options(args, **more) -> EngineOptions:
+    """The engine and its budgets as :class:`~exact.engines.options.EngineOptions` (the engine as :class:`Settings`
+    resolved it: ``--engine``, or the default for the problem's observer and controller), with the fields ``more``."""
     if args.force:
-        return {"engine": args.engine, "max_sequences": None, "max_nodes": None, "max_memory": None}
+        return EngineOptions(engine=args.engine, max_sequences=None, max_nodes=None, max_memory=None, **more)
     max_nodes = DEFAULT_MAX_NODES if args.max_nodes is None else args.max_nodes
     max_memory = "auto" if args.max_memory is None else args.max_memory
-    return {
-        "engine": args.engine,
-        "max_sequences": args.max_sequences,
-        "max_nodes": max_nodes,
-        "max_memory": max_memory,
-    }
+    return EngineOptions(
+        engine=args.engine, max_sequences=args.max_sequences, max_nodes=max_nodes, max_memory=max_memory, **more
+    )
 
 
 def near_one(total: float) -> str:

@@ -70,7 +70,7 @@ def run(args) -> int:
         formats=formats,
         bounds=not args.no_bounds,
         belief=not args.no_belief,
-        **engine_options(args),
+        engine=engine_options(args),
     )
     if twin is None:
         result = dataclasses.replace(result, exact_skipped=skipped)

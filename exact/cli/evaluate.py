@@ -8,6 +8,7 @@ import json
 from ..engines.dispatch import evaluate
 from ..engines.graph.compiled import format_bytes, project_compile
 from ..engines.graph.forward import project_value_pass
+from ..engines.options import EngineOptions
 from ..engines.percall import beliefs_depend_on_theta
 from ..engines.rational import RATIONAL_MAX_NODES, evaluate_rational
 from ..engines.rational_results import MAX_DIGITS, RationalEvaluation, check_digits, decimal_digits
@@ -97,10 +98,12 @@ def run(args) -> int:
                 s.horizon,
                 alpha=s.alpha,
                 entropy_unit=args.entropy_unit,
-                observer=s.observer,
-                **engine_options(args),
-                **distributed,
-                progress=_layer_progress(bar, bool(distributed)) if bar is not None else None,
+                engine=engine_options(
+                    args,
+                    observer=s.observer,
+                    **distributed,
+                    progress=_layer_progress(bar, bool(distributed)) if bar is not None else None,
+                ),
             )
     finally:
         if bar is not None:
@@ -148,9 +151,8 @@ def run_values(args, s: Settings) -> int:
         s.horizon,
         alpha=s.alpha,
         entropy_unit=args.entropy_unit,
-        observer=s.observer,
         gradient=False,
-        max_memory=engine_options(args)["max_memory"],
+        engine=EngineOptions(observer=s.observer, max_memory=engine_options(args).max_memory),
     )
     info = s.describe()
     return report(

@@ -14,6 +14,7 @@ import json
 
 import numpy as np
 
+from ..engines.options import EngineOptions
 from ..optimize.front import trace_front
 from ..optimize.minimize import minimize_objective
 from ..paper.reproduction import PAPER_FIGURES
@@ -58,7 +59,7 @@ def run(args) -> int:
     mode, alphas = ("alpha", _alphas(args.alphas, "--alphas")) if args.alphas else ("constrained", None)
     if alphas is not None and not alphas:
         raise UsageError("--alphas needs at least one value")
-    budget = graph_budgets(args)
+    budget = {"engine": EngineOptions(**graph_budgets(args))}
     bar = progress_bar(None, not (args.json or args.no_progress), desc="front")
     progress = (lambda done, total: bar.update(1)) if bar is not None else None
     try:

@@ -15,11 +15,12 @@ import json
 
 import numpy as np
 
+from ..engines.options import DEFAULT_SAMPLES, EngineOptions, SamplingOptions
 from ..engines.percall import beliefs_depend_on_theta
 from ..engines.sampled import SampledEvaluation
 from ..errors import EnumerationTooLarge, InvalidArgument
 from ..optimize.belief_dp import optimal_policy
-from ..optimize.minimize import DEFAULT_METHOD, DEFAULT_SAMPLES, METHODS, minimize_objective
+from ..optimize.minimize import DEFAULT_METHOD, METHODS, minimize_objective
 from .bounded import add_bound_options, bound_given, run_bounded_optimize
 from .common import (
     Settings,
@@ -101,12 +102,13 @@ def _minimize(product, controller, horizon, distributed: dict, engine: dict, **o
         return minimize_objective(product, controller, horizon, **options, **engine)
     from ..engines.distributed.graph import RayCluster, compile_distributed_graph
 
-    budgets = {k: engine[k] for k in ("max_nodes", "max_memory")}
-    rest = {k: v for k, v in engine.items() if k not in ("engine", "max_sequences", *budgets)}
+    chosen = engine["engine"]
+    budgets = {"max_nodes": chosen.max_nodes, "max_memory": chosen.max_memory}
+    on_graph = EngineOptions(observer=chosen.observer)
     with RayCluster(distributed["workers"], address=distributed["address"]) as cluster:
         graph = compile_distributed_graph(product, controller, horizon, cluster, **budgets)
         try:
-            return minimize_objective(product, controller, horizon, graph=graph, **options, **rest)
+            return minimize_objective(product, controller, horizon, graph=graph, engine=on_graph, **options)
         finally:
             graph.close()
 
@@ -174,14 +176,15 @@ def run(args) -> int:
     if args.gradient == "exact":
         if args.samples is not None:
             raise UsageError("--samples needs --gradient sampled")
-        engine = dict(estimator="exact", observer=s.observer, **engine_options(args))
+        engine = dict(engine=engine_options(args, observer=s.observer))
     else:
         if method_name != "fixed-step":
             raise UsageError(
                 f"--gradient sampled is the paper's fixed-step algorithm; --method {method_name} needs "
                 f"exact values for its line searches"
             )
-        engine = dict(estimator="sampled", samples=DEFAULT_SAMPLES if args.samples is None else args.samples, rng=seed)
+        samples = DEFAULT_SAMPLES if args.samples is None else args.samples
+        engine = dict(sampling=SamplingOptions(samples=samples, rng=seed))
     bar = progress_bar(options.get("maxiter"), not (args.json or args.no_progress))
     callback = (lambda r: bar.update(1) if r.nit > 0 else None) if bar is not None else None
     try:
@@ -262,7 +265,7 @@ def run(args) -> int:
     origin = "from theta_0" if result.get("best_start", 0) == 0 else f"from start {result.best_start}"
     print(
         f"{origin:<14} H = {first['entropy_bits']:.6f} bits, P = {first['success_probability']:.6f}, "
-        f"objective = {first['objective']:.6f}" + ("   (estimates)" if "rng" in engine else "")
+        f"objective = {first['objective']:.6f}" + ("   (estimates)" if "sampling" in engine else "")
     )
     print(optimum_lines(payload["optimum"], args.entropy_unit, starts))
     if args.out is not None:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import math
 
+from ..engines.options import EngineOptions
 from ..engines.rational import RATIONAL_MAX_NODES
 from ..optimize.belief_dp import (
     OBJECTIVES,
@@ -19,7 +20,8 @@ from ..optimize.belief_dp import (
     optimal_policy,
     optimal_success_rational,
 )
-from ..optimize.minimize import FEASIBILITY_TOLERANCE, maximize_success, minimize_entropy, minimize_objective
+from ..optimize.constrained import FEASIBILITY_TOLERANCE, maximize_success, minimize_entropy
+from ..optimize.minimize import minimize_objective
 from .common import Settings, UsageError, add_problem_options, graph_budgets, write_json
 
 #: What each objective optimises, for the table.
@@ -67,7 +69,9 @@ def json_ready(value):
 
 def best_last_k(s: Settings, objective: str, args) -> dict:
     """The optimizer's best last-K controller for ``objective``: its value, H, P."""
-    common = dict(starts=args.starts, seed=args.seed, entropy_unit=args.entropy_unit, **graph_budgets(args))
+    common = dict(
+        starts=args.starts, seed=args.seed, entropy_unit=args.entropy_unit, engine=EngineOptions(**graph_budgets(args))
+    )
     pr = s.problem
     if objective == "combined":
         found = minimize_objective(pr.product, s.controller, s.horizon, alpha=s.alpha, **common)

@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..engines.dispatch import evaluate
+from ..engines.options import SamplingOptions
 from ..examples import load_example
 from ..optimize.minimize import minimize_objective
 
@@ -109,7 +110,7 @@ def run_descent(
     spurious term when ``gradient="biased"``)."""
     problem = load_example("uav-ground-robot", goals=setting, semantics=semantics)
     controller = problem.controller()
-    method = {} if samples is None else {"estimator": "sampled", "samples": samples, "rng": 0 if seed is None else seed}
+    method = {} if samples is None else {"sampling": SamplingOptions(samples=samples, rng=0 if seed is None else seed)}
     result = minimize_objective(
         problem.product,
         controller,
@@ -123,7 +124,7 @@ def run_descent(
     )
     # the true exact values at the final theta
     ev = evaluate(problem.product, controller, result.x, problem.horizon)
-    run = Run(setting, semantics, gradient, result.history, result.x, method=method.get("estimator", "exact"))
+    run = Run(setting, semantics, gradient, result.history, result.x, method=result.estimator)
     run.final = {
         "entropy_bits": ev.entropy_bits,
         "success_probability": ev.success_probability,

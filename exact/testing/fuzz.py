@@ -591,6 +591,8 @@ def _doc_problem():
 
 def check_engine_arguments(args: dict) -> str:
     from ..engines.dispatch import evaluate
+    from ..engines.options import EngineOptions
+    from ..model.time import product_convention
     from ..optimize.minimize import minimize_objective
 
     problem = _doc_problem()
@@ -603,18 +605,13 @@ def check_engine_arguments(args: dict) -> str:
     controller = problem.controller(1)
     theta = _theta(args["theta"], controller.parameter_shape, args["seed"])
     # an invalid convention is still passed, as the check it is (it must be refused, naming it)
-    common = dict(
-        convention=None if convention in ("observe-last", "transition-last") else convention,
-        alpha=args["alpha"],
-        entropy_unit=args["entropy_unit"],
-        gradient=args["gradient"],
-        engine=args["engine"],
-        max_nodes=args["budget"],
-        max_sequences=args["budget"],
-    )
+    stated = None if convention in ("observe-last", "transition-last") else convention
+    common = dict(alpha=args["alpha"], entropy_unit=args["entropy_unit"], gradient=args["gradient"])
 
     def run() -> str:
+        engine = EngineOptions(engine=args["engine"], max_nodes=args["budget"], max_sequences=args["budget"])
         if args["optimize"]:
+            product_convention(product, stated)
             result = minimize_objective(
                 product,
                 controller,
@@ -622,11 +619,13 @@ def check_engine_arguments(args: dict) -> str:
                 theta0=theta,
                 method="fixed-step",
                 options={"maxiter": args["iterations"], "step": args["step"]},
+                engine=engine,
                 **common,
             )
             _check_evaluation(result.evaluation)
         else:
-            _check_evaluation(evaluate(product, controller, theta, args["horizon"], **common))
+            ev = evaluate(product, controller, theta, args["horizon"], convention=stated, engine=engine, **common)
+            _check_evaluation(ev)
         return "accepted"
 
     return _refusal(run)

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..engines.dispatch import evaluate as evaluate_exactly
+from ..engines.options import EngineOptions
 from ..engines.result import Evaluation
 from ..model.problem import Problem
 from .arrays import ArrayProblem, from_arrays, product_arrays
@@ -66,10 +67,11 @@ class ExactOracle:
             problem = problem.problem
         controller = problem.controller() if controller is None else controller
         theta = controller.zero_parameters() if theta is None else np.asarray(theta, dtype=float)
-        options.setdefault("engine", self.engine)
-        options.setdefault("max_nodes", self.max_nodes)
+        engine = options.pop("engine", self.engine)
+        if isinstance(engine, str):
+            engine = EngineOptions(engine=engine, max_nodes=self.max_nodes)
         return evaluate_exactly(
-            problem.product, controller, theta, problem.horizon if horizon is None else horizon, **options
+            problem.product, controller, theta, problem.horizon if horizon is None else horizon, engine=engine, **options
         )
 
     from_arrays = staticmethod(from_arrays)

@@ -17,6 +17,8 @@ import stormpy.examples.files as storm_files
 from stormpy import datastructures as D
 from stormpy import models as M
 
+from ..engines.options import EngineOptions
+
 POMDPS = Path(storm_files.prism_pomdp_maze).parent
 MAZE, GRID, CONCISE = str(POMDPS / "maze_2.prism"), str(POMDPS / "3x3grid.prism"), str(POMDPS / "maze-concise.prism")
 GOAL = {MAZE: {}, GRID: {}, CONCISE: {"goal": "goal"}}  # maze-concise has goal as a formula, not a label
@@ -73,7 +75,7 @@ def assert_storm_agrees(
     *,
     arithmetic: str = "auto",
     formats: tuple[str, ...] = ("prism", "drn"),
-    **engine_options,
+    engine: str | EngineOptions = "tree",
 ):
     """Raise AssertionError unless Storm, on the DTMC the controller induces, agrees with the exact engine.
 
@@ -98,8 +100,8 @@ def assert_storm_agrees(
         Whether to add the exact comparisons.
     formats : tuple of str
         The export formats Storm reads, ``"prism"`` and/or ``"drn"``.
-    **engine_options
-        Keywords of :func:`exact.evaluate` (``engine``, budgets).
+    engine : str or EngineOptions
+        The exact engine and its budgets, as for :func:`exact.evaluate` (default the tree engine).
 
     Returns
     -------
@@ -130,7 +132,7 @@ def assert_storm_agrees(
         arithmetic=arithmetic,
         formats=formats,
         bounds=False,
-        **engine_options,
+        engine=engine,
     )
     failed = [c for c in result.comparisons if not c.agrees]
     if failed:

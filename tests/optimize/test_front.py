@@ -15,8 +15,8 @@ import pytest
 from exact import evaluate
 from exact.cli import main
 from exact.examples import load_example
+from exact.optimize.constrained import maximize_success, minimize_entropy
 from exact.optimize.front import FrontPoint, non_dominated, trace_front
-from exact.optimize.minimize import maximize_success, minimize_entropy
 
 
 @pytest.fixture(scope="module")
@@ -30,7 +30,7 @@ def test_front_is_monotone_non_dominated_and_exact(traced):
     pr, c, front = traced
     points = front.points
     assert len(points) >= 2
-    for a, b in zip(points, points[1:]):  # along the front, P up and H up
+    for a, b in zip(points, points[1:], strict=False):  # along the front, P up and H up
         assert b.success_probability > a.success_probability and b.entropy_bits >= a.entropy_bits - 1e-12
     for a in points:  # no candidate dominates a front point
         for b in front.candidates:

@@ -16,16 +16,15 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize
 
-from exact import evaluate
+from exact import EngineOptions, SamplingOptions, evaluate
 from exact.errors import EnumerationTooLarge, InvalidArgument
 from exact.examples import load_example
+from exact.optimize.constrained import maximize_success, minimize_entropy
 from exact.optimize.minimize import (
     DETERMINISTIC_TOLERANCE,
     FIXED_STEP_MESSAGES,
     SCIPY_METHODS,
     StochasticOptimumWarning,
-    maximize_success,
-    minimize_entropy,
     minimize_objective,
 )
 
@@ -72,7 +71,7 @@ def test_descent_is_deterministic_and_decreases_the_objective(example):
     np.testing.assert_array_equal(a.x, b.x)
     objective = [h["objective"] for h in a.history]
     assert objective[-1] < objective[0] - 1e-3
-    assert all(later <= earlier + 1e-12 for earlier, later in zip(objective, objective[1:]))
+    assert all(later <= earlier + 1e-12 for earlier, later in zip(objective, objective[1:], strict=False))
 
 
 def test_nats_objective_uses_nats(example):
@@ -104,17 +103,22 @@ def test_misuse_is_refused_before_any_work(example):
     with pytest.raises(InvalidArgument, match="unknown option 'iterations' for method='fixed-step'"):
         minimize_objective(pr.product, c, 2, method="fixed-step", options={"iterations": 3})
     with pytest.raises(EnumerationTooLarge, match="horizon 9"):
-        minimize_objective(pr.product, c, 9, engine="tree", max_sequences=1000)
+        minimize_objective(pr.product, c, 9, engine=EngineOptions(engine="tree", max_sequences=1000))
     with pytest.raises(EnumerationTooLarge, match="over the budget of 1,000"):
-        minimize_objective(pr.product, c, 12, max_nodes=1000)
+        minimize_objective(pr.product, c, 12, engine=EngineOptions(max_nodes=1000))
     with pytest.raises(
-        InvalidArgument, match=r"^engine must be one of 'merged', 'tree', 'per-call', 'per-call-tree'; got 'fast'"
+        InvalidArgument,
+        match=r"^engine must be one of 'merged', 'tree', 'per-call', 'per-call-tree', 'distributed'; got 'fast'",
     ):
         minimize_objective(pr.product, c, 2, engine="fast")
+    with pytest.raises(InvalidArgument, match="engine must be an engine's name or an EngineOptions; got 3"):
+        minimize_objective(pr.product, c, 2, engine=3)
+    with pytest.raises(InvalidArgument, match="the optimizers take the distributed engine as a compiled graph"):
+        minimize_objective(pr.product, c, 2, engine="distributed")
+    with pytest.raises(InvalidArgument, match="a bounded graph's upper bound is descended by"):
+        minimize_objective(pr.product, c, 2, engine=EngineOptions(bound=10))
     with pytest.raises(InvalidArgument, match="starts must be a whole number >= 1"):
         minimize_objective(pr.product, c, 2, starts=0)
-    with pytest.raises(InvalidArgument, match="contradicts the product's own convention"):
-        minimize_objective(pr.product, c, 2, convention="transition-last")
 
 
 def test_both_engines_give_the_same_descent(example):
@@ -294,7 +298,7 @@ def test_constrained_forms_show_minimize_objectives_keywords_and_refuse_others(e
     names = list(signature.parameters)
     assert names[:4] == ["product", "controller", "horizon", bound] and signature.parameters[bound].default is None
     full = inspect.signature(minimize_objective).parameters
-    objective_only = {"alpha", "gradient", "estimator", "samples", "rng", "baseline", "success_estimator"}
+    objective_only = {"alpha", "gradient", "sampling"}
     assert names[4:] == [n for n in list(full)[3:] if n not in objective_only]
     assert signature.parameters["method"].default is None
     assert all(signature.parameters[n].default == full[n].default for n in names[4:] if n != "method")
@@ -307,7 +311,7 @@ def test_constrained_forms_show_minimize_objectives_keywords_and_refuse_others(e
 
 
 # ----------------------------------------------------------------------------------------------------------------
-# estimator="sampled": the paper's algorithm on the same loop
+# sampling=SamplingOptions(...): the paper's algorithm on the same loop
 # ----------------------------------------------------------------------------------------------------------------
 
 
@@ -316,9 +320,8 @@ def test_sampled_steps_are_theta_minus_step_times_the_estimate(example):
     from exact.engines.sampled import Sampler
 
     pr, c = example
-    res = minimize_objective(
-        pr.product, c, 3, estimator="sampled", samples=200, rng=9, baseline="leave-one-out", **fixed(3)
-    )
+    sampling = SamplingOptions(samples=200, rng=9, baseline="leave-one-out")
+    res = minimize_objective(pr.product, c, 3, sampling=sampling, **fixed(3))
     sampler, draws, theta = Sampler(pr.product, c, 3), np.random.default_rng(9), c.zero_parameters()
     for k in range(4):
         est = sampler.estimate(theta, 200, draws, baseline="leave-one-out")
@@ -328,9 +331,7 @@ def test_sampled_steps_are_theta_minus_step_times_the_estimate(example):
     np.testing.assert_array_equal(res.x, theta)
     assert (res.nit, res.nfev, res.status, res.estimator, res.samples) == (3, 4, 1, "sampled", 200)
     assert res.evaluation.baseline == "leave-one-out" and res.evaluation.samples == 200
-    again = minimize_objective(
-        pr.product, c, 3, estimator="sampled", samples=200, rng=9, baseline="leave-one-out", **fixed(3)
-    )
+    again = minimize_objective(pr.product, c, 3, sampling=sampling, **fixed(3))
     np.testing.assert_array_equal(again.x, res.x)
 
 
@@ -351,9 +352,7 @@ def test_sampled_and_exact_descent_start_alike_and_end_within_a_band(semantics):
         pr.product,
         c,
         horizon,
-        estimator="sampled",
-        samples=1000,
-        rng=1,
+        sampling=SamplingOptions(samples=1000, rng=1),
         callback=lambda r: first_steps.append(r) if r.nit <= 1 else None,
         **fixed(150),
     )
@@ -371,21 +370,23 @@ def test_sampled_and_exact_descent_start_alike_and_end_within_a_band(semantics):
     assert start["objective"] - exact.fun > 30 * 0.005
 
 
-def test_sampling_options_need_the_sampled_estimator(example):
+def test_sampling_is_refused_where_it_does_not_apply(example):
     pr, c = example
-    with pytest.raises(InvalidArgument, match="samples, rng apply to estimator='sampled' only"):
-        minimize_objective(pr.product, c, 2, samples=10, rng=0)
-    with pytest.raises(InvalidArgument, match="estimator='sampled' needs method='fixed-step'"):
-        minimize_objective(pr.product, c, 2, estimator="sampled")
-    with pytest.raises(InvalidArgument, match="samples must be a whole number >= 2"):
-        minimize_objective(pr.product, c, 2, estimator="sampled", samples=1, **fixed(1))
+    sampling = SamplingOptions(samples=10, rng=0)
+    with pytest.raises(InvalidArgument, match="sampling needs method='fixed-step'"):
+        minimize_objective(pr.product, c, 2, sampling=sampling)
+    with pytest.raises(InvalidArgument, match="of the engine options only the observer applies"):
+        minimize_objective(pr.product, c, 2, sampling=sampling, engine="tree", **fixed(1))
+    with pytest.raises(InvalidArgument, match="sampling must be a SamplingOptions or None; got 10"):
+        minimize_objective(pr.product, c, 2, sampling=10, **fixed(1))
     with pytest.raises(InvalidArgument, match="transition-last"):
-        minimize_objective(pr.product, c, 2, estimator="sampled", gradient="biased", **fixed(1))
+        minimize_objective(pr.product, c, 2, sampling=sampling, gradient="biased", **fixed(1))
 
 
 def test_cli_sampled_gradient_equals_the_library(capsys, tmp_path):
-    """--gradient sampled --samples M --seed S is minimize_objective(method='fixed-step', estimator='sampled',
-    samples=M, rng=S); the history (CSV too) carries the standard errors; the same seed gives the same numbers."""
+    """--gradient sampled --samples M --seed S is minimize_objective(method='fixed-step',
+    sampling=SamplingOptions(samples=M, rng=S)); the history (CSV too) carries the standard errors; the same seed
+    gives the same numbers."""
     import csv
     import json
 
@@ -412,7 +413,8 @@ def test_cli_sampled_gradient_equals_the_library(capsys, tmp_path):
     assert main(argv) == 0
     out = json.loads(capsys.readouterr().out)
     pr = load_example("uav-ground-robot", semantics="authors-code")
-    res = minimize_objective(pr.product, pr.controller(), 3, estimator="sampled", samples=300, rng=5, **fixed(4))
+    sampling = SamplingOptions(samples=300, rng=5)
+    res = minimize_objective(pr.product, pr.controller(), 3, sampling=sampling, **fixed(4))
     assert out["objective"] == res.fun and out["samples"] == 300 and out["seed"] == 5
     assert out["method"] == "fixed-step" and out["success"] is False
     assert [h["objective_se"] for h in out["history"]] == [h["objective_se"] for h in res.history]
