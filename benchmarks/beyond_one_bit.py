@@ -40,6 +40,7 @@ from itertools import pairwise
 import numpy as np
 from timing import best_time  # benchmarks/timing.py: best of n runs after a warm-up
 
+from exact import EngineOptions
 from exact.engines.dispatch import evaluate, single_blas_thread
 from exact.engines.graph.compiled import compile_graph
 from exact.engines.percall import PerCallPasses
@@ -154,7 +155,11 @@ def main() -> None:
                 try:
                     t0 = CLOCK()
                     ev = evaluate(
-                        product, ctrl, th, horizon, engine="per-call", observer=observer, max_nodes=PER_CALL_NODES
+                        product,
+                        ctrl,
+                        th,
+                        horizon,
+                        engine=EngineOptions(engine="per-call", observer=observer, max_nodes=PER_CALL_NODES),
                     )
                     first = CLOCK() - t0
                 except EnumerationTooLarge as refused:
@@ -167,7 +172,11 @@ def main() -> None:
                         first,
                         best_time(
                             lambda: evaluate(
-                                product, ctrl, th, horizon, engine="per-call", observer=observer, max_nodes=None
+                                product,
+                                ctrl,
+                                th,
+                                horizon,
+                                engine=EngineOptions(engine="per-call", observer=observer, max_nodes=None),
                             ),
                             reps,
                             CLOCK,

@@ -34,7 +34,7 @@ import tracemalloc
 import numpy as np
 from timing import best_time  # benchmarks/timing.py: best of n runs after a warm-up
 
-from exact import compile_graph, evaluate, load_example, minimize_objective
+from exact import EngineOptions, compile_graph, evaluate, load_example, minimize_objective
 from exact.engines.dispatch import single_blas_thread
 
 EVALUATION_TARGETS = {5: 0.3e-3, 10: 15e-3, 12: 80e-3}
@@ -58,14 +58,14 @@ def evaluation_table(max_horizon: int, repeats: int, clock) -> None:
         with single_blas_thread():
             tracemalloc.start()
             t0 = clock()
-            graph = compile_graph(problem.product, c, horizon, max_nodes=None, max_memory=None)
+            graph = compile_graph(problem.product, c, horizon, engine=EngineOptions(max_nodes=None, max_memory=None))
             compile_seconds = clock() - t0
             peak = tracemalloc.get_traced_memory()[1] / 2**20
             tracemalloc.stop()
             reps = repeats if horizon <= 10 else max(3, repeats // 4)
             graph_seconds = best_time(lambda: graph.evaluate(theta), reps, clock)
         per_call = best_time(
-            lambda: evaluate(problem.product, c, theta, horizon, max_nodes=None, max_memory=None),
+            lambda: evaluate(problem.product, c, theta, horizon, engine=EngineOptions(max_nodes=None, max_memory=None)),
             max(1, reps // 4) if horizon < 11 else 1,
             clock,
         )
@@ -110,7 +110,10 @@ def against_baseline(checkout: str, horizon: int, repeats: int, clock) -> None:
             theta = np.random.default_rng(0).normal(size=c.parameter_shape)
             with single_blas_thread():
                 t0 = clock()
-                graph = package.compile_graph(problem.product, c, horizon, max_nodes=None, max_memory=None)
+                unbounded = dict(max_nodes=None, max_memory=None)
+                if hasattr(package, "EngineOptions"):  # a baseline from before EngineOptions takes the keywords
+                    unbounded = dict(engine=package.EngineOptions(**unbounded))
+                graph = package.compile_graph(problem.product, c, horizon, **unbounded)
                 t1 = clock()
                 graph.evaluate(theta)
                 evaluation = best_time(lambda: graph.evaluate(theta), 10, clock)

@@ -44,7 +44,7 @@ _spec.loader.exec_module(_sensing)
 sensing_model, sensing_controller = _sensing.sensing_model, _sensing.sensing_controller
 
 # Imported once this folder has left sys.path (above).
-from exact import compile_graph, load_example  # noqa: E402
+from exact import EngineOptions, compile_graph, load_example  # noqa: E402
 from exact.engines.dispatch import single_blas_thread  # noqa: E402
 from exact.engines.distributed.graph import GraphShard, RayCluster, compile_distributed_graph  # noqa: E402
 
@@ -163,7 +163,7 @@ def main() -> None:
         theta = np.random.default_rng(0).normal(size=controller.parameter_shape)
         with single_blas_thread():
             cpu, wall = time.process_time(), time.perf_counter()
-            graph = compile_graph(product, controller, horizon, max_nodes=None, max_memory=None)
+            graph = compile_graph(product, controller, horizon, engine=EngineOptions(max_nodes=None, max_memory=None))
             compile_wall, compile_cpu = time.perf_counter() - wall, time.process_time() - cpu
             cpu, wall = time.process_time(), time.perf_counter()
             value = graph.evaluate(theta)

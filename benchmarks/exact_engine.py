@@ -18,6 +18,7 @@ import argparse
 import numpy as np
 from timing import best_time, peak_memory  # benchmarks/timing.py
 
+from exact import EngineOptions
 from exact.engines.dispatch import evaluate as evaluate_engine
 from exact.engines.tree import evaluate_tree
 from exact.examples import load_example
@@ -70,7 +71,9 @@ def main() -> None:
     for horizon in range(3, args.merged_max + 1):
 
         def run():
-            return evaluate_engine(problem.product, controller, theta, horizon, engine="merged", max_nodes=None)
+            return evaluate_engine(
+                problem.product, controller, theta, horizon, engine=EngineOptions(engine="merged", max_nodes=None)
+            )
 
         seconds = best_time(run, args.repeats if horizon < 10 else 1)
         peak, ev = peak_memory(run)

@@ -22,7 +22,7 @@ import time
 import numpy as np
 from timing import best_time, peak_memory, timed_runs  # benchmarks/timing.py (warm-up, best of repeats)
 
-from exact import evaluate, load_example, maximize_success, minimize_objective
+from exact import EngineOptions, evaluate, load_example, maximize_success, minimize_objective
 from exact.optimize.belief_dp import belief_graph, optimal_policy
 
 SETTINGS = [(g, s) for s in ("paper", "authors-code") for g in ("overlapping", "disjoint")]
@@ -52,7 +52,10 @@ def timings(max_horizon: int, repeats: int) -> None:
                 lambda: optimal_policy(problem.product, horizon, controller_actions=actions, graph=graph), runs
             )
             peak, result = peak_memory(dp)
-            evaluation = best_time(lambda: evaluate(problem.product, controller, theta, horizon, max_nodes=None), runs)
+            evaluation = best_time(
+                lambda: evaluate(problem.product, controller, theta, horizon, engine=EngineOptions(max_nodes=None)),
+                runs,
+            )
             print(
                 f"| {semantics} | {horizon} | {result.nodes:,} | {seconds:.3f} | {pass_seconds:.3f} | {peak:.1f} "
                 f"| {evaluation:.3f} | {seconds / evaluation:.2f} |"

@@ -32,7 +32,7 @@ def child(kind: str, name: str, horizon: int, budgets: str = "default") -> None:
 
     import numpy as np
 
-    from exact import compile_graph, evaluate_values, load_example, project_compile
+    from exact import EngineOptions, compile_graph, evaluate_values, load_example, project_compile
     from exact.engines.dispatch import single_blas_thread
     from exact.engines.graph.forward import project_value_pass
     from exact.errors import EnumerationTooLarge
@@ -63,7 +63,7 @@ def child(kind: str, name: str, horizon: int, budgets: str = "default") -> None:
                 out.update(entropy_bits=ev.entropy_bits, nodes=ev.nodes)
             else:
                 lifted = {"max_nodes": None, "max_memory": None} if budgets == "none" else {}
-                graph = compile_graph(problem.product, controller, horizon, **lifted)
+                graph = compile_graph(problem.product, controller, horizon, engine=EngineOptions(**lifted))
                 out["compile_seconds"] = time.process_time() - start
                 start = time.process_time()
                 ev = graph.evaluate(theta)

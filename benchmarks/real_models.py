@@ -24,7 +24,7 @@ from pathlib import Path
 
 import stormpy.examples.files as storm_files
 
-from exact import evaluate
+from exact import EngineOptions, evaluate
 from exact.errors import EnumerationTooLarge, ExactError
 from exact.io.storm import from_drn, from_prism
 
@@ -117,7 +117,7 @@ def measure(problem, memory: int, horizon: int) -> tuple:
         controller.zero_parameters(),
         horizon,
         convention=problem.convention,
-        max_nodes=None,
+        engine=EngineOptions(max_nodes=None),
     )
     seconds = time.process_time() - t0
     peak = tracemalloc.get_traced_memory()[1]

@@ -19,6 +19,7 @@ import numpy as np
 from exact_engine import calibration  # benchmarks/exact_engine.py: a fixed workload
 from timing import best_time  # benchmarks/timing.py: best of n runs after a warm-up
 
+from exact.engines.options import SamplingOptions
 from exact.engines.sampled import Sampler
 from exact.engines.tree import evaluate_tree
 from exact.examples import load_example
@@ -57,9 +58,7 @@ def main() -> None:
                     theta0=theta,
                     method="fixed-step",
                     options={"maxiter": args.iterations},
-                    estimator="sampled",
-                    samples=1000,
-                    rng=1,
+                    sampling=SamplingOptions(samples=1000, rng=1),
                     gradient=gradient,
                 )
 

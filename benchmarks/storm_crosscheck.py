@@ -31,6 +31,7 @@ for _variable in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 import numpy as np  # noqa: E402
 from timing import timed_runs  # noqa: E402  (benchmarks/timing.py)
 
+from exact import EngineOptions  # noqa: E402
 from exact.engines.dispatch import evaluate as evaluate_with  # noqa: E402
 from exact.engines.tree import evaluate_tree  # noqa: E402
 from exact.examples import load_example  # noqa: E402
@@ -60,7 +61,9 @@ def main() -> None:
             )
 
             merged, _ = timed_runs(
-                lambda: evaluate_with(product, controller, theta, horizon, engine="merged", max_nodes=None),
+                lambda: evaluate_with(
+                    product, controller, theta, horizon, engine=EngineOptions(engine="merged", max_nodes=None)
+                ),
                 args.repeats,
             )
 

@@ -16,8 +16,9 @@ import time
 
 import numpy as np
 
-from exact import compile_graph, load_example
+from exact import load_example
 from exact.engines.dispatch import single_blas_thread
+from exact.engines.graph.compiled import compile_graph
 
 
 def same_graph(a, b) -> bool:

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from exact import evaluate
+from exact import EngineOptions, evaluate
 from exact.engines.sampled import estimate
 from exact.examples import load_example
 from exact.model.controllers import last_observations_controller
@@ -81,7 +81,7 @@ def outputs(product, controller, theta, horizon) -> dict:
 
     out = {}
     for engine in ("tree", "merged"):
-        result = evaluate(product, controller, theta, horizon, engine=engine, max_sequences=None)
+        result = evaluate(product, controller, theta, horizon, engine=EngineOptions(engine=engine, max_sequences=None))
         out[engine] = {
             name: hexes(getattr(result, name))
             for name in (

@@ -118,7 +118,6 @@ def test_optimizer_arguments_are_checked_before_any_work(example):
             problem.product,
             controller,
             1,
-            convention=problem.convention,
             theta0=np.zeros(controller.parameter_shape) + 1j,
         )
 

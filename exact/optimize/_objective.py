@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, cast
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
-from ..engines.dispatch import evaluate, single_blas_thread, theta_dependent_message
-from ..engines.graph.compiled import SequenceGraph, compile_graph
+from ..engines.dispatch import compile_graph, evaluate, single_blas_thread, theta_dependent_message
+from ..engines.graph.compiled import SequenceGraph
 from ..engines.options import EngineOptions
 from ..engines.percall import beliefs_depend_on_theta
 from ..engines.result import Evaluation
@@ -21,6 +21,9 @@ from ..model.time import product_convention
 #: The kinds of history row: the point an iteration accepted (the start is iteration 0), or a point the method
 #: evaluated on the way (a line-search trial, a rejected step).
 HISTORY_KINDS = ("iteration", "trial")
+
+if TYPE_CHECKING:  # the distributed engine's graph, duck-typed like SequenceGraph
+    from ..engines.distributed.graph import DistributedGraph
 
 
 def history_entry(
@@ -81,12 +84,12 @@ class ExactObjective:
         alpha: float,
         entropy_unit: str,
         gradient: str,
-        graph: SequenceGraph | None = None,
+        graph: SequenceGraph | DistributedGraph | None = None,
     ):
         check_optimizer_engine(engine, controller)
         self.product, self.controller, self.horizon, self.engine = product, controller, horizon, engine
         self.objective: dict[str, Any] = dict(alpha=alpha, entropy_unit=entropy_unit, gradient=gradient)
-        self.graph: SequenceGraph | None = None
+        self.graph: SequenceGraph | DistributedGraph | None = None
         self._checked = dataclasses.replace(engine, max_sequences=None)  # after the first call
         if graph is not None:  # a graph compiled by the caller (one for all the solves of a front; a distributed one)
             if engine.engine != "merged":
@@ -96,14 +99,7 @@ class ExactObjective:
             self.graph = graph.with_controller(controller)
         elif engine.engine == "merged":
             with single_blas_thread():
-                self.graph = compile_graph(
-                    product,
-                    controller,
-                    horizon,
-                    max_nodes=engine.max_nodes,
-                    max_memory=engine.max_memory,
-                    progress=engine.progress,
-                )
+                self.graph = cast(SequenceGraph, compile_graph(product, controller, horizon, engine=engine))
         self._last: tuple[bytes, Evaluation] | None = None
         self.new_run()
 
@@ -158,7 +154,7 @@ class ExactObjective:
         self,
         controller: FiniteStateController,
         theta: np.ndarray,
-        graph: SequenceGraph | None,
+        graph: SequenceGraph | DistributedGraph | None,
         objective: dict[str, Any],
         engine: EngineOptions,
     ) -> Evaluation:

@@ -14,7 +14,7 @@ import inspect
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from scipy.optimize import NonlinearConstraint
@@ -35,6 +35,9 @@ from .minimize import minimize_objective
 CONSTRAINED_METHODS = ("SLSQP", "trust-constr")
 #: Largest constraint violation a constrained result may have and still be reported a success.
 FEASIBILITY_TOLERANCE = 1e-8
+
+if TYPE_CHECKING:  # the distributed engine's graph, duck-typed like SequenceGraph
+    from ..engines.distributed.graph import DistributedGraph
 
 
 @dataclass(frozen=True)
@@ -78,7 +81,7 @@ def _constrained(
     starts: int,
     seed: int | None,
     engine: str | EngineOptions,
-    graph: SequenceGraph | None,
+    graph: SequenceGraph | DistributedGraph | None,
 ) -> ControllerOptimizeResult:
     """Shared body of :func:`minimize_entropy` and :func:`maximize_success`: minimise ``form.value`` subject to
     its constraint, from every start; feasible runs first, then the value."""

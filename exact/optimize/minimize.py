@@ -31,7 +31,7 @@ is returned. Deterministic: the same inputs (and seeds) give the same result.
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -68,6 +68,9 @@ from ._result import (
 #: One run of a multi-start: theta0 -> its result.
 Run = Callable[[np.ndarray], ControllerOptimizeResult]
 
+if TYPE_CHECKING:  # the distributed engine's graph, duck-typed like SequenceGraph
+    from ..engines.distributed.graph import DistributedGraph
+
 
 def minimize_objective(
     product: ProductPOMDP,
@@ -85,7 +88,7 @@ def minimize_objective(
     seed: int | None = None,
     engine: str | EngineOptions = DEFAULT_ENGINE,
     sampling: SamplingOptions | None = None,
-    graph: SequenceGraph | None = None,
+    graph: SequenceGraph | DistributedGraph | None = None,
 ) -> ControllerOptimizeResult:
     """Minimise f(theta) = H(Z_T | Y) - alpha * P(W_T = 1) over the controller's parameters (paper, eq. 3).
 
@@ -178,7 +181,9 @@ def _exact_run(objective: ExactObjective, method: str, settings: dict, callback:
     return run
 
 
-def _check_sampling(method: str, engine: EngineOptions, sampling: SamplingOptions, graph: SequenceGraph | None) -> None:
+def _check_sampling(
+    method: str, engine: EngineOptions, sampling: SamplingOptions, graph: SequenceGraph | DistributedGraph | None
+) -> None:
     """Refuse what the sampled estimator does not take: a method other than the fixed step, an engine option
     other than the observer, a compiled graph."""
     if not isinstance(sampling, SamplingOptions):

@@ -17,7 +17,7 @@ from .._validation import parameter_array, real_number, shown, whole_number
 from ..engines.bounds.compiled import BoundedEvaluation, BoundedGraph
 from ..engines.dispatch import check_bounded, compile_graph, single_blas_thread
 from ..engines.options import EngineOptions, SamplingOptions
-from ..engines.sampled import estimate
+from ..engines.sampled import SampledEvaluation, estimate
 from ..errors import InvalidArgument
 from ..model.controllers import FiniteStateController
 from ..model.product import ProductPOMDP
@@ -168,20 +168,33 @@ def minimize_upper_bound(
         result.history = bounded.history
         final = _bounded_graph(product, controller, horizon, engine, theta)
         result.evaluation = final.evaluate(theta, alpha=alpha, entropy_unit=entropy_unit)
-    result.sampled = None
-    if sampling is not None:
-        result.sampled = estimate(
-            product,
-            controller,
-            theta,
-            horizon,
-            samples=sampling.samples,
-            rng=sampling.rng,
-            alpha=alpha,
-            entropy_unit=entropy_unit,
-            **sampling.estimator_options(),
-        )
+    result.sampled = (
+        None if sampling is None else _sampled(product, controller, theta, horizon, sampling, alpha, entropy_unit)
+    )
     return result
+
+
+def _sampled(
+    product: ProductPOMDP,
+    controller: FiniteStateController,
+    theta: np.ndarray,
+    horizon: int,
+    sampling: SamplingOptions,
+    alpha: float,
+    entropy_unit: str,
+) -> SampledEvaluation:
+    """The plain sampled estimate at ``theta`` (:func:`exact.engines.sampled.estimate`) with ``sampling``."""
+    return estimate(
+        product,
+        controller,
+        theta,
+        horizon,
+        samples=sampling.samples,
+        rng=sampling.rng,
+        alpha=alpha,
+        entropy_unit=entropy_unit,
+        **sampling.estimator_options(),
+    )
 
 
 def _bounded_graph(

@@ -110,7 +110,7 @@ def run_descent(
     spurious term when ``gradient="biased"``)."""
     problem = load_example("uav-ground-robot", goals=setting, semantics=semantics)
     controller = problem.controller()
-    method = {} if samples is None else {"sampling": SamplingOptions(samples=samples, rng=0 if seed is None else seed)}
+    sampling = None if samples is None else SamplingOptions(samples=samples, rng=0 if seed is None else seed)
     result = minimize_objective(
         problem.product,
         controller,
@@ -120,7 +120,7 @@ def run_descent(
         options={"step": problem.step, "maxiter": iterations},
         gradient=gradient,
         callback=callback,
-        **method,
+        sampling=sampling,
     )
     # the true exact values at the final theta
     ev = evaluate(problem.product, controller, result.x, problem.horizon)

@@ -12,7 +12,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from exact import evaluate, load_example
+from exact import EngineOptions, evaluate, load_example
 from exact.engines.bounds.compiled import compile_bounded, initial_secret_lumps, nested_levels
 from exact.engines.tree import estimate_sequences
 from exact.errors import InvalidArgument
@@ -170,16 +170,16 @@ def test_evaluate_and_compile_graph_dispatch_to_the_bounded_graph():
     controller = problem.controller(2)
     theta = np.random.default_rng(5).normal(size=controller.parameter_shape)
     direct = compile_bounded(problem.product, controller, 7, 200, theta=theta).evaluate(theta, alpha=0.5)
-    via = evaluate(problem.product, controller, theta, 7, alpha=0.5, bound=200)
+    via = evaluate(problem.product, controller, theta, 7, alpha=0.5, engine=EngineOptions(bound=200))
     assert via == direct  # one process: the same numbers bit for bit
-    graph = compile_graph(problem.product, controller, 7, bound=200, theta=theta)
+    graph = compile_graph(problem.product, controller, 7, engine=EngineOptions(bound=200), theta=theta)
     assert isinstance(graph, BoundedGraph) and graph.evaluate(theta, alpha=0.5) == direct
     with pytest.raises(InvalidArgument, match="theta chooses the cut"):
         compile_graph(problem.product, controller, 7, theta=theta)
     with pytest.raises(InvalidArgument, match="merged engine"):
-        evaluate(problem.product, controller, theta, 7, bound=200, engine="tree")
+        evaluate(problem.product, controller, theta, 7, engine=EngineOptions(engine="tree", bound=200))
     with pytest.raises(InvalidArgument, match="observer without actions"):
-        evaluate(problem.product, controller, theta, 7, bound=200, observer="observations")
+        evaluate(problem.product, controller, theta, 7, engine=EngineOptions(bound=200, observer="observations"))
 
 
 def test_cli_evaluate_bound_and_bound_width(run_json):
@@ -239,7 +239,7 @@ def test_sampled_band_overlaps_the_interval_where_exact_is_refused(kind, data, s
     product, controller, theta, horizon, _ = data.draw(secret_cases(max_horizon=2, max_sequences=400, kind=kind))
     for horizon in range(horizon, 14):
         try:
-            evaluate(product, controller, theta, horizon, max_nodes=300)
+            evaluate(product, controller, theta, horizon, engine=EngineOptions(max_nodes=300))
         except EnumerationTooLarge:
             break
     else:

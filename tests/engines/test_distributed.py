@@ -21,7 +21,7 @@ import scipy.sparse as sp
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from exact import compile_graph, evaluate
+from exact import EngineOptions, compile_graph, evaluate
 from exact.engines.graph.compiled import merge_keys
 from exact.engines.sampled import SAMPLE_CHUNK, estimate
 from exact.errors import EnumerationTooLarge, InvalidArgument
@@ -153,12 +153,18 @@ def test_the_engine_entry_point(cluster):
     controller = problem.controller()
     theta = np.random.default_rng(3).normal(size=controller.parameter_shape)
     reports = []
-    got = evaluate(problem.product, controller, theta, 5, engine="distributed", workers=2, progress=reports.append)
+    got = evaluate(
+        problem.product,
+        controller,
+        theta,
+        5,
+        engine=EngineOptions(engine="distributed", workers=2, progress=reports.append),
+    )
     assert_same(got, evaluate(problem.product, controller, theta, 5))
     assert [r.layer for r in reports] == [1, 2, 3, 4, 5] and all(len(r.nodes) == 2 for r in reports)
     assert sum(r.bytes for r in reports) > 0
     with pytest.raises(InvalidArgument, match="workers and address are options of engine='distributed'"):
-        evaluate(problem.product, controller, theta, 5, workers=2)
+        evaluate(problem.product, controller, theta, 5, engine=EngineOptions(workers=2))
 
 
 def test_spills_edges_to_disk_past_the_budget_and_still_agrees(cluster, tmp_path):

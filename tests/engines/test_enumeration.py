@@ -24,7 +24,7 @@ import pytest
 from hypothesis import given, settings, target
 from hypothesis import strategies as st
 
-from exact import evaluate
+from exact import EngineOptions, evaluate
 from exact.engines import tree
 from exact.engines.result import LN2, Evaluation
 from exact.engines.tree import estimate_sequences
@@ -478,11 +478,11 @@ def test_refuses_over_budget_before_running_with_the_exact_count(monkeypatch) ->
     controller = problem.controller(memory=2)
     theta = np.zeros(controller.parameter_shape)
     count = oracle(problem.product, controller, theta, 4, problem.convention).sequences
-    allowed = evaluate(problem.product, controller, theta, 4, max_sequences=count, engine="tree")
+    allowed = evaluate(problem.product, controller, theta, 4, engine=EngineOptions(engine="tree", max_sequences=count))
     assert allowed.sequences == count
     forbid_expansion(monkeypatch)
     with pytest.raises(EnumerationTooLarge) as refused:
-        evaluate(problem.product, controller, theta, 4, max_sequences=count - 1, engine="tree")
+        evaluate(problem.product, controller, theta, 4, engine=EngineOptions(engine="tree", max_sequences=count - 1))
     assert refused.value.estimate == count and refused.value.budget == count - 1
     assert f"exactly {count:,} sequences" in str(refused.value)
     assert f"{count - 1:,}" in str(refused.value)
@@ -499,8 +499,7 @@ def test_refuses_a_huge_enumeration_with_an_estimate(monkeypatch) -> None:
             controller,
             np.zeros(controller.parameter_shape),
             40,
-            max_sequences=1000,
-            engine="tree",
+            engine=EngineOptions(engine="tree", max_sequences=1000),
         )
     estimate = refused.value.estimate
     assert estimate > 1e6 and refused.value.budget == 1000

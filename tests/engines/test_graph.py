@@ -16,7 +16,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import exact.engines.graph.compiled as graph_module
-from exact import evaluate, minimize_objective
+from exact import EngineOptions, evaluate, minimize_objective
 from exact.engines.graph.compiled import MERGE_TOLERANCE, compile_graph, load_graph, merge_keys
 from exact.errors import EnumerationTooLarge, InvalidArgument
 from exact.examples import load_example
@@ -38,7 +38,7 @@ def assert_same(a, b):
 
 
 def tree(product, controller, theta, horizon, **kw):
-    return evaluate(product, controller, theta, horizon, engine="tree", max_sequences=None, **kw)
+    return evaluate(product, controller, theta, horizon, engine=EngineOptions(engine="tree", max_sequences=None), **kw)
 
 
 @st.composite
@@ -338,10 +338,10 @@ def test_memory_budget_refuses_with_bytes_named():
     # only: evaluate(..., max_memory=None), as the message says, was a TypeError)
     theta = c.zero_parameters()
     with pytest.raises(EnumerationTooLarge, match=r"\(max_memory\)"):
-        evaluate(problem.product, c, theta, 8, max_memory=50 * 2**10)
+        evaluate(problem.product, c, theta, 8, engine=EngineOptions(max_memory=50 * 2**10))
     with pytest.raises(EnumerationTooLarge, match=r"\(max_memory\)"):
-        minimize_objective(problem.product, c, 8, max_memory=50 * 2**10)
-    assert evaluate(problem.product, c, theta, 6, max_memory=None).nodes == 1195
+        minimize_objective(problem.product, c, 8, engine=EngineOptions(max_memory=50 * 2**10))
+    assert evaluate(problem.product, c, theta, 6, engine=EngineOptions(max_memory=None)).nodes == 1195
 
 
 def test_saturated_thetas_raise_no_warnings():

@@ -14,7 +14,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from exact import evaluate
+from exact import EngineOptions, evaluate
 from exact.engines.graph.compiled import compile_graph
 from exact.errors import InvalidArgument
 from exact.examples import load_example
@@ -49,7 +49,7 @@ def test_per_call_engines_equal_brute_force(case):
     product, controller, theta, horizon, observer = case
     want = brute_force(product, controller, theta, horizon, observer=observer)
     for engine in ("per-call", "per-call-tree"):
-        got = evaluate(product, controller, theta, horizon, engine=engine, observer=observer)
+        got = evaluate(product, controller, theta, horizon, engine=EngineOptions(engine=engine, observer=observer))
         assert_same_values(got, want)
         assert got.observer == observer
 
@@ -59,11 +59,12 @@ def test_per_call_engines_equal_brute_force(case):
 def test_per_call_gradients_equal_finite_differences(case):
     """The gradient through the posterior (hidden actions, state controllers) against central differences."""
     product, controller, theta, horizon, observer = case
-    got = evaluate(product, controller, theta, horizon, engine="per-call", observer=observer)
+    got = evaluate(product, controller, theta, horizon, engine=EngineOptions(engine="per-call", observer=observer))
 
     def value(which):
         return lambda th: getattr(
-            evaluate(product, controller, th, horizon, engine="per-call", observer=observer), which
+            evaluate(product, controller, th, horizon, engine=EngineOptions(engine="per-call", observer=observer)),
+            which,
         )
 
     for which, gradient in (("entropy_nats", got.entropy_gradient_nats), ("success_probability", got.success_gradient)):
@@ -95,7 +96,13 @@ def test_deterministic_controller_gives_the_same_entropy_in_both_observer_modes(
         return
     table = TabularController(controller, rows)
     hidden, seen = (
-        evaluate(case.product, table, table.zero_parameters(), case.horizon, engine="per-call", observer=observer)
+        evaluate(
+            case.product,
+            table,
+            table.zero_parameters(),
+            case.horizon,
+            engine=EngineOptions(engine="per-call", observer=observer),
+        )
         for observer in ("observations", "observations+actions")
     )
     compiled = evaluate(case.product, table, table.zero_parameters(), case.horizon, engine="merged")
@@ -112,7 +119,10 @@ def test_memoryless_controller_with_hidden_actions_equals_the_sum_over_hidden_ac
     want = brute_force(problem.product, controller, theta, 2, observer="observations")
     for engine in ("per-call", "per-call-tree"):
         assert_same_values(
-            evaluate(problem.product, controller, theta, 2, engine=engine, observer="observations"), want
+            evaluate(
+                problem.product, controller, theta, 2, engine=EngineOptions(engine=engine, observer="observations")
+            ),
+            want,
         )
     seen = evaluate(problem.product, controller, theta, 2)
     assert want.entropy_nats >= seen.entropy_nats - 1e-12  # the observer without actions knows less
@@ -128,14 +138,14 @@ def test_theta_independent_engines_refuse_theta_dependent_beliefs(engine):
         match=f"engine='{engine}' needs beliefs that do not depend on theta, but "
         "the actions are hidden from the observer",
     ):
-        evaluate(problem.product, controller, theta, 2, engine=engine, observer="observations")
+        evaluate(problem.product, controller, theta, 2, engine=EngineOptions(engine=engine, observer="observations"))
     states = state_controller(problem.product, problem.controller_actions)
     with pytest.raises(InvalidArgument, match="the controller acts on the product state"):
         evaluate(problem.product, states, states.zero_parameters(), 2, engine=engine)
     with pytest.raises(InvalidArgument, match="StateController"):
         compile_graph(problem.product, states, 2)
     with pytest.raises(InvalidArgument, match="observer must be one of"):
-        evaluate(problem.product, controller, theta, 2, engine="per-call", observer="actions")
+        evaluate(problem.product, controller, theta, 2, engine=EngineOptions(engine="per-call", observer="actions"))
 
 
 @pytest.mark.parametrize("setting", ["hidden actions", "state controller"])
@@ -147,14 +157,27 @@ def test_optimizer_runs_on_the_per_call_engine(setting):
         controller, observer = problem.controller(memory=1), "observations"
     else:
         controller, observer = state_controller(problem.product, problem.controller_actions), "observations+actions"
-    start = evaluate(problem.product, controller, controller.zero_parameters(), 2, engine="per-call", observer=observer)
+    start = evaluate(
+        problem.product,
+        controller,
+        controller.zero_parameters(),
+        2,
+        engine=EngineOptions(engine="per-call", observer=observer),
+    )
     with pytest.raises(InvalidArgument, match="use engine='per-call'"):
-        minimize_objective(problem.product, controller, 2, observer=observer)
+        minimize_objective(problem.product, controller, 2, engine=EngineOptions(observer=observer))
     result = minimize_objective(
-        problem.product, controller, 2, method="L-BFGS-B", engine="per-call", observer=observer, options={"maxiter": 15}
+        problem.product,
+        controller,
+        2,
+        method="L-BFGS-B",
+        engine=EngineOptions(engine="per-call", observer=observer),
+        options={"maxiter": 15},
     )
     assert result.fun < start.objective - 1e-3
-    final = evaluate(problem.product, controller, result.x, 2, engine="per-call", observer=observer)
+    final = evaluate(
+        problem.product, controller, result.x, 2, engine=EngineOptions(engine="per-call", observer=observer)
+    )
     assert final.objective == pytest.approx(result.fun, abs=1e-12)
 
 
@@ -166,17 +189,32 @@ def test_constrained_optimizers_run_on_the_per_call_engine():
 
     problem = load_example("uav-ground-robot")
     controller, observer = problem.controller(memory=1), "observations"
-    start = evaluate(problem.product, controller, controller.zero_parameters(), 4, engine="per-call", observer=observer)
+    start = evaluate(
+        problem.product,
+        controller,
+        controller.zero_parameters(),
+        4,
+        engine=EngineOptions(engine="per-call", observer=observer),
+    )
     with pytest.raises(InvalidArgument, match="use engine='per-call'"):
-        minimize_entropy(problem.product, controller, 4, min_success=0.1, observer=observer)
+        minimize_entropy(problem.product, controller, 4, min_success=0.1, engine=EngineOptions(observer=observer))
     level = start.success_probability / 2
     low = minimize_entropy(
-        problem.product, controller, 4, min_success=level, engine="per-call", observer=observer, options={"maxiter": 30}
+        problem.product,
+        controller,
+        4,
+        min_success=level,
+        engine=EngineOptions(engine="per-call", observer=observer),
+        options={"maxiter": 30},
     )
-    final = evaluate(problem.product, controller, low.x, 4, engine="per-call", observer=observer)
+    final = evaluate(problem.product, controller, low.x, 4, engine=EngineOptions(engine="per-call", observer=observer))
     assert final.success_probability >= level - 1e-6 and final.entropy_bits < start.entropy_bits - 1e-3
     assert final.entropy_bits == pytest.approx(low.fun, abs=1e-12)
     high = maximize_success(
-        problem.product, controller, 4, engine="per-call", observer=observer, options={"maxiter": 15}
+        problem.product,
+        controller,
+        4,
+        engine=EngineOptions(engine="per-call", observer=observer),
+        options={"maxiter": 15},
     )
     assert high.success_probability >= start.success_probability - 1e-12

@@ -9,7 +9,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from exact import evaluate
+from exact import EngineOptions, evaluate
 from exact.engines.sampled import estimate
 from exact.examples import load_example
 from exact.model.controllers import state_controller
@@ -44,7 +44,9 @@ def test_sampled_estimates_agree_with_the_exact_engines(data):
         theta = data.draw(parameters(controller))
     observer = data.draw(st.sampled_from(["observations+actions", "observations"]))
     baseline = data.draw(st.sampled_from([None, "leave-one-out"]))
-    exact = evaluate(product, controller, theta, case.horizon, engine="per-call", observer=observer)
+    exact = evaluate(
+        product, controller, theta, case.horizon, engine=EngineOptions(engine="per-call", observer=observer)
+    )
     est = estimate(
         product,
         controller,
@@ -66,7 +68,9 @@ def test_sampled_opacity_example_has_the_gradient_through_the_posterior():
     controller = problem.controller()
     theta = np.zeros(controller.parameter_shape)
     theta[controller.state_names.index("home|q0"), 0] = np.log(3)
-    exact = evaluate(problem.product, controller, theta, 1, engine="per-call", observer="observations")
+    exact = evaluate(
+        problem.product, controller, theta, 1, engine=EngineOptions(engine="per-call", observer="observations")
+    )
     est = estimate(problem.product, controller, theta, 1, samples=20000, rng=1, observer="observations")
     assert_within(est, exact)
     from exact.engines.sampled import Sampler

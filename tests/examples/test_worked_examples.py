@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pytest
 
-from exact import evaluate
+from exact import EngineOptions, evaluate
 from exact.errors import InvalidArgument
 from exact.examples import load_example
 from exact.model.controllers import TabularController
@@ -118,17 +118,21 @@ def test_opacity_by_hand(p):
     home = controller.state_names.index("home|q0")
     want = brute_force(problem.product, controller, theta, 1, observer="observations")
     for engine in ("per-call", "per-call-tree"):
-        ev = evaluate(problem.product, controller, theta, 1, engine=engine, observer="observations")
+        ev = evaluate(
+            problem.product, controller, theta, 1, engine=EngineOptions(engine=engine, observer="observations")
+        )
         assert ev.entropy_bits == pytest.approx(value, abs=1e-14)
         assert ev.success_probability == pytest.approx(p, abs=1e-15)
         expected = np.zeros(controller.parameter_shape)
         expected[home] = [p * (1 - p) * slope, -p * (1 - p) * slope]
         np.testing.assert_allclose(ev.entropy_gradient_bits, expected, rtol=0, atol=1e-13)
         assert_same_values(ev, want)
-        seen = evaluate(problem.product, controller, theta, 1, engine=engine, observer="observations+actions")
+        seen = evaluate(
+            problem.product, controller, theta, 1, engine=EngineOptions(engine=engine, observer="observations+actions")
+        )
         assert seen.entropy_bits == pytest.approx(0.0, abs=1e-15)
     with pytest.raises(InvalidArgument, match="per-call"):
-        evaluate(problem.product, controller, theta, 1, observer="observations")
+        evaluate(problem.product, controller, theta, 1, engine=EngineOptions(observer="observations"))
 
 
 def test_the_figures_of_docs_secrets_md():
@@ -173,8 +177,10 @@ def test_categorical_problems_round_trip_through_a_model_file():
         theta = np.random.default_rng(2).normal(size=controller.parameter_shape)
         engine = "per-call" if problem.observer != "observations+actions" else "merged"
         assert_same_values(
-            evaluate(back.product, again, theta, 1, observer=back.observer, engine=engine),
-            evaluate(problem.product, controller, theta, 1, observer=problem.observer, engine=engine),
+            evaluate(back.product, again, theta, 1, engine=EngineOptions(engine=engine, observer=back.observer)),
+            evaluate(
+                problem.product, controller, theta, 1, engine=EngineOptions(engine=engine, observer=problem.observer)
+            ),
         )
     with pytest.raises(InvalidArgument, match="not both"):
         problem_to_dict(problem.model, problem.dfa, name="x", secret_classes={}, initial_classes={})

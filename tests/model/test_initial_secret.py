@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 
-from exact import evaluate
+from exact import EngineOptions, evaluate
 from exact.errors import InvalidModel
 from exact.model.product import build_product
 from exact.testing.oracles import assert_same_values, brute_force
@@ -31,7 +31,9 @@ def test_initial_state_secret_equals_brute_force(case):
     plain = build_product(model, dfa, convention=product.convention)
     assert product.n_states <= len(classes) * plain.n_states
     for engine in ("tree", "merged"):
-        assert_same_values(evaluate(product, controller, theta, horizon, engine=engine, max_sequences=None), want)
+        assert_same_values(
+            evaluate(product, controller, theta, horizon, engine=EngineOptions(engine=engine, max_sequences=None)), want
+        )
 
 
 @settings(max_examples=40)

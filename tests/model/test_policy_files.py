@@ -13,7 +13,7 @@ from fractions import Fraction
 
 import pytest
 
-from exact import evaluate
+from exact import EngineOptions, evaluate
 from exact.cli import main
 from exact.engines.rational import evaluate_rational
 from exact.errors import InvalidModelFile
@@ -89,7 +89,13 @@ def test_state_policy_by_product_or_model_state_names():
     # the nominal type looks (learning nothing it does not already show), the adversary goes: a deterministic
     # policy on the state, evaluated by the per-call engine in both observer modes
     for observer in ("observations+actions", "observations"):
-        ev = evaluate(problem.product, table, table.zero_parameters(), 1, engine="per-call", observer=observer)
+        ev = evaluate(
+            problem.product,
+            table,
+            table.zero_parameters(),
+            1,
+            engine=EngineOptions(engine="per-call", observer=observer),
+        )
         assert ev.total_probability == pytest.approx(1.0, abs=1e-15)
 
 
@@ -116,7 +122,13 @@ def test_cli_prints_each_class_and_runs_the_per_call_engine(tmp_path, capsys):
     out = capsys.readouterr().out
     problem = problem_from_dict(data)
     table = policy_from_dict(POLICY, problem.controller(1))
-    ev = evaluate(problem.product, table, table.zero_parameters(), 2, engine="per-call", observer="observations")
+    ev = evaluate(
+        problem.product,
+        table,
+        table.zero_parameters(),
+        2,
+        engine=EngineOptions(engine="per-call", observer="observations"),
+    )
     assert f"H(C | Y)       {ev.entropy_bits:.12f} bits" in out
     for name, p in zip(ev.class_names, ev.class_probabilities):
         assert f"P(C = {name}) {p:.12f}" in out

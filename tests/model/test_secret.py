@@ -14,7 +14,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from exact import evaluate
+from exact import EngineOptions, evaluate
 from exact.errors import InvalidModel
 from exact.examples import load_example
 from exact.model.product import ProductPOMDP
@@ -35,7 +35,9 @@ def test_categorical_secret_equals_brute_force_over_state_paths(data):
     assert abs(sum(want.class_probabilities) - 1.0) <= 1e-12
     assert -1e-15 <= want.entropy_nats <= math.log(product.secret_classes.k) + 1e-12
     for engine in ("tree", "merged"):
-        got = evaluate(product, case.controller, case.theta, case.horizon, engine=engine, max_sequences=None)
+        got = evaluate(
+            product, case.controller, case.theta, case.horizon, engine=EngineOptions(engine=engine, max_sequences=None)
+        )
         assert_same_values(got, want)
 
 

@@ -22,7 +22,7 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 import exact
-from exact import evaluate, load_example
+from exact import EngineOptions, evaluate, load_example
 from exact.engines.closed_loop import observation_children
 from exact.errors import EnumerationTooLarge, InvalidArgument
 from exact.model.controllers import TabularController, last_observations_controller
@@ -176,7 +176,7 @@ def test_no_last_k_softmax_controller_beats_the_dp(case, data):
     entropy = optimal_policy(product, horizon, objective="entropy")
     for _ in range(3):
         theta = data.draw(parameters(controller, bound=4.0))
-        ev = evaluate(product, controller, theta, horizon, engine="tree", max_sequences=None)
+        ev = evaluate(product, controller, theta, horizon, engine=EngineOptions(engine="tree", max_sequences=None))
         assert combined.value <= ev.objective + 1e-12
         assert success.value >= ev.success_probability - 1e-12
         assert entropy.value <= ev.entropy_bits + 1e-12
