@@ -185,7 +185,7 @@ def test_constrained_optimizers_run_on_the_per_call_engine():
     """minimize_entropy / maximize_success take the observer too: with the actions hidden, min H s.t. P >= p ends
     feasible (re-evaluated by the engine at the returned theta) below the uniform start's H, and max P never ends
     below the start's P; without engine='per-call' the setting is refused, never evaluated as the paper's."""
-    from exact.optimize.minimize import maximize_success, minimize_entropy
+    from exact.optimize.constrained import maximize_success, minimize_entropy
 
     problem = load_example("uav-ground-robot")
     controller, observer = problem.controller(memory=1), "observations"
