@@ -59,7 +59,7 @@ def run(args) -> int:
     mode, alphas = ("alpha", _alphas(args.alphas, "--alphas")) if args.alphas else ("constrained", None)
     if alphas is not None and not alphas:
         raise UsageError("--alphas needs at least one value")
-    budget = {"engine": EngineOptions(**graph_budgets(args))}
+    engine = EngineOptions(**graph_budgets(args))
     bar = progress_bar(None, not (args.json or args.no_progress), desc="front")
     progress = (lambda done, total: bar.update(1)) if bar is not None else None
     try:
@@ -73,7 +73,7 @@ def run(args) -> int:
             starts=args.starts,
             seed=args.seed,
             progress=progress,
-            **budget,
+            engine=engine,
         )
         sweep = None
         if mode == "constrained" and args.sweep_alphas:
@@ -84,7 +84,7 @@ def run(args) -> int:
                 mode="alpha",
                 alphas=_alphas(args.sweep_alphas, "--sweep-alphas"),
                 progress=progress,
-                **budget,
+                engine=engine,
             )
         fixed = None
         if not args.no_fixed_step:

@@ -176,7 +176,7 @@ def run(args) -> int:
     if args.gradient == "exact":
         if args.samples is not None:
             raise UsageError("--samples needs --gradient sampled")
-        engine = dict(engine=engine_options(args, observer=s.observer))
+        engine: dict[str, EngineOptions | SamplingOptions] = dict(engine=engine_options(args, observer=s.observer))
     else:
         if method_name != "fixed-step":
             raise UsageError(
