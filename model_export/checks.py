@@ -21,12 +21,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from fractions import Fraction
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from exact.engines.dispatch import evaluate
+from exact.engines.options import EngineOptions, as_engine_options
 from exact.engines.rational import evaluate_rational
 from exact.errors import InvalidModel
 from exact.model.controllers import SoftmaxController, TabularController
@@ -257,7 +257,7 @@ def crosscheck(
     formats: tuple[str, ...] = FORMATS,
     bounds: bool = True,
     belief: bool = True,
-    **engine_options: Any,  # evaluate's keywords, each of its own type
+    engine: str | EngineOptions = "tree",
 ) -> CrossCheck:
     """Storm's verdict on the P(W_T = 1) and P(Z_T = 1) an exact engine gives for a softmax controller.
 
@@ -291,9 +291,9 @@ def crosscheck(
         Compute Storm's bounds and compare the engine's P(W_T = 1) with them.
     belief : bool, default True
         Run Storm's belief unfolding among the bounds.
-    **engine_options
-        The exact engine and its budgets, as for :func:`exact.engines.dispatch.evaluate` (``engine``, default
-        ``"tree"``, the enumeration oracle; ``max_sequences``, ``max_nodes``).
+    engine : str or EngineOptions, default "tree"
+        The exact engine and its budgets, as for :func:`exact.engines.dispatch.evaluate` (default the tree
+        engine, the enumeration oracle).
 
     Returns
     -------
@@ -326,9 +326,8 @@ def crosscheck(
     convention = product_convention(product, convention)
     theta = controller.zero_parameters() if theta is None else controller.check_parameters(theta)
     policy, exact_product, skipped = exact_inputs(product, controller, theta, arithmetic=arithmetic)
-    engine_options.setdefault("engine", "tree")
-    ev = evaluate(product, controller, theta, horizon, **engine_options)
-    source = f"{engine_options['engine']} engine"
+    ev = evaluate(product, controller, theta, horizon, engine=engine)
+    source = f"{as_engine_options(engine).engine} engine"
     engine_values: EngineValues = {
         "final": ("P(W_T=1)", ev.success_probability),
         "secret": ("P(Z_T=1)", ev.secret_probability),

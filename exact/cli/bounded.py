@@ -18,8 +18,9 @@ from ..engines.bounds.compiled import (
     bound_to_width,
 )
 from ..engines.dispatch import check_bounded, evaluate
+from ..engines.options import DEFAULT_SAMPLES, EngineOptions, SamplingOptions
 from ..errors import InvalidArgument
-from ..optimize.minimize import DEFAULT_BOUND_ROUNDS, DEFAULT_SAMPLES, minimize_upper_bound
+from ..optimize.upper_bound import DEFAULT_BOUND_ROUNDS, minimize_upper_bound
 from .options import UsageError
 from .output import Described, problem_line, progress_bar, secret_lines, settings_line, write_json
 from .problems import Settings
@@ -77,7 +78,7 @@ def checked_bound(args: argparse.Namespace, s: Settings) -> None:
     if width is not None and not width > 0:
         raise UsageError(f"--bound-width must be positive; got {width}")
     try:
-        check_bounded("merged", s.controller, s.observer)  # first: the engine defaults to per-call there
+        check_bounded(EngineOptions(observer=s.observer), s.controller)  # first: the engine defaults to per-call there
     except InvalidArgument as err:
         raise UsageError(str(err)) from None
     if args.engine not in ("merged", None):
@@ -104,11 +105,13 @@ def run_bounded(args: argparse.Namespace, s: Settings) -> int:
                 s.horizon,
                 alpha=s.alpha,
                 entropy_unit=args.entropy_unit,
-                observer=s.observer,
-                bound=args.bound,
-                bound_rule=rule,
-                max_memory=budget,
-                progress=(lambda layer, nodes: bar.update(1)) if bar else None,
+                engine=EngineOptions(
+                    observer=s.observer,
+                    bound=args.bound,
+                    bound_rule=rule,
+                    max_memory=budget,
+                    progress=(lambda layer, nodes: bar.update(1)) if bar else None,
+                ),
             )
         finally:
             if bar is not None:
@@ -193,6 +196,7 @@ def run_bounded_optimize(args: argparse.Namespace, s: Settings) -> int:
     """``optimize --bound N``: L-BFGS-B on the exact gradient of the certified upper bound of H - alpha P (one
     bounded graph, its cut chosen at theta_0), then the final theta's interval and a plain sampled estimate."""
     options, seed = _optimize_options(args, s)
+    samples = DEFAULT_SAMPLES if args.samples is None else args.samples
     bar = progress_bar(options.get("maxiter"), not (args.json or args.no_progress))
     callback = (lambda r: bar.update(1)) if bar is not None else None
     try:
@@ -200,16 +204,17 @@ def run_bounded_optimize(args: argparse.Namespace, s: Settings) -> int:
             s.problem.product,
             s.controller,
             s.horizon,
-            args.bound,
+            EngineOptions(
+                bound=args.bound,
+                bound_rule=args.bound_rule or DEFAULT_CUT_RULE,
+                max_memory=None if args.force else ("auto" if args.max_memory is None else args.max_memory),
+            ),
             theta0=s.theta,
             alpha=s.alpha,
             entropy_unit=args.entropy_unit,
-            rule=args.bound_rule or DEFAULT_CUT_RULE,
             options=options,
             callback=callback,
-            samples=DEFAULT_SAMPLES if args.samples is None else args.samples,
-            seed=seed,
-            max_memory=None if args.force else ("auto" if args.max_memory is None else args.max_memory),
+            sampling=SamplingOptions(samples=samples, rng=seed) if samples else None,
             rounds=DEFAULT_BOUND_ROUNDS if args.bound_rounds is None else args.bound_rounds,
         )
     finally:

@@ -10,28 +10,28 @@ from collections.abc import Iterator
 from types import FrameType
 
 from ..engines.graph.budgets import DEFAULT_MAX_NODES
+from ..engines.options import EngineOptions
 from .options import UsageError
 
 
-def engine_options(args) -> dict:
-    """The engine and its budgets, as keyword arguments of :func:`exact.engines.dispatch.evaluate` (the engine as
-    :class:`Settings` resolved it: ``--engine``, or the default for the problem's observer and controller)."""
+def engine_options(args: argparse.Namespace, **more: object) -> EngineOptions:
+    """The engine and its budgets as :class:`~exact.engines.options.EngineOptions` (the engine as
+    :class:`~exact.cli.problems.Settings` resolved it: ``--engine``, or the default for the problem's observer and
+    controller), with the fields ``more``."""
     if args.force:
-        return {"engine": args.engine, "max_sequences": None, "max_nodes": None, "max_memory": None}
+        return EngineOptions(engine=args.engine, max_sequences=None, max_nodes=None, max_memory=None, **more)  # type: ignore[arg-type]
     max_nodes = DEFAULT_MAX_NODES if args.max_nodes is None else args.max_nodes
     max_memory = "auto" if args.max_memory is None else args.max_memory
-    return {
-        "engine": args.engine,
-        "max_sequences": args.max_sequences,
-        "max_nodes": max_nodes,
-        "max_memory": max_memory,
-    }
+    return EngineOptions(
+        engine=args.engine, max_sequences=args.max_sequences, max_nodes=max_nodes, max_memory=max_memory, **more  # type: ignore[arg-type]
+    )
 
 
-def graph_budgets(args) -> dict:
+def graph_budgets(args: argparse.Namespace) -> dict[str, int | str | None]:
     """The compiled graph's budgets (``max_nodes``, ``max_memory``), as keyword arguments of
     :func:`exact.engines.graph.compiled.compile_graph` and of what builds one."""
-    return {k: v for k, v in engine_options(args).items() if k in ("max_nodes", "max_memory")}
+    options = engine_options(args)
+    return {"max_nodes": options.max_nodes, "max_memory": options.max_memory}
 
 
 def add_cluster_options(p: argparse.ArgumentParser) -> None:

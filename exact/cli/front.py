@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from ..engines.options import EngineOptions
 from ..optimize.front import Front, trace_front
 from ..optimize.minimize import minimize_objective
 from ..paper.reproduction import PAPER_FIGURES
@@ -96,7 +97,7 @@ def _traced(
     """The front, the alpha sweep drawn beside a constrained one, and the paper's fixed-step descent, with a
     progress bar on a terminal."""
     pr = s.problem
-    budget = graph_budgets(args)
+    engine = EngineOptions(**graph_budgets(args))
     bar = progress_bar(None, not (args.json or args.no_progress), desc="front")
     progress = (lambda done, total: bar.update(1)) if bar is not None else None
     try:
@@ -110,7 +111,7 @@ def _traced(
             starts=args.starts,
             seed=args.seed,
             progress=progress,
-            **budget,
+            engine=engine,
         )
         sweep = None
         if mode == "constrained" and args.sweep_alphas:
@@ -121,7 +122,7 @@ def _traced(
                 mode="alpha",
                 alphas=_alphas(args.sweep_alphas, "--sweep-alphas"),
                 progress=progress,
-                **budget,
+                engine=engine,
             )
         fixed = None
         if not args.no_fixed_step:

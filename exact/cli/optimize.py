@@ -18,18 +18,13 @@ from typing import Any
 
 import numpy as np
 
+from ..engines.options import DEFAULT_SAMPLES, EngineOptions, SamplingOptions
 from ..engines.percall import beliefs_depend_on_theta
 from ..engines.sampled import SampledEvaluation
 from ..errors import EnumerationTooLarge, InvalidArgument
 from ..model.problem import Problem
 from ..optimize.belief_dp import optimal_policy
-from ..optimize.minimize import (
-    DEFAULT_METHOD,
-    DEFAULT_SAMPLES,
-    METHODS,
-    ControllerOptimizeResult,
-    minimize_objective,
-)
+from ..optimize.minimize import DEFAULT_METHOD, METHODS, ControllerOptimizeResult, minimize_objective
 from .bounded import add_bound_options, bound_given, run_bounded_optimize
 from .engine_options import add_cluster_options, cluster_options, engine_options, graph_budgets, stopped_on_sigterm
 from .options import Subparsers, UsageError, add_problem_options
@@ -103,12 +98,13 @@ def _minimize(product, controller, horizon, distributed: dict, engine: dict, **o
         return minimize_objective(product, controller, horizon, **options, **engine)
     from ..engines.distributed.graph import RayCluster, compile_distributed_graph
 
-    budgets = {k: engine[k] for k in ("max_nodes", "max_memory")}
-    rest = {k: v for k, v in engine.items() if k not in ("engine", "max_sequences", *budgets)}
+    chosen = engine["engine"]
+    budgets = {"max_nodes": chosen.max_nodes, "max_memory": chosen.max_memory}
+    on_graph = EngineOptions(observer=chosen.observer)
     with RayCluster(distributed["workers"], address=distributed["address"]) as cluster:
         graph = compile_distributed_graph(product, controller, horizon, cluster, **budgets)
         try:
-            return minimize_objective(product, controller, horizon, graph=graph, **options, **rest)
+            return minimize_objective(product, controller, horizon, graph=graph, engine=on_graph, **options)
         finally:
             graph.close()
 
@@ -176,7 +172,7 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(payload))
         return 0
-    print(_report(args, s, method, result, payload, estimates="rng" in engine))
+    print(_report(args, s, method, result, payload, estimates="sampling" in engine))
     return 0
 
 
@@ -215,14 +211,15 @@ def _estimator(
     if args.gradient == "exact":
         if args.samples is not None:
             raise UsageError("--samples needs --gradient sampled")
-        engine = dict(estimator="exact", observer=s.observer, **engine_options(args))
+        engine: dict[str, EngineOptions | SamplingOptions] = dict(engine=engine_options(args, observer=s.observer))
     else:
         if method_name != "fixed-step":
             raise UsageError(
                 f"--gradient sampled is the paper's fixed-step algorithm; --method {method_name} needs "
                 f"exact values for its line searches"
             )
-        engine = dict(estimator="sampled", samples=DEFAULT_SAMPLES if args.samples is None else args.samples, rng=seed)
+        samples = DEFAULT_SAMPLES if args.samples is None else args.samples
+        engine = dict(sampling=SamplingOptions(samples=samples, rng=seed))
     return engine
 
 

@@ -14,10 +14,12 @@ import math
 from pathlib import Path
 from typing import Any
 
+from ..engines.options import EngineOptions
 from ..engines.rational import RATIONAL_MAX_NODES
 from ..optimize.belief_dp import OBJECTIVES, OptimalPolicy, optimal_policy
+from ..optimize.constrained import FEASIBILITY_TOLERANCE, maximize_success, minimize_entropy
 from ..optimize.entropy_bound import entropy_lower_bound
-from ..optimize.minimize import FEASIBILITY_TOLERANCE, maximize_success, minimize_entropy, minimize_objective
+from ..optimize.minimize import minimize_objective
 from ..optimize.success_optimum import fully_observable_success, optimal_success_rational
 from .engine_options import graph_budgets
 from .options import Subparsers, UsageError, add_problem_options
@@ -69,7 +71,9 @@ def json_ready(value: object) -> object:
 
 def best_last_k(s: Settings, objective: str, args: argparse.Namespace) -> dict:
     """The optimizer's best last-K controller for ``objective``: its value, H, P."""
-    common = dict(starts=args.starts, seed=args.seed, entropy_unit=args.entropy_unit, **graph_budgets(args))
+    common = dict(
+        starts=args.starts, seed=args.seed, entropy_unit=args.entropy_unit, engine=EngineOptions(**graph_budgets(args))
+    )
     pr = s.problem
     if objective == "combined":
         found = minimize_objective(pr.product, s.controller, s.horizon, alpha=s.alpha, **common)

@@ -14,8 +14,8 @@ from numpy.typing import NDArray
 from model_export.checks import ARITHMETICS
 
 from .._validation import parameter_array, shown
-from ..engines.dispatch import ENGINES
 from ..engines.graph.budgets import DEFAULT_MAX_NODES
+from ..engines.options import ENGINES
 from ..engines.percall import OBSERVERS
 from ..engines.rational import RATIONAL_MAX_NODES
 from ..engines.tree import DEFAULT_MAX_SEQUENCES

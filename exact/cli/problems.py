@@ -8,7 +8,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from .._validation import real_number
-from ..engines.dispatch import DEFAULT_ENGINE
+from ..engines.options import DEFAULT_ENGINE
 from ..engines.percall import beliefs_depend_on_theta
 from ..errors import InvalidModel
 from ..examples import load_example
