@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from exact import evaluate, load_example
-from exact.engines.bounds.compiled import compile_bounded
+from exact.engines.bounds.build import compile_bounded
 from exact.engines.dispatch import single_blas_thread
 from exact.optimize.minimize import minimize_objective
 

@@ -46,7 +46,8 @@ Errors
     ExactError, InvalidArgument, InvalidModel, InvalidAutomaton, InvalidModelFile, EnumerationTooLarge exact.errors
 """
 
-from .engines.bounds.compiled import BoundedEvaluation, BoundedGraph, compile_bounded
+from .engines.bounds.build import compile_bounded
+from .engines.bounds.compiled import BoundedEvaluation, BoundedGraph
 from .engines.dispatch import compile_graph, evaluate
 from .engines.graph.compiled import BuildProjection, SequenceGraph, load_graph, project_compile
 from .engines.graph.forward import ValueEvaluation, ValueProjection, evaluate_values, project_value_pass

@@ -7,13 +7,9 @@ import json
 
 import numpy as np
 
-from ..engines.bounds.compiled import (
-    CUT_RULES,
-    DEFAULT_CUT_RULE,
-    DEFAULT_START_BOUND,
-    BoundedEvaluation,
-    bound_to_width,
-)
+from ..engines.bounds.compiled import BoundedEvaluation
+from ..engines.bounds.cut import CUT_RULES, DEFAULT_CUT_RULE
+from ..engines.bounds.width import DEFAULT_START_BOUND, bound_to_width
 from ..engines.dispatch import check_bounded, evaluate
 from ..errors import InvalidArgument
 from ..model.secret import BINARY_CLASSES

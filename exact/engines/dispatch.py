@@ -39,7 +39,9 @@ from ..errors import InvalidArgument
 from ..model.controllers import FiniteStateController
 from ..model.product import ProductPOMDP
 from ..model.time import TimeConvention, product_convention
-from .bounds.compiled import DEFAULT_CUT_RULE, BoundedEvaluation, BoundedGraph, compile_bounded
+from .bounds.build import compile_bounded
+from .bounds.compiled import BoundedEvaluation, BoundedGraph
+from .bounds.cut import DEFAULT_CUT_RULE
 from .graph.compiled import DEFAULT_MAX_NODES, SequenceGraph
 from .graph.compiled import compile_graph as compile_merged_graph
 from .graph.forward import ValueEvaluation, evaluate_values
@@ -131,7 +133,8 @@ def evaluate(
     product_convention(product, convention)
     objective = dict(alpha=alpha, entropy_unit=entropy_unit, gradient=gradient)
     if engine == "distributed":
-        from .distributed.graph import RayCluster, compile_distributed_graph
+        from .distributed.cluster import RayCluster
+        from .distributed.graph import compile_distributed_graph
 
         with RayCluster(workers, address=address) as cluster:
             graph = compile_distributed_graph(

@@ -40,7 +40,7 @@ import numpy as np
 from scipy.optimize import NonlinearConstraint, OptimizeResult, minimize
 
 from .._validation import choice, parameter_array, real_number, shown, whole_number
-from ..engines.bounds.compiled import compile_bounded
+from ..engines.bounds.build import compile_bounded
 from ..engines.dispatch import (
     DEFAULT_ENGINE,
     SINGLE_PROCESS_ENGINES,

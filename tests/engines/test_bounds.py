@@ -1,8 +1,9 @@
-"""Certified intervals (exact.engines.bounds.compiled): lower <= H(C | Y) <= upper with P(W_T = 1) and P(C = c) exact.
+"""Certified intervals (exact.engines.bounds): lower <= H(C | Y) <= upper with P(W_T = 1) and P(C = c) exact.
 
 Expected numbers: the brute force over state paths (exact.testing.oracles) on random models of every secret kind
 (the paper's bit, a categorical secret, an initial-state secret) under both conventions; the compiled graph
-(exact.engines.graph.compiled) where the brute force is too slow; central finite differences for the gradient of the upper bound.
+(exact.engines.graph.compiled) where the brute force is too slow; central finite differences for the gradient of
+the upper bound.
 """
 
 from __future__ import annotations
@@ -13,7 +14,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from exact import evaluate, load_example
-from exact.engines.bounds.compiled import compile_bounded, initial_secret_lumps, nested_levels
+from exact.engines.bounds.build import compile_bounded
+from exact.engines.bounds.cut import nested_levels
+from exact.engines.bounds.reads import initial_secret_lumps
 from exact.engines.tree import estimate_sequences
 from exact.errors import InvalidArgument
 from exact.testing.oracles import brute_force
@@ -66,7 +69,7 @@ def test_interval_contains_the_brute_force_for_every_bound(case):
         assert ev.residual_mass >= 0
         widths.append(ev.entropy_nats_upper - ev.entropy_nats_lower)
         assert widths[-1] >= -TOL
-    assert all(b <= a + TOL for a, b in zip(widths, widths[1:])), widths
+    assert all(b <= a + TOL for a, b in zip(widths, widths[1:], strict=False)), widths
     full = compile_bounded(product, controller, horizon, 10**6, theta=theta).evaluate(theta)
     assert full.exact and full.residual_mass == 0 and full.cut_nodes == 0
     assert full.entropy_nats_lower == full.entropy_nats_upper
@@ -236,8 +239,8 @@ def test_sampled_band_overlaps_the_interval_where_exact_is_refused(kind, data, s
 
     from exact import EnumerationTooLarge, estimate
 
-    product, controller, theta, horizon, _ = data.draw(secret_cases(max_horizon=2, max_sequences=400, kind=kind))
-    for horizon in range(horizon, 14):
+    product, controller, theta, first, _ = data.draw(secret_cases(max_horizon=2, max_sequences=400, kind=kind))
+    for horizon in range(first, 14):
         try:
             evaluate(product, controller, theta, horizon, max_nodes=300)
         except EnumerationTooLarge:
@@ -269,7 +272,7 @@ def test_deeper_lower_terms_stay_below_the_brute_force(case):
         check_contains(
             compile_bounded(product, controller, horizon, 2, theta=theta, lower_depth=depth).evaluate(theta), want
         )
-    assert all(b >= a - TOL for a, b in zip(lowers, lowers[1:])), lowers
+    assert all(b >= a - TOL for a, b in zip(lowers, lowers[1:], strict=False)), lowers
 
 
 def test_grid_under_an_optimised_controller_is_certified_where_the_value_pass_reaches():
