@@ -34,7 +34,8 @@ sys.path.insert(0, HERE)
 from sensing_model import sensing_controller, sensing_model  # noqa: E402  (benchmarks/sensing_model.py)
 
 from exact import load_example  # noqa: E402
-from exact.engines.distributed.graph import RayCluster, compile_distributed_graph  # noqa: E402
+from exact.engines.distributed.cluster import RayCluster  # noqa: E402
+from exact.engines.distributed.graph import compile_distributed_graph  # noqa: E402
 from exact.engines.graph.compiled import available_memory  # noqa: E402
 
 SINGLE = """

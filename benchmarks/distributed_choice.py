@@ -46,7 +46,9 @@ sensing_model, sensing_controller = _sensing.sensing_model, _sensing.sensing_con
 # Imported once this folder has left sys.path (above).
 from exact import compile_graph, load_example  # noqa: E402
 from exact.engines.dispatch import single_blas_thread  # noqa: E402
-from exact.engines.distributed.graph import GraphShard, RayCluster, compile_distributed_graph  # noqa: E402
+from exact.engines.distributed.cluster import RayCluster  # noqa: E402
+from exact.engines.distributed.graph import compile_distributed_graph  # noqa: E402
+from exact.engines.distributed.shard import GraphShard  # noqa: E402
 
 
 class _Part:

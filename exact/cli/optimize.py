@@ -99,7 +99,8 @@ def _minimize(product, controller, horizon, distributed: dict, engine: dict, **o
     on the way out)."""
     if not distributed:
         return minimize_objective(product, controller, horizon, **options, **engine)
-    from ..engines.distributed.graph import RayCluster, compile_distributed_graph
+    from ..engines.distributed.cluster import RayCluster
+    from ..engines.distributed.graph import compile_distributed_graph
 
     budgets = {k: engine[k] for k in ("max_nodes", "max_memory")}
     rest = {k: v for k, v in engine.items() if k not in ("engine", "max_sequences", *budgets)}

@@ -1,8 +1,8 @@
-"""The distributed engine (exact.engines.distributed.graph) on a real local Ray cluster started by this module (no mocks).
+"""The distributed engine (exact.engines.distributed) on a real local Ray cluster started by this module (no mocks).
 
-Expected numbers come from a second algorithm: the single-process engine (exact.engines.graph.compiled, itself tested against the
-tree of sequences), run on the same problem in this process. The graph's sequence count is exact and does not
-depend on merging, so it must be equal; values and gradients are sums in another order and to 1e-12.
+Expected numbers come from a second algorithm: the single-process engine (exact.engines.graph.compiled, itself
+tested against the tree of sequences), run on the same problem in this process. The graph's sequence count is exact
+and does not depend on merging, so it must be equal; values and gradients are sums in another order and to 1e-12.
 """
 
 from __future__ import annotations
@@ -22,6 +22,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from exact import compile_graph, evaluate
+from exact.engines.distributed.cluster import RayCluster, WorkerLost
+from exact.engines.distributed.graph import compile_distributed_graph
+from exact.engines.distributed.sampling import estimate_distributed
+from exact.engines.distributed.shard import owners
 from exact.engines.graph.compiled import merge_keys
 from exact.engines.sampled import SAMPLE_CHUNK, estimate
 from exact.errors import EnumerationTooLarge, InvalidArgument
@@ -30,7 +34,6 @@ from exact.model.controllers import state_controller
 from exact.testing.oracles import assert_same_values
 from exact.testing.strategies import evaluation_cases
 
-distributed = pytest.importorskip("exact.engines.distributed.graph")  # the module itself needs no Ray to import
 ray = pytest.importorskip("ray")  # in the [test] extra: installed, so this never skips there
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -38,7 +41,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)
 
 @pytest.fixture(scope="module")
 def cluster():
-    with distributed.RayCluster(3) as local:
+    with RayCluster(3) as local:
         yield local
 
 
@@ -54,7 +57,7 @@ def test_a_categorical_secret_equals_the_single_process_engine(cluster):
     opacity = problem.product.with_dfa_secret(problem.dfa.states, {"a": ["q0", "q1"], "b": ["q2"], "c": ["q3", "q4"]})
     controller = problem.controller(1)
     theta = np.random.default_rng(5).normal(size=controller.parameter_shape)
-    graph = distributed.compile_distributed_graph(opacity, controller, 4, cluster, workers=2)
+    graph = compile_distributed_graph(opacity, controller, 4, cluster, workers=2)
     try:
         got = graph.evaluate(theta)
         assert len(got.class_probabilities) == 3 and got.class_names == ("a", "b", "c")
@@ -71,7 +74,7 @@ def test_equals_the_single_process_engine_on_the_example(cluster, semantics):
     single = compile_graph(problem.product, controller, 6)
     gradients = ("true", "biased") if semantics == "authors-code" else ("true",)
     for workers in (1, 2, 3):
-        graph = distributed.compile_distributed_graph(problem.product, controller, 6, cluster, workers=workers)
+        graph = compile_distributed_graph(problem.product, controller, 6, cluster, workers=workers)
         try:
             assert graph.nodes == single.nodes and graph.groups == single.groups
             assert graph.layer_nodes[0] == [1] + [0] * (workers - 1)
@@ -91,7 +94,7 @@ def test_equals_the_single_process_engine_on_random_models(cluster, data):
     case = data.draw(evaluation_cases(max_horizon=4))
     workers = data.draw(st.integers(1, 3))
     single = compile_graph(case.product, case.controller, case.horizon)
-    graph = distributed.compile_distributed_graph(case.product, case.controller, case.horizon, cluster, workers=workers)
+    graph = compile_distributed_graph(case.product, case.controller, case.horizon, cluster, workers=workers)
     try:
         assert_same(graph.evaluate(case.theta), single.evaluate(case.theta))
         psi = case.controller.action_probabilities(case.theta)
@@ -101,8 +104,10 @@ def test_equals_the_single_process_engine_on_random_models(cluster, data):
 
 
 def test_the_package_never_imports_ray_by_itself():
-    # The single-process engines need nothing of the extra: importing exact, or even exact.engines.distributed.graph, loads no Ray.
-    code = "import sys, exact, exact.engines.distributed.graph, exact.cli; print('ray' in sys.modules)"
+    # The single-process engines need nothing of the extra: importing exact, or even the distributed engine's
+    # modules, loads no Ray (the cluster imports it when one is started).
+    modules = ", ".join(f"exact.engines.distributed.{name}" for name in ("cluster", "graph", "sampling", "shard"))
+    code = f"import sys, exact, {modules}, exact.cli; print('ray' in sys.modules)"
     done = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, env=dict(os.environ, PYTHONPATH=ROOT)
     )
@@ -110,8 +115,9 @@ def test_the_package_never_imports_ray_by_itself():
 
 
 def test_rows_that_merge_have_one_owner_in_either_representation():
-    # The routing hash against the merge rule itself (exact.engines.graph.compiled.merge_keys), on rows with repeats and rows 1e-14
-    # apart (which merge), dense and CSR: every merged group has one owner, the same in both representations.
+    # The routing hash against the merge rule itself (exact.engines.graph.compiled.merge_keys), on rows with repeats
+    # and rows 1e-14 apart (which merge), dense and CSR: every merged group has one owner, the same in both
+    # representations.
     rng = np.random.default_rng(8)
     rows = rng.random((200, 30))
     rows[rows < 0.6] = 0.0
@@ -124,10 +130,10 @@ def test_rows_that_merge_have_one_owner_in_either_representation():
     node, first = merge_keys(memory, batch)
     assert 200 <= len(first) < 220  # the copies merge (a nudged entry may cross a rounding boundary: its own node)
     for workers in (2, 3, 5):
-        dense = distributed.owners(memory, batch, workers)
+        dense = owners(memory, batch, workers)
         csr = sp.csr_array(batch)
         csr.eliminate_zeros()
-        assert np.array_equal(distributed.owners(memory, csr, workers), dense)
+        assert np.array_equal(owners(memory, csr, workers), dense)
         assert all(len(set(dense[node == k])) == 1 for k in range(len(first)))
         assert len(set(dense.tolist())) == workers  # and the hash spreads them
 
@@ -136,7 +142,7 @@ def test_a_deterministic_policy_counts_only_its_sequences(cluster):
     # psi with exact zeros: the count runs over the active groups only (second pass, as in exact.engines.graph.compiled)
     problem = load_example("uav-ground-robot")
     controller = problem.controller()
-    graph = distributed.compile_distributed_graph(problem.product, controller, 5, cluster, workers=2)
+    graph = compile_distributed_graph(problem.product, controller, 5, cluster, workers=2)
     try:
         psi = np.zeros(controller.parameter_shape)
         psi[:, 0] = 1.0
@@ -166,7 +172,7 @@ def test_spills_edges_to_disk_past_the_budget_and_still_agrees(cluster, tmp_path
     controller = problem.controller()
     theta = np.random.default_rng(1).normal(size=controller.parameter_shape)
     # about 200 KB of edges a worker at T = 8: past 50 KB, each new layer goes to disk
-    graph = distributed.compile_distributed_graph(
+    graph = compile_distributed_graph(
         problem.product, controller, 8, cluster, workers=2, spill_after=50_000, spill_directory=tmp_path
     )
     try:
@@ -184,15 +190,15 @@ def test_budgets_are_refused_up_front_per_worker(cluster):
     problem = load_example("uav-ground-robot")
     controller = problem.controller()
     with pytest.raises(EnumerationTooLarge, match="per-worker memory budget of 1 MB") as refused:
-        distributed.compile_distributed_graph(problem.product, controller, 14, cluster, workers=2, max_memory=2**20)
+        compile_distributed_graph(problem.product, controller, 14, cluster, workers=2, max_memory=2**20)
     assert refused.value.estimate > 2**20
     with pytest.raises(EnumerationTooLarge, match="over the budget of 1,000 \\(max_nodes\\)"):
-        distributed.compile_distributed_graph(problem.product, controller, 14, cluster, workers=3, max_nodes=1000)
+        compile_distributed_graph(problem.product, controller, 14, cluster, workers=3, max_nodes=1000)
     with pytest.raises(InvalidArgument, match="workers must be a whole number >= 1"):
-        distributed.compile_distributed_graph(problem.product, controller, 3, cluster, workers=0)
+        compile_distributed_graph(problem.product, controller, 3, cluster, workers=0)
     # a controller on the product's states makes beliefs depend on theta: refused before any worker builds
     with pytest.raises(InvalidArgument, match="depend on theta"):
-        distributed.compile_distributed_graph(problem.product, state_controller(problem.product), 3, cluster, workers=2)
+        compile_distributed_graph(problem.product, state_controller(problem.product), 3, cluster, workers=2)
 
 
 def test_the_optimizers_run_on_a_distributed_graph(cluster):
@@ -202,7 +208,7 @@ def test_the_optimizers_run_on_a_distributed_graph(cluster):
 
     problem = load_example("uav-ground-robot")
     controller = problem.controller()
-    graph = distributed.compile_distributed_graph(problem.product, controller, 4, cluster, workers=2)
+    graph = compile_distributed_graph(problem.product, controller, 4, cluster, workers=2)
     try:
         got = minimize_objective(problem.product, controller, 4, graph=graph, options={"maxiter": 8})
         with pytest.warns(StochasticOptimumWarning):  # 8 iterations: not saturated
@@ -224,7 +230,7 @@ def test_sampled_estimates_are_byte_identical_for_any_number_of_workers(cluster)
     samples = 3 * SAMPLE_CHUNK + 77  # four chunks, shared out unevenly
     single = estimate(problem.product, controller, theta, 4, samples=samples, rng=5, baseline="leave-one-out")
     for workers in (1, 2, 3):
-        got = distributed.estimate_distributed(
+        got = estimate_distributed(
             problem.product,
             controller,
             theta,
@@ -250,18 +256,14 @@ def test_a_worker_killed_during_a_layer_is_named(cluster):
         if report.layer == 2:
             os.kill(report.pids[1], signal.SIGKILL)
 
-    with pytest.raises(
-        distributed.WorkerLost, match="worker 1 of 3 was lost during layer 3 of the construction"
-    ) as lost:
-        distributed.compile_distributed_graph(
-            problem.product, controller, 8, cluster, workers=3, progress=kill_worker_1
-        )
+    with pytest.raises(WorkerLost, match="worker 1 of 3 was lost during layer 3 of the construction") as lost:
+        compile_distributed_graph(problem.product, controller, 8, cluster, workers=3, progress=kill_worker_1)
     assert (lost.value.layer, lost.value.worker) == (3, 1)
     # ... and during an evaluation: the first layer of the forward pass
-    graph = distributed.compile_distributed_graph(problem.product, controller, 5, cluster, workers=2)
+    graph = compile_distributed_graph(problem.product, controller, 5, cluster, workers=2)
     os.kill(graph.reports[-1].pids[1], signal.SIGKILL)
     time.sleep(1.0)
-    with pytest.raises(distributed.WorkerLost, match="worker 1 of 2 was lost during layer 0 of the evaluation"):
+    with pytest.raises(WorkerLost, match="worker 1 of 2 was lost during layer 0 of the evaluation"):
         graph.evaluate(np.zeros(controller.parameter_shape))
     graph.close()
 
@@ -353,6 +355,6 @@ def test_the_command_line_optimizes_on_a_distributed_graph(cluster, capsys):
     got, want = runs["distributed"], runs["merged"]
     assert got["engine"] == "distributed" and want["engine"] == "merged"
     assert got["evaluations"] == want["evaluations"] and len(got["history"]) == len(want["history"])
-    for a, b in zip(got["history"], want["history"]):
+    for a, b in zip(got["history"], want["history"], strict=True):
         assert a["objective"] == pytest.approx(b["objective"], abs=1e-12)
     assert got["success_probability"] == pytest.approx(want["success_probability"], abs=1e-12)
