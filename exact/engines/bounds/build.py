@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 import scipy.sparse as sp
@@ -154,15 +155,13 @@ def compile_bounded(
     psi = controller.action_probabilities(theta)
     budget = memory_budget(max_memory)
     levels = nested_levels(int(bound))
-    graph = _Build(
-        product, controller, horizon, psi, levels, int(bound), rule, beliefs, budget, False, lower_depth
-    ).run(progress)
+    build = partial(
+        _Build, product, controller, horizon, psi, bound=int(bound), rule=rule, beliefs=beliefs, budget=budget
+    )
+    graph = build(levels=levels, whole=False, lower_depth=lower_depth).run(progress)
     if not graph.exact and levels[-1] < bound:  # every layer may still fit in the bound itself
-        whole = _Build(
-            product, controller, horizon, psi, [int(bound)], int(bound), rule, beliefs, budget, True, lower_depth
-        )
         try:
-            graph = whole.run()
+            graph = build(levels=[int(bound)], whole=True, lower_depth=lower_depth).run()
         except _CutNeeded:
             pass
     return graph
@@ -197,6 +196,7 @@ class _Build:
         controller: FiniteStateController,
         horizon: int,
         psi: FloatArray,
+        *,
         levels: Sequence[int],
         bound: int,
         rule: str,

@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ...errors import InvalidArgument
 from ...model.controllers import FiniteStateController
 from ...model.product import ProductPOMDP
 from ...model.time import TimeConvention
@@ -329,7 +330,7 @@ class BoundedGraph:
         if cut.beliefs is not None:
             return unit_terms(cut.beliefs, cut.memory, t, reads, self._class_masks, self._lump_matrix)
         if cut.classes is None or cut.upper is None or cut.lower is None:
-            raise ValueError("a cut layer holds either its nodes' beliefs or their classes, upper and lower terms")
+            raise InvalidArgument("a cut layer holds either its nodes' beliefs or their classes, upper and lower terms")
         return {"classes": cut.classes, "success": np.zeros(cut.n_nodes), "upper": cut.upper, "lower": cut.lower}
 
     def evaluate(
