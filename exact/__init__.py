@@ -48,7 +48,8 @@ Errors
     ExactError, InvalidArgument, InvalidModel, InvalidAutomaton, InvalidModelFile, EnumerationTooLarge exact.errors
 """
 
-from .engines.bounds.compiled import BoundedEvaluation, BoundedGraph, compile_bounded
+from .engines.bounds.build import compile_bounded
+from .engines.bounds.compiled import BoundedEvaluation, BoundedGraph
 from .engines.dispatch import compile_graph, evaluate
 from .engines.graph.budgets import BuildProjection
 from .engines.graph.build import project_compile

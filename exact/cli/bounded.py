@@ -9,14 +9,9 @@ import json
 import numpy as np
 from scipy.optimize import OptimizeResult
 
-from ..engines.bounds.compiled import (
-    CUT_RULES,
-    DEFAULT_CUT_RULE,
-    DEFAULT_START_BOUND,
-    BoundedEvaluation,
-    WidthSearch,
-    bound_to_width,
-)
+from ..engines.bounds.compiled import BoundedEvaluation
+from ..engines.bounds.cut import CUT_RULES, DEFAULT_CUT_RULE
+from ..engines.bounds.width import DEFAULT_START_BOUND, WidthSearch, bound_to_width
 from ..engines.dispatch import check_bounded, evaluate
 from ..engines.options import DEFAULT_SAMPLES, EngineOptions, SamplingOptions
 from ..errors import InvalidArgument

@@ -23,7 +23,11 @@ def engine_options(args: argparse.Namespace, **more: object) -> EngineOptions:
     max_nodes = DEFAULT_MAX_NODES if args.max_nodes is None else args.max_nodes
     max_memory = "auto" if args.max_memory is None else args.max_memory
     return EngineOptions(
-        engine=args.engine, max_sequences=args.max_sequences, max_nodes=max_nodes, max_memory=max_memory, **more  # type: ignore[arg-type]
+        engine=args.engine,
+        max_sequences=args.max_sequences,
+        max_nodes=max_nodes,
+        max_memory=max_memory,
+        **more,  # type: ignore[arg-type]
     )
 
 

@@ -96,7 +96,8 @@ def _minimize(product, controller, horizon, distributed: dict, engine: dict, **o
     on the way out)."""
     if not distributed:
         return minimize_objective(product, controller, horizon, **options, **engine)
-    from ..engines.distributed.graph import RayCluster, compile_distributed_graph
+    from ..engines.distributed.cluster import RayCluster
+    from ..engines.distributed.graph import compile_distributed_graph
 
     chosen = engine["engine"]
     budgets = {"max_nodes": chosen.max_nodes, "max_memory": chosen.max_memory}

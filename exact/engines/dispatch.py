@@ -45,7 +45,8 @@ from ..errors import InvalidArgument
 from ..model.controllers import FiniteStateController
 from ..model.product import ProductPOMDP
 from ..model.time import TimeConvention, product_convention
-from .bounds.compiled import BoundedEvaluation, BoundedGraph, compile_bounded
+from .bounds.build import compile_bounded
+from .bounds.compiled import BoundedEvaluation, BoundedGraph
 from .graph.compiled import SequenceGraph
 from .graph.compiled import compile_graph as compile_merged_graph
 from .graph.forward import ValueEvaluation, evaluate_values
@@ -176,7 +177,8 @@ def _evaluate_distributed(
     objective: dict[str, Any],
 ) -> Evaluation:
     """The distributed engine: a graph sharded over the cluster of ``options``, compiled, evaluated once, closed."""
-    from .distributed.graph import RayCluster, compile_distributed_graph
+    from .distributed.cluster import RayCluster
+    from .distributed.graph import compile_distributed_graph
 
     with RayCluster(options.workers, address=options.address) as cluster:
         graph = compile_distributed_graph(

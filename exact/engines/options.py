@@ -18,7 +18,7 @@ import numpy as np
 
 from .._validation import choice, shown, whole_number
 from ..errors import InvalidArgument
-from .bounds.compiled import CUT_RULES, DEFAULT_CUT_RULE
+from .bounds.cut import CUT_RULES, DEFAULT_CUT_RULE
 from .graph.budgets import DEFAULT_MAX_NODES, memory_budget
 from .percall import DEFAULT_OBSERVER, check_observer
 from .sampled import BASELINES, MAX_SAMPLES, SUCCESS_ESTIMATORS, generator

@@ -71,7 +71,12 @@ class ExactOracle:
         if isinstance(engine, str):
             engine = EngineOptions(engine=engine, max_nodes=self.max_nodes)
         return evaluate_exactly(
-            problem.product, controller, theta, problem.horizon if horizon is None else horizon, engine=engine, **options
+            problem.product,
+            controller,
+            theta,
+            problem.horizon if horizon is None else horizon,
+            engine=engine,
+            **options,
         )
 
     from_arrays = staticmethod(from_arrays)
