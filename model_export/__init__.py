@@ -5,7 +5,7 @@ documented in ``docs/storm.md``.
 
 Probabilities, in floats or exact rationals (policies: exact.model.controllers.TabularController for exact ones)
     (the one table: exact.model.tables; a product's exact numbers: product.exact, exact.model.product.decimal_product)
-    decimal_fraction                                 exact.model.decimal_fractions
+    decimal_fraction                                 exact.model.tables
 Objects to export
     InducedDTMC, induced_dtmc, forward_probabilities, is_absorbing          model_export.chain
     SplitPOMDP, split_pomdp                                                 model_export.pomdp
@@ -20,7 +20,7 @@ Errors
     ExportError, StormFailure                                               model_export.errors
 """
 
-from exact.model.decimal_fractions import decimal_fraction
+from exact.model.tables import decimal_fraction
 
 from .bounds import BeliefBounds, StormBounds, belief_bounds, storm_bounds
 from .chain import InducedDTMC, forward_probabilities, induced_dtmc, is_absorbing

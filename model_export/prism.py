@@ -31,7 +31,7 @@ RESERVED = frozenset(
     "smg stochastic system true".split()
 )
 #: PRISM's identifier syntax (its manual, "Identifiers"): PRISM's grammar, not ours, though it reads like
-#: exact.logic._tokens.PROPOSITION; if either language changes, the other must not follow.
+#: exact.logic._grammar.PROPOSITION; if either language changes, the other must not follow.
 _IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 
 

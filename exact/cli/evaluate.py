@@ -12,7 +12,7 @@ from ..engines.percall import beliefs_depend_on_theta
 from ..engines.rational import RATIONAL_MAX_NODES, evaluate_rational
 from ..engines.rational_results import MAX_DIGITS, RationalEvaluation, check_digits, decimal_digits
 from ..model.controllers import TabularController
-from ..model.decimal_fractions import decimal_fraction
+from ..model.tables import decimal_fraction
 from .bounded import add_bound_options, bound_given, run_bounded
 from .common import (
     Settings,
@@ -231,7 +231,7 @@ def run_exact(args, s: Settings) -> int:
         if isinstance(s.controller, TabularController)
         else TabularController.from_softmax(s.controller, s.theta)
     )  # a --policy table is used as it is
-    # alpha as the decimal it was written in (exact.model.decimal_fractions)
+    # alpha as the decimal it was written in (exact.model.tables.decimal_fraction)
     ev = evaluate_rational(
         s.problem.exact_product(),
         controller,

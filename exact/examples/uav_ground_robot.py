@@ -37,11 +37,10 @@ import scipy.sparse as sp
 from .._validation import choice
 from ..errors import InvalidArgument
 from ..logic.dfa import DFA
-from ..model.decimal_fractions import decimal_fraction
 from ..model.pomdp import LabeledPOMDP
 from ..model.problem import Problem
 from ..model.product import ProductPOMDP, build_product
-from ..model.tables import Tables, exact_tables, float_arrays
+from ..model.tables import Tables, decimal_fraction, exact_tables, float_arrays
 from ..model.time import TimeConvention
 
 NODES = 6
@@ -103,7 +102,7 @@ def state_name(g: int, u: int, tau: int) -> str:
 def labeled_pomdp(goals: str = "overlapping", adversary_prior: float | Fraction = Fraction(1, 2)) -> LabeledPOMDP:
     """The 72-state labeled POMDP of the experiment (see the module docstring); ``adversary_prior`` is
     P(tau = 1) in mu_0 (the paper's mu_0 is 1/2; its single-type priors mu_0^0 and mu_0^1 are 0 and 1), a rational
-    or a float read as the decimal it was written in (:mod:`exact.model.decimal_fractions`).
+    or a float read as the decimal it was written in (:func:`exact.model.tables.decimal_fraction`).
 
     The model carries its exact numbers (``exact``, :func:`model_tables`), and every float is the float nearest to
     its exact value, so that a model file written with the exact fractions reads back to this very model."""

@@ -35,10 +35,9 @@ from pathlib import Path
 
 from .._validation import check_names
 from ..errors import InvalidModel, InvalidModelFile
-from ..model.decimal_fractions import decimal_fraction
 from ..model.pomdp import ROW_SUM_TOLERANCE, LabeledPOMDP
 from ..model.problem import Problem
-from ..model.tables import float_tables
+from ..model.tables import decimal_fraction, float_tables
 from .arrival import ArrivalPOMDP, arrival_problem
 
 _KEYWORDS = ("discount", "values", "states", "actions", "observations", "start", "T", "O", "R")
@@ -460,7 +459,7 @@ def cassandra_text(pomdp: CassandraPOMDP) -> str:
 def cassandra_from_model(model: LabeledPOMDP) -> tuple[CassandraPOMDP, tuple]:
     """Our model (emission on departure) in Cassandra's semantics (module docstring); returns the POMDP and
     ``origin[i] = (v, o)`` for its i-th state. The numbers are the model's exact ones (``model.exact``), else its
-    floats, each written as the decimal it reads as (:func:`exact.model.decimal_fractions.decimal_fraction`; such a row need
+    floats, each written as the decimal it reads as (:func:`exact.model.tables.decimal_fraction`; such a row need
     not sum to exactly 1, and the reader then takes the model as floats: these rows are numbers to write, not exact
     tables)."""
     if model.exact is not None:

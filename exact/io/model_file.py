@@ -38,16 +38,15 @@ from typing import Any
 
 from .._validation import MAX_HORIZON, name_problem, shown
 from ..errors import ExactError, InvalidAutomaton, InvalidModel, InvalidModelFile
-from ..logic._tokens import PROPOSITION
+from ..logic._grammar import PROPOSITION
 from ..logic.dfa import DFA, parse_guard
 from ..logic.ltlf import parse_formula, task_classes_dfa, task_secret_dfa
 from ..logic.ltlf.syntax import RESERVED
-from ..model.decimal_fractions import decimal_fraction
 from ..model.pomdp import ROW_SUM_TOLERANCE, LabeledPOMDP, model_from_rows, off_by_more_than_rounding
 from ..model.problem import Problem
 from ..model.product import build_product
 from ..model.secret import partition_of
-from ..model.tables import exact_tables_or_reason
+from ..model.tables import decimal_fraction, exact_tables_or_reason
 from ..model.time import TimeConvention
 from .file_format import DEFAULT_FIELDS, FORMAT, WILDCARD
 

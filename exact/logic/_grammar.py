@@ -1,5 +1,9 @@
 """One operator-precedence parser for the package's two formula languages, DFA guards (:mod:`exact.logic.guards`) and
-LTLf (:mod:`exact.logic.ltlf.syntax`), on the tokens of :mod:`exact.logic._tokens`.
+LTLf (:mod:`exact.logic.ltlf.syntax`), and their one tokenizer.
+
+Tokens: ``<->``, ``->``, ``!`` (``~`` is read as ``!``), ``&``, ``|``, parentheses, and words (letters, digits and
+``_``, not starting with a digit: propositions, ``true``, ``false`` and LTLf's operator words); white space
+separates them (:func:`tokenize`).
 
 A :class:`Grammar` names its prefix operators (all binding tighter than every binary one) and its binary operators
 with their binding level (loosest 1) and associativity. :data:`PROPOSITIONAL` is the guards' grammar, the Boolean
@@ -19,11 +23,41 @@ builds its own value (a sympy expression, a truth table, a syntax tree) from one
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 from .._validation import MAX_NESTING
-from ._tokens import END, PROPOSITION, TOKEN, tokenize
+
+#: A proposition name (and any word of the languages): ASCII letters, digits and ``_``, not starting with a digit.
+PROPOSITION = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+TOKEN = re.compile(r"<->|->|[!~&|()]|" + PROPOSITION.pattern)
+SPACE = re.compile(r"\s*")
+#: The token that ends every token list.
+END = "<end>"
+
+
+
+def tokenize(text: str, unexpected: Callable[[int], Exception]) -> list[tuple[str, int]]:
+    """``[(token, position), ..., (END, len(text))]`` for ``text``; a character that starts no token raises
+    ``unexpected(position)``."""
+    tokens: list[tuple[str, int]] = []
+    pos = _skip_space(text, 0)
+    while pos < len(text):
+        m = TOKEN.match(text, pos)
+        if not m:
+            raise unexpected(pos)
+        tokens.append(("!" if m.group() == "~" else m.group(), pos))
+        pos = _skip_space(text, m.end())
+    tokens.append((END, len(text)))
+    return tokens
+
+
+def _skip_space(text: str, pos: int) -> int:
+    """The first position at or after ``pos`` that is not white space."""
+    m = SPACE.match(text, pos)
+    return pos if m is None else m.end()
+
 
 #: The two constant atoms of both languages.
 CONSTANTS = ("true", "false")
@@ -49,7 +83,7 @@ class Grammar:
         for op in (*self.prefix, *self.binary):
             if not TOKEN.fullmatch(op) or op in ("(", ")", "~") + CONSTANTS:
                 raise ValueError(
-                    f"operator {op!r} is not one token of exact.logic._tokens (or is a parenthesis, '~' or a constant)"
+                    f"operator {op!r} is not one token of the tokenizer (or is a parenthesis, '~' or a constant)"
                 )
         both, loose = sorted(set(self.prefix) & set(self.binary)), sorted(self.flat - set(self.binary))
         if both:
@@ -80,7 +114,7 @@ def parse_postfix(
 ) -> tuple[tuple[tuple, int], ...]:
     """``((item, position), ...)``: ``text`` in postfix order under ``grammar`` (module docstring), read without
     recursion. A syntax error raises ``error(kind, token, position)`` (``kind`` one of :data:`SYNTAX_ERRORS`;
-    the end of the text is the token :data:`~exact.logic._tokens.END`), so each language words its own messages.
+    the end of the text is the token :data:`END`), so each language words its own messages.
 
     The depth of an atom is 1 and of an operator one more than its deepest operand, except that an operand with the
     same ``grammar.flat`` operator at its root adds none; past :data:`~exact._validation.MAX_NESTING` is an error.
@@ -167,10 +201,15 @@ def unknown_propositions(postfix: Sequence[tuple[tuple, int]], propositions: Seq
 
 __all__ = [
     "CONSTANTS",
+    "END",
+    "PROPOSITION",
     "PROPOSITIONAL",
+    "SPACE",
     "SYNTAX_ERRORS",
+    "TOKEN",
     "Grammar",
     "fold_postfix",
     "parse_postfix",
+    "tokenize",
     "unknown_propositions",
 ]

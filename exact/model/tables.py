@@ -18,7 +18,7 @@ no tolerance: the floats are the Fractions rounded once).
 
 Floats: :func:`float_tables` reads a model's or product's arrays into rows, as the engines use them. Decimals:
 :func:`decimal_tables` reads floats by the package's one float-to-Fraction rule
-(:func:`exact.model.decimal_fractions.decimal_fraction`, 0.1 is 1/10), for a product that has only floats; every row must
+(:func:`decimal_fraction`, 0.1 is 1/10), for a product that has only floats; every row must
 then sum to exactly 1, or it is refused naming the row.
 
 Readers of the rows: the closed-loop step (:mod:`exact.engines.closed_loop`) and all that is built on it (the rational
@@ -29,6 +29,7 @@ gives for a table.
 
 from __future__ import annotations
 
+import math
 import numbers
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -39,7 +40,6 @@ import scipy.sparse as sp
 
 from .._validation import check_names
 from ..errors import ExactError, InvalidArgument, InvalidModel
-from .decimal_fractions import decimal_fraction
 
 Row = tuple  # a sparse row: ((index, number), ...), indices increasing, zeros left out
 
@@ -78,6 +78,53 @@ def exact_number(value, what: str, *, error: type[ExactError] | None = None) -> 
         f"{what} is {shown}; exact arithmetic takes exact numbers only (Fraction, int or sympy Rational; "
         f'"1/3" in a model file), so that no rounding enters silently'
     )
+
+
+def decimal_fraction(x: float) -> Fraction:
+    """The shortest decimal that reads back to the float ``x``, as a Fraction: the one float-to-Fraction rule.
+
+    ::
+
+        decimal_fraction(x) = Fraction(repr(x))
+
+    A float the package is given stands for a decimal someone wrote (a model file's ``0.1``, ``--alpha 0.1``, a
+    Python literal), and ``repr`` gives back the shortest decimal that reads to the same float. Every decimal of at
+    most 15 significant digits survives the trip through a double (DBL_DIG = 15), and no shorter decimal reads to
+    the same float, so a written ``0.1`` becomes 1/10 and ``0.123456789012345`` itself; a decimal of 16 or 17 digits
+    is kept as far as the float can tell it apart. Rounding to a fixed number of digits instead
+    (``format(x, ".15g")``) would turn a written ``0.1234567890123456`` into another number, silently.
+
+    The rule does not guess the decimal behind a float *computed* in floating point: 0.9 * 0.1 is
+    0.09000000000000001 and stays 9000000000000001/10^17, so a row built that way does not sum to exactly 1 and
+    exact arithmetic refuses it, naming the row, rather than repairing it.
+
+    Parameters
+    ----------
+    x : float
+        A finite float (anything ``float`` accepts).
+
+    Returns
+    -------
+    fractions.Fraction
+        The shortest decimal that reads back to ``x``.
+
+    Raises
+    ------
+    InvalidArgument
+        If ``x`` is infinite or NaN.
+
+    Examples
+    --------
+    >>> from exact.model.tables import decimal_fraction
+    >>> decimal_fraction(0.1)
+    Fraction(1, 10)
+    >>> decimal_fraction(0.9 * 0.1)
+    Fraction(9000000000000001, 100000000000000000)
+    """
+    x = float(x)
+    if not math.isfinite(x):
+        raise InvalidArgument(f"a non-finite float ({x!r}) has no exact value")
+    return Fraction(repr(x))
 
 
 def _exact_row(row, names: Sequence[str], what: str, index: Mapping[str, int] | None = None) -> Row:
@@ -341,6 +388,7 @@ __all__ = [
     "Row",
     "Tables",
     "check_floats",
+    "decimal_fraction",
     "decimal_tables",
     "exact_number",
     "exact_tables",

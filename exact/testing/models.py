@@ -24,8 +24,8 @@ import numpy as np
 
 from ..io.model_file import problem_from_dict
 from ..model.controllers import SoftmaxController, TabularController
-from ..model.decimal_fractions import decimal_fraction
 from ..model.product import ProductPOMDP
+from ..model.tables import decimal_fraction
 
 
 def hidden_coin_file(prior_heads="1/3", accuracy="3/4", wrong=None, *, horizon: int = 0, memory: int = 0) -> dict:

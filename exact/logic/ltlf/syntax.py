@@ -36,8 +36,7 @@ from dataclasses import dataclass
 
 from ..._validation import MAX_NESTING, shown
 from ...errors import InvalidAutomaton
-from .._grammar import CONSTANTS, PROPOSITIONAL, Grammar, fold_postfix, parse_postfix, unknown_propositions
-from .._tokens import END
+from .._grammar import CONSTANTS, END, PROPOSITIONAL, Grammar, fold_postfix, parse_postfix, unknown_propositions
 
 
 class InvalidFormula(InvalidAutomaton):
