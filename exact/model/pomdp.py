@@ -13,213 +13,35 @@ Every row of P and E and the initial distribution must be finite, in [0, 1] entr
 :data:`ROW_SUM_TOLERANCE`; a violation raises :class:`~exact.errors.InvalidModel` naming the state, action and row.
 A row whose sum is off by more than float rounding (n entries * machine epsilon) but within the tolerance is
 divided by its sum, and named in the model's ``renormalised`` (so no probability downstream exceeds 1 by more than
-rounding). Rows are validated vectorised (sparse transitions through their CSR data), so large sparse models stay
-cheap.
+rounding). Rows are validated vectorised (sparse transitions through their CSR data, :mod:`exact.model._rows`),
+so large sparse models stay cheap.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
-from types import MappingProxyType
+from fractions import Fraction
 
 import numpy as np
 import scipy.sparse as sp
+from numpy.typing import NDArray
 
 from .._validation import check_names
 from ..errors import InvalidModel
+from ._rows import (
+    ROW_SUM_TOLERANCE,
+    as_availability,
+    as_emission,
+    as_initial,
+    as_transition_matrices,
+    check_distribution,
+    off_by_more_than_rounding,
+)
 from .tables import Tables, check_floats
 
-#: Absolute tolerance on the sum of every probability row (P(.|s,a), E(.|s,a), mu_0).
-ROW_SUM_TOLERANCE = 1e-9
 
-
-def _float_array(value, what: str) -> np.ndarray:
-    """``np.asarray(value, dtype=float)``, with a clear error for ragged or non-numeric input."""
-    try:
-        return np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise InvalidModel(f"{what} must be an array of numbers ({exc})") from None
-
-
-def _row_problem(values: np.ndarray, columns: np.ndarray, total: float, what: str, names: Sequence[str]) -> str | None:
-    """The message for the first defect of one probability row (stored ``values`` at ``columns``), or None."""
-    bad = ~np.isfinite(values)
-    if bad.any():
-        i = int(np.flatnonzero(bad)[0])
-        return f"{what}: entry for {names[columns[i]]!r} is {values[i]} (must be a finite number)"
-    neg = values < 0
-    if neg.any():
-        i = int(np.flatnonzero(neg)[0])
-        return f"{what}: entry for {names[columns[i]]!r} is {values[i]} (probabilities must be non-negative)"
-    above = values > 1
-    if above.any():
-        i = int(np.flatnonzero(above)[0])
-        return f"{what}: entry for {names[columns[i]]!r} is {float(values[i])!r} (a probability cannot exceed 1)"
-    if not abs(total - 1.0) <= ROW_SUM_TOLERANCE:
-        return f"{what} sums to {total:.12g} (must be 1 within {ROW_SUM_TOLERANCE})"
-    return None
-
-
-def check_distribution(row: np.ndarray, what: str, names: Sequence[str]) -> None:
-    """Raise :class:`InvalidModel` unless ``row`` is a probability vector; ``what`` names the row in the message."""
-    row = np.asarray(row, dtype=float)
-    problem = _row_problem(row, np.arange(row.size), float(row.sum()), what, names)
-    if problem:
-        raise InvalidModel(problem)
-
-
-def off_by_more_than_rounding(sums, entries):
-    """Rows whose (float) sum differs from 1 by more than the rounding of adding ``entries`` floats: those that
-    are divided by their sum (module docstring). Works on arrays and on single numbers."""
-    return np.abs(sums - 1.0) > np.maximum(entries, 1) * np.finfo(float).eps
-
-
-def _check_dense_rows(rows: np.ndarray, describe: Callable[[int], str], names: Sequence[str]) -> list[int]:
-    """Validate every row of a 2-D array at once (on failure name the first bad row, ``describe(r)``); rows off by
-    more than rounding are divided by their sum in place. Returns the indices of those rows."""
-    sums = rows.sum(axis=1)
-    bad = (~np.isfinite(rows) | (rows < 0) | (rows > 1)).any(axis=1) | ~(np.abs(sums - 1.0) <= ROW_SUM_TOLERANCE)
-    if bad.any():
-        r = int(np.flatnonzero(bad)[0])
-        raise InvalidModel(_row_problem(rows[r], np.arange(rows.shape[1]), float(sums[r]), describe(r), names))
-    off = np.flatnonzero(off_by_more_than_rounding(sums, np.count_nonzero(rows, axis=1)))
-    rows[off] /= sums[off, None]
-    return [int(r) for r in off]
-
-
-def _check_sparse_rows(m: sp.csr_array, describe: Callable[[int], str], names: Sequence[str]) -> list[int]:
-    """Validate every row of a CSR matrix from its data and row sums, without densifying it; rows off by more than
-    rounding are divided by their sum in place. Returns the indices of those rows."""
-    n = m.shape[0]
-    data, indptr = m.data, m.indptr
-    sums = np.asarray(m.sum(axis=1), dtype=float).ravel()
-    bad = ~(np.abs(sums - 1.0) <= ROW_SUM_TOLERANCE)
-    bad_entry = ~np.isfinite(data) | (data < 0) | (data > 1)
-    if bad_entry.any():
-        bad[np.repeat(np.arange(n), np.diff(indptr))[bad_entry]] = True
-    if bad.any():
-        r = int(np.flatnonzero(bad)[0])
-        lo, hi = indptr[r], indptr[r + 1]
-        raise InvalidModel(_row_problem(data[lo:hi], m.indices[lo:hi], float(sums[r]), describe(r), names))
-    off = np.flatnonzero(off_by_more_than_rounding(sums, np.diff(indptr)))
-    if off.size:
-        data /= np.repeat(np.where(off_by_more_than_rounding(sums, np.diff(indptr)), sums, 1.0), np.diff(indptr))
-    return [int(r) for r in off]
-
-
-def _as_csr(mat, what: str) -> sp.csr_array:
-    if sp.issparse(mat):
-        if mat.ndim != 2:
-            raise InvalidModel(f"{what} must be 2-D; got a sparse array of shape {mat.shape}")
-        try:
-            return sp.csr_array(mat, dtype=float, copy=True)  # sum_duplicates/eliminate_zeros work in place
-        except (TypeError, ValueError) as exc:
-            raise InvalidModel(f"{what} must hold numbers ({exc})") from None
-    dense = _float_array(mat, what)
-    if dense.ndim != 2:
-        raise InvalidModel(f"{what} must be 2-D (states, states); got shape {dense.shape}")
-    return sp.csr_array(dense)
-
-
-def as_transition_matrices(
-    transition,
-    n_actions: int,
-    n_states: int,
-    action_names,
-    state_names,
-    *,
-    state_symbol: str = "s",
-    renormalised: list | None = None,
-) -> tuple:
-    """Convert dense ``(A, S, S)`` input or a sequence of per-action (sparse or dense) matrices to CSR arrays,
-    validating shapes and rows (vectorised over the CSR data: no matrix is densified); the names of the rows divided
-    by their sum (module docstring) are appended to ``renormalised``."""
-    if sp.issparse(transition):
-        raise InvalidModel(
-            f"transition is a single sparse matrix of shape {transition.shape}; give a sequence of one "
-            f"(states, states) matrix per action"
-        )
-    if isinstance(transition, np.ndarray) or not hasattr(transition, "__len__"):
-        transition = _float_array(transition, "transition")
-        if transition.ndim != 3:
-            raise InvalidModel(f"transition must have shape (actions, states, states); got shape {transition.shape}")
-    if len(transition) != n_actions:
-        raise InvalidModel(f"transition has {len(transition)} action matrices; the model declares {n_actions} actions")
-    out = []
-    for a, mat in enumerate(transition):
-        what = f"transition matrix of action {action_names[a]!r}"
-        m = _as_csr(mat, what)
-        if m.shape != (n_states, n_states):
-            raise InvalidModel(f"{what} has shape {m.shape}; expected {(n_states, n_states)}")
-        m.sum_duplicates()
-        describe = lambda s: f"transition row P(.|{state_symbol}={state_names[s]!r}, a={action_names[a]!r})"  # noqa: E731
-        off = _check_sparse_rows(m, describe, state_names)
-        if renormalised is not None:
-            renormalised.extend(describe(s) for s in off)
-        m.eliminate_zeros()
-        out.append(m)
-    return tuple(out)
-
-
-def as_emission(
-    emission, action_names, state_names, observation_names, *, state_symbol: str = "s", renormalised: list | None = None
-) -> np.ndarray:
-    """The ``(A, S, O)`` emission array, read-only, every row E(.|s, a) checked to be a distribution (rows divided
-    by their sum are named in ``renormalised``)."""
-    A, S, O = len(action_names), len(state_names), len(observation_names)
-    emission = _float_array(emission, "emission")
-    if emission.shape != (A, S, O):
-        raise InvalidModel(
-            f"emission has shape {emission.shape}; expected (actions, states, observations) = {(A, S, O)}"
-        )
-    emission = emission.copy()
-    describe = lambda r: f"emission row E(.|{state_symbol}={state_names[r % S]!r}, a={action_names[r // S]!r})"  # noqa: E731
-    off = _check_dense_rows(emission.reshape(A * S, O), describe, observation_names)
-    if renormalised is not None:
-        renormalised.extend(describe(r) for r in off)
-    emission.setflags(write=False)
-    return emission
-
-
-def as_initial(initial, state_names, *, renormalised: list | None = None) -> np.ndarray:
-    """The ``(S,)`` initial distribution, read-only, checked to be a distribution (divided by its sum, and named in
-    ``renormalised``, when it is off by more than rounding)."""
-    S = len(state_names)
-    initial = _float_array(initial, "initial distribution")
-    if initial.shape != (S,):
-        raise InvalidModel(f"initial distribution has shape {initial.shape}; expected ({S},)")
-    initial = initial.copy()
-    if _check_dense_rows(initial[None, :], lambda r: "initial distribution mu_0", state_names):
-        if renormalised is not None:
-            renormalised.append("initial distribution mu_0")
-    initial.setflags(write=False)
-    return initial
-
-
-def as_availability(available, actions: Sequence[str], observations: Sequence[str]):
-    """``available`` (observation -> actions available right after it was emitted) validated: known observations,
-    non-empty lists of known actions, each once; returned as a read-only mapping of tuples in action order (None
-    stays None: every action everywhere)."""
-    if available is None:
-        return None
-    if not isinstance(available, Mapping):
-        raise InvalidModel(f"available must map observations to lists of actions; got {type(available).__name__}")
-    out = {}
-    for o, acts in available.items():
-        if o not in observations:
-            raise InvalidModel(f"available: unknown observation {o!r} (observations: {', '.join(observations)})")
-        names = check_names(f"available action after observation {o!r}", acts)
-        for a in names:
-            if a not in actions:
-                raise InvalidModel(
-                    f"available: unknown action {a!r} after observation {o!r} (actions: {', '.join(actions)})"
-                )
-        out[o] = tuple(a for a in actions if a in names)
-    return MappingProxyType(out)
-
-
-def _label(lab, state: str) -> frozenset:
+def _label(lab: str | Iterable[object], state: str) -> frozenset[str]:
     if isinstance(lab, str):
         return frozenset({lab})
     try:
@@ -228,84 +50,182 @@ def _label(lab, state: str) -> frozenset:
         raise InvalidModel(f"label of state {state!r} must be a set of proposition names; got {lab!r}") from None
 
 
-class TabularPOMDP:
-    """What labeled POMDPs and products share: sizes and a dense view of the transition (arrays as documented in
-    the module docstring)."""
-
-    states: tuple[str, ...]
-    actions: tuple[str, ...]
-    observations: tuple[str, ...]
-    transition: tuple
-
-    @property
-    def n_states(self) -> int:
-        return len(self.states)
-
-    @property
-    def n_actions(self) -> int:
-        return len(self.actions)
-
-    @property
-    def n_observations(self) -> int:
-        return len(self.observations)
-
-    def dense_transition(self) -> np.ndarray:
-        """The transition as one dense ``(A, S, S)`` array (for small models and tests)."""
-        return np.stack([m.toarray() for m in self.transition])
-
-
 @dataclass(frozen=True, eq=False)
-class LabeledPOMDP(TabularPOMDP):
-    """A labeled POMDP (paper, Definition 1); see the module docstring for the index order of every array.
+class TabularPOMDP:
+    """The tables a labeled POMDP and a product POMDP share, declared and checked once.
 
-    Parameters
-    ----------
-    states, actions, observations, propositions: names, unique within each kind.
-    transition: ``(A, S, S)`` array, or a sequence of ``A`` (sparse or dense) ``(S, S)`` matrices, P(s'|s,a).
-    emission: ``(A, S, O)`` array, E(o|s,a).
-    initial: ``(S,)`` array, mu_0.
-    labels: one iterable of proposition names per state, L(s) (a plain string is a single proposition).
-    available: optional ``{observation: [actions]}``, the actions the controller may take right after that
-        observation was emitted (observations not listed: every action); see :func:`exact.model.controllers.availability_mask`.
-        The rows of unavailable actions are still present (importers fill them with self-loops) but carry no mass.
-    exact: optional exact :class:`~exact.model.tables.Tables` of the same numbers (a model file's fractions, the built-in
-        example's), carried forward into the product (:func:`~exact.model.product.build_product`) for exact arithmetic;
-        checked against the floats (each float the nearest float to its Fraction, :func:`exact.model.tables.check_floats`).
+    ``transition[a][s, s2] = P(s2 | s, a)`` (one CSR matrix per action), ``emission[a, s, o] = E(o | s, a)``
+    and ``initial[s] = mu_0(s)`` over named states, actions and observations (index order in the module
+    docstring). :class:`LabeledPOMDP` and :class:`~exact.model.product.ProductPOMDP` add their own fields, and
+    their constructors take these six as documented there.
     """
 
     states: tuple[str, ...]
     actions: tuple[str, ...]
     observations: tuple[str, ...]
-    transition: tuple
-    emission: np.ndarray
-    initial: np.ndarray
+    transition: tuple[sp.csr_array, ...]
+    emission: NDArray[np.float64]
+    initial: NDArray[np.float64]
+
+    @property
+    def n_states(self) -> int:
+        """The number of states, :math:`|S|`."""
+        return len(self.states)
+
+    @property
+    def n_actions(self) -> int:
+        """The number of actions, :math:`|A|`."""
+        return len(self.actions)
+
+    @property
+    def n_observations(self) -> int:
+        """The number of observations, :math:`|O|`."""
+        return len(self.observations)
+
+    def dense_transition(self) -> NDArray[np.float64]:
+        """The transition as one dense ``(A, S, S)`` array (for small models and tests)."""
+        return np.stack([m.toarray() for m in self.transition])
+
+    def _check_tables(
+        self,
+        available: Mapping[str, Sequence[str]] | None,
+        exact: Tables | None,
+        *,
+        state_symbol: str = "s",
+        transition_symbol: str = "P",
+    ) -> tuple[str, ...]:
+        """Check the six tables, ``available`` and ``exact`` against the floats, and store them in their checked
+        form (names as tuples, CSR matrices, read-only arrays). Returns the names of the rows divided by their sum
+        (module docstring)."""
+        states = check_names("state", self.states)
+        actions = check_names("action", self.actions)
+        observations = check_names("observation", self.observations)
+        renormalised: list[str] = []
+        transition = as_transition_matrices(
+            self.transition,
+            len(actions),
+            len(states),
+            actions,
+            states,
+            state_symbol=state_symbol,
+            renormalised=renormalised,
+        )
+        emission = as_emission(
+            self.emission, actions, states, observations, state_symbol=state_symbol, renormalised=renormalised
+        )
+        initial = as_initial(self.initial, states, renormalised=renormalised)
+        if exact is not None:
+            check_floats(
+                exact,
+                transition,
+                emission,
+                initial,
+                states,
+                actions,
+                observations,
+                state_symbol=state_symbol,
+                transition_symbol=transition_symbol,
+            )
+        for name, value in [
+            ("states", states),
+            ("actions", actions),
+            ("observations", observations),
+            ("transition", transition),
+            ("emission", emission),
+            ("initial", initial),
+            ("available", as_availability(available, actions, observations)),
+        ]:
+            object.__setattr__(self, name, value)
+        return tuple(renormalised)
+
+
+@dataclass(frozen=True, eq=False)
+class LabeledPOMDP(TabularPOMDP):
+    """A labeled POMDP M = <S, O, A, P, E, mu_0, AP, L> (paper, Definition 1).
+
+    ::
+
+        transition[a][s, s2] = P(s2 | s, a),   emission[a, s, o] = E(o | s, a),   initial[s] = mu_0(s),
+        labels[s] = L(s), a subset of AP
+
+    The state ``s`` that is left at a step emits the observation of that step, under the action of the same step
+    (the paper's ``A_{o|a} = T^a diag(O^a_o)``). Every row is checked at construction (module docstring).
+
+    Parameters
+    ----------
+    states, actions, observations : sequence of str
+        Names, unique within each kind.
+    transition : array_like or sequence of sparse matrices
+        ``(A, S, S)`` array, or a sequence of ``A`` (sparse or dense) ``(S, S)`` matrices, P(s2 | s, a).
+    emission : array_like
+        ``(A, S, O)`` array, E(o | s, a).
+    initial : array_like
+        ``(S,)`` array, mu_0.
+    propositions : sequence of str
+        AP (may be empty).
+    labels : sequence
+        One iterable of proposition names per state, L(s) (a plain string is a single proposition).
+    available : mapping, optional
+        ``{observation: [actions]}``, the actions the controller may take right after that observation was
+        emitted (observations not listed: every action; :func:`exact.model.controllers.availability_mask`). The
+        rows of unavailable actions are still present (importers fill them with self-loops) but carry no mass.
+    exact : Tables, optional
+        Exact :class:`~exact.model.tables.Tables` of the same numbers (a model file's fractions, the built-in
+        example's), carried into the product (:func:`~exact.model.product.build_product`) for exact arithmetic;
+        each float must be the nearest float to its Fraction (:func:`exact.model.tables.check_floats`).
+
+    Attributes
+    ----------
+    renormalised : tuple of str
+        The rows that were divided by their sum (off from 1 by more than rounding, within the tolerance).
+
+    Raises
+    ------
+    InvalidModel
+        If a row is not a distribution, a shape or a name is wrong, or a label uses an undeclared proposition.
+
+    Examples
+    --------
+    A two-state model: a noisy sensor on a hidden bit that never changes.
+
+    >>> import numpy as np
+    >>> from exact import LabeledPOMDP
+    >>> model = LabeledPOMDP(
+    ...     states=("s0", "s1"),
+    ...     actions=("look",),
+    ...     observations=("o0", "o1"),
+    ...     transition=np.eye(2)[None],
+    ...     emission=np.array([[[0.9, 0.1], [0.2, 0.8]]]),
+    ...     initial=np.array([0.5, 0.5]),
+    ...     propositions=("p",),
+    ...     labels=((), ("p",)),
+    ... )
+    >>> model.n_states, model.n_actions, model.n_observations
+    (2, 1, 2)
+    >>> model.labels[1]
+    frozenset({'p'})
+    >>> float(model.emission[0, 1, 1])
+    0.8
+    """
+
     propositions: tuple[str, ...]
-    labels: tuple[frozenset, ...]
-    available: Mapping | None = None
+    labels: tuple[frozenset[str], ...]
+    available: Mapping[str, Sequence[str]] | None = None
     exact: Tables | None = None
     #: the rows that were divided by their sum (off from 1 by more than rounding, within the tolerance), by name
     renormalised: tuple[str, ...] = field(default=(), init=False)
 
     def __post_init__(self) -> None:
-        states = check_names("state", self.states)
-        actions = check_names("action", self.actions)
-        observations = check_names("observation", self.observations)
+        renormalised = self._check_tables(self.available, self.exact)
+        states = self.states
         propositions = check_names("proposition", self.propositions, allow_empty=True)
-        S = len(states)
-        renormalised: list[str] = []
-        transition = as_transition_matrices(
-            self.transition, len(actions), S, actions, states, renormalised=renormalised
-        )
-        emission = as_emission(self.emission, actions, states, observations, renormalised=renormalised)
-        initial = as_initial(self.initial, states, renormalised=renormalised)
-
         if isinstance(self.labels, (str, Mapping)) or not hasattr(self.labels, "__iter__"):
             raise InvalidModel(
                 f"labels must be a sequence of one label per state, in state order; got {type(self.labels).__name__}"
             )
         raw_labels = tuple(self.labels)
-        if len(raw_labels) != S:
-            raise InvalidModel(f"labels are given for {len(raw_labels)} states; the model has {S}")
+        if len(raw_labels) != len(states):
+            raise InvalidModel(f"labels are given for {len(raw_labels)} states; the model has {len(states)}")
         labels = tuple(_label(lab, states[s]) for s, lab in enumerate(raw_labels))
         declared = set(propositions)
         for s, lab in enumerate(labels):
@@ -315,24 +235,14 @@ class LabeledPOMDP(TabularPOMDP):
                     f"label of state {states[s]!r} uses unknown proposition {unknown[0]!r} "
                     f"(declared: {', '.join(propositions) or 'none'})"
                 )
-        if self.exact is not None:
-            check_floats(self.exact, transition, emission, initial, states, actions, observations)
-        for name, value in [
-            ("states", states),
-            ("actions", actions),
-            ("observations", observations),
-            ("transition", transition),
-            ("emission", emission),
-            ("initial", initial),
-            ("propositions", propositions),
-            ("labels", labels),
-            ("available", as_availability(self.available, actions, observations)),
-            ("renormalised", tuple(renormalised)),
-        ]:
-            object.__setattr__(self, name, value)
+        object.__setattr__(self, "propositions", propositions)
+        object.__setattr__(self, "labels", labels)
+        object.__setattr__(self, "renormalised", renormalised)
 
     def index(self, kind: str, name: str) -> int:
-        """Index of a state, action or observation by name; ``kind`` is 'state', 'action' or 'observation'."""
+        """Index of a state, action or observation by name; ``kind`` is 'state', 'action' or 'observation'.
+
+        Raises :class:`~exact.errors.InvalidModel` for an unknown kind or name."""
         kinds = {"state": self.states, "action": self.actions, "observation": self.observations}
         if kind not in kinds:
             raise InvalidModel(f"unknown kind {kind!r} (known: {', '.join(kinds)})")
@@ -343,12 +253,12 @@ class LabeledPOMDP(TabularPOMDP):
             raise InvalidModel(f"unknown {kind} {name!r} (known: {', '.join(names)})") from None
 
 
-def normalised_row(row: Mapping[str, object]) -> list[tuple[str, float]]:
+def normalised_row(row: Mapping[str, float | Fraction]) -> list[tuple[str, float]]:
     """The row's entries as floats; when their float sum is off from 1 by more than rounding, the row is divided by
     its sum first, in the entries' own arithmetic (exact for Fractions; :func:`off_by_more_than_rounding`)."""
     floats = [float(p) for p in row.values()]
     if not off_by_more_than_rounding(sum(floats), len(floats)):
-        return list(zip(row, floats))
+        return list(zip(row, floats, strict=True))
     total = sum(row.values())
     return [(key, float(p / total)) for key, p in row.items()]
 
@@ -358,10 +268,10 @@ def model_from_rows(
     actions: Sequence[str],
     observations: Sequence[str],
     propositions: Sequence[str],
-    initial: Mapping[str, object],
+    initial: Mapping[str, float | Fraction],
     labels: Mapping[str, Iterable[str]],
-    transitions: Mapping[str, Mapping[str, Mapping[str, object]]],
-    emissions: Mapping[str, Mapping[str, Mapping[str, object]]],
+    transitions: Mapping[str, Mapping[str, Mapping[str, float | Fraction]]],
+    emissions: Mapping[str, Mapping[str, Mapping[str, float | Fraction]]],
     available: Mapping[str, Sequence[str]] | None = None,
     exact: Tables | None = None,
 ) -> LabeledPOMDP:
@@ -399,7 +309,19 @@ def model_from_rows(
         emission=emission,
         initial=mu0,
         propositions=tuple(propositions),
-        labels=tuple(labels.get(s, frozenset()) for s in states),
+        labels=tuple(_label(labels.get(s, ()), s) for s in states),
         available=available,
         exact=exact,
     )
+
+
+__all__ = [
+    "ROW_SUM_TOLERANCE",
+    "LabeledPOMDP",
+    "TabularPOMDP",
+    "as_availability",
+    "check_distribution",
+    "model_from_rows",
+    "normalised_row",
+    "off_by_more_than_rounding",
+]

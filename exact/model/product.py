@@ -6,12 +6,13 @@ M = (V, O, A, Delta, E, mu_0, F, F_sec) with, in the paper's semantics,
     v_0 = (s_0, delta(iota, L(s_0))),  s_0 ~ mu_0,
     E(o | (s, q), a) = E(o | s, a),   F = S x F_dfa,   F_sec = S x F_sec,dfa.
 
-Index order, as in :mod:`exact.model.pomdp`: ``transition[a][v, v2] = Delta(v2 | v, a)`` (CSR), ``emission[a, v, o]``,
-``initial[v]``; ``final[v]`` and ``secret[v]`` are boolean masks; ``partition`` (optional) makes the secret a
-categorical one, a :class:`~exact.model.secret.SecretPartition` of the states into k named classes (its class 0 is
-``secret``); without it the secret is the paper's bit, :attr:`ProductPOMDP.secret_classes` = (F_sec, not F_sec). :func:`build_product` keeps only the part reachable
-from the initial states (``available``, the per-observation action sets, is the model's), and ``origin[v] = (s, q)`` maps each product state back to its model and DFA states
-(``None`` for states that have no such pair, e.g. the sinks of the authors-code example).
+Index order, as in :mod:`exact.model.pomdp`: ``transition[a][v, v2] = Delta(v2 | v, a)`` (CSR),
+``emission[a, v, o]``, ``initial[v]``; ``final[v]`` and ``secret[v]`` are boolean masks; ``partition`` (optional)
+makes the secret a categorical one, a :class:`~exact.model.secret.SecretPartition` of the states into k named
+classes (its class 0 is ``secret``); without it the secret is the paper's bit, :attr:`ProductPOMDP.secret_classes`
+= (F_sec, not F_sec). :func:`build_product` keeps only the part reachable from the initial states (``available``,
+the per-observation action sets, is the model's), and ``origin[v] = (s, q)`` maps each product state back to its
+model and DFA states (``None`` for states that have no such pair, e.g. the sinks of the authors-code example).
 
 A product may carry its probabilities' exact numbers, ``exact`` (:class:`~exact.model.tables.Tables` of Fractions, over
 product states), for exact arithmetic (:mod:`exact.engines.rational`, :mod:`exact.engines.symbolic`, exact exports):
@@ -19,7 +20,7 @@ product states), for exact arithmetic (:mod:`exact.engines.rational`, :mod:`exac
 are carried forward from the model's source; :func:`product_from_exact` builds a product from exact rows by name;
 :func:`decimal_product` reads a float product's floats as decimals (:func:`exact.model.tables.decimal_tables`).
 
-A product carries its time convention (``convention``, :class:`~exact.engines.result.TimeConvention`): which decisions a
+A product carries its time convention (``convention``, :class:`~exact.model.time.TimeConvention`): which decisions a
 horizon has and where W_T and Z_T are read. The paper's Definition 4 is read with ``observe-last`` (the default of
 :func:`build_product`); the authors-code example and model files set their own. Engines read it from the product;
 the same arrays under the other convention are another problem (:meth:`ProductPOMDP.with_convention`).
@@ -29,16 +30,17 @@ from __future__ import annotations
 
 import copy
 from collections import deque
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
+from numpy.typing import ArrayLike, NDArray
 
 from .._validation import check_names
 from ..errors import InvalidArgument, InvalidModel
 from ..logic.dfa import DFA
-from .pomdp import LabeledPOMDP, TabularPOMDP, as_availability, as_emission, as_initial, as_transition_matrices
+from .pomdp import LabeledPOMDP, TabularPOMDP
 from .secret import SecretPartition, binary_partition, partition_of
 from .tables import Tables, check_floats, decimal_tables, exact_tables, float_arrays
 from .time import TimeConvention
@@ -46,30 +48,62 @@ from .time import TimeConvention
 
 @dataclass(frozen=True, eq=False)
 class ProductPOMDP(TabularPOMDP):
-    """A POMDP with final and secret state sets: what the engines evaluate (see the module docstring)."""
+    """A product POMDP M = (V, O, A, Delta, E, mu_0, F, F_sec): what the engines evaluate (paper, Definition 4).
 
-    states: tuple[str, ...]
-    actions: tuple[str, ...]
-    observations: tuple[str, ...]
-    transition: tuple
-    emission: np.ndarray
-    initial: np.ndarray
-    final: np.ndarray
-    secret: np.ndarray
-    origin: tuple = ()
+    ::
+
+        transition[a][v, v2] = Delta(v2 | v, a),   emission[a, v, o] = E(o | v, a),   initial[v] = mu_0(v),
+        final[v] = [v in F],   secret[v] = [v in F_sec]
+
+    Usually built by :func:`build_product` from a :class:`~exact.model.pomdp.LabeledPOMDP` and a
+    :class:`~exact.logic.dfa.DFA`; the tables are checked as a labeled POMDP's are.
+
+    Parameters
+    ----------
+    states, actions, observations, transition, emission, initial
+        As for :class:`~exact.model.pomdp.LabeledPOMDP`, over the product states v: Delta(v2 | v, a) is
+        ``transition[a][v, v2]``, E(o | v, a) is ``emission[a, v, o]``.
+    final, secret : array_like of bool
+        ``(V,)`` masks of F and F_sec.
+    origin : tuple, optional
+        ``origin[v] = (s, q)``, the model and DFA state indices of v (``None`` for a state without such a pair).
+    convention : TimeConvention or str, optional
+        The time convention the product is read under (default observe-last).
+    available : mapping, optional
+        ``{observation: [actions]}``, as for :class:`~exact.model.pomdp.LabeledPOMDP`.
+    partition : SecretPartition, optional
+        A categorical secret over the states; its class 0 must be ``secret``.
+    exact : Tables, optional
+        The exact numbers of the tables, checked against the floats (:func:`exact.model.tables.check_floats`).
+
+    Raises
+    ------
+    InvalidModel
+        If a table, mask, origin, convention or partition is malformed.
+
+    Examples
+    --------
+    >>> import exact
+    >>> product = exact.load_example("uav-ground-robot").product
+    >>> product.n_states, product.n_actions, product.n_observations
+    (59, 3, 7)
+    >>> int(product.final.sum()), int(product.secret.sum())
+    (25, 34)
+    >>> product.convention.value
+    'observe-last'
+    """
+
+    final: NDArray[np.bool_]
+    secret: NDArray[np.bool_]
+    origin: tuple[tuple[int, int] | None, ...] = ()
     convention: TimeConvention = TimeConvention.OBSERVE_LAST
-    available: Mapping | None = None
+    available: Mapping[str, Sequence[str]] | None = None
     partition: SecretPartition | None = None
     exact: Tables | None = None
 
     def __post_init__(self) -> None:
-        states = check_names("state", self.states)
-        actions = check_names("action", self.actions)
-        observations = check_names("observation", self.observations)
-        N = len(states)
-        transition = as_transition_matrices(self.transition, len(actions), N, actions, states, state_symbol="v")
-        emission = as_emission(self.emission, actions, states, observations, state_symbol="v")
-        initial = as_initial(self.initial, states)
+        self._check_tables(self.available, self.exact, state_symbol="v", transition_symbol="Delta")
+        N = len(self.states)
         masks = {}
         for name in ("final", "secret"):
             mask = np.asarray(getattr(self, name))
@@ -88,45 +122,11 @@ class ProductPOMDP(TabularPOMDP):
                 f"unknown time convention {self.convention!r} (known: {', '.join(c.value for c in TimeConvention)})"
             ) from None
         if self.partition is not None:
-            if not isinstance(self.partition, SecretPartition):
-                raise InvalidModel(f"partition must be a SecretPartition; got {type(self.partition).__name__}")
-            if len(self.partition.class_of) != N:
-                raise InvalidModel(
-                    f"the secret partition classifies {len(self.partition.class_of)} states; the product has {N}"
-                )
-            wrong = np.flatnonzero((self.partition.class_of == 0) != masks["secret"])
-            if wrong.size:
-                raise InvalidModel(
-                    f"secret must be the states of the partition's first class "
-                    f"{self.partition.names[0]!r}; state {states[int(wrong[0])]!r} disagrees "
-                    f"(ProductPOMDP.with_secret sets both)"
-                )
-        if self.exact is not None:
-            check_floats(
-                self.exact,
-                transition,
-                emission,
-                initial,
-                states,
-                actions,
-                observations,
-                state_symbol="v",
-                transition_symbol="Delta",
-            )
-        for name, value in [
-            ("states", states),
-            ("actions", actions),
-            ("observations", observations),
-            ("transition", transition),
-            ("emission", emission),
-            ("initial", initial),
-            ("final", masks["final"]),
-            ("secret", masks["secret"]),
-            ("origin", origin),
-            ("convention", convention),
-            ("available", as_availability(self.available, actions, observations)),
-        ]:
-            object.__setattr__(self, name, value)
+            _check_partition(self.partition, masks["secret"], self.states)
+        object.__setattr__(self, "final", masks["final"])
+        object.__setattr__(self, "secret", masks["secret"])
+        object.__setattr__(self, "origin", origin)
+        object.__setattr__(self, "convention", convention)
 
     @property
     def secret_classes(self) -> SecretPartition:
@@ -151,7 +151,10 @@ class ProductPOMDP(TabularPOMDP):
                 "a secret on DFA states needs every product state's (s, q) origin; this product has states without one"
             )
         return self.with_secret(
-            SecretPartition(by_dfa.names, np.array([by_dfa.class_of[q] for _, q in self.origin], dtype=np.intp))
+            SecretPartition(
+                by_dfa.names,
+                np.array([by_dfa.class_of[pair[1]] for pair in self.origin if pair is not None], dtype=np.intp),
+            )
         )
 
     def with_convention(self, convention: TimeConvention | str) -> ProductPOMDP:
@@ -177,7 +180,24 @@ class ProductPOMDP(TabularPOMDP):
         return _replaced(self, exact=tables)
 
 
-def _replaced(product: ProductPOMDP, **fields) -> ProductPOMDP:
+def _check_partition(partition: SecretPartition, secret: NDArray[np.bool_], states: tuple[str, ...]) -> None:
+    """Refuse a ``partition`` that is not a :class:`SecretPartition` of the states whose class 0 is ``secret``."""
+    if not isinstance(partition, SecretPartition):
+        raise InvalidModel(f"partition must be a SecretPartition; got {type(partition).__name__}")
+    if len(partition.class_of) != len(states):
+        raise InvalidModel(
+            f"the secret partition classifies {len(partition.class_of)} states; the product has {len(states)}"
+        )
+    wrong = np.flatnonzero((partition.class_of == 0) != secret)
+    if wrong.size:
+        raise InvalidModel(
+            f"secret must be the states of the partition's first class "
+            f"{partition.names[0]!r}; state {states[int(wrong[0])]!r} disagrees "
+            f"(ProductPOMDP.with_secret sets both)"
+        )
+
+
+def _replaced(product: ProductPOMDP, **fields: object) -> ProductPOMDP:
     """A copy of ``product`` with ``fields`` set (the arrays are read-only and already checked; the new values
     are the callers' checked ones)."""
     twin = copy.copy(product)
@@ -189,82 +209,155 @@ def _replaced(product: ProductPOMDP, **fields) -> ProductPOMDP:
     return twin
 
 
+#: A state of the product as it is built: (class of the initial state, model state s, DFA state q).
+_Key = tuple[int, int, int]
+
+
 def build_product(
     model: LabeledPOMDP,
     dfa: DFA,
     *,
     convention: TimeConvention | str = TimeConvention.OBSERVE_LAST,
-    initial_classes: Mapping | None = None,
+    initial_classes: Mapping[str, Iterable[str]] | None = None,
 ) -> ProductPOMDP:
-    """The reachable part of the product of ``model`` and ``dfa`` (paper, Definition 4; see the module docstring),
-    under ``convention`` (default observe-last, the paper's reading of Definition 4).
+    """The reachable part of the product of a labeled POMDP and a DFA (paper, Definition 4).
+
+    ::
+
+        Delta((s', q') | (s, q), a) = P(s' | s, a)  where  q' = delta(q, L(s')),
+        v_0 = (s_0, delta(iota, L(s_0))),   E(o | (s, q), a) = E(o | s, a),   F = S x F_dfa,   F_sec = S x F_sec,dfa
 
     States are numbered in breadth-first order from the initial states (taken in model-state order), successors in
-    (action, next-state) order; names are ``"s|q"``.
+    (action, next-state) order; names are ``"s|q"``. The model's exact numbers (``model.exact``) are mapped along
+    with its floats, and its ``available`` is kept.
 
-    ``initial_classes`` = ``{class: model states}`` makes the secret the class of the *initial* state, C = C(s_0)
-    (an initial-state secret, H(C(s_0) | Y); docs/secrets.md): every initial state must be in exactly one class.
-    The product then records the class: its states are the reachable (c, s, q), named ``"c:s|q"``, with the moves
-    of (s, q) and c never changing, and the secret is the partition by c, so every engine reads C on v_T unchanged.
-    Cost: (s, q) is duplicated once per class whose initial states reach it, so the product has at most k times the
-    states of the plain one (exactly as many when the classes reach disjoint parts, e.g. a type kept in the state).
+    Parameters
+    ----------
+    model : LabeledPOMDP
+        The labeled POMDP.
+    dfa : DFA
+        The automaton; its propositions must be the model's.
+    convention : TimeConvention or str, optional
+        The time convention of the product (default observe-last, the paper's reading of Definition 4).
+    initial_classes : mapping, optional
+        ``{class: model states}`` makes the secret the class of the *initial* state, C = C(s_0) (H(C(s_0) | Y);
+        docs/secrets.md): every initial state in exactly one class. The states are then the reachable (c, s, q),
+        named ``"c:s|q"``, with c never changing, and the secret is the partition by c. The product has at most k
+        times the states of the plain one.
+
+    Returns
+    -------
+    ProductPOMDP
+        The reachable product, with ``origin[v] = (s, q)``.
+
+    Raises
+    ------
+    InvalidArgument
+        If ``model`` or ``dfa`` has the wrong type.
+    InvalidModel
+        If the DFA reads a proposition the model does not declare, two product states get one name, or the
+        initial classes are not mutually exclusive and covering.
+
+    Examples
+    --------
+    >>> import exact
+    >>> problem = exact.load_example("uav-ground-robot")
+    >>> product = exact.build_product(problem.model, problem.dfa)
+    >>> product.n_states, product.states[0]
+    (59, 'g0u5t0|q1')
+    >>> product.origin[0]
+    (10, 1)
     """
+    _check_factors(model, dfa)
+    class_names, class_of_initial = _initial_classes(model, initial_classes)
+    index, keys, rows = _explore(model, dfa, class_of_initial)
+    N = len(keys)
+    transition = []
+    for entries in rows:
+        r, c, p = zip(*entries, strict=True)
+        transition.append(sp.csr_array((p, (r, c)), shape=(N, N)))
+    initial = np.zeros(N)
+    for s0 in np.flatnonzero(model.initial > 0):
+        initial[index[_start(model, dfa, class_of_initial, int(s0))]] += model.initial[s0]
+    final_q = {dfa.index(q) for q in dfa.final}
+    secret_q = {dfa.index(q) for q in dfa.secret}
+    partition = SecretPartition(class_names, np.array([c for c, _, _ in keys], dtype=np.intp)) if class_names else None
+    return ProductPOMDP(
+        states=_state_names(model, dfa, keys, class_names),
+        actions=model.actions,
+        observations=model.observations,
+        transition=tuple(transition),
+        emission=model.emission[:, [s for _, s, _ in keys], :],
+        initial=initial,
+        final=np.array([q in final_q for _, _, q in keys], dtype=bool),
+        secret=np.array([q in secret_q for _, _, q in keys], dtype=bool)
+        if partition is None
+        else partition.class_of == 0,
+        origin=tuple((s, q) for _, s, q in keys),
+        convention=TimeConvention(convention),
+        partition=partition,
+        available=model.available,
+        exact=None if model.exact is None else _mapped_exact(model, dfa, model.exact, index, keys, class_of_initial),
+    )
+
+
+def _check_factors(model: LabeledPOMDP, dfa: DFA) -> None:
+    """Refuse what is not a labeled POMDP and a DFA over its propositions (:func:`build_product`)."""
     if not isinstance(model, LabeledPOMDP):
         raise InvalidArgument(f"build_product needs a LabeledPOMDP as its model; got {type(model).__name__}")
     if not isinstance(dfa, DFA):
         raise InvalidArgument(f"build_product needs a DFA as its automaton; got {type(dfa).__name__}")
-    unknown = sorted(set(dfa.propositions) - set(model.propositions))
+    unknown = sorted(set(dfa.propositions or ()) - set(model.propositions))
     if unknown:
         raise InvalidModel(
             f"the DFA uses proposition {unknown[0]!r}, which the model does not declare "
             f"(model propositions: {', '.join(model.propositions) or 'none'})"
         )
-    class_names, class_of_initial = _initial_classes(model, initial_classes)
-    iota = dfa.index(dfa.initial)
-    index: dict[tuple[int, int, int], int] = {}
-    keys: list[tuple[int, int, int]] = []  # (class of the initial state, s, q); class 0 without initial_classes
-    queue: deque[tuple[int, int, int]] = deque()
 
-    def visit(key: tuple[int, int, int]) -> int:
+
+def _start(model: LabeledPOMDP, dfa: DFA, class_of_initial: Mapping[int, int], s0: int) -> _Key:
+    """The product state of the initial model state ``s0``: (its class, s0, delta(iota, L(s0)))."""
+    return (class_of_initial.get(s0, 0), s0, dfa.step(dfa.index(dfa.initial), model.labels[s0]))
+
+
+def _explore(
+    model: LabeledPOMDP, dfa: DFA, class_of_initial: Mapping[int, int]
+) -> tuple[dict[_Key, int], list[_Key], list[list[tuple[int, int, float]]]]:
+    """``(index, keys, rows)``: the reachable product states breadth-first (``keys[index[key]] == key``) and,
+    per action, the transition entries ``(v, v2, p)``."""
+    index: dict[_Key, int] = {}
+    keys: list[_Key] = []
+    queue: deque[_Key] = deque()
+
+    def visit(key: _Key) -> int:
         if key not in index:
             index[key] = len(keys)
             keys.append(key)
             queue.append(key)
         return index[key]
 
-    def start(s0: int) -> tuple[int, int, int]:
-        return (class_of_initial.get(s0, 0), s0, dfa.step(iota, model.labels[s0]))
-
     for s0 in np.flatnonzero(model.initial > 0):
-        visit(start(int(s0)))
+        visit(_start(model, dfa, class_of_initial, int(s0)))
     rows: list[list[tuple[int, int, float]]] = [[] for _ in model.actions]
     while queue:
         c, s, q = queue.popleft()
         v = index[(c, s, q)]
         for a, mat in enumerate(model.transition):
             begin, end = mat.indptr[s], mat.indptr[s + 1]
-            for s2, p in zip(mat.indices[begin:end], mat.data[begin:end]):
+            for s2, p in zip(mat.indices[begin:end], mat.data[begin:end], strict=True):
                 v2 = visit((c, int(s2), dfa.step(q, model.labels[s2])))
                 rows[a].append((v, v2, float(p)))
-    pairs = [(s, q) for _, s, q in keys]
-    N = len(pairs)
-    transition = []
-    for entries in rows:
-        r, c, p = zip(*entries)
-        transition.append(sp.csr_array((p, (r, c)), shape=(N, N)))
-    s_of = np.array([s for s, _ in pairs])
-    q_of = [q for _, q in pairs]
-    initial = np.zeros(N)
-    for s0 in np.flatnonzero(model.initial > 0):
-        initial[index[start(int(s0))]] += model.initial[s0]
-    final_q = {dfa.index(q) for q in dfa.final}
-    secret_q = {dfa.index(q) for q in dfa.secret}
-    names = tuple(f"{model.states[s]}|{dfa.states[q]}" for s, q in pairs)
+    return index, keys, rows
+
+
+def _state_names(model: LabeledPOMDP, dfa: DFA, keys: list[_Key], class_names: tuple[str, ...]) -> tuple[str, ...]:
+    """The product states' names, ``"s|q"`` (``"c:s|q"`` with initial classes), checked to be distinct."""
+    names = tuple(f"{model.states[s]}|{dfa.states[q]}" for _, s, q in keys)
     if class_names:
-        names = tuple(f"{class_names[c]}:{name}" for (c, _, _), name in zip(keys, names))
+        names = tuple(f"{class_names[c]}:{name}" for (c, _, _), name in zip(keys, names, strict=True))
     if len(set(names)) < len(names):
-        first: dict[str, tuple[int, int, int]] = {}
-        for name, key in zip(names, keys):
+        first: dict[str, _Key] = {}
+        for name, key in zip(names, keys, strict=True):
             c0, s0, q0 = first.setdefault(name, key)
             if (c0, s0, q0) != key:
                 raise InvalidModel(
@@ -272,54 +365,45 @@ def build_product(
                     f"{model.states[s0]!r} with DFA state {dfa.states[q0]!r} both name the product state {name!r}; "
                     f"rename one of them"
                 )
-    partition = SecretPartition(class_names, np.array([c for c, _, _ in keys], dtype=np.intp)) if class_names else None
-    exact = None
-    if model.exact is not None:  # the model's exact rows, by the same map as the floats
-        mapped = model.exact
-        exact = Tables(
-            transition=tuple(
-                tuple(
-                    tuple(
-                        sorted((index[(c, s2, dfa.step(q, model.labels[s2]))], p) for s2, p in mapped.transition[a][s])
-                    )
-                    for c, s, q in keys
-                )
-                for a in range(model.n_actions)
-            ),
-            emission=tuple(tuple(mapped.emission[a][s] for _, s, _ in keys) for a in range(model.n_actions)),
-            initial=tuple(sorted((index[start(s0)], p) for s0, p in mapped.initial)),
-            exact=True,
-        )
-    return ProductPOMDP(
-        states=names,
-        actions=model.actions,
-        observations=model.observations,
-        transition=tuple(transition),
-        emission=model.emission[:, s_of, :],
-        initial=initial,
-        final=np.array([q in final_q for q in q_of], dtype=bool),
-        secret=np.array([q in secret_q for q in q_of], dtype=bool) if partition is None else partition.class_of == 0,
-        origin=tuple(pairs),
-        convention=convention,
-        partition=partition,
-        available=model.available,
-        exact=exact,
+    return names
+
+
+def _mapped_exact(
+    model: LabeledPOMDP,
+    dfa: DFA,
+    mapped: Tables,
+    index: Mapping[_Key, int],
+    keys: list[_Key],
+    class_of_initial: Mapping[int, int],
+) -> Tables:
+    """The model's exact rows ``mapped`` over the product states, by the same map as the floats."""
+    return Tables(
+        transition=tuple(
+            tuple(
+                tuple(sorted((index[(c, s2, dfa.step(q, model.labels[s2]))], p) for s2, p in mapped.transition[a][s]))
+                for c, s, q in keys
+            )
+            for a in range(model.n_actions)
+        ),
+        emission=tuple(tuple(mapped.emission[a][s] for _, s, _ in keys) for a in range(model.n_actions)),
+        initial=tuple(sorted((index[_start(model, dfa, class_of_initial, s0)], p) for s0, p in mapped.initial)),
+        exact=True,
     )
 
 
 def product_from_exact(
-    states,
-    actions,
-    observations,
-    transition,
-    emission,
-    initial,
-    final,
-    secret,
+    states: Sequence[str],
+    actions: Sequence[str],
+    observations: Sequence[str],
+    transition: object,
+    emission: object,
+    initial: object,
+    final: ArrayLike,
+    secret: ArrayLike,
     *,
-    origin: tuple = (),
+    origin: tuple[tuple[int, int] | None, ...] = (),
     convention: TimeConvention | str = TimeConvention.OBSERVE_LAST,
-    available: Mapping | None = None,
+    available: Mapping[str, Sequence[str]] | None = None,
 ) -> ProductPOMDP:
     """A product from exact rows (as :func:`exact.model.tables.exact_tables` takes them: mappings by name or index, or
     sequences in order, of Fractions summing to exactly 1), with ``final`` and ``secret`` as boolean masks; its
@@ -336,20 +420,19 @@ def product_from_exact(
         transition=delta,
         emission=emit,
         initial=mu,
-        final=np.asarray(final, dtype=bool) if _booleans(final) else final,
-        secret=np.asarray(secret, dtype=bool) if _booleans(secret) else secret,
+        final=np.asarray(final, dtype=bool) if _booleans(final) else np.asarray(final),
+        secret=np.asarray(secret, dtype=bool) if _booleans(secret) else np.asarray(secret),
         origin=origin,
-        convention=convention,
+        convention=TimeConvention(convention),
         available=available,
         exact=tables,
     )
 
 
-def _booleans(mask) -> bool:
+def _booleans(mask: object) -> bool:
     """Whether ``mask`` is a sequence of booleans (then it becomes a boolean array; anything else is left to the
     product's own check, which names it)."""
-    values = list(mask) if hasattr(mask, "__iter__") else None
-    return values is not None and all(isinstance(m, (bool, np.bool_)) for m in values)
+    return isinstance(mask, Iterable) and all(isinstance(m, (bool, np.bool_)) for m in mask)
 
 
 def decimal_product(product: ProductPOMDP) -> ProductPOMDP:
@@ -361,7 +444,9 @@ def decimal_product(product: ProductPOMDP) -> ProductPOMDP:
     return _replaced(product, exact=decimal_tables(product))
 
 
-def _initial_classes(model: LabeledPOMDP, classes: Mapping | None) -> tuple[tuple[str, ...], dict[int, int]]:
+def _initial_classes(
+    model: LabeledPOMDP, classes: Mapping[str, Iterable[str]] | None
+) -> tuple[tuple[str, ...], dict[int, int]]:
     """The class names and ``{initial model state: class}`` of an initial-state secret (:func:`build_product`);
     every state with mu_0(s) > 0 in exactly one class, the classes named states of the model."""
     if classes is None:
@@ -383,11 +468,11 @@ def _initial_classes(model: LabeledPOMDP, classes: Mapping | None) -> tuple[tupl
                     f"the initial secret classes are not mutually exclusive: model state {state!r} is "
                     f"in class {names[class_of[s]]!r} and in class {name!r}"
                 )
-    for s in np.flatnonzero(model.initial > 0):
-        if int(s) not in class_of:
+    for s0 in np.flatnonzero(model.initial > 0):
+        if int(s0) not in class_of:
             raise InvalidModel(
-                f"the initial secret classes do not cover the initial states: {model.states[s]!r} "
-                f"(mu_0 = {model.initial[s]:.6g}) is in none of {', '.join(map(repr, names))}"
+                f"the initial secret classes do not cover the initial states: {model.states[s0]!r} "
+                f"(mu_0 = {model.initial[s0]:.6g}) is in none of {', '.join(map(repr, names))}"
             )
     SecretPartition(names, np.zeros(1, dtype=np.intp))  # the names' checks
     return names, class_of
