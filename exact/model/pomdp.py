@@ -167,7 +167,7 @@ class LabeledPOMDP(TabularPOMDP):
         One iterable of proposition names per state, L(s) (a plain string is a single proposition).
     available : mapping, optional
         ``{observation: [actions]}``, the actions the controller may take right after that observation was
-        emitted (observations not listed: every action; :func:`exact.model.controllers.availability_mask`). The
+        emitted (observations not listed: every action; :func:`exact.model.memory.availability_mask`). The
         rows of unavailable actions are still present (importers fill them with self-loops) but carry no mass.
     exact : Tables, optional
         Exact :class:`~exact.model.tables.Tables` of the same numbers (a model file's fractions, the built-in
