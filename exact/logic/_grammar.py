@@ -26,6 +26,7 @@ from __future__ import annotations
 import re
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import TypeVar
 
 from .._validation import MAX_NESTING
 
@@ -35,7 +36,6 @@ TOKEN = re.compile(r"<->|->|[!~&|()]|" + PROPOSITION.pattern)
 SPACE = re.compile(r"\s*")
 #: The token that ends every token list.
 END = "<end>"
-
 
 
 def tokenize(text: str, unexpected: Callable[[int], Exception]) -> list[tuple[str, int]]:
@@ -59,6 +59,8 @@ def _skip_space(text: str, pos: int) -> int:
     return pos if m is None else m.end()
 
 
+#: The value a language builds from a parsed formula (:func:`fold_postfix`).
+T = TypeVar("T")
 #: The two constant atoms of both languages.
 CONSTANTS = ("true", "false")
 #: The kinds of syntax error :func:`parse_postfix` reports, each with the token and its position: ``"character"``
@@ -111,7 +113,7 @@ PROPOSITIONAL = Grammar(
 
 def parse_postfix(
     text: str, grammar: Grammar, error: Callable[[str, str, int], Exception]
-) -> tuple[tuple[tuple, int], ...]:
+) -> tuple[tuple[tuple[str, ...], int], ...]:
     """``((item, position), ...)``: ``text`` in postfix order under ``grammar`` (module docstring), read without
     recursion. A syntax error raises ``error(kind, token, position)`` (``kind`` one of :data:`SYNTAX_ERRORS`;
     the end of the text is the token :data:`END`), so each language words its own messages.
@@ -120,12 +122,12 @@ def parse_postfix(
     same ``grammar.flat`` operator at its root adds none; past :data:`~exact._validation.MAX_NESTING` is an error.
     """
     tokens = tokenize(text, lambda pos: error("character", text[pos], pos))
-    postfix: list[tuple[tuple, int]] = []
+    postfix: list[tuple[tuple[str, ...], int]] = []
     depths: list[tuple[int, str]] = []  # (depth, root operator) of each operand the program leaves on its stack
     pending: list[tuple[str, int]] = []  # operators and '(' read but not yet emitted, with their positions
     prefix, binary, flat, words = grammar.prefix, grammar.binary, grammar.flat, grammar.words
 
-    def operand(item: tuple, at: int) -> None:
+    def operand(item: tuple[str, ...], at: int) -> None:
         postfix.append((item, at))
         depths.append((1, ""))
 
@@ -176,11 +178,14 @@ def parse_postfix(
 
 
 def fold_postfix(
-    program: Sequence[tuple], grammar: Grammar, leaf: Callable[[tuple], object], node: Callable[[str, tuple], object]
-):
+    program: Sequence[tuple[str, ...]],
+    grammar: Grammar,
+    leaf: Callable[[tuple[str, ...]], T],
+    node: Callable[[str, tuple[T, ...]], T],
+) -> T:
     """The value of a postfix ``program`` (items as :func:`parse_postfix` gives them, without positions):
     ``leaf(item)`` for an atom, ``node(op, operand values)`` for an operator, without recursion."""
-    stack: list = []
+    stack: list[T] = []
     for item in program:
         op = item[0]
         if op == "ap" or op in CONSTANTS:
@@ -193,7 +198,9 @@ def fold_postfix(
     return stack.pop()
 
 
-def unknown_propositions(postfix: Sequence[tuple[tuple, int]], propositions: Sequence[str]) -> list[tuple[str, int]]:
+def unknown_propositions(
+    postfix: Sequence[tuple[tuple[str, ...], int]], propositions: Sequence[str]
+) -> list[tuple[str, int]]:
     """``[(name, position), ...]``: the propositions of a parsed formula outside ``propositions``, in text order."""
     declared = set(propositions)
     return [(item[1], at) for item, at in postfix if item[0] == "ap" and item[1] not in declared]

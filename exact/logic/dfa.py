@@ -51,7 +51,11 @@ def _letter_text(k: int, propositions: Sequence[str]) -> str:
     return "{" + ", ".join(sorted(p for j, p in enumerate(propositions) if k >> j & 1)) + "}"
 
 
-def _check_row_by_sat(q: str, row, propositions) -> None:
+#: One state's compiled transitions: ``(guard, target index, guard text)`` per edge.
+_Row = Sequence[tuple[Guard, int, str]]
+
+
+def _check_row_by_sat(q: str, row: _Row, propositions: Sequence[str]) -> None:
     """The determinism and completeness checks of one state with sympy's SAT solver, for rows that read too many
     propositions for truth tables."""
     expressions = [g.expression() for g, _, _ in row]
@@ -74,17 +78,95 @@ def _witness(model: Mapping, propositions: Sequence[str]) -> str:
     return "{" + ", ".join(true_props) + "}"
 
 
+def _state_index(index: Mapping[str, int], q: object, where: str) -> int:
+    """The index of the DFA state named ``q``; an unknown name raises :class:`InvalidAutomaton` saying ``where``."""
+    if str(q) not in index:
+        raise InvalidAutomaton(f"{where}: unknown DFA state {q!r} (states: {', '.join(index)})")
+    return index[str(q)]
+
+
+def _edges(
+    transitions: object, index: Mapping[str, int]
+) -> dict[str, list[tuple[str | tuple[frozenset[str], ...], str]]]:
+    """``{state: [(guard, target), ...]}`` from the DFA's ``transitions``, each guard a formula string or a tuple of
+    labels; a malformed entry raises :class:`InvalidAutomaton` naming the state."""
+    if not isinstance(transitions, Mapping):
+        raise InvalidAutomaton(
+            f"transitions must be a mapping {{state: [(guard, target), ...]}}; got {type(transitions).__name__}"
+        )
+    table: dict[str, list[tuple[str | tuple[frozenset[str], ...], str]]] = {}
+    for q, edges in transitions.items():
+        _state_index(index, q, "transitions")
+        if str(q) in table:
+            raise InvalidAutomaton(f"transitions of DFA state {str(q)!r} are given twice (two keys with that name)")
+        if isinstance(edges, (str, bytes)) or not isinstance(edges, Iterable):
+            raise InvalidAutomaton(
+                f"transitions of DFA state {str(q)!r} must be a list of (guard, target) pairs; got {edges!r}"
+            )
+        row: list[tuple[str | tuple[frozenset[str], ...], str]] = []
+        for edge in edges:
+            pair = () if isinstance(edge, (str, bytes)) or not isinstance(edge, Iterable) else tuple(edge)
+            if len(pair) != 2:
+                raise InvalidAutomaton(f"transitions of DFA state {str(q)!r}: {edge!r} is not a (guard, target) pair")
+            guard, target = pair
+            if not isinstance(guard, str):
+                guard = as_labels(guard, f"transition from {str(q)!r} to {target!r}")
+            row.append((guard, target))
+        table[str(q)] = row
+    return table
+
+
 @dataclass(frozen=True, eq=False)
 class DFA:
-    """Deterministic finite automaton over 2^AP with final states F and secret states F_sec.
+    """A deterministic finite automaton over 2^AP with final and secret states (paper, Definition 3).
+
+    ::
+
+        A = (Q, 2^AP, delta, iota, F, F_sec),   delta(q, sigma) = the target of the one guard of q that sigma satisfies
+
+    Checked at construction to be complete and deterministic (module docstring).
 
     Parameters
     ----------
-    states: state names; ``initial`` is one of them (iota).
-    transitions: ``{state: [(guard, target), ...]}``; a guard is a formula string or a collection of labels (each
-        label a collection of proposition names, never a bare string: ``[["p"]]`` is the label {p}).
-    final: F. secret: F_sec (collections of state names; a plain string is one state name).
-    propositions: AP; by default the propositions that appear in the guards, in sorted order.
+    states : sequence of str
+        Q, the state names.
+    initial : str
+        iota, one of ``states``.
+    transitions : mapping
+        ``{state: [(guard, target), ...]}``; a guard is a formula string (:func:`parse_guard`'s grammar) or a
+        collection of labels (each label a collection of proposition names, never a bare string: ``[["p"]]`` is
+        the label {p}).
+    final, secret : str or collection of str
+        F and F_sec (a plain string is one state name).
+    propositions : sequence of str, optional
+        AP; by default the propositions that appear in the guards, in sorted order.
+
+    Raises
+    ------
+    InvalidAutomaton
+        If a state is unknown, a guard is malformed, or the DFA is not complete or not deterministic (the message
+        names the state, the guards and a witness label).
+
+    Examples
+    --------
+    "Eventually p": wait in q0 until a label holds p, then stay in q1.
+
+    >>> from exact import DFA
+    >>> dfa = DFA(
+    ...     states=("q0", "q1"),
+    ...     initial="q0",
+    ...     transitions={"q0": [("p", "q1"), ("!p", "q0")], "q1": [("true", "q1")]},
+    ...     final={"q1"},
+    ...     secret=(),
+    ... )
+    >>> dfa.propositions
+    ('p',)
+    >>> dfa.states[dfa.run([set(), {"p"}, set()])]
+    'q1'
+    >>> DFA(states=("q0",), initial="q0", transitions={"q0": [("p", "q0")]}, final=(), secret=())
+    Traceback (most recent call last):
+    ...
+    exact.errors.InvalidAutomaton: DFA state 'q0' is not complete: no guard covers label {}
     """
 
     states: tuple[str, ...]
@@ -93,91 +175,61 @@ class DFA:
     final: frozenset
     secret: frozenset
     propositions: tuple[str, ...] | None = None
-    guards: tuple = field(init=False, repr=False)
+    #: per state, its compiled edges ``(guard, target index, guard text)``
+    guards: tuple[tuple[tuple[Guard, int, str], ...], ...] = field(init=False, repr=False)
+    _tables: tuple[tuple[tuple[str, ...], tuple[int, ...]] | None, ...] = field(init=False, repr=False, compare=False)
+    _alphabet: frozenset[str] = field(init=False, repr=False, compare=False)
+    _cache: dict[tuple[int, frozenset[str]], int] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         states = check_names("DFA state", self.states, error=InvalidAutomaton)
         index = {q: i for i, q in enumerate(states)}
-
-        def state_index(q, where: str) -> int:
-            if str(q) not in index:
-                raise InvalidAutomaton(f"{where}: unknown DFA state {q!r} (states: {', '.join(states)})")
-            return index[str(q)]
-
-        state_index(self.initial, "initial state")
+        _state_index(index, self.initial, "initial state")
         final = name_set(self.final, "final set F", "state")
         secret = name_set(self.secret, "secret set F_sec", "state")
         for q in sorted(final):
-            state_index(q, "final set F")
+            _state_index(index, q, "final set F")
         for q in sorted(secret):
-            state_index(q, "secret set F_sec")
-
-        # (guard, target) pairs per state, each guard normalised to a formula string or a tuple of labels
-        if not isinstance(self.transitions, Mapping):
-            raise InvalidAutomaton(
-                f"transitions must be a mapping {{state: [(guard, target), ...]}}; got {type(self.transitions).__name__}"
-            )
-        table: dict[str, list] = {}
-        for q, edges in self.transitions.items():
-            state_index(q, "transitions")
-            if str(q) in table:
-                raise InvalidAutomaton(f"transitions of DFA state {str(q)!r} are given twice (two keys with that name)")
-            if isinstance(edges, (str, bytes)) or not isinstance(edges, Iterable):
-                raise InvalidAutomaton(
-                    f"transitions of DFA state {str(q)!r} must be a list of (guard, target) pairs; got {edges!r}"
-                )
-            row = []
-            for edge in edges:
-                pair = () if isinstance(edge, (str, bytes)) or not isinstance(edge, Iterable) else tuple(edge)
-                if len(pair) != 2:
-                    raise InvalidAutomaton(
-                        f"transitions of DFA state {str(q)!r}: {edge!r} is not a (guard, target) pair"
-                    )
-                guard, target = pair
-                if not isinstance(guard, str):
-                    guard = as_labels(guard, f"transition from {str(q)!r} to {target!r}")
-                row.append((guard, target))
-            table[str(q)] = row
-
+            _state_index(index, q, "secret set F_sec")
+        table = _edges(self.transitions, index)
         if self.propositions is None:
             found: set[str] = set()
             for row in table.values():
                 for guard, _ in row:
-                    if isinstance(guard, str):
-                        found |= compile_guard(guard).propositions
-                    else:
-                        found |= set().union(*guard)
+                    found |= compile_guard(guard).propositions if isinstance(guard, str) else set().union(*guard)
             propositions = tuple(sorted(found))
         else:
             propositions = check_names("DFA proposition", self.propositions, allow_empty=True, error=InvalidAutomaton)
-
         compiled, tables = [], []
         for q in states:
             edges = table.get(q)
             if not edges:
                 raise InvalidAutomaton(f"DFA state {q!r} has no outgoing transitions (the DFA must be complete)")
-            row = []
+            compiled_row = []
             for guard, target in edges:
                 if isinstance(guard, str):
                     text, compiled_guard = guard, compile_guard(guard, propositions)
                 else:
                     text, compiled_guard = labels_text(guard), label_guard(guard, propositions)
-                row.append((compiled_guard, state_index(target, f"transition from {q!r} on {text!r}"), text))
-            tables.append(self._check_row(q, row, propositions))
-            compiled.append(tuple(row))
-
-        object.__setattr__(self, "states", states)
-        object.__setattr__(self, "initial", str(self.initial))
-        object.__setattr__(self, "final", final)
-        object.__setattr__(self, "secret", secret)
-        object.__setattr__(self, "propositions", propositions)
-        object.__setattr__(self, "guards", tuple(compiled))
-        object.__setattr__(self, "_tables", tuple(tables))
-        object.__setattr__(self, "_alphabet", frozenset(propositions))
-        object.__setattr__(self, "_cache", {})
+                at = _state_index(index, target, f"transition from {q!r} on {text!r}")
+                compiled_row.append((compiled_guard, at, text))
+            tables.append(self._check_row(q, compiled_row, propositions))
+            compiled.append(tuple(compiled_row))
+        for name, value in [
+            ("states", states),
+            ("initial", str(self.initial)),
+            ("final", final),
+            ("secret", secret),
+            ("propositions", propositions),
+            ("guards", tuple(compiled)),
+            ("_tables", tuple(tables)),
+            ("_alphabet", frozenset(propositions)),
+            ("_cache", {}),
+        ]:
+            object.__setattr__(self, name, value)
 
     @staticmethod
-    def _check_row(q: str, row, propositions) -> tuple | None:
+    def _check_row(q: str, row: _Row, propositions: Sequence[str]) -> tuple[tuple[str, ...], tuple[int, ...]] | None:
         """Check that the guards of state ``q`` are deterministic and complete, on the truth tables of the guards
         over the propositions ``read`` the row reads (by blocks of 2^16 letters beyond 16 of them; by SAT beyond
         :data:`TRUTH_TABLE_PROPOSITIONS`). Returns ``(read, targets)`` with ``targets[k]`` = the target on letter k,
@@ -228,13 +280,13 @@ class DFA:
         the model's labels, whose AP may be larger)."""
         if not isinstance(label, frozenset):
             label = as_label(label, "step")
-        label = label & self._alphabet  # type: ignore[attr-defined]
+        label = label & self._alphabet
         key = (q, label)
-        cache = self._cache  # type: ignore[attr-defined]
+        cache = self._cache
         if key not in cache:
             if isinstance(q, bool) or not isinstance(q, (int, np.integer)) or not 0 <= q < len(self.states):
                 raise InvalidAutomaton(f"step: {q!r} is not a DFA state index (0..{len(self.states) - 1})")
-            table = self._tables[q]  # type: ignore[attr-defined]
+            table = self._tables[q]
             if table is not None:
                 read, targets = table
                 cache[key] = targets[sum(1 << j for j, p in enumerate(read) if p in label)]
@@ -250,11 +302,11 @@ class DFA:
         q = self.index(self.initial)
         for t, label in enumerate(word):
             label = as_label(label, f"letter {t} of the word")
-            unknown = sorted(label - self._alphabet)  # type: ignore[attr-defined]
+            unknown = sorted(label - self._alphabet)
             if unknown:
                 raise InvalidAutomaton(
                     f"letter {t} of the word, {sorted(label)}, uses proposition {unknown[0]!r}, which the DFA does "
-                    f"not declare (AP: {', '.join(self.propositions) or 'none'})"
+                    f"not declare (AP: {', '.join(self.propositions or ()) or 'none'})"
                 )
             q = self.step(q, label)
         return q
@@ -274,7 +326,7 @@ def to_dot(dfa: DFA, *, name: str = "DFA") -> str:
             attributes.append('style=filled, fillcolor="#f4c7c3"')
         lines.append(f"  {quote(q)} [{', '.join(attributes)}];")
     lines.append(f"  __start -> {quote(dfa.initial)};")
-    for q, row in zip(dfa.states, dfa.guards):
+    for q, row in zip(dfa.states, dfa.guards, strict=True):
         for target in dict.fromkeys(t for _, t, _ in row):
             texts = [text for _, t, text in row if t == target]
             label = texts[0] if len(texts) == 1 else " | ".join(f"({text})" for text in texts)

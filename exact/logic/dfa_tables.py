@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Hashable, Iterable, Sequence
 from dataclasses import dataclass, replace
+from typing import TypeVar
 
 import numpy as np
 import sympy
@@ -24,6 +25,10 @@ from .dfa import DFA
 SHORTEST_GUARD_PROPOSITIONS = 6
 
 
+#: A state of a system explored into a table (:func:`explored_table`).
+_State = TypeVar("_State", bound=Hashable)
+
+
 @dataclass(frozen=True)
 class TransitionTable:
     """delta as a table: ``successors[q][k] = delta(q, letters[k])`` over the letters of 2^``propositions``, letter k
@@ -31,7 +36,7 @@ class TransitionTable:
 
     propositions: tuple[str, ...]
     successors: tuple[tuple[int, ...], ...]
-    outputs: tuple[tuple[bool, bool], ...]
+    outputs: tuple[tuple[int, ...], ...]
     initial: int
 
     @property
@@ -52,7 +57,7 @@ def guard_propositions(dfa: DFA) -> tuple[str, ...]:
         for guard, _, _ in row
         for p in (guard.over if guard.labels is not None else guard.propositions)
     }
-    return tuple(p for p in dfa.propositions if p in used)
+    return tuple(p for p in dfa.propositions or () if p in used)
 
 
 def transition_table(dfa: DFA, propositions: Sequence[str] | None = None) -> TransitionTable:
@@ -126,10 +131,10 @@ def _refined(table: TransitionTable) -> TransitionTable:
 
 
 def explored_table(
-    start: Hashable,
-    step: Callable[[Hashable, int], Hashable],
+    start: _State,
+    step: Callable[[_State, int], _State],
     propositions: Sequence[str],
-    output: Callable[[Hashable], tuple[bool, bool]],
+    output: Callable[[_State], tuple[int, ...]],
 ) -> TransitionTable:
     """The table of the deterministic system ``step(state, k)`` (k indexes the letters of 2^``propositions``),
     explored breadth-first from ``start`` (state 0): states are numbered in order of discovery, successors in
@@ -174,7 +179,7 @@ def guard_text(labels: Iterable[frozenset], propositions: Sequence[str]) -> str:
         return "true"
     order = {p: j for j, p in enumerate(propositions)}
 
-    def literal(e) -> tuple[int, str]:
+    def literal(e: sympy.Basic) -> tuple[int, str]:
         return (order[str(e.args[0])], f"!{e.args[0]}") if isinstance(e, Not) else (order[str(e)], str(e))
 
     terms = expr.args if isinstance(expr, Or) else (expr,)
@@ -265,7 +270,9 @@ def product_dfa(task: DFA, secret: DFA) -> DFA:
         propositions,
         lambda pair: (left.outputs[pair[0]][0], right.outputs[pair[1]][0]),
     )
-    return dfa_from_table(minimal_table(table, ignore_empty_word=True), _union(task.propositions, secret.propositions))
+    return dfa_from_table(
+        minimal_table(table, ignore_empty_word=True), _union(task.propositions or (), secret.propositions or ())
+    )
 
 
 def table_over(automaton: DFA | TransitionTable, propositions: tuple[str, ...]) -> TransitionTable:
@@ -311,14 +318,14 @@ def shortest_difference(
     # breadth-first over the pairs reached by non-empty words (the initial pair counts only if it is re-entered)
     word_to: dict[tuple[int, int], tuple] = {}
     queue = []
-    for k, pair in enumerate(zip(left.successors[q0], right.successors[r0])):
+    for k, pair in enumerate(zip(left.successors[q0], right.successors[r0], strict=True)):
         if pair not in word_to:
             word_to[pair] = (alphabet[k],)
             queue.append(pair)
     for q, r in queue:  # queue grows while it is read
         if differ(q, r):
             return word_to[(q, r)]
-        for k, pair in enumerate(zip(left.successors[q], right.successors[r])):
+        for k, pair in enumerate(zip(left.successors[q], right.successors[r], strict=True)):
             if pair not in word_to:
                 word_to[pair] = word_to[(q, r)] + (alphabet[k],)
                 queue.append(pair)

@@ -17,14 +17,19 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
+from typing import TypeVar
 
 import numpy as np
 import sympy
+from numpy.typing import NDArray
 from sympy.logic.boolalg import And, Equivalent, Implies, Not, Or
 
 from .._validation import MAX_NESTING, shown
 from ..errors import InvalidAutomaton
 from ._grammar import PROPOSITIONAL, fold_postfix, parse_postfix, unknown_propositions
+
+#: A guard's value: a bool on one label, a boolean array on many letters at once.
+_Truth = TypeVar("_Truth", bool, NDArray[np.bool_])
 
 #: What a syntax error of each kind (:data:`exact.logic._grammar.SYNTAX_ERRORS`) says was expected.
 _EXPECTED = {
@@ -69,17 +74,20 @@ class Guard:
             lambda value: np.full(codes.size, value),
         )
 
-    def holds(self, label: frozenset) -> bool:
+    def holds(self, label: frozenset[str]) -> bool:
         """The guard's value on one label (a set of propositions)."""
         if self.labels is not None:
             return frozenset(label) & frozenset(self.over) in self.labels
         return bool(self._run(lambda name: name in label, lambda value: value))
 
-    def _run(self, atom: Callable, constant: Callable):
-        def leaf(item: tuple):
+    def _run(self, atom: Callable[[str], _Truth], constant: Callable[[bool], _Truth]) -> _Truth:
+        """The guard's value with ``atom(name)`` for a proposition and ``constant(value)`` for true and false:
+        bools on one label, boolean arrays on many letters at once."""
+
+        def leaf(item: tuple[str, ...]) -> _Truth:
             return atom(item[1]) if item[0] == "ap" else constant(item[0] == "true")
 
-        def node(op: str, args: tuple):
+        def node(op: str, args: tuple[_Truth, ...]) -> _Truth:
             if op == "!":
                 return ~args[0] if isinstance(args[0], np.ndarray) else not args[0]
             left, right = args
@@ -103,7 +111,7 @@ class Guard:
 _SYMPY = {"!": Not, "&": And, "|": Or, "->": Implies, "<->": Equivalent}
 
 
-def _sympy_atom(item: tuple) -> sympy.Basic:
+def _sympy_atom(item: tuple[str, ...]) -> sympy.Basic:
     return sympy.Symbol(item[1]) if item[0] == "ap" else {"true": sympy.true, "false": sympy.false}[item[0]]
 
 
@@ -131,19 +139,55 @@ def compile_guard(text: str, propositions: Sequence[str] | None = None) -> Guard
     unknown = unknown_propositions(postfix, propositions) if propositions is not None else []
     if unknown:
         raise InvalidAutomaton(
-            f"{head}: unknown proposition {unknown[0][0]!r} (declared: {', '.join(propositions) or 'none'})"
+            f"{head}: unknown proposition {unknown[0][0]!r} (declared: {', '.join(propositions or ()) or 'none'})"
         )
     program = tuple(item for item, _ in postfix)
     return Guard(text=text, propositions=frozenset(item[1] for item in program if item[0] == "ap"), program=program)
 
 
 def parse_guard(text: str, propositions: Sequence[str] | None = None) -> sympy.Basic:
-    """Parse a propositional guard such as ``"p & !tau"`` into a sympy boolean expression (:func:`compile_guard`,
-    then :meth:`Guard.expression`); raises :class:`InvalidAutomaton` as :func:`compile_guard` does."""
+    """Parse a propositional guard such as ``"p & !tau"`` into a sympy boolean expression.
+
+    Grammar, loosest binding first (module docstring)::
+
+        <->   ->  (right-associative)   |   &   ! or ~   atoms: propositions, true, false, ( ... )
+
+    Parsed without recursion (:func:`compile_guard`), then built by :meth:`Guard.expression`.
+
+    Parameters
+    ----------
+    text : str
+        The guard.
+    propositions : sequence of str, optional
+        AP; when given, a proposition outside it is refused.
+
+    Returns
+    -------
+    sympy.Basic
+        The guard as a sympy boolean expression.
+
+    Raises
+    ------
+    InvalidAutomaton
+        With the position of a syntax error, for nesting deeper than
+        :data:`~exact._validation.MAX_NESTING` levels, or naming an unknown proposition.
+
+    Examples
+    --------
+    >>> from exact import parse_guard
+    >>> parse_guard("p & !tau")
+    p & ~tau
+    >>> parse_guard("p -> q | r")
+    Implies(p, q | r)
+    >>> parse_guard("p & q", ["p"])
+    Traceback (most recent call last):
+    ...
+    exact.errors.InvalidAutomaton: guard 'p & q': unknown proposition 'q' (declared: p)
+    """
     return compile_guard(text, propositions).expression()
 
 
-def as_labels(guard, where: str = "label-set guard") -> tuple[frozenset, ...]:
+def as_labels(guard: object, where: str = "label-set guard") -> tuple[frozenset[str], ...]:
     """A label-set guard as a tuple of labels (frozensets of proposition names); rejects what is not one."""
     if isinstance(guard, (str, bytes)) or not isinstance(guard, Iterable):
         raise InvalidAutomaton(f"{where}: guard {guard!r} is neither a formula string nor a collection of labels")
@@ -152,13 +196,14 @@ def as_labels(guard, where: str = "label-set guard") -> tuple[frozenset, ...]:
         if isinstance(lab, (str, bytes)):
             raise InvalidAutomaton(
                 f"{where}: label {lab!r} is a string; write each label as a collection of proposition names, "
-                f"e.g. [[{lab!r}]] for the label {{{lab}}} or [[]] for the empty label"
+                f"e.g. [[{lab!r}]] for the label {{{lab!s}}} or [[]] for the empty label"
             )
         labels.append(as_label(lab, where))
     return tuple(labels)
 
 
-def labels_text(labels: Sequence[frozenset]) -> str:
+def labels_text(labels: Sequence[frozenset[str]]) -> str:
+    """A label-set guard's text in messages: ``labels [['p'], []]``."""
     return "labels " + str(sorted(sorted(lab) for lab in labels))
 
 
@@ -172,9 +217,9 @@ def label_set_guard(labels: Iterable[Iterable[str]], propositions: Sequence[str]
     )
 
 
-def _declared_labels(labels, propositions: Sequence[str]) -> tuple[frozenset, ...]:
+def _declared_labels(given: object, propositions: Sequence[str]) -> tuple[frozenset[str], ...]:
     """:func:`as_labels`, refusing a label with a proposition outside ``propositions``."""
-    labels = as_labels(labels)
+    labels = as_labels(given)
     for lab in labels:
         unknown = sorted(lab - set(propositions))
         if unknown:
@@ -185,7 +230,7 @@ def _declared_labels(labels, propositions: Sequence[str]) -> tuple[frozenset, ..
     return labels
 
 
-def name_set(value, what: str, kind: str) -> frozenset:
+def name_set(value: object, what: str, kind: str) -> frozenset[str]:
     """A collection of names (F, F_sec, or a label) as a frozenset of strings; a plain string is one name."""
     if isinstance(value, str):
         return frozenset({value})
@@ -194,14 +239,14 @@ def name_set(value, what: str, kind: str) -> frozenset:
     return frozenset(str(n) for n in value)
 
 
-def as_label(label, where: str) -> frozenset:
+def as_label(label: object, where: str) -> frozenset[str]:
     """One letter of 2^AP as a frozenset; a plain string is one proposition name."""
     return name_set(label, f"{where}: label", "proposition")
 
 
-def label_guard(labels, propositions: Sequence[str]) -> Guard:
+def label_guard(given: object, propositions: Sequence[str]) -> Guard:
     """The :class:`Guard` true exactly on the given labels over 2^``propositions``."""
-    labels = _declared_labels(labels, propositions)
+    labels = _declared_labels(given, propositions)
     return Guard(
         text=labels_text(labels),
         propositions=frozenset(propositions),

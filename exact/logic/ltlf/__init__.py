@@ -1,9 +1,9 @@
 """LTLf tasks and secrets (paper, Section II): formulas, their semantics, and their translation to minimal DFAs.
 
-    parse_formula, Formula, InvalidFormula    syntax tree, parser (precedence table), printer   exact.logic.ltlf.syntax
-    satisfies                                 the semantics on a finite non-empty trace        exact.logic.ltlf.semantics
-    ltlf_dfa, task_secret_dfa                 complete minimal DFA over 2^AP (progression)     exact.logic.ltlf.translate
-    task_classes_dfa                          the same with a k-class secret (k formulas)      exact.logic.ltlf.translate
+    parse_formula, Formula, InvalidFormula  syntax tree, parser (precedence table), printer  exact.logic.ltlf.syntax
+    satisfies                               the semantics on a finite non-empty trace       exact.logic.ltlf.semantics
+    ltlf_dfa, task_secret_dfa               complete minimal DFA over 2^AP (progression)    exact.logic.ltlf.translate
+    task_classes_dfa                        the same with a k-class secret (k formulas)     exact.logic.ltlf.translate
 
 Documentation with worked examples: ``docs/ltlf.md``.
 """

@@ -148,11 +148,11 @@ def parse_formula(text: str, propositions: Sequence[str] | None = None) -> Formu
     return fold_postfix([item for item, _ in postfix], LTLF, _atom, lambda op, args: Formula(op, args))
 
 
-def _atom(item: tuple) -> Formula:
+def _atom(item: tuple[str, ...]) -> Formula:
     return proposition(item[1]) if item[0] == "ap" else TRUE if item[0] == "true" else FALSE
 
 
-def _check_propositions(text: str, postfix, propositions: Sequence[str]) -> None:
+def _check_propositions(text: str, postfix: Sequence[tuple[tuple[str, ...], int]], propositions: Sequence[str]) -> None:
     """Raise naming every proposition of the formula outside ``propositions`` (position of the first)."""
     unknown = unknown_propositions(postfix, propositions)
     if not unknown:

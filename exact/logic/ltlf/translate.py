@@ -20,14 +20,14 @@ one). A state accepts (the trace may end here) iff a term has only W atoms. The 
 is non-empty and satisfies phi, and the DFA reads L(s_0) first, as the product of :mod:`exact.model.product` does.
 
 The states reached breadth-first over the letters of 2^P (P = the formula's propositions) form a complete DFA;
-:func:`exact.logic.dfa_tables.minimal_table` then merges equivalent states. The empty word is not a trace, so the initial
-state's acceptance is chosen to give the fewest states (rejecting on a tie). Guards are shortest sums of products
-(:func:`exact.logic.dfa_tables.guard_text`).
+:func:`exact.logic.dfa_tables.minimal_table` then merges equivalent states. The empty word is not a trace, so the
+initial state's acceptance is chosen to give the fewest states (rejecting on a tie). Guards are shortest sums of
+products (:func:`exact.logic.dfa_tables.guard_text`).
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import replace
 
 from ..._validation import shown
@@ -46,8 +46,8 @@ from .syntax import Formula, InvalidFormula, as_formula
 #: The translation enumerates the 2^|P| letters over the formula's propositions P; more than this many is refused.
 MAX_PROPOSITIONS = 12
 #: Budget of the translation in work units (:data:`PROGRESSION_COST` a progression computed, one a term of a state
-#: stepped, a pair of DNF terms combined, a subsumption test; 1-2 s on one core: F p0 & ... & F p6 needs 155,648): a formula whose
-#: translation needs more is refused with what was explored, rather than left to run for minutes.
+#: stepped, a pair of DNF terms combined, a subsumption test; 1-2 s on one core: F p0 & ... & F p6 needs 155,648):
+#: a formula whose translation needs more is refused with what was explored, rather than left to run for minutes.
 MAX_WORK = 200_000
 #: Work units of one progression of a subformula through a letter (measured: about four subsumption tests).
 PROGRESSION_COST = 4
@@ -83,11 +83,11 @@ class _Progression:
         if self.work > MAX_WORK:
             raise _OverBudget
 
-    def _irredundant(self, terms) -> _Dnf:
+    def _irredundant(self, terms: Iterable[_Term]) -> _Dnf:
         """The DNF with terms that contain another term removed, and W(f) dropped from a term holding S(f)
         (S(f) implies W(f)); each candidate term costs one unit per term kept before it."""
         cleaned = {frozenset(a for a in t if not (a % 2 == 0 and a + 1 in t)) for t in terms}
-        kept: list[frozenset] = []
+        kept: list[_Term] = []
         for t in sorted(cleaned, key=len):
             self._spend(1 + len(kept))
             if not any(k <= t for k in kept):
@@ -204,7 +204,8 @@ def ltlf_table(formula: Formula | str, propositions: Sequence[str] | None = None
         raise InvalidFormula(
             f"formula {shown(str(formula))}: its translation would take too long: its {len(progression.nodes)} "
             f"subformulas progressed through the 2^{len(props)} = {len(alphabet):,} letters of its propositions "
-            f"need at least {estimate:,} work units, over the budget of {MAX_WORK:,} (exact.logic.ltlf.translate.MAX_WORK); "
+            f"need at least {estimate:,} work units, over the budget of {MAX_WORK:,} "
+            f"(exact.logic.ltlf.translate.MAX_WORK); "
             f"use fewer propositions or a smaller formula, or give the DFA itself (a model file's 'automaton')"
         )
     initial: _Dnf = frozenset({frozenset({2 * progression.root + 1})})  # S(phi)
@@ -227,18 +228,88 @@ def ltlf_table(formula: Formula | str, propositions: Sequence[str] | None = None
 
 
 def ltlf_dfa(formula: Formula | str, propositions: Sequence[str] | None = None) -> DFA:
-    """The complete, minimal DFA over 2^AP of an LTLf formula: F = the states after a non-empty trace that
-    satisfies it; F_sec empty. AP = ``propositions`` (the model's; a formula proposition outside it is an error)
-    or, by default, the formula's propositions, sorted. States ``q0`` (iota), ``q1``, ... breadth-first."""
+    """The complete, minimal DFA over 2^AP of an LTLf formula (paper, Section II), by formula progression.
+
+    ::
+
+        delta(iota, sigma_0 ... sigma_n) in F   iff   sigma_0 ... sigma_n |= phi   (every non-empty trace)
+
+    F_sec is empty. States are ``q0`` (iota), ``q1``, ... in breadth-first order (module docstring).
+
+    Parameters
+    ----------
+    formula : Formula or str
+        The LTLf formula (grammar: :func:`exact.logic.ltlf.parse_formula`).
+    propositions : sequence of str, optional
+        AP, the model's; a formula proposition outside it is an error. By default the formula's, sorted.
+
+    Returns
+    -------
+    DFA
+        Complete and minimal, with F the states after the traces that satisfy ``formula``.
+
+    Raises
+    ------
+    InvalidFormula
+        For a syntax error or an unknown proposition (with its position), more than :data:`MAX_PROPOSITIONS`
+        propositions, or a translation over the :data:`MAX_WORK` budget.
+
+    Examples
+    --------
+    >>> from exact.logic.ltlf import ltlf_dfa
+    >>> dfa = ltlf_dfa("F goal")
+    >>> dfa.states, sorted(dfa.final), dfa.propositions
+    (('q0', 'q1'), ['q1'], ('goal',))
+    >>> dfa.states[dfa.run([set(), {"goal"}, set()])]
+    'q1'
+    """
     return dfa_from_table(ltlf_table(formula, propositions), propositions)
 
 
 def task_secret_dfa(
     task: Formula | str, secret: Formula | str | None = None, propositions: Sequence[str] | None = None
 ) -> DFA:
-    """One minimal DFA for a task formula and a secret formula: F = states after the traces that satisfy the task,
-    F_sec = states after those that satisfy the secret (:func:`exact.logic.dfa_tables.product_dfa` of the two
-    :func:`ltlf_dfa`). Without a secret, F_sec is empty."""
+    """One minimal DFA for a task formula and a secret formula (paper, Problem 1).
+
+    ::
+
+        delta(iota, w) in F  iff  w |= task,    delta(iota, w) in F_sec  iff  w |= secret   (w non-empty)
+
+    The minimal product (:func:`exact.logic.dfa_tables.product_dfa`) of the two :func:`ltlf_dfa`.
+
+    Parameters
+    ----------
+    task : Formula or str
+        The task formula (W_T = 1 iff the trace satisfies it).
+    secret : Formula or str, optional
+        The secret formula (Z_T = 1 iff the trace satisfies it); without one, F_sec is empty.
+    propositions : sequence of str, optional
+        AP, as for :func:`ltlf_dfa`.
+
+    Returns
+    -------
+    DFA
+        Complete and minimal, with the task's F and the secret's F_sec.
+
+    Raises
+    ------
+    InvalidFormula
+        As :func:`ltlf_dfa`, and when the two formulas together read more than :data:`MAX_PROPOSITIONS`
+        propositions.
+
+    Examples
+    --------
+    >>> from exact.logic.ltlf import task_secret_dfa
+    >>> dfa = task_secret_dfa("F goal", "G !tau")
+    >>> dfa.n_states, dfa.propositions
+    (4, ('goal', 'tau'))
+    >>> q = dfa.run([set(), {"goal"}])  # reached the goal, never saw tau
+    >>> dfa.states[q] in dfa.final, dfa.states[q] in dfa.secret
+    (True, True)
+    >>> q = dfa.run([{"tau"}, {"goal"}])
+    >>> dfa.states[q] in dfa.final, dfa.states[q] in dfa.secret
+    (True, False)
+    """
     if secret is None:
         return ltlf_dfa(task, propositions)
     task, secret = as_formula(task, propositions), as_formula(secret, propositions)  # both read before any work
@@ -278,13 +349,13 @@ def task_classes_dfa(
     tables = [table_over(ltlf_table(f, propositions), props) for f in formulas]
     table = explored_table(
         tuple(t.initial for t in tables),
-        lambda state, k: tuple(t.successors[q][k] for t, q in zip(tables, state)),
+        lambda state, k: tuple(t.successors[q][k] for t, q in zip(tables, state, strict=True)),
         props,
-        lambda state: tuple(t.outputs[q][0] for t, q in zip(tables, state)),
+        lambda state: tuple(t.outputs[q][0] for t, q in zip(tables, state, strict=True)),
     )
     alphabet = letters(props)
-    word: dict[int, tuple] = {}  # a shortest non-empty word to each state reached by one (breadth-first)
-    queue = [(r, (k,)) for k, r in enumerate(table.successors[table.initial])]
+    word: dict[int, tuple[int, ...]] = {}  # a shortest non-empty word to each state reached by one (breadth-first)
+    queue: list[tuple[int, tuple[int, ...]]] = [(r, (k,)) for k, r in enumerate(table.successors[table.initial])]
     for q, w in queue:
         if q not in word:
             word[q] = w
@@ -306,7 +377,7 @@ def task_classes_dfa(
     minimal = minimal_table(replace(table, outputs=tuple(outputs)), ignore_empty_word=True)
     dfa = dfa_from_table(replace(minimal, outputs=tuple((f, c <= 0) for f, c in minimal.outputs)), propositions)
     partition = {
-        name: tuple(q for q, (_, c) in zip(dfa.states, minimal.outputs) if max(c, 0) == i)
+        name: tuple(q for q, (_, c) in zip(dfa.states, minimal.outputs, strict=True) if max(c, 0) == i)
         for i, name in enumerate(names)
     }
     return dfa, partition
