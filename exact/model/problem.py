@@ -1,7 +1,7 @@
 """A problem: a product POMDP together with its time convention, controller actions and default settings.
 
-Built-in examples (:mod:`exact.examples`) and JSON model files (:mod:`exact.io.model_file`) both produce one; the CLI and the
-notebooks consume it.
+Built-in examples (:mod:`exact.examples`) and JSON model files (:mod:`exact.io.model_file`) both produce one; the
+CLI and the notebooks consume it.
 """
 
 from __future__ import annotations
@@ -18,10 +18,47 @@ from .time import TimeConvention
 
 @dataclass(frozen=True, eq=False)
 class Problem:
-    """Everything needed to evaluate or optimise: ``product`` (which carries its time convention); the controller
-    chooses among ``controller_actions``; ``horizon``, ``memory`` (K), ``alpha``, ``step`` and ``iterations`` are the defaults;
-    the product carries its exact numbers (``product.exact``, :mod:`exact.model.tables`) when they are known, for exact
-    arithmetic; ``exact_missing`` says why not."""
+    """Everything needed to evaluate or optimise H(Z_T | Y) - alpha P(W_T = 1) (paper, Problem 2).
+
+    The product carries its time convention and, when they are known, its exact numbers (``product.exact``);
+    the other fields are the defaults of a run.
+
+    Parameters
+    ----------
+    name : str
+        The problem's name.
+    product : ProductPOMDP
+        What the engines evaluate.
+    controller_actions : tuple of str
+        The actions the controller chooses among.
+    horizon, memory, alpha, step, iterations : optional
+        Default horizon T, memory length K, weight alpha, fixed step and iteration count.
+    model, dfa : optional
+        The labeled POMDP and DFA the product was built from, when there are such.
+    description : str, optional
+        One paragraph for people.
+    exact_missing : str, optional
+        Why ``product.exact`` is None, when that is known.
+    initial_observation : str, optional
+        An observation the controller knows before its first action.
+    renormalised : tuple of str, optional
+        The model's rows that were divided by their sum.
+    observer : str, optional
+        What the observer sees: ``"observations+actions"`` (the paper's) or ``"observations"``.
+    controller_reads : str, optional
+        ``"observations"`` (the last-K controller) or ``"state"`` (a state controller).
+
+    Examples
+    --------
+    >>> import exact
+    >>> problem = exact.load_example("uav-ground-robot")
+    >>> problem.horizon, problem.memory, problem.convention.value
+    (5, 2, 'observe-last')
+    >>> problem.controller().n_memory
+    57
+    >>> problem.exact_product() is problem.product
+    True
+    """
 
     name: str
     product: ProductPOMDP

@@ -134,9 +134,9 @@ class ProductPOMDP(TabularPOMDP):
         return self.partition if self.partition is not None else binary_partition(self.secret)
 
     def with_secret(self, partition: SecretPartition | Mapping) -> ProductPOMDP:
-        """The same product with the categorical secret ``partition`` (a :class:`~exact.model.secret.SecretPartition`, or
-        ``{class name: product state names}``, checked mutually exclusive and covering); ``secret`` becomes its
-        first class. A new object; this one is unchanged."""
+        """The same product with the categorical secret ``partition`` (a
+        :class:`~exact.model.secret.SecretPartition`, or ``{class name: product state names}``, checked mutually
+        exclusive and covering); ``secret`` becomes its first class. A new object; this one is unchanged."""
         if not isinstance(partition, SecretPartition):
             partition = partition_of(self.states, partition, what="product state")
         return _replaced(self, secret=partition.class_of == 0, partition=partition)
@@ -405,9 +405,47 @@ def product_from_exact(
     convention: TimeConvention | str = TimeConvention.OBSERVE_LAST,
     available: Mapping[str, Sequence[str]] | None = None,
 ) -> ProductPOMDP:
-    """A product from exact rows (as :func:`exact.model.tables.exact_tables` takes them: mappings by name or index, or
-    sequences in order, of Fractions summing to exactly 1), with ``final`` and ``secret`` as boolean masks; its
-    floats are the nearest floats to those numbers, and ``exact`` holds the numbers themselves."""
+    """A product POMDP from exact rows: ``exact`` holds the numbers, the floats are the nearest floats to them.
+
+    ::
+
+        product.transition[a][v, v2] = float(Delta(v2 | v, a)),   product.exact = exact_tables(...)
+
+    Parameters
+    ----------
+    states, actions, observations : sequence of str
+        The product's names.
+    transition, emission, initial
+        Rows as :func:`exact.model.tables.exact_tables` takes them (mappings by name or index, or sequences in
+        order) of exact numbers summing to exactly 1.
+    final, secret : array_like of bool
+        The masks of F and F_sec.
+    origin, convention, available
+        As for :class:`ProductPOMDP`.
+
+    Returns
+    -------
+    ProductPOMDP
+
+    Raises
+    ------
+    NotRational
+        If a number is not exact.
+    InvalidModel
+        If a row does not sum to exactly 1, or the product is malformed.
+
+    Examples
+    --------
+    >>> from fractions import Fraction
+    >>> from exact import product_from_exact
+    >>> delta = [[{"v0": Fraction(1, 3), "v1": Fraction(2, 3)}, {"v1": 1}]]
+    >>> emit, final, secret = [[{"o": 1}, {"o": 1}]], [False, True], [False, False]
+    >>> product = product_from_exact(["v0", "v1"], ["a"], ["o"], delta, emit, {"v0": 1}, final, secret)
+    >>> product.exact.transition[0][0]
+    ((0, Fraction(1, 3)), (1, Fraction(2, 3)))
+    >>> round(float(product.transition[0][0, 1]), 6)
+    0.666667
+    """
     states = check_names("state", states)
     tables = exact_tables(
         states, actions, observations, transition, emission, initial, state_symbol="v", transition_symbol="Delta"
@@ -436,9 +474,40 @@ def _booleans(mask: object) -> bool:
 
 
 def decimal_product(product: ProductPOMDP) -> ProductPOMDP:
-    """``product`` with exact numbers read from its floats as decimals (:func:`exact.model.tables.decimal_tables`: 0.1 is
-    1/10); a row that then does not sum to exactly 1 raises :class:`~exact.errors.InvalidModel` naming it. For a
-    product whose exact numbers are not known; one that has them (``exact``) is returned as it is."""
+    """The product with exact numbers read from its floats as decimals (0.1 is 1/10).
+
+    ::
+
+        decimal_product(product).exact = decimal_tables(product),   each p read as decimal_fraction(p)
+
+    For a product whose exact numbers are not known (:func:`exact.model.tables.decimal_tables`); one that has them
+    (``exact``) is returned as it is.
+
+    Parameters
+    ----------
+    product : ProductPOMDP
+
+    Returns
+    -------
+    ProductPOMDP
+        A new product (this one is unchanged) whose ``exact`` holds the decimals.
+
+    Raises
+    ------
+    InvalidModel
+        If a row of decimals does not sum to exactly 1 (naming it).
+
+    Examples
+    --------
+    >>> import exact
+    >>> model = exact.LabeledPOMDP(("s",), ("a",), ("o0", "o1"), [[[1.0]]], [[[0.3, 0.7]]], [1.0], (), [()])
+    >>> dfa = exact.DFA(("q0",), "q0", {"q0": [("true", "q0")]}, final=("q0",), secret=())
+    >>> product = exact.build_product(model, dfa)
+    >>> product.exact is None
+    True
+    >>> exact.decimal_product(product).exact.emission[0][0]
+    ((0, Fraction(3, 10)), (1, Fraction(7, 10)))
+    """
     if product.exact is not None:
         return product
     return _replaced(product, exact=decimal_tables(product))

@@ -22,6 +22,7 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 
 from ..errors import InvalidModel
 
@@ -31,11 +32,39 @@ BINARY_CLASSES = ("Z=1", "Z=0")
 
 @dataclass(frozen=True, eq=False)
 class SecretPartition:
-    """k >= 2 named classes of the product's states: ``names[c]`` is class c, ``class_of[v]`` the class of state v
-    (module docstring)."""
+    """A secret with k >= 2 values: a partition of the product's states into named classes.
+
+    ::
+
+        C = class(v_T),   H(C | Y) = sum_y P(y) H(C | Y = y),   p_c(y) = sum_{v in c} r_y(v) / sum_v r_y(v)
+
+    The paper's one-bit secret is the partition (F_sec, not F_sec) (:func:`binary_partition`).
+
+    Parameters
+    ----------
+    names : sequence of str
+        ``names[c]`` is class c: distinct, non-empty, at least two.
+    class_of : array_like of int
+        ``class_of[v]`` is the class of state v.
+
+    Raises
+    ------
+    InvalidModel
+        If there are fewer than two classes, a name is repeated or empty, or an index is out of range.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from exact import SecretPartition
+    >>> secret = SecretPartition(("left", "right", "none"), np.array([0, 1, 2, 2]))
+    >>> secret.k, secret.is_binary
+    (3, False)
+    >>> secret.masks().astype(int).tolist()
+    [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 1]]
+    """
 
     names: tuple[str, ...]
-    class_of: np.ndarray
+    class_of: NDArray[np.intp]
 
     def __post_init__(self) -> None:
         names = tuple(self.names)

@@ -19,17 +19,40 @@ Here alpha_t(v) = P(v_t = v, o_{0:t-1} | a_{0:t-1}) is the forward vector of Pro
 from __future__ import annotations
 
 from enum import Enum
+from typing import TYPE_CHECKING
 
 from .._validation import horizon as validated_horizon
 from .._validation import shown
 from ..errors import InvalidArgument
 
+if TYPE_CHECKING:
+    from .product import ProductPOMDP
+
 
 # Not StrEnum (UP042): str() and format() of a member must stay as they were written into files and messages.
 class TimeConvention(str, Enum):  # noqa: UP042
-    """The two time conventions (module docstring). A :class:`~exact.model.product.ProductPOMDP` carries its own
-    (``product.convention``); every engine, estimator and exporter reads it from there. This class owns the rules
-    that follow from a convention: how many decisions a horizon has, which horizons are valid, which steps move."""
+    """The two time conventions: which decisions a horizon T has, and where W_T and Z_T are read.
+
+    ::
+
+        OBSERVE_LAST     T + 1 decisions t = 0..T, the last emits o_T from v_T and does not move (the paper)
+        TRANSITION_LAST  T decisions t = 0..T-1, W_T and Z_T read on the state reached by the last move
+
+    A :class:`~exact.model.product.ProductPOMDP` carries its own (``product.convention``); every engine, estimator
+    and exporter reads it from there. The full definition is the module docstring.
+
+    Examples
+    --------
+    >>> from exact import TimeConvention
+    >>> TimeConvention.OBSERVE_LAST.decisions(3), TimeConvention("transition-last").decisions(3)
+    (4, 3)
+    >>> TimeConvention.TRANSITION_LAST.least_horizon
+    1
+    >>> TimeConvention.TRANSITION_LAST.check_horizon(0)
+    Traceback (most recent call last):
+    ...
+    exact.errors.InvalidArgument: horizon must be a whole number >= 1 for transition-last (at most 100,000); got 0
+    """
 
     OBSERVE_LAST = "observe-last"
     TRANSITION_LAST = "transition-last"
@@ -48,13 +71,13 @@ class TimeConvention(str, Enum):  # noqa: UP042
         under observe-last (it emits o_T from v_T and stops)."""
         return t < decisions - 1 or self is TimeConvention.TRANSITION_LAST
 
-    def check_horizon(self, horizon) -> int:
+    def check_horizon(self, horizon: object) -> int:
         """``horizon`` as an int, refused (:class:`~exact.errors.InvalidArgument`) unless it is a whole number from
         :attr:`least_horizon` to :data:`exact._validation.MAX_HORIZON` (:func:`exact._validation.horizon`)."""
         return validated_horizon(horizon, least=self.least_horizon, convention=self.value)
 
 
-def product_convention(product, convention=None) -> TimeConvention:
+def product_convention(product: ProductPOMDP, convention: object = None) -> TimeConvention:
     """The convention of ``product`` (``product.convention``). ``convention``, where a caller still states one, is
     a check only: a different one is refused (:class:`~exact.errors.InvalidArgument`), never an override, because
     the same product under the other convention is another problem (docs/conventions.md)."""
@@ -70,7 +93,7 @@ def product_convention(product, convention=None) -> TimeConvention:
     return own
 
 
-def time_convention(value) -> TimeConvention:
+def time_convention(value: object) -> TimeConvention:
     """``value`` (a :class:`TimeConvention` or its string) as a TimeConvention; anything else raises
     :class:`~exact.errors.InvalidArgument` naming the known ones."""
     try:
