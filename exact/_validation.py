@@ -14,6 +14,7 @@ import numbers
 from collections.abc import Iterable, Mapping
 
 import numpy as np
+from numpy.typing import NDArray
 
 from .errors import ExactError, InvalidArgument, InvalidModel
 
@@ -28,7 +29,7 @@ SHOWN_CHARACTERS = 60
 ENTROPY_UNITS = ("bits", "nats")
 
 
-def shown(value) -> str:
+def shown(value: object) -> str:
     """``repr(value)``, shortened to about :data:`SHOWN_CHARACTERS` characters; a huge integer is described by
     its number of digits (Python refuses to print integers of more than 4300 digits)."""
     if isinstance(value, numbers.Integral) and not isinstance(value, bool) and abs(int(value)) > 10**40:
@@ -43,7 +44,7 @@ def shown(value) -> str:
     return text
 
 
-def whole_number(value, name: str, *, least: int = 0, most: int | None = None, where: str = "") -> int:
+def whole_number(value: object, name: str, *, least: int = 0, most: int | None = None, where: str = "") -> int:
     """``value`` as an int: an integer (or an integral float) between ``least`` and ``most``, not a bool;
     ``where`` follows the rule in the message (e.g. "for transition-last")."""
     rule = f"{name} must be a whole number >= {least}{' ' + where if where else ''}"
@@ -54,16 +55,16 @@ def whole_number(value, name: str, *, least: int = 0, most: int | None = None, w
     if isinstance(value, numbers.Integral):
         number = int(value)
     else:
-        number = float(value)
-        if not math.isfinite(number) or not number.is_integer():
+        real = float(value)
+        if not math.isfinite(real) or not real.is_integer():
             raise InvalidArgument(f"{rule}; got {shown(value)}")
-        number = int(number)
+        number = int(real)
     if number < least or (most is not None and number > most):
         raise InvalidArgument(f"{rule}; got {shown(value)}")
     return number
 
 
-def horizon(value, *, least: int = 0, convention: str = "") -> int:
+def horizon(value: object, *, least: int = 0, convention: str = "") -> int:
     """A horizon T: a whole number between ``least`` (1 for transition-last, 0 for observe-last) and
     :data:`MAX_HORIZON`."""
     return whole_number(
@@ -71,7 +72,7 @@ def horizon(value, *, least: int = 0, convention: str = "") -> int:
     )
 
 
-def real_number(value, name: str, *, positive: bool = False) -> float:
+def real_number(value: object, name: str, *, positive: bool = False) -> float:
     """``value`` as a finite float (a real number, not a bool or a string); ``positive`` asks for > 0."""
     rule = f"{name} must be a finite number{' > 0' if positive else ''}"
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
@@ -85,21 +86,21 @@ def real_number(value, name: str, *, positive: bool = False) -> float:
     return number
 
 
-def choice(value, name: str, known: Iterable):
+def choice(value: object, name: str, known: Iterable[str | None]) -> str | None:
     """``value`` checked to be one of ``known`` (names of options, e.g. engines or methods, and possibly None);
     returns it."""
-    known = tuple(known)
-    if not (value is None or isinstance(value, str)) or value not in known:
-        raise InvalidArgument(f"{name} must be one of {', '.join(repr(k) for k in known)}; got {shown(value)}")
+    options = tuple(known)
+    if not (value is None or isinstance(value, str)) or value not in options:
+        raise InvalidArgument(f"{name} must be one of {', '.join(repr(k) for k in options)}; got {shown(value)}")
     return value
 
 
-def entropy_unit(value, name: str = "entropy_unit") -> str:
+def entropy_unit(value: object, name: str = "entropy_unit") -> str:
     """``value`` checked to be one of :data:`ENTROPY_UNITS`."""
-    return choice(value, name, ENTROPY_UNITS)
+    return str(choice(value, name, ENTROPY_UNITS))
 
 
-def parameter_array(value, name: str = "theta") -> np.ndarray:
+def parameter_array(value: object, name: str = "theta") -> NDArray[np.float64]:
     """``value`` as a float array: numbers only (no strings, mappings, complex or boolean entries, no ragged
     nesting). Finiteness is left to the caller, which names the entry."""
     if isinstance(value, (str, bytes, Mapping, set, frozenset)) or value is None:
@@ -122,7 +123,7 @@ def parameter_array(value, name: str = "theta") -> np.ndarray:
         return array.astype(float)
 
 
-def name(value, kind: str, *, error: type[ExactError] = InvalidArgument) -> str:
+def name(value: object, kind: str, *, error: type[ExactError] = InvalidArgument) -> str:
     """A name of one ``kind`` ('state', 'action', ...): a non-empty printable string without leading or trailing
     whitespace (no NUL, control characters or lone surrogates); raises ``error`` naming it."""
     if not isinstance(value, str):
@@ -134,7 +135,7 @@ def name(value, kind: str, *, error: type[ExactError] = InvalidArgument) -> str:
 
 
 def check_names(
-    kind: str, values: Iterable[str], *, allow_empty: bool = False, error: type[ExactError] = InvalidModel
+    kind: str, values: Iterable[object], *, allow_empty: bool = False, error: type[ExactError] = InvalidModel
 ) -> tuple[str, ...]:
     """Names of one kind ('state', 'action', ...) as a tuple of strings, checked unique, non-empty, printable and
     without leading or trailing whitespace (:func:`name_problem`); a violation raises ``error`` (by default

@@ -98,8 +98,8 @@ def test_bad_conventions_are_named(example, convention):
     ],
 )
 def test_bad_thetas_are_named(example, theta, message):
-    """Issue 14: a complex theta was accepted with its imaginary part dropped; strings and dicts raised numpy's
-    errors."""
+    """A complex theta is refused (not read with its imaginary part dropped), and strings and dicts raise
+    InvalidArgument, not numpy's errors."""
     problem, controller = example
     with pytest.raises(InvalidArgument, match=message):
         evaluate(problem.product, controller, theta, 1, convention=problem.convention)

@@ -124,7 +124,7 @@ class DFA:
 
         A = (Q, 2^AP, delta, iota, F, F_sec),   delta(q, sigma) = the target of the one guard of q that sigma satisfies
 
-    Checked at construction to be complete and deterministic (module docstring).
+    Checked at construction to be complete and deterministic (:mod:`exact.logic.dfa`).
 
     Parameters
     ----------

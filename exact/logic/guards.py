@@ -148,7 +148,7 @@ def compile_guard(text: str, propositions: Sequence[str] | None = None) -> Guard
 def parse_guard(text: str, propositions: Sequence[str] | None = None) -> sympy.Basic:
     """Parse a propositional guard such as ``"p & !tau"`` into a sympy boolean expression.
 
-    Grammar, loosest binding first (module docstring)::
+    Grammar, loosest binding first (:mod:`exact.logic.guards`)::
 
         <->   ->  (right-associative)   |   &   ! or ~   atoms: propositions, true, false, ( ... )
 

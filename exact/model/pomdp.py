@@ -149,7 +149,7 @@ class LabeledPOMDP(TabularPOMDP):
         labels[s] = L(s), a subset of AP
 
     The state ``s`` that is left at a step emits the observation of that step, under the action of the same step
-    (the paper's ``A_{o|a} = T^a diag(O^a_o)``). Every row is checked at construction (module docstring).
+    (the paper's ``A_{o|a} = T^a diag(O^a_o)``). Every row is checked at construction (:mod:`exact.model.pomdp`).
 
     Parameters
     ----------

@@ -39,7 +39,7 @@ class TimeConvention(str, Enum):  # noqa: UP042
         TRANSITION_LAST  T decisions t = 0..T-1, W_T and Z_T read on the state reached by the last move
 
     A :class:`~exact.model.product.ProductPOMDP` carries its own (``product.convention``); every engine, estimator
-    and exporter reads it from there. The full definition is the module docstring.
+    and exporter reads it from there. The full definition: :mod:`exact.model.time`.
 
     Examples
     --------

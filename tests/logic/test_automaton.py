@@ -493,8 +493,7 @@ def test_to_dot_by_hand():
 
 @pytest.mark.parametrize("guard", ["(" * 165 + "a" + ")" * 165, " & ".join(["a"] * 990), " | ".join(["a"] * 990)])
 def test_guards_nested_in_parentheses_or_long_chains_parse(guard):
-    """Issue 14: 165 parentheses crashed the recursive parser; the parser is iterative, and a chain of & (or |) is
-    one n-ary level."""
+    """165 parentheses parse (the parser is iterative), and a chain of & (or |) is one n-ary level."""
     dfa = DFA(states=("q",), initial="q", transitions={"q": [(guard, "q"), (f"!({guard})", "q")]}, final=(), secret=())
     assert dfa.step(0, {"a"}) == 0 and dfa.propositions == ("a",)
     assert parse_guard(guard) == parse_guard("a")  # sympy folds a & a & ... to a
@@ -507,7 +506,7 @@ def test_guards_nested_too_deep_are_refused_with_the_limit(guard):
 
 
 def test_sixteen_term_equivalence_guard_is_checked_on_its_truth_table():
-    """Issue 14: a 16-term <-> guard hung sympy's SAT check; the row is decided on its 2^16 letters. The chain
+    """A 16-term <-> guard is decided on its 2^16 letters, not by sympy's SAT check (which hangs on it). The chain
     p0 <-> ... <-> p15 (left-associated) holds iff an even number of the 16 propositions is false. (A return to
     the SAT check would show as a hang of the suite; no timed assertion here.)"""
     props = [f"p{i}" for i in range(16)]

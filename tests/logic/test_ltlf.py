@@ -5,8 +5,8 @@ Where each expected value comes from:
 - parse trees and error positions: written out by hand from the precedence table of :mod:`exact.logic.ltlf.syntax`;
 - the truth of formulas on traces: derived by hand from De Giacomo and Vardi's definitions (module docstring of
   :mod:`exact.logic.ltlf.semantics`), each case commented;
-- our DFAs' languages: :func:`exact.logic.ltlf.satisfies` on every trace up to a stated length (a second algorithm: direct
-  evaluation on the trace, no automaton), and MONA through ``ltlf2dfa`` 2.0.0 (a third: LTLf to first-order logic
+- our DFAs' languages: :func:`exact.logic.ltlf.satisfies` on every trace up to a stated length (a second algorithm:
+  direct evaluation on the trace, no automaton), and MONA through ``ltlf2dfa`` 2.0.0 (a third: LTLf to first-order logic
   to MONA's minimal automaton) on >= 500 generated formulas, the paper's formula and every formula of docs/ltlf.md;
 - minimality: pairwise distinguishability of the states by brute force over words (Myhill-Nerode), and the state
   count of MONA's minimal DFA for the same language;
@@ -191,7 +191,7 @@ def test_formula_errors_are_exact_errors():
     ["X " * 500 + "a", " & ".join(["a"] * 500), "!" * 990 + "a", "a -> " * 990 + "a", "F (" * 101 + "a" + ")" * 101],
 )
 def test_formulas_nested_too_deep_are_refused_when_read(text):
-    """Issue 14: 500-990 levels crashed later passes (propositions, NNF, printing) with RecursionError."""
+    """500-990 levels are refused when read, before the passes (propositions, NNF, printing) that would recurse."""
     with pytest.raises(InvalidFormula, match=r"nests deeper than 100 levels \(the most a formula may have"):
         ltlf_dfa(text)
 
@@ -216,7 +216,9 @@ def test_the_deepest_accepted_formula_translates():
 BOOLEAN_TOKENS = ("a", "b", "true", "false", "!", "~", "&", "|", "->", "<->", "(", ")", "$")
 #: What each language says was expected, for the same kind of syntax error: guard wording -> LTLf wording.
 SAME_EXPECTATION = {
-    "a proposition, 'true', 'false', '!' or '('": "a proposition, 'true', 'false', a prefix operator (! X WX F G) or '('",
+    "a proposition, 'true', 'false', '!' or '('": (
+        "a proposition, 'true', 'false', a prefix operator (! X WX F G) or '('"
+    ),
     "')'": "')' or a binary operator",
     "an operator or the end of the guard": "a binary operator (<-> -> | & U R) or the end of the formula",
 }
@@ -561,7 +563,9 @@ def mona_table(output: str, propositions: tuple[str, ...]) -> tuple[TransitionTa
 
     def successor(q: int, letter: frozenset) -> int:
         matches = [
-            t for bits, t in edges[q] if all(x == "X" or (x == "1") == (v in letter) for x, v in zip(bits, variables))
+            t
+            for bits, t in edges[q]
+            if all(x == "X" or (x == "1") == (v in letter) for x, v in zip(bits, variables, strict=True))
         ]
         assert len(matches) == 1, (q, letter, edges[q])
         return matches[0]
@@ -896,7 +900,7 @@ def test_task_formula_keeps_a_model_files_convention(tmp_path, capsys):
 
 
 def test_seven_eventualities_finish_with_their_128_states():
-    """Issue 14: F p0 & ... & F p6 took > 15 s (one SAT call per pair of guards); its minimal DFA has one state
+    """F p0 & ... & F p6 takes > 15 s with one SAT call per pair of guards; its minimal DFA has one state
     per subset of the propositions already seen, 2^7 = 128 (by hand). The translation is bounded by its work
     budget (exact.logic.ltlf.translate.MAX_WORK: over it, it is refused), so a return to the costly algorithm fails this
     test instead of slowing it; its speed is benchmarks/ltlf_translation.py's to measure, not a timed assertion."""
@@ -905,7 +909,7 @@ def test_seven_eventualities_finish_with_their_128_states():
 
 
 def test_equivalence_chains_do_not_double_per_operator():
-    """Issue 14: 'a <-> ' * 19 + 'a' took 16 s (NNF duplicated both sides of each <->). Left-associated, the chain
+    """'a <-> ' * 19 + 'a' takes 16 s when NNF duplicates both sides of each <->. Left-associated, the chain
     of 20 a's is ((a <-> a) <-> a) ...: a <-> a is true, true <-> a is a, a <-> a is true, ...: 20 a's give true.
     It takes about a thousand work units; duplicating both sides of each <-> would need 2^19, so a budget of 2,000
     (monkeypatched MAX_WORK) catches that regression deterministically, without timing."""
@@ -925,8 +929,9 @@ def test_equivalence_chains_do_not_double_per_operator():
     ],
 )
 def test_costly_translations_are_refused_with_their_estimate(formula):
-    """Issue 14: p0 U p1 U ... U p9 ran > 15 s. Translations over the work budget are refused, naming what was
-    explored or estimated: the refusal is bounded by the work budget (exact.logic.ltlf.translate.MAX_WORK), not timed."""
+    """A chain such as p0 U p1 U ... U p9 would run for many seconds. Translations over the work budget are refused,
+    naming what was explored or estimated: the refusal is bounded by the work budget
+    (exact.logic.ltlf.translate.MAX_WORK), not timed."""
     with pytest.raises(InvalidFormula, match=r"its translation would take too long: ") as refused:
         ltlf_dfa(formula)
     message = str(refused.value)

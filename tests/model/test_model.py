@@ -260,7 +260,7 @@ def test_the_callers_sparse_matrix_is_not_modified():
     ],
 )
 def test_names_must_be_printable_and_unpadded(name, problem):
-    """Issue 14: blank names, NUL, lone surrogates and names differing only by trailing spaces were accepted."""
+    """Blank names, NUL, lone surrogates and names differing only by trailing spaces are refused."""
     from exact.model.pomdp import LabeledPOMDP
 
     with pytest.raises(InvalidModel, match=rf"state name .* {problem}"):

@@ -118,7 +118,7 @@ def test_cli_prints_each_class_and_runs_the_per_call_engine(tmp_path, capsys):
     table = policy_from_dict(POLICY, problem.controller(1))
     ev = evaluate(problem.product, table, table.zero_parameters(), 2, engine="per-call", observer="observations")
     assert f"H(C | Y)       {ev.entropy_bits:.12f} bits" in out
-    for name, p in zip(ev.class_names, ev.class_probabilities):
+    for name, p in zip(ev.class_names, ev.class_probabilities, strict=True):
         assert f"P(C = {name}) {p:.12f}" in out
     assert "per-call engine" in out and "observer sees observations only" in out
     assert main(["evaluate", "--model", str(model), "--horizon", "2", "--json"]) == 0

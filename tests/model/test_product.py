@@ -189,20 +189,21 @@ def test_paper_example_reachable_product_matches_an_independent_bfs(goals, reach
     # q0 is left on the first letter; the type never changes, so the nominal robot only meets q1/q3, the adversary q2/q4
     assert all(q in ({"q1", "q3"} if tau == 0 else {"q2", "q4"}) for (_, _, tau), q in got)
     # F = S x {q3, q4}, F_sec = S x {q2, q4}
-    for v, (s, q) in enumerate(product.origin):
+    for v, (_, q) in enumerate(product.origin):
         assert product.final[v] == (dfa.states[q] in {"q3", "q4"})
         assert product.secret[v] == (dfa.states[q] in {"q2", "q4"})
     # every product row is a distribution and copies the model's row: Delta((s',q')|(s,q),a) = P(s'|s,a)
     pdense = product.dense_transition()
-    for v, (s, q) in enumerate(product.origin):
+    for v, (s, _) in enumerate(product.origin):
         for a in range(3):
             out = {product.origin[v2][0]: pdense[a, v, v2] for v2 in np.flatnonzero(pdense[a, v])}
             assert out == {int(s2): dense[a, s, s2] for s2 in np.flatnonzero(dense[a, s])}
 
 
 def test_product_state_names_that_collide_are_refused():
-    """Issue 14: model state 'goal|x' with DFA state 'qn' and model state 'goal' with DFA state 'x|qn' would both be
-    the product state 'goal|x|qn'. The DFA moves to x|qn on p (true in 'goal') and stays in qn otherwise."""
+    """Model state 'goal|x' with DFA state 'qn' and model state 'goal' with DFA state 'x|qn' would both be the
+    product state 'goal|x|qn', which is refused. The DFA moves to x|qn on p (true in 'goal') and stays in qn
+    otherwise."""
     model = LabeledPOMDP(
         states=("goal|x", "goal"),
         actions=("a",),

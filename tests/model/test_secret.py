@@ -204,8 +204,8 @@ def test_model_file_three_formula_classes_equal_brute_force():
     [
         (
             dict(automaton_secret=[], secret_classes={"a": ["qa", "fa"], "b": ["q0", "qn", "fn", "fa"]}),
-            "m.json: secret_classes: the secret classes are not mutually exclusive: DFA state 'fa' is in class 'a' and in "
-            "class 'b'",
+            "m.json: secret_classes: the secret classes are not mutually exclusive: DFA state 'fa' is in class 'a' and "
+            "in class 'b'",
         ),
         (
             dict(automaton_secret=[], secret_classes={"a": ["qa", "fa"], "b": ["q0", "qn"]}),
@@ -221,18 +221,18 @@ def test_model_file_three_formula_classes_equal_brute_force():
         ),
         (
             dict(base="task", secret=["tau", "F g"]),
-            "m.json: secret: the secret classes are not mutually exclusive and covering: after the trace {}, none of the "
-            "secret formulas holds",
+            "m.json: secret: the secret classes are not mutually exclusive and covering: after the trace {}, none of "
+            "the secret formulas holds",
         ),
         (
             dict(base="task", secret=["tau", "!tau", "g"]),
-            "m.json: secret: the secret classes are not mutually exclusive and covering: after the trace {g}, the secret "
-            "formulas '!tau', 'g' all hold",
+            "m.json: secret: the secret classes are not mutually exclusive and covering: after the trace {g}, the "
+            "secret formulas '!tau', 'g' all hold",
         ),
         (
             dict(base="task", secret=["tau & g", "!tau"]),
-            "m.json: secret: the secret classes are not mutually exclusive and covering: after the trace {tau}, none of "
-            "the secret formulas holds",
+            "m.json: secret: the secret classes are not mutually exclusive and covering: after the trace {tau}, none "
+            "of the secret formulas holds",
         ),
         (dict(base="task", secret=["tau"]), "m.json: secret: a list of secret formulas needs at least two"),
         (

@@ -234,7 +234,8 @@ def ltlf_dfa(formula: Formula | str, propositions: Sequence[str] | None = None) 
 
         delta(iota, sigma_0 ... sigma_n) in F   iff   sigma_0 ... sigma_n |= phi   (every non-empty trace)
 
-    F_sec is empty. States are ``q0`` (iota), ``q1``, ... in breadth-first order (module docstring).
+    F_sec is empty. States are ``q0`` (iota), ``q1``, ... in breadth-first order (the construction:
+    :mod:`exact.logic.ltlf.translate`).
 
     Parameters
     ----------
