@@ -29,7 +29,6 @@ the same arrays under the other convention are another problem (:meth:`ProductPO
 from __future__ import annotations
 
 import copy
-from collections import deque
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 
@@ -38,8 +37,9 @@ import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
 
 from .._validation import check_names
-from ..errors import InvalidArgument, InvalidModel
+from ..errors import InvalidModel
 from ..logic.dfa import DFA
+from ._reachable import check_factors, explore, initial_secret_classes, mapped_exact, start, state_names
 from .pomdp import LabeledPOMDP, TabularPOMDP
 from .secret import SecretPartition, binary_partition, partition_of
 from .tables import Tables, check_floats, decimal_tables, exact_tables, float_arrays
@@ -209,10 +209,6 @@ def _replaced(product: ProductPOMDP, **fields: object) -> ProductPOMDP:
     return twin
 
 
-#: A state of the product as it is built: (class of the initial state, model state s, DFA state q).
-_Key = tuple[int, int, int]
-
-
 def build_product(
     model: LabeledPOMDP,
     dfa: DFA,
@@ -268,9 +264,9 @@ def build_product(
     >>> product.origin[0]
     (10, 1)
     """
-    _check_factors(model, dfa)
-    class_names, class_of_initial = _initial_classes(model, initial_classes)
-    index, keys, rows = _explore(model, dfa, class_of_initial)
+    check_factors(model, dfa)
+    class_names, class_of_initial = initial_secret_classes(model, initial_classes)
+    index, keys, rows = explore(model, dfa, class_of_initial)
     N = len(keys)
     transition = []
     for entries in rows:
@@ -278,12 +274,12 @@ def build_product(
         transition.append(sp.csr_array((p, (r, c)), shape=(N, N)))
     initial = np.zeros(N)
     for s0 in np.flatnonzero(model.initial > 0):
-        initial[index[_start(model, dfa, class_of_initial, int(s0))]] += model.initial[s0]
+        initial[index[start(model, dfa, class_of_initial, int(s0))]] += model.initial[s0]
     final_q = {dfa.index(q) for q in dfa.final}
     secret_q = {dfa.index(q) for q in dfa.secret}
     partition = SecretPartition(class_names, np.array([c for c, _, _ in keys], dtype=np.intp)) if class_names else None
     return ProductPOMDP(
-        states=_state_names(model, dfa, keys, class_names),
+        states=state_names(model, dfa, keys, class_names),
         actions=model.actions,
         observations=model.observations,
         transition=tuple(transition),
@@ -297,97 +293,7 @@ def build_product(
         convention=TimeConvention(convention),
         partition=partition,
         available=model.available,
-        exact=None if model.exact is None else _mapped_exact(model, dfa, model.exact, index, keys, class_of_initial),
-    )
-
-
-def _check_factors(model: LabeledPOMDP, dfa: DFA) -> None:
-    """Refuse what is not a labeled POMDP and a DFA over its propositions (:func:`build_product`)."""
-    if not isinstance(model, LabeledPOMDP):
-        raise InvalidArgument(f"build_product needs a LabeledPOMDP as its model; got {type(model).__name__}")
-    if not isinstance(dfa, DFA):
-        raise InvalidArgument(f"build_product needs a DFA as its automaton; got {type(dfa).__name__}")
-    unknown = sorted(set(dfa.propositions or ()) - set(model.propositions))
-    if unknown:
-        raise InvalidModel(
-            f"the DFA uses proposition {unknown[0]!r}, which the model does not declare "
-            f"(model propositions: {', '.join(model.propositions) or 'none'})"
-        )
-
-
-def _start(model: LabeledPOMDP, dfa: DFA, class_of_initial: Mapping[int, int], s0: int) -> _Key:
-    """The product state of the initial model state ``s0``: (its class, s0, delta(iota, L(s0)))."""
-    return (class_of_initial.get(s0, 0), s0, dfa.step(dfa.index(dfa.initial), model.labels[s0]))
-
-
-def _explore(
-    model: LabeledPOMDP, dfa: DFA, class_of_initial: Mapping[int, int]
-) -> tuple[dict[_Key, int], list[_Key], list[list[tuple[int, int, float]]]]:
-    """``(index, keys, rows)``: the reachable product states breadth-first (``keys[index[key]] == key``) and,
-    per action, the transition entries ``(v, v2, p)``."""
-    index: dict[_Key, int] = {}
-    keys: list[_Key] = []
-    queue: deque[_Key] = deque()
-
-    def visit(key: _Key) -> int:
-        if key not in index:
-            index[key] = len(keys)
-            keys.append(key)
-            queue.append(key)
-        return index[key]
-
-    for s0 in np.flatnonzero(model.initial > 0):
-        visit(_start(model, dfa, class_of_initial, int(s0)))
-    rows: list[list[tuple[int, int, float]]] = [[] for _ in model.actions]
-    while queue:
-        c, s, q = queue.popleft()
-        v = index[(c, s, q)]
-        for a, mat in enumerate(model.transition):
-            begin, end = mat.indptr[s], mat.indptr[s + 1]
-            for s2, p in zip(mat.indices[begin:end], mat.data[begin:end], strict=True):
-                v2 = visit((c, int(s2), dfa.step(q, model.labels[s2])))
-                rows[a].append((v, v2, float(p)))
-    return index, keys, rows
-
-
-def _state_names(model: LabeledPOMDP, dfa: DFA, keys: list[_Key], class_names: tuple[str, ...]) -> tuple[str, ...]:
-    """The product states' names, ``"s|q"`` (``"c:s|q"`` with initial classes), checked to be distinct."""
-    names = tuple(f"{model.states[s]}|{dfa.states[q]}" for _, s, q in keys)
-    if class_names:
-        names = tuple(f"{class_names[c]}:{name}" for (c, _, _), name in zip(keys, names, strict=True))
-    if len(set(names)) < len(names):
-        first: dict[str, _Key] = {}
-        for name, key in zip(names, keys, strict=True):
-            c0, s0, q0 = first.setdefault(name, key)
-            if (c0, s0, q0) != key:
-                raise InvalidModel(
-                    f"model state {model.states[key[1]]!r} with DFA state {dfa.states[key[2]]!r} and model state "
-                    f"{model.states[s0]!r} with DFA state {dfa.states[q0]!r} both name the product state {name!r}; "
-                    f"rename one of them"
-                )
-    return names
-
-
-def _mapped_exact(
-    model: LabeledPOMDP,
-    dfa: DFA,
-    mapped: Tables,
-    index: Mapping[_Key, int],
-    keys: list[_Key],
-    class_of_initial: Mapping[int, int],
-) -> Tables:
-    """The model's exact rows ``mapped`` over the product states, by the same map as the floats."""
-    return Tables(
-        transition=tuple(
-            tuple(
-                tuple(sorted((index[(c, s2, dfa.step(q, model.labels[s2]))], p) for s2, p in mapped.transition[a][s]))
-                for c, s, q in keys
-            )
-            for a in range(model.n_actions)
-        ),
-        emission=tuple(tuple(mapped.emission[a][s] for _, s, _ in keys) for a in range(model.n_actions)),
-        initial=tuple(sorted((index[_start(model, dfa, class_of_initial, s0)], p) for s0, p in mapped.initial)),
-        exact=True,
+        exact=None if model.exact is None else mapped_exact(model, dfa, model.exact, index, keys, class_of_initial),
     )
 
 
@@ -511,37 +417,3 @@ def decimal_product(product: ProductPOMDP) -> ProductPOMDP:
     if product.exact is not None:
         return product
     return _replaced(product, exact=decimal_tables(product))
-
-
-def _initial_classes(
-    model: LabeledPOMDP, classes: Mapping[str, Iterable[str]] | None
-) -> tuple[tuple[str, ...], dict[int, int]]:
-    """The class names and ``{initial model state: class}`` of an initial-state secret (:func:`build_product`);
-    every state with mu_0(s) > 0 in exactly one class, the classes named states of the model."""
-    if classes is None:
-        return (), {}
-    if not isinstance(classes, Mapping) or len(classes) < 2:
-        raise InvalidModel("an initial-state secret needs a mapping of at least two classes to model states")
-    names = tuple(classes)
-    class_of: dict[int, int] = {}
-    for c, name in enumerate(names):
-        members = classes[name]
-        if isinstance(members, (str, bytes)) or not hasattr(members, "__iter__"):
-            raise InvalidModel(f"initial secret class {name!r} must list model states; got {members!r}")
-        for state in members:
-            if state not in model.states:
-                raise InvalidModel(f"initial secret class {name!r} names {state!r}, which is not a model state")
-            s = model.states.index(state)
-            if class_of.setdefault(s, c) != c:
-                raise InvalidModel(
-                    f"the initial secret classes are not mutually exclusive: model state {state!r} is "
-                    f"in class {names[class_of[s]]!r} and in class {name!r}"
-                )
-    for s0 in np.flatnonzero(model.initial > 0):
-        if int(s0) not in class_of:
-            raise InvalidModel(
-                f"the initial secret classes do not cover the initial states: {model.states[s0]!r} "
-                f"(mu_0 = {model.initial[s0]:.6g}) is in none of {', '.join(map(repr, names))}"
-            )
-    SecretPartition(names, np.zeros(1, dtype=np.intp))  # the names' checks
-    return names, class_of
