@@ -20,8 +20,8 @@ from typing import TypeVar
 
 from .._validation import name_problem, shown
 from ..errors import InvalidAutomaton, InvalidModel, InvalidModelFile
-from ..model.decimal_fractions import decimal_fraction
 from ..model.pomdp import ROW_SUM_TOLERANCE, off_by_more_than_rounding
+from ..model.tables import decimal_fraction
 
 #: A probability written as a string: a decimal (``0.25``, ``1e-3``) or a fraction (``1/3``), ASCII digits only, no
 #: underscores, no spaces, exponents of at most 4 digits.

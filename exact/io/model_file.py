@@ -33,7 +33,7 @@ from typing import Any, NamedTuple
 
 from .._validation import MAX_HORIZON, shown
 from ..errors import ExactError, InvalidModelFile
-from ..logic._tokens import PROPOSITION
+from ..logic._grammar import PROPOSITION
 from ..logic.dfa import DFA
 from ..logic.ltlf.syntax import RESERVED
 from ..model.pomdp import LabeledPOMDP, model_from_rows

@@ -1,5 +1,9 @@
 """One operator-precedence parser for the package's two formula languages, DFA guards (:mod:`exact.logic.guards`) and
-LTLf (:mod:`exact.logic.ltlf.syntax`), on the tokens of :mod:`exact.logic._tokens`.
+LTLf (:mod:`exact.logic.ltlf.syntax`), and their one tokenizer.
+
+Tokens: ``<->``, ``->``, ``!`` (``~`` is read as ``!``), ``&``, ``|``, parentheses, and words (letters, digits and
+``_``, not starting with a digit: propositions, ``true``, ``false`` and LTLf's operator words); white space
+separates them (:func:`tokenize`).
 
 A :class:`Grammar` names its prefix operators (all binding tighter than every binary one) and its binary operators
 with their binding level (loosest 1) and associativity. :data:`PROPOSITIONAL` is the guards' grammar, the Boolean
@@ -19,12 +23,44 @@ builds its own value (a sympy expression, a truth table, a syntax tree) from one
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import TypeVar
 
 from .._validation import MAX_NESTING
-from ._tokens import END, PROPOSITION, TOKEN, tokenize
 
+#: A proposition name (and any word of the languages): ASCII letters, digits and ``_``, not starting with a digit.
+PROPOSITION = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+TOKEN = re.compile(r"<->|->|[!~&|()]|" + PROPOSITION.pattern)
+SPACE = re.compile(r"\s*")
+#: The token that ends every token list.
+END = "<end>"
+
+
+def tokenize(text: str, unexpected: Callable[[int], Exception]) -> list[tuple[str, int]]:
+    """``[(token, position), ..., (END, len(text))]`` for ``text``; a character that starts no token raises
+    ``unexpected(position)``."""
+    tokens: list[tuple[str, int]] = []
+    pos = _skip_space(text, 0)
+    while pos < len(text):
+        m = TOKEN.match(text, pos)
+        if not m:
+            raise unexpected(pos)
+        tokens.append(("!" if m.group() == "~" else m.group(), pos))
+        pos = _skip_space(text, m.end())
+    tokens.append((END, len(text)))
+    return tokens
+
+
+def _skip_space(text: str, pos: int) -> int:
+    """The first position at or after ``pos`` that is not white space."""
+    m = SPACE.match(text, pos)
+    return pos if m is None else m.end()
+
+
+#: The value a language builds from a parsed formula (:func:`fold_postfix`).
+T = TypeVar("T")
 #: The two constant atoms of both languages.
 CONSTANTS = ("true", "false")
 #: The kinds of syntax error :func:`parse_postfix` reports, each with the token and its position: ``"character"``
@@ -49,7 +85,7 @@ class Grammar:
         for op in (*self.prefix, *self.binary):
             if not TOKEN.fullmatch(op) or op in ("(", ")", "~") + CONSTANTS:
                 raise ValueError(
-                    f"operator {op!r} is not one token of exact.logic._tokens (or is a parenthesis, '~' or a constant)"
+                    f"operator {op!r} is not one token of the tokenizer (or is a parenthesis, '~' or a constant)"
                 )
         both, loose = sorted(set(self.prefix) & set(self.binary)), sorted(self.flat - set(self.binary))
         if both:
@@ -77,21 +113,21 @@ PROPOSITIONAL = Grammar(
 
 def parse_postfix(
     text: str, grammar: Grammar, error: Callable[[str, str, int], Exception]
-) -> tuple[tuple[tuple, int], ...]:
+) -> tuple[tuple[tuple[str, ...], int], ...]:
     """``((item, position), ...)``: ``text`` in postfix order under ``grammar`` (module docstring), read without
     recursion. A syntax error raises ``error(kind, token, position)`` (``kind`` one of :data:`SYNTAX_ERRORS`;
-    the end of the text is the token :data:`~exact.logic._tokens.END`), so each language words its own messages.
+    the end of the text is the token :data:`END`), so each language words its own messages.
 
     The depth of an atom is 1 and of an operator one more than its deepest operand, except that an operand with the
     same ``grammar.flat`` operator at its root adds none; past :data:`~exact._validation.MAX_NESTING` is an error.
     """
     tokens = tokenize(text, lambda pos: error("character", text[pos], pos))
-    postfix: list[tuple[tuple, int]] = []
+    postfix: list[tuple[tuple[str, ...], int]] = []
     depths: list[tuple[int, str]] = []  # (depth, root operator) of each operand the program leaves on its stack
     pending: list[tuple[str, int]] = []  # operators and '(' read but not yet emitted, with their positions
     prefix, binary, flat, words = grammar.prefix, grammar.binary, grammar.flat, grammar.words
 
-    def operand(item: tuple, at: int) -> None:
+    def operand(item: tuple[str, ...], at: int) -> None:
         postfix.append((item, at))
         depths.append((1, ""))
 
@@ -142,11 +178,14 @@ def parse_postfix(
 
 
 def fold_postfix(
-    program: Sequence[tuple], grammar: Grammar, leaf: Callable[[tuple], object], node: Callable[[str, tuple], object]
-):
+    program: Sequence[tuple[str, ...]],
+    grammar: Grammar,
+    leaf: Callable[[tuple[str, ...]], T],
+    node: Callable[[str, tuple[T, ...]], T],
+) -> T:
     """The value of a postfix ``program`` (items as :func:`parse_postfix` gives them, without positions):
     ``leaf(item)`` for an atom, ``node(op, operand values)`` for an operator, without recursion."""
-    stack: list = []
+    stack: list[T] = []
     for item in program:
         op = item[0]
         if op == "ap" or op in CONSTANTS:
@@ -159,7 +198,9 @@ def fold_postfix(
     return stack.pop()
 
 
-def unknown_propositions(postfix: Sequence[tuple[tuple, int]], propositions: Sequence[str]) -> list[tuple[str, int]]:
+def unknown_propositions(
+    postfix: Sequence[tuple[tuple[str, ...], int]], propositions: Sequence[str]
+) -> list[tuple[str, int]]:
     """``[(name, position), ...]``: the propositions of a parsed formula outside ``propositions``, in text order."""
     declared = set(propositions)
     return [(item[1], at) for item, at in postfix if item[0] == "ap" and item[1] not in declared]
@@ -167,10 +208,15 @@ def unknown_propositions(postfix: Sequence[tuple[tuple, int]], propositions: Seq
 
 __all__ = [
     "CONSTANTS",
+    "END",
+    "PROPOSITION",
     "PROPOSITIONAL",
+    "SPACE",
     "SYNTAX_ERRORS",
+    "TOKEN",
     "Grammar",
     "fold_postfix",
     "parse_postfix",
+    "tokenize",
     "unknown_propositions",
 ]
