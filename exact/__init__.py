@@ -1,51 +1,56 @@
 """Exact verifier-optimizer for joint control and active perception in POMDPs with temporal-logic tasks.
 
+The public names, by layer (module paths relative to ``exact``; every name imports from ``exact`` itself):
+
 Model and task
-    LabeledPOMDP            labeled POMDP (paper, Definition 1)                      exact.model.pomdp
-    DFA, parse_guard        DFA over 2^AP with final and secret states (Def. 3)      exact.logic.dfa
-    (LTLf formulas to minimal DFAs: exact.logic.ltlf.ltlf_dfa, task_secret_dfa)            exact.logic.ltlf
-    ProductPOMDP, build_product   product POMDP, reachable part (Def. 4); initial-state secrets exact.model.product
-    SecretPartition          a secret with k classes (the bit is two)                 exact.model.secret
+    LabeledPOMDP                 labeled POMDP (paper, Definition 1)                          model.pomdp
+    DFA, parse_guard             DFA over 2^AP with final and secret states (Def. 3)          logic.dfa
+    (ltlf_dfa, task_secret_dfa)  LTLf formulas to minimal DFAs                                logic.ltlf
+    ProductPOMDP, build_product  product POMDP, reachable part (Def. 4)                       model.product
+    SecretPartition              a secret with k classes (the bit is two)                     model.secret
 Controllers
-    SoftmaxController, last_observations_controller, TabularController, FiniteStateController  exact.model.controllers
-    StateController, state_controller   a softmax policy on the product state        exact.model.controllers
+    SoftmaxController, last_observations_controller, FiniteStateController                    model.controllers
+    TabularController            a fixed table of action probabilities                        model.tabular
+    StateController, state_controller   a softmax policy on the product state                 model.controllers
 Engines and results
-    evaluate                       exact H, P and gradients; engine="merged" (default), "tree", or
-                                   "per-call" where beliefs depend on theta (observer=...)        exact.engines.dispatch
-    EngineOptions                  an engine and its budgets, observer, cluster, bound (engine=)  exact.engines.options
-    SamplingOptions                the sampled estimator's M, rng and form (sampling=)            exact.engines.options
-    evaluate_per_call              hidden actions and state controllers, per theta                exact.engines.percall
-    compile_graph, SequenceGraph   the sequence graph, compiled once, evaluated at any theta  exact.engines.graph.compiled
-    project_compile                the projected nodes, peak memory and seconds of a compile  exact.engines.graph.compiled
-    evaluate_values                the values only, by a forward pass over the frontier       exact.engines.graph.forward
-    project_value_pass             the projected nodes, peak memory and seconds of evaluate_values  exact.engines.graph.forward
-    compile_bounded, BoundedGraph  at most N nodes a layer: a certified interval for H, P exact  exact.engines.bounds.compiled
-    BoundedEvaluation              (evaluate / compile_graph with bound=N)
-    load_graph                     a graph saved with SequenceGraph.save, checked against the problem exact.engines.graph.compiled
-    evaluate_tree                  the tree of sequences (the oracle of the graph)                exact.engines.tree
-    estimate_sequences             size of the tree enumeration, before running it                exact.engines.tree
-    evaluate_rational              exact rational arithmetic (P as a fraction, H in closed form)  exact.engines.rational
-    Tables, exact_tables           the one table of probabilities (floats or exact Fractions)     exact.model.tables
-    product_from_exact, decimal_product   a product with exact numbers (``product.exact``)          exact.model.product
-    symbolic_evaluation            H and P as closed forms in symbolic theta (tiny models)        exact.engines.symbolic
-    estimate                       Monte-Carlo estimators (the paper's algorithm)                 exact.engines.sampled
-    Evaluation, TimeConvention     result type and time conventions                  exact.engines.result
+    evaluate, compile_graph      exact H, P and gradients; the compiled graph                 engines.dispatch
+    EngineOptions                an engine and its budgets, observer, cluster, bound          engines.options
+    SamplingOptions              the sampled estimator's M, rng and form                      engines.options
+    evaluate_per_call            hidden actions and state controllers, per theta              engines.percall
+    SequenceGraph, load_graph    the sequence graph, evaluated at any theta; saved, reloaded  engines.graph.compiled
+    project_compile              projected nodes, peak memory, seconds of a compile           engines.graph.build
+    BuildProjection              the projection's numbers                                     engines.graph.budgets
+    evaluate_values, project_value_pass, ValueEvaluation, ValueProjection
+                                 the values only, by a forward pass over the frontier         engines.graph.forward
+    compile_bounded              at most N nodes a layer: a certified interval for H          engines.bounds.build
+    BoundedGraph, BoundedEvaluation   the bounded graph and its interval                      engines.bounds.compiled
+    evaluate_tree                the tree of sequences (the oracle of the graph)              engines.tree
+    estimate_sequences           size of the tree enumeration, before running it              engines.tree
+    evaluate_rational            exact rational arithmetic (P a Fraction, H in closed form)   engines.rational
+    Tables, exact_tables         the one table of probabilities (floats or Fractions)         model.tables
+    product_from_exact, decimal_product   a product with exact numbers (product.exact)        model.product
+    symbolic_evaluation          H and P in closed form in symbolic theta (tiny models)       engines.symbolic
+    estimate                     Monte-Carlo estimators (the paper's algorithm)               engines.sampled
+    Evaluation                   the result type and the result protocol                      engines.result
+    TimeConvention               the two time conventions                                     model.time
 Optimisation
-    minimize_objective             H - alpha P by L-BFGS-B (or any scipy gradient method) on exact
-                                   gradients, multi-start; the paper's fixed step (eq. 3)        exact.optimize.minimize
-    minimize_entropy, maximize_success   min H s.t. P >= p; max P s.t. H <= h (SLSQP, exact gradients) exact.optimize.constrained
-    trace_front, Front             the exact H-P front (constrained form or alpha sweep)           exact.optimize.front
+    minimize_objective           H - alpha P by L-BFGS-B (or any scipy gradient method),
+                                 multi-start; the paper's fixed step (eq. 3)                  optimize.minimize
+    minimize_entropy, maximize_success   min H s.t. P >= p; max P s.t. H <= h (SLSQP)         optimize.constrained
+    trace_front, Front           the exact H-P front (constrained form or alpha sweep)        optimize.front
 The best any controller can do (belief DP over all observation-based controllers)
-    optimal_policy, OptimalPolicy  exact optimum of H - alpha P, max P or min H, and its policy   exact.optimize.belief_dp
-    fully_observable_success       max P over policies seeing the state (value iteration) exact.optimize.success_optimum
-    entropy_lower_bound            bound on min H s.t. P >= p (Lagrangian: convex envelope) exact.optimize.entropy_bound
-    optimal_success_rational       max P as an exact Fraction (product.exact)             exact.optimize.success_optimum
+    optimal_policy, OptimalPolicy   exact optimum of H - alpha P, max P or min H; its policy  optimize.belief_dp
+    fully_observable_success     max P over policies that see the state (value iteration)     optimize.success_optimum
+    entropy_lower_bound          bound on min H s.t. P >= p (Lagrangian, convex envelope)     optimize.entropy_bound
+    optimal_success_rational     max P as an exact Fraction (product.exact)                   optimize.success_optimum
 Problems, examples, files
-    Problem, load_example, load_problem                                              exact.model.problem, exact.examples, exact.io.model_file
-    load_policy                    a fixed policy by names (TabularController)       exact.io.policy_file
-    from_prism, from_drn, load_cassandra   PRISM / DRN (stormpy), Cassandra .pomdp  exact.io (docs/real-models.md)
+    Problem                      a product, a controller's memory and the settings            model.problem
+    load_example                 the built-in examples                                        examples
+    load_problem                 a model file (docs/model-format.md)                          io.model_file
+    load_policy                  a fixed policy by names (a TabularController)                io.policy_file
+    from_prism, from_drn, load_cassandra   PRISM / DRN (stormpy), Cassandra .pomdp            io.storm, io.cassandra
 Errors
-    ExactError, InvalidArgument, InvalidModel, InvalidAutomaton, InvalidModelFile, EnumerationTooLarge exact.errors
+    ExactError, InvalidArgument, InvalidModel, InvalidAutomaton, InvalidModelFile, EnumerationTooLarge    errors
 """
 
 from .engines.bounds.build import compile_bounded
@@ -73,7 +78,6 @@ from .model.controllers import (
     FiniteStateController,
     SoftmaxController,
     StateController,
-    TabularController,
     last_observations_controller,
     state_controller,
 )
@@ -82,6 +86,7 @@ from .model.problem import Problem
 from .model.product import ProductPOMDP, build_product, decimal_product, product_from_exact
 from .model.secret import SecretPartition
 from .model.tables import Tables, exact_tables
+from .model.tabular import TabularController
 from .model.time import TimeConvention
 from .optimize.belief_dp import OptimalPolicy, optimal_policy
 from .optimize.constrained import maximize_success, minimize_entropy
