@@ -209,9 +209,9 @@ def test_exact_chain_equals_the_float_chain_and_the_engine_on_rational_models(da
 
 
 def test_floats_are_read_as_the_decimals_written():
-    """The one rule (exact.model.tables.decimal_fraction): the shortest decimal that reads back to the float. A written 0.1 is
-    1/10 and a written 16-digit decimal is kept (rounding to 15 digits would change it); 0.9 * 0.1, computed in
-    floats, is 0.09000000000000001 and is not guessed to be 9/100, so a row built from it is refused."""
+    """The one rule (exact.model.tables.decimal_fraction): the shortest decimal that reads back to the float. A
+    written 0.1 is 1/10 and a written 16-digit decimal is kept (rounding to 15 digits would change it); 0.9 * 0.1,
+    computed in floats, is 0.09000000000000001 and is not guessed to be 9/100, so a row built from it is refused."""
     assert decimal_fraction(0.1) == Fraction(1, 10) and decimal_fraction(1.0) == 1
     assert decimal_fraction(0.375) == Fraction(3, 8)
     assert decimal_fraction(0.1234567890123456) == Fraction("0.1234567890123456")
