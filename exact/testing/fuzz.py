@@ -8,511 +8,47 @@ files as text and as dicts, LTLf formulas, DFA guards, engine arguments, theta f
 line, or argparse's usage error); an accepted input is checked too (finite values, sum_y P(y) = 1, P in [0, 1], a
 DFA that agrees with the direct LTLf semantics or with sympy on its guard), and a wrong result raises
 :class:`WrongResult`. Any other exception escapes: it is a crash.
+
+This module holds the surfaces of calls (engine arguments, command lines) and the registry :data:`SURFACES`;
+the surfaces of files are in ``_fuzz_files``, those of the logic in ``_fuzz_logic``, and what all share (the
+worked example they mutate, the checks, the refusal rule) in ``_fuzz_base``.
 """
 
 from __future__ import annotations
 
-import contextlib
-import copy
-import io as stdio
-import itertools
 import json
-import math
 import random
 import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Generic, TypeVar
 
 import numpy as np
 
-from ..errors import ExactError
+from ..model.problem import Problem
+from ._fuzz_base import WrongResult, _check_evaluation, _cli, _deep_list, _refusal, doc_example, task_example
+from ._fuzz_files import (
+    check_model_dict,
+    check_model_text,
+    check_theta_file,
+    generate_model_dict,
+    generate_model_text,
+    generate_theta_file,
+)
+from ._fuzz_logic import check_formula, check_guard, generate_formula, generate_guard
 
-
-class WrongResult(AssertionError):
-    """An accepted input gave a result that fails its check."""
+Item = TypeVar("Item")
 
 
 @dataclass(frozen=True)
-class Surface:
+class Surface(Generic[Item]):
+    """A surface of the package: ``generate(rng)`` draws one input, ``check(item)`` runs it and returns
+    ``"accepted"`` or ``"refused"`` (module docstring)."""
+
     name: str
-    generate: Callable[[random.Random], Any]
-    check: Callable[[Any], str]
-
-
-# ----------------------------------------------------------------------------------------------------- pools
-
-#: Numbers as they may be written in a model file (JSON text).
-NUMBER_TEXTS = (
-    "1e999",
-    "-0",
-    "1e-400",
-    "NaN",
-    "Infinity",
-    "-Infinity",
-    "7" * 5000,
-    "1" + "0" * 400,
-    "0.5000000001",
-    "1.0000000001",
-    '"\u0661/\u0662"',
-    '"\uff11/\uff12"',
-    '"1_0/2_0"',
-    '"1/0"',
-    '" 1/2"',
-    "[[[0.5]]]",
-    "null",
-    "true",
-    '"1e-999999"',
-    "{}",
-    "[]",
-    '"0.5"',
-    "0.5",
-    "1",
-    "0",
-    '"1/3"',
-    "2",
-    "-1",
-    '"0x1p-1"',
-    '"nan"',
-    '"inf"',
-    '"1/2/3"',
-    '"1e5/1e5"',
-    "1E-3",
-    '"." ',
-    "0.25",
-)
-#: Strings as they may be written in a model file (JSON text).
-STRING_TEXTS = (
-    '""',
-    '" "',
-    '"goal "',
-    '" goal"',
-    '"\\u0000"',
-    '"\\ud800"',
-    '"X"',
-    '"G"',
-    '"true"',
-    '"U"',
-    '"a|b"',
-    '"*"',
-    '"' + "x" * 1000 + '"',
-    '"goal|x"',
-    '"\\t"',
-    '"q0"',
-    '"nominal"',
-    '"look"',
-    '"tau"',
-    '"g"',
-    '"F a"',
-    '"g &"',
-    '"!" ',
-    '"(((("',
-    '"' + "!" * 500 + 'g"',
-    '"exact-perception/2"',
-)
-#: Python values a dict-shaped model file may hold.
-VALUES = (
-    None,
-    True,
-    False,
-    0,
-    1,
-    -1,
-    2,
-    10**400,
-    0.5,
-    1 + 1e-10,
-    float("nan"),
-    float("inf"),
-    -0.0,
-    "1e999",
-    "1e-400",
-    "",
-    " ",
-    "goal ",
-    "\x00",
-    "\ud800",
-    "X",
-    "true",
-    "1/3",
-    "1/0",
-    [],
-    {},
-    [[[[]]]],
-    [0.5],
-    {"a": 1},
-    "nominal",
-    "q0",
-    "tau",
-    "g",
-    "*",
-    "!g",
-    "g & tau",
-    "(" * 200 + "g" + ")" * 200,
-    "!" * 500 + "g",
-)
-PROPOSITIONS = ("a", "b", "c", "p", "tau")
-FORMULA_TOKENS = PROPOSITIONS + (
-    "X",
-    "WX",
-    "F",
-    "G",
-    "U",
-    "R",
-    "!",
-    "~",
-    "&",
-    "|",
-    "->",
-    "<->",
-    "(",
-    ")",
-    "(",
-    ")",
-    "true",
-    "false",
-    "Fa",
-    "Xb",
-    "$",
-    "\u00e9",
-    "q",
-    "1a",
-    "_x",
-)
-GUARD_TOKENS = (
-    "p",
-    "q",
-    "r",
-    "tau",
-    "!",
-    "~",
-    "&",
-    "|",
-    "->",
-    "<->",
-    "(",
-    ")",
-    "(",
-    ")",
-    "true",
-    "false",
-    "x",
-    "$",
-    "-",
-    ">",
-    "<",
-)
-
-
-def _deep_list(depth: int) -> list:
-    value: list = []
-    for _ in range(depth):
-        value = [value]
-    return value
-
-
-# ----------------------------------------------------------------------------------------------------- bases
-
-
-def doc_example() -> dict:
-    """The worked example of docs/model-format.md (look-or-go: 3 states, 2 actions, 3 observations)."""
-    rows = {"nominal": {"nominal": 1}, "adversary": {"adversary": 1}, "goal": {"goal": 1}}
-    return {
-        "format": "exact-perception/1",
-        "name": "look-or-go",
-        "states": ["nominal", "adversary", "goal"],
-        "actions": ["look", "go"],
-        "observations": ["green", "red", "none"],
-        "propositions": ["tau", "g"],
-        "initial": {"nominal": "1/2", "adversary": 0.5},
-        "labels": {"adversary": ["tau"], "goal": ["g"]},
-        "transitions": {
-            "go": {
-                "nominal": {"goal": "1/2", "nominal": "1/2"},
-                "adversary": {"goal": 0.5, "adversary": 0.5},
-                "goal": {"goal": 1},
-            },
-            "*": rows,
-        },
-        "emissions": {
-            "look": {
-                "nominal": {"green": "3/4", "red": "1/4"},
-                "adversary": {"green": 0.25, "red": "0.75"},
-                "goal": {"none": 1},
-            },
-            "*": {"nominal": {"none": 1}, "adversary": {"none": 1}, "goal": {"none": 1}},
-        },
-        "automaton": {
-            "states": ["q0", "qn", "qa", "fn", "fa"],
-            "initial": "q0",
-            "final": ["fn", "fa"],
-            "secret": ["qa", "fa"],
-            "transitions": {
-                "q0": [{"guard": "tau", "to": "qa"}, {"guard": "!tau", "to": "qn"}],
-                "qn": [{"labels": [["g"], ["g", "tau"]], "to": "fn"}, {"guard": "!g", "to": "qn"}],
-                "qa": [{"guard": "g", "to": "fa"}, {"guard": "!g", "to": "qa"}],
-                "fn": [{"guard": "true", "to": "fn"}],
-                "fa": [{"guard": "true", "to": "fa"}],
-            },
-        },
-        "convention": "observe-last",
-        "defaults": {"horizon": 1, "memory": 1, "alpha": 1, "step": 0.5, "iterations": 200},
-    }
-
-
-def task_example() -> dict:
-    """The worked example with its DFA given as LTLf formulas."""
-    data = doc_example()
-    del data["automaton"]
-    data.update(task="F g", secret="tau")
-    return data
-
-
-BASES = (doc_example, task_example)
-
-
-# ----------------------------------------------------------------------------------------------------- checks
-
-
-def _check_problem(problem) -> str:
-    """Evaluate an accepted problem at T = 1 with K = 1 (both engines) and check the numbers."""
-    from ..engines.dispatch import evaluate
-
-    controller = problem.controller(1)
-    theta = controller.zero_parameters()
-    results = [evaluate(problem.product, controller, theta, 1, engine=engine) for engine in ("merged", "tree")]
-    _check_evaluation(results[0])
-    if (
-        abs(results[0].entropy_nats - results[1].entropy_nats) > 1e-9
-        or abs(results[0].success_probability - results[1].success_probability) > 1e-9
-    ):
-        raise WrongResult(f"the engines disagree: {results[0].to_dict()} vs {results[1].to_dict()}")
-    return "accepted"
-
-
-def _check_evaluation(ev) -> None:
-    numbers = [ev.entropy_nats, ev.success_probability, ev.secret_probability, ev.total_probability, ev.objective]
-    if (
-        not all(math.isfinite(x) for x in numbers)
-        or not np.isfinite(ev.entropy_gradient_nats).all()
-        or not np.isfinite(ev.success_gradient).all()
-    ):
-        raise WrongResult(f"a value is not finite: {numbers}")
-    if not abs(ev.total_probability - 1) <= 1e-9 or not -1e-12 <= ev.success_probability <= 1 + 1e-12:
-        raise WrongResult(f"sum_y P(y) = {ev.total_probability}, P(W) = {ev.success_probability}")
-
-
-def _refusal(call: Callable[[], str]) -> str:
-    try:
-        return call()
-    except ExactError:
-        return "refused"
-
-
-# ----------------------------------------------------------------------------------------------------- model text
-
-
-#: Numbers a valid file may hold in place of another (a mutation that keeps many files valid).
-BENIGN_NUMBERS = ("0.5", '"1/2"', "1", "0", '"0.50"', "5e-1", '"2/4"')
-
-
-def generate_model_text(rng: random.Random) -> str:
-    text = json.dumps(rng.choice(BASES)(), indent=1)
-    if rng.random() < 0.3:  # benign: swap numbers for equal or other valid ones, so that some files stay valid
-        spots = _token_spans(text, number=True)
-        lo, hi = rng.choice(spots)
-        return text[:lo] + rng.choice(BENIGN_NUMBERS) + text[hi:]
-    for _ in range(rng.randint(1, 3)):
-        text = _mutate_text(rng, text)
-    return text
-
-
-def _mutate_text(rng: random.Random, text: str) -> str:
-    kind = rng.randrange(9)
-    if kind <= 2:  # a number replaced by a hostile one
-        spots = [m for m in _token_spans(text, number=True)]
-        if spots:
-            lo, hi = rng.choice(spots)
-            return text[:lo] + rng.choice(NUMBER_TEXTS) + text[hi:]
-    if kind <= 4:  # a string replaced
-        spots = [m for m in _token_spans(text, number=False)]
-        if spots:
-            lo, hi = rng.choice(spots)
-            return text[:lo] + rng.choice(STRING_TEXTS) + text[hi:]
-    at = rng.randrange(len(text) + 1)
-    if kind == 5:
-        return text[:at] + text[at + rng.randint(1, 20) :]
-    if kind == 6:
-        return text[:at] + rng.choice('[]{}",:0123456789.e-/ \\x\u00e9\x00') + text[at:]
-    if kind == 7:
-        depth = rng.choice((3, 100, 1000, 100_000))
-        return (
-            text[:at] + "[" * depth + text[at:]
-            if rng.random() < 0.5
-            else text[:at] + "[" * depth + "]" * depth + text[at:]
-        )
-    return text[: rng.randrange(len(text) + 1)]  # truncated
-
-
-def _token_spans(text: str, *, number: bool) -> list[tuple[int, int]]:
-    import re
-
-    pattern = r"-?[0-9][0-9.eE+-]*" if number else r'"(?:[^"\\]|\\.)*"'
-    return [m.span() for m in re.finditer(pattern, text)]
-
-
-def check_model_text(text: str) -> str:
-    from ..io.model_file import load_problem
-
-    with tempfile.TemporaryDirectory() as folder:
-        path = Path(folder) / "m.json"
-        path.write_text(text, encoding="utf-8", errors="surrogatepass")
-        return _refusal(lambda: _check_problem(load_problem(path)))
-
-
-# ----------------------------------------------------------------------------------------------------- model dict
-
-
-def generate_model_dict(rng: random.Random) -> dict:
-    data = rng.choice(BASES)()
-    if rng.random() < 0.2:  # benign: the horizon or memory changed, a row written another way
-        data["defaults"][rng.choice(("horizon", "memory"))] = rng.choice((0, 1, 2))
-        data["initial"] = rng.choice(({"nominal": "1/2", "adversary": "1/2"}, {"adversary": 1}, {"goal": 1.0}))
-        return data
-    for _ in range(rng.randint(1, 3)):
-        _mutate_tree(rng, data)
-    return data
-
-
-def _mutate_tree(rng: random.Random, data: dict) -> None:
-    node: Any = data
-    path = []
-    while isinstance(node, (dict, list)) and node and (not path or rng.random() < 0.7):
-        key = rng.choice(list(node)) if isinstance(node, dict) else rng.randrange(len(node))
-        path.append((node, key))
-        node = node[key]
-    if not path:
-        return
-    parent, key = path[-1]
-    kind = rng.randrange(6)
-    if kind == 0 and isinstance(parent, dict):
-        del parent[key]
-    elif kind == 1 and isinstance(parent, dict):
-        parent[rng.choice(("extra", key + " ", key.upper(), "*"))] = copy.copy(parent[key])
-    elif kind == 2:
-        parent[key] = _deep_list(rng.choice((5, 5000)))
-    else:
-        parent[key] = copy.deepcopy(rng.choice(VALUES))
-
-
-def check_model_dict(data: dict) -> str:
-    from ..io.model_file import problem_from_dict
-
-    return _refusal(lambda: _check_problem(problem_from_dict(data)))
-
-
-# ----------------------------------------------------------------------------------------------------- formulas
-
-
-def generate_formula(rng: random.Random) -> tuple[str, str | None, tuple | None]:
-    kind = rng.randrange(6)
-    if kind <= 2:
-        text = " ".join(rng.choice(FORMULA_TOKENS) for _ in range(rng.randint(1, 25)))
-    elif kind == 3:  # a valid formula, mutated
-        text = rng.choice(
-            (
-                "(!tau -> F a) & (tau -> F p)",
-                "G (a -> X b)",
-                "a U b U c",
-                "F a & F b & F c",
-                "WX false | X (a R b)",
-                "a <-> b <-> c",
-            )
-        )
-        at = rng.randrange(len(text) + 1)
-        text = text[:at] + rng.choice(FORMULA_TOKENS) + " " + text[at:]
-    elif kind == 4:  # long chains
-        n = rng.choice((5, 20, 99, 101, 500))
-        op = rng.choice(("X ", "! ", "F ", "G ", "WX "))
-        text = (
-            op * n + "a"
-            if rng.random() < 0.5
-            else f" {rng.choice(('&', '|', 'U', '<->', '->'))} ".join(rng.choice(PROPOSITIONS) for _ in range(n))
-        )
-    else:  # many propositions
-        n = rng.randint(5, 14)
-        op = rng.choice((" & ", " | ", " U ", " <-> "))
-        text = op.join(f"{rng.choice(('F ', 'G F ', 'X ', ''))}p{i}" for i in range(n))
-    secret = rng.choice((None, None, "tau", "F p", "a U", "G !a"))
-    propositions = rng.choice((None, PROPOSITIONS, ("a",), ()))
-    return text, secret, propositions
-
-
-def check_formula(item) -> str:
-    from ..logic.ltlf import satisfies, task_secret_dfa
-
-    text, secret, propositions = item
-
-    def run() -> str:
-        dfa = task_secret_dfa(text, secret, propositions)
-        rng = random.Random(len(text))
-        ap = dfa.propositions
-        for _ in range(6):  # the DFA agrees with the direct semantics on a few traces
-            trace = [frozenset(p for p in ap if rng.random() < 0.5) for _ in range(rng.randint(1, 4))]
-            q = dfa.states[dfa.run(trace)]
-            if (q in dfa.final) != satisfies(text, trace) or (
-                secret is not None and (q in dfa.secret) != satisfies(secret, trace)
-            ):
-                raise WrongResult(f"the DFA of {text!r} disagrees with the semantics on {trace}")
-        return "accepted"
-
-    return _refusal(run)
-
-
-# ----------------------------------------------------------------------------------------------------- guards
-
-
-def generate_guard(rng: random.Random) -> str:
-    kind = rng.randrange(5)
-    if kind <= 2:
-        return " ".join(rng.choice(GUARD_TOKENS) for _ in range(rng.randint(1, 25)))
-    if kind == 3:
-        n = rng.choice((10, 99, 165, 990))
-        return rng.choice(("(" * n + "p" + ")" * n, "!" * n + "p", "p -> " * n + "q", "p & " * n + "q"))
-    n = rng.randint(2, 18)
-    return rng.choice((" <-> ", " -> ", " | ", " & ")).join(f"{rng.choice(('', '!'))}p{i}" for i in range(n))
-
-
-def check_guard(text: str) -> str:
-    from ..logic.dfa import DFA
-    from ..logic.guards import compile_guard, parse_guard
-
-    def run() -> str:
-        dfa = DFA(
-            states=("yes", "no"),
-            initial="yes",
-            transitions={"yes": [(text, "yes"), (f"!({text})", "no")], "no": [("true", "no")]},
-            final=(),
-            secret=(),
-        )
-        props = dfa.propositions
-        guard = compile_guard(text)
-        labels = (frozenset(c) for k in range(len(props) + 1) for c in itertools.combinations(props, k))
-        expression = parse_guard(text) if len(props) <= 4 else None
-        for label in itertools.islice(labels, 64):
-            holds = dfa.step(0, label) == 0
-            if holds != guard.holds(label):
-                raise WrongResult(f"guard {text!r}: the DFA and the guard disagree on {set(label)}")
-            if expression is not None:
-                import sympy
-
-                value = expression.subs({sympy.Symbol(p): (p in label) for p in props})
-                if bool(value) != holds:
-                    raise WrongResult(f"guard {text!r}: sympy says {value} on {set(label)}")
-        return "accepted"
-
-    return _refusal(run)
+    generate: Callable[[random.Random], Item]
+    check: Callable[[Item], str]
 
 
 # ----------------------------------------------------------------------------------------------------- engine args
@@ -559,7 +95,9 @@ def generate_engine_arguments(rng: random.Random) -> dict:
     return args
 
 
-def _theta(kind: str, shape: tuple, seed: int):
+def _theta(kind: str, shape: tuple[int, ...], seed: int) -> Any:
+    """A theta of the kind ``kind`` for a controller of ``shape``: valid, or wrong in one way (of any type, on
+    purpose)."""
     rng = np.random.default_rng(seed)
     return {
         "zeros": lambda: np.zeros(shape),
@@ -578,10 +116,11 @@ def _theta(kind: str, shape: tuple, seed: int):
     }[kind]()
 
 
-_PROBLEMS: dict = {}
+_PROBLEMS: dict[str, Problem] = {}
 
 
-def _doc_problem():
+def _doc_problem() -> Problem:
+    """The worked example as a problem, read once."""
     if "doc" not in _PROBLEMS:
         from ..io.model_file import problem_from_dict
 
@@ -635,84 +174,9 @@ def check_engine_arguments(args: dict) -> str:
 # ----------------------------------------------------------------------------------------------------- theta files
 
 
-def generate_theta_file(rng: random.Random) -> tuple[str, bytes]:
-    kind = rng.randrange(8)
-    if kind <= 2:  # an .npy array
-        shape = rng.choice(((4, 2), (4, 2), (2, 4), (0,), (), (4, 2, 1), (8, 3)))
-        dtype = rng.choice((float, float, int, complex, bool, np.float32, "U3"))
-        array = np.zeros(shape, dtype=dtype) if rng.random() < 0.5 else np.ones(shape, dtype=dtype)
-        if rng.random() < 0.2 and array.size and array.dtype.kind == "f":
-            array.flat[0] = rng.choice((np.nan, np.inf, 1e308))
-        buffer = stdio.BytesIO()
-        np.save(buffer, array)
-        data = buffer.getvalue()
-        if rng.random() < 0.2:
-            data = data[: rng.randrange(len(data) + 1)]
-        return ".npy", data
-    if kind == 3:
-        return rng.choice((".npy", ".json")), bytes(rng.randrange(256) for _ in range(rng.randint(0, 200)))
-    values = rng.choice(
-        (
-            '"x"',
-            '{"a": 1}',
-            "[" * 100_000 + "]" * 100_000,
-            "[[1e999, 0], [0, 0], [0, 0], [0, 0]]",
-            "[[0, 0], [0, 0], [0, 0], [0, 0]]",
-            "[[0, 0], [0], [0, 0], [0, 0]]",
-            "",
-            "null",
-            "[[NaN]]",
-            "[[" + "9" * 5000 + ", 0], [0, 0], [0, 0], [0, 0]]",
-            '[["0", "0"]]',
-            "[[true, false]]",
-            "[[0.5, -0.5], [1, 2], [3, 4], [5, 6]]",
-            "\u00e9",
-            "[[1e-400, 0], [0, 0], [0, 0], [0, 0]]",
-        )
-    )
-    return ".json", values.encode("utf-8")
-
-
-def _cli(argv: list[str]) -> str:
-    """Run the command line in-process: exit 0 (or 1, a failed comparison) is accepted, 2 refused; a traceback
-    printed by an internal error is re-raised as a crash."""
-    from ..cli import REPORT, main
-
-    out, err = stdio.StringIO(), stdio.StringIO()
-    try:
-        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-            status = main(argv)
-    except SystemExit as stop:  # argparse's usage errors
-        status = stop.code
-        if status == 2:
-            return "refused"
-    text = err.getvalue()
-    if REPORT in text:
-        raise RuntimeError(f"internal error on {argv}:\n{text}")
-    if status == 2:
-        if not text.startswith("exact-perception: error: ") or "Traceback" in text:
-            raise WrongResult(f"a refusal is not a clear error line: {text!r}")
-        return "refused"
-    if status not in (0, 1):
-        raise WrongResult(f"exit status {status} on {argv}")
-    return "accepted"
-
-
-def check_theta_file(item: tuple[str, bytes]) -> str:
-    suffix, data = item
-    with tempfile.TemporaryDirectory() as folder:
-        model = Path(folder) / "m.json"
-        model.write_text(json.dumps(doc_example()))
-        theta = Path(folder) / f"theta{suffix}"
-        theta.write_bytes(data)
-        return _cli(
-            ["evaluate", "--model", str(model), "--horizon", "1", "--memory", "1", "--theta", str(theta), "--json"]
-        )
-
-
 # ----------------------------------------------------------------------------------------------------- command lines
 
-_OPTIONS = {
+_OPTIONS: dict[str, tuple[str, ...] | None] = {
     "--horizon": ("0", "1", "2", "3", "-1", "nan", "1e3", "99999999999999999999", "x", ""),
     "--memory": ("0", "1", "2", "-1", "100", "x"),
     "--alpha": ("1", "0.5", "nan", "inf", "-inf", "1e999", "x"),
@@ -729,7 +193,7 @@ _OPTIONS = {
     "--theta": ("{d}/missing.npy", "{d}/afile", "{d}"),
     "--out": ("{d}/out", "{d}/afile", "{d}/afile/sub", "/proc/forbidden", "{d}"),
 }
-_COMMAND_OPTIONS = {
+_COMMAND_OPTIONS: dict[str, dict[str, tuple[str, ...] | None]] = {
     "evaluate": {"--exact": None, "--digits": ("1", "30", "0", "-3", "100000", "x")},
     "optimize": {
         "--iterations": ("0", "1", "2", "-1", "x"),
@@ -770,7 +234,7 @@ def generate_command_line(rng: random.Random) -> list[str]:
     if command == "export":
         for option in ("--format", "--what"):
             if option not in argv and rng.random() < 0.9:
-                argv += [option, rng.choice(_COMMAND_OPTIONS["export"][option][:2])]
+                argv += [option, rng.choice((_COMMAND_OPTIONS["export"][option] or ())[:2])]
         if "--out" not in argv and rng.random() < 0.9:
             argv += ["--out", "{d}/export.txt"]
     if command == "optimize" and "--iterations" not in argv:
@@ -791,7 +255,7 @@ def check_command_line(argv: list[str]) -> str:
         return _cli([a.replace("{d}", folder) for a in argv])
 
 
-SURFACES = {
+SURFACES: dict[str, Surface[Any]] = {
     "model files (text)": Surface("model files (text)", generate_model_text, check_model_text),
     "model files (dict)": Surface("model files (dict)", generate_model_dict, check_model_dict),
     "LTLf formulas": Surface("LTLf formulas", generate_formula, check_formula),
