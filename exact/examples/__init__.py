@@ -11,6 +11,7 @@
 from __future__ import annotations
 
 import inspect
+from collections.abc import Callable
 
 from .._validation import choice
 from ..errors import InvalidArgument
@@ -20,7 +21,8 @@ from .opacity import opacity
 from .type_inference import type_inference
 from .uav_ground_robot import uav_ground_robot
 
-EXAMPLES = {
+#: The built-in examples by name: each a function of the example's options that returns the problem.
+EXAMPLES: dict[str, Callable[..., Problem]] = {
     "uav-ground-robot": uav_ground_robot,
     "type-inference": type_inference,
     "opacity": opacity,
@@ -28,8 +30,25 @@ EXAMPLES = {
 }
 
 
-def load_example(name: str, **options) -> Problem:
-    """The built-in example ``name`` with its options (see the module docstring).
+def load_example(name: str, **options: object) -> Problem:
+    """The built-in example ``name``, built with its options.
+
+    Each example is a :class:`~exact.model.problem.Problem`: a product POMDP (the paper's Definition 4: a labeled
+    POMDP and a DFA), the actions the controller chooses among, and default horizon T, memory K and weight alpha
+    of the objective f(theta) = H(Z_T | Y) - alpha P(W_T = 1) (the paper's eq. 3).
+
+    Parameters
+    ----------
+    name : {"uav-ground-robot", "type-inference", "opacity", "active-perception"}
+        The example (module docstring).
+    **options
+        The example's options: ``goals`` ('overlapping' | 'disjoint'), ``semantics`` ('paper' | 'authors-code')
+        and ``adversary_prior`` for ``uav-ground-robot``; ``horizon`` for ``active-perception``.
+
+    Returns
+    -------
+    Problem
+        The example, with its defaults (``problem.horizon``, ``problem.memory``, ...).
 
     Raises
     ------
@@ -38,7 +57,15 @@ def load_example(name: str, **options) -> Problem:
 
     Examples
     --------
-    >>> load_example("uav-ground-robot", goals="disjoint").product.n_states
+    >>> import exact
+    >>> problem = exact.load_example("type-inference")
+    >>> problem.product.n_states, problem.product.secret_classes.names, problem.horizon
+    (3, ('A', 'B', 'C'), 1)
+    >>> controller = problem.controller(0)
+    >>> ev = exact.evaluate(problem.product, controller, controller.zero_parameters(), 1)
+    >>> print(f"{ev.entropy_bits:.6f}")
+    0.302443
+    >>> exact.load_example("uav-ground-robot", goals="disjoint").product.n_states
     68
     """
     choice(name, "example", EXAMPLES)

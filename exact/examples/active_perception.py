@@ -195,17 +195,17 @@ def labeled_pomdp() -> LabeledPOMDP:
     same under each), 6 observations, mu_0 = the prior on the start cells, no propositions."""
     chain = target_chain()
     initial = np.zeros(len(CELLS))
-    for cell, p in zip(STARTS, PRIOR):
+    for cell, p in zip(STARTS, PRIOR, strict=True):
         initial[CELLS.index(cell)] = p
     return LabeledPOMDP(
         states=STATES,
         actions=ACTIONS,
         observations=OBSERVATIONS,
-        transition=[chain] * len(ACTIONS),
+        transition=(chain,) * len(ACTIONS),
         emission=sensor_emission(),
         initial=initial,
         propositions=(),
-        labels=((),) * len(CELLS),
+        labels=(frozenset(),) * len(CELLS),
     )
 
 
@@ -243,7 +243,7 @@ def active_perception(horizon: int = HORIZON) -> Problem:
         secret=frozenset(),
         propositions=(),
     )
-    classes = {t: [STATES[CELLS.index(cell)]] for t, cell in zip(TYPES, STARTS)}
+    classes = {t: [STATES[CELLS.index(cell)]] for t, cell in zip(TYPES, STARTS, strict=True)}
     product = build_product(model, dfa, convention=TimeConvention.OBSERVE_LAST, initial_classes=classes)
     return Problem(
         name="active-perception",

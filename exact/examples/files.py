@@ -13,10 +13,12 @@ from .uav_ground_robot import uav_ground_robot
 EXAMPLE_FILES = {"uav-ground-robot-overlapping": "overlapping", "uav-ground-robot-disjoint": "disjoint"}
 
 
-def example_dict(goals: str) -> dict:
+def example_dict(goals: str) -> dict[str, object]:
     """The model file of the paper's UAV / ground-robot example (paper semantics) for ``goals``
-    ('overlapping' | 'disjoint'), written from :mod:`exact.examples.uav_ground_robot` with its exact fractions (the model's ``exact``)."""
+    ('overlapping' | 'disjoint'), written from :mod:`exact.examples.uav_ground_robot` with its exact fractions (the
+    model's ``exact``)."""
     problem = uav_ground_robot(goals=goals, semantics="paper")
+    assert problem.model is not None and problem.dfa is not None  # the paper semantics builds both
     return problem_to_dict(
         problem.model,
         problem.dfa,
@@ -30,7 +32,8 @@ def example_dict(goals: str) -> dict:
 
 def write_examples(directory: str | Path | None = None) -> list[Path]:
     """(Re)write the shipped example files into ``directory`` (default: the ``exact/examples`` package folder);
-    returns the paths written. Command: ``python -c "from exact.examples.files import write_examples; write_examples()"``."""
+    returns the paths written. Command:
+    ``python -c "from exact.examples.files import write_examples; write_examples()"``."""
     folder = Path(directory) if directory is not None else Path(__file__).parent
     paths = []
     for stem, goals in EXAMPLE_FILES.items():

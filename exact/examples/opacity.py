@@ -55,7 +55,7 @@ def opacity() -> Problem:
         emission=emission,
         initial=initial,
         propositions=("left", "right"),
-        labels=((), ("left",), ("right",)),
+        labels=(frozenset(), frozenset({"left"}), frozenset({"right"})),
         exact=exact,
     )
     dfa = DFA(

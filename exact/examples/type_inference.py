@@ -42,7 +42,7 @@ def type_inference() -> Problem:
         OBSERVATIONS,
         {a: {t: {t: 1} for t in TYPES} for a in ACTIONS},
         EMISSION,
-        dict(zip(TYPES, PRIOR)),
+        dict(zip(TYPES, PRIOR, strict=True)),
     )
     transition, emission, initial = float_arrays(exact, len(TYPES), len(OBSERVATIONS))
     model = LabeledPOMDP(
@@ -53,7 +53,7 @@ def type_inference() -> Problem:
         emission=emission,
         initial=initial,
         propositions=(),
-        labels=((),) * len(TYPES),
+        labels=(frozenset(),) * len(TYPES),
         exact=exact,
     )
     dfa = DFA(

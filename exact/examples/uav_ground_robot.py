@@ -1,6 +1,6 @@
 """The paper's UAV / ground-robot experiment (Section V; Figs. 1 and 2), as the authors' code defines it.
 
-See ``shared/notes/paper_example_spec.md`` for every place where paper and code disagree (DIFF n / AMBIG n).
+docs/reproduction.md lists every place where paper and code disagree (DIFF n / AMBIG n) and the test of each.
 
 - Graph (Fig. 1, with DIFF 1 fixed): nodes 0..5, actions a, b, c (:data:`GRAPH`); the UAV and the robot move on it.
 - Robot: deterministic greedy policy of value iteration (reward 1 in the type's goal nodes, discount 0.9, ties
@@ -16,7 +16,8 @@ See ``shared/notes/paper_example_spec.md`` for every place where paper and code 
 Two semantics:
 
 - ``paper``: :func:`exact.model.product.build_product` (the DFA reads L(s') and starts at delta(iota, L(s_0))); 59
-  (overlapping) / 68 (disjoint) reachable product states of the 72 x 5 = 360 pairs; time convention observe-last (T + 1 decisions, W and Z on v_T).
+  (overlapping) / 68 (disjoint) reachable product states of the 72 x 5 = 360 pairs; time convention observe-last
+  (T + 1 decisions, W and Z on v_T).
 - ``authors-code``: the product the authors' code builds, directly: the DFA reads the label of the *current* state,
   (s, q) -> (s', delta(q, L(s))), and starts in q0 (DIFF 3); (s, q3) -> sink1 and (s, q4) -> sink3 under every
   action; sinks are absorbing and emit ``n`` (DIFF 6); a dummy action ``e`` maps (s, q2) -> sink2 and every other
@@ -108,16 +109,16 @@ def labeled_pomdp(goals: str = "overlapping", adversary_prior: float | Fraction 
     The model carries its exact numbers (``exact``, :func:`model_tables`), and every float is the float nearest to
     its exact value, so that a model file written with the exact fractions reads back to this very model."""
     choice(goals, "goals", GOALS)
-    prior = adversary_prior if isinstance(adversary_prior, numbers.Rational) else None
+    prior = Fraction(adversary_prior) if isinstance(adversary_prior, numbers.Rational) else None
     if prior is None and isinstance(adversary_prior, numbers.Real) and not isinstance(adversary_prior, bool):
-        prior = decimal_fraction(adversary_prior) if np.isfinite(adversary_prior) else None
+        prior = decimal_fraction(float(adversary_prior)) if np.isfinite(float(adversary_prior)) else None
     if prior is None or not 0 <= prior <= 1:
         raise InvalidArgument(f"adversary_prior must be a probability in [0, 1]; got {adversary_prior!r}")
-    exact = model_tables(goals, Fraction(prior))
+    exact = model_tables(goals, prior)
     states = list(itertools.product(range(NODES), range(NODES), (0, 1)))
     transition, emission, initial = float_arrays(exact, len(states), len(OBSERVATIONS))
     labels = tuple(
-        ({"tau"} if tau else set()) | ({"a"} if u == 2 else set()) | ({"p"} if g == u else set())
+        frozenset(({"tau"} if tau else set()) | ({"a"} if u == 2 else set()) | ({"p"} if g == u else set()))
         for g, u, tau in states
     )
     return LabeledPOMDP(
@@ -178,10 +179,18 @@ def task_dfa() -> DFA:
             "q3": [("true", "q3")],
             "q4": [("true", "q4")],
         },
-        final={"q3", "q4"},
-        secret={"q2", "q4"},
+        final=frozenset({"q3", "q4"}),
+        secret=frozenset({"q2", "q4"}),
         propositions=PROPOSITIONS,
     )
+
+
+#: A state of the authors' product: a pair (model state, DFA state) or the name of a sink.
+_Key = tuple[int, int] | str
+#: A transition of the authors' product: (v, v2, the float P, the exact P or None).
+_Entry = tuple[int, int, float, Fraction | None]
+#: The dummy action e, after a, b, c.
+_DUMMY = 3
 
 
 def authors_code_product(model: LabeledPOMDP, dfa: DFA) -> ProductPOMDP:
@@ -191,15 +200,51 @@ def authors_code_product(model: LabeledPOMDP, dfa: DFA) -> ProductPOMDP:
     exact numbers (``model.exact``) are mapped with its floats into the product's ``exact`` (the sinks' and the
     dummy action's entries are 1).
     """
+    order, index, entries = _authors_code_reach(model, dfa)
+    N = len(order)
+    transition = []
+    for per_action in entries:
+        rows, cols, probabilities, _ = zip(*per_action, strict=True)
+        transition.append(sp.csr_array((probabilities, (rows, cols)), shape=(N, N)))
+    n_obs = model.observations.index("n")
+    emission = np.zeros((4, N, model.n_observations))
+    emission[_DUMMY, :, n_obs] = 1.0
+    for v, key in enumerate(order):
+        if isinstance(key, str):
+            emission[:_DUMMY, v, n_obs] = 1.0
+        else:
+            emission[:_DUMMY, v, :] = model.emission[:, key[0], :]
+    q0 = dfa.index(dfa.initial)
+    initial = np.zeros(N)
+    for s0 in np.flatnonzero(model.initial > 0):
+        initial[index[(int(s0), q0)]] = model.initial[s0]
+    return ProductPOMDP(
+        states=tuple(k if isinstance(k, str) else f"{model.states[k[0]]}|{dfa.states[k[1]]}" for k in order),
+        actions=model.actions + ("e",),
+        observations=model.observations,
+        transition=tuple(transition),
+        emission=emission,
+        initial=initial,
+        final=np.array([k in ("sink1", "sink3") for k in order], dtype=bool),
+        secret=np.array([k in ("sink2", "sink3") for k in order], dtype=bool),
+        origin=tuple(None if isinstance(k, str) else k for k in order),
+        convention=TimeConvention.TRANSITION_LAST,
+        exact=None if model.exact is None else _authors_code_tables(model.exact, order, index, entries, q0, n_obs),
+    )
+
+
+def _authors_code_reach(model: LabeledPOMDP, dfa: DFA) -> tuple[list[_Key], dict[_Key, int], list[list[_Entry]]]:
+    """The reachable states of the authors' product in breadth-first order, their indices, and the transitions
+    of each action (a, b, c, then e): (s, q) -> (s', delta(q, L(s))), the label of the current state; (s, q3) ->
+    sink1 and (s, q4) -> sink3; e maps (s, q2) to sink2 and every other state to itself; sinks absorb."""
     q3, q4, q2 = dfa.index("q3"), dfa.index("q4"), dfa.index("q2")
-    sinks = ("sink1", "sink2", "sink3")
     exact = model.exact
     one = Fraction(1)
-    index: dict = {}
-    order: list = []
-    queue: deque = deque()
+    index: dict[_Key, int] = {}
+    order: list[_Key] = []
+    queue: deque[_Key] = deque()
 
-    def visit(key) -> int:
+    def visit(key: _Key) -> int:
         if key not in index:
             index[key] = len(order)
             order.append(key)
@@ -209,72 +254,54 @@ def authors_code_product(model: LabeledPOMDP, dfa: DFA) -> ProductPOMDP:
     q0 = dfa.index(dfa.initial)
     for s0 in np.flatnonzero(model.initial > 0):
         visit((int(s0), q0))
-    entries = {a: [] for a in range(4)}  # action 3 is e; (v, v2, float, Fraction or None)
+    entries: list[list[_Entry]] = [[] for _ in range(4)]
     while queue:
         key = queue.popleft()
         v = index[key]
-        if key in sinks:
-            for a in range(4):
-                entries[a].append((v, v, 1.0, one))
+        if isinstance(key, str):
+            for per_action in entries:
+                per_action.append((v, v, 1.0, one))
             continue
         s, q = key
         if q in (q3, q4):
             sink = visit("sink1" if q == q3 else "sink3")
-            for a in range(3):
+            for a in range(_DUMMY):
                 entries[a].append((v, sink, 1.0, one))
         else:
-            q_next = dfa.step(q, model.labels[s])  # DIFF 3: the label of the current state
+            q_next = dfa.step(q, model.labels[s])  # the label of the current state
             for a, mat in enumerate(model.transition):
                 start, end = mat.indptr[s], mat.indptr[s + 1]
                 exact_row = exact.transition[a][s] if exact is not None else [(None, None)] * (end - start)
-                for s2, p, (_, q_exact) in zip(mat.indices[start:end], mat.data[start:end], exact_row):
+                for s2, p, (_, q_exact) in zip(mat.indices[start:end], mat.data[start:end], exact_row, strict=True):
                     entries[a].append((v, visit((int(s2), q_next)), float(p), q_exact))
-        entries[3].append((v, visit("sink2") if q == q2 else v, 1.0, one))
-    N = len(order)
-    transition = []
-    for a in range(4):
-        r, c, p, _ = zip(*entries[a])
-        transition.append(sp.csr_array((p, (r, c)), shape=(N, N)))
-    n_obs = model.observations.index("n")
-    emission = np.zeros((4, N, model.n_observations))
-    emission[3, :, n_obs] = 1.0
-    for v, key in enumerate(order):
-        if key in sinks:
-            emission[:3, v, n_obs] = 1.0
-        else:
-            emission[:3, v, :] = model.emission[:, key[0], :]
-    initial = np.zeros(N)
-    for s0 in np.flatnonzero(model.initial > 0):
-        initial[index[(int(s0), q0)]] = model.initial[s0]
-    tables = None
-    if exact is not None:
-        rows = [[[] for _ in range(N)] for _ in range(4)]
-        for a in range(4):
-            for v, v2, _, p in entries[a]:
-                rows[a][v].append((v2, p))
-        sensor = [
-            [((n_obs, one),) if key in sinks or a == 3 else exact.emission[a][key[0]] for key in order]
-            for a in range(4)
-        ]
-        tables = Tables(
-            transition=tuple(tuple(tuple(sorted(row)) for row in per_action) for per_action in rows),
-            emission=tuple(tuple(per_action) for per_action in sensor),
-            initial=tuple(sorted((index[(s0, q0)], p) for s0, p in exact.initial)),
-            exact=True,
-        )
-    names = tuple(k if k in sinks else f"{model.states[k[0]]}|{dfa.states[k[1]]}" for k in order)
-    return ProductPOMDP(
-        states=names,
-        actions=model.actions + ("e",),
-        observations=model.observations,
-        transition=tuple(transition),
-        emission=emission,
-        initial=initial,
-        final=np.array([k in ("sink1", "sink3") for k in order], dtype=bool),
-        secret=np.array([k in ("sink2", "sink3") for k in order], dtype=bool),
-        origin=tuple(None if k in sinks else k for k in order),
-        convention=TimeConvention.TRANSITION_LAST,
-        exact=tables,
+        entries[_DUMMY].append((v, visit("sink2") if q == q2 else v, 1.0, one))
+    return order, index, entries
+
+
+def _authors_code_tables(
+    exact: Tables,
+    order: list[_Key],
+    index: dict[_Key, int],
+    entries: list[list[_Entry]],
+    q0: int,
+    n_obs: int,
+) -> Tables:
+    """The exact numbers of the authors' product: its transitions' Fractions, the model's sensor on (s, q) under
+    a, b, c, and ``n`` with probability 1 at the sinks and under e."""
+    one = Fraction(1)
+    rows: list[list[list[tuple[int, Fraction | None]]]] = [[[] for _ in order] for _ in entries]
+    for a, per_action in enumerate(entries):
+        for v, v2, _, p in per_action:
+            rows[a][v].append((v2, p))
+    sensor = [
+        [((n_obs, one),) if isinstance(key, str) or a == _DUMMY else exact.emission[a][key[0]] for key in order]
+        for a in range(len(entries))
+    ]
+    return Tables(
+        transition=tuple(tuple(tuple(sorted(row)) for row in per_action) for per_action in rows),
+        emission=tuple(tuple(per_action) for per_action in sensor),
+        initial=tuple(sorted((index[(s0, q0)], p) for s0, p in exact.initial)),
+        exact=True,
     )
 
 

@@ -65,7 +65,7 @@ def plot_history(
     rows = iteration_rows(history)
     it = [h["iteration"] if "iteration" in h else h["evaluation"] for h in rows]
     fig, axes = plt.subplots(1, 3, figsize=(12, 3.4), constrained_layout=True)
-    for ax, (key, label) in zip(axes, keys):
+    for ax, (key, label) in zip(axes, keys, strict=True):
         if overlay is not None:
             other, other_label = overlay
             other_rows = iteration_rows(other)

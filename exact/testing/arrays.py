@@ -14,9 +14,11 @@ the action ``a`` of the same step (the paper's A_{o|a} = T^a diag(O^a_o)); ``ini
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from collections.abc import Sequence
+from typing import Any, NamedTuple
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from ..engines.dispatch import evaluate as evaluate_exactly
 from ..engines.result import Evaluation
@@ -44,9 +46,9 @@ class ArrayProblem(NamedTuple):
 
     problem: Problem
     controller: FiniteStateController
-    theta: np.ndarray
+    theta: NDArray[np.float64]
 
-    def evaluate(self, horizon: int | None = None, **options) -> Evaluation:
+    def evaluate(self, horizon: int | None = None, **options: Any) -> Evaluation:
         """The exact H(C | Y), P(W_T = 1), P(C = c) and gradients of the controller at theta.
 
         :func:`exact.evaluate` on the problem's product at ``horizon`` (default: the problem's), with its
@@ -73,35 +75,35 @@ class ProductArrays(NamedTuple):
     (A, N, N), ``emission`` (A, N, O), ``initial`` (N,), ``final`` (N,) bool (the task's F), ``class_of`` (N,)
     the secret class of each product state, ``class_names`` (k,)."""
 
-    transition: np.ndarray
-    emission: np.ndarray
-    initial: np.ndarray
-    final: np.ndarray
-    class_of: np.ndarray
-    class_names: tuple
+    transition: NDArray[np.float64]
+    emission: NDArray[np.float64]
+    initial: NDArray[np.float64]
+    final: NDArray[np.bool_]
+    class_of: NDArray[np.intp]
+    class_names: tuple[str, ...]
 
 
 def from_arrays(
-    transition,
-    emission,
-    initial,
+    transition: ArrayLike,
+    emission: ArrayLike,
+    initial: ArrayLike,
     *,
     horizon: int,
     emission_axes: str = "a,s,o",
     transition_axes: str = "a,s,s'",
-    secret=None,
+    secret: ArrayLike | None = None,
     secret_at: str = "final",
-    final=None,
-    policy=None,
-    theta=None,
-    memory_update=None,
+    final: ArrayLike | None = None,
+    policy: ArrayLike | None = None,
+    theta: ArrayLike | None = None,
+    memory_update: ArrayLike | None = None,
     initial_memory: int = 0,
     memory: int = 0,
     convention: TimeConvention | str = TimeConvention.OBSERVE_LAST,
-    states=None,
-    actions=None,
-    observations=None,
-    class_names=None,
+    states: Sequence[str] | None = None,
+    actions: Sequence[str] | None = None,
+    observations: Sequence[str] | None = None,
+    class_names: Sequence[str] | None = None,
     name: str = "arrays",
 ) -> ArrayProblem:
     """A :class:`~exact.model.problem.Problem` and its controller from numpy arrays.
@@ -183,19 +185,16 @@ def from_arrays(
             f"transition (a, s, s') has shape {transition.shape} and emission (a, s, o) "
             f"{emission.shape}: they disagree on the actions or the states"
         )
-    A, S, _ = transition.shape
-    O = emission.shape[2]
-    states = tuple(states) if states is not None else tuple(f"s{i}" for i in range(S))
-    actions = tuple(actions) if actions is not None else tuple(f"a{i}" for i in range(A))
-    observations = tuple(observations) if observations is not None else tuple(f"o{i}" for i in range(O))
+    n_actions, n_states, _ = transition.shape
+    states = _names(states, "s", n_states)
+    actions = _names(actions, "a", n_actions)
     if secret_at not in SECRET_TIMES:
         raise InvalidArgument(f"secret_at must be one of {', '.join(SECRET_TIMES)}; got {secret_at!r}")
-    final_mask = _mask(final, S, "final")
-    class_of, names = _classes(secret, S, class_names)
+    final_mask = _mask(final, n_states, "final")
     model = LabeledPOMDP(
         states=states,
         actions=actions,
-        observations=observations,
+        observations=_names(observations, "o", emission.shape[2]),
         transition=transition,
         emission=emission,
         initial=initial,
@@ -210,18 +209,37 @@ def from_arrays(
         propositions=(_FINAL,),
         transitions={q: [(_FINAL, "in"), (f"!{_FINAL}", "out")] for q in ("in", "out")},
     )
-    if secret_at == "initial":
-        classes = {n: [states[s] for s in range(S) if class_of[s] == c] for c, n in enumerate(names)}
-        product = build_product(model, dfa, convention=convention, initial_classes=classes)
-    else:
-        product = build_product(model, dfa, convention=convention)
-        by_state = np.array([class_of[s] for s, _ in product.origin], dtype=np.intp)
-        product = product.with_secret(SecretPartition(names, by_state))
+    product = _secret_product(model, dfa, secret, secret_at, class_names, convention)
     problem = Problem(
         name=name, product=product, controller_actions=actions, horizon=horizon, memory=memory, model=model, dfa=dfa
     )
     controller, theta = _controller(problem, policy, theta, memory_update, initial_memory, memory)
     return ArrayProblem(problem, controller, theta)
+
+
+def _names(given: Sequence[str] | None, prefix: str, n: int) -> tuple[str, ...]:
+    """``given`` as a tuple, or ``<prefix>0..<prefix>{n-1}``."""
+    return tuple(given) if given is not None else tuple(f"{prefix}{i}" for i in range(n))
+
+
+def _secret_product(
+    model: LabeledPOMDP,
+    dfa: DFA,
+    secret: ArrayLike | None,
+    secret_at: str,
+    class_names: Sequence[str] | None,
+    convention: TimeConvention | str,
+) -> ProductPOMDP:
+    """The product of ``model`` and ``dfa`` whose secret is the class of s_T (``secret_at="final"``) or of s_0."""
+    class_of, names = _classes(secret, len(model.states), class_names)
+    if secret_at == "initial":
+        classes = {
+            n: [s for s, c_s in zip(model.states, class_of, strict=True) if c_s == c] for c, n in enumerate(names)
+        }
+        return build_product(model, dfa, convention=convention, initial_classes=classes)
+    product = build_product(model, dfa, convention=convention)
+    by_state = np.array([class_of[s] for s, _ in product.origin], dtype=np.intp)
+    return product.with_secret(SecretPartition(names, by_state))
 
 
 def product_arrays(product: ProductPOMDP) -> ProductArrays:
@@ -278,7 +296,10 @@ def describe(product: ProductPOMDP, *, digits: int = 3) -> str:
     3 states, 2 actions, 4 observations, observe-last; secret classes ('A', 'B', 'C')
     """
     arrays = product_arrays(product)
-    text = lambda array: np.array2string(np.round(array, digits), separator=", ")  # noqa: E731
+
+    def text(array: NDArray[np.float64]) -> str:
+        return np.array2string(np.asarray(np.round(array, digits)), separator=", ")
+
     lines = [
         f"{product.n_states} states, {product.n_actions} actions, {product.n_observations} observations, "
         f"{product.convention.value}; secret classes {arrays.class_names}",
@@ -292,7 +313,7 @@ def describe(product: ProductPOMDP, *, digits: int = 3) -> str:
     return "\n".join(lines)
 
 
-def _ordered(array, axes: str, wanted: tuple, what: str) -> np.ndarray:
+def _ordered(array: ArrayLike, axes: str, wanted: tuple[str, ...], what: str) -> NDArray[np.float64]:
     """``array`` (3-D) with its axes, named by the comma-separated ``axes``, put in the order ``wanted``."""
     names = tuple(part.strip() for part in str(axes).split(","))
     if sorted(names) != sorted(wanted):
@@ -309,7 +330,8 @@ def _ordered(array, axes: str, wanted: tuple, what: str) -> np.ndarray:
     return np.transpose(values, [names.index(axis) for axis in wanted])
 
 
-def _mask(value, n: int, what: str) -> np.ndarray:
+def _mask(value: ArrayLike | None, n: int, what: str) -> NDArray[np.bool_]:
+    """``value`` as ``n`` booleans, one per state (none when None)."""
     if value is None:
         return np.zeros(n, dtype=bool)
     mask = np.asarray(value)
@@ -318,7 +340,7 @@ def _mask(value, n: int, what: str) -> np.ndarray:
     return mask
 
 
-def _classes(secret, n: int, names) -> tuple[np.ndarray, tuple]:
+def _classes(secret: ArrayLike | None, n: int, names: Sequence[str] | None) -> tuple[NDArray[np.intp], tuple[str, ...]]:
     """The class of each model state and the class names, from a boolean mask or class indices."""
     if secret is None:
         secret = np.zeros(n, dtype=bool)
@@ -327,7 +349,7 @@ def _classes(secret, n: int, names) -> tuple[np.ndarray, tuple]:
         raise InvalidArgument(f"secret must have one entry per state ({n}); got shape {values.shape}")
     if values.dtype == bool:
         class_of, k = np.where(values, 0, 1), 2
-        default = BINARY_CLASSES
+        default: tuple[str, ...] = BINARY_CLASSES
     elif np.issubdtype(values.dtype, np.integer) and (values >= 0).all():
         class_of, k = values.astype(np.intp), max(int(values.max()) + 1, 2)
         default = tuple(f"c{c}" for c in range(k))
@@ -339,7 +361,14 @@ def _classes(secret, n: int, names) -> tuple[np.ndarray, tuple]:
     return class_of, names
 
 
-def _controller(problem: Problem, policy, theta, memory_update, initial_memory: int, memory: int):
+def _controller(
+    problem: Problem,
+    policy: ArrayLike | None,
+    theta: ArrayLike | None,
+    memory_update: ArrayLike | None,
+    initial_memory: int,
+    memory: int,
+) -> tuple[FiniteStateController, NDArray[np.float64]]:
     """The controller and its theta (module docstring of :func:`from_arrays`)."""
     product = problem.product
     if memory_update is not None:

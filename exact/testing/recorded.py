@@ -124,7 +124,7 @@ def differences(expected: Any, fresh: Any, path: str = "", tolerance: float = RE
             return [f"{where}: {len(fresh)} entries, recorded {len(expected)}"]
         return [
             line
-            for i, (e, f) in enumerate(zip(expected, fresh))
+            for i, (e, f) in enumerate(zip(expected, fresh, strict=True))
             for line in differences(e, f, f"{path}[{i}]", tolerance)
         ]
     if type(expected) is type(fresh) and expected == fresh:
@@ -147,12 +147,12 @@ def text_differences(expected: str, fresh: str, name: str = "", tolerance: float
     if len(lines_e) != len(lines_f):
         return [f"{name}: {len(lines_f)} lines, recorded {len(lines_e)}"]
     out = []
-    for number, (e, f) in enumerate(zip(lines_e, lines_f), start=1):
+    for number, (e, f) in enumerate(zip(lines_e, lines_f, strict=True), start=1):
         where = f"{name} line {number}"
         if _FLOAT_TOKEN.sub("#", e) != _FLOAT_TOKEN.sub("#", f):
             out.append(f"{where}: {f!r} differs from the recorded {e!r}")
             continue
-        for te, tf in zip(_FLOAT_TOKEN.findall(e), _FLOAT_TOKEN.findall(f)):
+        for te, tf in zip(_FLOAT_TOKEN.findall(e), _FLOAT_TOKEN.findall(f), strict=True):
             if re.fullmatch(r"[-+]?\d+", te) or re.fullmatch(r"[-+]?\d+", tf):
                 if te != tf:
                     out.append(f"{where}: integer {tf} differs from the recorded {te}")
@@ -170,6 +170,7 @@ def environment() -> dict[str, Any]:
     >>> sorted(environment())[:3]
     ['blas', 'machine', 'npy_disable_cpu_features']
     """
+    import importlib
     import os
 
     import numpy as np
@@ -177,17 +178,17 @@ def environment() -> dict[str, Any]:
     from threadpoolctl import threadpool_info
 
     try:  # numpy >= 2 (where numpy.show_runtime reads them)
-        from numpy._core._multiarray_umath import __cpu_baseline__, __cpu_dispatch__, __cpu_features__
+        umath = importlib.import_module("numpy._core._multiarray_umath")
     except ImportError:  # numpy 1.26
-        from numpy.core._multiarray_umath import __cpu_baseline__, __cpu_dispatch__, __cpu_features__
+        umath = importlib.import_module("numpy.core._multiarray_umath")
 
     return {
         "python": platform.python_version(),
         "machine": platform.machine(),
         "numpy": np.__version__,
         "scipy": scipy.__version__,
-        "simd_baseline": list(__cpu_baseline__),
-        "simd_dispatched": sorted(f for f in __cpu_dispatch__ if __cpu_features__.get(f)),
+        "simd_baseline": list(umath.__cpu_baseline__),
+        "simd_dispatched": sorted(f for f in umath.__cpu_dispatch__ if umath.__cpu_features__.get(f)),
         "npy_disable_cpu_features": os.environ.get("NPY_DISABLE_CPU_FEATURES", ""),
         "blas": [
             {key: info.get(key) for key in ("internal_api", "version", "architecture", "num_threads")}
