@@ -19,7 +19,7 @@ class WrongResult(AssertionError):
     """An accepted input gave a result that fails its check."""
 
 
-def _deep_list(depth: int) -> list:
+def deep_list(depth: int) -> list:
     value: list = []
     for _ in range(depth):
         value = [value]
@@ -83,14 +83,14 @@ def task_example() -> dict:
 BASES = (doc_example, task_example)
 
 
-def _check_problem(problem: Problem) -> str:
+def check_problem(problem: Problem) -> str:
     """Evaluate an accepted problem at T = 1 with K = 1 (both engines) and check the numbers."""
     from ..engines.dispatch import evaluate
 
     controller = problem.controller(1)
     theta = controller.zero_parameters()
     results = [evaluate(problem.product, controller, theta, 1, engine=engine) for engine in ("merged", "tree")]
-    _check_evaluation(results[0])
+    check_evaluation(results[0])
     if (
         abs(results[0].entropy_nats - results[1].entropy_nats) > 1e-9
         or abs(results[0].success_probability - results[1].success_probability) > 1e-9
@@ -99,7 +99,7 @@ def _check_problem(problem: Problem) -> str:
     return "accepted"
 
 
-def _check_evaluation(ev: Evaluation) -> None:
+def check_evaluation(ev: Evaluation) -> None:
     """Raise :class:`WrongResult` unless every value is finite, sum_y P(y) = 1 and P(W) is in [0, 1]."""
     numbers = [ev.entropy_nats, ev.success_probability, ev.secret_probability, ev.total_probability, ev.objective]
     if (
@@ -112,7 +112,7 @@ def _check_evaluation(ev: Evaluation) -> None:
         raise WrongResult(f"sum_y P(y) = {ev.total_probability}, P(W) = {ev.success_probability}")
 
 
-def _refusal(call: Callable[[], str]) -> str:
+def refusal(call: Callable[[], str]) -> str:
     """``call()``, or ``"refused"`` when it raises an :class:`~exact.errors.ExactError`."""
     try:
         return call()
@@ -120,7 +120,7 @@ def _refusal(call: Callable[[], str]) -> str:
         return "refused"
 
 
-def _cli(argv: list[str]) -> str:
+def run_cli(argv: list[str]) -> str:
     """Run the command line in-process: exit 0 (or 1, a failed comparison) is accepted, 2 refused; a traceback
     printed by an internal error is re-raised as a crash."""
     from ..cli import REPORT, main

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from ._fuzz_base import BASES, _check_problem, _cli, _deep_list, _refusal, doc_example
+from ._fuzz_base import BASES, check_problem, deep_list, doc_example, refusal, run_cli
 
 #: Numbers as they may be written in a model file (JSON text).
 NUMBER_TEXTS = (
@@ -179,7 +179,7 @@ def check_model_text(text: str) -> str:
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / "m.json"
         path.write_text(text, encoding="utf-8", errors="surrogatepass")
-        return _refusal(lambda: _check_problem(load_problem(path)))
+        return refusal(lambda: check_problem(load_problem(path)))
 
 
 def generate_model_dict(rng: random.Random) -> dict:
@@ -210,7 +210,7 @@ def _mutate_tree(rng: random.Random, data: dict[str, Any]) -> None:
     elif kind == 1 and isinstance(parent, dict):
         parent[rng.choice(("extra", f"{key} ", str(key).upper(), "*"))] = copy.copy(parent[key])
     elif kind == 2:
-        parent[key] = _deep_list(rng.choice((5, 5000)))
+        parent[key] = deep_list(rng.choice((5, 5000)))
     else:
         parent[key] = copy.deepcopy(rng.choice(VALUES))
 
@@ -218,7 +218,7 @@ def _mutate_tree(rng: random.Random, data: dict[str, Any]) -> None:
 def check_model_dict(data: dict) -> str:
     from ..io.model_file import problem_from_dict
 
-    return _refusal(lambda: _check_problem(problem_from_dict(data)))
+    return refusal(lambda: check_problem(problem_from_dict(data)))
 
 
 def generate_theta_file(rng: random.Random) -> tuple[str, bytes]:
@@ -266,6 +266,6 @@ def check_theta_file(item: tuple[str, bytes]) -> str:
         model.write_text(json.dumps(doc_example()))
         theta = Path(folder) / f"theta{suffix}"
         theta.write_bytes(data)
-        return _cli(
+        return run_cli(
             ["evaluate", "--model", str(model), "--horizon", "1", "--memory", "1", "--theta", str(theta), "--json"]
         )

@@ -5,7 +5,7 @@ from __future__ import annotations
 import itertools
 import random
 
-from ._fuzz_base import WrongResult, _refusal
+from ._fuzz_base import WrongResult, refusal
 
 PROPOSITIONS = ("a", "b", "c", "p", "tau")
 #: The connectives and constants formulas and guards share (parentheses twice, so they are drawn often).
@@ -92,7 +92,7 @@ def check_formula(item: tuple[str, str | None, tuple[str, ...] | None]) -> str:
                 raise WrongResult(f"the DFA of {text!r} disagrees with the semantics on {trace}")
         return "accepted"
 
-    return _refusal(run)
+    return refusal(run)
 
 
 def generate_guard(rng: random.Random) -> str:
@@ -134,4 +134,4 @@ def check_guard(text: str) -> str:
                     raise WrongResult(f"guard {text!r}: sympy says {value} on {set(label)}")
         return "accepted"
 
-    return _refusal(run)
+    return refusal(run)

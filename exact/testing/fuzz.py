@@ -27,7 +27,9 @@ from typing import Any, Generic, TypeVar
 import numpy as np
 
 from ..model.problem import Problem
-from ._fuzz_base import WrongResult, _check_evaluation, _cli, _deep_list, _refusal, doc_example, task_example
+from ._fuzz_base import WrongResult, deep_list, doc_example, run_cli, task_example
+from ._fuzz_base import check_evaluation as _check_evaluation
+from ._fuzz_base import refusal as _refusal
 from ._fuzz_files import (
     check_model_dict,
     check_model_text,
@@ -112,7 +114,7 @@ def _theta(kind: str, shape: tuple[int, ...], seed: int) -> Any:
         "ragged": lambda: [[0.0], [0.0, 0.0]],
         "empty": lambda: np.zeros(0),
         "scalar": lambda: 0.0,
-        "deep": lambda: _deep_list(3000),
+        "deep": lambda: deep_list(3000),
     }[kind]()
 
 
@@ -252,7 +254,7 @@ def check_command_line(argv: list[str]) -> str:
         (Path(folder) / "t.json").write_text(json.dumps(task_example()))
         (Path(folder) / "afile").write_text("x")
         os.mkfifo(Path(folder) / "fifo")
-        return _cli([a.replace("{d}", folder) for a in argv])
+        return run_cli([a.replace("{d}", folder) for a in argv])
 
 
 SURFACES: dict[str, Surface[Any]] = {
