@@ -22,12 +22,20 @@ Example::
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import pytest
+
+if TYPE_CHECKING:
+    from hypothesis import settings
+
+    from exact.testing.oracle import ExactOracle
 
 MARKER = "exact_estimator"
 
 
 def pytest_configure(config: pytest.Config) -> None:
+    """Register the marker."""
     config.addinivalue_line(
         "markers",
         f"{MARKER}(**settings): a hypothesis test of an estimator against exact-perception's exact "
@@ -36,9 +44,9 @@ def pytest_configure(config: pytest.Config) -> None:
     )
 
 
-def pytest_collection_modifyitems(config: pytest.Config, items: list) -> None:
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     """Apply the estimator settings to the marked hypothesis tests (module docstring)."""
-    marked = [item for item in items if item.get_closest_marker(MARKER) is not None]
+    marked = [(item, mark) for item in items if (mark := item.get_closest_marker(MARKER)) is not None]
     if not marked:
         return
     from hypothesis import settings
@@ -46,7 +54,7 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list) -> None:
     from exact.testing.strategies import ESTIMATOR_SETTINGS
 
     done: set[int] = set()
-    for item in marked:
+    for item, mark in marked:
         function = getattr(getattr(item, "obj", None), "__func__", getattr(item, "obj", None))
         handle = getattr(function, "hypothesis", None)
         if handle is None or id(function) in done:
@@ -56,11 +64,11 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list) -> None:
             function, "_hypothesis_internal_settings_applied", False
         ):
             continue  # the test's own @settings
-        settings(ESTIMATOR_SETTINGS, **item.get_closest_marker(MARKER).kwargs)(function)
+        settings(ESTIMATOR_SETTINGS, **mark.kwargs)(function)
 
 
 @pytest.fixture(scope="session")
-def exact_oracle():
+def exact_oracle() -> ExactOracle:
     """An :class:`exact.testing.ExactOracle`: exact values of problems and the assertions against them."""
     from exact.testing.oracle import ExactOracle
 
@@ -68,7 +76,7 @@ def exact_oracle():
 
 
 @pytest.fixture(scope="session")
-def exact_estimator_settings():
+def exact_estimator_settings() -> settings:
     """The hypothesis settings of an estimator test, :data:`exact.testing.strategies.ESTIMATOR_SETTINGS`."""
     from exact.testing.strategies import ESTIMATOR_SETTINGS
 

@@ -4,9 +4,16 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from types import ModuleType
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+    from ..optimize.front import Front
 
 
-def _pyplot():
+def _pyplot() -> ModuleType:
     """matplotlib.pyplot on the non-interactive Agg backend (imported on first use: the package does not need it)."""
     import matplotlib
 
@@ -16,7 +23,7 @@ def _pyplot():
     return plt
 
 
-def _save(fig, path: str | Path) -> Path:
+def _save(fig: Figure, path: str | Path) -> Path:
     """Write ``fig`` as a PNG at 110 dpi to ``path``, close it, and return the path."""
     path = Path(path)
     fig.savefig(path, dpi=110)
@@ -24,7 +31,7 @@ def _save(fig, path: str | Path) -> Path:
     return path
 
 
-def iteration_rows(history: Sequence[Mapping]) -> list[Mapping]:
+def iteration_rows(history: Sequence[Mapping[str, Any]]) -> list[Mapping[str, Any]]:
     """The rows of an optimisation history that are the method's iterates (``kind == "iteration"``; a history
     without kinds, such as the fixed step's, is all iterates), in order: line-search trials left out."""
     return [h for h in history if h.get("kind", "iteration") == "iteration"]
@@ -39,12 +46,12 @@ def best_so_far(values: Sequence[float]) -> list[float]:
 
 
 def plot_history(
-    history: Sequence[Mapping],
+    history: Sequence[Mapping[str, Any]],
     path: str | Path,
     *,
     title: str = "",
     reference: Mapping[str, float] | None = None,
-    overlay: tuple[Sequence[Mapping], str] | None = None,
+    overlay: tuple[Sequence[Mapping[str, Any]], str] | None = None,
     best_objective: bool = True,
 ) -> Path:
     """Write a PNG with H(Z_T|Y) (bits), P(W_T=1) and the best objective so far (or, with ``best_objective=False``,
@@ -97,9 +104,17 @@ def plot_history(
     return _save(fig, path)
 
 
-def plot_front(front, path, *, sweep=None, fixed_step=None, published=None, title: str = "") -> Path:
-    """The H-P front (:class:`exact.optimize.front.Front`): its points joined by increasing P, the points of an alpha sweep
-    (another Front) as circles, the fixed-step end point(s) (dicts with ``entropy_bits`` and
+def plot_front(
+    front: Front,
+    path: str | Path,
+    *,
+    sweep: Front | None = None,
+    fixed_step: Mapping[str, float] | Sequence[Mapping[str, float]] | None = None,
+    published: Mapping[str, float] | None = None,
+    title: str = "",
+) -> Path:
+    """The H-P front (:class:`exact.optimize.front.Front`): its points joined by increasing P, the points of an
+    alpha sweep (another Front) as circles, the fixed-step end point(s) (dicts with ``entropy_bits`` and
     ``success_probability``) as crosses, and a published figure as a star."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(5.6, 4.2), constrained_layout=True)
@@ -121,7 +136,7 @@ def plot_front(front, path, *, sweep=None, fixed_step=None, published=None, titl
             color="tab:orange",
             label="alpha sweep",
         )
-    for i, point in enumerate([fixed_step] if isinstance(fixed_step, dict) else fixed_step or []):
+    for i, point in enumerate([fixed_step] if isinstance(fixed_step, Mapping) else fixed_step or []):
         ax.plot(
             point["success_probability"],
             point["entropy_bits"],

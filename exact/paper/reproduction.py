@@ -10,14 +10,18 @@ For each goal setting (``overlapping``, ``disjoint``) three descents from theta 
 Every run's final policy is then evaluated exactly under the paper's prior (1/2 adversary) and under the two
 single-type priors mu_0^0 (nominal only) and mu_0^1 (adversary only). P(W_T = 1) is linear in the prior, so
 P(mu_0) = (P(mu_0^0) + P(mu_0^1)) / 2 must hold; the paper's 0.667 and 0.852 would need P(mu_0) = 0.7595, not its
-0.468 (AMBIG 4).
+0.468 (AMBIG 4). DIFF n and AMBIG n are the differences between paper and code that docs/reproduction.md lists.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import OptimizeResult
 
 from ..engines.dispatch import evaluate
 from ..examples import load_example
@@ -46,15 +50,17 @@ class Run:
     setting: str
     semantics: str
     gradient: str
-    history: list
-    theta: np.ndarray
-    final: dict = field(default_factory=dict)
+    history: list[dict[str, Any]]
+    theta: NDArray[np.float64]
+    final: dict[str, Any] = field(default_factory=dict)
     method: str = "exact"
 
-    def paper_figure(self) -> dict:
+    def paper_figure(self) -> dict[str, float]:
+        """The paper's reported H and P for this run's goal setting."""
         return {k: v for k, v in PAPER_FIGURES[self.setting].items() if k in ("entropy_bits", "success_probability")}
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
+        """The run as a JSON-ready dict."""
         return {
             "setting": self.setting,
             "semantics": self.semantics,
@@ -66,7 +72,9 @@ class Run:
         }
 
 
-def single_prior_values(setting: str, semantics: str, theta: np.ndarray, horizon: int = 5) -> dict:
+def single_prior_values(
+    setting: str, semantics: str, theta: NDArray[np.float64], horizon: int = 5
+) -> dict[str, dict[str, float]]:
     """Exact P(W_T = 1) and H(Z_T | Y) of the policy ``theta`` under the priors P(adversary) = 0, 1/2, 1."""
     out = {}
     for key, prior in (("nominal_only", 0.0), ("paper_prior", 0.5), ("adversary_only", 1.0)):
@@ -76,14 +84,14 @@ def single_prior_values(setting: str, semantics: str, theta: np.ndarray, horizon
     return out
 
 
-def linearity_gap(values: dict) -> float:
+def linearity_gap(values: dict[str, dict[str, float]]) -> float:
     """P(mu_0) - (P(mu_0^0) + P(mu_0^1)) / 2, zero up to rounding for exact values (P is linear in the prior)."""
     return values["paper_prior"]["success_probability"] - 0.5 * (
         values["nominal_only"]["success_probability"] + values["adversary_only"]["success_probability"]
     )
 
 
-def paper_single_prior_consistency() -> dict:
+def paper_single_prior_consistency() -> dict[str, float | bool]:
     """What the paper's own single-prior figures imply for its 50/50 figure, by linearity (AMBIG 4)."""
     fig = PAPER_FIGURES["overlapping"]
     implied = 0.5 * (fig["nominal_only"] + fig["adversary_only"])
@@ -100,7 +108,7 @@ def run_descent(
     gradient: str,
     *,
     iterations: int = 1000,
-    callback=None,
+    callback: Callable[[OptimizeResult], None] | None = None,
     samples: int | None = None,
     seed: int | None = None,
 ) -> Run:
@@ -137,8 +145,8 @@ def run_descent(
 def reproduce(
     *,
     iterations: int = 1000,
-    settings=("overlapping", "disjoint"),
-    callback=None,
+    settings: Sequence[str] = ("overlapping", "disjoint"),
+    callback: Callable[[OptimizeResult], None] | None = None,
     samples: int | None = None,
     seed: int | None = None,
 ) -> list[Run]:

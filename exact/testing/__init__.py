@@ -47,7 +47,7 @@ _NAMES = {
 __all__ = sorted(_NAMES) + ["strategies"]
 
 
-def __getattr__(name: str):
+def __getattr__(name: str) -> object:
     """Load a public name's module on first use (module docstring)."""
     if name == "strategies":
         return importlib.import_module(".strategies", __name__)
@@ -59,4 +59,5 @@ def __getattr__(name: str):
 
 
 def __dir__() -> list[str]:
+    """The module's names, the lazily loaded public ones included."""
     return sorted(set(globals()) | set(__all__))

@@ -41,8 +41,31 @@ _FINAL = "final"  # the proposition that marks the states of the task's final se
 
 
 class ArrayProblem(NamedTuple):
-    """What :func:`from_arrays` returns: the ``problem``, the ``controller`` and its parameters ``theta`` (empty for
-    a fixed table); unpack it (``problem, controller, theta = from_arrays(...)``) or call :meth:`evaluate`."""
+    """What :func:`from_arrays` returns: a problem, its controller and the controller's parameters.
+
+    Unpack it (``problem, controller, theta = from_arrays(...)``) or call :meth:`evaluate`.
+
+    Attributes
+    ----------
+    problem : Problem
+        The model, the task DFA, their product with the secret, and the default horizon.
+    controller : FiniteStateController
+        A softmax controller on the memory, or a fixed table (a :class:`~exact.model.controllers.TabularController`).
+    theta : numpy.ndarray
+        The controller's parameters (empty for a fixed table).
+
+    Examples
+    --------
+    A fair coin read once by a sensor that is right three times in four, the coin being the secret:
+
+    >>> import numpy as np
+    >>> coin = from_arrays(np.eye(2)[None], [[[0.75, 0.25], [0.25, 0.75]]], [0.5, 0.5], horizon=0, secret=[True, False])
+    >>> problem, controller, theta = coin
+    >>> problem.product.states, theta.shape
+    (('s0|out', 's1|out'), (1, 1))
+    >>> print(f"{coin.evaluate().entropy_bits:.6f}")  # h(1/4) bits
+    0.811278
+    """
 
     problem: Problem
     controller: FiniteStateController
@@ -71,9 +94,30 @@ class ArrayProblem(NamedTuple):
 
 
 class ProductArrays(NamedTuple):
-    """A product's numbers as dense arrays in the package's index order (module docstring): ``transition``
-    (A, N, N), ``emission`` (A, N, O), ``initial`` (N,), ``final`` (N,) bool (the task's F), ``class_of`` (N,)
-    the secret class of each product state, ``class_names`` (k,)."""
+    """A product's numbers as dense arrays in the package's index order (module docstring).
+
+    Attributes
+    ----------
+    transition : numpy.ndarray
+        (A, N, N): transition[a, v, v2] = P(v2 | v, a).
+    emission : numpy.ndarray
+        (A, N, O): emission[a, v, o] = E(o | v, a).
+    initial : numpy.ndarray
+        (N,): mu_0.
+    final : numpy.ndarray
+        (N,) bool: the task's F.
+    class_of : numpy.ndarray
+        (N,) int: the secret class of each product state.
+    class_names : tuple of str
+        (k,): the names of the classes.
+
+    Examples
+    --------
+    >>> from exact import load_example
+    >>> arrays = product_arrays(load_example("type-inference").product)
+    >>> arrays.emission.shape, arrays.initial.round(6).tolist(), arrays.class_of.tolist()
+    ((2, 3, 4), [0.5, 0.333333, 0.166667], [0, 1, 2])
+    """
 
     transition: NDArray[np.float64]
     emission: NDArray[np.float64]

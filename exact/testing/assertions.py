@@ -21,8 +21,10 @@ with probability at most ``n * alpha``; the default z = 5 keeps that below 1e-4 
 from __future__ import annotations
 
 import math
+from typing import SupportsFloat
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 from scipy import special
 
 from ..errors import InvalidArgument
@@ -162,13 +164,13 @@ def assert_estimate_matches(
 
 
 def assert_gradient_matches(
-    estimate,
-    standard_error,
-    exact,
+    estimate: ArrayLike,
+    standard_error: ArrayLike | None,
+    exact: ArrayLike,
     z: float = DEFAULT_Z,
     *,
     method: str = "per-component",
-    covariance=None,
+    covariance: ArrayLike | None = None,
     atol: float = DEFAULT_ATOL,
 ) -> float:
     """Raise AssertionError unless an array estimate (a gradient) agrees with ``exact`` at false-alarm rate alpha(z).
@@ -260,7 +262,7 @@ def assert_gradient_matches(
     return float(ratio.max()) if ratio.size else 0.0
 
 
-def _chi_square(gap: np.ndarray, covariance, alpha: float, atol: float) -> float:
+def _chi_square(gap: NDArray[np.float64], covariance: ArrayLike | None, alpha: float, atol: float) -> float:
     """The chi-square test of :func:`assert_gradient_matches`; the statistic over its threshold."""
     if covariance is None:
         raise InvalidArgument("the chi-square test needs the covariance of the estimate (covariance=...)")
@@ -292,16 +294,19 @@ def _chi_square(gap: np.ndarray, covariance, alpha: float, atol: float) -> float
     return statistic / threshold
 
 
-def _positive(value, name: str) -> float:
+def _positive(value: float, name: str) -> float:
+    """``value`` as a float, checked finite and positive."""
     number = _finite(value, name)
     if not number > 0:
         raise InvalidArgument(f"{name} must be positive; got {value!r}")
     return number
 
 
-def _finite(value, name: str, *, least: float | None = None) -> float:
+def _finite(value: SupportsFloat | str | None, name: str, *, least: float | None = None) -> float:
     """``value`` as a float, checked finite (and >= ``least``)."""
     try:
+        if value is None:
+            raise TypeError(name)
         number = float(value)
     except (TypeError, ValueError):
         raise InvalidArgument(f"{name} must be a number; got {value!r}") from None
@@ -312,7 +317,8 @@ def _finite(value, name: str, *, least: float | None = None) -> float:
     return number
 
 
-def _finite_array(value, name: str) -> np.ndarray:
+def _finite_array(value: ArrayLike | None, name: str) -> NDArray[np.float64]:
+    """``value`` as a float array, checked finite."""
     try:
         array = np.asarray(value, dtype=float)
     except (TypeError, ValueError):

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import copy
 from fractions import Fraction
+from typing import Any
 
 import numpy as np
 
@@ -28,16 +29,20 @@ from ..model.decimal_fractions import decimal_fraction
 from ..model.product import ProductPOMDP
 
 
-def hidden_coin_file(prior_heads="1/3", accuracy="3/4", wrong=None, *, horizon: int = 0, memory: int = 0) -> dict:
+def hidden_coin_file(
+    prior_heads: float | str | Fraction = "1/3",
+    accuracy: float | str | Fraction = "3/4",
+    wrong: str | float | None = None,
+    *,
+    horizon: int = 0,
+    memory: int = 0,
+) -> dict[str, Any]:
     """The hidden coin's model file (module docstring) as a dict. Each probability is taken as the decimal or
     fraction it is written in (``0.9``, ``"1/3"``, a Fraction) and written as a fraction string; ``wrong`` (default
     1 - accuracy, exactly) is the probability of the wrong reading, written as given, so a test can write rows that
     do not sum to 1."""
-    prior_heads, accuracy = (
-        decimal_fraction(x) if isinstance(x, float) else Fraction(x) for x in (prior_heads, accuracy)
-    )
-    wrong = str(1 - accuracy) if wrong is None else wrong
-    accuracy = str(accuracy)
+    prior, right = (decimal_fraction(x) if isinstance(x, float) else Fraction(x) for x in (prior_heads, accuracy))
+    wrong = str(1 - right) if wrong is None else wrong
     return {
         "format": "exact-perception/1",
         "name": "coin",
@@ -45,10 +50,10 @@ def hidden_coin_file(prior_heads="1/3", accuracy="3/4", wrong=None, *, horizon: 
         "actions": ["look"],
         "observations": ["h", "t"],
         "propositions": ["c"],
-        "initial": {"heads": str(prior_heads), "tails": str(1 - prior_heads)},
+        "initial": {"heads": str(prior), "tails": str(1 - prior)},
         "labels": {"heads": ["c"]},
         "transitions": {"look": {"heads": {"heads": 1}, "tails": {"tails": 1}}},
-        "emissions": {"look": {"heads": {"h": accuracy, "t": wrong}, "tails": {"h": wrong, "t": accuracy}}},
+        "emissions": {"look": {"heads": {"h": str(right), "t": wrong}, "tails": {"h": wrong, "t": str(right)}}},
         "automaton": {
             "states": ["qh", "qt"],
             "initial": "qt",
@@ -63,18 +68,20 @@ def hidden_coin_file(prior_heads="1/3", accuracy="3/4", wrong=None, *, horizon: 
     }
 
 
-def hidden_coin(accuracy=0.75, prior_heads=0.5) -> ProductPOMDP:
+def hidden_coin(accuracy: float | str | Fraction = 0.75, prior_heads: float | str | Fraction = 0.5) -> ProductPOMDP:
     """The hidden coin's product POMDP (observe-last), read from :func:`hidden_coin_file`."""
     return problem_from_dict(hidden_coin_file(prior_heads, accuracy)).product
 
 
-def hidden_coin_rational(prior_heads=Fraction(1, 3), accuracy=Fraction(3, 4)):
-    """The hidden coin's product with its exact numbers (``product.exact``, :meth:`exact.model.problem.Problem.exact_product`),
-    read from :func:`hidden_coin_file` with exact fractions."""
+def hidden_coin_rational(
+    prior_heads: Fraction | str = Fraction(1, 3), accuracy: Fraction | str = Fraction(3, 4)
+) -> ProductPOMDP:
+    """The hidden coin's product with its exact numbers (``product.exact``,
+    :meth:`exact.model.problem.Problem.exact_product`), read from :func:`hidden_coin_file` with exact fractions."""
     return problem_from_dict(hidden_coin_file(prior_heads, accuracy)).exact_product()
 
 
-def drift_product(initial=(1.0, 0.0)) -> ProductPOMDP:
+def drift_product(initial: tuple[float, float] = (1.0, 0.0)) -> ProductPOMDP:
     """Two states A (secret) and B (final), actions ``stay`` (identity) and ``swap`` (to either state, 1/2 each),
     observations x, y: under stay A shows x w.p. 3/4 and B shows y w.p. 3/4; under swap both show x or y, 1/2 each.
     F = {B} is not absorbing (swap leaves it)."""
@@ -142,7 +149,7 @@ _THIRDS_FILE = {
 }
 
 
-def thirds_file() -> dict:
+def thirds_file() -> dict[str, Any]:
     """A model file (a fresh copy each call): from s0, ``go`` reaches s0, s1, s2 w.p. 1/3 each (written "1/3"),
     s1 and s2 go to s2; g labels s2 and the DFA's q1 (final and secret) is reached on g."""
     return copy.deepcopy(_THIRDS_FILE)

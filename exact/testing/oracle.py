@@ -8,14 +8,20 @@ arrays, and the statistical and Storm assertions of :mod:`exact.testing`, so tha
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..engines.dispatch import evaluate as evaluate_exactly
 from ..engines.result import Evaluation
+from ..model.controllers import FiniteStateController
 from ..model.problem import Problem
 from .arrays import ArrayProblem, from_arrays, product_arrays
 from .assertions import assert_estimate_matches, assert_gradient_matches, false_alarm_rate
+
+if TYPE_CHECKING:
+    from model_export.checks import CrossCheck
 
 
 @dataclass(frozen=True)
@@ -23,7 +29,15 @@ class ExactOracle:
     """The exact values of problems, under a budget, and the assertions that compare an estimate with them.
 
     ``engine`` and ``max_nodes`` are passed to :func:`exact.evaluate` (a problem too large for the budget is
-    refused with :class:`~exact.errors.EnumerationTooLarge`, never approximated).
+    refused with :class:`~exact.errors.EnumerationTooLarge`, never approximated). The assertions are those of
+    :mod:`exact.testing` (:func:`~exact.testing.assert_estimate_matches`, ...), as static methods.
+
+    Parameters
+    ----------
+    engine : str
+        The exact engine (default ``"merged"``, the graph of merged beliefs).
+    max_nodes : int or None
+        Most nodes the merged graph may hold (None: no bound).
 
     Examples
     --------
@@ -37,7 +51,13 @@ class ExactOracle:
     max_nodes: int | None = 2_000_000
 
     def evaluate(
-        self, problem: Problem | ArrayProblem, theta=None, *, controller=None, horizon: int | None = None, **options
+        self,
+        problem: Problem | ArrayProblem,
+        theta: ArrayLike | None = None,
+        *,
+        controller: FiniteStateController | None = None,
+        horizon: int | None = None,
+        **options: Any,
     ) -> Evaluation:
         """The exact H(C | Y), P(W_T = 1), P(C = c) and both gradients.
 
@@ -79,7 +99,13 @@ class ExactOracle:
     false_alarm_rate = staticmethod(false_alarm_rate)
 
     @staticmethod
-    def assert_storm_agrees(problem, controller=None, theta=None, horizon: int | None = None, **options):
+    def assert_storm_agrees(
+        problem: Problem,
+        controller: FiniteStateController | None = None,
+        theta: ArrayLike | None = None,
+        horizon: int | None = None,
+        **options: Any,
+    ) -> CrossCheck:
         """:func:`exact.testing.storm.assert_storm_agrees` (imports stormpy on first use)."""
         from .storm import assert_storm_agrees
 

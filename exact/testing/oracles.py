@@ -7,7 +7,8 @@
 - :func:`masses_by_sequence`: the grouping alone, for a test that walks another model (the arrival POMDP of
   :mod:`exact.io.arrival`, whose step is not the product's);
 - :func:`softmax_score`: the score function of a softmax row, by hand (the oracle of
-  :meth:`exact.model.controllers.SoftmaxController.score_gradient`); :func:`memory_after`: a controller's memory after a word;
+  :meth:`exact.model.controllers.SoftmaxController.score_gradient`); :func:`memory_after`: a controller's memory
+  after a word;
 - :func:`assert_same_values`: two evaluations equal to 1e-12;
 - :func:`reachable_layer_sizes`: the number of induced-chain states per layer, from supports as Kronecker products.
 
@@ -42,15 +43,18 @@ from __future__ import annotations
 import math
 import numbers
 from collections import defaultdict
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from fractions import Fraction
+from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
+from numpy.typing import NDArray
 
 from ..engines.closed_loop import closed_loop_step
 from ..engines.result import Evaluation
-from ..model.controllers import controller_reads
+from ..model.controllers import FiniteStateController, controller_reads
 from ..model.pomdp import ROW_SUM_TOLERANCE
 from ..model.product import ProductPOMDP
 from ..model.secret import BINARY_CLASSES
@@ -58,6 +62,10 @@ from ..model.tables import tables_of
 from ..model.time import TimeConvention
 
 OBSERVERS = ("observations+actions", "observations")
+#: A probability: a float, or a Fraction on exact tables.
+Number = float | Fraction
+#: A visit (row r, action index i) of the controller.
+Visit = tuple[int, int]
 
 #: How many state paths :func:`sequence_masses` walks before it refuses (a guard against a test drawing too much).
 MAX_PATHS = 200_000
@@ -69,22 +77,24 @@ class SequenceMass:
     ``success`` = P(y, W), ``class_visits[c]`` = N_{y,c} and ``success_visits`` = N_{y,W} as ``{(row, action
     index): weight}`` (entries of positive weight only); floats, or Fractions from exact tables."""
 
-    classes: list
-    success: object
-    class_visits: list
-    success_visits: dict
+    classes: list[Number]
+    success: Number
+    class_visits: list[dict[Visit, Number]]
+    success_visits: dict[Visit, Number]
 
     @property
-    def probability(self):
+    def probability(self) -> Number:
         """P(y) = sum_c P(y, c)."""
         return sum(self.classes)
 
 
-def masses_by_sequence(paths: Mapping, *, classes: int, zero=0.0) -> dict:
+def masses_by_sequence(
+    paths: Mapping[tuple[Any, tuple[Visit, ...], int, bool], Number], *, classes: int, zero: Number = 0.0
+) -> dict[Any, SequenceMass]:
     """``{y: SequenceMass}`` from ``paths[(y, visits, c, final)]`` = the summed P(path) of the paths with observer
     sequence y, (row, action index) pairs ``visits`` (one per decision), class c of v_T and ``final`` = 1[v_T in F]
     (module docstring); ``classes`` = k, ``zero`` = the 0 of the numbers."""
-    masses: dict = {}
+    masses: dict[Any, SequenceMass] = {}
     for (y, visits, c, final), prob in paths.items():
         mass = masses.get(y)
         if mass is None:
@@ -101,7 +111,7 @@ def masses_by_sequence(paths: Mapping, *, classes: int, zero=0.0) -> dict:
     return masses
 
 
-def _psi_rows(psi, exact: bool) -> list:
+def _psi_rows(psi: NDArray[np.float64] | Sequence[Sequence[Number]], exact: bool) -> list[list[Number]]:
     """psi as nested lists (Python numbers, fast to multiply), each row a distribution (summing to 1 within
     :data:`~exact.model.pomdp.ROW_SUM_TOLERANCE`, or exactly with exact tables, whose psi must be exact too); raises
     ValueError naming the first bad row."""
@@ -116,14 +126,14 @@ def _psi_rows(psi, exact: bool) -> list:
 
 def sequence_masses(
     product: ProductPOMDP,
-    controller,
-    psi,
+    controller: FiniteStateController,
+    psi: NDArray[np.float64] | Sequence[Sequence[Number]],
     horizon: int,
     *,
     exact: bool = False,
     observer: str = "observations+actions",
     max_paths: int = MAX_PATHS,
-) -> dict:
+) -> dict[Any, SequenceMass]:
     """``{y: SequenceMass}`` over every sequence y of positive probability, by walking every state path with the
     closed-loop step (module docstring), on the product's floats, or on its exact numbers (``product.exact``,
     Fractions, with an exact ``psi``) when ``exact``; the product's convention and secret are used.
@@ -143,10 +153,18 @@ def sequence_masses(
     update = np.asarray(controller.memory_update).tolist()
     class_of, final = partition.class_of.tolist(), [bool(f) for f in product.final]
     with_actions = observer == "observations+actions"
-    paths: dict = defaultdict(lambda: 0 * one)
+    paths: dict[tuple[Any, tuple[Visit, ...], int, bool], Number] = defaultdict(lambda: 0 * one)
     walked = 0
 
-    def walk(t: int, v: int, x: int, prob, observations: tuple, actions: tuple, visits: tuple) -> None:
+    def walk(
+        t: int,
+        v: int,
+        x: int,
+        prob: Number,
+        observations: tuple[int, ...],
+        actions: tuple[int, ...],
+        visits: tuple[Visit, ...],
+    ) -> None:
         nonlocal walked
         if t == decisions:
             walked += 1
@@ -176,13 +194,13 @@ def sequence_masses(
 
 
 def evaluation_of(
-    masses: Mapping,
-    score: Callable[[np.ndarray], np.ndarray],
+    masses: Mapping[Any, SequenceMass],
+    score: Callable[[NDArray[np.float64]], NDArray[np.float64]],
     *,
-    shape: tuple,
+    shape: tuple[int, ...],
     horizon: int,
-    convention,
-    class_names: tuple = BINARY_CLASSES,
+    convention: TimeConvention | str,
+    class_names: tuple[str, ...] = BINARY_CLASSES,
     observer: str = "observations+actions",
 ) -> Evaluation:
     """H(C | Y), P(C = c), P(W_T = 1) and the gradients grad H = -sum log(P(y, c) / P(y)) S(N_{y,c}), grad P =
@@ -191,8 +209,8 @@ def evaluation_of(
     ``engine="brute-force"``; ``sequences`` counts the y of positive probability."""
     entropy = success = total = 0.0
     classes = [0.0] * len(class_names)
-    entropy_weights: dict = defaultdict(float)
-    success_weights: dict = defaultdict(float)
+    entropy_weights: dict[Visit, float] = defaultdict(float)
+    success_weights: dict[Visit, float] = defaultdict(float)
     for mass in masses.values():
         p_y = mass.probability
         total += p_y
@@ -207,7 +225,7 @@ def evaluation_of(
                 for visit, weight in mass.class_visits[c].items():
                     entropy_weights[visit] -= log_posterior * weight
 
-    def array(weights: dict) -> np.ndarray:
+    def array(weights: dict[Visit, float]) -> NDArray[np.float64]:
         out = np.zeros(shape)
         for visit, weight in weights.items():
             out[visit] = weight
@@ -232,8 +250,8 @@ def evaluation_of(
 
 def brute_force(
     product: ProductPOMDP,
-    controller,
-    theta,
+    controller: FiniteStateController,
+    theta: NDArray[np.float64],
     horizon: int,
     *,
     observer: str = "observations+actions",
@@ -254,14 +272,15 @@ def brute_force(
     )
 
 
-def softmax_score(psi: np.ndarray, weights: np.ndarray) -> np.ndarray:
+def softmax_score(psi: NDArray[np.float64], weights: NDArray[np.float64]) -> NDArray[np.float64]:
     """S(N) for a softmax psi(a | r) = exp(theta[r, a]) / sum_b exp(theta[r, b]) (over the available actions, psi
     0 elsewhere): d log psi(a_i | r) / d theta[r, b] = 1[i = b] - psi(b | r), so S(N)[r, b] = N[r, b] - psi(b | r)
-    sum_i N[r, i]. Derived here by hand, the oracle of :meth:`exact.model.controllers.SoftmaxController.score_gradient`."""
+    sum_i N[r, i]. Derived here by hand, the oracle of
+    :meth:`exact.model.controllers.SoftmaxController.score_gradient`."""
     return weights - psi * weights.sum(axis=1, keepdims=True)
 
 
-def memory_after(controller, observations: tuple) -> int:
+def memory_after(controller: FiniteStateController, observations: tuple[int, ...]) -> int:
     """The memory of ``controller`` after ``observations`` (its update applied from the initial memory)."""
     x = controller.initial_memory
     for o in observations:
@@ -269,16 +288,18 @@ def memory_after(controller, observations: tuple) -> int:
     return x
 
 
-def reachable_layer_sizes(product, controller, horizon, convention) -> list[int]:
+def reachable_layer_sizes(
+    product: ProductPOMDP, controller: FiniteStateController, horizon: int, convention: TimeConvention | str
+) -> list[int]:
     """Oracle: the number of chain states per layer (start first), from the supports of one decision as Kronecker
     products over (v, x) and vector-matrix products of supports, independent of model_export's search.
     Every controller action has positive probability (softmax)."""
-    N, X, O = product.n_states, controller.n_memory, product.n_observations
+    N, X = product.n_states, controller.n_memory
     move = look = sp.csr_array((N * X, N * X), dtype=float)
     for name in controller.actions:
         a = product.actions.index(name)
         support = product.transition[a].toarray() > 0
-        for o in range(O):
+        for o in range(product.n_observations):
             emits = product.emission[a, :, o] > 0
             update = sp.csr_array((np.ones(X), (np.arange(X), controller.memory_update[:, o])), shape=(X, X))
             move = move + sp.kron(sp.csr_array((emits[:, None] & support).astype(float)), update)

@@ -9,20 +9,30 @@ DRN) file, built with stormpy (the import tests), and Storm against the exact en
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from fractions import Fraction
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
+import numpy as np
 import stormpy
 import stormpy.examples.files as storm_files
+from numpy.typing import ArrayLike
 from stormpy import datastructures as D
 from stormpy import models as M
 
 POMDPS = Path(storm_files.prism_pomdp_maze).parent
 MAZE, GRID, CONCISE = str(POMDPS / "maze_2.prism"), str(POMDPS / "3x3grid.prism"), str(POMDPS / "maze-concise.prism")
 GOAL = {MAZE: {}, GRID: {}, CONCISE: {"goal": "goal"}}  # maze-concise has goal as a formula, not a label
+#: A memoryless choice: ``choose(model, state, choice labels) -> {choice: weight}`` on Storm's model.
+Choice = Callable[[Any, int, list[list[str]]], dict[int, Any]]
+
+if TYPE_CHECKING:
+    from ..model.controllers import FiniteStateController
+    from ..model.problem import Problem
 
 
-def storm_value(path: str, horizon: int, choose, *, exact: bool):
+def storm_value(path: str, horizon: int, choose: Choice, *, exact: bool) -> Fraction | float:
     """Storm's P(F<=T goal) on the DTMC induced by ``choose(model, state, choice labels) -> {choice: weight}``,
     built from Storm's model of the PRISM file at ``path``."""
     value_type = stormpy.Rational if exact else float
@@ -46,7 +56,7 @@ def storm_value(path: str, horizon: int, choose, *, exact: bool):
     for s in range(n):
         start, end = matrix.get_row_group_start(s), matrix.get_row_group_end(s)
         names = [sorted(model.choice_labeling.get_labels_of_choice(r)) for r in range(start, end)]
-        row: dict[int, object] = {}
+        row: dict[int, Any] = {}
         for local, weight in choose(model, s, names).items():
             for e in matrix.get_row(start + local):
                 row[e.column] = row.get(e.column, 0) + weight * e.value
@@ -60,15 +70,16 @@ def storm_value(path: str, horizon: int, choose, *, exact: bool):
     return Fraction(str(value)) if exact else value
 
 
-def uniform_choice(model, s, names):
+def uniform_choice(model: Any, s: int, names: list[list[str]]) -> dict[int, Any]:
+    """The uniform choice among the choices of state ``s`` (Storm rationals on an exact model)."""
     k = len(names)
     return {i: (stormpy.Rational(Fraction(1, k)) if model.is_exact else 1 / k) for i in range(k)}
 
 
 def assert_storm_agrees(
-    problem,
-    controller=None,
-    theta=None,
+    problem: Problem,
+    controller: FiniteStateController | None = None,
+    theta: ArrayLike | None = None,
     horizon: int | None = None,
     *,
     arithmetic: str = "auto",
@@ -87,7 +98,8 @@ def assert_storm_agrees(
     Parameters
     ----------
     problem : Problem
-        The problem (e.g. of :func:`exact.testing.from_arrays`, or a drawn :func:`~exact.testing.strategies.problems`).
+        The problem (e.g. of :func:`exact.testing.from_arrays`, or a drawn
+        :func:`~exact.testing.strategies.problems`).
     controller : SoftmaxController, optional
         Default ``problem.controller()``.
     theta : array_like, optional
@@ -120,12 +132,12 @@ def assert_storm_agrees(
     """
     from model_export import crosscheck  # the exporters sit beside exact; only this judge needs them
 
-    controller = problem.controller() if controller is None else controller
+    chosen = problem.controller() if controller is None else controller
     horizon = problem.horizon if horizon is None else horizon
     result = crosscheck(
         problem.product,
-        controller,
-        theta,
+        chosen,
+        None if theta is None else np.asarray(theta, dtype=float),
         horizon,
         arithmetic=arithmetic,
         formats=formats,
