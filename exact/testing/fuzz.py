@@ -1,5 +1,4 @@
-"""Hostile inputs for every surface of the package, and the check of one input (``tools/fuzz.py`` runs thousands
-in a process pool; ``tests/testing/test_fuzz.py`` runs a few hundred under hypothesis).
+"""Hostile inputs for every surface of the package, and the check of one input.
 
 A surface is a pair of functions: ``generate(rng)`` draws one input from a :class:`random.Random` (mutated model
 files as text and as dicts, LTLf formulas, DFA guards, engine arguments, theta files, command lines), and

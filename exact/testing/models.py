@@ -2,8 +2,7 @@
 
 - :func:`hidden_coin_file`: the hidden coin as a model file (format exact-perception/1), the one definition;
 - :func:`hidden_coin`: its product POMDP, :func:`hidden_coin_rational`: the same with exact fractions (``exact``);
-- :func:`drift_product`, :func:`drift_policy`: the two-state "drift" chain (its chains are derived by hand in
-  tests/export/test_export_chain.py);
+- :func:`drift_product`, :func:`drift_policy`: the two-state "drift" chain, small enough to unroll by hand;
 - :func:`peek_coin`: a hidden coin read by a noisy peek, then guessed (best success by hand for each horizon);
 - :func:`thirds_file`: a model file whose row 1/3, 1/3, 1/3 has no exact float;
 - :data:`GUESS_POMDP`: a Cassandra ``.pomdp`` text (listen, then guess a hidden side).

@@ -49,7 +49,7 @@ def controllers(
     >>> from exact import load_example
     >>> product = load_example("type-inference").product
     >>> from hypothesis import given, settings
-    >>> @settings(max_examples=10, derandomize=True, database=None)
+    >>> @settings(max_examples=5, derandomize=True, database=None)
     ... @given(controllers(product, max_memory=1, subset=True))
     ... def test_shape(controller):
     ...     assert controller.n_memory in (1, 1 + product.n_observations)

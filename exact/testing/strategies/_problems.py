@@ -23,8 +23,8 @@ SECRET_KINDS = ("final", "categorical", "initial")
 #: The hypothesis settings for estimator tests (the pytest plugin's marker ``exact_estimator`` applies them):
 #: seeded (``derandomize``: the examples are a function of the test), hypothesis's default budget of 100
 #: examples, no example database, no deadline (sampling time varies with the drawn model), and no ``explain``
-#: phase (after shrinking it reruns the test on variations of the counterexample: on an estimator test it
-#: multiplied the time of a failing run by 2.6, 6.4 -> 16.5 CPU s, for a report the shrunk example already gives).
+#: phase (after shrinking it reruns the test on variations of the counterexample, which multiplies the time of a
+#: failing estimator test for a report the shrunk example already gives).
 ESTIMATOR_SETTINGS = settings(
     max_examples=100,
     derandomize=True,
