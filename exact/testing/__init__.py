@@ -29,6 +29,15 @@ Importing :mod:`exact.testing` is cheap: each name loads its module on first use
 from __future__ import annotations
 
 import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:  # what a type checker sees; at run time each name loads on first use
+    from . import strategies
+    from .arrays import ArrayProblem, ProductArrays, describe, from_arrays, product_arrays
+    from .assertions import assert_estimate_matches, assert_gradient_matches, false_alarm_rate
+    from .gradients import check_gradient
+    from .oracle import ExactOracle
+    from .storm import assert_storm_agrees
 
 _NAMES = {
     "ArrayProblem": "arrays",
@@ -44,10 +53,23 @@ _NAMES = {
     "check_gradient": "gradients",
 }
 
-__all__ = sorted(_NAMES) + ["strategies"]
+__all__ = [
+    "ArrayProblem",
+    "ExactOracle",
+    "ProductArrays",
+    "assert_estimate_matches",
+    "assert_gradient_matches",
+    "assert_storm_agrees",
+    "check_gradient",
+    "describe",
+    "false_alarm_rate",
+    "from_arrays",
+    "product_arrays",
+    "strategies",
+]
 
 
-def __getattr__(name: str) -> object:
+def __getattr__(name: str) -> Any:
     """Load a public name's module on first use (module docstring)."""
     if name == "strategies":
         return importlib.import_module(".strategies", __name__)
