@@ -30,9 +30,10 @@ GOAL = {MAZE: {}, GRID: {}, CONCISE: {"goal": "goal"}}  # maze-concise has goal 
 Choice = Callable[[Any, int, list[list[str]]], dict[int, Any]]
 
 if TYPE_CHECKING:
+    from model_export.checks import CrossCheck
+
     from ..model.controllers import FiniteStateController
     from ..model.problem import Problem
-    from model_export.checks import CrossCheck
 
 
 def storm_value(path: str, horizon: int, choose: Choice, *, exact: bool) -> Fraction | float:
