@@ -27,11 +27,12 @@ import math
 
 import numpy as np
 import scipy.sparse as sp
+from numpy.typing import NDArray
 
 from .._validation import entropy_unit as check_entropy_unit
 from .._validation import real_number, shown
 from ..errors import InvalidArgument, InvalidModel
-from ..model.controllers import FiniteStateController
+from ..model.controllers import FiniteStateController, controller_reads
 from ..model.product import ProductPOMDP
 from ..model.time import TimeConvention, product_convention
 
@@ -160,30 +161,58 @@ def categorical_entropy_nats(masses: np.ndarray) -> np.ndarray:
 
 def controller_action_indices(
     product: ProductPOMDP, controller: FiniteStateController, *, allow_state: bool = False
-) -> np.ndarray:
-    """The product's index of each of the controller's actions; raises naming an action the product lacks, and
-    refuses a controller on the product's states, whose beliefs depend on theta (:mod:`exact.engines.percall`), unless
-    ``allow_state`` (the samplers, which draw its actions by state)."""
-    if getattr(controller, "reads", "observations") == "state" and not allow_state:
+) -> NDArray[np.intp]:
+    """The product's index of each of the controller's actions, checked against the product.
+
+    Parameters
+    ----------
+    product : ProductPOMDP
+        The product the controller acts on.
+    controller : FiniteStateController
+        A finite-state controller, or (with ``allow_state``) a controller on the product's states.
+    allow_state : bool
+        Accept a controller on the product's states, whose beliefs depend on theta (the per-call passes of
+        :mod:`exact.engines.percall` and the samplers, which draw its actions by state); refused otherwise.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``indices[i]`` = the index in ``product.actions`` of ``controller.actions[i]``.
+
+    Raises
+    ------
+    InvalidArgument
+        A controller on the states without ``allow_state``.
+    InvalidModel
+        An action the product lacks; a memory update that reads another number of observations; a state
+        controller whose rows are not the product's states.
+    """
+    reads_state = controller_reads(controller) == "state"
+    if reads_state and not allow_state:
         raise InvalidArgument(
             "a controller on the product's states (StateController) makes the observer's beliefs "
             "depend on theta: the compiled graph, the tree engine and this estimator do not "
             "evaluate it; use engine='per-call' (or 'per-call-tree')"
         )
-    indices = []
-    for name in controller.actions:
-        if name not in product.actions:
+    missing = [name for name in controller.actions if name not in product.actions]
+    if missing:
+        raise InvalidModel(
+            f"the controller's action {missing[0]!r} is not an action of the product "
+            f"(product actions: {', '.join(product.actions)})"
+        )
+    if reads_state:
+        names = tuple(getattr(controller, "memory_names", ()))
+        if names != tuple(product.states):
             raise InvalidModel(
-                f"the controller's action {name!r} is not an action of the product "
-                f"(product actions: {', '.join(product.actions)})"
+                f"the state controller's rows are {len(names)} states, not this product's "
+                f"{product.n_states} states (build it with state_controller(product))"
             )
-        indices.append(product.actions.index(name))
-    if controller.memory_update.shape[1] != product.n_observations:
+    elif controller.memory_update.shape[1] != product.n_observations:
         raise InvalidModel(
             f"the controller's memory update reads {controller.memory_update.shape[1]} observations; "
             f"the product has {product.n_observations}"
         )
-    return np.array(indices, dtype=np.intp)
+    return np.array([product.actions.index(name) for name in controller.actions], dtype=np.intp)
 
 
 def check_engine_arguments(
@@ -205,31 +234,51 @@ def check_engine_arguments(
     return convention, horizon
 
 
-class StepOperators:
-    """Operators, masks and action weights of one (product, controller, horizon) under the product's convention.
+class ClosedLoopOperators:
+    """The theta-independent float operators of the closed-loop step of one (product, controller, horizon).
 
-    ``pi[x, i]`` weighs action i in memory x: psi_theta(a_i | x) for the tree engine, which enumerates one theta;
-    1 (or 0 where the action is unavailable) for the compiled graph, whose edges do not depend on theta.
-    ``beliefs`` (:data:`BELIEF_ROWS`): the representation of the children :meth:`children` builds: ``"auto"``
-    chooses per batch by :func:`sparse_rows_pay` from the parents' support, ``"dense"`` / ``"sparse"`` force one;
-    the methods accept parents in either."""
+    The step of :func:`exact.engines.closed_loop.closed_loop_step` on arrays: a batch of dense rows f (vectors over
+    the states) goes to (f * E(o | ., a)) T^a (Prop. 1), or stops at f * E(o | ., a) at a decision that does not
+    move (:meth:`moves`); the weights psi(a | .) are the users'.
 
-    def __init__(self, product, controller, pi: np.ndarray, horizon, beliefs: str = "auto"):
-        if beliefs not in BELIEF_ROWS:
-            raise InvalidArgument(f"beliefs must be one of {', '.join(map(repr, BELIEF_ROWS))}; got {shown(beliefs)}")
-        self.beliefs = beliefs
+    Attributes
+    ----------
+    convention : TimeConvention
+        The product's convention; ``decisions`` = its number of decisions at the horizon.
+    act : numpy.ndarray
+        ``act[i]`` = the product's index of the controller's action i.
+    update : numpy.ndarray
+        The controller's memory update, ``update[x, o]``.
+    emission, emission_rows : numpy.ndarray
+        ``emission[a, v, o]`` = E(o | v, a) and ``emission_rows[a, o, v]``, the same as rows over states.
+    transition_rows, transition : list of scipy.sparse.csr_array
+        T^a (row v = the state left) and its transpose (row v' = the state entered), canonical CSR (sorted
+        indices, no stored zeros), indexed by the product's action: dense rows (:meth:`moved`) and CSR rows
+        (``rows @ transition_rows[a]``) then add the same products in the same order (the sources in increasing
+        order), so their beliefs are equal to the last bit and merge alike (a BLAS product's order differs;
+        beliefs of decimal models lie exactly on the merge grid's cell boundaries).
+    read_masks : numpy.ndarray
+        (k + 1, N): the indicator of each of the secret's k classes (``classes``), then of F.
+
+    Parameters
+    ----------
+    product, controller, horizon
+        The product, the controller (its actions and memory update) and T.
+    allow_state : bool
+        Accept a controller on the product's states (:func:`controller_action_indices`).
+    """
+
+    def __init__(
+        self, product: ProductPOMDP, controller: FiniteStateController, horizon: int, *, allow_state: bool = False
+    ) -> None:
         self.convention = TimeConvention(product.convention)
         self.decisions = self.convention.decisions(int(horizon))
-        self.act = controller_action_indices(product, controller)
-        self.pi = pi
+        self.act = controller_action_indices(product, controller, allow_state=allow_state)
         self.update = controller.memory_update
         self.emission = product.emission  # (A, N, O)
         self.emission_rows = np.ascontiguousarray(product.emission.transpose(0, 2, 1))  # (A, O, N)
-        # T^a as canonical CSR, rows = the state left (for CSR belief rows) and its transpose (for dense rows): both
-        # paths then add the same products in the same order (the sources in increasing order), so their
-        # beliefs are equal to the last bit and merge alike (a BLAS product's order differs; merging is
-        # sensitive to it: beliefs of decimal models lie exactly on the merge grid's cell boundaries)
-        self.transition_rows, self.transition = [], []
+        self.transition_rows: list[sp.csr_array] = []
+        self.transition: list[sp.csr_array] = []
         for m in product.transition:
             m = sp.csr_array(m, copy=True)
             m.sum_duplicates()
@@ -241,14 +290,52 @@ class StepOperators:
             self.transition.append(moved)
         self.N = product.n_states
         self.O = product.n_observations
+        self.classes = product.secret_classes.k
+        self.read_masks = np.concatenate([product.secret_classes.masks(), product.final[None, :]]).astype(float)
+
+    def moves(self, t: int) -> bool:
+        """Whether decision t moves the state (:meth:`TimeConvention.moves <exact.model.time.TimeConvention.moves>`)."""
+        return self.convention.moves(t, self.decisions)
+
+    def moved(self, rows: NDArray[np.float64], a: int) -> NDArray[np.float64]:
+        """``rows @ T^a`` for dense rows (vectors over the states), under the product's action ``a``."""
+        return (self.transition[a] @ rows.T).T
+
+    def moved_back(self, block: NDArray[np.float64], a: int) -> NDArray[np.float64]:
+        """T^a g for a batch of adjoints g of shape (n, N, J) (the reverse of :meth:`moved`)."""
+        n, N, J = block.shape
+        flat = block.transpose(1, 0, 2).reshape(N, n * J)
+        return (self.transition_rows[a] @ flat).reshape(N, n, J).transpose(1, 0, 2)
+
+
+class StepOperators(ClosedLoopOperators):
+    """The operators of :class:`ClosedLoopOperators` with action weights, belief rows and the leaf reads.
+
+    ``pi[x, i]`` weighs action i in memory x: psi_theta(a_i | x) for the tree engine, which enumerates one theta;
+    1 (or 0 where the action is unavailable) for the compiled graph, whose edges do not depend on theta.
+    ``beliefs`` (:data:`BELIEF_ROWS`): the representation of the children :meth:`children` builds: ``"auto"``
+    chooses per batch by :func:`sparse_rows_pay` from the parents' support, ``"dense"`` / ``"sparse"`` force one;
+    the methods accept parents in either."""
+
+    def __init__(
+        self,
+        product: ProductPOMDP,
+        controller: FiniteStateController,
+        pi: NDArray[np.float64],
+        horizon: int,
+        beliefs: str = "auto",
+    ) -> None:
+        if beliefs not in BELIEF_ROWS:
+            raise InvalidArgument(f"beliefs must be one of {', '.join(map(repr, BELIEF_ROWS))}; got {shown(beliefs)}")
+        super().__init__(product, controller, horizon)
+        self.beliefs = beliefs
+        self.pi = pi
         # With the read masks m (after the last move under transition-last: T^a m), leaf_ops[a][:, j*O + o] =
         # E(o|v,a) m_j(v) for m_c = the secret's class c (c < k; F_sec and not F_sec for the bit), m_k = F.
-        self.classes = product.secret_classes.k
-        masks = np.concatenate([product.secret_classes.masks(), product.final[None, :]]).astype(float)  # (k+1, N)
         self.leaf_ops = {}
-        last_moves = self.convention.moves(self.decisions - 1, self.decisions)
+        last_moves = self.moves(self.decisions - 1)
         for a in self.act:
-            read = (product.transition[a] @ masks.T).T if last_moves else masks
+            read = (product.transition[a] @ self.read_masks.T).T if last_moves else self.read_masks
             self.leaf_ops[a] = np.concatenate([product.emission[a] * m[:, None] for m in read], axis=1)
 
     def masses(self, forward, memory):
@@ -277,7 +364,7 @@ class StepOperators:
         sparse = self.sparse_rows(forward) if sparse is None else sparse
         forward = as_rows(forward, sparse)
         probs = self.pi[memory]  # (n, A_pol)
-        moves = self.convention.moves(t, self.decisions)
+        moves = self.moves(t)
         if action is not None:
             a = self.act[action]
             parent, obs = np.nonzero((forward @ self.emission[a]) * probs[:, [action]] > 0)
@@ -312,7 +399,7 @@ class StepOperators:
         block *= self.emission_rows[a, o]
         block *= probs[p, i][:, None]
         if moves:
-            block = (self.transition[a] @ block.T).T  # (N, n) C-ordered: the block is F-ordered
+            block = self.moved(block, a)  # (N, n) C-ordered: the block is F-ordered
         return block
 
     def _sparse_block(self, forward, p, o, i, a, probs, moves):

@@ -37,14 +37,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import scipy.sparse as sp
 
 from .._validation import parameter_array, shown, whole_number
-from ..errors import EnumerationTooLarge, InvalidArgument, InvalidModel
+from ..errors import EnumerationTooLarge, InvalidArgument
 from ..model.controllers import controller_reads
 from ..model.product import ProductPOMDP
 from .graph.compiled import DEFAULT_MAX_NODES, log_total_nodes, merge_keys
-from .operators import categorical_entropy_nats, check_engine_arguments, format_log_size
+from .operators import ClosedLoopOperators, categorical_entropy_nats, check_engine_arguments, format_log_size
 from .result import Evaluation
 
 OBSERVERS = ("observations+actions", "observations")
@@ -63,48 +62,18 @@ def beliefs_depend_on_theta(controller, observer: str) -> bool:
     return check_observer(observer) == "observations" or controller_reads(controller) == "state"
 
 
-def _action_indices(product: ProductPOMDP, controller) -> np.ndarray:
-    """The product's index of each controller action, checked; the rows of a state controller must be the
-    product's states, a finite-state controller's update must read the product's observations."""
-    missing = [a for a in controller.actions if a not in product.actions]
-    if missing:
-        raise InvalidModel(
-            f"the controller's action {missing[0]!r} is not an action of the product (product "
-            f"actions: {', '.join(product.actions)})"
-        )
-    if controller_reads(controller) == "state":
-        names = tuple(getattr(controller, "memory_names", ()))
-        if names != tuple(product.states):
-            raise InvalidModel(
-                f"the state controller's rows are {len(names)} states, not this product's "
-                f"{product.n_states} states (build it with state_controller(product))"
-            )
-    elif controller.memory_update.shape[1] != product.n_observations:
-        raise InvalidModel(
-            f"the controller's memory update reads {controller.memory_update.shape[1]} observations; "
-            f"the product has {product.n_observations}"
-        )
-    return np.array([product.actions.index(a) for a in controller.actions], dtype=np.intp)
-
-
-class PerCallPasses:
-    """The operators of one (product, controller, horizon, observer) and the forward and reverse passes."""
+class PerCallPasses(ClosedLoopOperators):
+    """The forward and reverse passes of one (product, controller, horizon, observer) (module docstring), on the
+    operators of :class:`~exact.engines.operators.ClosedLoopOperators`."""
 
     def __init__(
         self, product: ProductPOMDP, controller, horizon: int, observer: str, merge: bool, max_nodes: int | None
     ):
+        super().__init__(product, controller, horizon, allow_state=True)
         self.product, self.controller, self.observer, self.merge = product, controller, observer, merge
-        self.convention = product.convention
-        self.decisions = self.convention.decisions(horizon)
-        self.act = _action_indices(product, controller)
         self.by_state = controller_reads(controller) == "state"
-        self.N, self.O = product.n_states, product.n_observations
-        self.emission_rows = np.ascontiguousarray(product.emission.transpose(0, 2, 1))  # (A, O, N)
-        self.transition = [sp.csr_array(m) for m in product.transition]  # [v, v2] = Delta(v2 | v, a)
-        self.transition_t = [m.T.tocsr() for m in self.transition]
-        partition = product.secret_classes
-        self.class_of, self.k = partition.class_of, partition.k
-        self.masks = np.concatenate([partition.masks(), product.final[None, :]]).astype(float).T  # (N, k + 1)
+        self.class_of = product.secret_classes.class_of
+        self.masks = self.read_masks.T  # (N, k + 1)
         self.final = product.final.astype(float)
         self.max_nodes = max_nodes
         # the observer's symbols: (action i, o) or o alone; symbol_actions[s] = the actions it sums over
@@ -120,27 +89,15 @@ class PerCallPasses:
         """w_{a_i} per node: psi(a_i | x_n) as an (n, 1) column, or psi(a_i | .) as a (1, N) row."""
         return psi[None, :, i] if self.by_state else psi[memory, i][:, None]
 
-    def move(self, block: np.ndarray, a: int, moves: bool) -> np.ndarray:
-        """block @ T^a (rows are vectors over states), or block when the step does not move."""
-        if not moves:
-            return block
-        return (self.transition_t[self.act[a]] @ block.T).T
-
-    def move_back(self, block: np.ndarray, a: int, moves: bool) -> np.ndarray:
-        """T^a g for a batch of adjoints g of shape (n, N, J)."""
-        if not moves:
-            return block
-        op = self.transition[self.act[a]]
-        n, N, J = block.shape
-        return (op @ block.transpose(1, 0, 2).reshape(N, n * J)).reshape(N, n, J).transpose(1, 0, 2)
-
     def pushed(self, beliefs: np.ndarray, memory: np.ndarray, psi: np.ndarray, t: int, s: int) -> np.ndarray:
         """L_y(b) for symbol s and every row b of ``beliefs``: sum_{a in A(s)} (b * w_a * E(o|., a)) T^a."""
-        moves = self.convention.moves(t, self.decisions)
+        moves = self.moves(t)
         o = self.symbol_obs[s]
         child = np.zeros_like(beliefs)
         for i in self.symbol_actions[s]:
-            child += self.move(beliefs * self.weights(psi, memory, i) * self.emission_rows[self.act[i], o], i, moves)
+            a = self.act[i]
+            block = beliefs * self.weights(psi, memory, i) * self.emission_rows[a, o]
+            child += self.moved(block, a) if moves else block
         return child
 
     def step(self, beliefs: np.ndarray, memory: np.ndarray, psi: np.ndarray, t: int) -> np.ndarray:
@@ -211,7 +168,7 @@ class PerCallPasses:
         grad_psi = np.zeros(((len(layers[0]["beliefs"]),) if per_node else ()) + psi.shape + (J,))
         for t in range(len(layers) - 1, -1, -1):
             layer = layers[t]
-            moves = self.convention.moves(t, self.decisions)
+            moves = self.moves(t)
             parent, symbol = layer["parent"], layer["symbol"]
             g = child_adjoint if t == len(layers) - 1 else child_adjoint[layer["child"]]
             beliefs, mass, memory = layer["beliefs"], layer["mass"], layer["memory"]
@@ -223,7 +180,8 @@ class PerCallPasses:
                     continue
                 p = parent[edges]
                 emitted = self.emission_rows[self.act[i], obs[edges]]  # (E, N)
-                back = self.move_back(g[edges], i, moves) * emitted[:, :, None]  # E(o|v,a) (T^a g)(v)
+                moved = self.moved_back(g[edges], self.act[i]) if moves else g[edges]
+                back = moved * emitted[:, :, None]  # E(o|v,a) (T^a g)(v)
                 w = self.weights(psi, memory[p], i)
                 np.add.at(adjoint, p, w[:, :, None] * back)
                 forward = beliefs[p] * mass[p][:, None]  # (E, N)
@@ -275,7 +233,7 @@ def evaluate_per_call(
     last = layers[-1]
     mass = last["mass"][last["parent"]]
     split = reads @ passes.masks  # (E, k + 1): per class, then F
-    classes, success = split[:, : passes.k], split[:, passes.k]
+    classes, success = split[:, : passes.classes], split[:, passes.classes]
     total = classes.sum(axis=1)
     entropy = total * categorical_entropy_nats(classes)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -359,7 +317,7 @@ def sequence_terms(
     for layer, rest in zip(layers, to_go):
         layer["mass"] = 1.0 / rest  # P(y_{0:t-1}) / P(y): the backward pass then gives d/dtheta [.] / P(y)
     split = child @ passes.masks
-    classes, final = split[:, : passes.k], split[:, passes.k]
+    classes, final = split[:, : passes.classes], split[:, passes.classes]
     total = classes.sum(axis=1)
     with np.errstate(divide="ignore", invalid="ignore"):
         log_posterior = np.where(classes > 0, np.log(classes / total[:, None]), 0.0)

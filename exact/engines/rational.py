@@ -171,6 +171,8 @@ def evaluate_rational(
         convention=run.convention,
         alpha=alpha,
         entropy_unit=unit,
+        class_probabilities=(secret, total - secret),
+        class_names=product.secret_classes.names,
     )
 
 

@@ -15,7 +15,7 @@ import sympy
 from .._validation import entropy_unit as check_entropy_unit
 from .._validation import whole_number
 from ..errors import InvalidArgument
-from ..model.time import TimeConvention
+from .result import ResultFields
 
 #: Most significant digits :meth:`RationalEvaluation.entropy_value` computes (10,000 digits of a few hundred
 #: logarithms take seconds; more is refused rather than left to run for minutes).
@@ -37,8 +37,8 @@ class SequencePosterior:
     success_posterior: Fraction
 
 
-@dataclass(frozen=True)
-class RationalEvaluation:
+@dataclass(frozen=True, kw_only=True)
+class RationalEvaluation(ResultFields[Fraction]):
     """Exact values for one (product, controller, horizon, convention).
 
     ``success_probability`` = P(W_T = 1), ``secret_probability`` = P(Z_T = 1), ``total_probability`` = sum_y P(y)
@@ -51,16 +51,10 @@ class RationalEvaluation:
     :meth:`entropy_value`, :meth:`entropy_expression`, :meth:`objective_digits` and :meth:`objective_value`.
     """
 
-    success_probability: Fraction
-    secret_probability: Fraction
     total_probability: Fraction
-    posterior_law: Mapping
+    posterior_law: Mapping[Fraction, Fraction]
     sequences: int
     nodes: int
-    horizon: int
-    convention: TimeConvention
-    alpha: Fraction = Fraction(1)
-    entropy_unit: str = "bits"
 
     def log_coefficients(self) -> dict[Fraction, Fraction]:
         """{r: c_r} with H(Z_T | Y) = sum_r c_r log r in nats: each posterior z of mass m adds -m z to c_z and

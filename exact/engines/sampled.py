@@ -45,6 +45,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
+from numpy.typing import NDArray
 
 from .._validation import choice, parameter_array, real_number, whole_number
 from .._validation import entropy_unit as check_entropy_unit
@@ -52,9 +53,9 @@ from ..errors import InvalidArgument, InvalidModel
 from ..model.controllers import FiniteStateController, SoftmaxController, controller_reads
 from ..model.product import ProductPOMDP
 from ..model.time import TimeConvention, product_convention
-from .operators import categorical_entropy_nats, controller_action_indices
+from .operators import ClosedLoopOperators, categorical_entropy_nats
 from .percall import DEFAULT_OBSERVER, beliefs_depend_on_theta, check_observer, sequence_terms
-from .result import LN2, Evaluation
+from .result import LN2, GradientResult
 
 BASELINES = (None, "leave-one-out")
 SUCCESS_ESTIMATORS = ("posterior", "indicator")
@@ -183,23 +184,20 @@ class Sampler:
         self.observer = check_observer(observer)
         self.dependent = beliefs_depend_on_theta(controller, observer)  # posteriors from exact.engines.percall
         self.by_state = controller_reads(controller) == "state"
-        self.act = controller_action_indices(product, controller, allow_state=True)
-        O = product.n_observations
+        self.ops = ClosedLoopOperators(product, controller, self.horizon, allow_state=True)
+        self.act = self.ops.act
         self.initial = _RowSampler(product.initial[None, :])
-        self.emission = _RowSampler(product.emission.reshape(-1, O))  # row a * N + v
+        self.emission = _RowSampler(product.emission.reshape(-1, product.n_observations))  # row a * N + v
         self.transition = _RowSampler(sp.vstack(product.transition, format="csr"))  # row a * N + v
-        self.emission_rows = np.ascontiguousarray(product.emission.transpose(0, 2, 1))  # (A, O, N)
-        # Sparse (Delta^a)^T: the products are single-threaded and cheaper than dense BLAS for these sparse rows
-        # (multi-threaded BLAS slows down badly on a loaded 2-core machine).
-        self.forward = {a: sp.csr_array(product.transition[a].T) for a in self.act}
 
     def _move_forward(self, alpha: np.ndarray, actions: np.ndarray) -> np.ndarray:
-        """alpha_k <- alpha_k Delta^{a_k}, grouped by action."""
+        """alpha_k <- alpha_k Delta^{a_k}, grouped by action (sparse products: single-threaded, and cheaper than
+        dense BLAS for these sparse rows on a loaded machine)."""
         moved = np.empty_like(alpha)
         for i, a in enumerate(self.act):
             rows = np.flatnonzero(actions == i)
             if rows.size:
-                moved[rows] = (self.forward[a] @ alpha[rows].T).T
+                moved[rows] = self.ops.moved(alpha[rows], a)
         return moved
 
     def draw(self, theta: np.ndarray, samples: int, rng: np.random.Generator | int | None = None) -> SampleBatch:
@@ -253,7 +251,7 @@ class Sampler:
             i = policy.draw(row, rng.random(M))
             a = self.act[i]
             o = self.emission.draw(a * N + v, rng.random(M))
-            alpha *= self.emission_rows[a, o]
+            alpha *= self.ops.emission_rows[a, o]
             likelihood = alpha.sum(axis=1)  # P(o_t | o_{0:t-1}, a_{0:t}), alpha being normalised before
             alpha *= (1.0 / likelihood)[:, None]
             log_probability += log_psi[row, i] + np.log(likelihood)
@@ -486,8 +484,8 @@ def score_function_estimate(
     return _score_function(scores, squared, values, (scores.shape[1],), baseline)
 
 
-@dataclass(frozen=True)
-class SampledEvaluation:
+@dataclass(frozen=True, kw_only=True)
+class SampledEvaluation(GradientResult):
     """Monte-Carlo estimates for one (product, controller, theta, horizon, convention), with standard errors.
 
     The fields without ``_se`` have the meaning (and units) of the same fields of :class:`~exact.engines.result.Evaluation`;
@@ -497,38 +495,18 @@ class SampledEvaluation:
     (P(C = c), Rao-Blackwellised) and ``class_probabilities_se`` are per class of ``class_names``.
     """
 
-    entropy_nats: float
-    success_probability: float
-    secret_probability: float
-    entropy_gradient_nats: np.ndarray
-    success_gradient: np.ndarray
     entropy_nats_se: float
     success_probability_se: float
     secret_probability_se: float
-    entropy_gradient_nats_se: np.ndarray
-    success_gradient_se: np.ndarray
+    entropy_gradient_nats_se: NDArray[np.float64]
+    success_gradient_se: NDArray[np.float64]
     objective_se: float
-    objective_gradient_se: np.ndarray
+    objective_gradient_se: NDArray[np.float64]
     samples: int
-    horizon: int
-    convention: TimeConvention
-    alpha: float = 1.0
-    entropy_unit: str = "bits"
     engine: str = "sampled"
-    gradient: str = "true"
     baseline: str | None = None
     success_estimator: str = "posterior"
-    class_names: tuple[str, ...] = ()
-    class_probabilities: tuple[float, ...] = ()
     class_probabilities_se: tuple[float, ...] = ()
-
-    # The derived quantities are Evaluation's own definitions (units, objective H - alpha P of eq. 3).
-    entropy_bits = Evaluation.entropy_bits
-    entropy_gradient_bits = Evaluation.entropy_gradient_bits
-    entropy = Evaluation.entropy
-    entropy_gradient = Evaluation.entropy_gradient
-    objective = Evaluation.objective
-    objective_gradient = Evaluation.objective_gradient
 
     @property
     def entropy_bits_se(self) -> float:

@@ -35,6 +35,7 @@ from ..model.controllers import FiniteStateController, TabularController
 from ..model.product import ProductPOMDP
 from ..model.time import TimeConvention, product_convention
 from .rational import sequence_posteriors
+from .result import ResultFields
 
 #: Default budget on the prefixes the per-sequence pass expands (symbolic mode is for tiny models).
 DEFAULT_MAX_PREFIXES = 5_000
@@ -60,8 +61,8 @@ def softmax_probabilities(theta: sympy.Matrix) -> sympy.Matrix:
     return sympy.Matrix(rows)
 
 
-@dataclass(frozen=True)
-class SymbolicEvaluation:
+@dataclass(frozen=True, kw_only=True)
+class SymbolicEvaluation(ResultFields[sympy.Expr]):
     """H(Z_T | Y) in nats (``entropy_nats``), P(W_T = 1) (``success_probability``) and P(Z_T = 1)
     (``secret_probability``) as sympy expressions of ``parameters``, the free symbols of ``theta`` in row-major
     order (with the default theta, theta[x, a] row by row, so a gradient reshaped to ``theta.shape`` is the float
@@ -73,15 +74,9 @@ class SymbolicEvaluation:
     :meth:`objective_expression` take another unit or alpha."""
 
     entropy_nats: sympy.Expr
-    success_probability: sympy.Expr
-    secret_probability: sympy.Expr
     theta: sympy.Matrix
-    parameters: tuple
+    parameters: tuple[sympy.Symbol, ...]
     sequences: int
-    horizon: int
-    convention: TimeConvention
-    alpha: object = 1
-    entropy_unit: str = "bits"
 
     def entropy_expression(self, unit: str = "bits") -> sympy.Expr:
         """H(Z_T | Y) in ``unit`` ('bits' divides the nats by log 2)."""
@@ -148,10 +143,10 @@ def symbolic_evaluation(
     convention = product_convention(product, convention)
     sequences = sequence_posteriors(product, TabularController.uniform(controller), horizon, max_nodes=max_prefixes)
     scale = Fraction(A) ** convention.decisions(horizon)  # P(o | a) = |A|^D P_uniform(y)
-    groups: dict = {}  # counts of (memory, action) -> [{r: c_r} of H, P coefficient, P(Z) coefficient]
+    groups: dict = {}  # counts of (memory, action) -> [{r: c_r} of H, P coefficient, P(Z) and P(not Z) coefficients]
     for seq in sequences:
-        counts = tuple(sorted(Counter(zip(seq.memories, seq.actions)).items()))
-        group = groups.setdefault(counts, [{}, Fraction(0), Fraction(0)])
+        counts = tuple(sorted(Counter(zip(seq.memories, seq.actions, strict=True)).items()))
+        group = groups.setdefault(counts, [{}, Fraction(0), Fraction(0), Fraction(0)])
         p_oa = seq.probability * scale
         z = seq.secret_posterior
         if 0 < z < 1:
@@ -159,13 +154,15 @@ def symbolic_evaluation(
                 group[0][r] = group[0].get(r, Fraction(0)) - p_oa * r
         group[1] += p_oa * seq.success_posterior
         group[2] += p_oa * z
-    entropy, success, secret = [], [], []
-    for counts, (entropy_terms, w, z) in groups.items():
+        group[3] += p_oa * (1 - z)
+    entropy, success, secret, other = [], [], [], []
+    for counts, (entropy_terms, w, z, not_z) in groups.items():
         monomial = sympy.Mul(*[psi[x, i] ** n for (x, i), n in counts])
         logs = sympy.Add(*[_rational(c) * sympy.log(_rational(r)) for r, c in entropy_terms.items()])
         entropy.append(logs * monomial)
         success.append(_rational(w) * monomial)
         secret.append(_rational(z) * monomial)
+        other.append(_rational(not_z) * monomial)
     parameters = tuple(dict.fromkeys(s for entry in theta for s in sorted(entry.free_symbols, key=str)))
     return SymbolicEvaluation(
         entropy_nats=sympy.Add(*entropy),
@@ -176,8 +173,10 @@ def symbolic_evaluation(
         sequences=len(sequences),
         horizon=int(horizon),
         convention=convention,
-        alpha=alpha,
+        alpha=sympy.sympify(alpha),
         entropy_unit=entropy_unit,
+        class_probabilities=(sympy.Add(*secret), sympy.Add(*other)),
+        class_names=product.secret_classes.names,
     )
 
 

@@ -223,6 +223,7 @@ def evaluation_of(
         total_probability=total,
         horizon=int(horizon),
         convention=TimeConvention(convention),
+        alpha=1.0,
         engine="brute-force",
         class_probabilities=tuple(classes),
         class_names=tuple(class_names),

@@ -81,7 +81,7 @@ from ..operators import (
     normalise_rows,
     take_rows,
 )
-from ..result import LN2
+from ..result import LN2, ResultFields
 
 #: One decade of the nested levels (times 10^k): the kept sets of the levels are nested (module docstring).
 NESTED_SERIES = (1.0, 1.25, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 8.0)
@@ -357,7 +357,7 @@ class CutLayer:
 
 
 @dataclass(frozen=True)
-class BoundedEvaluation:
+class BoundedEvaluation(ResultFields[float]):
     """A certified interval for H(C | Y) and exact linear quantities at one theta (module docstring).
 
     ``entropy_nats_lower`` <= H(C | Y) <= ``entropy_nats_upper``; ``success_probability`` = P(W_T = 1),
@@ -370,14 +370,8 @@ class BoundedEvaluation:
 
     entropy_nats_lower: float
     entropy_nats_upper: float
-    success_probability: float
-    secret_probability: float
-    class_probabilities: tuple[float, ...]
-    class_names: tuple[str, ...]
     residual_mass: float
     total_probability: float
-    horizon: int
-    convention: TimeConvention
     bound: int
     kept_per_layer: int
     nodes: int
@@ -385,8 +379,6 @@ class BoundedEvaluation:
     exact: bool
     rule: str
     residual_entropy_nats: float = 0.0
-    alpha: float = 1.0
-    entropy_unit: str = "bits"
     entropy_gradient_nats_upper: np.ndarray | None = field(default=None, repr=False)
     success_gradient: np.ndarray | None = field(default=None, repr=False)
 

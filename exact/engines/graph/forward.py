@@ -28,6 +28,7 @@ from ...model.controllers import FiniteStateController
 from ...model.product import ProductPOMDP
 from ...model.time import TimeConvention, product_convention
 from ..operators import StepOperators, check_engine_arguments
+from ..result import FloatResult
 from .compiled import (
     CHUNK_BYTES,
     CHUNK_WORK,
@@ -44,40 +45,17 @@ from .compiled import (
 )
 from .merge import GrowArray, MergeTable, RowStore
 
-LN2 = math.log(2.0)
-
 
 @dataclass(frozen=True)
-class ValueEvaluation:
+class ValueEvaluation(FloatResult):
     """The values of one (product, policy, horizon) without gradients (:func:`evaluate_values`): H(C | Y) in nats,
     P(W_T = 1), P(Z_T = 1), sum_y P(y), P(C = c) per class, the objective H - alpha P in ``entropy_unit``, and
     ``nodes`` (the merged nodes of the non-last decisions; the last is not merged)."""
 
-    entropy_nats: float
-    success_probability: float
-    secret_probability: float
     total_probability: float
-    horizon: int
-    convention: TimeConvention
-    alpha: float
-    entropy_unit: str
     nodes: int
-    class_probabilities: tuple[float, ...]
-    class_names: tuple[str, ...]
     engine: str = "value"
     gradient: str = "none"
-
-    @property
-    def entropy_bits(self) -> float:
-        return self.entropy_nats / LN2
-
-    @property
-    def entropy(self) -> float:
-        return self.entropy_bits if self.entropy_unit == "bits" else self.entropy_nats
-
-    @property
-    def objective(self) -> float:
-        return self.entropy - self.alpha * self.success_probability
 
     def to_dict(self) -> dict:
         return {
