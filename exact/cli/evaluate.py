@@ -9,8 +9,14 @@ from ..engines.dispatch import evaluate
 from ..engines.graph.compiled import format_bytes, project_compile
 from ..engines.graph.forward import project_value_pass
 from ..engines.percall import beliefs_depend_on_theta
-from ..engines.rational import RATIONAL_MAX_NODES, evaluate_rational
-from ..engines.rational_results import MAX_DIGITS, RationalEvaluation, check_digits, decimal_digits
+from ..engines.rational import (
+    MAX_DIGITS,
+    RATIONAL_MAX_NODES,
+    RationalEvaluation,
+    check_digits,
+    decimal_digits,
+    evaluate_rational,
+)
 from ..model.controllers import TabularController
 from ..model.decimal_fractions import decimal_fraction
 from .bounded import add_bound_options, bound_given, run_bounded
