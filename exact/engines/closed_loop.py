@@ -6,25 +6,28 @@ At decision t, in state v with controller memory x (paper, Problem 2 and Props. 
     P(a, o, v' | v, x) = psi(a | x) E(o | v, a) Delta(v' | v, a)
 
 except that a decision that does not move (the last one under observe-last, :meth:`TimeConvention.moves
-<exact.engines.result.TimeConvention.moves>`) keeps v' = v: its factor Delta is 1. The number of decisions is
-:meth:`TimeConvention.decisions <exact.engines.result.TimeConvention.decisions>` (the horizon rule).
+<exact.model.time.TimeConvention.moves>`) keeps v' = v: its factor Delta is 1. The number of decisions is
+:meth:`TimeConvention.decisions <exact.model.time.TimeConvention.decisions>` (the horizon rule).
 
 The tables are the one table of probabilities, :class:`exact.model.tables.Tables` (``transition[a][v] = ((v', Delta),
 ...)``, ``emission[a][v] = ((o, E), ...)``; positive entries only), in Fractions (a product's ``exact``) or floats
-(:func:`exact.model.tables.float_tables`). Users: the rational engine
-(:mod:`exact.engines.rational`) and the exact belief DP (:func:`exact.optimize.belief_dp.optimal_success_rational`), both through
-:func:`observation_children`; the induced DTMC and the split POMDP (:mod:`model_export.chain`,
-:mod:`model_export.pomdp`); the brute-force oracle of the tests (:mod:`exact.testing.oracles`). The vectorised float operators
-(:mod:`exact.engines.operators`, the sampler of :mod:`exact.engines.sampled`) compute the same step on arrays for speed; this
-module is their specification.
+(:func:`exact.model.tables.float_tables`). The vectorised float operators
+(:class:`exact.engines.operators.ClosedLoopOperators`, on which the tree and merged engines, the per-call passes and
+the sampler build) compute the same step on arrays for speed; this module is their specification.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterable, Iterator, Sequence
+from fractions import Fraction
+
+from ..model.tables import Tables
+
+#: The tables' kind of number: Fractions (a product's ``exact``) or floats.
+Number = Fraction | float
 
 
-def observe_and_move(tables, a: int, v: int, moves: bool, one=1) -> Iterator[tuple[int, int, object]]:
+def observe_and_move(tables: Tables, a: int, v: int, moves: bool, one: Number = 1) -> Iterator[tuple[int, int, Number]]:
     """``(o, v', E(o | v, a) Delta(v' | v, a))`` for every observation o and next state v' of positive probability
     from v under action index ``a``; without ``moves``, v' = v and Delta = ``one`` (the 1 of the tables' numbers)."""
     stay = ((v, one),)
@@ -34,8 +37,8 @@ def observe_and_move(tables, a: int, v: int, moves: bool, one=1) -> Iterator[tup
 
 
 def closed_loop_step(
-    tables, actions: Sequence[int], psi: Sequence, v: int, moves: bool, one=1
-) -> Iterator[tuple[int, int, int, object]]:
+    tables: Tables, actions: Sequence[int], psi: Sequence[Number], v: int, moves: bool, one: Number = 1
+) -> Iterator[tuple[int, int, int, Number]]:
     """``(i, o, v', psi(a_i | x) E(o | v, a_i) Delta(v' | v, a_i))`` for every controller action i (product action
     index ``actions[i]``) with ``psi[i]`` > 0 and every o, v' of positive probability (module docstring); ``psi`` is
     the row psi(. | x) of the memory x. The product is taken left to right, (psi E) Delta."""
@@ -49,12 +52,14 @@ def closed_loop_step(
                 yield i, o, v2, weight * d
 
 
-def observation_children(tables, belief, a: int, moves: bool) -> list[tuple[int, object, dict]]:
+def observation_children(
+    tables: Tables, belief: Iterable[tuple[int, Number]], a: int, moves: bool
+) -> list[tuple[int, Number, dict[int, Number]]]:
     """``[(o, P(o | b, a), r), ...]`` in observation order, for every o of positive probability from the belief (or
     any weighting) ``belief`` = ``((v, b(v)), ...)`` under action index ``a``: ``r(v') = sum_v b(v) E(o | v, a)
     Delta(v' | v, a)`` (without ``moves``, ``r(v) = b(v) E(o | v, a)``) and ``P(o | b, a) = sum r``, exactly in
     Fractions since the rows of Delta sum to 1 (Props. 1, 2: ``r / P(o | b, a)`` is the next belief)."""
-    read: dict[int, dict] = {}
+    read: dict[int, dict[int, Number]] = {}
     for v, b in belief:
         for o, v2, p in observe_and_move(tables, a, v, moves):
             row = read.setdefault(o, {})

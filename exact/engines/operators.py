@@ -1,4 +1,5 @@
-"""The observable operators of one evaluation, shared by the exact engines (tree and merged).
+"""The observable operators of one evaluation, shared by every float engine: the tree and merged engines, the bounded
+graph, the per-call passes and the sampler.
 
 For a batch of forward vectors f (one row per node, unnormalised or normalised) and their memories x, one
 decision step computes every positive-probability child (action a, observation o):
@@ -17,13 +18,17 @@ bytes and work follow the support of the beliefs, not N. Both add the same produ
 children and normalised beliefs are equal to the last bit (and merge alike); the leaf reads agree to 1e-15.
 :func:`normalise_rows` and :func:`exact.engines.graph.compiled.merge_keys` take either.
 
-Specification: these operators compute, on arrays and for speed, the closed-loop step of :mod:`exact.engines.closed_loop`
-(:func:`~exact.engines.closed_loop.closed_loop_step`), whose number-generic loop is the one definition of that step.
+Specification: these operators compute, on arrays and for speed, the closed-loop step of
+:mod:`exact.engines.closed_loop` (:func:`~exact.engines.closed_loop.closed_loop_step`), whose number-generic loop is
+the one definition of that step. :class:`ClosedLoopOperators` holds what does not depend on theta (E, T^a, the read
+masks); :class:`StepOperators` adds the action weights, the belief rows' representation and the leaf reads.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from typing import Any, TypeAlias
 
 import numpy as np
 import scipy.sparse as sp
@@ -45,6 +50,13 @@ SPARSE_MIN_BATCH = 20_000
 #: Representations of the belief rows an engine may be asked for (``beliefs=``).
 BELIEF_ROWS = ("auto", "dense", "sparse")
 
+FloatArray: TypeAlias = NDArray[np.float64]
+IndexArray: TypeAlias = NDArray[np.intp]
+#: A batch of belief rows (vectors over the states): a dense ``(rows, N)`` float array or a canonical
+#: ``scipy.sparse.csr_array``. scipy ships no type information, so to mypy a CSR array is Any, and so is this union
+#: (written as Any: the union would need a cast after every ``sp.issparse`` test).
+Rows: TypeAlias = Any
+
 
 def sparse_rows_pay(n_states: int, mean_support: float, rows: int) -> bool:
     """Whether CSR belief rows are faster than dense ones for a batch of ``rows`` rows of ``n_states`` entries with
@@ -56,7 +68,7 @@ def sparse_rows_pay(n_states: int, mean_support: float, rows: int) -> bool:
     return rows * n_states >= SPARSE_MIN_BATCH and SPARSE_ROW_COST + mean_support <= DENSE_ENTRY_COST * n_states
 
 
-def mean_support(rows) -> float:
+def mean_support(rows: Rows) -> float:
     """The mean number of positive entries per row of a dense or CSR batch of belief rows."""
     n = rows.shape[0]
     if n == 0:
@@ -64,7 +76,7 @@ def mean_support(rows) -> float:
     return (rows.nnz if sp.issparse(rows) else np.count_nonzero(rows)) / n
 
 
-def take_rows(rows: sp.csr_array, index: np.ndarray) -> sp.csr_array:
+def take_rows(rows: sp.csr_array, index: IndexArray) -> sp.csr_array:
     """``rows[index]`` of a canonical CSR array, canonical (one vectorised gather; scipy's fancy indexing is
     slower)."""
     starts = rows.indptr[index]
@@ -75,14 +87,16 @@ def take_rows(rows: sp.csr_array, index: np.ndarray) -> sp.csr_array:
     return _csr(rows.data[position], rows.indices[position], indptr, rows.shape[1])
 
 
-def stack_rows(blocks: list, n_states: int):
+def stack_rows(blocks: list[Rows], n_states: int) -> Rows:
     """The blocks of rows one under the other (all dense, or all CSR); an empty dense batch when there are none."""
     if not blocks:
         return np.zeros((0, n_states))
     if not sp.issparse(blocks[0]):
         return np.concatenate(blocks)
-    offsets = np.cumsum([0] + [b.nnz for b in blocks[:-1]])
-    indptr = np.concatenate([[0]] + [b.indptr[1:] + off for b, off in zip(blocks, offsets)])
+    offsets = np.cumsum([0] + [b.nnz for b in blocks[:-1]], dtype=np.int64)
+    indptr = np.concatenate(
+        [np.zeros(1, dtype=np.int64)] + [b.indptr[1:] + off for b, off in zip(blocks, offsets, strict=True)]
+    )
     return _csr(
         np.concatenate([b.data for b in blocks]),
         np.concatenate([b.indices for b in blocks]),
@@ -91,12 +105,13 @@ def stack_rows(blocks: list, n_states: int):
     )
 
 
-def normalise_rows(rows) -> np.ndarray:
+def normalise_rows(rows: Rows) -> FloatArray:
     """Divide each row (dense or CSR) in place by its sum q (b = f / q); returns q. Both sum a row's entries
     one after the other in column order (a dense row's zeros add nothing), so equal rows give equal bits."""
     if sp.issparse(rows):
         lengths = np.diff(rows.indptr)
-        q = np.bincount(np.repeat(np.arange(rows.shape[0]), lengths), weights=rows.data, minlength=rows.shape[0])
+        row_of = np.repeat(np.arange(rows.shape[0]), lengths)
+        q: FloatArray = np.asarray(np.bincount(row_of, weights=rows.data, minlength=rows.shape[0]), dtype=np.float64)
         rows.data /= np.repeat(q, lengths)
     else:
         q = np.cumsum(rows, axis=1)[:, -1]  # in column order (a sum may add pairwise); q of an empty row: 0
@@ -104,7 +119,7 @@ def normalise_rows(rows) -> np.ndarray:
     return q
 
 
-def as_rows(rows, sparse: bool):
+def as_rows(rows: Rows, sparse: bool) -> Rows:
     """A batch of belief rows in the asked representation (a canonical CSR array when ``sparse``)."""
     if sparse == sp.issparse(rows):
         return rows
@@ -115,7 +130,7 @@ def as_rows(rows, sparse: bool):
     return rows.toarray()
 
 
-def _csr(data, indices, indptr, n_states: int) -> sp.csr_array:
+def _csr(data: FloatArray, indices: IndexArray, indptr: IndexArray, n_states: int) -> sp.csr_array:
     out = sp.csr_array((data, indices, indptr), shape=(len(indptr) - 1, n_states))
     out.has_sorted_indices = True  # built from sorted rows: spare scipy the check
     return out
@@ -125,7 +140,7 @@ def _csr(data, indices, indptr, n_states: int) -> sp.csr_array:
 ROW_BLOCK = 512
 
 
-def row_products(rows, matrix: np.ndarray) -> np.ndarray:
+def row_products(rows: Rows, matrix: FloatArray) -> FloatArray:
     """``rows @ matrix`` for dense or CSR rows, each row's product with the same bits in any batch: CSR rows by
     scipy's row-by-row kernel; dense rows in BLAS calls of one shape, blocks of :data:`ROW_BLOCK` rows (the last
     padded with zero rows), since a BLAS kernel may add a row's products in another order at the end of a
@@ -149,7 +164,7 @@ def format_log_size(log_size: float) -> str:
     return f"{math.exp(log_size):.3g}" if log_size < 700 else f"10^{log_size / math.log(10):.1f}"
 
 
-def categorical_entropy_nats(masses: np.ndarray) -> np.ndarray:
+def categorical_entropy_nats(masses: FloatArray) -> FloatArray:
     """H = -sum_c p_c log p_c with p_c = masses[:, c] / sum_c masses[:, c], 0 log 0 = 0, in nats, one value per row.
     For two classes (z, 1 - z) this is the binary entropy -z log z - (1-z) log(1-z), with the same roundings."""
     total = masses.sum(axis=1)
@@ -162,31 +177,12 @@ def categorical_entropy_nats(masses: np.ndarray) -> np.ndarray:
 def controller_action_indices(
     product: ProductPOMDP, controller: FiniteStateController, *, allow_state: bool = False
 ) -> NDArray[np.intp]:
-    """The product's index of each of the controller's actions, checked against the product.
+    """``indices[i]`` = the index in ``product.actions`` of ``controller.actions[i]``.
 
-    Parameters
-    ----------
-    product : ProductPOMDP
-        The product the controller acts on.
-    controller : FiniteStateController
-        A finite-state controller, or (with ``allow_state``) a controller on the product's states.
-    allow_state : bool
-        Accept a controller on the product's states, whose beliefs depend on theta (the per-call passes of
-        :mod:`exact.engines.percall` and the samplers, which draw its actions by state); refused otherwise.
-
-    Returns
-    -------
-    numpy.ndarray
-        ``indices[i]`` = the index in ``product.actions`` of ``controller.actions[i]``.
-
-    Raises
-    ------
-    InvalidArgument
-        A controller on the states without ``allow_state``.
-    InvalidModel
-        An action the product lacks; a memory update that reads another number of observations; a state
-        controller whose rows are not the product's states.
-    """
+    Raises :class:`~exact.errors.InvalidModel` naming an action the product lacks, a memory update that reads
+    another number of observations, or a state controller whose rows are not the product's states; and
+    :class:`~exact.errors.InvalidArgument` for a controller on the product's states, whose beliefs depend on theta
+    (:mod:`exact.engines.percall`), unless ``allow_state`` (the per-call passes and the samplers)."""
     reads_state = controller_reads(controller) == "state"
     if reads_state and not allow_state:
         raise InvalidArgument(
@@ -215,11 +211,29 @@ def controller_action_indices(
     return np.array([product.actions.index(name) for name in controller.actions], dtype=np.intp)
 
 
+def outside_action_score(controller: FiniteStateController) -> Callable[[FloatArray, FloatArray], FloatArray]:
+    """The controller's ``outside_action_score(theta, weights_per_memory)``: the score of the authors' dummy action
+    at each memory, for their biased estimator (docs/conventions.md); raises
+    :class:`~exact.errors.InvalidModel` naming a controller that has none."""
+    score = getattr(controller, "outside_action_score", None)
+    if score is None:
+        raise InvalidModel(
+            f"gradient='biased' needs a controller with outside_action_score; {type(controller).__name__} has none"
+        )
+    return score
+
+
 def check_engine_arguments(
-    product, convention, horizon, alpha: float, entropy_unit: str, gradient: str
+    product: ProductPOMDP,
+    convention: TimeConvention | str | None,
+    horizon: int,
+    alpha: float,
+    entropy_unit: str,
+    gradient: str,
 ) -> tuple[TimeConvention, int]:
     """The argument checks every engine shares (:mod:`exact._validation`); returns the product's convention
-    (``convention``, if stated, must agree: :func:`~exact.engines.result.product_convention`) and the horizon as an int."""
+    (``convention``, if stated, must agree: :func:`~exact.model.time.product_convention`) and the horizon as an
+    int."""
     convention = product_convention(product, convention)
     horizon = convention.check_horizon(horizon)
     if gradient not in ("true", "biased"):
@@ -338,12 +352,12 @@ class StepOperators(ClosedLoopOperators):
             read = (product.transition[a] @ self.read_masks.T).T if last_moves else self.read_masks
             self.leaf_ops[a] = np.concatenate([product.emission[a] * m[:, None] for m in read], axis=1)
 
-    def masses(self, forward, memory):
+    def masses(self, forward: Rows, memory: IndexArray) -> FloatArray:
         """masses[i, n, o] = psi(a_i | x_n) * sum_v E(o | v, a_i) alpha_n(v): the probability of each child."""
         probs = self.pi[memory]  # (n, A_pol)
         return np.stack([(forward @ self.emission[a]) * probs[:, [i]] for i, a in enumerate(self.act)])
 
-    def sparse_rows(self, forward) -> bool:
+    def sparse_rows(self, forward: Rows) -> bool:
         """Whether :meth:`children` of the batch ``forward`` are built as CSR rows (class docstring)."""
         return self.sparse_batch(forward.shape[0], mean_support(forward))
 
@@ -354,7 +368,9 @@ class StepOperators(ClosedLoopOperators):
             return self.beliefs == "sparse"
         return rows * self.N >= SPARSE_MIN_BATCH and sparse_rows_pay(self.N, support, rows)
 
-    def children(self, forward, memory, t, *, action: int | None = None, sparse: bool | None = None):
+    def children(
+        self, forward: Rows, memory: IndexArray, t: int, *, action: int | None = None, sparse: bool | None = None
+    ) -> tuple[IndexArray, IndexArray, IndexArray, Rows]:
         """All positive-probability (action, observation) children of a batch of nodes at step t < last, grouped
         by action: returns (parent, action, obs, child vectors). ``forward`` is dense or CSR; the children are CSR
         when :meth:`sparse_rows` says so (or ``sparse``, when given), then canonical: sorted indices, no stored
@@ -379,8 +395,8 @@ class StepOperators(ClosedLoopOperators):
                 obs,
                 block if sparse else np.ascontiguousarray(block),
             )
-        action, parent, obs = np.nonzero(self.masses(forward, memory) > 0)  # sorted by action
-        bounds = np.searchsorted(action, np.arange(len(self.act) + 1))
+        actions, parent, obs = np.nonzero(self.masses(forward, memory) > 0)  # sorted by action
+        bounds = np.searchsorted(actions, np.arange(len(self.act) + 1))
         blocks = []
         for i, a in enumerate(self.act):
             lo, hi = bounds[i], bounds[i + 1]
@@ -392,9 +408,19 @@ class StepOperators(ClosedLoopOperators):
                 if sparse
                 else self._dense_block(forward, p, o, i, a, probs, moves)
             )
-        return parent, action, obs, stack_rows(blocks, self.N)
+        return parent, actions, obs, stack_rows(blocks, self.N)
 
-    def _dense_block(self, forward, p, o, i, a, probs, moves):
+    def _dense_block(
+        self,
+        forward: FloatArray,
+        p: IndexArray,
+        o: IndexArray,
+        i: int,
+        a: int,
+        probs: FloatArray,
+        moves: bool,
+    ) -> FloatArray:
+        """The children (p, i, o) of dense rows: psi(a_i | x_p) (f_p * E(o | ., a)), moved by T^a when ``moves``."""
         block = forward[p]  # a new array: scaled in place below
         block *= self.emission_rows[a, o]
         block *= probs[p, i][:, None]
@@ -402,7 +428,16 @@ class StepOperators(ClosedLoopOperators):
             block = self.moved(block, a)  # (N, n) C-ordered: the block is F-ordered
         return block
 
-    def _sparse_block(self, forward, p, o, i, a, probs, moves):
+    def _sparse_block(
+        self,
+        forward: sp.csr_array,
+        p: IndexArray,
+        o: IndexArray,
+        i: int,
+        a: int,
+        probs: FloatArray,
+        moves: bool,
+    ) -> sp.csr_array:
         """The dense block's numbers on the support: the same products entry by entry, then T^a as CSR."""
         rows = take_rows(forward, p)
         entry_row = np.repeat(np.arange(len(p)), np.diff(rows.indptr))
@@ -418,14 +453,16 @@ class StepOperators(ClosedLoopOperators):
             block.eliminate_zeros()  # products that underflow to 0
         return block
 
-    def leaf_edges(self, forward, memory):
+    def leaf_edges(self, forward: Rows, memory: IndexArray) -> dict[str, np.ndarray]:
         """The last decision, for every positive-probability leaf edge (parent, action i, o): its mass in each
         secret class (``classes``, edges x k; class 0 is F_sec for the bit), in all of them (``total``), in F
         (``final``), and ``entropy`` = total * H(C | leaf) in nats; masses include psi(a_i | x). Returns a dict of
         arrays with one row per edge."""
         probs = self.pi[memory]
         n, k = forward.shape[0], self.classes
-        parts: dict[str, list] = {key: [] for key in ("parent", "action", "obs", "classes", "total", "final")}
+        parts: dict[str, list[np.ndarray]] = {
+            key: [] for key in ("parent", "action", "obs", "classes", "total", "final")
+        }
         for i, a in enumerate(self.act):
             split = row_products(forward, self.leaf_ops[a]).reshape(n, k + 1, self.O) * probs[:, i, None, None]
             classes, final = split[:, :k], split[:, k]

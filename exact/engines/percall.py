@@ -19,8 +19,8 @@ read vector r = f' gives V(r) = -sum_c m_c log(m_c / sum m) (m_c = r's mass in c
 Every map is linear in f and V is homogeneous of degree one in r, so the value-to-go of a node is homogeneous of
 degree one in f and its gradient (the adjoint) homogeneous of degree zero: prefixes with the same memory and
 the same normalised belief share their adjoint, and the merged engine (``merge=True``, engine ``"per-call"``)
-merges them as :func:`exact.engines.graph.compiled.merge_keys` does, at each call (the beliefs are theta's). The reverse pass carries
-the adjoints g = dV / d f:
+merges them as :func:`exact.engines.graph.compiled.merge_keys` does, at each call (the beliefs are theta's). The
+reverse pass carries the adjoints g = dV / d f:
 
     g(node) = sum_{edges} sum_{a in A(y)} w_a * E(o | ., a) * (T^a g(child)),
     dV / d psi(a | x) += sum_{edges at x} (f * E(o | ., a)) . (T^a g(child))       (finite-state controller)
@@ -40,24 +40,35 @@ import numpy as np
 
 from .._validation import parameter_array, shown, whole_number
 from ..errors import EnumerationTooLarge, InvalidArgument
-from ..model.controllers import controller_reads
+from ..model.controllers import FiniteStateController, controller_reads
 from ..model.product import ProductPOMDP
+from ..model.time import TimeConvention
 from .graph.compiled import DEFAULT_MAX_NODES, log_total_nodes, merge_keys
-from .operators import ClosedLoopOperators, categorical_entropy_nats, check_engine_arguments, format_log_size
+from .operators import (
+    ClosedLoopOperators,
+    FloatArray,
+    IndexArray,
+    categorical_entropy_nats,
+    check_engine_arguments,
+    format_log_size,
+)
 from .result import Evaluation
 
 OBSERVERS = ("observations+actions", "observations")
 DEFAULT_OBSERVER = "observations+actions"
+#: One layer of a pass: ``beliefs``, ``mass``, ``memory`` of its nodes; ``parent``, ``symbol`` (and ``child``) of
+#: its edges.
+Layer = dict[str, np.ndarray]
 
 
-def check_observer(observer) -> str:
+def check_observer(observer: object) -> str:
     """``observer`` if it is one of :data:`OBSERVERS`, else :class:`~exact.errors.InvalidArgument` naming them."""
     if not isinstance(observer, str) or observer not in OBSERVERS:
         raise InvalidArgument(f"observer must be one of {', '.join(map(repr, OBSERVERS))}; got {shown(observer)}")
     return observer
 
 
-def beliefs_depend_on_theta(controller, observer: str) -> bool:
+def beliefs_depend_on_theta(controller: FiniteStateController, observer: str) -> bool:
     """Whether the observer's posterior depends on theta: hidden actions, or a controller on the product state."""
     return check_observer(observer) == "observations" or controller_reads(controller) == "state"
 
@@ -67,8 +78,14 @@ class PerCallPasses(ClosedLoopOperators):
     operators of :class:`~exact.engines.operators.ClosedLoopOperators`."""
 
     def __init__(
-        self, product: ProductPOMDP, controller, horizon: int, observer: str, merge: bool, max_nodes: int | None
-    ):
+        self,
+        product: ProductPOMDP,
+        controller: FiniteStateController,
+        horizon: int,
+        observer: str,
+        merge: bool,
+        max_nodes: int | None,
+    ) -> None:
         super().__init__(product, controller, horizon, allow_state=True)
         self.product, self.controller, self.observer, self.merge = product, controller, observer, merge
         self.by_state = controller_reads(controller) == "state"
@@ -85,11 +102,11 @@ class PerCallPasses(ClosedLoopOperators):
             self.symbol_obs = np.arange(self.O)
             self.symbol_actions = [list(range(A))] * self.O
 
-    def weights(self, psi: np.ndarray, memory: np.ndarray, i: int) -> np.ndarray:
+    def weights(self, psi: FloatArray, memory: IndexArray, i: int) -> FloatArray:
         """w_{a_i} per node: psi(a_i | x_n) as an (n, 1) column, or psi(a_i | .) as a (1, N) row."""
         return psi[None, :, i] if self.by_state else psi[memory, i][:, None]
 
-    def pushed(self, beliefs: np.ndarray, memory: np.ndarray, psi: np.ndarray, t: int, s: int) -> np.ndarray:
+    def pushed(self, beliefs: FloatArray, memory: IndexArray, psi: FloatArray, t: int, s: int) -> FloatArray:
         """L_y(b) for symbol s and every row b of ``beliefs``: sum_{a in A(s)} (b * w_a * E(o|., a)) T^a."""
         moves = self.moves(t)
         o = self.symbol_obs[s]
@@ -100,21 +117,23 @@ class PerCallPasses(ClosedLoopOperators):
             child += self.moved(block, a) if moves else block
         return child
 
-    def step(self, beliefs: np.ndarray, memory: np.ndarray, psi: np.ndarray, t: int) -> np.ndarray:
+    def step(self, beliefs: FloatArray, memory: IndexArray, psi: FloatArray, t: int) -> FloatArray:
         """child[n, s] = the unnormalised child of node n's belief under symbol s (per unit mass of node n)."""
         return np.stack([self.pushed(beliefs, memory, psi, t, s) for s in range(len(self.symbol_obs))], axis=1)
 
-    def symbol_of(self, actions: np.ndarray, observations: np.ndarray) -> np.ndarray:
+    def symbol_of(self, actions: IndexArray, observations: IndexArray) -> IndexArray:
         """The observer's symbol of each (controller action index, observation) pair."""
         return actions * self.O + observations if self.observer == "observations+actions" else observations
 
-    def forward(self, psi: np.ndarray):
-        """The layers (beliefs, masses, memory, edges (parent, symbol, child node), sequence counts) and the
-        leaves (parent, symbol, read vectors r per unit parent mass)."""
+    def forward(self, psi: FloatArray) -> tuple[list[Layer], FloatArray, np.ndarray]:
+        """The layers (beliefs, masses, memory, edges (parent, symbol, child node)), the read vectors r of the
+        last layer's edges (per unit parent mass) and the sequence counts of its nodes."""
         beliefs = self.product.initial[None, :].copy()
-        mass, counts = np.ones(1), np.ones(1)
+        mass: np.ndarray = np.ones(1)
+        counts: np.ndarray = np.ones(1)
         memory = np.array([0 if self.by_state else self.controller.initial_memory])
-        layers, sizes = [], [1]
+        layers: list[Layer] = []
+        sizes = [1]
         for t in range(self.decisions):
             child = self.step(beliefs, memory, psi, t)
             q = child.sum(axis=2)
@@ -144,6 +163,8 @@ class PerCallPasses(ClosedLoopOperators):
         raise AssertionError("unreachable")  # pragma: no cover
 
     def check_budget(self, sizes: list[int], t: int) -> None:
+        """Raise :class:`~exact.errors.EnumerationTooLarge` when the layers built (``sizes``) and those projected
+        after decision t exceed ``max_nodes``."""
         if self.max_nodes is None:
             return
         log_total = log_total_nodes(sizes, self.decisions - 2 - t)
@@ -157,9 +178,51 @@ class PerCallPasses(ClosedLoopOperators):
                 budget=self.max_nodes,
             )
 
+    def read(self, reads: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """For read vectors r (rows): their mass m_c in each class, in F and in all, and the adjoint of V(r) =
+        -sum_c m_c log(m_c / sum m), dV/dr(v) = -log p_{c(v)} (0 where p_c = 0), as (rows, N)."""
+        split = reads @ self.masks  # (E, k + 1): per class, then F
+        classes, final = split[:, : self.classes], split[:, self.classes]
+        total = classes.sum(axis=1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            log_posterior = np.where(classes > 0, np.log(classes / total[:, None]), 0.0)  # (E, k)
+        return classes, final, total, -log_posterior[:, self.class_of]
+
+    def along(
+        self, psi: FloatArray, symbols: IndexArray, observations: IndexArray
+    ) -> tuple[list[Layer], FloatArray, FloatArray]:
+        """The forward pass restricted to M given sequences (``symbols[k, t]``, ``observations[k, t]``), one node
+        each: the layers, each with its mass P(y_{0:t-1}) / P(y) (so that :meth:`backward` gives d/dtheta [.] /
+        P(y)), the steps P(y_t | y_{0:t-1}) as (D, M) and the read vectors r of the sequences."""
+        M, D = symbols.shape
+        beliefs = np.broadcast_to(self.product.initial, (M, self.N)).copy()
+        memory = np.full(M, 0 if self.by_state else self.controller.initial_memory, dtype=np.intp)
+        layers: list[Layer] = []
+        steps = []
+        for t in range(D):
+            child = np.zeros_like(beliefs)
+            for symbol in np.unique(symbols[:, t]):
+                rows = symbols[:, t] == symbol
+                child[rows] = self.pushed(beliefs[rows], memory[rows], psi, t, int(symbol))
+            layers.append(
+                dict(beliefs=beliefs, memory=memory, parent=np.arange(M), symbol=symbols[:, t], child=np.arange(M))
+            )
+            steps.append(child.sum(axis=1))  # P(y_t | y_{0:t-1})
+            if t < D - 1:
+                beliefs = child / steps[-1][:, None]
+                if not self.by_state:
+                    memory = self.controller.memory_update[memory, observations[:, t]]
+        table = np.array(steps)
+        if np.any(table <= 0):
+            raise InvalidArgument("a given sequence has probability 0 under theta")
+        to_go = np.cumprod(table[::-1], axis=0)[::-1]  # prod_{s >= t} P(y_s | y_{0:s-1}) = P(y) / P(y_{0:t-1})
+        for layer, rest in zip(layers, to_go, strict=True):
+            layer["mass"] = 1.0 / rest
+        return layers, table, child
+
     def backward(
-        self, psi: np.ndarray, layers: list[dict], child_adjoint: np.ndarray, *, per_node: bool = False
-    ) -> np.ndarray:
+        self, psi: FloatArray, layers: list[Layer], child_adjoint: FloatArray, *, per_node: bool = False
+    ) -> FloatArray:
         """dV/dpsi for J values V (e.g. H and P(W)) from their adjoints at the last layer's edges (edges, N, J):
         the reverse pass of the module docstring. Returns (rows of psi, actions, J); with ``per_node`` (layers of
         one node a sequence, as :func:`sequence_terms` builds), the table of each node apart, (nodes, rows,
@@ -201,22 +264,76 @@ class PerCallPasses(ClosedLoopOperators):
 
 def evaluate_per_call(
     product: ProductPOMDP,
-    controller,
-    theta: np.ndarray,
+    controller: FiniteStateController,
+    theta: FloatArray,
     horizon: int,
     *,
     observer: str = DEFAULT_OBSERVER,
     merge: bool = True,
-    convention=None,
+    convention: TimeConvention | str | None = None,
     alpha: float = 1.0,
     entropy_unit: str = "bits",
     gradient: str = "true",
     max_nodes: int | None = DEFAULT_MAX_NODES,
 ) -> Evaluation:
-    """H(C|Y), P(W_T=1), P(C = c), both gradients and the objective H - alpha P by the passes of the module
-    docstring, for any observer (``observer``) and any controller (finite-state, or on the product state), with
-    ``merge`` (engine ``"per-call"``) or without (``"per-call-tree"``). ``max_nodes`` bounds the nodes built over
-    all layers (refused with the projection, as the compiled graph's budget; None lifts it)."""
+    """H(C | Y), P(W_T = 1), P(C = c), both gradients and the objective where the observer's beliefs depend on theta.
+
+    A forward pass over the observer's symbols y_t, f' = sum_{a in A(y_t)} (f * psi(a | .) * E(o | ., a)) T^a, reads
+    V(r) = -sum_c m_c log(m_c / sum m) and P(W, y) = r . F at the leaves, and a reverse pass carries the adjoints
+    dV / df to dV / dpsi, then to theta by ``controller.score_gradient`` (module docstring; docs/secrets.md).
+
+    Parameters
+    ----------
+    product : ProductPOMDP
+        The product; its time convention is used.
+    controller : FiniteStateController
+        A finite-state controller, or one on the product's states (:class:`~exact.model.controllers.StateController`).
+    theta : numpy.ndarray
+        Its parameters.
+    horizon : int
+        T.
+    observer : {'observations+actions', 'observations'}
+        What Y holds: the paper's observations and actions, or the observations only (the actions hidden).
+    merge : bool
+        Merge the prefixes with the same memory and normalised belief (engine ``"per-call"``), or keep one node
+        per prefix (``"per-call-tree"``).
+    convention : TimeConvention, str or None
+        A check only: it must be the product's.
+    alpha : float
+        The weight of P in the objective H - alpha P (eq. 3).
+    entropy_unit : {'bits', 'nats'}
+        The unit of H in ``entropy`` and ``objective``.
+    gradient : {'true'}
+        Only the true gradient (the authors' biased one is defined for the paper's observer and controller).
+    max_nodes : int or None
+        A bound on the nodes built over all layers, refused with the projection as the compiled graph's budget;
+        None lifts it.
+
+    Returns
+    -------
+    Evaluation
+        The values and gradients, with ``observer`` and ``nodes`` (the nodes of all layers).
+
+    Raises
+    ------
+    EnumerationTooLarge
+        The projected nodes exceed ``max_nodes``.
+    InvalidArgument
+        A bad observer, horizon, unit or convention, or ``gradient='biased'``.
+    InvalidModel
+        A controller that does not fit the product.
+
+    Examples
+    --------
+    With the actions hidden from the observer, at horizon 3 on the paper's example:
+
+    >>> import exact
+    >>> problem = exact.load_example("uav-ground-robot")
+    >>> c = problem.controller()
+    >>> ev = evaluate_per_call(problem.product, c, c.zero_parameters(), 3, observer="observations")
+    >>> print(f"{ev.entropy_bits:.6f} {ev.success_probability:.6f} {ev.sequences}")
+    0.883333 0.296296 9
+    """
     _, horizon = check_engine_arguments(product, convention, horizon, alpha, entropy_unit, gradient)
     check_observer(observer)
     if gradient != "true":
@@ -232,15 +349,9 @@ def evaluate_per_call(
     layers, reads, counts = passes.forward(psi)
     last = layers[-1]
     mass = last["mass"][last["parent"]]
-    split = reads @ passes.masks  # (E, k + 1): per class, then F
-    classes, success = split[:, : passes.classes], split[:, passes.classes]
-    total = classes.sum(axis=1)
+    classes, success, total, entropy_adjoint = passes.read(reads)
     entropy = total * categorical_entropy_nats(classes)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        log_posterior = np.where(classes > 0, np.log(classes / total[:, None]), 0.0)  # (E, k)
-    leaf_adjoint = np.stack(
-        [-log_posterior[:, passes.class_of], np.broadcast_to(passes.final, reads.shape)], axis=2
-    )  # dV/dr, (E, N, 2)
+    leaf_adjoint = np.stack([entropy_adjoint, np.broadcast_to(passes.final, reads.shape)], axis=2)  # (E, N, 2)
     grad_psi = passes.backward(psi, layers, leaf_adjoint)
     tables = [grad_psi[..., j] * psi for j in range(2)]
     entropy_gradient, success_gradient = (controller.score_gradient(theta, w) for w in tables)
@@ -266,16 +377,16 @@ def evaluate_per_call(
 
 def sequence_terms(
     product: ProductPOMDP,
-    controller,
-    theta: np.ndarray,
+    controller: FiniteStateController,
+    theta: FloatArray,
     horizon: int,
-    observations: np.ndarray,
-    actions: np.ndarray,
+    observations: IndexArray,
+    actions: IndexArray,
     *,
     observer: str = DEFAULT_OBSERVER,
 ) -> dict[str, np.ndarray]:
-    """The per-sequence terms of the sampled estimators where beliefs depend on theta (:mod:`exact.engines.sampled`), for
-    M sequences given by ``observations[k, t]`` and ``actions[k, t]`` (controller action indices, read only when
+    """The per-sequence terms of the sampled estimators where beliefs depend on theta (:mod:`exact.engines.sampled`),
+    for M sequences given by ``observations[k, t]`` and ``actions[k, t]`` (controller action indices, read only when
     the observer sees them): the passes of the module docstring restricted to these sequences, one node each.
 
     Returns arrays with one row per sequence k: ``class_posterior`` P(C = c | y_k), ``success_posterior``
@@ -293,57 +404,35 @@ def sequence_terms(
             f"sequence_terms needs (sequences, {passes.decisions}) observations and actions; got "
             f"{observations.shape} and {actions.shape}"
         )
-    symbols = passes.symbol_of(actions, observations)
-    beliefs = np.broadcast_to(product.initial, (M, passes.N)).copy()
-    memory = np.full(M, 0 if passes.by_state else controller.initial_memory, dtype=np.intp)
-    layers, steps = [], []
-    for t in range(D):
-        child = np.zeros_like(beliefs)
-        for symbol in np.unique(symbols[:, t]):
-            rows = symbols[:, t] == symbol
-            child[rows] = passes.pushed(beliefs[rows], memory[rows], psi, t, symbol)
-        layers.append(
-            dict(beliefs=beliefs, memory=memory, parent=np.arange(M), symbol=symbols[:, t], child=np.arange(M))
-        )
-        steps.append(child.sum(axis=1))  # P(y_t | y_{0:t-1})
-        if t < D - 1:
-            beliefs = child / steps[-1][:, None]
-            if not passes.by_state:
-                memory = controller.memory_update[memory, observations[:, t]]
-    steps = np.array(steps)
-    if np.any(steps <= 0):
-        raise InvalidArgument("a given sequence has probability 0 under theta")
-    to_go = np.cumprod(steps[::-1], axis=0)[::-1]  # prod_{s >= t} P(y_s | y_{0:s-1}) = P(y) / P(y_{0:t-1})
-    for layer, rest in zip(layers, to_go):
-        layer["mass"] = 1.0 / rest  # P(y_{0:t-1}) / P(y): the backward pass then gives d/dtheta [.] / P(y)
-    split = child @ passes.masks
-    classes, final = split[:, : passes.classes], split[:, passes.classes]
-    total = classes.sum(axis=1)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        log_posterior = np.where(classes > 0, np.log(classes / total[:, None]), 0.0)
+    layers, steps, reads = passes.along(psi, passes.symbol_of(actions, observations), observations)
+    classes, final, total, entropy_adjoint = passes.read(reads)
     adjoint = np.stack(
-        [-log_posterior[:, passes.class_of], np.broadcast_to(passes.final, child.shape), np.ones_like(child)], axis=2
+        [entropy_adjoint, np.broadcast_to(passes.final, reads.shape), np.ones_like(reads)], axis=2
     )  # dV/dr, dW/dr, d(sum r)/dr
     tables = passes.backward(psi, layers, adjoint, per_node=True) * psi[None, :, :, None]
-    flat = []
-    for j in range(3):
-        if hasattr(controller, "score_gradients"):
-            grads = controller.score_gradients(theta, tables[..., j])
-        else:
-            grads = np.stack([controller.score_gradient(theta, w) for w in tables[..., j]])
-        flat.append(np.asarray(grads).reshape(M, -1))
+    entropy_term, success_term, score = (_scores(controller, theta, tables[..., j]) for j in range(3))
     entropy = categorical_entropy_nats(classes)
     success = final / total
-    score = flat[2]
     return dict(
         class_posterior=classes / total[:, None],
         success_posterior=success,
         entropy_nats=entropy,
         log_probability=np.log(steps).sum(axis=0),
         score=score,
-        entropy_gradient=flat[0] - entropy[:, None] * score,
-        success_gradient=flat[1] - success[:, None] * score,
+        entropy_gradient=entropy_term - entropy[:, None] * score,
+        success_gradient=success_term - success[:, None] * score,
     )
+
+
+def _scores(controller: FiniteStateController, theta: FloatArray, tables: FloatArray) -> FloatArray:
+    """``controller.score_gradient(theta, w)`` for each table w of ``tables`` (one per sequence), flattened: one
+    call of ``score_gradients`` where the controller has it."""
+    many = getattr(controller, "score_gradients", None)
+    if many is not None:
+        grads = many(theta, tables)
+    else:
+        grads = np.stack([controller.score_gradient(theta, w) for w in tables])
+    return np.asarray(grads).reshape(len(tables), -1)
 
 
 __all__ = [

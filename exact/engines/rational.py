@@ -12,7 +12,8 @@ Engine (:func:`evaluate_rational`). A layered pass over the decisions t = 0..D-1
 a node is the pair (x_t, b_t) of the controller memory and the exact normalised belief b_t(v) = P(v_t = v | y_{<t}),
 with the mass P(y_{<t}) and the number of prefixes it stands for. A child (a, o) of a node has (Props. 1, 2)
 
-    e(v) = b(v) E(o | v, a),   P(child) = P(node) psi(a | x) sum_v e(v),   b'(v') = sum_v e(v) Delta(v' | v, a) / sum_v e(v)
+    e(v) = b(v) E(o | v, a),   P(child) = P(node) psi(a | x) sum_v e(v),
+    b'(v') = sum_v e(v) Delta(v' | v, a) / sum_v e(v)
 
 and prefixes that reach the same (x, b) have the same future up to their mass, so merging them is exact: the pass is
 keyed by (memory, tuple of Fractions). At the last decision (Prop. 4) the read vector r is e (observe-last) or
@@ -41,7 +42,7 @@ from .._validation import whole_number
 from ..errors import EnumerationTooLarge, InvalidArgument
 from ..model.controllers import FiniteStateController, TabularController
 from ..model.product import ProductPOMDP
-from ..model.tables import NotRational, exact_number, tables_of
+from ..model.tables import NotRational, Tables, exact_number, tables_of
 from ..model.time import TimeConvention, product_convention
 from .closed_loop import observation_children
 from .operators import controller_action_indices
@@ -148,7 +149,7 @@ class RationalEvaluation(ResultFields[Fraction]):
         return float(self.objective_value(20))
 
 
-def check_digits(digits) -> int:
+def check_digits(digits: object) -> int:
     """``digits`` checked to be a whole number between 1 and :data:`MAX_DIGITS` (an int, not a float)."""
     if isinstance(digits, float):
         raise InvalidArgument(f"digits must be a whole number >= 1 (at most {MAX_DIGITS:,}); got {digits!r}")
@@ -172,8 +173,8 @@ RATIONAL_MAX_NODES = 200_000
 
 
 def exact_action_probabilities(controller: FiniteStateController) -> tuple[tuple[Fraction, ...], ...]:
-    """psi(a_i | x) as Fractions, from a :class:`~exact.model.controllers.TabularController` holding rationals; a float entry or
-    another kind of controller (a softmax) raises :class:`NotRational`."""
+    """psi(a_i | x) as Fractions, from a :class:`~exact.model.controllers.TabularController` holding rationals; a
+    float entry or another kind of controller (a softmax) raises :class:`NotRational`."""
     if not isinstance(controller, TabularController):
         raise NotRational(
             f"rational mode needs exact action probabilities, and a {type(controller).__name__} has none in general "
@@ -182,13 +183,15 @@ def exact_action_probabilities(controller: FiniteStateController) -> tuple[tuple
             f"Fractions"
         )
     names = controller.memory_names
-    for x, row in enumerate(controller.probabilities):
-        for a, p in zip(controller.actions, row):
-            exact_number(p, f"psi({a!r} | memory {names[x]!r})")
-    return controller.probabilities
+    return tuple(
+        tuple(
+            exact_number(p, f"psi({a!r} | memory {names[x]!r})") for a, p in zip(controller.actions, row, strict=True)
+        )
+        for x, row in enumerate(controller.probabilities)
+    )
 
 
-def exact_tables_of(product: ProductPOMDP):
+def exact_tables_of(product: ProductPOMDP) -> Tables:
     """``product.exact``, the product's exact numbers (:mod:`exact.model.tables`), for exact arithmetic on the one-bit
     secret; raises :class:`~exact.errors.InvalidArgument` saying how to get them when the product has none, and for
     a categorical secret (its entropy is computed by the float engines)."""
@@ -206,7 +209,13 @@ def exact_tables_of(product: ProductPOMDP):
 class _Pass:
     """One layered pass (module docstring): the decisions, the exact policy and the product's rows as Python lists."""
 
-    def __init__(self, product: ProductPOMDP, controller: FiniteStateController, horizon: int, convention=None):
+    def __init__(
+        self,
+        product: ProductPOMDP,
+        controller: FiniteStateController,
+        horizon: int,
+        convention: TimeConvention | str | None = None,
+    ) -> None:
         self.tables = exact_tables_of(product)
         self.convention = product_convention(product, convention)
         if isinstance(horizon, float):  # exact mode takes exact numbers
@@ -267,15 +276,59 @@ def evaluate_rational(
     horizon: int,
     *,
     convention: TimeConvention | str | None = None,
-    alpha: numbers.Rational = 1,
+    alpha: numbers.Rational | int = 1,
     entropy_unit: str = "bits",
     max_nodes: int | None = RATIONAL_MAX_NODES,
 ) -> RationalEvaluation:
-    """P(W_T = 1), P(Z_T = 1) and the law of P(Z_T = 1 | Y) exactly, hence H(Z_T | Y) in closed form (module
-    docstring); ``controller`` must give rational action probabilities (a :class:`~exact.model.controllers.TabularController`).
-    ``alpha`` (rational: an int, a Fraction, not a float) and ``entropy_unit`` define the result's objective.
-    ``max_nodes``: refuse (:class:`~exact.errors.EnumerationTooLarge`) once the merged pass has expanded more nodes;
-    ``None`` lifts the budget."""
+    """P(W_T = 1), P(Z_T = 1) and the law of P(Z_T = 1 | Y) exactly, hence H(Z_T | Y) in closed form.
+
+    A layered pass over (memory, exact belief) nodes in Fractions, merging the prefixes that reach the same node;
+    at the leaves z_y = P(Z_T = 1 | y) and w_y = P(W_T = 1 | y), so P(W_T = 1) = sum_y P(y) w_y and
+    H(Z_T | Y) = -sum_y P(y) [z_y log z_y + (1 - z_y) log(1 - z_y)] = sum_r c_r log r (Problem 2; module
+    docstring).
+
+    Parameters
+    ----------
+    product : ProductPOMDP
+        The product, with its exact numbers (``product.exact``) and a one-bit secret.
+    controller : FiniteStateController
+        A :class:`~exact.model.controllers.TabularController` of rational action probabilities.
+    horizon : int
+        T.
+    convention : TimeConvention, str or None
+        A check only: it must be the product's.
+    alpha : rational
+        The weight of P in the objective H - alpha P: an int or a Fraction, not a float.
+    entropy_unit : {'bits', 'nats'}
+        The unit of H in the objective.
+    max_nodes : int or None
+        Refuse once the merged pass has expanded more nodes; None lifts the budget.
+
+    Returns
+    -------
+    RationalEvaluation
+        Exact probabilities (Fractions), the exact law of the posterior, and H in closed form and to any digits.
+
+    Raises
+    ------
+    NotRational
+        A float in the model or the policy, or a controller that is not tabular.
+    InvalidArgument
+        A product without exact numbers, a categorical secret, a float ``alpha``, a bad horizon or unit.
+    EnumerationTooLarge
+        More nodes than ``max_nodes``.
+
+    Examples
+    --------
+    The uniform controller on the paper's example at horizon 3:
+
+    >>> import exact
+    >>> from exact.model.controllers import TabularController
+    >>> problem = exact.load_example("uav-ground-robot")
+    >>> ev = evaluate_rational(problem.product, TabularController.uniform(problem.controller()), 3)
+    >>> ev.success_probability, ev.entropy_digits(15)
+    (Fraction(8, 27), '0.843755480906480')
+    """
     alpha = exact_number(alpha, "alpha", error=InvalidArgument)
     unit = check_entropy_unit(entropy_unit)
     run = _Pass(product, controller, horizon, convention)

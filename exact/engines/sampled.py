@@ -240,10 +240,11 @@ class SampledEvaluation(GradientResult):
     """Monte-Carlo estimates for one (product, controller, theta, horizon, convention), with standard errors.
 
     The fields without ``_se`` have the meaning (and units) of the same fields of
-    :class:`~exact.engines.result.Evaluation`; each ``<field>_se`` is the standard error of ``<field>``. ``objective_se`` and ``objective_gradient_se`` are in
-    ``entropy_unit``. ``samples`` = M; ``gradient`` ('true' or 'biased'), ``baseline`` (None or 'leave-one-out') and
-    ``success_estimator`` ('posterior' or 'indicator') say which estimators were used; ``class_probabilities``
-    (P(C = c), Rao-Blackwellised) and ``class_probabilities_se`` are per class of ``class_names``.
+    :class:`~exact.engines.result.Evaluation`; each ``<field>_se`` is the standard error of ``<field>``.
+    ``objective_se`` and ``objective_gradient_se`` are in ``entropy_unit``. ``samples`` = M; ``gradient`` ('true' or
+    'biased'), ``baseline`` (None or 'leave-one-out') and ``success_estimator`` ('posterior' or 'indicator') say which
+    estimators were used; ``class_probabilities`` (P(C = c), Rao-Blackwellised) and ``class_probabilities_se`` are
+    per class of ``class_names``.
     """
 
     entropy_nats_se: float
@@ -368,9 +369,9 @@ def estimate(
     >>> import exact
     >>> problem = exact.load_example("uav-ground-robot")
     >>> c = problem.controller()
-    >>> est = estimate(problem.product, c, c.zero_parameters(), 2, samples=2000, rng=1)
-    >>> print(f"{est.success_probability:.2f} +- {est.success_probability_se:.3f}")
-    0.17 +- 0.000
+    >>> est = estimate(problem.product, c, c.zero_parameters(), 3, samples=2000, rng=1)
+    >>> print(f"H = {est.entropy_bits:.3f} +- {est.entropy_bits_se:.3f} bits")
+    H = 0.845 +- 0.007 bits
     """
     return Sampler(product, controller, horizon, convention, observer).estimate(theta, samples, rng, **options)
 

@@ -23,11 +23,11 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from .._validation import choice, whole_number
-from ..errors import InvalidArgument, InvalidModel
+from ..errors import InvalidArgument
 from ..model.controllers import FiniteStateController, SoftmaxController, controller_reads
 from ..model.product import ProductPOMDP
 from ..model.time import TimeConvention, product_convention
-from .operators import ClosedLoopOperators, categorical_entropy_nats
+from .operators import ClosedLoopOperators, categorical_entropy_nats, outside_action_score
 from .percall import DEFAULT_OBSERVER, beliefs_depend_on_theta, check_observer, sequence_terms
 
 GRADIENTS = ("true", "biased")
@@ -315,17 +315,14 @@ def _edge_scores(controller: FiniteStateController, theta: NDArray[np.float64]) 
 def _outside_scores(controller: FiniteStateController, theta: NDArray[np.float64]) -> sp.csr_array:
     """Row x = ``controller.outside_action_score`` for weight 1 at memory x (the authors' term, docs/conventions.md),
     flattened; one call for a softmax controller (row-local), one per memory state otherwise."""
-    if not hasattr(controller, "outside_action_score"):
-        raise InvalidModel(
-            f"gradient='biased' needs a controller with outside_action_score; {type(controller).__name__} has none"
-        )
+    outside = outside_action_score(controller)
     X = controller.n_memory
     if isinstance(controller, SoftmaxController):
-        table = controller.outside_action_score(theta, np.ones(X))  # (X, A), row x for memory x
+        table = outside(theta, np.ones(X))  # (X, A), row x for memory x
         A = table.shape[1]
         r = np.repeat(np.arange(X), A)
         return sp.csr_array((table.ravel(), (r, np.arange(X * A))), shape=(X, X * A))
-    return sp.csr_array(np.array([np.ravel(controller.outside_action_score(theta, np.eye(X)[x])) for x in range(X)]))
+    return sp.csr_array(np.array([np.ravel(outside(theta, np.eye(X)[x])) for x in range(X)]))
 
 
 def sample_sequences(

@@ -8,9 +8,10 @@ So, with psi_theta(a | x) = exp(theta[x, a]) / sum_b exp(theta[x, b]) (Section V
 
     H(theta) = sum_y P(o|a)_y h(z_y) prod_t psi(a_t|x_t),    P(theta) = sum_y P(o|a)_y w_y prod_t psi(a_t|x_t)
 
-(Problem 2). The sequences, with their exact P(o | a), z_y and w_y, come from :func:`exact.engines.rational.sequence_posteriors`
-under the uniform policy (P(o | a)_y = |A|^D P_uniform(y)); sequences that pass the same (memory, action) pairs the same
-number of times n[x, a] share the monomial prod psi(a|x)^n[x, a], and are summed first, exactly, in Fractions.
+(Problem 2). The sequences, with their exact P(o | a), z_y and w_y, come from
+:func:`exact.engines.rational.sequence_posteriors` under the uniform policy (P(o | a)_y = |A|^D P_uniform(y));
+sequences that pass the same (memory, action) pairs the same number of times n[x, a] share the monomial
+prod psi(a|x)^n[x, a], and are summed first, exactly, in Fractions.
 The gradients (Lemma 1, Props. 3 and 5) are sympy derivatives of these expressions.
 
 Stationary points (:func:`stationary_points`): with u_i = exp(p_i) for each parameter p_i, the objective is a
@@ -34,7 +35,7 @@ from ..errors import InvalidArgument
 from ..model.controllers import FiniteStateController, TabularController
 from ..model.product import ProductPOMDP
 from ..model.time import TimeConvention, product_convention
-from .rational import sequence_posteriors
+from .rational import SequencePosterior, sequence_posteriors
 from .result import ResultFields
 
 #: Default budget on the prefixes the per-sequence pass expands (symbolic mode is for tiny models).
@@ -84,9 +85,10 @@ class SymbolicEvaluation(ResultFields[sympy.Expr]):
 
     @property
     def entropy_bits(self) -> sympy.Expr:
+        """H(Z_T | Y) in bits, H_nats / log 2."""
         return self.entropy_expression("bits")
 
-    def objective_expression(self, alpha=None, unit: str | None = None) -> sympy.Expr:
+    def objective_expression(self, alpha: object = None, unit: str | None = None) -> sympy.Expr:
         """H(Z_T | Y) - alpha P(W_T = 1) (Problem 2), by default with the result's ``alpha`` and ``entropy_unit``;
         ``alpha`` a number or a sympy expression."""
         alpha = self.alpha if alpha is None else alpha
@@ -96,9 +98,10 @@ class SymbolicEvaluation(ResultFields[sympy.Expr]):
 
     @property
     def objective(self) -> sympy.Expr:
+        """H(Z_T | Y) - alpha P(W_T = 1), H in ``entropy_unit``, with the result's ``alpha``."""
         return self.objective_expression()
 
-    def gradient(self, expression: sympy.Expr) -> tuple:
+    def gradient(self, expression: sympy.Expr) -> tuple[sympy.Expr, ...]:
         """(d expression / d p for p in ``parameters``)."""
         return tuple(sympy.diff(expression, p) for p in self.parameters)
 
@@ -109,7 +112,7 @@ class SymbolicEvaluation(ResultFields[sympy.Expr]):
         items = [expressions] if single else list(expressions)
         function = sympy.lambdify(self.parameters, items, modules="mpmath")
 
-        def evaluate_at(*values) -> np.ndarray:
+        def evaluate_at(*values: float) -> np.ndarray:
             out = np.array([float(v) for v in function(*values)])
             return out[0] if single else out
 
@@ -123,15 +126,61 @@ def symbolic_evaluation(
     *,
     convention: TimeConvention | str | None = None,
     theta: sympy.Matrix | None = None,
-    alpha=1,
+    alpha: object = 1,
     entropy_unit: str = "bits",
     max_prefixes: int | None = DEFAULT_MAX_PREFIXES,
 ) -> SymbolicEvaluation:
-    """H, P and P(Z_T = 1) in closed form in theta (module docstring) for the softmax output on ``controller``'s
-    memory (its memory update, initial memory and actions); ``theta`` is a matrix of sympy expressions of the
-    controller's parameter shape (default :func:`parameter_symbols`), e.g. ``[[t, 0]]`` for a one-parameter problem;
-    ``alpha`` and ``entropy_unit`` define the result's ``objective``.
-    ``max_prefixes`` bounds the per-sequence pass (:class:`~exact.errors.EnumerationTooLarge` beyond it)."""
+    """H(Z_T | Y), P(W_T = 1) and P(Z_T = 1) as closed forms in symbolic softmax parameters theta.
+
+    H(theta) = sum_y P(o|a)_y h(z_y) prod_t psi(a_t|x_t) and P(theta) = sum_y P(o|a)_y w_y prod_t psi(a_t|x_t)
+    (Problem 2), psi(a | x) = exp(theta[x, a]) / sum_b exp(theta[x, b]) (Section V), the posteriors exact
+    rationals that do not depend on theta (Prop. 4; module docstring).
+
+    Parameters
+    ----------
+    product : ProductPOMDP
+        The product, with its exact numbers (``product.exact``) and a one-bit secret.
+    controller : FiniteStateController
+        Its memory update, initial memory and actions; the output is the softmax on its memory.
+    horizon : int
+        T (a tiny model: every sequence is enumerated).
+    convention : TimeConvention, str or None
+        A check only: it must be the product's.
+    theta : sympy.Matrix or None
+        Sympy expressions of the controller's parameter shape, e.g. one symbol in a column for a one-parameter
+        problem; default :func:`parameter_symbols` (one symbol per entry).
+    alpha : number or sympy expression
+        The weight of P in the result's ``objective``.
+    entropy_unit : {'bits', 'nats'}
+        The unit of H in the ``objective``.
+    max_prefixes : int or None
+        A bound on the prefixes the per-sequence pass expands.
+
+    Returns
+    -------
+    SymbolicEvaluation
+        The expressions, with ``parameters`` the free symbols of ``theta`` in row-major order.
+
+    Raises
+    ------
+    InvalidArgument
+        A ``theta`` of another shape, a bad unit, or a product without exact numbers or with a categorical secret.
+    EnumerationTooLarge
+        More prefixes than ``max_prefixes``.
+
+    Examples
+    --------
+    One parameter t on the first action of every memory, on the paper's example at horizon 2:
+
+    >>> import exact, sympy
+    >>> problem = exact.load_example("uav-ground-robot")
+    >>> c = problem.controller()
+    >>> t = sympy.Symbol("t", real=True)
+    >>> theta = sympy.Matrix(c.n_memory, 3, lambda x, a: t if a == 0 else 0)
+    >>> ev = symbolic_evaluation(problem.product, c, 2, theta=theta)
+    >>> ev.success_probability.subs(t, 0), ev.gradient(ev.success_probability)[0].subs(t, 0)
+    (1/6, -41/900)
+    """
     check_entropy_unit(entropy_unit)
     X, A = controller.n_memory, len(controller.actions)
     theta = parameter_symbols(controller) if theta is None else sympy.Matrix(theta)
@@ -143,7 +192,40 @@ def symbolic_evaluation(
     convention = product_convention(product, convention)
     sequences = sequence_posteriors(product, TabularController.uniform(controller), horizon, max_nodes=max_prefixes)
     scale = Fraction(A) ** convention.decisions(horizon)  # P(o | a) = |A|^D P_uniform(y)
-    groups: dict = {}  # counts of (memory, action) -> [{r: c_r} of H, P coefficient, P(Z) and P(not Z) coefficients]
+    entropy, success, secret, other = [], [], [], []
+    for counts, (entropy_terms, w, z, not_z) in _grouped(sequences, scale).items():
+        monomial = sympy.Mul(*[psi[x, i] ** n for (x, i), n in counts])
+        logs = sympy.Add(*[_rational(c) * sympy.log(_rational(r)) for r, c in entropy_terms.items()])
+        entropy.append(logs * monomial)
+        success.append(_rational(w) * monomial)
+        secret.append(_rational(z) * monomial)
+        other.append(_rational(not_z) * monomial)
+    parameters = tuple(dict.fromkeys(s for entry in theta for s in sorted(entry.free_symbols, key=str)))
+    classes = (sympy.Add(*secret), sympy.Add(*other))
+    return SymbolicEvaluation(
+        entropy_nats=sympy.Add(*entropy),
+        success_probability=sympy.Add(*success),
+        secret_probability=classes[0],
+        theta=theta,
+        parameters=parameters,
+        sequences=len(sequences),
+        horizon=int(horizon),
+        convention=convention,
+        alpha=sympy.sympify(alpha),
+        entropy_unit=entropy_unit,
+        class_probabilities=classes,
+        class_names=product.secret_classes.names,
+    )
+
+
+#: The coefficients of one monomial prod psi(a|x)^n[x, a]: {r: c_r} of H, and those of P, P(Z) and P(not Z).
+_Coefficients = tuple[dict[Fraction, Fraction], Fraction, Fraction, Fraction]
+
+
+def _grouped(sequences: list[SequencePosterior], scale: Fraction) -> dict[tuple, _Coefficients]:
+    """The sequences' exact coefficients summed by the counts n[x, a] of their (memory, action) pairs (module
+    docstring), with P(o | a)_y = ``scale`` P_uniform(y)."""
+    groups: dict[tuple, list] = {}
     for seq in sequences:
         counts = tuple(sorted(Counter(zip(seq.memories, seq.actions, strict=True)).items()))
         group = groups.setdefault(counts, [{}, Fraction(0), Fraction(0), Fraction(0)])
@@ -155,29 +237,7 @@ def symbolic_evaluation(
         group[1] += p_oa * seq.success_posterior
         group[2] += p_oa * z
         group[3] += p_oa * (1 - z)
-    entropy, success, secret, other = [], [], [], []
-    for counts, (entropy_terms, w, z, not_z) in groups.items():
-        monomial = sympy.Mul(*[psi[x, i] ** n for (x, i), n in counts])
-        logs = sympy.Add(*[_rational(c) * sympy.log(_rational(r)) for r, c in entropy_terms.items()])
-        entropy.append(logs * monomial)
-        success.append(_rational(w) * monomial)
-        secret.append(_rational(z) * monomial)
-        other.append(_rational(not_z) * monomial)
-    parameters = tuple(dict.fromkeys(s for entry in theta for s in sorted(entry.free_symbols, key=str)))
-    return SymbolicEvaluation(
-        entropy_nats=sympy.Add(*entropy),
-        success_probability=sympy.Add(*success),
-        secret_probability=sympy.Add(*secret),
-        theta=theta,
-        parameters=parameters,
-        sequences=len(sequences),
-        horizon=int(horizon),
-        convention=convention,
-        alpha=sympy.sympify(alpha),
-        entropy_unit=entropy_unit,
-        class_probabilities=(sympy.Add(*secret), sympy.Add(*other)),
-        class_names=product.secret_classes.names,
-    )
+    return {counts: (g[0], g[1], g[2], g[3]) for counts, g in groups.items()}
 
 
 def _positive(value: sympy.Expr) -> bool:
@@ -201,7 +261,7 @@ def stationary_points(evaluation: SymbolicEvaluation, expression: sympy.Expr) ->
             f"{len(parameters)} parameters ({', '.join(map(str, parameters))})"
         )
     u = [sympy.Symbol(f"u_{p}", positive=True) for p in parameters]
-    in_u = expression.subs({sympy.exp(p): ui for p, ui in zip(parameters, u)})
+    in_u = expression.subs({sympy.exp(p): ui for p, ui in zip(parameters, u, strict=True)})
     left = set(parameters) & in_u.free_symbols
     if left:
         raise InvalidArgument(
@@ -214,7 +274,7 @@ def stationary_points(evaluation: SymbolicEvaluation, expression: sympy.Expr) ->
     for solution in solutions:
         values = [sympy.simplify(solution.get(ui, ui)) for ui in u]
         if all(_positive(v) for v in values):
-            points.append({p: sympy.log(v) for p, v in zip(parameters, values)})
+            points.append({p: sympy.log(v) for p, v in zip(parameters, values, strict=True)})
     return points
 
 
