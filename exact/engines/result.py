@@ -238,4 +238,4 @@ class Evaluation(GradientResult):
         }
 
 
-__all__ = ["LN2", "Evaluation", "FloatResult", "GradientResult", "Result", "ResultFields"]
+__all__ = ["Evaluation", "FloatResult", "GradientResult", "LN2", "Result", "ResultFields"]
