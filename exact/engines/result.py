@@ -2,7 +2,7 @@
 
 Every result -- :class:`Evaluation` (the merged, tree and per-call engines), the value-only pass's
 :class:`~exact.engines.graph.forward.ValueEvaluation`, the estimates' :class:`~exact.engines.sampled.SampledEvaluation`,
-:class:`~exact.engines.rational_results.RationalEvaluation` and :class:`~exact.engines.symbolic.SymbolicEvaluation` --
+:class:`~exact.engines.rational.RationalEvaluation` and :class:`~exact.engines.symbolic.SymbolicEvaluation` --
 answers
 
 - ``entropy_bits``, ``entropy_nats``: H(C | Y) in bits and in nats (H(Z_T | Y) for the paper's bit);
