@@ -32,7 +32,7 @@ from ...model.product import ProductPOMDP
 from ...model.time import TimeConvention
 from ..graph.layers import GraphLayer, transpose_times
 from ..operators import StepOperators, check_engine_arguments
-from ..result import LN2
+from ..result import LN2, ResultFields
 from .cut import CutLayer
 from .reads import (
     ClosedLoopReads,
@@ -47,7 +47,7 @@ from .reads import (
 
 
 @dataclass(frozen=True)
-class BoundedEvaluation:
+class BoundedEvaluation(ResultFields[float]):
     """A certified interval for H(C | Y) and the exact linear quantities at one theta, from a bounded graph.
 
     lower <= H(C | Y) <= upper, with lower = the exact part + sum_r p_r L_r and upper = the exact part + sum_r p_r
@@ -99,14 +99,8 @@ class BoundedEvaluation:
 
     entropy_nats_lower: float
     entropy_nats_upper: float
-    success_probability: float
-    secret_probability: float
-    class_probabilities: tuple[float, ...]
-    class_names: tuple[str, ...]
     residual_mass: float
     total_probability: float
-    horizon: int
-    convention: TimeConvention
     bound: int
     kept_per_layer: int
     nodes: int
@@ -114,8 +108,6 @@ class BoundedEvaluation:
     exact: bool
     rule: str
     residual_entropy_nats: float = 0.0
-    alpha: float = 1.0
-    entropy_unit: str = "bits"
     entropy_gradient_nats_upper: np.ndarray | None = field(default=None, repr=False)
     success_gradient: np.ndarray | None = field(default=None, repr=False)
 

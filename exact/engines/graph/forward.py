@@ -17,7 +17,6 @@ the sums run in another order, and a last-layer node's leaf sums come from its o
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -30,6 +29,7 @@ from ...model.controllers import FiniteStateController
 from ...model.product import ProductPOMDP
 from ...model.time import TimeConvention, product_convention
 from ..operators import StepOperators, check_engine_arguments
+from ..result import FloatResult
 from .budgets import (
     CHUNK_WORK,
     DRY_RUN_NODES,
@@ -46,11 +46,9 @@ from .expand import CHUNK_BYTES, expand_layer
 from .layers import structure_weights
 from .merge import GrowArray, MergeTable, Rows, RowStore
 
-LN2 = math.log(2.0)
-
 
 @dataclass(frozen=True)
-class ValueEvaluation:
+class ValueEvaluation(FloatResult):
     """The values of one (product, policy, horizon) without gradients, from :func:`evaluate_values`.
 
     H(C | Y) = sum_y P(y) H(C | Y = y) (the paper's H(Z_T | Y) for the bit secret), P(W_T = 1) and P(C = c) per
@@ -94,31 +92,10 @@ class ValueEvaluation:
     (9, ('Z=1', 'Z=0'), 1.0)
     """
 
-    entropy_nats: float
-    success_probability: float
-    secret_probability: float
     total_probability: float
-    horizon: int
-    convention: TimeConvention
-    alpha: float
-    entropy_unit: str
     nodes: int
-    class_probabilities: tuple[float, ...]
-    class_names: tuple[str, ...]
     engine: str = "value"
     gradient: str = "none"
-
-    @property
-    def entropy_bits(self) -> float:
-        return self.entropy_nats / LN2
-
-    @property
-    def entropy(self) -> float:
-        return self.entropy_bits if self.entropy_unit == "bits" else self.entropy_nats
-
-    @property
-    def objective(self) -> float:
-        return self.entropy - self.alpha * self.success_probability
 
     def to_dict(self) -> dict[str, Any]:
         """The values as JSON-ready numbers and names."""
