@@ -16,6 +16,7 @@ from ..engines.dispatch import check_bounded, evaluate
 from ..engines.options import DEFAULT_SAMPLES, EngineOptions, SamplingOptions
 from ..errors import InvalidArgument
 from ..optimize.upper_bound import DEFAULT_BOUND_ROUNDS, minimize_upper_bound
+from .engine_options import asked_for
 from .options import UsageError
 from .output import Described, problem_line, progress_bar, secret_lines, settings_line, write_json
 from .problems import Settings
@@ -93,7 +94,7 @@ def run_bounded(args: argparse.Namespace, s: Settings) -> int:
         layers = s.problem.convention.decisions(s.horizon) - 1
         bar = progress_bar(layers, not args.json and s.horizon >= 9, desc="layers")
         try:
-            ev = evaluate(
+            result = evaluate(
                 s.problem.product,
                 s.controller,
                 s.theta,
@@ -111,6 +112,7 @@ def run_bounded(args: argparse.Namespace, s: Settings) -> int:
         finally:
             if bar is not None:
                 bar.close()
+        ev = asked_for(result, BoundedEvaluation)
     info = s.describe()
     payload = {**info, **ev.to_dict()}
     if steps is not None:

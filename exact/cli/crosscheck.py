@@ -62,13 +62,13 @@ def table(info: Described, result: CrossCheck) -> str:
 
 def run(args: argparse.Namespace) -> int:
     s = Settings(args)
-    s.refuse_theta_dependent_beliefs("crosscheck")
+    controller = s.refuse_theta_dependent_beliefs("crosscheck")
     pr = s.problem
     twin, skipped = rational_twin(args, s)
     formats = FORMATS if args.format == "both" else (args.format,)
     result = crosscheck(
         pr.product,
-        s.controller,
+        controller,
         s.theta,
         s.horizon,
         arithmetic=args.arithmetic if twin is not None else "float",

@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING
 from ..engines.dispatch import evaluate
 from ..engines.graph.budgets import BuildProjection, format_bytes
 from ..engines.graph.build import project_compile
-from ..engines.graph.forward import ValueProjection, project_value_pass
+from ..engines.graph.forward import ValueEvaluation, ValueProjection, project_value_pass
 from ..engines.options import EngineOptions
 from ..engines.percall import beliefs_depend_on_theta
 from ..engines.rational import (
@@ -22,10 +22,11 @@ from ..engines.rational import (
     decimal_digits,
     evaluate_rational,
 )
+from ..engines.result import Evaluation
 from ..model.controllers import TabularController
 from ..model.tables import decimal_fraction
 from .bounded import add_bound_options, bound_given, run_bounded
-from .engine_options import add_cluster_options, cluster_options, engine_options, stopped_on_sigterm
+from .engine_options import add_cluster_options, asked_for, cluster_options, engine_options, stopped_on_sigterm
 from .options import Subparsers, UsageError, add_problem_options
 from .output import Described, evaluation_table, problem_line, progress_bar, write_json
 from .problems import Settings
@@ -98,7 +99,7 @@ def run(args: argparse.Namespace) -> int:
     )
     try:
         with stopped_on_sigterm(bool(distributed)):
-            ev = evaluate(
+            result = evaluate(
                 s.problem.product,
                 s.controller,
                 s.theta,
@@ -115,6 +116,7 @@ def run(args: argparse.Namespace) -> int:
     finally:
         if bar is not None:
             bar.close()
+    ev = asked_for(result, Evaluation)
     info = s.describe()
     return report(args, {**info, **ev.to_dict()}, evaluation_table(info, ev))
 
@@ -154,7 +156,7 @@ def run_values(args: argparse.Namespace, s: Settings) -> int:
         raise UsageError(
             "--no-gradient (and a fixed policy) runs the value-only pass; drop --engine and the cluster options"
         )
-    ev = evaluate(
+    result = evaluate(
         s.problem.product,
         s.controller,
         s.theta,
@@ -164,6 +166,7 @@ def run_values(args: argparse.Namespace, s: Settings) -> int:
         gradient=False,
         engine=EngineOptions(observer=s.observer, max_memory=engine_options(args).max_memory),
     )
+    ev = asked_for(result, ValueEvaluation)
     info = s.describe()
     return report(
         args,

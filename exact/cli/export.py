@@ -59,17 +59,19 @@ def register(sub: Subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     s = Settings(args)
-    s.refuse_theta_dependent_beliefs("export")
+    controller = s.refuse_theta_dependent_beliefs("export")
     pr = s.problem
     twin, skipped = rational_twin(args, s)
+    policy = None
     if twin is not None:
-        controller = s.controller if args.what == "dtmc" else None
-        policy, twin, skipped = exact_inputs(twin, controller, s.theta, arithmetic=args.arithmetic)
+        given = controller if args.what == "dtmc" else None
+        policy, twin, skipped = exact_inputs(twin, given, s.theta, arithmetic=args.arithmetic)
     exact = twin is not None
     exported: InducedDTMC | SplitPOMDP
     if args.what == "dtmc":
-        controller, theta = (policy, None) if exact else (s.controller, s.theta)
-        exported = induced_dtmc(pr.product, controller, theta, s.horizon, exact=exact)
+        # exact_inputs gives the exact policy of the controller when it gives the exact twin, and neither otherwise
+        chain, theta = (policy, None) if policy is not None else (controller, s.theta)
+        exported = induced_dtmc(pr.product, chain, theta, s.horizon, exact=exact)
     else:
         exported = split_pomdp(
             pr.product, pr.controller_actions, horizon=s.horizon if args.unroll else None, exact=exact

@@ -12,11 +12,14 @@ skipped, saying why, where the DP does not apply or would not fit its budgets)."
 from __future__ import annotations
 
 import argparse
+import functools
 import json
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypedDict
 
 import numpy as np
+from scipy.optimize import OptimizeResult
 
 from ..engines.options import DEFAULT_SAMPLES, EngineOptions, SamplingOptions
 from ..engines.percall import beliefs_depend_on_theta
@@ -26,7 +29,14 @@ from ..model.problem import Problem
 from ..optimize.belief_dp import optimal_policy
 from ..optimize.minimize import DEFAULT_METHOD, METHODS, ControllerOptimizeResult, minimize_objective
 from .bounded import add_bound_options, bound_given, run_bounded_optimize
-from .engine_options import add_cluster_options, cluster_options, engine_options, graph_budgets, stopped_on_sigterm
+from .engine_options import (
+    ClusterOptions,
+    add_cluster_options,
+    cluster_options,
+    engine_options,
+    graph_budgets,
+    stopped_on_sigterm,
+)
 from .options import Subparsers, UsageError, add_problem_options
 from .output import (
     Described,
@@ -90,22 +100,57 @@ def register(sub: Subparsers) -> None:
     p.set_defaults(handler=run)
 
 
-def _minimize(product, controller, horizon, distributed: dict, engine: dict, **options):
-    """:func:`~exact.optimize.minimize.minimize_objective` with the estimator and engine of ``engine``; for ``--engine
-    distributed``, on a graph compiled once over the cluster of ``distributed`` (closed, and a local cluster stopped,
-    on the way out)."""
+class _Estimator(TypedDict, total=False):
+    """The estimator of the gradients, as keywords of :func:`~exact.optimize.minimize.minimize_objective`: exact
+    (``engine``) or sampled (``sampling``), one of the two."""
+
+    engine: EngineOptions
+    sampling: SamplingOptions
+
+
+def _minimize(
+    args: argparse.Namespace,
+    s: Settings,
+    method: _Method,
+    distributed: ClusterOptions,
+    engine: _Estimator,
+    callback: Callable[[OptimizeResult], None] | None,
+) -> ControllerOptimizeResult:
+    """:func:`~exact.optimize.minimize.minimize_objective` by ``method`` with the estimator and engine of ``engine``;
+    for ``--engine distributed``, on a graph compiled once over the cluster of ``distributed`` (closed, and a local
+    cluster stopped, on the way out)."""
+    descent = functools.partial(
+        minimize_objective,
+        s.problem.product,
+        s.controller,
+        s.horizon,
+        method=method.name,
+        theta0=s.theta,
+        alpha=s.alpha,
+        options=method.options,
+        entropy_unit=args.entropy_unit,
+        callback=callback,
+        starts=method.starts,
+        seed=method.seed,
+    )
     if not distributed:
-        return minimize_objective(product, controller, horizon, **options, **engine)
+        return descent(**engine)
     from ..engines.distributed.cluster import RayCluster
     from ..engines.distributed.graph import compile_distributed_graph
 
     chosen = engine["engine"]
-    budgets = {"max_nodes": chosen.max_nodes, "max_memory": chosen.max_memory}
     on_graph = EngineOptions(observer=chosen.observer)
     with RayCluster(distributed["workers"], address=distributed["address"]) as cluster:
-        graph = compile_distributed_graph(product, controller, horizon, cluster, **budgets)
+        graph = compile_distributed_graph(
+            s.problem.product,
+            s.controller,
+            s.horizon,
+            cluster,
+            max_nodes=chosen.max_nodes,
+            max_memory=chosen.max_memory,
+        )
         try:
-            return minimize_objective(product, controller, horizon, graph=graph, engine=on_graph, **options)
+            return descent(graph=graph, engine=on_graph)
         finally:
             graph.close()
 
@@ -199,9 +244,7 @@ def _method(args: argparse.Namespace, pr: Problem) -> _Method:
     return _Method(method_name, starts, seed, options)
 
 
-def _estimator(
-    args: argparse.Namespace, s: Settings, method: _Method, distributed: dict[str, object]
-) -> dict[str, object]:
+def _estimator(args: argparse.Namespace, s: Settings, method: _Method, distributed: ClusterOptions) -> _Estimator:
     """The estimator of the gradients and its engine: exact (with the engine options) or sampled."""
     method_name, seed = method.name, method.seed
     if distributed and args.gradient != "exact":
@@ -212,7 +255,7 @@ def _estimator(
     if args.gradient == "exact":
         if args.samples is not None:
             raise UsageError("--samples needs --gradient sampled")
-        engine: dict[str, EngineOptions | SamplingOptions] = dict(engine=engine_options(args, observer=s.observer))
+        return {"engine": engine_options(args, observer=s.observer)}
     else:
         if method_name != "fixed-step":
             raise UsageError(
@@ -220,39 +263,22 @@ def _estimator(
                 f"exact values for its line searches"
             )
         samples = DEFAULT_SAMPLES if args.samples is None else args.samples
-        engine = dict(sampling=SamplingOptions(samples=samples, rng=seed))
-    return engine
+        return {"sampling": SamplingOptions(samples=samples, rng=seed)}
 
 
 def _descend(
     args: argparse.Namespace,
     s: Settings,
     method: _Method,
-    distributed: dict[str, object],
-    engine: dict[str, object],
+    distributed: ClusterOptions,
+    engine: _Estimator,
 ) -> ControllerOptimizeResult:
     """The descent, with a progress bar on a terminal (and SIGTERM stopping a local cluster)."""
-    pr = s.problem
-    method_name, options, starts, seed = method.name, method.options, method.starts, method.seed
-    bar = progress_bar(options.get("maxiter"), not (args.json or args.no_progress))
+    bar = progress_bar(method.options.get("maxiter"), not (args.json or args.no_progress))
     callback = (lambda r: bar.update(1) if r.nit > 0 else None) if bar is not None else None
     try:
         with stopped_on_sigterm(bool(distributed)):
-            result = _minimize(
-                pr.product,
-                s.controller,
-                s.horizon,
-                distributed,
-                engine,
-                method=method_name,
-                theta0=s.theta,
-                alpha=s.alpha,
-                options=options,
-                entropy_unit=args.entropy_unit,
-                callback=callback,
-                starts=starts,
-                seed=seed,
-            )
+            result = _minimize(args, s, method, distributed, engine, callback)
     finally:
         if bar is not None:
             bar.close()

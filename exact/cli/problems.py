@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 from dataclasses import replace
 from pathlib import Path
+from typing import cast
 
 from .._validation import real_number
 from ..engines.options import DEFAULT_ENGINE
@@ -139,9 +140,9 @@ class Settings:
         if args.out is not None:
             output_directory(args.out)
 
-    def refuse_theta_dependent_beliefs(self, command: str) -> None:
-        """Refuse (UsageError) an observer without actions or a state controller in a command that only handles
-        the paper's setting, rather than ignore it."""
+    def refuse_theta_dependent_beliefs(self, command: str) -> SoftmaxController:
+        """Refuse (UsageError) an observer without actions, a state controller or ``--policy`` in a command that
+        only handles the paper's setting, rather than ignore it; the controller, the problem's softmax one."""
         if beliefs_depend_on_theta(self.controller, self.observer) or self.args_policy is not None:
             what = (
                 "--policy"
@@ -152,6 +153,8 @@ class Settings:
                 f"{command} handles the paper's setting only (observations and actions observed, a "
                 f"last-K controller); {what} needs evaluate or optimize"
             )
+        # without --policy (refused above) the controller is the problem's own, Problem.controller's softmax one
+        return cast(SoftmaxController, self.controller)
 
     def describe(self) -> Described:
         """The settings, for the tables and the JSON objects."""
