@@ -31,6 +31,7 @@ import itertools
 import numbers
 from collections import deque
 from fractions import Fraction
+from typing import cast
 
 import numpy as np
 import scipy.sparse as sp
@@ -41,7 +42,7 @@ from ..logic.dfa import DFA
 from ..model.pomdp import LabeledPOMDP
 from ..model.problem import Problem
 from ..model.product import ProductPOMDP, build_product
-from ..model.tables import Tables, decimal_fraction, exact_tables, float_arrays
+from ..model.tables import Number, Tables, decimal_fraction, exact_tables, float_arrays
 from ..model.time import TimeConvention
 
 NODES = 6
@@ -187,7 +188,7 @@ def task_dfa() -> DFA:
 #: A state of the authors' product: a pair (model state, DFA state) or the name of a sink.
 _Key = tuple[int, int] | str
 #: A transition of the authors' product: (v, v2, the float P, the exact P or None).
-_Entry = tuple[int, int, float, Fraction | None]
+_Entry = tuple[int, int, float, Number | None]
 #: The dummy action e, after a, b, c.
 _DUMMY = 3
 
@@ -288,10 +289,10 @@ def _authors_code_tables(
     """The exact numbers of the authors' product: its transitions' Fractions, the model's sensor on (s, q) under
     a, b, c, and ``n`` with probability 1 at the sinks and under e."""
     one = Fraction(1)
-    rows: list[list[list[tuple[int, Fraction | None]]]] = [[[] for _ in order] for _ in entries]
+    rows: list[list[list[tuple[int, Number]]]] = [[[] for _ in order] for _ in entries]
     for a, per_action in enumerate(entries):
         for v, v2, _, p in per_action:
-            rows[a][v].append((v2, p))
+            rows[a][v].append((v2, cast(Number, p)))  # the model has exact numbers, so has every entry
     sensor = [
         [((n_obs, one),) if isinstance(key, str) or a == _DUMMY else exact.emission[a][key[0]] for key in order]
         for a in range(len(entries))

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -25,6 +25,7 @@ from scipy.optimize import OptimizeResult
 
 from ..engines.dispatch import evaluate
 from ..engines.options import SamplingOptions
+from ..engines.result import Evaluation
 from ..examples import load_example
 from ..optimize.minimize import minimize_objective
 
@@ -80,7 +81,7 @@ def single_prior_values(
     out = {}
     for key, prior in (("nominal_only", 0.0), ("paper_prior", 0.5), ("adversary_only", 1.0)):
         problem = load_example("uav-ground-robot", goals=setting, semantics=semantics, adversary_prior=prior)
-        ev = evaluate(problem.product, problem.controller(), theta, horizon)
+        ev = cast(Evaluation, evaluate(problem.product, problem.controller(), theta, horizon))  # gradients, no bound
         out[key] = {"success_probability": ev.success_probability, "entropy_bits": ev.entropy_bits}
     return out
 
@@ -131,7 +132,7 @@ def run_descent(
         sampling=sampling,
     )
     # the true exact values at the final theta
-    ev = evaluate(problem.product, controller, result.x, problem.horizon)
+    ev = cast(Evaluation, evaluate(problem.product, controller, result.x, problem.horizon))  # gradients, no bound
     run = Run(setting, semantics, gradient, result.history, result.x, method=result.estimator)
     run.final = {
         "entropy_bits": ev.entropy_bits,

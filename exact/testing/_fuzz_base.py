@@ -7,6 +7,7 @@ import contextlib
 import io as stdio
 import math
 from collections.abc import Callable
+from typing import cast
 
 import numpy as np
 
@@ -89,7 +90,11 @@ def check_problem(problem: Problem) -> str:
 
     controller = problem.controller(1)
     theta = controller.zero_parameters()
-    results = [evaluate(problem.product, controller, theta, 1, engine=engine) for engine in ("merged", "tree")]
+    # gradients and no bound asked: each result is an Evaluation
+    results = [
+        cast(Evaluation, evaluate(problem.product, controller, theta, 1, engine=engine))
+        for engine in ("merged", "tree")
+    ]
     check_evaluation(results[0])
     if (
         abs(results[0].entropy_nats - results[1].entropy_nats) > 1e-9

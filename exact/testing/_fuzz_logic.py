@@ -82,7 +82,7 @@ def check_formula(item: tuple[str, str | None, tuple[str, ...] | None]) -> str:
     def run() -> str:
         dfa = task_secret_dfa(text, secret, propositions)
         rng = random.Random(len(text))
-        ap = dfa.propositions
+        ap = dfa.propositions or ()
         for _ in range(6):  # the DFA agrees with the direct semantics on a few traces
             trace = [frozenset(p for p in ap if rng.random() < 0.5) for _ in range(rng.randint(1, 4))]
             q = dfa.states[dfa.run(trace)]
@@ -118,7 +118,7 @@ def check_guard(text: str) -> str:
             final=frozenset(),
             secret=frozenset(),
         )
-        props = dfa.propositions
+        props = dfa.propositions or ()
         guard = compile_guard(text)
         labels = (frozenset(c) for k in range(len(props) + 1) for c in itertools.combinations(props, k))
         expression = parse_guard(text) if len(props) <= 4 else None

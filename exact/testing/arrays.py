@@ -15,12 +15,12 @@ the action ``a`` of the same step (the paper's A_{o|a} = T^a diag(O^a_o)); ``ini
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..engines.dispatch import evaluate as evaluate_exactly
+from ..engines.dispatch import evaluate
 from ..engines.result import Evaluation
 from ..errors import InvalidArgument
 from ..logic.dfa import DFA
@@ -88,9 +88,33 @@ class ArrayProblem(NamedTuple):
         -------
         Evaluation
             The exact values (floats, to rounding).
+
+        Raises
+        ------
+        InvalidArgument
+            If the options ask for a value-only or bounded result (``gradient=False``, a ``bound``).
         """
         T = self.problem.horizon if horizon is None else horizon
-        return evaluate_exactly(self.problem.product, self.controller, self.theta, T, **options)
+        return gradient_evaluation(self.problem.product, self.controller, self.theta, T, **options)
+
+
+def gradient_evaluation(
+    product: ProductPOMDP,
+    controller: FiniteStateController,
+    theta: NDArray[np.float64],
+    horizon: int,
+    **options: Any,
+) -> Evaluation:
+    """:func:`exact.evaluate` with its ``options``, where the values and gradients (an :class:`Evaluation`) are
+    wanted: a value-only or bounded result (``gradient=False``, an engine with a ``bound``) raises
+    :class:`~exact.errors.InvalidArgument`."""
+    result = evaluate(product, controller, theta, horizon, **options)
+    if not isinstance(result, Evaluation):
+        raise InvalidArgument(
+            f"this evaluation gives values and gradients; the options {sorted(options)} asked for a "
+            f"{type(result).__name__} (call exact.evaluate for it)"
+        )
+    return result
 
 
 class ProductArrays(NamedTuple):
@@ -239,9 +263,9 @@ def from_arrays(
         states=states,
         actions=actions,
         observations=_names(observations, "o", emission.shape[2]),
-        transition=transition,
+        transition=tuple(transition),  # one (S, S) matrix per action
         emission=emission,
-        initial=initial,
+        initial=cast("NDArray[np.float64]", initial),  # any array_like: LabeledPOMDP converts and checks it
         propositions=(_FINAL,),
         labels=tuple(frozenset({_FINAL}) if f else frozenset() for f in final_mask),
     )
@@ -282,7 +306,8 @@ def _secret_product(
         }
         return build_product(model, dfa, convention=convention, initial_classes=classes)
     product = build_product(model, dfa, convention=convention)
-    by_state = np.array([class_of[s] for s, _ in product.origin], dtype=np.intp)
+    pairs = cast("tuple[tuple[int, int], ...]", product.origin)  # build_product gives every state its (s, q)
+    by_state = np.array([class_of[s] for s, _ in pairs], dtype=np.intp)
     return product.with_secret(SecretPartition(names, by_state))
 
 

@@ -21,14 +21,13 @@ import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Generic, TypeVar
+from typing import Any, Generic, TypeVar, cast
 
 import numpy as np
 
+from ..engines.result import Evaluation
 from ..model.problem import Problem
-from ._fuzz_base import WrongResult, deep_list, doc_example, run_cli, task_example
-from ._fuzz_base import check_evaluation as _check_evaluation
-from ._fuzz_base import refusal as _refusal
+from ._fuzz_base import WrongResult, check_evaluation, deep_list, doc_example, refusal, run_cli, task_example
 from ._fuzz_files import (
     check_model_dict,
     check_model_text,
@@ -162,13 +161,13 @@ def check_engine_arguments(args: dict) -> str:
                 engine=engine,
                 **common,
             )
-            _check_evaluation(result.evaluation)
+            check_evaluation(result.evaluation)
         else:
             ev = evaluate(product, controller, theta, args["horizon"], convention=stated, engine=engine, **common)
-            _check_evaluation(ev)
+            check_evaluation(cast(Evaluation, ev))  # gradients (true or biased) and no bound: an Evaluation
         return "accepted"
 
-    return _refusal(run)
+    return refusal(run)
 
 
 # ----------------------------------------------------------------------------------------------------- theta files

@@ -17,6 +17,7 @@ P(heads | h) = prior * accuracy / P(h) (Bayes).
 from __future__ import annotations
 
 import copy
+from collections.abc import Hashable
 from fractions import Fraction
 from typing import Any
 
@@ -88,7 +89,7 @@ def drift_product(initial: tuple[float, float] = (1.0, 0.0)) -> ProductPOMDP:
         states=("A", "B"),
         actions=("stay", "swap"),
         observations=("x", "y"),
-        transition=np.array([[[1.0, 0.0], [0.0, 1.0]], [[0.5, 0.5], [0.5, 0.5]]]),
+        transition=(np.eye(2), np.full((2, 2), 0.5)),
         emission=np.array([[[0.75, 0.25], [0.25, 0.75]], [[0.5, 0.5], [0.5, 0.5]]]),
         initial=np.array(initial),
         final=np.array([False, True]),
@@ -98,8 +99,12 @@ def drift_product(initial: tuple[float, float] = (1.0, 0.0)) -> ProductPOMDP:
 
 def drift_policy(controller: SoftmaxController) -> TabularController:
     """K = 1 memory (), (x,), (y,): psi(.|()) = (stay 1, swap 0), psi(.|x) = (1/3, 2/3), psi(.|y) = (1, 0)."""
-    rows = {(): (1, 0), ("x",): (Fraction(1, 3), Fraction(2, 3)), ("y",): (1, 0)}
-    return TabularController(controller, [rows[name] for name in controller.memory_names])
+    rows: dict[Hashable, tuple[float | Fraction, ...]] = {
+        (): (1, 0),
+        ("x",): (Fraction(1, 3), Fraction(2, 3)),
+        ("y",): (1, 0),
+    }
+    return TabularController(controller, tuple(rows[name] for name in controller.memory_names))
 
 
 def peek_coin() -> ProductPOMDP:
@@ -117,7 +122,7 @@ def peek_coin() -> ProductPOMDP:
         states=("H", "T", "W", "L"),
         actions=("peek", "guessH", "guessT"),
         observations=("h", "t", "n"),
-        transition=np.stack([identity, guess_h, guess_t]),
+        transition=(identity, guess_h, guess_t),
         emission=np.stack([peek, silent, silent]),
         initial=np.array([0.5, 0.5, 0, 0]),
         final=np.array([False, False, True, False]),

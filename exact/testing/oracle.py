@@ -13,12 +13,11 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..engines.dispatch import evaluate as evaluate_exactly
 from ..engines.options import EngineOptions
 from ..engines.result import Evaluation
-from ..model.controllers import FiniteStateController
+from ..model.controllers import FiniteStateController, SoftmaxController
 from ..model.problem import Problem
-from .arrays import ArrayProblem, from_arrays, product_arrays
+from .arrays import ArrayProblem, from_arrays, gradient_evaluation, product_arrays
 from .assertions import assert_estimate_matches, assert_gradient_matches, false_alarm_rate
 
 if TYPE_CHECKING:
@@ -80,6 +79,11 @@ class ExactOracle:
         -------
         Evaluation
             The exact values.
+
+        Raises
+        ------
+        InvalidArgument
+            If the options ask for a value-only or bounded result (``gradient=False``, a ``bound``).
         """
         if isinstance(problem, ArrayProblem):
             controller = problem.controller if controller is None else controller
@@ -90,7 +94,7 @@ class ExactOracle:
         engine = options.pop("engine", self.engine)
         if isinstance(engine, str):
             engine = EngineOptions(engine=engine, max_nodes=self.max_nodes)
-        return evaluate_exactly(
+        return gradient_evaluation(
             problem.product,
             controller,
             theta,
@@ -108,7 +112,7 @@ class ExactOracle:
     @staticmethod
     def assert_storm_agrees(
         problem: Problem,
-        controller: FiniteStateController | None = None,
+        controller: SoftmaxController | None = None,
         theta: ArrayLike | None = None,
         horizon: int | None = None,
         **options: Any,

@@ -32,7 +32,7 @@ Choice = Callable[[Any, int, list[list[str]]], dict[int, Any]]
 if TYPE_CHECKING:
     from model_export.checks import CrossCheck
 
-    from ..model.controllers import FiniteStateController
+    from ..model.controllers import SoftmaxController
     from ..model.problem import Problem
 
 
@@ -82,7 +82,7 @@ def uniform_choice(model: Any, s: int, names: list[list[str]]) -> dict[int, Any]
 
 def assert_storm_agrees(
     problem: Problem,
-    controller: FiniteStateController | None = None,
+    controller: SoftmaxController | None = None,
     theta: ArrayLike | None = None,
     horizon: int | None = None,
     *,

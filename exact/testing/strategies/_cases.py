@@ -133,7 +133,7 @@ def eighths_products(draw: st.DrawFn) -> ProductPOMDP:
     mask = lambda: np.array([draw(st.booleans()) for _ in range(n)])  # noqa: E731
     return ProductPOMDP(
         **name_keywords(n, actions, observations),
-        transition=np.array([[row(n) for _ in range(n)] for _ in range(actions)]),
+        transition=tuple(np.array([row(n) for _ in range(n)]) for _ in range(actions)),
         emission=np.array([[row(observations) for _ in range(n)] for _ in range(actions)]),
         initial=np.array(row(n)),
         final=mask(),
@@ -141,14 +141,14 @@ def eighths_products(draw: st.DrawFn) -> ProductPOMDP:
     )
 
 
-def _rational_rows(draw: st.DrawFn, count: int, width: int) -> list[list[Fraction]]:
+def _rational_rows(draw: st.DrawFn, count: int, width: int) -> tuple[tuple[Fraction, ...], ...]:
     """``count`` probability rows of ``width`` Fractions, integer weights 1..6 over their sum, a zero one time in
     four (a row of zeros gets one positive entry)."""
     rows = []
     for _ in range(count):
         weights = row_weights(draw, width, st.integers(1, 6))
-        rows.append([Fraction(w, sum(weights)) for w in weights])
-    return rows
+        rows.append(tuple(Fraction(w, sum(weights)) for w in weights))
+    return tuple(rows)
 
 
 @st.composite

@@ -35,7 +35,7 @@ class PomdpArrays(Names):
     """The keywords shared by :class:`~exact.model.pomdp.LabeledPOMDP` and
     :class:`~exact.model.product.ProductPOMDP`."""
 
-    transition: NDArray[np.float64]
+    transition: tuple[NDArray[np.float64], ...]
     emission: NDArray[np.float64]
     initial: NDArray[np.float64]
 
@@ -174,7 +174,7 @@ def pomdp_arrays(
 
     return PomdpArrays(
         **name_keywords(n_states, n_actions, n_observations, state_prefix),
-        transition=rows((n_actions, n_states, n_states)),
+        transition=tuple(rows((n_actions, n_states, n_states))),  # one (S, S) matrix per action
         emission=rows((n_actions, n_states, n_observations)),
         initial=rows((n_states,)),
     )
