@@ -2,12 +2,12 @@
 
 Run:  OMP_NUM_THREADS=1 python benchmarks/distributed_choice.py [--example-horizon 10] [--sensing-horizon 6]
 
-Both frameworks drive the same worker code, :class:`exact.engines.distributed.graph.GraphShard` (one per worker process:
+Both frameworks drive the same worker code, :class:`exact.engines.distributed.shard.GraphShard` (one per worker process:
 it expands its nodes, routes each distinct child row to the owner of its merge key, merges what it receives, and runs
 its share of the passes), through the same driver, :func:`exact.engines.distributed.graph.compile_distributed_graph`;
 only the backend differs:
 
-- Ray (:class:`exact.engines.distributed.graph.RayCluster`): one actor a worker; the pieces of each exchange are object
+- Ray (:class:`exact.engines.distributed.cluster.RayCluster`): one actor a worker; the pieces of each exchange are object
   refs that go from actor to actor through the object store (the driver only passes the refs; a whole pass is submitted
   at once and Ray orders it by the refs);
 - Dask (:class:`DaskBackend` below): one actor a worker of a ``LocalCluster`` (``distributed`` actors, one thread a

@@ -123,7 +123,7 @@ def run(args: argparse.Namespace) -> int:
 
 def run_dry(args: argparse.Namespace, s: Settings, values: bool) -> int:
     """``--dry-run``: the projection of the compile and one evaluation
-    (:func:`exact.engines.graph.compiled.project_compile`), or of the value-only pass when that is what would run
+    (:func:`exact.engines.graph.build.project_compile`), or of the value-only pass when that is what would run
     (:func:`exact.engines.graph.forward.project_value_pass`)."""
     projection: ValueProjection | BuildProjection
     if values:

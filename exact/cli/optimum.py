@@ -2,7 +2,7 @@
 :mod:`exact.optimize.belief_dp`), the fully observable bound on P, and, with ``--memory K``, the best last-K
 controller the optimizer finds (``--starts N`` multi-start) and its gap to the optimum. ``--objective entropy
 --min-success p``: the constrained form min H s.t. P >= p, with the Lagrangian lower bound over all controllers (the
-convex envelope, :func:`exact.optimize.belief_dp.entropy_lower_bound`) in place of the optimum. ``--exact`` adds max P
+convex envelope, :func:`exact.optimize.entropy_bound.entropy_lower_bound`) in place of the optimum. ``--exact`` adds max P
 as a fraction; ``--out DIR`` writes ``optimum.json`` and ``policy.json`` (each belief node the optimal policy
 reaches: its action, its probability and an observation-action prefix that reaches it)."""
 

@@ -17,7 +17,7 @@ observer, the progress report, the cluster and the bound (:mod:`exact.engines.op
   passes at each theta, merged or not; the only engines where the observer's beliefs depend on theta (hidden
   actions, a controller on the product state).
 
-With ``EngineOptions(bound=N)`` (the merged engine only), :func:`exact.engines.bounds.compiled.compile_bounded`
+With ``EngineOptions(bound=N)`` (the merged engine only), :func:`exact.engines.bounds.build.compile_bounded`
 keeps at most N nodes a layer and the call returns a :class:`~exact.engines.bounds.compiled.BoundedEvaluation`: a
 certified interval for H, P exact (:func:`compile_graph` likewise returns a
 :class:`~exact.engines.bounds.compiled.BoundedGraph`).
@@ -218,7 +218,7 @@ def compile_graph(
     engine : str or EngineOptions
         ``"merged"`` or :class:`EngineOptions` of the merged engine: ``max_nodes``, ``max_memory`` and
         ``progress`` bound and report the build; with ``bound``, at most that many nodes a layer
-        (:func:`exact.engines.bounds.compiled.compile_bounded`, the cut chosen by ``bound_rule``; ``max_nodes``
+        (:func:`exact.engines.bounds.build.compile_bounded`, the cut chosen by ``bound_rule``; ``max_nodes``
         does not apply to it).
     beliefs : {"auto", "dense", "sparse"}
         The representation of the belief rows.

@@ -16,7 +16,7 @@ docs/benchmarks.md, "Sparse beliefs"): dense ``(rows, N)`` float arrays, or cano
 (``scipy.sparse.csr_array``: sorted column indices, no stored zeros: the stored entries are the support), whose
 bytes and work follow the support of the beliefs, not N. Both add the same products in the same order, so their
 children and normalised beliefs are equal to the last bit (and merge alike); the leaf reads agree to 1e-15.
-:func:`normalise_rows` and :func:`exact.engines.graph.compiled.merge_keys` take either.
+:func:`normalise_rows` and :func:`exact.engines.graph.merge.merge_keys` take either.
 
 Specification: these operators compute, on arrays and for speed, the closed-loop step of
 :mod:`exact.engines.closed_loop` (:func:`~exact.engines.closed_loop.closed_loop_step`), whose number-generic loop is

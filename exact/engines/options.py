@@ -59,7 +59,7 @@ class EngineOptions:
         The distributed engine's cluster: a local one of ``workers`` processes, or the one at ``address``.
     bound : int or None
         At most this many nodes a layer (the merged engine): a certified interval for H, P exact
-        (:func:`exact.engines.bounds.compiled.compile_bounded`).
+        (:func:`exact.engines.bounds.build.compile_bounded`).
     bound_rule : {"width", "mass"}
         Which nodes a bounded layer keeps.
 

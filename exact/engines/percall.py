@@ -19,7 +19,7 @@ read vector r = f' gives V(r) = -sum_c m_c log(m_c / sum m) (m_c = r's mass in c
 Every map is linear in f and V is homogeneous of degree one in r, so the value-to-go of a node is homogeneous of
 degree one in f and its gradient (the adjoint) homogeneous of degree zero: prefixes with the same memory and
 the same normalised belief share their adjoint, and the merged engine (``merge=True``, engine ``"per-call"``)
-merges them as :func:`exact.engines.graph.compiled.merge_keys` does, at each call (the beliefs are theta's). The
+merges them as :func:`exact.engines.graph.merge.merge_keys` does, at each call (the beliefs are theta's). The
 reverse pass carries the adjoints g = dV / d f:
 
     g(node) = sum_{edges} sum_{a in A(y)} w_a * E(o | ., a) * (T^a g(child)),

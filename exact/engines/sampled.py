@@ -96,7 +96,7 @@ class Sampler(SequenceSampler):
     ) -> SampledEvaluation:
         """Draw ``samples`` sequences and estimate H, P, P(Z_T = 1), both gradients and the objective H - alpha P
         (eq. 3) with their standard errors (module docstring); options as :func:`estimate`. ``draw``: what draws
-        them (default :meth:`draw`; :func:`exact.engines.distributed.graph.estimate_distributed` passes its own,
+        them (default :meth:`draw`; :func:`exact.engines.distributed.sampling.estimate_distributed` passes its own,
         which draws the same samples on a cluster's workers)."""
         choice(baseline, "baseline", BASELINES)
         choice(success_estimator, "success_estimator", SUCCESS_ESTIMATORS)

@@ -1,6 +1,6 @@
 """The certified objective beyond the exact reach: the upper bound of H - alpha P on a bounded graph, descended.
 
-A bounded graph (:func:`exact.engines.bounds.compiled.compile_bounded`) keeps at most N nodes a layer; its upper
+A bounded graph (:func:`exact.engines.bounds.build.compile_bounded`) keeps at most N nodes a layer; its upper
 bound of H - alpha P is valid at every theta (docs/bounds.md), so minimising it by L-BFGS-B on its exact gradient
 minimises a certified objective. The cut is chosen at the start and chosen again where each descent ended.
 """

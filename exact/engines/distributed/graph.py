@@ -288,7 +288,7 @@ def compile_distributed_graph(
 
     Budgets (``None`` lifts one; refused with :class:`~exact.errors.EnumerationTooLarge` as in ``compile_graph``):
     ``max_nodes`` bounds the nodes over all layers and workers; ``max_memory`` is *per worker* (bytes, or
-    ``"auto"``: :data:`~exact.engines.graph.compiled.MEMORY_FRACTION` of its host's available memory shared by the
+    ``"auto"``: :data:`~exact.engines.graph.budgets.MEMORY_FRACTION` of its host's available memory shared by the
     workers on that host): the build is refused when the busiest worker's share of the largest layer's
     construction (its children's beliefs and their merge grid) is projected past it, and each worker spills the
     edges of new layers to memory-mapped files in ``spill_directory`` (default: a temporary directory on the

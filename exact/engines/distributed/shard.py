@@ -1,12 +1,12 @@
 """One worker's part of a distributed sequence graph: its nodes, its edges and its share of every pass.
 
 Layer t's nodes are partitioned over W workers by a hash of their merge key (:func:`owners`: memory x and the belief
-rounded as :func:`~exact.engines.graph.compiled.merge_keys` rounds it): rows that merge have equal keys, so they
+rounded as :func:`~exact.engines.graph.merge.merge_keys` rounds it): rows that merge have equal keys, so they
 always meet on one worker, and merging never depends on how the graph was split. Belief rows travel dense or CSR, as
 :meth:`~exact.engines.operators.StepOperators.children` made them.
 
 Construction, layer by layer (one exchange a layer), by the single-process build's pieces: each worker expands the
-nodes it owns in chunks (:func:`~exact.engines.graph.compiled.expand_layer`), merges its own children as they arrive
+nodes it owns in chunks (:func:`~exact.engines.graph.expand.expand_layer`), merges its own children as they arrive
 (a :class:`~exact.engines.graph.merge.MergeTable`, which only reduces what is sent), and sends each distinct child row
 (belief, memory) to the owner of its key (:meth:`GraphShard.expand`); each owner merges what it received, sender after
 sender (a :class:`~exact.engines.graph.merge.MergeTable` again), into its part of layer t + 1
@@ -16,7 +16,7 @@ last layer's leaf sums are each worker's own.
 
 Floating point: the representative belief of a merged node is the first row in the order the owner received them
 (by sender, then the sender's order), not the single-process engine's first occurrence; merged rows agree to
-:data:`~exact.engines.graph.compiled.MERGE_TOLERANCE` and in practice to a few ulps, and the sums are added in
+:data:`~exact.engines.graph.merge.MERGE_TOLERANCE` and in practice to a few ulps, and the sums are added in
 another order, so values and gradients agree with the single-process engine to about 1e-15 (tests: 1e-12).
 """
 
@@ -70,7 +70,7 @@ _ROUTING_SEED = 20261215
 
 def owners(memory: IndexArray, belief: BeliefRows, workers: int) -> IndexArray:
     """The worker owning each row (dense or canonical CSR): a hash of its merge key, the key of
-    :func:`~exact.engines.graph.compiled.merge_keys` (memory x and grid_j = rint(b_j / MERGE_TOLERANCE) + [b_j > 0]),
+    :func:`~exact.engines.graph.merge.merge_keys` (memory x and grid_j = rint(b_j / MERGE_TOLERANCE) + [b_j > 0]),
     as sum_j bits(grid_j) c_j + x c modulo 2^64, reduced modulo ``workers``. Integer arithmetic is exact in any order
     and zero entries add nothing, so rows that merge hash alike in either representation, on any machine."""
     n = belief.shape[0]
