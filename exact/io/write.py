@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 from collections.abc import Iterable, Mapping, Sequence
-from fractions import Fraction
 from pathlib import Path
 from typing import Any
 
@@ -18,6 +17,7 @@ import numpy as np
 from ..errors import InvalidArgument, InvalidModel
 from ..logic.dfa import DFA
 from ..model.pomdp import LabeledPOMDP
+from ..model.tables import Row, exact_number
 from ..model.time import TimeConvention
 from .file_format import DEFAULT_FIELDS, FORMAT, WILDCARD
 
@@ -219,9 +219,11 @@ def _sparse_row(row: np.ndarray, names: Sequence[str]) -> dict[str, int | float]
     return {names[int(i)]: _number(row[i]) for i in np.flatnonzero(row)}
 
 
-def _exact_sparse_row(row: Iterable[tuple[int, Fraction]], names: Sequence[str]) -> dict[str, int | str]:
-    """An exact row ``((index, Fraction), ...)`` as ``{name: "n/d"}`` (whole numbers as integers), zeros left out."""
-    return {names[i]: int(p) if p.denominator == 1 else f"{p.numerator}/{p.denominator}" for i, p in row if p != 0}
+def _exact_sparse_row(row: Row, names: Sequence[str]) -> dict[str, int | str]:
+    """An exact row ``((index, Fraction), ...)`` as ``{name: "n/d"}`` (whole numbers as integers), zeros left out;
+    an entry that is not exact raises :class:`~exact.model.tables.NotRational` naming it."""
+    entries = ((names[i], exact_number(p, f"the exact probability of {names[i]!r}")) for i, p in row)
+    return {name: int(p) if p.denominator == 1 else f"{p.numerator}/{p.denominator}" for name, p in entries if p != 0}
 
 
 def _action_tables(actions: Sequence[str], tables: list[dict]) -> dict:

@@ -80,6 +80,14 @@ class FiniteStateController(Protocol):
     @property
     def parameter_shape(self) -> tuple[int, ...]: ...
 
+    def zero_parameters(self) -> NDArray[np.float64]:
+        """theta = 0, an array of ``parameter_shape`` (the default start)."""
+        ...
+
+    def check_parameters(self, theta: ArrayLike) -> NDArray[np.float64]:
+        """theta as a float array, checked to be a valid parameter of this controller."""
+        ...
+
     def action_probabilities(self, theta: NDArray[np.float64]) -> NDArray[np.float64]:
         """psi_theta(a | x) for all (x, a), shape ``(n_memory, n_actions)``."""
         ...

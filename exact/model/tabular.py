@@ -216,6 +216,11 @@ class TabularController:
         """The empty parameter array (the table has no parameters)."""
         return np.zeros(self.parameter_shape)
 
+    def check_parameters(self, theta: ArrayLike) -> NDArray[np.float64]:
+        """The empty parameter array, once ``theta`` is checked to be empty."""
+        self._check_no_parameters(theta)
+        return np.zeros(self.parameter_shape)
+
     def _check_no_parameters(self, theta: ArrayLike) -> None:
         if np.size(theta) != 0:
             raise InvalidArgument(

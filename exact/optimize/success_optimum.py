@@ -25,11 +25,14 @@ from ..engines.closed_loop import observation_children
 from ..engines.rational import RATIONAL_MAX_NODES, exact_tables_of
 from ..errors import EnumerationTooLarge
 from ..model.product import ProductPOMDP
+from ..model.tables import exact_number
 from ..model.time import TimeConvention
 from .belief_dp import controller_action_names
 
 #: An exact belief: ((v, b(v)), ...), states increasing, positive entries only.
 Belief = tuple[tuple[int, Fraction], ...]
+#: How :func:`exact_number` names a number computed from the exact rows (a Fraction always; checked, not assumed).
+_COMPUTED = "a number computed from the product's exact numbers"
 
 
 def fully_observable_success(
@@ -81,7 +84,10 @@ def fully_observable_success(
         exact_to_go = [Fraction(int(f)) for f in product.final]
         for _ in range(horizon):
             exact_to_go = [
-                max(sum((p * exact_to_go[w] for w, p in tables.transition[a][v]), Fraction(0)) for a in act)
+                max(
+                    exact_number(sum((p * exact_to_go[w] for w, p in tables.transition[a][v]), Fraction(0)), _COMPUTED)
+                    for a in act
+                )
                 for v in range(product.n_states)
             ]
         return sum((mu * exact_to_go[v] for v, mu in tables.initial), Fraction(0))
@@ -196,14 +202,17 @@ def optimal_success_rational(
                 total = sum((r for _, _, read in children for v, r in read.items() if final[v]), Fraction(0))
             else:
                 total = sum(
-                    (q * value(t + 1, tuple(sorted((w, u / q) for w, u in read.items()))) for _, q, read in children),
+                    (
+                        q * value(t + 1, tuple(sorted((w, exact_number(u / q, _COMPUTED)) for w, u in read.items())))
+                        for _, q, read in children
+                    ),
                     Fraction(0),
                 )
-            best = max(best, total)
+            best = max(best, exact_number(total, _COMPUTED))
         cache[t][belief] = best
         return best
 
-    optimum = value(0, tuple(tables.initial))
+    optimum = value(0, tuple((v, exact_number(mu, _COMPUTED)) for v, mu in tables.initial))
     return RationalOptimum(value=optimum, nodes=sum(len(c) for c in cache), horizon=horizon, convention=convention)
 
 

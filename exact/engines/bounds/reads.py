@@ -23,7 +23,7 @@ distribution (conditioning on the later observations cannot raise it). The lower
 
 from __future__ import annotations
 
-from typing import Any, TypeAlias
+from typing import TypeAlias
 
 import numpy as np
 import scipy.sparse as sp
@@ -33,10 +33,9 @@ from scipy.special import entr
 from ...errors import InvalidArgument
 from ...model.controllers import FiniteStateController
 from ...model.product import ProductPOMDP
-from ..operators import StepOperators, categorical_entropy_nats, take_rows
+from ..operators import IndexArray, StepOperators, categorical_entropy_nats, take_rows
 
 FloatArray: TypeAlias = NDArray[np.float64]
-IndexArray: TypeAlias = NDArray[np.integer[Any]]
 BoolArray: TypeAlias = NDArray[np.bool_]
 #: Normalised belief rows, one a node: a dense (nodes, states) array or a CSR array of that shape.
 BeliefRows: TypeAlias = NDArray[np.float64] | sp.csr_array

@@ -53,10 +53,9 @@ from ..graph.layers import (
     transpose_times,
 )
 from ..graph.merge import MERGE_TOLERANCE, GrowArray, MergeTable, RowStore
-from ..operators import StepOperators, as_rows, take_rows
+from ..operators import IndexArray, StepOperators, as_rows, take_rows
 
 FloatArray: TypeAlias = NDArray[np.float64]
-IndexArray: TypeAlias = NDArray[np.integer[Any]]
 #: Belief rows, one a node: a dense (nodes, states) array or a CSR array of that shape.
 BeliefRows: TypeAlias = NDArray[np.float64] | sp.csr_array
 #: What a shard sends a worker of the next layer: its rows ``{"belief": BeliefRows, "memory": IndexArray}``.
@@ -366,12 +365,11 @@ class GraphShard:
         p = flat_psi[layer.group_key]
         m = layer.node_values(self._gather(t, pieces)) * p
         totals, classes = layer.leaf_totals(m)
-        self._sums = {
-            "totals": totals,
-            "classes": classes,
-            "entropy": np.bincount(layer.group_key, weights=m * values[:, 0], minlength=self.n_keys),
-            "success": np.bincount(layer.group_key, weights=m * values[:, 1], minlength=self.n_keys),
-        }
+        entropy, success = (
+            np.bincount(layer.group_key, weights=m * values[:, j], minlength=self.n_keys).astype(np.float64, copy=False)
+            for j in (0, 1)
+        )
+        self._sums = {"totals": totals, "classes": classes, "entropy": entropy, "success": success}
         if gradient == "biased":
             self._sums["biased_entropy"] = transpose_times(layer.leaf_memory_entropy, m)
             self._sums["biased_success"] = transpose_times(layer.leaf_memory_success, m)
