@@ -72,7 +72,7 @@ def test_fronts_of_the_four_settings(summary):
     for key, front in summary["fronts"].items():
         points = front["points"]
         assert len(points) >= 2
-        for (h0, p0), (h1, p1) in zip(points, points[1:]):
+        for (h0, p0), (h1, p1) in zip(points, points[1:], strict=False):
             assert p1 > p0 and h1 >= h0 - 1e-12
         published = {"overlapping": (0.127, 0.468), "disjoint": (0.056, 0.501)}[key.split("/")[0]]
         above = [h for h, p in points if p >= published[1] - 1e-12]

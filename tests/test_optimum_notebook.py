@@ -1,8 +1,8 @@
 """notebooks/optimum.ipynb executes top to bottom, and the numbers it computes hold.
 
 Expected numbers: 363/400 and 33/50 (max P over all controllers: the rational DP, equal to Storm's completed belief
-unfolding in tests/optimize/test_optimum.py), 3873/4000 and 363/400 (Storm's exact MDP Pmax, docs/storm.md); every last-K
-value at or above the optimum (the DP is a lower bound of every controller, tested against brute force); the
+unfolding in tests/optimize/test_optimum.py), 3873/4000 and 363/400 (Storm's exact MDP Pmax, docs/storm.md); every
+last-K value at or above the optimum (the DP is a lower bound of every controller, tested against brute force); the
 paper's published H out of reach under paper semantics (tests/optimize/test_optimum.py).
 """
 

@@ -260,7 +260,9 @@ def assert_gradients_match_differences(product, controller, theta, horizon, conv
         (lambda e: e.success_probability, here.success_gradient),
         (lambda e: e.objective, here.objective_gradient),
     ]:
-        error, fd = check_gradient(lambda th: value(at(th.tobytes())), gradient, theta, step=FD_STEP, indices=indices)
+        error, fd = check_gradient(
+            lambda th, value=value: value(at(th.tobytes())), gradient, theta, step=FD_STEP, indices=indices
+        )
         assert error <= FD_RTOL, f"max relative error {error:.3g}; engine {gradient} vs differences {fd}"
     return here
 

@@ -3,8 +3,8 @@
 Where each expected number comes from:
 
 - the exact engine ``exact.evaluate(..., engine="tree")`` (itself checked against a brute-force oracle and finite
-  differences in tests/engines/test_enumeration.py) gives every value and gradient the estimators estimate, including the
-  exact expectation of the authors' biased estimator (``gradient="biased"``);
+  differences in tests/engines/test_enumeration.py) gives every value and gradient the estimators estimate,
+  including the exact expectation of the authors' biased estimator (``gradient="biased"``);
 - the variance of the indicator of W_T is p (1 - p) with p = P(W_T = 1) from the engine;
 - an unbiased mean of M draws has mean squared error Var / M exactly, so the error ratio between M and 16 M is 4.
 

@@ -1,7 +1,9 @@
-"""Dense and sparse (CSR) belief rows (exact.engines.operators, exact.engines.graph.compiled.merge_keys): the same graph and the same tree.
+"""Dense and sparse (CSR) belief rows (exact.engines.operators, exact.engines.graph.compiled.merge_keys): the same
+graph and the same tree.
 
-Expected numbers: the dense path (the graph it builds is tested against the tree engine in tests/engines/test_graph.py, the
-tree against brute force in tests/engines/test_enumeration.py) for the sparse one; equal rows merging, by hand.
+Expected numbers: the dense path (the graph it builds is tested against the tree engine in
+tests/engines/test_graph.py, the tree against brute force in tests/engines/test_enumeration.py) for the sparse one;
+equal rows merging, by hand.
 """
 
 from __future__ import annotations
@@ -34,7 +36,7 @@ POMDPS = Path(storm_files.prism_pomdp_maze).parent
 def assert_same_graph(one, two):
     """Same layers, nodes, groups, edges (their children and observations) and counts; floats to 1e-15."""
     assert len(one.layers) == len(two.layers)
-    for t, (a, b) in enumerate(zip(one.layers, two.layers)):
+    for t, (a, b) in enumerate(zip(one.layers, two.layers, strict=True)):
         x, y = a.arrays(), b.arrays()
         assert x.keys() == y.keys()
         for name in x:
@@ -238,7 +240,7 @@ def test_children_are_canonical_csr_and_equal_to_the_dense_ones_to_the_bit():
     for t in range(4):
         parent, action, obs, child = dense.children(rows, memory, t)
         got = sparse.children(sp.csr_array(rows), memory, t)
-        for a, b in zip((parent, action, obs), got[:3]):
+        for a, b in zip((parent, action, obs), got[:3], strict=True):
             np.testing.assert_array_equal(a, b)
         csr = got[3]
         assert sp.issparse(csr) and csr.has_canonical_format and np.all(csr.data > 0)

@@ -239,7 +239,7 @@ def test_example_product_carries_the_model_rows_forward(semantics: str) -> None:
             assert exact.emission[a][v] == model.exact.emission[a][s]
     assert {origin[v][0]: p for v, p in exact.initial} == dict(model.exact.initial)
     transition, emission, initial = float_arrays(exact, product.n_states, product.n_observations)
-    assert all((m != f).nnz == 0 for m, f in zip(product.transition, transition))
+    assert all((m != f).nnz == 0 for m, f in zip(product.transition, transition, strict=True))
     assert (product.emission == emission).all() and (product.initial == initial).all()
 
 

@@ -23,7 +23,7 @@ def assert_within(est, exact, z=5.0):
         (est.entropy_nats, est.entropy_nats_se, exact.entropy_nats),
         (est.success_probability, est.success_probability_se, exact.success_probability),
     ]
-    pairs += list(zip(est.class_probabilities, est.class_probabilities_se, exact.class_probabilities))
+    pairs += list(zip(est.class_probabilities, est.class_probabilities_se, exact.class_probabilities, strict=True))
     for value, se, want in pairs:
         assert abs(value - want) <= z * se + 1e-9, (value, se, want)
     for value, se, want in (

@@ -1,10 +1,11 @@
-"""Symbolic mode (:mod:`exact.engines.symbolic`): H and P in closed form in theta, exact gradients, exact stationary points.
+"""Symbolic mode (:mod:`exact.engines.symbolic`): H and P in closed form in theta, exact gradients, exact stationary
+points.
 
 Where each expected number comes from:
 
 - the float engine ``exact.evaluate(..., engine="tree")`` (checked against brute force and finite differences in
-  tests/engines/test_enumeration.py): values and gradients at random theta, to 1e-10, on random tiny rational models and on
-  the paper's example with K = 0;
+  tests/engines/test_enumeration.py): values and gradients at random theta, to 1e-10, on random tiny rational models
+  and on the paper's example with K = 0;
 - the rational engine at theta = 0 (same closed form, exactly);
 - a look-or-skip coin whose objective and optimum are derived by hand in the docstrings below.
 """

@@ -65,7 +65,7 @@ def _grid():
             if not step.any():
                 P[m, s, s] = 1.0
                 continue
-            for d, p in zip([step, *perpendicular], [0.8, 0.1, 0.1]):
+            for d, p in zip([step, *perpendicular], [0.8, 0.1, 0.1], strict=True):
                 to = tuple(np.array(c) + d)
                 P[m, s, idx.get(to, s)] += p
     return cells, authors_order, idx, P

@@ -33,7 +33,9 @@ def random_theta(pr, seed):
 
 def test_robot_policies_match_the_spec():
     # Expected actions are the spec's (section 2), derived from the authors' code by an independent rebuild.
-    names = lambda acts: "".join("abc"[a] for a in acts)
+    def names(acts):
+        return "".join("abc"[a] for a in acts)
+
     assert names(robot_policy({3, 4})) == "aaacca"
     assert names(robot_policy({3})) == "aaacaa"
     assert names(robot_policy({4})) == "aaaacb"

@@ -1,5 +1,5 @@
-"""The two worked examples of categorical secrets (docs/secrets.md, "Worked examples"), every number derived by hand there:
-type-inference (an initial-state secret among three types) and opacity (a state policy, an observer without
+"""The two worked examples of categorical secrets (docs/secrets.md, "Worked examples"), every number derived by hand
+there: type-inference (an initial-state secret among three types) and opacity (a state policy, an observer without
 actions, secret = the DFA state at T). h is the binary entropy in bits; log2 the base-2 logarithm.
 """
 

@@ -5,8 +5,8 @@ Where each expected number comes from:
 - false-alarm rates: erfc(z / sqrt 2) by hand (z = 2: 0.0455), measured over seeded runs of the package's own
   estimator (exact.estimate) and of synthetic normal estimates, each within 4 binomial standard deviations
   sqrt(n p (1 - p)) of the stated rate (one such check fails by chance with probability 6e-5);
-- from_arrays: the same arrays written by hand as a model file (format exact-perception/1, read by exact.io.model_file) and
-  the example's own product, both evaluated by the exact engine, equal to 1e-12;
+- from_arrays: the same arrays written by hand as a model file (format exact-perception/1, read by
+  exact.io.model_file) and the example's own product, both evaluated by the exact engine, equal to 1e-12;
 - Storm (stormpy, the judge) on the chain a from_arrays controller induces;
 - the user's test file runs in a fresh directory against the installed package, through the entry point.
 """
@@ -69,27 +69,27 @@ def test_the_false_alarm_rates_on_the_package_estimator():
     theta = np.random.default_rng(0).normal(size=controller.parameter_shape)
     exact = evaluate(product, controller, theta, 2)
     n, failures = 1000, collections.Counter()
+    checks = {
+        "normal": lambda sampled: assert_estimate_matches(
+            sampled.entropy_nats, sampled.entropy_nats_se, exact.entropy_nats, z=2.0
+        ),
+        "bounded": lambda sampled: assert_estimate_matches(
+            sampled.entropy_nats,
+            sampled.entropy_nats_se,
+            exact.entropy_nats,
+            z=1.0,
+            samples=400,
+            value_range=math.log(2),
+        ),
+        "gradient": lambda sampled: assert_gradient_matches(
+            sampled.entropy_gradient_nats, sampled.entropy_gradient_nats_se, exact.entropy_gradient_nats, z=2.0
+        ),
+    }
     for seed in range(n):
         sampled = estimate(product, controller, theta, 2, samples=400, rng=seed)
-        checks = {
-            "normal": lambda: assert_estimate_matches(
-                sampled.entropy_nats, sampled.entropy_nats_se, exact.entropy_nats, z=2.0
-            ),
-            "bounded": lambda: assert_estimate_matches(
-                sampled.entropy_nats,
-                sampled.entropy_nats_se,
-                exact.entropy_nats,
-                z=1.0,
-                samples=400,
-                value_range=math.log(2),
-            ),
-            "gradient": lambda: assert_gradient_matches(
-                sampled.entropy_gradient_nats, sampled.entropy_gradient_nats_se, exact.entropy_gradient_nats, z=2.0
-            ),
-        }
         for name, check in checks.items():
             try:
-                check()
+                check(sampled)
             except AssertionError:
                 failures[name] += 1
     alpha, loose = false_alarm_rate(2.0), false_alarm_rate(1.0)
@@ -205,13 +205,16 @@ def test_problems_cover_what_they_say():
 def _model_file(transition, emission, initial, final, secret, *, initial_secret=False, convention="observe-last"):
     """The arrays (package order) as a model file written by hand: propositions f (final) and z (secret), a DFA
     whose state is the (f, z) label of the current state."""
-    A, S, O = emission.shape
+    n_actions, n_states, n_observations = emission.shape
     states, actions, observations = (
-        [f"s{i}" for i in range(S)],
-        [f"a{i}" for i in range(A)],
-        [f"o{i}" for i in range(O)],
+        [f"s{i}" for i in range(n_states)],
+        [f"a{i}" for i in range(n_actions)],
+        [f"o{i}" for i in range(n_observations)],
     )
-    row = lambda values, names: {n: float(p) for n, p in zip(names, values) if p > 0}  # noqa: E731
+
+    def row(values, names):
+        return {n: float(p) for n, p in zip(names, values, strict=True) if p > 0}
+
     dfa_states = ["q00", "q01", "q10", "q11"]
     edges = [{"guard": f"{'' if f else '!'}f & {'' if z else '!'}z", "to": f"q{f}{z}"} for f in (0, 1) for z in (0, 1)]
     data = {
@@ -243,8 +246,8 @@ def _model_file(transition, emission, initial, final, secret, *, initial_secret=
     if initial_secret:
         data["secret"] = {
             "initial": {
-                "Z=1": [s for s, z in zip(states, secret) if z],
-                "Z=0": [s for s, z in zip(states, secret) if not z],
+                "Z=1": [s for s, z in zip(states, secret, strict=True) if z],
+                "Z=0": [s for s, z in zip(states, secret, strict=True) if not z],
             }
         }
     return data
