@@ -130,6 +130,19 @@ class FloatResult(ResultFields[float]):
         """H(C | Y) - alpha * P(W_T = 1), H in ``entropy_unit`` (Problem 2)."""
         return self.entropy - self.alpha * self.success_probability
 
+    def values_dict(self) -> dict[str, object]:
+        """The values every float result reports, JSON-ready and in this order (the head of each ``to_dict``): H
+        in bits and nats, P(W_T = 1), P(Z_T = 1), the objective, alpha and the entropy unit."""
+        return {
+            "entropy_bits": self.entropy_bits,
+            "entropy_nats": self.entropy_nats,
+            "success_probability": self.success_probability,
+            "secret_probability": self.secret_probability,
+            "objective": self.objective,
+            "alpha": self.alpha,
+            "entropy_unit": self.entropy_unit,
+        }
+
 
 @dataclass(frozen=True, kw_only=True)
 class GradientResult(FloatResult):
@@ -216,13 +229,7 @@ class Evaluation(GradientResult):
     def to_dict(self) -> dict[str, object]:
         """Plain JSON-ready dict (gradients as nested lists in the parameter array's shape)."""
         return {
-            "entropy_bits": self.entropy_bits,
-            "entropy_nats": self.entropy_nats,
-            "success_probability": self.success_probability,
-            "secret_probability": self.secret_probability,
-            "objective": self.objective,
-            "alpha": self.alpha,
-            "entropy_unit": self.entropy_unit,
+            **self.values_dict(),
             "sequences": self.sequences,
             "total_probability": self.total_probability,
             "horizon": self.horizon,

@@ -100,13 +100,7 @@ class ValueEvaluation(FloatResult):
     def to_dict(self) -> dict[str, Any]:
         """The values as JSON-ready numbers and names."""
         return {
-            "entropy_bits": self.entropy_bits,
-            "entropy_nats": self.entropy_nats,
-            "success_probability": self.success_probability,
-            "secret_probability": self.secret_probability,
-            "objective": self.objective,
-            "alpha": self.alpha,
-            "entropy_unit": self.entropy_unit,
+            **self.values_dict(),
             "total_probability": self.total_probability,
             "horizon": self.horizon,
             "convention": self.convention.value,
