@@ -11,13 +11,13 @@ Whole problems (``_problems``), the strategy to test an estimator with:
   final state, or the class of the initial state); :func:`thetas` draws its controller's parameters, and
   :data:`ESTIMATOR_SETTINGS` are the settings of an estimator test.
 
-Models (``_models``):
+Models (``_models``, and ``_dfas`` for the automata):
 
 - :func:`stochastic_rows`: arrays whose last axis are probability vectors (with exact zeros sometimes);
 - :func:`pomdp_arrays`: names and rows shared by models and products;
 - :func:`labeled_pomdps`: :class:`~exact.model.pomdp.LabeledPOMDP` with names ``s0..``, ``a0..``, ``o0..``, ``p0..``;
 - :func:`dfas`: complete, deterministic :class:`~exact.logic.dfa.DFA` over given propositions, guards given as
-  explicit label sets that partition 2^AP in every state, random final and secret sets;
+  explicit label sets that partition 2^AP (:func:`all_labels`) in every state, random final and secret sets;
 - :func:`products`: :func:`~exact.model.product.build_product` of the two;
 - :func:`product_pomdps`: a product POMDP drawn directly (random rows and final / secret masks), no DFA;
 - :func:`secret_partitions`: a categorical secret (k classes) on a product.
@@ -66,10 +66,9 @@ from ._cases import (
     rational_products,
 )
 from ._controllers import controllers, conventions, finite_state_controllers, parameters, thetas
+from ._dfas import all_labels, dfas
 from ._models import (
     MIN_WEIGHT,
-    all_labels,
-    dfas,
     labeled_pomdps,
     pomdp_arrays,
     product_pomdps,

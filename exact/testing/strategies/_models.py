@@ -1,8 +1,7 @@
-"""Strategies of models: probability rows, labeled POMDPs, DFAs, their products and categorical secrets."""
+"""Strategies of models: probability rows, labeled POMDPs, their products with a DFA and categorical secrets."""
 
 from __future__ import annotations
 
-import itertools
 import math
 from collections.abc import Sequence
 from typing import TypedDict, TypeVar
@@ -12,10 +11,10 @@ from hypothesis import strategies as st
 from numpy.typing import NDArray
 
 from ...errors import InvalidArgument
-from ...logic.dfa import DFA
 from ...model.pomdp import LabeledPOMDP
 from ...model.product import ProductPOMDP, build_product
 from ...model.secret import SecretPartition
+from ._dfas import dfas
 
 W = TypeVar("W", int, float)
 
@@ -162,9 +161,46 @@ def pomdp_arrays(
     levels: int | None = None,
 ) -> PomdpArrays:
     """The keyword arguments shared by :class:`~exact.model.pomdp.LabeledPOMDP` and
-    :class:`~exact.model.product.ProductPOMDP`: names (``<state_prefix>0..``, ``a0..``, ``o0..``), transition,
-    emission and initial rows (with exact zeros when ``sparse``, weights down to ``min_weight``, on ``levels`` when
-    given, see :func:`stochastic_rows`); sizes drawn in min..max first."""
+    :class:`~exact.model.product.ProductPOMDP`: names, transition, emission and initial rows.
+
+    The sizes are drawn first, in min..max; then the names (``<state_prefix>0..``, ``a0..``, ``o0..``) and the
+    :func:`stochastic_rows`: one (S, S) matrix P(s' | s, a) for each action, the (A, S, O) emission E(o | s, a) and
+    the (S,) initial distribution mu_0.
+
+    Parameters
+    ----------
+    max_states, max_actions, max_observations : int
+        Largest sizes.
+    min_states, min_actions, min_observations : int
+        Smallest sizes.
+    sparse : bool
+        Whether probabilities may be exact zeros.
+    state_prefix : str
+        The prefix of the state names.
+    min_weight, levels : float, int or None
+        The weights of the rows (:func:`stochastic_rows`).
+
+    Returns
+    -------
+    hypothesis.strategies.SearchStrategy
+        Of dicts with the keys ``states``, ``actions``, ``observations``, ``transition``, ``emission`` and
+        ``initial``.
+
+    Examples
+    --------
+    >>> from hypothesis import given, settings
+    >>> from exact.model.product import ProductPOMDP
+    >>> @settings(max_examples=10, derandomize=True, database=None)
+    ... @given(pomdp_arrays(max_states=3, state_prefix="v"))
+    ... def test_shapes_and_rows(arrays):
+    ...     n, a, o = len(arrays["states"]), len(arrays["actions"]), len(arrays["observations"])
+    ...     assert len(arrays["transition"]) == a and all(p.shape == (n, n) for p in arrays["transition"])
+    ...     assert arrays["emission"].shape == (a, n, o) and arrays["initial"].shape == (n,)
+    ...     assert all(abs(p.sum(axis=1) - 1).max() < 1e-12 for p in arrays["transition"])
+    ...     mask = np.zeros(n, dtype=bool)
+    ...     assert ProductPOMDP(final=mask, secret=mask, **arrays).n_states == n  # valid keywords
+    >>> test_shapes_and_rows()
+    """
     n_states = draw(st.integers(min_states, max_states))
     n_actions = draw(st.integers(min_actions, max_actions))
     n_observations = draw(st.integers(min_observations, max_observations))
@@ -249,57 +285,6 @@ def labeled_pomdps(
     return LabeledPOMDP(propositions=propositions, labels=tuple(labels), **arrays)
 
 
-def all_labels(propositions: Sequence[str]) -> list[frozenset[str]]:
-    """2^AP as a list of labels, by size, then in the order of ``propositions``."""
-    return [frozenset(c) for r in range(len(propositions) + 1) for c in itertools.combinations(propositions, r)]
-
-
-@st.composite
-def dfas(draw: st.DrawFn, propositions: Sequence[str], *, max_states: int = 3, min_states: int = 1) -> DFA:
-    """Complete, deterministic DFAs over 2^``propositions`` with states ``q0..`` (initial ``q0``).
-
-    In every state each label gets a random target, and the labels with one target form that edge's guard (an
-    explicit label set), so the guards partition 2^AP. The final set F and the secret set F_sec are random subsets.
-
-    Parameters
-    ----------
-    propositions : sequence of str
-        AP.
-    max_states, min_states : int
-        Bounds on the number of DFA states.
-
-    Returns
-    -------
-    hypothesis.strategies.SearchStrategy
-        Of :class:`~exact.logic.dfa.DFA`.
-
-    Examples
-    --------
-    >>> from hypothesis import given, settings
-    >>> @settings(max_examples=10, derandomize=True, database=None)
-    ... @given(dfas(["p", "q"], max_states=3))
-    ... def test_complete(dfa):  # every label has a successor in every state
-    ...     labels = [frozenset(), frozenset({"p"}), frozenset({"q"}), frozenset({"p", "q"})]
-    ...     assert all(0 <= dfa.step(q, label) < len(dfa.states) for q in range(len(dfa.states)) for label in labels)
-    >>> test_complete()
-    """
-    propositions = tuple(propositions)
-    n_states = draw(st.integers(min_states, max_states))
-    states = tuple(f"q{i}" for i in range(n_states))
-    labels = all_labels(propositions)
-    transitions = {}
-    for q in states:
-        targets: dict[int, list[list[str]]] = {}
-        for label in labels:
-            targets.setdefault(draw(st.integers(0, n_states - 1)), []).append(sorted(label))
-        transitions[q] = [(guard, states[target]) for target, guard in sorted(targets.items())]
-    final = frozenset(q for q in states if draw(st.booleans()))
-    secret = frozenset(q for q in states if draw(st.booleans()))
-    return DFA(
-        states=states, initial=states[0], transitions=transitions, final=final, secret=secret, propositions=propositions
-    )
-
-
 @st.composite
 def products(
     draw: st.DrawFn,
@@ -375,9 +360,36 @@ def product_pomdps(
     min_observations: int = 1,
     sparse: bool = True,
 ) -> ProductPOMDP:
-    """A random :class:`~exact.model.product.ProductPOMDP` drawn directly, without a model or a DFA:
-    :func:`pomdp_arrays` (states ``v0..``, sizes in min..max) and random final and secret masks, each with a state in
-    and a state out whenever there are two states or more (so W and Z are never constant by construction)."""
+    """A random :class:`~exact.model.product.ProductPOMDP` drawn directly, without a model or a DFA.
+
+    Its arrays are :func:`pomdp_arrays` (states ``v0..``, sizes in min..max); its final set F and secret set F_sec
+    are random masks, each with a state in and a state out whenever there are two states or more (so W_T and Z_T
+    are never constant by construction).
+
+    Parameters
+    ----------
+    max_states, max_actions, max_observations : int
+        Largest sizes.
+    min_states, min_actions, min_observations : int
+        Smallest sizes.
+    sparse : bool
+        Whether probabilities may be exact zeros.
+
+    Returns
+    -------
+    hypothesis.strategies.SearchStrategy
+        Of :class:`~exact.model.product.ProductPOMDP` (the default convention, observe-last).
+
+    Examples
+    --------
+    >>> from hypothesis import given, settings
+    >>> @settings(max_examples=10, derandomize=True, database=None)
+    ... @given(product_pomdps(min_states=2, max_states=3))
+    ... def test_masks_have_both_sides(product):
+    ...     assert product.states == tuple(f"v{i}" for i in range(product.n_states))
+    ...     assert 0 < product.final.sum() < product.n_states and 0 < product.secret.sum() < product.n_states
+    >>> test_masks_have_both_sides()
+    """
     arrays = draw(
         pomdp_arrays(
             max_states=max_states,

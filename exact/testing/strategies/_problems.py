@@ -14,7 +14,8 @@ from ...model.problem import Problem
 from ...model.product import build_product
 from ...model.time import TimeConvention
 from ..arrays import describe
-from ._models import dfas, labeled_pomdps, secret_partitions
+from ._dfas import dfas
+from ._models import labeled_pomdps, secret_partitions
 
 #: The kinds of secret :func:`problems` draws: the bit Z_T = 1[v_T in F_sec] of the DFA's secret states, a
 #: categorical class of the final product state, and the class of the initial model state (H(C(s_0) | Y)).
