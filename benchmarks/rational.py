@@ -21,7 +21,7 @@ from exact.engines.dispatch import evaluate as evaluate_engine
 from exact.engines.rational import evaluate_rational, sequence_posteriors
 from exact.engines.tree import evaluate_tree
 from exact.examples import load_example
-from exact.model.controllers import TabularController
+from exact.model.tabular import TabularController
 
 
 def main() -> None:

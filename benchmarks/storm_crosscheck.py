@@ -35,7 +35,7 @@ from exact import EngineOptions  # noqa: E402
 from exact.engines.dispatch import evaluate as evaluate_with  # noqa: E402
 from exact.engines.tree import evaluate_tree  # noqa: E402
 from exact.examples import load_example  # noqa: E402
-from exact.model.controllers import TabularController  # noqa: E402
+from exact.model.tabular import TabularController  # noqa: E402
 from model_export import build_model, dtmc_drn, dtmc_prism, forward_probabilities, induced_dtmc  # noqa: E402
 
 

@@ -3,7 +3,7 @@
 This package imports :mod:`exact`; of :mod:`exact`, only the command line and the test kit import it. The
 construction and the formulas are documented in ``docs/storm.md``.
 
-Probabilities, in floats or exact rationals (policies: exact.model.controllers.TabularController for exact ones)
+Probabilities, in floats or exact rationals (policies: exact.model.tabular.TabularController for exact ones)
     (the one table: exact.model.tables; a product's exact numbers: product.exact, exact.model.product.decimal_product)
     decimal_fraction                                 exact.model.tables
 Objects to export

@@ -166,7 +166,7 @@ def induced_dtmc(
         The product POMDP (paper, Definition 4); its time convention is the chain's.
     controller : FiniteStateController
         The finite-state controller psi; with ``exact``, one of Fractions (a
-        :class:`~exact.model.controllers.TabularController`, e.g. ``TabularController.uniform(c)`` for theta = 0).
+        :class:`~exact.model.tabular.TabularController`, e.g. ``TabularController.uniform(c)`` for theta = 0).
     theta : ndarray or None
         The controller's parameters, as for the engines (the empty array, or None, for a ``TabularController``).
     horizon : int

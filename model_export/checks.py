@@ -29,8 +29,9 @@ from exact.engines.dispatch import evaluate
 from exact.engines.options import EngineOptions, as_engine_options
 from exact.engines.rational import evaluate_rational
 from exact.errors import InvalidModel
-from exact.model.controllers import SoftmaxController, TabularController
+from exact.model.controllers import SoftmaxController
 from exact.model.product import ProductPOMDP, decimal_product
+from exact.model.tabular import TabularController
 from exact.model.time import TimeConvention, product_convention
 
 from .bounds import StormBounds, storm_bounds
@@ -225,7 +226,7 @@ def exact_inputs(
     arithmetic: str = "auto",
 ) -> tuple[TabularController | None, ProductPOMDP | None, str | None]:
     """``(policy, exact_product, skipped)`` for exact arithmetic: the softmax at ``theta`` as exact fractions
-    (:meth:`~exact.model.controllers.TabularController.from_softmax`; None without a controller) and the product
+    (:meth:`~exact.model.tabular.TabularController.from_softmax`; None without a controller) and the product
     with exact numbers (its own ``exact``, else its floats read as decimals,
     :func:`~exact.model.product.decimal_product`); or ``(None, None, reason)`` when ``arithmetic`` is 'float', or
     is 'auto' and an input is not rational, which 'exact' refuses instead (the error names the theta row or the

@@ -1,4 +1,4 @@
-"""Per-observation action availability: :func:`exact.model.controllers.availability_mask`, the masked softmax, and
+"""Per-observation action availability: :func:`exact.model.memory.availability_mask`, the masked softmax, and
 the engines.
 
 Where each expected number comes from: the brute force over state paths (:mod:`exact.testing.oracles`) run with a
@@ -23,8 +23,10 @@ from exact import evaluate
 from exact.engines.result import Evaluation
 from exact.errors import InvalidModel, InvalidModelFile
 from exact.io.model_file import parse_model, problem_from_dict, problem_to_dict
-from exact.model.controllers import TabularController, availability_mask, last_observations_controller
+from exact.model.controllers import last_observations_controller
+from exact.model.memory import availability_mask
 from exact.model.product import ProductPOMDP
+from exact.model.tabular import TabularController
 from exact.model.time import TimeConvention
 from exact.testing.oracles import evaluation_of, sequence_masses, softmax_score
 from exact.testing.strategies import parameters, product_pomdps

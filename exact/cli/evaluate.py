@@ -23,8 +23,8 @@ from ..engines.rational import (
     evaluate_rational,
 )
 from ..engines.result import Evaluation
-from ..model.controllers import TabularController
 from ..model.tables import decimal_fraction
+from ..model.tabular import TabularController
 from .bounded import add_bound_options, bound_given, run_bounded
 from .engine_options import add_cluster_options, asked_for, cluster_options, engine_options, stopped_on_sigterm
 from .options import Subparsers, UsageError, add_problem_options

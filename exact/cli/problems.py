@@ -14,9 +14,10 @@ from ..engines.percall import beliefs_depend_on_theta
 from ..errors import InvalidModel
 from ..examples import load_example
 from ..logic.ltlf import task_secret_dfa
-from ..model.controllers import SoftmaxController, TabularController
+from ..model.controllers import SoftmaxController
 from ..model.problem import Problem
 from ..model.product import ProductPOMDP, build_product
+from ..model.tabular import TabularController
 from ..model.time import TimeConvention
 from .options import UsageError, input_file, theta_from_args
 from .output import Described, output_directory

@@ -37,8 +37,9 @@ from numpy.typing import NDArray
 from .._validation import entropy_unit as check_entropy_unit
 from .._validation import real_number, shown
 from ..errors import InvalidArgument, InvalidModel
-from ..model.controllers import FiniteStateController, controller_reads
+from ..model.controllers import FiniteStateController
 from ..model.product import ProductPOMDP
+from ..model.tabular import controller_reads
 from ..model.time import TimeConvention, product_convention
 
 #: :func:`sparse_rows_pay`'s cost model, in units of one stored entry of a CSR row (measured, docs/benchmarks.md,
@@ -52,6 +53,8 @@ BELIEF_ROWS = ("auto", "dense", "sparse")
 
 FloatArray: TypeAlias = NDArray[np.float64]
 IndexArray: TypeAlias = NDArray[np.intp]
+#: Belief rows, one a node: a dense (nodes, states) array or a CSR array of that shape.
+BeliefRows: TypeAlias = NDArray[np.float64] | sp.csr_array
 #: A batch of belief rows (vectors over the states): a dense ``(rows, N)`` float array or a canonical
 #: ``scipy.sparse.csr_array``. scipy ships no type information, so to mypy a CSR array is Any, and so is this union
 #: (written as Any: the union would need a cast after every ``sp.issparse`` test).

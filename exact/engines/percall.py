@@ -40,8 +40,9 @@ import numpy as np
 
 from .._validation import parameter_array, shown, whole_number
 from ..errors import EnumerationTooLarge, InvalidArgument
-from ..model.controllers import FiniteStateController, controller_reads
+from ..model.controllers import FiniteStateController
 from ..model.product import ProductPOMDP
+from ..model.tabular import controller_reads
 from ..model.time import TimeConvention
 from .graph.budgets import DEFAULT_MAX_NODES, log_total_nodes
 from .graph.merge import merge_keys

@@ -40,9 +40,10 @@ import sympy
 from .._validation import entropy_unit as check_entropy_unit
 from .._validation import whole_number
 from ..errors import EnumerationTooLarge, InvalidArgument
-from ..model.controllers import FiniteStateController, TabularController
+from ..model.controllers import FiniteStateController
 from ..model.product import ProductPOMDP
 from ..model.tables import NotRational, Tables, exact_number, tables_of
+from ..model.tabular import TabularController
 from ..model.time import TimeConvention, product_convention
 from .closed_loop import observation_children
 from .operators import controller_action_indices
@@ -173,7 +174,7 @@ RATIONAL_MAX_NODES = 200_000
 
 
 def exact_action_probabilities(controller: FiniteStateController) -> tuple[tuple[Fraction, ...], ...]:
-    """psi(a_i | x) as Fractions, from a :class:`~exact.model.controllers.TabularController` holding rationals; a
+    """psi(a_i | x) as Fractions, from a :class:`~exact.model.tabular.TabularController` holding rationals; a
     float entry or another kind of controller (a softmax) raises :class:`NotRational`."""
     if not isinstance(controller, TabularController):
         raise NotRational(
@@ -292,7 +293,7 @@ def evaluate_rational(
     product : ProductPOMDP
         The product, with its exact numbers (``product.exact``) and a one-bit secret.
     controller : FiniteStateController
-        A :class:`~exact.model.controllers.TabularController` of rational action probabilities.
+        A :class:`~exact.model.tabular.TabularController` of rational action probabilities.
     horizon : int
         T.
     convention : TimeConvention, str or None
@@ -323,7 +324,7 @@ def evaluate_rational(
     The uniform controller on the paper's example at horizon 3:
 
     >>> import exact
-    >>> from exact.model.controllers import TabularController
+    >>> from exact.model.tabular import TabularController
     >>> problem = exact.load_example("uav-ground-robot")
     >>> ev = evaluate_rational(problem.product, TabularController.uniform(problem.controller()), 3)
     >>> ev.success_probability, ev.entropy_digits(15)

@@ -24,8 +24,9 @@ from numpy.typing import NDArray
 
 from .._validation import choice, whole_number
 from ..errors import InvalidArgument
-from ..model.controllers import FiniteStateController, SoftmaxController, controller_reads
+from ..model.controllers import FiniteStateController, SoftmaxController
 from ..model.product import ProductPOMDP
+from ..model.tabular import controller_reads
 from ..model.time import TimeConvention, product_convention
 from .operators import ClosedLoopOperators, categorical_entropy_nats, outside_action_score
 from .percall import DEFAULT_OBSERVER, beliefs_depend_on_theta, check_observer, sequence_terms

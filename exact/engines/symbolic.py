@@ -32,8 +32,9 @@ import sympy
 
 from .._validation import entropy_unit as check_entropy_unit
 from ..errors import InvalidArgument
-from ..model.controllers import FiniteStateController, TabularController
+from ..model.controllers import FiniteStateController
 from ..model.product import ProductPOMDP
+from ..model.tabular import TabularController
 from ..model.time import TimeConvention, product_convention
 from .rational import SequencePosterior, sequence_posteriors
 from .result import ResultFields

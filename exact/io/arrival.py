@@ -30,7 +30,7 @@ action's next observation is certain, e.g. in Storm models with deterministic mo
 are kept.
 
 Per-observation action sets: ``available[o]`` are the actions of the states entered with observation o (all of them
-must have rows for exactly those actions); :func:`exact.model.controllers.availability_mask` turns them into a
+must have rows for exactly those actions); :func:`exact.model.memory.availability_mask` turns them into a
 controller mask. An action without a row in a state gets a self-loop emitting the first observation, which no
 controller that honours the mask can take.
 """

@@ -1,5 +1,5 @@
 """Policy files: a fixed policy by names, ``{"memory or state name": {"action": probability, ...}, ...}``, read into
-a :class:`~exact.model.controllers.TabularController` (``docs/model-format.md``, "Policy files")."""
+a :class:`~exact.model.tabular.TabularController` (``docs/model-format.md``, "Policy files")."""
 
 from __future__ import annotations
 
@@ -8,8 +8,9 @@ from fractions import Fraction
 from pathlib import Path
 
 from ..errors import InvalidModel, InvalidModelFile
-from ..model.controllers import FiniteStateController, TabularController, controller_reads
+from ..model.controllers import FiniteStateController
 from ..model.problem import Problem
+from ..model.tabular import TabularController, controller_reads
 from ._json import JSONReader, join, json_file
 from .file_format import WILDCARD
 
@@ -74,7 +75,7 @@ def load_policy(
 def policy_from_dict(
     data: object, controller: FiniteStateController, problem: Problem | None = None, *, source: str = "<dict>"
 ) -> TabularController:
-    """The :class:`~exact.model.controllers.TabularController` on ``controller``'s memory given by names,
+    """The :class:`~exact.model.tabular.TabularController` on ``controller``'s memory given by names,
     ``{"memory or state name": {"action": probability, ...}, ...}`` (docs/model-format.md, "Policy files"):
 
     - keys are memory names as :func:`memory_label` writes them (``"()"``, ``"(green)"``, ``"(green, none)"`` for

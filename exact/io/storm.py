@@ -14,7 +14,7 @@ choice labels, state valuations and observation valuations, and read into an
   ``P=? [X (EXPR)]`` the model is built for, so Storm labels the states where it holds; ``X`` because for ``F``
   Storm's builder would make those states terminal);
 - per-observation action sets: the states with one observation must offer the same set of action labels (Storm
-  requires it too); it becomes the model's ``available`` (:func:`exact.model.controllers.availability_mask`);
+  requires it too); it becomes the model's ``available`` (:func:`exact.model.memory.availability_mask`);
 - deadlock states (Storm's ``deadlock`` label, where Storm added a self-loop) become absorbing under every action of
   their observation, with one warning;
 - reward models are not used (a warning says so when the model has some);

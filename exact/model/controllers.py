@@ -18,9 +18,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from .._validation import check_names, parameter_array
 from ..errors import InvalidArgument, InvalidModel
-from .memory import MAX_MEMORY_STATES, availability_mask, checked_mask, last_observations_memory
+from .memory import availability_mask, checked_mask, last_observations_memory
 from .pomdp import TabularPOMDP
-from .tabular import TabularController, controller_reads
 
 
 class FiniteStateController(Protocol):
@@ -409,13 +408,9 @@ def last_observations_controller(
 
 
 __all__ = [
-    "MAX_MEMORY_STATES",
     "FiniteStateController",
     "SoftmaxController",
     "StateController",
-    "TabularController",
-    "availability_mask",
-    "controller_reads",
     "last_observations_controller",
     "state_controller",
 ]

@@ -13,7 +13,8 @@ from scipy.optimize import OptimizeResult
 from .._validation import parameter_array, whole_number
 from ..engines.result import Evaluation
 from ..engines.sampled import SampledEvaluation
-from ..model.controllers import FiniteStateController, TabularController
+from ..model.controllers import FiniteStateController
+from ..model.tabular import TabularController
 from ._objective import ExactObjective
 
 #: A policy counts as (numerically) deterministic when every reached memory state gives its likeliest action at
@@ -37,7 +38,7 @@ class ControllerOptimizeResult(OptimizeResult):
 
     def deterministic_policy(self) -> TabularController:
         """The likeliest action of psi_x(.) in each memory state (ties: the first action), as a
-        :class:`~exact.model.controllers.TabularController` of exact 0/1 probabilities. It is evaluated exactly; the
+        :class:`~exact.model.tabular.TabularController` of exact 0/1 probabilities. It is evaluated exactly; the
         :class:`~exact.engines.result.Evaluation` is stored as ``self.deterministic_evaluation``, and a
         :class:`StochasticOptimumWarning` says when rounding changed H or P by more than 1e-9 (a stochastic
         optimum, or a run that stopped before saturating)."""

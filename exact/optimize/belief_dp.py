@@ -37,7 +37,7 @@ least H (and ``"entropy"`` among those of least H one of largest P): the two end
 
 The optimal policy as a controller (:attr:`OptimalPolicy.policy`): memory = the belief node reached, (t, n); the
 memory update maps (node, o) to the child reached by (node, a*(node), o) (an observation that cannot follow maps the
-node to itself); a :class:`~exact.model.controllers.TabularController` of 0/1 Fractions. The engines accept it, and
+node to itself); a :class:`~exact.model.tabular.TabularController` of 0/1 Fractions. The engines accept it, and
 evaluating it reproduces the DP's H and P.
 """
 
@@ -59,8 +59,9 @@ from ..engines.graph.budgets import DEFAULT_MAX_NODES
 from ..engines.graph.compiled import SequenceGraph, compile_graph
 from ..engines.result import LN2
 from ..errors import InvalidArgument
-from ..model.controllers import SoftmaxController, TabularController, last_observations_controller
+from ..model.controllers import SoftmaxController, last_observations_controller
 from ..model.product import ProductPOMDP
+from ..model.tabular import TabularController
 from ..model.time import TimeConvention, product_convention
 
 OBJECTIVES = ("combined", "success", "entropy")

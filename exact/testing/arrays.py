@@ -24,16 +24,12 @@ from ..engines.dispatch import evaluate
 from ..engines.result import Evaluation
 from ..errors import InvalidArgument
 from ..logic.dfa import DFA
-from ..model.controllers import (
-    FiniteStateController,
-    SoftmaxController,
-    TabularController,
-    last_observations_controller,
-)
+from ..model.controllers import FiniteStateController, SoftmaxController, last_observations_controller
 from ..model.pomdp import LabeledPOMDP
 from ..model.problem import Problem
 from ..model.product import ProductPOMDP, build_product
 from ..model.secret import BINARY_CLASSES, SecretPartition
+from ..model.tabular import TabularController
 from ..model.time import TimeConvention
 
 SECRET_TIMES = ("final", "initial")
@@ -50,7 +46,7 @@ class ArrayProblem(NamedTuple):
     problem : Problem
         The model, the task DFA, their product with the secret, and the default horizon.
     controller : FiniteStateController
-        A softmax controller on the memory, or a fixed table (a :class:`~exact.model.controllers.TabularController`).
+        A softmax controller on the memory, or a fixed table (a :class:`~exact.model.tabular.TabularController`).
     theta : numpy.ndarray
         The controller's parameters (empty for a fixed table).
 

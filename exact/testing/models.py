@@ -24,9 +24,10 @@ from typing import Any
 import numpy as np
 
 from ..io.model_file import problem_from_dict
-from ..model.controllers import SoftmaxController, TabularController
+from ..model.controllers import SoftmaxController
 from ..model.product import ProductPOMDP
 from ..model.tables import decimal_fraction
+from ..model.tabular import TabularController
 
 
 def hidden_coin_file(

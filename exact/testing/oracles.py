@@ -54,11 +54,12 @@ from numpy.typing import NDArray
 
 from ..engines.closed_loop import closed_loop_step
 from ..engines.result import Evaluation
-from ..model.controllers import FiniteStateController, controller_reads
+from ..model.controllers import FiniteStateController
 from ..model.pomdp import ROW_SUM_TOLERANCE
 from ..model.product import ProductPOMDP
 from ..model.secret import BINARY_CLASSES
 from ..model.tables import tables_of
+from ..model.tabular import controller_reads
 from ..model.time import TimeConvention
 
 OBSERVERS = ("observations+actions", "observations")

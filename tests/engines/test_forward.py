@@ -13,7 +13,7 @@ from exact import compile_graph, evaluate
 from exact.cli import main
 from exact.engines.graph.forward import evaluate_values
 from exact.examples import load_example
-from exact.model.controllers import TabularController
+from exact.model.tabular import TabularController
 from exact.testing.strategies import evaluation_cases
 
 

@@ -24,7 +24,8 @@ from exact.engines.graph.merge import MERGE_TOLERANCE, merge_keys
 from exact.engines.operators import format_log_size
 from exact.errors import EnumerationTooLarge, InvalidArgument
 from exact.examples import load_example
-from exact.model.controllers import TabularController, last_observations_controller
+from exact.model.controllers import last_observations_controller
+from exact.model.tabular import TabularController
 from exact.model.time import TimeConvention
 from exact.testing.models import hidden_coin
 from exact.testing.strategies import controllers, evaluation_cases, parameters, product_pomdps, products

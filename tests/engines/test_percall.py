@@ -18,7 +18,8 @@ from exact import EngineOptions, evaluate
 from exact.engines.graph.compiled import compile_graph
 from exact.errors import InvalidArgument
 from exact.examples import load_example
-from exact.model.controllers import TabularController, last_observations_controller, state_controller
+from exact.model.controllers import last_observations_controller, state_controller
+from exact.model.tabular import TabularController
 from exact.optimize.minimize import minimize_objective
 from exact.testing import check_gradient
 from exact.testing.oracles import assert_same_values, brute_force

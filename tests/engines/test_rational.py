@@ -38,9 +38,10 @@ from exact.errors import EnumerationTooLarge, ExactError, InvalidArgument, Inval
 from exact.examples import load_example
 from exact.examples.uav_ground_robot import labeled_pomdp, model_tables
 from exact.io.model_file import read_model
-from exact.model.controllers import SoftmaxController, TabularController, last_observations_controller
+from exact.model.controllers import SoftmaxController, last_observations_controller
 from exact.model.product import product_from_exact
 from exact.model.tables import decimal_tables, exact_tables, float_arrays
+from exact.model.tabular import TabularController
 from exact.model.time import TimeConvention
 from exact.testing.models import hidden_coin_file, hidden_coin_rational
 from exact.testing.oracles import sequence_masses

@@ -32,7 +32,8 @@ from exact.engines.result import FloatResult, GradientResult, Result, ResultFiel
 from exact.engines.sampled import SampledEvaluation
 from exact.engines.symbolic import SymbolicEvaluation
 from exact.errors import InvalidArgument
-from exact.model.controllers import TabularController, last_observations_controller
+from exact.model.controllers import last_observations_controller
+from exact.model.tabular import TabularController
 from exact.testing.models import hidden_coin_rational
 from exact.testing.oracles import brute_force
 

@@ -25,8 +25,9 @@ from exact.engines.rational import evaluate_rational
 from exact.engines.symbolic import parameter_symbols, stationary_points, symbolic_evaluation
 from exact.errors import EnumerationTooLarge, InvalidArgument
 from exact.examples import load_example
-from exact.model.controllers import SoftmaxController, TabularController, last_observations_controller
+from exact.model.controllers import SoftmaxController, last_observations_controller
 from exact.model.product import ProductPOMDP, product_from_exact
+from exact.model.tabular import TabularController
 from exact.model.time import TimeConvention
 from exact.testing.strategies import rational_cases
 

@@ -13,7 +13,7 @@ import pytest
 from exact import EngineOptions, evaluate
 from exact.errors import InvalidArgument
 from exact.examples import load_example
-from exact.model.controllers import TabularController
+from exact.model.tabular import TabularController
 from exact.testing.oracles import assert_same_values, brute_force
 
 

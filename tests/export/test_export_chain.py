@@ -26,9 +26,10 @@ from exact.engines.rational import NotRational
 from exact.errors import InvalidArgument, InvalidModel
 from exact.examples import load_example
 from exact.io.model_file import parse_model
-from exact.model.controllers import TabularController, last_observations_controller
+from exact.model.controllers import last_observations_controller
 from exact.model.product import ProductPOMDP, decimal_product
 from exact.model.tables import decimal_tables, float_tables
+from exact.model.tabular import TabularController
 from exact.model.time import TimeConvention
 from exact.testing.models import drift_policy, drift_product, thirds_file
 from exact.testing.oracles import reachable_layer_sizes

@@ -15,8 +15,9 @@ import pytest
 from exact.errors import InvalidArgument, InvalidModel
 from exact.examples import load_example
 from exact.io.model_file import parse_model
-from exact.model.controllers import TabularController, last_observations_controller
+from exact.model.controllers import last_observations_controller
 from exact.model.product import ProductPOMDP, decimal_product
+from exact.model.tabular import TabularController
 from exact.model.time import TimeConvention
 from exact.testing.models import drift_policy, drift_product, peek_coin, thirds_file
 from exact.testing.oracles import reachable_layer_sizes

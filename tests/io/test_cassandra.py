@@ -16,8 +16,9 @@ from exact.errors import InvalidModelFile
 from exact.examples import load_example
 from exact.io.arrival import arrival_problem
 from exact.io.cassandra import cassandra_from_model, cassandra_text, parse_cassandra
-from exact.model.controllers import TabularController, last_observations_controller
+from exact.model.controllers import last_observations_controller
 from exact.model.product import build_product
+from exact.model.tabular import TabularController
 from exact.model.time import TimeConvention
 from exact.testing.models import GUESS_POMDP
 

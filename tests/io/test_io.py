@@ -606,7 +606,7 @@ def test_problems_carry_their_exact_numbers():
     # The shipped file (exact fractions) and the built-in example give the same exact P(W_3 = 1) in rational mode;
     # the built-in value is itself checked against the float engine and Storm in tests/engines/test_rational.py.
     from exact.engines.rational import evaluate_rational
-    from exact.model.controllers import TabularController
+    from exact.model.tabular import TabularController
 
     loaded = io.load_problem(EXAMPLES / "uav-ground-robot-overlapping.json")
     builtin = load_example("uav-ground-robot", goals="overlapping", semantics="paper")

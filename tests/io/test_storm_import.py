@@ -22,7 +22,7 @@ from exact import estimate, evaluate, evaluate_rational
 from exact.errors import InvalidModel, InvalidModelFile
 from exact.examples import load_example
 from exact.io.storm import from_drn, from_jani, from_prism
-from exact.model.controllers import TabularController
+from exact.model.tabular import TabularController
 from exact.testing.storm import CONCISE, GOAL, GRID, MAZE, storm_value, uniform_choice
 from model_export import pomdp_prism, split_pomdp, storm_bounds
 

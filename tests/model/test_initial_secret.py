@@ -140,7 +140,7 @@ def test_rational_engine_on_a_two_class_initial_secret():
     of the plain file, and equal the float engine's to rounding."""
     from exact.engines.rational import evaluate_rational
     from exact.io.model_file import problem_from_dict
-    from exact.model.controllers import TabularController
+    from exact.model.tabular import TabularController
     from exact.testing.fuzz import doc_example
 
     data = doc_example()

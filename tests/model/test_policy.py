@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from exact.errors import InvalidArgument, InvalidModel
-from exact.model.controllers import MAX_MEMORY_STATES, SoftmaxController, last_observations_controller
+from exact.model.controllers import SoftmaxController, last_observations_controller
+from exact.model.memory import MAX_MEMORY_STATES
 from exact.testing.oracles import memory_after
 
 OBS7 = ("0", "1", "2", "3", "4", "5", "n")

@@ -19,7 +19,8 @@ from exact.engines.rational import evaluate_rational
 from exact.errors import InvalidModelFile
 from exact.io.model_file import problem_from_dict
 from exact.io.policy_file import load_policy, policy_from_dict
-from exact.model.controllers import StateController, TabularController
+from exact.model.controllers import StateController
+from exact.model.tabular import TabularController
 from exact.testing.fuzz import doc_example
 
 #: 'look' first, then after green go or look half and half, after anything else go.

@@ -137,7 +137,7 @@ def test_dfa_state_secret_names_the_offending_dfa_state():
 def test_rational_engine_refuses_categorical_secrets():
     from exact.engines.rational import evaluate_rational
     from exact.errors import InvalidArgument
-    from exact.model.controllers import TabularController
+    from exact.model.tabular import TabularController
 
     problem = load_example("uav-ground-robot")
     opacity = problem.product.with_dfa_secret(problem.dfa.states, {"a": ["q0", "q1"], "b": ["q2"], "c": ["q3", "q4"]})

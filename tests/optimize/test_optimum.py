@@ -25,9 +25,10 @@ import exact
 from exact import EngineOptions, evaluate, load_example
 from exact.engines.closed_loop import observation_children
 from exact.errors import EnumerationTooLarge, InvalidArgument
-from exact.model.controllers import TabularController, last_observations_controller
+from exact.model.controllers import last_observations_controller
 from exact.model.product import ProductPOMDP
 from exact.model.tables import float_tables
+from exact.model.tabular import TabularController
 from exact.model.time import TimeConvention
 from exact.optimize.belief_dp import TIE_TOLERANCE, belief_graph, optimal_policy
 from exact.optimize.entropy_bound import entropy_lower_bound

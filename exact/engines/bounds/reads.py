@@ -33,12 +33,9 @@ from scipy.special import entr
 from ...errors import InvalidArgument
 from ...model.controllers import FiniteStateController
 from ...model.product import ProductPOMDP
-from ..operators import IndexArray, StepOperators, categorical_entropy_nats, take_rows
+from ..operators import BeliefRows, FloatArray, IndexArray, StepOperators, categorical_entropy_nats, take_rows
 
-FloatArray: TypeAlias = NDArray[np.float64]
 BoolArray: TypeAlias = NDArray[np.bool_]
-#: Normalised belief rows, one a node: a dense (nodes, states) array or a CSR array of that shape.
-BeliefRows: TypeAlias = NDArray[np.float64] | sp.csr_array
 
 
 def read_masks(product: ProductPOMDP) -> FloatArray:

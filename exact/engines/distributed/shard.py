@@ -41,6 +41,7 @@ from ...model.product import ProductPOMDP
 from ..graph.budgets import available_memory
 from ..graph.expand import CHUNK_BYTES, expand_layer
 from ..graph.layers import (
+    EXACT_FLOAT_COUNT,
     GraphLayer,
     count_children,
     exact_sum,
@@ -53,16 +54,11 @@ from ..graph.layers import (
     transpose_times,
 )
 from ..graph.merge import MERGE_TOLERANCE, GrowArray, MergeTable, RowStore
-from ..operators import IndexArray, StepOperators, as_rows, take_rows
+from ..operators import BeliefRows, FloatArray, IndexArray, StepOperators, as_rows, take_rows
 
-FloatArray: TypeAlias = NDArray[np.float64]
-#: Belief rows, one a node: a dense (nodes, states) array or a CSR array of that shape.
-BeliefRows: TypeAlias = NDArray[np.float64] | sp.csr_array
 #: What a shard sends a worker of the next layer: its rows ``{"belief": BeliefRows, "memory": IndexArray}``.
 Package: TypeAlias = dict[str, Any]
 
-#: Sequence counts added in float64 are exact below this (as in :mod:`exact.engines.graph.compiled`).
-_EXACT_FLOAT_COUNT = 2.0**53
 #: Seed of the routing hash's multipliers (fixed: a key's owner never changes).
 _ROUTING_SEED = 20261215
 
@@ -317,7 +313,7 @@ class GraphShard:
             out = np.zeros(n)
             for rows, piece in zip(index, pieces, strict=True):
                 out += np.bincount(rows, weights=piece, minlength=n)
-            if not counts or float(out.max(initial=0)) < _EXACT_FLOAT_COUNT:
+            if not counts or float(out.max(initial=0)) < EXACT_FLOAT_COUNT:
                 return out
         exact = np.zeros(n, dtype=object)
         for rows, piece in zip(index, pieces, strict=True):

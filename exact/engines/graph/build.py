@@ -24,7 +24,7 @@ from ...errors import EnumerationTooLarge
 from ...model.controllers import FiniteStateController
 from ...model.product import ProductPOMDP
 from ...model.time import TimeConvention, product_convention
-from ..operators import StepOperators, normalise_rows, take_rows
+from ..operators import Rows, StepOperators, normalise_rows, take_rows
 from .budgets import (
     DRY_RUN_NODES,
     BuildProjection,
@@ -47,7 +47,7 @@ from .layers import (
     stored,
     structure_weights,
 )
-from .merge import GrowArray, MergeTable, Rows, RowStore, spill_folder
+from .merge import GrowArray, MergeTable, RowStore, spill_folder
 
 
 class LayerBuild:

@@ -24,7 +24,7 @@ Evaluation at theta (:meth:`SequenceGraph.evaluate`): with p_g = psi(a_g | x_g),
 which is the merged-prefix form of the tree engine's sums (:mod:`exact.engines.tree`, the oracle this module is
 tested against). Every pass is a few sparse products and segment sums over stored integer arrays.
 
-Controllers whose action probabilities can be exactly 0 (a :class:`~exact.model.controllers.TabularController`),
+Controllers whose action probabilities can be exactly 0 (a :class:`~exact.model.tabular.TabularController`),
 and softmax rows that underflow, keep their groups with zero mass: the graph never depends on theta. Actions a
 controller declares unavailable (an optional boolean ``action_mask[x, a]``) have no groups.
 """
@@ -201,7 +201,7 @@ class SequenceGraph:
 
     def with_controller(self, controller: FiniteStateController) -> SequenceGraph:
         """This graph for another controller of the same memory structure (actions, memory update, initial memory,
-        action mask), e.g. a :class:`~exact.model.controllers.TabularController` on this one's memory; refused
+        action mask), e.g. a :class:`~exact.model.tabular.TabularController` on this one's memory; refused
         (:class:`~exact.errors.InvalidArgument`) for any other."""
         own = self.fingerprint["controller memory"]
         if fingerprint(self.product, controller, self.horizon)["controller memory"] != own:

@@ -15,9 +15,9 @@ from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any, Literal, TypeVar, overload
 
-from ..operators import StepOperators, normalise_rows
+from ..operators import Rows, StepOperators, normalise_rows
 from .layers import Array
-from .merge import Rows, RowStore
+from .merge import RowStore
 
 #: Bytes of child rows one chunk computes at once (the default of every pass).
 CHUNK_BYTES = 16 * 2**20

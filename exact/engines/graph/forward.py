@@ -28,7 +28,7 @@ from ...errors import EnumerationTooLarge
 from ...model.controllers import FiniteStateController
 from ...model.product import ProductPOMDP
 from ...model.time import TimeConvention, product_convention
-from ..operators import StepOperators, check_engine_arguments
+from ..operators import Rows, StepOperators, check_engine_arguments
 from ..result import FloatResult
 from .budgets import (
     CHUNK_WORK,
@@ -44,7 +44,7 @@ from .budgets import (
 )
 from .expand import CHUNK_BYTES, expand_layer
 from .layers import structure_weights
-from .merge import GrowArray, MergeTable, Rows, RowStore
+from .merge import GrowArray, MergeTable, RowStore
 
 
 @dataclass(frozen=True)
@@ -339,7 +339,7 @@ def evaluate_values(
     controller : FiniteStateController
         The policy.
     theta : ndarray
-        Its parameters (for a :class:`~exact.model.controllers.TabularController`, its table: ``theta`` as its
+        Its parameters (for a :class:`~exact.model.tabular.TabularController`, its table: ``theta`` as its
         ``action_probabilities`` takes it).
     horizon : int
         T.

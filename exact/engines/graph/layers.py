@@ -38,9 +38,8 @@ from ...errors import InvalidArgument
 from ...model.controllers import FiniteStateController
 from ...model.product import ProductPOMDP
 from ...model.time import TimeConvention
-from ..operators import StepOperators
+from ..operators import Rows, StepOperators
 from ..result import Evaluation
-from .merge import Rows
 
 #: Sequence counts are exact in float64 below this; above it they are recounted with Python integers.
 EXACT_FLOAT_COUNT = 2.0**53

@@ -28,21 +28,17 @@ import mmap
 import os
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any, TypeAlias
+from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import DTypeLike, NDArray
 
-from ..operators import take_rows
+from ..operators import Rows, take_rows
 
 #: Beliefs merge when every entry agrees to within this (absolute; beliefs sum to 1) and the supports are equal.
 MERGE_TOLERANCE = 1e-12
 _HASH_WEIGHTS_SEED = 20261213
-
-#: A batch of belief rows: a dense ``(rows, N)`` float array or a canonical CSR array (:mod:`exact.engines.operators`);
-#: ``Any`` to the type checker, since scipy.sparse has no types and its ``issparse`` tells the two apart at run time.
-Rows: TypeAlias = Any
 
 
 def hash_weights(n_states: int) -> np.ndarray:

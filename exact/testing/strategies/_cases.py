@@ -11,10 +11,11 @@ from numpy.typing import NDArray
 
 from ...engines.tree import estimate_sequences
 from ...logic.dfa import DFA
-from ...model.controllers import SoftmaxController, TabularController, last_observations_controller
+from ...model.controllers import SoftmaxController, last_observations_controller
 from ...model.pomdp import LabeledPOMDP
 from ...model.product import ProductPOMDP, build_product, product_from_exact
 from ...model.tables import exact_tables, float_arrays
+from ...model.tabular import TabularController
 from ...model.time import TimeConvention
 from ._controllers import controllers, conventions, finite_state_controllers, parameters
 from ._dfas import dfas
