@@ -18,6 +18,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from fractions import Fraction
+from typing import cast
 
 import numpy as np
 
@@ -25,14 +26,14 @@ from ..engines.closed_loop import observation_children
 from ..engines.rational import RATIONAL_MAX_NODES, exact_tables_of
 from ..errors import EnumerationTooLarge
 from ..model.product import ProductPOMDP
-from ..model.tables import exact_number
 from ..model.time import TimeConvention
 from .belief_dp import controller_action_names
 
 #: An exact belief: ((v, b(v)), ...), states increasing, positive entries only.
 Belief = tuple[tuple[int, Fraction], ...]
-#: How :func:`exact_number` names a number computed from the exact rows (a Fraction always; checked, not assumed).
-_COMPUTED = "a number computed from the product's exact numbers"
+#: The DPs below compute from ``tables_of(product, exact=True)``, whose every entry is a Fraction (checked when the
+#: product was built), so every sum, product and quotient of them is one: ``cast(Fraction, ...)`` says so to the type
+#: checker at no cost in the inner loops (a check there would repeat the construction's, once a belief entry).
 
 
 def fully_observable_success(
@@ -85,7 +86,7 @@ def fully_observable_success(
         for _ in range(horizon):
             exact_to_go = [
                 max(
-                    exact_number(sum((p * exact_to_go[w] for w, p in tables.transition[a][v]), Fraction(0)), _COMPUTED)
+                    cast(Fraction, sum((p * exact_to_go[w] for w, p in tables.transition[a][v]), Fraction(0)))
                     for a in act
                 )
                 for v in range(product.n_states)
@@ -203,16 +204,16 @@ def optimal_success_rational(
             else:
                 total = sum(
                     (
-                        q * value(t + 1, tuple(sorted((w, exact_number(u / q, _COMPUTED)) for w, u in read.items())))
+                        q * value(t + 1, tuple(sorted((w, cast(Fraction, u / q)) for w, u in read.items())))
                         for _, q, read in children
                     ),
                     Fraction(0),
                 )
-            best = max(best, exact_number(total, _COMPUTED))
+            best = max(best, cast(Fraction, total))
         cache[t][belief] = best
         return best
 
-    optimum = value(0, tuple((v, exact_number(mu, _COMPUTED)) for v, mu in tables.initial))
+    optimum = value(0, tuple((v, cast(Fraction, mu)) for v, mu in tables.initial))
     return RationalOptimum(value=optimum, nodes=sum(len(c) for c in cache), horizon=horizon, convention=convention)
 
 
