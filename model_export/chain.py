@@ -198,7 +198,8 @@ def induced_dtmc(
     P(W_1 = 1) = P(v_1 = B) = 1/4:
 
     >>> import exact
-    >>> from exact.model.controllers import TabularController, last_observations_controller
+    >>> from exact.model.controllers import last_observations_controller
+    >>> from exact.model.tabular import TabularController
     >>> from exact.testing.models import drift_product
     >>> from model_export import forward_probabilities, induced_dtmc
     >>> product = exact.decimal_product(drift_product())

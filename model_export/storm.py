@@ -62,7 +62,8 @@ class StormModel:
     The drift model of the test kit, uniform policy, T = 2: P(W_2 = 1) = P(v_2 = B) = (1 - 1/4) / 2 = 3/8:
 
     >>> import exact
-    >>> from exact.model.controllers import TabularController, last_observations_controller
+    >>> from exact.model.controllers import last_observations_controller
+    >>> from exact.model.tabular import TabularController
     >>> from exact.testing.models import drift_product
     >>> from model_export import build_model, dtmc_prism, induced_dtmc
     >>> product = exact.decimal_product(drift_product())
